@@ -1,0 +1,1 @@
+"""GUI panels, one module each, each a `populate_<panel>(...)` function."""

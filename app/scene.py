@@ -1,0 +1,80 @@
+"""Scene façade over viser: what asis puts in the 3-D view, named the way viser names things.
+
+The browser gets a decimated preview of the scans (a point budget; viser has no level of detail and sends
+every point) in coordinates recentred on the project, since viser's float16 positions lose precision far
+from the origin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import viser
+
+from pipeline.io import Scan
+
+ScanColouring = Literal["RGB", "per scan", "height"]
+
+_SCAN_TINTS = np.array([[230, 25, 75], [60, 180, 75], [0, 130, 200], [245, 130, 48], [145, 30, 180],
+                        [70, 240, 240], [240, 50, 230], [210, 245, 60]], np.uint8)
+
+
+@dataclass
+class ScanHandle:
+    scan: Scan
+    cloud: viser.PointCloudHandle
+    station: viser.FrameHandle | None
+    sample: np.ndarray
+    """Indices into the scan's points of the preview."""
+
+
+def preview_indices(n_points: np.ndarray, budget: int, seed: int = 0) -> list[np.ndarray]:
+    """A uniform random sample of each scan, sharing `budget` in proportion to their sizes."""
+    total = int(n_points.sum())
+    rng = np.random.default_rng(seed)
+    samples = []
+    for n in n_points:
+        take = int(n) if total <= budget else int(round(budget * int(n) / total))
+        samples.append(np.sort(rng.choice(int(n), size=take, replace=False)) if take < n else np.arange(n))
+    return samples
+
+
+def scene_centre(scans: list[Scan]) -> np.ndarray:
+    """Centre of the bounding box of all scans, local frame: the viewer's origin."""
+    low = np.min([s.xyz.min(axis=0) for s in scans], axis=0)
+    high = np.max([s.xyz.max(axis=0) for s in scans], axis=0)
+    return ((low.astype(np.float64) + high) / 2.0)
+
+
+def add_scans(
+    server: viser.ViserServer, scans: list[Scan], *, point_budget: int, centre: np.ndarray, point_size: float = 0.01
+) -> list[ScanHandle]:
+    samples = preview_indices(np.array([s.n_points for s in scans]), point_budget)
+    handles = []
+    for k, (scan, sample) in enumerate(zip(scans, samples)):
+        points = (np.asarray(scan.xyz[sample], np.float64) - centre).astype(np.float32)
+        cloud = server.scene.add_point_cloud(
+            f"/scans/{k:03d}", points, np.asarray(scan.rgb[sample]), point_size=point_size,
+            precision="float32", point_shape="square",
+        )
+        station = None
+        if scan.origin is not None:
+            station = server.scene.add_frame(
+                f"/stations/{k:03d}", position=tuple(scan.origin - centre), axes_length=0.3, axes_radius=0.01
+            )
+        handles.append(ScanHandle(scan, cloud, station, sample))
+    return handles
+
+
+def scan_colours(handle: ScanHandle, index: int, colouring: ScanColouring) -> np.ndarray:
+    """Colours of a scan preview under `colouring`."""
+    if colouring == "RGB":
+        return np.asarray(handle.scan.rgb[handle.sample])
+    if colouring == "per scan":
+        return np.broadcast_to(_SCAN_TINTS[index % len(_SCAN_TINTS)], (len(handle.sample), 3)).copy()
+    z = np.asarray(handle.scan.xyz[handle.sample, 2], np.float32)
+    low, high = np.percentile(z, [1, 99]) if len(z) else (0.0, 1.0)
+    t = np.clip((z - low) / max(high - low, 1e-6), 0, 1)
+    return (np.column_stack([t, 1 - np.abs(2 * t - 1), 1 - t]) * 255).astype(np.uint8)

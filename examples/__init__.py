@@ -1,0 +1,1 @@
+"""Example data and runnable scripts for asis."""

@@ -1,0 +1,204 @@
+"""A corridor drawn by seed: walls with doors and a window, components at usual mounting heights, distractors.
+
+Everything is described in wall coordinates (u along the wall to the right seen from the room, v up from the
+floor, metres), the frame of DESIGN.md §3, so that truth centres and templates need no conversion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from examples.building.components import ComponentModel, distractors, library_model
+
+
+@dataclass(frozen=True)
+class WallFrame:
+    id: str
+    origin: np.ndarray
+    """(3,) bottom-left corner seen from the room, world metres."""
+    u: np.ndarray
+    normal: np.ndarray
+    """Into the room."""
+    width: float
+    height: float
+
+    def to_world(self, u: np.ndarray, v: np.ndarray, depth: np.ndarray | float = 0.0) -> np.ndarray:
+        return (self.origin + np.multiply.outer(u, self.u) + np.multiply.outer(v, [0.0, 0.0, 1.0])
+                + np.multiply.outer(np.broadcast_to(depth, np.shape(u)), self.normal))
+
+    def to_wall(self, points: np.ndarray) -> np.ndarray:
+        """(n, 3) world → (n, 3) columns u, v, depth (toward the room)."""
+        relative = points - self.origin
+        return np.column_stack([relative @ self.u, relative[:, 2], relative @ self.normal])
+
+
+@dataclass(frozen=True)
+class Opening:
+    kind: str
+    """'door' (leaf recessed behind the wall plane) or 'window' (no return)."""
+    u0: float
+    v0: float
+    u1: float
+    v1: float
+    recess: float = 0.0
+    """Door leaf depth behind the wall plane, metres."""
+
+
+@dataclass(frozen=True)
+class Placed:
+    model: ComponentModel
+    wall: str
+    u: float
+    """Centre along the wall, metres."""
+    v: float
+    """Centre height, metres."""
+
+
+@dataclass
+class Layout:
+    length: float
+    width: float
+    height: float
+    walls: list[WallFrame]
+    openings: dict[str, list[Opening]]
+    items: list[Placed]
+    tiles: tuple[str, float, float, float, float]
+    """(wall, u0, v0, u1, v1) of the band of glossy tiles."""
+    stations: np.ndarray
+    """(k, 3) scanner positions."""
+    station_yaw: np.ndarray
+    furniture: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    """Axis-aligned boxes (min corner, max corner) standing in the room."""
+
+    def wall(self, wall_id: str) -> WallFrame:
+        return next(w for w in self.walls if w.id == wall_id)
+
+
+class _Occupancy:
+    """Rectangles already used on each wall, so nothing is placed over anything else."""
+
+    def __init__(self) -> None:
+        self._boxes: dict[str, list[tuple[float, float, float, float]]] = {}
+
+    def free(self, wall: str, box: tuple[float, float, float, float], margin: float) -> bool:
+        u0, v0, u1, v1 = box
+        return all(u1 + margin <= a or u0 - margin >= c or v1 + margin <= b or v0 - margin >= d
+                   for a, b, c, d in self._boxes.get(wall, []))
+
+    def take(self, wall: str, box: tuple[float, float, float, float]) -> None:
+        self._boxes.setdefault(wall, []).append(box)
+
+
+def make_layout(seed: int, stations: int = 3) -> Layout:
+    rng = np.random.default_rng(seed)
+    length = float(rng.uniform(9.0, 13.0))
+    width = float(rng.uniform(2.4, 3.4))
+    height = float(rng.uniform(2.6, 3.0))
+    z = np.array([0.0, 0.0, 1.0])
+    corners = {"south": ((length, 0.0), (0.0, 1.0)), "east": ((length, width), (-1.0, 0.0)),
+               "north": ((0.0, width), (0.0, -1.0)), "west": ((0.0, 0.0), (1.0, 0.0))}
+    walls = []
+    for k, (name, ((x, y), (nx, ny))) in enumerate(corners.items()):
+        normal = np.array([nx, ny, 0.0])
+        u = np.cross(z, normal)
+        span = length if name in ("south", "north") else width
+        walls.append(WallFrame(f"W{k + 1}", np.array([x, y, 0.0]), u, normal, span, height))
+    south, east, north, west = walls
+    taken = _Occupancy()
+    openings: dict[str, list[Opening]] = {w.id: [] for w in walls}
+    items: list[Placed] = []
+
+    def place(model: ComponentModel, wall: WallFrame, u: float, v: float, margin: float = 0.05) -> bool:
+        w, h = model.size_mm[0] / 1000, model.size_mm[1] / 1000
+        box = (u - w / 2, v - h / 2, u + w / 2, v + h / 2)
+        if box[0] < 0.15 or box[2] > wall.width - 0.15 or box[1] < 0.02 or box[3] > wall.height - 0.05:
+            return False
+        if not taken.free(wall.id, box, margin):
+            return False
+        taken.take(wall.id, box)
+        items.append(Placed(model, wall.id, u, v))
+        return True
+
+    def place_somewhere(model: ComponentModel, wall: WallFrame, v: float, tries: int = 60) -> bool:
+        return any(place(model, wall, float(rng.uniform(0.3, wall.width - 0.3)), v) for _ in range(tries))
+
+    def add_opening(wall: WallFrame, opening: Opening) -> None:
+        openings[wall.id].append(opening)
+        taken.take(wall.id, (opening.u0 - 0.08, opening.v0, opening.u1 + 0.08, opening.v1 + 0.05))
+
+    # Doors: one or two on the long north wall, an exit in the west end wall.
+    door_walls = [(north, u) for u in sorted(rng.uniform(1.5, length - 1.5, int(rng.integers(1, 3))))]
+    door_walls.append((west, width / 2 + float(rng.uniform(-0.3, 0.3))))
+    doors: list[tuple[WallFrame, Opening]] = []
+    for wall, centre in door_walls:
+        half = float(rng.uniform(0.44, 0.52))
+        door = Opening("door", centre - half, 0.0, centre + half, 2.1, recess=float(rng.uniform(0.04, 0.1)))
+        if taken.free(wall.id, (door.u0, door.v0, door.u1, door.v1), 0.4):
+            add_opening(wall, door)
+            doors.append((wall, door))
+
+    # A window with a radiator under it, in the long south wall.
+    window_width = float(rng.uniform(1.2, 2.0))
+    window_u = float(rng.uniform(1.5, length - 1.5 - window_width))
+    add_opening(south, Opening("window", window_u, 0.9, window_u + window_width, 2.1))
+    model_set = distractors(rng, radiator_width=min(1000.0, window_width * 1000 - 100),
+                            trunking_length=float(rng.uniform(1500, 2500)))
+    place(model_set["radiator"], south, window_u + window_width / 2, 0.45)
+
+    # Switches beside doors (on the handle side), exit signs above them.
+    for wall, door in doors:
+        side = door.u1 + 0.2 if rng.random() < 0.5 or door.u0 < 0.5 else door.u0 - 0.2
+        place(library_model("switch_3gang" if rng.random() < 0.3 else "switch_1gang"), wall, side, 1.05)
+        if wall is west:
+            place(library_model("exit_sign"), wall, (door.u0 + door.u1) / 2, 2.1 + 0.2)
+            place(library_model("call_point"), wall, door.u0 - 0.35 if door.u0 > 0.6 else door.u1 + 0.35, 1.4)
+            place(library_model("call_point_sign"), wall, door.u0 - 0.35 if door.u0 > 0.6 else door.u1 + 0.35, 1.7)
+
+    # Extinguishers at a usual height, each with its sign above.
+    for wall in rng.permutation([south, north])[: int(rng.integers(1, 3))]:
+        for _ in range(60):
+            u = float(rng.uniform(0.6, wall.width - 0.6))
+            if taken.free(wall.id, (u - 0.1, 0.4, u + 0.1, 2.0), 0.1):
+                place(library_model("extinguisher"), wall, u, 0.7)
+                place(library_model("extinguisher_sign"), wall, u, 1.6)
+                break
+
+    # A call point somewhere along the corridor.
+    place_somewhere(library_model("call_point"), north if rng.random() < 0.5 else south, 1.4)
+
+    # Sockets at skirting height and at desk height; a mix of gangs.
+    for wall in (south, north, east):
+        for _ in range(int(rng.integers(2, 5)) if wall is not east else 2):
+            gangs = int(rng.choice([1, 1, 2, 3]))
+            place_somewhere(library_model(f"socket_{gangs}gang"), wall, float(rng.choice([0.3, 0.3, 1.1])))
+    place_somewhere(library_model("switch_1gang"), east, 1.05)
+
+    # Glossy tiles across part of the north wall, with a socket on them.
+    tile_u0 = float(rng.uniform(0.5, max(0.6, length - 4.0)))
+    tiles = ("W3", tile_u0, 0.9, tile_u0 + 3.0, 1.5)
+    for _ in range(40):
+        if place(library_model("socket_2gang"), north, float(rng.uniform(tile_u0 + 0.3, tile_u0 + 2.7)), 1.2):
+            break
+
+    # Distractors the detector must not report.
+    place_somewhere(model_set["thermostat"], east if rng.random() < 0.5 else south, 1.5)
+    place_somewhere(model_set["poster"], north, 1.5)
+    place_somewhere(model_set["notice_board"], south, 1.5)
+    place_somewhere(model_set["trunking"], south, 0.12)
+
+    # A cabinet against the east wall, and stations along the corridor's centre line.
+    cabinet_u = float(rng.uniform(0.3, max(0.35, east.width - 1.2)))
+    corner = east.to_world(np.array(cabinet_u + 0.8), np.array(0.0))
+    cabinet = (np.minimum(corner, corner + np.array([-0.45, -0.8, 0])),
+               np.maximum(corner, corner + np.array([-0.45, -0.8, 0])) + np.array([0, 0, 1.0]))
+    taken.take(east.id, (cabinet_u, 0.0, cabinet_u + 0.8, 1.0))
+    station_x = (np.arange(stations) + 0.5) / stations * (length - 0.6) + 0.3
+    station_xyz = np.column_stack([
+        station_x + rng.uniform(-0.3, 0.3, stations),
+        width / 2 + rng.uniform(-0.3, 0.3, stations),
+        rng.uniform(1.4, 1.7, stations),
+    ])
+    return Layout(length, width, height, walls, openings, items, tiles, station_xyz,
+                  rng.uniform(-np.pi, np.pi, stations), [cabinet])

@@ -1,0 +1,200 @@
+"""Triangle meshes and surface appearance of a `Layout`, ready for ray casting.
+
+Each surface knows its albedo at a world point, whether it is glossy (flash highlights) and how noisy the
+scanner's range is on it (the tile band is noisy and throws outliers, as polished tiles do for real scanners).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from examples.building.layout import Layout, Opening, Placed, WallFrame
+
+Albedo = Callable[[np.ndarray], np.ndarray]
+"""(n, 3) world points → (n, 3) float colour 0–255."""
+
+WALL_THICKNESS = 0.25
+COLOUR_MM_PER_PX = 1.0
+
+
+@dataclass
+class Surface:
+    vertices: np.ndarray
+    triangles: np.ndarray
+    albedo: Albedo
+    glossy: bool = False
+    range_noise_m: float = 0.002
+    outlier_rate: float = 0.0
+
+
+def build_surfaces(layout: Layout, seed: int) -> list[Surface]:
+    rng = np.random.default_rng(seed + 1000)
+    paint = np.array([232.0, 229.0, 220.0]) + rng.uniform(-8, 8, 3)
+    surfaces: list[Surface] = []
+    tile_wall, *tile_box = layout.tiles
+    for wall in layout.walls:
+        holes = layout.openings[wall.id]
+        bands = [tuple(tile_box)] if wall.id == tile_wall else []
+        plain_cuts = holes + [Opening("tiles", *b) for b in bands]
+        surfaces.append(_mesh(_wall_cells(wall, plain_cuts), _painted(wall, paint)))
+        for u0, v0, u1, v1 in bands:
+            surfaces.append(Surface(*_quad(wall, u0, v0, u1, v1, 0.0), _tiles(wall), glossy=True,
+                                    range_noise_m=0.005, outlier_rate=0.03))
+        for hole in holes:
+            surfaces.extend(_opening_surfaces(wall, hole))
+    surfaces.extend(_floor_and_ceiling(layout))
+    for low, high in layout.furniture:
+        surfaces.append(_box(low, high, np.array([95.0, 100.0, 108.0])))
+    for item in layout.items:
+        surfaces.append(_component(layout.wall(item.wall), item))
+    return surfaces
+
+
+def _quad(wall: WallFrame, u0: float, v0: float, u1: float, v1: float, depth: float):
+    u = np.array([u0, u1, u1, u0])
+    v = np.array([v0, v0, v1, v1])
+    return wall.to_world(u, v, depth), np.array([[0, 1, 2], [0, 2, 3]])
+
+
+def _wall_cells(wall: WallFrame, cuts: list[Opening]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The wall rectangle minus `cuts`, as the cells of the grid their edges make."""
+    us = np.unique(np.clip([0.0, wall.width, *[c.u0 for c in cuts], *[c.u1 for c in cuts]], 0, wall.width))
+    vs = np.unique(np.clip([0.0, wall.height, *[c.v0 for c in cuts], *[c.v1 for c in cuts]], 0, wall.height))
+    cells = []
+    for a, b in zip(us[:-1], us[1:]):
+        for c, d in zip(vs[:-1], vs[1:]):
+            mid_u, mid_v = (a + b) / 2, (c + d) / 2
+            if not any(o.u0 < mid_u < o.u1 and o.v0 < mid_v < o.v1 for o in cuts):
+                cells.append(_quad(wall, a, c, b, d, 0.0))
+    return cells
+
+
+def _mesh(parts: list[tuple[np.ndarray, np.ndarray]], albedo: Albedo, **kwargs) -> Surface:
+    vertices, triangles, base = [], [], 0
+    for v, t in parts:
+        vertices.append(v)
+        triangles.append(t + base)
+        base += len(v)
+    return Surface(np.concatenate(vertices), np.concatenate(triangles), albedo, **kwargs)
+
+
+def _opening_surfaces(wall: WallFrame, hole: Opening) -> list[Surface]:
+    """Reveals (the wall's thickness around the hole) and, for a door, its leaf recessed behind the plane."""
+    depth = hole.recess if hole.kind == "door" else WALL_THICKNESS
+    reveal = []
+    for u in (hole.u0, hole.u1):
+        points = wall.to_world(np.array([u, u, u, u]), np.array([hole.v0, hole.v0, hole.v1, hole.v1]),
+                               np.array([0.0, -depth, -depth, 0.0]))
+        reveal.append((points, np.array([[0, 1, 2], [0, 2, 3]])))
+    top = wall.to_world(np.array([hole.u0, hole.u1, hole.u1, hole.u0]), np.full(4, hole.v1),
+                        np.array([0.0, 0.0, -depth, -depth]))
+    reveal.append((top, np.array([[0, 1, 2], [0, 2, 3]])))
+    if hole.kind == "window":
+        bottom = wall.to_world(np.array([hole.u0, hole.u1, hole.u1, hole.u0]), np.full(4, hole.v0),
+                               np.array([0.0, 0.0, -depth, -depth]))
+        reveal.append((bottom, np.array([[0, 1, 2], [0, 2, 3]])))
+    surfaces = [_mesh(reveal, _uniform(np.array([225.0, 222.0, 214.0])))]
+    if hole.kind == "door":
+        leaf = _quad(wall, hole.u0, hole.v0, hole.u1, hole.v1, -hole.recess)
+        surfaces.append(Surface(*leaf, _wood(wall), glossy=True))
+    return surfaces
+
+
+def _floor_and_ceiling(layout: Layout) -> list[Surface]:
+    margin = WALL_THICKNESS
+    x = np.array([-margin, layout.length + margin, layout.length + margin, -margin])
+    y = np.array([-margin, -margin, layout.width + margin, layout.width + margin])
+    floor = np.column_stack([x, y, np.zeros(4)])
+    ceiling = np.column_stack([x, y, np.full(4, layout.height)])
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    return [Surface(floor, faces, _floor()), Surface(ceiling, faces, _uniform(np.array([246.0, 246.0, 244.0])))]
+
+
+def _box(low: np.ndarray, high: np.ndarray, colour: np.ndarray) -> Surface:
+    corners = np.array([[low[0] if i & 1 == 0 else high[0], low[1] if i & 2 == 0 else high[1],
+                         low[2] if i & 4 == 0 else high[2]] for i in range(8)])
+    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    return Surface(corners, faces, _uniform(colour))
+
+
+def _component(wall: WallFrame, item: Placed) -> Surface:
+    """A heightfield of the model's depth over its footprint, coloured by its front image."""
+    model = item.model
+    width_mm, height_mm = model.size_mm[:2]
+    step_mm = max(2.0, max(width_mm, height_mm) / 150.0)
+    depth = np.pad(model.depth(step_mm), 1, constant_values=0.0)
+    rows, cols = depth.shape
+    x_mm = np.clip((np.arange(cols) - 0.5) * step_mm, 0, width_mm)
+    y_mm = np.clip((np.arange(rows) - 0.5) * step_mm, 0, height_mm)
+    left, top = item.u - width_mm / 2000, item.v + height_mm / 2000
+    grid_u = np.broadcast_to(left + x_mm[None, :] / 1000, depth.shape)
+    grid_v = np.broadcast_to(top - y_mm[:, None] / 1000, depth.shape)
+    vertices = wall.to_world(grid_u.ravel(), grid_v.ravel(), depth.ravel() / 1000)
+    index = np.arange(rows * cols).reshape(rows, cols)
+    a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, :-1], index[1:, 1:]
+    raised = np.maximum.reduce([depth[:-1, :-1], depth[:-1, 1:], depth[1:, :-1], depth[1:, 1:]]) > 0.01
+    triangles = np.concatenate([np.stack([a, c, b], -1)[raised], np.stack([b, c, d], -1)[raised]])
+    image = model.colour(COLOUR_MM_PER_PX).astype(np.float32)
+
+    def albedo(points: np.ndarray) -> np.ndarray:
+        uvd = wall.to_wall(points)
+        col = np.clip(((uvd[:, 0] - left) * 1000 / COLOUR_MM_PER_PX).astype(int), 0, image.shape[1] - 1)
+        row = np.clip(((top - uvd[:, 1]) * 1000 / COLOUR_MM_PER_PX).astype(int), 0, image.shape[0] - 1)
+        return image[row, col]
+
+    return Surface(vertices, triangles, albedo, glossy=model.glossy)
+
+
+def _uniform(colour: np.ndarray) -> Albedo:
+    def albedo(points: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(colour, points.shape).copy()
+
+    return albedo
+
+
+def _painted(wall: WallFrame, paint: np.ndarray) -> Albedo:
+    """Matt paint with a faint roller texture."""
+
+    def albedo(points: np.ndarray) -> np.ndarray:
+        uvd = wall.to_wall(points)
+        texture = 2.0 * np.sin(uvd[:, 0] * 37.0) * np.sin(uvd[:, 1] * 23.0)
+        return paint + texture[:, None]
+
+    return albedo
+
+
+def _tiles(wall: WallFrame) -> Albedo:
+    """15 cm glazed tiles, each a slightly different tint, with grey grout lines."""
+
+    def albedo(points: np.ndarray) -> np.ndarray:
+        uvd = wall.to_wall(points)
+        cell_u, cell_v = np.floor(uvd[:, 0] / 0.15), np.floor(uvd[:, 1] / 0.15)
+        tint = 6.0 * np.sin(cell_u * 12.9898 + cell_v * 78.233)
+        colour = np.array([200.0, 222.0, 232.0]) + tint[:, None]
+        grout = (np.mod(uvd[:, 0], 0.15) < 0.003) | (np.mod(uvd[:, 1], 0.15) < 0.003)
+        colour[grout] = (150.0, 150.0, 148.0)
+        return colour
+
+    return albedo
+
+
+def _wood(wall: WallFrame) -> Albedo:
+    def albedo(points: np.ndarray) -> np.ndarray:
+        uvd = wall.to_wall(points)
+        grain = 12.0 * np.sin(uvd[:, 0] * 90.0 + 3.0 * np.sin(uvd[:, 1] * 7.0))
+        return np.array([150.0, 102.0, 62.0]) + grain[:, None]
+
+    return albedo
+
+
+def _floor() -> Albedo:
+    def albedo(points: np.ndarray) -> np.ndarray:
+        speckle = 8.0 * np.sin(points[:, 0] * 53.0) * np.cos(points[:, 1] * 41.0)
+        return np.array([118.0, 112.0, 104.0]) + speckle[:, None]
+
+    return albedo
+

@@ -1,0 +1,106 @@
+"""Writes the example building as a user would receive it: scans, poses, truth, library, then a project."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from examples.building.components import LIBRARY_MODELS, ComponentModel
+from examples.building.layout import Layout, make_layout
+from examples.building.scanner import scan_stations
+from examples.building.scene import build_surfaces
+from pipeline import atomic
+from pipeline.io.poses import POSES_FILE
+from pipeline.io.ply import write_ply
+from pipeline.progress import Progress
+from pipeline.project import Project, create_project
+
+TEMPLATE_MM_PER_PX = 5.0
+GEOREFERENCE = np.array([512000.0, 5403000.0, 300.0])
+"""A UTM-like position, to exercise large coordinates (`--georeference`)."""
+
+
+def generate_example(
+    folder: Path,
+    *,
+    seed: int = 0,
+    angular_step_deg: float = 0.12,
+    stations: int = 3,
+    georeference: bool = False,
+    progress: Progress | None = None,
+) -> Project:
+    """Generate the corridor of `seed` into `folder` and make it a project. Deterministic for a seed."""
+    folder = Path(folder)
+    layout = make_layout(seed, stations)
+    shift = GEOREFERENCE if georeference else np.zeros(3)
+    surfaces = build_surfaces(layout, seed)
+    if progress is not None:
+        progress.update("scanning", 0.0)
+    scans = scan_stations(layout, surfaces, seed, angular_step_deg)
+    scan_folder = folder / "scans"
+    scan_folder.mkdir(parents=True, exist_ok=True)
+    poses = {}
+    paths = []
+    for k, scan in enumerate(scans):
+        name = f"station_{k + 1}.ply"
+        write_ply(scan_folder / name, scan.points, scan.colours)
+        pose = scan.pose.copy()
+        pose[:3, 3] += shift
+        poses[name] = {"pose": pose.tolist(), "origin": (scan.position + shift).tolist()}
+        paths.append(scan_folder / name)
+        if progress is not None:
+            progress.update("writing scans", (k + 1) / len(scans))
+    atomic.write_text(scan_folder / POSES_FILE, json.dumps({"scans": poses}, indent=1))
+    atomic.write_text(folder / "truth.json", json.dumps(truth_objects(layout, shift), indent=1))
+    atomic.write_text(folder / "truth_walls.json", json.dumps(truth_walls(layout, shift), indent=1))
+    write_library(folder / "library", LIBRARY_MODELS)
+    project, _ = create_project(folder, paths, library=folder / "library", progress=progress)
+    return project
+
+
+def truth_objects(layout: Layout, shift: np.ndarray) -> dict:
+    """The truth file (DESIGN.md §4.5): every library component, centred on its wall plane."""
+    objects = []
+    for k, item in enumerate(i for i in layout.items if i.model.in_library):
+        wall = layout.wall(item.wall)
+        centre = wall.to_world(np.array(item.u), np.array(item.v)) + shift
+        objects.append({
+            "id": f"t{k + 1:03d}",
+            "type": item.model.name,
+            "center": [round(float(c), 6) for c in centre],
+            "wall": wall.id,
+            "normal": wall.normal.tolist(),
+            "size": [s / 1000 for s in item.model.size_mm],
+        })
+    return {"objects": objects}
+
+
+def truth_walls(layout: Layout, shift: np.ndarray) -> dict:
+    """The true wall frames and openings, for measuring wall segmentation (not a contract file)."""
+    return {"walls": [{
+        "id": w.id, "origin": (w.origin + shift).tolist(), "u": w.u.tolist(), "v": [0.0, 0.0, 1.0],
+        "normal": w.normal.tolist(), "width": w.width, "height": w.height,
+        "openings": [{"kind": o.kind, "u0": o.u0, "v0": o.v0, "u1": o.u1, "v1": o.v1}
+                     for o in layout.openings[w.id]],
+    } for w in layout.walls]}
+
+
+def write_library(folder: Path, models: tuple[ComponentModel, ...]) -> None:
+    """An object library (DESIGN.md §4.3) rendered from the same models the scene was scanned from."""
+    entries = []
+    for model in models:
+        entry = {"name": model.name, "ifc_class": model.ifc_class, "predefined_type": model.predefined_type,
+                 "size_mm": list(model.size_mm), "mm_per_px": TEMPLATE_MM_PER_PX,
+                 "colour": f"{model.name}_colour.png"}
+        colour = model.colour(TEMPLATE_MM_PER_PX)
+        ok, png = cv2.imencode(".png", cv2.cvtColor(colour, cv2.COLOR_RGB2BGR))
+        assert ok
+        atomic.write_bytes(folder / entry["colour"], png.tobytes())
+        if model.depth_in_library:
+            entry["depth"] = f"{model.name}_depth.npy"
+            atomic.save_npy(folder / entry["depth"], model.depth(TEMPLATE_MM_PER_PX).astype(np.float32))
+        entries.append(entry)
+    atomic.write_text(folder / "library.json", json.dumps({"objects": entries}, indent=1))

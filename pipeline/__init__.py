@@ -1,0 +1,1 @@
+"""Pure processing for asis: scans in, walls, orthoimages and detections out. Never imports viser."""

@@ -1,0 +1,91 @@
+"""Reading registered scans of every format our users have into one local frame (DESIGN.md §4.2)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.errors import ScanError
+from pipeline.io.cloud import Scan, ScanSource, WorldOffset, build_scan
+from pipeline.io.e57 import open_e57
+from pipeline.io.las import open_las
+from pipeline.io.pcd import open_pcd
+from pipeline.io.ply import open_ply
+from pipeline.io.poses import read_poses
+from pipeline.io.text import open_text
+from pipeline.progress import Progress
+
+__all__ = ["SUPPORTED_SUFFIXES", "Scan", "ScanSet", "read_scans"]
+
+_OPENERS: dict[str, Callable[[Path], list[ScanSource]]] = {
+    ".ply": open_ply,
+    ".pcd": open_pcd,
+    ".e57": open_e57,
+    ".las": open_las,
+    ".laz": open_las,
+    ".xyz": open_text,
+    ".xyzrgb": open_text,
+    ".pts": open_text,
+    ".txt": open_text,
+    ".csv": open_text,
+}
+SUPPORTED_SUFFIXES = tuple(_OPENERS)
+
+
+@dataclass
+class ScanSet:
+    """Scans read into one local frame, and the files that could not be read."""
+
+    scans: list[Scan]
+    offset: np.ndarray
+    """(3,) float64: world = local + offset."""
+    skipped: list[ScanError] = field(default_factory=list)
+
+
+def read_scans(
+    paths: Sequence[Path],
+    *,
+    offset: np.ndarray | None = None,
+    skip_bad: bool = False,
+    progress: Progress | None = None,
+) -> ScanSet:
+    """Read every scan of `paths`, registered by the file's own pose and any `poses.json` beside it.
+
+    With `skip_bad`, a file that cannot be read is listed in `skipped` instead of stopping the others.
+    """
+    world_offset = WorldOffset(None if offset is None else np.asarray(offset, np.float64))
+    scans: list[Scan] = []
+    skipped: list[ScanError] = []
+    for path in map(Path, paths):
+        try:
+            scans.extend(_read_file(path, world_offset, progress))
+        except ScanError as error:
+            if not skip_bad:
+                raise
+            skipped.append(error)
+    if not scans:
+        if skipped:
+            raise ScanError(skipped[0].path, f"{skipped[0].problem} (and no other scan could be read)")
+        raise ScanError(Path("."), "no scan files given")
+    assert world_offset.value is not None
+    return ScanSet(scans=scans, offset=world_offset.value, skipped=skipped)
+
+
+def _read_file(path: Path, offset: WorldOffset, progress: Progress | None) -> list[Scan]:
+    opener = _OPENERS.get(path.suffix.lower())
+    if opener is None:
+        raise ScanError(path, f"unknown scan format {path.suffix!r}; supported: {', '.join(SUPPORTED_SUFFIXES)}")
+    if not path.is_file():
+        raise ScanError(path, "no such file")
+    if path.stat().st_size == 0:
+        raise ScanError(path, "empty file")
+    registration = read_poses(path.parent).get(path.name)
+    pose = None if registration is None else registration.matrix()
+    origin = None if registration is None else registration.origin_array()
+    try:
+        return [build_scan(source, offset, pose, origin, progress) for source in opener(path)]
+    except MemoryError:
+        raise ScanError(path, "not enough memory to read this file") from None

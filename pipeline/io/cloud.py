@@ -1,0 +1,202 @@
+"""In-memory scans and the chunk builder every reader feeds.
+
+Coordinates: every scan of a project shares one float64 world offset; points are kept as float32 in the local
+frame (world − offset), which holds millimetre precision anywhere on Earth as long as the building itself is
+smaller than a few kilometres. Readers yield chunks in the file's own coordinates (float64, any pose still to
+apply); the builder applies the pose, drops non-finite points, converts colours and subtracts the offset one
+chunk at a time, so peak memory stays near the size of the output.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.errors import ScanError
+from pipeline.progress import Progress
+
+GREY = 128
+"""Colour given to points of files without colour."""
+
+OFFSET_THRESHOLD_M = 1000.0
+"""An axis whose coordinates exceed this is recentred: float32 keeps < 0.1 mm steps below it."""
+
+CHUNK_POINTS = 2_000_000
+
+
+@dataclass
+class WorldOffset:
+    """The project's float64 world offset, chosen from the first chunk read unless given."""
+
+    value: np.ndarray | None = None
+    """(3,) float64 metres; world = local + value."""
+
+    def resolve(self, xyz_world: np.ndarray) -> np.ndarray:
+        if self.value is None:
+            lowest = np.floor(xyz_world.min(axis=0))
+            big = np.abs(xyz_world).max(axis=0) > OFFSET_THRESHOLD_M
+            self.value = np.where(big, lowest, 0.0)
+        return self.value
+
+
+@dataclass
+class Scan:
+    """One station's points in the project's local frame."""
+
+    name: str
+    """Unique within a project: the file name, with `#k` for the k-th scan of a multi-scan file."""
+    path: Path
+    xyz: np.ndarray
+    """(N, 3) float32 metres, local frame (world − offset)."""
+    rgb: np.ndarray
+    """(N, 3) uint8; grey where the file has no colour."""
+    has_colour: bool
+    origin: np.ndarray | None
+    """(3,) float64 scanner position in the local frame, when the file or poses.json gives it."""
+    dropped_nonfinite: int = 0
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def n_points(self) -> int:
+        return len(self.xyz)
+
+
+@dataclass
+class ScanSource:
+    """What a reader knows of one scan before reading its points."""
+
+    name: str
+    path: Path
+    expected_points: int
+    has_colour: bool
+    chunks: Iterator[tuple[np.ndarray, np.ndarray | None]]
+    """Yields (xyz (n, 3) float in the file frame, rgb (n, 3) uint8 or None)."""
+    pose: np.ndarray | None = None
+    """(4, 4) file frame → world, when the format carries one."""
+    origin: np.ndarray | None = None
+    """(3,) scanner position in world metres, when the format carries one."""
+    exact_count: bool = True
+    """False when `expected_points` is only an upper bound (text files without a count line)."""
+
+
+class Truncated(Exception):
+    """Raised by a reader's chunk iterator when the file ends early; the builder words the message."""
+
+    def __init__(self, points_read: int) -> None:
+        super().__init__(points_read)
+        self.points_read = points_read
+
+
+def colour_to_uint8(values: np.ndarray, full_scale: float | None = None) -> np.ndarray:
+    """Scale colour channels of any type to uint8.
+
+    `full_scale` is the channel's maximum (255, 65535, 1.0); when None it follows from the dtype, and float
+    colours are taken as 0–1 when they stay within 1, else as 0–255.
+    """
+    if full_scale is None:
+        if values.dtype == np.uint8:
+            return values
+        if np.issubdtype(values.dtype, np.integer):
+            full_scale = float(np.iinfo(values.dtype).max)
+        else:
+            full_scale = 1.0 if values.size == 0 or np.nanmax(values) <= 1.0 else 255.0
+    scaled = values.astype(np.float32) * np.float32(255.0 / full_scale)
+    return np.clip(np.rint(np.nan_to_num(scaled)), 0, 255).astype(np.uint8)
+
+
+def build_scan(
+    source: ScanSource,
+    offset: WorldOffset,
+    extra_pose: np.ndarray | None = None,
+    origin_override: np.ndarray | None = None,
+    progress: Progress | None = None,
+) -> Scan:
+    """Read every chunk of `source` into a `Scan` in the local frame of `offset`.
+
+    `extra_pose` (from poses.json) maps the file's world frame to the project's world frame and is applied
+    after the format's own pose.
+    """
+    pose = _compose(extra_pose, source.pose)
+    xyz_out = np.empty((source.expected_points, 3), np.float32)
+    rgb_out = np.full((source.expected_points, 3), GREY, np.uint8)
+    kept = dropped = read = 0
+    try:
+        for xyz, rgb in source.chunks:
+            read += len(xyz)
+            if read > source.expected_points:
+                raise ScanError(
+                    source.path,
+                    f"holds more points than the {source.expected_points:,} its header declares",
+                )
+            xyz = np.asarray(xyz, np.float64)
+            finite = np.isfinite(xyz).all(axis=1)
+            if not finite.all():
+                dropped += int((~finite).sum())
+                xyz = xyz[finite]
+                rgb = None if rgb is None else rgb[finite]
+            if pose is not None:
+                xyz = xyz @ pose[:3, :3].T + pose[:3, 3]
+            if len(xyz) == 0:
+                continue
+            local = xyz - offset.resolve(xyz)
+            xyz_out[kept : kept + len(xyz)] = local
+            if rgb is not None:
+                rgb_out[kept : kept + len(xyz)] = rgb
+            kept += len(xyz)
+            if progress is not None:
+                progress.update(f"reading {source.name}", read / max(source.expected_points, 1))
+    except Truncated as end:
+        raise ScanError(
+            source.path,
+            f"file ends after {end.points_read:,} of {source.expected_points:,} points",
+        ) from None
+    if source.exact_count and read < source.expected_points:
+        raise ScanError(source.path, f"file ends after {read:,} of {source.expected_points:,} points")
+    if kept == 0:
+        problem = "no points" if dropped == 0 else f"all {dropped:,} points have NaN or infinite coordinates"
+        raise ScanError(source.path, f"empty cloud: {problem}")
+
+    warnings = []
+    if dropped:
+        warnings.append(f"dropped {dropped:,} points with NaN, infinite or invalid-flagged coordinates")
+    if not source.has_colour:
+        warnings.append("no colour: points shown grey, colour recognition will find nothing")
+    origin = _scanner_origin(source, extra_pose, origin_override)
+    assert offset.value is not None
+    return Scan(
+        name=source.name,
+        path=source.path,
+        xyz=xyz_out[:kept] if kept < len(xyz_out) else xyz_out,
+        rgb=rgb_out[:kept] if kept < len(rgb_out) else rgb_out,
+        has_colour=source.has_colour,
+        origin=None if origin is None else np.asarray(origin, np.float64) - offset.value,
+        dropped_nonfinite=dropped,
+        warnings=warnings,
+    )
+
+
+def _scanner_origin(
+    source: ScanSource, extra_pose: np.ndarray | None, origin_override: np.ndarray | None
+) -> np.ndarray | None:
+    """World scanner position: poses.json's origin, else the format's (moved by poses.json's pose), else the
+    translation of poses.json's pose (a file given in its scanner's own frame)."""
+    if origin_override is not None:
+        return np.asarray(origin_override, np.float64)
+    if source.origin is not None:
+        if extra_pose is None:
+            return source.origin
+        return extra_pose[:3, :3] @ source.origin + extra_pose[:3, 3]
+    if extra_pose is not None:
+        return extra_pose[:3, 3].copy()
+    return None
+
+
+def _compose(outer: np.ndarray | None, inner: np.ndarray | None) -> np.ndarray | None:
+    if outer is None:
+        return inner
+    if inner is None:
+        return outer
+    return outer @ inner

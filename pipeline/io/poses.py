@@ -1,0 +1,76 @@
+"""`poses.json` next to scan files: registration given outside the files (DESIGN.md §4.2).
+
+`{"scans": {"<file name>": {"pose": 4×4 row-major list, "origin": [x, y, z]}}}` — `pose` maps the file's
+coordinates to the world frame, `origin` is the scanner position in the world frame; both optional.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
+
+from pipeline.errors import ScanError
+
+POSES_FILE = "poses.json"
+
+
+class ScanPose(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    pose: list[list[float]] | None = None
+    """4×4 row-major, file frame → world."""
+    origin: list[float] | None = None
+    """Scanner position, world metres."""
+
+    @field_validator("pose")
+    @classmethod
+    def _rigid(cls, pose: list[list[float]] | None) -> list[list[float]] | None:
+        if pose is None:
+            return None
+        matrix = np.asarray(pose, np.float64)
+        if matrix.shape != (4, 4):
+            raise ValueError(f"pose must be 4×4, got {matrix.shape[0]}×{matrix.shape[1] if matrix.ndim > 1 else 0}")
+        if not np.isfinite(matrix).all():
+            raise ValueError("pose holds NaN or infinite values")
+        if not np.allclose(matrix[3], [0, 0, 0, 1]) or not np.allclose(
+            matrix[:3, :3] @ matrix[:3, :3].T, np.eye(3), atol=1e-4
+        ):
+            raise ValueError("pose must be a rigid transform (orthonormal rotation, last row 0 0 0 1)")
+        return pose
+
+    @field_validator("origin")
+    @classmethod
+    def _point(cls, origin: list[float] | None) -> list[float] | None:
+        if origin is not None and (len(origin) != 3 or not np.isfinite(origin).all()):
+            raise ValueError("origin must be three finite numbers")
+        return origin
+
+    def matrix(self) -> np.ndarray | None:
+        return None if self.pose is None else np.asarray(self.pose, np.float64)
+
+    def origin_array(self) -> np.ndarray | None:
+        return None if self.origin is None else np.asarray(self.origin, np.float64)
+
+
+class PosesFile(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    scans: dict[str, ScanPose]
+
+
+def read_poses(folder: Path) -> dict[str, ScanPose]:
+    """The poses listed in `folder/poses.json`, keyed by file name; empty when there is no such file."""
+    path = folder / POSES_FILE
+    if not path.is_file():
+        return {}
+    try:
+        return PosesFile.model_validate(json.loads(path.read_text(encoding="utf-8"))).scans
+    except json.JSONDecodeError as error:
+        raise ScanError(path, f"not valid JSON: {error}") from None
+    except ValidationError as error:
+        first = error.errors()[0]
+        where = ".".join(str(part) for part in first["loc"])
+        raise ScanError(path, f"{where}: {first['msg']}") from None

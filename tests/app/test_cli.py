@@ -1,0 +1,61 @@
+"""The command line: exit codes, one-line errors, --skip-bad, and the project commands."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.cli import main
+from pipeline.io.ply import write_ply
+
+
+def _scan(path: Path, n: int = 100) -> Path:
+    write_ply(path, np.random.default_rng(0).uniform(0, 1, (n, 3)).astype(np.float32))
+    return path
+
+
+def test_info_on_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["info", str(_scan(tmp_path / "a.ply"))]) == 0
+    printed = capsys.readouterr().out
+    assert "a.ply: 100 points, no colour" in printed and "bounds:" in printed
+
+
+def test_bad_file_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "scan_3.ply"
+    _scan(bad, 3000)
+    bad.write_bytes(bad.read_bytes()[:-12 * 1500])
+    assert main(["info", str(bad)]) == 2
+    errors = capsys.readouterr().err.strip().splitlines()
+    assert errors[-1] == "asis: scan_3.ply: file ends after 1,500 of 3,000 points"
+
+
+def test_skip_bad_reports_and_goes_on(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    good = _scan(tmp_path / "good.ply")
+    bad = tmp_path / "bad.pcd"
+    bad.write_text("garbage\n")
+    assert main(["info", "--skip-bad", str(bad), str(good)]) == 2
+    captured = capsys.readouterr()
+    assert "good.ply: 100 points" in captured.out
+    assert "asis: bad.pcd: not a PCD file" in captured.err
+
+
+def test_init_then_info(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    scan = _scan(tmp_path / "s.ply")
+    assert main(["init", str(tmp_path / "proj"), "--scan", str(scan)]) == 0
+    assert main(["info", str(tmp_path / "proj")]) == 0
+    assert "s.ply: 100 points" in capsys.readouterr().out
+    assert main(["init", str(tmp_path / "proj"), "--scan", str(scan)]) == 2
+
+
+def test_commands_still_to_come_say_so(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["detect", "x.ply", "--library", "lib", "--out", "d.json"]) == 2
+    assert "not available yet" in capsys.readouterr().err
+
+
+def test_console_script_help() -> None:
+    done = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--help"], capture_output=True, text=True)
+    assert done.returncode == 0 and "--host" in done.stdout and "127.0.0.1" in done.stdout

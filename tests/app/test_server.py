@@ -1,0 +1,60 @@
+"""The viser app on a small project: serves, binds to loopback, refuses share tunnels, renders in Chromium."""
+
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+import pytest
+
+from app.scene import preview_indices
+from app.server import App
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def app(small_example):
+    app = App(small_example, port=_free_port(), point_budget=60_000)
+    yield app
+    app.stop()
+
+
+def test_preview_shares_the_budget() -> None:
+    samples = preview_indices(np.array([1000, 3000]), 400)
+    assert [len(s) for s in samples] == [100, 300]
+    assert all(len(np.unique(s)) == len(s) for s in samples)
+    assert [len(s) for s in preview_indices(np.array([10, 20]), 400)] == [10, 20]
+
+
+def test_binds_to_loopback_and_refuses_share(app: App) -> None:
+    assert app.url.startswith("http://127.0.0.1:")
+    assert app.server.request_share_url() is None
+
+
+@pytest.mark.browser
+def test_page_renders_the_scans(app: App, tmp_path) -> None:
+    playwright = pytest.importorskip("playwright.sync_api")
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+        page = browser.new_page(viewport={"width": 1000, "height": 700})
+        page.goto(app.url)
+        page.get_by_text("3 scans").wait_for(timeout=30_000)
+        canvas = page.locator("canvas[data-engine^='three.js']")
+        canvas.wait_for(timeout=30_000)
+        page.wait_for_timeout(3000)
+        shot = tmp_path / "canvas.png"
+        canvas.screenshot(path=str(shot))
+        browser.close()
+    import cv2
+
+    image = cv2.imread(str(shot))
+    assert image is not None and image.std() > 10, "the 3-D canvas is blank"
+    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 200, "the canvas shows no coloured scan points"

@@ -1,0 +1,63 @@
+"""Project folders: created once, cached scans reused, stale or malformed state reported."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.errors import ProjectError
+from pipeline.io.ply import write_ply
+from pipeline.project import create_project, open_project
+
+
+def _scan(tmp_path: Path, name: str = "s.ply", n: int = 200) -> Path:
+    rng = np.random.default_rng(len(name))
+    path = tmp_path / name
+    write_ply(path, rng.uniform(0, 2, (n, 3)).astype(np.float32), rng.integers(0, 255, (n, 3)).astype(np.uint8))
+    return path
+
+
+def test_project_round_trip_uses_the_cache(tmp_path: Path) -> None:
+    scan = _scan(tmp_path)
+    project, _ = create_project(tmp_path / "p", [scan])
+    reopened = open_project(tmp_path / "p")
+    assert reopened.record == project.record
+    (loaded,) = reopened.load_scans()
+    assert isinstance(loaded.xyz, np.memmap), "cached scans are memory-mapped, not parsed again"
+    assert loaded.n_points == 200
+
+
+def test_changed_source_is_read_again(tmp_path: Path) -> None:
+    scan = _scan(tmp_path)
+    create_project(tmp_path / "p", [scan])
+    project = open_project(tmp_path / "p")
+    before = np.array(project.load_scans()[0].xyz)
+    write_ply(scan, before[::-1].copy())
+    os.utime(scan, ns=(1, 1))
+    project.record.scans[0].source_mtime_ns = 0
+    (after,) = project.load_scans()
+    np.testing.assert_array_equal(np.asarray(after.xyz), before[::-1])
+
+
+def test_existing_project_is_not_overwritten(tmp_path: Path) -> None:
+    scan = _scan(tmp_path)
+    create_project(tmp_path / "p", [scan])
+    with pytest.raises(ProjectError, match="already holds a project"):
+        create_project(tmp_path / "p", [scan])
+
+
+def test_malformed_project_file(tmp_path: Path) -> None:
+    (tmp_path / "project.json").write_text('{"schema_version": 7, "name": "x"}')
+    with pytest.raises(ProjectError, match="schema_version"):
+        open_project(tmp_path)
+    (tmp_path / "project.json").write_text("{not json")
+    with pytest.raises(ProjectError, match="not valid JSON"):
+        open_project(tmp_path)
+
+
+def test_not_a_project(tmp_path: Path) -> None:
+    with pytest.raises(ProjectError, match="not a project folder"):
+        open_project(tmp_path)
