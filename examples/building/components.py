@@ -135,7 +135,8 @@ def _extinguisher() -> ComponentModel:
         body = stand_off + radius + np.sqrt(np.clip(radius**2 - (x - width / 2) ** 2, 0, None))
         valve = stand_off + radius + np.sqrt(np.clip(30.0**2 - (x - width / 2) ** 2, 0, None))
         image = np.where((y[:, None] >= body_top) & (y[:, None] <= height - 4), body[None, :], 0.0)
-        image = np.where((y[:, None] >= 30) & (y[:, None] < body_top), valve[None, :] * (valve[None, :] > stand_off + radius), image)
+        valve = valve * (valve > stand_off + radius)
+        image = np.where((y[:, None] >= 30) & (y[:, None] < body_top), valve[None, :], image)
         image[(y[:, None] >= 40) & (y[:, None] < 60) & (np.abs(x[None, :] - width / 2) < 55)] = stand_off + radius + 35
         return np.where(image > 0, image, 0.0).astype(np.float32)
 

@@ -13,8 +13,8 @@ from examples.building.layout import Layout, make_layout
 from examples.building.scanner import scan_stations
 from examples.building.scene import build_surfaces
 from pipeline import atomic
-from pipeline.io.poses import POSES_FILE
 from pipeline.io.ply import write_ply
+from pipeline.io.poses import POSES_FILE
 from pipeline.progress import Progress
 from pipeline.project import Project, create_project
 

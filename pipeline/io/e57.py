@@ -1,7 +1,8 @@
 """E57 reader via pye57: every scan of the file, its pose applied and its scanner origin kept.
 
 E57 scans are stored in their scanner's frame with a pose to the file's world frame, so the scanner sits at
-the pose's translation. Colour channels are scaled by the file's colour limits (8 or 16 bit).
+the pose's translation. Cartesian or spherical coordinates; points flagged invalid are dropped and counted.
+Colour channels are scaled by the file's colour limits (8 or 16 bit).
 """
 
 from __future__ import annotations
@@ -13,9 +14,11 @@ import numpy as np
 import pye57
 
 from pipeline.errors import ScanError
-from pipeline.io.cloud import CHUNK_POINTS, ScanSource, colour_to_uint8
+from pipeline.io.cloud import CHUNK_POINTS, Chunk, ScanSource, colour_to_uint8
 
 _COLOURS = ("colorRed", "colorGreen", "colorBlue")
+_CARTESIAN = {"cartesianX", "cartesianY", "cartesianZ"}
+_SPHERICAL = {"sphericalRange", "sphericalAzimuth", "sphericalElevation"}
 
 
 def open_e57(path: Path) -> list[ScanSource]:
@@ -32,41 +35,50 @@ def open_e57(path: Path) -> list[ScanSource]:
 def _source(path: Path, e57: pye57.E57, index: int, count: int) -> ScanSource:
     header = e57.get_header(index)
     fields = set(header.point_fields)
-    cartesian = {"cartesianX", "cartesianY", "cartesianZ"} <= fields
-    spherical = {"sphericalRange", "sphericalAzimuth", "sphericalElevation"} <= fields
     name = path.name if count == 1 else f"{path.name}#{index}"
-    if not (cartesian or spherical):
+    if not (_CARTESIAN <= fields or _SPHERICAL <= fields):
         raise ScanError(path, f"scan {index} has neither cartesian nor spherical coordinates")
     has_colour = set(_COLOURS) <= fields
-    origin = np.asarray(header.translation, np.float64) if header.has_pose() else np.zeros(3)
+    pose = None
+    if header.has_pose():
+        pose = np.eye(4)
+        pose[:3, :3] = header.rotation_matrix
+        pose[:3, 3] = header.translation
     return ScanSource(
         name=name,
         path=path,
         expected_points=header.point_count,
         has_colour=has_colour,
         chunks=_chunks(path, e57, index, has_colour),
-        origin=origin,
+        pose=pose,
+        origin=None if pose is not None else np.zeros(3),
     )
 
 
-def _chunks(
-    path: Path, e57: pye57.E57, index: int, has_colour: bool
-) -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
+def _chunks(path: Path, e57: pye57.E57, index: int, has_colour: bool) -> Iterator[Chunk]:
     try:
-        data = e57.read_scan(index, colors=has_colour, transform=True, ignore_missing_fields=True)
+        data = e57.read_scan_raw(index, ignore_unsupported_fields=True)
     except Exception as error:  # truncated compressed vectors surface as libe57 errors
         raise ScanError(path, f"scan {index} cannot be read: {_first_line(error)}") from None
-    xyz = np.column_stack([data["cartesianX"], data["cartesianY"], data["cartesianZ"]])
-    rgb = None
+    if _CARTESIAN <= set(data):
+        x, y, z = data["cartesianX"], data["cartesianY"], data["cartesianZ"]
+        invalid = data.get("cartesianInvalidState")
+    else:  # E57 spherical: azimuth about +Z from +X, elevation from the XY plane
+        r, azimuth, elevation = data["sphericalRange"], data["sphericalAzimuth"], data["sphericalElevation"]
+        x = r * np.cos(elevation) * np.cos(azimuth)
+        y = r * np.cos(elevation) * np.sin(azimuth)
+        z = r * np.sin(elevation)
+        invalid = data.get("sphericalInvalidState")
+    if invalid is not None and invalid.any():
+        # Points flagged invalid carry no coordinates; they are dropped and counted like NaN ones.
+        x = np.where(invalid != 0, np.nan, x)
+    channels = None
     if has_colour:
-        rgb = colour_to_uint8(np.column_stack([data[c] for c in _COLOURS]), _colour_scale(e57, index))
-    for start in range(0, len(xyz), CHUNK_POINTS):
-        stop = start + CHUNK_POINTS
-        yield xyz[start:stop], None if rgb is None else rgb[start:stop]
-    invalid = e57.get_header(index).point_count - len(xyz)
-    if invalid > 0:
-        # pye57 drops points flagged invalid; report them as dropped rather than as a truncated file.
-        yield np.full((invalid, 3), np.nan), None
+        scale = _colour_scale(e57, index)
+        channels = tuple(colour_to_uint8(data[c], scale) for c in _COLOURS)
+    for start in range(0, len(x), CHUNK_POINTS):
+        rows = slice(start, start + CHUNK_POINTS)
+        yield Chunk(x[rows], y[rows], z[rows], None if channels is None else tuple(c[rows] for c in channels))
 
 
 def _colour_scale(e57: pye57.E57, index: int) -> float:

@@ -13,7 +13,7 @@ import laspy
 import numpy as np
 
 from pipeline.errors import ScanError
-from pipeline.io.cloud import CHUNK_POINTS, ScanSource, Truncated, colour_to_uint8
+from pipeline.io.cloud import CHUNK_POINTS, Chunk, ScanSource, Truncated, colour_to_uint8
 
 
 def open_las(path: Path) -> list[ScanSource]:
@@ -34,23 +34,22 @@ def open_las(path: Path) -> list[ScanSource]:
     ]
 
 
-def _chunks(reader: laspy.LasReader, has_colour: bool) -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
+def _chunks(reader: laspy.LasReader, has_colour: bool) -> Iterator[Chunk]:
     read = 0
-    full_scale: float | None = None
+    full_scale: int | None = None
     with reader:
         try:
             for points in reader.chunk_iterator(CHUNK_POINTS):
                 if len(points) == 0:
                     break
-                xyz = np.column_stack([points.x, points.y, points.z])
-                rgb = None
+                channels = None
                 if has_colour:
-                    raw = np.column_stack([points.red, points.green, points.blue])
+                    raw = (np.asarray(points.red), np.asarray(points.green), np.asarray(points.blue))
                     if full_scale is None:
-                        full_scale = 65535.0 if raw.max(initial=0) > 255 else 255.0
-                    rgb = colour_to_uint8(raw, full_scale)
+                        full_scale = 65535 if max(int(c.max(initial=0)) for c in raw) > 255 else 255
+                    channels = tuple(colour_to_uint8(c, full_scale) for c in raw)
                 read += len(points)
-                yield xyz, rgb
+                yield Chunk(np.asarray(points.x), np.asarray(points.y), np.asarray(points.z), channels)
         except (laspy.errors.LaspyException, ValueError, OSError, RuntimeError):
             raise Truncated(read) from None
     if read < reader.header.point_count:

@@ -11,10 +11,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-import open3d as o3d
 
 from pipeline.errors import ScanError
-from pipeline.io.cloud import ScanSource, colour_to_uint8
+from pipeline.io.cloud import Chunk, ScanSource, colour_to_uint8
 
 _HEADER_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
 _DEFAULT_VIEWPOINT = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
@@ -66,14 +65,17 @@ def _read_header(path: Path) -> tuple[dict[str, list[str]], int]:
     raise ScanError(path, "not a PCD file: header has no DATA line")
 
 
-def _chunks(path: Path, declared: int, has_colour: bool) -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
+def _chunks(path: Path, declared: int, has_colour: bool) -> Iterator[Chunk]:
+    import open3d as o3d  # heavy to import; only PCD files need it
+
     cloud = o3d.t.io.read_point_cloud(str(path))
     if "positions" not in cloud.point:
         raise ScanError(path, f"Open3D could not read the {declared:,} points its header declares")
     xyz = cloud.point.positions.numpy()
     if len(xyz) < declared:
         raise ScanError(path, f"file ends after {len(xyz):,} of {declared:,} points")
-    rgb = None
+    channels = None
     if has_colour and "colors" in cloud.point:
-        rgb = colour_to_uint8(cloud.point.colors.numpy())
-    yield xyz, rgb
+        rgb = cloud.point.colors.numpy()
+        channels = tuple(colour_to_uint8(rgb[:, k]) for k in range(3))
+    yield Chunk(xyz[:, 0], xyz[:, 1], xyz[:, 2], channels)

@@ -13,7 +13,7 @@ import numpy as np
 import plyfile
 
 from pipeline.errors import ScanError
-from pipeline.io.cloud import CHUNK_POINTS, ScanSource, colour_to_uint8
+from pipeline.io.cloud import CHUNK_POINTS, Chunk, ScanSource, colour_to_uint8
 
 _COLOUR_NAMES = (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green", "diffuse_blue"))
 
@@ -59,20 +59,17 @@ def open_ply(path: Path) -> list[ScanSource]:
     ]
 
 
-def _chunks(
-    data: np.ndarray, colour: tuple[str, str, str] | None
-) -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
+def _chunks(data: np.ndarray, colour: tuple[str, str, str] | None) -> Iterator[Chunk]:
     full_scale = None
     if colour is not None and np.issubdtype(data.dtype[colour[0]], np.floating):
         # Float colours are 0–1 or 0–255 for the whole file; decide once, not per chunk.
         full_scale = 1.0 if max(float(np.nanmax(data[c])) for c in colour) <= 1.0 else 255.0
     for start in range(0, len(data), CHUNK_POINTS):
         block = data[start : start + CHUNK_POINTS]
-        xyz = np.column_stack([block["x"], block["y"], block["z"]]).astype(np.float64, copy=False)
-        rgb = None
+        channels = None
         if colour is not None:
-            rgb = colour_to_uint8(np.column_stack([block[c] for c in colour]), full_scale)
-        yield xyz, rgb
+            channels = tuple(colour_to_uint8(np.asarray(block[c]), full_scale) for c in colour)
+        yield Chunk(np.asarray(block["x"]), np.asarray(block["y"]), np.asarray(block["z"]), channels)
 
 
 def write_ply(path: Path, xyz: np.ndarray, rgb: np.ndarray | None = None, *, text: bool = False) -> None:

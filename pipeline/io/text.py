@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import ScanError
-from pipeline.io.cloud import CHUNK_POINTS, ScanSource, colour_to_uint8
+from pipeline.io.cloud import CHUNK_POINTS, Chunk, ScanSource, colour_to_uint8
 
 _COLOUR_COLUMNS = {3: None, 4: None, 6: slice(3, 6), 7: slice(4, 7)}
 
@@ -61,7 +61,7 @@ def _count_lines(path: Path) -> int:
     return count + (last != b"\n")
 
 
-def _chunks(path: Path, skip: int, separator: str, columns: int) -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
+def _chunks(path: Path, skip: int, separator: str, columns: int) -> Iterator[Chunk]:
     colour = _COLOUR_COLUMNS[columns]
     full_scale: float | None = None
     rows_read = 0
@@ -74,13 +74,12 @@ def _chunks(path: Path, skip: int, separator: str, columns: int) -> Iterator[tup
             values = frame.to_numpy()
             if values.shape[1] != columns:
                 raise ScanError(path, f"line {skip + rows_read + 1}: expected {columns} columns")
-            rgb = None
+            channels = None
             if colour is not None:
-                channels = values[:, colour]
                 if full_scale is None:
-                    full_scale = 1.0 if np.nanmax(channels, initial=0.0) <= 1.0 else 255.0
-                rgb = colour_to_uint8(channels, full_scale)
+                    full_scale = 1.0 if np.nanmax(values[:, colour], initial=0.0) <= 1.0 else 255.0
+                channels = tuple(colour_to_uint8(values[:, k], full_scale) for k in range(colour.start, colour.stop))
             rows_read += len(values)
-            yield values[:, :3], rgb
+            yield Chunk(values[:, 0], values[:, 1], values[:, 2], channels)
     except (ValueError, pd.errors.ParserError) as error:
         raise ScanError(path, f"after {rows_read:,} points: {str(error).splitlines()[0]}") from None

@@ -57,5 +57,6 @@ def test_commands_still_to_come_say_so(capsys: pytest.CaptureFixture[str]) -> No
 
 
 def test_console_script_help() -> None:
-    done = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--help"], capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--help"], capture_output=True, text=True,
+                          check=False)
     assert done.returncode == 0 and "--host" in done.stdout and "127.0.0.1" in done.stdout
