@@ -11,9 +11,11 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import cv2
 import numpy as np
 from rich.console import Console
 
+from pipeline import atomic
 from pipeline.errors import AsisError
 from pipeline.io import SUPPORTED_SUFFIXES, ScanSet, read_scans
 from pipeline.progress import Progress
@@ -21,15 +23,14 @@ from pipeline.project import Project, create_project, is_project, open_project
 
 DEFAULT_DEMO_FOLDER = Path("examples/demo-project")
 NOT_YET = {
-    "walls": "wall segmentation and orthoimages",
     "detect": "the detection pipeline",
     "evaluate": "evaluation against a truth file",
     "export": "IFC / USD / BCF export",
     "check": "Scan-vs-BIM checking",
 }
 
-err = Console(stderr=True, highlight=False)
-out = Console(highlight=False)
+err = Console(stderr=True, highlight=False, soft_wrap=True)
+out = Console(highlight=False, soft_wrap=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -74,6 +75,12 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=0)
     _serve_options(demo)
     demo.set_defaults(run=_demo)
+
+    walls = commands.add_parser("walls", help="find walls and build their RGB-D orthoimages (cached)")
+    walls.add_argument("project", type=Path)
+    walls.add_argument("--preview", type=Path, metavar="DIR", help="write a PNG sheet per wall into DIR")
+    walls.add_argument("--force", action="store_true", help="recompute even when the cache is current")
+    walls.set_defaults(run=_walls)
 
     example = commands.add_parser("example", help="generate an example building project")
     example.add_argument("folder", type=Path)
@@ -179,7 +186,41 @@ def _report_skipped(scan_set: ScanSet) -> None:
 
 
 def _fmt(values: Sequence[float] | np.ndarray) -> str:
-    return "(" + ", ".join(f"{float(v):.3f}" for v in values) + ")"
+    return "(" + ", ".join(f"{float(v) + 0.0:.3f}" for v in values) + ")"  # + 0.0: no "-0.000"
+
+
+def _walls(args: argparse.Namespace) -> int:
+    from pipeline.preview import wall_sheet
+    from pipeline.wallcache import project_walls
+
+    project = open_project(args.project)
+    started = time.monotonic()
+    wall_set, reused = project_walls(project, _terminal_progress(), force=args.force)
+    _end_progress()
+    source = "from the cache" if reused else f"in {time.monotonic() - started:.1f} s"
+    floor = "none" if wall_set.floor_z is None else f"{wall_set.floor_z + project.offset[2]:.3f} m"
+    ceiling = "none" if wall_set.ceiling_z is None else f"{wall_set.ceiling_z + project.offset[2]:.3f} m"
+    out.print(f"{len(wall_set.images)} walls {source}; floor {floor}, ceiling {ceiling}", markup=False)
+    for image in wall_set.images:
+        record = image.record
+        openings = ", ".join(f"{o.kind} u {o.u0:.2f}–{o.u1:.2f} v {o.v0:.2f}–{o.v1:.2f}" for o in record.openings)
+        out.print(f"  {record.id}: {record.width:.3f} × {record.height:.3f} m, normal {_fmt(record.normal)}, "
+                  f"{record.inliers:,} points, fit rms {record.rms_mm:.1f} mm, seen {image.valid.mean():.0%}"
+                  + (f"; {openings}" if openings else ""), markup=False)
+        if record.id in wall_set.colour_spread:
+            raw, normalised = wall_set.colour_spread[record.id]
+            out.print(f"      plain wall colour std: {raw:.1f} as scanned → {normalised:.1f} normalised "
+                      f"({1 - normalised / max(raw, 1e-9):.0%} less)", markup=False)
+    for warning in wall_set.warnings:
+        err.print(f"asis: warning: {warning}", markup=False)
+    if args.preview is not None:
+        args.preview.mkdir(parents=True, exist_ok=True)
+        for image in wall_set.images:
+            sheet = wall_sheet(image, project.record.ortho.pixel_size_m)
+            ok, png = cv2.imencode(".png", sheet)
+            atomic.write_bytes(args.preview / f"{image.record.id}.png", png.tobytes())
+        out.print(f"preview sheets in {args.preview}", markup=False)
+    return 0
 
 
 def _serve(args: argparse.Namespace) -> int:

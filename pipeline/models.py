@@ -31,6 +31,94 @@ class ScanRecord(BaseModel):
     source_mtime_ns: int
 
 
+class WallParams(BaseModel):
+    """Structural segmentation (DESIGN.md §3.1): RANSAC on a subsample, least-squares refit on all inliers."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    sample_points: int = 200_000
+    """Subsample size for normals and RANSAC."""
+    ransac_distance_m: float = 0.02
+    ransac_iterations: int = 1000
+    max_tilt_deg: float = 5.0
+    """Planes further than this from vertical are not walls."""
+    min_width_m: float = 1.0
+    """Shorter vertical planes (doors, cabinets, radiators) are not walls."""
+    min_inlier_fraction: float = 0.002
+    """Planes with fewer of the sampled points than this are clutter."""
+    merge_angle_deg: float = 2.0
+    merge_offset_m: float = 0.03
+    """Coplanar pieces closer than this along the normal are one wall."""
+    max_gap_m: float = 2.5
+    """A wall plane with a longer gap without points is two walls."""
+    ceiling_reach_m: float = 0.4
+    """A wall reaches to within this of the ceiling; furniture and doors do not."""
+    min_coverage: float = 0.5
+    """Share of the 10 cm cells over a wall's span that must hold points (doors, shadows leave gaps)."""
+    seed: int = 0
+
+
+class OrthoParams(BaseModel):
+    """Rasterisation of each wall into the RGB-D orthoimage J_CD (DESIGN.md §3.2–3.4)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    pixel_size_m: float = 0.005
+    band_behind_m: float = 0.15
+    """Points this far behind the plane are kept: recessed doors, window reveals."""
+    band_front_m: float = 0.30
+    """Points this far in front are kept: protruding objects."""
+    front_layer_m: float = 0.012
+    """Points within this of a pixel's front-most point form its front layer."""
+    pinhole_px: int = 2
+    """Holes up to this radius inside observed surface are filled."""
+    spike_mm: float = 15.0
+    """Single-pixel depth spikes beyond this from their 3×3 median are outliers and replaced."""
+    opening_min_m: float = 0.4
+    """Smallest side of a door or window."""
+    illumination_scale_m: float = 0.3
+    """Light varies more slowly than this across a wall; colour variation faster than it is kept."""
+
+
+class OpeningRecord(BaseModel):
+    """A door or window, as a rectangle in its wall's frame (metres)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["door", "window"]
+    u0: float
+    v0: float
+    u1: float
+    v1: float
+
+
+class WallRecord(BaseModel):
+    """One wall: its frame (DESIGN.md §3, §4.4) in world metres, and how well the scans support it."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    id: str
+    origin: tuple[float, float, float]
+    """Bottom-left corner seen from the room."""
+    u: tuple[float, float, float]
+    """Horizontal, to the right seen from the room."""
+    v: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    normal: tuple[float, float, float]
+    """Into the room: u × v = normal."""
+    width: float
+    height: float
+    inliers: int = 0
+    """Points of all scans on the plane."""
+    rms_mm: float = 0.0
+    """Residual of the plane fit."""
+    openings: list[OpeningRecord] = Field(default_factory=list)
+    warnings: list[str] = Field(default_factory=list)
+
+    def contract(self) -> dict:
+        """The wall as listed in a detections file (DESIGN.md §4.4)."""
+        return self.model_dump(include={"id", "origin", "u", "v", "normal", "width", "height"})
+
+
 class ProjectFile(BaseModel):
     """`project.json`: what a project is made of. Everything derived lives in `cache/`."""
 
@@ -43,3 +131,6 @@ class ProjectFile(BaseModel):
     scans: list[ScanRecord]
     library: str | None = None
     """Object library folder (DESIGN.md §4.3), relative to the project folder when inside it."""
+    walls: WallParams = Field(default_factory=WallParams)
+    """Segmentation parameters; edit to tune, outputs record the ones they were made with."""
+    ortho: OrthoParams = Field(default_factory=OrthoParams)

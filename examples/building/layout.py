@@ -64,8 +64,8 @@ class Layout:
     walls: list[WallFrame]
     openings: dict[str, list[Opening]]
     items: list[Placed]
-    tiles: tuple[str, float, float, float, float]
-    """(wall, u0, v0, u1, v1) of the band of glossy tiles."""
+    tiles: tuple[str, float, float, float, float] | None
+    """(wall, u0, v0, u1, v1) of the band of glossy tiles, if the north wall has room for one."""
     stations: np.ndarray
     """(k, 3) scanner positions."""
     station_yaw: np.ndarray
@@ -175,10 +175,14 @@ def make_layout(seed: int, stations: int = 3) -> Layout:
             place_somewhere(library_model(f"socket_{gangs}gang"), wall, float(rng.choice([0.3, 0.3, 1.1])))
     place_somewhere(library_model("switch_1gang"), east, 1.05)
 
-    # Glossy tiles across part of the north wall, with a socket on them.
-    tile_u0 = float(rng.uniform(0.5, max(0.6, length - 4.0)))
-    tiles = ("W3", tile_u0, 0.9, tile_u0 + 3.0, 1.5)
-    for _ in range(40):
+    # Glossy tiles across part of the north wall, clear of its doors, with a socket on them.
+    tiles = None
+    for _ in range(100):
+        tile_u0 = float(rng.uniform(0.3, max(0.35, length - 3.3)))
+        if all(o.u1 + 0.05 < tile_u0 or o.u0 - 0.05 > tile_u0 + 3.0 for o in openings[north.id]):
+            tiles = (north.id, tile_u0, 0.9, tile_u0 + 3.0, 1.5)
+            break
+    for _ in range(40 if tiles is not None else 0):
         if place(library_model("socket_2gang"), north, float(rng.uniform(tile_u0 + 0.3, tile_u0 + 2.7)), 1.2):
             break
 

@@ -34,10 +34,9 @@ def build_surfaces(layout: Layout, seed: int) -> list[Surface]:
     rng = np.random.default_rng(seed + 1000)
     paint = np.array([232.0, 229.0, 220.0]) + rng.uniform(-8, 8, 3)
     surfaces: list[Surface] = []
-    tile_wall, *tile_box = layout.tiles
     for wall in layout.walls:
         holes = layout.openings[wall.id]
-        bands = [tuple(tile_box)] if wall.id == tile_wall else []
+        bands = [layout.tiles[1:]] if layout.tiles is not None and wall.id == layout.tiles[0] else []
         plain_cuts = holes + [Opening("tiles", *b) for b in bands]
         surfaces.append(_mesh(_wall_cells(wall, plain_cuts), _painted(wall, paint)))
         for u0, v0, u1, v1 in bands:

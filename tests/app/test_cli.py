@@ -60,3 +60,16 @@ def test_console_script_help() -> None:
     done = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--help"], capture_output=True, text=True,
                           check=False)
     assert done.returncode == 0 and "--host" in done.stdout and "127.0.0.1" in done.stdout
+
+
+def test_walls_command_prints_walls_and_writes_previews(small_example, tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    import cv2
+
+    assert main(["walls", str(small_example.folder), "--preview", str(tmp_path / "sheets")]) == 0
+    printed = capsys.readouterr().out
+    assert "plain wall colour std" in printed and "door u" in printed and "window u" in printed
+    sheets = sorted((tmp_path / "sheets").glob("W*.png"))
+    assert len(sheets) == 4
+    sheet = cv2.imread(str(sheets[0]))
+    assert sheet is not None and sheet.shape[0] > 4 * 300 and sheet.std() > 10

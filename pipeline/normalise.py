@@ -1,0 +1,177 @@
+"""Colour normalisation of wall orthoimages (DESIGN.md §3.3), so that a white wall is one colour.
+
+Three faults are undone, in the order they arise:
+1. Exposure and white balance differ per scan: gray-world gains per scan (the crane paper's eq. 7–13),
+   estimated from the scan's points on wall planes, which all scans share, so every scan agrees with the
+   others on what the walls look like.
+2. Flash highlights: a glossy surface reflects the scanner's light back where the beam meets it head on.
+   Where another scan saw the same pixel obliquely, points near normal incidence are down-weighted when
+   the pixel's colour is averaged; what remains, bright and desaturated blobs on the wall surface, is found
+   against its surroundings and inpainted.
+3. Light falls off between lamps: the wall's own colour, found as the dominant chromaticity of the plain wall,
+   is smoothed at `illumination_scale_m` into an illumination field that is divided out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+
+from pipeline.models import OrthoParams
+from pipeline.walls import Wall
+
+Z_AXIS = np.array([0.0, 0.0, 1.0])
+_PLANE_BAND_M = 0.01
+_WALL_DEPTH_MM = 4.0
+"""Pixels this close to the plane are plain-wall candidates (objects protrude more)."""
+
+
+def station_gains(xyz: np.ndarray, rgb: np.ndarray, station: np.ndarray, walls: list[Wall], scans: int
+                  ) -> np.ndarray:
+    """(scans, 3) per-channel gains mapping each scan's median wall colour onto the median of all scans."""
+    step = max(1, len(xyz) // 2_000_000)
+    points, colours, owner = xyz[::step], rgb[::step].astype(np.float32), station[::step]
+    on_wall = np.zeros(len(points), bool)
+    for wall in walls:
+        on_wall |= np.abs(points @ wall.normal.astype(np.float32) - np.float32(wall.offset)) < _PLANE_BAND_M
+    gains = np.ones((scans, 3), np.float32)
+    if not on_wall.any():
+        return gains
+    reference = np.median(colours[on_wall], axis=0)
+    for s in range(scans):
+        mine = on_wall & (owner == s)
+        if mine.sum() >= 100:
+            gains[s] = reference / np.maximum(np.median(colours[mine], axis=0), 1.0)
+    return gains
+
+
+def highlight_weighting(wall: Wall, origins: np.ndarray) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Weights that fade points seen within ~25° of the wall normal, where flash highlights live.
+
+    `origins` (S, 3) scanner positions, NaN where unknown (those points keep weight 1).
+    """
+    normal = wall.normal.astype(np.float32)
+
+    def weigh(points: np.ndarray, station: np.ndarray) -> np.ndarray:
+        rays = origins[station].astype(np.float32) - points
+        cosine = np.abs(rays @ normal) / np.maximum(np.linalg.norm(rays, axis=1), 1e-6)
+        head_on = np.clip((np.nan_to_num(cosine, nan=0.0) - 0.88) / 0.1, 0.0, 1.0)
+        return (1.0 - 0.999 * head_on**2).astype(np.float32)
+
+    return weigh
+
+
+def plain_wall(image: np.ndarray, valid: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
+    """Pixels of the bare wall surface: on the plane, with the wall's dominant chromaticity."""
+    flat = valid & (np.abs(np.nan_to_num(depth_mm, nan=1e3)) < _WALL_DEPTH_MM)
+    pixels = image[flat].astype(np.float32)
+    if len(pixels) < 100:
+        return flat
+    chroma = _chromaticity(image.astype(np.float32))
+    histogram, r_edges, g_edges = np.histogram2d(chroma[flat][:, 0], chroma[flat][:, 1], bins=80,
+                                                 range=[[0, 1], [0, 1]])
+    r_bin, g_bin = np.unravel_index(np.argmax(histogram), histogram.shape)
+    mode = np.array([(r_edges[r_bin] + r_edges[r_bin + 1]) / 2, (g_edges[g_bin] + g_edges[g_bin + 1]) / 2])
+    return flat & (np.linalg.norm(chroma - mode, axis=-1) < 0.025)
+
+
+def flatten_illumination(image: np.ndarray, wall_pixels: np.ndarray, pixel_size_m: float, scale_m: float
+                         ) -> np.ndarray:
+    """Divide out the low-frequency light field estimated on `wall_pixels`; keeps the wall's median colour."""
+    if wall_pixels.sum() < 100:
+        return image
+    values = image.astype(np.float32)
+    target = np.median(values[wall_pixels], axis=0)
+    factor = max(1, int(round(0.04 / pixel_size_m)))
+    height, width = wall_pixels.shape
+    small = (max(1, width // factor), max(1, height // factor))
+    weight = cv2.resize(wall_pixels.astype(np.float32), small, interpolation=cv2.INTER_AREA)
+    sigma = max(1.0, scale_m / (pixel_size_m * factor) / 2)
+    blurred_weight = cv2.GaussianBlur(weight, (0, 0), sigma)
+    light = np.empty_like(values)
+    for k in range(3):
+        channel = cv2.resize(values[..., k] * wall_pixels, small, interpolation=cv2.INTER_AREA)
+        field = cv2.GaussianBlur(channel, (0, 0), sigma) / np.maximum(blurred_weight, 1e-6)
+        field = np.where(blurred_weight > 1e-3, field, target[k])
+        light[..., k] = cv2.resize(field, (width, height), interpolation=cv2.INTER_LINEAR)
+    return np.clip(values * (target / np.maximum(light, 1.0)), 0, 255).astype(np.uint8)
+
+
+def head_on_map(wall: Wall, station: np.ndarray, origins: np.ndarray, pixel_size_m: float) -> np.ndarray:
+    """(H, W) cosine between the wall normal and the ray from each pixel's main scan (0 where unknown)."""
+    height, width = station.shape
+    u = (np.arange(width) + 0.5) * pixel_size_m
+    v = (height - 1 - np.arange(height) + 0.5) * pixel_size_m
+    known = station >= 0
+    ray = origins[np.maximum(station, 0)] - (wall.origin + u[None, :, None] * wall.u + v[:, None, None] * Z_AXIS)
+    cosine = np.abs(ray @ wall.normal) / np.maximum(np.linalg.norm(ray, axis=-1), 1e-6)
+    return np.where(known, np.nan_to_num(cosine, nan=0.0), 0.0).astype(np.float32)
+
+
+def remove_highlights(image: np.ndarray, valid: np.ndarray, depth_mm: np.ndarray, pixel_size_m: float,
+                      head_on: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Inpaint bright, desaturated blobs on the wall surface; returns the image and the mask found.
+
+    With `head_on` (the cosine map of `head_on_map`), only pixels seen within ~25° of the normal qualify:
+    a flash highlight cannot appear elsewhere, and bright print on a poster is then left alone.
+    """
+    values = image.astype(np.float32)
+    luma = values.mean(axis=-1)
+    saturation = 1.0 - values.min(axis=-1) / np.maximum(values.max(axis=-1), 1.0)
+    surface = valid & (np.abs(np.nan_to_num(depth_mm, nan=1e3)) < 2 * _WALL_DEPTH_MM)
+    factor = max(1, int(round(0.04 / pixel_size_m)))
+    reference_luma = _local_median(luma, surface, factor)
+    reference_saturation = _local_median(saturation * 255, surface, factor) / 255
+    strong = surface & (luma > reference_luma * 1.1 + 8) & (saturation < reference_saturation * 0.7 + 0.02)
+    weak = surface & (luma > reference_luma * 1.02 + 2) & (saturation < reference_saturation * 0.95 + 0.01)
+    if head_on is not None:
+        strong &= head_on > 0.9
+        weak &= head_on > 0.8
+    seeds = _large_blobs(strong, min_area=int((0.02 / pixel_size_m) ** 2))
+    if not seeds.any():
+        return image, seeds
+    mask = _touching(weak | seeds, seeds)  # hysteresis: the faint rim of a highlight goes with its core
+    grown = cv2.dilate(mask.astype(np.uint8), np.ones((7, 7), np.uint8))
+    return cv2.inpaint(image, grown, 4, cv2.INPAINT_TELEA), mask.astype(bool)
+
+
+def _local_median(values: np.ndarray, where: np.ndarray, factor: int) -> np.ndarray:
+    """Median over ~1 m around each pixel (wider than a highlight), of `values` where `where` holds."""
+    fill = float(np.median(values[where])) if where.any() else 0.0
+    filled = np.where(where, values, fill).astype(np.float32)
+    height, width = values.shape
+    small = cv2.resize(filled, (max(1, width // factor), max(1, height // factor)), interpolation=cv2.INTER_AREA)
+    median = cv2.medianBlur(np.clip(small, 0, 255).astype(np.uint8), 25).astype(np.float32)
+    return cv2.resize(median, (width, height), interpolation=cv2.INTER_LINEAR)
+
+
+def _large_blobs(mask: np.ndarray, min_area: int) -> np.ndarray:
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    keep = np.zeros(count, bool)
+    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area
+    return keep[labels]
+
+
+def _touching(candidates: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """Connected components of `candidates` that contain a seed pixel."""
+    count, labels = cv2.connectedComponents(candidates.astype(np.uint8), connectivity=8)
+    keep = np.zeros(count, bool)
+    keep[np.unique(labels[seeds])] = True
+    keep[0] = False
+    return keep[labels]
+
+
+def _chromaticity(values: np.ndarray) -> np.ndarray:
+    return values[..., :2] / np.maximum(values.sum(axis=-1, keepdims=True), 1.0)
+
+
+def normalise(balanced: np.ndarray, valid: np.ndarray, depth_mm: np.ndarray, params: OrthoParams,
+              head_on: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Flattened, highlight-free colour of a wall; returns it and the highlight mask."""
+    flattened = flatten_illumination(balanced, plain_wall(balanced, valid, depth_mm), params.pixel_size_m,
+                                     params.illumination_scale_m)
+    corrected, highlights = remove_highlights(flattened, valid, depth_mm, params.pixel_size_m, head_on)
+    corrected[~valid] = 0
+    return corrected, highlights

@@ -1,0 +1,196 @@
+"""RGB-D orthoimages J_CD of walls (DESIGN.md §3.2): colour, depth from the wall plane and point count.
+
+Pixel (row r, col c) covers u ∈ [c·res, (c+1)·res), v ∈ [(H−1−r)·res, (H−r)·res): the wall as a person in
+the room sees it. Each pixel shows its front-most surface: the points within `front_layer_m` of the pixel's
+front-most point, averaged (colour and depth). Everything is flat-index arithmetic with `np.bincount` and
+`np.maximum.at` — no loop over points. Depth is + toward the room, in millimetres; isolated one-pixel spikes
+(range outliers) are replaced by their 3×3 median, and pinholes up to `pinhole_px` are filled from their
+neighbours and marked valid.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from pipeline.models import OrthoParams
+from pipeline.walls import Wall
+
+
+@dataclass
+class Raster:
+    """The orthoimage of one wall, before colour normalisation."""
+
+    rgb: np.ndarray
+    """(H, W, 3) uint8, mean colour of the front layer as scanned (0 where invalid)."""
+    balanced: np.ndarray
+    """(H, W, 3) uint8, the same with each scan's colour gains and point weights applied."""
+    depth_mm: np.ndarray
+    """(H, W) float32, + toward the room; NaN where invalid."""
+    count: np.ndarray
+    """(H, W) uint16, points in the front layer."""
+    valid: np.ndarray
+    """(H, W) bool: observed, or a filled pinhole."""
+    station: np.ndarray | None = None
+    """(H, W) int16, the scan contributing most points to the pixel (−1 where none); None if not asked for."""
+
+
+def image_shape(wall: Wall, pixel_size_m: float) -> tuple[int, int]:
+    return max(1, int(np.ceil(wall.height / pixel_size_m - 1e-9))), max(1, int(np.ceil(wall.width / pixel_size_m
+                                                                                       - 1e-9)))
+
+
+def pixel_index(xyz: np.ndarray, wall: Wall, params: OrthoParams) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the points inside the wall's band and rectangle, and their flat pixel index."""
+    height, width = image_shape(wall, params.pixel_size_m)
+    local = xyz - wall.origin.astype(np.float32)
+    depth = local @ wall.normal.astype(np.float32)
+    inside = np.flatnonzero((depth > -params.band_behind_m) & (depth < params.band_front_m))
+    local = local[inside]
+    col = np.floor(local @ (wall.u.astype(np.float32) / np.float32(params.pixel_size_m))).astype(np.int64)
+    row = height - 1 - np.floor(local[:, 2] / np.float32(params.pixel_size_m)).astype(np.int64)
+    keep = (col >= 0) & (col < width) & (row >= 0) & (row < height)
+    return inside[keep], row[keep] * width + col[keep]
+
+
+def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoParams | None = None,
+              station: np.ndarray | None = None, gains: np.ndarray | None = None,
+              weigh: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> Raster:
+    """Orthoimage of `wall` from points (N, 3) and colours (N, 3), any dtype.
+
+    With `station` (N,) scan indices, the balanced image applies `gains[station]` (S, 3) to each point's colour
+    and `weigh(points, station)` → (n,) weights to its share of the pixel colour (flash highlights weigh
+    less); depth and count are unweighted.
+    """
+    params = params or OrthoParams()
+    height, width = image_shape(wall, params.pixel_size_m)
+    pixels = height * width
+    inside, pixel = pixel_index(xyz, wall, params)
+    depth = (xyz[inside] - wall.origin.astype(np.float32)) @ wall.normal.astype(np.float32)
+    front = np.full(pixels, -np.inf, np.float32)
+    np.maximum.at(front, pixel, depth)
+    layer = depth >= front[pixel] - np.float32(params.front_layer_m)
+    pixel, depth, inside = pixel[layer], depth[layer], inside[layer]
+    count = np.bincount(pixel, minlength=pixels)
+    observed = count > 0
+    depth_image = np.full(pixels, np.nan, np.float32)
+    depth_image[observed] = np.bincount(pixel, depth, minlength=pixels)[observed] / count[observed] * 1000.0
+    point_colours = colours[inside].astype(np.float32)
+    raw = _mean_colour(pixel, point_colours, np.ones(len(pixel), np.float32), pixels)
+    balanced, majority = raw, None
+    if station is not None:
+        scans = station[inside]
+        if gains is not None:
+            point_colours *= gains[scans].astype(np.float32)
+        weight = np.ones(len(pixel), np.float32) if weigh is None else weigh(xyz[inside], scans)
+        balanced = _mean_colour(pixel, point_colours, weight, pixels)
+        majority = _majority(pixel, scans, pixels).reshape(height, width)
+    shape = (height, width)
+    depth_image = _despike(depth_image.reshape(shape), params.spike_mm)
+    images, depth_image, valid = _fill_pinholes([raw.reshape(*shape, 3), balanced.reshape(*shape, 3)],
+                                                depth_image, observed.reshape(shape), params.pinhole_px)
+    rgb, balanced = (np.clip(np.rint(image), 0, 255).astype(np.uint8) for image in images)
+    return Raster(rgb, balanced, depth_image, np.minimum(count, 65535).astype(np.uint16).reshape(shape), valid,
+                  majority)
+
+
+def _mean_colour(pixel: np.ndarray, colours: np.ndarray, weight: np.ndarray, pixels: int) -> np.ndarray:
+    total = np.bincount(pixel, weight, minlength=pixels)
+    seen = total > 0
+    rgb = np.zeros((pixels, 3), np.float32)
+    for k in range(3):
+        rgb[seen, k] = np.bincount(pixel, weight * colours[:, k], minlength=pixels)[seen] / total[seen]
+    return rgb
+
+
+def _majority(pixel: np.ndarray, station: np.ndarray, pixels: int) -> np.ndarray:
+    """The scan with most front-layer points in each pixel (ties: lowest index)."""
+    scans = int(station.max()) + 1 if len(station) else 1
+    votes = np.bincount(pixel * scans + station, minlength=pixels * scans).reshape(pixels, scans)
+    return np.where(votes.sum(axis=1) > 0, votes.argmax(axis=1), -1).astype(np.int16)
+
+
+def _despike(depth: np.ndarray, spike_mm: float) -> np.ndarray:
+    """Replace one-pixel outliers (glossy tiles throw them) by the median of their observed 3×3 neighbours."""
+    known = np.isfinite(depth)
+    filled = np.where(known, depth, 0.0).astype(np.float32)
+    rough = cv2.medianBlur(filled, 3)  # unobserved neighbours count as 0 here; candidates are checked exactly
+    rows, cols = np.nonzero(known & (np.abs(filled - rough) > spike_mm))
+    if len(rows) == 0:
+        return depth
+    padded = np.pad(depth, 1, constant_values=np.nan)
+    offsets = [(dr, dc) for dr in range(3) for dc in range(3) if (dr, dc) != (1, 1)]
+    neighbours = np.stack([padded[rows + dr, cols + dc] for dr, dc in offsets], axis=1)
+    enough = np.isfinite(neighbours).sum(axis=1) >= 3
+    median = np.full(len(rows), np.nan, np.float32)
+    if enough.any():
+        median[enough] = np.nanmedian(neighbours[enough], axis=1)
+    spikes = enough & (np.abs(depth[rows, cols] - median) > spike_mm)
+    out = depth.copy()
+    out[rows[spikes], cols[spikes]] = median[spikes]
+    return out
+
+
+def _fill_pinholes(images: list[np.ndarray], depth: np.ndarray, observed: np.ndarray, radius: int
+                   ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """Holes that a closing of radius `radius` removes get the mean of their observed neighbours."""
+    if radius <= 0:
+        return images, depth, observed
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    closed = cv2.morphologyEx(observed.astype(np.uint8), cv2.MORPH_CLOSE, kernel).astype(bool)
+    holes = closed & ~observed
+    if not holes.any():
+        return images, depth, observed
+    size = (2 * radius + 1, 2 * radius + 1)
+    weight = cv2.boxFilter(observed.astype(np.float32), -1, size, normalize=False)
+    safe = np.maximum(weight, 1e-6)
+    depth_sum = cv2.boxFilter(np.where(observed, depth, 0.0).astype(np.float32), -1, size, normalize=False)
+    depth = depth.copy()
+    depth[holes] = (depth_sum / safe)[holes]
+    filled = []
+    for image in images:
+        patched = image.copy()
+        for k in range(3):
+            channel_sum = cv2.boxFilter(np.where(observed, image[..., k], 0.0).astype(np.float32), -1, size,
+                                        normalize=False)
+            patched[..., k][holes] = (channel_sum / safe)[holes]
+        filled.append(patched)
+    return filled, depth, observed | holes
+
+
+def shadows(clutter: np.ndarray, wall: Wall, origins: np.ndarray, params: OrthoParams) -> np.ndarray:
+    """(H, W) bool: pixels that every scanner in front of the wall sees only through something in front of it.
+
+    `clutter` are the points on no structural plane (furniture, not the opposite wall). Each is projected from
+    each scanner onto the wall plane: what it hides from that scanner. Without scanner positions, things
+    within a metre in front of the wall shadow it straight behind them.
+    """
+    height, width = image_shape(wall, params.pixel_size_m)
+    normal, u_axis = wall.normal.astype(np.float32), wall.u.astype(np.float32)
+    local = clutter - wall.origin.astype(np.float32)
+    depth = local @ normal
+    known = [o for o in origins if np.isfinite(o).all() and (o - wall.origin) @ wall.normal > params.band_front_m]
+    if not known:
+        ahead = local[(depth >= params.band_front_m) & (depth < 1.0)]
+        return _mark(ahead @ u_axis, ahead[:, 2], height, width, params.pixel_size_m)
+    covered = np.ones((height, width), bool)
+    for origin in known:
+        eye = (origin - wall.origin).astype(np.float32)
+        eye_depth = eye @ normal
+        between = (depth >= params.band_front_m) & (depth < eye_depth)
+        points = local[between]
+        scale = (eye_depth / (eye_depth - depth[between]))[:, None]
+        hit = eye + (points - eye) * scale  # where the ray from the scanner through the point meets the wall
+        covered &= _mark(hit @ u_axis, hit[:, 2], height, width, params.pixel_size_m)
+    return covered
+
+
+def _mark(u: np.ndarray, v: np.ndarray, height: int, width: int, pixel_size_m: float) -> np.ndarray:
+    col = np.floor(u / pixel_size_m).astype(np.int64)
+    row = height - 1 - np.floor(v / pixel_size_m).astype(np.int64)
+    keep = (col >= 0) & (col < width) & (row >= 0) & (row < height)
+    hits = np.bincount(row[keep] * width + col[keep], minlength=height * width).reshape(height, width) > 0
+    return cv2.dilate(hits.astype(np.uint8), np.ones((15, 15), np.uint8)).astype(bool)

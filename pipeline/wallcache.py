@@ -1,0 +1,123 @@
+"""The project's cache of walls and orthoimages: computed once per inputs and parameters, then reused.
+
+    cache/walls/<key>/walls.json          walls (world frames, openings), floor, ceiling, parameters, warnings
+    cache/walls/<key>/<id>_rgb.png        normalised colour
+    cache/walls/<key>/<id>_rgb_raw.png    colour as scanned
+    cache/walls/<key>/<id>_depth.npy      float32 mm, + toward the room, NaN where not seen
+    cache/walls/<key>/<id>_count.npy      uint16 points per pixel
+    cache/walls/<key>/<id>_mask.png       255 visible wall, 128 opening, 0 not seen
+    cache/walls/<key>/<id>_highlights.png 255 where a flash highlight was inpainted
+
+The key hashes the scans (names, sizes, modification times, points), the world offset and the parameters.
+`walls.json` is written last, so a folder without it is an interrupted run and is never read.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pipeline import atomic
+from pipeline.models import OrthoParams, WallParams, WallRecord
+from pipeline.progress import Progress
+from pipeline.project import Project
+from pipeline.wallimages import WallImage, WallSet, build_wall_images
+from pipeline.walls import Wall
+
+_VISIBLE, _OPENING = 255, 128
+
+
+def cache_key(project: Project, wall_params: WallParams, ortho_params: OrthoParams) -> str:
+    scans = [s.model_dump(include={"name", "source_size", "source_mtime_ns", "points"}) for s in project.record.scans]
+    text = json.dumps({"scans": scans, "offset": project.record.offset, "walls": wall_params.model_dump(),
+                       "ortho": ortho_params.model_dump()}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def project_walls(project: Project, progress: Progress | None = None, *, force: bool = False
+                  ) -> tuple[WallSet, bool]:
+    """The project's walls with their orthoimages, and whether they came from the cache."""
+    wall_params, ortho_params = project.record.walls, project.record.ortho
+    key = cache_key(project, wall_params, ortho_params)
+    folder = project.folder / "cache" / "walls" / key
+    if not force:
+        cached = load_wall_set(folder, project.offset)
+        if cached is not None:
+            return cached, True
+    wall_set = build_wall_images(project.load_scans(progress), project.offset, wall_params, ortho_params,
+                                 progress)
+    save_wall_set(folder, wall_set, wall_params, ortho_params)
+    for stale in folder.parent.iterdir():
+        if stale.is_dir() and stale.name != key:
+            shutil.rmtree(stale, ignore_errors=True)
+    return wall_set, False
+
+
+def save_wall_set(folder: Path, wall_set: WallSet, wall_params: WallParams, ortho_params: OrthoParams) -> None:
+    (folder / "walls.json").unlink(missing_ok=True)
+    for image in wall_set.images:
+        wall_id = image.record.id
+        _write_png(folder / f"{wall_id}_rgb.png", cv2.cvtColor(image.rgb, cv2.COLOR_RGB2BGR))
+        _write_png(folder / f"{wall_id}_rgb_raw.png", cv2.cvtColor(image.rgb_raw, cv2.COLOR_RGB2BGR))
+        atomic.save_npy(folder / f"{wall_id}_depth.npy", np.where(image.valid, image.depth_mm, np.nan)
+                        .astype(np.float32))
+        atomic.save_npy(folder / f"{wall_id}_count.npy", image.count)
+        mask = np.where(image.visible, _VISIBLE, np.where(image.valid, _OPENING, 0)).astype(np.uint8)
+        _write_png(folder / f"{wall_id}_mask.png", mask)
+        _write_png(folder / f"{wall_id}_highlights.png", image.highlights.astype(np.uint8) * 255)
+    summary = {
+        "floor_z": wall_set.floor_z,
+        "ceiling_z": wall_set.ceiling_z,
+        "warnings": wall_set.warnings,
+        "colour_spread": wall_set.colour_spread,
+        "parameters": {"walls": wall_params.model_dump(), "ortho": ortho_params.model_dump()},
+        "walls": [image.record.model_dump() for image in wall_set.images],
+        "local": [{"origin": image.wall.origin.tolist(), "inliers": image.wall.inliers, "rms_m": image.wall.rms_m}
+                  for image in wall_set.images],
+    }
+    atomic.write_text(folder / "walls.json", json.dumps(summary, indent=1))
+
+
+def load_wall_set(folder: Path, world_offset: np.ndarray) -> WallSet | None:
+    """The cached wall set, or None when absent, interrupted or unreadable (it is then recomputed)."""
+    try:
+        summary = json.loads((folder / "walls.json").read_text(encoding="utf-8"))
+        images = [_load_image(folder, WallRecord.model_validate(record), local)
+                  for record, local in zip(summary["walls"], summary["local"])]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    spread = {k: tuple(v) for k, v in summary["colour_spread"].items()}
+    return WallSet(images, summary["floor_z"], summary["ceiling_z"], summary["warnings"], spread)
+
+
+def _load_image(folder: Path, record: WallRecord, local: dict) -> WallImage:
+    wall_id = record.id
+    wall = Wall(np.asarray(local["origin"]), np.asarray(record.normal), record.width, record.height,
+                local["inliers"], local["rms_m"], wall_id)
+    rgb = _read_png(folder / f"{wall_id}_rgb.png", colour=True)
+    rgb_raw = _read_png(folder / f"{wall_id}_rgb_raw.png", colour=True)
+    depth = np.load(folder / f"{wall_id}_depth.npy")
+    count = np.load(folder / f"{wall_id}_count.npy")
+    mask = _read_png(folder / f"{wall_id}_mask.png", colour=False)
+    highlights = _read_png(folder / f"{wall_id}_highlights.png", colour=False) > 0
+    valid = np.isfinite(depth)
+    return WallImage(record, wall, rgb_raw, rgb, depth, count, valid, mask == _VISIBLE, highlights)
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    ok, data = cv2.imencode(".png", image)
+    if not ok:
+        raise OSError(f"could not encode {path.name}")
+    atomic.write_bytes(path, data.tobytes())
+
+
+def _read_png(path: Path, *, colour: bool) -> np.ndarray:
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR if colour else cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        raise ValueError(f"{path.name} unreadable")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB) if colour else image

@@ -1,0 +1,68 @@
+"""Steps 1–4 on the example building: openings where the truth says, colour spread halved, cache reused."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pipeline.io import Scan
+from pipeline.wallcache import project_walls
+from pipeline.wallimages import build_wall_images
+
+
+@pytest.fixture(scope="module")
+def example_walls(small_example):
+    wall_set, reused = project_walls(small_example, force=True)
+    assert not reused
+    return wall_set
+
+
+def _true_wall(small_example, record) -> dict:
+    truth = json.loads((small_example.folder / "truth_walls.json").read_text())["walls"]
+    return max(truth, key=lambda t: np.dot(t["normal"], record.normal)
+               - abs(np.dot(np.subtract(record.origin, t["origin"]), t["normal"])))
+
+
+def test_openings_within_3_cm(small_example, example_walls) -> None:
+    for image in example_walls.images:
+        truth = _true_wall(small_example, image.record)["openings"]
+        found = image.record.openings
+        assert [o.kind for o in found] == [o["kind"] for o in sorted(truth, key=lambda o: o["u0"])], image.record.id
+        for mine, true in zip(found, sorted(truth, key=lambda o: o["u0"])):
+            assert np.allclose([mine.u0, mine.v0, mine.u1, mine.v1], [true[k] for k in ("u0", "v0", "u1", "v1")],
+                               atol=0.03)
+        assert not image.visible[image.valid & ~image.visible].any()
+
+
+def test_normalisation_halves_the_plain_wall_colour_spread(example_walls) -> None:
+    assert set(example_walls.colour_spread) == {image.record.id for image in example_walls.images}
+    for wall_id, (raw, normalised) in example_walls.colour_spread.items():
+        print(f"{wall_id}: plain wall colour std {raw:.1f} → {normalised:.1f}")
+        assert normalised <= 0.5 * raw, wall_id
+
+
+def test_cache_is_reused_and_identical(small_example, example_walls) -> None:
+    again, reused = project_walls(small_example)
+    assert reused
+    for first, second in zip(example_walls.images, again.images):
+        assert first.record == second.record
+        np.testing.assert_array_equal(first.rgb, second.rgb)
+        np.testing.assert_array_equal(first.visible, second.visible)
+        np.testing.assert_allclose(first.depth_mm[first.valid], second.depth_mm[second.valid], atol=1e-4)
+
+
+def test_detections_file_walls_follow_the_contract(example_walls) -> None:
+    for image in example_walls.images:
+        listed = image.record.contract()
+        assert set(listed) == {"id", "origin", "u", "v", "normal", "width", "height"}
+        assert np.allclose(np.cross(listed["u"], listed["v"]), listed["normal"])
+
+
+def test_scans_without_colour_give_depth_only_images_with_a_warning(small_example) -> None:
+    scans = [Scan(s.name, s.path, s.xyz, np.full_like(np.asarray(s.rgb), 128), False, s.origin)
+             for s in small_example.load_scans()]
+    wall_set = build_wall_images(scans, small_example.offset)
+    assert wall_set.images and any("depth-only" in w for w in wall_set.warnings)
+    assert all(np.isfinite(image.depth_mm[image.valid]).all() for image in wall_set.images)
