@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 
-def _status_mb(field: str) -> float:
+def status_mb(field: str) -> float:
     """VmRSS (now) or VmHWM (peak) of this process; unlike ru_maxrss, not inherited across exec."""
     for line in Path("/proc/self/status").read_text().splitlines():
         if line.startswith(field + ":"):
@@ -60,13 +60,13 @@ def main(kind: str, path: str, mode: str) -> None:
 
     import pipeline.io  # noqa: F401
 
-    baseline = _status_mb("VmRSS")
+    baseline = status_mb("VmRSS")
     read = _asis if mode == "asis" else _BARE[kind]
     read(path)  # warm the page cache and allocator; the timed read below is the steady state
     started = time.perf_counter()
     points = read(path)
     seconds = time.perf_counter() - started
-    peak = _status_mb("VmHWM")
+    peak = status_mb("VmHWM")
     print(json.dumps({"points": int(points), "seconds": seconds, "peak_mb": peak - baseline}))
 
 

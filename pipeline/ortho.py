@@ -43,17 +43,17 @@ def image_shape(wall: Wall, pixel_size_m: float) -> tuple[int, int]:
                                                                                        - 1e-9)))
 
 
-def pixel_index(xyz: np.ndarray, wall: Wall, params: OrthoParams) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the points inside the wall's band and rectangle, and their flat pixel index."""
+def pixel_index(xyz: np.ndarray, wall: Wall, params: OrthoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices of the points inside the wall's band and rectangle, their flat pixel index and depth (m)."""
     height, width = image_shape(wall, params.pixel_size_m)
-    local = xyz - wall.origin.astype(np.float32)
-    depth = local @ wall.normal.astype(np.float32)
+    origin = wall.origin.astype(np.float32)
+    depth = xyz @ wall.normal.astype(np.float32) - np.float32(wall.normal @ wall.origin)
     inside = np.flatnonzero((depth > -params.band_behind_m) & (depth < params.band_front_m))
-    local = local[inside]
+    local = xyz[inside] - origin
     col = np.floor(local @ (wall.u.astype(np.float32) / np.float32(params.pixel_size_m))).astype(np.int64)
     row = height - 1 - np.floor(local[:, 2] / np.float32(params.pixel_size_m)).astype(np.int64)
-    keep = (col >= 0) & (col < width) & (row >= 0) & (row < height)
-    return inside[keep], row[keep] * width + col[keep]
+    keep = np.flatnonzero((col >= 0) & (col < width) & (row >= 0) & (row < height))
+    return inside[keep], row[keep] * width + col[keep], depth[inside[keep]]
 
 
 def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoParams | None = None,
@@ -68,8 +68,7 @@ def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoPar
     params = params or OrthoParams()
     height, width = image_shape(wall, params.pixel_size_m)
     pixels = height * width
-    inside, pixel = pixel_index(xyz, wall, params)
-    depth = (xyz[inside] - wall.origin.astype(np.float32)) @ wall.normal.astype(np.float32)
+    inside, pixel, depth = pixel_index(xyz, wall, params)
     front = np.full(pixels, -np.inf, np.float32)
     np.maximum.at(front, pixel, depth)
     layer = depth >= front[pixel] - np.float32(params.front_layer_m)
@@ -78,15 +77,15 @@ def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoPar
     observed = count > 0
     depth_image = np.full(pixels, np.nan, np.float32)
     depth_image[observed] = np.bincount(pixel, depth, minlength=pixels)[observed] / count[observed] * 1000.0
-    point_colours = colours[inside].astype(np.float32)
-    raw = _mean_colour(pixel, point_colours, np.ones(len(pixel), np.float32), pixels)
+    point_colours = colours[inside]
+    raw = _mean_colour(pixel, point_colours, count, None)
     balanced, majority = raw, None
     if station is not None:
         scans = station[inside]
         if gains is not None:
-            point_colours *= gains[scans].astype(np.float32)
-        weight = np.ones(len(pixel), np.float32) if weigh is None else weigh(xyz[inside], scans)
-        balanced = _mean_colour(pixel, point_colours, weight, pixels)
+            point_colours = point_colours * gains[scans].astype(np.float32)
+        weight = None if weigh is None else weigh(xyz[inside], scans)
+        balanced = _mean_colour(pixel, point_colours, count, weight)
         majority = _majority(pixel, scans, pixels).reshape(height, width)
     shape = (height, width)
     depth_image = _despike(depth_image.reshape(shape), params.spike_mm)
@@ -97,12 +96,16 @@ def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoPar
                   majority)
 
 
-def _mean_colour(pixel: np.ndarray, colours: np.ndarray, weight: np.ndarray, pixels: int) -> np.ndarray:
-    total = np.bincount(pixel, weight, minlength=pixels)
+def _mean_colour(pixel: np.ndarray, colours: np.ndarray, count: np.ndarray, weight: np.ndarray | None
+                 ) -> np.ndarray:
+    """(pixels, 3) mean colour per pixel, weighted when `weight` is given (else `count` is the total)."""
+    pixels = len(count)
+    total = count if weight is None else np.bincount(pixel, weight, minlength=pixels)
     seen = total > 0
     rgb = np.zeros((pixels, 3), np.float32)
     for k in range(3):
-        rgb[seen, k] = np.bincount(pixel, weight * colours[:, k], minlength=pixels)[seen] / total[seen]
+        channel = colours[:, k] if weight is None else weight * colours[:, k]
+        rgb[seen, k] = np.bincount(pixel, channel, minlength=pixels)[seen] / total[seen]
     return rgb
 
 
