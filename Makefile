@@ -10,10 +10,12 @@ DEMO := examples/demo-project
 
 setup: system $(STAMP)
 
-# System libraries the wheels load but do not ship: libusb for open3d, Chromium for the browser tests.
+# System libraries the wheels load but do not ship: libusb for open3d, cairo for cairosvg (SVG sign
+# graphics), Chromium for the browser tests.
 system:
 	@missing=""; \
 	ldconfig -p | grep -q 'libusb-1.0.so.0' || missing="$$missing libusb-1.0-0"; \
+	ldconfig -p | grep -q 'libcairo.so.2' || missing="$$missing libcairo2"; \
 	[ -x /usr/bin/chromium ] || missing="$$missing chromium"; \
 	if [ -n "$$missing" ]; then \
 		echo "installing system packages:$$missing"; \

@@ -23,8 +23,6 @@ from pipeline.project import Project, create_project, is_project, open_project
 
 DEFAULT_DEMO_FOLDER = Path("examples/demo-project")
 NOT_YET = {
-    "detect": "the detection pipeline",
-    "evaluate": "evaluation against a truth file",
     "export": "IFC / USD / BCF export",
     "check": "Scan-vs-BIM checking",
 }
@@ -81,6 +79,37 @@ def _parser() -> argparse.ArgumentParser:
     walls.add_argument("--preview", type=Path, metavar="DIR", help="write a PNG sheet per wall into DIR")
     walls.add_argument("--force", action="store_true", help="recompute even when the cache is current")
     walls.set_defaults(run=_walls)
+
+    detect = commands.add_parser("detect", help="recognise wall components in scans or a project")
+    detect.add_argument("paths", type=Path, nargs="+", metavar="SCAN|PROJECT")
+    detect.add_argument("--library", type=Path, help="object library (default: the project's, else the bundled one)")
+    detect.add_argument("--out", type=Path, help="detections file (default for a project: PROJECT/detections.json)")
+    detect.add_argument("--walls", help="only these walls, comma-separated (W1,W3)")
+    detect.add_argument("--skip-bad", action="store_true", help="skip unreadable scans instead of stopping")
+    detect.set_defaults(run=_detect)
+
+    evaluate = commands.add_parser("evaluate", help="compare a detections file with a truth file")
+    evaluate.add_argument("detections", type=Path)
+    evaluate.add_argument("--truth", type=Path, required=True)
+    evaluate.add_argument("--report", type=Path, metavar="DIR", help="write report.md/html and per-wall PNGs")
+    evaluate.add_argument("--library", type=Path, help="library whose types the truth should use")
+    evaluate.add_argument("--project", type=Path, help="project whose orthoimages the report draws on")
+    evaluate.set_defaults(run=_evaluate)
+
+    library = commands.add_parser("library", help="manage object libraries")
+    library_commands = library.add_subparsers(dest="library_command", required=True, metavar="ACTION")
+    add_image = library_commands.add_parser("add-image", help="add an object from a PNG, JPEG or SVG front")
+    add_image.add_argument("name")
+    add_image.add_argument("image", type=Path)
+    add_image.add_argument("--size-mm", type=float, nargs=2, required=True, metavar=("W", "H"))
+    add_image.add_argument("--depth-mm", type=float, default=2.0, help="protrusion (default 2 mm: a sign)")
+    add_image.add_argument("--library", type=Path, required=True, help="library folder (created if missing)")
+    add_image.add_argument("--ifc-class", default="IfcSign")
+    add_image.add_argument("--predefined-type", default="PICTORAL")
+    add_image.set_defaults(run=_library_add_image)
+    show = library_commands.add_parser("show", help="list a library's objects (default: the bundled one)")
+    show.add_argument("folder", type=Path, nargs="?")
+    show.set_defaults(run=_library_show)
 
     example = commands.add_parser("example", help="generate an example building project")
     example.add_argument("folder", type=Path)
@@ -220,6 +249,117 @@ def _walls(args: argparse.Namespace) -> int:
             ok, png = cv2.imencode(".png", sheet)
             atomic.write_bytes(args.preview / f"{image.record.id}.png", png.tobytes())
         out.print(f"preview sheets in {args.preview}", markup=False)
+    return 0
+
+
+def _detect(args: argparse.Namespace) -> int:
+    from pipeline.library import load_library
+    from pipeline.models import DetectParams
+    from pipeline.run import detect
+    from pipeline.wallcache import project_walls
+    from pipeline.wallimages import build_wall_images
+
+    started = time.monotonic()
+    progress = _terminal_progress()
+    project_mode = len(args.paths) == 1 and is_project(args.paths[0])
+    if project_mode:
+        project = open_project(args.paths[0])
+        library = load_library(args.library or project.library_folder)
+        wall_set, _ = project_walls(project, progress)
+        out_path = args.out or project.folder / "detections.json"
+    else:
+        if args.out is None:
+            raise AsisError("--out FILE.json is needed when detecting on scan files")
+        library = load_library(args.library)
+        scan_set = read_scans(args.paths, skip_bad=args.skip_bad, progress=progress)
+        _report_skipped(scan_set)
+        wall_set = build_wall_images(scan_set.scans, scan_set.offset, progress=progress)
+        out_path = args.out
+    walls_seconds = time.monotonic() - started
+    _end_progress()
+    for warning in wall_set.warnings:
+        err.print(f"asis: warning: {warning}", markup=False)
+    chosen = None if args.walls is None else [w.strip() for w in args.walls.split(",") if w.strip()]
+    params = DetectParams()
+    run = detect(wall_set, library, params, chosen, progress)
+    _end_progress()
+    document = run.document(params, library)
+    atomic.write_text(out_path, document.model_dump_json(indent=1) + "\n")
+    for image in run.walls:
+        found = [d for d in run.detections if d.wall == image.record.id]
+        kinds = ", ".join(f"{n}× {k}" for k, n in sorted(_count(d.type for d in found).items()))
+        out.print(f"  {image.record.id}: {len(found)} detections" + (f" ({kinds})" if kinds else ""), markup=False)
+    for wall_id, reason in run.skipped.items():
+        err.print(f"asis: skipped wall {wall_id}: {reason}", markup=False)
+    stages = ", ".join(f"{stage} {seconds:.2f} s" for stage, seconds in run.stage_seconds.items())
+    out.print(f"{len(run.detections)} detections on {len(run.walls)} walls written to {out_path} "
+              f"(walls and orthoimages {walls_seconds:.1f} s; {stages}; total {time.monotonic() - started:.1f} s)",
+              markup=False)
+    return 0
+
+
+def _count(items) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for item in items:
+        counts[item] = counts.get(item, 0) + 1
+    return counts
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    import json
+
+    from pipeline.evaluate import TruthFile, evaluate, read_json_model
+    from pipeline.library import load_library
+    from pipeline.models import DetectionsFile
+    from pipeline.report import write_report
+
+    detections = read_json_model(args.detections, DetectionsFile, "detections file")
+    truth = read_json_model(args.truth, TruthFile, "truth file")
+    known = None if args.library is None else set(load_library(args.library).names)
+    evaluation = evaluate(detections, truth, known)  # type: ignore[arg-type]
+    for warning in evaluation.warnings:
+        err.print(f"asis: warning: {warning}", markup=False)
+    print(json.dumps(evaluation.summary(), indent=1))
+    if args.report is not None:
+        backgrounds, pixel_size = _report_backgrounds(args.project or args.detections.resolve().parent)
+        write_report(args.report, evaluation, detections, backgrounds, pixel_size)  # type: ignore[arg-type]
+        err.print(f"asis: report in {args.report}", markup=False)
+    return 0
+
+
+def _report_backgrounds(folder: Path) -> tuple[dict, float]:
+    """Normalised orthoimages of a project's walls, when the folder is a project with walls cached."""
+    from pipeline.wallcache import cache_key, load_wall_set
+
+    if not is_project(folder):
+        return {}, 0.005
+    project = open_project(folder)
+    key = cache_key(project, project.record.walls, project.record.ortho)
+    wall_set = load_wall_set(project.folder / "cache" / "walls" / key, project.offset)
+    if wall_set is None:
+        return {}, project.record.ortho.pixel_size_m
+    return {image.record.id: image.rgb for image in wall_set.images}, project.record.ortho.pixel_size_m
+
+
+def _library_add_image(args: argparse.Namespace) -> int:
+    from pipeline.library import add_image
+
+    entry = add_image(args.library, args.name, args.image, tuple(args.size_mm), depth_mm=args.depth_mm,
+                      ifc_class=args.ifc_class, predefined_type=args.predefined_type)
+    out.print(f"added {entry.name} ({entry.size_mm[0]:g} × {entry.size_mm[1]:g} mm, {entry.ifc_class}) to "
+              f"{args.library}", markup=False)
+    return 0
+
+
+def _library_show(args: argparse.Namespace) -> int:
+    from pipeline.library import load_library
+
+    library = load_library(args.folder)
+    out.print(f"{library.folder}: {len(library.entries)} objects", markup=False)
+    for entry in library.entries:
+        spaces = " + ".join(k for k, v in (("colour", entry.colour), ("depth", entry.depth)) if v) or "none"
+        out.print(f"  {entry.name}: {entry.size_mm[0]:g} × {entry.size_mm[1]:g} × {entry.size_mm[2]:g} mm, "
+                  f"{entry.ifc_class}.{entry.predefined_type}, templates: {spaces}", markup=False)
     return 0
 
 

@@ -134,3 +134,86 @@ class ProjectFile(BaseModel):
     walls: WallParams = Field(default_factory=WallParams)
     """Segmentation parameters; edit to tune, outputs record the ones they were made with."""
     ortho: OrthoParams = Field(default_factory=OrthoParams)
+
+
+class LibraryEntry(BaseModel):
+    """One object of a library folder's `library.json` (DESIGN.md §4.3)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field(min_length=1)
+    ifc_class: str = "IfcBuildingElementProxy"
+    predefined_type: str = "USERDEFINED"
+    size_mm: tuple[float, float, float]
+    """Width along the wall, height, protrusion from the wall."""
+    mm_per_px: float = Field(default=5.0, gt=0)
+    colour: str | None = None
+    """RGB image of the front (PNG/JPEG), relative to the library folder."""
+    depth: str | None = None
+    """float32 .npy of the protrusion in mm, or a 16-bit PNG in 0.1 mm."""
+
+
+class LibraryFile(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    objects: list[LibraryEntry]
+
+
+class DetectParams(BaseModel):
+    """Recognition and consensus (DESIGN.md §3.5–3.7), with the paper's defaults."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    canny_start: float = 1.0
+    canny_stop: float = 0.05
+    """The Canny threshold decreases from start to stop on a scale normalised to the strongest gradient."""
+    canny_steps: int = 10
+    min_rho_depth: float = 0.55
+    min_rho_colour: float = 0.55
+    gradient_sigma_px: float = 1.6
+    """Smoothing of depth before its gradient is correlated."""
+    depth_scale_mm: float = 60.0
+    """Protrusion mapped to full scale before edge detection; larger ones saturate."""
+    protrusion_tolerance_mm: float = 4.0
+    protrusion_tolerance: float = 0.35
+    """A candidate's protrusion may differ from the template's by the larger of these (mm, fraction)."""
+    footprint_tolerance: float = 0.3
+    wall_colour_distance: float = 28.0
+    """Colour distance (0–255 RGB) below which a pixel looks like the wall."""
+    min_region_mm: float = 40.0
+    max_region_m: float = 1.0
+    ratio_test: float = 0.8
+    overlap_suppression: float = 0.3
+    """Detections of different types overlapping more than this (IoU) are one object: the best scored wins."""
+
+
+class Detection(BaseModel):
+    """One recognised component (DESIGN.md §4.4)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    id: str
+    type: str
+    wall: str
+    center: tuple[float, float, float]
+    """On the wall plane at the object's in-plane centre, world metres."""
+    u: float
+    v: float
+    """The centre in the wall frame, metres."""
+    width: float
+    height: float
+    score: float
+    rho_depth: float | None = None
+    rho_colour: float | None = None
+    alpha: float
+    source: Literal["depth", "colour", "both"]
+    status: Literal["proposed", "confirmed", "rejected"] = "proposed"
+
+
+class DetectionsFile(BaseModel):
+    """`asis detect --out` (DESIGN.md §4.4), with the parameters used and the walls left out."""
+
+    model_config = ConfigDict(extra="allow")
+
+    walls: list[dict]
+    detections: list[Detection]

@@ -129,7 +129,7 @@ def remove_highlights(image: np.ndarray, valid: np.ndarray, depth_mm: np.ndarray
     if head_on is not None:
         strong &= head_on > 0.9
         weak &= head_on > 0.8
-    seeds = _large_blobs(strong, min_area=int((0.02 / pixel_size_m) ** 2))
+    seeds = _soft_edged(_large_blobs(strong, min_area=int((0.02 / pixel_size_m) ** 2)), luma)
     if not seeds.any():
         return image, seeds
     mask = _touching(weak | seeds, seeds)  # hysteresis: the faint rim of a highlight goes with its core
@@ -151,6 +151,21 @@ def _large_blobs(mask: np.ndarray, min_area: int) -> np.ndarray:
     count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     keep = np.zeros(count, bool)
     keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area
+    return keep[labels]
+
+
+def _soft_edged(blobs: np.ndarray, luma: np.ndarray, max_edge: float = 12.0) -> np.ndarray:
+    """Blobs whose rim is a gentle slope, as a flash highlight fades; crisp rims are print or paint."""
+    count, labels = cv2.connectedComponents(blobs.astype(np.uint8), connectivity=8)
+    if count <= 1:
+        return blobs
+    slope = cv2.magnitude(cv2.Sobel(luma, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(luma, cv2.CV_32F, 0, 1, ksize=3))
+    rim = cv2.dilate(labels.astype(np.uint16), np.ones((3, 3), np.uint8)).astype(np.int32)
+    rim[blobs] = 0
+    keep = np.zeros(count, bool)
+    for label in range(1, count):  # median: grout lines or a tile edge crossing the rim do not count
+        on_rim = slope[rim == label]
+        keep[label] = on_rim.size > 0 and float(np.median(on_rim)) < max_edge
     return keep[labels]
 
 

@@ -128,6 +128,13 @@ def make_layout(seed: int, stations: int = 3) -> Layout:
         openings[wall.id].append(opening)
         taken.take(wall.id, (opening.u0 - 0.08, opening.v0, opening.u1 + 0.08, opening.v1 + 0.05))
 
+    # A cabinet against the east wall, placed first so that nothing is hung behind or just above it.
+    cabinet_u = float(rng.uniform(0.3, max(0.35, east.width - 1.2)))
+    near_corner = east.to_world(np.array(cabinet_u), np.array(0.0))
+    far_corner = east.to_world(np.array(cabinet_u + 0.8), np.array(1.0), 0.45)
+    cabinet = (np.minimum(near_corner, far_corner), np.maximum(near_corner, far_corner))
+    taken.take(east.id, (cabinet_u, 0.0, cabinet_u + 0.8, 1.15))
+
     # Doors: one or two on the long north wall, an exit in the west end wall.
     door_walls = [(north, u) for u in sorted(rng.uniform(1.5, length - 1.5, int(rng.integers(1, 3))))]
     door_walls.append((west, width / 2 + float(rng.uniform(-0.3, 0.3))))
@@ -192,12 +199,7 @@ def make_layout(seed: int, stations: int = 3) -> Layout:
     place_somewhere(model_set["notice_board"], south, 1.5)
     place_somewhere(model_set["trunking"], south, 0.12)
 
-    # A cabinet against the east wall, and stations along the corridor's centre line.
-    cabinet_u = float(rng.uniform(0.3, max(0.35, east.width - 1.2)))
-    corner = east.to_world(np.array(cabinet_u + 0.8), np.array(0.0))
-    cabinet = (np.minimum(corner, corner + np.array([-0.45, -0.8, 0])),
-               np.maximum(corner, corner + np.array([-0.45, -0.8, 0])) + np.array([0, 0, 1.0]))
-    taken.take(east.id, (cabinet_u, 0.0, cabinet_u + 0.8, 1.0))
+    # Stations along the corridor's centre line.
     station_x = (np.arange(stations) + 0.5) / stations * (length - 0.6) + 0.3
     station_xyz = np.column_stack([
         station_x + rng.uniform(-0.3, 0.3, stations),

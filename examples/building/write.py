@@ -88,6 +88,13 @@ def truth_walls(layout: Layout, shift: np.ndarray) -> dict:
     } for w in layout.walls]}
 
 
+def _area_rendered(render, size_mm: tuple[float, float, float]) -> np.ndarray:
+    """Render at 1 mm/px and average down to the template scale, as a scanner averages points per pixel."""
+    fine = render(1.0)
+    size = (round(size_mm[0] / TEMPLATE_MM_PER_PX), round(size_mm[1] / TEMPLATE_MM_PER_PX))
+    return cv2.resize(fine, size, interpolation=cv2.INTER_AREA)
+
+
 def write_library(folder: Path, models: tuple[ComponentModel, ...]) -> None:
     """An object library (DESIGN.md §4.3) rendered from the same models the scene was scanned from."""
     entries = []
@@ -95,12 +102,12 @@ def write_library(folder: Path, models: tuple[ComponentModel, ...]) -> None:
         entry = {"name": model.name, "ifc_class": model.ifc_class, "predefined_type": model.predefined_type,
                  "size_mm": list(model.size_mm), "mm_per_px": TEMPLATE_MM_PER_PX,
                  "colour": f"{model.name}_colour.png"}
-        colour = model.colour(TEMPLATE_MM_PER_PX)
+        colour = _area_rendered(model.colour, model.size_mm)
         ok, png = cv2.imencode(".png", cv2.cvtColor(colour, cv2.COLOR_RGB2BGR))
         assert ok
         atomic.write_bytes(folder / entry["colour"], png.tobytes())
         if model.depth_in_library:
             entry["depth"] = f"{model.name}_depth.npy"
-            atomic.save_npy(folder / entry["depth"], model.depth(TEMPLATE_MM_PER_PX).astype(np.float32))
+            atomic.save_npy(folder / entry["depth"], _area_rendered(model.depth, model.size_mm).astype(np.float32))
         entries.append(entry)
     atomic.write_text(folder / "library.json", json.dumps({"objects": entries}, indent=1))

@@ -52,7 +52,7 @@ def test_init_then_info(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
 
 
 def test_commands_still_to_come_say_so(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["detect", "x.ply", "--library", "lib", "--out", "d.json"]) == 2
+    assert main(["export", "project", "--ifc", "out.ifc"]) == 2
     assert "not available yet" in capsys.readouterr().err
 
 

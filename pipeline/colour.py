@@ -1,0 +1,143 @@
+"""Colour recognition (paper §2.3; DESIGN.md §3.6).
+
+The visible wall's own colour is removed (pixels close to the local wall colour, a median over ~0.8 m, so a
+band of tiles is background too), the rest binarised, and compact regions kept as candidates. Each region
+is matched to each colour template by local features: SIFT rather than the paper's SURF (patented, absent
+from opencv-python-headless) because it is the most repeatable free detector on the small, flat, printed
+fronts of signs — AKAZE finds too few keypoints on 30 px templates. Both sides are upsampled 4× first, at
+the same factor, so the known scale is kept; matches pass Lowe's ratio test and a RANSAC similarity whose
+scale must be near 1 and rotation near 0 (objects hang upright at known size). ρ_C is then the normalised
+cross-correlation of the template with the region at the pose the features found, in [0, 1]. Templates too
+plain for features (fewer than `_MIN_KEYPOINTS`, e.g. a white switch) are scored by that correlation alone,
+searched over the region at known scale.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import cv2
+import numpy as np
+
+from pipeline.library import Template
+from pipeline.models import DetectParams
+from pipeline.recognition import Box, Match, crop, expand, placed
+
+_UPSAMPLE = 4
+_MIN_KEYPOINTS = 8
+_MIN_INLIERS = 4
+_BACKGROUND_WINDOW_M = 0.8
+
+
+def colour_regions(rgb: np.ndarray, visible: np.ndarray, params: DetectParams, pixel_size_m: float) -> list[Box]:
+    """Boxes of compact regions whose colour differs from the surrounding wall."""
+    if not visible.any():
+        return []
+    fill = np.median(rgb[visible], axis=0).astype(np.uint8)
+    image = np.where(visible[..., None], rgb, fill).astype(np.uint8)
+    factor = 4
+    height, width = visible.shape
+    small = cv2.resize(image, (max(1, width // factor), max(1, height // factor)), interpolation=cv2.INTER_AREA)
+    window = max(3, int(_BACKGROUND_WINDOW_M / (pixel_size_m * factor)) | 1)
+    background = cv2.resize(cv2.medianBlur(small, min(window, 255)), (width, height),
+                            interpolation=cv2.INTER_LINEAR)
+    distance = np.linalg.norm(image.astype(np.float32) - background.astype(np.float32), axis=-1)
+    foreground = (visible & (distance > params.wall_colour_distance)).astype(np.uint8)
+    foreground = cv2.morphologyEx(foreground, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    # close gaps of ~5 cm: a white plate on a pale wall shows only as its darker parts, which must join up
+    foreground = cv2.morphologyEx(foreground, cv2.MORPH_CLOSE, np.ones((11, 11), np.uint8))
+    count, _, stats, _ = cv2.connectedComponentsWithStats(foreground, connectivity=8)
+    smallest = params.min_region_mm / (pixel_size_m * 1000)
+    largest = params.max_region_m / pixel_size_m
+    boxes = []
+    for x, y, w, h, area in stats[1:count]:
+        if min(w, h) >= smallest * 0.5 and max(w, h) <= largest and area >= 0.25 * w * h:
+            boxes.append((int(x), int(y), int(x + w), int(y + h)))
+    return boxes
+
+
+@functools.lru_cache(maxsize=1)
+def _sift() -> cv2.SIFT:
+    return cv2.SIFT_create()
+
+
+def _features(image: np.ndarray) -> tuple[list, np.ndarray | None]:
+    big = cv2.resize(image, None, fx=_UPSAMPLE, fy=_UPSAMPLE, interpolation=cv2.INTER_CUBIC)
+    return _sift().detectAndCompute(cv2.cvtColor(big, cv2.COLOR_RGB2GRAY), None)
+
+
+def match_colour(rgb: np.ndarray, visible: np.ndarray, templates: list[Template], params: DetectParams,
+                 pixel_size_m: float, extra_regions: list[Box] = ()) -> list[Match]:
+    """Colour regions matched to every colour template; matches with ρ_C ≥ `min_rho_colour`.
+
+    `extra_regions` (the boxes where depth recognised something) are looked at in colour too: a white
+    switch on a white wall barely differs from it, yet its front tells a 1-gang from a 3-gang switch.
+    """
+    regions = colour_regions(rgb, visible, params, pixel_size_m)
+    regions += [box for box in dict.fromkeys(extra_regions) if box not in regions]
+    usable = [t for t in templates if t.colour is not None]
+    template_features = {t.name: _features(t.colour) for t in usable}
+    matcher = cv2.BFMatcher(cv2.NORM_L2)
+    matches = []
+    for region in regions:
+        for template in usable:
+            if not _region_fits(region, template.shape, params.footprint_tolerance):
+                continue
+            height, width = template.shape
+            area = expand(region, width // 2 + 6, height // 2 + 6, rgb.shape[:2])
+            patch = crop(rgb, area)
+            if patch.shape[0] < height or patch.shape[1] < width:
+                continue
+            offset = _pose(template_features[template.name], _features(patch), matcher, params.ratio_test)
+            rho, corner = _correlate(patch, template.colour, offset)
+            if rho < params.min_rho_colour:
+                continue
+            centre = (area[0] + corner[0] + width / 2, area[1] + corner[1] + height / 2)
+            matches.append(Match(template.name, "colour", placed(centre, template.shape), centre, rho))
+    return matches
+
+
+def _pose(template: tuple[list, np.ndarray | None], region: tuple[list, np.ndarray | None],
+          matcher: cv2.BFMatcher, ratio: float) -> tuple[float, float] | None:
+    """Where the template's top-left corner falls in the region (pixels), if the features agree on it."""
+    (t_points, t_desc), (r_points, r_desc) = template, region
+    if t_desc is None or r_desc is None or len(t_points) < _MIN_KEYPOINTS or len(r_points) < 2:
+        return None
+    pairs = matcher.knnMatch(t_desc, r_desc, k=2)
+    good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < ratio * p[1].distance]
+    if len(good) < _MIN_INLIERS:
+        return None
+    source = np.float32([t_points[m.queryIdx].pt for m in good])
+    target = np.float32([r_points[m.trainIdx].pt for m in good])
+    transform, inliers = cv2.estimateAffinePartial2D(source, target, method=cv2.RANSAC,
+                                                     ransacReprojThreshold=3.0 * _UPSAMPLE)
+    if transform is None or int(inliers.sum()) < _MIN_INLIERS:
+        return None
+    scale = float(np.hypot(transform[0, 0], transform[1, 0]))
+    angle = float(np.degrees(np.arctan2(transform[1, 0], transform[0, 0])))
+    if not (0.8 <= scale <= 1.25 and abs(angle) <= 15.0):
+        return None  # features that agree only at another size or tilt are not this object
+    return float(transform[0, 2]) / _UPSAMPLE, float(transform[1, 2]) / _UPSAMPLE
+
+
+def _correlate(patch: np.ndarray, template: np.ndarray, offset: tuple[float, float] | None
+               ) -> tuple[float, tuple[int, int]]:
+    """NCC of the template over the patch (near `offset` when the features gave one): best score, corner."""
+    scores = cv2.matchTemplate(patch.astype(np.float32), template.astype(np.float32), cv2.TM_CCOEFF_NORMED)
+    scores = np.nan_to_num(scores, nan=0.0)
+    if offset is not None:
+        x, y = int(round(offset[0])), int(round(offset[1]))
+        window = np.full_like(scores, -1.0)
+        y0, x0 = max(0, y - 3), max(0, x - 3)
+        window[y0 : y + 4, x0 : x + 4] = scores[y0 : y + 4, x0 : x + 4]
+        if window.max() > -1.0:
+            scores = window
+    _, best, _, (x, y) = cv2.minMaxLoc(scores)
+    return float(np.clip(best, 0.0, 1.0)), (x, y)
+
+
+def _region_fits(region: Box, shape: tuple[int, int], tolerance: float) -> bool:
+    """The region may hold the object (and some of what touches it), or show a part of it."""
+    width, height = region[2] - region[0], region[3] - region[1]
+    return all(0.4 * size <= found <= 1.6 * size + max(3, tolerance * size)
+               for found, size in ((width, shape[1]), (height, shape[0])))

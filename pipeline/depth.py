@@ -1,0 +1,117 @@
+"""Depth recognition (paper §2.2; DESIGN.md §3.5).
+
+Candidates: Canny is run on the protrusion image of the visible wall with a threshold that decreases from
+`canny_start` to `canny_stop` of the strongest gradient; at each step the boxes of candidates already found
+are blanked, and regions closed by the new edges become candidates. Boxes lying inside others are clustered
+into the enclosing one. Each candidate is cross-correlated with every depth template at its known scale on
+*gradient* images (so a plate's outline and relief count, not its absolute height) → ρ_D and position. We
+add a check that the candidate's protrusion and footprint agree with the template's, so that a 25 mm deep
+thermostat is not taken for a 9 mm socket.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from pipeline.library import Template
+from pipeline.models import DetectParams
+from pipeline.recognition import Box, Match, cluster_nested, crop, expand, placed
+
+_TEMPLATE_PAD_PX = 5
+"""Wall around a template, so its outline (the step from wall to object) is part of its gradient image."""
+_MIN_PROTRUSION_MM = 3.0
+"""A closed region whose highest point is below this is wall texture or noise, not an object."""
+
+
+def protrusion(depth_mm: np.ndarray, visible: np.ndarray) -> np.ndarray:
+    """Ĵ_D: protrusion of the visible wall in mm; 0 where not visible or behind the plane."""
+    return np.where(visible & np.isfinite(depth_mm), np.clip(np.nan_to_num(depth_mm), 0, None), 0).astype(
+        np.float32)
+
+
+def depth_candidates(relief_mm: np.ndarray, params: DetectParams, pixel_size_m: float) -> list[Box]:
+    """Candidate boxes from iteratively decreasing Canny thresholds."""
+    scaled = np.clip(relief_mm / params.depth_scale_mm * 255.0, 0, 255).astype(np.uint8)
+    smooth = cv2.medianBlur(scaled, 5)
+    gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)
+    strongest = float(np.sqrt(gx**2 + gy**2).max())
+    if strongest <= 0:
+        return []
+    smallest = params.min_region_mm / (pixel_size_m * 1000)
+    largest = params.max_region_m / pixel_size_m
+    blocked = np.zeros(relief_mm.shape, bool)
+    found: list[Box] = []
+    for threshold in np.geomspace(params.canny_start, params.canny_stop, params.canny_steps):
+        high = threshold * strongest
+        edges = cv2.Canny(smooth, 0.5 * high, high, L2gradient=True) > 0
+        edges &= ~blocked
+        closed = cv2.morphologyEx(edges.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)) > 0
+        regions = ndimage.binary_fill_holes(closed)
+        labels, count = ndimage.label(regions)
+        for index, slices in enumerate(ndimage.find_objects(labels), start=1):
+            if slices is None:
+                continue
+            rows, cols = slices
+            height, width = rows.stop - rows.start, cols.stop - cols.start
+            if min(height, width) < smallest or max(height, width) > largest:
+                continue
+            inside = labels[slices] == index
+            if inside.mean() < 0.3 or np.percentile(relief_mm[slices][inside], 95) < _MIN_PROTRUSION_MM:
+                continue
+            box = (cols.start, rows.start, cols.stop, rows.stop)
+            found.append(box)
+            blocked[rows, cols] = True
+    return cluster_nested(found)
+
+
+def gradient_image(depth_mm: np.ndarray, sigma_px: float) -> np.ndarray:
+    """(H, W, 2) smoothed depth gradient (x, y): its direction tells a step up from a step down.
+
+    Correlating the vector field, not its magnitude, and smoothing by a pixel or two makes the score
+    tolerant to the ragged silhouettes that grazing rays and shadows give real objects.
+    """
+    smooth = cv2.GaussianBlur(depth_mm, (0, 0), sigma_px)
+    return np.dstack([cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)])
+
+
+def match_depth(relief_mm: np.ndarray, templates: list[Template], params: DetectParams,
+                pixel_size_m: float) -> list[Match]:
+    """Depth candidates matched to every depth template; matches with ρ_D ≥ `min_rho_depth` that fit."""
+    candidates = depth_candidates(relief_mm, params, pixel_size_m)
+    gradient = gradient_image(relief_mm, params.gradient_sigma_px)
+    matches = []
+    for template in templates:
+        padded = np.pad(template.depth_mm, _TEMPLATE_PAD_PX)
+        template_gradient = gradient_image(padded, params.gradient_sigma_px)
+        height, width = template.shape
+        target = float(np.percentile(template.depth_mm, 95))
+        for candidate in candidates:
+            if not _footprint_fits(candidate, template.shape, params.footprint_tolerance):
+                continue
+            region_box = expand(candidate, width // 2 + 6, height // 2 + 6, relief_mm.shape)
+            region = crop(gradient, region_box)
+            if region.shape[0] < padded.shape[0] or region.shape[1] < padded.shape[1]:
+                continue
+            scores = cv2.matchTemplate(region, template_gradient, cv2.TM_CCOEFF_NORMED)
+            _, rho, _, (x, y) = cv2.minMaxLoc(scores)
+            if not np.isfinite(rho) or rho < params.min_rho_depth:
+                continue
+            centre = (region_box[0] + x + _TEMPLATE_PAD_PX + width / 2,
+                      region_box[1] + y + _TEMPLATE_PAD_PX + height / 2)
+            box = placed(centre, template.shape)
+            measured = float(np.percentile(crop(relief_mm, box), 95)) if crop(relief_mm, box).size else 0.0
+            tolerance = max(params.protrusion_tolerance_mm, params.protrusion_tolerance * target)
+            if abs(measured - target) > tolerance:
+                continue
+            matches.append(Match(template.name, "depth", box, centre, float(rho)))
+    return matches
+
+
+def _footprint_fits(candidate: Box, shape: tuple[int, int], tolerance: float) -> bool:
+    """Not larger than the template by more than `tolerance`, and at least 40 % of it (part may be hidden)."""
+    width, height = candidate[2] - candidate[0], candidate[3] - candidate[1]
+    return all(0.4 * size <= found <= size + max(3, tolerance * size)
+               for found, size in ((width, shape[1]), (height, shape[0])))

@@ -1,0 +1,135 @@
+"""Evaluation against a truth file (DESIGN.md §3.8, §4.5).
+
+A detection matches a truth object of the same type when their in-plane distance (the offset between the
+two centres with its component along the wall normal removed) is at most 50 mm; pairs are taken closest
+first, each object and detection at most once. Per match, Δ1 is the horizontal error along the wall and Δ2
+the vertical one, in mm. Totals per type and overall: TP, FP, FN, recall, precision, F1.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from pipeline.errors import AsisError
+from pipeline.models import Detection, DetectionsFile
+
+MATCH_DISTANCE_M = 0.05
+
+
+class TruthObject(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+    id: str
+    type: str
+    center: tuple[float, float, float]
+    wall: str | None = None
+    normal: tuple[float, float, float] | None = None
+    size: tuple[float, float, float] | None = None
+
+
+class TruthFile(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+    objects: list[TruthObject] = Field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Pair:
+    truth: TruthObject
+    detection: Detection
+    distance_mm: float
+    d1_mm: float
+    d2_mm: float
+
+
+@dataclass
+class Evaluation:
+    pairs: list[Pair]
+    missed: list[TruthObject]
+    false: list[Detection]
+    warnings: list[str]
+
+    def counts(self, kind: str | None = None) -> dict[str, float]:
+        tp = sum(1 for p in self.pairs if kind is None or p.truth.type == kind)
+        fn = sum(1 for t in self.missed if kind is None or t.type == kind)
+        fp = sum(1 for d in self.false if kind is None or d.type == kind)
+        recall = tp / (tp + fn) if tp + fn else 1.0
+        precision = tp / (tp + fp) if tp + fp else 1.0
+        f1 = 2 * recall * precision / (recall + precision) if recall + precision else 0.0
+        return {"tp": tp, "fp": fp, "fn": fn, "recall": round(recall, 4), "precision": round(precision, 4),
+                "f1": round(f1, 4)}
+
+    def types(self) -> list[str]:
+        return sorted({p.truth.type for p in self.pairs} | {t.type for t in self.missed}
+                      | {d.type for d in self.false})
+
+    def summary(self) -> dict:
+        errors = [p.distance_mm for p in self.pairs]
+        return {
+            "overall": self.counts() | {"median_error_mm": round(float(np.median(errors)), 2) if errors else None},
+            "per_type": {kind: self.counts(kind) for kind in self.types()},
+            "matches": [{"truth": p.truth.id, "detection": p.detection.id, "type": p.truth.type,
+                         "wall": p.detection.wall, "d1_mm": round(p.d1_mm, 2), "d2_mm": round(p.d2_mm, 2),
+                         "distance_mm": round(p.distance_mm, 2)} for p in self.pairs],
+            "missed": [{"truth": t.id, "type": t.type, "center": list(t.center)} for t in self.missed],
+            "false_positives": [{"detection": d.id, "type": d.type, "wall": d.wall, "center": list(d.center),
+                                 "score": d.score} for d in self.false],
+            "warnings": self.warnings,
+        }
+
+
+def read_json_model(path: Path, model: type[BaseModel], what: str) -> BaseModel:
+    """Parse a JSON file into `model`; one clear error naming the file otherwise."""
+    try:
+        raw = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise AsisError(f"{path}: no such {what}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise AsisError(f"{Path(path).name}: not valid JSON ({error})") from None
+    try:
+        return model.model_validate(raw)
+    except ValidationError as error:
+        first = error.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise AsisError(f"{Path(path).name}: not a {what}: {where}: {first['msg']}") from None
+
+
+def evaluate(detections: DetectionsFile, truth: TruthFile, known_types: set[str] | None = None,
+             statuses: tuple[str, ...] = ("proposed", "confirmed")) -> Evaluation:
+    """Match detections (of the given statuses) to truth objects as in DESIGN.md §3.8."""
+    walls = {w["id"]: w for w in detections.walls}
+    kept = [d for d in detections.detections if d.status in statuses]
+    warnings = []
+    if known_types is not None:
+        unknown = sorted({t.type for t in truth.objects} - known_types)
+        if unknown:
+            warnings.append(f"truth types not in the library (counted as misses): {', '.join(unknown)}")
+    candidates = []
+    for i, obj in enumerate(truth.objects):
+        for j, det in enumerate(kept):
+            if det.type != obj.type:
+                continue
+            wall = walls.get(det.wall)
+            normal = np.asarray(wall["normal"] if wall else (obj.normal or (0.0, 0.0, 0.0)), float)
+            u_axis = np.asarray(wall["u"], float) if wall else None
+            offset = np.asarray(det.center) - np.asarray(obj.center)
+            in_plane = offset - (offset @ normal) * normal
+            distance = float(np.linalg.norm(in_plane))
+            if distance <= MATCH_DISTANCE_M:
+                d1 = float(in_plane @ u_axis) if u_axis is not None else float(np.linalg.norm(in_plane[:2]))
+                candidates.append((distance, i, j, d1, float(in_plane[2])))
+    used_truth, used_detection, pairs = set(), set(), []
+    for distance, i, j, d1, d2 in sorted(candidates):
+        if i in used_truth or j in used_detection:
+            continue
+        used_truth.add(i)
+        used_detection.add(j)
+        pairs.append(Pair(truth.objects[i], kept[j], distance * 1000, d1 * 1000, d2 * 1000))
+    missed = [t for i, t in enumerate(truth.objects) if i not in used_truth]
+    false = [d for j, d in enumerate(kept) if j not in used_detection]
+    return Evaluation(pairs, missed, false, warnings)

@@ -1,0 +1,141 @@
+"""Orchestration of detection (DESIGN.md §3.5–3.7): per wall, depth and colour recognition, then consensus.
+
+Progress is reported per wall and per stage; a wall that cannot be processed is skipped with a reason and
+the others go on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.colour import match_colour
+from pipeline.consensus import Instance, consensus
+from pipeline.depth import match_depth, protrusion
+from pipeline.library import Library, Template
+from pipeline.models import Detection, DetectionsFile, DetectParams
+from pipeline.progress import Progress
+from pipeline.recognition import Match, crop
+from pipeline.rivals import rivals, settle
+from pipeline.wallimages import WallImage, WallSet
+
+
+@dataclass
+class DetectionRun:
+    detections: list[Detection]
+    walls: list[WallImage]
+    skipped: dict[str, str] = field(default_factory=dict)
+    """Wall id → why it was not processed."""
+    stage_seconds: dict[str, float] = field(default_factory=dict)
+
+    def document(self, params: DetectParams, library: Library) -> DetectionsFile:
+        return DetectionsFile(
+            walls=[w.record.contract() for w in self.walls],
+            detections=self.detections,
+            parameters=params.model_dump(),
+            library=str(library.folder),
+            skipped_walls=self.skipped,
+            openings={w.record.id: [o.model_dump() for o in w.record.openings] for w in self.walls},
+        )
+
+
+def detect(wall_set: WallSet, library: Library, params: DetectParams | None = None,
+           walls: Sequence[str] | None = None, progress: Progress | None = None) -> DetectionRun:
+    params = params or DetectParams()
+    chosen = [w for w in wall_set.images if walls is None or w.record.id in walls]
+    run = DetectionRun([], chosen)
+    if walls is not None:
+        for missing in sorted(set(walls) - {w.record.id for w in wall_set.images}):
+            run.skipped[missing] = "no such wall"
+    for k, image in enumerate(chosen):
+        if progress is not None:
+            progress.update(f"detecting on {image.record.id}", k / max(len(chosen), 1))
+        pixel_size_m = _pixel_size(image)
+        templates = [t for t in library.templates(pixel_size_m) if _fits(t, image)]
+        if not image.visible.any():
+            run.skipped[image.record.id] = "no visible wall pixels"
+            continue
+        if not templates:
+            run.skipped[image.record.id] = "every library template is larger than the wall"
+            continue
+        run.detections.extend(detect_on_wall(image, templates, params, pixel_size_m, run.stage_seconds))
+    if progress is not None:
+        progress.update("detection", 1.0)
+    return run
+
+
+def detect_on_wall(image: WallImage, templates: list[Template], params: DetectParams, pixel_size_m: float,
+                   seconds: dict[str, float] | None = None) -> list[Detection]:
+    clock = _Clock(seconds if seconds is not None else {})
+    relief = protrusion(image.depth_mm, image.visible)
+    depth_templates = [t for t in templates if not t.depth_is_box or t.protrusion_mm >= 5.0]
+    depth_matches = clock("depth", lambda: match_depth(relief, depth_templates, params, pixel_size_m))
+    colour_matches = clock("colour", lambda: match_colour(image.rgb, image.visible, templates, params,
+                                                          pixel_size_m, [m.box for m in depth_matches]))
+    by_name = {t.name: t for t in templates}
+    colour_matches = [m for m in colour_matches if _relief_agrees(relief, image.valid, m, by_name[m.type], params)]
+    instances = clock("consensus", lambda: consensus(depth_matches + colour_matches, params.overlap_suppression))
+    alike = rivals(templates)
+    instances = [settle(instance, image.rgb, by_name, alike) for instance in instances]
+    sizes = {t.name: t.entry.size_mm for t in templates}
+    return [_detection(image, instance, sizes[instance.type], pixel_size_m) for instance in instances]
+
+
+def _relief_agrees(relief: np.ndarray, valid: np.ndarray, match: Match, template: Template,
+                   params: DetectParams) -> bool:
+    """A colour match needs the wall to protrude there as the object does, where depth was seen: a poster
+    with a picture of a socket is not a socket, and a 25 mm thermostat is not a 14 mm switch."""
+    seen = crop(valid, match.box)
+    if seen.size == 0 or seen.mean() < 0.5:
+        return True  # not enough depth to judge
+    measured = float(np.percentile(crop(relief, match.box)[seen], 90))
+    target = template.protrusion_mm
+    return abs(measured - target) <= max(params.protrusion_tolerance_mm, params.protrusion_tolerance * target)
+
+
+def _pixel_size(image: WallImage) -> float:
+    return image.record.height / image.rgb.shape[0] if image.rgb.shape[0] else 0.005
+
+
+def _fits(template: Template, image: WallImage) -> bool:
+    return template.shape[0] <= image.rgb.shape[0] and template.shape[1] <= image.rgb.shape[1]
+
+
+def _detection(image: WallImage, instance: Instance, size_mm: tuple[float, float, float],
+               pixel_size_m: float) -> Detection:
+    record = image.record
+    height_px = image.rgb.shape[0]
+    u = instance.centre[0] * pixel_size_m
+    v = (height_px - instance.centre[1]) * pixel_size_m
+    centre = np.asarray(record.origin) + u * np.asarray(record.u) + v * np.asarray(record.v)
+    key = f"{record.id}|{instance.type}|{u:.3f}|{v:.3f}"
+    return Detection(
+        id="d-" + hashlib.sha1(key.encode()).hexdigest()[:10],
+        type=instance.type,
+        wall=record.id,
+        center=tuple(round(float(c), 6) for c in centre),
+        u=round(u, 4),
+        v=round(v, 4),
+        width=size_mm[0] / 1000,
+        height=size_mm[1] / 1000,
+        score=round(instance.score, 4),
+        rho_depth=None if instance.rho_depth is None else round(instance.rho_depth, 4),
+        rho_colour=None if instance.rho_colour is None else round(instance.rho_colour, 4),
+        alpha=round(instance.alpha, 4),
+        source=instance.source,
+    )
+
+
+class _Clock:
+    def __init__(self, totals: dict[str, float]) -> None:
+        self.totals = totals
+
+    def __call__(self, stage: str, work):
+        started = time.perf_counter()
+        result = work()
+        self.totals[stage] = self.totals.get(stage, 0.0) + time.perf_counter() - started
+        return result
