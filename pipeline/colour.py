@@ -18,6 +18,7 @@ import functools
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from pipeline.library import Template
 from pipeline.models import DetectParams
@@ -27,6 +28,8 @@ _UPSAMPLE = 4
 _MIN_KEYPOINTS = 8
 _MIN_INLIERS = 4
 _BACKGROUND_WINDOW_M = 0.8
+_MATERIAL_AREA_M2 = 0.25
+"""A colour covering this much of a wall is one of its materials, not an object."""
 
 
 def colour_regions(rgb: np.ndarray, visible: np.ndarray, params: DetectParams, pixel_size_m: float) -> list[Box]:
@@ -42,7 +45,8 @@ def colour_regions(rgb: np.ndarray, visible: np.ndarray, params: DetectParams, p
     background = cv2.resize(cv2.medianBlur(small, min(window, 255)), (width, height),
                             interpolation=cv2.INTER_LINEAR)
     distance = np.linalg.norm(image.astype(np.float32) - background.astype(np.float32), axis=-1)
-    foreground = (visible & (distance > params.wall_colour_distance)).astype(np.uint8)
+    material = _wall_materials(image, visible, int(_MATERIAL_AREA_M2 / pixel_size_m**2))
+    foreground = (visible & (distance > params.wall_colour_distance) & ~material).astype(np.uint8)
     foreground = cv2.morphologyEx(foreground, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     # close gaps of ~5 cm: a white plate on a pale wall shows only as its darker parts, which must join up
     foreground = cv2.morphologyEx(foreground, cv2.MORPH_CLOSE, np.ones((11, 11), np.uint8))
@@ -54,6 +58,19 @@ def colour_regions(rgb: np.ndarray, visible: np.ndarray, params: DetectParams, p
         if min(w, h) >= smallest * 0.5 and max(w, h) <= largest and area >= 0.25 * w * h:
             boxes.append((int(x), int(y), int(x + w), int(y + h)))
     return boxes
+
+
+def _wall_materials(image: np.ndarray, visible: np.ndarray, min_area_px: int) -> np.ndarray:
+    """Pixels of a colour that covers a large part of the wall (paint, a band of tiles): background.
+
+    Colours are binned 8 levels a channel; a bin (with its neighbours) covering `min_area_px` is a material.
+    """
+    bins = (image // 32).astype(np.int32)
+    index = (bins[..., 0] * 8 + bins[..., 1]) * 8 + bins[..., 2]
+    counts = np.bincount(index[visible], minlength=512).reshape(8, 8, 8)
+    common = counts >= min_area_px
+    grown = ndimage.binary_dilation(common, np.ones((3, 3, 3), bool)) if common.any() else common
+    return grown.reshape(-1)[index]
 
 
 @functools.lru_cache(maxsize=1)

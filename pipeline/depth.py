@@ -64,7 +64,22 @@ def depth_candidates(relief_mm: np.ndarray, params: DetectParams, pixel_size_m: 
             box = (cols.start, rows.start, cols.stop, rows.stop)
             found.append(box)
             blocked[rows, cols] = True
-    return cluster_nested(found)
+    return cluster_nested(found + _raised_regions(relief_mm, smallest, largest))
+
+
+def _raised_regions(relief_mm: np.ndarray, smallest: float, largest: float) -> list[Box]:
+    """We add: regions standing clearly proud of the wall, for where noise leaves Canny's outline open.
+
+    The threshold is three times the wall's own depth noise (robustly estimated), and at least 3 mm.
+    """
+    smooth = cv2.medianBlur(relief_mm.astype(np.float32), 5)
+    flat = smooth[(smooth > 0) & (smooth < 10)]
+    noise = 1.4826 * float(np.median(flat)) if flat.size else 1.0  # relief is ≥ 0: its median is ~0.67 σ
+    raised = cv2.morphologyEx((smooth > max(_MIN_PROTRUSION_MM, 3 * noise)).astype(np.uint8), cv2.MORPH_OPEN,
+                              np.ones((3, 3), np.uint8))
+    count, _, stats, _ = cv2.connectedComponentsWithStats(raised, connectivity=8)
+    return [(int(x), int(y), int(x + w), int(y + h)) for x, y, w, h, _ in stats[1:count]
+            if min(w, h) >= smallest and max(w, h) <= largest]
 
 
 def gradient_image(depth_mm: np.ndarray, sigma_px: float) -> np.ndarray:

@@ -23,7 +23,7 @@ def shared_data() -> Path:
 
 @pytest.fixture(scope="session")
 def small_example(tmp_path_factory: pytest.TempPathFactory):
-    """A coarse example building (0.2° scanner steps, ~1.3 M points per station), built once per session."""
+    """The example building at 0.15° scanner steps (~2.3 M points per station), built once per session."""
     from examples.building import generate_example
 
-    return generate_example(tmp_path_factory.mktemp("example") / "corridor", seed=3, angular_step_deg=0.2)
+    return generate_example(tmp_path_factory.mktemp("example") / "corridor", seed=3, angular_step_deg=0.15)

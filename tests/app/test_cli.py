@@ -73,3 +73,51 @@ def test_walls_command_prints_walls_and_writes_previews(small_example, tmp_path:
     assert len(sheets) == 4
     sheet = cv2.imread(str(sheets[0]))
     assert sheet is not None and sheet.shape[0] > 4 * 300 and sheet.std() > 10
+
+
+def test_detect_on_scan_files_then_evaluate_with_report(small_example, tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    scans = sorted((small_example.folder / "scans").glob("*.ply"))
+    out = tmp_path / "detections.json"
+    assert main(["detect", *map(str, scans), "--library", str(small_example.library_folder), "--out", str(out),
+                 "--walls", "W1,W2"]) == 0
+    document = json.loads(out.read_text())
+    assert {w["id"] for w in document["walls"]} == {"W1", "W2"} and document["detections"]
+    capsys.readouterr()
+    assert main(["evaluate", str(out), "--truth", str(small_example.folder / "truth.json"),
+                 "--report", str(tmp_path / "report")]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    assert metrics["overall"]["tp"] > 0 and "per_type" in metrics
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert "| object | ρ_D | ρ_C | α | recognised | Δ1 (mm) | Δ2 (mm) |" in report
+    assert (tmp_path / "report" / "W1.png").is_file() and (tmp_path / "report" / "report.html").is_file()
+
+
+def test_detect_with_a_malformed_library_is_one_line(small_example, tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "library.json").write_text('{"objects": [{"name": "x", "size_mm": [1, 2]}]}')
+    assert main(["detect", str(small_example.folder), "--library", str(tmp_path)]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("asis: ") and "object 'x': size_mm" in error and "\n" not in error
+
+
+def test_evaluate_with_a_broken_truth_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    detections = tmp_path / "d.json"
+    detections.write_text('{"walls": [], "detections": []}')
+    truth = tmp_path / "t.json"
+    truth.write_text('{"objects": [{"type": "socket"}]}')
+    assert main(["evaluate", str(detections), "--truth", str(truth)]) == 2
+    assert "t.json: not a truth file" in capsys.readouterr().err
+
+
+def test_library_add_image_and_show(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import cv2
+
+    image = tmp_path / "sign.png"
+    cv2.imwrite(str(image), np.full((100, 100, 3), (40, 40, 200), np.uint8))
+    assert main(["library", "add-image", "red_sign", str(image), "--size-mm", "150", "150", "--library",
+                 str(tmp_path / "lib")]) == 0
+    assert main(["library", "show", str(tmp_path / "lib")]) == 0
+    assert "red_sign: 150 × 150 × 2 mm, IfcSign.PICTORAL" in capsys.readouterr().out

@@ -1,0 +1,60 @@
+"""Detection end to end on the example building: the accuracy the detection issue asks for."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pipeline.evaluate import TruthFile, evaluate
+from pipeline.library import load_library
+from pipeline.models import DetectParams
+from pipeline.run import detect
+from pipeline.wallcache import project_walls
+
+
+@pytest.fixture(scope="module")
+def example_run(small_example):
+    wall_set, _ = project_walls(small_example)
+    library = load_library(small_example.library_folder)
+    run = detect(wall_set, library)
+    return run, run.document(DetectParams(), library)
+
+
+def test_recall_precision_and_error_on_the_example(small_example, example_run) -> None:
+    _, document = example_run
+    truth = TruthFile.model_validate_json((small_example.folder / "truth.json").read_text())
+    result = evaluate(document, truth)
+    overall = result.summary()["overall"]
+    print(overall)
+    assert overall["recall"] >= 0.9 and overall["precision"] >= 0.9
+    assert overall["median_error_mm"] <= 10.0
+
+
+def test_detections_follow_the_contract(example_run) -> None:
+    _, document = example_run
+    raw = json.loads(document.model_dump_json())
+    walls = {w["id"]: w for w in raw["walls"]}
+    fields = {"id", "type", "wall", "center", "u", "v", "width", "height", "score", "rho_depth", "rho_colour",
+              "alpha", "source", "status"}
+    for det in raw["detections"]:
+        assert set(det) == fields and det["status"] == "proposed" and det["source"] in ("depth", "colour", "both")
+        wall = walls[det["wall"]]
+        expected = np.add(wall["origin"], np.multiply(det["u"], wall["u"])) + np.multiply(det["v"], wall["v"])
+        np.testing.assert_allclose(det["center"], expected, atol=1e-4)
+        assert (det["rho_depth"] is not None) == (det["source"] in ("depth", "both"))
+        assert (det["rho_colour"] is not None) == (det["source"] in ("colour", "both"))
+    assert len({d["id"] for d in raw["detections"]}) == len(raw["detections"])
+
+
+def test_detection_is_deterministic(small_example, example_run) -> None:
+    run, _ = example_run
+    again = detect(project_walls(small_example)[0], load_library(small_example.library_folder))
+    assert [d.model_dump() for d in again.detections] == [d.model_dump() for d in run.detections]
+
+
+def test_walls_option_limits_and_reports_unknown_walls(small_example) -> None:
+    wall_set, _ = project_walls(small_example)
+    run = detect(wall_set, load_library(small_example.library_folder), walls=["W1", "W9"])
+    assert {d.wall for d in run.detections} <= {"W1"} and run.skipped == {"W9": "no such wall"}
