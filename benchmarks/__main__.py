@@ -1,10 +1,10 @@
-"""`make bench`: every benchmark, figures printed with their baseline ratios."""
+"""`make bench`: every benchmark, figures printed with their baseline ratios or targets."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from benchmarks import ingest, walls
+from benchmarks import detection, ingest, walls
 
 OUT = Path("bench-out")
 
@@ -12,3 +12,6 @@ if __name__ == "__main__":
     ingest.run(OUT)
     walls.rasterisation()
     walls.segmentation(OUT)
+    detection.accuracy(OUT)
+    detection.wall_speed(OUT)
+    detection.files_to_detections(OUT)

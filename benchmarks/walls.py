@@ -54,7 +54,7 @@ def rasterisation() -> None:
 
 
 def segmentation(folder: Path) -> None:
-    project = folder / "corridor"
+    project = folder / "seed-0"
     if not (project / "project.json").is_file():
         from examples.building import generate_example
 
