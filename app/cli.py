@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
@@ -23,7 +23,6 @@ from pipeline.project import Project, create_project, is_project, open_project
 
 DEFAULT_DEMO_FOLDER = Path("examples/demo-project")
 NOT_YET = {
-    "export": "IFC / USD / BCF export",
     "check": "Scan-vs-BIM checking",
 }
 
@@ -33,7 +32,12 @@ out = Console(highlight=False, soft_wrap=True)
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
-    args = parser.parse_args(argv)
+    arguments = list(sys.argv[1:] if argv is None else argv)
+    if arguments and arguments[0] in NOT_YET and not {"-h", "--help"} & set(arguments):
+        err.print(f"asis: '{arguments[0]}' is not available yet: {NOT_YET[arguments[0]]} is still being built",
+                  markup=False)
+        return 2
+    args = parser.parse_args(arguments)
     try:
         return int(args.run(args) or 0)
     except AsisError as error:
@@ -111,6 +115,17 @@ def _parser() -> argparse.ArgumentParser:
     show.add_argument("folder", type=Path, nargs="?")
     show.set_defaults(run=_library_show)
 
+    export = commands.add_parser("export", help="export confirmed components as IFC (USD and BCF to come)")
+    export.add_argument("project", type=Path, nargs="?", help="project folder (its detections.json)")
+    export.add_argument("--detections", type=Path, help="one shot: a detections file instead of a project")
+    export.add_argument("--library", type=Path, help="library giving each type its IFC class (default: bundled)")
+    export.add_argument("--ifc", type=Path, help="IFC file to write")
+    export.add_argument("--schema", choices=("IFC4", "IFC4X3"), default="IFC4")
+    export.add_argument("--usd", type=Path, help="USD file to write (not available yet)")
+    export.add_argument("--bcf", type=Path, help="BCF file to write (not available yet)")
+    export.add_argument("--all", action="store_true", help="proposed detections too, not only confirmed ones")
+    export.set_defaults(run=_export)
+
     example = commands.add_parser("example", help="generate an example building project")
     example.add_argument("folder", type=Path)
     example.add_argument("--seed", type=int, default=0)
@@ -122,9 +137,7 @@ def _parser() -> argparse.ArgumentParser:
     example.set_defaults(run=_example)
 
     for name, what in NOT_YET.items():
-        later = commands.add_parser(name, help=f"{what} (not available yet)")
-        later.add_argument("rest", nargs=argparse.REMAINDER)
-        later.set_defaults(run=_not_yet(name, what))
+        commands.add_parser(name, help=f"{what} (not available yet)")
     return parser
 
 
@@ -341,6 +354,40 @@ def _report_backgrounds(folder: Path) -> tuple[dict, float]:
     return {image.record.id: image.rgb for image in wall_set.images}, project.record.ortho.pixel_size_m
 
 
+def _export(args: argparse.Namespace) -> int:
+    from pipeline.bim.ifc import build_ifc, write_ifc
+    from pipeline.evaluate import read_json_model
+    from pipeline.library import load_library
+    from pipeline.models import DetectionsFile
+
+    if args.usd is not None or args.bcf is not None:
+        raise AsisError("USD and BCF export are not available yet; use --ifc")
+    if args.ifc is None:
+        raise AsisError("nothing to export: give --ifc OUT.ifc")
+    if (args.project is None) == (args.detections is None):
+        raise AsisError("give either a PROJECT or --detections FILE.json")
+    library_folder = args.library
+    if args.project is not None:
+        project = open_project(args.project)
+        source = project.folder / "detections.json"
+        library_folder = library_folder or project.library_folder
+        name = project.record.name
+    else:
+        source, name = args.detections, args.detections.stem
+    document = read_json_model(source, DetectionsFile, "detections file")
+    statuses = ("confirmed", "proposed") if args.all else ("confirmed",)
+    chosen = [d for d in document.detections if d.status in statuses]  # type: ignore[attr-defined]
+    model = build_ifc(document.walls, chosen, load_library(library_folder), schema=args.schema,  # type: ignore
+                      project_name=name)
+    write_ifc(args.ifc, model)
+    out.print(f"wrote {args.ifc}: {len(document.walls)} walls, {len(chosen)} components ({args.schema})",  # type: ignore
+              markup=False)
+    if not chosen:
+        err.print("asis: warning: no confirmed detections (review them, or export proposed ones with --all)",
+                  markup=False)
+    return 0
+
+
 def _library_add_image(args: argparse.Namespace) -> int:
     from pipeline.library import add_image
 
@@ -407,13 +454,6 @@ def _build_example(folder: Path, **options: object) -> Project:
     out.print(f"asis: {len(project.record.scans)} stations, {points:,} points in {time.monotonic() - started:.1f} s",
               markup=False)
     return project
-
-
-def _not_yet(name: str, what: str) -> Callable[[argparse.Namespace], int]:
-    def run(_: argparse.Namespace) -> int:
-        raise AsisError(f"'{name}' is not available yet: {what} is still being built")
-
-    return run
 
 
 if __name__ == "__main__":

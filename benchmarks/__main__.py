@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from benchmarks import detection, ingest, walls
+from benchmarks import bim, detection, ingest, walls
 
 OUT = Path("bench-out")
 
@@ -15,3 +15,4 @@ if __name__ == "__main__":
     detection.accuracy(OUT)
     detection.wall_speed(OUT)
     detection.files_to_detections(OUT)
+    bim.ifc_export()

@@ -52,8 +52,10 @@ def test_init_then_info(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
 
 
 def test_commands_still_to_come_say_so(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["export", "project", "--ifc", "out.ifc"]) == 2
+    assert main(["check", "--design", "d.ifc"]) == 2
     assert "not available yet" in capsys.readouterr().err
+    assert main(["export", "--detections", "d.json", "--usd", "out.usda"]) == 2
+    assert "USD and BCF export are not available yet" in capsys.readouterr().err
 
 
 def test_console_script_help() -> None:
@@ -121,3 +123,24 @@ def test_library_add_image_and_show(tmp_path: Path, capsys: pytest.CaptureFixtur
                  str(tmp_path / "lib")]) == 0
     assert main(["library", "show", str(tmp_path / "lib")]) == 0
     assert "red_sign: 150 × 150 × 2 mm, IfcSign.PICTORAL" in capsys.readouterr().out
+
+
+def test_export_one_shot_ifc(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    import ifcopenshell
+
+    detections = tmp_path / "d.json"
+    wall = {"id": "A", "origin": [0, 0, 0], "u": [1, 0, 0], "v": [0, 0, 1], "normal": [0, -1, 0], "width": 3,
+            "height": 2.5}
+    row = {"id": "d-1", "type": "socket_2gang", "wall": "A", "center": [1, 0, 0.3], "u": 1, "v": 0.3, "width": 0.157,
+           "height": 0.086, "score": 0.8, "rho_depth": 0.8, "rho_colour": None, "alpha": 0.5, "source": "depth",
+           "status": "confirmed"}
+    detections.write_text(json.dumps({"walls": [wall], "detections": [row, row | {"id": "d-2", "status": "proposed"}]}))
+    out = tmp_path / "out.ifc"
+    assert main(["export", "--detections", str(detections), "--ifc", str(out)]) == 0
+    assert len(ifcopenshell.open(str(out)).by_type("IfcOutlet")) == 1
+    assert main(["export", "--detections", str(detections), "--ifc", str(out), "--all", "--schema", "IFC4X3"]) == 0
+    assert len(ifcopenshell.open(str(out)).by_type("IfcOutlet")) == 2
+    assert main(["export", "--detections", str(tmp_path / "absent.json"), "--ifc", str(out)]) == 2
+    assert "absent.json: no such detections file" in capsys.readouterr().err

@@ -1,0 +1,30 @@
+"""BIM benchmarks (issue: BIM exchange). Target: IFC export of 1,000 elements in < 5 s."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from pipeline.bim.ifc import build_ifc
+from pipeline.library import load_library
+from pipeline.models import Detection
+
+
+def ifc_export(count: int = 1000) -> None:
+    walls = [{"id": f"W{k}", "origin": [float(k), 0.0, 0.0], "u": [1.0, 0.0, 0.0], "v": [0, 0, 1],
+              "normal": [0.0, -1.0, 0.0], "width": 1.0, "height": 2.7} for k in range(20)]
+    kinds = load_library().names
+    rng = np.random.default_rng(0)
+    detections = []
+    for k in range(count):
+        wall = k % len(walls)
+        u, v = float(rng.uniform(0.1, 0.9)), float(rng.uniform(0.2, 2.0))
+        detections.append(Detection(id=f"d-{k}", type=kinds[k % len(kinds)], wall=f"W{wall}",
+                                    center=(wall + u, 0.0, v), u=u, v=v, width=0.086, height=0.086, score=0.9,
+                                    rho_depth=0.9, alpha=0.5, source="depth", status="confirmed"))
+    started = time.perf_counter()
+    model = build_ifc(walls, detections, load_library())
+    built = time.perf_counter() - started
+    print(f"\n== IFC export of {count:,} elements on {len(walls)} walls ==")
+    print(f"{built:.2f} s to build ({len(model.by_type('IfcRoot')):,} rooted entities); target < 5 s")

@@ -1,0 +1,1 @@
+"""BIM exchange: IFC (and later USD and BCF) written through the maintained libraries' own APIs."""

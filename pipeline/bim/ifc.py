@@ -1,0 +1,200 @@
+"""IFC export of surveyed walls and components, written through `ifcopenshell.api` calls.
+
+Each wall becomes an `IfcWall` with a box body behind its scanned face; each component its library class
+and predefined type (IFC4 has no IfcSign: signs become IfcBuildingElementProxy USERDEFINED "SAFETYSIGN"),
+placed on the wall face with a box body of its size, contained in the storey, connected to its wall
+(IfcRelConnectsElements), grouped in an IfcGroup "AS_IS_SURVEY", with the standard pset's Status EXISTING
+and our own pset `ASIS_Survey`. GlobalIds derive from the project name and the detection id, so exporting
+the same project again gives the same ids.
+"""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
+
+import ifcopenshell
+import ifcopenshell.api.aggregate
+import ifcopenshell.api.context
+import ifcopenshell.api.geometry
+import ifcopenshell.api.group
+import ifcopenshell.api.project
+import ifcopenshell.api.pset
+import ifcopenshell.api.root
+import ifcopenshell.api.spatial
+import ifcopenshell.api.unit
+import ifcopenshell.guid
+import ifcopenshell.util.pset
+import numpy as np
+
+from pipeline import atomic
+from pipeline.errors import AsisError
+from pipeline.library import Library
+from pipeline.models import Detection
+
+SURVEY_PSET = "ASIS_Survey"
+SURVEY_GROUP = "AS_IS_SURVEY"
+WALL_THICKNESS_M = 0.1
+SCHEMAS = ("IFC4", "IFC4X3")
+_USERDEFINED_NAMES = {"IfcFireSuppressionTerminal": "FIREEXTINGUISHER", "IfcSign": "SAFETYSIGN"}
+_NAMESPACE = uuid.UUID("5f0c5a4e-8f0b-4b7e-9b4a-6173697301aa")
+
+
+def stable_guid(*parts: str) -> str:
+    """A compressed IFC GlobalId that depends only on `parts`."""
+    return ifcopenshell.guid.compress(uuid.uuid5(_NAMESPACE, "|".join(parts)).hex)
+
+
+def ifc_class_for(kind: str, library: Library, schema: str) -> tuple[str, str, str | None]:
+    """(class, predefined type, ObjectType) of a detection type in `schema` (a schema identifier)."""
+    entry = library.entry(kind)
+    if entry is None:
+        return "IfcBuildingElementProxy", "USERDEFINED", kind
+    ifc_class, predefined = entry.ifc_class, entry.predefined_type
+    if ifc_class == "IfcSign" and schema.startswith("IFC4") and not schema.startswith("IFC4X3"):
+        return "IfcBuildingElementProxy", "USERDEFINED", "SAFETYSIGN"
+    try:
+        ifcopenshell.ifcopenshell_wrapper.schema_by_name(schema).declaration_by_name(ifc_class)
+    except (RuntimeError, KeyError):
+        return "IfcBuildingElementProxy", "USERDEFINED", kind
+    object_type = _USERDEFINED_NAMES.get(ifc_class, kind.upper()) if predefined == "USERDEFINED" else None
+    return ifc_class, predefined, object_type
+
+
+def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: Library, *, schema: str = "IFC4",
+              project_name: str = "asis survey") -> ifcopenshell.file:
+    if schema not in SCHEMAS:
+        raise AsisError(f"unsupported IFC schema {schema!r}; use one of {', '.join(SCHEMAS)}")
+    model = ifcopenshell.api.project.create_file(version=schema)
+    project = ifcopenshell.api.root.create_entity(model, ifc_class="IfcProject", name=project_name)
+    project.GlobalId = stable_guid(project_name, "project")
+    metre = ifcopenshell.api.unit.add_si_unit(model, unit_type="LENGTHUNIT")
+    square = ifcopenshell.api.unit.add_si_unit(model, unit_type="AREAUNIT")
+    cubic = ifcopenshell.api.unit.add_si_unit(model, unit_type="VOLUMEUNIT")
+    ifcopenshell.api.unit.assign_unit(model, units=[metre, square, cubic])
+    model_context = ifcopenshell.api.context.add_context(model, context_type="Model")
+    body = ifcopenshell.api.context.add_context(model, context_type="Model", context_identifier="Body",
+                                               target_view="MODEL_VIEW", parent=model_context)
+    site = _spatial(model, "IfcSite", "Site", project_name)
+    building = _spatial(model, "IfcBuilding", "Building", project_name)
+    storey = _spatial(model, "IfcBuildingStorey", "Storey", project_name)
+    ifcopenshell.api.aggregate.assign_object(model, products=[site], relating_object=project)
+    ifcopenshell.api.aggregate.assign_object(model, products=[building], relating_object=site)
+    ifcopenshell.api.aggregate.assign_object(model, products=[storey], relating_object=building)
+
+    ifc_walls = {}
+    for wall in walls:
+        element = ifcopenshell.api.root.create_entity(model, ifc_class="IfcWall", name=wall["id"])
+        element.GlobalId = stable_guid(project_name, "wall", wall["id"])
+        shape = ifcopenshell.api.geometry.add_wall_representation(
+            model, context=body, length=wall["width"], height=wall["height"], thickness=WALL_THICKNESS_M)
+        ifcopenshell.api.geometry.assign_representation(model, product=element, representation=shape)
+        u, normal = np.asarray(wall["u"], float), np.asarray(wall["normal"], float)
+        ifcopenshell.api.geometry.edit_object_placement(
+            model, product=element, matrix=_frame(np.asarray(wall["origin"], float), u, -normal), is_si=True)
+        ifc_walls[wall["id"]] = element
+    components = []
+    for detection in detections:
+        components.append(_component(model, body, detection, walls, ifc_walls, library, model.schema_identifier,
+                                     project_name))
+    products = list(ifc_walls.values()) + components
+    if products:
+        ifcopenshell.api.spatial.assign_container(model, products=products, relating_structure=storey)
+    if components:
+        survey = ifcopenshell.api.group.add_group(model, name=SURVEY_GROUP, description="asis as-is survey")
+        survey.GlobalId = stable_guid(project_name, "group")
+        ifcopenshell.api.group.assign_group(model, products=components, group=survey)
+    _settle_ids(model, project_name, {e.GlobalId for e in [project, site, building, storey, *products]})
+    return model
+
+
+def _settle_ids(model: ifcopenshell.file, project_name: str, fixed: set[str]) -> None:
+    """Give every other rooted entity (relationships, property sets) an id derived from what it links."""
+    seen: dict[str, int] = {}
+    roots = model.by_type("IfcRoot")
+    # relationships last: their ids derive from the (by then settled) ids of what they relate
+    for entity in sorted(roots, key=lambda e: e.is_a("IfcRelationship")):
+        if entity.GlobalId in fixed:
+            continue
+        linked = sorted(_linked_ids(entity))
+        key = "|".join([entity.is_a(), str(getattr(entity, "Name", "") or ""), *linked])
+        seen[key] = seen.get(key, 0) + 1
+        entity.GlobalId = stable_guid(project_name, key, str(seen[key]))
+
+
+def _linked_ids(entity) -> list[str]:
+    ids = []
+    for value in entity:
+        items = value if isinstance(value, tuple) else (value,)
+        ids += [v.GlobalId for v in items if isinstance(v, ifcopenshell.entity_instance) and v.is_a("IfcRoot")]
+    if entity.is_a("IfcPropertySet"):
+        ids += [o.GlobalId for rel in entity.DefinesOccurrence for o in rel.RelatedObjects]
+    return ids
+
+
+def write_ifc(path: Path, model: ifcopenshell.file) -> None:
+    """Write atomically: a reader never sees half a model."""
+    with atomic.atomic_path(path) as temporary:
+        model.write(str(temporary))
+
+
+def _spatial(model: ifcopenshell.file, ifc_class: str, name: str, project_name: str):
+    element = ifcopenshell.api.root.create_entity(model, ifc_class=ifc_class, name=name)
+    element.GlobalId = stable_guid(project_name, ifc_class)
+    return element
+
+
+def _frame(origin: np.ndarray, x_axis: np.ndarray, y_axis: np.ndarray) -> np.ndarray:
+    """A right-handed placement matrix with the given X and Y axes (Z = X × Y)."""
+    matrix = np.eye(4)
+    matrix[:3, 0], matrix[:3, 1], matrix[:3, 2], matrix[:3, 3] = x_axis, y_axis, np.cross(x_axis, y_axis), origin
+    return matrix
+
+
+def _component(model, body, detection: Detection, walls: Sequence[dict], ifc_walls: dict, library: Library,
+               schema: str, project_name: str):
+    ifc_class, predefined, object_type = ifc_class_for(detection.type, library, schema)
+    element = ifcopenshell.api.root.create_entity(model, ifc_class=ifc_class, predefined_type=predefined,
+                                                  name=detection.type)
+    element.GlobalId = stable_guid(project_name, "element", detection.id)
+    if object_type is not None:
+        element.ObjectType = object_type
+    entry = library.entry(detection.type)
+    depth = (entry.size_mm[2] / 1000) if entry is not None else 0.02
+    wall = next((w for w in walls if w["id"] == detection.wall), None)
+    normal = np.asarray(wall["normal"], float) if wall else np.array([0.0, -1.0, 0.0])
+    u = np.asarray(wall["u"], float) if wall else np.array([1.0, 0.0, 0.0])
+    corner = np.asarray(detection.center, float) - u * detection.width / 2 - np.array([0, 0, detection.height / 2])
+    # X along the normal (depth out of the wall), Y along u (width), Z up: a right-handed frame
+    shape = ifcopenshell.api.geometry.add_wall_representation(
+        model, context=body, length=max(depth, 0.001), height=detection.height, thickness=detection.width)
+    ifcopenshell.api.geometry.assign_representation(model, product=element, representation=shape)
+    ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=_frame(corner, normal, u),
+                                                    is_si=True)
+    host = ifc_walls.get(detection.wall)
+    if host is not None:
+        ifcopenshell.api.geometry.connect_element(model, relating_element=host, related_element=element,
+                                                  description="HOSTED_ON_WALL")
+    _status_pset(model, element, schema)
+    survey = ifcopenshell.api.pset.add_pset(model, product=element, name=SURVEY_PSET)
+    properties = {"Confidence": float(detection.score), "Alpha": float(detection.alpha),
+                  "Source": detection.source, "ReviewStatus": detection.status,
+                  "DetectionId": detection.id, "HostWallGlobalId": host.GlobalId if host is not None else "",
+                  "Reviewer": "", "ReviewedAt": "", "ScansSeenIn": ""}
+    if detection.rho_depth is not None:
+        properties["RhoDepth"] = float(detection.rho_depth)
+    if detection.rho_colour is not None:
+        properties["RhoColour"] = float(detection.rho_colour)
+    ifcopenshell.api.pset.edit_pset(model, pset=survey, properties=properties)
+    return element
+
+
+def _status_pset(model, element, schema: str) -> None:
+    """Status EXISTING in the first standard Common pset of the class that defines Status."""
+    template = ifcopenshell.util.pset.get_template(schema)
+    for candidate in template.get_applicable(element.is_a(), pset_only=True):
+        if candidate.Name.endswith("Common") and any(p.Name == "Status" for p in candidate.HasPropertyTemplates):
+            pset = ifcopenshell.api.pset.add_pset(model, product=element, name=candidate.Name)
+            ifcopenshell.api.pset.edit_pset(model, pset=pset, properties={"Status": ["EXISTING"]})
+            return

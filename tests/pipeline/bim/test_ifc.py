@@ -1,0 +1,122 @@
+"""IFC export: valid against the schema and its rules, positions round-trip, ids stable, IDS satisfied."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import ifcopenshell
+import ifcopenshell.util.element
+import ifcopenshell.util.placement
+import ifcopenshell.validate
+import numpy as np
+import pytest
+
+from pipeline.bim.ifc import SURVEY_GROUP, SURVEY_PSET, build_ifc, write_ifc
+from pipeline.library import load_library
+from pipeline.models import Detection
+
+WALLS = [
+    {"id": "W1", "origin": [4.0, 0.0, 0.0], "u": [-1.0, 0.0, 0.0], "v": [0, 0, 1], "normal": [0.0, 1.0, 0.0],
+     "width": 4.0, "height": 2.7},
+    {"id": "W2", "origin": [0.0, 0.0, 0.0], "u": [0.0, 1.0, 0.0], "v": [0, 0, 1], "normal": [1.0, 0.0, 0.0],
+     "width": 3.0, "height": 2.7},
+]
+
+
+def _detections() -> list[Detection]:
+    rows = [("socket_1gang", "W1", 1.2, 0.3), ("switch_1gang", "W1", 2.5, 1.05), ("extinguisher", "W2", 1.0, 0.7),
+            ("exit_sign", "W2", 2.0, 2.2), ("call_point", "W2", 0.5, 1.4), ("smoke_detector", "W1", 3.0, 2.0)]
+    detections = []
+    for k, (kind, wall_id, u, v) in enumerate(rows):
+        wall = next(w for w in WALLS if w["id"] == wall_id)
+        centre = np.add(wall["origin"], np.multiply(u, wall["u"])) + np.array([0, 0, v])
+        detections.append(Detection(id=f"d-{k}", type=kind, wall=wall_id, center=tuple(centre), u=u, v=v,
+                                    width=0.086, height=0.086, score=0.9, rho_depth=0.9, rho_colour=0.8, alpha=1.0,
+                                    source="both", status="confirmed"))
+    return detections
+
+
+@pytest.fixture(params=["IFC4", "IFC4X3"])
+def exported(request, tmp_path: Path):
+    path = tmp_path / "survey.ifc"
+    write_ifc(path, build_ifc(WALLS, _detections(), load_library(), schema=request.param, project_name="test"))
+    return request.param, path
+
+
+def test_zero_validation_issues(exported) -> None:
+    _, path = exported
+    logger = ifcopenshell.validate.json_logger()
+    ifcopenshell.validate.validate(ifcopenshell.open(str(path)), logger, express_rules=True)
+    assert logger.statements == []
+
+
+def test_classes_relationships_and_psets(exported) -> None:
+    schema, path = exported
+    model = ifcopenshell.open(str(path))
+    outlet = model.by_type("IfcOutlet")[0]
+    assert outlet.PredefinedType == "POWEROUTLET"
+    assert model.by_type("IfcSwitchingDevice")[0].PredefinedType == "TOGGLESWITCH"
+    assert model.by_type("IfcAlarm")[0].PredefinedType == "BREAKGLASSBUTTON"
+    extinguisher = model.by_type("IfcFireSuppressionTerminal")[0]
+    assert extinguisher.PredefinedType == "USERDEFINED" and extinguisher.ObjectType == "FIREEXTINGUISHER"
+    if schema == "IFC4X3":
+        assert model.by_type("IfcSign")[0].PredefinedType == "PICTORAL"
+    else:
+        sign = [p for p in model.by_type("IfcBuildingElementProxy") if p.ObjectType == "SAFETYSIGN"]
+        assert sign and sign[0].PredefinedType == "USERDEFINED"
+    unknown = [p for p in model.by_type("IfcBuildingElementProxy") if p.ObjectType == "smoke_detector"]
+    assert len(unknown) == 1
+    components = [e for e in model.by_type("IfcElement") if not e.is_a("IfcWall")]
+    assert len(components) == 6
+    group = [g for g in model.by_type("IfcGroup") if g.Name == SURVEY_GROUP][0]
+    members = {e.GlobalId for rel in group.IsGroupedBy for e in rel.RelatedObjects}
+    assert members == {e.GlobalId for e in components}
+    for element in components:
+        assert ifcopenshell.util.element.get_container(element).is_a("IfcBuildingStorey")
+        psets = ifcopenshell.util.element.get_psets(element)
+        assert SURVEY_PSET in psets and psets[SURVEY_PSET]["ReviewStatus"] == "confirmed"
+        assert any(name.startswith("Pset_") and values.get("Status") == ["EXISTING"] for name, values in psets.items())
+        connections = [r for r in model.by_type("IfcRelConnectsElements") if r.RelatedElement == element]
+        assert len(connections) == 1 and connections[0].RelatingElement.is_a("IfcWall")
+        assert psets[SURVEY_PSET]["HostWallGlobalId"] == connections[0].RelatingElement.GlobalId
+
+
+def test_positions_read_back_within_a_millimetre(exported) -> None:
+    _, path = exported
+    model = ifcopenshell.open(str(path))
+    by_id = {d.id: d for d in _detections()}
+    for element in model.by_type("IfcElement"):
+        if element.is_a("IfcWall"):
+            continue
+        detection = by_id[ifcopenshell.util.element.get_psets(element)[SURVEY_PSET]["DetectionId"]]
+        matrix = ifcopenshell.util.placement.get_local_placement(element.ObjectPlacement)
+        wall = next(w for w in WALLS if w["id"] == detection.wall)
+        centre = matrix[:3, 3] + np.multiply(detection.width / 2, wall["u"]) + [0, 0, detection.height / 2]
+        assert np.abs(centre - detection.center).max() < 0.001
+
+
+def test_global_ids_are_stable(tmp_path: Path) -> None:
+    first = build_ifc(WALLS, _detections(), load_library(), project_name="same")
+    again = build_ifc(WALLS, _detections(), load_library(), project_name="same")
+    ids = sorted(e.GlobalId for e in first.by_type("IfcRoot"))
+    assert ids == sorted(e.GlobalId for e in again.by_type("IfcRoot"))
+    other = build_ifc(WALLS, _detections(), load_library(), project_name="other")
+    assert not set(ids) & {e.GlobalId for e in other.by_type("IfcElement")}
+
+
+def test_our_ids_passes(exported) -> None:
+    from ifctester import ids, reporter
+
+    schema, path = exported
+    specification = ids.Ids(title="asis survey components")
+    survey = ids.Specification(name="survey provenance and status", ifcVersion=[schema])
+    survey.applicability.append(ids.PartOf(name="IFCGROUP", relation="IFCRELASSIGNSTOGROUP"))
+    for name in ("Confidence", "ReviewStatus", "Source", "HostWallGlobalId"):
+        survey.requirements.append(ids.Property(propertySet=SURVEY_PSET, baseName=name, cardinality="required"))
+    survey.requirements.append(ids.Property(propertySet=ids.Restriction(options={"pattern": "Pset_.*Common"}),
+                                            baseName="Status", value="EXISTING", cardinality="required"))
+    specification.specifications.append(survey)
+    specification.validate(ifcopenshell.open(str(path)))
+    report = reporter.Json(specification).report()
+    assert report["status"] is True, report
+    assert survey.applicable_entities and len(survey.applicable_entities) == 6
