@@ -22,9 +22,7 @@ from pipeline.progress import Progress
 from pipeline.project import Project, create_project, is_project, open_project
 
 DEFAULT_DEMO_FOLDER = Path("examples/demo-project")
-NOT_YET = {
-    "check": "Scan-vs-BIM checking",
-}
+NOT_YET: dict[str, str] = {}
 
 err = Console(stderr=True, highlight=False, soft_wrap=True)
 out = Console(highlight=False, soft_wrap=True)
@@ -125,6 +123,15 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--bcf", type=Path, help="BCF file to write (not available yet)")
     export.add_argument("--all", action="store_true", help="proposed detections too, not only confirmed ones")
     export.set_defaults(run=_export)
+
+    check = commands.add_parser("check", help="Scan-vs-BIM: compare detections with an as-designed IFC model")
+    check.add_argument("--design", type=Path, required=True, help="as-designed IFC (IFC2X3, IFC4, IFC4X3)")
+    check.add_argument("--detections", type=Path, required=True)
+    check.add_argument("--out", type=Path, required=True, help="report JSON")
+    check.add_argument("--library", type=Path, help="library mapping IFC classes to types (default: bundled)")
+    check.add_argument("--tolerance-mm", type=float, default=50.0)
+    check.add_argument("--bcf", type=Path, help="BCF issues (not available yet)")
+    check.set_defaults(run=_check)
 
     example = commands.add_parser("example", help="generate an example building project")
     example.add_argument("folder", type=Path)
@@ -385,6 +392,31 @@ def _export(args: argparse.Namespace) -> int:
     if not chosen:
         err.print("asis: warning: no confirmed detections (review them, or export proposed ones with --all)",
                   markup=False)
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    import json
+
+    from pipeline.bim.check import check
+    from pipeline.bim.design import read_design
+    from pipeline.evaluate import read_json_model
+    from pipeline.library import load_library
+    from pipeline.models import DetectionsFile
+
+    if args.bcf is not None:
+        raise AsisError("BCF output is not available yet; drop --bcf")
+    if args.tolerance_mm <= 0:
+        raise AsisError(f"--tolerance-mm must be positive, got {args.tolerance_mm:g}")
+    detections = read_json_model(args.detections, DetectionsFile, "detections file")
+    design = read_design(args.design, load_library(args.library))
+    result = check(design, detections, args.tolerance_mm)  # type: ignore[arg-type]
+    atomic.write_text(args.out, json.dumps(result.report(), indent=1) + "\n")
+    out.print(f"{args.design.name} ({design.schema}): {len(design.components)} designed components — "
+              f"{len(result.found)} found, {len(result.displaced)} displaced, {len(result.missing)} missing; "
+              f"{len(result.extra)} extra detections; report in {args.out}", markup=False)
+    for reason in result.skipped:
+        err.print(f"asis: skipped {reason}", markup=False)
     return 0
 
 

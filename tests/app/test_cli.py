@@ -52,8 +52,6 @@ def test_init_then_info(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
 
 
 def test_commands_still_to_come_say_so(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["check", "--design", "d.ifc"]) == 2
-    assert "not available yet" in capsys.readouterr().err
     assert main(["export", "--detections", "d.json", "--usd", "out.usda"]) == 2
     assert "USD and BCF export are not available yet" in capsys.readouterr().err
 

@@ -27,11 +27,14 @@ def _detections() -> list[Detection]:
     rows = [("socket_1gang", "W1", 1.2, 0.3), ("switch_1gang", "W1", 2.5, 1.05), ("extinguisher", "W2", 1.0, 0.7),
             ("exit_sign", "W2", 2.0, 2.2), ("call_point", "W2", 0.5, 1.4), ("smoke_detector", "W1", 3.0, 2.0)]
     detections = []
+    library = load_library()
     for k, (kind, wall_id, u, v) in enumerate(rows):
         wall = next(w for w in WALLS if w["id"] == wall_id)
         centre = np.add(wall["origin"], np.multiply(u, wall["u"])) + np.array([0, 0, v])
+        entry = library.entry(kind)
+        width, height = (entry.size_mm[0] / 1000, entry.size_mm[1] / 1000) if entry else (0.1, 0.1)
         detections.append(Detection(id=f"d-{k}", type=kind, wall=wall_id, center=tuple(centre), u=u, v=v,
-                                    width=0.086, height=0.086, score=0.9, rho_depth=0.9, rho_colour=0.8, alpha=1.0,
+                                    width=width, height=height, score=0.9, rho_depth=0.9, rho_colour=0.8, alpha=1.0,
                                     source="both", status="confirmed"))
     return detections
 

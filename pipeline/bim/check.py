@@ -1,0 +1,84 @@
+"""Scan-vs-BIM (DESIGN.md §4.1 `asis check`): designed components found, displaced or missing; extra ones.
+
+A designed element is *found* when a detection of the same type lies within the tolerance of it (distance
+along the face of the detection's wall), *displaced*
+when the nearest one of its type lies beyond the tolerance but within `displaced_factor` times it (it was
+mounted elsewhere on the wall), else *missing*; detections matched to no designed element are *extra*.
+Pairs are taken closest first. Δ1 is the horizontal offset along the wall (along the detection's wall u when
+known), Δ2 the vertical one, both in mm. Rejected detections are ignored.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.bim.design import Design
+from pipeline.models import Detection, DetectionsFile
+
+DISPLACED_FACTOR = 10.0
+
+
+@dataclass
+class CheckResult:
+    found: list[dict]
+    displaced: list[dict]
+    missing: list[dict]
+    extra: list[dict]
+    skipped: list[str]
+
+    def report(self) -> dict:
+        return {"found": self.found, "displaced": self.displaced, "missing": self.missing, "extra": self.extra,
+                "skipped": self.skipped}
+
+
+def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0) -> CheckResult:
+    walls = {w["id"]: w for w in detections.walls}
+    kept = [d for d in detections.detections if d.status != "rejected"]
+    reach = tolerance_mm / 1000 * DISPLACED_FACTOR
+    pairs = []
+    for i, element in enumerate(design.components):
+        for j, det in enumerate(kept):
+            if det.type != element.type:
+                continue
+            distance = _in_plane_distance(element.center, det, walls)
+            if distance <= reach:
+                pairs.append((distance, i, j))
+    used_design, used_detection = set(), set()
+    found, displaced = [], []
+    for distance, i, j in sorted(pairs):
+        if i in used_design or j in used_detection:
+            continue
+        used_design.add(i)
+        used_detection.add(j)
+        element, det = design.components[i], kept[j]
+        d1, d2 = _offsets(element.center, det, walls)
+        row = {"global_id": element.global_id, "type": element.type, "detection": det.id, "d1_mm": round(d1, 1),
+               "d2_mm": round(d2, 1)}
+        (found if distance * 1000 <= tolerance_mm else displaced).append(row)
+    missing = [{"global_id": e.global_id, "type": e.type, "center": [round(float(c), 4) for c in e.center]}
+               for i, e in enumerate(design.components) if i not in used_design]
+    extra = [{"detection": d.id, "type": d.type, "center": list(d.center)}
+             for j, d in enumerate(kept) if j not in used_detection]
+    return CheckResult(found, displaced, missing, extra, list(design.skipped))
+
+
+def _in_plane_distance(design_center: np.ndarray, det: Detection, walls: dict[str, dict]) -> float:
+    """Distance along the wall face: a designed body's centre sits in front of the plane, a detection on it."""
+    offset = np.asarray(det.center) - design_center
+    wall = walls.get(det.wall)
+    if wall is not None:
+        normal = np.asarray(wall["normal"], float)
+        offset = offset - (offset @ normal) * normal
+    return float(np.linalg.norm(offset))
+
+
+def _offsets(design_center: np.ndarray, det: Detection, walls: dict[str, dict]) -> tuple[float, float]:
+    offset = np.asarray(det.center) - design_center
+    wall = walls.get(det.wall)
+    if wall is not None:
+        horizontal = float(offset @ np.asarray(wall["u"], float))
+    else:
+        horizontal = float(np.linalg.norm(offset[:2]))
+    return horizontal * 1000, float(offset[2]) * 1000

@@ -1,0 +1,77 @@
+"""Scan-vs-BIM against as-designed models: our own small ones with components, and real ones read in place."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.bim.check import check
+from pipeline.bim.design import read_design
+from pipeline.bim.ifc import build_ifc, write_ifc
+from pipeline.errors import AsisError
+from pipeline.library import load_library
+from pipeline.models import Detection, DetectionsFile
+from tests.pipeline.bim.test_ifc import WALLS, _detections
+
+
+def _design(tmp_path: Path, detections: list[Detection], schema: str = "IFC4") -> Path:
+    path = tmp_path / f"design-{schema}.ifc"
+    write_ifc(path, build_ifc(WALLS, detections, load_library(), schema=schema, project_name="design"))
+    return path
+
+
+@pytest.mark.parametrize("schema", ["IFC4", "IFC4X3"])
+def test_found_displaced_missing_extra(tmp_path: Path, schema: str) -> None:
+    designed = [d for d in _detections() if d.type != "smoke_detector"]
+    design = read_design(_design(tmp_path, designed, schema), load_library())
+    assert sorted(e.type for e in design.components) == sorted(d.type for d in designed)
+    scanned = [d.model_copy() for d in designed]
+    scanned[0] = scanned[0].model_copy(update={"center": tuple(np.add(scanned[0].center, [0.02, 0, -0.01]))})
+    scanned[1] = scanned[1].model_copy(update={"center": tuple(np.add(scanned[1].center, [-0.3, 0, 0]))})
+    del scanned[2]  # the extinguisher is not on the wall
+    scanned.append(designed[0].model_copy(update={"id": "d-extra", "center": (1.0, 0.0, 2.0)}))
+    result = check(design, DetectionsFile(walls=WALLS, detections=scanned), tolerance_mm=50)
+    found = {row["type"]: row for row in result.found}
+    assert set(found) == {"socket_1gang", "exit_sign", "call_point"}
+    assert found["socket_1gang"]["d1_mm"] == pytest.approx(-20.0, abs=0.5)  # W1's u is −x
+    assert found["socket_1gang"]["d2_mm"] == pytest.approx(-10.0, abs=0.5)
+    assert [row["type"] for row in result.displaced] == ["switch_1gang"]
+    assert [row["type"] for row in result.missing] == ["extinguisher"]
+    assert [row["detection"] for row in result.extra] == ["d-extra"]
+    report = result.report()
+    assert set(report["found"][0]) == {"global_id", "type", "detection", "d1_mm", "d2_mm"}
+    assert set(report["missing"][0]) == {"global_id", "type", "center"}
+    assert set(report["extra"][0]) == {"detection", "type", "center"}
+
+
+def test_real_models_read_in_every_schema_and_unit(shared_data: Path) -> None:
+    library = load_library()
+    for name, schema, walls in (("AC20-FZK-Haus.ifc", "IFC4", 13), ("IfcOpenHouse_IFC4.ifc", "IFC4", 4),
+                                ("duplex.ifc", "IFC2X3", 57)):
+        design = read_design(shared_data / "ifc" / name, library)
+        assert design.schema == schema and len(design.walls) == walls
+        heights = [w.size[2] for w in design.walls if w.size is not None]
+        assert 2.0 < np.median(heights) < 6.0, f"{name}: wall heights in metres, whatever the file's units"
+
+
+def test_truncated_ifc_is_one_clear_error(shared_data: Path, tmp_path: Path) -> None:
+    broken = tmp_path / "cut.ifc"
+    broken.write_bytes((shared_data / "ifc" / "IfcOpenHouse_IFC4.ifc").read_bytes()[:5000])
+    with pytest.raises(AsisError, match="cut.ifc: not a readable IFC file"):
+        read_design(broken, load_library())
+
+
+def test_check_command_writes_the_contract_report(tmp_path: Path) -> None:
+    from app.cli import main
+
+    designed = [d for d in _detections() if d.type != "smoke_detector"]
+    detections = tmp_path / "d.json"
+    detections.write_text(DetectionsFile(walls=WALLS, detections=designed).model_dump_json())
+    out = tmp_path / "report.json"
+    assert main(["check", "--design", str(_design(tmp_path, designed)), "--detections", str(detections),
+                 "--out", str(out), "--tolerance-mm", "50"]) == 0
+    report = json.loads(out.read_text())
+    assert len(report["found"]) == len(designed) and not report["missing"] and not report["extra"]
