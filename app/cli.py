@@ -119,8 +119,11 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--library", type=Path, help="library giving each type its IFC class (default: bundled)")
     export.add_argument("--ifc", type=Path, help="IFC file to write")
     export.add_argument("--schema", choices=("IFC4", "IFC4X3"), default="IFC4")
-    export.add_argument("--usd", type=Path, help="USD file to write (not available yet)")
-    export.add_argument("--bcf", type=Path, help="BCF file to write (not available yet)")
+    export.add_argument("--usd", type=Path, help="USD file to write (.usda, .usdc or .usdz)")
+    export.add_argument("--points", type=int, default=0, metavar="N",
+                        help="with a project: add N scan points to the USD as a point cloud")
+    export.add_argument("--bcf", type=Path, help="BCF file with a topic per exported component")
+    export.add_argument("--bcf-version", choices=("2.1", "3.0"), default="3.0")
     export.add_argument("--all", action="store_true", help="proposed detections too, not only confirmed ones")
     export.set_defaults(run=_export)
 
@@ -130,7 +133,8 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--out", type=Path, required=True, help="report JSON")
     check.add_argument("--library", type=Path, help="library mapping IFC classes to types (default: bundled)")
     check.add_argument("--tolerance-mm", type=float, default=50.0)
-    check.add_argument("--bcf", type=Path, help="BCF issues (not available yet)")
+    check.add_argument("--bcf", type=Path, help="BCF file with one topic per missing, displaced or extra element")
+    check.add_argument("--bcf-version", choices=("2.1", "3.0"), default="3.0")
     check.set_defaults(run=_check)
 
     example = commands.add_parser("example", help="generate an example building project")
@@ -363,17 +367,17 @@ def _report_backgrounds(folder: Path) -> tuple[dict, float]:
 
 def _export(args: argparse.Namespace) -> int:
     from pipeline.bim.ifc import build_ifc, write_ifc
+    from pipeline.bim.usd import write_usd
     from pipeline.evaluate import read_json_model
     from pipeline.library import load_library
     from pipeline.models import DetectionsFile
 
-    if args.usd is not None or args.bcf is not None:
-        raise AsisError("USD and BCF export are not available yet; use --ifc")
-    if args.ifc is None:
-        raise AsisError("nothing to export: give --ifc OUT.ifc")
+    if args.ifc is None and args.usd is None and args.bcf is None:
+        raise AsisError("nothing to export: give --ifc OUT.ifc, --usd OUT.usda and/or --bcf OUT.bcf")
     if (args.project is None) == (args.detections is None):
         raise AsisError("give either a PROJECT or --detections FILE.json")
     library_folder = args.library
+    project = None
     if args.project is not None:
         project = open_project(args.project)
         source = project.folder / "detections.json"
@@ -384,11 +388,22 @@ def _export(args: argparse.Namespace) -> int:
     document = read_json_model(source, DetectionsFile, "detections file")
     statuses = ("confirmed", "proposed") if args.all else ("confirmed",)
     chosen = [d for d in document.detections if d.status in statuses]  # type: ignore[attr-defined]
-    model = build_ifc(document.walls, chosen, load_library(library_folder), schema=args.schema,  # type: ignore
-                      project_name=name)
-    write_ifc(args.ifc, model)
-    out.print(f"wrote {args.ifc}: {len(document.walls)} walls, {len(chosen)} components ({args.schema})",  # type: ignore
-              markup=False)
+    library = load_library(library_folder)
+    walls = document.walls  # type: ignore[attr-defined]
+    if args.ifc is not None:
+        write_ifc(args.ifc, build_ifc(walls, chosen, library, schema=args.schema, project_name=name))
+        out.print(f"wrote {args.ifc}: {len(walls)} walls, {len(chosen)} components ({args.schema})", markup=False)
+    if args.usd is not None:
+        textures, points = _usd_extras(project, args.points)
+        write_usd(args.usd, walls, chosen, library, textures=textures, points=points, project_name=name)
+        out.print(f"wrote {args.usd}: {len(walls)} walls ({len(textures)} textured), {len(chosen)} components",
+                  markup=False)
+    if args.bcf is not None:
+        from pipeline.bim.bcf import detection_issues, write_bcf
+
+        topics = write_bcf(args.bcf, detection_issues(chosen, name), walls, version=args.bcf_version,
+                           project_name=name)
+        out.print(f"wrote {args.bcf}: {topics} BCF {args.bcf_version} topics", markup=False)
     if not chosen:
         err.print("asis: warning: no confirmed detections (review them, or export proposed ones with --all)",
                   markup=False)
@@ -404,20 +419,43 @@ def _check(args: argparse.Namespace) -> int:
     from pipeline.library import load_library
     from pipeline.models import DetectionsFile
 
-    if args.bcf is not None:
-        raise AsisError("BCF output is not available yet; drop --bcf")
     if args.tolerance_mm <= 0:
         raise AsisError(f"--tolerance-mm must be positive, got {args.tolerance_mm:g}")
     detections = read_json_model(args.detections, DetectionsFile, "detections file")
     design = read_design(args.design, load_library(args.library))
     result = check(design, detections, args.tolerance_mm)  # type: ignore[arg-type]
     atomic.write_text(args.out, json.dumps(result.report(), indent=1) + "\n")
+    if args.bcf is not None:
+        from pipeline.bim.bcf import check_issues, write_bcf
+
+        centres = {e.global_id: e.center for e in design.components}
+        centres |= {d.id: d.center for d in detections.detections}  # type: ignore[attr-defined]
+        topics = write_bcf(args.bcf, check_issues(result, centres, args.detections.stem), detections.walls,  # type: ignore
+                           version=args.bcf_version, project_name=args.detections.stem)
+        out.print(f"{topics} BCF {args.bcf_version} topics in {args.bcf}", markup=False)
     out.print(f"{args.design.name} ({design.schema}): {len(design.components)} designed components — "
               f"{len(result.found)} found, {len(result.displaced)} displaced, {len(result.missing)} missing; "
               f"{len(result.extra)} extra detections; report in {args.out}", markup=False)
     for reason in result.skipped:
         err.print(f"asis: skipped {reason}", markup=False)
     return 0
+
+
+def _usd_extras(project: Project | None, point_count: int) -> tuple[dict, tuple | None]:
+    """A project's normalised orthoimages as wall textures, and a sample of its points, for the USD."""
+    if project is None:
+        return {}, None
+    textures, _ = _report_backgrounds(project.folder)
+    points = None
+    if point_count > 0:
+        from app.scene import preview_indices
+
+        scans = project.load_scans()
+        samples = preview_indices(np.array([s.n_points for s in scans]), point_count)
+        xyz = np.concatenate([np.asarray(s.xyz[k], np.float64) + project.offset for s, k in zip(scans, samples)])
+        rgb = np.concatenate([np.asarray(s.rgb[k]) for s, k in zip(scans, samples)])
+        points = (xyz, rgb)
+    return textures, points
 
 
 def _library_add_image(args: argparse.Namespace) -> int:

@@ -51,9 +51,9 @@ def test_init_then_info(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert main(["init", str(tmp_path / "proj"), "--scan", str(scan)]) == 2
 
 
-def test_commands_still_to_come_say_so(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["export", "--detections", "d.json", "--usd", "out.usda"]) == 2
-    assert "USD and BCF export are not available yet" in capsys.readouterr().err
+def test_export_needs_an_output(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["export", "--detections", "d.json"]) == 2
+    assert "nothing to export" in capsys.readouterr().err
 
 
 def test_console_script_help() -> None:
@@ -140,5 +140,8 @@ def test_export_one_shot_ifc(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert len(ifcopenshell.open(str(out)).by_type("IfcOutlet")) == 1
     assert main(["export", "--detections", str(detections), "--ifc", str(out), "--all", "--schema", "IFC4X3"]) == 0
     assert len(ifcopenshell.open(str(out)).by_type("IfcOutlet")) == 2
+    usd, bcf = tmp_path / "out.usda", tmp_path / "out.bcf"
+    assert main(["export", "--detections", str(detections), "--usd", str(usd), "--bcf", str(bcf), "--all"]) == 0
+    assert usd.is_file() and bcf.is_file()
     assert main(["export", "--detections", str(tmp_path / "absent.json"), "--ifc", str(out)]) == 2
     assert "absent.json: no such detections file" in capsys.readouterr().err

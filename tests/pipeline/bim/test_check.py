@@ -75,3 +75,11 @@ def test_check_command_writes_the_contract_report(tmp_path: Path) -> None:
                  "--out", str(out), "--tolerance-mm", "50"]) == 0
     report = json.loads(out.read_text())
     assert len(report["found"]) == len(designed) and not report["missing"] and not report["extra"]
+    detections.write_text(DetectionsFile(walls=WALLS, detections=designed[1:]).model_dump_json())
+    bcf = tmp_path / "issues.bcf"
+    assert main(["check", "--design", str(_design(tmp_path, designed)), "--detections", str(detections),
+                 "--out", str(out), "--bcf", str(bcf), "--bcf-version", "2.1"]) == 0
+    assert json.loads(out.read_text())["missing"][0]["type"] == designed[0].type
+    import zipfile
+
+    assert len([n for n in zipfile.ZipFile(bcf).namelist() if n.endswith("markup.bcf")]) == 1

@@ -1,0 +1,96 @@
+"""BCF issues from a Scan-vs-BIM check (BCF 2.1 or 3.0), written with bcf-client (IfcOpenShell's BCF library).
+
+One topic per missing, displaced or extra element, with a viewpoint looking at it and its IfcGuid selected
+(the design's GlobalId; for an extra element, the GlobalId our IFC export gives it), and a snapshot PNG: the
+wall drawn with the element marked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pipeline import atomic
+from pipeline.bim.check import CheckResult
+from pipeline.bim.ifc import stable_guid
+from pipeline.models import Detection
+
+_KINDS = (("missing", "Missing"), ("displaced", "Displaced"), ("extra", "Not in the design"))
+
+
+@dataclass(frozen=True)
+class Issue:
+    title: str
+    description: str
+    centre: np.ndarray
+    """World metres: where the viewpoint looks."""
+    guid: str
+    """IfcGuid selected in the viewpoint."""
+
+
+def check_issues(result: CheckResult, centres: dict[str, Sequence[float]], project_name: str) -> list[Issue]:
+    """One issue per missing, displaced or extra element; `centres` maps GlobalIds and detection ids."""
+    issues = []
+    for key, label in _KINDS:
+        for row in getattr(result, key):
+            guid = row.get("global_id") or stable_guid(project_name, "element", row["detection"])
+            centre = np.asarray(row.get("center") or centres[row.get("global_id") or row["detection"]], float)
+            issues.append(Issue(f"{label}: {row['type']}", _describe(key, row), centre, guid))
+    return issues
+
+
+def detection_issues(detections: Sequence[Detection], project_name: str) -> list[Issue]:
+    """One issue per surveyed element, selecting the GlobalId our IFC export gives it: for review elsewhere."""
+    return [Issue(f"Surveyed {d.type} ({d.status})", f"Detection {d.id} on wall {d.wall}, score {d.score:.2f}, "
+                  f"source {d.source}.", np.asarray(d.center, float), stable_guid(project_name, "element", d.id))
+            for d in detections]
+
+
+def write_bcf(path: Path, issues: Sequence[Issue], walls: Sequence[dict], *, version: str = "3.0",
+              project_name: str = "asis survey") -> int:
+    """A BCF file with one topic per issue (viewpoint at it, its element selected, a snapshot); atomically."""
+    if version == "2.1":
+        from bcf.v2.bcfxml import BcfXml
+        from bcf.v2.visinfo import VisualizationInfoHandler
+    else:
+        from bcf.v3.bcfxml import BcfXml
+        from bcf.v3.visinfo import VisualizationInfoHandler
+    bcf = BcfXml.create_new(project_name)
+    for issue in issues:
+        topic = bcf.add_topic(issue.title, issue.description, "asis", "Issue", "Open")
+        viewpoint = VisualizationInfoHandler.create_from_point_and_guids(issue.centre, issue.guid)
+        viewpoint.snapshot = _snapshot(issue.centre, walls, issue.title)
+        topic.add_visinfo_handler(viewpoint, snapshot_filename=f"{viewpoint.guid}.png")
+    with atomic.atomic_path(path) as temporary:
+        bcf.save(str(temporary))
+    return len(issues)
+
+
+def _describe(key: str, row: dict) -> str:
+    if key == "displaced":
+        return (f"Designed element {row['global_id']} was found {row['d1_mm']:+.0f} mm along the wall and "
+                f"{row['d2_mm']:+.0f} mm vertically from its designed place (detection {row['detection']}).")
+    if key == "missing":
+        return f"Designed element {row['global_id']} was not found in the scans."
+    return f"Detection {row['detection']} matches no element of the design."
+
+
+def _snapshot(centre: np.ndarray, walls: Sequence[dict], title: str) -> bytes:
+    """The nearest wall as a grey rectangle with the element marked: enough to see where to look."""
+    image = np.full((300, 500, 3), 245, np.uint8)
+    wall = min(walls, key=lambda w: abs((centre - np.asarray(w["origin"])) @ np.asarray(w["normal"])), default=None)
+    if wall is not None:
+        scale = min(460 / wall["width"], 220 / wall["height"])
+        top = 40 + int(220 - wall["height"] * scale)
+        cv2.rectangle(image, (20, top), (20 + int(wall["width"] * scale), 260), (200, 200, 200), -1)
+        u = float((centre - np.asarray(wall["origin"])) @ np.asarray(wall["u"]))
+        point = (20 + int(u * scale), 260 - int((centre[2] - wall["origin"][2]) * scale))
+        cv2.circle(image, point, 9, (30, 30, 220), 3)
+        cv2.putText(image, wall["id"], (24, top + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (80, 80, 80), 1, cv2.LINE_AA)
+    cv2.putText(image, title, (12, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (40, 40, 40), 1, cv2.LINE_AA)
+    ok, png = cv2.imencode(".png", image)
+    return png.tobytes()

@@ -1,0 +1,149 @@
+"""USD export of surveyed walls and components (Z up, metres), written through the pxr API of usd-core.
+
+`/World/Walls/<id>` is a quad textured with the wall's normalised orthoimage (UsdPreviewSurface) when one is
+given, `/World/Elements/<id>` a box of the component's size with custom attributes (IFC class, GlobalId —
+the same as in the IFC export —, confidence, status) and a semantic class label (UsdSemantics.LabelsAPI).
+A decimated point cloud may be added as `UsdGeom.Points` with display colours.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSemantics, UsdShade, UsdUtils, UsdValidation, Vt
+
+from pipeline import atomic
+from pipeline.bim.ifc import ifc_class_for, stable_guid
+from pipeline.errors import AsisError
+from pipeline.library import Library
+from pipeline.models import Detection
+
+SUFFIXES = (".usda", ".usdc", ".usdz")
+
+
+def write_usd(path: Path, walls: Sequence[dict], detections: Sequence[Detection], library: Library, *,
+              textures: dict[str, np.ndarray] | None = None, points: tuple[np.ndarray, np.ndarray] | None = None,
+              project_name: str = "asis survey") -> None:
+    """Write the stage atomically; textures (RGB uint8 per wall id) travel beside the file or inside a .usdz."""
+    path = Path(path)
+    if path.suffix.lower() not in SUFFIXES:
+        raise AsisError(f"{path.name}: USD output must end in {', '.join(SUFFIXES)}")
+    with tempfile.TemporaryDirectory(dir=path.parent if path.parent.exists() else None) as work:
+        folder = Path(work)
+        layer = folder / (path.stem + (".usdc" if path.suffix.lower() == ".usdz" else path.suffix.lower()))
+        stage = _build(layer, walls, detections, library, textures or {}, points, project_name, folder)
+        stage.GetRootLayer().Save()
+        if path.suffix.lower() == ".usdz":
+            packaged = folder / path.name
+            if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(layer)), str(packaged)):
+                raise AsisError(f"{path.name}: USDZ packaging failed")
+            atomic.write_bytes(path, packaged.read_bytes())
+            return
+        for texture in folder.glob("textures/*.png"):
+            (path.parent / "textures").mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(texture, path.parent / "textures" / texture.name)
+        atomic.write_bytes(path, layer.read_bytes())
+
+
+def validation_errors(path: Path) -> list[str]:
+    """Errors of every registered UsdValidation validator on the file (the wheel has no usdchecker)."""
+    stage = Usd.Stage.Open(str(path))
+    context = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+    errors = context.Validate(stage)
+    return [e.GetMessage() for e in errors if e.GetType() == UsdValidation.ValidationErrorType.Error]
+
+
+def _build(layer: Path, walls, detections, library: Library, textures, points, project_name: str,
+           folder: Path) -> Usd.Stage:
+    stage = Usd.Stage.CreateNew(str(layer))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    world = UsdGeom.Xform.Define(stage, "/World")
+    stage.SetDefaultPrim(world.GetPrim())
+    UsdGeom.Xform.Define(stage, "/World/Walls")
+    UsdGeom.Xform.Define(stage, "/World/Elements")
+    for wall in walls:
+        _wall(stage, wall, textures.get(wall["id"]), folder)
+    for detection in detections:
+        _element(stage, detection, walls, library, project_name)
+    if points is not None:
+        xyz, rgb = points
+        cloud = UsdGeom.Points.Define(stage, "/World/Scan")
+        cloud.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(xyz, np.float32)))
+        cloud.CreateWidthsAttr(Vt.FloatArray([0.01]))
+        colours = cloud.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex)
+        colours.Set(Vt.Vec3fArray.FromNumpy(np.asarray(rgb, np.float32) / 255.0))
+    return stage
+
+
+def _name(identifier: str) -> str:
+    return Tf.MakeValidIdentifier(identifier)
+
+
+def _wall(stage: Usd.Stage, wall: dict, texture: np.ndarray | None, folder: Path) -> None:
+    origin, u, v = (np.asarray(wall[k], float) for k in ("origin", "u", "v"))
+    corners = [origin, origin + u * wall["width"], origin + u * wall["width"] + v * wall["height"],
+               origin + v * wall["height"]]
+    mesh = UsdGeom.Mesh.Define(stage, f"/World/Walls/{_name(wall['id'])}")
+    mesh.CreatePointsAttr([Gf.Vec3f(*map(float, c)) for c in corners])
+    mesh.CreateFaceVertexCountsAttr([4])
+    mesh.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    mesh.CreateNormalsAttr([Gf.Vec3f(*map(float, wall["normal"]))] * 4)
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    mesh.CreateExtentAttr(UsdGeom.PointBased.ComputeExtent(mesh.GetPointsAttr().Get()))
+    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex)
+    st.Set([Gf.Vec2f(0, 0), Gf.Vec2f(1, 0), Gf.Vec2f(1, 1), Gf.Vec2f(0, 1)])
+    material = UsdShade.Material.Define(stage, f"/World/Walls/{_name(wall['id'])}_material")
+    shader = UsdShade.Shader.Define(stage, f"{material.GetPath()}/surface")
+    shader.CreateIdAttr("UsdPreviewSurface")
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.9)
+    if texture is not None:
+        relative = f"textures/{_name(wall['id'])}.png"
+        (folder / "textures").mkdir(exist_ok=True)
+        cv2.imwrite(str(folder / relative), cv2.cvtColor(texture, cv2.COLOR_RGB2BGR))
+        reader = UsdShade.Shader.Define(stage, f"{material.GetPath()}/st_reader")
+        reader.CreateIdAttr("UsdPrimvarReader_float2")
+        reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
+        image = UsdShade.Shader.Define(stage, f"{material.GetPath()}/orthoimage")
+        image.CreateIdAttr("UsdUVTexture")
+        image.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(relative)
+        image.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
+        image.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(reader.ConnectableAPI(), "result")
+        image.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+        shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(image.ConnectableAPI(), "rgb")
+    else:
+        shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0.85, 0.85, 0.82))
+    material.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+    UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
+
+
+def _element(stage: Usd.Stage, detection: Detection, walls: Sequence[dict], library: Library,
+             project_name: str) -> None:
+    entry = library.entry(detection.type)
+    depth = entry.size_mm[2] / 1000 if entry is not None else 0.02
+    wall = next((w for w in walls if w["id"] == detection.wall), None)
+    u = np.asarray(wall["u"], float) if wall else np.array([1.0, 0.0, 0.0])
+    normal = np.asarray(wall["normal"], float) if wall else np.array([0.0, -1.0, 0.0])
+    centre = np.asarray(detection.center, float) + normal * max(depth, 0.001) / 2
+    box = UsdGeom.Cube.Define(stage, f"/World/Elements/{_name(detection.id)}")
+    box.CreateSizeAttr(1.0)
+    box.CreateExtentAttr([Gf.Vec3f(-0.5, -0.5, -0.5), Gf.Vec3f(0.5, 0.5, 0.5)])
+    # USD matrices act on row vectors: rows are the scaled axes, the last row the translation
+    matrix = Gf.Matrix4d(*(list(u * detection.width) + [0]), *(list(normal * max(depth, 0.001)) + [0]),
+                         *([0.0, 0.0, detection.height] + [0]), *(list(centre) + [1]))
+    UsdGeom.Xformable(box).AddTransformOp().Set(matrix)
+    ifc_class, predefined, _ = ifc_class_for(detection.type, library, "IFC4X3")
+    prim = box.GetPrim()
+    prim.CreateAttribute("asis:type", Sdf.ValueTypeNames.String).Set(detection.type)
+    prim.CreateAttribute("asis:ifcClass", Sdf.ValueTypeNames.String).Set(f"{ifc_class}.{predefined}")
+    prim.CreateAttribute("asis:globalId", Sdf.ValueTypeNames.String).Set(
+        stable_guid(project_name, "element", detection.id))
+    prim.CreateAttribute("asis:confidence", Sdf.ValueTypeNames.Float).Set(float(detection.score))
+    prim.CreateAttribute("asis:status", Sdf.ValueTypeNames.String).Set(detection.status)
+    labels = UsdSemantics.LabelsAPI.Apply(prim, "class")
+    labels.CreateLabelsAttr([detection.type])
