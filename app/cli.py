@@ -125,6 +125,8 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--bcf", type=Path, help="BCF file with a topic per exported component")
     export.add_argument("--bcf-version", choices=("2.1", "3.0"), default="3.0")
     export.add_argument("--all", action="store_true", help="proposed detections too, not only confirmed ones")
+    export.add_argument("--into", type=Path, metavar="DESIGN.ifc",
+                        help="write the components into a copy of this model (its storeys and units) instead")
     export.set_defaults(run=_export)
 
     check = commands.add_parser("check", help="Scan-vs-BIM: compare detections with an as-designed IFC model")
@@ -135,6 +137,8 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--tolerance-mm", type=float, default=50.0)
     check.add_argument("--bcf", type=Path, help="BCF file with one topic per missing, displaced or extra element")
     check.add_argument("--bcf-version", choices=("2.1", "3.0"), default="3.0")
+    check.add_argument("--as-is", type=Path, metavar="OUT.ifc",
+                       help="a copy of the design with found elements moved to where they were measured, extra added")
     check.set_defaults(run=_check)
 
     example = commands.add_parser("example", help="generate an example building project")
@@ -390,7 +394,12 @@ def _export(args: argparse.Namespace) -> int:
     chosen = [d for d in document.detections if d.status in statuses]  # type: ignore[attr-defined]
     library = load_library(library_folder)
     walls = document.walls  # type: ignore[attr-defined]
-    if args.ifc is not None:
+    if args.ifc is not None and args.into is not None:
+        from pipeline.bim.ifc import add_into
+
+        added = add_into(args.into, args.ifc, walls, chosen, library, project_name=name)
+        out.print(f"wrote {args.ifc}: {args.into.name} with {added} as-is components added", markup=False)
+    elif args.ifc is not None:
         write_ifc(args.ifc, build_ifc(walls, chosen, library, schema=args.schema, project_name=name))
         out.print(f"wrote {args.ifc}: {len(walls)} walls, {len(chosen)} components ({args.schema})", markup=False)
     if args.usd is not None:
@@ -422,9 +431,23 @@ def _check(args: argparse.Namespace) -> int:
     if args.tolerance_mm <= 0:
         raise AsisError(f"--tolerance-mm must be positive, got {args.tolerance_mm:g}")
     detections = read_json_model(args.detections, DetectionsFile, "detections file")
-    design = read_design(args.design, load_library(args.library))
+    library = load_library(args.library)
+    design = read_design(args.design, library)
     result = check(design, detections, args.tolerance_mm)  # type: ignore[arg-type]
     atomic.write_text(args.out, json.dumps(result.report(), indent=1) + "\n")
+    if args.as_is is not None:
+        from pipeline.bim.ifc import as_is_copy
+
+        by_id = {d.id: d for d in detections.detections}  # type: ignore[attr-defined]
+        centre_of = {e.global_id: e.center for e in design.components}
+        moves = [(row["global_id"], _in_plane(np.asarray(by_id[row["detection"]].center) - centre_of[row["global_id"]],
+                                              by_id[row["detection"]].wall, detections.walls))  # type: ignore
+                 for row in result.found + result.displaced]
+        extra = [by_id[row["detection"]] for row in result.extra]
+        as_is_copy(args.design, args.as_is, moves, detections.walls, extra, library,  # type: ignore[attr-defined]
+                   project_name=args.detections.stem)
+        out.print(f"as-is copy of the design in {args.as_is} ({len(moves)} moved, {len(extra)} added)",
+                  markup=False)
     if args.bcf is not None:
         from pipeline.bim.bcf import check_issues, write_bcf
 
@@ -439,6 +462,15 @@ def _check(args: argparse.Namespace) -> int:
     for reason in result.skipped:
         err.print(f"asis: skipped {reason}", markup=False)
     return 0
+
+
+def _in_plane(offset: np.ndarray, wall_id: str, walls: list[dict]) -> np.ndarray:
+    """The offset without its component along the wall's normal (a body's centre stands off the face)."""
+    wall = next((w for w in walls if w["id"] == wall_id), None)
+    if wall is None:
+        return offset
+    normal = np.asarray(wall["normal"], float)
+    return offset - (offset @ normal) * normal
 
 
 def _usd_extras(project: Project | None, point_count: int) -> tuple[dict, tuple | None]:

@@ -16,3 +16,4 @@ if __name__ == "__main__":
     detection.wall_speed(OUT)
     detection.files_to_detections(OUT)
     bim.ifc_export()
+    bim.design_reading(OUT)

@@ -28,3 +28,27 @@ def ifc_export(count: int = 1000) -> None:
     built = time.perf_counter() - started
     print(f"\n== IFC export of {count:,} elements on {len(walls)} walls ==")
     print(f"{built:.2f} s to build ({len(model.by_type('IfcRoot')):,} rooted entities); target < 5 s")
+
+
+def design_reading(folder, walls: int = 500, components: int = 5000) -> None:
+    """Reading an as-designed model of `walls` walls and `components` components (our own, written once)."""
+    from pipeline.bim.design import read_design
+    from pipeline.bim.ifc import write_ifc
+
+    path = folder / f"design-{walls}-{components}.ifc"
+    if not path.is_file():
+        rows = [{"id": f"W{k}", "origin": [float(k % 25) * 5, float(k // 25) * 5, 0.0], "u": [1.0, 0.0, 0.0],
+                 "v": [0, 0, 1], "normal": [0.0, -1.0, 0.0], "width": 4.0, "height": 2.7} for k in range(walls)]
+        kinds = load_library().names
+        detections = [Detection(id=f"d-{k}", type=kinds[k % len(kinds)], wall=f"W{k % walls}",
+                                center=(rows[k % walls]["origin"][0] + 0.3 + 0.35 * (k // walls),
+                                        rows[k % walls]["origin"][1], 0.3 + 0.2 * (k % 7)), u=0.3, v=0.3,
+                                width=0.086, height=0.086, score=0.9, rho_depth=0.9, alpha=0.5, source="depth",
+                                status="confirmed") for k in range(components)]
+        folder.mkdir(parents=True, exist_ok=True)
+        write_ifc(path, build_ifc(rows, detections, load_library(), project_name="bench design"))
+    started = time.perf_counter()
+    design = read_design(path, load_library())
+    elapsed = time.perf_counter() - started
+    print(f"\n== reading an as-designed IFC: {len(design.walls)} walls, {len(design.components)} components ==")
+    print(f"{elapsed:.1f} s; target < 30 s")

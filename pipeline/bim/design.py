@@ -51,17 +51,7 @@ class Design:
 
 
 def read_design(path: Path, library: Library) -> Design:
-    path = Path(path)
-    if not path.is_file():
-        raise AsisError(f"{path}: no such IFC file")
-    if path.suffix.lower() == ".ifc" and not _ends_properly(path):
-        raise AsisError(f"{path.name}: not a readable IFC file (truncated: no END-ISO-10303-21 at its end)")
-    try:
-        model = ifcopenshell.open(str(path))
-    except Exception as error:  # ifcopenshell raises several error types for unreadable files
-        raise AsisError(f"{path.name}: not a readable IFC file ({str(error).splitlines()[0][:120]})") from None
-    if model.schema_identifier.split("_")[0] not in ("IFC2X3", "IFC4", "IFC4X3"):
-        raise AsisError(f"{path.name}: unsupported IFC schema {model.schema_identifier}")
+    model = open_model(path)
     skipped: list[str] = []
     components = _of_classes(model, COMPONENT_CLASSES)
     walls = _of_classes(model, ("IfcWall",))
@@ -84,6 +74,29 @@ def read_design(path: Path, library: Library) -> Design:
         out.append(DesignElement(element.GlobalId, element.is_a(), predefined, element.Name or "", center, size, kind))
     return Design(model.schema_identifier, [c for c in read_components if not _is_structure(c)], read_walls,
                   skipped)
+
+
+def open_model(path: Path) -> ifcopenshell.file:
+    """Open an IFC model, refusing truncated or unreadable files and unsupported schemas with one line."""
+    path = Path(path)
+    if not path.is_file():
+        raise AsisError(f"{path}: no such IFC file")
+    if path.suffix.lower() == ".ifc" and not _ends_properly(path):
+        raise AsisError(f"{path.name}: not a readable IFC file (truncated: no END-ISO-10303-21 at its end)")
+    try:
+        model = ifcopenshell.open(str(path))
+    except Exception as error:  # ifcopenshell raises several error types for unreadable files
+        raise AsisError(f"{path.name}: not a readable IFC file ({str(error).splitlines()[0][:120]})") from None
+    if model.schema_identifier.split("_")[0] not in ("IFC2X3", "IFC4", "IFC4X3"):
+        raise AsisError(f"{path.name}: unsupported IFC schema {model.schema_identifier}")
+    return model
+
+
+def wall_boxes(model: ifcopenshell.file) -> list[tuple[object, tuple[np.ndarray, np.ndarray]]]:
+    """Each IfcWall with its world bounding box in metres."""
+    walls = _of_classes(model, ("IfcWall",))
+    boxes = _bounding_boxes(model, walls)
+    return [(wall, boxes[wall.id()]) for wall in walls if wall.id() in boxes]
 
 
 def _ends_properly(path: Path) -> bool:

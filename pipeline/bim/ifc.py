@@ -25,7 +25,10 @@ import ifcopenshell.api.root
 import ifcopenshell.api.spatial
 import ifcopenshell.api.unit
 import ifcopenshell.guid
+import ifcopenshell.util.placement
 import ifcopenshell.util.pset
+import ifcopenshell.util.representation
+import ifcopenshell.util.unit
 import numpy as np
 
 from pipeline import atomic
@@ -155,8 +158,10 @@ def _frame(origin: np.ndarray, x_axis: np.ndarray, y_axis: np.ndarray) -> np.nda
 def _component(model, body, detection: Detection, walls: Sequence[dict], ifc_walls: dict, library: Library,
                schema: str, project_name: str):
     ifc_class, predefined, object_type = ifc_class_for(detection.type, library, schema)
-    element = ifcopenshell.api.root.create_entity(model, ifc_class=ifc_class, predefined_type=predefined,
-                                                  name=detection.type)
+    declaration = ifcopenshell.ifcopenshell_wrapper.schema_by_name(schema).declaration_by_name(ifc_class)
+    has_predefined = "PredefinedType" in [a.name() for a in declaration.all_attributes()]
+    element = ifcopenshell.api.root.create_entity(model, ifc_class=ifc_class, name=detection.type,
+                                                  predefined_type=predefined if has_predefined else None)
     element.GlobalId = stable_guid(project_name, "element", detection.id)
     if object_type is not None:
         element.ObjectType = object_type
@@ -172,7 +177,7 @@ def _component(model, body, detection: Detection, walls: Sequence[dict], ifc_wal
     ifcopenshell.api.geometry.assign_representation(model, product=element, representation=shape)
     ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=_frame(corner, normal, u),
                                                     is_si=True)
-    host = ifc_walls.get(detection.wall)
+    host = ifc_walls.get(detection.wall) if isinstance(ifc_walls, dict) else ifc_walls(detection)
     if host is not None:
         ifcopenshell.api.geometry.connect_element(model, relating_element=host, related_element=element,
                                                   description="HOSTED_ON_WALL")
@@ -188,6 +193,82 @@ def _component(model, body, detection: Detection, walls: Sequence[dict], ifc_wal
         properties["RhoColour"] = float(detection.rho_colour)
     ifcopenshell.api.pset.edit_pset(model, pset=survey, properties=properties)
     return element
+
+
+def add_into(design: Path, out: Path, walls: Sequence[dict], detections: Sequence[Detection], library: Library,
+             *, project_name: str = "asis survey") -> int:
+    """Write a copy of `design` with the detections added as as-is elements, in its storeys and units.
+
+    Each element goes to the storey whose elevation is the highest below it, is connected to the design wall
+    whose bounding box it touches, and joins the AS_IS_SURVEY group. Returns the number of elements added.
+    """
+    from pipeline.bim.design import open_model
+
+    model = open_model(design)
+    added = _add_elements(model, design, walls, detections, library, project_name)
+    write_ifc(out, model)
+    return added
+
+
+def as_is_copy(design: Path, out: Path, moves: Sequence[tuple[str, np.ndarray]], walls: Sequence[dict],
+               extra: Sequence[Detection], library: Library, *, project_name: str = "asis survey") -> None:
+    """A copy of `design` with each (GlobalId, world offset in metres) element moved by its offset to where it
+    was measured, and the `extra` detections added as new elements."""
+    from pipeline.bim.design import open_model
+
+    model = open_model(design)
+    scale = ifcopenshell.util.unit.calculate_unit_scale(model)
+    for global_id, offset in moves:
+        element = model.by_guid(global_id)
+        if element.ObjectPlacement is None:
+            continue
+        matrix = ifcopenshell.util.placement.get_local_placement(element.ObjectPlacement).copy()
+        matrix[:3, 3] = matrix[:3, 3] * scale + np.asarray(offset, float)
+        ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=matrix, is_si=True)
+    _add_elements(model, design, walls, extra, library, project_name)
+    write_ifc(out, model)
+
+
+def _add_elements(model: ifcopenshell.file, design: Path, walls: Sequence[dict], detections: Sequence[Detection],
+                  library: Library, project_name: str) -> int:
+    from pipeline.bim.design import wall_boxes
+
+    if not detections:
+        return 0
+    schema = model.schema_identifier
+    body = ifcopenshell.util.representation.get_context(model, "Model", "Body", "MODEL_VIEW")
+    if body is None:
+        parent = ifcopenshell.util.representation.get_context(model, "Model") or ifcopenshell.api.context.add_context(
+            model, context_type="Model")
+        body = ifcopenshell.api.context.add_context(model, context_type="Model", context_identifier="Body",
+                                                   target_view="MODEL_VIEW", parent=parent)
+    storeys = sorted(model.by_type("IfcBuildingStorey"),
+                     key=ifcopenshell.util.placement.get_storey_elevation)
+    if not storeys:
+        raise AsisError(f"{design.name}: the model has no IfcBuildingStorey to put the elements in")
+    scale = ifcopenshell.util.unit.calculate_unit_scale(model)
+    boxes = wall_boxes(model)
+
+    def host_of(detection: Detection):
+        centre = np.asarray(detection.center, float)
+        touching = [(float(np.linalg.norm(centre - (low + high) / 2)), wall) for wall, (low, high) in boxes
+                    if np.all(centre >= low - 0.3) and np.all(centre <= high + 0.3)]
+        return min(touching, key=lambda pair: pair[0])[1] if touching else None
+
+    added = []
+    for detection in detections:
+        element = _component(model, body, detection, walls, host_of, library, schema, project_name)
+        elevation = detection.center[2]
+        storey = storeys[0]
+        for candidate in storeys:
+            if ifcopenshell.util.placement.get_storey_elevation(candidate) * scale <= elevation + 0.05:
+                storey = candidate
+        ifcopenshell.api.spatial.assign_container(model, products=[element], relating_structure=storey)
+        added.append(element)
+    survey = ifcopenshell.api.group.add_group(model, name=SURVEY_GROUP, description="asis as-is survey")
+    survey.GlobalId = stable_guid(project_name, "group")
+    ifcopenshell.api.group.assign_group(model, products=added, group=survey)
+    return len(added)
 
 
 def _status_pset(model, element, schema: str) -> None:

@@ -83,3 +83,61 @@ def test_check_command_writes_the_contract_report(tmp_path: Path) -> None:
     import zipfile
 
     assert len([n for n in zipfile.ZipFile(bcf).namelist() if n.endswith("markup.bcf")]) == 1
+
+
+@pytest.mark.parametrize("name", ["AC20-FZK-Haus.ifc", "IfcOpenHouse_IFC4.ifc", "duplex.ifc"])
+def test_components_go_into_a_copy_of_a_real_model(shared_data: Path, tmp_path: Path, name: str) -> None:
+    import ifcopenshell
+    import ifcopenshell.util.element
+    import ifcopenshell.util.placement
+    import ifcopenshell.util.unit
+    import ifcopenshell.validate
+
+    from pipeline.bim.ifc import add_into
+
+    source = shared_data / "ifc" / name
+    out = tmp_path / name
+    detections = [d for d in _detections() if d.type != "smoke_detector"]
+    assert add_into(source, out, WALLS, detections, load_library(), project_name="into") == len(detections)
+
+    def issues(path: Path) -> int:
+        logger = ifcopenshell.validate.json_logger()
+        ifcopenshell.validate.validate(ifcopenshell.open(str(path)), logger)
+        return len(logger.statements)
+
+    assert issues(out) == issues(source), "we add no schema issue to the model"
+    model = ifcopenshell.open(str(out))
+    scale = ifcopenshell.util.unit.calculate_unit_scale(model)
+    group = [g for g in model.by_type("IfcGroup") if g.Name == "AS_IS_SURVEY"][0]
+    added = [e for rel in group.IsGroupedBy for e in rel.RelatedObjects]
+    assert len(added) == len(detections)
+    for element in added:
+        assert ifcopenshell.util.element.get_container(element).is_a("IfcBuildingStorey")
+        corner = ifcopenshell.util.placement.get_local_placement(element.ObjectPlacement)[:3, 3] * scale
+        detection = next(d for d in detections if d.type == element.Name)
+        assert np.linalg.norm(corner - detection.center) < 0.5, "placed in metres whatever the model's units"
+    assert source.read_bytes() != out.read_bytes()
+
+
+def test_as_is_copy_moves_found_elements(tmp_path: Path) -> None:
+    import ifcopenshell
+
+    from app.cli import main
+
+    designed = [d for d in _detections() if d.type != "smoke_detector"]
+    scanned = [d.model_copy(update={"center": tuple(np.add(d.center, [0.02, 0, 0]))}) if d.wall == "W1" else d
+               for d in designed]
+    scanned.append(designed[0].model_copy(update={"id": "d-extra", "center": (1.0, 0.0, 2.0)}))
+    detections = tmp_path / "d.json"
+    detections.write_text(DetectionsFile(walls=WALLS, detections=scanned).model_dump_json())
+    design_path = _design(tmp_path, designed)
+    assert main(["check", "--design", str(design_path), "--detections", str(detections), "--out",
+                 str(tmp_path / "r.json"), "--as-is", str(tmp_path / "as-is.ifc")]) == 0
+    before = read_design(design_path, load_library())
+    after = read_design(tmp_path / "as-is.ifc", load_library())
+    assert len(after.components) == len(before.components) + 1
+    moved = {e.global_id: e.center for e in after.components}
+    for element in before.components:
+        expected = 0.02 if element.type in ("socket_1gang", "switch_1gang") else 0.0
+        assert moved[element.global_id][0] - element.center[0] == pytest.approx(expected, abs=1e-4)
+    assert ifcopenshell.open(str(tmp_path / "as-is.ifc")).by_type("IfcGroup")
