@@ -109,6 +109,11 @@ def _parser() -> argparse.ArgumentParser:
     add_image.add_argument("--ifc-class", default="IfcSign")
     add_image.add_argument("--predefined-type", default="PICTORAL")
     add_image.set_defaults(run=_library_add_image)
+    prior = library_commands.add_parser("from-design", help="add the component types of an as-designed IFC")
+    prior.add_argument("design", type=Path)
+    prior.add_argument("--library", type=Path, required=True, help="library folder to write")
+    prior.add_argument("--base", type=Path, help="library to start from (default: the bundled one)")
+    prior.set_defaults(run=_library_from_design)
     show = library_commands.add_parser("show", help="list a library's objects (default: the bundled one)")
     show.add_argument("folder", type=Path, nargs="?")
     show.set_defaults(run=_library_show)
@@ -130,9 +135,11 @@ def _parser() -> argparse.ArgumentParser:
     export.set_defaults(run=_export)
 
     check = commands.add_parser("check", help="Scan-vs-BIM: compare detections with an as-designed IFC model")
+    check.add_argument("project", type=Path, nargs="?", help="project folder (its detections.json)")
     check.add_argument("--design", type=Path, required=True, help="as-designed IFC (IFC2X3, IFC4, IFC4X3)")
-    check.add_argument("--detections", type=Path, required=True)
-    check.add_argument("--out", type=Path, required=True, help="report JSON")
+    check.add_argument("--detections", type=Path, help="one shot: a detections file instead of a project")
+    check.add_argument("--out", type=Path, help="report JSON (default for a project: PROJECT/check/report.json)")
+    check.add_argument("--report", type=Path, metavar="DIR", help="Markdown/HTML summary with a picture per wall")
     check.add_argument("--library", type=Path, help="library mapping IFC classes to types (default: bundled)")
     check.add_argument("--tolerance-mm", type=float, default=50.0)
     check.add_argument("--bcf", type=Path, help="BCF file with one topic per missing, displaced or extra element")
@@ -430,6 +437,15 @@ def _check(args: argparse.Namespace) -> int:
 
     if args.tolerance_mm <= 0:
         raise AsisError(f"--tolerance-mm must be positive, got {args.tolerance_mm:g}")
+    if (args.project is None) == (args.detections is None):
+        raise AsisError("give either a PROJECT or --detections FILE.json")
+    if args.project is not None:
+        project = open_project(args.project)
+        args.detections = project.folder / "detections.json"
+        args.out = args.out or project.folder / "check" / "report.json"
+        args.library = args.library or project.library_folder
+    if args.out is None:
+        raise AsisError("--out REPORT.json is needed with --detections")
     detections = read_json_model(args.detections, DetectionsFile, "detections file")
     library = load_library(args.library)
     design = read_design(args.design, library)
@@ -461,6 +477,14 @@ def _check(args: argparse.Namespace) -> int:
               f"{len(result.extra)} extra detections; report in {args.out}", markup=False)
     for reason in result.skipped:
         err.print(f"asis: skipped {reason}", markup=False)
+    for warning in result.warnings:
+        err.print(f"asis: warning: {warning}", markup=False)
+    if args.report is not None:
+        from pipeline.bim.check_report import write_check_report
+
+        backgrounds, pixel_size = _report_backgrounds(args.project or args.detections.resolve().parent)
+        write_check_report(args.report, result, design, detections, backgrounds, pixel_size)  # type: ignore
+        out.print(f"summary in {args.report / 'check.md'}", markup=False)
     return 0
 
 
@@ -497,6 +521,19 @@ def _library_add_image(args: argparse.Namespace) -> int:
                       ifc_class=args.ifc_class, predefined_type=args.predefined_type)
     out.print(f"added {entry.name} ({entry.size_mm[0]:g} × {entry.size_mm[1]:g} mm, {entry.ifc_class}) to "
               f"{args.library}", markup=False)
+    return 0
+
+
+def _library_from_design(args: argparse.Namespace) -> int:
+    from pipeline.bim.design import read_design
+    from pipeline.bim.prior import library_from_design
+    from pipeline.library import load_library
+
+    base = load_library(args.base)
+    added = library_from_design(read_design(args.design, base), base, args.library)
+    out.print(f"{args.library}: {len(base.entries)} objects from {base.folder}, {len(added)} from "
+              f"{args.design.name}" + "".join(f"\n  {e.name}: {e.size_mm[0]:g} × {e.size_mm[1]:g} × "
+                                              f"{e.size_mm[2]:g} mm" for e in added), markup=False)
     return 0
 
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import html
 import json
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -91,46 +93,55 @@ def _html(summary: dict, rows: list[list[str]], detections: DetectionsFile) -> s
             f"<table border='1' cellpadding='4'><tr>{header}</tr>{cells}</table>{figures}\n")
 
 
-def _figure(wall: dict, evaluation: Evaluation, background: np.ndarray | None, pixel_size_m: float) -> np.ndarray:
-    height = max(1, int(round(wall["height"] / pixel_size_m)))
-    width = max(1, int(round(wall["width"] / pixel_size_m)))
+@dataclass(frozen=True)
+class Mark:
+    """Something to outline on a wall picture."""
+
+    center: Sequence[float]
+    """World metres."""
+    size: tuple[float, float]
+    """Width and height, metres."""
+    colour: tuple[int, int, int]
+    """BGR."""
+    label: str
+    outline: tuple[int, int, int] | None = None
+    """A second, outer outline (depth-only cyan, colour-only magenta)."""
+
+
+def wall_picture(wall: dict, marks: Sequence[Mark], background: np.ndarray | None, pixel_size_m: float
+                 ) -> np.ndarray:
+    """The wall (its orthoimage, or grey) with each mark near its plane outlined and labelled."""
     if background is not None:
         canvas = cv2.cvtColor(background, cv2.COLOR_RGB2BGR).copy()
-        height, width = canvas.shape[:2]
     else:
-        canvas = np.full((height, width, 3), 235, np.uint8)
-    origin, u_axis = np.asarray(wall["origin"]), np.asarray(wall["u"])
-
-    def pixel(center, size) -> tuple[tuple[int, int], tuple[int, int]]:
-        offset = np.asarray(center) - origin
+        canvas = np.full((max(1, int(round(wall["height"] / pixel_size_m))),
+                          max(1, int(round(wall["width"] / pixel_size_m))), 3), 235, np.uint8)
+    height = canvas.shape[0]
+    origin, u_axis, normal = (np.asarray(wall[k], float) for k in ("origin", "u", "normal"))
+    for mark in marks:
+        offset = np.asarray(mark.center, float) - origin
         u, v = offset @ u_axis, offset[2]
-        w, h = size
-        return ((int((u - w / 2) / pixel_size_m), int(height - (v + h / 2) / pixel_size_m)),
-                (int((u + w / 2) / pixel_size_m), int(height - (v - h / 2) / pixel_size_m)))
-
-    def draw(det: Detection, colour: tuple[int, int, int]) -> None:
-        top_left, bottom_right = pixel(det.center, (det.width, det.height))
-        cv2.rectangle(canvas, top_left, bottom_right, colour, 3)
-        if det.source != "both":
+        if abs(offset @ normal) > 0.35 or not -0.05 <= u <= wall["width"] + 0.05:
+            continue  # on another wall
+        w, h = mark.size
+        top_left = (int((u - w / 2) / pixel_size_m), int(height - (v + h / 2) / pixel_size_m))
+        bottom_right = (int((u + w / 2) / pixel_size_m), int(height - (v - h / 2) / pixel_size_m))
+        cv2.rectangle(canvas, top_left, bottom_right, mark.colour, 3)
+        if mark.outline is not None:
             cv2.rectangle(canvas, (top_left[0] - 4, top_left[1] - 4), (bottom_right[0] + 4, bottom_right[1] + 4),
-                          CYAN if det.source == "depth" else MAGENTA, 2)
-        cv2.putText(canvas, f"{det.type} {det.score:.2f}", (top_left[0], max(12, top_left[1] - 8)),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
-
-    for pair in evaluation.pairs:
-        if pair.detection.wall == wall["id"]:
-            draw(pair.detection, GREEN)
-    for det in evaluation.false:
-        if det.wall == wall["id"]:
-            draw(det, RED)
-    normal = np.asarray(wall["normal"])
-    for obj in evaluation.missed:
-        offset = np.asarray(obj.center) - origin
-        inside = abs(offset @ normal) < 0.1 and -0.05 <= offset @ u_axis <= wall["width"] + 0.05
-        if inside:  # by position: truth files name walls their own way
-            size = (obj.size[0], obj.size[1]) if obj.size else (0.08, 0.08)
-            top_left, bottom_right = pixel(obj.center, size)
-            cv2.rectangle(canvas, top_left, bottom_right, BLUE, 3)
-            cv2.putText(canvas, f"missed {obj.type}", (top_left[0], max(12, top_left[1] - 8)),
-                        cv2.FONT_HERSHEY_SIMPLEX, 0.45, BLUE, 1, cv2.LINE_AA)
+                          mark.outline, 2)
+        cv2.putText(canvas, mark.label, (top_left[0], max(12, top_left[1] - 8)), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    mark.colour, 1, cv2.LINE_AA)
     return canvas
+
+
+def _figure(wall: dict, evaluation: Evaluation, background: np.ndarray | None, pixel_size_m: float) -> np.ndarray:
+    def detection_mark(det: Detection, colour: tuple[int, int, int]) -> Mark:
+        outline = None if det.source == "both" else CYAN if det.source == "depth" else MAGENTA
+        return Mark(det.center, (det.width, det.height), colour, f"{det.type} {det.score:.2f}", outline)
+
+    marks = [detection_mark(p.detection, GREEN) for p in evaluation.pairs if p.detection.wall == wall["id"]]
+    marks += [detection_mark(d, RED) for d in evaluation.false if d.wall == wall["id"]]
+    marks += [Mark(t.center, (t.size[0], t.size[1]) if t.size else (0.08, 0.08), BLUE, f"missed {t.type}")
+              for t in evaluation.missed]  # by position: truth files name walls their own way
+    return wall_picture(wall, marks, background, pixel_size_m)

@@ -10,7 +10,7 @@ known), Δ2 the vertical one, both in mm. Rejected detections are ignored.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,10 +27,13 @@ class CheckResult:
     missing: list[dict]
     extra: list[dict]
     skipped: list[str]
+    walls: dict[str, dict] = field(default_factory=dict)
+    """Scanned wall id → the designed wall it lies on (GlobalId) and the components the design puts on it."""
+    warnings: list[str] = field(default_factory=list)
 
     def report(self) -> dict:
         return {"found": self.found, "displaced": self.displaced, "missing": self.missing, "extra": self.extra,
-                "skipped": self.skipped}
+                "skipped": self.skipped, "walls": self.walls, "warnings": self.warnings}
 
 
 def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0) -> CheckResult:
@@ -61,7 +64,30 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
                for i, e in enumerate(design.components) if i not in used_design]
     extra = [{"detection": d.id, "type": d.type, "center": list(d.center)}
              for j, d in enumerate(kept) if j not in used_detection]
-    return CheckResult(found, displaced, missing, extra, list(design.skipped))
+    result = CheckResult(found, displaced, missing, extra, list(design.skipped))
+    _match_walls(result, design, detections.walls)
+    return result
+
+
+def _match_walls(result: CheckResult, design: Design, walls: list[dict]) -> None:
+    """Each scanned wall to the designed wall whose box holds its centre line, and what the design puts on it."""
+    for wall in walls:
+        origin, u, normal = (np.asarray(wall[k], float) for k in ("origin", "u", "normal"))
+        middle = origin + u * wall["width"] / 2 + np.array([0.0, 0.0, wall["height"] / 2])
+        best, best_distance = None, np.inf
+        for designed in design.walls:
+            if designed.size is None:
+                continue
+            low, high = designed.center - designed.size / 2, designed.center + designed.size / 2
+            gap = float(np.linalg.norm(np.maximum(0.0, np.maximum(low - middle, middle - high))))
+            if gap < 0.3 and gap < best_distance:
+                best, best_distance = designed, gap
+        expected = [e for e in design.components if abs((e.center - origin) @ normal) < 0.35
+                    and -0.1 <= (e.center - origin) @ u <= wall["width"] + 0.1]
+        result.walls[wall["id"]] = {"design_wall": None if best is None else best.global_id,
+                                    "designed_components": sorted(e.type for e in expected)}
+        if best is None:
+            result.warnings.append(f"scanned wall {wall['id']} matches no designed wall")
 
 
 def _in_plane_distance(design_center: np.ndarray, det: Detection, walls: dict[str, dict]) -> float:

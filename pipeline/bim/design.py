@@ -40,6 +40,8 @@ class DesignElement:
     """(3,) bounding box extents, metres, when the element has geometry."""
     type: str
     """The library type it corresponds to, or CLASS.PREDEFINEDTYPE when none does."""
+    colour: tuple[int, int, int] | None = None
+    """Diffuse colour of its style, 0–255, when the model gives one."""
 
 
 @dataclass
@@ -55,7 +57,8 @@ def read_design(path: Path, library: Library) -> Design:
     skipped: list[str] = []
     components = _of_classes(model, COMPONENT_CLASSES)
     walls = _of_classes(model, ("IfcWall",))
-    boxes = _bounding_boxes(model, components + walls)
+    colours: dict[int, tuple[int, int, int]] = {}
+    boxes = _bounding_boxes(model, components + walls, colours)
     scale = ifcopenshell.util.unit.calculate_unit_scale(model)
     read_components, read_walls = [], []
     for element, out in [(e, read_components) for e in components] + [(e, read_walls) for e in walls]:
@@ -71,7 +74,8 @@ def read_design(path: Path, library: Library) -> Design:
             continue
         predefined = ifcopenshell.util.element.get_predefined_type(element)
         kind = _library_type(element, predefined, size, library, model.schema_identifier)
-        out.append(DesignElement(element.GlobalId, element.is_a(), predefined, element.Name or "", center, size, kind))
+        out.append(DesignElement(element.GlobalId, element.is_a(), predefined, element.Name or "", center, size, kind,
+                                 colours.get(element.id())))
     return Design(model.schema_identifier, [c for c in read_components if not _is_structure(c)], read_walls,
                   skipped)
 
@@ -117,7 +121,9 @@ def _of_classes(model: ifcopenshell.file, classes: tuple[str, ...]) -> list:
     return list(found.values())
 
 
-def _bounding_boxes(model: ifcopenshell.file, elements: list) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+def _bounding_boxes(model: ifcopenshell.file, elements: list,
+                    colours: dict[int, tuple[int, int, int]] | None = None) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """World bounding boxes (metres) by element id; fills `colours` with each shape's first style colour."""
     if not elements:
         return {}
     settings = ifcopenshell.geom.settings()
@@ -131,6 +137,9 @@ def _bounding_boxes(model: ifcopenshell.file, elements: list) -> dict[int, tuple
         vertices = np.asarray(shape.geometry.verts, float).reshape(-1, 3)
         if len(vertices):
             boxes[shape.id] = (vertices.min(axis=0), vertices.max(axis=0))
+        if colours is not None and shape.geometry.materials:
+            rgb = shape.geometry.materials[0].diffuse.components
+            colours[shape.id] = tuple(int(round(255 * float(c))) for c in rgb)
         if not iterator.next():
             break
     return boxes
@@ -139,11 +148,14 @@ def _bounding_boxes(model: ifcopenshell.file, elements: list) -> dict[int, tuple
 def _library_type(element, predefined: str | None, size: np.ndarray | None, library: Library, schema: str) -> str:
     """The library entry exported as this class and type (as `ifc_class_for` maps it), closest in size."""
     ifc_class = element.is_a()
-    written = {predefined, getattr(element, "PredefinedType", None), getattr(element, "ObjectType", None)} - {None}
+    raw = getattr(element, "PredefinedType", None)
+    # USERDEFINED says nothing by itself: the ObjectType names the kind
+    written = getattr(element, "ObjectType", None) if raw == "USERDEFINED" else (raw or predefined)
     candidates = []
     for entry in library.entries:
         entry_class, entry_predefined, entry_object_type = ifc_class_for(entry.name, library, schema)
-        if entry_class == ifc_class and (not written or {entry_predefined, entry_object_type} & written):
+        entry_kind = entry_object_type if entry_predefined == "USERDEFINED" else entry_predefined
+        if entry_class == ifc_class and (written is None or entry_kind == written):
             candidates.append(entry)
     if not candidates:
         return f"{ifc_class}.{predefined}" if predefined else ifc_class

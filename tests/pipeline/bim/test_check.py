@@ -132,7 +132,12 @@ def test_as_is_copy_moves_found_elements(tmp_path: Path) -> None:
     detections.write_text(DetectionsFile(walls=WALLS, detections=scanned).model_dump_json())
     design_path = _design(tmp_path, designed)
     assert main(["check", "--design", str(design_path), "--detections", str(detections), "--out",
-                 str(tmp_path / "r.json"), "--as-is", str(tmp_path / "as-is.ifc")]) == 0
+                 str(tmp_path / "r.json"), "--as-is", str(tmp_path / "as-is.ifc"), "--report",
+                 str(tmp_path / "summary")]) == 0
+    summary = (tmp_path / "summary" / "check.md").read_text()
+    assert "| found | displaced | missing | extra |" in summary and "extra: socket_1gang" in summary
+    assert (tmp_path / "summary" / "W1.png").is_file() and (tmp_path / "summary" / "check.html").is_file()
+    assert json.loads((tmp_path / "r.json").read_text())["walls"]["W1"]["design_wall"] is not None
     before = read_design(design_path, load_library())
     after = read_design(tmp_path / "as-is.ifc", load_library())
     assert len(after.components) == len(before.components) + 1
@@ -141,3 +146,16 @@ def test_as_is_copy_moves_found_elements(tmp_path: Path) -> None:
         expected = 0.02 if element.type in ("socket_1gang", "switch_1gang") else 0.0
         assert moved[element.global_id][0] - element.center[0] == pytest.approx(expected, abs=1e-4)
     assert ifcopenshell.open(str(tmp_path / "as-is.ifc")).by_type("IfcGroup")
+
+
+def test_design_types_missing_from_the_library_become_entries(tmp_path: Path) -> None:
+    from pipeline.bim.prior import library_from_design
+
+    design = read_design(_design(tmp_path, _detections()), load_library())
+    unknown = [e for e in design.components if e.type not in load_library().names]
+    assert [e.ifc_class for e in unknown] == ["IfcBuildingElementProxy"]
+    added = library_from_design(design, load_library(), tmp_path / "prior")
+    library = load_library(tmp_path / "prior")
+    assert len(added) == 1 and added[0].name in library.names and "socket_1gang" in library.names
+    (template,) = [t for t in library.templates(0.005) if t.name == added[0].name]
+    assert template.depth_is_box and template.entry.size_mm[0] == pytest.approx(100.0, abs=1.0)

@@ -1,0 +1,60 @@
+"""The as-designed model as a prior: library entries for the component types it uses that the library lacks.
+
+Each new entry takes the median bounding box of its design elements as `size_mm` (so its depth template is
+that box) and, when the model styles them, a plain colour template of their colour; names are the IFC class
+and predefined type, which is also the type `asis check` gives such elements.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pipeline import atomic
+from pipeline.bim.design import Design
+from pipeline.library import LIBRARY_FILE, Library, load_library
+from pipeline.models import LibraryEntry, LibraryFile
+
+_MM_PER_PX = 5.0
+
+
+def library_from_design(design: Design, base: Library, folder: Path) -> list[LibraryEntry]:
+    """Write `base` plus entries for the design's unknown component types into `folder`; returns the new ones."""
+    known = set(base.names)
+    groups: dict[str, list] = {}
+    for element in design.components:
+        if element.type not in known and element.size is not None:
+            groups.setdefault(element.type, []).append(element)
+    folder.mkdir(parents=True, exist_ok=True)
+    if folder.resolve() != base.folder.resolve():
+        for entry in base.entries:
+            for name in (entry.colour, entry.depth):
+                if name is not None:
+                    shutil.copyfile(base.folder / name, folder / name)
+    added = []
+    for kind, elements in sorted(groups.items()):
+        sizes = np.array([sorted(e.size[:2], reverse=True) + [e.size[2]] for e in elements])
+        along, across, tall = np.median(sizes, axis=0) * 1000
+        name = re.sub(r"[^a-z0-9]+", "_", kind.lower()).strip("_")
+        colours = [e.colour for e in elements if e.colour is not None]
+        colour_file = None
+        if colours:
+            colour_file = f"{name}_colour.png"
+            swatch = np.full((max(2, round(tall / _MM_PER_PX)), max(2, round(along / _MM_PER_PX)), 3),
+                             np.median(colours, axis=0)[::-1], np.uint8)
+            ok, png = cv2.imencode(".png", swatch)
+            atomic.write_bytes(folder / colour_file, png.tobytes())
+        first = elements[0]
+        added.append(LibraryEntry(name=name, ifc_class=first.ifc_class,
+                                  predefined_type=first.predefined_type or "NOTDEFINED",
+                                  size_mm=(round(along, 1), round(tall, 1), round(across, 1)), mm_per_px=_MM_PER_PX,
+                                  colour=colour_file))
+    document = LibraryFile(objects=[*base.entries, *added]).model_dump(exclude_none=True)
+    atomic.write_text(folder / LIBRARY_FILE, json.dumps(document, indent=1) + "\n")
+    load_library(folder)
+    return added
