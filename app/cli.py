@@ -449,7 +449,8 @@ def _check(args: argparse.Namespace) -> int:
     detections = read_json_model(args.detections, DetectionsFile, "detections file")
     library = load_library(args.library)
     design = read_design(args.design, library)
-    result = check(design, detections, args.tolerance_mm)  # type: ignore[arg-type]
+    colours = _detection_colours(args.project, detections) if args.project is not None else None
+    result = check(design, detections, args.tolerance_mm, colours)  # type: ignore[arg-type]
     atomic.write_text(args.out, json.dumps(result.report(), indent=1) + "\n")
     if args.as_is is not None:
         from pipeline.bim.ifc import as_is_copy
@@ -486,6 +487,24 @@ def _check(args: argparse.Namespace) -> int:
         write_check_report(args.report, result, design, detections, backgrounds, pixel_size)  # type: ignore
         out.print(f"summary in {args.report / 'check.md'}", markup=False)
     return 0
+
+
+def _detection_colours(folder: Path, detections) -> dict[str, tuple[int, int, int]]:
+    """Mean normalised colour under each detection's box, from the project's orthoimages."""
+    backgrounds, pixel_size = _report_backgrounds(folder)
+    colours = {}
+    for det in detections.detections:
+        image = backgrounds.get(det.wall)
+        if image is None:
+            continue
+        height = image.shape[0]
+        c0, c1 = int((det.u - det.width / 2) / pixel_size), int((det.u + det.width / 2) / pixel_size)
+        r0 = int(height - (det.v + det.height / 2) / pixel_size)
+        r1 = int(height - (det.v - det.height / 2) / pixel_size)
+        patch = image[max(r0, 0) : max(r1, 0), max(c0, 0) : max(c1, 0)]
+        if patch.size:
+            colours[det.id] = tuple(int(c) for c in patch.reshape(-1, 3).mean(axis=0))
+    return colours
 
 
 def _in_plane(offset: np.ndarray, wall_id: str, walls: list[dict]) -> np.ndarray:

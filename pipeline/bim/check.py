@@ -18,6 +18,9 @@ from pipeline.bim.design import Design
 from pipeline.models import Detection, DetectionsFile
 
 DISPLACED_FACTOR = 10.0
+SIZE_TOLERANCE_M = 0.05
+_SKEW_ALLOWANCE_M = 0.2
+COLOUR_TOLERANCE = 20
 
 
 @dataclass
@@ -36,14 +39,18 @@ class CheckResult:
                 "skipped": self.skipped, "walls": self.walls, "warnings": self.warnings}
 
 
-def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0) -> CheckResult:
+def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0,
+          colours: dict[str, tuple[int, int, int]] | None = None) -> CheckResult:
+    """`colours` (detection id → mean RGB, from the orthoimages when a project is checked) lets the retrieval
+    of the crane paper also require colours within ±20 per channel of the design's style."""
     walls = {w["id"]: w for w in detections.walls}
     kept = [d for d in detections.detections if d.status != "rejected"]
     reach = tolerance_mm / 1000 * DISPLACED_FACTOR
     pairs = []
     for i, element in enumerate(design.components):
         for j, det in enumerate(kept):
-            if det.type != element.type:
+            if det.type != element.type or not _same_size(element, det) or not _same_colour(
+                    element, (colours or {}).get(det.id)):
                 continue
             distance = _in_plane_distance(element.center, det, walls)
             if distance <= reach:
@@ -88,6 +95,22 @@ def _match_walls(result: CheckResult, design: Design, walls: list[dict]) -> None
                                     "designed_components": sorted(e.type for e in expected)}
         if best is None:
             result.warnings.append(f"scanned wall {wall['id']} matches no designed wall")
+
+
+def _same_size(element, det: Detection) -> bool:
+    """Retrieval by size (crane paper): height within ±50 mm; width within ±50 mm of the designed box's
+    horizontal extent, which an axis-aligned box of an element on a skew wall may exceed by its depth."""
+    if element.size is None:
+        return True
+    horizontal = float(max(element.size[0], element.size[1]))
+    return (abs(float(element.size[2]) - det.height) <= SIZE_TOLERANCE_M
+            and det.width - SIZE_TOLERANCE_M <= horizontal <= det.width + SIZE_TOLERANCE_M + _SKEW_ALLOWANCE_M)
+
+
+def _same_colour(element, colour: tuple[int, int, int] | None) -> bool:
+    if element.colour is None or colour is None:
+        return True
+    return all(abs(a - b) <= COLOUR_TOLERANCE for a, b in zip(element.colour, colour))
 
 
 def _in_plane_distance(design_center: np.ndarray, det: Detection, walls: dict[str, dict]) -> float:

@@ -159,3 +159,18 @@ def test_design_types_missing_from_the_library_become_entries(tmp_path: Path) ->
     assert len(added) == 1 and added[0].name in library.names and "socket_1gang" in library.names
     (template,) = [t for t in library.templates(0.005) if t.name == added[0].name]
     assert template.depth_is_box and template.entry.size_mm[0] == pytest.approx(100.0, abs=1.0)
+
+
+def test_retrieval_needs_size_and_colour_to_agree(tmp_path: Path) -> None:
+    designed = [d for d in _detections() if d.type == "socket_1gang"]
+    design = read_design(_design(tmp_path, designed), load_library())
+    element = design.components[0]
+    wide = designed[0].model_copy(update={"width": designed[0].width + 0.08})
+    assert check(design, DetectionsFile(walls=WALLS, detections=[wide])).missing, "80 mm wider is another thing"
+    same = DetectionsFile(walls=WALLS, detections=designed)
+    assert len(check(design, same).found) == 1
+    from dataclasses import replace
+
+    styled = replace(design, components=[replace(element, colour=(240, 240, 235))])
+    assert len(check(styled, same, colours={designed[0].id: (235, 236, 230)}).found) == 1
+    assert check(styled, same, colours={designed[0].id: (200, 30, 30)}).missing
