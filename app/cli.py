@@ -148,6 +148,13 @@ def _parser() -> argparse.ArgumentParser:
                        help="a copy of the design with found elements moved to where they were measured, extra added")
     check.set_defaults(run=_check)
 
+    review = commands.add_parser("review", help="the review journal of a project")
+    review_commands = review.add_subparsers(dest="review_command", required=True, metavar="ACTION")
+    review_export = review_commands.add_parser("export", help="write the reviewed detections (confirmed/rejected)")
+    review_export.add_argument("project", type=Path)
+    review_export.add_argument("--out", type=Path, required=True)
+    review_export.set_defaults(run=_review_export)
+
     example = commands.add_parser("example", help="generate an example building project")
     example.add_argument("folder", type=Path)
     example.add_argument("--seed", type=int, default=0)
@@ -397,8 +404,15 @@ def _export(args: argparse.Namespace) -> int:
     else:
         source, name = args.detections, args.detections.stem
     document = read_json_model(source, DetectionsFile, "detections file")
+    current = document.detections  # type: ignore[attr-defined]
+    if project is not None and (project.folder / "review.sqlite").is_file():
+        from app.review import Review
+        from app.store import ReviewStore
+
+        current = Review(ReviewStore(project.folder / "review.sqlite"), current,
+                         document.walls).elements()  # type: ignore[attr-defined]
     statuses = ("confirmed", "proposed") if args.all else ("confirmed",)
-    chosen = [d for d in document.detections if d.status in statuses]  # type: ignore[attr-defined]
+    chosen = [d for d in current if d.status in statuses]
     library = load_library(library_folder)
     walls = document.walls  # type: ignore[attr-defined]
     if args.ifc is not None and args.into is not None:
@@ -531,6 +545,24 @@ def _usd_extras(project: Project | None, point_count: int) -> tuple[dict, tuple 
         rgb = np.concatenate([np.asarray(s.rgb[k]) for s, k in zip(scans, samples)])
         points = (xyz, rgb)
     return textures, points
+
+
+def _review_export(args: argparse.Namespace) -> int:
+    from app.review import Review
+    from app.store import ReviewStore
+    from pipeline.evaluate import read_json_model
+    from pipeline.models import DetectionsFile
+
+    project = open_project(args.project)
+    document = read_json_model(project.folder / "detections.json", DetectionsFile, "detections file")
+    review = Review(ReviewStore(project.folder / "review.sqlite"), document.detections,  # type: ignore
+                    document.walls)  # type: ignore[attr-defined]
+    reviewed = [d for d in review.elements() if d.status in ("confirmed", "rejected")]
+    result = document.model_copy(update={"detections": reviewed})  # type: ignore[attr-defined]
+    atomic.write_text(args.out, result.model_dump_json(indent=1) + "\n")
+    confirmed = sum(d.status == "confirmed" for d in reviewed)
+    out.print(f"wrote {args.out}: {confirmed} confirmed, {len(reviewed) - confirmed} rejected", markup=False)
+    return 0
 
 
 def _library_add_image(args: argparse.Namespace) -> int:
