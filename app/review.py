@@ -36,6 +36,21 @@ class Review:
         self._undone: list[Decision] = []
         self.refresh()
 
+    def rebase(self, proposals: list[Detection]) -> None:
+        """Take a new pipeline run's proposals; elements already decided keep their id and decisions."""
+        current = self.elements()
+        decided_ids = {d.id for d in current if d.status in ("confirmed", "rejected")}
+        merged = merge_proposals(current, proposals, self.walls)
+        with self._lock:
+            base = {d.id: self._base[d.id] for d in merged if d.id in decided_ids and d.id in self._base}
+            base |= {d.id: d.model_dump() for d in merged if d.id not in decided_ids}
+            self._base, self._elements, self._applied = base, dict(base), 0
+        self.refresh()
+
+    @property
+    def last_seq(self) -> int:
+        return self._applied
+
     # reading
     def refresh(self) -> bool:
         """Apply decisions written since the last look (by this or another server thread); True if any."""

@@ -78,3 +78,36 @@ def scan_colours(handle: ScanHandle, index: int, colouring: ScanColouring) -> np
     low, high = np.percentile(z, [1, 99]) if len(z) else (0.0, 1.0)
     t = np.clip((z - low) / max(high - low, 1e-6), 0, 1)
     return (np.column_stack([t, 1 - np.abs(2 * t - 1), 1 - t]) * 255).astype(np.uint8)
+
+
+STATUS_COLOURS = {"proposed": (250, 200, 30), "confirmed": (40, 180, 60), "rejected": (220, 50, 50)}
+
+
+def wall_rotation(wall: dict) -> np.ndarray:
+    """wxyz quaternion turning viser's image plane (x right, y up, facing +z) onto the wall (u, v, normal)."""
+    from scipy.spatial.transform import Rotation
+
+    matrix = np.column_stack([wall["u"], wall["v"], wall["normal"]])
+    x, y, z, w = Rotation.from_matrix(matrix).as_quat()
+    return np.array([w, x, y, z])
+
+
+def add_wall(server: viser.ViserServer, wall: dict, image: np.ndarray, centre_world: np.ndarray
+             ) -> viser.ImageHandle:
+    """The wall's orthoimage as a textured rectangle on its plane, just in front of the scan points."""
+    origin, u, v, normal = (np.asarray(wall[k], float) for k in ("origin", "u", "v", "normal"))
+    middle = origin + u * wall["width"] / 2 + v * wall["height"] / 2 + normal * 0.004 - centre_world
+    small = image[::2, ::2] if max(image.shape[:2]) > 2048 else image  # texture size stays within WebGL limits
+    return server.scene.add_image(f"/walls/{wall['id']}", small, wall["width"], wall["height"], format="jpeg",
+                                  wxyz=wall_rotation(wall), position=tuple(middle))
+
+
+def add_detection(server: viser.ViserServer, detection, wall: dict, centre_world: np.ndarray, *,
+                  selected: bool = False) -> viser.BoxHandle:
+    """A detection as a thin box on its wall, coloured by review status (brighter outline when selected)."""
+    normal = np.asarray(wall["normal"], float)
+    position = np.asarray(detection.center, float) + normal * 0.015 - centre_world
+    return server.scene.add_box(
+        f"/detections/{detection.id}", color=STATUS_COLOURS[detection.status],
+        dimensions=(detection.width, detection.height, 0.02 if not selected else 0.05),
+        wireframe=not selected, wxyz=wall_rotation(wall), position=tuple(position))

@@ -14,8 +14,19 @@ import numpy as np
 import viser
 
 from app import scene
+from app.panels.pipeline import populate_pipeline
 from app.panels.project import bind_scans, populate_project
+from app.panels.review import ReviewPanel
+from app.review import Review
+from app.store import ReviewStore
+from pipeline import atomic
+from pipeline.evaluate import read_json_model
+from pipeline.library import load_library
+from pipeline.models import DetectionsFile, DetectParams
+from pipeline.progress import Progress
 from pipeline.project import Project
+from pipeline.run import detect
+from pipeline.wallcache import cache_key, load_wall_set, project_walls
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +42,7 @@ class _LocalOnlyServer(viser.ViserServer):
 @dataclass
 class ClientSession:
     client: viser.ClientHandle
+    review: ReviewPanel
 
 
 class App:
@@ -43,19 +55,27 @@ class App:
         self.server.gui.configure_theme(show_share_button=False, control_width="medium", dark_mode=False)
         self.sessions: dict[int, ClientSession] = {}
         self._lock = threading.Lock()
-        self.server.on_client_connect(self._connect)
-        self.server.on_client_disconnect(self._disconnect)
         self.host = host
+        self.store = ReviewStore(project.folder / "review.sqlite")
+        self.review: Review | None = None
+        self.walls: dict[str, dict] = {}
         scans = project.load_scans()
         budget = min(point_budget, sum(s.n_points for s in scans))
         # GUI first: it shares one stream with the scene, and would otherwise wait behind the point clouds.
         folder = populate_project(self.server.gui, project, budget)
+        self.job = populate_pipeline(self.server.gui, self._run_pipeline)
         centre = scene.scene_centre(scans)
         self.centre = centre
+        self.centre_world = centre + project.offset
         handles = scene.add_scans(self.server, scans, point_budget=budget, centre=centre)
         bind_scans(self.server.gui, folder, handles)
         self.server.scene.set_up_direction("+z")
         self._initial_camera = self._overview_camera(scans, centre)
+        self._load_existing()
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+        self._watching = threading.Event()
+        threading.Thread(target=self._watch, daemon=True).start()
 
     @property
     def url(self) -> str:
@@ -73,9 +93,75 @@ class App:
         look_at[2] = position[2] - 0.2
         return position, look_at
 
-    def _connect(self, client: viser.ClientHandle) -> None:
+    def _load_existing(self) -> None:
+        """Walls from the cache and proposals from detections.json, when a run was made before."""
+        key = cache_key(self.project, self.project.record.walls, self.project.record.ortho)
+        wall_set = load_wall_set(self.project.folder / "cache" / "walls" / key, self.project.offset)
+        if wall_set is not None:
+            self._show_walls(wall_set)
+        detections = self.project.folder / "detections.json"
+        if detections.is_file():
+            document = read_json_model(detections, DetectionsFile, "detections file")
+            self.walls = {w["id"]: w for w in document.walls}  # type: ignore[attr-defined]
+            self.review = Review(self.store, document.detections, document.walls)  # type: ignore[attr-defined]
+            self._draw_detections()
+
+    def _show_walls(self, wall_set) -> None:
+        for image in wall_set.images:
+            scene.add_wall(self.server, image.record.contract(), image.rgb, self.centre_world)
+
+    def _run_pipeline(self, params: DetectParams, progress: Progress) -> str:
+        wall_set, _ = project_walls(self.project, progress)
+        self._show_walls(wall_set)
+        run = detect(wall_set, load_library(self.project.library_folder), params, progress=progress)
+        document = run.document(params, load_library(self.project.library_folder))
+        atomic.write_text(self.project.folder / "detections.json", document.model_dump_json(indent=1) + "\n")
         with self._lock:
-            self.sessions[client.client_id] = ClientSession(client)
+            self.walls = {w["id"]: w for w in document.walls}
+            if self.review is None:
+                self.review = Review(self.store, run.detections, document.walls)
+            else:
+                self.review.rebase(run.detections)
+        self._draw_detections()
+        self._refresh_panels()
+        return f"{len(run.detections)} proposals on {len(run.walls)} walls"
+
+    def _draw_detections(self) -> None:
+        if self.review is None:
+            return
+        selected = {s.review.selected for s in list(self.sessions.values())}
+        self.server.scene.remove_by_name("/detections")  # deleted elements must disappear too
+        for detection in self.review.elements():
+            wall = self.walls.get(detection.wall)
+            if wall is not None:
+                scene.add_detection(self.server, detection, wall, self.centre_world,
+                                    selected=detection.id in selected)
+
+    def _refresh_panels(self) -> None:
+        for session in list(self.sessions.values()):
+            session.review.refresh()
+
+    def _changed(self, _element: str | None) -> None:
+        self._draw_detections()
+        self._refresh_panels()
+
+    def _watch(self) -> None:
+        """Decisions written by another server or thread show in every browser within a second."""
+        seen = -1
+        while not self._watching.wait(0.5):
+            review = self.review
+            if review is None:
+                continue
+            review.refresh()
+            if review.last_seq != seen:
+                seen = review.last_seq
+                self._changed(None)
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        panel = ReviewPanel(client, lambda: self.review, self._changed)
+        panel.refresh()
+        with self._lock:
+            self.sessions[client.client_id] = ClientSession(client, panel)
         position, look_at = self._initial_camera
         client.camera.position = tuple(position)
         client.camera.look_at = tuple(look_at)
@@ -86,4 +172,7 @@ class App:
             self.sessions.pop(client.client_id, None)
 
     def stop(self) -> None:
+        self._watching.set()
+        self.job.cancel()
         self.server.stop()
+        self.store.close()

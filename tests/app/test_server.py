@@ -58,3 +58,27 @@ def test_page_renders_the_scans(app: App, tmp_path) -> None:
     image = cv2.imread(str(shot))
     assert image is not None and image.std() > 10, "the 3-D canvas is blank"
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 200, "the canvas shows no coloured scan points"
+
+
+@pytest.mark.browser
+def test_run_then_confirm_is_stored_and_seen_by_a_second_browser(app: App) -> None:
+    playwright = pytest.importorskip("playwright.sync_api")
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+        page = browser.new_page(viewport={"width": 1000, "height": 900})
+        page.goto(app.url)
+        page.get_by_role("button", name="Run on all walls").click()
+        page.get_by_text("proposals on").wait_for(timeout=120_000)
+        page.get_by_text("0 confirmed").wait_for(timeout=10_000)
+        name = page.locator("xpath=//*[normalize-space(text())='Reviewer']/following::input[1]")
+        name.fill("tester")
+        name.press("Enter")
+        page.wait_for_timeout(500)
+        page.get_by_role("button", name="Confirm").click()
+        page.get_by_text("1 confirmed").wait_for(timeout=10_000)
+        decisions = app.store.decisions()
+        assert [(d.reviewer, d.action) for d in decisions][-1] == ("tester", "confirm")
+        other = browser.new_context().new_page()
+        other.goto(app.url)
+        other.get_by_text("1 confirmed").wait_for(timeout=20_000)
+        browser.close()
