@@ -7,19 +7,25 @@ could otherwise open the project to the internet through an external relay).
 from __future__ import annotations
 
 import logging
+import tempfile
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import viser
 
 from app import scene
+from app.panels.export import populate_export
 from app.panels.pipeline import populate_pipeline
 from app.panels.project import bind_scans, populate_project
 from app.panels.review import ReviewPanel
 from app.review import Review
 from app.store import ReviewStore
 from pipeline import atomic
+from pipeline.bim.ifc import build_ifc, write_ifc
+from pipeline.bim.usd import write_usd
+from pipeline.errors import AsisError
 from pipeline.evaluate import read_json_model
 from pipeline.library import load_library
 from pipeline.models import DetectionsFile, DetectParams
@@ -64,6 +70,8 @@ class App:
         # GUI first: it shares one stream with the scene, and would otherwise wait behind the point clouds.
         folder = populate_project(self.server.gui, project, budget)
         self.job = populate_pipeline(self.server.gui, self._run_pipeline)
+        self.types = load_library(project.library_folder).names
+        populate_export(self.server.gui, self._export)
         centre = scene.scene_centre(scans)
         self.centre = centre
         self.centre_world = centre + project.offset
@@ -126,6 +134,25 @@ class App:
         self._refresh_panels()
         return f"{len(run.detections)} proposals on {len(run.walls)} walls"
 
+    def _export(self, kind: str) -> tuple[str, bytes]:
+        """The confirmed elements as a file for the browser to download: JSON, IFC or USDZ."""
+        if self.review is None:
+            raise AsisError("nothing to export yet: run the pipeline and confirm detections")
+        confirmed = [d for d in self.review.elements() if d.status == "confirmed"]
+        walls = list(self.walls.values())
+        name = self.project.record.name
+        if kind == "json":
+            document = DetectionsFile(walls=walls, detections=confirmed)
+            return f"{name}-confirmed.json", document.model_dump_json(indent=1).encode()
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / f"{name}-confirmed.{'ifc' if kind == 'ifc' else 'usdz'}"
+            library = load_library(self.project.library_folder)
+            if kind == "ifc":
+                write_ifc(path, build_ifc(walls, confirmed, library, project_name=name))
+            else:
+                write_usd(path, walls, confirmed, library, project_name=name)
+            return path.name, path.read_bytes()
+
     def _draw_detections(self) -> None:
         if self.review is None:
             return
@@ -158,7 +185,7 @@ class App:
                 self._changed(None)
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        panel = ReviewPanel(client, lambda: self.review, self._changed)
+        panel = ReviewPanel(client, lambda: self.review, self._changed, self.types)
         panel.refresh()
         with self._lock:
             self.sessions[client.client_id] = ClientSession(client, panel)

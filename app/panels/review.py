@@ -1,5 +1,6 @@
 """Review panel, one per browser: reviewer name, the detections by score, Confirm / Reject / Next / Previous /
-Undo. After a run the top proposal is selected, so Confirm and Reject act on it at once and move on."""
+Undo / Relabel / Delete. After a run the top proposal is selected, so Confirm and Reject act on it at once and
+move on to the next proposal."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from app.review import Review, ReviewError
 
 class ReviewPanel:
     def __init__(self, client: viser.ClientHandle, review: Callable[[], Review | None],
-                 on_change: Callable[[str | None], None]) -> None:
+                 on_change: Callable[[str | None], None], types: list[str]) -> None:
         self.client, self._review, self._on_change = client, review, on_change
         self.selected: str | None = None
         gui = client.gui
@@ -25,6 +26,11 @@ class ReviewPanel:
             previous = gui.add_button("Previous")
             following = gui.add_button("Next")
             undo = gui.add_button("Undo")
+            kind = gui.add_dropdown("Relabel to", tuple(types) or ("",), initial_value=(types or [""])[0])
+            relabel = gui.add_button("Relabel")
+            delete = gui.add_button("Delete")
+        relabel.on_click(lambda _: self._decide("relabel", kind.value))
+        delete.on_click(lambda _: self._decide("delete"))
         confirm.on_click(lambda _: self._decide("confirm"))
         reject.on_click(lambda _: self._decide("reject"))
         previous.on_click(lambda _: self._step(-1))
@@ -47,12 +53,12 @@ class ReviewPanel:
         self.current.content = "" if chosen is None else (
             f"**{chosen.type}** on {chosen.wall} (score {chosen.score:.2f}, {chosen.source}): {chosen.status}")
 
-    def _decide(self, action: str) -> None:
+    def _decide(self, action: str, *arguments: str) -> None:
         review = self._review()
         if review is None or self.selected is None:
             return
         try:
-            getattr(review, action)(self.name.value, self.selected)
+            getattr(review, action)(self.name.value, self.selected, *arguments)
         except ReviewError as error:
             self.client.add_notification("Not stored", str(error), color="red", auto_close_seconds=4.0)
             return

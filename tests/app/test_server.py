@@ -82,3 +82,21 @@ def test_run_then_confirm_is_stored_and_seen_by_a_second_browser(app: App) -> No
         other.goto(app.url)
         other.get_by_text("1 confirmed").wait_for(timeout=20_000)
         browser.close()
+
+
+def test_export_builds_confirmed_elements(app: App) -> None:
+    import json
+
+    from pipeline.models import DetectParams
+    from pipeline.progress import Progress
+
+    if app.review is None:  # when the browser test did not run first
+        app._run_pipeline(DetectParams(), Progress())
+    top = app.review.elements()[0]
+    app.review.confirm("exporter", top.id)
+    name, content = app._export("json")
+    confirmed = json.loads(content)["detections"]
+    assert name.endswith("-confirmed.json") and all(d["status"] == "confirmed" for d in confirmed)
+    assert top.id in {d["id"] for d in confirmed}
+    name, content = app._export("ifc")
+    assert name.endswith(".ifc") and b"IFC4" in content[:400]
