@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -329,7 +330,7 @@ def _detect(args: argparse.Namespace) -> int:
     atomic.write_text(out_path, document.model_dump_json(indent=1) + "\n")
     for image in run.walls:
         found = [d for d in run.detections if d.wall == image.record.id]
-        kinds = ", ".join(f"{n}× {k}" for k, n in sorted(_count(d.type for d in found).items()))
+        kinds = ", ".join(f"{n}× {k}" for k, n in sorted(Counter(d.type for d in found).items()))
         out.print(f"  {image.record.id}: {len(found)} detections" + (f" ({kinds})" if kinds else ""), markup=False)
     for wall_id, reason in run.skipped.items():
         err.print(f"asis: skipped wall {wall_id}: {reason}", markup=False)
@@ -338,13 +339,6 @@ def _detect(args: argparse.Namespace) -> int:
               f"(walls and orthoimages {walls_seconds:.1f} s; {stages}; total {time.monotonic() - started:.1f} s)",
               markup=False)
     return 0
-
-
-def _count(items) -> dict[str, int]:
-    counts: dict[str, int] = {}
-    for item in items:
-        counts[item] = counts.get(item, 0) + 1
-    return counts
 
 
 def _evaluate(args: argparse.Namespace) -> int:
