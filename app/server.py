@@ -70,7 +70,9 @@ class App:
         # GUI first: it shares one stream with the scene, and would otherwise wait behind the point clouds.
         folder = populate_project(self.server.gui, project, budget)
         self.job = populate_pipeline(self.server.gui, self._run_pipeline)
-        self.types = load_library(project.library_folder).names
+        library = load_library(project.library_folder)
+        self.types = library.names
+        self.sizes = {e.name: (e.size_mm[0] / 1000, e.size_mm[1] / 1000) for e in library.entries}
         populate_export(self.server.gui, self._export)
         centre = scene.scene_centre(scans)
         self.centre = centre
@@ -185,7 +187,7 @@ class App:
                 self._changed(None)
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        panel = ReviewPanel(client, lambda: self.review, self._changed, self.types)
+        panel = ReviewPanel(client, lambda: self.review, self._changed, self.types, self.sizes, self.centre_world)
         panel.refresh()
         with self._lock:
             self.sessions[client.client_id] = ClientSession(client, panel)
