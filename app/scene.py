@@ -81,6 +81,7 @@ def scan_colours(handle: ScanHandle, index: int, colouring: ScanColouring) -> np
 
 
 STATUS_COLOURS = {"proposed": (250, 200, 30), "confirmed": (40, 180, 60), "rejected": (220, 50, 50)}
+EVALUATION_COLOURS = {"tp": (40, 180, 60), "fp": (220, 50, 50), "missed": (40, 90, 230)}
 
 
 def wall_rotation(wall: dict) -> np.ndarray:
@@ -103,11 +104,22 @@ def add_wall(server: viser.ViserServer, wall: dict, image: np.ndarray, centre_wo
 
 
 def add_detection(server: viser.ViserServer, detection, wall: dict, centre_world: np.ndarray, *,
-                  selected: bool = False) -> viser.BoxHandle:
-    """A detection as a thin box on its wall, coloured by review status (brighter outline when selected)."""
+                  selected: bool = False, colour: tuple[int, int, int] | None = None) -> viser.BoxHandle:
+    """A detection as a thin box on its wall, coloured by review status unless `colour` is given (solid when
+    selected, wireframe otherwise)."""
     normal = np.asarray(wall["normal"], float)
     position = np.asarray(detection.center, float) + normal * 0.015 - centre_world
     return server.scene.add_box(
-        f"/detections/{detection.id}", color=STATUS_COLOURS[detection.status],
+        f"/detections/{detection.id}", color=colour or STATUS_COLOURS[detection.status],
         dimensions=(detection.width, detection.height, 0.02 if not selected else 0.05),
         wireframe=not selected, wxyz=wall_rotation(wall), position=tuple(position))
+
+
+def add_missed(server: viser.ViserServer, name: str, truth_object, walls, centre_world: np.ndarray) -> None:
+    """A truth object no detection matched, as a blue box on the wall nearest to it."""
+    centre = np.asarray(truth_object.center, float)
+    wall = min(walls, key=lambda w: abs((centre - np.asarray(w["origin"])) @ np.asarray(w["normal"])))
+    size = truth_object.size or (0.1, 0.1, 0.02)
+    position = centre + np.asarray(wall["normal"], float) * 0.015 - centre_world
+    server.scene.add_box(name, color=EVALUATION_COLOURS["missed"], dimensions=(size[0], size[1], 0.03),
+                         wireframe=True, wxyz=wall_rotation(wall), position=tuple(position))

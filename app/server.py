@@ -17,6 +17,7 @@ import viser
 
 from app import scene
 from app.panels.export import populate_export
+from app.panels.metrics import MetricsPanel
 from app.panels.pipeline import populate_pipeline
 from app.panels.project import bind_scans, populate_project
 from app.panels.review import ReviewPanel
@@ -26,7 +27,7 @@ from pipeline import atomic
 from pipeline.bim.ifc import build_ifc, write_ifc
 from pipeline.bim.usd import write_usd
 from pipeline.errors import AsisError
-from pipeline.evaluate import read_json_model
+from pipeline.evaluate import TruthFile, evaluate, read_json_model
 from pipeline.library import load_library
 from pipeline.models import DetectionsFile, DetectParams
 from pipeline.progress import Progress
@@ -74,6 +75,10 @@ class App:
         self.types = library.names
         self.sizes = {e.name: (e.size_mm[0] / 1000, e.size_mm[1] / 1000) for e in library.entries}
         populate_export(self.server.gui, self._export)
+        truth_path = project.folder / "truth.json"
+        self.truth = read_json_model(truth_path, TruthFile, "truth file") if truth_path.is_file() else None
+        self.colouring = "review status"
+        self.metrics = MetricsPanel(self.server.gui, self.truth is not None, self._set_colouring)
         centre = scene.scene_centre(scans)
         self.centre = centre
         self.centre_world = centre + project.offset
@@ -155,16 +160,38 @@ class App:
                 write_usd(path, walls, confirmed, library, project_name=name)
             return path.name, path.read_bytes()
 
+    def _set_colouring(self, colouring: str) -> None:
+        self.colouring = colouring
+        self._draw_detections()
+
+    def _evaluation(self):
+        if self.review is None or self.truth is None:
+            return None
+        document = DetectionsFile(walls=list(self.walls.values()), detections=self.review.elements())
+        return evaluate(document, self.truth)  # proposed and confirmed count; rejected ones do not
+
     def _draw_detections(self) -> None:
         if self.review is None:
             return
         selected = {s.review.selected for s in list(self.sessions.values())}
+        evaluation = self._evaluation()
+        self.metrics.show(evaluation)
         self.server.scene.remove_by_name("/detections")  # deleted elements must disappear too
+        by_evaluation = self.colouring == "evaluation" and evaluation is not None
+        true_ids = {p.detection.id for p in evaluation.pairs} if evaluation is not None else set()
         for detection in self.review.elements():
             wall = self.walls.get(detection.wall)
-            if wall is not None:
-                scene.add_detection(self.server, detection, wall, self.centre_world,
-                                    selected=detection.id in selected)
+            if wall is None:
+                continue
+            colour = None
+            if by_evaluation and detection.status != "rejected":
+                colour = scene.EVALUATION_COLOURS["tp" if detection.id in true_ids else "fp"]
+            scene.add_detection(self.server, detection, wall, self.centre_world, selected=detection.id in selected,
+                                colour=colour)
+        self.server.scene.remove_by_name("/missed")
+        if by_evaluation:
+            for k, obj in enumerate(evaluation.missed):
+                scene.add_missed(self.server, f"/missed/{k}", obj, self.walls.values(), self.centre_world)
 
     def _refresh_panels(self) -> None:
         for session in list(self.sessions.values()):

@@ -100,3 +100,20 @@ def test_export_builds_confirmed_elements(app: App) -> None:
     assert top.id in {d["id"] for d in confirmed}
     name, content = app._export("ifc")
     assert name.endswith(".ifc") and b"IFC4" in content[:400]
+
+
+def test_metrics_follow_decisions(app: App) -> None:
+    from pipeline.models import DetectParams
+    from pipeline.progress import Progress
+
+    if app.review is None:
+        app._run_pipeline(DetectParams(), Progress())
+    before = app._evaluation().counts()
+    app._set_colouring("evaluation")
+    true_positive = next(p.detection for p in app._evaluation().pairs)
+    app.review.reject("metrics", true_positive.id)
+    after = app._evaluation().counts()
+    assert after["tp"] == before["tp"] - 1 and after["fn"] == before["fn"] + 1
+    assert "recall" in app.metrics.text.content
+    app.review.undo("metrics")
+    assert app._evaluation().counts()["tp"] == before["tp"]
