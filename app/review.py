@@ -29,7 +29,7 @@ class Review:
     def __init__(self, store: ReviewStore, proposals: list[Detection], walls: list[dict],
                  target: Target = "detection") -> None:
         self.store, self.walls, self.target = store, {w["id"]: w for w in walls}, target
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # rebase holds it across its own refresh
         self._base = {d.id: d.model_dump() for d in proposals}
         self._elements: dict[str, dict] = dict(self._base)
         self._applied = 0
@@ -38,14 +38,19 @@ class Review:
 
     def rebase(self, proposals: list[Detection]) -> None:
         """Take a new pipeline run's proposals; elements already decided keep their id and decisions."""
-        current = self.elements()
-        decided_ids = {d.id for d in current if d.status in ("confirmed", "rejected")}
-        merged = merge_proposals(current, proposals, self.walls)
         with self._lock:
+            current = self.elements()
+            decided_ids = {d.id for d in current if d.status in ("confirmed", "rejected")}
+            merged = merge_proposals(current, proposals, self.walls)
             base = {d.id: self._base[d.id] for d in merged if d.id in decided_ids and d.id in self._base}
             base |= {d.id: d.model_dump() for d in merged if d.id not in decided_ids}
             self._base, self._elements, self._applied = base, dict(base), 0
-        self.refresh()
+            self.refresh()
+
+    def proposals(self) -> list[Detection]:
+        """The proposals the journal is replayed on (what the pipeline last proposed, and kept decisions)."""
+        with self._lock:
+            return [Detection.model_validate(e) for e in self._base.values()]
 
     @property
     def last_seq(self) -> int:

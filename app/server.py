@@ -62,6 +62,7 @@ class App:
         self.server.gui.configure_theme(show_share_button=False, control_width="medium", dark_mode=False)
         self.sessions: dict[int, ClientSession] = {}
         self._lock = threading.Lock()
+        self._draw_lock = threading.Lock()
         self.host = host
         self.store = ReviewStore(project.folder / "review.sqlite")
         self.review: Review | None = None
@@ -70,7 +71,7 @@ class App:
         budget = min(point_budget, sum(s.n_points for s in scans))
         # GUI first: it shares one stream with the scene, and would otherwise wait behind the point clouds.
         folder = populate_project(self.server.gui, project, budget)
-        self.job = populate_pipeline(self.server.gui, self._run_pipeline)
+        self.job = populate_pipeline(self.server.gui, self._run_pipeline, lambda: sorted(self.walls))
         library = load_library(project.library_folder)
         self.types = library.names
         self.sizes = {e.name: (e.size_mm[0] / 1000, e.size_mm[1] / 1000) for e in library.entries}
@@ -125,20 +126,24 @@ class App:
         for image in wall_set.images:
             scene.add_wall(self.server, image.record.contract(), image.rgb, self.centre_world)
 
-    def _run_pipeline(self, params: DetectParams, progress: Progress) -> str:
+    def _run_pipeline(self, params: DetectParams, progress: Progress, wall: str | None = None) -> str:
         wall_set, _ = project_walls(self.project, progress)
         self._show_walls(wall_set)
-        run = detect(wall_set, load_library(self.project.library_folder), params, progress=progress)
-        document = run.document(params, load_library(self.project.library_folder))
+        library = load_library(self.project.library_folder)
+        run = detect(wall_set, library, params, walls=None if wall is None else [wall], progress=progress)
+        proposals = list(run.detections)
+        if wall is not None and self.review is not None:  # the other walls keep their proposals
+            proposals += [d for d in self.review.proposals() if d.wall != wall]
+        document = run.document(params, library).model_copy(update={
+            "walls": [image.record.contract() for image in wall_set.images], "detections": proposals})
         atomic.write_text(self.project.folder / "detections.json", document.model_dump_json(indent=1) + "\n")
         with self._lock:
             self.walls = {w["id"]: w for w in document.walls}
             if self.review is None:
-                self.review = Review(self.store, run.detections, document.walls)
+                self.review = Review(self.store, proposals, document.walls)
             else:
-                self.review.rebase(run.detections)
-        self._draw_detections()
-        self._refresh_panels()
+                self.review.rebase(proposals)
+        self._changed(None)
         return f"{len(run.detections)} proposals on {len(run.walls)} walls"
 
     def _export(self, kind: str) -> tuple[str, bytes]:
@@ -162,7 +167,7 @@ class App:
 
     def _set_colouring(self, colouring: str) -> None:
         self.colouring = colouring
-        self._draw_detections()
+        self._changed(None)
 
     def _evaluation(self):
         if self.review is None or self.truth is None:
@@ -198,8 +203,9 @@ class App:
             session.review.refresh()
 
     def _changed(self, _element: str | None) -> None:
-        self._draw_detections()
-        self._refresh_panels()
+        with self._draw_lock:  # the watcher, the pipeline worker and GUI callbacks all redraw
+            self._draw_detections()
+            self._refresh_panels()
 
     def _watch(self) -> None:
         """Decisions written by another server or thread show in every browser within a second."""

@@ -1,4 +1,5 @@
-"""Pipeline panel: the detection parameters with the paper's defaults, Run on all walls, progress, Cancel.
+"""Pipeline panel: the detection parameters with the paper's defaults, Run on all walls or on one, progress,
+Cancel.
 
 The run happens on a worker thread (viser's callbacks must return quickly); its states are
 queued → running → done | failed | cancelled, shown with the current stage and a progress bar.
@@ -22,18 +23,20 @@ JobState = Literal["idle", "queued", "running", "done", "failed", "cancelled"]
 class PipelineJob:
     """One detection run at a time, off the event thread."""
 
-    def __init__(self, work: Callable[[DetectParams, Progress], str], on_state: Callable[[JobState, str, float], None]):
+    def __init__(self, work: Callable[[DetectParams, Progress, str | None], str],
+                 on_state: Callable[[JobState, str, float], None]):
         self._work, self._on_state = work, on_state
         self._progress: Progress | None = None
         self._thread: threading.Thread | None = None
         self.state: JobState = "idle"
 
-    def start(self, params: DetectParams) -> bool:
+    def start(self, params: DetectParams, wall: str | None = None) -> bool:
+        """Run on every wall, or on `wall` only; False when a run is already going."""
         if self._thread is not None and self._thread.is_alive():
             return False
         self._progress = Progress(lambda stage, fraction: self._on_state("running", stage, fraction))
         self._set("queued", "starting", 0.0)
-        self._thread = threading.Thread(target=self._run, args=(params,), daemon=True)
+        self._thread = threading.Thread(target=self._run, args=(params, wall), daemon=True)
         self._thread.start()
         return True
 
@@ -45,11 +48,11 @@ class PipelineJob:
         if self._thread is not None:
             self._thread.join(timeout)
 
-    def _run(self, params: DetectParams) -> None:
+    def _run(self, params: DetectParams, wall: str | None) -> None:
         assert self._progress is not None
         self._set("running", "walls", 0.0)
         try:
-            summary = self._work(params, self._progress)
+            summary = self._work(params, self._progress, wall)
         except Cancelled:
             self._set("cancelled", "cancelled", 0.0)
         except AsisError as error:
@@ -62,12 +65,15 @@ class PipelineJob:
         self._on_state(state, text, fraction)
 
 
-def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progress], str]) -> PipelineJob:
+def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progress, str | None], str],
+                      wall_ids: Callable[[], list[str]]) -> PipelineJob:
     with gui.add_folder("Pipeline"):
         canny = gui.add_number("Canny stop", DetectParams().canny_stop, min=0.01, max=1.0, step=0.01)
         rho_depth = gui.add_number("min ρ_D", DetectParams().min_rho_depth, min=0.0, max=1.0, step=0.05)
         rho_colour = gui.add_number("min ρ_C", DetectParams().min_rho_colour, min=0.0, max=1.0, step=0.05)
         run = gui.add_button("Run on all walls")
+        wall = gui.add_dropdown("Wall", tuple(wall_ids()) or ("(run once first)",))
+        run_one = gui.add_button("Run on this wall")
         cancel = gui.add_button("Cancel", disabled=True)
         bar = gui.add_progress_bar(0.0, visible=False)
         status = gui.add_markdown("idle")
@@ -77,7 +83,9 @@ def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progr
         bar.value = 100.0 * fraction
         status.content = f"**{state}**: {text}"
         cancel.disabled = state not in ("queued", "running")
-        run.disabled = state in ("queued", "running")
+        run.disabled = run_one.disabled = state in ("queued", "running")
+        if state == "done" and wall_ids():
+            wall.options = tuple(wall_ids())
 
     job = PipelineJob(job_work, on_state)
 
@@ -85,6 +93,12 @@ def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progr
     def _(_: viser.GuiEvent) -> None:
         job.start(DetectParams(canny_stop=float(canny.value), min_rho_depth=float(rho_depth.value),
                                min_rho_colour=float(rho_colour.value)))
+
+    @run_one.on_click
+    def _(_: viser.GuiEvent) -> None:
+        if wall.value in wall_ids():
+            job.start(DetectParams(canny_stop=float(canny.value), min_rho_depth=float(rho_depth.value),
+                                   min_rho_colour=float(rho_colour.value)), wall.value)
 
     @cancel.on_click
     def _(_: viser.GuiEvent) -> None:

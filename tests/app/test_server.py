@@ -117,3 +117,15 @@ def test_metrics_follow_decisions(app: App) -> None:
     assert "recall" in app.metrics.text.content
     app.review.undo("metrics")
     assert app._evaluation().counts()["tp"] == before["tp"]
+
+
+def test_run_on_one_wall_keeps_the_other_walls(app: App) -> None:
+    from pipeline.models import DetectParams
+    from pipeline.progress import Progress
+
+    if app.review is None:
+        app._run_pipeline(DetectParams(), Progress())
+    others = {d.id for d in app.review.elements() if d.wall != "W1"}
+    summary = app._run_pipeline(DetectParams(), Progress(), "W1")
+    assert "proposals on 1 walls" in summary
+    assert others <= {d.id for d in app.review.elements()}
