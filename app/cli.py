@@ -365,13 +365,12 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _report_backgrounds(folder: Path) -> tuple[dict, float]:
     """Normalised orthoimages of a project's walls, when the folder is a project with walls cached."""
-    from pipeline.wallcache import cache_key, load_wall_set
+    from pipeline.wallcache import cached_wall_set
 
     if not is_project(folder):
         return {}, 0.005
     project = open_project(folder)
-    key = cache_key(project, project.record.walls, project.record.ortho)
-    wall_set = load_wall_set(project.folder / "cache" / "walls" / key, project.offset)
+    wall_set = cached_wall_set(project)
     if wall_set is None:
         return {}, project.record.ortho.pixel_size_m
     return {image.record.id: image.rgb for image in wall_set.images}, project.record.ortho.pixel_size_m

@@ -33,7 +33,7 @@ from pipeline.models import DetectionsFile, DetectParams
 from pipeline.progress import Progress
 from pipeline.project import Project
 from pipeline.run import detect
-from pipeline.wallcache import cache_key, load_wall_set, project_walls
+from pipeline.wallcache import cached_wall_set, project_walls
 
 log = logging.getLogger(__name__)
 
@@ -111,8 +111,7 @@ class App:
 
     def _load_existing(self) -> None:
         """Walls from the cache and proposals from detections.json, when a run was made before."""
-        key = cache_key(self.project, self.project.record.walls, self.project.record.ortho)
-        wall_set = load_wall_set(self.project.folder / "cache" / "walls" / key, self.project.offset)
+        wall_set = cached_wall_set(self.project)
         if wall_set is not None:
             self._show_walls(wall_set)
         detections = self.project.folder / "detections.json"

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pydantic import ValidationError
+
 
 class AsisError(Exception):
     """A problem the user can fix: bad input, bad option, missing file."""
@@ -31,3 +33,9 @@ class Cancelled(AsisError):
 
     def __init__(self) -> None:
         super().__init__("cancelled")
+
+
+def describe(error: ValidationError) -> str:
+    """The first problem pydantic found, as `field.path: message` for a one-line user error."""
+    first = error.errors()[0]
+    return f"{'.'.join(str(part) for part in first['loc'])}: {first['msg']}"

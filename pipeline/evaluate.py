@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from pipeline.errors import AsisError
+from pipeline.errors import AsisError, describe
 from pipeline.models import Detection, DetectionsFile
 
 MATCH_DISTANCE_M = 0.05
@@ -94,9 +94,7 @@ def read_json_model(path: Path, model: type[BaseModel], what: str) -> BaseModel:
     try:
         return model.model_validate(raw)
     except ValidationError as error:
-        first = error.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise AsisError(f"{Path(path).name}: not a {what}: {where}: {first['msg']}") from None
+        raise AsisError(f"{Path(path).name}: not a {what}: {describe(error)}") from None
 
 
 def evaluate(detections: DetectionsFile, truth: TruthFile, known_types: set[str] | None = None,

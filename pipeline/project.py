@@ -21,7 +21,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from pipeline import atomic
-from pipeline.errors import ProjectError
+from pipeline.errors import ProjectError, describe
 from pipeline.io import Scan, ScanSet, read_scans
 from pipeline.models import ProjectFile, ScanRecord
 from pipeline.progress import Progress
@@ -124,9 +124,7 @@ def open_project(folder: Path) -> Project:
     except json.JSONDecodeError as error:
         raise ProjectError(f"{path}: not valid JSON ({error})") from None
     except ValidationError as error:
-        first = error.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise ProjectError(f"{path}: {where}: {first['msg']}") from None
+        raise ProjectError(f"{path}: {describe(error)}") from None
     return Project(Path(folder), record)
 
 

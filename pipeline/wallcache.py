@@ -39,12 +39,22 @@ def cache_key(project: Project, wall_params: WallParams, ortho_params: OrthoPara
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def cache_folder(project: Project) -> Path:
+    """Where the walls of the project's current scans and parameters are (or would be) cached."""
+    return project.folder / "cache" / "walls" / cache_key(project, project.record.walls, project.record.ortho)
+
+
+def cached_wall_set(project: Project) -> WallSet | None:
+    """The cached walls of the project's current scans and parameters, without computing anything."""
+    return load_wall_set(cache_folder(project), project.offset)
+
+
 def project_walls(project: Project, progress: Progress | None = None, *, force: bool = False
                   ) -> tuple[WallSet, bool]:
     """The project's walls with their orthoimages, and whether they came from the cache."""
     wall_params, ortho_params = project.record.walls, project.record.ortho
-    key = cache_key(project, wall_params, ortho_params)
-    folder = project.folder / "cache" / "walls" / key
+    folder = cache_folder(project)
+    key = folder.name
     if not force:
         cached = load_wall_set(folder, project.offset)
         if cached is not None:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 
-from pipeline.errors import ScanError
+from pipeline.errors import ScanError, describe
 
 POSES_FILE = "poses.json"
 
@@ -71,6 +71,4 @@ def read_poses(folder: Path) -> dict[str, ScanPose]:
     except json.JSONDecodeError as error:
         raise ScanError(path, f"not valid JSON: {error}") from None
     except ValidationError as error:
-        first = error.errors()[0]
-        where = ".".join(str(part) for part in first["loc"])
-        raise ScanError(path, f"{where}: {first['msg']}") from None
+        raise ScanError(path, describe(error)) from None
