@@ -461,12 +461,16 @@ def _check(args: argparse.Namespace) -> int:
     atomic.write_text(args.out, json.dumps(result.report(), indent=1) + "\n")
     if args.as_is is not None:
         from pipeline.bim.ifc import as_is_copy
+        from pipeline.geometry import in_plane
 
         by_id = {d.id: d for d in detections.detections}  # type: ignore[attr-defined]
         centre_of = {e.global_id: e.center for e in design.components}
-        moves = [(row["global_id"], _in_plane(np.asarray(by_id[row["detection"]].center) - centre_of[row["global_id"]],
-                                              by_id[row["detection"]].wall, detections.walls))  # type: ignore
-                 for row in result.found + result.displaced]
+        walls = {w["id"]: w for w in detections.walls}  # type: ignore[attr-defined]
+        moves = []
+        for row in result.found + result.displaced:
+            detection = by_id[row["detection"]]
+            offset = np.asarray(detection.center) - centre_of[row["global_id"]]
+            moves.append((row["global_id"], in_plane(offset, walls.get(detection.wall))))
         extra = [by_id[row["detection"]] for row in result.extra]
         as_is_copy(args.design, args.as_is, moves, detections.walls, extra, library,  # type: ignore[attr-defined]
                    project_name=args.detections.stem)
@@ -512,15 +516,6 @@ def _detection_colours(folder: Path, detections) -> dict[str, tuple[int, int, in
         if patch.size:
             colours[det.id] = tuple(int(c) for c in patch.reshape(-1, 3).mean(axis=0))
     return colours
-
-
-def _in_plane(offset: np.ndarray, wall_id: str, walls: list[dict]) -> np.ndarray:
-    """The offset without its component along the wall's normal (a body's centre stands off the face)."""
-    wall = next((w for w in walls if w["id"] == wall_id), None)
-    if wall is None:
-        return offset
-    normal = np.asarray(wall["normal"], float)
-    return offset - (offset @ normal) * normal
 
 
 def _usd_extras(project: Project | None, point_count: int) -> tuple[dict, tuple | None]:

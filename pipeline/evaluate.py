@@ -16,6 +16,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from pipeline.errors import AsisError, describe
+from pipeline.geometry import in_plane
 from pipeline.models import Detection, DetectionsFile
 
 MATCH_DISTANCE_M = 0.05
@@ -113,14 +114,14 @@ def evaluate(detections: DetectionsFile, truth: TruthFile, known_types: set[str]
             if det.type != obj.type:
                 continue
             wall = walls.get(det.wall)
-            normal = np.asarray(wall["normal"] if wall else (obj.normal or (0.0, 0.0, 0.0)), float)
-            u_axis = np.asarray(wall["u"], float) if wall else None
-            offset = np.asarray(det.center) - np.asarray(obj.center)
-            in_plane = offset - (offset @ normal) * normal
-            distance = float(np.linalg.norm(in_plane))
+            if wall is None and obj.normal is not None:
+                wall = {"normal": obj.normal}
+            offset = in_plane(np.subtract(det.center, obj.center), wall)
+            distance = float(np.linalg.norm(offset))
             if distance <= MATCH_DISTANCE_M:
-                d1 = float(in_plane @ u_axis) if u_axis is not None else float(np.linalg.norm(in_plane[:2]))
-                candidates.append((distance, i, j, d1, float(in_plane[2])))
+                d1 = float(offset @ np.asarray(wall["u"], float)) if wall and "u" in wall else float(
+                    np.linalg.norm(offset[:2]))
+                candidates.append((distance, i, j, d1, float(offset[2])))
     used_truth, used_detection, pairs = set(), set(), []
     for distance, i, j, d1, d2 in sorted(candidates):
         if i in used_truth or j in used_detection:

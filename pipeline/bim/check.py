@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.bim.design import Design
+from pipeline.geometry import in_plane_distance
 from pipeline.models import Detection, DetectionsFile
 
 DISPLACED_FACTOR = 10.0
@@ -52,7 +53,7 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
             if det.type != element.type or not _same_size(element, det) or not _same_colour(
                     element, (colours or {}).get(det.id)):
                 continue
-            distance = _in_plane_distance(element.center, det, walls)
+            distance = in_plane_distance(det.center, element.center, walls.get(det.wall))
             if distance <= reach:
                 pairs.append((distance, i, j))
     used_design, used_detection = set(), set()
@@ -111,16 +112,6 @@ def _same_colour(element, colour: tuple[int, int, int] | None) -> bool:
     if element.colour is None or colour is None:
         return True
     return all(abs(a - b) <= COLOUR_TOLERANCE for a, b in zip(element.colour, colour))
-
-
-def _in_plane_distance(design_center: np.ndarray, det: Detection, walls: dict[str, dict]) -> float:
-    """Distance along the wall face: a designed body's centre sits in front of the plane, a detection on it."""
-    offset = np.asarray(det.center) - design_center
-    wall = walls.get(det.wall)
-    if wall is not None:
-        normal = np.asarray(wall["normal"], float)
-        offset = offset - (offset @ normal) * normal
-    return float(np.linalg.norm(offset))
 
 
 def _offsets(design_center: np.ndarray, det: Detection, walls: dict[str, dict]) -> tuple[float, float]:
