@@ -1,18 +1,17 @@
 """Picking on walls: where a click ray from the browser meets a wall rectangle (point clouds have no click
-events in viser, so clicks arrive as rays)."""
+events in viser, so clicks arrive as rays), and how far a view ray runs before a wall stops it."""
 
 from __future__ import annotations
 
 import numpy as np
 
 
-def pick_wall(ray_origin: np.ndarray, ray_direction: np.ndarray, walls: list[dict]
-              ) -> tuple[str, float, float] | None:
-    """(wall id, u, v) of the nearest wall rectangle the ray hits, world coordinates; None when that wall is
-    seen from behind (a wall hides what is beyond it, from either side)."""
+def _hits(ray_origin: np.ndarray, ray_direction: np.ndarray, walls: list[dict]
+          ) -> list[tuple[float, bool, str, float, float]]:
+    """(distance, seen from the front, wall id, u, v) of every wall rectangle the ray meets, nearest first."""
     origin, direction = np.asarray(ray_origin, float), np.asarray(ray_direction, float)
     direction = direction / max(np.linalg.norm(direction), 1e-12)
-    best: tuple[float, bool, str, float, float] | None = None
+    hits = []
     for wall in walls:
         normal, corner = np.asarray(wall["normal"], float), np.asarray(wall["origin"], float)
         facing = direction @ normal
@@ -23,8 +22,22 @@ def pick_wall(ray_origin: np.ndarray, ray_direction: np.ndarray, walls: list[dic
             continue
         hit = origin + distance * direction - corner
         u, v = float(hit @ np.asarray(wall["u"], float)), float(hit @ np.asarray(wall["v"], float))
-        if 0 <= u <= wall["width"] and 0 <= v <= wall["height"] and (best is None or distance < best[0]):
-            best = (distance, facing < 0, wall["id"], u, v)
-    if best is None or not best[1]:
+        if 0 <= u <= wall["width"] and 0 <= v <= wall["height"]:
+            hits.append((float(distance), bool(facing < 0), wall["id"], u, v))
+    return sorted(hits)
+
+
+def pick_wall(ray_origin: np.ndarray, ray_direction: np.ndarray, walls: list[dict]
+              ) -> tuple[str, float, float] | None:
+    """(wall id, u, v) of the nearest wall rectangle the ray hits, world coordinates; None when that wall is
+    seen from behind (a wall hides what is beyond it, from either side)."""
+    hits = _hits(ray_origin, ray_direction, walls)
+    if not hits or not hits[0][1]:
         return None
-    return best[2], best[3], best[4]
+    return hits[0][2], hits[0][3], hits[0][4]
+
+
+def free_distance(ray_origin: np.ndarray, ray_direction: np.ndarray, walls: list[dict]) -> float:
+    """How far the ray runs before it meets a wall (infinity when it meets none)."""
+    hits = _hits(ray_origin, ray_direction, walls)
+    return hits[0][0] if hits else float("inf")

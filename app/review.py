@@ -14,6 +14,7 @@ import numpy as np
 
 from app.store import Decision, ReviewStore, Target
 from pipeline.errors import AsisError
+from pipeline.geometry import in_plane_distance
 from pipeline.models import Detection
 
 MERGE_DISTANCE_M = 0.05
@@ -119,6 +120,22 @@ class Review:
         before = self.get(element).model_dump()
         return self._write(reviewer, element, "delete", before, None)
 
+    def put_all(self, reviewer: str, action: str, elements: list[Detection], *, replace: bool = False
+                ) -> list[Decision]:
+        """Add (or overwrite) many elements in one transaction; with `replace`, every other element is deleted
+        in the same transaction (opening a truth file)."""
+        if not reviewer.strip():
+            raise ReviewError("a reviewer name is needed for every decision")
+        current = {d.id: d.model_dump() for d in self.elements()}
+        incoming = {e.id: e.model_dump() for e in elements}
+        changes = [(ident, "delete", before, None, None) for ident, before in current.items()
+                   if replace and ident not in incoming]
+        changes += [(ident, action, current.get(ident), after, None) for ident, after in incoming.items()
+                    if current.get(ident) != after]
+        decisions = self.store.record_all(reviewer, self.target, changes) if changes else []
+        self.refresh()
+        return decisions
+
     def undo(self, reviewer: str) -> Decision:
         """Undo this reviewer's latest decision that is not itself undone."""
         self.refresh()
@@ -172,14 +189,8 @@ def merge_proposals(previous: list[Detection], proposals: list[Detection], walls
     decided = [d for d in previous if d.status in ("confirmed", "rejected")]
     merged = list(decided)
     for proposal in proposals:
-        normal = np.asarray(walls.get(proposal.wall, {}).get("normal", (0.0, 0.0, 0.0)), float)
-        matched = False
-        for old in decided:
-            offset = np.subtract(proposal.center, old.center)
-            offset -= (offset @ normal) * normal
-            if old.wall == proposal.wall and float(np.linalg.norm(offset)) <= MERGE_DISTANCE_M:
-                matched = True
-                break
-        if not matched:
+        wall = walls.get(proposal.wall)
+        if not any(old.wall == proposal.wall and in_plane_distance(proposal.center, old.center, wall)
+                   <= MERGE_DISTANCE_M for old in decided):
             merged.append(proposal)
     return merged

@@ -66,19 +66,29 @@ class ReviewStore:
     def record(self, reviewer: str, target: Target, element: str, action: str, before: dict | None,
                after: dict | None, undoes: int | None = None) -> Decision:
         """Store one decision durably and return it with its sequence number."""
+        return self.record_all(reviewer, target, [(element, action, before, after, undoes)])[0]
+
+    def record_all(self, reviewer: str, target: Target,
+                   changes: list[tuple[str, str, dict | None, dict | None, int | None]]) -> list[Decision]:
+        """Store (element, action, before, after, undoes) decisions in one transaction: all or none of them
+        (loading a truth file replaces every truth object at once)."""
         at = datetime.now(UTC).isoformat(timespec="milliseconds")
+        stored = []
         with self._lock:
             self._db.execute("BEGIN IMMEDIATE")
             try:
-                cursor = self._db.execute(
-                    "INSERT INTO decisions (at, reviewer, target, element, action, before, after, undoes) "
-                    "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                    (at, reviewer, target, element, action, _dump(before), _dump(after), undoes))
+                for element, action, before, after, undoes in changes:
+                    cursor = self._db.execute(
+                        "INSERT INTO decisions (at, reviewer, target, element, action, before, after, undoes) "
+                        "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                        (at, reviewer, target, element, action, _dump(before), _dump(after), undoes))
+                    stored.append(Decision(int(cursor.lastrowid), at, reviewer, target, element, action, before,
+                                           after, undoes))
                 self._db.execute("COMMIT")
             except BaseException:
                 self._db.execute("ROLLBACK")
                 raise
-        return Decision(int(cursor.lastrowid), at, reviewer, target, element, action, before, after, undoes)
+        return stored
 
     def decisions(self, after_seq: int = 0) -> list[Decision]:
         with self._lock:

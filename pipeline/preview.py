@@ -19,9 +19,7 @@ _OPENING_COLOURS = {"door": (0, 140, 255), "window": (255, 200, 0)}  # BGR
 def wall_sheet(image: WallImage, pixel_size_m: float) -> np.ndarray:
     """(H·4 + titles, W, 3) BGR sheet for `cv2.imwrite`."""
     low, high = DEPTH_RANGE_MM
-    scaled = np.clip((np.nan_to_num(image.depth_mm, nan=low) - low) / (high - low) * 255, 0, 255).astype(np.uint8)
-    depth = cv2.applyColorMap(scaled, cv2.COLORMAP_TURBO)
-    depth[~image.valid] = 0
+    depth = cv2.cvtColor(depth_rgb(image), cv2.COLOR_RGB2BGR)
     mask = np.zeros_like(depth)
     mask[image.valid] = (90, 90, 90)
     mask[image.visible] = (220, 220, 220)
@@ -43,6 +41,15 @@ def wall_sheet(image: WallImage, pixel_size_m: float) -> np.ndarray:
                f"{record.height:.2f} m"),
     ]
     return np.vstack([np.vstack([_title(text, panel.shape[1]), panel]) for panel, text in panels])
+
+
+def depth_rgb(image: WallImage) -> np.ndarray:
+    """(H, W, 3) uint8 RGB: depth from the wall plane in turbo over DEPTH_RANGE_MM, black where not seen."""
+    low, high = DEPTH_RANGE_MM
+    scaled = np.clip((np.nan_to_num(image.depth_mm, nan=low) - low) / (high - low) * 255, 0, 255).astype(np.uint8)
+    depth = cv2.cvtColor(cv2.applyColorMap(scaled, cv2.COLORMAP_TURBO), cv2.COLOR_BGR2RGB)
+    depth[~image.valid] = 0
+    return depth
 
 
 def _title(text: str, width: int) -> np.ndarray:

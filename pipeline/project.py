@@ -115,6 +115,24 @@ def create_project(
     return project, scan_set
 
 
+def add_scans(project: Project, scan_paths: Sequence[Path], progress: Progress | None = None) -> list[Scan]:
+    """Read more scans into an existing project, in its frame; `project.json` is rewritten only once every new
+    scan has been read and cached, so a bad file leaves the project as it was."""
+    scan_set = read_scans(scan_paths, offset=project.offset, progress=progress)
+    taken = {s.name for s in project.record.scans}
+    clashes = sorted(taken & {s.name for s in scan_set.scans})
+    if clashes:
+        raise ProjectError(f"{', '.join(clashes)}: the project already has a scan of that name")
+    paths = {Path(p).name: Path(p) for p in scan_paths}
+    records = list(project.record.scans)
+    for scan in scan_set.scans:
+        _write_cache(_cache_paths(project.folder, len(records)), scan)
+        records.append(_record_for(scan, paths.get(scan.path.name, scan.path), project.folder, project.offset))
+    project.record = project.record.model_copy(update={"scans": records})
+    save_project(project)
+    return scan_set.scans
+
+
 def open_project(folder: Path) -> Project:
     path = Path(folder) / PROJECT_FILE
     if not path.is_file():

@@ -145,3 +145,18 @@ def test_review_export_writes_the_reviewed_detections(tmp_path: Path, capsys: py
 
     assert main(["export", str(project.folder), "--ifc", str(tmp_path / "confirmed.ifc")]) == 0
     assert len(ifcopenshell.open(str(tmp_path / "confirmed.ifc")).by_type("IfcOutlet")) == 1, "the journal counts"
+
+
+def test_many_elements_are_stored_in_one_transaction_or_none(tmp_path: Path) -> None:
+    review = _review(tmp_path)
+    replaced = [_proposal("t-1", 0.5), _proposal("d-1", 1.2)]
+    decisions = review.put_all("ana", "load", replaced, replace=True)
+    assert sorted((d.element, d.action) for d in decisions) == [("d-1", "load"), ("d-2", "delete"),
+                                                                 ("d-3", "delete"), ("t-1", "load")]
+    assert len({d.at for d in decisions}) == 1
+    assert sorted(d.id for d in review.elements()) == ["d-1", "t-1"]
+    assert review.put_all("ana", "load", replaced, replace=True) == [], "loading the same again changes nothing"
+    with pytest.raises(TypeError):  # a value the journal cannot store: the whole batch is rolled back
+        review.store.record_all("ana", "detection", [("x", "add", None, {"ok": 1}, None),
+                                                     ("y", "add", None, {"bad": object()}, None)])
+    assert len(review.store.decisions()) == len(decisions)

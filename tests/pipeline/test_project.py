@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.errors import ProjectError
+from pipeline.errors import AsisError, ProjectError
 from pipeline.io.ply import write_ply
-from pipeline.project import create_project, open_project
+from pipeline.project import add_scans, create_project, open_project
 
 
 def _scan(tmp_path: Path, name: str = "s.ply", n: int = 200) -> Path:
@@ -61,3 +61,25 @@ def test_malformed_project_file(tmp_path: Path) -> None:
 def test_not_a_project(tmp_path: Path) -> None:
     with pytest.raises(ProjectError, match="not a project folder"):
         open_project(tmp_path)
+
+
+def test_added_scan_joins_the_project_in_its_frame(tmp_path: Path) -> None:
+    project, _ = create_project(tmp_path / "p", [_scan(tmp_path)])
+    added = add_scans(project, [_scan(tmp_path, "more.ply", 50)])
+    assert [s.name for s in added] == ["more.ply"]
+    reopened = open_project(tmp_path / "p")
+    assert [s.name for s in reopened.record.scans] == ["s.ply", "more.ply"]
+    assert [s.n_points for s in reopened.load_scans()] == [200, 50]
+
+
+def test_bad_or_clashing_scan_leaves_the_project_as_it_was(tmp_path: Path) -> None:
+    project, _ = create_project(tmp_path / "p", [_scan(tmp_path)])
+    before = (tmp_path / "p" / "project.json").read_bytes()
+    broken = tmp_path / "broken.ply"
+    broken.write_bytes(_scan(tmp_path, "whole.ply").read_bytes()[:-500])
+    with pytest.raises(AsisError, match="broken.ply"):
+        add_scans(project, [broken])
+    with pytest.raises(ProjectError, match="already has a scan"):
+        add_scans(project, [_scan(tmp_path)])
+    assert (tmp_path / "p" / "project.json").read_bytes() == before
+    assert len(open_project(tmp_path / "p").record.scans) == 1

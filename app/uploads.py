@@ -1,0 +1,67 @@
+"""What comes in through the browser, checked like command-line input: typed paths stay inside the project
+folder, uploads are size-limited, and every file is validated before anything of the project changes.
+
+viser has no authentication (the README explains the reverse proxy), so a browser is not trusted with the
+server's file system: it can name files of the project only, and uploaded files land in the project's
+`uploads/` folder under their base name.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path, PurePath
+
+from pydantic import ValidationError
+
+from pipeline import atomic
+from pipeline.errors import AsisError, describe
+from pipeline.evaluate import TruthFile
+from pipeline.io import SUPPORTED_SUFFIXES
+
+MAX_TRUTH_BYTES = 20 * 2**20
+MAX_SCAN_BYTES = 1024 * 2**20
+"""Browsers send uploads in memory; larger scans belong on the command line (`asis init`)."""
+
+
+def inside_project(folder: Path, typed: str) -> Path:
+    """The file a user typed, relative to the project folder; refused when it resolves outside it."""
+    if not typed.strip():
+        raise AsisError("no file given")
+    base = Path(folder).resolve()
+    path = (base / typed.strip()).resolve()
+    if not path.is_relative_to(base):
+        raise AsisError(f"{typed}: outside the project folder; only files in {base} can be opened")
+    return path
+
+
+def parse_truth(name: str, content: bytes) -> TruthFile:
+    """A truth file's bytes as a TruthFile; one error naming the file otherwise."""
+    if len(content) > MAX_TRUTH_BYTES:
+        raise AsisError(f"{name}: {len(content) / 2**20:.1f} MB is more than the {MAX_TRUTH_BYTES // 2**20} MB "
+                        "allowed for a truth file")
+    try:
+        raw = json.loads(content.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise AsisError(f"{name}: not valid JSON ({error})") from None
+    try:
+        return TruthFile.model_validate(raw)
+    except ValidationError as error:
+        raise AsisError(f"{name}: not a truth file: {describe(error)}") from None
+
+
+def store_scan_upload(folder: Path, name: str, content: bytes) -> Path:
+    """Write an uploaded scan into `uploads/` (atomically, under its base name); reading it is the
+    caller's validation."""
+    base_name = PurePath(name.replace("\\", "/")).name
+    suffix = PurePath(base_name).suffix.lower()
+    if suffix not in SUPPORTED_SUFFIXES:
+        raise AsisError(f"{base_name}: not a scan format asis reads ({', '.join(SUPPORTED_SUFFIXES)})")
+    if len(content) > MAX_SCAN_BYTES:
+        raise AsisError(f"{base_name}: {len(content) / 2**20:.0f} MB is more than the "
+                        f"{MAX_SCAN_BYTES // 2**20} MB allowed for an upload; add it with `asis init` instead")
+    target = Path(folder) / "uploads" / base_name
+    if target.exists():
+        raise AsisError(f"{base_name}: the project already has an uploaded file of that name")
+    target.parent.mkdir(exist_ok=True)
+    atomic.write_bytes(target, content)
+    return target
