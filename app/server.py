@@ -9,7 +9,6 @@ from __future__ import annotations
 import logging
 import tempfile
 import threading
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -19,21 +18,29 @@ from app import scene
 from app.panels.export import populate_export
 from app.panels.metrics import MetricsPanel
 from app.panels.pipeline import populate_pipeline
-from app.panels.project import bind_scans, populate_project
+from app.panels.project import ProjectPanel
 from app.panels.review import ReviewPanel
+from app.panels.truth import TruthActions, populate_truth_actions
+from app.panels.workspace import WorkspacePanel
 from app.review import Review
+from app.session import Session
 from app.store import ReviewStore
+from app.truth import from_detections, truth_elements, truth_file
+from app.uploads import inside_project, parse_truth, store_scan_upload
 from pipeline import atomic
 from pipeline.bim.ifc import build_ifc, write_ifc
 from pipeline.bim.usd import write_usd
+from pipeline.crop import Crop, wall_crop
 from pipeline.errors import AsisError
-from pipeline.evaluate import TruthFile, evaluate, read_json_model
+from pipeline.evaluate import MATCH_DISTANCE_M, TruthFile, evaluate, read_json_model
 from pipeline.library import load_library
 from pipeline.models import DetectionsFile, DetectParams
+from pipeline.preview import depth_rgb
 from pipeline.progress import Progress
-from pipeline.project import Project
+from pipeline.project import Project, add_scans
 from pipeline.run import detect
 from pipeline.wallcache import cached_wall_set, project_walls
+from pipeline.wallimages import WallSet
 
 log = logging.getLogger(__name__)
 
@@ -46,10 +53,12 @@ class _LocalOnlyServer(viser.ViserServer):
         return None
 
 
-@dataclass
-class ClientSession:
-    client: viser.ClientHandle
+class ClientSession(Session):
+    """A browser's session with its panels."""
+
+    workspace: WorkspacePanel
     review: ReviewPanel
+    truth: ReviewPanel
 
 
 class App:
@@ -62,31 +71,35 @@ class App:
         self.server.gui.configure_theme(show_share_button=False, control_width="medium", dark_mode=False)
         self.sessions: dict[int, ClientSession] = {}
         self._lock = threading.Lock()
-        self._draw_lock = threading.Lock()
+        self._draw_lock = threading.RLock()
         self.host = host
+        self.point_budget = point_budget
         self.store = ReviewStore(project.folder / "review.sqlite")
         self.review: Review | None = None
+        self.truth_review: Review | None = None
         self.walls: dict[str, dict] = {}
-        scans = project.load_scans()
-        budget = min(point_budget, sum(s.n_points for s in scans))
+        self.wall_set: WallSet | None = None
+        self.scans = project.load_scans()
+        budget = min(point_budget, sum(s.n_points for s in self.scans))
         # GUI first: it shares one stream with the scene, and would otherwise wait behind the point clouds.
-        folder = populate_project(self.server.gui, project, budget)
-        self.job = populate_pipeline(self.server.gui, self._run_pipeline, lambda: sorted(self.walls))
+        self.project_panel = ProjectPanel(self.server.gui, project, budget, self._upload_scan, self._show_walls)
+        self.job = populate_pipeline(self.server.gui, self._run_pipeline, self._chosen_wall)
         library = load_library(project.library_folder)
         self.types = library.names
         self.sizes = {e.name: (e.size_mm[0] / 1000, e.size_mm[1] / 1000) for e in library.entries}
         populate_export(self.server.gui, self._export)
         truth_path = project.folder / "truth.json"
-        self.truth = read_json_model(truth_path, TruthFile, "truth file") if truth_path.is_file() else None
+        self.truth_at_start = read_json_model(truth_path, TruthFile, "truth file") if truth_path.is_file() else None
         self.colouring = "review status"
-        self.metrics = MetricsPanel(self.server.gui, self.truth is not None, self._set_colouring)
-        centre = scene.scene_centre(scans)
+        self.show_truth = False
+        self.metrics = MetricsPanel(self.server.gui, self._set_colouring, self._set_show_truth)
+        centre = scene.scene_centre(self.scans)
         self.centre = centre
         self.centre_world = centre + project.offset
-        handles = scene.add_scans(self.server, scans, point_budget=budget, centre=centre)
-        bind_scans(self.server.gui, folder, handles)
+        handles = scene.add_scans(self.server, self.scans, point_budget=budget, centre=centre)
+        self.project_panel.bind_scans(handles)
         self.server.scene.set_up_direction("+z")
-        self._initial_camera = self._overview_camera(scans, centre)
+        self._initial_camera = self._overview_camera(self.scans, centre)
         self._load_existing()
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
@@ -109,41 +122,123 @@ class App:
         look_at[2] = position[2] - 0.2
         return position, look_at
 
+    # walls, proposals and truth
     def _load_existing(self) -> None:
         """Walls from the cache and proposals from detections.json, when a run was made before."""
         wall_set = cached_wall_set(self.project)
         if wall_set is not None:
-            self._show_walls(wall_set)
+            self._take_walls(wall_set)
         detections = self.project.folder / "detections.json"
         if detections.is_file():
             document = read_json_model(detections, DetectionsFile, "detections file")
             self.walls = {w["id"]: w for w in document.walls}  # type: ignore[attr-defined]
             self.review = Review(self.store, document.detections, document.walls)  # type: ignore[attr-defined]
-            self._draw_detections()
+        self._start_truth()
+        self._draw_detections()
 
-    def _show_walls(self, wall_set) -> None:
-        for image in wall_set.images:
-            scene.add_wall(self.server, image.record.contract(), image.rgb, self.centre_world)
+    def _take_walls(self, wall_set: WallSet) -> None:
+        self.wall_set = wall_set
+        self.walls = {image.record.id: image.record.contract() for image in wall_set.images}
+        self._show_walls(self.project_panel.wall_image.value)
+
+    def _show_walls(self, mode: str) -> None:
+        """The walls' orthoimages in the chosen rendering (normalised, as scanned, depth, hidden)."""
+        if self.wall_set is None:
+            return
+        with self._draw_lock:
+            for image in self.wall_set.images:
+                wall = self.walls[image.record.id]
+                if mode == "hidden":
+                    self.server.scene.remove_by_name(f"/walls/{wall['id']}")
+                    continue
+                texture = {"colour as scanned": image.rgb_raw, "depth": None}.get(mode, image.rgb)
+                scene.add_wall(self.server, wall, depth_rgb(image) if texture is None else texture,
+                               self.centre_world)
+                scene.add_openings(self.server, wall, self.centre_world)
+
+    def _start_truth(self) -> None:
+        """The ground truth as a review of its own, once there are walls to put its objects on."""
+        if self.truth_review is not None or not self.walls:
+            return
+        base = [] if self.truth_at_start is None else truth_elements(self.truth_at_start,
+                                                                     list(self.walls.values()), self.sizes)
+        self.truth_review = Review(self.store, base, list(self.walls.values()), target="truth")
 
     def _run_pipeline(self, params: DetectParams, progress: Progress, wall: str | None = None) -> str:
         wall_set, _ = project_walls(self.project, progress)
-        self._show_walls(wall_set)
+        self._take_walls(wall_set)
         library = load_library(self.project.library_folder)
         run = detect(wall_set, library, params, walls=None if wall is None else [wall], progress=progress)
         proposals = list(run.detections)
         if wall is not None and self.review is not None:  # the other walls keep their proposals
             proposals += [d for d in self.review.proposals() if d.wall != wall]
         document = run.document(params, library).model_copy(update={
-            "walls": [image.record.contract() for image in wall_set.images], "detections": proposals})
+            "walls": list(self.walls.values()), "detections": proposals})
         atomic.write_text(self.project.folder / "detections.json", document.model_dump_json(indent=1) + "\n")
         with self._lock:
-            self.walls = {w["id"]: w for w in document.walls}
             if self.review is None:
                 self.review = Review(self.store, proposals, document.walls)
             else:
                 self.review.rebase(proposals)
+            self._start_truth()
         self._changed(None)
         return f"{len(run.detections)} proposals on {len(run.walls)} walls"
+
+    # ground truth actions
+    def _truth(self) -> Review:
+        if self.truth_review is None:
+            raise AsisError("the project has no walls yet: run the pipeline first")
+        return self.truth_review
+
+    def _truth_from_confirmed(self, reviewer: str) -> str:
+        truth = self._truth()
+        detections = [] if self.review is None else self.review.elements()
+        new = from_detections(detections, truth.elements(), self.walls, MATCH_DISTANCE_M)
+        truth.put_all(reviewer, "add", new)
+        self._changed(None)
+        return f"{len(new)} confirmed detections added; the truth holds {len(truth.elements())} objects"
+
+    def _open_truth(self, reviewer: str, name: str, document: TruthFile) -> str:
+        elements = truth_elements(document, list(self.walls.values()), self.sizes)
+        self._truth().put_all(reviewer, "load", elements, replace=True)
+        self._changed(None)
+        return f"{name}: {len(elements)} truth objects"
+
+    def _open_truth_path(self, reviewer: str, typed: str) -> str:
+        path = inside_project(self.project.folder, typed)
+        if not path.is_file():
+            raise AsisError(f"{typed}: no such file in the project folder")
+        return self._open_truth(reviewer, path.name, parse_truth(path.name, path.read_bytes()))
+
+    def _save_truth(self) -> str:
+        document = truth_file(self._truth().elements(), list(self.walls.values()))
+        atomic.write_text(self.project.folder / "truth.json", document.model_dump_json(indent=1) + "\n")
+        return f"truth.json: {len(document.objects)} objects"
+
+    def _truth_actions(self) -> TruthActions:
+        return TruthActions(
+            from_confirmed=self._truth_from_confirmed, open_path=self._open_truth_path, save=self._save_truth,
+            open_upload=lambda reviewer, name, content: self._open_truth(reviewer, name, parse_truth(name, content)))
+
+    # uploads, crops, export
+    def _upload_scan(self, name: str, content: bytes) -> str:
+        """Validate an uploaded scan like `asis init` does, add it to the project and to the view."""
+        path = store_scan_upload(self.project.folder, name, content)
+        try:
+            added = add_scans(self.project, [path])
+        except AsisError:
+            path.unlink(missing_ok=True)
+            raise
+        budget = max(1, self.point_budget // max(1, len(self.scans) + len(added))) * len(added)
+        handles = scene.add_scans(self.server, added, point_budget=budget, centre=self.centre,
+                                  first_index=len(self.scans))
+        self.project_panel.bind_scans(handles)
+        self.scans += added
+        points = sum(s.n_points for s in added)
+        return f"{path.name}: {len(added)} scans, {points:,} points added; Run recomputes the walls"
+
+    def _crop(self, wall: str) -> Crop:
+        return wall_crop(self.scans, self.walls[wall], self.project.offset)
 
     def _export(self, kind: str) -> tuple[str, bytes]:
         """The confirmed elements as a file for the browser to download: JSON, IFC or USDZ."""
@@ -164,26 +259,38 @@ class App:
                 write_usd(path, walls, confirmed, library, project_name=name)
             return path.name, path.read_bytes()
 
+    # drawing
     def _set_colouring(self, colouring: str) -> None:
         self.colouring = colouring
         self._changed(None)
 
+    def _set_show_truth(self, show: bool) -> None:
+        self.show_truth = show
+        self._changed(None)
+
+    def _truth_document(self) -> TruthFile | None:
+        if self.truth_review is None:
+            return self.truth_at_start
+        elements = self.truth_review.elements()
+        return truth_file(elements, list(self.walls.values())) if elements else None
+
     def _evaluation(self):
-        if self.review is None or self.truth is None:
+        truth = self._truth_document()
+        if self.review is None or truth is None:
             return None
         document = DetectionsFile(walls=list(self.walls.values()), detections=self.review.elements())
-        return evaluate(document, self.truth)  # proposed and confirmed count; rejected ones do not
+        return evaluate(document, truth)  # proposed and confirmed count; rejected ones do not
 
     def _draw_detections(self) -> None:
-        if self.review is None:
-            return
         selected = {s.review.selected for s in list(self.sessions.values())}
         evaluation = self._evaluation()
         self.metrics.show(evaluation)
         self.server.scene.remove_by_name("/detections")  # deleted elements must disappear too
+        self.server.scene.remove_by_name("/missed")
+        self.server.scene.remove_by_name("/truth")
         by_evaluation = self.colouring == "evaluation" and evaluation is not None
         true_ids = {p.detection.id for p in evaluation.pairs} if evaluation is not None else set()
-        for detection in self.review.elements():
+        for detection in [] if self.review is None else self.review.elements():
             wall = self.walls.get(detection.wall)
             if wall is None:
                 continue
@@ -191,15 +298,23 @@ class App:
             if by_evaluation and detection.status != "rejected":
                 colour = scene.EVALUATION_COLOURS["tp" if detection.id in true_ids else "fp"]
             scene.add_detection(self.server, detection, wall, self.centre_world, selected=detection.id in selected,
-                                colour=colour)
-        self.server.scene.remove_by_name("/missed")
+                                colour=colour, mark_source=by_evaluation)
         if by_evaluation:
             for k, obj in enumerate(evaluation.missed):
-                scene.add_missed(self.server, f"/missed/{k}", obj, self.walls.values(), self.centre_world)
+                if obj.wall in self.walls:
+                    scene.add_missed(self.server, f"/missed/{k}", obj, self.walls[obj.wall], self.centre_world)
+        if self.show_truth and self.truth_review is not None:
+            for element in self.truth_review.elements():
+                scene.add_truth(self.server, element, self.walls[element.wall], self.centre_world)
 
     def _refresh_panels(self) -> None:
+        counts: dict[str, int] = {}
+        for detection in [] if self.review is None else self.review.elements():
+            counts[detection.wall] = counts.get(detection.wall, 0) + 1
         for session in list(self.sessions.values()):
+            session.workspace.show_walls(counts)
             session.review.refresh()
+            session.truth.refresh()
 
     def _changed(self, _element: str | None) -> None:
         with self._draw_lock:  # the watcher, the pipeline worker and GUI callbacks all redraw
@@ -208,25 +323,36 @@ class App:
 
     def _watch(self) -> None:
         """Decisions written by another server or thread show in every browser within a second."""
-        seen = -1
+        seen: tuple[int, ...] = ()
         while not self._watching.wait(0.5):
-            review = self.review
-            if review is None:
-                continue
-            review.refresh()
-            if review.last_seq != seen:
-                seen = review.last_seq
+            reviews = [r for r in (self.review, self.truth_review) if r is not None]
+            for review in reviews:
+                review.refresh()
+            latest = tuple(r.last_seq for r in reviews)
+            if latest != seen:
+                seen = latest
                 self._changed(None)
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        panel = ReviewPanel(client, lambda: self.review, self._changed, self.types, self.sizes, self.centre_world)
-        panel.refresh()
+        session = ClientSession(client)
+        session.workspace = WorkspacePanel(session, lambda: self.walls, self._crop, self.centre, self.centre_world)
+        session.review = ReviewPanel(session, "Review", lambda: self.review, self._changed, self.types, self.sizes,
+                                     self.centre_world)
+        session.truth = ReviewPanel(session, "Ground truth", lambda: self.truth_review, self._changed, self.types,
+                                    self.sizes, self.centre_world, decides=False)
+        populate_truth_actions(session, self._truth_actions())
         with self._lock:
-            self.sessions[client.client_id] = ClientSession(client, panel)
+            self.sessions[client.client_id] = session
         position, look_at = self._initial_camera
         client.camera.position = tuple(position)
         client.camera.look_at = tuple(look_at)
         client.camera.up_direction = (0.0, 0.0, 1.0)
+        self._changed(None)
+        session.workspace.ask_name()
+
+    def _chosen_wall(self, client: viser.ClientHandle) -> str | None:
+        session = self.sessions.get(client.client_id)
+        return None if session is None else session.wall
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:

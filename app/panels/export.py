@@ -6,11 +6,12 @@ from collections.abc import Callable
 
 import viser
 
+from app.panels import ORDER
 from pipeline.errors import AsisError
 
 
 def populate_export(gui: viser.GuiApi, build: Callable[[str], tuple[str, bytes]]) -> None:
-    with gui.add_folder("Export"):
+    with gui.add_folder("Export", order=ORDER["Export"]):
         buttons = {kind: gui.add_button(label) for kind, label in
                    (("json", "Download JSON"), ("ifc", "Download IFC"), ("usd", "Download USDZ"))}
     for kind, button in buttons.items():

@@ -1,34 +1,97 @@
-"""Metrics panel: recall, precision, F1 and the median in-plane error against the project's truth file,
-updated as decisions are made; and the choice of colouring detections by review status or by evaluation
-(the paper's Figure 5: true positive green, false positive red, missed truth blue)."""
+"""Metrics panel: recall, precision, F1 and the Δ1/Δ2 errors (horizontal / vertical along the wall, the
+paper's Table 1) against the ground truth, updated as decisions are made, with a small TP/FP/FN chart per
+type and the Δ1/Δ2 scatter; and the colouring of detections by review status or by evaluation (the paper's
+Figure 5: true positive green, false positive red, missed truth blue, depth-only cyan, colour-only magenta).
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from typing import Literal
 
+import numpy as np
+import plotly.graph_objects as go
 import viser
+from plotly.subplots import make_subplots
 
+from app.panels import ORDER
 from pipeline.evaluate import Evaluation
 
 Colouring = Literal["review status", "evaluation"]
 
+_BAR_COLOURS = {"TP": "rgb(40,180,60)", "FP": "rgb(220,50,50)", "FN": "rgb(40,90,230)"}
+_MAX_CHARTS_PER_ROW = 4
+
 
 class MetricsPanel:
-    def __init__(self, gui: viser.GuiApi, has_truth: bool, on_colouring: Callable[[Colouring], None]) -> None:
-        with gui.add_folder("Metrics"):
-            self.text = gui.add_markdown("no truth.json in the project" if not has_truth else "run the pipeline")
+    def __init__(self, gui: viser.GuiApi, on_colouring: Callable[[Colouring], None],
+                 on_show_truth: Callable[[bool], None]) -> None:
+        with gui.add_folder("Metrics", order=ORDER["Metrics"]):
+            self.text = gui.add_markdown("no ground truth: open or build one in the Ground truth panel")
             self.colouring = gui.add_dropdown("Colour detections by", ("review status", "evaluation"),
-                                              initial_value="review status", disabled=not has_truth)
+                                              initial_value="review status", disabled=True)
+            self.show_truth = gui.add_checkbox("Show ground truth", False, hint="truth objects as white outlines")
+            self.counts_plot = gui.add_plotly(go.Figure(), aspect=1.6, visible=False)
+            self.errors_plot = gui.add_plotly(go.Figure(), aspect=1.2, visible=False)
         self.colouring.on_update(lambda _: on_colouring(self.colouring.value))  # type: ignore[arg-type]
+        self.show_truth.on_update(lambda _: on_show_truth(self.show_truth.value))
 
     def show(self, evaluation: Evaluation | None) -> None:
+        self.colouring.disabled = evaluation is None
+        self.counts_plot.visible = self.errors_plot.visible = evaluation is not None
         if evaluation is None:
             return
-        summary = evaluation.summary()
-        overall = summary["overall"]
-        lines = [f"recall **{overall['recall']:.2f}**, precision **{overall['precision']:.2f}**, "
-                 f"F1 **{overall['f1']:.2f}** (TP {overall['tp']}, FP {overall['fp']}, FN {overall['fn']}); "
-                 f"median error {overall['median_error_mm']} mm", "", "| type | TP | FP | FN |", "|---|---|---|---|"]
-        lines += [f"| {kind} | {c['tp']} | {c['fp']} | {c['fn']} |" for kind, c in summary["per_type"].items()]
-        self.text.content = "\n".join(lines)
+        self.text.content = summary_markdown(evaluation)
+        self.counts_plot.figure = counts_figure(evaluation)
+        self.errors_plot.figure = errors_figure(evaluation)
+
+
+def _median_abs(values: list[float]) -> str:
+    return f"{float(np.median(np.abs(values))):.1f}" if values else "–"
+
+
+def summary_markdown(evaluation: Evaluation) -> str:
+    overall = evaluation.counts()
+    d1 = [p.d1_mm for p in evaluation.pairs]
+    d2 = [p.d2_mm for p in evaluation.pairs]
+    lines = [f"recall **{overall['recall']:.2f}**, precision **{overall['precision']:.2f}**, "
+             f"F1 **{overall['f1']:.2f}** (TP {overall['tp']}, FP {overall['fp']}, FN {overall['fn']}); "
+             f"median \\|Δ1\\| {_median_abs(d1)} mm, \\|Δ2\\| {_median_abs(d2)} mm", "",
+             "| type | TP | FP | FN | Δ1 mm | Δ2 mm |", "|---|---|---|---|---|---|"]
+    for kind in evaluation.types():
+        c = evaluation.counts(kind)
+        pairs = [p for p in evaluation.pairs if p.truth.type == kind]
+        lines.append(f"| {kind} | {c['tp']} | {c['fp']} | {c['fn']} | {_median_abs([p.d1_mm for p in pairs])} | "
+                     f"{_median_abs([p.d2_mm for p in pairs])} |")
+    return "\n".join(lines)
+
+
+def counts_figure(evaluation: Evaluation) -> go.Figure:
+    """One small TP/FP/FN bar chart per type."""
+    types = evaluation.types() or ["(none)"]
+    columns = min(len(types), _MAX_CHARTS_PER_ROW)
+    rows = -(-len(types) // columns)
+    figure = make_subplots(rows=rows, cols=columns, subplot_titles=types, shared_yaxes=True)
+    for k, kind in enumerate(types):
+        counts = evaluation.counts(kind)
+        figure.add_trace(go.Bar(x=list(_BAR_COLOURS), y=[counts["tp"], counts["fp"], counts["fn"]],
+                                marker_color=list(_BAR_COLOURS.values()), showlegend=False),
+                         row=k // columns + 1, col=k % columns + 1)
+    figure.update_annotations(font_size=9)
+    figure.update_layout(margin={"l": 20, "r": 10, "t": 30, "b": 20}, height=140 * rows + 40,
+                         title={"text": "per type", "font": {"size": 11}})
+    return figure
+
+
+def errors_figure(evaluation: Evaluation) -> go.Figure:
+    """Δ1 against Δ2 of every match, by type: the paper's localisation error, as a cloud."""
+    figure = go.Figure()
+    for kind in evaluation.types():
+        pairs = [p for p in evaluation.pairs if p.truth.type == kind]
+        if pairs:
+            figure.add_trace(go.Scatter(x=[p.d1_mm for p in pairs], y=[p.d2_mm for p in pairs], mode="markers",
+                                        name=kind, marker={"size": 6}))
+    figure.update_layout(margin={"l": 30, "r": 10, "t": 30, "b": 30}, title={"text": "Δ1 / Δ2 (mm)",
+                                                                                "font": {"size": 11}},
+                         xaxis_title="Δ1 horizontal", yaxis_title="Δ2 vertical", legend={"font": {"size": 9}})
+    return figure

@@ -13,6 +13,7 @@ from typing import Literal
 
 import viser
 
+from app.panels import ORDER
 from pipeline.errors import AsisError, Cancelled
 from pipeline.models import DetectParams
 from pipeline.progress import Progress
@@ -66,14 +67,14 @@ class PipelineJob:
 
 
 def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progress, str | None], str],
-                      wall_ids: Callable[[], list[str]]) -> PipelineJob:
-    with gui.add_folder("Pipeline"):
+                      chosen_wall: Callable[[viser.ClientHandle], str | None]) -> PipelineJob:
+    """`chosen_wall(client)` is the wall that browser works on (Run on this wall), None if it chose none."""
+    with gui.add_folder("Pipeline", order=ORDER["Pipeline"]):
         canny = gui.add_number("Canny stop", DetectParams().canny_stop, min=0.01, max=1.0, step=0.01)
         rho_depth = gui.add_number("min ρ_D", DetectParams().min_rho_depth, min=0.0, max=1.0, step=0.05)
         rho_colour = gui.add_number("min ρ_C", DetectParams().min_rho_colour, min=0.0, max=1.0, step=0.05)
         run = gui.add_button("Run on all walls")
-        wall = gui.add_dropdown("Wall", tuple(wall_ids()) or ("(run once first)",))
-        run_one = gui.add_button("Run on this wall")
+        run_one = gui.add_button("Run on this wall", hint="the wall chosen in the Workspace panel")
         cancel = gui.add_button("Cancel", disabled=True)
         bar = gui.add_progress_bar(0.0, visible=False)
         status = gui.add_markdown("idle")
@@ -84,8 +85,6 @@ def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progr
         status.content = f"**{state}**: {text}"
         cancel.disabled = state not in ("queued", "running")
         run.disabled = run_one.disabled = state in ("queued", "running")
-        if state == "done" and wall_ids():
-            wall.options = tuple(wall_ids())
 
     job = PipelineJob(job_work, on_state)
 
@@ -95,10 +94,15 @@ def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progr
                                min_rho_colour=float(rho_colour.value)))
 
     @run_one.on_click
-    def _(_: viser.GuiEvent) -> None:
-        if wall.value in wall_ids():
-            job.start(DetectParams(canny_stop=float(canny.value), min_rho_depth=float(rho_depth.value),
-                                   min_rho_colour=float(rho_colour.value)), wall.value)
+    def _(event: viser.GuiEvent) -> None:
+        wall = None if event.client is None else chosen_wall(event.client)
+        if wall is None:
+            if event.client is not None:
+                event.client.add_notification("Choose a wall", "in the Workspace panel, then Run on this wall",
+                                              auto_close_seconds=4.0)
+            return
+        job.start(DetectParams(canny_stop=float(canny.value), min_rho_depth=float(rho_depth.value),
+                               min_rho_colour=float(rho_colour.value)), wall)
 
     @cancel.on_click
     def _(_: viser.GuiEvent) -> None:

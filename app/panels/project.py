@@ -1,45 +1,76 @@
-"""Project panel: the scans and their counts, per-scan visibility and the colouring of the preview."""
+"""Project panel (shared by every browser): the scans and their counts, per-scan visibility, the colouring of
+the preview, how the walls' orthoimages are shown, and adding a scan by upload."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import cast
 
 import viser
 
+from app.panels import ORDER
 from app.scene import ScanColouring, ScanHandle, scan_colours
+from app.uploads import MAX_SCAN_BYTES
+from pipeline.errors import AsisError
 from pipeline.project import Project
 
+WALL_IMAGES = ("normalised colour", "colour as scanned", "depth", "hidden")
 
-def populate_project(gui: viser.GuiApi, project: Project, total_preview: int) -> viser.GuiFolderHandle:
-    """Create the panel; returns the folder so `bind_scans` can add per-scan toggles once scans are sent."""
-    folder = gui.add_folder("Project")
-    with folder:
-        scans = project.record.scans
+
+class ProjectPanel:
+    def __init__(self, gui: viser.GuiApi, project: Project, total_preview: int,
+                 upload_scan: Callable[[str, bytes], str], show_walls: Callable[[str], None]) -> None:
+        """`upload_scan(name, content)` adds a scan and says what it added; `show_walls(mode)` redraws walls."""
+        self._gui, self._project = gui, project
+        self.handles: list[ScanHandle] = []
+        self.folder = gui.add_folder("Project", order=ORDER["Project"])
+        with self.folder:
+            self.text = gui.add_markdown("")
+            self.colouring = gui.add_dropdown("Colour by", ("RGB", "per scan", "height"), initial_value="RGB")
+            self.wall_image = gui.add_dropdown("Wall images", WALL_IMAGES, initial_value=WALL_IMAGES[0],
+                                               hint="orthoimage textures: depth in turbo, −30 (blue) to +60 mm")
+            upload = gui.add_upload_button("Add a scan (upload)", hint=f"PLY, PCD, E57, LAS/LAZ, XYZ/PTS up to "
+                                                                       f"{MAX_SCAN_BYTES // 2**20} MB")
+            self.scans_folder = gui.add_folder("Scans")
+        self._describe(total_preview)
+        self.colouring.on_update(lambda _: self._recolour())
+        self.wall_image.on_update(lambda _: show_walls(self.wall_image.value))
+
+        @upload.on_upload
+        def _(event: viser.GuiEvent) -> None:
+            file = upload.value
+            try:
+                message = upload_scan(file.name, file.content)
+            except AsisError as error:
+                if event.client is not None:
+                    event.client.add_notification("Scan not added", str(error), color="red", auto_close_seconds=6.0)
+                return
+            self._describe(sum(len(h.sample) for h in self.handles))
+            if event.client is not None:
+                event.client.add_notification("Scan added", message, auto_close_seconds=6.0)
+
+    def _describe(self, shown: int) -> None:
+        scans = self._project.record.scans
         points = sum(s.points for s in scans)
-        offset = ", ".join(f"{x:,.3f}" for x in project.record.offset)
-        gui.add_markdown(
-            f"**{project.record.name}**  \n{len(scans)} scans, {points:,} points "
-            f"({total_preview:,} shown)  \nworld offset: ({offset}) m"
-        )
-    return folder
+        offset = ", ".join(f"{x:,.3f}" for x in self._project.record.offset)
+        self.text.content = (f"**{self._project.record.name}**  \n{len(scans)} scans, {points:,} points "
+                             f"({shown:,} shown)  \nworld offset: ({offset}) m")
 
+    def bind_scans(self, handles: list[ScanHandle]) -> None:
+        """A visibility toggle per scan (the colouring applies to every scan)."""
+        for handle in handles:
+            self.handles.append(handle)
+            scan = handle.scan
+            with self.scans_folder:
+                toggle = self._gui.add_checkbox(f"{scan.name} ({scan.n_points:,})", initial_value=True,
+                                                hint="; ".join(scan.warnings) or "shown in the 3-D view")
+            _bind_visibility(toggle, handle)
+        if self.colouring.value != "RGB":
+            self._recolour()
 
-def bind_scans(gui: viser.GuiApi, folder: viser.GuiFolderHandle, handles: list[ScanHandle]) -> None:
-    with folder:
-        colouring = gui.add_dropdown("Colour by", ("RGB", "per scan", "height"), initial_value="RGB")
-
-        @colouring.on_update
-        def _(_: viser.GuiEvent) -> None:
-            for k, handle in enumerate(handles):
-                handle.cloud.colors = scan_colours(handle, k, cast(ScanColouring, colouring.value))
-
-        with gui.add_folder("Scans", expand_by_default=len(handles) <= 8):
-            for handle in handles:
-                scan = handle.scan
-                label = f"{scan.name} ({scan.n_points:,})"
-                toggle = gui.add_checkbox(label, initial_value=True,
-                                          hint="; ".join(scan.warnings) or "shown in the 3-D view")
-                _bind_visibility(toggle, handle)
+    def _recolour(self) -> None:
+        for k, handle in enumerate(self.handles):
+            handle.cloud.colors = scan_colours(handle, k, cast(ScanColouring, self.colouring.value))
 
 
 def _bind_visibility(toggle: viser.GuiCheckboxHandle, handle: ScanHandle) -> None:

@@ -1,6 +1,11 @@
-"""Review panel, one per browser: reviewer name, the detections by score, Confirm / Reject / Next / Previous /
-Undo / Relabel / Delete. After a run the top proposal is selected, so Confirm and Reject act on it at once and
-move on to the next proposal."""
+"""Review panel, one per browser and target: the elements of the chosen wall by score; Confirm / Reject /
+Previous / Next / Undo / Redo; Relabel, Resize, Move (drag the handle in the wall plane, or nudge), Add missing
+(click on a wall), Delete.
+
+The same panel edits the ground truth (without Confirm / Reject: every truth object stands). After a run the
+top proposal is selected, so Confirm and Reject act on it at once and move on to the next proposal: a wall
+can be reviewed with two buttons. Selecting an element highlights it and turns this browser's camera to it.
+"""
 
 from __future__ import annotations
 
@@ -9,73 +14,131 @@ from collections.abc import Callable
 import numpy as np
 import viser
 
+from app.camera import facing_point
+from app.panels import ORDER
 from app.picking import pick_wall
 from app.review import Review, ReviewError
+from app.scene import wall_rotation
+from app.session import Session
+from pipeline.models import Detection
+
+_NUDGE_M = 0.01
 
 
 class ReviewPanel:
-    def __init__(self, client: viser.ClientHandle, review: Callable[[], Review | None],
+    def __init__(self, session: Session, title: str, review: Callable[[], Review | None],
                  on_change: Callable[[str | None], None], types: list[str],
-                 sizes: dict[str, tuple[float, float]], centre_world: np.ndarray) -> None:
+                 sizes: dict[str, tuple[float, float]], centre_world: np.ndarray, *, decides: bool = True) -> None:
         """`sizes` gives new elements their library width and height; `centre_world` undoes the recentring."""
-        self.client, self._review, self._on_change = client, review, on_change
+        self.session, self.title, self._review, self._on_change = session, title, review, on_change
         self._sizes, self._centre = sizes, centre_world
         self.selected: str | None = None
+        self._labels: dict[str, str] = {}
+        client = session.client
         gui = client.gui
-        with gui.add_folder("Review"):
-            self.name = gui.add_text("Reviewer", "", hint="your name: stored with every decision")
-            self.summary = gui.add_markdown("no detections yet: run the pipeline")
+        with gui.add_folder(title, order=ORDER.get(title)):
+            self.summary = gui.add_markdown("no detections yet: run the pipeline" if decides else
+                                            "no ground truth yet")
+            self.chooser = gui.add_dropdown("Element", ("",), hint="the chosen wall's elements, best score first")
             self.current = gui.add_markdown("")
-            confirm = gui.add_button("Confirm", color="green")
-            reject = gui.add_button("Reject", color="red")
-            previous = gui.add_button("Previous")
-            following = gui.add_button("Next")
-            undo = gui.add_button("Undo")
-            with gui.add_folder("Nudge (1 cm)", expand_by_default=False):
-                nudges = [(gui.add_button(label), du, dv) for label, du, dv in
-                          (("Left", -0.01, 0.0), ("Right", 0.01, 0.0), ("Up", 0.0, 0.01), ("Down", 0.0, -0.01))]
-            kind = gui.add_dropdown("Type", tuple(types) or ("",), initial_value=(types or [""])[0])
-            relabel = gui.add_button("Relabel")
-            add = gui.add_button("Add missing (then click on a wall)")
-            delete = gui.add_button("Delete")
-        for button, du, dv in nudges:
-            button.on_click(lambda _, du=du, dv=dv: self._nudge(du, dv))
-        add.on_click(lambda _: self._arm_add(kind.value))
-        relabel.on_click(lambda _: self._decide("relabel", kind.value))
-        delete.on_click(lambda _: self._decide("delete"))
-        confirm.on_click(lambda _: self._decide("confirm"))
-        reject.on_click(lambda _: self._decide("reject"))
-        previous.on_click(lambda _: self._step(-1))
-        following.on_click(lambda _: self._step(+1))
-        undo.on_click(lambda _: self._undo())
+            if decides:
+                gui.add_button("Confirm", color="green").on_click(lambda _: self._decide("confirm"))
+                gui.add_button("Reject", color="red").on_click(lambda _: self._decide("reject"))
+            gui.add_button("Previous").on_click(lambda _: self._step(-1))
+            gui.add_button("Next").on_click(lambda _: self._step(+1))
+            gui.add_button("Undo").on_click(lambda _: self._history("undo"))
+            gui.add_button("Redo").on_click(lambda _: self._history("redo"))
+            with gui.add_folder("Edit", expand_by_default=not decides):
+                kind = gui.add_dropdown("Type", tuple(types) or ("",), initial_value=(types or [""])[0])
+                gui.add_button("Relabel").on_click(lambda _: self._decide("relabel", kind.value))
+                self.width = gui.add_number("Width (mm)", 100.0, min=5.0, max=2000.0, step=1.0)
+                self.height = gui.add_number("Height (mm)", 100.0, min=5.0, max=2000.0, step=1.0)
+                gui.add_button("Resize").on_click(
+                    lambda _: self._decide("resize", self.width.value / 1000, self.height.value / 1000))
+                for label, du, dv in (("◀ 1 cm", -1, 0), ("▶ 1 cm", 1, 0), ("▲ 1 cm", 0, 1), ("▼ 1 cm", 0, -1)):
+                    gui.add_button(label).on_click(lambda _, du=du, dv=dv: self._nudge(du * _NUDGE_M, dv * _NUDGE_M))
+                gui.add_button("Add missing (then click on a wall)").on_click(lambda _: self._arm_add(kind.value))
+                gui.add_button("Delete").on_click(lambda _: self._decide("delete"))
+        self.chooser.on_update(self._chosen)
+        self.handle = client.scene.add_transform_controls(
+            f"/handles/{title.lower().replace(' ', '-')}", scale=0.12, active_axes=(True, True, False),
+            disable_rotations=True, disable_sliders=True, visible=False)
+        self.handle.on_update(lambda event: self._dragged(event.target.position) if event.phase == "end" else None)
+        session.on_wall.append(self._wall_changed)
 
     def refresh(self) -> None:
+        """Show the review's current state; keeps the selection unless its element is gone."""
         review = self._review()
         if review is None:
             return
         elements = review.elements()
         counts = {s: sum(d.status == s for d in elements) for s in ("proposed", "confirmed", "rejected")}
-        self.summary.content = (f"{len(elements)} detections: {counts['proposed']} proposed, "
+        self.summary.content = (f"{len(elements)} elements: {counts['proposed']} proposed, "
                                 f"{counts['confirmed']} confirmed, {counts['rejected']} rejected")
-        ids = [d.id for d in elements]
-        if self.selected not in ids:
-            pending = [d.id for d in elements if d.status == "proposed"]
-            self.selected = (pending or ids or [None])[0]
-        chosen = next((d for d in elements if d.id == self.selected), None)
+        shown = self._listed(elements)
+        if self.selected not in {d.id for d in shown}:
+            pending = [d.id for d in shown if d.status == "proposed"]
+            self.selected = (pending or [d.id for d in shown] or [None])[0]
+        self._labels = {f"{d.score:.2f} {d.type} · {d.status} · {d.id}": d.id for d in shown}
+        self.chooser.options = tuple(self._labels) or ("",)
+        chosen = next((d for d in shown if d.id == self.selected), None)
+        self.chooser.value = next((k for k, v in self._labels.items() if v == self.selected), "")
         self.current.content = "" if chosen is None else (
             f"**{chosen.type}** on {chosen.wall} (score {chosen.score:.2f}, {chosen.source}): {chosen.status}")
+        self._show_handle(chosen, review)
+        if chosen is not None:
+            self.width.value, self.height.value = round(chosen.width * 1000, 1), round(chosen.height * 1000, 1)
 
-    def _decide(self, action: str, *arguments: str) -> None:
+    def _wall_changed(self) -> None:
+        """A selection on another wall gives way to the chosen wall's first proposal."""
+        self.refresh()
+        self._on_change(None)
+
+    def _listed(self, elements: list[Detection]) -> list[Detection]:
+        return [d for d in elements if self.session.wall in (None, d.wall)]
+
+    def _show_handle(self, chosen: Detection | None, review: Review) -> None:
+        wall = None if chosen is None else review.walls.get(chosen.wall)
+        if chosen is None or wall is None or self.session.editing != self.title:
+            self.handle.visible = False
+            return
+        self.handle.wxyz = wall_rotation(wall)
+        self.handle.position = tuple(np.asarray(chosen.center) + np.asarray(wall["normal"]) * 0.03 - self._centre)
+        self.handle.visible = True
+
+    def _select(self, element: str | None) -> None:
+        """Select `element` and turn this browser's camera to it (the caller redraws the scene)."""
+        self.selected = element
+        self.session.editing = self.title
+        self.refresh()
+        review = self._review()
+        if review is not None and element is not None:
+            chosen = review.get(element)
+            position, look_at = facing_point(np.asarray(chosen.center), review.walls[chosen.wall], self._centre)
+            camera = self.session.client.camera
+            camera.position, camera.look_at = tuple(position), tuple(look_at)
+
+    def _chosen(self, event: viser.GuiEvent) -> None:
+        if event.client is None:  # set by refresh, not by the reviewer
+            return
+        element = self._labels.get(self.chooser.value)
+        if element is not None and element != self.selected:
+            self._select(element)
+            self._on_change(None)
+
+    def _decide(self, action: str, *arguments: object) -> None:
         review = self._review()
         if review is None or self.selected is None:
             return
+        self.session.editing = self.title
         try:
-            getattr(review, action)(self.name.value, self.selected, *arguments)
+            getattr(review, action)(self.session.reviewer, self.selected, *arguments)
         except ReviewError as error:
-            self.client.add_notification("Not stored", str(error), color="red", auto_close_seconds=4.0)
+            self.session.tell("Not stored", str(error), error=True)
             return
         decided = self.selected
-        self._step(+1, pending_only=True)
+        if action in ("confirm", "reject", "delete"):
+            self._select(self._neighbour(+1, pending_only=True))
         self._on_change(decided)
 
     def _nudge(self, du: float, dv: float) -> None:
@@ -85,50 +148,65 @@ class ReviewPanel:
         current = review.get(self.selected)
         self._decide("move", current.u + du, current.v + dv)
 
+    def _dragged(self, position: np.ndarray) -> None:
+        """The handle was let go at `position`: the element moves there, in its wall's plane."""
+        review = self._review()
+        if review is None or self.selected is None:
+            return
+        wall = review.walls[review.get(self.selected).wall]
+        offset = np.add(position, self._centre) - np.asarray(wall["origin"], float)
+        self._decide("move", float(offset @ np.asarray(wall["u"], float)), float(offset @ np.asarray(wall["v"])))
+
     def _arm_add(self, kind: str) -> None:
         """The next click on a wall places a new element of `kind` there."""
         review = self._review()
         if review is None:
             return
         sizes = self._sizes.get(kind, (0.1, 0.1))
+        client = self.session.client
 
-        @self.client.scene.on_click()
+        @client.scene.on_click()
         def place(event: viser.SceneClickEvent) -> None:
-            self.client.scene.remove_click_callback(place)
+            client.scene.remove_click_callback(place)
             hit = pick_wall(np.add(event.ray_origin, self._centre), event.ray_direction, list(review.walls.values()))
             if hit is None:
-                self.client.add_notification("Not added", "the click did not meet a wall", auto_close_seconds=3.0)
+                self.session.tell("Not added", "the click did not meet a wall")
                 return
             wall_id, u, v = hit
             try:
-                decision = review.add(self.name.value, kind, wall_id, u, v, *sizes)
+                decision = review.add(self.session.reviewer, kind, wall_id, u, v, *sizes)
             except ReviewError as error:
-                self.client.add_notification("Not stored", str(error), color="red", auto_close_seconds=4.0)
+                self.session.tell("Not stored", str(error), error=True)
                 return
-            self.selected = decision.element
+            self.selected, self.session.editing = decision.element, self.title
             self._on_change(decision.element)
 
-    def _undo(self) -> None:
+    def _history(self, action: str) -> None:
         review = self._review()
         if review is None:
             return
         try:
-            decision = review.undo(self.name.value)
+            decision = getattr(review, action)(self.session.reviewer)
         except ReviewError as error:
-            self.client.add_notification("Nothing undone", str(error), auto_close_seconds=3.0)
+            self.session.tell(f"Nothing to {action}", str(error))
             return
-        self.selected = decision.element
+        self.selected, self.session.editing = decision.element, self.title
         self._on_change(decision.element)
 
-    def _step(self, direction: int, pending_only: bool = False) -> None:
+    def _step(self, direction: int) -> None:
+        self._select(self._neighbour(direction))
+        self._on_change(None)
+
+    def _neighbour(self, direction: int, pending_only: bool = False) -> str | None:
+        """The element `direction` places from the selection in the list (the first or last when the selection
+        is not listed); with `pending_only`, among proposals while there are any."""
         review = self._review()
         if review is None:
-            return
-        elements = review.elements()
-        ids = [d.id for d in elements if not pending_only or d.status == "proposed"] or [d.id for d in elements]
+            return None
+        shown = self._listed(review.elements())
+        ids = [d.id for d in shown if not pending_only or d.status == "proposed"] or [d.id for d in shown]
         if not ids:
-            return
-        position = ids.index(self.selected) if self.selected in ids else -1
-        self.selected = ids[(position + direction) % len(ids)]
-        self.refresh()
-        self._on_change(None)
+            return None
+        if self.selected not in ids:
+            return ids[0] if direction >= 0 else ids[-1]
+        return ids[(ids.index(self.selected) + direction) % len(ids)]

@@ -67,14 +67,14 @@ def test_run_then_confirm_is_stored_and_seen_by_a_second_browser(app: App) -> No
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
         page = browser.new_page(viewport={"width": 1000, "height": 900})
         page.goto(app.url)
+        page.get_by_text("Who is reviewing?").wait_for(timeout=30_000)
+        page.locator("xpath=//*[normalize-space(text())='Your name']/following::input[1]").fill("tester")
+        page.get_by_role("button", name="Start reviewing").click()
+        page.get_by_text("Who is reviewing?").wait_for(state="hidden", timeout=10_000)
         page.get_by_role("button", name="Run on all walls").click()
         page.get_by_text("proposals on").wait_for(timeout=120_000)
         page.get_by_text("0 confirmed").wait_for(timeout=10_000)
-        name = page.locator("xpath=//*[normalize-space(text())='Reviewer']/following::input[1]")
-        name.fill("tester")
-        name.press("Enter")
-        page.wait_for_timeout(500)
-        page.get_by_role("button", name="Confirm").click()
+        page.get_by_role("button", name="Confirm", exact=True).click()
         page.get_by_text("1 confirmed").wait_for(timeout=10_000)
         decisions = app.store.decisions()
         assert [(d.reviewer, d.action) for d in decisions][-1] == ("tester", "confirm")
@@ -129,3 +129,131 @@ def test_run_on_one_wall_keeps_the_other_walls(app: App) -> None:
     summary = app._run_pipeline(DetectParams(), Progress(), "W1")
     assert "proposals on 1 walls" in summary
     assert others <= {d.id for d in app.review.elements()}
+
+
+def _proposals(app: App):
+    from pipeline.models import DetectParams
+    from pipeline.progress import Progress
+
+    if app.review is None:
+        app._run_pipeline(DetectParams(), Progress())
+    return app.review.elements()
+
+
+def test_ground_truth_is_edited_saved_and_drives_the_metrics(app: App) -> None:
+    import json
+
+    from pipeline.errors import AsisError
+
+    top = _proposals(app)[0]
+    app.review.confirm("truth-editor", top.id)
+    before = app._evaluation().counts()
+    truth = app.truth_review
+    assert truth is not None and len(truth.elements()) > 0, "truth.json of the project is loaded as elements"
+    matched = next(p.truth.id for p in app._evaluation().pairs if p.detection.id == top.id)
+    element = truth.get(matched)
+    truth.move("truth-editor", matched, element.u + 0.2, element.v)  # the truth object was misplaced by 20 cm
+    after = app._evaluation().counts()
+    assert (after["tp"], after["fp"], after["fn"]) == (before["tp"] - 1, before["fp"] + 1, before["fn"] + 1)
+    saved = app._save_truth()
+    written = json.loads((app.project.folder / "truth.json").read_text())
+    moved = next(o for o in written["objects"] if o["id"] == matched)
+    assert saved.startswith("truth.json")
+    assert np.linalg.norm(np.subtract(moved["center"], element.center)) == pytest.approx(0.2, abs=1e-3)
+    truth.undo("truth-editor")
+    assert app._evaluation().counts()["tp"] == before["tp"]
+    with pytest.raises(AsisError, match="outside the project folder"):
+        app._open_truth_path("truth-editor", "../../etc/passwd")
+    message = app._open_truth_path("truth-editor", "truth.json")
+    assert f"{len(written['objects'])} truth objects" in message
+
+
+def test_a_wall_crop_holds_its_points_at_full_resolution(app: App) -> None:
+    _proposals(app)
+    crop = app._crop("W1")
+    assert crop.available > 60_000 and len(crop.xyz) == min(crop.available, 1_500_000)
+
+
+def test_uploaded_scan_is_validated_then_added(tmp_path) -> None:
+    from pipeline.errors import AsisError
+    from pipeline.io.ply import write_ply
+    from pipeline.project import create_project
+
+    rng = np.random.default_rng(0)
+    for name in ("first.ply", "extra.ply"):
+        write_ply(tmp_path / name, rng.uniform(0, 2, (500, 3)).astype(np.float32),
+                  rng.integers(0, 255, (500, 3)).astype(np.uint8))
+    project, _ = create_project(tmp_path / "project", [tmp_path / "first.ply"])
+    app = App(project, port=_free_port())
+    try:
+        with pytest.raises(AsisError, match="broken.ply"):
+            app._upload_scan("broken.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 10\n")
+        assert len(app.project.record.scans) == 1 and not (project.folder / "uploads" / "broken.ply").exists()
+        message = app._upload_scan("extra.ply", (tmp_path / "extra.ply").read_bytes())
+        assert "500 points added" in message
+        assert [s.name for s in app.project.record.scans] == ["first.ply", "extra.ply"]
+        assert len(app.scans) == 2 and len(app.project_panel.handles) == 2
+    finally:
+        app.stop()
+
+
+@pytest.mark.browser
+def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
+    from app.scene import wall_rotation
+
+    _proposals(app)
+    playwright = pytest.importorskip("playwright.sync_api")
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+        page = browser.new_page(viewport={"width": 1000, "height": 2400})
+        page.goto(app.url)
+        page.get_by_text("Who is reviewing?").wait_for(timeout=30_000)
+        page.locator("xpath=//*[normalize-space(text())='Your name']/following::input[1]").fill("walker")
+        page.get_by_role("button", name="Start reviewing").click()
+        page.locator("xpath=//*[normalize-space(text())='Wall']/following::input[1]").click()
+        page.get_by_role("option", name="W2", exact=True).click()
+        page.get_by_text("on W2 (score").first.wait_for(timeout=10_000)
+        session = next(s for s in app.sessions.values() if s.reviewer == "walker")
+        assert session.wall == "W2"
+        wall = app.walls["W2"]
+        def facing() -> float:
+            look = np.subtract(session.client.camera.look_at, session.client.camera.position)
+            return float(np.dot(look / np.linalg.norm(look), wall["normal"]))
+
+        for _ in range(50):  # the browser reports its camera back a moment after taking the new one
+            if facing() < -0.99:
+                break
+            page.wait_for_timeout(100)
+        assert facing() < -0.99, "the camera faces the wall"
+        listed = {app.review.get(e).wall for e in session.review._labels.values()}
+        assert listed == {"W2"}, "the review lists the chosen wall's elements"
+        chosen = session.review.selected
+        page.get_by_role("button", name="Confirm", exact=True).click()
+        page.wait_for_timeout(500)
+        assert app.review.get(chosen).status == "confirmed"
+        assert (app.store.decisions()[-1].reviewer, app.store.decisions()[-1].action) == ("walker", "confirm")
+        # the drag handle lies in the wall plane; letting it go moves the element there
+        handle = session.review.handle
+        assert np.allclose(handle.wxyz, wall_rotation(wall)) and handle.visible
+        element = app.review.get(session.review.selected)
+        session.review._dragged(np.asarray(handle.position) + np.asarray(wall["u"]) * 0.05)
+        moved = app.review.get(element.id)
+        assert moved.u == pytest.approx(element.u + 0.05, abs=1e-3) and moved.v == pytest.approx(element.v, abs=1e-3)
+        # the ground truth: add the confirmed detections, resize one, save truth.json
+        page.get_by_role("button", name="Add confirmed detections to the truth").click()
+        page.get_by_text("confirmed detections added").wait_for(timeout=10_000)
+        truth_selected = session.truth.selected
+        width = page.locator("xpath=(//*[normalize-space(text())='Width (mm)'])[last()]/following::input[1]")
+        width.fill("123")
+        width.press("Enter")
+        page.wait_for_timeout(300)
+        page.get_by_role("button", name="Resize").last.click()
+        page.wait_for_timeout(500)
+        assert app.truth_review.get(truth_selected).width == pytest.approx(0.123)
+        page.get_by_role("button", name="Save truth.json").click()
+        page.get_by_text("objects", exact=False).last.wait_for(timeout=10_000)
+        browser.close()
+    import json
+
+    saved = json.loads((app.project.folder / "truth.json").read_text())
+    assert next(o for o in saved["objects"] if o["id"] == truth_selected)["size"][0] == pytest.approx(0.123)

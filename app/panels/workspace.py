@@ -1,0 +1,82 @@
+"""Workspace panel, one per browser: who is reviewing (asked on connection), which wall this browser works on
+(choosing one turns the camera square to it), and that wall's full-resolution points as a local crop."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import viser
+
+from app.camera import facing_wall
+from app.panels import ORDER
+from app.session import Session
+from pipeline.crop import Crop
+
+ALL_WALLS = "all walls"
+
+
+class WorkspacePanel:
+    def __init__(self, session: Session, walls: Callable[[], dict[str, dict]], crop: Callable[[str], Crop],
+                 centre: np.ndarray, centre_world: np.ndarray) -> None:
+        """`crop` gives a wall's points in the local frame; `centre` and `centre_world` recentre them."""
+        self.session, self._walls, self._crop = session, walls, crop
+        self._centre, self._centre_world = centre, centre_world
+        gui = session.client.gui
+        with gui.add_folder("Workspace", order=ORDER["Workspace"]):
+            self.name = gui.add_text("Reviewer", "", hint="your name: stored with every decision")
+            self.wall = gui.add_dropdown("Wall", (ALL_WALLS,), initial_value=ALL_WALLS,
+                                         hint="the wall to review: the camera turns to face it")
+            self.table = gui.add_markdown("")
+            gui.add_button("Load full-resolution points").on_click(lambda _: self._load_crop())
+            gui.add_button("Remove crop").on_click(lambda _: self._remove_crop())
+        self.name.on_update(lambda _: setattr(session, "reviewer", self.name.value.strip()))
+        self.wall.on_update(self._wall_chosen)
+
+    def ask_name(self) -> None:
+        """A modal on first connection: every decision needs a name."""
+        with self.session.client.gui.add_modal("Who is reviewing?") as modal:
+            typed = self.session.client.gui.add_text("Your name", "")
+            done = self.session.client.gui.add_button("Start reviewing")
+
+        @done.on_click
+        def _(_: viser.GuiEvent) -> None:
+            if not typed.value.strip():
+                self.session.tell("A name is needed", "every decision is stored with the reviewer's name")
+                return
+            self.name.value = typed.value.strip()
+            modal.close()
+
+    def show_walls(self, counts: dict[str, int]) -> None:
+        """The walls with their sizes, openings and element counts; the dropdown follows new walls."""
+        walls = self._walls()
+        self.wall.options = (ALL_WALLS, *sorted(walls))
+        rows = [f"| {w['id']} | {w['width']:.2f} × {w['height']:.2f} | {len(w.get('openings', []))} | "
+                f"{counts.get(w['id'], 0)} |" for _, w in sorted(walls.items())]
+        self.table.content = "" if not rows else "\n".join(
+            ["| wall | size (m) | openings | elements |", "|---|---|---|---|", *rows])
+
+    def _wall_chosen(self, event: viser.GuiEvent) -> None:
+        if event.client is None:
+            return
+        wall = self._walls().get(self.wall.value)
+        self.session.choose_wall(None if wall is None else wall["id"])
+        if wall is not None:
+            position, look_at = facing_wall(wall, list(self._walls().values()), self._centre_world)
+            camera = self.session.client.camera
+            camera.position, camera.look_at = tuple(position), tuple(look_at)
+
+    def _load_crop(self) -> None:
+        wall = self.session.wall
+        if wall is None:
+            self.session.tell("Choose a wall first", "the crop holds one wall's points at full resolution")
+            return
+        crop = self._crop(wall)
+        points = (crop.xyz.astype(np.float64) - self._centre).astype(np.float32)
+        self.session.client.scene.add_point_cloud("/crop", points, crop.rgb, point_size=0.004,
+                                                  precision="float32", point_shape="square")
+        shown = f"{len(points):,} points" + (f" of {crop.available:,}" if crop.available > len(points) else "")
+        self.session.tell(f"{wall} at full resolution", shown)
+
+    def _remove_crop(self) -> None:
+        self.session.client.scene.remove_by_name("/crop")

@@ -1,0 +1,30 @@
+"""Per-browser state: who is reviewing and which wall they look at (viser's GUI and camera are per client,
+the scene is shared)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import viser
+
+
+@dataclass
+class Session:
+    client: viser.ClientHandle
+    reviewer: str = ""
+    """Asked on connection, stored with every decision."""
+    wall: str | None = None
+    """The wall this browser works on; None: all walls."""
+    editing: str = "Review"
+    """The panel whose selected element carries the drag handle (one handle at a time)."""
+    on_wall: list[Callable[[], None]] = field(default_factory=list)
+    """Called when `wall` changes (the panels list that wall's elements)."""
+
+    def choose_wall(self, wall: str | None) -> None:
+        self.wall = wall
+        for callback in self.on_wall:
+            callback()
+
+    def tell(self, title: str, body: str, *, error: bool = False) -> None:
+        self.client.add_notification(title, body, color="red" if error else None, auto_close_seconds=4.0)
