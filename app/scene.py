@@ -7,12 +7,14 @@ from the origin.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 import viser
 
+from pipeline.decimate import Preview
 from pipeline.io import Scan
 
 ScanColouring = Literal["RGB", "per scan", "height"]
@@ -21,65 +23,82 @@ _SCAN_TINTS = np.array([[230, 25, 75], [60, 180, 75], [0, 130, 200], [245, 130, 
                         [70, 240, 240], [240, 50, 230], [210, 245, 60]], np.uint8)
 
 
+MAX_POINT_SIZE_M = 0.015
+"""Sparse previews show gaps rather than squares larger than the components under review."""
+COARSE_SHARE = 20
+"""Every 20th preview point goes first: a browser shows the building after a twentieth of the data, and the
+rest of the preview streams in behind it."""
+
+
 @dataclass
 class ScanHandle:
     scan: Scan
-    cloud: viser.PointCloudHandle
+    clouds: list[viser.PointCloudHandle]
+    """The coarse part of the preview, then the fine part."""
     station: viser.FrameHandle | None
-    sample: np.ndarray
-    """Indices into the scan's points of the preview."""
+    parts: list[np.ndarray]
+    """Indices into the scan's points of each cloud."""
+
+    @property
+    def shown(self) -> int:
+        return sum(len(p) for p in self.parts)
+
+    def set_visible(self, visible: bool) -> None:
+        for cloud in self.clouds:
+            cloud.visible = visible
+        if self.station is not None:
+            self.station.visible = visible
 
 
-def preview_indices(n_points: np.ndarray, budget: int, seed: int = 0) -> list[np.ndarray]:
-    """A uniform random sample of each scan, sharing `budget` in proportion to their sizes."""
-    total = int(n_points.sum())
-    rng = np.random.default_rng(seed)
-    samples = []
-    for n in n_points:
-        take = int(n) if total <= budget else int(round(budget * int(n) / total))
-        samples.append(np.sort(rng.choice(int(n), size=take, replace=False)) if take < n else np.arange(n))
-    return samples
-
-
-def scene_centre(scans: list[Scan]) -> np.ndarray:
-    """Centre of the bounding box of all scans, local frame: the viewer's origin."""
-    low = np.min([s.xyz.min(axis=0) for s in scans], axis=0)
-    high = np.max([s.xyz.max(axis=0) for s in scans], axis=0)
-    return ((low.astype(np.float64) + high) / 2.0)
+def preview_bounds(scans: list[Scan], preview: Preview) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) corners of the preview's points, local frame: a pass over a fraction of the points, where
+    the viewer's origin and opening view need no more."""
+    parts = [np.asarray(scan.xyz[indices]) for scan, indices in zip(scans, preview.indices) if len(indices)]
+    if not parts:
+        return np.zeros(3), np.zeros(3)
+    return (np.min([p.min(axis=0) for p in parts], axis=0).astype(np.float64),
+            np.max([p.max(axis=0) for p in parts], axis=0).astype(np.float64))
 
 
 def add_scans(
-    server: viser.ViserServer, scans: list[Scan], *, point_budget: int, centre: np.ndarray, point_size: float = 0.01,
-    first_index: int = 0,
+    server: viser.ViserServer, scans: list[Scan], preview: Preview, *, centre: np.ndarray, first_index: int = 0,
 ) -> list[ScanHandle]:
-    """Previews of `scans` sharing `point_budget`, named by their index in the project from `first_index`."""
-    samples = preview_indices(np.array([s.n_points for s in scans]), point_budget)
+    """The scans' `preview` points, drawn as large as its voxels and named by their index in the project from
+    `first_index`: the coarse parts of every scan first (viser replays the scene to a new browser in this
+    order), then the rest."""
+    samples = preview.indices
+    point_size = min(1.2 * preview.voxel_m, MAX_POINT_SIZE_M)
+    split = [(sample[::COARSE_SHARE], np.delete(sample, np.s_[::COARSE_SHARE])) for sample in samples]
+    clouds: list[list[viser.PointCloudHandle]] = [[] for _ in scans]
+    for part in (0, 1):
+        for k, (scan, parts) in enumerate(zip(scans, split)):
+            points = (np.asarray(scan.xyz[parts[part]], np.float64) - centre).astype(np.float32)
+            clouds[k].append(server.scene.add_point_cloud(
+                f"/scans/{k + first_index:03d}/{('coarse', 'fine')[part]}", points, np.asarray(scan.rgb[parts[part]]),
+                point_size=point_size, precision="float32", point_shape="square"))
     handles = []
-    for k, (scan, sample) in enumerate(zip(scans, samples), start=first_index):
-        points = (np.asarray(scan.xyz[sample], np.float64) - centre).astype(np.float32)
-        cloud = server.scene.add_point_cloud(
-            f"/scans/{k:03d}", points, np.asarray(scan.rgb[sample]), point_size=point_size,
-            precision="float32", point_shape="square",
-        )
+    for k, scan in enumerate(scans):
         station = None
         if scan.origin is not None:
-            station = server.scene.add_frame(
-                f"/stations/{k:03d}", position=tuple(scan.origin - centre), axes_length=0.3, axes_radius=0.01
-            )
-        handles.append(ScanHandle(scan, cloud, station, sample))
+            station = server.scene.add_frame(f"/stations/{k + first_index:03d}", position=tuple(scan.origin - centre),
+                                             axes_length=0.3, axes_radius=0.01)
+        handles.append(ScanHandle(scan, clouds[k], station, list(split[k])))
     return handles
 
 
-def scan_colours(handle: ScanHandle, index: int, colouring: ScanColouring) -> np.ndarray:
-    """Colours of a scan preview under `colouring`."""
+def scan_colours(handle: ScanHandle, index: int, colouring: ScanColouring) -> list[np.ndarray]:
+    """Colours of each cloud of a scan preview under `colouring`."""
     if colouring == "RGB":
-        return np.asarray(handle.scan.rgb[handle.sample])
+        return [np.asarray(handle.scan.rgb[part]) for part in handle.parts]
     if colouring == "per scan":
-        return np.broadcast_to(_SCAN_TINTS[index % len(_SCAN_TINTS)], (len(handle.sample), 3)).copy()
-    z = np.asarray(handle.scan.xyz[handle.sample, 2], np.float32)
-    low, high = np.percentile(z, [1, 99]) if len(z) else (0.0, 1.0)
-    t = np.clip((z - low) / max(high - low, 1e-6), 0, 1)
-    return (np.column_stack([t, 1 - np.abs(2 * t - 1), 1 - t]) * 255).astype(np.uint8)
+        return [np.broadcast_to(_SCAN_TINTS[index % len(_SCAN_TINTS)], (len(part), 3)).copy() for part in handle.parts]
+    z_all = np.asarray(handle.scan.xyz[np.concatenate(handle.parts), 2], np.float32)
+    low, high = np.percentile(z_all, [1, 99]) if len(z_all) else (0.0, 1.0)
+    colours = []
+    for part in handle.parts:
+        t = np.clip((np.asarray(handle.scan.xyz[part, 2], np.float32) - low) / max(high - low, 1e-6), 0, 1)
+        colours.append((np.column_stack([t, 1 - np.abs(2 * t - 1), 1 - t]) * 255).astype(np.uint8))
+    return colours
 
 
 STATUS_COLOURS = {"proposed": (250, 200, 30), "confirmed": (40, 180, 60), "rejected": (220, 50, 50)}
@@ -88,6 +107,26 @@ SOURCE_COLOURS = {"depth": (0, 200, 220), "colour": (220, 0, 200)}
 """The paper's Figure 5: found in depth only cyan, in colour only magenta."""
 TRUTH_COLOUR = (255, 255, 255)
 _OPENING_COLOURS = {"door": (255, 140, 0), "window": (0, 200, 255)}
+
+
+@dataclass
+class Layer:
+    """Scene nodes under one prefix that are redrawn only when what they show changes (viser's browser side
+    mounts every node as a component: a review click should send one or two, not a wall's worth)."""
+
+    scene: viser.SceneApi
+    prefix: str
+    _drawn: dict[str, Hashable] = field(default_factory=dict)
+
+    def sync(self, nodes: dict[str, tuple[Hashable, Callable[..., object]]]) -> None:
+        """`nodes` maps a name to (what it shows, a drawing function taking the scene node's `name=`)."""
+        for name in set(self._drawn) - set(nodes):
+            self.scene.remove_by_name(f"{self.prefix}/{name}")
+            del self._drawn[name]
+        for name, (signature, draw) in nodes.items():
+            if self._drawn.get(name) != signature:
+                draw(name=f"{self.prefix}/{name}")
+                self._drawn[name] = signature
 
 
 def wall_rotation(wall: dict) -> np.ndarray:
@@ -109,56 +148,77 @@ def add_wall(server: viser.ViserServer, wall: dict, image: np.ndarray, centre_wo
                                   wxyz=wall_rotation(wall), position=tuple(middle))
 
 
-def add_openings(server: viser.ViserServer, wall: dict, centre_world: np.ndarray) -> None:
-    """Each door and window of the wall outlined on its plane."""
-    openings = wall.get("openings", [])
-    if not openings:
+@dataclass(frozen=True)
+class Outline:
+    """A rectangle on a wall: a detection, a truth object or an opening."""
+
+    center: tuple[float, float, float]
+    """World metres, on the wall plane."""
+    width: float
+    height: float
+    wall: dict
+    colour: tuple[int, int, int]
+    offset_m: float = 0.015
+    """Off the wall toward the room, so the outline is in front of the wall image."""
+
+
+def outline_segments(outlines: list[Outline], centre_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N·4, 2, 3) float32 segments and (N·4, 2, 3) uint8 colours of the rectangles, recentred."""
+    if not outlines:
+        return np.zeros((0, 2, 3), np.float32), np.zeros((0, 2, 3), np.uint8)
+    centres = np.array([o.center for o in outlines], float)
+    u = np.array([o.wall["u"] for o in outlines], float) * np.array([o.width for o in outlines])[:, None] / 2
+    v = np.array([o.wall["v"] for o in outlines], float) * np.array([o.height for o in outlines])[:, None] / 2
+    lifted = centres + np.array([o.wall["normal"] for o in outlines], float) * np.array(
+        [o.offset_m for o in outlines])[:, None] - centre_world
+    corners = np.stack([lifted - u - v, lifted + u - v, lifted + u + v, lifted - u + v], axis=1)  # (N, 4, 3)
+    segments = np.stack([corners, np.roll(corners, -1, axis=1)], axis=2).reshape(-1, 2, 3)
+    colours = np.repeat(np.array([o.colour for o in outlines], np.uint8), 8, axis=0).reshape(-1, 2, 3)
+    return segments.astype(np.float32), colours
+
+
+def add_outlines(scene: viser.SceneApi, name: str, outlines: list[Outline], centre_world: np.ndarray) -> None:
+    """Many rectangles as one scene node (one message, one draw call), a few pixels wide at any distance."""
+    if not outlines:
+        scene.remove_by_name(name)
         return
-    origin, u, v, normal = (np.asarray(wall[k], float) for k in ("origin", "u", "v", "normal"))
-    segments, colours = [], []
-    for opening in openings:
-        corners = [origin + u * a + v * b + normal * 0.006 - centre_world for a, b in
-                   ((opening["u0"], opening["v0"]), (opening["u1"], opening["v0"]), (opening["u1"], opening["v1"]),
-                    (opening["u0"], opening["v1"]))]
-        segments += [(corners[k], corners[(k + 1) % 4]) for k in range(4)]
-        colours += [[_OPENING_COLOURS.get(opening["kind"], (255, 255, 255))] * 2] * 4
-    server.scene.add_line_segments(f"/openings/{wall['id']}", np.asarray(segments, np.float32),
-                                   np.asarray(colours, np.uint8), thickness=3.0, thickness_units="screen")
+    segments, colours = outline_segments(outlines, centre_world)
+    scene.add_line_segments(name, segments, colours, thickness=2.5, thickness_units="screen")
 
 
-def add_detection(server: viser.ViserServer, detection, wall: dict, centre_world: np.ndarray, *,
-                  selected: bool = False, colour: tuple[int, int, int] | None = None,
-                  mark_source: bool = False) -> viser.BoxHandle:
-    """A detection as a thin box on its wall with its type and score, coloured by review status unless
-    `colour` is given (solid when selected, wireframe otherwise); with `mark_source`, one found in only one
-    modality gets a second outline in that modality's colour."""
-    normal = np.asarray(wall["normal"], float)
-    position = np.asarray(detection.center, float) + normal * 0.015 - centre_world
-    name = f"/detections/{detection.id}"
-    box = server.scene.add_box(
-        name, color=colour or STATUS_COLOURS[detection.status],
-        dimensions=(detection.width, detection.height, 0.02 if not selected else 0.05),
-        wireframe=not selected, wxyz=wall_rotation(wall), position=tuple(position))
-    server.scene.add_label(f"{name}/label", f"{detection.type} {detection.score:.2f}",
-                           position=(-detection.width / 2, detection.height / 2 + 0.035, 0.0),
-                           font_screen_scale=0.6, depth_test=True)
+def opening_outlines(wall: dict) -> list[Outline]:
+    """The wall's doors and windows as outlines."""
+    origin, u, v = (np.asarray(wall[k], float) for k in ("origin", "u", "v"))
+    return [Outline(tuple(origin + u * (o["u0"] + o["u1"]) / 2 + v * (o["v0"] + o["v1"]) / 2), o["u1"] - o["u0"],
+                    o["v1"] - o["v0"], wall, _OPENING_COLOURS.get(o["kind"], (255, 255, 255)), 0.006)
+            for o in wall.get("openings", [])]
+
+
+def detection_outlines(detection, wall: dict, colour: tuple[int, int, int] | None = None, *,
+                       mark_source: bool = False) -> list[Outline]:
+    """A detection's rectangle, coloured by review status unless `colour` is given; with `mark_source`, one
+    found in only one modality gets a second, larger rectangle in that modality's colour (Figure 5)."""
+    outlines = [Outline(detection.center, detection.width, detection.height, wall,
+                        colour or STATUS_COLOURS[detection.status])]
     if mark_source and detection.source in SOURCE_COLOURS:
-        server.scene.add_box(f"{name}/source", color=SOURCE_COLOURS[detection.source],
-                             dimensions=(detection.width + 0.02, detection.height + 0.02, 0.02), wireframe=True)
-    return box
+        outlines.append(Outline(detection.center, detection.width + 0.02, detection.height + 0.02, wall,
+                                SOURCE_COLOURS[detection.source]))
+    return outlines
 
 
-def add_truth(server: viser.ViserServer, element, wall: dict, centre_world: np.ndarray) -> None:
-    """A ground-truth object as a white outline just off the wall, behind the detections' boxes."""
-    position = np.asarray(element.center, float) + np.asarray(wall["normal"], float) * 0.008 - centre_world
-    server.scene.add_box(f"/truth/{element.id}", color=TRUTH_COLOUR, dimensions=(element.width, element.height,
-                                                                                 0.004),
-                         wireframe=True, wxyz=wall_rotation(wall), position=tuple(position))
+def add_selected(scene: viser.SceneApi, name: str, detection, wall: dict, centre_world: np.ndarray,
+                 colour: tuple[int, int, int] | None = None) -> viser.BoxHandle:
+    """The selected element as a solid box standing off its wall."""
+    position = np.asarray(detection.center, float) + np.asarray(wall["normal"], float) * 0.025 - centre_world
+    return scene.add_box(name, color=colour or STATUS_COLOURS[detection.status],
+                         dimensions=(detection.width, detection.height, 0.05), wxyz=wall_rotation(wall),
+                         position=tuple(position), opacity=0.6)
 
 
-def add_missed(server: viser.ViserServer, name: str, truth_object, wall: dict, centre_world: np.ndarray) -> None:
-    """A truth object no detection matched, as a blue box on its wall."""
-    size = truth_object.size or (0.1, 0.1, 0.02)
-    position = np.asarray(truth_object.center, float) + np.asarray(wall["normal"], float) * 0.015 - centre_world
-    server.scene.add_box(name, color=EVALUATION_COLOURS["missed"], dimensions=(size[0], size[1], 0.03),
-                         wireframe=True, wxyz=wall_rotation(wall), position=tuple(position))
+def add_caption(scene: viser.SceneApi, name: str, detection, wall: dict, centre_world: np.ndarray) -> None:
+    """Type and score above the element's top-left corner."""
+    corner = (np.asarray(detection.center, float) - np.asarray(wall["u"], float) * detection.width / 2
+              + np.asarray(wall["v"], float) * (detection.height / 2 + 0.035)
+              + np.asarray(wall["normal"], float) * 0.02 - centre_world)
+    scene.add_label(name, f"{detection.type} {detection.score:.2f}", position=tuple(corner), font_screen_scale=0.6,
+                    depth_test=True)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 import tempfile
 import threading
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -28,9 +29,8 @@ from app.store import ReviewStore
 from app.truth import from_detections, truth_elements, truth_file
 from app.uploads import inside_project, parse_truth, store_scan_upload
 from pipeline import atomic
-from pipeline.bim.ifc import build_ifc, write_ifc
-from pipeline.bim.usd import write_usd
 from pipeline.crop import Crop, wall_crop
+from pipeline.decimate import cached_preview, voxel_preview
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, TruthFile, evaluate, read_json_model
 from pipeline.library import load_library
@@ -54,11 +54,21 @@ class _LocalOnlyServer(viser.ViserServer):
 
 
 class ClientSession(Session):
-    """A browser's session with its panels."""
+    """A browser's session with its panels and its own scene nodes."""
 
     workspace: WorkspacePanel
     review: ReviewPanel
     truth: ReviewPanel
+    captions: scene.Layer
+
+
+def _overview_camera(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(position, look_at) framing the whole box from above one corner, as point-cloud viewers open: the
+    building at a glance; choosing a wall then takes the camera inside, square to it."""
+    radius = float(np.linalg.norm(high - low)) / 2
+    direction = np.array([-0.55, -0.75, 0.65])
+    distance = 1.1 * radius / np.tan(np.deg2rad(25.0))
+    return (low + high) / 2 + direction / np.linalg.norm(direction) * distance, (low + high) / 2
 
 
 class App:
@@ -80,9 +90,12 @@ class App:
         self.walls: dict[str, dict] = {}
         self.wall_set: WallSet | None = None
         self.scans = project.load_scans()
-        budget = min(point_budget, sum(s.n_points for s in self.scans))
+        self.selected_layer = scene.Layer(self.server.scene, "/selected")
+        self._outlines_shown: list[scene.Outline] = []
+        preview = cached_preview(project, self.scans, point_budget)
         # GUI first: it shares one stream with the scene, and would otherwise wait behind the point clouds.
-        self.project_panel = ProjectPanel(self.server.gui, project, budget, self._upload_scan, self._show_walls)
+        self.project_panel = ProjectPanel(self.server.gui, project, sum(len(i) for i in preview.indices),
+                                          self._upload_scan, self._show_walls)
         self.job = populate_pipeline(self.server.gui, self._run_pipeline, self._chosen_wall)
         library = load_library(project.library_folder)
         self.types = library.names
@@ -93,13 +106,14 @@ class App:
         self.colouring = "review status"
         self.show_truth = False
         self.metrics = MetricsPanel(self.server.gui, self._set_colouring, self._set_show_truth)
-        centre = scene.scene_centre(self.scans)
+        low, high = scene.preview_bounds(self.scans, preview)
+        centre = (low + high) / 2
         self.centre = centre
         self.centre_world = centre + project.offset
-        handles = scene.add_scans(self.server, self.scans, point_budget=budget, centre=centre)
+        handles = scene.add_scans(self.server, self.scans, preview, centre=centre)
         self.project_panel.bind_scans(handles)
         self.server.scene.set_up_direction("+z")
-        self._initial_camera = self._overview_camera(self.scans, centre)
+        self._initial_camera = _overview_camera(low - centre, high - centre)
         self._load_existing()
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
@@ -110,17 +124,6 @@ class App:
     def url(self) -> str:
         host = "127.0.0.1" if self.host in ("127.0.0.1", "localhost") else self.host
         return f"http://{host}:{self.server.get_port()}"
-
-    def _overview_camera(self, scans: list, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Eye height at one end of the longer horizontal axis, looking along it: a corridor seen from inside."""
-        high = np.max([s.xyz.max(axis=0) for s in scans], axis=0) - centre
-        long_axis = int(np.argmax(high[:2]))
-        position = np.zeros(3)
-        position[long_axis] = -0.9 * high[long_axis]
-        position[2] = 1.6 - float(centre[2]) if high[2] > 1.0 else high[2]
-        look_at = -position * np.array([1.0, 1.0, 0.0])
-        look_at[2] = position[2] - 0.2
-        return position, look_at
 
     # walls, proposals and truth
     def _load_existing(self) -> None:
@@ -154,7 +157,8 @@ class App:
                 texture = {"colour as scanned": image.rgb_raw, "depth": None}.get(mode, image.rgb)
                 scene.add_wall(self.server, wall, depth_rgb(image) if texture is None else texture,
                                self.centre_world)
-                scene.add_openings(self.server, wall, self.centre_world)
+                scene.add_outlines(self.server.scene, f"/openings/{wall['id']}", scene.opening_outlines(wall),
+                                   self.centre_world)
 
     def _start_truth(self) -> None:
         """The ground truth as a review of its own, once there are walls to put its objects on."""
@@ -230,7 +234,7 @@ class App:
             path.unlink(missing_ok=True)
             raise
         budget = max(1, self.point_budget // max(1, len(self.scans) + len(added))) * len(added)
-        handles = scene.add_scans(self.server, added, point_budget=budget, centre=self.centre,
+        handles = scene.add_scans(self.server, added, voxel_preview(added, budget), centre=self.centre,
                                   first_index=len(self.scans))
         self.project_panel.bind_scans(handles)
         self.scans += added
@@ -250,6 +254,9 @@ class App:
         if kind == "json":
             document = DetectionsFile(walls=walls, detections=confirmed)
             return f"{name}-confirmed.json", document.model_dump_json(indent=1).encode()
+        from pipeline.bim.ifc import build_ifc, write_ifc  # IfcOpenShell and USD load in ~0.6 s: on first use
+        from pipeline.bim.usd import write_usd
+
         with tempfile.TemporaryDirectory() as folder:
             path = Path(folder) / f"{name}-confirmed.{'ifc' if kind == 'ifc' else 'usdz'}"
             library = load_library(self.project.library_folder)
@@ -282,39 +289,57 @@ class App:
         return evaluate(document, truth)  # proposed and confirmed count; rejected ones do not
 
     def _draw_detections(self) -> None:
-        selected = {s.review.selected for s in list(self.sessions.values())}
+        """Every detection, missed truth object and (on request) truth object as one outline node; the
+        elements selected in any browser as solid boxes."""
         evaluation = self._evaluation()
         self.metrics.show(evaluation)
-        self.server.scene.remove_by_name("/detections")  # deleted elements must disappear too
-        self.server.scene.remove_by_name("/missed")
-        self.server.scene.remove_by_name("/truth")
         by_evaluation = self.colouring == "evaluation" and evaluation is not None
         true_ids = {p.detection.id for p in evaluation.pairs} if evaluation is not None else set()
-        for detection in [] if self.review is None else self.review.elements():
+        outlines: list[scene.Outline] = []
+        colours: dict[str, tuple[int, int, int] | None] = {}
+        elements = [] if self.review is None else self.review.elements()
+        for detection in elements:
             wall = self.walls.get(detection.wall)
             if wall is None:
                 continue
-            colour = None
+            colours[detection.id] = None
             if by_evaluation and detection.status != "rejected":
-                colour = scene.EVALUATION_COLOURS["tp" if detection.id in true_ids else "fp"]
-            scene.add_detection(self.server, detection, wall, self.centre_world, selected=detection.id in selected,
-                                colour=colour, mark_source=by_evaluation)
-        if by_evaluation:
-            for k, obj in enumerate(evaluation.missed):
-                if obj.wall in self.walls:
-                    scene.add_missed(self.server, f"/missed/{k}", obj, self.walls[obj.wall], self.centre_world)
+                colours[detection.id] = scene.EVALUATION_COLOURS["tp" if detection.id in true_ids else "fp"]
+            outlines += scene.detection_outlines(detection, wall, colours[detection.id], mark_source=by_evaluation)
+        for obj in evaluation.missed if by_evaluation else []:
+            if obj.wall in self.walls:
+                width, height = (obj.size or (0.1, 0.1))[:2]
+                outlines.append(scene.Outline(obj.center, width, height, self.walls[obj.wall],
+                                              scene.EVALUATION_COLOURS["missed"]))
         if self.show_truth and self.truth_review is not None:
-            for element in self.truth_review.elements():
-                scene.add_truth(self.server, element, self.walls[element.wall], self.centre_world)
+            outlines += [scene.Outline(e.center, e.width, e.height, self.walls[e.wall], scene.TRUTH_COLOUR, 0.008)
+                         for e in self.truth_review.elements()]
+        if outlines != self._outlines_shown:
+            scene.add_outlines(self.server.scene, "/outlines", outlines, self.centre_world)
+            self._outlines_shown = outlines
+        selected = {s.review.selected for s in list(self.sessions.values())}
+        self.selected_layer.sync({d.id: ((d, colours[d.id]), partial(
+            scene.add_selected, self.server.scene, detection=d, wall=self.walls[d.wall],
+            centre_world=self.centre_world, colour=colours[d.id])) for d in elements if d.id in selected})
+
+    def _draw_captions(self, session: ClientSession, elements: list) -> None:
+        """Type and score of the chosen wall's elements in that browser (all walls': only the selected)."""
+        shown = [d for d in elements if d.wall in self.walls and (
+            d.wall == session.wall if session.wall is not None else d.id == session.review.selected)]
+        session.captions.sync({d.id: (d, partial(scene.add_caption, session.client.scene, detection=d,
+                                                 wall=self.walls[d.wall], centre_world=self.centre_world))
+                               for d in shown})
 
     def _refresh_panels(self) -> None:
+        elements = [] if self.review is None else self.review.elements()
         counts: dict[str, int] = {}
-        for detection in [] if self.review is None else self.review.elements():
+        for detection in elements:
             counts[detection.wall] = counts.get(detection.wall, 0) + 1
         for session in list(self.sessions.values()):
             session.workspace.show_walls(counts)
             session.review.refresh()
             session.truth.refresh()
+            self._draw_captions(session, elements)
 
     def _changed(self, _element: str | None) -> None:
         with self._draw_lock:  # the watcher, the pipeline worker and GUI callbacks all redraw
@@ -335,6 +360,7 @@ class App:
 
     def _connect(self, client: viser.ClientHandle) -> None:
         session = ClientSession(client)
+        session.captions = scene.Layer(client.scene, "/captions")
         session.workspace = WorkspacePanel(session, lambda: self.walls, self._crop, self.centre, self.centre_world)
         session.review = ReviewPanel(session, "Review", lambda: self.review, self._changed, self.types, self.sizes,
                                      self.centre_world)

@@ -33,6 +33,7 @@ class MetricsPanel:
             self.show_truth = gui.add_checkbox("Show ground truth", False, hint="truth objects as white outlines")
             self.counts_plot = gui.add_plotly(go.Figure(), aspect=1.6, visible=False)
             self.errors_plot = gui.add_plotly(go.Figure(), aspect=1.2, visible=False)
+        self._shown: tuple | None = None
         self.colouring.on_update(lambda _: on_colouring(self.colouring.value))  # type: ignore[arg-type]
         self.show_truth.on_update(lambda _: on_show_truth(self.show_truth.value))
 
@@ -41,7 +42,12 @@ class MetricsPanel:
         self.counts_plot.visible = self.errors_plot.visible = evaluation is not None
         if evaluation is None:
             return
-        self.text.content = summary_markdown(evaluation)
+        text = summary_markdown(evaluation)
+        shown = (text, tuple((p.truth.type, round(p.d1_mm, 1), round(p.d2_mm, 1)) for p in evaluation.pairs))
+        if shown == self._shown:  # most decisions leave the figures as they were; plotly takes ~0.1 s to build
+            return
+        self._shown = shown
+        self.text.content = text
         self.counts_plot.figure = counts_figure(evaluation)
         self.errors_plot.figure = errors_figure(evaluation)
 

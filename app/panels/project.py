@@ -45,7 +45,7 @@ class ProjectPanel:
                 if event.client is not None:
                     event.client.add_notification("Scan not added", str(error), color="red", auto_close_seconds=6.0)
                 return
-            self._describe(sum(len(h.sample) for h in self.handles))
+            self._describe(sum(h.shown for h in self.handles))
             if event.client is not None:
                 event.client.add_notification("Scan added", message, auto_close_seconds=6.0)
 
@@ -69,13 +69,11 @@ class ProjectPanel:
             self._recolour()
 
     def _recolour(self) -> None:
+        colouring = cast(ScanColouring, self.colouring.value)
         for k, handle in enumerate(self.handles):
-            handle.cloud.colors = scan_colours(handle, k, cast(ScanColouring, self.colouring.value))
+            for cloud, colours in zip(handle.clouds, scan_colours(handle, k, colouring)):
+                cloud.colors = colours
 
 
 def _bind_visibility(toggle: viser.GuiCheckboxHandle, handle: ScanHandle) -> None:
-    @toggle.on_update
-    def _(_: viser.GuiEvent) -> None:
-        handle.cloud.visible = toggle.value
-        if handle.station is not None:
-            handle.station.visible = toggle.value
+    toggle.on_update(lambda _: handle.set_visible(toggle.value))

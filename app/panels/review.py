@@ -73,18 +73,23 @@ class ReviewPanel:
             return
         elements = review.elements()
         counts = {s: sum(d.status == s for d in elements) for s in ("proposed", "confirmed", "rejected")}
-        self.summary.content = (f"{len(elements)} elements: {counts['proposed']} proposed, "
-                                f"{counts['confirmed']} confirmed, {counts['rejected']} rejected")
+        summary = (f"{len(elements)} elements: {counts['proposed']} proposed, {counts['confirmed']} confirmed, "
+                   f"{counts['rejected']} rejected")
+        if self.summary.content != summary:
+            self.summary.content = summary
         shown = self._listed(elements)
         if self.selected not in {d.id for d in shown}:
             pending = [d.id for d in shown if d.status == "proposed"]
             self.selected = (pending or [d.id for d in shown] or [None])[0]
         self._labels = {f"{d.score:.2f} {d.type} · {d.status} · {d.id}": d.id for d in shown}
-        self.chooser.options = tuple(self._labels) or ("",)
+        if self.chooser.options != (tuple(self._labels) or ("",)):  # a wall's list is long: send it when it changed
+            self.chooser.options = tuple(self._labels) or ("",)
         chosen = next((d for d in shown if d.id == self.selected), None)
         self.chooser.value = next((k for k, v in self._labels.items() if v == self.selected), "")
-        self.current.content = "" if chosen is None else (
+        current = "" if chosen is None else (
             f"**{chosen.type}** on {chosen.wall} (score {chosen.score:.2f}, {chosen.source}): {chosen.status}")
+        if self.current.content != current:
+            self.current.content = current
         self._show_handle(chosen, review)
         if chosen is not None:
             self.width.value, self.height.value = round(chosen.width * 1000, 1), round(chosen.height * 1000, 1)

@@ -50,11 +50,13 @@ class WorkspacePanel:
     def show_walls(self, counts: dict[str, int]) -> None:
         """The walls with their sizes, openings and element counts; the dropdown follows new walls."""
         walls = self._walls()
-        self.wall.options = (ALL_WALLS, *sorted(walls))
+        if self.wall.options != (ALL_WALLS, *sorted(walls)):
+            self.wall.options = (ALL_WALLS, *sorted(walls))
         rows = [f"| {w['id']} | {w['width']:.2f} × {w['height']:.2f} | {len(w.get('openings', []))} | "
                 f"{counts.get(w['id'], 0)} |" for _, w in sorted(walls.items())]
-        self.table.content = "" if not rows else "\n".join(
-            ["| wall | size (m) | openings | elements |", "|---|---|---|---|", *rows])
+        table = "" if not rows else "\n".join(["| wall | size (m) | openings | elements |", "|---|---|---|---|", *rows])
+        if self.table.content != table:
+            self.table.content = table
 
     def _wall_chosen(self, event: viser.GuiEvent) -> None:
         if event.client is None:

@@ -7,7 +7,6 @@ import socket
 import numpy as np
 import pytest
 
-from app.scene import preview_indices
 from app.server import App
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -25,13 +24,6 @@ def app(small_example):
     app = App(small_example, port=_free_port(), point_budget=60_000)
     yield app
     app.stop()
-
-
-def test_preview_shares_the_budget() -> None:
-    samples = preview_indices(np.array([1000, 3000]), 400)
-    assert [len(s) for s in samples] == [100, 300]
-    assert all(len(np.unique(s)) == len(s) for s in samples)
-    assert [len(s) for s in preview_indices(np.array([10, 20]), 400)] == [10, 20]
 
 
 def test_binds_to_loopback_and_refuses_share(app: App) -> None:

@@ -1,0 +1,55 @@
+"""Preview decimation: within the budget, one point per voxel, an even density where the scans are uneven."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.decimate import cached_preview, voxel_preview
+from pipeline.io import Scan
+from pipeline.io.ply import write_ply
+from pipeline.project import create_project
+
+
+def _scan(name: str, xyz: np.ndarray) -> Scan:
+    return Scan(name, Path(f"{name}.ply"), xyz.astype(np.float32), np.zeros((len(xyz), 3), np.uint8), True, None)
+
+
+def _wall_seen_from_one_side(rng: np.random.Generator, n: int) -> np.ndarray:
+    """A 10 m × 3 m wall whose points crowd near x = 0 (a scanner standing there), as real scans do."""
+    x = 10 * rng.random(n) ** 3
+    return np.column_stack([x, np.zeros(n), 3 * rng.random(n)])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_preview_is_within_budget_and_even(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    scans = [_scan("a", _wall_seen_from_one_side(rng, 300_000)), _scan("b", _wall_seen_from_one_side(rng, 100_000))]
+    preview = voxel_preview(scans, 20_000)
+    points = np.vstack([np.asarray(s.xyz)[i] for s, i in zip(scans, preview.indices)])
+    assert 10_000 < len(points) <= 20_000
+    cells = np.floor(points / preview.voxel_m).astype(np.int64)
+    assert len(np.unique(cells, axis=0)) == len(points), "one point per voxel"
+    near, far = (np.sum((points[:, 0] >= a) & (points[:, 0] < a + 1)) for a in (0.0, 8.0))
+    assert far / near > 0.5, "the far end keeps its share (a random sample would keep ~1/100 of the near end's)"
+
+
+def test_small_scans_are_shown_whole() -> None:
+    scans = [_scan("a", np.random.default_rng(0).random((500, 3)))]
+    assert [len(i) for i in voxel_preview(scans, 1000).indices] == [500]
+
+
+def test_preview_is_cached_for_the_next_start(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    write_ply(tmp_path / "s.ply", _wall_seen_from_one_side(rng, 50_000).astype(np.float32),
+              np.zeros((50_000, 3), np.uint8))
+    project, _ = create_project(tmp_path / "p", [tmp_path / "s.ply"])
+    scans = project.load_scans()
+    first = cached_preview(project, scans, 5_000)
+    (stored,) = (tmp_path / "p" / "cache" / "preview").iterdir()
+    again = cached_preview(project, scans, 5_000)
+    assert np.array_equal(first.indices[0], again.indices[0]) and first.voxel_m == again.voxel_m
+    stored.write_bytes(b"truncated")
+    assert np.array_equal(cached_preview(project, scans, 5_000).indices[0], first.indices[0])
