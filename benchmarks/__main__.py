@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from benchmarks import bim, detection, ingest, walls
+from benchmarks import bim, detection, ingest, serve, walls
 
 OUT = Path("bench-out")
 
@@ -17,3 +17,5 @@ if __name__ == "__main__":
     detection.files_to_detections(OUT)
     bim.ifc_export()
     bim.design_reading(OUT)
+    serve.review_app(OUT)  # the default 2 M-point preview
+    serve.review_app(OUT, budget=100_000)  # the browser tests' size: software WebGL draws it at a few fps
