@@ -23,31 +23,55 @@ _SCAN_TINTS = np.array([[230, 25, 75], [60, 180, 75], [0, 130, 200], [245, 130, 
                         [70, 240, 240], [240, 50, 230], [210, 245, 60]], np.uint8)
 
 
-MAX_POINT_SIZE_M = 0.015
+MAX_POINT_SIZE_M = 0.01
 """Sparse previews show gaps rather than squares larger than the components under review."""
 COARSE_SHARE = 20
-"""Every 20th preview point goes first: a browser shows the building after a twentieth of the data, and the
-rest of the preview streams in behind it."""
+"""Every 20th preview point is in the shared scene; the rest goes to each browser once it has drawn those, so
+the building shows after a twentieth of the data (software WebGL draws 2 M points in seconds per frame)."""
 
 
 @dataclass
 class ScanHandle:
     scan: Scan
-    clouds: list[viser.PointCloudHandle]
-    """The coarse part of the preview, then the fine part."""
+    index: int
+    """The scan's position in the project."""
+    coarse: viser.PointCloudHandle
+    """Shared by every browser."""
     station: viser.FrameHandle | None
-    parts: list[np.ndarray]
-    """Indices into the scan's points of each cloud."""
+    parts: tuple[np.ndarray, np.ndarray]
+    """Indices into the scan's points of the coarse and the fine part of the preview."""
+    centre: np.ndarray
+    point_size: float
+    fine: dict[int, viser.PointCloudHandle] = field(default_factory=dict)
+    """The fine part, per browser (client id)."""
+    visible: bool = True
+    fine_colours: np.ndarray | None = None
+    """None: the scan's own colours."""
 
     @property
     def shown(self) -> int:
         return sum(len(p) for p in self.parts)
 
+    def send_fine(self, client: viser.ClientHandle) -> None:
+        """The rest of the preview to one browser."""
+        part = self.parts[1]
+        points = (np.asarray(self.scan.xyz[part], np.float64) - self.centre).astype(np.float32)
+        colours = np.asarray(self.scan.rgb[part]) if self.fine_colours is None else self.fine_colours
+        self.fine[client.client_id] = client.scene.add_point_cloud(
+            f"/scans/{self.index:03d}/fine", points, colours, point_size=self.point_size, precision="float32",
+            point_shape="square", visible=self.visible)
+
     def set_visible(self, visible: bool) -> None:
-        for cloud in self.clouds:
+        self.visible = visible
+        for cloud in [self.coarse, *list(self.fine.values())]:
             cloud.visible = visible
         if self.station is not None:
             self.station.visible = visible
+
+    def set_colours(self, coarse: np.ndarray, fine: np.ndarray) -> None:
+        self.coarse.colors, self.fine_colours = coarse, fine
+        for cloud in list(self.fine.values()):
+            cloud.colors = fine
 
 
 def preview_bounds(scans: list[Scan], preview: Preview) -> tuple[np.ndarray, np.ndarray]:
@@ -63,26 +87,20 @@ def preview_bounds(scans: list[Scan], preview: Preview) -> tuple[np.ndarray, np.
 def add_scans(
     server: viser.ViserServer, scans: list[Scan], preview: Preview, *, centre: np.ndarray, first_index: int = 0,
 ) -> list[ScanHandle]:
-    """The scans' `preview` points, drawn as large as its voxels and named by their index in the project from
-    `first_index`: the coarse parts of every scan first (viser replays the scene to a new browser in this
-    order), then the rest."""
-    samples = preview.indices
+    """The coarse part of the scans' `preview` in the shared scene, drawn as large as the preview's voxels and
+    named by their index in the project from `first_index`; `ScanHandle.send_fine` sends the rest."""
     point_size = min(1.2 * preview.voxel_m, MAX_POINT_SIZE_M)
-    split = [(sample[::COARSE_SHARE], np.delete(sample, np.s_[::COARSE_SHARE])) for sample in samples]
-    clouds: list[list[viser.PointCloudHandle]] = [[] for _ in scans]
-    for part in (0, 1):
-        for k, (scan, parts) in enumerate(zip(scans, split)):
-            points = (np.asarray(scan.xyz[parts[part]], np.float64) - centre).astype(np.float32)
-            clouds[k].append(server.scene.add_point_cloud(
-                f"/scans/{k + first_index:03d}/{('coarse', 'fine')[part]}", points, np.asarray(scan.rgb[parts[part]]),
-                point_size=point_size, precision="float32", point_shape="square"))
     handles = []
-    for k, scan in enumerate(scans):
+    for k, (scan, sample) in enumerate(zip(scans, preview.indices), start=first_index):
+        parts = (sample[::COARSE_SHARE], np.delete(sample, np.s_[::COARSE_SHARE]))
+        points = (np.asarray(scan.xyz[parts[0]], np.float64) - centre).astype(np.float32)
+        coarse = server.scene.add_point_cloud(f"/scans/{k:03d}/coarse", points, np.asarray(scan.rgb[parts[0]]),
+                                              point_size=point_size, precision="float32", point_shape="square")
         station = None
         if scan.origin is not None:
-            station = server.scene.add_frame(f"/stations/{k + first_index:03d}", position=tuple(scan.origin - centre),
+            station = server.scene.add_frame(f"/stations/{k:03d}", position=tuple(scan.origin - centre),
                                              axes_length=0.3, axes_radius=0.01)
-        handles.append(ScanHandle(scan, clouds[k], station, list(split[k])))
+        handles.append(ScanHandle(scan, k, coarse, station, parts, centre, point_size))
     return handles
 
 

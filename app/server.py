@@ -44,6 +44,8 @@ from pipeline.wallimages import WallSet
 
 log = logging.getLogger(__name__)
 
+_FINE_PREVIEW_DEADLINE_S = 5.0
+
 
 class _LocalOnlyServer(viser.ViserServer):
     """A ViserServer whose share-URL request (sent by any connected browser) is refused."""
@@ -237,6 +239,9 @@ class App:
         handles = scene.add_scans(self.server, added, voxel_preview(added, budget), centre=self.centre,
                                   first_index=len(self.scans))
         self.project_panel.bind_scans(handles)
+        for session in list(self.sessions.values()):
+            for handle in handles:
+                handle.send_fine(session.client)
         self.scans += added
         points = sum(s.n_points for s in added)
         return f"{path.name}: {len(added)} scans, {points:,} points added; Run recomputes the walls"
@@ -375,6 +380,23 @@ class App:
         client.camera.up_direction = (0.0, 0.0, 1.0)
         self._changed(None)
         session.workspace.ask_name()
+        self._send_fine_preview(client)
+
+    def _send_fine_preview(self, client: viser.ClientHandle) -> None:
+        """The rest of the preview once the browser reports its camera, i.e. once it has taken the shared scene
+        (or after a few seconds): the first picture does not wait for it."""
+        once = threading.Lock()
+
+        def send(_: object = None) -> None:
+            if not once.acquire(blocking=False):
+                return
+            for handle in list(self.project_panel.handles):
+                handle.send_fine(client)
+
+        client.camera.on_update(send)
+        deadline = threading.Timer(_FINE_PREVIEW_DEADLINE_S, send)
+        deadline.daemon = True
+        deadline.start()
 
     def _chosen_wall(self, client: viser.ClientHandle) -> str | None:
         session = self.sessions.get(client.client_id)
@@ -383,6 +405,8 @@ class App:
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
             self.sessions.pop(client.client_id, None)
+        for handle in list(self.project_panel.handles):
+            handle.fine.pop(client.client_id, None)
 
     def stop(self) -> None:
         self._watching.set()

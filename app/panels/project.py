@@ -71,8 +71,7 @@ class ProjectPanel:
     def _recolour(self) -> None:
         colouring = cast(ScanColouring, self.colouring.value)
         for k, handle in enumerate(self.handles):
-            for cloud, colours in zip(handle.clouds, scan_colours(handle, k, colouring)):
-                cloud.colors = colours
+            handle.set_colours(*scan_colours(handle, k, colouring))
 
 
 def _bind_visibility(toggle: viser.GuiCheckboxHandle, handle: ScanHandle) -> None:

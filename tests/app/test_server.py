@@ -207,6 +207,12 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
         page.get_by_text("on W2 (score").first.wait_for(timeout=10_000)
         session = next(s for s in app.sessions.values() if s.reviewer == "walker")
         assert session.wall == "W2"
+        handles = app.project_panel.handles
+        assert all(session.client.client_id in h.fine for h in handles), "the fine preview followed the coarse one"
+        assert sum(len(h.parts[1]) for h in handles) > 10 * sum(len(h.parts[0]) for h in handles)
+        handles[0].set_visible(False)  # a scan's toggle hides both parts, in every browser
+        assert not handles[0].coarse.visible and not handles[0].fine[session.client.client_id].visible
+        handles[0].set_visible(True)
         wall = app.walls["W2"]
         def facing() -> float:
             look = np.subtract(session.client.camera.look_at, session.client.camera.position)
