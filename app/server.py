@@ -7,6 +7,8 @@ could otherwise open the project to the internet through an external relay).
 from __future__ import annotations
 
 import logging
+import re
+import shutil
 import tempfile
 import threading
 from functools import partial
@@ -27,17 +29,17 @@ from app.review import Review
 from app.session import Session
 from app.store import ReviewStore
 from app.truth import from_detections, truth_elements, truth_file
-from app.uploads import inside_project, parse_truth, store_scan_upload
+from app.uploads import inside_project, parse_truth, store_image_upload, store_scan_upload
 from pipeline import atomic
 from pipeline.crop import Crop, wall_crop
 from pipeline.decimate import cached_preview, voxel_preview
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, TruthFile, evaluate, read_json_model
-from pipeline.library import load_library
+from pipeline.library import DEFAULT_LIBRARY, add_image, load_library
 from pipeline.models import DetectionsFile, DetectParams
 from pipeline.preview import depth_rgb
 from pipeline.progress import Progress
-from pipeline.project import Project, add_scans
+from pipeline.project import Project, add_scans, save_project
 from pipeline.run import detect
 from pipeline.wallcache import cached_wall_set, project_walls
 from pipeline.wallimages import WallSet
@@ -97,11 +99,11 @@ class App:
         preview = cached_preview(project, self.scans, point_budget)
         # GUI first: it shares one stream with the scene, and would otherwise wait behind the point clouds.
         self.project_panel = ProjectPanel(self.server.gui, project, sum(len(i) for i in preview.indices),
-                                          self._upload_scan, self._show_walls)
+                                          self._upload_scan, self._show_walls, self._upload_library_image)
         self.job = populate_pipeline(self.server.gui, self._run_pipeline, self._chosen_wall)
-        library = load_library(project.library_folder)
-        self.types = library.names
-        self.sizes = {e.name: (e.size_mm[0] / 1000, e.size_mm[1] / 1000) for e in library.entries}
+        self.types: list[str] = []
+        self.sizes: dict[str, tuple[float, float]] = {}
+        self._take_library()
         populate_export(self.server.gui, self._export)
         truth_path = project.folder / "truth.json"
         self.truth_at_start = read_json_model(truth_path, TruthFile, "truth file") if truth_path.is_file() else None
@@ -245,6 +247,30 @@ class App:
         self.scans += added
         points = sum(s.n_points for s in added)
         return f"{path.name}: {len(added)} scans, {points:,} points added; Run recomputes the walls"
+
+    def _take_library(self) -> None:
+        """The library's types and sizes, updated in place: the panels hold these very objects."""
+        library = load_library(self.project.library_folder)
+        self.types[:] = library.names
+        self.sizes.clear()
+        self.sizes.update({e.name: (e.size_mm[0] / 1000, e.size_mm[1] / 1000) for e in library.entries})
+
+    def _upload_library_image(self, name: str, size_mm: tuple[float, float], file_name: str, content: bytes) -> str:
+        """A sign image as a library object, like `asis library add-image`; a project on the bundled library
+        gets its own copy first (the bundled one is never written)."""
+        if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]{0,63}", name):
+            raise AsisError(f"{name!r}: an object name is a letter then letters, digits, _ or - (64 at most)")
+        image = store_image_upload(self.project.folder, file_name, content)
+        if self.project.library_folder is None:
+            shutil.copytree(DEFAULT_LIBRARY, self.project.folder / "library", dirs_exist_ok=True)
+            self.project.record = self.project.record.model_copy(update={"library": "library"})
+            save_project(self.project)
+        entry = add_image(self.project.library_folder, name, image, size_mm)
+        self._take_library()
+        for session in list(self.sessions.values()):
+            session.review.set_types(self.types)
+            session.truth.set_types(self.types)
+        return f"{entry.name}: {entry.size_mm[0]:g} × {entry.size_mm[1]:g} mm; the next run looks for it"
 
     def _crop(self, wall: str) -> Crop:
         return wall_crop(self.scans, self.walls[wall], self.project.offset)

@@ -19,6 +19,8 @@ from pipeline.evaluate import TruthFile
 from pipeline.io import SUPPORTED_SUFFIXES
 
 MAX_TRUTH_BYTES = 20 * 2**20
+MAX_IMAGE_BYTES = 10 * 2**20
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".svg")
 MAX_SCAN_BYTES = 1024 * 2**20
 """Browsers send uploads in memory; larger scans belong on the command line (`asis init`)."""
 
@@ -47,6 +49,21 @@ def parse_truth(name: str, content: bytes) -> TruthFile:
         return TruthFile.model_validate(raw)
     except ValidationError as error:
         raise AsisError(f"{name}: not a truth file: {describe(error)}") from None
+
+
+def store_image_upload(folder: Path, name: str, content: bytes) -> Path:
+    """Write an uploaded library image into `uploads/` (replacing an earlier one of that name); reading it is
+    the library's validation."""
+    base_name = PurePath(name.replace("\\", "/")).name
+    if PurePath(base_name).suffix.lower() not in IMAGE_SUFFIXES:
+        raise AsisError(f"{base_name}: not a PNG, JPEG or SVG image")
+    if len(content) > MAX_IMAGE_BYTES:
+        raise AsisError(f"{base_name}: {len(content) / 2**20:.1f} MB is more than the {MAX_IMAGE_BYTES // 2**20} MB "
+                        "allowed for a library image")
+    target = Path(folder) / "uploads" / base_name
+    target.parent.mkdir(exist_ok=True)
+    atomic.write_bytes(target, content)
+    return target
 
 
 def store_scan_upload(folder: Path, name: str, content: bytes) -> Path:

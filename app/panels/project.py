@@ -10,7 +10,7 @@ import viser
 
 from app.panels import ORDER
 from app.scene import ScanColouring, ScanHandle, scan_colours
-from app.uploads import MAX_SCAN_BYTES
+from app.uploads import MAX_IMAGE_BYTES, MAX_SCAN_BYTES
 from pipeline.errors import AsisError
 from pipeline.project import Project
 
@@ -19,8 +19,10 @@ WALL_IMAGES = ("normalised colour", "colour as scanned", "depth", "hidden")
 
 class ProjectPanel:
     def __init__(self, gui: viser.GuiApi, project: Project, total_preview: int,
-                 upload_scan: Callable[[str, bytes], str], show_walls: Callable[[str], None]) -> None:
-        """`upload_scan(name, content)` adds a scan and says what it added; `show_walls(mode)` redraws walls."""
+                 upload_scan: Callable[[str, bytes], str], show_walls: Callable[[str], None],
+                 upload_image: Callable[[str, tuple[float, float], str, bytes], str]) -> None:
+        """`upload_scan(name, content)` adds a scan and says what it added; `show_walls(mode)` redraws walls;
+        `upload_image(object name, size mm, file name, content)` adds a library object."""
         self._gui, self._project = gui, project
         self.handles: list[ScanHandle] = []
         self.folder = gui.add_folder("Project", order=ORDER["Project"])
@@ -32,6 +34,12 @@ class ProjectPanel:
             upload = gui.add_upload_button("Add a scan (upload)", hint=f"PLY, PCD, E57, LAS/LAZ, XYZ/PTS up to "
                                                                        f"{MAX_SCAN_BYTES // 2**20} MB")
             self.scans_folder = gui.add_folder("Scans")
+            with gui.add_folder("Library", expand_by_default=False):
+                object_name = gui.add_text("Object name", "", hint="e.g. first_aid_sign")
+                size = gui.add_vector2("Size (mm)", (200.0, 200.0), min=(5.0, 5.0), max=(3000.0, 3000.0), step=1.0)
+                image = gui.add_upload_button("Add a sign image (upload)", mime_type="image/*",
+                                              hint=f"PNG, JPEG or SVG up to {MAX_IMAGE_BYTES // 2**20} MB: the "
+                                                   "object's front, matched in colour")
         self._describe(total_preview)
         self.colouring.on_update(lambda _: self._recolour())
         self.wall_image.on_update(lambda _: show_walls(self.wall_image.value))
@@ -39,15 +47,14 @@ class ProjectPanel:
         @upload.on_upload
         def _(event: viser.GuiEvent) -> None:
             file = upload.value
-            try:
-                message = upload_scan(file.name, file.content)
-            except AsisError as error:
-                if event.client is not None:
-                    event.client.add_notification("Scan not added", str(error), color="red", auto_close_seconds=6.0)
-                return
-            self._describe(sum(h.shown for h in self.handles))
-            if event.client is not None:
-                event.client.add_notification("Scan added", message, auto_close_seconds=6.0)
+            if _tell(event, "Scan", lambda: upload_scan(file.name, file.content)):
+                self._describe(sum(h.shown for h in self.handles))
+
+        @image.on_upload
+        def _(event: viser.GuiEvent) -> None:
+            file = image.value
+            _tell(event, "Library object", lambda: upload_image(object_name.value.strip(),
+                                                                  tuple(size.value), file.name, file.content))
 
     def _describe(self, shown: int) -> None:
         scans = self._project.record.scans
@@ -72,6 +79,19 @@ class ProjectPanel:
         colouring = cast(ScanColouring, self.colouring.value)
         for k, handle in enumerate(self.handles):
             handle.set_colours(*scan_colours(handle, k, colouring))
+
+
+def _tell(event: viser.GuiEvent, what: str, work: Callable[[], str]) -> bool:
+    """Run `work`, telling the browser that asked what came of it; False when it was refused."""
+    try:
+        message = work()
+    except AsisError as error:
+        if event.client is not None:
+            event.client.add_notification(f"{what} not added", str(error), color="red", auto_close_seconds=6.0)
+        return False
+    if event.client is not None:
+        event.client.add_notification(f"{what} added", message, auto_close_seconds=6.0)
+    return True
 
 
 def _bind_visibility(toggle: viser.GuiCheckboxHandle, handle: ScanHandle) -> None:

@@ -49,7 +49,7 @@ class ReviewPanel:
             gui.add_button("Undo").on_click(lambda _: self._history("undo"))
             gui.add_button("Redo").on_click(lambda _: self._history("redo"))
             with gui.add_folder("Edit", expand_by_default=not decides):
-                kind = gui.add_dropdown("Type", tuple(types) or ("",), initial_value=(types or [""])[0])
+                self.kind = kind = gui.add_dropdown("Type", tuple(types) or ("",), initial_value=(types or [""])[0])
                 gui.add_button("Relabel").on_click(lambda _: self._decide("relabel", kind.value))
                 self.width = gui.add_number("Width (mm)", 100.0, min=5.0, max=2000.0, step=1.0)
                 self.height = gui.add_number("Height (mm)", 100.0, min=5.0, max=2000.0, step=1.0)
@@ -65,6 +65,10 @@ class ReviewPanel:
             disable_rotations=True, disable_sliders=True, visible=False)
         self.handle.on_update(lambda event: self._dragged(event.target.position) if event.phase == "end" else None)
         session.on_wall.append(self._wall_changed)
+
+    def set_types(self, types: list[str]) -> None:
+        """The library changed: Relabel and Add offer its types."""
+        self.kind.options = tuple(types) or ("",)
 
     def refresh(self) -> None:
         """Show the review's current state; keeps the selection unless its element is gone."""

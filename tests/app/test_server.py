@@ -169,7 +169,8 @@ def test_a_wall_crop_holds_its_points_at_full_resolution(app: App) -> None:
 def test_uploaded_scan_is_validated_then_added(tmp_path) -> None:
     from pipeline.errors import AsisError
     from pipeline.io.ply import write_ply
-    from pipeline.project import create_project
+    from pipeline.library import load_library
+    from pipeline.project import create_project, open_project
 
     rng = np.random.default_rng(0)
     for name in ("first.ply", "extra.ply"):
@@ -185,6 +186,20 @@ def test_uploaded_scan_is_validated_then_added(tmp_path) -> None:
         assert "500 points added" in message
         assert [s.name for s in app.project.record.scans] == ["first.ply", "extra.ply"]
         assert len(app.scans) == 2 and len(app.project_panel.handles) == 2
+        # a sign image becomes a library object of a copy of the bundled library
+        import cv2
+
+        sign = cv2.imencode(".png", np.full((40, 60, 3), (0, 140, 0), np.uint8))[1].tobytes()
+        with pytest.raises(AsisError, match="object name"):
+            app._upload_library_image("../evil", (150.0, 100.0), "sign.png", sign)
+        with pytest.raises(AsisError, match="not a readable"):
+            app._upload_library_image("first_aid", (150.0, 100.0), "sign.png", b"not a png")
+        message = app._upload_library_image("first_aid", (150.0, 100.0), "sign.png", sign)
+        assert message.startswith("first_aid: 150 × 100 mm") and "first_aid" in app.types
+        assert app.sizes["first_aid"] == (0.15, 0.1)
+        assert open_project(project.folder).record.library == "library"
+        assert "first_aid" in load_library(project.folder / "library").names
+        assert "first_aid" not in load_library(None).names, "the bundled library is never written"
     finally:
         app.stop()
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from app import uploads
-from app.uploads import inside_project, parse_truth, store_scan_upload
+from app.uploads import inside_project, parse_truth, store_image_upload, store_scan_upload
 from pipeline.errors import AsisError
 
 
@@ -51,3 +51,12 @@ def test_scan_uploads_land_in_the_project_under_their_base_name(tmp_path: Path,
     with pytest.raises(AsisError, match="more than"):
         store_scan_upload(tmp_path, "big.ply", b"ply\n")
     assert sorted(p.name for p in (tmp_path / "uploads").iterdir()) == ["scan.ply"]
+
+
+def test_image_uploads_are_images_of_bounded_size(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert store_image_upload(tmp_path, "C:\\signs\\exit.svg", b"<svg/>") == tmp_path / "uploads" / "exit.svg"
+    with pytest.raises(AsisError, match="not a PNG, JPEG or SVG"):
+        store_image_upload(tmp_path, "exit.gif", b"GIF89a")
+    monkeypatch.setattr(uploads, "MAX_IMAGE_BYTES", 3)
+    with pytest.raises(AsisError, match="more than"):
+        store_image_upload(tmp_path, "big.png", b"\x89PNG")
