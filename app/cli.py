@@ -17,6 +17,7 @@ import numpy as np
 from rich.console import Console
 
 from pipeline import atomic
+from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview
 from pipeline.errors import AsisError
 from pipeline.io import SUPPORTED_SUFFIXES, ScanSet, read_scans
 from pipeline.progress import Progress
@@ -175,7 +176,7 @@ def _serve_options(command: argparse.ArgumentParser) -> None:
     command.add_argument("--host", default="127.0.0.1",
                          help="address to bind; 0.0.0.0 lets anyone on the network edit (default 127.0.0.1)")
     command.add_argument("--port", type=int, default=8080)
-    command.add_argument("--point-budget", type=int, default=2_000_000,
+    command.add_argument("--point-budget", type=int, default=DEFAULT_POINT_BUDGET,
                          help="points sent to the browser for the scan preview")
 
 
@@ -206,6 +207,7 @@ def _init(args: argparse.Namespace) -> int:
                                        progress=_terminal_progress())
     _end_progress()
     _report_skipped(scan_set)
+    cached_preview(project, project.load_scans(), DEFAULT_POINT_BUDGET)  # the first `asis serve` starts warm
     out.print(f"created {args.project} with {len(project.record.scans)} scans", markup=False)
     _print_project(project)
     return 2 if scan_set.skipped else 0
@@ -628,6 +630,7 @@ def _build_example(folder: Path, **options: object) -> Project:
     out.print(f"asis: building the example corridor in {folder} ...", markup=False)
     project = generate_example(folder, progress=_terminal_progress(), **options)  # type: ignore[arg-type]
     _end_progress()
+    cached_preview(project, project.load_scans(), DEFAULT_POINT_BUDGET)  # the first `asis serve` starts warm
     points = sum(s.points for s in project.record.scans)
     out.print(f"asis: {len(project.record.scans)} stations, {points:,} points in {time.monotonic() - started:.1f} s",
               markup=False)

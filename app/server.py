@@ -32,7 +32,7 @@ from app.truth import from_detections, truth_elements, truth_file
 from app.uploads import inside_project, parse_truth, store_image_upload, store_scan_upload
 from pipeline import atomic
 from pipeline.crop import Crop, wall_crop
-from pipeline.decimate import cached_preview, voxel_preview
+from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview, voxel_preview
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, TruthFile, evaluate, read_json_model
 from pipeline.library import DEFAULT_LIBRARY, add_image, load_library
@@ -79,7 +79,7 @@ class App:
     """The asis browser app on one project."""
 
     def __init__(self, project: Project, *, host: str = "127.0.0.1", port: int = 8080,
-                 point_budget: int = 2_000_000) -> None:
+                 point_budget: int = DEFAULT_POINT_BUDGET) -> None:
         self.project = project
         self.server = _LocalOnlyServer(host=host, port=port, verbose=False)
         self.server.gui.configure_theme(show_share_button=False, control_width="medium", dark_mode=False)
@@ -344,11 +344,11 @@ class App:
                                               scene.EVALUATION_COLOURS["missed"]))
         if self.show_truth and self.truth_review is not None:
             outlines += [scene.Outline(e.center, e.width, e.height, self.walls[e.wall], scene.TRUTH_COLOUR, 0.008)
-                         for e in self.truth_review.elements()]
+                         for e in self.truth_review.elements() if e.wall in self.walls]
         if outlines != self._outlines_shown:
             scene.add_outlines(self.server.scene, "/outlines", outlines, self.centre_world)
             self._outlines_shown = outlines
-        selected = {s.review.selected for s in list(self.sessions.values())}
+        selected = {s.review.selected for s in list(self.sessions.values())} & set(colours)
         self.selected_layer.sync({d.id: ((d, colours[d.id]), partial(
             scene.add_selected, self.server.scene, detection=d, wall=self.walls[d.wall],
             centre_world=self.centre_world, colour=colours[d.id])) for d in elements if d.id in selected})

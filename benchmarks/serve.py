@@ -18,9 +18,13 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from pipeline.decimate import DEFAULT_POINT_BUDGET
+
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 CLICKS = 15
+LOOK_MS = 1000
+"""A reviewer looks at the next proposal before the next click."""
 
 
 def _free_port() -> int:
@@ -62,14 +66,14 @@ def _serve(folder: Path, port: int, budget: int) -> subprocess.Popen:
     raise RuntimeError("asis serve ended before printing its URL")
 
 
-def review_app(folder: Path, budget: int = 2_000_000) -> None:
+def review_app(folder: Path, budget: int = DEFAULT_POINT_BUDGET) -> None:
     from playwright.sync_api import sync_playwright
 
     print("\n== review app on the example building ==")
     project = _project(folder)
     points = sum(s.points for s in project.record.scans)
     shutil.rmtree(project.folder / "cache" / "preview", ignore_errors=True)
-    for start in ("cold", "warm"):  # cold: the preview is computed and cached; warm: read from the cache
+    for start in ("cold", "warm"):  # cold: a budget served for the first time; warm: the preview cached
         port = _free_port()
         started = time.perf_counter()
         server = _serve(project.folder, port, budget)
@@ -92,7 +96,7 @@ def review_app(folder: Path, budget: int = 2_000_000) -> None:
                   f"{first_frame / 10:.2f}×)")
             page.get_by_text("Who is reviewing?").wait_for(timeout=30_000)
             page.locator("xpath=//*[normalize-space(text())='Your name']/following::input[1]").fill("bench")
-            page.get_by_role("button", name="Start reviewing").click()
+            page.get_by_role("button", name="Start reviewing").dispatch_event("click")  # no wait for frames
             page.get_by_text("0 confirmed").wait_for(timeout=30_000)
             proposals = len(json.loads((project.folder / "detections.json").read_text())["detections"])
             print(f"the whole preview first drawn at {_full_preview_frame(page, opened):.1f} s (the building shows "
@@ -192,6 +196,6 @@ def _click_latencies(page, journal: Path, proposals: int) -> dict[str, list[floa
         times["stored"].append(datetime.fromisoformat(at).timestamp() * 1000 - clicked_ms)
         times["answered"].append(answered_ms)
         times["shown"].append(shown_ms)
-        page.wait_for_timeout(300)  # a reviewer looks before the next click
+        page.wait_for_timeout(LOOK_MS)
     db.close()
     return times

@@ -19,6 +19,8 @@ from pipeline import atomic
 from pipeline.io import Scan
 from pipeline.project import Project
 
+DEFAULT_POINT_BUDGET = 2_000_000
+"""Browsers draw a few million points fluently (DESIGN.md §6)."""
 _PROBE_POINTS = 1_000_000
 _PROBE_VOXEL_M = 0.05
 """Surfaces occupy area / size² voxels: counted once at 5 cm on a subsample, that gives the size for the budget."""

@@ -19,6 +19,15 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _sign_in(page, url: str, name: str) -> None:
+    """Open the app and answer the name dialog every new browser gets."""
+    page.goto(url)
+    page.get_by_text("Who is reviewing?").wait_for(timeout=30_000)
+    page.locator("xpath=//*[normalize-space(text())='Your name']/following::input[1]").fill(name)
+    page.get_by_role("button", name="Start reviewing").click()
+    page.get_by_text("Who is reviewing?").wait_for(state="hidden", timeout=10_000)
+
+
 @pytest.fixture(scope="module")
 def app(small_example):
     app = App(small_example, port=_free_port(), point_budget=60_000)
@@ -58,11 +67,7 @@ def test_run_then_confirm_is_stored_and_seen_by_a_second_browser(app: App) -> No
     with playwright.sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
         page = browser.new_page(viewport={"width": 1000, "height": 900})
-        page.goto(app.url)
-        page.get_by_text("Who is reviewing?").wait_for(timeout=30_000)
-        page.locator("xpath=//*[normalize-space(text())='Your name']/following::input[1]").fill("tester")
-        page.get_by_role("button", name="Start reviewing").click()
-        page.get_by_text("Who is reviewing?").wait_for(state="hidden", timeout=10_000)
+        _sign_in(page, app.url, "tester")
         page.get_by_role("button", name="Run on all walls").click()
         page.get_by_text("proposals on").wait_for(timeout=120_000)
         page.get_by_text("0 confirmed").wait_for(timeout=10_000)
@@ -213,10 +218,7 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
     with playwright.sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
         page = browser.new_page(viewport={"width": 1000, "height": 2400})
-        page.goto(app.url)
-        page.get_by_text("Who is reviewing?").wait_for(timeout=30_000)
-        page.locator("xpath=//*[normalize-space(text())='Your name']/following::input[1]").fill("walker")
-        page.get_by_role("button", name="Start reviewing").click()
+        _sign_in(page, app.url, "walker")
         page.locator("xpath=//*[normalize-space(text())='Wall']/following::input[1]").click()
         page.get_by_role("option", name="W2", exact=True).click()
         page.get_by_text("on W2 (score").first.wait_for(timeout=10_000)
