@@ -51,10 +51,17 @@ def voxel_preview(scans: list[Scan], budget: int, seed: int = 0) -> Preview:
     return Preview([np.sort(index[chosen[owner[chosen] == k]]) for k in range(len(scans))], voxel)
 
 
+_METHOD = 2
+"""Part of the cache key: a preview cached by an earlier way of choosing the points is computed again."""
+_CELL_BITS = 21
+"""Cells per axis: 2²¹ voxels either side of the local origin (20 km at 1 cm) fit one int64 key."""
+
+
 def _keys(xyz: np.ndarray, voxel: float) -> np.ndarray:
-    cells = np.floor(xyz / np.float32(voxel)).astype(np.int64)
-    cells -= cells.min(axis=0, initial=0) if len(cells) else 0
-    return (cells[:, 0] << 42) ^ (cells[:, 1] << 21) ^ cells[:, 2]
+    """One int64 per point naming its voxel, the same for every scan (scans share the local frame)."""
+    cells = np.floor(xyz / np.float32(voxel)).astype(np.int64) + (1 << (_CELL_BITS - 1))
+    cells &= (1 << _CELL_BITS) - 1
+    return (cells[:, 0] << (2 * _CELL_BITS)) | (cells[:, 1] << _CELL_BITS) | cells[:, 2]
 
 
 def _voxel_for(scans: list[Scan], budget: int, seed: int) -> float:
@@ -78,7 +85,8 @@ def _spacing(scans: list[Scan], total: int) -> float:
 def cached_preview(project: Project, scans: list[Scan], budget: int) -> Preview:
     """`voxel_preview` of the project's scans, kept in `cache/preview/` for the next start of the server."""
     records = [r.model_dump(include={"name", "source_size", "source_mtime_ns", "points"}) for r in project.record.scans]
-    key = hashlib.sha256(json.dumps({"scans": records, "budget": budget}, sort_keys=True).encode()).hexdigest()[:16]
+    described = {"scans": records, "budget": budget, "method": _METHOD}
+    key = hashlib.sha256(json.dumps(described, sort_keys=True).encode()).hexdigest()[:16]
     path = project.folder / "cache" / "preview" / f"{key}.npz"
     try:
         with np.load(path) as stored:

@@ -53,3 +53,16 @@ def test_preview_is_cached_for_the_next_start(tmp_path: Path) -> None:
     assert np.array_equal(first.indices[0], again.indices[0]) and first.voxel_m == again.voxel_m
     stored.write_bytes(b"truncated")
     assert np.array_equal(cached_preview(project, scans, 5_000).indices[0], first.indices[0])
+
+
+def test_scans_seeing_the_same_surface_share_its_voxels() -> None:
+    rng = np.random.default_rng(4)
+    wall = _wall_seen_from_one_side(rng, 200_000) - 5.0  # negative coordinates too
+    first, second = wall[:100_000], wall[100_000:]
+    scans = [_scan("a", first), _scan("b", second[second[:, 0] > -1.0])]  # one surface, overlapping stations
+    alone = voxel_preview(scans[:1], 10_000)
+    both = voxel_preview(scans, 10_000)
+    points = np.vstack([np.asarray(s.xyz)[i] for s, i in zip(scans, both.indices)])
+    cells = np.floor(points / both.voxel_m).astype(np.int64)
+    assert len(np.unique(cells, axis=0)) == len(points), "a voxel seen by two scans keeps one point"
+    assert both.voxel_m == pytest.approx(alone.voxel_m, rel=0.2)
