@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 
 import viser
 
+from pipeline.errors import AsisError
+
 
 @dataclass
 class Session:
@@ -28,3 +30,18 @@ class Session:
 
     def tell(self, title: str, body: str, *, error: bool = False) -> None:
         self.client.add_notification(title, body, color="red" if error else None, auto_close_seconds=4.0)
+
+
+def tell_outcome(client: viser.ClientHandle | None, work: Callable[[], str], done: str, failed: str, *,
+                 seconds: float = 4.0) -> bool:
+    """Run `work` for a browser and tell it the outcome: the line `work` returns, or the AsisError that refused
+    it (one line naming the problem, never a traceback); False when refused."""
+    try:
+        message = work()
+    except AsisError as error:
+        if client is not None:
+            client.add_notification(failed, str(error), color="red", auto_close_seconds=seconds)
+        return False
+    if client is not None:
+        client.add_notification(done, message, auto_close_seconds=seconds)
+    return True

@@ -10,8 +10,8 @@ import viser
 
 from app.panels import ORDER
 from app.scene import ScanColouring, ScanHandle, scan_colours
+from app.session import tell_outcome
 from app.uploads import MAX_IMAGE_BYTES, MAX_SCAN_BYTES
-from pipeline.errors import AsisError
 from pipeline.project import Project
 
 WALL_IMAGES = ("normalised colour", "colour as scanned", "depth", "hidden")
@@ -47,14 +47,16 @@ class ProjectPanel:
         @upload.on_upload
         def _(event: viser.GuiEvent) -> None:
             file = upload.value
-            if _tell(event, "Scan", lambda: upload_scan(file.name, file.content)):
+            if tell_outcome(event.client, lambda: upload_scan(file.name, file.content), "Scan added",
+                            "Scan not added", seconds=6.0):
                 self._describe(sum(h.shown for h in self.handles))
 
         @image.on_upload
         def _(event: viser.GuiEvent) -> None:
             file = image.value
-            _tell(event, "Library object", lambda: upload_image(object_name.value.strip(),
-                                                                  tuple(size.value), file.name, file.content))
+            tell_outcome(event.client, lambda: upload_image(object_name.value.strip(), tuple(size.value), file.name,
+                                                            file.content),
+                         "Library object added", "Library object not added", seconds=6.0)
 
     def _describe(self, shown: int) -> None:
         scans = self._project.record.scans
@@ -79,19 +81,6 @@ class ProjectPanel:
         colouring = cast(ScanColouring, self.colouring.value)
         for k, handle in enumerate(self.handles):
             handle.set_colours(*scan_colours(handle, k, colouring))
-
-
-def _tell(event: viser.GuiEvent, what: str, work: Callable[[], str]) -> bool:
-    """Run `work`, telling the browser that asked what came of it; False when it was refused."""
-    try:
-        message = work()
-    except AsisError as error:
-        if event.client is not None:
-            event.client.add_notification(f"{what} not added", str(error), color="red", auto_close_seconds=6.0)
-        return False
-    if event.client is not None:
-        event.client.add_notification(f"{what} added", message, auto_close_seconds=6.0)
-    return True
 
 
 def _bind_visibility(toggle: viser.GuiCheckboxHandle, handle: ScanHandle) -> None:

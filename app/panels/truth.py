@@ -9,8 +9,7 @@ from dataclasses import dataclass
 import viser
 
 from app.panels import ORDER
-from app.session import Session
-from pipeline.errors import AsisError
+from app.session import Session, tell_outcome
 
 
 @dataclass(frozen=True)
@@ -37,10 +36,7 @@ def populate_truth_actions(session: Session, actions: TruthActions) -> None:
         save = gui.add_button("Save truth.json", color="green")
 
     def run(title: str, work: Callable[[], str]) -> None:
-        try:
-            session.tell(title, work())
-        except AsisError as error:
-            session.tell(f"{title}: failed", str(error), error=True)
+        tell_outcome(session.client, work, title, f"{title}: failed")
 
     start.on_click(lambda _: run("Truth", lambda: actions.from_confirmed(session.reviewer)))
     opened.on_click(lambda _: run("Truth opened", lambda: actions.open_path(session.reviewer, path.value)))
