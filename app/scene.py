@@ -110,11 +110,12 @@ def scan_colours(handle: ScanHandle, index: int, colouring: ScanColouring) -> li
         return [np.asarray(handle.scan.rgb[part]) for part in handle.parts]
     if colouring == "per scan":
         return [np.broadcast_to(_SCAN_TINTS[index % len(_SCAN_TINTS)], (len(part), 3)).copy() for part in handle.parts]
-    z_all = np.asarray(handle.scan.xyz[np.concatenate(handle.parts), 2], np.float32)
-    low, high = np.percentile(z_all, [1, 99]) if len(z_all) else (0.0, 1.0)
+    heights = [np.asarray(handle.scan.xyz[part, 2], np.float32) for part in handle.parts]
+    every = np.concatenate(heights)
+    low, high = np.percentile(every, [1, 99]) if len(every) else (0.0, 1.0)
     colours = []
-    for part in handle.parts:
-        t = np.clip((np.asarray(handle.scan.xyz[part, 2], np.float32) - low) / max(high - low, 1e-6), 0, 1)
+    for z in heights:
+        t = np.clip((z - low) / max(high - low, 1e-6), 0, 1)
         colours.append((np.column_stack([t, 1 - np.abs(2 * t - 1), 1 - t]) * 255).astype(np.uint8))
     return colours
 
