@@ -41,14 +41,14 @@ def voxel_preview(scans: list[Scan], budget: int, seed: int = 0) -> Preview:
     if total <= budget:
         return Preview([np.arange(n) for n in sizes], _spacing(scans, total))
     voxel = _voxel_for(scans, budget, seed)
-    owner = np.repeat(np.arange(len(scans)), sizes)
-    index = np.concatenate([np.arange(n) for n in sizes])
     keys = np.concatenate([_keys(np.asarray(s.xyz), voxel) for s in scans])
     first = ~pd.Series(keys).duplicated().to_numpy()  # hashing, not sorting: linear in the points
     chosen = np.flatnonzero(first)
     if len(chosen) > budget:
         chosen = np.sort(np.random.default_rng(seed).choice(chosen, size=budget, replace=False))
-    return Preview([np.sort(index[chosen[owner[chosen] == k]]) for k in range(len(scans))], voxel)
+    ends = np.cumsum(sizes)  # the scans lie one after the other in `keys`: split the sorted positions by scan
+    parts = np.split(chosen, np.searchsorted(chosen, ends[:-1]))
+    return Preview([part - (end - size) for part, end, size in zip(parts, ends, sizes)], voxel)
 
 
 _METHOD = 2
