@@ -23,6 +23,9 @@ class ScanError(AsisError):
         self.problem = problem
         super().__init__(f"{self.path.name}: {problem}")
 
+    def __reduce__(self) -> tuple[type[ScanError], tuple[Path, str]]:
+        return type(self), (self.path, self.problem)  # so it crosses a process boundary (pipeline.contained)
+
 
 class ProjectError(AsisError):
     """A project folder that is missing, malformed or inconsistent."""

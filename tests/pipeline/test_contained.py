@@ -1,0 +1,78 @@
+"""A native crash in a contained call becomes one error; results, errors and progress cross the boundary."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.contained import NativeCrash, run_contained
+from pipeline.errors import Cancelled, ScanError
+from pipeline.progress import Progress
+
+
+def _segfault() -> None:
+    os.kill(os.getpid(), signal.SIGSEGV)
+
+
+def _abort() -> None:
+    os.abort()
+
+
+def _points(count: int) -> np.ndarray:
+    return np.arange(count * 3, dtype=np.float32).reshape(count, 3)
+
+
+def _refuse(path: Path) -> None:
+    raise ScanError(path, "header lies")
+
+
+def _report(steps: int, *, progress: Progress) -> int:
+    for step in range(steps):
+        progress.update("reading", step / steps)
+    return steps
+
+
+def _slow(*, progress: Progress) -> None:
+    for _ in range(600):
+        progress.update("waiting", 0.0)
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize(("crash", "signal_name"), [(_segfault, "SIGSEGV"), (_abort, "SIGABRT")])
+def test_a_native_crash_becomes_one_error_naming_the_file_and_signal(crash, signal_name):
+    with pytest.raises(NativeCrash) as caught:
+        run_contained(crash, path=Path("/scans/bad.laz"), reader="lazrs")
+    assert str(caught.value) == f"bad.laz: lazrs crashed reading this file ({signal_name}): the file is corrupt"
+
+
+def test_arrays_come_back_whole():
+    points = run_contained(_points, 100_000, path=Path("a.ply"), reader="test")
+    np.testing.assert_array_equal(points, _points(100_000))
+
+
+def test_the_childs_asis_error_is_raised_as_itself():
+    with pytest.raises(ScanError) as caught:
+        run_contained(_refuse, Path("/x/b.pcd"), path=Path("b.pcd"), reader="test")
+    assert (caught.value.path, caught.value.problem) == (Path("/x/b.pcd"), "header lies")
+
+
+def test_progress_is_relayed_to_the_caller():
+    seen: list[tuple[str, float]] = []
+    steps = run_contained(_report, 4, path=Path("c.e57"), reader="test",
+                          progress=Progress(lambda stage, fraction: seen.append((stage, fraction))))
+    assert steps == 4
+    assert seen == [("reading", 0.0), ("reading", 0.25), ("reading", 0.5), ("reading", 0.75)]
+
+
+def test_cancel_stops_the_child():
+    progress = Progress()
+    progress.cancel()
+    started = time.monotonic()
+    with pytest.raises(Cancelled):
+        run_contained(_slow, path=Path("d.e57"), reader="test", progress=progress)
+    assert time.monotonic() - started < 10
