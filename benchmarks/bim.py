@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -37,8 +38,11 @@ def design_reading(folder, walls: int = 500, components: int = 5000) -> None:
 
     path = folder / f"design-{walls}-{components}.ifc"
     if not path.is_file():
-        rows = [{"id": f"W{k}", "origin": [float(k % 25) * 5, float(k // 25) * 5, 0.0], "u": [1.0, 0.0, 0.0],
-                 "v": [0, 0, 1], "normal": [0.0, -1.0, 0.0], "width": 4.0, "height": 2.7} for k in range(walls)]
+        rows: list[dict[str, Any]] = [
+            {"id": f"W{k}", "origin": [float(k % 25) * 5, float(k // 25) * 5, 0.0], "u": [1.0, 0.0, 0.0],
+             "v": [0, 0, 1], "normal": [0.0, -1.0, 0.0], "width": 4.0, "height": 2.7}
+            for k in range(walls)
+        ]
         kinds = load_library().names
         detections = [Detection(id=f"d-{k}", type=kinds[k % len(kinds)], wall=f"W{k % walls}",
                                 center=(rows[k % walls]["origin"][0] + 0.3 + 0.35 * (k // walls),

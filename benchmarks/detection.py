@@ -32,7 +32,7 @@ def accuracy(folder: Path) -> None:
     print("\n== detection accuracy, example building and other seeds (default scanner resolution) ==")
     print(f"{'seed':>4} {'points':>11} {'truth':>5} {'TP':>3} {'FP':>3} {'FN':>3} {'recall':>7} {'precision':>9} "
           f"{'median mm':>9}  misses / false positives")
-    totals = []
+    totals: list[tuple[int, int, int, list[float]]] = []
     for seed in SEEDS:
         project_folder = folder / f"seed-{seed}"
         project = open_project(project_folder) if is_project(project_folder) else generate_example(project_folder,
@@ -48,7 +48,7 @@ def accuracy(folder: Path) -> None:
         print(f"{seed:>4} {points:>11,} {len(truth.objects):>5} {c['tp']:>3} {c['fp']:>3} {c['fn']:>3} "
               f"{c['recall']:>7.3f} {c['precision']:>9.3f} {c['median_error_mm']:>9.1f}  {', '.join(notes)}")
         totals.append((c["tp"], c["fp"], c["fn"], [p.distance_mm for p in result.pairs]))
-    tp, fp, fn = (sum(t[k] for t in totals) for k in range(3))
+    tp, fp, fn = (sum(t[0] for t in totals), sum(t[1] for t in totals), sum(t[2] for t in totals))
     errors = [e for t in totals for e in t[3]]
     print(f" all {'':>11} {tp + fn:>5} {tp:>3} {fp:>3} {fn:>3} {tp / (tp + fn):>7.3f} {tp / (tp + fp):>9.3f} "
           f"{np.median(errors):>9.1f}  (targets: recall ≥ 0.90, precision ≥ 0.90, median ≤ 10 mm)")

@@ -25,7 +25,7 @@ def _asis(path: str) -> int:
 def _open3d(path: str) -> int:
     import open3d as o3d
 
-    return len(o3d.t.io.read_point_cloud(path).point.positions)
+    return len(o3d.t.io.read_point_cloud(Path(path)).point.positions)
 
 
 def _laspy(path: str) -> int:

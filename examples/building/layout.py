@@ -164,12 +164,13 @@ def make_layout(seed: int, stations: int = 3) -> Layout:
             place(library_model("call_point_sign"), wall, door.u0 - 0.35 if door.u0 > 0.6 else door.u1 + 0.35, 1.7)
 
     # Extinguishers at a usual height, each with its sign above.
-    for wall in rng.permutation([south, north])[: int(rng.integers(1, 3))]:
+    sides = [south, north]
+    for wall in [sides[k] for k in rng.permutation(len(sides))[: int(rng.integers(1, 3))]]:
         for _ in range(60):
-            u = float(rng.uniform(0.6, wall.width - 0.6))
-            if taken.free(wall.id, (u - 0.1, 0.4, u + 0.1, 2.0), 0.1):
-                place(library_model("extinguisher"), wall, u, 0.7)
-                place(library_model("extinguisher_sign"), wall, u, 1.6)
+            along = float(rng.uniform(0.6, wall.width - 0.6))
+            if taken.free(wall.id, (along - 0.1, 0.4, along + 0.1, 2.0), 0.1):
+                place(library_model("extinguisher"), wall, along, 0.7)
+                place(library_model("extinguisher_sign"), wall, along, 1.6)
                 break
 
     # A call point somewhere along the corridor.

@@ -35,8 +35,8 @@ class StationScan:
 def scan_stations(layout: Layout, surfaces: list[Surface], seed: int, angular_step_deg: float) -> list[StationScan]:
     scene = o3d.t.geometry.RaycastingScene()
     for surface in surfaces:
-        scene.add_triangles(o3d.core.Tensor(surface.vertices.astype(np.float32)),
-                            o3d.core.Tensor(surface.triangles.astype(np.uint32)))
+        scene.add_triangles(o3d.core.Tensor.from_numpy(surface.vertices.astype(np.float32)),
+                            o3d.core.Tensor.from_numpy(surface.triangles.astype(np.uint32)))
     directions = _ray_grid(angular_step_deg)
     rng = np.random.default_rng(seed + 2000)
     return [_scan_one(scene, surfaces, layout, directions, k, rng) for k in range(len(layout.stations))]
@@ -65,7 +65,7 @@ def _scan_one(scene: o3d.t.geometry.RaycastingScene, surfaces: list[Surface], la
         local = local_directions[start : start + RAY_CHUNK]
         world = local @ rotation.T.astype(np.float32)
         rays = np.hstack([np.broadcast_to(position.astype(np.float32), world.shape), world])
-        hit = scene.cast_rays(o3d.core.Tensor(rays))
+        hit = scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
         distance = hit["t_hit"].numpy()
         geometry = hit["geometry_ids"].numpy()
         normal = hit["primitive_normals"].numpy()

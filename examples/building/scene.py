@@ -52,7 +52,8 @@ def build_surfaces(layout: Layout, seed: int) -> list[Surface]:
     return surfaces
 
 
-def _quad(wall: WallFrame, u0: float, v0: float, u1: float, v1: float, depth: float):
+def _quad(wall: WallFrame, u0: float, v0: float, u1: float, v1: float,
+          depth: float) -> tuple[np.ndarray, np.ndarray]:
     u = np.array([u0, u1, u1, u0])
     v = np.array([v0, v0, v1, v1])
     return wall.to_world(u, v, depth), np.array([[0, 1, 2], [0, 2, 3]])
