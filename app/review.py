@@ -2,26 +2,68 @@
 
 The state is never stored on its own: it is the proposals (detections.json) with every decision of the
 journal applied in order. Two browsers editing one element both write decisions; the later one (by journal
-sequence) wins and both stay in the journal. Undo writes a decision restoring the element's `before`;
-redo re-applies what was undone.
+sequence) wins and both stay in the journal. Every operation decides inside the journal's write transaction,
+on the state with every decision stored before it (by any process) applied, so nothing is decided on a stale
+view and two processes never give two new elements one id.
+
+Undo and redo follow a per-reviewer linear history, as in collaborative editors where each person's Undo is
+their own (one history per reviewer and target: the detections and the ground truth have one each):
+- Undo takes back the reviewer's latest decision still in effect; Redo re-applies the latest one they took
+  back, until they make a new decision: a new decision clears their redo, as in any editor.
+- Undo and redo are decisions in the journal (`undo` / `redo`, naming the decision in `undoes`); nothing is
+  kept in memory, so any process replaying the journal knows what Undo and Redo will do next.
+- Other reviewers' decisions are not in a reviewer's history and their undo / redo never move it.
+- Undo sets back only what the decision changed, and only where the element still holds what the decision
+  made of it: a colleague's later edit wins (their relabel survives your undo of a confirm; their reject
+  survives your undo of your own confirm). Undoing an add removes the element, undoing a delete restores it;
+  an element a colleague deleted meanwhile stays deleted. Redo is the same rule the other way. A step whose
+  effect a colleague has already overwritten is still recorded, so the history moves on.
 """
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal, assert_never
 
 import numpy as np
+from pydantic import ValidationError
 
-from app.store import Decision, ReviewStore, Target
-from pipeline.errors import AsisError
+from app.store import Change, Decision, Element, JournalWriter, ReviewStore, Target
+from pipeline.errors import AsisError, describe
 from pipeline.geometry import in_plane_distance
 from pipeline.models import Detection
 
 MERGE_DISTANCE_M = 0.05
+Step = Literal["undo", "redo"]
+BatchAction = Literal["add", "load"]
 
 
 class ReviewError(AsisError):
     """An operation that does not apply (unknown element, nothing to undo)."""
+
+
+@dataclass
+class _History:
+    """One reviewer's linear history, as the journal has it so far."""
+
+    done: list[Decision] = field(default_factory=list)
+    """Their decisions in effect, oldest first: Undo takes the last."""
+    undone: list[Decision] = field(default_factory=list)
+    """Decisions they took back since their last new one, oldest first: Redo takes the last."""
+
+    def take(self, decision: Decision) -> None:
+        match decision.action:
+            case "undo":
+                _move(decision.undoes, self.done, self.undone)
+            case "redo":
+                _move(decision.undoes, self.undone, self.done)
+            case "confirm" | "reject" | "relabel" | "move" | "resize" | "add" | "delete" | "load":
+                self.done.append(decision)
+                self.undone.clear()
+            case unexpected:
+                assert_never(unexpected)
 
 
 class Review:
@@ -31,10 +73,8 @@ class Review:
                  target: Target = "detection") -> None:
         self.store, self.walls, self.target = store, {w["id"]: w for w in walls}, target
         self._lock = threading.RLock()  # rebase holds it across its own refresh
-        self._base = {d.id: d.model_dump() for d in proposals}
-        self._elements: dict[str, dict] = dict(self._base)
-        self._applied = 0
-        self._undone: list[Decision] = []
+        self._base: dict[str, Element] = {d.id: _element(d) for d in proposals}
+        self._reset()
         self.refresh()
 
     def rebase(self, proposals: list[Detection]) -> None:
@@ -44,8 +84,9 @@ class Review:
             decided_ids = {d.id for d in current if d.status in ("confirmed", "rejected")}
             merged = merge_proposals(current, proposals, self.walls)
             base = {d.id: self._base[d.id] for d in merged if d.id in decided_ids and d.id in self._base}
-            base |= {d.id: d.model_dump() for d in merged if d.id not in decided_ids}
-            self._base, self._elements, self._applied = base, dict(base), 0
+            base |= {d.id: _element(d) for d in merged if d.id not in decided_ids}
+            self._base = base
+            self._reset()
             self.refresh()
 
     def proposals(self) -> list[Detection]:
@@ -55,18 +96,14 @@ class Review:
 
     @property
     def last_seq(self) -> int:
+        """The last decision of this target applied: it changes whenever the state may have."""
         return self._applied
 
     # reading
     def refresh(self) -> bool:
-        """Apply decisions written since the last look (by this or another server thread); True if any."""
+        """Apply decisions written since the last look (by this or another thread or process); True if any."""
         with self._lock:
-            new = [d for d in self.store.decisions(self._applied) if d.target == self.target]
-            for decision in new:
-                self._apply(decision)
-            if new:
-                self._applied = new[-1].seq
-            return bool(new)
+            return self._catch_up(self.store.decisions(self._applied, self.target))
 
     def elements(self, wall: str | None = None) -> list[Detection]:
         self.refresh()
@@ -77,9 +114,18 @@ class Review:
     def get(self, element: str) -> Detection:
         self.refresh()
         with self._lock:
-            if element not in self._elements:
-                raise ReviewError(f"no element {element!r}")
-            return Detection.model_validate(self._elements[element])
+            return Detection.model_validate(self._current(element))
+
+    def can_undo(self, reviewer: str) -> bool:
+        """Whether `reviewer` has a decision to undo (for enabling the button)."""
+        self.refresh()
+        with self._lock:
+            return bool(self._history(reviewer).done)
+
+    def can_redo(self, reviewer: str) -> bool:
+        self.refresh()
+        with self._lock:
+            return bool(self._history(reviewer).undone)
 
     # deciding
     def confirm(self, reviewer: str, element: str) -> Decision:
@@ -92,92 +138,169 @@ class Review:
         return self._change(reviewer, element, "relabel", type=kind)
 
     def move(self, reviewer: str, element: str, u: float, v: float) -> Decision:
-        """Move in the wall plane: the centre follows from the wall frame."""
-        current = self.get(element)
-        wall = self.walls[current.wall]
-        centre = np.add(wall["origin"], np.multiply(u, wall["u"])) + np.multiply(v, wall["v"])
-        return self._change(reviewer, element, "move", u=round(u, 4), v=round(v, 4),
-                            center=[round(float(c), 6) for c in centre])
+        """Move in the wall plane: the centre follows from the wall frame of the element's wall."""
+        def plan(_: JournalWriter) -> list[Change]:
+            before = self._current(element)
+            centre = self._centre(before["wall"], u, v)
+            changes = {"u": round(u, 4), "v": round(v, 4), "center": [round(c, 6) for c in centre]}
+            return [(element, "move", before, _valid(before | changes), None)]
+
+        return self._decide(reviewer, plan)[0]
 
     def resize(self, reviewer: str, element: str, width: float, height: float) -> Decision:
-        if width <= 0 or height <= 0:
+        if not (width > 0 and height > 0):
             raise ReviewError("width and height must be positive")
         return self._change(reviewer, element, "resize", width=width, height=height)
 
     def add(self, reviewer: str, kind: str, wall_id: str, u: float, v: float, width: float, height: float
             ) -> Decision:
+        """A missing element, confirmed; its id `m-NNNNNN` is the sequence number of its own decision, taken
+        inside the write transaction, so it is unique whatever other processes add at the same time."""
+        centre = self._centre(wall_id, u, v)
+
+        def plan(journal: JournalWriter) -> list[Change]:
+            identifier = f"m-{journal.next_seq():06d}"
+            element = _valid({"id": identifier, "type": kind, "wall": wall_id, "center": centre, "u": u,
+                              "v": v, "width": width, "height": height, "score": 1.0, "alpha": 1.0,
+                              "source": "both", "status": "confirmed"})
+            return [(identifier, "add", None, element, None)]
+
+        return self._decide(reviewer, plan)[0]
+
+    def delete(self, reviewer: str, element: str) -> Decision:
+        return self._decide(reviewer, lambda _: [(element, "delete", self._current(element), None, None)])[0]
+
+    def put_all(self, reviewer: str, action: BatchAction, elements: list[Detection], *,
+                replace: bool = False) -> list[Decision]:
+        """Add (or overwrite) many elements in one transaction; with `replace`, every other element is deleted
+        in the same transaction (opening a truth file)."""
+        incoming = {e.id: _element(e) for e in elements}
+
+        def plan(_: JournalWriter) -> list[Change]:
+            current = self._elements
+            changes: list[Change] = [(ident, "delete", before, None, None) for ident, before in current.items()
+                                     if replace and ident not in incoming]
+            changes += [(ident, action, current.get(ident), after, None) for ident, after in incoming.items()
+                        if current.get(ident) != after]
+            return changes
+
+        return self._decide(reviewer, plan)
+
+    def undo(self, reviewer: str) -> Decision:
+        """Take back this reviewer's latest decision still in effect (see the module docstring)."""
+        return self.undo_or_redo(reviewer, "undo")
+
+    def redo(self, reviewer: str) -> Decision:
+        """Re-apply the decision this reviewer took back last, unless they decided something new since."""
+        return self.undo_or_redo(reviewer, "redo")
+
+    def undo_or_redo(self, reviewer: str, step: Step) -> Decision:
+        """Undo or redo by name (one button handler for both)."""
+        def plan(_: JournalWriter) -> list[Change]:
+            history = self._history(reviewer)
+            match step:
+                case "undo":
+                    if not history.done:
+                        raise ReviewError("nothing to undo")
+                    original = history.done[-1]
+                    old, new = original.after, original.before
+                case "redo":
+                    if not history.undone:
+                        raise ReviewError("nothing to redo")
+                    original = history.undone[-1]
+                    old, new = original.before, original.after
+                case unexpected:
+                    assert_never(unexpected)
+            current = self._elements.get(original.element)
+            return [(original.element, step, current, _reapply(current, old, new), original.seq)]
+
+        return self._decide(reviewer, plan)[0]
+
+    # inside
+    def _change(self, reviewer: str, element: str, action: Literal["confirm", "reject", "relabel", "resize"],
+                **changes: object) -> Decision:
+        def plan(_: JournalWriter) -> list[Change]:
+            before = self._current(element)
+            return [(element, action, before, _valid(before | changes), None)]
+
+        return self._decide(reviewer, plan)[0]
+
+    def _decide(self, reviewer: str, plan: Callable[[JournalWriter], list[Change]]) -> list[Decision]:
+        """Plan and store decisions in one write transaction, on the state with everything stored before it
+        applied; the state shows them only once they are committed (a failed write leaves it as it was)."""
+        if not reviewer.strip():
+            raise ReviewError("a reviewer name is needed for every decision")
+        with self._lock:
+            with self.store.transaction() as journal:
+                self._catch_up(journal.decisions(self._applied, self.target))
+                written = [journal.append(reviewer, self.target, change) for change in plan(journal)]
+            self._catch_up(written)
+            return written
+
+    def _catch_up(self, decisions: list[Decision]) -> bool:
+        for decision in decisions:
+            if decision.after is None:
+                self._elements.pop(decision.element, None)
+            else:
+                self._elements[decision.element] = decision.after
+            self._history(decision.reviewer).take(decision)
+            self._applied = decision.seq
+        return bool(decisions)
+
+    def _reset(self) -> None:
+        """Back to the proposals alone, to replay the whole journal on them."""
+        self._elements: dict[str, Element] = dict(self._base)
+        self._histories: dict[str, _History] = {}
+        self._applied = 0
+
+    def _history(self, reviewer: str) -> _History:
+        return self._histories.setdefault(reviewer, _History())
+
+    def _current(self, element: str) -> Element:
+        if element not in self._elements:
+            raise ReviewError(f"no element {element!r}")
+        return self._elements[element]
+
+    def _centre(self, wall_id: str, u: float, v: float) -> list[float]:
         wall = self.walls.get(wall_id)
         if wall is None:
             raise ReviewError(f"no wall {wall_id!r}")
         centre = np.add(wall["origin"], np.multiply(u, wall["u"])) + np.multiply(v, wall["v"])
-        identifier = f"m-{len(self.store.decisions()) + 1:06d}"
-        element = Detection(id=identifier, type=kind, wall=wall_id, center=tuple(float(c) for c in centre), u=u,
-                            v=v, width=width, height=height, score=1.0, alpha=1.0, source="both",
-                            status="confirmed").model_dump()
-        return self._write(reviewer, identifier, "add", None, element)
+        return [float(c) for c in centre]
 
-    def delete(self, reviewer: str, element: str) -> Decision:
-        before = self.get(element).model_dump()
-        return self._write(reviewer, element, "delete", before, None)
 
-    def put_all(self, reviewer: str, action: str, elements: list[Detection], *, replace: bool = False
-                ) -> list[Decision]:
-        """Add (or overwrite) many elements in one transaction; with `replace`, every other element is deleted
-        in the same transaction (opening a truth file)."""
-        if not reviewer.strip():
-            raise ReviewError("a reviewer name is needed for every decision")
-        current = {d.id: d.model_dump() for d in self.elements()}
-        incoming = {e.id: e.model_dump() for e in elements}
-        changes = [(ident, "delete", before, None, None) for ident, before in current.items()
-                   if replace and ident not in incoming]
-        changes += [(ident, action, current.get(ident), after, None) for ident, after in incoming.items()
-                    if current.get(ident) != after]
-        decisions = self.store.record_all(reviewer, self.target, changes) if changes else []
-        self.refresh()
-        return decisions
+def _element(detection: Detection) -> Element:
+    """As the journal stores it (JSON types: lists, not tuples), so states compare equal after a replay."""
+    return detection.model_dump(mode="json")
 
-    def undo(self, reviewer: str) -> Decision:
-        """Undo this reviewer's latest decision that is not itself undone."""
-        self.refresh()
-        mine = [d for d in self.store.decisions() if d.target == self.target and d.reviewer == reviewer]
-        undone = {d.undoes for d in mine if d.undoes is not None and d.action == "undo"}
-        redone = {d.undoes for d in mine if d.undoes is not None and d.action == "redo"}
-        for decision in reversed(mine):
-            if decision.action == "undo" or (decision.seq in undone and decision.seq not in redone):
-                continue
-            result = self._write(reviewer, decision.element, "undo", decision.after, decision.before,
-                                 undoes=decision.seq)
-            self._undone.append(decision)
-            return result
-        raise ReviewError("nothing to undo")
 
-    def redo(self, reviewer: str) -> Decision:
-        while self._undone:
-            decision = self._undone.pop()
-            if decision.reviewer == reviewer:
-                return self._write(reviewer, decision.element, "redo", decision.before, decision.after,
-                                   undoes=decision.seq)
-        raise ReviewError("nothing to redo")
+def _valid(element: Element) -> Element:
+    """The element if it is a valid detection, in stored form; a ReviewError saying why if not."""
+    try:
+        return _element(Detection.model_validate(element))
+    except ValidationError as error:
+        raise ReviewError(describe(error)) from None
 
-    def _change(self, reviewer: str, element: str, action: str, **changes: object) -> Decision:
-        before = self.get(element).model_dump()
-        after = dict(before) | changes
-        Detection.model_validate(after)
-        return self._write(reviewer, element, action, before, after)
 
-    def _write(self, reviewer: str, element: str, action: str, before: dict | None, after: dict | None,
-               undoes: int | None = None) -> Decision:
-        if not reviewer.strip():
-            raise ReviewError("a reviewer name is needed for every decision")
-        decision = self.store.record(reviewer, self.target, element, action, before, after, undoes)
-        self.refresh()
-        return decision
+def _reapply(current: Element | None, old: Element | None, new: Element | None) -> Element | None:
+    """The change `old` → `new` applied to `current`, where `current` still holds what `old` had: the fields
+    that changed, unless someone changed them since (see the module docstring)."""
+    if new is None:
+        return None
+    if current is None:
+        return new if old is None else None
+    if old is None:
+        return current
+    return current | {key: value for key, value in new.items()
+                      if old.get(key) != value and current.get(key) == old.get(key)}
 
-    def _apply(self, decision: Decision) -> None:
-        if decision.after is None:
-            self._elements.pop(decision.element, None)
-        else:
-            self._elements[decision.element] = decision.after
+
+def _move(seq: int | None, source: list[Decision], destination: list[Decision]) -> None:
+    """Move decision `seq` from one history list to the other (the last one, normally)."""
+    for index in range(len(source) - 1, -1, -1):
+        if source[index].seq == seq:
+            destination.append(source.pop(index))
+            return
 
 
 def merge_proposals(previous: list[Detection], proposals: list[Detection], walls: dict[str, dict]
@@ -190,7 +313,9 @@ def merge_proposals(previous: list[Detection], proposals: list[Detection], walls
     merged = list(decided)
     for proposal in proposals:
         wall = walls.get(proposal.wall)
-        if not any(old.wall == proposal.wall and in_plane_distance(proposal.center, old.center, wall)
-                   <= MERGE_DISTANCE_M for old in decided):
+        centre = np.asarray(proposal.center)
+        if not any(old.wall == proposal.wall
+                   and in_plane_distance(centre, np.asarray(old.center), wall) <= MERGE_DISTANCE_M
+                   for old in decided):
             merged.append(proposal)
     return merged

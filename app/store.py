@@ -3,24 +3,48 @@
 Each decision is one transaction with `synchronous=FULL` in WAL mode, so once `record` returns, a `kill -9`
 of the server (or a power cut) cannot lose it. Nothing is ever updated or deleted: the current state is
 derived by replaying the journal, and an undo is a decision of its own.
+
+The file is ours only if it says so: a journal is created with `PRAGMA application_id` = "asis" and
+`user_version` = its schema version, and any other file at its place is refused without being touched
+(checked read-only first, so an unrelated database never gets a WAL or a table). Journals written before the
+stamp existed are recognised by their exact schema and stamped.
+
+Every failure of the file (disk full, locked by another process past the busy timeout, read-only file or
+disk, damaged file) becomes one `JournalError` naming the file and the cause; a failed write is rolled back
+whole, so the journal holds all of a transaction or none of it.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 import threading
+from collections.abc import Iterator
+from contextlib import closing, contextmanager
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal, get_args
 
 from pipeline.errors import ProjectError
 
 Target = Literal["detection", "truth"]
+Action = Literal["confirm", "reject", "relabel", "move", "resize", "add", "delete", "load", "undo", "redo"]
+"""What a decision did; `undo` and `redo` name the decision they take back or re-apply in `undoes`."""
+Element = dict[str, Any]
+"""A reviewed element as stored: `Detection.model_dump()`."""
+Change = tuple[str, Action, Element | None, Element | None, int | None]
+"""(element, action, before, after, undoes) of one decision about to be stored."""
 
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS decisions (
+APPLICATION_ID = int.from_bytes(b"asis", "big")
+"""`PRAGMA application_id` of a review journal (SQLite's way for a file format to name itself)."""
+SCHEMA_VERSION = 1
+"""`PRAGMA user_version` of the journals this code writes."""
+DEFAULT_TIMEOUT_S = 5.0
+"""How long a write waits for another process's write lock before it gives up."""
+
+_TABLE = """CREATE TABLE decisions (
     seq INTEGER PRIMARY KEY AUTOINCREMENT,
     at TEXT NOT NULL,
     reviewer TEXT NOT NULL,
@@ -30,81 +54,257 @@ CREATE TABLE IF NOT EXISTS decisions (
     before TEXT,
     after TEXT,
     undoes INTEGER REFERENCES decisions(seq)
-);
-"""
+)"""
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+_ACTIONS: frozenset[str] = frozenset(get_args(Action))
+_COLUMNS = "seq, at, reviewer, target, element, action, before, after, undoes"
+
+
+class JournalError(ProjectError):
+    """The review journal cannot be opened, read or written; the message names the file and the cause."""
 
 
 @dataclass(frozen=True)
 class Decision:
     seq: int
+    """Position in the journal (1, 2, …): replay order, and the number an undo refers to."""
     at: str
+    """When it was stored (UTC, ISO 8601, milliseconds)."""
     reviewer: str
     target: Target
     element: str
-    action: str
-    before: dict | None
+    action: Action
+    before: Element | None
     """The element before the decision (None: it did not exist)."""
-    after: dict | None
+    after: Element | None
     """The element after it (None: deleted)."""
     undoes: int | None = None
+    """For `undo` and `redo`: the decision taken back or re-applied."""
+
+
+class JournalWriter:
+    """The journal inside one write transaction (`ReviewStore.transaction`): reads see every decision
+    committed before it by any process, and nobody else can write until it ends."""
+
+    def __init__(self, store: ReviewStore, at: str) -> None:
+        self._store, self._at = store, at
+
+    def decisions(self, after_seq: int = 0, target: Target | None = None) -> list[Decision]:
+        return self._store._select(after_seq, target)
+
+    def next_seq(self) -> int:
+        """The sequence number the next `append` gets: unique across processes while the transaction holds,
+        so it can name a new element."""
+        row = self._store._db.execute("SELECT COALESCE(MAX(seq), 0) + 1 FROM decisions").fetchone()
+        return int(row[0])
+
+    def append(self, reviewer: str, target: Target, change: Change) -> Decision:
+        element, action, before, after, undoes = change
+        cursor = self._store._db.execute(
+            f"INSERT INTO decisions ({_COLUMNS.removeprefix('seq, ')}) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            (self._at, reviewer, target, element, action, _dump(before), _dump(after), undoes))
+        assert cursor.lastrowid is not None
+        return Decision(cursor.lastrowid, self._at, reviewer, target, element, action, before, after, undoes)
 
 
 class ReviewStore:
-    """Append-only decisions of one project; safe to share between threads."""
+    """Append-only decisions of one project; safe to share between threads and processes."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, *, timeout_s: float = DEFAULT_TIMEOUT_S) -> None:
         self.path = Path(path)
-        self._lock = threading.Lock()
+        self.timeout_s = timeout_s
+        self._lock = threading.RLock()
+        needs_stamp = _identify(self.path)
         try:
-            self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
+            self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None,
+                                       timeout=timeout_s)
+        except sqlite3.Error as error:
+            raise self._open_error(error) from error
+        try:
+            if needs_stamp:
+                self._create_or_stamp()
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=FULL")
-            self._db.executescript(_SCHEMA)
-        except sqlite3.DatabaseError as error:
-            raise ProjectError(f"{self.path.name}: not a review journal ({error})") from None
+        except BaseException as error:
+            self._db.close()
+            if isinstance(error, sqlite3.Error):
+                raise self._open_error(error) from error
+            raise
 
-    def record(self, reviewer: str, target: Target, element: str, action: str, before: dict | None,
-               after: dict | None, undoes: int | None = None) -> Decision:
+    def record(self, reviewer: str, target: Target, element: str, action: Action, before: Element | None,
+               after: Element | None, undoes: int | None = None) -> Decision:
         """Store one decision durably and return it with its sequence number."""
         return self.record_all(reviewer, target, [(element, action, before, after, undoes)])[0]
 
-    def record_all(self, reviewer: str, target: Target,
-                   changes: list[tuple[str, str, dict | None, dict | None, int | None]]) -> list[Decision]:
+    def record_all(self, reviewer: str, target: Target, changes: list[Change]) -> list[Decision]:
         """Store (element, action, before, after, undoes) decisions in one transaction: all or none of them
         (loading a truth file replaces every truth object at once)."""
-        at = datetime.now(UTC).isoformat(timespec="milliseconds")
-        stored = []
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
-            try:
-                for element, action, before, after, undoes in changes:
-                    cursor = self._db.execute(
-                        "INSERT INTO decisions (at, reviewer, target, element, action, before, after, undoes) "
-                        "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                        (at, reviewer, target, element, action, _dump(before), _dump(after), undoes))
-                    stored.append(Decision(int(cursor.lastrowid), at, reviewer, target, element, action, before,
-                                           after, undoes))
-                self._db.execute("COMMIT")
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
-        return stored
+        with self.transaction() as journal:
+            return [journal.append(reviewer, target, change) for change in changes]
 
-    def decisions(self, after_seq: int = 0) -> list[Decision]:
+    @contextmanager
+    def transaction(self) -> Iterator[JournalWriter]:
+        """One write transaction: committed durably when the block ends, rolled back whole if it raises.
+
+        A failure of the file itself raises `JournalError`; the block's own exceptions pass unchanged.
+        """
         with self._lock:
-            rows = self._db.execute(
-                "SELECT seq, at, reviewer, target, element, action, before, after, undoes FROM decisions "
-                "WHERE seq > ? ORDER BY seq", (after_seq,)).fetchall()
-        return [Decision(r[0], r[1], r[2], r[3], r[4], r[5], _load(r[6]), _load(r[7]), r[8]) for r in rows]
+            try:
+                self._db.execute("BEGIN IMMEDIATE")
+                yield JournalWriter(self, datetime.now(UTC).isoformat(timespec="milliseconds"))
+                self._db.execute("COMMIT")
+            except sqlite3.Error as error:
+                self._rollback()
+                raise self._error("decision not stored", error) from error
+            except BaseException:
+                self._rollback()
+                raise
+
+    def decisions(self, after_seq: int = 0, target: Target | None = None) -> list[Decision]:
+        """The decisions after `after_seq` in journal order (of one target, if given)."""
+        with self._lock:
+            try:
+                return self._select(after_seq, target)
+            except sqlite3.Error as error:
+                raise self._error("cannot read the review journal", error) from error
 
     def close(self) -> None:
         with self._lock:
             self._db.close()
 
+    def _select(self, after_seq: int, target: Target | None) -> list[Decision]:
+        rows = self._db.execute(
+            f"SELECT {_COLUMNS} FROM decisions WHERE seq > ? AND (? IS NULL OR target = ?) ORDER BY seq",
+            (after_seq, target, target)).fetchall()
+        return [self._decision(row) for row in rows]
 
-def _dump(value: dict | None) -> str | None:
+    def _decision(self, row: tuple[Any, ...]) -> Decision:
+        if row[5] not in _ACTIONS:
+            raise JournalError(f"{self.path}: decision {row[0]} has an unknown action {row[5]!r}")
+        return Decision(row[0], row[1], row[2], row[3], row[4], row[5], _load(row[6]), _load(row[7]), row[8])
+
+    def _create_or_stamp(self) -> None:
+        """Give an empty file our schema, or a journal of the current schema without a stamp its stamp, in one
+        transaction (decided again inside it: another process may have created it meanwhile)."""
+        with self.transaction():
+            if _application_id(self._db) == APPLICATION_ID:
+                return
+            tables = _tables(self._db)
+            if tables == set():
+                self._db.execute(_TABLE)
+            elif tables != _LEGACY_TABLES:
+                raise JournalError(f"{self.path}: not a review journal (a database of another program); "
+                                   "move it away to start a new journal")
+            self._db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+            self._db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+
+    def _rollback(self) -> None:
+        """Roll back what is left of a failed transaction; SQLite may have rolled it back itself already
+        (disk full), and a second rollback must not hide the real cause."""
+        if self._db.in_transaction:
+            try:
+                self._db.execute("ROLLBACK")
+            except sqlite3.Error:
+                pass
+
+    def _error(self, what: str, error: sqlite3.Error) -> JournalError:
+        return JournalError(f"{self.path}: {what}: {_cause(error, self.timeout_s)}")
+
+    def _open_error(self, error: sqlite3.Error) -> JournalError:
+        """SQLite says "unable to open" where the folder or disk is read-only (it cannot make the WAL's
+        files): name that cause when it is the one."""
+        if _writable(self.path):
+            return self._error("cannot open the review journal", error)
+        return JournalError(f"{self.path}: cannot open the review journal: {_READ_ONLY}")
+
+
+def _identify(path: Path) -> bool:
+    """Refuse anything at `path` that is not a review journal, without modifying it; True if the file must be
+    created or stamped (missing, empty, or a journal of the current schema from before the stamp)."""
+    if path.is_dir():
+        raise JournalError(f"{path}: is a folder, not a review journal; move it away")
+    if not path.exists() or path.stat().st_size == 0:
+        return True  # an empty file is what an interrupted creation leaves
+    try:
+        with path.open("rb") as file:
+            header = file.read(100)
+    except OSError as error:
+        raise JournalError(f"{path}: cannot read the review journal ({error.strerror})") from None
+    if len(header) < 100 or not header.startswith(_SQLITE_MAGIC):
+        raise JournalError(f"{path}: not a review journal (not an SQLite file); move it away to start a "
+                           "new journal")
+    application_id, version = int.from_bytes(header[68:72], "big"), int.from_bytes(header[60:64], "big")
+    if application_id == APPLICATION_ID:
+        if version > SCHEMA_VERSION:
+            raise JournalError(f"{path}: written by a newer asis (journal schema {version}, this one reads "
+                               f"up to {SCHEMA_VERSION})")
+        return False
+    if application_id != 0 or version != 0 or _read_only_tables(path) != _LEGACY_TABLES:
+        raise JournalError(f"{path}: not a review journal (a database of another program); move it away "
+                           "to start a new journal")
+    return True
+
+
+def _read_only_tables(path: Path) -> set[tuple[str, str]]:
+    """The tables of an SQLite file, read without writing anything: `immutable` when it has no WAL file (so
+    not even a -shm appears next to a foreign file), plain read-only when it has one, to see its content."""
+    wal = Path(f"{path}-wal").exists()
+    uri = f"{path.absolute().as_uri()}?{'mode=ro' if wal else 'immutable=1'}"
+    try:
+        with closing(sqlite3.connect(uri, uri=True)) as db:
+            return _tables(db)
+    except sqlite3.Error as error:
+        raise JournalError(f"{path}: not a review journal ({error})") from None
+
+
+def _tables(db: sqlite3.Connection) -> set[tuple[str, str]]:
+    rows = db.execute("SELECT name, sql FROM sqlite_master").fetchall()
+    return {(name, " ".join((sql or "").split())) for name, sql in rows}
+
+
+def _application_id(db: sqlite3.Connection) -> int:
+    return int(db.execute("PRAGMA application_id").fetchone()[0])
+
+
+def _schema_tables() -> set[tuple[str, str]]:
+    with closing(sqlite3.connect(":memory:")) as db:
+        db.execute(_TABLE)
+        return _tables(db)
+
+
+_LEGACY_TABLES = _schema_tables()
+"""What a journal of this schema holds: `decisions` and SQLite's `sqlite_sequence` (its AUTOINCREMENT)."""
+
+
+_READ_ONLY = "the file, its folder or the disk is read-only"
+_CAUSES = {
+    sqlite3.SQLITE_FULL: "the disk is full",
+    sqlite3.SQLITE_BUSY: "locked by another process (still busy after {timeout_s:g} s); try again",
+    sqlite3.SQLITE_LOCKED: "locked by another process (still busy after {timeout_s:g} s); try again",
+    sqlite3.SQLITE_READONLY: _READ_ONLY,
+    sqlite3.SQLITE_CANTOPEN: "cannot open the file (missing folder or no permission)",
+    sqlite3.SQLITE_PERM: "no permission to write the file",
+    sqlite3.SQLITE_NOTADB: "the file is damaged ({error})",
+    sqlite3.SQLITE_CORRUPT: "the file is damaged ({error})",
+    sqlite3.SQLITE_IOERR: "disk I/O error ({error})",
+}
+"""SQLite's primary result codes in words a user can act on."""
+
+
+def _cause(error: sqlite3.Error, timeout_s: float) -> str:
+    code = getattr(error, "sqlite_errorcode", 0) & 0xFF
+    return _CAUSES.get(code, "{error}").format(timeout_s=timeout_s, error=error)
+
+
+def _writable(path: Path) -> bool:
+    """Whether the journal's file and folder can be written (`access` sees read-only disks even for root)."""
+    folder_ok = os.access(path.parent, os.W_OK)
+    return folder_ok and (not path.exists() or os.access(path, os.W_OK))
+
+
+def _dump(value: Element | None) -> str | None:
     return None if value is None else json.dumps(value, sort_keys=True)
 
 
-def _load(text: str | None) -> dict | None:
+def _load(text: str | None) -> Element | None:
     return None if text is None else json.loads(text)

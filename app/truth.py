@@ -74,8 +74,10 @@ def from_detections(detections: list[Detection], truth: list[Detection], walls: 
         if detection.status != "confirmed":
             continue
         wall = walls.get(detection.wall)
-        covered = any(obj.type == detection.type and in_plane_distance(detection.center, obj.center, wall)
-                      <= match_distance_m for obj in truth)
+        centre = np.asarray(detection.center)
+        covered = any(obj.type == detection.type
+                      and in_plane_distance(centre, np.asarray(obj.center), wall) <= match_distance_m
+                      for obj in truth)
         if not covered:
             new.append(detection.model_copy(update={"id": f"t-{detection.id}", "score": 1.0}))
     return new
