@@ -116,16 +116,17 @@ class Review:
         with self._lock:
             return Detection.model_validate(self._current(element))
 
-    def can_undo(self, reviewer: str) -> bool:
-        """Whether `reviewer` has a decision to undo (for enabling the button)."""
+    def next_undo(self, reviewer: str) -> Decision | None:
+        """The decision `reviewer`'s Undo would take back (None: nothing to undo), e.g. for the button."""
         self.refresh()
         with self._lock:
-            return bool(self._history(reviewer).done)
+            return next(reversed(self._history(reviewer).done), None)
 
-    def can_redo(self, reviewer: str) -> bool:
+    def next_redo(self, reviewer: str) -> Decision | None:
+        """The decision `reviewer`'s Redo would re-apply (None: nothing to redo)."""
         self.refresh()
         with self._lock:
-            return bool(self._history(reviewer).undone)
+            return next(reversed(self._history(reviewer).undone), None)
 
     # deciding
     def confirm(self, reviewer: str, element: str) -> Decision:

@@ -6,11 +6,16 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import textwrap
+import threading
 import time
 from pathlib import Path
+from typing import Literal, assert_never, get_args
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from app.review import Review, ReviewError, merge_proposals
 from app.store import ReviewStore
@@ -63,6 +68,181 @@ def test_undo_and_redo(tmp_path: Path) -> None:
     review.redo("ana")
     assert review.get("d-1").status == "confirmed"
     assert [d.action for d in review.store.decisions()][-3:] == ["undo", "undo", "redo"]
+
+
+def test_a_new_decision_clears_redo(tmp_path: Path) -> None:
+    review = _review(tmp_path)
+    review.confirm("ana", "d-1")
+    review.undo("ana")
+    review.reject("ana", "d-1")
+    with pytest.raises(ReviewError, match="nothing to redo"):
+        review.redo("ana")
+    assert review.get("d-1").status == "rejected"
+
+
+def test_redo_is_in_the_journal_for_every_process(tmp_path: Path) -> None:
+    """A browser on another server (or this one restarted) redoes what this one undid."""
+    first = _review(tmp_path)
+    first.confirm("ana", "d-1")
+    first.relabel("ana", "d-1", "socket_2gang")
+    first.undo("ana")
+    first.undo("ana")
+    second = _review(tmp_path)
+    second.redo("ana")
+    assert first.get("d-1").status == "confirmed" and first.get("d-1").type == "socket_1gang"
+    assert second.next_redo("ana") == first.next_redo("ana") and second.next_redo("ana").action == "relabel"
+    first.redo("ana")
+    assert second.get("d-1").type == "socket_2gang"
+    with pytest.raises(ReviewError, match="nothing to redo"):
+        second.redo("ana")
+
+
+def test_one_reviewers_undo_and_redo_leave_the_others_history(tmp_path: Path) -> None:
+    review = _review(tmp_path)
+    review.confirm("ana", "d-1")
+    review.undo("ana")
+    review.reject("ben", "d-2")
+    review.undo("ben")
+    review.redo("ana")  # ben's undone reject is above ana's: it must stay redoable
+    review.redo("ben")
+    assert review.get("d-1").status == "confirmed" and review.get("d-2").status == "rejected"
+    review.undo("ana")
+    assert review.get("d-2").status == "rejected", "ana's undo takes back ana's decision, not ben's later one"
+    assert review.next_undo("ben").action == "reject"
+
+
+def test_undo_sets_back_only_what_the_decision_changed(tmp_path: Path) -> None:
+    """A colleague's later edit survives an undo: the relabel stays, and a reject made after the confirm
+    is not taken back by undoing the confirm."""
+    review = _review(tmp_path)
+    review.confirm("ana", "d-1")
+    review.relabel("ben", "d-1", "socket_2gang")
+    review.undo("ana")
+    assert (review.get("d-1").status, review.get("d-1").type) == ("proposed", "socket_2gang")
+    review.confirm("ana", "d-3")
+    review.reject("ben", "d-3")
+    review.undo("ana")
+    assert review.get("d-3").status == "rejected"
+    added = review.add("ana", "call_point", "W1", 4.0, 1.4, 0.089, 0.093)
+    review.delete("ben", added.element)
+    review.undo("ana")  # undoing the add of something already deleted: it stays deleted
+    assert added.element not in {d.id for d in review.elements()}
+    review.undo("ben")  # undoing the delete brings it back
+    assert review.get(added.element).type == "call_point"
+
+
+Operation = Literal["confirm", "reject", "relabel", "move", "delete", "add", "undo", "redo"]
+STEPS = st.lists(st.tuples(st.sampled_from(["ana", "ben"]), st.integers(0, 1),
+                           st.sampled_from(get_args(Operation)), st.integers(0, 9)), max_size=24)
+
+
+def _operate(review: Review, reviewer: str, operation: Operation, pick: int) -> None:
+    """One reviewer operation on the `pick`-th element (in id order); ReviewError (nothing to undo) is fine."""
+    ids = sorted(d.id for d in review.elements()) or ["none"]
+    element = ids[pick % len(ids)]
+    try:
+        match operation:
+            case "confirm":
+                review.confirm(reviewer, element)
+            case "reject":
+                review.reject(reviewer, element)
+            case "delete":
+                review.delete(reviewer, element)
+            case "relabel":
+                review.relabel(reviewer, element, f"type_{pick}")
+            case "move":
+                review.move(reviewer, element, pick / 4, 0.5)
+            case "add":
+                review.add(reviewer, "call_point", "W1", pick / 3, 1.0, 0.09, 0.09)
+            case "undo" | "redo" as step:
+                review.undo_or_redo(reviewer, step)
+            case unexpected:
+                assert_never(unexpected)
+    except ReviewError:
+        pass
+
+
+def _state(review: Review) -> tuple[list[dict], list[tuple[int | None, int | None]]]:
+    """The elements and what each reviewer's Undo and Redo would do next."""
+    steps = [(None if d is None else d.seq, None if r is None else r.seq)
+             for d, r in ((review.next_undo(who), review.next_redo(who)) for who in ("ana", "ben"))]
+    return [d.model_dump() for d in review.elements()], steps
+
+
+@settings(max_examples=40, deadline=None)
+@given(STEPS)
+def test_a_fresh_replay_of_the_journal_is_the_live_state(steps: list[tuple[str, int, Operation, int]]) -> None:
+    """Two reviewers on two connections (two servers) in any order: a process that only reads the journal
+    reaches the same elements and the same undo/redo histories, and one reviewer's undo/redo never moves
+    the other's history."""
+    with tempfile.TemporaryDirectory() as folder:
+        views = [_review(Path(folder)), _review(Path(folder))]
+        for reviewer, view, operation, pick in steps:
+            other = "ben" if reviewer == "ana" else "ana"
+            theirs = (views[view].next_undo(other), views[view].next_redo(other))
+            _operate(views[view], reviewer, operation, pick)
+            if operation in ("undo", "redo"):
+                assert (views[view].next_undo(other), views[view].next_redo(other)) == theirs
+        fresh = _review(Path(folder))
+        assert _state(views[0]) == _state(fresh) == _state(views[1])
+        for review in (*views, fresh):
+            review.store.close()
+
+
+@settings(max_examples=30, deadline=None)
+@given(STEPS)
+def test_undoing_everything_restores_the_proposals_and_redo_brings_it_back(
+        steps: list[tuple[str, int, Operation, int]]) -> None:
+    """One reviewer alone: undo is the exact inverse of their decisions, redo the exact inverse of undo."""
+    with tempfile.TemporaryDirectory() as folder:
+        review = _review(Path(folder))
+        start = _state(review)[0]
+        for _, _, operation, pick in steps:
+            _operate(review, "ana", operation, pick)
+        reached, undone = _state(review)[0], 0
+        while review.next_undo("ana") is not None:
+            review.undo("ana")
+            undone += 1
+        assert _state(review)[0] == start
+        for _ in range(undone):
+            review.redo("ana")
+        assert _state(review)[0] == reached and review.next_redo("ana") is None
+        review.store.close()
+
+
+def _add_many(review: Review, count: int, ids: list[str]) -> None:
+    for k in range(count):
+        ids.append(review.add("ana", "call_point", "W1", k / count, 1.0, 0.09, 0.09).element)
+
+
+def test_two_threads_never_give_two_elements_one_id(tmp_path: Path) -> None:
+    views = [_review(tmp_path), _review(tmp_path)]
+    ids: list[str] = []
+    threads = [threading.Thread(target=_add_many, args=(view, 60, ids)) for view in views]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert len(ids) == len(set(ids)) == 120
+    assert len([d for d in _review(tmp_path).elements() if d.id.startswith("m-")]) == 120
+
+
+def test_two_processes_never_give_two_elements_one_id(tmp_path: Path) -> None:
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r})
+        from pathlib import Path
+        from tests.app.test_review import _add_many, _review
+        ids = []
+        _add_many(_review(Path({str(tmp_path)!r})), 60, ids)
+        print(" ".join(ids))
+    """)
+    writers = [subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+               for _ in range(2)]
+    ids = [ident for writer in writers for ident in writer.communicate(timeout=120)[0].split()]
+    assert [writer.returncode for writer in writers] == [0, 0]
+    assert len(ids) == len(set(ids)) == 120
+    assert len([d for d in _review(tmp_path).elements() if d.id.startswith("m-")]) == 120
 
 
 def test_two_browsers_see_each_other_and_the_later_edit_wins(tmp_path: Path) -> None:
