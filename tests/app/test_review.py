@@ -199,14 +199,14 @@ def test_undoing_everything_restores_the_proposals_and_redo_brings_it_back(
         start = _state(review)[0]
         for _, _, operation, pick in steps:
             _operate(review, "ana", operation, pick)
-        reached, undone = _state(review)[0], 0
+        reached, undone = _state(review), 0
         while review.next_undo("ana") is not None:
             review.undo("ana")
             undone += 1
         assert _state(review)[0] == start
         for _ in range(undone):
             review.redo("ana")
-        assert _state(review)[0] == reached and review.next_redo("ana") is None
+        assert _state(review) == reached, "the same elements, and Undo / Redo would do the same next"
         review.store.close()
 
 
