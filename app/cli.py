@@ -400,7 +400,7 @@ def _export(args: argparse.Namespace) -> int:
         source, name = args.detections, args.detections.stem
     document = read_json_model(source, DetectionsFile, "detections file")
     current = document.detections  # type: ignore[attr-defined]
-    if project is not None and (project.folder / "review.sqlite").is_file():
+    if project is not None and (project.folder / "review.sqlite").exists():
         from app.review import Review
         from app.store import ReviewStore
 
