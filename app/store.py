@@ -179,9 +179,14 @@ class ReviewStore:
         return [self._decision(row) for row in rows]
 
     def _decision(self, row: tuple[Any, ...]) -> Decision:
+        """A stored row, checked: a row another program wrote must not reach the replay as a traceback."""
         if row[5] not in _ACTIONS:
             raise JournalError(f"{self.path}: decision {row[0]} has an unknown action {row[5]!r}")
-        return Decision(row[0], row[1], row[2], row[3], row[4], row[5], _load(row[6]), _load(row[7]), row[8])
+        try:
+            before, after = _load(row[6]), _load(row[7])
+        except ValueError:
+            raise JournalError(f"{self.path}: decision {row[0]} is damaged (its element is not JSON)") from None
+        return Decision(row[0], row[1], row[2], row[3], row[4], row[5], before, after, row[8])
 
     def _create_or_stamp(self) -> None:
         """Give an empty file our schema, or a journal of the current schema without a stamp its stamp, in one

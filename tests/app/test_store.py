@@ -287,15 +287,20 @@ def test_a_new_or_empty_journal_file_is_created_stamped(tmp_path: Path) -> None:
         db.close()
 
 
-def test_a_decision_of_an_unknown_action_is_refused_on_reading(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("action", "after", "problem"), [
+    ("bless", None, "has an unknown action 'bless'"),
+    ("confirm", "{not json", "is damaged \\(its element is not JSON\\)"),
+])
+def test_a_decision_another_program_wrote_is_refused_on_reading(tmp_path: Path, action: str, after: str | None,
+                                                                 problem: str) -> None:
     path = tmp_path / "review.sqlite"
     _review(path).store.close()
     db = sqlite3.connect(path)
-    db.execute("INSERT INTO decisions (at, reviewer, target, element, action) "
-               "VALUES ('2026-01-01', 'ana', 'detection', 'd-1', 'bless')")
+    db.execute("INSERT INTO decisions (at, reviewer, target, element, action, after) "
+               "VALUES ('2026-01-01', 'ana', 'detection', 'd-1', ?, ?)", (action, after))
     db.commit()
     db.close()
-    with pytest.raises(JournalError, match="review.sqlite: decision 1 has an unknown action 'bless'"):
+    with pytest.raises(JournalError, match=f"review.sqlite: decision 1 {problem}"):
         _review(path)
 
 
