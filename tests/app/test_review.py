@@ -18,7 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from app.review import Review, ReviewError, merge_proposals
-from app.store import ReviewStore
+from app.store import Decision, ReviewStore
 from pipeline.models import Detection
 
 WALL = {"id": "W1", "origin": [0, 0, 0], "u": [1, 0, 0], "v": [0, 0, 1], "normal": [0, -1, 0], "width": 5,
@@ -136,30 +136,54 @@ STEPS = st.lists(st.tuples(st.sampled_from(["ana", "ben"]), st.integers(0, 1),
                            st.sampled_from(get_args(Operation)), st.integers(0, 9)), max_size=24)
 
 
-def _operate(review: Review, reviewer: str, operation: Operation, pick: int) -> None:
-    """One reviewer operation on the `pick`-th element (in id order); ReviewError (nothing to undo) is fine."""
+def _operate(review: Review, reviewer: str, operation: Operation, pick: int) -> Decision | None:
+    """One reviewer operation on the `pick`-th element (in id order); None where it does not apply (nothing to
+    undo, no element left)."""
     ids = sorted(d.id for d in review.elements()) or ["none"]
     element = ids[pick % len(ids)]
     try:
         match operation:
             case "confirm":
-                review.confirm(reviewer, element)
+                decision = review.confirm(reviewer, element)
             case "reject":
-                review.reject(reviewer, element)
+                decision = review.reject(reviewer, element)
             case "delete":
-                review.delete(reviewer, element)
+                decision = review.delete(reviewer, element)
             case "relabel":
-                review.relabel(reviewer, element, f"type_{pick}")
+                decision = review.relabel(reviewer, element, f"type_{pick}")
             case "move":
-                review.move(reviewer, element, pick / 4, 0.5)
+                decision = review.move(reviewer, element, pick / 4, 0.5)
             case "add":
-                review.add(reviewer, "call_point", "W1", pick / 3, 1.0, 0.09, 0.09)
+                decision = review.add(reviewer, "call_point", "W1", pick / 3, 1.0, 0.09, 0.09)
             case "undo" | "redo" as step:
-                review.undo_or_redo(reviewer, step)
+                decision = review.undo_or_redo(reviewer, step)
             case unexpected:
                 assert_never(unexpected)
     except ReviewError:
-        pass
+        return None
+    return decision
+
+
+class _Stacks:
+    """The per-reviewer linear history, modelled on its own: what Undo and Redo must take next."""
+
+    def __init__(self) -> None:
+        self.done: list[int] = []
+        self.undone: list[int] = []
+
+    def took(self, operation: Operation, decision: Decision | None) -> None:
+        if operation in ("undo", "redo"):
+            source, destination = (self.done, self.undone) if operation == "undo" else (self.undone, self.done)
+            assert (decision is None) == (not source), f"{operation} refused exactly when there is none"
+            if decision is not None:
+                assert decision.undoes == source[-1]
+                destination.append(source.pop())
+        elif decision is not None:
+            self.done.append(decision.seq)
+            self.undone.clear()
+
+    def tops(self) -> tuple[int | None, int | None]:
+        return (self.done[-1] if self.done else None), (self.undone[-1] if self.undone else None)
 
 
 def _state(review: Review) -> tuple[list[dict], list[tuple[int | None, int | None]]]:
@@ -177,14 +201,16 @@ def test_a_fresh_replay_of_the_journal_is_the_live_state(steps: list[tuple[str, 
     the other's history."""
     with tempfile.TemporaryDirectory() as folder:
         views = [_review(Path(folder)), _review(Path(folder))]
+        model = {"ana": _Stacks(), "ben": _Stacks()}
         for reviewer, view, operation, pick in steps:
             other = "ben" if reviewer == "ana" else "ana"
             theirs = (views[view].next_undo(other), views[view].next_redo(other))
-            _operate(views[view], reviewer, operation, pick)
+            model[reviewer].took(operation, _operate(views[view], reviewer, operation, pick))
             if operation in ("undo", "redo"):
                 assert (views[view].next_undo(other), views[view].next_redo(other)) == theirs
         fresh = _review(Path(folder))
         assert _state(views[0]) == _state(fresh) == _state(views[1])
+        assert _state(fresh)[1] == [model["ana"].tops(), model["ben"].tops()]
         for review in (*views, fresh):
             review.store.close()
 
@@ -278,7 +304,7 @@ def test_kill_9_loses_no_stored_decision(tmp_path: Path) -> None:
         import sys
         sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r})
         from pathlib import Path
-        from app.store import ReviewStore
+        from app.store import Decision, ReviewStore
         store = ReviewStore(Path({str(tmp_path / "review.sqlite")!r}))
         k = 0
         while True:
