@@ -8,10 +8,13 @@ view and two processes never give two new elements one id.
 
 Undo and redo follow a per-reviewer linear history, as in collaborative editors where each person's Undo is
 their own (one history per reviewer and target: the detections and the ground truth have one each):
-- Undo takes back the reviewer's latest decision still in effect; Redo re-applies the latest one they took
-  back, until they make a new decision: a new decision clears their redo, as in any editor.
-- Undo and redo are decisions in the journal (`undo` / `redo`, naming the decision in `undoes`); nothing is
-  kept in memory, so any process replaying the journal knows what Undo and Redo will do next.
+- Undo takes back the reviewer's latest step still in effect; Redo re-applies the latest one they took back,
+  until they make a new decision: a new decision clears their redo, as in any editor. A step is one
+  operation: one decision, or all the decisions of one transaction (opening a truth file replaces every
+  truth object; one Undo restores them all).
+- Undo and redo are decisions in the journal (`undo` / `redo`, naming the decision in `undoes`), and the
+  histories are derived by the replay (memory only caches it), so every process on the project knows what
+  each reviewer's Undo and Redo will do next, after a restart too.
 - Other reviewers' decisions are not in a reviewer's history and their undo / redo never move it.
 - Undo sets back only what the decision changed, and only where the element still holds what the decision
   made of it: a colleague's later edit wins (their relabel survives your undo of a confirm; their reject
@@ -46,22 +49,30 @@ class ReviewError(AsisError):
 
 @dataclass
 class _History:
-    """One reviewer's linear history, as the journal has it so far."""
+    """One reviewer's linear history, as the journal has it so far, in steps: a step is one user action, the
+    decisions of one transaction (one decision, or every truth object of an opened truth file)."""
 
-    done: list[Decision] = field(default_factory=list)
-    """Their decisions in effect, oldest first: Undo takes the last."""
-    undone: list[Decision] = field(default_factory=list)
-    """Decisions they took back since their last new one, oldest first: Redo takes the last."""
+    done: list[list[Decision]] = field(default_factory=list)
+    """Their steps in effect, oldest first: Undo takes back the last."""
+    undone: list[list[Decision]] = field(default_factory=list)
+    """Steps they took back since their last new one, oldest first: Redo re-applies the last."""
+    _last: int | None = None
+    """The batch of the last decision taken in, to gather one transaction's decisions into one step."""
 
     def take(self, decision: Decision) -> None:
+        continues = decision.batch is not None and decision.batch == self._last
+        self._last = decision.batch
         match decision.action:
             case "undo":
-                _move(decision.undoes, self.done, self.undone)
+                _shift(decision.undoes, self.done, self.undone, continues)
             case "redo":
-                _move(decision.undoes, self.undone, self.done)
+                _shift(decision.undoes, self.undone, self.done, continues)
             case "confirm" | "reject" | "relabel" | "move" | "resize" | "add" | "delete" | "load":
-                self.done.append(decision)
-                self.undone.clear()
+                if continues:
+                    self.done[-1].append(decision)
+                else:
+                    self.done.append([decision])
+                    self.undone.clear()
             case unexpected:
                 assert_never(unexpected)
 
@@ -120,13 +131,15 @@ class Review:
         """The decision `reviewer`'s Undo would take back (None: nothing to undo), e.g. for the button."""
         self.refresh()
         with self._lock:
-            return next(reversed(self._history(reviewer).done), None)
+            steps = self._history(reviewer).done
+            return steps[-1][-1] if steps else None
 
     def next_redo(self, reviewer: str) -> Decision | None:
         """The decision `reviewer`'s Redo would re-apply (None: nothing to redo)."""
         self.refresh()
         with self._lock:
-            return next(reversed(self._history(reviewer).undone), None)
+            steps = self._history(reviewer).undone
+            return steps[-1][-1] if steps else None
 
     # deciding
     def confirm(self, reviewer: str, element: str) -> Decision:
@@ -196,26 +209,33 @@ class Review:
         return self.undo_or_redo(reviewer, "redo")
 
     def undo_or_redo(self, reviewer: str, step: Step) -> Decision:
-        """Undo or redo by name (one button handler for both)."""
+        """Undo or redo by name (one button handler for both); a step of several decisions (an opened truth
+        file) is undone or redone whole, in one transaction. Returns the last decision written."""
         def plan(_: JournalWriter) -> list[Change]:
             history = self._history(reviewer)
             match step:
                 case "undo":
                     if not history.done:
                         raise ReviewError("nothing to undo")
-                    original = history.done[-1]
-                    old, new = original.after, original.before
+                    originals = [(d, d.after, d.before) for d in reversed(history.done[-1])]
                 case "redo":
                     if not history.undone:
                         raise ReviewError("nothing to redo")
-                    original = history.undone[-1]
-                    old, new = original.before, original.after
+                    originals = [(d, d.before, d.after) for d in history.undone[-1]]
                 case unexpected:
                     assert_never(unexpected)
-            current = self._elements.get(original.element)
-            return [(original.element, step, current, _reapply(current, old, new), original.seq)]
+            working = dict(self._elements)
+            changes: list[Change] = []
+            for original, old, new in originals:
+                current = working.get(original.element)
+                after = _reapply(current, old, new)
+                changes.append((original.element, step, current, after, original.seq))
+                working.pop(original.element, None)
+                if after is not None:
+                    working[original.element] = after
+            return changes
 
-        return self._decide(reviewer, plan)[0]
+        return self._decide(reviewer, plan)[-1]
 
     # inside
     def _change(self, reviewer: str, element: str, action: Literal["confirm", "reject", "relabel", "resize"],
@@ -296,12 +316,23 @@ def _reapply(current: Element | None, old: Element | None, new: Element | None) 
                       if old.get(key) != value and current.get(key) == old.get(key)}
 
 
-def _move(seq: int | None, source: list[Decision], destination: list[Decision]) -> None:
-    """Move decision `seq` from one history list to the other (the last one, normally)."""
-    for index in range(len(source) - 1, -1, -1):
-        if source[index].seq == seq:
-            destination.append(source.pop(index))
-            return
+def _shift(seq: int | None, source: list[list[Decision]], destination: list[list[Decision]],
+           continues: bool) -> None:
+    """Move decision `seq` from its step in `source` (the last step, normally) to `destination`: into its
+    last step when the undo or redo continues one transaction, as a new step otherwise."""
+    for steps_back, group in enumerate(reversed(source)):
+        found = next((d for d in group if d.seq == seq), None)
+        if found is None:
+            continue
+        group.remove(found)
+        if not group:
+            del source[len(source) - 1 - steps_back]
+        if continues and destination:
+            destination[-1].append(found)
+            destination[-1].sort(key=lambda d: d.seq)
+        else:
+            destination.append([found])
+        return
 
 
 def merge_proposals(previous: list[Detection], proposals: list[Detection], walls: dict[str, dict]

@@ -7,7 +7,7 @@ derived by replaying the journal, and an undo is a decision of its own.
 The file is ours only if it says so: a journal is created with `PRAGMA application_id` = "asis" and
 `user_version` = its schema version, and any other file at its place is refused without being touched
 (checked read-only first, so an unrelated database never gets a WAL or a table). Journals written before the
-stamp existed are recognised by their exact schema and stamped.
+stamp existed are recognised by their exact schema, given the `batch` column, and stamped.
 
 Every failure of the file (disk full, locked by another process past the busy timeout, read-only file or
 disk, damaged file) becomes one `JournalError` naming the file and the cause; a failed write is rolled back
@@ -44,7 +44,7 @@ SCHEMA_VERSION = 1
 DEFAULT_TIMEOUT_S = 5.0
 """How long a write waits for another process's write lock before it gives up."""
 
-_TABLE = """CREATE TABLE decisions (
+_LEGACY_TABLE = """CREATE TABLE decisions (
     seq INTEGER PRIMARY KEY AUTOINCREMENT,
     at TEXT NOT NULL,
     reviewer TEXT NOT NULL,
@@ -55,9 +55,12 @@ _TABLE = """CREATE TABLE decisions (
     after TEXT,
     undoes INTEGER REFERENCES decisions(seq)
 )"""
+"""The table as the first journals had it (before `batch`); they are recognised by it, then upgraded."""
+_BATCH_COLUMN = "batch INTEGER"
+_TABLE = _LEGACY_TABLE.removesuffix("\n)") + f",\n    {_BATCH_COLUMN}\n)"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 _ACTIONS: frozenset[str] = frozenset(get_args(Action))
-_COLUMNS = "seq, at, reviewer, target, element, action, before, after, undoes"
+_COLUMNS = "seq, at, reviewer, target, element, action, before, after, undoes, batch"
 
 
 class JournalError(ProjectError):
@@ -80,6 +83,9 @@ class Decision:
     """The element after it (None: deleted)."""
     undoes: int | None = None
     """For `undo` and `redo`: the decision taken back or re-applied."""
+    batch: int | None = None
+    """The first decision of the transaction this one was stored in: one user action (opening a truth file
+    replaces every truth object) is one batch, and is undone as one. None in journals from before batches."""
 
 
 class JournalWriter:
@@ -88,6 +94,7 @@ class JournalWriter:
 
     def __init__(self, store: ReviewStore, at: str) -> None:
         self._store, self._at = store, at
+        self._batch: int | None = None
 
     def decisions(self, after_seq: int = 0, target: Target | None = None) -> list[Decision]:
         return self._store._select(after_seq, target)
@@ -100,11 +107,14 @@ class JournalWriter:
 
     def append(self, reviewer: str, target: Target, change: Change) -> Decision:
         element, action, before, after, undoes = change
+        if self._batch is None:
+            self._batch = self.next_seq()
         cursor = self._store._db.execute(
-            f"INSERT INTO decisions ({_COLUMNS.removeprefix('seq, ')}) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-            (self._at, reviewer, target, element, action, _dump(before), _dump(after), undoes))
+            f"INSERT INTO decisions ({_COLUMNS.removeprefix('seq, ')}) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (self._at, reviewer, target, element, action, _dump(before), _dump(after), undoes, self._batch))
         assert cursor.lastrowid is not None
-        return Decision(cursor.lastrowid, self._at, reviewer, target, element, action, before, after, undoes)
+        return Decision(cursor.lastrowid, self._at, reviewer, target, element, action, before, after, undoes,
+                        self._batch)
 
 
 class ReviewStore:
@@ -186,18 +196,20 @@ class ReviewStore:
             before, after = _load(row[6]), _load(row[7])
         except ValueError:
             raise JournalError(f"{self.path}: decision {row[0]} is damaged (its element is not JSON)") from None
-        return Decision(row[0], row[1], row[2], row[3], row[4], row[5], before, after, row[8])
+        return Decision(row[0], row[1], row[2], row[3], row[4], row[5], before, after, row[8], row[9])
 
     def _create_or_stamp(self) -> None:
-        """Give an empty file our schema, or a journal of the current schema without a stamp its stamp, in one
-        transaction (decided again inside it: another process may have created it meanwhile)."""
+        """Give an empty file our schema, or a journal of the first schema its `batch` column and its stamp, in
+        one transaction (decided again inside it: another process may have created it meanwhile)."""
         with self.transaction():
             if _application_id(self._db) == APPLICATION_ID:
                 return
             tables = _tables(self._db)
             if tables == set():
                 self._db.execute(_TABLE)
-            elif tables != _LEGACY_TABLES:
+            elif tables == _LEGACY_TABLES:
+                self._db.execute(f"ALTER TABLE decisions ADD COLUMN {_BATCH_COLUMN}")
+            else:
                 raise JournalError(f"{self.path}: not a review journal (a database of another program); "
                                    "move it away to start a new journal")
             self._db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
@@ -273,7 +285,7 @@ def _application_id(db: sqlite3.Connection) -> int:
 
 def _schema_tables() -> set[tuple[str, str]]:
     with closing(sqlite3.connect(":memory:")) as db:
-        db.execute(_TABLE)
+        db.execute(_LEGACY_TABLE)
         return _tables(db)
 
 

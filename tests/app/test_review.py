@@ -131,7 +131,7 @@ def test_undo_sets_back_only_what_the_decision_changed(tmp_path: Path) -> None:
     assert review.get(added.element).type == "call_point"
 
 
-Operation = Literal["confirm", "reject", "relabel", "move", "delete", "add", "undo", "redo"]
+Operation = Literal["confirm", "reject", "relabel", "move", "delete", "add", "load", "undo", "redo"]
 STEPS = st.lists(st.tuples(st.sampled_from(["ana", "ben"]), st.integers(0, 1),
                            st.sampled_from(get_args(Operation)), st.integers(0, 9)), max_size=24)
 
@@ -155,6 +155,10 @@ def _operate(review: Review, reviewer: str, operation: Operation, pick: int) -> 
                 decision = review.move(reviewer, element, pick / 4, 0.5)
             case "add":
                 decision = review.add(reviewer, "call_point", "W1", pick / 3, 1.0, 0.09, 0.09)
+            case "load":  # two elements in one transaction: one step to undo
+                loaded = review.put_all(reviewer, "load", [_proposal(f"l-{pick}", pick / 2, score=0.5),
+                                                           _proposal(f"l-{pick + 1}", pick / 2 + 0.2)])
+                decision = loaded[-1] if loaded else None
             case "undo" | "redo" as step:
                 decision = review.undo_or_redo(reviewer, step)
             case unexpected:
@@ -165,25 +169,26 @@ def _operate(review: Review, reviewer: str, operation: Operation, pick: int) -> 
 
 
 class _Stacks:
-    """The per-reviewer linear history, modelled on its own: what Undo and Redo must take next."""
+    """The per-reviewer linear history, modelled on its own: the steps (the seqs of one operation's
+    decisions) Undo and Redo must take next."""
 
     def __init__(self) -> None:
-        self.done: list[int] = []
-        self.undone: list[int] = []
+        self.done: list[set[int]] = []
+        self.undone: list[set[int]] = []
 
-    def took(self, operation: Operation, decision: Decision | None) -> None:
+    def took(self, operation: Operation, written: list[Decision]) -> None:
         if operation in ("undo", "redo"):
             source, destination = (self.done, self.undone) if operation == "undo" else (self.undone, self.done)
-            assert (decision is None) == (not source), f"{operation} refused exactly when there is none"
-            if decision is not None:
-                assert decision.undoes == source[-1]
+            assert bool(written) == bool(source), f"{operation} refused exactly when there is none"
+            if written:
+                assert {d.undoes for d in written} == source[-1], "the whole last step, nothing else"
                 destination.append(source.pop())
-        elif decision is not None:
-            self.done.append(decision.seq)
+        elif written:
+            self.done.append({d.seq for d in written})
             self.undone.clear()
 
     def tops(self) -> tuple[int | None, int | None]:
-        return (self.done[-1] if self.done else None), (self.undone[-1] if self.undone else None)
+        return (max(self.done[-1]) if self.done else None), (max(self.undone[-1]) if self.undone else None)
 
 
 def _state(review: Review) -> tuple[list[dict], list[tuple[int | None, int | None]]]:
@@ -205,7 +210,9 @@ def test_a_fresh_replay_of_the_journal_is_the_live_state(steps: list[tuple[str, 
         for reviewer, view, operation, pick in steps:
             other = "ben" if reviewer == "ana" else "ana"
             theirs = (views[view].next_undo(other), views[view].next_redo(other))
-            model[reviewer].took(operation, _operate(views[view], reviewer, operation, pick))
+            mark = views[view].store.decisions()[-1].seq if views[view].store.decisions() else 0
+            _operate(views[view], reviewer, operation, pick)
+            model[reviewer].took(operation, views[view].store.decisions(mark))
             if operation in ("undo", "redo"):
                 assert (views[view].next_undo(other), views[view].next_redo(other)) == theirs
         fresh = _review(Path(folder))
@@ -269,6 +276,24 @@ def test_two_processes_never_give_two_elements_one_id(tmp_path: Path) -> None:
     assert [writer.returncode for writer in writers] == [0, 0]
     assert len(ids) == len(set(ids)) == 120
     assert len([d for d in _review(tmp_path).elements() if d.id.startswith("m-")]) == 120
+
+
+def test_a_step_of_many_decisions_is_undone_and_redone_whole(tmp_path: Path) -> None:
+    """Opening a truth file replaces every element in one transaction; one Undo takes all of it back."""
+    review = _review(tmp_path)
+    review.confirm("ana", "d-1")
+    start = [d.model_dump() for d in review.elements()]
+    loaded = review.put_all("ana", "load", [_proposal("t-1", 0.5), _proposal("d-1", 1.2)], replace=True)
+    assert len(loaded) == 4 and len({d.batch for d in loaded}) == 1
+    reached = [d.model_dump() for d in review.elements()]
+    review.undo("ana")
+    assert [d.model_dump() for d in review.elements()] == start
+    assert [d.action for d in review.store.decisions()[-4:]] == ["undo"] * 4
+    review.redo("ana")
+    assert [d.model_dump() for d in review.elements()] == reached
+    review.undo("ana")
+    review.undo("ana")  # then the confirm before it
+    assert review.get("d-1").status == "proposed" and len(review.elements()) == 3
 
 
 def test_two_browsers_see_each_other_and_the_later_edit_wins(tmp_path: Path) -> None:
