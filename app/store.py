@@ -153,10 +153,11 @@ class ReviewStore:
             return [journal.append(reviewer, target, change) for change in changes]
 
     @contextmanager
-    def transaction(self) -> Iterator[JournalWriter]:
+    def transaction(self, failure: str = "decision not stored") -> Iterator[JournalWriter]:
         """One write transaction: committed durably when the block ends, rolled back whole if it raises.
 
-        A failure of the file itself raises `JournalError`; the block's own exceptions pass unchanged.
+        A failure of the file itself raises `JournalError` ("FILE: `failure`: cause"); the block's own
+        exceptions pass unchanged.
         """
         with self._lock:
             try:
@@ -165,7 +166,7 @@ class ReviewStore:
                 self._db.execute("COMMIT")
             except sqlite3.Error as error:
                 self._rollback()
-                raise self._error("decision not stored", error) from error
+                raise self._error(failure, error) from error
             except BaseException:
                 self._rollback()
                 raise
@@ -201,7 +202,7 @@ class ReviewStore:
     def _create_or_stamp(self) -> None:
         """Give an empty file our schema, or a journal of the first schema its `batch` column and its stamp, in
         one transaction (decided again inside it: another process may have created it meanwhile)."""
-        with self.transaction():
+        with self.transaction("cannot set up the review journal"):
             if _application_id(self._db) == APPLICATION_ID:
                 return
             tables = _tables(self._db)

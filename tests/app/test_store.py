@@ -15,6 +15,7 @@ import tempfile
 import textwrap
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -100,9 +101,9 @@ def _same_after_replay(review: Review, path: Path) -> None:
 
 
 # faults
-def test_a_journal_locked_by_another_process_is_one_clear_error(tmp_path: Path) -> None:
-    path = tmp_path / "review.sqlite"
-    review = _review(path, timeout_s=0.3)
+@contextmanager
+def _locked_by_another_process(path: Path) -> Iterator[None]:
+    """Another process holds the journal's write lock (`BEGIN IMMEDIATE`) until the block ends."""
     holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
         import sqlite3, sys
         db = sqlite3.connect({str(path)!r}, isolation_level=None)
@@ -110,16 +111,34 @@ def test_a_journal_locked_by_another_process_is_one_clear_error(tmp_path: Path) 
         print("locked", flush=True)
         sys.stdin.read()
     """)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-    assert holder.stdout.readline() == "locked\n"
-    start = time.monotonic()
-    with pytest.raises(JournalError, match=f"^{path}: decision not stored: locked by another process"):
-        review.confirm("ana", "d-1")
-    assert time.monotonic() - start >= 0.3, "it waits for the busy timeout first"
-    assert review.get("d-1").status == "proposed" and review.store.decisions() == []
-    holder.communicate("")  # the other process ends its transaction
+    try:
+        assert holder.stdout is not None and holder.stdout.readline() == "locked\n"
+        yield
+    finally:
+        holder.communicate("")  # the other process ends its transaction
+
+
+def test_a_journal_locked_by_another_process_is_one_clear_error(tmp_path: Path) -> None:
+    path = tmp_path / "review.sqlite"
+    review = _review(path, timeout_s=0.3)
+    with _locked_by_another_process(path):
+        start = time.monotonic()
+        with pytest.raises(JournalError, match=f"^{path}: decision not stored: locked by another process"):
+            review.confirm("ana", "d-1")
+        assert time.monotonic() - start >= 0.3, "it waits for the busy timeout first"
+        assert review.get("d-1").status == "proposed" and review.store.decisions() == []
     review.confirm("ana", "d-1")
     _same_after_replay(review, path)
     assert review.get("d-1").status == "confirmed"
+
+
+def test_a_journal_to_set_up_while_another_process_holds_it_is_one_clear_error(tmp_path: Path) -> None:
+    path = tmp_path / "review.sqlite"
+    _sqlite(LEGACY_SCHEMA, wal=True)(path)
+    with _locked_by_another_process(path), pytest.raises(
+            JournalError, match=f"^{path}: cannot set up the review journal: locked by another process"):
+        ReviewStore(path, timeout_s=0.2)
+    assert ReviewStore(path).decisions() == [], "set up once the other process is done"
 
 
 def test_a_full_disk_is_one_clear_error_and_loses_nothing(tmpfs: Path) -> None:
