@@ -351,6 +351,35 @@ def test_kill_9_loses_no_stored_decision(tmp_path: Path) -> None:
     assert set(reported) <= stored
 
 
+def test_kill_9_during_many_element_writes_leaves_whole_steps(tmp_path: Path) -> None:
+    """A process writing 40-element steps (a truth file each) killed at any moment: every step in the journal
+    is whole, so a replay never shows half a truth file."""
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r})
+        from pathlib import Path
+        from tests.app.test_review import _proposal, _review
+        review = _review(Path({str(tmp_path)!r}))
+        k = 0
+        while True:
+            k += 1
+            review.put_all("ana", "load", [_proposal(f"t-{{i}}", i / 10 + k % 2) for i in range(40)])
+            print(k, flush=True)
+    """)
+    process = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    reported = 0
+    deadline = time.monotonic() + 20
+    while reported < 15 and time.monotonic() < deadline:
+        reported += bool(process.stdout.readline())
+    time.sleep(0.013)  # somewhere inside a later transaction
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    steps: dict[int | None, int] = {}
+    for decision in ReviewStore(tmp_path / "review.sqlite").decisions():
+        steps[decision.batch] = steps.get(decision.batch, 0) + 1
+    assert len(steps) >= reported >= 15 and set(steps.values()) == {40}
+
+
 def test_review_export_writes_the_reviewed_detections(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import json
 
