@@ -117,12 +117,14 @@ class Review:
             return self._catch_up(self.store.decisions(self._applied, self.target))
 
     def elements(self, wall: str | None = None) -> list[Detection]:
+        """The current elements (of one wall, if given), best score first, with every stored decision."""
         self.refresh()
         with self._lock:
             found = [Detection.model_validate(e) for e in self._elements.values() if wall in (None, e["wall"])]
         return sorted(found, key=lambda d: (-d.score, d.id))
 
     def get(self, element: str) -> Detection:
+        """One current element; ReviewError if it does not exist (any more)."""
         self.refresh()
         with self._lock:
             return Detection.model_validate(self._current(element))
@@ -143,6 +145,7 @@ class Review:
 
     # deciding
     def confirm(self, reviewer: str, element: str) -> Decision:
+        """Each operation stores one decision durably before it returns (JournalError if it cannot)."""
         return self._change(reviewer, element, "confirm", status="confirmed")
 
     def reject(self, reviewer: str, element: str) -> Decision:
