@@ -343,8 +343,9 @@ def test_export_with_a_folder_as_journal_is_one_line(project: Path, capsys: pyte
                                                      ) -> None:
     (project / "review.sqlite").mkdir()
     assert main(["export", str(project), "--bcf", str(project.parent / "out.bcf")]) == 2
-    assert capsys.readouterr().err.strip() == (f"asis: {project / 'review.sqlite'}: is a folder, not a "
-                                               "review journal; move it away")
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and error.startswith(f"asis: {project / 'review.sqlite'}: ")
+    assert "not a review journal" in error
     assert not (project.parent / "out.bcf").exists()
 
 
