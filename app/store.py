@@ -131,7 +131,8 @@ class ReviewStore:
         except sqlite3.Error as error:
             raise self._open_error(error) from error
         try:
-            if needs_stamp:
+            # read again through SQLite: a creation killed before its end is rolled back on this first read
+            if needs_stamp or _application_id(self._db) != APPLICATION_ID:
                 self._create_or_stamp()
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=FULL")
