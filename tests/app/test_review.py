@@ -52,7 +52,7 @@ def test_decisions_change_the_state_and_replay_identically(tmp_path: Path) -> No
     assert [d.model_dump() for d in again.elements()] == [d.model_dump() for d in review.elements()]
     journal = review.store.decisions()
     assert [d.action for d in journal] == ["confirm", "reject", "relabel", "move", "resize", "add", "delete"]
-    assert journal[0].reviewer == "ana" and journal[0].before["status"] == "proposed"
+    assert journal[0].reviewer == "ana" and (journal[0].before or {}).get("status") == "proposed"
 
 
 def test_undo_and_redo(tmp_path: Path) -> None:
@@ -90,7 +90,8 @@ def test_redo_is_in_the_journal_for_every_process(tmp_path: Path) -> None:
     second = _review(tmp_path)
     second.redo("ana")
     assert first.get("d-1").status == "confirmed" and first.get("d-1").type == "socket_1gang"
-    assert second.next_redo("ana") == first.next_redo("ana") and second.next_redo("ana").action == "relabel"
+    following = second.next_redo("ana")
+    assert following == first.next_redo("ana") and following is not None and following.action == "relabel"
     first.redo("ana")
     assert second.get("d-1").type == "socket_2gang"
     with pytest.raises(ReviewError, match="nothing to redo"):
@@ -108,7 +109,7 @@ def test_one_reviewers_undo_and_redo_leave_the_others_history(tmp_path: Path) ->
     assert review.get("d-1").status == "confirmed" and review.get("d-2").status == "rejected"
     review.undo("ana")
     assert review.get("d-2").status == "rejected", "ana's undo takes back ana's decision, not ben's later one"
-    assert review.next_undo("ben").action == "reject"
+    assert getattr(review.next_undo("ben"), "action", None) == "reject"
 
 
 def test_undo_sets_back_only_what_the_decision_changed(tmp_path: Path) -> None:
@@ -141,6 +142,7 @@ def _operate(review: Review, reviewer: str, operation: Operation, pick: int) -> 
     undo, no element left)."""
     ids = sorted(d.id for d in review.elements()) or ["none"]
     element = ids[pick % len(ids)]
+    decision: Decision | None
     try:
         match operation:
             case "confirm":
@@ -338,10 +340,10 @@ def test_kill_9_loses_no_stored_decision(tmp_path: Path) -> None:
             print(decision.seq, flush=True)
     """)
     process = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
-    reported = []
+    reported: list[int] = []
     deadline = time.monotonic() + 20
     while len(reported) < 200 and time.monotonic() < deadline:
-        line = process.stdout.readline()
+        line = process.stdout.readline() if process.stdout else ""
         if line:
             reported.append(int(line))
     os.kill(process.pid, signal.SIGKILL)
@@ -370,7 +372,7 @@ def test_kill_9_during_many_element_writes_leaves_whole_steps(tmp_path: Path) ->
     reported = 0
     deadline = time.monotonic() + 20
     while reported < 15 and time.monotonic() < deadline:
-        reported += bool(process.stdout.readline())
+        reported += bool(process.stdout and process.stdout.readline())
     time.sleep(0.013)  # somewhere inside a later transaction
     os.kill(process.pid, signal.SIGKILL)
     process.wait()

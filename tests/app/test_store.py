@@ -231,7 +231,10 @@ def _sqlite(statements: str, *, wal: bool = False) -> Callable[[Path], None]:
 
 
 def _bytes(content: bytes) -> Callable[[Path], None]:
-    return lambda path: path.write_bytes(content)
+    def make(path: Path) -> None:
+        path.write_bytes(content)
+
+    return make
 
 
 def _header_of_a_database(path: Path) -> None:

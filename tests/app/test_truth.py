@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import pytest
 
 from app.truth import from_detections, truth_elements, truth_file
@@ -9,7 +11,7 @@ from pipeline.errors import AsisError
 from pipeline.evaluate import TruthFile, TruthObject
 from pipeline.models import Detection
 
-WALLS = [
+WALLS: list[dict] = [
     {"id": "W1", "origin": [0, 0, 0], "u": [1, 0, 0], "v": [0, 0, 1], "normal": [0, 1, 0], "width": 6, "height": 2.7},
     {"id": "W2", "origin": [6, 0, 0], "u": [0, 1, 0], "v": [0, 0, 1], "normal": [-1, 0, 0], "width": 3,
      "height": 2.7},
@@ -39,7 +41,7 @@ def test_round_trip_to_the_truth_file_contract() -> None:
 
 
 def test_confirmed_detections_join_the_truth_once() -> None:
-    def detection(ident: str, x: float, status: str = "confirmed") -> Detection:
+    def detection(ident: str, x: float, status: Literal["proposed", "confirmed"] = "confirmed") -> Detection:
         return Detection(id=ident, type="socket", wall="W1", center=(x, 0.0, 0.3), u=x, v=0.3, width=0.08,
                          height=0.08, score=0.7, alpha=0.5, source="depth", status=status)
 
