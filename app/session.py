@@ -3,12 +3,15 @@ the scene is shared)."""
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import viser
 
 from pipeline.errors import AsisError
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -32,15 +35,24 @@ class Session:
         self.client.add_notification(title, body, color="red" if error else None, auto_close_seconds=4.0)
 
 
+def failure(error: Exception) -> str:
+    """What a browser is told about a refused or failed action: an AsisError's own line; for anything else
+    (a bug, or a library's error we did not foresee) its type and message, the traceback going to the log."""
+    if isinstance(error, AsisError):
+        return str(error)
+    log.error("unexpected error in a browser action", exc_info=error)
+    return f"internal error ({type(error).__name__}: {error}); the server log has the details"
+
+
 def tell_outcome(client: viser.ClientHandle | None, work: Callable[[], str], done: str, failed: str, *,
                  seconds: float = 4.0) -> bool:
-    """Run `work` for a browser and tell it the outcome: the line `work` returns, or the AsisError that refused
-    it (one line naming the problem, never a traceback); False when refused."""
+    """Run `work` for a browser and tell it the outcome: the line `work` returns, or why it was refused or
+    failed (one line, never a traceback, never silence); False unless it succeeded."""
     try:
         message = work()
-    except AsisError as error:
+    except Exception as error:  # every failure reaches the browser as one line
         if client is not None:
-            client.add_notification(failed, str(error), color="red", auto_close_seconds=seconds)
+            client.add_notification(failed, failure(error), color="red", auto_close_seconds=seconds)
         return False
     if client is not None:
         client.add_notification(done, message, auto_close_seconds=seconds)

@@ -9,6 +9,8 @@ server's file system: it can name files of the project only, and uploaded files 
 from __future__ import annotations
 
 import json
+import os
+import tempfile
 from pathlib import Path, PurePath
 
 from pydantic import ValidationError
@@ -51,34 +53,69 @@ def parse_truth(name: str, content: bytes) -> TruthFile:
         raise AsisError(f"{name}: not a truth file: {describe(error)}") from None
 
 
+def uploads_folder(folder: Path) -> Path:
+    """The project's `uploads/` folder, created if needed; refused when it is a symlink or resolves anywhere
+    but inside the project (an upload must never land outside it)."""
+    target = Path(folder) / "uploads"
+    if target.is_symlink():
+        raise AsisError(f"{target}: is a symbolic link; uploads are written only into the project folder")
+    target.mkdir(exist_ok=True)
+    if target.is_symlink() or target.resolve() != Path(folder).resolve() / "uploads":
+        raise AsisError(f"{target}: resolves outside the project folder; uploads are refused")
+    return target
+
+
+def _base_name(name: str) -> str:
+    base_name = PurePath(name.replace("\\", "/")).name
+    if base_name in ("", ".", "..") or not base_name.isprintable() or len(base_name) > 255:
+        raise AsisError(f"{name[:80]!r}: not a usable file name")
+    return base_name
+
+
+def _write_new(target: Path, content: bytes) -> None:
+    """Write `target` whole or not at all, and only if nothing (not even a dangling symlink) has that name:
+    a temporary file (O_EXCL, beside it) is hard-linked into place, which fails on any existing entry and
+    follows no link."""
+    descriptor, temporary = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".part")
+    try:
+        with os.fdopen(descriptor, "wb") as stream:
+            stream.write(content)
+            stream.flush()
+            os.fsync(stream.fileno())
+        try:
+            os.link(temporary, target, follow_symlinks=False)
+        except FileExistsError:
+            raise AsisError(f"{target.name}: the project already has an uploaded file of that name") from None
+    finally:
+        os.unlink(temporary)
+
+
 def store_image_upload(folder: Path, name: str, content: bytes) -> Path:
     """Write an uploaded library image into `uploads/` (replacing an earlier one of that name); reading it is
     the library's validation."""
-    base_name = PurePath(name.replace("\\", "/")).name
+    base_name = _base_name(name)
     if PurePath(base_name).suffix.lower() not in IMAGE_SUFFIXES:
         raise AsisError(f"{base_name}: not a PNG, JPEG or SVG image")
     if len(content) > MAX_IMAGE_BYTES:
         raise AsisError(f"{base_name}: {len(content) / 2**20:.1f} MB is more than the {MAX_IMAGE_BYTES // 2**20} MB "
                         "allowed for a library image")
-    target = Path(folder) / "uploads" / base_name
-    target.parent.mkdir(exist_ok=True)
-    atomic.write_bytes(target, content)
+    target = uploads_folder(folder) / base_name
+    if target.is_symlink() or (target.exists() and not target.is_file()):
+        raise AsisError(f"{base_name}: the project's uploads hold a link or folder of that name; not replaced")
+    atomic.write_bytes(target, content)  # a rename: replaces the entry itself, follows no link
     return target
 
 
 def store_scan_upload(folder: Path, name: str, content: bytes) -> Path:
-    """Write an uploaded scan into `uploads/` (atomically, under its base name); reading it is the
-    caller's validation."""
-    base_name = PurePath(name.replace("\\", "/")).name
+    """Write an uploaded scan into `uploads/` (whole, under its base name, never over an existing entry);
+    reading it is the caller's validation."""
+    base_name = _base_name(name)
     suffix = PurePath(base_name).suffix.lower()
     if suffix not in SUPPORTED_SUFFIXES:
         raise AsisError(f"{base_name}: not a scan format asis reads ({', '.join(SUPPORTED_SUFFIXES)})")
     if len(content) > MAX_SCAN_BYTES:
         raise AsisError(f"{base_name}: {len(content) / 2**20:.0f} MB is more than the "
                         f"{MAX_SCAN_BYTES // 2**20} MB allowed for an upload; add it with `asis init` instead")
-    target = Path(folder) / "uploads" / base_name
-    if target.exists():
-        raise AsisError(f"{base_name}: the project already has an uploaded file of that name")
-    target.parent.mkdir(exist_ok=True)
-    atomic.write_bytes(target, content)
+    target = uploads_folder(folder) / base_name
+    _write_new(target, content)
     return target

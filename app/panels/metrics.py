@@ -14,6 +14,7 @@ import plotly.graph_objects as go
 import viser
 from plotly.subplots import make_subplots
 
+from app.markup import plain, text
 from app.panels import ORDER
 from pipeline.evaluate import Evaluation
 
@@ -24,7 +25,7 @@ _MAX_CHARTS_PER_ROW = 4
 
 
 class MetricsPanel:
-    def __init__(self, gui: viser.GuiApi, on_colouring: Callable[[Colouring], None],
+    def __init__(self, gui: viser.GuiApi, on_colouring: Callable[[str], None],
                  on_show_truth: Callable[[bool], None]) -> None:
         with gui.add_folder("Metrics", order=ORDER["Metrics"]):
             self.text = gui.add_markdown("no ground truth: open or build one in the Ground truth panel")
@@ -34,7 +35,7 @@ class MetricsPanel:
             self.counts_plot = gui.add_plotly(go.Figure(), aspect=1.6, visible=False)
             self.errors_plot = gui.add_plotly(go.Figure(), aspect=1.2, visible=False)
         self._shown: tuple | None = None
-        self.colouring.on_update(lambda _: on_colouring(self.colouring.value))  # type: ignore[arg-type]
+        self.colouring.on_update(lambda _: on_colouring(self.colouring.value))
         self.show_truth.on_update(lambda _: on_show_truth(self.show_truth.value))
 
     def show(self, evaluation: Evaluation | None) -> None:
@@ -67,7 +68,7 @@ def summary_markdown(evaluation: Evaluation) -> str:
     for kind in evaluation.types():
         c = evaluation.counts(kind)
         pairs = [p for p in evaluation.pairs if p.truth.type == kind]
-        lines.append(f"| {kind} | {c['tp']} | {c['fp']} | {c['fn']} | {_median_abs([p.d1_mm for p in pairs])} | "
+        lines.append(f"| {text(kind)} | {c['tp']} | {c['fp']} | {c['fn']} | {_median_abs([p.d1_mm for p in pairs])} | "
                      f"{_median_abs([p.d2_mm for p in pairs])} |")
     return "\n".join(lines)
 
@@ -77,7 +78,7 @@ def counts_figure(evaluation: Evaluation) -> go.Figure:
     types = evaluation.types() or ["(none)"]
     columns = min(len(types), _MAX_CHARTS_PER_ROW)
     rows = -(-len(types) // columns)
-    figure = make_subplots(rows=rows, cols=columns, subplot_titles=types, shared_yaxes=True)
+    figure = make_subplots(rows=rows, cols=columns, subplot_titles=[plain(t) for t in types], shared_yaxes=True)
     for k, kind in enumerate(types):
         counts = evaluation.counts(kind)
         figure.add_trace(go.Bar(x=list(_BAR_COLOURS), y=[counts["tp"], counts["fp"], counts["fn"]],
@@ -96,7 +97,7 @@ def errors_figure(evaluation: Evaluation) -> go.Figure:
         pairs = [p for p in evaluation.pairs if p.truth.type == kind]
         if pairs:
             figure.add_trace(go.Scatter(x=[p.d1_mm for p in pairs], y=[p.d2_mm for p in pairs], mode="markers",
-                                        name=kind, marker={"size": 6}))
+                                        name=plain(kind), marker={"size": 6}))
     figure.update_layout(margin={"l": 30, "r": 10, "t": 30, "b": 30}, title={"text": "Δ1 / Δ2 (mm)",
                                                                                 "font": {"size": 11}},
                          xaxis_title="Δ1 horizontal", yaxis_title="Δ2 vertical", legend={"font": {"size": 9}})

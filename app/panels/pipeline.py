@@ -2,21 +2,29 @@
 Cancel.
 
 The run happens on a worker thread (viser's callbacks must return quickly); its states are
-queued → running → done | failed | cancelled, shown with the current stage and a progress bar.
+queued → running → done | failed | cancelled, shown with the current stage and a progress bar. The worker is
+supervised: whatever it raises (ours, or a library's such as `cv2.error`) ends the job `failed` with a message
+in the browser and Run enabled again; a bug's traceback goes to the log.
 """
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections.abc import Callable
 from typing import Literal
 
 import viser
 
+from app.markup import text
 from app.panels import ORDER
-from pipeline.errors import AsisError, Cancelled
+from app.project_session import detect_params
+from app.session import failure
+from pipeline.errors import Cancelled
 from pipeline.models import DetectParams
 from pipeline.progress import Progress
+
+log = logging.getLogger(__name__)
 
 JobState = Literal["idle", "queued", "running", "done", "failed", "cancelled"]
 
@@ -30,16 +38,18 @@ class PipelineJob:
         self._progress: Progress | None = None
         self._thread: threading.Thread | None = None
         self.state: JobState = "idle"
+        self._starting = threading.Lock()
 
     def start(self, params: DetectParams, wall: str | None = None) -> bool:
         """Run on every wall, or on `wall` only; False when a run is already going."""
-        if self._thread is not None and self._thread.is_alive():
-            return False
-        self._progress = Progress(lambda stage, fraction: self._on_state("running", stage, fraction))
-        self._set("queued", "starting", 0.0)
-        self._thread = threading.Thread(target=self._run, args=(params, wall), daemon=True)
-        self._thread.start()
-        return True
+        with self._starting:  # two browsers pressing Run at once start one run
+            if self._thread is not None and self._thread.is_alive():
+                return False
+            self._progress = Progress(lambda stage, fraction: self._on_state("running", stage, fraction))
+            self._set("queued", "starting", 0.0)
+            self._thread = threading.Thread(target=self._run, args=(params, wall), daemon=True)
+            self._thread.start()
+            return True
 
     def cancel(self) -> None:
         if self._progress is not None:
@@ -51,19 +61,27 @@ class PipelineJob:
 
     def _run(self, params: DetectParams, wall: str | None) -> None:
         assert self._progress is not None
-        self._set("running", "walls", 0.0)
         try:
+            self._set("running", "walls", 0.0)
             summary = self._work(params, self._progress, wall)
         except Cancelled:
-            self._set("cancelled", "cancelled", 0.0)
-        except AsisError as error:
-            self._set("failed", str(error), 0.0)
+            self._end("cancelled", "cancelled", 0.0)
+        except Exception as error:  # whatever the run raised, the job ends and Run comes back
+            self._end("failed", failure(error), 0.0)
         else:
-            self._set("done", summary, 1.0)
+            self._end("done", summary, 1.0)
 
-    def _set(self, state: JobState, text: str, fraction: float) -> None:
+    def _set(self, state: JobState, message: str, fraction: float) -> None:
         self.state = state
-        self._on_state(state, text, fraction)
+        self._on_state(state, message, fraction)
+
+    def _end(self, state: JobState, message: str, fraction: float) -> None:
+        """The final state, even when showing it fails (the state then still says the job is over)."""
+        try:
+            self._set(state, message, fraction)
+        except Exception:
+            self.state = state
+            log.exception("showing the end of a pipeline run failed")
 
 
 def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progress, str | None], str],
@@ -79,19 +97,33 @@ def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progr
         bar = gui.add_progress_bar(0.0, visible=False)
         status = gui.add_markdown("idle")
 
-    def on_state(state: JobState, text: str, fraction: float) -> None:
+    started_by: list[viser.ClientHandle | None] = [None]
+
+    def on_state(state: JobState, message: str, fraction: float) -> None:
         bar.visible = state in ("queued", "running")
         bar.value = 100.0 * fraction
-        status.content = f"**{state}**: {text}"
+        status.content = f"**{state}**: {text(message)}"
         cancel.disabled = state not in ("queued", "running")
         run.disabled = run_one.disabled = state in ("queued", "running")
+        client = started_by[0]
+        if state == "failed" and client is not None:
+            client.add_notification("Run failed", message, color="red", auto_close_seconds=8.0)
 
     job = PipelineJob(job_work, on_state)
 
+    def start(client: viser.ClientHandle | None, wall: str | None) -> None:
+        try:
+            params = detect_params(canny.value, rho_depth.value, rho_colour.value)
+        except Exception as error:
+            if client is not None:
+                client.add_notification("Not run", failure(error), color="red", auto_close_seconds=6.0)
+            return
+        started_by[0] = client
+        job.start(params, wall)
+
     @run.on_click
-    def _(_: viser.GuiEvent) -> None:
-        job.start(DetectParams(canny_stop=float(canny.value), min_rho_depth=float(rho_depth.value),
-                               min_rho_colour=float(rho_colour.value)))
+    def _(event: viser.GuiEvent) -> None:
+        start(event.client, None)
 
     @run_one.on_click
     def _(event: viser.GuiEvent) -> None:
@@ -101,8 +133,7 @@ def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progr
                 event.client.add_notification("Choose a wall", "in the Workspace panel, then Run on this wall",
                                               auto_close_seconds=4.0)
             return
-        job.start(DetectParams(canny_stop=float(canny.value), min_rho_depth=float(rho_depth.value),
-                               min_rho_colour=float(rho_colour.value)), wall)
+        start(event.client, wall)
 
     @cancel.on_click
     def _(_: viser.GuiEvent) -> None:

@@ -4,10 +4,11 @@ the preview, how the walls' orthoimages are shown, and adding a scan by upload."
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import cast
+from typing import cast, get_args
 
 import viser
 
+from app.markup import text
 from app.panels import ORDER
 from app.scene import ScanColouring, ScanHandle, scan_colours
 from app.session import tell_outcome
@@ -62,7 +63,7 @@ class ProjectPanel:
         scans = self._project.record.scans
         points = sum(s.points for s in scans)
         offset = ", ".join(f"{x:,.3f}" for x in self._project.record.offset)
-        self.text.content = (f"**{self._project.record.name}**  \n{len(scans)} scans, {points:,} points "
+        self.text.content = (f"**{text(self._project.record.name)}**  \n{len(scans)} scans, {points:,} points "
                              f"({shown:,} shown)  \nworld offset: ({offset}) m")
 
     def bind_scans(self, handles: list[ScanHandle]) -> None:
@@ -78,6 +79,8 @@ class ProjectPanel:
             self._recolour()
 
     def _recolour(self) -> None:
+        if self.colouring.value not in get_args(ScanColouring):  # viser does not check a dropdown's value
+            return
         colouring = cast(ScanColouring, self.colouring.value)
         for k, handle in enumerate(self.handles):
             handle.set_colours(*scan_colours(handle, k, colouring))

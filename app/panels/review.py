@@ -15,56 +15,64 @@ import numpy as np
 import viser
 
 from app.camera import facing_point
+from app.markup import text
 from app.panels import ORDER
 from app.picking import pick_wall
-from app.review import Review, ReviewError
+from app.project_session import History, ProjectSession, Verdict, check_number
+from app.review import Review
 from app.scene import wall_rotation
-from app.session import Session
+from app.session import Session, failure
+from app.store import Decision, Target
 from pipeline.models import Detection
 
 _NUDGE_M = 0.01
 
 
 class ReviewPanel:
-    def __init__(self, session: Session, title: str, review: Callable[[], Review | None],
-                 on_change: Callable[[str | None], None], types: list[str],
-                 sizes: dict[str, tuple[float, float]], centre_world: np.ndarray, *, decides: bool = True) -> None:
-        """`sizes` gives new elements their library width and height; `centre_world` undoes the recentring."""
-        self.session, self.title, self._review, self._on_change = session, title, review, on_change
-        self._sizes, self._centre = sizes, centre_world
+    def __init__(self, session: Session, title: str, project: ProjectSession, target: Target,
+                 on_change: Callable[[str | None], None], centre_world: np.ndarray) -> None:
+        """The panel of `target` (the detections, or the ground truth: no Confirm / Reject, every truth object
+        stands); `on_change` redraws; `centre_world` undoes the recentring."""
+        self.session, self.title, self._project, self._target = session, title, project, target
+        self._on_change, self._centre = on_change, centre_world
+        decides = target == "detection"
         self.selected: str | None = None
         self._labels: dict[str, str] = {}
         client = session.client
         gui = client.gui
+        types = project.types
         with gui.add_folder(title, order=ORDER.get(title)):
             self.summary = gui.add_markdown("no detections yet: run the pipeline" if decides else
                                             "no ground truth yet")
             self.chooser = gui.add_dropdown("Element", ("",), hint="the chosen wall's elements, best score first")
             self.current = gui.add_markdown("")
             if decides:
-                gui.add_button("Confirm", color="green").on_click(lambda _: self._decide("confirm"))
-                gui.add_button("Reject", color="red").on_click(lambda _: self._decide("reject"))
+                gui.add_button("Confirm", color="green").on_click(lambda _: self._verdict("confirm"))
+                gui.add_button("Reject", color="red").on_click(lambda _: self._verdict("reject"))
             gui.add_button("Previous").on_click(lambda _: self._step(-1))
             gui.add_button("Next").on_click(lambda _: self._step(+1))
             gui.add_button("Undo").on_click(lambda _: self._history("undo"))
             gui.add_button("Redo").on_click(lambda _: self._history("redo"))
             with gui.add_folder("Edit", expand_by_default=not decides):
                 self.kind = kind = gui.add_dropdown("Type", tuple(types) or ("",), initial_value=(types or [""])[0])
-                gui.add_button("Relabel").on_click(lambda _: self._decide("relabel", kind.value))
+                gui.add_button("Relabel").on_click(lambda _: self._decide(
+                    lambda reviewer, element: project.relabel(target, reviewer, element, kind.value)))
                 self.width = gui.add_number("Width (mm)", 100.0, min=5.0, max=2000.0, step=1.0)
                 self.height = gui.add_number("Height (mm)", 100.0, min=5.0, max=2000.0, step=1.0)
-                gui.add_button("Resize").on_click(
-                    lambda _: self._decide("resize", self.width.value / 1000, self.height.value / 1000))
+                gui.add_button("Resize").on_click(lambda _: self._resize())
                 for label, du, dv in (("◀ 1 cm", -1, 0), ("▶ 1 cm", 1, 0), ("▲ 1 cm", 0, 1), ("▼ 1 cm", 0, -1)):
                     gui.add_button(label).on_click(lambda _, du=du, dv=dv: self._nudge(du * _NUDGE_M, dv * _NUDGE_M))
                 gui.add_button("Add missing (then click on a wall)").on_click(lambda _: self._arm_add(kind.value))
-                gui.add_button("Delete").on_click(lambda _: self._decide("delete"))
+                gui.add_button("Delete").on_click(lambda _: self._verdict("delete"))
         self.chooser.on_update(self._chosen)
         self.handle = client.scene.add_transform_controls(
             f"/handles/{title.lower().replace(' ', '-')}", scale=0.12, active_axes=(True, True, False),
             disable_rotations=True, disable_sliders=True, visible=False)
         self.handle.on_update(lambda event: self._dragged(event.target.position) if event.phase == "end" else None)
         session.on_wall.append(self._wall_changed)
+
+    def _review(self) -> Review | None:
+        return self._project.review_of(self._target)
 
     def set_types(self, types: list[str]) -> None:
         """The library changed: Relabel and Add offer its types."""
@@ -91,7 +99,8 @@ class ReviewPanel:
         chosen = next((d for d in shown if d.id == self.selected), None)
         self.chooser.value = next((k for k, v in self._labels.items() if v == self.selected), "")
         current = "" if chosen is None else (
-            f"**{chosen.type}** on {chosen.wall} (score {chosen.score:.2f}, {chosen.source}): {chosen.status}")
+            f"**{text(chosen.type)}** on {text(chosen.wall)} (score {chosen.score:.2f}, {chosen.source}): "
+            f"{chosen.status}")
         if self.current.content != current:
             self.current.content = current
         self._show_handle(chosen, review)
@@ -135,27 +144,44 @@ class ReviewPanel:
             self._select(element)
             self._on_change(None)
 
-    def _decide(self, action: str, *arguments: object) -> None:
-        review = self._review()
-        if review is None or self.selected is None:
+    def _decide(self, work: Callable[[str, str], Decision], then: Callable[[], None] | None = None) -> None:
+        """`work(reviewer, selected element)` for this browser, then `then()` and a redraw; a refusal or a
+        failure (the journal's too) is told as an error: a button never silently does nothing."""
+        decided = self.selected
+        if self._review() is None or decided is None:
+            self.session.tell("Nothing selected", "run the pipeline, then choose an element", error=True)
             return
         self.session.editing = self.title
         try:
-            getattr(review, action)(self.session.reviewer, self.selected, *arguments)
-        except ReviewError as error:
-            self.session.tell("Not stored", str(error), error=True)
+            work(self.session.reviewer, decided)
+        except Exception as error:
+            self.session.tell("Not stored", failure(error), error=True)
             return
-        decided = self.selected
-        if action in ("confirm", "reject", "delete"):
-            self._select(self._neighbour(+1, pending_only=True))
+        if then is not None:
+            then()
         self._on_change(decided)
+
+    def _verdict(self, verdict: Verdict) -> None:
+        self._decide(lambda reviewer, element: self._project.decide(self._target, reviewer, element, verdict),
+                     lambda: self._select(self._neighbour(+1, pending_only=True)))
+
+    def _resize(self) -> None:
+        def resize(reviewer: str, element: str) -> Decision:
+            width_mm = check_number("Width (mm)", self.width.value, 5.0, 3000.0)
+            height_mm = check_number("Height (mm)", self.height.value, 5.0, 3000.0)
+            return self._project.resize(self._target, reviewer, element, width_mm / 1000, height_mm / 1000)
+
+        self._decide(resize)
+
+    def _move(self, u: float, v: float) -> None:
+        self._decide(lambda reviewer, element: self._project.move(self._target, reviewer, element, u, v))
 
     def _nudge(self, du: float, dv: float) -> None:
         review = self._review()
         if review is None or self.selected is None:
             return
         current = review.get(self.selected)
-        self._decide("move", current.u + du, current.v + dv)
+        self._move(current.u + du, current.v + dv)
 
     def _dragged(self, position: np.ndarray) -> None:
         """The handle was let go at `position`: the element moves there, in its wall's plane."""
@@ -164,14 +190,13 @@ class ReviewPanel:
             return
         wall = review.walls[review.get(self.selected).wall]
         offset = np.add(position, self._centre) - np.asarray(wall["origin"], float)
-        self._decide("move", float(offset @ np.asarray(wall["u"], float)), float(offset @ np.asarray(wall["v"])))
+        self._move(float(offset @ np.asarray(wall["u"], float)), float(offset @ np.asarray(wall["v"], float)))
 
     def _arm_add(self, kind: str) -> None:
         """The next click on a wall places a new element of `kind` there."""
         review = self._review()
         if review is None:
             return
-        sizes = self._sizes.get(kind, (0.1, 0.1))
         client = self.session.client
 
         @client.scene.on_click()
@@ -183,21 +208,18 @@ class ReviewPanel:
                 return
             wall_id, u, v = hit
             try:
-                decision = review.add(self.session.reviewer, kind, wall_id, u, v, *sizes)
-            except ReviewError as error:
-                self.session.tell("Not stored", str(error), error=True)
+                decision = self._project.add(self._target, self.session.reviewer, kind, wall_id, u, v)
+            except Exception as error:
+                self.session.tell("Not stored", failure(error), error=True)
                 return
             self.selected, self.session.editing = decision.element, self.title
             self._on_change(decision.element)
 
-    def _history(self, action: str) -> None:
-        review = self._review()
-        if review is None:
-            return
+    def _history(self, action: History) -> None:
         try:
-            decision = getattr(review, action)(self.session.reviewer)
-        except ReviewError as error:
-            self.session.tell(f"Nothing to {action}", str(error))
+            decision = self._project.history(self._target, self.session.reviewer, action)
+        except Exception as error:
+            self.session.tell(f"Nothing to {action}", failure(error), error=True)
             return
         self.selected, self.session.editing = decision.element, self.title
         self._on_change(decision.element)

@@ -4,29 +4,16 @@ detections, open a truth file (typed path inside the project, or uploaded), save
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import viser
 
 from app.panels import ORDER
+from app.project_session import ProjectSession
 from app.session import Session, tell_outcome
 
 
-@dataclass(frozen=True)
-class TruthActions:
-    """What the server does for the panel; each returns a line for the reviewer or raises AsisError."""
-
-    from_confirmed: Callable[[str], str]
-    """(reviewer) → adds confirmed detections not yet in the truth."""
-    open_path: Callable[[str, str], str]
-    """(reviewer, typed path) → replaces the truth with the file's objects."""
-    open_upload: Callable[[str, str, bytes], str]
-    """(reviewer, file name, content) → the same for an uploaded file."""
-    save: Callable[[], str]
-    """Writes truth.json."""
-
-
-def populate_truth_actions(session: Session, actions: TruthActions) -> None:
+def populate_truth_actions(session: Session, project: ProjectSession, on_change: Callable[[], None]) -> None:
+    """The panel; each action runs on `project` for this browser's reviewer, then `on_change()` redraws."""
     gui = session.client.gui
     with gui.add_folder("Ground truth files", order=ORDER["Ground truth files"]):
         start = gui.add_button("Add confirmed detections to the truth")
@@ -36,13 +23,14 @@ def populate_truth_actions(session: Session, actions: TruthActions) -> None:
         save = gui.add_button("Save truth.json", color="green")
 
     def run(title: str, work: Callable[[], str]) -> None:
-        tell_outcome(session.client, work, title, f"{title}: failed")
+        if tell_outcome(session.client, work, title, f"{title}: failed"):
+            on_change()
 
-    start.on_click(lambda _: run("Truth", lambda: actions.from_confirmed(session.reviewer)))
-    opened.on_click(lambda _: run("Truth opened", lambda: actions.open_path(session.reviewer, path.value)))
-    save.on_click(lambda _: run("Truth saved", actions.save))
+    start.on_click(lambda _: run("Truth", lambda: project.truth_from_confirmed(session.reviewer)))
+    opened.on_click(lambda _: run("Truth opened", lambda: project.open_truth_path(session.reviewer, path.value)))
+    save.on_click(lambda _: run("Truth saved", project.save_truth))
 
     @upload.on_upload
     def _(_: viser.GuiEvent) -> None:
         file = upload.value
-        run("Truth uploaded", lambda: actions.open_upload(session.reviewer, file.name, file.content))
+        run("Truth uploaded", lambda: project.open_truth_upload(session.reviewer, file.name, file.content))

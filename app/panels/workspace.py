@@ -9,8 +9,10 @@ import numpy as np
 import viser
 
 from app.camera import facing_wall
+from app.markup import text
 from app.panels import ORDER
-from app.session import Session
+from app.project_session import check_reviewer
+from app.session import Session, failure
 from pipeline.crop import Crop
 
 ALL_WALLS = "all walls"
@@ -30,7 +32,7 @@ class WorkspacePanel:
             self.table = gui.add_markdown("")
             gui.add_button("Load full-resolution points").on_click(lambda _: self._load_crop())
             gui.add_button("Remove crop").on_click(lambda _: self._remove_crop())
-        self.name.on_update(lambda _: setattr(session, "reviewer", self.name.value.strip()))
+        self.name.on_update(lambda _: self._name_typed())
         self.wall.on_update(self._wall_chosen)
 
     def ask_name(self) -> None:
@@ -41,18 +43,27 @@ class WorkspacePanel:
 
         @done.on_click
         def _(_: viser.GuiEvent) -> None:
-            if not typed.value.strip():
-                self.session.tell("A name is needed", "every decision is stored with the reviewer's name")
+            try:
+                self.name.value = check_reviewer(str(typed.value))
+            except Exception as error:
+                self.session.tell("A name is needed", failure(error), error=True)
                 return
-            self.name.value = typed.value.strip()
             modal.close()
+
+    def _name_typed(self) -> None:
+        """The Reviewer field: a valid name becomes this browser's; any other is refused (and told)."""
+        try:
+            self.session.reviewer = check_reviewer(str(self.name.value))
+        except Exception as error:
+            self.session.reviewer = ""
+            self.session.tell("Not a reviewer name", failure(error), error=True)
 
     def show_walls(self, counts: dict[str, int]) -> None:
         """The walls with their sizes, openings and element counts; the dropdown follows new walls."""
         walls = self._walls()
         if self.wall.options != (ALL_WALLS, *sorted(walls)):
             self.wall.options = (ALL_WALLS, *sorted(walls))
-        rows = [f"| {w['id']} | {w['width']:.2f} × {w['height']:.2f} | {len(w.get('openings', []))} | "
+        rows = [f"| {text(w['id'])} | {w['width']:.2f} × {w['height']:.2f} | {len(w.get('openings', []))} | "
                 f"{counts.get(w['id'], 0)} |" for _, w in sorted(walls.items())]
         table = "" if not rows else "\n".join(["| wall | size (m) | openings | elements |", "|---|---|---|---|", *rows])
         if self.table.content != table:

@@ -28,9 +28,12 @@ def _sign_in(page, url: str, name: str) -> None:
     page.get_by_text("Who is reviewing?").wait_for(state="hidden", timeout=10_000)
 
 
+PROXY_ORIGIN = "https://review.example.org"
+
+
 @pytest.fixture(scope="module")
-def app(small_example):
-    app = App(small_example, port=_free_port(), point_budget=60_000)
+def app(example_copy):
+    app = App(example_copy, port=_free_port(), point_budget=60_000, allowed_origins=[PROXY_ORIGIN])
     yield app
     app.stop()
 
@@ -38,6 +41,43 @@ def app(small_example):
 def test_binds_to_loopback_and_refuses_share(app: App) -> None:
     assert app.url.startswith("http://127.0.0.1:")
     assert app.server.request_share_url() is None
+
+
+def _handshake(app: App, origin: str | None) -> bytes | int:
+    """The first message the websocket sends to a client of `origin`, or the HTTP status refusing it."""
+    import viser
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    url = app.url.replace("http://", "ws://")
+    try:
+        with connect(url, origin=origin, subprotocols=[f"viser-v{viser.__version__}"],
+                     open_timeout=10, max_size=None) as socket_:
+            message = socket_.recv(timeout=10)
+            return message if isinstance(message, bytes) else message.encode()
+    except InvalidStatus as refused:
+        return refused.response.status_code
+
+
+def test_a_foreign_origin_gets_no_websocket(app: App) -> None:
+    """A web page elsewhere (any tab of the reviewer's browser) cannot open the app's websocket: HTTP 403
+    before the first message; the app's own pages (and a configured proxy's) get the scene."""
+    port = app.server.get_port()
+    for foreign in ("http://evil.example", f"http://evil.example:{port}", "null", f"http://127.0.0.1:{port + 1}",
+                    f"https://127.0.0.1:{port}", f"http://127.0.0.1.evil.example:{port}"):
+        assert _handshake(app, foreign) == 403, foreign
+    for own in (f"http://127.0.0.1:{port}", f"http://localhost:{port}", PROXY_ORIGIN, None):
+        message = _handshake(app, own)
+        assert isinstance(message, bytes) and len(message) > 0, own
+
+
+def test_own_origins_follow_the_bound_host() -> None:
+    from app.origins import own_origins
+
+    assert own_origins("127.0.0.1", 8080) == ["http://127.0.0.1:8080", "http://[::1]:8080",
+                                              "http://localhost:8080"]
+    assert "http://10.0.0.5:8080" in own_origins("10.0.0.5", 8080)
+    assert own_origins("127.0.0.1", 80, ["https://proxy.example/"])[-1] == "https://proxy.example"
 
 
 @pytest.mark.browser
@@ -73,7 +113,7 @@ def test_run_then_confirm_is_stored_and_seen_by_a_second_browser(app: App) -> No
         page.get_by_text("0 confirmed").wait_for(timeout=10_000)
         page.get_by_role("button", name="Confirm", exact=True).click()
         page.get_by_text("1 confirmed").wait_for(timeout=10_000)
-        decisions = app.store.decisions()
+        decisions = app.session.store.decisions()
         assert [(d.reviewer, d.action) for d in decisions][-1] == ("tester", "confirm")
         other = browser.new_context().new_page()
         other.goto(app.url)
@@ -81,132 +121,13 @@ def test_run_then_confirm_is_stored_and_seen_by_a_second_browser(app: App) -> No
         browser.close()
 
 
-def test_export_builds_confirmed_elements(app: App) -> None:
-    import json
-
-    from pipeline.models import DetectParams
-    from pipeline.progress import Progress
-
-    if app.review is None:  # when the browser test did not run first
-        app._run_pipeline(DetectParams(), Progress())
-    top = app.review.elements()[0]
-    app.review.confirm("exporter", top.id)
-    name, content = app._export("json")
-    confirmed = json.loads(content)["detections"]
-    assert name.endswith("-confirmed.json") and all(d["status"] == "confirmed" for d in confirmed)
-    assert top.id in {d["id"] for d in confirmed}
-    name, content = app._export("ifc")
-    assert name.endswith(".ifc") and b"IFC4" in content[:400]
-
-
-def test_metrics_follow_decisions(app: App) -> None:
-    from pipeline.models import DetectParams
-    from pipeline.progress import Progress
-
-    if app.review is None:
-        app._run_pipeline(DetectParams(), Progress())
-    before = app._evaluation().counts()
-    app._set_colouring("evaluation")
-    true_positive = next(p.detection for p in app._evaluation().pairs)
-    app.review.reject("metrics", true_positive.id)
-    after = app._evaluation().counts()
-    assert after["tp"] == before["tp"] - 1 and after["fn"] == before["fn"] + 1
-    assert "recall" in app.metrics.text.content
-    app.review.undo("metrics")
-    assert app._evaluation().counts()["tp"] == before["tp"]
-
-
-def test_run_on_one_wall_keeps_the_other_walls(app: App) -> None:
-    from pipeline.models import DetectParams
-    from pipeline.progress import Progress
-
-    if app.review is None:
-        app._run_pipeline(DetectParams(), Progress())
-    others = {d.id for d in app.review.elements() if d.wall != "W1"}
-    summary = app._run_pipeline(DetectParams(), Progress(), "W1")
-    assert "proposals on 1 walls" in summary
-    assert others <= {d.id for d in app.review.elements()}
-
-
 def _proposals(app: App):
     from pipeline.models import DetectParams
     from pipeline.progress import Progress
 
-    if app.review is None:
-        app._run_pipeline(DetectParams(), Progress())
-    return app.review.elements()
-
-
-def test_ground_truth_is_edited_saved_and_drives_the_metrics(app: App) -> None:
-    import json
-
-    from pipeline.errors import AsisError
-
-    top = _proposals(app)[0]
-    app.review.confirm("truth-editor", top.id)
-    before = app._evaluation().counts()
-    truth = app.truth_review
-    assert truth is not None and len(truth.elements()) > 0, "truth.json of the project is loaded as elements"
-    matched = next(p.truth.id for p in app._evaluation().pairs if p.detection.id == top.id)
-    element = truth.get(matched)
-    truth.move("truth-editor", matched, element.u + 0.2, element.v)  # the truth object was misplaced by 20 cm
-    after = app._evaluation().counts()
-    assert (after["tp"], after["fp"], after["fn"]) == (before["tp"] - 1, before["fp"] + 1, before["fn"] + 1)
-    saved = app._save_truth()
-    written = json.loads((app.project.folder / "truth.json").read_text())
-    moved = next(o for o in written["objects"] if o["id"] == matched)
-    assert saved.startswith("truth.json")
-    assert np.linalg.norm(np.subtract(moved["center"], element.center)) == pytest.approx(0.2, abs=1e-3)
-    truth.undo("truth-editor")
-    assert app._evaluation().counts()["tp"] == before["tp"]
-    with pytest.raises(AsisError, match="outside the project folder"):
-        app._open_truth_path("truth-editor", "../../etc/passwd")
-    message = app._open_truth_path("truth-editor", "truth.json")
-    assert f"{len(written['objects'])} truth objects" in message
-
-
-def test_a_wall_crop_holds_its_points_at_full_resolution(app: App) -> None:
-    _proposals(app)
-    crop = app._crop("W1")
-    assert crop.available > 60_000 and len(crop.xyz) == min(crop.available, 1_500_000)
-
-
-def test_uploaded_scan_is_validated_then_added(tmp_path) -> None:
-    from pipeline.errors import AsisError
-    from pipeline.io.ply import write_ply
-    from pipeline.library import load_library
-    from pipeline.project import create_project, open_project
-
-    rng = np.random.default_rng(0)
-    for name in ("first.ply", "extra.ply"):
-        write_ply(tmp_path / name, rng.uniform(0, 2, (500, 3)).astype(np.float32),
-                  rng.integers(0, 255, (500, 3)).astype(np.uint8))
-    project, _ = create_project(tmp_path / "project", [tmp_path / "first.ply"])
-    app = App(project, port=_free_port())
-    try:
-        with pytest.raises(AsisError, match="broken.ply"):
-            app._upload_scan("broken.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 10\n")
-        assert len(app.project.record.scans) == 1 and not (project.folder / "uploads" / "broken.ply").exists()
-        message = app._upload_scan("extra.ply", (tmp_path / "extra.ply").read_bytes())
-        assert "500 points added" in message
-        assert [s.name for s in app.project.record.scans] == ["first.ply", "extra.ply"]
-        assert len(app.scans) == 2 and len(app.project_panel.handles) == 2
-        # a sign image becomes a library object of a copy of the bundled library
-        import cv2
-
-        sign = cv2.imencode(".png", np.full((40, 60, 3), (0, 140, 0), np.uint8))[1].tobytes()
-        with pytest.raises(AsisError, match="object name"):
-            app._upload_library_image("../evil", (150.0, 100.0), "sign.png", sign)
-        with pytest.raises(AsisError, match="not a readable"):
-            app._upload_library_image("first_aid", (150.0, 100.0), "sign.png", b"not a png")
-        message = app._upload_library_image("first_aid", (150.0, 100.0), "sign.png", sign)
-        assert message.startswith("first_aid: 150 × 100 mm") and "first_aid" in app.types
-        assert app.sizes["first_aid"] == (0.15, 0.1)
-        assert open_project(project.folder).record.library == "library"
-        assert "first_aid" in load_library(project.folder / "library").names
-        assert "first_aid" not in load_library(None).names, "the bundled library is never written"
-    finally:
-        app.stop()
+    if app.session.review is None:  # when the browser test that runs the pipeline did not run first
+        app.session.run_pipeline(DetectParams(), Progress())
+    return app.session.elements()
 
 
 @pytest.mark.browser
@@ -222,7 +143,7 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
         page.locator("xpath=//*[normalize-space(text())='Wall']/following::input[1]").click()
         page.get_by_role("option", name="W2", exact=True).click()
         page.get_by_text("on W2 (score").first.wait_for(timeout=10_000)
-        session = next(s for s in app.sessions.values() if s.reviewer == "walker")
+        session = next(s for s in app.clients.values() if s.reviewer == "walker")
         assert session.wall == "W2"
         handles = app.project_panel.handles
         assert all(session.client.client_id in h.fine for h in handles), "the fine preview followed the coarse one"
@@ -230,7 +151,7 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
         handles[0].set_visible(False)  # a scan's toggle hides both parts, in every browser
         assert not handles[0].coarse.visible and not handles[0].fine[session.client.client_id].visible
         handles[0].set_visible(True)
-        wall = app.walls["W2"]
+        wall = app.session.walls["W2"]
         def facing() -> float:
             look = np.subtract(session.client.camera.look_at, session.client.camera.position)
             return float(np.dot(look / np.linalg.norm(look), wall["normal"]))
@@ -240,19 +161,20 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
                 break
             page.wait_for_timeout(100)
         assert facing() < -0.99, "the camera faces the wall"
-        listed = {app.review.get(e).wall for e in session.review._labels.values()}
+        listed = {app.session.review.get(e).wall for e in session.review._labels.values()}
         assert listed == {"W2"}, "the review lists the chosen wall's elements"
         chosen = session.review.selected
         page.get_by_role("button", name="Confirm", exact=True).click()
         page.wait_for_timeout(500)
-        assert app.review.get(chosen).status == "confirmed"
-        assert (app.store.decisions()[-1].reviewer, app.store.decisions()[-1].action) == ("walker", "confirm")
+        assert app.session.review.get(chosen).status == "confirmed"
+        last = app.session.store.decisions()[-1]
+        assert (last.reviewer, last.action) == ("walker", "confirm")
         # the drag handle lies in the wall plane; letting it go moves the element there
         handle = session.review.handle
         assert np.allclose(handle.wxyz, wall_rotation(wall)) and handle.visible
-        element = app.review.get(session.review.selected)
+        element = app.session.review.get(session.review.selected)
         session.review._dragged(np.asarray(handle.position) + np.asarray(wall["u"]) * 0.05)
-        moved = app.review.get(element.id)
+        moved = app.session.review.get(element.id)
         assert moved.u == pytest.approx(element.u + 0.05, abs=1e-3) and moved.v == pytest.approx(element.v, abs=1e-3)
         # the ground truth: add the confirmed detections, resize one, save truth.json
         page.get_by_role("button", name="Add confirmed detections to the truth").click()
@@ -264,7 +186,7 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
         page.wait_for_timeout(300)
         page.get_by_role("button", name="Resize").last.click()
         page.wait_for_timeout(500)
-        assert app.truth_review.get(truth_selected).width == pytest.approx(0.123)
+        assert app.session.truth_review.get(truth_selected).width == pytest.approx(0.123)
         page.get_by_role("button", name="Save truth.json").click()
         page.get_by_text("objects", exact=False).last.wait_for(timeout=10_000)
         browser.close()
@@ -272,3 +194,47 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
 
     saved = json.loads((app.project.folder / "truth.json").read_text())
     assert next(o for o in saved["objects"] if o["id"] == truth_selected)["size"][0] == pytest.approx(0.123)
+
+
+XSS_TYPES = ('<img src=x onerror="window.__xss=1">', "<script>window.__xss=2</script>",
+             '<iframe srcdoc="<script>parent.__xss=3</script>"></iframe>')
+XSS_NAME = "<img src=x onerror=window.__xss=4>"
+
+
+@pytest.mark.browser
+def test_user_text_stays_text_in_the_browser(app: App) -> None:
+    """A truth file whose types are HTML, and a reviewer named in HTML: every browser shows the characters
+    (the Metrics table, the truth panel) and runs none of it."""
+    import json
+
+    _proposals(app)
+    objects = json.loads((app.project.folder / "truth.json").read_text())["objects"][:3]
+    for obj, kind in zip(objects, XSS_TYPES, strict=True):
+        obj["type"] = kind
+    truth = json.dumps({"objects": objects}).encode()
+    app.session.open_truth_upload("attacker", "<b>bold</b>.json", truth)
+    playwright = pytest.importorskip("playwright.sync_api")
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+        page = browser.new_page(viewport={"width": 1000, "height": 2400})
+        page.add_init_script("window.__xss = undefined;")
+        _sign_in(page, app.url, XSS_NAME)
+        for kind in XSS_TYPES:  # the Metrics table lists every truth type
+            page.get_by_text(kind, exact=True).first.wait_for(timeout=20_000)
+        assert page.locator("iframe, img[src='x']").count() == 0, "no element of the payload was created"
+        assert page.evaluate("window.__xss") is None, "no script of the payload ran"
+        browser.close()
+    assert any(d.reviewer == "attacker" for d in app.session.store.decisions())
+
+
+def test_the_origin_check_fails_closed_when_viser_changes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Should viser stop starting its websocket server the way app/origins.py hooks, the app refuses to
+    serve rather than serve unchecked."""
+    import viser
+
+    from app import origins
+
+    monkeypatch.setattr(origins, "_VISER_HANDLER", "SomeOtherServer.handler")
+    with pytest.raises(origins.OriginCheckUnavailable, match="without the origin check"):
+        origins.start_checked(lambda: viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False),
+                              "127.0.0.1")

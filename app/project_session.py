@@ -1,0 +1,364 @@
+"""Everything a browser can do to a project, without a browser: review decisions, ground-truth editing,
+library and scan uploads, pipeline runs, exports and the evaluation — typed methods that return data or raise
+AsisError (as nerfstudio's viewer hands its work to the pipeline, `app/server.py` only draws and routes).
+
+Every value from the browser is checked here, at the edge: viser checks nothing a client sends (a dropdown
+value, a number's min and max are hints to the browser), so types must be the library's, numbers finite and
+in range, walls and elements existing, names bounded.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import shutil
+import tempfile
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Literal, assert_never
+
+from app.review import Review, ReviewError
+from app.store import Decision, ReviewStore, Target
+from app.truth import from_detections, truth_elements, truth_file
+from app.uploads import inside_project, parse_truth, store_image_upload, store_scan_upload
+from pipeline import atomic
+from pipeline.crop import Crop, wall_crop
+from pipeline.errors import AsisError
+from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, evaluate, read_json_model
+from pipeline.io import Scan
+from pipeline.library import DEFAULT_LIBRARY, add_image, load_library
+from pipeline.models import Detection, DetectionsFile, DetectParams
+from pipeline.progress import Progress
+from pipeline.project import Project, add_scans, save_project
+from pipeline.run import detect
+from pipeline.wallcache import cached_wall_set, project_walls
+from pipeline.wallimages import WallSet
+
+Verdict = Literal["confirm", "reject", "delete"]
+History = Literal["undo", "redo"]
+ExportKind = Literal["json", "ifc", "usd"]
+
+MAX_NAME_CHARS = 64
+SIZE_RANGE_M = (0.005, 3.0)
+"""Element width and height; the library's sizes are within it."""
+MOVE_MARGIN_M = 0.5
+"""How far past its wall's rectangle an element may be moved or added."""
+_OBJECT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_\-]{0,63}")
+
+
+def check_reviewer(name: str) -> str:
+    """The reviewer's name as stored with every decision: 1–64 printable characters."""
+    name = name.strip()
+    if not name:
+        raise ReviewError("a reviewer name is needed for every decision")
+    if len(name) > MAX_NAME_CHARS or not name.isprintable():
+        raise ReviewError(f"a reviewer name is at most {MAX_NAME_CHARS} printable characters")
+    return name
+
+
+def check_number(label: str, value: object, low: float, high: float) -> float:
+    """A number from the browser, finite and within [low, high]."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise AsisError(f"{label}: {value!r} is not a number")
+    if not low <= value <= high:
+        raise AsisError(f"{label}: {value:g} is outside {low:g}…{high:g}")
+    return float(value)
+
+
+def detect_params(canny_stop: object, min_rho_depth: object, min_rho_colour: object) -> DetectParams:
+    """The Pipeline panel's three numbers as run parameters (the rest keep the paper's defaults)."""
+    return DetectParams(canny_stop=check_number("Canny stop", canny_stop, 0.01, 1.0),
+                        min_rho_depth=check_number("min ρ_D", min_rho_depth, 0.0, 1.0),
+                        min_rho_colour=check_number("min ρ_C", min_rho_colour, 0.0, 1.0))
+
+
+class ProjectSession:
+    """One project opened for reviewing, shared by every browser (and testable without one)."""
+
+    def __init__(self, project: Project) -> None:
+        self.project = project
+        self.store = ReviewStore(project.folder / "review.sqlite")
+        self.scans: list[Scan] = project.load_scans()
+        self.review: Review | None = None
+        self.truth_review: Review | None = None
+        self.walls: dict[str, dict] = {}
+        self.wall_set: WallSet | None = None
+        self.types: list[str] = []
+        self.sizes: dict[str, tuple[float, float]] = {}
+        self._lock = threading.Lock()
+        self._take_library()
+        truth_path = project.folder / "truth.json"
+        self.truth_at_start = (read_json_model(truth_path, TruthFile, "truth file")
+                               if truth_path.is_file() else None)
+        self._load_existing()
+
+    def _load_existing(self) -> None:
+        """Walls from the cache and proposals from detections.json, when a run was made before."""
+        wall_set = cached_wall_set(self.project)
+        if wall_set is not None:
+            self._take_walls(wall_set)
+        detections = self.project.folder / "detections.json"
+        if detections.is_file():
+            document = read_json_model(detections, DetectionsFile, "detections file")
+            self.walls = {w["id"]: w for w in document.walls}  # type: ignore[attr-defined]
+            self.review = Review(self.store, document.detections, document.walls)  # type: ignore[attr-defined]
+        self._start_truth()
+
+    def _take_walls(self, wall_set: WallSet) -> None:
+        self.wall_set = wall_set
+        self.walls = {image.record.id: image.record.contract() for image in wall_set.images}
+
+    def _start_truth(self) -> None:
+        """The ground truth as a review of its own, once there are walls to put its objects on."""
+        if self.truth_review is not None or not self.walls:
+            return
+        base = [] if self.truth_at_start is None else truth_elements(self.truth_at_start,
+                                                                     list(self.walls.values()), self.sizes)
+        self.truth_review = Review(self.store, base, list(self.walls.values()), target="truth")
+
+    def _take_library(self) -> None:
+        """The library's types and sizes, updated in place: the panels hold these very objects."""
+        library = load_library(self.project.library_folder)
+        self.types[:] = library.names
+        self.sizes.clear()
+        self.sizes.update({e.name: (e.size_mm[0] / 1000, e.size_mm[1] / 1000) for e in library.entries})
+
+    # reading
+    def review_of(self, target: Target) -> Review | None:
+        """The detections' review or the ground truth's; None before the first run."""
+        match target:
+            case "detection":
+                return self.review
+            case "truth":
+                return self.truth_review
+            case _:
+                assert_never(target)
+
+    def elements(self, target: Target = "detection") -> list[Detection]:
+        review = self.review_of(target)
+        return [] if review is None else review.elements()
+
+    def refresh(self) -> tuple[int, ...]:
+        """Take decisions written by another server or thread; the journal positions, to tell a change."""
+        reviews = [r for r in (self.review, self.truth_review) if r is not None]
+        for review in reviews:
+            review.refresh()
+        return tuple(r.last_seq for r in reviews)
+
+    def truth_document(self) -> TruthFile | None:
+        if self.truth_review is None:
+            return self.truth_at_start
+        elements = self.truth_review.elements()
+        return truth_file(elements, list(self.walls.values())) if elements else None
+
+    def evaluation(self) -> Evaluation | None:
+        """Detections against the ground truth (proposed and confirmed count; rejected ones do not)."""
+        truth = self.truth_document()
+        if self.review is None or truth is None:
+            return None
+        return evaluate(DetectionsFile(walls=list(self.walls.values()), detections=self.review.elements()), truth)
+
+    def wall(self, wall_id: object) -> dict:
+        """The wall a browser named; AsisError for any other value."""
+        if not isinstance(wall_id, str) or wall_id not in self.walls:
+            raise AsisError(f"no wall {str(wall_id)[:MAX_NAME_CHARS]!r}")
+        return self.walls[wall_id]
+
+    def crop(self, wall_id: str) -> Crop:
+        """The wall's points at full resolution (local frame)."""
+        return wall_crop(self.scans, self.wall(wall_id), self.project.offset)
+
+    # review decisions
+    def _reviewing(self, target: Target) -> Review:
+        review = self.review_of(target)
+        if review is None:
+            raise ReviewError("nothing to review yet: run the pipeline first")
+        return review
+
+    def _kind(self, kind: object) -> str:
+        if not isinstance(kind, str) or kind not in self.types:
+            raise ReviewError(f"{str(kind)[:MAX_NAME_CHARS]!r} is not a type of the project's library")
+        return kind
+
+    def _in_plane(self, wall: dict, u: object, v: object) -> tuple[float, float]:
+        return (check_number("u (m)", u, -MOVE_MARGIN_M, wall["width"] + MOVE_MARGIN_M),
+                check_number("v (m)", v, -MOVE_MARGIN_M, wall["height"] + MOVE_MARGIN_M))
+
+    def decide(self, target: Target, reviewer: str, element: str, verdict: Verdict) -> Decision:
+        review = self._reviewing(target)
+        reviewer = check_reviewer(reviewer)
+        match verdict:
+            case "confirm":
+                return review.confirm(reviewer, element)
+            case "reject":
+                return review.reject(reviewer, element)
+            case "delete":
+                return review.delete(reviewer, element)
+            case _:
+                assert_never(verdict)
+
+    def relabel(self, target: Target, reviewer: str, element: str, kind: object) -> Decision:
+        review = self._reviewing(target)
+        return review.relabel(check_reviewer(reviewer), element, self._kind(kind))
+
+    def resize(self, target: Target, reviewer: str, element: str, width_m: object, height_m: object
+               ) -> Decision:
+        review = self._reviewing(target)
+        width = check_number("width (m)", width_m, *SIZE_RANGE_M)
+        height = check_number("height (m)", height_m, *SIZE_RANGE_M)
+        return review.resize(check_reviewer(reviewer), element, width, height)
+
+    def move(self, target: Target, reviewer: str, element: str, u: object, v: object) -> Decision:
+        """Move in the wall plane, to (u, v) metres from the wall's origin corner."""
+        review = self._reviewing(target)
+        current = review.get(element)
+        u, v = self._in_plane(self.wall(current.wall), u, v)
+        return review.move(check_reviewer(reviewer), element, u, v)
+
+    def add(self, target: Target, reviewer: str, kind: object, wall_id: object, u: object, v: object
+            ) -> Decision:
+        """A missing element of a library type at (u, v) on a wall, in its library size."""
+        review = self._reviewing(target)
+        kind = self._kind(kind)
+        wall = self.wall(wall_id)
+        u, v = self._in_plane(wall, u, v)
+        return review.add(check_reviewer(reviewer), kind, wall["id"], u, v, *self.sizes[kind])
+
+    def history(self, target: Target, reviewer: str, action: History) -> Decision:
+        review = self._reviewing(target)
+        reviewer = check_reviewer(reviewer)
+        match action:
+            case "undo":
+                return review.undo(reviewer)
+            case "redo":
+                return review.redo(reviewer)
+            case _:
+                assert_never(action)
+
+    # ground truth
+    def _truth(self) -> Review:
+        if self.truth_review is None:
+            raise AsisError("the project has no walls yet: run the pipeline first")
+        return self.truth_review
+
+    def truth_from_confirmed(self, reviewer: str) -> str:
+        """Add the confirmed detections no truth object stands for yet."""
+        truth = self._truth()
+        new = from_detections(self.elements(), truth.elements(), self.walls, MATCH_DISTANCE_M)
+        truth.put_all(check_reviewer(reviewer), "add", new)
+        return f"{len(new)} confirmed detections added; the truth holds {len(truth.elements())} objects"
+
+    def open_truth(self, reviewer: str, name: str, document: TruthFile) -> str:
+        """Replace the ground truth by a truth file's objects."""
+        truth = self._truth()
+        elements = truth_elements(document, list(self.walls.values()), self.sizes)
+        truth.put_all(check_reviewer(reviewer), "load", elements, replace=True)
+        return f"{name}: {len(elements)} truth objects"
+
+    def open_truth_path(self, reviewer: str, typed: str) -> str:
+        path = inside_project(self.project.folder, typed)
+        if not path.is_file():
+            raise AsisError(f"{typed[:200]}: no such file in the project folder")
+        return self.open_truth(reviewer, path.name, parse_truth(path.name, path.read_bytes()))
+
+    def open_truth_upload(self, reviewer: str, name: str, content: bytes) -> str:
+        return self.open_truth(reviewer, name, parse_truth(name, content))
+
+    def save_truth(self) -> str:
+        document = truth_file(self._truth().elements(), list(self.walls.values()))
+        atomic.write_text(self.project.folder / "truth.json", document.model_dump_json(indent=1) + "\n")
+        return f"truth.json: {len(document.objects)} objects"
+
+    # pipeline runs
+    def run_pipeline(self, params: DetectParams, progress: Progress, wall: str | None = None, *,
+                     on_walls: Callable[[], None] | None = None) -> str:
+        """Walls (from the cache when current), then detection on every wall or on `wall` only (the other
+        walls keep their proposals); `on_walls` is called once the walls are known, before detection."""
+        if wall is not None:
+            self.wall(wall)
+        wall_set, _ = project_walls(self.project, progress)
+        self._take_walls(wall_set)
+        if on_walls is not None:
+            on_walls()
+        library = load_library(self.project.library_folder)
+        run = detect(wall_set, library, params, walls=None if wall is None else [wall], progress=progress)
+        proposals = list(run.detections)
+        if wall is not None and self.review is not None:
+            proposals += [d for d in self.review.proposals() if d.wall != wall]
+        document = run.document(params, library).model_copy(update={
+            "walls": list(self.walls.values()), "detections": proposals})
+        atomic.write_text(self.project.folder / "detections.json", document.model_dump_json(indent=1) + "\n")
+        with self._lock:
+            if self.review is None:
+                self.review = Review(self.store, proposals, document.walls)
+            else:
+                self.review.rebase(proposals)
+            self._start_truth()
+        return f"{len(run.detections)} proposals on {len(run.walls)} walls"
+
+    # uploads
+    def add_scan_upload(self, name: str, content: bytes) -> list[Scan]:
+        """Validate an uploaded scan like `asis init` does and add it to the project; on any failure the
+        uploaded file is removed again (a retry is not refused as a duplicate)."""
+        path = store_scan_upload(self.project.folder, name, content)
+        try:
+            added = add_scans(self.project, [path])
+        except BaseException:
+            path.unlink(missing_ok=True)
+            raise
+        self.scans += added
+        return added
+
+    def add_library_image(self, name: str, size_mm: tuple[float, float], file_name: str, content: bytes
+                          ) -> str:
+        """A sign image as a library object, like `asis library add-image`; a project on the bundled library
+        gets its own copy first (the bundled one is never written)."""
+        if not isinstance(name, str) or not _OBJECT_NAME.fullmatch(name):
+            raise AsisError(f"{str(name)[:MAX_NAME_CHARS]!r}: an object name is a letter then letters, "
+                            "digits, _ or - (64 at most)")
+        size = (check_number("width (mm)", size_mm[0], 5.0, 3000.0),
+                check_number("height (mm)", size_mm[1], 5.0, 3000.0))
+        image = store_image_upload(self.project.folder, file_name, content)
+        try:
+            if self.project.library_folder is None:
+                shutil.copytree(DEFAULT_LIBRARY, self.project.folder / "library", dirs_exist_ok=True)
+                self.project.record = self.project.record.model_copy(update={"library": "library"})
+                save_project(self.project)
+            entry = add_image(self.project.library_folder, name, image, size)
+        except BaseException:
+            image.unlink(missing_ok=True)
+            raise
+        self._take_library()
+        return f"{entry.name}: {entry.size_mm[0]:g} × {entry.size_mm[1]:g} mm; the next run looks for it"
+
+    # export
+    def export(self, kind: ExportKind) -> tuple[str, bytes]:
+        """The confirmed elements as (file name, content): JSON, IFC or USDZ."""
+        if self.review is None:
+            raise AsisError("nothing to export yet: run the pipeline and confirm detections")
+        confirmed = [d for d in self.review.elements() if d.status == "confirmed"]
+        walls = list(self.walls.values())
+        name = self.project.record.name
+        if kind == "json":
+            document = DetectionsFile(walls=walls, detections=confirmed)
+            return f"{name}-confirmed.json", document.model_dump_json(indent=1).encode()
+        from pipeline.bim.ifc import build_ifc, write_ifc  # IfcOpenShell and USD load in ~0.6 s: on first use
+        from pipeline.bim.usd import write_usd
+
+        with tempfile.TemporaryDirectory() as folder:
+            match kind:
+                case "ifc":
+                    path = Path(folder) / f"{name}-confirmed.ifc"
+                    library = load_library(self.project.library_folder)
+                    write_ifc(path, build_ifc(walls, confirmed, library, project_name=name))
+                case "usd":
+                    path = Path(folder) / f"{name}-confirmed.usdz"
+                    write_usd(path, walls, confirmed, load_library(self.project.library_folder),
+                              project_name=name)
+                case _:
+                    assert_never(kind)
+            return path.name, path.read_bytes()
+
+    def close(self) -> None:
+        self.store.close()

@@ -1,0 +1,142 @@
+"""Panels without a browser: the pipeline job is supervised, user text is escaped, a refused decision is told."""
+
+from __future__ import annotations
+
+import pytest
+
+from app.markup import plain, text
+from app.panels.metrics import counts_figure, summary_markdown
+from app.panels.pipeline import JobState, PipelineJob
+from pipeline.errors import AsisError
+from pipeline.evaluate import Evaluation, TruthObject
+from pipeline.models import DetectParams
+from pipeline.progress import Progress
+
+PAYLOAD = '<iframe srcdoc="<script>parent.__xss=1</script>">|**x**'
+
+
+def test_text_renders_as_its_characters() -> None:
+    escaped = text(PAYLOAD)
+    assert "<" not in escaped and ">" not in escaped and '"' not in escaped
+    assert "\\|" in escaped and "\\*\\*x\\*\\*" in escaped, "a | cannot split a table cell, ** not emphasise"
+    assert text("a\nb\r\nc") == "a b c", "one line: a newline cannot start a markdown block"
+    assert plain(PAYLOAD).startswith("&lt;iframe srcdoc=&quot;")
+
+
+def test_the_metrics_escape_truth_types() -> None:
+    truth = TruthObject(id="t1", type=PAYLOAD, center=(0.0, 0.0, 0.0))
+    evaluation = Evaluation(pairs=[], missed=[truth], false=[], warnings=[])
+    table = summary_markdown(evaluation)
+    assert "<iframe" not in table and f"| {text(PAYLOAD)} | 0 | 0 | 1 |" in table
+    titles = [a.text for a in counts_figure(evaluation).layout.annotations]
+    assert titles == [plain(PAYLOAD)]
+
+
+def _job(work) -> tuple[PipelineJob, list[tuple[JobState, str]]]:
+    states: list[tuple[JobState, str]] = []
+    return PipelineJob(work, lambda state, message, _: states.append((state, message))), states
+
+
+@pytest.mark.parametrize("error", [RuntimeError("cv2.error: (-215) !_src.empty()"), MemoryError(),
+                                   AsisError("walls: none found")])
+def test_a_failing_run_ends_failed_and_run_comes_back(error: BaseException) -> None:
+    runs: list[int] = []
+
+    def work(_params: DetectParams, _progress: Progress, _wall: str | None) -> str:
+        runs.append(1)
+        if len(runs) == 1:
+            raise error
+        return "done again"
+
+    job, states = _job(work)
+    assert job.start(DetectParams())
+    job.wait(10)
+    assert job.state == "failed" and states[-1][0] == "failed"
+    expected = str(error) if isinstance(error, AsisError) else type(error).__name__
+    assert expected in states[-1][1]
+    assert job.start(DetectParams()), "Run is possible again"
+    job.wait(10)
+    assert len(runs) == 2 and states[-1] == ("done", "done again")
+
+
+class _FakeGui:
+    """Enough of viser's GUI for a panel to build; buttons keep their click callbacks by label."""
+
+    def __init__(self) -> None:
+        from unittest.mock import MagicMock
+
+        self._mock = MagicMock()
+        self.clicks: dict[str, object] = {}
+
+    def add_button(self, label: str, **_: object):
+        from unittest.mock import MagicMock
+
+        button = MagicMock()
+        button.on_click.side_effect = lambda callback: self.clicks.setdefault(label, callback)
+        return button
+
+    def __getattr__(self, name: str):
+        return getattr(self._mock, name)
+
+
+@pytest.fixture
+def review_panel(tmp_path):
+    """A Review panel of one browser on a project with one wall and one proposal."""
+    from unittest.mock import MagicMock
+
+    import numpy as np
+
+    from app.panels.review import ReviewPanel
+    from app.project_session import ProjectSession
+    from app.review import Review
+    from app.session import Session
+    from pipeline.io.ply import write_ply
+    from pipeline.models import Detection
+    from pipeline.project import create_project
+
+    rng = np.random.default_rng(0)
+    write_ply(tmp_path / "a.ply", rng.uniform(0, 2, (100, 3)).astype(np.float32),
+              rng.integers(0, 255, (100, 3)).astype(np.uint8))
+    project, _ = create_project(tmp_path / "project", [tmp_path / "a.ply"])
+    session = ProjectSession(project)
+    wall = {"id": "W1", "origin": [0, 0, 0], "u": [1, 0, 0], "v": [0, 0, 1], "normal": [0, -1, 0], "width": 4.0,
+            "height": 2.5, "openings": []}
+    proposal = Detection(id="d1", type=session.types[0], wall="W1", center=(1.0, 0.0, 1.0), u=1.0, v=1.0,
+                         width=0.1, height=0.1, score=0.9, alpha=1.0, source="both", status="proposed")
+    session.walls = {"W1": wall}
+    session.review = Review(session.store, [proposal], [wall])
+    client = MagicMock()
+    client.gui = _FakeGui()
+    browser = Session(client, reviewer="ana")
+    panel = ReviewPanel(browser, "Review", session, "detection", lambda _: None, np.zeros(3))
+    panel.refresh()
+    yield panel, client, session
+    session.close()
+
+
+@pytest.mark.parametrize("fault", [AsisError("review.sqlite: database is locked by another process"),
+                                   OSError(28, "No space left on device")])
+def test_a_journal_fault_on_confirm_is_told_as_an_error(review_panel, fault, monkeypatch) -> None:
+    panel, client, session = review_panel
+    assert panel.selected == "d1"
+
+    def failing(*_: object, **__: object) -> None:
+        raise fault
+
+    monkeypatch.setattr(session.store, "record_all", failing)
+    client.gui.clicks["Confirm"](None)
+    title, body = client.add_notification.call_args.args
+    assert title == "Not stored" and client.add_notification.call_args.kwargs["color"] == "red"
+    assert ("database is locked" if isinstance(fault, AsisError) else "No space left") in body
+    assert session.review.get("d1").status == "proposed"
+    monkeypatch.undo()
+    client.gui.clicks["Confirm"](None)
+    assert session.review.get("d1").status == "confirmed"
+
+
+def test_a_relabel_to_a_type_outside_the_library_is_refused(review_panel) -> None:
+    panel, client, session = review_panel
+    panel.kind.value = "<img src=x onerror=alert(1)>"  # what a hand-made websocket message can set
+    client.gui.clicks["Relabel"](None)
+    assert "not a type of the project's library" in client.add_notification.call_args.args[1]
+    assert session.review.get("d1").type == session.types[0]
