@@ -60,3 +60,30 @@ def test_image_uploads_are_images_of_bounded_size(tmp_path: Path, monkeypatch: p
     monkeypatch.setattr(uploads, "MAX_IMAGE_BYTES", 3)
     with pytest.raises(AsisError, match="more than"):
         store_image_upload(tmp_path, "big.png", b"\x89PNG")
+
+
+def test_uploads_never_land_outside_the_project_through_symlinks(tmp_path: Path) -> None:
+    project, outside = tmp_path / "project", tmp_path / "outside"
+    project.mkdir()
+    outside.mkdir()
+    os.symlink(outside, project / "uploads")  # uploads/ pointing elsewhere
+    for store, name in ((store_scan_upload, "scan.ply"), (store_image_upload, "sign.png")):
+        with pytest.raises(AsisError, match="symbolic link"):
+            store(project, name, b"data")
+    assert list(outside.iterdir()) == []
+    (project / "uploads").unlink()
+    (project / "uploads").mkdir()
+    os.symlink(outside / "planted.ply", project / "uploads" / "scan.ply")  # a dangling link of an upload's name
+    os.symlink(outside / "planted.png", project / "uploads" / "sign.png")
+    with pytest.raises(AsisError, match="already has an uploaded file"):
+        store_scan_upload(project, "scan.ply", b"ply\n")
+    with pytest.raises(AsisError, match="link or folder"):
+        store_image_upload(project, "sign.png", b"\x89PNG")
+    assert list(outside.iterdir()) == [], "nothing was written through a link"
+    assert sorted(p.name for p in (project / "uploads").iterdir()) == ["scan.ply", "sign.png"]
+
+
+def test_odd_upload_names_are_refused(tmp_path: Path) -> None:
+    for name in ("..", "a/..", "scan\x00.ply", "scan\n.ply", "x" * 300 + ".ply"):
+        with pytest.raises(AsisError, match="not a usable file name"):
+            store_scan_upload(tmp_path, name, b"ply\n")
