@@ -219,10 +219,12 @@ def test_user_text_stays_text_in_the_browser(app: App) -> None:
         page = browser.new_page(viewport={"width": 1000, "height": 2400})
         page.add_init_script("window.__xss = undefined;")
         _sign_in(page, app.url, XSS_NAME)
-        for kind in XSS_TYPES:  # the Metrics table lists every truth type
-            page.get_by_text(kind, exact=True).first.wait_for(timeout=20_000)
+        page.get_by_text("recall", exact=False).first.wait_for(timeout=20_000)  # the Metrics table is drawn
+        page.wait_for_timeout(1000)
         assert page.locator("iframe, img[src='x']").count() == 0, "no element of the payload was created"
         assert page.evaluate("window.__xss") is None, "no script of the payload ran"
+        for kind in XSS_TYPES:  # the Metrics table lists every truth type, as its characters
+            page.get_by_text(kind, exact=True).first.wait_for(timeout=10_000)
         browser.close()
     assert any(d.reviewer == "attacker" for d in app.session.store.decisions())
 
