@@ -40,10 +40,19 @@ def own_origins(host: str, port: int, allowed: Sequence[str] = ()) -> list[str]:
     every interface) this machine's name; plus `allowed` (a reverse proxy's public origin, exact)."""
     names = set(_LOOPBACK)
     if host in _WILDCARD:
-        names |= {socket.gethostname().lower(), socket.getfqdn().lower()}
+        names |= {socket.gethostname().lower(), socket.getfqdn().lower(), *_addresses(socket.gethostname())}
     else:
         names.add(f"[{host}]" if ":" in host else host.lower())
     return sorted(f"http://{name}:{port}" for name in names) + [a.rstrip("/") for a in allowed]
+
+
+def _addresses(name: str) -> set[str]:
+    """The IP addresses `name` resolves to, as they appear in an origin (IPv6 in brackets)."""
+    try:
+        found = {str(info[4][0]) for info in socket.getaddrinfo(name, None)}
+    except OSError:
+        return set()
+    return {f"[{a}]" if ":" in a else a for a in found}
 
 
 def _check_version() -> None:
@@ -66,11 +75,11 @@ def _serve_with_origins(host: str, allowed: Sequence[str], applied: list[int]) -
                 applied.append(port)
         return original(handler, *args, **kwargs)
 
-    websockets.asyncio.server.serve = serve  # type: ignore[assignment, misc]
+    setattr(websockets.asyncio.server, "serve", serve)  # the module attribute viser calls
     try:
         yield
     finally:
-        websockets.asyncio.server.serve = original  # type: ignore[misc]
+        setattr(websockets.asyncio.server, "serve", original)
 
 
 def start_checked(start: Callable[[], viser.ViserServer], host: str, allowed: Sequence[str] = ()

@@ -16,7 +16,7 @@ import tempfile
 import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import Literal, assert_never
+from typing import Literal, assert_never, cast
 
 from app.review import Review, ReviewError
 from app.store import Decision, ReviewStore, Target
@@ -89,7 +89,7 @@ class ProjectSession:
         self._lock = threading.Lock()
         self._take_library()
         truth_path = project.folder / "truth.json"
-        self.truth_at_start = (read_json_model(truth_path, TruthFile, "truth file")
+        self.truth_at_start = (cast(TruthFile, read_json_model(truth_path, TruthFile, "truth file"))
                                if truth_path.is_file() else None)
         self._load_existing()
 
@@ -325,7 +325,9 @@ class ProjectSession:
                 shutil.copytree(DEFAULT_LIBRARY, self.project.folder / "library", dirs_exist_ok=True)
                 self.project.record = self.project.record.model_copy(update={"library": "library"})
                 save_project(self.project)
-            entry = add_image(self.project.library_folder, name, image, size)
+            library = self.project.library_folder
+            assert library is not None
+            entry = add_image(library, name, image, size)
         except BaseException:
             image.unlink(missing_ok=True)
             raise

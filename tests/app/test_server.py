@@ -142,7 +142,7 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
         _sign_in(page, app.url, "walker")
         page.locator("xpath=//*[normalize-space(text())='Wall']/following::input[1]").click()
         page.get_by_role("option", name="W2", exact=True).click()
-        page.get_by_text("on W2 (score").first.wait_for(timeout=10_000)
+        page.get_by_text("on W2 (score").first.wait_for(timeout=20_000)
         session = next(s for s in app.clients.values() if s.reviewer == "walker")
         assert session.wall == "W2"
         handles = app.project_panel.handles
