@@ -67,16 +67,57 @@ class _FakeGui:
 
         self._mock = MagicMock()
         self.clicks: dict[str, object] = {}
+        self.buttons: dict[str, object] = {}
+        self.markdowns: list = []
 
     def add_button(self, label: str, **_: object):
         from unittest.mock import MagicMock
 
         button = MagicMock()
         button.on_click.side_effect = lambda callback: self.clicks.setdefault(label, callback)
+        self.buttons.setdefault(label, button)
         return button
+
+    def add_number(self, label: str, initial: float, **_: object):
+        from unittest.mock import MagicMock
+
+        number = MagicMock()
+        number.value = initial
+        return number
+
+    def add_markdown(self, content: str, **_: object):
+        from unittest.mock import MagicMock
+
+        markdown = MagicMock()
+        markdown.content = content
+        self.markdowns.append(markdown)
+        return markdown
 
     def __getattr__(self, name: str):
         return getattr(self._mock, name)
+
+
+def test_the_pipeline_panel_shows_a_crashed_run_and_enables_run_again() -> None:
+    """A run that dies of a library's exception (here a stand-in for cv2.error) ends `failed` in the panel
+    and in a red notification to the browser that started it; Run is enabled again."""
+    from unittest.mock import MagicMock
+
+    from app.panels.pipeline import populate_pipeline
+
+    def work(_params: DetectParams, _progress: Progress, _wall: str | None) -> str:
+        raise RuntimeError("OpenCV(4.10) error: (-215:Assertion failed) !_src.empty()")
+
+    gui = _FakeGui()
+    job = populate_pipeline(gui, work, lambda _client: None)  # type: ignore[arg-type]
+    client = MagicMock()
+    gui.clicks["Run on all walls"](MagicMock(client=client))
+    job.wait(10)
+    assert job.state == "failed"
+    title, body = client.add_notification.call_args.args
+    assert title == "Run failed" and "RuntimeError" in body and "_src.empty()" in body
+    (status,) = gui.markdowns
+    assert status.content.startswith("**failed**: internal error \\(RuntimeError")
+    assert gui.buttons["Run on all walls"].disabled is False and gui.buttons["Cancel"].disabled is True
 
 
 @pytest.fixture
