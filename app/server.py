@@ -74,8 +74,12 @@ class App:
         browser sends them (`https://review.example.org`: a reverse proxy's public address)."""
         self.session = ProjectSession(project)
         self.project = project
-        self.server = start_checked(lambda: _LocalOnlyServer(host=host, port=port, verbose=False), host,
-                                    allowed_origins)
+        try:
+            self.server = start_checked(lambda: _LocalOnlyServer(host=host, port=port, verbose=False), host,
+                                        allowed_origins)
+        except BaseException:
+            self.session.close()
+            raise
         self.server.gui.configure_theme(show_share_button=False, control_width="medium", dark_mode=False)
         self.clients: dict[int, ClientSession] = {}
         self._lock = threading.Lock()
