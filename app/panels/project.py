@@ -55,9 +55,12 @@ class ProjectPanel:
         @image.on_upload
         def _(event: viser.GuiEvent) -> None:
             file = image.value
-            tell_outcome(event.client, lambda: upload_image(object_name.value.strip(), tuple(size.value), file.name,
-                                                            file.content),
-                         "Library object added", "Library object not added", seconds=6.0)
+            width_mm, height_mm = size.value
+
+            def add() -> str:
+                return upload_image(object_name.value.strip(), (width_mm, height_mm), file.name, file.content)
+
+            tell_outcome(event.client, add, "Library object added", "Library object not added", seconds=6.0)
 
     def _describe(self, shown: int) -> None:
         scans = self._project.record.scans

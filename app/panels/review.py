@@ -61,7 +61,7 @@ class ReviewPanel:
                 self.height = gui.add_number("Height (mm)", 100.0, min=5.0, max=2000.0, step=1.0)
                 gui.add_button("Resize").on_click(lambda _: self._resize())
                 for label, du, dv in (("◀ 1 cm", -1, 0), ("▶ 1 cm", 1, 0), ("▲ 1 cm", 0, 1), ("▼ 1 cm", 0, -1)):
-                    gui.add_button(label).on_click(lambda _, du=du, dv=dv: self._nudge(du * _NUDGE_M, dv * _NUDGE_M))
+                    gui.add_button(label).on_click(self._nudger(du * _NUDGE_M, dv * _NUDGE_M))
                 gui.add_button("Add missing (then click on a wall)").on_click(lambda _: self._arm_add(kind.value))
                 gui.add_button("Delete").on_click(lambda _: self._verdict("delete"))
         self.chooser.on_update(self._chosen)
@@ -92,7 +92,7 @@ class ReviewPanel:
         shown = self._listed(elements)
         if self.selected not in {d.id for d in shown}:
             pending = [d.id for d in shown if d.status == "proposed"]
-            self.selected = (pending or [d.id for d in shown] or [None])[0]
+            self.selected = next(iter(pending or [d.id for d in shown]), None)
         self._labels = {f"{d.score:.2f} {d.type} · {d.status} · {d.id}": d.id for d in shown}
         if self.chooser.options != (tuple(self._labels) or ("",)):  # a wall's list is long: send it when it changed
             self.chooser.options = tuple(self._labels) or ("",)
@@ -176,6 +176,9 @@ class ReviewPanel:
     def _move(self, u: float, v: float) -> None:
         self._decide(lambda reviewer, element: self._project.move(self._target, reviewer, element, u, v))
 
+    def _nudger(self, du: float, dv: float) -> Callable[[viser.GuiEvent], None]:
+        return lambda _: self._nudge(du, dv)
+
     def _nudge(self, du: float, dv: float) -> None:
         review = self._review()
         if review is None or self.selected is None:
@@ -202,7 +205,8 @@ class ReviewPanel:
         @client.scene.on_click()
         def place(event: viser.SceneClickEvent) -> None:
             client.scene.remove_click_callback(place)
-            hit = pick_wall(np.add(event.ray_origin, self._centre), event.ray_direction, list(review.walls.values()))
+            hit = pick_wall(np.add(event.ray_origin, self._centre), np.asarray(event.ray_direction, float),
+                            list(review.walls.values()))
             if hit is None:
                 self.session.tell("Not added", "the click did not meet a wall")
                 return
