@@ -19,7 +19,7 @@ from app.markup import text
 from app.panels import ORDER
 from app.picking import pick_wall
 from app.project_session import History, ProjectSession, Verdict, check_number
-from app.review import Review
+from app.review import Review, ReviewError
 from app.scene import wall_rotation
 from app.session import Session, failure
 from app.store import Decision, Target
@@ -222,8 +222,11 @@ class ReviewPanel:
     def _history(self, action: History) -> None:
         try:
             decision = self._project.history(self._target, self.session.reviewer, action)
+        except ReviewError as error:  # nothing to undo: a fact, not a fault
+            self.session.tell(f"Nothing to {action}", str(error))
+            return
         except Exception as error:
-            self.session.tell(f"Nothing to {action}", failure(error), error=True)
+            self.session.tell(f"Not {action}ne", failure(error), error=True)
             return
         self.selected, self.session.editing = decision.element, self.title
         self._on_change(decision.element)
