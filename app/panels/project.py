@@ -90,4 +90,4 @@ class ProjectPanel:
 
 
 def _bind_visibility(toggle: viser.GuiCheckboxHandle, handle: ScanHandle) -> None:
-    toggle.on_update(lambda _: handle.set_visible(toggle.value))
+    toggle.on_update(lambda _: handle.set_visible(bool(toggle.value)))  # a client can send any value
