@@ -4,10 +4,11 @@ the preview, how the walls' orthoimages are shown, and adding a scan by upload."
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import cast
+from typing import cast, get_args
 
 import viser
 
+from app.markup import text
 from app.panels import ORDER
 from app.scene import ScanColouring, ScanHandle, scan_colours
 from app.session import tell_outcome
@@ -54,15 +55,18 @@ class ProjectPanel:
         @image.on_upload
         def _(event: viser.GuiEvent) -> None:
             file = image.value
-            tell_outcome(event.client, lambda: upload_image(object_name.value.strip(), tuple(size.value), file.name,
-                                                            file.content),
-                         "Library object added", "Library object not added", seconds=6.0)
+            width_mm, height_mm = size.value
+
+            def add() -> str:
+                return upload_image(object_name.value.strip(), (width_mm, height_mm), file.name, file.content)
+
+            tell_outcome(event.client, add, "Library object added", "Library object not added", seconds=6.0)
 
     def _describe(self, shown: int) -> None:
         scans = self._project.record.scans
         points = sum(s.points for s in scans)
         offset = ", ".join(f"{x:,.3f}" for x in self._project.record.offset)
-        self.text.content = (f"**{self._project.record.name}**  \n{len(scans)} scans, {points:,} points "
+        self.text.content = (f"**{text(self._project.record.name)}**  \n{len(scans)} scans, {points:,} points "
                              f"({shown:,} shown)  \nworld offset: ({offset}) m")
 
     def bind_scans(self, handles: list[ScanHandle]) -> None:
@@ -78,10 +82,12 @@ class ProjectPanel:
             self._recolour()
 
     def _recolour(self) -> None:
+        if self.colouring.value not in get_args(ScanColouring):  # viser does not check a dropdown's value
+            return
         colouring = cast(ScanColouring, self.colouring.value)
         for k, handle in enumerate(self.handles):
             handle.set_colours(*scan_colours(handle, k, colouring))
 
 
 def _bind_visibility(toggle: viser.GuiCheckboxHandle, handle: ScanHandle) -> None:
-    toggle.on_update(lambda _: handle.set_visible(toggle.value))
+    toggle.on_update(lambda _: handle.set_visible(bool(toggle.value)))  # a client can send any value
