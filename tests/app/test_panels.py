@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import pytest
 
 from app.markup import plain, text
@@ -161,10 +164,12 @@ def test_a_journal_fault_on_confirm_is_told_as_an_error(review_panel, fault, mon
     panel, client, session = review_panel
     assert panel.selected == "d1"
 
-    def failing(*_: object, **__: object) -> None:
+    @contextmanager
+    def failing(*_: object, **__: object) -> Iterator[None]:
         raise fault
+        yield
 
-    monkeypatch.setattr(session.store, "record_all", failing)
+    monkeypatch.setattr(session.store, "transaction", failing)
     client.gui.clicks["Confirm"](None)
     title, body = client.add_notification.call_args.args
     assert title == "Not stored" and client.add_notification.call_args.kwargs["color"] == "red"
