@@ -6,13 +6,15 @@ Exit codes: 0 success, 2 a user error (bad file, bad option) with one line on st
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+import traceback
 from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, NoReturn
 
-import cv2
 import numpy as np
 from rich.console import Console
 
@@ -31,33 +33,105 @@ out = Console(highlight=False, soft_wrap=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = _parser()
     arguments = list(sys.argv[1:] if argv is None else argv)
     if arguments and arguments[0] in NOT_YET and not {"-h", "--help"} & set(arguments):
-        err.print(f"asis: '{arguments[0]}' is not available yet: {NOT_YET[arguments[0]]} is still being built",
-                  markup=False)
+        _complain(f"'{arguments[0]}' is not available yet: {NOT_YET[arguments[0]]} is still being built")
         return 2
-    args = parser.parse_args(arguments)
+    try:
+        args = _parser().parse_args(arguments)
+    except SystemExit as done:  # --help (0) or a bad option (2, its one line already printed)
+        return done.code if isinstance(done.code, int) else 2
+    return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Run the command; every failure becomes one line and an exit code (a bug also its traceback)."""
     try:
         return int(args.run(args) or 0)
     except AsisError as error:
-        err.print(f"asis: {error}", markup=False, soft_wrap=True)
+        _complain(str(error))
         return 2
     except KeyboardInterrupt:
-        err.print("asis: cancelled", markup=False)
+        _complain("cancelled")
         return 130
+    except OSError as error:  # a file the commands did not name themselves: unreadable, a folder, a full disk
+        _complain(_os_message(error))
+        return 2
+    except Exception as error:  # a bug: one line to read, then the traceback to report
+        _complain(f"internal error (a bug in asis; please report it with the traceback below): "
+                  f"{type(error).__name__}: {error}")
+        err.print(_printable(traceback.format_exc()), markup=False, highlight=False, end="")
+        return 1
+
+
+def _os_message(error: OSError) -> str:
+    """`FILE: cause` (or `FILE -> OTHER: cause` for a rename), the cause in strerror's words."""
+    cause = atomic.os_cause(error)
+    if error.filename is None:
+        return cause
+    names = [os.fsdecode(error.filename)] + ([] if error.filename2 is None else [os.fsdecode(error.filename2)])
+    return f"{' -> '.join(names)}: {cause}"
+
+
+def _complain(message: str) -> None:
+    """One `asis: …` line on stderr."""
+    err.print(_printable(f"asis: {message}"), markup=False, highlight=False, soft_wrap=True)
+
+
+def _printable(text: str) -> str:
+    """`text` with the undecodable bytes of file names (surrogate escapes) shown as `\\xNN`, so it prints."""
+    return text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (DESIGN.md §4.1) and options that refuse to be given twice."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.register("action", None, _StoreOnce)  # what add_argument uses when no action is named
+        self.register("action", "store", _StoreOnce)
+        self.register("action", "store_true", _StoreTrueOnce)
+
+    def error(self, message: str) -> NoReturn:
+        _complain(f"{message} (see `{self.prog} --help`)")
+        self.exit(2)
+
+
+def _refuse_repeat(action: argparse.Action, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                   option: str | None) -> None:
+    """argparse keeps the last of a repeated option; a second value is more likely a mistake than a change."""
+    if option is None:
+        return  # a positional: argparse calls it once
+    given = namespace.__dict__.setdefault("_given", set())
+    if action.dest in given:
+        raise argparse.ArgumentError(action, "given twice; it takes one value")
+    given.add(action.dest)
+
+
+class _StoreOnce(argparse._StoreAction):
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        _refuse_repeat(self, parser, namespace, option_string)
+        super().__call__(parser, namespace, values, option_string)
+
+
+class _StoreTrueOnce(argparse._StoreTrueAction):
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        _refuse_repeat(self, parser, namespace, option_string)
+        super().__call__(parser, namespace, values, option_string)
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="asis", description="As-is BIM checking: small wall components from registered colour laser scans."
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     init = commands.add_parser("init", help="create a project folder from scan files")
     init.add_argument("project", type=Path)
-    init.add_argument("--scan", type=Path, nargs="+", required=True, metavar="FILE",
-                      help=f"scan files ({', '.join(SUPPORTED_SUFFIXES)})")
+    init.add_argument("--scan", type=Path, nargs="+", action="extend", required=True, metavar="FILE",
+                      help=f"scan files ({', '.join(SUPPORTED_SUFFIXES)}); --scan A B and --scan A --scan B")
     init.add_argument("--library", type=Path, help="object library folder (library.json)")
     init.add_argument("--skip-bad", action="store_true", help="skip unreadable scans instead of stopping")
     init.set_defaults(run=_init)
@@ -88,7 +162,8 @@ def _parser() -> argparse.ArgumentParser:
     detect.add_argument("paths", type=Path, nargs="+", metavar="SCAN|PROJECT")
     detect.add_argument("--library", type=Path, help="object library (default: the project's, else the bundled one)")
     detect.add_argument("--out", type=Path, help="detections file (default for a project: PROJECT/detections.json)")
-    detect.add_argument("--walls", help="only these walls, comma-separated (W1,W3)")
+    detect.add_argument("--walls", nargs="+", action="extend", metavar="WALL",
+                        help="only these walls: --walls W1 W3, --walls W1,W3 or --walls W1 --walls W3")
     detect.add_argument("--skip-bad", action="store_true", help="skip unreadable scans instead of stopping")
     detect.set_defaults(run=_detect)
 
@@ -138,7 +213,8 @@ def _parser() -> argparse.ArgumentParser:
 
     check = commands.add_parser("check", help="Scan-vs-BIM: compare detections with an as-designed IFC model")
     check.add_argument("project", type=Path, nargs="?", help="project folder (its detections.json)")
-    check.add_argument("--design", type=Path, required=True, help="as-designed IFC (IFC2X3, IFC4, IFC4X3)")
+    check.add_argument("--design", type=Path, nargs="+", action="extend", required=True, metavar="FILE",
+                       help="as-designed IFC (IFC2X3, IFC4, IFC4X3)")
     check.add_argument("--detections", type=Path, help="one shot: a detections file instead of a project")
     check.add_argument("--out", type=Path, help="report JSON (default for a project: PROJECT/check/report.json)")
     check.add_argument("--report", type=Path, metavar="DIR", help="Markdown/HTML summary with a picture per wall")
@@ -256,7 +332,7 @@ def _print_scans(scan_set: ScanSet) -> None:
 
 def _report_skipped(scan_set: ScanSet) -> None:
     for error in scan_set.skipped:
-        err.print(f"asis: {error} (skipped)", markup=False, soft_wrap=True)
+        _complain(f"{error} (skipped)")
 
 
 def _fmt(values: Sequence[float] | np.ndarray) -> str:
@@ -265,6 +341,7 @@ def _fmt(values: Sequence[float] | np.ndarray) -> str:
 
 def _walls(args: argparse.Namespace) -> int:
     from pipeline.preview import wall_sheet
+    from pipeline.report import encode_png
     from pipeline.wallcache import project_walls
 
     project = open_project(args.project)
@@ -286,13 +363,12 @@ def _walls(args: argparse.Namespace) -> int:
             out.print(f"      plain wall colour std: {raw:.1f} as scanned → {normalised:.1f} normalised "
                       f"({1 - normalised / max(raw, 1e-9):.0%} less)", markup=False)
     for warning in wall_set.warnings:
-        err.print(f"asis: warning: {warning}", markup=False)
+        _complain(f"warning: {warning}")
     if args.preview is not None:
-        args.preview.mkdir(parents=True, exist_ok=True)
-        for image in wall_set.images:
-            sheet = wall_sheet(image, project.record.ortho.pixel_size_m)
-            ok, png = cv2.imencode(".png", sheet)
-            atomic.write_bytes(args.preview / f"{image.record.id}.png", png.tobytes())
+        with atomic.atomic_folder(args.preview) as work:
+            for image in wall_set.images:
+                sheet = wall_sheet(image, project.record.ortho.pixel_size_m)
+                atomic.write_bytes(work / f"{image.record.id}.png", encode_png(sheet))
         out.print(f"preview sheets in {args.preview}", markup=False)
     return 0
 
@@ -323,8 +399,8 @@ def _detect(args: argparse.Namespace) -> int:
     walls_seconds = time.monotonic() - started
     _end_progress()
     for warning in wall_set.warnings:
-        err.print(f"asis: warning: {warning}", markup=False)
-    chosen = None if args.walls is None else [w.strip() for w in args.walls.split(",") if w.strip()]
+        _complain(f"warning: {warning}")
+    chosen = None if args.walls is None else [w.strip() for item in args.walls for w in item.split(",") if w.strip()]
     params = DetectParams()
     run = detect(wall_set, library, params, chosen, progress)
     _end_progress()
@@ -335,7 +411,7 @@ def _detect(args: argparse.Namespace) -> int:
         kinds = ", ".join(f"{n}× {k}" for k, n in sorted(Counter(d.type for d in found).items()))
         out.print(f"  {image.record.id}: {len(found)} detections" + (f" ({kinds})" if kinds else ""), markup=False)
     for wall_id, reason in run.skipped.items():
-        err.print(f"asis: skipped wall {wall_id}: {reason}", markup=False)
+        _complain(f"skipped wall {wall_id}: {reason}")
     stages = ", ".join(f"{stage} {seconds:.2f} s" for stage, seconds in run.stage_seconds.items())
     out.print(f"{len(run.detections)} detections on {len(run.walls)} walls written to {out_path} "
               f"(walls and orthoimages {walls_seconds:.1f} s; {stages}; total {time.monotonic() - started:.1f} s)",
@@ -349,44 +425,34 @@ def _evaluate(args: argparse.Namespace) -> int:
     from pipeline.evaluate import TruthFile, evaluate, read_json_model
     from pipeline.library import load_library
     from pipeline.models import DetectionsFile
-    from pipeline.report import write_report
+    from pipeline.report import report_backgrounds, write_report
 
     detections = read_json_model(args.detections, DetectionsFile, "detections file")
     truth = read_json_model(args.truth, TruthFile, "truth file")
     known = None if args.library is None else set(load_library(args.library).names)
     evaluation = evaluate(detections, truth, known)  # type: ignore[arg-type]
     for warning in evaluation.warnings:
-        err.print(f"asis: warning: {warning}", markup=False)
+        _complain(f"warning: {warning}")
     print(json.dumps(evaluation.summary(), indent=1))
     if args.report is not None:
-        backgrounds, pixel_size = _report_backgrounds(args.project or args.detections.resolve().parent)
+        backgrounds, pixel_size = report_backgrounds(args.project or args.detections.resolve().parent)
         write_report(args.report, evaluation, detections, backgrounds, pixel_size)  # type: ignore[arg-type]
-        err.print(f"asis: report in {args.report}", markup=False)
+        _complain(f"report in {args.report}")
     return 0
-
-
-def _report_backgrounds(folder: Path) -> tuple[dict, float]:
-    """Normalised orthoimages of a project's walls, when the folder is a project with walls cached."""
-    from pipeline.wallcache import cached_wall_set
-
-    if not is_project(folder):
-        return {}, 0.005
-    project = open_project(folder)
-    wall_set = cached_wall_set(project)
-    if wall_set is None:
-        return {}, project.record.ortho.pixel_size_m
-    return {image.record.id: image.rgb for image in wall_set.images}, project.record.ortho.pixel_size_m
 
 
 def _export(args: argparse.Namespace) -> int:
     from pipeline.bim.ifc import build_ifc, write_ifc
-    from pipeline.bim.usd import write_usd
+    from pipeline.bim.usd import point_sample, write_usd
     from pipeline.evaluate import read_json_model
     from pipeline.library import load_library
     from pipeline.models import DetectionsFile
+    from pipeline.report import report_backgrounds
 
     if args.ifc is None and args.usd is None and args.bcf is None:
         raise AsisError("nothing to export: give --ifc OUT.ifc, --usd OUT.usda and/or --bcf OUT.bcf")
+    if args.points < 0 or (args.points and (args.usd is None or args.project is None)):
+        raise AsisError("--points N takes N ≥ 0 and goes with a PROJECT and --usd OUT")
     if (args.project is None) == (args.detections is None):
         raise AsisError("give either a PROJECT or --detections FILE.json")
     library_folder = args.library
@@ -419,7 +485,10 @@ def _export(args: argparse.Namespace) -> int:
         write_ifc(args.ifc, build_ifc(walls, chosen, library, schema=args.schema, project_name=name))
         out.print(f"wrote {args.ifc}: {len(walls)} walls, {len(chosen)} components ({args.schema})", markup=False)
     if args.usd is not None:
-        textures, points = _usd_extras(project, args.points)
+        textures = {} if project is None else report_backgrounds(project.folder)[0]
+        points = None
+        if project is not None and args.points > 0:
+            points = point_sample(project.load_scans(), project.offset, args.points)
         write_usd(args.usd, walls, chosen, library, textures=textures, points=points, project_name=name)
         out.print(f"wrote {args.usd}: {len(walls)} walls ({len(textures)} textured), {len(chosen)} components",
                   markup=False)
@@ -430,20 +499,23 @@ def _export(args: argparse.Namespace) -> int:
                            project_name=name)
         out.print(f"wrote {args.bcf}: {topics} BCF {args.bcf_version} topics", markup=False)
     if not chosen:
-        err.print("asis: warning: no confirmed detections (review them, or export proposed ones with --all)",
-                  markup=False)
+        _complain("warning: no confirmed detections (review them, or export proposed ones with --all)")
     return 0
 
 
 def _check(args: argparse.Namespace) -> int:
     import json
 
-    from pipeline.bim.check import check
+    from pipeline.bim.check import check, detection_colours
     from pipeline.bim.design import read_design
     from pipeline.evaluate import read_json_model
     from pipeline.library import load_library
     from pipeline.models import DetectionsFile
+    from pipeline.report import report_backgrounds
 
+    if len(args.design) > 1:
+        raise AsisError("several --design files (a federated design) are not supported yet: give one")
+    design_path = args.design[0]
     if args.tolerance_mm <= 0:
         raise AsisError(f"--tolerance-mm must be positive, got {args.tolerance_mm:g}")
     if (args.project is None) == (args.detections is None):
@@ -455,86 +527,46 @@ def _check(args: argparse.Namespace) -> int:
         args.library = args.library or project.library_folder
     if args.out is None:
         raise AsisError("--out REPORT.json is needed with --detections")
+    name = args.detections.stem
     detections = read_json_model(args.detections, DetectionsFile, "detections file")
     library = load_library(args.library)
-    design = read_design(args.design, library)
-    colours = _detection_colours(args.project, detections) if args.project is not None else None
+    design = read_design(design_path, library)
+    backgrounds, pixel_size, colours = {}, 0.005, None
+    if args.project is not None or args.report is not None:
+        backgrounds, pixel_size = report_backgrounds(args.project or args.detections.resolve().parent)
+    if args.project is not None:
+        colours = detection_colours(detections, backgrounds, pixel_size)  # type: ignore[arg-type]
     result = check(design, detections, args.tolerance_mm, colours)  # type: ignore[arg-type]
     atomic.write_text(args.out, json.dumps(result.report(), indent=1) + "\n")
     if args.as_is is not None:
+        from pipeline.bim.check import as_is_moves
         from pipeline.bim.ifc import as_is_copy
-        from pipeline.geometry import in_plane
 
-        by_id = {d.id: d for d in detections.detections}  # type: ignore[attr-defined]
-        centre_of = {e.global_id: e.center for e in design.components}
-        walls = {w["id"]: w for w in detections.walls}  # type: ignore[attr-defined]
-        moves = []
-        for row in result.found + result.displaced:
-            detection = by_id[row["detection"]]
-            offset = np.asarray(detection.center) - centre_of[row["global_id"]]
-            moves.append((row["global_id"], in_plane(offset, walls.get(detection.wall))))
-        extra = [by_id[row["detection"]] for row in result.extra]
-        as_is_copy(args.design, args.as_is, moves, detections.walls, extra, library,  # type: ignore[attr-defined]
-                   project_name=args.detections.stem)
+        moves, extra = as_is_moves(result, design, detections)  # type: ignore[arg-type]
+        as_is_copy(design_path, args.as_is, moves, detections.walls, extra, library,  # type: ignore[attr-defined]
+                   project_name=name)
         out.print(f"as-is copy of the design in {args.as_is} ({len(moves)} moved, {len(extra)} added)",
                   markup=False)
     if args.bcf is not None:
-        from pipeline.bim.bcf import check_issues, write_bcf
+        from pipeline.bim.bcf import check_issues, element_centres, write_bcf
 
-        centres = {e.global_id: e.center for e in design.components}
-        centres |= {d.id: d.center for d in detections.detections}  # type: ignore[attr-defined]
-        topics = write_bcf(args.bcf, check_issues(result, centres, args.detections.stem), detections.walls,  # type: ignore
-                           version=args.bcf_version, project_name=args.detections.stem)
+        issues = check_issues(result, element_centres(design, detections), name)  # type: ignore[arg-type]
+        topics = write_bcf(args.bcf, issues, detections.walls,  # type: ignore[attr-defined]
+                           version=args.bcf_version, project_name=name)
         out.print(f"{topics} BCF {args.bcf_version} topics in {args.bcf}", markup=False)
-    out.print(f"{args.design.name} ({design.schema}): {len(design.components)} designed components — "
+    out.print(f"{design_path.name} ({design.schema}): {len(design.components)} designed components — "
               f"{len(result.found)} found, {len(result.displaced)} displaced, {len(result.missing)} missing; "
               f"{len(result.extra)} extra detections; report in {args.out}", markup=False)
     for reason in result.skipped:
-        err.print(f"asis: skipped {reason}", markup=False)
+        _complain(f"skipped {reason}")
     for warning in result.warnings:
-        err.print(f"asis: warning: {warning}", markup=False)
+        _complain(f"warning: {warning}")
     if args.report is not None:
         from pipeline.bim.check_report import write_check_report
 
-        backgrounds, pixel_size = _report_backgrounds(args.project or args.detections.resolve().parent)
         write_check_report(args.report, result, design, detections, backgrounds, pixel_size)  # type: ignore
         out.print(f"summary in {args.report / 'check.md'}", markup=False)
     return 0
-
-
-def _detection_colours(folder: Path, detections) -> dict[str, tuple[int, int, int]]:
-    """Mean normalised colour under each detection's box, from the project's orthoimages."""
-    backgrounds, pixel_size = _report_backgrounds(folder)
-    colours = {}
-    for det in detections.detections:
-        image = backgrounds.get(det.wall)
-        if image is None:
-            continue
-        height = image.shape[0]
-        c0, c1 = int((det.u - det.width / 2) / pixel_size), int((det.u + det.width / 2) / pixel_size)
-        r0 = int(height - (det.v + det.height / 2) / pixel_size)
-        r1 = int(height - (det.v - det.height / 2) / pixel_size)
-        patch = image[max(r0, 0) : max(r1, 0), max(c0, 0) : max(c1, 0)]
-        if patch.size:
-            colours[det.id] = tuple(int(c) for c in patch.reshape(-1, 3).mean(axis=0))
-    return colours
-
-
-def _usd_extras(project: Project | None, point_count: int) -> tuple[dict, tuple | None]:
-    """A project's normalised orthoimages as wall textures, and a sample of its points, for the USD."""
-    if project is None:
-        return {}, None
-    textures, _ = _report_backgrounds(project.folder)
-    points = None
-    if point_count > 0:
-        from app.scene import preview_indices
-
-        scans = project.load_scans()
-        samples = preview_indices(np.array([s.n_points for s in scans]), point_count)
-        xyz = np.concatenate([np.asarray(s.xyz[k], np.float64) + project.offset for s, k in zip(scans, samples)])
-        rgb = np.concatenate([np.asarray(s.rgb[k]) for s, k in zip(scans, samples)])
-        points = (xyz, rgb)
-    return textures, points
 
 
 def _review_export(args: argparse.Namespace) -> int:
@@ -598,8 +630,8 @@ def _run_server(project: Project, args: argparse.Namespace) -> int:
     from app.server import App  # viser is heavy: only the serving commands pay for importing it
 
     if args.host not in ("127.0.0.1", "localhost", "::1"):
-        err.print(f"asis: warning: serving on {args.host}: anyone who can reach this address can view and edit "
-                  "the project; put it behind an authenticating reverse proxy (see README)", markup=False)
+        _complain(f"warning: serving on {args.host}: anyone who can reach this address can view and edit "
+                  "the project; put it behind an authenticating reverse proxy (see README)")
     app = App(project, host=args.host, port=args.port, point_budget=args.point_budget)
     out.print(f"asis: serving {project.record.name} on {app.url}", markup=False)
     try:
@@ -616,7 +648,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _example(args: argparse.Namespace) -> int:
-    if args.folder.exists() and any(args.folder.iterdir()):
+    if args.folder.exists() and (not args.folder.is_dir() or any(args.folder.iterdir())):
         raise AsisError(f"{args.folder}: not empty; the example is written into a new folder")
     _build_example(args.folder, seed=args.seed, angular_step_deg=args.angular_step_deg,
                    stations=args.stations, georeference=args.georeference)
@@ -628,9 +660,9 @@ def _build_example(folder: Path, **options: object) -> Project:
 
     started = time.monotonic()
     out.print(f"asis: building the example corridor in {folder} ...", markup=False)
-    project = generate_example(folder, progress=_terminal_progress(), **options)  # type: ignore[arg-type]
+    project = generate_example(folder, preview_budget=DEFAULT_POINT_BUDGET,  # the first `asis serve` starts warm
+                               progress=_terminal_progress(), **options)  # type: ignore[arg-type]
     _end_progress()
-    cached_preview(project, project.load_scans(), DEFAULT_POINT_BUDGET)  # the first `asis serve` starts warm
     points = sum(s.points for s in project.record.scans)
     out.print(f"asis: {len(project.record.scans)} stations, {points:,} points in {time.monotonic() - started:.1f} s",
               markup=False)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -145,3 +146,139 @@ def test_export_one_shot_ifc(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert usd.is_file() and bcf.is_file()
     assert main(["export", "--detections", str(tmp_path / "absent.json"), "--ifc", str(out)]) == 2
     assert "absent.json: no such detections file" in capsys.readouterr().err
+
+
+# --- options: repeatable ones gather, the others refuse a second value (DESIGN.md §4.1) ---------------------
+
+
+@pytest.mark.parametrize("command", [
+    ["init", "P", "--scan", "a.ply", "b.ply", "c.ply"],
+    ["init", "P", "--scan", "a.ply", "--scan", "b.ply", "--scan", "c.ply"],
+    ["init", "P", "--scan", "a.ply", "b.ply", "--scan", "c.ply"],
+])
+def test_repeated_scan_options_mean_the_same(command: list[str]) -> None:
+    from app.cli import _parser
+
+    assert _parser().parse_args(command).scan == [Path("a.ply"), Path("b.ply"), Path("c.ply")]
+
+
+@pytest.mark.parametrize(("command", "dest", "expected"), [
+    (["check", "--design", "A.ifc", "--design", "B.ifc"], "design", [Path("A.ifc"), Path("B.ifc")]),
+    (["check", "--design", "A.ifc", "B.ifc"], "design", [Path("A.ifc"), Path("B.ifc")]),
+    (["detect", "P", "--walls", "W1", "--walls", "W3"], "walls", ["W1", "W3"]),
+    (["detect", "P", "--walls", "W1", "W3"], "walls", ["W1", "W3"]),
+])
+def test_every_repeatable_option_gathers(command: list[str], dest: str, expected: list) -> None:
+    from app.cli import _parser
+
+    assert getattr(_parser().parse_args(command), dest) == expected
+
+
+def test_init_keeps_every_repeated_scan(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    a, b, c = (_scan(tmp_path / f"{name}.ply", n) for name, n in (("a", 100), ("b", 200), ("c", 300)))
+    assert main(["init", str(tmp_path / "proj"), "--scan", str(a), "--scan", str(b), str(c)]) == 0
+    assert "with 3 scans" in capsys.readouterr().out
+    assert main(["info", str(tmp_path / "proj")]) == 0
+    printed = capsys.readouterr().out
+    assert all(f"{name}.ply: {n} points" in printed for name, n in (("a", 100), ("b", 200), ("c", 300)))
+
+
+@pytest.mark.parametrize(("command", "option"), [
+    (["init", "{tmp}/proj", "--scan", "{scan}", "--library", "x", "--library", "y"], "--library"),
+    (["export", "--detections", "d.json", "--ifc", "a.ifc", "--ifc", "b.ifc"], "--ifc"),
+    (["export", "--detections", "d.json", "--ifc", "a.ifc", "--all", "--all"], "--all"),
+    (["check", "--design", "A.ifc", "--tolerance-mm", "50", "--tolerance-mm=20"], "--tolerance-mm"),
+    (["library", "add-image", "n", "i.png", "--size-mm", "1", "2", "--size-mm", "3", "4", "--library", "L"],
+     "--size-mm"),
+])
+def test_a_single_value_option_given_twice_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                      command: list[str], option: str) -> None:
+    scan = _scan(tmp_path / "s.ply")
+    arguments = [part.format(tmp=tmp_path, scan=scan) for part in command]
+    assert main(arguments) == 2
+    error = capsys.readouterr().err
+    assert error.startswith(f"asis: argument {option}: given twice; it takes one value") and error.count("\n") == 1
+    assert not (tmp_path / "proj").exists()
+
+
+def test_a_bad_option_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["init", "P"]) == 2
+    assert capsys.readouterr().err == ("asis: the following arguments are required: --scan "
+                                       "(see `asis init --help`)\n")
+
+
+# --- the safety net: an OS error is one line naming the file, a bug one line then its traceback -------------
+
+
+def _failing_info(monkeypatch: pytest.MonkeyPatch, error: BaseException) -> None:
+    def fail(args: object) -> int:
+        raise error
+
+    monkeypatch.setattr("app.cli._info", fail)
+
+
+@pytest.mark.parametrize(("error", "line"), [
+    (PermissionError(13, "Permission denied", "/data/scan.ply"), "asis: /data/scan.ply: permission denied"),
+    (IsADirectoryError(21, "Is a directory", "review.sqlite"), "asis: review.sqlite: is a directory"),
+    (OSError(28, "No space left on device"), "asis: no space left on device"),
+    (OSError(30, "Read-only file system", "a", None, "b"), "asis: a -> b: read-only file system"),
+    (PermissionError(13, "Permission denied", "caf\udce9.ply"), "asis: caf\\xe9.ply: permission denied"),
+])
+def test_an_os_error_is_one_line_naming_the_file(monkeypatch: pytest.MonkeyPatch,
+                                                  capsys: pytest.CaptureFixture[str], error: OSError,
+                                                  line: str) -> None:
+    _failing_info(monkeypatch, error)
+    assert main(["info", "x.ply"]) == 2
+    assert capsys.readouterr().err == line + "\n"
+
+
+def test_a_bug_is_one_line_then_the_traceback(monkeypatch: pytest.MonkeyPatch,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    _failing_info(monkeypatch, ZeroDivisionError("division by zero"))
+    assert main(["info", "x.ply"]) == 1
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0] == ("asis: internal error (a bug in asis; please report it with the traceback below): "
+                        "ZeroDivisionError: division by zero")
+    assert lines[1] == "Traceback (most recent call last):" and lines[-1] == "ZeroDivisionError: division by zero"
+
+
+def test_a_non_utf8_file_name_prints(tmp_path: Path) -> None:
+    name = os.fsdecode(b"caf\xe9.pcd")
+    (tmp_path / name).write_text("garbage\n")
+    done = subprocess.run([sys.executable, "-m", "app.cli", "info", name], cwd=tmp_path, capture_output=True,
+                          check=False)
+    assert done.returncode == 2
+    assert done.stderr.decode() == "asis: caf\\xe9.pcd: not a PCD file: unexpected header line 'garbage'\n"
+
+
+# --- export --usd --points: a sample of the project's scan points in the stage ------------------------------
+
+
+def test_export_usd_with_points(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from pxr import Usd, UsdGeom
+
+    rng = np.random.default_rng(0)
+    xyz = rng.uniform(0, 3, (5000, 3)).astype(np.float32)
+    write_ply(tmp_path / "s.ply", xyz, rng.integers(0, 255, (5000, 3)).astype(np.uint8))
+    project = tmp_path / "proj"
+    assert main(["init", str(project), "--scan", str(tmp_path / "s.ply")]) == 0
+    (project / "detections.json").write_text(json.dumps({"walls": [WALL], "detections": [DETECTION]}))
+    out = tmp_path / "out.usda"
+    assert main(["export", str(project), "--usd", str(out), "--points", "800"]) == 0
+    stage = Usd.Stage.Open(str(out))
+    points = np.array(UsdGeom.Points(stage.GetPrimAtPath("/World/Scan")).GetPointsAttr().Get())
+    assert 400 <= len(points) <= 800  # one per voxel, at most N
+    assert np.all(points.min(axis=0) >= xyz.min(axis=0) - 1e-6) and np.all(points.max(axis=0) <= xyz.max(axis=0))
+    capsys.readouterr()
+    assert main(["export", "--detections", str(project / "detections.json"), "--usd", str(out),
+                 "--points", "10"]) == 2
+    assert "--points N takes N ≥ 0 and goes with a PROJECT and --usd OUT" in capsys.readouterr().err
+
+
+WALL = {"id": "A", "origin": [0, 0, 0], "u": [1, 0, 0], "v": [0, 0, 1], "normal": [0, -1, 0], "width": 3,
+        "height": 2.5}
+DETECTION = {"id": "d-1", "type": "socket_2gang", "wall": "A", "center": [1, 0, 0.3], "u": 1, "v": 0.3,
+             "width": 0.157, "height": 0.086, "score": 0.8, "rho_depth": 0.8, "rho_colour": None, "alpha": 0.5,
+             "source": "depth", "status": "confirmed"}
