@@ -24,21 +24,57 @@ GREEN, RED, BLUE, CYAN, MAGENTA = (40, 170, 40), (40, 40, 220), (220, 90, 30), (
 
 def write_report(folder: Path, evaluation: Evaluation, detections: DetectionsFile,
                  backgrounds: dict[str, np.ndarray] | None = None, pixel_size_m: float = 0.005) -> list[Path]:
-    """report.md, report.html, metrics.json and one PNG per wall into `folder`; returns the files written."""
-    folder.mkdir(parents=True, exist_ok=True)
-    written = []
-    for wall in detections.walls:
-        image = _figure(wall, evaluation, (backgrounds or {}).get(wall["id"]), pixel_size_m)
-        ok, png = cv2.imencode(".png", image)
-        path = folder / f"{wall['id']}.png"
-        atomic.write_bytes(path, png.tobytes())
-        written.append(path)
-    rows = _table(evaluation)
-    summary = evaluation.summary()
-    atomic.write_text(folder / "metrics.json", json.dumps(summary, indent=1))
-    atomic.write_text(folder / "report.md", _markdown(summary, rows, detections))
-    atomic.write_text(folder / "report.html", _html(summary, rows, detections))
-    return [*written, folder / "metrics.json", folder / "report.md", folder / "report.html"]
+    """Write report.md, report.html, metrics.json and one PNG per wall into `folder`, all at once.
+
+    Args:
+        folder: The report folder; built beside it and moved in when complete, so a failure (a full disk)
+            leaves it as it was. Other files in it are kept.
+        evaluation: From `pipeline.evaluate.evaluate`.
+        detections: The detections file evaluated; its walls get a picture each.
+        backgrounds: Wall id → RGB uint8 orthoimage (H, W, 3) drawn under the marks (see `report_backgrounds`).
+        pixel_size_m: The orthoimages' pixel edge, metres.
+
+    Returns:
+        The files written, in `folder`.
+
+    Raises:
+        WriteError: The report could not be written.
+    """
+    names = []
+    with atomic.atomic_folder(folder) as work:
+        for wall in detections.walls:
+            image = _figure(wall, evaluation, (backgrounds or {}).get(wall["id"]), pixel_size_m)
+            atomic.write_bytes(work / f"{wall['id']}.png", encode_png(image))
+            names.append(f"{wall['id']}.png")
+        rows = _table(evaluation)
+        summary = evaluation.summary()
+        atomic.write_text(work / "metrics.json", json.dumps(summary, indent=1))
+        atomic.write_text(work / "report.md", _markdown(summary, rows, detections))
+        atomic.write_text(work / "report.html", _html(summary, rows, detections))
+    return [folder / name for name in [*names, "metrics.json", "report.md", "report.html"]]
+
+
+def report_backgrounds(folder: Path) -> tuple[dict[str, np.ndarray], float]:
+    """The normalised orthoimages (wall id → RGB uint8 (H, W, 3)) of a project's walls and their pixel edge in
+    metres, when `folder` is a project whose walls are cached; else none, at the default pixel size."""
+    from pipeline.project import is_project, open_project
+    from pipeline.wallcache import cached_wall_set
+
+    if not is_project(folder):
+        return {}, 0.005
+    project = open_project(folder)
+    wall_set = cached_wall_set(project)
+    if wall_set is None:
+        return {}, project.record.ortho.pixel_size_m
+    return {image.record.id: image.rgb for image in wall_set.images}, project.record.ortho.pixel_size_m
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """A BGR (or grey) uint8 image as PNG bytes."""
+    ok, png = cv2.imencode(".png", image)
+    if not ok:
+        raise ValueError(f"PNG encoding failed for an image of shape {image.shape}")
+    return png.tobytes()
 
 
 def _table(evaluation: Evaluation) -> list[list[str]]:

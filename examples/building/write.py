@@ -13,10 +13,11 @@ from examples.building.layout import Layout, make_layout
 from examples.building.scanner import scan_stations
 from examples.building.scene import build_surfaces
 from pipeline import atomic
+from pipeline.decimate import cached_preview
 from pipeline.io.ply import write_ply
 from pipeline.io.poses import POSES_FILE
 from pipeline.progress import Progress
-from pipeline.project import Project, create_project
+from pipeline.project import Project, create_project, open_project, save_project
 
 TEMPLATE_MM_PER_PX = 5.0
 GEOREFERENCE = np.array([512000.0, 5403000.0, 300.0])
@@ -30,10 +31,39 @@ def generate_example(
     angular_step_deg: float = 0.12,
     stations: int = 3,
     georeference: bool = False,
+    preview_budget: int = 0,
     progress: Progress | None = None,
 ) -> Project:
-    """Generate the corridor of `seed` into `folder` and make it a project. Deterministic for a seed."""
+    """Generate the corridor of `seed` into `folder` and make it a project. Deterministic for a seed.
+
+    The example is written into a temporary sibling folder and moved into `folder` once complete, so a
+    failure (a full disk, Ctrl-C) leaves `folder` as it was and a rerun starts afresh.
+
+    Args:
+        folder: Where the project goes: a new or empty folder.
+        seed: Chooses the layout, the components and the scanner noise.
+        angular_step_deg: The scanner's angular resolution, degrees (0.12 gives ~3.7 M points per station).
+        stations: Scanner stations along the corridor.
+        georeference: Place the building at `GEOREFERENCE` (large coordinates).
+        preview_budget: Points of the review app's preview to compute and cache now (0: none), so the first
+            `asis serve` starts warm.
+        progress: Told of the scanning, writing and reading stages.
+
+    Returns:
+        The project in `folder`.
+    """
     folder = Path(folder)
+    with atomic.atomic_folder(folder) as work:
+        project = _write_example(work, seed, angular_step_deg, stations, georeference, progress)
+        project.record = project.record.model_copy(update={"name": folder.resolve().name})
+        save_project(project)
+        if preview_budget > 0:
+            cached_preview(project, project.load_scans(), preview_budget)
+    return open_project(folder)
+
+
+def _write_example(folder: Path, seed: int, angular_step_deg: float, stations: int, georeference: bool,
+                   progress: Progress | None) -> Project:
     layout = make_layout(seed, stations)
     shift = GEOREFERENCE if georeference else np.zeros(3)
     surfaces = build_surfaces(layout, seed)

@@ -16,8 +16,9 @@ import numpy as np
 
 from pipeline import atomic
 from pipeline.bim.check import CheckResult
+from pipeline.bim.design import Design
 from pipeline.bim.ifc import stable_guid
-from pipeline.models import Detection
+from pipeline.models import Detection, DetectionsFile
 
 _KINDS = (("missing", "Missing"), ("displaced", "Displaced"), ("extra", "Not in the design"))
 
@@ -43,6 +44,13 @@ def check_issues(result: CheckResult, centres: dict[str, Sequence[float]], proje
     return issues
 
 
+def element_centres(design: Design, detections: DetectionsFile) -> dict[str, np.ndarray]:
+    """World centres (3,) in metres of the designed elements by GlobalId and of the detections by id: where
+    `check_issues` points each topic's viewpoint."""
+    centres = {e.global_id: np.asarray(e.center, float) for e in design.components}
+    return centres | {d.id: np.asarray(d.center, float) for d in detections.detections}
+
+
 def detection_issues(detections: Sequence[Detection], project_name: str) -> list[Issue]:
     """One issue per surveyed element, selecting the GlobalId our IFC export gives it: for review elsewhere."""
     return [Issue(f"Surveyed {d.type} ({d.status})", f"Detection {d.id} on wall {d.wall}, score {d.score:.2f}, "
@@ -52,7 +60,21 @@ def detection_issues(detections: Sequence[Detection], project_name: str) -> list
 
 def write_bcf(path: Path, issues: Sequence[Issue], walls: Sequence[dict], *, version: str = "3.0",
               project_name: str = "asis survey") -> int:
-    """A BCF file with one topic per issue (viewpoint at it, its element selected, a snapshot); atomically."""
+    """Write a BCF file with one topic per issue (a viewpoint at it, its element selected, a snapshot).
+
+    Args:
+        path: The `.bcf` file, written atomically (nothing is left behind when it fails).
+        issues: From `check_issues` or `detection_issues`.
+        walls: Wall records (DESIGN.md §4.4) the snapshots draw the nearest of.
+        version: "2.1" or "3.0".
+        project_name: The BCF project's name.
+
+    Returns:
+        The number of topics written.
+
+    Raises:
+        WriteError: The file could not be written.
+    """
     if version == "2.1":
         from bcf.v2.bcfxml import BcfXml
         from bcf.v2.visinfo import VisualizationInfoHandler

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.bim.design import Design
-from pipeline.geometry import in_plane_distance
+from pipeline.geometry import in_plane, in_plane_distance
 from pipeline.models import Detection, DetectionsFile
 
 DISPLACED_FACTOR = 10.0
@@ -122,3 +122,51 @@ def _offsets(design_center: np.ndarray, det: Detection, walls: dict[str, dict]) 
     else:
         horizontal = float(np.linalg.norm(offset[:2]))
     return horizontal * 1000, float(offset[2]) * 1000
+
+
+def as_is_moves(result: CheckResult, design: Design, detections: DetectionsFile
+                ) -> tuple[list[tuple[str, np.ndarray]], list[Detection]]:
+    """What turns the design into the as-is model (`pipeline.bim.ifc.as_is_copy`).
+
+    Returns:
+        (GlobalId, offset) for every found or displaced element: the world offset (3,) in metres from its
+        designed centre to its detection, along the face of the detection's wall (a body's centre stands off
+        the face, a detection's lies on it); and the extra detections, to add as new elements.
+    """
+    by_id = {d.id: d for d in detections.detections}
+    designed = {e.global_id: e.center for e in design.components}
+    walls = {w["id"]: w for w in detections.walls}
+    moves = []
+    for row in result.found + result.displaced:
+        detection = by_id[row["detection"]]
+        offset = np.asarray(detection.center, float) - designed[row["global_id"]]
+        moves.append((row["global_id"], in_plane(offset, walls.get(detection.wall))))
+    return moves, [by_id[row["detection"]] for row in result.extra]
+
+
+def detection_colours(detections: DetectionsFile, backgrounds: dict[str, np.ndarray], pixel_size_m: float
+                      ) -> dict[str, tuple[int, int, int]]:
+    """The mean colour under each detection's box, for the colour retrieval of `check`.
+
+    Args:
+        detections: Detections with their wall frame position (`u`, `v`, `width`, `height` in metres).
+        backgrounds: Wall id → normalised orthoimage, RGB uint8 (H, W, 3), row 0 at the wall's top.
+        pixel_size_m: The orthoimages' pixel edge, metres.
+
+    Returns:
+        Detection id → mean (R, G, B) 0–255, for the detections whose box covers pixels of their wall.
+    """
+    colours = {}
+    for det in detections.detections:
+        image = backgrounds.get(det.wall)
+        if image is None:
+            continue
+        height = image.shape[0]
+        c0, c1 = int((det.u - det.width / 2) / pixel_size_m), int((det.u + det.width / 2) / pixel_size_m)
+        r0 = int(height - (det.v + det.height / 2) / pixel_size_m)
+        r1 = int(height - (det.v - det.height / 2) / pixel_size_m)
+        patch = image[max(r0, 0) : max(r1, 0), max(c0, 0) : max(c1, 0)]
+        if patch.size:
+            mean = patch.reshape(-1, 3).mean(axis=0)
+            colours[det.id] = (int(mean[0]), int(mean[1]), int(mean[2]))
+    return colours

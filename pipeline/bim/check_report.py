@@ -9,35 +9,34 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from pipeline import atomic
 from pipeline.bim.check import CheckResult
 from pipeline.bim.design import Design
 from pipeline.models import DetectionsFile
-from pipeline.report import BLUE, GREEN, RED, Mark, wall_picture
+from pipeline.report import BLUE, GREEN, RED, Mark, encode_png, wall_picture
 
 ORANGE = (0, 140, 255)
 
 
 def write_check_report(folder: Path, result: CheckResult, design: Design, detections: DetectionsFile,
                        backgrounds: dict[str, np.ndarray] | None = None, pixel_size_m: float = 0.005) -> None:
-    folder.mkdir(parents=True, exist_ok=True)
-    by_id = {d.id: d for d in detections.detections}
-    designed = {e.global_id: e for e in design.components}
-    marks = [Mark(by_id[r["detection"]].center, (by_id[r["detection"]].width, by_id[r["detection"]].height), GREEN,
-                  f"found {r['type']}") for r in result.found]
-    marks += [Mark(by_id[r["detection"]].center, (by_id[r["detection"]].width, by_id[r["detection"]].height),
-                   ORANGE, f"displaced {r['type']} {r['d1_mm']:+.0f}/{r['d2_mm']:+.0f} mm") for r in result.displaced]
-    marks += [Mark(r["center"], _size(designed[r["global_id"]]), BLUE, f"missing {r['type']}")
-              for r in result.missing]
-    marks += [Mark(r["center"], (by_id[r["detection"]].width, by_id[r["detection"]].height), RED,
-                   f"extra {r['type']}") for r in result.extra]
-    for wall in detections.walls:
-        picture = wall_picture(wall, marks, (backgrounds or {}).get(wall["id"]), pixel_size_m)
-        ok, png = cv2.imencode(".png", picture)
-        atomic.write_bytes(folder / f"{wall['id']}.png", png.tobytes())
+    """Write check.md, check.html and one picture per scanned wall into `folder`, all at once.
+
+    Args:
+        folder: The summary folder; built beside it and moved in when complete, so a failure (a full disk)
+            leaves it as it was. Other files in it are kept.
+        result: From `pipeline.bim.check.check`.
+        design: The design checked against.
+        detections: The detections file checked; its walls get a picture each.
+        backgrounds: Wall id → RGB uint8 orthoimage (H, W, 3) drawn under the marks.
+        pixel_size_m: The orthoimages' pixel edge, metres.
+
+    Raises:
+        WriteError: The summary could not be written.
+    """
+    marks = _marks(result, design, detections)
     counts = {k: len(getattr(result, k)) for k in ("found", "displaced", "missing", "extra")}
     lines = ["# Scan-vs-BIM check", "", f"Design: {design.schema}, {len(design.components)} components, "
              f"{len(design.walls)} walls.", "", "| found | displaced | missing | extra |", "|---|---|---|---|",
@@ -47,12 +46,33 @@ def write_check_report(folder: Path, result: CheckResult, design: Design, detect
             lines.append(f"- {key}: {row['type']} " + ", ".join(f"{k} {v}" for k, v in row.items() if k != "type"))
     lines += ["", *[f"- warning: {w}" for w in result.warnings + result.skipped], ""]
     lines += [f"![{w['id']}]({w['id']}.png)" for w in detections.walls]
-    atomic.write_text(folder / "check.md", "\n".join(lines) + "\n")
     body = "".join(f"<li>{html.escape(line[2:])}</li>" for line in lines if line.startswith("- "))
     figures = "".join(f'<figure><img src="{w["id"]}.png" style="max-width:100%"><figcaption>{w["id"]}'
                       "</figcaption></figure>" for w in detections.walls)
-    atomic.write_text(folder / "check.html", "<!doctype html><meta charset='utf-8'><title>Scan-vs-BIM</title>"
-                      f"<h1>Scan-vs-BIM check</h1><p>{counts}</p><ul>{body}</ul>{figures}\n")
+    with atomic.atomic_folder(folder) as work:
+        for wall in detections.walls:
+            picture = wall_picture(wall, marks, (backgrounds or {}).get(wall["id"]), pixel_size_m)
+            atomic.write_bytes(work / f"{wall['id']}.png", encode_png(picture))
+        atomic.write_text(work / "check.md", "\n".join(lines) + "\n")
+        atomic.write_text(work / "check.html", "<!doctype html><meta charset='utf-8'><title>Scan-vs-BIM</title>"
+                          f"<h1>Scan-vs-BIM check</h1><p>{counts}</p><ul>{body}</ul>{figures}\n")
+
+
+def _marks(result: CheckResult, design: Design, detections: DetectionsFile) -> list[Mark]:
+    by_id = {d.id: d for d in detections.detections}
+    designed = {e.global_id: e for e in design.components}
+
+    def detected(row: dict, colour: tuple[int, int, int], label: str) -> Mark:
+        det = by_id[row["detection"]]
+        return Mark(det.center, (det.width, det.height), colour, label)
+
+    marks = [detected(r, GREEN, f"found {r['type']}") for r in result.found]
+    marks += [detected(r, ORANGE, f"displaced {r['type']} {r['d1_mm']:+.0f}/{r['d2_mm']:+.0f} mm")
+              for r in result.displaced]
+    marks += [Mark(r["center"], _size(designed[r["global_id"]]), BLUE, f"missing {r['type']}")
+              for r in result.missing]
+    marks += [detected(r, RED, f"extra {r['type']}") for r in result.extra]
+    return marks
 
 
 def _size(element) -> tuple[float, float]:

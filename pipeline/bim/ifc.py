@@ -10,7 +10,9 @@ the same project again gives the same ids.
 
 from __future__ import annotations
 
+import io
 import uuid
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -67,6 +69,25 @@ def ifc_class_for(kind: str, library: Library, schema: str) -> tuple[str, str, s
 
 def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: Library, *, schema: str = "IFC4",
               project_name: str = "asis survey") -> ifcopenshell.file:
+    """An IFC model of the surveyed walls and components (see the module docstring for what each becomes).
+
+    Args:
+        walls: Wall records of a detections file (DESIGN.md §4.4): `id`, `origin` (3,) world metres of the
+            wall's bottom-left corner, unit vectors `u` (3,) along and `normal` (3,) out of the face, `width`
+            and `height` in metres. Each becomes an `IfcWall` 0.1 m thick behind its face.
+        detections: The components to export (whatever their review status), each on the wall `wall` of
+            `walls`, with `center` (3,) world metres on the face and `width`, `height` in metres.
+        library: Gives each detection type its IFC class, predefined type and depth (`size_mm[2]`).
+        schema: "IFC4" or "IFC4X3".
+        project_name: Names the IfcProject and seeds every GlobalId, so the same project exported twice
+            gives the same ids.
+
+    Returns:
+        The model, in metres, with one site, building and storey; write it with `write_ifc`.
+
+    Raises:
+        AsisError: `schema` is not one of `SCHEMAS`.
+    """
     if schema not in SCHEMAS:
         raise AsisError(f"unsupported IFC schema {schema!r}; use one of {', '.join(SCHEMAS)}")
     model = ifcopenshell.api.project.create_file(version=schema)
@@ -137,9 +158,26 @@ def _linked_ids(entity) -> list[str]:
 
 
 def write_ifc(path: Path, model: ifcopenshell.file) -> None:
-    """Write atomically: a reader never sees half a model."""
-    with atomic.atomic_path(path) as temporary:
-        model.write(str(temporary))
+    """Write `model` to `path` (`.ifc`, or `.ifczip` zipped) atomically: a reader never sees half a model.
+
+    The model is serialised in memory and written by `pipeline.atomic`, not by IfcOpenShell, whose writer
+    reports a full disk as "An unknown error occurred" and leaves its `.tmp` behind.
+
+    Args:
+        path: The IFC file to write; its folder is created if missing.
+        model: The model, e.g. from `build_ifc`.
+
+    Raises:
+        WriteError: The file could not be written (full disk, read-only, permission); nothing is left behind.
+    """
+    path = Path(path)
+    data = model.to_string().encode("utf-8")
+    if path.suffix.lower() == ".ifczip":
+        buffer = io.BytesIO()
+        with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+            archive.writestr(path.with_suffix(".ifc").name, data)
+        data = buffer.getvalue()
+    atomic.write_bytes(path, data)
 
 
 def _spatial(model: ifcopenshell.file, ifc_class: str, name: str, project_name: str):

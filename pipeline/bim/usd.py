@@ -8,7 +8,6 @@ A decimated point cloud may be added as `UsdGeom.Points` with display colours.
 
 from __future__ import annotations
 
-import shutil
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -19,7 +18,9 @@ from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSemantics, UsdShade, UsdUtils, Usd
 
 from pipeline import atomic
 from pipeline.bim.ifc import ifc_class_for, stable_guid
+from pipeline.decimate import voxel_preview
 from pipeline.errors import AsisError
+from pipeline.io import Scan
 from pipeline.library import Library
 from pipeline.models import Detection
 
@@ -29,25 +30,86 @@ SUFFIXES = (".usda", ".usdc", ".usdz")
 def write_usd(path: Path, walls: Sequence[dict], detections: Sequence[Detection], library: Library, *,
               textures: dict[str, np.ndarray] | None = None, points: tuple[np.ndarray, np.ndarray] | None = None,
               project_name: str = "asis survey") -> None:
-    """Write the stage atomically; textures (RGB uint8 per wall id) travel beside the file or inside a .usdz."""
+    """Write a USD stage of the surveyed walls and components, atomically.
+
+    Args:
+        path: `.usda`, `.usdc` or `.usdz`. A `.usdz` packs the textures inside; otherwise they go to
+            `textures/<wall id>.png` beside the file.
+        walls: Wall records of a detections file (DESIGN.md §4.4), world metres.
+        detections: The components to write, each on its wall of `walls`.
+        library: Gives each type its depth and IFC class.
+        textures: Wall id → RGB uint8 image (H, W, 3) spanning the wall, drawn on its quad.
+        points: World metres (N, 3) and RGB uint8 (N, 3) of a point cloud to add, e.g. `point_sample`.
+        project_name: Seeds the GlobalIds, the same as the IFC export's.
+
+    Raises:
+        AsisError: `path` has another suffix, or USD could not build the stage.
+        WriteError: An output could not be written; no new file is left behind.
+    """
     path = Path(path)
     if path.suffix.lower() not in SUFFIXES:
         raise AsisError(f"{path.name}: USD output must end in {', '.join(SUFFIXES)}")
-    with tempfile.TemporaryDirectory(dir=path.parent if path.parent.exists() else None) as work:
+    # built on the system's temporary disk: USD reports a full disk only as text, so the bytes reach the
+    # output through pipeline.atomic, which names the cause
+    with tempfile.TemporaryDirectory(prefix="asis-usd-") as work:
         folder = Path(work)
         layer = folder / (path.stem + (".usdc" if path.suffix.lower() == ".usdz" else path.suffix.lower()))
-        stage = _build(layer, walls, detections, library, textures or {}, points, project_name, folder)
-        stage.GetRootLayer().Save()
-        if path.suffix.lower() == ".usdz":
-            packaged = folder / path.name
-            if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(layer)), str(packaged)):
-                raise AsisError(f"{path.name}: USDZ packaging failed")
-            atomic.write_bytes(path, packaged.read_bytes())
-            return
-        for texture in folder.glob("textures/*.png"):
-            (path.parent / "textures").mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(texture, path.parent / "textures" / texture.name)
+        try:
+            stage = _build(layer, walls, detections, library, textures or {}, points, project_name, folder)
+            stage.GetRootLayer().Save()
+            if path.suffix.lower() == ".usdz":
+                packaged = folder / path.name
+                if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(layer)), str(packaged)):
+                    raise AsisError(f"{path.name}: USDZ packaging failed")
+                layer = packaged
+        except Tf.ErrorException as error:
+            raise AsisError(f"{path.name}: USD could not build the stage in {folder.parent}: "
+                            f"{_last_line(error)}") from None
+        extras = [] if path.suffix.lower() == ".usdz" else sorted(folder.glob("textures/*.png"))
+        _place(path, layer, extras)
+
+
+def point_sample(scans: Sequence[Scan], offset: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """About `count` points of `scans`, one per voxel so the density is even (`pipeline.decimate`).
+
+    Args:
+        scans: Scans in the project's local frame.
+        offset: (3,) metres, world = local + offset.
+        count: How many points at most.
+
+    Returns:
+        World metres (n, 3) float64 and RGB (n, 3) uint8, n ≤ `count`.
+    """
+    preview = voxel_preview(list(scans), max(int(count), 1))
+    xyz = [np.asarray(s.xyz[k], np.float64) + offset for s, k in zip(scans, preview.indices)]
+    rgb = [np.asarray(s.rgb[k]) for s, k in zip(scans, preview.indices)]
+    return np.concatenate(xyz or [np.zeros((0, 3))]), np.concatenate(rgb or [np.zeros((0, 3), np.uint8)])
+
+
+def _place(path: Path, layer: Path, textures: Sequence[Path]) -> None:
+    """Write the textures beside `path`, then the layer; a failure removes the files this call created."""
+    created: list[Path] = []
+    try:
+        for texture in textures:
+            target = path.parent / "textures" / texture.name
+            if not target.parent.exists():
+                created.append(target.parent)
+            if not target.exists():
+                created.append(target)
+            atomic.write_bytes(target, texture.read_bytes())
         atomic.write_bytes(path, layer.read_bytes())
+    except BaseException:
+        for made in reversed(created):  # files before the folder holding them
+            if made.is_dir():
+                made.rmdir()
+            else:
+                made.unlink(missing_ok=True)
+        raise
+
+
+def _last_line(error: Exception) -> str:
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    return lines[-1] if lines else type(error).__name__
 
 
 def validation_errors(path: Path) -> list[str]:
