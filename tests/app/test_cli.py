@@ -282,3 +282,9 @@ WALL = {"id": "A", "origin": [0, 0, 0], "u": [1, 0, 0], "v": [0, 0, 1], "normal"
 DETECTION = {"id": "d-1", "type": "socket_2gang", "wall": "A", "center": [1, 0, 0.3], "u": 1, "v": 0.3,
              "width": 0.157, "height": 0.086, "score": 0.8, "rho_depth": 0.8, "rho_colour": None, "alpha": 0.5,
              "source": "depth", "status": "confirmed"}
+
+
+def test_several_designs_are_refused_for_now(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check", "--design", "A.ifc", "--design", "B.ifc", "--detections", "d.json", "--out", "r.json"]) == 2
+    assert capsys.readouterr().err == ("asis: several --design files (a federated design) are not supported yet: "
+                                       "give one\n")
