@@ -1,6 +1,8 @@
 """The `asis` command line. The only place (with the server) that turns `AsisError` into text and exit codes.
 
-Exit codes: 0 success, 2 a user error (bad file, bad option) with one line on stderr, 130 cancelled (Ctrl-C).
+Exit codes: 0 success; 2 a user error (bad file, bad option, an unreadable input, an output that cannot be
+written) with one `asis: …` line on stderr; 1 an internal error (a bug): one `asis: internal error` line, then
+the traceback to report; 130 cancelled (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -466,11 +468,14 @@ def _export(args: argparse.Namespace) -> int:
         source, name = args.detections, args.detections.stem
     document = read_json_model(source, DetectionsFile, "detections file")
     current = document.detections  # type: ignore[attr-defined]
-    if project is not None and (project.folder / "review.sqlite").is_file():
+    journal = None if project is None else project.folder / "review.sqlite"
+    if journal is not None and journal.exists() and not journal.is_file():
+        raise AsisError(f"{journal}: not a review journal (not a file); the reviewed states cannot be read")
+    if journal is not None and journal.is_file():
         from app.review import Review
         from app.store import ReviewStore
 
-        current = Review(ReviewStore(project.folder / "review.sqlite"), current,
+        current = Review(ReviewStore(journal), current,
                          document.walls).elements()  # type: ignore[attr-defined]
     statuses = ("confirmed", "proposed") if args.all else ("confirmed",)
     chosen = [d for d in current if d.status in statuses]

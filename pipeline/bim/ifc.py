@@ -238,7 +238,18 @@ def add_into(design: Path, out: Path, walls: Sequence[dict], detections: Sequenc
     """Write a copy of `design` with the detections added as as-is elements, in its storeys and units.
 
     Each element goes to the storey whose elevation is the highest below it, is connected to the design wall
-    whose bounding box it touches, and joins the AS_IS_SURVEY group. Returns the number of elements added.
+    whose bounding box it touches, and joins the AS_IS_SURVEY group.
+
+    Args:
+        design: The as-designed IFC to copy (read, never written).
+        out: The IFC file to write, atomically (see `write_ifc`).
+        walls: Wall records (DESIGN.md §4.4) giving each detection its face frame.
+        detections: The components to add, world metres.
+        library: Gives each type its IFC class and depth.
+        project_name: Seeds the new elements' GlobalIds.
+
+    Returns:
+        The number of elements added.
     """
     from pipeline.bim.design import open_model
 
@@ -250,8 +261,18 @@ def add_into(design: Path, out: Path, walls: Sequence[dict], detections: Sequenc
 
 def as_is_copy(design: Path, out: Path, moves: Sequence[tuple[str, np.ndarray]], walls: Sequence[dict],
                extra: Sequence[Detection], library: Library, *, project_name: str = "asis survey") -> None:
-    """A copy of `design` with each (GlobalId, world offset in metres) element moved by its offset to where it
-    was measured, and the `extra` detections added as new elements."""
+    """Write a copy of `design` with its elements moved to where they were measured, and extras added.
+
+    Args:
+        design: The as-designed IFC to copy (read, never written).
+        out: The IFC file to write, atomically (see `write_ifc`).
+        moves: (GlobalId, world offset (3,) in metres) per element to move, from
+            `pipeline.bim.check.as_is_moves`.
+        walls: Wall records (DESIGN.md §4.4) giving the extra detections their face frame.
+        extra: Detections the design lacks, added as new elements as `add_into` does.
+        library: Gives each type its IFC class and depth.
+        project_name: Seeds the new elements' GlobalIds.
+    """
     from pipeline.bim.design import open_model
 
     model = open_model(design)

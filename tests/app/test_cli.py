@@ -288,3 +288,17 @@ def test_several_designs_are_refused_for_now(tmp_path: Path, capsys: pytest.Capt
     assert main(["check", "--design", "A.ifc", "--design", "B.ifc", "--detections", "d.json", "--out", "r.json"]) == 2
     assert capsys.readouterr().err == ("asis: several --design files (a federated design) are not supported yet: "
                                        "give one\n")
+
+
+def test_export_refuses_a_journal_that_is_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    project = tmp_path / "proj"
+    assert main(["init", str(project), "--scan", str(_scan(tmp_path / "s.ply"))]) == 0
+    (project / "detections.json").write_text(json.dumps({"walls": [WALL], "detections": [DETECTION]}))
+    (project / "review.sqlite").mkdir()
+    capsys.readouterr()
+    assert main(["export", str(project), "--ifc", str(tmp_path / "out.ifc")]) == 2
+    assert capsys.readouterr().err == (f"asis: {project / 'review.sqlite'}: not a review journal (not a file); "
+                                       "the reviewed states cannot be read\n")
+    assert not (tmp_path / "out.ifc").exists()
