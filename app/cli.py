@@ -536,7 +536,8 @@ def _check(args: argparse.Namespace) -> int:
     detections = read_json_model(args.detections, DetectionsFile, "detections file")
     library = load_library(args.library)
     design = read_design(design_path, library)
-    backgrounds, pixel_size, colours = {}, 0.005, None
+    backgrounds: dict[str, np.ndarray] = {}
+    pixel_size, colours = 0.005, None
     if args.project is not None or args.report is not None:
         backgrounds, pixel_size = report_backgrounds(args.project or args.detections.resolve().parent)
     if args.project is not None:

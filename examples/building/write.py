@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -129,9 +130,9 @@ def write_library(folder: Path, models: tuple[ComponentModel, ...]) -> None:
     """An object library (DESIGN.md §4.3) rendered from the same models the scene was scanned from."""
     entries = []
     for model in models:
-        entry = {"name": model.name, "ifc_class": model.ifc_class, "predefined_type": model.predefined_type,
-                 "size_mm": list(model.size_mm), "mm_per_px": TEMPLATE_MM_PER_PX,
-                 "colour": f"{model.name}_colour.png"}
+        entry: dict[str, Any] = {
+            "name": model.name, "ifc_class": model.ifc_class, "predefined_type": model.predefined_type,
+            "size_mm": list(model.size_mm), "mm_per_px": TEMPLATE_MM_PER_PX, "colour": f"{model.name}_colour.png"}
         colour = _area_rendered(model.colour, model.size_mm)
         ok, png = cv2.imencode(".png", cv2.cvtColor(colour, cv2.COLOR_RGB2BGR))
         assert ok

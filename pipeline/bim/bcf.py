@@ -76,19 +76,17 @@ def write_bcf(path: Path, issues: Sequence[Issue], walls: Sequence[dict], *, ver
         WriteError: The file could not be written.
     """
     if version == "2.1":
-        from bcf.v2.bcfxml import BcfXml
-        from bcf.v2.visinfo import VisualizationInfoHandler
+        from bcf.v2 import bcfxml, visinfo
     else:
-        from bcf.v3.bcfxml import BcfXml
-        from bcf.v3.visinfo import VisualizationInfoHandler
-    bcf = BcfXml.create_new(project_name)
+        from bcf.v3 import bcfxml, visinfo  # type: ignore[no-redef]  # the same API, one version up
+    bcf = bcfxml.BcfXml.create_new(project_name)
     for issue in issues:
         topic = bcf.add_topic(issue.title, issue.description, "asis", "Issue", "Open")
-        viewpoint = VisualizationInfoHandler.create_from_point_and_guids(issue.centre, issue.guid)
+        viewpoint = visinfo.VisualizationInfoHandler.create_from_point_and_guids(issue.centre, issue.guid)
         viewpoint.snapshot = _snapshot(issue.centre, walls, issue.title)
         topic.add_visinfo_handler(viewpoint, snapshot_filename=f"{viewpoint.guid}.png")
     with atomic.atomic_path(path) as temporary:
-        bcf.save(str(temporary))
+        bcf.save(temporary)
     return len(issues)
 
 

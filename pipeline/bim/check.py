@@ -53,11 +53,12 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
             if det.type != element.type or not _same_size(element, det) or not _same_colour(
                     element, (colours or {}).get(det.id)):
                 continue
-            distance = in_plane_distance(det.center, element.center, walls.get(det.wall))
+            distance = in_plane_distance(np.asarray(det.center), element.center, walls.get(det.wall))
             if distance <= reach:
                 pairs.append((distance, i, j))
     used_design, used_detection = set(), set()
-    found, displaced = [], []
+    found: list[dict] = []
+    displaced: list[dict] = []
     for distance, i, j in sorted(pairs):
         if i in used_design or j in used_detection:
             continue

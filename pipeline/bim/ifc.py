@@ -13,8 +13,9 @@ from __future__ import annotations
 import io
 import uuid
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any, Literal, get_args
 
 import ifcopenshell
 import ifcopenshell.api.aggregate
@@ -41,7 +42,8 @@ from pipeline.models import Detection
 SURVEY_PSET = "ASIS_Survey"
 SURVEY_GROUP = "AS_IS_SURVEY"
 WALL_THICKNESS_M = 0.1
-SCHEMAS = ("IFC4", "IFC4X3")
+Schema = Literal["IFC4", "IFC4X3"]
+SCHEMAS: tuple[Schema, ...] = get_args(Schema)
 _USERDEFINED_NAMES = {"IfcFireSuppressionTerminal": "FIREEXTINGUISHER", "IfcSign": "SAFETYSIGN"}
 _NAMESPACE = uuid.UUID("5f0c5a4e-8f0b-4b7e-9b4a-6173697301aa")
 
@@ -67,8 +69,8 @@ def ifc_class_for(kind: str, library: Library, schema: str) -> tuple[str, str, s
     return ifc_class, predefined, object_type
 
 
-def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: Library, *, schema: str = "IFC4",
-              project_name: str = "asis survey") -> ifcopenshell.file:
+def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: Library, *,
+              schema: Schema = "IFC4", project_name: str = "asis survey") -> ifcopenshell.file:
     """An IFC model of the surveyed walls and components (see the module docstring for what each becomes).
 
     Args:
@@ -193,11 +195,13 @@ def _frame(origin: np.ndarray, x_axis: np.ndarray, y_axis: np.ndarray) -> np.nda
     return matrix
 
 
-def _component(model, body, detection: Detection, walls: Sequence[dict], ifc_walls: dict, library: Library,
-               schema: str, project_name: str):
+def _component(model, body, detection: Detection, walls: Sequence[dict],
+               ifc_walls: dict[str, Any] | Callable[[Detection], Any], library: Library, schema: str,
+               project_name: str):
     ifc_class, predefined, object_type = ifc_class_for(detection.type, library, schema)
     declaration = ifcopenshell.ifcopenshell_wrapper.schema_by_name(schema).declaration_by_name(ifc_class)
-    has_predefined = "PredefinedType" in [a.name() for a in declaration.all_attributes()]
+    entity = declaration.as_entity()
+    has_predefined = entity is not None and "PredefinedType" in [a.name() for a in entity.all_attributes()]
     element = ifcopenshell.api.root.create_entity(model, ifc_class=ifc_class, name=detection.type,
                                                   predefined_type=predefined if has_predefined else None)
     element.GlobalId = stable_guid(project_name, "element", detection.id)
