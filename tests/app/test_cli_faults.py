@@ -140,3 +140,23 @@ def test_a_non_utf8_output_name_prints(tmp_path: Path, capsys: pytest.CaptureFix
         capsys.readouterr()
         assert main(["export", "--detections", str(detections), "--ifc", str(out)]) == 2
         assert capsys.readouterr().err == f"asis: {disk}/caf\\xe9.ifc: cannot write: {READ_ONLY}\n"
+
+
+def test_review_export_on_a_read_only_disk(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from tests.app.test_cli import _scan
+
+    project = tmp_path / "proj"
+    assert main(["init", str(project), "--scan", str(_scan(tmp_path / "s.ply"))]) == 0
+    (project / "detections.json").write_text(json.dumps({"walls": [WALL], "detections": [DETECTION]}))
+    with tmpfs(tmp_path / "disk", read_only=True) as disk:
+        _fails_with_one_line(capsys, ["review", "export", str(project), "--out", str(disk / "r.json")],
+                             disk / "r.json", READ_ONLY)
+
+
+def test_wall_sheets_on_a_full_disk(small_example, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with tmpfs(tmp_path / "disk", size_kb=256) as disk:
+        capsys.readouterr()
+        assert main(["walls", str(small_example.folder), "--preview", str(disk / "sheets")]) == 2
+        error = capsys.readouterr().err.splitlines()[-1]  # after the progress lines
+        assert error.startswith(f"asis: {disk / 'sheets'}/W") and error.endswith(f".png: cannot write: {FULL}")
+        assert contents(disk) == []
