@@ -146,7 +146,17 @@ class Mark:
 
 def wall_picture(wall: dict, marks: Sequence[Mark], background: np.ndarray | None, pixel_size_m: float
                  ) -> np.ndarray:
-    """The wall (its orthoimage, or grey) with each mark near its plane outlined and labelled."""
+    """The wall (its orthoimage, or grey) with each mark near its plane outlined and labelled.
+
+    Args:
+        wall: A wall record (DESIGN.md §4.4): `origin` (3,), `u` (3,), `normal` (3,), `width`, `height`, metres.
+        marks: What to outline; marks more than 0.35 m off the plane or beyond its ends are on other walls.
+        background: RGB uint8 (H, W, 3) orthoimage spanning the wall, row 0 at its top; None draws grey.
+        pixel_size_m: The picture's pixel edge, metres (the orthoimage's, when one is given).
+
+    Returns:
+        The picture, BGR uint8 (H, W, 3), for `cv2.imencode`.
+    """
     if background is not None:
         canvas = cv2.cvtColor(background, cv2.COLOR_RGB2BGR).copy()
     else:

@@ -34,7 +34,17 @@ class Issue:
 
 
 def check_issues(result: CheckResult, centres: dict[str, Sequence[float]], project_name: str) -> list[Issue]:
-    """One issue per missing, displaced or extra element; `centres` maps GlobalIds and detection ids."""
+    """One issue per missing, displaced or extra element of a check.
+
+    Args:
+        result: From `pipeline.bim.check.check`.
+        centres: GlobalId or detection id → world centre (3,) in metres (`element_centres`), for the rows
+            that carry no `center` of their own.
+        project_name: Seeds the GlobalId an extra element gets in our IFC export, which its topic selects.
+
+    Returns:
+        The issues, missing first, then displaced, then extra.
+    """
     issues = []
     for key, label in _KINDS:
         for row in getattr(result, key):
