@@ -285,7 +285,10 @@ def _init(args: argparse.Namespace) -> int:
                                        progress=_terminal_progress())
     _end_progress()
     _report_skipped(scan_set)
-    cached_preview(project, project.load_scans(), DEFAULT_POINT_BUDGET)  # the first `asis serve` starts warm
+    try:
+        cached_preview(project, project.load_scans(), DEFAULT_POINT_BUDGET)  # the first `asis serve` starts warm
+    except atomic.WriteError as error:  # only a cache: the project itself is complete
+        _complain(f"warning: the review preview was not cached ({error}); `asis serve` will compute it")
     out.print(f"created {args.project} with {len(project.record.scans)} scans", markup=False)
     _print_project(project)
     return 2 if scan_set.skipped else 0

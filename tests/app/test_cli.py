@@ -302,3 +302,18 @@ def test_export_refuses_a_journal_that_is_a_folder(tmp_path: Path, capsys: pytes
     assert capsys.readouterr().err == (f"asis: {project / 'review.sqlite'}: not a review journal (not a file); "
                                        "the reviewed states cannot be read\n")
     assert not (tmp_path / "out.ifc").exists()
+
+
+def test_init_completes_when_only_the_preview_cache_cannot_be_written(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    from pipeline.atomic import WriteError
+
+    def full(project: object, scans: object, budget: int) -> None:
+        raise WriteError(tmp_path / "proj" / "cache" / "preview" / "k.npz", OSError(28, "No space left on device"))
+
+    monkeypatch.setattr("app.cli.cached_preview", full)
+    assert main(["init", str(tmp_path / "proj"), "--scan", str(_scan(tmp_path / "s.ply"))]) == 0
+    assert capsys.readouterr().err.splitlines()[-1] == (
+        f"asis: warning: the review preview was not cached ({tmp_path}/proj/cache/preview/k.npz: cannot write: "
+        "no space left on device); `asis serve` will compute it")
+    assert main(["info", str(tmp_path / "proj")]) == 0
