@@ -121,8 +121,8 @@ def _temporary_folder(path: Path) -> Path:
 def _move_into(work: Path, path: Path) -> None:
     if not path.exists() or (path.is_dir() and not any(path.iterdir())):  # rename(2) replaces an empty folder
         for entry in work.rglob("*"):
-            if entry.is_file() and not entry.is_symlink():
-                _fsync(entry)
+            if not entry.is_symlink():
+                _fsync(entry)  # files and the folders naming them
         os.replace(work, path)
         return
     if not path.is_dir():
