@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import pickle
 import stat
 from collections.abc import Iterator
 from pathlib import Path
@@ -76,6 +77,7 @@ def test_full_disk_names_the_file_and_the_cause(tmp_path: Path) -> None:
             atomic.write_bytes(disk / "old.bin", b"x" * 100_000)
         assert str(caught.value) == f"{disk / 'old.bin'}: cannot write: no space left on device"
         assert caught.value.errno == 28 and isinstance(caught.value, OSError)
+        assert str(pickle.loads(pickle.dumps(caught.value))) == str(caught.value)  # crosses to a worker
         assert (disk / "old.bin").read_bytes() == b"old" and contents(disk) == ["old.bin"]
 
 
