@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -160,3 +162,35 @@ def test_wall_sheets_on_a_full_disk(small_example, tmp_path: Path, capsys: pytes
         error = capsys.readouterr().err.splitlines()[-1]  # after the progress lines
         assert error.startswith(f"asis: {disk / 'sheets'}/W") and error.endswith(f".png: cannot write: {FULL}")
         assert contents(disk) == []
+
+
+def _without_root_override(arguments: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    """Run the CLI as root without CAP_DAC_OVERRIDE, so file permissions bind it (chmod is no test as root)."""
+    import shutil
+
+    setpriv = shutil.which("setpriv")
+    if setpriv is None or os.geteuid() != 0:
+        reason = "permission faults need root and setpriv (util-linux) to drop CAP_DAC_OVERRIDE"
+        if os.environ.get("CI") == "true":
+            pytest.fail(reason)
+        pytest.skip(reason)
+    root = Path(__file__).resolve().parents[2]
+    return subprocess.run([setpriv, "--bounding-set", "-dac_override,-dac_read_search", sys.executable, "-m",
+                           "app.cli", *arguments], cwd=cwd, capture_output=True, text=True, check=False,
+                          env=os.environ | {"PYTHONPATH": str(root)})
+
+
+def test_permission_denied_output_and_input(tmp_path: Path) -> None:
+    detections = _detections_file(tmp_path)
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    done = _without_root_override(["export", "--detections", str(detections), "--ifc", str(locked / "o.ifc")],
+                                  tmp_path)
+    assert (done.returncode, done.stderr) == (2, f"asis: {locked / 'o.ifc'}: cannot write: permission denied\n")
+    assert list(locked.iterdir()) == []
+    detections.chmod(0o000)
+    done = _without_root_override(["export", "--detections", str(detections), "--ifc", str(tmp_path / "o.ifc")],
+                                  tmp_path)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1
+    assert done.stderr.startswith(f"asis: {detections}") and "permission denied" in done.stderr
