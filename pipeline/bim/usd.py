@@ -8,6 +8,7 @@ A decimated point cloud may be added as `UsdGeom.Points` with display colours.
 
 from __future__ import annotations
 
+import contextlib
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,6 +24,7 @@ from pipeline.errors import AsisError
 from pipeline.io import Scan
 from pipeline.library import Library
 from pipeline.models import Detection
+from pipeline.report import encode_png
 
 SUFFIXES = (".usda", ".usdc", ".usdz")
 
@@ -100,10 +102,11 @@ def _place(path: Path, layer: Path, textures: Sequence[Path]) -> None:
         atomic.write_bytes(path, layer.read_bytes())
     except BaseException:
         for made in reversed(created):  # files before the folder holding them
-            if made.is_dir():
-                made.rmdir()
-            else:
-                made.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):  # keep the first error, the one to report
+                if made.is_dir():
+                    made.rmdir()
+                else:
+                    made.unlink()
         raise
 
 
@@ -167,7 +170,7 @@ def _wall(stage: Usd.Stage, wall: dict, texture: np.ndarray | None, folder: Path
     if texture is not None:
         relative = f"textures/{_name(wall['id'])}.png"
         (folder / "textures").mkdir(exist_ok=True)
-        cv2.imwrite(str(folder / relative), cv2.cvtColor(texture, cv2.COLOR_RGB2BGR))
+        (folder / relative).write_bytes(encode_png(cv2.cvtColor(texture, cv2.COLOR_RGB2BGR)))  # imwrite hides errors
         reader = UsdShade.Shader.Define(stage, f"{material.GetPath()}/st_reader")
         reader.CreateIdAttr("UsdPrimvarReader_float2")
         reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
