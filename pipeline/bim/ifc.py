@@ -10,9 +10,12 @@ the same project again gives the same ids.
 
 from __future__ import annotations
 
+import io
 import uuid
-from collections.abc import Sequence
+import zipfile
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any, Literal, get_args
 
 import ifcopenshell
 import ifcopenshell.api.aggregate
@@ -39,7 +42,8 @@ from pipeline.models import Detection
 SURVEY_PSET = "ASIS_Survey"
 SURVEY_GROUP = "AS_IS_SURVEY"
 WALL_THICKNESS_M = 0.1
-SCHEMAS = ("IFC4", "IFC4X3")
+Schema = Literal["IFC4", "IFC4X3"]
+SCHEMAS: tuple[Schema, ...] = get_args(Schema)
 _USERDEFINED_NAMES = {"IfcFireSuppressionTerminal": "FIREEXTINGUISHER", "IfcSign": "SAFETYSIGN"}
 _NAMESPACE = uuid.UUID("5f0c5a4e-8f0b-4b7e-9b4a-6173697301aa")
 
@@ -65,8 +69,27 @@ def ifc_class_for(kind: str, library: Library, schema: str) -> tuple[str, str, s
     return ifc_class, predefined, object_type
 
 
-def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: Library, *, schema: str = "IFC4",
-              project_name: str = "asis survey") -> ifcopenshell.file:
+def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: Library, *,
+              schema: Schema = "IFC4", project_name: str = "asis survey") -> ifcopenshell.file:
+    """An IFC model of the surveyed walls and components (see the module docstring for what each becomes).
+
+    Args:
+        walls: Wall records of a detections file (DESIGN.md §4.4): `id`, `origin` (3,) world metres of the
+            wall's bottom-left corner, unit vectors `u` (3,) along and `normal` (3,) out of the face, `width`
+            and `height` in metres. Each becomes an `IfcWall` 0.1 m thick behind its face.
+        detections: The components to export (whatever their review status), each on the wall `wall` of
+            `walls`, with `center` (3,) world metres on the face and `width`, `height` in metres.
+        library: Gives each detection type its IFC class, predefined type and depth (`size_mm[2]`).
+        schema: "IFC4" or "IFC4X3".
+        project_name: Names the IfcProject and seeds every GlobalId, so the same project exported twice
+            gives the same ids.
+
+    Returns:
+        The model, in metres, with one site, building and storey; write it with `write_ifc`.
+
+    Raises:
+        AsisError: `schema` is not one of `SCHEMAS`.
+    """
     if schema not in SCHEMAS:
         raise AsisError(f"unsupported IFC schema {schema!r}; use one of {', '.join(SCHEMAS)}")
     model = ifcopenshell.api.project.create_file(version=schema)
@@ -137,9 +160,26 @@ def _linked_ids(entity) -> list[str]:
 
 
 def write_ifc(path: Path, model: ifcopenshell.file) -> None:
-    """Write atomically: a reader never sees half a model."""
-    with atomic.atomic_path(path) as temporary:
-        model.write(str(temporary))
+    """Write `model` to `path` (`.ifc`, or `.ifczip` zipped) atomically: a reader never sees half a model.
+
+    The model is serialised in memory and written by `pipeline.atomic`, not by IfcOpenShell, whose writer
+    reports a full disk as "An unknown error occurred" and leaves its `.tmp` behind.
+
+    Args:
+        path: The IFC file to write; its folder is created if missing.
+        model: The model, e.g. from `build_ifc`.
+
+    Raises:
+        WriteError: The file could not be written (full disk, read-only, permission); nothing is left behind.
+    """
+    path = Path(path)
+    data = model.to_string().encode("utf-8")
+    if path.suffix.lower() == ".ifczip":
+        buffer = io.BytesIO()
+        with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+            archive.writestr(path.with_suffix(".ifc").name, data)
+        data = buffer.getvalue()
+    atomic.write_bytes(path, data)
 
 
 def _spatial(model: ifcopenshell.file, ifc_class: str, name: str, project_name: str):
@@ -155,11 +195,13 @@ def _frame(origin: np.ndarray, x_axis: np.ndarray, y_axis: np.ndarray) -> np.nda
     return matrix
 
 
-def _component(model, body, detection: Detection, walls: Sequence[dict], ifc_walls: dict, library: Library,
-               schema: str, project_name: str):
+def _component(model, body, detection: Detection, walls: Sequence[dict],
+               ifc_walls: dict[str, Any] | Callable[[Detection], Any], library: Library, schema: str,
+               project_name: str):
     ifc_class, predefined, object_type = ifc_class_for(detection.type, library, schema)
     declaration = ifcopenshell.ifcopenshell_wrapper.schema_by_name(schema).declaration_by_name(ifc_class)
-    has_predefined = "PredefinedType" in [a.name() for a in declaration.all_attributes()]
+    entity = declaration.as_entity()
+    has_predefined = entity is not None and "PredefinedType" in [a.name() for a in entity.all_attributes()]
     element = ifcopenshell.api.root.create_entity(model, ifc_class=ifc_class, name=detection.type,
                                                   predefined_type=predefined if has_predefined else None)
     element.GlobalId = stable_guid(project_name, "element", detection.id)
@@ -200,7 +242,18 @@ def add_into(design: Path, out: Path, walls: Sequence[dict], detections: Sequenc
     """Write a copy of `design` with the detections added as as-is elements, in its storeys and units.
 
     Each element goes to the storey whose elevation is the highest below it, is connected to the design wall
-    whose bounding box it touches, and joins the AS_IS_SURVEY group. Returns the number of elements added.
+    whose bounding box it touches, and joins the AS_IS_SURVEY group.
+
+    Args:
+        design: The as-designed IFC to copy (read, never written).
+        out: The IFC file to write, atomically (see `write_ifc`).
+        walls: Wall records (DESIGN.md §4.4) giving each detection its face frame.
+        detections: The components to add, world metres.
+        library: Gives each type its IFC class and depth.
+        project_name: Seeds the new elements' GlobalIds.
+
+    Returns:
+        The number of elements added.
     """
     from pipeline.bim.design import open_model
 
@@ -212,8 +265,18 @@ def add_into(design: Path, out: Path, walls: Sequence[dict], detections: Sequenc
 
 def as_is_copy(design: Path, out: Path, moves: Sequence[tuple[str, np.ndarray]], walls: Sequence[dict],
                extra: Sequence[Detection], library: Library, *, project_name: str = "asis survey") -> None:
-    """A copy of `design` with each (GlobalId, world offset in metres) element moved by its offset to where it
-    was measured, and the `extra` detections added as new elements."""
+    """Write a copy of `design` with its elements moved to where they were measured, and extras added.
+
+    Args:
+        design: The as-designed IFC to copy (read, never written).
+        out: The IFC file to write, atomically (see `write_ifc`).
+        moves: (GlobalId, world offset (3,) in metres) per element to move, from
+            `pipeline.bim.check.as_is_moves`.
+        walls: Wall records (DESIGN.md §4.4) giving the extra detections their face frame.
+        extra: Detections the design lacks, added as new elements as `add_into` does.
+        library: Gives each type its IFC class and depth.
+        project_name: Seeds the new elements' GlobalIds.
+    """
     from pipeline.bim.design import open_model
 
     model = open_model(design)
