@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import time
 import traceback
@@ -256,6 +257,16 @@ def _serve_options(command: argparse.ArgumentParser) -> None:
     command.add_argument("--port", type=int, default=8080)
     command.add_argument("--point-budget", type=int, default=DEFAULT_POINT_BUDGET,
                          help="points sent to the browser for the scan preview")
+    command.add_argument("--allow-origin", nargs="+", action="extend", default=[], metavar="ORIGIN", type=_origin,
+                         help="web origins besides the server's own that may connect, e.g. the address of an "
+                              "authenticating reverse proxy (https://review.example.org)")
+
+
+def _origin(value: str) -> str:
+    """A web origin as a browser sends it: scheme, host and optional port, nothing else."""
+    if not re.fullmatch(r"https?://[A-Za-z0-9.\-\[\]:]+", value):
+        raise argparse.ArgumentTypeError(f"{value!r} is not an origin like https://review.example.org[:PORT]")
+    return value
 
 
 def _terminal_progress() -> Progress:
@@ -641,7 +652,8 @@ def _run_server(project: Project, args: argparse.Namespace) -> int:
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         _complain(f"warning: serving on {args.host}: anyone who can reach this address can view and edit "
                   "the project; put it behind an authenticating reverse proxy (see README)")
-    app = App(project, host=args.host, port=args.port, point_budget=args.point_budget)
+    app = App(project, host=args.host, port=args.port, point_budget=args.point_budget,
+              allowed_origins=args.allow_origin)
     out.print(f"asis: serving {project.record.name} on {app.url}", markup=False)
     try:
         while True:

@@ -167,11 +167,20 @@ def test_repeated_scan_options_mean_the_same(command: list[str]) -> None:
     (["check", "--design", "A.ifc", "B.ifc"], "design", [Path("A.ifc"), Path("B.ifc")]),
     (["detect", "P", "--walls", "W1", "--walls", "W3"], "walls", ["W1", "W3"]),
     (["detect", "P", "--walls", "W1", "W3"], "walls", ["W1", "W3"]),
+    (["serve", "P", "--allow-origin", "https://a.example", "--allow-origin", "http://b.example:8443"],
+     "allow_origin", ["https://a.example", "http://b.example:8443"]),
 ])
 def test_every_repeatable_option_gathers(command: list[str], dest: str, expected: list) -> None:
     from app.cli import _parser
 
     assert getattr(_parser().parse_args(command), dest) == expected
+
+
+@pytest.mark.parametrize("origin", ["http://evil.example/path", "evil.example", "javascript:alert(1)", "*"])
+def test_an_allowed_origin_must_be_an_origin(origin: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["serve", "P", "--allow-origin", origin]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("asis: argument --allow-origin: ") and "is not an origin" in error and "\n" not in error
 
 
 def test_init_keeps_every_repeated_scan(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
