@@ -8,33 +8,33 @@ the vertical one, in mm. Totals per type and overall: TP, FP, FN, recall, precis
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
-from pipeline.errors import AsisError, describe
 from pipeline.geometry import in_plane
-from pipeline.models import Detection, DetectionsFile
+from pipeline.models import Detection, DetectionsFile, Length, Point
+from pipeline.models import read_json_model  # noqa: F401  (the CLI and the server import it from here)
 
 MATCH_DISTANCE_M = 0.05
 
 
 class TruthObject(BaseModel):
-    model_config = ConfigDict(extra="allow")
+    """One object a truth file says is there (DESIGN.md §4.5): world metres, finite."""
+
+    model_config = ConfigDict(extra="allow", allow_inf_nan=False)
 
     id: str
     type: str
-    center: tuple[float, float, float]
+    center: Point
     wall: str | None = None
-    normal: tuple[float, float, float] | None = None
-    size: tuple[float, float, float] | None = None
+    normal: Point | None = None
+    size: tuple[Length, Length, Length] | None = None
 
 
 class TruthFile(BaseModel):
-    model_config = ConfigDict(extra="allow")
+    model_config = ConfigDict(extra="allow", allow_inf_nan=False)
 
     objects: list[TruthObject] = Field(default_factory=list)
 
@@ -82,20 +82,6 @@ class Evaluation:
                                  "score": d.score} for d in self.false],
             "warnings": self.warnings,
         }
-
-
-def read_json_model(path: Path, model: type[BaseModel], what: str) -> BaseModel:
-    """Parse a JSON file into `model`; one clear error naming the file otherwise."""
-    try:
-        raw = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise AsisError(f"{path}: no such {what}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise AsisError(f"{Path(path).name}: not valid JSON ({error})") from None
-    try:
-        return model.model_validate(raw)
-    except ValidationError as error:
-        raise AsisError(f"{Path(path).name}: not a {what}: {describe(error)}") from None
 
 
 def evaluate(detections: DetectionsFile, truth: TruthFile, known_types: set[str] | None = None,

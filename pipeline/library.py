@@ -9,25 +9,52 @@ from __future__ import annotations
 
 import functools
 import json
+import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
+import PIL.Image
 from pydantic import ValidationError
 
 from pipeline import atomic
 from pipeline.errors import AsisError
-from pipeline.models import LibraryEntry, LibraryFile
+from pipeline.models import LibraryEntry, LibraryFile, describe_document, read_json_model
 
 LIBRARY_FILE = "library.json"
 DEFAULT_LIBRARY = Path(__file__).resolve().parents[1] / "static" / "library"
+MAX_IMAGE_PIXELS = 25_000_000
+"""Template images beyond this (5000 × 5000 px, ~100 MB decoded) are refused from their header, before
+decoding: a 1 MB PNG can declare 20000 × 20000 px and take 2.5 GB to decode."""
 _SIZE_TOLERANCE = 0.15
 """A template image may differ from `size_mm` by this share (or 2 px) before it is taken as inconsistent."""
+_OBJECT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_\-]{0,63}")
+_IMAGE_FORMATS = ("PNG", "JPEG")
 
 
 class LibraryError(AsisError):
     """A malformed library; the message names the file and the object."""
+
+
+class _Unreadable(Exception):
+    """A template image that cannot be used, and why (turned into a LibraryError naming the object)."""
+
+
+class _TooLarge(_Unreadable):
+    """An image whose header declares more pixels than a template may have."""
+
+
+def check_object_name(name: str) -> str:
+    """`name` when it can name a library object (and its `NAME_colour.png`): a letter, then up to 63 letters,
+    digits, `_` or `-`; no path separators or dots, so the files it names stay inside the library.
+
+    The one rule for `asis library add-image` and the review server's image upload; raises `LibraryError`.
+    """
+    if not _OBJECT_NAME.fullmatch(name):
+        raise LibraryError(f"{name!r}: an object name is a letter then letters, digits, _ or - (64 at most)")
+    return name
 
 
 @dataclass(frozen=True)
@@ -71,19 +98,20 @@ class Library:
 
 
 def load_library(folder: Path | None = None) -> Library:
-    """Read and validate a library folder (the default library when None); every image is checked now."""
+    """Read and validate a library folder (DESIGN.md §4.3); every template is checked now.
+
+    Args:
+        folder: the folder holding `library.json` and its images, or None for the bundled library.
+
+    Returns the library. Raises `LibraryError` naming the file and the object for a missing or invalid
+    `library.json`, a template missing, outside the folder, undecodable, too large, of the wrong type or shape,
+    or inconsistent with the object's `size_mm`.
+    """
     folder = Path(folder) if folder is not None else DEFAULT_LIBRARY
     path = folder / LIBRARY_FILE
-    if not path.is_file():
+    if not path.exists():
         raise LibraryError(f"{folder}: not an object library (no {LIBRARY_FILE})")
-    try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise LibraryError(f"{path}: not valid JSON ({error})") from None
-    try:
-        parsed = LibraryFile.model_validate(raw)
-    except ValidationError as error:
-        raise LibraryError(f"{path}: {_describe(error, raw)}") from None
+    parsed = read_json_model(path, LibraryFile, "library file", error=LibraryError)
     if not parsed.objects:
         raise LibraryError(f"{path}: the library lists no objects")
     names = [e.name for e in parsed.objects]
@@ -96,55 +124,74 @@ def load_library(folder: Path | None = None) -> Library:
     return library
 
 
-def _describe(error: ValidationError, raw: object) -> str:
-    first = error.errors()[0]
-    location = list(first["loc"])
-    where = ".".join(str(p) for p in location)
-    if len(location) >= 2 and location[0] == "objects" and isinstance(location[1], int):
-        try:
-            name = raw["objects"][location[1]].get("name", f"#{location[1]}")  # type: ignore[index]
-        except (KeyError, TypeError, AttributeError, IndexError):
-            name = f"#{location[1]}"
-        field = ".".join(str(p) for p in location[2:]) or "entry"
-        message = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
-        return f"object {name!r}: {field}: {message}"
-    return f"{where}: {first['msg']}"
-
-
 def _check(library: Library, entry: LibraryEntry) -> None:
     def fail(problem: str) -> None:
         raise LibraryError(f"{library.folder / LIBRARY_FILE}: object {entry.name!r}: {problem}")
 
-    if min(entry.size_mm[:2]) <= 0 or entry.size_mm[2] < 0:
-        fail(f"size_mm must be positive, got {list(entry.size_mm)}")
     if entry.colour is None and entry.depth is None:
         fail("needs a colour or a depth template (or both)")
+    base = library.folder.resolve()
     for kind, name in (("colour", entry.colour), ("depth", entry.depth)):
         if name is None:
             continue
-        image = _read(library.folder / name, kind == "colour")
-        if image is None:
-            fail(f"{kind} template {name}: missing or unreadable")
-        if image.size == 0 or min(image.shape[:2]) < 2:
-            fail(f"{kind} template {name}: empty image")
-        expected = (entry.size_mm[1] / entry.mm_per_px, entry.size_mm[0] / entry.mm_per_px)
-        for actual, wanted, axis in zip(image.shape[:2], expected, ("height", "width")):
-            if abs(actual - wanted) > max(2.0, _SIZE_TOLERANCE * wanted):
-                fail(f"{kind} template {name}: {axis} {actual} px is {actual * entry.mm_per_px:.0f} mm at "
-                     f"{entry.mm_per_px:g} mm/px, but size_mm says {wanted * entry.mm_per_px:.0f} mm")
+        path = library.folder / name
+        if not path.resolve().is_relative_to(base):
+            fail(f"{kind} template {name}: outside the library folder")
+        if not path.is_file():
+            fail(f"{kind} template {name}: missing or unreadable (no such file)")
+        try:
+            shape = _image_shape(path, kind == "colour")
+            if min(shape) < 2:
+                raise _Unreadable(f"empty image ({shape[1]} × {shape[0]} px)")
+            expected = (entry.size_mm[1] / entry.mm_per_px, entry.size_mm[0] / entry.mm_per_px)
+            for actual, wanted, axis in zip(shape, expected, ("height", "width")):
+                if abs(actual - wanted) > max(2.0, _SIZE_TOLERANCE * wanted):
+                    raise _Unreadable(f"{axis} {actual} px is {actual * entry.mm_per_px:.0f} mm at "
+                                      f"{entry.mm_per_px:g} mm/px, but size_mm says {wanted * entry.mm_per_px:.0f} mm")
+            _read(path, kind == "colour")
+        except _Unreadable as problem:
+            fail(f"{kind} template {name}: {problem}")
 
 
-def _read(path: Path, colour: bool) -> np.ndarray | None:
-    """A colour template as RGB uint8, or a depth template as float32 mm; None when missing or unreadable."""
-    if not path.is_file():
-        return None
+def _image_shape(path: Path, colour: bool) -> tuple[int, int]:
+    """(height, width) in px from the file's header, without decoding it; refuses what is too large."""
+    if not colour and path.suffix.lower() == ".npy":
+        try:
+            array = np.load(path, mmap_mode="r", allow_pickle=False)
+        except (ValueError, OSError, EOFError) as error:
+            raise _Unreadable(f"missing or unreadable (not a numeric .npy array: {error})") from None
+        if array.ndim != 2:
+            raise _Unreadable(f"a depth array must be 2-D (height × width), this one has shape {array.shape}")
+        if array.dtype.kind not in "fiu":
+            raise _Unreadable(f"a depth array must hold real numbers, this one is {array.dtype}")
+        height, width = array.shape
+    else:
+        try:
+            with warnings.catch_warnings():  # Pillow's own bomb warning would be a second line on stderr
+                warnings.simplefilter("error", PIL.Image.DecompressionBombWarning)
+                with PIL.Image.open(path) as image:  # reads the header only
+                    width, height, found = image.width, image.height, image.format
+        except (OSError, ValueError, SyntaxError, PIL.Image.DecompressionBombError,
+                PIL.Image.DecompressionBombWarning):
+            raise _Unreadable("missing or unreadable (not a PNG or JPEG image)") from None
+        if found not in _IMAGE_FORMATS:
+            raise _Unreadable(f"missing or unreadable ({found} image; templates are PNG or JPEG)")
+    if width * height > MAX_IMAGE_PIXELS:
+        raise _TooLarge(f"{width} × {height} px is more than the {MAX_IMAGE_PIXELS / 1e6:.0f} megapixels a "
+                          "template may have")
+    return height, width
+
+
+def _read(path: Path, colour: bool) -> np.ndarray:
+    """A colour template as RGB uint8, or a depth template as float32 mm; `_Unreadable` when it cannot be.
+    The caller has checked the header (`_image_shape`) first."""
     return _read_colour(path) if colour else _read_depth(path)
 
 
-def _read_colour(path: Path) -> np.ndarray | None:
+def _read_colour(path: Path) -> np.ndarray:
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        return None
+    if image is None or image.ndim not in (2, 3):
+        raise _Unreadable("missing or unreadable (the image does not decode)")
     if image.dtype != np.uint8:
         image = (image / 257).astype(np.uint8)
     if image.ndim == 2:
@@ -155,19 +202,19 @@ def _read_colour(path: Path) -> np.ndarray | None:
     return cv2.cvtColor(image[..., :3], cv2.COLOR_BGR2RGB)
 
 
-def _read_depth(path: Path) -> np.ndarray | None:
-    """float32 mm from a .npy, or from a 16-bit PNG in 0.1 mm units."""
+def _read_depth(path: Path) -> np.ndarray:
+    """float32 mm from a .npy (finite numbers only), or from a 16-bit PNG in 0.1 mm units."""
     if path.suffix.lower() == ".npy":
         try:
-            depth = np.load(path, allow_pickle=False)
-        except (ValueError, OSError):
-            return None
-        if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.number):
-            return None
-        return np.nan_to_num(depth.astype(np.float32))
+            depth = np.load(path, allow_pickle=False).astype(np.float32)
+        except (ValueError, OSError, EOFError) as error:
+            raise _Unreadable(f"missing or unreadable ({error})") from None
+        if not np.isfinite(depth).all():
+            raise _Unreadable("holds NaN or infinite depths; a depth template gives every pixel a protrusion")
+        return depth
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None or image.ndim != 2:
-        return None
+        raise _Unreadable("missing or unreadable (a depth image is a one-channel 16-bit PNG)")
     return image.astype(np.float32) / 10.0
 
 
@@ -188,13 +235,65 @@ def _templates(library: Library, pixel_size_m: float) -> tuple[Template, ...]:
     return tuple(templates)
 
 
-def add_image(folder: Path, name: str, image_path: Path, size_mm: tuple[float, float], *, depth_mm: float = 2.0,
-              ifc_class: str = "IfcSign", predefined_type: str = "PICTORAL", mm_per_px: float = 1.0) -> LibraryEntry:
-    """Add (or replace) an object whose front is `image_path` (PNG, JPEG or SVG), written at `mm_per_px`."""
+def add_image(
+    folder: Path,
+    name: str,
+    image_path: Path,
+    size_mm: tuple[float, float],
+    *,
+    depth_mm: float = 2.0,
+    ifc_class: str = "IfcSign",
+    predefined_type: str = "PICTORAL",
+    mm_per_px: float = 1.0,
+) -> LibraryEntry:
+    """Add (or replace) an object whose front is an image, resampled to `mm_per_px`.
+
+    Args:
+        folder: the library folder (created with its `library.json` when missing).
+        name: the object's name (`check_object_name`); its image is written as `NAME_colour.png`.
+        image_path: a PNG, JPEG or SVG of the object's front.
+        size_mm: (width, height) of the object on the wall, mm.
+        depth_mm: its protrusion from the wall, mm (a sign: 2).
+        ifc_class, predefined_type: how `asis export --ifc` writes it.
+        mm_per_px: scale of the stored template.
+
+    Returns the new entry. Raises `LibraryError` (nothing written) for a bad name or size, an image that does
+    not decode or declares more than `MAX_IMAGE_PIXELS`, or a library that would not load afterwards.
+    """
     folder = Path(folder)
+    check_object_name(name)
+    colour_name = f"{name}_colour.png"
+    try:
+        entry = LibraryEntry(name=name, ifc_class=ifc_class, predefined_type=predefined_type,
+                             size_mm=(size_mm[0], size_mm[1], depth_mm), mm_per_px=mm_per_px, colour=colour_name)
+    except ValidationError as error:
+        raise LibraryError(f"{name}: {describe_document(error, None)}") from None
+    width_px, height_px = round(size_mm[0] / mm_per_px), round(size_mm[1] / mm_per_px)
+    if min(width_px, height_px) < 2 or width_px * height_px > MAX_IMAGE_PIXELS:
+        raise LibraryError(f"{name}: {size_mm[0]:g} × {size_mm[1]:g} mm at {mm_per_px:g} mm/px is a "
+                           f"{width_px} × {height_px} px template; it must be 2 px to "
+                           f"{MAX_IMAGE_PIXELS / 1e6:.0f} megapixels")
+    decoded = _decode_front(image_path, width_px, height_px)
+    decoded = cv2.resize(decoded, (width_px, height_px), interpolation=cv2.INTER_AREA)
+    ok, encoded = cv2.imencode(".png", decoded)
+    if not ok:
+        raise LibraryError(f"{image_path.name}: could not be encoded as PNG")
+    path = folder / LIBRARY_FILE
+    objects = []
+    if path.is_file():
+        objects = [e for e in load_library(folder).entries if e.name != name]
+    folder.mkdir(parents=True, exist_ok=True)
+    atomic.write_bytes(folder / colour_name, encoded.tobytes())
+    document = LibraryFile(objects=[*objects, entry]).model_dump(exclude_none=True)
+    atomic.write_text(path, json.dumps(document, indent=1) + "\n")
+    load_library(folder)  # what we wrote must load
+    return entry
+
+
+def _decode_front(image_path: Path, width_px: int, height_px: int) -> np.ndarray:
+    """The image as decoded by OpenCV (SVG rendered at the template's size), its size checked first."""
     if not image_path.is_file():
         raise LibraryError(f"{image_path}: no such image")
-    width_px, height_px = round(size_mm[0] / mm_per_px), round(size_mm[1] / mm_per_px)
     if image_path.suffix.lower() == ".svg":
         import cairosvg
 
@@ -204,23 +303,13 @@ def add_image(folder: Path, name: str, image_path: Path, size_mm: tuple[float, f
             raise LibraryError(f"{image_path.name}: not a readable SVG ({error})") from None
         decoded = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
     else:
+        try:
+            _image_shape(image_path, colour=True)
+        except _TooLarge as problem:
+            raise LibraryError(f"{image_path.name}: {problem}") from None
+        except _Unreadable:
+            raise LibraryError(f"{image_path.name}: not a readable PNG, JPEG or SVG image") from None
         decoded = cv2.imread(str(image_path), cv2.IMREAD_UNCHANGED)
     if decoded is None or decoded.size == 0:
         raise LibraryError(f"{image_path.name}: not a readable PNG, JPEG or SVG image")
-    decoded = cv2.resize(decoded, (width_px, height_px), interpolation=cv2.INTER_AREA)
-    folder.mkdir(parents=True, exist_ok=True)
-    colour_name = f"{name}_colour.png"
-    ok, encoded = cv2.imencode(".png", decoded)
-    if not ok:
-        raise LibraryError(f"{image_path.name}: could not be encoded as PNG")
-    entry = LibraryEntry(name=name, ifc_class=ifc_class, predefined_type=predefined_type,
-                         size_mm=(size_mm[0], size_mm[1], depth_mm), mm_per_px=mm_per_px, colour=colour_name)
-    path = folder / LIBRARY_FILE
-    objects = []
-    if path.is_file():
-        objects = [e for e in load_library(folder).entries if e.name != name]
-    atomic.write_bytes(folder / colour_name, encoded.tobytes())
-    document = LibraryFile(objects=[*objects, entry]).model_dump(exclude_none=True)
-    atomic.write_text(path, json.dumps(document, indent=1) + "\n")
-    load_library(folder)  # what we wrote must load
-    return entry
+    return decoded

@@ -1,32 +1,55 @@
-"""Pydantic records shared by the pipeline, the CLI and the app; each field documents its units."""
+"""Pydantic records shared by the pipeline, the CLI and the app; each field documents its units.
+
+Every record refuses NaN and infinity, and each parameter carries the range the stage needs (a pixel size of
+0 would divide by zero, a negative band would select nothing), so a document read with `read_json_model` is
+either valid or one line `FILE: field.path: problem`.
+"""
 
 from __future__ import annotations
 
-from typing import Literal
+from pathlib import Path
+from typing import Annotated, Any, Literal, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field
+import pydantic_core
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, with_config
+from typing_extensions import NotRequired, TypedDict
+
+from pipeline.errors import AsisError
 
 PROJECT_SCHEMA_VERSION = 1
+MAX_DOCUMENT_BYTES = 64 * 2**20
+"""JSON documents larger than this are refused before they are read (a detections file of 100,000
+detections is ~40 MB)."""
+
+Metres = Annotated[float, Field(allow_inf_nan=False, ge=-1e8, le=1e8)]
+"""A coordinate in world metres: finite, within Earth-sized bounds (georeferenced frames reach ~10^7 m)."""
+Point = tuple[Metres, Metres, Metres]
+Length = Annotated[float, Field(allow_inf_nan=False, ge=0, le=1e4)]
+"""A non-negative extent in metres (a wall, a detection)."""
+Vector = Annotated[list[Metres], Field(min_length=3, max_length=3)]
+"""Three finite numbers, kept as the list the JSON holds (walls travel as dicts, DESIGN.md §4.4)."""
+_RECORD = ConfigDict(extra="forbid", allow_inf_nan=False)
+_PARAMETERS = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class ScanRecord(BaseModel):
     """One scan of a project, as read at `asis init`."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = _RECORD
 
-    name: str
+    name: str = Field(min_length=1)
     """Unique within the project: file name, `#k` for the k-th scan of a multi-scan E57."""
-    path: str
+    path: str = Field(min_length=1)
     """Source file, relative to the project folder when inside it, else absolute."""
-    index_in_file: int = 0
-    points: int
+    index_in_file: int = Field(default=0, ge=0)
+    points: int = Field(ge=0)
     """Points kept (after dropping non-finite ones)."""
     has_colour: bool
-    origin: tuple[float, float, float] | None = None
+    origin: Point | None = None
     """Scanner position, world metres."""
-    dropped_nonfinite: int = 0
+    dropped_nonfinite: int = Field(default=0, ge=0)
     warnings: list[str] = Field(default_factory=list)
-    source_size: int
+    source_size: int = Field(ge=0)
     """Bytes of the source file when read: the cache is rebuilt when it changes."""
     source_mtime_ns: int
 
@@ -34,82 +57,83 @@ class ScanRecord(BaseModel):
 class WallParams(BaseModel):
     """Structural segmentation (DESIGN.md §3.1): RANSAC on a subsample, least-squares refit on all inliers."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = _PARAMETERS
 
-    sample_points: int = 200_000
+    sample_points: int = Field(default=200_000, ge=1000, le=100_000_000)
     """Subsample size for normals and RANSAC."""
-    ransac_distance_m: float = 0.02
-    ransac_iterations: int = 1000
-    max_tilt_deg: float = 5.0
+    ransac_distance_m: float = Field(default=0.02, gt=0, le=1.0)
+    ransac_iterations: int = Field(default=1000, ge=1, le=1_000_000)
+    max_tilt_deg: float = Field(default=5.0, ge=0, le=90)
     """Planes further than this from vertical are not walls."""
-    min_width_m: float = 1.0
+    min_width_m: float = Field(default=1.0, gt=0, le=1000)
     """Shorter vertical planes (doors, cabinets, radiators) are not walls."""
-    min_inlier_fraction: float = 0.002
+    min_inlier_fraction: float = Field(default=0.002, ge=0, le=1)
     """Planes with fewer of the sampled points than this are clutter."""
-    merge_angle_deg: float = 2.0
-    merge_offset_m: float = 0.03
+    merge_angle_deg: float = Field(default=2.0, ge=0, le=90)
+    merge_offset_m: float = Field(default=0.03, ge=0, le=10)
     """Coplanar pieces closer than this along the normal are one wall."""
-    max_gap_m: float = 2.5
+    max_gap_m: float = Field(default=2.5, gt=0, le=1000)
     """A wall plane with a longer gap without points is two walls."""
-    ceiling_reach_m: float = 0.4
+    ceiling_reach_m: float = Field(default=0.4, ge=0, le=100)
     """A wall reaches to within this of the ceiling; furniture and doors do not."""
-    min_coverage: float = 0.5
+    min_coverage: float = Field(default=0.5, ge=0, le=1)
     """Share of the 10 cm cells over a wall's span that must hold points (doors, shadows leave gaps)."""
-    seed: int = 0
+    seed: int = Field(default=0, ge=0, le=2**32 - 1)
 
 
 class OrthoParams(BaseModel):
     """Rasterisation of each wall into the RGB-D orthoimage J_CD (DESIGN.md §3.2–3.4)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = _PARAMETERS
 
-    pixel_size_m: float = 0.005
-    band_behind_m: float = 0.15
+    pixel_size_m: float = Field(default=0.005, ge=0.001, le=0.1)
+    """Finer than 1 mm makes a 10 m wall a 300-megapixel image; coarser than 10 cm loses every component."""
+    band_behind_m: float = Field(default=0.15, ge=0, le=2)
     """Points this far behind the plane are kept: recessed doors, window reveals."""
-    band_front_m: float = 0.30
+    band_front_m: float = Field(default=0.30, gt=0, le=2)
     """Points this far in front are kept: protruding objects."""
-    front_layer_m: float = 0.012
+    front_layer_m: float = Field(default=0.012, gt=0, le=0.5)
     """Points within this of a pixel's front-most point form its front layer."""
-    pinhole_px: int = 2
+    pinhole_px: int = Field(default=2, ge=0, le=20)
     """Holes up to this radius inside observed surface are filled."""
-    spike_mm: float = 15.0
+    spike_mm: float = Field(default=15.0, gt=0, le=1000)
     """Single-pixel depth spikes beyond this from their 3×3 median are outliers and replaced."""
-    opening_min_m: float = 0.4
+    opening_min_m: float = Field(default=0.4, gt=0, le=10)
     """Smallest side of a door or window."""
-    illumination_scale_m: float = 0.3
+    illumination_scale_m: float = Field(default=0.3, gt=0, le=10)
     """Light varies more slowly than this across a wall; colour variation faster than it is kept."""
 
 
 class OpeningRecord(BaseModel):
     """A door or window, as a rectangle in its wall's frame (metres)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = _RECORD
 
     kind: Literal["door", "window"]
-    u0: float
-    v0: float
-    u1: float
-    v1: float
+    u0: Metres
+    v0: Metres
+    u1: Metres
+    v1: Metres
 
 
 class WallRecord(BaseModel):
     """One wall: its frame (DESIGN.md §3, §4.4) in world metres, and how well the scans support it."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = _RECORD
 
-    id: str
-    origin: tuple[float, float, float]
+    id: str = Field(min_length=1)
+    origin: Point
     """Bottom-left corner seen from the room."""
-    u: tuple[float, float, float]
+    u: Point
     """Horizontal, to the right seen from the room."""
-    v: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    normal: tuple[float, float, float]
+    v: Point = (0.0, 0.0, 1.0)
+    normal: Point
     """Into the room: u × v = normal."""
-    width: float
-    height: float
-    inliers: int = 0
+    width: Length
+    height: Length
+    inliers: int = Field(default=0, ge=0)
     """Points of all scans on the plane."""
-    rms_mm: float = 0.0
+    rms_mm: float = Field(default=0.0, ge=0)
     """Residual of the plane fit."""
     openings: list[OpeningRecord] = Field(default_factory=list)
     warnings: list[str] = Field(default_factory=list)
@@ -122,11 +146,11 @@ class WallRecord(BaseModel):
 class ProjectFile(BaseModel):
     """`project.json`: what a project is made of. Everything derived lives in `cache/`."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = _RECORD
 
     schema_version: Literal[1] = PROJECT_SCHEMA_VERSION
     name: str
-    offset: tuple[float, float, float]
+    offset: Point
     """World offset, metres: world = local + offset. Local coordinates are float32."""
     scans: list[ScanRecord]
     library: str | None = None
@@ -136,17 +160,21 @@ class ProjectFile(BaseModel):
     ortho: OrthoParams = Field(default_factory=OrthoParams)
 
 
+ComponentMm = Annotated[float, Field(gt=0, le=5000)]
+
+
 class LibraryEntry(BaseModel):
     """One object of a library folder's `library.json` (DESIGN.md §4.3)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    name: str = Field(min_length=1)
+    name: str = Field(min_length=1, max_length=200)
     ifc_class: str = "IfcBuildingElementProxy"
     predefined_type: str = "USERDEFINED"
-    size_mm: tuple[float, float, float]
-    """Width along the wall, height, protrusion from the wall."""
-    mm_per_px: float = Field(default=5.0, gt=0)
+    size_mm: tuple[ComponentMm, ComponentMm, Annotated[float, Field(ge=0, le=1000)]]
+    """Width along the wall, height, protrusion from the wall. Wall components are at most 5 m wide or tall
+    (a box template of 5 m is 100 MB at the finest pixel size)."""
+    mm_per_px: float = Field(default=5.0, ge=0.01, le=1000)
     colour: str | None = None
     """RGB image of the front (PNG/JPEG), relative to the library folder."""
     depth: str | None = None
@@ -154,7 +182,7 @@ class LibraryEntry(BaseModel):
 
 
 class LibraryFile(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = _RECORD
 
     objects: list[LibraryEntry]
 
@@ -162,46 +190,46 @@ class LibraryFile(BaseModel):
 class DetectParams(BaseModel):
     """Recognition and consensus (DESIGN.md §3.5–3.7), with the paper's defaults."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = _PARAMETERS
 
-    canny_start: float = 1.0
-    canny_stop: float = 0.05
+    canny_start: float = Field(default=1.0, gt=0, le=10)
+    canny_stop: float = Field(default=0.05, gt=0, le=10)
     """The Canny threshold decreases from start to stop on a scale normalised to the strongest gradient."""
-    canny_steps: int = 10
-    min_rho_depth: float = 0.55
-    min_rho_colour: float = 0.55
-    gradient_sigma_px: float = 1.6
+    canny_steps: int = Field(default=10, ge=1, le=100)
+    min_rho_depth: float = Field(default=0.55, ge=-1, le=1)
+    min_rho_colour: float = Field(default=0.55, ge=-1, le=1)
+    gradient_sigma_px: float = Field(default=1.6, ge=0, le=50)
     """Smoothing of depth before its gradient is correlated."""
-    depth_scale_mm: float = 60.0
+    depth_scale_mm: float = Field(default=60.0, gt=0, le=10_000)
     """Protrusion mapped to full scale before edge detection; larger ones saturate."""
-    protrusion_tolerance_mm: float = 4.0
-    protrusion_tolerance: float = 0.35
+    protrusion_tolerance_mm: float = Field(default=4.0, ge=0, le=1000)
+    protrusion_tolerance: float = Field(default=0.35, ge=0, le=10)
     """A candidate's protrusion may differ from the template's by the larger of these (mm, fraction)."""
-    footprint_tolerance: float = 0.3
-    wall_colour_distance: float = 28.0
+    footprint_tolerance: float = Field(default=0.3, ge=0, le=10)
+    wall_colour_distance: float = Field(default=28.0, ge=0, le=500)
     """Colour distance (0–255 RGB) below which a pixel looks like the wall."""
-    min_region_mm: float = 40.0
-    max_region_m: float = 1.0
-    ratio_test: float = 0.8
-    overlap_suppression: float = 0.3
+    min_region_mm: float = Field(default=40.0, gt=0, le=10_000)
+    max_region_m: float = Field(default=1.0, gt=0, le=100)
+    ratio_test: float = Field(default=0.8, gt=0, le=1)
+    overlap_suppression: float = Field(default=0.3, ge=0, le=1)
     """Detections of different types overlapping more than this (IoU) are one object: the best scored wins."""
 
 
 class Detection(BaseModel):
     """One recognised component (DESIGN.md §4.4)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = _RECORD
 
     id: str
     type: str
     wall: str
-    center: tuple[float, float, float]
+    center: Point
     """On the wall plane at the object's in-plane centre, world metres."""
-    u: float
-    v: float
+    u: Metres
+    v: Metres
     """The centre in the wall frame, metres."""
-    width: float
-    height: float
+    width: Length
+    height: Length
     score: float
     rho_depth: float | None = None
     rho_colour: float | None = None
@@ -210,10 +238,107 @@ class Detection(BaseModel):
     status: Literal["proposed", "confirmed", "rejected"] = "proposed"
 
 
+@with_config(ConfigDict(extra="allow", allow_inf_nan=False))
+class ContractWall(TypedDict):
+    """A wall as a detections file lists it (DESIGN.md §4.4): checked, but kept the dict it travels as."""
+
+    id: Annotated[str, Field(min_length=1)]
+    origin: Vector
+    u: Vector
+    v: NotRequired[Vector]
+    normal: Vector
+    width: Length
+    height: Length
+
+
 class DetectionsFile(BaseModel):
     """`asis detect --out` (DESIGN.md §4.4), with the parameters used and the walls left out."""
 
-    model_config = ConfigDict(extra="allow")
+    model_config = ConfigDict(extra="allow", allow_inf_nan=False)
 
-    walls: list[dict]
+    walls: list[ContractWall]
     detections: list[Detection]
+
+
+M = TypeVar("M", bound=BaseModel)
+
+
+def read_json_model(path: Path | str, model: type[M], what: str, *, error: type[AsisError] = AsisError,
+                    max_bytes: int = MAX_DOCUMENT_BYTES) -> M:
+    """The JSON document at `path` validated as `model`: the one reader of every JSON file asis takes in.
+
+    Args:
+        path: the file (project.json, library.json, a truth or detections file, a cache summary).
+        model: the pydantic record it must hold; its field ranges are the checks.
+        what: what the file is, for messages ("truth file").
+        error: the `AsisError` subclass raised (ProjectError for a project file, LibraryError for a library).
+        max_bytes: larger files are refused before being read.
+
+    Returns the validated record. Raises `error` with one line `FILE: field.path: problem` for a missing,
+    unreadable, oversized, non-UTF-8, malformed, too deeply nested or invalid document.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise error(f"{path}: a folder, not a {what}")
+    try:
+        size = path.stat().st_size
+        if size > max_bytes:
+            raise error(f"{path}: {size / 2**20:.0f} MB is more than the {max_bytes // 2**20} MB a {what} may have")
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise error(f"{path}: no such {what}") from None
+    except OSError as problem:
+        raise error(f"{path}: cannot read this {what} ({problem.strerror or problem})") from None
+    return parse_json_model(str(path), data, model, what, error=error)
+
+
+def parse_json_model(name: str, data: bytes, model: type[M], what: str, *,
+                     error: type[AsisError] = AsisError) -> M:
+    """`data` (a file's bytes, e.g. an upload named `name`) validated as `model`; see `read_json_model`."""
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as problem:
+        raise error(f"{name}: not a {what}: not UTF-8 text (byte 0x{data[problem.start]:02x} at offset "
+                    f"{problem.start})") from None
+    try:
+        # pydantic's own parser: a depth limit instead of RecursionError, and 1e999 comes back as inf, which
+        # the models refuse
+        raw = pydantic_core.from_json(text)
+    except ValueError as problem:
+        raise error(f"{name}: not valid JSON ({problem})") from None
+    try:
+        return model.model_validate(raw)
+    except ValidationError as problem:
+        raise error(f"{name}: {describe_document(problem, raw)}") from None
+
+
+def describe_document(error: ValidationError, raw: Any) -> str:
+    """The first problem as `field.path: problem`; an item of a list that has a name or id is named by it
+    (`object 'exit_sign': size_mm: Field required`), as a user finds it in the file."""
+    first = error.errors(include_url=False)[0]
+    location = list(first["loc"])
+    message = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
+    if not location:
+        return f"not a valid document: {message}"
+    node = raw
+    for depth, step in enumerate(location):
+        if isinstance(step, int) and isinstance(node, list) and 0 <= step < len(node):
+            node = node[step]
+            label = _label(node)
+            if label is not None and depth > 0 and isinstance(location[depth - 1], str):
+                field = str(location[depth - 1])
+                head = ".".join(str(part) for part in location[: depth - 1] + [field.removesuffix("s")])
+                rest = ".".join(str(part) for part in location[depth + 1 :]) or "entry"
+                return f"{head} {label!r}: {rest}: {message}"
+        elif isinstance(step, str) and isinstance(node, dict):
+            node = node.get(step)
+        else:
+            break
+    return f"{'.'.join(str(part) for part in location)}: {message}"
+
+
+def _label(item: Any) -> str | None:
+    if not isinstance(item, dict):
+        return None
+    label = item.get("name", item.get("id"))
+    return label[:60] if isinstance(label, str) and label else None

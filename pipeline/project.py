@@ -11,19 +11,20 @@ not parse the source formats again; a changed source file is re-read.
 
 from __future__ import annotations
 
-import json
 import os
-from collections.abc import Sequence
+import shutil
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydantic import ValidationError
+from pydantic_core import PydanticSerializationError
 
 from pipeline import atomic
-from pipeline.errors import ProjectError, describe
+from pipeline.errors import ProjectError
 from pipeline.io import Scan, ScanSet, read_scans
-from pipeline.models import ProjectFile, ScanRecord
+from pipeline.models import ProjectFile, ScanRecord, read_json_model
 from pipeline.progress import Progress
 
 PROJECT_FILE = "project.json"
@@ -67,7 +68,8 @@ class Project:
             rgb = np.load(rgb_path, mmap_mode="r")
         except (ValueError, OSError):
             return None
-        if xyz.shape != (record.points, 3) or rgb.shape != (record.points, 3):
+        if (xyz.shape, rgb.shape, xyz.dtype, rgb.dtype) != ((record.points, 3), (record.points, 3),
+                                                            np.dtype(np.float32), np.dtype(np.uint8)):
             return None
         return _scan_from_record(record, source, xyz, rgb, self.offset)
 
@@ -91,19 +93,29 @@ def create_project(
     skip_bad: bool = False,
     progress: Progress | None = None,
 ) -> tuple[Project, ScanSet]:
-    """Read the scans, cache them and write `project.json`; an existing project is refused, not merged."""
+    """Read the scans, cache them and write `project.json`; an existing project is refused, not merged.
+
+    Args:
+        folder: the project folder, created when missing (an existing project in it is refused).
+        scan_paths: scan files (any format `pipeline.io` reads); their names must be UTF-8.
+        library: an object library folder (DESIGN.md §4.3), or None for the bundled one.
+        skip_bad: leave out unreadable scans (listed in the returned set) instead of refusing.
+        progress: reading progress and Cancel.
+
+    Returns the project and the scans as read (world offset chosen from their bounds). On any failure the
+    folder is left as it was: nothing of a half-made project stays behind.
+    """
     folder = Path(folder)
     if (folder / PROJECT_FILE).exists():
         raise ProjectError(f"{folder}: already holds a project ({PROJECT_FILE}); choose another folder")
     if library is not None and not (Path(library) / "library.json").is_file():
         raise ProjectError(f"{library}: not an object library (no library.json)")
+    for path in [folder.resolve(), *scan_paths, *([] if library is None else [library])]:
+        _require_utf8_name(Path(path))
     scan_set = read_scans(scan_paths, skip_bad=skip_bad, progress=progress)
-    folder.mkdir(parents=True, exist_ok=True)
-    records = []
     paths = {Path(p).name: Path(p) for p in scan_paths}
-    for k, scan in enumerate(scan_set.scans):
-        _write_cache(_cache_paths(folder, k), scan)
-        records.append(_record_for(scan, paths.get(scan.path.name, scan.path), folder, scan_set.offset))
+    records = [_record_for(scan, paths.get(scan.path.name, scan.path), folder, scan_set.offset)
+               for scan in scan_set.scans]
     record = ProjectFile(
         name=folder.resolve().name,
         offset=tuple(float(x) for x in scan_set.offset),
@@ -111,13 +123,18 @@ def create_project(
         library=None if library is None else _relative(Path(library), folder),
     )
     project = Project(folder, record)
-    save_project(project)
+    with _undone_on_failure(folder):
+        for k, scan in enumerate(scan_set.scans):
+            _write_cache(_cache_paths(folder, k), scan)
+        save_project(project)
     return project, scan_set
 
 
 def add_scans(project: Project, scan_paths: Sequence[Path], progress: Progress | None = None) -> list[Scan]:
     """Read more scans into an existing project, in its frame; `project.json` is rewritten only once every new
     scan has been read and cached, so a bad file leaves the project as it was."""
+    for path in scan_paths:
+        _require_utf8_name(Path(path))
     scan_set = read_scans(scan_paths, offset=project.offset, progress=progress)
     taken = {s.name for s in project.record.scans}
     clashes = sorted(taken & {s.name for s in scan_set.scans})
@@ -125,33 +142,80 @@ def add_scans(project: Project, scan_paths: Sequence[Path], progress: Progress |
         raise ProjectError(f"{', '.join(clashes)}: the project already has a scan of that name")
     paths = {Path(p).name: Path(p) for p in scan_paths}
     records = list(project.record.scans)
-    for scan in scan_set.scans:
-        _write_cache(_cache_paths(project.folder, len(records)), scan)
-        records.append(_record_for(scan, paths.get(scan.path.name, scan.path), project.folder, project.offset))
-    project.record = project.record.model_copy(update={"scans": records})
-    save_project(project)
+    first = len(records)
+    records += [_record_for(scan, paths.get(scan.path.name, scan.path), project.folder, project.offset)
+                for scan in scan_set.scans]
+    updated = Project(project.folder, project.record.model_copy(update={"scans": records}))
+    try:
+        for k, scan in enumerate(scan_set.scans, start=first):
+            _write_cache(_cache_paths(project.folder, k), scan)
+        save_project(updated)
+    except BaseException:
+        for k in range(first, len(records)):
+            for path in _cache_paths(project.folder, k):
+                path.unlink(missing_ok=True)
+        raise
+    project.record = updated.record
     return scan_set.scans
 
 
 def open_project(folder: Path) -> Project:
+    """The project in `folder`, its `project.json` validated (ranges of every parameter included).
+
+    Raises `ProjectError` naming the file and the field when it is missing, unreadable or invalid.
+    """
     path = Path(folder) / PROJECT_FILE
-    if not path.is_file():
+    if not path.exists():
         raise ProjectError(f"{folder}: not a project folder (no {PROJECT_FILE}); create one with `asis init`")
-    try:
-        record = ProjectFile.model_validate(json.loads(path.read_text(encoding="utf-8")))
-    except json.JSONDecodeError as error:
-        raise ProjectError(f"{path}: not valid JSON ({error})") from None
-    except ValidationError as error:
-        raise ProjectError(f"{path}: {describe(error)}") from None
-    return Project(Path(folder), record)
+    return Project(Path(folder), read_json_model(path, ProjectFile, "project file", error=ProjectError))
 
 
 def save_project(project: Project) -> None:
-    atomic.write_text(project.folder / PROJECT_FILE, project.record.model_dump_json(indent=2) + "\n")
+    """Write `project.json` atomically; a record that cannot be JSON (text that is not Unicode) is refused."""
+    try:
+        text = project.record.model_dump_json(indent=2)
+    except PydanticSerializationError as error:
+        raise ProjectError(f"{project.folder / PROJECT_FILE}: cannot be written ({str(error).splitlines()[0]})"
+                           ) from None
+    atomic.write_text(project.folder / PROJECT_FILE, text + "\n")
 
 
 def is_project(path: Path) -> bool:
     return (Path(path) / PROJECT_FILE).is_file()
+
+
+def _require_utf8_name(path: Path) -> None:
+    """Refuse a path that is not UTF-8 before anything is read or written.
+
+    `project.json` is UTF-8 JSON, and so are the reports, IFC, BCF and browser pages that repeat scan names;
+    a name of other bytes (Linux allows any) can be carried by none of them, so storing it "losslessly" would
+    only move the failure. Renaming the file is the user's one-second fix.
+    """
+    try:
+        os.fspath(path).encode("utf-8")
+    except UnicodeEncodeError:
+        shown = os.fsencode(path).decode("utf-8", "backslashreplace")
+        raise ProjectError(f"{shown}: the file name is not UTF-8 text; rename it (project files are UTF-8)") from None
+
+
+@contextmanager
+def _undone_on_failure(folder: Path) -> Iterator[None]:
+    """Whatever `folder` gains inside the block is removed again when the block fails."""
+    existed = folder.exists()
+    before = set(folder.iterdir()) if existed else set()
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        yield
+    except BaseException:
+        if not existed:
+            shutil.rmtree(folder, ignore_errors=True)
+        else:
+            for path in set(folder.iterdir()) - before:
+                if path.is_dir():
+                    shutil.rmtree(path, ignore_errors=True)
+                else:
+                    path.unlink(missing_ok=True)
+        raise
 
 
 def _cache_paths(folder: Path, k: int) -> tuple[Path, Path]:
