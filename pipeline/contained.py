@@ -23,9 +23,18 @@ P = ParamSpec("P")
 R = TypeVar("R")
 
 _CONTEXT = multiprocessing.get_context("forkserver")
-_CONTEXT.set_forkserver_preload(["numpy", "pipeline.errors", "pipeline.progress"])
+_PRELOAD = ["numpy", "pipeline.errors", "pipeline.progress"]
+_CONTEXT.set_forkserver_preload(_PRELOAD)
 
 _POLL_S = 0.2
+
+
+def preload(module: str) -> None:
+    """Have children start with `module` imported (a reader's heavy imports, paid once instead of per call);
+    no effect once the forkserver runs, which is only slower."""
+    if module not in _PRELOAD:
+        _PRELOAD.append(module)
+        _CONTEXT.set_forkserver_preload(_PRELOAD)
 
 
 class NativeCrash(AsisError):

@@ -14,8 +14,13 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.geometry import in_plane
-from pipeline.models import Detection, DetectionsFile, Length, Point
-from pipeline.models import read_json_model  # noqa: F401  (the CLI and the server import it from here)
+from pipeline.models import (
+    Detection,
+    DetectionsFile,
+    Length,
+    Point,
+    read_json_model,  # noqa: F401  (the CLI and the server import it from here)
+)
 
 MATCH_DISTANCE_M = 0.05
 

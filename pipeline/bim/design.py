@@ -3,11 +3,19 @@
 Geometry comes from `ifcopenshell.geom` with world coordinates (one iterator over all elements, far faster
 than a shape each), in metres whatever the file's units. Elements without geometry fall back to their
 placement; elements with neither are listed as skipped.
+
+IfcOpenShell is C++ and trusts the file: a placement that refers to itself recurses until the stack overflows
+(SIGSEGV), a reference to an entity the file does not define reads as nothing. So a model is checked in
+Python first (truncation, dangling references, reference loops, placements without a position), and
+`read_design` runs the whole native part in a child process (`pipeline.contained`), where any crash the
+checks do not foresee becomes one error naming the file.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,13 +27,24 @@ import ifcopenshell.util.unit
 import numpy as np
 
 from pipeline.bim.ifc import ifc_class_for
+from pipeline.contained import preload, run_contained
 from pipeline.errors import AsisError
 from pipeline.library import Library
+from pipeline.progress import Progress
 
 COMPONENT_CLASSES = ("IfcOutlet", "IfcSwitchingDevice", "IfcAlarm", "IfcFireSuppressionTerminal", "IfcSign",
                      "IfcLightFixture", "IfcFlowTerminal", "IfcSensor", "IfcFurnishingElement",
                      "IfcBuildingElementProxy")
 _SIZE_TOLERANCE_M = 0.05
+STEP_SUFFIXES = (".ifc", ".stp", ".step")
+"""IFC as STEP text (ISO 10303-21), the only form read: it must start with its header and end with its
+`END-ISO-10303-21;` line (IfcOpenShell reads a file cut short without complaint)."""
+_READ_TIMEOUT_S = 900.0
+"""A model that takes longer than this to read is taken as hanging the geometry engine (the largest real
+model we know reads in ~5 s)."""
+preload(__name__)  # a design read in a child costs ~0.05 s more than in-process instead of ~0.5 s
+
+_DANGLING = re.compile(r"Instance reference #(\d+) used by instance #(\d+) at attribute index (\d+) not found")
 
 
 @dataclass(frozen=True)
@@ -52,8 +71,38 @@ class Design:
     skipped: list[str] = field(default_factory=list)
 
 
-def read_design(path: Path, library: Library) -> Design:
-    model = open_model(path)
+def read_design(path: Path, library: Library, *, progress: Progress | None = None) -> Design:
+    """The walls and wall components of an as-designed IFC model, in world metres.
+
+    Args:
+        path: an IFC file as STEP text (`.ifc`, `.stp`, `.step`; IFC2X3, IFC4 or IFC4X3), any length unit.
+        library: the object library; each component gets the type of the library entry exported as its IFC
+            class and predefined type (closest in size), else `CLASS.PREDEFINEDTYPE`.
+        progress: passed to the child process that reads the model (Cancel stops it).
+
+    Returns a `Design`: components (centre (3,) and bounding-box size (3,) in metres, type, colour 0–255) and
+    walls, with elements that have neither geometry nor placement listed in `skipped`. Components larger
+    than 1.5 m (kitchens, cupboards) are left out. Raises `AsisError` naming the file (and the entity) for a
+    missing, truncated, unreadable or inconsistent model; a crash of IfcOpenShell itself is a `NativeCrash`.
+    """
+    path = Path(path)
+    _check_file(path)
+    return run_contained(_read_design, path, library, path=path, reader="IfcOpenShell", progress=progress,
+                         timeout_s=_READ_TIMEOUT_S)
+
+
+def _read_design(path: Path, library: Library, *, progress: Progress | None = None) -> Design:
+    """`read_design` in the child process; IfcOpenShell's own exceptions on malformed input become one line."""
+    try:
+        return _design_of(path, open_model(path), library)
+    except AsisError:
+        raise
+    except Exception as error:  # IfcOpenShell's readers raise what the C++ and util code meet on bad input
+        raise AsisError(f"{path.name}: not a readable IFC file ({type(error).__name__}: "
+                        f"{_first_line(error)})") from None
+
+
+def _design_of(path: Path, model: ifcopenshell.file, library: Library) -> Design:
     skipped: list[str] = []
     components = _of_classes(model, COMPONENT_CLASSES)
     walls = _of_classes(model, ("IfcWall",))
@@ -72,6 +121,8 @@ def read_design(path: Path, library: Library) -> Design:
             skipped.append(f"{element.is_a()} {element.GlobalId} ({element.Name or 'unnamed'}): no placement or "
                            "geometry")
             continue
+        if not (np.isfinite(center).all() and (size is None or np.isfinite(size).all())):
+            raise AsisError(f"{path.name}: #{element.id()} {element.is_a()} has no finite position")
         predefined = ifcopenshell.util.element.get_predefined_type(element)
         kind = _library_type(element, predefined, size, library, model.schema_identifier)
         out.append(DesignElement(element.GlobalId, element.is_a(), predefined, element.Name or "", center, size, kind,
@@ -81,18 +132,20 @@ def read_design(path: Path, library: Library) -> Design:
 
 
 def open_model(path: Path) -> ifcopenshell.file:
-    """Open an IFC model, refusing truncated or unreadable files and unsupported schemas with one line."""
+    """Open an IFC model, refusing truncated, unreadable or inconsistent files and unsupported schemas with
+    one line naming the file (and the entity at fault). Runs in the calling process: `read_design` calls it
+    contained; the exporters that edit a design (`pipeline.bim.ifc`) rely on its checks."""
     path = Path(path)
-    if not path.is_file():
-        raise AsisError(f"{path}: no such IFC file")
-    if path.suffix.lower() == ".ifc" and not _ends_properly(path):
-        raise AsisError(f"{path.name}: not a readable IFC file (truncated: no END-ISO-10303-21 at its end)")
+    _check_file(path)
+    ifcopenshell.get_log()  # empties the log, so what follows is this file's
     try:
         model = ifcopenshell.open(str(path))
     except Exception as error:  # ifcopenshell raises several error types for unreadable files
-        raise AsisError(f"{path.name}: not a readable IFC file ({str(error).splitlines()[0][:120]})") from None
+        raise AsisError(f"{path.name}: not a readable IFC file ({_first_line(error)[:120]})") from None
     if model.schema_identifier.split("_")[0] not in ("IFC2X3", "IFC4", "IFC4X3"):
         raise AsisError(f"{path.name}: unsupported IFC schema {model.schema_identifier}")
+    _check_references(path, model, ifcopenshell.get_log())
+    _check_placements(path, model)
     return model
 
 
@@ -103,11 +156,105 @@ def wall_boxes(model: ifcopenshell.file) -> list[tuple[object, tuple[np.ndarray,
     return [(wall, boxes[wall.id()]) for wall in walls if wall.id() in boxes]
 
 
-def _ends_properly(path: Path) -> bool:
-    """STEP files end with END-ISO-10303-21; a file cut short does not (ifcopenshell reads what is there)."""
-    with open(path, "rb") as stream:
-        stream.seek(max(0, path.stat().st_size - 256))
-        return b"END-ISO-10303-21" in stream.read()
+def _check_file(path: Path) -> None:
+    """A STEP text file that is complete: its header at the start and `END-ISO-10303-21;` at its end."""
+    if not path.is_file():
+        raise AsisError(f"{path}: {'a folder, not an IFC file' if path.is_dir() else 'no such IFC file'}")
+    if path.suffix.lower() not in STEP_SUFFIXES:
+        raise AsisError(f"{path.name}: not an IFC file name (IFC is read as STEP text: "
+                        f"{', '.join(STEP_SUFFIXES)})")
+    try:
+        with open(path, "rb") as stream:
+            start = stream.read(64)
+            stream.seek(max(0, path.stat().st_size - 256))
+            end = stream.read()
+    except OSError as error:
+        raise AsisError(f"{path.name}: cannot read this IFC file ({error.strerror or error})") from None
+    if not start.lstrip(b"\xef\xbb\xbf \t\r\n").startswith(b"ISO-10303-21;"):
+        raise AsisError(f"{path.name}: not a readable IFC file (no ISO-10303-21 header at its start)")
+    if b"END-ISO-10303-21;" not in end:
+        raise AsisError(f"{path.name}: not a readable IFC file (truncated: no END-ISO-10303-21 at its end)")
+
+
+def _check_references(path: Path, model: ifcopenshell.file, log: str) -> None:
+    """Refuse references to entities the file does not define (IfcOpenShell logs them and reads nothing), and
+    loops of references among what geometry and placement follow from the walls and components (their
+    placements, representations and openings), which IfcOpenShell follows until the stack overflows."""
+    dangling = _DANGLING.search(log)
+    if dangling is not None:
+        missing, user, _ = dangling.groups()
+        raise AsisError(f"{path.name}: #{user} {_class_of(model, int(user))} refers to #{missing}, which the file "
+                        "does not define")
+    elements = _of_classes(model, (*COMPONENT_CLASSES, "IfcWall"))
+    openings = [rel.RelatedOpeningElement for element in elements
+                for rel in getattr(element, "HasOpenings", None) or ()]
+    loop = _reference_loop([*elements, *(o for o in openings if o is not None)])
+    if loop is not None:
+        first = model.by_id(loop[0])
+        if len(loop) == 1:
+            raise AsisError(f"{path.name}: #{loop[0]} {first.is_a()} refers to itself")
+        chain = " → ".join(f"#{k}" for k in [*loop, loop[0]])
+        raise AsisError(f"{path.name}: #{loop[0]} {first.is_a()} is part of a loop of references ({chain})")
+
+
+def _reference_loop(roots: list[ifcopenshell.entity_instance]) -> list[int] | None:
+    """The ids of one loop among the references reachable from `roots`, or None (iterative depth-first)."""
+    done: set[int] = set()
+    for root in roots:
+        if root.id() in done:
+            continue
+        path, on_path = [root.id()], {root.id()}
+        stack: list[Iterator[ifcopenshell.entity_instance]] = [_referenced(root)]
+        while stack:
+            child = next(stack[-1], None)
+            if child is None:
+                stack.pop()
+                finished = path.pop()
+                on_path.discard(finished)
+                done.add(finished)
+                continue
+            key = child.id()
+            if key in on_path:
+                return path[path.index(key):]
+            if key not in done:
+                path.append(key)
+                on_path.add(key)
+                stack.append(_referenced(child))
+    return None
+
+
+def _referenced(entity: ifcopenshell.entity_instance) -> Iterator[ifcopenshell.entity_instance]:
+    """The entities `entity`'s attributes refer to (inside lists and typed values too)."""
+    pending = list(entity)
+    while pending:
+        value = pending.pop()
+        if isinstance(value, ifcopenshell.entity_instance):
+            if value.id():
+                yield value
+            else:  # a typed value such as IfcLengthMeasure(2.0) wraps its content
+                pending.extend(value)
+        elif isinstance(value, tuple):
+            pending.extend(value)
+
+
+def _check_placements(path: Path, model: ifcopenshell.file) -> None:
+    """Every local placement has the relative placement and location that placement maths needs."""
+    for placement in model.by_type("IfcLocalPlacement"):
+        relative = placement.RelativePlacement
+        if relative is None or getattr(relative, "Location", None) is None:
+            raise AsisError(f"{path.name}: #{placement.id()} IfcLocalPlacement has no position (its relative "
+                            "placement or location is missing)")
+
+
+def _class_of(model: ifcopenshell.file, key: int) -> str:
+    try:
+        return model.by_id(key).is_a()
+    except RuntimeError:
+        return "entity"
+
+
+def _first_line(error: BaseException) -> str:
+    return (str(error).strip().splitlines() or [type(error).__name__])[0]
 
 
 def _of_classes(model: ifcopenshell.file, classes: tuple[str, ...]) -> list:
