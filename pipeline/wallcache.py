@@ -9,7 +9,8 @@
     cache/walls/<key>/<id>_highlights.png 255 where a flash highlight was inpainted
 
 The key hashes the scans (names, sizes, modification times, points), the world offset and the parameters.
-`walls.json` is written last, so a folder without it is an interrupted run and is never read.
+`walls.json` is written last, so a folder without it is an interrupted run and is never read. A cache that
+does not read back exactly (edited, cut short, arrays of another shape or type) is recomputed, not trusted.
 """
 
 from __future__ import annotations
@@ -21,15 +22,46 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from pipeline import atomic
-from pipeline.models import OrthoParams, WallParams, WallRecord
+from pipeline.errors import AsisError
+from pipeline.models import Metres, OrthoParams, Point, WallParams, WallRecord, read_json_model
 from pipeline.progress import Progress
 from pipeline.project import Project
 from pipeline.wallimages import WallImage, WallSet, build_wall_images
 from pipeline.walls import Wall
 
 _VISIBLE, _OPENING = 255, 128
+
+
+class _LocalWall(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    origin: Point
+    """Local frame (world minus the project offset), metres."""
+    inliers: int = Field(ge=0)
+    rms_m: float = Field(ge=0)
+
+
+class WallCacheFile(BaseModel):
+    """`walls.json` of a cached wall set."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    floor_z: Metres | None
+    ceiling_z: Metres | None
+    warnings: list[str]
+    colour_spread: dict[str, tuple[float, float]]
+    parameters: dict
+    walls: list[WallRecord]
+    local: list[_LocalWall]
+
+    @model_validator(mode="after")
+    def _one_local_frame_per_wall(self) -> WallCacheFile:
+        if len(self.walls) != len(self.local):
+            raise ValueError(f"{len(self.walls)} walls but {len(self.local)} local frames")
+        return self
 
 
 def cache_key(project: Project, wall_params: WallParams, ortho_params: OrthoParams) -> str:
@@ -95,26 +127,31 @@ def save_wall_set(folder: Path, wall_set: WallSet, wall_params: WallParams, orth
 
 def load_wall_set(folder: Path, world_offset: np.ndarray) -> WallSet | None:
     """The cached wall set, or None when absent, interrupted or unreadable (it is then recomputed)."""
-    try:
-        summary = json.loads((folder / "walls.json").read_text(encoding="utf-8"))
-        images = [_load_image(folder, WallRecord.model_validate(record), local)
-                  for record, local in zip(summary["walls"], summary["local"])]
-    except (OSError, ValueError, KeyError, TypeError):
+    if not (folder / "walls.json").is_file():
         return None
-    spread = {k: tuple(v) for k, v in summary["colour_spread"].items()}
-    return WallSet(images, summary["floor_z"], summary["ceiling_z"], summary["warnings"], spread)
+    try:
+        summary = read_json_model(folder / "walls.json", WallCacheFile, "wall cache")
+        images = [_load_image(folder, record, local) for record, local in zip(summary.walls, summary.local)]
+    except (AsisError, OSError, ValueError):
+        return None
+    return WallSet(images, summary.floor_z, summary.ceiling_z, summary.warnings, dict(summary.colour_spread))
 
 
-def _load_image(folder: Path, record: WallRecord, local: dict) -> WallImage:
+def _load_image(folder: Path, record: WallRecord, local: _LocalWall) -> WallImage:
+    """One wall's images; ValueError unless every one is there with the shape and type `save_wall_set` wrote."""
     wall_id = record.id
-    wall = Wall(np.asarray(local["origin"]), np.asarray(record.normal), record.width, record.height,
-                local["inliers"], local["rms_m"], wall_id)
+    wall = Wall(np.asarray(local.origin), np.asarray(record.normal), record.width, record.height,
+                local.inliers, local.rms_m, wall_id)
     rgb = _read_png(folder / f"{wall_id}_rgb.png", colour=True)
     rgb_raw = _read_png(folder / f"{wall_id}_rgb_raw.png", colour=True)
-    depth = np.load(folder / f"{wall_id}_depth.npy")
-    count = np.load(folder / f"{wall_id}_count.npy")
+    depth = np.load(folder / f"{wall_id}_depth.npy", allow_pickle=False)
+    count = np.load(folder / f"{wall_id}_count.npy", allow_pickle=False)
     mask = _read_png(folder / f"{wall_id}_mask.png", colour=False)
     highlights = _read_png(folder / f"{wall_id}_highlights.png", colour=False) > 0
+    shape = depth.shape
+    if (depth.dtype, count.dtype, depth.ndim) != (np.float32, np.uint16, 2) or not (
+            rgb.shape == rgb_raw.shape == (*shape, 3) and count.shape == mask.shape == highlights.shape == shape):
+        raise ValueError(f"{wall_id}: cached images of different shapes or types")
     valid = np.isfinite(depth)
     return WallImage(record, wall, rgb_raw, rgb, depth, count, valid, mask == _VISIBLE, highlights)
 

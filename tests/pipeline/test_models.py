@@ -1,0 +1,127 @@
+"""JSON documents (project, library, truth, detections files) are read in one place: every malformed one is
+one line `FILE: field.path: problem`, and parameters are refused outside the range their stage needs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from pipeline.errors import AsisError, ProjectError
+from pipeline.evaluate import TruthFile
+from pipeline.models import DetectionsFile, OrthoParams, ProjectFile, WallParams, read_json_model
+from pipeline.project import open_project
+from tests.pipeline.bim.test_ifc import WALLS, _detections
+
+PROJECT = {"name": "p", "offset": [0, 0, 0], "scans": []}
+
+
+def _detections_document() -> dict:
+    return json.loads(DetectionsFile(walls=WALLS, detections=_detections()).model_dump_json())
+
+
+def _project(tmp_path: Path, document: object) -> Path:
+    (tmp_path / "project.json").write_text(json.dumps(document))
+    return tmp_path
+
+
+def test_garbage_bytes_in_a_project_file_are_one_line(tmp_path: Path) -> None:
+    (tmp_path / "project.json").write_bytes(b'{"name": "\xff\xfe"}')
+    with pytest.raises(ProjectError, match=r"project.json: not a project file: not UTF-8 text \(byte 0xff at "
+                                           r"offset 10\)$"):
+        open_project(tmp_path)
+
+
+def test_deeply_nested_json_is_refused_without_recursion(tmp_path: Path) -> None:
+    (tmp_path / "project.json").write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ProjectError, match=r"project.json: not valid JSON \(recursion limit exceeded"):
+        open_project(tmp_path)
+
+
+@pytest.mark.parametrize("value, problem", [
+    (0, "ortho.pixel_size_m: Input should be greater than or equal to 0.001"),
+    (-0.005, "ortho.pixel_size_m: Input should be greater than or equal to 0.001"),
+    (1e300, "ortho.pixel_size_m: Input should be less than or equal to 0.1"),
+    ("5 mm", "ortho.pixel_size_m: Input should be a valid number, unable to parse string as a number"),
+])
+def test_pixel_size_outside_its_range_is_refused(tmp_path: Path, value: object, problem: str) -> None:
+    _project(tmp_path, PROJECT | {"ortho": {"pixel_size_m": value}})
+    with pytest.raises(ProjectError) as raised:
+        open_project(tmp_path)
+    assert str(raised.value) == f"{tmp_path / 'project.json'}: {problem}"
+
+
+@pytest.mark.parametrize("text", ["NaN", "Infinity", "-Infinity", "1e999"])
+def test_non_finite_numbers_are_refused(tmp_path: Path, text: str) -> None:
+    (tmp_path / "project.json").write_text('{"name": "p", "offset": [0, %s, 0], "scans": []}' % text)
+    with pytest.raises(ProjectError, match=r"project.json: offset.1: Input should be (a finite number|less than)"):
+        open_project(tmp_path)
+
+
+def test_every_parameter_has_a_range() -> None:
+    for model in (WallParams, OrthoParams):
+        for name, info in model.model_fields.items():
+            bounds = [m for m in info.metadata if type(m).__name__ in ("Gt", "Ge")]
+            assert bounds, f"{model.__name__}.{name} has no lower bound"
+
+
+def test_a_wall_without_id_is_refused_naming_it(tmp_path: Path) -> None:
+    document = _detections_document()
+    del document["walls"][1]["id"]
+    path = tmp_path / "detections.json"
+    path.write_text(json.dumps(document))
+    with pytest.raises(AsisError) as raised:
+        read_json_model(path, DetectionsFile, "detections file")
+    assert str(raised.value) == f"{path}: walls.1.id: Field required"
+
+
+def test_a_detection_is_named_by_its_id(tmp_path: Path) -> None:
+    document = _detections_document()
+    document["detections"][2]["center"] = [1.0, 2.0]
+    path = tmp_path / "detections.json"
+    path.write_text(json.dumps(document))
+    with pytest.raises(AsisError) as raised:
+        read_json_model(path, DetectionsFile, "detections file")
+    assert str(raised.value) == f"{path}: detection 'd-2': center.2: Field required"
+
+
+def test_walls_stay_the_dicts_of_the_contract(tmp_path: Path) -> None:
+    path = tmp_path / "detections.json"
+    path.write_text(json.dumps(_detections_document() | {"parameters": {"canny_stop": 0.05}}))
+    document = read_json_model(path, DetectionsFile, "detections file")
+    assert document.walls == WALLS and document.parameters == {"canny_stop": 0.05}
+
+
+def test_huge_arrays_and_wrong_types(tmp_path: Path) -> None:
+    path = tmp_path / "truth.json"
+    path.write_text(json.dumps({"objects": [{"id": "t1", "type": "socket", "center": [0.0] * 1_000_000}]}))
+    with pytest.raises(AsisError, match=r"truth.json: object 't1': center: Tuple should have at most 3 items"):
+        read_json_model(path, TruthFile, "truth file")
+    path.write_text(json.dumps({"objects": {"id": "t1"}}))
+    with pytest.raises(AsisError, match=r"truth.json: objects: Input should be a valid list$"):
+        read_json_model(path, TruthFile, "truth file")
+    path.write_text("[]")
+    with pytest.raises(AsisError, match=r"truth.json: not a valid document: Input should be a valid dictionary"):
+        read_json_model(path, TruthFile, "truth file")
+
+
+def test_oversized_empty_and_folder_documents(tmp_path: Path) -> None:
+    path = tmp_path / "truth.json"
+    path.write_text(json.dumps({"objects": []}) + " " * 2000)
+    with pytest.raises(AsisError, match=r"truth.json: 0 MB is more than the 0 MB a truth file may have"):
+        read_json_model(path, TruthFile, "truth file", max_bytes=1000)
+    path.write_text("")
+    with pytest.raises(AsisError, match=r"truth.json: not valid JSON \(EOF while parsing"):
+        read_json_model(path, TruthFile, "truth file")
+    (tmp_path / "folder.json").mkdir()
+    with pytest.raises(AsisError, match=r"folder.json: a folder, not a truth file$"):
+        read_json_model(tmp_path / "folder.json", TruthFile, "truth file")
+    with pytest.raises(AsisError, match=r"absent.json: no such truth file$"):
+        read_json_model(tmp_path / "absent.json", TruthFile, "truth file")
+
+
+def test_a_valid_project_file_reads(tmp_path: Path) -> None:
+    _project(tmp_path, PROJECT | {"ortho": {"pixel_size_m": 0.004}})
+    record = open_project(tmp_path).record
+    assert isinstance(record, ProjectFile) and record.ortho.pixel_size_m == 0.004
