@@ -10,13 +10,14 @@ from __future__ import annotations
 import functools
 import json
 import re
-import warnings
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
-import PIL.Image
+import PIL.JpegImagePlugin
+import PIL.PngImagePlugin
 from pydantic import ValidationError
 
 from pipeline import atomic
@@ -31,7 +32,6 @@ decoding: a 1 MB PNG can declare 20000 × 20000 px and take 2.5 GB to decode."""
 _SIZE_TOLERANCE = 0.15
 """A template image may differ from `size_mm` by this share (or 2 px) before it is taken as inconsistent."""
 _OBJECT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_\-]{0,63}")
-_IMAGE_FORMATS = ("PNG", "JPEG")
 
 
 class LibraryError(AsisError):
@@ -166,20 +166,23 @@ def _image_shape(path: Path, colour: bool) -> tuple[int, int]:
             raise _Unreadable(f"a depth array must hold real numbers, this one is {array.dtype}")
         height, width = array.shape
     else:
-        try:
-            with warnings.catch_warnings():  # Pillow's own bomb warning would be a second line on stderr
-                warnings.simplefilter("error", PIL.Image.DecompressionBombWarning)
-                with PIL.Image.open(path) as image:  # reads the header only
-                    width, height, found = image.width, image.height, image.format
-        except (OSError, ValueError, SyntaxError, PIL.Image.DecompressionBombError,
-                PIL.Image.DecompressionBombWarning):
-            raise _Unreadable("missing or unreadable (not a PNG or JPEG image)") from None
-        if found not in _IMAGE_FORMATS:
-            raise _Unreadable(f"missing or unreadable ({found} image; templates are PNG or JPEG)")
+        width, height, _ = _image_header(path)
     if width * height > MAX_IMAGE_PIXELS:
         raise _TooLarge(f"{width} × {height} px is more than the {MAX_IMAGE_PIXELS / 1e6:.0f} megapixels a "
                           "template may have")
     return height, width
+
+
+def _image_header(path: Path) -> tuple[int, int, str]:
+    """(width, height, format) of a PNG or JPEG from its header. Pillow's format classes read the header only
+    and, unlike `PIL.Image.open`, leave the size to us (its own bomb check would hide it)."""
+    for reader in (PIL.PngImagePlugin.PngImageFile, PIL.JpegImagePlugin.JpegImageFile):
+        try:
+            with reader(path) as image:
+                return image.width, image.height, str(image.format)
+        except (OSError, SyntaxError, ValueError, struct.error, IndexError):
+            continue
+    raise _Unreadable("missing or unreadable (not a PNG or JPEG image)")
 
 
 def _read(path: Path, colour: bool) -> np.ndarray:

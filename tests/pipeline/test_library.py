@@ -113,3 +113,84 @@ def test_add_png_next_to_existing_objects(tmp_path: Path) -> None:
         bad = tmp_path / "bad.png"
         bad.write_bytes(b"garbage")
         add_image(folder, "bad", bad, (100.0, 100.0))
+
+
+def _png_declaring(width: int, height: int) -> bytes:
+    """A small PNG whose header declares `width` × `height` px (the data is a few bytes of zeros)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0" * 1000))
+            + chunk(b"IEND", b""))
+
+
+def test_an_image_declaring_20000_px_is_refused_before_decoding(tmp_path: Path) -> None:
+    import resource
+
+    bomb = tmp_path / "bomb.png"
+    bomb.write_bytes(_png_declaring(20000, 20000))
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(LibraryError, match=r"^bomb.png: 20000 × 20000 px is more than the 25 megapixels"):
+        add_image(tmp_path / "library", "bomb", bomb, (200.0, 200.0))
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200_000  # kB: nothing was decoded
+    assert not (tmp_path / "library").exists()
+
+
+@pytest.mark.parametrize("name", ["../x", "a/b", "", ".hidden", "x" * 65, "sign.png"])
+def test_object_names_cannot_leave_the_library(tmp_path: Path, name: str) -> None:
+    image = tmp_path / "sign.png"
+    cv2.imwrite(str(image), np.full((60, 120, 3), 200, np.uint8))
+    with pytest.raises(LibraryError, match="an object name is a letter then letters, digits, _ or -"):
+        add_image(tmp_path / "library", name, image, (240.0, 120.0))
+    assert not (tmp_path / "library").exists() and not (tmp_path / "x_colour.png").exists()
+
+
+def test_check_object_name_is_the_shared_rule() -> None:
+    from pipeline.library import check_object_name
+
+    assert check_object_name("exit_sign-2") == "exit_sign-2"
+    with pytest.raises(LibraryError):
+        check_object_name("../x")
+
+
+@pytest.mark.parametrize("make, problem", [
+    (lambda shape: np.zeros(shape, np.complex64), "a depth array must hold real numbers, this one is complex64"),
+    (lambda shape: np.zeros((*shape, 2), np.float32), r"a depth array must be 2-D \(height × width\), this one has"),
+    (lambda shape: np.full(shape, np.nan, np.float32), "holds NaN or infinite depths"),
+    (lambda shape: np.full(shape, None, object),
+     r"missing or unreadable \(not a numeric .npy array: Array can.t be memory-mapped: Python objects"),
+])
+def test_malformed_depth_arrays_name_the_object(tmp_path: Path, make, problem: str) -> None:
+    folder = _copy_default(tmp_path)
+    entry = next(e for e in load_library(folder).entries if e.depth is not None and e.depth.endswith(".npy"))
+    shape = np.load(folder / entry.depth).shape
+    np.save(folder / entry.depth, make(shape), allow_pickle=True)
+    with pytest.raises(LibraryError, match=rf"object '{entry.name}': depth template {entry.depth}: {problem}"):
+        load_library(folder)
+
+
+def test_templates_outside_the_folder_and_oversized_ones_are_refused(tmp_path: Path) -> None:
+    folder = _copy_default(tmp_path)
+    (tmp_path / "elsewhere.png").write_bytes((folder / "exit_sign_colour.png").read_bytes())
+    _edit(folder, lambda objects: next(o for o in objects if o["name"] == "exit_sign").update(
+        colour="../elsewhere.png"))
+    with pytest.raises(LibraryError, match="'exit_sign': colour template ../elsewhere.png: outside the library"):
+        load_library(folder)
+    folder = _copy_default(tmp_path / "b")
+    (folder / "exit_sign_colour.png").write_bytes(_png_declaring(20000, 20000))
+    with pytest.raises(LibraryError, match="'exit_sign': colour template exit_sign_colour.png: 20000 × 20000 px"):
+        load_library(folder)
+
+
+def test_non_finite_or_huge_sizes_are_refused(tmp_path: Path) -> None:
+    folder = _copy_default(tmp_path)
+    _edit(folder, lambda objects: objects[0].update(size_mm=[1e9, 86, 9]))
+    with pytest.raises(LibraryError, match=r"'socket_1gang': size_mm.0: Input should be less than or equal to 5000"):
+        load_library(folder)
+    (folder / "library.json").write_text('{"objects": [{"name": "a", "size_mm": [NaN, 1, 1], "colour": "a.png"}]}')
+    with pytest.raises(LibraryError, match=r"object 'a': size_mm.0: Input should be a finite number"):
+        load_library(folder)

@@ -83,3 +83,30 @@ def test_bad_or_clashing_scan_leaves_the_project_as_it_was(tmp_path: Path) -> No
         add_scans(project, [_scan(tmp_path)])
     assert (tmp_path / "p" / "project.json").read_bytes() == before
     assert len(open_project(tmp_path / "p").record.scans) == 1
+
+
+def test_a_non_utf8_scan_name_is_refused_and_leaves_nothing(tmp_path: Path) -> None:
+    good = _scan(tmp_path)
+    odd = Path(os.fsdecode(os.fsencode(tmp_path) + b"/caf\xe9.ply"))
+    good.rename(odd)
+    folder = tmp_path / "p"
+    with pytest.raises(ProjectError) as raised:
+        create_project(folder, [odd])
+    assert str(raised.value) == (f"{tmp_path}/caf\\xe9.ply: the file name is not UTF-8 text; rename it "
+                                 "(project files are UTF-8)")
+    assert not folder.exists()
+
+
+def test_a_failed_save_removes_the_cache_it_wrote(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import pipeline.project
+
+    def full_disk(*_: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(pipeline.project.atomic, "write_text", full_disk)
+    folder = tmp_path / "p"
+    folder.mkdir()
+    (folder / "notes.txt").write_text("mine")
+    with pytest.raises(OSError):
+        create_project(folder, [_scan(tmp_path)])
+    assert sorted(p.name for p in folder.iterdir()) == ["notes.txt"]

@@ -107,7 +107,7 @@ def test_check_command_on_a_self_referring_placement_exits_2_with_one_line(tmp_p
     detections.write_text(json.dumps(DetectionsFile(walls=WALLS, detections=_detections()).model_dump()))
     done = subprocess.run([sys.executable, "-m", "app.cli", "check", "--detections", str(detections), "--design",
                            str(broken), "--out", str(tmp_path / "report.json")], cwd=ROOT, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=120, check=False)
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().splitlines() == [f"asis: self.ifc: #{number} IfcLocalPlacement refers to itself"]
     assert not (tmp_path / "report.json").exists()
