@@ -1,0 +1,53 @@
+"""The wall cache reads back exactly what was saved, and anything else in it is recomputed, never trusted."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.models import OrthoParams, WallParams, WallRecord
+from pipeline.wallcache import load_wall_set, save_wall_set
+from pipeline.wallimages import WallImage, WallSet
+from pipeline.walls import Wall
+
+SHAPE = (6, 8)
+
+
+def _saved(folder: Path) -> Path:
+    record = WallRecord(id="W1", origin=(1.0, 2.0, 0.0), u=(1.0, 0.0, 0.0), normal=(0.0, 1.0, 0.0), width=0.04,
+                        height=0.03)
+    wall = Wall(np.array([1.0, 2.0, 0.0]), np.array([0.0, 1.0, 0.0]), 0.04, 0.03, 10, 0.001, "W1")
+    rgb = np.full((*SHAPE, 3), 120, np.uint8)
+    depth = np.zeros(SHAPE, np.float32)
+    valid = np.ones(SHAPE, bool)
+    image = WallImage(record, wall, rgb, rgb, depth, np.ones(SHAPE, np.uint16), valid, valid,
+                      np.zeros(SHAPE, bool))
+    folder.mkdir(parents=True)
+    save_wall_set(folder, WallSet([image], 0.0, 2.7, [], {"W1": (3.0, 1.0)}), WallParams(), OrthoParams())
+    return folder
+
+
+def test_a_saved_wall_set_reads_back(tmp_path: Path) -> None:
+    wall_set = load_wall_set(_saved(tmp_path / "c"), np.zeros(3))
+    assert wall_set is not None and [i.record.id for i in wall_set.images] == ["W1"]
+    assert wall_set.images[0].depth_mm.shape == SHAPE and wall_set.colour_spread == {"W1": (3.0, 1.0)}
+
+
+@pytest.mark.parametrize("corrupt", [
+    lambda f: (f / "walls.json").write_bytes(b"\xff\xfe garbage"),
+    lambda f: (f / "walls.json").write_text("[" * 50_000 + "]" * 50_000),
+    lambda f: (f / "walls.json").write_text(json.dumps(
+        json.loads((f / "walls.json").read_text()) | {"walls": [{"origin": [0, 0, 0]}]})),
+    lambda f: (f / "walls.json").write_text((f / "walls.json").read_text().replace('"floor_z": 0.0',
+                                                                                   '"floor_z": NaN')),
+    lambda f: np.save(f / "W1_depth.npy", np.zeros((3, 3), np.float32)),
+    lambda f: np.save(f / "W1_count.npy", np.zeros(SHAPE, np.float64)),
+    lambda f: np.save(f / "W1_depth.npy", np.full(SHAPE, None, object), allow_pickle=True),
+], ids=["garbage", "nesting", "wall-without-id", "nan", "depth-shape", "count-dtype", "object-array"])
+def test_a_corrupt_cache_is_recomputed(tmp_path: Path, corrupt) -> None:
+    folder = _saved(tmp_path / "c")
+    corrupt(folder)
+    assert load_wall_set(folder, np.zeros(3)) is None
