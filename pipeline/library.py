@@ -179,10 +179,13 @@ def _image_header(path: Path) -> tuple[int, int, str]:
     for reader in (PIL.PngImagePlugin.PngImageFile, PIL.JpegImagePlugin.JpegImageFile):
         try:
             with reader(path) as image:
-                return image.width, image.height, str(image.format)
+                size = image.width, image.height, str(image.format)
+                if reader is PIL.PngImagePlugin.PngImageFile:
+                    image.verify()  # every chunk's checksum, without decompressing: a flipped byte is refused
+                return size
         except (OSError, SyntaxError, ValueError, struct.error, IndexError):
             continue
-    raise _Unreadable("missing or unreadable (not a PNG or JPEG image)")
+    raise _Unreadable("missing or unreadable (not a PNG or JPEG image, or a corrupt one)")
 
 
 def _read(path: Path, colour: bool) -> np.ndarray:
@@ -191,18 +194,32 @@ def _read(path: Path, colour: bool) -> np.ndarray:
     return _read_colour(path) if colour else _read_depth(path)
 
 
+def _decoded(path: Path) -> np.ndarray:
+    """The pixels as Pillow decodes them: (h, w) grey (uint8, or uint16 for 16-bit), (h, w, 3) RGB or
+    (h, w, 4) RGBA uint8. Pillow rather than OpenCV: a corrupt PNG or JPEG is an exception here, where libpng
+    and libjpeg under OpenCV also print their complaints to stderr."""
+    try:
+        with PIL.Image.open(path) as image:
+            image.load()
+            if image.mode in ("L", "I", "I;16", "I;16B", "I;16L"):
+                array = np.asarray(image)
+                return array if array.dtype == np.uint8 else np.clip(array, 0, 65535).astype(np.uint16)
+            transparent = "A" in image.mode or "transparency" in image.info
+            return np.asarray(image.convert("RGBA" if transparent else "RGB"))
+    except (OSError, ValueError, SyntaxError, PIL.Image.DecompressionBombError):
+        raise _Unreadable("missing or unreadable (the image does not decode)") from None
+
+
 def _read_colour(path: Path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None or image.ndim not in (2, 3):
-        raise _Unreadable("missing or unreadable (the image does not decode)")
+    image = _decoded(path)
     if image.dtype != np.uint8:
         image = (image / 257).astype(np.uint8)
     if image.ndim == 2:
-        return cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
+        return np.repeat(image[..., None], 3, axis=2)
     if image.shape[2] == 4:  # transparent background: composite onto white, as printed signs are
         alpha = image[..., 3:4].astype(np.float32) / 255.0
-        image = (image[..., :3] * alpha + 255.0 * (1 - alpha)).astype(np.uint8)
-    return cv2.cvtColor(image[..., :3], cv2.COLOR_BGR2RGB)
+        return (image[..., :3] * alpha + 255.0 * (1 - alpha)).astype(np.uint8)
+    return image
 
 
 def _read_depth(path: Path) -> np.ndarray:
@@ -215,8 +232,8 @@ def _read_depth(path: Path) -> np.ndarray:
         if not np.isfinite(depth).all():
             raise _Unreadable("holds NaN or infinite depths; a depth template gives every pixel a protrusion")
         return depth
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None or image.ndim != 2:
+    image = _decoded(path)
+    if image.ndim != 2:
         raise _Unreadable("missing or unreadable (a depth image is a one-channel 16-bit PNG)")
     return image.astype(np.float32) / 10.0
 
@@ -308,11 +325,13 @@ def _decode_front(image_path: Path, width_px: int, height_px: int) -> np.ndarray
     else:
         try:
             _image_shape(image_path, colour=True)
+            decoded = _decoded(image_path)
         except _TooLarge as problem:
             raise LibraryError(f"{image_path.name}: {problem}") from None
         except _Unreadable:
             raise LibraryError(f"{image_path.name}: not a readable PNG, JPEG or SVG image") from None
-        decoded = cv2.imread(str(image_path), cv2.IMREAD_UNCHANGED)
+        if decoded.ndim == 3:  # OpenCV order for resizing and encoding
+            decoded = cv2.cvtColor(decoded, cv2.COLOR_RGBA2BGRA if decoded.shape[2] == 4 else cv2.COLOR_RGB2BGR)
     if decoded is None or decoded.size == 0:
         raise LibraryError(f"{image_path.name}: not a readable PNG, JPEG or SVG image")
     return decoded

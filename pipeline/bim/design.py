@@ -39,6 +39,8 @@ _SIZE_TOLERANCE_M = 0.05
 STEP_SUFFIXES = (".ifc", ".stp", ".step")
 """IFC as STEP text (ISO 10303-21), the only form read: it must start with its header and end with its
 `END-ISO-10303-21;` line (IfcOpenShell reads a file cut short without complaint)."""
+_REACH_M = 1e8
+"""As `pipeline.models.Metres`: georeferenced models reach ~10^7 m."""
 _READ_TIMEOUT_S = 900.0
 """A model that takes longer than this to read is taken as hanging the geometry engine (the largest real
 model we know reads in ~5 s)."""
@@ -113,16 +115,16 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library) -> Design
     for element, out in [(e, read_components) for e in components] + [(e, read_walls) for e in walls]:
         box = boxes.get(element.id())
         if box is not None:
+            _check_reach(path, element, np.concatenate(box))
             center, size = (box[0] + box[1]) / 2, box[1] - box[0]
         elif element.ObjectPlacement is not None:
             center = ifcopenshell.util.placement.get_local_placement(element.ObjectPlacement)[:3, 3] * scale
+            _check_reach(path, element, center)
             size = None
         else:
             skipped.append(f"{element.is_a()} {element.GlobalId} ({element.Name or 'unnamed'}): no placement or "
                            "geometry")
             continue
-        if not (np.isfinite(center).all() and (size is None or np.isfinite(size).all())):
-            raise AsisError(f"{path.name}: #{element.id()} {element.is_a()} has no finite position")
         predefined = ifcopenshell.util.element.get_predefined_type(element)
         kind = _library_type(element, predefined, size, library, model.schema_identifier)
         out.append(DesignElement(element.GlobalId, element.is_a(), predefined, element.Name or "", center, size, kind,
@@ -141,10 +143,12 @@ def open_model(path: Path) -> ifcopenshell.file:
     try:
         model = ifcopenshell.open(str(path))
     except Exception as error:  # ifcopenshell raises several error types for unreadable files
-        raise AsisError(f"{path.name}: not a readable IFC file ({_first_line(error)[:120]})") from None
+        logged = _logged_errors(ifcopenshell.get_log())
+        reason = logged[0] if logged else _first_line(error)
+        raise AsisError(f"{path.name}: not a readable IFC file ({reason[:160]})") from None
     if model.schema_identifier.split("_")[0] not in ("IFC2X3", "IFC4", "IFC4X3"):
         raise AsisError(f"{path.name}: unsupported IFC schema {model.schema_identifier}")
-    _check_references(path, model, ifcopenshell.get_log())
+    _check_references(path, model, _logged_errors(ifcopenshell.get_log()))
     _check_placements(path, model)
     return model
 
@@ -176,12 +180,15 @@ def _check_file(path: Path) -> None:
         raise AsisError(f"{path.name}: not a readable IFC file (truncated: no END-ISO-10303-21 at its end)")
 
 
-def _check_references(path: Path, model: ifcopenshell.file, log: str) -> None:
-    """Refuse references to entities the file does not define (IfcOpenShell logs them and reads nothing), and
-    loops of references among what geometry and placement follow from the walls and components (their
-    placements, representations and openings), which IfcOpenShell follows until the stack overflows."""
-    dangling = _DANGLING.search(log)
-    if dangling is not None:
+def _check_references(path: Path, model: ifcopenshell.file, logged: list[str]) -> None:
+    """Refuse what IfcOpenShell logged as an error while parsing (an unknown entity, a reference to an entity
+    the file does not define: it reads on without them), and loops of references among what geometry and
+    placement follow from the walls and components (placements, representations, openings), which
+    IfcOpenShell follows until the stack overflows."""
+    if logged:
+        dangling = _DANGLING.search(logged[0])
+        if dangling is None:
+            raise AsisError(f"{path.name}: not a readable IFC file ({logged[0][:160]})")
         missing, user, _ = dangling.groups()
         raise AsisError(f"{path.name}: #{user} {_class_of(model, int(user))} refers to #{missing}, which the file "
                         "does not define")
@@ -246,6 +253,13 @@ def _check_placements(path: Path, model: ifcopenshell.file) -> None:
                             "placement or location is missing)")
 
 
+def _check_reach(path: Path, element: ifcopenshell.entity_instance, coordinates: np.ndarray) -> None:
+    """World coordinates beyond Earth-sized bounds (or not finite) are a corrupt model, not a building."""
+    if not (np.isfinite(coordinates).all() and np.abs(coordinates).max() <= _REACH_M):
+        raise AsisError(f"{path.name}: #{element.id()} {element.is_a()} lies at {np.abs(coordinates).max():.3g} m "
+                        f"from the origin; coordinates beyond {_REACH_M:.0e} m are not a building")
+
+
 def _class_of(model: ifcopenshell.file, key: int) -> str:
     try:
         return model.by_id(key).is_a()
@@ -253,8 +267,19 @@ def _class_of(model: ifcopenshell.file, key: int) -> str:
         return "entity"
 
 
+def _logged_errors(log: str) -> list[str]:
+    """IfcOpenShell's logged errors without their level and time stamp (`[error] [2026-…] text`)."""
+    return [_printable(re.sub(r"^(\[[^\]]*\] )+", "", line)) for line in log.splitlines()
+            if line.startswith("[error]")]
+
+
 def _first_line(error: BaseException) -> str:
-    return (str(error).strip().splitlines() or [type(error).__name__])[0]
+    return _printable((str(error).strip().splitlines() or [type(error).__name__])[0])
+
+
+def _printable(text: str) -> str:
+    """The parser quotes the file's bytes: control characters are escaped so the message stays one line."""
+    return "".join(c if c.isprintable() else f"\\x{ord(c):02x}" for c in text)
 
 
 def _of_classes(model: ifcopenshell.file, classes: tuple[str, ...]) -> list:

@@ -48,9 +48,10 @@ def test_a_loop_of_placements_is_refused(tmp_path: Path, design_text: str) -> No
     (a, rel_a), (b, rel_b) = _placements(design_text)[:2]
     broken = (design_text.replace(f"#{a}=IFCLOCALPLACEMENT($,{rel_a});", f"#{a}=IFCLOCALPLACEMENT(#{b},{rel_a});")
               .replace(f"#{b}=IFCLOCALPLACEMENT($,{rel_b});", f"#{b}=IFCLOCALPLACEMENT(#{a},{rel_b});"))
-    with pytest.raises(AsisError, match=rf"loop.ifc: #{a} IfcLocalPlacement is part of a loop of references "
-                                        rf"\(#{a} → #{b} → #{a}\)"):
+    loop = rf"(#{a} IfcLocalPlacement .*\(#{a} → #{b} → #{a}\)|#{b} IfcLocalPlacement .*\(#{b} → #{a} → #{b}\))"
+    with pytest.raises(AsisError, match=rf"^loop.ifc: {loop}$") as raised:
         read_design(_write(tmp_path, "loop.ifc", broken), load_library())
+    assert "is part of a loop of references" in str(raised.value)
 
 
 @pytest.mark.parametrize("where", ["relative_to", "position"])
