@@ -91,7 +91,17 @@ class Evaluation:
 
 def evaluate(detections: DetectionsFile, truth: TruthFile, known_types: set[str] | None = None,
              statuses: tuple[str, ...] = ("proposed", "confirmed")) -> Evaluation:
-    """Match detections (of the given statuses) to truth objects as in DESIGN.md §3.8."""
+    """Match detections to truth objects as in DESIGN.md §3.8.
+
+    Args:
+        detections: a detections file (walls give each detection's frame), world metres.
+        truth: the truth file, world metres.
+        known_types: the library's types; truth types outside it are warned about (and count as misses).
+        statuses: which detections take part (rejected ones never do by default).
+
+    Returns an `Evaluation`: matched pairs (distance, Δ1, Δ2 in mm), missed truth objects, false detections
+    and warnings; `summary()` gives TP/FP/FN, recall, precision and F1 overall and per type.
+    """
     walls = {w["id"]: w for w in detections.walls}
     kept = [d for d in detections.detections if d.status in statuses]
     warnings = []

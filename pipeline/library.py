@@ -94,6 +94,8 @@ class Library:
         return next((e for e in self.entries if e.name == name), None)
 
     def templates(self, pixel_size_m: float) -> list[Template]:
+        """Every object resampled to `pixel_size_m` (metres per orthoimage pixel, as `OrthoParams`): colour
+        (h, w, 3) uint8 and depth (h, w) float32 mm, h × w from `size_mm`; cached per pixel size."""
         return list(_templates(self, pixel_size_m))
 
 

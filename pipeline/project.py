@@ -19,10 +19,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
 from pydantic_core import PydanticSerializationError
 
 from pipeline import atomic
-from pipeline.errors import ProjectError
+from pipeline.errors import ProjectError, describe
 from pipeline.io import Scan, ScanSet, read_scans
 from pipeline.models import ProjectFile, ScanRecord, read_json_model
 from pipeline.progress import Progress
@@ -229,21 +230,26 @@ def _write_cache(paths: tuple[Path, Path], scan: Scan) -> None:
 
 
 def _record_for(scan: Scan, source: Path, folder: Path, offset: np.ndarray) -> ScanRecord:
+    """The project's record of a scan as read; what the record refuses (an origin beyond Earth-sized bounds)
+    is a problem of the scan file."""
     stat = source.stat()
     index = int(scan.name.rsplit("#", 1)[1]) if "#" in scan.name else 0
     origin = None if scan.origin is None else tuple(float(x) for x in scan.origin + offset)
-    return ScanRecord(
-        name=scan.name,
-        path=_relative(source, folder),
-        index_in_file=index,
-        points=scan.n_points,
-        has_colour=scan.has_colour,
-        origin=origin,
-        dropped_nonfinite=scan.dropped_nonfinite,
-        warnings=scan.warnings,
-        source_size=stat.st_size,
-        source_mtime_ns=stat.st_mtime_ns,
-    )
+    try:
+        return ScanRecord(
+            name=scan.name,
+            path=_relative(source, folder),
+            index_in_file=index,
+            points=scan.n_points,
+            has_colour=scan.has_colour,
+            origin=origin,
+            dropped_nonfinite=scan.dropped_nonfinite,
+            warnings=scan.warnings,
+            source_size=stat.st_size,
+            source_mtime_ns=stat.st_mtime_ns,
+        )
+    except ValidationError as error:
+        raise ProjectError(f"{source.name}: {describe(error)}") from None
 
 
 def _scan_from_record(

@@ -83,7 +83,16 @@ def cached_wall_set(project: Project) -> WallSet | None:
 
 def project_walls(project: Project, progress: Progress | None = None, *, force: bool = False
                   ) -> tuple[WallSet, bool]:
-    """The project's walls with their orthoimages, and whether they came from the cache."""
+    """The project's walls with their orthoimages, and whether they came from the cache.
+
+    Args:
+        project: an open project; its scans and parameters (`walls`, `ortho`) are the cache key.
+        progress: segmentation and rasterisation progress, and Cancel.
+        force: recompute even when a valid cache exists.
+
+    Returns the `WallSet` (world-frame `WallRecord`s and (H, W) images at `ortho.pixel_size_m`) and whether it
+    was read from the cache. A cache that does not read back exactly is recomputed; stale caches are removed.
+    """
     wall_params, ortho_params = project.record.walls, project.record.ortho
     folder = cache_folder(project)
     key = folder.name

@@ -42,8 +42,20 @@ class CheckResult:
 
 def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0,
           colours: dict[str, tuple[int, int, int]] | None = None) -> CheckResult:
-    """`colours` (detection id → mean RGB, from the orthoimages when a project is checked) lets the retrieval
-    of the crane paper also require colours within ±20 per channel of the design's style."""
+    """Compare the designed components with the detections (module docstring: found, displaced, missing, extra).
+
+    Args:
+        design: the as-designed model (`read_design`), world metres.
+        detections: a detections file (DESIGN.md §4.4), validated on reading; its walls give each detection's
+            wall frame (u for Δ1). Rejected detections are ignored.
+        tolerance_mm: in-plane distance within which a detection of the same type is *found*; up to
+            `DISPLACED_FACTOR` times it, *displaced*.
+        colours: detection id → mean RGB 0–255 from the orthoimages (when a project is checked); with it the
+            retrieval of the crane paper also requires colours within ±20 per channel of the design's style.
+
+    Returns a `CheckResult` whose `report()` is the contract report (Δ1, Δ2 in mm), with each scanned wall
+    matched to the designed wall it lies on.
+    """
     walls = {w["id"]: w for w in detections.walls}
     kept = [d for d in detections.detections if d.status != "rejected"]
     reach = tolerance_mm / 1000 * DISPLACED_FACTOR

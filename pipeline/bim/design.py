@@ -67,10 +67,15 @@ class DesignElement:
 
 @dataclass
 class Design:
+    """What `read_design` found in a model."""
+
     schema: str
+    """As the file declares it: IFC2X3, IFC4, IFC4X3_ADD2, …"""
     components: list[DesignElement]
+    """Wall components (COMPONENT_CLASSES), larger-than-component furniture and proxies left out."""
     walls: list[DesignElement]
     skipped: list[str] = field(default_factory=list)
+    """Elements with neither geometry nor placement, one line each."""
 
 
 def read_design(path: Path, library: Library, *, progress: Progress | None = None) -> Design:
@@ -154,7 +159,8 @@ def open_model(path: Path) -> ifcopenshell.file:
 
 
 def wall_boxes(model: ifcopenshell.file) -> list[tuple[object, tuple[np.ndarray, np.ndarray]]]:
-    """Each IfcWall with its world bounding box in metres."""
+    """Each IfcWall of a model opened with `open_model`, with its world bounding box: ((3,) low, (3,) high)
+    in metres. Runs IfcOpenShell's geometry in this process."""
     walls = _of_classes(model, ("IfcWall",))
     boxes = _bounding_boxes(model, walls)
     return [(wall, boxes[wall.id()]) for wall in walls if wall.id() in boxes]

@@ -24,7 +24,16 @@ _MM_PER_PX = 5.0
 
 
 def library_from_design(design: Design, base: Library, folder: Path) -> list[LibraryEntry]:
-    """Write `base` plus entries for the design's unknown component types into `folder`; returns the new ones."""
+    """A library for checking a design: `base` plus an entry per component type the design uses that it lacks.
+
+    Args:
+        design: the as-designed model (`read_design`); components with a bounding box are used.
+        base: the library to extend (its files are copied when `folder` is another folder).
+        folder: where the library is written (created when missing).
+
+    Returns the new entries (`size_mm` the median box of their elements, in mm; a colour template when the
+    model styles them). The library written loads (`load_library`), or `LibraryError` says why.
+    """
     known = set(base.names)
     groups: dict[str, list] = {}
     for element in design.components:
@@ -40,7 +49,7 @@ def library_from_design(design: Design, base: Library, folder: Path) -> list[Lib
     for kind, elements in sorted(groups.items()):
         sizes = np.array([sorted(e.size[:2], reverse=True) + [e.size[2]] for e in elements])
         along, across, tall = np.median(sizes, axis=0) * 1000
-        name = re.sub(r"[^a-z0-9]+", "_", kind.lower()).strip("_")
+        name = re.sub(r"[^a-z0-9]+", "_", kind.lower()).strip("_")[:64]  # as `check_object_name` allows
         colours = [e.colour for e in elements if e.colour is not None]
         colour_file = None
         if colours:
