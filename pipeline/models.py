@@ -7,11 +7,12 @@ either valid or one line `FILE: field.path: problem`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
 import pydantic_core
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, with_config
+from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, ValidationError, with_config
 from typing_extensions import NotRequired, TypedDict
 
 from pipeline.errors import AsisError
@@ -26,8 +27,13 @@ Metres = Annotated[float, Field(allow_inf_nan=False, ge=-1e8, le=1e8)]
 Point = tuple[Metres, Metres, Metres]
 Length = Annotated[float, Field(allow_inf_nan=False, ge=0, le=1e4)]
 """A non-negative extent in metres (a wall, a detection)."""
-Vector = Annotated[list[Metres], Field(min_length=3, max_length=3)]
-"""Three finite numbers, kept as the list the JSON holds (walls travel as dicts, DESIGN.md §4.4)."""
+def _floats(values: Sequence[float]) -> list[float]:
+    return [float(value) for value in values]
+
+
+Vector = Annotated[list[Metres], Field(min_length=3, max_length=3), PlainSerializer(_floats)]
+"""Three finite numbers, kept as the list the JSON holds (walls travel as dicts, DESIGN.md §4.4); written
+from a list or a tuple alike (wall dicts made by `WallRecord.contract` hold tuples)."""
 _RECORD = ConfigDict(extra="forbid", allow_inf_nan=False)
 _PARAMETERS = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 

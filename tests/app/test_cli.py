@@ -109,7 +109,7 @@ def test_evaluate_with_a_broken_truth_file(tmp_path: Path, capsys: pytest.Captur
     truth = tmp_path / "t.json"
     truth.write_text('{"objects": [{"type": "socket"}]}')
     assert main(["evaluate", str(detections), "--truth", str(truth)]) == 2
-    assert "t.json: not a truth file" in capsys.readouterr().err
+    assert "t.json: objects.0.id: Field required" in capsys.readouterr().err
 
 
 def test_library_add_image_and_show(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
