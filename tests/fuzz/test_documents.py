@@ -454,8 +454,8 @@ def test_document_mutation(case: Case, tmp_path: Path, small_ifc: bytes) -> None
 def test_every_family_has_refusals_and_reads() -> None:
     """The suite exercises both answers (a suite where everything is refused could hide a reader that refuses
     valid files). Runs after the cases in file order."""
-    if not OUTCOMES:
-        pytest.skip("run with the cases")
+    if sum(OUTCOMES.values()) < len(CASES):
+        pytest.skip("run with all the cases")
     for family in ("ifc", "project", "truth", "detections", "library"):
         assert OUTCOMES[family, "refused"] > 0 and OUTCOMES[family, "read"] > 0, (family, dict(OUTCOMES))
 
@@ -463,7 +463,7 @@ def test_every_family_has_refusals_and_reads() -> None:
 # ---------------------------------------------------------------- through the real command line
 
 CLI_CASES = ["check-self-placement", "check-truncated-stp", "info-garbage-project", "info-pixel-zero",
-             "evaluate-truth-nan", "library-show-20000px", "library-show-truncated-png"]
+             "evaluate-truth-nan", "library-show-20000px", "library-show-truncated-png", "library-add-image-../x"]
 
 
 @pytest.mark.parametrize("name", CLI_CASES)
@@ -492,6 +492,10 @@ def test_cli_refuses_with_exit_2_and_one_line(name: str, tmp_path: Path, small_i
         truth = tmp_path / "truth.json"
         truth.write_text(json.dumps(lie(truth_document(), ("objects", 0, "center", 1), NAN)))
         arguments, named = ["evaluate", str(detections), "--truth", str(truth)], "truth.json"
+    elif name == "library-add-image-../x":
+        arguments = ["library", "add-image", "../x", str(DEFAULT_LIBRARY / "exit_sign_colour.png"), "--size-mm",
+                     "100", "100", "--library", str(tmp_path / "library")]
+        named = "../x"
     else:
         library = tmp_path / "library"
         shutil.copytree(DEFAULT_LIBRARY, library)
@@ -503,4 +507,4 @@ def test_cli_refuses_with_exit_2_and_one_line(name: str, tmp_path: Path, small_i
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2, done.stderr
     assert len(lines) == 1 and lines[0].startswith("asis: ") and named in lines[0], lines
-    assert not (tmp_path / "report.json").exists()
+    assert not (tmp_path / "report.json").exists() and not (tmp_path / "x_colour.png").exists()
