@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import os
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
+import ifcopenshell
 import pytest
 
-from pipeline.bim.design import read_design
+import pipeline.bim.design
+from pipeline.bim.design import COMPONENT_CLASSES, _bounding_boxes, _of_classes, read_design
 from pipeline.bim.ifc import build_ifc, write_ifc
+from pipeline.contained import NativeCrash, run_contained
 from pipeline.errors import AsisError
 from pipeline.library import load_library
 from tests.pipeline.bim.test_ifc import WALLS, _detections
@@ -34,6 +39,33 @@ def _write(tmp_path: Path, name: str, text: str) -> Path:
     path = tmp_path / name
     path.write_text(text)
     return path
+
+
+def _crash(path: Path, library: object, *, progress: object = None) -> None:
+    os.kill(os.getpid(), signal.SIGSEGV)
+
+
+def _geometry_without_checks(path: Path) -> int:
+    """What read_design did before it checked: IfcOpenShell's geometry straight on the file."""
+    model = ifcopenshell.open(str(path))
+    return len(_bounding_boxes(model, _of_classes(model, (*COMPONENT_CLASSES, "IfcWall"))))
+
+
+def test_read_design_runs_the_native_part_contained(tmp_path: Path, design_text: str,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(pipeline.bim.design, "_read_design", _crash)
+    with pytest.raises(NativeCrash, match=r"^design.ifc: IfcOpenShell crashed reading this file \(SIGSEGV\): the "
+                                          "file is corrupt$"):
+        read_design(_write(tmp_path, "design.ifc", design_text), load_library())
+
+
+def test_the_self_placement_does_crash_ifcopenshell_unchecked(tmp_path: Path, design_text: str) -> None:
+    """Why the check exists: unchecked, IfcOpenShell dies on it (here in a child, so the test survives)."""
+    number, relative = _placements(design_text)[0]
+    broken = _write(tmp_path, "self.ifc", design_text.replace(
+        f"#{number}=IFCLOCALPLACEMENT($,{relative});", f"#{number}=IFCLOCALPLACEMENT(#{number},{relative});"))
+    with pytest.raises(NativeCrash, match=r"self.ifc: IfcOpenShell crashed reading this file \(SIG"):
+        run_contained(_geometry_without_checks, broken, path=broken, reader="IfcOpenShell")
 
 
 def test_a_placement_that_refers_to_itself_is_refused_naming_it(tmp_path: Path, design_text: str) -> None:
