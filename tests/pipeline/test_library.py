@@ -115,8 +115,9 @@ def test_add_png_next_to_existing_objects(tmp_path: Path) -> None:
         add_image(folder, "bad", bad, (100.0, 100.0))
 
 
-def _png_declaring(width: int, height: int) -> bytes:
-    """A small PNG whose header declares `width` × `height` px (the data is a few bytes of zeros)."""
+def _png_declaring(width: int, height: int, *, decodable: bool = False) -> bytes:
+    """A PNG whose header declares `width` × `height` px: black rows compressed ~1000:1 when `decodable`, else
+    a few bytes of data (enough for a header check, not for a decoder)."""
     import struct
     import zlib
 
@@ -124,19 +125,23 @@ def _png_declaring(width: int, height: int) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
     header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0" * 1000))
-            + chunk(b"IEND", b""))
+    compressor = zlib.compressobj(9)
+    rows = [compressor.compress(b"\0" * (1 + 3 * width)) for _ in range(height)] if decodable else [b"\0" * 1000]
+    data = b"".join(rows) + compressor.flush() if decodable else zlib.compress(rows[0])
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", data) + chunk(b"IEND", b"")
 
 
-def test_an_image_declaring_20000_px_is_refused_before_decoding(tmp_path: Path) -> None:
+def test_an_image_declaring_36_megapixels_is_refused_before_decoding(tmp_path: Path) -> None:
+    """A 0.1 MB PNG of 6000 × 6000 px decodes to 108 MB (20000 × 20000 px: 1.2 MB to 2.3 GB, 9 s)."""
     import resource
 
     bomb = tmp_path / "bomb.png"
-    bomb.write_bytes(_png_declaring(20000, 20000))
+    bomb.write_bytes(_png_declaring(6000, 6000, decodable=True))
+    assert bomb.stat().st_size < 200_000
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    with pytest.raises(LibraryError, match=r"^bomb.png: 20000 × 20000 px is more than the 25 megapixels"):
+    with pytest.raises(LibraryError, match=r"^bomb.png: 6000 × 6000 px is more than the 25 megapixels"):
         add_image(tmp_path / "library", "bomb", bomb, (200.0, 200.0))
-    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200_000  # kB: nothing was decoded
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 50_000  # kB: nothing was decoded
     assert not (tmp_path / "library").exists()
 
 
