@@ -8,33 +8,38 @@ the vertical one, in mm. Totals per type and overall: TP, FP, FN, recall, precis
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
-from pipeline.errors import AsisError, describe
 from pipeline.geometry import in_plane
-from pipeline.models import Detection, DetectionsFile
+from pipeline.models import (
+    Detection,
+    DetectionsFile,
+    Length,
+    Point,
+    read_json_model,  # noqa: F401  (the CLI and the server import it from here)
+)
 
 MATCH_DISTANCE_M = 0.05
 
 
 class TruthObject(BaseModel):
-    model_config = ConfigDict(extra="allow")
+    """One object a truth file says is there (DESIGN.md §4.5): world metres, finite."""
+
+    model_config = ConfigDict(extra="allow", allow_inf_nan=False)
 
     id: str
     type: str
-    center: tuple[float, float, float]
+    center: Point
     wall: str | None = None
-    normal: tuple[float, float, float] | None = None
-    size: tuple[float, float, float] | None = None
+    normal: Point | None = None
+    size: tuple[Length, Length, Length] | None = None
 
 
 class TruthFile(BaseModel):
-    model_config = ConfigDict(extra="allow")
+    model_config = ConfigDict(extra="allow", allow_inf_nan=False)
 
     objects: list[TruthObject] = Field(default_factory=list)
 
@@ -84,23 +89,19 @@ class Evaluation:
         }
 
 
-def read_json_model(path: Path, model: type[BaseModel], what: str) -> BaseModel:
-    """Parse a JSON file into `model`; one clear error naming the file otherwise."""
-    try:
-        raw = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise AsisError(f"{path}: no such {what}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise AsisError(f"{Path(path).name}: not valid JSON ({error})") from None
-    try:
-        return model.model_validate(raw)
-    except ValidationError as error:
-        raise AsisError(f"{Path(path).name}: not a {what}: {describe(error)}") from None
-
-
 def evaluate(detections: DetectionsFile, truth: TruthFile, known_types: set[str] | None = None,
              statuses: tuple[str, ...] = ("proposed", "confirmed")) -> Evaluation:
-    """Match detections (of the given statuses) to truth objects as in DESIGN.md §3.8."""
+    """Match detections to truth objects as in DESIGN.md §3.8.
+
+    Args:
+        detections: a detections file (walls give each detection's frame), world metres.
+        truth: the truth file, world metres.
+        known_types: the library's types; truth types outside it are warned about (and count as misses).
+        statuses: which detections take part (rejected ones never do by default).
+
+    Returns an `Evaluation`: matched pairs (distance, Δ1, Δ2 in mm), missed truth objects, false detections
+    and warnings; `summary()` gives TP/FP/FN, recall, precision and F1 overall and per type.
+    """
     walls = {w["id"]: w for w in detections.walls}
     kept = [d for d in detections.detections if d.status in statuses]
     warnings = []
