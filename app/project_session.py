@@ -10,7 +10,6 @@ in range, walls and elements existing, names bounded.
 from __future__ import annotations
 
 import math
-import re
 import shutil
 import tempfile
 import threading
@@ -27,7 +26,7 @@ from pipeline.crop import Crop, wall_crop
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, evaluate, read_json_model
 from pipeline.io import Scan
-from pipeline.library import DEFAULT_LIBRARY, add_image, load_library
+from pipeline.library import DEFAULT_LIBRARY, add_image, check_object_name, load_library
 from pipeline.models import Detection, DetectionsFile, DetectParams
 from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
@@ -44,7 +43,6 @@ SIZE_RANGE_M = (0.005, 3.0)
 """Element width and height; the library's sizes are within it."""
 MOVE_MARGIN_M = 0.5
 """How far past its wall's rectangle an element may be moved or added."""
-_OBJECT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_\-]{0,63}")
 
 
 def check_reviewer(name: str) -> str:
@@ -314,9 +312,9 @@ class ProjectSession:
                           ) -> str:
         """A sign image as a library object, like `asis library add-image`; a project on the bundled library
         gets its own copy first (the bundled one is never written)."""
-        if not isinstance(name, str) or not _OBJECT_NAME.fullmatch(name):
-            raise AsisError(f"{str(name)[:MAX_NAME_CHARS]!r}: an object name is a letter then letters, "
-                            "digits, _ or - (64 at most)")
+        if not isinstance(name, str):
+            raise AsisError("the object name must be text")
+        check_object_name(name)
         size = (check_number("width (mm)", size_mm[0], 5.0, 3000.0),
                 check_number("height (mm)", size_mm[1], 5.0, 3000.0))
         image = store_image_upload(self.project.folder, file_name, content)

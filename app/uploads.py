@@ -8,17 +8,15 @@ server's file system: it can name files of the project only, and uploaded files 
 
 from __future__ import annotations
 
-import json
 import os
 import tempfile
 from pathlib import Path, PurePath
 
-from pydantic import ValidationError
-
 from pipeline import atomic
-from pipeline.errors import AsisError, describe
+from pipeline.errors import AsisError
 from pipeline.evaluate import TruthFile
 from pipeline.io import SUPPORTED_SUFFIXES
+from pipeline.models import parse_json_model
 
 MAX_TRUTH_BYTES = 20 * 2**20
 MAX_IMAGE_BYTES = 10 * 2**20
@@ -43,14 +41,7 @@ def parse_truth(name: str, content: bytes) -> TruthFile:
     if len(content) > MAX_TRUTH_BYTES:
         raise AsisError(f"{name}: {len(content) / 2**20:.1f} MB is more than the {MAX_TRUTH_BYTES // 2**20} MB "
                         "allowed for a truth file")
-    try:
-        raw = json.loads(content.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise AsisError(f"{name}: not valid JSON ({error})") from None
-    try:
-        return TruthFile.model_validate(raw)
-    except ValidationError as error:
-        raise AsisError(f"{name}: not a truth file: {describe(error)}") from None
+    return parse_json_model(name, content, TruthFile, "truth file")
 
 
 def uploads_folder(folder: Path) -> Path:

@@ -53,7 +53,8 @@ def check_object_name(name: str) -> str:
     The one rule for `asis library add-image` and the review server's image upload; raises `LibraryError`.
     """
     if not _OBJECT_NAME.fullmatch(name):
-        raise LibraryError(f"{name!r}: an object name is a letter then letters, digits, _ or - (64 at most)")
+        shown = name[:65] + ("…" if len(name) > 65 else "")
+        raise LibraryError(f"{shown!r}: an object name is a letter then letters, digits, _ or - (64 at most)")
     return name
 
 

@@ -193,4 +193,4 @@ def test_permission_denied_output_and_input(tmp_path: Path) -> None:
     done = _without_root_override(["export", "--detections", str(detections), "--ifc", str(tmp_path / "o.ifc")],
                                   tmp_path)
     assert done.returncode == 2 and done.stderr.count("\n") == 1
-    assert done.stderr.startswith(f"asis: {detections}") and "permission denied" in done.stderr
+    assert done.stderr.startswith(f"asis: {detections}") and "permission denied" in done.stderr.lower()

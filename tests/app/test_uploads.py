@@ -29,9 +29,10 @@ def test_typed_paths_are_confined_to_the_project(tmp_path: Path) -> None:
 def test_truth_uploads_are_validated(monkeypatch: pytest.MonkeyPatch) -> None:
     good = json.dumps({"objects": [{"id": "a", "type": "socket", "center": [1, 2, 3]}]}).encode()
     assert parse_truth("t.json", good).objects[0].center == (1, 2, 3)
-    for content, message in ((b"{not json", "not valid JSON"), (b"\xff\xfe", "not valid JSON"),
-                             (b'{"objects": [{"id": "a"}]}', "not a truth file"),
-                             (b'{"objects": [{"id": "a", "type": "s", "center": [1, 2]}]}', "not a truth file")):
+    for content, message in ((b"{not json", "not valid JSON"), (b"\xff\xfe", "not a truth file: not UTF-8 text"),
+                             (b'{"objects": [{"id": "a"}]}', "object 'a': type: Field required"),
+                             (b'{"objects": [{"id": "a", "type": "s", "center": [1, 2]}]}',
+                              "object 'a': center.2: Field required")):
         with pytest.raises(AsisError, match=f"t.json: {message}"):
             parse_truth("t.json", content)
     monkeypatch.setattr(uploads, "MAX_TRUTH_BYTES", 10)
