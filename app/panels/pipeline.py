@@ -101,7 +101,7 @@ def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progr
 
     def on_state(state: JobState, message: str, fraction: float) -> None:
         bar.visible = state in ("queued", "running")
-        bar.value = 100.0 * fraction
+        bar.value = 100.0 * fraction  # type: ignore[misc]  # viser 1.1 props hide the setter
         status.content = f"**{state}**: {text(message)}"
         cancel.disabled = state not in ("queued", "running")
         run.disabled = run_one.disabled = state in ("queued", "running")

@@ -97,7 +97,7 @@ class ReviewPanel:
         if self.chooser.options != (tuple(self._labels) or ("",)):  # a wall's list is long: send it when it changed
             self.chooser.options = tuple(self._labels) or ("",)
         chosen = next((d for d in shown if d.id == self.selected), None)
-        self.chooser.value = next((k for k, v in self._labels.items() if v == self.selected), "")
+        self.chooser.value = next((k for k, v in self._labels.items() if v == self.selected), "")  # type: ignore[misc]  # viser 1.1 props hide the setter
         current = "" if chosen is None else (
             f"**{text(chosen.type)}** on {text(chosen.wall)} (score {chosen.score:.2f}, {chosen.source}): "
             f"{chosen.status}")
@@ -105,7 +105,7 @@ class ReviewPanel:
             self.current.content = current
         self._show_handle(chosen, review)
         if chosen is not None:
-            self.width.value, self.height.value = round(chosen.width * 1000, 1), round(chosen.height * 1000, 1)
+            self.width.value, self.height.value = round(chosen.width * 1000, 1), round(chosen.height * 1000, 1)  # type: ignore[misc]  # viser 1.1 props hide the setter
 
     def _wall_changed(self) -> None:
         """A selection on another wall gives way to the chosen wall's first proposal."""

@@ -44,7 +44,7 @@ class WorkspacePanel:
         @done.on_click
         def _(_: viser.GuiEvent) -> None:
             try:
-                self.name.value = check_reviewer(str(typed.value))
+                self.name.value = check_reviewer(str(typed.value))  # type: ignore[misc]  # viser 1.1 props hide the setter
             except Exception as error:
                 self.session.tell("A name is needed", failure(error), error=True)
                 return
