@@ -1,13 +1,120 @@
-"""Small wall-frame geometry shared by evaluation, review and Scan-vs-BIM: offsets measured along a wall's
-face (a body's centre stands off the face, a detection's lies on it, so the normal component is dropped)."""
+"""The wall frame (DESIGN.md §3, §4.4) and offsets measured along a wall's face.
+
+A wall is seen as a person in the room sees it: `s` runs along it to the right, `t` up from its bottom edge,
+`depth` out of it toward the room. Every stage, the review app and the BIM writers go between those
+coordinates and the world through one `WallFrame` instead of redoing `origin + u·s + v·t` on dicts.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol
+
 import numpy as np
 
+Z_UP = np.array([0.0, 0.0, 1.0])
 
-def in_plane(offset: np.ndarray, wall: dict | None) -> np.ndarray:
-    """`offset` (world metres) without its component along the wall's normal; unchanged without a wall."""
+
+class _WallLike(Protocol):
+    origin: Any
+    u: Any
+    v: Any
+    normal: Any
+
+
+def _vector(value: Any) -> np.ndarray:
+    vector = np.array(value, dtype=float).reshape(3)
+    vector.setflags(write=False)
+    return vector
+
+
+@dataclass(frozen=True, eq=False)
+class WallFrame:
+    """An orthonormal frame on a wall plane, world metres (or the project's local frame, if built from it).
+
+    `u × v = normal`. Arrays are read-only float64; equality is identity (compare the arrays if needed).
+    """
+
+    origin: np.ndarray
+    """(3,) bottom-left corner of the wall seen from the room."""
+    u: np.ndarray
+    """(3,) unit, horizontal, to the right seen from the room."""
+    v: np.ndarray
+    """(3,) unit, up the wall (Z for vertical walls)."""
+    normal: np.ndarray
+    """(3,) unit, out of the wall into the room."""
+
+    def __post_init__(self) -> None:
+        for name in ("origin", "u", "v", "normal"):
+            object.__setattr__(self, name, _vector(getattr(self, name)))
+
+    @classmethod
+    def from_wall(cls, wall: Mapping[str, Any] | _WallLike) -> WallFrame:
+        """The frame of a wall record: a detections-file wall dict (DESIGN.md §4.4) or a `WallRecord`.
+
+        Args:
+            wall: with `origin`, `u`, `normal` (world metres) and optionally `v` (default Z up).
+        """
+        get = wall.get if isinstance(wall, Mapping) else lambda key, default=None: getattr(wall, key, default)
+        return cls(get("origin"), get("u"), get("v", None) if get("v", None) is not None else Z_UP,
+                   get("normal"))
+
+    @classmethod
+    def vertical(cls, origin: np.ndarray, normal: np.ndarray) -> WallFrame:
+        """The frame of a vertical wall from its corner and horizontal normal: `u = Z × normal`, `v = Z`."""
+        normal = _vector(normal)
+        return cls(origin, np.cross(Z_UP, normal), Z_UP, normal)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """(3, 3) columns `u`, `v`, `normal`: `world = origin + rotation @ (s, t, depth)`."""
+        return np.column_stack([self.u, self.v, self.normal])
+
+    def translated(self, shift: np.ndarray) -> WallFrame:
+        """The same frame with its origin moved by `shift` (3,), e.g. world → project-local: `-offset`."""
+        return WallFrame(self.origin + np.asarray(shift, float), self.u, self.v, self.normal)
+
+    def to_world(self, s: np.ndarray | float, t: np.ndarray | float, depth: np.ndarray | float = 0.0
+                 ) -> np.ndarray:
+        """Points at wall coordinates `s`, `t`, `depth` (metres; any shapes that broadcast together).
+
+        Returns:
+            (..., 3) float64 world points, `...` the broadcast shape of the arguments.
+        """
+        s, t, depth = np.broadcast_arrays(np.asarray(s, float), np.asarray(t, float), np.asarray(depth, float))
+        return self.origin + s[..., None] * self.u + t[..., None] * self.v + depth[..., None] * self.normal
+
+    def to_wall(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Wall coordinates of `points` (..., 3): `s` along, `t` up, `depth` toward the room, each (...,).
+
+        Float32 points are computed in float32 (clouds of millions of points), anything else in float64.
+        """
+        points = np.asarray(points)
+        dtype = np.result_type(points.dtype, np.float32)
+        relative = points - self.origin.astype(dtype)
+        return tuple(relative @ axis.astype(dtype) for axis in (self.u, self.v, self.normal))  # type: ignore[return-value]
+
+    def depth_of(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (...,) of `points` (..., 3) from the wall plane, + toward the room.
+
+        Same as `to_wall(points)[2]` without a (..., 3) temporary: for whole clouds.
+        """
+        points = np.asarray(points)
+        dtype = np.result_type(points.dtype, np.float32)
+        return points @ self.normal.astype(dtype) - dtype.type(self.normal @ self.origin)
+
+    def to_wall_offset(self, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A displacement `offset` (..., 3) in wall axes: `(ds, dt, ddepth)`, each (...,), metres."""
+        offset = np.asarray(offset, float)
+        return offset @ self.u, offset @ self.v, offset @ self.normal
+
+
+def in_plane(offset: np.ndarray, wall: Mapping[str, Any] | None) -> np.ndarray:
+    """`offset` (world metres) without its component along the wall's normal; unchanged without a wall.
+
+    `wall` is a detections-file wall dict (DESIGN.md §4.4) or a truth object carrying only `normal`.
+    """
     offset = np.asarray(offset, float)
     if wall is None:
         return offset
@@ -15,6 +122,6 @@ def in_plane(offset: np.ndarray, wall: dict | None) -> np.ndarray:
     return offset - (offset @ normal) * normal
 
 
-def in_plane_distance(a: np.ndarray, b: np.ndarray, wall: dict | None) -> float:
+def in_plane_distance(a: np.ndarray, b: np.ndarray, wall: Mapping[str, Any] | None) -> float:
     """Distance between two points along the wall's face, metres."""
     return float(np.linalg.norm(in_plane(np.subtract(a, b), wall)))

@@ -11,27 +11,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from examples.building.components import ComponentModel, distractors, library_model
+from pipeline.geometry import WallFrame
 
 
-@dataclass(frozen=True)
-class WallFrame:
+@dataclass(frozen=True, eq=False, kw_only=True)
+class LayoutWall(WallFrame):
+    """A wall of the corridor: the pipeline's frame (world metres, `v` = Z) with an id and an extent."""
+
     id: str
-    origin: np.ndarray
-    """(3,) bottom-left corner seen from the room, world metres."""
-    u: np.ndarray
-    normal: np.ndarray
-    """Into the room."""
     width: float
+    """Along `u`, metres."""
     height: float
-
-    def to_world(self, u: np.ndarray, v: np.ndarray, depth: np.ndarray | float = 0.0) -> np.ndarray:
-        return (self.origin + np.multiply.outer(u, self.u) + np.multiply.outer(v, [0.0, 0.0, 1.0])
-                + np.multiply.outer(np.broadcast_to(depth, np.shape(u)), self.normal))
-
-    def to_wall(self, points: np.ndarray) -> np.ndarray:
-        """(n, 3) world → (n, 3) columns u, v, depth (toward the room)."""
-        relative = points - self.origin
-        return np.column_stack([relative @ self.u, relative[:, 2], relative @ self.normal])
+    """Along `v`, metres."""
 
 
 @dataclass(frozen=True)
@@ -61,7 +52,7 @@ class Layout:
     length: float
     width: float
     height: float
-    walls: list[WallFrame]
+    walls: list[LayoutWall]
     openings: dict[str, list[Opening]]
     items: list[Placed]
     tiles: tuple[str, float, float, float, float] | None
@@ -72,7 +63,7 @@ class Layout:
     furniture: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     """Axis-aligned boxes (min corner, max corner) standing in the room."""
 
-    def wall(self, wall_id: str) -> WallFrame:
+    def wall(self, wall_id: str) -> LayoutWall:
         return next(w for w in self.walls if w.id == wall_id)
 
 
@@ -104,13 +95,13 @@ def make_layout(seed: int, stations: int = 3) -> Layout:
         normal = np.array([nx, ny, 0.0])
         u = np.cross(z, normal)
         span = length if name in ("south", "north") else width
-        walls.append(WallFrame(f"W{k + 1}", np.array([x, y, 0.0]), u, normal, span, height))
+        walls.append(LayoutWall(np.array([x, y, 0.0]), u, z, normal, id=f"W{k + 1}", width=span, height=height))
     south, east, north, west = walls
     taken = _Occupancy()
     openings: dict[str, list[Opening]] = {w.id: [] for w in walls}
     items: list[Placed] = []
 
-    def place(model: ComponentModel, wall: WallFrame, u: float, v: float, margin: float = 0.05) -> bool:
+    def place(model: ComponentModel, wall: LayoutWall, u: float, v: float, margin: float = 0.05) -> bool:
         w, h = model.size_mm[0] / 1000, model.size_mm[1] / 1000
         box = (u - w / 2, v - h / 2, u + w / 2, v + h / 2)
         if box[0] < 0.15 or box[2] > wall.width - 0.15 or box[1] < 0.02 or box[3] > wall.height - 0.05:
@@ -121,10 +112,10 @@ def make_layout(seed: int, stations: int = 3) -> Layout:
         items.append(Placed(model, wall.id, u, v))
         return True
 
-    def place_somewhere(model: ComponentModel, wall: WallFrame, v: float, tries: int = 60) -> bool:
+    def place_somewhere(model: ComponentModel, wall: LayoutWall, v: float, tries: int = 60) -> bool:
         return any(place(model, wall, float(rng.uniform(0.3, wall.width - 0.3)), v) for _ in range(tries))
 
-    def add_opening(wall: WallFrame, opening: Opening) -> None:
+    def add_opening(wall: LayoutWall, opening: Opening) -> None:
         openings[wall.id].append(opening)
         taken.take(wall.id, (opening.u0 - 0.08, opening.v0, opening.u1 + 0.08, opening.v1 + 0.05))
 
@@ -138,7 +129,7 @@ def make_layout(seed: int, stations: int = 3) -> Layout:
     # Doors: one or two on the long north wall, an exit in the west end wall.
     door_walls = [(north, u) for u in sorted(rng.uniform(1.5, length - 1.5, int(rng.integers(1, 3))))]
     door_walls.append((west, width / 2 + float(rng.uniform(-0.3, 0.3))))
-    doors: list[tuple[WallFrame, Opening]] = []
+    doors: list[tuple[LayoutWall, Opening]] = []
     for wall, centre in door_walls:
         half = float(rng.uniform(0.44, 0.52))
         door = Opening("door", centre - half, 0.0, centre + half, 2.1, recess=float(rng.uniform(0.04, 0.1)))

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from examples.building.layout import Layout, Opening, Placed, WallFrame
+from examples.building.layout import Layout, LayoutWall, Opening, Placed
 
 Albedo = Callable[[np.ndarray], np.ndarray]
 """(n, 3) world points → (n, 3) float colour 0–255."""
@@ -52,13 +52,13 @@ def build_surfaces(layout: Layout, seed: int) -> list[Surface]:
     return surfaces
 
 
-def _quad(wall: WallFrame, u0: float, v0: float, u1: float, v1: float, depth: float):
+def _quad(wall: LayoutWall, u0: float, v0: float, u1: float, v1: float, depth: float):
     u = np.array([u0, u1, u1, u0])
     v = np.array([v0, v0, v1, v1])
     return wall.to_world(u, v, depth), np.array([[0, 1, 2], [0, 2, 3]])
 
 
-def _wall_cells(wall: WallFrame, cuts: list[Opening]) -> list[tuple[np.ndarray, np.ndarray]]:
+def _wall_cells(wall: LayoutWall, cuts: list[Opening]) -> list[tuple[np.ndarray, np.ndarray]]:
     """The wall rectangle minus `cuts`, as the cells of the grid their edges make."""
     us = np.unique(np.clip([0.0, wall.width, *[c.u0 for c in cuts], *[c.u1 for c in cuts]], 0, wall.width))
     vs = np.unique(np.clip([0.0, wall.height, *[c.v0 for c in cuts], *[c.v1 for c in cuts]], 0, wall.height))
@@ -80,7 +80,7 @@ def _mesh(parts: list[tuple[np.ndarray, np.ndarray]], albedo: Albedo, **kwargs) 
     return Surface(np.concatenate(vertices), np.concatenate(triangles), albedo, **kwargs)
 
 
-def _opening_surfaces(wall: WallFrame, hole: Opening) -> list[Surface]:
+def _opening_surfaces(wall: LayoutWall, hole: Opening) -> list[Surface]:
     """Reveals (the wall's thickness around the hole) and, for a door, its leaf recessed behind the plane."""
     depth = hole.recess if hole.kind == "door" else WALL_THICKNESS
     reveal = []
@@ -120,7 +120,7 @@ def _box(low: np.ndarray, high: np.ndarray, colour: np.ndarray) -> Surface:
     return Surface(corners, faces, _uniform(colour))
 
 
-def _component(wall: WallFrame, item: Placed) -> Surface:
+def _component(wall: LayoutWall, item: Placed) -> Surface:
     """A heightfield of the model's depth over its footprint, coloured by its front image."""
     model = item.model
     width_mm, height_mm = model.size_mm[:2]
@@ -140,9 +140,9 @@ def _component(wall: WallFrame, item: Placed) -> Surface:
     image = model.colour(COLOUR_MM_PER_PX).astype(np.float32)
 
     def albedo(points: np.ndarray) -> np.ndarray:
-        uvd = wall.to_wall(points)
-        col = np.clip(((uvd[:, 0] - left) * 1000 / COLOUR_MM_PER_PX).astype(int), 0, image.shape[1] - 1)
-        row = np.clip(((top - uvd[:, 1]) * 1000 / COLOUR_MM_PER_PX).astype(int), 0, image.shape[0] - 1)
+        s, t, _ = wall.to_wall(points)
+        col = np.clip(((s - left) * 1000 / COLOUR_MM_PER_PX).astype(int), 0, image.shape[1] - 1)
+        row = np.clip(((top - t) * 1000 / COLOUR_MM_PER_PX).astype(int), 0, image.shape[0] - 1)
         return image[row, col]
 
     return Surface(vertices, triangles, albedo, glossy=model.glossy)
@@ -155,36 +155,36 @@ def _uniform(colour: np.ndarray) -> Albedo:
     return albedo
 
 
-def _painted(wall: WallFrame, paint: np.ndarray) -> Albedo:
+def _painted(wall: LayoutWall, paint: np.ndarray) -> Albedo:
     """Matt paint with a faint roller texture."""
 
     def albedo(points: np.ndarray) -> np.ndarray:
-        uvd = wall.to_wall(points)
-        texture = 2.0 * np.sin(uvd[:, 0] * 37.0) * np.sin(uvd[:, 1] * 23.0)
+        s, t, _ = wall.to_wall(points)
+        texture = 2.0 * np.sin(s * 37.0) * np.sin(t * 23.0)
         return paint + texture[:, None]
 
     return albedo
 
 
-def _tiles(wall: WallFrame) -> Albedo:
+def _tiles(wall: LayoutWall) -> Albedo:
     """15 cm glazed tiles, each a slightly different tint, with grey grout lines."""
 
     def albedo(points: np.ndarray) -> np.ndarray:
-        uvd = wall.to_wall(points)
-        cell_u, cell_v = np.floor(uvd[:, 0] / 0.15), np.floor(uvd[:, 1] / 0.15)
+        s, t, _ = wall.to_wall(points)
+        cell_u, cell_v = np.floor(s / 0.15), np.floor(t / 0.15)
         tint = 6.0 * np.sin(cell_u * 12.9898 + cell_v * 78.233)
         colour = np.array([200.0, 222.0, 232.0]) + tint[:, None]
-        grout = (np.mod(uvd[:, 0], 0.15) < 0.003) | (np.mod(uvd[:, 1], 0.15) < 0.003)
+        grout = (np.mod(s, 0.15) < 0.003) | (np.mod(t, 0.15) < 0.003)
         colour[grout] = (150.0, 150.0, 148.0)
         return colour
 
     return albedo
 
 
-def _wood(wall: WallFrame) -> Albedo:
+def _wood(wall: LayoutWall) -> Albedo:
     def albedo(points: np.ndarray) -> np.ndarray:
-        uvd = wall.to_wall(points)
-        grain = 12.0 * np.sin(uvd[:, 0] * 90.0 + 3.0 * np.sin(uvd[:, 1] * 7.0))
+        s, t, _ = wall.to_wall(points)
+        grain = 12.0 * np.sin(s * 90.0 + 3.0 * np.sin(t * 7.0))
         return np.array([150.0, 102.0, 62.0]) + grain[:, None]
 
     return albedo
