@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 
 
@@ -20,21 +21,38 @@ class Crop:
     """Points in the crop region before the budget was applied."""
 
 
-def wall_crop(scans: list[Scan], wall: dict, offset: np.ndarray, *, depth_m: float = 0.3, margin_m: float = 0.1,
-              budget: int = 1_500_000, seed: int = 0) -> Crop:
-    """Points within `depth_m` of the wall plane (either side) and inside its rectangle grown by `margin_m`,
-    every one of them up to `budget` (a uniform sample beyond it). `wall` is in world coordinates (the
-    contract's frame), scans in the local frame `world - offset`."""
-    origin = np.asarray(wall["origin"], float) - np.asarray(offset, float)
-    axes = np.array([wall["u"], wall["v"], wall["normal"]], np.float32)
-    low = np.array([-margin_m, -margin_m, -depth_m])
-    high = np.array([wall["width"] + margin_m, wall["height"] + margin_m, depth_m])
+def wall_crop(
+    scans: list[Scan],
+    wall: dict,
+    offset: np.ndarray,
+    *,
+    depth_m: float = 0.3,
+    margin_m: float = 0.1,
+    budget: int = 1_500_000,
+    seed: int = 0,
+) -> Crop:
+    """The full-resolution points near one wall.
+
+    Args:
+        scans: in the project's local frame, `world - offset`.
+        wall: the detections-file wall (DESIGN.md §4.4), world metres, with `width` and `height`.
+        offset: (3,) the project's world offset, metres.
+        depth_m: how far from the wall plane (either side) a point may be.
+        margin_m: how far the wall's rectangle is grown on each side.
+        budget: most points returned; beyond it a uniform sample (seeded by `seed`).
+        seed: of that sample.
+
+    Returns:
+        The points (local frame) and their colours, and how many there were before the budget.
+    """
+    frame = WallFrame.from_wall(wall).translated(-np.asarray(offset, float))
     parts_xyz, parts_rgb = [], []
     for scan in scans:
         if not scan.n_points:
             continue
-        local = (np.asarray(scan.xyz, np.float32) - origin.astype(np.float32)) @ axes.T
-        keep = np.all((local >= low) & (local <= high), axis=1)
+        s, t, depth = frame.to_wall(np.asarray(scan.xyz, np.float32))
+        keep = ((np.abs(depth) <= depth_m) & (s >= -margin_m) & (s <= wall["width"] + margin_m)
+                & (t >= -margin_m) & (t <= wall["height"] + margin_m))
         parts_xyz.append(np.asarray(scan.xyz)[keep])
         parts_rgb.append(np.asarray(scan.rgb)[keep])
     xyz = np.concatenate(parts_xyz) if parts_xyz else np.zeros((0, 3), np.float32)

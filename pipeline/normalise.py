@@ -22,7 +22,6 @@ import numpy as np
 from pipeline.models import OrthoParams
 from pipeline.walls import Wall
 
-Z_AXIS = np.array([0.0, 0.0, 1.0])
 _PLANE_BAND_M = 0.01
 _WALL_DEPTH_MM = 4.0
 """Pixels this close to the plane are plain-wall candidates (objects protrude more)."""
@@ -35,7 +34,7 @@ def station_gains(xyz: np.ndarray, rgb: np.ndarray, station: np.ndarray, walls: 
     points, colours, owner = xyz[::step], rgb[::step].astype(np.float32), station[::step]
     on_wall = np.zeros(len(points), bool)
     for wall in walls:
-        on_wall |= np.abs(points @ wall.normal.astype(np.float32) - np.float32(wall.offset)) < _PLANE_BAND_M
+        on_wall |= np.abs(wall.frame.depth_of(points)) < _PLANE_BAND_M
     gains = np.ones((scans, 3), np.float32)
     if not on_wall.any():
         return gains
@@ -105,7 +104,7 @@ def head_on_map(wall: Wall, station: np.ndarray, origins: np.ndarray, pixel_size
     u = (np.arange(width) + 0.5) * pixel_size_m
     v = (height - 1 - np.arange(height) + 0.5) * pixel_size_m
     known = station >= 0
-    ray = origins[np.maximum(station, 0)] - (wall.origin + u[None, :, None] * wall.u + v[:, None, None] * Z_AXIS)
+    ray = origins[np.maximum(station, 0)] - wall.frame.to_world(u[None, :], v[:, None])
     cosine = np.abs(ray @ wall.normal) / np.maximum(np.linalg.norm(ray, axis=-1), 1e-6)
     return np.where(known, np.nan_to_num(cosine, nan=0.0), 0.0).astype(np.float32)
 

@@ -46,12 +46,12 @@ def image_shape(wall: Wall, pixel_size_m: float) -> tuple[int, int]:
 def pixel_index(xyz: np.ndarray, wall: Wall, params: OrthoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Indices of the points inside the wall's band and rectangle, their flat pixel index and depth (m)."""
     height, width = image_shape(wall, params.pixel_size_m)
-    origin = wall.origin.astype(np.float32)
-    depth = xyz @ wall.normal.astype(np.float32) - np.float32(wall.normal @ wall.origin)
+    frame = wall.frame
+    depth = frame.depth_of(xyz)
     inside = np.flatnonzero((depth > -params.band_behind_m) & (depth < params.band_front_m))
-    local = xyz[inside] - origin
-    col = np.floor(local @ (wall.u.astype(np.float32) / np.float32(params.pixel_size_m))).astype(np.int64)
-    row = height - 1 - np.floor(local[:, 2] / np.float32(params.pixel_size_m)).astype(np.int64)
+    s, t, _ = frame.to_wall(xyz[inside])
+    col = np.floor(s / np.float32(params.pixel_size_m)).astype(np.int64)
+    row = height - 1 - np.floor(t / np.float32(params.pixel_size_m)).astype(np.int64)
     keep = np.flatnonzero((col >= 0) & (col < width) & (row >= 0) & (row < height))
     return inside[keep], row[keep] * width + col[keep], depth[inside[keep]]
 
@@ -172,22 +172,20 @@ def shadows(clutter: np.ndarray, wall: Wall, origins: np.ndarray, params: OrthoP
     within a metre in front of the wall shadow it straight behind them.
     """
     height, width = image_shape(wall, params.pixel_size_m)
-    normal, u_axis = wall.normal.astype(np.float32), wall.u.astype(np.float32)
-    local = clutter - wall.origin.astype(np.float32)
-    depth = local @ normal
-    known = [o for o in origins if np.isfinite(o).all() and (o - wall.origin) @ wall.normal > params.band_front_m]
+    frame = wall.frame
+    s, t, depth = frame.to_wall(clutter)
+    known = [o for o in origins if np.isfinite(o).all() and frame.depth_of(o) > params.band_front_m]
     if not known:
-        ahead = local[(depth >= params.band_front_m) & (depth < 1.0)]
-        return _mark(ahead @ u_axis, ahead[:, 2], height, width, params.pixel_size_m)
+        ahead = (depth >= params.band_front_m) & (depth < 1.0)
+        return _mark(s[ahead], t[ahead], height, width, params.pixel_size_m)
     covered = np.ones((height, width), bool)
     for origin in known:
-        eye = (origin - wall.origin).astype(np.float32)
-        eye_depth = eye @ normal
+        eye_s, eye_t, eye_depth = frame.to_wall(np.asarray(origin, np.float32))
         between = (depth >= params.band_front_m) & (depth < eye_depth)
-        points = local[between]
-        scale = (eye_depth / (eye_depth - depth[between]))[:, None]
-        hit = eye + (points - eye) * scale  # where the ray from the scanner through the point meets the wall
-        covered &= _mark(hit @ u_axis, hit[:, 2], height, width, params.pixel_size_m)
+        scale = eye_depth / (eye_depth - depth[between])
+        # where the ray from the scanner through the point meets the wall, in wall coordinates
+        hit_s, hit_t = eye_s + (s[between] - eye_s) * scale, eye_t + (t[between] - eye_t) * scale
+        covered &= _mark(hit_s, hit_t, height, width, params.pixel_size_m)
     return covered
 
 

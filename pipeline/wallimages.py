@@ -59,8 +59,27 @@ class WallSet:
         return [image.record for image in self.images]
 
 
-def build_wall_images(scans: list[Scan], world_offset: np.ndarray, wall_params: WallParams | None = None,
-                      ortho_params: OrthoParams | None = None, progress: Progress | None = None) -> WallSet:
+def build_wall_images(
+    scans: list[Scan],
+    world_offset: np.ndarray,
+    *,
+    wall_params: WallParams | None = None,
+    ortho_params: OrthoParams | None = None,
+    progress: Progress | None = None,
+) -> WallSet:
+    """Walls of the scans with their orthoimages: steps 1–4 of DESIGN.md §3.
+
+    Args:
+        scans: registered scans in the project's local frame (float32 `xyz`, metres).
+        world_offset: (3,) metres, world = local + offset; the walls' records are in world coordinates.
+        wall_params: segmentation (default: `WallParams()`).
+        ortho_params: orthoimages and colour normalisation (default: `OrthoParams()`).
+        progress: told each stage and wall, with the fraction done.
+
+    Returns:
+        One `WallImage` per wall that has enough points (the others become warnings), floor and ceiling
+        heights (local metres, None when not found), warnings, and the plain-wall colour spread per wall.
+    """
     wall_params = wall_params or WallParams()
     ortho_params = ortho_params or OrthoParams()
     segmentation = segment_walls(scans, wall_params, progress)
@@ -69,6 +88,7 @@ def build_wall_images(scans: list[Scan], world_offset: np.ndarray, wall_params: 
 
 def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.ndarray,
                 params: OrthoParams, progress: Progress | None = None) -> WallSet:
+    """Orthoimages, colour normalisation and openings of already segmented walls (steps 2–4)."""
     xyz, station = merged_cloud(scans)
     rgb = np.concatenate([np.asarray(s.rgb) for s in scans]) if scans else np.zeros((0, 3), np.uint8)
     origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
@@ -99,7 +119,7 @@ def _off_structure(xyz: np.ndarray, segmentation: Segmentation, band_m: float = 
     """Points on no wall, floor or ceiling: furniture and people, the things that cast shadows on walls."""
     loose = np.ones(len(xyz), bool)
     for wall in segmentation.walls:
-        loose &= np.abs(xyz @ wall.normal.astype(np.float32) - np.float32(wall.offset)) >= band_m
+        loose &= np.abs(wall.frame.depth_of(xyz)) >= band_m
     for height in (segmentation.floor_z, segmentation.ceiling_z):
         if height is not None:
             loose &= np.abs(xyz[:, 2] - np.float32(height)) >= band_m

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.models import WallParams, WallRecord
 from pipeline.progress import Progress
@@ -42,6 +43,11 @@ class Wall:
     @property
     def u(self) -> np.ndarray:
         return np.cross(Z, self.normal)
+
+    @property
+    def frame(self) -> WallFrame:
+        """The wall's frame in the local frame (`u = Z × normal`, `v = Z`)."""
+        return WallFrame.vertical(self.origin, self.normal)
 
     @property
     def offset(self) -> float:
