@@ -326,7 +326,7 @@ def _detect(args: argparse.Namespace) -> int:
         err.print(f"asis: warning: {warning}", markup=False)
     chosen = None if args.walls is None else [w.strip() for w in args.walls.split(",") if w.strip()]
     params = DetectParams()
-    run = detect(wall_set, library, params, chosen, progress)
+    run = detect(wall_set, library, params=params, walls=chosen, progress=progress)
     _end_progress()
     document = run.document(params, library)
     atomic.write_text(out_path, document.model_dump_json(indent=1) + "\n")

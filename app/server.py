@@ -176,7 +176,7 @@ class App:
         wall_set, _ = project_walls(self.project, progress)
         self._take_walls(wall_set)
         library = load_library(self.project.library_folder)
-        run = detect(wall_set, library, params, walls=None if wall is None else [wall], progress=progress)
+        run = detect(wall_set, library, params=params, walls=None if wall is None else [wall], progress=progress)
         proposals = list(run.detections)
         if wall is not None and self.review is not None:  # the other walls keep their proposals
             proposals += [d for d in self.review.proposals() if d.wall != wall]

@@ -11,6 +11,8 @@ thermostat is not taken for a 9 mm socket.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+
 import cv2
 import numpy as np
 from scipy import ndimage
@@ -23,6 +25,9 @@ _TEMPLATE_PAD_PX = 5
 """Wall around a template, so its outline (the step from wall to object) is part of its gradient image."""
 _MIN_PROTRUSION_MM = 3.0
 """A closed region whose highest point is below this is wall texture or noise, not an object."""
+_MIN_BOX_PROTRUSION_MM = 5.0
+"""A template that is only the box of its `size_mm` is searched in depth when it stands at least this proud:
+a flatter box (a sign) is lost in the wall's noise and would only match noise."""
 
 
 def protrusion(depth_mm: np.ndarray, visible: np.ndarray) -> np.ndarray:
@@ -123,6 +128,41 @@ def match_depth(relief_mm: np.ndarray, templates: list[Template], params: Detect
                 continue
             matches.append(Match(template.name, "depth", box, centre, float(rho)))
     return matches
+
+
+def depth_templates(templates: Sequence[Template]) -> list[Template]:
+    """The templates worth searching in depth: drawn reliefs, and boxes standing clearly proud of the wall."""
+    return [t for t in templates if not t.depth_is_box or t.protrusion_mm >= _MIN_BOX_PROTRUSION_MM]
+
+
+def confirm_by_relief(matches: Sequence[Match], relief_mm: np.ndarray, valid: np.ndarray,
+                      templates: Mapping[str, Template], params: DetectParams) -> list[Match]:
+    """The `matches` (typically colour ones) where the wall protrudes as their template does.
+
+    A poster with a picture of a socket is not a socket, and a 25 mm thermostat is not a 14 mm switch. Where
+    depth was seen on less than half of a match's box there is not enough to judge and the match is kept.
+
+    Args:
+        matches: recognised places, each naming its template by `type`.
+        relief_mm: (H, W) float32 protrusion of the visible wall, mm (see `protrusion`).
+        valid: (H, W) bool, where depth was observed.
+        templates: by name; must hold every match's `type`.
+        params: `protrusion_tolerance_mm` and `protrusion_tolerance` bound the disagreement.
+
+    Returns:
+        The matches that agree, in their order.
+    """
+    return [m for m in matches if _relief_agrees(relief_mm, valid, m, templates[m.type], params)]
+
+
+def _relief_agrees(relief_mm: np.ndarray, valid: np.ndarray, match: Match, template: Template,
+                   params: DetectParams) -> bool:
+    seen = crop(valid, match.box)
+    if seen.size == 0 or seen.mean() < 0.5:
+        return True
+    measured = float(np.percentile(crop(relief_mm, match.box)[seen], 90))
+    target = template.protrusion_mm
+    return abs(measured - target) <= max(params.protrusion_tolerance_mm, params.protrusion_tolerance * target)
 
 
 def _footprint_fits(candidate: Box, shape: tuple[int, int], tolerance: float) -> bool:

@@ -11,15 +11,13 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from pipeline.colour import match_colour
 from pipeline.consensus import Instance, consensus
-from pipeline.depth import match_depth, protrusion
+from pipeline.depth import confirm_by_relief, depth_templates, match_depth, protrusion
+from pipeline.geometry import WallFrame
 from pipeline.library import Library, Template
 from pipeline.models import Detection, DetectionsFile, DetectParams
 from pipeline.progress import Progress
-from pipeline.recognition import Match, crop
 from pipeline.rivals import rivals, settle
 from pipeline.wallimages import WallImage, WallSet
 
@@ -43,8 +41,27 @@ class DetectionRun:
         )
 
 
-def detect(wall_set: WallSet, library: Library, params: DetectParams | None = None,
-           walls: Sequence[str] | None = None, progress: Progress | None = None) -> DetectionRun:
+def detect(
+    wall_set: WallSet,
+    library: Library,
+    *,
+    params: DetectParams | None = None,
+    walls: Sequence[str] | None = None,
+    progress: Progress | None = None,
+) -> DetectionRun:
+    """Recognise the library's objects on the walls' orthoimages (steps 5–7 of DESIGN.md §3).
+
+    Args:
+        wall_set: the walls with their orthoimages, from `build_wall_images` or the project's cache.
+        library: the object library; its templates are resampled to each wall's pixel size.
+        params: recognition and consensus thresholds (default: the paper's).
+        walls: ids of the walls to look at (default: all); unknown ids are reported in `skipped`.
+        progress: told the wall being processed and the fraction done.
+
+    Returns:
+        The detections (world centres, wall frame `u`, `v` in metres, status `proposed`), the walls looked
+        at, the walls skipped with the reason, and the seconds spent per stage.
+    """
     params = params or DetectParams()
     chosen = [w for w in wall_set.images if walls is None or w.record.id in walls]
     run = DetectionRun([], chosen)
@@ -68,33 +85,37 @@ def detect(wall_set: WallSet, library: Library, params: DetectParams | None = No
     return run
 
 
-def detect_on_wall(image: WallImage, templates: list[Template], params: DetectParams, pixel_size_m: float,
-                   seconds: dict[str, float] | None = None) -> list[Detection]:
+def detect_on_wall(
+    image: WallImage,
+    templates: list[Template],
+    params: DetectParams,
+    pixel_size_m: float,
+    seconds: dict[str, float] | None = None,
+) -> list[Detection]:
+    """Depth recognition, colour recognition confirmed by the relief, consensus, then look-alikes settled.
+
+    Args:
+        image: one wall's orthoimage.
+        templates: the library at `pixel_size_m`, each fitting inside the image.
+        params: recognition and consensus thresholds.
+        pixel_size_m: the orthoimage's pixel size, metres.
+        seconds: stage name → seconds, added to (`depth`, `colour`, `consensus`).
+
+    Returns:
+        The wall's detections, one per physical object.
+    """
     clock = _Clock(seconds if seconds is not None else {})
     relief = protrusion(image.depth_mm, image.visible)
-    depth_templates = [t for t in templates if not t.depth_is_box or t.protrusion_mm >= 5.0]
-    depth_matches = clock("depth", lambda: match_depth(relief, depth_templates, params, pixel_size_m))
+    by_name = {t.name: t for t in templates}
+    depth_matches = clock("depth", lambda: match_depth(relief, depth_templates(templates), params, pixel_size_m))
     colour_matches = clock("colour", lambda: match_colour(image.rgb, image.visible, templates, params,
                                                           pixel_size_m, [m.box for m in depth_matches]))
-    by_name = {t.name: t for t in templates}
-    colour_matches = [m for m in colour_matches if _relief_agrees(relief, image.valid, m, by_name[m.type], params)]
+    colour_matches = confirm_by_relief(colour_matches, relief, image.valid, by_name, params)
     instances = clock("consensus", lambda: consensus(depth_matches + colour_matches, params.overlap_suppression))
     alike = rivals(templates)
     instances = [settle(instance, image.rgb, by_name, alike) for instance in instances]
     sizes = {t.name: t.entry.size_mm for t in templates}
     return [_detection(image, instance, sizes[instance.type], pixel_size_m) for instance in instances]
-
-
-def _relief_agrees(relief: np.ndarray, valid: np.ndarray, match: Match, template: Template,
-                   params: DetectParams) -> bool:
-    """A colour match needs the wall to protrude there as the object does, where depth was seen: a poster
-    with a picture of a socket is not a socket, and a 25 mm thermostat is not a 14 mm switch."""
-    seen = crop(valid, match.box)
-    if seen.size == 0 or seen.mean() < 0.5:
-        return True  # not enough depth to judge
-    measured = float(np.percentile(crop(relief, match.box)[seen], 90))
-    target = template.protrusion_mm
-    return abs(measured - target) <= max(params.protrusion_tolerance_mm, params.protrusion_tolerance * target)
 
 
 def _pixel_size(image: WallImage) -> float:
@@ -111,7 +132,7 @@ def _detection(image: WallImage, instance: Instance, size_mm: tuple[float, float
     height_px = image.rgb.shape[0]
     u = instance.centre[0] * pixel_size_m
     v = (height_px - instance.centre[1]) * pixel_size_m
-    centre = np.asarray(record.origin) + u * np.asarray(record.u) + v * np.asarray(record.v)
+    centre = WallFrame.from_wall(record).to_world(u, v)
     key = f"{record.id}|{instance.type}|{u:.3f}|{v:.3f}"
     return Detection(
         id="d-" + hashlib.sha1(key.encode()).hexdigest()[:10],

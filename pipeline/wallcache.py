@@ -59,8 +59,8 @@ def project_walls(project: Project, progress: Progress | None = None, *, force: 
         cached = load_wall_set(folder, project.offset)
         if cached is not None:
             return cached, True
-    wall_set = build_wall_images(project.load_scans(progress), project.offset, wall_params, ortho_params,
-                                 progress)
+    wall_set = build_wall_images(project.load_scans(progress), project.offset, wall_params=wall_params,
+                                 ortho_params=ortho_params, progress=progress)
     save_wall_set(folder, wall_set, wall_params, ortho_params)
     for stale in folder.parent.iterdir():
         if stale.is_dir() and stale.name != key:

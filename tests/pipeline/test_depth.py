@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.depth import depth_candidates, match_depth
+from pipeline.depth import confirm_by_relief, depth_candidates, depth_templates, match_depth
 from pipeline.library import load_library
 from pipeline.models import DetectParams
+from pipeline.recognition import Match, placed
 
 RES = 0.005
 
@@ -58,3 +59,27 @@ def test_a_deep_thermostat_is_not_a_socket() -> None:
 
 def test_flat_wall_gives_nothing() -> None:
     assert match_depth(_wall(3), list(_templates().values()), DetectParams(), RES) == []
+
+
+def test_a_colour_match_stands_only_where_the_wall_protrudes_as_the_object() -> None:
+    """A poster's printed socket (flat), a thermostat (25 mm) and a socket (9 mm) all look like a socket."""
+    socket = _templates()["socket_1gang"]
+    relief = _wall(4)
+    _plant(relief, socket.depth_mm, 50, 50)
+    _plant(relief, np.full(socket.shape, 25.0, np.float32), 50, 200)
+    valid = np.ones(relief.shape, bool)
+    valid[:, 450:] = False  # the poster at column 350 is seen, the socket at column 500 is not
+
+    def at(col: int) -> Match:
+        centre = (col + socket.shape[1] / 2, 50 + socket.shape[0] / 2)
+        return Match("socket_1gang", "colour", placed(centre, socket.shape), centre, 0.9)
+
+    matches = [at(50), at(200), at(350), at(500)]
+    kept = confirm_by_relief(matches, relief, valid, {"socket_1gang": socket}, DetectParams())
+    assert kept == [matches[0], matches[3]]
+
+
+def test_only_boxes_standing_proud_are_searched_in_depth() -> None:
+    names = {t.name for t in depth_templates(load_library().templates(RES))}
+    assert {"socket_1gang", "extinguisher", "call_point"} <= names
+    assert not names & {"exit_sign", "extinguisher_sign", "call_point_sign"}
