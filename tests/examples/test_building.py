@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -11,6 +12,40 @@ from examples.building.components import LIBRARY_MODELS
 from examples.building.layout import make_layout
 from examples.building.scanner import scan_stations
 from examples.building.scene import build_surfaces
+from examples.building.write import truth_objects, truth_walls
+from pipeline.geometry import WallFrame
+
+_EXAMPLE_SEED = 3
+"""The seed of the session's `small_example` (tests/conftest.py)."""
+
+
+def _generated_truth(project) -> list[dict]:
+    """The example's components as the generator places them (the project's `truth.json` is shared with tests
+    that review and edit it); the walls file, which nothing edits, proves the layout is seed 3's."""
+    layout = make_layout(_EXAMPLE_SEED)
+    assert json.loads((project.folder / "truth_walls.json").read_text()) == truth_walls(layout, np.zeros(3))
+    return truth_objects(layout, np.zeros(3))["objects"]
+
+
+def _protrusion_mm(points: np.ndarray, obj: dict) -> float:
+    """Median height of the points over the middle of the component's footprint above those of a 10 cm ring
+    of wall around it, along the component's normal (NaN where the scans did not see it)."""
+    frame = WallFrame.vertical(np.array(obj["center"]), np.array(obj["normal"]))
+    s, t, depth = frame.to_wall(points)
+    half_w, half_h, deep = obj["size"][0] / 2, obj["size"][1] / 2, obj["size"][2]
+    across, up = np.abs(s), np.abs(t)
+    near = np.abs(depth) < deep + 0.05
+    middle = near & (across < 0.5 * half_w) & (up < 0.5 * half_h)
+    ring = near & (across < half_w + 0.1) & (up < half_h + 0.1) & ((across > half_w + 0.03) | (up > half_h + 0.03))
+    if middle.sum() < 10 or ring.sum() < 10:
+        return float("nan")
+    return float(np.median(depth[middle]) - np.median(depth[ring])) * 1000
+
+
+def _protrudes_as_it_should(measured_mm: float, obj: dict) -> bool:
+    """Sockets' plates bevel (~half their depth at the median), switches' rockers stand a little proud."""
+    deep_mm = obj["size"][2] * 1000
+    return max(1.0, 0.3 * deep_mm) <= measured_mm <= 1.5 * deep_mm + 1.0
 
 
 def test_same_seed_same_scans() -> None:
@@ -54,8 +89,23 @@ def test_example_project(small_example) -> None:
         on_wall = (np.abs(distance) < 0.02) & (u > 0.3) & (u < wall["width"] - 0.3) & (points[:, 2] > 0.3)
         assert on_wall.sum() > 1000
         assert np.median(np.abs(distance[on_wall])) < 0.004
-    for obj in truth:  # something protrudes from the wall where each component is said to be
-        centre, normal = np.array(obj["center"]), np.array(obj["normal"])
-        near = np.linalg.norm(points - centre, axis=1) < max(obj["size"][:2]) / 2
-        assert near.any(), obj
+    for obj in _generated_truth(project):  # each component stands proud of its wall by about its depth
+        measured_mm = _protrusion_mm(points, obj)
+        assert _protrudes_as_it_should(measured_mm, obj), (obj["type"], obj["center"], measured_mm)
     assert (project.folder / "scans" / "poses.json").is_file()
+
+
+def test_the_protrusion_measure_fails_where_the_component_is_absent() -> None:
+    """The check above can fail: the same corridor scanned without its components measures ~0 at each."""
+    layout = make_layout(_EXAMPLE_SEED, stations=1)
+    bare = dataclasses.replace(layout, items=[i for i in layout.items if not i.model.in_library])
+    truth = truth_objects(layout, np.zeros(3))["objects"]
+    measured = {}
+    for name, scanned in (("with", layout), ("without", bare)):
+        scan = scan_stations(scanned, build_surfaces(scanned, _EXAMPLE_SEED), _EXAMPLE_SEED, 0.3)[0]
+        points = scan.points.astype(float) @ scan.pose[:3, :3].T + scan.pose[:3, 3]
+        measured[name] = [_protrusion_mm(points, obj) for obj in truth]
+    seen = [k for k, value in enumerate(measured["with"]) if np.isfinite(value)]
+    assert len(seen) >= 5
+    assert all(_protrudes_as_it_should(measured["with"][k], truth[k]) for k in seen), measured["with"]
+    assert not any(_protrudes_as_it_should(measured["without"][k], truth[k]) for k in seen), measured["without"]

@@ -7,11 +7,16 @@ import json
 import numpy as np
 import pytest
 
+from examples.building.layout import make_layout
+from examples.building.write import truth_objects, truth_walls
 from pipeline.evaluate import TruthFile, evaluate
 from pipeline.library import load_library
 from pipeline.models import DetectParams
 from pipeline.run import detect
 from pipeline.wallcache import project_walls
+
+_EXAMPLE_SEED = 3
+"""The seed of the session's `small_example` (tests/conftest.py)."""
 
 
 @pytest.fixture(scope="module")
@@ -22,9 +27,21 @@ def example_run(small_example):
     return run, run.document(DetectParams(), library)
 
 
+def _generated_truth(project) -> TruthFile:
+    """The truth of the example as the generator makes it, not as the project's `truth.json` now says.
+
+    `truth.json` belongs to the session-wide example that other tests review and edit; the layout's walls,
+    which nothing edits, prove it is the layout of `_EXAMPLE_SEED`.
+    """
+    layout = make_layout(_EXAMPLE_SEED)
+    written = json.loads((project.folder / "truth_walls.json").read_text())
+    assert written == truth_walls(layout, np.zeros(3)), "the session example is not the corridor of seed 3"
+    return TruthFile.model_validate(truth_objects(layout, np.zeros(3)))
+
+
 def test_recall_precision_and_error_on_the_example(small_example, example_run) -> None:
     _, document = example_run
-    truth = TruthFile.model_validate_json((small_example.folder / "truth.json").read_text())
+    truth = _generated_truth(small_example)
     result = evaluate(document, truth)
     overall = result.summary()["overall"]
     print(overall)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from pipeline.io import Scan
+from pipeline.openings import opening_mask
 from pipeline.wallcache import project_walls
 from pipeline.wallimages import build_wall_images
 
@@ -30,10 +31,13 @@ def test_openings_within_3_cm(small_example, example_walls) -> None:
         truth = _true_wall(small_example, image.record)["openings"]
         found = image.record.openings
         assert [o.kind for o in found] == [o["kind"] for o in sorted(truth, key=lambda o: o["u0"])], image.record.id
-        for mine, true in zip(found, sorted(truth, key=lambda o: o["u0"])):
+        for mine, true in zip(found, sorted(truth, key=lambda o: o["u0"]), strict=True):
             assert np.allclose([mine.u0, mine.v0, mine.u1, mine.v1], [true[k] for k in ("u0", "v0", "u1", "v1")],
                                atol=0.03)
-        assert not image.visible[image.valid & ~image.visible].any()
+        mask = opening_mask(found, image.valid.shape, small_example.record.ortho.pixel_size_m)
+        np.testing.assert_array_equal(image.visible, image.valid & ~mask)  # visible: seen and no opening
+        if found:  # a door's recessed leaf is seen, yet it is not wall to recognise on
+            assert (image.valid & mask).any(), image.record.id
 
 
 def test_normalisation_halves_the_plain_wall_colour_spread(example_walls) -> None:
@@ -46,7 +50,8 @@ def test_normalisation_halves_the_plain_wall_colour_spread(example_walls) -> Non
 def test_cache_is_reused_and_identical(small_example, example_walls) -> None:
     again, reused = project_walls(small_example)
     assert reused
-    for first, second in zip(example_walls.images, again.images):
+    assert [i.record.id for i in again.images] == [i.record.id for i in example_walls.images]
+    for first, second in zip(example_walls.images, again.images, strict=True):
         assert first.record == second.record
         np.testing.assert_array_equal(first.rgb, second.rgb)
         np.testing.assert_array_equal(first.visible, second.visible)
