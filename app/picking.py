@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.geometry import WallFrame
+
 
 def _hits(ray_origin: np.ndarray, ray_direction: np.ndarray, walls: list[dict]
           ) -> list[tuple[float, bool, str, float, float]]:
@@ -13,15 +15,14 @@ def _hits(ray_origin: np.ndarray, ray_direction: np.ndarray, walls: list[dict]
     direction = direction / max(np.linalg.norm(direction), 1e-12)
     hits = []
     for wall in walls:
-        normal, corner = np.asarray(wall["normal"], float), np.asarray(wall["origin"], float)
-        facing = direction @ normal
+        frame = WallFrame.from_wall(wall)
+        facing = direction @ frame.normal
         if abs(facing) < 1e-9:
             continue  # edge on
-        distance = ((corner - origin) @ normal) / facing
+        distance = -float(frame.depth_of(origin)) / facing
         if distance <= 0:
             continue
-        hit = origin + distance * direction - corner
-        u, v = float(hit @ np.asarray(wall["u"], float)), float(hit @ np.asarray(wall["v"], float))
+        u, v, _ = (float(c) for c in frame.to_wall(origin + distance * direction))
         if 0 <= u <= wall["width"] and 0 <= v <= wall["height"]:
             hits.append((float(distance), bool(facing < 0), wall["id"], u, v))
     return sorted(hits)

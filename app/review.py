@@ -10,11 +10,9 @@ from __future__ import annotations
 
 import threading
 
-import numpy as np
-
 from app.store import Decision, ReviewStore, Target
 from pipeline.errors import AsisError
-from pipeline.geometry import in_plane_distance
+from pipeline.geometry import WallFrame, in_plane_distance
 from pipeline.models import Detection
 
 MERGE_DISTANCE_M = 0.05
@@ -95,7 +93,7 @@ class Review:
         """Move in the wall plane: the centre follows from the wall frame."""
         current = self.get(element)
         wall = self.walls[current.wall]
-        centre = np.add(wall["origin"], np.multiply(u, wall["u"])) + np.multiply(v, wall["v"])
+        centre = WallFrame.from_wall(wall).to_world(u, v)
         return self._change(reviewer, element, "move", u=round(u, 4), v=round(v, 4),
                             center=[round(float(c), 6) for c in centre])
 
@@ -109,7 +107,7 @@ class Review:
         wall = self.walls.get(wall_id)
         if wall is None:
             raise ReviewError(f"no wall {wall_id!r}")
-        centre = np.add(wall["origin"], np.multiply(u, wall["u"])) + np.multiply(v, wall["v"])
+        centre = WallFrame.from_wall(wall).to_world(u, v)
         identifier = f"m-{len(self.store.decisions()) + 1:06d}"
         element = Detection(id=identifier, type=kind, wall=wall_id, center=tuple(float(c) for c in centre), u=u,
                             v=v, width=width, height=height, score=1.0, alpha=1.0, source="both",

@@ -15,6 +15,7 @@ import numpy as np
 import viser
 
 from pipeline.decimate import Preview
+from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 
 ScanColouring = Literal["RGB", "per scan", "height"]
@@ -152,7 +153,7 @@ def wall_rotation(wall: dict) -> np.ndarray:
     """wxyz quaternion turning viser's image plane (x right, y up, facing +z) onto the wall (u, v, normal)."""
     from scipy.spatial.transform import Rotation
 
-    matrix = np.column_stack([wall["u"], wall["v"], wall["normal"]])
+    matrix = WallFrame.from_wall(wall).rotation
     x, y, z, w = Rotation.from_matrix(matrix).as_quat()
     return np.array([w, x, y, z])
 
@@ -207,8 +208,8 @@ def add_outlines(scene: viser.SceneApi, name: str, outlines: list[Outline], cent
 
 def opening_outlines(wall: dict) -> list[Outline]:
     """The wall's doors and windows as outlines."""
-    origin, u, v = (np.asarray(wall[k], float) for k in ("origin", "u", "v"))
-    return [Outline(tuple(origin + u * (o["u0"] + o["u1"]) / 2 + v * (o["v0"] + o["v1"]) / 2), o["u1"] - o["u0"],
+    frame = WallFrame.from_wall(wall)
+    return [Outline(tuple(frame.to_world((o["u0"] + o["u1"]) / 2, (o["v0"] + o["v1"]) / 2)), o["u1"] - o["u0"],
                     o["v1"] - o["v0"], wall, _OPENING_COLOURS.get(o["kind"], (255, 255, 255)), 0.006)
             for o in wall.get("openings", [])]
 
@@ -236,8 +237,7 @@ def add_selected(scene: viser.SceneApi, name: str, detection, wall: dict, centre
 
 def add_caption(scene: viser.SceneApi, name: str, detection, wall: dict, centre_world: np.ndarray) -> None:
     """Type and score above the element's top-left corner."""
-    corner = (np.asarray(detection.center, float) - np.asarray(wall["u"], float) * detection.width / 2
-              + np.asarray(wall["v"], float) * (detection.height / 2 + 0.035)
-              + np.asarray(wall["normal"], float) * 0.02 - centre_world)
+    along_wall = WallFrame.from_wall(wall).rotation @ (-detection.width / 2, detection.height / 2 + 0.035, 0.02)
+    corner = np.asarray(detection.center, float) + along_wall - centre_world
     scene.add_label(name, f"{detection.type} {detection.score:.2f}", position=tuple(corner), font_screen_scale=0.6,
                     depth_test=True)

@@ -12,7 +12,7 @@ import numpy as np
 
 from pipeline.errors import AsisError
 from pipeline.evaluate import TruthFile, TruthObject
-from pipeline.geometry import in_plane_distance
+from pipeline.geometry import WallFrame, in_plane_distance
 from pipeline.models import Detection
 
 _DEFAULT_SIZE_M = (0.1, 0.1)
@@ -25,10 +25,9 @@ def nearest_wall(centre: np.ndarray, walls: list[dict]) -> dict:
         raise AsisError("the project has no walls yet: run the pipeline before editing the ground truth")
 
     def rank(wall: dict) -> tuple[bool, float]:
-        offset = centre - np.asarray(wall["origin"], float)
-        u, v = offset @ np.asarray(wall["u"], float), offset @ np.asarray(wall["v"], float)
+        u, v, depth = WallFrame.from_wall(wall).to_wall(centre)
         inside = 0 <= u <= wall["width"] and 0 <= v <= wall["height"]
-        return (not inside, abs(float(offset @ np.asarray(wall["normal"], float))))
+        return (not inside, abs(float(depth)))
 
     return min(walls, key=rank)
 
@@ -40,12 +39,12 @@ def truth_elements(truth: TruthFile, walls: list[dict], sizes: dict[str, tuple[f
     for obj in truth.objects:
         centre = np.asarray(obj.center, float)
         wall = nearest_wall(centre, walls)
-        offset = centre - np.asarray(wall["origin"], float)
+        u, v, _ = WallFrame.from_wall(wall).to_wall(centre)
         width, height = obj.size[:2] if obj.size else sizes.get(obj.type, _DEFAULT_SIZE_M)
         elements.append(Detection(
             id=obj.id, type=obj.type, wall=wall["id"], center=obj.center,
-            u=round(float(offset @ np.asarray(wall["u"], float)), 4),
-            v=round(float(offset @ np.asarray(wall["v"], float)), 4),
+            u=round(float(u), 4),
+            v=round(float(v), 4),
             width=width, height=height, score=1.0, alpha=1.0, source="both", status="confirmed"))
     return elements
 

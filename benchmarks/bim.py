@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from pipeline.bim.ifc import build_ifc
+from pipeline.geometry import WallFrame
 from pipeline.library import load_library
 from pipeline.models import Detection
 
@@ -41,8 +42,8 @@ def design_reading(folder, walls: int = 500, components: int = 5000) -> None:
                  "v": [0, 0, 1], "normal": [0.0, -1.0, 0.0], "width": 4.0, "height": 2.7} for k in range(walls)]
         kinds = load_library().names
         detections = [Detection(id=f"d-{k}", type=kinds[k % len(kinds)], wall=f"W{k % walls}",
-                                center=(rows[k % walls]["origin"][0] + 0.3 + 0.35 * (k // walls),
-                                        rows[k % walls]["origin"][1], 0.3 + 0.2 * (k % 7)), u=0.3, v=0.3,
+                                center=tuple(WallFrame.from_wall(rows[k % walls]).to_world(
+                                    0.3 + 0.35 * (k // walls), 0.3 + 0.2 * (k % 7))), u=0.3, v=0.3,
                                 width=0.086, height=0.086, score=0.9, rho_depth=0.9, alpha=0.5, source="depth",
                                 status="confirmed") for k in range(components)]
         folder.mkdir(parents=True, exist_ok=True)

@@ -16,7 +16,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from pipeline.errors import AsisError, describe
-from pipeline.geometry import in_plane
+from pipeline.geometry import WallFrame, in_plane
 from pipeline.models import Detection, DetectionsFile
 
 MATCH_DISTANCE_M = 0.05
@@ -119,7 +119,7 @@ def evaluate(detections: DetectionsFile, truth: TruthFile, known_types: set[str]
             offset = in_plane(np.subtract(det.center, obj.center), wall)
             distance = float(np.linalg.norm(offset))
             if distance <= MATCH_DISTANCE_M:
-                d1 = float(offset @ np.asarray(wall["u"], float)) if wall and "u" in wall else float(
+                d1 = float(WallFrame.from_wall(wall).to_wall_offset(offset)[0]) if wall and "u" in wall else float(
                     np.linalg.norm(offset[:2]))
                 candidates.append((distance, i, j, d1, float(offset[2])))
     used_truth, used_detection, pairs = set(), set(), []

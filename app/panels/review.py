@@ -20,6 +20,7 @@ from app.picking import pick_wall
 from app.review import Review, ReviewError
 from app.scene import wall_rotation
 from app.session import Session
+from pipeline.geometry import WallFrame
 from pipeline.models import Detection
 
 _NUDGE_M = 0.01
@@ -163,8 +164,8 @@ class ReviewPanel:
         if review is None or self.selected is None:
             return
         wall = review.walls[review.get(self.selected).wall]
-        offset = np.add(position, self._centre) - np.asarray(wall["origin"], float)
-        self._decide("move", float(offset @ np.asarray(wall["u"], float)), float(offset @ np.asarray(wall["v"])))
+        s, t, _ = WallFrame.from_wall(wall).to_wall(np.add(position, self._centre))
+        self._decide("move", float(s), float(t))
 
     def _arm_add(self, kind: str) -> None:
         """The next click on a wall places a new element of `kind` there."""

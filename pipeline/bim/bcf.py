@@ -17,6 +17,7 @@ import numpy as np
 from pipeline import atomic
 from pipeline.bim.check import CheckResult
 from pipeline.bim.ifc import stable_guid
+from pipeline.geometry import WallFrame
 from pipeline.models import Detection
 
 _KINDS = (("missing", "Missing"), ("displaced", "Displaced"), ("extra", "Not in the design"))
@@ -82,13 +83,13 @@ def _describe(key: str, row: dict) -> str:
 def _snapshot(centre: np.ndarray, walls: Sequence[dict], title: str) -> bytes:
     """The nearest wall as a grey rectangle with the element marked: enough to see where to look."""
     image = np.full((300, 500, 3), 245, np.uint8)
-    wall = min(walls, key=lambda w: abs((centre - np.asarray(w["origin"])) @ np.asarray(w["normal"])), default=None)
+    wall = min(walls, key=lambda w: abs(WallFrame.from_wall(w).depth_of(centre)), default=None)
     if wall is not None:
         scale = min(460 / wall["width"], 220 / wall["height"])
         top = 40 + int(220 - wall["height"] * scale)
         cv2.rectangle(image, (20, top), (20 + int(wall["width"] * scale), 260), (200, 200, 200), -1)
-        u = float((centre - np.asarray(wall["origin"])) @ np.asarray(wall["u"]))
-        point = (20 + int(u * scale), 260 - int((centre[2] - wall["origin"][2]) * scale))
+        u, v, _ = WallFrame.from_wall(wall).to_wall(centre)
+        point = (20 + int(u * scale), 260 - int(v * scale))
         cv2.circle(image, point, 9, (30, 30, 220), 3)
         cv2.putText(image, wall["id"], (24, top + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (80, 80, 80), 1, cv2.LINE_AA)
     cv2.putText(image, title, (12, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (40, 40, 40), 1, cv2.LINE_AA)

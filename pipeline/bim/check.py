@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.bim.design import Design
-from pipeline.geometry import in_plane_distance
+from pipeline.geometry import WallFrame, in_plane_distance
 from pipeline.models import Detection, DetectionsFile
 
 DISPLACED_FACTOR = 10.0
@@ -118,7 +118,7 @@ def _offsets(design_center: np.ndarray, det: Detection, walls: dict[str, dict]) 
     offset = np.asarray(det.center) - design_center
     wall = walls.get(det.wall)
     if wall is not None:
-        horizontal = float(offset @ np.asarray(wall["u"], float))
+        horizontal = float(WallFrame.from_wall(wall).to_wall_offset(offset)[0])
     else:
         horizontal = float(np.linalg.norm(offset[:2]))
     return horizontal * 1000, float(offset[2]) * 1000

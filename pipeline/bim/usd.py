@@ -20,6 +20,7 @@ from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSemantics, UsdShade, UsdUtils, Usd
 from pipeline import atomic
 from pipeline.bim.ifc import ifc_class_for, stable_guid
 from pipeline.errors import AsisError
+from pipeline.geometry import WallFrame
 from pipeline.library import Library
 from pipeline.models import Detection
 
@@ -86,9 +87,8 @@ def _name(identifier: str) -> str:
 
 
 def _wall(stage: Usd.Stage, wall: dict, texture: np.ndarray | None, folder: Path) -> None:
-    origin, u, v = (np.asarray(wall[k], float) for k in ("origin", "u", "v"))
-    corners = [origin, origin + u * wall["width"], origin + u * wall["width"] + v * wall["height"],
-               origin + v * wall["height"]]
+    width, height = wall["width"], wall["height"]
+    corners = WallFrame.from_wall(wall).to_world([0.0, width, width, 0.0], [0.0, 0.0, height, height])
     mesh = UsdGeom.Mesh.Define(stage, f"/World/Walls/{_name(wall['id'])}")
     mesh.CreatePointsAttr([Gf.Vec3f(*map(float, c)) for c in corners])
     mesh.CreateFaceVertexCountsAttr([4])
