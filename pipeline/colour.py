@@ -87,8 +87,17 @@ def match_colour(rgb: np.ndarray, visible: np.ndarray, templates: list[Template]
                  pixel_size_m: float, extra_regions: list[Box] = ()) -> list[Match]:
     """Colour regions matched to every colour template; matches with ρ_C ≥ `min_rho_colour`.
 
-    `extra_regions` (the boxes where depth recognised something) are looked at in colour too: a white
-    switch on a white wall barely differs from it, yet its front tells a 1-gang from a 3-gang switch.
+    Args:
+        rgb: (H, W, 3) uint8 normalised orthoimage.
+        visible: (H, W) bool, the visible wall area.
+        templates: at `pixel_size_m`; those without a colour image are skipped.
+        params: region and ρ_C thresholds.
+        pixel_size_m: of the orthoimage, metres.
+        extra_regions: boxes (pixels) where depth recognised something, looked at in colour too: a white
+            switch on a white wall barely differs from it, yet its front tells a 1-gang from a 3-gang switch.
+
+    Returns:
+        The colour matches, not yet confirmed by the relief (see `depth.confirm_by_relief`).
     """
     regions = colour_regions(rgb, visible, params, pixel_size_m)
     regions += [box for box in dict.fromkeys(extra_regions) if box not in regions]

@@ -97,7 +97,15 @@ def _instance(c: Match | None, d: Match | None, value: float) -> Instance:
 
 
 def consensus(matches: list[Match], overlap: float) -> list[Instance]:
-    """Per type RCM selection, then one type per physical object (best score wins overlaps)."""
+    """Per type RCM selection, then one type per physical object (best score wins overlaps).
+
+    Args:
+        matches: depth and colour matches of one wall, in pixels.
+        overlap: the largest share of the smaller box two kept instances may have in common.
+
+    Returns:
+        One instance per physical object, best score first.
+    """
     instances = []
     for kind in sorted({m.type for m in matches}):
         colour = [m for m in matches if m.type == kind and m.source == "colour"]

@@ -99,7 +99,18 @@ def gradient_image(depth_mm: np.ndarray, sigma_px: float) -> np.ndarray:
 
 def match_depth(relief_mm: np.ndarray, templates: list[Template], params: DetectParams,
                 pixel_size_m: float) -> list[Match]:
-    """Depth candidates matched to every depth template; matches with ρ_D ≥ `min_rho_depth` that fit."""
+    """Depth candidates matched to every depth template; matches with ρ_D ≥ `min_rho_depth` that fit.
+
+    Args:
+        relief_mm: (H, W) float32 protrusion of the visible wall, mm (see `protrusion`).
+        templates: depth templates at `pixel_size_m` (see `depth_templates`).
+        params: Canny schedule, ρ_D threshold, footprint and protrusion tolerances.
+        pixel_size_m: of the orthoimage, metres.
+
+    Returns:
+        Every (candidate, template) pair that correlates and protrudes as the template does; several
+        templates may match one candidate (consensus decides).
+    """
     candidates = depth_candidates(relief_mm, params, pixel_size_m)
     gradient = gradient_image(relief_mm, params.gradient_sigma_px)
     matches = []

@@ -20,7 +20,15 @@ _WINDOW_MIN_SILL_M = 0.2
 
 def find_openings(depth_mm: np.ndarray, valid: np.ndarray, cover: np.ndarray, wall_height_m: float,
                   params: OrthoParams) -> list[OpeningRecord]:
-    """Opening rectangles in wall coordinates (metres), left to right."""
+    """Opening rectangles in wall coordinates (metres), left to right.
+
+    Args:
+        depth_mm: (H, W) float32 depth from the wall plane, mm, NaN where not seen.
+        valid: (H, W) bool, observed or pinhole-filled.
+        cover: (H, W) bool, hidden by clutter from every scanner (see `ortho.shadows`): not a hole.
+        wall_height_m: tells a door (from the floor) from a window.
+        params: pixel size and opening thresholds.
+    """
     res = params.pixel_size_m
     height = depth_mm.shape[0]
     behind = valid & (np.nan_to_num(depth_mm, nan=0.0) < _BEHIND_MM)

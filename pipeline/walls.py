@@ -95,7 +95,17 @@ def merged_cloud(scans: list[Scan]) -> tuple[np.ndarray, np.ndarray]:
 
 def segment_walls(scans: list[Scan], params: WallParams | None = None, progress: Progress | None = None
                   ) -> Segmentation:
-    """Floor, ceiling and walls of the scans (local frame); problems are returned as warnings, not raised."""
+    """Floor, ceiling and walls of the scans; problems are returned as warnings, not raised.
+
+    Args:
+        scans: registered scans, local frame (float32 `xyz`, metres); scanner origins orient the walls.
+        params: RANSAC, merging and wall-size thresholds (default: `WallParams()`).
+        progress: told each stage with the fraction done.
+
+    Returns:
+        Floor and ceiling heights (local metres, None when not found), the walls (local frame, ids W1… in
+        a fixed order) and warnings.
+    """
     import open3d as o3d
 
     params = params or WallParams()
