@@ -57,3 +57,40 @@ def test_one_physical_object_gets_one_type() -> None:
                _m("depth", (0, 0, 17, 17), 0.70, "socket_1gang"), _m("colour", (40, 0, 57, 17), 0.6, "sign")]
     kept = consensus(matches, overlap=0.3)
     assert sorted(i.type for i in kept) == ["sign", "switch_1gang"]
+
+
+def test_alpha_of_boxes_that_are_not_squares_at_the_origin() -> None:
+    # intersection 6 × 12 = 72, union 200 + 168 − 72 = 296, enclosing box (2, 10)–(20, 30) = 360
+    assert alpha((2, 10, 12, 30), (6, 14, 20, 26)) == pytest.approx(296 / 360)
+    assert alpha((6, 14, 20, 26), (2, 10, 12, 30)) == pytest.approx(296 / 360)
+
+
+def test_a_fused_instance_weighs_each_axis_and_spans_both_boxes() -> None:
+    colour = Match("socket", "colour", (10, 40, 30, 50), (20.0, 45.0), 0.6)
+    depth = Match("socket", "depth", (14, 36, 34, 48), (24.0, 42.0), 0.9)
+    lone = Match("socket", "depth", (200, 100, 220, 110), (210.0, 105.0), 0.7)
+    fused, alone = resolve([colour], [depth, lone])
+    assert fused.centre == pytest.approx(((0.9 * 24 + 0.6 * 20) / 1.5, (0.9 * 42 + 0.6 * 45) / 1.5))
+    assert fused.box == (10, 36, 34, 50)
+    assert alone.centre == (210.0, 105.0) and alone.box == lone.box and alone.rho_depth == 0.7
+
+
+def test_several_lone_matches_of_one_source_each_become_an_instance() -> None:
+    far = [(0, 0, 10, 10), (50, 0, 60, 10), (100, 0, 110, 10)]
+    assert len(resolve([], [_m("depth", box, 0.8) for box in far])) == 3
+    assert len(resolve([_m("colour", box, 0.8) for box in far], [])) == 3
+
+
+def test_matches_pair_only_with_their_own_type() -> None:
+    """A socket seen in colour where depth saw a switch is two candidates, not one fused socket or switch."""
+    colour_socket = _m("colour", (0, 0, 17, 17), 0.8, "socket_1gang")
+    depth_switch = _m("depth", (0, 0, 17, 17), 0.9, "switch_1gang")
+    kept = consensus([colour_socket, depth_switch], overlap=0.3)
+    assert [(i.type, i.source) for i in kept] == [("switch_1gang", "depth")]
+
+
+def test_overlap_at_the_threshold_keeps_both() -> None:
+    """Overlap is shared pixels over the smaller box: 3 × 10 of 10 × 10 is exactly 0.3."""
+    matches = [_m("depth", (0, 0, 10, 10), 0.9, "socket_1gang"), _m("depth", (7, 0, 17, 10), 0.8, "switch_1gang")]
+    assert len(consensus(matches, overlap=0.3)) == 2
+    assert len(consensus(matches, overlap=0.29)) == 1

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.depth import confirm_by_relief, depth_candidates, depth_templates, match_depth
+from pipeline.depth import (
+    confirm_by_relief,
+    depth_candidates,
+    depth_templates,
+    gradient_image,
+    match_depth,
+    protrusion,
+)
 from pipeline.library import load_library
 from pipeline.models import DetectParams
 from pipeline.recognition import Match, placed
@@ -83,3 +90,53 @@ def test_only_boxes_standing_proud_are_searched_in_depth() -> None:
     names = {t.name for t in depth_templates(load_library().templates(RES))}
     assert {"socket_1gang", "extinguisher", "call_point"} <= names
     assert not names & {"exit_sign", "extinguisher_sign", "call_point_sign"}
+
+
+def test_protrusion_is_the_visible_relief_in_front_of_the_plane() -> None:
+    depth = np.array([[5.0, -3.0, np.nan], [7.5, 2.0, 4.0]], np.float32)
+    visible = np.array([[True, True, True], [False, True, True]])
+    relief = protrusion(depth, visible)
+    assert relief.dtype == np.float32
+    np.testing.assert_array_equal(relief, [[5.0, 0.0, 0.0], [0.0, 2.0, 4.0]])
+
+
+def test_the_gradient_image_points_up_the_relief_along_columns_then_rows() -> None:
+    step = np.zeros((20, 20), np.float32)
+    step[:, 10:] = 10.0  # higher to the right
+    gradient = gradient_image(step, 1.0)
+    assert gradient.shape == (20, 20, 2) and gradient.dtype == np.float32
+    assert gradient[10, 9:11, 0].min() > 5.0 and np.abs(gradient[..., 1]).max() < 1e-3
+    below = gradient_image(step.T.copy(), 1.0)  # higher further down
+    assert below[9:11, 10, 1].min() > 5.0 and np.abs(below[..., 0]).max() < 1e-3
+    assert gradient[10, 2, 0] < 0.1 * gradient[10, 9, 0], "smoothed by about a pixel, not more"
+
+
+def test_a_depth_match_names_its_source_and_sits_at_the_template_size() -> None:
+    socket = _templates()["socket_2gang"]
+    relief = _wall(5)
+    _plant(relief, socket.depth_mm, 100, 250)
+    best = max(match_depth(relief, [socket], DetectParams(), RES), key=lambda m: m.rho)
+    assert best.source == "depth" and best.type == "socket_2gang"
+    assert best.box == placed(best.centre, socket.shape)
+    assert best.box[2] - best.box[0] == socket.shape[1] and best.box[3] - best.box[1] == socket.shape[0]
+    assert abs(best.box[0] - 250) <= 1 and abs(best.box[1] - 100) <= 1
+    stricter = DetectParams(min_rho_depth=min(0.999, best.rho + 1e-3))
+    assert all(m.rho >= stricter.min_rho_depth for m in match_depth(relief, [socket], stricter, RES))
+
+
+def test_candidates_enclose_plates_that_stand_proud_and_only_those() -> None:
+    relief = _wall(6, shape=(300, 700))
+    relief[100:120, 200:230] = 9.0  # a 100 × 150 mm plate, 9 mm proud
+    relief[200:230, 400:420] = 30.0  # 150 × 100 mm, 30 mm proud
+    relief[40:60, 500:530] = 2.0  # a sign: below the 3 mm an object needs
+    relief[250:260, 40:45] = 20.0  # 25 mm across: smaller than `min_region_mm`
+    boxes = depth_candidates(relief, DetectParams(), RES)
+
+    def near(box: tuple[int, int, int, int], planted: tuple[int, int, int, int]) -> bool:
+        return max(abs(a - b) for a, b in zip(box, planted, strict=True)) <= 3
+
+    assert any(near(b, (200, 100, 230, 120)) for b in boxes), boxes
+    assert any(near(b, (400, 200, 420, 230)) for b in boxes), boxes
+    assert not any(b[0] < 530 and b[2] > 500 and b[1] < 60 and b[3] > 40 for b in boxes), boxes
+    assert not any(b[0] < 45 and b[2] > 40 and b[1] < 260 and b[3] > 250 for b in boxes), boxes
+    assert all(max(b[2] - b[0], b[3] - b[1]) <= 1.0 / RES for b in boxes)

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.models import OrthoParams
-from pipeline.ortho import rasterise
+from pipeline.ortho import rasterise, shadows
 from pipeline.walls import Wall
 from tests.pipeline.synthetic import plane_points, rotation_z
 
@@ -97,3 +98,100 @@ def test_permuting_points_gives_the_same_orthoimage(seed: int) -> None:
     np.testing.assert_array_equal(first.count, second.count)
     np.testing.assert_allclose(first.depth_mm, second.depth_mm, atol=1e-3, equal_nan=True)
     assert np.abs(first.rgb.astype(int) - second.rgb).max() <= 1
+
+
+def _flat_wall() -> Wall:
+    """2 m × 1.5 m in the plane y = 2 facing +y: u = Z × (0, 1, 0) = (−1, 0, 0), so s runs toward −x."""
+    return Wall(np.array([1.0, 2.0, 0.0]), np.array([0.0, 1.0, 0.0]), 2.0, 1.5, 0, 0.0)
+
+
+def _pixel(wall: Wall, s: float, t: float, pixel_size_m: float = RES) -> tuple[int, int]:
+    height = int(np.ceil(wall.height / pixel_size_m - 1e-9))
+    return height - 1 - int(np.floor(t / pixel_size_m)), int(np.floor(s / pixel_size_m))
+
+
+def test_points_land_in_the_pixel_their_wall_coordinates_name_up_to_the_image_edges() -> None:
+    wall = _flat_wall()
+    frame = wall.frame
+    s = np.array([0.0001, 1.9999, 0.0001, 1.9999, 1.0025, 2.0001, -0.0001, 1.0, 1.0])
+    t = np.array([0.0001, 0.0001, 1.4999, 1.4999, 0.7525, 0.7, 0.7, 1.5001, -0.0001])
+    depth = np.array([0.01, -0.01, 0.0, 0.0, 0.29, 0.0, 0.0, 0.0, 0.0])
+    extra_s, extra_t = np.array([0.5, 0.6]), np.array([0.5, 0.5])
+    points = np.concatenate([frame.to_world(s, t, depth), frame.to_world(extra_s, extra_t, [0.31, -0.16])])
+    raster = rasterise(points.astype(np.float32), np.full((len(points), 3), 50, np.uint8), wall,
+                       OrthoParams(pinhole_px=0))
+    assert raster.count.shape == (300, 400)
+    inside = [_pixel(wall, a, b) for a, b in zip(s[:5], t[:5], strict=True)]
+    assert [tuple(p) for p in np.argwhere(raster.count > 0)] == sorted(inside)  # the rest is off the image
+    np.testing.assert_allclose([raster.depth_mm[p] for p in inside], [10.0, -10.0, 0.0, 0.0, 290.0], atol=0.01)
+
+
+def test_each_pixel_names_the_scan_with_most_points_and_gains_and_weights_shape_its_colour() -> None:
+    wall = _flat_wall()
+    frame = wall.frame
+    s, t = np.array([0.5, 0.5, 0.5, 1.0, 1.0]) + 0.0025, np.full(5, 0.5025)
+    points = frame.to_world(s, t).astype(np.float32)
+    station = np.array([0, 1, 1, 2, 0])
+    colours = np.array([[100, 100, 100], [40, 40, 40], [40, 40, 40], [200, 100, 50], [100, 100, 100]], np.uint8)
+    gains = np.array([[1.0, 1.0, 1.0], [2.0, 2.0, 2.0], [0.5, 1.0, 1.0]], np.float32)
+
+    def weigh(xyz: np.ndarray, scans: np.ndarray) -> np.ndarray:
+        assert len(xyz) == len(scans)
+        return np.where(scans == 0, 3.0, 1.0).astype(np.float32)
+
+    raster = rasterise(points, colours, wall, OrthoParams(pinhole_px=0), station=station, gains=gains, weigh=weigh)
+    first, second = _pixel(wall, 0.5025, 0.5025), _pixel(wall, 1.0025, 0.5025)
+    assert raster.station[first] == 1 and raster.station[second] == 0  # a tie goes to the lower index
+    assert (raster.station == -1).sum() == raster.station.size - 2 and raster.station.dtype == np.int16
+    np.testing.assert_array_equal(raster.rgb[first], [60, 60, 60])  # as scanned: the plain mean
+    np.testing.assert_array_equal(raster.balanced[first], [92, 92, 92])  # (3·100 + 80 + 80) / 5
+    np.testing.assert_array_equal(raster.balanced[second], [100, 100, 88])  # (3·100 + (100, 100, 50)) / 4
+    assert raster.count[first] == 3 and raster.count[second] == 2
+
+
+def test_a_one_pixel_spike_takes_its_neighbours_median_and_a_pinhole_their_mean() -> None:
+    wall = _flat_wall()
+    frame = wall.frame
+    cols, rows = np.meshgrid(np.arange(40, 60), np.arange(40, 60))
+    s, t = (cols.ravel() + 0.5) * RES, (rows.ravel() + 0.5) * RES
+    depth = np.where(cols.ravel() < 50, 0.004, 0.006)  # a 2 mm step the despiking must leave alone
+    spike = (cols.ravel() == 45) & (rows.ravel() == 45)
+    hole = (cols.ravel() == 50) & (rows.ravel() == 52)  # on the step: 3 of its 8 neighbours are lower
+    depth[spike] = 0.05
+    keep = ~hole
+    points = frame.to_world(s[keep], t[keep], depth[keep]).astype(np.float32)
+    colours = np.where((cols.ravel() < 50)[keep, None], 60, 120).astype(np.uint8).repeat(3, axis=1)
+    raster = rasterise(points, colours, wall, OrthoParams(pinhole_px=1))
+    assert raster.depth_mm[_pixel(wall, 45.5 * RES, 45.5 * RES)] == pytest.approx(4.0, abs=1e-3)
+    assert raster.depth_mm[_pixel(wall, 49.5 * RES, 45.5 * RES)] == pytest.approx(4.0, abs=1e-3)
+    assert raster.depth_mm[_pixel(wall, 50.5 * RES, 45.5 * RES)] == pytest.approx(6.0, abs=1e-3)
+    filled = _pixel(wall, 50.5 * RES, 52.5 * RES)
+    assert raster.valid[filled] and raster.count[filled] == 0
+    assert raster.depth_mm[filled] == pytest.approx((3 * 4.0 + 5 * 6.0) / 8, abs=1e-3)
+    assert np.abs(raster.rgb[filled].astype(int) - (3 * 60 + 5 * 120) / 8).max() <= 0.5
+    assert not raster.valid[_pixel(wall, 30.5 * RES, 30.5 * RES)]
+
+
+def test_clutter_shadows_the_wall_where_rays_from_every_scanner_through_it_meet_the_wall() -> None:
+    wall = _flat_wall()
+    frame = wall.frame
+    params = OrthoParams(pixel_size_m=0.01)
+    # a 10 cm square of clutter 0.9 m in front of the wall at s = 1.0, t = 0.75; scanners 2 m out
+    a, b = np.meshgrid(np.linspace(0.95, 1.05, 21), np.linspace(0.70, 0.80, 21))
+    clutter = frame.to_world(a.ravel(), b.ravel(), 0.9).astype(np.float32)
+    centred = frame.to_world(1.0, 0.75, 2.0)
+    beside = frame.to_world(1.6, 0.75, 2.0)  # 0.6 m to the side: its shadow falls ~0.5 m the other way
+    behind = frame.to_world(1.0, 0.75, -1.0)  # behind the wall: sees nothing of this side
+    unknown = np.full(3, np.nan)
+    one = shadows(clutter, wall, np.array([centred, behind, unknown]), params)
+    assert one.shape == (150, 200)
+    assert one[_pixel(wall, 1.0, 0.75, 0.01)] and one[_pixel(wall, 1.08, 0.82, 0.01)]  # 1.8 times as large
+    assert not one[_pixel(wall, 1.2, 0.75, 0.01)] and not one[_pixel(wall, 1.0, 1.0, 0.01)]
+    other = shadows(clutter, wall, np.array([beside]), params)
+    assert other[_pixel(wall, 0.5, 0.75, 0.01)] and not other[_pixel(wall, 1.0, 0.75, 0.01)]
+    both = shadows(clutter, wall, np.array([centred, beside]), params)
+    assert not both.any(), "each scanner sees what the other one's shadow hides"
+    straight = shadows(clutter, wall, np.array([unknown]), params)  # no scanner known: straight behind
+    assert straight[_pixel(wall, 1.0, 0.75, 0.01)] and not straight[_pixel(wall, 1.15, 0.75, 0.01)]
+    far = shadows(frame.to_world(a.ravel(), b.ravel(), 1.2).astype(np.float32), wall, np.array([unknown]), params)
+    assert not far.any(), "things more than a metre out cast no straight shadow"
