@@ -28,7 +28,7 @@ def test_preview_is_within_budget_and_even(seed: int) -> None:
     rng = np.random.default_rng(seed)
     scans = [_scan("a", _wall_seen_from_one_side(rng, 300_000)), _scan("b", _wall_seen_from_one_side(rng, 100_000))]
     preview = voxel_preview(scans, 20_000)
-    points = np.vstack([np.asarray(s.xyz)[i] for s, i in zip(scans, preview.indices)])
+    points = np.vstack([np.asarray(s.xyz)[i] for s, i in zip(scans, preview.indices, strict=True)])
     assert 10_000 < len(points) <= 20_000
     cells = np.floor(points / preview.voxel_m).astype(np.int64)
     assert len(np.unique(cells, axis=0)) == len(points), "one point per voxel"
@@ -62,7 +62,7 @@ def test_scans_seeing_the_same_surface_share_its_voxels() -> None:
     scans = [_scan("a", first), _scan("b", second[second[:, 0] > -1.0])]  # one surface, overlapping stations
     alone = voxel_preview(scans[:1], 10_000)
     both = voxel_preview(scans, 10_000)
-    points = np.vstack([np.asarray(s.xyz)[i] for s, i in zip(scans, both.indices)])
+    points = np.vstack([np.asarray(s.xyz)[i] for s, i in zip(scans, both.indices, strict=True)])
     cells = np.floor(points / both.voxel_m).astype(np.int64)
     assert len(np.unique(cells, axis=0)) == len(points), "a voxel seen by two scans keeps one point"
     assert both.voxel_m == pytest.approx(alone.voxel_m, rel=0.2)

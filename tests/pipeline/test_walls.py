@@ -72,7 +72,8 @@ def test_segmentation_is_deterministic() -> None:
     scan, _ = box_room(yaw_deg=12, seed=5)
     first, again = segment_walls([scan]), segment_walls([scan])
     assert [w.id for w in first.walls] == [w.id for w in again.walls]
-    assert all(np.allclose(a.origin, b.origin) for a, b in zip(first.walls, again.walls))
+    assert first.walls and all(np.array_equal(a.origin, b.origin) and a.width == b.width
+                               for a, b in zip(first.walls, again.walls, strict=True))
 
 
 def test_example_walls_match_the_true_ones_when_rotated(small_example) -> None:
