@@ -41,13 +41,14 @@ class Wall:
     id: str = ""
 
     @property
-    def u(self) -> np.ndarray:
-        return np.cross(Z, self.normal)
-
-    @property
     def frame(self) -> WallFrame:
         """The wall's frame in the local frame (`u = Z × normal`, `v = Z`)."""
         return WallFrame.vertical(self.origin, self.normal)
+
+    @property
+    def u(self) -> np.ndarray:
+        """(3,) along the wall, to the right seen from the room."""
+        return self.frame.u
 
     @property
     def offset(self) -> float:
