@@ -33,7 +33,8 @@ def _vector(value: Any) -> np.ndarray:
 class WallFrame:
     """An orthonormal frame on a wall plane, world metres (or the project's local frame, if built from it).
 
-    `u × v = normal`. Arrays are read-only float64; equality is identity (compare the arrays if needed).
+    `u × v = normal`, as the wall records are written; not checked here. Arrays are read-only float64;
+    equality is identity (compare the arrays if needed).
     """
 
     origin: np.ndarray
@@ -56,9 +57,11 @@ class WallFrame:
         Args:
             wall: with `origin`, `u`, `normal` (world metres) and optionally `v` (default Z up).
         """
-        get = wall.get if isinstance(wall, Mapping) else lambda key, default=None: getattr(wall, key, default)
-        return cls(get("origin"), get("u"), get("v", None) if get("v", None) is not None else Z_UP,
-                   get("normal"))
+        if isinstance(wall, Mapping):
+            origin, u, v, normal = wall["origin"], wall["u"], wall.get("v"), wall["normal"]
+        else:
+            origin, u, v, normal = wall.origin, wall.u, wall.v, wall.normal
+        return cls(origin, u, Z_UP if v is None else v, normal)
 
     @classmethod
     def vertical(cls, origin: np.ndarray, normal: np.ndarray) -> WallFrame:
