@@ -96,7 +96,8 @@ class WallFrame:
         points = np.asarray(points)
         dtype = np.result_type(points.dtype, np.float32)
         relative = points - self.origin.astype(dtype)
-        return tuple(relative @ axis.astype(dtype) for axis in (self.u, self.v, self.normal))  # type: ignore[return-value]
+        s, t, depth = (relative @ axis.astype(dtype) for axis in (self.u, self.v, self.normal))
+        return s, t, depth
 
     def depth_of(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (...,) of `points` (..., 3) from the wall plane, + toward the room.
