@@ -12,6 +12,7 @@ overlapping a better one is dropped.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -32,7 +33,7 @@ class Instance:
     alpha: float
 
     @property
-    def source(self) -> str:
+    def source(self) -> Literal["depth", "colour", "both"]:
         if self.rho_depth is not None and self.rho_colour is not None:
             return "both"
         return "depth" if self.rho_depth is not None else "colour"

@@ -138,7 +138,7 @@ def _detection(image: WallImage, instance: Instance, size_mm: tuple[float, float
         id="d-" + hashlib.sha1(key.encode()).hexdigest()[:10],
         type=instance.type,
         wall=record.id,
-        center=tuple(round(float(c), 6) for c in centre),
+        center=(round(float(centre[0]), 6), round(float(centre[1]), 6), round(float(centre[2]), 6)),
         u=round(u, 4),
         v=round(v, 4),
         width=size_mm[0] / 1000,

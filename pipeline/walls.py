@@ -58,14 +58,18 @@ class Wall:
     def record(self, world_offset: np.ndarray) -> WallRecord:
         return WallRecord(
             id=self.id,
-            origin=tuple(float(x) for x in self.origin + world_offset),
-            u=tuple(float(x) for x in self.u),
-            normal=tuple(float(x) for x in self.normal),
+            origin=_triple(self.origin + world_offset),
+            u=_triple(self.u),
+            normal=_triple(self.normal),
             width=round(self.width, 4),
             height=round(self.height, 4),
             inliers=self.inliers,
             rms_mm=round(self.rms_m * 1000, 2),
         )
+
+
+def _triple(vector: np.ndarray) -> tuple[float, float, float]:
+    return float(vector[0]), float(vector[1]), float(vector[2])
 
 
 @dataclass
