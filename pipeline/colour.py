@@ -15,6 +15,7 @@ searched over the region at known scale.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
@@ -84,7 +85,7 @@ def _features(image: np.ndarray) -> tuple[list, np.ndarray | None]:
 
 
 def match_colour(rgb: np.ndarray, visible: np.ndarray, templates: list[Template], params: DetectParams,
-                 pixel_size_m: float, extra_regions: list[Box] = ()) -> list[Match]:
+                 pixel_size_m: float, extra_regions: Sequence[Box] = ()) -> list[Match]:
     """Colour regions matched to every colour template; matches with ρ_C ≥ `min_rho_colour`.
 
     Args:

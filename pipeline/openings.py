@@ -8,6 +8,8 @@ wall shadows (a cabinet, a radiator) is not an opening: `cover` marks pixels wit
 
 from __future__ import annotations
 
+from typing import Literal
+
 import cv2
 import numpy as np
 
@@ -64,7 +66,7 @@ def _edges(profile: np.ndarray) -> tuple[int, int]:
     return int(inside[0]), int(inside[-1]) + 1
 
 
-def _kind(v0: float, v1: float, wall_height_m: float) -> str | None:
+def _kind(v0: float, v1: float, wall_height_m: float) -> Literal["door", "window"] | None:
     if v0 < 0.05 and v1 - v0 >= _DOOR_MIN_HEIGHT_M and v1 < wall_height_m - 0.05:
         return "door"
     if v0 >= _WINDOW_MIN_SILL_M and v1 < wall_height_m - 0.05:
