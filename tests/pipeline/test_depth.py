@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from pipeline.depth import (
@@ -12,7 +14,7 @@ from pipeline.depth import (
     match_depth,
     protrusion,
 )
-from pipeline.library import load_library
+from pipeline.library import Template, load_library
 from pipeline.models import DetectParams
 from pipeline.recognition import Match, placed
 
@@ -86,10 +88,35 @@ def test_a_colour_match_stands_only_where_the_wall_protrudes_as_the_object() -> 
     assert kept == [matches[0], matches[3]]
 
 
+def _with_protrusion(template: Template, protrusion_mm: float, name: str) -> Template:
+    size = (*template.entry.size_mm[:2], protrusion_mm)
+    return dataclasses.replace(template, entry=template.entry.model_copy(update={"name": name, "size_mm": size}))
+
+
 def test_only_boxes_standing_proud_are_searched_in_depth() -> None:
-    names = {t.name for t in depth_templates(load_library().templates(RES))}
+    library = load_library().templates(RES)
+    names = {t.name for t in depth_templates(library)}
     assert {"socket_1gang", "extinguisher", "call_point"} <= names
     assert not names & {"exit_sign", "extinguisher_sign", "call_point_sign"}
+    sign, socket = (next(t for t in library if t.name == name) for name in ("exit_sign", "socket_1gang"))
+    edge = [_with_protrusion(sign, 5.0, "box_5mm"), _with_protrusion(socket, 2.0, "flat_relief")]
+    assert {t.name for t in depth_templates(edge)} == {"box_5mm", "flat_relief"}
+
+
+def test_a_match_half_seen_in_depth_is_judged_by_what_was_seen() -> None:
+    socket = _templates()["socket_1gang"]
+    relief = np.zeros((40, 40), np.float32)
+    valid = np.zeros((40, 40), bool)
+    valid[:, :15] = True  # 10 × 10 box at columns 10–19: exactly half of it seen, flat there
+    match = Match("socket_1gang", "colour", (10, 10, 20, 20), (15.0, 15.0), 0.9)
+    assert confirm_by_relief([match], relief, valid, {"socket_1gang": socket}, DetectParams()) == []
+    valid[:, 14] = False  # less than half seen: not enough to judge
+    assert confirm_by_relief([match], relief, valid, {"socket_1gang": socket}, DetectParams()) == [match]
+    valid[:, :15] = True
+    relief[10:20, 10:15] = 9.0 + 4.0  # as proud as the socket within the tolerance (4 mm) at the 90th percentile
+    assert confirm_by_relief([match], relief, valid, {"socket_1gang": socket}, DetectParams()) == [match]
+    relief[10:20, 10:15] = 9.0 + 4.1
+    assert confirm_by_relief([match], relief, valid, {"socket_1gang": socket}, DetectParams()) == []
 
 
 def test_protrusion_is_the_visible_relief_in_front_of_the_plane() -> None:

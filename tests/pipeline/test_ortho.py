@@ -140,6 +140,10 @@ def test_each_pixel_names_the_scan_with_most_points_and_gains_and_weights_shape_
         return np.where(scans == 0, 3.0, 1.0).astype(np.float32)
 
     raster = rasterise(points, colours, wall, OrthoParams(pinhole_px=0), station=station, gains=gains, weigh=weigh)
+    lone = rasterise(points[3:4], colours[3:4], wall, OrthoParams(pinhole_px=0), station=station[3:4])
+    assert lone.station[_pixel(wall, 1.0025, 0.5025)] == 2, "one point is a majority"
+    empty = rasterise(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8), wall, station=np.zeros(0, int))
+    assert (empty.station == -1).all() and not empty.valid.any()
     first, second = _pixel(wall, 0.5025, 0.5025), _pixel(wall, 1.0025, 0.5025)
     assert raster.station[first] == 1 and raster.station[second] == 0  # a tie goes to the lower index
     assert (raster.station == -1).sum() == raster.station.size - 2 and raster.station.dtype == np.int16
@@ -176,22 +180,37 @@ def test_clutter_shadows_the_wall_where_rays_from_every_scanner_through_it_meet_
     wall = _flat_wall()
     frame = wall.frame
     params = OrthoParams(pixel_size_m=0.01)
-    # a 10 cm square of clutter 0.9 m in front of the wall at s = 1.0, t = 0.75; scanners 2 m out
-    a, b = np.meshgrid(np.linspace(0.95, 1.05, 21), np.linspace(0.70, 0.80, 21))
-    clutter = frame.to_world(a.ravel(), b.ravel(), 0.9).astype(np.float32)
-    centred = frame.to_world(1.0, 0.75, 2.0)
-    beside = frame.to_world(1.6, 0.75, 2.0)  # 0.6 m to the side: its shadow falls ~0.5 m the other way
+    # a 10 cm square of clutter 0.9 m in front of the wall, at pixel centres s 0.955–1.045, t 0.705–0.795
+    a, b = (grid.ravel() for grid in np.meshgrid(np.arange(10) * 0.01 + 0.955, np.arange(10) * 0.01 + 0.705))
+    clutter = frame.to_world(a, b, 0.9)
+    on_wall = frame.to_world(0.305, 1.205, 0.1)  # a cable within the wall band: shadows nothing
+    beyond = frame.to_world(1.105, 1.305, 2.5)  # behind the scanners: shadows nothing (not s 0.6, t 0.8)
+    cloud = np.vstack([clutter, on_wall, beyond]).astype(np.float32)
+    high = frame.to_world(1.0, 1.2, 2.0)  # 2 m out, higher: the shadow (×1.8) falls lower, at t ≈ 0.38
+    beside = frame.to_world(1.6, 1.2, 2.0)  # and 0.6 m to the side: it falls at s ≈ 0.51
     behind = frame.to_world(1.0, 0.75, -1.0)  # behind the wall: sees nothing of this side
     unknown = np.full(3, np.nan)
-    one = shadows(clutter, wall, np.array([centred, behind, unknown]), params)
+    one = shadows(cloud, wall, np.array([high, behind, unknown]), params)
     assert one.shape == (150, 200)
-    assert one[_pixel(wall, 1.0, 0.75, 0.01)] and one[_pixel(wall, 1.08, 0.82, 0.01)]  # 1.8 times as large
-    assert not one[_pixel(wall, 1.2, 0.75, 0.01)] and not one[_pixel(wall, 1.0, 1.0, 0.01)]
-    other = shadows(clutter, wall, np.array([beside]), params)
-    assert other[_pixel(wall, 0.5, 0.75, 0.01)] and not other[_pixel(wall, 1.0, 0.75, 0.01)]
-    both = shadows(clutter, wall, np.array([centred, beside]), params)
+    assert one[_pixel(wall, 1.0, 0.38, 0.01)] and one[_pixel(wall, 1.13, 0.25, 0.01)]
+    assert not one[_pixel(wall, 1.0, 0.75, 0.01)] and not one[_pixel(wall, 1.0, 1.12, 0.01)]
+    assert not one[_pixel(wall, 0.305, 1.205, 0.01)] and not one[_pixel(wall, 0.6, 0.8, 0.01)]
+    other = shadows(cloud, wall, np.array([beside]), params)
+    assert other[_pixel(wall, 0.51, 0.38, 0.01)] and not other[_pixel(wall, 1.0, 0.38, 0.01)]
+    both = shadows(cloud, wall, np.array([high, beside]), params)
     assert not both.any(), "each scanner sees what the other one's shadow hides"
-    straight = shadows(clutter, wall, np.array([unknown]), params)  # no scanner known: straight behind
-    assert straight[_pixel(wall, 1.0, 0.75, 0.01)] and not straight[_pixel(wall, 1.15, 0.75, 0.01)]
-    far = shadows(frame.to_world(a.ravel(), b.ravel(), 1.2).astype(np.float32), wall, np.array([unknown]), params)
+    straight = shadows(cloud, wall, np.array([unknown]), params)  # no scanner known: straight behind
+    rows, cols = np.nonzero(straight)
+    assert (rows.min(), rows.max(), cols.min(), cols.max()) == (70 - 7, 79 + 7, 95 - 7, 104 + 7)
+    far = shadows(frame.to_world(a, b, 1.2).astype(np.float32), wall, np.array([unknown]), params)
     assert not far.any(), "things more than a metre out cast no straight shadow"
+
+
+def test_shadows_reach_the_image_edges_and_no_further() -> None:
+    wall = _flat_wall()
+    frame = wall.frame
+    corners = frame.to_world([0.005, 1.995, 2.005], [0.005, 1.495, 0.755], 0.5).astype(np.float32)
+    covered = shadows(corners, wall, np.array([np.full(3, np.nan)]), OrthoParams(pixel_size_m=0.01))
+    assert covered[149, 0] and covered[142, 7] and not covered[141, 8]  # bottom left, dilated by 7 px
+    assert covered[0, 199] and covered[7, 192] and not covered[8, 191]  # top right
+    assert not covered[60:90, :10].any(), "a point past the right edge does not wrap to the left one"
