@@ -80,3 +80,13 @@ def test_offsets_along_the_face() -> None:
     assert (float(ds), float(dt), float(ddepth)) == (0.3, 0.1, 0.2)
     wall = {"normal": [0.0, -1.0, 0.0]}
     assert in_plane_distance(np.array([0.3, -0.2, 0.4]), np.zeros(3), wall) == 0.5
+
+
+def test_integer_input_gives_float_frames_and_coordinates() -> None:
+    frame = WallFrame.from_wall({"origin": [[1], [2], [3]], "u": [1, 0, 0], "normal": [0, -1, 0]})
+    assert frame.origin.shape == (3,) and frame.origin.dtype == frame.u.dtype == np.float64
+    half = WallFrame.vertical(np.array([0.5, 0.5, 0.5]), np.array([0, -1, 0]))
+    s, t, depth = half.to_wall(np.array([[1, 0, 1]]))  # integer points, fractional origin
+    np.testing.assert_allclose([s[0], t[0], depth[0]], [0.5, 0.5, 0.5])
+    assert half.depth_of(np.array([[1, 0, 1]])).dtype == np.float64
+    assert half.depth_of(np.array([[1, 0, 1]], np.float32)).dtype == np.float32
