@@ -280,7 +280,7 @@ class ProjectSession:
         if on_walls is not None:
             on_walls()
         library = load_library(self.project.library_folder)
-        run = detect(wall_set, library, params, walls=None if wall is None else [wall], progress=progress)
+        run = detect(wall_set, library, params=params, walls=None if wall is None else [wall], progress=progress)
         proposals = list(run.detections)
         if wall is not None and self.review is not None:
             proposals += [d for d in self.review.proposals() if d.wall != wall]

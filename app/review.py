@@ -35,7 +35,7 @@ from pydantic import ValidationError
 
 from app.store import Change, Decision, Element, JournalWriter, ReviewStore, Target
 from pipeline.errors import AsisError, describe
-from pipeline.geometry import in_plane_distance
+from pipeline.geometry import WallFrame, in_plane_distance
 from pipeline.models import Detection
 
 MERGE_DISTANCE_M = 0.05
@@ -289,8 +289,7 @@ class Review:
         wall = self.walls.get(wall_id)
         if wall is None:
             raise ReviewError(f"no wall {wall_id!r}")
-        centre = np.add(wall["origin"], np.multiply(u, wall["u"])) + np.multiply(v, wall["v"])
-        return [float(c) for c in centre]
+        return [float(c) for c in WallFrame.from_wall(wall).to_world(u, v)]
 
 
 def _element(detection: Detection) -> Element:

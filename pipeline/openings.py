@@ -8,6 +8,8 @@ wall shadows (a cabinet, a radiator) is not an opening: `cover` marks pixels wit
 
 from __future__ import annotations
 
+from typing import Literal
+
 import cv2
 import numpy as np
 
@@ -20,7 +22,15 @@ _WINDOW_MIN_SILL_M = 0.2
 
 def find_openings(depth_mm: np.ndarray, valid: np.ndarray, cover: np.ndarray, wall_height_m: float,
                   params: OrthoParams) -> list[OpeningRecord]:
-    """Opening rectangles in wall coordinates (metres), left to right."""
+    """Opening rectangles in wall coordinates (metres), left to right.
+
+    Args:
+        depth_mm: (H, W) float32 depth from the wall plane, mm, NaN where not seen.
+        valid: (H, W) bool, observed or pinhole-filled.
+        cover: (H, W) bool, hidden by clutter from every scanner (see `ortho.shadows`): not a hole.
+        wall_height_m: tells a door (from the floor) from a window.
+        params: pixel size and opening thresholds.
+    """
     res = params.pixel_size_m
     height = depth_mm.shape[0]
     behind = valid & (np.nan_to_num(depth_mm, nan=0.0) < _BEHIND_MM)
@@ -56,7 +66,7 @@ def _edges(profile: np.ndarray) -> tuple[int, int]:
     return int(inside[0]), int(inside[-1]) + 1
 
 
-def _kind(v0: float, v1: float, wall_height_m: float) -> str | None:
+def _kind(v0: float, v1: float, wall_height_m: float) -> Literal["door", "window"] | None:
     if v0 < 0.05 and v1 - v0 >= _DOOR_MIN_HEIGHT_M and v1 < wall_height_m - 0.05:
         return "door"
     if v0 >= _WINDOW_MIN_SILL_M and v1 < wall_height_m - 0.05:

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.models import WallParams, WallRecord
 from pipeline.progress import Progress
@@ -40,8 +41,14 @@ class Wall:
     id: str = ""
 
     @property
+    def frame(self) -> WallFrame:
+        """The wall's frame in the local frame (`u = Z × normal`, `v = Z`)."""
+        return WallFrame.vertical(self.origin, self.normal)
+
+    @property
     def u(self) -> np.ndarray:
-        return np.cross(Z, self.normal)
+        """(3,) along the wall, to the right seen from the room."""
+        return self.frame.u
 
     @property
     def offset(self) -> float:
@@ -51,14 +58,18 @@ class Wall:
     def record(self, world_offset: np.ndarray) -> WallRecord:
         return WallRecord(
             id=self.id,
-            origin=tuple(float(x) for x in self.origin + world_offset),
-            u=tuple(float(x) for x in self.u),
-            normal=tuple(float(x) for x in self.normal),
+            origin=_triple(self.origin + world_offset),
+            u=_triple(self.u),
+            normal=_triple(self.normal),
             width=round(self.width, 4),
             height=round(self.height, 4),
             inliers=self.inliers,
             rms_mm=round(self.rms_m * 1000, 2),
         )
+
+
+def _triple(vector: np.ndarray) -> tuple[float, float, float]:
+    return float(vector[0]), float(vector[1]), float(vector[2])
 
 
 @dataclass
@@ -89,7 +100,17 @@ def merged_cloud(scans: list[Scan]) -> tuple[np.ndarray, np.ndarray]:
 
 def segment_walls(scans: list[Scan], params: WallParams | None = None, progress: Progress | None = None
                   ) -> Segmentation:
-    """Floor, ceiling and walls of the scans (local frame); problems are returned as warnings, not raised."""
+    """Floor, ceiling and walls of the scans; problems are returned as warnings, not raised.
+
+    Args:
+        scans: registered scans, local frame (float32 `xyz`, metres); scanner origins orient the walls.
+        params: RANSAC, merging and wall-size thresholds (default: `WallParams()`).
+        progress: told each stage with the fraction done.
+
+    Returns:
+        Floor and ceiling heights (local metres, None when not found), the walls (local frame, ids W1… in
+        a fixed order) and warnings.
+    """
     import open3d as o3d
 
     params = params or WallParams()

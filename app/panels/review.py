@@ -23,6 +23,7 @@ from app.review import Review, ReviewError
 from app.scene import wall_rotation
 from app.session import Session, failure
 from app.store import Decision, Target
+from pipeline.geometry import WallFrame
 from pipeline.models import Detection
 
 _NUDGE_M = 0.01
@@ -192,8 +193,8 @@ class ReviewPanel:
         if review is None or self.selected is None:
             return
         wall = review.walls[review.get(self.selected).wall]
-        offset = np.add(position, self._centre) - np.asarray(wall["origin"], float)
-        self._move(float(offset @ np.asarray(wall["u"], float)), float(offset @ np.asarray(wall["v"], float)))
+        s, t, _ = WallFrame.from_wall(wall).to_wall(np.add(position, self._centre))
+        self._move(float(s), float(t))
 
     def _arm_add(self, kind: str) -> None:
         """The next click on a wall places a new element of `kind` there."""
