@@ -4,13 +4,17 @@ Open3D, lazrs, libE57 and IfcOpenShell are C++ or Rust: on some corrupt files th
 `except` can catch, and in the review server that would end the session of every browser. `run_contained` runs
 such a call in a child process forked from a clean forkserver (none of the app's threads or sockets) and turns a
 death by signal into a `NativeCrash`. The child's progress updates are relayed, so the caller's progress bar
-moves and its Cancel stops the child.
+moves and its Cancel stops the child. The child's own output (library warnings, a Rust panic's message) goes to
+/dev/null: the caller's one-line error is what the user sees.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import os
+import resource
 import signal
+import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -23,9 +27,29 @@ P = ParamSpec("P")
 R = TypeVar("R")
 
 _CONTEXT = multiprocessing.get_context("forkserver")
-_CONTEXT.set_forkserver_preload(["numpy", "pipeline.errors", "pipeline.progress"])
+_PRELOAD = ["numpy", "pipeline.errors", "pipeline.progress"]
+_CONTEXT.set_forkserver_preload(_PRELOAD)
 
 _POLL_S = 0.2
+
+_usage = threading.local()
+
+
+def preload(*modules: str) -> None:
+    """Import `modules` once in the forkserver, so each contained call does not pay their import (Open3D: ~1 s).
+
+    Takes effect only before the first contained call of the process starts the forkserver.
+    """
+    _PRELOAD.extend(m for m in modules if m not in _PRELOAD)
+    _CONTEXT.set_forkserver_preload(_PRELOAD)
+
+
+def last_child_growth_mb() -> float:
+    """How far the resident memory of this thread's last contained child grew above its start, in MB.
+
+    The child's memory is not the caller's, so the fuzz suite's memory bound and the benchmarks read it here.
+    """
+    return float(getattr(_usage, "growth_mb", 0.0))
 
 
 class NativeCrash(AsisError):
@@ -62,6 +86,7 @@ def run_contained(
     the file and the library in the error when the child dies (signal, abort, exit without an answer, or no
     answer within `timeout_s`).
     """
+    _usage.growth_mb = 0.0
     receiving, sending = _CONTEXT.Pipe(duplex=False)
     child = _CONTEXT.Process(target=_child, args=(sending, function, args, progress is not None), daemon=True)
     child.start()
@@ -87,6 +112,11 @@ def run_contained(
                 if progress is not None:
                     progress.update(*value)
                 continue
+            if kind == "usage":
+                _usage.growth_mb = value
+                continue
+            if kind == "crash":
+                raise NativeCrash(path, reader, value)
             if kind == "error":
                 raise value
             return value
@@ -98,16 +128,40 @@ def run_contained(
 
 
 def _child(channel: Connection, function: Callable[..., Any], args: tuple[Any, ...], relay: bool) -> None:
+    _silence_output()
+    start_kb = _resident_kb()
     try:
         kwargs = {"progress": _RelayedProgress(channel)} if relay else {}
-        channel.send(("result", function(*args, **kwargs)))
+        result = function(*args, **kwargs)
+        _send_usage(channel, start_kb)
+        channel.send(("result", result))
     except Exception as error:  # every failure goes back to the caller, who decides what it means
+        _send_usage(channel, start_kb)
         try:
             channel.send(("error", error))
         except Exception:  # an exception that does not pickle still reaches the caller as its text
             channel.send(("error", RuntimeError(f"{type(error).__name__}: {error}")))
+    except BaseException as error:  # a Rust panic (pyo3's PanicException) is no Exception: a crash
+        channel.send(("crash", type(error).__name__))
     finally:
         channel.close()
+
+
+def _silence_output() -> None:
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.dup2(devnull, 2)
+    os.close(devnull)
+
+
+def _send_usage(channel: Connection, start_kb: int) -> None:
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    channel.send(("usage", max(0, peak_kb - start_kb) / 1024))
+
+
+def _resident_kb() -> int:
+    with open("/proc/self/statm") as stream:
+        return int(stream.read().split()[1]) * (os.sysconf("SC_PAGE_SIZE") // 1024)
 
 
 def _how_it_ended(child: multiprocessing.process.BaseProcess) -> str:

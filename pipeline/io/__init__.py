@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import stat
+import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -9,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.errors import ScanError
-from pipeline.io.cloud import Scan, ScanSource, WorldOffset, build_scan
+from pipeline.io.cloud import ReadContext, Scan, ScanSource, WorldOffset, build_scan
 from pipeline.io.e57 import open_e57
 from pipeline.io.las import open_las
 from pipeline.io.pcd import open_pcd
@@ -20,7 +23,7 @@ from pipeline.progress import Progress
 
 __all__ = ["SUPPORTED_SUFFIXES", "Scan", "ScanSet", "read_scans"]
 
-_OPENERS: dict[str, Callable[[Path], list[ScanSource]]] = {
+_OPENERS: dict[str, Callable[[Path, ReadContext], list[ScanSource]]] = {
     ".ply": open_ply,
     ".pcd": open_pcd,
     ".e57": open_e57,
@@ -78,14 +81,32 @@ def _read_file(path: Path, offset: WorldOffset, progress: Progress | None) -> li
     opener = _OPENERS.get(path.suffix.lower())
     if opener is None:
         raise ScanError(path, f"unknown scan format {path.suffix!r}; supported: {', '.join(SUPPORTED_SUFFIXES)}")
-    if not path.is_file():
-        raise ScanError(path, "no such file")
-    if path.stat().st_size == 0:
-        raise ScanError(path, "empty file")
+    _check_readable(path)
     registration = read_poses(path.parent).get(path.name)
     pose = None if registration is None else registration.matrix()
     origin = None if registration is None else registration.origin_array()
     try:
-        return [build_scan(source, offset, pose, origin, progress) for source in opener(path)]
+        with tempfile.TemporaryDirectory(prefix="asis-read-") as scratch:
+            sources = opener(path, ReadContext(Path(scratch), progress))
+            return [build_scan(source, offset, pose, origin, progress) for source in sources]
     except MemoryError:
         raise ScanError(path, "not enough memory to read this file") from None
+    except OSError as error:  # the file changed under us, or a library's own open failed
+        raise ScanError(path, f"cannot read this file: {error.strerror or error}") from None
+
+
+def _check_readable(path: Path) -> None:
+    """A regular, non-empty file this process may open; anything else is one line naming why not."""
+    try:
+        status = path.stat()
+        if stat.S_ISDIR(status.st_mode):
+            raise ScanError(path, "is a folder, not a scan file")
+        if not stat.S_ISREG(status.st_mode):
+            raise ScanError(path, "not a regular file")
+        os.close(os.open(path, os.O_RDONLY))
+    except FileNotFoundError:
+        raise ScanError(path, "no such file") from None
+    except OSError as error:
+        raise ScanError(path, f"cannot read this file: {error.strerror or error}") from None
+    if status.st_size == 0:
+        raise ScanError(path, "empty file")

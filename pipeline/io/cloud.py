@@ -94,6 +94,37 @@ class ScanSource:
     """False when `expected_points` is only an upper bound (text files without a count line)."""
 
 
+@dataclass(frozen=True)
+class ReadContext:
+    """What an opener may need besides its file: a scratch folder and the progress to relay.
+
+    Readers that run a native library in a child (`pipeline.contained`) spill its points into `scratch`, which
+    `read_scans` removes once the file is read, whatever happened.
+    """
+
+    scratch: Path
+    progress: Progress | None = None
+
+
+def count_lines(path: Path, start: int = 0) -> int:
+    """Non-empty lines of `path` from byte `start`, counted in blocks without decoding (text point data)."""
+    count = 0
+    previous = b"\n"
+    with open(path, "rb") as stream:
+        stream.seek(start)
+        while block := stream.read(1 << 24):
+            data = np.frombuffer(block, np.uint8)
+            ends = data == 0x0A
+            before = np.empty_like(ends)
+            before[0] = previous == b"\n"
+            before[1:] = ends[:-1]
+            # a line counts where a byte other than \n or \r follows a newline (or the start)
+            starts = before & (data != 0x0A) & (data != 0x0D)
+            count += int(np.count_nonzero(starts))
+            previous = block[-1:]
+    return count
+
+
 class Truncated(Exception):
     """Raised by a reader's chunk iterator when the file ends early; the builder words the message."""
 

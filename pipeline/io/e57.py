@@ -1,4 +1,10 @@
-"""E57 reader via pye57: every scan of the file, its pose applied and its scanner origin kept.
+"""E57 reader via pye57 (libE57): every scan of the file, its pose applied and its scanner origin kept.
+
+libE57 is C++ and trusts the file's XML: a corrupt file can crash it, and a recordCount above the stored points
+makes pye57 return uninitialised memory for the rest (inf bounds, or 6 GB for a lie of 4×10^8). So the whole
+read runs in a child process (`pipeline.contained`) that streams each scan in chunks of `CHUNK_POINTS`, counts
+what it really read against recordCount, and spills the points to a scratch file for the parent: nothing is
+allocated for points that are not there.
 
 E57 scans are stored in their scanner's frame with a pose to the file's world frame, so the scanner sits at
 the pose's translation. Cartesian or spherical coordinates; points flagged invalid are dropped and counted.
@@ -7,60 +13,120 @@ Colour channels are scaled by the file's colour limits (8 or 16 bit).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pye57
 
+from pipeline import contained
 from pipeline.errors import ScanError
-from pipeline.io.cloud import CHUNK_POINTS, Chunk, ScanSource, colour_to_uint8
+from pipeline.io.cloud import CHUNK_POINTS, Chunk, ReadContext, ScanSource, colour_to_uint8
+from pipeline.io.spill import Spill, Spilled, spilled_chunks
+from pipeline.progress import Progress
 
 _COLOURS = ("colorRed", "colorGreen", "colorBlue")
-_CARTESIAN = {"cartesianX", "cartesianY", "cartesianZ"}
-_SPHERICAL = {"sphericalRange", "sphericalAzimuth", "sphericalElevation"}
+_CARTESIAN = ("cartesianX", "cartesianY", "cartesianZ")
+_SPHERICAL = ("sphericalRange", "sphericalAzimuth", "sphericalElevation")
 
 
-def open_e57(path: Path) -> list[ScanSource]:
+
+@dataclass(frozen=True)
+class _ReadScan:
+    """One scan as the child read it."""
+
+    name: str
+    pose: np.ndarray | None
+    spilled: Spilled
+
+
+def open_e57(path: Path, context: ReadContext) -> list[ScanSource]:
+    contained.preload("pipeline.io")  # its imports once in the forkserver, not in every child
+    scans = contained.run_contained(_read_file, path, context.scratch, path=path, reader="libE57",
+                                    progress=context.progress)
+    return [
+        ScanSource(
+            name=scan.name,
+            path=path,
+            expected_points=scan.spilled.count,
+            has_colour=scan.spilled.has_colour,
+            chunks=spilled_chunks(scan.spilled),
+            pose=scan.pose,
+            origin=None if scan.pose is not None else np.zeros(3),
+        )
+        for scan in scans
+    ]
+
+
+def _read_file(path: Path, scratch: Path, *, progress: Progress | None = None) -> list[_ReadScan]:
+    """In the contained child: every scan of the file, streamed into spill files."""
     try:
-        e57 = pye57.E57(str(path))
+        e57 = pye57.E57(os.fsencode(path))  # bytes: a name that is not UTF-8 still opens
         count = e57.scan_count
     except Exception as error:  # libe57 raises its own exception types, not exported for matching
         raise ScanError(path, f"not a readable E57 file: {_first_line(error)}") from None
     if count == 0:
         raise ScanError(path, "E57 file holds no scans")
-    return [_source(path, e57, index, count) for index in range(count)]
+    with e57:
+        return [_read_scan(path, e57, index, count, scratch, progress) for index in range(count)]
 
 
-def _source(path: Path, e57: pye57.E57, index: int, count: int) -> ScanSource:
-    header = e57.get_header(index)
-    fields = set(header.point_fields)
+def _read_scan(path: Path, e57: pye57.E57, index: int, count: int, scratch: Path,
+               progress: Progress | None) -> _ReadScan:
     name = path.name if count == 1 else f"{path.name}#{index}"
-    if not (_CARTESIAN <= fields or _SPHERICAL <= fields):
-        raise ScanError(path, f"scan {index} has neither cartesian nor spherical coordinates")
-    has_colour = set(_COLOURS) <= fields
-    pose = None
-    if header.has_pose():
-        pose = np.eye(4)
-        pose[:3, :3] = header.rotation_matrix
-        pose[:3, 3] = header.translation
-    return ScanSource(
-        name=name,
-        path=path,
-        expected_points=header.point_count,
-        has_colour=has_colour,
-        chunks=_chunks(path, e57, index, has_colour),
-        pose=pose,
-        origin=None if pose is not None else np.zeros(3),
-    )
-
-
-def _chunks(path: Path, e57: pye57.E57, index: int, has_colour: bool) -> Iterator[Chunk]:
     try:
-        data = e57.read_scan_raw(index, ignore_unsupported_fields=True)
-    except Exception as error:  # truncated compressed vectors surface as libe57 errors
+        header = e57.get_header(index)
+        fields = set(header.point_fields)
+        declared = int(header.point_count)
+        pose = None
+        if header.has_pose():
+            pose = np.eye(4)
+            pose[:3, :3] = header.rotation_matrix
+            pose[:3, 3] = header.translation
+    except Exception as error:  # a scan node missing what the standard requires
+        raise ScanError(path, f"scan {index} has a corrupt header: {_first_line(error)}") from None
+    coordinates = _CARTESIAN if set(_CARTESIAN) <= fields else _SPHERICAL if set(_SPHERICAL) <= fields else None
+    if coordinates is None:
+        raise ScanError(path, f"scan {index} has neither cartesian nor spherical coordinates")
+    if pose is not None and not np.isfinite(pose).all():
+        raise ScanError(path, f"scan {index} has a pose with NaN or infinite values")
+    invalid = "cartesianInvalidState" if coordinates == _CARTESIAN else "sphericalInvalidState"
+    names = [*coordinates, *([invalid] if invalid in fields else []),
+             *(_COLOURS if set(_COLOURS) <= fields else [])]
+    with Spill(scratch / f"scan{index}.points") as spill:
+        read = _stream(path, e57, header, index, names, spill, declared, progress)
+        if read < declared:
+            raise ScanError(path, f"scan {index}: file ends after {read:,} of {declared:,} points")
+        return _ReadScan(name, pose, spill.close())
+
+
+def _stream(path: Path, e57: pye57.E57, header: pye57.ScanHeader, index: int, names: list[str], spill: Spill,
+            declared: int, progress: Progress | None) -> int:
+    """Read chunk by chunk until the data ends; the count read, whatever recordCount said."""
+    scale = _colour_scale(e57, index)
+    read = 0
+    try:
+        data, buffers = e57.make_buffers(names, max(1, min(CHUNK_POINTS, declared)))
+        reader = header.points.reader(buffers)
+    except Exception as error:  # libe57 refuses a prototype it cannot read into these buffers
         raise ScanError(path, f"scan {index} cannot be read: {_first_line(error)}") from None
-    if _CARTESIAN <= set(data):
+    try:
+        while read < declared and (rows := reader.read()) > 0:
+            spill.append(_chunk({name: column[:rows] for name, column in data.items()}, scale))
+            read += rows
+            if progress is not None:
+                progress.update(f"reading {path.name}", read / declared)
+    except Exception as error:  # truncated or corrupt compressed vectors surface as libe57 errors
+        raise ScanError(path, f"scan {index} breaks after {read:,} of {declared:,} points: "
+                              f"{_first_line(error)}") from None
+    finally:
+        reader.close()
+    return read
+
+
+def _chunk(data: dict[str, np.ndarray], scale: float) -> Chunk:
+    if "cartesianX" in data:
         x, y, z = data["cartesianX"], data["cartesianY"], data["cartesianZ"]
         invalid = data.get("cartesianInvalidState")
     else:  # E57 spherical: azimuth about +Z from +X, elevation from the XY plane
@@ -73,12 +139,9 @@ def _chunks(path: Path, e57: pye57.E57, index: int, has_colour: bool) -> Iterato
         # Points flagged invalid carry no coordinates; they are dropped and counted like NaN ones.
         x = np.where(invalid != 0, np.nan, x)
     channels = None
-    if has_colour:
-        scale = _colour_scale(e57, index)
+    if "colorRed" in data:
         channels = tuple(colour_to_uint8(data[c], scale) for c in _COLOURS)
-    for start in range(0, len(x), CHUNK_POINTS):
-        rows = slice(start, start + CHUNK_POINTS)
-        yield Chunk(x[rows], y[rows], z[rows], None if channels is None else tuple(c[rows] for c in channels))
+    return Chunk(x, y, z, channels)
 
 
 def _colour_scale(e57: pye57.E57, index: int) -> float:

@@ -1,37 +1,184 @@
 """LAS / LAZ reader via laspy (lazrs backend for LAZ), chunked.
 
+The fixed header is checked against the file's size before laspy reads anything: laspy would loop over a VLR
+count of 2^31 for minutes, and an uncompressed file's point count must match its data exactly (a smaller count
+would silently drop the rest). LAZ decompression is lazrs (Rust), which panics on some corrupt bodies, so it runs
+in a child process (`pipeline.contained`) that spills the points to a scratch file; its chunk table must agree
+with the declared count.
+
 LAS stores colour as 16 bit, but many writers put 0–255 values in it; a file whose first chunk never exceeds
 255 is taken as 8-bit.
 """
 
 from __future__ import annotations
 
+import math
+import os
+import struct
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import laspy
 import numpy as np
 
+from pipeline import contained
 from pipeline.errors import ScanError
-from pipeline.io.cloud import CHUNK_POINTS, Chunk, ScanSource, Truncated, colour_to_uint8
+from pipeline.io.cloud import CHUNK_POINTS, Chunk, ReadContext, ScanSource, Truncated, colour_to_uint8
+from pipeline.io.spill import Spill, Spilled, spilled_chunks
+from pipeline.progress import Progress
+
+_RECORD_BYTES = (20, 28, 26, 34, 57, 63, 30, 36, 38, 59, 67)
+"""Smallest record of point formats 0–10."""
+_HEADER_BYTES = {0: 227, 1: 227, 2: 227, 3: 235, 4: 375}
+"""Fixed header size of LAS 1.0–1.4."""
+_VLR_HEADER_BYTES = 54
+_EVLR_HEADER_BYTES = 60
 
 
-def open_las(path: Path) -> list[ScanSource]:
-    try:
-        reader = laspy.open(path)
-    except (laspy.errors.LaspyException, ValueError, OSError) as error:
-        raise ScanError(path, f"not a readable LAS/LAZ file: {error}") from None
-    header = reader.header
-    has_colour = "red" in header.point_format.dimension_names
-    return [
-        ScanSource(
-            name=path.name,
-            path=path,
-            expected_points=int(header.point_count),
-            has_colour=has_colour,
-            chunks=_chunks(reader, has_colour),
+
+@dataclass(frozen=True)
+class LasLayout:
+    """What the fixed header says, every field checked against the file."""
+
+    points: int
+    compressed: bool
+    point_start: int
+    point_end: int
+    """Where the point records must end: the first EVLR, internal waveform data, or the end of the file."""
+    record_bytes: int
+
+
+def open_las(path: Path, context: ReadContext) -> list[ScanSource]:
+    layout = read_layout(path)
+    if layout.compressed:
+        contained.preload("pipeline.io")  # its imports once in the forkserver, not in every child
+        spilled = contained.run_contained(
+            _decompress, path, layout.points, context.scratch / "laz.points",
+            path=path, reader="lazrs", progress=context.progress,
         )
-    ]
+        return [ScanSource(path.name, path, spilled.count, spilled.has_colour, spilled_chunks(spilled))]
+    reader = _open(path)
+    has_colour = "red" in reader.header.point_format.dimension_names
+    return [ScanSource(path.name, path, layout.points, has_colour, _chunks(reader, has_colour))]
+
+
+def read_layout(path: Path) -> LasLayout:
+    """The fixed header, refused where it lies about the file (sizes, counts, version) before laspy reads it."""
+    size = os.path.getsize(path)
+    with open(path, "rb") as stream:
+        head = stream.read(375)
+    if head[:4] != b"LASF":
+        raise ScanError(path, "not a LAS/LAZ file: it does not start with 'LASF'")
+    if len(head) < _HEADER_BYTES[0]:
+        raise ScanError(path, "not a readable LAS/LAZ file: the header is cut short")
+    major, minor = head[24], head[25]
+    if major != 1 or minor not in _HEADER_BYTES:
+        raise ScanError(path, f"unsupported LAS version {major}.{minor} (1.0 to 1.4 are read)")
+    header_bytes, point_start, vlrs, point_format, record_bytes = struct.unpack_from("<HIIBH", head, 94)
+    if not _HEADER_BYTES[minor] <= header_bytes <= point_start <= size or len(head) < _HEADER_BYTES[minor]:
+        raise ScanError(path, f"LAS header says its points start at byte {point_start:,} of {size:,}: header "
+                              "and file disagree")
+    if vlrs * _VLR_HEADER_BYTES > point_start - header_bytes:
+        raise ScanError(path, f"LAS header declares {vlrs:,} VLRs, which cannot fit in the "
+                              f"{point_start - header_bytes:,} bytes before the points")
+    format_id = point_format & 0x3F
+    if format_id >= len(_RECORD_BYTES) or record_bytes < _RECORD_BYTES[format_id]:
+        raise ScanError(path, f"unsupported LAS point format {format_id} with {record_bytes}-byte records")
+    points, by_return = _counts(head, minor)
+    if by_return > points:
+        raise ScanError(path, f"LAS header declares {points:,} points but {by_return:,} by return number: "
+                              "header and data disagree")
+    layout = LasLayout(points, bool(point_format & 0xC0), point_start,
+                       _point_end(path, head, minor, point_start, size), record_bytes)
+    if not layout.compressed:
+        _check_uncompressed(path, layout)
+    return layout
+
+
+def _counts(head: bytes, minor: int) -> tuple[int, int]:
+    """The declared point count and the sum of the per-return counts."""
+    if minor >= 4:
+        return struct.unpack_from("<Q", head, 247)[0], sum(struct.unpack_from("<15Q", head, 255))
+    return struct.unpack_from("<I", head, 107)[0], sum(struct.unpack_from("<5I", head, 111))
+
+
+def _point_end(path: Path, head: bytes, minor: int, point_start: int, size: int) -> int:
+    end = size
+    if minor >= 3:
+        (waveform,) = struct.unpack_from("<Q", head, 227)
+        internal_waveform = struct.unpack_from("<H", head, 6)[0] & 0x2
+        if internal_waveform and point_start < waveform <= size:
+            end = waveform
+    if minor >= 4:
+        evlr_start, evlrs = struct.unpack_from("<QI", head, 235)
+        if evlrs:
+            if not point_start <= evlr_start <= size or evlrs * _EVLR_HEADER_BYTES > size - evlr_start:
+                raise ScanError(path, f"LAS header declares {evlrs:,} EVLRs at byte {evlr_start:,}, which the "
+                                      f"{size:,}-byte file cannot hold")
+            end = min(end, evlr_start)
+    return end
+
+
+def _check_uncompressed(path: Path, layout: LasLayout) -> None:
+    available = layout.point_end - layout.point_start
+    needed = layout.points * layout.record_bytes
+    if available < needed:
+        raise ScanError(path, f"file ends after {available // layout.record_bytes:,} of {layout.points:,} points")
+    if available > needed:
+        raise ScanError(path, f"header declares {layout.points:,} points but the file holds "
+                              f"{available - needed:,} bytes more: header and data disagree")
+
+
+def _open(path: Path) -> laspy.LasReader:
+    try:
+        return laspy.open(path)
+    except Exception as error:  # laspy's header parsing raises struct, value or its own errors on corrupt files
+        raise ScanError(path, f"not a readable LAS/LAZ file: {_first_line(error)}") from None
+
+
+def _decompress(path: Path, declared: int, scratch: Path, *, progress: Progress | None = None) -> Spilled:
+    """In the contained child: every point decompressed by lazrs and spilled for the parent."""
+    reader = _open(path)
+    _check_chunk_table(path, reader, declared)
+    has_colour = "red" in reader.header.point_format.dimension_names
+    with Spill(scratch) as spill:
+        try:
+            for chunk in _chunks(reader, has_colour):
+                spill.append(chunk)
+                if progress is not None:
+                    progress.update(f"decompressing {path.name}", spill.count / max(declared, 1))
+        except Truncated as end:
+            raise ScanError(path, f"compressed data ends or breaks after {end.points_read:,} of "
+                                  f"{declared:,} points") from None
+        return spill.close()
+
+
+def _check_chunk_table(path: Path, reader: laspy.LasReader, declared: int) -> None:
+    """LAZ chunks hold a fixed number of points (or list their counts): the table must fit the declared count."""
+    import lazrs
+
+    record = next((v for v in reader.header.vlrs if isinstance(v, laspy.vlrs.known.LasZipVlr)), None)
+    if record is None:
+        raise ScanError(path, "LAZ file has no laszip VLR describing its compression")
+    try:
+        vlr = lazrs.LazVlr(record.record_data)
+        with open(path, "rb") as stream:
+            stream.seek(reader.header.offset_to_point_data)
+            table = lazrs.read_chunk_table(stream, vlr)
+    except Exception:  # noqa: BLE001 - a missing table (streamed writers) leaves decompression to find out
+        return
+    if table is None:
+        return
+    if vlr.uses_variable_size_chunks():
+        held = sum(count for count, _ in table)
+        agree = held == declared
+    else:
+        held = len(table) * vlr.chunk_size()
+        agree = len(table) == math.ceil(declared / vlr.chunk_size())
+    if not agree:
+        raise ScanError(path, f"header declares {declared:,} points but the file holds {len(table):,} compressed "
+                              f"chunks (up to {held:,} points): header and data disagree")
 
 
 def _chunks(reader: laspy.LasReader, has_colour: bool) -> Iterator[Chunk]:
@@ -50,7 +197,11 @@ def _chunks(reader: laspy.LasReader, has_colour: bool) -> Iterator[Chunk]:
                     channels = tuple(colour_to_uint8(c, full_scale) for c in raw)
                 read += len(points)
                 yield Chunk(np.asarray(points.x), np.asarray(points.y), np.asarray(points.z), channels)
-        except (laspy.errors.LaspyException, ValueError, OSError, RuntimeError):
+        except Exception:  # laspy and lazrs raise their own, value or OS errors on data cut short or corrupt
             raise Truncated(read) from None
     if read < reader.header.point_count:
         raise Truncated(read)
+
+
+def _first_line(error: Exception) -> str:
+    return (str(error).strip().splitlines() or [type(error).__name__])[0][:200]

@@ -1,56 +1,116 @@
-"""PCD reader (ASCII, binary, binary_compressed) via Open3D's tensor reader.
+"""PCD reader (ASCII, binary, binary_compressed) via Open3D's tensor reader, run where its crash is contained.
 
-Open3D reports a bad file only as a warning and an empty cloud, so the header is read here first: it gives the
-declared point count (to word truncation as "ends after X of N points") and the VIEWPOINT, the sensor origin.
+Open3D trusts the header: a renamed field segfaults it, a truncated ASCII file leaves uninitialised points, an
+unknown DATA kind reads zeros, and a bad file is reported only as a warning and an empty cloud. So the header is
+checked here in full first — FIELDS, SIZE, TYPE and COUNT agree, sizes and types are legal, WIDTH × HEIGHT is
+POINTS, and the data (binary bytes, compressed sizes, ASCII rows) holds exactly POINTS points — and Open3D then
+runs in a child process (`pipeline.contained`), its points spilled to a scratch file and read back in chunks.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+import re
+import struct
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from pipeline import contained
 from pipeline.errors import ScanError
-from pipeline.io.cloud import Chunk, ScanSource, colour_to_uint8
+from pipeline.io.cloud import Chunk, ReadContext, ScanSource, colour_to_uint8, count_lines
+from pipeline.io.spill import Spill, Spilled, spilled_chunks
+from pipeline.progress import Progress
 
 _HEADER_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
+_REQUIRED = ("FIELDS", "SIZE", "TYPE", "WIDTH", "DATA")
 _DEFAULT_VIEWPOINT = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+_SIZES = {"I": (1, 2, 4, 8), "U": (1, 2, 4, 8), "F": (4, 8)}
+_DATA_KINDS = ("ascii", "binary", "binary_compressed")
+_MAX_HEADER_LINES = 64
+_MAX_COUNT = 4096
+"""Values per field: PCL's largest descriptors have a few hundred (FPFH 33, VFH 308)."""
+_LZF_MAX_RATIO = 90
+"""LZF writes at most 264 bytes for a 3-byte back reference: an upper bound on a compressed block's growth."""
 
 
-def open_pcd(path: Path) -> list[ScanSource]:
-    header, data_offset = _read_header(path)
-    declared = int(header.get("POINTS", ["0"])[0])
-    fields = header.get("FIELDS", [])
-    if not {"x", "y", "z"} <= set(fields):
-        raise ScanError(path, "PCD header has no x, y, z fields")
-    kind = header["DATA"][0].lower()
-    if kind == "binary":
-        sizes = [int(s) * int(c) for s, c in zip(header["SIZE"], header.get("COUNT", ["1"] * len(fields)))]
-        available = (os.path.getsize(path) - data_offset) // max(sum(sizes), 1)
-        if available < declared:
-            raise ScanError(path, f"file ends after {available:,} of {declared:,} points")
-    viewpoint = tuple(float(x) for x in header.get("VIEWPOINT", _DEFAULT_VIEWPOINT))
-    origin = None if viewpoint == _DEFAULT_VIEWPOINT else np.asarray(viewpoint[:3], np.float64)
-    has_colour = bool({"rgb", "rgba"} & set(fields))
+
+@dataclass(frozen=True)
+class PcdHeader:
+    fields: list[str]
+    sizes: list[int]
+    types: list[str]
+    counts: list[int]
+    points: int
+    data: str
+    data_start: int
+    viewpoint: tuple[float, ...]
+
+    @property
+    def record_bytes(self) -> int:
+        return sum(size * count for size, count in zip(self.sizes, self.counts, strict=True))
+
+
+def open_pcd(path: Path, context: ReadContext) -> list[ScanSource]:
+    header = read_header(path)
+    _check_data(path, header)
+    spilled = None
+    if header.points > 0:
+        contained.preload("pipeline.io", "open3d")  # 2 s of imports: once in the forkserver, not per child
+        spilled = contained.run_contained(
+            _read_with_open3d, path, header.points, context.scratch / "pcd.points",
+            path=path, reader="Open3D", progress=context.progress,
+        )
+    origin = None if header.viewpoint == _DEFAULT_VIEWPOINT else np.asarray(header.viewpoint[:3], np.float64)
     return [
         ScanSource(
             name=path.name,
             path=path,
-            expected_points=declared,
-            has_colour=has_colour,
-            chunks=_chunks(path, declared, has_colour),
+            expected_points=header.points,
+            has_colour=spilled is not None and spilled.has_colour,
+            chunks=iter(()) if spilled is None else spilled_chunks(spilled),
             origin=origin,
         )
     ]
 
 
-def _read_header(path: Path) -> tuple[dict[str, list[str]], int]:
+def read_header(path: Path) -> PcdHeader:
+    """The header, every value checked, so nothing Open3D trusts is left unchecked."""
+    raw, data_start = _header_lines(path)
+    missing = [key for key in _REQUIRED if key not in raw]
+    if missing:
+        raise ScanError(path, f"not a PCD file: header has no {' or '.join(missing)} line")
+    fields = raw["FIELDS"]
+    if not {"x", "y", "z"} <= set(fields):
+        raise ScanError(path, "PCD header has no x, y, z fields")
+    sizes = [_integer(path, "SIZE", value) for value in raw["SIZE"]]
+    types = [value.upper() for value in raw["TYPE"]]
+    counts = [_integer(path, "COUNT", value) for value in raw.get("COUNT", ["1"] * len(fields))]
+    for key, values in (("SIZE", sizes), ("TYPE", types), ("COUNT", counts)):
+        if len(values) != len(fields):
+            raise ScanError(path, f"PCD header lists {len(fields)} FIELDS but {len(values)} {key} values")
+    for name, size, kind, count in zip(fields, sizes, types, counts, strict=True):
+        if size not in _SIZES.get(kind, ()):
+            raise ScanError(path, f"PCD field {name!r} has TYPE {kind} with SIZE {size}, which is not a number type")
+        if not 1 <= count <= _MAX_COUNT:
+            raise ScanError(path, f"PCD field {name!r} has COUNT {count}")
+    width = _integer(path, "WIDTH", _single(path, raw, "WIDTH"))
+    height = _integer(path, "HEIGHT", _single(path, raw, "HEIGHT")) if "HEIGHT" in raw else 1
+    points = _integer(path, "POINTS", _single(path, raw, "POINTS")) if "POINTS" in raw else width * height
+    if width * height != points:
+        raise ScanError(path, f"PCD header says WIDTH {width} × HEIGHT {height} but POINTS {points}")
+    data = _single(path, raw, "DATA")
+    if data not in _DATA_KINDS:
+        raise ScanError(path, f"unsupported PCD DATA {data[:20]!r}; expected one of {', '.join(_DATA_KINDS)}")
+    return PcdHeader(fields, sizes, types, counts, points, data, data_start, _viewpoint(path, raw))
+
+
+def _header_lines(path: Path) -> tuple[dict[str, list[str]], int]:
     header: dict[str, list[str]] = {}
     with open(path, "rb") as stream:
-        for _ in range(64):
-            raw = stream.readline()
+        for _ in range(_MAX_HEADER_LINES):
+            raw = stream.readline(4096)
             if not raw:
                 break
             line = raw.decode("ascii", errors="replace").strip()
@@ -65,17 +125,94 @@ def _read_header(path: Path) -> tuple[dict[str, list[str]], int]:
     raise ScanError(path, "not a PCD file: header has no DATA line")
 
 
-def _chunks(path: Path, declared: int, has_colour: bool) -> Iterator[Chunk]:
-    import open3d as o3d  # heavy to import; only PCD files need it
+def _single(path: Path, header: dict[str, list[str]], key: str) -> str:
+    if len(header[key]) != 1:
+        raise ScanError(path, f"PCD header {key} needs one value, has {len(header[key])}")
+    return header[key][0]
 
-    cloud = o3d.t.io.read_point_cloud(str(path))
+
+def _integer(path: Path, key: str, text: str) -> int:
+    if not re.fullmatch(r"[0-9]{1,15}", text):
+        raise ScanError(path, f"PCD header {key} {text[:20]!r} is not a whole number of at most 15 digits")
+    return int(text)
+
+
+def _viewpoint(path: Path, header: dict[str, list[str]]) -> tuple[float, ...]:
+    values = header.get("VIEWPOINT", [str(v) for v in _DEFAULT_VIEWPOINT])
+    try:
+        viewpoint = tuple(float(value) for value in values)
+    except ValueError:
+        viewpoint = ()
+    if len(viewpoint) != 7 or not np.isfinite(viewpoint).all():
+        raise ScanError(path, "PCD header VIEWPOINT needs 7 finite numbers (tx ty tz qw qx qy qz)")
+    return viewpoint
+
+
+def _check_data(path: Path, header: PcdHeader) -> None:
+    """The data holds exactly the declared points: checked on sizes and rows, before anything is allocated."""
+    available = os.path.getsize(path) - header.data_start
+    needed = header.points * header.record_bytes
+    if header.data == "ascii":
+        rows = count_lines(path, header.data_start)
+        _compare(path, header.points, rows, "rows")
+    elif header.data == "binary":
+        _compare(path, header.points, available // header.record_bytes, "bytes", available - needed)
+    else:
+        _check_compressed(path, header, available, needed)
+
+
+def _check_compressed(path: Path, header: PcdHeader, available: int, needed: int) -> None:
+    if header.points == 0:
+        return
+    if available < 8:
+        raise ScanError(path, "file ends before its compressed data")
+    with open(path, "rb") as stream:
+        stream.seek(header.data_start)
+        compressed, uncompressed = struct.unpack("<II", stream.read(8))
+    if uncompressed != needed:
+        raise ScanError(path, f"compressed data unpacks to {uncompressed:,} bytes, but {header.points:,} points "
+                              f"need {needed:,}: header and data disagree")
+    if compressed > available - 8:
+        raise ScanError(path, f"file ends inside its compressed data ({available - 8:,} of {compressed:,} bytes)")
+    if needed > compressed * _LZF_MAX_RATIO:
+        raise ScanError(path, f"{compressed:,} compressed bytes cannot hold the {header.points:,} points declared")
+
+
+def _compare(path: Path, declared: int, found: int, unit: str, extra_bytes: int = 0) -> None:
+    if found < declared:
+        raise ScanError(path, f"file ends after {found:,} of {declared:,} points")
+    if found > declared or extra_bytes > 0:
+        more = f"{found - declared:,} rows" if unit == "rows" else f"{extra_bytes:,} bytes"
+        raise ScanError(path, f"header declares {declared:,} points but the file holds {more} more: "
+                              "header and data disagree")
+
+
+def _read_with_open3d(path: Path, declared: int, scratch: Path, *, progress: Progress | None = None) -> Spilled:
+    """In the contained child: Open3D's read, checked and spilled for the parent."""
+    import open3d as o3d
+
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+    if progress is not None:
+        progress.update(f"reading {path.name}", 0.0)
+    try:
+        cloud = o3d.t.io.read_point_cloud(str(path))
+    except RuntimeError as error:
+        raise ScanError(path, f"Open3D cannot read it: {_plain(error)}") from None
     if "positions" not in cloud.point:
         raise ScanError(path, f"Open3D could not read the {declared:,} points its header declares")
     xyz = cloud.point.positions.numpy()
-    if len(xyz) < declared:
-        raise ScanError(path, f"file ends after {len(xyz):,} of {declared:,} points")
+    if len(xyz) != declared:
+        raise ScanError(path, f"Open3D read {len(xyz):,} of the {declared:,} points its header declares")
     channels = None
-    if has_colour and "colors" in cloud.point:
+    if "colors" in cloud.point:
         rgb = cloud.point.colors.numpy()
         channels = tuple(colour_to_uint8(rgb[:, k]) for k in range(3))
-    yield Chunk(xyz[:, 0], xyz[:, 1], xyz[:, 2], channels)
+    with Spill(scratch) as spill:
+        spill.append(Chunk(xyz[:, 0], xyz[:, 1], xyz[:, 2], channels))
+        return spill.close()
+
+
+def _plain(error: Exception) -> str:
+    """Open3D's message without its colour codes and source location."""
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(error)).strip()
+    return (text.splitlines() or [type(error).__name__])[-1][:200]

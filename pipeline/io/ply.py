@@ -8,18 +8,21 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import plyfile
 
 from pipeline.errors import ScanError
-from pipeline.io.cloud import CHUNK_POINTS, Chunk, ScanSource, colour_to_uint8
+from pipeline.io.cloud import CHUNK_POINTS, Chunk, ReadContext, ScanSource, colour_to_uint8, count_lines
 
 _COLOUR_NAMES = (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green", "diffuse_blue"))
 
 
-def open_ply(path: Path) -> list[ScanSource]:
+def open_ply(path: Path, context: ReadContext) -> list[ScanSource]:
     with open(path, "rb") as stream:
+        _check_counts(path, _header(path, stream), stream.tell())
+        stream.seek(0)
         try:
             ply = plyfile.PlyData.read(stream, mmap="r")
         except plyfile.PlyElementParseError as error:
@@ -30,7 +33,7 @@ def open_ply(path: Path) -> list[ScanSource]:
             raise ScanError(path, f"corrupt data: {error}") from None
         except plyfile.PlyHeaderParseError as error:
             raise ScanError(path, f"not a valid PLY header: {error}") from None
-        except (ValueError, UnicodeDecodeError) as error:
+        except (ValueError, UnicodeDecodeError, OverflowError) as error:
             raise ScanError(path, f"corrupt data: {error}") from None
         data_end = None if stream.closed else stream.tell()  # plyfile closes ASCII streams
     if "vertex" not in ply:
@@ -57,6 +60,49 @@ def open_ply(path: Path) -> list[ScanSource]:
             chunks=_chunks(vertex.data, colour),
         )
     ]
+
+
+def _header(path: Path, stream: BinaryIO) -> plyfile.PlyData:
+    """The header alone, so its counts can be checked against the file before plyfile allocates for them."""
+    try:
+        return plyfile.PlyData._parse_header(stream)  # plyfile's own parser; read() would also load the data
+    except plyfile.PlyHeaderParseError as error:
+        raise ScanError(path, f"not a valid PLY header: {error}") from None
+    except (ValueError, UnicodeDecodeError) as error:
+        raise ScanError(path, f"not a valid PLY header: {error}") from None
+
+
+def _check_counts(path: Path, header: plyfile.PlyData, data_start: int) -> None:
+    """Refuse counts the file cannot hold (truncation, or a header lie of 2^63) and data the header leaves out."""
+    for element in header.elements:
+        if element.count < 0:
+            raise ScanError(path, f"not a valid PLY header: element {element.name!r} has {element.count} rows")
+    vertices = header["vertex"].count if "vertex" in header else 0
+    if header.text:
+        lines = count_lines(path, data_start)
+        expected = sum(element.count for element in header.elements)
+        if lines < expected:
+            raise ScanError(path, f"file ends after {min(lines, vertices):,} of {vertices:,} points")
+        if lines > expected:
+            raise ScanError(path, f"header declares {vertices:,} points but the file holds {lines - expected:,} "
+                                  "lines more: header and data disagree")
+        return
+    available = os.path.getsize(path) - data_start
+    needed = sum(element.count * _smallest_row(element) for element in header.elements)
+    if needed > available and "vertex" in header:
+        row = _smallest_row(header["vertex"])
+        raise ScanError(path, f"file ends after {min(vertices, available // max(row, 1)):,} of {vertices:,} points")
+
+
+def _smallest_row(element: plyfile.PlyElement) -> int:
+    """Bytes of one binary row, its lists taken as empty."""
+    size = 0
+    for prop in element.properties:
+        if isinstance(prop, plyfile.PlyListProperty):
+            size += np.dtype(prop.len_dtype).itemsize
+        else:
+            size += np.dtype(prop.val_dtype).itemsize
+    return size
 
 
 def _chunks(data: np.ndarray, colour: tuple[str, str, str] | None) -> Iterator[Chunk]:

@@ -30,9 +30,9 @@ class ScanPose(BaseModel):
     def _rigid(cls, pose: list[list[float]] | None) -> list[list[float]] | None:
         if pose is None:
             return None
+        if len(pose) != 4 or any(len(row) != 4 for row in pose):
+            raise ValueError(f"pose must be 4×4, got rows of {', '.join(str(len(row)) for row in pose) or 'none'}")
         matrix = np.asarray(pose, np.float64)
-        if matrix.shape != (4, 4):
-            raise ValueError(f"pose must be 4×4, got {matrix.shape[0]}×{matrix.shape[1] if matrix.ndim > 1 else 0}")
         if not np.isfinite(matrix).all():
             raise ValueError("pose holds NaN or infinite values")
         if not np.allclose(matrix[3], [0, 0, 0, 1]) or not np.allclose(
@@ -70,5 +70,11 @@ def read_poses(folder: Path) -> dict[str, ScanPose]:
         return PosesFile.model_validate(json.loads(path.read_text(encoding="utf-8"))).scans
     except json.JSONDecodeError as error:
         raise ScanError(path, f"not valid JSON: {error}") from None
+    except UnicodeDecodeError:
+        raise ScanError(path, "not valid JSON: not UTF-8 text") from None
+    except RecursionError:
+        raise ScanError(path, "not valid JSON: nested too deeply") from None
     except ValidationError as error:
         raise ScanError(path, describe(error)) from None
+    except OSError as error:
+        raise ScanError(path, f"cannot read this file: {error.strerror or error}") from None

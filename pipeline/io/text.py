@@ -13,16 +13,18 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import ScanError
-from pipeline.io.cloud import CHUNK_POINTS, Chunk, ScanSource, colour_to_uint8
+from pipeline.io.cloud import CHUNK_POINTS, Chunk, ReadContext, ScanSource, colour_to_uint8, count_lines
 
 _COLOUR_COLUMNS = {3: None, 4: None, 6: slice(3, 6), 7: slice(4, 7)}
+_NAN_WORDS = ["nan", "NaN", "NAN", "-nan", "-NaN"]
+"""Only these are NaN: pandas' default also takes an empty field as NaN, which would hide a short line."""
 
 
-def open_text(path: Path) -> list[ScanSource]:
+def open_text(path: Path, context: ReadContext) -> list[ScanSource]:
     first, second = _first_lines(path)
     declared: int | None = None
     skip = 0
-    if len(first.split()) == 1 and first.strip().isdigit():
+    if len(first.split()) == 1 and first.strip().isascii() and first.strip().isdigit():
         declared, skip, first = int(first), 1, second
     separator = "," if "," in first else r"\s+"
     columns = len([c for c in (first.split(",") if separator == "," else first.split()) if c])
@@ -30,7 +32,10 @@ def open_text(path: Path) -> list[ScanSource]:
         raise ScanError(path, f"expected 3, 4, 6 or 7 columns (x y z [intensity] [r g b]), found {columns}")
     exact = declared is not None
     if declared is None:
-        declared = _count_lines(path)
+        declared = count_lines(path)
+    elif declared > (rows := count_lines(path) - 1):
+        # before allocating for the count line's points: a cut file, or a count of 10^12
+        raise ScanError(path, f"file ends after {rows:,} of {declared:,} points")
     return [
         ScanSource(
             name=path.name,
@@ -51,16 +56,6 @@ def _first_lines(path: Path) -> tuple[str, str]:
         raise ScanError(path, "not a text point file (binary content)") from None
 
 
-def _count_lines(path: Path) -> int:
-    count = 0
-    last = b"\n"
-    with open(path, "rb") as stream:
-        while block := stream.read(1 << 24):
-            count += block.count(b"\n")
-            last = block[-1:]
-    return count + (last != b"\n")
-
-
 def _chunks(path: Path, skip: int, separator: str, columns: int) -> Iterator[Chunk]:
     colour = _COLOUR_COLUMNS[columns]
     full_scale: float | None = None
@@ -68,7 +63,7 @@ def _chunks(path: Path, skip: int, separator: str, columns: int) -> Iterator[Chu
     try:
         reader = pd.read_csv(
             path, sep=separator, header=None, skiprows=skip, chunksize=CHUNK_POINTS, dtype=np.float64,
-            engine="c", skip_blank_lines=True,
+            engine="c", skip_blank_lines=True, na_values=_NAN_WORDS, keep_default_na=False,
         )
         for frame in reader:
             values = frame.to_numpy()

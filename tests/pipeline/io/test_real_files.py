@@ -40,6 +40,6 @@ def test_real_pcd(shared_data: Path) -> None:
 
 
 def test_all_real_files_in_one_read(shared_data: Path) -> None:
-    files = sorted((shared_data / "scans").iterdir())
+    files = sorted(p for p in (shared_data / "scans").iterdir() if "LICENSE" not in p.name)
     scan_set = read_scans(files)
     assert len(scan_set.scans) == len(files)
