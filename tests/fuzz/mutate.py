@@ -1,0 +1,194 @@
+"""Seeded mutations of a file's bytes, and running one read of the result where nothing can escape.
+
+Generic on purpose: every mutation takes bytes and a `random.Random` and returns bytes, so the scan fuzz suite
+(`test_scans.py`), the document fuzz suite and `benchmarks/fuzz.py` share them. `run_isolated` runs one case in
+a forked child and reports how it ended (result, exception, signal) and its peak memory growth, so a crash or a
+runaway allocation in one case shows as that case's outcome instead of ending the run.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import random
+import resource
+import signal
+import struct
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+Mutator = Callable[[bytes, random.Random], bytes]
+
+
+def truncate(fraction_low: float, fraction_high: float) -> Mutator:
+    """Cut the file at a seeded position between two fractions of its length (never keeping all of it)."""
+
+    def cut(data: bytes, rng: random.Random) -> bytes:
+        low = int(len(data) * fraction_low)
+        high = max(low + 1, min(len(data) - 1, int(len(data) * fraction_high)))
+        return data[: rng.randrange(low, high)]
+
+    return cut
+
+
+def flip(start: int, stop: int | None = None, *, count: int = 1) -> Mutator:
+    """XOR `count` seeded bytes in `data[start:stop]` (negative offsets count from the end) with non-zero masks."""
+
+    def flipped(data: bytes, rng: random.Random) -> bytes:
+        out = bytearray(data)
+        low, high = _span(len(data), start, stop)
+        for _ in range(count):
+            at = rng.randrange(low, high)
+            out[at] ^= rng.randrange(1, 256)
+        return bytes(out)
+
+    return flipped
+
+
+def replace(old: bytes, new: bytes, *, occurrence: int = 0) -> Mutator:
+    """Replace the `occurrence`-th `old` by `new` (text headers: counts, field names, keywords)."""
+
+    def replaced(data: bytes, rng: random.Random) -> bytes:
+        at = -1
+        for _ in range(occurrence + 1):
+            at = data.index(old, at + 1)
+        return data[:at] + new + data[at + len(old) :]
+
+    return replaced
+
+
+def pack(offset: int, fmt: str, value: int | float) -> Mutator:
+    """Overwrite a binary header field with `struct.pack(fmt, value)` (binary headers: counts, sizes)."""
+
+    def packed(data: bytes, rng: random.Random) -> bytes:
+        out = bytearray(data)
+        struct.pack_into(fmt, out, offset, value)
+        return bytes(out)
+
+    return packed
+
+
+def splice(offset: int, payload: bytes) -> Mutator:
+    """Overwrite bytes at `offset` (negative: from the end) with `payload`, e.g. NaN or inf values."""
+
+    def spliced(data: bytes, rng: random.Random) -> bytes:
+        at = offset if offset >= 0 else len(data) + offset
+        return data[:at] + payload + data[at + len(payload) :]
+
+    return spliced
+
+
+def empty() -> Mutator:
+    return lambda data, rng: b""
+
+
+def chain(*mutators: Mutator) -> Mutator:
+    """Apply mutators in turn, e.g. a count lie and a truncation."""
+
+    def chained(data: bytes, rng: random.Random) -> bytes:
+        for mutator in mutators:
+            data = mutator(data, rng)
+        return data
+
+    return chained
+
+
+def mutate(data: bytes, mutator: Mutator, seed: int) -> bytes:
+    """The mutated bytes for one seed: the same seed always gives the same file."""
+    return mutator(data, random.Random(seed))
+
+
+def _span(length: int, start: int, stop: int | None) -> tuple[int, int]:
+    low = start if start >= 0 else length + start
+    high = length if stop is None else (stop if stop >= 0 else length + stop)
+    low = max(0, min(low, length - 1))
+    return low, max(low + 1, min(high, length))
+
+
+@dataclass(frozen=True)
+class Ended:
+    """How one isolated call ended."""
+
+    kind: str
+    """"returned", "raised" or "signal"."""
+    value: Any = None
+    """What the call returned (must pickle), or the exception's type name for "raised"."""
+    message: str = ""
+    """The exception's text, or the signal's name."""
+    growth_mb: float = 0.0
+    """Peak resident memory above the child's resident memory when the call began."""
+    seconds: float = 0.0
+
+
+def run_isolated(function: Callable[[], Any], *, timeout_s: float = 60.0) -> Ended:
+    """`function()` in a forked child: its result or exception, or the signal that killed it, and its memory."""
+    receiving, sending = os.pipe()
+    started = time.monotonic()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns into the caller's code (pytest, the benchmark)
+        os.close(receiving)
+        _share_forkserver()
+        code = 0
+        try:
+            _answer(sending, function)
+        except BaseException:  # noqa: BLE001 - the child must always leave through os._exit
+            code = 70
+        os._exit(code)
+    os.close(sending)
+    payload = _read_all(receiving, pid, started + timeout_s)
+    _, status = os.waitpid(pid, 0)
+    seconds = time.monotonic() - started
+    if os.WIFSIGNALED(status):
+        return Ended("signal", message=signal.Signals(os.WTERMSIG(status)).name, seconds=seconds)
+    if not payload:
+        return Ended("signal", message=f"exit status {os.WEXITSTATUS(status)} without an answer", seconds=seconds)
+    kind, value, message, growth_mb = pickle.loads(payload)
+    return Ended(kind, value, message, growth_mb, seconds)
+
+
+def _share_forkserver() -> None:
+    """Let the child use the caller's forkserver (`pipeline.contained`) instead of starting its own.
+
+    multiprocessing checks that its forkserver lives with `waitpid`, which only its parent may call; the server
+    is alive (the caller started it), so the check is skipped rather than a new server started for every case.
+    """
+    from multiprocessing import forkserver
+
+    server = forkserver._forkserver
+    if server._forkserver_pid is not None:
+        server.ensure_running = lambda: None  # type: ignore[method-assign]
+
+
+def _answer(channel: int, function: Callable[[], Any]) -> None:
+    start_kb = _resident_kb()
+    try:
+        answer: tuple[Any, ...] = ("returned", function(), "")
+    except Exception as error:  # every exception is an outcome the caller classifies
+        answer = ("raised", type(error).__name__, str(error))
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    payload = pickle.dumps((*answer, max(0, peak_kb - start_kb) / 1024))
+    with os.fdopen(channel, "wb") as stream:
+        stream.write(payload)
+
+
+def _read_all(channel: int, pid: int, deadline: float) -> bytes:
+    import select
+
+    chunks = []
+    with os.fdopen(channel, "rb", buffering=0) as stream:
+        while True:
+            ready, _, _ = select.select([stream], [], [], max(0.0, deadline - time.monotonic()))
+            if not ready:
+                os.kill(pid, signal.SIGKILL)
+                return b""
+            block = stream.read(1 << 16)
+            if not block:
+                return b"".join(chunks)
+            chunks.append(block)
+
+
+def _resident_kb() -> int:
+    with open("/proc/self/statm") as stream:
+        return int(stream.read().split()[1]) * (os.sysconf("SC_PAGE_SIZE") // 1024)
