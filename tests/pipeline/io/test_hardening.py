@@ -1,0 +1,239 @@
+"""Issue 10's scan repros, one per class: native crashes, wrong data, unbounded memory, tracebacks.
+
+Reads that could crash or allocate run in a forked child (`run_isolated`), so without the fix the test fails on
+the child's signal or memory instead of taking pytest down.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+from pathlib import Path
+
+import laspy
+import numpy as np
+import open3d as o3d
+import pytest
+
+from pipeline import contained
+from pipeline.errors import ScanError
+from pipeline.io import read_scans
+from pipeline.io.e57 import write_e57
+from pipeline.io.ply import write_ply
+from tests.fuzz import mutate
+from tests.fuzz.scans import _e57_edit_xml
+
+N = 3000
+
+
+def _xyz(n: int = N) -> np.ndarray:
+    return np.random.default_rng(3).uniform(0, 3, (n, 3)).astype(np.float32)
+
+
+def _count(path: Path) -> int:
+    return sum(scan.n_points for scan in read_scans([path]).scans)
+
+
+def _isolated(path: Path) -> mutate.Ended:
+    contained.preload("pipeline.io", "open3d")
+    return mutate.run_isolated(lambda: _count(path), timeout_s=60)
+
+
+def _refused(path: Path, expected: str) -> mutate.Ended:
+    ended = _isolated(path)
+    assert (ended.kind, ended.value) == ("raised", "ScanError" if "crashed" not in expected else "NativeCrash"), ended
+    assert ended.message.startswith(f"{path.name}: ") and "\n" not in ended.message
+    assert expected in ended.message
+    return ended
+
+
+def _pcd(path: Path, **options: bool) -> Path:
+    cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(_xyz()))
+    cloud.point.normals = o3d.core.Tensor(np.tile([[0.0, 0.0, 1.0]], (N, 1)).astype(np.float32))
+    o3d.t.io.write_point_cloud(str(path), cloud, **options)
+    return path
+
+
+def _las(path: Path, *, returns: bool = True) -> Path:
+    las = laspy.LasData(laspy.LasHeader(point_format=3, version="1.2"))
+    las.x, las.y, las.z = _xyz().T
+    if returns:  # as scanners write: one return each, counted in the header
+        las.return_number[:], las.number_of_returns[:] = 1, 1
+    las.write(str(path))
+    return path
+
+
+# --- native crashes become one error ---------------------------------------------------------------------
+
+
+def test_pcd_with_a_renamed_field_is_one_error_not_a_segfault(tmp_path: Path) -> None:
+    path = _pcd(tmp_path / "renamed.pcd")
+    path.write_bytes(path.read_bytes().replace(b"normal_z", b"normal_q"))
+    _refused(path, "Open3D crashed reading this file (SIGSEGV): the file is corrupt")
+
+
+def test_laz_whose_chunk_table_offset_is_flipped_is_one_error_not_an_abort(tmp_path: Path) -> None:
+    path = _las(tmp_path / "flipped.laz")
+    data = bytearray(path.read_bytes())
+    data[struct.unpack_from("<I", data, 96)[0]] ^= 0x01  # the chunk table offset, one byte on: lazrs aborts
+    path.write_bytes(bytes(data))
+    _refused(path, "lazrs crashed reading this file (SIGABRT)")
+
+
+# --- never exit 0 with wrong data ------------------------------------------------------------------------
+
+
+def test_truncated_ascii_pcd_is_refused_not_read_from_uninitialised_memory(tmp_path: Path) -> None:
+    path = _pcd(tmp_path / "cut.pcd", write_ascii=True)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) * 2 // 3])
+    _refused(path, "file ends after 1,9")
+
+
+def test_pcd_data_zip_is_refused_not_read_as_zeros(tmp_path: Path) -> None:
+    path = _pcd(tmp_path / "zip.pcd")
+    path.write_bytes(path.read_bytes().replace(b"DATA binary", b"DATA zip"))
+    _refused(path, "unsupported PCD DATA 'zip'")
+
+
+@pytest.mark.parametrize("declared", [N + 1, 400_000_000])
+def test_e57_whose_record_count_exceeds_its_points_is_refused_quickly(tmp_path: Path, declared: int) -> None:
+    path = tmp_path / "lying.e57"
+    write_e57(path, [(_xyz().astype(np.float64), None, None)])
+    path.write_bytes(_e57_edit_xml(path.read_bytes(), b'recordCount="%d"' % N, b'recordCount="%d"' % declared))
+    ended = _refused(path, f"file ends after {N:,} of {declared:,} points")
+    assert ended.seconds < 20
+    assert ended.growth_mb < 200 and contained.last_child_growth_mb() < 200
+
+
+def test_ply_whose_count_is_smaller_than_its_data_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "short.ply"
+    write_ply(path, _xyz(), text=True)
+    path.write_bytes(path.read_bytes().replace(b"element vertex %d" % N, b"element vertex %d" % (N - 10)))
+    _refused(path, "holds 10 lines more: header and data disagree")
+
+
+def test_las_whose_count_is_smaller_than_its_data_is_refused(tmp_path: Path) -> None:
+    path = _las(tmp_path / "short.las", returns=False)
+    data = bytearray(path.read_bytes())
+    struct.pack_into("<I", data, 107, N - 10)
+    path.write_bytes(bytes(data))
+    _refused(path, "holds 340 bytes more: header and data disagree")  # 10 points of 34 bytes
+
+
+def test_laz_whose_count_is_smaller_than_its_returns_is_refused(tmp_path: Path) -> None:
+    path = _las(tmp_path / "short.laz")
+    data = bytearray(path.read_bytes())
+    struct.pack_into("<I", data, 107, N - 10)
+    path.write_bytes(bytes(data))
+    _refused(path, f"declares {N - 10:,} points but {N:,} by return number")
+
+
+# --- declared sizes are checked before anything is allocated ---------------------------------------------
+
+
+def test_las_vlr_count_of_2_31_is_refused_at_once(tmp_path: Path) -> None:
+    path = _las(tmp_path / "vlrs.las")
+    data = bytearray(path.read_bytes())
+    struct.pack_into("<I", data, 100, 2**31)
+    path.write_bytes(bytes(data))
+    ended = _refused(path, "declares 2,147,483,648 VLRs")
+    assert ended.seconds < 10 and ended.growth_mb < 50
+
+
+@pytest.mark.parametrize("declared", [400_000_000, 10**12])
+@pytest.mark.parametrize("kind", ["ply", "pcd", "pts", "las"])
+def test_huge_declared_counts_are_refused_within_the_memory_bound(tmp_path: Path, kind: str,
+                                                                  declared: int) -> None:
+    path = tmp_path / f"huge.{kind}"
+    if kind == "ply":  # ASCII: plyfile would allocate the declared rows before reading them
+        write_ply(path, _xyz(), text=True)
+        path.write_bytes(path.read_bytes().replace(b"vertex %d" % N, b"vertex %d" % declared))
+    elif kind == "pcd":  # ASCII: Open3D would allocate the declared points
+        _pcd(path, write_ascii=True)
+        path.write_bytes(path.read_bytes().replace(b"POINTS %d" % N, b"POINTS %d" % declared)
+                         .replace(b"WIDTH %d" % N, b"WIDTH %d" % declared))
+    elif kind == "pts":
+        path.write_text(f"{declared}\n" + "1 2 3 0 10 20 30\n" * N)
+    else:
+        _las(path)
+        data = bytearray(path.read_bytes())
+        struct.pack_into("<I", data, 107, declared % 2**32)
+        struct.pack_into("<I", data, 111, declared % 2**32)
+        path.write_bytes(bytes(data))
+    ended = _refused(path, "file ends after")
+    assert ended.growth_mb < 2 * path.stat().st_size / 2**20 + 50, ended
+
+
+# --- one line, not a traceback ---------------------------------------------------------------------------
+
+
+def test_unreadable_file_is_one_line(tmp_path: Path) -> None:
+    """Run as another user in a child (tests run as root, whom permissions do not stop)."""
+    folder = tmp_path / "shared"
+    folder.mkdir()
+    os.chmod(tmp_path, 0o755)
+    os.chmod(folder, 0o755)
+    path = folder / "secret.ply"
+    write_ply(path, _xyz(10))
+    os.chmod(path, 0o600)
+
+    def as_nobody() -> int:
+        os.setgid(65534)
+        os.setuid(65534)
+        return _count(path)
+
+    ended = mutate.run_isolated(as_nobody)
+    assert (ended.kind, ended.value) == ("raised", "ScanError"), ended
+    assert ended.message == "secret.ply: cannot read this file: Permission denied"
+
+
+def test_a_folder_named_like_a_scan_is_one_line(tmp_path: Path) -> None:
+    (tmp_path / "x.ply").mkdir()
+    with pytest.raises(ScanError, match=r"^x\.ply: is a folder, not a scan file$"):
+        read_scans([tmp_path / "x.ply"])
+
+
+@pytest.mark.parametrize(("edit", "expected"), [
+    ((b"SIZE 4 4 4 4 4 4\n", b""), "header has no SIZE line"),
+    ((b"SIZE 4 4 4", b"SIZE 4 x 4"), "SIZE 'x' is not a whole number"),
+    ((b"SIZE 4 4 4 4 4 4", b"SIZE 4 4 4 4 4"), "lists 6 FIELDS but 5 SIZE values"),
+    ((b"TYPE F F F", b"TYPE F Q F"), "TYPE Q with SIZE 4"),
+    ((b"WIDTH %d" % N, b"WIDTH 12"), "WIDTH 12 × HEIGHT 1 but POINTS 3000"),
+])
+def test_bad_pcd_header_values_are_one_line(tmp_path: Path, edit: tuple[bytes, bytes], expected: str) -> None:
+    path = _pcd(tmp_path / "header.pcd")
+    path.write_bytes(path.read_bytes().replace(*edit))
+    _refused(path, expected)
+
+
+@pytest.mark.parametrize(("count", "expected"), [(2**63, "file ends after 3,000 of 9,223,372,036,854,775,808"),
+                                                  (-5, "element 'vertex' has -5 rows")])
+def test_ply_counts_of_2_63_or_negative_are_one_line(tmp_path: Path, count: int, expected: str) -> None:
+    path = tmp_path / "count.ply"
+    write_ply(path, _xyz())
+    path.write_bytes(path.read_bytes().replace(b"vertex %d" % N, b"vertex %d" % count))
+    _refused(path, expected)
+
+
+def test_las_version_9_is_one_line(tmp_path: Path) -> None:
+    path = _las(tmp_path / "v9.las")
+    data = bytearray(path.read_bytes())
+    data[25] = 9
+    path.write_bytes(bytes(data))
+    _refused(path, "unsupported LAS version 1.9")
+
+
+@pytest.mark.parametrize(("content", "expected"), [
+    (b"\xff\xfe{}", "not valid JSON: not UTF-8 text"),
+    (b"[" * 100_000, "not valid JSON: nested too deeply"),
+    (json.dumps({"scans": {"a.ply": {"pose": [[1, 0, 0, 0], [0, 1, 0]]}}}).encode(), "pose must be 4×4"),
+])
+def test_malformed_poses_json_is_one_line(tmp_path: Path, content: bytes, expected: str) -> None:
+    write_ply(tmp_path / "a.ply", _xyz(10))
+    (tmp_path / "poses.json").write_bytes(content)
+    with pytest.raises(ScanError) as caught:
+        read_scans([tmp_path / "a.ply"])
+    assert str(caught.value).startswith("poses.json: ") and expected in str(caught.value)
+    assert "\n" not in str(caught.value)
