@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from benchmarks import bim, detection, ingest, serve, walls
+from benchmarks import bim, detection, fuzz, ingest, serve, walls
 
 OUT = Path("bench-out")
 
@@ -19,3 +19,4 @@ if __name__ == "__main__":
     bim.design_reading(OUT)
     serve.review_app(OUT)  # the default 2 M-point preview
     serve.review_app(OUT, budget=100_000)  # the browser tests' size: software WebGL draws it at a few fps
+    fuzz.run(OUT)

@@ -14,6 +14,7 @@ import multiprocessing
 import os
 import resource
 import signal
+import sys
 import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection
@@ -33,6 +34,7 @@ _CONTEXT.set_forkserver_preload(_PRELOAD)
 _POLL_S = 0.2
 
 _usage = threading.local()
+_MAIN_HIDDEN = threading.Lock()
 
 
 def preload(*modules: str) -> None:
@@ -89,7 +91,7 @@ def run_contained(
     _usage.growth_mb = 0.0
     receiving, sending = _CONTEXT.Pipe(duplex=False)
     child = _CONTEXT.Process(target=_child, args=(sending, function, args, progress is not None), daemon=True)
-    child.start()
+    _start_without_main(child)
     sending.close()
     waited_s = 0.0
     try:
@@ -125,6 +127,25 @@ def run_contained(
         if child.is_alive():
             child.kill()
         child.join()
+
+
+def _start_without_main(child: multiprocessing.process.BaseProcess) -> None:
+    """Start `child` without it re-importing the caller's `__main__`.
+
+    multiprocessing makes every child import the main module first (`python -m app.cli` would load the whole
+    app, about a second, in each child; a script without a `__main__` guard would run again and fail). The
+    contained function lives in a library module, so the child needs none of it: the main module's name and
+    file are hidden while the child's preparation data is taken.
+    """
+    main = sys.modules["__main__"]
+    with _MAIN_HIDDEN:
+        saved = {name: main.__dict__.pop(name) for name in ("__spec__", "__file__") if name in main.__dict__}
+        main.__spec__ = None
+        try:
+            child.start()
+        finally:
+            main.__dict__.pop("__spec__", None)
+            main.__dict__.update(saved)
 
 
 def _child(channel: Connection, function: Callable[..., Any], args: tuple[Any, ...], relay: bool) -> None:

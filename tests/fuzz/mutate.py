@@ -122,8 +122,13 @@ class Ended:
     seconds: float = 0.0
 
 
-def run_isolated(function: Callable[[], Any], *, timeout_s: float = 60.0) -> Ended:
-    """`function()` in a forked child: its result or exception, or the signal that killed it, and its memory."""
+def run_isolated(function: Callable[[], Any], *, timeout_s: float = 60.0,
+                 other_growth_mb: Callable[[], float] | None = None) -> Ended:
+    """`function()` in a forked child: its result or exception, or the signal that killed it, and its memory.
+
+    `other_growth_mb`, called in the child after `function`, adds memory used elsewhere on its behalf (the
+    growth of a `pipeline.contained` child); the larger of the two is reported.
+    """
     receiving, sending = os.pipe()
     started = time.monotonic()
     pid = os.fork()
@@ -132,7 +137,7 @@ def run_isolated(function: Callable[[], Any], *, timeout_s: float = 60.0) -> End
         _share_forkserver()
         code = 0
         try:
-            _answer(sending, function)
+            _answer(sending, function, other_growth_mb)
         except BaseException:  # noqa: BLE001 - the child must always leave through os._exit
             code = 70
         os._exit(code)
@@ -161,14 +166,16 @@ def _share_forkserver() -> None:
         server.ensure_running = lambda: None  # type: ignore[method-assign]
 
 
-def _answer(channel: int, function: Callable[[], Any]) -> None:
+def _answer(channel: int, function: Callable[[], Any], other_growth_mb: Callable[[], float] | None) -> None:
     start_kb = _resident_kb()
     try:
         answer: tuple[Any, ...] = ("returned", function(), "")
     except Exception as error:  # every exception is an outcome the caller classifies
         answer = ("raised", type(error).__name__, str(error))
-    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    payload = pickle.dumps((*answer, max(0, peak_kb - start_kb) / 1024))
+    growth_mb = max(0, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - start_kb) / 1024
+    if other_growth_mb is not None:
+        growth_mb = max(growth_mb, other_growth_mb())
+    payload = pickle.dumps((*answer, growth_mb))
     with os.fdopen(channel, "wb") as stream:
         stream.write(payload)
 

@@ -379,7 +379,9 @@ def run_case(case: ScanCase, folder: Path) -> Verdict:
     """Write the case's file, read it in a forked child and judge how that ended."""
     path = case.make(folder)
     size_mb = (path.stat().st_size if path.is_file() else 0) / 2**20
-    ended = mutate.run_isolated(lambda: read_counts(path))
+    from pipeline.contained import last_child_growth_mb
+
+    ended = mutate.run_isolated(lambda: read_counts(path), other_growth_mb=last_child_growth_mb)
     return Verdict(*_judge(case, path, ended, size_mb), ended.growth_mb, ended.seconds)
 
 
