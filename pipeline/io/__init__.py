@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.contained import NativeCrash
 from pipeline.errors import ScanError
 from pipeline.io.cloud import ReadContext, Scan, ScanSource, WorldOffset, build_scan
 from pipeline.io.e57 import open_e57
@@ -89,6 +90,8 @@ def _read_file(path: Path, offset: WorldOffset, progress: Progress | None) -> li
         with tempfile.TemporaryDirectory(prefix="asis-read-") as scratch:
             sources = opener(path, ReadContext(Path(scratch), progress))
             return [build_scan(source, offset, pose, origin, progress) for source in sources]
+    except NativeCrash as crash:  # a scan error like any other, so --skip-bad goes on with the other files
+        raise ScanError(path, f"{crash.reader} crashed reading this file ({crash.how}): the file is corrupt") from None
     except MemoryError:
         raise ScanError(path, "not enough memory to read this file") from None
     except OSError as error:  # the file changed under us, or a library's own open failed

@@ -116,7 +116,7 @@ def _stream(path: Path, e57: pye57.E57, header: pye57.ScanHeader, index: int, na
             spill.append(_chunk({name: column[:rows] for name, column in data.items()}, scale))
             read += rows
             if progress is not None:
-                progress.update(f"reading {path.name}", read / declared)
+                progress.update(f"decoding {path.name}", read / declared)
     except Exception as error:  # truncated or corrupt compressed vectors surface as libe57 errors
         raise ScanError(path, f"scan {index} breaks after {read:,} of {declared:,} points: "
                               f"{_first_line(error)}") from None

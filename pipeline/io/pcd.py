@@ -193,7 +193,7 @@ def _read_with_open3d(path: Path, declared: int, scratch: Path, *, progress: Pro
 
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
     if progress is not None:
-        progress.update(f"reading {path.name}", 0.0)
+        progress.update(f"parsing {path.name}", 0.0)
     try:
         cloud = o3d.t.io.read_point_cloud(str(path))
     except RuntimeError as error:

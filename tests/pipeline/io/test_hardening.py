@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import struct
+import tempfile
 from pathlib import Path
 
 import laspy
@@ -21,6 +22,7 @@ from pipeline.errors import ScanError
 from pipeline.io import read_scans
 from pipeline.io.e57 import write_e57
 from pipeline.io.ply import write_ply
+from pipeline.progress import Progress
 from tests.fuzz import mutate
 from tests.fuzz.scans import _e57_edit_xml
 
@@ -42,7 +44,7 @@ def _isolated(path: Path) -> mutate.Ended:
 
 def _refused(path: Path, expected: str) -> mutate.Ended:
     ended = _isolated(path)
-    assert (ended.kind, ended.value) == ("raised", "ScanError" if "crashed" not in expected else "NativeCrash"), ended
+    assert (ended.kind, ended.value) == ("raised", "ScanError"), ended
     assert ended.message.startswith(f"{path.name}: ") and "\n" not in ended.message
     assert expected in ended.message
     return ended
@@ -79,6 +81,28 @@ def test_laz_whose_chunk_table_offset_is_flipped_is_one_error_not_an_abort(tmp_p
     data[struct.unpack_from("<I", data, 96)[0]] ^= 0x01  # the chunk table offset, one byte on: lazrs aborts
     path.write_bytes(bytes(data))
     _refused(path, "lazrs crashed reading this file (SIGABRT)")
+
+
+def test_a_crashing_file_is_skipped_like_any_bad_scan(tmp_path: Path) -> None:
+    bad = _pcd(tmp_path / "renamed.pcd")
+    bad.write_bytes(bad.read_bytes().replace(b"normal_z", b"normal_q"))
+    write_ply(tmp_path / "good.ply", _xyz(10))
+    contained.preload("pipeline.io", "open3d")
+    scan_set = read_scans([bad, tmp_path / "good.ply"], skip_bad=True)
+    assert [s.name for s in scan_set.scans] == ["good.ply"]
+    assert [str(e) for e in scan_set.skipped] == [
+        "renamed.pcd: Open3D crashed reading this file (SIGSEGV): the file is corrupt"]
+
+
+def test_contained_reads_relay_progress_and_leave_no_scratch_files(tmp_path: Path) -> None:
+    path = tmp_path / "scan.e57"
+    write_e57(path, [(_xyz(300_000).astype(np.float64), None, None)])
+    stages: list[str] = []
+    before = set(Path(tempfile.gettempdir()).glob("asis-read-*"))
+    scan_set = read_scans([path], progress=Progress(lambda stage, fraction: stages.append(stage)))
+    assert scan_set.scans[0].n_points == 300_000
+    assert "decoding scan.e57" in stages and "reading scan.e57" in stages  # the child's, then the builder's
+    assert set(Path(tempfile.gettempdir()).glob("asis-read-*")) == before
 
 
 # --- never exit 0 with wrong data ------------------------------------------------------------------------
