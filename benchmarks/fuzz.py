@@ -1,9 +1,10 @@
 """Hardening figures: the fuzz suites' outcomes per format × mutation class, and what containment costs.
 
-`run` replays every fuzz family's cases (the same generators as `tests/fuzz`) and prints, per format and
-mutation class: cases, refused cleanly, read right, wrong or crashed, the worst memory growth and the time. A
-family is one entry of `FAMILIES`: a function from a scratch folder to its cases, each a (format, mutation
-class, run) triple whose run returns a `Verdict`-like object with `outcome`, `growth_mb` and `seconds`.
+`fuzz_tables` runs every fuzz family (the same cases as `tests/fuzz`) in a fresh process of its own — a clean
+parent to fork each case from, with its own forkserver — and prints, per format and mutation class: cases,
+refused cleanly, read right, wrong or crashed, the worst memory growth and the time. A family is one entry of
+`FAMILIES`: a module whose `python -m` run prints one JSON object per case with `format`, `mutation`,
+`outcome` ("refused", "read" or "wrong"), `growth_mb` and `seconds`.
 
 `containment_cost` reads a 5 M-point LAZ, E57 and PCD with the native reader contained (child process, points
 spilled to a scratch file) and with the same code called in-process, in fresh processes, best of three; the
@@ -15,31 +16,32 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import tempfile
 import time
 from collections import defaultdict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
-
-class Judged(Protocol):
-    outcome: str
-    growth_mb: float
-    seconds: float
+FAMILIES: dict[str, str] = {"scans": "tests.fuzz.scans"}
+"""Fuzz families by name: the module that runs and judges its cases; the document fuzz adds its own here."""
 
 
-Case = tuple[str, str, Callable[[Path], Judged]]
-"""(format, mutation class, run in a scratch folder)."""
+def run(out: Path) -> None:
+    """Every family's table, then the containment cost."""
+    fuzz_tables()
+    containment_cost(out)
 
 
-def _scan_cases(folder: Path) -> Iterator[Case]:
-    from tests.fuzz import scans
-
-    for case in scans.cases(folder / "bases"):
-        yield case.format, _mutation_class(case.mutation), lambda scratch, case=case: scans.run_case(case, scratch)
+def fuzz_tables() -> None:
+    for family, module in FAMILIES.items():
+        started = time.perf_counter()
+        done = subprocess.run([sys.executable, "-m", module], capture_output=True, text=True, check=True)
+        rows: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+        for row in map(json.loads, done.stdout.splitlines()):
+            rows[row["format"], _mutation_class(row["mutation"])].append(row)
+        _print_table(family, rows, time.perf_counter() - started)
 
 
 def _mutation_class(mutation: str) -> str:
@@ -53,38 +55,7 @@ def _mutation_class(mutation: str) -> str:
     return "format-specific"
 
 
-FAMILIES: dict[str, Callable[[Path], Iterator[Case]]] = {"scans": _scan_cases}
-"""Fuzz families by name; the document fuzz adds its own here."""
-
-
-def run(out: Path) -> None:
-    """Every family's table, then the containment cost."""
-    fuzz_tables(out)
-    containment_cost(out)
-
-
-def fuzz_tables(out: Path) -> None:
-    from pipeline import contained
-
-    contained.preload("pipeline.io", "open3d")
-    contained.run_contained(len, "", path=Path("warm-up"), reader="none")  # one forkserver for every case
-    for family, cases in FAMILIES.items():
-        rows: dict[tuple[str, str], list[Judged]] = defaultdict(list)
-        started = time.perf_counter()
-        with tempfile.TemporaryDirectory(dir=_scratch(out)) as folder:
-            for k, (kind, mutation, case) in enumerate(cases(Path(folder))):
-                scratch = Path(folder) / f"case{k}"
-                scratch.mkdir()
-                rows[kind, mutation].append(case(scratch))
-        _print_table(family, rows, time.perf_counter() - started)
-
-
-def _scratch(out: Path) -> Path:
-    out.mkdir(parents=True, exist_ok=True)
-    return out
-
-
-def _print_table(family: str, rows: dict[tuple[str, str], list[Judged]], seconds: float) -> None:
+def _print_table(family: str, rows: dict[tuple[str, str], list[dict[str, Any]]], seconds: float) -> None:
     every = [v for verdicts in rows.values() for v in verdicts]
     print(f"\n== fuzz: {family}, {len(every)} cases in {seconds:.1f} s (each read in a forked child) ==")
     columns = ("cases", "refused", "read", "wrong", "peak MB", "time s")
@@ -92,13 +63,16 @@ def _print_table(family: str, rows: dict[tuple[str, str], list[Judged]], seconds
     for (kind, mutation), verdicts in sorted(rows.items()):
         print(f"{kind:<22} {mutation:<16} " + _cells(verdicts))
     print(f"{'all':<22} {'':<16} " + _cells(every) + "   target: 0 wrong")
+    for row in every:
+        if row["outcome"] == "wrong":
+            print(f"  wrong: {row['id']}: {row['detail']}")
 
 
-def _cells(verdicts: list[Judged]) -> str:
-    count = {o: sum(v.outcome == o for v in verdicts) for o in ("refused", "read", "wrong")}
-    peak = max(v.growth_mb for v in verdicts)
+def _cells(verdicts: list[dict[str, Any]]) -> str:
+    count = {o: sum(v["outcome"] == o for v in verdicts) for o in ("refused", "read", "wrong")}
+    peak = max(v["growth_mb"] for v in verdicts)
     cells = (len(verdicts), count["refused"], count["read"], count["wrong"])
-    return " ".join(f"{c:>8}" for c in cells) + f" {peak:8.0f} {sum(v.seconds for v in verdicts):8.1f}"
+    return " ".join(f"{c:>8}" for c in cells) + f" {peak:8.0f} {sum(v['seconds'] for v in verdicts):8.1f}"
 
 
 def containment_cost(out: Path, points: int = 5_000_000) -> None:

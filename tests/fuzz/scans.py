@@ -409,3 +409,33 @@ def _judge_error(case: ScanCase, path: Path, ended: mutate.Ended) -> tuple[str, 
 
 
 _CLEAN_ERRORS = {"ScanError", "NativeCrash", "AsisError"}
+
+
+def run_all(only: set[str] | None = None) -> Iterator[tuple[ScanCase, Verdict]]:
+    """Every case (or those of `only`), each in its own scratch folder, sharing one warm forkserver.
+
+    Meant for a fresh process (`python -m tests.fuzz.scans`): forking a clean, single-threaded parent, with
+    the readers' imports preloaded in a forkserver of its own, whatever the calling test session has started.
+    """
+    import tempfile
+
+    from pipeline import contained
+
+    contained.preload("pipeline.io", "open3d")
+    contained.run_contained(len, "", path=Path("warm-up"), reader="none")
+    with tempfile.TemporaryDirectory(prefix="asis-fuzz-") as folder:
+        for k, case in enumerate(cases(Path(folder) / "bases")):
+            if only is None or case.id in only:
+                scratch = Path(folder) / f"case{k}"
+                scratch.mkdir()
+                yield case, run_case(case, scratch)
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+
+    for done, verdict in run_all(set(sys.argv[1:]) or None):
+        print(json.dumps({"id": done.id, "format": done.format, "mutation": done.mutation,
+                          "outcome": verdict.outcome, "detail": verdict.detail, "growth_mb": verdict.growth_mb,
+                          "seconds": verdict.seconds}), flush=True)

@@ -1,12 +1,15 @@
 """Fuzz: seeded mutations of every scan format are refused in one line naming the file, or read exactly.
 
-Each case reads its file in a forked child (`mutate.run_isolated`), so a native crash shows as that case's
-failure instead of ending the run, and the child's peak memory growth is checked: at most twice the file's size
-plus 200 MB. A handful of cases also go through the real CLI: exit 2 and exactly one `asis: ` line on stderr.
+The cases run in one fresh process (`python -m tests.fuzz.scans`), each read in a forked child of it
+(`mutate.run_isolated`): a native crash shows as that case's failure instead of ending the run, the child's peak
+memory growth (and its contained reader's) is checked against twice the file's size plus 200 MB, and the forking
+parent is clean and single-threaded whatever this session has started. A handful of cases also go through the
+real CLI: exit 2 and exactly one `asis: ` line on stderr.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -15,7 +18,6 @@ from pathlib import Path
 
 import pytest
 
-from pipeline import contained
 from tests.fuzz import scans
 
 with tempfile.TemporaryDirectory() as _folder:  # the cases keep the base files' bytes, not the files
@@ -26,11 +28,15 @@ KNOWN_GAPS = {
 }
 
 
-@pytest.fixture(scope="module", autouse=True)
-def forkserver() -> None:
-    """Start the forkserver once, so every case's contained reads share it (and its preloaded imports)."""
-    contained.preload("pipeline.io", "open3d")
-    contained.run_contained(len, "", path=Path("warm-up"), reader="none")
+ROOT = Path(__file__).parents[2]
+
+
+@pytest.fixture(scope="module")
+def verdicts() -> dict[str, dict]:
+    """Every case's verdict, judged in one fresh process."""
+    done = subprocess.run([sys.executable, "-m", "tests.fuzz.scans"], check=True, capture_output=True, text=True,
+                          timeout=600, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    return {row["id"]: row for row in map(json.loads, done.stdout.splitlines())}
 
 
 def _marks(case: scans.ScanCase) -> list[pytest.MarkDecorator]:
@@ -39,9 +45,9 @@ def _marks(case: scans.ScanCase) -> list[pytest.MarkDecorator]:
 
 
 @pytest.mark.parametrize("case", [pytest.param(c, id=c.id, marks=_marks(c)) for c in CASES])
-def test_mutated_scan_is_refused_cleanly_or_read_exactly(case: scans.ScanCase, tmp_path: Path) -> None:
-    verdict = scans.run_case(case, tmp_path)
-    assert verdict.outcome in ("refused", "read"), verdict.detail
+def test_mutated_scan_is_refused_cleanly_or_read_exactly(case: scans.ScanCase, verdicts: dict[str, dict]) -> None:
+    verdict = verdicts[case.id]
+    assert verdict["outcome"] in ("refused", "read"), verdict["detail"]
 
 
 def test_the_suite_covers_every_format_and_class() -> None:
@@ -65,7 +71,7 @@ def test_cli_says_one_line_and_exits_2(case_id: str, tmp_path: Path) -> None:
     done = subprocess.run(
         [sys.executable, "-m", "app.cli", "info", os.fsencode(path)], check=False, capture_output=True,
         timeout=120,
-        env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])},
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     lines = done.stderr.decode(errors="replace").splitlines()
     assert done.returncode == 2, done.stderr
