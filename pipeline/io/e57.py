@@ -23,6 +23,7 @@ import pye57
 from pipeline import contained
 from pipeline.errors import ScanError
 from pipeline.io.cloud import CHUNK_POINTS, Chunk, ReadContext, ScanSource, colour_to_uint8
+from pipeline.io.e57_sections import stored_records
 from pipeline.io.spill import Spill, Spilled, spilled_chunks
 from pipeline.progress import Progress
 
@@ -94,11 +95,22 @@ def _read_scan(path: Path, e57: pye57.E57, index: int, count: int, scratch: Path
     invalid = "cartesianInvalidState" if coordinates == _CARTESIAN else "sphericalInvalidState"
     names = [*coordinates, *([invalid] if invalid in fields else []),
              *(_COLOURS if set(_COLOURS) <= fields else [])]
+    stored = _stored_records(path, index)
+    if stored is not None and stored > declared:
+        raise ScanError(path, f"scan {index}: recordCount is {declared:,} but the file stores at least {stored:,} "
+                              "points: header and data disagree")
     with Spill(scratch / f"scan{index}.points") as spill:
         read = _stream(path, e57, header, index, names, spill, declared, progress)
         if read < declared:
             raise ScanError(path, f"scan {index}: file ends after {read:,} of {declared:,} points")
         return _ReadScan(name, pose, spill.close())
+
+
+def _stored_records(path: Path, index: int) -> int | None:
+    try:
+        return stored_records(path, index)
+    except Exception:  # noqa: BLE001 - a layout this check cannot follow: libE57 has parsed it, read as it says
+        return None
 
 
 def _stream(path: Path, e57: pye57.E57, header: pye57.ScanHeader, index: int, names: list[str], spill: Spill,

@@ -23,9 +23,8 @@ from tests.fuzz import scans
 with tempfile.TemporaryDirectory() as _folder:  # the cases keep the base files' bytes, not the files
     CASES = list(scans.cases(Path(_folder)))
 
-KNOWN_GAPS = {
-    "e57-count-smaller-0": "libE57 stops at recordCount; a smaller count than the data is not detected yet",
-}
+KNOWN_GAPS: dict[str, str] = {}
+"""Case id → why it cannot pass yet (an xfail that must fail: fixing it removes the entry)."""
 
 
 ROOT = Path(__file__).parents[2]

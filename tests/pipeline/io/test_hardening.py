@@ -131,6 +131,13 @@ def test_e57_whose_record_count_exceeds_its_points_is_refused_quickly(tmp_path: 
     assert ended.growth_mb < 200 and contained.last_child_growth_mb() < 200
 
 
+def test_e57_whose_record_count_is_below_its_points_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "short.e57"
+    write_e57(path, [(_xyz().astype(np.float64), None, None)])
+    path.write_bytes(_e57_edit_xml(path.read_bytes(), b'recordCount="%d"' % N, b'recordCount="%d"' % (N - 1)))
+    _refused(path, f"recordCount is {N - 1:,} but the file stores at least {N:,} points")
+
+
 def test_ply_whose_count_is_smaller_than_its_data_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "short.ply"
     write_ply(path, _xyz(), text=True)
