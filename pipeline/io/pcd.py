@@ -19,7 +19,7 @@ import numpy as np
 
 from pipeline import contained
 from pipeline.errors import ScanError
-from pipeline.io.cloud import Chunk, ReadContext, ScanSource, colour_to_uint8, count_lines
+from pipeline.io.cloud import CHUNK_POINTS, Chunk, ReadContext, ScanSource, colour_to_uint8, count_lines
 from pipeline.io.spill import Spill, Spilled, spilled_chunks
 from pipeline.progress import Progress
 
@@ -203,12 +203,15 @@ def _read_with_open3d(path: Path, declared: int, scratch: Path, *, progress: Pro
     xyz = cloud.point.positions.numpy()
     if len(xyz) != declared:
         raise ScanError(path, f"Open3D read {len(xyz):,} of the {declared:,} points its header declares")
-    channels = None
-    if "colors" in cloud.point:
-        rgb = cloud.point.colors.numpy()
-        channels = tuple(colour_to_uint8(rgb[:, k]) for k in range(3))
+    rgb = cloud.point.colors.numpy() if "colors" in cloud.point else None
+    scale = None
+    if rgb is not None and np.issubdtype(rgb.dtype, np.floating):  # 0–1 or 0–255: decided once for the file
+        scale = 1.0 if np.nanmax(rgb, initial=0.0) <= 1.0 else 255.0
     with Spill(scratch) as spill:
-        spill.append(Chunk(xyz[:, 0], xyz[:, 1], xyz[:, 2], channels))
+        for start in range(0, len(xyz), CHUNK_POINTS):  # chunk by chunk: no second whole copy in the child
+            rows = slice(start, start + CHUNK_POINTS)
+            channels = None if rgb is None else tuple(colour_to_uint8(rgb[rows, k], scale) for k in range(3))
+            spill.append(Chunk(xyz[rows, 0], xyz[rows, 1], xyz[rows, 2], channels))
         return spill.close()
 
 
