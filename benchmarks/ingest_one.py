@@ -67,6 +67,10 @@ def main(kind: str, path: str, mode: str) -> None:
     points = read(path)
     seconds = time.perf_counter() - started
     peak = status_mb("VmHWM")
+    if mode == "asis":  # a contained reader's child (Open3D, lazrs, libE57) holds memory too
+        from pipeline.contained import last_child_growth_mb
+
+        peak += last_child_growth_mb()
     print(json.dumps({"points": int(points), "seconds": seconds, "peak_mb": peak - baseline}))
 
 
