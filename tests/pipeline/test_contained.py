@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from pipeline.contained import NativeCrash, run_contained
+from pipeline.contained import NativeCrash, last_child_growth_mb, run_contained
 from pipeline.errors import Cancelled, ScanError
 from pipeline.progress import Progress
 
@@ -76,3 +78,45 @@ def test_cancel_stops_the_child():
     with pytest.raises(Cancelled):
         run_contained(_slow, path=Path("d.e57"), reader="test", progress=progress)
     assert time.monotonic() - started < 10
+
+
+class _Panic(BaseException):
+    """What pyo3 raises for a Rust panic: no Exception, so no `except Exception` stops it."""
+
+
+def _panic() -> None:
+    raise _Panic("called `Option::unwrap()` on a `None` value")
+
+
+def _noisy() -> int:
+    print("[Open3D WARNING] Read PCD failed", flush=True)
+    os.write(2, b"thread '<unnamed>' panicked\n")
+    return 1
+
+
+def _allocate(megabytes: int) -> int:
+    return int(np.ones(megabytes << 17).sum())  # 8-byte floats, every page touched
+
+
+def test_a_panic_that_is_no_exception_is_a_native_crash():
+    with pytest.raises(NativeCrash, match=r"^bad.laz: lazrs crashed reading this file \(_Panic\)"):
+        run_contained(_panic, path=Path("bad.laz"), reader="lazrs")
+
+
+def test_the_childs_own_output_does_not_reach_the_terminal(capfd):
+    assert run_contained(_noisy, path=Path("n.pcd"), reader="Open3D") == 1
+    assert capfd.readouterr() == ("", "")
+
+
+def test_the_childs_memory_growth_is_reported():
+    run_contained(_allocate, 100, path=Path("m.e57"), reader="test")
+    assert 90 <= last_child_growth_mb() <= 150
+
+
+def test_a_script_without_a_main_guard_is_not_run_again_in_the_child(tmp_path: Path):
+    script = tmp_path / "unguarded.py"
+    script.write_text("from pathlib import Path\nfrom pipeline.contained import run_contained\n"
+                      "print(run_contained(len, 'abc', path=Path('x'), reader='test'))\n")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=False,
+                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])})
+    assert (done.returncode, done.stdout) == (0, "3\n"), done.stderr
