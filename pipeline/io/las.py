@@ -12,12 +12,14 @@ LAS stores colour as 16 bit, but many writers put 0–255 values in it; a file w
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import laspy
 import numpy as np
@@ -140,22 +142,72 @@ def _open(path: Path) -> laspy.LasReader:
 def _decompress(path: Path, declared: int, scratch: Path, *, progress: Progress | None = None) -> Spilled:
     """In the contained child: every point decompressed by lazrs and spilled for the parent."""
     reader = _open(path)
-    _check_chunk_table(path, reader, declared)
+    table = _check_chunk_table(path, reader, declared)
     has_colour = "red" in reader.header.point_format.dimension_names
+    last = None if table is None else _LastChunk(table)
     with Spill(scratch) as spill:
         try:
-            for chunk in _chunks(reader, has_colour):
+            for chunk in _chunks(reader, has_colour, None if last is None else last.keep):
                 spill.append(chunk)
                 if progress is not None:
                     progress.update(f"decompressing {path.name}", spill.count / max(declared, 1))
         except Truncated as end:
             raise ScanError(path, f"compressed data ends or breaks after {end.points_read:,} of "
                                   f"{declared:,} points") from None
+        if last is not None and last.holds_more(path, reader.header.offset_to_point_data):
+            raise ScanError(path, f"header declares {declared:,} points but its last compressed chunk holds more: "
+                                  "header and data disagree")
         return spill.close()
 
 
-def _check_chunk_table(path: Path, reader: laspy.LasReader, declared: int) -> None:
-    """LAZ chunks hold a fixed number of points (or list their counts): the table must fit the declared count."""
+@dataclass(frozen=True)
+class ChunkTable:
+    """A LAZ file's chunk table, for a fixed chunk size."""
+
+    vlr: Any
+    """lazrs.LazVlr of the file."""
+    entries: list[tuple[int, int]]
+    """(points, bytes) of every chunk."""
+
+
+class _LastChunk:
+    """The raw records of a LAZ file's last chunk, to tell whether the header's count cut it short.
+
+    LASzip's coding is deterministic: re-compressing the decoded records gives the stored bytes exactly. With
+    fewer records than stored (a header count too small within the last chunk) the result is shorter and agrees
+    with the stored bytes up to the coder's last few; a file from a coder that differs earlier is not judged.
+    """
+
+    def __init__(self, table: ChunkTable) -> None:
+        self.table = table
+        self.start = (len(table.entries) - 1) * table.vlr.chunk_size()
+        self.parts: list[bytes] = []
+
+    def keep(self, first: int, records: np.ndarray) -> None:
+        if first + len(records) > self.start:
+            self.parts.append(records[max(0, self.start - first) :].tobytes())
+
+    def holds_more(self, path: Path, point_start: int) -> bool:
+        import lazrs
+
+        stored_bytes = self.table.entries[-1][1]
+        with open(path, "rb") as stream:
+            stream.seek(point_start + 8 + sum(size for _, size in self.table.entries[:-1]))
+            stored = stream.read(stored_bytes)
+        try:
+            again = lazrs.compress_points(self.table.vlr, b"".join(self.parts), False)
+            length = lazrs.read_chunk_table(io.BytesIO(again), self.table.vlr)[-1][1]
+        except Exception:  # noqa: BLE001 - records lazrs cannot re-encode: no judgement
+            return False
+        coded = again[8 : 8 + length]
+        return length < stored_bytes and coded[: length - 8] == stored[: length - 8]
+
+
+def _check_chunk_table(path: Path, reader: laspy.LasReader, declared: int) -> ChunkTable | None:
+    """LAZ chunks hold a fixed number of points (or list their counts): the table must fit the declared count.
+
+    The table of a fixed chunk size comes back, for `_LastChunk` to check the count within the last chunk.
+    """
     import lazrs
 
     record = next((v for v in reader.header.vlrs if isinstance(v, laspy.vlrs.known.LasZipVlr)), None)
@@ -167,9 +219,9 @@ def _check_chunk_table(path: Path, reader: laspy.LasReader, declared: int) -> No
             stream.seek(reader.header.offset_to_point_data)
             table = lazrs.read_chunk_table(stream, vlr)
     except Exception:  # noqa: BLE001 - a missing table (streamed writers) leaves decompression to find out
-        return
-    if table is None:
-        return
+        return None
+    if not table:
+        return None
     if vlr.uses_variable_size_chunks():
         held = sum(count for count, _ in table)
         agree = held == declared
@@ -179,9 +231,12 @@ def _check_chunk_table(path: Path, reader: laspy.LasReader, declared: int) -> No
     if not agree:
         raise ScanError(path, f"header declares {declared:,} points but the file holds {len(table):,} compressed "
                               f"chunks (up to {held:,} points): header and data disagree")
+    return None if vlr.uses_variable_size_chunks() else ChunkTable(vlr, table)
 
 
-def _chunks(reader: laspy.LasReader, has_colour: bool) -> Iterator[Chunk]:
+def _chunks(reader: laspy.LasReader, has_colour: bool,
+            records: Callable[[int, np.ndarray], None] | None = None) -> Iterator[Chunk]:
+    """Chunks of points; `records`, when given, also sees each chunk's raw records and its first index."""
     read = 0
     full_scale: int | None = None
     with reader:
@@ -195,6 +250,8 @@ def _chunks(reader: laspy.LasReader, has_colour: bool) -> Iterator[Chunk]:
                     if full_scale is None:
                         full_scale = 65535 if max(int(c.max(initial=0)) for c in raw) > 255 else 255
                     channels = tuple(colour_to_uint8(c, full_scale) for c in raw)
+                if records is not None:
+                    records(read, points.array)
                 read += len(points)
                 yield Chunk(np.asarray(points.x), np.asarray(points.y), np.asarray(points.z), channels)
         except Exception:  # laspy and lazrs raise their own, value or OS errors on data cut short or corrupt

@@ -181,6 +181,8 @@ def _las(folder: Path, compressed: bool) -> Base:
         "version-9": mutate.pack(25, "<B", 9),
         "point-offset-lie": mutate.pack(96, "<I", len(data) * 4),
         "record-length-lie": mutate.pack(105, "<H", 1),
+        # a count one short with no per-return counts to betray it: only the data can
+        "count-smaller-unreturned": mutate.chain(mutate.splice(111, bytes(20)), count(POINTS - 1)),
     }
     # where lazrs aborts (SIGABRT): the offset to the chunk table, and the table itself
     seeded = {"flip-chunk-offset": mutate.flip(end, end + 8), "flip-chunk-table": mutate.flip(-24)}

@@ -161,6 +161,18 @@ def test_laz_whose_count_is_smaller_than_its_returns_is_refused(tmp_path: Path) 
     _refused(path, f"declares {N - 10:,} points but {N:,} by return number")
 
 
+@pytest.mark.parametrize("points", [N, 120_000])  # one chunk, three chunks of 50,000
+def test_laz_whose_count_is_one_short_within_its_last_chunk_is_refused(tmp_path: Path, points: int) -> None:
+    las = laspy.LasData(laspy.LasHeader(point_format=3, version="1.2"))
+    las.x, las.y, las.z = _xyz(points).T  # return numbers 0: the header's per-return counts stay 0
+    path = tmp_path / "short.laz"
+    las.write(str(path))
+    data = bytearray(path.read_bytes())
+    struct.pack_into("<I", data, 107, points - 1)
+    path.write_bytes(bytes(data))
+    _refused(path, "its last compressed chunk holds more: header and data disagree")
+
+
 # --- declared sizes are checked before anything is allocated ---------------------------------------------
 
 
