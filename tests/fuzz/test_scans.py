@@ -33,8 +33,9 @@ ROOT = Path(__file__).parents[2]
 @pytest.fixture(scope="module")
 def verdicts() -> dict[str, dict]:
     """Every case's verdict, judged in one fresh process."""
-    done = subprocess.run([sys.executable, "-m", "tests.fuzz.scans"], check=True, capture_output=True, text=True,
+    done = subprocess.run([sys.executable, "-m", "tests.fuzz.scans"], check=False, capture_output=True, text=True,
                           timeout=600, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert done.returncode == 0, done.stderr[-3000:]
     return {row["id"]: row for row in map(json.loads, done.stdout.splitlines())}
 
 
