@@ -111,9 +111,9 @@ def _big_files(out: Path, points: int) -> dict[str, Path]:
     las.return_number[:], las.number_of_returns[:] = 1, 1
     las.write(str(files["laz"]))
     write_e57(files["e57"], [(xyz.astype(np.float64), rgb, None)])
-    cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(xyz))
-    cloud.point.colors = o3d.core.Tensor(rgb.astype(np.float32) / 255)
-    o3d.t.io.write_point_cloud(str(files["pcd"]), cloud)
+    cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor.from_numpy(xyz))
+    cloud.point.colors = o3d.core.Tensor.from_numpy(rgb.astype(np.float32) / 255)
+    o3d.t.io.write_point_cloud(files["pcd"], cloud)
     return files
 
 

@@ -139,7 +139,8 @@ def _start_without_main(child: multiprocessing.process.BaseProcess) -> None:
     """
     main = sys.modules["__main__"]
     with _MAIN_HIDDEN:
-        saved = {name: main.__dict__.pop(name) for name in ("__spec__", "__file__") if name in main.__dict__}
+        saved: dict[str, Any] = {name: main.__dict__.pop(name) for name in ("__spec__", "__file__")
+                                 if name in main.__dict__}
         main.__spec__ = None
         try:
             child.start()

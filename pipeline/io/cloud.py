@@ -73,7 +73,7 @@ class Chunk(NamedTuple):
     x: np.ndarray
     y: np.ndarray
     z: np.ndarray
-    colour: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    colour: tuple[np.ndarray, ...] | None = None
     """Red, green, blue columns already scaled to uint8, or None."""
 
 
@@ -221,7 +221,7 @@ def build_scan(
         warnings.append(f"dropped {dropped:,} points with NaN, infinite or invalid-flagged coordinates")
     if not source.has_colour:
         warnings.append("no colour: points shown grey, colour recognition will find nothing")
-    origin = _scanner_origin(source, extra_pose, pose, origin_override)
+    scanner = _scanner_origin(source, extra_pose, pose, origin_override)
     assert offset.value is not None
     return Scan(
         name=source.name,
@@ -229,7 +229,7 @@ def build_scan(
         xyz=xyz_out[:kept] if kept < len(xyz_out) else xyz_out,
         rgb=rgb_out[:kept] if kept < len(rgb_out) else rgb_out,
         has_colour=source.has_colour,
-        origin=None if origin is None else np.asarray(origin, np.float64) - offset.value,
+        origin=None if scanner is None else np.asarray(scanner, np.float64) - offset.value,
         dropped_nonfinite=dropped,
         warnings=warnings,
     )

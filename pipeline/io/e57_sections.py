@@ -47,9 +47,11 @@ def stored_records(path: Path, index: int) -> int | None:
         root = ElementTree.fromstring(pages.read(pages.logical(xml_physical), xml_length))
         scans = root.findall(f"{_NAMESPACE}data3D/{_NAMESPACE}vectorChild")
         points = scans[index].find(f"{_NAMESPACE}points")
-        prototype = points.find(f"{_NAMESPACE}prototype")
+        prototype = None if points is None else points.find(f"{_NAMESPACE}prototype")
+        if points is None or prototype is None:
+            raise ValueError("scan without points or prototype")
         bits = [_bits(field) for field in prototype]
-        totals = _bytestream_bytes(pages, pages.logical(int(points.get("fileOffset"))), len(bits))
+        totals = _bytestream_bytes(pages, pages.logical(int(points.get("fileOffset", "-1"))), len(bits))
     # a field of whole bytes has no padding; a bit-packed one may end in up to 7 bits of it
     bounds = [(8 * size - (0 if width % 8 == 0 else 7)) // width
               for size, width in zip(totals, bits, strict=True) if width]

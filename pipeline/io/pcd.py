@@ -195,7 +195,7 @@ def _read_with_open3d(path: Path, declared: int, scratch: Path, *, progress: Pro
     if progress is not None:
         progress.update(f"parsing {path.name}", 0.0)
     try:
-        cloud = o3d.t.io.read_point_cloud(str(path))
+        cloud = o3d.t.io.read_point_cloud(path)
     except RuntimeError as error:
         raise ScanError(path, f"Open3D cannot read it: {_plain(error)}") from None
     if "positions" not in cloud.point:
