@@ -16,8 +16,9 @@ import numpy as np
 
 from pipeline import atomic
 from pipeline.bim.check import CheckResult
+from pipeline.bim.design import Design
 from pipeline.bim.ifc import stable_guid
-from pipeline.models import Detection
+from pipeline.models import Detection, DetectionsFile
 
 _KINDS = (("missing", "Missing"), ("displaced", "Displaced"), ("extra", "Not in the design"))
 
@@ -33,7 +34,17 @@ class Issue:
 
 
 def check_issues(result: CheckResult, centres: dict[str, Sequence[float]], project_name: str) -> list[Issue]:
-    """One issue per missing, displaced or extra element; `centres` maps GlobalIds and detection ids."""
+    """One issue per missing, displaced or extra element of a check.
+
+    Args:
+        result: From `pipeline.bim.check.check`.
+        centres: GlobalId or detection id → world centre (3,) in metres (`element_centres`), for the rows
+            that carry no `center` of their own.
+        project_name: Seeds the GlobalId an extra element gets in our IFC export, which its topic selects.
+
+    Returns:
+        The issues, missing first, then displaced, then extra.
+    """
     issues = []
     for key, label in _KINDS:
         for row in getattr(result, key):
@@ -41,6 +52,13 @@ def check_issues(result: CheckResult, centres: dict[str, Sequence[float]], proje
             centre = np.asarray(row.get("center") or centres[row.get("global_id") or row["detection"]], float)
             issues.append(Issue(f"{label}: {row['type']}", _describe(key, row), centre, guid))
     return issues
+
+
+def element_centres(design: Design, detections: DetectionsFile) -> dict[str, np.ndarray]:
+    """World centres (3,) in metres of the designed elements by GlobalId and of the detections by id: where
+    `check_issues` points each topic's viewpoint."""
+    centres = {e.global_id: np.asarray(e.center, float) for e in design.components}
+    return centres | {d.id: np.asarray(d.center, float) for d in detections.detections}
 
 
 def detection_issues(detections: Sequence[Detection], project_name: str) -> list[Issue]:
@@ -52,21 +70,33 @@ def detection_issues(detections: Sequence[Detection], project_name: str) -> list
 
 def write_bcf(path: Path, issues: Sequence[Issue], walls: Sequence[dict], *, version: str = "3.0",
               project_name: str = "asis survey") -> int:
-    """A BCF file with one topic per issue (viewpoint at it, its element selected, a snapshot); atomically."""
+    """Write a BCF file with one topic per issue (a viewpoint at it, its element selected, a snapshot).
+
+    Args:
+        path: The `.bcf` file, written atomically (nothing is left behind when it fails).
+        issues: From `check_issues` or `detection_issues`.
+        walls: Wall records (DESIGN.md §4.4) the snapshots draw the nearest of.
+        version: "2.1" or "3.0".
+        project_name: The BCF project's name.
+
+    Returns:
+        The number of topics written.
+
+    Raises:
+        WriteError: The file could not be written.
+    """
     if version == "2.1":
-        from bcf.v2.bcfxml import BcfXml
-        from bcf.v2.visinfo import VisualizationInfoHandler
+        from bcf.v2 import bcfxml, visinfo
     else:
-        from bcf.v3.bcfxml import BcfXml
-        from bcf.v3.visinfo import VisualizationInfoHandler
-    bcf = BcfXml.create_new(project_name)
+        from bcf.v3 import bcfxml, visinfo  # type: ignore[no-redef]  # the same API, one version up
+    bcf = bcfxml.BcfXml.create_new(project_name)
     for issue in issues:
         topic = bcf.add_topic(issue.title, issue.description, "asis", "Issue", "Open")
-        viewpoint = VisualizationInfoHandler.create_from_point_and_guids(issue.centre, issue.guid)
+        viewpoint = visinfo.VisualizationInfoHandler.create_from_point_and_guids(issue.centre, issue.guid)
         viewpoint.snapshot = _snapshot(issue.centre, walls, issue.title)
         topic.add_visinfo_handler(viewpoint, snapshot_filename=f"{viewpoint.guid}.png")
     with atomic.atomic_path(path) as temporary:
-        bcf.save(str(temporary))
+        bcf.save(temporary)
     return len(issues)
 
 
