@@ -54,14 +54,6 @@ def last_child_growth_mb() -> float:
     return float(getattr(_usage, "growth_mb", 0.0))
 
 
-def preload(module: str) -> None:
-    """Have children start with `module` imported (a reader's heavy imports, paid once instead of per call);
-    no effect once the forkserver runs, which is only slower."""
-    if module not in _PRELOAD:
-        _PRELOAD.append(module)
-        _CONTEXT.set_forkserver_preload(_PRELOAD)
-
-
 class NativeCrash(AsisError):
     """A native library died on a file; the file is corrupt in a way its reader does not check."""
 
