@@ -52,7 +52,10 @@ class Spill:
         if chunk.colour is not None:
             for name, column in zip(_COLOURS, chunk.colour, strict=True):
                 records[name] = column
-        records.tofile(self._stream)
+        try:
+            records.tofile(self._stream)
+        except OSError as error:  # a full temporary disk is not the scan's fault: say where it happened
+            raise OSError(error.errno, f"no room for its points in {self._file.parent} ({error.strerror})") from None
         self._count += len(records)
 
     @property

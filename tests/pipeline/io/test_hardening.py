@@ -280,3 +280,23 @@ def test_malformed_poses_json_is_one_line(tmp_path: Path, content: bytes, expect
         read_scans([tmp_path / "a.ply"])
     assert str(caught.value).startswith("poses.json: ") and expected in str(caught.value)
     assert "\n" not in str(caught.value)
+
+
+def test_a_full_scratch_disk_is_named_as_such(tmp_path: Path) -> None:
+    """File size capped in a child (as a full disk would): the spill says where it found no room."""
+    import resource
+    import signal
+
+    from pipeline.io.cloud import Chunk
+    from pipeline.io.spill import Spill
+
+    def spill_too_much() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write then fails with EFBIG instead of a signal
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20))
+        column = np.zeros(1 << 20)
+        with Spill(tmp_path / "points") as spill:
+            spill.append(Chunk(column, column, column))
+
+    ended = mutate.run_isolated(spill_too_much)
+    assert (ended.kind, ended.value) == ("raised", "OSError"), ended
+    assert f"no room for its points in {tmp_path}" in ended.message
