@@ -73,7 +73,7 @@ class Chunk(NamedTuple):
     x: np.ndarray
     y: np.ndarray
     z: np.ndarray
-    colour: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    colour: tuple[np.ndarray, ...] | None = None
     """Red, green, blue columns already scaled to uint8, or None."""
 
 
@@ -92,6 +92,37 @@ class ScanSource:
     """(3,) scanner position in world metres, when the format carries one."""
     exact_count: bool = True
     """False when `expected_points` is only an upper bound (text files without a count line)."""
+
+
+@dataclass(frozen=True)
+class ReadContext:
+    """What an opener may need besides its file: a scratch folder and the progress to relay.
+
+    Readers that run a native library in a child (`pipeline.contained`) spill its points into `scratch`, which
+    `read_scans` removes once the file is read, whatever happened.
+    """
+
+    scratch: Path
+    progress: Progress | None = None
+
+
+def count_lines(path: Path, start: int = 0) -> int:
+    """Non-empty lines of `path` from byte `start`, counted in blocks without decoding (text point data)."""
+    count = 0
+    previous = b"\n"
+    with open(path, "rb") as stream:
+        stream.seek(start)
+        while block := stream.read(1 << 24):
+            data = np.frombuffer(block, np.uint8)
+            ends = data == 0x0A
+            before = np.empty_like(ends)
+            before[0] = previous == b"\n"
+            before[1:] = ends[:-1]
+            # a line counts where a byte other than \n or \r follows a newline (or the start)
+            starts = before & (data != 0x0A) & (data != 0x0D)
+            count += int(np.count_nonzero(starts))
+            previous = block[-1:]
+    return count
 
 
 class Truncated(Exception):
@@ -190,7 +221,7 @@ def build_scan(
         warnings.append(f"dropped {dropped:,} points with NaN, infinite or invalid-flagged coordinates")
     if not source.has_colour:
         warnings.append("no colour: points shown grey, colour recognition will find nothing")
-    origin = _scanner_origin(source, extra_pose, pose, origin_override)
+    scanner = _scanner_origin(source, extra_pose, pose, origin_override)
     assert offset.value is not None
     return Scan(
         name=source.name,
@@ -198,7 +229,7 @@ def build_scan(
         xyz=xyz_out[:kept] if kept < len(xyz_out) else xyz_out,
         rgb=rgb_out[:kept] if kept < len(rgb_out) else rgb_out,
         has_colour=source.has_colour,
-        origin=None if origin is None else np.asarray(origin, np.float64) - offset.value,
+        origin=None if scanner is None else np.asarray(scanner, np.float64) - offset.value,
         dropped_nonfinite=dropped,
         warnings=warnings,
     )
