@@ -38,6 +38,7 @@ bench: setup
 
 lint: setup
 	$(BIN)/ruff check app pipeline examples tests benchmarks
+	$(BIN)/mypy
 
 clean:
 	rm -rf $(VENV) $(DEMO)

@@ -446,13 +446,13 @@ def _evaluate(args: argparse.Namespace) -> int:
     detections = read_json_model(args.detections, DetectionsFile, "detections file")
     truth = read_json_model(args.truth, TruthFile, "truth file")
     known = None if args.library is None else set(load_library(args.library).names)
-    evaluation = evaluate(detections, truth, known)  # type: ignore[arg-type]
+    evaluation = evaluate(detections, truth, known)
     for warning in evaluation.warnings:
         _complain(f"warning: {warning}")
     print(json.dumps(evaluation.summary(), indent=1))
     if args.report is not None:
         backgrounds, pixel_size = report_backgrounds(args.project or args.detections.resolve().parent)
-        write_report(args.report, evaluation, detections, backgrounds, pixel_size)  # type: ignore[arg-type]
+        write_report(args.report, evaluation, detections, backgrounds, pixel_size)
         _complain(f"report in {args.report}")
     return 0
 
@@ -481,7 +481,7 @@ def _export(args: argparse.Namespace) -> int:
     else:
         source, name = args.detections, args.detections.stem
     document = read_json_model(source, DetectionsFile, "detections file")
-    current = document.detections  # type: ignore[attr-defined]
+    current = document.detections
     journal = None if project is None else project.folder / "review.sqlite"
     if journal is not None and journal.exists() and not journal.is_file():
         raise AsisError(f"{journal}: not a review journal (not a file); the reviewed states cannot be read")
@@ -490,11 +490,11 @@ def _export(args: argparse.Namespace) -> int:
         from app.store import ReviewStore
 
         current = Review(ReviewStore(journal), current,
-                         document.walls).elements()  # type: ignore[attr-defined]
+                         document.walls).elements()
     statuses = ("confirmed", "proposed") if args.all else ("confirmed",)
     chosen = [d for d in current if d.status in statuses]
     library = load_library(library_folder)
-    walls = document.walls  # type: ignore[attr-defined]
+    walls = document.walls
     if args.ifc is not None and args.into is not None:
         from pipeline.bim.ifc import add_into
 
@@ -555,15 +555,15 @@ def _check(args: argparse.Namespace) -> int:
     if args.project is not None or args.report is not None:
         backgrounds, pixel_size = report_backgrounds(args.project or args.detections.resolve().parent)
     if args.project is not None:
-        colours = detection_colours(detections, backgrounds, pixel_size)  # type: ignore[arg-type]
-    result = check(design, detections, args.tolerance_mm, colours)  # type: ignore[arg-type]
+        colours = detection_colours(detections, backgrounds, pixel_size)
+    result = check(design, detections, args.tolerance_mm, colours)
     atomic.write_text(args.out, json.dumps(result.report(), indent=1) + "\n")
     if args.as_is is not None:
         from pipeline.bim.check import as_is_moves
         from pipeline.bim.ifc import as_is_copy
 
-        moves, extra = as_is_moves(result, design, detections)  # type: ignore[arg-type]
-        as_is_copy(design_path, args.as_is, moves, detections.walls, extra, library,  # type: ignore[attr-defined]
+        moves, extra = as_is_moves(result, design, detections)
+        as_is_copy(design_path, args.as_is, moves, detections.walls, extra, library,
                    project_name=name)
         out.print(f"as-is copy of the design in {args.as_is} ({len(moves)} moved, {len(extra)} added)",
                   markup=False)
@@ -571,7 +571,7 @@ def _check(args: argparse.Namespace) -> int:
         from pipeline.bim.bcf import check_issues, element_centres, write_bcf
 
         issues = check_issues(result, element_centres(design, detections), name)  # type: ignore[arg-type]
-        topics = write_bcf(args.bcf, issues, detections.walls,  # type: ignore[attr-defined]
+        topics = write_bcf(args.bcf, issues, detections.walls,
                            version=args.bcf_version, project_name=name)
         out.print(f"{topics} BCF {args.bcf_version} topics in {args.bcf}", markup=False)
     out.print(f"{design_path.name} ({design.schema}): {len(design.components)} designed components — "
@@ -584,7 +584,7 @@ def _check(args: argparse.Namespace) -> int:
     if args.report is not None:
         from pipeline.bim.check_report import write_check_report
 
-        write_check_report(args.report, result, design, detections, backgrounds, pixel_size)  # type: ignore
+        write_check_report(args.report, result, design, detections, backgrounds, pixel_size)
         out.print(f"summary in {args.report / 'check.md'}", markup=False)
     return 0
 
@@ -597,10 +597,10 @@ def _review_export(args: argparse.Namespace) -> int:
 
     project = open_project(args.project)
     document = read_json_model(project.folder / "detections.json", DetectionsFile, "detections file")
-    review = Review(ReviewStore(project.folder / "review.sqlite"), document.detections,  # type: ignore
-                    document.walls)  # type: ignore[attr-defined]
+    review = Review(ReviewStore(project.folder / "review.sqlite"), document.detections,
+                    document.walls)
     reviewed = [d for d in review.elements() if d.status in ("confirmed", "rejected")]
-    result = document.model_copy(update={"detections": reviewed})  # type: ignore[attr-defined]
+    result = document.model_copy(update={"detections": reviewed})
     atomic.write_text(args.out, result.model_dump_json(indent=1) + "\n")
     confirmed = sum(d.status == "confirmed" for d in reviewed)
     out.print(f"wrote {args.out}: {confirmed} confirmed, {len(reviewed) - confirmed} rejected", markup=False)

@@ -15,7 +15,7 @@ import tempfile
 import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import Literal, assert_never, cast
+from typing import Literal, assert_never
 
 from app.review import Review, ReviewError
 from app.store import Decision, ReviewStore, Target
@@ -87,7 +87,7 @@ class ProjectSession:
         self._lock = threading.Lock()
         self._take_library()
         truth_path = project.folder / "truth.json"
-        self.truth_at_start = (cast(TruthFile, read_json_model(truth_path, TruthFile, "truth file"))
+        self.truth_at_start = (read_json_model(truth_path, TruthFile, "truth file")
                                if truth_path.is_file() else None)
         self._load_existing()
 
@@ -99,8 +99,8 @@ class ProjectSession:
         detections = self.project.folder / "detections.json"
         if detections.is_file():
             document = read_json_model(detections, DetectionsFile, "detections file")
-            self.walls = {w["id"]: w for w in document.walls}  # type: ignore[attr-defined]
-            self.review = Review(self.store, document.detections, document.walls)  # type: ignore[attr-defined]
+            self.walls = {w["id"]: w for w in document.walls}
+            self.review = Review(self.store, document.detections, document.walls)
         self._start_truth()
 
     def _take_walls(self, wall_set: WallSet) -> None:

@@ -76,12 +76,17 @@ def _wall_materials(image: np.ndarray, visible: np.ndarray, min_area_px: int) ->
 
 @functools.lru_cache(maxsize=1)
 def _sift() -> cv2.SIFT:
-    return cv2.SIFT_create()
+    return cv2.SIFT.create()
 
 
-def _features(image: np.ndarray) -> tuple[list, np.ndarray | None]:
+Features = tuple[Sequence[cv2.KeyPoint], np.ndarray | None]
+"""SIFT keypoints and their (N, 128) float32 descriptors (None when there are none)."""
+
+
+def _features(image: np.ndarray) -> Features:
     big = cv2.resize(image, None, fx=_UPSAMPLE, fy=_UPSAMPLE, interpolation=cv2.INTER_CUBIC)
-    return _sift().detectAndCompute(cv2.cvtColor(big, cv2.COLOR_RGB2GRAY), None)
+    points, descriptors = _sift().detectAndCompute(cv2.cvtColor(big, cv2.COLOR_RGB2GRAY), None)
+    return points, None if descriptors is None else np.asarray(descriptors)
 
 
 def match_colour(rgb: np.ndarray, visible: np.ndarray, templates: list[Template], params: DetectParams,
@@ -102,8 +107,9 @@ def match_colour(rgb: np.ndarray, visible: np.ndarray, templates: list[Template]
     """
     regions = colour_regions(rgb, visible, params, pixel_size_m)
     regions += [box for box in dict.fromkeys(extra_regions) if box not in regions]
-    usable = [t for t in templates if t.colour is not None]
-    template_features = {t.name: _features(t.colour) for t in usable}
+    colours = {t.name: t.colour for t in templates if t.colour is not None}
+    usable = [t for t in templates if t.name in colours]
+    template_features = {name: _features(colour) for name, colour in colours.items()}
     matcher = cv2.BFMatcher(cv2.NORM_L2)
     matches = []
     for region in regions:
@@ -116,7 +122,7 @@ def match_colour(rgb: np.ndarray, visible: np.ndarray, templates: list[Template]
             if patch.shape[0] < height or patch.shape[1] < width:
                 continue
             offset = _pose(template_features[template.name], _features(patch), matcher, params.ratio_test)
-            rho, corner = _correlate(patch, template.colour, offset)
+            rho, corner = _correlate(patch, colours[template.name], offset)
             if rho < params.min_rho_colour:
                 continue
             centre = (area[0] + corner[0] + width / 2, area[1] + corner[1] + height / 2)
@@ -124,7 +130,7 @@ def match_colour(rgb: np.ndarray, visible: np.ndarray, templates: list[Template]
     return matches
 
 
-def _pose(template: tuple[list, np.ndarray | None], region: tuple[list, np.ndarray | None],
+def _pose(template: Features, region: Features,
           matcher: cv2.BFMatcher, ratio: float) -> tuple[float, float] | None:
     """Where the template's top-left corner falls in the region (pixels), if the features agree on it."""
     (t_points, t_desc), (r_points, r_desc) = template, region
@@ -134,8 +140,8 @@ def _pose(template: tuple[list, np.ndarray | None], region: tuple[list, np.ndarr
     good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < ratio * p[1].distance]
     if len(good) < _MIN_INLIERS:
         return None
-    source = np.float32([t_points[m.queryIdx].pt for m in good])
-    target = np.float32([r_points[m.trainIdx].pt for m in good])
+    source = np.array([t_points[m.queryIdx].pt for m in good], np.float32)
+    target = np.array([r_points[m.trainIdx].pt for m in good], np.float32)
     transform, inliers = cv2.estimateAffinePartial2D(source, target, method=cv2.RANSAC,
                                                      ransacReprojThreshold=3.0 * _UPSAMPLE)
     if transform is None or int(inliers.sum()) < _MIN_INLIERS:

@@ -97,6 +97,7 @@ def cached_preview(project: Project, scans: list[Scan], budget: int) -> Preview:
         pass  # missing or stale: compute again
     preview = voxel_preview(scans, budget)
     buffer = io.BytesIO()
-    np.savez(buffer, voxel_m=preview.voxel_m, **{f"scan{k}": i for k, i in enumerate(preview.indices)})
+    arrays = {"voxel_m": np.asarray(preview.voxel_m)} | {f"scan{k}": i for k, i in enumerate(preview.indices)}
+    np.savez(buffer, allow_pickle=False, **arrays)
     atomic.write_bytes(path, buffer.getvalue())
     return preview

@@ -12,12 +12,21 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
 import pydantic_core
-from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, ValidationError, with_config
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    PlainSerializer,
+    TypeAdapter,
+    ValidationError,
+    with_config,
+)
 from typing_extensions import NotRequired, TypedDict
 
 from pipeline.errors import AsisError
 
-PROJECT_SCHEMA_VERSION = 1
+PROJECT_SCHEMA_VERSION: Literal[1] = 1
 MAX_DOCUMENT_BYTES = 64 * 2**20
 """JSON documents larger than this are refused before they are read (a detections file of 100,000
 detections is ~40 MB)."""
@@ -257,12 +266,18 @@ class ContractWall(TypedDict):
     height: Length
 
 
+_CONTRACT_WALL = TypeAdapter(ContractWall)
+
+WallDict = Annotated[dict[str, Any], BeforeValidator(_CONTRACT_WALL.validate_python)]
+"""A wall record as it travels (a dict, see `WallFrame.from_wall` for its frame), checked as a `ContractWall`."""
+
+
 class DetectionsFile(BaseModel):
     """`asis detect --out` (DESIGN.md §4.4), with the parameters used and the walls left out."""
 
     model_config = ConfigDict(extra="allow", allow_inf_nan=False)
 
-    walls: list[ContractWall]
+    walls: list[WallDict]
     detections: list[Detection]
 
 

@@ -119,7 +119,7 @@ def create_project(
                for scan in scan_set.scans]
     record = ProjectFile(
         name=folder.resolve().name,
-        offset=tuple(float(x) for x in scan_set.offset),
+        offset=_point(scan_set.offset),
         scans=records,
         library=None if library is None else _relative(Path(library), folder),
     )
@@ -234,7 +234,7 @@ def _record_for(scan: Scan, source: Path, folder: Path, offset: np.ndarray) -> S
     is a problem of the scan file."""
     stat = source.stat()
     index = int(scan.name.rsplit("#", 1)[1]) if "#" in scan.name else 0
-    origin = None if scan.origin is None else tuple(float(x) for x in scan.origin + offset)
+    origin = None if scan.origin is None else _point(scan.origin + offset)
     try:
         return ScanRecord(
             name=scan.name,
@@ -276,3 +276,8 @@ def _relative(path: Path, folder: Path) -> str:
     except ValueError:
         return os.fspath(resolved)
 
+
+def _point(values: np.ndarray) -> tuple[float, float, float]:
+    """A (3,) array as the plain triple a record stores."""
+    x, y, z = (float(value) for value in values)
+    return x, y, z

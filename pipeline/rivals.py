@@ -41,6 +41,7 @@ def settle(instance: Instance, rgb: np.ndarray, by_name: dict[str, Template],
         return instance
     best = current
     for rival in alike[instance.type]:
+        assert rival.colour is not None and best.colour is not None  # `rivals` pairs colour templates only
         difference = _soft(rival.colour) - _soft(best.colour)
         if float(np.sum((front - front.mean()) * (difference - difference.mean()))) > 0:
             best = rival
@@ -58,6 +59,7 @@ def _soft(image: np.ndarray) -> np.ndarray:
 
 def _aligned_front(rgb: np.ndarray, centre: tuple[float, float], template: Template) -> np.ndarray | None:
     """The scanned front under the template, shifted by up to 2 px to where it correlates best."""
+    assert template.colour is not None  # `settle` aligns colour templates only
     height, width = template.shape
     box = placed(centre, template.shape)
     area = (box[0] - 2, box[1] - 2, box[2] + 2, box[3] + 2)

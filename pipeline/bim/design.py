@@ -116,7 +116,8 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library) -> Design
     colours: dict[int, tuple[int, int, int]] = {}
     boxes = _bounding_boxes(model, components + walls, colours)
     scale = ifcopenshell.util.unit.calculate_unit_scale(model)
-    read_components, read_walls = [], []
+    read_components: list[DesignElement] = []
+    read_walls: list[DesignElement] = []
     for element, out in [(e, read_components) for e in components] + [(e, read_walls) for e in walls]:
         box = boxes.get(element.id())
         if box is not None:
@@ -306,7 +307,7 @@ def _bounding_boxes(model: ifcopenshell.file, elements: list,
         return {}
     settings = ifcopenshell.geom.settings()
     settings.set("use-world-coords", True)
-    boxes = {}
+    boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     iterator = ifcopenshell.geom.iterator(settings, model, max(1, multiprocessing.cpu_count()), include=elements)
     if not iterator.initialize():
         return boxes
@@ -317,7 +318,8 @@ def _bounding_boxes(model: ifcopenshell.file, elements: list,
             boxes[shape.id] = (vertices.min(axis=0), vertices.max(axis=0))
         if colours is not None and shape.geometry.materials:
             rgb = shape.geometry.materials[0].diffuse.components
-            colours[shape.id] = tuple(int(round(255 * float(c))) for c in rgb)
+            red, green, blue = (int(round(255 * float(c))) for c in rgb[:3])
+            colours[shape.id] = (red, green, blue)
         if not iterator.next():
             break
     return boxes
