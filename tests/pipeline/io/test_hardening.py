@@ -94,15 +94,18 @@ def test_a_crashing_file_is_skipped_like_any_bad_scan(tmp_path: Path) -> None:
         "renamed.pcd: Open3D crashed reading this file (SIGSEGV): the file is corrupt"]
 
 
-def test_contained_reads_relay_progress_and_leave_no_scratch_files(tmp_path: Path) -> None:
+def test_contained_reads_relay_progress_and_leave_no_scratch_files(tmp_path: Path,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     path = tmp_path / "scan.e57"
     write_e57(path, [(_xyz(300_000).astype(np.float64), None, None)])
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))  # this read's own temporary folder, shared by no one
     stages: list[str] = []
-    before = set(Path(tempfile.gettempdir()).glob("asis-read-*"))
     scan_set = read_scans([path], progress=Progress(lambda stage, fraction: stages.append(stage)))
     assert scan_set.scans[0].n_points == 300_000
     assert "decoding scan.e57" in stages and "reading scan.e57" in stages  # the child's, then the builder's
-    assert set(Path(tempfile.gettempdir()).glob("asis-read-*")) == before
+    assert list(scratch.glob("asis-read-*")) == []  # (multiprocessing may keep its own pymp-* folder there)
 
 
 # --- never exit 0 with wrong data ------------------------------------------------------------------------
