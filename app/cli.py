@@ -77,8 +77,11 @@ def _os_message(error: OSError) -> str:
 
 
 def _complain(message: str) -> None:
-    """One `asis: …` line on stderr."""
-    err.print(_printable(f"asis: {message}"), markup=False, highlight=False, soft_wrap=True)
+    """One `asis: …` line on stderr: control characters of file names and file contents (a newline, a
+    terminal escape) are shown escaped, so they can neither split the line nor drive the terminal."""
+    line = _printable(f"asis: {message}")
+    line = "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in line)
+    err.print(line, markup=False, highlight=False, soft_wrap=True)
 
 
 def _printable(text: str) -> str:
@@ -165,8 +168,8 @@ def _parser() -> argparse.ArgumentParser:
     detect.add_argument("paths", type=Path, nargs="+", metavar="SCAN|PROJECT")
     detect.add_argument("--library", type=Path, help="object library (default: the project's, else the bundled one)")
     detect.add_argument("--out", type=Path, help="detections file (default for a project: PROJECT/detections.json)")
-    detect.add_argument("--walls", nargs="+", action="extend", metavar="WALL",
-                        help="only these walls: --walls W1 W3, --walls W1,W3 or --walls W1 --walls W3")
+    detect.add_argument("--walls", action="extend", type=_wall_ids, metavar="W1,W3",
+                        help="only these walls: --walls W1,W3 or --walls W1 --walls W3")
     detect.add_argument("--skip-bad", action="store_true", help="skip unreadable scans instead of stopping")
     detect.set_defaults(run=_detect)
 
@@ -216,7 +219,7 @@ def _parser() -> argparse.ArgumentParser:
 
     check = commands.add_parser("check", help="Scan-vs-BIM: compare detections with an as-designed IFC model")
     check.add_argument("project", type=Path, nargs="?", help="project folder (its detections.json)")
-    check.add_argument("--design", type=Path, nargs="+", action="extend", required=True, metavar="FILE",
+    check.add_argument("--design", type=Path, action="append", required=True, metavar="FILE",
                        help="as-designed IFC (IFC2X3, IFC4, IFC4X3)")
     check.add_argument("--detections", type=Path, help="one shot: a detections file instead of a project")
     check.add_argument("--out", type=Path, help="report JSON (default for a project: PROJECT/check/report.json)")
@@ -257,9 +260,14 @@ def _serve_options(command: argparse.ArgumentParser) -> None:
     command.add_argument("--port", type=int, default=8080)
     command.add_argument("--point-budget", type=int, default=DEFAULT_POINT_BUDGET,
                          help="points sent to the browser for the scan preview")
-    command.add_argument("--allow-origin", nargs="+", action="extend", default=[], metavar="ORIGIN", type=_origin,
+    command.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN", type=_origin,
                          help="web origins besides the server's own that may connect, e.g. the address of an "
                               "authenticating reverse proxy (https://review.example.org)")
+
+
+def _wall_ids(value: str) -> list[str]:
+    """`W1,W3` as ["W1", "W3"]: a list in one argument, so a positional after the option stays positional."""
+    return [wall.strip() for wall in value.split(",") if wall.strip()]
 
 
 def _origin(value: str) -> str:
@@ -416,7 +424,7 @@ def _detect(args: argparse.Namespace) -> int:
     _end_progress()
     for warning in wall_set.warnings:
         _complain(f"warning: {warning}")
-    chosen = None if args.walls is None else [w.strip() for item in args.walls for w in item.split(",") if w.strip()]
+    chosen = args.walls
     params = DetectParams()
     run = detect(wall_set, library, params=params, walls=chosen, progress=progress)
     _end_progress()

@@ -164,9 +164,11 @@ def test_repeated_scan_options_mean_the_same(command: list[str]) -> None:
 
 @pytest.mark.parametrize(("command", "dest", "expected"), [
     (["check", "--design", "A.ifc", "--design", "B.ifc"], "design", [Path("A.ifc"), Path("B.ifc")]),
-    (["check", "--design", "A.ifc", "B.ifc"], "design", [Path("A.ifc"), Path("B.ifc")]),
+    (["check", "--design", "A.ifc", "P"], "project", Path("P")),
     (["detect", "P", "--walls", "W1", "--walls", "W3"], "walls", ["W1", "W3"]),
-    (["detect", "P", "--walls", "W1", "W3"], "walls", ["W1", "W3"]),
+    (["detect", "P", "--walls", "W1,W3", "--walls", "W4"], "walls", ["W1", "W3", "W4"]),
+    (["detect", "--walls", "W1", "P"], "paths", [Path("P")]),
+    (["serve", "--allow-origin", "https://a.example", "P"], "project", Path("P")),
     (["serve", "P", "--allow-origin", "https://a.example", "--allow-origin", "http://b.example:8443"],
      "allow_origin", ["https://a.example", "http://b.example:8443"]),
 ])
@@ -181,6 +183,16 @@ def test_an_allowed_origin_must_be_an_origin(origin: str, capsys: pytest.Capture
     assert main(["serve", "P", "--allow-origin", origin]) == 2
     error = capsys.readouterr().err.strip()
     assert error.startswith("asis: argument --allow-origin: ") and "is not an origin" in error and "\n" not in error
+
+
+@pytest.mark.parametrize("name", ["a\nb.ply", "c\x1b[31mred.ply", "tab\there.ply"])
+def test_control_characters_in_a_file_name_stay_one_escaped_line(tmp_path: Path, name: str,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / name).write_bytes(b"ply\nformat nonsense\n")
+    assert main(["info", str(tmp_path / name)]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and error.startswith("asis: ") and "\x1b" not in error
+    assert name.encode("unicode_escape").decode("ascii") in error
 
 
 def test_init_keeps_every_repeated_scan(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
