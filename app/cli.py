@@ -578,7 +578,7 @@ def _check(args: argparse.Namespace) -> int:
     if args.bcf is not None:
         from pipeline.bim.bcf import check_issues, element_centres, write_bcf
 
-        issues = check_issues(result, element_centres(design, detections), name)  # type: ignore[arg-type]
+        issues = check_issues(result, element_centres(design, detections), name)
         topics = write_bcf(args.bcf, issues, detections.walls,
                            version=args.bcf_version, project_name=name)
         out.print(f"{topics} BCF {args.bcf_version} topics in {args.bcf}", markup=False)
@@ -684,13 +684,15 @@ def _example(args: argparse.Namespace) -> int:
     return 0
 
 
-def _build_example(folder: Path, **options: object) -> Project:
+def _build_example(folder: Path, *, seed: int, angular_step_deg: float = 0.12, stations: int = 3,
+                   georeference: bool = False) -> Project:
     from examples.building import generate_example
 
     started = time.monotonic()
     out.print(f"asis: building the example corridor in {folder} ...", markup=False)
     project = generate_example(folder, preview_budget=DEFAULT_POINT_BUDGET,  # the first `asis serve` starts warm
-                               progress=_terminal_progress(), **options)  # type: ignore[arg-type]
+                               progress=_terminal_progress(), seed=seed, angular_step_deg=angular_step_deg,
+                               stations=stations, georeference=georeference)
     _end_progress()
     points = sum(s.points for s in project.record.scans)
     out.print(f"asis: {len(project.record.scans)} stations, {points:,} points in {time.monotonic() - started:.1f} s",

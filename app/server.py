@@ -12,7 +12,7 @@ import logging
 import threading
 from collections.abc import Sequence
 from functools import partial
-from typing import get_args
+from typing import cast, get_args
 
 import numpy as np
 import viser
@@ -166,7 +166,7 @@ class App:
     # drawing
     def _set_colouring(self, colouring: str) -> None:
         if colouring in get_args(Colouring):
-            self.colouring = colouring  # type: ignore[assignment]
+            self.colouring = cast(Colouring, colouring)
             self._changed(None)
 
     def _set_show_truth(self, show: bool) -> None:

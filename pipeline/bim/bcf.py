@@ -7,12 +7,13 @@ wall drawn with the element marked.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 
 from pipeline import atomic
 from pipeline.bim.check import CheckResult
@@ -34,7 +35,7 @@ class Issue:
     """IfcGuid selected in the viewpoint."""
 
 
-def check_issues(result: CheckResult, centres: dict[str, Sequence[float]], project_name: str) -> list[Issue]:
+def check_issues(result: CheckResult, centres: Mapping[str, npt.ArrayLike], project_name: str) -> list[Issue]:
     """One issue per missing, displaced or extra element of a check.
 
     Args:
