@@ -8,6 +8,7 @@ runaway allocation in one case shows as that case's outcome instead of ending th
 
 from __future__ import annotations
 
+import json
 import os
 import pickle
 import random
@@ -82,6 +83,43 @@ def splice(offset: int, payload: bytes) -> Mutator:
 
 def empty() -> Mutator:
     return lambda data, rng: b""
+
+
+def garbage(size: int) -> Mutator:
+    """`size` seeded random bytes in place of the file."""
+    return lambda data, rng: rng.randbytes(size)
+
+
+def prepend(payload: bytes) -> Mutator:
+    """`payload` before the file, e.g. a UTF-8 byte-order mark."""
+    return lambda data, rng: payload + data
+
+
+DELETE = object()
+"""The value for `json_field` that removes the field instead of setting it."""
+
+
+def json_field(where: tuple[str | int, ...], value: object) -> Mutator:
+    """Set (or with `DELETE` remove) one field of a JSON file, at a path of keys and indices; `()` is the root.
+
+    The file is written back compactly, with NaN and infinity as Python's `json` writes them.
+    """
+
+    def lied(data: bytes, rng: random.Random) -> bytes:
+        document = json.loads(data)
+        if not where:
+            return json.dumps(value).encode()
+        *parents, last = where
+        node = document
+        for step in parents:
+            node = node[step]
+        if value is DELETE:
+            del node[last]
+        else:
+            node[last] = value
+        return json.dumps(document).encode()
+
+    return lied
 
 
 def chain(*mutators: Mutator) -> Mutator:
