@@ -24,8 +24,9 @@ from typing import Any
 
 import numpy as np
 
-FAMILIES: dict[str, str] = {"scans": "tests.fuzz.scans"}
-"""Fuzz families by name: the module that runs and judges its cases; the document fuzz adds its own here."""
+FAMILIES: dict[str, str] = {"scans": "tests.fuzz.scans", "documents": "tests.fuzz.documents"}
+"""Fuzz families by name: the module that runs and judges its cases (scan readers; IFC, project, library, truth
+and detections files)."""
 
 
 def run(out: Path) -> None:
@@ -50,7 +51,7 @@ def _mutation_class(mutation: str) -> str:
             return prefix
     if mutation in ("valid", "nonfinite"):
         return "valid/NaN"
-    if mutation in ("wrong-extension", "directory", "odd-name", "non-utf8-name", "empty"):
+    if mutation in ("wrong-extension", "directory", "folder", "odd-name", "non-utf8-name", "empty"):
         return "path/empty"
     return "format-specific"
 
