@@ -29,27 +29,14 @@ from typing import Any
 
 from tests.conftest import SHARED_DATA
 from tests.fuzz import mutate
-from tests.fuzz.mutate import DELETE, Mutator
+from tests.fuzz.mutate import DELETE, Mutator, Verdict
 
 REAL_IFC = SHARED_DATA / "ifc" / "IfcOpenHouse_IFC4.ifc"
 
 
-@dataclass(frozen=True)
-class DocumentCase:
-    """One mutated document: how to make it and what reading it may give."""
-
-    format: str
-    """The family: "ifc" (a design asis wrote), "ifcreal", "project", "truth", "detections" or "library"."""
-    mutation: str
-    seed: int
-    make: Callable[[Path], Path]
-    """Writes the case's file (with its siblings for a library) under a scratch folder; returns the file."""
-    must_read: bool = False
-    """The file is valid: it must be read, not refused."""
-
-    @property
-    def id(self) -> str:
-        return f"{self.format}-{self.mutation}-{self.seed}"
+class DocumentCase(mutate.FuzzCase):
+    """One mutated document. Its format is the family: "ifc" (a design asis wrote), "ifcreal", "project",
+    "truth", "detections" or "library"; `make` returns the file (written with its siblings for a library)."""
 
 
 @dataclass(frozen=True)
@@ -391,19 +378,6 @@ def _writer(base: Base, mutator: Mutator, seed: int, *, name: str | None = None,
 
 # ---------------------------------------------------------------- reading one case and judging it
 
-MEMORY_SLACK_MB = 200.0
-"""A case may grow by twice its file's size plus this (the issue's bound for a refused file)."""
-
-
-@dataclass(frozen=True)
-class Verdict:
-    outcome: str
-    """"refused" (one clean error), "read" (a right read) or "wrong" (anything else)."""
-    detail: str
-    growth_mb: float
-    seconds: float
-
-
 def read_document(family: str, path: Path) -> tuple[str, Any]:
     """Read as the CLI does (run in the isolated child): ("read", what was read) or ("refused", the message).
 
@@ -463,25 +437,15 @@ def _default_library() -> Any:
 
 def run_case(case: DocumentCase, folder: Path) -> Verdict:
     """Write the case's file, read it in a forked child and judge how that ended."""
-    from pipeline.contained import last_child_growth_mb
-
     path = case.make(folder)
     size_mb = sum(f.stat().st_size for f in path.parent.rglob("*") if f.is_file()) / 2**20
-    ended = mutate.run_isolated(lambda: read_document(case.format, path), other_growth_mb=last_child_growth_mb)
-    return Verdict(*_judge(case, path, ended, size_mb), ended.growth_mb, ended.seconds)
+    return mutate.judged(lambda: read_document(case.format, path), size_mb, lambda ended: _judge(case, path, ended))
 
 
-def _judge(case: DocumentCase, path: Path, ended: mutate.Ended, size_mb: float) -> tuple[str, str]:
-    if ended.growth_mb > 2 * size_mb + MEMORY_SLACK_MB:
-        return "wrong", f"memory grew {ended.growth_mb:.0f} MB for {size_mb:.1f} MB of files"
-    if ended.kind == "signal":
-        return "wrong", f"died: {ended.message}"
+def _judge(case: DocumentCase, path: Path, ended: mutate.Ended) -> tuple[str, str]:
     if ended.kind == "raised":
         return "wrong", f"{ended.value}: {ended.message}"
-    return _judge_answer(case, path, *ended.value)
-
-
-def _judge_answer(case: DocumentCase, path: Path, outcome: str, what: str) -> tuple[str, str]:
+    outcome, what = ended.value
     if outcome == "read":
         return ("wrong", f"accepted a {what}") if what.startswith("non-finite") else ("read", what)
     named = {path.name, path.parent.name}
@@ -498,8 +462,6 @@ def run_all(only: set[str] | None = None) -> Iterator[tuple[DocumentCase, Verdic
     Meant for a fresh process (`python -m tests.fuzz.documents`), as `scans.run_all`: a clean, single-threaded
     parent to fork from, with IfcOpenShell preloaded in a forkserver of its own.
     """
-    import tempfile
-
     # the readers' imports, once here instead of in every forked case
     import pipeline.evaluate
     import pipeline.project  # noqa: F401
@@ -508,18 +470,10 @@ def run_all(only: set[str] | None = None) -> Iterator[tuple[DocumentCase, Verdic
     contained.preload("pipeline.bim.design", "ifcopenshell")
     _default_library()
     contained.run_contained(len, "", path=Path("warm-up"), reader="none")
-    with tempfile.TemporaryDirectory(prefix="asis-fuzz-") as folder:
-        for k, case in enumerate(cases(Path(folder) / "bases")):
-            if only is None or case.id in only:
-                scratch = Path(folder) / f"case{k}"
-                scratch.mkdir()
-                yield case, run_case(case, scratch)
+    yield from mutate.run_cases(cases, run_case, only)
 
 
 if __name__ == "__main__":
     import sys
 
-    for done, verdict in run_all(set(sys.argv[1:]) or None):
-        print(json.dumps({"id": done.id, "format": done.format, "mutation": done.mutation,
-                          "outcome": verdict.outcome, "detail": verdict.detail, "growth_mb": verdict.growth_mb,
-                          "seconds": verdict.seconds}), flush=True)
+    mutate.print_verdicts(run_all(set(sys.argv[1:]) or None))

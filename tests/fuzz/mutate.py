@@ -1,9 +1,10 @@
 """Seeded mutations of a file's bytes, and running one read of the result where nothing can escape.
 
-Generic on purpose: every mutation takes bytes and a `random.Random` and returns bytes, so the scan fuzz suite
-(`test_scans.py`), the document fuzz suite and `benchmarks/fuzz.py` share them. `run_isolated` runs one case in
-a forked child and reports how it ended (result, exception, signal) and its peak memory growth, so a crash or a
-runaway allocation in one case shows as that case's outcome instead of ending the run.
+Generic on purpose: every mutation takes bytes and a `random.Random` and returns bytes, so the scan fuzz
+(`scans.py`), the document fuzz (`documents.py`) and `benchmarks/fuzz.py` share them. `run_isolated` runs one
+case in a forked child and reports how it ended (result, exception, signal) and its peak memory growth, so a
+crash or a runaway allocation in one case shows as that case's outcome instead of ending the run; `run_cases`
+and `print_verdicts` are a family runner's loop and output.
 """
 
 from __future__ import annotations
@@ -16,9 +17,10 @@ import resource
 import signal
 import struct
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from pathlib import Path
+from typing import Any, TypeVar
 
 Mutator = Callable[[bytes, random.Random], bytes]
 
@@ -237,3 +239,101 @@ def _read_all(channel: int, pid: int, deadline: float) -> bytes:
 def _resident_kb() -> int:
     with open("/proc/self/statm") as stream:
         return int(stream.read().split()[1]) * (os.sysconf("SC_PAGE_SIZE") // 1024)
+
+
+# ---------------------------------------------------------------- running a family's cases and reporting them
+
+MEMORY_SLACK_MB = 200.0
+"""A case may grow by twice its file's size plus this (the issue's bound for a refused file)."""
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """How one case was judged."""
+
+    outcome: str
+    """"refused" (one clean error), "read" (a right read) or "wrong" (anything else)."""
+    detail: str
+    growth_mb: float
+    seconds: float
+
+
+def judged(read: Callable[[], Any], size_mb: float, judge: Callable[[Ended], tuple[str, str]]) -> Verdict:
+    """`read()` run isolated and judged: "wrong" if it grew past the bound for `size_mb` of input (its contained
+    reader's growth included) or died of a signal, else as `judge` says (outcome, detail)."""
+    from pipeline.contained import last_child_growth_mb
+
+    ended = run_isolated(read, other_growth_mb=last_child_growth_mb)
+    if ended.growth_mb > 2 * size_mb + MEMORY_SLACK_MB:
+        outcome = "wrong", f"memory grew {ended.growth_mb:.0f} MB for {size_mb:.1f} MB of input"
+    elif ended.kind == "signal":
+        outcome = "wrong", f"died: {ended.message}"
+    else:
+        outcome = judge(ended)
+    return Verdict(*outcome, ended.growth_mb, ended.seconds)
+
+
+@dataclass(frozen=True)
+class FuzzCase:
+    """One mutated input of a family: how to make it and what reading it may give."""
+
+    format: str
+    """The format or family, e.g. "laz" or "project" (benchmark table rows)."""
+    mutation: str
+    """The mutation class, e.g. "truncate-body" or "count-2^63" (benchmark table rows)."""
+    seed: int
+    make: Callable[[Path], Path]
+    """Writes the case's file (or directory) under a scratch folder and returns the path to read."""
+    must_read: bool = False
+    """The mutation keeps the file valid: it must be read, not refused."""
+
+    @property
+    def id(self) -> str:
+        return f"{self.format}-{self.mutation}-{self.seed}"
+
+
+C = TypeVar("C", bound=FuzzCase)
+
+
+def run_cases(cases: Callable[[Path], Iterable[C]], run_case: Callable[[C, Path], Verdict],
+              only: set[str] | None = None) -> Iterator[tuple[C, Verdict]]:
+    """Every case (or those of `only`) of a family, each in its own scratch folder; the bases in another.
+
+    Meant for a family's fresh process (`python -m tests.fuzz.FAMILY`), whose cases are forked from it.
+    """
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="asis-fuzz-") as folder:
+        for k, case in enumerate(cases(Path(folder) / "bases")):
+            if only is None or case.id in only:
+                scratch = Path(folder) / f"case{k}"
+                scratch.mkdir()
+                yield case, run_case(case, scratch)
+
+
+def print_verdicts(results: Iterable[tuple[FuzzCase, Verdict]]) -> None:
+    """One JSON line per case, as `benchmarks/fuzz.py` and the family's tests read them."""
+    for done, verdict in results:
+        print(json.dumps({"id": done.id, "format": done.format, "mutation": done.mutation,
+                          "outcome": verdict.outcome, "detail": verdict.detail, "growth_mb": verdict.growth_mb,
+                          "seconds": verdict.seconds}), flush=True)
+
+
+def family_verdicts(module: str) -> dict[str, dict[str, Any]]:
+    """Every case's verdict by id, from a family's runner (`python -m MODULE`) in a fresh process of its own."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).parents[2]
+    done = subprocess.run([sys.executable, "-m", module], check=False, capture_output=True, text=True,
+                          timeout=600, cwd=root, env={**os.environ, "PYTHONPATH": str(root)})
+    assert done.returncode == 0, done.stderr[-3000:]
+    return {row["id"]: row for row in map(json.loads, done.stdout.splitlines())}
+
+
+def case_params(cases: Iterable[FuzzCase], known_gaps: dict[str, str]) -> list[Any]:
+    """pytest parameters, one per case named by its id; a known gap is a strict xfail (fixing it must remove it)."""
+    import pytest
+
+    return [pytest.param(c, id=c.id, marks=[pytest.mark.xfail(reason=known_gaps[c.id], strict=True)]
+                         if c.id in known_gaps else []) for c in cases]

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from tests.fuzz import mutate
-from tests.fuzz.mutate import Mutator
+from tests.fuzz.mutate import Mutator, Verdict
 
 POINTS = 2000
 """Points of every base file: small enough for hundreds of cases, over the 1,024 of an E57 data page."""
@@ -27,23 +27,11 @@ FIRST_POINT = (0.5, 1.5, 2.5)
 
 
 @dataclass(frozen=True)
-class ScanCase:
-    """One mutated file: how to make it and what reading it may give."""
+class ScanCase(mutate.FuzzCase):
+    """One mutated scan file, and the points it really stores."""
 
-    format: str
-    mutation: str
-    """The mutation class, e.g. "truncate-body" or "count-2^63" (benchmark table rows)."""
-    seed: int
-    make: Callable[[Path], Path]
-    """Writes the case's file (or directory) under a scratch folder and returns the path to read."""
-    must_read: bool = False
-    """The mutation keeps the file valid: it must be read, not refused."""
     dropped: int = 0
     """Points the mutation made non-finite, which a read must drop and count."""
-
-    @property
-    def id(self) -> str:
-        return f"{self.format}-{self.mutation}-{self.seed}"
 
 
 @dataclass(frozen=True)
@@ -356,19 +344,6 @@ def _directory(base: Base) -> Callable[[Path], Path]:
     return write
 
 
-MEMORY_SLACK_MB = 200.0
-"""A case may grow by twice its file's size plus this (the issue's bound for a refused file)."""
-
-
-@dataclass(frozen=True)
-class Verdict:
-    outcome: str
-    """"refused" (one clean error), "read" (exactly the stored points) or "wrong" (anything else)."""
-    detail: str
-    growth_mb: float
-    seconds: float
-
-
 def read_counts(path: Path) -> tuple[int, int]:
     """Points kept and points dropped as non-finite, over every scan of the file (run in the isolated child)."""
     from pipeline.io import read_scans
@@ -381,17 +356,10 @@ def run_case(case: ScanCase, folder: Path) -> Verdict:
     """Write the case's file, read it in a forked child and judge how that ended."""
     path = case.make(folder)
     size_mb = (path.stat().st_size if path.is_file() else 0) / 2**20
-    from pipeline.contained import last_child_growth_mb
-
-    ended = mutate.run_isolated(lambda: read_counts(path), other_growth_mb=last_child_growth_mb)
-    return Verdict(*_judge(case, path, ended, size_mb), ended.growth_mb, ended.seconds)
+    return mutate.judged(lambda: read_counts(path), size_mb, lambda ended: _judge(case, path, ended))
 
 
-def _judge(case: ScanCase, path: Path, ended: mutate.Ended, size_mb: float) -> tuple[str, str]:
-    if ended.growth_mb > 2 * size_mb + MEMORY_SLACK_MB:
-        return "wrong", f"memory grew {ended.growth_mb:.0f} MB for a {size_mb:.1f} MB file"
-    if ended.kind == "signal":
-        return "wrong", f"died: {ended.message}"
+def _judge(case: ScanCase, path: Path, ended: mutate.Ended) -> tuple[str, str]:
     if ended.kind == "raised":
         return _judge_error(case, path, ended)
     kept, dropped = ended.value
@@ -419,25 +387,14 @@ def run_all(only: set[str] | None = None) -> Iterator[tuple[ScanCase, Verdict]]:
     Meant for a fresh process (`python -m tests.fuzz.scans`): forking a clean, single-threaded parent, with
     the readers' imports preloaded in a forkserver of its own, whatever the calling test session has started.
     """
-    import tempfile
-
     from pipeline import contained
 
     contained.preload("pipeline.io", "open3d")
     contained.run_contained(len, "", path=Path("warm-up"), reader="none")
-    with tempfile.TemporaryDirectory(prefix="asis-fuzz-") as folder:
-        for k, case in enumerate(cases(Path(folder) / "bases")):
-            if only is None or case.id in only:
-                scratch = Path(folder) / f"case{k}"
-                scratch.mkdir()
-                yield case, run_case(case, scratch)
+    yield from mutate.run_cases(cases, run_case, only)
 
 
 if __name__ == "__main__":
-    import json
     import sys
 
-    for done, verdict in run_all(set(sys.argv[1:]) or None):
-        print(json.dumps({"id": done.id, "format": done.format, "mutation": done.mutation,
-                          "outcome": verdict.outcome, "detail": verdict.detail, "growth_mb": verdict.growth_mb,
-                          "seconds": verdict.seconds}), flush=True)
+    mutate.print_verdicts(run_all(set(sys.argv[1:]) or None))

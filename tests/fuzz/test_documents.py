@@ -12,7 +12,6 @@ The real IFC file is read from ../shared/data in place; its mutations are writte
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -38,18 +37,10 @@ ROOT = Path(__file__).parents[2]
 @pytest.fixture(scope="module")
 def verdicts() -> dict[str, dict]:
     """Every case's verdict, judged in one fresh process."""
-    done = subprocess.run([sys.executable, "-m", "tests.fuzz.documents"], check=False, capture_output=True,
-                          text=True, timeout=600, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    assert done.returncode == 0, done.stderr[-3000:]
-    return {row["id"]: row for row in map(json.loads, done.stdout.splitlines())}
+    return mutate.family_verdicts("tests.fuzz.documents")
 
 
-def _marks(case: documents.DocumentCase) -> list[pytest.MarkDecorator]:
-    reason = KNOWN_GAPS.get(case.id)
-    return [pytest.mark.xfail(reason=reason, strict=True)] if reason else []
-
-
-@pytest.mark.parametrize("case", [pytest.param(c, id=c.id, marks=_marks(c)) for c in CASES])
+@pytest.mark.parametrize("case", mutate.case_params(CASES, KNOWN_GAPS))
 def test_mutated_document_is_refused_cleanly_or_read_right(case: documents.DocumentCase,
                                                            verdicts: dict[str, dict]) -> None:
     verdict = verdicts[case.id]

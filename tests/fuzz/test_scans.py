@@ -9,7 +9,6 @@ real CLI: exit 2 and exactly one `asis: ` line on stderr.
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -18,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.fuzz import scans
+from tests.fuzz import mutate, scans
 
 with tempfile.TemporaryDirectory() as _folder:  # the cases keep the base files' bytes, not the files
     CASES = list(scans.cases(Path(_folder)))
@@ -33,18 +32,10 @@ ROOT = Path(__file__).parents[2]
 @pytest.fixture(scope="module")
 def verdicts() -> dict[str, dict]:
     """Every case's verdict, judged in one fresh process."""
-    done = subprocess.run([sys.executable, "-m", "tests.fuzz.scans"], check=False, capture_output=True, text=True,
-                          timeout=600, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    assert done.returncode == 0, done.stderr[-3000:]
-    return {row["id"]: row for row in map(json.loads, done.stdout.splitlines())}
+    return mutate.family_verdicts("tests.fuzz.scans")
 
 
-def _marks(case: scans.ScanCase) -> list[pytest.MarkDecorator]:
-    reason = KNOWN_GAPS.get(case.id)
-    return [pytest.mark.xfail(reason=reason, strict=True)] if reason else []
-
-
-@pytest.mark.parametrize("case", [pytest.param(c, id=c.id, marks=_marks(c)) for c in CASES])
+@pytest.mark.parametrize("case", mutate.case_params(CASES, KNOWN_GAPS))
 def test_mutated_scan_is_refused_cleanly_or_read_exactly(case: scans.ScanCase, verdicts: dict[str, dict]) -> None:
     verdict = verdicts[case.id]
     assert verdict["outcome"] in ("refused", "read"), verdict["detail"]
