@@ -19,6 +19,7 @@ import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
+from urllib.parse import urlsplit
 
 import viser
 import websockets.asyncio.server
@@ -37,13 +38,31 @@ class OriginCheckUnavailable(RuntimeError):
 
 def own_origins(host: str, port: int, allowed: Sequence[str] = ()) -> list[str]:
     """Origins a page of this server has when the browser reached it by `host`, a loopback name or (bound to
-    every interface) this machine's name; plus `allowed` (a reverse proxy's public origin, exact)."""
+    every interface) this machine's name; plus `allowed` (a reverse proxy's public origin), as browsers
+    send it (`normal_origin`)."""
     names = set(_LOOPBACK)
     if host in _WILDCARD:
         names |= {socket.gethostname().lower(), socket.getfqdn().lower(), *_addresses(socket.gethostname())}
     else:
         names.add(f"[{host}]" if ":" in host else host.lower())
-    return sorted(f"http://{name}:{port}" for name in names) + [a.rstrip("/") for a in allowed]
+    return sorted(f"http://{name}:{port}" for name in names) + [normal_origin(a) for a in allowed]
+
+
+def normal_origin(origin: str) -> str:
+    """An origin as a browser sends it in `Origin`: scheme and host in lower case, the port kept unless it is
+    the scheme's default (`HTTPS://Review.Example.org:443/` → `https://review.example.org`)."""
+    origin = origin.strip().rstrip("/")
+    try:
+        parts = urlsplit(origin)
+        port = parts.port
+    except ValueError:
+        return origin
+    if not parts.scheme or not parts.hostname:
+        return origin
+    scheme, host = parts.scheme.lower(), parts.hostname  # urlsplit lower-cases the host
+    host = f"[{host}]" if ":" in host else host
+    default = {"http": 80, "https": 443}.get(scheme)
+    return f"{scheme}://{host}" + ("" if port in (None, default) else f":{port}")
 
 
 def _addresses(name: str) -> set[str]:

@@ -10,6 +10,7 @@ in range, walls and elements existing, names bounded.
 from __future__ import annotations
 
 import math
+import re
 import shutil
 import tempfile
 import threading
@@ -17,17 +18,20 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Literal, assert_never
 
+import numpy as np
+
 from app.review import Review, ReviewError
 from app.store import Decision, ReviewStore, Target
 from app.truth import from_detections, truth_elements, truth_file
-from app.uploads import inside_project, parse_truth, store_image_upload, store_scan_upload
+from app.uploads import MAX_TRUTH_BYTES, inside_project, parse_truth, store_image_upload, store_scan_upload
 from pipeline import atomic
 from pipeline.crop import Crop, wall_crop
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, evaluate, read_json_model
+from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.library import DEFAULT_LIBRARY, add_image, check_object_name, load_library
-from pipeline.models import Detection, DetectionsFile, DetectParams
+from pipeline.models import Detection, DetectionsFile, DetectParams, LibraryEntry
 from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
 from pipeline.run import detect
@@ -64,6 +68,19 @@ def check_number(label: str, value: object, low: float, high: float) -> float:
     return float(value)
 
 
+def download_stem(name: str) -> str:
+    """A project name as the start of a download's file name: letters, digits, `-`, `_` and `.` only."""
+    stem = re.sub(r"[^\w.-]+", "_", name, flags=re.ASCII).strip("._")[:MAX_NAME_CHARS]
+    return stem or "project"
+
+
+def _upload(name: object, content: object) -> tuple[str, bytes]:
+    """An upload's name and bytes as a browser sent them, checked for their types."""
+    if not isinstance(name, str) or not isinstance(content, bytes):
+        raise AsisError("the upload has no file name or no content")
+    return name, content
+
+
 def detect_params(canny_stop: object, min_rho_depth: object, min_rho_colour: object) -> DetectParams:
     """The Pipeline panel's three numbers as run parameters (the rest keep the paper's defaults)."""
     return DetectParams(canny_stop=check_number("Canny stop", canny_stop, 0.01, 1.0),
@@ -84,7 +101,9 @@ class ProjectSession:
         self.wall_set: WallSet | None = None
         self.types: list[str] = []
         self.sizes: dict[str, tuple[float, float]] = {}
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
+        """Held by every write to the project (scans, library, detections, truth, the reviews' rebasing):
+        viser runs callbacks on a thread pool, so two uploads can arrive at once."""
         self._take_library()
         truth_path = project.folder / "truth.json"
         self.truth_at_start = (read_json_model(truth_path, TruthFile, "truth file")
@@ -104,16 +123,27 @@ class ProjectSession:
         self._start_truth()
 
     def _take_walls(self, wall_set: WallSet) -> None:
+        """The walls of a run; the reviews move to them at once, so a move or an add is checked and placed
+        in the same frame (the ground truth is put on the new walls again)."""
         self.wall_set = wall_set
         self.walls = {image.record.id: image.record.contract() for image in wall_set.images}
+        walls = list(self.walls.values())
+        if self.review is not None:
+            self.review.rebase(self.review.proposals(), walls, keep_decided=False)
+        if self.truth_review is not None and walls:
+            self.truth_review.rebase(self._truth_base(walls), walls, keep_decided=False)
+
+    def _truth_base(self, walls: list[dict]) -> list[Detection]:
+        if self.truth_at_start is None:
+            return []
+        return truth_elements(self.truth_at_start, walls, self.sizes)
 
     def _start_truth(self) -> None:
         """The ground truth as a review of its own, once there are walls to put its objects on."""
         if self.truth_review is not None or not self.walls:
             return
-        base = [] if self.truth_at_start is None else truth_elements(self.truth_at_start,
-                                                                     list(self.walls.values()), self.sizes)
-        self.truth_review = Review(self.store, base, list(self.walls.values()), target="truth")
+        walls = list(self.walls.values())
+        self.truth_review = Review(self.store, self._truth_base(walls), walls, target="truth")
 
     def _take_library(self) -> None:
         """The library's types and sizes, updated in place: the panels hold these very objects."""
@@ -214,6 +244,30 @@ class ProjectSession:
         u, v = self._in_plane(self.wall(current.wall), u, v)
         return review.move(check_reviewer(reviewer), element, u, v)
 
+    def nudge(self, target: Target, reviewer: str, element: str, du: object, dv: object) -> Decision:
+        """Move by (du, dv) metres in the wall plane (the panel's 1 cm buttons)."""
+        current = self._reviewing(target).get(element)
+        du = check_number("Δu (m)", du, -MOVE_MARGIN_M, MOVE_MARGIN_M)
+        dv = check_number("Δv (m)", dv, -MOVE_MARGIN_M, MOVE_MARGIN_M)
+        return self.move(target, reviewer, element, current.u + du, current.v + dv)
+
+    def move_to_point(self, target: Target, reviewer: str, element: str, point: object) -> Decision:
+        """Move to where a world point (the drag handle let go) falls in the element's wall plane."""
+        current = self._reviewing(target).get(element)
+        if not isinstance(point, list | tuple | np.ndarray) or np.shape(point) != (3,):
+            raise AsisError(f"{str(point)[:MAX_NAME_CHARS]}: not a 3-D point")
+        xyz = [check_number("position (m)", c.item() if isinstance(c, np.generic) else c, -1e7, 1e7)
+               for c in point]
+        u, v, _ = WallFrame.from_wall(self.wall(current.wall)).to_wall(np.asarray(xyz))
+        return self.move(target, reviewer, element, float(u), float(v))
+
+    def undo_possible(self, target: Target, reviewer: str) -> tuple[bool, bool]:
+        """Whether `reviewer` has something to undo and to redo (the buttons are enabled accordingly)."""
+        review = self.review_of(target)
+        if review is None or not reviewer:
+            return False, False
+        return review.next_undo(reviewer) is not None, review.next_redo(reviewer) is not None
+
     def add(self, target: Target, reviewer: str, kind: object, wall_id: object, u: object, v: object
             ) -> Decision:
         """A missing element of a library type at (u, v) on a wall, in its library size."""
@@ -242,31 +296,39 @@ class ProjectSession:
 
     def truth_from_confirmed(self, reviewer: str) -> str:
         """Add the confirmed detections no truth object stands for yet."""
-        truth = self._truth()
-        new = from_detections(self.elements(), truth.elements(), self.walls, MATCH_DISTANCE_M)
-        truth.put_all(check_reviewer(reviewer), "add", new)
-        return f"{len(new)} confirmed detections added; the truth holds {len(truth.elements())} objects"
+        with self._lock:
+            truth = self._truth()
+            new = from_detections(self.elements(), truth.elements(), self.walls, MATCH_DISTANCE_M)
+            truth.put_all(check_reviewer(reviewer), "add", new)
+            return f"{len(new)} confirmed detections added; the truth holds {len(truth.elements())} objects"
 
     def open_truth(self, reviewer: str, name: str, document: TruthFile) -> str:
         """Replace the ground truth by a truth file's objects."""
-        truth = self._truth()
-        elements = truth_elements(document, list(self.walls.values()), self.sizes)
-        truth.put_all(check_reviewer(reviewer), "load", elements, replace=True)
-        return f"{name}: {len(elements)} truth objects"
+        with self._lock:
+            truth = self._truth()
+            elements = truth_elements(document, list(self.walls.values()), self.sizes)
+            truth.put_all(check_reviewer(reviewer), "load", elements, replace=True)
+            return f"{name}: {len(elements)} truth objects"
 
-    def open_truth_path(self, reviewer: str, typed: str) -> str:
+    def open_truth_path(self, reviewer: str, typed: object) -> str:
+        """A truth file inside the project folder, its size checked before it is read."""
+        if not isinstance(typed, str):
+            raise AsisError("the truth file must be given as a path")
         path = inside_project(self.project.folder, typed)
         if not path.is_file():
             raise AsisError(f"{typed[:200]}: no such file in the project folder")
-        return self.open_truth(reviewer, path.name, parse_truth(path.name, path.read_bytes()))
+        document = read_json_model(path, TruthFile, "truth file", max_bytes=MAX_TRUTH_BYTES)
+        return self.open_truth(reviewer, path.name, document)
 
-    def open_truth_upload(self, reviewer: str, name: str, content: bytes) -> str:
+    def open_truth_upload(self, reviewer: str, name: object, content: object) -> str:
+        name, content = _upload(name, content)
         return self.open_truth(reviewer, name, parse_truth(name, content))
 
     def save_truth(self) -> str:
-        document = truth_file(self._truth().elements(), list(self.walls.values()))
-        atomic.write_text(self.project.folder / "truth.json", document.model_dump_json(indent=1) + "\n")
-        return f"truth.json: {len(document.objects)} objects"
+        with self._lock:
+            document = truth_file(self._truth().elements(), list(self.walls.values()))
+            atomic.write_text(self.project.folder / "truth.json", document.model_dump_json(indent=1) + "\n")
+            return f"truth.json: {len(document.objects)} objects"
 
     # pipeline runs
     def run_pipeline(self, params: DetectParams, progress: Progress, wall: str | None = None, *,
@@ -275,90 +337,121 @@ class ProjectSession:
         walls keep their proposals); `on_walls` is called once the walls are known, before detection."""
         if wall is not None:
             self.wall(wall)
-        wall_set, _ = project_walls(self.project, progress)
-        self._take_walls(wall_set)
+        with self._lock:  # the wall cache follows the scans: no scan is added meanwhile
+            wall_set, _ = project_walls(self.project, progress)
+            self._take_walls(wall_set)
         if on_walls is not None:
             on_walls()
         library = load_library(self.project.library_folder)
         run = detect(wall_set, library, params=params, walls=None if wall is None else [wall], progress=progress)
-        proposals = list(run.detections)
-        if wall is not None and self.review is not None:
-            proposals += [d for d in self.review.proposals() if d.wall != wall]
-        document = run.document(params, library).model_copy(update={
-            "walls": list(self.walls.values()), "detections": proposals})
-        atomic.write_text(self.project.folder / "detections.json", document.model_dump_json(indent=1) + "\n")
         with self._lock:
+            proposals = list(run.detections)
+            if wall is not None and self.review is not None:
+                proposals += [d for d in self.review.proposals() if d.wall != wall]
+            document = run.document(params, library).model_copy(update={
+                "walls": list(self.walls.values()), "detections": proposals})
+            atomic.write_text(self.project.folder / "detections.json",
+                              document.model_dump_json(indent=1) + "\n")
             if self.review is None:
                 self.review = Review(self.store, proposals, document.walls)
             else:
-                self.review.rebase(proposals)
+                self.review.rebase(proposals, document.walls)
             self._start_truth()
         return f"{len(run.detections)} proposals on {len(run.walls)} walls"
 
     # uploads
-    def add_scan_upload(self, name: str, content: bytes) -> list[Scan]:
+    def add_scan_upload(self, name: object, content: object) -> list[Scan]:
         """Validate an uploaded scan like `asis init` does and add it to the project; on any failure the
         uploaded file is removed again (a retry is not refused as a duplicate)."""
-        path = store_scan_upload(self.project.folder, name, content)
-        try:
-            added = add_scans(self.project, [path])
-        except BaseException:
-            path.unlink(missing_ok=True)
-            raise
-        self.scans += added
-        return added
+        name, content = _upload(name, content)
+        with self._lock:  # two uploads at once would both take the next scan number
+            path = store_scan_upload(self.project.folder, name, content)
+            try:
+                added = add_scans(self.project, [path])
+            except BaseException:
+                path.unlink(missing_ok=True)
+                raise
+            self.scans += added
+            return added
 
-    def add_library_image(self, name: str, size_mm: tuple[float, float], file_name: str, content: bytes
-                          ) -> str:
-        """A sign image as a library object, like `asis library add-image`; a project on the bundled library
-        gets its own copy first (the bundled one is never written)."""
+    def add_library_image(self, name: object, size_mm: object, file_name: object, content: object) -> str:
+        """A sign image as a library object, like `asis library add-image`. A project on the bundled library
+        gets its own copy (the bundled one is never written): the image is added to a staged copy first, and
+        the project switches to it only once that worked, so a refused image leaves the project as it was.
+        The upload is removed whatever the outcome (the library keeps its own resampled copy)."""
         if not isinstance(name, str):
             raise AsisError("the object name must be text")
-        check_object_name(name)
+        name = check_object_name(name.strip())
+        if not isinstance(size_mm, list | tuple) or len(size_mm) != 2:
+            raise AsisError(f"size (mm): {str(size_mm)[:MAX_NAME_CHARS]} is not a width and a height")
         size = (check_number("width (mm)", size_mm[0], 5.0, 3000.0),
                 check_number("height (mm)", size_mm[1], 5.0, 3000.0))
-        image = store_image_upload(self.project.folder, file_name, content)
-        try:
-            if self.project.library_folder is None:
-                shutil.copytree(DEFAULT_LIBRARY, self.project.folder / "library", dirs_exist_ok=True)
-                self.project.record = self.project.record.model_copy(update={"library": "library"})
-                save_project(self.project)
-            library = self.project.library_folder
-            assert library is not None
-            entry = add_image(library, name, image, size)
-        except BaseException:
-            image.unlink(missing_ok=True)
-            raise
-        self._take_library()
+        file_name, content = _upload(file_name, content)
+        with self._lock:  # library.json is read, extended and written
+            image = store_image_upload(self.project.folder, file_name, content)
+            try:
+                library = self.project.library_folder
+                if library is None:
+                    entry = self._add_to_copied_library(name, image, size)
+                else:
+                    entry = add_image(library, name, image, size)
+            finally:
+                image.unlink(missing_ok=True)
+            self._take_library()
         return f"{entry.name}: {entry.size_mm[0]:g} × {entry.size_mm[1]:g} mm; the next run looks for it"
+
+    def _add_to_copied_library(self, name: str, image: Path, size: tuple[float, float]) -> LibraryEntry:
+        """The bundled library copied to `library/` with the new object, then used by the project."""
+        target = self.project.folder / "library"
+        if target.exists() or target.is_symlink():
+            raise AsisError(f"{target}: exists but the project does not use it (project.json names no library);"
+                            " move it away, or name it in project.json")
+        staged = Path(tempfile.mkdtemp(dir=self.project.folder, prefix=".library-"))
+        try:
+            shutil.copytree(DEFAULT_LIBRARY, staged, dirs_exist_ok=True)
+            entry = add_image(staged, name, image, size)  # validates the image: nothing else changed yet
+            staged.rename(target)
+        except BaseException:
+            shutil.rmtree(staged, ignore_errors=True)
+            raise
+        before = self.project.record
+        self.project.record = before.model_copy(update={"library": "library"})
+        try:
+            save_project(self.project)
+        except BaseException:
+            self.project.record = before
+            shutil.rmtree(target, ignore_errors=True)
+            raise
+        return entry
 
     # export
     def export(self, kind: ExportKind) -> tuple[str, bytes]:
-        """The confirmed elements as (file name, content): JSON, IFC or USDZ."""
+        """The confirmed elements as (file name, content): JSON, IFC or USDZ. The project's name (free text)
+        appears only in the download's name, sanitised, never in a path of this machine."""
         if self.review is None:
             raise AsisError("nothing to export yet: run the pipeline and confirm detections")
         confirmed = [d for d in self.review.elements() if d.status == "confirmed"]
         walls = list(self.walls.values())
         name = self.project.record.name
+        download = f"{download_stem(name)}-confirmed"
         if kind == "json":
             document = DetectionsFile(walls=walls, detections=confirmed)
-            return f"{name}-confirmed.json", document.model_dump_json(indent=1).encode()
+            return f"{download}.json", document.model_dump_json(indent=1).encode()
         from pipeline.bim.ifc import build_ifc, write_ifc  # IfcOpenShell and USD load in ~0.6 s: on first use
         from pipeline.bim.usd import write_usd
 
         with tempfile.TemporaryDirectory() as folder:
+            library = load_library(self.project.library_folder)
             match kind:
                 case "ifc":
-                    path = Path(folder) / f"{name}-confirmed.ifc"
-                    library = load_library(self.project.library_folder)
+                    path = Path(folder) / "export.ifc"
                     write_ifc(path, build_ifc(walls, confirmed, library, project_name=name))
                 case "usd":
-                    path = Path(folder) / f"{name}-confirmed.usdz"
-                    write_usd(path, walls, confirmed, load_library(self.project.library_folder),
-                              project_name=name)
+                    path = Path(folder) / "export.usdz"
+                    write_usd(path, walls, confirmed, library, project_name=name)
                 case _:
                     assert_never(kind)
-            return path.name, path.read_bytes()
+            return f"{download}{path.suffix}", path.read_bytes()
 
     def close(self) -> None:
         self.store.close()

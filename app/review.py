@@ -88,14 +88,23 @@ class Review:
         self._reset()
         self.refresh()
 
-    def rebase(self, proposals: list[Detection]) -> None:
-        """Take a new pipeline run's proposals; elements already decided keep their id and decisions."""
+    def rebase(self, proposals: list[Detection], walls: list[dict] | None = None, *,
+               keep_decided: bool = True) -> None:
+        """Take a new pipeline run's proposals, on its `walls` when given (a run after a new scan may find
+        other walls: moves and adds then use the new frames); elements already decided keep their id and
+        decisions. Without `keep_decided` the proposals replace the old ones as they are (the ground truth,
+        put on the new walls)."""
         with self._lock:
             current = self.elements()
-            decided_ids = {d.id for d in current if d.status in ("confirmed", "rejected")}
-            merged = merge_proposals(current, proposals, self.walls)
-            base = {d.id: self._base[d.id] for d in merged if d.id in decided_ids and d.id in self._base}
-            base |= {d.id: _element(d) for d in merged if d.id not in decided_ids}
+            if walls is not None:
+                self.walls = {w["id"]: w for w in walls}
+            if keep_decided:
+                decided_ids = {d.id for d in current if d.status in ("confirmed", "rejected")}
+                merged = merge_proposals(current, proposals, self.walls)
+                base = {d.id: self._base[d.id] for d in merged if d.id in decided_ids and d.id in self._base}
+                base |= {d.id: _element(d) for d in merged if d.id not in decided_ids}
+            else:
+                base = {d.id: _element(d) for d in proposals}
             self._base = base
             self._reset()
             self.refresh()

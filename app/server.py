@@ -70,8 +70,9 @@ class App:
 
     def __init__(self, project: Project, *, host: str = "127.0.0.1", port: int = 8080,
                  point_budget: int = DEFAULT_POINT_BUDGET, allowed_origins: Sequence[str] = ()) -> None:
-        """`allowed_origins`: origins besides the server's own whose pages may connect, exactly as the
-        browser sends them (`https://review.example.org`: a reverse proxy's public address)."""
+        """`allowed_origins`: origins besides the server's own whose pages may connect
+        (`https://review.example.org`: a reverse proxy's public address; scheme and host in any case).
+        Anything failing once the server runs stops it again and closes the journal."""
         self.session = ProjectSession(project)
         self.project = project
         try:
@@ -80,6 +81,15 @@ class App:
         except BaseException:
             self.session.close()
             raise
+        try:
+            self._build(project, host, point_budget)
+        except BaseException:  # nothing keeps serving, and the journal is closed
+            self.server.stop()
+            self.session.close()
+            raise
+
+    def _build(self, project: Project, host: str, point_budget: int) -> None:
+        """The GUI, the scene and the watcher, once the server runs."""
         self.server.gui.configure_theme(show_share_button=False, control_width="medium", dark_mode=False)
         self.clients: dict[int, ClientSession] = {}
         self._lock = threading.Lock()
@@ -141,10 +151,10 @@ class App:
         self._changed(None)
         return summary
 
-    def _upload_scan(self, name: str, content: bytes) -> str:
+    def _upload_scan(self, name: object, content: object) -> str:
         """Add an uploaded scan to the project (the session validates it), then to the view."""
-        before = len(self.session.scans)
         added = self.session.add_scan_upload(name, content)
+        before = next(k for k, scan in enumerate(self.session.scans) if scan is added[0])
         budget = max(1, self.point_budget // max(1, len(self.session.scans))) * len(added)
         handles = scene.add_scans(self.server, added, voxel_preview(added, budget), centre=self.centre,
                                   first_index=before)
@@ -155,8 +165,7 @@ class App:
         points = sum(s.n_points for s in added)
         return f"{added[0].name}: {len(added)} scans, {points:,} points added; Run recomputes the walls"
 
-    def _upload_library_image(self, name: str, size_mm: tuple[float, float], file_name: str,
-                              content: bytes) -> str:
+    def _upload_library_image(self, name: object, size_mm: object, file_name: object, content: object) -> str:
         message = self.session.add_library_image(name, size_mm, file_name, content)
         for client in list(self.clients.values()):
             client.review.set_types(self.session.types)

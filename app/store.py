@@ -7,7 +7,9 @@ derived by replaying the journal, and an undo is a decision of its own.
 The file is ours only if it says so: a journal is created with `PRAGMA application_id` = "asis" and
 `user_version` = its schema version, and any other file at its place is refused without being touched
 (checked read-only first, so an unrelated database never gets a WAL or a table). Journals written before the
-stamp existed are recognised by their exact schema, given the `batch` column, and stamped.
+stamp existed are recognised by their exact schema, given the `batch` column, and stamped. Readers that must
+not change the project (`asis export`, `asis review export`) open it with `read_only=True`: never created,
+stamped, upgraded or switched to WAL.
 
 Every failure of the file (disk full, locked by another process past the busy timeout, read-only file or
 disk, damaged file) becomes one `JournalError` naming the file and the cause; a failed write is rolled back
@@ -19,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import sqlite3
+import stat
 import threading
 from collections.abc import Iterator
 from contextlib import closing, contextmanager
@@ -120,11 +123,18 @@ class JournalWriter:
 class ReviewStore:
     """Append-only decisions of one project; safe to share between threads and processes."""
 
-    def __init__(self, path: Path, *, timeout_s: float = DEFAULT_TIMEOUT_S) -> None:
+    def __init__(self, path: Path, *, timeout_s: float = DEFAULT_TIMEOUT_S, read_only: bool = False) -> None:
+        """`read_only`: for readers; a missing or empty journal reads as no decisions, any write is refused."""
         self.path = Path(path)
         self.timeout_s = timeout_s
+        self.read_only = read_only
         self._lock = threading.RLock()
         needs_stamp = _identify(self.path)
+        if read_only:
+            self._db = _open_read_only(self.path, needs_stamp)
+            self._columns = _COLUMNS if _has_batch(self._db) else _COLUMNS.replace("batch", "NULL")
+            return
+        self._columns = _COLUMNS
         try:
             self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None,
                                        timeout=timeout_s)
@@ -160,6 +170,8 @@ class ReviewStore:
         A failure of the file itself raises `JournalError` ("FILE: `failure`: cause"); the block's own
         exceptions pass unchanged.
         """
+        if self.read_only:
+            raise JournalError(f"{self.path}: {failure}: the journal was opened read-only")
         with self._lock:
             try:
                 self._db.execute("BEGIN IMMEDIATE")
@@ -186,7 +198,7 @@ class ReviewStore:
 
     def _select(self, after_seq: int, target: Target | None) -> list[Decision]:
         rows = self._db.execute(
-            f"SELECT {_COLUMNS} FROM decisions WHERE seq > ? AND (? IS NULL OR target = ?) ORDER BY seq",
+            f"SELECT {self._columns} FROM decisions WHERE seq > ? AND (? IS NULL OR target = ?) ORDER BY seq",
             (after_seq, target, target)).fetchall()
         return [self._decision(row) for row in rows]
 
@@ -242,7 +254,15 @@ def _identify(path: Path) -> bool:
     created or stamped (missing, empty, or a journal of the current schema from before the stamp)."""
     if path.is_dir():
         raise JournalError(f"{path}: is a folder, not a review journal; move it away")
-    if not path.exists() or path.stat().st_size == 0:
+    try:
+        status = path.stat()
+    except FileNotFoundError:
+        return True
+    except OSError as error:
+        raise JournalError(f"{path}: cannot read the review journal ({error.strerror})") from None
+    if not stat.S_ISREG(status.st_mode):  # a FIFO or a device: SQLite would block on it, or write into it
+        raise JournalError(f"{path}: not a regular file, not a review journal; move it away")
+    if status.st_size == 0:
         return True  # an empty file is what an interrupted creation leaves
     try:
         with path.open("rb") as file:
@@ -264,16 +284,41 @@ def _identify(path: Path) -> bool:
     return True
 
 
-def _read_only_tables(path: Path) -> set[tuple[str, str]]:
-    """The tables of an SQLite file, read without writing anything: `immutable` when it has no WAL file (so
-    not even a -shm appears next to a foreign file), plain read-only when it has one, to see its content."""
+def _read_only_uri(path: Path) -> str:
+    """`immutable` when the file has no WAL file (so not even a -shm appears next to it), plain read-only when
+    it has one, to see the WAL's content too."""
     wal = Path(f"{path}-wal").exists()
-    uri = f"{path.absolute().as_uri()}?{'mode=ro' if wal else 'immutable=1'}"
+    return f"{path.absolute().as_uri()}?{'mode=ro' if wal else 'immutable=1'}"
+
+
+def _read_only_tables(path: Path) -> set[tuple[str, str]]:
+    """The tables of an SQLite file, read without writing anything."""
     try:
-        with closing(sqlite3.connect(uri, uri=True)) as db:
+        with closing(sqlite3.connect(_read_only_uri(path), uri=True)) as db:
             return _tables(db)
     except sqlite3.Error as error:
         raise JournalError(f"{path}: not a review journal ({error})") from None
+
+
+def _open_read_only(path: Path, empty: bool) -> sqlite3.Connection:
+    """A connection that cannot change `path`: to the file read-only, or (no journal yet: missing, empty) to an
+    empty journal in memory, the file left as it is."""
+    try:
+        if empty and (not path.exists() or path.stat().st_size == 0):
+            db = sqlite3.connect(":memory:", check_same_thread=False)
+            db.execute(_TABLE)
+            return db
+        return sqlite3.connect(_read_only_uri(path), uri=True, check_same_thread=False, isolation_level=None)
+    except sqlite3.Error as error:
+        raise JournalError(f"{path}: cannot read the review journal: {error}") from None
+
+
+def _has_batch(db: sqlite3.Connection) -> bool:
+    """Whether the journal has the `batch` column (journals of the first schema, read only, do not)."""
+    try:
+        return any(row[1] == "batch" for row in db.execute("PRAGMA table_info(decisions)"))
+    except sqlite3.Error:
+        return False
 
 
 def _tables(db: sqlite3.Connection) -> set[tuple[str, str]]:

@@ -38,13 +38,17 @@ class PipelineJob:
         self._progress: Progress | None = None
         self._thread: threading.Thread | None = None
         self.state: JobState = "idle"
+        self.started_by: viser.ClientHandle | None = None
+        """Who started the running (or last) run, e.g. the browser to tell how it ended."""
         self._starting = threading.Lock()
 
-    def start(self, params: DetectParams, wall: str | None = None) -> bool:
-        """Run on every wall, or on `wall` only; False when a run is already going."""
+    def start(self, params: DetectParams, wall: str | None = None, *,
+              started_by: viser.ClientHandle | None = None) -> bool:
+        """Run on every wall, or on `wall` only; False (and nothing changed) when a run is already going."""
         with self._starting:  # two browsers pressing Run at once start one run
             if self._thread is not None and self._thread.is_alive():
                 return False
+            self.started_by = started_by
             self._progress = Progress(lambda stage, fraction: self._on_state("running", stage, fraction))
             self._set("queued", "starting", 0.0)
             self._thread = threading.Thread(target=self._run, args=(params, wall), daemon=True)
@@ -97,15 +101,13 @@ def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progr
         bar = gui.add_progress_bar(0.0, visible=False)
         status = gui.add_markdown("idle")
 
-    started_by: list[viser.ClientHandle | None] = [None]
-
     def on_state(state: JobState, message: str, fraction: float) -> None:
         bar.visible = state in ("queued", "running")
         bar.value = 100.0 * fraction  # type: ignore[misc]  # viser 1.1 props hide the setter
         status.content = f"**{state}**: {text(message)}"
         cancel.disabled = state not in ("queued", "running")
         run.disabled = run_one.disabled = state in ("queued", "running")
-        client = started_by[0]
+        client = job.started_by
         if state == "failed" and client is not None:
             client.add_notification("Run failed", message, color="red", auto_close_seconds=8.0)
 
@@ -118,8 +120,9 @@ def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progr
             if client is not None:
                 client.add_notification("Not run", failure(error), color="red", auto_close_seconds=6.0)
             return
-        started_by[0] = client
-        job.start(params, wall)
+        if not job.start(params, wall, started_by=client) and client is not None:
+            client.add_notification("Not run", "a run is already going; wait for it or cancel it",
+                                    auto_close_seconds=4.0)
 
     @run.on_click
     def _(event: viser.GuiEvent) -> None:

@@ -20,8 +20,8 @@ WALL_IMAGES = ("normalised colour", "colour as scanned", "depth", "hidden")
 
 class ProjectPanel:
     def __init__(self, gui: viser.GuiApi, project: Project, total_preview: int,
-                 upload_scan: Callable[[str, bytes], str], show_walls: Callable[[str], None],
-                 upload_image: Callable[[str, tuple[float, float], str, bytes], str]) -> None:
+                 upload_scan: Callable[[object, object], str], show_walls: Callable[[str], None],
+                 upload_image: Callable[[object, object, object, object], str]) -> None:
         """`upload_scan(name, content)` adds a scan and says what it added; `show_walls(mode)` redraws walls;
         `upload_image(object name, size mm, file name, content)` adds a library object."""
         self._gui, self._project = gui, project
@@ -47,20 +47,21 @@ class ProjectPanel:
 
         @upload.on_upload
         def _(event: viser.GuiEvent) -> None:
-            file = upload.value
-            if tell_outcome(event.client, lambda: upload_scan(file.name, file.content), "Scan added",
+            def add() -> str:
+                file = upload.value
+                return upload_scan(file.name, file.content)
+
+            if tell_outcome(event.client, add, "Scan added",
                             "Scan not added", seconds=6.0):
                 self._describe(sum(h.shown for h in self.handles))
 
         @image.on_upload
         def _(event: viser.GuiEvent) -> None:
-            file = image.value
-            width_mm, height_mm = size.value
+            def add_image() -> str:  # the session checks every value: a client can send anything
+                file = image.value
+                return upload_image(object_name.value, size.value, file.name, file.content)
 
-            def add() -> str:
-                return upload_image(object_name.value.strip(), (width_mm, height_mm), file.name, file.content)
-
-            tell_outcome(event.client, add, "Library object added", "Library object not added", seconds=6.0)
+            tell_outcome(event.client, add_image, "Library object added", "Library object not added", seconds=6.0)
 
     def _describe(self, shown: int) -> None:
         scans = self._project.record.scans

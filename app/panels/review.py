@@ -23,7 +23,6 @@ from app.review import Review, ReviewError
 from app.scene import wall_rotation
 from app.session import Session, failure
 from app.store import Decision, Target
-from pipeline.geometry import WallFrame
 from pipeline.models import Detection
 
 _NUDGE_M = 0.01
@@ -52,8 +51,8 @@ class ReviewPanel:
                 gui.add_button("Reject", color="red").on_click(lambda _: self._verdict("reject"))
             gui.add_button("Previous").on_click(lambda _: self._step(-1))
             gui.add_button("Next").on_click(lambda _: self._step(+1))
-            gui.add_button("Undo").on_click(lambda _: self._history("undo"))
-            gui.add_button("Redo").on_click(lambda _: self._history("redo"))
+            self.undo = gui.add_button("Undo", disabled=True, hint="your latest step still in effect")
+            self.redo = gui.add_button("Redo", disabled=True, hint="the step you took back last")
             with gui.add_folder("Edit", expand_by_default=not decides):
                 self.kind = kind = gui.add_dropdown("Type", tuple(types) or ("",), initial_value=(types or [""])[0])
                 gui.add_button("Relabel").on_click(lambda _: self._decide(
@@ -65,6 +64,8 @@ class ReviewPanel:
                     gui.add_button(label).on_click(self._nudger(du * _NUDGE_M, dv * _NUDGE_M))
                 gui.add_button("Add missing (then click on a wall)").on_click(lambda _: self._arm_add(kind.value))
                 gui.add_button("Delete").on_click(lambda _: self._verdict("delete"))
+        self.undo.on_click(lambda _: self._history("undo"))
+        self.redo.on_click(lambda _: self._history("redo"))
         self.chooser.on_update(self._chosen)
         self.handle = client.scene.add_transform_controls(
             f"/handles/{title.lower().replace(' ', '-')}", scale=0.12, active_axes=(True, True, False),
@@ -104,7 +105,8 @@ class ReviewPanel:
             f"{chosen.status}")
         if self.current.content != current:
             self.current.content = current
-        self._show_handle(chosen, review)
+        self._show_handle(chosen)
+        self._show_history()
         if chosen is not None:
             self.width.value, self.height.value = round(chosen.width * 1000, 1), round(chosen.height * 1000, 1)  # type: ignore[misc]  # viser 1.1 props hide the setter
 
@@ -116,8 +118,16 @@ class ReviewPanel:
     def _listed(self, elements: list[Detection]) -> list[Detection]:
         return [d for d in elements if self.session.wall in (None, d.wall)]
 
-    def _show_handle(self, chosen: Detection | None, review: Review) -> None:
-        wall = None if chosen is None else review.walls.get(chosen.wall)
+    def _show_history(self) -> None:
+        """Undo and Redo enabled only when this browser's reviewer has a step to take back or re-apply."""
+        can_undo, can_redo = self._project.undo_possible(self._target, self.session.reviewer)
+        if self.undo.disabled == can_undo:
+            self.undo.disabled = not can_undo
+        if self.redo.disabled == can_redo:
+            self.redo.disabled = not can_redo
+
+    def _show_handle(self, chosen: Detection | None) -> None:
+        wall = None if chosen is None else self._project.walls.get(chosen.wall)
         if chosen is None or wall is None or self.session.editing != self.title:
             self.handle.visible = False
             return
@@ -131,9 +141,10 @@ class ReviewPanel:
         self.session.editing = self.title
         self.refresh()
         review = self._review()
-        if review is not None and element is not None:
-            chosen = review.get(element)
-            position, look_at = facing_point(np.asarray(chosen.center), review.walls[chosen.wall], self._centre)
+        chosen = None if review is None else next((d for d in review.elements() if d.id == element), None)
+        wall = None if chosen is None else self._project.walls.get(chosen.wall)
+        if chosen is not None and wall is not None:  # gone meanwhile, or on a wall of an older run: stay
+            position, look_at = facing_point(np.asarray(chosen.center), wall, self._centre)
             camera = self.session.client.camera
             camera.position, camera.look_at = tuple(position), tuple(look_at)
 
@@ -174,45 +185,35 @@ class ReviewPanel:
 
         self._decide(resize)
 
-    def _move(self, u: float, v: float) -> None:
-        self._decide(lambda reviewer, element: self._project.move(self._target, reviewer, element, u, v))
-
     def _nudger(self, du: float, dv: float) -> Callable[[viser.GuiEvent], None]:
         return lambda _: self._nudge(du, dv)
 
     def _nudge(self, du: float, dv: float) -> None:
-        review = self._review()
-        if review is None or self.selected is None:
-            return
-        current = review.get(self.selected)
-        self._move(current.u + du, current.v + dv)
+        self._decide(lambda reviewer, element: self._project.nudge(self._target, reviewer, element, du, dv))
 
     def _dragged(self, position: np.ndarray) -> None:
         """The handle was let go at `position`: the element moves there, in its wall's plane."""
-        review = self._review()
-        if review is None or self.selected is None:
-            return
-        wall = review.walls[review.get(self.selected).wall]
-        s, t, _ = WallFrame.from_wall(wall).to_wall(np.add(position, self._centre))
-        self._move(float(s), float(t))
+        point = np.add(position, self._centre)
+        self._decide(lambda reviewer, element: self._project.move_to_point(self._target, reviewer, element,
+                                                                           point))
 
     def _arm_add(self, kind: str) -> None:
         """The next click on a wall places a new element of `kind` there."""
-        review = self._review()
-        if review is None:
+        if self._review() is None:
+            self.session.tell("Nothing to add to", "run the pipeline first", error=True)
             return
         client = self.session.client
 
         @client.scene.on_click()
         def place(event: viser.SceneClickEvent) -> None:
             client.scene.remove_click_callback(place)
-            hit = pick_wall(np.add(event.ray_origin, self._centre), np.asarray(event.ray_direction, float),
-                            list(review.walls.values()))
-            if hit is None:
-                self.session.tell("Not added", "the click did not meet a wall")
-                return
-            wall_id, u, v = hit
             try:
+                hit = pick_wall(np.add(event.ray_origin, self._centre), np.asarray(event.ray_direction, float),
+                                list(self._project.walls.values()))
+                if hit is None:
+                    self.session.tell("Not added", "the click did not meet a wall")
+                    return
+                wall_id, u, v = hit
                 decision = self._project.add(self._target, self.session.reviewer, kind, wall_id, u, v)
             except Exception as error:
                 self.session.tell("Not stored", failure(error), error=True)

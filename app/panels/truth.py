@@ -5,8 +5,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import viser
-
 from app.panels import ORDER
 from app.project_session import ProjectSession
 from app.session import Session, tell_outcome
@@ -30,7 +28,8 @@ def populate_truth_actions(session: Session, project: ProjectSession, on_change:
     opened.on_click(lambda _: run("Truth opened", lambda: project.open_truth_path(session.reviewer, path.value)))
     save.on_click(lambda _: run("Truth saved", project.save_truth))
 
-    @upload.on_upload
-    def _(_: viser.GuiEvent) -> None:
+    def open_upload() -> str:
         file = upload.value
-        run("Truth uploaded", lambda: project.open_truth_upload(session.reviewer, file.name, file.content))
+        return project.open_truth_upload(session.reviewer, file.name, file.content)
+
+    upload.on_upload(lambda _: run("Truth uploaded", open_upload))
