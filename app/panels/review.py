@@ -121,9 +121,9 @@ class ReviewPanel:
     def _show_history(self) -> None:
         """Undo and Redo enabled only when this browser's reviewer has a step to take back or re-apply."""
         can_undo, can_redo = self._project.undo_possible(self._target, self.session.reviewer)
-        if self.undo.disabled == can_undo:
+        if self.undo.disabled != (not can_undo):
             self.undo.disabled = not can_undo
-        if self.redo.disabled == can_redo:
+        if self.redo.disabled != (not can_redo):
             self.redo.disabled = not can_redo
 
     def _show_handle(self, chosen: Detection | None) -> None:

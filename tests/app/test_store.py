@@ -358,3 +358,63 @@ def test_review_export_with_a_journal_of_another_schema_is_one_line(
     assert main(["review", "export", str(project), "--out", str(project.parent / "r.json")]) == 2
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and error.startswith(f"asis: {project / 'review.sqlite'}: not a review")
+
+
+def test_a_fifo_at_the_journal_path_is_refused_without_blocking(tmp_path: Path) -> None:
+    """A FIFO has size 0 like an empty file; opening it as a journal would block on it for good."""
+    import os
+    import threading
+
+    path = tmp_path / "review.sqlite"
+    os.mkfifo(path)
+    outcome: list[BaseException | None] = []
+
+    def open_it() -> None:
+        try:
+            ReviewStore(path).close()
+            outcome.append(None)
+        except BaseException as error:
+            outcome.append(error)
+
+    opener = threading.Thread(target=open_it, daemon=True)
+    opener.start()
+    opener.join(5)
+    assert outcome, "opening a FIFO as the journal blocked"
+    assert isinstance(outcome[0], JournalError) and "not a regular file" in str(outcome[0])
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_a_read_only_journal_reads_decisions_and_changes_nothing(tmp_path: Path) -> None:
+    """Readers (`asis export`, `review export`) must not create, stamp, upgrade or switch a journal to WAL."""
+    path = tmp_path / "review.sqlite"
+    missing = ReviewStore(path, read_only=True)
+    assert missing.decisions() == [] and not path.exists(), "a missing journal is not created"
+    missing.close()
+
+    _sqlite(LEGACY_SCHEMA)(path)  # first schema: no stamp, no batch column
+    db = sqlite3.connect(path)
+    db.execute("INSERT INTO decisions (at, reviewer, target, element, action, before, after) VALUES "
+               "('2026-01-01', 'ana', 'detection', 'd-1', 'confirm', NULL, ?)",
+               (json.dumps(PROPOSALS[0].model_dump(mode="json") | {"status": "confirmed"}),))
+    db.commit()
+    db.close()
+    before = _files(tmp_path)
+    review = Review(ReviewStore(path, read_only=True), PROPOSALS, [WALL])
+    assert review.get("d-1").status == "confirmed"
+    with pytest.raises(JournalError, match="opened read-only"):
+        review.reject("ben", "d-1")
+    review.store.close()
+    assert _files(tmp_path) == before, "the legacy journal is neither stamped nor upgraded"
+
+    path.unlink()
+    writer = _review(path)
+    writer.confirm("ana", "d-2")
+    writer.store.close()
+    before = _files(tmp_path)
+    reader = ReviewStore(path, read_only=True)
+    assert [(d.element, d.action) for d in reader.decisions()] == [("d-2", "confirm")]
+    reader.close()
+    assert _files(tmp_path) == before
