@@ -186,3 +186,102 @@ def test_a_relabel_to_a_type_outside_the_library_is_refused(review_panel) -> Non
     client.gui.clicks["Relabel"](None)
     assert "not a type of the project's library" in client.add_notification.call_args.args[1]
     assert session.review.get("d1").type == session.types[0]
+
+
+def test_a_run_refused_as_already_going_leaves_the_failure_to_its_starter() -> None:
+    """Browser A starts a run, browser B presses Run meanwhile (refused): the run's failure goes to A."""
+    import threading
+    from unittest.mock import MagicMock
+
+    from app.panels.pipeline import populate_pipeline
+
+    release = threading.Event()
+
+    def work(_params: DetectParams, _progress: Progress, _wall: str | None) -> str:
+        release.wait(10)
+        raise RuntimeError("the run broke")
+
+    gui = _FakeGui()
+    job = populate_pipeline(gui, work, lambda _client: None)  # type: ignore[arg-type]
+    first, second = MagicMock(), MagicMock()
+    gui.clicks["Run on all walls"](MagicMock(client=first))
+    gui.clicks["Run on all walls"](MagicMock(client=second))
+    release.set()
+    job.wait(10)
+    assert job.state == "failed"
+    assert [c.args[0] for c in first.add_notification.call_args_list] == ["Run failed"]
+    assert [c.args[0] for c in second.add_notification.call_args_list] == ["Not run"]
+
+
+def test_odd_library_upload_values_are_told_not_raised(tmp_path) -> None:
+    """viser checks no value: a size that is not two numbers or a name that is not text becomes a red
+    notification to the browser, never an exception in the callback."""
+    from unittest.mock import MagicMock
+
+    import numpy as np
+
+    from app.panels.project import ProjectPanel
+    from app.project_session import ProjectSession
+    from pipeline.io.ply import write_ply
+    from pipeline.project import create_project
+
+    rng = np.random.default_rng(0)
+    write_ply(tmp_path / "a.ply", rng.uniform(0, 2, (100, 3)).astype(np.float32),
+              rng.integers(0, 255, (100, 3)).astype(np.uint8))
+    project, _ = create_project(tmp_path / "project", [tmp_path / "a.ply"])
+    session = ProjectSession(project)
+    try:
+        gui = _FakeGui()
+        ProjectPanel(gui, project, 100, session.add_scan_upload, lambda _: None,  # type: ignore[arg-type]
+                     session.add_library_image)
+        uploads = gui.add_upload_button.return_value
+        image_upload = uploads.on_upload.call_args_list[1].args[0]
+        uploads.value = MagicMock(name="file", content=b"\x89PNG")
+        uploads.value.name = "sign.png"
+        for name, size, told in ((None, (100.0, 100.0), "object name must be text"),
+                                 ("sign", 7, "not a width and a height"),
+                                 ("sign", ("a", 5.0), "width (mm): 'a' is not a number")):
+            gui.add_text.return_value.value = name
+            gui.add_vector2.return_value.value = size
+            client = MagicMock()
+            image_upload(MagicMock(client=client))
+            title, body = client.add_notification.call_args.args
+            assert title == "Library object not added" and told in body
+            assert client.add_notification.call_args.kwargs["color"] == "red"
+        assert project.record.library is None and not (project.folder / "library").exists()
+    finally:
+        session.close()
+
+
+def test_a_nudge_or_drag_of_an_element_gone_meanwhile_is_told(review_panel) -> None:
+    """Another reviewer deleted the selected element: the 1 cm buttons and the drag handle say so in red."""
+    import math
+    from unittest.mock import MagicMock
+
+    panel, client, session = review_panel
+    session.decide("detection", "ben", "d1", "delete")
+    client.gui.clicks["▶ 1 cm"](None)
+    title, body = client.add_notification.call_args.args
+    assert title == "Not stored" and "no element 'd1'" in body
+    session.history("detection", "ben", "undo")
+    dragged = client.scene.add_transform_controls.return_value.on_update.call_args.args[0]
+    dragged(MagicMock(phase="end", target=MagicMock(position=(math.nan, 0.0, 0.0))))
+    title, body = client.add_notification.call_args.args
+    assert title == "Not stored" and "not a number" in body
+    dragged(MagicMock(phase="end", target=MagicMock(position=(1.5, 0.0, 1.25))))
+    assert (session.review.get("d1").u, session.review.get("d1").v) == pytest.approx((1.5, 1.25))
+
+
+def test_undo_and_redo_are_enabled_only_with_a_step_to_take(review_panel) -> None:
+    panel, client, session = review_panel
+    undo, redo = client.gui.buttons["Undo"], client.gui.buttons["Redo"]
+    assert (undo.disabled, redo.disabled) == (True, True)
+    client.gui.clicks["Confirm"](None)
+    panel.refresh()
+    assert (undo.disabled, redo.disabled) == (False, True)
+    client.gui.clicks["Undo"](None)
+    panel.refresh()
+    assert (undo.disabled, redo.disabled) == (True, False)
+    session.decide("detection", "ben", "d1", "reject")
+    panel.refresh()
+    assert (undo.disabled, redo.disabled) == (True, False), "another reviewer's step is not ana's to undo"

@@ -422,3 +422,19 @@ def test_many_elements_are_stored_in_one_transaction_or_none(tmp_path: Path) -> 
         review.store.record_all("ana", "detection", [("x", "add", None, {"ok": 1}, None),
                                                      ("y", "add", None, {"bad": object()}, None)])
     assert len(review.store.decisions()) == len(decisions)
+
+
+def test_a_rebase_onto_new_walls_moves_and_adds_in_the_new_frames(tmp_path: Path) -> None:
+    """A run after a new scan may find the walls elsewhere and under other ids: the review's frames follow,
+    so a move's stored centre is where (u, v) is on the new wall and an add on a new wall id is stored."""
+    review = _review(tmp_path)
+    review.confirm("ana", "d-1")
+    shifted = WALL | {"origin": [10.0, 0.0, 0.0]}
+    extra = WALL | {"id": "W2", "origin": [0.0, 5.0, 0.0]}
+    review.rebase(review.proposals(), [shifted, extra])
+    moved = review.move("ana", "d-1", 0.5, 1.0)
+    assert moved.after is not None and moved.after["center"] == pytest.approx([10.5, 0.0, 1.0])
+    added = review.add("ana", "call_point", "W2", 1.0, 1.5, 0.09, 0.09)
+    assert review.get(added.element).center == pytest.approx((1.0, 5.0, 1.5))
+    review.rebase([_proposal("d-9", 4.0)], [WALL], keep_decided=False)
+    assert {d.id for d in review.proposals()} == {"d-9"}, "the proposals replace the old ones as they are"
