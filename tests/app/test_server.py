@@ -240,3 +240,54 @@ def test_the_origin_check_fails_closed_when_viser_changes(monkeypatch: pytest.Mo
     with pytest.raises(origins.OriginCheckUnavailable, match="without the origin check"):
         origins.start_checked(lambda: viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False),
                               "127.0.0.1")
+
+
+def test_allowed_origins_match_as_browsers_send_them() -> None:
+    """Browsers send scheme and host in lower case and leave out a default port: a configured origin in
+    another spelling must still match, and a non-default port is kept."""
+    from app.origins import own_origins
+
+    allowed = ["HTTPS://Review.Example.ORG:443/", "http://Proxy.LOCAL:8443", "http://[::1]:9000"]
+    assert own_origins("127.0.0.1", 80, allowed)[-3:] == ["https://review.example.org",
+                                                          "http://proxy.local:8443", "http://[::1]:9000"]
+
+
+def test_a_failure_after_the_server_started_stops_it_and_closes_the_journal(tmp_path, monkeypatch) -> None:
+    """Anything raised while the App builds its GUI and scene (here the preview) leaves no server running
+    and no journal open."""
+    import time
+
+    from app import server as server_module
+    from app.project_session import ProjectSession
+    from pipeline.io.ply import write_ply
+    from pipeline.project import create_project
+
+    rng = np.random.default_rng(0)
+    write_ply(tmp_path / "a.ply", rng.uniform(0, 2, (100, 3)).astype(np.float32),
+              rng.integers(0, 255, (100, 3)).astype(np.uint8))
+    project, _ = create_project(tmp_path / "project", [tmp_path / "a.ply"])
+    closed: list[ProjectSession] = []
+    real_close = ProjectSession.close
+
+    def close(self: ProjectSession) -> None:
+        closed.append(self)
+        real_close(self)
+
+    def broken_preview(*_: object, **__: object) -> None:
+        raise RuntimeError("the preview cache broke")
+
+    monkeypatch.setattr(ProjectSession, "close", close)
+    monkeypatch.setattr(server_module, "cached_preview", broken_preview)
+    port = _free_port()
+    with pytest.raises(RuntimeError, match="preview cache broke"):
+        App(project, port=port)
+    assert len(closed) == 1, "the journal is closed"
+    deadline = time.monotonic() + 5
+    while True:
+        with socket.socket() as probe:
+            try:
+                probe.bind(("127.0.0.1", port))
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "the server still listens"
+                time.sleep(0.1)
