@@ -4,6 +4,12 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,14 +18,50 @@ from app.project_session import ProjectSession, check_reviewer, detect_params
 from pipeline.errors import AsisError
 from pipeline.models import DetectParams
 from pipeline.progress import Progress
+from pipeline.project import Project, open_project
 
 
 @pytest.fixture(scope="module")
-def session(example_copy):
+def ran_example(example_copy: Project) -> Project:
+    """The example after one run (walls cached, detections.json written): each test copies it."""
     session = ProjectSession(example_copy)
     session.run_pipeline(DetectParams(), Progress())
+    session.close()
+    return example_copy
+
+
+def _light_copy(source: Path, target: Path) -> Project:
+    """A copy of a project with its scans and caches hard-linked (asis replaces those files whole, never
+    writes into them) and everything else copied: a test's decisions and files stay its own."""
+    def copy(src: str, dst: str) -> None:
+        if Path(src).relative_to(source).parts[0] in ("scans", "cache"):
+            os.link(src, dst)
+        else:
+            shutil.copy2(src, dst)
+
+    shutil.copytree(source, target, copy_function=copy, symlinks=True)
+    return open_project(target)
+
+
+@pytest.fixture
+def session(ran_example: Project, tmp_path: Path) -> Iterator[ProjectSession]:
+    """A session on this test's own copy of the example after a run: no test sees another's decisions."""
+    session = ProjectSession(_light_copy(ran_example.folder, tmp_path / "corridor"))
     yield session
     session.close()
+
+
+def _tiny_project(folder: Path, points: int = 500) -> Project:
+    """A project of one small random scan (no walls): for uploads and the library."""
+    from pipeline.io.ply import write_ply
+    from pipeline.project import create_project
+
+    rng = np.random.default_rng(0)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_ply(folder / "first.ply", rng.uniform(0, 2, (points, 3)).astype(np.float32),
+              rng.integers(0, 255, (points, 3)).astype(np.uint8))
+    project, _ = create_project(folder / "project", [folder / "first.ply"])
+    return project
 
 
 def test_export_builds_confirmed_elements(session: ProjectSession) -> None:
@@ -179,11 +221,190 @@ def test_a_sign_image_becomes_a_library_object_of_a_copied_library(tmp_path) -> 
         with pytest.raises(AsisError, match="not a readable"):
             session.add_library_image("first_aid", (150.0, 100.0), "sign.png", b"not a png")
         assert not (project.folder / "uploads" / "sign.png").exists(), "a refused image is removed"
+        assert open_project(project.folder).record.library is None, "a refused image switches no library"
+        assert not [p.name for p in project.folder.iterdir() if "library" in p.name], "no copy is left"
         message = session.add_library_image("first_aid", (150.0, 100.0), "sign.png", sign)
         assert message.startswith("first_aid: 150 × 100 mm") and "first_aid" in session.types
         assert session.sizes["first_aid"] == (0.15, 0.1)
         assert open_project(project.folder).record.library == "library"
         assert "first_aid" in load_library(project.folder / "library").names
         assert "first_aid" not in load_library(None).names, "the bundled library is never written"
+        assert list((project.folder / "uploads").iterdir()) == [], "the library keeps its own copy"
     finally:
         session.close()
+
+
+def test_a_library_folder_the_project_does_not_use_is_never_overwritten(tmp_path: Path) -> None:
+    import cv2
+
+    project = _tiny_project(tmp_path)
+    unrelated = project.folder / "library"
+    unrelated.mkdir()
+    (unrelated / "library.json").write_text('{"objects": []}\n')
+    sign = cv2.imencode(".png", np.full((40, 60, 3), (0, 140, 0), np.uint8))[1].tobytes()
+    session = ProjectSession(project)
+    try:
+        with pytest.raises(AsisError, match="exists but the project does not use it"):
+            session.add_library_image("first_aid", (150.0, 100.0), "sign.png", sign)
+        assert (unrelated / "library.json").read_text() == '{"objects": []}\n'
+        assert sorted(p.name for p in unrelated.iterdir()) == ["library.json"]
+        assert open_project(project.folder).record.library is None
+    finally:
+        session.close()
+
+
+def _write_scan(path: Path, points: int) -> None:
+    from pipeline.io.ply import write_ply
+
+    rng = np.random.default_rng(points)
+    write_ply(path, rng.uniform(0, 2, (points, 3)).astype(np.float32),
+              rng.integers(0, 255, (points, 3)).astype(np.uint8))
+
+
+def _at_once(*work: object) -> list[BaseException]:
+    """Run the callables on two threads at the same time (as viser's callback pool does); their errors."""
+    errors: list[BaseException] = []
+
+    def guarded(action) -> None:  # type: ignore[no-untyped-def]
+        try:
+            action()
+        except BaseException as error:
+            errors.append(error)
+
+    threads = [threading.Thread(target=guarded, args=(action,)) for action in work]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(30)
+    return errors
+
+
+def test_two_scan_uploads_at_once_keep_both_scans(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Both uploads would take scan number 1 and the later project.json would drop the other's record."""
+    import pipeline.project as project_module
+
+    project = _tiny_project(tmp_path)
+    for name, points in (("b.ply", 300), ("c.ply", 400)):
+        _write_scan(tmp_path / name, points)
+    real_read = project_module.read_scans
+
+    def slow_read(*args: object, **kwargs: object):  # type: ignore[no-untyped-def]
+        scans = real_read(*args, **kwargs)  # type: ignore[arg-type]
+        time.sleep(0.3)  # both uploads are read before either is recorded, unless they are serialised
+        return scans
+
+    monkeypatch.setattr(project_module, "read_scans", slow_read)
+    session = ProjectSession(project)
+    try:
+        errors = _at_once(*(lambda n=n: session.add_scan_upload(n, (tmp_path / n).read_bytes())
+                            for n in ("b.ply", "c.ply")))
+        assert errors == []
+        reopened = open_project(project.folder)
+        assert sorted(s.name for s in reopened.record.scans) == ["b.ply", "c.ply", "first.ply"]
+        assert sorted(s.n_points for s in reopened.load_scans()) == [300, 400, 500]
+    finally:
+        session.close()
+
+
+def test_two_library_images_at_once_keep_both(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """library.json is read, extended and written: two uploads at once must not lose one entry."""
+    import cv2
+
+    import pipeline.library as library_module
+    from pipeline.library import load_library
+
+    project = _tiny_project(tmp_path)
+    real_decode = library_module._decode_front
+
+    def slow_decode(*args: object) -> np.ndarray:
+        decoded = real_decode(*args)  # type: ignore[arg-type]
+        time.sleep(0.3)
+        return decoded
+
+    monkeypatch.setattr(library_module, "_decode_front", slow_decode)
+    sign = cv2.imencode(".png", np.full((40, 60, 3), (0, 140, 0), np.uint8))[1].tobytes()
+    session = ProjectSession(project)
+    try:
+        errors = _at_once(*(lambda n=n: session.add_library_image(n, (150.0, 100.0), f"{n}.png", sign)
+                            for n in ("sign_a", "sign_b")))
+        assert errors == []
+        names = load_library(project.folder / "library").names
+        assert {"sign_a", "sign_b"} <= set(names) and {"sign_a", "sign_b"} <= set(session.types)
+    finally:
+        session.close()
+
+
+def _fake_run(monkeypatch: pytest.MonkeyPatch, walls: list[dict]) -> None:
+    """`run_pipeline` finds `walls` and proposes nothing (the walls are what a test looks at)."""
+    from types import SimpleNamespace
+
+    from app import project_session
+    from pipeline.models import DetectionsFile
+
+    images = [SimpleNamespace(record=SimpleNamespace(id=w["id"], contract=lambda w=w: w)) for w in walls]
+    run = SimpleNamespace(detections=[], walls=images,
+                          document=lambda *_: DetectionsFile(walls=walls, detections=[]))
+    monkeypatch.setattr(project_session, "project_walls", lambda *_: (SimpleNamespace(images=images), None))
+    monkeypatch.setattr(project_session, "detect", lambda *_, **__: run)
+
+
+def test_a_run_on_new_walls_moves_both_reviews_onto_them(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                                         ) -> None:
+    """After a run whose walls differ (a new scan changed the cache key), moves and adds use the new frames
+    and wall ids, and the ground truth is put on the new walls, in the detections' review and the truth's."""
+    from pipeline.evaluate import TruthFile, TruthObject
+
+    project = _tiny_project(tmp_path)
+    first = {"id": "W1", "origin": [0.0, 0.0, 0.0], "u": [1.0, 0.0, 0.0], "v": [0.0, 0.0, 1.0],
+             "normal": [0.0, -1.0, 0.0], "width": 4.0, "height": 2.5}
+    second = first | {"id": "W2", "origin": [10.0, 0.0, 0.0]}
+    session = ProjectSession(project)
+    try:
+        kind = session.types[0]
+        truth = TruthFile(objects=[TruthObject(id="t1", type=kind, center=(11.0, 0.0, 1.0))])
+        (project.folder / "truth.json").write_text(truth.model_dump_json())
+        session.truth_at_start = truth
+        _fake_run(monkeypatch, [first])
+        session.run_pipeline(DetectParams(), Progress())
+        added = session.add("detection", "ana", kind, "W1", 1.0, 1.0)
+        assert [e.wall for e in session.elements("truth")] == ["W1"]
+        _fake_run(monkeypatch, [second])
+        session.run_pipeline(DetectParams(), Progress())
+        assert [e.wall for e in session.elements("truth")] == ["W2"], "the truth is on the new walls"
+        moved = session.move("truth", "ana", "t1", 0.5, 1.0)
+        assert moved.after is not None and moved.after["center"] == pytest.approx([10.5, 0.0, 1.0])
+        new = session.add("detection", "ana", kind, "W2", 0.5, 0.5)
+        assert session.review is not None and session.review.get(new.element).center == pytest.approx(
+            (10.5, 0.0, 0.5))
+        assert added.element in {d.id for d in session.elements()}, "a decided element survives the run"
+    finally:
+        session.close()
+
+
+def test_a_project_name_cannot_lead_an_export_out_of_its_folder(session: ProjectSession) -> None:
+    from app.project_session import download_stem
+
+    top = session.elements()[0]
+    session.decide("detection", "exporter", top.id, "confirm")
+    escape = f"asis-escape-{os.getpid()}"
+    session.project.record = session.project.record.model_copy(update={"name": f"../../{escape}"})
+    name, content = session.export("ifc")
+    assert name == f"{escape}-confirmed.ifc" and b"IFC4" in content[:400]
+    assert not Path(f"/{escape}-confirmed.ifc").exists() and not Path(f"/tmp/{escape}-confirmed.ifc").exists()
+    assert download_stem("Büro 3/4 <b>") == "B_ro_3_4_b" and download_stem("../..") == "project"
+
+
+def test_a_truth_file_is_refused_by_its_size_before_it_is_read(session: ProjectSession,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    big = session.project.folder / "big_truth.json"
+    with big.open("wb") as file:
+        file.truncate(21 * 2**20)  # sparse: 21 MB declared, nothing on the disk
+
+    def read_bytes(self: Path) -> bytes:
+        raise AssertionError(f"{self} read before its size was checked")
+
+    monkeypatch.setattr(Path, "read_bytes", read_bytes)
+    with pytest.raises(AsisError, match="21 MB is more than the 20 MB"):
+        session.open_truth_path("ana", "big_truth.json")
+    with pytest.raises(AsisError, match="must be given as a path"):
+        session.open_truth_path("ana", ["truth.json"])
