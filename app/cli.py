@@ -497,8 +497,7 @@ def _export(args: argparse.Namespace) -> int:
         from app.review import Review
         from app.store import ReviewStore
 
-        current = Review(ReviewStore(journal), current,
-                         document.walls).elements()
+        current = Review(ReviewStore(journal, read_only=True), current, document.walls).elements()
     statuses = ("confirmed", "proposed") if args.all else ("confirmed",)
     chosen = [d for d in current if d.status in statuses]
     library = load_library(library_folder)
@@ -605,7 +604,7 @@ def _review_export(args: argparse.Namespace) -> int:
 
     project = open_project(args.project)
     document = read_json_model(project.folder / "detections.json", DetectionsFile, "detections file")
-    review = Review(ReviewStore(project.folder / "review.sqlite"), document.detections,
+    review = Review(ReviewStore(project.folder / "review.sqlite", read_only=True), document.detections,
                     document.walls)
     reviewed = [d for d in review.elements() if d.status in ("confirmed", "rejected")]
     result = document.model_copy(update={"detections": reviewed})

@@ -438,3 +438,27 @@ def test_a_rebase_onto_new_walls_moves_and_adds_in_the_new_frames(tmp_path: Path
     assert review.get(added.element).center == pytest.approx((1.0, 5.0, 1.5))
     review.rebase([_proposal("d-9", 4.0)], [WALL], keep_decided=False)
     assert {d.id for d in review.proposals()} == {"d-9"}, "the proposals replace the old ones as they are"
+
+
+def test_review_export_reads_the_journal_without_creating_or_changing_it(tmp_path: Path) -> None:
+    import numpy as np
+
+    from app.cli import main
+    from pipeline.io.ply import write_ply
+    from pipeline.models import DetectionsFile
+    from pipeline.project import create_project
+
+    write_ply(tmp_path / "s.ply", np.random.default_rng(0).uniform(0, 1, (50, 3)).astype(np.float32))
+    project, _ = create_project(tmp_path / "p", [tmp_path / "s.ply"])
+    (project.folder / "detections.json").write_text(DetectionsFile(walls=[WALL], detections=[_proposal("d-1", 1.0)])
+                                                    .model_dump_json())
+    journal = project.folder / "review.sqlite"
+    assert main(["review", "export", str(project.folder), "--out", str(tmp_path / "none.json")]) == 0
+    assert not journal.exists(), "exporting must not create a journal"
+    store = ReviewStore(journal)
+    Review(store, [_proposal("d-1", 1.0)], [WALL]).confirm("ana", "d-1")
+    store.close()
+    before = {p.name: p.read_bytes() for p in project.folder.glob("review.sqlite*")}
+    assert main(["review", "export", str(project.folder), "--out", str(tmp_path / "one.json")]) == 0
+    assert main(["export", str(project.folder), "--ifc", str(tmp_path / "one.ifc")]) == 0
+    assert {p.name: p.read_bytes() for p in project.folder.glob("review.sqlite*")} == before
