@@ -50,12 +50,33 @@ def stored_records(path: Path, index: int) -> int | None:
         prototype = None if points is None else points.find(f"{_NAMESPACE}prototype")
         if points is None or prototype is None:
             raise ValueError("scan without points or prototype")
-        bits = [_bits(field) for field in prototype]
-        totals = _bytestream_bytes(pages, pages.logical(int(points.get("fileOffset", "-1"))), len(bits))
-    # a field of whole bytes has no padding; a bit-packed one may end in up to 7 bits of it
-    bounds = [(8 * size - (0 if width % 8 == 0 else 7)) // width
-              for size, width in zip(totals, bits, strict=True) if width]
+        layouts = [_layout(field) for field in prototype]
+        totals = _bytestream_bytes(pages, pages.logical(int(points.get("fileOffset", "-1"))), len(layouts))
+    bounds = [_least_records(8 * size, width, word)
+              for size, (width, word) in zip(totals, layouts, strict=True) if width]
     return max(bounds, default=None)
+
+
+def _least_records(bits: int, width: int, word: int) -> int:
+    """The fewest records of `width` bits whose stream, flushed in whole `word`s, can be `bits` long.
+
+    The last word holds at most `word - 1` bits of padding, so records × width ≥ bits − (word − 1).
+    """
+    return max(0, -(-(bits - (word - 1)) // width))
+
+
+def _layout(field: ElementTree.Element) -> tuple[int, int]:
+    """(bits per record, bits of the word the stream is flushed in) for a field; (0, 0) where unknown.
+
+    libE57's bit-pack encoder keeps integers in the smallest of 8/16/32/64-bit registers that holds the field
+    and writes whole registers at the end of the stream; floats are whole 32/64-bit values, never padded.
+    """
+    width = _bits(field)
+    if field.get("type") == "Float":
+        return width, width
+    if not 0 < width <= 64:  # a constant, a string, or a range no E57 integer has
+        return 0, 0
+    return width, next(word for word in (8, 16, 32, 64) if width <= word)
 
 
 def _bits(field: ElementTree.Element) -> int:
