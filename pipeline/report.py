@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import html
 import json
-from collections.abc import Sequence
+import re
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,17 +41,15 @@ def write_report(folder: Path, evaluation: Evaluation, detections: DetectionsFil
     Raises:
         WriteError: The report could not be written.
     """
-    names = []
+    names = [picture_name(index) for index in range(len(detections.walls))]
     with atomic.atomic_folder(folder) as work:
-        for wall in detections.walls:
+        for wall, name in zip(detections.walls, names, strict=True):
             image = _figure(wall, evaluation, (backgrounds or {}).get(wall["id"]), pixel_size_m)
-            atomic.write_bytes(work / f"{wall['id']}.png", encode_png(image))
-            names.append(f"{wall['id']}.png")
-        rows = _table(evaluation)
+            atomic.write_bytes(work / name, encode_png(image))
         summary = evaluation.summary()
         atomic.write_text(work / "metrics.json", json.dumps(summary, indent=1))
-        atomic.write_text(work / "report.md", _markdown(summary, rows, detections))
-        atomic.write_text(work / "report.html", _html(summary, rows, detections))
+        atomic.write_text(work / "report.md", _markdown(summary, _table(evaluation, markdown_text), detections))
+        atomic.write_text(work / "report.html", _html(summary, _table(evaluation, html_text), detections))
     return [folder / name for name in [*names, "metrics.json", "report.md", "report.html"]]
 
 
@@ -77,21 +76,52 @@ def encode_png(image: np.ndarray) -> bytes:
     return png.tobytes()
 
 
-def _table(evaluation: Evaluation) -> list[list[str]]:
-    """Table 1 of the paper: object, ρ_D, ρ_C, α, recognised, Δ1, Δ2."""
+def picture_name(index: int) -> str:
+    """The file name of the `index`-th wall's picture: by position, never by the (free-text) wall id."""
+    return f"wall-{index + 1:03d}.png"
+
+
+def html_text(text: object) -> str:
+    """User text (ids, types, names) made inert in HTML, attribute values included."""
+    return html.escape(str(text), quote=True)
+
+
+_MARKDOWN_SIGNIFICANT = re.compile(r"([\\`*{}\[\]()<>#!|&~]|(?<![0-9A-Za-z])_|_(?![0-9A-Za-z]))")
+"""Markup characters; an underscore inside a word (`socket_1gang`) is literal in CommonMark and stays bare."""
+_LINE_BREAKS = re.compile(r"[\x00-\x1f\x7f]+")
+
+
+def markdown_text(text: object) -> str:
+    """User text made literal in Markdown: one line, its markup characters (and raw HTML) backslash-escaped."""
+    return _MARKDOWN_SIGNIFICANT.sub(r"\\\1", _LINE_BREAKS.sub(" ", str(text)))
+
+
+def figures_html(walls: Sequence[dict]) -> str:
+    """One captioned picture per wall, the pictures named by `picture_name`."""
+    return "".join(f'<figure><img src="{picture_name(k)}" style="max-width:100%">'
+                   f"<figcaption>{html_text(w['id'])}</figcaption></figure>" for k, w in enumerate(walls))
+
+
+def figures_markdown(walls: Sequence[dict]) -> list[str]:
+    """One Markdown picture line per wall, the pictures named by `picture_name`."""
+    return [f"![{markdown_text(w['id'])}]({picture_name(k)})" for k, w in enumerate(walls)]
+
+
+def _table(evaluation: Evaluation, text: Callable[[object], str]) -> list[list[str]]:
+    """Table 1 of the paper: object, ρ_D, ρ_C, α, recognised, Δ1, Δ2; user text passed through `text`."""
     def fmt(value: float | None) -> str:
         return "–" if value is None else f"{value:.2f}"
 
     rows = []
     for pair in sorted(evaluation.pairs, key=lambda p: (p.truth.type, p.truth.id)):
         d = pair.detection
-        rows.append([f"{pair.truth.type} ({pair.truth.id})", fmt(d.rho_depth), fmt(d.rho_colour), fmt(d.alpha),
-                     "yes", f"{pair.d1_mm:.1f}", f"{pair.d2_mm:.1f}"])
+        rows.append([f"{text(pair.truth.type)} ({text(pair.truth.id)})", fmt(d.rho_depth), fmt(d.rho_colour),
+                     fmt(d.alpha), "yes", f"{pair.d1_mm:.1f}", f"{pair.d2_mm:.1f}"])
     for obj in sorted(evaluation.missed, key=lambda t: (t.type, t.id)):
-        rows.append([f"{obj.type} ({obj.id})", "–", "–", "–", "no", "–", "–"])
+        rows.append([f"{text(obj.type)} ({text(obj.id)})", "–", "–", "–", "no", "–", "–"])
     for d in sorted(evaluation.false, key=lambda x: (x.type, x.id)):
-        rows.append([f"{d.type} ({d.id}, false positive)", fmt(d.rho_depth), fmt(d.rho_colour), fmt(d.alpha),
-                     "wrong", "–", "–"])
+        rows.append([f"{text(d.type)} ({text(d.id)}, false positive)", fmt(d.rho_depth), fmt(d.rho_colour),
+                     fmt(d.alpha), "wrong", "–", "–"])
     return rows
 
 
@@ -106,23 +136,23 @@ def _markdown(summary: dict, rows: list[list[str]], detections: DetectionsFile) 
              f"{overall['median_error_mm']} mm.", "",
              "| type | TP | FP | FN | recall | precision | F1 |", "|---|---|---|---|---|---|---|"]
     for kind, c in summary["per_type"].items():
-        lines.append(f"| {kind} | {c['tp']} | {c['fp']} | {c['fn']} | {c['recall']:.2f} | {c['precision']:.2f} | "
-                     f"{c['f1']:.2f} |")
+        lines.append(f"| {markdown_text(kind)} | {c['tp']} | {c['fp']} | {c['fn']} | {c['recall']:.2f} | "
+                     f"{c['precision']:.2f} | {c['f1']:.2f} |")
     lines += ["", "| " + " | ".join(_HEADER) + " |", "|" + "---|" * len(_HEADER)]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     lines += ["", "Walls (green: true positive, red: false positive, blue: missed; cyan outline: depth only, "
               "magenta outline: colour only):", ""]
-    lines += [f"![{w['id']}]({w['id']}.png)" for w in detections.walls]
-    lines += [f"- warning: {w}" for w in summary["warnings"]]
+    lines += figures_markdown(detections.walls)
+    lines += [f"- warning: {markdown_text(w)}" for w in summary["warnings"]]
     return "\n".join(lines) + "\n"
 
 
 def _html(summary: dict, rows: list[list[str]], detections: DetectionsFile) -> str:
+    """The report as HTML; `rows` already escaped (`_table(..., html_text)`)."""
     overall = summary["overall"]
-    cells = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in rows)
-    header = "".join(f"<th>{html.escape(h)}</th>" for h in _HEADER)
-    figures = "".join(f'<figure><img src="{w["id"]}.png" style="max-width:100%"><figcaption>{w["id"]}'
-                      "</figcaption></figure>" for w in detections.walls)
+    cells = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in row) + "</tr>" for row in rows)
+    header = "".join(f"<th>{html_text(h)}</th>" for h in _HEADER)
+    figures = figures_html(detections.walls)
     return (f"<!doctype html><meta charset='utf-8'><title>asis evaluation</title><h1>asis evaluation</h1>"
             f"<p>Recall {overall['recall']:.3f}, precision {overall['precision']:.3f}, F1 {overall['f1']:.3f}; "
             f"median in-plane error {overall['median_error_mm']} mm.</p>"

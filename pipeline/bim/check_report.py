@@ -6,7 +6,7 @@ extra red.
 
 from __future__ import annotations
 
-import html
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +15,19 @@ from pipeline import atomic
 from pipeline.bim.check import CheckResult
 from pipeline.bim.design import Design
 from pipeline.models import DetectionsFile
-from pipeline.report import BLUE, GREEN, RED, Mark, encode_png, wall_picture
+from pipeline.report import (
+    BLUE,
+    GREEN,
+    RED,
+    Mark,
+    encode_png,
+    figures_html,
+    figures_markdown,
+    html_text,
+    markdown_text,
+    picture_name,
+    wall_picture,
+)
 
 ORANGE = (0, 140, 255)
 
@@ -38,24 +50,28 @@ def write_check_report(folder: Path, result: CheckResult, design: Design, detect
     """
     marks = _marks(result, design, detections)
     counts = {k: len(getattr(result, k)) for k in ("found", "displaced", "missing", "extra")}
-    lines = ["# Scan-vs-BIM check", "", f"Design: {design.schema}, {len(design.components)} components, "
+    lines = ["# Scan-vs-BIM check", "", f"Design: {markdown_text(design.schema)}, {len(design.components)} components, "
              f"{len(design.walls)} walls.", "", "| found | displaced | missing | extra |", "|---|---|---|---|",
              f"| {counts['found']} | {counts['displaced']} | {counts['missing']} | {counts['extra']} |", ""]
-    for key in ("displaced", "missing", "extra"):
-        for row in getattr(result, key):
-            lines.append(f"- {key}: {row['type']} " + ", ".join(f"{k} {v}" for k, v in row.items() if k != "type"))
-    lines += ["", *[f"- warning: {w}" for w in result.warnings + result.skipped], ""]
-    lines += [f"![{w['id']}]({w['id']}.png)" for w in detections.walls]
-    body = "".join(f"<li>{html.escape(line[2:])}</li>" for line in lines if line.startswith("- "))
-    figures = "".join(f'<figure><img src="{w["id"]}.png" style="max-width:100%"><figcaption>{w["id"]}'
-                      "</figcaption></figure>" for w in detections.walls)
+    lines += [f"- {item}" for item in _items(result, markdown_text)]
+    lines += ["", *figures_markdown(detections.walls)]
+    body = "".join(f"<li>{item}</li>" for item in _items(result, html_text))
     with atomic.atomic_folder(folder) as work:
-        for wall in detections.walls:
+        for index, wall in enumerate(detections.walls):
             picture = wall_picture(wall, marks, (backgrounds or {}).get(wall["id"]), pixel_size_m)
-            atomic.write_bytes(work / f"{wall['id']}.png", encode_png(picture))
+            atomic.write_bytes(work / picture_name(index), encode_png(picture))
         atomic.write_text(work / "check.md", "\n".join(lines) + "\n")
         atomic.write_text(work / "check.html", "<!doctype html><meta charset='utf-8'><title>Scan-vs-BIM</title>"
-                          f"<h1>Scan-vs-BIM check</h1><p>{counts}</p><ul>{body}</ul>{figures}\n")
+                          f"<h1>Scan-vs-BIM check</h1><p>{html_text(counts)}</p><ul>{body}</ul>"
+                          f"{figures_html(detections.walls)}\n")
+
+
+def _items(result: CheckResult, text: Callable[[object], str]) -> list[str]:
+    """The displaced, missing and extra rows and the warnings, one line each, user text through `text`."""
+    items = [f"{key}: {text(row['type'])} " + ", ".join(f"{text(k)} {text(v)}" for k, v in row.items()
+                                                         if k != "type")
+             for key in ("displaced", "missing", "extra") for row in getattr(result, key)]
+    return items + [f"warning: {text(w)}" for w in result.warnings + result.skipped]
 
 
 def _marks(result: CheckResult, design: Design, detections: DetectionsFile) -> list[Mark]:

@@ -93,7 +93,7 @@ def test_detect_on_scan_files_then_evaluate_with_report(small_example, tmp_path:
     assert metrics["overall"]["tp"] > 0 and "per_type" in metrics
     report = (tmp_path / "report" / "report.md").read_text()
     assert "| object | ρ_D | ρ_C | α | recognised | Δ1 (mm) | Δ2 (mm) |" in report
-    assert (tmp_path / "report" / "W1.png").is_file() and (tmp_path / "report" / "report.html").is_file()
+    assert (tmp_path / "report" / "wall-001.png").is_file() and (tmp_path / "report" / "report.html").is_file()
 
 
 def test_detect_with_a_malformed_library_is_one_line(small_example, tmp_path: Path,

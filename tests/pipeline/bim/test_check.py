@@ -136,7 +136,7 @@ def test_as_is_copy_moves_found_elements(tmp_path: Path) -> None:
                  str(tmp_path / "summary")]) == 0
     summary = (tmp_path / "summary" / "check.md").read_text()
     assert "| found | displaced | missing | extra |" in summary and "extra: socket_1gang" in summary
-    assert (tmp_path / "summary" / "W1.png").is_file() and (tmp_path / "summary" / "check.html").is_file()
+    assert (tmp_path / "summary" / "wall-001.png").is_file() and (tmp_path / "summary" / "check.html").is_file()
     assert json.loads((tmp_path / "r.json").read_text())["walls"]["W1"]["design_wall"] is not None
     before = read_design(design_path, load_library())
     after = read_design(tmp_path / "as-is.ifc", load_library())
