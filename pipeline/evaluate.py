@@ -19,6 +19,7 @@ from pipeline.models import (
     DetectionsFile,
     Length,
     Point,
+    UnitPoint,
     read_json_model,  # noqa: F401  (the CLI and the server import it from here)
 )
 
@@ -34,7 +35,7 @@ class TruthObject(BaseModel):
     type: str
     center: Point
     wall: str | None = None
-    normal: Point | None = None
+    normal: UnitPoint | None = None
     size: tuple[Length, Length, Length] | None = None
 
 

@@ -11,8 +11,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
+import numpy as np
 import pydantic_core
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -20,8 +22,10 @@ from pydantic import (
     PlainSerializer,
     TypeAdapter,
     ValidationError,
+    model_validator,
     with_config,
 )
+from pydantic_core import PydanticCustomError
 from typing_extensions import NotRequired, TypedDict
 
 from pipeline.errors import AsisError
@@ -35,7 +39,41 @@ Metres = Annotated[float, Field(allow_inf_nan=False, ge=-1e8, le=1e8)]
 """A coordinate in world metres: finite, within Earth-sized bounds (georeferenced frames reach ~10^7 m)."""
 Point = tuple[Metres, Metres, Metres]
 Length = Annotated[float, Field(allow_inf_nan=False, ge=0, le=1e4)]
-"""A non-negative extent in metres (a wall, a detection)."""
+"""A non-negative extent in metres (a detection, an object's size)."""
+WallLength = Annotated[float, Field(allow_inf_nan=False, gt=0, le=1e4)]
+"""A wall's width or height, metres: a wall of no extent divides by zero in every picture and export."""
+FRAME_TOLERANCE = 1e-3
+"""How far a wall frame's axes may be from unit length and from perpendicular (rounded JSON is fine)."""
+
+
+def unit_problem(vector: Sequence[float]) -> str | None:
+    """Why `vector` is not a unit vector within FRAME_TOLERANCE, or None."""
+    length = float(np.linalg.norm(np.asarray(vector, float)))
+    return None if abs(length - 1) <= FRAME_TOLERANCE else f"must be a unit vector (its length is {length:.4g})"
+
+
+def frame_problem(axes: dict[str, Sequence[float]]) -> str | None:
+    """Why the named axes (u, normal, v) are not unit and mutually perpendicular, or None."""
+    for name, vector in axes.items():
+        if (problem := unit_problem(vector)) is not None:
+            return f"{name} {problem}"
+    names = list(axes)
+    for k, first in enumerate(names):
+        for second in names[k + 1:]:
+            cosine = float(np.dot(np.asarray(axes[first], float), np.asarray(axes[second], float)))
+            if abs(cosine) > FRAME_TOLERANCE:
+                return f"{first} and {second} must be perpendicular (their dot product is {cosine:.4g})"
+    return None
+
+
+def _unit(vector: tuple[float, float, float]) -> tuple[float, float, float]:
+    if (problem := unit_problem(vector)) is not None:
+        raise PydanticCustomError("unit_vector", problem)
+    return vector
+
+
+UnitPoint = Annotated[Point, AfterValidator(_unit)]
+"""A direction (a normal): three finite numbers of length 1 within FRAME_TOLERANCE."""
 def _floats(values: Sequence[float]) -> list[float]:
     return [float(value) for value in values]
 
@@ -144,14 +182,21 @@ class WallRecord(BaseModel):
     v: Point = (0.0, 0.0, 1.0)
     normal: Point
     """Into the room: u × v = normal."""
-    width: Length
-    height: Length
+    width: WallLength
+    height: WallLength
     inliers: int = Field(default=0, ge=0)
     """Points of all scans on the plane."""
     rms_mm: float = Field(default=0.0, ge=0)
     """Residual of the plane fit."""
     openings: list[OpeningRecord] = Field(default_factory=list)
     warnings: list[str] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _orthonormal(self) -> WallRecord:
+        """A cached wall's frame is as sound as a detections file's (see `check_wall_frame`)."""
+        if (problem := frame_problem({"u": self.u, "normal": self.normal, "v": self.v})) is not None:
+            raise PydanticCustomError("wall_frame", problem)  # a cache's reader names the wall by its id
+        return self
 
     def contract(self) -> dict:
         """The wall as listed in a detections file (DESIGN.md §4.4)."""
@@ -262,13 +307,24 @@ class ContractWall(TypedDict):
     u: Vector
     v: NotRequired[Vector]
     normal: Vector
-    width: Length
-    height: Length
+    width: WallLength
+    height: WallLength
 
 
 _CONTRACT_WALL = TypeAdapter(ContractWall)
 
-WallDict = Annotated[dict[str, Any], BeforeValidator(_CONTRACT_WALL.validate_python)]
+
+def check_wall_frame(wall: dict[str, Any]) -> dict[str, Any]:
+    """A wall's u, normal (and v when given) unit and mutually perpendicular: a zero or skewed axis would give
+    NaN geometry in the USD export and failures in the IFC and BCF writers."""
+    axes = {name: wall[name] for name in ("u", "normal", "v") if name in wall}
+    if (problem := frame_problem(axes)) is not None:
+        raise PydanticCustomError("wall_frame", problem)  # `describe_document` names the wall by its id
+    return wall
+
+
+WallDict = Annotated[dict[str, Any], BeforeValidator(_CONTRACT_WALL.validate_python),
+                     AfterValidator(check_wall_frame)]
 """A wall record as it travels (a dict, see `WallFrame.from_wall` for its frame), checked as a `ContractWall`."""
 
 
@@ -349,8 +405,8 @@ def describe_document(error: ValidationError, raw: Any) -> str:
             if label is not None and depth > 0 and isinstance(location[depth - 1], str):
                 field = str(location[depth - 1])
                 head = ".".join(str(part) for part in location[: depth - 1] + [field.removesuffix("s")])
-                rest = ".".join(str(part) for part in location[depth + 1 :]) or "entry"
-                return f"{head} {label!r}: {rest}: {message}"
+                rest = ".".join(str(part) for part in location[depth + 1 :])
+                return f"{head} {label!r}: {rest + ': ' if rest else ''}{message}"
         elif isinstance(step, str) and isinstance(node, dict):
             node = node.get(step)
         else:

@@ -125,3 +125,59 @@ def test_a_valid_project_file_reads(tmp_path: Path) -> None:
     _project(tmp_path, PROJECT | {"ortho": {"pixel_size_m": 0.004}})
     record = open_project(tmp_path).record
     assert isinstance(record, ProjectFile) and record.ortho.pixel_size_m == 0.004
+
+
+@pytest.mark.parametrize(("change", "problem"), [
+    ({"width": 0}, "width: Input should be greater than 0"),
+    ({"height": 0}, "height: Input should be greater than 0"),
+    ({"u": [0, 0, 0]}, "u must be a unit vector (its length is 0)"),
+    ({"normal": [0, 2, 0]}, "normal must be a unit vector (its length is 2)"),
+    ({"v": [0, 0, 0.5]}, "v must be a unit vector (its length is 0.5)"),
+    ({"u": [0.0, 1.0, 0.0]}, "u and normal must be perpendicular (their dot product is 1)"),
+])
+def test_degenerate_walls_are_refused_naming_the_wall(tmp_path: Path, change: dict, problem: str) -> None:
+    document = _detections_document()
+    document["walls"][0] |= change
+    path = tmp_path / "detections.json"
+    path.write_text(json.dumps(document))
+    with pytest.raises(AsisError) as raised:
+        read_json_model(path, DetectionsFile, "detections file")
+    assert str(raised.value) == f"{path}: wall 'W1': {problem}"
+
+
+def test_rounded_axes_within_the_tolerance_are_accepted(tmp_path: Path) -> None:
+    document = _detections_document()
+    document["walls"][0] |= {"u": [-0.9999, 0.0004, 0.0], "normal": [0.0004, 1.0002, 0.0]}
+    path = tmp_path / "detections.json"
+    path.write_text(json.dumps(document))
+    assert read_json_model(path, DetectionsFile, "detections file").walls[0]["u"] == [-0.9999, 0.0004, 0.0]
+
+
+ZERO_U = "u must be a unit vector (its length is 0)"
+
+
+@pytest.mark.parametrize(("change", "option", "problem"), [
+    ({"width": 0}, "--bcf", "width: Input should be greater than 0"),
+    ({"u": [0, 0, 0]}, "--ifc", ZERO_U), ({"u": [0, 0, 0]}, "--usd", ZERO_U)])
+def test_export_of_a_degenerate_wall_is_one_line_and_writes_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], change: dict, option: str, problem: str) -> None:
+    from app.cli import main
+
+    document = _detections_document()
+    document["walls"][0] |= change
+    for detection in document["detections"]:
+        detection["status"] = "confirmed"
+    path = tmp_path / "detections.json"
+    path.write_text(json.dumps(document))
+    out = tmp_path / f"out{option.replace('--', '.')}"
+    assert main(["export", "--detections", str(path), option, str(out)]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [f"asis: {path}: wall 'W1': {problem}"]
+    assert not out.exists()
+
+
+def test_truth_normal_must_be_a_unit_vector(tmp_path: Path) -> None:
+    path = tmp_path / "truth.json"
+    path.write_text(json.dumps({"objects": [{"id": "a", "type": "socket", "center": [0, 0, 1], "normal": [0, 0, 0]}]}))
+    with pytest.raises(AsisError) as raised:
+        read_json_model(path, TruthFile, "truth file")
+    assert str(raised.value) == f"{path}: object 'a': normal: must be a unit vector (its length is 0)"
