@@ -105,11 +105,7 @@ def run_contained(
                 if not child.is_alive() and not receiving.poll(0):
                     raise NativeCrash(path, reader, _how_it_ended(child))
                 continue
-            try:
-                kind, value = receiving.recv()
-            except EOFError:
-                child.join()
-                raise NativeCrash(path, reader, _how_it_ended(child)) from None
+            kind, value = _receive(receiving, child, path, reader)
             if kind == "progress":
                 if progress is not None:
                     progress.update(*value)
@@ -127,6 +123,25 @@ def run_contained(
         if child.is_alive():
             child.kill()
         child.join()
+
+
+def _receive(receiving: Connection, child: multiprocessing.process.BaseProcess, path: Path,
+             reader: str) -> tuple[str, Any]:
+    """The child's next message; a message that cannot be read back is a `NativeCrash` with its cause.
+
+    The child's exception may pickle and still not unpickle (an `__init__` whose signature does not match its
+    `args`), and a large result may not fit in memory: neither may reach the caller as a raw traceback.
+    """
+    try:
+        kind, value = receiving.recv()
+    except EOFError:
+        child.join()
+        raise NativeCrash(path, reader, _how_it_ended(child)) from None
+    except MemoryError:
+        raise NativeCrash(path, reader, "not enough memory to take its answer") from None
+    except Exception as error:  # noqa: BLE001 - whatever unpickling the answer raised
+        raise NativeCrash(path, reader, f"its answer could not be read back: {type(error).__name__}") from None
+    return kind, value
 
 
 def _start_without_main(child: multiprocessing.process.BaseProcess) -> None:
@@ -150,6 +165,9 @@ def _start_without_main(child: multiprocessing.process.BaseProcess) -> None:
 
 
 def _child(channel: Connection, function: Callable[..., Any], args: tuple[Any, ...], relay: bool) -> None:
+    # Ctrl-C reaches the whole process group: the caller handles it (and kills this child), so here it must
+    # not end the call as a "crash" of the reader
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _silence_output()
     start_kb = _resident_kb()
     try:

@@ -120,3 +120,42 @@ def test_a_script_without_a_main_guard_is_not_run_again_in_the_child(tmp_path: P
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=False,
                           env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])})
     assert (done.returncode, done.stdout) == (0, "3\n"), done.stderr
+
+
+class _Unreadable(Exception):
+    """Pickles as `(cls, args)` but its `__init__` takes two arguments: unpickling it raises TypeError."""
+
+    def __init__(self, first: str, second: str) -> None:
+        super().__init__(f"{first} {second}")
+
+
+def _raise_unreadable() -> None:
+    raise _Unreadable("bad", "header")
+
+
+def _interrupted() -> str:
+    os.kill(os.getpid(), signal.SIGINT)  # as Ctrl-C in the terminal reaches the whole process group
+    time.sleep(0.1)
+    return "went on"
+
+
+def test_an_exception_that_does_not_unpickle_is_a_native_crash_with_its_cause():
+    with pytest.raises(NativeCrash) as caught:
+        run_contained(_raise_unreadable, path=Path("/scans/odd.e57"), reader="libE57")
+    assert str(caught.value) == ("odd.e57: libE57 crashed reading this file (its answer could not be read back: "
+                                 "TypeError): the file is corrupt")
+
+
+def test_no_memory_for_the_answer_is_a_native_crash(monkeypatch: pytest.MonkeyPatch):
+    import multiprocessing.connection
+
+    def no_memory(self: object) -> None:
+        raise MemoryError
+
+    monkeypatch.setattr(multiprocessing.connection.Connection, "recv", no_memory)
+    with pytest.raises(NativeCrash, match=r"big.ply: test crashed .*\(not enough memory to take its answer\)"):
+        run_contained(_points, 10, path=Path("big.ply"), reader="test")
+
+
+def test_ctrl_c_in_the_child_is_left_to_the_caller():
+    assert run_contained(_interrupted, path=Path("a.ply"), reader="test") == "went on"
