@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.errors import AsisError
+from pipeline.errors import AsisError, os_cause
 
 
 class WriteError(AsisError, OSError):
@@ -35,12 +35,6 @@ class WriteError(AsisError, OSError):
 
     def __reduce__(self) -> tuple[type[WriteError], tuple[Path, OSError]]:
         return type(self), (self.path, OSError(self.errno, self.strerror))
-
-
-def os_cause(error: OSError) -> str:
-    """The cause of an OS error in the words of `strerror`, lower case: "no space left on device"."""
-    text = os.strerror(error.errno) if error.errno else (error.strerror or str(error) or type(error).__name__)
-    return text[:1].lower() + text[1:]
 
 
 @contextmanager

@@ -21,8 +21,8 @@ import PIL.PngImagePlugin
 from pydantic import ValidationError
 
 from pipeline import atomic
-from pipeline.errors import AsisError
-from pipeline.models import LibraryEntry, LibraryFile, describe_document, read_json_model
+from pipeline.errors import AsisError, describe
+from pipeline.models import LibraryEntry, LibraryFile, read_json_model
 
 LIBRARY_FILE = "library.json"
 DEFAULT_LIBRARY = Path(__file__).resolve().parents[1] / "static" / "library"
@@ -290,7 +290,7 @@ def add_image(
         entry = LibraryEntry(name=name, ifc_class=ifc_class, predefined_type=predefined_type,
                              size_mm=(size_mm[0], size_mm[1], depth_mm), mm_per_px=mm_per_px, colour=colour_name)
     except ValidationError as error:
-        raise LibraryError(f"{name}: {describe_document(error, None)}") from None
+        raise LibraryError(f"{name}: {describe(error)}") from None
     width_px, height_px = round(size_mm[0] / mm_per_px), round(size_mm[1] / mm_per_px)
     if min(width_px, height_px) < 2 or width_px * height_px > MAX_IMAGE_PIXELS:
         raise LibraryError(f"{name}: {size_mm[0]:g} × {size_mm[1]:g} mm at {mm_per_px:g} mm/px is a "

@@ -7,7 +7,7 @@ either valid or one line `FILE: field.path: problem`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
@@ -28,7 +28,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 from typing_extensions import NotRequired, TypedDict
 
-from pipeline.errors import AsisError
+from pipeline.errors import AsisError, describe, os_cause
 
 PROJECT_SCHEMA_VERSION: Literal[1] = 1
 MAX_DOCUMENT_BYTES = 64 * 2**20
@@ -52,7 +52,7 @@ def unit_problem(vector: Sequence[float]) -> str | None:
     return None if abs(length - 1) <= FRAME_TOLERANCE else f"must be a unit vector (its length is {length:.4g})"
 
 
-def frame_problem(axes: dict[str, Sequence[float]]) -> str | None:
+def frame_problem(axes: Mapping[str, Sequence[float]]) -> str | None:
     """Why the named axes (u, normal, v) are not unit and mutually perpendicular, or None."""
     for name, vector in axes.items():
         if (problem := unit_problem(vector)) is not None:
@@ -317,9 +317,9 @@ _CONTRACT_WALL = TypeAdapter(ContractWall)
 def check_wall_frame(wall: dict[str, Any]) -> dict[str, Any]:
     """A wall's u, normal (and v when given) unit and mutually perpendicular: a zero or skewed axis would give
     NaN geometry in the USD export and failures in the IFC and BCF writers."""
-    axes = {name: wall[name] for name in ("u", "normal", "v") if name in wall}
+    axes: dict[str, Sequence[float]] = {name: wall[name] for name in ("u", "normal", "v") if name in wall}
     if (problem := frame_problem(axes)) is not None:
-        raise PydanticCustomError("wall_frame", problem)  # `describe_document` names the wall by its id
+        raise PydanticCustomError("wall_frame", problem)  # `describe` names the wall by its id
     return wall
 
 
@@ -340,8 +340,12 @@ class DetectionsFile(BaseModel):
 M = TypeVar("M", bound=BaseModel)
 
 
+Refusal = Callable[[str, str], AsisError]
+"""Builds the error for (file, problem); by default `error(f"{file}: {problem}")`."""
+
+
 def read_json_model(path: Path | str, model: type[M], what: str, *, error: type[AsisError] = AsisError,
-                    max_bytes: int = MAX_DOCUMENT_BYTES) -> M:
+                    max_bytes: int = MAX_DOCUMENT_BYTES, refuse: Refusal | None = None) -> M:
     """The JSON document at `path` validated as `model`: the one reader of every JSON file asis takes in.
 
     Args:
@@ -350,72 +354,47 @@ def read_json_model(path: Path | str, model: type[M], what: str, *, error: type[
         what: what the file is, for messages ("truth file").
         error: the `AsisError` subclass raised (ProjectError for a project file, LibraryError for a library).
         max_bytes: larger files are refused before being read.
+        refuse: builds the error from (file, problem) instead, for errors of another form (`ScanError`).
 
     Returns the validated record. Raises `error` with one line `FILE: field.path: problem` for a missing,
     unreadable, oversized, non-UTF-8, malformed, too deeply nested or invalid document.
     """
     path = Path(path)
+    fail = refuse or _refusal(error)
     if path.is_dir():
-        raise error(f"{path}: a folder, not a {what}")
+        raise fail(str(path), f"a folder, not a {what}")
     try:
         size = path.stat().st_size
         if size > max_bytes:
-            raise error(f"{path}: {size / 2**20:.0f} MB is more than the {max_bytes // 2**20} MB a {what} may have")
+            raise fail(str(path), f"{size / 2**20:.0f} MB is more than the {max_bytes // 2**20} MB a {what} may have")
         data = path.read_bytes()
     except FileNotFoundError:
-        raise error(f"{path}: no such {what}") from None
+        raise fail(str(path), f"no such {what}") from None
     except OSError as problem:
-        raise error(f"{path}: cannot read this {what} ({problem.strerror or problem})") from None
-    return parse_json_model(str(path), data, model, what, error=error)
+        raise fail(str(path), f"cannot read this {what} ({os_cause(problem)})") from None
+    return parse_json_model(str(path), data, model, what, refuse=fail)
 
 
 def parse_json_model(name: str, data: bytes, model: type[M], what: str, *,
-                     error: type[AsisError] = AsisError) -> M:
+                     error: type[AsisError] = AsisError, refuse: Refusal | None = None) -> M:
     """`data` (a file's bytes, e.g. an upload named `name`) validated as `model`; see `read_json_model`."""
+    fail = refuse or _refusal(error)
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as problem:
-        raise error(f"{name}: not a {what}: not UTF-8 text (byte 0x{data[problem.start]:02x} at offset "
-                    f"{problem.start})") from None
+        raise fail(name, f"not a {what}: not UTF-8 text (byte 0x{data[problem.start]:02x} at offset "
+                         f"{problem.start})") from None
     try:
         # pydantic's own parser: a depth limit instead of RecursionError, and 1e999 comes back as inf, which
         # the models refuse
         raw = pydantic_core.from_json(text)
     except ValueError as problem:
-        raise error(f"{name}: not valid JSON ({problem})") from None
+        raise fail(name, f"not valid JSON ({problem})") from None
     try:
         return model.model_validate(raw)
     except ValidationError as problem:
-        raise error(f"{name}: {describe_document(problem, raw)}") from None
+        raise fail(name, describe(problem, raw)) from None
 
 
-def describe_document(error: ValidationError, raw: Any) -> str:
-    """The first problem as `field.path: problem`; an item of a list that has a name or id is named by it
-    (`object 'exit_sign': size_mm: Field required`), as a user finds it in the file."""
-    first = error.errors(include_url=False)[0]
-    location = list(first["loc"])
-    message = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
-    if not location:
-        return f"not a valid document: {message}"
-    node = raw
-    for depth, step in enumerate(location):
-        if isinstance(step, int) and isinstance(node, list) and 0 <= step < len(node):
-            node = node[step]
-            label = _label(node)
-            if label is not None and depth > 0 and isinstance(location[depth - 1], str):
-                field = str(location[depth - 1])
-                head = ".".join(str(part) for part in location[: depth - 1] + [field.removesuffix("s")])
-                rest = ".".join(str(part) for part in location[depth + 1 :])
-                return f"{head} {label!r}: {rest + ': ' if rest else ''}{message}"
-        elif isinstance(step, str) and isinstance(node, dict):
-            node = node.get(step)
-        else:
-            break
-    return f"{'.'.join(str(part) for part in location)}: {message}"
-
-
-def _label(item: Any) -> str | None:
-    if not isinstance(item, dict):
-        return None
-    label = item.get("name", item.get("id"))
-    return label[:60] if isinstance(label, str) and label else None
+def _refusal(error: type[AsisError]) -> Refusal:
+    return lambda name, problem: error(f"{name}: {problem}")

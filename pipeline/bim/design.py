@@ -28,7 +28,7 @@ import numpy as np
 
 from pipeline.bim.ifc import ifc_class_for
 from pipeline.contained import preload, run_contained
-from pipeline.errors import AsisError
+from pipeline.errors import AsisError, first_line, os_cause, printable
 from pipeline.library import Library
 from pipeline.progress import Progress
 
@@ -106,7 +106,7 @@ def _read_design(path: Path, library: Library, *, progress: Progress | None = No
         raise
     except Exception as error:  # IfcOpenShell's readers raise what the C++ and util code meet on bad input
         raise AsisError(f"{path.name}: not a readable IFC file ({type(error).__name__}: "
-                        f"{_first_line(error)})") from None
+                        f"{first_line(error)})") from None
 
 
 def _design_of(path: Path, model: ifcopenshell.file, library: Library) -> Design:
@@ -150,7 +150,7 @@ def open_model(path: Path) -> ifcopenshell.file:
         model = ifcopenshell.open(str(path))
     except Exception as error:  # ifcopenshell raises several error types for unreadable files
         logged = _logged_errors(ifcopenshell.get_log())
-        reason = logged[0] if logged else _first_line(error)
+        reason = logged[0] if logged else first_line(error)
         raise AsisError(f"{path.name}: not a readable IFC file ({reason[:160]})") from None
     if model.schema_identifier.split("_")[0] not in ("IFC2X3", "IFC4", "IFC4X3"):
         raise AsisError(f"{path.name}: unsupported IFC schema {model.schema_identifier}")
@@ -180,7 +180,7 @@ def _check_file(path: Path) -> None:
             stream.seek(max(0, path.stat().st_size - 256))
             end = stream.read()
     except OSError as error:
-        raise AsisError(f"{path.name}: cannot read this IFC file ({error.strerror or error})") from None
+        raise AsisError(f"{path.name}: cannot read this IFC file ({os_cause(error)})") from None
     if not start.lstrip(b"\xef\xbb\xbf \t\r\n").startswith(b"ISO-10303-21;"):
         raise AsisError(f"{path.name}: not a readable IFC file (no ISO-10303-21 header at its start)")
     if b"END-ISO-10303-21;" not in end:
@@ -276,17 +276,8 @@ def _class_of(model: ifcopenshell.file, key: int) -> str:
 
 def _logged_errors(log: str) -> list[str]:
     """IfcOpenShell's logged errors without their level and time stamp (`[error] [2026-…] text`)."""
-    return [_printable(re.sub(r"^(\[[^\]]*\] )+", "", line)) for line in log.splitlines()
+    return [printable(re.sub(r"^(\[[^\]]*\] )+", "", line)) for line in log.splitlines()
             if line.startswith("[error]")]
-
-
-def _first_line(error: BaseException) -> str:
-    return _printable((str(error).strip().splitlines() or [type(error).__name__])[0])
-
-
-def _printable(text: str) -> str:
-    """The parser quotes the file's bytes: control characters are escaped so the message stays one line."""
-    return "".join(c if c.isprintable() else f"\\x{ord(c):02x}" for c in text)
 
 
 def _of_classes(model: ifcopenshell.file, classes: tuple[str, ...]) -> list:

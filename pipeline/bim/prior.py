@@ -12,13 +12,13 @@ import re
 import shutil
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from pipeline import atomic
 from pipeline.bim.design import Design
-from pipeline.library import LIBRARY_FILE, Library, load_library
+from pipeline.library import LIBRARY_FILE, Library, check_object_name, load_library
 from pipeline.models import LibraryEntry, LibraryFile
+from pipeline.report import encode_png
 
 _MM_PER_PX = 5.0
 
@@ -39,6 +39,8 @@ def library_from_design(design: Design, base: Library, folder: Path) -> list[Lib
     for element in design.components:
         if element.type not in known and element.size is not None:
             groups.setdefault(element.type, []).append(element)
+    # checked before anything is written: a type that gives no object name leaves the folder as it was
+    names = {kind: check_object_name(re.sub(r"[^a-z0-9]+", "_", kind.lower()).strip("_")[:64]) for kind in groups}
     folder.mkdir(parents=True, exist_ok=True)
     if folder.resolve() != base.folder.resolve():
         for entry in base.entries:
@@ -49,15 +51,14 @@ def library_from_design(design: Design, base: Library, folder: Path) -> list[Lib
     for kind, elements in sorted(groups.items()):
         sizes = np.array([sorted(e.size[:2], reverse=True) + [e.size[2]] for e in elements])
         along, across, tall = np.median(sizes, axis=0) * 1000
-        name = re.sub(r"[^a-z0-9]+", "_", kind.lower()).strip("_")[:64]  # as `check_object_name` allows
+        name = names[kind]
         colours = [e.colour for e in elements if e.colour is not None]
         colour_file = None
         if colours:
             colour_file = f"{name}_colour.png"
             swatch = np.full((max(2, round(tall / _MM_PER_PX)), max(2, round(along / _MM_PER_PX)), 3),
                              np.median(colours, axis=0)[::-1], np.uint8)
-            ok, png = cv2.imencode(".png", swatch)
-            atomic.write_bytes(folder / colour_file, png.tobytes())
+            atomic.write_bytes(folder / colour_file, encode_png(swatch))
         first = elements[0]
         added.append(LibraryEntry(name=name, ifc_class=first.ifc_class,
                                   predefined_type=first.predefined_type or "NOTDEFINED",

@@ -5,14 +5,15 @@ from __future__ import annotations
 import os
 import stat
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.contained import NativeCrash
-from pipeline.errors import ScanError
+from pipeline.errors import ScanError, ScratchError, os_cause
 from pipeline.io.cloud import ReadContext, Scan, ScanSource, WorldOffset, build_scan
 from pipeline.io.e57 import open_e57
 from pipeline.io.las import open_las
@@ -55,17 +56,22 @@ def read_scans(
     offset: np.ndarray | None = None,
     skip_bad: bool = False,
     progress: Progress | None = None,
+    scratch: Path | None = None,
 ) -> ScanSet:
     """Read every scan of `paths`, registered by the file's own pose and any `poses.json` beside it.
 
     With `skip_bad`, a file that cannot be read is listed in `skipped` instead of stopping the others.
+    E57, LAZ and PCD points pass through a spill file (~27 bytes per point, removed once read) in a folder
+    made in `scratch`, by default the system temporary folder (TMPDIR): where /tmp is a tmpfs that spill costs
+    RAM, and TMPDIR or `scratch` moves it to a disk. A scratch folder that cannot be made or filled raises
+    `ScratchError`, never skipped as a bad scan.
     """
     world_offset = WorldOffset(None if offset is None else np.asarray(offset, np.float64))
     scans: list[Scan] = []
     skipped: list[ScanError] = []
     for path in map(Path, paths):
         try:
-            scans.extend(_read_file(path, world_offset, progress))
+            scans.extend(_read_file(path, world_offset, progress, scratch))
         except ScanError as error:
             if not skip_bad:
                 raise
@@ -78,7 +84,7 @@ def read_scans(
     return ScanSet(scans=scans, offset=world_offset.value, skipped=skipped)
 
 
-def _read_file(path: Path, offset: WorldOffset, progress: Progress | None) -> list[Scan]:
+def _read_file(path: Path, offset: WorldOffset, progress: Progress | None, scratch: Path | None) -> list[Scan]:
     opener = _OPENERS.get(path.suffix.lower())
     if opener is None:
         raise ScanError(path, f"unknown scan format {path.suffix!r}; supported: {', '.join(SUPPORTED_SUFFIXES)}")
@@ -86,16 +92,32 @@ def _read_file(path: Path, offset: WorldOffset, progress: Progress | None) -> li
     registration = read_poses(path.parent).get(path.name)
     pose = None if registration is None else registration.matrix()
     origin = None if registration is None else registration.origin_array()
-    try:
-        with tempfile.TemporaryDirectory(prefix="asis-read-") as scratch:
-            sources = opener(path, ReadContext(Path(scratch), progress))
+    with _scratch_folder(scratch) as folder:
+        try:
+            sources = opener(path, ReadContext(folder, progress))
             return [build_scan(source, offset, pose, origin, progress) for source in sources]
-    except NativeCrash as crash:  # a scan error like any other, so --skip-bad goes on with the other files
-        raise ScanError(path, f"{crash.reader} crashed reading this file ({crash.how}): the file is corrupt") from None
-    except MemoryError:
-        raise ScanError(path, "not enough memory to read this file") from None
-    except OSError as error:  # the file changed under us, or a library's own open failed
-        raise ScanError(path, f"cannot read this file: {error.strerror or error}") from None
+        except NativeCrash as crash:  # a scan error like any other, so --skip-bad goes on with the other files
+            raise ScanError(path, f"{crash.reader} crashed reading this file ({crash.how}): the file is corrupt"
+                            ) from None
+        except MemoryError:
+            raise ScanError(path, "not enough memory to read this file") from None
+        except OSError as error:  # the file changed under us, or a library's own open failed
+            raise ScanError(path, f"cannot read this file: {os_cause(error)}") from None
+
+
+@contextmanager
+def _scratch_folder(scratch: Path | None) -> Iterator[Path]:
+    """A fresh folder in `scratch` (default: the system temporary folder) for one file's spill, then removed."""
+    parent = scratch
+    try:
+        parent = Path(scratch) if scratch is not None else Path(tempfile.gettempdir())  # no usable one: OSError
+        made = tempfile.TemporaryDirectory(prefix="asis-read-", dir=parent, ignore_cleanup_errors=True)
+    except OSError as error:
+        hint = "" if scratch is not None else "; set TMPDIR to a folder with room"
+        raise ScratchError(parent or "TMPDIR", f"cannot make a folder for reading scans ({os_cause(error)}){hint}"
+                           ) from None
+    with made as folder:
+        yield Path(folder)
 
 
 def _check_readable(path: Path) -> None:
@@ -110,6 +132,6 @@ def _check_readable(path: Path) -> None:
     except FileNotFoundError:
         raise ScanError(path, "no such file") from None
     except OSError as error:
-        raise ScanError(path, f"cannot read this file: {error.strerror or error}") from None
+        raise ScanError(path, f"cannot read this file: {os_cause(error)}") from None
     if status.st_size == 0:
         raise ScanError(path, "empty file")

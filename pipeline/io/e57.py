@@ -21,7 +21,7 @@ import numpy as np
 import pye57
 
 from pipeline import contained
-from pipeline.errors import ScanError
+from pipeline.errors import ScanError, first_line
 from pipeline.io.cloud import CHUNK_POINTS, Chunk, ReadContext, ScanSource, colour_to_uint8
 from pipeline.io.e57_sections import stored_records
 from pipeline.io.spill import Spill, Spilled, spilled_chunks
@@ -30,7 +30,6 @@ from pipeline.progress import Progress
 _COLOURS = ("colorRed", "colorGreen", "colorBlue")
 _CARTESIAN = ("cartesianX", "cartesianY", "cartesianZ")
 _SPHERICAL = ("sphericalRange", "sphericalAzimuth", "sphericalElevation")
-
 
 
 @dataclass(frozen=True)
@@ -66,7 +65,7 @@ def _read_file(path: Path, scratch: Path, *, progress: Progress | None = None) -
         e57 = pye57.E57(os.fsencode(path))  # bytes: a name that is not UTF-8 still opens
         count = e57.scan_count
     except Exception as error:  # libe57 raises its own exception types, not exported for matching
-        raise ScanError(path, f"not a readable E57 file: {_first_line(error)}") from None
+        raise ScanError(path, f"not a readable E57 file: {first_line(error)}") from None
     if count == 0:
         raise ScanError(path, "E57 file holds no scans")
     with e57:
@@ -86,7 +85,7 @@ def _read_scan(path: Path, e57: pye57.E57, index: int, count: int, scratch: Path
             pose[:3, :3] = header.rotation_matrix
             pose[:3, 3] = header.translation
     except Exception as error:  # a scan node missing what the standard requires
-        raise ScanError(path, f"scan {index} has a corrupt header: {_first_line(error)}") from None
+        raise ScanError(path, f"scan {index} has a corrupt header: {first_line(error)}") from None
     coordinates = _CARTESIAN if set(_CARTESIAN) <= fields else _SPHERICAL if set(_SPHERICAL) <= fields else None
     if coordinates is None:
         raise ScanError(path, f"scan {index} has neither cartesian nor spherical coordinates")
@@ -122,7 +121,7 @@ def _stream(path: Path, e57: pye57.E57, header: pye57.ScanHeader, index: int, na
         data, buffers = e57.make_buffers(names, max(1, min(CHUNK_POINTS, declared)))
         reader = header.points.reader(buffers)
     except Exception as error:  # libe57 refuses a prototype it cannot read into these buffers
-        raise ScanError(path, f"scan {index} cannot be read: {_first_line(error)}") from None
+        raise ScanError(path, f"scan {index} cannot be read: {first_line(error)}") from None
     try:
         while read < declared and (rows := reader.read()) > 0:
             spill.append(_chunk({name: column[:rows] for name, column in data.items()}, scale))
@@ -131,7 +130,7 @@ def _stream(path: Path, e57: pye57.E57, header: pye57.ScanHeader, index: int, na
                 progress.update(f"decoding {path.name}", read / declared)
     except Exception as error:  # truncated or corrupt compressed vectors surface as libe57 errors
         raise ScanError(path, f"scan {index} breaks after {read:,} of {declared:,} points: "
-                              f"{_first_line(error)}") from None
+                              f"{first_line(error)}") from None
     finally:
         reader.close()
     return read
@@ -162,10 +161,6 @@ def _colour_scale(e57: pye57.E57, index: int) -> float:
         return float(limits["colorRedMaximum"].value()) or 255.0
     except Exception:  # colorLimits is optional in the standard; 8-bit is the common case
         return 255.0
-
-
-def _first_line(error: Exception) -> str:
-    return (str(error).strip().splitlines() or [type(error).__name__])[0]
 
 
 def write_e57(path: Path, scans: list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]) -> None:

@@ -25,7 +25,7 @@ import laspy
 import numpy as np
 
 from pipeline import contained
-from pipeline.errors import ScanError
+from pipeline.errors import ScanError, first_line
 from pipeline.io.cloud import CHUNK_POINTS, Chunk, ReadContext, ScanSource, Truncated, colour_to_uint8
 from pipeline.io.spill import Spill, Spilled, spilled_chunks
 from pipeline.progress import Progress
@@ -36,7 +36,6 @@ _HEADER_BYTES = {0: 227, 1: 227, 2: 227, 3: 235, 4: 375}
 """Fixed header size of LAS 1.0–1.4."""
 _VLR_HEADER_BYTES = 54
 _EVLR_HEADER_BYTES = 60
-
 
 
 @dataclass(frozen=True)
@@ -136,7 +135,7 @@ def _open(path: Path) -> laspy.LasReader:
     try:
         return laspy.open(path)
     except Exception as error:  # laspy's header parsing raises struct, value or its own errors on corrupt files
-        raise ScanError(path, f"not a readable LAS/LAZ file: {_first_line(error)}") from None
+        raise ScanError(path, f"not a readable LAS/LAZ file: {first_line(error)}") from None
 
 
 def _decompress(path: Path, declared: int, scratch: Path, *, progress: Progress | None = None) -> Spilled:
@@ -260,5 +259,3 @@ def _chunks(reader: laspy.LasReader, has_colour: bool,
         raise Truncated(read)
 
 
-def _first_line(error: Exception) -> str:
-    return (str(error).strip().splitlines() or [type(error).__name__])[0][:200]

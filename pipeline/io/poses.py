@@ -6,13 +6,13 @@ coordinates to the world frame, `origin` is the scanner position in the world fr
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, field_validator
 
-from pipeline.errors import ScanError, describe
+from pipeline.errors import ScanError
+from pipeline.models import read_json_model
 
 POSES_FILE = "poses.json"
 
@@ -66,15 +66,4 @@ def read_poses(folder: Path) -> dict[str, ScanPose]:
     path = folder / POSES_FILE
     if not path.is_file():
         return {}
-    try:
-        return PosesFile.model_validate(json.loads(path.read_text(encoding="utf-8"))).scans
-    except json.JSONDecodeError as error:
-        raise ScanError(path, f"not valid JSON: {error}") from None
-    except UnicodeDecodeError:
-        raise ScanError(path, "not valid JSON: not UTF-8 text") from None
-    except RecursionError:
-        raise ScanError(path, "not valid JSON: nested too deeply") from None
-    except ValidationError as error:
-        raise ScanError(path, describe(error)) from None
-    except OSError as error:
-        raise ScanError(path, f"cannot read this file: {error.strerror or error}") from None
+    return read_json_model(path, PosesFile, "poses file", refuse=ScanError).scans

@@ -15,6 +15,7 @@ from types import TracebackType
 
 import numpy as np
 
+from pipeline.errors import ScratchError, os_cause
 from pipeline.io.cloud import CHUNK_POINTS, Chunk
 
 _COLOURS = ("red", "green", "blue")
@@ -38,7 +39,10 @@ class Spill:
 
     def __init__(self, file: Path) -> None:
         self._file = file
-        self._stream = open(file, "wb")  # noqa: SIM115 - closed by close() or __exit__
+        try:
+            self._stream = open(file, "wb")  # noqa: SIM115 - closed by close() or __exit__
+        except OSError as error:
+            raise ScratchError(file.parent, f"cannot create {file.name}: {os_cause(error)}") from None
         self._dtype: np.dtype | None = None
         self._count = 0
 
@@ -55,7 +59,7 @@ class Spill:
         try:
             records.tofile(self._stream)
         except OSError as error:  # a full temporary disk is not the scan's fault: say where it happened
-            raise OSError(error.errno, f"no room for its points in {self._file.parent} ({error.strerror})") from None
+            raise ScratchError(self._file.parent, f"no room for the points ({os_cause(error)})") from None
         self._count += len(records)
 
     @property

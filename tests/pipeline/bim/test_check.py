@@ -174,3 +174,16 @@ def test_retrieval_needs_size_and_colour_to_agree(tmp_path: Path) -> None:
     styled = replace(design, components=[replace(element, colour=(240, 240, 235))])
     assert len(check(styled, same, colours={designed[0].id: (235, 236, 230)}).found) == 1
     assert check(styled, same, colours={designed[0].id: (200, 30, 30)}).missing
+
+
+def test_a_design_type_that_gives_no_object_name_is_refused_before_writing(tmp_path: Path) -> None:
+    """The name rule is `check_object_name`'s: a type slugged to '3d_panel' (a digit first) is one line, and
+    the prior's folder is not created (before, the library was written and then failed to load)."""
+    from pipeline.bim.design import Design, DesignElement
+    from pipeline.bim.prior import library_from_design
+
+    element = DesignElement("g", "IfcBuildingElementProxy", None, "panel", np.zeros(3), np.array([0.1, 0.02, 0.1]),
+                            "3D PANEL")
+    with pytest.raises(AsisError, match="'3d_panel': an object name is a letter then"):
+        library_from_design(Design("IFC4", [element], []), load_library(), tmp_path / "prior")
+    assert not (tmp_path / "prior").exists()

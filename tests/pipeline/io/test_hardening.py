@@ -18,7 +18,7 @@ import open3d as o3d
 import pytest
 
 from pipeline import contained
-from pipeline.errors import ScanError
+from pipeline.errors import ScanError, ScratchError
 from pipeline.io import read_scans
 from pipeline.io.e57 import write_e57
 from pipeline.io.ply import write_ply
@@ -232,7 +232,7 @@ def test_unreadable_file_is_one_line(tmp_path: Path) -> None:
 
     ended = mutate.run_isolated(as_nobody)
     assert (ended.kind, ended.value) == ("raised", "ScanError"), ended
-    assert ended.message == "secret.ply: cannot read this file: Permission denied"
+    assert ended.message == "secret.ply: cannot read this file: permission denied"
 
 
 def test_a_folder_named_like_a_scan_is_one_line(tmp_path: Path) -> None:
@@ -272,8 +272,8 @@ def test_las_version_9_is_one_line(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("content", "expected"), [
-    (b"\xff\xfe{}", "not valid JSON: not UTF-8 text"),
-    (b"[" * 100_000, "not valid JSON: nested too deeply"),
+    (b"\xff\xfe{}", "not a poses file: not UTF-8 text"),
+    (b"[" * 100_000, "not valid JSON (recursion limit exceeded"),
     (json.dumps({"scans": {"a.ply": {"pose": [[1, 0, 0, 0], [0, 1, 0]]}}}).encode(), "pose must be 4×4"),
 ])
 def test_malformed_poses_json_is_one_line(tmp_path: Path, content: bytes, expected: str) -> None:
@@ -283,6 +283,16 @@ def test_malformed_poses_json_is_one_line(tmp_path: Path, content: bytes, expect
         read_scans([tmp_path / "a.ply"])
     assert str(caught.value).startswith("poses.json: ") and expected in str(caught.value)
     assert "\n" not in str(caught.value)
+
+
+def test_an_oversized_poses_json_is_refused_before_it_is_read(tmp_path: Path) -> None:
+    """poses.json goes through the one JSON reader (`read_json_model`) and its size cap."""
+    write_ply(tmp_path / "a.ply", _xyz(10))
+    with open(tmp_path / "poses.json", "wb") as stream:
+        stream.truncate(65 * 2**20)  # sparse: nothing to write, nothing read
+    with pytest.raises(ScanError) as caught:
+        read_scans([tmp_path / "a.ply"])
+    assert str(caught.value) == "poses.json: 65 MB is more than the 64 MB a poses file may have"
 
 
 def test_a_full_scratch_disk_is_named_as_such(tmp_path: Path) -> None:
@@ -301,5 +311,27 @@ def test_a_full_scratch_disk_is_named_as_such(tmp_path: Path) -> None:
             spill.append(Chunk(column, column, column))
 
     ended = mutate.run_isolated(spill_too_much)
-    assert (ended.kind, ended.value) == ("raised", "OSError"), ended
-    assert f"no room for its points in {tmp_path}" in ended.message
+    assert (ended.kind, ended.value) == ("raised", "ScratchError"), ended
+    assert ended.message.startswith(f"scratch folder {tmp_path}: no room for the points (")
+
+
+@pytest.mark.parametrize("skip_bad", [False, True])
+def test_a_scratch_folder_that_cannot_be_made_stops_the_read(tmp_path: Path, skip_bad: bool) -> None:
+    """Not a bad scan: with --skip-bad it would have skipped every file as 'cannot read this file'."""
+    write_ply(tmp_path / "a.ply", _xyz(10))
+    not_a_folder = tmp_path / "scratch"
+    not_a_folder.write_text("a file")
+    with pytest.raises(ScratchError) as caught:
+        read_scans([tmp_path / "a.ply"], skip_bad=skip_bad, scratch=not_a_folder)
+    assert str(caught.value) == (f"scratch folder {not_a_folder}: cannot make a folder for reading scans "
+                                 "(not a directory)")
+
+
+def test_the_default_scratch_is_the_system_temporary_folder(tmp_path: Path,
+                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    write_ply(tmp_path / "a.ply", _xyz(10))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "missing"))  # as TMPDIR=…/missing would
+    with pytest.raises(ScratchError, match=r"missing: cannot make a folder .*; set TMPDIR to a folder with room"):
+        read_scans([tmp_path / "a.ply"], skip_bad=True)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    assert _count(tmp_path / "a.ply") == 10
