@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+import numpy.typing as npt
 
 Z_UP = np.array([0.0, 0.0, 1.0])
 
@@ -78,8 +79,7 @@ class WallFrame:
         """The same frame with its origin moved by `shift` (3,), e.g. world → project-local: `-offset`."""
         return WallFrame(self.origin + np.asarray(shift, float), self.u, self.v, self.normal)
 
-    def to_world(self, s: np.ndarray | float, t: np.ndarray | float, depth: np.ndarray | float = 0.0
-                 ) -> np.ndarray:
+    def to_world(self, s: npt.ArrayLike, t: npt.ArrayLike, depth: npt.ArrayLike = 0.0) -> np.ndarray:
         """Points at wall coordinates `s`, `t`, `depth` (metres; any shapes that broadcast together).
 
         Returns:
@@ -88,30 +88,30 @@ class WallFrame:
         s, t, depth = np.broadcast_arrays(np.asarray(s, float), np.asarray(t, float), np.asarray(depth, float))
         return self.origin + s[..., None] * self.u + t[..., None] * self.v + depth[..., None] * self.normal
 
-    def to_wall(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def to_wall(self, points: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Wall coordinates of `points` (..., 3): `s` along, `t` up, `depth` toward the room, each (...,).
 
         Float32 points are computed in float32 (clouds of millions of points), anything else in float64.
         """
-        points = np.asarray(points)
-        dtype = np.result_type(points.dtype, np.float32)
-        relative = points - self.origin.astype(dtype)
+        array = np.asarray(points)
+        dtype = np.result_type(array.dtype, np.float32)
+        relative = array - self.origin.astype(dtype)
         s, t, depth = (relative @ axis.astype(dtype) for axis in (self.u, self.v, self.normal))
         return s, t, depth
 
-    def depth_of(self, points: np.ndarray) -> np.ndarray:
+    def depth_of(self, points: npt.ArrayLike) -> np.ndarray:
         """Signed distance (...,) of `points` (..., 3) from the wall plane, + toward the room.
 
         Same as `to_wall(points)[2]` without a (..., 3) temporary: for whole clouds.
         """
-        points = np.asarray(points)
-        dtype = np.result_type(points.dtype, np.float32)
-        return points @ self.normal.astype(dtype) - dtype.type(self.normal @ self.origin)
+        array = np.asarray(points)
+        dtype = np.result_type(array.dtype, np.float32)
+        return array @ self.normal.astype(dtype) - dtype.type(self.normal @ self.origin)
 
-    def to_wall_offset(self, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def to_wall_offset(self, offset: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A displacement `offset` (..., 3) in wall axes: `(ds, dt, ddepth)`, each (...,), metres."""
-        offset = np.asarray(offset, float)
-        return offset @ self.u, offset @ self.v, offset @ self.normal
+        array = np.asarray(offset, float)
+        return array @ self.u, array @ self.v, array @ self.normal
 
 
 def in_plane(offset: np.ndarray, wall: Mapping[str, Any] | None) -> np.ndarray:

@@ -153,8 +153,7 @@ def _name(identifier: str) -> str:
 
 def _wall(stage: Usd.Stage, wall: dict, texture: np.ndarray | None, folder: Path) -> None:
     width, height = wall["width"], wall["height"]
-    along, up = np.array([0.0, width, width, 0.0]), np.array([0.0, 0.0, height, height])
-    corners = WallFrame.from_wall(wall).to_world(along, up)
+    corners = WallFrame.from_wall(wall).to_world([0.0, width, width, 0.0], [0.0, 0.0, height, height])
     mesh = UsdGeom.Mesh.Define(stage, f"/World/Walls/{_name(wall['id'])}")
     mesh.CreatePointsAttr([Gf.Vec3f(*map(float, c)) for c in corners])
     mesh.CreateFaceVertexCountsAttr([4])
