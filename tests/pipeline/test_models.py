@@ -21,6 +21,19 @@ def _detections_document() -> dict:
     return json.loads(DetectionsFile(walls=WALLS, detections=_detections()).model_dump_json())
 
 
+def _written(tmp_path: Path, document: dict) -> Path:
+    path = tmp_path / "detections.json"
+    path.write_text(json.dumps(document))
+    return path
+
+
+def _refusal(path: Path) -> str:
+    """The one-line message reading the detections file at `path` gives."""
+    with pytest.raises(AsisError) as raised:
+        read_json_model(path, DetectionsFile, "detections file")
+    return str(raised.value)
+
+
 def _project(tmp_path: Path, document: object) -> Path:
     (tmp_path / "project.json").write_text(json.dumps(document))
     return tmp_path
@@ -69,21 +82,15 @@ def test_every_parameter_has_a_range() -> None:
 def test_a_wall_without_id_is_refused_naming_it(tmp_path: Path) -> None:
     document = _detections_document()
     del document["walls"][1]["id"]
-    path = tmp_path / "detections.json"
-    path.write_text(json.dumps(document))
-    with pytest.raises(AsisError) as raised:
-        read_json_model(path, DetectionsFile, "detections file")
-    assert str(raised.value) == f"{path}: walls.1.id: Field required"
+    path = _written(tmp_path, document)
+    assert _refusal(path) == f"{path}: walls.1.id: Field required"
 
 
 def test_a_detection_is_named_by_its_id(tmp_path: Path) -> None:
     document = _detections_document()
     document["detections"][2]["center"] = [1.0, 2.0]
-    path = tmp_path / "detections.json"
-    path.write_text(json.dumps(document))
-    with pytest.raises(AsisError) as raised:
-        read_json_model(path, DetectionsFile, "detections file")
-    assert str(raised.value) == f"{path}: detection 'd-2': center.2: Field required"
+    path = _written(tmp_path, document)
+    assert _refusal(path) == f"{path}: detection 'd-2': center.2: Field required"
 
 
 def test_walls_stay_the_dicts_of_the_contract(tmp_path: Path) -> None:
@@ -138,18 +145,14 @@ def test_a_valid_project_file_reads(tmp_path: Path) -> None:
 def test_degenerate_walls_are_refused_naming_the_wall(tmp_path: Path, change: dict, problem: str) -> None:
     document = _detections_document()
     document["walls"][0] |= change
-    path = tmp_path / "detections.json"
-    path.write_text(json.dumps(document))
-    with pytest.raises(AsisError) as raised:
-        read_json_model(path, DetectionsFile, "detections file")
-    assert str(raised.value) == f"{path}: wall 'W1': {problem}"
+    path = _written(tmp_path, document)
+    assert _refusal(path) == f"{path}: wall 'W1': {problem}"
 
 
 def test_rounded_axes_within_the_tolerance_are_accepted(tmp_path: Path) -> None:
     document = _detections_document()
     document["walls"][0] |= {"u": [-0.9999, 0.0004, 0.0], "normal": [0.0004, 1.0002, 0.0]}
-    path = tmp_path / "detections.json"
-    path.write_text(json.dumps(document))
+    path = _written(tmp_path, document)
     assert read_json_model(path, DetectionsFile, "detections file").walls[0]["u"] == [-0.9999, 0.0004, 0.0]
 
 
@@ -167,8 +170,7 @@ def test_export_of_a_degenerate_wall_is_one_line_and_writes_nothing(
     document["walls"][0] |= change
     for detection in document["detections"]:
         detection["status"] = "confirmed"
-    path = tmp_path / "detections.json"
-    path.write_text(json.dumps(document))
+    path = _written(tmp_path, document)
     out = tmp_path / f"out{option.replace('--', '.')}"
     assert main(["export", "--detections", str(path), option, str(out)]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [f"asis: {path}: wall 'W1': {problem}"]
