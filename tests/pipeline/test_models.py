@@ -183,3 +183,16 @@ def test_truth_normal_must_be_a_unit_vector(tmp_path: Path) -> None:
     with pytest.raises(AsisError) as raised:
         read_json_model(path, TruthFile, "truth file")
     assert str(raised.value) == f"{path}: object 'a': normal: must be a unit vector (its length is 0)"
+
+
+@pytest.mark.parametrize("change", [{"width": 0.0}, {"u": (0.0, 0.0, 0.0)}, {"normal": (1.0, 0.0, 0.0)}])
+def test_a_cached_wall_record_is_checked_as_a_contract_wall(change: dict) -> None:
+    from pydantic import ValidationError
+
+    from pipeline.models import WallRecord
+
+    fields = {"id": "W1", "origin": (0.0, 0.0, 0.0), "u": (1.0, 0.0, 0.0), "normal": (0.0, -1.0, 0.0),
+              "width": 4.0, "height": 2.7}
+    WallRecord(**fields)
+    with pytest.raises(ValidationError):
+        WallRecord(**(fields | change))
