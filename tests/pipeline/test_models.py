@@ -21,6 +21,19 @@ def _detections_document() -> dict:
     return json.loads(DetectionsFile(walls=WALLS, detections=_detections()).model_dump_json())
 
 
+def _written(tmp_path: Path, document: dict) -> Path:
+    path = tmp_path / "detections.json"
+    path.write_text(json.dumps(document))
+    return path
+
+
+def _refusal(path: Path) -> str:
+    """The one-line message reading the detections file at `path` gives."""
+    with pytest.raises(AsisError) as raised:
+        read_json_model(path, DetectionsFile, "detections file")
+    return str(raised.value)
+
+
 def _project(tmp_path: Path, document: object) -> Path:
     (tmp_path / "project.json").write_text(json.dumps(document))
     return tmp_path
@@ -69,21 +82,15 @@ def test_every_parameter_has_a_range() -> None:
 def test_a_wall_without_id_is_refused_naming_it(tmp_path: Path) -> None:
     document = _detections_document()
     del document["walls"][1]["id"]
-    path = tmp_path / "detections.json"
-    path.write_text(json.dumps(document))
-    with pytest.raises(AsisError) as raised:
-        read_json_model(path, DetectionsFile, "detections file")
-    assert str(raised.value) == f"{path}: walls.1.id: Field required"
+    path = _written(tmp_path, document)
+    assert _refusal(path) == f"{path}: walls.1.id: Field required"
 
 
 def test_a_detection_is_named_by_its_id(tmp_path: Path) -> None:
     document = _detections_document()
     document["detections"][2]["center"] = [1.0, 2.0]
-    path = tmp_path / "detections.json"
-    path.write_text(json.dumps(document))
-    with pytest.raises(AsisError) as raised:
-        read_json_model(path, DetectionsFile, "detections file")
-    assert str(raised.value) == f"{path}: detection 'd-2': center.2: Field required"
+    path = _written(tmp_path, document)
+    assert _refusal(path) == f"{path}: detection 'd-2': center.2: Field required"
 
 
 def test_walls_stay_the_dicts_of_the_contract(tmp_path: Path) -> None:
@@ -125,3 +132,67 @@ def test_a_valid_project_file_reads(tmp_path: Path) -> None:
     _project(tmp_path, PROJECT | {"ortho": {"pixel_size_m": 0.004}})
     record = open_project(tmp_path).record
     assert isinstance(record, ProjectFile) and record.ortho.pixel_size_m == 0.004
+
+
+@pytest.mark.parametrize(("change", "problem"), [
+    ({"width": 0}, "width: Input should be greater than 0"),
+    ({"height": 0}, "height: Input should be greater than 0"),
+    ({"u": [0, 0, 0]}, "u must be a unit vector (its length is 0)"),
+    ({"normal": [0, 2, 0]}, "normal must be a unit vector (its length is 2)"),
+    ({"v": [0, 0, 0.5]}, "v must be a unit vector (its length is 0.5)"),
+    ({"u": [0.0, 1.0, 0.0]}, "u and normal must be perpendicular (their dot product is 1)"),
+])
+def test_degenerate_walls_are_refused_naming_the_wall(tmp_path: Path, change: dict, problem: str) -> None:
+    document = _detections_document()
+    document["walls"][0] |= change
+    path = _written(tmp_path, document)
+    assert _refusal(path) == f"{path}: wall 'W1': {problem}"
+
+
+def test_rounded_axes_within_the_tolerance_are_accepted(tmp_path: Path) -> None:
+    document = _detections_document()
+    document["walls"][0] |= {"u": [-0.9999, 0.0004, 0.0], "normal": [0.0004, 1.0002, 0.0]}
+    path = _written(tmp_path, document)
+    assert read_json_model(path, DetectionsFile, "detections file").walls[0]["u"] == [-0.9999, 0.0004, 0.0]
+
+
+ZERO_U = "u must be a unit vector (its length is 0)"
+
+
+@pytest.mark.parametrize(("change", "option", "problem"), [
+    ({"width": 0}, "--bcf", "width: Input should be greater than 0"),
+    ({"u": [0, 0, 0]}, "--ifc", ZERO_U), ({"u": [0, 0, 0]}, "--usd", ZERO_U)])
+def test_export_of_a_degenerate_wall_is_one_line_and_writes_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], change: dict, option: str, problem: str) -> None:
+    from app.cli import main
+
+    document = _detections_document()
+    document["walls"][0] |= change
+    for detection in document["detections"]:
+        detection["status"] = "confirmed"
+    path = _written(tmp_path, document)
+    out = tmp_path / f"out{option.replace('--', '.')}"
+    assert main(["export", "--detections", str(path), option, str(out)]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [f"asis: {path}: wall 'W1': {problem}"]
+    assert not out.exists()
+
+
+def test_truth_normal_must_be_a_unit_vector(tmp_path: Path) -> None:
+    path = tmp_path / "truth.json"
+    path.write_text(json.dumps({"objects": [{"id": "a", "type": "socket", "center": [0, 0, 1], "normal": [0, 0, 0]}]}))
+    with pytest.raises(AsisError) as raised:
+        read_json_model(path, TruthFile, "truth file")
+    assert str(raised.value) == f"{path}: object 'a': normal: must be a unit vector (its length is 0)"
+
+
+@pytest.mark.parametrize("change", [{"width": 0.0}, {"u": (0.0, 0.0, 0.0)}, {"normal": (1.0, 0.0, 0.0)}])
+def test_a_cached_wall_record_is_checked_as_a_contract_wall(change: dict) -> None:
+    from pydantic import ValidationError
+
+    from pipeline.models import WallRecord
+
+    fields = {"id": "W1", "origin": (0.0, 0.0, 0.0), "u": (1.0, 0.0, 0.0), "normal": (0.0, -1.0, 0.0),
+              "width": 4.0, "height": 2.7}
+    WallRecord(**fields)
+    with pytest.raises(ValidationError):
+        WallRecord(**(fields | change))

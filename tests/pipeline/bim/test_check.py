@@ -136,7 +136,7 @@ def test_as_is_copy_moves_found_elements(tmp_path: Path) -> None:
                  str(tmp_path / "summary")]) == 0
     summary = (tmp_path / "summary" / "check.md").read_text()
     assert "| found | displaced | missing | extra |" in summary and "extra: socket_1gang" in summary
-    assert (tmp_path / "summary" / "W1.png").is_file() and (tmp_path / "summary" / "check.html").is_file()
+    assert (tmp_path / "summary" / "wall-001.png").is_file() and (tmp_path / "summary" / "check.html").is_file()
     assert json.loads((tmp_path / "r.json").read_text())["walls"]["W1"]["design_wall"] is not None
     before = read_design(design_path, load_library())
     after = read_design(tmp_path / "as-is.ifc", load_library())
@@ -174,3 +174,16 @@ def test_retrieval_needs_size_and_colour_to_agree(tmp_path: Path) -> None:
     styled = replace(design, components=[replace(element, colour=(240, 240, 235))])
     assert len(check(styled, same, colours={designed[0].id: (235, 236, 230)}).found) == 1
     assert check(styled, same, colours={designed[0].id: (200, 30, 30)}).missing
+
+
+def test_a_design_type_that_gives_no_object_name_is_refused_before_writing(tmp_path: Path) -> None:
+    """The name rule is `check_object_name`'s: a type slugged to '3d_panel' (a digit first) is one line, and
+    the prior's folder is not created (before, the library was written and then failed to load)."""
+    from pipeline.bim.design import Design, DesignElement
+    from pipeline.bim.prior import library_from_design
+
+    element = DesignElement("g", "IfcBuildingElementProxy", None, "panel", np.zeros(3), np.array([0.1, 0.02, 0.1]),
+                            "3D PANEL")
+    with pytest.raises(AsisError, match="'3d_panel': an object name is a letter then"):
+        library_from_design(Design("IFC4", [element], []), load_library(), tmp_path / "prior")
+    assert not (tmp_path / "prior").exists()
