@@ -23,7 +23,7 @@ from rich.console import Console
 
 from pipeline import atomic
 from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview
-from pipeline.errors import AsisError
+from pipeline.errors import AsisError, printable
 from pipeline.io import SUPPORTED_SUFFIXES, ScanSet, read_scans
 from pipeline.progress import Progress
 from pipeline.project import Project, create_project, is_project, open_project
@@ -79,9 +79,7 @@ def _os_message(error: OSError) -> str:
 def _complain(message: str) -> None:
     """One `asis: …` line on stderr: control characters of file names and file contents (a newline, a
     terminal escape) are shown escaped, so they can neither split the line nor drive the terminal."""
-    line = _printable(f"asis: {message}")
-    line = "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in line)
-    err.print(line, markup=False, highlight=False, soft_wrap=True)
+    err.print(printable(_printable(f"asis: {message}")), markup=False, highlight=False, soft_wrap=True)
 
 
 def _printable(text: str) -> str:

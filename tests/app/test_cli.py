@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
+from pipeline.errors import printable
 from pipeline.io.ply import write_ply
 
 
@@ -192,7 +193,7 @@ def test_control_characters_in_a_file_name_stay_one_escaped_line(tmp_path: Path,
     assert main(["info", str(tmp_path / name)]) == 2
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and error.startswith("asis: ") and "\x1b" not in error
-    assert name.encode("unicode_escape").decode("ascii") in error
+    assert printable(name) in error
 
 
 def test_init_keeps_every_repeated_scan(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
