@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import signal
 import sys
 import time
 import traceback
@@ -659,12 +660,19 @@ def _run_server(project: Project, args: argparse.Namespace) -> int:
                   "the project; put it behind an authenticating reverse proxy (see README)")
     app = App(project, host=args.host, port=args.port, point_budget=args.point_budget,
               allowed_origins=args.allow_origin)
+    # A service manager stops the server with SIGTERM: exit normally, so the journal is closed and the
+    # reader processes and their temporary folders go too (Python runs no clean-up on a bare SIGTERM).
+    signal.signal(signal.SIGTERM, _stop)
     out.print(f"asis: serving {project.record.name} on {app.url}", markup=False)
     try:
         while True:
             time.sleep(3600)
     finally:
         app.stop()
+
+
+def _stop(_signal: int, _frame: object) -> NoReturn:
+    raise SystemExit(0)
 
 
 def _demo(args: argparse.Namespace) -> int:

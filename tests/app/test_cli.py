@@ -339,3 +339,21 @@ def test_init_completes_when_only_the_preview_cache_cannot_be_written(
         f"asis: warning: the review preview was not cached ({tmp_path}/proj/cache/preview/k.npz: cannot write: "
         "no space left on device); `asis serve` will compute it")
     assert main(["info", str(tmp_path / "proj")]) == 0
+
+
+def test_serve_ends_cleanly_on_sigterm(tmp_path: Path) -> None:
+    """A service manager's stop: exit 0 with the journal closed and the temporary folders gone, not death by
+    signal (which runs no clean-up)."""
+    import signal
+    import time
+
+    _scan(tmp_path / "s.ply", 2000)
+    assert main(["init", str(tmp_path / "p"), "--scan", str(tmp_path / "s.ply")]) == 0
+    server = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", str(tmp_path / "p"), "--port", "8397"],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert server.stdout is not None
+    deadline = time.monotonic() + 60
+    while "asis: serving" not in server.stdout.readline():
+        assert time.monotonic() < deadline and server.poll() is None, "the server did not start"
+    server.send_signal(signal.SIGTERM)
+    assert server.wait(timeout=30) == 0
