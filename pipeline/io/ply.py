@@ -51,6 +51,7 @@ def open_ply(path: Path, context: ReadContext) -> list[ScanSource]:
                 "header and data disagree",
             )
     colour = next((c for c in _COLOUR_NAMES if set(c) <= names), None)
+    _check_scalar(path, vertex, ("x", "y", "z", *(colour or ())))
     return [
         ScanSource(
             name=path.name,
@@ -92,6 +93,14 @@ def _check_counts(path: Path, header: plyfile.PlyData, data_start: int) -> None:
     if needed > available and "vertex" in header:
         row = _smallest_row(header["vertex"])
         raise ScanError(path, f"file ends after {min(vertices, available // max(row, 1)):,} of {vertices:,} points")
+
+
+def _check_scalar(path: Path, vertex: plyfile.PlyElement, used: tuple[str, ...]) -> None:
+    """Coordinates and colours are one number per point: a list property would reach numpy as objects."""
+    for prop in vertex.properties:
+        if prop.name in used and isinstance(prop, plyfile.PlyListProperty):
+            kind = "coordinates" if prop.name in ("x", "y", "z") else "colours"
+            raise ScanError(path, f"property {prop.name} is a list; {kind} must be scalar numbers")
 
 
 def _smallest_row(element: plyfile.PlyElement) -> int:

@@ -15,6 +15,7 @@ from pathlib import Path
 import laspy
 import numpy as np
 import open3d as o3d
+import plyfile
 import pytest
 
 from pipeline import contained
@@ -335,3 +336,18 @@ def test_the_default_scratch_is_the_system_temporary_folder(tmp_path: Path,
         read_scans([tmp_path / "a.ply"], skip_bad=True)
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     assert _count(tmp_path / "a.ply") == 10
+
+
+@pytest.mark.parametrize("prop", ["x", "red"])
+@pytest.mark.parametrize("text", [True, False])
+def test_ply_list_coordinates_or_colours_are_one_line(tmp_path: Path, prop: str, text: bool) -> None:
+    kinds = {"x": "f4", "y": "f4", "z": "f4", "red": "u1", "green": "u1", "blue": "u1"}
+    fields = [(name, "O" if name == prop else kind) for name, kind in kinds.items()]
+    rows = np.empty(10, dtype=fields)
+    for name, kind in kinds.items():
+        rows[name] = [np.array([1, 2, 3], kind) for _ in range(10)] if name == prop else 4
+    element = plyfile.PlyElement.describe(rows, "vertex", len_types={prop: "u1"}, val_types={prop: kinds[prop]})
+    path = tmp_path / "list.ply"
+    plyfile.PlyData([element], text=text).write(str(path))
+    kind = "coordinates" if prop == "x" else "colours"
+    _refused(path, f"property {prop} is a list; {kind} must be scalar numbers")
