@@ -36,6 +36,8 @@ _HEADER_BYTES = {0: 227, 1: 227, 2: 227, 3: 235, 4: 375}
 """Fixed header size of LAS 1.0–1.4."""
 _VLR_HEADER_BYTES = 54
 _EVLR_HEADER_BYTES = 60
+_LAYERED_CHUNKED = 3
+"""LASzip's compressor id for LAS 1.4's layered point formats 6–10."""
 
 
 @dataclass(frozen=True)
@@ -221,7 +223,10 @@ def _check_chunk_table(path: Path, reader: laspy.LasReader, declared: int) -> Ch
         return None
     if not table:
         return None
-    if vlr.uses_variable_size_chunks():
+    layered = struct.unpack_from("<H", record.record_data)[0] == _LAYERED_CHUNKED
+    if layered and not vlr.uses_variable_size_chunks():
+        table = _layered_counts(path, reader, table)
+    if layered or vlr.uses_variable_size_chunks():
         held = sum(count for count, _ in table)
         agree = held == declared
     else:
@@ -230,7 +235,29 @@ def _check_chunk_table(path: Path, reader: laspy.LasReader, declared: int) -> Ch
     if not agree:
         raise ScanError(path, f"header declares {declared:,} points but the file holds {len(table):,} compressed "
                               f"chunks (up to {held:,} points): header and data disagree")
-    return None if vlr.uses_variable_size_chunks() else ChunkTable(vlr, table)
+    return None if layered or vlr.uses_variable_size_chunks() else ChunkTable(vlr, table)
+
+
+def _layered_counts(path: Path, reader: laspy.LasReader,
+                    table: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """(points, bytes) of each chunk of a layered (LAS 1.4 formats 6–10) LAZ, its points from the chunk itself.
+
+    A layered chunk starts with its first point raw and then its point count: exact, where the table of a
+    fixed chunk size only gives an upper bound and re-compressing the last chunk does not reproduce its bytes.
+    """
+    record = reader.header.point_format.size
+    counts = []
+    with open(path, "rb") as stream:
+        start = reader.header.offset_to_point_data + 8
+        for index, (_, size) in enumerate(table):
+            stream.seek(start + record)
+            raw = stream.read(4)
+            if size < record + 4 or len(raw) < 4:
+                raise ScanError(path, f"compressed chunk {index + 1:,} of {len(table):,} is too short to hold "
+                                      "a point: header and data disagree")
+            counts.append((struct.unpack("<I", raw)[0], size))
+            start += size
+    return counts
 
 
 def _chunks(reader: laspy.LasReader, has_colour: bool,

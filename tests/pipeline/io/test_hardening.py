@@ -177,6 +177,23 @@ def test_laz_whose_count_is_one_short_within_its_last_chunk_is_refused(tmp_path:
     _refused(path, "its last compressed chunk holds more: header and data disagree")
 
 
+@pytest.mark.parametrize("point_format", [6, 7, 8])
+@pytest.mark.parametrize("declared", [70_000, 69_000, 50_001])  # exact, short in the last chunk, by one
+def test_layered_laz_whose_count_is_smaller_than_its_data_is_refused(tmp_path: Path, point_format: int,
+                                                                      declared: int) -> None:
+    las = laspy.LasData(laspy.LasHeader(point_format=point_format, version="1.4"))
+    las.x, las.y, las.z = _xyz(70_000).T
+    path = tmp_path / "layered.laz"
+    las.write(str(path))
+    data = bytearray(path.read_bytes())
+    struct.pack_into("<Q", data, 247, declared)
+    path.write_bytes(bytes(data))
+    if declared == 70_000:
+        assert _isolated(path).value == 70_000
+    else:
+        _refused(path, f"header declares {declared:,} points but the file holds 2 compressed chunks")
+
+
 # --- declared sizes are checked before anything is allocated ---------------------------------------------
 
 
