@@ -160,6 +160,11 @@ def _lookup_table(full_scale: int, itemsize: int) -> np.ndarray:
     return np.clip((levels * 255 + full_scale // 2) // full_scale, 0, 255).astype(np.uint8)
 
 
+def before_done(read: int, expected: int) -> float:
+    """A stage's fraction short of 1: a stage is done (a "done" line) only once its checks have passed."""
+    return min(read / max(expected, 1), 0.999)
+
+
 def build_scan(
     source: ScanSource,
     offset: WorldOffset,
@@ -204,7 +209,7 @@ def build_scan(
                     np.copyto(rgb_out[rows, k], colour[k])
             kept += count
             if progress is not None:
-                progress.update(f"reading {source.name}", read / max(source.expected_points, 1))
+                progress.update(f"reading {source.name}", before_done(read, source.expected_points))
     except Truncated as end:
         raise ScanError(
             source.path,
@@ -215,6 +220,8 @@ def build_scan(
     if kept == 0:
         problem = "no points" if dropped == 0 else f"all {dropped:,} points have NaN or infinite coordinates"
         raise ScanError(source.path, f"empty cloud: {problem}")
+    if progress is not None:
+        progress.update(f"reading {source.name}", 1.0)
 
     warnings = []
     if dropped:

@@ -26,7 +26,15 @@ import numpy as np
 
 from pipeline import contained
 from pipeline.errors import ScanError, first_line
-from pipeline.io.cloud import CHUNK_POINTS, Chunk, ReadContext, ScanSource, Truncated, colour_to_uint8
+from pipeline.io.cloud import (
+    CHUNK_POINTS,
+    Chunk,
+    ReadContext,
+    ScanSource,
+    Truncated,
+    before_done,
+    colour_to_uint8,
+)
 from pipeline.io.spill import Spill, Spilled, spilled_chunks
 from pipeline.progress import Progress
 
@@ -151,13 +159,15 @@ def _decompress(path: Path, declared: int, scratch: Path, *, progress: Progress 
             for chunk in _chunks(reader, has_colour, None if last is None else last.keep):
                 spill.append(chunk)
                 if progress is not None:
-                    progress.update(f"decompressing {path.name}", spill.count / max(declared, 1))
+                    progress.update(f"decompressing {path.name}", before_done(spill.count, declared))
         except Truncated as end:
             raise ScanError(path, f"compressed data ends or breaks after {end.points_read:,} of "
                                   f"{declared:,} points") from None
         if last is not None and last.holds_more(path, reader.header.offset_to_point_data):
             raise ScanError(path, f"header declares {declared:,} points but its last compressed chunk holds more: "
                                   "header and data disagree")
+        if progress is not None:
+            progress.update(f"decompressing {path.name}", 1.0)
         return spill.close()
 
 

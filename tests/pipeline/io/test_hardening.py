@@ -194,6 +194,26 @@ def test_layered_laz_whose_count_is_smaller_than_its_data_is_refused(tmp_path: P
         _refused(path, f"header declares {declared:,} points but the file holds 2 compressed chunks")
 
 
+@pytest.mark.parametrize("declared", [N, N - 1])
+def test_a_refused_read_never_marks_a_stage_done(tmp_path: Path, declared: int) -> None:
+    las = laspy.LasData(laspy.LasHeader(point_format=3, version="1.2"))
+    las.x, las.y, las.z = _xyz().T
+    path = tmp_path / "short.laz"
+    las.write(str(path))
+    data = bytearray(path.read_bytes())
+    struct.pack_into("<I", data, 107, declared)
+    path.write_bytes(bytes(data))
+    done: list[str] = []
+    progress = Progress(lambda stage, fraction: done.append(stage) if fraction >= 1.0 else None)
+    if declared == N:
+        read_scans([path], progress=progress)
+        assert done == [f"decompressing {path.name}", f"reading {path.name}"]
+    else:
+        with pytest.raises(ScanError, match="last compressed chunk holds more"):
+            read_scans([path], progress=progress)
+        assert done == []
+
+
 # --- declared sizes are checked before anything is allocated ---------------------------------------------
 
 
