@@ -3,24 +3,30 @@
 Open3D trusts the header: a renamed field segfaults it, a truncated ASCII file leaves uninitialised points, an
 unknown DATA kind reads zeros, and a bad file is reported only as a warning and an empty cloud. So the header is
 checked here in full first — FIELDS, SIZE, TYPE and COUNT agree, sizes and types are legal, WIDTH × HEIGHT is
-POINTS, and the data (binary bytes, compressed sizes, ASCII rows) holds exactly POINTS points — and Open3D then
+POINTS, and the data (binary bytes, compressed sizes, ASCII rows) holds exactly POINTS points, each ASCII row
+exactly the header's values, each a number of its TYPE — and Open3D then
 runs in a child process (`pipeline.contained`), its points spilled to a scratch file and read back in chunks.
 """
 
 from __future__ import annotations
 
+import io
 import os
 import re
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, BinaryIO
 
 import numpy as np
+import pandas as pd
 
 from pipeline import contained
 from pipeline.errors import ScanError
 from pipeline.io.cloud import CHUNK_POINTS, Chunk, ReadContext, ScanSource, colour_to_uint8, count_lines
 from pipeline.io.spill import Spill, Spilled, spilled_chunks
+from pipeline.io.text import NAN_WORDS
 from pipeline.progress import Progress
 
 _HEADER_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
@@ -33,6 +39,8 @@ _MAX_COUNT = 4096
 """Values per field: PCL's largest descriptors have a few hundred (FPFH 33, VFH 308)."""
 _LZF_MAX_RATIO = 90
 """LZF writes at most 264 bytes for a 3-byte back reference: an upper bound on a compressed block's growth."""
+_ASCII_BLOCK = 1 << 22
+"""Bytes of ASCII data checked at once: its numpy and pandas copies stay a few tens of MB."""
 
 
 
@@ -155,6 +163,7 @@ def _check_data(path: Path, header: PcdHeader) -> None:
     if header.data == "ascii":
         rows = count_lines(path, header.data_start)
         _compare(path, header.points, rows, "rows")
+        _check_ascii(path, header)
     elif header.data == "binary":
         _compare(path, header.points, available // header.record_bytes, "bytes", available - needed)
     else:
@@ -176,6 +185,105 @@ def _check_compressed(path: Path, header: PcdHeader, available: int, needed: int
         raise ScanError(path, f"file ends inside its compressed data ({available - 8:,} of {compressed:,} bytes)")
     if needed > compressed * _LZF_MAX_RATIO:
         raise ScanError(path, f"{compressed:,} compressed bytes cannot hold the {header.points:,} points declared")
+
+
+def _check_ascii(path: Path, header: PcdHeader) -> None:
+    """Every row holds exactly the header's values, each a number of its field's TYPE and SIZE.
+
+    Open3D reads a short row from uninitialised memory, a long one into the next point and a word as 0. Checked
+    in blocks of whole lines: the values per row counted with numpy, the numbers parsed by pandas' C reader.
+    """
+    columns = Columns(header)
+    row = 0
+    with open(path, "rb") as stream:
+        stream.seek(header.data_start)
+        for block in _line_blocks(path, stream):
+            counts = _values_per_row(block)
+            wrong = np.flatnonzero(counts != columns.count)
+            if wrong.size:
+                found = int(counts[wrong[0]])
+                raise ScanError(path, f"row {row + wrong[0] + 1:,} has {found:,} value{'s' * (found != 1)}, the "
+                                      f"header declares {columns.count:,}")
+            columns.check(path, block, row)
+            row += len(counts)
+
+
+def _line_blocks(path: Path, stream: BinaryIO) -> Iterator[bytes]:
+    """The data in blocks of about `_ASCII_BLOCK` bytes, each cut after a newline."""
+    rest = b""
+    while data := stream.read(_ASCII_BLOCK):
+        block = rest + data
+        cut = block.rfind(b"\n") + 1
+        if cut == 0 and len(block) > _ASCII_BLOCK:
+            raise ScanError(path, f"a data row is longer than {_ASCII_BLOCK >> 20} MB")
+        rest = block[cut:]
+        if cut:
+            yield block[:cut]
+    if rest:
+        yield rest
+
+
+def _values_per_row(block: bytes) -> np.ndarray:
+    """Whitespace-separated values on each non-empty line of `block` (empty lines are no rows, as counted)."""
+    data = np.frombuffer(block, np.uint8)
+    newline = data == 0x0A
+    blank = newline | (data == 0x20) | (data == 0x09) | (data == 0x0D) | (data == 0x0B) | (data == 0x0C)
+    starts = np.flatnonzero(~blank & np.concatenate(([True], blank[:-1])))
+    ends = np.flatnonzero(newline)
+    if not block.endswith(b"\n"):
+        ends = np.append(ends, len(data))
+    counts = np.bincount(np.searchsorted(ends, starts), minlength=len(ends))
+    begins = np.concatenate(([0], ends[:-1] + 1))
+    carriage = (ends > begins) & (data[np.maximum(ends - 1, 0)] == 0x0D)
+    empty = ends - begins - carriage == 0
+    return counts[~empty]
+
+
+class Columns:
+    """The header's values per row, one column each, with the range a value of its TYPE and SIZE may take."""
+
+    def __init__(self, header: PcdHeader) -> None:
+        self.names = [name for name, count in zip(header.fields, header.counts, strict=True) for _ in range(count)]
+        self.count = len(self.names)
+        kinds = np.repeat(header.types, header.counts)
+        bits = np.repeat(header.sizes, header.counts) * 8
+        self.integer = kinds != "F"
+        signed = kinds == "I"
+        self.low = np.where(signed, -(2.0 ** (bits - 1)), 0.0)
+        self.high = np.where(signed, 2.0 ** (bits - 1) - 1, 2.0**bits - 1)
+        self.high[~self.integer & (bits == 32)] = float(np.finfo(np.float32).max)
+        self.high[~self.integer & (bits == 64)] = np.inf
+        self.low[~self.integer] = -self.high[~self.integer]
+        self.kinds, self.bits = kinds, bits
+
+    def check(self, path: Path, block: bytes, first_row: int) -> None:
+        try:
+            values = _parse(block, np.float64)
+        except ValueError:
+            text = _parse(block, str)
+            bad = np.zeros(text.shape, bool)
+            for k in range(self.count):
+                column = text[:, k]
+                bad[:, k] = pd.isna(pd.to_numeric(column, errors="coerce")) & ~np.isin(column, NAN_WORDS)
+            row, k = np.argwhere(bad)[0]
+            raise ScanError(path, f"row {first_row + row + 1:,} has {text[row, k][:20]!r} for field "
+                                  f"{self.names[k]!r}, which is not a number") from None
+        finite = np.isfinite(values)
+        wrong = finite & ((values < self.low) | (values > self.high))
+        wrong |= finite & self.integer & (values != np.floor(values))
+        wrong |= ~finite & self.integer
+        if wrong.any():
+            row, k = np.argwhere(wrong)[0]
+            kind = "integer" if self.integer[k] else "float"
+            unsigned = "unsigned " if self.kinds[k] == "U" else ""
+            raise ScanError(path, f"row {first_row + row + 1:,} has {values[row, k]:g} for field "
+                                  f"{self.names[k]!r}, which is not a {self.bits[k]}-bit {unsigned}{kind}")
+
+
+def _parse(block: bytes, dtype: Any) -> np.ndarray:
+    frame = pd.read_csv(io.BytesIO(block), sep=r"\s+", header=None, dtype=dtype, engine="c", encoding="latin-1",
+                        na_values=NAN_WORDS, keep_default_na=False)
+    return frame.to_numpy()
 
 
 def _compare(path: Path, declared: int, found: int, unit: str, extra_bytes: int = 0) -> None:

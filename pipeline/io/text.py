@@ -16,7 +16,7 @@ from pipeline.errors import ScanError
 from pipeline.io.cloud import CHUNK_POINTS, Chunk, ReadContext, ScanSource, colour_to_uint8, count_lines
 
 _COLOUR_COLUMNS = {3: None, 4: None, 6: slice(3, 6), 7: slice(4, 7)}
-_NAN_WORDS = ["nan", "NaN", "NAN", "-nan", "-NaN"]
+NAN_WORDS = ["nan", "NaN", "NAN", "-nan", "-NaN"]
 """Only these are NaN: pandas' default also takes an empty field as NaN, which would hide a short line."""
 
 
@@ -63,7 +63,7 @@ def _chunks(path: Path, skip: int, separator: str, columns: int) -> Iterator[Chu
     try:
         reader = pd.read_csv(
             path, sep=separator, header=None, skiprows=skip, chunksize=CHUNK_POINTS, dtype=np.float64,
-            engine="c", skip_blank_lines=True, na_values=_NAN_WORDS, keep_default_na=False,
+            engine="c", skip_blank_lines=True, na_values=NAN_WORDS, keep_default_na=False,
         )
         for frame in reader:
             values = frame.to_numpy()

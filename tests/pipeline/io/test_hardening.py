@@ -119,6 +119,37 @@ def test_truncated_ascii_pcd_is_refused_not_read_from_uninitialised_memory(tmp_p
     _refused(path, "file ends after 1,9")
 
 
+_ASCII_PCD = ("VERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F U\nCOUNT 1 1 1 1\nWIDTH 1000\n"
+              "HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1000\nDATA ascii\n")
+
+
+@pytest.mark.parametrize(("rows", "expected"), [
+    ({0: "a b c 0"}, "row 1 has 'a' for field 'x', which is not a number"),
+    ({500: "1 2 3"}, "row 501 has 3 values, the header declares 4"),
+    ({500: "1 2 3 4 5"}, "row 501 has 5 values, the header declares 4"),
+    ({500: "1.0 2.0", 501: "1.0 2.0 3.0 4.0 5.0"}, "row 501 has 2 values, the header declares 4"),
+    ({500: "1.0,2.0,3.0,0"}, "row 501 has 1 value, the header declares 4"),
+    ({500: "1.0 abc 1.0 0"}, "row 501 has 'abc' for field 'y', which is not a number"),
+    ({999: "1 2 3 1.5"}, "row 1,000 has 1.5 for field 'rgb', which is not a 32-bit unsigned integer"),
+    ({7: "1e300 2 3 0"}, "row 8 has 1e+300 for field 'x', which is not a 32-bit float"),
+])
+def test_ascii_pcd_rows_that_do_not_match_the_header_are_refused(tmp_path: Path, rows: dict[int, str],
+                                                                 expected: str) -> None:
+    lines = [rows.get(k, f"{k}.5 2 3 16711680") for k in range(1000)]
+    path = tmp_path / "rows.pcd"
+    path.write_text(_ASCII_PCD + "\n".join(lines) + "\n")
+    _refused(path, expected)
+
+
+def test_ascii_pcd_rows_that_match_the_header_read_exactly(tmp_path: Path) -> None:
+    path = tmp_path / "rows.pcd"
+    z = ["nan"] + ["3"] * 999
+    path.write_text(_ASCII_PCD + "".join(f"  {k}.5 2 {z[k]} 16711680 \r\n" for k in range(1000)))
+    scan_set = read_scans([path])  # leading blanks and CRLF are fine; the NaN point is dropped, and only it
+    xyz = scan_set.scans[0].xyz.astype(np.float64) + scan_set.offset
+    assert len(xyz) == 999 and xyz[:, 0].max() == 999.5 and set(xyz[:, 2]) == {3.0}
+
+
 def test_pcd_data_zip_is_refused_not_read_as_zeros(tmp_path: Path) -> None:
     path = _pcd(tmp_path / "zip.pcd")
     path.write_bytes(path.read_bytes().replace(b"DATA binary", b"DATA zip"))
