@@ -21,7 +21,7 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any, ParamSpec, TypeVar
 
-from pipeline.errors import AsisError, Cancelled
+from pipeline.errors import AsisError, Cancelled, os_cause
 from pipeline.progress import Progress
 
 P = ParamSpec("P")
@@ -65,6 +65,20 @@ class NativeCrash(AsisError):
         return type(self), (self.path, self.reader, self.how)
 
 
+class ReaderStartError(AsisError):
+    """The child process a native reader runs in could not be started: the machine's fault, not the file's.
+
+    Not a `ScanError`, so `--skip-bad` stops instead of skipping every file for it.
+    """
+
+    def __init__(self, cause: str) -> None:
+        self.cause = cause
+        super().__init__(f"cannot start the reader process: {cause}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return type(self), (self.cause,)
+
+
 class _RelayedProgress(Progress):
     """The child's side of the caller's progress: updates go down the pipe."""
 
@@ -91,8 +105,13 @@ def run_contained(
     _usage.growth_mb = 0.0
     receiving, sending = _CONTEXT.Pipe(duplex=False)
     child = _CONTEXT.Process(target=_child, args=(sending, function, args, progress is not None), daemon=True)
-    _start_without_main(child)
-    sending.close()
+    try:
+        _start_without_main(child)
+    except (OSError, EOFError) as error:  # the forkserver could not be run or reached: no file is at fault
+        receiving.close()
+        raise ReaderStartError(os_cause(error) if isinstance(error, OSError) else "the forkserver ended") from None
+    finally:
+        sending.close()
     waited_s = 0.0
     try:
         while True:

@@ -159,3 +159,22 @@ def test_no_memory_for_the_answer_is_a_native_crash(monkeypatch: pytest.MonkeyPa
 
 def test_ctrl_c_in_the_child_is_left_to_the_caller():
     assert run_contained(_interrupted, path=Path("a.ply"), reader="test") == "went on"
+
+
+def test_a_reader_process_that_cannot_start_is_not_blamed_on_the_file(tmp_path: Path) -> None:
+    interpreter = tmp_path / "python"
+    interpreter.write_text("not executable")  # as when the interpreter is not executable for this user
+    script = (
+        "import multiprocessing.spawn, sys\n"
+        "from pathlib import Path\n"
+        "from pipeline import contained\n"
+        f"multiprocessing.spawn.set_executable({str(interpreter)!r})\n"
+        "try:\n"
+        "    contained.run_contained(print, path=Path('base.laz'), reader='lazrs')\n"
+        "except contained.ReaderStartError as error:\n"
+        "    sys.exit(str(error))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
+                          cwd=Path(__file__).parents[2], check=False)
+    assert done.stderr.startswith("cannot start the reader process: "), done.stderr
+    assert "base.laz" not in done.stderr and "\n" not in done.stderr.strip()
