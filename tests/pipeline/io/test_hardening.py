@@ -15,6 +15,7 @@ from pathlib import Path
 import laspy
 import numpy as np
 import open3d as o3d
+import plyfile
 import pytest
 
 from pipeline import contained
@@ -118,6 +119,37 @@ def test_truncated_ascii_pcd_is_refused_not_read_from_uninitialised_memory(tmp_p
     _refused(path, "file ends after 1,9")
 
 
+_ASCII_PCD = ("VERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F U\nCOUNT 1 1 1 1\nWIDTH 1000\n"
+              "HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1000\nDATA ascii\n")
+
+
+@pytest.mark.parametrize(("rows", "expected"), [
+    ({0: "a b c 0"}, "row 1 has 'a' for field 'x', which is not a number"),
+    ({500: "1 2 3"}, "row 501 has 3 values, the header declares 4"),
+    ({500: "1 2 3 4 5"}, "row 501 has 5 values, the header declares 4"),
+    ({500: "1.0 2.0", 501: "1.0 2.0 3.0 4.0 5.0"}, "row 501 has 2 values, the header declares 4"),
+    ({500: "1.0,2.0,3.0,0"}, "row 501 has 1 value, the header declares 4"),
+    ({500: "1.0 abc 1.0 0"}, "row 501 has 'abc' for field 'y', which is not a number"),
+    ({999: "1 2 3 1.5"}, "row 1,000 has 1.5 for field 'rgb', which is not a 32-bit unsigned integer"),
+    ({7: "1e300 2 3 0"}, "row 8 has 1e+300 for field 'x', which is not a 32-bit float"),
+])
+def test_ascii_pcd_rows_that_do_not_match_the_header_are_refused(tmp_path: Path, rows: dict[int, str],
+                                                                 expected: str) -> None:
+    lines = [rows.get(k, f"{k}.5 2 3 16711680") for k in range(1000)]
+    path = tmp_path / "rows.pcd"
+    path.write_text(_ASCII_PCD + "\n".join(lines) + "\n")
+    _refused(path, expected)
+
+
+def test_ascii_pcd_rows_that_match_the_header_read_exactly(tmp_path: Path) -> None:
+    path = tmp_path / "rows.pcd"
+    z = ["nan"] + ["3"] * 999
+    path.write_text(_ASCII_PCD + "".join(f"  {k}.5 2 {z[k]} 16711680 \r\n" for k in range(1000)))
+    scan_set = read_scans([path])  # leading blanks and CRLF are fine; the NaN point is dropped, and only it
+    xyz = scan_set.scans[0].xyz.astype(np.float64) + scan_set.offset
+    assert len(xyz) == 999 and xyz[:, 0].max() == 999.5 and set(xyz[:, 2]) == {3.0}
+
+
 def test_pcd_data_zip_is_refused_not_read_as_zeros(tmp_path: Path) -> None:
     path = _pcd(tmp_path / "zip.pcd")
     path.write_bytes(path.read_bytes().replace(b"DATA binary", b"DATA zip"))
@@ -174,6 +206,43 @@ def test_laz_whose_count_is_one_short_within_its_last_chunk_is_refused(tmp_path:
     struct.pack_into("<I", data, 107, points - 1)
     path.write_bytes(bytes(data))
     _refused(path, "its last compressed chunk holds more: header and data disagree")
+
+
+@pytest.mark.parametrize("point_format", [6, 7, 8])
+@pytest.mark.parametrize("declared", [70_000, 69_000, 50_001])  # exact, short in the last chunk, by one
+def test_layered_laz_whose_count_is_smaller_than_its_data_is_refused(tmp_path: Path, point_format: int,
+                                                                      declared: int) -> None:
+    las = laspy.LasData(laspy.LasHeader(point_format=point_format, version="1.4"))
+    las.x, las.y, las.z = _xyz(70_000).T
+    path = tmp_path / "layered.laz"
+    las.write(str(path))
+    data = bytearray(path.read_bytes())
+    struct.pack_into("<Q", data, 247, declared)
+    path.write_bytes(bytes(data))
+    if declared == 70_000:
+        assert _isolated(path).value == 70_000
+    else:
+        _refused(path, f"header declares {declared:,} points but the file holds 2 compressed chunks")
+
+
+@pytest.mark.parametrize("declared", [N, N - 1])
+def test_a_refused_read_never_marks_a_stage_done(tmp_path: Path, declared: int) -> None:
+    las = laspy.LasData(laspy.LasHeader(point_format=3, version="1.2"))
+    las.x, las.y, las.z = _xyz().T
+    path = tmp_path / "short.laz"
+    las.write(str(path))
+    data = bytearray(path.read_bytes())
+    struct.pack_into("<I", data, 107, declared)
+    path.write_bytes(bytes(data))
+    done: list[str] = []
+    progress = Progress(lambda stage, fraction: done.append(stage) if fraction >= 1.0 else None)
+    if declared == N:
+        read_scans([path], progress=progress)
+        assert done == [f"decompressing {path.name}", f"reading {path.name}"]
+    else:
+        with pytest.raises(ScanError, match="last compressed chunk holds more"):
+            read_scans([path], progress=progress)
+        assert done == []
 
 
 # --- declared sizes are checked before anything is allocated ---------------------------------------------
@@ -335,3 +404,18 @@ def test_the_default_scratch_is_the_system_temporary_folder(tmp_path: Path,
         read_scans([tmp_path / "a.ply"], skip_bad=True)
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     assert _count(tmp_path / "a.ply") == 10
+
+
+@pytest.mark.parametrize("prop", ["x", "red"])
+@pytest.mark.parametrize("text", [True, False])
+def test_ply_list_coordinates_or_colours_are_one_line(tmp_path: Path, prop: str, text: bool) -> None:
+    kinds = {"x": "f4", "y": "f4", "z": "f4", "red": "u1", "green": "u1", "blue": "u1"}
+    fields = [(name, "O" if name == prop else kind) for name, kind in kinds.items()]
+    rows = np.empty(10, dtype=fields)
+    for name, kind in kinds.items():
+        rows[name] = [np.array([1, 2, 3], kind) for _ in range(10)] if name == prop else 4
+    element = plyfile.PlyElement.describe(rows, "vertex", len_types={prop: "u1"}, val_types={prop: kinds[prop]})
+    path = tmp_path / "list.ply"
+    plyfile.PlyData([element], text=text).write(str(path))
+    kind = "coordinates" if prop == "x" else "colours"
+    _refused(path, f"property {prop} is a list; {kind} must be scalar numbers")
