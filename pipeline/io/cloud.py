@@ -26,6 +26,13 @@ GREY = 128
 OFFSET_THRESHOLD_M = 1000.0
 """An axis whose coordinates exceed this is recentred: float32 keeps < 0.1 mm steps below it."""
 
+MAX_COORDINATE_M = 1e8
+"""Coordinates beyond this (more than 15 Earth radii) are corrupt values, treated like NaN."""
+
+FAR_M = 100_000.0
+"""A point farther than this from the project's offset is an outlier or a corrupt value: float32 local
+coordinates hold it only to centimetres and it would make the bounds meaningless. Dropped and counted."""
+
 CHUNK_POINTS = 1 << 18
 """Points per chunk: small enough to stay in cache, which makes chunked reading faster than one pass."""
 
@@ -39,9 +46,10 @@ class WorldOffset:
 
     def resolve(self, columns: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
         if self.value is None:
-            lowest = np.array([np.floor(c.min()) for c in columns])
-            big = np.array([max(abs(c.min()), abs(c.max())) > OFFSET_THRESHOLD_M for c in columns])
-            self.value = np.where(big, lowest, 0.0)
+            # The median, not the extremes: one corrupt or far-off point must not move the frame away from
+            # the building (the points near it would then be the ones dropped as far-off).
+            middle = np.array([np.floor(np.median(c)) for c in columns])
+            self.value = np.where(np.abs(middle) > OFFSET_THRESHOLD_M, middle, 0.0)
         return self.value
 
 
@@ -60,6 +68,8 @@ class Scan:
     origin: np.ndarray | None
     """(3,) float64 scanner position in the local frame, when the file or poses.json gives it."""
     dropped_nonfinite: int = 0
+    dropped_far: int = 0
+    """Points more than `FAR_M` from the project's offset, dropped."""
     warnings: list[str] = field(default_factory=list)
 
     @property
@@ -180,7 +190,7 @@ def build_scan(
     pose = _compose(extra_pose, source.pose)
     xyz_out = np.empty((source.expected_points, 3), np.float32)
     rgb_out = np.full((source.expected_points, 3), GREY, np.uint8)
-    kept = dropped = read = 0
+    kept = dropped = far = read = 0
     try:
         for chunk in source.chunks:
             read += len(chunk.x)
@@ -190,7 +200,9 @@ def build_scan(
                     f"holds more points than the {source.expected_points:,} its header declares",
                 )
             columns, colour = (chunk.x, chunk.y, chunk.z), chunk.colour
-            finite = np.isfinite(chunk.x) & np.isfinite(chunk.y) & np.isfinite(chunk.z)
+            # NaN compares false and infinity is beyond the limit: one comparison per axis finds both
+            finite = (np.abs(chunk.x) <= MAX_COORDINATE_M) & (np.abs(chunk.y) <= MAX_COORDINATE_M) & (
+                np.abs(chunk.z) <= MAX_COORDINATE_M)
             if not finite.all():
                 dropped += int(finite.size - np.count_nonzero(finite))
                 columns = tuple(c[finite] for c in columns)
@@ -201,6 +213,12 @@ def build_scan(
             if pose is not None and not np.array_equal(pose, np.eye(4)):
                 columns = _transform(pose, columns)
             origin = offset.resolve(columns)
+            near = _near(columns, origin)
+            if near is not None:
+                far += int(near.size - np.count_nonzero(near))
+                columns = tuple(c[near] for c in columns)
+                colour = None if colour is None else tuple(c[near] for c in colour)
+                count = len(columns[0])
             rows = slice(kept, kept + count)
             for k in range(3):
                 # ufunc with out= writes the strided column in place: ~7× faster than assigning a temporary
@@ -218,14 +236,19 @@ def build_scan(
     if source.exact_count and read < source.expected_points:
         raise ScanError(source.path, f"file ends after {read:,} of {source.expected_points:,} points")
     if kept == 0:
-        problem = "no points" if dropped == 0 else f"all {dropped:,} points have NaN or infinite coordinates"
+        problem = ("no points" if dropped + far == 0 else
+                   f"all {dropped + far:,} points have NaN, infinite or far-off (over {FAR_M / 1000:g} km) "
+                   "coordinates")
         raise ScanError(source.path, f"empty cloud: {problem}")
     if progress is not None:
         progress.update(f"reading {source.name}", 1.0)
 
     warnings = []
     if dropped:
-        warnings.append(f"dropped {dropped:,} points with NaN, infinite or invalid-flagged coordinates")
+        warnings.append(f"dropped {dropped:,} points with NaN, infinite, invalid-flagged or impossible "
+                        f"(beyond {MAX_COORDINATE_M / 1000:,.0f} km) coordinates")
+    if far:
+        warnings.append(f"dropped {far:,} points more than {FAR_M / 1000:g} km from the others")
     if not source.has_colour:
         warnings.append("no colour: points shown grey, colour recognition will find nothing")
     scanner = _scanner_origin(source, extra_pose, pose, origin_override)
@@ -238,8 +261,17 @@ def build_scan(
         has_colour=source.has_colour,
         origin=None if scanner is None else np.asarray(scanner, np.float64) - offset.value,
         dropped_nonfinite=dropped,
+        dropped_far=far,
         warnings=warnings,
     )
+
+
+def _near(columns: tuple[np.ndarray, ...], origin: np.ndarray) -> np.ndarray | None:
+    """Which points lie within `FAR_M` of `origin`, or None when all do (the common case costs two passes)."""
+    if all(c.min() - o >= -FAR_M and c.max() - o <= FAR_M for c, o in zip(columns, origin, strict=True)):
+        return None
+    return np.logical_and.reduce([np.abs(np.asarray(c, np.float64) - o) <= FAR_M
+                                  for c, o in zip(columns, origin, strict=True)])
 
 
 def _scanner_origin(

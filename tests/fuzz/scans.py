@@ -345,11 +345,12 @@ def _directory(base: Base) -> Callable[[Path], Path]:
 
 
 def read_counts(path: Path) -> tuple[int, int]:
-    """Points kept and points dropped as non-finite, over every scan of the file (run in the isolated child)."""
+    """Points kept and points dropped (non-finite or far-off), over every scan of the file (run in the isolated
+    child)."""
     from pipeline.io import read_scans
 
     scan_set = read_scans([path])
-    return sum(s.n_points for s in scan_set.scans), sum(s.dropped_nonfinite for s in scan_set.scans)
+    return sum(s.n_points for s in scan_set.scans), sum(s.dropped_nonfinite + s.dropped_far for s in scan_set.scans)
 
 
 def run_case(case: ScanCase, folder: Path) -> Verdict:

@@ -419,3 +419,19 @@ def test_ply_list_coordinates_or_colours_are_one_line(tmp_path: Path, prop: str,
     plyfile.PlyData([element], text=text).write(str(path))
     kind = "coordinates" if prop == "x" else "colours"
     _refused(path, f"property {prop} is a list; {kind} must be scalar numbers")
+
+
+def test_points_far_from_the_rest_are_dropped_and_counted_not_read_as_infinite(tmp_path: Path) -> None:
+    xyz = _xyz(1000).astype(np.float64)
+    xyz[10] = (1e308, 0.0, 0.0)  # finite in float64, infinite once a float32 local coordinate
+    xyz[20] = (0.0, -5e5, 0.0)
+    path = tmp_path / "far.ply"
+    write_ply(path, xyz)
+    scan = read_scans([path]).scans[0]
+    assert scan.n_points == 998 and np.isfinite(scan.xyz).all() and np.abs(scan.xyz).max() < 1e3
+    assert "dropped 1 points more than 100 km from the others" in scan.warnings
+    assert "dropped 1 points with NaN, infinite, invalid-flagged or impossible (beyond 100,000 km) coordinates" \
+        in scan.warnings
+    write_ply(path, np.full((5, 3), 1e308))
+    with pytest.raises(ScanError, match="empty cloud: all 5 points have NaN, infinite or far-off"):
+        read_scans([path])
