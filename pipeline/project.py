@@ -113,6 +113,7 @@ def create_project(
         raise ProjectError(f"{library}: not an object library (no library.json)")
     for path in [folder.resolve(), *scan_paths, *([] if library is None else [library])]:
         _require_utf8_name(Path(path))
+    _refuse_repeats(scan_paths, [])
     scan_set = read_scans(scan_paths, skip_bad=skip_bad, progress=progress)
     paths = {Path(p).name: Path(p) for p in scan_paths}
     records = [_record_for(scan, paths.get(scan.path.name, scan.path), folder, scan_set.offset)
@@ -136,6 +137,7 @@ def add_scans(project: Project, scan_paths: Sequence[Path], progress: Progress |
     scan has been read and cached, so a bad file leaves the project as it was."""
     for path in scan_paths:
         _require_utf8_name(Path(path))
+    _refuse_repeats(scan_paths, [project.scan_path(record) for record in project.record.scans])
     scan_set = read_scans(scan_paths, offset=project.offset, progress=progress)
     taken = {s.name for s in project.record.scans}
     clashes = sorted(taken & {s.name for s in scan_set.scans})
@@ -222,6 +224,19 @@ def _undone_on_failure(folder: Path) -> Iterator[None]:
 def _cache_paths(folder: Path, k: int) -> tuple[Path, Path]:
     cache = folder / "cache" / "scans"
     return cache / f"{k:03d}.xyz.npy", cache / f"{k:03d}.rgb.npy"
+
+
+def _refuse_repeats(scan_paths: Sequence[Path], present: Sequence[Path]) -> None:
+    """The same file twice (however its path is spelt) would add its points twice."""
+    existing = {Path(p).resolve() for p in present}
+    given: set[Path] = set()
+    for path in scan_paths:
+        resolved = Path(path).resolve()
+        if resolved in existing:
+            raise ProjectError(f"{Path(path).name} is already in the project")
+        if resolved in given:
+            raise ProjectError(f"{Path(path).name} is given twice")
+        given.add(resolved)
 
 
 def _write_cache(paths: tuple[Path, Path], scan: Scan) -> None:

@@ -79,10 +79,24 @@ def test_bad_or_clashing_scan_leaves_the_project_as_it_was(tmp_path: Path) -> No
     broken.write_bytes(_scan(tmp_path, "whole.ply").read_bytes()[:-500])
     with pytest.raises(AsisError, match="broken.ply"):
         add_scans(project, [broken])
+    (tmp_path / "other").mkdir()
     with pytest.raises(ProjectError, match="already has a scan"):
-        add_scans(project, [_scan(tmp_path)])
+        add_scans(project, [_scan(tmp_path / "other")])
     assert (tmp_path / "p" / "project.json").read_bytes() == before
     assert len(open_project(tmp_path / "p").record.scans) == 1
+
+
+def test_the_same_scan_twice_is_refused(tmp_path: Path) -> None:
+    scan = _scan(tmp_path)
+    (tmp_path / "c").mkdir()
+    for twice in ([scan, scan], [scan, tmp_path / "c" / ".." / "s.ply"]):
+        with pytest.raises(ProjectError, match=r"^s\.ply is given twice$"):
+            create_project(tmp_path / "p", twice)
+        assert not (tmp_path / "p" / "project.json").exists()
+    project, _ = create_project(tmp_path / "p", [scan])
+    with pytest.raises(ProjectError, match=r"^s\.ply is already in the project$"):
+        add_scans(project, [tmp_path / "c" / ".." / "s.ply"])
+    assert [s.n_points for s in open_project(tmp_path / "p").load_scans()] == [200]
 
 
 def test_a_non_utf8_scan_name_is_refused_and_leaves_nothing(tmp_path: Path) -> None:
