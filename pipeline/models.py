@@ -22,6 +22,8 @@ from pydantic import (
     PlainSerializer,
     TypeAdapter,
     ValidationError,
+    ValidationInfo,
+    field_validator,
     model_validator,
     with_config,
 )
@@ -335,6 +337,36 @@ class DetectionsFile(BaseModel):
 
     walls: list[WallDict]
     detections: list[Detection]
+
+    @field_validator("walls")
+    @classmethod
+    def _distinct_walls(cls, walls: list[dict]) -> list[dict]:
+        """Detections name their wall by id: two walls of one id make that ambiguous."""
+        _refuse_repeated("wall", [str(wall["id"]) for wall in walls])
+        return walls
+
+    @field_validator("detections")
+    @classmethod
+    def _distinct_and_hosted(cls, detections: list[Detection], info: ValidationInfo) -> list[Detection]:
+        """A detection id is its element's GlobalId seed (two would export one id twice, invalid IFC), and its
+        `wall` must be a wall of the file to give it a face frame."""
+        _refuse_repeated("detection", [d.id for d in detections])
+        walls = info.data.get("walls")
+        if walls is not None:  # None: the walls were refused already
+            known = {wall["id"] for wall in walls}
+            for detection in detections:
+                if detection.wall not in known:
+                    raise PydanticCustomError("unknown_wall", f"detection {detection.id!r} is on wall "
+                                              f"{detection.wall!r}, which the file does not list")
+        return detections
+
+
+def _refuse_repeated(what: str, ids: list[str]) -> None:
+    seen: set[str] = set()
+    for key in ids:
+        if key in seen:
+            raise PydanticCustomError("repeated_id", f"{what} id {key!r} is given twice")
+        seen.add(key)
 
 
 M = TypeVar("M", bound=BaseModel)

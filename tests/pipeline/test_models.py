@@ -196,3 +196,17 @@ def test_a_cached_wall_record_is_checked_as_a_contract_wall(change: dict) -> Non
     WallRecord(**fields)
     with pytest.raises(ValidationError):
         WallRecord(**(fields | change))
+
+
+def test_repeated_ids_and_unknown_walls_are_refused_naming_the_id(tmp_path: Path) -> None:
+    document = _detections_document()
+    first = document["detections"][0]
+    twice = {**document, "detections": [first, dict(first)]}
+    assert _refusal(_written(tmp_path, twice)) == (
+        f"{tmp_path / 'detections.json'}: detections: detection id {first['id']!r} is given twice")
+    walls = {**document, "walls": [document["walls"][0], document["walls"][0]]}
+    assert _refusal(_written(tmp_path, walls)).endswith(
+        f"walls: wall id {document['walls'][0]['id']!r} is given twice")
+    stray = {**document, "detections": [{**first, "wall": "nowhere"}]}
+    assert _refusal(_written(tmp_path, stray)).endswith(
+        f"detections: detection {first['id']!r} is on wall 'nowhere', which the file does not list")
