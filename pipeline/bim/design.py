@@ -41,7 +41,7 @@ STEP_SUFFIXES = (".ifc", ".stp", ".step")
 `END-ISO-10303-21;` line (IfcOpenShell reads a file cut short without complaint)."""
 _REACH_M = 1e8
 """As `pipeline.models.Metres`: georeferenced models reach ~10^7 m."""
-_READ_TIMEOUT_S = 900.0
+READ_TIMEOUT_S = 900.0
 """A model that takes longer than this to read is taken as hanging the geometry engine (the largest real
 model we know reads in ~5 s)."""
 preload(__name__)  # a design read in a child costs ~0.05 s more than in-process instead of ~0.5 s
@@ -95,7 +95,7 @@ def read_design(path: Path, library: Library, *, progress: Progress | None = Non
     path = Path(path)
     _check_file(path)
     return run_contained(_read_design, path, library, path=path, reader="IfcOpenShell", progress=progress,
-                         timeout_s=_READ_TIMEOUT_S)
+                         timeout_s=READ_TIMEOUT_S)
 
 
 def _read_design(path: Path, library: Library, *, progress: Progress | None = None) -> Design:

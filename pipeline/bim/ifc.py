@@ -35,7 +35,8 @@ import ifcopenshell.util.unit
 import numpy as np
 
 from pipeline import atomic
-from pipeline.errors import AsisError
+from pipeline.contained import preload, run_contained
+from pipeline.errors import AsisError, first_line
 from pipeline.library import Library
 from pipeline.models import Detection
 
@@ -46,6 +47,7 @@ Schema = Literal["IFC4", "IFC4X3"]
 SCHEMAS: tuple[Schema, ...] = get_args(Schema)
 _USERDEFINED_NAMES = {"IfcFireSuppressionTerminal": "FIREEXTINGUISHER", "IfcSign": "SAFETYSIGN"}
 _NAMESPACE = uuid.UUID("5f0c5a4e-8f0b-4b7e-9b4a-6173697301aa")
+preload(__name__, "pipeline.bim.design")  # the design copies are built in a child (see `add_into`)
 
 
 def stable_guid(*parts: str) -> str:
@@ -173,13 +175,18 @@ def write_ifc(path: Path, model: ifcopenshell.file) -> None:
         WriteError: The file could not be written (full disk, read-only, permission); nothing is left behind.
     """
     path = Path(path)
+    atomic.write_bytes(path, _serialised(path, model))
+
+
+def _serialised(path: Path, model: ifcopenshell.file) -> bytes:
+    """The bytes of `model` as the file `path` holds them: STEP text, zipped for `.ifczip`."""
     data = model.to_string().encode("utf-8")
     if path.suffix.lower() == ".ifczip":
         buffer = io.BytesIO()
         with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
             archive.writestr(path.with_suffix(".ifc").name, data)
         data = buffer.getvalue()
-    atomic.write_bytes(path, data)
+    return data
 
 
 def _spatial(model: ifcopenshell.file, ifc_class: str, name: str, project_name: str):
@@ -254,13 +261,45 @@ def add_into(design: Path, out: Path, walls: Sequence[dict], detections: Sequenc
 
     Returns:
         The number of elements added.
+
+    Raises:
+        AsisError: `design` is unreadable or inconsistent (see `pipeline.bim.design.open_model`), or
+            IfcOpenShell crashed on it (`NativeCrash`: the copy is built in a child process); nothing is written.
     """
+    data, added = _contained_copy(_into_copy, Path(design), Path(out), walls, detections, library, project_name)
+    atomic.write_bytes(Path(out), data)
+    return added
+
+
+def _into_copy(design: Path, out: Path, walls: Sequence[dict], detections: Sequence[Detection],
+               library: Library, project_name: str) -> tuple[bytes, int]:
+    """`add_into` in the child process: the copy's bytes and the number of elements added."""
     from pipeline.bim.design import open_model
 
     model = open_model(design)
     added = _add_elements(model, design, walls, detections, library, project_name)
-    write_ifc(out, model)
-    return added
+    return _serialised(out, model), added
+
+
+def _contained_copy(build: Callable[..., tuple[bytes, int]], design: Path, *args: Any) -> tuple[bytes, int]:
+    """`build(design, *args)` in a child process, where IfcOpenShell's geometry cannot crash the caller.
+
+    IfcOpenShell's own exceptions on a malformed design become one line naming it, as `read_design` does.
+    """
+    from pipeline.bim.design import READ_TIMEOUT_S
+
+    return run_contained(_one_line_errors, build, design, *args, path=design, reader="IfcOpenShell",
+                         timeout_s=READ_TIMEOUT_S)
+
+
+def _one_line_errors(build: Callable[..., tuple[bytes, int]], design: Path, *args: Any) -> tuple[bytes, int]:
+    try:
+        return build(design, *args)
+    except AsisError:
+        raise
+    except Exception as error:  # IfcOpenShell's readers raise what the C++ and util code meet on bad input
+        raise AsisError(f"{design.name}: not a readable IFC file ({type(error).__name__}: "
+                        f"{first_line(error)})") from None
 
 
 def as_is_copy(design: Path, out: Path, moves: Sequence[tuple[str, np.ndarray]], walls: Sequence[dict],
@@ -276,7 +315,17 @@ def as_is_copy(design: Path, out: Path, moves: Sequence[tuple[str, np.ndarray]],
         extra: Detections the design lacks, added as new elements as `add_into` does.
         library: Gives each type its IFC class and depth.
         project_name: Seeds the new elements' GlobalIds.
+
+    Raises:
+        AsisError: As `add_into`; nothing is written.
     """
+    data, _ = _contained_copy(_as_is_copy, Path(design), Path(out), moves, walls, extra, library, project_name)
+    atomic.write_bytes(Path(out), data)
+
+
+def _as_is_copy(design: Path, out: Path, moves: Sequence[tuple[str, np.ndarray]], walls: Sequence[dict],
+                extra: Sequence[Detection], library: Library, project_name: str) -> tuple[bytes, int]:
+    """`as_is_copy` in the child process: the copy's bytes and the number of elements added."""
     from pipeline.bim.design import open_model
 
     model = open_model(design)
@@ -288,8 +337,8 @@ def as_is_copy(design: Path, out: Path, moves: Sequence[tuple[str, np.ndarray]],
         matrix = ifcopenshell.util.placement.get_local_placement(element.ObjectPlacement).copy()
         matrix[:3, 3] = matrix[:3, 3] * scale + np.asarray(offset, float)
         ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=matrix, is_si=True)
-    _add_elements(model, design, walls, extra, library, project_name)
-    write_ifc(out, model)
+    added = _add_elements(model, design, walls, extra, library, project_name)
+    return _serialised(out, model), added
 
 
 def _add_elements(model: ifcopenshell.file, design: Path, walls: Sequence[dict], detections: Sequence[Detection],

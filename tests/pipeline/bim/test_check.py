@@ -187,3 +187,23 @@ def test_a_design_type_that_gives_no_object_name_is_refused_before_writing(tmp_p
     with pytest.raises(AsisError, match="'3d_panel': an object name is a letter then"):
         library_from_design(Design("IFC4", [element], []), load_library(), tmp_path / "prior")
     assert not (tmp_path / "prior").exists()
+
+
+def test_a_design_that_crashes_the_geometry_engine_is_one_error_for_its_copies(tmp_path: Path,
+                                                                              shared_data: Path) -> None:
+    """An empty polyline makes IfcOpenShell's geometry divide by zero (SIGFPE): contained, nothing written."""
+    from pipeline.bim.ifc import add_into, as_is_copy
+    from pipeline.contained import NativeCrash
+
+    text = (shared_data / "ifc" / "IfcOpenHouse_IFC4.ifc").read_text()
+    assert "#55=IFCPOLYLINE((#45,#46,#47,#48,#49,#45));" in text
+    design = tmp_path / "design.ifc"
+    design.write_text(text.replace("#55=IFCPOLYLINE((#45,#46,#47,#48,#49,#45));", "#55=IFCPOLYLINE(());"))
+    out = tmp_path / "out.ifc"
+    detections = _detections()[:1]
+    crash = r"^design.ifc: IfcOpenShell crashed reading this file \(SIGFPE\): the file is corrupt$"
+    with pytest.raises(NativeCrash, match=crash):
+        add_into(design, out, WALLS, detections, load_library())
+    with pytest.raises(NativeCrash, match=crash):
+        as_is_copy(design, out, [], WALLS, detections, load_library())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["design.ifc"]
