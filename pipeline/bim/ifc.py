@@ -22,6 +22,7 @@ import ifcopenshell.api.aggregate
 import ifcopenshell.api.context
 import ifcopenshell.api.geometry
 import ifcopenshell.api.group
+import ifcopenshell.api.owner
 import ifcopenshell.api.project
 import ifcopenshell.api.pset
 import ifcopenshell.api.root
@@ -228,8 +229,7 @@ def _component(model, body, detection: Detection, walls: Sequence[dict],
                                                     is_si=True)
     host = ifc_walls.get(detection.wall) if isinstance(ifc_walls, dict) else ifc_walls(detection)
     if host is not None:
-        ifcopenshell.api.geometry.connect_element(model, relating_element=host, related_element=element,
-                                                  description="HOSTED_ON_WALL")
+        _connect(model, host, element)
     _status_pset(model, element, schema)
     survey = ifcopenshell.api.pset.add_pset(model, product=element, name=SURVEY_PSET)
     properties = {"Confidence": float(detection.score), "Alpha": float(detection.alpha),
@@ -368,6 +368,8 @@ def _add_elements(model: ifcopenshell.file, design: Path, walls: Sequence[dict],
         return min(touching, key=lambda pair: pair[0])[1] if touching else None
 
     added = []
+    # one assign_container per storey: each call rewrites the storey's whole list of elements
+    contents: dict[int, tuple[Any, list]] = {}
     for detection in detections:
         element = _component(model, body, detection, walls, host_of, library, schema, project_name)
         elevation = detection.center[2]
@@ -375,12 +377,22 @@ def _add_elements(model: ifcopenshell.file, design: Path, walls: Sequence[dict],
         for candidate in storeys:
             if ifcopenshell.util.placement.get_storey_elevation(candidate) * scale <= elevation + 0.05:
                 storey = candidate
-        ifcopenshell.api.spatial.assign_container(model, products=[element], relating_structure=storey)
+        contents.setdefault(storey.id(), (storey, []))[1].append(element)
         added.append(element)
+    for storey, elements in contents.values():
+        ifcopenshell.api.spatial.assign_container(model, products=elements, relating_structure=storey)
     survey = ifcopenshell.api.group.add_group(model, name=SURVEY_GROUP, description="asis as-is survey")
     survey.GlobalId = stable_guid(project_name, "group")
     ifcopenshell.api.group.assign_group(model, products=added, group=survey)
     return len(added)
+
+
+def _connect(model: ifcopenshell.file, host, element) -> None:
+    """The IfcRelConnectsElements `api.geometry.connect_element` makes, without its search of the host's
+    connections for one to replace: the element is new, and that search made the export quadratic."""
+    model.createIfcRelConnectsElements(ifcopenshell.guid.new(),
+                                       OwnerHistory=ifcopenshell.api.owner.create_owner_history(model),
+                                       Description="HOSTED_ON_WALL", RelatingElement=host, RelatedElement=element)
 
 
 def _status_pset(model, element, schema: str) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import ifcopenshell
@@ -123,3 +125,42 @@ def test_our_ids_passes(exported) -> None:
     report = reporter.Json(specification).report()
     assert report["status"] is True, report
     assert survey.applicable_entities and len(survey.applicable_entities) == 6
+
+
+def _python_calls(work: Callable[[], object]) -> int:
+    """Function calls (Python and C) `work` makes: a measure of its work that does not depend on the machine."""
+    count = 0
+
+    def counter(frame: object, event: str, arg: object) -> None:
+        nonlocal count
+        count += event in ("call", "c_call")
+
+    sys.setprofile(counter)
+    try:
+        work()
+    finally:
+        sys.setprofile(None)
+    return count
+
+
+def test_export_work_per_element_does_not_grow_with_their_number(shared_data: Path) -> None:
+    """Each element costs the same however many came before (connecting each to its wall searched the wall's
+    connections, and containing each in its storey rewrote the storey's list: 8,000 took 225 s)."""
+    from pipeline.bim.design import open_model
+    from pipeline.bim.ifc import _add_elements
+
+    library, base = load_library(), _detections()
+
+    def many(n: int) -> list[Detection]:
+        return [base[k % len(base)].model_copy(update={"id": f"d-{k}"}) for k in range(n)]
+
+    design = shared_data / "ifc" / "IfcOpenHouse_IFC4.ifc"
+    exports: dict[str, Callable[[list[Detection]], object]] = {
+        "build_ifc": lambda detections: build_ifc(WALLS, detections, library),
+        "add_into": lambda detections: _add_elements(open_model(design), design, WALLS, detections, library, "p"),
+    }
+    for name, export in exports.items():
+        export(many(6))  # caches (schema templates, declarations) fill on the first call
+        first, second, third = (_python_calls(lambda: export(many(n))) for n in (60, 180, 300))
+        growth = (third - second) / (second - first)
+        assert growth < 1.02, f"{name}: the second 120 elements cost {growth:.2f}× the first 120"
