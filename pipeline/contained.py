@@ -19,12 +19,11 @@ import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any, ParamSpec, TypeVar
+from typing import Any, TypeVar
 
 from pipeline.errors import AsisError, Cancelled, os_cause
 from pipeline.progress import Progress
 
-P = ParamSpec("P")
 R = TypeVar("R")
 
 _CONTEXT = multiprocessing.get_context("forkserver")
