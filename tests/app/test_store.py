@@ -279,15 +279,20 @@ def test_a_folder_at_the_journal_path_is_refused(tmp_path: Path) -> None:
         ReviewStore(tmp_path / "review.sqlite")
 
 
-def test_a_journal_of_the_current_schema_without_a_stamp_opens_and_is_stamped(tmp_path: Path) -> None:
-    path = tmp_path / "review.sqlite"
-    _sqlite(LEGACY_SCHEMA, wal=True)(path)
+def _legacy_journal_confirming_d1(path: Path, *, wal: bool = False) -> None:
+    """A journal as the first schema wrote it (no stamp, no batch column), holding one confirm of d-1."""
+    _sqlite(LEGACY_SCHEMA, wal=wal)(path)
     db = sqlite3.connect(path)
     db.execute("INSERT INTO decisions (at, reviewer, target, element, action, before, after) VALUES "
                "('2026-01-01', 'ana', 'detection', 'd-1', 'confirm', NULL, ?)",
                (json.dumps(PROPOSALS[0].model_dump(mode="json") | {"status": "confirmed"}),))
     db.commit()
     db.close()
+
+
+def test_a_journal_of_the_current_schema_without_a_stamp_opens_and_is_stamped(tmp_path: Path) -> None:
+    path = tmp_path / "review.sqlite"
+    _legacy_journal_confirming_d1(path, wal=True)
     review = _review(path)
     assert review.get("d-1").status == "confirmed"
     db = sqlite3.connect(path)
@@ -394,13 +399,7 @@ def test_a_read_only_journal_reads_decisions_and_changes_nothing(tmp_path: Path)
     assert missing.decisions() == [] and not path.exists(), "a missing journal is not created"
     missing.close()
 
-    _sqlite(LEGACY_SCHEMA)(path)  # first schema: no stamp, no batch column
-    db = sqlite3.connect(path)
-    db.execute("INSERT INTO decisions (at, reviewer, target, element, action, before, after) VALUES "
-               "('2026-01-01', 'ana', 'detection', 'd-1', 'confirm', NULL, ?)",
-               (json.dumps(PROPOSALS[0].model_dump(mode="json") | {"status": "confirmed"}),))
-    db.commit()
-    db.close()
+    _legacy_journal_confirming_d1(path)  # first schema: no stamp, no batch column
     before = _files(tmp_path)
     review = Review(ReviewStore(path, read_only=True), PROPOSALS, [WALL])
     assert review.get("d-1").status == "confirmed"
