@@ -6,9 +6,21 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from pipeline.project import Project, open_project
+from pipeline.io.ply import write_ply
+from pipeline.project import Project, create_project, open_project
+
+
+def tiny_project(folder: Path, *, scan: str = "a.ply", points: int = 100) -> Project:
+    """A project at `folder / "project"` of one random coloured scan `folder / scan` (seed 0), for tests that
+    need a real project but no walls."""
+    rng = np.random.default_rng(0)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_ply(folder / scan, rng.uniform(0, 2, (points, 3)).astype(np.float32),
+              rng.integers(0, 255, (points, 3)).astype(np.uint8))
+    return create_project(folder / "project", [folder / scan])[0]
 
 
 def copy_project(project: Project, folder: Path) -> Project:

@@ -14,6 +14,7 @@ from pipeline.errors import AsisError
 from pipeline.evaluate import Evaluation, TruthObject
 from pipeline.models import DetectParams
 from pipeline.progress import Progress
+from tests.app.conftest import tiny_project
 
 PAYLOAD = '<iframe srcdoc="<script>parent.__xss=1</script>">|**x**'
 
@@ -134,14 +135,9 @@ def review_panel(tmp_path):
     from app.project_session import ProjectSession
     from app.review import Review
     from app.session import Session
-    from pipeline.io.ply import write_ply
     from pipeline.models import Detection
-    from pipeline.project import create_project
 
-    rng = np.random.default_rng(0)
-    write_ply(tmp_path / "a.ply", rng.uniform(0, 2, (100, 3)).astype(np.float32),
-              rng.integers(0, 255, (100, 3)).astype(np.uint8))
-    project, _ = create_project(tmp_path / "project", [tmp_path / "a.ply"])
+    project = tiny_project(tmp_path)
     session = ProjectSession(project)
     wall = {"id": "W1", "origin": [0, 0, 0], "u": [1, 0, 0], "v": [0, 0, 1], "normal": [0, -1, 0], "width": 4.0,
             "height": 2.5, "openings": []}
@@ -218,17 +214,10 @@ def test_odd_library_upload_values_are_told_not_raised(tmp_path) -> None:
     notification to the browser, never an exception in the callback."""
     from unittest.mock import MagicMock
 
-    import numpy as np
-
     from app.panels.project import ProjectPanel
     from app.project_session import ProjectSession
-    from pipeline.io.ply import write_ply
-    from pipeline.project import create_project
 
-    rng = np.random.default_rng(0)
-    write_ply(tmp_path / "a.ply", rng.uniform(0, 2, (100, 3)).astype(np.float32),
-              rng.integers(0, 255, (100, 3)).astype(np.uint8))
-    project, _ = create_project(tmp_path / "project", [tmp_path / "a.ply"])
+    project = tiny_project(tmp_path)
     session = ProjectSession(project)
     try:
         gui = _FakeGui()

@@ -19,6 +19,7 @@ from pipeline.errors import AsisError
 from pipeline.models import DetectParams
 from pipeline.progress import Progress
 from pipeline.project import Project, open_project
+from tests.app.conftest import tiny_project
 
 
 @pytest.fixture(scope="module")
@@ -49,19 +50,6 @@ def session(ran_example: Project, tmp_path: Path) -> Iterator[ProjectSession]:
     session = ProjectSession(_light_copy(ran_example.folder, tmp_path / "corridor"))
     yield session
     session.close()
-
-
-def _tiny_project(folder: Path, points: int = 500) -> Project:
-    """A project of one small random scan (no walls): for uploads and the library."""
-    from pipeline.io.ply import write_ply
-    from pipeline.project import create_project
-
-    rng = np.random.default_rng(0)
-    folder.mkdir(parents=True, exist_ok=True)
-    write_ply(folder / "first.ply", rng.uniform(0, 2, (points, 3)).astype(np.float32),
-              rng.integers(0, 255, (points, 3)).astype(np.uint8))
-    project, _ = create_project(folder / "project", [folder / "first.ply"])
-    return project
 
 
 def test_export_builds_confirmed_elements(session: ProjectSession) -> None:
@@ -203,14 +191,10 @@ def test_a_failed_scan_upload_leaves_nothing_behind(tmp_path, monkeypatch: pytes
 def test_a_sign_image_becomes_a_library_object_of_a_copied_library(tmp_path) -> None:
     import cv2
 
-    from pipeline.io.ply import write_ply
     from pipeline.library import load_library
-    from pipeline.project import create_project, open_project
+    from pipeline.project import open_project
 
-    rng = np.random.default_rng(0)
-    write_ply(tmp_path / "first.ply", rng.uniform(0, 2, (500, 3)).astype(np.float32),
-              rng.integers(0, 255, (500, 3)).astype(np.uint8))
-    project, _ = create_project(tmp_path / "project", [tmp_path / "first.ply"])
+    project = tiny_project(tmp_path, scan="first.ply", points=500)
     session = ProjectSession(project)
     try:
         sign = cv2.imencode(".png", np.full((40, 60, 3), (0, 140, 0), np.uint8))[1].tobytes()
@@ -237,7 +221,7 @@ def test_a_sign_image_becomes_a_library_object_of_a_copied_library(tmp_path) -> 
 def test_a_library_folder_the_project_does_not_use_is_never_overwritten(tmp_path: Path) -> None:
     import cv2
 
-    project = _tiny_project(tmp_path)
+    project = tiny_project(tmp_path, scan="first.ply", points=500)
     unrelated = project.folder / "library"
     unrelated.mkdir()
     (unrelated / "library.json").write_text('{"objects": []}\n')
@@ -283,7 +267,7 @@ def test_two_scan_uploads_at_once_keep_both_scans(tmp_path: Path, monkeypatch: p
     """Both uploads would take scan number 1 and the later project.json would drop the other's record."""
     import pipeline.project as project_module
 
-    project = _tiny_project(tmp_path)
+    project = tiny_project(tmp_path, scan="first.ply", points=500)
     for name, points in (("b.ply", 300), ("c.ply", 400)):
         _write_scan(tmp_path / name, points)
     real_read = project_module.read_scans
@@ -313,7 +297,7 @@ def test_two_library_images_at_once_keep_both(tmp_path: Path, monkeypatch: pytes
     import pipeline.library as library_module
     from pipeline.library import load_library
 
-    project = _tiny_project(tmp_path)
+    project = tiny_project(tmp_path, scan="first.ply", points=500)
     real_decode = library_module._decode_front
 
     def slow_decode(*args: object) -> np.ndarray:
@@ -354,7 +338,7 @@ def test_a_run_on_new_walls_moves_both_reviews_onto_them(tmp_path: Path, monkeyp
     and wall ids, and the ground truth is put on the new walls, in the detections' review and the truth's."""
     from pipeline.evaluate import TruthFile, TruthObject
 
-    project = _tiny_project(tmp_path)
+    project = tiny_project(tmp_path, scan="first.ply", points=500)
     first = {"id": "W1", "origin": [0.0, 0.0, 0.0], "u": [1.0, 0.0, 0.0], "v": [0.0, 0.0, 1.0],
              "normal": [0.0, -1.0, 0.0], "width": 4.0, "height": 2.5}
     second = first | {"id": "W2", "origin": [10.0, 0.0, 0.0]}

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from app.server import App
+from tests.app.conftest import tiny_project
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync"]
@@ -259,13 +260,8 @@ def test_a_failure_after_the_server_started_stops_it_and_closes_the_journal(tmp_
 
     from app import server as server_module
     from app.project_session import ProjectSession
-    from pipeline.io.ply import write_ply
-    from pipeline.project import create_project
 
-    rng = np.random.default_rng(0)
-    write_ply(tmp_path / "a.ply", rng.uniform(0, 2, (100, 3)).astype(np.float32),
-              rng.integers(0, 255, (100, 3)).astype(np.uint8))
-    project, _ = create_project(tmp_path / "project", [tmp_path / "a.ply"])
+    project = tiny_project(tmp_path)
     closed: list[ProjectSession] = []
     real_close = ProjectSession.close
 
