@@ -192,6 +192,14 @@ class WallRecord(BaseModel):
     """Residual of the plane fit."""
     openings: list[OpeningRecord] = Field(default_factory=list)
     warnings: list[str] = Field(default_factory=list)
+    storey: str | None = None
+    """Id of the storey the face belongs to (`pipeline.building`), None for a single-room segmentation."""
+    room: str | None = None
+    """Id of the room the face is seen from."""
+    thickness: Length | None = None
+    """Metres, when the other face of the same wall was seen (a partition seen from both rooms)."""
+    partner: str | None = None
+    """Id of that other face."""
 
     @model_validator(mode="after")
     def _orthonormal(self) -> WallRecord:
@@ -202,7 +210,10 @@ class WallRecord(BaseModel):
 
     def contract(self) -> dict:
         """The wall as listed in a detections file (DESIGN.md §4.4)."""
-        return self.model_dump(include={"id", "origin", "u", "v", "normal", "width", "height"})
+        wall = self.model_dump(include={"id", "origin", "u", "v", "normal", "width", "height"})
+        wall.update({key: value for key in ("storey", "room", "thickness")
+                     if (value := getattr(self, key)) is not None})
+        return wall
 
 
 class ProjectFile(BaseModel):
@@ -298,6 +309,9 @@ class Detection(BaseModel):
     alpha: float
     source: Literal["depth", "colour", "both"]
     status: Literal["proposed", "confirmed", "rejected"] = "proposed"
+    storey: str | None = None
+    room: str | None = None
+    """Of the wall face the detection is on (DESIGN.md §4.4, wave 2)."""
 
 
 @with_config(ConfigDict(extra="allow", allow_inf_nan=False))

@@ -148,6 +148,8 @@ def _detection(image: WallImage, instance: Instance, size_mm: tuple[float, float
         rho_colour=None if instance.rho_colour is None else round(instance.rho_colour, 4),
         alpha=round(instance.alpha, 4),
         source=instance.source,
+        storey=record.storey,
+        room=record.room,
     )
 
 

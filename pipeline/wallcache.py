@@ -150,7 +150,7 @@ def _load_image(folder: Path, record: WallRecord, local: _LocalWall) -> WallImag
     """One wall's images; ValueError unless every one is there with the shape and type `save_wall_set` wrote."""
     wall_id = record.id
     wall = Wall(np.asarray(local.origin), np.asarray(record.normal), record.width, record.height,
-                local.inliers, local.rms_m, wall_id)
+                local.inliers, local.rms_m, wall_id, record.storey, record.room, record.thickness, record.partner)
     rgb = _read_png(folder / f"{wall_id}_rgb.png", colour=True)
     rgb_raw = _read_png(folder / f"{wall_id}_rgb_raw.png", colour=True)
     depth = np.load(folder / f"{wall_id}_depth.npy", allow_pickle=False)

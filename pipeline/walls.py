@@ -39,6 +39,11 @@ class Wall:
     inliers: int
     rms_m: float
     id: str = ""
+    storey: str | None = None
+    room: str | None = None
+    thickness: float | None = None
+    """Metres, when the face on the wall's other side was seen (`partner`)."""
+    partner: str | None = None
 
     @property
     def frame(self) -> WallFrame:
@@ -65,6 +70,10 @@ class Wall:
             height=round(self.height, 4),
             inliers=self.inliers,
             rms_mm=round(self.rms_m * 1000, 2),
+            storey=self.storey,
+            room=self.room,
+            thickness=None if self.thickness is None else round(self.thickness, 4),
+            partner=self.partner,
         )
 
 
