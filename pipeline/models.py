@@ -211,7 +211,7 @@ class WallRecord(BaseModel):
     def contract(self) -> dict:
         """The wall as listed in a detections file (DESIGN.md §4.4)."""
         wall = self.model_dump(include={"id", "origin", "u", "v", "normal", "width", "height"})
-        wall.update({key: value for key in ("storey", "room", "thickness")
+        wall.update({key: value for key in ("storey", "room", "thickness", "partner")
                      if (value := getattr(self, key)) is not None})
         return wall
 

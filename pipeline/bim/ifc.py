@@ -1,8 +1,11 @@
 """IFC export of surveyed walls and components, written through `ifcopenshell.api` calls.
 
-Each wall becomes an `IfcWall` with a box body behind its scanned face; each component its library class
-and predefined type (IFC4 has no IfcSign: signs become IfcBuildingElementProxy USERDEFINED "SAFETYSIGN"),
-placed on the wall face with a box body of its size, contained in the storey, connected to its wall
+Faces are grouped by storey (an `IfcBuildingStorey` each, at the height of its lowest floor) and room (an
+`IfcSpace`, its outline extruded to the ceiling); the faces of one partition seen from both rooms become one
+`IfcWall` as thick as measured between them, a face seen from one side an `IfcWall` behind it
+(`pipeline.bim.structure`). Each component gets its library class and predefined type (IFC4 has no IfcSign:
+signs become IfcBuildingElementProxy USERDEFINED "SAFETYSIGN"), placed on the wall face with a box body of
+its size, contained in its room's space (its storey when the room is unknown), connected to its wall
 (IfcRelConnectsElements), grouped in an IfcGroup "AS_IS_SURVEY", with the standard pset's Status EXISTING
 and our own pset `ASIS_Survey`. GlobalIds derive from the project name and the detection id, so exporting
 the same project again gives the same ids.
@@ -36,6 +39,7 @@ import ifcopenshell.util.unit
 import numpy as np
 
 from pipeline import atomic
+from pipeline.bim.structure import PhysicalWall, StoreyPlan, plan_storeys, room_footprint
 from pipeline.contained import preload, run_contained
 from pipeline.errors import AsisError, first_line
 from pipeline.library import Library
@@ -43,7 +47,6 @@ from pipeline.models import Detection
 
 SURVEY_PSET = "ASIS_Survey"
 SURVEY_GROUP = "AS_IS_SURVEY"
-WALL_THICKNESS_M = 0.1
 Schema = Literal["IFC4", "IFC4X3"]
 SCHEMAS: tuple[Schema, ...] = get_args(Schema)
 _USERDEFINED_NAMES = {"IfcFireSuppressionTerminal": "FIREEXTINGUISHER", "IfcSign": "SAFETYSIGN"}
@@ -107,34 +110,46 @@ def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: L
                                                target_view="MODEL_VIEW", parent=model_context)
     site = _spatial(model, "IfcSite", "Site", project_name)
     building = _spatial(model, "IfcBuilding", "Building", project_name)
-    storey = _spatial(model, "IfcBuildingStorey", "Storey", project_name)
     ifcopenshell.api.aggregate.assign_object(model, products=[site], relating_object=project)
     ifcopenshell.api.aggregate.assign_object(model, products=[building], relating_object=site)
-    ifcopenshell.api.aggregate.assign_object(model, products=[storey], relating_object=building)
-
-    ifc_walls = {}
-    for wall in walls:
-        element = ifcopenshell.api.root.create_entity(model, ifc_class="IfcWall", name=wall["id"])
-        element.GlobalId = stable_guid(project_name, "wall", wall["id"])
-        shape = ifcopenshell.api.geometry.add_wall_representation(
-            model, context=body, length=wall["width"], height=wall["height"], thickness=WALL_THICKNESS_M)
-        ifcopenshell.api.geometry.assign_representation(model, product=element, representation=shape)
-        u, normal = np.asarray(wall["u"], float), np.asarray(wall["normal"], float)
-        ifcopenshell.api.geometry.edit_object_placement(
-            model, product=element, matrix=_frame(np.asarray(wall["origin"], float), u, -normal), is_si=True)
-        ifc_walls[wall["id"]] = element
-    components = []
+    plans = plan_storeys(walls)
+    if not plans:
+        plans = [StoreyPlan(None, 0.0)]
+    storeys: list[Any] = []
+    spaces: dict[str, Any] = {}
+    ifc_walls: dict[str, Any] = {}
+    for plan in plans:
+        storey = _storey(model, plan, project_name)
+        storeys.append(storey)
+        rooms = [_space(model, body, storey, plan, room, faces, project_name) for room, faces in plan.rooms.items()]
+        if rooms:
+            ifcopenshell.api.aggregate.assign_object(model, products=rooms, relating_object=storey)
+        spaces.update(zip(plan.rooms, rooms))
+        elements = [_wall(model, body, wall, project_name) for wall in plan.walls]
+        for wall, element in zip(plan.walls, elements):
+            ifc_walls.update({face["id"]: element for face in wall.faces})
+        if elements:
+            ifcopenshell.api.spatial.assign_container(model, products=elements, relating_structure=storey)
+    ifcopenshell.api.aggregate.assign_object(model, products=storeys, relating_object=building)
+    storey_of = {face["id"]: storeys[k] for k, plan in enumerate(plans) for wall in plan.walls for face in wall.faces}
+    room_of: dict[str, str] = {wall["id"]: wall["room"] for wall in walls if wall.get("room") is not None}
+    components: list[Any] = []
+    contents: dict[int, tuple[Any, list[Any]]] = {}
     for detection in detections:
-        components.append(_component(model, body, detection, walls, ifc_walls, library, model.schema_identifier,
-                                     project_name))
-    products = list(ifc_walls.values()) + components
-    if products:
-        ifcopenshell.api.spatial.assign_container(model, products=products, relating_structure=storey)
+        element = _component(model, body, detection, walls, ifc_walls, library, model.schema_identifier,
+                             project_name)
+        components.append(element)
+        room = room_of.get(detection.wall)
+        container = spaces[room] if room in spaces else storey_of.get(detection.wall, storeys[0])
+        contents.setdefault(container.id(), (container, []))[1].append(element)
+    for container, elements in contents.values():  # one call per container: each call rewrites its list
+        ifcopenshell.api.spatial.assign_container(model, products=elements, relating_structure=container)
     if components:
         survey = ifcopenshell.api.group.add_group(model, name=SURVEY_GROUP, description="asis as-is survey")
         survey.GlobalId = stable_guid(project_name, "group")
         ifcopenshell.api.group.assign_group(model, products=components, group=survey)
-    _settle_ids(model, project_name, {e.GlobalId for e in [project, site, building, storey, *products]})
+    products = [*ifc_walls.values(), *spaces.values(), *components]
+    _settle_ids(model, project_name, {e.GlobalId for e in [project, site, building, *storeys, *products]})
     return model
 
 
@@ -193,6 +208,57 @@ def _serialised(path: Path, model: ifcopenshell.file) -> bytes:
 def _spatial(model: ifcopenshell.file, ifc_class: str, name: str, project_name: str):
     element = ifcopenshell.api.root.create_entity(model, ifc_class=ifc_class, name=name)
     element.GlobalId = stable_guid(project_name, ifc_class)
+    return element
+
+
+def _storey(model: ifcopenshell.file, plan: StoreyPlan, project_name: str):
+    name = plan.id or "Storey"
+    storey = ifcopenshell.api.root.create_entity(model, ifc_class="IfcBuildingStorey", name=name)
+    storey.GlobalId = stable_guid(project_name, "IfcBuildingStorey", *([] if plan.id is None else [plan.id]))
+    storey.Elevation = round(plan.elevation, 4)
+    ifcopenshell.api.geometry.edit_object_placement(model, product=storey,
+                                                    matrix=_frame(np.array([0.0, 0.0, plan.elevation]),
+                                                                  np.array([1.0, 0, 0]), np.array([0, 1.0, 0])),
+                                                    is_si=True)
+    return storey
+
+
+def _space(model: ifcopenshell.file, body, storey, plan: StoreyPlan, room: str, faces: list[dict],
+           project_name: str):
+    """An IfcSpace for a room: its outline (the hull of its faces) extruded to its faces' height."""
+    space = ifcopenshell.api.root.create_entity(model, ifc_class="IfcSpace", name=room, predefined_type="INTERNAL")
+    space.GlobalId = stable_guid(project_name, "space", room)
+    space.LongName = room
+    outline = room_footprint(faces)
+    origin = np.array([0.0, 0.0, plan.elevation])
+    if outline is not None:
+        origin[:2] = outline.min(axis=0)
+        height = max(float(face["height"]) for face in faces)
+        shape = ifcopenshell.api.geometry.add_slab_representation(
+            model, context=body, depth=height, polyline=[tuple(p) for p in (outline - origin[:2]).tolist()])
+        ifcopenshell.api.geometry.assign_representation(model, product=space, representation=shape)
+    ifcopenshell.api.geometry.edit_object_placement(
+        model, product=space, matrix=_frame(origin, np.array([1.0, 0, 0]), np.array([0, 1.0, 0])), is_si=True)
+    return space
+
+
+def _wall(model: ifcopenshell.file, body, wall: PhysicalWall, project_name: str):
+    """An IfcWall behind its first face, as long as all its faces and as thick as measured between them."""
+    face = wall.placing
+    element = ifcopenshell.api.root.create_entity(model, ifc_class="IfcWall", name=wall.id)
+    element.GlobalId = stable_guid(project_name, "wall", face["id"])
+    height = max(float(f["height"]) for f in wall.faces)
+    shape = ifcopenshell.api.geometry.add_wall_representation(
+        model, context=body, length=wall.length, height=height, thickness=wall.thickness)
+    ifcopenshell.api.geometry.assign_representation(model, product=element, representation=shape)
+    u, normal = np.asarray(face["u"], float), np.asarray(face["normal"], float)
+    origin = np.asarray(face["origin"], float) + u * wall.start
+    ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=_frame(origin, u, -normal),
+                                                    is_si=True)
+    if wall.measured:
+        pset = ifcopenshell.api.pset.add_pset(model, product=element, name=SURVEY_PSET)
+        ifcopenshell.api.pset.edit_pset(model, pset=pset, properties={
+            "MeasuredThickness": round(wall.thickness, 4), "Faces": ", ".join(f["id"] for f in wall.faces)})
     return element
 
 

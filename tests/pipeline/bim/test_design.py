@@ -21,7 +21,7 @@ from pipeline.library import load_library
 from tests.pipeline.bim.test_ifc import WALLS, _detections
 
 ROOT = Path(__file__).resolve().parents[3]
-_PLACEMENT = re.compile(r"^#(\d+)=IFCLOCALPLACEMENT\(\$,(#\d+)\);$", re.MULTILINE)
+_PLACEMENT = re.compile(r"^#(\d+)=IFCLOCALPLACEMENT\((\$|#\d+),(#\d+)\);$", re.MULTILINE)
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +31,8 @@ def design_text(tmp_path_factory: pytest.TempPathFactory) -> str:
     return path.read_text()
 
 
-def _placements(text: str) -> list[tuple[str, str]]:
+def _placements(text: str) -> list[tuple[str, str, str]]:
+    """(number, the placement it is relative to or "$", its position) of every IfcLocalPlacement."""
     return _PLACEMENT.findall(text)
 
 
@@ -61,25 +62,25 @@ def test_read_design_runs_the_native_part_contained(tmp_path: Path, design_text:
 
 def test_the_self_placement_does_crash_ifcopenshell_unchecked(tmp_path: Path, design_text: str) -> None:
     """Why the check exists: unchecked, IfcOpenShell dies on it (here in a child, so the test survives)."""
-    number, relative = _placements(design_text)[0]
+    number, to, relative = _placements(design_text)[0]
     broken = _write(tmp_path, "self.ifc", design_text.replace(
-        f"#{number}=IFCLOCALPLACEMENT($,{relative});", f"#{number}=IFCLOCALPLACEMENT(#{number},{relative});"))
+        f"#{number}=IFCLOCALPLACEMENT({to},{relative});", f"#{number}=IFCLOCALPLACEMENT(#{number},{relative});"))
     with pytest.raises(NativeCrash, match=r"self.ifc: IfcOpenShell crashed reading this file \(SIG"):
         run_contained(_geometry_without_checks, broken, path=broken, reader="IfcOpenShell")
 
 
 def test_a_placement_that_refers_to_itself_is_refused_naming_it(tmp_path: Path, design_text: str) -> None:
-    number, relative = _placements(design_text)[0]
-    broken = design_text.replace(f"#{number}=IFCLOCALPLACEMENT($,{relative});",
+    number, to, relative = _placements(design_text)[0]
+    broken = design_text.replace(f"#{number}=IFCLOCALPLACEMENT({to},{relative});",
                                  f"#{number}=IFCLOCALPLACEMENT(#{number},{relative});")
     with pytest.raises(AsisError, match=rf"^self.ifc: #{number} IfcLocalPlacement refers to itself$"):
         read_design(_write(tmp_path, "self.ifc", broken), load_library())
 
 
 def test_a_loop_of_placements_is_refused(tmp_path: Path, design_text: str) -> None:
-    (a, rel_a), (b, rel_b) = _placements(design_text)[:2]
-    broken = (design_text.replace(f"#{a}=IFCLOCALPLACEMENT($,{rel_a});", f"#{a}=IFCLOCALPLACEMENT(#{b},{rel_a});")
-              .replace(f"#{b}=IFCLOCALPLACEMENT($,{rel_b});", f"#{b}=IFCLOCALPLACEMENT(#{a},{rel_b});"))
+    (a, to_a, rel_a), (b, to_b, rel_b) = _placements(design_text)[:2]
+    broken = (design_text.replace(f"#{a}=IFCLOCALPLACEMENT({to_a},{rel_a});", f"#{a}=IFCLOCALPLACEMENT(#{b},{rel_a});")
+              .replace(f"#{b}=IFCLOCALPLACEMENT({to_b},{rel_b});", f"#{b}=IFCLOCALPLACEMENT(#{a},{rel_b});"))
     loop = rf"(#{a} IfcLocalPlacement .*\(#{a} → #{b} → #{a}\)|#{b} IfcLocalPlacement .*\(#{b} → #{a} → #{b}\))"
     with pytest.raises(AsisError, match=rf"^loop.ifc: {loop}$") as raised:
         read_design(_write(tmp_path, "loop.ifc", broken), load_library())
@@ -88,9 +89,9 @@ def test_a_loop_of_placements_is_refused(tmp_path: Path, design_text: str) -> No
 
 @pytest.mark.parametrize("where", ["relative_to", "position"])
 def test_a_dangling_reference_names_the_entity(tmp_path: Path, design_text: str, where: str) -> None:
-    number, relative = _placements(design_text)[0]
-    replacement = "#99999,{}".format(relative) if where == "relative_to" else "$,#99999"
-    broken = design_text.replace(f"#{number}=IFCLOCALPLACEMENT($,{relative});",
+    number, to, relative = _placements(design_text)[0]
+    replacement = "#99999,{}".format(relative) if where == "relative_to" else f"{to},#99999"
+    broken = design_text.replace(f"#{number}=IFCLOCALPLACEMENT({to},{relative});",
                                  f"#{number}=IFCLOCALPLACEMENT({replacement});")
     with pytest.raises(AsisError, match=rf"^dangling.ifc: #{number} IfcLocalPlacement refers to #99999, which the "
                                         "file does not define$"):
@@ -98,8 +99,9 @@ def test_a_dangling_reference_names_the_entity(tmp_path: Path, design_text: str,
 
 
 def test_a_placement_without_position_is_refused(tmp_path: Path, design_text: str) -> None:
-    number, relative = _placements(design_text)[0]
-    broken = design_text.replace(f"#{number}=IFCLOCALPLACEMENT($,{relative});", f"#{number}=IFCLOCALPLACEMENT($,$);")
+    number, to, relative = _placements(design_text)[0]
+    broken = design_text.replace(f"#{number}=IFCLOCALPLACEMENT({to},{relative});",
+                                 f"#{number}=IFCLOCALPLACEMENT({to},$);")
     with pytest.raises(AsisError, match=rf"^empty.ifc: #{number} IfcLocalPlacement has no position"):
         read_design(_write(tmp_path, "empty.ifc", broken), load_library())
 
@@ -133,9 +135,9 @@ def test_check_command_on_a_self_referring_placement_exits_2_with_one_line(tmp_p
 
     from pipeline.models import DetectionsFile
 
-    number, relative = _placements(design_text)[0]
+    number, to, relative = _placements(design_text)[0]
     broken = _write(tmp_path, "self.ifc", design_text.replace(
-        f"#{number}=IFCLOCALPLACEMENT($,{relative});", f"#{number}=IFCLOCALPLACEMENT(#{number},{relative});"))
+        f"#{number}=IFCLOCALPLACEMENT({to},{relative});", f"#{number}=IFCLOCALPLACEMENT(#{number},{relative});"))
     detections = tmp_path / "detections.json"
     detections.write_text(json.dumps(DetectionsFile(walls=WALLS, detections=_detections()).model_dump()))
     done = subprocess.run([sys.executable, "-m", "app.cli", "check", "--detections", str(detections), "--design",

@@ -164,3 +164,50 @@ def test_export_work_per_element_does_not_grow_with_their_number(shared_data: Pa
         first, second, third = (_python_calls(lambda: export(many(n))) for n in (60, 180, 300))
         growth = (third - second) / (second - first)
         assert growth < 1.02, f"{name}: the second 120 elements cost {growth:.2f}× the first 120"
+
+
+def _building_walls() -> list[dict]:
+    """Two storeys; on the ground floor rooms A and B share a 0.12 m partition at x = 4 (faces W2 and W3)."""
+    def face(wall_id, storey, room, origin, u, normal, width, height, **extra):
+        return {"id": wall_id, "storey": storey, "room": room, "origin": origin, "u": u, "v": [0, 0, 1],
+                "normal": normal, "width": width, "height": height, **extra}
+    return [
+        face("W1", "S1", "S1-R1", [0.0, 0.0, 0.0], [1, 0, 0], [0, 1, 0], 4.0, 2.7),
+        face("W2", "S1", "S1-R1", [4.0, 0.0, 0.0], [0, 1, 0], [-1, 0, 0], 3.0, 2.7, thickness=0.12, partner="W3"),
+        face("W3", "S1", "S1-R2", [4.12, 3.0, 0.0], [0, -1, 0], [1, 0, 0], 3.0, 2.7, thickness=0.12, partner="W2"),
+        face("W4", "S1", "S1-R1", [0.0, 3.0, 0.0], [0, -1, 0], [1, 0, 0], 3.0, 2.7),
+        face("W5", "S2", "S2-R1", [0.0, 0.0, 3.0], [1, 0, 0], [0, 1, 0], 8.0, 2.6),
+        face("W6", "S2", "S2-R1", [8.0, 0.0, 3.0], [0, 1, 0], [-1, 0, 0], 3.0, 2.6),
+    ]
+
+
+def test_storeys_spaces_and_one_wall_per_partition(tmp_path: Path) -> None:
+    walls = _building_walls()
+    socket = Detection(id="d-1", type="socket_1gang", wall="W3", center=(4.12, 1.5, 0.3), u=1.5, v=0.3,
+                       width=0.08, height=0.08, score=0.9, alpha=0.5, source="depth", status="confirmed",
+                       storey="S1", room="S1-R2")
+    path = tmp_path / "building.ifc"
+    write_ifc(path, build_ifc(walls, [socket], load_library(), project_name="house"))
+    model = ifcopenshell.open(str(path))
+    logger = ifcopenshell.validate.json_logger()
+    ifcopenshell.validate.validate(model, logger, express_rules=True)
+    assert logger.statements == []
+    storeys = sorted(model.by_type("IfcBuildingStorey"), key=lambda s: s.Elevation)
+    assert [(s.Name, s.Elevation) for s in storeys] == [("S1", 0.0), ("S2", 3.0)]
+    spaces = {s.Name: s for s in model.by_type("IfcSpace")}
+    assert set(spaces) == {"S1-R1", "S1-R2", "S2-R1"}
+    assert ifcopenshell.util.element.get_aggregate(spaces["S2-R1"]).Name == "S2"
+    ifc_walls = {w.Name: w for w in model.by_type("IfcWall")}
+    assert set(ifc_walls) == {"W1", "W2+W3", "W4", "W5", "W6"}  # the partition once, from both its faces
+    partition = ifc_walls["W2+W3"]
+    assert ifcopenshell.util.element.get_psets(partition)[SURVEY_PSET]["MeasuredThickness"] == pytest.approx(0.12)
+    extrusion = partition.Representation.Representations[0].Items[0]
+    corners = np.array(extrusion.SweptArea.OuterCurve.Points.CoordList)
+    assert np.ptp(corners, axis=0) == pytest.approx([3.0, 0.12])
+    placement = ifcopenshell.util.placement.get_local_placement(partition.ObjectPlacement)
+    assert placement[:3, 3] == pytest.approx([4.0, 0.0, 0.0]) and placement[:3, 1] == pytest.approx([1, 0, 0])
+    outlet = model.by_type("IfcOutlet")[0]
+    assert ifcopenshell.util.element.get_container(outlet) == spaces["S1-R2"]
+    host = outlet.ConnectedFrom[0].RelatingElement
+    assert host == partition
+    assert ifcopenshell.util.element.get_container(ifc_walls["W6"]).Name == "S2"
