@@ -151,6 +151,13 @@ def _name(identifier: str) -> str:
     return Tf.MakeValidIdentifier(identifier)
 
 
+def _where(prim: Usd.Prim, storey: str | None, room: str | None) -> None:
+    """The storey and room of a wall face or element, as the IFC export's spatial structure has them."""
+    for name, value in (("asis:storey", storey), ("asis:room", room)):
+        if value is not None:
+            prim.CreateAttribute(name, Sdf.ValueTypeNames.String).Set(value)
+
+
 def _wall(stage: Usd.Stage, wall: dict, texture: np.ndarray | None, folder: Path) -> None:
     width, height = wall["width"], wall["height"]
     corners = WallFrame.from_wall(wall).to_world([0.0, width, width, 0.0], [0.0, 0.0, height, height])
@@ -161,6 +168,9 @@ def _wall(stage: Usd.Stage, wall: dict, texture: np.ndarray | None, folder: Path
     mesh.CreateNormalsAttr([Gf.Vec3f(*map(float, wall["normal"]))] * 4)
     mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
     mesh.CreateExtentAttr(UsdGeom.PointBased.ComputeExtent(mesh.GetPointsAttr().Get()))
+    _where(mesh.GetPrim(), wall.get("storey"), wall.get("room"))
+    if wall.get("thickness") is not None:
+        mesh.GetPrim().CreateAttribute("asis:thickness", Sdf.ValueTypeNames.Float).Set(float(wall["thickness"]))
     st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex)
     st.Set([Gf.Vec2f(0, 0), Gf.Vec2f(1, 0), Gf.Vec2f(1, 1), Gf.Vec2f(0, 1)])
     material = UsdShade.Material.Define(stage, f"/World/Walls/{_name(wall['id'])}_material")
@@ -210,5 +220,7 @@ def _element(stage: Usd.Stage, detection: Detection, walls: Sequence[dict], libr
         stable_guid(project_name, "element", detection.id))
     prim.CreateAttribute("asis:confidence", Sdf.ValueTypeNames.Float).Set(float(detection.score))
     prim.CreateAttribute("asis:status", Sdf.ValueTypeNames.String).Set(detection.status)
+    host = next((w for w in walls if w["id"] == detection.wall), {})
+    _where(prim, host.get("storey", detection.storey), host.get("room", detection.room))
     labels = UsdSemantics.LabelsAPI.Apply(prim, "class")
     labels.CreateLabelsAttr([detection.type])

@@ -50,3 +50,20 @@ def test_wrong_suffix_is_a_clear_error(tmp_path: Path) -> None:
 
     with pytest.raises(AsisError, match="must end in .usda"):
         write_usd(tmp_path / "x.obj", WALLS, [], load_library())
+
+
+def test_faces_and_elements_carry_storey_room_and_thickness(tmp_path: Path) -> None:
+    from tests.pipeline.bim.test_ifc import _building_walls
+
+    walls = _building_walls()
+    socket = _detections()[0].model_copy(update={"wall": "W3", "center": (4.12, 1.5, 0.3)})
+    path = tmp_path / "building.usda"
+    write_usd(path, walls, [socket], load_library(), project_name="p")
+    assert validation_errors(path) == []
+    stage = Usd.Stage.Open(str(path))
+    face = stage.GetPrimAtPath("/World/Walls/W3")
+    assert (face.GetAttribute("asis:storey").Get(), face.GetAttribute("asis:room").Get()) == ("S1", "S1-R2")
+    assert face.GetAttribute("asis:thickness").Get() == pytest.approx(0.12)
+    element = stage.GetPrimAtPath(f"/World/Elements/{socket.id.replace('-', '_')}")
+    assert element.GetAttribute("asis:room").Get() == "S1-R2"
+    assert not stage.GetPrimAtPath("/World/Walls/W1").GetAttribute("asis:thickness").IsValid()
