@@ -79,15 +79,23 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
         element, det = design.components[i], kept[j]
         d1, d2 = _offsets(element.center, det, walls)
         row = {"global_id": element.global_id, "type": element.type, "detection": det.id, "d1_mm": round(d1, 1),
-               "d2_mm": round(d2, 1)}
+               "d2_mm": round(d2, 1), **_where(det, walls)}
         (found if distance * 1000 <= tolerance_mm else displaced).append(row)
-    missing = [{"global_id": e.global_id, "type": e.type, "center": [round(float(c), 4) for c in e.center]}
+    missing = [{"global_id": e.global_id, "type": e.type, "center": [round(float(c), 4) for c in e.center],
+                **({"storey": e.storey} if e.storey is not None else {})}
                for i, e in enumerate(design.components) if i not in used_design]
-    extra = [{"detection": d.id, "type": d.type, "center": list(d.center)}
+    extra = [{"detection": d.id, "type": d.type, "center": list(d.center), **_where(d, walls)}
              for j, d in enumerate(kept) if j not in used_detection]
     result = CheckResult(found, displaced, missing, extra, list(design.skipped))
     _match_walls(result, design, detections.walls)
     return result
+
+
+def _where(det: Detection, walls: dict[str, dict]) -> dict[str, str]:
+    """The scanned storey and room of a detection (its wall's, else its own), for the rows that have them."""
+    wall = walls.get(det.wall, {})
+    found = {"storey": wall.get("storey", det.storey), "room": wall.get("room", det.room)}
+    return {key: value for key, value in found.items() if value is not None}
 
 
 def _match_walls(result: CheckResult, design: Design, walls: list[dict]) -> None:

@@ -63,6 +63,8 @@ class DesignElement:
     """The library type it corresponds to, or CLASS.PREDEFINEDTYPE when none does."""
     colour: tuple[int, int, int] | None = None
     """Diffuse colour of its style, 0–255, when the model gives one."""
+    storey: str | None = None
+    """Name of the storey that contains it (through spaces and other containers), when the model says."""
 
 
 @dataclass
@@ -133,8 +135,9 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library) -> Design
             continue
         predefined = ifcopenshell.util.element.get_predefined_type(element)
         kind = _library_type(element, predefined, size, library, model.schema_identifier)
+        storey = ifcopenshell.util.element.get_container(element, ifc_class="IfcBuildingStorey")
         out.append(DesignElement(element.GlobalId, element.is_a(), predefined, element.Name or "", center, size, kind,
-                                 colours.get(element.id())))
+                                 colours.get(element.id()), None if storey is None else storey.Name))
     return Design(model.schema_identifier, [c for c in read_components if not _is_structure(c)], read_walls,
                   skipped)
 

@@ -43,8 +43,25 @@ def test_found_displaced_missing_extra(tmp_path: Path, schema: str) -> None:
     assert [row["detection"] for row in result.extra] == ["d-extra"]
     report = result.report()
     assert set(report["found"][0]) == {"global_id", "type", "detection", "d1_mm", "d2_mm"}
-    assert set(report["missing"][0]) == {"global_id", "type", "center"}
-    assert set(report["extra"][0]) == {"detection", "type", "center"}
+    assert set(report["missing"][0]) == {"global_id", "type", "center", "storey"}  # the design's storey name
+    assert set(report["extra"][0]) == {"detection", "type", "center"}  # single-room walls have no storey
+
+
+def test_rows_say_storey_and_room(tmp_path: Path) -> None:
+    from tests.pipeline.bim.test_ifc import _building_walls
+
+    walls = _building_walls()
+    socket = _detections()[0].model_copy(update={"wall": "W3", "center": (4.12, 1.5, 0.3)})
+    switch = _detections()[1].model_copy(update={"wall": "W6", "center": (8.0, 1.0, 4.05)})
+    path = tmp_path / "design.ifc"
+    write_ifc(path, build_ifc(walls, [socket, switch], load_library(), project_name="design"))
+    design = read_design(path, load_library())
+    assert sorted(e.storey for e in design.components) == ["S1", "S2"]
+    extra = socket.model_copy(update={"id": "d-extra", "center": (4.12, 2.5, 0.3)})
+    result = check(design, DetectionsFile(walls=walls, detections=[socket, extra]))
+    assert [(r["storey"], r["room"]) for r in result.found] == [("S1", "S1-R2")]
+    assert [(r["storey"], r["room"]) for r in result.extra] == [("S1", "S1-R2")]
+    assert [r["storey"] for r in result.missing] == ["S2"]
 
 
 def test_real_models_read_in_every_schema_and_unit(shared_data: Path) -> None:

@@ -167,17 +167,20 @@ def test_export_work_per_element_does_not_grow_with_their_number(shared_data: Pa
 
 
 def _building_walls() -> list[dict]:
-    """Two storeys; on the ground floor rooms A and B share a 0.12 m partition at x = 4 (faces W2 and W3)."""
+    """Two storeys; on the ground floor rooms R1 and R2 share a 0.12 m partition at x = 4 (faces W2 and W3).
+
+    Frames as DESIGN.md §3 has them: u = Z × normal, the origin at the face's bottom-left seen from its room.
+    """
     def face(wall_id, storey, room, origin, u, normal, width, height, **extra):
         return {"id": wall_id, "storey": storey, "room": room, "origin": origin, "u": u, "v": [0, 0, 1],
                 "normal": normal, "width": width, "height": height, **extra}
     return [
-        face("W1", "S1", "S1-R1", [0.0, 0.0, 0.0], [1, 0, 0], [0, 1, 0], 4.0, 2.7),
-        face("W2", "S1", "S1-R1", [4.0, 0.0, 0.0], [0, 1, 0], [-1, 0, 0], 3.0, 2.7, thickness=0.12, partner="W3"),
-        face("W3", "S1", "S1-R2", [4.12, 3.0, 0.0], [0, -1, 0], [1, 0, 0], 3.0, 2.7, thickness=0.12, partner="W2"),
-        face("W4", "S1", "S1-R1", [0.0, 3.0, 0.0], [0, -1, 0], [1, 0, 0], 3.0, 2.7),
-        face("W5", "S2", "S2-R1", [0.0, 0.0, 3.0], [1, 0, 0], [0, 1, 0], 8.0, 2.6),
-        face("W6", "S2", "S2-R1", [8.0, 0.0, 3.0], [0, 1, 0], [-1, 0, 0], 3.0, 2.6),
+        face("W1", "S1", "S1-R1", [4.0, 0.0, 0.0], [-1, 0, 0], [0, 1, 0], 4.0, 2.7),
+        face("W2", "S1", "S1-R1", [4.0, 3.0, 0.0], [0, -1, 0], [-1, 0, 0], 3.0, 2.7, thickness=0.12, partner="W3"),
+        face("W3", "S1", "S1-R2", [4.12, 0.0, 0.0], [0, 1, 0], [1, 0, 0], 3.0, 2.7, thickness=0.12, partner="W2"),
+        face("W4", "S1", "S1-R1", [0.0, 0.0, 0.0], [0, 1, 0], [1, 0, 0], 3.0, 2.7),
+        face("W5", "S2", "S2-R1", [8.0, 0.0, 3.0], [-1, 0, 0], [0, 1, 0], 8.0, 2.6),
+        face("W6", "S2", "S2-R1", [8.0, 3.0, 3.0], [0, -1, 0], [-1, 0, 0], 3.0, 2.6),
     ]
 
 
@@ -205,7 +208,7 @@ def test_storeys_spaces_and_one_wall_per_partition(tmp_path: Path) -> None:
     corners = np.array(extrusion.SweptArea.OuterCurve.Points.CoordList)
     assert np.ptp(corners, axis=0) == pytest.approx([3.0, 0.12])
     placement = ifcopenshell.util.placement.get_local_placement(partition.ObjectPlacement)
-    assert placement[:3, 3] == pytest.approx([4.0, 0.0, 0.0]) and placement[:3, 1] == pytest.approx([1, 0, 0])
+    assert placement[:3, 3] == pytest.approx([4.0, 3.0, 0.0]) and placement[:3, 1] == pytest.approx([1, 0, 0])
     outlet = model.by_type("IfcOutlet")[0]
     assert ifcopenshell.util.element.get_container(outlet) == spaces["S1-R2"]
     host = outlet.ConnectedFrom[0].RelatingElement
