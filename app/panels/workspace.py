@@ -16,6 +16,20 @@ from app.session import Session, failure
 from pipeline.crop import Crop
 
 ALL_WALLS = "all walls"
+WHOLE_BUILDING = "whole building"
+
+
+def place_of(wall: dict) -> tuple[str, ...]:
+    """The places a wall face belongs to, widest first: its storey, then its storey and room."""
+    storey, room = wall.get("storey"), wall.get("room")
+    if storey is None:
+        return ()
+    return (str(storey),) if room is None else (str(storey), f"{storey} · {room}")
+
+
+def places(walls: dict[str, dict]) -> tuple[str, ...]:
+    """Every storey and room of the walls, in order: what the Place dropdown offers after the whole building."""
+    return tuple(sorted({place for wall in walls.values() for place in place_of(wall)}))
 
 
 class WorkspacePanel:
@@ -27,6 +41,8 @@ class WorkspacePanel:
         gui = session.client.gui
         with gui.add_folder("Workspace", order=ORDER["Workspace"]):
             self.name = gui.add_text("Reviewer", "", hint="your name: stored with every decision")
+            self.place = gui.add_dropdown("Place", (WHOLE_BUILDING,), initial_value=WHOLE_BUILDING,
+                                          hint="a storey or a room: the wall list keeps its walls")
             self.wall = gui.add_dropdown("Wall", (ALL_WALLS,), initial_value=ALL_WALLS,
                                          hint="the wall to review: the camera turns to face it")
             self.table = gui.add_markdown("")
@@ -34,6 +50,8 @@ class WorkspacePanel:
             gui.add_button("Remove crop").on_click(lambda _: self._remove_crop())
         self.name.on_update(lambda _: self._name_typed())
         self.wall.on_update(self._wall_chosen)
+        self.place.on_update(lambda _: self.show_walls(self._counts))
+        self._counts: dict[str, int] = {}
 
     def ask_name(self) -> None:
         """A modal on first connection: every decision needs a name."""
@@ -60,12 +78,23 @@ class WorkspacePanel:
 
     def show_walls(self, counts: dict[str, int]) -> None:
         """The walls with their sizes, openings and element counts; the dropdown follows new walls."""
-        walls = self._walls()
+        self._counts = counts
+        every = self._walls()
+        offered = (WHOLE_BUILDING, *places(every))
+        if self.place.options != offered:
+            self.place.options = offered
+        place = self.place.value  # from the browser: anything not offered is the whole building
+        walls = {key: w for key, w in every.items() if place not in offered[1:] or place in place_of(w)}
         if self.wall.options != (ALL_WALLS, *sorted(walls)):
             self.wall.options = (ALL_WALLS, *sorted(walls))
-        rows = [f"| {text(w['id'])} | {w['width']:.2f} × {w['height']:.2f} | {len(w.get('openings', []))} | "
-                f"{counts.get(w['id'], 0)} |" for _, w in sorted(walls.items())]
-        table = "" if not rows else "\n".join(["| wall | size (m) | openings | elements |", "|---|---|---|---|", *rows])
+        located = any(place_of(w) for w in walls.values())
+        rows = [f"| {text(w['id'])} |" + (f" {text((place_of(w) or ('–',))[-1])} |" if located else "")
+                + f" {w['width']:.2f} × {w['height']:.2f} | {len(w.get('openings', []))} | "
+                  f"{counts.get(w['id'], 0)} |"
+                for _, w in sorted(walls.items())]
+        header = "| wall |" + (" place |" if located else "") + " size (m) | openings | elements |"
+        separator = "|---" * (header.count("|") - 1) + "|"
+        table = "" if not rows else "\n".join([header, separator, *rows])
         if self.table.content != table:
             self.table.content = table
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+import numpy as np
 import pytest
 
 from app.markup import plain, text
@@ -96,6 +97,14 @@ class _FakeGui:
         markdown.content = content
         self.markdowns.append(markdown)
         return markdown
+
+    def add_dropdown(self, label: str, options: tuple[str, ...], initial_value: str | None = None, **_: object):
+        from unittest.mock import MagicMock
+
+        dropdown = MagicMock()
+        dropdown.options, dropdown.value = tuple(options), initial_value or options[0]
+        setattr(self, f"dropdown_{label.lower()}", dropdown)
+        return dropdown
 
     def __getattr__(self, name: str):
         return getattr(self._mock, name)
@@ -274,3 +283,33 @@ def test_undo_and_redo_are_enabled_only_with_a_step_to_take(review_panel) -> Non
     session.decide("detection", "ben", "d1", "reject")
     panel.refresh()
     assert (undo.disabled, redo.disabled) == (True, False), "another reviewer's step is not ana's to undo"
+
+
+def test_the_place_dropdown_narrows_the_walls_to_a_storey_or_room() -> None:
+    from unittest.mock import MagicMock
+
+    from app.panels.workspace import WHOLE_BUILDING, WorkspacePanel
+
+    def face(wall_id: str, storey: str | None, room: str | None) -> dict:
+        return {"id": wall_id, "storey": storey, "room": room, "width": 3.0, "height": 2.6}
+
+    walls = {w["id"]: w for w in [face("W1", "S1", "S1-R1"), face("W2", "S1", "S1-R2"), face("W3", "S2", "S2-R1"),
+                                   face("W4", "S2", "<b>R</b>")]}
+    gui = _FakeGui()
+    session = MagicMock()
+    session.client.gui = gui
+    panel = WorkspacePanel(session, lambda: walls, MagicMock(), np.zeros(3), np.zeros(3))
+    panel.show_walls({"W1": 2})
+    assert gui.dropdown_place.options == (WHOLE_BUILDING, "S1", "S1 · S1-R1", "S1 · S1-R2", "S2", "S2 · <b>R</b>",
+                                          "S2 · S2-R1")
+    assert gui.dropdown_wall.options[1:] == ("W1", "W2", "W3", "W4")
+    gui.dropdown_place.value = "S2"
+    panel.show_walls({})
+    assert gui.dropdown_wall.options[1:] == ("W3", "W4")
+    assert "&lt;b&gt;" in panel.table.content and "<b>" not in panel.table.content
+    gui.dropdown_place.value = "S1 · S1-R2"
+    panel.show_walls({})
+    assert gui.dropdown_wall.options[1:] == ("W2",)
+    gui.dropdown_place.value = "not offered"  # a forged value from the browser: the whole building
+    panel.show_walls({})
+    assert gui.dropdown_wall.options[1:] == ("W1", "W2", "W3", "W4")
