@@ -1,7 +1,7 @@
 """Evaluation of the wall faces of a building against its truth (issue 11's targets).
 
 A found face *matches* a truth face when they face the same way within 10°, lie within 10 cm of each other
-and overlap along the wall by at least half the shorter one (each face used once, largest overlap first).
+and overlap along the wall and in height by at least half the shorter one (each face used once, largest overlap first).
 A match is *right* within the tolerances of a survey: normals within 0.5°, planes within 5 mm (at the truth
 face's centre), and both ends and both heights within 3 cm. Storey and room ids are the pipeline's own, so
 they are mapped one-to-one onto the truth's by the faces they share (most shared faces first); a face's
@@ -104,6 +104,10 @@ def _pairable(truth: dict, found: dict) -> float | None:
     middle = t.to_world(truth["width"] / 2, truth["height"] / 2)
     if abs(float(f.depth_of(middle[None])[0])) > PAIR_DISTANCE_M:
         return None
+    bottom, top = float(truth["origin"][2]), float(truth["origin"][2]) + truth["height"]
+    low, high = float(found["origin"][2]), float(found["origin"][2]) + found["height"]
+    if min(top, high) - max(bottom, low) < 0.5 * min(truth["height"], found["height"]):
+        return None  # the same plane on another storey
     start, stop = _ends(found, t)
     overlap = min(stop, truth["width"]) - max(start, 0.0)
     return overlap if overlap >= 0.5 * min(truth["width"], found["width"]) else None

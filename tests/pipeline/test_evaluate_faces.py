@@ -68,3 +68,9 @@ def test_furniture_faces_are_spurious_and_unseen_faces_missed() -> None:
 def test_partition_thickness_error() -> None:
     found = [{**TRUTH[1], "thickness": 0.125}, {**TRUTH[2], "thickness": 0.118}]
     assert evaluate_faces(found, TRUTH).summary()["median_thickness_error_mm"] == pytest.approx(3.5)
+
+
+def test_the_same_plane_on_another_storey_is_not_a_match() -> None:
+    upper = {**TRUTH[0], "id": "T9", "origin": [4.0, 0.0, 3.0], "storey": "S2", "room": "C"}
+    evaluation = evaluate_faces([upper], [TRUTH[0], upper])
+    assert [(m.truth["id"], m.found["id"]) for m in evaluation.matches] == [("T9", "T9")]
