@@ -35,6 +35,10 @@ class Opening:
     v1: float
     recess: float = 0.0
     """Door leaf depth behind the wall plane, metres."""
+    reveal: float | None = None
+    """Depth of the reveals around the hole, metres; None: the door's recess, or `WALL_THICKNESS` for a window."""
+    leaf: bool = True
+    """False for a door standing open: the hole goes through the wall."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +69,12 @@ class Layout:
 
     def wall(self, wall_id: str) -> LayoutWall:
         return next(w for w in self.walls if w.id == wall_id)
+
+    def light(self, points: np.ndarray) -> np.ndarray:
+        """Illumination factor (n,) at world points (n, 3): a row of ceiling lamps along the corridor."""
+        lamps_x = np.arange(1.0, self.length, 2.5)
+        lamp_distance = np.min(np.abs(points[:, 0:1] - lamps_x[None, :]), axis=1)
+        return 0.62 + 0.38 * np.exp(-(lamp_distance**2) / (2 * 0.9**2)) - 0.1 * (1 - points[:, 2] / self.height)
 
 
 class _Occupancy:

@@ -10,14 +10,27 @@ flash highlight on glossy surfaces where the beam meets them head on.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import open3d as o3d
 
-from examples.building.layout import Layout
 from examples.building.scene import Surface
 
 RAY_CHUNK = 2_000_000
+
+
+class Site(Protocol):
+    """What the scanner needs of a scene besides its surfaces (a corridor `Layout`, a `House`)."""
+
+    stations: np.ndarray
+    """(k, 3) scanner positions, world metres."""
+    station_yaw: np.ndarray
+    """(k,) radians."""
+
+    def light(self, points: np.ndarray) -> np.ndarray:
+        """Illumination factor (n,) at world points (n, 3)."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -32,14 +45,14 @@ class StationScan:
     """(n, 3) uint8."""
 
 
-def scan_stations(layout: Layout, surfaces: list[Surface], seed: int, angular_step_deg: float) -> list[StationScan]:
+def scan_stations(site: Site, surfaces: list[Surface], seed: int, angular_step_deg: float) -> list[StationScan]:
     scene = o3d.t.geometry.RaycastingScene()
     for surface in surfaces:
         scene.add_triangles(o3d.core.Tensor.from_numpy(surface.vertices.astype(np.float32)),
                             o3d.core.Tensor.from_numpy(surface.triangles.astype(np.uint32)))
     directions = _ray_grid(angular_step_deg)
     rng = np.random.default_rng(seed + 2000)
-    return [_scan_one(scene, surfaces, layout, directions, k, rng) for k in range(len(layout.stations))]
+    return [_scan_one(scene, surfaces, site, directions, k, rng) for k in range(len(site.stations))]
 
 
 def _ray_grid(step_deg: float) -> np.ndarray:
@@ -51,10 +64,10 @@ def _ray_grid(step_deg: float) -> np.ndarray:
                             np.sin(el).ravel()]).astype(np.float32)
 
 
-def _scan_one(scene: o3d.t.geometry.RaycastingScene, surfaces: list[Surface], layout: Layout,
+def _scan_one(scene: o3d.t.geometry.RaycastingScene, surfaces: list[Surface], site: Site,
               local_directions: np.ndarray, k: int, rng: np.random.Generator) -> StationScan:
-    position = layout.stations[k]
-    yaw = layout.station_yaw[k]
+    position = site.stations[k]
+    yaw = site.station_yaw[k]
     rotation = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
     pose = np.eye(4)
     pose[:3, :3], pose[:3, 3] = rotation, position
@@ -74,7 +87,7 @@ def _scan_one(scene: o3d.t.geometry.RaycastingScene, surfaces: list[Surface], la
         distance, geometry, cosine, local, world = (a[keep] for a in (distance, geometry, cosine, local, world))
         noisy = distance.astype(np.float64) + _range_error(surfaces, geometry, distance, rng)
         hit_world = position + world.astype(np.float64) * distance[:, None]
-        colour = _shade(surfaces, geometry, hit_world, cosine, layout, exposure, white_balance, rng)
+        colour = _shade(surfaces, geometry, hit_world, cosine, site, exposure, white_balance, rng)
         points.append((local.astype(np.float64) * noisy[:, None]).astype(np.float32))
         colours.append(colour)
     return StationScan(position, pose, np.concatenate(points), np.concatenate(colours))
@@ -91,7 +104,7 @@ def _range_error(surfaces: list[Surface], geometry: np.ndarray, distance: np.nda
 
 
 def _shade(surfaces: list[Surface], geometry: np.ndarray, points: np.ndarray, cosine: np.ndarray,
-           layout: Layout, exposure: float, white_balance: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+           site: Site, exposure: float, white_balance: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     albedo = np.empty((len(points), 3), np.float64)
     order = np.argsort(geometry, kind="stable")
     bounds = np.searchsorted(geometry[order], np.arange(len(surfaces) + 1))
@@ -99,9 +112,7 @@ def _shade(surfaces: list[Surface], geometry: np.ndarray, points: np.ndarray, co
         rows = order[bounds[g] : bounds[g + 1]]
         if len(rows):
             albedo[rows] = surface.albedo(points[rows])
-    lamps_x = np.arange(1.0, layout.length, 2.5)
-    lamp_distance = np.min(np.abs(points[:, 0:1] - lamps_x[None, :]), axis=1)
-    light = 0.62 + 0.38 * np.exp(-(lamp_distance**2) / (2 * 0.9**2)) - 0.1 * (1 - points[:, 2] / layout.height)
+    light = site.light(points)
     colour = albedo * light[:, None] * exposure * white_balance
     glossy = np.array([s.glossy for s in surfaces])[geometry]
     flash = np.where(glossy, np.clip((cosine - 0.95) / 0.05, 0.0, 1.0) ** 2, 0.0)

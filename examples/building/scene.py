@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from examples.building.layout import Layout, LayoutWall, Opening, Placed
+from pipeline.geometry import WallFrame
 
 Albedo = Callable[[np.ndarray], np.ndarray]
 """(n, 3) world points → (n, 3) float colour 0–255."""
@@ -38,41 +39,47 @@ def build_surfaces(layout: Layout, seed: int) -> list[Surface]:
         holes = layout.openings[wall.id]
         bands = [layout.tiles[1:]] if layout.tiles is not None and wall.id == layout.tiles[0] else []
         plain_cuts = holes + [Opening("tiles", *b) for b in bands]
-        surfaces.append(_mesh(_wall_cells(wall, plain_cuts), _painted(wall, paint)))
+        surfaces.append(mesh(wall_cells(wall, plain_cuts), painted(wall, paint)))
         for u0, v0, u1, v1 in bands:
-            surfaces.append(Surface(*_quad(wall, u0, v0, u1, v1, 0.0), _tiles(wall), glossy=True,
+            surfaces.append(Surface(*quad(wall, u0, v0, u1, v1, 0.0), tiled(wall), glossy=True,
                                     range_noise_m=0.005, outlier_rate=0.03))
         for hole in holes:
-            surfaces.extend(_opening_surfaces(wall, hole))
+            surfaces.extend(opening_surfaces(wall, hole))
     surfaces.extend(_floor_and_ceiling(layout))
     for low, high in layout.furniture:
-        surfaces.append(_box(low, high, np.array([95.0, 100.0, 108.0])))
+        surfaces.append(box(low, high, np.array([95.0, 100.0, 108.0])))
     for item in layout.items:
-        surfaces.append(_component(layout.wall(item.wall), item))
+        surfaces.append(component(layout.wall(item.wall), item))
     return surfaces
 
 
-def _quad(wall: LayoutWall, u0: float, v0: float, u1: float, v1: float,
+def quad(wall: WallFrame, u0: float, v0: float, u1: float, v1: float,
           depth: float) -> tuple[np.ndarray, np.ndarray]:
     u = np.array([u0, u1, u1, u0])
     v = np.array([v0, v0, v1, v1])
     return wall.to_world(u, v, depth), np.array([[0, 1, 2], [0, 2, 3]])
 
 
-def _wall_cells(wall: LayoutWall, cuts: list[Opening]) -> list[tuple[np.ndarray, np.ndarray]]:
+def wall_cells(wall: LayoutWall, cuts: list[Opening]) -> list[tuple[np.ndarray, np.ndarray]]:
     """The wall rectangle minus `cuts`, as the cells of the grid their edges make."""
-    us = np.unique(np.clip([0.0, wall.width, *[c.u0 for c in cuts], *[c.u1 for c in cuts]], 0, wall.width))
-    vs = np.unique(np.clip([0.0, wall.height, *[c.v0 for c in cuts], *[c.v1 for c in cuts]], 0, wall.height))
-    cells = []
+    return cells(wall, 0.0, 0.0, wall.width, wall.height, cuts)
+
+
+def cells(frame: WallFrame, u0: float, v0: float, u1: float, v1: float,
+          cuts: list[Opening]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The rectangle [u0, u1] × [v0, v1] of `frame` minus `cuts`, as the cells of the grid their edges make."""
+    us = np.unique(np.clip([u0, u1, *[c.u0 for c in cuts], *[c.u1 for c in cuts]], u0, u1))
+    vs = np.unique(np.clip([v0, v1, *[c.v0 for c in cuts], *[c.v1 for c in cuts]], v0, v1))
+    parts = []
     for a, b in zip(us[:-1], us[1:]):
         for c, d in zip(vs[:-1], vs[1:]):
             mid_u, mid_v = (a + b) / 2, (c + d) / 2
             if not any(o.u0 < mid_u < o.u1 and o.v0 < mid_v < o.v1 for o in cuts):
-                cells.append(_quad(wall, a, c, b, d, 0.0))
-    return cells
+                parts.append(quad(frame, a, c, b, d, 0.0))
+    return parts
 
 
-def _mesh(parts: list[tuple[np.ndarray, np.ndarray]], albedo: Albedo, **kwargs) -> Surface:
+def mesh(parts: list[tuple[np.ndarray, np.ndarray]], albedo: Albedo, **kwargs) -> Surface:
     vertices, triangles, base = [], [], 0
     for v, t in parts:
         vertices.append(v)
@@ -81,9 +88,11 @@ def _mesh(parts: list[tuple[np.ndarray, np.ndarray]], albedo: Albedo, **kwargs) 
     return Surface(np.concatenate(vertices), np.concatenate(triangles), albedo, **kwargs)
 
 
-def _opening_surfaces(wall: LayoutWall, hole: Opening) -> list[Surface]:
-    """Reveals (the wall's thickness around the hole) and, for a door, its leaf recessed behind the plane."""
-    depth = hole.recess if hole.kind == "door" else WALL_THICKNESS
+def opening_surfaces(wall: LayoutWall, hole: Opening) -> list[Surface]:
+    """Reveals (the wall's thickness around the hole) and, for a closed door, its leaf recessed behind the plane."""
+    depth = hole.reveal if hole.reveal is not None else hole.recess if hole.kind == "door" else WALL_THICKNESS
+    if depth <= 0:
+        return []
     reveal = []
     for u in (hole.u0, hole.u1):
         points = wall.to_world(np.array([u, u, u, u]), np.array([hole.v0, hole.v0, hole.v1, hole.v1]),
@@ -96,10 +105,10 @@ def _opening_surfaces(wall: LayoutWall, hole: Opening) -> list[Surface]:
         bottom = wall.to_world(np.array([hole.u0, hole.u1, hole.u1, hole.u0]), np.full(4, hole.v0),
                                np.array([0.0, 0.0, -depth, -depth]))
         reveal.append((bottom, np.array([[0, 1, 2], [0, 2, 3]])))
-    surfaces = [_mesh(reveal, _uniform(np.array([225.0, 222.0, 214.0])))]
-    if hole.kind == "door":
-        leaf = _quad(wall, hole.u0, hole.v0, hole.u1, hole.v1, -hole.recess)
-        surfaces.append(Surface(*leaf, _wood(wall), glossy=True))
+    surfaces = [mesh(reveal, uniform(np.array([225.0, 222.0, 214.0])))]
+    if hole.kind == "door" and hole.leaf:
+        leaf = quad(wall, hole.u0, hole.v0, hole.u1, hole.v1, -hole.recess)
+        surfaces.append(Surface(*leaf, wood(wall), glossy=True))
     return surfaces
 
 
@@ -110,18 +119,18 @@ def _floor_and_ceiling(layout: Layout) -> list[Surface]:
     floor = np.column_stack([x, y, np.zeros(4)])
     ceiling = np.column_stack([x, y, np.full(4, layout.height)])
     faces = np.array([[0, 1, 2], [0, 2, 3]])
-    return [Surface(floor, faces, _floor()), Surface(ceiling, faces, _uniform(np.array([246.0, 246.0, 244.0])))]
+    return [Surface(floor, faces, floor_finish()), Surface(ceiling, faces, uniform(np.array([246.0, 246.0, 244.0])))]
 
 
-def _box(low: np.ndarray, high: np.ndarray, colour: np.ndarray) -> Surface:
+def box(low: np.ndarray, high: np.ndarray, colour: np.ndarray) -> Surface:
     corners = np.array([[low[0] if i & 1 == 0 else high[0], low[1] if i & 2 == 0 else high[1],
                          low[2] if i & 4 == 0 else high[2]] for i in range(8)])
     faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
                       [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
-    return Surface(corners, faces, _uniform(colour))
+    return Surface(corners, faces, uniform(colour))
 
 
-def _component(wall: LayoutWall, item: Placed) -> Surface:
+def component(wall: LayoutWall, item: Placed) -> Surface:
     """A heightfield of the model's depth over its footprint, coloured by its front image."""
     model = item.model
     width_mm, height_mm = model.size_mm[:2]
@@ -149,14 +158,14 @@ def _component(wall: LayoutWall, item: Placed) -> Surface:
     return Surface(vertices, triangles, albedo, glossy=model.glossy)
 
 
-def _uniform(colour: np.ndarray) -> Albedo:
+def uniform(colour: np.ndarray) -> Albedo:
     def albedo(points: np.ndarray) -> np.ndarray:
         return np.broadcast_to(colour, points.shape).copy()
 
     return albedo
 
 
-def _painted(wall: LayoutWall, paint: np.ndarray) -> Albedo:
+def painted(wall: LayoutWall, paint: np.ndarray) -> Albedo:
     """Matt paint with a faint roller texture."""
 
     def albedo(points: np.ndarray) -> np.ndarray:
@@ -167,7 +176,7 @@ def _painted(wall: LayoutWall, paint: np.ndarray) -> Albedo:
     return albedo
 
 
-def _tiles(wall: LayoutWall) -> Albedo:
+def tiled(wall: LayoutWall) -> Albedo:
     """15 cm glazed tiles, each a slightly different tint, with grey grout lines."""
 
     def albedo(points: np.ndarray) -> np.ndarray:
@@ -182,7 +191,7 @@ def _tiles(wall: LayoutWall) -> Albedo:
     return albedo
 
 
-def _wood(wall: LayoutWall) -> Albedo:
+def wood(wall: LayoutWall) -> Albedo:
     def albedo(points: np.ndarray) -> np.ndarray:
         s, t, _ = wall.to_wall(points)
         grain = 12.0 * np.sin(s * 90.0 + 3.0 * np.sin(t * 7.0))
@@ -191,7 +200,7 @@ def _wood(wall: LayoutWall) -> Albedo:
     return albedo
 
 
-def _floor() -> Albedo:
+def floor_finish() -> Albedo:
     def albedo(points: np.ndarray) -> np.ndarray:
         speckle = 8.0 * np.sin(points[:, 0] * 53.0) * np.cos(points[:, 1] * 41.0)
         return np.array([118.0, 112.0, 104.0]) + speckle[:, None]
