@@ -240,7 +240,7 @@ def _thermostat() -> ComponentModel:
     return ComponentModel("thermostat", size, colour, _plate_depth(size), in_library=False)
 
 
-def _radiator(width: float) -> ComponentModel:
+def radiator(width: float) -> ComponentModel:
     size = (width, 600.0, 100.0)
 
     def colour(c: Canvas) -> None:
@@ -315,7 +315,7 @@ def library_model(name: str) -> ComponentModel:
 def distractors(rng: np.random.Generator, radiator_width: float, trunking_length: float) -> dict[str, ComponentModel]:
     return {
         "thermostat": _thermostat(),
-        "radiator": _radiator(radiator_width),
+        "radiator": radiator(radiator_width),
         "notice_board": _notice_board(rng),
         "poster": _poster(rng),
         "trunking": _trunking(trunking_length),

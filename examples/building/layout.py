@@ -77,7 +77,7 @@ class Layout:
         return 0.62 + 0.38 * np.exp(-(lamp_distance**2) / (2 * 0.9**2)) - 0.1 * (1 - points[:, 2] / self.height)
 
 
-class _Occupancy:
+class Occupancy:
     """Rectangles already used on each wall, so nothing is placed over anything else."""
 
     def __init__(self) -> None:
@@ -107,7 +107,7 @@ def make_layout(seed: int, stations: int = 3) -> Layout:
         span = length if name in ("south", "north") else width
         walls.append(LayoutWall(np.array([x, y, 0.0]), u, z, normal, id=f"W{k + 1}", width=span, height=height))
     south, east, north, west = walls
-    taken = _Occupancy()
+    taken = Occupancy()
     openings: dict[str, list[Opening]] = {w.id: [] for w in walls}
     items: list[Placed] = []
 
