@@ -375,6 +375,129 @@ class DetectionsFile(BaseModel):
         return detections
 
 
+class TruthStorey(BaseModel):
+    """A storey of a building truth: the heights its rooms' floors and ceilings are at, world metres."""
+
+    model_config = _RECORD
+
+    id: str = Field(min_length=1)
+    name: str
+    floor_z: Metres
+    ceiling_z: Metres
+
+
+class TruthFinish(BaseModel):
+    model_config = _RECORD
+
+    paint: tuple[int, int, int]
+    """Wall paint, RGB 0–255."""
+    tiled: bool = False
+    """Some of the room's faces carry glossy tiles (see `TruthFace.tiles`)."""
+
+
+class TruthRoom(BaseModel):
+    model_config = _RECORD
+
+    id: str = Field(min_length=1)
+    storey: str
+    name: str
+    kind: str
+    """office, meeting, storage, kitchen, bathroom, corridor or stair."""
+    polygon: list[tuple[Metres, Metres]] = Field(min_length=3)
+    """Plan outline (x, y) between the room's wall faces, counter-clockwise, world metres."""
+    finish: TruthFinish
+
+
+class TruthOpening(OpeningRecord):
+    """A door or window in a face's frame; `open` for a door whose leaf stands open (a hole through the wall)."""
+
+    open: bool = False
+
+
+class TruthFace(BaseModel):
+    """The part of a wall one room sees, in the frame of DESIGN.md §3, from the room's corner to corner."""
+
+    model_config = _RECORD
+
+    id: str = Field(min_length=1)
+    wall: str
+    storey: str
+    room: str
+    origin: Point
+    u: UnitPoint
+    v: UnitPoint = (0.0, 0.0, 1.0)
+    normal: UnitPoint
+    width: WallLength
+    height: WallLength
+    thickness: Length
+    """Of the wall, metres."""
+    openings: list[TruthOpening] = Field(default_factory=list)
+    tiles: list[tuple[Metres, Metres, Metres, Metres]] = Field(default_factory=list)
+    """(u0, v0, u1, v1) bands of glossy tiles, face metres."""
+
+    @model_validator(mode="after")
+    def _orthonormal(self) -> TruthFace:
+        if (problem := frame_problem({"u": self.u, "normal": self.normal, "v": self.v})) is not None:
+            raise PydanticCustomError("wall_frame", problem)
+        return self
+
+
+class TruthWallBody(BaseModel):
+    """A physical wall: its faces (one per room it bounds, on one or both sides) and its thickness."""
+
+    model_config = _RECORD
+
+    id: str = Field(min_length=1)
+    storey: str
+    faces: list[str] = Field(min_length=1)
+    thickness: Length
+    outer: bool = False
+
+
+class TruthStair(BaseModel):
+    model_config = _RECORD
+
+    rooms: tuple[str, str]
+    """The stairwell on the lower and on the upper storey."""
+    void: list[tuple[Metres, Metres]] = Field(min_length=3)
+    """Plan outline of the hole through the upper floor, world metres."""
+    risers: int = Field(ge=1)
+    riser: Length
+    going: Length
+
+
+class BuildingTruth(BaseModel):
+    """`walls_truth.json` of a generated building: storeys, rooms, the faces each room sees and the walls they
+    belong to, so a building segmentation (storeys, rooms, faces, partitions' two faces) can be measured."""
+
+    model_config = _RECORD
+
+    storeys: list[TruthStorey] = Field(min_length=1)
+    rooms: list[TruthRoom]
+    faces: list[TruthFace]
+    walls: list[TruthWallBody]
+    stairs: list[TruthStair] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> BuildingTruth:
+        """Ids distinct, and every reference (a face's room, storey and wall, a wall's faces) to a listed one."""
+        for what, ids in (("storey", [s.id for s in self.storeys]), ("room", [r.id for r in self.rooms]),
+                          ("face", [f.id for f in self.faces]), ("wall", [w.id for w in self.walls])):
+            _refuse_repeated(what, ids)
+        storeys, rooms = {s.id for s in self.storeys}, {r.id for r in self.rooms}
+        faces, walls = {f.id for f in self.faces}, {w.id for w in self.walls}
+        references = [(f"room {r.id!r}", "storey", r.storey, storeys) for r in self.rooms]
+        references += [(f"face {f.id!r}", kind, ref, known) for f in self.faces
+                       for kind, ref, known in (("storey", f.storey, storeys), ("room", f.room, rooms),
+                                                ("wall", f.wall, walls))]
+        references += [(f"wall {w.id!r}", "face", face, faces) for w in self.walls for face in w.faces]
+        references += [(f"wall {w.id!r}", "storey", w.storey, storeys) for w in self.walls]
+        for owner, kind, ref, known in references:
+            if ref not in known:
+                raise PydanticCustomError("unknown_reference", f"{owner} names {kind} {ref!r}, which is not listed")
+        return self
+
+
 def _refuse_repeated(what: str, ids: list[str]) -> None:
     seen: set[str] = set()
     for key in ids:

@@ -1,5 +1,6 @@
-"""The bundled example building: a corridor scanned by a simulated terrestrial laser scanner."""
+"""The bundled example buildings: a corridor, and a two-storey building, scanned by a simulated terrestrial
+laser scanner."""
 
-from examples.building.write import generate_example
+from examples.building.write import generate_building, generate_example
 
-__all__ = ["generate_example"]
+__all__ = ["generate_building", "generate_example"]

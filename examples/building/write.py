@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -10,8 +11,11 @@ import cv2
 import numpy as np
 
 from examples.building.components import LIBRARY_MODELS, ComponentModel
+from examples.building.house import make_house
+from examples.building.house_scene import build_house_surfaces
+from examples.building.house_truth import WALLS_TRUTH_FILE, building_truth, house_truth_objects, render_plan
 from examples.building.layout import Layout, make_layout
-from examples.building.scanner import scan_stations
+from examples.building.scanner import StationScan, scan_stations
 from examples.building.scene import build_surfaces
 from pipeline import atomic
 from pipeline.decimate import cached_preview
@@ -23,6 +27,8 @@ from pipeline.project import Project, create_project, open_project, save_project
 TEMPLATE_MM_PER_PX = 5.0
 GEOREFERENCE = np.array([512000.0, 5403000.0, 300.0])
 """A UTM-like position, to exercise large coordinates (`--georeference`)."""
+BUILDING_STEP_DEG = 0.3
+"""The building's default scanner resolution: ~20 M points over its ~30 stations."""
 
 
 def generate_example(
@@ -53,9 +59,45 @@ def generate_example(
     Returns:
         The project in `folder`.
     """
-    folder = Path(folder)
+    return _generate(Path(folder), lambda work: _write_example(work, seed, angular_step_deg, stations, georeference,
+                                                                progress), preview_budget)
+
+
+def generate_building(
+    folder: Path,
+    *,
+    seed: int = 0,
+    angular_step_deg: float = BUILDING_STEP_DEG,
+    georeference: bool = False,
+    preview_budget: int = 0,
+    progress: Progress | None = None,
+) -> Project:
+    """Generate the two-storey building of `seed` into `folder` and make it a project. Deterministic for a seed.
+
+    Besides the scans, poses and library of the corridor, the folder holds `truth.json` (components with their
+    face, storey and room), `walls_truth.json` (`pipeline.models.BuildingTruth`) and `plan.png`. Written like
+    `generate_example`: complete or not at all.
+
+    Args:
+        folder: Where the project goes: a new or empty folder.
+        seed: Chooses the plan, the furnishing, the components, the stations and the scanner noise.
+        angular_step_deg: The scanner's angular resolution, degrees (0.3 gives ~20 M points over ~30 stations,
+            2.0 a few hundred thousand).
+        georeference: Place the building at `GEOREFERENCE` (large coordinates).
+        preview_budget: Points of the review app's preview to compute and cache now (0: none).
+        progress: Told of the scanning, writing and reading stages.
+
+    Returns:
+        The project in `folder`.
+    """
+    return _generate(Path(folder), lambda work: _write_building(work, seed, angular_step_deg, georeference,
+                                                                 progress), preview_budget)
+
+
+def _generate(folder: Path, write: Callable[[Path], Project], preview_budget: int) -> Project:
+    """Run `write` into a temporary sibling of `folder`, name the project after `folder`, move it in place."""
     with atomic.atomic_folder(folder) as work:
-        project = _write_example(work, seed, angular_step_deg, stations, georeference, progress)
+        project = write(work)
         project.record = project.record.model_copy(update={"name": folder.resolve().name})
         save_project(project)
         if preview_budget > 0:
@@ -71,6 +113,35 @@ def _write_example(folder: Path, seed: int, angular_step_deg: float, stations: i
     if progress is not None:
         progress.update("scanning", 0.0)
     scans = scan_stations(layout, surfaces, seed, angular_step_deg)
+    paths = _write_scans(folder, scans, shift, progress)
+    atomic.write_text(folder / "truth.json", json.dumps(truth_objects(layout, shift), indent=1))
+    atomic.write_text(folder / "truth_walls.json", json.dumps(truth_walls(layout, shift), indent=1))
+    write_library(folder / "library", LIBRARY_MODELS)
+    project, _ = create_project(folder, paths, library=folder / "library", progress=progress)
+    return project
+
+
+def _write_building(folder: Path, seed: int, angular_step_deg: float, georeference: bool,
+                    progress: Progress | None) -> Project:
+    house = make_house(seed)
+    shift = GEOREFERENCE if georeference else np.zeros(3)
+    surfaces = build_house_surfaces(house)
+    if progress is not None:
+        progress.update("scanning", 0.0)
+    scans = scan_stations(house, surfaces, seed, angular_step_deg)
+    paths = _write_scans(folder, scans, shift, progress)
+    atomic.write_text(folder / "truth.json", json.dumps(house_truth_objects(house, shift), indent=1))
+    atomic.write_text(folder / WALLS_TRUTH_FILE, building_truth(house, shift).model_dump_json(indent=1))
+    ok, png = cv2.imencode(".png", render_plan(house))
+    assert ok
+    atomic.write_bytes(folder / "plan.png", png.tobytes())
+    write_library(folder / "library", LIBRARY_MODELS)
+    project, _ = create_project(folder, paths, library=folder / "library", progress=progress)
+    return project
+
+
+def _write_scans(folder: Path, scans: list[StationScan], shift: np.ndarray, progress: Progress | None) -> list[Path]:
+    """Each station's points as `scans/station_K.ply` (scanner frame) and their poses in `scans/poses.json`."""
     scan_folder = folder / "scans"
     scan_folder.mkdir(parents=True, exist_ok=True)
     poses = {}
@@ -85,11 +156,7 @@ def _write_example(folder: Path, seed: int, angular_step_deg: float, stations: i
         if progress is not None:
             progress.update("writing scans", (k + 1) / len(scans))
     atomic.write_text(scan_folder / POSES_FILE, json.dumps({"scans": poses}, indent=1))
-    atomic.write_text(folder / "truth.json", json.dumps(truth_objects(layout, shift), indent=1))
-    atomic.write_text(folder / "truth_walls.json", json.dumps(truth_walls(layout, shift), indent=1))
-    write_library(folder / "library", LIBRARY_MODELS)
-    project, _ = create_project(folder, paths, library=folder / "library", progress=progress)
-    return project
+    return paths
 
 
 def truth_objects(layout: Layout, shift: np.ndarray) -> dict:
