@@ -241,9 +241,12 @@ def _parser() -> argparse.ArgumentParser:
     example = commands.add_parser("example", help="generate an example building project")
     example.add_argument("folder", type=Path)
     example.add_argument("--seed", type=int, default=0)
-    example.add_argument("--angular-step-deg", type=float, default=0.12,
-                         help="scanner angular resolution; 0.12 gives ~3.7 M points per station")
-    example.add_argument("--stations", type=int, default=3)
+    example.add_argument("--building", action="store_true",
+                         help="a two-storey building of 12-16 rooms and ~30 stations instead of the corridor")
+    example.add_argument("--angular-step-deg", type=float, default=None,
+                         help="scanner angular resolution; the corridor's 0.12 gives ~3.7 M points per station, the "
+                              "building's 0.3 ~20 M points in all")
+    example.add_argument("--stations", type=int, default=None, help="stations along the corridor (default 3)")
     example.add_argument("--georeference", action="store_true",
                          help="place the building at UTM-like coordinates (512000, 5403000, 300)")
     example.set_defaults(run=_example)
@@ -684,9 +687,31 @@ def _demo(args: argparse.Namespace) -> int:
 def _example(args: argparse.Namespace) -> int:
     if args.folder.exists() and (not args.folder.is_dir() or any(args.folder.iterdir())):
         raise AsisError(f"{args.folder}: not empty; the example is written into a new folder")
-    _build_example(args.folder, seed=args.seed, angular_step_deg=args.angular_step_deg,
-                   stations=args.stations, georeference=args.georeference)
+    if args.angular_step_deg is not None and not 0.05 <= args.angular_step_deg <= 10:
+        raise AsisError(f"--angular-step-deg {args.angular_step_deg:g}: must be between 0.05 and 10 degrees")
+    if args.building:
+        if args.stations is not None:
+            raise AsisError("--stations: the building places its own stations (1-3 per room); leave it out")
+        _build_building(args.folder, seed=args.seed, angular_step_deg=args.angular_step_deg,
+                        georeference=args.georeference)
+        return 0
+    _build_example(args.folder, seed=args.seed, angular_step_deg=args.angular_step_deg or 0.12,
+                   stations=3 if args.stations is None else args.stations, georeference=args.georeference)
     return 0
+
+
+def _build_building(folder: Path, *, seed: int, angular_step_deg: float | None, georeference: bool) -> Project:
+    from examples.building import generate_building
+    from examples.building.write import BUILDING_STEP_DEG
+
+    started = time.monotonic()
+    out.print(f"asis: building the two-storey example building in {folder} ...", markup=False)
+    project = generate_building(folder, preview_budget=DEFAULT_POINT_BUDGET, progress=_terminal_progress(),
+                                seed=seed, angular_step_deg=angular_step_deg or BUILDING_STEP_DEG,
+                                georeference=georeference)
+    _end_progress()
+    _report_built(project, started)
+    return project
 
 
 def _build_example(folder: Path, *, seed: int, angular_step_deg: float = 0.12, stations: int = 3,
@@ -699,10 +724,14 @@ def _build_example(folder: Path, *, seed: int, angular_step_deg: float = 0.12, s
                                progress=_terminal_progress(), seed=seed, angular_step_deg=angular_step_deg,
                                stations=stations, georeference=georeference)
     _end_progress()
+    _report_built(project, started)
+    return project
+
+
+def _report_built(project: Project, started: float) -> None:
     points = sum(s.points for s in project.record.scans)
     out.print(f"asis: {len(project.record.scans)} stations, {points:,} points in {time.monotonic() - started:.1f} s",
               markup=False)
-    return project
 
 
 if __name__ == "__main__":

@@ -35,8 +35,8 @@ def build_house_surfaces(house: House) -> list[Surface]:
     surfaces: list[Surface] = []
     for face in plan.faces:
         holes = plan.openings[face.id]
-        bands = [tuple(t[1:]) for t in house.tiles if t[0] == face.id]
-        cuts = holes + [Opening("tiles", *band) for band in bands]
+        bands = [(u0, v0, u1, v1) for f, u0, v0, u1, v1 in house.tiles if f == face.id]
+        cuts = holes + [Opening("tiles", u0, v0, u1, v1) for u0, v0, u1, v1 in bands]
         surfaces.append(mesh(wall_cells(face, cuts), painted(face, np.array(plan.room(face.room).paint))))
         for u0, v0, u1, v1 in bands:
             if parts := cells(face, u0, v0, u1, v1, holes):

@@ -110,8 +110,8 @@ def render_plan(house: House) -> np.ndarray:
         cv2.rectangle(image, px(x0, y0, panel), px(x1, y1, panel), (60, 60, 60), 1)
         for low, high in plan.stair.steps:
             cv2.line(image, px(low[0], low[1], panel), px(low[0], high[1], panel), (60, 60, 60), 1)
-        cv2.putText(image, storey.name, px(0.0, plan.depth + plan.outer_thickness + 0.1, panel), cv2.FONT_HERSHEY_SIMPLEX,
-                    0.55, (0, 0, 0), 1, cv2.LINE_AA)
+        label = px(0.0, plan.depth + plan.outer_thickness + 0.1, panel)
+        cv2.putText(image, storey.name, label, cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
     for station, room_id in zip(house.stations, house.station_rooms):
         panel = plan.storeys.index(plan.storey(plan.room(room_id).storey))
         cv2.circle(image, px(station[0], station[1], panel), 5, (0, 0, 220), -1, cv2.LINE_AA)
