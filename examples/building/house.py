@@ -93,9 +93,21 @@ def _footprint_free(house: House, room: Room, box: Box, clearance: float) -> boo
     """The box's plan footprint clear of the room's furniture and open door leaves by `clearance`."""
     others = [f.box for f in house.furniture if f.room == room.id]
     others += [leaf for leaf, room_id in house.plan.open_leaves if room_id == room.id]
+    others += _door_approaches(house.plan, room)
     low, high = box
     return all(high[0] + clearance <= a[0] or low[0] - clearance >= b[0] or high[1] + clearance <= a[1]
                or low[1] - clearance >= b[1] for a, b in others)
+
+
+def _door_approaches(plan: Plan, room: Room) -> list[Box]:
+    """The floor in front of each of the room's doors, 0.9 m deep, kept clear of furniture."""
+    zones = []
+    for face in _faces_of(plan, room):
+        for door in (o for o in plan.openings[face.id] if o.kind == "door"):
+            near = face.to_world(np.array(door.u0), np.array(0.0))
+            far = face.to_world(np.array(door.u1), np.array(0.0), 0.9)
+            zones.append((np.minimum(near, far), np.maximum(near, far)))
+    return zones
 
 
 def _stand(house: House, room: Room, face: Face, kind: str, u0: float, width: float, height: float, depth: float,

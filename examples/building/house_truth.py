@@ -71,8 +71,8 @@ def building_truth(house: House, shift: np.ndarray) -> BuildingTruth:
 
 
 def render_plan(house: House) -> np.ndarray:
-    """A top-down BGR image of each storey side by side: rooms in their paint, walls, open leaves and furniture
-    dark, the stairwell's void hatched, stations as red dots."""
+    """A top-down BGR image of each storey side by side: rooms in their paint, walls dark grey, windows pale blue,
+    doors (open: a gap, closed: a brown leaf) and open leaves, furniture grey, the flight's treads, stations red."""
     plan = house.plan
     margin = 0.6
     scale = PLAN_PX_PER_M
@@ -90,8 +90,11 @@ def render_plan(house: House) -> np.ndarray:
         for room in (r for r in plan.rooms if r.storey == storey.id):
             r, g, b = _rgb(room.paint)
             cv2.rectangle(image, px(room.x0, room.y0, panel), px(room.x1, room.y1, panel), (b, g, r), -1)
-            cv2.putText(image, room.name, px(room.x0 + 0.15, room.y1 - 0.35, panel), cv2.FONT_HERSHEY_SIMPLEX,
-                        0.4, (40, 40, 40), 1, cv2.LINE_AA)
+        for face in (f for f in plan.faces if f.storey == storey.id):
+            for window in (o for o in plan.openings[face.id] if o.kind == "window"):
+                near = face.to_world(np.array(window.u0), np.array(0.0))
+                far = face.to_world(np.array(window.u1), np.array(0.0), -face.thickness)
+                cv2.rectangle(image, px(near[0], near[1], panel), px(far[0], far[1], panel), (235, 200, 150), -1)
         for door in (d for d in plan.doors if d.storey == storey.id):
             wall = plan.wall(door.wall)
             half = wall.thickness / 2
@@ -110,6 +113,9 @@ def render_plan(house: House) -> np.ndarray:
         cv2.rectangle(image, px(x0, y0, panel), px(x1, y1, panel), (60, 60, 60), 1)
         for low, high in plan.stair.steps:
             cv2.line(image, px(low[0], low[1], panel), px(low[0], high[1], panel), (60, 60, 60), 1)
+        for room in (r for r in plan.rooms if r.storey == storey.id):
+            cv2.putText(image, room.name, px(room.x0 + 0.15, room.y1 - 0.35, panel), cv2.FONT_HERSHEY_SIMPLEX,
+                        0.4, (40, 40, 40), 1, cv2.LINE_AA)
         label = px(0.0, plan.depth + plan.outer_thickness + 0.1, panel)
         cv2.putText(image, storey.name, label, cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
     for station, room_id in zip(house.stations, house.station_rooms):

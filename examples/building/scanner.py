@@ -16,6 +16,7 @@ import numpy as np
 import open3d as o3d
 
 from examples.building.scene import Surface
+from pipeline.progress import Progress
 
 RAY_CHUNK = 2_000_000
 
@@ -45,14 +46,21 @@ class StationScan:
     """(n, 3) uint8."""
 
 
-def scan_stations(site: Site, surfaces: list[Surface], seed: int, angular_step_deg: float) -> list[StationScan]:
+def scan_stations(site: Site, surfaces: list[Surface], seed: int, angular_step_deg: float,
+                  progress: Progress | None = None) -> list[StationScan]:
+    """Scan `surfaces` from each of the site's stations; `progress` hears "scanning" after each station."""
     scene = o3d.t.geometry.RaycastingScene()
     for surface in surfaces:
         scene.add_triangles(o3d.core.Tensor.from_numpy(surface.vertices.astype(np.float32)),
                             o3d.core.Tensor.from_numpy(surface.triangles.astype(np.uint32)))
     directions = _ray_grid(angular_step_deg)
     rng = np.random.default_rng(seed + 2000)
-    return [_scan_one(scene, surfaces, site, directions, k, rng) for k in range(len(site.stations))]
+    scans = []
+    for k in range(len(site.stations)):
+        scans.append(_scan_one(scene, surfaces, site, directions, k, rng))
+        if progress is not None:
+            progress.update("scanning", (k + 1) / len(site.stations))
+    return scans
 
 
 def _ray_grid(step_deg: float) -> np.ndarray:

@@ -112,7 +112,7 @@ def _write_example(folder: Path, seed: int, angular_step_deg: float, stations: i
     surfaces = build_surfaces(layout, seed)
     if progress is not None:
         progress.update("scanning", 0.0)
-    scans = scan_stations(layout, surfaces, seed, angular_step_deg)
+    scans = scan_stations(layout, surfaces, seed, angular_step_deg, progress)
     paths = _write_scans(folder, scans, shift, progress)
     atomic.write_text(folder / "truth.json", json.dumps(truth_objects(layout, shift), indent=1))
     atomic.write_text(folder / "truth_walls.json", json.dumps(truth_walls(layout, shift), indent=1))
@@ -128,7 +128,7 @@ def _write_building(folder: Path, seed: int, angular_step_deg: float, georeferen
     surfaces = build_house_surfaces(house)
     if progress is not None:
         progress.update("scanning", 0.0)
-    scans = scan_stations(house, surfaces, seed, angular_step_deg)
+    scans = scan_stations(house, surfaces, seed, angular_step_deg, progress)
     paths = _write_scans(folder, scans, shift, progress)
     atomic.write_text(folder / "truth.json", json.dumps(house_truth_objects(house, shift), indent=1))
     atomic.write_text(folder / WALLS_TRUTH_FILE, building_truth(house, shift).model_dump_json(indent=1))
