@@ -21,7 +21,7 @@ FURNITURE = {  # kind: (width range, height range, depth, colour)
     "desk": ((1.2, 1.6), (0.72, 0.76), 0.7, (212.0, 206.0, 196.0)),
 }
 ROOM_FURNITURE = {"office": ("desk", "cabinet", "shelf"), "meeting": ("cabinet", "shelf"),
-                  "storage": ("shelf", "shelf", "cabinet")}
+                  "storage": ("shelf", "shelf", "cabinet"), "kitchen": ("cabinet",)}
 COUNTER = (0.9, 0.6, (238.0, 238.0, 234.0))
 """Kitchen counter: height, depth, colour."""
 
@@ -134,18 +134,8 @@ def _furnish(house: House, room: Room, taken: Occupancy, rng: np.random.Generato
         house.tiles += [(f.id, 0.0, 0.0, f.width, 1.4) for f in faces]
         return
     if room.kind == "kitchen":
-        height, depth, colour = COUNTER
-        for face in sorted(faces, key=lambda f: -f.width):
-            width = min(2.4, face.width - 0.4)
-            for _ in range(30):
-                u0 = float(rng.uniform(0.05, face.width - width - 0.05))
-                if _stand(house, room, face, "counter", u0, width, height, depth, 0.0, colour, taken):
-                    house.tiles.append((face.id, u0, height, u0 + width, 1.5))
-                    break
-            else:
-                continue
-            break
-    for kind in ROOM_FURNITURE.get(room.kind, ("cabinet",) if room.kind == "kitchen" else ()):
+        _counter(house, room, faces, taken, rng)
+    for kind in ROOM_FURNITURE.get(room.kind, ()):
         widths, heights, depth, colour = FURNITURE[kind]
         for _ in range(40):
             face = faces[int(rng.integers(len(faces)))]
@@ -157,72 +147,105 @@ def _furnish(house: House, room: Room, taken: Occupancy, rng: np.random.Generato
                 break
 
 
-def _equip(house: House, room: Room, taken: Occupancy, rng: np.random.Generator) -> None:
-    """Switches by the doors, sockets low and at desk height, safety equipment and signs in corridors and the
-    stairwell, distractors (radiators under windows, a thermostat, posters, a notice board, trunking)."""
-    plan = house.plan
-    faces = _faces_of(plan, room)
+class _Placer:
+    """Hangs components on faces where nothing else is, recording them in the house."""
 
-    def place(model: ComponentModel, face: Face, u: float, v: float, margin: float = 0.05) -> bool:
+    def __init__(self, house: House, taken: Occupancy, rng: np.random.Generator) -> None:
+        self.house, self.taken, self.rng = house, taken, rng
+
+    def place(self, model: ComponentModel, face: Face, u: float, v: float, margin: float = 0.05) -> bool:
         w, h = model.size_mm[0] / 1000, model.size_mm[1] / 1000
         box = (u - w / 2, v - h / 2, u + w / 2, v + h / 2)
         if box[0] < 0.15 or box[2] > face.width - 0.15 or box[1] < 0.02 or box[3] > face.height - 0.05:
             return False
-        if not taken.free(face.id, box, margin):
+        if not self.taken.free(face.id, box, margin):
             return False
-        taken.take(face.id, box)
-        house.items.append(Placed(model, face.id, u, v))
+        self.taken.take(face.id, box)
+        self.house.items.append(Placed(model, face.id, u, v))
         return True
 
-    def place_somewhere(model: ComponentModel, face: Face, v: float, tries: int = 60) -> bool:
-        return any(place(model, face, float(rng.uniform(0.3, face.width - 0.3)), v) for _ in range(tries))
+    def place_somewhere(self, model: ComponentModel, face: Face, v: float, tries: int = 60) -> bool:
+        return any(self.place(model, face, float(self.rng.uniform(0.3, face.width - 0.3)), v) for _ in range(tries))
 
-    doors = [(f, o) for f in faces for o in plan.openings[f.id] if o.kind == "door"]
-    for face, door in doors:  # a switch on the handle side of each door, on both sides of the wall
-        switch = library_model("switch_3gang" if rng.random() < 0.3 else "switch_1gang")
-        sides = [door.u1 + 0.2, door.u0 - 0.2] if rng.random() < 0.5 else [door.u0 - 0.2, door.u1 + 0.2]
-        any(place(switch, face, u, 1.05) for u in sides)
+    def pick(self, faces: list[Face]) -> Face:
+        return faces[int(self.rng.integers(len(faces)))]
+
+
+def _counter(house: House, room: Room, faces: list[Face], taken: Occupancy, rng: np.random.Generator) -> None:
+    """A counter along the longest wall that has room for it, with a band of tiles above it."""
+    height, depth, colour = COUNTER
+    for face in sorted(faces, key=lambda f: -f.width):
+        width = min(2.4, face.width - 0.4)
+        for _ in range(30):
+            u0 = float(rng.uniform(0.05, face.width - width - 0.05))
+            if _stand(house, room, face, "counter", u0, width, height, depth, 0.0, colour, taken):
+                house.tiles.append((face.id, u0, height, u0 + width, 1.5))
+                return
+
+
+def _equip(house: House, room: Room, taken: Occupancy, rng: np.random.Generator) -> None:
+    """Switches by the doors, sockets low and at desk height (over the kitchen counter on its tiles), safety
+    equipment in corridors and stairwells, and distractors."""
+    plan = house.plan
+    faces = _faces_of(plan, room)
+    placer = _Placer(house, taken, rng)
+    for face in faces:  # a switch beside each door, on the handle side if there is room, on both sides of the wall
+        for door in (o for o in plan.openings[face.id] if o.kind == "door"):
+            switch = library_model("switch_3gang" if rng.random() < 0.3 else "switch_1gang")
+            sides = [door.u1 + 0.2, door.u0 - 0.2] if rng.random() < 0.5 else [door.u0 - 0.2, door.u1 + 0.2]
+            any(placer.place(switch, face, u, 1.05) for u in sides)
     if room.kind in ("corridor", "stair"):
-        exits = [d for d in plan.doors if room.id in d.rooms
-                 and (len(d.rooms) == 1 or any(plan.room(r).kind == "stair" for r in d.rooms))]
-        for face, door in (_door_opening(plan, d, room.id) for d in exits):
-            centre = (door.u0 + door.u1) / 2
-            place(library_model("exit_sign"), face, centre, door.v1 + 0.2)
-            side = door.u0 - 0.35 if door.u0 > 0.7 else door.u1 + 0.35
-            if place(library_model("call_point"), face, side, 1.4):
-                place(library_model("call_point_sign"), face, side, 1.7)
-        for face in sorted(faces, key=lambda f: -f.width)[: 1 if room.kind == "stair" else 2]:
-            for _ in range(60):
-                along = float(rng.uniform(0.6, face.width - 0.6))
-                if taken.free(face.id, (along - 0.1, 0.4, along + 0.1, 2.0), 0.1):
-                    place(library_model("extinguisher"), face, along, 0.7)
-                    place(library_model("extinguisher_sign"), face, along, 1.6)
-                    break
+        _safety(placer, room, faces)
     sockets = 1 if room.kind in ("bathroom", "stair") else int(rng.integers(2, 5)) + (room.kind == "corridor")
     for _ in range(sockets):
-        gangs = int(rng.choice([1, 1, 2, 3]))
-        face = faces[int(rng.integers(len(faces)))]
-        place_somewhere(library_model(f"socket_{gangs}gang"), face, 1.1 if room.kind == "bathroom" else float(
-            rng.choice([0.3, 0.3, 1.1])))
-    for face_id, u0, v0, u1, v1 in [t for t in house.tiles if t[0] in {f.id for f in faces}]:
-        if room.kind == "kitchen":  # sockets over the counter, on the tiles
-            face = plan.face(face_id)
+        model = library_model(f"socket_{int(rng.choice([1, 1, 2, 3]))}gang")
+        height = 1.1 if room.kind == "bathroom" else float(rng.choice([0.3, 0.3, 1.1]))
+        placer.place_somewhere(model, placer.pick(faces), height)
+    if room.kind == "kitchen":
+        for face_id, u0, _, u1, _ in [t for t in house.tiles if plan.face(t[0]).room == room.id]:
             for _ in range(int(rng.integers(1, 3))):
-                any(place(library_model("socket_2gang"), face, float(rng.uniform(u0 + 0.2, u1 - 0.2)), 1.2)
-                    for _ in range(30))
+                alongs = rng.uniform(u0 + 0.2, u1 - 0.2, 30)
+                any(placer.place(library_model("socket_2gang"), plan.face(face_id), float(u), 1.2) for u in alongs)
+    _distract(placer, room, faces)
+
+
+def _safety(placer: _Placer, room: Room, faces: list[Face]) -> None:
+    """Exit signs over the ways out (the entrance, the stairwell's doors) with a call point and its sign beside
+    them; extinguishers with their signs on the longest walls."""
+    plan = placer.house.plan
+    exits = [d for d in plan.doors if room.id in d.rooms
+             and (len(d.rooms) == 1 or any(plan.room(r).kind == "stair" for r in d.rooms))]
+    for face, door in (_door_opening(plan, d, room.id) for d in exits):
+        placer.place(library_model("exit_sign"), face, (door.u0 + door.u1) / 2, door.v1 + 0.2)
+        side = door.u0 - 0.35 if door.u0 > 0.7 else door.u1 + 0.35
+        if placer.place(library_model("call_point"), face, side, 1.4):
+            placer.place(library_model("call_point_sign"), face, side, 1.7)
+    for face in sorted(faces, key=lambda f: -f.width)[: 1 if room.kind == "stair" else 2]:
+        for _ in range(60):
+            along = float(placer.rng.uniform(0.6, face.width - 0.6))
+            if placer.taken.free(face.id, (along - 0.1, 0.4, along + 0.1, 2.0), 0.1):
+                placer.place(library_model("extinguisher"), face, along, 0.7)
+                placer.place(library_model("extinguisher_sign"), face, along, 1.6)
+                break
+
+
+def _distract(placer: _Placer, room: Room, faces: list[Face]) -> None:
+    """What the detector must not report: radiators under windows, a notice board and a poster in corridors, a
+    thermostat (the size of a socket, 25 mm deep) or a poster in offices, sometimes cable trunking."""
+    plan, rng = placer.house.plan, placer.rng
     models = distractors(rng, radiator_width=900.0, trunking_length=float(rng.uniform(1500, 2500)))
     for face in faces:
         for window in [o for o in plan.openings[face.id] if o.kind == "window" and o.u1 - o.u0 >= 0.9]:
             width_mm = min(1000.0, (window.u1 - window.u0) * 1000 - 100)
-            place(radiator(width_mm), face, (window.u0 + window.u1) / 2, 0.45)
-    pick = faces[int(rng.integers(len(faces)))]
+            placer.place(radiator(width_mm), face, (window.u0 + window.u1) / 2, 0.45)
     if room.kind == "corridor":
-        place_somewhere(models["notice_board"], pick, 1.5)
-        place_somewhere(models["poster"], faces[int(rng.integers(len(faces)))], 1.5)
+        placer.place_somewhere(models["notice_board"], placer.pick(faces), 1.5)
+        placer.place_somewhere(models["poster"], placer.pick(faces), 1.5)
     elif room.kind in ("office", "meeting"):
-        place_somewhere(models["thermostat"] if rng.random() < 0.6 else models["poster"], pick, 1.5)
+        placer.place_somewhere(models["thermostat"] if rng.random() < 0.6 else models["poster"], placer.pick(faces),
+                               1.5)
         if rng.random() < 0.3:
-            place_somewhere(models["trunking"], faces[int(rng.integers(len(faces)))], 0.12)
+            placer.place_somewhere(models["trunking"], placer.pick(faces), 0.12)
 
 
 def _door_opening(plan: Plan, door: Door, room_id: str) -> tuple[Face, Opening]:

@@ -191,18 +191,26 @@ def test_extinguishers_stand_where_the_truth_puts_them(building: Project) -> Non
 
 
 def test_the_stairwell_is_open_between_the_storeys(building: Project) -> None:
+    """No ceiling below the void and no floor above it, where the rest of the stairwell has both; the wall
+    between the storeys shows through it."""
     truth = read_json_model(building.folder / WALLS_TRUTH_FILE, BuildingTruth, "building truth")
     points = _points(building)
     lower, upper = truth.storeys
-    (x0, y0), _, (x1, y1), _ = truth.stairs[0].void
-    over_void = (points[:, 0] > x0 + 0.1) & (points[:, 0] < x1 - 0.1) & (points[:, 1] > y0 + 0.1) & (
-        points[:, 1] < y1 - 0.1)
-    beside = (points[:, 0] > x0 + 0.1) & (points[:, 0] < x1 - 0.1) & (points[:, 1] < y0 - 0.3) & (
-        points[:, 1] > y0 - 1.0)
-    for z in (lower.ceiling_z, upper.floor_z):  # no ceiling below the void, no floor above it; both beside it
-        level = np.abs(points[:, 2] - z) < 0.01
-        assert (level & beside).sum() > 30 and (level & over_void).sum() < 0.02 * (level & beside).sum()
-    assert ((points[:, 2] > lower.ceiling_z + 0.02) & (points[:, 2] < upper.floor_z - 0.02) & over_void).sum() > 0
+    stair = truth.stairs[0]
+    (x0, y0), _, (x1, y1), _ = stair.void
+    x, y, z = points.T
+    stairwell = next(r for r in truth.rooms if r.id == stair.rooms[0])
+    (sx0, sy0), _, (sx1, sy1), _ = stairwell.polygon
+    in_stairwell = (x > sx0 + 0.1) & (x < sx1 - 0.1) & (y > sy0 + 0.1) & (y < sy1 - 0.1)
+    risers_x = x1 - stair.going * np.arange(stair.risers)  # the flight's risers cross every height below it
+    off_risers = np.min(np.abs(x[:, None] - risers_x[None, :]), axis=1) > 0.03
+    over_void = (x > x0 + 0.1) & (x < x1 - 0.1) & (y > y0 + 0.1) & (y < y1 - 0.1) & off_risers
+    beside = in_stairwell & ~((x > x0 - 0.1) & (x < x1 + 0.1) & (y > y0 - 0.1))
+    for level_z in (lower.ceiling_z, upper.floor_z):
+        level = np.abs(z - level_z) < 0.01
+        assert (level & beside).sum() > 200 and (level & over_void).sum() == 0
+    behind_flight = (x > x0 + 0.1) & (x < x1 - 0.1) & (np.abs(y - y1) < 0.01)  # the outer wall the flight is on
+    assert ((z > lower.ceiling_z + 0.02) & (z < upper.floor_z - 0.02) & behind_flight).sum() > 20
 
 
 def test_cli_builds_the_building(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
