@@ -455,6 +455,9 @@ class TruthWallBody(BaseModel):
 
 
 class TruthStair(BaseModel):
+    """A straight flight in a stairwell open between two storeys. Over the void the stairwell's walls run on
+    between the lower ceiling and the upper floor; that band belongs to no face."""
+
     model_config = _RECORD
 
     rooms: tuple[str, str]

@@ -160,8 +160,9 @@ def make_plan(seed: int) -> Plan:
     rng = np.random.default_rng(seed)
     length, depth = float(rng.uniform(12.0, 16.0)), float(rng.uniform(8.0, 10.0))
     outer, partition = float(rng.uniform(0.25, 0.35)), float(rng.uniform(0.10, 0.15))
-    lower_height, slab, upper_height = float(rng.uniform(2.5, 2.9)), float(rng.uniform(0.24, 0.27)), float(
-        rng.uniform(2.5, 2.9))
+    lower_height = float(rng.uniform(2.5, 2.9))
+    slab = float(rng.uniform(0.24, 0.27))
+    upper_height = float(rng.uniform(2.5, 2.9))
     storeys = [Storey("S1", "Ground floor", 0.0, lower_height),
                Storey("S2", "First floor", lower_height + slab, lower_height + slab + upper_height)]
     corridor_width = float(rng.uniform(1.5, 1.9))
@@ -201,8 +202,8 @@ def make_plan(seed: int) -> Plan:
     faces = [face for room in rooms for face in _faces(room, storeys, walls)]
     lower, upper = (r.id for r in rooms if r.kind == "stair")
     stair = dataclasses.replace(stair, room_ids=(lower, upper), railing=_railing(stair, storeys[1]))
-    plan = Plan(length, depth, outer, partition, storeys, rooms, walls, faces, {f.id: [] for f in faces}, [], stair,
-                [])
+    plan = Plan(length, depth, outer, partition, storeys, rooms, walls, faces, openings={f.id: [] for f in faces},
+                doors=[], stair=stair, open_leaves=[])
     _add_doors(plan, rng)
     _add_windows(plan, rng)
     return plan

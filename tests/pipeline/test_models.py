@@ -10,7 +10,7 @@ import pytest
 
 from pipeline.errors import AsisError, ProjectError
 from pipeline.evaluate import TruthFile
-from pipeline.models import DetectionsFile, OrthoParams, ProjectFile, WallParams, read_json_model
+from pipeline.models import BuildingTruth, DetectionsFile, OrthoParams, ProjectFile, WallParams, read_json_model
 from pipeline.project import open_project
 from tests.pipeline.bim.test_ifc import WALLS, _detections
 
@@ -210,3 +210,36 @@ def test_repeated_ids_and_unknown_walls_are_refused_naming_the_id(tmp_path: Path
     stray = {**document, "detections": [{**first, "wall": "nowhere"}]}
     assert _refusal(_written(tmp_path, stray)).endswith(
         f"detections: detection {first['id']!r} is on wall 'nowhere', which the file does not list")
+
+
+BUILDING = {
+    "storeys": [{"id": "S1", "name": "Ground floor", "floor_z": 0.0, "ceiling_z": 2.7}],
+    "rooms": [{"id": "S1-R1", "storey": "S1", "name": "Office", "kind": "office",
+               "polygon": [[0, 0], [4, 0], [4, 3], [0, 3]], "finish": {"paint": [232, 229, 220]}}],
+    "faces": [{"id": "S1-R1-F1", "wall": "S1-W1", "storey": "S1", "room": "S1-R1", "origin": [4, 0, 0],
+               "u": [-1, 0, 0], "normal": [0, 1, 0], "width": 4, "height": 2.7, "thickness": 0.3,
+               "openings": [{"kind": "window", "u0": 1, "v0": 0.9, "u1": 2, "v1": 2.1}]}],
+    "walls": [{"id": "S1-W1", "storey": "S1", "faces": ["S1-R1-F1"], "thickness": 0.3, "outer": True}],
+}
+
+
+def _building_refusal(tmp_path: Path, document: dict) -> str:
+    path = tmp_path / "walls_truth.json"
+    path.write_text(json.dumps(document))
+    with pytest.raises(AsisError) as raised:
+        read_json_model(path, BuildingTruth, "building truth")
+    return str(raised.value).removeprefix(f"{path}: ")
+
+
+def test_a_building_truth_reads_and_refuses_dangling_references(tmp_path: Path) -> None:
+    path = tmp_path / "ok.json"
+    path.write_text(json.dumps(BUILDING))
+    truth = read_json_model(path, BuildingTruth, "building truth")
+    assert truth.faces[0].v == (0.0, 0.0, 1.0) and not truth.faces[0].openings[0].open
+    face = BUILDING["faces"][0]
+    assert _building_refusal(tmp_path, BUILDING | {"faces": [face | {"room": "S1-R9"}]}) == (
+        "not a valid document: face 'S1-R1-F1' names room 'S1-R9', which is not listed")
+    assert _building_refusal(tmp_path, BUILDING | {"faces": [face, face]}) == (
+        "not a valid document: face id 'S1-R1-F1' is given twice")
+    assert _building_refusal(tmp_path, BUILDING | {"faces": [face | {"u": [0, 1, 0]}]}) == (
+        "face 'S1-R1-F1': u and normal must be perpendicular (their dot product is 1)")
