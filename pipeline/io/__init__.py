@@ -9,12 +9,13 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
 from pipeline.contained import NativeCrash
-from pipeline.errors import ScanError, ScratchError, os_cause
-from pipeline.io.cloud import ReadContext, Scan, ScanSource, WorldOffset, build_scan
+from pipeline.errors import AsisError, ScanError, ScratchError, os_cause
+from pipeline.io.cloud import LocalChunk, ReadContext, Scan, ScanReading, ScanSource, WorldOffset, whole_scan
 from pipeline.io.e57 import open_e57
 from pipeline.io.las import open_las
 from pipeline.io.pcd import open_pcd
@@ -23,7 +24,10 @@ from pipeline.io.poses import read_poses
 from pipeline.io.text import open_text
 from pipeline.progress import Progress
 
-__all__ = ["SUPPORTED_SUFFIXES", "Scan", "ScanSet", "read_scans"]
+T = TypeVar("T")
+
+__all__ = ["SUPPORTED_SUFFIXES", "LocalChunk", "Scan", "ScanReading", "ScanSet", "WorldOffset", "read_scans",
+           "stream_file"]
 
 _OPENERS: dict[str, Callable[[Path, ReadContext], list[ScanSource]]] = {
     ".ply": open_ply,
@@ -71,7 +75,7 @@ def read_scans(
     skipped: list[ScanError] = []
     for path in map(Path, paths):
         try:
-            scans.extend(_read_file(path, world_offset, progress, scratch))
+            scans.extend(stream_file(path, whole_scan, offset=world_offset, progress=progress, scratch=scratch))
         except ScanError as error:
             if not skip_bad:
                 raise
@@ -84,7 +88,20 @@ def read_scans(
     return ScanSet(scans=scans, offset=world_offset.value, skipped=skipped)
 
 
-def _read_file(path: Path, offset: WorldOffset, progress: Progress | None, scratch: Path | None) -> list[Scan]:
+def stream_file(
+    path: Path,
+    use: Callable[[ScanReading], T],
+    *,
+    offset: WorldOffset,
+    progress: Progress | None = None,
+    scratch: Path | None = None,
+) -> list[T]:
+    """Hand every scan of `path` to `use` as a `ScanReading` (its chunks in the local frame of `offset`).
+
+    The one path from a scan file to points: `read_scans` assembles each reading into a `Scan`, the tile store
+    writes its chunks away as they come. `use` may skip a scan by not iterating its chunks. Read failures
+    (including a reader crashing) become `ScanError`s naming the file; errors of `use` itself pass unchanged.
+    """
     opener = _OPENERS.get(path.suffix.lower())
     if opener is None:
         raise ScanError(path, f"unknown scan format {path.suffix!r}; supported: {', '.join(SUPPORTED_SUFFIXES)}")
@@ -95,10 +112,12 @@ def _read_file(path: Path, offset: WorldOffset, progress: Progress | None, scrat
     with _scratch_folder(scratch) as folder:
         try:
             sources = opener(path, ReadContext(folder, progress))
-            return [build_scan(source, offset, pose, origin, progress) for source in sources]
+            return [use(ScanReading(source, offset, pose, origin, progress)) for source in sources]
         except NativeCrash as crash:  # a scan error like any other, so --skip-bad goes on with the other files
             raise ScanError(path, f"{crash.reader} crashed reading this file ({crash.how}): the file is corrupt"
                             ) from None
+        except AsisError:
+            raise  # a scan error, or the consumer's own (a tile it cannot write is not the file's fault)
         except MemoryError:
             raise ScanError(path, "not enough memory to read this file") from None
         except OSError as error:  # the file changed under us, or a library's own open failed

@@ -3,8 +3,9 @@
 Coordinates: every scan of a project shares one float64 world offset; points are kept as float32 in the local
 frame (world − offset), which holds millimetre precision anywhere on Earth as long as the building itself is
 smaller than a few kilometres. Readers yield chunks in the file's own coordinates (float64, any pose still to
-apply); the builder applies the pose, drops non-finite points, converts colours and subtracts the offset one
-chunk at a time, so peak memory stays near the size of the output.
+apply); `ScanReading` applies the pose, drops non-finite and far-off points and subtracts the offset one chunk
+at a time, for `whole_scan` (one in-memory `Scan`) and the tile store (`pipeline.tiles`, chunks written away)
+alike.
 """
 
 from __future__ import annotations
@@ -175,94 +176,147 @@ def before_done(read: int, expected: int) -> float:
     return min(read / max(expected, 1), 0.999)
 
 
-def build_scan(
-    source: ScanSource,
-    offset: WorldOffset,
-    extra_pose: np.ndarray | None = None,
-    origin_override: np.ndarray | None = None,
-    progress: Progress | None = None,
-) -> Scan:
-    """Read every chunk of `source` into a `Scan` in the local frame of `offset`.
+class LocalChunk(NamedTuple):
+    """A block of kept points in world coordinates (any pose applied) and the offset to subtract."""
 
-    `extra_pose` (from poses.json) maps the file's world frame to the project's world frame and is applied
-    after the format's own pose.
+    columns: tuple[np.ndarray, np.ndarray, np.ndarray]
+    colour: tuple[np.ndarray, ...] | None
+    offset: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.columns[0])
+
+    def write(self, xyz: np.ndarray, rgb: np.ndarray) -> None:
+        """Write the local coordinates into `xyz` (n, 3) float32 and the colours (if any) into `rgb` (n, 3)."""
+        for k in range(3):
+            # ufunc with out= writes the strided column in place: ~7× faster than assigning a temporary
+            np.subtract(self.columns[k], self.offset[k], out=xyz[:, k], casting="same_kind")
+            if self.colour is not None:
+                np.copyto(rgb[:, k], self.colour[k])
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n, 3) float32 local coordinates and (n, 3) uint8 colours (grey without colour)."""
+        xyz = np.empty((len(self), 3), np.float32)
+        rgb = np.full((len(self), 3), GREY, np.uint8)
+        self.write(xyz, rgb)
+        return xyz, rgb
+
+
+class ScanReading:
+    """One scan read chunk by chunk into the local frame of `offset`: the rules every consumer shares.
+
+    The pose (the format's, then `extra_pose` from poses.json) is applied, points with NaN, infinite or
+    impossible coordinates and points farther than `FAR_M` from the offset are dropped and counted, and the
+    header's count is held to. `chunks()` yields only kept points; once it is exhausted, the counts,
+    `warnings()` and `origin()` describe the scan. Nothing is kept between chunks, so a consumer that writes
+    each chunk away (the tile store) reads a scan of any size in the memory of one chunk.
     """
-    pose = _compose(extra_pose, source.pose)
+
+    def __init__(
+        self,
+        source: ScanSource,
+        offset: WorldOffset,
+        extra_pose: np.ndarray | None = None,
+        origin_override: np.ndarray | None = None,
+        progress: Progress | None = None,
+    ) -> None:
+        self.source = source
+        self._offset = offset
+        self._extra_pose = extra_pose
+        self._pose = _compose(extra_pose, source.pose)
+        self._origin_override = origin_override
+        self._progress = progress
+        self.kept = self.dropped_nonfinite = self.dropped_far = 0
+
+    def chunks(self) -> Iterator[LocalChunk]:
+        """The kept points; raises `ScanError` for a file cut short, over its declared count, or empty."""
+        source, pose, progress = self.source, self._pose, self._progress
+        read = 0
+        try:
+            for chunk in source.chunks:
+                read += len(chunk.x)
+                if read > source.expected_points:
+                    raise ScanError(
+                        source.path,
+                        f"holds more points than the {source.expected_points:,} its header declares",
+                    )
+                columns, colour = (chunk.x, chunk.y, chunk.z), chunk.colour
+                # NaN compares false and infinity is beyond the limit: one comparison per axis finds both
+                finite = (np.abs(chunk.x) <= MAX_COORDINATE_M) & (np.abs(chunk.y) <= MAX_COORDINATE_M) & (
+                    np.abs(chunk.z) <= MAX_COORDINATE_M)
+                if not finite.all():
+                    self.dropped_nonfinite += int(finite.size - np.count_nonzero(finite))
+                    columns = tuple(c[finite] for c in columns)
+                    colour = None if colour is None else tuple(c[finite] for c in colour)
+                if len(columns[0]) == 0:
+                    continue
+                if pose is not None and not np.array_equal(pose, np.eye(4)):
+                    columns = _transform(pose, columns)
+                origin = self._offset.resolve(columns)
+                near = _near(columns, origin)
+                if near is not None:
+                    self.dropped_far += int(near.size - np.count_nonzero(near))
+                    columns = tuple(c[near] for c in columns)
+                    colour = None if colour is None else tuple(c[near] for c in colour)
+                if len(columns[0]):
+                    self.kept += len(columns[0])
+                    yield LocalChunk(columns, colour, origin)
+                if progress is not None:
+                    progress.update(f"reading {source.name}", before_done(read, source.expected_points))
+        except Truncated as end:
+            raise ScanError(
+                source.path,
+                f"file ends after {end.points_read:,} of {source.expected_points:,} points",
+            ) from None
+        if source.exact_count and read < source.expected_points:
+            raise ScanError(source.path, f"file ends after {read:,} of {source.expected_points:,} points")
+        if self.kept == 0:
+            lost = self.dropped_nonfinite + self.dropped_far
+            problem = ("no points" if lost == 0 else
+                       f"all {lost:,} points have NaN, infinite or far-off (over {FAR_M / 1000:g} km) coordinates")
+            raise ScanError(source.path, f"empty cloud: {problem}")
+        if progress is not None:
+            progress.update(f"reading {source.name}", 1.0)
+
+    def warnings(self) -> list[str]:
+        warnings = []
+        if self.dropped_nonfinite:
+            warnings.append(f"dropped {self.dropped_nonfinite:,} points with NaN, infinite, invalid-flagged or "
+                            f"impossible (beyond {MAX_COORDINATE_M / 1000:,.0f} km) coordinates")
+        if self.dropped_far:
+            warnings.append(f"dropped {self.dropped_far:,} points more than {FAR_M / 1000:g} km from the others")
+        if not self.source.has_colour:
+            warnings.append("no colour: points shown grey, colour recognition will find nothing")
+        return warnings
+
+    def origin(self) -> np.ndarray | None:
+        """(3,) float64 scanner position in the local frame, when known; only once a chunk fixed the offset."""
+        scanner = _scanner_origin(self.source, self._extra_pose, self._pose, self._origin_override)
+        assert self._offset.value is not None
+        return None if scanner is None else np.asarray(scanner, np.float64) - self._offset.value
+
+
+def whole_scan(reading: ScanReading) -> Scan:
+    """Every chunk of `reading` assembled into one `Scan`: arrays sized by the header, trimmed to what is kept,
+    so peak memory stays near the size of the output."""
+    source = reading.source
     xyz_out = np.empty((source.expected_points, 3), np.float32)
     rgb_out = np.full((source.expected_points, 3), GREY, np.uint8)
-    kept = dropped = far = read = 0
-    try:
-        for chunk in source.chunks:
-            read += len(chunk.x)
-            if read > source.expected_points:
-                raise ScanError(
-                    source.path,
-                    f"holds more points than the {source.expected_points:,} its header declares",
-                )
-            columns, colour = (chunk.x, chunk.y, chunk.z), chunk.colour
-            # NaN compares false and infinity is beyond the limit: one comparison per axis finds both
-            finite = (np.abs(chunk.x) <= MAX_COORDINATE_M) & (np.abs(chunk.y) <= MAX_COORDINATE_M) & (
-                np.abs(chunk.z) <= MAX_COORDINATE_M)
-            if not finite.all():
-                dropped += int(finite.size - np.count_nonzero(finite))
-                columns = tuple(c[finite] for c in columns)
-                colour = None if colour is None else tuple(c[finite] for c in colour)
-            count = len(columns[0])
-            if count == 0:
-                continue
-            if pose is not None and not np.array_equal(pose, np.eye(4)):
-                columns = _transform(pose, columns)
-            origin = offset.resolve(columns)
-            near = _near(columns, origin)
-            if near is not None:
-                far += int(near.size - np.count_nonzero(near))
-                columns = tuple(c[near] for c in columns)
-                colour = None if colour is None else tuple(c[near] for c in colour)
-                count = len(columns[0])
-            rows = slice(kept, kept + count)
-            for k in range(3):
-                # ufunc with out= writes the strided column in place: ~7× faster than assigning a temporary
-                np.subtract(columns[k], origin[k], out=xyz_out[rows, k], casting="same_kind")
-                if colour is not None:
-                    np.copyto(rgb_out[rows, k], colour[k])
-            kept += count
-            if progress is not None:
-                progress.update(f"reading {source.name}", before_done(read, source.expected_points))
-    except Truncated as end:
-        raise ScanError(
-            source.path,
-            f"file ends after {end.points_read:,} of {source.expected_points:,} points",
-        ) from None
-    if source.exact_count and read < source.expected_points:
-        raise ScanError(source.path, f"file ends after {read:,} of {source.expected_points:,} points")
-    if kept == 0:
-        problem = ("no points" if dropped + far == 0 else
-                   f"all {dropped + far:,} points have NaN, infinite or far-off (over {FAR_M / 1000:g} km) "
-                   "coordinates")
-        raise ScanError(source.path, f"empty cloud: {problem}")
-    if progress is not None:
-        progress.update(f"reading {source.name}", 1.0)
-
-    warnings = []
-    if dropped:
-        warnings.append(f"dropped {dropped:,} points with NaN, infinite, invalid-flagged or impossible "
-                        f"(beyond {MAX_COORDINATE_M / 1000:,.0f} km) coordinates")
-    if far:
-        warnings.append(f"dropped {far:,} points more than {FAR_M / 1000:g} km from the others")
-    if not source.has_colour:
-        warnings.append("no colour: points shown grey, colour recognition will find nothing")
-    scanner = _scanner_origin(source, extra_pose, pose, origin_override)
-    assert offset.value is not None
+    kept = 0
+    for chunk in reading.chunks():
+        rows = slice(kept, kept + len(chunk))
+        chunk.write(xyz_out[rows], rgb_out[rows])
+        kept += len(chunk)
     return Scan(
         name=source.name,
         path=source.path,
         xyz=xyz_out[:kept] if kept < len(xyz_out) else xyz_out,
         rgb=rgb_out[:kept] if kept < len(rgb_out) else rgb_out,
         has_colour=source.has_colour,
-        origin=None if scanner is None else np.asarray(scanner, np.float64) - offset.value,
-        dropped_nonfinite=dropped,
-        dropped_far=far,
-        warnings=warnings,
+        origin=reading.origin(),
+        dropped_nonfinite=reading.dropped_nonfinite,
+        dropped_far=reading.dropped_far,
+        warnings=reading.warnings(),
     )
 
 
