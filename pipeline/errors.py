@@ -48,6 +48,18 @@ class ProjectError(AsisError):
     """A project folder that is missing, malformed or inconsistent."""
 
 
+class TileStoreError(AsisError):
+    """A tile store (`pipeline.tiles`) of another format version, or a tile file that does not read back."""
+
+    def __init__(self, path: Path | str, problem: str) -> None:
+        self.path = Path(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+    def __reduce__(self) -> tuple[type[TileStoreError], tuple[Path, str]]:
+        return type(self), (self.path, self.problem)  # raised in Dask workers that read bands
+
+
 class Cancelled(AsisError):
     """The user stopped a long operation."""
 

@@ -1,0 +1,671 @@
+"""The project's points in a spatial tile store (issue 11): read once, in chunks; each stage reads its tiles.
+
+Scans of any size stream through `pipeline.io.stream_file` (the same pose, NaN, far-point and offset rules as
+an in-memory `Scan`) into cubic tiles of `tile_m` metres of the project's local frame, keyed by integer
+(i, j, k) = floor(local / tile_m). Nothing of a scan is held but a bounded buffer of points waiting to be
+written, so building takes the memory of `buffer_points` whatever the project's size, and a read takes what it
+returns plus one tile. Everything is Parquet a distributed engine reads directly (one dataset per tile).
+
+Layout, under `<project>/cache/tiles/`:
+    build.json                       version and fingerprint of the build in progress
+    scans/NNNN.json                  scan NNNN done: its tiles' counts, bounds and part files (written after them)
+    files/FFFF.json                  every scan of input file FFFF done (so a resumed build need not open it)
+    tiles/I_J_K/sNNNN-MMMMM.parquet  points of scan NNNN in tile (I, J, K): x y z float32, r g b uint8,
+                                     station uint16, row uint32 (the point's place in its scan)
+    tiles/I_J_K/sNNNN-MMMMM.ov.parquet   the same part thinned to one random point per overview voxel
+    tiles/I_J_K/overview.parquet     the tile's overview over all scans: one point per voxel
+    manifest.json                    written last: offset, tile size, stations, per-tile counts, bounds, parts
+
+An interrupted build (a crash, Ctrl-C, Cancel) leaves part files of an unfinished scan behind but no record
+naming them; the next build removes them and reads that scan again, keeping the scans already done. A store
+is only ever read through its manifest, so half-written parts are never read. Records and the manifest are
+written atomically and durably (`pipeline.atomic`); parts and overviews are plain writes, named only once
+whole (an fsync per part cost more than writing it), so after a power cut a part the disk lost reads as a
+`TileStoreError` naming it rather than as wrong points. `TileStore.open` refuses a
+manifest of another format version (`TileStoreError`); `build_store`, which owns the folder as a cache,
+rebuilds it instead.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal, TypeVar
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from pipeline import atomic
+from pipeline.errors import ProjectError, TileStoreError, first_line, os_cause
+from pipeline.geometry import WallFrame
+from pipeline.io import ScanReading, WorldOffset, stream_file
+from pipeline.models import Point, read_json_model
+from pipeline.progress import Progress
+from pipeline.project import Project
+
+TILES_VERSION = 1
+"""Format version of the store; a manifest of another version is refused by `TileStore.open`."""
+
+TileKey = tuple[int, int, int]
+M = TypeVar("M", bound=BaseModel)
+
+_SCHEMA = pa.schema([("x", pa.float32()), ("y", pa.float32()), ("z", pa.float32()), ("r", pa.uint8()),
+                     ("g", pa.uint8()), ("b", pa.uint8()), ("station", pa.uint16()), ("row", pa.uint32())])
+_BIAS = 1 << 20
+"""Tile indices are packed into one int64 per point (21 bits per axis) to group a chunk in one sort."""
+_MAX_STATIONS = 1 << 16
+_MAX_SCAN_POINTS = 1 << 32
+
+
+class _TileEntry(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    key: tuple[int, int, int]
+    count: int = Field(ge=0)
+    lo: Point
+    """Bounds of the points actually in the tile, local metres."""
+    hi: Point
+    parts: list[str]
+    """Part files of the tile's folder, in station order."""
+    overview: int = Field(default=0, ge=0)
+    """Points of the tile's `overview.parquet` (0 in a scan's record: the overview is made at the end)."""
+
+
+class StationRecord(BaseModel):
+    """One scan of the store, as read."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    name: str
+    path: str
+    origin: Point | None
+    """Scanner position, local metres."""
+    points: int = Field(ge=0)
+    has_colour: bool
+    dropped_nonfinite: int = Field(ge=0)
+    dropped_far: int = Field(ge=0)
+    warnings: list[str]
+
+
+class _ScanDone(BaseModel):
+    """`scans/NNNN.json`: one scan written, with where its points are."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    version: int
+    fingerprint: str
+    offset: Point
+    station: StationRecord
+    tiles: list[_TileEntry]
+
+
+class _FileDone(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    version: int
+    fingerprint: str
+    scans: int = Field(ge=0)
+
+
+class _Version(BaseModel):
+    """What is read of a manifest before anything else: whether this code can read the rest."""
+
+    format: str
+    version: int
+
+
+class TileManifest(BaseModel):
+    """`manifest.json`: a complete store."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    format: Literal["asis-tiles"] = "asis-tiles"
+    version: int = TILES_VERSION
+    fingerprint: str
+    """Hash of the inputs (files, sizes, modification times), offset and tiling: a changed input is stale."""
+    offset: Point
+    """World offset, metres: world = local + offset."""
+    tile_m: float = Field(gt=0)
+    overview_voxel_m: float = Field(gt=0)
+    stations: list[StationRecord]
+    tiles: list[_TileEntry]
+
+
+@dataclass
+class Points:
+    """Points read from the store, in the order of the merged in-memory cloud (stations in turn, file order)."""
+
+    xyz: np.ndarray
+    """(N, 3) float32 metres, local frame (world − offset)."""
+    rgb: np.ndarray
+    """(N, 3) uint8."""
+    station: np.ndarray
+    """(N,) uint16 index of the scan (`TileStore.stations`)."""
+    index: np.ndarray
+    """(N,) uint64 place of the point in the merged cloud of all scans (`pipeline.walls.merged_cloud`)."""
+
+    def __len__(self) -> int:
+        return len(self.xyz)
+
+    def take(self, rows: np.ndarray) -> Points:
+        return Points(self.xyz[rows], self.rgb[rows], self.station[rows], self.index[rows])
+
+    @staticmethod
+    def concatenate(parts: Sequence[Points]) -> Points:
+        """The parts as one, sorted into merged-cloud order (reads then do not depend on the tiling)."""
+        if not parts:
+            return Points(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8), np.zeros(0, np.uint16),
+                          np.zeros(0, np.uint64))
+        joined = parts[0] if len(parts) == 1 else Points(
+            np.concatenate([p.xyz for p in parts]), np.concatenate([p.rgb for p in parts]),
+            np.concatenate([p.station for p in parts]), np.concatenate([p.index for p in parts]))
+        if len(joined) > 1 and not np.all(joined.index[1:] > joined.index[:-1]):
+            joined = joined.take(np.argsort(joined.index))
+        return joined
+
+
+class TileStore:
+    """A complete store, read through its manifest; `tiles_read` counts tile folders opened (for tests)."""
+
+    def __init__(self, folder: Path, manifest: TileManifest) -> None:
+        self.folder = Path(folder)
+        self.manifest = manifest
+        self.tiles_read = 0
+        self._tiles = {entry.key: entry for entry in manifest.tiles}
+        counts = np.array([s.points for s in manifest.stations], np.uint64)
+        self._base = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.uint64)
+        self._keys = np.array([entry.key for entry in manifest.tiles], np.int64).reshape(-1, 3)
+        self._lo = np.array([entry.lo for entry in manifest.tiles], np.float64).reshape(-1, 3)
+        self._hi = np.array([entry.hi for entry in manifest.tiles], np.float64).reshape(-1, 3)
+
+    @classmethod
+    def open(cls, folder: Path) -> TileStore:
+        """The store in `folder`; `TileStoreError` when it has no manifest or one of another format version."""
+        path = Path(folder) / "manifest.json"
+        if not path.is_file():
+            raise TileStoreError(path, "no tile store here (no manifest: never built, or the build was interrupted)")
+        head = read_json_model(path, _Version, "tile store manifest", refuse=TileStoreError)
+        if head.format != "asis-tiles" or head.version != TILES_VERSION:
+            raise TileStoreError(path, f"a tile store of format {head.format!r} version {head.version}; this asis "
+                                       f"reads version {TILES_VERSION}: delete {Path(folder)} and it is rebuilt")
+        return cls(Path(folder), read_json_model(path, TileManifest, "tile store manifest", refuse=TileStoreError))
+
+    @property
+    def offset(self) -> np.ndarray:
+        """(3,) float64 metres: world = local + offset."""
+        return np.asarray(self.manifest.offset, np.float64)
+
+    @property
+    def tile_m(self) -> float:
+        return self.manifest.tile_m
+
+    @property
+    def stations(self) -> list[StationRecord]:
+        return self.manifest.stations
+
+    @property
+    def n_points(self) -> int:
+        return sum(s.points for s in self.manifest.stations)
+
+    def origins(self) -> np.ndarray:
+        """(S, 3) float64 scanner positions, local frame, NaN where unknown (as `pipeline.wallimages` takes them)."""
+        return np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in self.stations],
+                        np.float64).reshape(-1, 3)
+
+    def tile_boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every tile: keys (T, 3) int64 and the bounds of its points, lo and hi (T, 3) local metres."""
+        return self._keys, self._lo, self._hi
+
+    def read_tiles(self, keys: Iterable[TileKey], keep: Callable[[Points], np.ndarray] | None = None, *,
+                   overview: bool = False) -> Points:
+        """The points of tiles `keys` (their overviews with `overview`) that `keep` (→ (n,) bool) selects.
+
+        Each tile is filtered as soon as it is read, so memory is what is returned plus one tile.
+        """
+        parts = []
+        for key in keys:
+            i, j, k = (int(v) for v in key)
+            points = self._read_tile(self._tiles[i, j, k], overview)
+            parts.append(points if keep is None else points.take(np.flatnonzero(keep(points))))
+        return Points.concatenate(parts)
+
+    def read_box(self, lo: np.ndarray, hi: np.ndarray) -> Points:
+        """Points with lo ≤ xyz ≤ hi (local metres, (3,) each); only tiles whose points meet the box are read."""
+        lo32, hi32 = np.asarray(lo, np.float32), np.asarray(hi, np.float32)
+        meets = np.all((self._lo <= np.asarray(hi, float)) & (self._hi >= np.asarray(lo, float)), axis=1)
+        return self.read_tiles(map(tuple, self._keys[meets]),
+                               lambda p: np.all((p.xyz >= lo32) & (p.xyz <= hi32), axis=1))
+
+    def read_band(self, frame: WallFrame, *, width: float, height: float, behind_m: float, front_m: float
+                  ) -> Points:
+        """The band around a wall's plane: points with 0 ≤ s ≤ width, 0 ≤ t ≤ height, −behind_m < depth < front_m.
+
+        Args:
+            frame: the wall's frame in the store's local frame (`Wall.frame`; a world frame is
+                `frame.translated(-store.offset)`).
+            width, height: the wall's extent along `u` and `v`, metres.
+            behind_m, front_m: how far behind and in front of the plane points are kept, metres.
+
+        Only tiles that meet the band's oriented box are read. Depth is computed as `pipeline.ortho` does
+        (float32 `WallFrame.depth_of`), so a band holds every point an orthoimage of the same band uses.
+        """
+        ranges = np.array([[0.0, width], [0.0, height], [-behind_m, front_m]])
+        meets = _boxes_meet_band(self._lo, self._hi, frame, ranges)
+
+        def keep(points: Points) -> np.ndarray:
+            depth = frame.depth_of(points.xyz)
+            near = np.flatnonzero((depth > -np.float32(behind_m)) & (depth < np.float32(front_m)))
+            s, t, _ = frame.to_wall(points.xyz[near])
+            inside = (s >= 0) & (s <= np.float32(width)) & (t >= 0) & (t <= np.float32(height))
+            mask = np.zeros(len(points), bool)
+            mask[near[inside]] = True
+            return mask
+
+        return self.read_tiles(map(tuple, self._keys[meets]), keep)
+
+    def sample(self, max_points: int, *, seed: int = 0) -> Points:
+        """At most `max_points` points spread evenly over the project's surfaces, not by scan density.
+
+        Drawn from the overviews (one random point per `overview_voxel_m` voxel of each tile), so it reads
+        a small fraction of the store: a wall 20 m from a scanner is as well represented as the floor at its
+        feet. Deterministic for a seed.
+        """
+        overview = self.read_tiles(map(tuple, self._keys), overview=True)
+        if len(overview) <= max_points:
+            return overview
+        chosen = np.random.default_rng(seed).choice(len(overview), size=max_points, replace=False)
+        return overview.take(np.sort(chosen))
+
+    def _read_tile(self, entry: _TileEntry, overview: bool) -> Points:
+        self.tiles_read += 1
+        folder = self.folder / "tiles" / _tile_name(entry.key)
+        names = ["overview.parquet"] if overview else entry.parts
+        expected = entry.overview if overview else entry.count
+        tables = [_read_part(folder / name) for name in names]
+        table = pa.concat_tables(tables) if len(tables) != 1 else tables[0]
+        if table.num_rows != expected:
+            raise TileStoreError(folder, f"holds {table.num_rows:,} points where the manifest says {expected:,}: "
+                                         f"the store is damaged; delete {self.folder} and it is rebuilt")
+        columns = {name: table.column(name).to_numpy() for name in _SCHEMA.names}
+        station = columns["station"]
+        if len(station) and int(station.max()) >= len(self.stations):
+            raise TileStoreError(folder, "names a scan the manifest does not have: the store is damaged")
+        xyz = np.column_stack([columns["x"], columns["y"], columns["z"]])
+        rgb = np.column_stack([columns["r"], columns["g"], columns["b"]])
+        index = self._base[station] + columns["row"].astype(np.uint64)
+        return Points(xyz, rgb, station, index)
+
+
+def build_store(
+    folder: Path,
+    files: Sequence[Path],
+    *,
+    offset: np.ndarray | None = None,
+    tile_m: float = 2.0,
+    overview_voxel_m: float = 0.05,
+    buffer_points: int = 1 << 22,
+    progress: Progress | None = None,
+    scratch: Path | None = None,
+) -> TileStore:
+    """The tile store of `files` in `folder`: opened when complete and current, else built or continued.
+
+    Args:
+        folder: the store's folder (a project's is `cache/tiles`); a store of other inputs or another
+            format version in it is removed and rebuilt.
+        files: scan files (any format `pipeline.io` reads); stations are their scans in order.
+        offset: (3,) world offset, metres; None chooses it from the first points, as `read_scans` does.
+        tile_m: edge of the cubic tiles, metres (0.5–100).
+        overview_voxel_m: voxel of the overviews `TileStore.sample` draws from, metres (0.005 to tile_m).
+        buffer_points: points held before the largest tiles are written out: the build's memory bound
+            (~20 bytes a point, plus one reader chunk).
+        progress: reading progress per scan, and Cancel (which leaves the store to be continued).
+        scratch: where contained readers spill (see `read_scans`).
+
+    Raises `ScanError` for a file that cannot be read (the scans before it stay done), `WriteError` when
+    the store cannot be written.
+    """
+    if not 0.5 <= tile_m <= 100 or not 0.005 <= overview_voxel_m <= tile_m or buffer_points < 1:
+        raise ValueError(f"tile_m {tile_m} must be in [0.5, 100], overview_voxel_m {overview_voxel_m} in "
+                         f"[0.005, tile_m], buffer_points ≥ 1")
+    folder, files = Path(folder), [Path(f) for f in files]
+    fingerprint = _fingerprint(files, offset, tile_m, overview_voxel_m)
+    current = _current_store(folder, fingerprint)
+    if current is not None:
+        return current
+    _start_build(folder, fingerprint)
+    done = _scans_done(folder, fingerprint)
+    world = WorldOffset(None if offset is None else np.asarray(offset, np.float64))
+    if world.value is None and done:
+        world.value = np.asarray(next(iter(done.values())).offset, np.float64)
+    layout = _Layout(folder, tile_m, overview_voxel_m, buffer_points)
+    base = 0
+    for number, path in enumerate(files):
+        marker = folder / "files" / f"{number:04d}.json"
+        finished = _read_record(marker, _FileDone, fingerprint)
+        if finished is not None:
+            base += finished.scans
+            continue
+        scans = stream_file(path, _Writer(layout, base, done, world, fingerprint), offset=world, progress=progress,
+                            scratch=scratch)
+        if base + len(scans) > _MAX_STATIONS:
+            raise TileStoreError(folder, f"more than {_MAX_STATIONS:,} scans: the store numbers them in 16 bits")
+        base += len(scans)
+        atomic.write_text(marker, _FileDone(version=TILES_VERSION, fingerprint=fingerprint, scans=len(scans))
+                          .model_dump_json())
+    records = [_read_record(folder / "scans" / f"{k:04d}.json", _ScanDone, fingerprint) for k in range(base)]
+    assert all(r is not None for r in records), "every scan of every finished file has its record"
+    assert world.value is not None or not records
+    return _finish(folder, fingerprint, world.value if world.value is not None else np.zeros(3),
+                   [r for r in records if r is not None], layout, progress)
+
+
+def project_store(project: Project, progress: Progress | None = None) -> TileStore:
+    """The tile store of a project's scans (`cache/tiles`), built or continued when missing or stale.
+
+    Stations are the project's scans in `project.json` order, so `Points.station` indexes `project.record.scans`
+    as `pipeline.walls.merged_cloud` does.
+    """
+    files = list(dict.fromkeys(project.scan_path(record) for record in project.record.scans))
+    store = build_store(project.folder / "cache" / "tiles", files, offset=project.offset, progress=progress)
+    names = [s.name for s in store.stations]
+    expected = [record.name for record in project.record.scans]
+    if names != expected:
+        raise ProjectError(f"the scan files now hold scans {', '.join(names)} where project.json lists "
+                           f"{', '.join(expected)}")
+    return store
+
+
+# --- building ------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Layout:
+    folder: Path
+    tile_m: float
+    voxel_m: float
+    buffer_points: int
+
+
+class _Writer:
+    """Writes each scan `stream_file` hands it into tiles, then its record; scans already done are skipped."""
+
+    def __init__(self, layout: _Layout, base: int, done: dict[int, _ScanDone], world: WorldOffset,
+                 fingerprint: str) -> None:
+        self._layout, self._base, self._done, self._world = layout, base, done, world
+        self._fingerprint = fingerprint
+        self._in_file = 0
+
+    def __call__(self, reading: ScanReading) -> None:
+        station = self._base + self._in_file
+        self._in_file += 1
+        previous = self._done.get(station)
+        if previous is not None and previous.station.name == reading.source.name:
+            return
+        _remove_parts(self._layout.folder, station)
+        tiles = _ScanTiles(self._layout, station)
+        for chunk in reading.chunks():
+            if tiles.rows + len(chunk) > _MAX_SCAN_POINTS:
+                raise TileStoreError(self._layout.folder, f"{reading.source.name}: more than 2³² points in one scan")
+            tiles.add(*chunk.arrays())
+        entries = tiles.close()
+        origin = reading.origin()
+        assert self._world.value is not None
+        record = _ScanDone(
+            version=TILES_VERSION,
+            fingerprint=self._fingerprint,
+            offset=_point(self._world.value),
+            station=StationRecord(
+                name=reading.source.name,
+                path=os.fspath(reading.source.path),
+                origin=None if origin is None else _point(origin),
+                points=reading.kept,
+                has_colour=reading.source.has_colour,
+                dropped_nonfinite=reading.dropped_nonfinite,
+                dropped_far=reading.dropped_far,
+                warnings=reading.warnings(),
+            ),
+            tiles=entries,
+        )
+        atomic.write_text(self._layout.folder / "scans" / f"{station:04d}.json", record.model_dump_json())
+
+
+class _ScanTiles:
+    """One scan's points grouped by tile and held until `buffer_points` are waiting, then the largest written."""
+
+    def __init__(self, layout: _Layout, station: int) -> None:
+        self._layout, self._station = layout, station
+        self._buffers: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+        self._waiting: dict[int, int] = {}
+        self._entries: dict[int, _TileEntry] = {}
+        self._parts = 0
+        self.rows = 0
+
+    def add(self, xyz: np.ndarray, rgb: np.ndarray) -> None:
+        ijk = np.floor(xyz / np.float32(self._layout.tile_m)).astype(np.int64) + _BIAS
+        code = (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+        order = np.argsort(code, kind="stable")  # stable: each tile's points keep their order in the scan
+        sorted_code = code[order]
+        starts = np.flatnonzero(np.r_[True, sorted_code[1:] != sorted_code[:-1]])
+        rows = np.arange(self.rows, self.rows + len(xyz), dtype=np.uint32)
+        self.rows += len(xyz)
+        for begin, end in zip(starts, [*starts[1:], len(order)], strict=True):
+            take = order[begin:end]
+            tile = int(sorted_code[begin])
+            self._buffers.setdefault(tile, []).append((xyz[take], rgb[take], rows[take]))
+            self._waiting[tile] = self._waiting.get(tile, 0) + len(take)
+        if sum(self._waiting.values()) > self._layout.buffer_points:
+            for tile in sorted(self._waiting, key=self._waiting.__getitem__, reverse=True):
+                self._flush(tile)
+                if sum(self._waiting.values()) <= self._layout.buffer_points // 2:
+                    break
+
+    def close(self) -> list[_TileEntry]:
+        for tile in list(self._waiting):
+            self._flush(tile)
+        return [self._entries[tile] for tile in sorted(self._entries)]
+
+    def _flush(self, tile: int) -> None:
+        pieces = self._buffers.pop(tile)
+        del self._waiting[tile]
+        xyz = np.concatenate([p[0] for p in pieces])
+        rgb = np.concatenate([p[1] for p in pieces])
+        rows = np.concatenate([p[2] for p in pieces])
+        key = _unpack(tile)
+        folder = self._layout.folder / "tiles" / _tile_name(key)
+        name = f"s{self._station:04d}-{self._parts:05d}"
+        self._parts += 1
+        station = np.full(len(xyz), self._station, np.uint16)
+        _write_part(folder / f"{name}.parquet", xyz, rgb, station, rows)
+        corner = np.asarray(key, np.float64) * self._layout.tile_m
+        thin = _one_per_voxel(xyz, corner, self._layout, seed=(self._station, self._parts))
+        _write_part(folder / f"{name}.ov.parquet", xyz[thin], rgb[thin], station[thin], rows[thin])
+        lo, hi = xyz.min(axis=0).astype(np.float64), xyz.max(axis=0).astype(np.float64)
+        entry = self._entries.get(tile)
+        if entry is not None:
+            lo, hi = np.minimum(lo, entry.lo), np.maximum(hi, entry.hi)
+        self._entries[tile] = _TileEntry(key=key, count=len(xyz) + (0 if entry is None else entry.count),
+                                         lo=_point(lo), hi=_point(hi),
+                                         parts=[*([] if entry is None else entry.parts), f"{name}.parquet"])
+
+
+def _finish(folder: Path, fingerprint: str, offset: np.ndarray, records: list[_ScanDone], layout: _Layout,
+            progress: Progress | None) -> TileStore:
+    """Each tile's overview over all scans, then the manifest: the store is complete once that is written."""
+    by_tile: dict[TileKey, list[_TileEntry]] = {}
+    for record in records:
+        for entry in record.tiles:
+            by_tile.setdefault(entry.key, []).append(entry)
+    tiles = []
+    for n, (key, entries) in enumerate(sorted(by_tile.items())):
+        if progress is not None:
+            progress.update("tile overviews", n / len(by_tile))
+        tile_folder = folder / "tiles" / _tile_name(key)
+        parts = [part for entry in entries for part in entry.parts]
+        overview = pa.concat_tables([_read_part(tile_folder / part.replace(".parquet", ".ov.parquet"))
+                                     for part in parts])
+        xyz = np.column_stack([overview.column(c).to_numpy() for c in "xyz"])
+        corner = np.asarray(key, np.float64) * layout.tile_m
+        thin = _one_per_voxel(xyz, corner, layout, seed=key)
+        _write_table(tile_folder / "overview.parquet", overview.take(pa.array(thin)))
+        lo = np.min([entry.lo for entry in entries], axis=0)
+        hi = np.max([entry.hi for entry in entries], axis=0)
+        tiles.append(_TileEntry(key=key, count=sum(e.count for e in entries), lo=_point(lo), hi=_point(hi),
+                                parts=parts, overview=len(thin)))
+    manifest = TileManifest(fingerprint=fingerprint, offset=_point(offset), tile_m=layout.tile_m,
+                            overview_voxel_m=layout.voxel_m, stations=[r.station for r in records], tiles=tiles)
+    atomic.write_text(folder / "manifest.json", manifest.model_dump_json())
+    if progress is not None:
+        progress.update("tile overviews", 1.0)
+    return TileStore(folder, manifest)
+
+
+def _one_per_voxel(xyz: np.ndarray, corner: np.ndarray, layout: _Layout, seed: Iterable[int]) -> np.ndarray:
+    """Ascending indices of one random point per `voxel_m` voxel of the tile whose low corner is `corner`."""
+    cells = int(np.ceil(layout.tile_m / layout.voxel_m))
+    voxel = np.clip(np.floor((xyz - corner.astype(np.float32)) / np.float32(layout.voxel_m)), 0, cells - 1)
+    voxel = voxel.astype(np.int64)
+    code = (voxel[:, 0] * cells + voxel[:, 1]) * cells + voxel[:, 2]
+    shuffled = np.random.default_rng([abs(int(s)) for s in seed]).permutation(len(code))
+    _, first = np.unique(code[shuffled], return_index=True)
+    return np.sort(shuffled[first])
+
+
+def _write_part(path: Path, xyz: np.ndarray, rgb: np.ndarray, station: np.ndarray, rows: np.ndarray) -> None:
+    """One part file, written in place: no record names it until it is whole (see the module docstring)."""
+    columns = [np.ascontiguousarray(xyz[:, k]) for k in range(3)] + [np.ascontiguousarray(rgb[:, k])
+                                                                     for k in range(3)]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _write_table(path, pa.Table.from_arrays([pa.array(c) for c in [*columns, station, rows]], schema=_SCHEMA))
+
+
+def _write_table(path: Path, table: pa.Table) -> None:
+    """Uncompressed (float coordinates hardly compress; 2× faster to write), dictionary-encoded small integers
+    (Parquet stores uint8 as 32-bit otherwise), statistics on coordinates (for an engine's filters)."""
+    try:
+        pq.write_table(table, path, compression="none", use_dictionary=["r", "g", "b", "station"],
+                       write_statistics=["x", "y", "z"])
+    except OSError as error:
+        raise atomic.WriteError(path, error) from None
+
+
+def _read_part(path: Path) -> pa.Table:
+    try:
+        table = pq.read_table(path)
+    except FileNotFoundError:
+        raise TileStoreError(path, "tile file missing: the store is damaged; delete the tile store and it is "
+                                   "rebuilt") from None
+    except (pa.ArrowException, OSError) as error:
+        raise TileStoreError(path, f"corrupt tile file ({first_line(error)}); delete the tile store and it is "
+                                   "rebuilt") from None
+    if not table.schema.equals(_SCHEMA, check_metadata=False):
+        raise TileStoreError(path, f"a tile file of other columns ({', '.join(table.schema.names)}); delete the "
+                                   "tile store and it is rebuilt")
+    return table
+
+
+def _current_store(folder: Path, fingerprint: str) -> TileStore | None:
+    """The complete store in `folder` when it is of this version and these inputs; anything else is stale."""
+    try:
+        store = TileStore.open(folder)
+    except TileStoreError:
+        return None
+    return store if store.manifest.fingerprint == fingerprint else None
+
+
+def _start_build(folder: Path, fingerprint: str) -> None:
+    """Keep the scans done by an interrupted build of the same inputs; clear anything else."""
+    marker = folder / "build.json"
+    same = _read_record(marker, _FileDone, fingerprint) is not None
+    if same:
+        (folder / "manifest.json").unlink(missing_ok=True)
+        return
+    try:
+        if folder.exists():
+            shutil.rmtree(folder)
+    except OSError as error:
+        raise TileStoreError(folder, f"cannot clear the stale tile store: {os_cause(error)}") from None
+    atomic.write_text(marker, _FileDone(version=TILES_VERSION, fingerprint=fingerprint, scans=0).model_dump_json())
+
+
+def _scans_done(folder: Path, fingerprint: str) -> dict[int, _ScanDone]:
+    done = {}
+    for path in sorted((folder / "scans").glob("*.json")):
+        record = _read_record(path, _ScanDone, fingerprint)
+        if record is not None and path.stem.isdigit():
+            done[int(path.stem)] = record
+    return done
+
+
+def _read_record(path: Path, model: type[M], fingerprint: str) -> M | None:
+    """A build record of this version and these inputs, or None (missing, damaged or stale: redo that work)."""
+    if not path.is_file():
+        return None
+    try:
+        record = model.model_validate_json(path.read_bytes())
+    except (OSError, ValidationError, ValueError):
+        return None
+    if getattr(record, "version", None) != TILES_VERSION or getattr(record, "fingerprint", None) != fingerprint:
+        return None
+    return record
+
+
+def _remove_parts(folder: Path, station: int) -> None:
+    """Part files an interrupted build of `station` left (no record names them)."""
+    for part in (folder / "tiles").glob(f"*/s{station:04d}-*.parquet"):
+        part.unlink(missing_ok=True)
+
+
+def _fingerprint(files: Sequence[Path], offset: np.ndarray | None, tile_m: float, voxel_m: float) -> str:
+    sources: list[tuple[str, int | None, int | None]] = []
+    for path in files:
+        try:
+            status = path.stat()
+        except OSError:
+            sources.append((os.fspath(path), None, None))  # the read says what is wrong with it
+            continue
+        sources.append((os.fspath(path.resolve()), status.st_size, status.st_mtime_ns))
+    text = json.dumps({"version": TILES_VERSION, "files": sources, "tile_m": tile_m, "voxel_m": voxel_m,
+                       "offset": None if offset is None else [float(v) for v in offset]})
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# --- geometry --------------------------------------------------------------------------------------------------
+
+def _boxes_meet_band(lo: np.ndarray, hi: np.ndarray, frame: WallFrame, ranges: np.ndarray) -> np.ndarray:
+    """(T,) whether each box lo–hi (T, 3) meets the oriented box `ranges` (3, 2) of s, t, depth in `frame`.
+
+    Separating axes: the world axes and the frame's; the nine edge cross products are left out, which can only
+    keep a box that does not meet the band (read, then filtered), never drop one that does.
+    """
+    axes = frame.rotation  # columns u, v, normal
+    corners = np.array([[a, b, c] for a in ranges[0] for b in ranges[1] for c in ranges[2]])
+    band = frame.origin + corners @ axes.T
+    meets = np.all((lo <= band.max(axis=0)) & (hi >= band.min(axis=0)), axis=1)
+    centre, half = (lo + hi) / 2, (hi - lo) / 2
+    for k in range(3):
+        axis = axes[:, k]
+        middle = (centre - frame.origin) @ axis
+        reach = half @ np.abs(axis)
+        meets &= (middle + reach >= ranges[k, 0]) & (middle - reach <= ranges[k, 1])
+    return meets
+
+
+def _unpack(code: int) -> TileKey:
+    mask = (1 << 21) - 1
+    return (code >> 42) - _BIAS, ((code >> 21) & mask) - _BIAS, (code & mask) - _BIAS
+
+
+def _tile_name(key: Sequence[int]) -> str:
+    return "_".join(str(int(k)) for k in key)
+
+
+def _point(values: np.ndarray | Sequence[float]) -> tuple[float, float, float]:
+    x, y, z = (float(v) for v in values)
+    return x, y, z
+
