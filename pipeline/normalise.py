@@ -22,7 +22,8 @@ import numpy as np
 from pipeline.models import OrthoParams
 from pipeline.walls import Wall
 
-_PLANE_BAND_M = 0.01
+PLANE_BAND_M = 0.01
+"""Points this close to a wall's plane are its colour samples for the per-scan gains."""
 _WALL_DEPTH_MM = 4.0
 """Pixels this close to the plane are plain-wall candidates (objects protrude more)."""
 
@@ -30,17 +31,34 @@ _WALL_DEPTH_MM = 4.0
 def station_gains(xyz: np.ndarray, rgb: np.ndarray, station: np.ndarray, walls: list[Wall], scans: int
                   ) -> np.ndarray:
     """(scans, 3) per-channel gains mapping each scan's median wall colour onto the median of all scans."""
-    step = max(1, len(xyz) // 2_000_000)
-    points, colours, owner = xyz[::step], rgb[::step].astype(np.float32), station[::step]
+    step = gain_step(len(xyz))
+    points, colours, owner = xyz[::step], rgb[::step], station[::step]
+    on_wall = on_wall_planes(points, walls)
+    return gains_from(colours[on_wall], owner[on_wall], scans)
+
+
+def gain_step(points: int) -> int:
+    """Every how many points of the merged cloud the gains look at: ~2 M points are plenty for medians."""
+    return max(1, points // 2_000_000)
+
+
+def on_wall_planes(points: np.ndarray, walls: list[Wall]) -> np.ndarray:
+    """(N,) bool: points within `PLANE_BAND_M` of any wall's (unbounded) plane."""
     on_wall = np.zeros(len(points), bool)
     for wall in walls:
-        on_wall |= np.abs(wall.frame.depth_of(points)) < _PLANE_BAND_M
+        on_wall |= np.abs(wall.frame.depth_of(points)) < PLANE_BAND_M
+    return on_wall
+
+
+def gains_from(colours: np.ndarray, owner: np.ndarray, scans: int) -> np.ndarray:
+    """(scans, 3) gains from the colours (N, 3) of wall-plane points and the scan (N,) each came from."""
+    colours = colours.astype(np.float32)
     gains = np.ones((scans, 3), np.float32)
-    if not on_wall.any():
+    if not len(colours):
         return gains
-    reference = np.median(colours[on_wall], axis=0)
+    reference = np.median(colours, axis=0)
     for s in range(scans):
-        mine = on_wall & (owner == s)
+        mine = owner == s
         if mine.sum() >= 100:
             gains[s] = reference / np.maximum(np.median(colours[mine], axis=0), 1.0)
     return gains

@@ -19,6 +19,9 @@ import numpy as np
 from pipeline.models import OrthoParams
 from pipeline.walls import Wall
 
+_NO_SCANNER_REACH_M = 1.0
+"""Without scanner positions, things this close in front of a wall shadow it straight behind them."""
+
 
 @dataclass
 class Raster:
@@ -174,9 +177,9 @@ def shadows(clutter: np.ndarray, wall: Wall, origins: np.ndarray, params: OrthoP
     height, width = image_shape(wall, params.pixel_size_m)
     frame = wall.frame
     s, t, depth = frame.to_wall(clutter)
-    known = [o for o in origins if np.isfinite(o).all() and frame.depth_of(o) > params.band_front_m]
+    known = _scanners_in_front(wall, origins, params)
     if not known:
-        ahead = (depth >= params.band_front_m) & (depth < 1.0)
+        ahead = (depth >= params.band_front_m) & (depth < _NO_SCANNER_REACH_M)
         return _mark(s[ahead], t[ahead], height, width, params.pixel_size_m)
     covered = np.ones((height, width), bool)
     for origin in known:
@@ -187,6 +190,30 @@ def shadows(clutter: np.ndarray, wall: Wall, origins: np.ndarray, params: OrthoP
         hit_s, hit_t = eye_s + (s[between] - eye_s) * scale, eye_t + (t[between] - eye_t) * scale
         covered &= _mark(hit_s, hit_t, height, width, params.pixel_size_m)
     return covered
+
+
+def shadow_region(wall: Wall, origins: np.ndarray, params: OrthoParams) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Boxes (lo, hi), (3,) each, that hold every point `shadows` can find casting a shadow on the wall.
+
+    A point shadows a pixel only between the wall's image and a scanner in front of it, so it lies in the
+    pyramid from that scanner to the image: one box around each. For a store that reads what a wall needs.
+    """
+    height, width = image_shape(wall, params.pixel_size_m)
+    frame = wall.frame
+    s, t = np.meshgrid([0.0, width * params.pixel_size_m], [0.0, height * params.pixel_size_m])
+    image = frame.to_world(s.ravel(), t.ravel())
+    known = _scanners_in_front(wall, origins, params)
+    if not known:
+        return [(image.min(axis=0), (image + _NO_SCANNER_REACH_M * frame.normal).max(axis=0))]
+    boxes = []
+    for origin in known:
+        corners = np.vstack([image, origin])
+        boxes.append((corners.min(axis=0), corners.max(axis=0)))
+    return boxes
+
+
+def _scanners_in_front(wall: Wall, origins: np.ndarray, params: OrthoParams) -> list[np.ndarray]:
+    return [o for o in origins if np.isfinite(o).all() and wall.frame.depth_of(o) > params.band_front_m]
 
 
 def _mark(u: np.ndarray, v: np.ndarray, height: int, width: int, pixel_size_m: float) -> np.ndarray:

@@ -10,12 +10,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.models import OrthoParams, WallParams, WallRecord
-from pipeline.normalise import head_on_map, highlight_weighting, normalise, plain_wall, station_gains
+from pipeline.normalise import (
+    PLANE_BAND_M,
+    gain_step,
+    gains_from,
+    head_on_map,
+    highlight_weighting,
+    normalise,
+    on_wall_planes,
+    plain_wall,
+    station_gains,
+)
 from pipeline.openings import find_openings, opening_mask
-from pipeline.ortho import rasterise, shadows
+from pipeline.ortho import image_shape, rasterise, shadow_region, shadows
 from pipeline.progress import Progress
+from pipeline.tiles import Points, TileStore
 from pipeline.walls import Segmentation, Wall, merged_cloud, segment_walls
 
 _MIN_VALID_SHARE = 0.02
@@ -113,6 +125,81 @@ def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.
     if progress is not None:
         progress.update("orthoimages", 1.0)
     return WallSet(images, segmentation.floor_z, segmentation.ceiling_z, warnings, spread)
+
+
+def store_station_gains(store: TileStore, walls: list[Wall]) -> np.ndarray:
+    """(S, 3) the per-scan colour gains `image_walls` computes, from a tile store: computed once per project
+    and passed to every wall's `image_wall_from_store`.
+
+    The same points as the in-memory path (every `gain_step`-th point of the merged cloud, by `Points.index`)
+    near the same planes, so the gains are equal; only tiles a wall's plane crosses are read, and only the
+    chosen points are kept (~2 M at most).
+    """
+    step = gain_step(store.n_points)
+    keys, lo, hi = store.tile_boxes()
+    crossed = np.zeros(len(keys), bool)
+    for wall in walls:
+        depth = _corner_depths(lo, hi, wall.frame)
+        reach = PLANE_BAND_M + 1e-3  # slack: the points are float32, the bounds float64
+        crossed |= (depth.min(axis=1) < reach) & (depth.max(axis=1) > -reach)
+
+    def chosen(points: Points) -> np.ndarray:
+        return (points.index % np.uint64(step) == 0) & on_wall_planes(points.xyz, walls)
+
+    samples = store.read_tiles(map(tuple, keys[crossed]), chosen)
+    return gains_from(samples.rgb, samples.station, len(store.stations))
+
+
+def image_wall_from_store(store: TileStore, wall: Wall, segmentation: Segmentation, params: OrthoParams, *,
+                          gains: np.ndarray) -> WallImage:
+    """The `WallImage` `image_walls` makes of `wall`, reading only what the wall needs from a tile store.
+
+    Args:
+        store: the project's tile store (its offset is the world offset of the record).
+        wall: one wall of `segmentation`, local frame.
+        segmentation: all walls, floor and ceiling: what is structure, so not a shadow-casting thing.
+        params: orthoimage parameters.
+        gains: (S, 3) per-scan colour gains, from `store_station_gains` once for all walls.
+
+    Reads the wall's band (one pixel wider on every side than the image, which `rasterise` crops) and the
+    things off the structure between the wall and its scanners (`shadow_region`), tile by tile. A wall with
+    almost no points is returned as it is; `image_walls` skips those (`valid.mean() < 0.02`).
+    """
+    pixel = params.pixel_size_m
+    height, width = image_shape(wall, pixel)
+    frame = wall.frame
+    margin = WallFrame(frame.origin - pixel * (frame.u + frame.v), frame.u, frame.v, frame.normal)
+    band = store.read_band(margin, width=(width + 2) * pixel, height=(height + 2) * pixel,
+                           behind_m=params.band_behind_m + pixel, front_m=params.band_front_m + pixel)
+    origins = store.origins()
+    clutter = _store_clutter(store, wall, segmentation, origins, params)
+    return _image_wall(band.xyz, band.rgb, band.station, origins, gains, clutter, wall, store.offset, params)
+
+
+def _store_clutter(store: TileStore, wall: Wall, segmentation: Segmentation, origins: np.ndarray,
+                   params: OrthoParams, margin_m: float = 0.01) -> np.ndarray:
+    """(N, 3) the off-structure points inside the region that can shadow `wall`, read tile by tile."""
+    boxes = [(lo - margin_m, hi + margin_m) for lo, hi in shadow_region(wall, origins, params)]
+    keys, tile_lo, tile_hi = store.tile_boxes()
+    meets = np.zeros(len(keys), bool)
+    for lo, hi in boxes:
+        meets |= np.all((tile_lo <= hi) & (tile_hi >= lo), axis=1)
+
+    def loose(points: Points) -> np.ndarray:
+        inside = np.zeros(len(points), bool)
+        for lo, hi in boxes:
+            inside |= np.all((points.xyz >= lo.astype(np.float32)) & (points.xyz <= hi.astype(np.float32)), axis=1)
+        inside[inside] = _off_structure(points.xyz[inside], segmentation)
+        return inside
+
+    return store.read_tiles(map(tuple, keys[meets]), loose).xyz
+
+
+def _corner_depths(lo: np.ndarray, hi: np.ndarray, frame: WallFrame) -> np.ndarray:
+    """(T, 8) signed distances of the corners of boxes lo–hi (T, 3) from the frame's plane."""
+    pick = np.array([[a, b, c] for a in (0, 1) for b in (0, 1) for c in (0, 1)], bool)
+    corners = np.where(pick[None], hi[:, None], lo[:, None])
+    return corners @ frame.normal - frame.normal @ frame.origin
 
 
 def _off_structure(xyz: np.ndarray, segmentation: Segmentation, band_m: float = 0.02) -> np.ndarray:
