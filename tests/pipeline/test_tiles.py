@@ -16,22 +16,36 @@ from pipeline.io.ply import write_ply
 from pipeline.models import OrthoParams
 from pipeline.progress import Progress
 from pipeline.tiles import TILES_VERSION, TileStore, build_store
-from pipeline.walls import merged_cloud
+from pipeline.wallimages import image_wall_from_store, image_walls, store_station_gains
+from pipeline.walls import Segmentation, Wall, merged_cloud
 from tests.pipeline.synthetic import box_room, plane_points
 
 SHIFT = (2500.5, -4100.25, 30.0)
 """Far from the origin, so the world offset matters."""
 
 
+def _cabinet_room(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The box room with a cabinet 0.6 m in front of its y = 0 wall, which shadows a hole in the wall there."""
+    scan, _ = box_room(shift=SHIFT, seed=seed, spacing=0.03, clutter=5000)
+    room = np.asarray(scan.xyz, np.float64) - SHIFT
+    hidden = (np.abs(room[:, 1]) < 0.05) & (room[:, 0] > 2.0) & (room[:, 0] < 3.0) & (room[:, 2] > 0.5) & (
+        room[:, 2] < 1.5)
+    rng = np.random.default_rng(seed)
+    cabinet = plane_points(rng, (1.9, 0.6, 0.4), (1, 0, 0), (0, 0, 1), (1.2, 1.2), 0.01, 0.002)
+    xyz = np.vstack([room[~hidden], cabinet]) + SHIFT
+    rgb = np.vstack([np.asarray(scan.rgb)[~hidden], np.full((len(cabinet), 3), 90, np.uint8)])
+    return xyz, rgb, np.asarray(scan.origin, np.float64)
+
+
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
-    """Two stations of one room (different noise, different scanner positions) as PLY files with poses.json."""
+    """Two stations of one room (different noise, colour and scanner positions) as PLY files with poses.json."""
     folder = tmp_path_factory.mktemp("scene")
     poses = {}
     for k in range(2):
-        scan, _ = box_room(shift=SHIFT, seed=k, spacing=0.03, clutter=5000)
-        origin = np.asarray(scan.origin) + (k - 0.5) * np.array([2.0, 0.6, 0.0])
-        write_ply(folder / f"s{k}.ply", scan.xyz.astype(np.float64), scan.rgb + np.uint8(10 * k))
+        xyz, rgb, centre = _cabinet_room(k)
+        origin = centre + (k - 0.5) * np.array([2.0, 0.6, 0.0])
+        write_ply(folder / f"s{k}.ply", xyz, rgb + np.uint8(10 * k))
         poses[f"s{k}.ply"] = {"origin": origin.tolist()}
     (folder / "poses.json").write_text(json.dumps({"scans": poses}))
     return [folder / "s0.ply", folder / "s1.ply"]
@@ -203,16 +217,19 @@ def test_the_sample_is_even_over_surfaces_not_dense_near_the_scanner(tmp_path: P
 
 
 def test_a_wall_imaged_from_the_store_equals_the_in_memory_image(store: TileStore, reference) -> None:
-    from pipeline.walls import segment_walls
-    from pipeline.wallimages import image_wall_from_store, image_walls, store_station_gains
-
+    _, truth = box_room(shift=SHIFT)
+    local = np.array(SHIFT) - reference.offset
+    walls = [Wall(np.asarray(w["origin"]) - reference.offset, np.asarray(w["normal"]), w["width"], w["height"],
+                  0, 0.0, f"W{k + 1}") for k, w in enumerate(truth)]  # the true walls: no RANSAC in this test
+    segmentation = Segmentation(float(local[2]), float(local[2]) + 2.7, walls)
     params = OrthoParams(pixel_size_m=0.01)
-    segmentation = segment_walls(reference.scans)
-    assert len(segmentation.walls) == 4
     in_memory = image_walls(reference.scans, segmentation, reference.offset, params)
     gains = store_station_gains(store, segmentation.walls)
     assert not np.allclose(gains, 1.0), "the second scan is brighter: gains differ from one"
     assert len(in_memory.images) == 4
+    behind_cabinet = next(image for image in in_memory.images if image.wall.normal[1] > 0.9)
+    assert (~behind_cabinet.valid).sum() > 5000 and behind_cabinet.record.openings == [], (
+        "the hole behind the cabinet is a shadow, not a window: the clutter counts")
     for expected in in_memory.images:
         before = store.tiles_read
         image = image_wall_from_store(store, expected.wall, segmentation, params, gains=gains)
