@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from benchmarks import bim, detection, fuzz, ingest, serve, walls
+from benchmarks import bim, detection, fuzz, ingest, serve, tiles, walls
 
 OUT = Path("bench-out")
 
@@ -12,6 +12,7 @@ if __name__ == "__main__":
     ingest.run(OUT)
     walls.rasterisation()
     walls.segmentation(OUT)
+    tiles.run(OUT)
     detection.accuracy(OUT)
     detection.wall_speed(OUT)
     detection.files_to_detections(OUT)

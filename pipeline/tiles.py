@@ -3,8 +3,9 @@
 Scans of any size stream through `pipeline.io.stream_file` (the same pose, NaN, far-point and offset rules as
 an in-memory `Scan`) into cubic tiles of `tile_m` metres of the project's local frame, keyed by integer
 (i, j, k) = floor(local / tile_m). Nothing of a scan is held but a bounded buffer of points waiting to be
-written, so building takes the memory of `buffer_points` whatever the project's size, and a read takes what it
-returns plus one tile. Everything is Parquet a distributed engine reads directly (one dataset per tile).
+written, so building takes the memory of `buffer_points` (and, for the overviews at the end, of the largest
+tile) whatever the project's size; a read takes what it returns plus one tile. Everything is Parquet, which a
+distributed engine reads directly (a tile's folder is a Parquet dataset).
 
 Layout, under `<project>/cache/tiles/`:
     build.json                       version and fingerprint of the build in progress
@@ -12,7 +13,6 @@ Layout, under `<project>/cache/tiles/`:
     files/FFFF.json                  every scan of input file FFFF done (so a resumed build need not open it)
     tiles/I_J_K/sNNNN-MMMMM.parquet  points of scan NNNN in tile (I, J, K): x y z float32, r g b uint8,
                                      station uint16, row uint32 (the point's place in its scan)
-    tiles/I_J_K/sNNNN-MMMMM.ov.parquet   the same part thinned to one random point per overview voxel
     tiles/I_J_K/overview.parquet     the tile's overview over all scans: one point per voxel
     manifest.json                    written last: offset, tile size, stations, per-tile counts, bounds, parts
 
@@ -58,8 +58,6 @@ M = TypeVar("M", bound=BaseModel)
 
 _SCHEMA = pa.schema([("x", pa.float32()), ("y", pa.float32()), ("z", pa.float32()), ("r", pa.uint8()),
                      ("g", pa.uint8()), ("b", pa.uint8()), ("station", pa.uint16()), ("row", pa.uint32())])
-_BIAS = 1 << 20
-"""Tile indices are packed into one int64 per point (21 bits per axis) to group a chunk in one sort."""
 _MAX_STATIONS = 1 << 16
 _MAX_SCAN_POINTS = 1 << 32
 
@@ -155,7 +153,9 @@ class Points:
         return len(self.xyz)
 
     def take(self, rows: np.ndarray) -> Points:
-        return Points(self.xyz[rows], self.rgb[rows], self.station[rows], self.index[rows])
+        """The points at indices `rows` (np.take: ~10× faster than fancy indexing of (N, 3) rows here)."""
+        return Points(np.take(self.xyz, rows, axis=0), np.take(self.rgb, rows, axis=0), self.station[rows],
+                      self.index[rows])
 
     @staticmethod
     def concatenate(parts: Sequence[Points]) -> Points:
@@ -436,33 +436,47 @@ class _Writer:
 
 
 class _ScanTiles:
-    """One scan's points grouped by tile and held until `buffer_points` are waiting, then the largest written."""
+    """One scan's points grouped by tile and held until `buffer_points` are waiting, then the largest written.
+
+    Each write is a part file (~3 ms of fixed cost each, so parts should be large: a larger buffer gives fewer).
+    """
 
     def __init__(self, layout: _Layout, station: int) -> None:
         self._layout, self._station = layout, station
-        self._buffers: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
-        self._waiting: dict[int, int] = {}
-        self._entries: dict[int, _TileEntry] = {}
+        self._buffers: dict[TileKey, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+        self._waiting: dict[TileKey, int] = {}
+        self._total = 0
+        self._entries: dict[TileKey, _TileEntry] = {}
         self._parts = 0
         self.rows = 0
 
     def add(self, xyz: np.ndarray, rgb: np.ndarray) -> None:
-        ijk = np.floor(xyz / np.float32(self._layout.tile_m)).astype(np.int64) + _BIAS
-        code = (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
-        order = np.argsort(code, kind="stable")  # stable: each tile's points keep their order in the scan
-        sorted_code = code[order]
-        starts = np.flatnonzero(np.r_[True, sorted_code[1:] != sorted_code[:-1]])
-        rows = np.arange(self.rows, self.rows + len(xyz), dtype=np.uint32)
-        self.rows += len(xyz)
-        for begin, end in zip(starts, [*starts[1:], len(order)], strict=True):
-            take = order[begin:end]
-            tile = int(sorted_code[begin])
-            self._buffers.setdefault(tile, []).append((xyz[take], rgb[take], rows[take]))
-            self._waiting[tile] = self._waiting.get(tile, 0) + len(take)
-        if sum(self._waiting.values()) > self._layout.buffer_points:
+        ijk = np.floor(xyz / np.float32(self._layout.tile_m)).astype(np.int64)
+        low = ijk.min(axis=0)
+        span = ijk.max(axis=0) - low + 1
+        ijk -= low
+        cell = (ijk[:, 0] * span[1] + ijk[:, 1]) * span[2] + ijk[:, 2]
+        if span.prod() <= 1 << 16:
+            cell = cell.astype(np.uint16)  # a chunk spans few tiles: numpy's stable sort is a radix sort then
+        order = np.argsort(cell, kind="stable")  # stable: each tile's points keep their order in the scan
+        sorted_cell = cell[order]
+        starts = np.flatnonzero(np.r_[True, sorted_cell[1:] != sorted_cell[:-1]])
+        xyz, rgb = np.take(xyz, order, axis=0), np.take(rgb, order, axis=0)
+        rows = (np.arange(len(order), dtype=np.uint32) + np.uint32(self.rows))[order]
+        self.rows += len(order)
+        for begin, end in zip(starts.tolist(), [*starts[1:].tolist(), len(order)], strict=True):
+            i, rest = divmod(int(sorted_cell[begin]), int(span[1] * span[2]))
+            j, k = divmod(rest, int(span[2]))
+            tile = (i + int(low[0]), j + int(low[1]), k + int(low[2]))
+            # copies, not views: a view of a few points would keep the whole chunk alive until its tile is written
+            piece = (xyz[begin:end].copy(), rgb[begin:end].copy(), rows[begin:end].copy())
+            self._buffers.setdefault(tile, []).append(piece)
+            self._waiting[tile] = self._waiting.get(tile, 0) + end - begin
+        self._total += len(order)
+        if self._total > self._layout.buffer_points:
             for tile in sorted(self._waiting, key=self._waiting.__getitem__, reverse=True):
                 self._flush(tile)
-                if sum(self._waiting.values()) <= self._layout.buffer_points // 2:
+                if self._total <= self._layout.buffer_points // 2:
                     break
 
     def close(self) -> list[_TileEntry]:
@@ -470,33 +484,31 @@ class _ScanTiles:
             self._flush(tile)
         return [self._entries[tile] for tile in sorted(self._entries)]
 
-    def _flush(self, tile: int) -> None:
+    def _flush(self, tile: TileKey) -> None:
         pieces = self._buffers.pop(tile)
-        del self._waiting[tile]
+        self._total -= self._waiting.pop(tile)
         xyz = np.concatenate([p[0] for p in pieces])
         rgb = np.concatenate([p[1] for p in pieces])
         rows = np.concatenate([p[2] for p in pieces])
-        key = _unpack(tile)
-        folder = self._layout.folder / "tiles" / _tile_name(key)
-        name = f"s{self._station:04d}-{self._parts:05d}"
+        name = f"s{self._station:04d}-{self._parts:05d}.parquet"
         self._parts += 1
-        station = np.full(len(xyz), self._station, np.uint16)
-        _write_part(folder / f"{name}.parquet", xyz, rgb, station, rows)
-        corner = np.asarray(key, np.float64) * self._layout.tile_m
-        thin = _one_per_voxel(xyz, corner, self._layout, seed=(self._station, self._parts))
-        _write_part(folder / f"{name}.ov.parquet", xyz[thin], rgb[thin], station[thin], rows[thin])
+        _write_part(self._layout.folder / "tiles" / _tile_name(tile) / name, xyz, rgb,
+                    np.full(len(xyz), self._station, np.uint16), rows)
         lo, hi = xyz.min(axis=0).astype(np.float64), xyz.max(axis=0).astype(np.float64)
         entry = self._entries.get(tile)
         if entry is not None:
             lo, hi = np.minimum(lo, entry.lo), np.maximum(hi, entry.hi)
-        self._entries[tile] = _TileEntry(key=key, count=len(xyz) + (0 if entry is None else entry.count),
+        self._entries[tile] = _TileEntry(key=tile, count=len(xyz) + (0 if entry is None else entry.count),
                                          lo=_point(lo), hi=_point(hi),
-                                         parts=[*([] if entry is None else entry.parts), f"{name}.parquet"])
+                                         parts=[*([] if entry is None else entry.parts), name])
 
 
 def _finish(folder: Path, fingerprint: str, offset: np.ndarray, records: list[_ScanDone], layout: _Layout,
             progress: Progress | None) -> TileStore:
-    """Each tile's overview over all scans, then the manifest: the store is complete once that is written."""
+    """Each tile's overview over all scans, then the manifest: the store is complete once that is written.
+
+    A tile is read whole here, once: the one moment the build holds more than its buffer (the largest tile).
+    """
     by_tile: dict[TileKey, list[_TileEntry]] = {}
     for record in records:
         for entry in record.tiles:
@@ -507,16 +519,15 @@ def _finish(folder: Path, fingerprint: str, offset: np.ndarray, records: list[_S
             progress.update("tile overviews", n / len(by_tile))
         tile_folder = folder / "tiles" / _tile_name(key)
         parts = [part for entry in entries for part in entry.parts]
-        overview = pa.concat_tables([_read_part(tile_folder / part.replace(".parquet", ".ov.parquet"))
-                                     for part in parts])
-        xyz = np.column_stack([overview.column(c).to_numpy() for c in "xyz"])
+        points = pa.concat_tables([_read_part(tile_folder / part) for part in parts])
+        xyz = np.column_stack([points.column(c).to_numpy() for c in "xyz"])
         corner = np.asarray(key, np.float64) * layout.tile_m
         thin = _one_per_voxel(xyz, corner, layout, seed=key)
-        _write_table(tile_folder / "overview.parquet", overview.take(pa.array(thin)))
+        _write_table(tile_folder / "overview.parquet", points.take(pa.array(thin)))
         lo = np.min([entry.lo for entry in entries], axis=0)
         hi = np.max([entry.hi for entry in entries], axis=0)
-        tiles.append(_TileEntry(key=key, count=sum(e.count for e in entries), lo=_point(lo), hi=_point(hi),
-                                parts=parts, overview=len(thin)))
+        tiles.append(_TileEntry(key=key, count=points.num_rows, lo=_point(lo), hi=_point(hi), parts=parts,
+                                overview=len(thin)))
     manifest = TileManifest(fingerprint=fingerprint, offset=_point(offset), tile_m=layout.tile_m,
                             overview_voxel_m=layout.voxel_m, stations=[r.station for r in records], tiles=tiles)
     atomic.write_text(folder / "manifest.json", manifest.model_dump_json())
@@ -655,11 +666,6 @@ def _boxes_meet_band(lo: np.ndarray, hi: np.ndarray, frame: WallFrame, ranges: n
         reach = half @ np.abs(axis)
         meets &= (middle + reach >= ranges[k, 0]) & (middle - reach <= ranges[k, 1])
     return meets
-
-
-def _unpack(code: int) -> TileKey:
-    mask = (1 << 21) - 1
-    return (code >> 42) - _BIAS, ((code >> 21) & mask) - _BIAS, (code & mask) - _BIAS
 
 
 def _tile_name(key: Sequence[int]) -> str:
