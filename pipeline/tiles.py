@@ -171,6 +171,15 @@ class Points:
         return joined
 
 
+@dataclass(frozen=True)
+class Selection:
+    """What to read of a store: tiles, and which of their points to keep (all when `keep` is None)."""
+
+    keys: frozenset[TileKey]
+    keep: Callable[[Points], np.ndarray] | None = None
+    """(n,) bool of a tile's points; it sees every point of each tile in `keys`."""
+
+
 class TileStore:
     """A complete store, read through its manifest; `tiles_read` counts tile folders opened (for tests)."""
 
@@ -223,28 +232,18 @@ class TileStore:
         """Every tile: keys (T, 3) int64 and the bounds of its points, lo and hi (T, 3) local metres."""
         return self._keys, self._lo, self._hi
 
-    def read_tiles(self, keys: Iterable[TileKey], keep: Callable[[Points], np.ndarray] | None = None, *,
-                   overview: bool = False) -> Points:
-        """The points of tiles `keys` (their overviews with `overview`) that `keep` (→ (n,) bool) selects.
+    def select(self, meets: np.ndarray, keep: Callable[[Points], np.ndarray] | None = None) -> Selection:
+        """The tiles where `meets` (T,) bool (over `tile_boxes()`) is true, and `keep` of their points."""
+        return Selection(frozenset((int(i), int(j), int(k)) for i, j, k in self._keys[meets]), keep)
 
-        Each tile is filtered as soon as it is read, so memory is what is returned plus one tile.
-        """
-        parts = []
-        for key in keys:
-            i, j, k = (int(v) for v in key)
-            points = self._read_tile(self._tiles[i, j, k], overview)
-            parts.append(points if keep is None else points.take(np.flatnonzero(keep(points))))
-        return Points.concatenate(parts)
-
-    def read_box(self, lo: np.ndarray, hi: np.ndarray) -> Points:
-        """Points with lo ≤ xyz ≤ hi (local metres, (3,) each); only tiles whose points meet the box are read."""
+    def box(self, lo: np.ndarray, hi: np.ndarray) -> Selection:
+        """Points with lo ≤ xyz ≤ hi (local metres, (3,) each), from the tiles whose points meet the box."""
         lo32, hi32 = np.asarray(lo, np.float32), np.asarray(hi, np.float32)
         meets = np.all((self._lo <= np.asarray(hi, float)) & (self._hi >= np.asarray(lo, float)), axis=1)
-        return self.read_tiles(map(tuple, self._keys[meets]),
-                               lambda p: np.all((p.xyz >= lo32) & (p.xyz <= hi32), axis=1))
+        return self.select(meets, lambda p: np.all((p.xyz >= lo32) & (p.xyz <= hi32), axis=1))
 
-    def read_band(self, frame: WallFrame, *, width: float, height: float, behind_m: float, front_m: float
-                  ) -> Points:
+    def band(self, frame: WallFrame, *, width: float, height: float, behind_m: float, front_m: float
+             ) -> Selection:
         """The band around a wall's plane: points with 0 ≤ s ≤ width, 0 ≤ t ≤ height, −behind_m < depth < front_m.
 
         Args:
@@ -257,18 +256,41 @@ class TileStore:
         (float32 `WallFrame.depth_of`), so a band holds every point an orthoimage of the same band uses.
         """
         ranges = np.array([[0.0, width], [0.0, height], [-behind_m, front_m]])
-        meets = _boxes_meet_band(self._lo, self._hi, frame, ranges)
 
         def keep(points: Points) -> np.ndarray:
             depth = frame.depth_of(points.xyz)
             near = np.flatnonzero((depth > -np.float32(behind_m)) & (depth < np.float32(front_m)))
-            s, t, _ = frame.to_wall(points.xyz[near])
+            s, t, _ = frame.to_wall(np.take(points.xyz, near, axis=0))
             inside = (s >= 0) & (s <= np.float32(width)) & (t >= 0) & (t <= np.float32(height))
             mask = np.zeros(len(points), bool)
             mask[near[inside]] = True
             return mask
 
-        return self.read_tiles(map(tuple, self._keys[meets]), keep)
+        return self.select(_boxes_meet_band(self._lo, self._hi, frame, ranges), keep)
+
+    def read(self, *selections: Selection, overview: bool = False) -> list[Points]:
+        """The points of each selection (from the tiles' overviews with `overview`), in merged-cloud order.
+
+        A tile several selections want is read once; each tile is filtered as soon as it is read, so memory is
+        what is returned plus one tile.
+        """
+        parts: list[list[Points]] = [[] for _ in selections]
+        for key in sorted(frozenset().union(*(selection.keys for selection in selections))):
+            points = self._read_tile(self._tiles[key], overview)
+            for wanted, selection in zip(parts, selections, strict=True):
+                if key in selection.keys:
+                    keep = selection.keep
+                    wanted.append(points if keep is None else points.take(np.flatnonzero(keep(points))))
+        return [Points.concatenate(wanted) for wanted in parts]
+
+    def read_box(self, lo: np.ndarray, hi: np.ndarray) -> Points:
+        """`read(box(lo, hi))`: points with lo ≤ xyz ≤ hi (local metres)."""
+        return self.read(self.box(lo, hi))[0]
+
+    def read_band(self, frame: WallFrame, *, width: float, height: float, behind_m: float, front_m: float
+                  ) -> Points:
+        """`read(band(...))`: a wall's band (see `band`)."""
+        return self.read(self.band(frame, width=width, height=height, behind_m=behind_m, front_m=front_m))[0]
 
     def sample(self, max_points: int, *, seed: int = 0) -> Points:
         """At most `max_points` points spread evenly over the project's surfaces, not by scan density.
@@ -277,7 +299,7 @@ class TileStore:
         a small fraction of the store: a wall 20 m from a scanner is as well represented as the floor at its
         feet. Deterministic for a seed.
         """
-        overview = self.read_tiles(map(tuple, self._keys), overview=True)
+        overview = self.read(self.select(np.ones(len(self._keys), bool)), overview=True)[0]
         if len(overview) <= max_points:
             return overview
         chosen = np.random.default_rng(seed).choice(len(overview), size=max_points, replace=False)

@@ -27,7 +27,7 @@ from pipeline.normalise import (
 from pipeline.openings import find_openings, opening_mask
 from pipeline.ortho import image_shape, rasterise, shadow_region, shadows
 from pipeline.progress import Progress
-from pipeline.tiles import Points, TileStore
+from pipeline.tiles import Points, Selection, TileStore
 from pipeline.walls import Segmentation, Wall, merged_cloud, segment_walls
 
 _MIN_VALID_SHARE = 0.02
@@ -105,26 +105,54 @@ def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.
     rgb = np.concatenate([np.asarray(s.rgb) for s in scans]) if scans else np.zeros((0, 3), np.uint8)
     origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
     gains = station_gains(xyz, rgb, station, segmentation.walls, len(scans))
-    warnings = list(segmentation.warnings)
-    if scans and not any(s.has_colour for s in scans):
-        warnings.append("no scan has colour: orthoimages are depth-only (grey), colour recognition finds nothing")
     clutter = xyz[_off_structure(xyz, segmentation)]
-    images, spread = [], {}
+    images = []
     for k, wall in enumerate(segmentation.walls):
         if progress is not None:
             progress.update(f"orthoimage {wall.id}", k / max(len(segmentation.walls), 1))
-        image = _image_wall(xyz, rgb, station, origins, gains, clutter, wall, world_offset, params)
-        if image.valid.mean() < _MIN_VALID_SHARE:
-            warnings.append(f"{wall.id}: almost no points on the wall ({int(image.count.sum()):,}); skipped")
-            continue
-        images.append(image)
-        plain = plain_wall(image.rgb, image.visible, image.depth_mm)
-        if plain.sum() > 100:
-            spread[wall.id] = (float(image.rgb_raw[plain].std(axis=0).mean()),
-                               float(image.rgb[plain].std(axis=0).mean()))
+        images.append(_image_wall(xyz, rgb, station, origins, gains, clutter, wall, world_offset, params))
     if progress is not None:
         progress.update("orthoimages", 1.0)
-    return WallSet(images, segmentation.floor_z, segmentation.ceiling_z, warnings, spread)
+    return collect_wall_set(images, segmentation, any_colour=not scans or any(s.has_colour for s in scans))
+
+
+def image_walls_from_store(store: TileStore, segmentation: Segmentation, params: OrthoParams,
+                           progress: Progress | None = None) -> WallSet:
+    """`image_walls` from a tile store, one wall's reads at a time: the same `WallSet` on the same points.
+
+    The serial form of what a distributed run does: `store_station_gains` once, `image_wall_from_store` per
+    wall (any order, any process), `collect_wall_set` over the images in the walls' order.
+    """
+    gains = store_station_gains(store, segmentation.walls)
+    images = []
+    for k, wall in enumerate(segmentation.walls):
+        if progress is not None:
+            progress.update(f"orthoimage {wall.id}", k / max(len(segmentation.walls), 1))
+        images.append(image_wall_from_store(store, wall, segmentation, params, gains=gains))
+    if progress is not None:
+        progress.update("orthoimages", 1.0)
+    return collect_wall_set(images, segmentation, any_colour=not store.stations or any(
+        s.has_colour for s in store.stations))
+
+
+def collect_wall_set(images: list[WallImage], segmentation: Segmentation, *, any_colour: bool) -> WallSet:
+    """The `WallSet` of every wall's image (in the walls' order): walls with almost no points become warnings,
+    the plain-wall colour spread is measured on the others."""
+    warnings = list(segmentation.warnings)
+    if not any_colour:
+        warnings.append("no scan has colour: orthoimages are depth-only (grey), colour recognition finds nothing")
+    kept, spread = [], {}
+    for image in images:
+        wall_id = image.record.id
+        if image.valid.mean() < _MIN_VALID_SHARE:
+            warnings.append(f"{wall_id}: almost no points on the wall ({int(image.count.sum()):,}); skipped")
+            continue
+        kept.append(image)
+        plain = plain_wall(image.rgb, image.visible, image.depth_mm)
+        if plain.sum() > 100:
+            spread[wall_id] = (float(image.rgb_raw[plain].std(axis=0).mean()),
+                               float(image.rgb[plain].std(axis=0).mean()))
+    return WallSet(kept, segmentation.floor_z, segmentation.ceiling_z, warnings, spread)
 
 
 def store_station_gains(store: TileStore, walls: list[Wall]) -> np.ndarray:
@@ -146,7 +174,7 @@ def store_station_gains(store: TileStore, walls: list[Wall]) -> np.ndarray:
     def chosen(points: Points) -> np.ndarray:
         return (points.index % np.uint64(step) == 0) & on_wall_planes(points.xyz, walls)
 
-    samples = store.read_tiles(map(tuple, keys[crossed]), chosen)
+    samples = store.read(store.select(crossed, chosen))[0]
     return gains_from(samples.rgb, samples.station, len(store.stations))
 
 
@@ -169,19 +197,20 @@ def image_wall_from_store(store: TileStore, wall: Wall, segmentation: Segmentati
     height, width = image_shape(wall, pixel)
     frame = wall.frame
     margin = WallFrame(frame.origin - pixel * (frame.u + frame.v), frame.u, frame.v, frame.normal)
-    band = store.read_band(margin, width=(width + 2) * pixel, height=(height + 2) * pixel,
-                           behind_m=params.band_behind_m + pixel, front_m=params.band_front_m + pixel)
+    band = store.band(margin, width=(width + 2) * pixel, height=(height + 2) * pixel,
+                      behind_m=params.band_behind_m + pixel, front_m=params.band_front_m + pixel)
     origins = store.origins()
-    clutter = _store_clutter(store, wall, segmentation, origins, params)
-    return _image_wall(band.xyz, band.rgb, band.station, origins, gains, clutter, wall, store.offset, params)
+    points, clutter = store.read(band, _clutter_selection(store, wall, segmentation, origins, params))
+    return _image_wall(points.xyz, points.rgb, points.station, origins, gains, clutter.xyz, wall, store.offset,
+                       params)
 
 
-def _store_clutter(store: TileStore, wall: Wall, segmentation: Segmentation, origins: np.ndarray,
-                   params: OrthoParams, margin_m: float = 0.01) -> np.ndarray:
-    """(N, 3) the off-structure points inside the region that can shadow `wall`, read tile by tile."""
+def _clutter_selection(store: TileStore, wall: Wall, segmentation: Segmentation, origins: np.ndarray,
+                       params: OrthoParams, margin_m: float = 0.01) -> Selection:
+    """The off-structure points inside the region that can shadow `wall` (`shadow_region`)."""
     boxes = [(lo - margin_m, hi + margin_m) for lo, hi in shadow_region(wall, origins, params)]
-    keys, tile_lo, tile_hi = store.tile_boxes()
-    meets = np.zeros(len(keys), bool)
+    _, tile_lo, tile_hi = store.tile_boxes()
+    meets = np.zeros(len(tile_lo), bool)
     for lo, hi in boxes:
         meets |= np.all((tile_lo <= hi) & (tile_hi >= lo), axis=1)
 
@@ -192,7 +221,7 @@ def _store_clutter(store: TileStore, wall: Wall, segmentation: Segmentation, ori
         inside[inside] = _off_structure(points.xyz[inside], segmentation)
         return inside
 
-    return store.read_tiles(map(tuple, keys[meets]), loose).xyz
+    return store.select(meets, loose)
 
 
 def _corner_depths(lo: np.ndarray, hi: np.ndarray, frame: WallFrame) -> np.ndarray:

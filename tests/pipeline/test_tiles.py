@@ -16,7 +16,7 @@ from pipeline.io.ply import write_ply
 from pipeline.models import OrthoParams
 from pipeline.progress import Progress
 from pipeline.tiles import TILES_VERSION, TileStore, build_store
-from pipeline.wallimages import image_wall_from_store, image_walls, store_station_gains
+from pipeline.wallimages import image_wall_from_store, image_walls, image_walls_from_store, store_station_gains
 from pipeline.walls import Segmentation, Wall, merged_cloud
 from tests.pipeline.synthetic import box_room, plane_points
 
@@ -230,11 +230,34 @@ def test_a_wall_imaged_from_the_store_equals_the_in_memory_image(store: TileStor
     behind_cabinet = next(image for image in in_memory.images if image.wall.normal[1] > 0.9)
     assert (~behind_cabinet.valid).sum() > 5000 and behind_cabinet.record.openings == [], (
         "the hole behind the cabinet is a shadow, not a window: the clutter counts")
-    for expected in in_memory.images:
-        before = store.tiles_read
-        image = image_wall_from_store(store, expected.wall, segmentation, params, gains=gains)
-        assert store.tiles_read - before < 2 * len(store.manifest.tiles)
-        assert image.record == expected.record
-        for name in ("rgb_raw", "rgb", "count", "valid", "visible", "highlights"):
+    from_store = image_walls_from_store(store, segmentation, params)
+    assert from_store.records() == in_memory.records()
+    assert (from_store.warnings, from_store.colour_spread) == (in_memory.warnings, in_memory.colour_spread)
+    for image, expected in zip(from_store.images, in_memory.images, strict=True):
+        for name in ("rgb_raw", "rgb", "depth_mm", "count", "valid", "visible", "highlights"):
             np.testing.assert_array_equal(getattr(image, name), getattr(expected, name), err_msg=name)
-        np.testing.assert_array_equal(image.depth_mm, expected.depth_mm)
+    before = store.tiles_read
+    image_wall_from_store(store, behind_cabinet.wall, segmentation, params, gains=gains)
+    band_tiles = len(store.band(behind_cabinet.wall.frame, width=6.0, height=2.7, behind_m=0.15, front_m=0.3).keys)
+    opened = store.tiles_read - before
+    assert band_tiles < opened <= len(store.manifest.tiles), "band and shadow region: each tile read once"
+
+
+def test_a_projects_store_holds_its_scans_in_project_order(scene: list[Path], tmp_path: Path) -> None:
+    from pipeline.project import create_project
+    from pipeline.tiles import project_store
+
+    project, _ = create_project(tmp_path / "project", scene[::-1])
+    store = project_store(project)
+    assert (tmp_path / "project" / "cache" / "tiles" / "manifest.json").is_file()
+    assert [s.name for s in store.stations] == [r.name for r in project.record.scans] == ["s1.ply", "s0.ply"]
+    scans = project.load_scans()
+    xyz, station = merged_cloud(scans)
+    points = _everything(store)
+    np.testing.assert_array_equal(points.xyz, xyz)
+    np.testing.assert_array_equal(points.station, station)
+    np.testing.assert_array_equal(store.offset, project.offset)
+    np.testing.assert_array_equal(store.origins(), np.array([s.origin for s in scans]))
+    stages: list[str] = []
+    project_store(project, Progress(lambda stage, fraction: stages.append(stage)))
+    assert stages == [], "a current store is opened, not read again"
