@@ -261,3 +261,22 @@ def test_a_projects_store_holds_its_scans_in_project_order(scene: list[Path], tm
     stages: list[str] = []
     project_store(project, Progress(lambda stage, fraction: stages.append(stage)))
     assert stages == [], "a current store is opened, not read again"
+
+
+def test_build_memory_does_not_grow_with_the_number_of_points(tmp_path: Path) -> None:
+    """Peak of numpy's allocations (tracemalloc) while building from 0.4 M and from 4× as many points: about
+    equal (one reader chunk and the buffer), where reading the larger cloud whole would take 24 MB."""
+    import tracemalloc
+
+    rng = np.random.default_rng(2)
+    peaks = []
+    for n in (400_000, 1_600_000):
+        path = tmp_path / f"cloud{n}.ply"
+        write_ply(path, rng.uniform(0, 20, (n, 3)).astype(np.float32), rng.integers(0, 255, (n, 3)).astype(np.uint8))
+        tracemalloc.start()
+        store = build_store(tmp_path / f"tiles{n}", [path], tile_m=4.0, buffer_points=100_000)
+        peaks.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+        assert store.n_points == n
+    print(f"build peaks {peaks[0] / 2**20:.1f} MB and {peaks[1] / 2**20:.1f} MB")
+    assert peaks[1] < 1.15 * peaks[0]
