@@ -2,6 +2,11 @@
 
 `build_wall_images` is what `asis walls` and detection call; it reports progress per stage and per wall,
 and a wall that cannot be imaged (almost no points) becomes a warning, not a failure of the others.
+
+From a tile store (`pipeline.tiles`) the same images come one wall at a time, reading only what a wall needs:
+its band, and the things off the structure between it and its scanners (what casts its shadows). What
+`image_walls` takes from the whole cloud is computed once instead: the per-scan colour gains
+(`store_station_gains`, from the same points near the wall planes), passed to every wall's task.
 """
 
 from __future__ import annotations
