@@ -28,11 +28,13 @@ rebuilds it instead.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
 import shutil
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, TypeVar
@@ -105,6 +107,8 @@ class _ScanDone(BaseModel):
 
 
 class _FileDone(BaseModel):
+    """`files/FFFF.json`: every scan of input file FFFF written; `build.json` (scans 0): the build's inputs."""
+
     model_config = ConfigDict(extra="forbid")
 
     version: int
@@ -189,7 +193,7 @@ class TileStore:
         self.tiles_read = 0
         self._tiles = {entry.key: entry for entry in manifest.tiles}
         counts = np.array([s.points for s in manifest.stations], np.uint64)
-        self._base = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.uint64)
+        self._base = np.concatenate([np.zeros(1, np.uint64), np.cumsum(counts, dtype=np.uint64)[:-1]])
         self._keys = np.array([entry.key for entry in manifest.tiles], np.int64).reshape(-1, 3)
         self._lo = np.array([entry.lo for entry in manifest.tiles], np.float64).reshape(-1, 3)
         self._hi = np.array([entry.hi for entry in manifest.tiles], np.float64).reshape(-1, 3)
@@ -361,12 +365,23 @@ def build_store(
     current = _current_store(folder, fingerprint)
     if current is not None:
         return current
-    _start_build(folder, fingerprint)
+    with _building(folder):
+        current = _current_store(folder, fingerprint)  # another process may have built it while we waited
+        if current is not None:
+            return current
+        layout = _Layout(folder, tile_m, overview_voxel_m, buffer_points)
+        return _build(layout, files, fingerprint, offset, progress, scratch)
+
+
+def _build(layout: _Layout, files: list[Path], fingerprint: str, offset: np.ndarray | None,
+           progress: Progress | None, scratch: Path | None) -> TileStore:
+    """Build the store, or continue an interrupted build of the same inputs; the caller holds the lock."""
+    folder = layout.folder
+    resumed = _start_build(folder, fingerprint)
     done = _scans_done(folder, fingerprint)
     world = WorldOffset(None if offset is None else np.asarray(offset, np.float64))
     if world.value is None and done:
         world.value = np.asarray(next(iter(done.values())).offset, np.float64)
-    layout = _Layout(folder, tile_m, overview_voxel_m, buffer_points)
     base = 0
     for number, path in enumerate(files):
         marker = folder / "files" / f"{number:04d}.json"
@@ -374,10 +389,8 @@ def build_store(
         if finished is not None:
             base += finished.scans
             continue
-        scans = stream_file(path, _Writer(layout, base, done, world, fingerprint), offset=world, progress=progress,
-                            scratch=scratch)
-        if base + len(scans) > _MAX_STATIONS:
-            raise TileStoreError(folder, f"more than {_MAX_STATIONS:,} scans: the store numbers them in 16 bits")
+        writer = _Writer(layout, base, done, world, fingerprint, resumed)
+        scans = stream_file(path, writer, offset=world, progress=progress, scratch=scratch)
         base += len(scans)
         atomic.write_text(marker, _FileDone(version=TILES_VERSION, fingerprint=fingerprint, scans=len(scans))
                           .model_dump_json())
@@ -418,18 +431,22 @@ class _Writer:
     """Writes each scan `stream_file` hands it into tiles, then its record; scans already done are skipped."""
 
     def __init__(self, layout: _Layout, base: int, done: dict[int, _ScanDone], world: WorldOffset,
-                 fingerprint: str) -> None:
+                 fingerprint: str, resumed: bool) -> None:
         self._layout, self._base, self._done, self._world = layout, base, done, world
-        self._fingerprint = fingerprint
+        self._fingerprint, self._resumed = fingerprint, resumed
         self._in_file = 0
 
     def __call__(self, reading: ScanReading) -> None:
         station = self._base + self._in_file
         self._in_file += 1
+        if station >= _MAX_STATIONS:
+            raise TileStoreError(self._layout.folder, f"more than {_MAX_STATIONS:,} scans: the store numbers them in "
+                                                      "16 bits")
         previous = self._done.get(station)
         if previous is not None and previous.station.name == reading.source.name:
             return
-        _remove_parts(self._layout.folder, station)
+        if self._resumed:
+            _remove_parts(self._layout.folder, station)
         tiles = _ScanTiles(self._layout, station)
         for chunk in reading.chunks():
             if tiles.rows + len(chunk) > _MAX_SCAN_POINTS:
@@ -603,6 +620,24 @@ def _read_part(path: Path) -> pa.Table:
     return table
 
 
+@contextmanager
+def _building(folder: Path) -> Iterator[None]:
+    """Hold the store's build lock (a file beside it): two processes building one store would remove each
+    other's parts; the second waits, then finds the store built."""
+    lock = folder.parent / f".{folder.name}.lock"
+    try:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        stream = open(lock, "a+b")  # noqa: SIM115 - closed below, after the lock is released
+    except OSError as error:
+        raise atomic.WriteError(lock, error) from None
+    with stream:
+        fcntl.flock(stream, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(stream, fcntl.LOCK_UN)
+
+
 def _current_store(folder: Path, fingerprint: str) -> TileStore | None:
     """The complete store in `folder` when it is of this version and these inputs; anything else is stale."""
     try:
@@ -612,19 +647,19 @@ def _current_store(folder: Path, fingerprint: str) -> TileStore | None:
     return store if store.manifest.fingerprint == fingerprint else None
 
 
-def _start_build(folder: Path, fingerprint: str) -> None:
-    """Keep the scans done by an interrupted build of the same inputs; clear anything else."""
+def _start_build(folder: Path, fingerprint: str) -> bool:
+    """Keep the scans done by an interrupted build of the same inputs (True) or clear everything (False)."""
     marker = folder / "build.json"
-    same = _read_record(marker, _FileDone, fingerprint) is not None
-    if same:
+    if _read_record(marker, _FileDone, fingerprint) is not None:
         (folder / "manifest.json").unlink(missing_ok=True)
-        return
+        return True
     try:
         if folder.exists():
             shutil.rmtree(folder)
     except OSError as error:
         raise TileStoreError(folder, f"cannot clear the stale tile store: {os_cause(error)}") from None
     atomic.write_text(marker, _FileDone(version=TILES_VERSION, fingerprint=fingerprint, scans=0).model_dump_json())
+    return False
 
 
 def _scans_done(folder: Path, fingerprint: str) -> dict[int, _ScanDone]:
