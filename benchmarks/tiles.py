@@ -68,7 +68,8 @@ def run(folder: Path, points_per_station: int = 3_000_000) -> None:
         whole = _child("memory", *map(str, files[:stations]))
         results[stations] = built
         print(f"{stations} station(s), {built['points']:,} points: build {built['seconds']:.1f} s "
-              f"({built['points'] / built['seconds'] / 1e6:.2f} M points/s), {built['tiles']} tiles, peak "
+              f"({built['points'] / built['seconds'] / 1e6:.2f} M points/s; CPU {built['cpu_s']:.1f} s, "
+              f"{built['points'] / built['cpu_s'] / 1e6:.2f} M points per CPU-second), {built['tiles']} tiles, peak "
               f"{built['peak_mb']:.0f} MB; the in-memory read of the same files: {whole['seconds']:.1f} s, peak "
               f"{whole['peak_mb']:.0f} MB")
     growth = results[4]["peak_mb"] / max(results[1]["peak_mb"], 1.0)

@@ -53,11 +53,11 @@ def build(folder: str, files: list[str], buffer_points: int) -> None:
 
     baseline = AnonPeak.now()
     with AnonPeak() as memory:
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         store = build_store(Path(folder), [Path(f) for f in files], buffer_points=buffer_points)
-        seconds = time.perf_counter() - started
-    print(json.dumps({"points": store.n_points, "seconds": seconds, "tiles": len(store.manifest.tiles),
-                      "peak_mb": memory.peak - baseline}))
+        seconds, cpu_seconds = time.perf_counter() - started, time.process_time() - cpu
+    print(json.dumps({"points": store.n_points, "seconds": seconds, "cpu_s": cpu_seconds,
+                      "tiles": len(store.manifest.tiles), "peak_mb": memory.peak - baseline}))
 
 
 def in_memory(files: list[str]) -> None:
