@@ -167,18 +167,37 @@ def test_a_manifest_of_another_version_is_one_clear_error_and_a_build_replaces_i
     assert rebuilt.manifest.version == TILES_VERSION and rebuilt.n_points > 0
 
 
-@pytest.mark.parametrize("damage", ["garbage", "truncated"])
+@pytest.mark.parametrize("damage", ["garbage", "truncated", "missing"])
 def test_a_corrupt_tile_file_is_named(scene: list[Path], tmp_path: Path, damage: str) -> None:
     folder = tmp_path / "tiles"
     store = build_store(folder, scene[:1], tile_m=2.0)
     entry = store.manifest.tiles[0]
     part = folder / "tiles" / "_".join(map(str, entry.key)) / entry.parts[0]
     data = part.read_bytes()
-    part.write_bytes(b"not parquet at all" * 10 if damage == "garbage" else data[: len(data) // 2])
+    if damage == "missing":
+        part.unlink()
+    else:
+        part.write_bytes(b"not parquet at all" * 10 if damage == "garbage" else data[: len(data) // 2])
     with pytest.raises(TileStoreError) as refused:
         _everything(TileStore.open(folder))
-    assert str(refused.value).startswith(f"{part}: corrupt tile file (")
+    problem = "tile file missing" if damage == "missing" else "corrupt tile file ("
+    assert str(refused.value).startswith(f"{part}: {problem}")
     assert "delete the tile store and it is rebuilt" in str(refused.value)
+
+
+def test_a_build_interrupted_while_finishing_reads_no_scan_again(scene: list[Path], tmp_path: Path) -> None:
+    def stop_finishing(stage: str, fraction: float) -> None:
+        if stage == "tile overviews" and fraction > 0.5:
+            raise KeyboardInterrupt
+
+    folder = tmp_path / "tiles"
+    with pytest.raises(KeyboardInterrupt):
+        build_store(folder, scene[:1], tile_m=2.0, progress=Progress(stop_finishing))
+    assert not (folder / "manifest.json").exists()
+    stages: list[str] = []
+    store = build_store(folder, scene[:1], tile_m=2.0, progress=Progress(lambda s, f: stages.append(s)))
+    assert set(stages) == {"tile overviews"}
+    assert store.n_points == len(read_scans(scene[:1]).scans[0].xyz) == len(_everything(store))
 
 
 def test_nan_points_are_dropped_and_an_all_nan_scan_is_refused(tmp_path: Path) -> None:
