@@ -242,9 +242,9 @@ class TileStore:
 
     def box(self, lo: np.ndarray, hi: np.ndarray) -> Selection:
         """Points with lo ≤ xyz ≤ hi (local metres, (3,) each), from the tiles whose points meet the box."""
-        lo32, hi32 = np.asarray(lo, np.float32), np.asarray(hi, np.float32)
-        meets = np.all((self._lo <= np.asarray(hi, float)) & (self._hi >= np.asarray(lo, float)), axis=1)
-        return self.select(meets, lambda p: np.all((p.xyz >= lo32) & (p.xyz <= hi32), axis=1))
+        lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)  # compared exactly, not rounded to float32
+        meets = np.all((self._lo <= hi) & (self._hi >= lo), axis=1)
+        return self.select(meets, lambda p: np.all((p.xyz >= lo) & (p.xyz <= hi), axis=1))
 
     def band(self, frame: WallFrame, *, width: float, height: float, behind_m: float, front_m: float
              ) -> Selection:
