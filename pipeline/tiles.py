@@ -21,9 +21,12 @@ naming them; the next build removes them and reads that scan again, keeping the 
 is only ever read through its manifest, so half-written parts are never read. Records and the manifest are
 written atomically and durably (`pipeline.atomic`); parts and overviews are plain writes, named only once
 whole (an fsync per part cost more than writing it), so after a power cut a part the disk lost reads as a
-`TileStoreError` naming it rather than as wrong points. `TileStore.open` refuses a
-manifest of another format version (`TileStoreError`); `build_store`, which owns the folder as a cache,
-rebuilds it instead.
+`TileStoreError` naming it rather than as wrong points.
+
+A manifest of another format version: `TileStore.open` (what a worker handed the folder calls) refuses it with
+one `TileStoreError` line; `build_store` / `project_store`, which own the folder as a cache of the scan files,
+rebuild it instead. One process builds at a time (a lock file beside the folder); build before handing the
+folder to workers, which only open it.
 """
 
 from __future__ import annotations
@@ -405,7 +408,8 @@ def project_store(project: Project, progress: Progress | None = None) -> TileSto
     """The tile store of a project's scans (`cache/tiles`), built or continued when missing or stale.
 
     Stations are the project's scans in `project.json` order, so `Points.station` indexes `project.record.scans`
-    as `pipeline.walls.merged_cloud` does.
+    as `pipeline.walls.merged_cloud` does. A project whose files no longer hold the scans it lists is a
+    `ProjectError`.
     """
     files = list(dict.fromkeys(project.scan_path(record) for record in project.record.scans))
     store = build_store(project.folder / "cache" / "tiles", files, offset=project.offset, progress=progress)
