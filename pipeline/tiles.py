@@ -50,7 +50,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from pipeline import atomic
 from pipeline.errors import ProjectError, TileStoreError, first_line, os_cause
 from pipeline.geometry import WallFrame
-from pipeline.io import ScanReading, WorldOffset, stream_file
+from pipeline.io import Scan, ScanReading, WorldOffset, stream_file
 from pipeline.models import Point, read_json_model
 from pipeline.progress import Progress
 from pipeline.project import Project
@@ -298,6 +298,22 @@ class TileStore:
                   ) -> Points:
         """`read(band(...))`: a wall's band (see `band`)."""
         return self.read(self.band(frame, width=width, height=height, behind_m=behind_m, front_m=front_m))[0]
+
+    def as_scans(self, points: Points) -> list[Scan]:
+        """`points` read from this store as one `Scan` per station (empty where a station has none there), the
+        input of the in-memory stages: `segment_walls(store.as_scans(store.read_box(lo, hi)))` segments one
+        storey or room in the memory of its points, with station indices and scanner origins as in the project.
+        """
+        bounds = np.searchsorted(points.station, np.arange(len(self.stations) + 1))
+        scans = []
+        for k, station in enumerate(self.stations):
+            rows = slice(int(bounds[k]), int(bounds[k + 1]))
+            scans.append(Scan(name=station.name, path=Path(station.path), xyz=points.xyz[rows], rgb=points.rgb[rows],
+                              has_colour=station.has_colour,
+                              origin=None if station.origin is None else np.asarray(station.origin, np.float64),
+                              dropped_nonfinite=station.dropped_nonfinite, dropped_far=station.dropped_far,
+                              warnings=list(station.warnings)))
+        return scans
 
     def sample(self, max_points: int, *, seed: int = 0) -> Points:
         """At most `max_points` points spread evenly over the project's surfaces, not by scan density.

@@ -80,6 +80,18 @@ def test_every_point_comes_back_exactly_with_the_offset(store: TileStore, refere
     assert len(store.manifest.tiles) > 20, "the room spans many 1 m tiles"
 
 
+def test_points_read_become_the_scans_the_in_memory_stages_take(store: TileStore, reference) -> None:
+    scans = store.as_scans(_everything(store))
+    for mine, theirs in zip(scans, reference.scans, strict=True):
+        assert (mine.name, mine.has_colour, mine.warnings) == (theirs.name, theirs.has_colour, theirs.warnings)
+        np.testing.assert_array_equal(mine.xyz, theirs.xyz)
+        np.testing.assert_array_equal(mine.rgb, theirs.rgb)
+        np.testing.assert_array_equal(mine.origin, theirs.origin)
+    corner = np.array(SHIFT) - store.offset
+    part = store.as_scans(store.read_box(corner + [4.0, 3.0, 0.0], corner + [7.0, 5.0, 3.0]))
+    assert [s.name for s in part] == ["s0.ply", "s1.ply"] and all(0 < s.n_points < 50_000 for s in part)
+
+
 def test_a_band_is_the_brute_force_filter_of_all_points(store: TileStore, reference) -> None:
     xyz, _ = merged_cloud(reference.scans)
     origin = np.array([1.3, 0.4, 0.2]) + (np.array(SHIFT) - reference.offset)
