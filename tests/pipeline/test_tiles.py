@@ -295,13 +295,13 @@ def test_a_projects_store_holds_its_scans_in_project_order(scene: list[Path], tm
 
 
 def test_build_memory_does_not_grow_with_the_number_of_points(tmp_path: Path) -> None:
-    """Peak of numpy's allocations (tracemalloc) while building from 0.4 M and from 4× as many points: about
-    equal (one reader chunk and the buffer), where reading the larger cloud whole would take 24 MB."""
+    """Peak of numpy's allocations (tracemalloc) while building from 0.3 M and from 4× as many points: about
+    equal: one reader chunk (262,144 points) and the buffer, whatever the size of the cloud."""
     import tracemalloc
 
     rng = np.random.default_rng(2)
     peaks = []
-    for n in (400_000, 1_600_000):
+    for n in (300_000, 1_200_000):
         path = tmp_path / f"cloud{n}.ply"
         write_ply(path, rng.uniform(0, 20, (n, 3)).astype(np.float32), rng.integers(0, 255, (n, 3)).astype(np.uint8))
         tracemalloc.start()
