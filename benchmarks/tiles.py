@@ -1,8 +1,9 @@
 """The out-of-core tile store (issue 11): build memory bounded by its buffer, not by the project's size.
 
-A 40 m corridor is scanned into PLY files (1 point per cm² of its surfaces per station); a store is built
-from 1 station and from 4, each in a fresh process. Targets: peak memory of the build the same (±25 %) for 4×
-the points, and below the in-memory read of the same files; reading a 10 m wall's band well under a second.
+A 40 m corridor is scanned into PLY files (~0.4 points per cm² of its surfaces per station); a store is built
+from 1 station and from 4, each in a fresh process. Targets: peak memory of the build (tracemalloc: arrays and
+objects) the same (±25 %) for 4× the points, and below the in-memory read of the same files; reading a 10 m
+wall's band well under a second. Peak RSS (anonymous memory) is printed too: it adds the allocators' slack.
 """
 
 from __future__ import annotations
@@ -67,13 +68,14 @@ def run(folder: Path, points_per_station: int = 3_000_000) -> None:
         built = _child("build", str(store), str(_BUFFER_POINTS), *map(str, files[:stations]))
         whole = _child("memory", *map(str, files[:stations]))
         results[stations] = built
-        print(f"{stations} station(s), {built['points']:,} points: build {built['seconds']:.1f} s "
-              f"({built['points'] / built['seconds'] / 1e6:.2f} M points/s; CPU {built['cpu_s']:.1f} s, "
-              f"{built['points'] / built['cpu_s'] / 1e6:.2f} M points per CPU-second), {built['tiles']} tiles, peak "
-              f"{built['peak_mb']:.0f} MB; the in-memory read of the same files: {whole['seconds']:.1f} s, peak "
-              f"{whole['peak_mb']:.0f} MB")
-    growth = results[4]["peak_mb"] / max(results[1]["peak_mb"], 1.0)
-    print(f"build peak for 4× the points: {growth:.2f}× (target ≤ 1.25)")
+        rate, cpu_rate = built["points"] / built["seconds"] / 1e6, built["points"] / built["cpu_s"] / 1e6
+        print(f"{stations} station(s), {built['points']:,} points: build {built['seconds']:.1f} s ({rate:.2f} M "
+              f"points/s; CPU {built['cpu_s']:.1f} s, {cpu_rate:.2f} M points per CPU-second), {built['tiles']} "
+              f"tiles, peak {built['peak_mb']:.0f} MB RSS ({built['traced_mb']:.0f} MB of arrays); the in-memory "
+              f"read of the same files: {whole['seconds']:.1f} s, peak {whole['peak_mb']:.0f} MB RSS")
+    growth = results[4]["traced_mb"] / max(results[1]["traced_mb"], 1.0)
+    print(f"build peak of arrays for 4× the points: {growth:.2f}× (target ≤ 1.25; RSS "
+          f"{results[4]['peak_mb'] / max(results[1]['peak_mb'], 1.0):.2f}×)")
     band = _child("band", str(folder / "store4"), "10")
     print(f"read_band of a 10 m × 3 m wall: {band['seconds'] * 1000:.0f} ms for {band['points']:,} points "
           f"({band['tiles']} of {band['of_tiles']} tiles opened, peak {band['peak_mb']:.0f} MB)")

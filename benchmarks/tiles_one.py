@@ -11,6 +11,7 @@ import json
 import sys
 import threading
 import time
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -52,12 +53,14 @@ def build(folder: str, files: list[str], buffer_points: int) -> None:
     from pipeline.tiles import build_store
 
     baseline = AnonPeak.now()
+    tracemalloc.start()  # numpy's arrays and Python's objects, without the allocator's slack RSS also shows
     with AnonPeak() as memory:
         started, cpu = time.perf_counter(), time.process_time()
         store = build_store(Path(folder), [Path(f) for f in files], buffer_points=buffer_points)
         seconds, cpu_seconds = time.perf_counter() - started, time.process_time() - cpu
+    traced = tracemalloc.get_traced_memory()[1] / 2**20
     print(json.dumps({"points": store.n_points, "seconds": seconds, "cpu_s": cpu_seconds,
-                      "tiles": len(store.manifest.tiles), "peak_mb": memory.peak - baseline}))
+                      "tiles": len(store.manifest.tiles), "peak_mb": memory.peak - baseline, "traced_mb": traced}))
 
 
 def in_memory(files: list[str]) -> None:
