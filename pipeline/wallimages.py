@@ -2,6 +2,11 @@
 
 `build_wall_images` is what `asis walls` and detection call; it reports progress per stage and per wall,
 and a wall that cannot be imaged (almost no points) becomes a warning, not a failure of the others.
+
+From a tile store (`pipeline.tiles`) the same images come one wall at a time, reading only what a wall needs:
+its band, and the things off the structure between it and its scanners (what casts its shadows). What
+`image_walls` takes from the whole cloud is computed once instead: the per-scan colour gains
+(`store_station_gains`, from the same points near the wall planes), passed to every wall's task.
 """
 
 from __future__ import annotations
@@ -10,12 +15,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.models import OrthoParams, WallParams, WallRecord
-from pipeline.normalise import head_on_map, highlight_weighting, normalise, plain_wall, station_gains
+from pipeline.normalise import (
+    PLANE_BAND_M,
+    gain_step,
+    gains_from,
+    head_on_map,
+    highlight_weighting,
+    normalise,
+    on_wall_planes,
+    plain_wall,
+    station_gains,
+)
 from pipeline.openings import find_openings, opening_mask
-from pipeline.ortho import rasterise, shadows
+from pipeline.ortho import image_shape, rasterise, shadow_region, shadows
 from pipeline.progress import Progress
+from pipeline.tiles import Points, Selection, TileStore
 from pipeline.walls import Segmentation, Wall, merged_cloud, segment_walls
 
 _MIN_VALID_SHARE = 0.02
@@ -93,26 +110,130 @@ def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.
     rgb = np.concatenate([np.asarray(s.rgb) for s in scans]) if scans else np.zeros((0, 3), np.uint8)
     origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
     gains = station_gains(xyz, rgb, station, segmentation.walls, len(scans))
-    warnings = list(segmentation.warnings)
-    if scans and not any(s.has_colour for s in scans):
-        warnings.append("no scan has colour: orthoimages are depth-only (grey), colour recognition finds nothing")
     clutter = xyz[_off_structure(xyz, segmentation)]
-    images, spread = [], {}
+    images = []
     for k, wall in enumerate(segmentation.walls):
         if progress is not None:
             progress.update(f"orthoimage {wall.id}", k / max(len(segmentation.walls), 1))
-        image = _image_wall(xyz, rgb, station, origins, gains, clutter, wall, world_offset, params)
-        if image.valid.mean() < _MIN_VALID_SHARE:
-            warnings.append(f"{wall.id}: almost no points on the wall ({int(image.count.sum()):,}); skipped")
-            continue
-        images.append(image)
-        plain = plain_wall(image.rgb, image.visible, image.depth_mm)
-        if plain.sum() > 100:
-            spread[wall.id] = (float(image.rgb_raw[plain].std(axis=0).mean()),
-                               float(image.rgb[plain].std(axis=0).mean()))
+        images.append(_image_wall(xyz, rgb, station, origins, gains, clutter, wall, world_offset, params))
     if progress is not None:
         progress.update("orthoimages", 1.0)
-    return WallSet(images, segmentation.floor_z, segmentation.ceiling_z, warnings, spread)
+    return collect_wall_set(images, segmentation, any_colour=not scans or any(s.has_colour for s in scans))
+
+
+def image_walls_from_store(store: TileStore, segmentation: Segmentation, params: OrthoParams,
+                           progress: Progress | None = None) -> WallSet:
+    """`image_walls` from a tile store, one wall's reads at a time: the same `WallSet` on the same points.
+
+    The serial form of what a distributed run does: `store_station_gains` once, `image_wall_from_store` per
+    wall (any order, any process), `collect_wall_set` over the images in the walls' order.
+    """
+    gains = store_station_gains(store, segmentation.walls)
+    images = []
+    for k, wall in enumerate(segmentation.walls):
+        if progress is not None:
+            progress.update(f"orthoimage {wall.id}", k / max(len(segmentation.walls), 1))
+        images.append(image_wall_from_store(store, wall, segmentation, params, gains=gains))
+    if progress is not None:
+        progress.update("orthoimages", 1.0)
+    return collect_wall_set(images, segmentation, any_colour=not store.stations or any(
+        s.has_colour for s in store.stations))
+
+
+def collect_wall_set(images: list[WallImage], segmentation: Segmentation, *, any_colour: bool) -> WallSet:
+    """The `WallSet` of every wall's image (in the walls' order): walls with almost no points become warnings,
+    the plain-wall colour spread is measured on the others."""
+    warnings = list(segmentation.warnings)
+    if not any_colour:
+        warnings.append("no scan has colour: orthoimages are depth-only (grey), colour recognition finds nothing")
+    kept, spread = [], {}
+    for image in images:
+        wall_id = image.record.id
+        if image.valid.mean() < _MIN_VALID_SHARE:
+            warnings.append(f"{wall_id}: almost no points on the wall ({int(image.count.sum()):,}); skipped")
+            continue
+        kept.append(image)
+        plain = plain_wall(image.rgb, image.visible, image.depth_mm)
+        if plain.sum() > 100:
+            spread[wall_id] = (float(image.rgb_raw[plain].std(axis=0).mean()),
+                               float(image.rgb[plain].std(axis=0).mean()))
+    return WallSet(kept, segmentation.floor_z, segmentation.ceiling_z, warnings, spread)
+
+
+def store_station_gains(store: TileStore, walls: list[Wall]) -> np.ndarray:
+    """(S, 3) the per-scan colour gains `image_walls` computes, from a tile store: computed once per project
+    and passed to every wall's `image_wall_from_store`.
+
+    The same points as the in-memory path (every `gain_step`-th point of the merged cloud, by `Points.index`)
+    near the same planes, so the gains are equal; only tiles a wall's plane crosses are read, and only the
+    chosen points are kept (~2 M at most).
+    """
+    step = gain_step(store.n_points)
+    keys, lo, hi = store.tile_boxes()
+    crossed = np.zeros(len(keys), bool)
+    for wall in walls:
+        depth = _corner_depths(lo, hi, wall.frame)
+        reach = PLANE_BAND_M + 1e-3  # slack: the points are float32, the bounds float64
+        crossed |= (depth.min(axis=1) < reach) & (depth.max(axis=1) > -reach)
+
+    def chosen(points: Points) -> np.ndarray:
+        return (points.index % np.uint64(step) == 0) & on_wall_planes(points.xyz, walls)
+
+    samples = store.read(store.select(crossed, chosen))[0]
+    return gains_from(samples.rgb, samples.station, len(store.stations))
+
+
+def image_wall_from_store(store: TileStore, wall: Wall, segmentation: Segmentation, params: OrthoParams, *,
+                          gains: np.ndarray) -> WallImage:
+    """The `WallImage` `image_walls` makes of `wall`, reading only what the wall needs from a tile store.
+
+    Args:
+        store: the project's tile store (its offset is the world offset of the record).
+        wall: one wall of `segmentation`, local frame.
+        segmentation: all walls, floor and ceiling: what is structure, so not a shadow-casting thing.
+        params: orthoimage parameters.
+        gains: (S, 3) per-scan colour gains, from `store_station_gains` once for all walls.
+
+    Reads the wall's band (one pixel wider on every side than the image, which `rasterise` crops) and the
+    things off the structure between the wall and its scanners (`shadow_region`), tile by tile. A wall with
+    almost no points is returned as it is; `image_walls` skips those (`valid.mean() < 0.02`).
+    """
+    pixel = params.pixel_size_m
+    height, width = image_shape(wall, pixel)
+    frame = wall.frame
+    margin = WallFrame(frame.origin - pixel * (frame.u + frame.v), frame.u, frame.v, frame.normal)
+    band = store.band(margin, width=(width + 2) * pixel, height=(height + 2) * pixel,
+                      behind_m=params.band_behind_m + pixel, front_m=params.band_front_m + pixel)
+    origins = store.origins()
+    points, clutter = store.read(band, _clutter_selection(store, wall, segmentation, origins, params))
+    return _image_wall(points.xyz, points.rgb, points.station, origins, gains, clutter.xyz, wall, store.offset,
+                       params)
+
+
+def _clutter_selection(store: TileStore, wall: Wall, segmentation: Segmentation, origins: np.ndarray,
+                       params: OrthoParams, margin_m: float = 0.01) -> Selection:
+    """The off-structure points inside the region that can shadow `wall` (`shadow_region`)."""
+    boxes = [(lo - margin_m, hi + margin_m) for lo, hi in shadow_region(wall, origins, params)]
+    _, tile_lo, tile_hi = store.tile_boxes()
+    meets = np.zeros(len(tile_lo), bool)
+    for lo, hi in boxes:
+        meets |= np.all((tile_lo <= hi) & (tile_hi >= lo), axis=1)
+
+    def loose(points: Points) -> np.ndarray:
+        inside = np.zeros(len(points), bool)
+        for lo, hi in boxes:
+            inside |= np.all((points.xyz >= lo.astype(np.float32)) & (points.xyz <= hi.astype(np.float32)), axis=1)
+        inside[inside] = _off_structure(points.xyz[inside], segmentation)
+        return inside
+
+    return store.select(meets, loose)
+
+
+def _corner_depths(lo: np.ndarray, hi: np.ndarray, frame: WallFrame) -> np.ndarray:
+    """(T, 8) signed distances of the corners of boxes lo–hi (T, 3) from the frame's plane."""
+    pick = np.array([[a, b, c] for a in (0, 1) for b in (0, 1) for c in (0, 1)], bool)
+    corners = np.where(pick[None], hi[:, None], lo[:, None])
+    return corners @ frame.normal - frame.normal @ frame.origin
 
 
 def _off_structure(xyz: np.ndarray, segmentation: Segmentation, band_m: float = 0.02) -> np.ndarray:
