@@ -57,7 +57,8 @@ def test_detections_follow_the_contract(example_run) -> None:
               "alpha", "source", "status"}
     wave_two = {"storey", "room"}  # optional (DESIGN.md §4.4): null for a single room's walls
     for det in raw["detections"]:
-        assert fields <= set(det) <= fields | wave_two and det["status"] == "proposed" and det["source"] in ("depth", "colour", "both")
+        assert fields <= set(det) <= fields | wave_two
+        assert det["status"] == "proposed" and det["source"] in ("depth", "colour", "both")
         wall = walls[det["wall"]]
         expected = np.add(wall["origin"], np.multiply(det["u"], wall["u"])) + np.multiply(det["v"], wall["v"])
         np.testing.assert_allclose(det["center"], expected, atol=1e-4)
