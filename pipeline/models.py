@@ -136,6 +136,36 @@ class WallParams(BaseModel):
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
 
 
+class BuildingParams(BaseModel):
+    """Storeys, rooms and wall faces of a whole building (`pipeline.building`); the faces' planes use `walls`."""
+
+    model_config = _PARAMETERS
+
+    walls: WallParams = Field(default_factory=WallParams)
+    plan_points: int = Field(default=2_000_000, ge=1000, le=100_000_000)
+    """Subsample of the cloud for floors, ceilings and plans (faces are refitted on all points)."""
+    station_radius_m: float = Field(default=2.0, gt=0, le=100)
+    """A station's floor and ceiling are the surfaces it saw within this distance (plan) of itself."""
+    floor_depth_m: tuple[float, float] = (0.5, 2.5)
+    """A station's floor lies this far below it (metres, nearest to farthest)."""
+    storey_gap_m: float = Field(default=1.5, gt=0, le=100)
+    """Station floors further apart than this in height are on different storeys (a split level is not)."""
+    cell_m: float = Field(default=0.05, ge=0.01, le=1.0)
+    """Plan raster cell."""
+    top_band_m: float = Field(default=0.5, gt=0, le=10)
+    """Walls are told from furniture in this band below the ceiling: walls and door heads reach it."""
+    door_head_m: float = Field(default=2.1, gt=0, le=10)
+    """The band starts no lower than this above the floor, so door heads close the rooms' outlines."""
+    ring_m: float = Field(default=0.15, gt=0, le=2)
+    """A room's wall faces are the points this far outside its free floor."""
+    min_room_area_m2: float = Field(default=2.0, ge=0, le=1e6)
+    """A closed space without a station is a room when it is at least this large."""
+    thickness_m: tuple[float, float] = (0.05, 0.5)
+    """Opposite faces of two rooms this far apart are the two sides of one wall."""
+    min_overlap_m: float = Field(default=0.3, ge=0, le=100)
+    """...and overlapping this much along their length."""
+
+
 class OrthoParams(BaseModel):
     """Rasterisation of each wall into the RGB-D orthoimage J_CD (DESIGN.md §3.2–3.4)."""
 

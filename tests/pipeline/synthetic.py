@@ -1,6 +1,8 @@
-"""Planted scenes for tests: a box room of noisy planes at any orientation, and single walls."""
+"""Planted scenes for tests: a box room of noisy planes at any orientation, single walls, a two-storey building."""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -47,3 +49,219 @@ def box_room(length: float = 6.0, width: float = 4.0, height: float = 2.7, *, ya
     rgb = np.full((len(xyz), 3), 200, np.uint8)
     scan = Scan("room.ply", None, xyz.astype(np.float32), rgb, True, centre)  # type: ignore[arg-type]
     return scan, walls
+
+
+Z_UP = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class PlantedRoom:
+    id: str
+    storey: str
+    box: tuple[float, float, float, float]
+    """(x0, y0, x1, y1) of the free floor, metres."""
+    stations: tuple[tuple[float, float], ...]
+    """(x, y) of the room's scanners; they stand 1.5 m above its floor."""
+
+
+@dataclass
+class PlantedBuilding:
+    """A synthetic building: its points, which station saw each, and the truth."""
+
+    xyz: np.ndarray
+    """(N, 3) float32."""
+    station: np.ndarray
+    """(N,) uint16."""
+    origins: np.ndarray
+    """(k, 3) scanner positions."""
+    storeys: list[dict]
+    """id, floor_z, ceiling_z."""
+    rooms: list[dict]
+    """id, storey, stations (indices)."""
+    faces: list[dict]
+    """id, storey, room, origin, u, normal, width, height, partner_thickness (None or metres)."""
+    cabinet: np.ndarray
+    """(2, 3) min and max corner of the cabinet in front of a wall."""
+    stair: np.ndarray
+    """(2, 3) min and max corner of the stair block."""
+
+
+_THICK = 0.12
+_STOREYS = {"S1": (0.0, 2.7), "S2": (3.0, 5.6)}
+_ROOMS = (
+    PlantedRoom("S1-R1", "S1", (0.0, 0.0, 4.5, 6.0), ((1.2, 1.5), (3.2, 4.5))),
+    PlantedRoom("S1-R2", "S1", (4.62, 0.0, 10.0, 3.0), ((7.0, 1.5),)),
+    PlantedRoom("S1-R3", "S1", (4.62, 3.12, 10.0, 6.0), ((7.5, 4.5),)),
+    PlantedRoom("S2-R1", "S2", (0.0, 0.0, 6.0, 6.0), ((3.0, 3.0),)),
+    PlantedRoom("S2-R2", "S2", (6.12, 0.0, 10.0, 6.0), ((8.0, 3.0),)),
+)
+_DOORS = (  # (x0, y0, x1, y1) of the door hole through a partition, 2.0 m high from the storey floor
+    ("S1", (4.5, 1.0, 4.62, 1.9)), ("S1", (6.0, 3.0, 6.9, 3.12)), ("S2", (6.0, 2.0, 6.12, 2.9)),
+)
+_CABINET = np.array([[7.5, 0.1, 0.0], [8.5, 0.6, 1.2]])
+_STAIR = (np.array([5.2, 4.6, 0.0]), 6, 0.28, 0.17, 1.0)
+"""Corner, steps, tread, rise, width: a free-standing flight rising along +x in S1-R3."""
+
+
+def two_storey_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), spacing: float = 0.03,
+                        noise: float = 0.002, seed: int = 0, without_floor: tuple[str, ...] = ()
+                        ) -> PlantedBuilding:
+    """Two storeys of rooms with 0.12 m partitions seen from both sides, doors, a cabinet and a stair.
+
+    Each room's surfaces are seen by its own stations only (no view through doors); the wall behind the
+    cabinet and the floor under it and under the stair are not seen. `without_floor` drops whole storeys'
+    floors (a scan that missed them).
+    """
+    rng = np.random.default_rng(seed)
+    parts: list[np.ndarray] = []
+    seen: list[np.ndarray] = []
+    origins, faces, rooms = [], [], []
+    for room in _ROOMS:
+        floor_z, ceiling_z = _STOREYS[room.storey]
+        first = len(origins)
+        origins.extend((x, y, floor_z + 1.5) for x, y in room.stations)
+        indices = list(range(first, len(origins)))
+        rooms.append({"id": room.id, "storey": room.storey, "stations": indices})
+        room_parts = _room_surfaces(rng, room, floor_z, ceiling_z, spacing, noise, faces,
+                                    room.storey in without_floor)
+        for points in room_parts:
+            parts.append(points)
+            seen.append(rng.choice(indices, len(points)).astype(np.uint16))
+    for storey, (x0, y0, x1, y1) in _DOORS:  # threshold under the door, seen from the first room
+        floor_z = _STOREYS[storey][0]
+        if storey not in without_floor:
+            parts.append(plane_points(rng, (x0, y0, floor_z), (1, 0, 0), (0, 1, 0), (x1 - x0, y1 - y0),
+                                      spacing, noise))
+            seen.append(np.full(len(parts[-1]), next(r["stations"][0] for r in rooms if r["storey"] == storey),
+                                np.uint16))
+    _mark_partners(faces)
+    rotation, offset = rotation_z(yaw_deg), np.asarray(shift, float)
+    xyz = np.concatenate(parts) @ rotation.T + offset
+    for face in faces:
+        face["origin"] = rotation @ face["origin"] + offset
+        face["u"], face["normal"] = rotation @ face["u"], rotation @ face["normal"]
+    storeys = [{"id": key, "floor_z": f + offset[2], "ceiling_z": c + offset[2]} for key, (f, c) in _STOREYS.items()]
+    stair_corner, steps, tread, rise, stair_width = _STAIR
+    stair = np.array([stair_corner, stair_corner + (steps * tread, stair_width, steps * rise)])
+    return PlantedBuilding(xyz.astype(np.float32), np.concatenate(seen), np.asarray(origins) @ rotation.T + offset,
+                           storeys, rooms, faces, _CABINET, stair)
+
+
+def _room_surfaces(rng: np.random.Generator, room: PlantedRoom, floor_z: float, ceiling_z: float, spacing: float,
+                   noise: float, faces: list[dict], without_floor: bool) -> list[np.ndarray]:
+    x0, y0, x1, y1 = room.box
+    height = ceiling_z - floor_z
+    parts = [plane_points(rng, (x0, y0, ceiling_z), (1, 0, 0), (0, 1, 0), (x1 - x0, y1 - y0), spacing * 1.5, noise)]
+    floor = plane_points(rng, (x0, y0, floor_z), (1, 0, 0), (0, 1, 0), (x1 - x0, y1 - y0), spacing * 1.5, noise)
+    if room.id == "S1-R2":  # under and behind the cabinet
+        floor = floor[~_inside_xy(floor, _CABINET[0] - (0, 0.1, 0), _CABINET[1])]
+    if room.id == "S1-R3":  # under the stair
+        corner, steps, tread, _, stair_width = _STAIR
+        floor = floor[~_inside_xy(floor, corner, corner + (steps * tread, stair_width, 0))]
+    if not without_floor:
+        parts.append(floor)
+    corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    for k in range(4):  # walls counter-clockwise: the room is on their left, the normal points into it
+        a, b = np.array(corners[k], float), np.array(corners[(k + 1) % 4], float)
+        length = float(np.linalg.norm(b - a))
+        direction = np.append((b - a) / length, 0.0)
+        normal = np.cross(Z_UP, direction)
+        u = np.cross(Z_UP, normal)  # = -direction: seen from the room, right is toward a
+        start = np.append(b, floor_z)
+        wall = plane_points(rng, start, u, Z_UP, (length, height), spacing, noise)
+        wall = wall[~_in_door(wall, room.storey, floor_z)]
+        if room.id == "S1-R2":
+            wall = wall[~_behind_cabinet(wall)]
+        parts.append(wall)
+        faces.append({"id": f"{room.id}-{k}", "storey": room.storey, "room": room.id, "origin": start, "u": u,
+                      "normal": normal, "width": length, "height": height, "thickness": None})
+    for storey, (dx0, dy0, dx1, dy1) in _DOORS:  # jambs and head of doors on this room's side
+        if storey == room.storey and _touches(room.box, (dx0, dy0, dx1, dy1)):
+            parts.extend(_door_reveal(rng, (dx0, dy0, dx1, dy1), floor_z, spacing, noise))
+    if room.id == "S1-R2":
+        parts.extend(_cabinet(rng, spacing, noise))
+    if room.id == "S1-R3":
+        parts.extend(_stair(rng, spacing, noise))
+    return parts
+
+
+def _inside_xy(points: np.ndarray, low, high) -> np.ndarray:
+    return ((points[:, 0] > low[0]) & (points[:, 0] < high[0]) & (points[:, 1] > low[1]) & (points[:, 1] < high[1]))
+
+
+def _in_door(points: np.ndarray, storey: str, floor_z: float) -> np.ndarray:
+    hole = np.zeros(len(points), bool)
+    for door_storey, (x0, y0, x1, y1) in _DOORS:
+        if door_storey == storey:
+            hole |= (_inside_xy(points, (x0 - 0.01, y0 - 0.01), (x1 + 0.01, y1 + 0.01))
+                     & (points[:, 2] < floor_z + 2.0))
+    return hole
+
+
+def _behind_cabinet(points: np.ndarray) -> np.ndarray:
+    low, high = _CABINET
+    return (points[:, 1] < low[1]) & (points[:, 0] > low[0]) & (points[:, 0] < high[0]) & (points[:, 2] < high[2])
+
+
+def _touches(box: tuple[float, float, float, float], door: tuple[float, float, float, float]) -> bool:
+    x0, y0, x1, y1 = box
+    return door[0] <= x1 + 0.2 and door[2] >= x0 - 0.2 and door[1] <= y1 + 0.2 and door[3] >= y0 - 0.2
+
+
+def _door_reveal(rng: np.random.Generator, door: tuple[float, float, float, float], floor_z: float,
+                 spacing: float, noise: float) -> list[np.ndarray]:
+    """The inside of a door hole through a partition: its two jambs and its head."""
+    x0, y0, x1, y1 = door
+    low, high = np.array([x0, y0, floor_z]), np.array([x1, y1, floor_z + 2.0])
+    size = high - low
+    long_side = 0 if size[0] > size[1] else 1
+    across = 1 - long_side
+    parts = []
+    for at in (low[long_side], high[long_side]):
+        corner = low.copy()
+        corner[long_side] = at
+        parts.append(plane_points(rng, corner, np.eye(3)[across], Z_UP, (size[across], size[2]), spacing, noise))
+    parts.append(plane_points(rng, (x0, y0, high[2]), (1, 0, 0), (0, 1, 0), (size[0], size[1]), spacing, noise))
+    return parts
+
+
+def _cabinet(rng: np.random.Generator, spacing: float, noise: float) -> list[np.ndarray]:
+    """Top, front (+y) and ends of the cabinet; its back faces the wall 10 cm behind it and is not seen."""
+    low, high = _CABINET
+    size = high - low
+    parts = [plane_points(rng, (low[0], low[1], high[2]), (1, 0, 0), (0, 1, 0), (size[0], size[1]), spacing, noise),
+             plane_points(rng, (low[0], high[1], low[2]), (1, 0, 0), Z_UP, (size[0], size[2]), spacing, noise)]
+    for x in (low[0], high[0]):
+        parts.append(plane_points(rng, (x, low[1], low[2]), (0, 1, 0), Z_UP, (size[1], size[2]), spacing, noise))
+    return parts
+
+
+def _stair(rng: np.random.Generator, spacing: float, noise: float) -> list[np.ndarray]:
+    corner, steps, tread, rise, width = _STAIR
+    parts = []
+    for k in range(steps):
+        x = corner[0] + k * tread
+        top = corner[2] + (k + 1) * rise
+        parts.append(plane_points(rng, (x, corner[1], top), (1, 0, 0), (0, 1, 0), (tread, width), spacing, noise))
+        parts.append(plane_points(rng, (x, corner[1], top - rise), (0, 1, 0), (0, 0, 1), (width, rise), spacing,
+                                  noise))  # riser
+        for y in (corner[1], corner[1] + width):  # the flight's two sides, one column of steps at a time
+            parts.append(plane_points(rng, (x, y, corner[2]), (1, 0, 0), (0, 0, 1), (tread, top - corner[2]),
+                                      spacing, noise))
+    back_x = corner[0] + steps * tread
+    parts.append(plane_points(rng, (back_x, corner[1], corner[2]), (0, 1, 0), (0, 0, 1), (width, steps * rise),
+                              spacing, noise))
+    return parts
+
+
+def _mark_partners(faces: list[dict]) -> None:
+    """A face with another room's face 0.12 m behind it, facing the other way and overlapping, is a partition."""
+    for face in faces:
+        for other in faces:
+            if other["storey"] != face["storey"] or other is face or face["normal"] @ other["normal"] > -0.99:
+                continue
+            gap = float(face["normal"] @ face["origin"] + other["normal"] @ other["origin"])
+            start, stop = sorted((face["u"] @ face["origin"], face["u"] @ face["origin"] + face["width"]))
+            o_start, o_stop = sorted((-(other["u"] @ other["origin"]) - other["width"], -(other["u"] @ other["origin"])))
+            if abs(gap - _THICK) < 1e-6 and min(stop, o_stop) - max(start, o_start) > 0.5:
+                face["thickness"] = _THICK

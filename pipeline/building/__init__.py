@@ -1,0 +1,108 @@
+"""The building before any wall image: storeys, rooms and each room's wall faces (DESIGN.md §3.1, issue 11).
+
+`segment_building` takes a sample of the whole project (a few million points at most) with the station of
+each point and the scanner positions; `fetch`, when given, returns the full-density points of a box so each
+face's plane is refitted on all its points. Problems are warnings, never exceptions or hangs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.building.faces import Fetch, pair_faces, room_faces
+from pipeline.building.rooms import PlanGrid, Room, find_rooms
+from pipeline.building.storeys import StationLevels, Storey, find_storeys, station_levels
+from pipeline.models import BuildingParams, WallParams
+from pipeline.progress import Progress
+from pipeline.walls import Wall
+
+__all__ = ["Building", "Fetch", "PlanGrid", "Room", "StationLevels", "Storey", "building_params", "find_layout",
+           "segment_building"]
+
+
+@dataclass
+class Building:
+    storeys: list[Storey]
+    rooms: list[Room]
+    walls: list[Wall]
+    """Faces, ids W1… by storey, room, then the direction they face; `storey`, `room` set on each."""
+    warnings: list[str] = field(default_factory=list)
+
+
+def building_params(params: WallParams | BuildingParams | None) -> BuildingParams:
+    """Building parameters, wrapping plain wall parameters with the building defaults."""
+    if isinstance(params, BuildingParams):
+        return params
+    return BuildingParams(walls=params or WallParams())
+
+
+def find_layout(points: np.ndarray, station: np.ndarray, origins: np.ndarray, params: BuildingParams
+                ) -> tuple[list[Storey], list[Room], list[StationLevels], list[str]]:
+    """Storeys and rooms without faces: cheap (histograms and plan rasters), to decide if a cloud is one room."""
+    levels = station_levels(points, station, origins, params)
+    storeys, warnings = find_storeys(levels, params)
+    rooms = []
+    for storey in storeys:
+        found, problems = find_rooms(points, storey, levels, params)
+        rooms.extend(found)
+        warnings.extend(problems)
+    return storeys, rooms, levels, warnings
+
+
+def segment_building(
+    points: np.ndarray,
+    station: np.ndarray,
+    origins: np.ndarray,
+    params: WallParams | BuildingParams | None = None,
+    progress: Progress | None = None,
+    *,
+    fetch: Fetch | None = None,
+) -> Building:
+    """Storeys, rooms and wall faces of a building.
+
+    Args:
+        points: (N, 3) float32, local metres: a sample of the whole project.
+        station: (N,) uint16, the station that saw each point (an index into `origins`).
+        origins: (k, 3) scanner positions, local metres; a row of NaN where unknown.
+        params: building thresholds, or wall thresholds with the building defaults.
+        progress: told each stage with the fraction done.
+        fetch: (low (3,), high (3,)) → full-density points (n, 3) and stations (n,) of that box; without it
+            faces are fitted on `points`.
+
+    Returns:
+        Storeys bottom-up (S1…), rooms (S1-R1…), faces (W1…) and warnings.
+    """
+    settings = building_params(params)
+    origins = np.asarray(origins, float).reshape(-1, 3)
+    if len(points) < 1000 or len(origins) == 0:
+        return Building([], [], [], [f"too few points or stations to find a building ({len(points):,} points)"])
+    _report(progress, "storeys and rooms", 0.1)
+    storeys, rooms, _, warnings = find_layout(points, station, origins, settings)
+    faces: list[Wall] = []
+    for k, room in enumerate(rooms):
+        _report(progress, f"faces of {room.id}", 0.3 + 0.6 * k / len(rooms))
+        faces.extend(_ordered(room_faces(points, station, room, settings, fetch)))
+        if not any(face.room == room.id for face in faces):
+            warnings.append(f"{room.id}: no wall face found")
+    for k, face in enumerate(faces):
+        face.id = f"W{k + 1}"
+    for storey in storeys:
+        pair_faces([face for face in faces if face.storey == storey.id], settings)
+    _report(progress, "building found", 1.0)
+    return Building(storeys, rooms, faces, warnings)
+
+
+def _ordered(faces: list[Wall]) -> list[Wall]:
+    """One room's faces by the direction they face, then their position along their normal and their start."""
+    def key(face: Wall) -> tuple[int, float, float]:
+        azimuth = int(round(np.degrees(np.arctan2(face.normal[1], face.normal[0])))) % 360
+        return azimuth, round(face.offset, 2), round(float(face.u @ face.origin), 2)
+
+    return sorted(faces, key=key)
+
+
+def _report(progress: Progress | None, stage: str, fraction: float) -> None:
+    if progress is not None:
+        progress.update(stage, fraction)

@@ -1,0 +1,182 @@
+"""Wall faces of each room, and the two faces of one partition (issue 11).
+
+A face is the part of a wall surface one room sees. Its points are those its room's stations saw in a thin
+ring just outside the room's free floor, between the room's floor and ceiling: furniture stands inside the
+ring and makes no face, and the far side of a partition is outside it. Planes come from sequential RANSAC on
+those points (as in `pipeline.walls`, refitted by least squares, on all points when a fetch of full-density
+points is given); extents are judged on the band just below the ceiling, so a cabinet that hides a wall's
+lower part neither cuts the face in two nor shortens it. Faces of two rooms that are parallel, face away
+from each other, lie a partition's thickness apart and overlap along their length are one wall's two sides.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from scipy import ndimage
+
+from pipeline.building.rooms import Room
+from pipeline.models import BuildingParams
+from pipeline.walls import (
+    Z,
+    Wall,
+    _coverage,
+    _distance,
+    _extent,
+    _Line,
+    _merge,
+    _pieces,
+    _ransac_lines,
+    _refit,
+    _snap_corners,
+)
+
+Fetch = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""(low (3,), high (3,)) box corners, local metres → its full-density points (n, 3) and their stations (n,)."""
+_MARGIN_M = 0.05
+"""Points this close to the room's floor or ceiling are left out of face fits (corners)."""
+
+
+def room_faces(points: np.ndarray, station: np.ndarray, room: Room, params: BuildingParams,
+               fetch: Fetch | None = None) -> list[Wall]:
+    """The faces of one room (ids unset), their heights from the room's own floor and ceiling."""
+    floor_z, ceiling_z = room.floor_z, room.ceiling_z
+    if floor_z is None or ceiling_z is None:
+        return []
+    ring_cells = max(1, int(np.ceil(params.ring_m / room.grid.cell_m)))
+    ring = ndimage.binary_dilation(room.mask, iterations=ring_cells) & ~room.mask
+    chosen = (points[:, 2] > floor_z + _MARGIN_M) & (points[:, 2] < ceiling_z - _MARGIN_M)
+    if room.stations:
+        chosen &= np.isin(station, room.stations)
+    chosen[chosen] = room.grid.lookup(ring, points[chosen])
+    near = points[chosen].astype(np.float64)
+    wall_params = params.walls
+    if len(near) < 200:
+        return []
+    lines, _ = _ransac_lines(near, wall_params, len(near))
+    xy = (np.ascontiguousarray(near[:, 0]), np.ascontiguousarray(near[:, 1]))
+    everywhere = np.ones(len(near), bool)
+    lines = _merge([_refit(xy, everywhere, line, wall_params.ransac_distance_m)
+                    for line in _merge(lines, wall_params)], wall_params)
+    faces = []
+    unclaimed = everywhere.copy()
+    for line in sorted(lines, key=lambda candidate: -candidate.support):
+        faces.extend(_faces_on(line, near, xy, unclaimed, room, params))
+    if fetch is not None:
+        faces = [_refit_full(face, room, fetch, params) for face in faces]
+    for face in faces:
+        face.storey, face.room = room.storey, room.id
+    return _snap_corners(faces)
+
+
+def _faces_on(line: _Line, near: np.ndarray, xy: tuple[np.ndarray, np.ndarray], unclaimed: np.ndarray, room: Room,
+              params: BuildingParams) -> list[Wall]:
+    """The faces along one plane of the room (one per stretch without long gaps); claims their points."""
+    assert room.floor_z is not None and room.ceiling_z is not None
+    wall_params = params.walls
+    distance = _distance(xy, line)
+    on_plane = np.flatnonzero(unclaimed & (np.abs(distance) < wall_params.ransac_distance_m / 2))
+    if len(on_plane) < 100:
+        return []
+    normal = np.array([line.normal[0], line.normal[1], 0.0])
+    along = np.cross(Z, normal)
+    u = near[on_plane, :2] @ along[:2]
+    faces = []
+    for piece in _pieces(u, wall_params.max_gap_m):
+        members = on_plane[piece]
+        z = near[members, 2]
+        top = z > room.ceiling_z - params.top_band_m
+        if top.sum() < 20 or np.percentile(z, 99.5) < room.ceiling_z - wall_params.ceiling_reach_m:
+            continue  # furniture, a stair, a railing: it does not reach the ceiling
+        start, stop = _extent(u[piece][top])
+        if stop - start < wall_params.min_width_m:
+            continue
+        inside = (u[piece] >= start) & (u[piece] <= stop)
+        if _coverage(u[piece][inside], z[inside], start, stop) < wall_params.min_coverage:
+            continue
+        sign = _into_room(line, start, stop, along, room)
+        if sign == 0:
+            continue  # the room is on neither side: a plane crossing the ring
+        wall_normal, wall_along = normal * sign, along * sign
+        left = start if sign > 0 else -stop
+        origin = wall_normal * (line.offset * sign) + wall_along * left + Z * room.floor_z
+        unclaimed[members] = False
+        residual = distance[members].astype(np.float64)
+        faces.append(Wall(origin, wall_normal, stop - start, float(room.ceiling_z - room.floor_z), len(members),
+                          float(np.sqrt(np.mean(residual**2)))))
+    return faces
+
+
+def _into_room(line: _Line, start: float, stop: float, along: np.ndarray, room: Room, step_m: float = 0.3
+               ) -> int:
+    """+1 if the room lies on the side the line's normal points to, −1 on the other, 0 if on neither."""
+    t = np.linspace(start, stop, 9)[1:-1]
+    foot = line.offset * line.normal[None, :] + t[:, None] * along[None, :2]
+    ahead = room.grid.lookup(room.mask, foot + step_m * line.normal).sum()
+    behind = room.grid.lookup(room.mask, foot - step_m * line.normal).sum()
+    return 1 if ahead > behind else -1 if behind > ahead else 0
+
+
+def _refit_full(face: Wall, room: Room, fetch: Fetch, params: BuildingParams) -> Wall:
+    """The face's plane refitted on all points its room saw near it (the plan points are a sample)."""
+    assert room.floor_z is not None and room.ceiling_z is not None
+    reach = params.walls.ransac_distance_m
+    ends = np.array([face.origin, face.origin + face.u * face.width])
+    low = np.append(ends[:, :2].min(axis=0) - reach, room.floor_z + _MARGIN_M)
+    high = np.append(ends[:, :2].max(axis=0) + reach, room.ceiling_z - _MARGIN_M)
+    xyz, station = fetch(low, high)
+    if room.stations:
+        xyz = xyz[np.isin(station, room.stations)]
+    s = (xyz[:, :2].astype(np.float64) - face.origin[:2]) @ face.u[:2]
+    xyz = xyz[(s > 0) & (s < face.width)]
+    if len(xyz) < 100:
+        return face
+    xy = (np.ascontiguousarray(xyz[:, 0]), np.ascontiguousarray(xyz[:, 1]))
+    line = _Line(face.normal[:2], face.offset, face.origin[:2] + face.u[:2] * face.width / 2, face.inliers)
+    fitted = _refit(xy, np.ones(len(xyz), bool), line, reach)
+    normal = np.append(fitted.normal, 0.0)
+    start = float(face.u @ face.origin)
+    along = np.cross(Z, normal)
+    residual = _distance(xy, fitted)
+    used = np.abs(residual) < reach / 4
+    origin = normal * fitted.offset + along * start + Z * face.origin[2]
+    return Wall(origin, normal, face.width, face.height, int(used.sum()),
+                float(np.sqrt(np.mean(residual[used].astype(np.float64) ** 2))) if used.any() else face.rms_m)
+
+
+def pair_faces(faces: list[Wall], params: BuildingParams) -> None:
+    """Set `thickness` and `partner` on the two faces of each partition (faces of one storey, ids set)."""
+    thinnest, thickest = params.thickness_m
+    cos_limit = np.cos(np.deg2rad(params.walls.merge_angle_deg))
+    best: dict[str, tuple[float, Wall, float]] = {}
+    for k, face in enumerate(faces):
+        for other in faces[k + 1:]:
+            if other.room == face.room or other.storey != face.storey or face.normal @ other.normal > -cos_limit:
+                continue
+            overlap, thickness = _overlap(face, other)
+            if overlap < params.min_overlap_m or not thinnest <= thickness <= thickest:
+                continue
+            for one, two in ((face, other), (other, face)):
+                if one.id not in best or best[one.id][0] < overlap:
+                    best[one.id] = (overlap, two, thickness)
+    for face in faces:
+        if face.id in best:
+            _, other, thickness = best[face.id]
+            face.partner, face.thickness = other.id, thickness
+
+
+def _overlap(face: Wall, other: Wall) -> tuple[float, float]:
+    """Length along `face` that `other` (facing the other way) covers, and the distance between their planes.
+
+    The distance is each plane's distance from the other's point in the middle of the overlap, averaged
+    (planes off parallel by a fraction of a degree give the same figure from both sides).
+    """
+    start = float(face.u @ face.origin)
+    other_ends = [float(face.u @ other.origin), float(face.u @ (other.origin + other.u * other.width))]
+    low, high = max(start, min(other_ends)), min(start + face.width, max(other_ends))
+    on_face = face.origin + face.u * ((low + high) / 2 - start)
+    ahead = float(other.normal @ on_face - other.offset)  # negative: face's plane is behind other's
+    on_other = on_face - other.normal * ahead
+    thickness = (-ahead - float(face.normal @ on_other - face.offset)) / 2
+    return high - low, thickness

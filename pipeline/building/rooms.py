@@ -1,0 +1,130 @@
+"""Rooms of a storey: the closed free spaces of its plan, found from the stations (issue 11).
+
+The plan is a raster of the storey's points in a band just below its ceiling and above door height: walls
+reach it, and so do the heads over doors, while furniture, railings and stairs do not. Its empty cells,
+split where the walls and door heads are, are the free spaces; each connected one that holds a station (or
+is large and closed) is a room. A door does not join two rooms because its head closes the outline; a
+passage open up to the ceiling does (those are one space).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from pipeline.building.storeys import StationLevels, Storey, _peak
+from pipeline.models import BuildingParams
+
+
+@dataclass
+class PlanGrid:
+    """A plan raster: cell (row, col) covers x ∈ [x0 + col·cell, …), y ∈ [y0 + row·cell, …)."""
+
+    x0: float
+    y0: float
+    cell_m: float
+    shape: tuple[int, int]
+
+    def cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Row, column (clipped) and whether inside, for points (n, 2+)."""
+        col = np.floor((xy[:, 0] - self.x0) / self.cell_m).astype(np.int64)
+        row = np.floor((xy[:, 1] - self.y0) / self.cell_m).astype(np.int64)
+        inside = (row >= 0) & (row < self.shape[0]) & (col >= 0) & (col < self.shape[1])
+        return np.clip(row, 0, self.shape[0] - 1), np.clip(col, 0, self.shape[1] - 1), inside
+
+    def lookup(self, mask: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """`mask` at points (n, 2+); False outside the grid."""
+        row, col, inside = self.cells(xy)
+        return mask[row, col] & inside
+
+
+@dataclass
+class Room:
+    id: str
+    """"S1-R1"…: storey, then rooms in the order of their first station."""
+    storey: str
+    grid: PlanGrid
+    mask: np.ndarray
+    """(H, W) bool on `grid`: the room's free floor with the things standing in it (holes filled)."""
+    stations: list[int] = field(default_factory=list)
+    floor_z: float | None = None
+    ceiling_z: float | None = None
+
+    @property
+    def area_m2(self) -> float:
+        return float(self.mask.sum()) * self.grid.cell_m**2
+
+
+def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], params: BuildingParams
+               ) -> tuple[list[Room], list[str]]:
+    """The rooms of one storey from the plan points (n, 3) and the stations standing on it."""
+    ceiling_z = storey.ceiling_z
+    if ceiling_z is None:
+        return [], [f"{storey.id}: no ceiling, so no plan to find rooms in"]
+    slab = points[(points[:, 2] > storey.floor_z - 0.15) & (points[:, 2] < ceiling_z + 0.05)]
+    if len(slab) < 100:
+        return [], [f"{storey.id}: too few points to find rooms ({len(slab):,})"]
+    cell = params.cell_m
+    low_xy = slab[:, :2].min(axis=0) - 3 * cell
+    high_xy = slab[:, :2].max(axis=0) + 3 * cell
+    shape = tuple(int(v) for v in np.ceil((high_xy - low_xy) / cell)[::-1])
+    grid = PlanGrid(float(low_xy[0]), float(low_xy[1]), cell, (shape[0], shape[1]))
+    band_low = min(max(storey.floor_z + params.door_head_m, ceiling_z - params.top_band_m), ceiling_z - 0.25)
+    top = slab[(slab[:, 2] > band_low) & (slab[:, 2] < ceiling_z - 0.08)]
+    row, col, _ = grid.cells(top)
+    walls = np.zeros(grid.shape, bool)
+    walls[row, col] = True
+    walls = ndimage.binary_dilation(walls, iterations=1)
+    labels, count = ndimage.label(~walls)
+    members: dict[int, list[int]] = {}
+    for k in storey.stations:
+        label = _label_at(labels, grid, levels[k].position)
+        if label > 0:
+            members.setdefault(label, []).append(k)
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    floor_cells = np.zeros(grid.shape, bool)
+    on_floor = slab[np.abs(slab[:, 2] - storey.floor_z) < 0.05]
+    floor_row, floor_col, _ = grid.cells(on_floor)
+    floor_cells[floor_row, floor_col] = True
+    floor_area = ndimage.sum_labels(floor_cells, labels, np.arange(count + 1)) * cell**2
+    chosen = [label for label in range(1, count + 1) if label in members
+              or (label not in border and floor_area[label] >= params.min_room_area_m2)]
+    chosen.sort(key=lambda label: min(members.get(label, [len(levels)])))
+    rooms = []
+    for k, label in enumerate(chosen):
+        mask = ndimage.binary_fill_holes(labels == label)
+        room = Room(f"{storey.id}-R{k + 1}", storey.id, grid, mask, sorted(members.get(label, [])))
+        room.floor_z, room.ceiling_z = _room_heights(slab, room, storey)
+        rooms.append(room)
+    warnings = [f"{storey.id}: station {k + 1} stands in no closed room (on a wall?)" for k in storey.stations
+                if not any(k in room.stations for room in rooms)]
+    return rooms, warnings
+
+
+def _label_at(labels: np.ndarray, grid: PlanGrid, position: np.ndarray, reach_cells: int = 10) -> int:
+    """The free-space label under a station, or the nearest one within `reach_cells` (a scanner by a wall)."""
+    row, col, inside = grid.cells(position[None, :2])
+    if not inside[0]:
+        return 0
+    r, c = int(row[0]), int(col[0])
+    window = labels[max(0, r - reach_cells):r + reach_cells + 1, max(0, c - reach_cells):c + reach_cells + 1]
+    if labels[r, c] > 0:
+        return int(labels[r, c])
+    rows, cols = np.nonzero(window)
+    if len(rows) == 0:
+        return 0
+    nearest = np.argmin((rows - min(r, reach_cells)) ** 2 + (cols - min(c, reach_cells)) ** 2)
+    return int(window[rows[nearest], cols[nearest]])
+
+
+def _room_heights(slab: np.ndarray, room: Room, storey: Storey) -> tuple[float, float | None]:
+    """The room's own floor and ceiling: the strongest surfaces near the storey's, over the room only."""
+    inner = ndimage.binary_erosion(room.mask, iterations=2)
+    z = slab[room.grid.lookup(inner, slab), 2]
+    floor = _peak(z, storey.floor_z - 0.15, storey.floor_z + 0.15, highest=False) if storey.floor_seen else None
+    ceiling = None
+    if storey.ceiling_z is not None:
+        ceiling = _peak(z, storey.ceiling_z - 0.5, storey.ceiling_z + 0.05, highest=False)
+    return (storey.floor_z if floor is None else floor), (storey.ceiling_z if ceiling is None else ceiling)

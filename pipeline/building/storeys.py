@@ -1,0 +1,131 @@
+"""Storeys from the floors and ceilings the scanners stood between (issue 11).
+
+A building has no one floor and one ceiling. Each station stands on a floor: the strongest horizontal
+surface it saw 0.5–2.5 m below itself, near it in plan (a histogram of its own points' heights: a floor or
+ceiling is a sharp peak, walls spread evenly). Its ceiling is the strongest surface above it. Storeys are the
+clusters of the stations' floor heights; a stair landing or a split level that no scanner stood on makes no
+storey. A station that saw no floor takes one from its ceiling (or its height above the floors of the other
+stations), and its storey is reported as having no floor seen.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.models import BuildingParams
+
+_BIN_M = 0.01
+_TYPICAL_STATION_HEIGHT_M = 1.5
+"""Scanner height above its floor when no station saw one."""
+
+
+@dataclass
+class StationLevels:
+    """Where one station stands: local metres, None when not seen."""
+
+    position: np.ndarray
+    """(3,) the scanner, or its points' centre (x, y) and an estimated height when the origin is unknown."""
+    floor_z: float | None
+    ceiling_z: float | None
+
+
+@dataclass
+class Storey:
+    id: str
+    """"S1", "S2"… bottom-up."""
+    floor_z: float
+    """Local metres: the median floor of its stations (estimated when `floor_seen` is False)."""
+    ceiling_z: float | None
+    name: str
+    stations: list[int] = field(default_factory=list)
+    floor_seen: bool = True
+
+
+def station_levels(points: np.ndarray, station: np.ndarray, origins: np.ndarray, params: BuildingParams
+                   ) -> list[StationLevels]:
+    """Floor and ceiling under and over each station, from the points it saw near itself."""
+    order = np.argsort(station, kind="stable")
+    bounds = np.searchsorted(station[order], np.arange(len(origins) + 1))
+    levels = []
+    for k, origin in enumerate(origins):
+        own = points[order[bounds[k]:bounds[k + 1]]]
+        if len(own) == 0:
+            levels.append(StationLevels(np.asarray(origin, float), None, None))
+            continue
+        if not np.isfinite(origin).all():
+            levels.append(_unknown_origin(own))
+            continue
+        near = own[np.sum((own[:, :2] - origin[:2]) ** 2, axis=1) < params.station_radius_m**2, 2]
+        nearest, farthest = params.floor_depth_m
+        floor = _peak(near, origin[2] - farthest, origin[2] - nearest, highest=True)
+        ceiling = _peak(near, origin[2] + 0.3, origin[2] + 6.0, highest=False)
+        levels.append(StationLevels(np.asarray(origin, float), floor, ceiling))
+    return levels
+
+
+def _unknown_origin(own: np.ndarray) -> StationLevels:
+    """Without a scanner position: the lowest and highest strong surfaces of everything the station saw."""
+    z = own[:, 2]
+    floor = _peak(z, float(z.min()), float(z.max()), highest=False, lowest=True)
+    ceiling = _peak(z, (floor or float(z.min())) + 1.5, float(z.max()), highest=False)
+    centre = np.median(own[:, :2], axis=0)
+    height = (floor + _TYPICAL_STATION_HEIGHT_M) if floor is not None else float(np.median(z))
+    return StationLevels(np.array([centre[0], centre[1], height]), floor, ceiling)
+
+
+def _peak(z: np.ndarray, low: float, high: float, *, highest: bool, lowest: bool = False) -> float | None:
+    """Height of a strong horizontal surface among heights `z` in [low, high], refined to the median near it.
+
+    The strongest peak; with `highest` (`lowest`), the highest (lowest) peak holding at least half as many
+    points: a floor under a table top is the nearer surface below the scanner when it is as large.
+    """
+    z = z[(z >= low) & (z <= high)]
+    if len(z) < 50:
+        return None
+    bins = np.arange(low, high + _BIN_M, _BIN_M)
+    counts, edges = np.histogram(z, bins)
+    smooth = np.convolve(counts, np.ones(3), mode="same")
+    spread = max(float(np.median(smooth)), 1.0)
+    strong = np.flatnonzero((smooth >= 0.5 * smooth.max()) & (smooth >= 8 * spread))
+    if len(strong) == 0:
+        return None
+    k = strong[-1] if highest else strong[0] if lowest else int(np.argmax(smooth))
+    centre = (edges[k] + edges[k + 1]) / 2
+    return float(np.median(z[np.abs(z - centre) < 0.02]))
+
+
+def find_storeys(levels: list[StationLevels], params: BuildingParams) -> tuple[list[Storey], list[str]]:
+    """Storeys bottom-up with their stations, and a warning per storey whose floor no station saw."""
+    warnings = []
+    floors = np.array([np.nan if lv.floor_z is None else lv.floor_z for lv in levels], float)
+    ceilings = np.array([np.nan if lv.ceiling_z is None else lv.ceiling_z for lv in levels], float)
+    heights = np.array([lv.position[2] for lv in levels], float)
+    both = np.isfinite(floors) & np.isfinite(ceilings)
+    room_height = float(np.median(ceilings[both] - floors[both])) if both.any() else None
+    above = float(np.median(heights[np.isfinite(floors)] - floors[np.isfinite(floors)])) if np.isfinite(
+        floors).any() else _TYPICAL_STATION_HEIGHT_M
+    estimated = np.where(np.isfinite(ceilings) & (room_height is not None), ceilings - (room_height or 0.0),
+                         heights - above)
+    guess = np.where(np.isfinite(floors), floors, estimated)
+    known = np.flatnonzero(np.isfinite(guess))
+    if len(known) == 0:
+        return [], ["no station has a floor, a ceiling or a position: no storey found"]
+    ordered = known[np.argsort(guess[known], kind="stable")]
+    clusters = np.split(ordered, np.flatnonzero(np.diff(guess[ordered]) > params.storey_gap_m) + 1)
+    storeys = []
+    for k, members in enumerate(clusters):
+        seen = members[np.isfinite(floors[members])]
+        floor_z = float(np.median(floors[seen] if len(seen) else guess[members]))
+        tops = ceilings[members][np.isfinite(ceilings[members])]
+        ceiling_z = float(np.median(tops)) if len(tops) else None
+        storey = Storey(f"S{k + 1}", floor_z, ceiling_z, f"storey {k + 1}", sorted(int(m) for m in members),
+                        floor_seen=len(seen) > 0)
+        if not storey.floor_seen:
+            warnings.append(f"{storey.id}: no floor seen from its {len(members)} station(s); its floor is taken "
+                            f"at {floor_z:.2f} m from their {'ceilings' if len(tops) else 'heights'}")
+        if ceiling_z is None:
+            warnings.append(f"{storey.id}: no ceiling seen; its walls' heights come from their points")
+        storeys.append(storey)
+    return storeys, warnings
