@@ -34,6 +34,8 @@ from pipeline.walls import (
 
 Fetch = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(low (3,), high (3,)) box corners, local metres → its full-density points (n, 3) and their stations (n,)."""
+_RANSAC_POINTS = 30_000
+"""A room's ring points are thinned to this many for RANSAC; every plane is then refitted on all of them."""
 _MARGIN_M = 0.05
 """Points this close to the room's floor or ceiling are left out of face fits (corners)."""
 
@@ -54,7 +56,8 @@ def room_faces(points: np.ndarray, station: np.ndarray, room: Room, params: Buil
     wall_params = params.walls
     if len(near) < 200:
         return []
-    lines, _ = _ransac_lines(near, wall_params, len(near))
+    take = np.linspace(0, len(near) - 1, min(len(near), _RANSAC_POINTS)).astype(np.int64)
+    lines, _ = _ransac_lines(near[take], wall_params, len(take))
     xy = (np.ascontiguousarray(near[:, 0]), np.ascontiguousarray(near[:, 1]))
     everywhere = np.ones(len(near), bool)
     lines = _merge([_refit(xy, everywhere, line, wall_params.ransac_distance_m)

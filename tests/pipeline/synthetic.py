@@ -84,6 +84,13 @@ class PlantedBuilding:
     """(2, 3) min and max corner of the cabinet in front of a wall."""
     stair: np.ndarray
     """(2, 3) min and max corner of the stair block."""
+    yaw_deg: float
+    shift: np.ndarray
+    """The building's frame to the points': rotation about Z by `yaw_deg`, then `shift`."""
+
+    def to_plan(self, points: np.ndarray) -> np.ndarray:
+        """Points (n, 3) back in the building's frame, where `cabinet` and `stair` are given."""
+        return (np.asarray(points) - self.shift) @ rotation_z(self.yaw_deg)
 
 
 _THICK = 0.12
@@ -144,7 +151,7 @@ def two_storey_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), spacing:
     stair_corner, steps, tread, rise, stair_width = _STAIR
     stair = np.array([stair_corner, stair_corner + (steps * tread, stair_width, steps * rise)])
     return PlantedBuilding(xyz.astype(np.float32), np.concatenate(seen), np.asarray(origins) @ rotation.T + offset,
-                           storeys, rooms, faces, _CABINET, stair)
+                           storeys, rooms, faces, _CABINET, stair, yaw_deg, offset)
 
 
 def _room_surfaces(rng: np.random.Generator, room: PlantedRoom, floor_z: float, ceiling_z: float, spacing: float,

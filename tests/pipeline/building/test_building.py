@@ -1,0 +1,112 @@
+"""A planted two-storey building: storeys, rooms and every wall face recovered, nothing from furniture or stairs."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from pipeline.building import Building, segment_building
+from tests.pipeline.synthetic import PlantedBuilding, two_storey_building
+
+
+def _segmented(yaw_deg: float, **kwargs) -> tuple[PlantedBuilding, Building]:
+    planted = two_storey_building(yaw_deg=yaw_deg, shift=(2.0, -3.0, 0.4), **kwargs)
+    started = time.perf_counter()
+    building = segment_building(planted.xyz, planted.station, planted.origins)
+    print(f"yaw {yaw_deg}°: {len(planted.xyz):,} points segmented in {time.perf_counter() - started:.1f} s")
+    return planted, building
+
+
+@pytest.fixture(scope="module", params=[0.0, 23.0], ids=["axis-aligned", "yaw 23°"])
+def segmented(request) -> tuple[PlantedBuilding, Building]:
+    return _segmented(request.param)
+
+
+def _room_of(building: Building, station: int) -> str | None:
+    return next((room.id for room in building.rooms if station in room.stations), None)
+
+
+def _closest(building: Building, face: dict):
+    return max(building.walls, key=lambda found: found.normal @ face["normal"]
+               - abs((found.origin - face["origin"]) @ face["normal"])
+               - abs((found.origin - face["origin"]) @ face["u"]) / 10 - abs(found.origin[2] - face["origin"][2]))
+
+
+def test_storeys_within_2_cm(segmented) -> None:
+    planted, building = segmented
+    assert [s.id for s in building.storeys] == [s["id"] for s in planted.storeys]
+    for found, true in zip(building.storeys, planted.storeys, strict=True):
+        assert found.floor_z == pytest.approx(true["floor_z"], abs=0.02)
+        assert found.ceiling_z == pytest.approx(true["ceiling_z"], abs=0.02)
+    assert not building.warnings
+
+
+def test_rooms_as_planted_with_each_station_in_its_own(segmented) -> None:
+    planted, building = segmented
+    assert len(building.rooms) == len(planted.rooms)
+    for room in planted.rooms:
+        found = {_room_of(building, k) for k in room["stations"]}
+        assert len(found) == 1 and None not in found, room["id"]
+        (found_id,) = found
+        assert found_id.startswith(room["storey"] + "-")
+        assert next(r for r in building.rooms if r.id == found_id).stations == room["stations"]
+
+
+def test_every_face_within_half_a_degree_5_mm_and_3_cm_in_its_storey_and_room(segmented) -> None:
+    planted, building = segmented
+    matched = set()
+    for face in planted.faces:
+        found = _closest(building, face)
+        angle = np.degrees(np.arccos(np.clip(found.normal @ face["normal"], -1, 1)))
+        assert angle < 0.5, face["id"]
+        assert abs((found.origin - face["origin"]) @ face["normal"]) < 0.005, face["id"]
+        assert abs((found.origin - face["origin"]) @ face["u"]) < 0.03, face["id"]
+        assert found.width == pytest.approx(face["width"], abs=0.03), face["id"]
+        assert found.height == pytest.approx(face["height"], abs=0.03), face["id"]
+        assert found.origin[2] == pytest.approx(face["origin"][2], abs=0.02), face["id"]
+        planted_room = next(r for r in planted.rooms if r["id"] == face["room"])
+        assert found.room == _room_of(building, planted_room["stations"][0]), face["id"]
+        assert found.storey == face["storey"], face["id"]
+        matched.add(found.id)
+    assert len(matched) == len(planted.faces), "one found face per planted face"
+    assert len(building.walls) == len(planted.faces), "no spurious face"
+    assert len({w.id for w in building.walls}) == len(building.walls)
+
+
+def test_no_face_on_the_cabinet_or_the_stair(segmented) -> None:
+    planted, building = segmented
+    for face in building.walls:
+        middle = planted.to_plan(face.origin + face.u * face.width / 2)
+        for low, high in (planted.cabinet, planted.stair):
+            inside = (middle[:2] > low[:2] - 0.05) & (middle[:2] < high[:2] + 0.05)
+            assert not inside.all(), f"{face.id} stands on furniture or a stair"
+
+
+def test_partitions_are_two_faces_of_one_wall_with_its_thickness(segmented) -> None:
+    planted, building = segmented
+    by_id = {w.id: w for w in building.walls}
+    for face in planted.faces:
+        found = _closest(building, face)
+        if face["thickness"] is None:
+            assert found.thickness is None and found.partner is None, face["id"]
+            continue
+        assert found.thickness == pytest.approx(face["thickness"], abs=0.005), face["id"]
+        partner = by_id[found.partner]
+        assert partner.room != found.room and partner.normal @ found.normal < -0.999
+        assert partner.thickness == pytest.approx(face["thickness"], abs=0.005)
+
+
+def test_a_storey_without_floor_is_a_warning_and_its_rooms_are_still_found() -> None:
+    planted, building = _segmented(0.0, without_floor=("S2",))
+    assert [s.id for s in building.storeys] == ["S1", "S2"]
+    assert any(w.startswith("S2: no floor seen") for w in building.warnings), building.warnings
+    assert not any(w.startswith("S1") for w in building.warnings)
+    assert building.storeys[0].floor_seen and not building.storeys[1].floor_seen
+    assert len(building.rooms) == len(planted.rooms)
+
+
+def test_too_few_points_is_a_warning() -> None:
+    building = segment_building(np.zeros((10, 3), np.float32), np.zeros(10, np.uint16), np.zeros((1, 3)))
+    assert building.walls == [] and "too few points" in building.warnings[0]
