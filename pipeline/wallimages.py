@@ -96,12 +96,20 @@ def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.
     warnings = list(segmentation.warnings)
     if scans and not any(s.has_colour for s in scans):
         warnings.append("no scan has colour: orthoimages are depth-only (grey), colour recognition finds nothing")
-    clutter = xyz[_off_structure(xyz, segmentation)]
+    loose = _off_structure(xyz, segmentation)
+    clutter = xyz[loose]
+    rooms = {room.id: room for room in segmentation.rooms}
     images, spread = [], {}
     for k, wall in enumerate(segmentation.walls):
         if progress is not None:
             progress.update(f"orthoimage {wall.id}", k / max(len(segmentation.walls), 1))
-        image = _image_wall(xyz, rgb, station, origins, gains, clutter, wall, world_offset, params)
+        room = rooms.get(wall.room or "")
+        if room is not None and room.stations:  # a face is imaged from what its room's stations saw
+            seen = np.isin(station, room.stations)
+            image = _image_wall(xyz[seen], rgb[seen], station[seen], origins, gains, xyz[loose & seen], wall,
+                                world_offset, params, _only(origins, room.stations))
+        else:
+            image = _image_wall(xyz, rgb, station, origins, gains, clutter, wall, world_offset, params, origins)
         if image.valid.mean() < _MIN_VALID_SHARE:
             warnings.append(f"{wall.id}: almost no points on the wall ({int(image.count.sum()):,}); skipped")
             continue
@@ -116,25 +124,39 @@ def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.
 
 
 def _off_structure(xyz: np.ndarray, segmentation: Segmentation, band_m: float = 0.02) -> np.ndarray:
-    """Points on no wall, floor or ceiling: furniture and people, the things that cast shadows on walls."""
+    """Points on no wall, floor or ceiling: furniture and people, the things that cast shadows on walls.
+
+    In a building every room's floor and ceiling count (a wall's plane is infinite, so one storey's walls
+    also shed the other storeys' points on the same planes; they are structure all the same).
+    """
     loose = np.ones(len(xyz), bool)
     for wall in segmentation.walls:
         loose &= np.abs(wall.frame.depth_of(xyz)) >= band_m
-    for height in (segmentation.floor_z, segmentation.ceiling_z):
-        if height is not None:
-            loose &= np.abs(xyz[:, 2] - np.float32(height)) >= band_m
+    heights = {segmentation.floor_z, segmentation.ceiling_z}
+    heights |= {round(h, 3) for room in segmentation.rooms for h in (room.floor_z, room.ceiling_z) if h is not None}
+    for height in sorted(h for h in heights if h is not None):
+        loose &= np.abs(xyz[:, 2] - np.float32(height)) >= band_m
     return loose
 
 
+def _only(origins: np.ndarray, stations: list[int]) -> np.ndarray:
+    """`origins` with the rows of other stations unknown (NaN): they do not see the face."""
+    kept = np.full_like(origins, np.nan)
+    kept[stations] = origins[stations]
+    return kept
+
+
 def _image_wall(xyz: np.ndarray, rgb: np.ndarray, station: np.ndarray, origins: np.ndarray, gains: np.ndarray,
-                clutter: np.ndarray, wall: Wall, world_offset: np.ndarray, params: OrthoParams) -> WallImage:
+                clutter: np.ndarray, wall: Wall, world_offset: np.ndarray, params: OrthoParams,
+                shadowing: np.ndarray) -> WallImage:
+    """`shadowing`: the origins (S, 3) that see the wall, NaN for the others (a face sees its room's stations)."""
     raster = rasterise(xyz, rgb, wall, params, station=station, gains=gains,
                        weigh=highlight_weighting(wall, origins))
     head_on = None
     if np.isfinite(origins).all() and raster.station is not None:
         head_on = head_on_map(wall, raster.station, origins, params.pixel_size_m)
     rgb_normalised, highlights = normalise(raster.balanced, raster.valid, raster.depth_mm, params, head_on)
-    cover = shadows(clutter, wall, origins, params)
+    cover = shadows(clutter, wall, shadowing, params)
     openings = find_openings(raster.depth_mm, raster.valid, cover, wall.height, params)
     visible = raster.valid & ~opening_mask(openings, raster.valid.shape, params.pixel_size_m)
     record = wall.record(world_offset)

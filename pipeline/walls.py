@@ -13,6 +13,7 @@ wall as a person in the room sees it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,6 +21,9 @@ from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.models import WallParams, WallRecord
 from pipeline.progress import Progress
+
+if TYPE_CHECKING:
+    from pipeline.building import Room, Storey
 
 Z = np.array([0.0, 0.0, 1.0])
 _HEIGHT_MARGIN_M = 0.05
@@ -84,9 +88,14 @@ def _triple(vector: np.ndarray) -> tuple[float, float, float]:
 @dataclass
 class Segmentation:
     floor_z: float | None
+    """Local metres; in a building of several rooms, the lowest storey's floor (each wall has its own)."""
     ceiling_z: float | None
+    """Local metres; in a building, the highest storey's ceiling."""
     walls: list[Wall]
     warnings: list[str] = field(default_factory=list)
+    storeys: list[Storey] = field(default_factory=list)
+    """Empty for a single room (then `floor_z`, `ceiling_z` bound every wall)."""
+    rooms: list[Room] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -126,6 +135,10 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
     xyz, station = merged_cloud(scans)
     if len(xyz) < 1000:
         return Segmentation(None, None, [], [f"too few points to find walls ({len(xyz):,})"])
+    origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
+    building = _building(xyz, station, origins, params, progress)
+    if building is not None:
+        return building
     rng = np.random.default_rng(params.seed)
     sample = np.sort(rng.choice(len(xyz), size=min(len(xyz), params.sample_points), replace=False))
     sub = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz[sample].astype(np.float64)))
@@ -153,7 +166,6 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
     lines = [_refit(xy, in_height, line, params.ransac_distance_m) for line in _merge(lines, params)]
     lines = _merge(lines, params)
     _report(progress, "wall extents", 0.7)
-    origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
     walls = []
     unclaimed = in_height.copy()  # each point supports one wall: the best supported plane near it
     for line in sorted(lines, key=lambda candidate: -candidate.support):
@@ -163,6 +175,33 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
         warnings.append("no wall found: no vertical plane is wide enough and reaches the ceiling")
     _report(progress, "walls found", 1.0)
     return Segmentation(floor_z, ceiling_z, walls, warnings)
+
+
+def _building(xyz: np.ndarray, station: np.ndarray, origins: np.ndarray, params: WallParams,
+              progress: Progress | None) -> Segmentation | None:
+    """The faces of each room (`pipeline.building`) when the scans hold more than one storey or room, else None.
+
+    Storeys and rooms are found on a sample; each face is refitted on all the points of its box.
+    """
+    from pipeline.building import building_params, find_layout, segment_building
+
+    settings = building_params(params)
+    take = np.random.default_rng(params.seed).choice(len(xyz), min(len(xyz), settings.plan_points), replace=False)
+    take.sort()
+    sample, seen_by = xyz[take], station[take]
+    layout = find_layout(sample, seen_by, origins, settings)
+    if layout.single_room:
+        return None
+
+    def fetch(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        inside = np.all((xyz >= low.astype(np.float32)) & (xyz <= high.astype(np.float32)), axis=1)
+        return xyz[inside], station[inside]
+
+    found = segment_building(sample, seen_by, origins, settings, progress, fetch=fetch, layout=layout)
+    floors = [s.floor_z for s in found.storeys]
+    ceilings = [s.ceiling_z for s in found.storeys if s.ceiling_z is not None]
+    return Segmentation(min(floors), max(ceilings) if ceilings else None, found.walls, found.warnings,
+                        found.storeys, found.rooms)
 
 
 def _report(progress: Progress | None, stage: str, fraction: float) -> None:

@@ -18,8 +18,8 @@ from pipeline.models import BuildingParams, WallParams
 from pipeline.progress import Progress
 from pipeline.walls import Wall
 
-__all__ = ["Building", "Fetch", "PlanGrid", "Room", "StationLevels", "Storey", "building_params", "find_layout",
-           "segment_building"]
+__all__ = ["Building", "Fetch", "Layout", "PlanGrid", "Room", "StationLevels", "Storey", "building_params",
+           "find_layout", "segment_building"]
 
 
 @dataclass
@@ -38,17 +38,38 @@ def building_params(params: WallParams | BuildingParams | None) -> BuildingParam
     return BuildingParams(walls=params or WallParams())
 
 
-def find_layout(points: np.ndarray, station: np.ndarray, origins: np.ndarray, params: BuildingParams
-                ) -> tuple[list[Storey], list[Room], list[StationLevels], list[str]]:
-    """Storeys and rooms without faces: cheap (histograms and plan rasters), to decide if a cloud is one room."""
-    levels = station_levels(points, station, origins, params)
-    storeys, warnings = find_storeys(levels, params)
+@dataclass
+class Layout:
+    """Storeys and rooms without faces."""
+
+    storeys: list[Storey]
+    rooms: list[Room]
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def single_room(self) -> bool:
+        """One storey holding at most one room: the plain segmentation of `pipeline.walls` applies."""
+        return len(self.storeys) <= 1 and len(self.rooms) <= 1
+
+
+def find_layout(points: np.ndarray, station: np.ndarray, origins: np.ndarray,
+                params: WallParams | BuildingParams | None = None) -> Layout:
+    """Storeys and rooms (histograms and plan rasters, no plane fits): cheap enough to decide how to segment.
+
+    Args: as `segment_building`.
+    """
+    settings = building_params(params)
+    origins = np.asarray(origins, float).reshape(-1, 3)
+    if len(points) < 1000 or len(origins) == 0:
+        return Layout([], [], [f"too few points or stations to find a building ({len(points):,} points)"])
+    levels = station_levels(points, station, origins, settings)
+    storeys, warnings = find_storeys(levels, settings)
     rooms = []
     for storey in storeys:
-        found, problems = find_rooms(points, storey, levels, params)
+        found, problems = find_rooms(points, storey, levels, settings)
         rooms.extend(found)
         warnings.extend(problems)
-    return storeys, rooms, levels, warnings
+    return Layout(storeys, rooms, warnings)
 
 
 def segment_building(
@@ -59,39 +80,40 @@ def segment_building(
     progress: Progress | None = None,
     *,
     fetch: Fetch | None = None,
+    layout: Layout | None = None,
 ) -> Building:
     """Storeys, rooms and wall faces of a building.
 
     Args:
-        points: (N, 3) float32, local metres: a sample of the whole project.
+        points: (N, 3) float32, local metres: a sample of the whole project (a few million points at most).
         station: (N,) uint16, the station that saw each point (an index into `origins`).
         origins: (k, 3) scanner positions, local metres; a row of NaN where unknown.
         params: building thresholds, or wall thresholds with the building defaults.
         progress: told each stage with the fraction done.
-        fetch: (low (3,), high (3,)) → full-density points (n, 3) and stations (n,) of that box; without it
-            faces are fitted on `points`.
+        fetch: (low (3,), high (3,)) → full-density points (n, 3) and stations (n,) of that box, to refit
+            each face on all its points; without it faces are fitted on `points`.
+        layout: storeys and rooms already found by `find_layout` on the same points.
 
     Returns:
-        Storeys bottom-up (S1…), rooms (S1-R1…), faces (W1…) and warnings.
+        Storeys bottom-up (S1…), rooms (S1-R1…), faces (W1… by storey, room, then direction) and warnings.
     """
     settings = building_params(params)
-    origins = np.asarray(origins, float).reshape(-1, 3)
-    if len(points) < 1000 or len(origins) == 0:
-        return Building([], [], [], [f"too few points or stations to find a building ({len(points):,} points)"])
     _report(progress, "storeys and rooms", 0.1)
-    storeys, rooms, _, warnings = find_layout(points, station, origins, settings)
+    layout = layout or find_layout(points, station, origins, settings)
+    warnings = list(layout.warnings)
     faces: list[Wall] = []
-    for k, room in enumerate(rooms):
-        _report(progress, f"faces of {room.id}", 0.3 + 0.6 * k / len(rooms))
-        faces.extend(_ordered(room_faces(points, station, room, settings, fetch)))
-        if not any(face.room == room.id for face in faces):
+    for k, room in enumerate(layout.rooms):
+        _report(progress, f"faces of {room.id}", 0.3 + 0.6 * k / len(layout.rooms))
+        found = _ordered(room_faces(points, station, room, settings, fetch))
+        if not found:
             warnings.append(f"{room.id}: no wall face found")
+        faces.extend(found)
     for k, face in enumerate(faces):
         face.id = f"W{k + 1}"
-    for storey in storeys:
+    for storey in layout.storeys:
         pair_faces([face for face in faces if face.storey == storey.id], settings)
     _report(progress, "building found", 1.0)
-    return Building(storeys, rooms, faces, warnings)
+    return Building(layout.storeys, layout.rooms, faces, warnings)
 
 
 def _ordered(faces: list[Wall]) -> list[Wall]:
