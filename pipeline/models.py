@@ -156,6 +156,8 @@ class BuildingParams(BaseModel):
     """Walls are told from furniture in this band below the ceiling: walls and door heads reach it."""
     door_head_m: float = Field(default=2.1, gt=0, le=10)
     """The band starts no lower than this above the floor, so door heads close the rooms' outlines."""
+    door_max_m: float = Field(default=1.2, gt=0, le=10)
+    """Where free space narrower than this joins two stations' spaces (a door without head), they are two rooms."""
     ring_m: float = Field(default=0.15, gt=0, le=2)
     """A room's wall faces are the points this far outside its free floor."""
     min_room_area_m2: float = Field(default=2.0, ge=0, le=1e6)

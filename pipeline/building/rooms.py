@@ -89,18 +89,62 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
     floor_row, floor_col, _ = grid.cells(on_floor)
     floor_cells[floor_row, floor_col] = True
     floor_area = ndimage.sum_labels(floor_cells, labels, np.arange(count + 1)) * cell**2
-    chosen = [label for label in range(1, count + 1) if label in members
-              or (label not in border and floor_area[label] >= params.min_room_area_m2)]
-    chosen.sort(key=lambda label: min(members.get(label, [len(levels)])))
+    spaces: list[tuple[np.ndarray, list[int]]] = []
+    for label in range(1, count + 1):
+        if label in members:
+            spaces.extend(_split_at_doors(labels == label, members[label], grid, levels, params))
+        elif label not in border and floor_area[label] >= params.min_room_area_m2:
+            spaces.append((labels == label, []))
+    spaces.sort(key=lambda space: min(space[1], default=len(levels)))
     rooms = []
-    for k, label in enumerate(chosen):
-        mask = ndimage.binary_fill_holes(labels == label)
-        room = Room(f"{storey.id}-R{k + 1}", storey.id, grid, mask, sorted(members.get(label, [])))
+    for k, (space, stations) in enumerate(spaces):
+        room = Room(f"{storey.id}-R{k + 1}", storey.id, grid, ndimage.binary_fill_holes(space), sorted(stations))
         room.floor_z, room.ceiling_z = _room_heights(slab, room, storey)
         rooms.append(room)
     warnings = [f"{storey.id}: station {k + 1} stands in no closed room (on a wall?)" for k in storey.stations
                 if not any(k in room.stations for room in rooms)]
     return rooms, warnings
+
+
+def _split_at_doors(space: np.ndarray, stations: list[int], grid: PlanGrid, levels: list[StationLevels],
+                    params: BuildingParams) -> list[tuple[np.ndarray, list[int]]]:
+    """A free space holding several stations, split where its parts meet through doors with no head.
+
+    The space keeps only its cells further than half a door's width from the walls (a door's neck vanishes);
+    the pieces left that hold stations are rooms, and every cell of the space joins the piece nearest it
+    within the space. When a station stands where no piece is left (a corridor narrower than a door), the
+    space stays whole: a narrow corridor is not a door.
+    """
+    if len(stations) < 2:
+        return [(space, stations)]
+    rows, cols = np.nonzero(space)
+    r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+    crop = np.pad(space[r0:r1, c0:c1], 1)
+    clearance = ndimage.distance_transform_edt(crop) * grid.cell_m
+    pieces, _ = ndimage.label(clearance > params.door_max_m / 2)
+    row, col, _ = grid.cells(np.array([levels[k].position[:2] for k in stations]))
+    under = pieces[np.clip(row - r0 + 1, 0, crop.shape[0] - 1), np.clip(col - c0 + 1, 0, crop.shape[1] - 1)]
+    if (under == 0).any() or len(set(under.tolist())) < 2:
+        return [(space, stations)]
+    nearest = _grow(np.where(np.isin(pieces, under), pieces, 0), crop)
+    found = []
+    for piece in sorted(set(under.tolist())):
+        mask = np.zeros_like(space)
+        mask[r0:r1, c0:c1] = (nearest == piece)[1:-1, 1:-1]
+        found.append((mask & space, [k for k, at in zip(stations, under, strict=True) if at == piece]))
+    return found
+
+
+def _grow(labels: np.ndarray, within: np.ndarray) -> np.ndarray:
+    """Each cell of `within` takes the label (> 0) nearest it through `within`: fronts grow one cell a step."""
+    labels = labels.copy()
+    cross = ndimage.generate_binary_structure(2, 1)
+    while True:
+        grown = ndimage.grey_dilation(labels, footprint=cross)
+        new = within & (labels == 0) & (grown > 0)
+        if not new.any():
+            return labels
+        labels[new] = grown[new]
 
 
 def _label_at(labels: np.ndarray, grid: PlanGrid, position: np.ndarray, reach_cells: int = 10) -> int:

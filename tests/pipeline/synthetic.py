@@ -102,8 +102,8 @@ _ROOMS = (
     PlantedRoom("S2-R1", "S2", (0.0, 0.0, 6.0, 6.0), ((3.0, 3.0),)),
     PlantedRoom("S2-R2", "S2", (6.12, 0.0, 10.0, 6.0), ((8.0, 3.0),)),
 )
-_DOORS = (  # (x0, y0, x1, y1) of the door hole through a partition, 2.0 m high from the storey floor
-    ("S1", (4.5, 1.0, 4.62, 1.9)), ("S1", (6.0, 3.0, 6.9, 3.12)), ("S2", (6.0, 2.0, 6.12, 2.9)),
+_DOORS = (  # (x0, y0, x1, y1) of the hole through a partition, 2.0 m high or (no head) up to the ceiling
+    ("S1", (4.5, 1.0, 4.62, 1.9), True), ("S1", (6.0, 3.0, 6.9, 3.12), True), ("S2", (6.0, 2.0, 6.12, 2.9), False),
 )
 _CABINET = np.array([[7.5, 0.1, 0.0], [8.5, 0.6, 1.2]])
 _STAIR = (np.array([5.2, 4.6, 0.0]), 6, 0.28, 0.17, 1.0)
@@ -113,7 +113,7 @@ _STAIR = (np.array([5.2, 4.6, 0.0]), 6, 0.28, 0.17, 1.0)
 def two_storey_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), spacing: float = 0.03,
                         noise: float = 0.002, seed: int = 0, without_floor: tuple[str, ...] = ()
                         ) -> PlantedBuilding:
-    """Two storeys of rooms with 0.12 m partitions seen from both sides, doors, a cabinet and a stair.
+    """Two storeys of rooms with 0.12 m partitions seen from both sides, doors (one without head), a cabinet, a stair.
 
     Each room's surfaces are seen by its own stations only (no view through doors); the wall behind the
     cabinet and the floor under it and under the stair are not seen. `without_floor` drops whole storeys'
@@ -134,7 +134,7 @@ def two_storey_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), spacing:
         for points in room_parts:
             parts.append(points)
             seen.append(rng.choice(indices, len(points)).astype(np.uint16))
-    for storey, (x0, y0, x1, y1) in _DOORS:  # threshold under the door, seen from the first room
+    for storey, (x0, y0, x1, y1), _ in _DOORS:  # threshold under the door, seen from the first room
         floor_z = _STOREYS[storey][0]
         if storey not in without_floor:
             parts.append(plane_points(rng, (x0, y0, floor_z), (1, 0, 0), (0, 1, 0), (x1 - x0, y1 - y0),
@@ -176,15 +176,15 @@ def _room_surfaces(rng: np.random.Generator, room: PlantedRoom, floor_z: float, 
         u = np.cross(Z_UP, normal)  # = -direction: seen from the room, right is toward a
         start = np.append(b, floor_z)
         wall = plane_points(rng, start, u, Z_UP, (length, height), spacing, noise)
-        wall = wall[~_in_door(wall, room.storey, floor_z)]
+        wall = wall[~_in_door(wall, room.storey, floor_z, ceiling_z)]
         if room.id == "S1-R2":
             wall = wall[~_behind_cabinet(wall)]
         parts.append(wall)
         faces.append({"id": f"{room.id}-{k}", "storey": room.storey, "room": room.id, "origin": start, "u": u,
                       "normal": normal, "width": length, "height": height, "thickness": None})
-    for storey, (dx0, dy0, dx1, dy1) in _DOORS:  # jambs and head of doors on this room's side
-        if storey == room.storey and _touches(room.box, (dx0, dy0, dx1, dy1)):
-            parts.extend(_door_reveal(rng, (dx0, dy0, dx1, dy1), floor_z, spacing, noise))
+    for storey, door, head in _DOORS:  # jambs and head of doors on this room's side
+        if storey == room.storey and _touches(room.box, door):
+            parts.extend(_door_reveal(rng, door, floor_z, floor_z + 2.0 if head else ceiling_z, spacing, noise))
     if room.id == "S1-R2":
         parts.extend(_cabinet(rng, spacing, noise))
     if room.id == "S1-R3":
@@ -196,12 +196,12 @@ def _inside_xy(points: np.ndarray, low, high) -> np.ndarray:
     return ((points[:, 0] > low[0]) & (points[:, 0] < high[0]) & (points[:, 1] > low[1]) & (points[:, 1] < high[1]))
 
 
-def _in_door(points: np.ndarray, storey: str, floor_z: float) -> np.ndarray:
+def _in_door(points: np.ndarray, storey: str, floor_z: float, ceiling_z: float) -> np.ndarray:
     hole = np.zeros(len(points), bool)
-    for door_storey, (x0, y0, x1, y1) in _DOORS:
+    for door_storey, (x0, y0, x1, y1), head in _DOORS:
         if door_storey == storey:
             hole |= (_inside_xy(points, (x0 - 0.01, y0 - 0.01), (x1 + 0.01, y1 + 0.01))
-                     & (points[:, 2] < floor_z + 2.0))
+                     & (points[:, 2] < (floor_z + 2.0 if head else ceiling_z + 1.0)))
     return hole
 
 
@@ -215,11 +215,11 @@ def _touches(box: tuple[float, float, float, float], door: tuple[float, float, f
     return door[0] <= x1 + 0.2 and door[2] >= x0 - 0.2 and door[1] <= y1 + 0.2 and door[3] >= y0 - 0.2
 
 
-def _door_reveal(rng: np.random.Generator, door: tuple[float, float, float, float], floor_z: float,
+def _door_reveal(rng: np.random.Generator, door: tuple[float, float, float, float], floor_z: float, top: float,
                  spacing: float, noise: float) -> list[np.ndarray]:
-    """The inside of a door hole through a partition: its two jambs and its head."""
+    """The inside of a door hole through a partition: its two jambs and its head (none up to the ceiling)."""
     x0, y0, x1, y1 = door
-    low, high = np.array([x0, y0, floor_z]), np.array([x1, y1, floor_z + 2.0])
+    low, high = np.array([x0, y0, floor_z]), np.array([x1, y1, top])
     size = high - low
     long_side = 0 if size[0] > size[1] else 1
     across = 1 - long_side

@@ -1,0 +1,47 @@
+"""The building segmentation behind `segment_walls` and the wall images: faces with their own heights."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.io import Scan
+from pipeline.models import OrthoParams
+from pipeline.ortho import image_shape
+from pipeline.wallimages import image_walls
+from pipeline.walls import segment_walls
+from tests.pipeline.synthetic import two_storey_building
+
+
+@pytest.fixture(scope="module")
+def scans() -> list[Scan]:
+    planted = two_storey_building(shift=(1.0, 2.0, 0.4))
+    grey = np.full((len(planted.xyz), 3), 180, np.uint8)
+    return [Scan(f"station_{k + 1}.ply", None, planted.xyz[planted.station == k],  # type: ignore[arg-type]
+                 grey[planted.station == k], True, origin) for k, origin in enumerate(planted.origins)]
+
+
+def test_segment_walls_gives_the_faces_of_each_room_with_storey_and_heights(scans) -> None:
+    segmentation = segment_walls(scans)
+    assert [s.id for s in segmentation.storeys] == ["S1", "S2"]
+    assert len(segmentation.rooms) == 5 and len(segmentation.walls) == 20
+    assert segmentation.floor_z == pytest.approx(0.4, abs=0.01)
+    assert segmentation.ceiling_z == pytest.approx(6.0, abs=0.01)
+    upper = [w for w in segmentation.walls if w.storey == "S2"]
+    assert len(upper) == 8 and all(w.room is not None and w.room.startswith("S2-") for w in upper)
+    for wall in segmentation.walls:
+        floor = 0.4 if wall.storey == "S1" else 3.4
+        assert wall.origin[2] == pytest.approx(floor, abs=0.01), wall.id
+        assert wall.height == pytest.approx(2.7 if wall.storey == "S1" else 2.6, abs=0.01), wall.id
+        assert wall.rms_m < 0.003, wall.id
+
+
+def test_each_face_is_imaged_between_its_own_floor_and_ceiling(scans) -> None:
+    segmentation = segment_walls(scans)
+    params = OrthoParams(pixel_size_m=0.02)
+    wall_set = image_walls(scans, segmentation, np.zeros(3), params)
+    assert len(wall_set.images) == len(segmentation.walls)
+    for image in wall_set.images:
+        assert image.rgb.shape[:2] == image_shape(image.wall, params.pixel_size_m)
+        assert image.record.storey == image.wall.storey and image.record.room == image.wall.room
+        assert image.valid.mean() > 0.6, image.record.id  # no storey's points fall off its faces' images
