@@ -19,8 +19,8 @@ from scipy import ndimage
 from pipeline.building.rooms import Room
 from pipeline.models import BuildingParams
 from pipeline.walls import (
-    Z,
     Wall,
+    Z,
     _coverage,
     _distance,
     _extent,

@@ -122,7 +122,9 @@ def two_storey_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), spacing:
     rng = np.random.default_rng(seed)
     parts: list[np.ndarray] = []
     seen: list[np.ndarray] = []
-    origins, faces, rooms = [], [], []
+    origins: list[tuple[float, float, float]] = []
+    faces: list[dict] = []
+    rooms: list[dict] = []
     for room in _ROOMS:
         floor_z, ceiling_z = _STOREYS[room.storey]
         first = len(origins)
@@ -269,6 +271,7 @@ def _mark_partners(faces: list[dict]) -> None:
                 continue
             gap = float(face["normal"] @ face["origin"] + other["normal"] @ other["origin"])
             start, stop = sorted((face["u"] @ face["origin"], face["u"] @ face["origin"] + face["width"]))
-            o_start, o_stop = sorted((-(other["u"] @ other["origin"]) - other["width"], -(other["u"] @ other["origin"])))
+            other_end = -float(other["u"] @ other["origin"])  # other's u runs the other way
+            o_start, o_stop = other_end - other["width"], other_end
             if abs(gap - _THICK) < 1e-6 and min(stop, o_stop) - max(start, o_start) > 0.5:
                 face["thickness"] = _THICK

@@ -48,8 +48,8 @@ def test_rooms_as_planted_with_each_station_in_its_own(segmented) -> None:
     assert len(building.rooms) == len(planted.rooms)
     for room in planted.rooms:
         found = {_room_of(building, k) for k in room["stations"]}
-        assert len(found) == 1 and None not in found, room["id"]
         (found_id,) = found
+        assert found_id is not None, room["id"]
         assert found_id.startswith(room["storey"] + "-")
         assert next(r for r in building.rooms if r.id == found_id).stations == room["stations"]
 

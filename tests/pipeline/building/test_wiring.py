@@ -9,7 +9,7 @@ from pipeline.io import Scan
 from pipeline.models import OrthoParams
 from pipeline.ortho import image_shape
 from pipeline.wallimages import image_walls
-from pipeline.walls import segment_walls
+from pipeline.walls import Segmentation, segment_walls
 from tests.pipeline.synthetic import two_storey_building
 
 
@@ -21,8 +21,12 @@ def scans() -> list[Scan]:
                  grey[planted.station == k], True, origin) for k, origin in enumerate(planted.origins)]
 
 
-def test_segment_walls_gives_the_faces_of_each_room_with_storey_and_heights(scans) -> None:
-    segmentation = segment_walls(scans)
+@pytest.fixture(scope="module")
+def segmentation(scans: list[Scan]) -> Segmentation:
+    return segment_walls(scans)
+
+
+def test_segment_walls_gives_the_faces_of_each_room_with_storey_and_heights(segmentation) -> None:
     assert [s.id for s in segmentation.storeys] == ["S1", "S2"]
     assert len(segmentation.rooms) == 5 and len(segmentation.walls) == 20
     assert segmentation.floor_z == pytest.approx(0.4, abs=0.01)
@@ -36,8 +40,7 @@ def test_segment_walls_gives_the_faces_of_each_room_with_storey_and_heights(scan
         assert wall.rms_m < 0.003, wall.id
 
 
-def test_each_face_is_imaged_between_its_own_floor_and_ceiling(scans) -> None:
-    segmentation = segment_walls(scans)
+def test_each_face_is_imaged_between_its_own_floor_and_ceiling(scans, segmentation) -> None:
     params = OrthoParams(pixel_size_m=0.02)
     wall_set = image_walls(scans, segmentation, np.zeros(3), params)
     assert len(wall_set.images) == len(segmentation.walls)
