@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 from scipy import ndimage
 
@@ -56,6 +57,16 @@ class Room:
     def area_m2(self) -> float:
         return float(self.mask.sum()) * self.grid.cell_m**2
 
+    def outline(self) -> np.ndarray:
+        """(n, 2) local metres: the room's outer boundary in plan, a closed polygon (cell corners, simplified)."""
+        contours, _ = cv2.findContours(self.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        if not contours:
+            return np.zeros((0, 2))
+        largest = max(contours, key=cv2.contourArea)
+        simple = cv2.approxPolyDP(largest, 1.0, True)[:, 0, :].astype(float)  # (col, row), within a cell
+        return np.column_stack([self.grid.x0 + (simple[:, 0] + 0.5) * self.grid.cell_m,
+                                self.grid.y0 + (simple[:, 1] + 0.5) * self.grid.cell_m])
+
 
 def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], params: BuildingParams
                ) -> tuple[list[Room], list[str]]:
@@ -99,7 +110,7 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
     rooms = []
     for k, (space, stations) in enumerate(spaces):
         room = Room(f"{storey.id}-R{k + 1}", storey.id, grid, ndimage.binary_fill_holes(space), sorted(stations))
-        room.floor_z, room.ceiling_z = _room_heights(slab, room, storey)
+        room.floor_z, room.ceiling_z = _room_heights(points, room, storey, levels)
         rooms.append(room)
     warnings = [f"{storey.id}: station {k + 1} stands in no closed room (on a wall?)" for k in storey.stations
                 if not any(k in room.stations for room in rooms)]
@@ -163,12 +174,22 @@ def _label_at(labels: np.ndarray, grid: PlanGrid, position: np.ndarray, reach_ce
     return int(window[rows[nearest], cols[nearest]])
 
 
-def _room_heights(slab: np.ndarray, room: Room, storey: Storey) -> tuple[float, float | None]:
-    """The room's own floor and ceiling: the strongest surfaces near the storey's, over the room only."""
+def _room_heights(points: np.ndarray, room: Room, storey: Storey, levels: list[StationLevels]
+                  ) -> tuple[float, float | None]:
+    """The room's own floor and ceiling: the strongest surfaces over the room near its stations' own.
+
+    Near the storey's when the room has no station: a double-height room keeps its stations' high ceiling.
+    """
     inner = ndimage.binary_erosion(room.mask, iterations=2)
-    z = slab[room.grid.lookup(inner, slab), 2]
-    floor = _peak(z, storey.floor_z - 0.15, storey.floor_z + 0.15, highest=False) if storey.floor_seen else None
+    z = points[room.grid.lookup(inner, points), 2]
+    floors = [f for k in room.stations if (f := levels[k].floor_z) is not None]
+    ceilings = [c for k in room.stations if (c := levels[k].ceiling_z) is not None]
+    floor_guess = float(np.median(floors)) if floors else storey.floor_z
+    floor = _peak(z, floor_guess - 0.15, floor_guess + 0.15, highest=False) if storey.floor_seen else None
     ceiling = None
-    if storey.ceiling_z is not None:
+    if ceilings:
+        guess = float(np.median(ceilings))
+        ceiling = _peak(z, guess - 0.15, guess + 0.15, highest=False)
+    elif storey.ceiling_z is not None:
         ceiling = _peak(z, storey.ceiling_z - 0.5, storey.ceiling_z + 0.05, highest=False)
-    return (storey.floor_z if floor is None else floor), (storey.ceiling_z if ceiling is None else ceiling)
+    return (floor_guess if floor is None else floor), (storey.ceiling_z if ceiling is None else ceiling)
