@@ -110,3 +110,12 @@ def test_a_storey_without_floor_is_a_warning_and_its_rooms_are_still_found() -> 
 def test_too_few_points_is_a_warning() -> None:
     building = segment_building(np.zeros((10, 3), np.float32), np.zeros(10, np.uint16), np.zeros((1, 3)))
     assert building.walls == [] and "too few points" in building.warnings[0]
+
+
+def test_without_scanner_positions_the_stations_still_find_their_rooms() -> None:
+    """Origins unknown (NaN): each station stands at the centre of what it saw, on the lowest surface it saw."""
+    planted = two_storey_building(yaw_deg=10.0)
+    building = segment_building(planted.xyz, planted.station, np.full_like(planted.origins, np.nan))
+    assert [s.floor_z for s in building.storeys] == pytest.approx([s["floor_z"] for s in planted.storeys], abs=0.02)
+    assert [r.stations for r in building.rooms] == [r["stations"] for r in planted.rooms]
+    assert len(building.walls) == len(planted.faces)
