@@ -6,6 +6,8 @@ ceiling is a sharp peak, walls spread evenly). Its ceiling is the strongest surf
 clusters of the stations' floor heights; a stair landing or a split level that no scanner stood on makes no
 storey. A station that saw no floor takes one from its ceiling (or its height above the floors of the other
 stations), and its storey is reported as having no floor seen.
+Without a floor, the storey's floor is where the walls around its stations end below them (else its ceiling
+less the other storeys' room height, else its scanners' height less theirs).
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ class StationLevels:
     """(3,) the scanner, or its points' centre (x, y) and an estimated height when the origin is unknown."""
     floor_z: float | None
     ceiling_z: float | None
+    lowest_z: float | None = None
+    """Where the station's walls end below it (0.5th percentile of its points 0.5–2.5 m down), for a floor not seen."""
 
 
 @dataclass
@@ -61,7 +65,9 @@ def station_levels(points: np.ndarray, station: np.ndarray, origins: np.ndarray,
         nearest, farthest = params.floor_depth_m
         floor = _peak(near, origin[2] - farthest, origin[2] - nearest, highest=True)
         ceiling = _peak(near, origin[2] + 0.3, origin[2] + 6.0, highest=False)
-        levels.append(StationLevels(np.asarray(origin, float), floor, ceiling))
+        below = own[(own[:, 2] >= origin[2] - farthest) & (own[:, 2] <= origin[2] - nearest), 2]
+        lowest = float(np.percentile(below, 0.5)) if len(below) >= 50 else None
+        levels.append(StationLevels(np.asarray(origin, float), floor, ceiling, lowest))
     return levels
 
 
@@ -106,8 +112,10 @@ def find_storeys(levels: list[StationLevels], params: BuildingParams) -> tuple[l
     room_height = float(np.median(ceilings[both] - floors[both])) if both.any() else None
     above = float(np.median(heights[np.isfinite(floors)] - floors[np.isfinite(floors)])) if np.isfinite(
         floors).any() else _TYPICAL_STATION_HEIGHT_M
-    estimated = np.where(np.isfinite(ceilings) & (room_height is not None), ceilings - (room_height or 0.0),
-                         heights - above)
+    lowest = np.array([np.nan if lv.lowest_z is None else lv.lowest_z for lv in levels], float)
+    estimated = np.where(np.isfinite(lowest), lowest,
+                         np.where(np.isfinite(ceilings) & (room_height is not None), ceilings - (room_height or 0.0),
+                                  heights - above))
     guess = np.where(np.isfinite(floors), floors, estimated)
     known = np.flatnonzero(np.isfinite(guess))
     if len(known) == 0:
@@ -124,7 +132,7 @@ def find_storeys(levels: list[StationLevels], params: BuildingParams) -> tuple[l
                         floor_seen=len(seen) > 0)
         if not storey.floor_seen:
             warnings.append(f"{storey.id}: no floor seen from its {len(members)} station(s); its floor is taken "
-                            f"at {floor_z:.2f} m from their {'ceilings' if len(tops) else 'heights'}")
+                            f"at {floor_z:.2f} m, where their walls end (or from their ceilings or heights)")
         if ceiling_z is None:
             warnings.append(f"{storey.id}: no ceiling seen; its walls' heights come from their points")
         storeys.append(storey)

@@ -104,7 +104,9 @@ def test_a_storey_without_floor_is_a_warning_and_its_rooms_are_still_found() -> 
     assert any(w.startswith("S2: no floor seen") for w in building.warnings), building.warnings
     assert not any(w.startswith("S1") for w in building.warnings)
     assert building.storeys[0].floor_seen and not building.storeys[1].floor_seen
+    assert building.storeys[1].floor_z == pytest.approx(planted.storeys[1]["floor_z"], abs=0.02), "where walls end"
     assert len(building.rooms) == len(planted.rooms)
+    assert len(building.walls) == len(planted.faces)
 
 
 def test_too_few_points_is_a_warning() -> None:
