@@ -115,8 +115,9 @@ def two_storey_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), spacing:
                         ) -> PlantedBuilding:
     """Two storeys of rooms with 0.12 m partitions seen from both sides, doors (one without head), a cabinet, a stair.
 
-    Each room's surfaces are seen by its own stations only (no view through doors); the wall behind the
-    cabinet and the floor under it and under the stair are not seen. `without_floor` drops whole storeys'
+    Each room's surfaces are seen by its own stations, and by the next room's stations where the line of
+    sight passes through the door between them; the wall behind the cabinet and the floor under it and
+    under the stair are not seen. A table and a person stand about. `without_floor` drops whole storeys'
     floors (a scan that missed them).
     """
     rng = np.random.default_rng(seed)
@@ -125,24 +126,32 @@ def two_storey_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), spacing:
     origins: list[tuple[float, float, float]] = []
     faces: list[dict] = []
     rooms: list[dict] = []
+    surfaces: dict[str, np.ndarray] = {}
     for room in _ROOMS:
         floor_z, ceiling_z = _STOREYS[room.storey]
         first = len(origins)
         origins.extend((x, y, floor_z + 1.5) for x, y in room.stations)
         indices = list(range(first, len(origins)))
         rooms.append({"id": room.id, "storey": room.storey, "stations": indices})
-        room_parts = _room_surfaces(rng, room, floor_z, ceiling_z, spacing, noise, faces,
-                                    room.storey in without_floor)
-        for points in room_parts:
-            parts.append(points)
-            seen.append(rng.choice(indices, len(points)).astype(np.uint16))
-    for storey, (x0, y0, x1, y1), _ in _DOORS:  # threshold under the door, seen from the first room
-        floor_z = _STOREYS[storey][0]
-        if storey not in without_floor:
-            parts.append(plane_points(rng, (x0, y0, floor_z), (1, 0, 0), (0, 1, 0), (x1 - x0, y1 - y0),
-                                      spacing, noise))
-            seen.append(np.full(len(parts[-1]), next(r["stations"][0] for r in rooms if r["storey"] == storey),
-                                np.uint16))
+        surfaces[room.id] = np.concatenate(_room_surfaces(rng, room, floor_z, ceiling_z, spacing, noise, faces,
+                                                          room.storey in without_floor))
+        parts.append(surfaces[room.id])
+        seen.append(rng.choice(indices, len(surfaces[room.id])).astype(np.uint16))
+    for storey, door, head in _DOORS:
+        floor_z, ceiling_z = _STOREYS[storey]
+        top = floor_z + 2.0 if head else ceiling_z
+        sides = [(room, stations) for room, stations in zip(_ROOMS, rooms, strict=True)
+                 if room.storey == storey and _touches(room.box, door)]
+        if storey not in without_floor:  # the threshold under the door
+            parts.append(plane_points(rng, (door[0], door[1], floor_z), (1, 0, 0), (0, 1, 0),
+                                      (door[2] - door[0], door[3] - door[1]), spacing, noise))
+            seen.append(np.full(len(parts[-1]), sides[0][1]["stations"][0], np.uint16))
+        for (_, here), (there, _) in ((sides[0], sides[1]), (sides[1], sides[0])):
+            for k in here["stations"]:
+                through = surfaces[there.id][_through_door(np.asarray(origins[k]), surfaces[there.id], door,
+                                                           floor_z, top)]
+                parts.append(through)
+                seen.append(np.full(len(through), k, np.uint16))
     _mark_partners(faces)
     rotation, offset = rotation_z(yaw_deg), np.asarray(shift, float)
     xyz = np.concatenate(parts) @ rotation.T + offset
@@ -191,7 +200,28 @@ def _room_surfaces(rng: np.random.Generator, room: PlantedRoom, floor_z: float, 
         parts.extend(_cabinet(rng, spacing, noise))
     if room.id == "S1-R3":
         parts.extend(_stair(rng, spacing, noise))
+    if room.id == "S1-R1":  # a table: top and four legs
+        parts.append(plane_points(rng, (1.6, 2.6, 0.75), (1, 0, 0), (0, 1, 0), (1.2, 0.8), spacing, noise))
+        for x, y in ((1.65, 2.65), (2.75, 2.65), (1.65, 3.35), (2.75, 3.35)):
+            parts.append(rng.uniform((x - 0.02, y - 0.02, 0.0), (x + 0.02, y + 0.02, 0.75), (60, 3)))
+    if room.id == "S2-R1":  # a person 10 cm in front of the north wall
+        parts.append(rng.normal((2.5, 5.75, floor_z + 0.9), (0.12, 0.06, 0.45), (3000, 3)))
     return parts
+
+
+def _through_door(eye: np.ndarray, points: np.ndarray, door: tuple[float, float, float, float], floor_z: float,
+                  top: float) -> np.ndarray:
+    """Which points the scanner at `eye` sees through the door hole (its mid-plane), other occluders aside."""
+    x0, y0, x1, y1 = door
+    thin = 0 if x1 - x0 < y1 - y0 else 1
+    along = 1 - thin
+    plane = (x0 + x1) / 2 if thin == 0 else (y0 + y1) / 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (plane - eye[thin]) / (points[:, thin] - eye[thin])
+    crossing = eye[None, :] + t[:, None] * (points - eye[None, :])
+    low, high = (x0, y0)[along], (x1, y1)[along]
+    return ((t > 0) & (t < 1) & (crossing[:, along] > low) & (crossing[:, along] < high)
+            & (crossing[:, 2] > floor_z) & (crossing[:, 2] < top))
 
 
 def _inside_xy(points: np.ndarray, low, high) -> np.ndarray:
