@@ -178,21 +178,13 @@ def _room_surfaces(rng: np.random.Generator, room: PlantedRoom, floor_z: float, 
         floor = floor[~_inside_xy(floor, corner, corner + (steps * tread, stair_width, 0))]
     if not without_floor:
         parts.append(floor)
-    corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
-    for k in range(4):  # walls counter-clockwise: the room is on their left, the normal points into it
-        a, b = np.array(corners[k], float), np.array(corners[(k + 1) % 4], float)
-        length = float(np.linalg.norm(b - a))
-        direction = np.append((b - a) / length, 0.0)
-        normal = np.cross(Z_UP, direction)
-        u = np.cross(Z_UP, normal)  # = -direction: seen from the room, right is toward a
-        start = np.append(b, floor_z)
-        wall = plane_points(rng, start, u, Z_UP, (length, height), spacing, noise)
+    for face in _room_faces(room, floor_z, height):
+        wall = plane_points(rng, face["origin"], face["u"], Z_UP, (face["width"], height), spacing, noise)
         wall = wall[~_in_door(wall, room.storey, floor_z, ceiling_z)]
         if room.id == "S1-R2":
             wall = wall[~_behind_cabinet(wall)]
         parts.append(wall)
-        faces.append({"id": f"{room.id}-{k}", "storey": room.storey, "room": room.id, "origin": start, "u": u,
-                      "normal": normal, "width": length, "height": height, "thickness": None})
+        faces.append(face)
     for storey, door, head in _DOORS:  # jambs and head of doors on this room's side
         if storey == room.storey and _touches(room.box, door):
             parts.extend(_door_reveal(rng, door, floor_z, floor_z + 2.0 if head else ceiling_z, spacing, noise))
@@ -207,6 +199,21 @@ def _room_surfaces(rng: np.random.Generator, room: PlantedRoom, floor_z: float, 
     if room.id == "S2-R1":  # a person 10 cm in front of the north wall
         parts.append(rng.normal((2.5, 5.75, floor_z + 0.9), (0.12, 0.06, 0.45), (3000, 3)))
     return parts
+
+
+def _room_faces(room: PlantedRoom, floor_z: float, height: float) -> list[dict]:
+    """The true faces of a room: its four walls counter-clockwise, the room on their left."""
+    x0, y0, x1, y1 = room.box
+    corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    faces = []
+    for k in range(4):
+        a, b = np.array(corners[k], float), np.array(corners[(k + 1) % 4], float)
+        length = float(np.linalg.norm(b - a))
+        normal = np.cross(Z_UP, np.append((b - a) / length, 0.0))
+        u = np.cross(Z_UP, normal)  # seen from the room, right is toward a: the origin is at b
+        faces.append({"id": f"{room.id}-{k}", "storey": room.storey, "room": room.id, "origin": np.append(b, floor_z),
+                      "u": u, "normal": normal, "width": length, "height": height, "thickness": None})
+    return faces
 
 
 def _through_door(eye: np.ndarray, points: np.ndarray, door: tuple[float, float, float, float], floor_z: float,
@@ -305,3 +312,82 @@ def _mark_partners(faces: list[dict]) -> None:
             o_start, o_stop = other_end - other["width"], other_end
             if abs(gap - _THICK) < 1e-6 and min(stop, o_stop) - max(start, o_start) > 0.5:
                 face["thickness"] = _THICK
+
+
+def ray_cast_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), angular_step_deg: float = 0.5,
+                      noise: float = 0.002, seed: int = 0) -> PlantedBuilding:
+    """The same building as `two_storey_building`, built of solid boxes and scanned by ray casting (Open3D).
+
+    Occlusion, views through doors, density falling with range, the blind cone under the scanner (below
+    −60°) and lost grazing returns come from the casting; range noise is Gaussian along the ray.
+    """
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    for low, high in _solids():
+        vertices, triangles = _box_mesh(np.asarray(low, float), np.asarray(high, float))
+        scene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32)))
+    step = np.deg2rad(angular_step_deg)
+    azimuth, elevation = np.meshgrid(np.arange(0, 2 * np.pi, step), np.arange(np.deg2rad(-60), np.pi / 2, step))
+    directions = np.column_stack([(np.cos(elevation) * np.cos(azimuth)).ravel(),
+                                  (np.cos(elevation) * np.sin(azimuth)).ravel(), np.sin(elevation).ravel()])
+    rng = np.random.default_rng(seed)
+    origins, rooms, parts, seen = [], [], [], []
+    for room in _ROOMS:
+        floor_z = _STOREYS[room.storey][0]
+        rooms.append({"id": room.id, "storey": room.storey,
+                      "stations": list(range(len(origins), len(origins) + len(room.stations)))})
+        origins.extend(np.array([x, y, floor_z + 1.5]) for x, y in room.stations)
+    for k, origin in enumerate(origins):
+        rays = np.column_stack([np.broadcast_to(origin, directions.shape), directions]).astype(np.float32)
+        hits = scene.cast_rays(o3d.core.Tensor(rays))
+        distance = hits["t_hit"].numpy()
+        normals = hits["primitive_normals"].numpy()
+        keep = np.isfinite(distance) & (np.abs(np.sum(normals * directions, axis=1)) > 0.05)
+        distance = distance[keep] + rng.normal(0, noise, keep.sum())
+        parts.append(origin + directions[keep] * distance[:, None])
+        seen.append(np.full(keep.sum(), k, np.uint16))
+    faces = [face for room in _ROOMS for face in _room_faces(room, _STOREYS[room.storey][0],
+                                                               _STOREYS[room.storey][1] - _STOREYS[room.storey][0])]
+    _mark_partners(faces)
+    rotation, offset = rotation_z(yaw_deg), np.asarray(shift, float)
+    for face in faces:
+        face["origin"] = rotation @ face["origin"] + offset
+        face["u"], face["normal"] = rotation @ face["u"], rotation @ face["normal"]
+    storeys = [{"id": key, "floor_z": f + offset[2], "ceiling_z": c + offset[2]} for key, (f, c) in _STOREYS.items()]
+    stair_corner, steps, tread, rise, stair_width = _STAIR
+    stair = np.array([stair_corner, stair_corner + (steps * tread, stair_width, steps * rise)])
+    xyz = np.concatenate(parts) @ rotation.T + offset
+    return PlantedBuilding(xyz.astype(np.float32), np.concatenate(seen), np.asarray(origins) @ rotation.T + offset,
+                           storeys, rooms, faces, _CABINET, stair, yaw_deg, offset)
+
+
+def _solids() -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+    """(low, high) corners of the building's boxes: slabs, outer walls, partitions around their doors, things."""
+    t, top = 0.3, 5.6
+    boxes = [((-t, -t, -t), (10 + t, 6 + t, 0.0)), ((-t, -t, 2.7), (10 + t, 6 + t, 3.0)),
+             ((-t, -t, top), (10 + t, 6 + t, top + t)),
+             ((-t, -t, -t), (0.0, 6 + t, top)), ((10.0, -t, -t), (10 + t, 6 + t, top)),
+             ((-t, -t, -t), (10 + t, 0.0, top)), ((-t, 6.0, -t), (10 + t, 6 + t, top)),
+             ((4.5, 0.0, 0.0), (4.62, 1.0, 2.7)), ((4.5, 1.9, 0.0), (4.62, 6.0, 2.7)),
+             ((4.5, 1.0, 2.0), (4.62, 1.9, 2.7)),
+             ((4.62, 3.0, 0.0), (6.0, 3.12, 2.7)), ((6.9, 3.0, 0.0), (10.0, 3.12, 2.7)),
+             ((6.0, 3.0, 2.0), (6.9, 3.12, 2.7)),
+             ((6.0, 0.0, 3.0), (6.12, 2.0, top)), ((6.0, 2.9, 3.0), (6.12, 6.0, top)),
+             (tuple(_CABINET[0]), tuple(_CABINET[1])),
+             ((1.6, 2.6, 0.72), (2.8, 3.4, 0.75)), ((2.35, 5.7, 3.0), (2.65, 5.9, 4.7))]
+    boxes += [((x - 0.02, y - 0.02, 0.0), (x + 0.02, y + 0.02, 0.72))
+              for x, y in ((1.65, 2.65), (2.75, 2.65), (1.65, 3.35), (2.75, 3.35))]
+    corner, steps, tread, rise, width = _STAIR
+    boxes += [((corner[0] + k * tread, corner[1], 0.0), (corner[0] + steps * tread, corner[1] + width, (k + 1) * rise))
+              for k in range(steps)]
+    return boxes
+
+
+def _box_mesh(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eight corners and twelve triangles of an axis-aligned box."""
+    corners = np.array([[(low, high)[i][0], (low, high)[j][1], (low, high)[k][2]]
+                        for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    triangles = [tri for a, b, c, d in quads for tri in ((a, b, c), (a, c, d))]
+    return corners, np.array(triangles)

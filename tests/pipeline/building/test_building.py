@@ -8,20 +8,22 @@ import numpy as np
 import pytest
 
 from pipeline.building import Building, segment_building
-from tests.pipeline.synthetic import PlantedBuilding, two_storey_building
+from tests.pipeline.synthetic import PlantedBuilding, ray_cast_building, two_storey_building
 
 
-def _segmented(yaw_deg: float, **kwargs) -> tuple[PlantedBuilding, Building]:
-    planted = two_storey_building(yaw_deg=yaw_deg, shift=(2.0, -3.0, 0.4), **kwargs)
+def _segmented(yaw_deg: float, cast: bool = False, **kwargs) -> tuple[PlantedBuilding, Building]:
+    make = ray_cast_building if cast else two_storey_building
+    planted = make(yaw_deg=yaw_deg, shift=(2.0, -3.0, 0.4), **kwargs)
     started = time.perf_counter()
     building = segment_building(planted.xyz, planted.station, planted.origins)
     print(f"yaw {yaw_deg}°: {len(planted.xyz):,} points segmented in {time.perf_counter() - started:.1f} s")
     return planted, building
 
 
-@pytest.fixture(scope="module", params=[0.0, 23.0], ids=["axis-aligned", "yaw 23°"])
+@pytest.fixture(scope="module", params=[(0.0, False), (23.0, False), (31.0, True)],
+                ids=["axis-aligned", "yaw 23°", "ray-cast, yaw 31°"])
 def segmented(request) -> tuple[PlantedBuilding, Building]:
-    return _segmented(request.param)
+    return _segmented(*request.param)
 
 
 def _room_of(building: Building, station: int) -> str | None:
