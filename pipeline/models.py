@@ -154,6 +154,8 @@ class BuildingParams(BaseModel):
     """Plan raster cell."""
     top_band_m: float = Field(default=0.5, gt=0, le=10)
     """Walls are told from furniture in this band below the ceiling: walls and door heads reach it."""
+    face_top_m: float = Field(default=0.2, gt=0.05, le=10)
+    """A face has points within this of its room's ceiling over most of its width: a cupboard's front does not."""
     door_head_m: float = Field(default=2.1, gt=0, le=10)
     """The band starts no lower than this above the floor, so door heads close the rooms' outlines."""
     door_max_m: float = Field(default=1.2, gt=0, le=10)

@@ -4,8 +4,9 @@ A face is the part of a wall surface one room sees. Its points are those its roo
 ring just outside the room's free floor, between the room's floor and ceiling: furniture stands inside the
 ring and makes no face, and the far side of a partition is outside it. Planes come from sequential RANSAC on
 those points (as in `pipeline.walls`, refitted by least squares, on all points when a fetch of full-density
-points is given); extents are judged on the band just below the ceiling, so a cabinet that hides a wall's
-lower part neither cuts the face in two nor shortens it. Faces of two rooms that are parallel, face away
+points is given); extents are judged on the band just below the ceiling (20 cm), which a face must fill over
+at least half its width, so a cabinet that hides a wall's lower part neither cuts the face in two nor
+shortens it, and a cupboard's front is no face. Faces of two rooms that are parallel, face away
 from each other, lie a partition's thickness apart and overlap along their length are one wall's two sides.
 """
 
@@ -89,11 +90,11 @@ def _faces_on(line: _Line, near: np.ndarray, xy: tuple[np.ndarray, np.ndarray], 
     for piece in _pieces(u, wall_params.max_gap_m):
         members = on_plane[piece]
         z = near[members, 2]
-        top = z > room.ceiling_z - params.top_band_m
-        if top.sum() < 20 or np.percentile(z, 99.5) < room.ceiling_z - wall_params.ceiling_reach_m:
-            continue  # furniture, a stair, a railing: it does not reach the ceiling
+        top = z > room.ceiling_z - params.face_top_m
+        if top.sum() < 20:
+            continue  # furniture, a stair, a railing, a cupboard: it does not reach the ceiling
         start, stop = _extent(u[piece][top])
-        if stop - start < wall_params.min_width_m:
+        if stop - start < wall_params.min_width_m or _columns(u[piece][top], start, stop) < 0.5:
             continue
         inside = (u[piece] >= start) & (u[piece] <= stop)
         if _coverage(u[piece][inside], z[inside], start, stop) < wall_params.min_coverage:
@@ -109,6 +110,12 @@ def _faces_on(line: _Line, near: np.ndarray, xy: tuple[np.ndarray, np.ndarray], 
         faces.append(Wall(origin, wall_normal, stop - start, float(room.ceiling_z - room.floor_z), len(members),
                           float(np.sqrt(np.mean(residual**2)))))
     return faces
+
+
+def _columns(u: np.ndarray, start: float, stop: float, cell_m: float = 0.1) -> float:
+    """Share of the 10 cm columns of [start, stop] that hold a point."""
+    columns = max(1, int(np.ceil((stop - start) / cell_m)))
+    return len(np.unique(np.clip(((u - start) / cell_m).astype(int), 0, columns - 1))) / columns
 
 
 def _into_room(line: _Line, start: float, stop: float, along: np.ndarray, room: Room, step_m: float = 0.3

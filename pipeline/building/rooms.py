@@ -1,8 +1,9 @@
 """Rooms of a storey: the closed free spaces of its plan, found from the stations (issue 11).
 
 The plan is a raster of the storey's points in a band just below its ceiling and above door height: walls
-reach it, and so do the heads over doors, while furniture, railings and stairs do not. Its empty cells,
-split where the walls and door heads are, are the free spaces; each connected one that holds a station (or
+reach it, and so do the heads over doors, while furniture, railings and stairs do not. Its empty cells
+under a ceiling (or over a floor) the stations saw, split where the walls and door heads are, are the free
+spaces; each connected one that holds a station (or
 is large and closed) is a room. A door does not join two rooms because its head closes the outline; a
 passage open up to the ceiling does (those are one space).
 """
@@ -88,7 +89,7 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
     walls = np.zeros(grid.shape, bool)
     walls[row, col] = True
     walls = ndimage.binary_dilation(walls, iterations=1)
-    labels, count = ndimage.label(~walls)
+    labels, count = ndimage.label(_seen_across(slab, grid, storey, levels) & ~walls)
     members: dict[int, list[int]] = {}
     for k in storey.stations:
         label = _label_at(labels, grid, levels[k].position)
@@ -115,6 +116,24 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
     warnings = [f"{storey.id}: station {k + 1} stands in no closed room (on a wall?)" for k in storey.stations
                 if not any(k in room.stations for room in rooms)]
     return rooms, warnings
+
+
+def _seen_across(slab: np.ndarray, grid: PlanGrid, storey: Storey, levels: list[StationLevels]) -> np.ndarray:
+    """(H, W) bool: cells under a ceiling the stations saw, or over their floor: inside the building.
+
+    Outside there is neither, so a stretch of outer wall that no station saw (behind a tall cupboard) does not
+    join a room to the outdoors. Gaps of a cell or two between sampled points are closed.
+    """
+    assert storey.ceiling_z is not None
+    heights = {round(storey.ceiling_z, 2)} | {round(c, 2) for k in storey.stations
+                                              if (c := levels[k].ceiling_z) is not None}
+    surface = np.abs(slab[:, 2] - np.float32(storey.floor_z)) < 0.05
+    for height in heights:
+        surface |= np.abs(slab[:, 2] - np.float32(height)) < 0.05
+    row, col, _ = grid.cells(slab[surface])
+    cells = np.zeros(grid.shape, bool)
+    cells[row, col] = True
+    return ndimage.binary_closing(cells, iterations=2)
 
 
 def _split_at_doors(space: np.ndarray, stations: list[int], grid: PlanGrid, levels: list[StationLevels],

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -88,6 +88,10 @@ class PlantedBuilding:
     shift: np.ndarray
     """The building's frame to the points': rotation about Z by `yaw_deg`, then `shift`."""
 
+    cupboards: list[np.ndarray] = field(default_factory=list)
+    """(2, 3) corners of tall cupboards reaching 25 cm under the ceiling, one 10 cm in front of a wall and one
+    against a wall (ray-cast only)."""
+
     def to_plan(self, points: np.ndarray) -> np.ndarray:
         """Points (n, 3) back in the building's frame, where `cabinet` and `stair` are given."""
         return (np.asarray(points) - self.shift) @ rotation_z(self.yaw_deg)
@@ -106,6 +110,7 @@ _DOORS = (  # (x0, y0, x1, y1) of the hole through a partition, 2.0 m high or (n
     ("S1", (4.5, 1.0, 4.62, 1.9), True), ("S1", (6.0, 3.0, 6.9, 3.12), True), ("S2", (6.0, 2.0, 6.12, 2.9), False),
 )
 _CABINET = np.array([[7.5, 0.1, 0.0], [8.5, 0.6, 1.2]])
+_CUPBOARDS = [np.array([[8.0, 5.3, 3.0], [9.2, 5.9, 5.35]]), np.array([[0.0, 4.0, 0.0], [0.6, 5.2, 2.45]])]
 _STAIR = (np.array([5.2, 4.6, 0.0]), 6, 0.28, 0.17, 1.0)
 """Corner, steps, tread, rise, width: a free-standing flight rising along +x in S1-R3."""
 
@@ -319,20 +324,25 @@ def ray_cast_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), angular_st
     """The same building as `two_storey_building`, built of solid boxes and scanned by ray casting (Open3D).
 
     Occlusion, views through doors, density falling with range, the blind cone under the scanner (below
-    −60°) and lost grazing returns come from the casting; range noise is Gaussian along the ray.
+    −60°) and lost grazing returns come from the casting; range noise is Gaussian along the ray. A tall
+    cupboard stands 10 cm in front of a wall upstairs, another against a wall downstairs.
     """
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
     for low, high in _solids():
         vertices, triangles = _box_mesh(np.asarray(low, float), np.asarray(high, float))
-        scene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32)))
+        scene.add_triangles(o3d.core.Tensor.from_numpy(vertices.astype(np.float32)),
+                            o3d.core.Tensor.from_numpy(triangles.astype(np.uint32)))
     step = np.deg2rad(angular_step_deg)
     azimuth, elevation = np.meshgrid(np.arange(0, 2 * np.pi, step), np.arange(np.deg2rad(-60), np.pi / 2, step))
     directions = np.column_stack([(np.cos(elevation) * np.cos(azimuth)).ravel(),
                                   (np.cos(elevation) * np.sin(azimuth)).ravel(), np.sin(elevation).ravel()])
     rng = np.random.default_rng(seed)
-    origins, rooms, parts, seen = [], [], [], []
+    origins: list[np.ndarray] = []
+    rooms: list[dict] = []
+    parts: list[np.ndarray] = []
+    seen: list[np.ndarray] = []
     for room in _ROOMS:
         floor_z = _STOREYS[room.storey][0]
         rooms.append({"id": room.id, "storey": room.storey,
@@ -340,7 +350,7 @@ def ray_cast_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), angular_st
         origins.extend(np.array([x, y, floor_z + 1.5]) for x, y in room.stations)
     for k, origin in enumerate(origins):
         rays = np.column_stack([np.broadcast_to(origin, directions.shape), directions]).astype(np.float32)
-        hits = scene.cast_rays(o3d.core.Tensor(rays))
+        hits = scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
         distance = hits["t_hit"].numpy()
         normals = hits["primitive_normals"].numpy()
         keep = np.isfinite(distance) & (np.abs(np.sum(normals * directions, axis=1)) > 0.05)
@@ -359,7 +369,7 @@ def ray_cast_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), angular_st
     stair = np.array([stair_corner, stair_corner + (steps * tread, stair_width, steps * rise)])
     xyz = np.concatenate(parts) @ rotation.T + offset
     return PlantedBuilding(xyz.astype(np.float32), np.concatenate(seen), np.asarray(origins) @ rotation.T + offset,
-                           storeys, rooms, faces, _CABINET, stair, yaw_deg, offset)
+                           storeys, rooms, faces, _CABINET, stair, yaw_deg, offset, _CUPBOARDS)
 
 
 def _solids() -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
@@ -376,6 +386,7 @@ def _solids() -> list[tuple[tuple[float, float, float], tuple[float, float, floa
              ((6.0, 0.0, 3.0), (6.12, 2.0, top)), ((6.0, 2.9, 3.0), (6.12, 6.0, top)),
              (tuple(_CABINET[0]), tuple(_CABINET[1])),
              ((1.6, 2.6, 0.72), (2.8, 3.4, 0.75)), ((2.35, 5.7, 3.0), (2.65, 5.9, 4.7))]
+    boxes += [(tuple(low), tuple(high)) for low, high in _CUPBOARDS]
     boxes += [((x - 0.02, y - 0.02, 0.0), (x + 0.02, y + 0.02, 0.72))
               for x, y in ((1.65, 2.65), (2.75, 2.65), (1.65, 3.35), (2.75, 3.35))]
     corner, steps, tread, rise, width = _STAIR

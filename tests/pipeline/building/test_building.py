@@ -81,7 +81,8 @@ def test_no_face_on_the_cabinet_or_the_stair(segmented) -> None:
     planted, building = segmented
     for face in building.walls:
         middle = planted.to_plan(face.origin + face.u * face.width / 2)
-        for low, high in (planted.cabinet, planted.stair):
+        things = [planted.cabinet, planted.stair, *planted.cupboards]
+        for low, high in things:
             inside = (middle[:2] > low[:2] - 0.05) & (middle[:2] < high[:2] + 0.05)
             assert not inside.all(), f"{face.id} stands on furniture or a stair"
 
