@@ -194,7 +194,10 @@ def _building(xyz: np.ndarray, station: np.ndarray, origins: np.ndarray, params:
         return None
 
     def fetch(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        inside = np.all((xyz >= low.astype(np.float32)) & (xyz <= high.astype(np.float32)), axis=1)
+        inside = np.flatnonzero((xyz[:, 0] >= np.float32(low[0])) & (xyz[:, 0] <= np.float32(high[0])))
+        for axis in (1, 2):
+            column = xyz[inside, axis]
+            inside = inside[(column >= np.float32(low[axis])) & (column <= np.float32(high[axis]))]
         return xyz[inside], station[inside]
 
     found = segment_building(sample, seen_by, origins, settings, progress, fetch=fetch, layout=layout)

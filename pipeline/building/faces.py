@@ -136,10 +136,11 @@ def _refit_full(face: Wall, room: Room, fetch: Fetch, params: BuildingParams) ->
     low = np.append(ends[:, :2].min(axis=0) - reach, room.floor_z + _MARGIN_M)
     high = np.append(ends[:, :2].max(axis=0) + reach, room.ceiling_z - _MARGIN_M)
     xyz, station = fetch(low, high)
+    s, _, depth = face.frame.to_wall(xyz)
+    close = np.flatnonzero((np.abs(depth) < reach) & (s > 0) & (s < face.width))
     if room.stations:
-        xyz = xyz[np.isin(station, room.stations)]
-    s = (xyz[:, :2].astype(np.float64) - face.origin[:2]) @ face.u[:2]
-    xyz = xyz[(s > 0) & (s < face.width)]
+        close = close[np.isin(station[close], room.stations)]
+    xyz = xyz[close]
     if len(xyz) < 100:
         return face
     xy = (np.ascontiguousarray(xyz[:, 0]), np.ascontiguousarray(xyz[:, 1]))
