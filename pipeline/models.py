@@ -148,8 +148,10 @@ class BuildingParams(BaseModel):
     """A station's floor and ceiling are the surfaces it saw within this distance (plan) of itself."""
     floor_depth_m: tuple[float, float] = (0.5, 2.5)
     """A station's floor lies this far below it (metres, nearest to farthest)."""
-    storey_gap_m: float = Field(default=1.5, gt=0, le=100)
-    """Station floors further apart than this in height are on different storeys (a split level is not)."""
+    split_level_m: float = Field(default=0.5, gt=0, le=100)
+    """Station floors further apart than this in height are on different levels."""
+    min_storey_area_m2: float = Field(default=6.0, ge=0, le=1e6)
+    """A level with less open floor than this around its stations (a stair landing) joins the storey below."""
     cell_m: float = Field(default=0.05, ge=0.01, le=1.0)
     """Plan raster cell."""
     top_band_m: float = Field(default=0.5, gt=0, le=10)

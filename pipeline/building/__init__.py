@@ -63,7 +63,7 @@ def find_layout(points: np.ndarray, station: np.ndarray, origins: np.ndarray,
     if len(points) < 1000 or len(origins) == 0:
         return Layout([], [], [f"too few points or stations to find a building ({len(points):,} points)"])
     levels = station_levels(points, station, origins, settings)
-    storeys, warnings = find_storeys(levels, settings)
+    storeys, warnings = find_storeys(levels, settings, points)
     rooms = []
     for storey in storeys:
         found, problems = find_rooms(points, storey, levels, settings)

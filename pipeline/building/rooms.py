@@ -201,7 +201,7 @@ def _room_heights(points: np.ndarray, room: Room, storey: Storey, levels: list[S
     """
     inner = ndimage.binary_erosion(room.mask, iterations=2)
     z = points[room.grid.lookup(inner, points), 2]
-    floors = [f for k in room.stations if (f := levels[k].floor_z) is not None]
+    floors = [f for k in room.stations if (f := levels[k].floor_z) is not None and abs(f - storey.floor_z) < 0.5]
     ceilings = [c for k in room.stations if (c := levels[k].ceiling_z) is not None]
     floor_guess = float(np.median(floors)) if floors else storey.floor_z
     floor = _peak(z, floor_guess - 0.15, floor_guess + 0.15, highest=False) if storey.floor_seen else None

@@ -1,13 +1,13 @@
 """Storeys from the floors and ceilings the scanners stood between (issue 11).
 
-A building has no one floor and one ceiling. Each station stands on a floor: the strongest horizontal
-surface it saw 0.5–2.5 m below itself, near it in plan (a histogram of its own points' heights: a floor or
-ceiling is a sharp peak, walls spread evenly). Its ceiling is the strongest surface above it. Storeys are the
-clusters of the stations' floor heights; a stair landing or a split level that no scanner stood on makes no
-storey. A station that saw no floor takes one from its ceiling (or its height above the floors of the other
-stations), and its storey is reported as having no floor seen.
-Without a floor, the storey's floor is where the walls around its stations end below them (else its ceiling
-less the other storeys' room height, else its scanners' height less theirs).
+A building has no one floor and one ceiling. Each station stands on a floor: the highest horizontal surface
+it saw 0.5–2.5 m below itself, near it in plan, at least half as strong as the strongest there (a histogram
+of its own points' heights: a floor or ceiling is a sharp peak, walls spread evenly). Its ceiling is the
+strongest surface above it. Storeys are the clusters of the stations' floor heights; a stair landing makes no
+storey unless it has floor area of its own (its stations join the storey below), so a station on a landing
+halfway up does not chain two storeys into one. A storey whose stations saw no floor is reported; its floor is
+where the walls around its stations end below them (else its ceiling less the other storeys' room height,
+else its scanners' height less theirs).
 """
 
 from __future__ import annotations
@@ -102,8 +102,14 @@ def _peak(z: np.ndarray, low: float, high: float, *, highest: bool, lowest: bool
     return float(np.median(z[np.abs(z - centre) < 0.02]))
 
 
-def find_storeys(levels: list[StationLevels], params: BuildingParams) -> tuple[list[Storey], list[str]]:
-    """Storeys bottom-up with their stations, and a warning per storey whose floor no station saw."""
+def find_storeys(levels: list[StationLevels], params: BuildingParams, points: np.ndarray
+                 ) -> tuple[list[Storey], list[str]]:
+    """Storeys bottom-up with their stations, and a warning per storey whose floor no station saw.
+
+    Station floors within `split_level_m` of each other are one level. A level whose floor around its
+    stations is smaller than `min_storey_area_m2` (a stair landing) joins the storey below: its stations
+    belong to that storey, whose floor stays that of its own level.
+    """
     warnings = []
     floors = np.array([np.nan if lv.floor_z is None else lv.floor_z for lv in levels], float)
     ceilings = np.array([np.nan if lv.ceiling_z is None else lv.ceiling_z for lv in levels], float)
@@ -121,19 +127,48 @@ def find_storeys(levels: list[StationLevels], params: BuildingParams) -> tuple[l
     if len(known) == 0:
         return [], ["no station has a floor, a ceiling or a position: no storey found"]
     ordered = known[np.argsort(guess[known], kind="stable")]
-    clusters = np.split(ordered, np.flatnonzero(np.diff(guess[ordered]) > params.storey_gap_m) + 1)
+    grouped: list[tuple[np.ndarray, list[np.ndarray]]] = []  # (the storey's own level, its landings)
+    for level in np.split(ordered, np.flatnonzero(np.diff(guess[ordered]) > params.split_level_m) + 1):
+        seen = level[np.isfinite(floors[level])]
+        centres = np.array([levels[k].position[:2] for k in level])
+        if grouped and len(seen) and _floor_area(points, float(np.median(floors[seen])), centres,
+                                                 params) < params.min_storey_area_m2:
+            grouped[-1][1].append(level)
+        else:
+            grouped.append((level, []))
     storeys = []
-    for k, members in enumerate(clusters):
-        seen = members[np.isfinite(floors[members])]
-        floor_z = float(np.median(floors[seen] if len(seen) else guess[members]))
-        tops = ceilings[members][np.isfinite(ceilings[members])]
+    for k, (own, landings) in enumerate(grouped):
+        members = np.concatenate([own, *landings])
+        seen = own[np.isfinite(floors[own])]
+        floor_z = float(np.median(floors[seen] if len(seen) else guess[own]))
+        tops = ceilings[own][np.isfinite(ceilings[own])]
         ceiling_z = float(np.median(tops)) if len(tops) else None
         storey = Storey(f"S{k + 1}", floor_z, ceiling_z, f"storey {k + 1}", sorted(int(m) for m in members),
                         floor_seen=len(seen) > 0)
         if not storey.floor_seen:
-            warnings.append(f"{storey.id}: no floor seen from its {len(members)} station(s); its floor is taken "
+            warnings.append(f"{storey.id}: no floor seen from its {len(own)} station(s); its floor is taken "
                             f"at {floor_z:.2f} m, where their walls end (or from their ceilings or heights)")
         if ceiling_z is None:
             warnings.append(f"{storey.id}: no ceiling seen; its walls' heights come from their points")
         storeys.append(storey)
     return storeys, warnings
+
+
+def _floor_area(points: np.ndarray, floor_z: float, centres: np.ndarray, params: BuildingParams,
+                cell_m: float = 0.1) -> float:
+    """Square metres of open floor at `floor_z` within 1.5 station radii of `centres` (n, 2).
+
+    Open floor: 10 cm cells with points at that height and none 5–30 cm above it (walls and furniture
+    legs rise from the floor; a floor's open part, or a landing, does not).
+    """
+    slab = points[(points[:, 2] > floor_z - 0.03) & (points[:, 2] < floor_z + 0.3)]
+    reach = (1.5 * params.station_radius_m) ** 2
+    near = np.zeros(len(slab), bool)
+    for centre in centres:
+        near |= np.sum((slab[:, :2] - centre) ** 2, axis=1) < reach
+    slab = slab[near]
+    cells = np.floor(slab[:, :2] / cell_m).astype(np.int64)
+    key = cells[:, 0] * 1_000_003 + cells[:, 1]
+    on = np.unique(key[slab[:, 2] < floor_z + 0.03])
+    risen = np.unique(key[slab[:, 2] > floor_z + 0.05])
+    return float(len(np.setdiff1d(on, risen, assume_unique=True))) * cell_m**2

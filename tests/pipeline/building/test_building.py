@@ -124,3 +124,21 @@ def test_without_scanner_positions_the_stations_still_find_their_rooms() -> None
     assert [s.floor_z for s in building.storeys] == pytest.approx([s["floor_z"] for s in planted.storeys], abs=0.02)
     assert [r.stations for r in building.rooms] == [r["stations"] for r in planted.rooms]
     assert len(building.walls) == len(planted.faces)
+
+
+def test_a_station_on_a_stair_landing_makes_no_storey() -> None:
+    """A landing halfway up (1.5 m) would chain the two storeys' floors; its 2 m² of floor make it part of S1."""
+    from tests.pipeline.synthetic import plane_points
+
+    planted = two_storey_building()
+    rng = np.random.default_rng(7)
+    landing = plane_points(rng, (8.3, 4.2, 1.5), (1, 0, 0), (0, 1, 0), (1.4, 1.4), 0.02, 0.002)
+    xyz = np.concatenate([planted.xyz, landing.astype(np.float32)])
+    station = np.concatenate([planted.station, np.full(len(landing), len(planted.origins), np.uint16)])
+    origins = np.vstack([planted.origins, [9.0, 4.9, 2.6]])
+    building = segment_building(xyz, station, origins)
+    assert [s.id for s in building.storeys] == ["S1", "S2"]
+    assert building.storeys[0].floor_z == pytest.approx(0.0, abs=0.02)
+    assert len(origins) - 1 in building.storeys[0].stations
+    assert _room_of(building, len(origins) - 1) == _room_of(building, 3), "in the stair's room"
+    assert len(building.walls) == len(planted.faces)
