@@ -48,7 +48,8 @@ def room_faces(points: np.ndarray, station: np.ndarray, room: Room, params: Buil
     if floor_z is None or ceiling_z is None:
         return []
     ring_cells = max(1, int(np.ceil(params.ring_m / room.grid.cell_m)))
-    ring = ndimage.binary_dilation(room.mask, iterations=ring_cells) & ~room.mask
+    square = ndimage.generate_binary_structure(2, 2)  # square corners: the ring holds the room's corners too
+    ring = ndimage.binary_dilation(room.mask, square, iterations=ring_cells) & ~room.mask
     chosen = (points[:, 2] > floor_z + _MARGIN_M) & (points[:, 2] < ceiling_z - _MARGIN_M)
     if room.stations:
         chosen &= np.isin(station, room.stations)

@@ -19,6 +19,9 @@ from scipy import ndimage
 from pipeline.building.storeys import StationLevels, Storey, _peak
 from pipeline.models import BuildingParams
 
+_COARSE = 4
+"""Floors and ceilings are rasterised on cells this many plan cells wide."""
+
 
 @dataclass
 class PlanGrid:
@@ -122,7 +125,8 @@ def _seen_across(slab: np.ndarray, grid: PlanGrid, storey: Storey, levels: list[
     """(H, W) bool: cells under a ceiling the stations saw, or over their floor: inside the building.
 
     Outside there is neither, so a stretch of outer wall that no station saw (behind a tall cupboard) does not
-    join a room to the outdoors. Gaps of a cell or two between sampled points are closed.
+    join a room to the outdoors. Judged on cells `_COARSE` times the plan's (a sparse sample leaves no holes);
+    the walls, at the plan's cells, still bound the rooms.
     """
     assert storey.ceiling_z is not None
     heights = {round(storey.ceiling_z, 2)} | {round(c, 2) for k in storey.stations
@@ -131,9 +135,10 @@ def _seen_across(slab: np.ndarray, grid: PlanGrid, storey: Storey, levels: list[
     for height in heights:
         surface |= np.abs(slab[:, 2] - np.float32(height)) < 0.05
     row, col, _ = grid.cells(slab[surface])
-    cells = np.zeros(grid.shape, bool)
-    cells[row, col] = True
-    return ndimage.binary_closing(cells, iterations=2)
+    coarse = np.zeros((grid.shape[0] // _COARSE + 1, grid.shape[1] // _COARSE + 1), bool)
+    coarse[row // _COARSE, col // _COARSE] = True
+    coarse = ndimage.binary_closing(coarse, iterations=1, border_value=0)
+    return np.repeat(np.repeat(coarse, _COARSE, axis=0), _COARSE, axis=1)[:grid.shape[0], :grid.shape[1]]
 
 
 def _split_at_doors(space: np.ndarray, stations: list[int], grid: PlanGrid, levels: list[StationLevels],

@@ -56,8 +56,8 @@ def test_rooms_as_planted_with_each_station_in_its_own(segmented) -> None:
         assert next(r for r in building.rooms if r.id == found_id).stations == room["stations"]
 
 
-def test_every_face_within_half_a_degree_5_mm_and_3_cm_in_its_storey_and_room(segmented) -> None:
-    planted, building = segmented
+def _assert_faces_as_planted(planted: PlantedBuilding, building: Building) -> None:
+    """Every planted face found within 0.5°, 5 mm and 3 cm, in its storey and room; none spurious."""
     matched = set()
     for face in planted.faces:
         found = _closest(building, face)
@@ -75,6 +75,10 @@ def test_every_face_within_half_a_degree_5_mm_and_3_cm_in_its_storey_and_room(se
     assert len(matched) == len(planted.faces), "one found face per planted face"
     assert len(building.walls) == len(planted.faces), "no spurious face"
     assert len({w.id for w in building.walls}) == len(building.walls)
+
+
+def test_every_face_within_half_a_degree_5_mm_and_3_cm_in_its_storey_and_room(segmented) -> None:
+    _assert_faces_as_planted(*segmented)
 
 
 def test_no_face_on_the_cabinet_or_the_stair(segmented) -> None:
@@ -109,7 +113,7 @@ def test_a_storey_without_floor_is_a_warning_and_its_rooms_are_still_found() -> 
     assert building.storeys[0].floor_seen and not building.storeys[1].floor_seen
     assert building.storeys[1].floor_z == pytest.approx(planted.storeys[1]["floor_z"], abs=0.02), "where walls end"
     assert len(building.rooms) == len(planted.rooms)
-    assert len(building.walls) == len(planted.faces)
+    _assert_faces_as_planted(planted, building)
 
 
 def test_too_few_points_is_a_warning() -> None:
@@ -123,7 +127,7 @@ def test_without_scanner_positions_the_stations_still_find_their_rooms() -> None
     building = segment_building(planted.xyz, planted.station, np.full_like(planted.origins, np.nan))
     assert [s.floor_z for s in building.storeys] == pytest.approx([s["floor_z"] for s in planted.storeys], abs=0.02)
     assert [r.stations for r in building.rooms] == [r["stations"] for r in planted.rooms]
-    assert len(building.walls) == len(planted.faces)
+    _assert_faces_as_planted(planted, building)
 
 
 def test_a_station_on_a_stair_landing_makes_no_storey() -> None:
@@ -141,4 +145,4 @@ def test_a_station_on_a_stair_landing_makes_no_storey() -> None:
     assert building.storeys[0].floor_z == pytest.approx(0.0, abs=0.02)
     assert len(origins) - 1 in building.storeys[0].stations
     assert _room_of(building, len(origins) - 1) == _room_of(building, 3), "in the stair's room"
-    assert len(building.walls) == len(planted.faces)
+    _assert_faces_as_planted(planted, building)
