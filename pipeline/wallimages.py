@@ -110,12 +110,20 @@ def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.
     rgb = np.concatenate([np.asarray(s.rgb) for s in scans]) if scans else np.zeros((0, 3), np.uint8)
     origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
     gains = station_gains(xyz, rgb, station, segmentation.walls, len(scans))
-    clutter = xyz[_off_structure(xyz, segmentation)]
+    loose = _off_structure(xyz, segmentation)
+    rooms = {room.id: room for room in segmentation.rooms}
     images = []
     for k, wall in enumerate(segmentation.walls):
         if progress is not None:
             progress.update(f"orthoimage {wall.id}", k / max(len(segmentation.walls), 1))
-        images.append(_image_wall(xyz, rgb, station, origins, gains, clutter, wall, world_offset, params))
+        stations = _seeing(wall, rooms)
+        if stations is None:
+            images.append(_image_wall(xyz, rgb, station, origins, gains, xyz[loose], wall, world_offset, params,
+                                      origins))
+        else:
+            seen = np.isin(station, stations)
+            images.append(_image_wall(xyz[seen], rgb[seen], station[seen], origins, gains, xyz[loose & seen], wall,
+                                      world_offset, params, _only(origins, stations)))
     if progress is not None:
         progress.update("orthoimages", 1.0)
     return collect_wall_set(images, segmentation, any_colour=not scans or any(s.has_colour for s in scans))
@@ -205,9 +213,14 @@ def image_wall_from_store(store: TileStore, wall: Wall, segmentation: Segmentati
     band = store.band(margin, width=(width + 2) * pixel, height=(height + 2) * pixel,
                       behind_m=params.band_behind_m + pixel, front_m=params.band_front_m + pixel)
     origins = store.origins()
-    points, clutter = store.read(band, _clutter_selection(store, wall, segmentation, origins, params))
+    stations = _seeing(wall, {room.id: room for room in segmentation.rooms})
+    shadowing = origins if stations is None else _only(origins, stations)
+    points, clutter = store.read(band, _clutter_selection(store, wall, segmentation, shadowing, params))
+    if stations is not None:
+        points = points.take(np.flatnonzero(np.isin(points.station, stations)))
+        clutter = clutter.take(np.flatnonzero(np.isin(clutter.station, stations)))
     return _image_wall(points.xyz, points.rgb, points.station, origins, gains, clutter.xyz, wall, store.offset,
-                       params)
+                       params, shadowing)
 
 
 def _clutter_selection(store: TileStore, wall: Wall, segmentation: Segmentation, origins: np.ndarray,
@@ -237,25 +250,46 @@ def _corner_depths(lo: np.ndarray, hi: np.ndarray, frame: WallFrame) -> np.ndarr
 
 
 def _off_structure(xyz: np.ndarray, segmentation: Segmentation, band_m: float = 0.02) -> np.ndarray:
-    """Points on no wall, floor or ceiling: furniture and people, the things that cast shadows on walls."""
+    """Points on no wall, floor or ceiling: furniture and people, the things that cast shadows on walls.
+
+    In a building every room's floor and ceiling count (a wall's plane is infinite, so one storey's walls
+    also shed the other storeys' points on the same planes; they are structure all the same).
+    """
     loose = np.ones(len(xyz), bool)
     for wall in segmentation.walls:
         loose &= np.abs(wall.frame.depth_of(xyz)) >= band_m
-    for height in (segmentation.floor_z, segmentation.ceiling_z):
-        if height is not None:
-            loose &= np.abs(xyz[:, 2] - np.float32(height)) >= band_m
+    heights = {segmentation.floor_z, segmentation.ceiling_z}
+    heights |= {round(h, 3) for room in segmentation.rooms for h in (room.floor_z, room.ceiling_z) if h is not None}
+    for height in sorted(h for h in heights if h is not None):
+        loose &= np.abs(xyz[:, 2] - np.float32(height)) >= band_m
     return loose
 
 
+def _seeing(wall: Wall, rooms: dict) -> list[int] | None:
+    """The stations that image a face: its room's (a partition's other side is another room's view), or None
+    (every station) for a wall of no known room."""
+    room = rooms.get(wall.room or "")
+    return list(room.stations) if room is not None and room.stations else None
+
+
+def _only(origins: np.ndarray, stations: list[int]) -> np.ndarray:
+    """`origins` with the rows of other stations unknown (NaN): they do not see the face."""
+    kept = np.full_like(origins, np.nan)
+    kept[stations] = origins[stations]
+    return kept
+
+
 def _image_wall(xyz: np.ndarray, rgb: np.ndarray, station: np.ndarray, origins: np.ndarray, gains: np.ndarray,
-                clutter: np.ndarray, wall: Wall, world_offset: np.ndarray, params: OrthoParams) -> WallImage:
+                clutter: np.ndarray, wall: Wall, world_offset: np.ndarray, params: OrthoParams,
+                shadowing: np.ndarray) -> WallImage:
+    """`shadowing`: the origins (S, 3) that see the wall, NaN for the others (a face sees its room's stations)."""
     raster = rasterise(xyz, rgb, wall, params, station=station, gains=gains,
                        weigh=highlight_weighting(wall, origins))
     head_on = None
     if np.isfinite(origins).all() and raster.station is not None:
         head_on = head_on_map(wall, raster.station, origins, params.pixel_size_m)
     rgb_normalised, highlights = normalise(raster.balanced, raster.valid, raster.depth_mm, params, head_on)
-    cover = shadows(clutter, wall, origins, params)
+    cover = shadows(clutter, wall, shadowing, params)
     openings = find_openings(raster.depth_mm, raster.valid, cover, wall.height, params)
     visible = raster.valid & ~opening_mask(openings, raster.valid.shape, params.pixel_size_m)
     record = wall.record(world_offset)
