@@ -12,6 +12,7 @@ import os
 import re
 import signal
 import sys
+import tempfile
 import time
 import traceback
 from collections import Counter
@@ -24,6 +25,7 @@ from rich.console import Console
 
 from pipeline import atomic
 from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview
+from pipeline.distributed import SCHEDULER_ADDRESS, Cluster
 from pipeline.errors import AsisError, printable
 from pipeline.io import SUPPORTED_SUFFIXES, ScanSet, read_scans
 from pipeline.progress import Progress
@@ -170,6 +172,7 @@ def _parser() -> argparse.ArgumentParser:
     detect.add_argument("--walls", action="extend", type=_wall_ids, metavar="W1,W3",
                         help="only these walls: --walls W1,W3 or --walls W1 --walls W3")
     detect.add_argument("--skip-bad", action="store_true", help="skip unreadable scans instead of stopping")
+    _cluster_options(detect)
     detect.set_defaults(run=_detect)
 
     evaluate = commands.add_parser("evaluate", help="compare a detections file with a truth file")
@@ -262,6 +265,33 @@ def _serve_options(command: argparse.ArgumentParser) -> None:
     command.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN", type=_origin,
                          help="web origins besides the server's own that may connect, e.g. the address of an "
                               "authenticating reverse proxy (https://review.example.org)")
+
+
+def _cluster_options(command: argparse.ArgumentParser) -> None:
+    where = command.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_worker_count, metavar="N",
+                       help="detect on N local worker processes (a local Dask cluster)")
+    where.add_argument("--scheduler", type=_scheduler_address, metavar="tcp://HOST:PORT",
+                       help="detect on a running Dask cluster; its workers must see the project folder at the "
+                            "same path (see docs/cluster.md)")
+
+
+def _worker_count(value: str) -> int:
+    if not value.isdigit() or int(value) < 1:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a number of workers ≥ 1")
+    return int(value)
+
+
+def _scheduler_address(value: str) -> str:
+    if not SCHEDULER_ADDRESS.fullmatch(value):
+        raise argparse.ArgumentTypeError(f"{value!r} is not a scheduler address like tcp://HOST:8786")
+    return value
+
+
+def _cluster(args: argparse.Namespace) -> Cluster | None:
+    if args.workers is None and args.scheduler is None:
+        return None
+    return Cluster(workers=args.workers, scheduler=args.scheduler)
 
 
 def _wall_ids(value: str) -> list[str]:
@@ -398,34 +428,43 @@ def _walls(args: argparse.Namespace) -> int:
 
 def _detect(args: argparse.Namespace) -> int:
     from pipeline.library import load_library
-    from pipeline.models import DetectParams
+    from pipeline.models import DetectParams, OrthoParams, WallParams
     from pipeline.run import detect
-    from pipeline.wallcache import project_walls
+    from pipeline.wallcache import cache_folder, project_walls, save_wall_set
     from pipeline.wallimages import build_wall_images
 
     started = time.monotonic()
     progress = _terminal_progress()
+    cluster = _cluster(args)
     project_mode = len(args.paths) == 1 and is_project(args.paths[0])
-    if project_mode:
-        project = open_project(args.paths[0])
-        library = load_library(args.library or project.library_folder)
-        wall_set, _ = project_walls(project, progress)
-        out_path = args.out or project.folder / "detections.json"
-    else:
-        if args.out is None:
-            raise AsisError("--out FILE.json is needed when detecting on scan files")
-        library = load_library(args.library)
-        scan_set = read_scans(args.paths, skip_bad=args.skip_bad, progress=progress)
-        _report_skipped(scan_set)
-        wall_set = build_wall_images(scan_set.scans, scan_set.offset, progress=progress)
-        out_path = args.out
-    walls_seconds = time.monotonic() - started
-    _end_progress()
-    for warning in wall_set.warnings:
-        _complain(f"warning: {warning}")
-    chosen = args.walls
-    params = DetectParams()
-    run = detect(wall_set, library, params=params, walls=chosen, progress=progress)
+    with tempfile.TemporaryDirectory(prefix="asis-walls-") as scratch:
+        if project_mode:
+            project = open_project(args.paths[0])
+            library = load_library(args.library or project.library_folder)
+            wall_set, _ = project_walls(project, progress)
+            out_path = args.out or project.folder / "detections.json"
+            cache = cache_folder(project)
+        else:
+            if args.out is None:
+                raise AsisError("--out FILE.json is needed when detecting on scan files")
+            if args.scheduler is not None:
+                raise AsisError("--scheduler needs a PROJECT: the cluster's workers read its wall cache "
+                                "(`asis init` makes one from scan files)")
+            library = load_library(args.library)
+            scan_set = read_scans(args.paths, skip_bad=args.skip_bad, progress=progress)
+            _report_skipped(scan_set)
+            wall_set = build_wall_images(scan_set.scans, scan_set.offset, progress=progress)
+            out_path = args.out
+            cache = Path(scratch)
+            if cluster is not None:  # the local workers read the orthoimages from files, as from a project
+                save_wall_set(cache, wall_set, WallParams(), OrthoParams())
+        walls_seconds = time.monotonic() - started
+        _end_progress()
+        for warning in wall_set.warnings:
+            _complain(f"warning: {warning}")
+        params = DetectParams()
+        run = detect(wall_set, library, params=params, walls=args.walls, progress=progress, cluster=cluster,
+                     cache=cache)
     _end_progress()
     document = run.document(params, library)
     atomic.write_text(out_path, document.model_dump_json(indent=1) + "\n")
@@ -436,8 +475,9 @@ def _detect(args: argparse.Namespace) -> int:
     for wall_id, reason in run.skipped.items():
         _complain(f"skipped wall {wall_id}: {reason}")
     stages = ", ".join(f"{stage} {seconds:.2f} s" for stage, seconds in run.stage_seconds.items())
+    on = "" if cluster is None else f" on a {cluster.name}"
     out.print(f"{len(run.detections)} detections on {len(run.walls)} walls written to {out_path} "
-              f"(walls and orthoimages {walls_seconds:.1f} s; {stages}; total {time.monotonic() - started:.1f} s)",
+              f"(walls and orthoimages {walls_seconds:.1f} s; {stages}{on}; total {time.monotonic() - started:.1f} s)",
               markup=False)
     return 0
 

@@ -6,19 +6,23 @@ the others go on.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from pipeline.colour import match_colour
 from pipeline.consensus import Instance, consensus
 from pipeline.depth import confirm_by_relief, depth_templates, match_depth, protrusion
+from pipeline.distributed import Cluster, Connection, run_tasks
 from pipeline.geometry import WallFrame
-from pipeline.library import Library, Template
-from pipeline.models import Detection, DetectionsFile, DetectParams
+from pipeline.library import DEFAULT_LIBRARY, Library, Template
+from pipeline.models import Detection, DetectionsFile, DetectParams, LibraryEntry
 from pipeline.progress import Progress
 from pipeline.rivals import rivals, settle
+from pipeline.wallcache import load_wall_image
 from pipeline.wallimages import WallImage, WallSet
 
 
@@ -48,6 +52,8 @@ def detect(
     params: DetectParams | None = None,
     walls: Sequence[str] | None = None,
     progress: Progress | None = None,
+    cluster: Cluster | Connection | None = None,
+    cache: Path | None = None,
 ) -> DetectionRun:
     """Recognise the library's objects on the walls' orthoimages (steps 5–7 of DESIGN.md §3).
 
@@ -56,11 +62,15 @@ def detect(
         library: the object library; its templates are resampled to each wall's pixel size.
         params: recognition and consensus thresholds (default: the paper's).
         walls: ids of the walls to look at (default: all); unknown ids are reported in `skipped`.
-        progress: told the wall being processed and the fraction done.
+        progress: told the walls done and the fraction done; its Cancel stops the run.
+        cluster: run one task per wall on this Dask cluster (`pipeline.distributed`) instead of in-process.
+        cache: with `cluster`, the wall cache folder `wall_set` was read from or saved to: each task reads
+            its wall's orthoimage there, so every worker must see it (and the library folder).
 
     Returns:
         The detections (world centres, wall frame `u`, `v` in metres, status `proposed`), the walls looked
-        at, the walls skipped with the reason, and the seconds spent per stage.
+        at, the walls skipped with the reason, and the seconds spent per stage (summed over walls). The
+        detections are the same with or without a cluster: each wall runs `detect_wall` either way.
     """
     params = params or DetectParams()
     chosen = [w for w in wall_set.images if walls is None or w.record.id in walls]
@@ -68,21 +78,70 @@ def detect(
     if walls is not None:
         for missing in sorted(set(walls) - {w.record.id for w in wall_set.images}):
             run.skipped[missing] = "no such wall"
-    for k, image in enumerate(chosen):
-        if progress is not None:
-            progress.update(f"detecting on {image.record.id}", k / max(len(chosen), 1))
-        pixel_size_m = _pixel_size(image)
-        templates = [t for t in library.templates(pixel_size_m) if _fits(t, image)]
-        if not image.visible.any():
-            run.skipped[image.record.id] = "no visible wall pixels"
-            continue
-        if not templates:
-            run.skipped[image.record.id] = "every library template is larger than the wall"
-            continue
-        run.detections.extend(detect_on_wall(image, templates, params, pixel_size_m, run.stage_seconds))
+    if cluster is None:
+        outcomes = run_tasks(functools.partial(detect_wall, library=library, params=params), chosen,
+                             cluster=None, progress=progress, what="detecting")
+    else:
+        if cache is None:
+            raise ValueError("a cluster run reads the walls from their cache folder: give `cache`")
+        bundled = library.folder.resolve() == DEFAULT_LIBRARY.resolve()
+        tasks = [WallTask(cache, w.record.id, None if bundled else library.folder, library.entries, params)
+                 for w in chosen]
+        outcomes = run_tasks(detect_cached_wall, tasks, cluster=cluster, progress=progress, what="detecting",
+                             reads=[cache] + ([] if bundled else [library.folder]))
+    for image, outcome in zip(chosen, outcomes):
+        if outcome.skipped is not None:
+            run.skipped[image.record.id] = outcome.skipped
+        run.detections.extend(outcome.detections)
+        for stage, seconds in outcome.seconds.items():
+            run.stage_seconds[stage] = run.stage_seconds.get(stage, 0.0) + seconds
     if progress is not None:
         progress.update("detection", 1.0)
     return run
+
+
+@dataclass(frozen=True)
+class WallOutcome:
+    """What detection found on one wall."""
+
+    detections: list[Detection]
+    seconds: dict[str, float]
+    """Stage name → seconds on this wall."""
+    skipped: str | None = None
+    """Why the wall was not looked at, or None."""
+
+
+@dataclass(frozen=True)
+class WallTask:
+    """One wall's detection as a cluster task: paths and small parameters, never images (a worker on another
+    machine reads the orthoimage from the project folder itself)."""
+
+    cache: Path
+    """The wall cache folder (`pipeline.wallcache`)."""
+    wall_id: str
+    library_folder: Path | None
+    """None for the bundled library: it is installed with asis, not necessarily at the same path."""
+    entries: tuple[LibraryEntry, ...]
+    """The library as the caller read it, so every worker uses the same objects."""
+    params: DetectParams
+
+
+def detect_cached_wall(task: WallTask) -> WallOutcome:
+    """`detect_wall` on one wall of a wall cache: the task a cluster worker runs."""
+    library = Library(task.library_folder or DEFAULT_LIBRARY, task.entries)
+    return detect_wall(load_wall_image(task.cache, task.wall_id), library=library, params=task.params)
+
+
+def detect_wall(image: WallImage, *, library: Library, params: DetectParams) -> WallOutcome:
+    """The library's objects on one wall, or why the wall was skipped."""
+    pixel_size_m = _pixel_size(image)
+    templates = [t for t in library.templates(pixel_size_m) if _fits(t, image)]
+    if not image.visible.any():
+        return WallOutcome([], {}, "no visible wall pixels")
+    if not templates:
+        return WallOutcome([], {}, "every library template is larger than the wall")
+    seconds: dict[str, float] = {}
+    return WallOutcome(detect_on_wall(image, templates, params, pixel_size_m, seconds), seconds)
 
 
 def detect_on_wall(

@@ -146,6 +146,25 @@ def load_wall_set(folder: Path, world_offset: np.ndarray) -> WallSet | None:
     return WallSet(images, summary.floor_z, summary.ceiling_z, summary.warnings, dict(summary.colour_spread))
 
 
+def load_wall_image(folder: Path, wall_id: str) -> WallImage:
+    """One wall of a cached wall set, for work on one wall in another process (`pipeline.distributed`).
+
+    Raises `AsisError` naming the folder when the cache is absent, unreadable or has no such wall: the caller
+    has just read the same cache, so this is a folder the process cannot see or a cache changed meanwhile.
+    """
+    path = folder / "walls.json"
+    if not path.is_file():
+        raise AsisError(f"{folder}: no wall cache here (no walls.json)")
+    summary = read_json_model(path, WallCacheFile, "wall cache")
+    for record, local in zip(summary.walls, summary.local):
+        if record.id == wall_id:
+            try:
+                return _load_image(folder, record, local)
+            except (OSError, ValueError) as error:
+                raise AsisError(f"{folder}: wall cache unreadable: {error}") from None
+    raise AsisError(f"{path}: no wall {wall_id} in the wall cache")
+
+
 def _load_image(folder: Path, record: WallRecord, local: _LocalWall) -> WallImage:
     """One wall's images; ValueError unless every one is there with the shape and type `save_wall_set` wrote."""
     wall_id = record.id

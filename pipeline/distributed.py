@@ -1,0 +1,227 @@
+"""Running a stage's independent pieces (one wall, one storey) as tasks on a Dask cluster: the one place that
+knows Dask.
+
+A stage hands `run_tasks` a module-level function and its items; without a cluster the function runs on each
+item in-process, with one (`Cluster(workers=N)` starts a local cluster of N processes, `Cluster(scheduler=…)`
+joins a running one) each item is a task and the results come back in item order. Either way it is the same
+function on the same item, so the results are the same. Items are paths and small parameters, never big
+arrays: a worker on another machine reads the project folder itself, so before the first task every worker is
+asked whether it sees the paths the tasks read. A worker lost mid-task (killed, out of memory) has its task
+rerun on another worker by the scheduler (up to `distributed.scheduler.allowed-failures` times); an exception
+raised by a task is not retried (the same input fails the same way) and reaches the caller as raised.
+Progress comes from the stream of completed tasks, and Cancel cancels the tasks still pending.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import CancelledError
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
+
+from pipeline.errors import AsisError, Cancelled, first_line
+from pipeline.progress import Progress
+
+if TYPE_CHECKING:
+    from distributed import Client, LocalCluster
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+_POLL_S = 0.1
+SCHEDULER_ADDRESS = re.compile(r"(tcp|tls)://[^\s/:]+(:\d{1,5})?")
+"""What `Cluster(scheduler=…)` takes: `tcp://HOST:PORT` (or `tls://`; the port defaults to Dask's 8786)."""
+
+
+class ClusterError(AsisError):
+    """The cluster cannot run the work: no scheduler answers, no worker joins, a worker cannot see the files."""
+
+
+@dataclass(frozen=True)
+class Cluster:
+    """Where tasks run: a local cluster of `workers` processes, or the running cluster at `scheduler`."""
+
+    workers: int | None = None
+    """Worker processes of a local cluster (one thread each), ≥ 1."""
+    scheduler: str | None = None
+    """Address of a running scheduler, `tcp://HOST:PORT`."""
+    timeout_s: float = 10.0
+    """How long to wait for the scheduler to answer and for a first worker to join."""
+
+    def __post_init__(self) -> None:
+        if (self.workers is None) == (self.scheduler is None):
+            raise ClusterError("a cluster is either a number of local workers or a scheduler address, not both")
+        if self.workers is not None and self.workers < 1:
+            raise ClusterError(f"a local cluster needs at least one worker, got {self.workers}")
+        if self.scheduler is not None and not SCHEDULER_ADDRESS.fullmatch(self.scheduler):
+            raise ClusterError(f"{self.scheduler!r} is not a scheduler address like tcp://HOST:8786")
+
+    @property
+    def name(self) -> str:
+        return f"scheduler {self.scheduler}" if self.scheduler else f"local cluster of {self.workers} workers"
+
+
+class Connection:
+    """An open cluster: a Dask client and, for `Cluster(workers=N)`, the local cluster it started.
+
+    Open one to run several stages on the same workers (the server keeps one); `run_tasks` given a `Cluster`
+    opens and closes its own.
+    """
+
+    def __init__(self, cluster: Cluster) -> None:
+        from distributed import Client, LocalCluster
+
+        self.cluster = cluster
+        self._local: LocalCluster | None = None
+        try:
+            if cluster.workers is not None:
+                # no dashboard, and the scheduler's HTTP endpoints on any free port (not 8787: another
+                # cluster on the machine would make Dask warn)
+                self._local = LocalCluster(n_workers=cluster.workers, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.ERROR,
+                                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+            try:
+                self.client: Client = Client(self._local or cluster.scheduler, timeout=cluster.timeout_s)
+            except (OSError, TimeoutError):
+                raise ClusterError(f"{cluster.name}: no answer within {cluster.timeout_s:g} s") from None
+            try:
+                self.client.wait_for_workers(1, timeout=cluster.timeout_s)
+            except (OSError, TimeoutError):
+                raise ClusterError(f"{cluster.name}: no worker joined within {cluster.timeout_s:g} s") from None
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Disconnect; a local cluster's workers stop too."""
+        client = self.__dict__.pop("client", None)
+        if client is not None:
+            client.close()
+        if self._local is not None:
+            self._local.close()
+            self._local = None
+
+    def __enter__(self) -> Connection:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+    def check_reach(self, paths: Sequence[Path]) -> None:
+        """Raise `ClusterError` naming the workers that cannot see one of `paths` (and the first such path)."""
+        if not paths:
+            return
+        unseen: dict[str, str] = self.client.run(_first_unseen, [str(p) for p in paths])
+        blind = sorted(worker for worker, path in unseen.items() if path)
+        if blind:
+            raise ClusterError(f"{self.cluster.name}: worker{'s' if len(blind) > 1 else ''} {', '.join(blind)} "
+                               f"cannot see {unseen[blind[0]]}; the project folder must be at the same path on "
+                               "every worker (a shared file system)")
+
+
+def run_tasks(
+    function: Callable[[T], R],
+    items: Sequence[T],
+    *,
+    cluster: Cluster | Connection | None,
+    progress: Progress | None = None,
+    what: str = "tasks",
+    reads: Sequence[Path] = (),
+) -> list[R]:
+    """`[function(item) for item in items]`, in-process or as one task per item on a cluster.
+
+    Args:
+        function: a module-level function (workers import it by name); its items and result must pickle.
+        items: the tasks' inputs: paths and small parameters.
+        cluster: None to run in-process; a `Cluster` to open (and close after) or an open `Connection`.
+        progress: told `what` and the fraction of items done as they complete; its Cancel cancels the tasks
+            not yet done and raises `Cancelled`.
+        what: the stage, for progress and messages ("detecting").
+        reads: files or folders the tasks read; every worker must see them, checked before the first task.
+
+    Returns the results in the order of `items`. A task's exception is raised as it was raised in the task;
+    a task that lost its worker too many times, a scheduler that goes away, a worker that cannot see `reads`
+    raise `ClusterError`.
+    """
+    if cluster is None:
+        return _serial(function, items, progress, what)
+    with _connected(cluster) as connection:
+        connection.check_reach(reads)
+        return _on_cluster(connection, function, items, progress, what)
+
+
+def _serial(function: Callable[[T], R], items: Sequence[T], progress: Progress | None, what: str) -> list[R]:
+    results = []
+    for k, item in enumerate(items):
+        _tell(progress, what, k, len(items))
+        results.append(function(item))
+    return results
+
+
+@contextmanager
+def _connected(cluster: Cluster | Connection) -> Iterator[Connection]:
+    if isinstance(cluster, Connection):
+        yield cluster
+        return
+    with Connection(cluster) as connection:
+        yield connection
+
+
+def _on_cluster(connection: Connection, function: Callable[[T], R], items: Sequence[T], progress: Progress | None,
+                what: str) -> list[R]:
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+
+    client = connection.client
+    futures = client.map(_single_threaded, [function] * len(items), items, pure=False)
+    position = {future.key: k for k, future in enumerate(futures)}
+    results: list[Any] = [None] * len(items)
+    stream = as_completed(futures)
+    done = 0
+    try:
+        _tell(progress, what, 0, len(items))
+        while not stream.is_empty():
+            batch = stream.next_batch(block=False)
+            if not batch:
+                if progress is not None and progress.cancelled:
+                    raise Cancelled()
+                time.sleep(_POLL_S)
+                continue
+            for future in batch:
+                results[position[future.key]] = future.result()
+                done += 1
+            _tell(progress, what, done, len(items))
+    except KilledWorker as error:
+        raise ClusterError(f"{connection.cluster.name}: {what}: a task's worker died each time it ran it "
+                           f"({first_line(error)})") from None
+    except CancelledError:
+        raise ClusterError(f"{connection.cluster.name}: {what}: the tasks were lost (the scheduler went away or "
+                           "cancelled them)") from None
+    finally:
+        if done < len(items):
+            client.cancel(futures)
+    return results
+
+
+def _tell(progress: Progress | None, what: str, done: int, total: int) -> None:
+    if progress is not None:
+        progress.update(f"{what}: {done}/{total}", done / max(total, 1))
+
+
+def _single_threaded(function: Callable[[T], R], item: T) -> R:
+    """`function(item)` with OpenCV on one thread: a worker is one core's share (a worker process has NumPy's
+    BLAS on one thread already, from the Dask nanny's environment)."""
+    import cv2
+
+    cv2.setNumThreads(1)
+    return function(item)
+
+
+def _first_unseen(paths: list[str]) -> str:
+    """Run on each worker: the first of `paths` that does not exist there, or "" when it sees them all."""
+    return next((p for p in paths if not Path(p).exists()), "")

@@ -1,0 +1,157 @@
+"""Per-wall detection on a Dask cluster gives the serial run's detections; lost workers, unreachable
+schedulers, blind workers and Cancel end in one clear error or a retried task, never a hang.
+
+The cluster tests share one local cluster of 2 workers (a cluster costs seconds to start).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+
+from app.cli import main
+from pipeline.distributed import Cluster, ClusterError, Connection, run_tasks
+from pipeline.errors import Cancelled
+from pipeline.library import load_library
+from pipeline.models import DetectParams, OrthoParams, WallParams
+from pipeline.progress import Progress
+from pipeline.run import detect
+from pipeline.wallcache import cache_folder, load_wall_set, save_wall_set
+from tests.app.conftest import tiny_project
+from tests.pipeline.synthetic import planted_wall_set
+
+
+@pytest.fixture(scope="module")
+def connection() -> Iterator[Connection]:
+    with Connection(Cluster(workers=2)) as opened:
+        yield opened
+    assert not _worker_processes(), "the local cluster's workers outlived it"
+
+
+def _worker_processes() -> list[psutil.Process]:
+    """Children of this process that are Dask worker processes (spawned by the nanny)."""
+    children = psutil.Process().children(recursive=True)
+    return [c for c in children if "spawn_main" in " ".join(c.cmdline())]
+
+
+def _dies_once(marker: Path) -> str:
+    """A task that kills its worker the first time it runs (the marker file says it ran)."""
+    if not marker.exists():
+        marker.touch()
+        os._exit(1)
+    return marker.name
+
+
+def _slow(seconds: float) -> float:
+    time.sleep(seconds)
+    return seconds
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def test_cluster_detection_equals_the_serial_run(connection: Connection, tmp_path: Path) -> None:
+    library = load_library()
+    planted = planted_wall_set(3, library, seed=1)
+    save_wall_set(tmp_path, planted, WallParams(), OrthoParams())
+    cached = load_wall_set(tmp_path, np.zeros(3))
+    assert cached is not None
+    serial = detect(planted, library)
+    distributed = detect(cached, library, cluster=connection, cache=tmp_path)
+    assert len(serial.detections) >= 6 and {d.wall for d in serial.detections} == {"W1", "W2", "W3"}
+    params, document = DetectParams(), serial.document(DetectParams(), library)
+    assert distributed.document(params, library).model_dump_json() == document.model_dump_json()
+    assert set(distributed.stage_seconds) == {"depth", "colour", "consensus"}
+
+
+def test_detect_command_writes_the_same_file_on_workers(connection: Connection, tmp_path: Path) -> None:
+    project = tiny_project(tmp_path)
+    save_wall_set(cache_folder(project), planted_wall_set(2, load_library(), width_m=1.5, seed=2), WallParams(), OrthoParams())
+    folder = str(project.folder)
+    assert main(["detect", folder, "--out", str(tmp_path / "serial.json")]) == 0
+    assert main(["detect", folder, "--out", str(tmp_path / "remote.json"), "--scheduler",
+                 connection.client.scheduler.address]) == 0
+    workers_before = len(_worker_processes())
+    assert main(["detect", folder, "--out", str(tmp_path / "local.json"), "--workers", "2"]) == 0
+    assert len(_worker_processes()) == workers_before, "the command's own local cluster outlived it"
+    serial = (tmp_path / "serial.json").read_bytes()
+    assert b'"type": "' in serial
+    assert (tmp_path / "remote.json").read_bytes() == serial == (tmp_path / "local.json").read_bytes()
+
+
+def test_a_worker_lost_mid_task_is_retried(connection: Connection, tmp_path: Path) -> None:
+    markers = [tmp_path / f"task-{k}" for k in range(3)]
+    assert run_tasks(_dies_once, markers, cluster=connection, what="dying") == [m.name for m in markers]
+
+
+def test_a_scheduler_nobody_listens_on_is_one_error_within_the_timeout() -> None:
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    started = time.monotonic()
+    with pytest.raises(ClusterError) as caught:
+        run_tasks(_slow, [0.0], cluster=Cluster(scheduler=address, timeout_s=1.0))
+    assert str(caught.value) == f"scheduler {address}: no answer within 1 s"
+    assert time.monotonic() - started < 5
+
+
+def test_workers_that_cannot_see_the_folder_are_named(connection: Connection, tmp_path: Path) -> None:
+    missing = tmp_path / "elsewhere"
+    connection.client.wait_for_workers(2, timeout=30)  # a worker killed by another test is back
+    with pytest.raises(ClusterError) as caught:
+        run_tasks(_slow, [0.0], cluster=connection, reads=[tmp_path, missing])
+    workers = ", ".join(sorted(connection.client.scheduler_info()["workers"]))
+    assert str(caught.value) == (f"local cluster of 2 workers: workers {workers} cannot see {missing}; the project "
+                                 "folder must be at the same path on every worker (a shared file system)")
+
+
+def test_cancel_stops_the_run(connection: Connection) -> None:
+    seen: list[float] = []
+    progress = Progress(lambda stage, fraction: seen.append(fraction))
+    progress.cancel()
+    started = time.monotonic()
+    with pytest.raises(Cancelled):
+        run_tasks(_slow, [1.0] * 8, cluster=connection, progress=progress)
+    assert time.monotonic() - started < 2 and not seen
+    assert run_tasks(_slow, [0.0, 0.0], cluster=connection) == [0.0, 0.0], "the cluster runs on after a cancel"
+
+
+def test_cancel_during_the_run_stops_pending_tasks(connection: Connection) -> None:
+    progress = Progress(lambda stage, fraction: progress.cancel() if fraction > 0 else None)
+    started = time.monotonic()
+    with pytest.raises(Cancelled):
+        run_tasks(_slow, [0.5] * 10, cluster=connection, progress=progress)
+    assert time.monotonic() - started < 2.0  # two tasks at a time: all ten would take 2.5 s
+
+
+def test_serial_runs_report_progress_in_order() -> None:
+    seen: list[tuple[str, float]] = []
+    assert run_tasks(_slow, [0.0, 0.0], cluster=None, progress=Progress(lambda *a: seen.append(a)),
+                     what="waiting") == [0.0, 0.0]
+    assert seen == [("waiting: 0/2", 0.0), ("waiting: 1/2", 0.5)]
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    (["--workers", "0"], "argument --workers: '0' is not a number of workers ≥ 1"),
+    (["--workers", "two"], "argument --workers: 'two' is not a number of workers ≥ 1"),
+    (["--workers", "2", "--scheduler", "tcp://h:8786"], "argument --scheduler: not allowed with argument --workers"),
+    (["--scheduler", "h:8786"], "argument --scheduler: 'h:8786' is not a scheduler address like tcp://HOST:8786"),
+])
+def test_cluster_options_are_checked(tmp_path: Path, capsys: pytest.CaptureFixture[str], options: list[str],
+                                     message: str) -> None:
+    assert main(["detect", str(tmp_path), *options]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [f"asis: {message} (see `asis detect --help`)"]
+
+
+def test_scan_files_need_a_project_for_a_remote_cluster(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    scan = tiny_project(tmp_path).folder.parent / "a.ply"
+    assert main(["detect", str(scan), "--out", str(tmp_path / "d.json"), "--scheduler", "tcp://h:8786"]) == 2
+    assert capsys.readouterr().err.strip().startswith("asis: --scheduler needs a PROJECT")
