@@ -97,6 +97,11 @@ class Connection:
             self.close()
             raise
 
+    @property
+    def address(self) -> str:
+        """The scheduler's address (a local cluster's too): `asis detect --scheduler` can join it."""
+        return str(self.client.scheduler_info()["address"])
+
     def close(self) -> None:
         """Disconnect; a local cluster's workers stop too."""
         client = self.__dict__.pop("client", None)

@@ -76,11 +76,12 @@ def test_cluster_detection_equals_the_serial_run(connection: Connection, tmp_pat
 
 def test_detect_command_writes_the_same_file_on_workers(connection: Connection, tmp_path: Path) -> None:
     project = tiny_project(tmp_path)
-    save_wall_set(cache_folder(project), planted_wall_set(2, load_library(), width_m=1.5, seed=2), WallParams(), OrthoParams())
+    planted = planted_wall_set(2, load_library(), width_m=1.5, seed=2)
+    save_wall_set(cache_folder(project), planted, WallParams(), OrthoParams())
     folder = str(project.folder)
     assert main(["detect", folder, "--out", str(tmp_path / "serial.json")]) == 0
     assert main(["detect", folder, "--out", str(tmp_path / "remote.json"), "--scheduler",
-                 connection.client.scheduler.address]) == 0
+                 connection.address]) == 0
     workers_before = len(_worker_processes())
     assert main(["detect", folder, "--out", str(tmp_path / "local.json"), "--workers", "2"]) == 0
     assert len(_worker_processes()) == workers_before, "the command's own local cluster outlived it"
