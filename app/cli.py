@@ -265,6 +265,7 @@ def _serve_options(command: argparse.ArgumentParser) -> None:
     command.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN", type=_origin,
                          help="web origins besides the server's own that may connect, e.g. the address of an "
                               "authenticating reverse proxy (https://review.example.org)")
+    _cluster_options(command)
 
 
 def _cluster_options(command: argparse.ArgumentParser) -> None:
@@ -699,7 +700,7 @@ def _run_server(project: Project, args: argparse.Namespace) -> int:
         _complain(f"warning: serving on {args.host}: anyone who can reach this address can view and edit "
                   "the project; put it behind an authenticating reverse proxy (see README)")
     app = App(project, host=args.host, port=args.port, point_budget=args.point_budget,
-              allowed_origins=args.allow_origin)
+              allowed_origins=args.allow_origin, cluster=_cluster(args))
     # A service manager stops the server with SIGTERM: exit normally, so the journal is closed and the
     # reader processes and their temporary folders go too (Python runs no clean-up on a bare SIGTERM).
     signal.signal(signal.SIGTERM, _stop)

@@ -26,6 +26,7 @@ from app.truth import from_detections, truth_elements, truth_file
 from app.uploads import MAX_TRUTH_BYTES, inside_project, parse_truth, store_image_upload, store_scan_upload
 from pipeline import atomic
 from pipeline.crop import Crop, wall_crop
+from pipeline.distributed import Cluster, ClusterError, Connection
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, evaluate, read_json_model
 from pipeline.geometry import WallFrame
@@ -35,7 +36,7 @@ from pipeline.models import Detection, DetectionsFile, DetectParams, LibraryEntr
 from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
 from pipeline.run import detect
-from pipeline.wallcache import cached_wall_set, project_walls
+from pipeline.wallcache import cache_folder, cached_wall_set, project_walls
 from pipeline.wallimages import WallSet
 
 Verdict = Literal["confirm", "reject", "delete"]
@@ -91,8 +92,12 @@ def detect_params(canny_stop: object, min_rho_depth: object, min_rho_colour: obj
 class ProjectSession:
     """One project opened for reviewing, shared by every browser (and testable without one)."""
 
-    def __init__(self, project: Project) -> None:
+    def __init__(self, project: Project, *, cluster: Cluster | None = None) -> None:
+        """`cluster`: where pipeline runs detect, one task per wall (None: in this process)."""
         self.project = project
+        self.cluster = cluster
+        self._connection: Connection | None = None
+        self._connecting = threading.Lock()
         self.store = ReviewStore(project.folder / "review.sqlite")
         self.scans: list[Scan] = project.load_scans()
         self.review: Review | None = None
@@ -343,7 +348,14 @@ class ProjectSession:
         if on_walls is not None:
             on_walls()
         library = load_library(self.project.library_folder)
-        run = detect(wall_set, library, params=params, walls=None if wall is None else [wall], progress=progress)
+        chosen = None if wall is None else [wall]
+        connection = self._connected()
+        try:
+            run = detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
+                         cache=cache_folder(self.project))
+        except ClusterError:
+            self._disconnect()  # a scheduler that went away: the next run connects afresh
+            raise
         with self._lock:
             proposals = list(run.detections)
             if wall is not None and self.review is not None:
@@ -358,6 +370,21 @@ class ProjectSession:
                 self.review.rebase(proposals, document.walls)
             self._start_truth()
         return f"{len(run.detections)} proposals on {len(run.walls)} walls"
+
+    def _connected(self) -> Connection | None:
+        """The cluster, connected at the first run and kept: a local cluster takes seconds to start."""
+        if self.cluster is None:
+            return None
+        with self._connecting:
+            if self._connection is None:
+                self._connection = Connection(self.cluster)
+            return self._connection
+
+    def _disconnect(self) -> None:
+        with self._connecting:
+            if self._connection is not None:
+                self._connection.close()
+                self._connection = None
 
     # uploads
     def add_scan_upload(self, name: object, content: object) -> list[Scan]:
@@ -454,4 +481,5 @@ class ProjectSession:
             return f"{download}{path.suffix}", path.read_bytes()
 
     def close(self) -> None:
+        self._disconnect()
         self.store.close()

@@ -29,6 +29,7 @@ from app.panels.workspace import WorkspacePanel
 from app.project_session import ProjectSession
 from app.session import Session
 from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview, voxel_preview
+from pipeline.distributed import Cluster
 from pipeline.models import DetectParams
 from pipeline.preview import depth_rgb
 from pipeline.progress import Progress
@@ -69,11 +70,13 @@ class App:
     """The asis browser app on one project: the GUI and the scene, over one ProjectSession."""
 
     def __init__(self, project: Project, *, host: str = "127.0.0.1", port: int = 8080,
-                 point_budget: int = DEFAULT_POINT_BUDGET, allowed_origins: Sequence[str] = ()) -> None:
+                 point_budget: int = DEFAULT_POINT_BUDGET, allowed_origins: Sequence[str] = (),
+                 cluster: Cluster | None = None) -> None:
         """`allowed_origins`: origins besides the server's own whose pages may connect
         (`https://review.example.org`: a reverse proxy's public address; scheme and host in any case).
+        `cluster`: where the Pipeline panel's runs detect (None: in the server's process).
         Anything failing once the server runs stops it again and closes the journal."""
-        self.session = ProjectSession(project)
+        self.session = ProjectSession(project, cluster=cluster)
         self.project = project
         try:
             self.server = start_checked(lambda: _LocalOnlyServer(host=host, port=port, verbose=False), host,

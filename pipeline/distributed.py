@@ -161,10 +161,11 @@ def run_tasks(
 
 
 def _serial(function: Callable[[T], R], items: Sequence[T], progress: Progress | None, what: str) -> list[R]:
+    _tell(progress, what, 0, len(items))
     results = []
-    for k, item in enumerate(items):
-        _tell(progress, what, k, len(items))
+    for item in items:
         results.append(function(item))
+        _tell(progress, what, len(results), len(items))
     return results
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import socket
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -137,7 +138,7 @@ def test_serial_runs_report_progress_in_order() -> None:
     seen: list[tuple[str, float]] = []
     assert run_tasks(_slow, [0.0, 0.0], cluster=None, progress=Progress(lambda *a: seen.append(a)),
                      what="waiting") == [0.0, 0.0]
-    assert seen == [("waiting: 0/2", 0.0), ("waiting: 1/2", 0.5)]
+    assert seen == [("waiting: 0/2", 0.0), ("waiting: 1/2", 0.5), ("waiting: 2/2", 1.0)]
 
 
 @pytest.mark.parametrize(("options", "message"), [
@@ -156,3 +157,25 @@ def test_scan_files_need_a_project_for_a_remote_cluster(tmp_path: Path, capsys: 
     scan = tiny_project(tmp_path).folder.parent / "a.ply"
     assert main(["detect", str(scan), "--out", str(tmp_path / "d.json"), "--scheduler", "tcp://h:8786"]) == 2
     assert capsys.readouterr().err.strip().startswith("asis: --scheduler needs a PROJECT")
+
+
+def test_the_review_app_runs_on_the_cluster_it_was_given(connection: Connection, tmp_path: Path) -> None:
+    from app.project_session import ProjectSession
+
+    project = tiny_project(tmp_path)
+    planted = planted_wall_set(2, load_library(), width_m=1.5, seed=3)
+    save_wall_set(cache_folder(project), planted, WallParams(), OrthoParams())
+    written = {}
+    for name, cluster in (("serial", None), ("cluster", Cluster(scheduler=connection.address))):
+        seen: list[str] = []
+        session = ProjectSession(project, cluster=cluster)
+        try:  # a run starts on the Pipeline panel's worker thread
+            worker = threading.Thread(target=session.run_pipeline,
+                                      args=(DetectParams(), Progress(lambda stage, _: seen.append(stage))))
+            worker.start()
+            worker.join(60)
+        finally:
+            session.close()
+        written[name] = (project.folder / "detections.json").read_bytes()
+        assert "detecting: 2/2" in seen
+    assert written["cluster"] == written["serial"] and b'"type": "' in written["serial"]

@@ -1,0 +1,61 @@
+"""Distribution benchmark (issue 11, part 4): per-wall detection on a local Dask cluster of 1 and 2 workers.
+
+Target: 2 workers ≥ 1.7× faster than 1 on this 2-core machine. The walls are planted (library objects pasted
+on plain 6 m × 2.7 m walls at 5 mm/px, `tests/pipeline/synthetic.planted_wall_set`), saved as a wall cache the
+workers read, as they read a project's. Each cluster is started and warmed up (imports, templates) before the
+timed run, so the figure is the per-wall stage's, not the cluster's start-up (printed apart).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.distributed import Cluster, Connection
+from pipeline.library import Library, load_library
+from pipeline.models import DetectParams, OrthoParams, WallParams
+from pipeline.run import DetectionRun, detect
+from pipeline.wallcache import load_wall_set, save_wall_set
+from tests.pipeline.synthetic import planted_wall_set
+
+WALLS = 8
+
+
+def speed_up(folder: Path, walls: int = WALLS) -> None:
+    library = load_library()
+    cache = folder / "distributed-walls"
+    cache.mkdir(parents=True, exist_ok=True)
+    save_wall_set(cache, planted_wall_set(walls, library, width_m=6.0, height_m=2.7, per_wall=6, seed=5),
+                  WallParams(), OrthoParams())
+    wall_set = load_wall_set(cache, np.zeros(3))
+    assert wall_set is not None
+    print(f"\n== per-wall detection on a local Dask cluster: {walls} walls of 6 × 2.7 m at 5 mm/px, "
+          f"{len(library.entries)} library objects ==")
+    started = time.perf_counter()
+    serial = detect(wall_set, library)
+    serial_s = time.perf_counter() - started
+    print(f"in-process, serial: {serial_s:.1f} s ({len(serial.detections)} detections)")
+    seconds: dict[int, float] = {}
+    for workers in (1, 2):
+        started = time.perf_counter()
+        with Connection(Cluster(workers=workers)) as connection:
+            start_s = time.perf_counter() - started
+            detect(wall_set, library, walls=[w.record.id for w in wall_set.images[:workers]], cluster=connection,
+                   cache=cache)  # warm up every worker
+            started = time.perf_counter()
+            run = detect(wall_set, library, cluster=connection, cache=cache)
+            seconds[workers] = time.perf_counter() - started
+        same = _document(run, library) == _document(serial, library)
+        print(f"{workers} worker{'s' if workers > 1 else ''}: {seconds[workers]:.1f} s (cluster start {start_s:.1f} s;"
+              f" detections {'identical to' if same else 'DIFFERENT from'} the serial run)")
+    print(f"speed-up 2 workers vs 1: {seconds[1] / seconds[2]:.2f}×; target ≥ 1.7×")
+
+
+def _document(run: DetectionRun, library: Library) -> str:
+    return run.document(DetectParams(), library).model_dump_json()
+
+
+if __name__ == "__main__":
+    speed_up(Path("bench-out"))
