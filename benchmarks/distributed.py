@@ -8,6 +8,7 @@ timed run, so the figure is the per-wall stage's, not the cluster's start-up (pr
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -50,7 +51,9 @@ def speed_up(folder: Path, walls: int = WALLS) -> None:
         same = _document(run, library) == _document(serial, library)
         print(f"{workers} worker{'s' if workers > 1 else ''}: {seconds[workers]:.1f} s (cluster start {start_s:.1f} s;"
               f" detections {'identical to' if same else 'DIFFERENT from'} the serial run)")
-    print(f"speed-up 2 workers vs 1: {seconds[1] / seconds[2]:.2f}×; target ≥ 1.7×")
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"speed-up 2 workers vs 1: {seconds[1] / seconds[2]:.2f}×; target ≥ 1.7× (load average {load}: other work "
+          f"on the {os.cpu_count()} cores takes from both)")
 
 
 def _document(run: DetectionRun, library: Library) -> str:

@@ -55,7 +55,7 @@ class Cluster:
 
     def __post_init__(self) -> None:
         if (self.workers is None) == (self.scheduler is None):
-            raise ClusterError("a cluster is either a number of local workers or a scheduler address, not both")
+            raise ClusterError("a cluster is a number of local workers or a scheduler address: give one of the two")
         if self.workers is not None and self.workers < 1:
             raise ClusterError(f"a local cluster needs at least one worker, got {self.workers}")
         if self.scheduler is not None and not SCHEDULER_ADDRESS.fullmatch(self.scheduler):
@@ -63,7 +63,9 @@ class Cluster:
 
     @property
     def name(self) -> str:
-        return f"scheduler {self.scheduler}" if self.scheduler else f"local cluster of {self.workers} workers"
+        if self.scheduler is not None:
+            return f"scheduler {self.scheduler}"
+        return f"local cluster of {self.workers} worker{'' if self.workers == 1 else 's'}"
 
 
 class Connection:

@@ -13,6 +13,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import dask
 import numpy as np
 import psutil
 import pytest
@@ -94,6 +95,13 @@ def test_detect_command_writes_the_same_file_on_workers(connection: Connection, 
 def test_a_worker_lost_mid_task_is_retried(connection: Connection, tmp_path: Path) -> None:
     markers = [tmp_path / f"task-{k}" for k in range(3)]
     assert run_tasks(_dies_once, markers, cluster=connection, what="dying") == [m.name for m in markers]
+
+
+def test_a_task_that_kills_every_worker_it_runs_on_ends_the_run(tmp_path: Path) -> None:
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), Connection(Cluster(workers=1)) as alone:
+        with pytest.raises(ClusterError) as caught:
+            run_tasks(_dies_once, [tmp_path / "marker"], cluster=alone, what="dying")
+    assert str(caught.value).startswith("local cluster of 1 worker: dying: a task's worker died each time it ran")
 
 
 def test_a_scheduler_nobody_listens_on_is_one_error_within_the_timeout() -> None:
