@@ -2,8 +2,8 @@
 
 Target: 2 workers ≥ 1.7× faster than 1 on this 2-core machine. The walls are planted (library objects pasted
 on plain 6 m × 2.7 m walls at 5 mm/px, `tests/pipeline/synthetic.planted_wall_set`), saved as a wall cache the
-workers read, as they read a project's. Each cluster is started and warmed up (imports, templates) before the
-timed run, so the figure is the per-wall stage's, not the cluster's start-up (printed apart).
+workers read, as they read a project's. Both clusters are started and warmed up (imports, templates) before
+the timed runs, so the figure is the per-wall stage's, not the clusters' start-up (about 1.5 s each).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from tests.pipeline.synthetic import planted_wall_set
 WALLS = 8
 
 
-def speed_up(folder: Path, walls: int = WALLS) -> None:
+def speed_up(folder: Path, walls: int = WALLS, repeats: int = 2) -> None:
     library = load_library()
     cache = folder / "distributed-walls"
     cache.mkdir(parents=True, exist_ok=True)
@@ -38,19 +38,22 @@ def speed_up(folder: Path, walls: int = WALLS) -> None:
     serial = detect(wall_set, library)
     serial_s = time.perf_counter() - started
     print(f"in-process, serial: {serial_s:.1f} s ({len(serial.detections)} detections)")
-    seconds: dict[int, float] = {}
-    for workers in (1, 2):
-        started = time.perf_counter()
-        with Connection(Cluster(workers=workers)) as connection:
-            start_s = time.perf_counter() - started
+    with Connection(Cluster(workers=1)) as one, Connection(Cluster(workers=2)) as two:
+        clusters = {1: one, 2: two}
+        for workers, connection in clusters.items():  # warm up every worker: imports, templates
             detect(wall_set, library, walls=[w.record.id for w in wall_set.images[:workers]], cluster=connection,
-                   cache=cache)  # warm up every worker
-            started = time.perf_counter()
-            run = detect(wall_set, library, cluster=connection, cache=cache)
-            seconds[workers] = time.perf_counter() - started
-        same = _document(run, library) == _document(serial, library)
-        print(f"{workers} worker{'s' if workers > 1 else ''}: {seconds[workers]:.1f} s (cluster start {start_s:.1f} s;"
-              f" detections {'identical to' if same else 'DIFFERENT from'} the serial run)")
+                   cache=cache)
+        seconds = {1: float("inf"), 2: float("inf")}
+        same = {1: True, 2: True}
+        for _ in range(repeats):  # interleaved, best of `repeats`: other work on the machine slows both alike
+            for workers, connection in clusters.items():
+                started = time.perf_counter()
+                run = detect(wall_set, library, cluster=connection, cache=cache)
+                seconds[workers] = min(seconds[workers], time.perf_counter() - started)
+                same[workers] &= _document(run, library) == _document(serial, library)
+    for workers, best in seconds.items():
+        print(f"{workers} worker{'s' if workers > 1 else ''}: {best:.1f} s (best of {repeats}; detections "
+              f"{'identical to' if same[workers] else 'DIFFERENT from'} the serial run)")
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
     print(f"speed-up 2 workers vs 1: {seconds[1] / seconds[2]:.2f}×; target ≥ 1.7× (load average {load}: other work "
           f"on the {os.cpu_count()} cores takes from both)")
