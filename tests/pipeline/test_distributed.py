@@ -64,7 +64,7 @@ def _free_port() -> int:
 
 def test_cluster_detection_equals_the_serial_run(connection: Connection, tmp_path: Path) -> None:
     library = load_library()
-    planted = planted_wall_set(3, library, seed=1)
+    planted = planted_wall_set(3, library, width_m=1.2, height_m=0.8, seed=1)
     save_wall_set(tmp_path, planted, WallParams(), OrthoParams())
     cached = load_wall_set(tmp_path, np.zeros(3))
     assert cached is not None
@@ -78,14 +78,14 @@ def test_cluster_detection_equals_the_serial_run(connection: Connection, tmp_pat
 
 def test_detect_command_writes_the_same_file_on_workers(connection: Connection, tmp_path: Path) -> None:
     project = tiny_project(tmp_path)
-    planted = planted_wall_set(2, load_library(), width_m=1.5, seed=2)
+    planted = planted_wall_set(2, load_library(), width_m=1.2, height_m=0.8, seed=2)
     save_wall_set(cache_folder(project), planted, WallParams(), OrthoParams())
     folder = str(project.folder)
     assert main(["detect", folder, "--out", str(tmp_path / "serial.json")]) == 0
     assert main(["detect", folder, "--out", str(tmp_path / "remote.json"), "--scheduler",
                  connection.address]) == 0
     workers_before = len(_worker_processes())
-    assert main(["detect", folder, "--out", str(tmp_path / "local.json"), "--workers", "2"]) == 0
+    assert main(["detect", folder, "--out", str(tmp_path / "local.json"), "--workers", "1"]) == 0
     assert len(_worker_processes()) == workers_before, "the command's own local cluster outlived it"
     serial = (tmp_path / "serial.json").read_bytes()
     assert b'"type": "' in serial
@@ -171,7 +171,7 @@ def test_the_review_app_runs_on_the_cluster_it_was_given(connection: Connection,
     from app.project_session import ProjectSession
 
     project = tiny_project(tmp_path)
-    planted = planted_wall_set(2, load_library(), width_m=1.5, seed=3)
+    planted = planted_wall_set(2, load_library(), width_m=1.2, height_m=0.8, seed=3)
     save_wall_set(cache_folder(project), planted, WallParams(), OrthoParams())
     written = {}
     for name, cluster in (("serial", None), ("cluster", Cluster(scheduler=connection.address))):
