@@ -344,6 +344,7 @@ class ProjectSession:
             self.wall(wall)
         with self._lock:  # the wall cache follows the scans: no scan is added meanwhile
             wall_set, _ = project_walls(self.project, progress)
+            cache = cache_folder(self.project)  # where the cluster's tasks read the walls just computed
             self._take_walls(wall_set)
         if on_walls is not None:
             on_walls()
@@ -352,7 +353,7 @@ class ProjectSession:
         connection = self._connected()
         try:
             run = detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
-                         cache=cache_folder(self.project))
+                         cache=cache)
         except ClusterError:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise
