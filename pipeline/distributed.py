@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import re
+import signal
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import CancelledError
@@ -84,9 +85,10 @@ class Connection:
             if cluster.workers is not None:
                 # no dashboard, and the scheduler's HTTP endpoints on any free port (not 8787: another
                 # cluster on the machine would make Dask warn)
-                self._local = LocalCluster(n_workers=cluster.workers, threads_per_worker=1, processes=True,
-                                           dashboard_address=None, silence_logs=logging.ERROR,
-                                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+                with _ctrl_c_held():
+                    self._local = LocalCluster(n_workers=cluster.workers, threads_per_worker=1, processes=True,
+                                               dashboard_address=None, silence_logs=logging.ERROR,
+                                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
             try:
                 self.client: Client = Client(self._local or cluster.scheduler, timeout=cluster.timeout_s)
             except (OSError, TimeoutError):
@@ -219,6 +221,22 @@ def _on_cluster(connection: Connection, function: Callable[[T], R], items: Seque
 def _tell(progress: Progress | None, what: str, done: int, total: int) -> None:
     if progress is not None:
         progress.update(f"{what}: {done}/{total}", done / max(total, 1))
+
+
+@contextmanager
+def _ctrl_c_held() -> Iterator[None]:
+    """Hold Ctrl-C back while a local cluster starts, so that only the caller sees it.
+
+    Ctrl-C reaches the whole process group, and workers interrupted mid-import each print a traceback. The
+    threads started meanwhile (Dask's event loop, which spawns the worker processes, restarted ones too) and the
+    spawned workers inherit the blocked SIGINT; the caller gets a Ctrl-C pressed during the start-up as soon as
+    it is done, and closes the cluster.
+    """
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _single_threaded(function: Callable[[T], R], item: T) -> R:
