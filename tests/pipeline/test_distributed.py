@@ -187,3 +187,9 @@ def test_the_review_app_runs_on_the_cluster_it_was_given(connection: Connection,
         written[name] = (project.folder / "detections.json").read_bytes()
         assert "detecting: 2/2" in seen
     assert written["cluster"] == written["serial"] and b'"type": "' in written["serial"]
+
+
+def test_the_server_takes_the_same_cluster_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["serve", str(tmp_path), "--workers", "1", "--scheduler", "tcp://h:8786"]) == 2
+    assert capsys.readouterr().err.strip() == ("asis: argument --scheduler: not allowed with argument --workers "
+                                               "(see `asis serve --help`)")
