@@ -20,7 +20,7 @@ import pytest
 
 from app.cli import main
 from pipeline.distributed import Cluster, ClusterError, Connection, run_tasks
-from pipeline.errors import Cancelled
+from pipeline.errors import AsisError, Cancelled
 from pipeline.library import load_library
 from pipeline.models import DetectParams, OrthoParams, WallParams
 from pipeline.progress import Progress
@@ -54,6 +54,10 @@ def _dies_once(marker: Path) -> str:
 def _slow(seconds: float) -> float:
     time.sleep(seconds)
     return seconds
+
+
+def _fails(wall: str) -> None:
+    raise AsisError(f"wall {wall}: cannot be read")
 
 
 def _free_port() -> int:
@@ -102,6 +106,12 @@ def test_a_task_that_kills_every_worker_it_runs_on_ends_the_run(tmp_path: Path) 
         with pytest.raises(ClusterError) as caught:
             run_tasks(_dies_once, [tmp_path / "marker"], cluster=alone, what="dying")
     assert str(caught.value).startswith("local cluster of 1 worker: dying: a task's worker died each time it ran")
+
+
+def test_a_task_error_reaches_the_caller_as_raised(connection: Connection) -> None:
+    with pytest.raises(AsisError) as caught:
+        run_tasks(_fails, ["W2"], cluster=connection)
+    assert type(caught.value) is AsisError and str(caught.value) == "wall W2: cannot be read"
 
 
 def test_a_scheduler_nobody_listens_on_is_one_error_within_the_timeout() -> None:

@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline.errors import AsisError
 from pipeline.models import OrthoParams, WallParams, WallRecord
-from pipeline.wallcache import load_wall_set, save_wall_set
+from pipeline.wallcache import load_wall_image, load_wall_set, save_wall_set
 from pipeline.wallimages import WallImage, WallSet
 from pipeline.walls import Wall
 
@@ -51,3 +52,15 @@ def test_a_corrupt_cache_is_recomputed(tmp_path: Path, corrupt) -> None:
     folder = _saved(tmp_path / "c")
     corrupt(folder)
     assert load_wall_set(folder, np.zeros(3)) is None
+
+
+def test_one_wall_reads_back_alone_and_a_missing_one_is_named(tmp_path: Path) -> None:
+    folder = _saved(tmp_path / "c")
+    image = load_wall_image(folder, "W1")
+    assert image.record.id == "W1" and image.depth_mm.shape == SHAPE and image.visible.all()
+    with pytest.raises(AsisError) as caught:
+        load_wall_image(folder, "W9")
+    assert str(caught.value) == f"{folder / 'walls.json'}: no wall W9 in the wall cache"
+    with pytest.raises(AsisError) as caught:
+        load_wall_image(tmp_path / "elsewhere", "W1")
+    assert str(caught.value) == f"{tmp_path / 'elsewhere'}: no wall cache here (no walls.json)"
