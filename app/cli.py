@@ -274,7 +274,7 @@ def _cluster_options(command: argparse.ArgumentParser) -> None:
                        help="detect on N local worker processes (a local Dask cluster)")
     where.add_argument("--scheduler", type=_scheduler_address, metavar="tcp://HOST:PORT",
                        help="detect on a running Dask cluster; its workers must see the project folder at the "
-                            "same path (see docs/cluster.md)")
+                            "same path (README: Running on a cluster)")
 
 
 def _worker_count(value: str) -> int:

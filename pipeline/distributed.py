@@ -64,6 +64,7 @@ class Cluster:
 
     @property
     def name(self) -> str:
+        """How messages name it: `scheduler tcp://HOST:8786`, `local cluster of 2 workers`."""
         if self.scheduler is not None:
             return f"scheduler {self.scheduler}"
         return f"local cluster of {self.workers} worker{'' if self.workers == 1 else 's'}"
