@@ -14,7 +14,10 @@ Progress comes from the stream of completed tasks, and Cancel cancels the tasks 
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import logging
+import os
 import re
 import signal
 import time
@@ -35,6 +38,8 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 _POLL_S = 0.1
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+"""glibc's `mallopt` parameters (malloc.h)."""
 SCHEDULER_ADDRESS = re.compile(r"(tcp|tls)://[^\s/:]+(:\d{1,5})?")
 """What `Cluster(scheduler=…)` takes: `tcp://HOST:PORT` (or `tls://`; the port defaults to Dask's 8786)."""
 
@@ -86,7 +91,7 @@ class Connection:
             if cluster.workers is not None:
                 # no dashboard, and the scheduler's HTTP endpoints on any free port (not 8787: another
                 # cluster on the machine would make Dask warn)
-                with _ctrl_c_held():
+                with _ctrl_c_held(), _environment_kept():
                     self._local = LocalCluster(n_workers=cluster.workers, threads_per_worker=1, processes=True,
                                                dashboard_address=None, silence_logs=logging.ERROR,
                                                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
@@ -189,7 +194,7 @@ def _on_cluster(connection: Connection, function: Callable[[T], R], items: Seque
     from distributed.scheduler import KilledWorker
 
     client = connection.client
-    futures = client.map(_single_threaded, [function] * len(items), items, pure=False)
+    futures = client.map(_on_one_core, [function] * len(items), items, pure=False)
     position = {future.key: k for k, future in enumerate(futures)}
     results: list[Any] = [None] * len(items)
     stream = as_completed(futures)
@@ -240,13 +245,40 @@ def _ctrl_c_held() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
-def _single_threaded(function: Callable[[T], R], item: T) -> R:
-    """`function(item)` with OpenCV on one thread: a worker is one core's share (a worker process has NumPy's
-    BLAS on one thread already, from the Dask nanny's environment)."""
+def _on_one_core(function: Callable[[T], R], item: T) -> R:
+    """`function(item)` run as a worker should run it (`_tune_worker`)."""
+    _tune_worker()
+    return function(item)
+
+
+@functools.cache
+def _tune_worker() -> None:
+    """OpenCV on one thread: a worker is one core's share (the Dask nanny's environment already holds NumPy's
+    BLAS to one thread). And glibc's malloc back to keeping freed buffers for reuse: the nanny's
+    `MALLOC_TRIM_THRESHOLD_` turns off glibc's adaptive mmap threshold, so that every array over 128 kB is a
+    fresh mmap whose pages fault in again; measured here, detection took 1.7× as long (7 × the page faults)."""
     import cv2
 
     cv2.setNumThreads(1)
-    return function(item)
+    try:
+        libc = ctypes.CDLL(None)
+        libc.mallopt(_M_MMAP_THRESHOLD, 32 << 20)  # glibc's adaptive threshold's own ceiling on 64-bit
+        libc.mallopt(_M_TRIM_THRESHOLD, 64 << 20)
+    except (OSError, AttributeError):  # not glibc: its malloc was not tuned either
+        pass
+
+
+@contextmanager
+def _environment_kept() -> Iterator[None]:
+    """Undo what starting a local cluster writes into this process's environment (the nanny's `OMP_NUM_THREADS=1`
+    and others, meant for its workers), which processes this one starts later would inherit."""
+    saved = os.environ.copy()
+    try:
+        yield
+    finally:
+        for key in set(os.environ) - set(saved):
+            del os.environ[key]
+        os.environ.update(saved)
 
 
 def _first_unseen(paths: list[str]) -> str:
