@@ -16,7 +16,8 @@ import tempfile
 import time
 import traceback
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -25,7 +26,7 @@ from rich.console import Console
 
 from pipeline import atomic
 from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview
-from pipeline.distributed import SCHEDULER_ADDRESS, Cluster
+from pipeline.distributed import SCHEDULER_ADDRESS, Cluster, Connection
 from pipeline.errors import AsisError, printable
 from pipeline.io import SUPPORTED_SUFFIXES, ScanSet, read_scans
 from pipeline.progress import Progress
@@ -292,6 +293,16 @@ def _scheduler_address(value: str) -> str:
     return value
 
 
+@contextmanager
+def _connected(cluster: Cluster | None) -> Iterator[Connection | None]:
+    """One connection for every stage of a command (a local cluster starts once), closed at its end."""
+    if cluster is None:
+        yield None
+        return
+    with Connection(cluster) as connection:
+        yield connection
+
+
 def _cluster(args: argparse.Namespace) -> Cluster | None:
     if args.workers is None and args.scheduler is None:
         return None
@@ -399,7 +410,7 @@ def _fmt(values: Sequence[float] | np.ndarray) -> str:
 def _walls(args: argparse.Namespace) -> int:
     from pipeline.preview import wall_sheet
     from pipeline.report import encode_png
-    from pipeline.wallcache import project_walls
+    from pipeline.survey import project_walls
 
     project = open_project(args.project)
     started = time.monotonic()
@@ -434,26 +445,27 @@ def _detect(args: argparse.Namespace) -> int:
     from pipeline.library import load_library
     from pipeline.models import DetectParams, OrthoParams, WallParams
     from pipeline.run import detect
-    from pipeline.wallcache import cache_folder, project_walls, save_wall_set
+    from pipeline.survey import project_walls
+    from pipeline.wallcache import cache_folder, save_wall_set
     from pipeline.wallimages import build_wall_images
 
     started = time.monotonic()
     progress = _terminal_progress()
     cluster = _cluster(args)
     project_mode = len(args.paths) == 1 and is_project(args.paths[0])
-    with tempfile.TemporaryDirectory(prefix="asis-walls-") as scratch:
+    if not project_mode and args.out is None:
+        raise AsisError("--out FILE.json is needed when detecting on scan files")
+    if not project_mode and args.scheduler is not None:
+        raise AsisError("--scheduler needs a PROJECT: the cluster's workers read its wall cache "
+                        "(`asis init` makes one from scan files)")
+    with tempfile.TemporaryDirectory(prefix="asis-walls-") as scratch, _connected(cluster) as connection:
         if project_mode:
             project = open_project(args.paths[0])
             library = load_library(args.library or project.library_folder)
-            wall_set, _ = project_walls(project, progress)
+            wall_set, _ = project_walls(project, progress, cluster=connection)
             out_path = args.out or project.folder / "detections.json"
             cache = cache_folder(project)
         else:
-            if args.out is None:
-                raise AsisError("--out FILE.json is needed when detecting on scan files")
-            if args.scheduler is not None:
-                raise AsisError("--scheduler needs a PROJECT: the cluster's workers read its wall cache "
-                                "(`asis init` makes one from scan files)")
             library = load_library(args.library)
             scan_set = read_scans(args.paths, skip_bad=args.skip_bad, progress=progress)
             _report_skipped(scan_set)
@@ -467,7 +479,7 @@ def _detect(args: argparse.Namespace) -> int:
         for warning in wall_set.warnings:
             _complain(f"warning: {warning}")
         params = DetectParams()
-        run = detect(wall_set, library, params=params, walls=args.walls, progress=progress, cluster=cluster,
+        run = detect(wall_set, library, params=params, walls=args.walls, progress=progress, cluster=connection,
                      cache=cache)
     _end_progress()
     document = run.document(params, library)

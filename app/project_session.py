@@ -36,7 +36,8 @@ from pipeline.models import Detection, DetectionsFile, DetectParams, LibraryEntr
 from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
 from pipeline.run import detect
-from pipeline.wallcache import cache_folder, cached_wall_set, project_walls
+from pipeline.survey import project_walls
+from pipeline.wallcache import cache_folder, cached_wall_set
 from pipeline.wallimages import WallSet
 
 Verdict = Literal["confirm", "reject", "delete"]
@@ -342,15 +343,19 @@ class ProjectSession:
         walls keep their proposals); `on_walls` is called once the walls are known, before detection."""
         if wall is not None:
             self.wall(wall)
-        with self._lock:  # the wall cache follows the scans: no scan is added meanwhile
-            wall_set, _ = project_walls(self.project, progress)
-            cache = cache_folder(self.project)  # where the cluster's tasks read the walls just computed
-            self._take_walls(wall_set)
+        connection = self._connected()
+        try:
+            with self._lock:  # the wall cache follows the scans: no scan is added meanwhile
+                wall_set, _ = project_walls(self.project, progress, cluster=connection)
+                cache = cache_folder(self.project)  # where the cluster's tasks read the walls just computed
+                self._take_walls(wall_set)
+        except ClusterError:
+            self._disconnect()
+            raise
         if on_walls is not None:
             on_walls()
         library = load_library(self.project.library_folder)
         chosen = None if wall is None else [wall]
-        connection = self._connected()
         try:
             run = detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
                          cache=cache)

@@ -18,7 +18,7 @@ from pipeline.evaluate import TruthFile, evaluate
 from pipeline.library import load_library
 from pipeline.models import DetectParams
 from pipeline.run import detect_on_wall
-from pipeline.wallcache import project_walls
+from pipeline.survey import project_walls
 
 SEEDS = (0, 1, 2, 4, 7, 11, 31, 47)
 """0 is the bundled example. 1, 2, 4, 7 and 11 were looked at while tuning (at 0.15°); 31 and 47 never were."""

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import shutil
 from pathlib import Path
 
 import cv2
@@ -27,9 +26,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pipeline import atomic
 from pipeline.errors import AsisError
 from pipeline.models import Metres, OrthoParams, Point, WallParams, WallRecord, read_json_model
-from pipeline.progress import Progress
 from pipeline.project import Project
-from pipeline.wallimages import WallImage, WallSet, build_wall_images
+from pipeline.wallimages import WallImage, WallSet
 from pipeline.walls import Wall
 
 _VISIBLE, _OPENING = 255, 128
@@ -81,55 +79,40 @@ def cached_wall_set(project: Project) -> WallSet | None:
     return load_wall_set(cache_folder(project), project.offset)
 
 
-def project_walls(project: Project, progress: Progress | None = None, *, force: bool = False
-                  ) -> tuple[WallSet, bool]:
-    """The project's walls with their orthoimages, and whether they came from the cache.
-
-    Args:
-        project: an open project; its scans and parameters (`walls`, `ortho`) are the cache key.
-        progress: segmentation and rasterisation progress, and Cancel.
-        force: recompute even when a valid cache exists.
-
-    Returns the `WallSet` (world-frame `WallRecord`s and (H, W) images at `ortho.pixel_size_m`) and whether it
-    was read from the cache. A cache that does not read back exactly is recomputed; stale caches are removed.
-    """
-    wall_params, ortho_params = project.record.walls, project.record.ortho
-    folder = cache_folder(project)
-    key = folder.name
-    if not force:
-        cached = load_wall_set(folder, project.offset)
-        if cached is not None:
-            return cached, True
-    wall_set = build_wall_images(project.load_scans(progress), project.offset, wall_params=wall_params,
-                                 ortho_params=ortho_params, progress=progress)
-    save_wall_set(folder, wall_set, wall_params, ortho_params)
-    for stale in folder.parent.iterdir():
-        if stale.is_dir() and stale.name != key:
-            shutil.rmtree(stale, ignore_errors=True)
-    return wall_set, False
-
-
 def save_wall_set(folder: Path, wall_set: WallSet, wall_params: WallParams, ortho_params: OrthoParams) -> None:
     (folder / "walls.json").unlink(missing_ok=True)
     for image in wall_set.images:
-        wall_id = image.record.id
-        _write_png(folder / f"{wall_id}_rgb.png", cv2.cvtColor(image.rgb, cv2.COLOR_RGB2BGR))
-        _write_png(folder / f"{wall_id}_rgb_raw.png", cv2.cvtColor(image.rgb_raw, cv2.COLOR_RGB2BGR))
-        atomic.save_npy(folder / f"{wall_id}_depth.npy", np.where(image.valid, image.depth_mm, np.nan)
-                        .astype(np.float32))
-        atomic.save_npy(folder / f"{wall_id}_count.npy", image.count)
-        mask = np.where(image.visible, _VISIBLE, np.where(image.valid, _OPENING, 0)).astype(np.uint8)
-        _write_png(folder / f"{wall_id}_mask.png", mask)
-        _write_png(folder / f"{wall_id}_highlights.png", image.highlights.astype(np.uint8) * 255)
+        save_wall_image(folder, image)
+    write_summary(folder, [image.record for image in wall_set.images], [image.wall for image in wall_set.images],
+                  floor_z=wall_set.floor_z, ceiling_z=wall_set.ceiling_z, warnings=wall_set.warnings,
+                  colour_spread=wall_set.colour_spread, wall_params=wall_params, ortho_params=ortho_params)
+
+
+def save_wall_image(folder: Path, image: WallImage) -> None:
+    """One wall's images into the cache folder (a worker of a distributed run writes its walls itself)."""
+    wall_id = image.record.id
+    _write_png(folder / f"{wall_id}_rgb.png", cv2.cvtColor(image.rgb, cv2.COLOR_RGB2BGR))
+    _write_png(folder / f"{wall_id}_rgb_raw.png", cv2.cvtColor(image.rgb_raw, cv2.COLOR_RGB2BGR))
+    atomic.save_npy(folder / f"{wall_id}_depth.npy", np.where(image.valid, image.depth_mm, np.nan)
+                    .astype(np.float32))
+    atomic.save_npy(folder / f"{wall_id}_count.npy", image.count)
+    mask = np.where(image.visible, _VISIBLE, np.where(image.valid, _OPENING, 0)).astype(np.uint8)
+    _write_png(folder / f"{wall_id}_mask.png", mask)
+    _write_png(folder / f"{wall_id}_highlights.png", image.highlights.astype(np.uint8) * 255)
+
+
+def write_summary(folder: Path, records: list[WallRecord], walls: list[Wall], *, floor_z: float | None,
+                  ceiling_z: float | None, warnings: list[str], colour_spread: dict[str, tuple[float, float]],
+                  wall_params: WallParams, ortho_params: OrthoParams) -> None:
+    """`walls.json`, written last: the images of `records` are in `folder`, so the cache is complete."""
     summary = {
-        "floor_z": wall_set.floor_z,
-        "ceiling_z": wall_set.ceiling_z,
-        "warnings": wall_set.warnings,
-        "colour_spread": wall_set.colour_spread,
+        "floor_z": floor_z,
+        "ceiling_z": ceiling_z,
+        "warnings": warnings,
+        "colour_spread": colour_spread,
         "parameters": {"walls": wall_params.model_dump(), "ortho": ortho_params.model_dump()},
-        "walls": [image.record.model_dump() for image in wall_set.images],
-        "local": [{"origin": image.wall.origin.tolist(), "inliers": image.wall.inliers, "rms_m": image.wall.rms_m}
-                  for image in wall_set.images],
+        "walls": [record.model_dump() for record in records],
+        "local": [{"origin": wall.origin.tolist(), "inliers": wall.inliers, "rms_m": wall.rms_m} for wall in walls],
     }
     atomic.write_text(folder / "walls.json", json.dumps(summary, indent=1))
 

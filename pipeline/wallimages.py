@@ -157,15 +157,25 @@ def collect_wall_set(images: list[WallImage], segmentation: Segmentation, *, any
     kept, spread = [], {}
     for image in images:
         wall_id = image.record.id
-        if image.valid.mean() < _MIN_VALID_SHARE:
+        worth, colour_spread = assess(image)
+        if not worth:
             warnings.append(f"{wall_id}: almost no points on the wall ({int(image.count.sum()):,}); skipped")
             continue
         kept.append(image)
-        plain = plain_wall(image.rgb, image.visible, image.depth_mm)
-        if plain.sum() > 100:
-            spread[wall_id] = (float(image.rgb_raw[plain].std(axis=0).mean()),
-                               float(image.rgb[plain].std(axis=0).mean()))
+        if colour_spread is not None:
+            spread[wall_id] = colour_spread
     return WallSet(kept, segmentation.floor_z, segmentation.ceiling_z, warnings, spread)
+
+
+def assess(image: WallImage) -> tuple[bool, tuple[float, float] | None]:
+    """Whether a wall's image holds enough points to recognise on, and the standard deviation of its plain
+    wall colour, raw and normalised (None when too little plain wall is seen)."""
+    if image.valid.mean() < _MIN_VALID_SHARE:
+        return False, None
+    plain = plain_wall(image.rgb, image.visible, image.depth_mm)
+    if plain.sum() <= 100:
+        return True, None
+    return True, (float(image.rgb_raw[plain].std(axis=0).mean()), float(image.rgb[plain].std(axis=0).mean()))
 
 
 def store_station_gains(store: TileStore, walls: list[Wall]) -> np.ndarray:

@@ -12,6 +12,7 @@ wall as a person in the room sees it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -136,7 +137,18 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
     if len(xyz) < 1000:
         return Segmentation(None, None, [], [f"too few points to find walls ({len(xyz):,})"])
     origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
-    building = _building(xyz, station, origins, params, progress)
+    take = np.random.default_rng(params.seed).choice(len(xyz), min(len(xyz), building_sample_points(params)),
+                                                     replace=False)
+    take.sort()
+
+    def fetch(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        inside = np.flatnonzero((xyz[:, 0] >= np.float32(low[0])) & (xyz[:, 0] <= np.float32(high[0])))
+        for axis in (1, 2):
+            column = xyz[inside, axis]
+            inside = inside[(column >= np.float32(low[axis])) & (column <= np.float32(high[axis]))]
+        return xyz[inside], station[inside]
+
+    building = segment_as_building(xyz[take], station[take], origins, params, progress, fetch)
     if building is not None:
         return building
     rng = np.random.default_rng(params.seed)
@@ -177,29 +189,29 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
     return Segmentation(floor_z, ceiling_z, walls, warnings)
 
 
-def _building(xyz: np.ndarray, station: np.ndarray, origins: np.ndarray, params: WallParams,
-              progress: Progress | None) -> Segmentation | None:
+def building_sample_points(params: WallParams) -> int:
+    """Points of the sample storeys and rooms are found on."""
+    from pipeline.building import building_params
+
+    return building_params(params).plan_points
+
+
+def segment_as_building(sample: np.ndarray, seen_by: np.ndarray, origins: np.ndarray, params: WallParams,
+                        progress: Progress | None, fetch: Callable[[np.ndarray, np.ndarray],
+                                                                   tuple[np.ndarray, np.ndarray]],
+                        *, always: bool = False) -> Segmentation | None:
     """The faces of each room (`pipeline.building`) when the scans hold more than one storey or room, else None.
 
-    Storeys and rooms are found on a sample; each face is refitted on all the points of its box.
+    Storeys and rooms are found on `sample` (points and the station of each); each face is refitted on the
+    full-density points `fetch(low, high)` gives of its box, so the caller decides where those come from (the
+    cloud in memory, or a tile store). `always`: a single room too (too large to segment in memory).
     """
     from pipeline.building import building_params, find_layout, segment_building
 
     settings = building_params(params)
-    take = np.random.default_rng(params.seed).choice(len(xyz), min(len(xyz), settings.plan_points), replace=False)
-    take.sort()
-    sample, seen_by = xyz[take], station[take]
     layout = find_layout(sample, seen_by, origins, settings)
-    if layout.single_room:
+    if layout.single_room and not always:
         return None
-
-    def fetch(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        inside = np.flatnonzero((xyz[:, 0] >= np.float32(low[0])) & (xyz[:, 0] <= np.float32(high[0])))
-        for axis in (1, 2):
-            column = xyz[inside, axis]
-            inside = inside[(column >= np.float32(low[axis])) & (column <= np.float32(high[axis]))]
-        return xyz[inside], station[inside]
-
     found = segment_building(sample, seen_by, origins, settings, progress, fetch=fetch, layout=layout)
     floors = [s.floor_z for s in found.storeys]
     ceilings = [s.ceiling_z for s in found.storeys if s.ceiling_z is not None]

@@ -328,7 +328,8 @@ def _fake_run(monkeypatch: pytest.MonkeyPatch, walls: list[dict]) -> None:
     images = [SimpleNamespace(record=SimpleNamespace(id=w["id"], contract=lambda w=w: w)) for w in walls]
     run = SimpleNamespace(detections=[], walls=images,
                           document=lambda *_: DetectionsFile(walls=walls, detections=[]))
-    monkeypatch.setattr(project_session, "project_walls", lambda *_: (SimpleNamespace(images=images), None))
+    monkeypatch.setattr(project_session, "project_walls",
+                        lambda *_, **__: (SimpleNamespace(images=images), None))
     monkeypatch.setattr(project_session, "detect", lambda *_, **__: run)
 
 

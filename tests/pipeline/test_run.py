@@ -13,7 +13,7 @@ from pipeline.evaluate import TruthFile, evaluate
 from pipeline.library import load_library
 from pipeline.models import DetectParams
 from pipeline.run import detect
-from pipeline.wallcache import project_walls
+from pipeline.survey import project_walls
 
 _EXAMPLE_SEED = 3
 """The seed of the session's `small_example` (tests/conftest.py)."""

@@ -9,7 +9,7 @@ import pytest
 
 from pipeline.io import Scan
 from pipeline.openings import opening_mask
-from pipeline.wallcache import project_walls
+from pipeline.survey import project_walls
 from pipeline.wallimages import build_wall_images
 
 
