@@ -131,7 +131,10 @@ class Connection:
         """Raise `ClusterError` naming the workers that cannot see one of `paths` (and the first such path)."""
         if not paths:
             return
-        unseen: dict[str, str] = self.client.run(_first_unseen, [str(p) for p in paths])
+        try:
+            unseen: dict[str, str] = self.client.run(_first_unseen, [str(p) for p in paths])
+        except ModuleNotFoundError as error:
+            raise _not_installed(self, error) from None
         blind = sorted(worker for worker, path in unseen.items() if path)
         if blind:
             raise ClusterError(f"{self.cluster.name}: worker{'s' if len(blind) > 1 else ''} {', '.join(blind)} "
@@ -215,6 +218,12 @@ def _on_cluster(connection: Connection, function: Callable[[T], R], items: Seque
     except KilledWorker as error:
         raise ClusterError(f"{connection.cluster.name}: {what}: a task's worker died each time it ran it "
                            f"({first_line(error)})") from None
+    except ModuleNotFoundError as error:  # a worker without asis (a task's own import error is a bug anyway)
+        raise _not_installed(connection, error) from None
+    except RuntimeError as error:
+        if "deserializ" not in str(error):  # the scheduler's words when it cannot unpickle the tasks
+            raise
+        raise _not_installed(connection, error) from None
     except CancelledError:
         raise ClusterError(f"{connection.cluster.name}: {what}: the tasks were lost (the scheduler went away or "
                            "cancelled them)") from None
@@ -222,6 +231,12 @@ def _on_cluster(connection: Connection, function: Callable[[T], R], items: Seque
         if done < len(items):
             client.cancel(futures)
     return results
+
+
+def _not_installed(connection: Connection, error: BaseException) -> ClusterError:
+    cause = error.__cause__ or error  # the scheduler's RuntimeError wraps the import error it met
+    return ClusterError(f"{connection.cluster.name}: cannot run asis's tasks ({first_line(cause)}): the "
+                        "scheduler and every worker need the same asis installed")
 
 
 def _tell(progress: Progress | None, what: str, done: int, total: int) -> None:
