@@ -103,19 +103,61 @@ def evaluate(detections: DetectionsFile, truth: TruthFile, known_types: set[str]
     Returns an `Evaluation`: matched pairs (distance, Δ1, Δ2 in mm), missed truth objects, false detections
     and warnings; `summary()` gives TP/FP/FN, recall, precision and F1 overall and per type.
     """
-    walls = {w["id"]: w for w in detections.walls}
     kept = [d for d in detections.detections if d.status in statuses]
     warnings = []
     if known_types is not None:
         unknown = sorted({t.type for t in truth.objects} - known_types)
         if unknown:
             warnings.append(f"truth types not in the library (counted as misses): {', '.join(unknown)}")
+    pairs = _pairs(detections.walls, kept, truth.objects, same_type=True)
+    used_truth = {id(p.truth) for p in pairs}
+    used_detection = {id(p.detection) for p in pairs}
+    missed = [t for t in truth.objects if id(t) not in used_truth]
+    false = [d for d in kept if id(d) not in used_detection]
+    return Evaluation(pairs, missed, false, warnings)
+
+
+NONE = "none"
+"""The confusion matrix's row of false detections and column of missed objects."""
+
+
+def confusion(detections: DetectionsFile, truth: TruthFile,
+              statuses: tuple[str, ...] = ("proposed", "confirmed")) -> dict[str, dict[str, int]]:
+    """Truth type → detected type → count, pairing by place alone (within 50 mm, closest first).
+
+    Off the diagonal are objects found where they are but given another type; the `NONE` column counts
+    objects nothing was detected at, the `NONE` row detections where no object is.
+    """
+    kept = [d for d in detections.detections if d.status in statuses]
+    pairs = _pairs(detections.walls, kept, truth.objects, same_type=False)
+    matrix: dict[str, dict[str, int]] = {}
+
+    def count(row: str, column: str) -> None:
+        matrix.setdefault(row, {}).setdefault(column, 0)
+        matrix[row][column] += 1
+
+    for pair in pairs:
+        count(pair.truth.type, pair.detection.type)
+    used_truth = {id(p.truth) for p in pairs}
+    used_detection = {id(p.detection) for p in pairs}
+    for obj in truth.objects:
+        if id(obj) not in used_truth:
+            count(obj.type, NONE)
+    for det in kept:
+        if id(det) not in used_detection:
+            count(NONE, det.type)
+    return matrix
+
+
+def _pairs(walls: list, kept: list[Detection], objects: list[TruthObject], *, same_type: bool) -> list[Pair]:
+    """Detections and truth objects within `MATCH_DISTANCE_M` in the wall plane, closest first, each once."""
+    frames = {w["id"]: w for w in walls}
     candidates = []
-    for i, obj in enumerate(truth.objects):
+    for i, obj in enumerate(objects):
         for j, det in enumerate(kept):
-            if det.type != obj.type:
+            if same_type and det.type != obj.type:
                 continue
-            wall = walls.get(det.wall)
+            wall = frames.get(det.wall)
             if wall is None and obj.normal is not None:
                 wall = {"normal": obj.normal}
             offset = in_plane(np.subtract(det.center, obj.center), wall)
@@ -130,7 +172,5 @@ def evaluate(detections: DetectionsFile, truth: TruthFile, known_types: set[str]
             continue
         used_truth.add(i)
         used_detection.add(j)
-        pairs.append(Pair(truth.objects[i], kept[j], distance * 1000, d1 * 1000, d2 * 1000))
-    missed = [t for i, t in enumerate(truth.objects) if i not in used_truth]
-    false = [d for j, d in enumerate(kept) if j not in used_detection]
-    return Evaluation(pairs, missed, false, warnings)
+        pairs.append(Pair(objects[i], kept[j], distance * 1000, d1 * 1000, d2 * 1000))
+    return pairs

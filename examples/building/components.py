@@ -62,54 +62,117 @@ def _plate_depth(size: tuple[float, float, float], parts: Callable[[Canvas], Non
     return depth
 
 
+@dataclass(frozen=True)
+class PlateStyle:
+    """A product line of sockets and switches: how far their plates stand proud and how their faces look.
+
+    Sockets and switches share one 86 mm outline, so what tells them apart is here: a few mm of relief, the
+    socket's recess and pin holes, the switch's rockers, and faint face markings on near-white plastic.
+    """
+
+    socket_mm: float
+    """Protrusion of a socket's plate from the wall."""
+    switch_mm: float
+    recess_mm: float
+    """How far a socket's round recess sinks below its plate."""
+    hole_mm: float
+    """Radius of a socket's pin holes."""
+    rocker_mm: float
+    """Height of a switch's rockers above its plate (negative: sunk into it)."""
+    rocker_margin_mm: float
+    """Plate left between a rocker and the plate's rim, at the top and bottom."""
+    plate: tuple[float, float, float]
+    """RGB of the plates' plastic."""
+    detail: float
+    """Contrast of the faces' recesses, holes, rockers and marks against the plate (1: the nominal line's)."""
+
+
+NOMINAL = PlateStyle(socket_mm=9.0, switch_mm=9.0, recess_mm=6.0, hole_mm=2.6, rocker_mm=5.0,
+                     rocker_margin_mm=15.0, plate=WHITE, detail=1.0)
+"""The default library's product line."""
+
+
+def seed_style(rng: np.random.Generator) -> PlateStyle:
+    """A building's product line: plates 7–14 mm proud, a socket and a switch 2–4 mm apart, either higher."""
+    socket_mm = float(rng.uniform(7.0, 14.0))
+    gap = float(rng.uniform(2.0, 4.0)) * (1 if rng.random() < 0.5 else -1)
+    if not 7.0 <= socket_mm + gap <= 14.0:
+        gap = -gap
+    white = float(rng.uniform(226.0, 248.0))
+    return PlateStyle(
+        socket_mm=socket_mm, switch_mm=socket_mm + gap, recess_mm=float(rng.uniform(1.5, 4.5)),
+        hole_mm=float(rng.uniform(2.0, 3.0)), rocker_mm=float(rng.uniform(-1.5, 2.5)),
+        rocker_margin_mm=float(rng.uniform(12.0, 20.0)),
+        plate=(white, white - float(rng.uniform(0, 4)), white - float(rng.uniform(2, 8))),
+        detail=float(rng.uniform(0.15, 0.6)))
+
+
+def jittered(style: PlateStyle, rng: np.random.Generator) -> PlateStyle:
+    """One installed product of a line: the catalogue's drawing within a manufacturing tolerance."""
+    return PlateStyle(
+        socket_mm=style.socket_mm + float(rng.normal(0, 0.3)), switch_mm=style.switch_mm + float(rng.normal(0, 0.3)),
+        recess_mm=style.recess_mm + float(rng.normal(0, 0.3)), hole_mm=style.hole_mm + float(rng.normal(0, 0.2)),
+        rocker_mm=style.rocker_mm + float(rng.normal(0, 0.3)),
+        rocker_margin_mm=style.rocker_margin_mm + float(rng.normal(0, 0.7)),
+        plate=tuple(float(np.clip(c + rng.normal(0, 3.0), 0, 255)) for c in style.plate),  # type: ignore[arg-type]
+        detail=float(np.clip(style.detail * rng.uniform(0.8, 1.2), 0.05, 1.0)))
+
+
+def _shade(style: PlateStyle, nominal: tuple[float, float, float]) -> tuple[float, float, float]:
+    """A face detail drawn `nominal` on the nominal line: as far below the plate's colour, times the contrast."""
+    return tuple(p - style.detail * (w - n) for p, w, n in zip(style.plate, WHITE, nominal))  # type: ignore[return-value]
+
+
 # Sockets: European (Schuko) outlets on an 86 mm module, one module per gang.
-def _socket(gangs: int) -> ComponentModel:
+def _socket(gangs: int, style: PlateStyle = NOMINAL) -> ComponentModel:
     width = 86.0 + 71.0 * (gangs - 1)
-    size = (width, 86.0, 9.0)
+    size = (width, 86.0, style.socket_mm)
 
     def centres() -> list[float]:
         return [43.0 + 71.0 * k for k in range(gangs)]
 
     def colour(c: Canvas) -> None:
-        c.rect(0, 0, width, 86, (226, 226, 220))
-        c.rect(2, 2, width - 2, 84, WHITE)
+        c.rect(0, 0, width, 86, _shade(style, (226, 226, 220)))
+        c.rect(2, 2, width - 2, 84, style.plate)
         for x in centres():
-            c.circle(x, 43, 21, (205, 205, 200))
-            c.circle(x, 43, 18, (190, 190, 186))
-            c.circle(x - 9.5, 43, 2.6, (60, 60, 60))
-            c.circle(x + 9.5, 43, 2.6, (60, 60, 60))
-            c.rect(x - 2, 23, x + 2, 27, (170, 170, 165))
-            c.rect(x - 2, 59, x + 2, 63, (170, 170, 165))
+            c.circle(x, 43, 21, _shade(style, (205, 205, 200)))
+            c.circle(x, 43, 18, _shade(style, (190, 190, 186)))
+            c.circle(x - 9.5, 43, style.hole_mm, _shade(style, (60, 60, 60)))
+            c.circle(x + 9.5, 43, style.hole_mm, _shade(style, (60, 60, 60)))
+            c.rect(x - 2, 23, x + 2, 27, _shade(style, (170, 170, 165)))
+            c.rect(x - 2, 59, x + 2, 63, _shade(style, (170, 170, 165)))
 
     def recesses(c: Canvas) -> None:
         for x in centres():
-            c.circle(x, 43, 19, 3.0)
-            c.circle(x - 9.5, 43, 2.6, 0.5)
-            c.circle(x + 9.5, 43, 2.6, 0.5)
+            c.circle(x, 43, 19, style.socket_mm - style.recess_mm)
+            c.circle(x - 9.5, 43, style.hole_mm, 0.5)
+            c.circle(x + 9.5, 43, style.hole_mm, 0.5)
 
     return ComponentModel(f"socket_{gangs}gang", size, colour, _plate_depth(size, recesses),
                           "IfcOutlet", "POWEROUTLET")
 
 
-def _switch(gangs: int) -> ComponentModel:
-    size = (86.0, 86.0, 11.0)
+def _switch(gangs: int, style: PlateStyle = NOMINAL) -> ComponentModel:
+    size = (86.0, 86.0, style.switch_mm + 0.4 * max(style.rocker_mm, 0.0))  # catalogues give a depth under the rocker's
     rocker_width = 56.0 / gangs
+    top, bottom = style.rocker_margin_mm, 86.0 - style.rocker_margin_mm
 
     def colour(c: Canvas) -> None:
-        c.rect(0, 0, 86, 86, (226, 226, 220))
-        c.rect(2, 2, 84, 84, WHITE)
+        c.rect(0, 0, 86, 86, _shade(style, (226, 226, 220)))
+        c.rect(2, 2, 84, 84, style.plate)
         for k in range(gangs):
             x0 = 15 + k * rocker_width
-            c.rect(x0 + 1.5, 15, x0 + rocker_width - 1.5, 71, (214, 214, 208))
-            c.rect(x0 + rocker_width / 2 - 1.5, 20, x0 + rocker_width / 2 + 1.5, 26, (120, 120, 120))
+            c.rect(x0 + 1.5, top, x0 + rocker_width - 1.5, bottom, _shade(style, (214, 214, 208)))
+            toggle = _shade(style, (120, 120, 120))
+            c.rect(x0 + rocker_width / 2 - 1.5, top + 5, x0 + rocker_width / 2 + 1.5, top + 11, toggle)
 
     def rockers(c: Canvas) -> None:
         for k in range(gangs):
             x0 = 15 + k * rocker_width
-            c.rect(x0 + 1.5, 15, x0 + rocker_width - 1.5, 71, 14.0)
+            c.rect(x0 + 1.5, top, x0 + rocker_width - 1.5, bottom, style.switch_mm + style.rocker_mm)
 
-    return ComponentModel(f"switch_{gangs}gang", size, colour, _plate_depth((86.0, 86.0, 9.0), rockers),
-                          "IfcSwitchingDevice", "TOGGLESWITCH")
+    return ComponentModel(f"switch_{gangs}gang", size, colour,
+                          _plate_depth((86.0, 86.0, style.switch_mm), rockers), "IfcSwitchingDevice", "TOGGLESWITCH")
 
 
 def _extinguisher() -> ComponentModel:
@@ -301,15 +364,32 @@ def _trunking(length: float) -> ComponentModel:
     return ComponentModel("trunking", size, colour, _plate_depth(size), in_library=False)
 
 
-LIBRARY_MODELS: tuple[ComponentModel, ...] = (
-    _socket(1), _socket(2), _socket(3), _switch(1), _switch(3), _extinguisher(), _call_point(),
-    _exit_sign(), _extinguisher_sign(), _call_point_sign(),
-)
-"""The component types of the example's library, in library order."""
+def library_models(style: PlateStyle = NOMINAL) -> tuple[ComponentModel, ...]:
+    """The component types of the example's library, in library order, with sockets and switches of `style`."""
+    return (
+        _socket(1, style), _socket(2, style), _socket(3, style), _switch(1, style), _switch(3, style),
+        _extinguisher(), _call_point(), _exit_sign(), _extinguisher_sign(), _call_point_sign(),
+    )
 
 
-def library_model(name: str) -> ComponentModel:
-    return next(m for m in LIBRARY_MODELS if m.name == name)
+LIBRARY_MODELS: tuple[ComponentModel, ...] = library_models()
+"""The default library's component types (the nominal product line), in library order."""
+
+
+class Catalogue:
+    """A seed's products: the library draws each type from its catalogue model, the building installs
+    jittered ones (each socket and switch its own), so templates are never pixel copies of the scene."""
+
+    def __init__(self, seed: int) -> None:
+        self._rng = np.random.default_rng(seed + 2000)
+        self.style = seed_style(self._rng)
+        self.library = library_models(self.style)
+
+    def installed(self, name: str) -> ComponentModel:
+        """A fresh instance of the library type `name` as fitted in the building."""
+        if name.startswith(("socket_", "switch_")):
+            return next(m for m in library_models(jittered(self.style, self._rng)) if m.name == name)
+        return next(m for m in self.library if m.name == name)
 
 
 def distractors(rng: np.random.Generator, radiator_width: float, trunking_length: float) -> dict[str, ComponentModel]:

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from examples.building.components import ComponentModel, distractors, library_model
+from examples.building.components import Catalogue, ComponentModel, distractors
 from pipeline.geometry import WallFrame
 
 
@@ -84,6 +84,7 @@ class _Occupancy:
 
 def make_layout(seed: int, stations: int = 3) -> Layout:
     rng = np.random.default_rng(seed)
+    library_model = Catalogue(seed).installed
     length = float(rng.uniform(9.0, 13.0))
     width = float(rng.uniform(2.4, 3.4))
     height = float(rng.uniform(2.6, 3.0))

@@ -9,7 +9,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from examples.building.components import LIBRARY_MODELS, ComponentModel
+from examples.building.components import Catalogue, ComponentModel
 from examples.building.layout import Layout, make_layout
 from examples.building.scanner import scan_stations
 from examples.building.scene import build_surfaces
@@ -87,7 +87,7 @@ def _write_example(folder: Path, seed: int, angular_step_deg: float, stations: i
     atomic.write_text(scan_folder / POSES_FILE, json.dumps({"scans": poses}, indent=1))
     atomic.write_text(folder / "truth.json", json.dumps(truth_objects(layout, shift), indent=1))
     atomic.write_text(folder / "truth_walls.json", json.dumps(truth_walls(layout, shift), indent=1))
-    write_library(folder / "library", LIBRARY_MODELS)
+    write_library(folder / "library", Catalogue(seed).library)
     project, _ = create_project(folder, paths, library=folder / "library", progress=progress)
     return project
 
@@ -127,7 +127,7 @@ def _area_rendered(render, size_mm: tuple[float, float, float]) -> np.ndarray:
 
 
 def write_library(folder: Path, models: tuple[ComponentModel, ...]) -> None:
-    """An object library (DESIGN.md §4.3) rendered from the same models the scene was scanned from."""
+    """An object library (DESIGN.md §4.3) rendered from `models` (the catalogue's, not the installed ones)."""
     entries = []
     for model in models:
         entry: dict[str, Any] = {
