@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.classify.features import FEATURES
 from pipeline.evaluate import NONE, TruthFile, confusion, evaluate
 from pipeline.library import load_library
 from pipeline.models import DetectionsFile, DetectParams
@@ -44,6 +45,49 @@ def detections_of(folder: Path, seed: int) -> tuple[DetectionsFile, TruthFile]:
     library = load_library(project.library_folder)
     document = detect(wall_set, library).document(DetectParams(), library)
     return document, TruthFile.model_validate_json((project.folder / "truth.json").read_text())
+
+
+def fit(folder: Path) -> None:
+    """Fit the type decision's weights and its score calibration on the calibration seeds; store them."""
+    from pipeline.classify.decide import TypeDecision
+    from pipeline.classify.model import TypeModel, fit_calibration, fit_weights, raw_confidence
+    from pipeline.consensus import Instance
+    from pipeline.geometry import WallFrame
+    from pipeline.run import typed_instances
+
+    places: list[tuple[Instance, TypeDecision, str | None]] = []
+    for seed in CALIBRATION_SEEDS:
+        project = example(folder, seed)
+        wall_set, _ = project_walls(project)
+        templates = load_library(project.library_folder).templates(0.005)
+        truth = TruthFile.model_validate_json((project.folder / "truth.json").read_text())
+        centres = np.array([t.center for t in truth.objects])
+        for image in wall_set.images:
+            frame = WallFrame.from_wall(image.record)
+            for instance, decision in typed_instances(image, templates, DetectParams(), 0.005):
+                u, v = instance.centre[0] * 0.005, (image.rgb.shape[0] - instance.centre[1]) * 0.005
+                distance = np.linalg.norm(centres - frame.to_world(u, v), axis=1)
+                nearest = int(np.argmin(distance))
+                places.append((instance, decision, truth.objects[nearest].type if distance[nearest] <= 0.05 else None))
+        print(f"seed {seed}: {len(places)} places so far", flush=True)
+    samples = [(d.cues, [c.type for c in d.cues].index(kind)) for _, d, kind in places
+               if d.cues and kind in [c.type for c in d.cues]]
+    weights = fit_weights(samples)
+    model = TypeModel(weights, (0.0, 1.0), (0.0, 1.0))
+    raw, right = [], []
+    for instance, decision, kind in places:
+        if decision.cues:
+            probabilities = model.probabilities(decision.cues)
+            chosen = decision.cues[int(np.argmax(probabilities))].type
+            raw.append(raw_confidence(float(probabilities.max()), instance.score))
+        else:
+            chosen = decision.type
+            raw.append(raw_confidence(1.0, instance.score))
+        right.append(chosen == kind)
+    knots = fit_calibration(np.array(raw), np.array(right))
+    TypeModel(weights, *knots).save()
+    print(f"fitted on {len(samples)} look-alike places, {len(raw)} detections ({np.mean(right):.3f} right): "
+          f"weights {dict(zip(FEATURES, np.round(weights, 3)))}")
 
 
 def calibration_error(scores: np.ndarray, correct: np.ndarray, bins: int = 10) -> float:
@@ -113,4 +157,13 @@ def wall_speed(folder: Path) -> None:
 
 
 if __name__ == "__main__":
-    run(Path("bench-out"))
+    import argparse
+
+    parser = argparse.ArgumentParser(description="typing benchmark; --fit refits pipeline/classify/model.json")
+    parser.add_argument("--fit", action="store_true")
+    parser.add_argument("--out", type=Path, default=Path("bench-out"))
+    arguments = parser.parse_args()
+    if arguments.fit:
+        fit(arguments.out)
+    else:
+        run(arguments.out)

@@ -288,6 +288,15 @@ class DetectParams(BaseModel):
     """Detections of different types overlapping more than this (IoU) are one object: the best scored wins."""
 
 
+class Alternative(BaseModel):
+    """A type a detection could be instead (DESIGN.md §4.4)."""
+
+    model_config = _RECORD
+
+    type: str
+    score: float = Field(ge=0, le=1)
+
+
 class Detection(BaseModel):
     """One recognised component (DESIGN.md §4.4)."""
 
@@ -312,6 +321,8 @@ class Detection(BaseModel):
     storey: str | None = None
     room: str | None = None
     """Of the wall face the detection is on (DESIGN.md §4.4, wave 2)."""
+    alternatives: list[Alternative] = Field(default_factory=list)
+    """Runner-up types, best first, each with the probability that it is the right one (wave 2)."""
 
 
 @with_config(ConfigDict(extra="allow", allow_inf_nan=False))

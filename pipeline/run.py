@@ -11,12 +11,16 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from pipeline.classify.decide import TypeDecision, decide_type
+from pipeline.classify.model import load_model
 from pipeline.colour import match_colour
 from pipeline.consensus import Instance, consensus
 from pipeline.depth import confirm_by_relief, depth_templates, match_depth, protrusion
 from pipeline.geometry import WallFrame
 from pipeline.library import Library, Template
-from pipeline.models import Detection, DetectionsFile, DetectParams
+from pipeline.models import Alternative, Detection, DetectionsFile, DetectParams
 from pipeline.progress import Progress
 from pipeline.rivals import rivals, settle
 from pipeline.wallimages import WallImage, WallSet
@@ -92,18 +96,31 @@ def detect_on_wall(
     pixel_size_m: float,
     seconds: dict[str, float] | None = None,
 ) -> list[Detection]:
-    """Depth recognition, colour recognition confirmed by the relief, consensus, then look-alikes settled.
+    """Depth recognition, colour recognition confirmed by the relief, consensus, then each type decided.
 
     Args:
         image: one wall's orthoimage.
         templates: the library at `pixel_size_m`, each fitting inside the image.
         params: recognition and consensus thresholds.
         pixel_size_m: the orthoimage's pixel size, metres.
-        seconds: stage name → seconds, added to (`depth`, `colour`, `consensus`).
+        seconds: stage name → seconds, added to (`depth`, `colour`, `consensus`, `typing`).
 
     Returns:
-        The wall's detections, one per physical object.
+        The wall's detections, one per physical object, with calibrated scores and runner-up types.
     """
+    sizes = {t.name: t.entry.size_mm for t in templates}
+    return [_detection(image, instance, decision, sizes[decision.type], pixel_size_m)
+            for instance, decision in typed_instances(image, templates, params, pixel_size_m, seconds)]
+
+
+def typed_instances(
+    image: WallImage,
+    templates: list[Template],
+    params: DetectParams,
+    pixel_size_m: float,
+    seconds: dict[str, float] | None = None,
+) -> list[tuple[Instance, TypeDecision]]:
+    """The wall's recognised objects (as consensus found them, pixels) and the type decided for each."""
     clock = _Clock(seconds if seconds is not None else {})
     relief = protrusion(image.depth_mm, image.visible)
     by_name = {t.name: t for t in templates}
@@ -114,8 +131,10 @@ def detect_on_wall(
     instances = clock("consensus", lambda: consensus(depth_matches + colour_matches, params.overlap_suppression))
     alike = rivals(templates)
     instances = [settle(instance, image.rgb, by_name, alike) for instance in instances]
-    sizes = {t.name: t.entry.size_mm for t in templates}
-    return [_detection(image, instance, sizes[instance.type], pixel_size_m) for instance in instances]
+    depth = np.where(image.visible, image.depth_mm, np.nan).astype(np.float32)
+    model = load_model()
+    return clock("typing", lambda: [(i, decide_type(i, relief, depth, image.rgb, templates, model, params))
+                                    for i in instances])
 
 
 def _pixel_size(image: WallImage) -> float:
@@ -126,30 +145,31 @@ def _fits(template: Template, image: WallImage) -> bool:
     return template.shape[0] <= image.rgb.shape[0] and template.shape[1] <= image.rgb.shape[1]
 
 
-def _detection(image: WallImage, instance: Instance, size_mm: tuple[float, float, float],
+def _detection(image: WallImage, instance: Instance, decision: TypeDecision, size_mm: tuple[float, float, float],
                pixel_size_m: float) -> Detection:
     record = image.record
     height_px = image.rgb.shape[0]
     u = instance.centre[0] * pixel_size_m
     v = (height_px - instance.centre[1]) * pixel_size_m
     centre = WallFrame.from_wall(record).to_world(u, v)
-    key = f"{record.id}|{instance.type}|{u:.3f}|{v:.3f}"
+    key = f"{record.id}|{decision.type}|{u:.3f}|{v:.3f}"
     return Detection(
         id="d-" + hashlib.sha1(key.encode()).hexdigest()[:10],
-        type=instance.type,
+        type=decision.type,
         wall=record.id,
         center=(round(float(centre[0]), 6), round(float(centre[1]), 6), round(float(centre[2]), 6)),
         u=round(u, 4),
         v=round(v, 4),
         width=size_mm[0] / 1000,
         height=size_mm[1] / 1000,
-        score=round(instance.score, 4),
-        rho_depth=None if instance.rho_depth is None else round(instance.rho_depth, 4),
+        score=round(decision.score, 4),
+        rho_depth=None if decision.rho_depth is None else round(decision.rho_depth, 4),
         rho_colour=None if instance.rho_colour is None else round(instance.rho_colour, 4),
         alpha=round(instance.alpha, 4),
         source=instance.source,
         storey=record.storey,
         room=record.room,
+        alternatives=[Alternative(type=kind, score=round(p, 4)) for kind, p in decision.alternatives],
     )
 
 

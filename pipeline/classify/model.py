@@ -1,0 +1,92 @@
+"""The type decision and its calibrated score (issue 12).
+
+Each candidate type's cues (`features.Cues`) are weighed linearly, and the types compete in a softmax: a
+conditional logit, whose weights are fitted on pairs (the right type's cues minus a wrong one's, a logistic
+regression without intercept). The detection's score is then mapped to the share of detections that were
+right at that score (isotonic regression on seeds that are not the evaluation seeds), so that it means a
+probability. Both are fitted by `fit_weights` and `fit_calibration` and stored in `model.json` next to this
+module: numbers, never a pickle.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from sklearn.isotonic import IsotonicRegression
+from sklearn.linear_model import LogisticRegression
+
+from pipeline import atomic
+from pipeline.classify.features import FEATURES, Cues
+
+MODEL_FILE = Path(__file__).with_name("model.json")
+
+
+@dataclass(frozen=True)
+class TypeModel:
+    weights: tuple[float, ...]
+    """Per `FEATURES` entry: how much a unit of that cue raises a type's log-odds."""
+    calibration_x: tuple[float, ...]
+    calibration_y: tuple[float, ...]
+    """Raw confidence → probability of being right: increasing knots, linear between, clipped outside."""
+
+    def probabilities(self, cues: list[Cues]) -> np.ndarray:
+        """Softmax over the candidate types of their weighed cues."""
+        logits = np.array([c.vector() for c in cues]) @ np.array(self.weights)
+        logits -= logits.max()
+        odds = np.exp(logits)
+        return odds / odds.sum()
+
+    def calibrated(self, raw: float | np.ndarray) -> np.ndarray:
+        """The probability that a detection of raw confidence `raw` (in [0, 1]) is right; non-decreasing."""
+        return np.asarray(np.interp(raw, self.calibration_x, self.calibration_y))
+
+    def save(self, path: Path = MODEL_FILE) -> None:
+        atomic.write_text(path, json.dumps({"features": list(FEATURES), "weights": list(self.weights),
+                                            "calibration": {"x": list(self.calibration_x),
+                                                            "y": list(self.calibration_y)}}, indent=1))
+
+
+@functools.lru_cache(maxsize=1)
+def load_model(path: Path = MODEL_FILE) -> TypeModel:
+    """The stored model (bundled with the package; its features must be today's)."""
+    stored = json.loads(path.read_text())
+    if tuple(stored["features"]) != FEATURES:
+        raise ValueError(f"{path}: fitted for features {stored['features']}, not {list(FEATURES)}")
+    return TypeModel(tuple(stored["weights"]), tuple(stored["calibration"]["x"]),
+                     tuple(stored["calibration"]["y"]))
+
+
+def raw_confidence(type_probability: float, recognition_score: float) -> float:
+    """What is calibrated: that the type is the right one, times how well the object was recognised at all."""
+    return type_probability * recognition_score
+
+
+def fit_weights(samples: list[tuple[list[Cues], int]]) -> tuple[float, ...]:
+    """Conditional-logit weights from places whose right type is known.
+
+    Args:
+        samples: per place, the cues of each candidate type and the index of the right one.
+    """
+    differences = []
+    for cues, right in samples:
+        for k, other in enumerate(cues):
+            if k != right:
+                differences.append(cues[right].vector() - other.vector())
+    if not differences:
+        raise ValueError("no place with look-alike candidates to learn from")
+    x = np.array(differences)
+    x = np.concatenate([x, -x])
+    y = np.concatenate([np.ones(len(differences)), np.zeros(len(differences))])
+    model = LogisticRegression(fit_intercept=False, C=1.0, max_iter=1000).fit(x, y)
+    return tuple(float(w) for w in model.coef_[0])
+
+
+def fit_calibration(raw: np.ndarray, right: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Isotonic knots mapping raw confidences to the share of right detections."""
+    fitted = IsotonicRegression(y_min=0.0, y_max=1.0, increasing=True, out_of_bounds="clip").fit(
+        raw, right.astype(float))
+    return tuple(float(v) for v in fitted.X_thresholds_), tuple(float(v) for v in fitted.y_thresholds_)
