@@ -109,3 +109,19 @@ def test_the_protrusion_measure_fails_where_the_component_is_absent() -> None:
     assert len(seen) >= 5
     assert all(_protrudes_as_it_should(measured["with"][k], truth[k]) for k in seen), measured["with"]
     assert not any(_protrudes_as_it_should(measured["without"][k], truth[k]) for k in seen), measured["without"]
+
+
+def test_sockets_and_switches_vary_over_seeds_and_the_library_is_not_the_scanned_product() -> None:
+    from examples.building.components import Catalogue
+
+    styles = [Catalogue(seed).style for seed in range(8)]
+    sockets = [s.socket_mm for s in styles]
+    assert all(7.0 <= s.socket_mm <= 14.0 and 2.0 <= abs(s.switch_mm - s.socket_mm) <= 4.0 for s in styles)
+    assert max(sockets) - min(sockets) > 3.0 and len({s.plate for s in styles}) == 8
+    catalogue = Catalogue(5)
+    drawn = next(m for m in catalogue.library if m.name == "switch_1gang")
+    fitted = [catalogue.installed("switch_1gang") for _ in range(2)]
+    assert all(not np.array_equal(m.depth(1.0), drawn.depth(1.0)) for m in fitted)
+    assert not np.array_equal(fitted[0].colour(1.0), fitted[1].colour(1.0))
+    again = Catalogue(5)
+    np.testing.assert_array_equal(again.installed("switch_1gang").depth(1.0), fitted[0].depth(1.0))
