@@ -93,18 +93,19 @@ NOMINAL = PlateStyle(socket_mm=9.0, switch_mm=9.0, recess_mm=6.0, hole_mm=2.6, r
 
 
 def seed_style(rng: np.random.Generator) -> PlateStyle:
-    """A building's product line: plates 7–14 mm proud, a socket and a switch 2–4 mm apart, either higher."""
+    """A building's product line: plates 7–14 mm proud, a socket and a switch 2–4 mm apart, either higher, with
+    shallow recesses and near-flush rockers, so that their depth gradients (the paper's ρ_D) look alike."""
     socket_mm = float(rng.uniform(7.0, 14.0))
     gap = float(rng.uniform(2.0, 4.0)) * (1 if rng.random() < 0.5 else -1)
     if not 7.0 <= socket_mm + gap <= 14.0:
         gap = -gap
     white = float(rng.uniform(226.0, 248.0))
     return PlateStyle(
-        socket_mm=socket_mm, switch_mm=socket_mm + gap, recess_mm=float(rng.uniform(1.5, 4.5)),
-        hole_mm=float(rng.uniform(2.0, 3.0)), rocker_mm=float(rng.uniform(-1.5, 2.5)),
+        socket_mm=socket_mm, switch_mm=socket_mm + gap, recess_mm=float(rng.uniform(0.8, 2.0)),
+        hole_mm=float(rng.uniform(2.0, 3.0)), rocker_mm=float(rng.uniform(-0.8, 1.2)),
         rocker_margin_mm=float(rng.uniform(12.0, 20.0)),
         plate=(white, white - float(rng.uniform(0, 4)), white - float(rng.uniform(2, 8))),
-        detail=float(rng.uniform(0.15, 0.6)))
+        detail=float(rng.uniform(0.1, 0.4)))
 
 
 def jittered(style: PlateStyle, rng: np.random.Generator) -> PlateStyle:
