@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from benchmarks import bim, detection, fuzz, ingest, serve, walls
+from benchmarks import bim, detection, fuzz, ingest, serve, typing, walls
 
 OUT = Path("bench-out")
 
@@ -15,6 +15,7 @@ if __name__ == "__main__":
     detection.accuracy(OUT)
     detection.wall_speed(OUT)
     detection.files_to_detections(OUT)
+    typing.run(OUT)
     bim.ifc_export()
     bim.design_reading(OUT)
     serve.review_app(OUT)  # the default 2 M-point preview

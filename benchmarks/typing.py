@@ -14,14 +14,14 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.classify.features import FEATURES
-from pipeline.evaluate import NONE, TruthFile, confusion, evaluate
+from pipeline.evaluate import NONE, Evaluation, TruthFile, confusion, evaluate, reliability
 from pipeline.library import load_library
 from pipeline.models import DetectionsFile, DetectParams
 from pipeline.run import detect, detect_on_wall
 from pipeline.wallcache import project_walls
 
 EVALUATION_SEEDS = (0, 1, 2, 4, 7, 11, 31, 47)
-CALIBRATION_SEEDS = (101, 102, 103, 104, 105, 106)
+CALIBRATION_SEEDS = (101, 102, 103, 104, 105)
 """The seeds `pipeline/classify/calibration.json` was fitted on (`python -m pipeline.classify.fit`)."""
 ANGULAR_STEP_DEG = 0.2
 """Coarser than the default 0.12° (~1.3 M points a station), so that a seed scans in seconds."""
@@ -90,22 +90,11 @@ def fit(folder: Path) -> None:
           f"weights {dict(zip(FEATURES, np.round(weights, 3)))}")
 
 
-def calibration_error(scores: np.ndarray, correct: np.ndarray, bins: int = 10) -> float:
-    """Expected calibration error: |accuracy − mean score| per score bin, weighted by the bin's share."""
-    index = np.minimum((scores * bins).astype(int), bins - 1)
-    total = 0.0
-    for b in range(bins):
-        inside = index == b
-        if inside.any():
-            total += inside.mean() * abs(float(correct[inside].mean()) - float(scores[inside].mean()))
-    return total
-
-
 def run(folder: Path) -> None:
     print("\n== typing: look-alike types on the example's seeds (jittered catalogue templates, 0.2° scans) ==")
     print(f"{'seed':>4} {'truth':>5} {'TP':>3} {'FP':>3} {'FN':>3} {'recall':>7} {'precision':>9} {'median mm':>9}")
     matrix: dict[str, dict[str, int]] = {}
-    scores, correct, errors, worst = [], [], [], 1.0
+    pairs, false, errors, worst = [], [], [], 1.0
     for seed in EVALUATION_SEEDS:
         document, truth = detections_of(folder, seed)
         result = evaluate(document, truth)
@@ -114,10 +103,8 @@ def run(folder: Path) -> None:
               f"{c['precision']:>9.3f} {c['median_error_mm']:>9.1f}")
         worst = min(worst, c["recall"], c["precision"])
         errors += [p.distance_mm for p in result.pairs]
-        right = {id(p.detection) for p in result.pairs}
-        for det in document.detections:
-            scores.append(det.score)
-            correct.append(id(det) in right)
+        pairs += result.pairs
+        false += result.false
         for row, columns in confusion(document, truth).items():
             for column, n in columns.items():
                 matrix.setdefault(row, {}).setdefault(column, 0)
@@ -125,8 +112,11 @@ def run(folder: Path) -> None:
     print(f"worst seed's recall/precision {worst:.3f} (target ≥ 0.95); median in-plane error "
           f"{np.median(errors):.1f} mm (target ≤ 5)")
     print_confusion(matrix)
-    ece = calibration_error(np.array(scores), np.array(correct, bool))
-    print(f"expected calibration error {ece:.3f} over {len(scores)} detections (target ≤ 0.05)")
+    table = reliability(Evaluation(pairs, [], false, []))
+    print("reliability: " + ", ".join(f"{b['low']:.1f}–{b['high']:.1f}: {b['count']} at {b['mean_score']:.2f}, "
+                                      f"{b['share_right']:.2f} right" for b in table["bins"]))
+    print(f"expected calibration error {table['expected_calibration_error']:.3f} over {len(pairs) + len(false)} "
+          "detections (target ≤ 0.05)")
     wall_speed(folder)
 
 

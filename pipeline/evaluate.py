@@ -149,6 +149,25 @@ def confusion(detections: DetectionsFile, truth: TruthFile,
     return matrix
 
 
+def reliability(evaluation: Evaluation, bins: int = 10) -> dict:
+    """How far scores are from being probabilities: per score bin the detections, their mean score and the
+    share that were right (matched a truth object of their type), and the expected calibration error (the
+    bins' |share right − mean score| weighted by their detections)."""
+    scores = np.array([p.detection.score for p in evaluation.pairs] + [d.score for d in evaluation.false])
+    right = np.array([True] * len(evaluation.pairs) + [False] * len(evaluation.false))
+    index = np.minimum((np.clip(scores, 0, 1) * bins).astype(int), bins - 1)
+    table, error = [], 0.0
+    for b in range(bins):
+        inside = index == b
+        if inside.any():
+            gap = abs(float(right[inside].mean()) - float(scores[inside].mean()))
+            error += inside.mean() * gap
+            table.append({"low": b / bins, "high": (b + 1) / bins, "count": int(inside.sum()),
+                          "mean_score": round(float(scores[inside].mean()), 4),
+                          "share_right": round(float(right[inside].mean()), 4)})
+    return {"bins": table, "expected_calibration_error": round(error, 4)}
+
+
 def _pairs(walls: list, kept: list[Detection], objects: list[TruthObject], *, same_type: bool) -> list[Pair]:
     """Detections and truth objects within `MATCH_DISTANCE_M` in the wall plane, closest first, each once."""
     frames = {w["id"]: w for w in walls}

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from pipeline import atomic
-from pipeline.evaluate import Evaluation
+from pipeline.evaluate import NONE, Evaluation, TruthFile, confusion, reliability
 from pipeline.models import Detection, DetectionsFile
 
 GREEN, RED, BLUE, CYAN, MAGENTA = (40, 170, 40), (40, 40, 220), (220, 90, 30), (220, 220, 0), (220, 0, 220)  # BGR
@@ -46,11 +46,37 @@ def write_report(folder: Path, evaluation: Evaluation, detections: DetectionsFil
         for wall, name in zip(detections.walls, names, strict=True):
             image = _figure(wall, evaluation, (backgrounds or {}).get(wall["id"]), pixel_size_m)
             atomic.write_bytes(work / name, encode_png(image))
-        summary = evaluation.summary()
+        truth = TruthFile(objects=[p.truth for p in evaluation.pairs] + evaluation.missed)
+        summary = evaluation.summary() | {"confusion": confusion(detections, truth),
+                                          "reliability": reliability(evaluation)}
+        atomic.write_bytes(work / "reliability.png", encode_png(reliability_diagram(summary["reliability"])))
         atomic.write_text(work / "metrics.json", json.dumps(summary, indent=1))
         atomic.write_text(work / "report.md", _markdown(summary, _table(evaluation, markdown_text), detections))
         atomic.write_text(work / "report.html", _html(summary, _table(evaluation, html_text), detections))
-    return [folder / name for name in [*names, "metrics.json", "report.md", "report.html"]]
+    return [folder / name for name in [*names, "reliability.png", "metrics.json", "report.md", "report.html"]]
+
+
+def reliability_diagram(table: dict, size_px: int = 360) -> np.ndarray:
+    """Share of right detections against mean score per bin (bars), with the diagonal a calibrated score
+    follows; BGR uint8 (size_px, size_px, 3). `table` is `pipeline.evaluate.reliability`'s."""
+    margin = 40
+    plot = size_px - 2 * margin
+    canvas = np.full((size_px, size_px, 3), 255, np.uint8)
+
+    def point(x: float, y: float) -> tuple[int, int]:
+        return (int(margin + x * plot), int(size_px - margin - y * plot))
+
+    cv2.rectangle(canvas, point(0, 0), point(1, 1), (0, 0, 0), 1)
+    for entry in table["bins"]:
+        cv2.rectangle(canvas, point(entry["low"], 0), point(entry["high"], entry["share_right"]), (200, 140, 60), -1)
+        cv2.rectangle(canvas, point(entry["low"], 0), point(entry["high"], entry["share_right"]), (0, 0, 0), 1)
+        cv2.circle(canvas, point(entry["mean_score"], entry["share_right"]), 3, (0, 0, 200), -1)
+    cv2.line(canvas, point(0, 0), point(1, 1), (120, 120, 120), 1, cv2.LINE_AA)
+    cv2.putText(canvas, "score", (size_px // 2 - 20, size_px - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
+    cv2.putText(canvas, "share right", (4, margin - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
+    cv2.putText(canvas, f"ECE {table['expected_calibration_error']:.3f}", (size_px - 130, margin - 12),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
+    return canvas
 
 
 def report_backgrounds(folder: Path) -> tuple[dict[str, np.ndarray], float]:
@@ -138,6 +164,10 @@ def _markdown(summary: dict, rows: list[list[str]], detections: DetectionsFile) 
     for kind, c in summary["per_type"].items():
         lines.append(f"| {markdown_text(kind)} | {c['tp']} | {c['fp']} | {c['fn']} | {c['recall']:.2f} | "
                      f"{c['precision']:.2f} | {c['f1']:.2f} |")
+    lines += ["", "Type confusion (rows: truth, `none`: false detections; columns: detected, `none`: missed):", ""]
+    lines += _confusion_markdown(summary["confusion"])
+    lines += ["", f"Expected calibration error {summary['reliability']['expected_calibration_error']:.3f}:", "",
+              "![reliability](reliability.png)"]
     lines += ["", "| " + " | ".join(_HEADER) + " |", "|" + "---|" * len(_HEADER)]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     lines += ["", "Walls (green: true positive, red: false positive, blue: missed; cyan outline: depth only, "
@@ -145,6 +175,16 @@ def _markdown(summary: dict, rows: list[list[str]], detections: DetectionsFile) 
     lines += figures_markdown(detections.walls)
     lines += [f"- warning: {markdown_text(w)}" for w in summary["warnings"]]
     return "\n".join(lines) + "\n"
+
+
+def _confusion_markdown(matrix: dict[str, dict[str, int]]) -> list[str]:
+    types = sorted(({*matrix} | {c for row in matrix.values() for c in row}) - {NONE}) + [NONE]
+    lines = ["| truth \\ detected | " + " | ".join(markdown_text(t) for t in types) + " |",
+             "|" + "---|" * (len(types) + 1)]
+    for row in types:
+        if row in matrix:
+            lines.append(f"| {markdown_text(row)} | " + " | ".join(str(matrix[row].get(c, 0)) for c in types) + " |")
+    return lines
 
 
 def _html(summary: dict, rows: list[list[str]], detections: DetectionsFile) -> str:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
+
+import cv2
 
 from pipeline.bim.check import CheckResult
 from pipeline.bim.check_report import write_check_report
@@ -24,9 +27,9 @@ def _detections() -> DetectionsFile:
     return DetectionsFile(walls=[WALL], detections=[detection])
 
 
-def _inert(folder: Path, root: Path, documents: tuple[str, str]) -> None:
+def _inert(folder: Path, root: Path, documents: tuple[str, str], pictures: tuple[str, ...] = ("wall-001.png",)) -> None:
     """Only the report's own files, inside the folder; no raw user markup in either document."""
-    assert sorted(p.name for p in root.rglob("*.png")) == ["wall-001.png"]
+    assert sorted(p.name for p in root.rglob("*.png")) == sorted(pictures)
     assert (folder / "wall-001.png").is_file()
     page, markdown = ((folder / name).read_text() for name in documents)
     for raw in ("<img src=x", "<script>", "<b>"):
@@ -40,7 +43,21 @@ def test_evaluation_report_names_pictures_by_index_and_escapes_ids(tmp_path: Pat
     folder = tmp_path / "a" / "b" / "rep"
     written = write_report(folder, evaluate(_detections(), truth), _detections())
     assert all(path.parent == folder for path in written)
-    _inert(folder, tmp_path, ("report.html", "report.md"))
+    _inert(folder, tmp_path, ("report.html", "report.md"), ("reliability.png", "wall-001.png"))
+
+
+def test_evaluation_report_has_the_type_confusion_and_the_reliability_of_scores(tmp_path: Path) -> None:
+    truth = TruthFile.model_validate({"objects": [{"id": "t1", "type": "switch", "center": [1.0, 0, 1.01]},
+                                                  {"id": "t2", "type": "socket", "center": [0.5, 0, 1.0]}]})
+    detections = _detections()
+    detections.detections[0] = detections.detections[0].model_copy(update={"type": "socket", "score": 0.9})
+    write_report(tmp_path / "rep", evaluate(detections, truth), detections)
+    metrics = json.loads((tmp_path / "rep" / "metrics.json").read_text())
+    assert metrics["confusion"] == {"switch": {"socket": 1}, "socket": {"none": 1}}
+    assert metrics["reliability"]["bins"] == [{"low": 0.9, "high": 1.0, "count": 1, "mean_score": 0.9,
+                                               "share_right": 0.0}]
+    assert metrics["reliability"]["expected_calibration_error"] == 0.9
+    assert cv2.imread(str(tmp_path / "rep" / "reliability.png")).shape == (360, 360, 3)
 
 
 def test_check_report_names_pictures_by_index_and_escapes_ids(tmp_path: Path) -> None:
