@@ -21,7 +21,7 @@ from pipeline.run import detect, detect_on_wall
 from pipeline.wallcache import project_walls
 
 EVALUATION_SEEDS = (0, 1, 2, 4, 7, 11, 31, 47)
-CALIBRATION_SEEDS = (101, 102, 103, 104, 105)
+CALIBRATION_SEEDS = (101, 102, 103, 104, 105, 106, 107, 108, 109)
 """The seeds `pipeline/classify/calibration.json` was fitted on (`python -m pipeline.classify.fit`)."""
 ANGULAR_STEP_DEG = 0.2
 """Coarser than the default 0.12° (~1.3 M points a station), so that a seed scans in seconds."""
@@ -74,7 +74,7 @@ def fit(folder: Path) -> None:
                if d.cues and kind in [c.type for c in d.cues]]
     weights = fit_weights(samples)
     model = TypeModel(weights, (0.0, 1.0), (0.0, 1.0))
-    raw, right = [], []
+    raw, right, chosen_types = [], [], []
     for instance, decision, kind in places:
         if decision.cues:
             probabilities = model.probabilities(decision.cues)
@@ -84,8 +84,11 @@ def fit(folder: Path) -> None:
             chosen = decision.type
             raw.append(raw_confidence(1.0, instance.score))
         right.append(chosen == kind)
+        chosen_types.append(chosen)
     knots = fit_calibration(np.array(raw), np.array(right))
     TypeModel(weights, *knots).save()
+    typed = [kind == chosen for (_, d, kind), chosen in zip(places, chosen_types) if d.cues]
+    print(f"look-alike places typed right on the calibration seeds: {np.mean(typed):.3f}")
     print(f"fitted on {len(samples)} look-alike places, {len(raw)} detections ({np.mean(right):.3f} right): "
           f"weights {dict(zip(FEATURES, np.round(weights, 3)))}")
 

@@ -3,7 +3,7 @@
 Each candidate type's cues (`features.Cues`) are weighed linearly, and the types compete in a softmax: a
 conditional logit, whose weights are fitted on pairs (the right type's cues minus a wrong one's, a logistic
 regression without intercept). The detection's score is then mapped to the share of detections that were
-right at that score (isotonic regression on seeds that are not the evaluation seeds), so that it means a
+right at that score (Platt scaling on seeds that are not the evaluation seeds), so that it means a
 probability. Both are fitted by `fit_weights` and `fit_calibration` and stored in `model.json` next to this
 module: numbers, never a pickle.
 """
@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from sklearn.isotonic import IsotonicRegression
 from sklearn.linear_model import LogisticRegression
 
 from pipeline import atomic
@@ -68,6 +67,9 @@ def raw_confidence(type_probability: float, recognition_score: float) -> float:
 def fit_weights(samples: list[tuple[list[Cues], int]]) -> tuple[float, ...]:
     """Conditional-logit weights from places whose right type is known.
 
+    The cues are on very different scales (a squared z-score runs to hundreds, a pattern correlation to
+    tenths), so the regression sees them standardised and its weights are scaled back.
+
     Args:
         samples: per place, the cues of each candidate type and the index of the right one.
     """
@@ -79,14 +81,25 @@ def fit_weights(samples: list[tuple[list[Cues], int]]) -> tuple[float, ...]:
     if not differences:
         raise ValueError("no place with look-alike candidates to learn from")
     x = np.array(differences)
-    x = np.concatenate([x, -x])
+    scale = np.where(x.std(axis=0) > 0, x.std(axis=0), 1.0)
+    x = np.concatenate([x, -x]) / scale
     y = np.concatenate([np.ones(len(differences)), np.zeros(len(differences))])
-    model = LogisticRegression(fit_intercept=False, C=1.0, max_iter=1000).fit(x, y)
-    return tuple(float(w) for w in model.coef_[0])
+    model = LogisticRegression(fit_intercept=False, C=10.0, max_iter=1000).fit(x, y)
+    return tuple(float(w) for w in model.coef_[0] / scale)
 
 
-def fit_calibration(raw: np.ndarray, right: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """Isotonic knots mapping raw confidences to the share of right detections."""
-    fitted = IsotonicRegression(y_min=0.0, y_max=1.0, increasing=True, out_of_bounds="clip").fit(
-        raw, right.astype(float))
-    return tuple(float(v) for v in fitted.X_thresholds_), tuple(float(v) for v in fitted.y_thresholds_)
+def fit_calibration(raw: np.ndarray, right: np.ndarray, knots: int = 51) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Knots of a logistic curve (Platt scaling on the raw confidence's log-odds) mapping raw confidences to
+    the share of right detections; smoother than isotonic steps where wrong detections are few."""
+    odds = _log_odds(raw)[:, None]
+    model = LogisticRegression(C=10.0, max_iter=1000).fit(odds, right.astype(int))
+    if model.coef_[0, 0] <= 0:
+        raise ValueError("the raw confidence does not rise with the share of right detections")
+    x = np.linspace(0.0, 1.0, knots)
+    y = model.predict_proba(_log_odds(x)[:, None])[:, 1]
+    return tuple(float(v) for v in x), tuple(float(v) for v in np.maximum.accumulate(y))
+
+
+def _log_odds(p: np.ndarray) -> np.ndarray:
+    clipped = np.clip(p, 1e-4, 1 - 1e-4)
+    return np.log(clipped / (1 - clipped))
