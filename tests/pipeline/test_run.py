@@ -66,6 +66,19 @@ def test_detections_follow_the_contract(example_run) -> None:
     assert len({d["id"] for d in raw["detections"]}) == len(raw["detections"])
 
 
+def test_look_alike_detections_carry_their_runner_up_and_probabilities(example_run) -> None:
+    """Sockets and switches of one 86 mm outline name each other as alternatives; signs have none."""
+    run, _ = example_run
+    plates = {"socket_1gang", "switch_1gang", "switch_3gang"}
+    for det in run.detections:
+        assert 0.0 <= det.score <= 1.0 and all(0.0 <= a.score <= 1.0 for a in det.alternatives)
+        if det.type in plates:
+            assert det.alternatives and {a.type for a in det.alternatives} <= plates - {det.type}
+        if det.type.endswith("_sign"):
+            assert det.alternatives == []
+    assert any(det.type in plates for det in run.detections)
+
+
 def test_detection_is_deterministic(small_example, example_run) -> None:
     run, _ = example_run
     again = detect(project_walls(small_example)[0], load_library(small_example.library_folder))
