@@ -22,7 +22,7 @@ from pipeline.wallcache import project_walls
 
 EVALUATION_SEEDS = (0, 1, 2, 4, 7, 11, 31, 47)
 CALIBRATION_SEEDS = (101, 102, 103, 104, 105, 106, 107, 108, 109)
-"""The seeds `pipeline/classify/calibration.json` was fitted on (`python -m pipeline.classify.fit`)."""
+"""The seeds `pipeline/classify/model.json` was fitted on (`python -m benchmarks.typing --fit`)."""
 ANGULAR_STEP_DEG = 0.2
 """Coarser than the default 0.12° (~1.3 M points a station), so that a seed scans in seconds."""
 
