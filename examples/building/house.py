@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from examples.building.components import ComponentModel, distractors, library_model, radiator
+from examples.building.components import Catalogue, ComponentModel, distractors, radiator
 from examples.building.layout import Occupancy, Opening, Placed
 from examples.building.plan import Box, Door, Face, Plan, Room, make_plan
 
@@ -72,6 +72,7 @@ def make_house(seed: int) -> House:
     """The building of `seed`: its plan (`make_plan`), then what is in it, all drawn from the seed."""
     plan = make_plan(seed)
     rng = np.random.default_rng([seed, 1])
+    catalogue = Catalogue(seed)
     house = House(plan, [], [], [], np.zeros((0, 3)), np.zeros(0), [])
     taken = Occupancy()
     for face in plan.faces:
@@ -80,7 +81,7 @@ def make_house(seed: int) -> House:
     for room in plan.rooms:
         _furnish(house, room, taken, rng)
     for room in plan.rooms:
-        _equip(house, room, taken, rng)
+        _equip(house, room, taken, rng, catalogue)
     _place_stations(house, rng)
     return house
 
@@ -150,8 +151,9 @@ def _furnish(house: House, room: Room, taken: Occupancy, rng: np.random.Generato
 class _Placer:
     """Hangs components on faces where nothing else is, recording them in the house."""
 
-    def __init__(self, house: House, taken: Occupancy, rng: np.random.Generator) -> None:
+    def __init__(self, house: House, taken: Occupancy, rng: np.random.Generator, catalogue: Catalogue) -> None:
         self.house, self.taken, self.rng = house, taken, rng
+        self.installed = catalogue.installed
 
     def place(self, model: ComponentModel, face: Face, u: float, v: float, margin: float = 0.05) -> bool:
         w, h = model.size_mm[0] / 1000, model.size_mm[1] / 1000
@@ -183,29 +185,29 @@ def _counter(house: House, room: Room, faces: list[Face], taken: Occupancy, rng:
                 return
 
 
-def _equip(house: House, room: Room, taken: Occupancy, rng: np.random.Generator) -> None:
+def _equip(house: House, room: Room, taken: Occupancy, rng: np.random.Generator, catalogue: Catalogue) -> None:
     """Switches by the doors, sockets low and at desk height (over the kitchen counter on its tiles), safety
     equipment in corridors and stairwells, and distractors."""
     plan = house.plan
     faces = _faces_of(plan, room)
-    placer = _Placer(house, taken, rng)
+    placer = _Placer(house, taken, rng, catalogue)
     for face in faces:  # a switch beside each door, on the handle side if there is room, on both sides of the wall
         for door in (o for o in plan.openings[face.id] if o.kind == "door"):
-            switch = library_model("switch_3gang" if rng.random() < 0.3 else "switch_1gang")
+            switch = placer.installed("switch_3gang" if rng.random() < 0.3 else "switch_1gang")
             sides = [door.u1 + 0.2, door.u0 - 0.2] if rng.random() < 0.5 else [door.u0 - 0.2, door.u1 + 0.2]
             any(placer.place(switch, face, u, 1.05) for u in sides)
     if room.kind in ("corridor", "stair"):
         _safety(placer, room, faces)
     sockets = 1 if room.kind in ("bathroom", "stair") else int(rng.integers(2, 5)) + (room.kind == "corridor")
     for _ in range(sockets):
-        model = library_model(f"socket_{int(rng.choice([1, 1, 2, 3]))}gang")
+        model = placer.installed(f"socket_{int(rng.choice([1, 1, 2, 3]))}gang")
         height = 1.1 if room.kind == "bathroom" else float(rng.choice([0.3, 0.3, 1.1]))
         placer.place_somewhere(model, placer.pick(faces), height)
     if room.kind == "kitchen":
         for face_id, u0, _, u1, _ in [t for t in house.tiles if plan.face(t[0]).room == room.id]:
             for _ in range(int(rng.integers(1, 3))):
                 alongs = rng.uniform(u0 + 0.2, u1 - 0.2, 30)
-                any(placer.place(library_model("socket_2gang"), plan.face(face_id), float(u), 1.2) for u in alongs)
+                any(placer.place(placer.installed("socket_2gang"), plan.face(face_id), float(u), 1.2) for u in alongs)
     _distract(placer, room, faces)
 
 
@@ -216,16 +218,16 @@ def _safety(placer: _Placer, room: Room, faces: list[Face]) -> None:
     exits = [d for d in plan.doors if room.id in d.rooms
              and (len(d.rooms) == 1 or any(plan.room(r).kind == "stair" for r in d.rooms))]
     for face, door in (_door_opening(plan, d, room.id) for d in exits):
-        placer.place(library_model("exit_sign"), face, (door.u0 + door.u1) / 2, door.v1 + 0.2)
+        placer.place(placer.installed("exit_sign"), face, (door.u0 + door.u1) / 2, door.v1 + 0.2)
         side = door.u0 - 0.35 if door.u0 > 0.7 else door.u1 + 0.35
-        if placer.place(library_model("call_point"), face, side, 1.4):
-            placer.place(library_model("call_point_sign"), face, side, 1.7)
+        if placer.place(placer.installed("call_point"), face, side, 1.4):
+            placer.place(placer.installed("call_point_sign"), face, side, 1.7)
     for face in sorted(faces, key=lambda f: -f.width)[: 1 if room.kind == "stair" else 2]:
         for _ in range(60):
             along = float(placer.rng.uniform(0.6, face.width - 0.6))
             if placer.taken.free(face.id, (along - 0.1, 0.4, along + 0.1, 2.0), 0.1):
-                placer.place(library_model("extinguisher"), face, along, 0.7)
-                placer.place(library_model("extinguisher_sign"), face, along, 1.6)
+                placer.place(placer.installed("extinguisher"), face, along, 0.7)
+                placer.place(placer.installed("extinguisher_sign"), face, along, 1.6)
                 break
 
 

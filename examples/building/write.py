@@ -10,7 +10,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from examples.building.components import LIBRARY_MODELS, ComponentModel
+from examples.building.components import Catalogue, ComponentModel
 from examples.building.house import make_house
 from examples.building.house_scene import build_house_surfaces
 from examples.building.house_truth import WALLS_TRUTH_FILE, building_truth, house_truth_objects, render_plan
@@ -116,7 +116,7 @@ def _write_example(folder: Path, seed: int, angular_step_deg: float, stations: i
     paths = _write_scans(folder, scans, shift, progress)
     atomic.write_text(folder / "truth.json", json.dumps(truth_objects(layout, shift), indent=1))
     atomic.write_text(folder / "truth_walls.json", json.dumps(truth_walls(layout, shift), indent=1))
-    write_library(folder / "library", LIBRARY_MODELS)
+    write_library(folder / "library", Catalogue(seed).library)
     project, _ = create_project(folder, paths, library=folder / "library", progress=progress)
     return project
 
@@ -135,7 +135,7 @@ def _write_building(folder: Path, seed: int, angular_step_deg: float, georeferen
     ok, png = cv2.imencode(".png", render_plan(house))
     assert ok
     atomic.write_bytes(folder / "plan.png", png.tobytes())
-    write_library(folder / "library", LIBRARY_MODELS)
+    write_library(folder / "library", Catalogue(seed).library)
     project, _ = create_project(folder, paths, library=folder / "library", progress=progress)
     return project
 
@@ -194,7 +194,7 @@ def _area_rendered(render, size_mm: tuple[float, float, float]) -> np.ndarray:
 
 
 def write_library(folder: Path, models: tuple[ComponentModel, ...]) -> None:
-    """An object library (DESIGN.md §4.3) rendered from the same models the scene was scanned from."""
+    """An object library (DESIGN.md §4.3) rendered from `models` (the catalogue's, not the installed ones)."""
     entries = []
     for model in models:
         entry: dict[str, Any] = {

@@ -77,7 +77,7 @@ def test_cluster_detection_equals_the_serial_run(connection: Connection, tmp_pat
     assert len(serial.detections) >= 6 and {d.wall for d in serial.detections} == {"W1", "W2", "W3"}
     params, document = DetectParams(), serial.document(DetectParams(), library)
     assert distributed.document(params, library).model_dump_json() == document.model_dump_json()
-    assert set(distributed.stage_seconds) == {"depth", "colour", "consensus"}
+    assert set(distributed.stage_seconds) == {"depth", "colour", "typing", "consensus"}
 
 
 def test_detect_command_writes_the_same_file_on_workers(connection: Connection, tmp_path: Path) -> None:
