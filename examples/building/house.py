@@ -68,9 +68,10 @@ class House:
         return 0.62 + 0.38 * np.exp(-(distance**2) / (2 * 1.4**2)) - 0.1 * (1 - relative)
 
 
-def make_house(seed: int) -> House:
-    """The building of `seed`: its plan (`make_plan`), then what is in it, all drawn from the seed."""
-    plan = make_plan(seed)
+def make_house(seed: int, *, id_prefix: str = "") -> House:
+    """The building of `seed`: its plan (`make_plan`, ids starting with `id_prefix`), then what is in it, all
+    drawn from the seed."""
+    plan = make_plan(seed, id_prefix=id_prefix)
     rng = np.random.default_rng([seed, 1])
     house = House(plan, [], [], [], np.zeros((0, 3)), np.zeros(0), [])
     taken = Occupancy()

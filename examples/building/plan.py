@@ -155,16 +155,17 @@ class Plan:
         return next(w for w in self.walls if w.id == wall_id)
 
 
-def make_plan(seed: int) -> Plan:
-    """The plan of `seed`: footprint, storey heights, room split, doors, windows and stair all vary with it."""
+def make_plan(seed: int, *, id_prefix: str = "") -> Plan:
+    """The plan of `seed`: footprint, storey heights, room split, doors, windows and stair all vary with it.
+    `id_prefix` starts every storey's id and so every room, wall and face id (a terrace's "H2-S1-R3-F2")."""
     rng = np.random.default_rng(seed)
     length, depth = float(rng.uniform(12.0, 16.0)), float(rng.uniform(8.0, 10.0))
     outer, partition = float(rng.uniform(0.25, 0.35)), float(rng.uniform(0.10, 0.15))
     lower_height = float(rng.uniform(2.5, 2.9))
     slab = float(rng.uniform(0.24, 0.27))
     upper_height = float(rng.uniform(2.5, 2.9))
-    storeys = [Storey("S1", "Ground floor", 0.0, lower_height),
-               Storey("S2", "First floor", lower_height + slab, lower_height + slab + upper_height)]
+    storeys = [Storey(f"{id_prefix}S1", "Ground floor", 0.0, lower_height),
+               Storey(f"{id_prefix}S2", "First floor", lower_height + slab, lower_height + slab + upper_height)]
     corridor_width = float(rng.uniform(1.5, 1.9))
     bands = depth - corridor_width - 2 * partition
     north_depth = float(rng.uniform(2.8, bands - 2.8))

@@ -9,6 +9,7 @@ flash highlight on glossy surfaces where the beam meets them head on.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -16,7 +17,6 @@ import numpy as np
 import open3d as o3d
 
 from examples.building.scene import Surface
-from pipeline.progress import Progress
 
 RAY_CHUNK = 2_000_000
 
@@ -46,21 +46,17 @@ class StationScan:
     """(n, 3) uint8."""
 
 
-def scan_stations(site: Site, surfaces: list[Surface], seed: int, angular_step_deg: float,
-                  progress: Progress | None = None) -> list[StationScan]:
-    """Scan `surfaces` from each of the site's stations; `progress` hears "scanning" after each station."""
+def station_scans(site: Site, surfaces: list[Surface], seed: int, angular_step_deg: float) -> Iterator[StationScan]:
+    """Scan `surfaces` from each of the site's stations in turn, yielding each station's scan as it is made (so
+    a writer holds one station's points at a time, whatever the number of stations)."""
     scene = o3d.t.geometry.RaycastingScene()
     for surface in surfaces:
         scene.add_triangles(o3d.core.Tensor.from_numpy(surface.vertices.astype(np.float32)),
                             o3d.core.Tensor.from_numpy(surface.triangles.astype(np.uint32)))
     directions = _ray_grid(angular_step_deg)
     rng = np.random.default_rng(seed + 2000)
-    scans = []
     for k in range(len(site.stations)):
-        scans.append(_scan_one(scene, surfaces, site, directions, k, rng))
-        if progress is not None:
-            progress.update("scanning", (k + 1) / len(site.stations))
-    return scans
+        yield _scan_one(scene, surfaces, site, directions, k, rng)
 
 
 def _ray_grid(step_deg: float) -> np.ndarray:

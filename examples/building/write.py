@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -11,11 +11,11 @@ import cv2
 import numpy as np
 
 from examples.building.components import LIBRARY_MODELS, ComponentModel
-from examples.building.house import make_house
+from examples.building.house import House, make_house
 from examples.building.house_scene import build_house_surfaces
 from examples.building.house_truth import WALLS_TRUTH_FILE, building_truth, house_truth_objects, render_plan
 from examples.building.layout import Layout, make_layout
-from examples.building.scanner import StationScan, scan_stations
+from examples.building.scanner import StationScan, station_scans
 from examples.building.scene import build_surfaces
 from pipeline import atomic
 from pipeline.decimate import cached_preview
@@ -59,8 +59,10 @@ def generate_example(
     Returns:
         The project in `folder`.
     """
-    return _generate(Path(folder), lambda work: _write_example(work, seed, angular_step_deg, stations, georeference,
-                                                                progress), preview_budget)
+    def write(work: Path) -> Project:
+        return _write_example(work, seed, angular_step_deg, stations, georeference, progress)
+
+    return generate_atomically(Path(folder), write, preview_budget)
 
 
 def generate_building(
@@ -90,11 +92,13 @@ def generate_building(
     Returns:
         The project in `folder`.
     """
-    return _generate(Path(folder), lambda work: _write_building(work, seed, angular_step_deg, georeference,
-                                                                 progress), preview_budget)
+    def write(work: Path) -> Project:
+        return _write_building(work, seed, angular_step_deg, georeference, progress)
+
+    return generate_atomically(Path(folder), write, preview_budget)
 
 
-def _generate(folder: Path, write: Callable[[Path], Project], preview_budget: int) -> Project:
+def generate_atomically(folder: Path, write: Callable[[Path], Project], preview_budget: int) -> Project:
     """Run `write` into a temporary sibling of `folder`, name the project after `folder`, move it in place."""
     with atomic.atomic_folder(folder) as work:
         project = write(work)
@@ -109,54 +113,71 @@ def _write_example(folder: Path, seed: int, angular_step_deg: float, stations: i
                    progress: Progress | None) -> Project:
     layout = make_layout(seed, stations)
     shift = GEOREFERENCE if georeference else np.zeros(3)
-    surfaces = build_surfaces(layout, seed)
-    if progress is not None:
-        progress.update("scanning", 0.0)
-    scans = scan_stations(layout, surfaces, seed, angular_step_deg, progress)
-    paths = _write_scans(folder, scans, shift, progress)
+    scans = station_scans(layout, build_surfaces(layout, seed), seed, angular_step_deg)
+    poses = write_scans(folder / "scans", scans, len(layout.stations), shift, progress=progress)
     atomic.write_text(folder / "truth.json", json.dumps(truth_objects(layout, shift), indent=1))
     atomic.write_text(folder / "truth_walls.json", json.dumps(truth_walls(layout, shift), indent=1))
-    write_library(folder / "library", LIBRARY_MODELS)
-    project, _ = create_project(folder, paths, library=folder / "library", progress=progress)
-    return project
+    return make_project(folder, poses, progress)
 
 
 def _write_building(folder: Path, seed: int, angular_step_deg: float, georeference: bool,
                     progress: Progress | None) -> Project:
     house = make_house(seed)
     shift = GEOREFERENCE if georeference else np.zeros(3)
-    surfaces = build_house_surfaces(house)
-    if progress is not None:
-        progress.update("scanning", 0.0)
-    scans = scan_stations(house, surfaces, seed, angular_step_deg, progress)
-    paths = _write_scans(folder, scans, shift, progress)
+    poses = scan_house(folder / "scans", house, seed, angular_step_deg, shift, progress=progress)
     atomic.write_text(folder / "truth.json", json.dumps(house_truth_objects(house, shift), indent=1))
     atomic.write_text(folder / WALLS_TRUTH_FILE, building_truth(house, shift).model_dump_json(indent=1))
     ok, png = cv2.imencode(".png", render_plan(house))
     assert ok
     atomic.write_bytes(folder / "plan.png", png.tobytes())
-    write_library(folder / "library", LIBRARY_MODELS)
-    project, _ = create_project(folder, paths, library=folder / "library", progress=progress)
-    return project
+    return make_project(folder, poses, progress)
 
 
-def _write_scans(folder: Path, scans: list[StationScan], shift: np.ndarray, progress: Progress | None) -> list[Path]:
-    """Each station's points as `scans/station_K.ply` (scanner frame) and their poses in `scans/poses.json`."""
-    scan_folder = folder / "scans"
+def scan_house(scan_folder: Path, house: House, seed: int, angular_step_deg: float, shift: np.ndarray, *,
+               name_prefix: str = "", stage: str = "scanning", progress: Progress | None = None) -> dict[str, dict]:
+    """Scan `house` from its stations into `scan_folder` (`write_scans`), ray-casting its surfaces alone."""
+    scans = station_scans(house, build_house_surfaces(house), seed, angular_step_deg)
+    return write_scans(scan_folder, scans, len(house.stations), shift, name_prefix=name_prefix, stage=stage,
+                       progress=progress)
+
+
+def write_scans(scan_folder: Path, scans: Iterable[StationScan], count: int, shift: np.ndarray, *,
+                name_prefix: str = "", stage: str = "scanning", progress: Progress | None = None) -> dict[str, dict]:
+    """Write each station's points as it is scanned, so one station's points are held at a time.
+
+    Args:
+        scan_folder: Where `{name_prefix}station_K.ply` (scanner frame) go, K from 1.
+        scans: The stations' scans, in order.
+        count: How many `scans` yields, for `progress`.
+        shift: Added to the poses (world metres), e.g. `GEOREFERENCE`.
+        name_prefix: Starts each file name, so several buildings' scans share a folder.
+        stage: The stage `progress` hears after each station.
+        progress: Told of each station written.
+
+    Returns:
+        The `poses.json` entries of the scans written, by file name (see `make_project`).
+    """
     scan_folder.mkdir(parents=True, exist_ok=True)
     poses = {}
-    paths = []
     for k, scan in enumerate(scans):
-        name = f"station_{k + 1}.ply"
+        name = f"{name_prefix}station_{k + 1}.ply"
         write_ply(scan_folder / name, scan.points, scan.colours)
         pose = scan.pose.copy()
         pose[:3, 3] += shift
         poses[name] = {"pose": pose.tolist(), "origin": (scan.position + shift).tolist()}
-        paths.append(scan_folder / name)
         if progress is not None:
-            progress.update("writing scans", (k + 1) / len(scans))
+            progress.update(stage, (k + 1) / count)
+    return poses
+
+
+def make_project(folder: Path, poses: dict[str, dict], progress: Progress | None) -> Project:
+    """Write `scans/poses.json` and the library, then read the scans of `poses` into a project in `folder`."""
+    scan_folder = folder / "scans"
     atomic.write_text(scan_folder / POSES_FILE, json.dumps({"scans": poses}, indent=1))
-    return paths
+    write_library(folder / "library", LIBRARY_MODELS)
+    project, _ = create_project(folder, [scan_folder / name for name in poses], library=folder / "library",
+                                progress=progress)
+    return project
 
 
 def truth_objects(layout: Layout, shift: np.ndarray) -> dict:

@@ -10,7 +10,7 @@ import pytest
 
 from examples.building.components import LIBRARY_MODELS
 from examples.building.layout import make_layout
-from examples.building.scanner import scan_stations
+from examples.building.scanner import station_scans
 from examples.building.scene import build_surfaces
 from examples.building.write import truth_objects, truth_walls
 from pipeline.geometry import WallFrame
@@ -50,8 +50,8 @@ def _protrudes_as_it_should(measured_mm: float, obj: dict) -> bool:
 
 def test_same_seed_same_scans() -> None:
     layout = make_layout(11, stations=1)
-    first = scan_stations(layout, build_surfaces(layout, 11), 11, 2.0)[0]
-    again = scan_stations(layout, build_surfaces(layout, 11), 11, 2.0)[0]
+    first = next(station_scans(layout, build_surfaces(layout, 11), 11, 2.0))
+    again = next(station_scans(layout, build_surfaces(layout, 11), 11, 2.0))
     np.testing.assert_array_equal(first.points, again.points)
     np.testing.assert_array_equal(first.colours, again.colours)
     other = make_layout(12, stations=1)
@@ -102,7 +102,7 @@ def test_the_protrusion_measure_fails_where_the_component_is_absent() -> None:
     truth = truth_objects(layout, np.zeros(3))["objects"]
     measured = {}
     for name, scanned in (("with", layout), ("without", bare)):
-        scan = scan_stations(scanned, build_surfaces(scanned, _EXAMPLE_SEED), _EXAMPLE_SEED, 0.3)[0]
+        scan = next(station_scans(scanned, build_surfaces(scanned, _EXAMPLE_SEED), _EXAMPLE_SEED, 0.3))
         points = scan.points.astype(float) @ scan.pose[:3, :3].T + scan.pose[:3, 3]
         measured[name] = [_protrusion_mm(points, obj) for obj in truth]
     seen = [k for k, value in enumerate(measured["with"]) if np.isfinite(value)]

@@ -16,7 +16,7 @@ from examples.building.components import LIBRARY_MODELS
 from examples.building.house import House, make_house
 from examples.building.house_scene import build_house_surfaces
 from examples.building.house_truth import WALLS_TRUTH_FILE, building_truth, house_truth_objects
-from examples.building.scanner import scan_stations
+from examples.building.scanner import station_scans
 from pipeline.evaluate import TruthFile
 from pipeline.geometry import WallFrame
 from pipeline.models import BuildingTruth, TruthFace, read_json_model
@@ -39,7 +39,7 @@ def _points(project: Project) -> np.ndarray:
 def _fingerprint(house: House, seed: int, step: float) -> str:
     digest = hashlib.sha256(repr(house_truth_objects(house, np.zeros(3))).encode())
     digest.update(building_truth(house, np.zeros(3)).model_dump_json().encode())
-    for scan in scan_stations(house, build_house_surfaces(house), seed, step):
+    for scan in station_scans(house, build_house_surfaces(house), seed, step):
         digest.update(scan.points.tobytes())
         digest.update(scan.colours.tobytes())
     return digest.hexdigest()
