@@ -243,6 +243,8 @@ def _parser() -> argparse.ArgumentParser:
     example.add_argument("--seed", type=int, default=0)
     example.add_argument("--building", action="store_true",
                          help="a two-storey building of 12-16 rooms and ~30 stations instead of the corridor")
+    example.add_argument("--terrace", type=int, metavar="N",
+                         help="N such buildings side by side as one project (~19 M points each at 0.3 degrees)")
     example.add_argument("--angular-step-deg", type=float, default=None,
                          help="scanner angular resolution; the corridor's 0.12 gives ~3.7 M points per station, the "
                               "building's 0.3 ~20 M points in all")
@@ -689,9 +691,16 @@ def _example(args: argparse.Namespace) -> int:
         raise AsisError(f"{args.folder}: not empty; the example is written into a new folder")
     if args.angular_step_deg is not None and not 0.05 <= args.angular_step_deg <= 10:
         raise AsisError(f"--angular-step-deg {args.angular_step_deg:g}: must be between 0.05 and 10 degrees")
+    if (args.building or args.terrace is not None) and args.stations is not None:
+        raise AsisError("--stations: the building places its own stations (1-3 per room); leave it out")
+    if args.terrace is not None:
+        if args.terrace < 1:
+            raise AsisError(f"--terrace {args.terrace}: a terrace needs at least one house")
+        if args.georeference:
+            raise AsisError("--georeference: not available for a terrace; leave it out")
+        _build_terrace(args.folder, houses=args.terrace, seed=args.seed, angular_step_deg=args.angular_step_deg)
+        return 0
     if args.building:
-        if args.stations is not None:
-            raise AsisError("--stations: the building places its own stations (1-3 per room); leave it out")
         _build_building(args.folder, seed=args.seed, angular_step_deg=args.angular_step_deg,
                         georeference=args.georeference)
         return 0
@@ -709,6 +718,19 @@ def _build_building(folder: Path, *, seed: int, angular_step_deg: float | None, 
     project = generate_building(folder, preview_budget=DEFAULT_POINT_BUDGET, progress=_terminal_progress(),
                                 seed=seed, angular_step_deg=angular_step_deg or BUILDING_STEP_DEG,
                                 georeference=georeference)
+    _end_progress()
+    _report_built(project, started)
+    return project
+
+
+def _build_terrace(folder: Path, *, houses: int, seed: int, angular_step_deg: float | None) -> Project:
+    from examples.building import generate_terrace
+    from examples.building.write import BUILDING_STEP_DEG
+
+    started = time.monotonic()
+    out.print(f"asis: building a terrace of {houses} example buildings in {folder} ...", markup=False)
+    project = generate_terrace(folder, houses=houses, seed=seed, angular_step_deg=angular_step_deg or BUILDING_STEP_DEG,
+                               progress=_terminal_progress())  # no preview now: it would hold every house's points
     _end_progress()
     _report_built(project, started)
     return project
