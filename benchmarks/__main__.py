@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from benchmarks import bim, detection, fuzz, ingest, serve, walls
+from benchmarks import bim, detection, fuzz, ingest, scale, serve, walls
 
 OUT = Path("bench-out")
 
@@ -20,3 +20,6 @@ if __name__ == "__main__":
     serve.review_app(OUT)  # the default 2 M-point preview
     serve.review_app(OUT, budget=100_000)  # the browser tests' size: software WebGL draws it at a few fps
     fuzz.run(OUT)
+    scale.run(OUT)  # a terrace of 2 houses, ~38 M points
+    scale.speed_up(OUT)
+    scale.run_big()  # ≥ 200 M points, only with ASIS_BENCH_SCALE=1
