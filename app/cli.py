@@ -164,6 +164,7 @@ def _parser() -> argparse.ArgumentParser:
     walls.add_argument("project", type=Path)
     walls.add_argument("--preview", type=Path, metavar="DIR", help="write a PNG sheet per wall into DIR")
     walls.add_argument("--force", action="store_true", help="recompute even when the cache is current")
+    _cluster_options(walls)
     walls.set_defaults(run=_walls)
 
     detect = commands.add_parser("detect", help="recognise wall components in scans or a project")
@@ -277,10 +278,10 @@ def _serve_options(command: argparse.ArgumentParser) -> None:
 def _cluster_options(command: argparse.ArgumentParser) -> None:
     where = command.add_mutually_exclusive_group()
     where.add_argument("--workers", type=_worker_count, metavar="N",
-                       help="detect on N local worker processes (a local Dask cluster)")
+                       help="image and detect on N local worker processes (a local Dask cluster)")
     where.add_argument("--scheduler", type=_scheduler_address, metavar="tcp://HOST:PORT",
-                       help="detect on a running Dask cluster; its workers must see the project folder at the "
-                            "same path (README: Running on a cluster)")
+                       help="image and detect on a running Dask cluster; its workers must see the project folder "
+                            "at the same path (README: Running on a cluster)")
 
 
 def _worker_count(value: str) -> int:
@@ -416,7 +417,8 @@ def _walls(args: argparse.Namespace) -> int:
 
     project = open_project(args.project)
     started = time.monotonic()
-    wall_set, reused = project_walls(project, _terminal_progress(), force=args.force)
+    with _connected(_cluster(args)) as connection:
+        wall_set, reused = project_walls(project, _terminal_progress(), force=args.force, cluster=connection)
     _end_progress()
     source = "from the cache" if reused else f"in {time.monotonic() - started:.1f} s"
     floor = "none" if wall_set.floor_z is None else f"{wall_set.floor_z + project.offset[2]:.3f} m"

@@ -25,6 +25,7 @@ from pipeline.library import load_library
 from pipeline.models import DetectParams, OrthoParams, WallParams
 from pipeline.progress import Progress
 from pipeline.run import detect
+from pipeline.survey import project_walls
 from pipeline.wallcache import cache_folder, load_wall_set, save_wall_set
 from tests.app.conftest import tiny_project
 from tests.pipeline.synthetic import planted_wall_set
@@ -94,6 +95,17 @@ def test_detect_command_writes_the_same_file_on_workers(connection: Connection, 
     serial = (tmp_path / "serial.json").read_bytes()
     assert b'"type": "' in serial
     assert (tmp_path / "remote.json").read_bytes() == serial == (tmp_path / "local.json").read_bytes()
+
+
+def test_orthoimages_made_on_workers_equal_the_serial_ones(connection: Connection, small_example) -> None:
+    """Each face imaged by a task that reads the tile store and writes into the wall cache: same files."""
+    serial, _ = project_walls(small_example, force=True)
+    folder = cache_folder(small_example)
+    written = {path.name: path.read_bytes() for path in sorted(folder.iterdir())}
+    assert len(serial.images) >= 4 and any(name.endswith("_depth.npy") for name in written)
+    on_workers, reused = project_walls(small_example, force=True, cluster=connection)
+    assert not reused and [i.record for i in on_workers.images] == [i.record for i in serial.images]
+    assert {path.name: path.read_bytes() for path in sorted(folder.iterdir())} == written
 
 
 def test_a_worker_lost_mid_task_is_retried(connection: Connection, tmp_path: Path) -> None:
