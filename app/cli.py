@@ -27,7 +27,7 @@ from rich.console import Console
 from pipeline import atomic
 from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview
 from pipeline.distributed import SCHEDULER_ADDRESS, Cluster, Connection
-from pipeline.errors import AsisError, printable
+from pipeline.errors import AsisError, ScanError, printable
 from pipeline.io import SUPPORTED_SUFFIXES, ScanSet, read_scans
 from pipeline.progress import Progress
 from pipeline.project import Project, create_project, is_project, open_project
@@ -347,17 +347,17 @@ def _end_progress() -> None:
 
 
 def _init(args: argparse.Namespace) -> int:
-    project, scan_set = create_project(args.project, args.scan, library=args.library, skip_bad=args.skip_bad,
-                                       progress=_terminal_progress())
+    project, skipped = create_project(args.project, args.scan, library=args.library, skip_bad=args.skip_bad,
+                                      progress=_terminal_progress())
     _end_progress()
-    _report_skipped(scan_set)
+    _report_skipped(skipped)
     try:
         cached_preview(project, project.load_scans(), DEFAULT_POINT_BUDGET)  # the first `asis serve` starts warm
     except atomic.WriteError as error:  # only a cache: the project itself is complete
         _complain(f"warning: the review preview was not cached ({error}); `asis serve` will compute it")
     out.print(f"created {args.project} with {len(project.record.scans)} scans", markup=False)
     _print_project(project)
-    return 2 if scan_set.skipped else 0
+    return 2 if skipped else 0
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -370,7 +370,7 @@ def _info(args: argparse.Namespace) -> int:
     scan_set = read_scans(files, skip_bad=args.skip_bad, progress=_terminal_progress())
     _end_progress()
     _print_scans(scan_set)
-    _report_skipped(scan_set)
+    _report_skipped(scan_set.skipped)
     return 2 if scan_set.skipped else 0
 
 
@@ -401,8 +401,8 @@ def _print_scans(scan_set: ScanSet) -> None:
             out.print(f"  warning: {warning}", markup=False)
 
 
-def _report_skipped(scan_set: ScanSet) -> None:
-    for error in scan_set.skipped:
+def _report_skipped(skipped: Sequence[ScanError]) -> None:
+    for error in skipped:
         _complain(f"{error} (skipped)")
 
 
@@ -472,7 +472,7 @@ def _detect(args: argparse.Namespace) -> int:
         else:
             library = load_library(args.library)
             scan_set = read_scans(args.paths, skip_bad=args.skip_bad, progress=progress)
-            _report_skipped(scan_set)
+            _report_skipped(scan_set.skipped)
             wall_set = build_wall_images(scan_set.scans, scan_set.offset, progress=progress)
             out_path = args.out
             cache = Path(scratch)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from benchmarks import bim, detection, distributed, fuzz, ingest, scale, serve, tiles, typing, walls
+from benchmarks import bim, building, detection, distributed, fuzz, ingest, scale, serve, tiles, typing, walls
 
 OUT = Path("bench-out")
 
@@ -17,6 +17,7 @@ if __name__ == "__main__":
     detection.wall_speed(OUT)
     detection.files_to_detections(OUT)
     distributed.speed_up(OUT)
+    building.run(OUT)
     typing.run(OUT)
     bim.ifc_export()
     bim.design_reading(OUT)

@@ -23,8 +23,8 @@ from pydantic import ValidationError
 from pydantic_core import PydanticSerializationError
 
 from pipeline import atomic
-from pipeline.errors import ProjectError, describe
-from pipeline.io import Scan, ScanSet, read_scans
+from pipeline.errors import ProjectError, ScanError, describe
+from pipeline.io import Scan, ScanReading, WorldOffset, read_scans, stream_file, whole_scan
 from pipeline.models import ProjectFile, ScanRecord, read_json_model
 from pipeline.progress import Progress
 
@@ -93,18 +93,19 @@ def create_project(
     library: Path | None = None,
     skip_bad: bool = False,
     progress: Progress | None = None,
-) -> tuple[Project, ScanSet]:
+) -> tuple[Project, list[ScanError]]:
     """Read the scans, cache them and write `project.json`; an existing project is refused, not merged.
 
     Args:
         folder: the project folder, created when missing (an existing project in it is refused).
         scan_paths: scan files (any format `pipeline.io` reads); their names must be UTF-8.
         library: an object library folder (DESIGN.md §4.3), or None for the bundled one.
-        skip_bad: leave out unreadable scans (listed in the returned set) instead of refusing.
+        skip_bad: leave out unreadable scans (returned) instead of refusing.
         progress: reading progress and Cancel.
 
-    Returns the project and the scans as read (world offset chosen from their bounds). On any failure the
-    folder is left as it was: nothing of a half-made project stays behind.
+    Returns the project (world offset chosen from the first points, as `read_scans` does) and the files skipped.
+    Each scan is cached as soon as it is read and then dropped, so the memory is that of the largest scan, not
+    of the project. On any failure the folder is left as it was: nothing of a half-made project stays behind.
     """
     folder = Path(folder)
     if (folder / PROJECT_FILE).exists():
@@ -114,22 +115,43 @@ def create_project(
     for path in [folder.resolve(), *scan_paths, *([] if library is None else [library])]:
         _require_utf8_name(Path(path))
     _refuse_repeats(scan_paths, [])
-    scan_set = read_scans(scan_paths, skip_bad=skip_bad, progress=progress)
-    paths = {Path(p).name: Path(p) for p in scan_paths}
-    records = [_record_for(scan, paths.get(scan.path.name, scan.path), folder, scan_set.offset)
-               for scan in scan_set.scans]
-    record = ProjectFile(
-        name=folder.resolve().name,
-        offset=_point(scan_set.offset),
-        scans=records,
-        library=None if library is None else _relative(Path(library), folder),
-    )
-    project = Project(folder, record)
+    offset = WorldOffset(None)
+    records: list[ScanRecord] = []
+    skipped: list[ScanError] = []
     with _undone_on_failure(folder):
-        for k, scan in enumerate(scan_set.scans):
-            _write_cache(_cache_paths(folder, k), scan)
+        for source in map(Path, scan_paths):
+            def cached(reading: ScanReading, source: Path = source) -> ScanRecord:
+                scan = whole_scan(reading)
+                assert offset.value is not None  # chosen by the first chunk read
+                _write_cache(_cache_paths(folder, len(records)), scan)
+                records.append(_record_for(scan, source, folder, offset.value))
+                return records[-1]
+
+            kept = len(records)
+            try:
+                stream_file(source, cached, offset=offset, progress=progress)
+            except ScanError as error:
+                if not skip_bad:
+                    raise
+                skipped.append(error)
+                for k in range(kept, len(records)):  # a file failing part-way is left out, as read_scans does
+                    for path in _cache_paths(folder, k):
+                        path.unlink(missing_ok=True)
+                del records[kept:]
+        if not records:
+            if skipped:
+                raise ScanError(skipped[0].path, f"{skipped[0].problem} (and no other scan could be read)")
+            raise ScanError(Path("."), "no scan files given")
+        assert offset.value is not None
+        record = ProjectFile(
+            name=folder.resolve().name,
+            offset=_point(offset.value),
+            scans=records,
+            library=None if library is None else _relative(Path(library), folder),
+        )
+        project = Project(folder, record)
         save_project(project)
-    return project, scan_set
+    return project, skipped
 
 
 def add_scans(project: Project, scan_paths: Sequence[Path], progress: Progress | None = None) -> list[Scan]:

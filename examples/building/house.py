@@ -260,7 +260,7 @@ def _door_opening(plan: Plan, door: Door, room_id: str) -> tuple[Face, Opening]:
 
 
 def _place_stations(house: House, rng: np.random.Generator) -> None:
-    """1–3 stations per room by its area (more along the corridors), one in an open doorway per storey, one
+    """1–3 stations per room by its area (along the corridors one every ≤ 4 m), one in an open doorway per storey, one
     on the flight and one on the upper landing, so neighbouring scans overlap through the openings."""
     plan = house.plan
     stair = plan.stair
@@ -268,8 +268,8 @@ def _place_stations(house: House, rng: np.random.Generator) -> None:
     rooms: list[str] = []
     for room in plan.rooms:
         storey = plan.storey(room.storey)
-        if room.kind == "corridor":
-            count = max(2, round((room.x1 - room.x0) / 4.5))
+        if room.kind == "corridor":  # walked end to end, a station every ≤ 4 m, as a surveyor would
+            count = max(2, int(np.ceil((room.x1 - room.x0) / 4.0)))
         elif room.kind == "stair":
             count = 1
         else:
@@ -283,7 +283,11 @@ def _place_stations(house: House, rng: np.random.Generator) -> None:
         for _ in range(400):
             if len(placed) == count:
                 break
-            x = float(rng.uniform(room.x0 + 0.5, room.x1 - 0.5))
+            if room.kind == "corridor":  # in the middle of the next of `count` equal stretches
+                stretch = (room.x1 - room.x0) / count
+                x = room.x0 + (len(placed) + 0.5) * stretch + float(rng.uniform(-0.25, 0.25)) * stretch
+            else:
+                x = float(rng.uniform(room.x0 + 0.5, room.x1 - 0.5))
             y = float(rng.uniform(room.y0 + 0.5, room.y1 - 0.5))
             if any(a[0] - 0.35 < x < b[0] + 0.35 and a[1] - 0.35 < y < b[1] + 0.35 for a, b in blocked):
                 continue
