@@ -24,7 +24,8 @@ from pipeline.run import detect
 from pipeline.survey import project_walls
 
 SEEDS = (0, 1, 2)
-FACE_TARGET = 0.9
+FACE_TARGET = 1.0
+"""Every face ≥ 1 m wide (the issue asks for all of them)."""
 COMPONENT_TARGET = 0.9
 
 

@@ -158,6 +158,10 @@ class BuildingParams(BaseModel):
     """Walls are told from furniture in this band below the ceiling: walls and door heads reach it."""
     face_top_m: float = Field(default=0.2, gt=0.05, le=10)
     """A face has points within this of its room's ceiling over most of its width: a cupboard's front does not."""
+    face_coverage: float = Field(default=0.3, ge=0, le=1)
+    """...and points in this share of its 10 cm cells: less than a single room's wall needs (`walls.min_coverage`),
+    since a stairwell's wall is seen only above the void and its railing, and furniture is no face anyway (it
+    stands on the room's floor, inside the ring)."""
     door_head_m: float = Field(default=2.1, gt=0, le=10)
     """The band starts no lower than this above the floor, so door heads close the rooms' outlines."""
     door_max_m: float = Field(default=1.2, gt=0, le=10)

@@ -72,7 +72,59 @@ def room_faces(points: np.ndarray, station: np.ndarray, room: Room, params: Buil
         faces = [_refit_full(face, room, fetch, params) for face in faces]
     for face in faces:
         face.storey, face.room = room.storey, room.id
-    return _snap_corners(faces)
+    return _snap_corners(_reach_hidden_corners(faces, room))
+
+
+_HIDDEN_REACH_M = 2.5
+"""How far a face end is carried to the crossing face of its room over a stretch the scans never saw."""
+
+
+def _reach_hidden_corners(faces: list[Wall], room: Room, inset_m: float = 0.3) -> list[Wall]:
+    """Carry each face end to the crossing face it would meet, when the wall evidently runs on up to there.
+
+    Something standing against a wall up to the ceiling (a solid flight of stairs, a built-in cupboard) hides its
+    end from every station, so the points stop short of the corner; the wall still runs on to the crossing wall.
+    An end is carried at most `_HIDDEN_REACH_M`, to a crossing face that itself reaches to within that of the
+    corner, and only where the room lies in front of the stretch (a strip `inset_m`, twice or five times that
+    inside holds some of its floor) and not behind it (the strip `inset_m` outside holds none): a face that really ends, at a reflex
+    corner of an L-shaped room, keeps its end.
+    """
+    ends = [(float(face.u @ face.origin), float(face.u @ face.origin) + face.width) for face in faces]
+    carried = []
+    for k, face in enumerate(faces):
+        start, stop = ends[k]
+        for j, other in enumerate(faces):
+            crossing = float(other.normal @ face.u)
+            if j == k or abs(crossing) < np.sin(np.deg2rad(60)):
+                continue
+            t = (other.offset - face.offset * float(other.normal @ face.normal)) / crossing
+            if not _reaches(other, ends[j], face.normal * face.offset + face.u * t):
+                continue
+            if 0 < start - t <= _HIDDEN_REACH_M and _runs_on(face, room, t, start, inset_m):
+                start = t
+            elif 0 < t - stop <= _HIDDEN_REACH_M and _runs_on(face, room, stop, t, inset_m):
+                stop = t
+        carried.append((start, stop))
+    for face, (start, stop) in zip(faces, carried):
+        face.origin = face.normal * face.offset + face.u * start + Z * face.origin[2]
+        face.width = stop - start
+    return faces
+
+
+def _reaches(face: Wall, ends: tuple[float, float], corner: np.ndarray) -> bool:
+    """Whether `face` (spanning `ends` along its u) comes within `_HIDDEN_REACH_M` of the point `corner`."""
+    along = float(face.u @ corner)
+    return ends[0] - _HIDDEN_REACH_M <= along <= ends[1] + _HIDDEN_REACH_M
+
+
+def _runs_on(face: Wall, room: Room, low: float, high: float, inset_m: float) -> bool:
+    """Whether the room lies in front of the stretch [low, high] along `face` and not behind it."""
+    t = np.linspace(low, high, max(2, int(np.ceil((high - low) / room.grid.cell_m))))
+    line = t[:, None] * face.u[None, :2] + (face.normal * face.offset)[None, :2]
+    front = max(room.grid.lookup(room.mask, line + depth * face.normal[None, :2]).mean()
+                for depth in (inset_m, 2 * inset_m, 5 * inset_m))  # what hides the end may stand 1.5 m deep
+    behind = room.grid.lookup(room.mask, line - inset_m * face.normal[None, :2]).mean()
+    return bool(front >= 0.25 and behind == 0)
 
 
 def _faces_on(line: _Line, near: np.ndarray, xy: tuple[np.ndarray, np.ndarray], unclaimed: np.ndarray, room: Room,
@@ -98,7 +150,7 @@ def _faces_on(line: _Line, near: np.ndarray, xy: tuple[np.ndarray, np.ndarray], 
         if stop - start < wall_params.min_width_m or _columns(u[piece][top], start, stop) < 0.5:
             continue
         inside = (u[piece] >= start) & (u[piece] <= stop)
-        if _coverage(u[piece][inside], z[inside], start, stop) < wall_params.min_coverage:
+        if _coverage(u[piece][inside], z[inside], start, stop) < params.face_coverage:
             continue
         sign = _into_room(line, start, stop, along, room)
         if sign == 0:

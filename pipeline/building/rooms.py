@@ -1,7 +1,8 @@
 """Rooms of a storey: the closed free spaces of its plan, found from the stations (issue 11).
 
 The plan is a raster of the storey's points in a band just below its ceiling and above door height: walls
-reach it, and so do the heads over doors, while furniture, railings and stairs do not. Its empty cells
+reach it, and so do the heads over doors, while furniture and railings do not; a flight of stairs or a beam
+that reaches it does not stand through its height, so neither counts as wall. Its empty cells
 under a ceiling (or over a floor) the stations saw, split where the walls and door heads are, are the free
 spaces; each connected one that holds a station (or
 is large and closed) is a room. A door does not join two rooms because its head closes the outline; a
@@ -87,12 +88,11 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
     shape = tuple(int(v) for v in np.ceil((high_xy - low_xy) / cell)[::-1])
     grid = PlanGrid(float(low_xy[0]), float(low_xy[1]), cell, (shape[0], shape[1]))
     band_low = min(max(storey.floor_z + params.door_head_m, ceiling_z - params.top_band_m), ceiling_z - 0.25)
-    top = slab[(slab[:, 2] > band_low) & (slab[:, 2] < ceiling_z - 0.08)]
-    row, col, _ = grid.cells(top)
-    walls = np.zeros(grid.shape, bool)
-    walls[row, col] = True
-    walls = ndimage.binary_dilation(walls, iterations=1)
-    labels, count = ndimage.label(_seen_across(slab, grid, storey, levels) & ~walls)
+    band_top = ceiling_z - 0.08
+    top = slab[(slab[:, 2] > band_low) & (slab[:, 2] < band_top)]
+    walls = ndimage.binary_dilation(_standing(top, grid, band_top - band_low), iterations=1)
+    inside = ndimage.binary_fill_holes(_seen_across(slab, grid, storey, levels) | walls)  # and what walls enclose
+    labels, count = ndimage.label(inside & ~walls)
     members: dict[int, list[int]] = {}
     for k in storey.stations:
         label = _label_at(labels, grid, levels[k].position)
@@ -119,6 +119,26 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
     warnings = [f"{storey.id}: station {k + 1} stands in no closed room (on a wall?)" for k in storey.stations
                 if not any(k in room.stations for room in rooms)]
     return rooms, warnings
+
+
+STANDING_SHARE = 0.6
+"""A plan cell is wall when the points around it span this share of the band's height: a flight of stairs rising
+through the band (a riser and a tread within any 15 cm) or a beam's underside does not, so neither cuts a room."""
+
+
+def _standing(top: np.ndarray, grid: PlanGrid, band_m: float) -> np.ndarray:
+    """(H, W) bool: cells of the band's points (n, 3) where something stands through the band's height."""
+    row, col, _ = grid.cells(top)
+    flat = row * grid.shape[1] + col
+    low = np.full(grid.shape[0] * grid.shape[1], np.inf, np.float32)
+    high = np.full(grid.shape[0] * grid.shape[1], -np.inf, np.float32)
+    np.minimum.at(low, flat, top[:, 2])
+    np.maximum.at(high, flat, top[:, 2])
+    span = (ndimage.maximum_filter(high.reshape(grid.shape), size=3)
+            - ndimage.minimum_filter(low.reshape(grid.shape), size=3))
+    occupied = np.zeros(grid.shape, bool)
+    occupied[row, col] = True
+    return occupied & (span >= STANDING_SHARE * band_m)
 
 
 def _seen_across(slab: np.ndarray, grid: PlanGrid, storey: Storey, levels: list[StationLevels]) -> np.ndarray:
