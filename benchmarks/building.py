@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import json
 import resource
+import shutil
 import time
 from pathlib import Path
 
 from examples.building.write import generate_building
+from pipeline import atomic
+from pipeline.decimate import DEFAULT_POINT_BUDGET
 from pipeline.evaluate import TruthFile, evaluate
 from pipeline.evaluate_faces import evaluate_faces
 from pipeline.library import load_library
@@ -61,6 +64,22 @@ def run(out: Path, *, seeds: tuple[int, ...] = SEEDS) -> None:
           f"{COMPONENT_TARGET}: {'met' if recall >= COMPONENT_TARGET else 'NOT met'}); baseline on a real house "
           f"0 of 44 faces, 3 of 59 components")
     (out / "building.json").write_text(json.dumps(rows, indent=1))
+    review_app_opening(out / f"building-{seeds[0]}")
+
+
+def review_app_opening(folder: Path) -> None:
+    """`asis serve` on a building's project until it serves, with its preview computed (cold) and cached (warm)."""
+    from benchmarks.serve import free_port, rss_mb, serve_process
+
+    shutil.rmtree(folder / "cache" / "preview", ignore_errors=True)
+    for start in ("cold", "warm"):
+        started = time.perf_counter()
+        server = serve_process(folder, free_port(), DEFAULT_POINT_BUDGET)
+        ready = time.perf_counter() - started
+        print(f"review app on the building ({start}): serving after {ready:.1f} s (target ≤ 10 s: "
+              f"{'met' if ready <= 10 else 'NOT met'}), {rss_mb(server.pid):.0f} MB RSS")
+        server.terminate()
+        server.wait(timeout=30)
 
 
 def _one(folder: Path, seed: int) -> dict:
@@ -73,6 +92,7 @@ def _one(folder: Path, seed: int) -> dict:
     started = time.perf_counter()
     document = detect(wall_set, library, params=params).document(params, library)
     detect_s = time.perf_counter() - started
+    atomic.write_text(folder / "detections.json", document.model_dump_json(indent=1))  # what the review app opens
     truth_faces = BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text()).faces
     faces = evaluate_faces(document.walls, [f.model_dump() for f in truth_faces]).summary()
     truth = TruthFile.model_validate_json((folder / "truth.json").read_text())

@@ -27,13 +27,13 @@ LOOK_MS = 1000
 """A reviewer looks at the next proposal before the next click."""
 
 
-def _free_port() -> int:
+def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
-def _rss_mb(pid: int) -> float:
+def rss_mb(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024
@@ -55,7 +55,7 @@ def _project(folder: Path):
     return project
 
 
-def _serve(folder: Path, port: int, budget: int) -> subprocess.Popen:
+def serve_process(folder: Path, port: int, budget: int) -> subprocess.Popen:
     """`asis serve`, returned once it prints its URL (the scene and the GUI are built by then)."""
     server = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", str(folder), "--port", str(port),
                                "--point-budget", str(budget)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
@@ -74,12 +74,12 @@ def review_app(folder: Path, budget: int = DEFAULT_POINT_BUDGET) -> None:
     points = sum(s.points for s in project.record.scans)
     shutil.rmtree(project.folder / "cache" / "preview", ignore_errors=True)
     for start in ("cold", "warm"):  # cold: a budget served for the first time; warm: the preview cached
-        port = _free_port()
+        port = free_port()
         started = time.perf_counter()
-        server = _serve(project.folder, port, budget)
+        server = serve_process(project.folder, port, budget)
         ready = time.perf_counter() - started
         print(f"asis serve ready ({start}): {ready:.2f} s for {points:,} points, {budget:,}-point preview "
-              f"(target < 5 s: {ready / 5:.2f}×); server {_rss_mb(server.pid):.0f} MB RSS")
+              f"(target < 5 s: {ready / 5:.2f}×); server {rss_mb(server.pid):.0f} MB RSS")
         if start == "cold":
             server.terminate()
             server.wait(timeout=30)
@@ -109,7 +109,7 @@ def review_app(folder: Path, budget: int = DEFAULT_POINT_BUDGET) -> None:
                   f"{figures['answered'][0] / 200:.2f}× —, shown {figures['shown'][0]:.0f} ms "
                   f"({figures['shown'][1]:.0f}) after the software-WebGL frame in progress")
             print(f"server memory with a browser connected and the example under review: "
-                  f"{_rss_mb(server.pid):.0f} MB RSS")
+                  f"{rss_mb(server.pid):.0f} MB RSS")
             browser.close()
     finally:
         server.terminate()

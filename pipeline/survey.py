@@ -23,7 +23,7 @@ from pipeline.progress import Progress
 from pipeline.project import Project
 from pipeline.tiles import TileStore, project_store
 from pipeline.wallcache import cache_folder, load_wall_set, save_wall_image, write_summary
-from pipeline.wallimages import WallSet, assess, image_wall_from_store, store_station_gains
+from pipeline.wallimages import WallSet, assess, image_wall_from_store, sparse_warning, store_station_gains
 from pipeline.walls import Segmentation, Wall, building_sample_points, segment_as_building, segment_walls
 
 IN_MEMORY_POINTS = 40_000_000
@@ -61,8 +61,8 @@ def project_walls(project: Project, progress: Progress | None = None, *, force: 
     if not any(station.has_colour for station in store.stations):
         warnings.append("no scan has colour: orthoimages are depth-only (grey), colour recognition finds nothing")
     kept = [face for face in imaged if face.kept]
-    warnings += [f"{face.record.id}: almost no points on the wall ({face.points:,}); skipped"
-                 for face in imaged if not face.kept]
+    warnings += [f"{face.record.id}: no point on the wall; skipped" for face in imaged if not face.kept]
+    warnings += [face.sparse for face in kept if face.sparse]
     write_summary(folder, [face.record for face in kept], [face.wall for face in kept],
                   floor_z=segmentation.floor_z, ceiling_z=segmentation.ceiling_z, warnings=warnings,
                   colour_spread={face.record.id: face.spread for face in kept if face.spread is not None},
@@ -114,16 +114,18 @@ class ImagedFace:
     record: WallRecord
     wall: Wall
     kept: bool
-    """False when the face has almost no points (its images are not written)."""
+    """False when no point of the face was seen (its images are not written)."""
     spread: tuple[float, float] | None
-    points: int
+    sparse: str
+    """Why too little of it was seen to recognise on (`sparse_warning`), or ""."""
 
 
 def image_face(task: ImageTask) -> ImagedFace:
     """Image one face from the store and write its images into the cache: the task a worker runs."""
     store = TileStore.open(task.store)
     image = image_wall_from_store(store, task.wall, task.structure, task.params, gains=task.gains)
-    kept, spread = assess(image)
+    seen, spread = assess(image)
+    kept = bool(image.valid.any())
     if kept:
         save_wall_image(task.cache, image)
-    return ImagedFace(image.record, image.wall, kept, spread, int(image.count.sum()))
+    return ImagedFace(image.record, image.wall, kept, spread, "" if seen else sparse_warning(image))

@@ -1,7 +1,8 @@
 """Steps 1–4 of the method for a set of scans: walls, their orthoimages, colour normalisation, openings.
 
 `build_wall_images` is what `asis walls` and detection call; it reports progress per stage and per wall,
-and a wall that cannot be imaged (almost no points) becomes a warning, not a failure of the others.
+and a wall seen too little to recognise on is kept with a warning (one with no point is skipped), never a failure
+of the others.
 
 From a tile store (`pipeline.tiles`) the same images come one wall at a time, reading only what a wall needs:
 its band, and the things off the structure between it and its scanners (what casts its shadows). What
@@ -149,22 +150,30 @@ def image_walls_from_store(store: TileStore, segmentation: Segmentation, params:
 
 
 def collect_wall_set(images: list[WallImage], segmentation: Segmentation, *, any_colour: bool) -> WallSet:
-    """The `WallSet` of every wall's image (in the walls' order): walls with almost no points become warnings,
-    the plain-wall colour spread is measured on the others."""
+    """The `WallSet` of every wall's image (in the walls' order): walls seen too little to recognise on are kept
+    with a warning, walls with no point skipped; the plain-wall colour spread is measured where enough is seen."""
     warnings = list(segmentation.warnings)
     if not any_colour:
         warnings.append("no scan has colour: orthoimages are depth-only (grey), colour recognition finds nothing")
     kept, spread = [], {}
     for image in images:
         wall_id = image.record.id
-        worth, colour_spread = assess(image)
-        if not worth:
-            warnings.append(f"{wall_id}: almost no points on the wall ({int(image.count.sum()):,}); skipped")
+        seen, colour_spread = assess(image)
+        if not image.valid.any():
+            warnings.append(f"{wall_id}: no point on the wall; skipped")
             continue
+        if not seen:
+            warnings.append(sparse_warning(image))
         kept.append(image)
         if colour_spread is not None:
             spread[wall_id] = colour_spread
     return WallSet(kept, segmentation.floor_z, segmentation.ceiling_z, warnings, spread)
+
+
+def sparse_warning(image: WallImage) -> str:
+    """What to tell of a wall `assess` finds too sparse to recognise on (it is kept: it is still a wall)."""
+    return (f"{image.record.id}: only {image.valid.mean():.1%} of the wall seen ({int(image.count.sum()):,} points), "
+            "too little to recognise objects on")
 
 
 def assess(image: WallImage) -> tuple[bool, tuple[float, float] | None]:
@@ -214,7 +223,7 @@ def image_wall_from_store(store: TileStore, wall: Wall, segmentation: Segmentati
 
     Reads the wall's band (one pixel wider on every side than the image, which `rasterise` crops) and the
     things off the structure between the wall and its scanners (`shadow_region`), tile by tile. A wall with
-    almost no points is returned as it is; `image_walls` skips those (`valid.mean() < 0.02`).
+    almost no points is returned as it is; `collect_wall_set` keeps it with a warning, and skips a wall with none.
     """
     pixel = params.pixel_size_m
     height, width = image_shape(wall, pixel)

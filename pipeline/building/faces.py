@@ -86,8 +86,8 @@ def _reach_hidden_corners(faces: list[Wall], room: Room, inset_m: float = 0.3) -
     end from every station, so the points stop short of the corner; the wall still runs on to the crossing wall.
     An end is carried at most `_HIDDEN_REACH_M`, to a crossing face that itself reaches to within that of the
     corner, and only where the room lies in front of the stretch (a strip `inset_m`, twice or five times that
-    inside holds some of its floor) and not behind it (the strip `inset_m` outside holds none): a face that really ends, at a reflex
-    corner of an L-shaped room, keeps its end.
+    inside holds some of its floor) and not behind it (the strip `inset_m` outside holds none): a face that
+    really ends, at a reflex corner of an L-shaped room, keeps its end.
     """
     ends = [(float(face.u @ face.origin), float(face.u @ face.origin) + face.width) for face in faces]
     carried = []

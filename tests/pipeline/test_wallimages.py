@@ -71,3 +71,24 @@ def test_scans_without_colour_give_depth_only_images_with_a_warning(small_exampl
     wall_set = build_wall_images(scans, small_example.offset)
     assert wall_set.images and any("depth-only" in w for w in wall_set.warnings)
     assert all(np.isfinite(image.depth_mm[image.valid]).all() for image in wall_set.images)
+
+
+def test_a_wall_seen_too_little_is_kept_with_a_warning_and_one_never_seen_is_skipped(example_walls) -> None:
+    from dataclasses import replace
+
+    from pipeline.wallimages import collect_wall_set
+    from pipeline.walls import Segmentation
+
+    whole = example_walls.images[0]
+    glimpse = np.zeros_like(whole.valid)
+    glimpse[:5, :5] = True  # 25 pixels seen of the whole wall
+    sparse = replace(whole, record=whole.record.model_copy(update={"id": "W98"}), valid=glimpse,
+                     visible=glimpse, count=np.where(glimpse, whole.count, 0).astype(whole.count.dtype))
+    blind = replace(whole, record=whole.record.model_copy(update={"id": "W99"}), valid=np.zeros_like(glimpse),
+                    visible=np.zeros_like(glimpse), count=np.zeros_like(whole.count))
+    wall_set = collect_wall_set([whole, sparse, blind], Segmentation(None, None, []), any_colour=True)
+    assert [image.record.id for image in wall_set.images] == [whole.record.id, "W98"]
+    assert [w for w in wall_set.warnings if w.startswith("W98")] == [
+        f"W98: only {glimpse.mean():.1%} of the wall seen ({int(sparse.count.sum()):,} points), too little to "
+        "recognise objects on"]
+    assert "W99: no point on the wall; skipped" in wall_set.warnings
