@@ -2,9 +2,12 @@
 `asis detect PROJECT` runs it (tile store, storeys, rooms, faces, orthoimages, detection), its faces and its
 components scored against the building's truth.
 
-Targets: ≥ 0.9 of the wall faces ≥ 1 m wide within 0.5° / 5 mm / 3 cm with their storey and room right, no
-spurious face; component recall as on a single room (≥ 0.9). The issue's baseline, a real house run before the
+Targets: every wall face ≥ 1 m wide within 0.5° / 5 mm / 3 cm with its storey and room right, no spurious face;
+component recall as on a single room (≥ 0.9). The issue's baseline, a real house run before the
 building segmentation: 0 of 44 faces, 3 of 59 components.
+
+`walls s` is segmentation and orthoimages from a cold wall cache (the tile store is built on a seed's first run and
+reused after); `peak MB` is this process's peak so far (it includes generating the buildings), an upper bound.
 """
 
 from __future__ import annotations
@@ -75,11 +78,13 @@ def review_app_opening(folder: Path) -> None:
     for start in ("cold", "warm"):
         started = time.perf_counter()
         server = serve_process(folder, free_port(), DEFAULT_POINT_BUDGET)
-        ready = time.perf_counter() - started
-        print(f"review app on the building ({start}): serving after {ready:.1f} s (target ≤ 10 s: "
-              f"{'met' if ready <= 10 else 'NOT met'}), {rss_mb(server.pid):.0f} MB RSS")
-        server.terminate()
-        server.wait(timeout=30)
+        try:
+            ready = time.perf_counter() - started
+            print(f"review app on the building ({start}): serving after {ready:.1f} s (target ≤ 10 s: "
+                  f"{'met' if ready <= 10 else 'NOT met'}), {rss_mb(server.pid):.0f} MB RSS")
+        finally:
+            server.terminate()
+            server.wait(timeout=30)
 
 
 def _one(folder: Path, seed: int) -> dict:

@@ -61,8 +61,11 @@ def project_walls(project: Project, progress: Progress | None = None, *, force: 
     if not any(station.has_colour for station in store.stations):
         warnings.append("no scan has colour: orthoimages are depth-only (grey), colour recognition finds nothing")
     kept = [face for face in imaged if face.kept]
-    warnings += [f"{face.record.id}: no point on the wall; skipped" for face in imaged if not face.kept]
-    warnings += [face.sparse for face in kept if face.sparse]
+    for face in imaged:  # wall by wall, as `collect_wall_set` tells them
+        if not face.kept:
+            warnings.append(f"{face.record.id}: no point on the wall; skipped")
+        elif face.sparse:
+            warnings.append(face.sparse)
     write_summary(folder, [face.record for face in kept], [face.wall for face in kept],
                   floor_z=segmentation.floor_z, ceiling_z=segmentation.ceiling_z, warnings=warnings,
                   colour_spread={face.record.id: face.spread for face in kept if face.spread is not None},

@@ -62,10 +62,15 @@ class WallCacheFile(BaseModel):
         return self
 
 
+METHOD = 2
+"""Part of the cache key: walls cached by an earlier way of finding or imaging them are computed again (2: the
+building's stairs, hidden corners and stairwell faces; sparse faces kept)."""
+
+
 def cache_key(project: Project, wall_params: WallParams, ortho_params: OrthoParams) -> str:
     scans = [s.model_dump(include={"name", "source_size", "source_mtime_ns", "points"}) for s in project.record.scans]
     text = json.dumps({"scans": scans, "offset": project.record.offset, "walls": wall_params.model_dump(),
-                       "ortho": ortho_params.model_dump()}, sort_keys=True)
+                       "ortho": ortho_params.model_dump(), "method": METHOD}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -260,15 +260,15 @@ def _door_opening(plan: Plan, door: Door, room_id: str) -> tuple[Face, Opening]:
 
 
 def _place_stations(house: House, rng: np.random.Generator) -> None:
-    """1–3 stations per room by its area (along the corridors one every ≤ 4 m), one in an open doorway per storey, one
-    on the flight and one on the upper landing, so neighbouring scans overlap through the openings."""
+    """1–3 stations per room by its area (along a corridor one in each stretch of ≤ 4 m), one in an open doorway per
+    storey, one on the flight and one on the upper landing, so neighbouring scans overlap through the openings."""
     plan = house.plan
     stair = plan.stair
     stations: list[tuple[float, float, float]] = []
     rooms: list[str] = []
     for room in plan.rooms:
         storey = plan.storey(room.storey)
-        if room.kind == "corridor":  # walked end to end, a station every ≤ 4 m, as a surveyor would
+        if room.kind == "corridor":  # walked end to end, a station in each stretch of ≤ 4 m, as a surveyor would
             count = max(2, int(np.ceil((room.x1 - room.x0) / 4.0)))
         elif room.kind == "stair":
             count = 1

@@ -3,7 +3,7 @@ the pipeline scales with a project's size (issue 11: ≥ 200 M points at 0.3°, 
 
 Each house is its own building (its own seed-derived plan, a gap between the outer walls): its stations see only
 its own surfaces, so each house's scene is ray-cast on its own, and its scans are written station by station —
-memory while generating does not grow with the number of houses (reading the scans into the project does).
+memory while generating does not grow with the number of houses (nor does reading the scans into the project).
 """
 
 from __future__ import annotations

@@ -77,6 +77,8 @@ def room_faces(points: np.ndarray, station: np.ndarray, room: Room, params: Buil
 
 _HIDDEN_REACH_M = 2.5
 """How far a face end is carried to the crossing face of its room over a stretch the scans never saw."""
+_SNAP_M = 0.1
+"""A face meeting an end within this makes it a corner already (`_snap_corners` moves it onto the line)."""
 
 
 def _reach_hidden_corners(faces: list[Wall], room: Room, inset_m: float = 0.3) -> list[Wall]:
@@ -84,27 +86,37 @@ def _reach_hidden_corners(faces: list[Wall], room: Room, inset_m: float = 0.3) -
 
     Something standing against a wall up to the ceiling (a solid flight of stairs, a built-in cupboard) hides its
     end from every station, so the points stop short of the corner; the wall still runs on to the crossing wall.
-    An end is carried at most `_HIDDEN_REACH_M`, to a crossing face that itself reaches to within that of the
-    corner, and only where the room lies in front of the stretch (a strip `inset_m`, twice or five times that
-    inside holds some of its floor) and not behind it (the strip `inset_m` outside holds none): a face that
-    really ends, at a reflex corner of an L-shaped room, keeps its end.
+    An end goes to the nearest face of the room (at any angle) whose plane its line meets within
+    `_HIDDEN_REACH_M` and which itself reaches to within that of the meeting point, and only when that face
+    crosses it at ≥ 60° (not a chamfer), no face already meets the end itself, and the room lies in front of the
+    stretch (a strip `inset_m`, twice or five times that inside holds some of its floor) and not behind it (the
+    strip `inset_m` outside holds none): a face that really ends, at a reflex corner of an L-shaped room, keeps
+    its end. Ends are judged as they were found, so carrying one end never carries another further.
     """
     ends = [(float(face.u @ face.origin), float(face.u @ face.origin) + face.width) for face in faces]
     carried = []
     for k, face in enumerate(faces):
         start, stop = ends[k]
+        meetings = []  # (distance beyond the end, which end, where, square to the face)
         for j, other in enumerate(faces):
             crossing = float(other.normal @ face.u)
-            if j == k or abs(crossing) < np.sin(np.deg2rad(60)):
+            if j == k or abs(crossing) < np.sin(np.deg2rad(20)):
                 continue
             t = (other.offset - face.offset * float(other.normal @ face.normal)) / crossing
             if not _reaches(other, ends[j], face.normal * face.offset + face.u * t):
                 continue
-            if 0 < start - t <= _HIDDEN_REACH_M and _runs_on(face, room, t, start, inset_m):
-                start = t
-            elif 0 < t - stop <= _HIDDEN_REACH_M and _runs_on(face, room, stop, t, inset_m):
-                stop = t
-        carried.append((start, stop))
+            square = abs(crossing) >= np.sin(np.deg2rad(60))
+            meetings += [(start - t, "start", t, square), (t - stop, "stop", t, square)]
+        new = {"start": start, "stop": stop}
+        for end in ("start", "stop"):
+            near = [m for m in meetings if m[1] == end and -_SNAP_M <= m[0] <= _HIDDEN_REACH_M]
+            if not near:
+                continue
+            beyond, _, t, square = min(near)
+            low, high = (t, start) if end == "start" else (stop, t)
+            if beyond > _SNAP_M and square and _runs_on(face, room, low, high, inset_m):
+                new[end] = t
+        carried.append((new["start"], new["stop"]))
     for face, (start, stop) in zip(faces, carried):
         face.origin = face.normal * face.offset + face.u * start + Z * face.origin[2]
         face.width = stop - start

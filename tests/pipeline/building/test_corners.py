@@ -78,3 +78,23 @@ def test_a_face_that_really_ends_keeps_its_end() -> None:
     east = _face((-1, 0), -5.5, -3.0, 0.0)
     _reach_hidden_corners([north, east], wide)
     assert _ends(north) == (0.0, 2.0)
+
+
+def test_an_end_goes_to_the_nearest_face_and_never_past_a_chamfer() -> None:
+    """A west wall stepped at y = 1.5 (x = 0 below, x = 1 above): the north face, seen from x = 2.5, is carried to
+    the nearer step whatever the faces' order; a 45° chamfer at the north-west corner keeps both ends where
+    they are."""
+    room = Room("S1-R1", "S1", GRID, _mask((0, 0, 4, 1.5), (1, 1.5, 4, 3)))
+    for order in (1, -1):
+        north = _face((0, -1), -3.0, 2.5, 4.0)
+        low, high = _face((1, 0), 0.0, 0.0, 1.5), _face((1, 0), 1.0, 1.5, 3.0)
+        _reach_hidden_corners([north, low, high][::order], room)
+        assert _ends(north) == (1.0, 4.0)
+
+    chamfered = Room("S1-R1", "S1", GRID, _mask((0, 0, 4, 3)))
+    north = _face((0, -1), -3.0, 1.0, 4.0)
+    west = _face((1, 0), 0.0, 0.0, 2.0)
+    diagonal = np.array([1.0, -1.0, 0.0]) / np.sqrt(2)  # from (0, 2) to (1, 3), facing the room
+    chamfer = Wall(np.array([0.0, 2.0, 0.0]), diagonal, float(np.sqrt(2)), 2.7, 1000, 0.001)
+    _reach_hidden_corners([north, west, chamfer], chamfered)
+    assert _ends(north) == (1.0, 4.0) and _ends(west) == (0.0, 2.0)
