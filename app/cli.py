@@ -414,11 +414,16 @@ def _walls(args: argparse.Namespace) -> int:
     from pipeline.preview import wall_sheet
     from pipeline.report import encode_png
     from pipeline.survey import project_walls
+    from pipeline.wallcache import cached_wall_set
 
     project = open_project(args.project)
     started = time.monotonic()
-    with _connected(_cluster(args)) as connection:
-        wall_set, reused = project_walls(project, _terminal_progress(), force=args.force, cluster=connection)
+    cached = None if args.force else cached_wall_set(project)
+    if cached is not None:  # no cluster to start (or reach) for walls already computed
+        wall_set, reused = cached, True
+    else:
+        with _connected(_cluster(args)) as connection:
+            wall_set, reused = project_walls(project, _terminal_progress(), force=True, cluster=connection)
     _end_progress()
     source = "from the cache" if reused else f"in {time.monotonic() - started:.1f} s"
     floor = "none" if wall_set.floor_z is None else f"{wall_set.floor_z + project.offset[2]:.3f} m"

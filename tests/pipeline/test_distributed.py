@@ -108,6 +108,13 @@ def test_orthoimages_made_on_workers_equal_the_serial_ones(connection: Connectio
     assert {path.name: path.read_bytes() for path in sorted(folder.iterdir())} == written
 
 
+def test_walls_already_cached_need_no_cluster(small_example, capsys: pytest.CaptureFixture[str]) -> None:
+    project_walls(small_example)
+    nobody = f"tcp://127.0.0.1:{_free_port()}"
+    assert main(["walls", str(small_example.folder), "--scheduler", nobody]) == 0
+    assert "walls from the cache" in capsys.readouterr().out
+
+
 def test_a_worker_lost_mid_task_is_retried(connection: Connection, tmp_path: Path) -> None:
     markers = [tmp_path / f"task-{k}" for k in range(3)]
     assert run_tasks(_dies_once, markers, cluster=connection, what="dying") == [m.name for m in markers]
