@@ -16,6 +16,7 @@ if __name__ == "__main__":
     detection.accuracy(OUT)
     detection.wall_speed(OUT)
     detection.files_to_detections(OUT)
+    detection.walls_against_the_floor(OUT)
     distributed.speed_up(OUT)
     building.run(OUT)
     typing.run(OUT)

@@ -77,6 +77,41 @@ def wall_speed(folder: Path) -> None:
     print(f"{best:.2f} s ({per_stage}); target < 1.5 s")
 
 
+FLOOR_TARGET = 1.5
+"""Issue 11: walls + orthoimages within 1.5× the floor of the work (reading the files, one bincount per wall)."""
+
+
+def walls_against_the_floor(folder: Path) -> None:
+    """Reading the example's scans and finding and imaging its walls, against the floor of that work: the same
+    reading plus, per wall found, one `np.bincount` of its band's points into its pixels."""
+    from pipeline.io import read_scans
+    from pipeline.models import OrthoParams
+    from pipeline.ortho import pixel_index
+    from pipeline.wallimages import build_wall_images
+    from pipeline.walls import merged_cloud
+
+    scans_files = sorted((folder / "seed-0" / "scans").glob("*.ply"))
+    started = time.perf_counter()
+    scan_set = read_scans(scans_files)
+    read_s = time.perf_counter() - started
+    started = time.perf_counter()
+    wall_set = build_wall_images(scan_set.scans, scan_set.offset)
+    walls_s = time.perf_counter() - started
+    xyz, _ = merged_cloud(scan_set.scans)
+    started = time.perf_counter()
+    for image in wall_set.images:
+        _, pixel, _ = pixel_index(xyz, image.wall, OrthoParams())
+        np.bincount(pixel, minlength=image.rgb.shape[0] * image.rgb.shape[1])
+    raster_s = time.perf_counter() - started
+    floor = read_s + raster_s
+    ratio = (read_s + walls_s) / floor
+    points = sum(s.n_points for s in scan_set.scans)
+    print(f"\n== walls + orthoimages against the floor ({points:,} points, {len(wall_set.images)} walls) ==")
+    print(f"read {read_s:.1f} s + walls and orthoimages {walls_s:.1f} s, floor {read_s:.1f} s + one bincount per "
+          f"wall {raster_s:.1f} s: {ratio:.2f}× the floor (target ≤ {FLOOR_TARGET}×: "
+          f"{'met' if ratio <= FLOOR_TARGET else 'NOT met'})")
+
+
 def files_to_detections(folder: Path) -> None:
     """`asis detect` on the example's three PLY files, one shot, in a fresh process."""
     scans = sorted((folder / "seed-0" / "scans").glob("*.ply"))
