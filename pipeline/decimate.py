@@ -41,9 +41,7 @@ def voxel_preview(scans: list[Scan], budget: int, seed: int = 0) -> Preview:
     if total <= budget:
         return Preview([np.arange(n) for n in sizes], _spacing(scans, total))
     voxel = _voxel_for(scans, budget, seed)
-    keys = np.concatenate([_keys(np.asarray(s.xyz), voxel) for s in scans])
-    first = ~pd.Series(keys).duplicated().to_numpy()  # hashing, not sorting: linear in the points
-    chosen = np.flatnonzero(first)
+    chosen = _first_in_each_voxel(scans, voxel)
     if len(chosen) > budget:
         chosen = np.sort(np.random.default_rng(seed).choice(chosen, size=budget, replace=False))
     ends = np.cumsum(sizes)  # the scans lie one after the other in `keys`: split the sorted positions by scan
@@ -51,6 +49,38 @@ def voxel_preview(scans: list[Scan], budget: int, seed: int = 0) -> Preview:
     return Preview([part - (end - size) for part, end, size in zip(parts, ends, sizes)], voxel)
 
 
+def _first_in_each_voxel(scans: list[Scan], voxel: float) -> np.ndarray:
+    """Sorted positions (in the scans one after the other) of the first point of each occupied voxel.
+
+    Scans are keyed a group of at most `_GROUP_POINTS` at a time, each group's new voxels checked against the
+    voxels taken before, so the memory is that of a group (~24 bytes a point), not of the project.
+    """
+    seen = np.zeros(0, np.int64)
+    chosen, start = [], 0
+    for group in _groups(scans):
+        keys = np.concatenate([_keys(np.asarray(s.xyz), voxel) for s in group])
+        first = np.flatnonzero(~pd.Series(keys).duplicated().to_numpy())  # hashing, not sorting: linear
+        first = first[~np.isin(keys[first], seen, assume_unique=True)]
+        seen = np.union1d(seen, keys[first])
+        chosen.append(first + start)
+        start += len(keys)
+    return np.concatenate(chosen)
+
+
+def _groups(scans: list[Scan]) -> list[list[Scan]]:
+    """Consecutive scans in groups of at most `_GROUP_POINTS` points (a larger scan makes a group alone)."""
+    groups: list[list[Scan]] = [[]]
+    held = 0
+    for scan in scans:
+        if groups[-1] and held + scan.n_points > _GROUP_POINTS:
+            groups.append([])
+            held = 0
+        groups[-1].append(scan)
+        held += scan.n_points
+    return groups
+
+
+_GROUP_POINTS = 20_000_000
 _METHOD = 2
 """Part of the cache key: a preview cached by an earlier way of choosing the points is computed again."""
 _CELL_BITS = 21

@@ -66,3 +66,18 @@ def test_scans_seeing_the_same_surface_share_its_voxels() -> None:
     cells = np.floor(points / both.voxel_m).astype(np.int64)
     assert len(np.unique(cells, axis=0)) == len(points), "a voxel seen by two scans keeps one point"
     assert both.voxel_m == pytest.approx(alone.voxel_m, rel=0.2)
+
+
+def test_scans_keyed_a_group_at_a_time_give_the_same_preview(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Many scans are keyed a few at a time (bounded memory); the points chosen are those of one pass."""
+    from pipeline import decimate
+
+    rng = np.random.default_rng(5)
+    scans = [_scan(f"s{k}", _wall_seen_from_one_side(rng, 40_000) + [0.0, 0.0, 0.01 * k]) for k in range(5)]
+    whole = voxel_preview(scans, 15_000)
+    monkeypatch.setattr(decimate, "_GROUP_POINTS", 90_000)  # groups of two scans, then one
+    grouped = voxel_preview(scans, 15_000)
+    assert grouped.voxel_m == whole.voxel_m
+    assert all(np.array_equal(a, b) for a, b in zip(whole.indices, grouped.indices, strict=True))
+    points = np.vstack([np.asarray(s.xyz)[i] for s, i in zip(scans, grouped.indices, strict=True)])
+    assert len(np.unique(np.floor(points / grouped.voxel_m).astype(np.int64), axis=0)) == len(points)
