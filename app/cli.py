@@ -16,8 +16,7 @@ import tempfile
 import time
 import traceback
 from collections import Counter
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -26,7 +25,7 @@ from rich.console import Console
 
 from pipeline import atomic
 from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview
-from pipeline.distributed import SCHEDULER_ADDRESS, Cluster, Connection
+from pipeline.distributed import SCHEDULER_ADDRESS, Cluster, connected
 from pipeline.errors import AsisError, ScanError, printable
 from pipeline.io import SUPPORTED_SUFFIXES, ScanSet, read_scans
 from pipeline.progress import Progress
@@ -296,16 +295,6 @@ def _scheduler_address(value: str) -> str:
     return value
 
 
-@contextmanager
-def _connected(cluster: Cluster | None) -> Iterator[Connection | None]:
-    """One connection for every stage of a command (a local cluster starts once), closed at its end."""
-    if cluster is None:
-        yield None
-        return
-    with Connection(cluster) as connection:
-        yield connection
-
-
 def _cluster(args: argparse.Namespace) -> Cluster | None:
     if args.workers is None and args.scheduler is None:
         return None
@@ -422,7 +411,7 @@ def _walls(args: argparse.Namespace) -> int:
     if cached is not None:  # no cluster to start (or reach) for walls already computed
         wall_set, reused = cached, True
     else:
-        with _connected(_cluster(args)) as connection:
+        with connected(_cluster(args)) as connection:
             wall_set, reused = project_walls(project, _terminal_progress(), force=True, cluster=connection)
     _end_progress()
     source = "from the cache" if reused else f"in {time.monotonic() - started:.1f} s"
@@ -467,7 +456,7 @@ def _detect(args: argparse.Namespace) -> int:
     if not project_mode and args.scheduler is not None:
         raise AsisError("--scheduler needs a PROJECT: the cluster's workers read its wall cache "
                         "(`asis init` makes one from scan files)")
-    with tempfile.TemporaryDirectory(prefix="asis-walls-") as scratch, _connected(cluster) as connection:
+    with tempfile.TemporaryDirectory(prefix="asis-walls-") as scratch, connected(cluster) as connection:
         if project_mode:
             project = open_project(args.paths[0])
             library = load_library(args.library or project.library_folder)

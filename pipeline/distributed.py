@@ -166,9 +166,9 @@ def run_tasks(
     a task that lost its worker too many times, a scheduler that goes away, a worker that cannot see `reads`
     raise `ClusterError`.
     """
-    if cluster is None:
-        return _serial(function, items, progress, what)
-    with _connected(cluster) as connection:
+    with connected(cluster) as connection:
+        if connection is None:
+            return _serial(function, items, progress, what)
         connection.check_reach(reads)
         return _on_cluster(connection, function, items, progress, what)
 
@@ -183,8 +183,10 @@ def _serial(function: Callable[[T], R], items: Sequence[T], progress: Progress |
 
 
 @contextmanager
-def _connected(cluster: Cluster | Connection) -> Iterator[Connection]:
-    if isinstance(cluster, Connection):
+def connected(cluster: Cluster | Connection | None) -> Iterator[Connection | None]:
+    """A connection for a block: none to run in-process, an open one as it is (its owner closes it), or one to
+    `cluster` opened now (a local cluster starts once for every stage of the block) and closed at its end."""
+    if cluster is None or isinstance(cluster, Connection):
         yield cluster
         return
     with Connection(cluster) as connection:
