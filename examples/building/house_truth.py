@@ -28,17 +28,7 @@ def house_truth_objects(house: House, shift: np.ndarray) -> dict:
     objects = []
     for k, item in enumerate(i for i in house.items if i.model.in_library):
         face = house.wall(item.wall)
-        centre = face.to_world(np.array(item.u), np.array(item.v)) + shift
-        objects.append({
-            "id": f"t{k + 1:03d}",
-            "type": item.model.name,
-            "center": [round(float(c), 6) for c in centre],
-            "wall": face.id,
-            "normal": face.normal.tolist(),
-            "size": [s / 1000 for s in item.model.size_mm],
-            "storey": face.storey,
-            "room": face.room,
-        })
+        objects.append(item.truth(k + 1, face, shift) | {"storey": face.storey, "room": face.room})
     return {"objects": objects}
 
 

@@ -50,6 +50,19 @@ class Placed:
     v: float
     """Centre height, metres."""
 
+    def truth(self, number: int, wall: LayoutWall, shift: np.ndarray) -> dict:
+        """This component as object `number` of a truth file (DESIGN.md §4.5): centred on `wall`'s plane (the
+        wall it is on), world metres (`shift` added)."""
+        centre = wall.to_world(np.array(self.u), np.array(self.v)) + shift
+        return {
+            "id": f"t{number:03d}",
+            "type": self.model.name,
+            "center": [round(float(c), 6) for c in centre],
+            "wall": wall.id,
+            "normal": wall.normal.tolist(),
+            "size": [s / 1000 for s in self.model.size_mm],
+        }
+
 
 @dataclass
 class Layout:

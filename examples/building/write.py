@@ -183,19 +183,8 @@ def make_project(folder: Path, poses: dict[str, dict], library: tuple[ComponentM
 
 def truth_objects(layout: Layout, shift: np.ndarray) -> dict:
     """The truth file (DESIGN.md §4.5): every library component, centred on its wall plane."""
-    objects = []
-    for k, item in enumerate(i for i in layout.items if i.model.in_library):
-        wall = layout.wall(item.wall)
-        centre = wall.to_world(np.array(item.u), np.array(item.v)) + shift
-        objects.append({
-            "id": f"t{k + 1:03d}",
-            "type": item.model.name,
-            "center": [round(float(c), 6) for c in centre],
-            "wall": wall.id,
-            "normal": wall.normal.tolist(),
-            "size": [s / 1000 for s in item.model.size_mm],
-        })
-    return {"objects": objects}
+    items = [item for item in layout.items if item.model.in_library]
+    return {"objects": [item.truth(k + 1, layout.wall(item.wall), shift) for k, item in enumerate(items)]}
 
 
 def truth_walls(layout: Layout, shift: np.ndarray) -> dict:

@@ -160,17 +160,7 @@ def two_storey_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), spacing:
                                                            floor_z, top)]
                 parts.append(through)
                 seen.append(np.full(len(through), k, np.uint16))
-    _mark_partners(faces)
-    rotation, offset = rotation_z(yaw_deg), np.asarray(shift, float)
-    xyz = np.concatenate(parts) @ rotation.T + offset
-    for face in faces:
-        face["origin"] = rotation @ face["origin"] + offset
-        face["u"], face["normal"] = rotation @ face["u"], rotation @ face["normal"]
-    storeys = [{"id": key, "floor_z": f + offset[2], "ceiling_z": c + offset[2]} for key, (f, c) in _STOREYS.items()]
-    stair_corner, steps, tread, rise, stair_width = _STAIR
-    stair = np.array([stair_corner, stair_corner + (steps * tread, stair_width, steps * rise)])
-    return PlantedBuilding(xyz.astype(np.float32), np.concatenate(seen), np.asarray(origins) @ rotation.T + offset,
-                           storeys, rooms, faces, _CABINET, stair, yaw_deg, offset)
+    return _placed(parts, seen, origins, rooms, faces, yaw_deg, shift)
 
 
 def _room_surfaces(rng: np.random.Generator, room: PlantedRoom, floor_z: float, ceiling_z: float, spacing: float,
@@ -362,17 +352,24 @@ def ray_cast_building(*, yaw_deg: float = 0.0, shift=(0.0, 0.0, 0.0), angular_st
         seen.append(np.full(keep.sum(), k, np.uint16))
     faces = [face for room in _ROOMS for face in _room_faces(room, _STOREYS[room.storey][0],
                                                                _STOREYS[room.storey][1] - _STOREYS[room.storey][0])]
+    return _placed(parts, seen, origins, rooms, faces, yaw_deg, shift, _CUPBOARDS)
+
+
+def _placed(parts: list[np.ndarray], seen: list[np.ndarray], origins: list, rooms: list[dict], faces: list[dict],
+            yaw_deg: float, shift, cupboards: list[np.ndarray] | None = None) -> PlantedBuilding:
+    """The building's points (`parts`, each seen by the stations in `seen`) and truth, partners marked, turned
+    by `yaw_deg` about Z and moved by `shift`."""
     _mark_partners(faces)
     rotation, offset = rotation_z(yaw_deg), np.asarray(shift, float)
+    xyz = np.concatenate(parts) @ rotation.T + offset
     for face in faces:
         face["origin"] = rotation @ face["origin"] + offset
         face["u"], face["normal"] = rotation @ face["u"], rotation @ face["normal"]
     storeys = [{"id": key, "floor_z": f + offset[2], "ceiling_z": c + offset[2]} for key, (f, c) in _STOREYS.items()]
     stair_corner, steps, tread, rise, stair_width = _STAIR
     stair = np.array([stair_corner, stair_corner + (steps * tread, stair_width, steps * rise)])
-    xyz = np.concatenate(parts) @ rotation.T + offset
     return PlantedBuilding(xyz.astype(np.float32), np.concatenate(seen), np.asarray(origins) @ rotation.T + offset,
-                           storeys, rooms, faces, _CABINET, stair, yaw_deg, offset, _CUPBOARDS)
+                           storeys, rooms, faces, _CABINET, stair, yaw_deg, offset, cupboards or [])
 
 
 def _solids() -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
