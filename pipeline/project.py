@@ -24,7 +24,7 @@ from pydantic_core import PydanticSerializationError
 
 from pipeline import atomic
 from pipeline.errors import ProjectError, ScanError, describe
-from pipeline.io import Scan, ScanReading, WorldOffset, read_scans, stream_file, whole_scan
+from pipeline.io import Scan, ScanReading, WorldOffset, nothing_read, read_scans, stream_file, whole_scan
 from pipeline.models import ProjectFile, ScanRecord, read_json_model
 from pipeline.progress import Progress
 
@@ -134,14 +134,10 @@ def create_project(
                 if not skip_bad:
                     raise
                 skipped.append(error)
-                for k in range(kept, len(records)):  # a file failing part-way is left out, as read_scans does
-                    for path in _cache_paths(folder, k):
-                        path.unlink(missing_ok=True)
-                del records[kept:]
+                _remove_cache(folder, range(kept, len(records)))  # as read_scans, leave out a file that
+                del records[kept:]  # fails part-way
         if not records:
-            if skipped:
-                raise ScanError(skipped[0].path, f"{skipped[0].problem} (and no other scan could be read)")
-            raise ScanError(Path("."), "no scan files given")
+            raise nothing_read(skipped)
         assert offset.value is not None
         record = ProjectFile(
             name=folder.resolve().name,
@@ -176,9 +172,7 @@ def add_scans(project: Project, scan_paths: Sequence[Path], progress: Progress |
             _write_cache(_cache_paths(project.folder, k), scan)
         save_project(updated)
     except BaseException:
-        for k in range(first, len(records)):
-            for path in _cache_paths(project.folder, k):
-                path.unlink(missing_ok=True)
+        _remove_cache(project.folder, range(first, len(records)))
         raise
     project.record = updated.record
     return scan_set.scans
@@ -259,6 +253,13 @@ def _refuse_repeats(scan_paths: Sequence[Path], present: Sequence[Path]) -> None
         if resolved in given:
             raise ProjectError(f"{Path(path).name} is given twice")
         given.add(resolved)
+
+
+def _remove_cache(folder: Path, scans: range) -> None:
+    """Remove the cache files of the scans numbered `scans`."""
+    for k in scans:
+        for path in _cache_paths(folder, k):
+            path.unlink(missing_ok=True)
 
 
 def _write_cache(paths: tuple[Path, Path], scan: Scan) -> None:

@@ -26,8 +26,8 @@ from pipeline.progress import Progress
 
 T = TypeVar("T")
 
-__all__ = ["SUPPORTED_SUFFIXES", "LocalChunk", "Scan", "ScanReading", "ScanSet", "WorldOffset", "read_scans",
-           "stream_file"]
+__all__ = ["SUPPORTED_SUFFIXES", "LocalChunk", "Scan", "ScanReading", "ScanSet", "WorldOffset", "nothing_read",
+           "read_scans", "stream_file"]
 
 _OPENERS: dict[str, Callable[[Path, ReadContext], list[ScanSource]]] = {
     ".ply": open_ply,
@@ -81,11 +81,16 @@ def read_scans(
                 raise
             skipped.append(error)
     if not scans:
-        if skipped:
-            raise ScanError(skipped[0].path, f"{skipped[0].problem} (and no other scan could be read)")
-        raise ScanError(Path("."), "no scan files given")
+        raise nothing_read(skipped)
     assert world_offset.value is not None
     return ScanSet(scans=scans, offset=world_offset.value, skipped=skipped)
+
+
+def nothing_read(skipped: Sequence[ScanError]) -> ScanError:
+    """The error when no scan could be read: the first file's own problem, or that none was given."""
+    if skipped:
+        return ScanError(skipped[0].path, f"{skipped[0].problem} (and no other scan could be read)")
+    return ScanError(Path("."), "no scan files given")
 
 
 def stream_file(
