@@ -197,6 +197,7 @@ def _parser() -> argparse.ArgumentParser:
     add_image.set_defaults(run=_library_add_image)
     prior = library_commands.add_parser("from-design", help="add the component types of an as-designed IFC")
     prior.add_argument("design", type=Path)
+    prior.add_argument("--map", type=Path, metavar="MAPPING.toml", help="typing rules, as for asis check")
     prior.add_argument("--library", type=Path, required=True, help="library folder to write")
     prior.add_argument("--base", type=Path, help="library to start from (default: the bundled one)")
     prior.set_defaults(run=_library_from_design)
@@ -223,7 +224,10 @@ def _parser() -> argparse.ArgumentParser:
     check = commands.add_parser("check", help="Scan-vs-BIM: compare detections with an as-designed IFC model")
     check.add_argument("project", type=Path, nargs="?", help="project folder (its detections.json)")
     check.add_argument("--design", type=Path, action="append", required=True, metavar="FILE",
-                       help="as-designed IFC (IFC2X3, IFC4, IFC4X3)")
+                       help="as-designed IFC (IFC2X3, IFC4, IFC4X3); repeat for a federated design "
+                            "(architecture, electrical, …), each in its own units")
+    check.add_argument("--map", type=Path, metavar="MAPPING.toml",
+                       help="your typing rules ([[map]] class / type_name / object_type / name → type)")
     check.add_argument("--detections", type=Path, help="one shot: a detections file instead of a project")
     check.add_argument("--out", type=Path, help="report JSON (default for a project: PROJECT/check/report.json)")
     check.add_argument("--report", type=Path, metavar="DIR", help="Markdown/HTML summary with a picture per wall")
@@ -586,15 +590,15 @@ def _check(args: argparse.Namespace) -> int:
     import json
 
     from pipeline.bim.check import check, detection_colours
-    from pipeline.bim.design import read_design
+    from pipeline.bim.federation import read_federation
+    from pipeline.bim.typing import read_mapping
     from pipeline.evaluate import read_json_model
     from pipeline.library import load_library
     from pipeline.models import DetectionsFile
     from pipeline.report import report_backgrounds
 
-    if len(args.design) > 1:
-        raise AsisError("several --design files (a federated design) are not supported yet: give one")
-    design_path = args.design[0]
+    if args.as_is is not None and len(args.design) > 1:
+        raise AsisError("--as-is copies one design file: give the one that holds the components")
     if args.tolerance_mm <= 0:
         raise AsisError(f"--tolerance-mm must be positive, got {args.tolerance_mm:g}")
     if (args.project is None) == (args.detections is None):
@@ -609,7 +613,8 @@ def _check(args: argparse.Namespace) -> int:
     name = args.detections.stem
     detections = read_json_model(args.detections, DetectionsFile, "detections file")
     library = load_library(args.library)
-    design = read_design(design_path, library)
+    mapping = None if args.map is None else read_mapping(args.map, library)
+    design = read_federation(args.design, library, mapping=mapping)
     backgrounds: dict[str, np.ndarray] = {}
     pixel_size, colours = 0.005, None
     if args.project is not None or args.report is not None:
@@ -623,7 +628,7 @@ def _check(args: argparse.Namespace) -> int:
         from pipeline.bim.ifc import as_is_copy
 
         moves, extra = as_is_moves(result, design, detections)
-        as_is_copy(design_path, args.as_is, moves, detections.walls, extra, library,
+        as_is_copy(args.design[0], args.as_is, moves, detections.walls, extra, library,
                    project_name=name)
         out.print(f"as-is copy of the design in {args.as_is} ({len(moves)} moved, {len(extra)} added)",
                   markup=False)
@@ -634,9 +639,11 @@ def _check(args: argparse.Namespace) -> int:
         topics = write_bcf(args.bcf, issues, detections.walls,
                            version=args.bcf_version, project_name=name)
         out.print(f"{topics} BCF {args.bcf_version} topics in {args.bcf}", markup=False)
-    out.print(f"{design_path.name} ({design.schema}): {len(design.components)} designed components — "
-              f"{len(result.found)} found, {len(result.displaced)} displaced, {len(result.missing)} missing; "
-              f"{len(result.extra)} extra detections; report in {args.out}", markup=False)
+    out.print(f"{' + '.join(design.files)} ({design.schema}): {len(design.components)} designed components — "
+              f"{len(result.found)} found, {len(result.displaced)} displaced, {len(result.missing)} missing, "
+              f"{len(result.not_seen)} not seen; {len(result.extra)} extra detections; "
+              f"{len(result.not_checked)} design elements of no library type not checked; report in {args.out}",
+              markup=False)
     for reason in result.skipped:
         _complain(f"skipped {reason}")
     for warning in result.warnings:
@@ -680,10 +687,12 @@ def _library_add_image(args: argparse.Namespace) -> int:
 def _library_from_design(args: argparse.Namespace) -> int:
     from pipeline.bim.design import read_design
     from pipeline.bim.prior import library_from_design
+    from pipeline.bim.typing import read_mapping
     from pipeline.library import load_library
 
     base = load_library(args.base)
-    added = library_from_design(read_design(args.design, base), base, args.library)
+    mapping = None if args.map is None else read_mapping(args.map, base)
+    added = library_from_design(read_design(args.design, base, mapping=mapping), base, args.library)
     out.print(f"{args.library}: {len(base.entries)} objects from {base.folder}, {len(added)} from "
               f"{args.design.name}" + "".join(f"\n  {e.name}: {e.size_mm[0]:g} × {e.size_mm[1]:g} × "
                                               f"{e.size_mm[2]:g} mm" for e in added), markup=False)

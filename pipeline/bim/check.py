@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.bim.design import Design
+from pipeline.bim.design import Design, DesignElement
 from pipeline.geometry import WallFrame, in_plane, in_plane_distance
 from pipeline.models import Detection, DetectionsFile
 
@@ -22,6 +22,9 @@ DISPLACED_FACTOR = 10.0
 SIZE_TOLERANCE_M = 0.05
 _SKEW_ALLOWANCE_M = 0.2
 COLOUR_TOLERANCE = 20
+_SEEN_MARGIN_M = 0.05
+_SEEN_DEPTH_M = 0.1
+"""A designed position within this of a scanned face (and inside its extent) was seen by the scans."""
 
 
 @dataclass
@@ -34,10 +37,27 @@ class CheckResult:
     walls: dict[str, dict] = field(default_factory=dict)
     """Scanned wall id → the designed wall it lies on (GlobalId) and the components the design puts on it."""
     warnings: list[str] = field(default_factory=list)
+    not_checked: list[dict] = field(default_factory=list)
+    """Design elements of no library type (what each is, and why it fits none)."""
+    not_seen: list[dict] = field(default_factory=list)
+    """Designed components on walls (or parts of walls) the scans did not see: neither found nor missing."""
+    coverage: list[dict] = field(default_factory=list)
+    """Each designed wall: its file, storey and the share of its length a scanned face lies on."""
 
     def report(self) -> dict:
         return {"found": self.found, "displaced": self.displaced, "missing": self.missing, "extra": self.extra,
-                "skipped": self.skipped, "walls": self.walls, "warnings": self.warnings}
+                "not_checked": self.not_checked, "not_seen": self.not_seen, "skipped": self.skipped,
+                "walls": self.walls, "coverage": self.coverage, "summary": self.summary(),
+                "warnings": self.warnings}
+
+    def summary(self) -> dict[str, dict[str, dict[str, int]]]:
+        """Counts of each outcome per storey and room (rows without one under '?')."""
+        counts: dict[str, dict[str, dict[str, int]]] = {}
+        for outcome in ("found", "displaced", "missing", "extra", "not_seen", "not_checked"):
+            for row in getattr(self, outcome):
+                room = counts.setdefault(row.get("storey") or "?", {}).setdefault(row.get("room") or "?", {})
+                room[outcome] = room.get(outcome, 0) + 1
+        return counts
 
 
 def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0,
@@ -62,7 +82,7 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
     pairs = []
     for i, element in enumerate(design.components):
         for j, det in enumerate(kept):
-            if det.type != element.type or not _same_size(element, det) or not _same_colour(
+            if det.type not in element.types or not _same_size(element, det) or not _same_colour(
                     element, (colours or {}).get(det.id)):
                 continue
             distance = in_plane_distance(np.asarray(det.center), element.center, walls.get(det.wall))
@@ -78,17 +98,99 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
         used_detection.add(j)
         element, det = design.components[i], kept[j]
         d1, d2 = _offsets(element.center, det, walls)
-        row = {"global_id": element.global_id, "type": element.type, "detection": det.id, "d1_mm": round(d1, 1),
-               "d2_mm": round(d2, 1), **_where(det, walls)}
+        row = {"global_id": element.global_id, "type": det.type, "detection": det.id, "d1_mm": round(d1, 1),
+               "d2_mm": round(d2, 1), **_where(det, walls), **_design_side(element)}
         (found if distance * 1000 <= tolerance_mm else displaced).append(row)
-    missing = [{"global_id": e.global_id, "type": e.type, "center": [round(float(c), 4) for c in e.center],
-                **({"storey": e.storey} if e.storey is not None else {})}
-               for i, e in enumerate(design.components) if i not in used_design]
+    missing: list[dict] = []
+    not_seen: list[dict] = []
+    for i, element in enumerate(design.components):
+        if i in used_design:
+            continue
+        seen_on = _seen_on(element, detections.walls)
+        row = {"global_id": element.global_id, "type": element.type,
+               "center": [round(float(c), 4) for c in element.center], **_design_side(element)}
+        if seen_on is None:
+            not_seen.append(row)
+        else:
+            missing.append({**row, **{k: v for k in ("storey", "room") if (v := seen_on.get(k)) is not None}})
     extra = [{"detection": d.id, "type": d.type, "center": list(d.center), **_where(d, walls)}
              for j, d in enumerate(kept) if j not in used_detection]
-    result = CheckResult(found, displaced, missing, extra, list(design.skipped))
+    result = CheckResult(found, displaced, missing, extra, list(design.skipped),
+                         not_checked=[_not_checked_row(e) for e in design.not_checked], not_seen=not_seen,
+                         coverage=wall_coverage(design, detections.walls))
     _match_walls(result, design, detections.walls)
     return result
+
+
+def _design_side(element: DesignElement) -> dict:
+    """What the design says of an element, for its report row: its file, storey and how it was typed."""
+    row = {"file": element.file, "typed_by": element.typing.rule, "type_confidence": element.typing.confidence,
+           "type_reason": element.typing.reason}
+    if len(element.types) > 1:
+        row["types"] = list(element.types)
+    if element.storey is not None:
+        row["design_storey"] = element.storey
+    if element.axis_offset_m is not None:
+        row["axis_offset_mm"] = round(element.axis_offset_m * 1000, 1)
+    return {key: value for key, value in row.items() if value not in ("", None)}
+
+
+def _not_checked_row(element: DesignElement) -> dict:
+    return {"global_id": element.global_id, "ifc_class": element.ifc_class, "name": element.name,
+            "reason": element.typing.reason, "center": [round(float(c), 4) for c in element.center],
+            **({"file": element.file} if element.file else {}),
+            **({"design_storey": element.storey} if element.storey is not None else {})}
+
+
+def _seen_on(element: DesignElement, walls: list[dict]) -> dict | None:
+    """The scanned wall whose face holds the element's position (on the face it is seen from, when the design
+    says which), else None: the scans did not see where it is."""
+    best, best_gap = None, np.inf
+    for wall in walls:
+        frame = WallFrame.from_wall(wall)
+        if element.face_normal is not None and float(np.asarray(wall["normal"]) @ element.face_normal) < 0.9:
+            continue
+        u, v, depth = (float(x) for x in frame.to_wall(element.center))
+        inside = -_SEEN_MARGIN_M <= u <= wall["width"] + _SEEN_MARGIN_M and \
+            -_SEEN_MARGIN_M <= v <= wall["height"] + _SEEN_MARGIN_M
+        reach = _SEEN_DEPTH_M if element.face_normal is not None else _SEEN_DEPTH_M + 0.2
+        if inside and abs(depth) <= reach and abs(depth) < best_gap:
+            best, best_gap = wall, abs(depth)
+    return best
+
+
+def wall_coverage(design: Design, walls: list[dict]) -> list[dict]:
+    """Each straight designed wall with the share of its length that a scanned face lies on (either side)."""
+    rows = []
+    for designed in design.walls:
+        axis = designed.axis
+        if axis is None or axis.length <= 0:
+            continue
+        spans = []
+        for wall in walls:
+            normal = np.asarray(wall["normal"], float)
+            if abs(float(normal @ axis.normal)) < 0.95:
+                continue
+            origin = np.asarray(wall["origin"], float)
+            if abs(abs(float((origin - axis.middle) @ axis.normal)) - axis.thickness / 2) > _SEEN_DEPTH_M:
+                continue
+            ends = [float((origin + np.asarray(wall["u"], float) * t - axis.middle) @ axis.along)
+                    for t in (0.0, wall["width"])]
+            low, high = max(min(ends), -axis.length / 2), min(max(ends), axis.length / 2)
+            if high > low:
+                spans.append((low, high))
+        rows.append({"global_id": designed.global_id, "file": designed.file, "storey": designed.storey,
+                     "length_m": round(axis.length, 3), "seen_share": round(_union_length(spans) / axis.length, 3)})
+    return rows
+
+
+def _union_length(spans: list[tuple[float, float]]) -> float:
+    total, reach = 0.0, -np.inf
+    for low, high in sorted(spans):
+        if high > reach:
+            total += high - max(low, reach)
+            reach = high
+    return total
 
 
 def _where(det: Detection, walls: dict[str, dict]) -> dict[str, str]:

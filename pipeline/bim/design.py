@@ -13,12 +13,14 @@ checks do not foresee becomes one error naming the file.
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import ifcopenshell
 import ifcopenshell.geom
 import ifcopenshell.util.element
@@ -26,7 +28,7 @@ import ifcopenshell.util.placement
 import ifcopenshell.util.unit
 import numpy as np
 
-from pipeline.bim.ifc import ifc_class_for
+from pipeline.bim.typing import ElementFacts, Mapping, Typing, type_element
 from pipeline.contained import preload, run_contained
 from pipeline.errors import AsisError, first_line, os_cause, printable
 from pipeline.library import Library
@@ -34,8 +36,9 @@ from pipeline.progress import Progress
 
 COMPONENT_CLASSES = ("IfcOutlet", "IfcSwitchingDevice", "IfcAlarm", "IfcFireSuppressionTerminal", "IfcSign",
                      "IfcLightFixture", "IfcFlowTerminal", "IfcSensor", "IfcFurnishingElement",
-                     "IfcBuildingElementProxy")
-_SIZE_TOLERANCE_M = 0.05
+                     "IfcBuildingElementProxy", "IfcFlowController", "IfcDistributionControlElement")
+"""Where designs put wall devices: Revit exports sockets and switches as IfcFlowTerminal, smoke detectors as
+IfcFlowController, thermostats as IfcDistributionControlElement, telephone outlets as proxies."""
 STEP_SUFFIXES = (".ifc", ".stp", ".step")
 """IFC as STEP text (ISO 10303-21), the only form read: it must start with its header and end with its
 `END-ISO-10303-21;` line (IfcOpenShell reads a file cut short without complaint)."""
@@ -51,6 +54,8 @@ _DANGLING = re.compile(r"Instance reference #(\d+) used by instance #(\d+) at at
 
 @dataclass(frozen=True)
 class DesignElement:
+    """A designed wall component."""
+
     global_id: str
     ifc_class: str
     predefined_type: str | None
@@ -58,52 +63,126 @@ class DesignElement:
     center: np.ndarray
     """(3,) world metres, centre of the bounding box (or the placement without geometry)."""
     size: np.ndarray | None
-    """(3,) bounding box extents, metres, when the element has geometry."""
-    type: str
-    """The library type it corresponds to, or CLASS.PREDEFINEDTYPE when none does."""
+    """(3,) its oriented box, metres: longer and shorter side in plan, then height; None without geometry."""
+    typing: Typing
+    """Which library types it may be, by which rule and how sure (`pipeline.bim.typing`)."""
+    kind: str = ""
+    """What the design calls its kind: its ObjectType (Revit's 'Family:Type'), else its type object's name, else
+    CLASS.PREDEFINEDTYPE."""
     colour: tuple[int, int, int] | None = None
     """Diffuse colour of its style, 0–255, when the model gives one."""
     storey: str | None = None
     """Name of the storey that contains it (through spaces and other containers), when the model says."""
+    file: str = ""
+    """Name of the design file it comes from (a federated design has several)."""
+    facing: np.ndarray | None = None
+    """(3,) unit vector its placement faces (local +Y, Revit's facing orientation), when the placement is
+    turned; None for an unturned placement, which says nothing about the side it is seen from."""
+    on_wall: str | None = None
+    """GlobalId of the designed wall it is mounted on (`pipeline.bim.federation.carry_to_faces`)."""
+    face_normal: np.ndarray | None = None
+    """(3,) the normal of that wall's face it is seen from, into the room; None when the model cannot say."""
+    axis_offset_m: float | None = None
+    """How far its design position stood off that face (off the wall's axis when no face is known)."""
+
+    @property
+    def type(self) -> str:
+        """Its best library type, else its `kind` (what `asis library from-design` names it)."""
+        fallback = f"{self.ifc_class}.{self.predefined_type}" if self.predefined_type else self.ifc_class
+        return self.typing.type or self.kind or fallback
+
+    @property
+    def types(self) -> tuple[str, ...]:
+        return self.typing.types
+
+
+@dataclass(frozen=True)
+class DesignWall:
+    """A designed wall: its box and, for a straight wall, its axis in plan."""
+
+    global_id: str
+    name: str
+    center: np.ndarray
+    """(3,) world metres, centre of its bounding box."""
+    size: np.ndarray | None
+    """(3,) bounding box extents, metres."""
+    storey: str | None = None
+    file: str = ""
+    axis: WallAxis | None = None
+
+
+@dataclass(frozen=True)
+class WallAxis:
+    """A straight wall in plan: the rectangle of least area around its geometry (openings do not change it)."""
+
+    middle: np.ndarray
+    """(3,) world metres: the middle of its axis, at its foot."""
+    along: np.ndarray
+    """(3,) horizontal unit vector along the wall."""
+    length: float
+    thickness: float
+    height: float
+
+    @property
+    def normal(self) -> np.ndarray:
+        return np.array([-self.along[1], self.along[0], 0.0])
+
+
+@dataclass(frozen=True)
+class DesignStorey:
+    global_id: str
+    name: str
+    elevation: float | None
+    """Metres, from the storey's Elevation (else its placement), None when the model says neither."""
 
 
 @dataclass
 class Design:
-    """What `read_design` found in a model."""
+    """What `read_design` found in a model (or `pipeline.bim.federation` in several)."""
 
     schema: str
-    """As the file declares it: IFC2X3, IFC4, IFC4X3_ADD2, …"""
+    """As the file declares it: IFC2X3, IFC4, IFC4X3_ADD2, … (several joined by '+' for a federation)."""
     components: list[DesignElement]
-    """Wall components (COMPONENT_CLASSES), larger-than-component furniture and proxies left out."""
-    walls: list[DesignElement]
+    """Wall components of a library type (a mapping file, the class, type object, words or size said which)."""
+    walls: list[DesignWall]
     skipped: list[str] = field(default_factory=list)
     """Elements with neither geometry nor placement, one line each."""
+    not_checked: list[DesignElement] = field(default_factory=list)
+    """Components no rule gives a library type (smoke detectors, thermostats, data outlets, …)."""
+    storeys: list[DesignStorey] = field(default_factory=list)
+    files: list[str] = field(default_factory=list)
 
 
-def read_design(path: Path, library: Library, *, progress: Progress | None = None) -> Design:
+def read_design(path: Path, library: Library, *, mapping: Mapping | None = None,
+                progress: Progress | None = None) -> Design:
     """The walls and wall components of an as-designed IFC model, in world metres.
 
     Args:
         path: an IFC file as STEP text (`.ifc`, `.stp`, `.step`; IFC2X3, IFC4 or IFC4X3), any length unit.
-        library: the object library; each component gets the type of the library entry exported as its IFC
-            class and predefined type (closest in size), else `CLASS.PREDEFINEDTYPE`.
+        library: the object library; each component is typed to its entries by `pipeline.bim.typing`.
+        mapping: the user's mapping file (`read_mapping`), which overrides the typing rules where it matches.
         progress: passed to the child process that reads the model (Cancel stops it).
 
-    Returns a `Design`: components (centre (3,) and bounding-box size (3,) in metres, type, colour 0–255) and
-    walls, with elements that have neither geometry nor placement listed in `skipped`. Components larger
-    than 1.5 m (kitchens, cupboards) are left out. Raises `AsisError` naming the file (and the entity) for a
-    missing, truncated, unreadable or inconsistent model; a crash of IfcOpenShell itself is a `NativeCrash`.
+    Returns a `Design`: components (centre (3,) and oriented size (3,) in metres, typing, colour 0–255), the
+    components of no library type (`not_checked`), walls with their axis, storeys with their elevation, and
+    elements that have neither geometry nor placement in `skipped`. Components larger than 1.5 m (kitchens,
+    cupboards) are left out. Raises `AsisError` naming the file (and the entity) for a missing, truncated,
+    unreadable or inconsistent model or a length unit that is not a length; a crash of IfcOpenShell itself is a
+    `NativeCrash`.
     """
     path = Path(path)
     _check_file(path)
-    return run_contained(_read_design, path, library, path=path, reader="IfcOpenShell", progress=progress,
-                         timeout_s=READ_TIMEOUT_S)
+    return run_contained(_read_design, path, library, mapping, path=path, reader="IfcOpenShell",
+                         progress=progress, timeout_s=READ_TIMEOUT_S)
 
 
-def _read_design(path: Path, library: Library, *, progress: Progress | None = None) -> Design:
+def _read_design(path: Path, library: Library, mapping: Mapping | None, *,
+                 progress: Progress | None = None) -> Design:
     """`read_design` in the child process; IfcOpenShell's own exceptions on malformed input become one line."""
     try:
-        return _design_of(path, open_model(path), library)
+        model = open_model(path)
+        _check_length_unit(path, model)
+        return _design_of(path, model, library, mapping)
     except AsisError:
         raise
     except Exception as error:  # IfcOpenShell's readers raise what the C++ and util code meet on bad input
@@ -111,35 +190,104 @@ def _read_design(path: Path, library: Library, *, progress: Progress | None = No
                         f"{first_line(error)})") from None
 
 
-def _design_of(path: Path, model: ifcopenshell.file, library: Library) -> Design:
+def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: Mapping | None) -> Design:
     skipped: list[str] = []
     components = _of_classes(model, COMPONENT_CLASSES)
     walls = _of_classes(model, ("IfcWall",))
     colours: dict[int, tuple[int, int, int]] = {}
-    boxes = _bounding_boxes(model, components + walls, colours)
+    shapes = _shapes(model, components + walls, colours)
     scale = ifcopenshell.util.unit.calculate_unit_scale(model)
     read_components: list[DesignElement] = []
-    read_walls: list[DesignElement] = []
-    for element, out in [(e, read_components) for e in components] + [(e, read_walls) for e in walls]:
-        box = boxes.get(element.id())
-        if box is not None:
-            _check_reach(path, element, np.concatenate(box))
-            center, size = (box[0] + box[1]) / 2, box[1] - box[0]
-        elif element.ObjectPlacement is not None:
-            center = ifcopenshell.util.placement.get_local_placement(element.ObjectPlacement)[:3, 3] * scale
+    read_walls: list[DesignWall] = []
+    for element in components + walls:
+        vertices = shapes.get(element.id())
+        placement = None if element.ObjectPlacement is None else \
+            ifcopenshell.util.placement.get_local_placement(element.ObjectPlacement)
+        if vertices is not None:
+            _check_reach(path, element, vertices)
+            low, high = vertices.min(axis=0), vertices.max(axis=0)
+            center = (low + high) / 2
+        elif placement is not None:
+            center = placement[:3, 3] * scale
             _check_reach(path, element, center)
-            size = None
         else:
             skipped.append(f"{element.is_a()} {element.GlobalId} ({element.Name or 'unnamed'}): no placement or "
                            "geometry")
             continue
-        predefined = ifcopenshell.util.element.get_predefined_type(element)
-        kind = _library_type(element, predefined, size, library, model.schema_identifier)
         storey = ifcopenshell.util.element.get_container(element, ifc_class="IfcBuildingStorey")
-        out.append(DesignElement(element.GlobalId, element.is_a(), predefined, element.Name or "", center, size, kind,
-                                 colours.get(element.id()), None if storey is None else storey.Name))
-    return Design(model.schema_identifier, [c for c in read_components if not _is_structure(c)], read_walls,
-                  skipped)
+        storey_name = None if storey is None else storey.Name
+        if element.is_a("IfcWall"):
+            read_walls.append(DesignWall(element.GlobalId, element.Name or "", center,
+                                         None if vertices is None else high - low, storey_name, path.name,
+                                         None if vertices is None else _wall_axis(vertices)))
+            continue
+        size = None if vertices is None else _oriented_size(vertices)
+        facts = _facts(element, size, model.schema_identifier)
+        read_components.append(DesignElement(
+            element.GlobalId, element.is_a(), facts.predefined_type, element.Name or "", center, size,
+            type_element(facts, library, mapping), _kind(facts), colours.get(element.id()), storey_name, path.name,
+            None if placement is None else _facing(placement)))
+    kept = [c for c in read_components if not _is_structure(c)]
+    return Design(model.schema_identifier, [c for c in kept if c.types], read_walls, skipped,
+                  [c for c in kept if not c.types], _storeys(model, scale), [path.name])
+
+
+def _facts(element: ifcopenshell.entity_instance, size: np.ndarray | None, schema: str) -> ElementFacts:
+    """What a person reads about a component: its class, predefined type, words and type object."""
+    kind = ifcopenshell.util.element.get_type(element)
+    return ElementFacts(
+        ifc_class=element.is_a(), predefined_type=ifcopenshell.util.element.get_predefined_type(element),
+        object_type=getattr(element, "ObjectType", None), name=element.Name or "",
+        description=getattr(element, "Description", None),
+        type_class=None if kind is None else kind.is_a(), type_name=None if kind is None else kind.Name,
+        type_predefined=None if kind is None else getattr(kind, "PredefinedType", None),
+        type_element_type=None if kind is None else getattr(kind, "ElementType", None),
+        size=None if size is None else (float(size[0]), float(size[2]), float(size[1])), schema=schema)
+
+
+def _kind(facts: ElementFacts) -> str:
+    if facts.object_type and facts.predefined_type in (None, "USERDEFINED", "NOTDEFINED"):
+        return facts.object_type
+    if facts.type_name:
+        return facts.type_name
+    return f"{facts.ifc_class}.{facts.predefined_type}" if facts.predefined_type else facts.ifc_class
+
+
+def _oriented_size(vertices: np.ndarray) -> np.ndarray:
+    """Longer and shorter side of the least-area rectangle around the plan of `vertices`, then their height:
+    the size of a box whatever the building's yaw (an axis-aligned box of a plate on a wall turned by 37° is
+    a third larger)."""
+    (_, sides, _) = cv2.minAreaRect(vertices[:, :2].astype(np.float32))
+    long_side, short_side = max(sides), min(sides)
+    return np.array([long_side, short_side, float(np.ptp(vertices[:, 2]))])
+
+
+def _wall_axis(vertices: np.ndarray) -> WallAxis:
+    (cx, cy), (width, depth), angle = cv2.minAreaRect(vertices[:, :2].astype(np.float32))
+    theta = np.radians(angle if width >= depth else angle + 90.0)
+    along = np.array([np.cos(theta), np.sin(theta), 0.0])
+    return WallAxis(np.array([cx, cy, float(vertices[:, 2].min())]), along, float(max(width, depth)),
+                    float(min(width, depth)), float(np.ptp(vertices[:, 2])))
+
+
+def _facing(placement: np.ndarray) -> np.ndarray | None:
+    """The placement's local +Y in plan when the placement is turned about the vertical, else None."""
+    facing = np.array([placement[0, 1], placement[1, 1], 0.0])
+    length = float(np.linalg.norm(facing))
+    if length < 0.5 or abs(placement[0, 0] - 1.0) < 1e-9 and abs(placement[1, 1] - 1.0) < 1e-9:
+        return None
+    return facing / length
+
+
+def _storeys(model: ifcopenshell.file, scale: float) -> list[DesignStorey]:
+    found = []
+    for storey in model.by_type("IfcBuildingStorey"):
+        elevation = storey.Elevation
+        if elevation is None and storey.ObjectPlacement is not None:
+            elevation = ifcopenshell.util.placement.get_local_placement(storey.ObjectPlacement)[2, 3]
+        found.append(DesignStorey(storey.GlobalId, storey.Name or "", None if elevation is None
+                                  else float(elevation) * scale))
+    return found
 
 
 def open_model(path: Path) -> ifcopenshell.file:
@@ -263,6 +411,32 @@ def _check_placements(path: Path, model: ifcopenshell.file) -> None:
                             "placement or location is missing)")
 
 
+def _check_length_unit(path: Path, model: ifcopenshell.file) -> None:
+    """The project's length unit is a length (metres, or a conversion of metres by a positive factor): a model
+    whose LENGTHUNIT is a gram or a square foot would read at a wrong scale without complaint."""
+    for project in model.by_type("IfcProject"):
+        for unit in getattr(project.UnitsInContext, "Units", None) or ():
+            if getattr(unit, "UnitType", None) != "LENGTHUNIT":
+                continue
+            if unit.is_a("IfcSIUnit"):
+                if unit.Name != "METRE":
+                    raise AsisError(f"{path.name}: its length unit is {unit.Name}, which is not a length")
+                continue
+            factor = getattr(unit, "ConversionFactor", None)
+            base = getattr(factor, "UnitComponent", None)
+            dimensions = getattr(unit, "Dimensions", None)
+            exponents = None if dimensions is None else tuple(dimensions)
+            value = getattr(getattr(factor, "ValueComponent", None), "wrappedValue", None)
+            if (base is None or not base.is_a("IfcSIUnit") or base.Name != "METRE"
+                    or exponents not in (None, (1, 0, 0, 0, 0, 0, 0))):
+                what = "unknown" if base is None else getattr(base, "Name", None) or base.is_a()
+                raise AsisError(f"{path.name}: its length unit {getattr(unit, 'Name', '?')} is defined from "
+                                f"{what}, which is not a length")
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise AsisError(f"{path.name}: its length unit {getattr(unit, 'Name', '?')} has conversion "
+                                f"factor {value!r}, not a positive number of metres")
+
+
 def _check_reach(path: Path, element: ifcopenshell.entity_instance, coordinates: np.ndarray) -> None:
     """World coordinates beyond Earth-sized bounds (or not finite) are a corrupt model, not a building."""
     if not (np.isfinite(coordinates).all() and np.abs(coordinates).max() <= _REACH_M):
@@ -294,55 +468,35 @@ def _of_classes(model: ifcopenshell.file, classes: tuple[str, ...]) -> list:
     return list(found.values())
 
 
-def _bounding_boxes(model: ifcopenshell.file, elements: list,
-                    colours: dict[int, tuple[int, int, int]] | None = None) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-    """World bounding boxes (metres) by element id; fills `colours` with each shape's first style colour."""
+def _bounding_boxes(model: ifcopenshell.file, elements: list) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """World bounding boxes (metres) by element id."""
+    return {key: (vertices.min(axis=0), vertices.max(axis=0)) for key, vertices in _shapes(model, elements).items()}
+
+
+def _shapes(model: ifcopenshell.file, elements: list,
+            colours: dict[int, tuple[int, int, int]] | None = None) -> dict[int, np.ndarray]:
+    """The world vertices (n, 3) in metres of each element's shape by element id; fills `colours` with each
+    shape's first style colour."""
     if not elements:
         return {}
     settings = ifcopenshell.geom.settings()
     settings.set("use-world-coords", True)
-    boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    shapes: dict[int, np.ndarray] = {}
     iterator = ifcopenshell.geom.iterator(settings, model, max(1, multiprocessing.cpu_count()), include=elements)
     if not iterator.initialize():
-        return boxes
+        return shapes
     while True:
         shape = iterator.get()
         vertices = np.asarray(shape.geometry.verts, float).reshape(-1, 3)
         if len(vertices):
-            boxes[shape.id] = (vertices.min(axis=0), vertices.max(axis=0))
+            shapes[shape.id] = vertices
         if colours is not None and shape.geometry.materials:
             rgb = shape.geometry.materials[0].diffuse.components
             red, green, blue = (int(round(255 * float(c))) for c in rgb[:3])
             colours[shape.id] = (red, green, blue)
         if not iterator.next():
             break
-    return boxes
-
-
-def _library_type(element, predefined: str | None, size: np.ndarray | None, library: Library, schema: str) -> str:
-    """The library entry exported as this class and type (as `ifc_class_for` maps it), closest in size."""
-    ifc_class = element.is_a()
-    raw = getattr(element, "PredefinedType", None)
-    # USERDEFINED says nothing by itself: the ObjectType names the kind
-    written = getattr(element, "ObjectType", None) if raw == "USERDEFINED" else (raw or predefined)
-    candidates = []
-    for entry in library.entries:
-        entry_class, entry_predefined, entry_object_type = ifc_class_for(entry.name, library, schema)
-        entry_kind = entry_object_type if entry_predefined == "USERDEFINED" else entry_predefined
-        if entry_class == ifc_class and (written is None or entry_kind == written):
-            candidates.append(entry)
-    if not candidates:
-        return f"{ifc_class}.{predefined}" if predefined else ifc_class
-    if size is None or len(candidates) == 1:
-        return candidates[0].name
-    extents = sorted(size, reverse=True)[:2]
-
-    def mismatch(entry) -> float:
-        wanted = sorted(np.asarray(entry.size_mm[:2]) / 1000, reverse=True)
-        return float(np.abs(np.subtract(extents, wanted)).max())
-
-    best = min(candidates, key=mismatch)
-    return best.name if mismatch(best) <= _SIZE_TOLERANCE_M * 3 else candidates[0].name
+    return shapes
 
 
 def _is_structure(element: DesignElement) -> bool:

@@ -1,8 +1,9 @@
 """The as-designed model as a prior: library entries for the component types it uses that the library lacks.
 
-Each new entry takes the median bounding box of its design elements as `size_mm` (so its depth template is
-that box) and, when the model styles them, a plain colour template of their colour; names are the IFC class
-and predefined type, which is also the type `asis check` gives such elements.
+The components `asis check` cannot type (`pipeline.bim.typing`: no mapping, class, type object or words
+give a library type) are grouped by the kind the design names them (ObjectType, type name, else class and
+predefined type). Each new entry takes the median oriented box of its elements as `size_mm` (so its depth
+template is that box) and, when the model styles them, a plain colour template of their colour.
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ def library_from_design(design: Design, base: Library, folder: Path) -> list[Lib
     """A library for checking a design: `base` plus an entry per component type the design uses that it lacks.
 
     Args:
-        design: the as-designed model (`read_design`); components with a bounding box are used.
+        design: the as-designed model (`read_design`); its components of no library type (`not_checked`, as
+            `asis check` types them) that have geometry become entries, one per kind the design names.
         base: the library to extend (its files are copied when `folder` is another folder).
         folder: where the library is written (created when missing).
 
@@ -36,7 +38,7 @@ def library_from_design(design: Design, base: Library, folder: Path) -> list[Lib
     """
     known = set(base.names)
     groups: dict[str, list] = {}
-    for element in design.components:
+    for element in design.not_checked:
         if element.type not in known and element.size is not None:
             groups.setdefault(element.type, []).append(element)
     # checked before anything is written: a type that gives no object name leaves the folder as it was

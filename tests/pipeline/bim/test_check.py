@@ -42,8 +42,11 @@ def test_found_displaced_missing_extra(tmp_path: Path, schema: str) -> None:
     assert [row["type"] for row in result.missing] == ["extinguisher"]
     assert [row["detection"] for row in result.extra] == ["d-extra"]
     report = result.report()
-    assert set(report["found"][0]) == {"global_id", "type", "detection", "d1_mm", "d2_mm"}
-    assert set(report["missing"][0]) == {"global_id", "type", "center", "storey"}  # the design's storey name
+    contract = {"global_id", "type", "detection", "d1_mm", "d2_mm"}
+    assert contract <= set(report["found"][0]) <= contract | {"file", "typed_by", "type_confidence", "type_reason",
+                                                              "design_storey"}
+    assert report["found"][0]["file"] == f"design-{schema}.ifc" and report["found"][0]["typed_by"] == "class"
+    assert {"global_id", "type", "center", "design_storey"} <= set(report["missing"][0])
     assert set(report["extra"][0]) == {"detection", "type", "center"}  # single-room walls have no storey
 
 
@@ -169,8 +172,9 @@ def test_design_types_missing_from_the_library_become_entries(tmp_path: Path) ->
     from pipeline.bim.prior import library_from_design
 
     design = read_design(_design(tmp_path, _detections()), load_library())
-    unknown = [e for e in design.components if e.type not in load_library().names]
+    unknown = design.not_checked
     assert [e.ifc_class for e in unknown] == ["IfcBuildingElementProxy"]
+    assert all(e.type in load_library().names for e in design.components)
     added = library_from_design(design, load_library(), tmp_path / "prior")
     library = load_library(tmp_path / "prior")
     assert len(added) == 1 and added[0].name in library.names and "socket_1gang" in library.names
@@ -198,11 +202,12 @@ def test_a_design_type_that_gives_no_object_name_is_refused_before_writing(tmp_p
     the prior's folder is not created (before, the library was written and then failed to load)."""
     from pipeline.bim.design import Design, DesignElement
     from pipeline.bim.prior import library_from_design
+    from pipeline.bim.typing import Typing
 
     element = DesignElement("g", "IfcBuildingElementProxy", None, "panel", np.zeros(3), np.array([0.1, 0.02, 0.1]),
-                            "3D PANEL")
+                            Typing((), "none", 0.0, "no library type"), "3D PANEL")
     with pytest.raises(AsisError, match="'3d_panel': an object name is a letter then"):
-        library_from_design(Design("IFC4", [element], []), load_library(), tmp_path / "prior")
+        library_from_design(Design("IFC4", [], [], not_checked=[element]), load_library(), tmp_path / "prior")
     assert not (tmp_path / "prior").exists()
 
 

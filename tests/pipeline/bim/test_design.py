@@ -42,7 +42,7 @@ def _write(tmp_path: Path, name: str, text: str) -> Path:
     return path
 
 
-def _crash(path: Path, library: object, *, progress: object = None) -> None:
+def _crash(path: Path, library: object, mapping: object, *, progress: object = None) -> None:
     os.kill(os.getpid(), signal.SIGSEGV)
 
 
@@ -116,7 +116,7 @@ def test_a_truncated_step_file_is_refused_whatever_its_suffix(tmp_path: Path, de
 def test_a_complete_step_file_reads_under_its_other_suffixes(tmp_path: Path, design_text: str) -> None:
     for suffix in (".stp", ".step"):
         design = read_design(_write(tmp_path, f"whole{suffix}", design_text), load_library())
-        assert len(design.walls) == 2 and len(design.components) == 6
+        assert len(design.walls) == 2 and len(design.components) + len(design.not_checked) == 6
 
 
 def test_not_an_ifc_name_folder_or_header(tmp_path: Path, design_text: str) -> None:
