@@ -30,6 +30,7 @@ from pipeline.report import (
 )
 
 ORANGE = (0, 140, 255)
+_OUTCOMES = ("found", "displaced", "missing", "extra", "not_seen", "not_checked")
 
 
 def write_check_report(folder: Path, result: CheckResult, design: Design, detections: DetectionsFile,
@@ -49,10 +50,16 @@ def write_check_report(folder: Path, result: CheckResult, design: Design, detect
         WriteError: The summary could not be written.
     """
     marks = _marks(result, design, detections)
-    counts = {k: len(getattr(result, k)) for k in ("found", "displaced", "missing", "extra")}
-    lines = ["# Scan-vs-BIM check", "", f"Design: {markdown_text(design.schema)}, {len(design.components)} components, "
-             f"{len(design.walls)} walls.", "", "| found | displaced | missing | extra |", "|---|---|---|---|",
-             f"| {counts['found']} | {counts['displaced']} | {counts['missing']} | {counts['extra']} |", ""]
+    counts = {k: len(getattr(result, k)) for k in _OUTCOMES}
+    files = ", ".join(markdown_text(f) for f in design.files) or markdown_text(design.schema)
+    lines = ["# Scan-vs-BIM check", "", f"Design: {files} ({markdown_text(design.schema)}), "
+             f"{len(design.components)} components of a library type, {len(design.not_checked)} not checked, "
+             f"{len(design.walls)} walls.", "", "| storey | room | " + " | ".join(_OUTCOMES) + " |",
+             "|---|---|" + "---|" * len(_OUTCOMES),
+             *(f"| {markdown_text(storey)} | {markdown_text(room)} | "
+               + " | ".join(str(tally.get(k, 0)) for k in _OUTCOMES) + " |"
+               for storey, rooms in sorted(result.summary().items()) for room, tally in sorted(rooms.items())),
+             "| all | | " + " | ".join(str(counts[k]) for k in _OUTCOMES) + " |", ""]
     lines += [f"- {item}" for item in _items(result, markdown_text)]
     lines += ["", *figures_markdown(detections.walls)]
     body = "".join(f"<li>{item}</li>" for item in _items(result, html_text))
@@ -68,9 +75,9 @@ def write_check_report(folder: Path, result: CheckResult, design: Design, detect
 
 def _items(result: CheckResult, text: Callable[[object], str]) -> list[str]:
     """The displaced, missing and extra rows and the warnings, one line each, user text through `text`."""
-    items = [f"{key}: {text(row['type'])} " + ", ".join(f"{text(k)} {text(v)}" for k, v in row.items()
-                                                         if k != "type")
-             for key in ("displaced", "missing", "extra") for row in getattr(result, key)]
+    items = [f"{key}: {text(row.get('type', row.get('ifc_class')))} "
+             + ", ".join(f"{text(k)} {text(v)}" for k, v in row.items() if k != "type")
+             for key in ("displaced", "missing", "extra", "not_seen", "not_checked") for row in getattr(result, key)]
     return items + [f"warning: {text(w)}" for w in result.warnings + result.skipped]
 
 
