@@ -76,8 +76,8 @@ class DesignElement:
     file: str = ""
     """Name of the design file it comes from (a federated design has several)."""
     facing: np.ndarray | None = None
-    """(3,) unit vector its placement faces (local +Y, Revit's facing orientation), when the placement is
-    turned; None for an unturned placement, which says nothing about the side it is seen from."""
+    """(3,) horizontal unit vector its placement faces (`_facing`: local Z of a face-based family, else local +Y of
+    a turned placement); None for an unturned placement, which says nothing about the side it is seen from."""
     on_wall: str | None = None
     """GlobalId of the designed wall it is mounted on (`pipeline.bim.federation.carry_to_faces`)."""
     face_normal: np.ndarray | None = None
@@ -271,12 +271,15 @@ def _wall_axis(vertices: np.ndarray) -> WallAxis:
 
 
 def _facing(placement: np.ndarray) -> np.ndarray | None:
-    """The placement's local +Y in plan when the placement is turned about the vertical, else None."""
-    facing = np.array([placement[0, 1], placement[1, 1], 0.0])
-    length = float(np.linalg.norm(facing))
-    if length < 0.5 or abs(placement[0, 0] - 1.0) < 1e-9 and abs(placement[1, 1] - 1.0) < 1e-9:
-        return None
-    return facing / length
+    """Where a placement says the element faces, in plan: its local Z when that is horizontal (a face-based
+    family stands on the wall face, Z out of it), else its local +Y when the placement is turned about the
+    vertical (a wall-hosted family's facing orientation); None for an unturned placement."""
+    local_z, local_y = placement[:3, 2], placement[:3, 1]
+    if abs(local_z[2]) < 0.3:
+        return np.array([local_z[0], local_z[1], 0.0]) / float(np.linalg.norm(local_z[:2]))
+    if abs(local_y[2]) < 0.3 and not np.allclose(placement[:3, :3], np.eye(3), atol=1e-9):
+        return np.array([local_y[0], local_y[1], 0.0]) / float(np.linalg.norm(local_y[:2]))
+    return None
 
 
 def _storeys(model: ifcopenshell.file, scale: float) -> list[DesignStorey]:
