@@ -484,6 +484,9 @@ def _shapes(model: ifcopenshell.file, elements: list,
         return {}
     settings = ifcopenshell.geom.settings()
     settings.set("use-world-coords", True)
+    # only vertices are used (boxes, axes, planes): no normals, and openings do not move a wall's faces
+    settings.set("no-normals", True)
+    settings.set("disable-opening-subtractions", True)
     shapes: dict[int, np.ndarray] = {}
     iterator = ifcopenshell.geom.iterator(settings, model, max(1, multiprocessing.cpu_count()), include=elements)
     if not iterator.initialize():

@@ -19,6 +19,7 @@ library of other types is read the same way. An element no rule types is *not ch
 from __future__ import annotations
 
 import fnmatch
+import functools
 import re
 import tomllib
 from collections.abc import Sequence
@@ -227,7 +228,7 @@ def _entries_of_class(ifc_class: str, predefined: str | None, object_type: str |
     return found
 
 
-def _entry_kinds(entry: LibraryEntry) -> set[str]:
+def _entry_kinds(entry: LibraryEntry) -> frozenset[str]:
     return _kinds_in_words(entry.name.lower().replace("_", " "))
 
 
@@ -236,25 +237,34 @@ def _common_kind(entries: Sequence[LibraryEntry], library: Library) -> str | Non
     return heads.pop() if len(heads) == 1 else None
 
 
-def _kinds_in_words(words: str) -> set[str]:
-    return {kind for kind, keys in _KEYWORDS.items() if any(_has_word(words, key) for key in keys)}
+@functools.lru_cache(maxsize=8192)
+def _kinds_in_words(words: str) -> frozenset[str]:
+    """The kinds whose keywords `words` holds (cached: a model repeats its names thousands of times)."""
+    return frozenset(kind for kind, pattern in _PATTERNS.items() if pattern.search(words))
 
 
 def _kind_in_words(words: str) -> str | None:
     return _head(_kinds_in_words(words))
 
 
-def _head(kinds: set[str]) -> str | None:
+def _head(kinds: frozenset[str] | set[str]) -> str | None:
     if "exit" in kinds:
         kinds = kinds | {"sign"}
     return next((kind for kind in _HEADS if kind in kinds), None)
 
 
-def _has_word(words: str, key: str) -> bool:
-    """`key` as a word of `words` (plurals allowed); keys of six letters or more also end compounds, as German
-    makes them ('Lichtschalter', 'Wandsteckdose')."""
+def _word_pattern(key: str) -> str:
+    """`key` as a word (plurals allowed); keys of six letters or more also end compounds, as German makes them
+    ('Lichtschalter', 'Wandsteckdose')."""
     start = "" if len(key) >= 6 else r"(?<![a-zäöüß])"
-    return re.search(rf"{start}{re.escape(key)}(?:s|es|e|n|en)?(?![a-zäöüß])", words) is not None
+    return rf"{start}{re.escape(key)}(?:s|es|e|n|en)?(?![a-zäöüß])"
+
+
+_PATTERNS = {kind: re.compile("|".join(_word_pattern(key) for key in keys)) for kind, keys in _KEYWORDS.items()}
+
+
+def _has_word(words: str, key: str) -> bool:
+    return re.search(_word_pattern(key), words) is not None
 
 
 def _matched_word(words: str, kind: str) -> str:
@@ -265,8 +275,8 @@ def _matched_word(words: str, kind: str) -> str:
 def _by_words(entries: list[LibraryEntry], words: str, library: Library) -> list[LibraryEntry]:
     """The entries whose name shares most of the element's kinds and gang count (an 'extinguisher sign' is the
     extinguisher sign, not the exit sign); all of them when words do not choose."""
-    said = _kinds_in_words(words) | {gang for gang, patterns in _GANG_WORDS.items()
-                                     if any(re.search(p, words) for p in patterns)}
+    said = set(_kinds_in_words(words)) | {gang for gang, patterns in _GANG_WORDS.items()
+                                          if any(re.search(p, words) for p in patterns)}
     if "exit" in said:
         said.add("sign")
     if not said:
