@@ -1,0 +1,7 @@
+"""As-designed models of the example buildings, federated as a Revit project exports them (issue 13): an
+architectural and an electrical IFC2X3 file, with the truth of what a Scan-vs-BIM check should report."""
+
+from examples.design.federated import write_federated_design
+from examples.design.truth import FederatedTruth, read_truth
+
+__all__ = ["FederatedTruth", "read_truth", "write_federated_design"]

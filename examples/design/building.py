@@ -1,0 +1,136 @@
+"""The building as a designer models it, from the example's truth: walls by their axis, slabs, spaces.
+
+A design tool draws a wall as an axis line with a thickness; the scans see its faces. The truth
+(`walls_truth.json`) lists each physical wall's faces, on one side (outer walls, seen from inside) or both
+(partitions), and its thickness, so the axis is halfway between the two sides' planes, or half the
+thickness behind the one side seen. Outer walls run on by their thickness at both ends, to the building's
+outer corners. Everything here is in the example's (scan) coordinates; the writer moves it by the frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import ConvexHull
+
+from pipeline.geometry import WallFrame
+from pipeline.models import BuildingTruth, TruthFace
+
+GROUND_SLAB_M = 0.3
+"""Depth of the slab on grade under the lowest storey, and of the roof slab over the highest."""
+
+
+@dataclass(frozen=True)
+class DesignStorey:
+    id: str
+    level: int
+    """0 for the lowest storey."""
+    floor_z: float
+    ceiling_z: float
+    slab_m: float
+    """Depth of its floor slab, whose top is the floor (the gap to the ceiling below, or `GROUND_SLAB_M`)."""
+
+
+@dataclass(frozen=True)
+class DesignWall:
+    """A physical wall drawn along its axis, floor to ceiling of its storey."""
+
+    id: str
+    storey: str
+    faces: tuple[str, ...]
+    start: np.ndarray
+    """(3,) the axis's start at the storey's floor, metres."""
+    direction: np.ndarray
+    """(3,) unit, horizontal, along the axis."""
+    length: float
+    height: float
+    thickness: float
+    outer: bool
+    normal: np.ndarray
+    """(3,) unit, horizontal: the first face's normal (the axis plane's)."""
+
+
+@dataclass(frozen=True)
+class DesignRoom:
+    id: str
+    storey: str
+    number: str
+    """Revit's room number, e.g. "1.02" (a space's Name)."""
+    long_name: str
+    """E.g. "Office" (a space's LongName)."""
+    kind: str
+    polygon: np.ndarray
+    """(k, 2) x, y counter-clockwise, metres."""
+
+
+@dataclass
+class DesignBuilding:
+    storeys: list[DesignStorey]
+    walls: list[DesignWall]
+    rooms: list[DesignRoom]
+    faces: dict[str, TruthFace]
+    wall_of_face: dict[str, DesignWall] = field(default_factory=dict)
+
+    def storey(self, storey_id: str) -> DesignStorey:
+        return next(s for s in self.storeys if s.id == storey_id)
+
+    def axis_distance(self, face_id: str, points: np.ndarray) -> np.ndarray:
+        """Signed distance (...,) of `points` (..., 3) from the axis of the wall of `face_id`, along the face's
+        normal (+ into the face's room)."""
+        wall = self.wall_of_face[face_id]
+        normal = np.asarray(self.faces[face_id].normal, float)
+        return (np.asarray(points, float) - wall.start) @ normal
+
+    def slab_outline(self, storey_id: str) -> np.ndarray:
+        """(k, 2) counter-clockwise outline of a storey's rooms (their hull), metres."""
+        points = np.concatenate([room.polygon for room in self.rooms if room.storey == storey_id])
+        return points[ConvexHull(points).vertices]
+
+
+def design_building(truth: BuildingTruth) -> DesignBuilding:
+    """The storeys, axis-drawn walls and rooms of a building truth (see the module docstring)."""
+    ordered = sorted(truth.storeys, key=lambda s: s.floor_z)
+    storeys = []
+    for level, storey in enumerate(ordered):
+        below = ordered[level - 1].ceiling_z if level else storey.floor_z - GROUND_SLAB_M
+        storeys.append(DesignStorey(storey.id, level, storey.floor_z, storey.ceiling_z, storey.floor_z - below))
+    faces = {face.id: face for face in truth.faces}
+    building = DesignBuilding(storeys, [], [_room(room.id, room.storey, room.name, room.kind, room.polygon)
+                                        for room in truth.rooms], faces)
+    for body in truth.walls:
+        sides = [faces[f] for f in body.faces]
+        wall = _axis_wall(body.id, building.storey(body.storey), sides, body.thickness, body.outer)
+        building.walls.append(wall)
+        building.wall_of_face.update({face: wall for face in body.faces})
+    return building
+
+
+def _room(room_id: str, storey: str, name: str, kind: str, polygon: list[tuple[float, float]]) -> DesignRoom:
+    long_name, _, number = name.rpartition(" ")
+    if not long_name:
+        long_name, number = name, room_id
+    return DesignRoom(room_id, storey, number, long_name, kind, np.asarray(polygon, float))
+
+
+def _axis_wall(wall_id: str, storey: DesignStorey, faces: list[TruthFace], thickness: float,
+               outer: bool) -> DesignWall:
+    frames = [WallFrame.from_wall(face) for face in faces]
+    normal, direction = frames[0].normal, frames[0].u
+    offsets = np.array([frame.origin @ normal for frame in frames])
+    front = np.array([frame.normal @ normal > 0 for frame in frames])
+    if front.all() or not front.any():
+        side = -1.0 if front.all() else 1.0  # the axis is behind the faces seen
+        axis_offset = float(offsets.mean()) + side * thickness / 2
+    else:
+        axis_offset = float(offsets[front].mean() + offsets[~front].mean()) / 2
+    ends = []
+    for face, frame in zip(faces, frames):
+        along = float(frame.origin @ direction)
+        ends += [along, along + face.width * float(frame.u @ direction)]
+    reach = thickness if outer else 0.0
+    first, last = min(ends) - reach, max(ends) + reach
+    start = first * direction + axis_offset * normal
+    start[2] = storey.floor_z
+    return DesignWall(wall_id, storey.id, tuple(face.id for face in faces), start, direction, last - first,
+                      storey.ceiling_z - storey.floor_z, thickness, outer, normal)
