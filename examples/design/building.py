@@ -3,13 +3,14 @@
 A design tool draws a wall as an axis line with a thickness; the scans see its faces. The truth
 (`walls_truth.json`) lists each physical wall's faces, on one side (outer walls, seen from inside) or both
 (partitions), and its thickness, so the axis is halfway between the two sides' planes, or half the
-thickness behind the one side seen. Outer walls run on by their thickness at both ends, to the building's
-outer corners. Everything here is in the example's (scan) coordinates; the writer moves it by the frame.
+thickness behind the one side seen. Walls on one line meet halfway across the gap a cross wall leaves between
+them, and an outer wall's free ends run on by its thickness, to the building's outer corners. Everything here is
+in the example's (scan) coordinates; the writer moves it by the frame.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial import ConvexHull
@@ -17,6 +18,7 @@ from scipy.spatial import ConvexHull
 from pipeline.geometry import WallFrame
 from pipeline.models import BuildingTruth, TruthFace
 
+_Z = np.array([0.0, 0.0, 1.0])
 GROUND_SLAB_M = 0.3
 """Depth of the slab on grade under the lowest storey, and of the roof slab over the highest."""
 
@@ -100,9 +102,9 @@ def design_building(truth: BuildingTruth) -> DesignBuilding:
                                         for room in truth.rooms], faces)
     for body in truth.walls:
         sides = [faces[f] for f in body.faces]
-        wall = _axis_wall(body.id, building.storey(body.storey), sides, body.thickness, body.outer)
-        building.walls.append(wall)
-        building.wall_of_face.update({face: wall for face in body.faces})
+        building.walls.append(_axis_wall(body.id, building.storey(body.storey), sides, body.thickness, body.outer))
+    building.walls = _joined(building.walls)
+    building.wall_of_face = {face: wall for wall in building.walls for face in wall.faces}
     return building
 
 
@@ -128,9 +130,49 @@ def _axis_wall(wall_id: str, storey: DesignStorey, faces: list[TruthFace], thick
     for face, frame in zip(faces, frames):
         along = float(frame.origin @ direction)
         ends += [along, along + face.width * float(frame.u @ direction)]
-    reach = thickness if outer else 0.0
-    first, last = min(ends) - reach, max(ends) + reach
+    first, last = min(ends), max(ends)
     start = first * direction + axis_offset * normal
     start[2] = storey.floor_z
     return DesignWall(wall_id, storey.id, tuple(face.id for face in faces), start, direction, last - first,
                       storey.ceiling_z - storey.floor_z, thickness, outer, normal)
+
+
+def _joined(walls: list[DesignWall]) -> list[DesignWall]:
+    """The walls with their ends moved: collinear walls meet halfway across a gap narrower than twice their
+    thickness (a cross wall's), and an outer wall's other ends run on by its thickness."""
+    lines: dict[tuple[str, float, float], list[int]] = {}
+    for k, wall in enumerate(walls):
+        along = _canonical(wall.direction)
+        key = (wall.storey, round(float(np.arctan2(along[1], along[0])), 4),
+               round(float(wall.start @ np.cross(_Z, along)), 3))
+        lines.setdefault(key, []).append(k)
+    joined = list(walls)
+    for members in lines.values():
+        along = _canonical(walls[members[0]].direction)
+        spans = sorted((_span(walls[k], along), k) for k in members)
+        ends = [[low, high] for (low, high), _ in spans]
+        met = [[False, False] for _ in spans]
+        for i in range(len(spans) - 1):
+            gap = ends[i + 1][0] - ends[i][1]
+            if -1e-9 <= gap <= 2 * max(walls[spans[i][1]].thickness, walls[spans[i + 1][1]].thickness):
+                ends[i][1] = ends[i + 1][0] = ends[i][1] + gap / 2
+                met[i][1] = met[i + 1][0] = True
+        for (_, k), (inner_low, inner_high), (low_met, high_met) in zip(spans, ends, met):
+            wall = walls[k]
+            reach = wall.thickness if wall.outer else 0.0
+            low, high = inner_low - (0.0 if low_met else reach), inner_high + (0.0 if high_met else reach)
+            first = low if wall.direction @ along > 0 else high
+            start = wall.start + (first - float(wall.start @ along)) * along
+            joined[k] = replace(wall, start=start, length=high - low)
+    return joined
+
+
+def _canonical(direction: np.ndarray) -> np.ndarray:
+    """`direction` or its opposite, whichever points to +x (or +y when along y): one direction per line."""
+    flip = direction[0] < -1e-9 or (abs(direction[0]) <= 1e-9 and direction[1] < 0)
+    return -direction if flip else direction
+
+
+def _span(wall: DesignWall, along: np.ndarray) -> tuple[float, float]:
+    ends = sorted([float(wall.start @ along), float((wall.start + wall.direction * wall.length) @ along)])
+    return ends[0], ends[1]

@@ -11,7 +11,7 @@ what a check of the example's scans against the two files should report (`exampl
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -71,8 +71,9 @@ def write_federated_design(example: Path, out: Path, *, seed: int = 0, frame: np
 
 
 def write_design(out: Path, building: DesignBuilding, devices: Sequence[PlacedDevice], extra: Sequence[str],
-                 site: SiteFrame, *, seed: int) -> FederatedTruth:
-    """Write the two discipline files and the design truth of placed `devices` into `out` (atomically)."""
+                 site: SiteFrame, *, seed: int, also: Mapping[str, str] | None = None) -> FederatedTruth:
+    """Write the two discipline files and the design truth of placed `devices` into `out`, with the text files
+    `also` (name: content), all at once."""
     key = f"asis design {seed}"
     arch = RevitExport(ARCHITECTURE, building, site, key)
     walls = arch.add_walls(building.walls)
@@ -94,6 +95,8 @@ def write_design(out: Path, building: DesignBuilding, devices: Sequence[PlacedDe
         for name, export in exports.items():
             write_ifc(work / name, export.finish())
         write_truth(work / DESIGN_TRUTH_FILE, truth)
+        for file_name, text in (also or {}).items():
+            atomic.write_text(work / file_name, text)
     return truth
 
 

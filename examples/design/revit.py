@@ -130,6 +130,7 @@ class RevitExport:
         written: dict[str, Written] = {}
         by_type: dict[str, list[Any]] = {}
         by_storey: dict[str, list[Any]] = {}
+        placements = []
         for wall in walls:
             wall_type = self._wall_type(wall.thickness, wall.outer)
             element = self._element("IfcWallStandardCase", wall_type.Name)
@@ -142,8 +143,7 @@ class RevitExport:
                 ifcopenshell.api.geometry.assign_representation(self.model, product=element,
                                                                 representation=representation)
             direction = self.frame.direction(wall.direction)
-            matrix = _frame(self.frame.point(wall.start), direction, np.cross(_Z, direction))
-            ifcopenshell.api.geometry.edit_object_placement(self.model, product=element, matrix=matrix)
+            placements.append((element, _frame(self.frame.point(wall.start), direction, np.cross(_Z, direction))))
             by_type.setdefault(wall_type.Name, []).append(element)
             by_storey.setdefault(wall.storey, []).append(element)
             written[wall.id] = Written(element.GlobalId, element.Name, element.is_a(), "IfcWallType", wall_type.Name)
@@ -156,12 +156,13 @@ class RevitExport:
                 thickness = sum(layer.LayerThickness for layer in usage.ForLayerSet.MaterialLayers)
                 ifcopenshell.api.material.edit_layer_usage(self.model, usage=usage, attributes={
                     "OffsetFromReferenceLine": -thickness / 2})
-        self._contain(by_storey)
+        self._contain(by_storey, placements)
         return written
 
     def add_slabs(self) -> None:
         """A floor slab under each storey's rooms (its top the floor) and a roof slab over the highest."""
         by_storey: dict[str, list[Any]] = {}
+        placements = []
         top = self.building.storeys[-1]
         slabs = [(storey, storey.floor_z - storey.slab_m, storey.slab_m, "FLOOR") for storey in self.building.storeys]
         slabs.append((top, top.ceiling_z, GROUND_SLAB_M, "ROOF"))
@@ -176,16 +177,15 @@ class RevitExport:
                 self.model, context=self._body, depth=depth,
                 polyline=[(float(x), float(y)) for x, y in outline - origin[:2]])
             ifcopenshell.api.geometry.assign_representation(self.model, product=element, representation=shape)
-            ifcopenshell.api.geometry.edit_object_placement(self.model, product=element,
-                                                            matrix=_frame(origin, np.array([1.0, 0, 0]),
-                                                                          np.array([0, 1.0, 0])))
+            placements.append((element, _frame(origin, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))))
             ifcopenshell.api.type.assign_type(self.model, related_objects=[element], relating_type=slab_type)
             by_storey.setdefault(storey.id, []).append(element)
-        self._contain(by_storey)
+        self._contain(by_storey, placements)
 
     def add_spaces(self) -> None:
         """An IfcSpace per room: its outline extruded floor to ceiling, aggregated into its storey."""
         by_storey: dict[str, list[Any]] = {}
+        placements = []
         for room in self.building.rooms:
             storey = self.building.storey(room.storey)
             space = self._rooted("IfcSpace", room.number, "space", room.id)
@@ -197,19 +197,20 @@ class RevitExport:
                 self.model, context=self._body, depth=storey.ceiling_z - storey.floor_z,
                 polyline=[(float(x), float(y)) for x, y in outline - origin[:2]])
             ifcopenshell.api.geometry.assign_representation(self.model, product=space, representation=shape)
-            ifcopenshell.api.geometry.edit_object_placement(self.model, product=space,
-                                                            matrix=_frame(origin, np.array([1.0, 0, 0]),
-                                                                          np.array([0, 1.0, 0])))
+            placements.append((space, _frame(origin, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))))
             by_storey.setdefault(room.storey, []).append(space)
         for storey_id, spaces in by_storey.items():
             ifcopenshell.api.aggregate.assign_object(self.model, products=spaces,
                                                      relating_object=self.storeys[storey_id])
+        self._place(placements)
 
     def add_devices(self, devices: Sequence[PlacedDevice]) -> list[Written]:
         """An element per device (its family's classes and names), with a box body of its size, in its storey."""
         written = []
+        scale = self.scale
         by_type: dict[str, list[Any]] = {}
         by_storey: dict[str, list[Any]] = {}
+        placements = []
         for device in devices:
             family, intent = device.family, device.intent
             element = self._element(family.ifc_class, family.name)
@@ -227,9 +228,9 @@ class RevitExport:
                 matrix, vertices = np.eye(4), corners @ facing.T
             matrix[:3, 3] = centre
             shape = ifcopenshell.api.geometry.add_mesh_representation(
-                self.model, context=self._body, vertices=[vertices.tolist()], faces=[_BOX_FACES])
+                self.model, context=self._body, vertices=[vertices.tolist()], faces=[_BOX_FACES], unit_scale=scale)
             ifcopenshell.api.geometry.assign_representation(self.model, product=element, representation=shape)
-            ifcopenshell.api.geometry.edit_object_placement(self.model, product=element, matrix=matrix)
+            placements.append((element, matrix))
             if family.type_class is not None:
                 self._type(family.type_class, family.name, family.predefined_type,
                            family.element_type or family.type_name)
@@ -239,7 +240,7 @@ class RevitExport:
                                    family.name if family.type_class else None))
         for name, elements in by_type.items():
             ifcopenshell.api.type.assign_type(self.model, related_objects=elements, relating_type=self._types[name])
-        self._contain(by_storey)
+        self._contain(by_storey, placements)
         return written
 
     def storey_ids(self) -> dict[str, tuple[str, str]]:
@@ -313,11 +314,18 @@ class RevitExport:
                                                   material=layers)
         return wall_type
 
-    def _contain(self, by_storey: dict[str, list[Any]]) -> None:
-        # one call per storey: each call rewrites the storey's list
-        for storey_id, elements in by_storey.items():
+    def _contain(self, by_storey: dict[str, list[Any]], placements: list[tuple[Any, np.ndarray]]) -> None:
+        """Put elements in their storeys, then place them: placed first, each would be placed again relative
+        to its new container (the api's assign_container does that, at ~2 ms an element)."""
+        for storey_id, elements in by_storey.items():  # one call per storey: each call rewrites its list
             ifcopenshell.api.spatial.assign_container(self.model, products=elements,
                                                       relating_structure=self.storeys[storey_id])
+        self._place(placements)
+
+    def _place(self, placements: list[tuple[Any, np.ndarray]]) -> None:
+        """Place each element at its design-coordinates matrix (metres), relative to its container."""
+        for element, matrix in placements:
+            ifcopenshell.api.geometry.edit_object_placement(self.model, product=element, matrix=matrix)
 
 
 def _owner(model: ifcopenshell.file, organisation: str) -> None:
