@@ -105,7 +105,9 @@ class RevitExport:
         self.model = model
         _owner(model, self.discipline.organisation)
         project = self._rooted("IfcProject", self.discipline.project, "project")
-        ifcopenshell.api.unit.assign_unit(model, units=_units(model, self.discipline.unit))
+        units = _units(model, self.discipline.unit)
+        ifcopenshell.api.unit.assign_unit(model, units=units)
+        project.UnitsInContext.Units = units  # in a fixed order (the api's comes from a set)
         context = ifcopenshell.api.context.add_context(model, context_type="Model")
         self._body = ifcopenshell.api.context.add_context(model, context_type="Model", context_identifier="Body",
                                                           target_view="MODEL_VIEW", parent=context)
@@ -119,6 +121,10 @@ class RevitExport:
             ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=np.eye(4))
         storeys = [self._storey(storey) for storey in self.building.storeys]
         ifcopenshell.api.aggregate.assign_object(model, products=storeys, relating_object=building)
+        for storey, element in zip(self.building.storeys, storeys):  # placed once aggregated (see `_contain`)
+            matrix = np.eye(4)
+            matrix[2, 3] = self.frame.height(storey.floor_z)
+            ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=matrix)
 
     @property
     def scale(self) -> float:
@@ -148,9 +154,9 @@ class RevitExport:
             by_storey.setdefault(wall.storey, []).append(element)
             written[wall.id] = Written(element.GlobalId, element.Name, element.is_a(), "IfcWallType", wall_type.Name)
         for elements in by_type.values():
-            ifcopenshell.api.type.assign_type(self.model, related_objects=elements,
-                                              relating_type=self._types[elements[0].ObjectType])
-            for element in elements:  # the usage centres the layers on the axis, as the body is
+            for element in elements:  # one at a time: the api makes each usage in the order of a set
+                self._assign_type([element], self._types[element.ObjectType])
+                # the usage centres the layers on the axis, as the body is
                 usage = next(r.RelatingMaterial for r in element.HasAssociations
                              if r.is_a("IfcRelAssociatesMaterial"))
                 thickness = sum(layer.LayerThickness for layer in usage.ForLayerSet.MaterialLayers)
@@ -170,7 +176,6 @@ class RevitExport:
             name = f"Floor:{'Roof' if predefined == 'ROOF' else 'Generic'} {round(depth * 1000)}mm"
             slab_type = self._type("IfcSlabType", name, predefined, None)
             element = self._element("IfcSlab", slab_type.Name)
-            element.PredefinedType = predefined
             outline = self._plan(self.building.slab_outline(storey.id))
             origin = np.append(outline.min(axis=0), self.frame.height(bottom))
             shape = ifcopenshell.api.geometry.add_slab_representation(
@@ -178,7 +183,8 @@ class RevitExport:
                 polyline=[(float(x), float(y)) for x, y in outline - origin[:2]])
             ifcopenshell.api.geometry.assign_representation(self.model, product=element, representation=shape)
             placements.append((element, _frame(origin, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))))
-            ifcopenshell.api.type.assign_type(self.model, related_objects=[element], relating_type=slab_type)
+            element.PredefinedType = predefined
+            self._assign_type([element], slab_type)
             by_storey.setdefault(storey.id, []).append(element)
         self._contain(by_storey, placements)
 
@@ -239,7 +245,7 @@ class RevitExport:
             written.append(Written(element.GlobalId, element.Name, element.is_a(), family.type_class,
                                    family.name if family.type_class else None))
         for name, elements in by_type.items():
-            ifcopenshell.api.type.assign_type(self.model, related_objects=elements, relating_type=self._types[name])
+            self._assign_type(elements, self._types[name])
         self._contain(by_storey, placements)
         return written
 
@@ -249,6 +255,7 @@ class RevitExport:
 
     def finish(self) -> ifcopenshell.file:
         """The model with settled GlobalIds, one owner history and a fixed export time."""
+        _sort_sets(self.model)
         _settle_ids(self.model, self.key, self._fixed)
         _one_owner_history(self.model)
         header = self.model.header.file_name
@@ -282,11 +289,7 @@ class RevitExport:
 
     def _storey(self, storey: DesignStorey):
         element = self._rooted("IfcBuildingStorey", self.discipline.storey_name(storey.level), "storey", storey.id)
-        elevation = self.frame.height(storey.floor_z)
-        element.Elevation = elevation / self.scale
-        matrix = np.eye(4)
-        matrix[2, 3] = elevation
-        ifcopenshell.api.geometry.edit_object_placement(self.model, product=element, matrix=matrix)
+        element.Elevation = self.frame.height(storey.floor_z) / self.scale
         self.storeys[storey.id] = element
         return element
 
@@ -313,6 +316,16 @@ class RevitExport:
         ifcopenshell.api.material.assign_material(self.model, products=[wall_type], type="IfcMaterialLayerSet",
                                                   material=layers)
         return wall_type
+
+    def _assign_type(self, elements: list[Any], relating_type: Any) -> None:
+        """Type `elements`, keeping their ObjectType and PredefinedType: the api empties them when the type
+        has a predefined type (IFC4's rule against typing twice); Revit's IFC2X3 occurrences carry both."""
+        kept = [(element.ObjectType, getattr(element, "PredefinedType", None)) for element in elements]
+        ifcopenshell.api.type.assign_type(self.model, related_objects=elements, relating_type=relating_type)
+        for element, (object_type, predefined) in zip(elements, kept):
+            element.ObjectType = object_type
+            if predefined is not None:
+                element.PredefinedType = predefined
 
     def _contain(self, by_storey: dict[str, list[Any]], placements: list[tuple[Any, np.ndarray]]) -> None:
         """Put elements in their storeys, then place them: placed first, each would be placed again relative
@@ -344,6 +357,16 @@ def _units(model: ifcopenshell.file, unit: Unit) -> list[Any]:
                 for name in ("foot", "square foot", "cubic foot")]
     return [ifcopenshell.api.unit.add_si_unit(model, unit_type=kind) for kind in ("LENGTHUNIT", "AREAUNIT",
                                                                                  "VOLUMEUNIT")]
+
+
+def _sort_sets(model: ifcopenshell.file) -> None:
+    """Relationships' sets in the order their members were made: the api builds them from Python sets, whose
+    order changes from run to run, and a seed must give the same bytes."""
+    for relationship in model.by_type("IfcRelationship"):
+        for attribute in ("RelatedObjects", "RelatedElements"):
+            members = getattr(relationship, attribute, None)
+            if members:
+                setattr(relationship, attribute, sorted(members, key=lambda entity: entity.id()))
 
 
 def _one_owner_history(model: ifcopenshell.file) -> None:
