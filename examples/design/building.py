@@ -23,15 +23,25 @@ GROUND_SLAB_M = 0.3
 """Depth of the slab on grade under the lowest storey, and of the roof slab over the highest."""
 
 
+LEVEL_M = 0.01
+"""Storeys whose floors are this close are on one level (the houses of a terrace)."""
+
+
 @dataclass(frozen=True)
 class DesignStorey:
+    """A storey of the truth (of one building of a terrace), on one of the design's levels."""
+
     id: str
     level: int
-    """0 for the lowest storey."""
+    """Index of its level (an IfcBuildingStorey of the design), 0 for the lowest: storeys of several
+    buildings at one height share a level, as they share a Revit level."""
     floor_z: float
     ceiling_z: float
     slab_m: float
-    """Depth of its floor slab, whose top is the floor (the gap to the ceiling below, or `GROUND_SLAB_M`)."""
+    """Depth of its floor slab, whose top is the floor (the gap to the ceiling of the storey below it, or
+    `GROUND_SLAB_M`)."""
+    roof: bool
+    """No storey stands on it: a roof slab covers it."""
 
 
 @dataclass(frozen=True)
@@ -92,11 +102,19 @@ class DesignBuilding:
 
 def design_building(truth: BuildingTruth) -> DesignBuilding:
     """The storeys, axis-drawn walls and rooms of a building truth (see the module docstring)."""
-    ordered = sorted(truth.storeys, key=lambda s: s.floor_z)
+    plans = {s.id: _bounds([r.polygon for r in truth.rooms if r.storey == s.id]) for s in truth.storeys}
+    levels: list[float] = []
+    for floor in sorted(s.floor_z for s in truth.storeys):
+        if not levels or floor - levels[-1] > LEVEL_M:
+            levels.append(floor)
     storeys = []
-    for level, storey in enumerate(ordered):
-        below = ordered[level - 1].ceiling_z if level else storey.floor_z - GROUND_SLAB_M
-        storeys.append(DesignStorey(storey.id, level, storey.floor_z, storey.ceiling_z, storey.floor_z - below))
+    for storey in sorted(truth.storeys, key=lambda s: (s.floor_z, s.id)):
+        stacked = [s for s in truth.storeys if _overlap(plans[s.id], plans[storey.id])]
+        below = [s.ceiling_z for s in stacked if s.floor_z < storey.floor_z - LEVEL_M]
+        level = int(np.searchsorted(levels, storey.floor_z + LEVEL_M)) - 1
+        slab = storey.floor_z - max(below) if below else GROUND_SLAB_M
+        roof = not any(s.floor_z > storey.floor_z + LEVEL_M for s in stacked)
+        storeys.append(DesignStorey(storey.id, level, storey.floor_z, storey.ceiling_z, slab, roof))
     faces = {face.id: face for face in truth.faces}
     building = DesignBuilding(storeys, [], [_room(room.id, room.storey, room.name, room.kind, room.polygon)
                                         for room in truth.rooms], faces)
@@ -106,6 +124,21 @@ def design_building(truth: BuildingTruth) -> DesignBuilding:
     building.walls = _joined(building.walls)
     building.wall_of_face = {face: wall for wall in building.walls for face in wall.faces}
     return building
+
+
+def _bounds(polygons: list[list[tuple[float, float]]]) -> np.ndarray | None:
+    """(2, 2) low and high corner of the plan of `polygons`, None for none."""
+    if not polygons:
+        return None
+    points = np.concatenate([np.asarray(polygon, float) for polygon in polygons])
+    return np.array([points.min(axis=0), points.max(axis=0)])
+
+
+def _overlap(first: np.ndarray | None, second: np.ndarray | None) -> bool:
+    """The two plans overlap (one storey stands over the other); a storey without rooms overlaps none."""
+    if first is None or second is None:
+        return False
+    return bool(np.all(first[0] < second[1]) and np.all(second[0] < first[1]))
 
 
 def _room(room_id: str, storey: str, name: str, kind: str, polygon: list[tuple[float, float]]) -> DesignRoom:

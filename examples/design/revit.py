@@ -36,7 +36,7 @@ import ifcopenshell.api.unit
 import ifcopenshell.util.unit
 import numpy as np
 
-from examples.design.building import GROUND_SLAB_M, DesignBuilding, DesignStorey, DesignWall
+from examples.design.building import GROUND_SLAB_M, DesignBuilding, DesignWall
 from examples.design.devices import PlacedDevice
 from examples.design.families import ARCH, ELEC, DesignFile
 from examples.design.frame import SiteFrame
@@ -119,12 +119,17 @@ class RevitExport:
         ifcopenshell.api.aggregate.assign_object(model, products=[building], relating_object=site)
         for element in (site, building):
             ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=np.eye(4))
-        storeys = [self._storey(storey) for storey in self.building.storeys]
-        ifcopenshell.api.aggregate.assign_object(model, products=storeys, relating_object=building)
-        for storey, element in zip(self.building.storeys, storeys):  # placed once aggregated (see `_contain`)
+        levels: dict[int, float] = {}
+        for storey in self.building.storeys:
+            levels[storey.level] = min(levels.get(storey.level, storey.floor_z), storey.floor_z)
+        elevations = {level: self.frame.height(floor) for level, floor in sorted(levels.items())}
+        storeys = {level: self._level(level, elevation) for level, elevation in elevations.items()}
+        ifcopenshell.api.aggregate.assign_object(model, products=list(storeys.values()), relating_object=building)
+        for level, element in storeys.items():  # placed once aggregated (see `_contain`)
             matrix = np.eye(4)
-            matrix[2, 3] = self.frame.height(storey.floor_z)
+            matrix[2, 3] = elevations[level]
             ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=matrix)
+        self.storeys = {storey.id: storeys[storey.level] for storey in self.building.storeys}
 
     @property
     def scale(self) -> float:
@@ -166,13 +171,15 @@ class RevitExport:
         return written
 
     def add_slabs(self) -> None:
-        """A floor slab under each storey's rooms (its top the floor) and a roof slab over the highest."""
+        """A floor slab under each storey's rooms (its top the floor) and a roof slab over each storey that none
+        stands on."""
         by_storey: dict[str, list[Any]] = {}
         placements = []
-        top = self.building.storeys[-1]
-        slabs = [(storey, storey.floor_z - storey.slab_m, storey.slab_m, "FLOOR") for storey in self.building.storeys]
-        slabs.append((top, top.ceiling_z, GROUND_SLAB_M, "ROOF"))
+        slabs = [(s, s.floor_z - s.slab_m, s.slab_m, "FLOOR") for s in self.building.storeys]
+        slabs += [(s, s.ceiling_z, GROUND_SLAB_M, "ROOF") for s in self.building.storeys if s.roof]
         for storey, bottom, depth, predefined in slabs:
+            if not any(room.storey == storey.id for room in self.building.rooms):
+                continue
             name = f"Floor:{'Roof' if predefined == 'ROOF' else 'Generic'} {round(depth * 1000)}mm"
             slab_type = self._type("IfcSlabType", name, predefined, None)
             element = self._element("IfcSlab", slab_type.Name)
@@ -205,9 +212,8 @@ class RevitExport:
             ifcopenshell.api.geometry.assign_representation(self.model, product=space, representation=shape)
             placements.append((space, _frame(origin, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))))
             by_storey.setdefault(room.storey, []).append(space)
-        for storey_id, spaces in by_storey.items():
-            ifcopenshell.api.aggregate.assign_object(self.model, products=spaces,
-                                                     relating_object=self.storeys[storey_id])
+        for storey, spaces in self._by_level(by_storey):
+            ifcopenshell.api.aggregate.assign_object(self.model, products=spaces, relating_object=storey)
         self._place(placements)
 
     def add_devices(self, devices: Sequence[PlacedDevice]) -> list[Written]:
@@ -250,7 +256,7 @@ class RevitExport:
         return written
 
     def storey_ids(self) -> dict[str, tuple[str, str]]:
-        """(GlobalId, Name) of each storey, by truth storey id."""
+        """(GlobalId, Name) of each truth storey's IfcBuildingStorey (its level's), by truth storey id."""
         return {key: (storey.GlobalId, storey.Name) for key, storey in self.storeys.items()}
 
     def finish(self) -> ifcopenshell.file:
@@ -287,10 +293,10 @@ class RevitExport:
         element.Tag = str(element_id)
         return element
 
-    def _storey(self, storey: DesignStorey):
-        element = self._rooted("IfcBuildingStorey", self.discipline.storey_name(storey.level), "storey", storey.id)
-        element.Elevation = self.frame.height(storey.floor_z) / self.scale
-        self.storeys[storey.id] = element
+    def _level(self, level: int, elevation: float):
+        """The IfcBuildingStorey of a level at `elevation` (design metres)."""
+        element = self._rooted("IfcBuildingStorey", self.discipline.storey_name(level), "level", str(level))
+        element.Elevation = elevation / self.scale
         return element
 
     def _type(self, ifc_class: str, name: str, predefined: str | None, element_type: str | None):
@@ -330,10 +336,17 @@ class RevitExport:
     def _contain(self, by_storey: dict[str, list[Any]], placements: list[tuple[Any, np.ndarray]]) -> None:
         """Put elements in their storeys, then place them: placed first, each would be placed again relative
         to its new container (the api's assign_container does that, at ~2 ms an element)."""
-        for storey_id, elements in by_storey.items():  # one call per storey: each call rewrites its list
-            ifcopenshell.api.spatial.assign_container(self.model, products=elements,
-                                                      relating_structure=self.storeys[storey_id])
+        for storey, elements in self._by_level(by_storey):  # one call per storey: each call rewrites its list
+            ifcopenshell.api.spatial.assign_container(self.model, products=elements, relating_structure=storey)
         self._place(placements)
+
+    def _by_level(self, by_storey: dict[str, list[Any]]) -> list[tuple[Any, list[Any]]]:
+        """(IfcBuildingStorey, elements) from elements by truth storey: storeys on one level together."""
+        merged: dict[int, tuple[Any, list[Any]]] = {}
+        for storey_id, elements in by_storey.items():
+            storey = self.storeys[storey_id]
+            merged.setdefault(storey.id(), (storey, []))[1].extend(elements)
+        return list(merged.values())
 
     def _place(self, placements: list[tuple[Any, np.ndarray]]) -> None:
         """Place each element at its design-coordinates matrix (metres), relative to its container."""

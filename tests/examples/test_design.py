@@ -371,6 +371,32 @@ def test_a_frame_must_be_a_rotation_about_z_and_a_shift(example, tmp_path: Path,
     assert not list(tmp_path.iterdir()), "nothing written"
 
 
+def test_a_terrace_shares_its_levels_and_has_a_slab_and_a_roof_per_house(tmp_path: Path) -> None:
+    from examples.building.terrace import terrace_houses
+
+    objects, truths = [], []
+    for placed in terrace_houses(2, SEED):  # the truth files `asis example --terrace` writes, without scans
+        shifted = house_truth_objects(placed.house, placed.shift)["objects"]
+        objects += [{**o, "id": placed.prefix + o["id"]} for o in shifted]
+        truths.append(building_truth(placed.house, placed.shift))
+    merged = BuildingTruth(storeys=[s for t in truths for s in t.storeys], rooms=[r for t in truths for r in t.rooms],
+                           faces=[f for t in truths for f in t.faces], walls=[w for t in truths for w in t.walls])
+    atomic.write_text(tmp_path / "example" / "truth.json", json.dumps({"objects": objects}))
+    atomic.write_text(tmp_path / "example" / WALLS_TRUTH_FILE, merged.model_dump_json())
+    truth = write_federated_design(tmp_path / "example", tmp_path / "design", seed=SEED)
+    arch = ifcopenshell.open(str(tmp_path / "design" / "ARCH.ifc"))
+    assert sorted(s.Name for s in arch.by_type("IfcBuildingStorey")) == ["Level 1", "Level 2"]
+    assert len({s.global_ids["ELEC.ifc"] for s in truth.storeys}) == 2 < len(truth.storeys)
+    slabs = arch.by_type("IfcSlab")
+    assert Counter(s.PredefinedType for s in slabs) == {"FLOOR": 4, "ROOF": 2}
+    settings = ifcopenshell.geom.settings()
+    settings.set("use-world-coords", True)
+    houses = [np.concatenate([r.polygon for r in t.rooms]) for t in truths]
+    for slab in slabs:  # each covers one house, not the gap between them
+        x = np.asarray(ifcopenshell.geom.create_shape(settings, slab).geometry.verts).reshape(-1, 3)[:, 0]
+        assert sum(x.min() >= h[:, 0].min() - 1e-6 and x.max() <= h[:, 0].max() + 1e-6 for h in houses) == 1
+
+
 def test_large_federation_has_the_walls_and_components_asked(tmp_path: Path) -> None:
     truth = write_large_federation(tmp_path, walls=60, components=400, seed=3)
     models = {name: ifcopenshell.open(str(tmp_path / name)) for name in FILES}
