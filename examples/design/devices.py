@@ -41,6 +41,9 @@ SHARES = {"extra": 1 / 30, "missing": 1 / 30, "displaced": 1 / 25}
 """Planted deviations per built object (at least two of each)."""
 CLEARANCE_M = 0.4
 """A device designed where nothing was built keeps this far from every built object and other device."""
+MISSING_CLEAR_M = 1.5
+"""A missing device is designed this far from every built object of its type, so that no check can take it
+for a displaced one."""
 _EDGE_M = 0.05
 _SAME_TYPE_CLEAR_M = 1.0
 """A displaced device is designed this far from every other built object of its type, so it can only be
@@ -118,7 +121,8 @@ def plant_deviations(intents: list[Intent], building: DesignBuilding, rng: np.ra
     for _ in range(count["missing"]):
         model = intents[int(rng.integers(len(intents)))]
         height = float(model.point[2]) - building.storey(model.storey).floor_z
-        missing = _somewhere(model.kind, model.size, height, building, taken, rng, "missing")
+        missing = _somewhere(model.kind, model.size, height, building, taken, rng, "missing",
+                             same=built[kinds == model.kind])
         if missing is not None:
             designed.append(missing)
             taken = np.vstack([taken, missing.point])
@@ -199,8 +203,10 @@ def _displaced(intent: Intent, building: DesignBuilding, built: np.ndarray, kind
 
 
 def _somewhere(kind: str, size: tuple[float, float], height: float, building: DesignBuilding, taken: np.ndarray,
-               rng: np.random.Generator, status: Status, *, room: str | None = None, tries: int = 200) -> Intent | None:
-    """A device at `height` over its floor on a free stretch of some face (of `room`), or None."""
+               rng: np.random.Generator, status: Status, *, room: str | None = None, same: np.ndarray | None = None,
+               tries: int = 200) -> Intent | None:
+    """A device at `height` over its floor on a free stretch of some face (of `room`), `CLEARANCE_M` from
+    every point of `taken` and `MISSING_CLEAR_M` from every point of `same`, or None."""
     faces = [f for f in building.faces.values() if room is None or f.room == room]
     for _ in range(tries):
         face = faces[int(rng.integers(len(faces)))]
@@ -210,6 +216,8 @@ def _somewhere(kind: str, size: tuple[float, float], height: float, building: De
         if not _on_free_wall(face, point, size):
             continue
         if len(taken) and np.linalg.norm(taken - point, axis=1).min() < CLEARANCE_M:
+            continue
+        if same is not None and len(same) and np.linalg.norm(same - point, axis=1).min() < MISSING_CLEAR_M:
             continue
         return Intent(kind, face.storey, face.id, point, frame.normal, frame.u, size, status)
     return None

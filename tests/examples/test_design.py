@@ -20,7 +20,14 @@ import pytest
 from examples.building.house import make_house
 from examples.building.house_truth import WALLS_TRUTH_FILE, building_truth, house_truth_objects
 from examples.design import FederatedTruth, SiteFrame, read_truth, write_federated_design, write_large_federation
-from examples.design.devices import AXIS_MAX_M, CLEARANCE_M, FOUND_NOISE_M, OFF_FACE_MIN_M, SHIFT_M
+from examples.design.devices import (
+    AXIS_MAX_M,
+    CLEARANCE_M,
+    FOUND_NOISE_M,
+    MISSING_CLEAR_M,
+    OFF_FACE_MIN_M,
+    SHIFT_M,
+)
 from examples.design.families import UNCHECKED_KINDS
 from examples.design.truth import DESIGN_TRUTH_FILE, DesignComponentTruth
 from pipeline import atomic
@@ -335,6 +342,8 @@ def test_planted_deviations(design, example) -> None:
         if component.status == "missing":
             assert component.truth_id is None and component.shift_m is None
             assert np.linalg.norm(centres - component.on_face, axis=1).min() >= CLEARANCE_M - _TOLERANCE_M
+            same = [c for c, o in zip(centres, objects.values()) if o["type"] == component.type]
+            assert np.linalg.norm(np.array(same) - component.on_face, axis=1).min() >= MISSING_CLEAR_M - 1e-6
         if component.status == "displaced":
             assert SHIFT_M[0] <= (component.shift_m or 0.0) <= SHIFT_M[1]
             same = [site.point(np.array(o["center"])) for key, o in objects.items()
