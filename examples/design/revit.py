@@ -92,6 +92,7 @@ class RevitExport:
     """Seeds every GlobalId (with the discipline's file name)."""
     model: ifcopenshell.file = field(init=False)
     storeys: dict[str, Any] = field(init=False, default_factory=dict)
+    """The IfcBuildingStorey of each truth storey (its level's), by truth storey id."""
     _body: Any = field(init=False)
     _axis: Any = field(init=False)
     _next_id: int = field(init=False)
