@@ -19,9 +19,14 @@ from pipeline.geometry import WallFrame, in_plane, in_plane_distance
 from pipeline.models import Detection, DetectionsFile
 
 DISPLACED_FACTOR = 10.0
+DISPLACED_REACH_M = 1.0
+"""At least this far along the face a detection of its type makes a designed element *displaced* rather than
+missing: devices are moved by a socket's width or a door's (0.3–0.8 m on surveyed buildings)."""
 SIZE_TOLERANCE_M = 0.05
 _SKEW_ALLOWANCE_M = 0.2
 COLOUR_TOLERANCE = 20
+_FACE_REACH_M = 0.35
+"""A designed body's centre stands off the face by up to half its depth; beyond this it is on another face."""
 _SEEN_MARGIN_M = 0.05
 _SEEN_DEPTH_M = 0.1
 """A designed position within this of a scanned face (and inside its extent) was seen by the scans."""
@@ -69,7 +74,7 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
         detections: a detections file (DESIGN.md §4.4), validated on reading; its walls give each detection's
             wall frame (u for Δ1). Rejected detections are ignored.
         tolerance_mm: in-plane distance within which a detection of the same type is *found*; up to
-            `DISPLACED_FACTOR` times it, *displaced*.
+            `DISPLACED_FACTOR` times it (at least `DISPLACED_REACH_M`), *displaced*.
         colours: detection id → mean RGB 0–255 from the orthoimages (when a project is checked); with it the
             retrieval of the crane paper also requires colours within ±20 per channel of the design's style.
 
@@ -78,12 +83,12 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
     """
     walls = {w["id"]: w for w in detections.walls}
     kept = [d for d in detections.detections if d.status != "rejected"]
-    reach = tolerance_mm / 1000 * DISPLACED_FACTOR
+    reach = max(tolerance_mm / 1000 * DISPLACED_FACTOR, DISPLACED_REACH_M)
     pairs = []
     for i, element in enumerate(design.components):
         for j, det in enumerate(kept):
             if det.type not in element.types or not _same_size(element, det) or not _same_colour(
-                    element, (colours or {}).get(det.id)):
+                    element, (colours or {}).get(det.id)) or not _same_face(element, det, walls.get(det.wall)):
                 continue
             distance = in_plane_distance(np.asarray(det.center), element.center, walls.get(det.wall))
             if distance <= reach:
@@ -219,6 +224,19 @@ def _match_walls(result: CheckResult, design: Design, walls: list[dict]) -> None
                                     "designed_components": sorted(e.type for e in expected)}
         if best is None:
             result.warnings.append(f"scanned wall {wall['id']} matches no designed wall")
+
+
+def _same_face(element: DesignElement, det: Detection, wall: dict | None) -> bool:
+    """The detection's wall face is the one the element is seen from: facing the same way when the design says
+    which, and its plane within reach of the element (a switch back to back with another on the far side of a
+    partition is a few cm away in plan but on another face)."""
+    if wall is None:
+        return True
+    normal = np.asarray(wall["normal"], float)
+    if element.face_normal is not None and float(normal @ element.face_normal) < 0.7:
+        return False
+    depth = abs(float((element.center - np.asarray(det.center, float)) @ normal))
+    return depth <= (_SEEN_DEPTH_M if element.face_normal is not None else _FACE_REACH_M)
 
 
 def _same_size(element, det: Detection) -> bool:

@@ -142,3 +142,35 @@ def test_a_device_on_the_wall_axis_goes_to_the_face_it_is_seen_from() -> None:
     assert far.center == pytest.approx([1.5, -0.1, 0.3]) and far.face_normal == pytest.approx([0, -1, 0])
     assert facing.center == pytest.approx([3.0, -0.1, 1.1]) and facing.face_normal == pytest.approx([0, -1, 0])
     assert elsewhere.on_wall is None and elsewhere.center == pytest.approx([1.0, 2.0, 0.3])
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_a_revit_like_federated_design_is_checked_exactly(tmp_path: Path, seed: int) -> None:
+    """The example building's federated design (ARCH in metres, ELEC in feet, devices off their wall faces,
+    back-to-back switches on partitions, planted deviations) against what was built, in a site frame 35° and
+    tens of metres away: every status the design truth plants, no more, no fewer."""
+    from examples.building.house import make_house
+    from examples.building.house_truth import WALLS_TRUTH_FILE, building_truth, house_truth_objects
+    from examples.design import SiteFrame, built_detections, write_federated_design
+
+    house = make_house(seed)
+    objects = house_truth_objects(house, np.zeros(3))
+    walls = building_truth(house, np.zeros(3))
+    (tmp_path / "truth.json").write_text(json.dumps(objects))
+    (tmp_path / WALLS_TRUTH_FILE).write_text(walls.model_dump_json())
+    frame = SiteFrame.yawed(-35.0, (42.5, -17.25, 1.2)).matrix
+    truth = write_federated_design(tmp_path, tmp_path / "design", seed=seed, frame=frame)
+    design = read_federation([tmp_path / "design" / "ARCH.ifc", tmp_path / "design" / "ELEC.ifc"], load_library())
+    result = check(design, built_detections(walls, objects["objects"], frame))
+    reported = {row["global_id"]: outcome for outcome in ("found", "displaced", "missing", "not_seen", "not_checked")
+                for row in getattr(result, outcome)}
+    assert reported == {c.global_id: c.status for c in truth.components}
+    assert sorted(row["detection"] for row in result.extra) == sorted(truth.extra)
+    sockets_and_switches = [c for c in truth.components if c.type and c.type.startswith(("socket", "switch"))]
+    assert len(sockets_and_switches) > 40
+    typed = {e.global_id: e.types for e in design.components}
+    assert all(c.type in typed[c.global_id] for c in sockets_and_switches)
+    rows = {row["global_id"]: row for row in result.found}
+    offsets = [abs(rows[c.global_id]["axis_offset_mm"]) for c in truth.components if c.global_id in rows]
+    assert max(offsets) > 50, "devices stood off their faces in the design and were carried onto them"
+    assert all(abs(rows[g]["d1_mm"]) < 10 and abs(rows[g]["d2_mm"]) < 10 for g in rows)
