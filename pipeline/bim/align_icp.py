@@ -25,8 +25,11 @@ from pipeline.bim.surfaces import DesignSurfaces
 
 MIN_VERTICAL_SHARE = 0.02
 """Z is fitted only when horizontal surfaces carry at least this share of the correspondences' weight."""
-SOURCE_SAMPLE = 4_000_000
-"""Scan points taken (at random) before voxel downsampling: more only costs time."""
+SOURCE_SAMPLE = 1_000_000
+"""Scan points taken (at random) before voxel downsampling: ICP uses tens of thousands of voxels, so more only
+costs time (it would even the density out a little more)."""
+EXTENT_SAMPLE = 100_000
+"""Scan points the scans' centre and extent are taken from."""
 MARGIN_M = 1.0
 """Design surfaces further than this outside the moved scans' bounding box are not sampled."""
 LEVEL_ITERATIONS = 6
@@ -63,13 +66,14 @@ def refine_by_icp(points: np.ndarray, surfaces: DesignSurfaces, matrix: np.ndarr
         return IcpResult(matrix, 0, None)
     picked = points if len(points) <= SOURCE_SAMPLE else points[rng.integers(0, len(points), SOURCE_SAMPLE)]
     moved = np.asarray(picked, float) @ matrix[:3, :3].T + matrix[:3, 3]
-    centre = np.median(moved, axis=0)
+    few = moved[rng.integers(0, len(moved), min(len(moved), EXTENT_SAMPLE))]
+    centre = np.median(few, axis=0)
     source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(moved - centre)).voxel_down_sample(voxel_m)
     if len(source.points) > max_points:
         keep = np.sort(rng.choice(len(source.points), max_points, replace=False))
         source = source.select_by_index(keep.tolist())
     # the box of the scans, stray points (through windows, reflections) left out
-    low, high = np.percentile(moved, 0.1, axis=0) - MARGIN_M, np.percentile(moved, 99.9, axis=0) + MARGIN_M
+    low, high = np.percentile(few, 0.1, axis=0) - MARGIN_M, np.percentile(few, 99.9, axis=0) + MARGIN_M
     target = _design_sample(surfaces, centre, low, high, spacing_m, max_design_points, seed)
     if target is None:
         return IcpResult(matrix, 0, None)
@@ -78,7 +82,7 @@ def refine_by_icp(points: np.ndarray, surfaces: DesignSurfaces, matrix: np.ndarr
     source_points = np.asarray(source.points)
     current = np.eye(4)  # in the frame centred on `centre`, design axes
     registration = o3d.pipelines.registration
-    for distance in distances_m:
+    for stage, distance in enumerate(distances_m):
         estimation = registration.TransformationEstimationPointToPlane(registration.TukeyLoss(k=distance))
         criteria = registration.ICPConvergenceCriteria(relative_fitness=1e-6, relative_rmse=1e-6,
                                                        max_iteration=ICP_ITERATIONS)
@@ -88,7 +92,9 @@ def refine_by_icp(points: np.ndarray, surfaces: DesignSurfaces, matrix: np.ndarr
             continue
         height = current[2, 3]
         current = _levelled(np.asarray(result.transformation))
-        for _ in range(2):  # correspondences at the levelled pose, then the level fit of them
+        # correspondences at the levelled pose, then the level fit of them (twice in the last stage: its
+        # correspondences are the answer's)
+        for _ in range(2 if stage == len(distances_m) - 1 else 1):
             moved_source, index = _pairs(tree, source_points, current, distance)
             if not len(index):
                 break

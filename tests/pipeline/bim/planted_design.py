@@ -13,6 +13,7 @@ import ifcopenshell.api.root
 import ifcopenshell.api.spatial
 import ifcopenshell.util.representation
 import numpy as np
+from scipy.spatial import cKDTree
 
 from examples.building.plan import Plan
 from pipeline.bim.ifc import build_ifc, write_ifc
@@ -76,6 +77,7 @@ def write_design(path: Path, plan: Plan, matrix: np.ndarray, *, slabs: bool = Tr
 
 def _add_slabs(model: ifcopenshell.file, plan: Plan, matrix: np.ndarray) -> None:
     body = ifcopenshell.util.representation.get_context(model, "Model", "Body", "MODEL_VIEW")
+    assert body is not None  # build_ifc made it
     storey = model.by_type("IfcBuildingStorey")[0]
     margin = plan.outer_thickness
     outline = [(-margin, -margin), (plan.length + margin, -margin), (plan.length + margin, plan.depth + margin),
@@ -139,7 +141,11 @@ def scan_points(plan: Plan, *, points: int, seed: int = 0, noise_m: float = 0.00
         normal = np.cross(a, b)
         parts.append(origin + np.outer(s, a) + np.outer(t, b) + np.outer(rng.normal(0, noise_m, len(s)), normal))
     cloud = np.concatenate(parts)
-    for _ in range(holes):  # shadows: spheres of no return
-        centre = cloud[rng.integers(len(cloud))]
-        cloud = cloud[np.linalg.norm(cloud - centre, axis=1) > rng.uniform(0.3, 1.0)]
+    if holes:  # shadows: balls of no return, each point tested against its nearest ball's centre
+        centres = cloud[rng.integers(len(cloud), size=holes)]
+        radii = rng.uniform(0.3, 1.0, holes)
+        gap, nearest = cKDTree(centres).query(cloud, distance_upper_bound=radii.max(), workers=-1)
+        inside = np.isfinite(gap)
+        inside[inside] = gap[inside] < radii[nearest[inside]]
+        cloud = cloud[~inside]
     return cloud
