@@ -30,7 +30,10 @@ from pipeline.errors import AsisError
 
 PARALLEL_DEG = 20.0
 """Scanned walls whose directions all lie within this of one another (modulo a half turn) are parallel."""
-PLANE_ROUNDS = 3
+PLANE_ROUNDS = 4
+PLANE_FINAL_M = 0.03
+"""The walls' plane fit narrows its tolerance to this (as-built walls further off the design get no say)."""
+COPLANAR_M = 0.01
 ICP_LOSS = 0.05
 """ICP that leaves this much less of the wall area on the design than the walls' own fit is not taken."""
 
@@ -300,10 +303,13 @@ def alignment_from_pairs(scan_points3: np.ndarray, design_points3: np.ndarray, *
 
 def _fit_planes(matrix: np.ndarray, walls: ScanFaces, faces: PlanarFaces, params: AlignParams) -> np.ndarray:
     """`matrix` refined so the matched walls' face samples lie on their design faces' planes (yaw and plan
-    translation: vertical planes say nothing of Z), tolerances narrowing from the coarse to the matching one."""
-    for distance in np.geomspace(params.coarse_distance_m, params.match_distance_m, PLANE_ROUNDS):
+    translation: vertical planes say nothing of Z), the tolerance narrowing from the coarse one to
+    `PLANE_FINAL_M`. Each wall is fitted to its nearest faces only (those within `COPLANAR_M` of the nearest):
+    a wall's other layers and a lining a few centimetres in front of it would pull it off."""
+    for distance in np.geomspace(params.coarse_distance_m, PLANE_FINAL_M, PLANE_ROUNDS):
         found = overlaps(matrix, walls, faces, distance_m=float(distance), angle_deg=params.coarse_angle_deg)
-        wall_index, face_index = np.nonzero(found.on)
+        nearest = np.where(found.on, found.distance, np.inf).min(axis=1, keepdims=True)
+        wall_index, face_index = np.nonzero(found.on & (found.distance <= nearest + COPLANAR_M))
         if not len(wall_index):
             break
         samples = walls.samples()[wall_index] @ matrix[:3, :3].T + matrix[:3, 3]  # (pairs, S, 3)

@@ -95,6 +95,8 @@ def coarse_alignment(walls: ScanFaces, faces: PlanarFaces, *, distance_m: float,
             moved[2, 3] = dz
             found = overlaps(moved, walls, faces, distance_m=distance_m, angle_deg=angle_deg)
             hypotheses.append(Hypothesis(moved, float(found.covered(walls).sum()) / total_area))
+    if not hypotheses:  # the design's walls all face one way (or none agrees with a scanned wall)
+        return CoarseResult(Hypothesis(np.eye(4), 0.0), None)
     hypotheses.sort(key=lambda h: -h.covered)
     best = hypotheses[0]
     runner_up = next((h for h in hypotheses[1:] if _differ(h.matrix, best.matrix, centre)), None)

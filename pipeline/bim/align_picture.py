@@ -25,6 +25,8 @@ GOOD_MM = 10.0
 MARGIN_M = 1.5
 """Around the moved scans; design faces beyond it are not drawn (a site's other buildings)."""
 FONT = cv2.FONT_HERSHEY_SIMPLEX
+FOOTER_PX = 80
+"""Below the plan: the scale bar, the legend and the figures."""
 
 
 def plan_picture(alignment: Alignment, scan_walls: Sequence[Mapping[str, Any] | Any], surfaces: DesignSurfaces,
@@ -53,7 +55,7 @@ def plan_picture(alignment: Alignment, scan_walls: Sequence[Mapping[str, Any] | 
     span = np.maximum(high - low, 1.0)
     scale = (max_px - 1) / float(span.max())
     width, height = (int(np.ceil(s * scale)) + 1 for s in span)
-    footer = 56
+    footer = FOOTER_PX
     image = np.full((height + footer, width, 3), 255, np.uint8)
 
     def px(point: np.ndarray) -> tuple[int, int]:
@@ -74,10 +76,18 @@ def plan_picture(alignment: Alignment, scan_walls: Sequence[Mapping[str, Any] | 
             cv2.putText(image, text, (x - 6 * len(text) // 2, y + 4), FONT, 0.35, colour, 1, cv2.LINE_AA)
     _scale_bar(image, scale, height)
     rms = "-" if alignment.rms_mm is None else f"{alignment.rms_mm:.1f} mm"
-    caption = f"design (blue), scans (green <= {GOOD_MM:.0f} mm, orange, red unmatched); " \
-              f"overlap {100 * alignment.overlap:.0f} %, RMS {rms}"
-    cv2.putText(image, caption, (10, height + 46), FONT, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    lines = [f"design blue; scans green (<= {GOOD_MM:.0f} mm), orange, red (no match)",
+             f"overlap {100 * alignment.overlap:.0f} %, RMS {rms}, yaw {alignment.yaw_deg:.2f} deg"]
+    for k, line in enumerate(lines):
+        cv2.putText(image, line, (10, height + 44 + 18 * k), FONT, _fitting(line, width - 20), (0, 0, 0), 1,
+                    cv2.LINE_AA)
     return encode_png(image)
+
+
+def _fitting(text: str, width_px: int, scale: float = 0.45) -> float:
+    """The font scale (at most `scale`) at which `text` fits in `width_px`."""
+    (text_px, _), _ = cv2.getTextSize(text, FONT, scale, 1)
+    return scale * min(1.0, width_px / max(text_px, 1))
 
 
 def _scale_bar(image: np.ndarray, scale: float, top: int) -> None:

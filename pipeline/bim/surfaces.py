@@ -36,7 +36,7 @@ VERTICAL_SINE = 0.02
 FACE_ANGLE_RAD = np.deg2rad(0.5)
 FACE_OFFSET_M = 0.005
 """Triangles of one element whose normals and offsets differ by less than these lie on one planar face."""
-MIN_FACE_WIDTH_M = 0.4
+MIN_FACE_WIDTH_M = 0.6
 MIN_FACE_HEIGHT_M = 0.5
 """A wall's faces narrower or lower than these (its ends, its top, the reveals of its openings) are not faces
 a scan's wall can lie on."""

@@ -14,7 +14,7 @@ from pydantic import ValidationError
 
 from examples.building.plan import Plan, make_plan
 from pipeline.bim.align import AlignParams, align_to_design, alignment_from_pairs, measure_alignment
-from pipeline.bim.align_picture import DESIGN_BGR, FITTED_BGR, LOOSE_BGR, plan_picture
+from pipeline.bim.align_picture import DESIGN_BGR, FITTED_BGR, FOOTER_PX, LOOSE_BGR, plan_picture
 from pipeline.bim.surfaces import DesignSurfaces, read_design_surfaces
 from pipeline.contained import NativeCrash
 from pipeline.errors import AsisError
@@ -191,7 +191,7 @@ def test_measure_and_picture_show_a_misplaced_frame(scan: tuple[list[dict], np.n
     assert measured.rms_mm is not None and 5 < measured.rms_mm < 15
     png = plan_picture(measured, walls, designs["37°"], max_px=900)
     image = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
-    assert max(image.shape[:2]) <= 900 + 56
+    assert max(image.shape[:2]) <= 900 + FOOTER_PX
     packed = np.unique(image.reshape(-1, 3).astype(np.int64) @ np.array([1, 256, 65536]))
     for colour in (DESIGN_BGR, FITTED_BGR, LOOSE_BGR):
         assert colour[0] + 256 * colour[1] + 65536 * colour[2] in packed, colour
@@ -204,3 +204,31 @@ def test_params_are_frozen_and_checked() -> None:
         AlignParams.model_validate({"bogus": 1})
     with pytest.raises(ValidationError, match="frozen"):
         AlignParams().min_overlap = 0.2  # type: ignore[misc]
+
+
+def test_a_real_models_faces_are_recovered_through_its_layers(shared_data: Path) -> None:
+    """The duplex (IFC2X3, IfcWallStandardCase, coverings) has wall faces 57 and 95 mm in front of others: a
+    scanned wall must be fitted to its own face, not pulled between them."""
+    surfaces = read_design_surfaces([shared_data / "ifc" / "duplex.ifc"])
+    assert {"IfcWallStandardCase", "IfcSlab", "IfcCovering"} <= set(surfaces.classes)
+    faces = surfaces.faces
+    rng = np.random.default_rng(0)
+    walls = []
+    for k in np.flatnonzero((faces.s_range[:, 1] - faces.s_range[:, 0] >= 1.0)
+                            & (faces.z_range[:, 1] - faces.z_range[:, 0] >= 1.5)):
+        if rng.random() < 0.3:  # not scanned
+            continue
+        origin = faces.normal[k] * faces.offset[k] + faces.u[k] * faces.s_range[k, 0]
+        origin[2] = faces.z_range[k, 0]
+        walls.append({"id": f"F{k}", "origin": origin, "u": faces.u[k], "normal": faces.normal[k],
+                      "width": faces.s_range[k, 1] - faces.s_range[k, 0],
+                      "height": faces.z_range[k, 1] - faces.z_range[k, 0]})
+    planted = site_frame(23.4, (-812.3, 94.1, 3.2))
+    inverse = np.linalg.inv(planted)
+    scanned = [w | {"origin": inverse[:3, :3] @ w["origin"] + inverse[:3, 3], "u": inverse[:3, :3] @ w["u"],
+                    "normal": inverse[:3, :3] @ w["normal"]} for w in walls]
+    alignment = align_to_design(scanned, np.zeros((0, 3)), surfaces)
+    centre = np.append(np.mean([w["origin"] for w in scanned], axis=0), 1.0)
+    assert _errors(alignment.matrix, planted)[0] <= 0.001
+    assert np.linalg.norm((alignment.matrix - planted) @ centre) <= 1e-4
+    assert alignment.rms_mm is not None and alignment.rms_mm < 0.1
