@@ -27,6 +27,7 @@ from pipeline.bim.align_icp import level_fit, refine_by_icp
 from pipeline.bim.face_match import ScanFaces, overlaps
 from pipeline.bim.surfaces import DesignSurfaces, PlanarFaces
 from pipeline.errors import AsisError
+from pipeline.progress import Progress
 
 PARALLEL_DEG = 20.0
 """Scanned walls whose directions all lie within this of one another (modulo a half turn) are parallel."""
@@ -142,7 +143,8 @@ class PairAlignment:
 
 def align_to_design(scan_walls: Sequence[Mapping[str, Any] | Any], scan_points: np.ndarray,
                     surfaces: DesignSurfaces, *, params: AlignParams | None = None,
-                    initial: np.ndarray | None = None) -> Alignment:
+                    initial: np.ndarray | None = None, points_offset: np.ndarray | None = None,
+                    progress: Progress | None = None) -> Alignment:
     """The rigid transform from the scans to the design, found without picked points.
 
     Args:
@@ -153,6 +155,9 @@ def align_to_design(scan_walls: Sequence[Mapping[str, Any] | Any], scan_points: 
         surfaces: the design, from `pipeline.bim.surfaces.read_design_surfaces`.
         params: tolerances and thresholds (`AlignParams()` by default).
         initial: (4, 4) a transform to refine instead of searching (e.g. from `alignment_from_pairs`).
+        points_offset: (3,) float64 world offset added to `scan_points` (a project's float32 local cloud: only
+            the sample ICP uses is moved, so the whole cloud is never copied to float64).
+        progress: told of the search and each ICP stage; its Cancel stops between them (`Cancelled`).
 
     Returns an `Alignment`: the matrix, each wall's residual, RMS, overlap and ICP correspondences.
 
@@ -170,6 +175,8 @@ def align_to_design(scan_walls: Sequence[Mapping[str, Any] | Any], scan_points: 
     if not walls.vertical.any():
         raise AsisError("no scanned wall to align to the design")
     runner_up: float | None = None
+    if progress is not None:
+        progress.update("aligning: search", 0.0)
     if initial is None:
         _refuse_parallel(walls)
         coarse = coarse_alignment(walls, faces, distance_m=params.coarse_distance_m,
@@ -189,7 +196,8 @@ def align_to_design(scan_walls: Sequence[Mapping[str, Any] | Any], scan_points: 
     icp = refine_by_icp(np.asarray(scan_points).reshape(-1, 3), surfaces, matrix, voxel_m=params.voxel_m,
                         distances_m=params.icp_distances_m, max_points=params.icp_points,
                         spacing_m=params.design_spacing_m, max_design_points=params.design_points,
-                        allow_tilt=params.allow_tilt, seed=params.seed)
+                        allow_tilt=params.allow_tilt, seed=params.seed, points_offset=points_offset,
+                        progress=progress)
     result = measure_alignment(icp.matrix, walls, surfaces, params=params)
     before = measure_alignment(matrix, walls, surfaces, params=params)
     if result.overlap < before.overlap - ICP_LOSS:  # ICP slid off (clutter the design models, a sparse scan)

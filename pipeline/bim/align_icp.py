@@ -22,6 +22,7 @@ import open3d as o3d
 from scipy.spatial import cKDTree
 
 from pipeline.bim.surfaces import DesignSurfaces
+from pipeline.progress import Progress
 
 MIN_VERTICAL_SHARE = 0.02
 """Z is fitted only when horizontal surfaces carry at least this share of the correspondences' weight."""
@@ -48,11 +49,13 @@ class IcpResult:
 
 def refine_by_icp(points: np.ndarray, surfaces: DesignSurfaces, matrix: np.ndarray, *, voxel_m: float,
                   distances_m: tuple[float, ...], max_points: int, spacing_m: float, max_design_points: int,
-                  allow_tilt: bool, seed: int) -> IcpResult:
+                  allow_tilt: bool, seed: int, points_offset: np.ndarray | None = None,
+                  progress: Progress | None = None) -> IcpResult:
     """`matrix` (scans → design) refined on the scan `points` (N, 3), scan frame, metres.
 
     Args:
         points: the scan points (any float dtype), N ≥ 0; with too few (< 100) `matrix` comes back unchanged.
+        points_offset: (3,) float64 added to `points` (a float32 local cloud and its world offset), or None.
         surfaces: the design; its triangles near the moved scans are sampled every `spacing_m`, at most
             `max_design_points` points.
         matrix: the starting transform, within the first distance of the answer.
@@ -60,12 +63,14 @@ def refine_by_icp(points: np.ndarray, surfaces: DesignSurfaces, matrix: np.ndarr
         distances_m: correspondence distances of the stages, coarse to fine.
         allow_tilt: fit all six degrees of freedom (else yaw and translation only).
         seed: for the random samples (the result is reproducible).
+        progress: told of each stage ("aligning: ICP"); its Cancel stops between stages.
     """
     rng = np.random.default_rng(seed)
     if len(points) < 100:
         return IcpResult(matrix, 0, None)
     picked = points if len(points) <= SOURCE_SAMPLE else points[rng.integers(0, len(points), SOURCE_SAMPLE)]
-    moved = np.asarray(picked, float) @ matrix[:3, :3].T + matrix[:3, 3]
+    shift = matrix[:3, 3] + (0.0 if points_offset is None else matrix[:3, :3] @ np.asarray(points_offset, float))
+    moved = np.asarray(picked, float) @ matrix[:3, :3].T + shift
     few = moved[rng.integers(0, len(moved), min(len(moved), EXTENT_SAMPLE))]
     centre = np.median(few, axis=0)
     source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(moved - centre)).voxel_down_sample(voxel_m)
@@ -83,6 +88,8 @@ def refine_by_icp(points: np.ndarray, surfaces: DesignSurfaces, matrix: np.ndarr
     current = np.eye(4)  # in the frame centred on `centre`, design axes
     registration = o3d.pipelines.registration
     for stage, distance in enumerate(distances_m):
+        if progress is not None:
+            progress.update("aligning: ICP", stage / len(distances_m))
         estimation = registration.TransformationEstimationPointToPlane(registration.TukeyLoss(k=distance))
         criteria = registration.ICPConvergenceCriteria(relative_fitness=1e-6, relative_rmse=1e-6,
                                                        max_iteration=ICP_ITERATIONS)
@@ -110,6 +117,8 @@ def refine_by_icp(points: np.ndarray, surfaces: DesignSurfaces, matrix: np.ndarr
         rms = float(np.sqrt(np.sum(weight * residual**2) / max(np.sum(weight), 1e-12)))
     to_centre, back = np.eye(4), np.eye(4)
     to_centre[:3, 3], back[:3, 3] = -centre, centre
+    if progress is not None:
+        progress.update("aligning: ICP", 1.0)
     return IcpResult(back @ current @ to_centre @ matrix, len(index), rms)
 
 

@@ -155,9 +155,13 @@ def test_point_pairs_give_the_planted_frame(scan: tuple[list[dict], np.ndarray],
         yaw_error, shift_error = _errors(pairs.matrix, planted)
         assert yaw_error <= 0.05 and shift_error <= 10.0, (level, yaw_error, shift_error)
         assert len(pairs.residuals_mm) == 4 and max(pairs.residuals_mm) < 8 and pairs.rms_mm < 6
-    # the pairs' transform, refined on the walls and points, is the planted one to the millimetre
+    # the pairs' transform, refined on the walls and points (a float32 cloud about its world offset, as a
+    # project holds it), is the planted one to the millimetre
     walls, points = scan
-    refined = align_to_design(walls, points, designs["37°"], initial=pairs.matrix)
+    offset = np.array([512.0, -230.0, 4.0])
+    local = (points - offset).astype(np.float32)
+    refined = align_to_design(walls, local, designs["37°"], initial=pairs.matrix, points_offset=offset)
+    assert refined.correspondences > 5000 and refined.point_rms_mm is not None and refined.point_rms_mm < 5
     yaw_error, shift_error = _errors(refined.matrix, planted)
     assert yaw_error <= 0.05 and shift_error <= 5.0, (yaw_error, shift_error)
 
