@@ -35,6 +35,11 @@ PLANE_ROUNDS = 4
 PLANE_FINAL_M = 0.03
 """The walls' plane fit narrows its tolerance to this (as-built walls further off the design get no say)."""
 COPLANAR_M = 0.01
+FLOOR_REACH_M = 0.35
+"""How far above or below a scanned wall's bottom its floor in the design may be found."""
+FLOOR_SHARE = 0.3
+"""Share of the scanned walls' width that must find a floor for the floors to set the height."""
+FLOOR_COSINE = 0.98
 ICP_LOSS = 0.05
 """ICP that leaves this much less of the wall area on the design than the walls' own fit is not taken."""
 
@@ -182,7 +187,7 @@ def align_to_design(scan_walls: Sequence[Mapping[str, Any] | Any], scan_points: 
         coarse = coarse_alignment(walls, faces, distance_m=params.coarse_distance_m,
                                   angle_deg=params.coarse_angle_deg, yaw_hypotheses=params.yaw_hypotheses,
                                   offset_hypotheses=params.offset_hypotheses)
-        matrix = _fit_planes(coarse.best.matrix, walls, faces, params)
+        matrix = _onto_floors(_fit_planes(coarse.best.matrix, walls, faces, params), walls, surfaces)
         _refuse_match(measure_alignment(matrix, walls, surfaces, params=params), params)
         if coarse.runner_up is not None:
             runner_up = coarse.runner_up.covered
@@ -192,7 +197,8 @@ def align_to_design(scan_walls: Sequence[Mapping[str, Any] | Any], scan_points: 
                 raise AsisError(f"the scans fit the design in two places about equally well ({shares}, {places}): "
                                 "align them from three or more point pairs instead")
     else:
-        matrix = _fit_planes(np.asarray(initial, float).reshape(4, 4), walls, faces, params)
+        matrix = _onto_floors(_fit_planes(np.asarray(initial, float).reshape(4, 4), walls, faces, params), walls,
+                              surfaces)
     icp = refine_by_icp(np.asarray(scan_points).reshape(-1, 3), surfaces, matrix, voxel_m=params.voxel_m,
                         distances_m=params.icp_distances_m, max_points=params.icp_points,
                         spacing_m=params.design_spacing_m, max_design_points=params.design_points,
@@ -327,6 +333,50 @@ def _fit_planes(matrix: np.ndarray, walls: ScanFaces, faces: PlanarFaces, params
         targets = points - (np.einsum("ij,ij->i", points, normals) - offsets)[:, None] * normals
         matrix = level_fit(points, targets, normals, kernel_m=float(distance), fit_z=False) @ matrix
     return matrix
+
+
+def _onto_floors(matrix: np.ndarray, walls: ScanFaces, surfaces: DesignSurfaces) -> np.ndarray:
+    """`matrix` moved in Z so the scanned walls' bottoms (where the scans' floors are) lie on the design's floors.
+
+    The coarse height puts the walls' bottoms on the design walls' bottoms, but a design may model its walls
+    from the slab's underside or its structural top; its floors say where the floor is. Each wall looks for the
+    upward-facing slab or covering under a point just in front of its bottom's middle, within `FLOOR_REACH_M`
+    of its bottom; the shift is the width-weighted median of what each wall found. Without slabs, or when too
+    few walls find a floor, `matrix` is kept.
+    """
+    is_floor = np.array([name in ("IfcSlab", "IfcCovering") for name in surfaces.classes], bool)
+    upward = (surfaces.triangle_normals[:, 2] > FLOOR_COSINE) & (surfaces.triangle_areas > 1e-4)
+    triangles = surfaces.triangles[upward & (is_floor[surfaces.element] if len(is_floor) else upward)]
+    index = np.flatnonzero(walls.vertical)
+    if not len(triangles) or not len(index):
+        return matrix
+    rotation, shift = matrix[:3, :3], matrix[:3, 3]
+    middle = walls.origin[index] + walls.u[index] * (walls.width[index, None] / 2) + walls.normal[index] * 0.3
+    probe = middle @ rotation.T + shift  # (W, 3), at the height of the wall's bottom
+    corners = surfaces.vertices[triangles]  # (T, 3, 3)
+    near = np.all((corners[:, :, :2].max(axis=1) >= probe[:, :2].min(axis=0))
+                  & (corners[:, :, :2].min(axis=1) <= probe[:, :2].max(axis=0)), axis=1)
+    corners = corners[near]  # a site's other buildings are not looked at
+    a, b, c = corners[:, 0, :2], corners[:, 1, :2], corners[:, 2, :2]
+    # barycentric coordinates of each probe in each triangle (W, T)
+    det = (b[:, 1] - c[:, 1]) * (a[:, 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (a[:, 1] - c[:, 1])
+    dx, dy = probe[:, None, 0] - c[None, :, 0], probe[:, None, 1] - c[None, :, 1]
+    first = ((b[:, 1] - c[:, 1]) * dx + (c[:, 0] - b[:, 0]) * dy) / det
+    second = ((c[:, 1] - a[:, 1]) * dx + (a[:, 0] - c[:, 0]) * dy) / det
+    inside = (first >= 0) & (second >= 0) & (first + second <= 1)
+    gap = corners[:, :, 2].mean(axis=1)[None, :] - probe[:, 2:3]  # (W, T)
+    gap = np.where(inside & (np.abs(gap) <= FLOOR_REACH_M), gap, np.inf)
+    nearest = np.take_along_axis(gap, np.argmin(np.abs(gap), axis=1)[:, None], axis=1)[:, 0]
+    found = np.isfinite(nearest)
+    weight = walls.width[index]
+    if weight[found].sum() < FLOOR_SHARE * weight.sum():
+        return matrix
+    order = np.argsort(nearest[found])
+    cumulative = np.cumsum(weight[found][order])
+    median = float(nearest[found][order][np.searchsorted(cumulative, cumulative[-1] / 2)])
+    moved = matrix.copy()
+    moved[2, 3] += median
+    return moved
 
 
 def _refuse_parallel(walls: ScanFaces) -> None:

@@ -18,7 +18,7 @@ from pipeline.bim.align_picture import DESIGN_BGR, FITTED_BGR, FOOTER_PX, LOOSE_
 from pipeline.bim.surfaces import DesignSurfaces, read_design_surfaces
 from pipeline.contained import NativeCrash
 from pipeline.errors import AsisError
-from tests.pipeline.bim.planted_design import plan_walls, scan_points, site_frame, write_design
+from tests.pipeline.bim.planted_design import SLAB_M, plan_walls, scan_points, site_frame, write_design
 
 FRAMES = {"37°": site_frame(37.0, (1234.5, -567.8, 12.3)), "179.7°": site_frame(179.7, (-3456.7, 8901.2, -45.6))}
 NOT_SCANNED = ("S1-R3-F2", "S2-R1-F4", "S2-R4-F3")
@@ -111,6 +111,19 @@ def test_walls_alone_fix_the_frame(scan: tuple[list[dict], np.ndarray], designs:
     yaw_error, shift_error = _errors(alignment.matrix, FRAMES["179.7°"])
     assert yaw_error <= 0.05 and shift_error <= 5.0, (yaw_error, shift_error)
     assert alignment.correspondences == 0
+
+
+def test_the_floors_set_the_height_when_the_walls_stand_in_the_slabs(plan: Plan, tmp_path: Path,
+                                                                     scan: tuple[list[dict], np.ndarray]) -> None:
+    """A design whose walls start at the slab's underside, 0.2 m below the floor: their bottoms mislead, the
+    floors do not."""
+    walls, _ = scan
+    sunk = [w | {"origin": [*w["origin"][:2], w["origin"][2] - SLAB_M], "height": w["height"] + SLAB_M}
+            for w in plan_walls(plan)]
+    design = read_design_surfaces([write_design(tmp_path / "sunk.ifc", plan, FRAMES["37°"], walls=sunk)])
+    alignment = align_to_design(walls, np.zeros((0, 3)), design)
+    yaw_error, shift_error = _errors(alignment.matrix, FRAMES["37°"])
+    assert yaw_error <= 0.05 and shift_error <= 5.0, (yaw_error, shift_error)
 
 
 @pytest.mark.parametrize("seed", [2, 3])
