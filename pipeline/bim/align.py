@@ -4,11 +4,12 @@ Surveys are registered to themselves; the design lives in a site frame (offsets 
 yaw). `align_to_design` finds the transform without picked points: a coarse hypothesise-and-verify search of
 the scanned walls against the design's vertical wall faces (`pipeline.bim.align_coarse`: yaw histogram, plan
 offsets voted per wall direction, wall bottoms for height, scored by the wall area landing on design faces),
-a least-squares fit of the matched walls to their faces' planes, then point-to-plane ICP of the scan points on
-the design's walls, slabs and ceilings (`pipeline.bim.align_icp`, Open3D with a Tukey kernel). It measures how
-well each scanned wall then lies on the design (`measure_alignment`) and refuses, with one line, a transform
-that leaves too little of the scanned wall area on designed walls or too large a residual — the scans of
-another building, or walls that do not fix a placement. `alignment_from_pairs` is the fallback from three or
+a least-squares fit of the matched walls to their faces' planes, the walls' bottoms put on the design's floors,
+then point-to-plane ICP of the scan points on the design's walls, slabs and ceilings (`pipeline.bim.align_icp`,
+Open3D with a Tukey kernel). It measures how well each scanned wall then lies on the design
+(`measure_alignment`) and refuses, with one line, a transform that leaves too little of the scanned wall area on
+designed walls or too large a residual — the scans of another building, or walls that do not fix a placement.
+`alignment_from_pairs` is the fallback from three or
 more picked point pairs (Kabsch/Umeyama via scipy's `Rotation.align_vectors`, or its yaw-only closed form).
 """
 
@@ -155,8 +156,8 @@ def align_to_design(scan_walls: Sequence[Mapping[str, Any] | Any], scan_points: 
     Args:
         scan_walls: the project's wall faces (detections-file dicts, DESIGN.md §4.4, or `WallRecord`s): `id`,
             `origin`, `u`, `normal` (and `v`), `width`, `height`, in the scans' world metres.
-        scan_points: (N, 3) scan points, world metres, any float dtype; N may be 0 (walls only: no ICP, z from
-            the walls' bottoms).
+        scan_points: (N, 3) scan points, world metres, any float dtype; N may be 0 (walls only: no ICP, Z from
+            the walls' bottoms on the design's floors, else on its walls' bottoms).
         surfaces: the design, from `pipeline.bim.surfaces.read_design_surfaces`.
         params: tolerances and thresholds (`AlignParams()` by default).
         initial: (4, 4) a transform to refine instead of searching (e.g. from `alignment_from_pairs`).
