@@ -9,8 +9,8 @@ then point-to-plane ICP of the scan points on the design's walls, slabs and ceil
 Open3D with a Tukey kernel). It measures how well each scanned wall then lies on the design
 (`measure_alignment`) and refuses, with one line, a transform that leaves too little of the scanned wall area on
 designed walls or too large a residual — the scans of another building, or walls that do not fix a placement.
-`alignment_from_pairs` is the fallback from three or
-more picked point pairs (Kabsch/Umeyama via scipy's `Rotation.align_vectors`, or its yaw-only closed form).
+`alignment_from_pairs` is the fallback from three or more picked point pairs (Kabsch/Umeyama via scipy's
+`Rotation.align_vectors`, or its yaw-only closed form).
 """
 
 from __future__ import annotations
