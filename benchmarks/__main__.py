@@ -22,6 +22,7 @@ if __name__ == "__main__":
     typing.run(OUT)
     bim.ifc_export()
     bim.design_reading(OUT)
+    bim.federation_reading(OUT)
     align.run(OUT)
     serve.review_app(OUT)  # the default 2 M-point preview
     serve.review_app(OUT, budget=100_000)  # the browser tests' size: software WebGL draws it at a few fps

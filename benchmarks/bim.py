@@ -1,4 +1,5 @@
-"""BIM benchmarks (issue: BIM exchange). Target: IFC export of 1,000 elements in < 5 s."""
+"""BIM benchmarks. Targets: IFC export of 1,000 elements in < 5 s; a 500-wall, 5,000-component federated
+design (architecture + electrical in feet, Revit-like) read and typed in < 10 s (issue 13)."""
 
 from __future__ import annotations
 
@@ -57,3 +58,20 @@ def design_reading(folder, walls: int = 500, components: int = 5000) -> None:
     elapsed = time.perf_counter() - started
     print(f"\n== reading an as-designed IFC: {len(design.walls)} walls, {len(design.components)} components ==")
     print(f"{elapsed:.1f} s; target < 30 s")
+
+
+def federation_reading(folder, walls: int = 500, components: int = 5000) -> None:
+    """Reading and typing a federated pair of `walls` walls and `components` components (written once)."""
+    from examples.design import write_large_federation
+    from pipeline.bim.federation import read_federation
+
+    out = folder / f"federation-{walls}-{components}"
+    if not (out / "ELEC.ifc").is_file():
+        write_large_federation(out, walls=walls, components=components)
+    started = time.perf_counter()
+    design = read_federation([out / "ARCH.ifc", out / "ELEC.ifc"], load_library())
+    elapsed = time.perf_counter() - started
+    typed = len(design.components) + len(design.not_checked)
+    print(f"\n== reading and typing a federated design: {len(design.walls)} walls, {typed:,} components "
+          f"({len(design.not_checked):,} not checked) ==")
+    print(f"{elapsed:.1f} s; target < 10 s ({elapsed / 10:.2f}× the target)")

@@ -19,6 +19,7 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Literal
 
 import cv2
 import ifcopenshell
@@ -42,6 +43,7 @@ IfcFlowController, thermostats as IfcDistributionControlElement, telephone outle
 STEP_SUFFIXES = (".ifc", ".stp", ".step")
 """IFC as STEP text (ISO 10303-21), the only form read: it must start with its header and end with its
 `END-ISO-10303-21;` line (IfcOpenShell reads a file cut short without complaint)."""
+GeometryKernel = Literal["hybrid-cgal-simple-opencascade", "opencascade"]
 _REACH_M = 1e8
 """As `pipeline.models.Metres`: georeferenced models reach ~10^7 m."""
 READ_TIMEOUT_S = 900.0
@@ -199,10 +201,12 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: 
     scale = ifcopenshell.util.unit.calculate_unit_scale(model)
     read_components: list[DesignElement] = []
     read_walls: list[DesignWall] = []
+    placements: dict[int, np.ndarray] = {}
+    kinds = {element.id(): relation.RelatingType for relation in model.by_type("IfcRelDefinesByType")
+             for element in relation.RelatedObjects or ()}
     for element in components + walls:
         vertices = shapes.get(element.id())
-        placement = None if element.ObjectPlacement is None else \
-            ifcopenshell.util.placement.get_local_placement(element.ObjectPlacement)
+        placement = None if element.ObjectPlacement is None else _placement(element.ObjectPlacement, placements)
         if vertices is not None:
             _check_reach(path, element, vertices)
             low, high = vertices.min(axis=0), vertices.max(axis=0)
@@ -222,7 +226,7 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: 
                                          None if vertices is None else _wall_axis(vertices)))
             continue
         size = None if vertices is None else _oriented_size(vertices)
-        facts = _facts(element, size, model.schema_identifier)
+        facts = _facts(element, size, model.schema_identifier, kinds.get(element.id()))
         read_components.append(DesignElement(
             element.GlobalId, element.is_a(), facts.predefined_type, element.Name or "", center, size,
             type_element(facts, library, mapping), _kind(facts), colours.get(element.id()), storey_name, path.name,
@@ -232,11 +236,25 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: 
                   [c for c in kept if not c.types], _storeys(model, scale), [path.name])
 
 
-def _facts(element: ifcopenshell.entity_instance, size: np.ndarray | None, schema: str) -> ElementFacts:
-    """What a person reads about a component: its class, predefined type, words and type object."""
-    kind = ifcopenshell.util.element.get_type(element)
+def _placement(placement: ifcopenshell.entity_instance, known: dict[int, np.ndarray]) -> np.ndarray:
+    """The 4 × 4 matrix of a placement in file units, each shared parent computed once (a model's thousands of
+    devices hang off a few storey placements)."""
+    key = placement.id()
+    if key not in known:
+        parent = getattr(placement, "PlacementRelTo", None)
+        if not placement.is_a("IfcLocalPlacement") or parent is None:
+            known[key] = ifcopenshell.util.placement.get_local_placement(placement)
+        else:
+            local = ifcopenshell.util.placement.get_axis2placement(placement.RelativePlacement)
+            known[key] = _placement(parent, known) @ local
+    return known[key]
+
+
+def _facts(element: ifcopenshell.entity_instance, size: np.ndarray | None, schema: str,
+           kind: ifcopenshell.entity_instance | None) -> ElementFacts:
+    """What a person reads about a component: its class, predefined type, words and type object `kind`."""
     return ElementFacts(
-        ifc_class=element.is_a(), predefined_type=ifcopenshell.util.element.get_predefined_type(element),
+        ifc_class=element.is_a(), predefined_type=getattr(element, "PredefinedType", None),
         object_type=getattr(element, "ObjectType", None), name=element.Name or "",
         description=getattr(element, "Description", None),
         type_class=None if kind is None else kind.is_a(), type_name=None if kind is None else kind.Name,
@@ -356,7 +374,7 @@ def _check_references(path: Path, model: ifcopenshell.file, logged: list[str]) -
     elements = _of_classes(model, (*COMPONENT_CLASSES, "IfcWall"))
     openings = [rel.RelatedOpeningElement for element in elements
                 for rel in getattr(element, "HasOpenings", None) or ()]
-    loop = _reference_loop([*elements, *(o for o in openings if o is not None)])
+    loop = _reference_loop(model, [*elements, *(o for o in openings if o is not None)])
     if loop is not None:
         first = model.by_id(loop[0])
         if len(loop) == 1:
@@ -365,14 +383,14 @@ def _check_references(path: Path, model: ifcopenshell.file, logged: list[str]) -
         raise AsisError(f"{path.name}: #{loop[0]} {first.is_a()} is part of a loop of references ({chain})")
 
 
-def _reference_loop(roots: list[ifcopenshell.entity_instance]) -> list[int] | None:
+def _reference_loop(model: ifcopenshell.file, roots: list[ifcopenshell.entity_instance]) -> list[int] | None:
     """The ids of one loop among the references reachable from `roots`, or None (iterative depth-first)."""
     done: set[int] = set()
     for root in roots:
         if root.id() in done:
             continue
         path, on_path = [root.id()], {root.id()}
-        stack: list[Iterator[ifcopenshell.entity_instance]] = [_referenced(root)]
+        stack: list[Iterator[ifcopenshell.entity_instance]] = [_referenced(model, root)]
         while stack:
             child = next(stack[-1], None)
             if child is None:
@@ -387,22 +405,19 @@ def _reference_loop(roots: list[ifcopenshell.entity_instance]) -> list[int] | No
             if key not in done:
                 path.append(key)
                 on_path.add(key)
-                stack.append(_referenced(child))
+                stack.append(_referenced(model, child))
     return None
 
 
-def _referenced(entity: ifcopenshell.entity_instance) -> Iterator[ifcopenshell.entity_instance]:
-    """The entities `entity`'s attributes refer to (inside lists and typed values too)."""
-    pending = list(entity)
-    while pending:
-        value = pending.pop()
-        if isinstance(value, ifcopenshell.entity_instance):
-            if value.id():
-                yield value
-            else:  # a typed value such as IfcLengthMeasure(2.0) wraps its content
-                pending.extend(value)
-        elif isinstance(value, tuple):
-            pending.extend(value)
+def _referenced(model: ifcopenshell.file, entity: ifcopenshell.entity_instance
+                ) -> Iterator[ifcopenshell.entity_instance]:
+    """The entities `entity`'s attributes refer to (inside lists and typed values too), by IfcOpenShell's own
+    one-level traversal (faster than walking the attributes in Python; typed values such as IfcLengthMeasure
+    hold no references), which leaves out the entity itself: a self-reference shows as the entity among its
+    own inverses."""
+    if entity in model.get_inverse(entity):
+        yield entity
+    yield from (child for child in model.traverse(entity, max_levels=1)[1:] if child.id())
 
 
 def _check_placements(path: Path, model: ifcopenshell.file) -> None:
@@ -480,19 +495,8 @@ def _shapes(model: ifcopenshell.file, elements: list,
             colours: dict[int, tuple[int, int, int]] | None = None) -> dict[int, np.ndarray]:
     """The world vertices (n, 3) in metres of each element's shape by element id; fills `colours` with each
     shape's first style colour."""
-    if not elements:
-        return {}
-    settings = ifcopenshell.geom.settings()
-    settings.set("use-world-coords", True)
-    # only vertices are used (boxes, axes, planes): no normals, and openings do not move a wall's faces
-    settings.set("no-normals", True)
-    settings.set("disable-opening-subtractions", True)
     shapes: dict[int, np.ndarray] = {}
-    iterator = ifcopenshell.geom.iterator(settings, model, max(1, multiprocessing.cpu_count()), include=elements)
-    if not iterator.initialize():
-        return shapes
-    while True:
-        shape = iterator.get()
+    for shape in world_shapes(model, elements):
         vertices = np.asarray(shape.geometry.verts, float).reshape(-1, 3)
         if len(vertices):
             shapes[shape.id] = vertices
@@ -500,9 +504,32 @@ def _shapes(model: ifcopenshell.file, elements: list,
             rgb = shape.geometry.materials[0].diffuse.components
             red, green, blue = (int(round(255 * float(c))) for c in rgb[:3])
             colours[shape.id] = (red, green, blue)
+    return shapes
+
+
+def world_shapes(model: ifcopenshell.file, elements: list, *,
+                 kernel: GeometryKernel = "hybrid-cgal-simple-opencascade") -> Iterator[Any]:
+    """IfcOpenShell's triangulated shapes of `elements` in world metres, in the order its threads finish.
+
+    The hybrid kernel (CGAL's simple extrusions, OpenCascade for the rest) gives the same boxes as OpenCascade
+    alone on every model we have, 5× faster (5,000 Revit-like devices: 1.9 s instead of 10.7 s); its faces of
+    layered walls differ, so surfaces for alignment take OpenCascade. Only vertices and triangles are used
+    (boxes, axes, planes): no normals, and openings do not move a wall's faces.
+    """
+    if not elements:
+        return
+    settings = ifcopenshell.geom.settings()
+    settings.set("use-world-coords", True)
+    settings.set("no-normals", True)
+    settings.set("disable-opening-subtractions", True)
+    iterator = ifcopenshell.geom.iterator(settings, model, max(1, multiprocessing.cpu_count()), include=elements,
+                                          geometry_library=kernel)
+    if not iterator.initialize():
+        return
+    while True:
+        yield iterator.get()
         if not iterator.next():
             break
-    return shapes
 
 
 def _is_structure(element: DesignElement) -> bool:

@@ -14,7 +14,9 @@ itself the face is left for the check to take from the scans (`Side.UNDECIDED`).
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -49,8 +51,10 @@ def read_federation(paths: Sequence[Path], library: Library, *, mapping: Mapping
     """
     paths = [Path(p) for p in paths]
     labels = _labels(paths)
-    designs = [_relabelled(read_design(path, library, mapping=mapping, progress=progress), label)
-               for path, label in zip(paths, labels)]
+    with ThreadPoolExecutor(max_workers=max(1, min(len(paths), os.cpu_count() or 1))) as pool:
+        # each file is read in a child process of its own: the threads only wait for them
+        reads = [pool.submit(read_design, path, library, mapping=mapping, progress=progress) for path in paths]
+        designs = [_relabelled(read.result(), label) for read, label in zip(reads, labels)]
     reference = next((d for d in designs if d.walls), None)
     if reference is None:
         named = labels[0] if len(labels) == 1 else ", ".join(labels)
@@ -72,13 +76,16 @@ def carry_to_faces(components: Sequence[DesignElement], walls: Sequence[DesignWa
     """Each component within `WALL_REACH_M` of a straight wall, moved onto the face it is seen from (module
     docstring), with `on_wall` the wall's GlobalId, `face_normal` pointing into the room and `axis_offset_m`
     how far its design position stood off that face; other components as they are."""
+    straight = [w for w in walls if w.axis is not None]
+    nearest = _nearest_walls(np.array([e.center for e in components]).reshape(-1, 3), straight)
     carried = []
-    for element in components:
-        wall = _wall_of(element.center, walls)
-        if wall is None or wall.axis is None:
+    for element, index in zip(components, nearest):
+        if index < 0:
             carried.append(element)
             continue
+        wall = straight[index]
         axis = wall.axis
+        assert axis is not None
         normal = axis.normal
         offset = float((element.center - axis.middle) @ normal)
         side = _side(element, normal, offset)
@@ -101,20 +108,26 @@ def _side(element: DesignElement, normal: np.ndarray, offset: float) -> int:
     return 0
 
 
-def _wall_of(point: np.ndarray, walls: Sequence[DesignWall]) -> DesignWall | None:
-    """The straight wall whose axis is nearest `point`, among those it lies on or within reach of."""
-    best, best_distance = None, np.inf
-    for wall in walls:
-        axis = wall.axis
-        if axis is None:
-            continue
-        relative = point - axis.middle
-        across = abs(float(relative @ axis.normal))
-        along = abs(float(relative @ axis.along))
-        if (across <= axis.thickness / 2 + WALL_REACH_M and along <= axis.length / 2 + 0.05
-                and -0.05 <= relative[2] <= axis.height + 0.05 and across < best_distance):
-            best, best_distance = wall, across
-    return best
+def _nearest_walls(points: np.ndarray, walls: Sequence[DesignWall]) -> np.ndarray:
+    """(N,) index into `walls` (all straight) of the wall whose axis is nearest each point among those it lies
+    on or within reach of, −1 where none is; vectorised over walls (a site has thousands)."""
+    if not len(walls) or not len(points):
+        return np.full(len(points), -1)
+    axes = [w.axis for w in walls]
+    middle = np.array([a.middle for a in axes])  # type: ignore[union-attr]
+    along = np.array([a.along for a in axes])  # type: ignore[union-attr]
+    normal = np.array([a.normal for a in axes])  # type: ignore[union-attr]
+    thickness, length, height = (np.array([getattr(a, k) for a in axes]) for k in ("thickness", "length", "height"))
+    found = np.full(len(points), -1)
+    for k, point in enumerate(points):
+        relative = point - middle
+        across = np.abs(np.einsum("ij,ij->i", relative, normal))
+        reach = ((across <= thickness / 2 + WALL_REACH_M)
+                 & (np.abs(np.einsum("ij,ij->i", relative, along)) <= length / 2 + 0.05)
+                 & (relative[:, 2] >= -0.05) & (relative[:, 2] <= height + 0.05))
+        if reach.any():
+            found[k] = int(np.flatnonzero(reach)[np.argmin(across[reach])])
+    return found
 
 
 def _storey_names(design: Design, reference: Design) -> dict[str | None, str | None]:

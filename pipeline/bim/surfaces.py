@@ -12,7 +12,6 @@ still one face.
 
 from __future__ import annotations
 
-import multiprocessing
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from pipeline.bim.design import READ_TIMEOUT_S, open_model
+from pipeline.bim.design import READ_TIMEOUT_S, open_model, world_shapes
 from pipeline.contained import preload, run_contained
 from pipeline.errors import AsisError, first_line
 from pipeline.progress import Progress
@@ -172,7 +171,6 @@ def _read_surfaces(path: Path, *, progress: Progress | None = None) -> _FileMesh
 
 
 def _mesh_of(path: Path) -> _FileMesh:
-    import ifcopenshell.geom
     import ifcopenshell.util.element
 
     model = open_model(path)
@@ -184,20 +182,11 @@ def _mesh_of(path: Path) -> _FileMesh:
                 by_id[element.id()] = element
     elements = list(by_id.values())
     shapes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    if elements:
-        settings = ifcopenshell.geom.settings()
-        settings.set("use-world-coords", True)
-        iterator = ifcopenshell.geom.iterator(settings, model, max(1, multiprocessing.cpu_count()),
-                                              include=elements)
-        if iterator.initialize():
-            while True:
-                shape = iterator.get()
-                vertices = np.asarray(shape.geometry.verts, float).reshape(-1, 3)
-                faces = np.asarray(shape.geometry.faces, np.int64).reshape(-1, 3)
-                if len(faces) and shape.id in by_id:
-                    shapes[shape.id] = (vertices, faces)
-                if not iterator.next():
-                    break
+    for shape in world_shapes(model, elements, kernel="opencascade"):
+        vertices = np.asarray(shape.geometry.verts, float).reshape(-1, 3)
+        faces = np.asarray(shape.geometry.faces, np.int64).reshape(-1, 3)
+        if len(faces) and shape.id in by_id:
+            shapes[shape.id] = (vertices, faces)
     order = [key for key in by_id if key in shapes]  # the file's order: the iterator's threads finish in any
     vertices_list, triangles_list, element_list = [], [], []
     base = 0

@@ -18,6 +18,7 @@ library of other types is read the same way. An element no rule types is *not ch
 
 from __future__ import annotations
 
+import dataclasses
 import fnmatch
 import functools
 import re
@@ -62,6 +63,7 @@ _HEADS = ("sign", "call_point", "extinguisher", "switch", "socket")
 _NOT_POWER_PREDEFINED = ("DATAOUTLET", "TELEPHONEOUTLET", "AUDIOVISUALOUTLET", "COMMUNICATIONSOUTLET")
 _SIZE_TOLERANCE_M = 0.03
 _UNTYPED_PREDEFINED = (None, "", "NOTDEFINED", "USERDEFINED")
+_ELEMENT_ID = re.compile(r"[:\s#-]*\d{4,}$")
 
 
 @dataclass(frozen=True)
@@ -170,6 +172,14 @@ def type_element(facts: ElementFacts, library: Library, mapping: Mapping | None 
                 if entry.type == IGNORE:
                     return Typing((), "mapping", 1.0, f"{where}: ignore")
                 return Typing((entry.type,), "mapping", 1.0, where)
+    size = None if facts.size is None else (round(facts.size[0], 3), round(facts.size[1], 3), round(facts.size[2], 3))
+    return _typed_by_rules(dataclasses.replace(facts, name=_ELEMENT_ID.sub("", facts.name), size=size), library)
+
+
+@functools.lru_cache(maxsize=4096)
+def _typed_by_rules(facts: ElementFacts, library: Library) -> Typing:
+    """The rules after the mapping file, cached: a model repeats a few kinds thousands of times (the element
+    id Revit appends to each name, 'Duplex Receptacle:Standard:728001', and sizes below a mm do not count)."""
     words = facts.words()
     said = _kind_in_words(words)
     if "not_power" in _kinds_in_words(words) and said == "socket":
@@ -212,11 +222,10 @@ def _entries_of_class(ifc_class: str, predefined: str | None, object_type: str |
     if predefined in _NOT_POWER_PREDEFINED:
         return []
     found = []
-    for entry in library.entries:
-        exported_class, exported_predefined, _ = ifc_class_for(entry.name, library, schema)
-        for entry_class, entry_predefined in {(entry.ifc_class, entry.predefined_type),
-                                              (exported_class, exported_predefined)}:
-            if entry_class.lower() != ifc_class.lower():
+    wanted = ifc_class.lower()
+    for entry, classes in _entry_classes(library, schema):
+        for entry_class, entry_predefined in classes:
+            if entry_class != wanted:
                 continue
             if predefined in _UNTYPED_PREDEFINED and entry_predefined in _UNTYPED_PREDEFINED:
                 said = _kind_in_words((object_type or "").lower().replace("_", " "))
@@ -226,6 +235,17 @@ def _entries_of_class(ifc_class: str, predefined: str | None, object_type: str |
             if agrees and entry not in found:
                 found.append(entry)
     return found
+
+
+@functools.lru_cache(maxsize=64)
+def _entry_classes(library: Library, schema: str) -> tuple[tuple[LibraryEntry, frozenset[tuple[str, str]]], ...]:
+    """Each entry with its (class in lower case, predefined type) as declared and as exported in `schema`."""
+    table = []
+    for entry in library.entries:
+        exported_class, exported_predefined, _ = ifc_class_for(entry.name, library, schema)
+        table.append((entry, frozenset({(entry.ifc_class.lower(), entry.predefined_type),
+                                        (exported_class.lower(), exported_predefined)})))
+    return tuple(table)
 
 
 def _entry_kinds(entry: LibraryEntry) -> frozenset[str]:
