@@ -221,6 +221,15 @@ def _parser() -> argparse.ArgumentParser:
                         help="write the components into a copy of this model (its storeys and units) instead")
     export.set_defaults(run=_export)
 
+    align = commands.add_parser("align", help="put the project in the coordinates of its as-designed IFC model")
+    align.add_argument("project", type=Path)
+    align.add_argument("--design", type=Path, action="append", required=True, metavar="FILE",
+                       help="as-designed IFC; repeat for a federated design (walls, slabs, ceilings of all)")
+    align.add_argument("--pairs", type=Path, metavar="PAIRS.json",
+                       help="three or more [[x, y, z], [X, Y, Z]] scan → design point pairs, refined by ICP")
+    align.add_argument("--transform", type=Path, metavar="MATRIX.json", help="a 4 × 4 scans → design matrix to use")
+    align.set_defaults(run=_align)
+
     check = commands.add_parser("check", help="Scan-vs-BIM: compare detections with an as-designed IFC model")
     check.add_argument("project", type=Path, nargs="?", help="project folder (its detections.json)")
     check.add_argument("--design", type=Path, action="append", required=True, metavar="FILE",
@@ -653,6 +662,36 @@ def _check(args: argparse.Namespace) -> int:
 
         write_check_report(args.report, result, design, detections, backgrounds, pixel_size)
         out.print(f"summary in {args.report / 'check.md'}", markup=False)
+    return 0
+
+
+def _align(args: argparse.Namespace) -> int:
+    from app.store import ReviewStore
+    from pipeline.bim.project_frame import align_project
+
+    project = open_project(args.project)
+    journal = project.folder / "review.sqlite"
+    if journal.is_file() and ReviewStore(journal, read_only=True).decisions():
+        raise AsisError(f"{project.folder.name}: has review decisions made in the scans' frame; align a project "
+                        "before reviewing it (its decisions would no longer meet their detections)")
+    done = align_project(project, args.design, pairs=args.pairs, transform=args.transform,
+                         progress=_terminal_progress())
+    _end_progress()
+    alignment = done.alignment
+    matched = [w for w in alignment.walls if w.residual_mm is not None]
+    rms = "no wall matched" if alignment.rms_mm is None else f"RMS {alignment.rms_mm:.1f} mm"
+    out.print(f"aligned to {' + '.join(d.name for d in args.design)} ({done.method}): turned "
+              f"{alignment.yaw_deg:+.3f}°, moved {_fmt(alignment.translation)} m; {rms} over {len(matched)} of "
+              f"{len(alignment.walls)} walls, {alignment.overlap:.0%} of the scanned wall area on designed walls",
+              markup=False)
+    worst = sorted(matched, key=lambda w: -(w.residual_mm or 0.0))[:5]
+    if worst:
+        out.print("  largest residuals: " + ", ".join(f"{w.id} {w.residual_mm:.1f} mm" for w in worst),
+                  markup=False)
+    out.print(f"plan picture {done.plan}, per-wall residuals {done.report}; the next command reads the scans in "
+              "the design's coordinates", markup=False)
+    if done.set_aside is not None:
+        _complain(f"the detections of the scans' frame are kept as {done.set_aside.name}: run asis detect again")
     return 0
 
 

@@ -256,6 +256,34 @@ class WallRecord(BaseModel):
         return wall
 
 
+class ProjectAlignment(BaseModel):
+    """Where the scans sit in the design's coordinates (`asis align`): applied to every scan as it is read, so
+    every output of the project is in the design's frame."""
+
+    model_config = _RECORD
+
+    matrix: list[list[float]]
+    """4 × 4 row-major rigid transform, scans' registration frame → design frame (metres)."""
+    designs: list[str] = Field(default_factory=list)
+    """The design files it was estimated against (names)."""
+    method: Literal["walls", "pairs", "given"] = "walls"
+    """From wall planes and ICP, from point pairs (`--pairs`), or a transform the user gave (`--transform`)."""
+    rms_mm: float | None = Field(default=None, ge=0)
+    """Plane residual of the scanned walls against the design's, mm."""
+
+    @field_validator("matrix")
+    @classmethod
+    def _rigid(cls, matrix: list[list[float]]) -> list[list[float]]:
+        array = np.asarray(matrix, np.float64)
+        if array.shape != (4, 4) or not np.isfinite(array).all():
+            raise ValueError("matrix must be 4 × 4 finite numbers")
+        rotation = array[:3, :3]
+        if not (np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) and np.linalg.det(rotation) > 0
+                and np.allclose(array[3], [0, 0, 0, 1])):
+            raise ValueError("matrix must be a rigid transform (a rotation, last row 0 0 0 1)")
+        return matrix
+
+
 class ProjectFile(BaseModel):
     """`project.json`: what a project is made of. Everything derived lives in `cache/`."""
 
@@ -271,6 +299,8 @@ class ProjectFile(BaseModel):
     walls: WallParams = Field(default_factory=WallParams)
     """Segmentation parameters; edit to tune, outputs record the ones they were made with."""
     ortho: OrthoParams = Field(default_factory=OrthoParams)
+    alignment: ProjectAlignment | None = None
+    """The scans' place in the design's coordinates, once aligned; the world frame is then the design's."""
 
 
 ComponentMm = Annotated[float, Field(gt=0, le=5000)]

@@ -41,6 +41,11 @@ class Project:
         return np.asarray(self.record.offset, np.float64)
 
     @property
+    def frame(self) -> np.ndarray | None:
+        """4 × 4 scans → design transform once `asis align` stored one (`pipeline.bim.align`), else None."""
+        return None if self.record.alignment is None else np.asarray(self.record.alignment.matrix, np.float64)
+
+    @property
     def library_folder(self) -> Path | None:
         return None if self.record.library is None else self.folder / self.record.library
 
@@ -78,7 +83,7 @@ class Project:
         source = self.scan_path(record)
         if not source.is_file():
             raise ProjectError(f"{PROJECT_FILE}: scan {record.name!r} refers to {source}, which does not exist")
-        read = read_scans([source], offset=self.offset)
+        read = read_scans([source], offset=self.offset, frame=self.frame)
         scan = next((s for s in read.scans if s.name == record.name), None)
         if scan is None:
             raise ProjectError(f"{source.name}: no longer holds scan {record.name!r}")
@@ -156,7 +161,7 @@ def add_scans(project: Project, scan_paths: Sequence[Path], progress: Progress |
     for path in scan_paths:
         _require_utf8_name(Path(path))
     _refuse_repeats(scan_paths, [project.scan_path(record) for record in project.record.scans])
-    scan_set = read_scans(scan_paths, offset=project.offset, progress=progress)
+    scan_set = read_scans(scan_paths, offset=project.offset, frame=project.frame, progress=progress)
     taken = {s.name for s in project.record.scans}
     clashes = sorted(taken & {s.name for s in scan_set.scans})
     if clashes:
@@ -253,6 +258,12 @@ def _refuse_repeats(scan_paths: Sequence[Path], present: Sequence[Path]) -> None
         if resolved in given:
             raise ProjectError(f"{Path(path).name} is given twice")
         given.add(resolved)
+
+
+def remove_scan_caches(project: Project) -> None:
+    """Remove every scan's cached copy (`cache/scan_*`): they hold the points in the project's local frame, which
+    an alignment moves; each is read again from its file when next needed."""
+    _remove_cache(project.folder, range(len(project.record.scans)))
 
 
 def _remove_cache(folder: Path, scans: range) -> None:

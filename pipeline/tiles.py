@@ -353,6 +353,7 @@ def build_store(
     files: Sequence[Path],
     *,
     offset: np.ndarray | None = None,
+    frame: np.ndarray | None = None,
     tile_m: float = 2.0,
     overview_voxel_m: float = 0.05,
     buffer_points: int = 1 << 22,
@@ -366,6 +367,8 @@ def build_store(
             format version in it is removed and rebuilt.
         files: scan files (any format `pipeline.io` reads); stations are their scans in order.
         offset: (3,) world offset, metres; None chooses it from the first points, as `read_scans` does.
+        frame: 4 × 4 rigid transform applied to every scan after its own registration (a project's alignment
+            to its design); part of the fingerprint, so aligning rebuilds the store.
         tile_m: edge of the cubic tiles, metres (0.5–100).
         overview_voxel_m: voxel of the overviews `TileStore.sample` draws from, metres (0.005 to tile_m).
         buffer_points: points held before the largest tiles are written out: the build's memory bound
@@ -380,7 +383,7 @@ def build_store(
         raise ValueError(f"tile_m {tile_m} must be in [0.5, 100], overview_voxel_m {overview_voxel_m} in "
                          f"[0.005, tile_m], buffer_points ≥ 1")
     folder, files = Path(folder), [Path(f) for f in files]
-    fingerprint = _fingerprint(files, offset, tile_m, overview_voxel_m)
+    fingerprint = _fingerprint(files, offset, frame, tile_m, overview_voxel_m)
     current = _current_store(folder, fingerprint)
     if current is not None:
         return current
@@ -389,11 +392,11 @@ def build_store(
         if current is not None:
             return current
         layout = _Layout(folder, tile_m, overview_voxel_m, buffer_points)
-        return _build(layout, files, fingerprint, offset, progress, scratch)
+        return _build(layout, files, fingerprint, offset, frame, progress, scratch)
 
 
 def _build(layout: _Layout, files: list[Path], fingerprint: str, offset: np.ndarray | None,
-           progress: Progress | None, scratch: Path | None) -> TileStore:
+           frame: np.ndarray | None, progress: Progress | None, scratch: Path | None) -> TileStore:
     """Build the store, or continue an interrupted build of the same inputs; the caller holds the lock."""
     folder = layout.folder
     resumed = _start_build(folder, fingerprint)
@@ -409,7 +412,7 @@ def _build(layout: _Layout, files: list[Path], fingerprint: str, offset: np.ndar
             base += finished.scans
             continue
         writer = _Writer(layout, base, done, world, fingerprint, resumed)
-        scans = stream_file(path, writer, offset=world, progress=progress, scratch=scratch)
+        scans = stream_file(path, writer, offset=world, frame=frame, progress=progress, scratch=scratch)
         base += len(scans)
         atomic.write_text(marker, _FileDone(version=TILES_VERSION, fingerprint=fingerprint, scans=len(scans))
                           .model_dump_json())
@@ -428,7 +431,8 @@ def project_store(project: Project, progress: Progress | None = None) -> TileSto
     `ProjectError`.
     """
     files = list(dict.fromkeys(project.scan_path(record) for record in project.record.scans))
-    store = build_store(project.folder / "cache" / "tiles", files, offset=project.offset, progress=progress)
+    store = build_store(project.folder / "cache" / "tiles", files, offset=project.offset, frame=project.frame,
+                        progress=progress)
     names = [s.name for s in store.stations]
     expected = [record.name for record in project.record.scans]
     if names != expected:
@@ -715,7 +719,8 @@ def _remove_parts(folder: Path, station: int) -> None:
         part.unlink(missing_ok=True)
 
 
-def _fingerprint(files: Sequence[Path], offset: np.ndarray | None, tile_m: float, voxel_m: float) -> str:
+def _fingerprint(files: Sequence[Path], offset: np.ndarray | None, frame: np.ndarray | None, tile_m: float,
+                 voxel_m: float) -> str:
     sources: list[tuple[str, int | None, int | None]] = []
     for path in files:
         try:
@@ -725,7 +730,8 @@ def _fingerprint(files: Sequence[Path], offset: np.ndarray | None, tile_m: float
             continue
         sources.append((os.fspath(path.resolve()), status.st_size, status.st_mtime_ns))
     text = json.dumps({"version": TILES_VERSION, "files": sources, "tile_m": tile_m, "voxel_m": voxel_m,
-                       "offset": None if offset is None else [float(v) for v in offset]})
+                       "offset": None if offset is None else [float(v) for v in offset],
+                       **({} if frame is None else {"frame": np.asarray(frame, float).round(12).tolist()})})
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

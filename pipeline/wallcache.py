@@ -69,8 +69,9 @@ building's stairs, hidden corners and stairwell faces; sparse faces kept)."""
 
 def cache_key(project: Project, wall_params: WallParams, ortho_params: OrthoParams) -> str:
     scans = [s.model_dump(include={"name", "source_size", "source_mtime_ns", "points"}) for s in project.record.scans]
+    aligned = {} if project.record.alignment is None else {"frame": project.record.alignment.matrix}
     text = json.dumps({"scans": scans, "offset": project.record.offset, "walls": wall_params.model_dump(),
-                       "ortho": ortho_params.model_dump(), "method": METHOD}, sort_keys=True)
+                       "ortho": ortho_params.model_dump(), "method": METHOD, **aligned}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -58,6 +58,7 @@ def read_scans(
     paths: Sequence[Path],
     *,
     offset: np.ndarray | None = None,
+    frame: np.ndarray | None = None,
     skip_bad: bool = False,
     progress: Progress | None = None,
     scratch: Path | None = None,
@@ -68,14 +69,16 @@ def read_scans(
     E57, LAZ and PCD points pass through a spill file (~27 bytes per point, removed once read) in a folder
     made in `scratch`, by default the system temporary folder (TMPDIR): where /tmp is a tmpfs that spill costs
     RAM, and TMPDIR or `scratch` moves it to a disk. A scratch folder that cannot be made or filled raises
-    `ScratchError`, never skipped as a bad scan.
+    `ScratchError`, never skipped as a bad scan. `frame` (4 × 4, a project's alignment to its design) moves
+    every scan after its own registration.
     """
     world_offset = WorldOffset(None if offset is None else np.asarray(offset, np.float64))
     scans: list[Scan] = []
     skipped: list[ScanError] = []
     for path in map(Path, paths):
         try:
-            scans.extend(stream_file(path, whole_scan, offset=world_offset, progress=progress, scratch=scratch))
+            scans.extend(stream_file(path, whole_scan, offset=world_offset, frame=frame, progress=progress,
+                                     scratch=scratch))
         except ScanError as error:
             if not skip_bad:
                 raise
@@ -98,6 +101,7 @@ def stream_file(
     use: Callable[[ScanReading], T],
     *,
     offset: WorldOffset,
+    frame: np.ndarray | None = None,
     progress: Progress | None = None,
     scratch: Path | None = None,
 ) -> list[T]:
@@ -114,6 +118,9 @@ def stream_file(
     registration = read_poses(path.parent).get(path.name)
     pose = None if registration is None else registration.matrix()
     origin = None if registration is None else registration.origin_array()
+    if frame is not None:
+        pose = frame if pose is None else frame @ pose
+        origin = None if origin is None else frame[:3, :3] @ origin + frame[:3, 3]
     with _scratch_folder(scratch) as folder:
         try:
             sources = opener(path, ReadContext(folder, progress))
