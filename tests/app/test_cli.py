@@ -306,11 +306,6 @@ DETECTION = {"id": "d-1", "type": "socket_2gang", "wall": "A", "center": [1, 0, 
              "source": "depth", "status": "confirmed"}
 
 
-def test_several_designs_are_refused_for_now(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["check", "--design", "A.ifc", "--design", "B.ifc", "--detections", "d.json", "--out", "r.json"]) == 2
-    assert capsys.readouterr().err == ("asis: several --design files (a federated design) are not supported yet: "
-                                       "give one\n")
-
 
 def test_export_refuses_a_journal_that_is_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import json
