@@ -80,6 +80,8 @@ class DesignElement:
     facing: np.ndarray | None = None
     """(3,) horizontal unit vector its placement faces (`_facing`: local Z of a face-based family, else local +Y of
     a turned placement); None for an unturned placement, which says nothing about the side it is seen from."""
+    space_center: np.ndarray | None = None
+    """(3,) centre of the IfcSpace that contains it, when the model puts it in one (world metres)."""
     on_wall: str | None = None
     """GlobalId of the designed wall it is mounted on (`pipeline.bim.federation.carry_to_faces`)."""
     face_normal: np.ndarray | None = None
@@ -197,7 +199,10 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: 
     components = _of_classes(model, COMPONENT_CLASSES)
     walls = _of_classes(model, ("IfcWall",))
     colours: dict[int, tuple[int, int, int]] = {}
-    shapes = _shapes(model, components + walls, colours)
+    spaces = {space.id(): space for element in components
+              if (space := ifcopenshell.util.element.get_container(element, ifc_class="IfcSpace")) is not None}
+    shapes = _shapes(model, components + walls + list(spaces.values()), colours)
+    space_centres = {key: (shapes[key].min(axis=0) + shapes[key].max(axis=0)) / 2 for key in spaces if key in shapes}
     scale = ifcopenshell.util.unit.calculate_unit_scale(model)
     read_components: list[DesignElement] = []
     read_walls: list[DesignWall] = []
@@ -227,10 +232,12 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: 
             continue
         size = None if vertices is None else _oriented_size(vertices)
         facts = _facts(element, size, model.schema_identifier, kinds.get(element.id()))
+        space = ifcopenshell.util.element.get_container(element, ifc_class="IfcSpace")
+        space_center = None if space is None else space_centres.get(space.id())
         read_components.append(DesignElement(
             element.GlobalId, element.is_a(), facts.predefined_type, element.Name or "", center, size,
             type_element(facts, library, mapping), _kind(facts), colours.get(element.id()), storey_name, path.name,
-            None if placement is None else _facing(placement)))
+            None if placement is None else _facing(placement), space_center))
     kept = [c for c in read_components if not _is_structure(c)]
     return Design(model.schema_identifier, [c for c in kept if c.types], read_walls, skipped,
                   [c for c in kept if not c.types], _storeys(model, scale), [path.name])

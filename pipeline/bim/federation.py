@@ -7,8 +7,9 @@ that has walls; walls come from the files that have them, components from all, e
 
 Services models place a wall device by its family origin, a few cm from the wall's *axis* (a median 6 cm, up to
 28 cm on a real model), not on the face a scanner sees. `carry_to_faces` moves each component near a wall axis
-onto the face it is seen from: the one its placement faces, else the side of the axis it stands on; on the axis
-itself the face is left for the check to take from the scans (`Side.UNDECIDED`).
+onto the face it is seen from: the one its placement faces, else the one towards the IfcSpace that contains it,
+else the side of the axis it stands on; on the axis itself the face is left for the check to take from the
+scans.
 """
 
 from __future__ import annotations
@@ -88,7 +89,7 @@ def carry_to_faces(components: Sequence[DesignElement], walls: Sequence[DesignWa
         assert axis is not None
         normal = axis.normal
         offset = float((element.center - axis.middle) @ normal)
-        side = _side(element, normal, offset)
+        side = _side(element, normal, offset, axis.middle)
         if side == 0:
             carried.append(dataclasses.replace(element, on_wall=wall.global_id, face_normal=None,
                                                axis_offset_m=offset))
@@ -99,10 +100,12 @@ def carry_to_faces(components: Sequence[DesignElement], walls: Sequence[DesignWa
     return carried
 
 
-def _side(element: DesignElement, normal: np.ndarray, offset: float) -> int:
+def _side(element: DesignElement, normal: np.ndarray, offset: float, middle: np.ndarray) -> int:
     """+1 or −1: the face of the wall (along `normal`) the component is seen from; 0 when nothing says."""
     if element.facing is not None and abs(float(element.facing @ normal)) > 0.7:
         return 1 if float(element.facing @ normal) > 0 else -1
+    if element.space_center is not None and abs(towards := float((element.space_center - middle) @ normal)) > 0.1:
+        return 1 if towards > 0 else -1
     if abs(offset) >= _ON_AXIS_M:
         return 1 if offset > 0 else -1
     return 0

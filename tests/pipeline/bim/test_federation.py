@@ -124,19 +124,23 @@ def test_bad_federations_are_one_line_and_exit_2_writing_nothing(tmp_path: Path,
     assert len(capsys.readouterr().err.strip().splitlines()) == 1 and not out.exists()
 
 
-def _element(center: tuple[float, float, float], facing: tuple[float, float, float] | None = None) -> DesignElement:
+def _element(center: tuple[float, float, float], facing: tuple[float, float, float] | None = None,
+             space: tuple[float, float, float] | None = None) -> DesignElement:
     return DesignElement("g", "IfcFlowTerminal", None, "", np.array(center), None,
                          Typing(("socket_1gang",), "type object", 0.95, ""),
-                         facing=None if facing is None else np.array(facing))
+                         facing=None if facing is None else np.array(facing),
+                         space_center=None if space is None else np.array(space))
 
 
 def test_a_device_on_the_wall_axis_goes_to_the_face_it_is_seen_from() -> None:
-    """A 0.2 m wall along x at y = 0: devices 6 cm and 28 cm off its axis, and on the axis facing −y."""
+    """A 0.2 m wall along x at y = 0: devices 6 cm and 28 cm off its axis, on the axis facing −y, and one 2 cm
+    on the +y side of the axis in a room on the −y side."""
     wall = DesignWall("w", "", np.array([2.0, 0.0, 1.35]), None,
                       axis=WallAxis(np.array([2.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), 4.0, 0.2, 2.7))
-    near, far, facing, elsewhere = carry_to_faces(
+    near, far, facing, elsewhere, in_room = carry_to_faces(
         [_element((1.0, 0.06, 0.3)), _element((1.5, -0.28, 0.3)), _element((3.0, 0.0, 1.1), (0.0, -1.0, 0.0)),
-         _element((1.0, 2.0, 0.3))], [wall])
+         _element((1.0, 2.0, 0.3)), _element((2.0, 0.02, 0.3), space=(2.0, -2.5, 1.3))], [wall])
+    assert in_room.center == pytest.approx([2.0, -0.1, 0.3]) and in_room.face_normal == pytest.approx([0, -1, 0])
     assert near.center == pytest.approx([1.0, 0.1, 0.3]) and near.face_normal == pytest.approx([0, 1, 0])
     assert near.axis_offset_m == pytest.approx(-0.04)
     assert far.center == pytest.approx([1.5, -0.1, 0.3]) and far.face_normal == pytest.approx([0, -1, 0])
