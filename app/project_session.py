@@ -25,6 +25,7 @@ from app.store import Decision, ReviewStore, Target
 from app.truth import from_detections, truth_elements, truth_file
 from app.uploads import MAX_TRUTH_BYTES, inside_project, parse_truth, store_image_upload, store_scan_upload
 from pipeline import atomic
+from pipeline.bim.overlay import DesignOverlay, design_overlay
 from pipeline.crop import Crop, wall_crop
 from pipeline.distributed import Cluster, ClusterError, Connection
 from pipeline.errors import AsisError
@@ -110,6 +111,7 @@ class ProjectSession:
         self._lock = threading.RLock()
         """Held by every write to the project (scans, library, detections, truth, the reviews' rebasing):
         viser runs callbacks on a thread pool, so two uploads can arrive at once."""
+        self._overlay: DesignOverlay | None = None
         self._take_library()
         truth_path = project.folder / "truth.json"
         self.truth_at_start = (read_json_model(truth_path, TruthFile, "truth file")
@@ -159,6 +161,17 @@ class ProjectSession:
         self.sizes.update({e.name: (e.size_mm[0] / 1000, e.size_mm[1] / 1000) for e in library.entries})
 
     # reading
+    def design_overlay(self) -> DesignOverlay | None:
+        """The design the project was aligned to, as outlines over the scans (None: not aligned); read once."""
+        if self._overlay is None and self.project.record.alignment is not None:
+            self._overlay = design_overlay(self.project, load_library(self.project.library_folder),
+                                           list(self.walls.values()))
+        return self._overlay
+
+    def design_residuals(self) -> dict[str, float | None]:
+        """Each wall's distance from the aligned design, mm, once `design_overlay` has read it (else empty)."""
+        return {} if self._overlay is None else self._overlay.residuals_mm
+
     def review_of(self, target: Target) -> Review | None:
         """The detections' review or the ground truth's; None before the first run."""
         match target:

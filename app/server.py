@@ -18,6 +18,7 @@ import numpy as np
 import viser
 
 from app import scene
+from app.markup import text
 from app.origins import start_checked
 from app.panels.export import populate_export
 from app.panels.metrics import Colouring, MetricsPanel
@@ -30,6 +31,7 @@ from app.project_session import ProjectSession
 from app.session import Session
 from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview, voxel_preview
 from pipeline.distributed import Cluster
+from pipeline.errors import AsisError
 from pipeline.models import DetectParams
 from pipeline.preview import depth_rgb
 from pipeline.progress import Progress
@@ -120,6 +122,8 @@ class App:
         self._initial_camera = _overview_camera(low - self.centre, high - self.centre)
         self._show_walls(self.project_panel.wall_image.value)
         self._draw_detections()
+        if project.record.alignment is not None:
+            threading.Thread(target=self._draw_design, daemon=True).start()
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         self._watching = threading.Event()
@@ -147,6 +151,23 @@ class App:
                                self.centre_world)
                 scene.add_outlines(self.server.scene, f"/openings/{wall['id']}", scene.opening_outlines(wall),
                                    self.centre_world)
+
+    def _draw_design(self) -> None:
+        """The aligned design's outlines over the scans (read off the event thread: a design takes seconds)."""
+        try:
+            overlay = self.session.design_overlay()
+        except AsisError as error:
+            with self.project_panel.folder:
+                self.server.gui.add_markdown(f"Design not drawn: {text(str(error))}")
+            return
+        if overlay is None:
+            return
+        segments = (overlay.segments - self.centre_world).astype(np.float32)
+        with self._draw_lock:
+            node = self.server.scene.add_line_segments("/design", segments, overlay.colours, thickness=2.0,
+                                                       thickness_units="screen")
+        self.project_panel.show_design(overlay.designs, overlay.rms_mm, lambda shown: setattr(node, "visible", shown))
+        self._refresh_panels()
 
     def _run_pipeline(self, params: DetectParams, progress: Progress, wall: str | None = None) -> str:
         summary = self.session.run_pipeline(
@@ -264,7 +285,7 @@ class App:
         browser = ClientSession(client)
         browser.captions = scene.Layer(client.scene, "/captions")
         browser.workspace = WorkspacePanel(browser, lambda: session.walls, session.crop, self.centre,
-                                           self.centre_world)
+                                           self.centre_world, residuals=session.design_residuals)
         browser.review = ReviewPanel(browser, "Review", session, "detection", self._changed, self.centre_world)
         browser.truth = ReviewPanel(browser, "Ground truth", session, "truth", self._changed, self.centre_world)
         populate_truth_actions(browser, session, lambda: self._changed(None))

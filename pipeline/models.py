@@ -265,7 +265,7 @@ class ProjectAlignment(BaseModel):
     matrix: list[list[float]]
     """4 × 4 row-major rigid transform, scans' registration frame → design frame (metres)."""
     designs: list[str] = Field(default_factory=list)
-    """The design files it was estimated against (names)."""
+    """The design files it was estimated against: paths relative to the project folder, or absolute."""
     method: Literal["walls", "pairs", "given"] = "walls"
     """From wall planes and ICP, from point pairs (`--pairs`), or a transform the user gave (`--transform`)."""
     rms_mm: float | None = Field(default=None, ge=0)

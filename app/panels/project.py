@@ -70,6 +70,16 @@ class ProjectPanel:
         self.text.content = (f"**{text(self._project.record.name)}**  \n{len(scans)} scans, {points:,} points "
                              f"({shown:,} shown)  \nworld offset: ({offset}) m")
 
+    def show_design(self, designs: list[str], rms_mm: float | None, shown: Callable[[bool], None]) -> None:
+        """The design the project is aligned to, with a toggle for its outlines over the scans."""
+        with self.folder:
+            residual = "" if rms_mm is None else f", walls {rms_mm:.1f} mm RMS from it"
+            self._gui.add_markdown(f"Design: {text(' + '.join(designs))} (aligned{residual}): walls blue, "
+                                   "components orange")
+            toggle = self._gui.add_checkbox("Show the design", initial_value=True,
+                                            hint="the design's wall faces and components over the scans")
+        toggle.on_update(lambda _: shown(bool(toggle.value)))
+
     def bind_scans(self, handles: list[ScanHandle]) -> None:
         """A visibility toggle per scan (the colouring applies to every scan)."""
         for handle in handles:

@@ -32,11 +32,17 @@ def places(walls: dict[str, dict]) -> tuple[str, ...]:
     return tuple(sorted({place for wall in walls.values() for place in place_of(wall)}))
 
 
+def _residual(value: float | None) -> str:
+    return "no designed wall" if value is None else f"{value:.1f} mm"
+
+
 class WorkspacePanel:
     def __init__(self, session: Session, walls: Callable[[], dict[str, dict]], crop: Callable[[str], Crop],
-                 centre: np.ndarray, centre_world: np.ndarray) -> None:
-        """`crop` gives a wall's points in the local frame; `centre` and `centre_world` recentre them."""
-        self.session, self._walls, self._crop = session, walls, crop
+                 centre: np.ndarray, centre_world: np.ndarray, *,
+                 residuals: Callable[[], dict[str, float | None]] = dict) -> None:
+        """`crop` gives a wall's points in the local frame; `centre` and `centre_world` recentre them;
+        `residuals` each wall's distance from the aligned design, mm (empty when the project is not aligned)."""
+        self.session, self._walls, self._crop, self._residuals = session, walls, crop, residuals
         self._centre, self._centre_world = centre, centre_world
         gui = session.client.gui
         with gui.add_folder("Workspace", order=ORDER["Workspace"]):
@@ -88,11 +94,13 @@ class WorkspacePanel:
         if self.wall.options != (ALL_WALLS, *sorted(walls)):
             self.wall.options = (ALL_WALLS, *sorted(walls))
         located = any(place_of(w) for w in walls.values())
+        residuals = self._residuals()
         rows = [f"| {text(w['id'])} |" + (f" {text((place_of(w) or ('–',))[-1])} |" if located else "")
                 + f" {w['width']:.2f} × {w['height']:.2f} | {len(w.get('openings', []))} | "
-                  f"{counts.get(w['id'], 0)} |"
+                  f"{counts.get(w['id'], 0)} |" + (f" {_residual(residuals.get(w['id']))} |" if residuals else "")
                 for _, w in sorted(walls.items())]
-        header = "| wall |" + (" place |" if located else "") + " size (m) | openings | elements |"
+        header = ("| wall |" + (" place |" if located else "") + " size (m) | openings | elements |"
+                  + (" off design |" if residuals else ""))
         separator = "|---" * (header.count("|") - 1) + "|"
         table = "" if not rows else "\n".join([header, separator, *rows])
         if self.table.content != table:

@@ -87,7 +87,7 @@ def align_project(project: Project, designs: Sequence[Path], *, pairs: Path | No
     atomic.write_bytes(plan, plan_picture(alignment, walls, surfaces))
     atomic.write_text(report, json.dumps({"designs": [Path(d).name for d in designs], "method": method,
                                           **alignment.summary()}, indent=1) + "\n")
-    set_aside = _store(project, alignment, [Path(d).name for d in designs], method)
+    set_aside = _store(project, alignment, [_stored_path(Path(d), project.folder) for d in designs], method)
     return ProjectAligned(alignment, method, plan, report, set_aside)
 
 
@@ -113,6 +113,15 @@ def _store(project: Project, alignment: Alignment, designs: list[str], method: s
     remove_scan_caches(project)
     save_project(project)
     return set_aside
+
+
+def _stored_path(path: Path, folder: Path) -> str:
+    """A design file as `project.json` keeps it: relative to the project when inside it, else absolute."""
+    resolved = path.resolve()
+    try:
+        return str(resolved.relative_to(folder.resolve()))
+    except ValueError:
+        return str(resolved)
 
 
 def _point(values: np.ndarray) -> tuple[float, float, float]:

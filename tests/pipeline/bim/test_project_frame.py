@@ -63,7 +63,7 @@ def test_align_puts_every_output_in_the_design_frame(project: Path, tmp_path: Pa
     assert "aligned to design.ifc (pairs): turned +37.0" in printed.out
     assert "detections.unaligned.json" in printed.err and not (project / "detections.json").exists()
     record = open_project(project).record
-    assert record.alignment is not None and record.alignment.designs == ["design.ifc"]
+    assert record.alignment is not None and record.alignment.designs == [str(design.resolve())]
     matrix = np.asarray(record.alignment.matrix)
     yaw = np.degrees(np.arctan2(matrix[1, 0], matrix[0, 0]))
     assert yaw == pytest.approx(37.0, abs=0.05)
@@ -83,6 +83,15 @@ def test_align_puts_every_output_in_the_design_frame(project: Path, tmp_path: Pa
         offsets = [abs(float((origin - np.asarray(d["origin"])) @ normal)) for d in designed
                    if float(np.asarray(d["normal"]) @ normal) > 0.999]
         assert offsets and min(offsets) < 0.01, f"{wall.id} lies on a designed wall"
+
+    from app.project_session import ProjectSession
+
+    session = ProjectSession(open_project(project))
+    overlay = session.design_overlay()
+    assert overlay is not None and overlay.designs == ["design.ifc"]
+    assert len(overlay.segments) >= 4 * 4 and np.isfinite(overlay.segments).all()
+    residuals = session.design_residuals()
+    assert set(residuals) == set(session.walls) and all(r is not None and r < 5 for r in residuals.values())
 
 
 def test_align_refuses_another_building_and_a_reviewed_project(project: Path, tmp_path: Path,
