@@ -164,9 +164,10 @@ class App:
             return
         segments = (overlay.segments - self.centre_world).astype(np.float32)
         with self._draw_lock:
-            node = self.server.scene.add_line_segments("/design", segments, overlay.colours, thickness=2.0,
+            node = self.server.scene.add_line_segments("/design", segments, overlay.colours, thickness=3.0,
                                                        thickness_units="screen")
-        self.project_panel.show_design(overlay.designs, overlay.rms_mm, lambda shown: setattr(node, "visible", shown))
+        self.project_panel.show_design(overlay.designs, overlay.rms_mm, overlay.components,
+                                       lambda shown: setattr(node, "visible", shown))
         self._refresh_panels()
 
     def _run_pipeline(self, params: DetectParams, progress: Progress, wall: str | None = None) -> str:

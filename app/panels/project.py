@@ -70,12 +70,14 @@ class ProjectPanel:
         self.text.content = (f"**{text(self._project.record.name)}**  \n{len(scans)} scans, {points:,} points "
                              f"({shown:,} shown)  \nworld offset: ({offset}) m")
 
-    def show_design(self, designs: list[str], rms_mm: float | None, shown: Callable[[bool], None]) -> None:
+    def show_design(self, designs: list[str], rms_mm: float | None, components: int,
+                    shown: Callable[[bool], None]) -> None:
         """The design the project is aligned to, with a toggle for its outlines over the scans."""
         with self.folder:
             residual = "" if rms_mm is None else f", walls {rms_mm:.1f} mm RMS from it"
-            self._gui.add_markdown(f"Design: {text(' + '.join(designs))} (aligned{residual}): walls blue, "
-                                   "components orange")
+            marked = f", its {components} components orange crosses" if components else ""
+            self._gui.add_markdown(f"Design: {text(' + '.join(designs))} (aligned{residual}): wall faces blue"
+                                   f"{marked}")
             toggle = self._gui.add_checkbox("Show the design", initial_value=True,
                                             hint="the design's wall faces and components over the scans")
         toggle.on_update(lambda _: shown(bool(toggle.value)))

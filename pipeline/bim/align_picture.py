@@ -70,10 +70,10 @@ def plan_picture(alignment: Alignment, scan_walls: Sequence[Mapping[str, Any] | 
             FITTED_BGR if fit.residual_mm <= GOOD_MM else LOOSE_BGR)
         cv2.line(image, px(start[k]), px(end[k]), colour, 2, cv2.LINE_AA)
         if labels:
-            text = "-" if fit.residual_mm is None else f"{fit.residual_mm:.0f}"
-            middle = (start[k] + end[k]) / 2 + inward[k] * (12 / scale)
+            text = f"{fit.id} " + ("no match" if fit.residual_mm is None else f"{fit.residual_mm:.1f} mm")
+            middle = (start[k] + end[k]) / 2 + inward[k] * (16 / scale)
             x, y = px(middle)
-            cv2.putText(image, text, (x - 6 * len(text) // 2, y + 4), FONT, 0.35, colour, 1, cv2.LINE_AA)
+            cv2.putText(image, text, (x - 7 * len(text) // 2, y + 5), FONT, 0.45, colour, 1, cv2.LINE_AA)
     _scale_bar(image, scale, height)
     rms = "-" if alignment.rms_mm is None else f"{alignment.rms_mm:.1f} mm"
     lines = [f"design blue; scans green (<= {GOOD_MM:.0f} mm), orange, red (no match)",

@@ -17,6 +17,9 @@ from pipeline.project import Project
 
 FACE_COLOUR = (40, 110, 230)
 COMPONENT_COLOUR = (230, 120, 20)
+LIFT_M = 0.03
+"""Outlines stand this far in front of the design's faces, so the scanned wall images (on the same planes once
+aligned) do not hide them from inside a room."""
 
 
 @dataclass(frozen=True)
@@ -28,6 +31,8 @@ class DesignOverlay:
     colours: np.ndarray
     """(N, 2, 3) uint8."""
     designs: list[str]
+    components: int = 0
+    """How many designed components are marked."""
     residuals_mm: dict[str, float | None] = field(default_factory=dict)
     """Scanned wall id → its plane residual against the design, mm (None: matched no designed wall), measured
     as `asis align` measures it."""
@@ -66,8 +71,9 @@ def design_overlay(project: Project, library: Library, walls: list[dict]) -> Des
     for k in range(len(faces)):
         base = faces.normal[k] * faces.offset[k]  # on the plane, at height 0 (the normal is horizontal)
         (s0, s1), (z0, z1) = faces.s_range[k], faces.z_range[k]
-        corners.append([base + u[k] * s + np.array([0.0, 0.0, z]) for s, z in ((s0, z0), (s1, z0), (s1, z1),
-                                                                               (s0, z1))])
+        lifted = base + faces.normal[k] * LIFT_M
+        corners.append([lifted + u[k] * s + np.array([0.0, 0.0, z]) for s, z in ((s0, z0), (s1, z0), (s1, z1),
+                                                                                 (s0, z1))])
     outline = np.array(corners, float).reshape(-1, 4, 3)
     face_segments = np.stack([outline, np.roll(outline, -1, axis=1)], axis=2).reshape(-1, 2, 3)
     components = read_federation(paths, library).components
@@ -77,8 +83,9 @@ def design_overlay(project: Project, library: Library, walls: list[dict]) -> Des
         along = np.array([-element.face_normal[1], element.face_normal[0], 0.0]) if element.face_normal is not None \
             else np.array([1.0, 0.0, 0.0])
         up = np.array([0.0, 0.0, half])
-        crosses.append([element.center - along * half - up, element.center + along * half + up])
-        crosses.append([element.center - along * half + up, element.center + along * half - up])
+        centre = element.center + (np.zeros(3) if element.face_normal is None else element.face_normal * LIFT_M)
+        crosses.append([centre - along * half - up, centre + along * half + up])
+        crosses.append([centre - along * half + up, centre + along * half - up])
     cross_segments = np.array(crosses, float).reshape(-1, 2, 3)
     colours = np.concatenate([np.tile(np.array(FACE_COLOUR, np.uint8), (len(face_segments), 2, 1)),
                               np.tile(np.array(COMPONENT_COLOUR, np.uint8), (len(cross_segments), 2, 1))])
@@ -86,4 +93,4 @@ def design_overlay(project: Project, library: Library, walls: list[dict]) -> Des
     residuals = {} if measured is None else {fit.id: fit.residual_mm for fit in measured.walls}
     rms = None if measured is None else measured.rms_mm
     return DesignOverlay(np.concatenate([face_segments, cross_segments]), colours, [p.name for p in paths],
-                         residuals, rms)
+                         len(components), residuals, rms)
