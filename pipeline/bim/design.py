@@ -44,6 +44,7 @@ STEP_SUFFIXES = (".ifc", ".stp", ".step")
 """IFC as STEP text (ISO 10303-21), the only form read: it must start with its header and end with its
 `END-ISO-10303-21;` line (IfcOpenShell reads a file cut short without complaint)."""
 GeometryKernel = Literal["hybrid-cgal-simple-opencascade", "opencascade"]
+_MAX_NESTING = 32
 _REACH_M = 1e8
 """As `pipeline.models.Metres`: georeferenced models reach ~10^7 m."""
 READ_TIMEOUT_S = 900.0
@@ -157,7 +158,7 @@ class Design:
     files: list[str] = field(default_factory=list)
 
 
-def read_design(path: Path, library: Library, *, mapping: Mapping | None = None,
+def read_design(path: Path, library: Library, *, mapping: Mapping | None = None, threads: int | None = None,
                 progress: Progress | None = None) -> Design:
     """The walls and wall components of an as-designed IFC model, in world metres.
 
@@ -165,6 +166,7 @@ def read_design(path: Path, library: Library, *, mapping: Mapping | None = None,
         path: an IFC file as STEP text (`.ifc`, `.stp`, `.step`; IFC2X3, IFC4 or IFC4X3), any length unit.
         library: the object library; each component is typed to its entries by `pipeline.bim.typing`.
         mapping: the user's mapping file (`read_mapping`), which overrides the typing rules where it matches.
+        threads: of IfcOpenShell's geometry (default: one per core; files read side by side share the cores).
         progress: passed to the child process that reads the model (Cancel stops it).
 
     Returns a `Design`: components (centre (3,) and oriented size (3,) in metres, typing, colour 0–255), the
@@ -176,17 +178,17 @@ def read_design(path: Path, library: Library, *, mapping: Mapping | None = None,
     """
     path = Path(path)
     _check_file(path)
-    return run_contained(_read_design, path, library, mapping, path=path, reader="IfcOpenShell",
+    return run_contained(_read_design, path, library, mapping, threads, path=path, reader="IfcOpenShell",
                          progress=progress, timeout_s=READ_TIMEOUT_S)
 
 
-def _read_design(path: Path, library: Library, mapping: Mapping | None, *,
+def _read_design(path: Path, library: Library, mapping: Mapping | None, threads: int | None = None, *,
                  progress: Progress | None = None) -> Design:
     """`read_design` in the child process; IfcOpenShell's own exceptions on malformed input become one line."""
     try:
         model = open_model(path)
         _check_length_unit(path, model)
-        return _design_of(path, model, library, mapping)
+        return _design_of(path, model, library, mapping, threads)
     except AsisError:
         raise
     except Exception as error:  # IfcOpenShell's readers raise what the C++ and util code meet on bad input
@@ -194,21 +196,21 @@ def _read_design(path: Path, library: Library, mapping: Mapping | None, *,
                         f"{first_line(error)})") from None
 
 
-def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: Mapping | None) -> Design:
+def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: Mapping | None,
+               threads: int | None = None) -> Design:
     skipped: list[str] = []
     components = _of_classes(model, COMPONENT_CLASSES)
     walls = _of_classes(model, ("IfcWall",))
     colours: dict[int, tuple[int, int, int]] = {}
-    spaces = {space.id(): space for element in components
-              if (space := ifcopenshell.util.element.get_container(element, ifc_class="IfcSpace")) is not None}
-    shapes = _shapes(model, components + walls + list(spaces.values()), colours)
+    containers = _Containers(model)
+    spaces = {space.id(): space for element in components if (space := containers.space(element)) is not None}
+    shapes = _shapes(model, components + walls + list(spaces.values()), colours, threads)
     space_centres = {key: (shapes[key].min(axis=0) + shapes[key].max(axis=0)) / 2 for key in spaces if key in shapes}
     scale = ifcopenshell.util.unit.calculate_unit_scale(model)
     read_components: list[DesignElement] = []
     read_walls: list[DesignWall] = []
     placements: dict[int, np.ndarray] = {}
-    kinds = {element.id(): relation.RelatingType for relation in model.by_type("IfcRelDefinesByType")
-             for element in relation.RelatedObjects or ()}
+    kinds = _type_facts(model)
     for element in components + walls:
         vertices = shapes.get(element.id())
         placement = None if element.ObjectPlacement is None else _placement(element.ObjectPlacement, placements)
@@ -223,7 +225,7 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: 
             skipped.append(f"{element.is_a()} {element.GlobalId} ({element.Name or 'unnamed'}): no placement or "
                            "geometry")
             continue
-        storey = ifcopenshell.util.element.get_container(element, ifc_class="IfcBuildingStorey")
+        storey = containers.storey(element)
         storey_name = None if storey is None else storey.Name
         if element.is_a("IfcWall"):
             read_walls.append(DesignWall(element.GlobalId, element.Name or "", center,
@@ -231,8 +233,8 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: 
                                          None if vertices is None else _wall_axis(vertices)))
             continue
         size = None if vertices is None else _oriented_size(vertices)
-        facts = _facts(element, size, model.schema_identifier, kinds.get(element.id()))
-        space = ifcopenshell.util.element.get_container(element, ifc_class="IfcSpace")
+        facts = _facts(element, size, model.schema_identifier, kinds.get(element.id(), (None, None, None, None)))
+        space = containers.space(element)
         space_center = None if space is None else space_centres.get(space.id())
         read_components.append(DesignElement(
             element.GlobalId, element.is_a(), facts.predefined_type, element.Name or "", center, size,
@@ -241,6 +243,39 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: 
     kept = [c for c in read_components if not _is_structure(c)]
     return Design(model.schema_identifier, [c for c in kept if c.types], read_walls, skipped,
                   [c for c in kept if not c.types], _storeys(model, scale), [path.name])
+
+
+class _Containers:
+    """Which spatial structure holds each element, and its storey, from the containment relations read once
+    (IfcOpenShell's `get_container` climbs the hierarchy for every element: 0.3 ms each)."""
+
+    def __init__(self, model: ifcopenshell.file) -> None:
+        self._direct = {element.id(): relation.RelatingStructure
+                        for relation in model.by_type("IfcRelContainedInSpatialStructure")
+                        for element in relation.RelatedElements or ()}
+        self._storeys: dict[int, ifcopenshell.entity_instance | None] = {}
+
+    def space(self, element: ifcopenshell.entity_instance) -> ifcopenshell.entity_instance | None:
+        direct = self._direct.get(element.id())
+        return direct if direct is not None and direct.is_a("IfcSpace") else None
+
+    def storey(self, element: ifcopenshell.entity_instance) -> ifcopenshell.entity_instance | None:
+        direct = self._direct.get(element.id())
+        if direct is None:  # nested in another element, or not contained: IfcOpenShell's own search
+            return ifcopenshell.util.element.get_container(element, ifc_class="IfcBuildingStorey")
+        if direct.id() not in self._storeys:
+            self._storeys[direct.id()] = _storey_above(direct)
+        return self._storeys[direct.id()]
+
+
+def _storey_above(structure: ifcopenshell.entity_instance) -> ifcopenshell.entity_instance | None:
+    """The storey a spatial structure is (or is part of, through aggregation: a space in its storey)."""
+    node: ifcopenshell.entity_instance | None = structure
+    for _ in range(_MAX_NESTING):  # a model may aggregate in a loop
+        if node is None or node.is_a("IfcBuildingStorey"):
+            return node
+        node = ifcopenshell.util.element.get_aggregate(node)
+    return None
 
 
 def _placement(placement: ifcopenshell.entity_instance, known: dict[int, np.ndarray]) -> np.ndarray:
@@ -258,16 +293,28 @@ def _placement(placement: ifcopenshell.entity_instance, known: dict[int, np.ndar
 
 
 def _facts(element: ifcopenshell.entity_instance, size: np.ndarray | None, schema: str,
-           kind: ifcopenshell.entity_instance | None) -> ElementFacts:
-    """What a person reads about a component: its class, predefined type, words and type object `kind`."""
+           kind: tuple[str | None, str | None, str | None, str | None]) -> ElementFacts:
+    """What a person reads about a component: its class, predefined type, words, and its type object's
+    (`_type_facts`)."""
+    type_class, type_name, type_predefined, type_element_type = kind
     return ElementFacts(
         ifc_class=element.is_a(), predefined_type=getattr(element, "PredefinedType", None),
         object_type=getattr(element, "ObjectType", None), name=element.Name or "",
-        description=getattr(element, "Description", None),
-        type_class=None if kind is None else kind.is_a(), type_name=None if kind is None else kind.Name,
-        type_predefined=None if kind is None else getattr(kind, "PredefinedType", None),
-        type_element_type=None if kind is None else getattr(kind, "ElementType", None),
+        description=getattr(element, "Description", None), type_class=type_class, type_name=type_name,
+        type_predefined=type_predefined, type_element_type=type_element_type,
         size=None if size is None else (float(size[0]), float(size[2]), float(size[1])), schema=schema)
+
+
+def _type_facts(model: ifcopenshell.file) -> dict[int, tuple[str | None, str | None, str | None, str | None]]:
+    """Element id → its type object's class, name, predefined type and ElementType, each type read once (a
+    model has thousands of devices of a few types)."""
+    facts = {}
+    for relation in model.by_type("IfcRelDefinesByType"):
+        kind = relation.RelatingType
+        read = (kind.is_a(), kind.Name, getattr(kind, "PredefinedType", None), getattr(kind, "ElementType", None))
+        for element in relation.RelatedObjects or ():
+            facts[element.id()] = read
+    return facts
 
 
 def _kind(facts: ElementFacts) -> str:
@@ -302,7 +349,7 @@ def _facing(placement: np.ndarray) -> np.ndarray | None:
     local_z, local_y = placement[:3, 2], placement[:3, 1]
     if abs(local_z[2]) < 0.3:
         return np.array([local_z[0], local_z[1], 0.0]) / float(np.linalg.norm(local_z[:2]))
-    if abs(local_y[2]) < 0.3 and not np.allclose(placement[:3, :3], np.eye(3), atol=1e-9):
+    if abs(local_y[2]) < 0.3 and abs(local_y[1] - 1.0) > 1e-9:  # +Y turned away from the world's Y
         return np.array([local_y[0], local_y[1], 0.0]) / float(np.linalg.norm(local_y[:2]))
     return None
 
@@ -420,16 +467,17 @@ def _referenced(model: ifcopenshell.file, entity: ifcopenshell.entity_instance
                 ) -> Iterator[ifcopenshell.entity_instance]:
     """The entities `entity`'s attributes refer to (inside lists and typed values too), by IfcOpenShell's own
     one-level traversal (faster than walking the attributes in Python; typed values such as IfcLengthMeasure
-    hold no references), which leaves out the entity itself: a self-reference shows as the entity among its
-    own inverses."""
-    if entity in model.get_inverse(entity):
-        yield entity
-    yield from (child for child in model.traverse(entity, max_levels=1)[1:] if child.id())
+    hold no references). It leaves out the entity itself: a placement that refers to itself is
+    `_check_placements`' to refuse."""
+    return (child for child in model.traverse(entity, max_levels=1)[1:] if child.id())
 
 
 def _check_placements(path: Path, model: ifcopenshell.file) -> None:
-    """Every local placement has the relative placement and location that placement maths needs."""
+    """Every local placement has the relative placement and location that placement maths needs, and is not
+    placed relative to itself (IfcOpenShell would recurse until the stack overflows)."""
     for placement in model.by_type("IfcLocalPlacement"):
+        if placement.PlacementRelTo == placement:
+            raise AsisError(f"{path.name}: #{placement.id()} IfcLocalPlacement refers to itself")
         relative = placement.RelativePlacement
         if relative is None or getattr(relative, "Location", None) is None:
             raise AsisError(f"{path.name}: #{placement.id()} IfcLocalPlacement has no position (its relative "
@@ -498,12 +546,12 @@ def _bounding_boxes(model: ifcopenshell.file, elements: list) -> dict[int, tuple
     return {key: (vertices.min(axis=0), vertices.max(axis=0)) for key, vertices in _shapes(model, elements).items()}
 
 
-def _shapes(model: ifcopenshell.file, elements: list,
-            colours: dict[int, tuple[int, int, int]] | None = None) -> dict[int, np.ndarray]:
+def _shapes(model: ifcopenshell.file, elements: list, colours: dict[int, tuple[int, int, int]] | None = None,
+            threads: int | None = None) -> dict[int, np.ndarray]:
     """The world vertices (n, 3) in metres of each element's shape by element id; fills `colours` with each
     shape's first style colour."""
     shapes: dict[int, np.ndarray] = {}
-    for shape in world_shapes(model, elements):
+    for shape in world_shapes(model, elements, threads=threads):
         vertices = np.asarray(shape.geometry.verts, float).reshape(-1, 3)
         if len(vertices):
             shapes[shape.id] = vertices
@@ -515,13 +563,15 @@ def _shapes(model: ifcopenshell.file, elements: list,
 
 
 def world_shapes(model: ifcopenshell.file, elements: list, *,
-                 kernel: GeometryKernel = "hybrid-cgal-simple-opencascade") -> Iterator[Any]:
+                 kernel: GeometryKernel = "hybrid-cgal-simple-opencascade", threads: int | None = None
+                 ) -> Iterator[Any]:
     """IfcOpenShell's triangulated shapes of `elements` in world metres, in the order its threads finish.
 
     The hybrid kernel (CGAL's simple extrusions, OpenCascade for the rest) gives the same boxes as OpenCascade
     alone on every model we have, 5× faster (5,000 Revit-like devices: 1.9 s instead of 10.7 s); its faces of
     layered walls differ, so surfaces for alignment take OpenCascade. Only vertices and triangles are used
-    (boxes, axes, planes): no normals, and openings do not move a wall's faces.
+    (boxes, axes, planes): no normals, and openings do not move a wall's faces. `threads` defaults to one per
+    core (a second thread slows simple models down by a third, and speeds up ones of booleans by a half).
     """
     if not elements:
         return
@@ -529,8 +579,8 @@ def world_shapes(model: ifcopenshell.file, elements: list, *,
     settings.set("use-world-coords", True)
     settings.set("no-normals", True)
     settings.set("disable-opening-subtractions", True)
-    iterator = ifcopenshell.geom.iterator(settings, model, max(1, multiprocessing.cpu_count()), include=elements,
-                                          geometry_library=kernel)
+    iterator = ifcopenshell.geom.iterator(settings, model, threads or max(1, multiprocessing.cpu_count()),
+                                          include=elements, geometry_library=kernel)
     if not iterator.initialize():
         return
     while True:

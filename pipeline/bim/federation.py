@@ -52,9 +52,12 @@ def read_federation(paths: Sequence[Path], library: Library, *, mapping: Mapping
     """
     paths = [Path(p) for p in paths]
     labels = _labels(paths)
-    with ThreadPoolExecutor(max_workers=max(1, min(len(paths), os.cpu_count() or 1))) as pool:
-        # each file is read in a child process of its own: the threads only wait for them
-        reads = [pool.submit(read_design, path, library, mapping=mapping, progress=progress) for path in paths]
+    cores = os.cpu_count() or 1
+    side_by_side = max(1, min(len(paths), cores))
+    with ThreadPoolExecutor(max_workers=side_by_side) as pool:
+        # each file is read in a child process of its own (the threads only wait for them), sharing the cores
+        reads = [pool.submit(read_design, path, library, mapping=mapping, threads=max(1, cores // side_by_side),
+                             progress=progress) for path in paths]
         designs = [_relabelled(read.result(), label) for read, label in zip(reads, labels)]
     reference = next((d for d in designs if d.walls), None)
     if reference is None:

@@ -42,7 +42,7 @@ def _write(tmp_path: Path, name: str, text: str) -> Path:
     return path
 
 
-def _crash(path: Path, library: object, mapping: object, *, progress: object = None) -> None:
+def _crash(path: Path, library: object, mapping: object, threads: object, *, progress: object = None) -> None:
     os.kill(os.getpid(), signal.SIGSEGV)
 
 
