@@ -29,7 +29,7 @@ import ifcopenshell.util.placement
 import ifcopenshell.util.unit
 import numpy as np
 
-from pipeline.bim.typing import ElementFacts, Mapping, Typing, type_element
+from pipeline.bim.typing import ElementFacts, Mapping, Typing, kind_name, type_element
 from pipeline.contained import preload, run_contained
 from pipeline.errors import AsisError, first_line, os_cause, printable
 from pipeline.library import Library
@@ -70,8 +70,8 @@ class DesignElement:
     typing: Typing
     """Which library types it may be, by which rule and how sure (`pipeline.bim.typing`)."""
     kind: str = ""
-    """What the design calls its kind: its ObjectType (Revit's 'Family:Type'), else its type object's name, else
-    CLASS.PREDEFINEDTYPE."""
+    """What the design calls its kind, as a library object name (`pipeline.bim.typing.kind_name`): the name
+    `asis library from-design` gives the entry it makes from it."""
     colour: tuple[int, int, int] | None = None
     """Diffuse colour of its style, 0–255, when the model gives one."""
     storey: str | None = None
@@ -238,7 +238,7 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: 
         space_center = None if space is None else space_centres.get(space.id())
         read_components.append(DesignElement(
             element.GlobalId, element.is_a(), facts.predefined_type, element.Name or "", center, size,
-            type_element(facts, library, mapping), _kind(facts), colours.get(element.id()), storey_name, path.name,
+            type_element(facts, library, mapping), kind_name(facts), colours.get(element.id()), storey_name, path.name,
             None if placement is None else _facing(placement), space_center))
     kept = [c for c in read_components if not _is_structure(c)]
     return Design(model.schema_identifier, [c for c in kept if c.types], read_walls, skipped,
@@ -315,14 +315,6 @@ def _type_facts(model: ifcopenshell.file) -> dict[int, tuple[str | None, str | N
         for element in relation.RelatedObjects or ():
             facts[element.id()] = read
     return facts
-
-
-def _kind(facts: ElementFacts) -> str:
-    if facts.object_type and facts.predefined_type in (None, "USERDEFINED", "NOTDEFINED"):
-        return facts.object_type
-    if facts.type_name:
-        return facts.type_name
-    return f"{facts.ifc_class}.{facts.predefined_type}" if facts.predefined_type else facts.ifc_class
 
 
 def _oriented_size(vertices: np.ndarray) -> np.ndarray:

@@ -40,15 +40,15 @@ _KEYWORDS: dict[str, tuple[str, ...]] = {
                "tomacorriente", "toma de corriente", "presa", "stopcontact", "gniazdo"),
     "switch": ("switch", "single pole", "three-way", "3-way", "four-way", "dimmer", "schalter", "taster",
                "interrupteur", "interruptor", "apagador", "interruttore", "schakelaar", "łącznik", "wyłącznik"),
-    "extinguisher": ("extinguisher", "feuerlöscher", "feuerloescher", "handfeuerlöscher", "extincteur", "extintor",
-                     "estintore", "brandblusser", "gaśnica"),
+    "extinguisher": ("extinguisher", "fireextinguisher", "feuerlöscher", "feuerloescher", "handfeuerlöscher",
+                     "extincteur", "extintor", "estintore", "brandblusser", "gaśnica"),
     "call_point": ("call point", "callpoint", "manual alarm", "manual call", "break glass", "breakglass",
                    "pull station", "manual pull", "pullbox", "pull box", "druckknopfmelder", "handfeuermelder",
                    "déclencheur manuel", "declencheur manuel", "pulsador", "avvisatore manuale", "handmelder"),
-    "sign": ("sign", "safetysign", "signage", "pictogram", "schild", "zeichen", "panneau", "signalétique",
-             "señal", "senal", "cartel", "cartello"),
-    "exit": ("exit", "escape", "egress", "notausgang", "fluchtweg", "rettungsweg", "sortie", "salida", "uscita",
-             "nooduitgang", "evacuation", "évacuation"),
+    "sign": ("sign", "safetysign", "signage", "pictogram", "schild", "rettungszeichen", "sicherheitszeichen",
+             "signalétique", "señal", "senal", "cartel", "cartello"),
+    "exit": ("exit", "escape", "egress", "notausgang", "fluchtweg", "rettungsweg", "sortie de secours",
+             "salida de emergencia", "uscita di sicurezza", "nooduitgang"),
     "not_power": ("telephone", "phone", "data", "network", "rj45", "tv", "antenna", "coax", "television",
                   "usb only", "fernmelde", "telefon", "daten", "prise rj", "speaker", "lautsprecher"),
 }
@@ -58,11 +58,19 @@ _GANG_WORDS = {"3gang": (r"\b3[ -]?gang", r"\bthree[ -]gang", r"\btriple\b", r"\
                "2gang": (r"\b2[ -]?gang", r"\btwo[ -]gang", r"\bquad\b", r"\btwin\b", r"\b2[ -]?fach", r"\bzweifach"),
                "1gang": (r"\b1[ -]?gang", r"\bone[ -]gang", r"\bsingle[ -]gang", r"\b1[ -]?fach", r"\beinfach")}
 """Gang counts in words; 'duplex' is the ordinary one-gang North-American receptacle, so it is no count."""
+_COMPOUND_ENDS = frozenset({"steckdose", "schalter", "taster", "feuerlöscher", "feuerloescher", "druckknopfmelder",
+                            "handfeuermelder"})
 _HEADS = ("sign", "call_point", "extinguisher", "switch", "socket")
 """When words name several kinds, the first here is what the element is: an 'extinguisher sign' is a sign."""
 _NOT_POWER_PREDEFINED = ("DATAOUTLET", "TELEPHONEOUTLET", "AUDIOVISUALOUTLET", "COMMUNICATIONSOUTLET")
 _SIZE_TOLERANCE_M = 0.03
 _UNTYPED_PREDEFINED = (None, "", "NOTDEFINED", "USERDEFINED")
+_GENERIC_CLASSES = ("IfcFlowTerminal", "IfcFlowController", "IfcDistributionControlElement", "IfcDistributionElement",
+                    "IfcBuildingElementProxy", "IfcFurnishingElement", "IfcEnergyConversionDevice",
+                    "IfcElementAssembly")
+"""Occurrence classes that say only 'a device' (IFC2X3's flow terminals, proxies): their words may say which."""
+_GENERIC_TYPES = ("IfcBuildingElementProxyType", "IfcFurnitureType", "IfcFurnishingElementType",
+                  "IfcDistributionElementType", "IfcDistributionControlElementType", "IfcFlowTerminalType")
 _ELEMENT_ID = re.compile(r"[:\s#-]*\d{4,}$")
 
 
@@ -180,32 +188,64 @@ def type_element(facts: ElementFacts, library: Library, mapping: Mapping | None 
 def _typed_by_rules(facts: ElementFacts, library: Library) -> Typing:
     """The rules after the mapping file, cached: a model repeats a few kinds thousands of times (the element
     id Revit appends to each name, 'Duplex Receptacle:Standard:728001', and sizes below a mm do not count)."""
+    named = library.entry(kind_name(facts))
+    if named is not None:  # an entry `asis library from-design` made for this very kind
+        return Typing((named.name,), "class", 1.0, f"library entry {named.name} made from this kind")
     words = facts.words()
-    said = _kind_in_words(words)
-    if "not_power" in _kinds_in_words(words) and said == "socket":
+    kinds = _kinds_in_words(words)
+    said = _head(kinds)
+    if "not_power" in kinds and said == "socket":
         said = None  # a telephone or data outlet
-    by_class = _entries_of_class(facts.ifc_class, facts.predefined_type, facts.object_type, library, facts.schema)
-    rule, confidence, reason = "class", 0.95, f"{facts.ifc_class} {facts.predefined_type or ''}".strip()
+    predefined = facts.predefined_type if facts.predefined_type not in _UNTYPED_PREDEFINED[:3] else \
+        facts.type_predefined  # IFC4 puts it on the type object; an occurrence's own wins unless NOTDEFINED
+    by_class = _entries_of_class(facts.ifc_class, predefined, facts.object_type, library, facts.schema)
+    rule, confidence, reason = "class", 0.95, f"{facts.ifc_class} {predefined or ''}".strip()
     if not by_class and facts.type_class:
         by_class = _entries_of_class(_instance_class(facts.type_class), facts.type_predefined,
                                      facts.type_element_type, library, facts.schema)
         rule, reason = "type object", f"{facts.type_class} {facts.type_predefined or ''} {facts.type_name or ''}"
-    class_kind = _common_kind(by_class, library)
-    if said is not None and said != class_kind:
-        entries = [e for e in library.entries if said in _entry_kinds(e)]
-        if entries:
-            against = f" over {reason.strip()}" if by_class else ""
-            confidence = 0.6 if by_class else 0.8
-            by_class, rule, reason = entries, "name", f"words '{_matched_word(facts.words(), said)}'{against}"
-    if said is None and "not_power" in _kinds_in_words(words):
+    if said is not None and said != _common_kind(by_class):
+        entries = [e for e in library.entries if said in _entry_kinds(e) | {_head(_entry_kinds(e))}]
+        if entries and not by_class and _words_may_type(facts, said, library):
+            by_class, rule, confidence, reason = entries, "name", 0.8, f"words '{_matched_word(words, said)}'"
+        elif entries and by_class:
+            confidence, reason = 0.6, f"{reason}, though its words say '{_matched_word(words, said)}'"
+    if said is None and "not_power" in kinds:
         by_class = [e for e in by_class if "socket" not in _entry_kinds(e)]
     if not by_class:
         return Typing((), "none", 0.0, f"no library type for {facts.ifc_class}"
                       + (f" typed {facts.type_class} '{facts.type_name}'" if facts.type_class else "")
                       + (f" '{facts.name}'" if facts.name else ""))
-    candidates = _by_words(by_class, facts.words(), library)
-    candidates = _by_size(candidates, facts.size)
+    candidates = _by_size(_by_words(by_class, words), facts.size)
+    if not candidates:
+        return Typing((), "none", 0.0, f"{reason.strip()}: its size fits no library entry of that kind")
     return Typing(tuple(e.name for e in candidates), rule, round(confidence / len(candidates), 3), reason.strip())
+
+
+def kind_name(facts: ElementFacts) -> str:
+    """What the design calls an element's kind as a library object name: its ObjectType (Revit's
+    'Family:Type'), else its type object's name, else CLASS_PREDEFINEDTYPE, in lower case, `_` between words."""
+    if facts.object_type and facts.predefined_type in _UNTYPED_PREDEFINED:
+        kind = facts.object_type
+    elif facts.type_name:
+        kind = facts.type_name
+    else:
+        kind = f"{facts.ifc_class}.{facts.predefined_type}" if facts.predefined_type else facts.ifc_class
+    return re.sub(r"[^a-z0-9]+", "_", _ELEMENT_ID.sub("", kind).lower()).strip("_")[:64]
+
+
+def _words_may_type(facts: ElementFacts, said: str, library: Library) -> bool:
+    """Words name the kind only of an element whose class says nothing more specific: a generic occurrence
+    class with no type object or a generic one (Revit's IFC2X3 devices), or a switch exported as a light
+    fixture (Revit's known mis-typing), or one of the class the kind's entries have. An IfcAirTerminal 'Supply
+    Air Outlet' is no socket, an IfcSensor 'Flow Switch' no switch."""
+    if facts.ifc_class in _GENERIC_CLASSES and (facts.type_class is None or facts.type_class in _GENERIC_TYPES):
+        return True
+    classes = {entry.ifc_class for entry in library.entries if said in _entry_kinds(entry)}
+    if facts.ifc_class in classes or (facts.type_class and _instance_class(facts.type_class) in classes):
+        return True  # the class is the kind's, another predefined type of it (MANUALPULLBOX for BREAKGLASSBUTTON)
+    light = facts.ifc_class == "IfcLightFixture" or facts.type_class == "IfcLightFixtureType"
+    return light and said == "switch" and facts.ifc_class in (*_GENERIC_CLASSES, "IfcLightFixture")
 
 
 def _instance_class(type_class: str) -> str:
@@ -252,7 +292,7 @@ def _entry_kinds(entry: LibraryEntry) -> frozenset[str]:
     return _kinds_in_words(entry.name.lower().replace("_", " "))
 
 
-def _common_kind(entries: Sequence[LibraryEntry], library: Library) -> str | None:
+def _common_kind(entries: Sequence[LibraryEntry]) -> str | None:
     heads = {_head(_entry_kinds(e)) for e in entries}
     return heads.pop() if len(heads) == 1 else None
 
@@ -274,9 +314,9 @@ def _head(kinds: frozenset[str] | set[str]) -> str | None:
 
 
 def _word_pattern(key: str) -> str:
-    """`key` as a word (plurals allowed); keys of six letters or more also end compounds, as German makes them
-    ('Lichtschalter', 'Wandsteckdose')."""
-    start = "" if len(key) >= 6 else r"(?<![a-zäöüß])"
+    """`key` as a word (plurals allowed); German device words also end compounds ('Lichtschalter',
+    'Wandsteckdose')."""
+    start = "" if key in _COMPOUND_ENDS else r"(?<![a-zäöüß])"
     return rf"{start}{re.escape(key)}(?:s|es|e|n|en)?(?![a-zäöüß])"
 
 
@@ -292,7 +332,7 @@ def _matched_word(words: str, kind: str) -> str:
     return next((key for key in keys if _has_word(words, key)), kind)
 
 
-def _by_words(entries: list[LibraryEntry], words: str, library: Library) -> list[LibraryEntry]:
+def _by_words(entries: list[LibraryEntry], words: str) -> list[LibraryEntry]:
     """The entries whose name shares most of the element's kinds and gang count (an 'extinguisher sign' is the
     extinguisher sign, not the exit sign); all of them when words do not choose."""
     said = set(_kinds_in_words(words)) | {gang for gang, patterns in _GANG_WORDS.items()
@@ -312,9 +352,9 @@ def _by_words(entries: list[LibraryEntry], words: str, library: Library) -> list
 
 
 def _by_size(entries: list[LibraryEntry], size: tuple[float, float, float] | None) -> list[LibraryEntry]:
-    """The entries whose face (width × height) is closest to the element's, when the element has a size and
-    some entry is within a few cm of it; else all of them."""
-    if size is None or len(entries) < 2:
+    """The entries whose face (width × height) is closest to the element's; none when no entry is within 9 cm
+    of it; all of them when the element has no size."""
+    if size is None or not entries:
         return entries
     face = np.sort(np.asarray(size[:2], float))[::-1]
 
@@ -324,5 +364,5 @@ def _by_size(entries: list[LibraryEntry], size: tuple[float, float, float] | Non
 
     best = min(mismatch(e) for e in entries)
     if best > _SIZE_TOLERANCE_M * 3:
-        return entries
+        return []  # a 0.6 m panel is no 150 mm sign
     return [e for e in entries if mismatch(e) <= best + 0.005]

@@ -65,13 +65,47 @@ def test_what_fits_no_library_type_is_not_checked(facts: ElementFacts) -> None:
     assert typing.types == () and typing.rule == "none" and "no library type" in typing.reason
 
 
-def test_words_against_the_class_are_less_sure() -> None:
+def test_words_against_a_specific_class_only_lower_the_confidence() -> None:
     library = load_library()
     agreed = type_element(ElementFacts("IfcOutlet", predefined_type="POWEROUTLET", name="Socket", size=PLATE), library)
     against = type_element(ElementFacts("IfcOutlet", predefined_type="POWEROUTLET", name="Light switch",
                                         size=PLATE), library)
     assert agreed.types == ("socket_1gang",) and agreed.confidence == 0.95
-    assert against.rule == "name" and against.types[0].startswith("switch") and against.confidence < 0.5
+    assert against.types == ("socket_1gang",) and against.confidence < 0.95 and "switch" in against.reason
+
+
+@pytest.mark.parametrize("facts", [
+    ElementFacts("IfcAirTerminal", name="Supply Air Outlet"),
+    ElementFacts("IfcWasteTerminal", name="Floor Drain Outlet"),
+    ElementFacts("IfcSensor", name="Flow Switch"),
+    ElementFacts("IfcProtectiveDevice", name="Leitungsschutzschalter"),
+    ElementFacts("IfcFlowTerminal", type_class="IfcAirTerminalType", type_name="Grille de sortie d'air"),
+    ElementFacts("IfcLightFixture", name="Emergency Escape Luminaire"),
+    ElementFacts("IfcBuildingElementProxy", name="Panneau acoustique", size=(0.6, 0.6, 0.04)),
+    ElementFacts("IfcBuildingElementProxy", name="Typenschild"),
+    ElementFacts("IfcBuildingElementProxy", name="Exit sign", size=(0.6, 0.6, 0.04)),  # no library sign that big
+    ElementFacts("IfcAlarm", type_class="IfcAlarmType", type_predefined="SIREN", name="Sounder"),
+    ElementFacts("IfcOutlet", type_class="IfcOutletType", type_predefined="DATAOUTLET", name="RJ45"),
+])
+def test_words_of_other_trades_and_specific_classes_type_nothing(facts: ElementFacts) -> None:
+    """What review of real models showed: air, waste and sensor terminals named 'outlet' or 'switch', panels
+    and nameplates, an IFC4 type object's predefined type on an untyped occurrence."""
+    assert type_element(facts, load_library()).types == ()
+
+
+def test_an_entry_made_from_a_design_kind_types_that_kind() -> None:
+    from dataclasses import replace
+
+    from pipeline.bim.typing import kind_name
+    from pipeline.models import LibraryEntry
+
+    smoke = ElementFacts("IfcFlowController", type_class="IfcProtectiveDeviceType", type_name="Smoke Detector:Std",
+                         name="Smoke Detector:Std:728004", size=(0.1, 0.05, 0.1))
+    library = load_library()
+    assert type_element(smoke, library).types == ()
+    extended = replace(library, entries=(*library.entries, LibraryEntry(name=kind_name(smoke), size_mm=(100, 100, 50),
+                                                                         ifc_class="IfcFlowController")))
+    assert type_element(smoke, extended).types == ("smoke_detector_std",)
 
 
 def _mapping(tmp_path: Path, text: str) -> Path:
