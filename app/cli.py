@@ -226,8 +226,10 @@ def _parser() -> argparse.ArgumentParser:
     align.add_argument("--design", type=Path, action="append", required=True, metavar="FILE",
                        help="as-designed IFC; repeat for a federated design (walls, slabs, ceilings of all)")
     align.add_argument("--pairs", type=Path, metavar="PAIRS.json",
-                       help="three or more [[x, y, z], [X, Y, Z]] scan → design point pairs, refined by ICP")
-    align.add_argument("--transform", type=Path, metavar="MATRIX.json", help="a 4 × 4 scans → design matrix to use")
+                       help="three or more [[x, y, z], [X, Y, Z]] point pairs, the project's current frame → "
+                            "design, refined by ICP")
+    align.add_argument("--transform", type=Path, metavar="MATRIX.json",
+                       help="a 4 × 4 matrix from the project's current frame to the design's, used as it is")
     align.set_defaults(run=_align)
 
     check = commands.add_parser("check", help="Scan-vs-BIM: compare detections with an as-designed IFC model")
@@ -690,8 +692,10 @@ def _align(args: argparse.Namespace) -> int:
                   markup=False)
     out.print(f"plan picture {done.plan}, per-wall residuals {done.report}; the next command reads the scans in "
               "the design's coordinates", markup=False)
-    if done.set_aside is not None:
-        _complain(f"the detections of the scans' frame are kept as {done.set_aside.name}: run asis detect again")
+    for aside in done.set_aside:
+        _complain(f"{aside.name}: kept from the scans' frame" + (
+            "; run asis detect again" if aside.name.startswith("detections") else
+            "; truth.json was carried into the design's frame" if aside.name.startswith("truth.") else ""))
     return 0
 
 

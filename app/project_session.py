@@ -9,6 +9,7 @@ in range, walls and elements existing, names bounded.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import shutil
@@ -25,7 +26,7 @@ from app.store import Decision, ReviewStore, Target
 from app.truth import from_detections, truth_elements, truth_file
 from app.uploads import MAX_TRUTH_BYTES, inside_project, parse_truth, store_image_upload, store_scan_upload
 from pipeline import atomic
-from pipeline.bim.overlay import DesignOverlay, design_overlay
+from pipeline.bim.overlay import DesignOverlay, design_overlay, wall_residuals
 from pipeline.crop import Crop, wall_crop
 from pipeline.distributed import Cluster, ClusterError, Connection
 from pipeline.errors import AsisError
@@ -169,8 +170,15 @@ class ProjectSession:
         return self._overlay
 
     def design_residuals(self) -> dict[str, float | None]:
-        """Each wall's distance from the aligned design, mm, once `design_overlay` has read it (else empty)."""
-        return {} if self._overlay is None else self._overlay.residuals_mm
+        """Each wall's distance from the aligned design, mm, once `design_overlay` has read it (else empty);
+        measured again when the walls changed (a run found others)."""
+        overlay = self._overlay
+        if overlay is None:
+            return {}
+        if set(overlay.residuals_mm) != set(self.walls):
+            residuals, rms = wall_residuals(list(self.walls.values()), overlay.surfaces)
+            self._overlay = overlay = dataclasses.replace(overlay, residuals_mm=residuals, rms_mm=rms)
+        return overlay.residuals_mm
 
     def review_of(self, target: Target) -> Review | None:
         """The detections' review or the ground truth's; None before the first run."""

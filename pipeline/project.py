@@ -261,8 +261,8 @@ def _refuse_repeats(scan_paths: Sequence[Path], present: Sequence[Path]) -> None
 
 
 def remove_scan_caches(project: Project) -> None:
-    """Remove every scan's cached copy (`cache/scan_*`): they hold the points in the project's local frame, which
-    an alignment moves; each is read again from its file when next needed."""
+    """Remove every scan's cached copy (`cache/scans/NNN.*.npy`): they hold the points in the project's local
+    frame, which an alignment moves; each is read again from its file when next needed."""
     _remove_cache(project.folder, range(len(project.record.scans)))
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.bim.design import Design, DesignElement
+from pipeline.errors import AsisError
 from pipeline.geometry import WallFrame, in_plane, in_plane_distance
 from pipeline.models import Detection, DetectionsFile
 
@@ -23,7 +24,6 @@ DISPLACED_REACH_M = 1.0
 """At least this far along the face a detection of its type makes a designed element *displaced* rather than
 missing: devices are moved by a socket's width or a door's (0.3–0.8 m on surveyed buildings)."""
 SIZE_TOLERANCE_M = 0.05
-_SKEW_ALLOWANCE_M = 0.2
 COLOUR_TOLERANCE = 20
 _FACE_REACH_M = 0.35
 """A designed body's centre stands off the face by up to half its depth; beyond this it is on another face."""
@@ -60,7 +60,8 @@ class CheckResult:
         counts: dict[str, dict[str, dict[str, int]]] = {}
         for outcome in ("found", "displaced", "missing", "extra", "not_seen", "not_checked"):
             for row in getattr(self, outcome):
-                room = counts.setdefault(row.get("storey") or "?", {}).setdefault(row.get("room") or "?", {})
+                storey = row.get("storey") or row.get("design_storey") or "?"
+                room = counts.setdefault(storey, {}).setdefault(row.get("room") or "?", {})
                 room[outcome] = room.get(outcome, 0) + 1
         return counts
 
@@ -85,12 +86,20 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
     kept = [d for d in detections.detections if d.status != "rejected"]
     reach = max(tolerance_mm / 1000 * DISPLACED_FACTOR, DISPLACED_REACH_M)
     pairs = []
+    centres = np.array([d.center for d in kept], float).reshape(-1, 3)
+    by_type: dict[str, list[int]] = {}
+    for j, det in enumerate(kept):
+        by_type.setdefault(det.type, []).append(j)
     for i, element in enumerate(design.components):
-        for j, det in enumerate(kept):
-            if det.type not in element.types or not _same_size(element, det) or not _same_colour(
-                    element, (colours or {}).get(det.id)) or not _same_face(element, det, walls.get(det.wall)):
+        near = [j for kind in element.types for j in by_type.get(kind, ())]
+        # a cheap bound first: the in-plane distance is never more than the straight one
+        near = [j for j in near if np.linalg.norm(centres[j] - element.center) <= reach + _FACE_REACH_M]
+        for j in near:
+            det = kept[j]
+            if not _same_size(element, det) or not _same_colour(element, (colours or {}).get(det.id)) \
+                    or not _same_face(element, det, walls.get(det.wall)):
                 continue
-            distance = in_plane_distance(np.asarray(det.center), element.center, walls.get(det.wall))
+            distance = in_plane_distance(centres[j], element.center, walls.get(det.wall))
             if distance <= reach:
                 pairs.append((distance, i, j))
     used_design, used_detection = set(), set()
@@ -124,6 +133,9 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
                          not_checked=[_not_checked_row(e) for e in design.not_checked], not_seen=not_seen,
                          coverage=wall_coverage(design, detections.walls))
     _match_walls(result, design, detections.walls)
+    if design.walls and result.walls and not any(w["design_wall"] for w in result.walls.values()):
+        raise AsisError(f"none of the {len(result.walls)} scanned walls lies on a designed wall: the scans are not "
+                        "in the design's coordinates (align them first: asis align PROJECT --design …)")
     return result
 
 
@@ -240,13 +252,12 @@ def _same_face(element: DesignElement, det: Detection, wall: dict | None) -> boo
 
 
 def _same_size(element, det: Detection) -> bool:
-    """Retrieval by size (crane paper): height within ±50 mm; width within ±50 mm of the designed box's
-    horizontal extent, which an axis-aligned box of an element on a skew wall may exceed by its depth."""
+    """Retrieval by size (crane paper): height within ±50 mm; width within ±50 mm of the designed box's longer
+    side in plan (its oriented box: a plate standing off its wall by less than its width)."""
     if element.size is None:
         return True
-    horizontal = float(max(element.size[0], element.size[1]))
     return (abs(float(element.size[2]) - det.height) <= SIZE_TOLERANCE_M
-            and det.width - SIZE_TOLERANCE_M <= horizontal <= det.width + SIZE_TOLERANCE_M + _SKEW_ALLOWANCE_M)
+            and abs(float(element.size[0]) - det.width) <= SIZE_TOLERANCE_M)
 
 
 def _same_colour(element, colour: tuple[int, int, int] | None) -> bool:

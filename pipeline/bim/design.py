@@ -45,6 +45,7 @@ STEP_SUFFIXES = (".ifc", ".stp", ".step")
 `END-ISO-10303-21;` line (IfcOpenShell reads a file cut short without complaint)."""
 GeometryKernel = Literal["hybrid-cgal-simple-opencascade", "opencascade"]
 _MAX_NESTING = 32
+_MAX_WALL_THICKNESS_M = 1.0
 _REACH_M = 1e8
 """As `pipeline.models.Metres`: georeferenced models reach ~10^7 m."""
 READ_TIMEOUT_S = 900.0
@@ -326,12 +327,18 @@ def _oriented_size(vertices: np.ndarray) -> np.ndarray:
     return np.array([long_side, short_side, float(np.ptp(vertices[:, 2]))])
 
 
-def _wall_axis(vertices: np.ndarray) -> WallAxis:
-    (cx, cy), (width, depth), angle = cv2.minAreaRect(vertices[:, :2].astype(np.float32))
+def _wall_axis(vertices: np.ndarray) -> WallAxis | None:
+    """The axis of a straight wall: the least-area rectangle of its plan, when the plan fills it (an L-shaped or
+    curved wall has none) and it is thinner than a wall can be."""
+    plan = vertices[:, :2].astype(np.float32)
+    (cx, cy), (width, depth), angle = cv2.minAreaRect(plan)
+    length, thickness = float(max(width, depth)), float(min(width, depth))
+    if thickness > _MAX_WALL_THICKNESS_M or cv2.contourArea(cv2.convexHull(plan)) < 0.9 * length * thickness:
+        return None
     theta = np.radians(angle if width >= depth else angle + 90.0)
     along = np.array([np.cos(theta), np.sin(theta), 0.0])
-    return WallAxis(np.array([cx, cy, float(vertices[:, 2].min())]), along, float(max(width, depth)),
-                    float(min(width, depth)), float(np.ptp(vertices[:, 2])))
+    return WallAxis(np.array([cx, cy, float(vertices[:, 2].min())]), along, length, thickness,
+                    float(np.ptp(vertices[:, 2])))
 
 
 def _facing(placement: np.ndarray) -> np.ndarray | None:

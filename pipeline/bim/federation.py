@@ -51,6 +51,10 @@ def read_federation(paths: Sequence[Path], library: Library, *, mapping: Mapping
     of the architecture.
     """
     paths = [Path(p) for p in paths]
+    resolved = [p.resolve() for p in paths]
+    twice = next((p for k, p in enumerate(paths) if resolved[k] in resolved[:k]), None)
+    if twice is not None:
+        raise AsisError(f"{twice.name}: given twice as --design (each of its elements would be checked twice)")
     labels = _labels(paths)
     cores = os.cpu_count() or 1
     side_by_side = max(1, min(len(paths), cores))

@@ -10,7 +10,7 @@ import numpy as np
 
 from pipeline.bim.align import measure_alignment
 from pipeline.bim.federation import read_federation
-from pipeline.bim.surfaces import read_design_surfaces
+from pipeline.bim.surfaces import DesignSurfaces, read_design_surfaces
 from pipeline.errors import AsisError
 from pipeline.library import Library
 from pipeline.project import Project
@@ -27,10 +27,13 @@ class DesignOverlay:
     """Line segments in world metres, ready for a line-segment scene node."""
 
     segments: np.ndarray
-    """(N, 2, 3) float64: each designed wall face's outline, then a cross on each designed component."""
+    """(N, 2, 3) float64: each designed wall face's outline, then a cross on each designed component (of a
+    library type or not)."""
     colours: np.ndarray
     """(N, 2, 3) uint8."""
     designs: list[str]
+    surfaces: DesignSurfaces
+    """The design's surfaces, to measure walls found later against."""
     components: int = 0
     """How many designed components are marked."""
     residuals_mm: dict[str, float | None] = field(default_factory=dict)
@@ -76,7 +79,8 @@ def design_overlay(project: Project, library: Library, walls: list[dict]) -> Des
                                                                                  (s0, z1))])
     outline = np.array(corners, float).reshape(-1, 4, 3)
     face_segments = np.stack([outline, np.roll(outline, -1, axis=1)], axis=2).reshape(-1, 2, 3)
-    components = read_federation(paths, library).components
+    federation = read_federation(paths, library)
+    components = federation.components + federation.not_checked
     crosses = []
     for element in components:
         half = 0.5 * (np.asarray(element.size, float)[0] if element.size is not None else 0.1)
@@ -89,8 +93,14 @@ def design_overlay(project: Project, library: Library, walls: list[dict]) -> Des
     cross_segments = np.array(crosses, float).reshape(-1, 2, 3)
     colours = np.concatenate([np.tile(np.array(FACE_COLOUR, np.uint8), (len(face_segments), 2, 1)),
                               np.tile(np.array(COMPONENT_COLOUR, np.uint8), (len(cross_segments), 2, 1))])
-    measured = measure_alignment(np.eye(4), walls, surfaces) if walls else None
-    residuals = {} if measured is None else {fit.id: fit.residual_mm for fit in measured.walls}
-    rms = None if measured is None else measured.rms_mm
+    residuals, rms = wall_residuals(walls, surfaces)
     return DesignOverlay(np.concatenate([face_segments, cross_segments]), colours, [p.name for p in paths],
-                         len(components), residuals, rms)
+                         surfaces, len(components), residuals, rms)
+
+
+def wall_residuals(walls: list[dict], surfaces: DesignSurfaces) -> tuple[dict[str, float | None], float | None]:
+    """Each wall's plane residual against the design, mm (None: on no designed wall), and their RMS."""
+    if not walls:
+        return {}, None
+    measured = measure_alignment(np.eye(4), walls, surfaces)
+    return {fit.id: fit.residual_mm for fit in measured.walls}, measured.rms_mm

@@ -22,6 +22,7 @@ from pipeline.bim.align import Alignment, align_to_design, alignment_from_pairs,
 from pipeline.bim.align_picture import plan_picture
 from pipeline.bim.surfaces import read_design_surfaces
 from pipeline.errors import AsisError
+from pipeline.evaluate import TruthFile, read_json_model
 from pipeline.models import ProjectAlignment
 from pipeline.progress import Progress
 from pipeline.project import Project, remove_scan_caches, save_project
@@ -31,7 +32,9 @@ from pipeline.tiles import project_store
 ALIGN_FOLDER = "align"
 SAMPLE_POINTS = 2_000_000
 """Scan points handed to ICP (spread evenly over the surfaces; the alignment samples 1 M of them)."""
-UNALIGNED_DETECTIONS = "detections.unaligned.json"
+FRAME_BOUND_FILES = ("detections.json", "truth.json", "walls_truth.json", "truth_walls.json")
+"""Files of world coordinates in the scans' frame: set aside when the frame changes (`truth.json` is also
+written again, carried into the new frame)."""
 
 
 @dataclass(frozen=True)
@@ -43,8 +46,8 @@ class ProjectAligned:
     method: str
     plan: Path
     report: Path
-    set_aside: Path | None
-    """Where the detections file of the old frame went, when there was one."""
+    set_aside: list[Path]
+    """Where the files of the old frame went (`FRAME_BOUND_FILES`)."""
 
 
 def align_project(project: Project, designs: Sequence[Path], *, pairs: Path | None = None,
@@ -91,28 +94,59 @@ def align_project(project: Project, designs: Sequence[Path], *, pairs: Path | No
     return ProjectAligned(alignment, method, plan, report, set_aside)
 
 
-def _store(project: Project, alignment: Alignment, designs: list[str], method: str) -> Path | None:
+def _store(project: Project, alignment: Alignment, designs: list[str], method: str) -> list[Path]:
     """Compose the new transform with the project's, move the offset and scanner origins with it, and set
-    aside what the old frame made (per-scan caches are removed: they are copies of the scan files)."""
+    aside what the old frame made; returns the files set aside. `truth.json` is moved too (its objects are
+    the same ones, in the new frame); per-scan caches are removed (they are copies of the scan files)."""
     step = alignment.matrix
     previous = project.frame if project.frame is not None else np.eye(4)
-    composed = step @ previous
     rotation, shift = step[:3, :3], step[:3, 3]
-    record = project.record
-    record.alignment = ProjectAlignment(matrix=composed.tolist(), designs=designs, method=method,
+    record = project.record.model_copy(deep=True)
+    record.alignment = ProjectAlignment(matrix=(step @ previous).tolist(), designs=designs, method=method,
                                         rms_mm=alignment.rms_mm)
     record.offset = _point(rotation @ project.offset + shift)
     for scan in record.scans:
         if scan.origin is not None:
             scan.origin = _point(rotation @ np.asarray(scan.origin) + shift)
-    detections = project.folder / "detections.json"
-    set_aside = None
-    if detections.is_file():
-        set_aside = project.folder / UNALIGNED_DETECTIONS
-        detections.replace(set_aside)
+    truth = project.folder / "truth.json"
+    moved_truth = _moved_truth(truth, step) if truth.is_file() else None
+    set_aside: list[tuple[Path, Path]] = []
+    try:
+        for name in FRAME_BOUND_FILES:
+            if (project.folder / name).is_file():
+                set_aside.append((project.folder / name, _aside(project.folder / name)))
+                set_aside[-1][0].replace(set_aside[-1][1])
+        save_project(Project(project.folder, record))
+    except BaseException:
+        for original, aside in reversed(set_aside):
+            aside.replace(original)
+        raise
+    project.record = record
+    if moved_truth is not None:
+        atomic.write_text(truth, moved_truth)
     remove_scan_caches(project)
-    save_project(project)
-    return set_aside
+    return [aside for _, aside in set_aside]
+
+
+def _aside(path: Path) -> Path:
+    """Where a file of the old frame goes: NAME.unaligned.json, numbered when an earlier alignment left one."""
+    for number in range(1, 1000):
+        suffix = ".unaligned" if number == 1 else f".unaligned-{number}"
+        candidate = path.with_name(f"{path.stem}{suffix}{path.suffix}")
+        if not candidate.exists():
+            return candidate
+    raise AsisError(f"{path.parent}: too many {path.stem}.unaligned files; remove some")
+
+
+def _moved_truth(path: Path, step: np.ndarray) -> str:
+    """The truth file's objects carried by `step` (centres and normals), as text to write."""
+    document = read_json_model(path, TruthFile, "truth file")
+    rotation, shift = step[:3, :3], step[:3, 3]
+    for item in document.objects:
+        item.center = _point(rotation @ np.asarray(item.center) + shift)
+        if item.normal is not None:
+            item.normal = _point(rotation @ np.asarray(item.normal))
+    return document.model_dump_json(indent=1) + "\n"
 
 
 def _stored_path(path: Path, folder: Path) -> str:
@@ -129,13 +163,24 @@ def _point(values: np.ndarray) -> tuple[float, float, float]:
 
 
 def _matrix_file(path: Path) -> np.ndarray:
+    """A 4 × 4 rigid matrix from JSON (a list of rows, or {"matrix": rows}); a rotation rounded to a few decimals
+    is made orthonormal again (SVD), one further off is refused."""
     document = _json(path)
-    matrix = np.asarray(document.get("matrix", document) if isinstance(document, dict) else document, float)
+    rows = document.get("matrix", document) if isinstance(document, dict) else document
     try:
-        return np.asarray(ProjectAlignment(matrix=matrix.tolist()).matrix, float)
-    except ValueError as error:
-        raise AsisError(f"{path.name}: not a 4 × 4 rigid transform ({str(error).splitlines()[-1].strip()})"
-                        ) from None
+        matrix = np.asarray(rows, float)
+    except (TypeError, ValueError):
+        matrix = np.zeros(0)
+    if matrix.shape != (4, 4) or not np.isfinite(matrix).all():
+        raise AsisError(f"{path.name}: not a 4 × 4 matrix of numbers (rows of the scans → design transform)")
+    u, _, vt = np.linalg.svd(matrix[:3, :3])
+    rotation = u @ vt
+    if np.abs(rotation - matrix[:3, :3]).max() > 1e-3 or np.linalg.det(rotation) < 0 or \
+            not np.allclose(matrix[3], [0, 0, 0, 1]):
+        raise AsisError(f"{path.name}: not a rigid transform (its 3 × 3 part is no rotation, or its last row is "
+                        "not 0 0 0 1)")
+    matrix[:3, :3] = rotation
+    return matrix
 
 
 def _pairs_file(path: Path) -> tuple[np.ndarray, np.ndarray]:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from pipeline.bim.ifc import ifc_class_for
 from pipeline.errors import AsisError, describe, os_cause
@@ -131,6 +131,13 @@ class MappingRule(BaseModel):
     predefined_type: str | None = None
     type: str = Field(min_length=1)
     """A library type, or `ignore` (not checked)."""
+
+    @model_validator(mode="after")
+    def _some_pattern(self) -> MappingRule:
+        if all(p is None for p in (self.ifc_class, self.type_name, self.object_type, self.name,
+                                   self.predefined_type)):
+            raise ValueError("a rule needs at least one of class, type_name, object_type, name, predefined_type")
+        return self
 
     def matches(self, facts: ElementFacts) -> bool:
         wanted = ((self.ifc_class, facts.ifc_class), (self.type_name, facts.type_name),

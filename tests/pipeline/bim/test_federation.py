@@ -108,6 +108,7 @@ def _truncated(folder: Path) -> Path:
     (lambda folder: [_not_a_length(folder), _services(folder)], "ARCH.ifc: its length unit is GRAM, which is not "
                                                                 "a length"),
     (lambda folder: [_architecture(folder), _truncated(folder)], "ELEC.ifc: not a readable IFC file \\(truncated"),
+    (lambda folder: [_architecture(folder), _services(folder), folder / "ELEC.ifc"], "ELEC.ifc: given twice"),
 ])
 def test_bad_federations_are_one_line_and_exit_2_writing_nothing(tmp_path: Path, make, message: str,
                                                                  capsys: pytest.CaptureFixture[str]) -> None:
@@ -178,3 +179,13 @@ def test_a_revit_like_federated_design_is_checked_exactly(tmp_path: Path, seed: 
     offsets = [abs(rows[c.global_id]["axis_offset_mm"]) for c in truth.components if c.global_id in rows]
     assert max(offsets) > 50, "devices stood off their faces in the design and were carried onto them"
     assert all(abs(rows[g]["d1_mm"]) < 10 and abs(rows[g]["d2_mm"]) < 10 for g in rows)
+
+
+def test_scans_in_another_frame_than_the_design_are_refused(tmp_path: Path) -> None:
+    """Checked before aligning, every designed device would be 'not seen' and the check would say nothing."""
+    shifted = [{**w, "origin": list(np.add(w["origin"], [40.0, -25.0, 0.0]))} for w in _building_walls()]
+    devices = [d.model_copy(update={"center": tuple(np.add(d.center, [40.0, -25.0, 0.0]))}) for d in _devices()]
+    design = read_federation([_architecture(tmp_path), _services(tmp_path)], load_library())
+    with pytest.raises(AsisError, match="none of the 6 scanned walls lies on a designed wall: the scans are not in "
+                                        "the design's coordinates"):
+        check(design, DetectionsFile(walls=shifted, detections=devices))

@@ -54,14 +54,20 @@ def test_align_puts_every_output_in_the_design_frame(project: Path, tmp_path: Pa
     from app.cli import main
 
     (project / "detections.json").write_text("{}")  # made in the scans' frame
-    design = _design(tmp_path / "design.ifc", _truth_walls(project))
+    truth_walls = _truth_walls(project)
+    truth = json.loads((project / "truth.json").read_text())["objects"]
+    design = _design(tmp_path / "design.ifc", truth_walls)
     assert main(["align", str(project), "--design", str(design)]) == 2
     assert "fit the design in two places about equally well" in capsys.readouterr().err
     pairs = _pairs(project, tmp_path / "pairs.json")
     assert main(["align", str(project), "--design", str(design), "--pairs", str(pairs)]) == 0
     printed = capsys.readouterr()
     assert "aligned to design.ifc (pairs): turned +37.0" in printed.out
-    assert "detections.unaligned.json" in printed.err and not (project / "detections.json").exists()
+    assert "detections.unaligned.json: kept" in printed.err and not (project / "detections.json").exists()
+    assert not (project / "truth_walls.json").exists() and (project / "truth_walls.unaligned.json").exists()
+    carried = json.loads((project / "truth.json").read_text())["objects"][0]
+    expected = FRAME[:3, :3] @ np.asarray(truth[0]["center"]) + FRAME[:3, 3]
+    assert np.linalg.norm(np.asarray(carried["center"]) - expected) < 0.01, "truth.json is in the design's frame"
     record = open_project(project).record
     assert record.alignment is not None and record.alignment.designs == [str(design.resolve())]
     matrix = np.asarray(record.alignment.matrix)
@@ -77,7 +83,7 @@ def test_align_puts_every_output_in_the_design_frame(project: Path, tmp_path: Pa
 
     wall_set = cached_wall_set(open_project(project))
     assert wall_set is not None
-    designed = moved(_truth_walls(project), FRAME)
+    designed = moved(truth_walls, FRAME)
     for wall in (image.record for image in wall_set.images):
         normal, origin = np.asarray(wall.normal), np.asarray(wall.origin)
         offsets = [abs(float((origin - np.asarray(d["origin"])) @ normal)) for d in designed

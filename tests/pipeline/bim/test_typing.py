@@ -142,6 +142,7 @@ type = "ignore"
                                                             "the library does not have"),
     ("[[map]]\nklass = 'IfcFlowTerminal'\ntype = 'socket_1gang'", "mapping.toml: map.0.klass: unknown key"),
     ("title = 'nothing'", "mapping.toml: .*map"),
+    ("[[map]]\ntype = 'socket_1gang'", "mapping.toml: .*at least one of class"),
 ])
 def test_a_bad_mapping_file_is_one_line_naming_it(tmp_path: Path, text: str, message: str) -> None:
     with pytest.raises(AsisError, match=message):
