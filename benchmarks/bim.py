@@ -63,6 +63,7 @@ def design_reading(folder, walls: int = 500, components: int = 5000) -> None:
 def federation_reading(folder, walls: int = 500, components: int = 5000) -> None:
     """Reading and typing a federated pair of `walls` walls and `components` components (written once)."""
     from examples.design import write_large_federation
+    from pipeline.bim.check import check
     from pipeline.bim.federation import read_federation
 
     out = folder / f"federation-{walls}-{components}"
@@ -75,3 +76,20 @@ def federation_reading(folder, walls: int = 500, components: int = 5000) -> None
     print(f"\n== reading and typing a federated design: {len(design.walls)} walls, {typed:,} components "
           f"({len(design.not_checked):,} not checked) ==")
     print(f"{elapsed:.1f} s; target < 10 s ({elapsed / 10:.2f}× the target)")
+    detections = _built(out)
+    started = time.perf_counter()
+    result = check(design, detections)
+    print(f"checked against {len(detections.detections):,} built components in {time.perf_counter() - started:.1f} s: "
+          f"{len(result.found):,} found, {len(result.missing)} missing, {len(result.extra)} extra")
+
+
+def _built(folder):
+    """The large federation's built components as confirmed detections, in the design's frame."""
+    import json
+
+    from examples.design import built_detections, read_truth
+    from pipeline.models import BuildingTruth
+
+    walls = BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text())
+    objects = json.loads((folder / "truth.json").read_text())["objects"]
+    return built_detections(walls, objects, np.asarray(read_truth(folder / "design_truth.json").frame))

@@ -90,11 +90,15 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
     by_type: dict[str, list[int]] = {}
     for j, det in enumerate(kept):
         by_type.setdefault(det.type, []).append(j)
+    of_type = {kind: np.asarray(indices) for kind, indices in by_type.items()}
     for i, element in enumerate(design.components):
-        near = [j for kind in element.types for j in by_type.get(kind, ())]
+        candidates = [of_type[kind] for kind in element.types if kind in of_type]
+        if not candidates:
+            continue
+        near = np.concatenate(candidates)
         # a cheap bound first: the in-plane distance is never more than the straight one
-        near = [j for j in near if np.linalg.norm(centres[j] - element.center) <= reach + _FACE_REACH_M]
-        for j in near:
+        near = near[np.linalg.norm(centres[near] - element.center, axis=1) <= reach + _FACE_REACH_M]
+        for j in near.tolist():
             det = kept[j]
             if not _same_size(element, det) or not _same_colour(element, (colours or {}).get(det.id)) \
                     or not _same_face(element, det, walls.get(det.wall)):
@@ -178,24 +182,24 @@ def _seen_on(element: DesignElement, walls: list[dict]) -> dict | None:
 
 def wall_coverage(design: Design, walls: list[dict]) -> list[dict]:
     """Each straight designed wall with the share of its length that a scanned face lies on (either side)."""
+    if walls:
+        normals, origins, us = (np.array([w[k] for w in walls], float) for k in ("normal", "origin", "u"))
+        widths = np.array([w["width"] for w in walls], float)
     rows = []
     for designed in design.walls:
         axis = designed.axis
         if axis is None or axis.length <= 0:
             continue
-        spans = []
-        for wall in walls:
-            normal = np.asarray(wall["normal"], float)
-            if abs(float(normal @ axis.normal)) < 0.95:
-                continue
-            origin = np.asarray(wall["origin"], float)
-            if abs(abs(float((origin - axis.middle) @ axis.normal)) - axis.thickness / 2) > _SEEN_DEPTH_M:
-                continue
-            ends = [float((origin + np.asarray(wall["u"], float) * t - axis.middle) @ axis.along)
-                    for t in (0.0, wall["width"])]
-            low, high = max(min(ends), -axis.length / 2), min(max(ends), axis.length / 2)
-            if high > low:
-                spans.append((low, high))
+        spans: list[tuple[float, float]] = []
+        if walls:
+            parallel = np.abs(normals @ axis.normal) >= 0.95
+            on_face = np.abs(np.abs((origins - axis.middle) @ axis.normal) - axis.thickness / 2) <= _SEEN_DEPTH_M
+            start = (origins - axis.middle) @ axis.along
+            end = start + widths * (us @ axis.along)
+            low = np.maximum(np.minimum(start, end), -axis.length / 2)
+            high = np.minimum(np.maximum(start, end), axis.length / 2)
+            chosen = parallel & on_face & (high > low)
+            spans = list(zip(low[chosen].tolist(), high[chosen].tolist()))
         rows.append({"global_id": designed.global_id, "file": designed.file, "storey": designed.storey,
                      "length_m": round(axis.length, 3), "seen_share": round(_union_length(spans) / axis.length, 3)})
     return rows
@@ -218,22 +222,22 @@ def _where(det: Detection, walls: dict[str, dict]) -> dict[str, str]:
 
 
 def _match_walls(result: CheckResult, design: Design, walls: list[dict]) -> None:
-    """Each scanned wall to the designed wall whose box holds its centre line, and what the design puts on it."""
+    """Each scanned wall to the designed wall whose box holds its centre line, and what the design puts on it
+    (vectorised over designed walls and components: a building has thousands of each)."""
+    boxed = [w for w in design.walls if w.size is not None]
+    lows = np.array([w.center - w.size / 2 for w in boxed]).reshape(-1, 3)  # type: ignore[operator]
+    highs = np.array([w.center + w.size / 2 for w in boxed]).reshape(-1, 3)  # type: ignore[operator]
+    centres = np.array([e.center for e in design.components], float).reshape(-1, 3)
     for wall in walls:
         origin, u, normal = (np.asarray(wall[k], float) for k in ("origin", "u", "normal"))
         middle = origin + u * wall["width"] / 2 + np.array([0.0, 0.0, wall["height"] / 2])
-        best, best_distance = None, np.inf
-        for designed in design.walls:
-            if designed.size is None:
-                continue
-            low, high = designed.center - designed.size / 2, designed.center + designed.size / 2
-            gap = float(np.linalg.norm(np.maximum(0.0, np.maximum(low - middle, middle - high))))
-            if gap < 0.3 and gap < best_distance:
-                best, best_distance = designed, gap
-        expected = [e for e in design.components if abs((e.center - origin) @ normal) < 0.35
-                    and -0.1 <= (e.center - origin) @ u <= wall["width"] + 0.1]
-        result.walls[wall["id"]] = {"design_wall": None if best is None else best.global_id,
-                                    "designed_components": sorted(e.type for e in expected)}
+        gaps = np.linalg.norm(np.maximum(0.0, np.maximum(lows - middle, middle - highs)), axis=1)
+        best = int(np.argmin(gaps)) if len(gaps) and gaps.min() < 0.3 else None
+        along = (centres - origin) @ u
+        on_it = (np.abs((centres - origin) @ normal) < 0.35) & (along >= -0.1) & (along <= wall["width"] + 0.1)
+        result.walls[wall["id"]] = {"design_wall": None if best is None else boxed[best].global_id,
+                                    "designed_components": sorted(design.components[k].type
+                                                                  for k in np.flatnonzero(on_it))}
         if best is None:
             result.warnings.append(f"scanned wall {wall['id']} matches no designed wall")
 
