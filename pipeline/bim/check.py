@@ -137,7 +137,8 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
                          not_checked=[_not_checked_row(e) for e in design.not_checked], not_seen=not_seen,
                          coverage=wall_coverage(design, detections.walls))
     _match_walls(result, design, detections.walls)
-    if design.walls and result.walls and not any(w["design_wall"] for w in result.walls.values()):
+    placed = any(w.size is not None for w in design.walls)
+    if placed and result.walls and not any(w["design_wall"] for w in result.walls.values()):
         raise AsisError(f"none of the {len(result.walls)} scanned walls lies on a designed wall: the scans are not "
                         "in the design's coordinates (align them first: asis align PROJECT --design …)")
     return result

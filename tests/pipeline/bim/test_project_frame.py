@@ -18,11 +18,22 @@ from tests.pipeline.bim.planted_design import moved, plan_walls, site_frame
 FRAME = site_frame(37.0, (35.0, -12.5, 0.4))
 
 
-@pytest.fixture()
-def project(small_example, tmp_path: Path) -> Path:
-    """A copy of the shared example project (its caches too), which the test may change."""
-    folder = tmp_path / "corridor"
+@pytest.fixture(scope="module")
+def walled(small_example, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A copy of the shared example project with its walls computed, once for this module."""
+    from pipeline.survey import project_walls
+
+    folder = tmp_path_factory.mktemp("walled") / "corridor"
     shutil.copytree(small_example.folder, folder)
+    project_walls(open_project(folder))
+    return folder
+
+
+@pytest.fixture()
+def project(walled: Path, tmp_path: Path) -> Path:
+    """A copy of that project (its caches too), which the test may change."""
+    folder = tmp_path / "corridor"
+    shutil.copytree(walled, folder)
     return folder
 
 
