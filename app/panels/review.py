@@ -46,9 +46,13 @@ class ReviewPanel:
                                             "no ground truth yet")
             self.chooser = gui.add_dropdown("Element", ("",), hint="the chosen wall's elements, best score first")
             self.current = gui.add_markdown("")
+            self.runner_up = None
             if decides:
                 gui.add_button("Confirm", color="green").on_click(lambda _: self._verdict("confirm"))
                 gui.add_button("Reject", color="red").on_click(lambda _: self._verdict("reject"))
+                self.runner_up = gui.add_button("Relabel as runner-up", disabled=True,
+                                                hint="the type the pipeline ranked second for this element")
+                self.runner_up.on_click(lambda _: self._relabel_runner_up())
             gui.add_button("Previous").on_click(lambda _: self._step(-1))
             gui.add_button("Next").on_click(lambda _: self._step(+1))
             self.undo = gui.add_button("Undo", disabled=True, hint="your latest step still in effect")
@@ -100,9 +104,13 @@ class ReviewPanel:
             self.chooser.options = tuple(self._labels) or ("",)
         chosen = next((d for d in shown if d.id == self.selected), None)
         self.chooser.value = next((k for k, v in self._labels.items() if v == self.selected), "")  # type: ignore[misc]  # viser 1.1 props hide the setter
+        second = None if chosen is None or not chosen.alternatives else chosen.alternatives[0]
         current = "" if chosen is None else (
             f"**{text(chosen.type)}** on {text(chosen.wall)} (score {chosen.score:.2f}, {chosen.source}): "
-            f"{chosen.status}")
+            f"{chosen.status}" + ("" if second is None else
+                                  f"  \nrunner-up: {text(second.type)} ({second.score:.2f})"))
+        if self.runner_up is not None and self.runner_up.disabled != (second is None):
+            self.runner_up.disabled = second is None
         if self.current.content != current:
             self.current.content = current
         self._show_handle(chosen)
@@ -172,6 +180,15 @@ class ReviewPanel:
         if then is not None:
             then()
         self._on_change(decided)
+
+    def _relabel_runner_up(self) -> None:
+        """One click for the commonest correction: the pipeline's second type was the right one."""
+        review = self._review()
+        chosen = None if review is None or self.selected is None else review.get(self.selected)
+        if chosen is None or not chosen.alternatives:
+            return
+        kind = chosen.alternatives[0].type
+        self._decide(lambda reviewer, element: self._project.relabel(self._target, reviewer, element, kind))
 
     def _verdict(self, verdict: Verdict) -> None:
         self._decide(lambda reviewer, element: self._project.decide(self._target, reviewer, element, verdict),

@@ -193,6 +193,25 @@ def test_a_relabel_to_a_type_outside_the_library_is_refused(review_panel) -> Non
     assert session.review.get("d1").type == session.types[0]
 
 
+def test_one_click_relabels_to_the_runner_up(review_panel) -> None:
+    from pipeline.models import Alternative
+
+    panel, client, session = review_panel
+    button = client.gui.buttons["Relabel as runner-up"]
+    assert button.disabled is True, "no alternatives: nothing to relabel to"
+    second = session.types[1]
+    element = session.review.get("d1")
+    session.review = type(session.review)(session.store, [element.model_copy(update={
+        "alternatives": [Alternative(type=second, score=0.4)]})], list(session.walls.values()))
+    panel.refresh()
+    from app.markup import text
+
+    assert button.disabled is False and f"runner-up: {text(second)} (0.40)" in panel.current.content
+    client.gui.clicks["Relabel as runner-up"](None)
+    assert session.review.get("d1").type == second
+    assert session.store.decisions()[-1].action == "relabel"
+
+
 def test_a_run_refused_as_already_going_leaves_the_failure_to_its_starter() -> None:
     """Browser A starts a run, browser B presses Run meanwhile (refused): the run's failure goes to A."""
     import threading
