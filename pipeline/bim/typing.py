@@ -6,11 +6,15 @@ Pole", an extinguisher `IfcFireSuppressionTerminal` USERDEFINED with ObjectType 
 the order a person applies them:
 
 1. **mapping** — the user's mapping file (`--map mapping.toml`), when one of its patterns matches;
-2. **class** — the element's class and predefined type are those of library entries;
+2. **class** — a library entry `asis library from-design` made from this very kind; else the element's class
+   and predefined type (an IFC4 occurrence's NOTDEFINED takes its type object's) are those of library entries;
 3. **type object** — so are those of its type object (`IfcRelDefinesByType`: `IfcOutletType` → `IfcOutlet`);
-4. **name** — keywords in its Name, ObjectType, Description and its type's name, in the usual languages;
-   where they name another kind than the class does (a switch typed as a light fixture), the words win;
-5. **size** — among the library entries of the kind found, those of the element's size (1-, 2-, 3-gang plates).
+4. **name** — keywords in its Name, ObjectType, Description and its type's name, in the usual languages, for
+   an element whose class says no more than "a device" (IFC2X3's IfcFlowTerminal, proxies) or a switch
+   exported as a light fixture; against a specific class they only lower the confidence (an IfcAirTerminal
+   "Supply Air Outlet" is no socket);
+5. **size** — among the library entries of the kind found, those of the element's size (1-, 2-, 3-gang
+   plates); none when no entry is near its size.
 
 The library itself says which kind each entry is (its class, predefined type and the words of its name), so a
 library of other types is read the same way. An element no rule types is *not checked*, never *missing*.
