@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from examples.building.plan import Plan
+from examples.design import SiteFrame
 from pipeline.bim.ifc import build_ifc, write_ifc
 from pipeline.geometry import WallFrame
 from pipeline.library import load_library
@@ -25,12 +26,8 @@ SLAB_M = 0.2
 
 
 def site_frame(yaw_deg: float, shift: tuple[float, float, float]) -> np.ndarray:
-    """(4, 4) scans → design: a turn of `yaw_deg` about Z, then `shift` (metres)."""
-    a = np.deg2rad(yaw_deg)
-    matrix = np.eye(4)
-    matrix[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
-    matrix[:3, 3] = shift
-    return matrix
+    """(4, 4) scans → design: a turn of `yaw_deg` about Z, then `shift` (metres); the example designs' frame."""
+    return SiteFrame.yawed(yaw_deg, shift).matrix
 
 
 def plan_walls(plan: Plan) -> list[dict]:
