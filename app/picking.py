@@ -1,5 +1,5 @@
 """Picking on walls: where a click ray from the browser meets a wall rectangle (point clouds have no click
-events in viser, so clicks arrive as rays), and how far a view ray runs before a wall stops it."""
+events in viser, so clicks arrive as rays)."""
 
 from __future__ import annotations
 
@@ -37,8 +37,3 @@ def pick_wall(ray_origin: np.ndarray, ray_direction: np.ndarray, walls: list[dic
         return None
     return hits[0][2], hits[0][3], hits[0][4]
 
-
-def free_distance(ray_origin: np.ndarray, ray_direction: np.ndarray, walls: list[dict]) -> float:
-    """How far the ray runs before it meets a wall (infinity when it meets none)."""
-    hits = _hits(ray_origin, ray_direction, walls)
-    return hits[0][0] if hits else float("inf")

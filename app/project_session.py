@@ -31,9 +31,10 @@ from pipeline.crop import Crop, wall_crop
 from pipeline.distributed import Cluster, ClusterError, Connection
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, evaluate, read_json_model
+from pipeline.evidence import Evidence, evidence
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
-from pipeline.library import DEFAULT_LIBRARY, add_image, check_object_name, load_library
+from pipeline.library import DEFAULT_LIBRARY, Template, add_image, check_object_name, load_library
 from pipeline.models import Detection, DetectionsFile, DetectParams, LibraryEntry
 from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
@@ -113,6 +114,8 @@ class ProjectSession:
         """Held by every write to the project (scans, library, detections, truth, the reviews' rebasing):
         viser runs callbacks on a thread pool, so two uploads can arrive at once."""
         self._overlay: DesignOverlay | None = None
+        self._templates: tuple[float, dict[str, Template]] | None = None
+        """The library at the walls' pixel size, made on first use."""
         self._take_library()
         truth_path = project.folder / "truth.json"
         self.truth_at_start = (read_json_model(truth_path, TruthFile, "truth file")
@@ -157,6 +160,7 @@ class ProjectSession:
     def _take_library(self) -> None:
         """The library's types and sizes, updated in place: the panels hold these very objects."""
         library = load_library(self.project.library_folder)
+        self._templates = None
         self.types[:] = library.names
         self.sizes.clear()
         self.sizes.update({e.name: (e.size_mm[0] / 1000, e.size_mm[1] / 1000) for e in library.entries})
@@ -223,6 +227,21 @@ class ProjectSession:
     def crop(self, wall_id: str) -> Crop:
         """The wall's points at full resolution (local frame)."""
         return wall_crop(self.scans, self.wall(wall_id), self.project.offset)
+
+    def evidence(self, target: Target, element: str) -> Evidence | None:
+        """What the element is judged on: its scan crop and relief beside its type's and runner-up's templates
+        (None: no such element, or its wall has no orthoimage in this session)."""
+        review = self.review_of(target)
+        found = None if review is None else next((d for d in review.elements() if d.id == element), None)
+        image = None if found is None or self.wall_set is None else next(
+            (i for i in self.wall_set.images if i.record.id == found.wall), None)
+        if found is None or image is None:
+            return None
+        pixel_size_m = image.pixel_size_m
+        if self._templates is None or self._templates[0] != pixel_size_m:
+            library = load_library(self.project.library_folder)
+            self._templates = (pixel_size_m, {t.name: t for t in library.templates(pixel_size_m)})
+        return evidence(found, image, self._templates[1], pixel_size_m)
 
     # review decisions
     def _reviewing(self, target: Target) -> Review:

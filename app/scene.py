@@ -31,6 +31,14 @@ COARSE_SHARE = 20
 the building shows after a twentieth of the data (software WebGL draws 2 M points in seconds per frame)."""
 
 
+ROOT = "/building"
+"""Every shared node hangs under this one: a browser hides the whole building (for its wall or plan view) with
+one client-scoped frame of the same name, which shadows the shared one for that browser alone."""
+
+Keep = Callable[[np.ndarray], np.ndarray]
+"""A section of the building: (N, 3) local-frame points → (N,) bool, the points it keeps."""
+
+
 @dataclass
 class ScanHandle:
     scan: Scan
@@ -45,34 +53,72 @@ class ScanHandle:
     point_size: float
     fine: dict[int, viser.PointCloudHandle] = field(default_factory=dict)
     """The fine part, per browser (client id)."""
+    sectioned: dict[int, viser.PointCloudHandle] = field(default_factory=dict)
+    """Per browser that cuts the building open: its section of the coarse part, shadowing the shared one."""
+    sections: dict[int, tuple[viser.ClientHandle, Keep]] = field(default_factory=dict)
+    """What each sectioned browser keeps."""
     visible: bool = True
-    fine_colours: np.ndarray | None = None
-    """None: the scan's own colours."""
+    colours: tuple[np.ndarray, np.ndarray] | None = None
+    """Of the coarse and the fine part; None: the scan's own colours."""
 
     @property
     def shown(self) -> int:
         return sum(len(p) for p in self.parts)
 
-    def send_fine(self, client: viser.ClientHandle) -> None:
-        """The rest of the preview to one browser."""
-        part = self.parts[1]
-        points = (np.asarray(self.scan.xyz[part], np.float64) - self.centre).astype(np.float32)
-        colours = np.asarray(self.scan.rgb[part]) if self.fine_colours is None else self.fine_colours
+    @property
+    def name(self) -> str:
+        return f"{ROOT}/scans/{self.index:03d}"
+
+    def _part(self, k: int, keep: Keep | None) -> tuple[np.ndarray, np.ndarray]:
+        """(points recentred, colours) of part `k`, only those `keep` keeps."""
+        xyz = np.asarray(self.scan.xyz[self.parts[k]])
+        colours = np.asarray(self.scan.rgb[self.parts[k]]) if self.colours is None else self.colours[k]
+        if keep is not None:
+            kept = keep(xyz)
+            xyz, colours = xyz[kept], colours[kept]
+        return (xyz.astype(np.float64) - self.centre).astype(np.float32), colours
+
+    def send_fine(self, client: viser.ClientHandle, keep: Keep | None = None) -> None:
+        """The rest of the preview to one browser; with `keep`, that browser sees only the section it keeps, of
+        both parts."""
+        if keep is None:
+            if self.sections.pop(client.client_id, None) is not None:
+                self.sectioned.pop(client.client_id, None)
+                client.scene.remove_by_name(f"{self.name}/coarse")  # the shared coarse part shows again
+        else:
+            self.sections[client.client_id] = (client, keep)
+            points, colours = self._part(0, keep)
+            self.sectioned[client.client_id] = client.scene.add_point_cloud(
+                f"{self.name}/coarse", points, colours, point_size=self.point_size, precision="float32",
+                point_shape="square", visible=self.visible)
+        points, colours = self._part(1, keep)
         self.fine[client.client_id] = client.scene.add_point_cloud(
-            f"/scans/{self.index:03d}/fine", points, colours, point_size=self.point_size, precision="float32",
+            f"{self.name}/fine", points, colours, point_size=self.point_size, precision="float32",
             point_shape="square", visible=self.visible)
+
+    def forget(self, client_id: int) -> None:
+        self.fine.pop(client_id, None)
+        self.sectioned.pop(client_id, None)
+        self.sections.pop(client_id, None)
+
+    def _clouds(self) -> list[viser.PointCloudHandle]:
+        return [self.coarse, *list(self.fine.values()), *list(self.sectioned.values())]
 
     def set_visible(self, visible: bool) -> None:
         self.visible = visible
-        for cloud in [self.coarse, *list(self.fine.values())]:
+        for cloud in self._clouds():
             cloud.visible = visible
         if self.station is not None:
             self.station.visible = visible
 
     def set_colours(self, coarse: np.ndarray, fine: np.ndarray) -> None:
-        self.coarse.colors, self.fine_colours = coarse, fine
-        for cloud in list(self.fine.values()):
-            cloud.colors = fine
+        """New colours of both parts, in every browser (a sectioned browser gets its section re-sent)."""
+        self.coarse.colors, self.colours = coarse, (coarse, fine)
+        for client_id, cloud in list(self.fine.items()):
+            if client_id not in self.sections:
+                cloud.colors = fine
+        for client, keep in list(self.sections.values()):
+            self.send_fine(client, keep)
 
 
 def preview_bounds(scans: list[Scan], preview: Preview) -> tuple[np.ndarray, np.ndarray]:
@@ -95,11 +141,12 @@ def add_scans(
     for k, (scan, sample) in enumerate(zip(scans, preview.indices), start=first_index):
         parts = (sample[::COARSE_SHARE], np.delete(sample, np.s_[::COARSE_SHARE]))
         points = (np.asarray(scan.xyz[parts[0]], np.float64) - centre).astype(np.float32)
-        coarse = server.scene.add_point_cloud(f"/scans/{k:03d}/coarse", points, np.asarray(scan.rgb[parts[0]]),
-                                              point_size=point_size, precision="float32", point_shape="square")
+        coarse = server.scene.add_point_cloud(f"{ROOT}/scans/{k:03d}/coarse", points,
+                                              np.asarray(scan.rgb[parts[0]]), point_size=point_size,
+                                              precision="float32", point_shape="square")
         station = None
         if scan.origin is not None:
-            station = server.scene.add_frame(f"/stations/{k:03d}", position=tuple(scan.origin - centre),
+            station = server.scene.add_frame(f"{ROOT}/stations/{k:03d}", position=tuple(scan.origin - centre),
                                              axes_length=0.3, axes_radius=0.01)
         handles.append(ScanHandle(scan, k, coarse, station, parts, centre, point_size))
     return handles
@@ -148,6 +195,9 @@ class Layer:
                 draw(name=f"{self.prefix}/{name}")
                 self._drawn[name] = signature
 
+    def clear(self) -> None:
+        self.sync({})
+
 
 def wall_rotation(wall: dict) -> np.ndarray:
     """wxyz quaternion turning viser's image plane (x right, y up, facing +z) onto the wall (u, v, normal)."""
@@ -164,7 +214,7 @@ def add_wall(server: viser.ViserServer, wall: dict, image: np.ndarray, centre_wo
     origin, u, v, normal = (np.asarray(wall[k], float) for k in ("origin", "u", "v", "normal"))
     middle = origin + u * wall["width"] / 2 + v * wall["height"] / 2 + normal * 0.004 - centre_world
     small = image[::2, ::2] if max(image.shape[:2]) > 2048 else image  # texture size stays within WebGL limits
-    return server.scene.add_image(f"/walls/{wall['id']}", small, wall["width"], wall["height"], format="jpeg",
+    return server.scene.add_image(f"{ROOT}/walls/{wall['id']}", small, wall["width"], wall["height"], format="jpeg",
                                   wxyz=wall_rotation(wall), position=tuple(middle))
 
 
@@ -235,9 +285,14 @@ def add_selected(scene: viser.SceneApi, name: str, detection, wall: dict, centre
                          position=tuple(position), opacity=0.6)
 
 
+def caption_point(detection, wall: dict) -> np.ndarray:
+    """World point above the element's top-left corner, where its caption goes."""
+    along_wall = WallFrame.from_wall(wall).rotation @ (-detection.width / 2, detection.height / 2 + 0.035, 0.02)
+    return np.asarray(detection.center, float) + along_wall
+
+
 def add_caption(scene: viser.SceneApi, name: str, detection, wall: dict, centre_world: np.ndarray) -> None:
     """Type and score above the element's top-left corner."""
-    along_wall = WallFrame.from_wall(wall).rotation @ (-detection.width / 2, detection.height / 2 + 0.035, 0.02)
-    corner = np.asarray(detection.center, float) + along_wall - centre_world
-    scene.add_label(name, f"{detection.type} {detection.score:.2f}", position=tuple(corner), font_screen_scale=0.6,
+    scene.add_label(name, f"{detection.type} {detection.score:.2f}",
+                    position=tuple(caption_point(detection, wall) - centre_world), font_screen_scale=0.6,
                     depth_test=True)

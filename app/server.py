@@ -18,17 +18,21 @@ import numpy as np
 import viser
 
 from app import scene
-from app.markup import text
 from app.origins import start_checked
+from app.panels import BROWSER_TABS, ORDER, SHARED_TABS
+from app.panels.evidence import EvidencePanel
 from app.panels.export import populate_export
 from app.panels.metrics import Colouring, MetricsPanel
 from app.panels.pipeline import populate_pipeline
 from app.panels.project import WALL_IMAGES, ProjectPanel
 from app.panels.review import ReviewPanel
 from app.panels.truth import populate_truth_actions
+from app.panels.view import Building, ViewPanel
 from app.panels.workspace import WorkspacePanel
+from app.plan import PlanFace, plan_faces
 from app.project_session import ProjectSession
 from app.session import Session
+from app.views import storey_range
 from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview, voxel_preview
 from pipeline.distributed import Cluster
 from pipeline.errors import AsisError
@@ -57,6 +61,8 @@ class ClientSession(Session):
     review: ReviewPanel
     truth: ReviewPanel
     captions: scene.Layer
+    view: ViewPanel
+    evidence: EvidencePanel
 
 
 def _overview_camera(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -101,18 +107,26 @@ class App:
         self._draw_lock = threading.RLock()
         self.host = host
         self.point_budget = point_budget
-        self.selected_layer = scene.Layer(self.server.scene, "/selected")
+        self.selected_layer = scene.Layer(self.server.scene, f"{scene.ROOT}/selected")
         self._outlines_shown: list[scene.Outline] = []
+        self._outlines_by_wall: dict[str, list[scene.Outline]] = {}
         scans = self.session.scans
         preview = cached_preview(project, scans, point_budget)
         # GUI first: it shares one stream with the scene, and would otherwise wait behind the point clouds.
-        self.project_panel = ProjectPanel(self.server.gui, project, sum(len(i) for i in preview.indices),
-                                          self._upload_scan, self._show_walls, self._upload_library_image)
-        self.job = populate_pipeline(self.server.gui, self._run_pipeline, self._chosen_wall)
-        populate_export(self.server.gui, self.session.export)
+        gui = self.server.gui
+        tabs = gui.add_tab_group(order=ORDER["shared"])
+        shared = {name: tabs.add_tab(name) for name in SHARED_TABS}
+        with shared["Project"]:
+            self.project_panel = ProjectPanel(gui, project, sum(len(i) for i in preview.indices),
+                                              self._upload_scan, self._show_walls, self._upload_library_image)
+        with shared["Pipeline"]:
+            self.job = populate_pipeline(gui, self._run_pipeline, self._chosen_wall)
         self.colouring: Colouring = "review status"
         self.show_truth = False
-        self.metrics = MetricsPanel(self.server.gui, self._set_colouring, self._set_show_truth)
+        with shared["Metrics"]:
+            self.metrics = MetricsPanel(gui, self._set_colouring, self._set_show_truth)
+        with shared["Export"]:
+            populate_export(gui, self.session.export)
         low, high = scene.preview_bounds(scans, preview)
         self.centre = (low + high) / 2
         self.centre_world = self.centre + project.offset
@@ -120,6 +134,9 @@ class App:
         self.project_panel.bind_scans(handles)
         self.server.scene.set_up_direction("+z")
         self._initial_camera = _overview_camera(low - self.centre, high - self.centre)
+        self._building = Building(scans=lambda: list(self.project_panel.handles), walls=lambda: self.session.walls,
+                                  texture=self._texture, faces=self._plan_faces, low=low, high=high,
+                                  overview_camera=self._initial_camera)
         self._show_walls(self.project_panel.wall_image.value)
         self._draw_detections()
         if project.record.alignment is not None:
@@ -144,27 +161,26 @@ class App:
             for image in wall_set.images:
                 wall = self.session.walls[image.record.id]
                 if mode == "hidden":
-                    self.server.scene.remove_by_name(f"/walls/{wall['id']}")
+                    self.server.scene.remove_by_name(f"{scene.ROOT}/walls/{wall['id']}")
                     continue
                 texture = {"colour as scanned": image.rgb_raw, "depth": None}.get(mode, image.rgb)
                 scene.add_wall(self.server, wall, depth_rgb(image) if texture is None else texture,
                                self.centre_world)
-                scene.add_outlines(self.server.scene, f"/openings/{wall['id']}", scene.opening_outlines(wall),
-                                   self.centre_world)
+                scene.add_outlines(self.server.scene, f"{scene.ROOT}/openings/{wall['id']}",
+                                   scene.opening_outlines(wall), self.centre_world)
 
     def _draw_design(self) -> None:
         """The aligned design's outlines over the scans (read off the event thread: a design takes seconds)."""
         try:
             overlay = self.session.design_overlay()
         except AsisError as error:
-            with self.project_panel.folder:
-                self.server.gui.add_markdown(f"Design not drawn: {text(str(error))}")
+            self.project_panel.design_not_drawn(str(error))
             return
         if overlay is None:
             return
         segments = (overlay.segments - self.centre_world).astype(np.float32)
         with self._draw_lock:
-            node = self.server.scene.add_line_segments("/design", segments, overlay.colours, thickness=3.0,
+            node = self.server.scene.add_line_segments(f"{scene.ROOT}/design", segments, overlay.colours, thickness=3.0,
                                                        thickness_units="screen")
         self.project_panel.show_design(overlay.designs, overlay.rms_mm, overlay.components,
                                        lambda shown: setattr(node, "visible", shown))
@@ -185,8 +201,9 @@ class App:
                                   first_index=before)
         self.project_panel.bind_scans(handles)
         for client in list(self.clients.values()):
+            section = client.view.section()
             for handle in handles:
-                handle.send_fine(client.client)
+                handle.send_fine(client.client, None if section is None else section.keep)
         points = sum(s.n_points for s in added)
         return f"{added[0].name}: {len(added)} scans, {points:,} points added; Run recomputes the walls"
 
@@ -217,6 +234,7 @@ class App:
         by_evaluation = self.colouring == "evaluation" and evaluation is not None
         true_ids = {p.detection.id for p in evaluation.pairs} if evaluation is not None else set()
         outlines: list[scene.Outline] = []
+        by_wall: dict[str, list[scene.Outline]] = {}
         colours: dict[str, tuple[int, int, int] | None] = {}
         elements = session.elements()
         for detection in elements:
@@ -226,18 +244,24 @@ class App:
             colours[detection.id] = None
             if by_evaluation and detection.status != "rejected":
                 colours[detection.id] = scene.EVALUATION_COLOURS["tp" if detection.id in true_ids else "fp"]
-            outlines += scene.detection_outlines(detection, wall, colours[detection.id],
-                                                 mark_source=by_evaluation)
+            drawn = scene.detection_outlines(detection, wall, colours[detection.id], mark_source=by_evaluation)
+            outlines += drawn
+            by_wall.setdefault(detection.wall, []).extend(drawn)
         for obj in evaluation.missed if by_evaluation and evaluation is not None else []:
             if obj.wall in walls:
                 width, height = (obj.size or (0.1, 0.1))[:2]
-                outlines.append(scene.Outline(obj.center, width, height, walls[obj.wall],
-                                              scene.EVALUATION_COLOURS["missed"]))
-        if self.show_truth:
-            outlines += [scene.Outline(e.center, e.width, e.height, walls[e.wall], scene.TRUTH_COLOUR, 0.008)
-                         for e in session.elements("truth") if e.wall in walls]
+                missed = scene.Outline(obj.center, width, height, walls[obj.wall], scene.EVALUATION_COLOURS["missed"])
+                outlines.append(missed)
+                by_wall.setdefault(obj.wall, []).append(missed)
+        for truth in session.elements("truth") if self.show_truth else []:
+            if truth.wall in walls:
+                shown = scene.Outline(truth.center, truth.width, truth.height, walls[truth.wall], scene.TRUTH_COLOUR,
+                                      0.008)
+                outlines.append(shown)
+                by_wall.setdefault(truth.wall, []).append(shown)
+        self._outlines_by_wall = by_wall
         if outlines != self._outlines_shown:
-            scene.add_outlines(self.server.scene, "/outlines", outlines, self.centre_world)
+            scene.add_outlines(self.server.scene, f"{scene.ROOT}/outlines", outlines, self.centre_world)
             self._outlines_shown = outlines
         selected = {c.review.selected for c in list(self.clients.values())} & set(colours)
         self.selected_layer.sync({d.id: ((d, colours[d.id]), partial(
@@ -245,9 +269,11 @@ class App:
             centre_world=self.centre_world, colour=colours[d.id])) for d in elements if d.id in selected})
 
     def _draw_captions(self, client: ClientSession, elements: list) -> None:
-        """Type and score of the chosen wall's elements in that browser (all walls': only the selected)."""
+        """Type and score of the chosen wall's elements in that browser's 3-D view (all walls': only the
+        selected); the wall view labels its own."""
         walls = self.session.walls
-        shown = [d for d in elements if d.wall in walls and (
+        in_3d = client.view.view.mode == "3-D"
+        shown = [d for d in elements if in_3d and d.wall in walls and (
             d.wall == client.wall if client.wall is not None else d.id == client.review.selected)]
         client.captions.sync({d.id: (d, partial(scene.add_caption, client.client.scene, detection=d,
                                                 wall=walls[d.wall], centre_world=self.centre_world))
@@ -263,6 +289,8 @@ class App:
             client.review.refresh()
             client.truth.refresh()
             self._draw_captions(client, elements)
+            client.view.mark(self._outlines_by_wall, elements, client.review.selected)
+            client.evidence.show(next((d for d in elements if d.id == client.review.selected), None))
 
     def _changed(self, _element: str | None) -> None:
         with self._draw_lock:  # the watcher, the pipeline worker and GUI callbacks all redraw
@@ -284,12 +312,22 @@ class App:
     def _connect(self, client: viser.ClientHandle) -> None:
         session = self.session
         browser = ClientSession(client)
-        browser.captions = scene.Layer(client.scene, "/captions")
-        browser.workspace = WorkspacePanel(browser, lambda: session.walls, session.crop, self.centre,
-                                           self.centre_world, residuals=session.design_residuals)
-        browser.review = ReviewPanel(browser, "Review", session, "detection", self._changed, self.centre_world)
-        browser.truth = ReviewPanel(browser, "Ground truth", session, "truth", self._changed, self.centre_world)
-        populate_truth_actions(browser, session, lambda: self._changed(None))
+        browser.captions = scene.Layer(client.scene, f"{scene.ROOT}/captions")
+        browser.view = ViewPanel(browser, self._building, self.centre, self.centre_world)
+        tabs = client.gui.add_tab_group(order=ORDER["browser"])
+        own = {name: tabs.add_tab(name) for name in BROWSER_TABS}
+        with own["Review"]:
+            browser.review = ReviewPanel(browser, "Review", session, "detection", self._changed, self.centre_world)
+        browser.view.selection = browser.review.chosen
+        with own["Walls"]:
+            browser.workspace = WorkspacePanel(browser, lambda: session.walls, session.crop, self.centre,
+                                               residuals=session.design_residuals)
+        with own["Evidence"]:
+            browser.evidence = EvidencePanel(client.gui, partial(session.evidence, "detection"))
+        with own["Ground truth"]:
+            browser.truth = ReviewPanel(browser, "Ground truth", session, "truth", self._changed,
+                                        self.centre_world)
+            populate_truth_actions(browser, session, lambda: self._changed(None))
         with self._lock:
             self.clients[client.client_id] = browser
         position, look_at = self._initial_camera
@@ -297,24 +335,41 @@ class App:
         client.camera.look_at = tuple(look_at)
         client.camera.up_direction = (0.0, 0.0, 1.0)
         self._changed(None)
-        browser.workspace.ask_name()
-        self._send_fine_preview(client)
+        browser.workspace.greet()
+        self._send_fine_preview(browser)
 
-    def _send_fine_preview(self, client: viser.ClientHandle) -> None:
-        """The rest of the preview once the browser reports its camera, i.e. once it has taken the shared scene
-        (or after a few seconds): the first picture does not wait for it."""
+    def _send_fine_preview(self, browser: ClientSession) -> None:
+        """The rest of the preview, cut as that browser's view is, once the browser reports its camera, i.e.
+        once it has taken the shared scene (or after a few seconds): the first picture does not wait for it."""
         once = threading.Lock()
 
         def send(_: object = None) -> None:
-            if not once.acquire(blocking=False):
-                return
-            for handle in list(self.project_panel.handles):
-                handle.send_fine(client)
+            if once.acquire(blocking=False):
+                browser.view.send_preview()
 
-        client.camera.on_update(send)
+        browser.client.camera.on_update(send)
         deadline = threading.Timer(_FINE_PREVIEW_DEADLINE_S, send)
         deadline.daemon = True
         deadline.start()
+
+    def _texture(self, wall_id: str) -> np.ndarray | None:
+        """The wall's orthoimage as the Project panel renders walls (normalised when the 3-D view hides them)."""
+        wall_set = self.session.wall_set
+        image = None if wall_set is None else next((i for i in wall_set.images if i.record.id == wall_id), None)
+        if image is None:
+            return None
+        mode = self.project_panel.wall_image.value
+        return {"colour as scanned": image.rgb_raw, "depth": depth_rgb(image)}.get(mode, image.rgb)
+
+    def _plan_faces(self, browser: Session) -> list[PlanFace]:
+        """The plan of the browser's place: its storey (the lowest one when the place is the whole building)."""
+        client = self.clients.get(browser.client.client_id)
+        walls = list((client.workspace.listed() if client is not None else self.session.walls).values())
+        storeys = {w.get("storey") for w in walls}
+        if len(storeys) > 1:
+            lowest = min(storeys, key=lambda s: storey_range([w for w in walls if w.get("storey") == s])[0])
+            walls = [w for w in walls if w.get("storey") == lowest]
+        return plan_faces(walls, self.session.elements())
 
     def _chosen_wall(self, client: viser.ClientHandle) -> str | None:
         browser = self.clients.get(client.client_id)
@@ -324,7 +379,7 @@ class App:
         with self._lock:
             self.clients.pop(client.client_id, None)
         for handle in list(self.project_panel.handles):
-            handle.fine.pop(client.client_id, None)
+            handle.forget(client.client_id)
 
     def stop(self) -> None:
         self._watching.set()

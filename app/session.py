@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import viser
 
 from pipeline.errors import AsisError
+from pipeline.models import Detection
 
 log = logging.getLogger(__name__)
 
@@ -25,11 +26,17 @@ class Session:
     """The panel whose selected element carries the drag handle (one handle at a time)."""
     on_wall: list[Callable[[], None]] = field(default_factory=list)
     """Called when `wall` changes (the panels list that wall's elements)."""
+    on_focus: list[Callable[[Detection], None]] = field(default_factory=list)
+    """Called when an element is selected (the view shows it)."""
 
     def choose_wall(self, wall: str | None) -> None:
         self.wall = wall
         for callback in self.on_wall:
             callback()
+
+    def focus(self, element: Detection) -> None:
+        for callback in self.on_focus:
+            callback(element)
 
     def tell(self, title: str, body: str, *, error: bool = False) -> None:
         self.client.add_notification(title, body, color="red" if error else None, auto_close_seconds=4.0)

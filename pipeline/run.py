@@ -138,7 +138,7 @@ def detect_cached_wall(task: WallTask) -> WallOutcome:
 
 def detect_wall(image: WallImage, *, library: Library, params: DetectParams) -> WallOutcome:
     """The library's objects on one wall, or why the wall was skipped."""
-    pixel_size_m = _pixel_size(image)
+    pixel_size_m = image.pixel_size_m
     templates = [t for t in library.templates(pixel_size_m) if _fits(t, image)]
     if not image.visible.any():
         return WallOutcome([], {}, "no visible wall pixels")
@@ -194,10 +194,6 @@ def typed_instances(
     model = load_model()
     return clock("typing", lambda: [(i, decide_type(i, relief, depth, image.rgb, templates, model, params))
                                     for i in instances])
-
-
-def _pixel_size(image: WallImage) -> float:
-    return image.record.height / image.rgb.shape[0] if image.rgb.shape[0] else 0.005
 
 
 def _fits(template: Template, image: WallImage) -> bool:

@@ -63,6 +63,11 @@ class WallImage:
     highlights: np.ndarray
     """(H, W) bool: flash highlights that were inpainted."""
 
+    @property
+    def pixel_size_m(self) -> float:
+        """The pixel's size (square), from the image's height: ceil-rounded widths would bias it."""
+        return self.record.height / self.rgb.shape[0] if self.rgb.shape[0] else 0.005
+
 
 @dataclass
 class WallSet:

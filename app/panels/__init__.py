@@ -1,5 +1,7 @@
-"""GUI panels, one module each. Shared panels (server GUI) and per-browser ones (client GUI) interleave in
-one column, placed by ORDER: the project and pipeline, then this browser's work, then results."""
+"""GUI panels, one module each. This browser's view controls come first, then its own panels in tabs (Review
+first), then the panels every browser shares (the project, the pipeline, the results) in tabs of their own:
+viser's shared GUI and a browser's GUI are separate trees, so one tab group cannot hold both."""
 
-ORDER = {"Project": 0.0, "Pipeline": 1.0, "Workspace": 2.0, "Review": 3.0, "Ground truth": 4.0,
-         "Ground truth files": 5.0, "Metrics": 6.0, "Export": 7.0}
+BROWSER_TABS = ("Review", "Walls", "Evidence", "Ground truth")
+SHARED_TABS = ("Project", "Pipeline", "Metrics", "Export")
+ORDER = {"view": 0.0, "browser": 1.0, "shared": 2.0}

@@ -6,16 +6,14 @@ from collections.abc import Callable
 
 import viser
 
-from app.panels import ORDER
 from app.project_session import ExportKind
 from app.session import failure
 
 
 def populate_export(gui: viser.GuiApi, build: Callable[[ExportKind], tuple[str, bytes]]) -> None:
-    with gui.add_folder("Export", order=ORDER["Export"]):
-        buttons: dict[ExportKind, viser.GuiButtonHandle] = {
-            "json": gui.add_button("Download JSON"), "ifc": gui.add_button("Download IFC"),
-            "usd": gui.add_button("Download USDZ")}
+    buttons: dict[ExportKind, viser.GuiButtonHandle] = {
+        "json": gui.add_button("Download JSON"), "ifc": gui.add_button("Download IFC"),
+        "usd": gui.add_button("Download USDZ")}
     for kind, button in buttons.items():
         _bind(button, kind, build)
 

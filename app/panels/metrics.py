@@ -15,7 +15,6 @@ import viser
 from plotly.subplots import make_subplots
 
 from app.markup import plain, text
-from app.panels import ORDER
 from pipeline.evaluate import Evaluation
 
 Colouring = Literal["review status", "evaluation"]
@@ -27,13 +26,12 @@ _MAX_CHARTS_PER_ROW = 4
 class MetricsPanel:
     def __init__(self, gui: viser.GuiApi, on_colouring: Callable[[str], None],
                  on_show_truth: Callable[[bool], None]) -> None:
-        with gui.add_folder("Metrics", order=ORDER["Metrics"]):
-            self.text = gui.add_markdown("no ground truth: open or build one in the Ground truth panel")
-            self.colouring = gui.add_dropdown("Colour detections by", ("review status", "evaluation"),
-                                              initial_value="review status", disabled=True)
-            self.show_truth = gui.add_checkbox("Show ground truth", False, hint="truth objects as white outlines")
-            self.counts_plot = gui.add_plotly(go.Figure(), aspect=1.6, visible=False)
-            self.errors_plot = gui.add_plotly(go.Figure(), aspect=1.2, visible=False)
+        self.text = gui.add_markdown("no ground truth: open or build one in the Ground truth panel")
+        self.colouring = gui.add_dropdown("Colour detections by", ("review status", "evaluation"),
+                                          initial_value="review status", disabled=True)
+        self.show_truth = gui.add_checkbox("Show ground truth", False, hint="truth objects as white outlines")
+        self.counts_plot = gui.add_plotly(go.Figure(), aspect=1.6, visible=False)
+        self.errors_plot = gui.add_plotly(go.Figure(), aspect=1.2, visible=False)
         self._shown: tuple | None = None
         self.colouring.on_update(lambda _: on_colouring(self.colouring.value))
         self.show_truth.on_update(lambda _: on_show_truth(self.show_truth.value))

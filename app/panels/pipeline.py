@@ -17,7 +17,6 @@ from typing import Literal
 import viser
 
 from app.markup import text
-from app.panels import ORDER
 from app.project_session import detect_params
 from app.session import failure
 from pipeline.errors import Cancelled
@@ -91,15 +90,14 @@ class PipelineJob:
 def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progress, str | None], str],
                       chosen_wall: Callable[[viser.ClientHandle], str | None]) -> PipelineJob:
     """`chosen_wall(client)` is the wall that browser works on (Run on this wall), None if it chose none."""
-    with gui.add_folder("Pipeline", order=ORDER["Pipeline"]):
-        canny = gui.add_number("Canny stop", DetectParams().canny_stop, min=0.01, max=1.0, step=0.01)
-        rho_depth = gui.add_number("min ρ_D", DetectParams().min_rho_depth, min=0.0, max=1.0, step=0.05)
-        rho_colour = gui.add_number("min ρ_C", DetectParams().min_rho_colour, min=0.0, max=1.0, step=0.05)
-        run = gui.add_button("Run on all walls")
-        run_one = gui.add_button("Run on this wall", hint="the wall chosen in the Workspace panel")
-        cancel = gui.add_button("Cancel", disabled=True)
-        bar = gui.add_progress_bar(0.0, visible=False)
-        status = gui.add_markdown("idle")
+    canny = gui.add_number("Canny stop", DetectParams().canny_stop, min=0.01, max=1.0, step=0.01)
+    rho_depth = gui.add_number("min ρ_D", DetectParams().min_rho_depth, min=0.0, max=1.0, step=0.05)
+    rho_colour = gui.add_number("min ρ_C", DetectParams().min_rho_colour, min=0.0, max=1.0, step=0.05)
+    run = gui.add_button("Run on all walls")
+    run_one = gui.add_button("Run on this wall", hint="the wall chosen in the Workspace panel")
+    cancel = gui.add_button("Cancel", disabled=True)
+    bar = gui.add_progress_bar(0.0, visible=False)
+    status = gui.add_markdown("idle")
 
     def on_state(state: JobState, message: str, fraction: float) -> None:
         bar.visible = state in ("queued", "running")

@@ -9,7 +9,6 @@ from typing import cast, get_args
 import viser
 
 from app.markup import text
-from app.panels import ORDER
 from app.scene import ScanColouring, ScanHandle, scan_colours
 from app.session import tell_outcome
 from app.uploads import MAX_IMAGE_BYTES, MAX_SCAN_BYTES
@@ -26,21 +25,20 @@ class ProjectPanel:
         `upload_image(object name, size mm, file name, content)` adds a library object."""
         self._gui, self._project = gui, project
         self.handles: list[ScanHandle] = []
-        self.folder = gui.add_folder("Project", order=ORDER["Project"])
-        with self.folder:
-            self.text = gui.add_markdown("")
-            self.colouring = gui.add_dropdown("Colour by", ("RGB", "per scan", "height"), initial_value="RGB")
-            self.wall_image = gui.add_dropdown("Wall images", WALL_IMAGES, initial_value=WALL_IMAGES[0],
-                                               hint="orthoimage textures: depth in turbo, −30 (blue) to +60 mm")
-            upload = gui.add_upload_button("Add a scan (upload)", hint=f"PLY, PCD, E57, LAS/LAZ, XYZ/PTS up to "
-                                                                       f"{MAX_SCAN_BYTES // 2**20} MB")
-            self.scans_folder = gui.add_folder("Scans")
-            with gui.add_folder("Library", expand_by_default=False):
-                object_name = gui.add_text("Object name", "", hint="e.g. first_aid_sign")
-                size = gui.add_vector2("Size (mm)", (200.0, 200.0), min=(5.0, 5.0), max=(3000.0, 3000.0), step=1.0)
-                image = gui.add_upload_button("Add a sign image (upload)", mime_type="image/*",
-                                              hint=f"PNG, JPEG or SVG up to {MAX_IMAGE_BYTES // 2**20} MB: the "
-                                                   "object's front, matched in colour")
+        self.text = gui.add_markdown("")
+        self.colouring = gui.add_dropdown("Colour by", ("RGB", "per scan", "height"), initial_value="RGB")
+        self.wall_image = gui.add_dropdown("Wall images", WALL_IMAGES, initial_value=WALL_IMAGES[0],
+                                           hint="orthoimage textures: depth in turbo, −30 (blue) to +60 mm")
+        upload = gui.add_upload_button("Add a scan (upload)", hint=f"PLY, PCD, E57, LAS/LAZ, XYZ/PTS up to "
+                                                                   f"{MAX_SCAN_BYTES // 2**20} MB")
+        self.scans_folder = gui.add_folder("Scans")
+        with gui.add_folder("Library", expand_by_default=False):
+            object_name = gui.add_text("Object name", "", hint="e.g. first_aid_sign")
+            size = gui.add_vector2("Size (mm)", (200.0, 200.0), min=(5.0, 5.0), max=(3000.0, 3000.0), step=1.0)
+            image = gui.add_upload_button("Add a sign image (upload)", mime_type="image/*",
+                                          hint=f"PNG, JPEG or SVG up to {MAX_IMAGE_BYTES // 2**20} MB: the "
+                                               "object's front, matched in colour")
+        self.design = gui.add_folder("Design", visible=False)
         self._describe(total_preview)
         self.colouring.on_update(lambda _: self._recolour())
         self.wall_image.on_update(lambda _: show_walls(self.wall_image.value))
@@ -73,7 +71,8 @@ class ProjectPanel:
     def show_design(self, designs: list[str], rms_mm: float | None, components: int,
                     shown: Callable[[bool], None]) -> None:
         """The design the project is aligned to, with a toggle for its outlines over the scans."""
-        with self.folder:
+        self.design.visible = True
+        with self.design:
             residual = "" if rms_mm is None else f", walls {rms_mm:.1f} mm RMS from it"
             marked = f", its {components} components orange crosses" if components else ""
             self._gui.add_markdown(f"Design: {text(' + '.join(designs))} (aligned{residual}): wall faces blue"
@@ -81,6 +80,11 @@ class ProjectPanel:
             toggle = self._gui.add_checkbox("Show the design", initial_value=True,
                                             hint="the design's wall faces and components over the scans")
         toggle.on_update(lambda _: shown(bool(toggle.value)))
+
+    def design_not_drawn(self, reason: str) -> None:
+        self.design.visible = True
+        with self.design:
+            self._gui.add_markdown(f"Design not drawn: {text(reason)}")
 
     def bind_scans(self, handles: list[ScanHandle]) -> None:
         """A visibility toggle per scan (the colouring applies to every scan)."""

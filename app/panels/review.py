@@ -1,10 +1,11 @@
-"""Review panel, one per browser and target: the elements of the chosen wall by score; Confirm / Reject /
-Previous / Next / Undo / Redo; Relabel, Resize, Move (drag the handle in the wall plane, or nudge), Add missing
-(click on a wall), Delete.
+"""Review panel, one per browser and target: the review queue (the chosen wall's elements, or every wall's,
+least certain first, filtered by status, type and score) with the progress; Confirm / Reject / Next first and
+largest, then Relabel as runner-up, Previous / Undo / Redo; Relabel, Resize, Move (drag the handle in the wall
+plane, or nudge), Add missing (click on a wall), Delete.
 
 The same panel edits the ground truth (without Confirm / Reject: every truth object stands). After a run the
-top proposal is selected, so Confirm and Reject act on it at once and move on to the next proposal: a wall
-can be reviewed with two buttons. Selecting an element highlights it and turns this browser's camera to it.
+least certain proposal is selected, so Confirm and Reject act on it at once and move on to the next in the
+queue: a building is reviewed with one click per proposal. Selecting an element shows it in this browser's view.
 """
 
 from __future__ import annotations
@@ -14,11 +15,10 @@ from collections.abc import Callable
 import numpy as np
 import viser
 
-from app.camera import facing_point
 from app.markup import text
-from app.panels import ORDER
 from app.picking import pick_wall
 from app.project_session import History, ProjectSession, Verdict, check_number
+from app.queue import ANY_TYPE, STATUS_FILTERS, QueueFilter, margin, progress, queue
 from app.review import Review, ReviewError
 from app.scene import wall_rotation
 from app.session import Session, failure
@@ -41,33 +41,43 @@ class ReviewPanel:
         client = session.client
         gui = client.gui
         types = project.types
-        with gui.add_folder(title, order=ORDER.get(title)):
-            self.summary = gui.add_markdown("no detections yet: run the pipeline" if decides else
-                                            "no ground truth yet")
-            self.chooser = gui.add_dropdown("Element", ("",), hint="the chosen wall's elements, best score first")
-            self.current = gui.add_markdown("")
-            self.runner_up = None
-            if decides:
-                gui.add_button("Confirm", color="green").on_click(lambda _: self._verdict("confirm"))
-                gui.add_button("Reject", color="red").on_click(lambda _: self._verdict("reject"))
-                self.runner_up = gui.add_button("Relabel as runner-up", disabled=True,
-                                                hint="the type the pipeline ranked second for this element")
-                self.runner_up.on_click(lambda _: self._relabel_runner_up())
-            gui.add_button("Previous").on_click(lambda _: self._step(-1))
-            gui.add_button("Next").on_click(lambda _: self._step(+1))
-            self.undo = gui.add_button("Undo", disabled=True, hint="your latest step still in effect")
-            self.redo = gui.add_button("Redo", disabled=True, hint="the step you took back last")
-            with gui.add_folder("Edit", expand_by_default=not decides):
-                self.kind = kind = gui.add_dropdown("Type", tuple(types) or ("",), initial_value=(types or [""])[0])
-                gui.add_button("Relabel").on_click(lambda _: self._decide(
-                    lambda reviewer, element: project.relabel(target, reviewer, element, kind.value)))
-                self.width = gui.add_number("Width (mm)", 100.0, min=5.0, max=2000.0, step=1.0)
-                self.height = gui.add_number("Height (mm)", 100.0, min=5.0, max=2000.0, step=1.0)
-                gui.add_button("Resize").on_click(lambda _: self._resize())
-                for label, du, dv in (("◀ 1 cm", -1, 0), ("▶ 1 cm", 1, 0), ("▲ 1 cm", 0, 1), ("▼ 1 cm", 0, -1)):
-                    gui.add_button(label).on_click(self._nudger(du * _NUDGE_M, dv * _NUDGE_M))
-                gui.add_button("Add missing (then click on a wall)").on_click(lambda _: self._arm_add(kind.value))
-                gui.add_button("Delete").on_click(lambda _: self._verdict("delete"))
+        self.summary = gui.add_markdown("no detections yet: run the pipeline" if decides else
+                                        "no ground truth yet")
+        self.current = gui.add_markdown("")
+        self.runner_up = None
+        if decides:  # the two decisions and the step on, largest and first: a wall is reviewed with them
+            gui.add_button("Confirm", color="green", icon=viser.Icon.CHECK).on_click(
+                lambda _: self._verdict("confirm"))
+            gui.add_button("Reject", color="red", icon=viser.Icon.X).on_click(lambda _: self._verdict("reject"))
+        gui.add_button("Next", icon=viser.Icon.ARROW_RIGHT).on_click(lambda _: self._step(+1))
+        if decides:
+            self.runner_up = gui.add_button("Relabel as runner-up", disabled=True,
+                                            hint="the type the pipeline ranked second for this element")
+            self.runner_up.on_click(lambda _: self._relabel_runner_up())
+        self.chooser = gui.add_dropdown("Element", ("",), hint="least certain first: the review queue over the "
+                                        "chosen wall, or every wall")
+        gui.add_button("Previous").on_click(lambda _: self._step(-1))
+        self.undo = gui.add_button("Undo", disabled=True, hint="your latest step still in effect")
+        self.redo = gui.add_button("Redo", disabled=True, hint="the step you took back last")
+        self._filter = QueueFilter(status="open" if decides else "all")
+        if decides:
+            with gui.add_folder("Filter", expand_by_default=False):
+                self.status_filter = gui.add_dropdown("Status", STATUS_FILTERS, initial_value="open")
+                self.type_filter = gui.add_dropdown("Type", (ANY_TYPE, *types), initial_value=ANY_TYPE)
+                self.score_filter = gui.add_multi_slider("Score", 0.0, 1.0, 0.01, (0.0, 1.0))
+            for control in (self.status_filter, self.type_filter, self.score_filter):
+                control.on_update(lambda _: self._filtered())
+        with gui.add_folder("Edit", expand_by_default=not decides):
+            self.kind = kind = gui.add_dropdown("Type", tuple(types) or ("",), initial_value=(types or [""])[0])
+            gui.add_button("Relabel").on_click(lambda _: self._decide(
+                lambda reviewer, element: project.relabel(target, reviewer, element, kind.value)))
+            self.width = gui.add_number("Width (mm)", 100.0, min=5.0, max=2000.0, step=1.0)
+            self.height = gui.add_number("Height (mm)", 100.0, min=5.0, max=2000.0, step=1.0)
+            gui.add_button("Resize").on_click(lambda _: self._resize())
+            for label, du, dv in (("◀ 1 cm", -1, 0), ("▶ 1 cm", 1, 0), ("▲ 1 cm", 0, 1), ("▼ 1 cm", 0, -1)):
+                gui.add_button(label).on_click(self._nudger(du * _NUDGE_M, dv * _NUDGE_M))
+            gui.add_button("Add missing (then click on a wall)").on_click(lambda _: self._arm_add(kind.value))
+            gui.add_button("Delete").on_click(lambda _: self._verdict("delete"))
         self.undo.on_click(lambda _: self._history("undo"))
         self.redo.on_click(lambda _: self._history("redo"))
         self.chooser.on_update(self._chosen)
@@ -77,12 +87,20 @@ class ReviewPanel:
         self.handle.on_update(lambda event: self._dragged(event.target.position) if event.phase == "end" else None)
         session.on_wall.append(self._wall_changed)
 
+    def chosen(self) -> Detection | None:
+        """The selected element, as the review has it now."""
+        review = self._review()
+        return None if review is None or self.selected is None else next(
+            (d for d in review.elements() if d.id == self.selected), None)
+
     def _review(self) -> Review | None:
         return self._project.review_of(self._target)
 
     def set_types(self, types: list[str]) -> None:
         """The library changed: Relabel and Add offer its types."""
         self.kind.options = tuple(types) or ("",)
+        if self._target == "detection":
+            self.type_filter.options = (ANY_TYPE, *types)
 
     def refresh(self) -> None:
         """Show the review's current state; keeps the selection unless its element is gone."""
@@ -90,24 +108,30 @@ class ReviewPanel:
         if review is None:
             return
         elements = review.elements()
+        overall = progress(elements)
+        summary = f"{overall}" if self._target == "detection" else f"{overall.total} elements"
+        if self.session.wall is not None:
+            on_wall = progress(elements, self.session.wall)
+            summary += (f" · {self.session.wall}: {on_wall}" if self._target == "detection" else
+                        f" · {on_wall.total} on {self.session.wall}")
         counts = {s: sum(d.status == s for d in elements) for s in ("proposed", "confirmed", "rejected")}
-        summary = (f"{len(elements)} elements: {counts['proposed']} proposed, {counts['confirmed']} confirmed, "
-                   f"{counts['rejected']} rejected")
+        summary += (f"  \n{counts['proposed']} proposed, {counts['confirmed']} confirmed, "
+                    f"{counts['rejected']} rejected")
         if self.summary.content != summary:
             self.summary.content = summary
         shown = self._listed(elements)
         if self.selected not in {d.id for d in shown}:
             pending = [d.id for d in shown if d.status == "proposed"]
             self.selected = next(iter(pending or [d.id for d in shown]), None)
-        self._labels = {f"{d.score:.2f} {d.type} · {d.status} · {d.id}": d.id for d in shown}
+        self._labels = {f"{d.score:.2f} {d.type} · {d.wall} · {d.status} · {d.id}": d.id for d in shown}
         if self.chooser.options != (tuple(self._labels) or ("",)):  # a wall's list is long: send it when it changed
             self.chooser.options = tuple(self._labels) or ("",)
         chosen = next((d for d in shown if d.id == self.selected), None)
         self.chooser.value = next((k for k, v in self._labels.items() if v == self.selected), "")  # type: ignore[misc]  # viser 1.1 props hide the setter
         second = None if chosen is None or not chosen.alternatives else chosen.alternatives[0]
         current = "" if chosen is None else (
-            f"**{text(chosen.type)}** on {text(chosen.wall)} (score {chosen.score:.2f}, {chosen.source}): "
-            f"{chosen.status}" + ("" if second is None else
+            f"**{text(chosen.type)}** on {text(chosen.wall)} (score {chosen.score:.2f}, margin "
+            f"{margin(chosen):.2f}, {chosen.source}): {chosen.status}" + ("" if second is None else
                                   f"  \nrunner-up: {text(second.type)} ({second.score:.2f})"))
         if self.runner_up is not None and self.runner_up.disabled != (second is None):
             self.runner_up.disabled = second is None
@@ -119,12 +143,25 @@ class ReviewPanel:
             self.width.value, self.height.value = round(chosen.width * 1000, 1), round(chosen.height * 1000, 1)  # type: ignore[misc]  # viser 1.1 props hide the setter
 
     def _wall_changed(self) -> None:
-        """A selection on another wall gives way to the chosen wall's first proposal."""
+        """A wall chosen (or all walls): its queue starts at its least certain proposal."""
+        self.selected = None
         self.refresh()
         self._on_change(None)
 
     def _listed(self, elements: list[Detection]) -> list[Detection]:
-        return [d for d in elements if self.session.wall in (None, d.wall)]
+        """The queue: the chosen wall's elements (every wall's when none is chosen) the filter admits, least
+        certain first."""
+        return queue(elements, self._filter, self.session.wall)
+
+    def _filtered(self) -> None:
+        """The filter changed in the browser (any value: the queue filter checks them)."""
+        try:
+            low, high = (float(x) for x in self.score_filter.value)
+        except (TypeError, ValueError):
+            low, high = 0.0, 1.0
+        self._filter = QueueFilter(str(self.status_filter.value), str(self.type_filter.value), (low, high))
+        self.refresh()
+        self._on_change(None)
 
     def _show_history(self) -> None:
         """Undo and Redo enabled only when this browser's reviewer has a step to take back or re-apply."""
@@ -144,17 +181,14 @@ class ReviewPanel:
         self.handle.visible = True
 
     def _select(self, element: str | None) -> None:
-        """Select `element` and turn this browser's camera to it (the caller redraws the scene)."""
+        """Select `element` and show it in this browser's view (the caller redraws the scene)."""
         self.selected = element
         self.session.editing = self.title
         self.refresh()
         review = self._review()
         chosen = None if review is None else next((d for d in review.elements() if d.id == element), None)
-        wall = None if chosen is None else self._project.walls.get(chosen.wall)
-        if chosen is not None and wall is not None:  # gone meanwhile, or on a wall of an older run: stay
-            position, look_at = facing_point(np.asarray(chosen.center), wall, self._centre)
-            camera = self.session.client.camera
-            camera.position, camera.look_at = tuple(position), tuple(look_at)
+        if chosen is not None and chosen.wall in self._project.walls:  # gone meanwhile, or of an older run: stay
+            self.session.focus(chosen)
 
     def _chosen(self, event: viser.GuiEvent) -> None:
         if event.client is None:  # set by refresh, not by the reviewer

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from app.panels import ORDER
 from app.project_session import ProjectSession
 from app.session import Session, tell_outcome
 
@@ -13,12 +12,11 @@ from app.session import Session, tell_outcome
 def populate_truth_actions(session: Session, project: ProjectSession, on_change: Callable[[], None]) -> None:
     """The panel; each action runs on `project` for this browser's reviewer, then `on_change()` redraws."""
     gui = session.client.gui
-    with gui.add_folder("Ground truth files", order=ORDER["Ground truth files"]):
-        start = gui.add_button("Add confirmed detections to the truth")
-        path = gui.add_text("Truth file", "truth.json", hint="a path inside the project folder")
-        opened = gui.add_button("Open truth file")
-        upload = gui.add_upload_button("Upload truth file", mime_type="application/json")
-        save = gui.add_button("Save truth.json", color="green")
+    start = gui.add_button("Add confirmed detections to the truth")
+    path = gui.add_text("Truth file", "truth.json", hint="a path inside the project folder")
+    opened = gui.add_button("Open truth file")
+    upload = gui.add_upload_button("Upload truth file", mime_type="application/json")
+    save = gui.add_button("Save truth.json", color="green")
 
     def run(title: str, work: Callable[[], str]) -> None:
         if tell_outcome(session.client, work, title, f"{title}: failed"):

@@ -1,21 +1,26 @@
-"""Workspace panel, one per browser: who is reviewing (asked on connection), which wall this browser works on
-(choosing one turns the camera square to it), and that wall's full-resolution points as a local crop."""
+"""Walls panel (the Workspace), one per browser: who is reviewing (asked once per browser, then remembered in
+its local storage), which place and wall this browser works on (choosing a wall opens the wall view), the
+walls with their counts, and a wall's full-resolution points as a local crop."""
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 
 import numpy as np
 import viser
 
-from app.camera import facing_wall
 from app.markup import text
-from app.panels import ORDER
 from app.project_session import check_reviewer
+from app.scene import ROOT
 from app.session import Session, failure
 from pipeline.crop import Crop
 
+REVIEWER_KEY = "asis-reviewer"
+"""This browser's reviewer, in its local storage: asked once per browser, not on every page load."""
 ALL_WALLS = "all walls"
+CROP = f"{ROOT}/crop"
+"""Part of the building: hidden with it in the wall and plan views."""
 WHOLE_BUILDING = "whole building"
 
 
@@ -38,26 +43,43 @@ def _residual(value: float | None) -> str:
 
 class WorkspacePanel:
     def __init__(self, session: Session, walls: Callable[[], dict[str, dict]], crop: Callable[[str], Crop],
-                 centre: np.ndarray, centre_world: np.ndarray, *,
-                 residuals: Callable[[], dict[str, float | None]] = dict) -> None:
-        """`crop` gives a wall's points in the local frame; `centre` and `centre_world` recentre them;
-        `residuals` each wall's distance from the aligned design, mm (empty when the project is not aligned)."""
+                 centre: np.ndarray, *, residuals: Callable[[], dict[str, float | None]] = dict) -> None:
+        """`crop` gives a wall's points in the local frame; `centre` recentres them; `residuals` each wall's
+        distance from the aligned design, mm (empty when the project is not aligned)."""
         self.session, self._walls, self._crop, self._residuals = session, walls, crop, residuals
-        self._centre, self._centre_world = centre, centre_world
+        self._centre = centre
         gui = session.client.gui
-        with gui.add_folder("Workspace", order=ORDER["Workspace"]):
-            self.name = gui.add_text("Reviewer", "", hint="your name: stored with every decision")
-            self.place = gui.add_dropdown("Place", (WHOLE_BUILDING,), initial_value=WHOLE_BUILDING,
-                                          hint="a storey or a room: the wall list keeps its walls")
-            self.wall = gui.add_dropdown("Wall", (ALL_WALLS,), initial_value=ALL_WALLS,
-                                         hint="the wall to review: the camera turns to face it")
-            self.table = gui.add_markdown("")
-            gui.add_button("Load full-resolution points").on_click(lambda _: self._load_crop())
-            gui.add_button("Remove crop").on_click(lambda _: self._remove_crop())
+        self.name = gui.add_text("Reviewer", "", hint="your name: stored with every decision")
+        self.place = gui.add_dropdown("Place", (WHOLE_BUILDING,), initial_value=WHOLE_BUILDING,
+                                      hint="a storey or a room: the wall list keeps its walls")
+        self.wall = gui.add_dropdown("Wall", (ALL_WALLS,), initial_value=ALL_WALLS,
+                                     hint="the wall to review, in the wall view")
+        self.table = gui.add_markdown("")
+        gui.add_button("Load full-resolution points").on_click(lambda _: self._load_crop())
+        gui.add_button("Remove crop").on_click(lambda _: self._remove_crop())
         self.name.on_update(lambda _: self._name_typed())
         self.wall.on_update(self._wall_chosen)
         self.place.on_update(lambda _: self.show_walls(self._counts))
+        session.on_wall.append(self._follow)
         self._counts: dict[str, int] = {}
+
+    def greet(self) -> None:
+        """The reviewer this browser named before, else the name dialog (off the event thread: reading the
+        browser's storage waits for its answer)."""
+        threading.Thread(target=self._recall, daemon=True).start()
+
+    def _recall(self) -> None:
+        try:
+            remembered = self.session.client.local_storage.get_item(REVIEWER_KEY, timeout=5.0)
+            name = check_reviewer(remembered) if remembered else None
+        except Exception:  # no storage, no answer, or not a name asis accepts: ask
+            name = None
+        if name is None:
+            self.ask_name()
+            return
+        self.session.reviewer = name
+        self.name.value = name  # type: ignore[misc]  # viser 1.1 props hide the setter
+        self.session.tell(f"Reviewing as {name}", "change the name in the Walls tab")
 
     def ask_name(self) -> None:
         """A modal on first connection: every decision needs a name."""
@@ -81,16 +103,16 @@ class WorkspacePanel:
         except Exception as error:
             self.session.reviewer = ""
             self.session.tell("Not a reviewer name", failure(error), error=True)
+            return
+        self.session.client.local_storage.set_item(REVIEWER_KEY, self.session.reviewer)
 
     def show_walls(self, counts: dict[str, int]) -> None:
         """The walls with their sizes, openings and element counts; the dropdown follows new walls."""
         self._counts = counts
-        every = self._walls()
-        offered = (WHOLE_BUILDING, *places(every))
+        offered = (WHOLE_BUILDING, *places(self._walls()))
         if self.place.options != offered:
             self.place.options = offered
-        place = self.place.value  # from the browser: anything not offered is the whole building
-        walls = {key: w for key, w in every.items() if place not in offered[1:] or place in place_of(w)}
+        walls = self.listed()
         if self.wall.options != (ALL_WALLS, *sorted(walls)):
             self.wall.options = (ALL_WALLS, *sorted(walls))
         located = any(place_of(w) for w in walls.values())
@@ -106,15 +128,25 @@ class WorkspacePanel:
         if self.table.content != table:
             self.table.content = table
 
+    def listed(self) -> dict[str, dict]:
+        """The walls of the chosen place (from the browser: anything not offered is the whole building)."""
+        every = self._walls()
+        place = self.place.value
+        if place not in places(every):
+            return every
+        return {key: w for key, w in every.items() if place in place_of(w)}
+
+    def _follow(self) -> None:
+        """The wall dropdown shows the wall this browser works on, however it was chosen (e.g. on the plan)."""
+        shown = ALL_WALLS if self.session.wall is None else self.session.wall
+        if self.wall.value != shown and shown in self.wall.options:
+            self.wall.value = shown  # type: ignore[misc]  # viser 1.1 props hide the setter
+
     def _wall_chosen(self, event: viser.GuiEvent) -> None:
         if event.client is None:
             return
         wall = self._walls().get(self.wall.value)
         self.session.choose_wall(None if wall is None else wall["id"])
-        if wall is not None:
-            position, look_at = facing_wall(wall, list(self._walls().values()), self._centre_world)
-            camera = self.session.client.camera
-            camera.position, camera.look_at = tuple(position), tuple(look_at)
 
     def _load_crop(self) -> None:
         wall = self.session.wall
@@ -123,10 +155,10 @@ class WorkspacePanel:
             return
         crop = self._crop(wall)
         points = (crop.xyz.astype(np.float64) - self._centre).astype(np.float32)
-        self.session.client.scene.add_point_cloud("/crop", points, crop.rgb, point_size=0.004,
+        self.session.client.scene.add_point_cloud(CROP, points, crop.rgb, point_size=0.004,
                                                   precision="float32", point_shape="square")
         shown = f"{len(points):,} points" + (f" of {crop.available:,}" if crop.available > len(points) else "")
         self.session.tell(f"{wall} at full resolution", shown)
 
     def _remove_crop(self) -> None:
-        self.session.client.scene.remove_by_name("/crop")
+        self.session.client.scene.remove_by_name(CROP)

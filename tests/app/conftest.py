@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pipeline.io.ply import write_ply
+from pipeline.models import Alternative, Detection
 from pipeline.project import Project, create_project, open_project
 
 
@@ -33,3 +34,11 @@ def copy_project(project: Project, folder: Path) -> Project:
 def example_copy(small_example, tmp_path_factory: pytest.TempPathFactory) -> Project:
     """This module's own copy of the example project, free to edit."""
     return copy_project(small_example, tmp_path_factory.mktemp("example-copy") / "corridor")
+
+
+def detection(id_: str, wall: str, status: str = "proposed", score: float = 0.9,
+               alternatives: tuple[tuple[str, float], ...] = ()) -> Detection:
+    """A detection on `wall` of the given review status, score and runner-up types."""
+    return Detection(id=id_, type="socket", wall=wall, center=(1.0, 0.0, 1.0), u=1.0, v=1.0, width=0.08,
+                     height=0.08, score=score, alpha=1.0, source="depth", status=status,  # type: ignore[arg-type]
+                     alternatives=[Alternative(type=t, score=s) for t, s in alternatives])

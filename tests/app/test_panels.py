@@ -317,7 +317,7 @@ def test_the_place_dropdown_narrows_the_walls_to_a_storey_or_room() -> None:
     gui = _FakeGui()
     session = MagicMock()
     session.client.gui = gui
-    panel = WorkspacePanel(session, lambda: walls, MagicMock(), np.zeros(3), np.zeros(3))
+    panel = WorkspacePanel(session, lambda: walls, MagicMock(), np.zeros(3))
     panel.show_walls({"W1": 2})
     assert gui.dropdown_place.options == (WHOLE_BUILDING, "S1", "S1 · S1-R1", "S1 · S1-R2", "S2", "S2 · <b>R</b>",
                                           "S2 · S2-R1")

@@ -109,6 +109,7 @@ def test_run_then_confirm_is_stored_and_seen_by_a_second_browser(app: App) -> No
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
         page = browser.new_page(viewport={"width": 1000, "height": 900})
         _sign_in(page, app.url, "tester")
+        page.get_by_role("tab", name="Pipeline").click()
         page.get_by_role("button", name="Run on all walls").click()
         page.get_by_text("proposals on").wait_for(timeout=120_000)
         page.get_by_text("0 confirmed").wait_for(timeout=10_000)
@@ -141,8 +142,10 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
         page = browser.new_page(viewport={"width": 1000, "height": 2400})
         _sign_in(page, app.url, "walker")
-        page.locator("xpath=//*[normalize-space(text())='Wall']/following::input[1]").click()
+        page.get_by_role("tab", name="Walls").click()
+        page.get_by_role("combobox", name="Wall", exact=True).click()
         page.get_by_role("option", name="W2", exact=True).click()
+        page.get_by_role("tab", name="Review").click()
         page.get_by_text("on W2 (score").first.wait_for(timeout=20_000)
         session = next(s for s in app.clients.values() if s.reviewer == "walker")
         assert session.wall == "W2"
@@ -178,6 +181,7 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
         moved = app.session.review.get(element.id)
         assert moved.u == pytest.approx(element.u + 0.05, abs=1e-3) and moved.v == pytest.approx(element.v, abs=1e-3)
         # the ground truth: add the confirmed detections, resize one, save truth.json
+        page.get_by_role("tab", name="Ground truth").click()
         page.get_by_role("button", name="Add confirmed detections to the truth").click()
         page.get_by_text("confirmed detections added").wait_for(timeout=10_000)
         truth_selected = session.truth.selected
@@ -220,6 +224,7 @@ def test_user_text_stays_text_in_the_browser(app: App) -> None:
         page = browser.new_page(viewport={"width": 1000, "height": 2400})
         page.add_init_script("window.__xss = undefined;")
         _sign_in(page, app.url, XSS_NAME)
+        page.get_by_role("tab", name="Metrics").click()
         page.get_by_text("recall", exact=False).first.wait_for(timeout=20_000)  # the Metrics table is drawn
         page.wait_for_timeout(1000)
         assert page.locator("iframe, img[src='x']").count() == 0, "no element of the payload was created"

@@ -1,0 +1,191 @@
+"""View controls, one set per browser, above the tabs: the 3-D overview cut open (a height cut and a section
+box), the wall view (one wall whole and flat, zoom to the selection) and the plan view (click a wall to open
+it). What each view draws is `app/views.py`'s; this panel decides which, from the browser's choices."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from app import scene
+from app.camera import facing_point
+from app.panels import ORDER
+from app.plan import PlanFace
+from app.session import Session
+from app.views import BrowserView, Section, default_cut
+from pipeline.models import Detection
+
+VIEWS = ("3-D", "Wall", "Plan")
+SELECTED_COLOUR = (0, 110, 255)
+
+
+@dataclass(frozen=True)
+class Building:
+    """What the views need of the app, read when they draw (walls and scans change with runs and uploads)."""
+
+    scans: Callable[[], list[scene.ScanHandle]]
+    walls: Callable[[], dict[str, dict]]
+    texture: Callable[[str], np.ndarray | None]
+    """A wall's orthoimage in the chosen rendering."""
+    faces: Callable[[Session], list[PlanFace]]
+    """The plan of the place this browser chose."""
+    low: np.ndarray
+    high: np.ndarray
+    """The preview's corners, local frame."""
+    overview_camera: tuple[np.ndarray, np.ndarray]
+    """(position, look_at) of the opening view, viewer frame."""
+
+
+class ViewPanel:
+    def __init__(self, session: Session, building: Building, centre: np.ndarray, centre_world: np.ndarray
+                 ) -> None:
+        """`centre` and `centre_world`: the viewer's origin in the local and the world frame."""
+        self.session, self._building, self._centre_world = session, building, centre_world
+        self._local_to_world = centre_world - centre
+        client = session.client
+        gui = client.gui
+        self.view = BrowserView(client, centre_world)
+        self._zoomed = False
+        self.selection: Callable[[], Detection | None] = lambda: None
+        """This browser's selected element (the Review panel's, once it is built)."""
+        self._marked: tuple[dict[str, list[scene.Outline]], list[Detection], str | None] = ({}, [], None)
+        """What the wall view marks, as last given: a wall opened later is marked at once."""
+        order = ORDER["view"]
+        self.choice = gui.add_button_group("View", VIEWS, order=order)
+        self.choice.on_click(lambda event: self._chose(str(event.target.value)))
+        low, high = building.low, building.high
+        with gui.add_folder("Cut open", expand_by_default=False, order=order + 0.01) as self.cut_folder:
+            self.cut = gui.add_checkbox("Cut the building open", True,
+                                        hint="the 3-D view without the ceiling, inside the section box")
+            self.cut_height = gui.add_slider("Cut above (m)", float(low[2]), float(high[2]), 0.05,
+                                             float(np.clip(self._default_height(), low[2], high[2])))
+            self.section_x = gui.add_multi_slider("Section x (m)", float(low[0]), float(high[0]), 0.1,
+                                                  (float(low[0]), float(high[0])))
+            self.section_y = gui.add_multi_slider("Section y (m)", float(low[1]), float(high[1]), 0.1,
+                                                  (float(low[1]), float(high[1])))
+        for control in (self.cut, self.cut_height, self.section_x, self.section_y):
+            control.on_update(lambda _: self._recut())
+        with gui.add_folder("Wall view", visible=False, order=order + 0.02) as self.wall_folder:
+            gui.add_button("Whole wall").on_click(lambda _: self._whole_wall())
+            gui.add_button("Zoom to the selection").on_click(lambda _: self._zoom())
+        session.on_wall.append(self._wall_chosen)
+        session.on_focus.append(self._focus)
+
+    def _default_height(self) -> float:
+        walls = list(self._building.walls().values())
+        world = default_cut(walls) if walls else float(self._building.high[2]) + self._local_to_world[2]
+        return world - float(self._local_to_world[2])
+
+    def section(self) -> Section | None:
+        """The cut the browser chose, local frame (None: the whole building); values from the browser are
+        checked: anything not numbers cuts nothing."""
+        if not self.cut.value or not self._building.walls():
+            return None
+        try:
+            top = float(self.cut_height.value)
+            x0, x1 = sorted(float(x) for x in self.section_x.value)
+            y0, y1 = sorted(float(y) for y in self.section_y.value)
+        except (TypeError, ValueError):
+            return None
+        if not all(np.isfinite([top, x0, x1, y0, y1])):
+            return None
+        return Section(top, (x0, y0), (x1, y1))
+
+    def overview(self) -> None:
+        """The 3-D view, cut as chosen, from the opening camera."""
+        self.view.overview(self._building.scans(), self.section())
+        self.wall_folder.visible = False
+        position, look_at = self._building.overview_camera
+        camera = self.session.client.camera
+        camera.position, camera.look_at = tuple(position), tuple(look_at)
+
+    def _recut(self) -> None:
+        if self.view.mode == "3-D":
+            self.view.cut(self._building.scans(), self.section())
+
+    def send_preview(self) -> None:
+        """The browser's own part of the preview, cut as its 3-D view is."""
+        self.view.cut(self._building.scans(), self.section())
+
+    def open_wall(self, wall_id: str) -> None:
+        wall = self._building.walls().get(wall_id)
+        if wall is None:
+            return
+        self.view.open_wall(wall, self._building.texture(wall_id))
+        self.wall_folder.visible = True
+        self._zoomed = False
+        self.mark(*self._marked)
+
+    def plan(self) -> None:
+        self.view.plan(self._building.faces(self.session), self._picked)
+        self.wall_folder.visible = False
+
+    def _picked(self, wall_id: str) -> None:
+        """A wall clicked on the plan: this browser works on it, in the wall view."""
+        self.session.choose_wall(wall_id)
+
+    def _chose(self, choice: str) -> None:
+        if choice == "3-D":
+            self.overview()
+        elif choice == "Plan":
+            self.plan()
+        elif choice == "Wall":
+            selected = self.selection()
+            wall = (self.session.wall or (selected.wall if selected is not None else None)
+                    or (self.view.wall or {}).get("id") or next(iter(sorted(self._building.walls())), None))
+            if wall is None:
+                self.session.tell("No walls yet", "run the pipeline: the wall view shows one wall at a time")
+                return
+            self.open_wall(wall)
+
+    def _wall_chosen(self) -> None:
+        if self.session.wall is None:
+            if self.view.mode == "wall":
+                self.overview()
+            return
+        self.open_wall(self.session.wall)
+
+    def _whole_wall(self) -> None:
+        self._zoomed = False
+        self.view.look_at_wall()
+
+    def _zoom(self) -> None:
+        element = self.selection()
+        if element is None or self.view.wall is None or element.wall != self.view.wall["id"]:
+            self.session.tell("Nothing selected on this wall", "choose an element in the Review tab")
+            return
+        self._zoomed = True
+        self.view.zoom_to(np.asarray(element.center, float))
+
+    def _focus(self, element: Detection) -> None:
+        """Show the selected element: in the wall view on its wall (whole, or close when zoomed), in 3-D from
+        in front of it, from the plan in its wall's view."""
+        if self.view.mode == "3-D":
+            wall = self._building.walls().get(element.wall)
+            if wall is not None:
+                position, look_at = facing_point(np.asarray(element.center), wall, self._centre_world)
+                camera = self.session.client.camera
+                camera.position, camera.look_at = tuple(position), tuple(look_at)
+            return
+        if self.view.wall is None or self.view.wall["id"] != element.wall:
+            self.open_wall(element.wall)
+        if self._zoomed:
+            self.view.zoom_to(np.asarray(element.center, float))
+
+    def mark(self, outlines: dict[str, list[scene.Outline]], elements: list[Detection], selected: str | None
+             ) -> None:
+        """The wall view's outlines (status colours as in 3-D), the selection ringed, and each element's label."""
+        self._marked = (outlines, elements, selected)
+        wall = self.view.wall
+        if self.view.mode != "wall" or wall is None:
+            return
+        shown = [*scene.opening_outlines(wall), *outlines.get(wall["id"], [])]
+        on_wall = [d for d in elements if d.wall == wall["id"]]
+        chosen = next((d for d in on_wall if d.id == selected), None)
+        if chosen is not None:
+            shown.append(scene.Outline(chosen.center, chosen.width + 0.03, chosen.height + 0.03, wall,
+                                       SELECTED_COLOUR))
+        captions = [(d.id, f"{d.type} {d.score:.2f}", scene.caption_point(d, wall)) for d in on_wall]
+        self.view.mark_wall(shown, captions)

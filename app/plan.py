@@ -1,0 +1,87 @@
+"""The plan view's content (issue 14): each wall face as a line seen from above, with its review counts, and the
+face a click on the plan means. Viser-free, so the picking is tested without a browser.
+
+Both faces of a partition lie 0.1–0.3 m apart on the plan; each is drawn a little into its own room, so that
+the two are told apart by eye and by click.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.models import Detection
+
+INSET_M = 0.12
+"""How far into its room a face is drawn from its plane."""
+PICK_SHARE = 0.04
+"""A click picks the nearest face within this share of the plan's extent."""
+
+_COLOURS = {"none": (150, 150, 150), "open": (235, 170, 0), "done": (40, 170, 60)}
+"""No elements; proposals still to review; everything on it reviewed."""
+
+
+@dataclass(frozen=True)
+class PlanFace:
+    wall: str
+    start: np.ndarray
+    end: np.ndarray
+    """(3,) world metres at the foot of the face, moved `INSET_M` into its room."""
+    counts: tuple[int, int, int]
+    """Proposed, confirmed, rejected."""
+
+    @property
+    def label(self) -> str:
+        proposed, confirmed, rejected = self.counts
+        return f"{self.wall}: {proposed} open · {confirmed} ✓ · {rejected} ✗"
+
+    @property
+    def colour(self) -> tuple[int, int, int]:
+        if not any(self.counts):
+            return _COLOURS["none"]
+        return _COLOURS["open" if self.counts[0] else "done"]
+
+
+def plan_faces(walls: Iterable[dict], elements: Iterable[Detection]) -> list[PlanFace]:
+    """The faces of `walls` with the counts of their elements by status."""
+    counts: dict[str, list[int]] = {}
+    for element in elements:
+        tally = counts.setdefault(element.wall, [0, 0, 0])
+        tally[("proposed", "confirmed", "rejected").index(element.status)] += 1
+    faces = []
+    for wall in walls:
+        origin, u, normal = (np.asarray(wall[k], float) for k in ("origin", "u", "normal"))
+        flat_normal = normal * [1.0, 1.0, 0.0]
+        inset = flat_normal / max(float(np.linalg.norm(flat_normal)), 1e-9) * INSET_M
+        start = origin + inset
+        faces.append(PlanFace(wall["id"], start, start + u * wall["width"],
+                              tuple(counts.get(wall["id"], [0, 0, 0]))))  # type: ignore[arg-type]
+    return faces
+
+
+def plan_box(faces: list[PlanFace]) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) corners of the faces' lines, world metres."""
+    ends = np.array([p for f in faces for p in (f.start, f.end)], float).reshape(-1, 3)
+    return ends.min(axis=0), ends.max(axis=0)
+
+
+def picked_face(faces: list[PlanFace], ray_origin: np.ndarray, ray_direction: np.ndarray) -> str | None:
+    """The face whose line passes nearest where the ray meets the plan's floor (world metres), if within
+    `PICK_SHARE` of the plan's extent; None for a ray that misses the floor or lands far from every face."""
+    if not faces or abs(ray_direction[2]) < 1e-9:
+        return None
+    low, high = plan_box(faces)
+    along = (low[2] - ray_origin[2]) / ray_direction[2]
+    if along <= 0:
+        return None
+    hit = (np.asarray(ray_origin, float) + along * np.asarray(ray_direction, float))[:2]
+    starts = np.array([f.start[:2] for f in faces])
+    spans = np.array([f.end[:2] for f in faces]) - starts
+    share = np.clip(np.einsum("ij,ij->i", hit - starts, spans) / np.maximum(np.einsum("ij,ij->i", spans, spans),
+                                                                           1e-12), 0.0, 1.0)
+    distances = np.linalg.norm(starts + share[:, None] * spans - hit, axis=1)
+    nearest = int(np.argmin(distances))
+    reach = PICK_SHARE * max(float(np.max(high[:2] - low[:2])), 1.0)
+    return faces[nearest].wall if distances[nearest] <= reach else None

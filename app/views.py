@@ -1,0 +1,199 @@
+"""What one browser's 3-D view shows (issue 14): the building cut open, one wall whole and flat, or the plan.
+
+The scene is shared by every browser, but a view is one reviewer's: a browser hides shared nodes for itself
+alone with client-scoped frames of the same names (a client's node shadows the shared one of its name in that
+browser only), and draws what its view adds in its own scene. Anchors: Potree's height clip and section box,
+CVAT's one-image annotation canvas.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
+from typing import Literal
+
+import numpy as np
+import viser
+
+from app import camera, scene
+from app.plan import PlanFace, picked_face, plan_box
+from pipeline.geometry import WallFrame
+
+ViewMode = Literal["3-D", "wall", "plan"]
+
+_TILE_PX = 2048
+"""Textures are sent in tiles of at most this size: WebGL's guaranteed limit is 4096, software WebGL's 8192."""
+_DEFAULT_FOV_RAD = np.deg2rad(50.0)
+_PANEL_PX = 350
+"""Width of viser's control panel ("medium"), which floats over the right of the canvas."""
+_CUT_BELOW_CEILING_M = 0.3
+_CUT_HEIGHT_M = 2.2
+"""The default cut: above the highest components, below the ceiling."""
+
+
+@dataclass(frozen=True)
+class Section:
+    """The part of the building the 3-D view keeps: below `top_z` and inside the plan box (local frame, m)."""
+
+    top_z: float
+    low: tuple[float, float]
+    high: tuple[float, float]
+
+    def keep(self, xyz: np.ndarray) -> np.ndarray:
+        return ((xyz[:, 2] <= self.top_z) & (xyz[:, 0] >= self.low[0]) & (xyz[:, 0] <= self.high[0])
+                & (xyz[:, 1] >= self.low[1]) & (xyz[:, 1] <= self.high[1]))
+
+
+def storey_range(walls: list[dict]) -> tuple[float, float]:
+    """(floor, ceiling) heights of the walls' storey, world metres: their feet and their tops."""
+    feet = [float(w["origin"][2]) for w in walls]
+    tops = [float(w["origin"][2]) + float(w["height"]) for w in walls]
+    return min(feet), max(tops)
+
+
+def default_cut(walls: list[dict]) -> float:
+    """World height of the default cut over the lowest storey: its ceiling off, its components kept."""
+    storey = [w for w in walls if w.get("storey") == min((w.get("storey") or "") for w in walls)] or walls
+    floor, ceiling = storey_range(storey)
+    return min(floor + _CUT_HEIGHT_M, ceiling - _CUT_BELOW_CEILING_M)
+
+
+def wall_tiles(image: np.ndarray, wall: dict) -> list[tuple[str, np.ndarray, float, float, tuple[float, float]]]:
+    """The texture in tiles: (name, pixels, width m, height m, centre (u, v) m) each, at full resolution."""
+    height_px, width_px = image.shape[:2]
+    px_u, px_v = wall["width"] / width_px, wall["height"] / height_px
+    tiles = []
+    for row in range(0, height_px, _TILE_PX):
+        for col in range(0, width_px, _TILE_PX):
+            tile = image[row : row + _TILE_PX, col : col + _TILE_PX]
+            h, w = tile.shape[:2]
+            centre = ((col + w / 2) * px_u, wall["height"] - (row + h / 2) * px_v)
+            tiles.append((f"{row // _TILE_PX}_{col // _TILE_PX}", tile, w * px_u, h * px_v, centre))
+    return tiles
+
+
+class BrowserView:
+    """One browser's view: the mode, the nodes it hides and the nodes it draws."""
+
+    def __init__(self, client: viser.ClientHandle, centre_world: np.ndarray) -> None:
+        self.client, self._centre_world = client, centre_world
+        self.mode: ViewMode = "3-D"
+        self.wall: dict | None = None
+        """The wall of the wall view."""
+        self.section: Section | None = None
+        self._building = client.scene.add_frame(scene.ROOT, show_axes=False)
+        self._wall_images = client.scene.add_frame(f"{scene.ROOT}/walls", show_axes=False)
+        self._overlay = scene.Layer(client.scene, "/wallview/marks")
+        self._plan_click: Callable[[viser.SceneClickEvent], None] | None = None
+
+    def _aspect(self) -> float:
+        try:
+            aspect = float(self.client.camera.aspect)
+        except (AssertionError, ZeroDivisionError):  # the browser has not reported its canvas yet
+            return 1.6
+        return aspect if np.isfinite(aspect) and aspect > 0 else 1.6
+
+    def _covered(self) -> float:
+        """The share of the canvas's width under the control panel."""
+        try:
+            width = int(self.client.camera.image_width)
+        except AssertionError:  # not reported yet
+            return 0.25
+        return min(0.5, _PANEL_PX / width) if width > 0 else 0.25
+
+    def _leave(self) -> None:
+        self._overlay.clear()
+        self.client.scene.remove_by_name("/wallview")
+        self.client.scene.remove_by_name("/plan")
+        if self._plan_click is not None:
+            self.client.scene.remove_click_callback(self._plan_click)
+            self._plan_click = None
+        self.client.camera.fov = float(_DEFAULT_FOV_RAD)
+
+    def overview(self, scans: list[scene.ScanHandle], section: Section | None) -> None:
+        """The building in 3-D, cut by `section` (None: whole); wall textures hidden while cut, since they
+        would stand where the cut removed the wall."""
+        self._leave()
+        self.mode, self.wall = "3-D", None
+        self._building.visible = True
+        self.cut(scans, section)
+
+    def cut(self, scans: list[scene.ScanHandle], section: Section | None) -> None:
+        """This browser's points of the scans, cut by `section` (whatever the view: they wait, hidden)."""
+        self.section = section
+        self._wall_images.visible = section is None
+        for handle in scans:
+            handle.send_fine(self.client, None if section is None else section.keep)
+
+    def open_wall(self, wall: dict, texture: np.ndarray | None) -> None:
+        """The wall alone, whole and flat: its texture at full resolution, the camera square to it."""
+        self._leave()
+        self.mode, self.wall = "wall", wall
+        self._building.visible = False
+        rotation = scene.wall_rotation(wall)
+        frame = WallFrame.from_wall(wall)
+        if texture is not None:
+            for name, pixels, width, height, (u, v) in wall_tiles(texture, wall):
+                middle = frame.to_world(u, v) + np.asarray(wall["normal"], float) * 0.004 - self._centre_world
+                self.client.scene.add_image(f"/wallview/tiles/{name}", pixels, width, height, format="jpeg",
+                                            wxyz=rotation, position=tuple(middle))
+        self.client.camera.fov = float(camera.WALL_VIEW_FOV_RAD)
+        self.look_at_wall()
+
+    def look_at_wall(self) -> None:
+        if self.wall is None:
+            return
+        position, look_at = camera.whole_wall(self.wall, self._centre_world, self._aspect(), self._covered())
+        self.client.camera.position, self.client.camera.look_at = tuple(position), tuple(look_at)
+
+    def zoom_to(self, centre_world: np.ndarray) -> None:
+        """Close to a point of the wall of the wall view."""
+        if self.wall is None:
+            return
+        position, look_at = camera.close_to(centre_world, self.wall, self._centre_world)
+        self.client.camera.position, self.client.camera.look_at = tuple(position), tuple(look_at)
+
+    def mark_wall(self, outlines: list[scene.Outline], captions: list[tuple[str, str, np.ndarray]]) -> None:
+        """The wall view's outlines and labels ((key, text, world position) each), redrawn when they change."""
+        if self.mode != "wall":
+            return
+        nodes: dict[str, tuple[object, Callable[..., object]]] = {
+            "outlines": (tuple(outlines), partial(scene.add_outlines, self.client.scene, outlines=outlines,
+                                                  centre_world=self._centre_world))}
+        for key, caption, at in captions:
+            position = tuple(np.asarray(at, float) - self._centre_world)
+            nodes[f"label-{key}"] = ((caption, position), partial(self.client.scene.add_label, text=caption,
+                                                                  position=position, font_screen_scale=0.9,
+                                                                  depth_test=False))
+        self._overlay.sync(nodes)
+
+    def plan(self, faces: list[PlanFace], on_pick: Callable[[str], None]) -> None:
+        """The faces from above with their counts; a click on one calls `on_pick` with its wall id."""
+        self._leave()
+        self.mode, self.wall = "plan", None
+        self._building.visible = False
+        if not faces:
+            return
+        ends = np.array([[f.start, f.end] for f in faces], float) - self._centre_world
+        colours = np.repeat(np.array([f.colour for f in faces], np.uint8)[:, None], 2, axis=1)
+        self.client.scene.add_line_segments("/plan/faces", ends.astype(np.float32), colours, thickness=5.0,
+                                            thickness_units="screen")
+        for face in faces:
+            middle = (face.start + face.end) / 2 - self._centre_world
+            self.client.scene.add_label(f"/plan/labels/{face.wall}", face.label, position=tuple(middle),
+                                        font_screen_scale=1.1, depth_test=False)
+        low, high = plan_box(faces)
+        self.client.camera.fov = float(camera.PLAN_VIEW_FOV_RAD)
+        position, look_at = camera.from_above(low - self._centre_world, high - self._centre_world, self._aspect(),
+                                              self._covered())
+        self.client.camera.position, self.client.camera.look_at = tuple(position), tuple(look_at)
+
+        def clicked(event: viser.SceneClickEvent) -> None:
+            origin = np.asarray(event.ray_origin, float) + self._centre_world
+            wall = picked_face(faces, origin, np.asarray(event.ray_direction, float))
+            if wall is not None:
+                on_pick(wall)
+
+        self._plan_click = clicked
+        self.client.scene.on_click()(clicked)

@@ -1,0 +1,211 @@
+"""The review app's views in headless Chromium (issue 14): a wall whole and alone, the overview cut open, the
+plan opening a wall by a click, the queue walked across walls one click per proposal without scrolling, the
+evidence of a proposal, the reviewer remembered by the browser.
+
+What the 3-D canvas shows is read back with viser's `get_render` (PNG: transparent where nothing is drawn), so
+"nothing else drawn" is a fact about pixels, not about scene nodes.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+
+from app.plan import plan_faces
+from app.queue import QueueFilter, queue
+from app.scene import ROOT
+from app.server import App, ClientSession
+from tests.app.test_server import CHROMIUM_FLAGS, _free_port, _proposals, _sign_in
+
+pytestmark = pytest.mark.browser
+VIEWPORT = {"width": 1280, "height": 800}
+
+
+@pytest.fixture(scope="module")
+def app(example_copy) -> Iterator[App]:
+    app = App(example_copy, port=_free_port(), point_budget=300_000)  # dense enough for a ceiling to hide
+    _proposals(app)
+    yield app
+    app.stop()
+
+
+@pytest.fixture(scope="module")
+def page(app: App):
+    playwright = pytest.importorskip("playwright.sync_api")
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+        context = browser.new_context(viewport=VIEWPORT)
+        page = context.new_page()
+        _sign_in(page, app.url, "vera")
+        yield page
+        browser.close()
+
+
+def _until(condition: Callable[[], bool], what: str, seconds: float = 20.0) -> None:
+    deadline = time.time() + seconds
+    while not condition():
+        if time.time() > deadline:
+            raise AssertionError(f"not within {seconds:.0f} s: {what}")
+        time.sleep(0.1)
+
+
+def _browser(app: App, reviewer: str = "vera") -> ClientSession:
+    _until(lambda: any(c.reviewer == reviewer for c in list(app.clients.values())), f"{reviewer} connected")
+    return next(c for c in list(app.clients.values()) if c.reviewer == reviewer)
+
+
+def _render(browser: ClientSession) -> np.ndarray:
+    """(H, W, 4) RGBA of what the browser's canvas draws, transparent where nothing is."""
+    camera = browser.client.camera
+    time.sleep(1.5)  # the browser takes the new camera and textures
+    return browser.client.get_render(camera.image_height, camera.image_width, transport_format="png", timeout=60)
+
+
+def _settled(browser: ClientSession) -> np.ndarray:
+    """A render once two in a row agree: the points sent last have arrived."""
+    before = _render(browser).astype(int)
+    for _ in range(20):
+        now = _render(browser).astype(int)
+        if (np.abs(now - before).max(axis=-1) > 40).sum() < 20:
+            return now
+        before = now
+    raise AssertionError("the canvas did not settle")
+
+
+def _drawn_box(render: np.ndarray) -> tuple[int, int, int, int, float]:
+    """(x0, y0, x1, y1, share of the box drawn) of everything drawn."""
+    drawn = render[..., 3] > 0
+    rows, cols = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
+    x0, x1, y0, y1 = cols[0], cols[-1], rows[0], rows[-1]
+    return x0, y0, x1, y1, float(drawn[y0 : y1 + 1, x0 : x1 + 1].mean())
+
+
+def _assert_whole_and_alone(render: np.ndarray, wall: dict) -> None:
+    x0, y0, x1, y1, filled = _drawn_box(render)
+    height, width = render.shape[:2]
+    assert x0 > 2 and y0 > 2 and x1 < width - 3 and y1 < height - 3, "the wall's four corners are inside the canvas"
+    assert x1 < width - 340, "left of the control panel"
+    assert filled > 0.97, "nothing is drawn but the wall's rectangle"
+    assert (x1 - x0) / (y1 - y0) == pytest.approx(wall["width"] / wall["height"], rel=0.06), "the whole wall"
+
+
+def _choose_wall(page, wall: str) -> None:
+    page.get_by_role("tab", name="Walls").click()
+    page.get_by_role("combobox", name="Wall", exact=True).click()
+    page.get_by_role("option", name=wall, exact=True).click()
+
+
+def test_the_wall_view_shows_one_whole_wall_and_nothing_else(app: App, page) -> None:
+    longest = max(app.session.walls.values(), key=lambda w: w["width"])
+    _choose_wall(page, longest["id"])
+    browser = _browser(app)
+    _until(lambda: browser.view.view.mode == "wall", "the wall view opens")
+    _assert_whole_and_alone(_render(browser), longest)
+    # a 12 m wall (the example's longest is shorter): the same view, textured in one colour
+    twelve = {**longest, "id": "twelve", "width": 12.0, "height": 2.8}
+    browser.view.view.open_wall(twelve, np.full((560, 2400, 3), 90, np.uint8))
+    _assert_whole_and_alone(_render(browser), twelve)
+    page.get_by_role("button", name="3-D", exact=True).click()
+    _until(lambda: browser.view.view.mode == "3-D", "back in 3-D")
+
+
+def _outline_pixels(browser: ClientSession) -> int:
+    """Pixels of the canvas where the proposals' outlines show: those that change when they are hidden (for
+    this browser alone, as the views hide shared nodes)."""
+    shown = _settled(browser)
+    hidden = browser.client.scene.add_frame(f"{ROOT}/outlines", show_axes=False, visible=False)
+    without = _render(browser).astype(int)
+    hidden.remove()
+    return int((np.abs(shown - without).max(axis=-1) > 40).sum())
+
+
+def test_the_overview_shows_the_proposals_not_the_ceiling(app: App, page) -> None:
+    browser = _browser(app)
+    page.get_by_role("button", name="3-D", exact=True).click()
+    _until(lambda: browser.view.view.mode == "3-D" and browser.view.view.section is not None, "cut open")
+    cut_open = _outline_pixels(browser)
+    page.get_by_text("Cut open", exact=True).click()
+    page.get_by_label("Cut the building open").uncheck()
+    _until(lambda: browser.view.view.section is None, "the cut is off")
+    whole = _outline_pixels(browser)
+    page.get_by_label("Cut the building open").check()
+    assert cut_open > 200 and cut_open > 2 * whole, (cut_open, whole)
+
+
+def _pixel_of(browser: ClientSession, point_viewer: np.ndarray, size: tuple[float, float]) -> tuple[float, float]:
+    """Where a point (viewer frame) is drawn on a canvas of `size` (width, height, CSS pixels): the browser's own
+    camera, as three.js projects."""
+    camera = browser.client.camera
+    position, look_at = np.asarray(camera.position), np.asarray(camera.look_at)
+    forward = (look_at - position) / np.linalg.norm(look_at - position)
+    right = np.cross(forward, np.asarray(camera.up_direction))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    ray = point_viewer - position
+    half = np.tan(camera.fov / 2)
+    x = (ray @ right) / (ray @ forward) / (half * camera.aspect)
+    y = (ray @ up) / (ray @ forward) / half
+    return (x + 1) / 2 * size[0], (1 - y) / 2 * size[1]
+
+
+def test_the_plan_opens_a_wall_by_clicking_it(app: App, page) -> None:
+    browser = _browser(app)
+    page.get_by_role("button", name="Plan", exact=True).click()
+    _until(lambda: browser.view.view.mode == "plan", "the plan view opens")
+    time.sleep(2.0)  # the browser reports the plan camera back
+    face = next(f for f in plan_faces(list(app.session.walls.values()), []) if f.wall == "W4")
+    quarter = face.start + (face.end - face.start) / 4  # the label sits at the middle, over the canvas
+    box = page.locator("canvas[data-engine^='three.js']").bounding_box()
+    x, y = _pixel_of(browser, quarter - app.centre_world, (box["width"], box["height"]))
+    page.mouse.click(box["x"] + x, box["y"] + y)
+    _until(lambda: browser.view.view.mode == "wall" and browser.view.view.wall["id"] == "W4", "W4's wall view")
+    assert browser.wall == "W4", "the browser works on the wall it clicked"
+
+
+def test_the_evidence_tab_shows_crop_and_templates(app: App, page) -> None:
+    browser = _browser(app)
+    page.get_by_role("tab", name="Evidence").click()
+    page.get_by_text("ρ_D", exact=False).first.wait_for(timeout=20_000)
+    _until(lambda: page.evaluate("Math.max(...[...document.images].map(i => i.naturalHeight))") >= 3 * 168,
+           "the sheet of scan and template images")
+    assert page.locator(".js-plotly-plot").count() >= 1, "the relief profile"
+    assert browser.evidence.sheet.visible
+    page.get_by_role("tab", name="Review").click()
+
+
+def test_the_queue_walks_every_proposal_across_walls_one_click_each(app: App, page) -> None:
+    """All walls listed (the queue), the wall view following the proposal: Confirm or Reject once per proposal,
+    each clicked where it is, without scrolling; the walls visited in the queue's order."""
+    browser = _browser(app)
+    page.get_by_role("tab", name="Walls").click()
+    page.get_by_role("combobox", name="Wall", exact=True).click()
+    page.get_by_role("option", name="all walls", exact=True).click()
+    page.get_by_role("tab", name="Review").click()
+    page.get_by_role("button", name="Wall", exact=True).click()
+    _until(lambda: browser.wall is None and browser.view.view.mode == "wall", "the queue over all walls")
+    expected = [d.id for d in queue(app.session.elements(), QueueFilter())]
+    total, reviewed = len(app.session.elements()), len(app.session.elements()) - len(expected)
+    assert len({app.session.review.get(e).wall for e in expected}) >= 2
+    visited, walls_seen = [], []
+    for k, _ in enumerate(expected):
+        _until(lambda: browser.review.selected is not None, "a proposal selected")
+        visited.append(browser.review.selected)
+        walls_seen.append(browser.view.view.wall["id"])
+        button = page.get_by_role("button", name="Reject" if k % 3 == 2 else "Confirm", exact=True).bounding_box()
+        assert button["y"] + button["height"] < VIEWPORT["height"], "reachable without scrolling"
+        page.mouse.click(button["x"] + button["width"] / 2, button["y"] + button["height"] / 2)
+        page.get_by_text(f"{reviewed + k + 1} of {total} reviewed", exact=False).first.wait_for(timeout=10_000)
+    assert visited == expected, "the least certain first, across walls"
+    assert walls_seen == [app.session.review.get(e).wall for e in expected], "the wall view followed the queue"
+    assert all(d.status != "proposed" for d in app.session.elements())
+    assert page.evaluate("window.scrollY") == 0
+
+
+def test_the_reviewer_is_remembered_by_the_browser(app: App, page) -> None:
+    page.reload()
+    page.get_by_text("Reviewing as vera").wait_for(timeout=20_000)
+    assert page.get_by_text("Who is reviewing?").count() == 0
+    _until(lambda: len([c for c in list(app.clients.values()) if c.reviewer == "vera"]) >= 1, "vera again")
