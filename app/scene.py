@@ -78,9 +78,9 @@ class ScanHandle:
             xyz, colours = xyz[kept], colours[kept]
         return (xyz.astype(np.float64) - self.centre).astype(np.float32), colours
 
-    def send_fine(self, client: viser.ClientHandle, keep: Keep | None = None) -> None:
-        """The rest of the preview to one browser; with `keep`, that browser sees only the section it keeps, of
-        both parts."""
+    def send_to(self, client: viser.ClientHandle, keep: Keep | None = None, *, detail: bool = True) -> None:
+        """This browser's points of the scan: the shared coarse part, or with `keep` only the share of it kept;
+        with `detail`, the fine part too (kept likewise)."""
         if keep is None:
             if self.sections.pop(client.client_id, None) is not None:
                 self.sectioned.pop(client.client_id, None)
@@ -91,10 +91,20 @@ class ScanHandle:
             self.sectioned[client.client_id] = client.scene.add_point_cloud(
                 f"{self.name}/coarse", points, colours, point_size=self.point_size, precision="float32",
                 point_shape="square", visible=self.visible)
+        if not detail:
+            if self.fine.pop(client.client_id, None) is not None:
+                client.scene.remove_by_name(f"{self.name}/fine")
+            return
         points, colours = self._part(1, keep)
         self.fine[client.client_id] = client.scene.add_point_cloud(
             f"{self.name}/fine", points, colours, point_size=self.point_size, precision="float32",
             point_shape="square", visible=self.visible)
+
+    def fine_points(self, keep: Keep | None) -> int:
+        """How many points of the fine part `keep` keeps."""
+        if keep is None:
+            return len(self.parts[1])
+        return int(np.count_nonzero(keep(np.asarray(self.scan.xyz[self.parts[1]]))))
 
     def forget(self, client_id: int) -> None:
         self.fine.pop(client_id, None)
@@ -118,7 +128,7 @@ class ScanHandle:
             if client_id not in self.sections:
                 cloud.colors = fine
         for client, keep in list(self.sections.values()):
-            self.send_fine(client, keep)
+            self.send_to(client, keep, detail=client.client_id in self.fine)
 
 
 def preview_bounds(scans: list[Scan], preview: Preview) -> tuple[np.ndarray, np.ndarray]:
@@ -135,7 +145,7 @@ def add_scans(
     server: viser.ViserServer, scans: list[Scan], preview: Preview, *, centre: np.ndarray, first_index: int = 0,
 ) -> list[ScanHandle]:
     """The coarse part of the scans' `preview` in the shared scene, drawn as large as the preview's voxels and
-    named by their index in the project from `first_index`; `ScanHandle.send_fine` sends the rest."""
+    named by their index in the project from `first_index`; `ScanHandle.send_to` sends the rest."""
     point_size = min(1.2 * preview.voxel_m, MAX_POINT_SIZE_M)
     handles = []
     for k, (scan, sample) in enumerate(zip(scans, preview.indices), start=first_index):

@@ -135,7 +135,8 @@ class App:
         self.server.scene.set_up_direction("+z")
         self._initial_camera = _overview_camera(low - self.centre, high - self.centre)
         self._building = Building(scans=lambda: list(self.project_panel.handles), walls=lambda: self.session.walls,
-                                  texture=self._texture, faces=self._plan_faces, low=low, high=high,
+                                  texture=self._texture, faces=self._plan_faces, place_walls=self._place_walls,
+                                  low=low, high=high,
                                   overview_camera=self._initial_camera)
         self._show_walls(self.project_panel.wall_image.value)
         self._draw_detections()
@@ -201,9 +202,7 @@ class App:
                                   first_index=before)
         self.project_panel.bind_scans(handles)
         for client in list(self.clients.values()):
-            section = client.view.section()
-            for handle in handles:
-                handle.send_fine(client.client, None if section is None else section.keep)
+            client.view.send_preview()
         points = sum(s.n_points for s in added)
         return f"{added[0].name}: {len(added)} scans, {points:,} points added; Run recomputes the walls"
 
@@ -361,10 +360,14 @@ class App:
         mode = self.project_panel.wall_image.value
         return {"colour as scanned": image.rgb_raw, "depth": depth_rgb(image)}.get(mode, image.rgb)
 
+    def _place_walls(self, browser: Session) -> dict[str, dict]:
+        """The walls of the place the browser chose (all, while its panels are being built)."""
+        client = self.clients.get(browser.client.client_id)
+        return client.workspace.listed() if client is not None else self.session.walls
+
     def _plan_faces(self, browser: Session) -> list[PlanFace]:
         """The plan of the browser's place: its storey (the lowest one when the place is the whole building)."""
-        client = self.clients.get(browser.client.client_id)
-        walls = list((client.workspace.listed() if client is not None else self.session.walls).values())
+        walls = list(self._place_walls(browser).values())
         storeys = {w.get("storey") for w in walls}
         if len(storeys) > 1:
             lowest = min(storeys, key=lambda s: storey_range([w for w in walls if w.get("storey") == s])[0])

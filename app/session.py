@@ -26,6 +26,8 @@ class Session:
     """The panel whose selected element carries the drag handle (one handle at a time)."""
     on_wall: list[Callable[[], None]] = field(default_factory=list)
     """Called when `wall` changes (the panels list that wall's elements)."""
+    on_place: list[Callable[[], None]] = field(default_factory=list)
+    """Called when the browser chooses another storey or room (the views close around it)."""
     on_focus: list[Callable[[Detection], None]] = field(default_factory=list)
     """Called when an element is selected (the view shows it)."""
 

@@ -30,19 +30,19 @@ _PANEL_PX = 350
 _CUT_BELOW_CEILING_M = 0.3
 _CUT_HEIGHT_M = 2.2
 """The default cut: above the highest components, below the ceiling."""
+_PLACE_MARGIN_M = 0.3
+"""Around a place's walls: their points and what stands against them."""
 
 
 @dataclass(frozen=True)
 class Section:
-    """The part of the building the 3-D view keeps: below `top_z` and inside the plan box (local frame, m)."""
+    """The part of the building the 3-D view keeps: a box, local frame (x, y, z metres)."""
 
-    top_z: float
-    low: tuple[float, float]
-    high: tuple[float, float]
+    low: tuple[float, float, float]
+    high: tuple[float, float, float]
 
     def keep(self, xyz: np.ndarray) -> np.ndarray:
-        return ((xyz[:, 2] <= self.top_z) & (xyz[:, 0] >= self.low[0]) & (xyz[:, 0] <= self.high[0])
-                & (xyz[:, 1] >= self.low[1]) & (xyz[:, 1] <= self.high[1]))
+        return np.all((xyz >= np.asarray(self.low, np.float32)) & (xyz <= np.asarray(self.high, np.float32)), axis=1)
 
 
 def storey_range(walls: list[dict]) -> tuple[float, float]:
@@ -52,11 +52,19 @@ def storey_range(walls: list[dict]) -> tuple[float, float]:
     return min(feet), max(tops)
 
 
-def default_cut(walls: list[dict]) -> float:
-    """World height of the default cut over the lowest storey: its ceiling off, its components kept."""
-    storey = [w for w in walls if w.get("storey") == min((w.get("storey") or "") for w in walls)] or walls
-    floor, ceiling = storey_range(storey)
-    return min(floor + _CUT_HEIGHT_M, ceiling - _CUT_BELOW_CEILING_M)
+def place_box(walls: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) world corners of the default section of a place: its walls' plan box, and the height of its
+    lowest storey from its floor to just above its components (its ceiling off)."""
+    storeys: dict[object, list[dict]] = {}
+    for wall in walls:
+        storeys.setdefault(wall.get("storey"), []).append(wall)
+    floor, ceiling = min((storey_range(s) for s in storeys.values()), key=lambda r: r[0])
+    ends = np.array([np.asarray(w["origin"], float) + np.asarray(w["u"], float) * t * w["width"]
+                     for w in walls for t in (0.0, 1.0)])
+    low = np.array([*(ends[:, :2].min(axis=0) - _PLACE_MARGIN_M), floor - _PLACE_MARGIN_M])
+    high = np.array([*(ends[:, :2].max(axis=0) + _PLACE_MARGIN_M),
+                     min(floor + _CUT_HEIGHT_M, ceiling - _CUT_BELOW_CEILING_M)])
+    return low, high
 
 
 def wall_tiles(image: np.ndarray, wall: dict) -> list[tuple[str, np.ndarray, float, float, tuple[float, float]]]:
@@ -111,20 +119,22 @@ class BrowserView:
             self._plan_click = None
         self.client.camera.fov = float(_DEFAULT_FOV_RAD)
 
-    def overview(self, scans: list[scene.ScanHandle], section: Section | None) -> None:
+    def overview(self, scans: list[scene.ScanHandle], section: Section | None, *, detail: bool) -> None:
         """The building in 3-D, cut by `section` (None: whole); wall textures hidden while cut, since they
         would stand where the cut removed the wall."""
         self._leave()
         self.mode, self.wall = "3-D", None
         self._building.visible = True
-        self.cut(scans, section)
+        self.cut(scans, section, detail=detail)
 
-    def cut(self, scans: list[scene.ScanHandle], section: Section | None) -> None:
-        """This browser's points of the scans, cut by `section` (whatever the view: they wait, hidden)."""
+    def cut(self, scans: list[scene.ScanHandle], section: Section | None, *, detail: bool) -> None:
+        """This browser's points of the scans, cut by `section`, the fine part only with `detail` (whatever the
+        view: they wait, hidden)."""
         self.section = section
         self._wall_images.visible = section is None
+        keep = None if section is None else section.keep
         for handle in scans:
-            handle.send_fine(self.client, None if section is None else section.keep)
+            handle.send_to(self.client, keep, detail=detail)
 
     def open_wall(self, wall: dict, texture: np.ndarray | None) -> None:
         """The wall alone, whole and flat: its texture at full resolution, the camera square to it."""

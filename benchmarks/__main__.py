@@ -26,6 +26,7 @@ if __name__ == "__main__":
     align.run(OUT)
     serve.review_app(OUT)  # the default 2 M-point preview
     serve.review_app(OUT, budget=100_000)  # the browser tests' size: software WebGL draws it at a few fps
+    serve.decision_latency(OUT)
     fuzz.run(OUT)
     scale.run(OUT)  # a terrace of 2 houses, ~38 M points
     scale.speed_up(OUT)

@@ -2,7 +2,8 @@
 
 Targets: `asis serve` ready (answers HTTP) < 5 s; first rendered frame in headless Chromium < 10 s after the
 page is opened; a review click stored in `review.sqlite` and reflected in the page < 200 ms; the server's
-memory with the example loaded is printed. Each figure is printed with its ratio to the target.
+memory with the example loaded is printed; a decision journaled within 100 ms of its click reaching the server,
+at the default preview budget (issue 14). Each figure is printed with its ratio to the target.
 """
 
 from __future__ import annotations
@@ -199,3 +200,64 @@ def _click_latencies(page, journal: Path, proposals: int) -> dict[str, list[floa
         page.wait_for_timeout(LOOK_MS)
     db.close()
     return times
+
+
+def decision_latency(folder: Path, budget: int = DEFAULT_POINT_BUDGET) -> None:
+    """Server side, the app in this process: from a Confirm click's message reaching the server (viser's
+    websocket handler) to its decision's time in the journal, and to the page showing the new count."""
+    from playwright.sync_api import sync_playwright
+    from viser import _messages
+
+    from app.server import App
+
+    print(f"\n== review decisions, server side, {budget:,}-point preview ==")
+    project = _project(folder)
+    app = App(project, port=free_port(), point_budget=budget)
+    arrivals: list[float] = []
+
+    def connected(client) -> None:
+        client._websock_connection.register_handler(_messages.GuiUpdateMessage,
+                                                    lambda _client, _message: arrivals.append(time.time()))
+
+    app.server.on_client_connect(connected)
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.add_init_script(_RECORD_FIRST_POINTS_DRAW)
+            page.goto(app.url)
+            page.get_by_text("Who is reviewing?").wait_for(timeout=60_000)
+            page.locator("xpath=//*[normalize-space(text())='Your name']/following::input[1]").fill("bench")
+            page.get_by_role("button", name="Start reviewing").dispatch_event("click")
+            page.get_by_text("0 confirmed").wait_for(timeout=60_000)
+            page.wait_for_timeout(5000)  # the first budget drawn, the fine part (if any) on its way
+            proposals = len(app.session.elements())
+            stored, answered, seen = [], [], []
+            for k in range(1, CLICKS + 1):
+                _, answered_ms, shown_ms = page.evaluate(_CLICK_AND_WAIT, f"{proposals - k} proposed, {k} confirmed")
+                decision = app.session.store.decisions()[-1]
+                at = datetime.fromisoformat(decision.at).timestamp()
+                arrived = max(t for t in arrivals if t <= at + 1e-3)
+                stored.append((at - arrived) * 1000)
+                answered.append(answered_ms)
+                seen.append(shown_ms)
+                page.wait_for_timeout(LOOK_MS)
+            browser.close()
+    finally:
+        app.stop()
+    shown = sum(len(h.parts[0]) for h in app.project_panel.handles)
+    print(f"first budget: {shown:,} shared points; a section's fine part is sent unasked up to "
+          f"{_detail_limit():,} points")
+    print(f"click reached the server → decision in the journal ({CLICKS}×): median {statistics.median(stored):.1f} ms,"
+          f" max {max(stored):.1f} ms (target < 100 ms: median {statistics.median(stored) / 100:.3f}×, worst "
+          f"{max(stored) / 100:.2f}×); journal times are "
+          "whole milliseconds")
+    print(f"click in the page → the server's update back: median {statistics.median(answered):.0f} ms (max "
+          f"{max(answered):.0f}); → the page showing it: median {statistics.median(seen):.0f} ms (max {max(seen):.0f})"
+          " under software WebGL")
+
+
+def _detail_limit() -> int:
+    from app.panels.view import DETAIL_POINTS
+
+    return DETAIL_POINTS

@@ -14,10 +14,13 @@ from app.camera import facing_point
 from app.panels import ORDER
 from app.plan import PlanFace
 from app.session import Session
-from app.views import BrowserView, Section, default_cut
+from app.views import BrowserView, Section, place_box
 from pipeline.models import Detection
 
 VIEWS = ("3-D", "Wall", "Plan")
+DETAIL_POINTS = 400_000
+"""A section's fine preview is sent unasked up to this many points: software WebGL draws that in about half a
+second a frame, and the page takes a click only between frames."""
 SELECTED_COLOUR = (0, 110, 255)
 
 
@@ -31,6 +34,8 @@ class Building:
     """A wall's orthoimage in the chosen rendering."""
     faces: Callable[[Session], list[PlanFace]]
     """The plan of the place this browser chose."""
+    place_walls: Callable[[Session], dict[str, dict]]
+    """The walls of the place this browser chose."""
     low: np.ndarray
     high: np.ndarray
     """The preview's corners, local frame."""
@@ -43,6 +48,7 @@ class ViewPanel:
                  ) -> None:
         """`centre` and `centre_world`: the viewer's origin in the local and the world frame."""
         self.session, self._building, self._centre_world = session, building, centre_world
+        self._setting = False
         self._local_to_world = centre_world - centre
         client = session.client
         gui = client.gui
@@ -58,25 +64,41 @@ class ViewPanel:
         low, high = building.low, building.high
         with gui.add_folder("Cut open", expand_by_default=False, order=order + 0.01) as self.cut_folder:
             self.cut = gui.add_checkbox("Cut the building open", True,
-                                        hint="the 3-D view without the ceiling, inside the section box")
-            self.cut_height = gui.add_slider("Cut above (m)", float(low[2]), float(high[2]), 0.05,
-                                             float(np.clip(self._default_height(), low[2], high[2])))
+                                        hint="the 3-D view inside the section box: the ceiling off")
+            self.section_z = gui.add_multi_slider("Heights (m)", float(low[2]), float(high[2]), 0.05,
+                                                  (float(low[2]), float(high[2])))
             self.section_x = gui.add_multi_slider("Section x (m)", float(low[0]), float(high[0]), 0.1,
                                                   (float(low[0]), float(high[0])))
             self.section_y = gui.add_multi_slider("Section y (m)", float(low[1]), float(high[1]), 0.1,
                                                   (float(low[1]), float(high[1])))
-        for control in (self.cut, self.cut_height, self.section_x, self.section_y):
+            self.detail = gui.add_markdown("")
+            self.load_detail = gui.add_button("Load every point of the section", visible=False)
+        self._detail_asked = False
+        self.load_detail.on_click(lambda _: self._ask_detail())
+        self._place_section()
+        for control in (self.cut, self.section_z, self.section_x, self.section_y):
             control.on_update(lambda _: self._recut())
         with gui.add_folder("Wall view", visible=False, order=order + 0.02) as self.wall_folder:
             gui.add_button("Whole wall").on_click(lambda _: self._whole_wall())
             gui.add_button("Zoom to the selection").on_click(lambda _: self._zoom())
         session.on_wall.append(self._wall_chosen)
+        session.on_place.append(self.place_chosen)
         session.on_focus.append(self._focus)
 
-    def _default_height(self) -> float:
-        walls = list(self._building.walls().values())
-        world = default_cut(walls) if walls else float(self._building.high[2]) + self._local_to_world[2]
-        return world - float(self._local_to_world[2])
+    def _place_section(self) -> None:
+        """The section box of the place this browser chose (the whole building: its lowest storey cut open)."""
+        walls = list(self._building.place_walls(self.session).values())
+        if not walls:
+            return
+        low, high = (corner - self._local_to_world for corner in place_box(walls))
+        fit_low, fit_high = self._building.low, self._building.high
+        low, high = np.clip(low, fit_low, fit_high), np.clip(high, fit_low, fit_high)
+        self._setting = True  # one recut for the three sliders
+        try:
+            for slider, k in ((self.section_x, 0), (self.section_y, 1), (self.section_z, 2)):
+                slider.value = (float(low[k]), float(high[k]))  # type: ignore[misc]  # viser 1.1 props hide the setter
+        finally:
+            self._setting = False
 
     def section(self) -> Section | None:
         """The cut the browser chose, local frame (None: the whole building); values from the browser are
@@ -84,30 +106,55 @@ class ViewPanel:
         if not self.cut.value or not self._building.walls():
             return None
         try:
-            top = float(self.cut_height.value)
-            x0, x1 = sorted(float(x) for x in self.section_x.value)
-            y0, y1 = sorted(float(y) for y in self.section_y.value)
+            ranges = [sorted(float(x) for x in slider.value) for slider in (self.section_x, self.section_y,
+                                                                             self.section_z)]
         except (TypeError, ValueError):
             return None
-        if not all(np.isfinite([top, x0, x1, y0, y1])):
+        low, high = (tuple(r[k] for r in ranges) for k in (0, 1))
+        if not np.all(np.isfinite([*low, *high])):
             return None
-        return Section(top, (x0, y0), (x1, y1))
+        return Section(low, high)  # type: ignore[arg-type]
+
+    def _detail(self, section: Section | None) -> bool:
+        """Whether this browser gets the fine part of its section: when asked for, or when small enough for
+        any browser to draw while the reviewer works; the count is shown either way."""
+        keep = None if section is None else section.keep
+        fine = sum(handle.fine_points(keep) for handle in self._building.scans())
+        detail = self._detail_asked or fine <= DETAIL_POINTS
+        self.load_detail.visible = not detail
+        self.detail.content = (f"{fine:,} more points in the section: shown" if detail else
+                               f"{fine:,} more points in the section: not sent yet (over {DETAIL_POINTS:,})")
+        return detail
+
+    def _ask_detail(self) -> None:
+        self._detail_asked = True
+        self._recut()
 
     def overview(self) -> None:
         """The 3-D view, cut as chosen, from the opening camera."""
-        self.view.overview(self._building.scans(), self.section())
+        section = self.section()
+        self.view.overview(self._building.scans(), section, detail=self._detail(section))
         self.wall_folder.visible = False
         position, look_at = self._building.overview_camera
         camera = self.session.client.camera
         camera.position, camera.look_at = tuple(position), tuple(look_at)
 
     def _recut(self) -> None:
-        if self.view.mode == "3-D":
-            self.view.cut(self._building.scans(), self.section())
+        if self.view.mode == "3-D" and not self._setting:
+            self.send_preview()
 
     def send_preview(self) -> None:
         """The browser's own part of the preview, cut as its 3-D view is."""
-        self.view.cut(self._building.scans(), self.section())
+        section = self.section()
+        self.view.cut(self._building.scans(), section, detail=self._detail(section))
+
+    def place_chosen(self) -> None:
+        """A storey or room chosen: the section box closes around it (a new place's detail is asked anew)."""
+        self._detail_asked = False
+        self._place_section()
+        self.send_preview()
+        if self.view.mode == "plan":
+            self.plan()
 
     def open_wall(self, wall_id: str) -> None:
         wall = self._building.walls().get(wall_id)

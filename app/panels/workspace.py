@@ -59,7 +59,7 @@ class WorkspacePanel:
         gui.add_button("Remove crop").on_click(lambda _: self._remove_crop())
         self.name.on_update(lambda _: self._name_typed())
         self.wall.on_update(self._wall_chosen)
-        self.place.on_update(lambda _: self.show_walls(self._counts))
+        self.place.on_update(lambda _: self._place_chosen())
         session.on_wall.append(self._follow)
         self._counts: dict[str, int] = {}
 
@@ -127,6 +127,11 @@ class WorkspacePanel:
         table = "" if not rows else "\n".join([header, separator, *rows])
         if self.table.content != table:
             self.table.content = table
+
+    def _place_chosen(self) -> None:
+        self.show_walls(self._counts)
+        for callback in self.session.on_place:
+            callback()
 
     def listed(self) -> dict[str, dict]:
         """The walls of the chosen place (from the browser: anything not offered is the whole building)."""

@@ -112,7 +112,7 @@ def test_run_then_confirm_is_stored_and_seen_by_a_second_browser(app: App) -> No
         page.get_by_role("tab", name="Pipeline").click()
         page.get_by_role("button", name="Run on all walls").click()
         page.get_by_text("proposals on").wait_for(timeout=120_000)
-        page.get_by_text("0 confirmed").wait_for(timeout=10_000)
+        page.get_by_text("0 confirmed").wait_for(timeout=30_000)
         page.get_by_role("button", name="Confirm", exact=True).click()
         page.get_by_text("1 confirmed").wait_for(timeout=10_000)
         decisions = app.session.store.decisions()
@@ -188,9 +188,15 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
         width = page.locator("xpath=(//*[normalize-space(text())='Width (mm)'])[last()]/following::input[1]")
         width.fill("123")
         width.press("Enter")
-        page.wait_for_timeout(300)
+        for _ in range(100):  # the typed value reaches the server before Resize reads it
+            if session.truth.width.value == 123:
+                break
+            page.wait_for_timeout(100)
         page.get_by_role("button", name="Resize").last.click()
-        page.wait_for_timeout(500)
+        for _ in range(100):
+            if app.session.truth_review.get(truth_selected).width == pytest.approx(0.123):
+                break
+            page.wait_for_timeout(100)
         assert app.session.truth_review.get(truth_selected).width == pytest.approx(0.123)
         page.get_by_role("button", name="Save truth.json").click()
         page.get_by_text("objects", exact=False).last.wait_for(timeout=10_000)

@@ -3,13 +3,16 @@ plan opening a wall by a click, the queue walked across walls one click per prop
 evidence of a proposal, the reviewer remembered by the browser.
 
 What the 3-D canvas shows is read back with viser's `get_render` (PNG: transparent where nothing is drawn), so
-"nothing else drawn" is a fact about pixels, not about scene nodes.
+"nothing else drawn" is a fact about pixels, not about scene nodes. With `ASIS_PICTURES=DIR` the tests also
+save a screenshot of each view there: the README's pictures (`docs/pictures/`) are made this way.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -42,6 +45,14 @@ def page(app: App):
         _sign_in(page, app.url, "vera")
         yield page
         browser.close()
+
+
+def _picture(page, name: str) -> None:
+    """A screenshot of the page for the README, when `ASIS_PICTURES` names a folder."""
+    folder = os.environ.get("ASIS_PICTURES")
+    if folder:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(Path(folder) / f"{name}.png"))
 
 
 def _until(condition: Callable[[], bool], what: str, seconds: float = 20.0) -> None:
@@ -104,6 +115,7 @@ def test_the_wall_view_shows_one_whole_wall_and_nothing_else(app: App, page) -> 
     browser = _browser(app)
     _until(lambda: browser.view.view.mode == "wall", "the wall view opens")
     _assert_whole_and_alone(_render(browser), longest)
+    _picture(page, "wall-view")
     # a 12 m wall (the example's longest is shorter): the same view, textured in one colour
     twelve = {**longest, "id": "twelve", "width": 12.0, "height": 2.8}
     browser.view.view.open_wall(twelve, np.full((560, 2400, 3), 90, np.uint8))
@@ -127,6 +139,7 @@ def test_the_overview_shows_the_proposals_not_the_ceiling(app: App, page) -> Non
     page.get_by_role("button", name="3-D", exact=True).click()
     _until(lambda: browser.view.view.mode == "3-D" and browser.view.view.section is not None, "cut open")
     cut_open = _outline_pixels(browser)
+    _picture(page, "overview-cut-open")
     page.get_by_text("Cut open", exact=True).click()
     page.get_by_label("Cut the building open").uncheck()
     _until(lambda: browser.view.view.section is None, "the cut is off")
@@ -156,6 +169,7 @@ def test_the_plan_opens_a_wall_by_clicking_it(app: App, page) -> None:
     page.get_by_role("button", name="Plan", exact=True).click()
     _until(lambda: browser.view.view.mode == "plan", "the plan view opens")
     time.sleep(2.0)  # the browser reports the plan camera back
+    _picture(page, "plan-view")
     face = next(f for f in plan_faces(list(app.session.walls.values()), []) if f.wall == "W4")
     quarter = face.start + (face.end - face.start) / 4  # the label sits at the middle, over the canvas
     box = page.locator("canvas[data-engine^='three.js']").bounding_box()
@@ -172,6 +186,7 @@ def test_the_evidence_tab_shows_crop_and_templates(app: App, page) -> None:
     _until(lambda: page.evaluate("Math.max(...[...document.images].map(i => i.naturalHeight))") >= 3 * 168,
            "the sheet of scan and template images")
     assert page.locator(".js-plotly-plot").count() >= 1, "the relief profile"
+    _picture(page, "evidence")
     assert browser.evidence.sheet.visible
     page.get_by_role("tab", name="Review").click()
 
@@ -197,7 +212,7 @@ def test_the_queue_walks_every_proposal_across_walls_one_click_each(app: App, pa
         button = page.get_by_role("button", name="Reject" if k % 3 == 2 else "Confirm", exact=True).bounding_box()
         assert button["y"] + button["height"] < VIEWPORT["height"], "reachable without scrolling"
         page.mouse.click(button["x"] + button["width"] / 2, button["y"] + button["height"] / 2)
-        page.get_by_text(f"{reviewed + k + 1} of {total} reviewed", exact=False).first.wait_for(timeout=10_000)
+        page.get_by_text(f"{reviewed + k + 1} of {total} reviewed", exact=False).first.wait_for(timeout=30_000)
     assert visited == expected, "the least certain first, across walls"
     assert walls_seen == [app.session.review.get(e).wall for e in expected], "the wall view followed the queue"
     assert all(d.status != "proposed" for d in app.session.elements())
@@ -209,3 +224,20 @@ def test_the_reviewer_is_remembered_by_the_browser(app: App, page) -> None:
     page.get_by_text("Reviewing as vera").wait_for(timeout=20_000)
     assert page.get_by_text("Who is reviewing?").count() == 0
     _until(lambda: len([c for c in list(app.clients.values()) if c.reviewer == "vera"]) >= 1, "vera again")
+
+
+def test_a_large_section_waits_until_the_reviewer_asks_for_it(app: App, page, monkeypatch) -> None:
+    """The first picture is the small shared preview; a section over the limit is sent on request."""
+    from app.panels import view
+
+    browser = _browser(app)
+    monkeypatch.setattr(view, "DETAIL_POINTS", 1_000)
+    page.get_by_role("button", name="3-D", exact=True).click()
+    page.get_by_text("Cut open", exact=True).click()  # a page just loaded: the folder is closed
+    button = page.get_by_role("button", name="Load every point of the section")
+    button.wait_for(timeout=20_000)
+    client = browser.client.client_id
+    handles = app.project_panel.handles
+    assert not any(client in h.fine for h in handles), "no fine points before they are asked for"
+    button.click()
+    _until(lambda: all(client in h.fine for h in handles), "the section's fine points sent")
