@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.classify.decide import TypeDecision, decide_type
+from pipeline.classify.learned import Classifier, library_classifier
 from pipeline.classify.model import load_model
 from pipeline.colour import match_colour
 from pipeline.consensus import Instance, consensus
@@ -37,6 +38,8 @@ class DetectionRun:
     skipped: dict[str, str] = field(default_factory=dict)
     """Wall id → why it was not processed."""
     stage_seconds: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    """What the user should know (a classifier cache that was rebuilt)."""
 
     def document(self, params: DetectParams, library: Library) -> DetectionsFile:
         return DetectionsFile(
@@ -58,6 +61,7 @@ def detect(
     progress: Progress | None = None,
     cluster: Cluster | Connection | None = None,
     cache: Path | None = None,
+    classifier: Classifier | None = None,
 ) -> DetectionRun:
     """Recognise the library's objects on the walls' orthoimages (steps 5–7 of DESIGN.md §3).
 
@@ -70,6 +74,7 @@ def detect(
         cluster: run one task per wall on this Dask cluster (`pipeline.distributed`) instead of in-process.
         cache: with `cluster`, the wall cache folder `wall_set` was read from or saved to: each task reads
             its wall's orthoimage there, so every worker must see it (and the library folder).
+        classifier: the learned type classifier (default: the library's, from its cache or trained now).
 
     Returns:
         The detections (world centres, wall frame `u`, `v` in metres, status `proposed`), the walls looked
@@ -79,18 +84,21 @@ def detect(
     params = params or DetectParams()
     chosen = [w for w in wall_set.images if walls is None or w.record.id in walls]
     run = DetectionRun([], chosen)
+    if classifier is None:
+        classifier, run.warnings = library_classifier(library, pixel_size_of(chosen))
     if walls is not None:
         for missing in sorted(set(walls) - {w.record.id for w in wall_set.images}):
             run.skipped[missing] = "no such wall"
     if cluster is None:
-        outcomes = run_tasks(functools.partial(detect_wall, library=library, params=params), chosen,
+        outcomes = run_tasks(functools.partial(detect_wall, library=library, params=params, classifier=classifier),
+                             chosen,
                              cluster=None, progress=progress, what="detecting")
     else:
         if cache is None:
             raise ValueError("a cluster run reads the walls from their cache folder: give `cache`")
         bundled = library.folder.resolve() == DEFAULT_LIBRARY.resolve()
-        tasks = [WallTask(cache, w.record.id, None if bundled else library.folder, library.entries, params)
-                 for w in chosen]
+        tasks = [WallTask(cache, w.record.id, None if bundled else library.folder, library.entries, params,
+                          classifier) for w in chosen]
         outcomes = run_tasks(detect_cached_wall, tasks, cluster=cluster, progress=progress, what="detecting",
                              reads=[cache] + ([] if bundled else [library.folder]))
     for image, outcome in zip(chosen, outcomes):
@@ -128,16 +136,20 @@ class WallTask:
     entries: tuple[LibraryEntry, ...]
     """The library as the caller read it, so every worker uses the same objects."""
     params: DetectParams
+    classifier: Classifier | None = None
+    """The learned type classifier, resolved once by the caller (None: the library's, trained if need be)."""
 
 
 def detect_cached_wall(task: WallTask) -> WallOutcome:
     """`detect_wall` on one wall of a wall cache: the task a cluster worker runs."""
     library = Library(task.library_folder or DEFAULT_LIBRARY, task.entries)
-    return detect_wall(load_wall_image(task.cache, task.wall_id), library=library, params=task.params)
+    return detect_wall(load_wall_image(task.cache, task.wall_id), library=library, params=task.params,
+                       classifier=task.classifier)
 
 
-def detect_wall(image: WallImage, *, library: Library, params: DetectParams) -> WallOutcome:
-    """The library's objects on one wall, or why the wall was skipped."""
+def detect_wall(image: WallImage, *, library: Library, params: DetectParams,
+                classifier: Classifier | None = None) -> WallOutcome:
+    """The library's objects on one wall, or why the wall was skipped (`classifier`: as `detect`'s)."""
     pixel_size_m = _pixel_size(image)
     templates = [t for t in library.templates(pixel_size_m) if _fits(t, image)]
     if not image.visible.any():
@@ -145,7 +157,10 @@ def detect_wall(image: WallImage, *, library: Library, params: DetectParams) -> 
     if not templates:
         return WallOutcome([], {}, "every library template is larger than the wall")
     seconds: dict[str, float] = {}
-    return WallOutcome(detect_on_wall(image, templates, params, pixel_size_m, seconds), seconds)
+    if classifier is None:
+        classifier, _ = library_classifier(library, pixel_size_m)
+    return WallOutcome(detect_on_wall(image, templates, params, pixel_size_m, seconds, classifier=classifier),
+                       seconds)
 
 
 def detect_on_wall(
@@ -154,6 +169,8 @@ def detect_on_wall(
     params: DetectParams,
     pixel_size_m: float,
     seconds: dict[str, float] | None = None,
+    *,
+    classifier: Classifier | None = None,
 ) -> list[Detection]:
     """Depth recognition, colour recognition confirmed by the relief, consensus, then each type decided.
 
@@ -163,13 +180,15 @@ def detect_on_wall(
         params: recognition and consensus thresholds.
         pixel_size_m: the orthoimage's pixel size, metres.
         seconds: stage name → seconds, added to (`depth`, `colour`, `consensus`, `typing`).
+        classifier: the learned type classifier of the library (None: types decided on the other cues).
 
     Returns:
         The wall's detections, one per physical object, with calibrated scores and runner-up types.
     """
     sizes = {t.name: t.entry.size_mm for t in templates}
     return [_detection(image, instance, decision, sizes[decision.type], pixel_size_m)
-            for instance, decision in typed_instances(image, templates, params, pixel_size_m, seconds)]
+            for instance, decision in typed_instances(image, templates, params, pixel_size_m, seconds,
+                                                      classifier=classifier)]
 
 
 def typed_instances(
@@ -178,6 +197,8 @@ def typed_instances(
     params: DetectParams,
     pixel_size_m: float,
     seconds: dict[str, float] | None = None,
+    *,
+    classifier: Classifier | None = None,
 ) -> list[tuple[Instance, TypeDecision]]:
     """The wall's recognised objects (as consensus found them, pixels) and the type decided for each."""
     clock = _Clock(seconds if seconds is not None else {})
@@ -192,8 +213,15 @@ def typed_instances(
     instances = [settle(instance, image.rgb, by_name, alike) for instance in instances]
     depth = np.where(image.visible, image.depth_mm, np.nan).astype(np.float32)
     model = load_model()
-    return clock("typing", lambda: [(i, decide_type(i, relief, depth, image.rgb, templates, model, params))
+    return clock("typing", lambda: [(i, decide_type(i, relief, depth, image.rgb, templates, model, params,
+                                                    classifier=classifier, pixel_size_m=pixel_size_m))
                                     for i in instances])
+
+
+def pixel_size_of(images: Sequence[WallImage]) -> float:
+    """The orthoimages' pixel size, metres (the first non-empty wall's; one run uses one size)."""
+    sizes = [_pixel_size(image) for image in images if image.rgb.shape[0]]
+    return sizes[0] if sizes else 0.005
 
 
 def _pixel_size(image: WallImage) -> float:

@@ -2,7 +2,8 @@
 
 The paper's candidates and consensus (§2.2–2.4) say where an object is and propose a type; here every
 library type of the same footprint is weighed at that place (`features.type_cues`, `model.TypeModel`), the
-most probable one is chosen, and the others are kept as alternatives.
+learned classifier's probabilities (`learned.Classifier`) among the cues, the most probable one is chosen,
+and the others are kept as alternatives.
 """
 
 from __future__ import annotations
@@ -12,7 +13,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.classify.descriptor import describe
 from pipeline.classify.features import Cues, look_alikes, patterns, type_cues
+from pipeline.classify.learned import Classifier
 from pipeline.classify.model import TypeModel, raw_confidence
 from pipeline.consensus import Instance
 from pipeline.library import Template
@@ -20,6 +23,8 @@ from pipeline.models import DetectParams
 
 _ALTERNATIVES = 2
 """Runner-up types a detection lists."""
+_LOG_P_FLOOR = float(np.log(1e-3))
+"""The learned cue's floor: one confident network must not veto every other cue."""
 
 
 @dataclass(frozen=True)
@@ -36,7 +41,8 @@ class TypeDecision:
 
 
 def decide_type(instance: Instance, relief_mm: np.ndarray, depth_mm: np.ndarray, rgb: np.ndarray,
-                templates: list[Template], model: TypeModel, params: DetectParams) -> TypeDecision:
+                templates: list[Template], model: TypeModel, params: DetectParams, *,
+                classifier: Classifier | None = None, pixel_size_m: float = 0.005) -> TypeDecision:
     """The instance's type among the library types of its footprint, and its calibrated score.
 
     Args:
@@ -47,6 +53,8 @@ def decide_type(instance: Instance, relief_mm: np.ndarray, depth_mm: np.ndarray,
         templates: the library at the orthoimage's pixel size.
         model: cue weights and score calibration.
         params: the footprint tolerance and the gradient smoothing of depth recognition.
+        classifier: the learned classifier of the library (None: its cue counts for no type).
+        pixel_size_m: metres per pixel of the images.
     """
     by_name = {t.name: t for t in templates}
     rivals = look_alikes(by_name[instance.type], templates, params.footprint_tolerance / 3)
@@ -57,7 +65,12 @@ def decide_type(instance: Instance, relief_mm: np.ndarray, depth_mm: np.ndarray,
         return TypeDecision(instance.type, instance.rho_depth, score)
     fitted = next((c for _, c in placed_cues if c.type == instance.type), placed_cues[0][1])
     shown = patterns(rgb, fitted.centre, [t for t, _ in placed_cues])
-    cues = [dataclasses.replace(c, pattern=value) for (_, c), value in zip(placed_cues, shown)]
+    learned = _learned_log_p(classifier, rgb, depth_mm, fitted.centre, by_name[instance.type].shape,
+                             [c.type for _, c in placed_cues], pixel_size_m)
+    reviewed = classifier is not None and classifier.reviewed > 0
+    cues = [dataclasses.replace(c, pattern=value, learned_log_p=0.0 if reviewed else log_p,
+                                reviewed_log_p=log_p if reviewed else 0.0)
+            for (_, c), value, log_p in zip(placed_cues, shown, learned)]
     probabilities = model.probabilities(cues)
     order = np.argsort(-probabilities, kind="stable")
     best = cues[order[0]]
@@ -68,3 +81,15 @@ def decide_type(instance: Instance, relief_mm: np.ndarray, depth_mm: np.ndarray,
                     for k in order[1 : 1 + _ALTERNATIVES]]
     rho = instance.rho_depth if best.type == instance.type else best.rho_depth
     return TypeDecision(best.type, rho, score, alternatives, cues)
+
+
+def _learned_log_p(classifier: Classifier | None, rgb: np.ndarray, depth_mm: np.ndarray,
+                   centre: tuple[float, float], shape: tuple[int, int], types: list[str],
+                   pixel_size_m: float) -> list[float]:
+    """Per type, the log of the classifier's probability at the place (floored); 0 for all without one."""
+    if classifier is None:
+        return [0.0] * len(types)
+    probabilities = classifier.probabilities(describe(rgb, depth_mm, centre, shape, pixel_size_m=pixel_size_m)[None])[0]
+    index = {name: k for k, name in enumerate(classifier.classes)}
+    return [max(_LOG_P_FLOOR, float(np.log(max(probabilities[index[t]], 1e-12)))) if t in index else _LOG_P_FLOOR
+            for t in types]

@@ -5,6 +5,9 @@ the same shape. What differs is measured here, per candidate type, with the temp
 gradient correlates best: the *level* of the relief (a plate measured by a hundred pixels is known to a
 fraction of a millimetre, against the wall's own depth noise), the *profile* left once the level is taken
 out (recesses, rockers), and the grey-level *pattern* of the front (holes, marks) against the template's.
+The last cues are the learned classifier's belief in the type (`learned`; one for a classifier trained from
+the library alone, one for a classifier that also learned from reviews), so the fusion's weights are fitted
+together with the other cues'.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ _RING_PX = 6
 _SYSTEMATIC_MM = 0.4
 """What one product differs from its catalogue drawing by (and the orthoimage's bias), in relief level."""
 
-FEATURES = ("level_z2", "profile", "rho_depth", "pattern")
+FEATURES = ("level_z2", "profile", "rho_depth", "pattern", "learned_log_p", "reviewed_log_p")
 """The cue vector of `Cues.vector`, in order."""
 
 
@@ -51,9 +54,16 @@ class Cues:
     pattern: float = 0.0
     """Correlation of the grey front with what sets the type's colour template apart from its look-alikes'
     (their mean taken out), so that the shared plate does not count (0 without a colour template)."""
+    learned_log_p: float = 0.0
+    """Log of the library-trained classifier's probability of this type at the place (`learned`), floored:
+    the fusion is a product of experts whose exponent is the cue's weight."""
+    reviewed_log_p: float = 0.0
+    """The same from a classifier that also learned from the project's reviews (then `learned_log_p` is 0):
+    one that has seen this project's products earns its own, larger weight."""
 
     def vector(self) -> np.ndarray:
-        return np.array([self.level_z**2, self.profile, self.rho_depth, self.pattern])
+        return np.array([self.level_z**2, self.profile, self.rho_depth, self.pattern, self.learned_log_p,
+                         self.reviewed_log_p])
 
 
 def look_alikes(template: Template, templates: list[Template], tolerance: float) -> list[Template]:
@@ -145,3 +155,4 @@ def _grey(image: np.ndarray) -> np.ndarray:
     """Grey, slightly blurred: sub-pixel misalignment of small details must not decide."""
     grey = cv2.cvtColor(np.ascontiguousarray(image, np.uint8), cv2.COLOR_RGB2GRAY).astype(np.float32)
     return cv2.GaussianBlur(grey, (0, 0), 0.8)
+

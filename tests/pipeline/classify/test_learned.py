@@ -1,0 +1,93 @@
+"""The learned classifier: trained from the library alone, cached as numbers by the library's hash, never
+trusted when its file is damaged or made for another library."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from examples.building.components import NOMINAL, library_models
+from examples.building.write import write_library
+from pipeline.classify.augment import NOT_AN_OBJECT, training_places
+from pipeline.classify.descriptor import SIZE, describe
+from pipeline.classify.learned import library_classifier, library_key, load_classifier, train_from_library
+from pipeline.library import Library, load_library
+
+PIXEL_M = 0.005
+
+
+def plates(folder: Path, socket_mm: float = 9.0, switch_mm: float = 12.0) -> Library:
+    """A library of a 1-gang socket and a 1-gang switch of one 86 mm outline, `switch_mm − socket_mm` apart."""
+    style = dataclasses.replace(NOMINAL, socket_mm=socket_mm, switch_mm=switch_mm, detail=0.3)
+    models = tuple(m for m in library_models(style) if m.name in ("socket_1gang", "switch_1gang"))
+    folder.mkdir(parents=True, exist_ok=True)
+    write_library(folder, models)
+    return load_library(folder)
+
+
+def test_a_descriptor_has_its_stated_length_and_counts_what_leaves_the_image_as_unseen() -> None:
+    rgb = np.full((40, 40, 3), 200, np.uint8)
+    depth = np.zeros((40, 40), np.float32)
+    inside = describe(rgb, depth, (20.0, 20.0), (17, 17), pixel_size_m=PIXEL_M)
+    at_edge = describe(rgb, depth, (2.0, 20.0), (17, 17), pixel_size_m=PIXEL_M)
+    assert inside.shape == at_edge.shape == (SIZE,)
+    assert np.isfinite(inside).all() and np.isfinite(at_edge).all()
+
+
+def test_trained_from_the_library_alone_it_tells_unseen_renderings_of_look_alikes_apart(tmp_path: Path) -> None:
+    library = plates(tmp_path / "library")
+    templates = library.templates(PIXEL_M)
+    classifier = train_from_library(templates, library_key(library, PIXEL_M), pixel_size_m=PIXEL_M)
+    x, labels = training_places(templates, per_type=60, pixel_size_m=PIXEL_M, seed=7)  # other augmentations
+    predicted = np.array(classifier.classes)[classifier.probabilities(x).argmax(axis=1)]
+    accuracy = {kind: float(np.mean(predicted[np.array(labels) == kind] == kind))
+                for kind in ("socket_1gang", "switch_1gang", NOT_AN_OBJECT)}
+    assert min(accuracy.values()) >= 0.9, accuracy
+
+
+def test_training_from_a_ten_type_library_takes_under_30_s(tmp_path: Path) -> None:
+    library = load_library()
+    started = time.perf_counter()
+    classifier, notes = library_classifier(library, PIXEL_M, cache=tmp_path)
+    assert time.perf_counter() - started < 30.0
+    assert notes == [] and len(classifier.classes) == len(library.names) + 1
+
+
+def test_the_cache_is_reused_and_holds_numbers_only(tmp_path: Path) -> None:
+    library = plates(tmp_path / "library")
+    first, _ = library_classifier(library, PIXEL_M, cache=tmp_path / "cache")
+    (stored,) = (tmp_path / "cache").glob("*.npz")
+    started = time.perf_counter()
+    again, notes = library_classifier(library, PIXEL_M, cache=tmp_path / "cache")
+    assert notes == [] and time.perf_counter() - started < 2.0  # read, not trained
+    with np.load(stored, allow_pickle=False) as arrays:  # raises if anything needed a pickle
+        assert "train_x" in arrays
+    x = first.train_x[:50]
+    np.testing.assert_allclose(again.probabilities(x), first.probabilities(x), rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("damage", ["garbage", "truncated"])
+def test_a_corrupt_cache_is_rebuilt_with_a_warning(tmp_path: Path, damage: str) -> None:
+    library = plates(tmp_path / "library")
+    library_classifier(library, PIXEL_M, cache=tmp_path / "cache")
+    (stored,) = (tmp_path / "cache").glob("*.npz")
+    content = stored.read_bytes()
+    stored.write_bytes(b"not a classifier" if damage == "garbage" else content[: len(content) // 2])
+    rebuilt, notes = library_classifier(library, PIXEL_M, cache=tmp_path / "cache")
+    assert len(notes) == 1 and "rebuilt from the library" in notes[0] and "unreadable" in notes[0]
+    assert load_classifier(stored, rebuilt.library_key).classes == rebuilt.classes  # sound again
+
+
+def test_a_cache_made_for_another_library_is_rebuilt_with_a_warning(tmp_path: Path) -> None:
+    ours = plates(tmp_path / "ours")
+    other = plates(tmp_path / "other", socket_mm=8.0)
+    assert library_key(ours, PIXEL_M) != library_key(other, PIXEL_M)
+    library_classifier(other, PIXEL_M, cache=tmp_path / "cache")
+    (made_for_other,) = (tmp_path / "cache").glob("*.npz")
+    made_for_other.rename(tmp_path / "cache" / f"{library_key(ours, PIXEL_M)}.npz")  # as if copied over
+    _, notes = library_classifier(ours, PIXEL_M, cache=tmp_path / "cache")
+    assert len(notes) == 1 and "made for another library" in notes[0]
