@@ -57,7 +57,8 @@ def decide_type(instance: Instance, relief_mm: np.ndarray, depth_mm: np.ndarray,
         pixel_size_m: metres per pixel of the images.
     """
     by_name = {t.name: t for t in templates}
-    rivals = look_alikes(by_name[instance.type], templates, params.footprint_tolerance / 3)
+    rivals = [_as_installed(t, classifier) for t in look_alikes(by_name[instance.type], templates,
+                                                              params.footprint_tolerance / 3)]
     placed_cues = [(t, c) for t in rivals if (c := type_cues(relief_mm, depth_mm, instance.centre, t,
                                                              sigma_px=params.gradient_sigma_px)) is not None]
     if len(placed_cues) < 2:
@@ -93,3 +94,13 @@ def _learned_log_p(classifier: Classifier | None, rgb: np.ndarray, depth_mm: np.
     index = {name: k for k, name in enumerate(classifier.classes)}
     return [max(_LOG_P_FLOOR, float(np.log(max(probabilities[index[t]], 1e-12)))) if t in index else _LOG_P_FLOOR
             for t in types]
+
+
+def _as_installed(template: Template, classifier: Classifier | None) -> Template:
+    """`template` with its relief raised by what the reviews measured this project's products to stand above
+    their drawing (`Classifier.level_offsets_mm`); as drawn without reviews."""
+    offset = 0.0 if classifier is None else dict(classifier.level_offsets_mm).get(template.name, 0.0)
+    if offset == 0.0:
+        return template
+    raised = np.where(template.depth_mm > 0, template.depth_mm + offset, 0.0).astype(np.float32)
+    return dataclasses.replace(template, depth_mm=raised)

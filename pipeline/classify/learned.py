@@ -35,8 +35,9 @@ FORMAT = 1
 """Bumped whenever the descriptor, the augmentations or the network change: older files are rebuilt."""
 RENDERINGS_PER_TYPE = 150
 _HIDDEN = 48
-_REVIEW_WEIGHT = 20
-"""Copies of each reviewed place in the training set: a reviewer's word outweighs a rendering."""
+_REVIEW_WEIGHT = 4
+"""Copies of each reviewed place's descriptors (5 shifts each, so 20 per decision) in the training set: a
+reviewer's word outweighs a rendering."""
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,10 @@ class Classifier:
     train_y: np.ndarray
     """(n,) int16 class indices of those places."""
     reviewed: int = 0
-    """How many of those places are reviewed detections (0: trained from the library alone)."""
+    """How many reviewed detections it also learned from (0: trained from the library alone)."""
+    level_offsets_mm: tuple[tuple[str, float], ...] = ()
+    """(type, mm): how far the reviewed products of a type stand above their drawing, median over the reviews
+    (a catalogue's depth is often a nominal figure); the relief cues compare against the drawing so raised."""
 
     def probabilities(self, descriptors: np.ndarray) -> np.ndarray:
         """(n, len(classes)) class probabilities of (n, SIZE) descriptors."""
@@ -72,7 +76,8 @@ class Classifier:
     def save(self, path: Path) -> None:
         """Write atomically (a reader never sees half a file): numbers only, loadable without pickles."""
         header = {"format": FORMAT, "classes": list(self.classes), "library_key": self.library_key,
-                  "layers": len(self.weights), "reviewed": self.reviewed}
+                  "layers": len(self.weights), "reviewed": self.reviewed,
+                  "level_offsets_mm": [list(pair) for pair in self.level_offsets_mm]}
         arrays: dict[str, Any] = {"header": np.array(json.dumps(header)), "mean": self.mean, "scale": self.scale,
                                   "train_x": self.train_x, "train_y": self.train_y}
         arrays |= {f"weight{k}": w for k, w in enumerate(self.weights)}
@@ -105,7 +110,8 @@ def load_classifier(path: Path, library_key: str) -> Classifier:
             classifier = Classifier(tuple(header["classes"]), stored["mean"], stored["scale"],
                                     tuple(stored[f"weight{k}"] for k in range(layers)),
                                     tuple(stored[f"bias{k}"] for k in range(layers)), library_key,
-                                    stored["train_x"], stored["train_y"], int(header.get("reviewed", 0)))
+                                    stored["train_x"], stored["train_y"], int(header["reviewed"]),
+                                    tuple((str(k), float(v)) for k, v in header["level_offsets_mm"]))
     except ClassifierFileError:
         raise
     except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as error:

@@ -3,26 +3,34 @@
 A confirmed detection is an example of its (final) type, a relabelled one of the type it was given, a
 rejected one of "not an object"; each is described where it stands on its wall's orthoimage, at a few
 one-pixel shifts (the recognisers place an object to a pixel or so), and the library-trained network is
-refitted on its renderings plus these places (`learned.fit`). The records are plain, so the pipeline does not
+refitted on its renderings plus these places (`learned.fit`). The reviews also say how far this project's
+products stand above their catalogue drawing, per type (`level_offsets`): the relief cues then compare with
+the products as installed. The records are plain, so the pipeline does not
 depend on how the app keeps its journal.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from pipeline.classify.augment import NOT_AN_OBJECT
 from pipeline.classify.descriptor import describe
+from pipeline.classify.features import type_cues
 from pipeline.classify.learned import Classifier, fit
+from pipeline.depth import protrusion
 from pipeline.errors import AsisError
 from pipeline.library import Template
+from pipeline.models import DetectParams
 from pipeline.wallimages import WallImage
 
 MIN_REVIEWED = 5
 """Fewer reviewed places than this teach nothing reliable: the library-trained classifier is kept."""
 _SHIFTS_PX = ((0, 0), (-1, 0), (1, 0), (0, -1), (0, 1))
+_MIN_LEVELS = 2
+"""Reviewed examples of a type needed before its level offset is trusted."""
 
 
 @dataclass(frozen=True)
@@ -49,11 +57,12 @@ def reviewed_descriptors(places: list[ReviewedPlace], walls: dict[str, WallImage
     their (n,) class indices."""
     shapes = {t.name: t.shape for t in templates}
     rows, labels = [], []
+    depths = _visible_depths(walls, places)
     for place in places:
         image = walls.get(place.wall)
         if image is None or place.label not in classes or place.footprint_type not in shapes:
             continue
-        depth = np.where(image.visible, image.depth_mm, np.nan).astype(np.float32)
+        depth = depths[place.wall]
         column = place.u_m / pixel_size_m
         row = image.rgb.shape[0] - place.v_m / pixel_size_m
         for dx, dy in _SHIFTS_PX:
@@ -81,8 +90,37 @@ def learn_from_reviews(library_trained: Classifier, places: list[ReviewedPlace],
         raise TooFewReviews(f"only {len(usable)} reviewed detection{'s' * (len(usable) != 1)} to learn from "
                             f"(at least {MIN_REVIEWED} are needed): kept the library-trained classifier")
     x, y = reviewed_descriptors(usable, walls, templates, library_trained.classes, pixel_size_m=pixel_size_m)
-    return fit(library_trained.train_x, library_trained.train_y, library_trained.classes,
-               library_trained.library_key, reviewed_x=x, reviewed_y=y, reviewed=len(usable))
+    learned = fit(library_trained.train_x, library_trained.train_y, library_trained.classes,
+                  library_trained.library_key, reviewed_x=x, reviewed_y=y, reviewed=len(usable))
+    return dataclasses.replace(learned, level_offsets_mm=level_offsets(usable, walls, templates,
+                                                                       pixel_size_m=pixel_size_m))
+
+
+def level_offsets(places: list[ReviewedPlace], walls: dict[str, WallImage], templates: list[Template], *,
+                  pixel_size_m: float) -> tuple[tuple[str, float], ...]:
+    """Per type with a drawn relief and at least `_MIN_LEVELS` reviewed examples: the median of how far they
+    stand above the drawing (the relief cues' `level_mm`, measured where the template fits best)."""
+    by_name = {t.name: t for t in templates if not t.depth_is_box}
+    levels: dict[str, list[float]] = {}
+    depths = _visible_depths(walls, places)
+    reliefs = {wall: protrusion(walls[wall].depth_mm, walls[wall].visible) for wall in depths}
+    for place in places:
+        image, template = walls.get(place.wall), by_name.get(place.label)
+        if image is None or template is None:
+            continue
+        centre = (place.u_m / pixel_size_m, image.rgb.shape[0] - place.v_m / pixel_size_m)
+        cues = type_cues(reliefs[place.wall], depths[place.wall], centre, template,
+                         sigma_px=DetectParams().gradient_sigma_px)
+        if cues is not None and cues.level_z != 0.0:
+            levels.setdefault(place.label, []).append(cues.level_mm)
+    return tuple((kind, round(float(np.median(values)), 3)) for kind, values in sorted(levels.items())
+                 if len(values) >= _MIN_LEVELS)
+
+
+def _visible_depths(walls: dict[str, WallImage], places: list[ReviewedPlace]) -> dict[str, np.ndarray]:
+    """Per wall with a reviewed place: its depth where the wall is visible, NaN elsewhere (as recognition)."""
+    return {wall: np.where(walls[wall].visible, walls[wall].depth_mm, np.nan).astype(np.float32)
+            for wall in {p.wall for p in places} if wall in walls}
 
 
 def reviewed_label(status: str, final_type: str, proposed_type: str) -> str | None:

@@ -408,15 +408,32 @@ def planted_wall_set(walls: int, library: Library, *, width_m: float = 2.0, heig
                      per_wall: int = 3, pixel_size_m: float = 0.005, seed: int = 0) -> WallSet:
     """`walls` orthoimages of plain walls (`width_m` × `height_m`) with `per_wall` of the library's objects
     pasted at random places, colour and relief, on a noisy background: detection input without scanning."""
+    return planted_walls_and_truth(walls, library, width_m=width_m, height_m=height_m, per_wall=per_wall,
+                                   pixel_size_m=pixel_size_m, seed=seed)[0]
+
+
+@dataclass(frozen=True)
+class PlantedObject:
+    wall: str
+    type: str
+    u_m: float
+    v_m: float
+    """Its centre in the wall frame, metres."""
+
+
+def planted_walls_and_truth(walls: int, library: Library, *, width_m: float = 2.0, height_m: float = 1.2,
+                            per_wall: int = 3, pixel_size_m: float = 0.005, seed: int = 0, noise_mm: float = 0.3
+                            ) -> tuple[WallSet, list[PlantedObject]]:
+    """`planted_wall_set`, and where each object was pasted; `noise_mm`: the depth noise of every pixel."""
     rng = np.random.default_rng(seed)
     templates = library.templates(pixel_size_m)
     shape = (round(height_m / pixel_size_m), round(width_m / pixel_size_m))
-    images = []
+    images, planted = [], []
     for k in range(walls):
         wall = Wall(np.array([k * (width_m + 1.0), 0.0, 0.0]), np.array([0.0, 1.0, 0.0]), width_m, height_m,
                     shape[0] * shape[1], 0.001, f"W{k + 1}")
         rgb = np.clip(rng.normal(215, 3, (*shape, 3)), 0, 255).astype(np.uint8)
-        depth = rng.normal(0, 0.3, shape).astype(np.float32)
+        depth = rng.normal(0, noise_mm, shape).astype(np.float32)
         columns = np.linspace(0, shape[1], per_wall + 1).astype(int)
         for slot in range(per_wall):
             template = templates[rng.integers(len(templates))]
@@ -428,7 +445,9 @@ def planted_wall_set(walls: int, library: Library, *, width_m: float = 2.0, heig
             depth[top:top + h, left:left + w] += template.depth_mm
             if template.colour is not None:
                 rgb[top:top + h, left:left + w] = template.colour
+            planted.append(PlantedObject(f"W{k + 1}", template.name, (left + w / 2) * pixel_size_m,
+                                         (shape[0] - top - h / 2) * pixel_size_m))
         valid = np.ones(shape, bool)
         images.append(WallImage(wall.record(np.zeros(3)), wall, rgb, rgb.copy(), depth,
                                 np.ones(shape, np.uint16), valid, valid.copy(), np.zeros(shape, bool)))
-    return WallSet(images, 0.0, height_m)
+    return WallSet(images, 0.0, height_m), planted

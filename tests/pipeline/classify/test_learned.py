@@ -20,9 +20,12 @@ from pipeline.library import Library, load_library
 PIXEL_M = 0.005
 
 
-def plates(folder: Path, socket_mm: float = 9.0, switch_mm: float = 12.0) -> Library:
-    """A library of a 1-gang socket and a 1-gang switch of one 86 mm outline, `switch_mm − socket_mm` apart."""
-    style = dataclasses.replace(NOMINAL, socket_mm=socket_mm, switch_mm=switch_mm, detail=0.3)
+def plates(folder: Path, socket_mm: float = 9.0, switch_mm: float = 12.0, *, recess_mm: float = 1.0,
+           rocker_mm: float = 0.5, detail: float = 0.15) -> Library:
+    """A library of a 1-gang socket and a 1-gang switch of one 86 mm outline, `switch_mm − socket_mm` apart,
+    by default with shallow recesses, near-flush rockers and faint marks (as the example's seeds draw them)."""
+    style = dataclasses.replace(NOMINAL, socket_mm=socket_mm, switch_mm=switch_mm, recess_mm=recess_mm,
+                                rocker_mm=rocker_mm, detail=detail)
     models = tuple(m for m in library_models(style) if m.name in ("socket_1gang", "switch_1gang"))
     folder.mkdir(parents=True, exist_ok=True)
     write_library(folder, models)
