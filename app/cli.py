@@ -176,6 +176,11 @@ def _parser() -> argparse.ArgumentParser:
     _cluster_options(detect)
     detect.set_defaults(run=_detect)
 
+    learn = commands.add_parser("learn", help="learn the type classifier from a project's reviews, re-score its "
+                                              "open proposals")
+    learn.add_argument("project", type=Path)
+    learn.set_defaults(run=_learn)
+
     evaluate = commands.add_parser("evaluate", help="compare a detections file with a truth file")
     evaluate.add_argument("detections", type=Path)
     evaluate.add_argument("--truth", type=Path, required=True)
@@ -455,9 +460,10 @@ def _walls(args: argparse.Namespace) -> int:
 
 
 def _detect(args: argparse.Namespace) -> int:
+    from pipeline.classify.learned import Classifier, project_classifier
     from pipeline.library import load_library
     from pipeline.models import DetectParams, OrthoParams, WallParams
-    from pipeline.run import detect
+    from pipeline.run import detect, pixel_size_of
     from pipeline.survey import project_walls
     from pipeline.wallcache import cache_folder, save_wall_set
     from pipeline.wallimages import build_wall_images
@@ -466,6 +472,7 @@ def _detect(args: argparse.Namespace) -> int:
     progress = _terminal_progress()
     cluster = _cluster(args)
     project_mode = len(args.paths) == 1 and is_project(args.paths[0])
+    classifier: Classifier | None = None  # scan files: the library's (`detect` reads or trains it)
     if not project_mode and args.out is None:
         raise AsisError("--out FILE.json is needed when detecting on scan files")
     if not project_mode and args.scheduler is not None:
@@ -478,6 +485,8 @@ def _detect(args: argparse.Namespace) -> int:
             wall_set, _ = project_walls(project, progress, cluster=connection)
             out_path = args.out or project.folder / "detections.json"
             cache = cache_folder(project)
+            classifier, learned_warnings = project_classifier(project.folder, library, pixel_size_of(wall_set.images))
+            wall_set.warnings.extend(learned_warnings)
         else:
             library = load_library(args.library)
             scan_set = read_scans(args.paths, skip_bad=args.skip_bad, progress=progress)
@@ -493,8 +502,10 @@ def _detect(args: argparse.Namespace) -> int:
             _complain(f"warning: {warning}")
         params = DetectParams()
         run = detect(wall_set, library, params=params, walls=args.walls, progress=progress, cluster=connection,
-                     cache=cache)
+                     cache=cache, classifier=classifier)
     _end_progress()
+    for warning in run.warnings:
+        _complain(f"warning: {warning}")
     document = run.document(params, library)
     atomic.write_text(out_path, document.model_dump_json(indent=1) + "\n")
     for image in run.walls:
@@ -508,6 +519,26 @@ def _detect(args: argparse.Namespace) -> int:
     out.print(f"{len(run.detections)} detections on {len(run.walls)} walls written to {out_path} "
               f"(walls and orthoimages {walls_seconds:.1f} s; {stages}{on}; total {time.monotonic() - started:.1f} s)",
               markup=False)
+    return 0
+
+
+def _learn(args: argparse.Namespace) -> int:
+    from app.project_session import ProjectSession
+    from app.store import JOURNAL_FILE
+
+    project = open_project(args.project)
+    if not (project.folder / JOURNAL_FILE).is_file():
+        raise AsisError(f"{project.folder}: no review journal ({JOURNAL_FILE}) to learn from: review detections "
+                        "first (`asis serve`)")
+    if not (project.folder / "detections.json").is_file():
+        raise AsisError(f"{project.folder}: no detections to learn from: run `asis detect {project.folder}` first")
+    session = ProjectSession(project)
+    try:
+        message = session.learn_from_reviews(_terminal_progress())
+    finally:
+        session.close()
+    _end_progress()
+    out.print(message, markup=False)
     return 0
 
 

@@ -15,6 +15,7 @@ import re
 import shutil
 import tempfile
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Literal, assert_never
@@ -22,22 +23,24 @@ from typing import Literal, assert_never
 import numpy as np
 
 from app.review import Review, ReviewError
-from app.store import Decision, ReviewStore, Target
+from app.store import JOURNAL_FILE, Decision, ReviewStore, Target
 from app.truth import from_detections, truth_elements, truth_file
 from app.uploads import MAX_TRUTH_BYTES, inside_project, parse_truth, store_image_upload, store_scan_upload
 from pipeline import atomic
 from pipeline.bim.overlay import DesignOverlay, design_overlay, wall_residuals
+from pipeline.classify.learned import LEARNED_FILE, Classifier, library_classifier, project_classifier
+from pipeline.classify.reviews import ReviewedPlace, TooFewReviews, learn_from_reviews, reviewed_label
 from pipeline.crop import Crop, wall_crop
 from pipeline.distributed import Cluster, ClusterError, Connection
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, evaluate, read_json_model
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
-from pipeline.library import DEFAULT_LIBRARY, add_image, check_object_name, load_library
+from pipeline.library import DEFAULT_LIBRARY, Library, add_image, check_object_name, load_library
 from pipeline.models import Detection, DetectionsFile, DetectParams, LibraryEntry
 from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
-from pipeline.run import detect
+from pipeline.run import detect, pixel_size_of
 from pipeline.survey import project_walls
 from pipeline.wallcache import cache_folder, cached_wall_set
 from pipeline.wallimages import WallSet
@@ -78,6 +81,25 @@ def download_stem(name: str) -> str:
     return stem or "project"
 
 
+def reviewed_places(elements: list[Detection], proposed_types: dict[str, str]) -> list[ReviewedPlace]:
+    """The elements a reviewer decided, as the pipeline learns from them (`proposed_types`: element id → the
+    type the pipeline proposed, for telling a relabel; elements a reviewer added are absent from it)."""
+    places = []
+    for element in elements:
+        label = reviewed_label(element.status, element.type, proposed_types.get(element.id, element.type))
+        if label is not None:
+            places.append(ReviewedPlace(element.wall, element.u, element.v, label, element.type))
+    return places
+
+
+def _last_params(detections: Path) -> DetectParams:
+    """The parameters of the last run (re-scoring keeps them), or the defaults."""
+    if not detections.is_file():
+        return DetectParams()
+    extra = read_json_model(detections, DetectionsFile, "detections file").model_extra or {}
+    return DetectParams.model_validate(extra.get("parameters") or {})
+
+
 def _upload(name: object, content: object) -> tuple[str, bytes]:
     """An upload's name and bytes as a browser sent them, checked for their types."""
     if not isinstance(name, str) or not isinstance(content, bytes):
@@ -101,7 +123,7 @@ class ProjectSession:
         self.cluster = cluster
         self._connection: Connection | None = None
         self._connecting = threading.Lock()
-        self.store = ReviewStore(project.folder / "review.sqlite")
+        self.store = ReviewStore(project.folder / JOURNAL_FILE)
         self.scans: list[Scan] = project.load_scans()
         self.review: Review | None = None
         self.truth_review: Review | None = None
@@ -376,10 +398,17 @@ class ProjectSession:
         if on_walls is not None:
             on_walls()
         library = load_library(self.project.library_folder)
+        classifier, _ = project_classifier(self.project.folder, library, pixel_size_of(wall_set.images))
+        return self._detect(wall_set, library, params, progress, wall, connection, cache, classifier)
+
+    def _detect(self, wall_set: WallSet, library: Library, params: DetectParams, progress: Progress,
+                wall: str | None, connection: Connection | None, cache: Path, classifier: Classifier) -> str:
+        """Detection on every wall (or `wall`), written to detections.json; the review takes the proposals
+        (decided elements keep their decisions)."""
         chosen = None if wall is None else [wall]
         try:
             run = detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
-                         cache=cache)
+                         cache=cache, classifier=classifier)
         except ClusterError:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise
@@ -397,6 +426,40 @@ class ProjectSession:
                 self.review.rebase(proposals, document.walls)
             self._start_truth()
         return f"{len(run.detections)} proposals on {len(run.walls)} walls"
+
+    def learn_from_reviews(self, progress: Progress) -> str:
+        """Refit the type classifier on this project's reviewed detections (confirmed, relabelled, rejected),
+        keep it in the project, and re-score the open proposals with it; what was learned, in one line.
+        With too few reviews the library-trained classifier is kept (a learned one of older reviews is
+        removed) and the message says so."""
+        review = self._reviewing("detection")
+        places = reviewed_places(review.elements(), {d.id: d.type for d in review.proposals()})
+        connection = self._connected()
+        with self._lock:
+            wall_set, _ = project_walls(self.project, progress, cluster=connection)
+            cache = cache_folder(self.project)
+            self._take_walls(wall_set)
+        library = load_library(self.project.library_folder)
+        pixel_size_m = pixel_size_of(wall_set.images)
+        library_trained, _ = library_classifier(library, pixel_size_m)
+        started = time.perf_counter()
+        try:
+            learned = learn_from_reviews(library_trained, places, {w.record.id: w for w in wall_set.images},
+                                         library.templates(pixel_size_m), pixel_size_m=pixel_size_m)
+        except TooFewReviews as few:
+            (self.project.folder / LEARNED_FILE).unlink(missing_ok=True)
+            return str(few)
+        learned.save(self.project.folder / LEARNED_FILE)
+        seconds = time.perf_counter() - started
+        before = {d.id: d.type for d in review.elements() if d.status == "proposed"}
+        params = _last_params(self.project.folder / "detections.json")
+        self._detect(wall_set, library, params, progress, None, connection, cache, learned)
+        after = [d for d in review.elements() if d.status == "proposed"]
+        retyped = sum(d.id not in before for d in after)  # a detection's id names its type
+        kinds = {kind: sum(p.label == kind for p in places) for kind in {p.label for p in places}}
+        taught = ", ".join(f"{n} {kind}" for kind, n in sorted(kinds.items()))
+        return (f"learned from {len(places)} reviewed detections ({taught}) in {seconds:.1f} s; "
+                f"{len(after)} open proposals re-scored, {retyped} of them new or of another type")
 
     def _connected(self) -> Connection | None:
         """The cluster, connected at the first run and kept: a local cluster takes seconds to start."""

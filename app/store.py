@@ -44,6 +44,8 @@ APPLICATION_ID = int.from_bytes(b"asis", "big")
 """`PRAGMA application_id` of a review journal (SQLite's way for a file format to name itself)."""
 SCHEMA_VERSION = 1
 """`PRAGMA user_version` of the journals this code writes."""
+JOURNAL_FILE = "review.sqlite"
+"""The journal's name in a project folder."""
 DEFAULT_TIMEOUT_S = 5.0
 """How long a write waits for another process's write lock before it gives up."""
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
+from tests.app.conftest import tiny_project
 from pipeline.errors import printable
 from pipeline.io.ply import write_ply
 
@@ -352,3 +353,12 @@ def test_serve_ends_cleanly_on_sigterm(tmp_path: Path) -> None:
         assert time.monotonic() < deadline and server.poll() is None, "the server did not start"
     server.send_signal(signal.SIGTERM)
     assert server.wait(timeout=30) == 0
+
+
+def test_learn_without_a_journal_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    project = tiny_project(tmp_path)
+    assert main(["learn", str(project.folder)]) == 2
+    errors = capsys.readouterr().err.strip().splitlines()
+    assert errors == [f"asis: {project.folder}: no review journal (review.sqlite) to learn from: review detections "
+                      "first (`asis serve`)"]
+    assert not (project.folder / "review.sqlite").exists()  # not created by asking

@@ -393,3 +393,53 @@ def test_a_truth_file_is_refused_by_its_size_before_it_is_read(session: ProjectS
         session.open_truth_path("ana", "big_truth.json")
     with pytest.raises(AsisError, match="must be given as a path"):
         session.open_truth_path("ana", ["truth.json"])
+
+
+def _review_one_wall(session: ProjectSession) -> tuple[str, int]:
+    """Decide every detection of the wall with the most, as a reviewer who knows the truth: confirm, relabel
+    to the truth's type, or reject; (the wall, how many decided)."""
+    truth = session.truth_document()
+    assert truth is not None
+    elements = session.elements()
+    wall = max(sorted({d.wall for d in elements}), key=lambda w: sum(d.wall == w for d in elements))
+    for element in [d for d in elements if d.wall == wall]:
+        distances = [float(np.linalg.norm(np.subtract(o.center, element.center))) for o in truth.objects]
+        nearest = truth.objects[int(np.argmin(distances))]
+        if min(distances) > 0.05:
+            session.decide("detection", "ann", element.id, "reject")
+        elif nearest.type != element.type:
+            session.relabel("detection", "ann", element.id, nearest.type)
+        else:
+            session.decide("detection", "ann", element.id, "confirm")
+    return wall, sum(d.wall == wall for d in elements)
+
+
+def test_learning_from_reviews_keeps_the_decisions_and_rescores_the_open_proposals(session: ProjectSession
+                                                                                   ) -> None:
+    from pipeline.classify.learned import LEARNED_FILE, project_classifier
+    from pipeline.library import load_library
+
+    wall, decided = _review_one_wall(session)
+    kept = {d.id: (d.status, d.type) for d in session.elements() if d.status != "proposed"}
+    message = session.learn_from_reviews(Progress())
+    assert message.startswith(f"learned from {decided} reviewed detections (")
+    assert (session.project.folder / LEARNED_FILE).is_file()
+    after = {d.id: d for d in session.elements()}
+    assert all((after[i].status, after[i].type) == was for i, was in kept.items())  # decisions survive
+    assert any(d.status == "proposed" and d.wall != wall for d in after.values())
+    classifier, notes = project_classifier(session.project.folder, load_library(session.project.library_folder),
+                                           0.005)
+    assert notes == [] and classifier.reviewed == decided
+
+
+def test_too_few_reviews_say_so_and_keep_the_library_trained_classifier(session: ProjectSession) -> None:
+    from pipeline.classify.learned import LEARNED_FILE
+
+    for element in session.elements()[:2]:
+        session.decide("detection", "ann", element.id, "confirm")
+    before = [(d.id, d.score) for d in session.elements()]
+    message = session.learn_from_reviews(Progress())
+    assert message == ("only 2 reviewed detections to learn from (at least 5 are needed): kept the "
+                       "library-trained classifier")
+    assert not (session.project.folder / LEARNED_FILE).exists()
+    assert [(d.id, d.score) for d in session.elements()] == before
