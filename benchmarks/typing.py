@@ -9,16 +9,24 @@ calibration error ≤ 0.05. Calibration seeds are never evaluation seeds.
 from __future__ import annotations
 
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
+from pipeline.classify.augment import NOT_AN_OBJECT
+from pipeline.classify.decide import TypeDecision
 from pipeline.classify.features import FEATURES
-from pipeline.evaluate import NONE, Evaluation, TruthFile, confusion, evaluate, reliability
-from pipeline.library import load_library
+from pipeline.classify.learned import Classifier, library_classifier, library_key, train_from_library
+from pipeline.classify.reviews import ReviewedPlace, learn_from_reviews
+from pipeline.consensus import Instance
+from pipeline.evaluate import MATCH_DISTANCE_M, NONE, Evaluation, TruthFile, confusion, evaluate, reliability
+from pipeline.geometry import WallFrame
+from pipeline.library import Template, load_library
 from pipeline.models import DetectionsFile, DetectParams
-from pipeline.run import detect, detect_on_wall
+from pipeline.run import detect, detect_on_wall, typed_instances
 from pipeline.survey import project_walls
+from pipeline.wallimages import WallSet
 
 EVALUATION_SEEDS = (0, 1, 2, 4, 7, 11, 31, 47)
 CALIBRATION_SEEDS = (101, 102, 103, 104, 105, 106, 107, 108, 109)
@@ -47,35 +55,82 @@ def detections_of(folder: Path, seed: int) -> tuple[DetectionsFile, TruthFile]:
     return document, TruthFile.model_validate_json((project.folder / "truth.json").read_text())
 
 
-def fit(folder: Path) -> None:
-    """Fit the type decision's weights and its score calibration on the calibration seeds; store them."""
-    from pipeline.classify.decide import TypeDecision
-    from pipeline.classify.model import TypeModel, fit_calibration, fit_weights, raw_confidence
-    from pipeline.consensus import Instance
-    from pipeline.geometry import WallFrame
-    from pipeline.run import typed_instances
+Place = tuple[Instance, TypeDecision, str | None, str]
+"""A recognised object, its type decision, the truth's type there (None: no object) and its wall's id."""
 
-    places: list[tuple[Instance, TypeDecision, str | None]] = []
+
+def labelled_places(wall_set: WallSet, templates: list[Template], truth: TruthFile, classifier: Classifier,
+                    walls: set[str] | None = None) -> list[Place]:
+    """Every recognised object of `walls` (default: all) with the truth's type where it stands."""
+    centres = np.array([t.center for t in truth.objects])
+    places: list[Place] = []
+    for image in wall_set.images:
+        if walls is not None and image.record.id not in walls:
+            continue
+        frame = WallFrame.from_wall(image.record)
+        for instance, decision in typed_instances(image, templates, DetectParams(), 0.005, classifier=classifier):
+            u, v = instance.centre[0] * 0.005, (image.rgb.shape[0] - instance.centre[1]) * 0.005
+            distance = np.linalg.norm(centres - frame.to_world(u, v), axis=1)
+            nearest = int(np.argmin(distance))
+            kind = truth.objects[nearest].type if distance[nearest] <= MATCH_DISTANCE_M else None
+            places.append((instance, decision, kind, image.record.id))
+    return places
+
+
+def reviewed_wall(places: list[Place]) -> str:
+    """The wall a reviewer would start with: the one with the most detections."""
+    counts = Counter(wall for *_, wall in places)
+    return max(sorted(counts), key=lambda wall: counts[wall])
+
+
+def review(places: list[Place], wall: str, height_px: int) -> list[ReviewedPlace]:
+    """What a reviewer who knows the truth decides on `wall`: each detection confirmed, relabelled to the
+    truth's type, or rejected where no object is."""
+    return [ReviewedPlace(wall, instance.centre[0] * 0.005, (height_px - instance.centre[1]) * 0.005,
+                          kind or NOT_AN_OBJECT, kind or decision.type)
+            for instance, decision, kind, on in places if on == wall]
+
+
+def learned_on_one_wall(wall_set: WallSet, templates: list[Template], places: list[Place],
+                        classifier: Classifier) -> tuple[str, Classifier, float]:
+    """Review the wall with the most detections, learn from it; (wall, learned classifier, seconds)."""
+    wall = reviewed_wall(places)
+    images = {w.record.id: w for w in wall_set.images}
+    decided = review(places, wall, images[wall].rgb.shape[0])
+    started = time.perf_counter()
+    learned = learn_from_reviews(classifier, decided, images, templates, pixel_size_m=0.005)
+    return wall, learned, time.perf_counter() - started
+
+
+def fit(folder: Path) -> None:
+    """Fit the type decision's weights and its score calibration on the calibration seeds; store them.
+
+    Each seed gives its places twice: typed with the library-trained classifier, and (on the walls not
+    reviewed) typed after learning from the wall with the most detections, so the weight of each learned cue
+    says how far such a classifier is to be trusted, and the calibration holds for both.
+    """
+    from pipeline.classify.model import TypeModel, fit_calibration, fit_weights, raw_confidence
+
+    places: list[Place] = []
     for seed in CALIBRATION_SEEDS:
         project = example(folder, seed)
         wall_set, _ = project_walls(project)
-        templates = load_library(project.library_folder).templates(0.005)
+        library = load_library(project.library_folder)
+        templates = library.templates(0.005)
+        classifier, _ = library_classifier(library, 0.005)
         truth = TruthFile.model_validate_json((project.folder / "truth.json").read_text())
-        centres = np.array([t.center for t in truth.objects])
-        for image in wall_set.images:
-            frame = WallFrame.from_wall(image.record)
-            for instance, decision in typed_instances(image, templates, DetectParams(), 0.005):
-                u, v = instance.centre[0] * 0.005, (image.rgb.shape[0] - instance.centre[1]) * 0.005
-                distance = np.linalg.norm(centres - frame.to_world(u, v), axis=1)
-                nearest = int(np.argmin(distance))
-                places.append((instance, decision, truth.objects[nearest].type if distance[nearest] <= 0.05 else None))
+        first = labelled_places(wall_set, templates, truth, classifier)
+        wall, learned, _ = learned_on_one_wall(wall_set, templates, first, classifier)
+        others = {w.record.id for w in wall_set.images} - {wall}
+        places += first + labelled_places(wall_set, templates, truth, learned, others)
         print(f"seed {seed}: {len(places)} places so far", flush=True)
-    samples = [(d.cues, [c.type for c in d.cues].index(kind)) for _, d, kind in places
+    samples = [(d.cues, [c.type for c in d.cues].index(kind)) for _, d, kind, _ in places
                if d.cues and kind in [c.type for c in d.cues]]
-    weights = fit_weights(samples)
+    # A classifier's log-probability is an expert's vote: it may count for nothing, never against itself.
+    weights = tuple(max(w, 0.0) if name.endswith("_log_p") else w for name, w in zip(FEATURES, fit_weights(samples)))
     model = TypeModel(weights, (0.0, 1.0), (0.0, 1.0))
     raw, right, chosen_types = [], [], []
-    for instance, decision, kind in places:
+    for instance, decision, kind, _ in places:
         if decision.cues:
             probabilities = model.probabilities(decision.cues)
             chosen = decision.cues[int(np.argmax(probabilities))].type
@@ -87,7 +142,7 @@ def fit(folder: Path) -> None:
         chosen_types.append(chosen)
     knots = fit_calibration(np.array(raw), np.array(right))
     TypeModel(weights, *knots).save()
-    typed = [kind == chosen for (_, d, kind), chosen in zip(places, chosen_types) if d.cues]
+    typed = [kind == chosen for (_, d, kind, _), chosen in zip(places, chosen_types) if d.cues]
     print(f"look-alike places typed right on the calibration seeds: {np.mean(typed):.3f}")
     print(f"fitted on {len(samples)} look-alike places, {len(raw)} detections ({np.mean(right):.3f} right): "
           f"weights {dict(zip(FEATURES, np.round(weights, 3)))}")
@@ -121,6 +176,9 @@ def run(folder: Path) -> None:
     print(f"expected calibration error {table['expected_calibration_error']:.3f} over {len(pairs) + len(false)} "
           "detections (target ≤ 0.05)")
     wall_speed(folder)
+    training_speed(folder)
+    learning_from_one_wall(folder)
+    learning_speed(folder)
 
 
 def print_confusion(matrix: dict[str, dict[str, int]]) -> None:
@@ -134,19 +192,83 @@ def print_confusion(matrix: dict[str, dict[str, int]]) -> None:
             print(f"{row:>16}" + "".join(f"{matrix[row].get(c, 0):>10}" for c in types))
 
 
+BASELINE_WALL_S = 1.84
+"""`wall_speed` before the learned classifier (commit f59dd1d, this 2-core machine, shared)."""
+
+
 def wall_speed(folder: Path) -> None:
-    """Detection on the longest wall of evaluation seed 0, best of three."""
+    """Detection on the longest wall of evaluation seed 0 with the library-trained classifier, best of three."""
     project = example(folder, EVALUATION_SEEDS[0])
     wall_set, _ = project_walls(project)
     image = max(wall_set.images, key=lambda w: w.record.width)
-    templates = load_library(project.library_folder).templates(0.005)
-    detect_on_wall(image, templates, DetectParams(), 0.005)  # warm up
+    library = load_library(project.library_folder)
+    templates = library.templates(0.005)
+    classifier, _ = library_classifier(library, 0.005)
+    detect_on_wall(image, templates, DetectParams(), 0.005, classifier=classifier)  # warm up
     best = float("inf")
     for _ in range(3):
         started = time.perf_counter()
-        detect_on_wall(image, templates, DetectParams(), 0.005)
+        detect_on_wall(image, templates, DetectParams(), 0.005, classifier=classifier)
         best = min(best, time.perf_counter() - started)
-    print(f"detection on one {image.record.width:.1f} m wall ({len(templates)} types): {best:.2f} s")
+    print(f"detection on one {image.record.width:.1f} m wall ({len(templates)} types): {best:.2f} s, "
+          f"{best / BASELINE_WALL_S:.2f}× the {BASELINE_WALL_S} s before the learned classifier (target ≤ 1.5×)")
+
+
+def training_speed(folder: Path) -> None:
+    """Training the classifier from each evaluation seed's library (no cache), the slowest (target < 30 s)."""
+    seconds = []
+    for seed in EVALUATION_SEEDS:
+        library = load_library(example(folder, seed).library_folder)
+        started = time.perf_counter()
+        train_from_library(library.templates(0.005), library_key(library, 0.005), pixel_size_m=0.005)
+        seconds.append(time.perf_counter() - started)
+    print(f"training from a {len(library.names)}-type library: {np.median(seconds):.1f} s median, "
+          f"{max(seconds):.1f} s slowest of {len(seconds)} (target < 30 s)")
+
+
+def learning_from_one_wall(folder: Path) -> None:
+    """Per evaluation seed: review the wall with the most detections (by the truth), learn, and count the typing
+    errors (a detection of the wrong type, or where no object is) on the other walls before and after."""
+    print("learning from one reviewed wall: typing errors on the other walls")
+    print(f"{'seed':>4} {'wall':>5} {'reviewed':>8} {'learn s':>7} {'before':>6} {'after':>5}")
+    totals = [0, 0]
+    for seed in EVALUATION_SEEDS:
+        project = example(folder, seed)
+        wall_set, _ = project_walls(project)
+        library = load_library(project.library_folder)
+        templates = library.templates(0.005)
+        classifier, _ = library_classifier(library, 0.005)
+        truth = TruthFile.model_validate_json((project.folder / "truth.json").read_text())
+        first = labelled_places(wall_set, templates, truth, classifier)
+        wall, learned, seconds = learned_on_one_wall(wall_set, templates, first, classifier)
+        others = {w.record.id for w in wall_set.images} - {wall}
+        before = sum(d.type != kind for _, d, kind, on in first if on in others)
+        after = sum(d.type != kind for _, d, kind, _ in labelled_places(wall_set, templates, truth, learned, others))
+        totals[0] += before
+        totals[1] += after
+        print(f"{seed:>4} {wall:>5} {learned.reviewed:>8} {seconds:>7.1f} {before:>6} {after:>5}")
+    print(f"typing errors on the walls not reviewed: {totals[0]} before, {totals[1]} after learning")
+
+
+def learning_speed(folder: Path, decisions: int = 200) -> None:
+    """Learning from `decisions` reviewed places spread over evaluation seed 0's walls (target < 10 s)."""
+    project = example(folder, EVALUATION_SEEDS[0])
+    wall_set, _ = project_walls(project)
+    library = load_library(project.library_folder)
+    classifier, _ = library_classifier(library, 0.005)
+    rng = np.random.default_rng(0)
+    names = [*library.names, NOT_AN_OBJECT]
+    images = {w.record.id: w for w in wall_set.images}
+    walls = sorted(images)
+    places = []
+    for k in range(decisions):
+        wall = images[walls[k % len(walls)]]
+        places.append(ReviewedPlace(wall.record.id, rng.uniform(0.2, wall.record.width - 0.2),
+                                    rng.uniform(0.2, wall.record.height - 0.2), names[k % len(names)],
+                                    library.names[k % len(library.names)]))
+    started = time.perf_counter()
+    learn_from_reviews(classifier, places, images, library.templates(0.005), pixel_size_m=0.005)
+    print(f"learning from {decisions} decisions: {time.perf_counter() - started:.1f} s (target < 10 s)")
 
 
 if __name__ == "__main__":

@@ -10,6 +10,19 @@ import pytest
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 
+@pytest.fixture(scope="session", autouse=True)
+def classifier_cache(tmp_path_factory: pytest.TempPathFactory):
+    """Library-trained classifiers go to a folder of this test session, not the user's cache: each session
+    trains them afresh (seconds per library), and a stale file of an older format is never read."""
+    before = os.environ.get("ASIS_CACHE_DIR")
+    os.environ["ASIS_CACHE_DIR"] = str(tmp_path_factory.mktemp("asis-cache"))
+    yield Path(os.environ["ASIS_CACHE_DIR"])
+    if before is None:
+        del os.environ["ASIS_CACHE_DIR"]
+    else:
+        os.environ["ASIS_CACHE_DIR"] = before
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """The folder of real third-party files; a skip outside our machines, a failure in CI."""
