@@ -193,11 +193,12 @@ def print_confusion(matrix: dict[str, dict[str, int]]) -> None:
 
 
 BASELINE_WALL_S = 1.84
-"""`wall_speed` before the learned classifier (commit f59dd1d, this 2-core machine, shared)."""
+"""`wall_speed` before the learned classifier (commit f59dd1d, this 2-core machine, shared with others)."""
 
 
 def wall_speed(folder: Path) -> None:
-    """Detection on the longest wall of evaluation seed 0 with the library-trained classifier, best of three."""
+    """Detection on the longest wall of evaluation seed 0, best of three, with the library-trained classifier
+    and without it (as before it existed), interleaved so that both see the same load on the shared cores."""
     project = example(folder, EVALUATION_SEEDS[0])
     wall_set, _ = project_walls(project)
     image = max(wall_set.images, key=lambda w: w.record.width)
@@ -205,13 +206,15 @@ def wall_speed(folder: Path) -> None:
     templates = library.templates(0.005)
     classifier, _ = library_classifier(library, 0.005)
     detect_on_wall(image, templates, DetectParams(), 0.005, classifier=classifier)  # warm up
-    best = float("inf")
+    best = {"with": float("inf"), "without": float("inf")}
     for _ in range(3):
-        started = time.perf_counter()
-        detect_on_wall(image, templates, DetectParams(), 0.005, classifier=classifier)
-        best = min(best, time.perf_counter() - started)
-    print(f"detection on one {image.record.width:.1f} m wall ({len(templates)} types): {best:.2f} s, "
-          f"{best / BASELINE_WALL_S:.2f}× the {BASELINE_WALL_S} s before the learned classifier (target ≤ 1.5×)")
+        for kind, used in (("with", classifier), ("without", None)):
+            started = time.perf_counter()
+            detect_on_wall(image, templates, DetectParams(), 0.005, classifier=used)
+            best[kind] = min(best[kind], time.perf_counter() - started)
+    print(f"detection on one {image.record.width:.1f} m wall ({len(templates)} types): {best['with']:.2f} s with "
+          f"the learned classifier, {best['without']:.2f} s without: {best['with'] / best['without']:.2f}× "
+          f"(target ≤ 1.5×; {BASELINE_WALL_S} s at f59dd1d on a quieter machine)")
 
 
 def training_speed(folder: Path) -> None:

@@ -133,7 +133,9 @@ def _check_shapes(classifier: Classifier) -> None:
 
 def library_key(library: Library, pixel_size_m: float) -> str:
     """Hash of what the classifier is trained from: the library's entries and template contents, the pixel
-    size, and `FORMAT`. A library edited in place (an image replaced) gets another key."""
+    size (to 0.1 mm: a wall's pixel is its height over its rows, a hair off the nominal size), and `FORMAT`.
+    A library edited in place (an image replaced) gets another key."""
+    pixel_size_m = nominal_pixel(pixel_size_m)
     digest = hashlib.sha256(json.dumps({"format": FORMAT, "pixel_size_m": pixel_size_m,
                                         "entries": [e.model_dump(mode="json") for e in library.entries]},
                                        sort_keys=True).encode())
@@ -142,6 +144,11 @@ def library_key(library: Library, pixel_size_m: float) -> str:
         if template.colour is not None:
             digest.update(np.ascontiguousarray(template.colour).tobytes())
     return digest.hexdigest()[:20]
+
+
+def nominal_pixel(pixel_size_m: float) -> float:
+    """A pixel size to 0.1 mm: the one classifier serves walls whose pixels differ by rounding."""
+    return round(pixel_size_m, 4)
 
 
 def default_cache_folder() -> Path:
@@ -154,6 +161,7 @@ def library_classifier(library: Library, pixel_size_m: float, *, cache: Path | N
                        ) -> tuple[Classifier, list[str]]:
     """The classifier trained from `library` alone: read from the cache when it is there and sound, else
     trained (seconds) and stored. Returns it and the warnings (a cache file that was rebuilt, and why)."""
+    pixel_size_m = nominal_pixel(pixel_size_m)
     key = library_key(library, pixel_size_m)
     path = (cache or default_cache_folder()) / f"{key}.npz"
     notes: list[str] = []

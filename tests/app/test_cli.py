@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from tests.app.conftest import tiny_project
 from pipeline.errors import printable
 from pipeline.io.ply import write_ply
+from tests.app.conftest import tiny_project
 
 
 def _scan(path: Path, n: int = 100) -> Path:
