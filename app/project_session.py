@@ -398,11 +398,14 @@ class ProjectSession:
         if on_walls is not None:
             on_walls()
         library = load_library(self.project.library_folder)
-        classifier, _ = project_classifier(self.project.folder, library, pixel_size_of(wall_set.images))
+        classifier = None  # the library's, read or trained by `detect`
+        if (self.project.folder / LEARNED_FILE).is_file():
+            classifier, _ = project_classifier(self.project.folder, library, pixel_size_of(wall_set.images))
         return self._detect(wall_set, library, params, progress, wall, connection, cache, classifier)
 
     def _detect(self, wall_set: WallSet, library: Library, params: DetectParams, progress: Progress,
-                wall: str | None, connection: Connection | None, cache: Path, classifier: Classifier) -> str:
+                wall: str | None, connection: Connection | None, cache: Path, classifier: Classifier | None
+                ) -> str:
         """Detection on every wall (or `wall`), written to detections.json; the review takes the proposals
         (decided elements keep their decisions)."""
         chosen = None if wall is None else [wall]
