@@ -14,7 +14,14 @@ from examples.building.components import NOMINAL, library_models
 from examples.building.write import write_library
 from pipeline.classify.augment import NOT_AN_OBJECT, training_places
 from pipeline.classify.descriptor import SIZE, describe
-from pipeline.classify.learned import library_classifier, library_key, load_classifier, train_from_library
+from pipeline.classify.learned import (
+    LEARNED_FILE,
+    library_classifier,
+    library_key,
+    load_classifier,
+    project_classifier,
+    train_from_library,
+)
 from pipeline.library import Library, load_library
 
 PIXEL_M = 0.005
@@ -94,3 +101,13 @@ def test_a_cache_made_for_another_library_is_rebuilt_with_a_warning(tmp_path: Pa
     made_for_other.rename(tmp_path / "cache" / f"{library_key(ours, PIXEL_M)}.npz")  # as if copied over
     _, notes = library_classifier(ours, PIXEL_M, cache=tmp_path / "cache")
     assert len(notes) == 1 and "made for another library" in notes[0]
+
+
+def test_a_damaged_learned_file_of_a_project_is_ignored_with_a_warning(tmp_path: Path) -> None:
+    library = plates(tmp_path / "library")
+    (tmp_path / "project").mkdir()
+    (tmp_path / "project" / LEARNED_FILE).write_bytes(b"PK\x03\x04 half a zip")
+    classifier, notes = project_classifier(tmp_path / "project", library, PIXEL_M, cache=tmp_path / "cache")
+    assert classifier.reviewed == 0, "the library-trained classifier, not the damaged file"
+    assert len(notes) == 1 and notes[0].startswith(f"{tmp_path / 'project' / LEARNED_FILE}: unreadable")
+    assert "detecting with the library-trained classifier" in notes[0]
