@@ -120,7 +120,7 @@ class App:
             self.project_panel = ProjectPanel(gui, project, sum(len(i) for i in preview.indices),
                                               self._upload_scan, self._show_walls, self._upload_library_image)
         with shared["Pipeline"]:
-            self.job = populate_pipeline(gui, self._run_pipeline, self._chosen_wall)
+            self.job = populate_pipeline(gui, self._run_pipeline, self._chosen_wall, self._learn)
         self.colouring: Colouring = "review status"
         self.show_truth = False
         with shared["Metrics"]:
@@ -190,6 +190,11 @@ class App:
     def _run_pipeline(self, params: DetectParams, progress: Progress, wall: str | None = None) -> str:
         summary = self.session.run_pipeline(
             params, progress, wall, on_walls=lambda: self._show_walls(self.project_panel.wall_image.value))
+        self._changed(None)
+        return summary
+
+    def _learn(self, progress: Progress) -> str:
+        summary = self.session.learn_from_reviews(progress)
         self._changed(None)
         return summary
 

@@ -1,4 +1,5 @@
-"""Pipeline panel: the detection parameters with the paper's defaults, Run on all walls or on one, progress,
+"""Pipeline panel: the detection parameters with the paper's defaults, Run on all walls or on one, Learn from
+reviews (the type classifier refitted on this project's decisions, the open proposals re-scored), progress,
 Cancel.
 
 The run happens on a worker thread (viser's callbacks must return quickly); its states are
@@ -42,15 +43,16 @@ class PipelineJob:
         self._starting = threading.Lock()
 
     def start(self, params: DetectParams, wall: str | None = None, *,
-              started_by: viser.ClientHandle | None = None) -> bool:
-        """Run on every wall, or on `wall` only; False (and nothing changed) when a run is already going."""
+              started_by: viser.ClientHandle | None = None, task: Callable[[Progress], str] | None = None) -> bool:
+        """Run on every wall, or on `wall` only, or `task` instead (learning from the reviews); False (and
+        nothing changed) when a run is already going."""
         with self._starting:  # two browsers pressing Run at once start one run
             if self._thread is not None and self._thread.is_alive():
                 return False
             self.started_by = started_by
             self._progress = Progress(lambda stage, fraction: self._on_state("running", stage, fraction))
             self._set("queued", "starting", 0.0)
-            self._thread = threading.Thread(target=self._run, args=(params, wall), daemon=True)
+            self._thread = threading.Thread(target=self._run, args=(params, wall, task), daemon=True)
             self._thread.start()
             return True
 
@@ -62,11 +64,11 @@ class PipelineJob:
         if self._thread is not None:
             self._thread.join(timeout)
 
-    def _run(self, params: DetectParams, wall: str | None) -> None:
+    def _run(self, params: DetectParams, wall: str | None, task: Callable[[Progress], str] | None) -> None:
         assert self._progress is not None
         try:
             self._set("running", "walls", 0.0)
-            summary = self._work(params, self._progress, wall)
+            summary = self._work(params, self._progress, wall) if task is None else task(self._progress)
         except Cancelled:
             self._end("cancelled", "cancelled", 0.0)
         except Exception as error:  # whatever the run raised, the job ends and Run comes back
@@ -88,13 +90,17 @@ class PipelineJob:
 
 
 def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progress, str | None], str],
-                      chosen_wall: Callable[[viser.ClientHandle], str | None]) -> PipelineJob:
-    """`chosen_wall(client)` is the wall that browser works on (Run on this wall), None if it chose none."""
+                      chosen_wall: Callable[[viser.ClientHandle], str | None],
+                      learn: Callable[[Progress], str] | None = None) -> PipelineJob:
+    """`chosen_wall(client)` is the wall that browser works on (Run on this wall), None if it chose none;
+    `learn(progress)` refits the classifier on the reviews and re-scores the open proposals."""
     canny = gui.add_number("Canny stop", DetectParams().canny_stop, min=0.01, max=1.0, step=0.01)
     rho_depth = gui.add_number("min ρ_D", DetectParams().min_rho_depth, min=0.0, max=1.0, step=0.05)
     rho_colour = gui.add_number("min ρ_C", DetectParams().min_rho_colour, min=0.0, max=1.0, step=0.05)
     run = gui.add_button("Run on all walls")
     run_one = gui.add_button("Run on this wall", hint="the wall chosen in the Workspace panel")
+    learning = gui.add_button("Learn from reviews", hint="the type classifier refitted on this project's "
+                              "confirmed, relabelled and rejected detections; the open proposals re-scored")
     cancel = gui.add_button("Cancel", disabled=True)
     bar = gui.add_progress_bar(0.0, visible=False)
     status = gui.add_markdown("idle")
@@ -104,7 +110,7 @@ def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progr
         bar.value = 100.0 * fraction  # type: ignore[misc]  # viser 1.1 props hide the setter
         status.content = f"**{state}**: {text(message)}"
         cancel.disabled = state not in ("queued", "running")
-        run.disabled = run_one.disabled = state in ("queued", "running")
+        run.disabled = run_one.disabled = learning.disabled = state in ("queued", "running")
         client = job.started_by
         if state == "failed" and client is not None:
             client.add_notification("Run failed", message, color="red", auto_close_seconds=8.0)
@@ -135,6 +141,14 @@ def populate_pipeline(gui: viser.GuiApi, job_work: Callable[[DetectParams, Progr
                                               auto_close_seconds=4.0)
             return
         start(event.client, wall)
+
+    @learning.on_click
+    def _(event: viser.GuiEvent) -> None:
+        if learn is None:
+            return
+        if not job.start(DetectParams(), started_by=event.client, task=learn) and event.client is not None:
+            event.client.add_notification("Not started", "a run is already going; wait for it or cancel it",
+                                          auto_close_seconds=4.0)
 
     @cancel.on_click
     def _(_: viser.GuiEvent) -> None:

@@ -133,6 +133,29 @@ def test_the_pipeline_panel_shows_a_crashed_run_and_enables_run_again() -> None:
     assert gui.buttons["Run on all walls"].disabled is False and gui.buttons["Cancel"].disabled is True
 
 
+def test_learn_from_reviews_runs_as_a_job_and_tells_what_it_learned() -> None:
+    """The Pipeline panel's Learn button runs the session's learning on the job's worker, with its progress;
+    Run and Learn are disabled meanwhile and come back when it is done."""
+    from unittest.mock import MagicMock
+
+    from app.panels.pipeline import populate_pipeline
+
+    progressed: list[Progress] = []
+
+    def learn(progress: Progress) -> str:
+        progressed.append(progress)
+        return "learned from 12 reviews: 3 proposals retyped"
+
+    gui = _FakeGui()
+    job = populate_pipeline(gui, lambda *_: "ran", lambda _client: None, learn)  # type: ignore[arg-type]
+    gui.clicks["Learn from reviews"](MagicMock(client=MagicMock()))
+    job.wait(10)
+    assert job.state == "done" and len(progressed) == 1
+    (status,) = gui.markdowns
+    assert status.content == f"**done**: {text('learned from 12 reviews: 3 proposals retyped')}"
+    assert gui.buttons["Learn from reviews"].disabled is False and gui.buttons["Run on all walls"].disabled is False
+
+
 @pytest.fixture
 def review_panel(tmp_path):
     """A Review panel of one browser on a project with one wall and one proposal."""
