@@ -33,7 +33,7 @@ from pipeline.classify.reviews import ReviewedPlace, TooFewReviews, learn_from_r
 from pipeline.crop import Crop, wall_crop
 from pipeline.distributed import Cluster, ClusterError, Connection
 from pipeline.errors import AsisError
-from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, evaluate, read_json_model
+from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, confusion, evaluate, read_json_model
 from pipeline.evidence import Evidence, evidence
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
@@ -239,6 +239,13 @@ class ProjectSession:
         if self.review is None or truth is None:
             return None
         return evaluate(DetectionsFile(walls=list(self.walls.values()), detections=self.review.elements()), truth)
+
+    def confusion(self) -> dict[str, dict[str, int]] | None:
+        """Truth type → detected type → count of the open and confirmed detections (None: no truth)."""
+        truth = self.truth_document()
+        if self.review is None or truth is None:
+            return None
+        return confusion(DetectionsFile(walls=list(self.walls.values()), detections=self.review.elements()), truth)
 
     def wall(self, wall_id: object) -> dict:
         """The wall a browser named; AsisError for any other value."""

@@ -15,7 +15,7 @@ import viser
 from plotly.subplots import make_subplots
 
 from app.markup import plain, text
-from pipeline.evaluate import Evaluation
+from pipeline.evaluate import NONE, Evaluation
 
 Colouring = Literal["review status", "evaluation"]
 
@@ -30,13 +30,15 @@ class MetricsPanel:
         self.colouring = gui.add_dropdown("Colour detections by", ("review status", "evaluation"),
                                           initial_value="review status", disabled=True)
         self.show_truth = gui.add_checkbox("Show ground truth", False, hint="truth objects as white outlines")
+        self.confusion = gui.add_markdown("")
         self.counts_plot = gui.add_plotly(go.Figure(), aspect=1.6, visible=False)
         self.errors_plot = gui.add_plotly(go.Figure(), aspect=1.2, visible=False)
         self._shown: tuple | None = None
         self.colouring.on_update(lambda _: on_colouring(self.colouring.value))
         self.show_truth.on_update(lambda _: on_show_truth(self.show_truth.value))
 
-    def show(self, evaluation: Evaluation | None) -> None:
+    def show(self, evaluation: Evaluation | None, confusion: dict[str, dict[str, int]] | None = None) -> None:
+        """The figures of `evaluation`, and the type `confusion` (truth type → detected type → count)."""
         self.colouring.disabled = evaluation is None
         self.counts_plot.visible = self.errors_plot.visible = evaluation is not None
         if evaluation is None:
@@ -47,12 +49,23 @@ class MetricsPanel:
             return
         self._shown = shown
         self.text.content = text
+        self.confusion.content = "" if not confusion else confusion_markdown(confusion)
         self.counts_plot.figure = counts_figure(evaluation)
         self.errors_plot.figure = errors_figure(evaluation)
 
 
 def _median_abs(values: list[float]) -> str:
     return f"{float(np.median(np.abs(values))):.1f}" if values else "–"
+
+
+def confusion_markdown(matrix: dict[str, dict[str, int]]) -> str:
+    """Rows: truth types (`none`: false detections); columns: detected types (`none`: missed)."""
+    types = sorted(({*matrix} | {c for row in matrix.values() for c in row}) - {NONE}) + [NONE]
+    lines = ["Type confusion (rows: truth, columns: detected; none: nothing there)", "",
+             "| truth \\ detected | " + " | ".join(text(t) for t in types) + " |", "|---" * (len(types) + 1) + "|"]
+    lines += [f"| {text(row)} | " + " | ".join(str(matrix[row].get(c, 0)) for c in types) + " |"
+              for row in types if row in matrix]
+    return "\n".join(lines)
 
 
 def summary_markdown(evaluation: Evaluation) -> str:

@@ -37,6 +37,18 @@ def test_the_metrics_escape_truth_types() -> None:
     assert titles == [plain(PAYLOAD)]
 
 
+def test_the_confusion_table_counts_look_alikes_and_escapes_types() -> None:
+    from app.panels.metrics import confusion_markdown
+
+    table = confusion_markdown({"socket": {"socket": 5, "switch": 2}, "switch": {"switch": 4, "none": 1},
+                                "none": {PAYLOAD: 1}})
+    rows = table.splitlines()
+    assert "<iframe" not in table
+    assert rows[2].endswith(f"detected | {text(PAYLOAD)} | socket | switch | none |")
+    assert "| socket | 0 | 5 | 2 | 0 |" in rows and "| switch | 0 | 0 | 4 | 1 |" in rows
+    assert "| none | 1 | 0 | 0 | 0 |" in rows
+
+
 def _job(work) -> tuple[PipelineJob, list[tuple[JobState, str]]]:
     states: list[tuple[JobState, str]] = []
     return PipelineJob(work, lambda state, message, _: states.append((state, message))), states
