@@ -173,6 +173,8 @@ def _parser() -> argparse.ArgumentParser:
     detect.add_argument("--walls", action="extend", type=_wall_ids, metavar="W1,W3",
                         help="only these walls: --walls W1,W3 or --walls W1 --walls W3")
     detect.add_argument("--skip-bad", action="store_true", help="skip unreadable scans instead of stopping")
+    detect.add_argument("--no-finishes", action="store_true",
+                        help="do not classify the walls' finishes (plaster, tiles, wood, glass, concrete, wallpaper)")
     _cluster_options(detect)
     detect.set_defaults(run=_detect)
 
@@ -182,6 +184,8 @@ def _parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--report", type=Path, metavar="DIR", help="write report.md/html and per-wall PNGs")
     evaluate.add_argument("--library", type=Path, help="library whose types the truth should use")
     evaluate.add_argument("--project", type=Path, help="project whose orthoimages the report draws on")
+    evaluate.add_argument("--walls-truth", type=Path, metavar="WALLS_TRUTH.json",
+                          help="building truth with finish regions (default: walls_truth.json beside the truth file)")
     evaluate.set_defaults(run=_evaluate)
 
     library = commands.add_parser("library", help="manage object libraries")
@@ -455,8 +459,10 @@ def _walls(args: argparse.Namespace) -> int:
 
 
 def _detect(args: argparse.Namespace) -> int:
+    from pipeline.finishes.cache import save_finish_map
+    from pipeline.finishes.summary import finish_shares
     from pipeline.library import load_library
-    from pipeline.models import DetectParams, OrthoParams, WallParams
+    from pipeline.models import DetectParams, FinishParams, OrthoParams, WallParams
     from pipeline.run import detect
     from pipeline.survey import project_walls
     from pipeline.wallcache import cache_folder, save_wall_set
@@ -492,15 +498,22 @@ def _detect(args: argparse.Namespace) -> int:
         for warning in wall_set.warnings:
             _complain(f"warning: {warning}")
         params = DetectParams()
+        finish_params = None if args.no_finishes else FinishParams()
         run = detect(wall_set, library, params=params, walls=args.walls, progress=progress, cluster=connection,
-                     cache=cache)
+                     cache=cache, finishes=finish_params)
     _end_progress()
     document = run.document(params, library)
     atomic.write_text(out_path, document.model_dump_json(indent=1) + "\n")
+    if project_mode and finish_params is not None:
+        for finish_map in run.finishes.values():
+            save_finish_map(cache, finish_map, finish_params.model_dump())
     for image in run.walls:
         found = [d for d in run.detections if d.wall == image.record.id]
         kinds = ", ".join(f"{n}× {k}" for k, n in sorted(Counter(d.type for d in found).items()))
-        out.print(f"  {image.record.id}: {len(found)} detections" + (f" ({kinds})" if kinds else ""), markup=False)
+        finished = run.finishes.get(image.record.id)
+        shares = "" if finished is None else f"; finishes {finish_shares(finished)}"
+        out.print(f"  {image.record.id}: {len(found)} detections" + (f" ({kinds})" if kinds else "") + shares,
+                  markup=False)
     for wall_id, reason in run.skipped.items():
         _complain(f"skipped wall {wall_id}: {reason}")
     stages = ", ".join(f"{stage} {seconds:.2f} s" for stage, seconds in run.stage_seconds.items())
@@ -525,7 +538,17 @@ def _evaluate(args: argparse.Namespace) -> int:
     evaluation = evaluate(detections, truth, known)
     for warning in evaluation.warnings:
         _complain(f"warning: {warning}")
-    print(json.dumps(evaluation.summary(), indent=1))
+    summary = evaluation.summary()
+    walls_truth = args.walls_truth or args.truth.resolve().parent / "walls_truth.json"
+    if detections.finishes and walls_truth.is_file():
+        from pipeline.finishes.summary import evaluate_file_finishes
+
+        finishes = evaluate_file_finishes(detections, walls_truth, args.project or args.detections.resolve().parent)
+        if finishes is not None:
+            summary["finishes"] = finishes
+    elif args.walls_truth is not None and not walls_truth.is_file():
+        raise AsisError(f"{walls_truth}: no such file")
+    print(json.dumps(summary, indent=1))
     if args.report is not None:
         backgrounds, pixel_size = report_backgrounds(args.project or args.detections.resolve().parent)
         write_report(args.report, evaluation, detections, backgrounds, pixel_size)
@@ -576,16 +599,19 @@ def _export(args: argparse.Namespace) -> int:
         added = add_into(args.into, args.ifc, walls, chosen, library, project_name=name)
         out.print(f"wrote {args.ifc}: {args.into.name} with {added} as-is components added", markup=False)
     elif args.ifc is not None:
-        write_ifc(args.ifc, build_ifc(walls, chosen, library, schema=args.schema, project_name=name))
-        out.print(f"wrote {args.ifc}: {len(walls)} walls, {len(chosen)} components ({args.schema})", markup=False)
+        write_ifc(args.ifc, build_ifc(walls, chosen, library, schema=args.schema, project_name=name,
+                                      finishes=document.finishes))
+        out.print(f"wrote {args.ifc}: {len(walls)} walls, {len(chosen)} components{_finish_count(document)} "
+                  f"({args.schema})", markup=False)
     if args.usd is not None:
         textures = {} if project is None else report_backgrounds(project.folder)[0]
         points = None
         if project is not None and args.points > 0:
             points = point_sample(project.load_scans(), project.offset, args.points)
-        write_usd(args.usd, walls, chosen, library, textures=textures, points=points, project_name=name)
-        out.print(f"wrote {args.usd}: {len(walls)} walls ({len(textures)} textured), {len(chosen)} components",
-                  markup=False)
+        write_usd(args.usd, walls, chosen, library, textures=textures, points=points, project_name=name,
+                  finishes=document.finishes)
+        out.print(f"wrote {args.usd}: {len(walls)} walls ({len(textures)} textured), {len(chosen)} components"
+                  f"{_finish_count(document)}", markup=False)
     if args.bcf is not None:
         from pipeline.bim.bcf import detection_issues, write_bcf
 
@@ -595,6 +621,12 @@ def _export(args: argparse.Namespace) -> int:
     if not chosen:
         _complain("warning: no confirmed detections (review them, or export proposed ones with --all)")
     return 0
+
+
+def _finish_count(document) -> str:
+    """", 212 finish regions" when the detections file carries finishes (they are exported with the walls)."""
+    regions = sum(len(f.regions) for f in document.finishes)
+    return f", {regions} finish regions" if regions else ""
 
 
 def _check(args: argparse.Namespace) -> int:

@@ -31,6 +31,8 @@ from pydantic_core import PydanticCustomError
 from typing_extensions import NotRequired, TypedDict
 
 from pipeline.errors import AsisError, describe, os_cause
+from pipeline.finishes.classes import Finish
+from pipeline.finishes.record import WallFinishes
 
 PROJECT_SCHEMA_VERSION: Literal[1] = 1
 MAX_DOCUMENT_BYTES = 64 * 2**20
@@ -358,6 +360,23 @@ class DetectParams(BaseModel):
     """Detections of different types overlapping more than this (IoU) are one object: the best scored wins."""
 
 
+class FinishParams(BaseModel):
+    """Wall finish classification (`pipeline.finishes`): texture of 4 × 4-pixel windows, then regions."""
+
+    model_config = _PARAMETERS
+
+    cell_px: int = Field(default=4, ge=1, le=64)
+    """Orthoimage pixels per side of the window classified (the semantic-mapping seed's 4 × 4)."""
+    trees: int = Field(default=60, ge=1, le=1000)
+    """Extra-trees in the forest."""
+    smoothing_cells: int = Field(default=7, ge=1, le=101)
+    """Class probabilities are averaged over this many cells square before each cell takes its best class."""
+    min_region_m2: float = Field(default=0.04, ge=0, le=100)
+    """Regions smaller than this join the finish around them (a poster's edge is no finish of its own)."""
+    min_seen_px: int = Field(default=3, ge=1, le=4096)
+    """A cell with fewer surface pixels seen takes the finish of its neighbours instead of its own."""
+
+
 class Alternative(BaseModel):
     """A type a detection could be instead (DESIGN.md §4.4)."""
 
@@ -432,6 +451,8 @@ class DetectionsFile(BaseModel):
 
     walls: list[WallDict]
     detections: list[Detection]
+    finishes: list[WallFinishes] = Field(default_factory=list)
+    """Per wall its finish regions (`pipeline.finishes`), when `asis detect` classified them."""
 
     @field_validator("walls")
     @classmethod
@@ -476,6 +497,18 @@ class TruthFinish(BaseModel):
     """Some of the room's faces carry glossy tiles (see `TruthFace.tiles`)."""
 
 
+class TruthFinishRegion(BaseModel):
+    """A rectangle of a face in one finish (`pipeline.finishes.classes.FINISHES`), face metres."""
+
+    model_config = _RECORD
+
+    finish: Finish
+    u0: Metres
+    v0: Metres
+    u1: Metres
+    v1: Metres
+
+
 class TruthRoom(BaseModel):
     model_config = _RECORD
 
@@ -515,6 +548,11 @@ class TruthFace(BaseModel):
     openings: list[TruthOpening] = Field(default_factory=list)
     tiles: list[tuple[Metres, Metres, Metres, Metres]] = Field(default_factory=list)
     """(u0, v0, u1, v1) bands of glossy tiles, face metres."""
+    finishes: list[TruthFinishRegion] = Field(default_factory=list)
+    """The face's finishes in painting order: a later region covers an earlier one (the first spans the face)."""
+    covered: list[tuple[Metres, Metres, Metres, Metres]] = Field(default_factory=list)
+    """(u0, v0, u1, v1) of what hangs on the face (components, posters, radiators), face metres: there the
+    finish is not seen, so finish accuracy is not measured."""
 
     @model_validator(mode="after")
     def _orthonormal(self) -> TruthFace:

@@ -21,9 +21,11 @@ from pipeline.colour import match_colour
 from pipeline.consensus import Instance, consensus
 from pipeline.depth import confirm_by_relief, depth_templates, match_depth, protrusion
 from pipeline.distributed import Cluster, Connection, run_tasks
+from pipeline.finishes.classify import classify_finishes
+from pipeline.finishes.record import FinishMap
 from pipeline.geometry import WallFrame
 from pipeline.library import DEFAULT_LIBRARY, Library, Template
-from pipeline.models import Alternative, Detection, DetectionsFile, DetectParams, LibraryEntry
+from pipeline.models import Alternative, Detection, DetectionsFile, DetectParams, FinishParams, LibraryEntry
 from pipeline.progress import Progress
 from pipeline.rivals import rivals, settle
 from pipeline.wallcache import load_wall_image
@@ -37,11 +39,16 @@ class DetectionRun:
     skipped: dict[str, str] = field(default_factory=dict)
     """Wall id → why it was not processed."""
     stage_seconds: dict[str, float] = field(default_factory=dict)
+    finishes: dict[str, FinishMap] = field(default_factory=dict)
+    """Wall id → its finish map, when finishes were asked for."""
 
     def document(self, params: DetectParams, library: Library) -> DetectionsFile:
+        records = {w.record.id: w.record for w in self.walls}
         return DetectionsFile(
             walls=[w.record.contract() for w in self.walls],
             detections=self.detections,
+            finishes=[m.record(records[wall_id].width, records[wall_id].height)
+                      for wall_id, m in self.finishes.items()],
             parameters=params.model_dump(),
             library=str(library.folder),
             skipped_walls=self.skipped,
@@ -58,6 +65,7 @@ def detect(
     progress: Progress | None = None,
     cluster: Cluster | Connection | None = None,
     cache: Path | None = None,
+    finishes: FinishParams | None = None,
 ) -> DetectionRun:
     """Recognise the library's objects on the walls' orthoimages (steps 5–7 of DESIGN.md §3).
 
@@ -70,11 +78,13 @@ def detect(
         cluster: run one task per wall on this Dask cluster (`pipeline.distributed`) instead of in-process.
         cache: with `cluster`, the wall cache folder `wall_set` was read from or saved to: each task reads
             its wall's orthoimage there, so every worker must see it (and the library folder).
+        finishes: also classify each wall's finishes with these parameters (`pipeline.finishes`); None: not.
 
     Returns:
         The detections (world centres, wall frame `u`, `v` in metres, status `proposed`), the walls looked
-        at, the walls skipped with the reason, and the seconds spent per stage (summed over walls). The
-        detections are the same with or without a cluster: each wall runs `detect_wall` either way.
+        at, the walls skipped with the reason, the seconds spent per stage (summed over walls) and, with
+        `finishes`, each wall's finish map. The detections are the same with or without a cluster: each wall
+        runs `detect_wall` either way.
     """
     params = params or DetectParams()
     chosen = [w for w in wall_set.images if walls is None or w.record.id in walls]
@@ -83,20 +93,22 @@ def detect(
         for missing in sorted(set(walls) - {w.record.id for w in wall_set.images}):
             run.skipped[missing] = "no such wall"
     if cluster is None:
-        outcomes = run_tasks(functools.partial(detect_wall, library=library, params=params), chosen,
-                             cluster=None, progress=progress, what="detecting")
+        outcomes = run_tasks(functools.partial(detect_wall, library=library, params=params, finishes=finishes),
+                             chosen, cluster=None, progress=progress, what="detecting")
     else:
         if cache is None:
             raise ValueError("a cluster run reads the walls from their cache folder: give `cache`")
         bundled = library.folder.resolve() == DEFAULT_LIBRARY.resolve()
-        tasks = [WallTask(cache, w.record.id, None if bundled else library.folder, library.entries, params)
-                 for w in chosen]
+        tasks = [WallTask(cache, w.record.id, None if bundled else library.folder, library.entries, params,
+                          finishes) for w in chosen]
         outcomes = run_tasks(detect_cached_wall, tasks, cluster=cluster, progress=progress, what="detecting",
                              reads=[cache] + ([] if bundled else [library.folder]))
     for image, outcome in zip(chosen, outcomes):
         if outcome.skipped is not None:
             run.skipped[image.record.id] = outcome.skipped
         run.detections.extend(outcome.detections)
+        if outcome.finish is not None:
+            run.finishes[image.record.id] = outcome.finish
         for stage, seconds in outcome.seconds.items():
             run.stage_seconds[stage] = run.stage_seconds.get(stage, 0.0) + seconds
     if progress is not None:
@@ -113,6 +125,8 @@ class WallOutcome:
     """Stage name → seconds on this wall."""
     skipped: str | None = None
     """Why the wall was not looked at, or None."""
+    finish: FinishMap | None = None
+    """The wall's finish map, when asked for."""
 
 
 @dataclass(frozen=True)
@@ -128,24 +142,31 @@ class WallTask:
     entries: tuple[LibraryEntry, ...]
     """The library as the caller read it, so every worker uses the same objects."""
     params: DetectParams
+    finishes: FinishParams | None = None
 
 
 def detect_cached_wall(task: WallTask) -> WallOutcome:
     """`detect_wall` on one wall of a wall cache: the task a cluster worker runs."""
     library = Library(task.library_folder or DEFAULT_LIBRARY, task.entries)
-    return detect_wall(load_wall_image(task.cache, task.wall_id), library=library, params=task.params)
+    return detect_wall(load_wall_image(task.cache, task.wall_id), library=library, params=task.params,
+                       finishes=task.finishes)
 
 
-def detect_wall(image: WallImage, *, library: Library, params: DetectParams) -> WallOutcome:
-    """The library's objects on one wall, or why the wall was skipped."""
+def detect_wall(image: WallImage, *, library: Library, params: DetectParams,
+                finishes: FinishParams | None = None) -> WallOutcome:
+    """The library's objects on one wall (and its finish map, with `finishes`), or why the wall was skipped."""
     pixel_size_m = _pixel_size(image)
     templates = [t for t in library.templates(pixel_size_m) if _fits(t, image)]
     if not image.visible.any():
         return WallOutcome([], {}, "no visible wall pixels")
-    if not templates:
-        return WallOutcome([], {}, "every library template is larger than the wall")
     seconds: dict[str, float] = {}
-    return WallOutcome(detect_on_wall(image, templates, params, pixel_size_m, seconds), seconds)
+    finish = None
+    if finishes is not None:
+        finish = _Clock(seconds)("finishes", lambda: classify_finishes(image, pixel_size_m=pixel_size_m,
+                                                                        params=finishes))
+    if not templates:
+        return WallOutcome([], seconds, "every library template is larger than the wall", finish)
+    return WallOutcome(detect_on_wall(image, templates, params, pixel_size_m, seconds), seconds, finish=finish)
 
 
 def detect_on_wall(

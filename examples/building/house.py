@@ -1,5 +1,6 @@
 """The two-storey building of a seed, furnished: components at usual mounting heights on every storey,
-furniture against the walls, tiled bands in the kitchen and bathrooms, distractors, and scanner stations.
+furniture against the walls, tiled bands in the kitchen and bathrooms, other wall finishes (`finishes.py`),
+distractors, and scanner stations.
 
 Components and tiles are placed in face coordinates (u along the face, v up from the storey's floor), like the
 corridor's (`layout.py`), so the truth needs no conversion; furniture and stations are in world metres.
@@ -7,11 +8,12 @@ corridor's (`layout.py`), so the truth needs no conversion; furniture and statio
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from examples.building.components import Catalogue, ComponentModel, distractors, radiator
+from examples.building.finishes import FinishRegion, plan_finishes
 from examples.building.layout import Occupancy, Opening, Placed
 from examples.building.plan import Box, Door, Face, Plan, Room, make_plan
 
@@ -49,6 +51,8 @@ class House:
     station_yaw: np.ndarray
     station_rooms: list[str]
     """The room each station stands in (a doorway's station: the room on its first side)."""
+    finishes: list[FinishRegion] = field(default_factory=list)
+    """Every face's finish regions in painting order (`examples.building.finishes`); tiles among them."""
 
     def wall(self, face_id: str) -> Face:
         return self.plan.face(face_id)
@@ -84,6 +88,7 @@ def make_house(seed: int, *, id_prefix: str = "", catalogue: Catalogue | None = 
     for room in plan.rooms:
         _equip(house, room, taken, rng, catalogue)
     _place_stations(house, rng)
+    house.finishes = plan_finishes(plan, house.tiles, seed)  # its own random stream: the rest is unchanged
     return house
 
 

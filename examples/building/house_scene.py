@@ -1,4 +1,5 @@
-"""Triangle meshes of a `House`, for the scanner: the corridor's surfaces (`scene.py`) per room face, plus
+"""Triangle meshes of a `House`, for the scanner: the corridor's surfaces (`scene.py`) per room face in its
+finishes (`finishes.py`: matte ones drawn on the face, tiles and glass as glossy meshes of their own), plus
 floor slabs with the stairwell's void, the flight, its railing, furniture and open door leaves.
 """
 
@@ -6,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from examples.building.finishes import GLOSSY, finish_albedo, look
 from examples.building.house import House
 from examples.building.layout import Opening
 from examples.building.scene import (
@@ -16,7 +18,6 @@ from examples.building.scene import (
     floor_finish,
     mesh,
     opening_surfaces,
-    painted,
     tiled,
     uniform,
     wall_cells,
@@ -35,12 +36,18 @@ def build_house_surfaces(house: House) -> list[Surface]:
     surfaces: list[Surface] = []
     for face in plan.faces:
         holes = plan.openings[face.id]
+        regions = [r for r in house.finishes if r.face == face.id]
+        matte = [r for r in regions if r.finish not in GLOSSY]
         bands = [(u0, v0, u1, v1) for f, u0, v0, u1, v1 in house.tiles if f == face.id]
-        cuts = holes + [Opening("tiles", u0, v0, u1, v1) for u0, v0, u1, v1 in bands]
-        surfaces.append(mesh(wall_cells(face, cuts), painted(face, np.array(plan.room(face.room).paint))))
+        panes = [r for r in regions if r.finish == "glass"]
+        cuts = holes + [Opening("tiles", *band) for band in bands] + [Opening("glass", *p.rect) for p in panes]
+        surfaces.append(mesh(wall_cells(face, cuts), finish_albedo(face, matte)))
         for u0, v0, u1, v1 in bands:
             if parts := cells(face, u0, v0, u1, v1, holes):
                 surfaces.append(mesh(parts, tiled(face), glossy=True, range_noise_m=0.005, outlier_rate=0.03))
+        for pane in panes:
+            if parts := cells(face, *pane.rect, holes):
+                surfaces.append(mesh(parts, _glass(face, pane), glossy=True, range_noise_m=0.004))
         for hole in holes:
             surfaces.extend(opening_surfaces(face, hole))
     surfaces.extend(_slabs(house))
@@ -50,6 +57,14 @@ def build_house_surfaces(house: House) -> list[Surface]:
     surfaces.extend(box(*f.box, np.array(f.colour)) for f in house.furniture)
     surfaces.extend(component(house.wall(item.wall), item) for item in house.items)
     return surfaces
+
+
+def _glass(face: WallFrame, pane):
+    def albedo(points: np.ndarray) -> np.ndarray:
+        s, t, _ = face.to_wall(points)
+        return look(pane, s, t)
+
+    return albedo
 
 
 def _slabs(house: House) -> list[Surface]:

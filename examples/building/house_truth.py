@@ -12,6 +12,7 @@ from pipeline.models import (
     BuildingTruth,
     TruthFace,
     TruthFinish,
+    TruthFinishRegion,
     TruthOpening,
     TruthRoom,
     TruthStair,
@@ -49,7 +50,10 @@ def building_truth(house: House, shift: np.ndarray) -> BuildingTruth:
             id=face.id, wall=face.wall, storey=face.storey, room=face.room, origin=_point(face.origin + shift),
             u=_point(face.u), v=_point(face.v), normal=_point(face.normal), width=face.width, height=face.height,
             thickness=face.thickness, openings=openings,
-            tiles=[(u0, v0, u1, v1) for f, u0, v0, u1, v1 in house.tiles if f == face.id]))
+            tiles=[(u0, v0, u1, v1) for f, u0, v0, u1, v1 in house.tiles if f == face.id],
+            finishes=[TruthFinishRegion(finish=r.finish, u0=r.rect[0], v0=r.rect[1], u1=r.rect[2], v1=r.rect[3])
+                      for r in house.finishes if r.face == face.id],
+            covered=_covered(house, face.id)))
     walls = [TruthWallBody(id=w.id, storey=w.storey, faces=[f.id for f in plan.faces if f.wall == w.id],
                            thickness=w.thickness, outer=w.outer) for w in plan.walls]
     x0, y0, x1, y1 = plan.stair.void
@@ -58,6 +62,15 @@ def building_truth(house: House, shift: np.ndarray) -> BuildingTruth:
                        going=plan.stair.going)
     return BuildingTruth(storeys=storeys, rooms=rooms, faces=faces, walls=[w for w in walls if w.faces],
                          stairs=[stair])
+
+
+def _covered(house: House, face_id: str) -> list[tuple[float, float, float, float]]:
+    """The footprint of everything hung on the face (components and distractors), face metres."""
+    rects = []
+    for item in (i for i in house.items if i.wall == face_id):
+        half_w, half_h = item.model.size_mm[0] / 2000, item.model.size_mm[1] / 2000
+        rects.append((item.u - half_w, item.v - half_h, item.u + half_w, item.v + half_h))
+    return rects
 
 
 def render_plan(house: House) -> np.ndarray:

@@ -7,8 +7,9 @@ Faces are grouped by storey (an `IfcBuildingStorey` each, at the height of its l
 signs become IfcBuildingElementProxy USERDEFINED "SAFETYSIGN"), placed on the wall face with a box body of
 its size, contained in its room's space (its storey when the room is unknown), connected to its wall
 (IfcRelConnectsElements), grouped in an IfcGroup "AS_IS_SURVEY", with the standard pset's Status EXISTING
-and our own pset `ASIS_Survey`. GlobalIds derive from the project name and the detection id, so exporting
-the same project again gives the same ids.
+and our own pset `ASIS_Survey`. Wall finishes become an IfcCovering per region with its IfcMaterial
+(`pipeline.bim.finishes`). GlobalIds derive from the project name and the detection id, so exporting the same
+project again gives the same ids.
 """
 
 from __future__ import annotations
@@ -39,9 +40,11 @@ import ifcopenshell.util.unit
 import numpy as np
 
 from pipeline import atomic
+from pipeline.bim.finishes import add_finish_coverings
 from pipeline.bim.structure import PhysicalWall, StoreyPlan, plan_storeys, room_footprint
 from pipeline.contained import preload, run_contained
 from pipeline.errors import AsisError, first_line
+from pipeline.finishes.record import WallFinishes
 from pipeline.library import Library
 from pipeline.models import Detection
 
@@ -76,7 +79,8 @@ def ifc_class_for(kind: str, library: Library, schema: str) -> tuple[str, str, s
 
 
 def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: Library, *,
-              schema: Schema = "IFC4", project_name: str = "asis survey") -> ifcopenshell.file:
+              schema: Schema = "IFC4", project_name: str = "asis survey",
+              finishes: Sequence[WallFinishes] = ()) -> ifcopenshell.file:
     """An IFC model of the surveyed walls and components (see the module docstring for what each becomes).
 
     Args:
@@ -89,6 +93,8 @@ def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: L
         schema: "IFC4" or "IFC4X3".
         project_name: Names the IfcProject and seeds every GlobalId, so the same project exported twice
             gives the same ids.
+        finishes: Finish regions per face (a detections file's `finishes`): each becomes an IfcCovering with
+            its IfcMaterial, covering the face's IfcWall (`pipeline.bim.finishes`).
 
     Returns:
         The model, in metres, with one site, building and storey; write it with `write_ifc`.
@@ -142,13 +148,18 @@ def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: L
         room = room_of.get(detection.wall)
         container = spaces[room] if room in spaces else storey_of.get(detection.wall, storeys[0])
         contents.setdefault(container.id(), (container, []))[1].append(element)
+    coverings = add_finish_coverings(model, body, finishes, walls, ifc_walls, project_name, stable_guid)
+    for covering, face_id in coverings:
+        room = room_of.get(face_id)
+        container = spaces[room] if room in spaces else storey_of.get(face_id, storeys[0])
+        contents.setdefault(container.id(), (container, []))[1].append(covering)
     for container, elements in contents.values():  # one call per container: each call rewrites its list
         ifcopenshell.api.spatial.assign_container(model, products=elements, relating_structure=container)
     if components:
         survey = ifcopenshell.api.group.add_group(model, name=SURVEY_GROUP, description="asis as-is survey")
         survey.GlobalId = stable_guid(project_name, "group")
         ifcopenshell.api.group.assign_group(model, products=components, group=survey)
-    products = [*ifc_walls.values(), *spaces.values(), *components]
+    products = [*ifc_walls.values(), *spaces.values(), *components, *(c for c, _ in coverings)]
     _settle_ids(model, project_name, {e.GlobalId for e in [project, site, building, *storeys, *products]})
     return model
 

@@ -3,7 +3,8 @@
 `/World/Walls/<id>` is a quad textured with the wall's normalised orthoimage (UsdPreviewSurface) when one is
 given, `/World/Elements/<id>` a box of the component's size with custom attributes (IFC class, GlobalId —
 the same as in the IFC export —, confidence, status) and a semantic class label (UsdSemantics.LabelsAPI).
-A decimated point cloud may be added as `UsdGeom.Points` with display colours.
+A decimated point cloud may be added as `UsdGeom.Points` with display colours. Wall finishes are meshes under
+`/World/Finishes/<wall>/` bound to one material per finish (`pipeline.bim.usd_finishes`).
 """
 
 from __future__ import annotations
@@ -19,8 +20,10 @@ from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSemantics, UsdShade, UsdUtils, Usd
 
 from pipeline import atomic
 from pipeline.bim.ifc import ifc_class_for, stable_guid
+from pipeline.bim.usd_finishes import add_finish_meshes
 from pipeline.decimate import voxel_preview
 from pipeline.errors import AsisError
+from pipeline.finishes.record import WallFinishes
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.library import Library
@@ -32,7 +35,7 @@ SUFFIXES = (".usda", ".usdc", ".usdz")
 
 def write_usd(path: Path, walls: Sequence[dict], detections: Sequence[Detection], library: Library, *,
               textures: dict[str, np.ndarray] | None = None, points: tuple[np.ndarray, np.ndarray] | None = None,
-              project_name: str = "asis survey") -> None:
+              project_name: str = "asis survey", finishes: Sequence[WallFinishes] = ()) -> None:
     """Write a USD stage of the surveyed walls and components, atomically.
 
     Args:
@@ -44,6 +47,7 @@ def write_usd(path: Path, walls: Sequence[dict], detections: Sequence[Detection]
         textures: Wall id → RGB uint8 image (H, W, 3) spanning the wall, drawn on its quad.
         points: World metres (N, 3) and RGB uint8 (N, 3) of a point cloud to add, e.g. `point_sample`.
         project_name: Seeds the GlobalIds, the same as the IFC export's.
+        finishes: Finish regions per face: each a mesh bound to its finish's material (`/World/Finishes`).
 
     Raises:
         AsisError: `path` has another suffix, or USD could not build the stage.
@@ -59,6 +63,7 @@ def write_usd(path: Path, walls: Sequence[dict], detections: Sequence[Detection]
         layer = folder / (path.stem + (".usdc" if path.suffix.lower() == ".usdz" else path.suffix.lower()))
         try:
             stage = _build(layer, walls, detections, library, textures or {}, points, project_name, folder)
+            add_finish_meshes(stage, finishes, walls)
             stage.GetRootLayer().Save()
             if path.suffix.lower() == ".usdz":
                 packaged = folder / path.name

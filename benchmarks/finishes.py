@@ -1,0 +1,115 @@
+"""Wall finishes (issue 15, part 1): the generated building of several evaluation seeds, its walls as
+`asis detect PROJECT` finds and images them, each wall's finish map scored per orthoimage pixel against the
+building's truth; and what finishes add to a wall's detection time.
+
+Targets: per-pixel accuracy ≥ 0.9 and every finish's recall ≥ 0.8 on each seed; finishes add ≤ 30 % to a
+wall's detection time. Baseline: no finish map at all (accuracy 0; a constant "painted plaster" answer scores
+the plaster share of the pixels, printed as `plaster only`). The classifier's training cells come from seeds
+201 and 202 (`python -m pipeline.finishes.train`), never from these.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from examples.building.write import generate_building
+from pipeline.evaluate_finishes import FinishEvaluation, evaluate_finish_images, predicted_image
+from pipeline.finishes.classes import FINISHES
+from pipeline.finishes.classify import classify_finishes
+from pipeline.finishes.model import FinishClassifier, load_classifier
+from pipeline.library import load_library
+from pipeline.models import BuildingTruth, DetectParams, FinishParams
+from pipeline.project import is_project, open_project
+from pipeline.run import detect_wall
+from pipeline.survey import project_walls
+
+SEEDS = (0, 1, 2, 3, 4)
+TRAINING_SEEDS = (201, 202)
+ACCURACY_TARGET = 0.9
+RECALL_TARGET = 0.8
+TIME_TARGET = 0.3
+
+
+def run(out: Path, *, seeds: tuple[int, ...] = SEEDS, classifier: FinishClassifier | None = None,
+        timing: bool = True) -> list[dict]:
+    """Each seed's building under `out` (generated on first use), scored; rows printed and returned."""
+    print("\n== finishes: per-pixel finish accuracy of the generated building's walls ==")
+    header = " ".join(f"{name[:9]:>9}" for name in FINISHES)
+    print(f"{'seed':>4} {'walls':>5} {'accuracy':>8} {'plaster only':>12} recall: {header} {'+time':>6}")
+    rows = []
+    total = FinishEvaluation()
+    for seed in seeds:
+        row, evaluation = one_seed(out / f"building-{seed}", seed, classifier=classifier, timing=timing)
+        rows.append(row)
+        total.confusion += evaluation.confusion
+        total.walls += evaluation.walls
+        summary = row["summary"]
+        recalls = " ".join(f"{_fmt(summary['per_finish'][name]['recall']):>9}" for name in FINISHES)
+        added = f"{row['time_added']:>6.0%}" if row["time_added"] is not None else f"{'-':>6}"
+        print(f"{seed:>4} {summary['walls']:>5} {summary['accuracy']:>8.3f} {row['plaster_only']:>12.3f} "
+              f"        {recalls} {added}")
+    summary = total.summary()
+    worst = min(r["summary"]["accuracy"] for r in rows)
+    recall_floor = min(v["recall"] for r in rows for v in r["summary"]["per_finish"].values()
+                       if v["recall"] is not None)
+    print(f"all seeds: accuracy {summary['accuracy']:.3f} (worst seed {worst:.3f}; target ≥ {ACCURACY_TARGET}: "
+          f"{'met' if worst >= ACCURACY_TARGET else 'NOT met'}); lowest recall of a finish on a seed "
+          f"{recall_floor:.3f} (target ≥ {RECALL_TARGET}: {'met' if recall_floor >= RECALL_TARGET else 'NOT met'})")
+    print("confusion (pixels, rows truth, columns given; last column none):")
+    print(f"{'':>10} " + " ".join(f"{c[:9]:>9}" for c in summary["classes"]))
+    for name, counts in zip(FINISHES, summary["confusion"]):
+        print(f"{name[:10]:>10} " + " ".join(f"{c:>9}" for c in counts))
+    if timing:
+        ratios = [r["time_added"] for r in rows]
+        print(f"finishes add {max(ratios):.0%} at most to a wall's detection time (median over walls per seed; "
+              f"target ≤ {TIME_TARGET:.0%}: {'met' if max(ratios) <= TIME_TARGET else 'NOT met'})")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "finishes.json").write_text(json.dumps({"seeds": rows, "all": summary}, indent=1))
+    return rows
+
+
+def one_seed(folder: Path, seed: int, *, classifier: FinishClassifier | None = None, timing: bool = True
+             ) -> tuple[dict, FinishEvaluation]:
+    project = open_project(folder) if is_project(folder) else generate_building(folder, seed=seed)
+    wall_set, _ = project_walls(project)
+    pixel = project.record.ortho.pixel_size_m
+    params = FinishParams()
+    classifier = classifier or load_classifier(params.trees)
+    maps, seconds = {}, []
+    for image in wall_set.images:
+        started = time.perf_counter()
+        maps[image.record.id] = classify_finishes(image, pixel_size_m=pixel, params=params, classifier=classifier)
+        seconds.append(time.perf_counter() - started)
+    truth = BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text()).faces
+    found = [image.record.contract() for image in wall_set.images]
+    seen = {image.record.id: image.valid & image.visible for image in wall_set.images}
+    predicted = {wall_id: predicted_image(m, seen[wall_id].shape, params.cell_px) for wall_id, m in maps.items()}
+    evaluation = evaluate_finish_images(predicted, found, seen, truth, pixel_size_m=pixel)
+    summary = evaluation.summary()
+    plaster = summary["per_finish"]["plaster"]["pixels"] / max(summary["pixels"], 1)
+    ratios = []
+    if timing:
+        library = load_library(project.library_folder)
+        detect_params = DetectParams()
+        for image, finish_s in zip(wall_set.images, seconds):
+            outcome = detect_wall(image, library=library, params=detect_params)
+            detect_s = sum(outcome.seconds.values())
+            if detect_s > 0:
+                ratios.append(finish_s / detect_s)
+    row = {"seed": seed, "summary": summary, "plaster_only": plaster,
+           "finish_s_per_wall": float(np.median(seconds)) if seconds else 0.0,
+           "time_added": float(np.median(ratios)) if ratios else None}
+    return row, evaluation
+
+
+def _fmt(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+if __name__ == "__main__":
+    run(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("bench-out"))

@@ -1,0 +1,101 @@
+"""Wall finishes in the IFC export: one `IfcCovering` (CLADDING) per finished region of a face.
+
+Each covering is the region's rectangles (`WallFinishes`) as a tessellated surface 2 mm in front of its face,
+placed in the face's frame, with the finish as its `IfcMaterial` (one per finish, shared), covering its
+`IfcWall` (`IfcRelCoversBldgElements`, one per wall), contained where the wall's room is, with our
+`ASIS_Finish` pset (finish, confidence, reviewed, area). GlobalIds derive from the project, wall and region, so a
+re-export gives the same ids.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import ifcopenshell
+import ifcopenshell.api.geometry
+import ifcopenshell.api.material
+import ifcopenshell.api.owner
+import ifcopenshell.api.pset
+import ifcopenshell.api.root
+import ifcopenshell.guid
+import numpy as np
+
+from pipeline.finishes.classes import MATERIAL_NAMES, Finish
+from pipeline.finishes.record import WallFinishes
+
+FINISH_PSET = "ASIS_Finish"
+OFFSET_M = 0.002
+"""A covering's surface stands this far in front of its face, so it is drawn over the wall, not in it."""
+_CATEGORY: dict[Finish, str] = {"plaster": "gypsum", "tiles": "ceramic", "wood": "wood", "glass": "glass",
+                                "concrete": "concrete", "wallpaper": "paper"}
+
+
+def add_finish_coverings(model: ifcopenshell.file, body, finishes: Sequence[WallFinishes], walls: Sequence[dict],
+                         ifc_walls: dict[str, Any], project_name: str, guid) -> list[tuple[Any, str]]:
+    """The coverings of every finished region, each with the id of the face it is on.
+
+    Args:
+        model: the model being built (`build_ifc`).
+        body: its Body representation context.
+        finishes: the detections file's finishes, per face.
+        walls: the face records (frames), world metres.
+        ifc_walls: face id → the IfcWall that face belongs to.
+        project_name: seeds the GlobalIds, with `guid(project_name, ...)`.
+        guid: the export's stable GlobalId function.
+    """
+    frames = {wall["id"]: wall for wall in walls}
+    materials: dict[str, Any] = {}
+    by_wall: dict[int, tuple[Any, list[Any]]] = {}
+    out: list[tuple[Any, str]] = []
+    for wall_finishes in finishes:
+        face = frames.get(wall_finishes.wall)
+        if face is None:
+            continue
+        for region in wall_finishes.regions:
+            if not region.rects:
+                continue
+            covering = _covering(model, body, face, region, project_name, guid)
+            if region.finish not in materials:
+                materials[region.finish] = ifcopenshell.api.material.add_material(
+                    model, name=MATERIAL_NAMES[region.finish], category=_CATEGORY[region.finish])
+            ifcopenshell.api.material.assign_material(model, products=[covering], type="IfcMaterial",
+                                                      material=materials[region.finish])
+            host = ifc_walls.get(face["id"])
+            if host is not None:
+                by_wall.setdefault(host.id(), (host, []))[1].append(covering)
+            _pset(model, covering, region, host)
+            out.append((covering, face["id"]))
+    for host, coverings in by_wall.values():
+        model.createIfcRelCoversBldgElements(ifcopenshell.guid.new(),
+                                            OwnerHistory=ifcopenshell.api.owner.create_owner_history(model),
+                                            RelatingBuildingElement=host, RelatedCoverings=coverings)
+    return out
+
+
+def _covering(model: ifcopenshell.file, body, face: dict, region, project_name: str, guid):
+    name = f"{face['id']} {region.finish} {region.id}"
+    covering = ifcopenshell.api.root.create_entity(model, ifc_class="IfcCovering", name=name,
+                                                   predefined_type="CLADDING")
+    covering.GlobalId = guid(project_name, "finish", face["id"], str(region.id))
+    rects = np.asarray(region.rects, float)
+    corners = np.stack([rects[:, [0, 1]], rects[:, [2, 1]], rects[:, [2, 3]], rects[:, [0, 3]]], axis=1)
+    vertices = np.concatenate([corners.reshape(-1, 2), np.full((4 * len(rects), 1), OFFSET_M)], axis=1)
+    faces = np.arange(4 * len(rects)).reshape(-1, 4).tolist()
+    shape = ifcopenshell.api.geometry.add_mesh_representation(model, context=body, vertices=[vertices.tolist()],
+                                                              faces=[faces])
+    ifcopenshell.api.geometry.assign_representation(model, product=covering, representation=shape)
+    u, normal = np.asarray(face["u"], float), np.asarray(face["normal"], float)
+    matrix = np.eye(4)
+    matrix[:3, 0], matrix[:3, 1], matrix[:3, 2] = u, np.array([0.0, 0.0, 1.0]), normal
+    matrix[:3, 3] = np.asarray(face["origin"], float)
+    ifcopenshell.api.geometry.edit_object_placement(model, product=covering, matrix=matrix, is_si=True)
+    return covering
+
+
+def _pset(model: ifcopenshell.file, covering, region, host) -> None:
+    pset = ifcopenshell.api.pset.add_pset(model, product=covering, name=FINISH_PSET)
+    ifcopenshell.api.pset.edit_pset(model, pset=pset, properties={
+        "Finish": region.finish, "Confidence": float(region.confidence), "Reviewed": bool(region.reviewed),
+        "AreaM2": float(region.area_m2), "RegionId": int(region.id),
+        "HostWallGlobalId": host.GlobalId if host is not None else ""})

@@ -1,0 +1,144 @@
+"""Evaluation of wall finish maps against a building's truth (issue 15's targets: per-pixel accuracy ≥ 0.9, every
+finish's recall ≥ 0.8).
+
+Each found face is paired with its truth face as `evaluate_faces` pairs them. The truth's finish regions
+(rectangles in the truth face's frame, later ones covering earlier ones) are drawn into the found face's
+orthoimage grid by carrying each pixel centre through the world frame, so a face found a few millimetres off is
+measured where it really is. Pixels count where the orthoimage sees the wall (valid, not an opening) and nothing
+hangs on it (`TruthFace.covered`: there no finish is seen); the finish map is read at each pixel's cell.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.evaluate_faces import evaluate_faces
+from pipeline.finishes.classes import FINISHES
+from pipeline.finishes.record import FinishMap, WallFinishes
+from pipeline.geometry import WallFrame
+from pipeline.models import TruthFace
+
+COVER_MARGIN_M = 0.01
+"""Around what hangs on a face, this much more is left out (its shadow and edge pixels)."""
+
+
+def paired_faces(found: Sequence[dict], truth: Sequence[TruthFace]) -> dict[str, TruthFace]:
+    """Found wall id → its truth face (`evaluate_faces`'s pairing: same side, same plane, most overlap)."""
+    by_id = {face.id: face for face in truth}
+    matches = evaluate_faces(list(found), [face.model_dump() for face in truth]).matches
+    return {m.found["id"]: by_id[m.truth["id"]] for m in matches}
+
+
+def truth_finish_image(found: dict, face: TruthFace, shape: tuple[int, int], pixel_size_m: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """The true finish of each pixel of a found face's orthoimage.
+
+    Args:
+        found: the found face's wall record (`origin`, `u`, `normal`, world metres).
+        face: its truth face, with `finishes` and `covered`.
+        shape: (H, W) of the found face's orthoimage.
+        pixel_size_m: its pixel edge, metres.
+
+    Returns:
+        (H, W) uint8 finish index (k for FINISHES[k − 1], 0 outside the truth face or where it lists no finish)
+        and (H, W) bool where something hangs on the face.
+    """
+    height, width = shape
+    u = (np.arange(width) + 0.5) * pixel_size_m
+    v = (height - 1 - np.arange(height) + 0.5) * pixel_size_m
+    world = WallFrame.from_wall(found).to_world(u[None, :], v[:, None])
+    s, t, _ = WallFrame.from_wall(face.model_dump()).to_wall(world.reshape(-1, 3))
+    s, t = s.reshape(shape), t.reshape(shape)
+    classes = np.zeros(shape, np.uint8)
+    for region in face.finishes:
+        inside = (s >= region.u0) & (s < region.u1) & (t >= region.v0) & (t < region.v1)
+        classes[inside] = FINISHES.index(region.finish) + 1
+    classes[(s < 0) | (s > face.width) | (t < 0) | (t > face.height)] = 0
+    covered = np.zeros(shape, bool)
+    m = COVER_MARGIN_M
+    for u0, v0, u1, v1 in face.covered:
+        covered |= (s >= u0 - m) & (s <= u1 + m) & (t >= v0 - m) & (t <= v1 + m)
+    return classes, covered
+
+
+def predicted_image(finish_map: FinishMap, shape: tuple[int, int], cell_px: int) -> np.ndarray:
+    """(H, W) uint8 finish index of every orthoimage pixel, from its cell (0 in the uncovered last rows)."""
+    cells = finish_map.classes()
+    out = np.zeros(shape, np.uint8)
+    h, w = cells.shape
+    out[: h * cell_px, : w * cell_px] = np.repeat(np.repeat(cells, cell_px, axis=0), cell_px, axis=1)
+    return out
+
+
+@dataclass
+class FinishEvaluation:
+    """Pixel counts: `confusion[i, j]` pixels of true finish i (FINISHES order) given finish j, or none (last
+    column: no finish given)."""
+
+    confusion: np.ndarray = field(default_factory=lambda: np.zeros((len(FINISHES), len(FINISHES) + 1), np.int64))
+    walls: int = 0
+
+    def add(self, predicted: np.ndarray, truth: np.ndarray, counted: np.ndarray) -> None:
+        """Count the pixels of `counted` whose truth is a finish; a prediction of 0 lands in the last column."""
+        keep = counted & (truth > 0)
+        given = np.where(predicted[keep] > 0, predicted[keep].astype(np.int64) - 1, len(FINISHES))
+        np.add.at(self.confusion, (truth[keep].astype(np.int64) - 1, given), 1)
+        self.walls += 1
+
+    def summary(self) -> dict:
+        """Accuracy, recall and precision per finish, and the confusion matrix (rows truth, columns given)."""
+        total = int(self.confusion.sum())
+        right = int(np.trace(self.confusion[:, : len(FINISHES)]))
+        per_class = {}
+        for k, name in enumerate(FINISHES):
+            truth_k = int(self.confusion[k].sum())
+            given_k = int(self.confusion[:, k].sum())
+            per_class[name] = {
+                "pixels": truth_k,
+                "recall": round(int(self.confusion[k, k]) / truth_k, 4) if truth_k else None,
+                "precision": round(int(self.confusion[k, k]) / given_k, 4) if given_k else None,
+            }
+        return {"walls": self.walls, "pixels": total, "accuracy": round(right / total, 4) if total else None,
+                "per_finish": per_class, "classes": list(FINISHES) + ["none"],
+                "confusion": self.confusion.tolist()}
+
+
+def record_image(finishes: WallFinishes, shape: tuple[int, int], pixel_size_m: float) -> np.ndarray:
+    """(H, W) uint8 finish index of every orthoimage pixel, from a detections file's rectangles of a wall."""
+    out = np.zeros(shape, np.uint8)
+    height = shape[0]
+    for region in finishes.regions:
+        k = FINISHES.index(region.finish) + 1
+        for u0, v0, u1, v1 in region.rects:
+            c0, c1 = int(round(u0 / pixel_size_m)), int(round(u1 / pixel_size_m))
+            r0, r1 = height - int(round(v1 / pixel_size_m)), height - int(round(v0 / pixel_size_m))
+            out[max(r0, 0): max(r1, 0), max(c0, 0): max(c1, 0)] = k
+    return out
+
+
+def evaluate_finish_images(predicted: dict[str, np.ndarray], found: Sequence[dict], seen: dict[str, np.ndarray],
+                           truth: Sequence[TruthFace], *, pixel_size_m: float) -> FinishEvaluation:
+    """Per-pixel finish accuracy of found faces against the truth faces.
+
+    Args:
+        predicted: found wall id → (H, W) uint8 finish index per orthoimage pixel (`predicted_image`,
+            `record_image`).
+        found: the found faces' wall records (world frames), as a detections file lists them.
+        seen: found wall id → (H, W) bool orthoimage pixels that see the wall (valid and not an opening).
+        truth: the building's truth faces.
+        pixel_size_m: the orthoimages' pixel edge, metres.
+    """
+    evaluation = FinishEvaluation()
+    pairs = paired_faces(found, truth)
+    records = {wall["id"]: wall for wall in found}
+    for wall_id, given in predicted.items():
+        face = pairs.get(wall_id)
+        if face is None or wall_id not in seen or not face.finishes:
+            continue
+        shape = seen[wall_id].shape
+        classes, covered = truth_finish_image(records[wall_id], face, shape, pixel_size_m)
+        evaluation.add(given, classes, seen[wall_id] & ~covered)
+    return evaluation

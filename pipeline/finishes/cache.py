@@ -1,0 +1,64 @@
+"""Finish maps in the project's wall cache, beside each wall's orthoimages:
+
+    cache/walls/<key>/<id>_finish.png    uint16 region id per cell (0: no finish)
+    cache/walls/<key>/<id>_finish.json   `CachedFinishes`: cell size, top edge, regions, the parameters used
+
+Both written atomically (`pipeline.atomic`), the JSON last, so a reader never pairs a new label image with old
+regions; a pair that does not read back consistently is None (computed again), never trusted.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from pipeline import atomic
+from pipeline.finishes.record import FinishMap, FinishRegion
+from pipeline.report import encode_png
+
+
+class CachedFinishes(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    wall: str
+    cell_size_m: float = Field(gt=0)
+    top_m: float = Field(ge=0)
+    shape: tuple[int, int]
+    regions: list[FinishRegion]
+    parameters: dict
+
+
+def finish_paths(folder: Path, wall_id: str) -> tuple[Path, Path]:
+    return folder / f"{wall_id}_finish.png", folder / f"{wall_id}_finish.json"
+
+
+def save_finish_map(folder: Path, finish_map: FinishMap, parameters: dict) -> None:
+    """One wall's finish map into the wall cache folder `folder`."""
+    if int(finish_map.labels.max(initial=0)) > np.iinfo(np.uint16).max:
+        raise ValueError(f"{finish_map.wall}: too many finish regions for a 16-bit label image")
+    image_path, record_path = finish_paths(folder, finish_map.wall)
+    atomic.write_bytes(image_path, encode_png(finish_map.labels.astype(np.uint16)))
+    record = CachedFinishes(wall=finish_map.wall, cell_size_m=finish_map.cell_size_m, top_m=finish_map.top_m,
+                            shape=finish_map.labels.shape, regions=list(finish_map.regions), parameters=parameters)
+    atomic.write_text(record_path, record.model_dump_json(indent=1))
+
+
+def load_finish_map(folder: Path, wall_id: str) -> FinishMap | None:
+    """The cached finish map of a wall, or None when absent or inconsistent."""
+    image_path, record_path = finish_paths(folder, wall_id)
+    if not (image_path.is_file() and record_path.is_file()):
+        return None
+    try:
+        record = CachedFinishes.model_validate_json(record_path.read_text())
+    except (OSError, ValidationError):
+        return None
+    labels = cv2.imread(str(image_path), cv2.IMREAD_UNCHANGED)
+    if labels is None or labels.dtype != np.uint16 or labels.shape != record.shape or record.wall != wall_id:
+        return None
+    ids = {region.id for region in record.regions}
+    if not set(np.unique(labels).tolist()) <= ids | {0}:
+        return None
+    return FinishMap(wall_id, record.cell_size_m, record.top_m, labels.astype(np.int32), tuple(record.regions))

@@ -1,0 +1,32 @@
+"""The wall finishes asis tells apart, with the colour each is drawn in on an overlay and its IFC/USD naming.
+
+One list, so the example's truth, the classifier, the overlay legend and the exports agree on the names.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, get_args
+
+Finish = Literal["plaster", "tiles", "wood", "glass", "concrete", "wallpaper"]
+FINISHES: tuple[Finish, ...] = get_args(Finish)
+"""Class index k (1-based in label images, 0 = no finish seen) is FINISHES[k - 1]."""
+
+LEGEND: dict[Finish, tuple[int, int, int]] = {
+    "plaster": (236, 236, 220),
+    "tiles": (64, 160, 255),
+    "wood": (168, 96, 40),
+    "glass": (40, 220, 200),
+    "concrete": (128, 128, 128),
+    "wallpaper": (220, 80, 200),
+}
+"""Overlay colour per finish, RGB 0–255 (distinct hues, so a wrong region stands out on the orthoimage)."""
+
+MATERIAL_NAMES: dict[Finish, str] = {
+    "plaster": "Painted plaster",
+    "tiles": "Ceramic tiles",
+    "wood": "Wood panelling",
+    "glass": "Glass",
+    "concrete": "Exposed concrete",
+    "wallpaper": "Wallpaper",
+}
+"""The IfcMaterial / USD material name of each finish."""

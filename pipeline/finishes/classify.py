@@ -1,0 +1,131 @@
+"""A wall's finish map: every 4 × 4-pixel window classified, the probabilities fused over neighbouring windows,
+then connected regions of one finish (the semantic-mapping seed's classification "then fused", here over the
+cells of the orthoimage, which already fuses every station that saw the wall).
+
+Fusion is a normalised box filter of the class probabilities over the cells whose surface was seen; cells hidden
+behind a component or seen too sparsely take their neighbours' finish, so a region runs on behind a socket.
+Regions smaller than `min_region_m2` join the finish that surrounds them most.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from pipeline.finishes.classes import FINISHES
+from pipeline.finishes.features import cell_features, grid_shape, surface_pixels
+from pipeline.finishes.model import FinishClassifier, load_classifier
+from pipeline.finishes.record import FinishMap, FinishRegion
+from pipeline.models import FinishParams
+from pipeline.openings import opening_mask
+from pipeline.wallimages import WallImage
+
+_WIDE = 5
+"""Cells out of reach of the fusion window look this many times farther for a finish."""
+
+
+def classify_finishes(
+    image: WallImage,
+    *,
+    pixel_size_m: float,
+    params: FinishParams | None = None,
+    classifier: FinishClassifier | None = None,
+) -> FinishMap:
+    """The finish map of one wall.
+
+    Args:
+        image: the wall's orthoimage (`rgb` normalised colour, `depth_mm`, `valid`, `visible`).
+        pixel_size_m: the orthoimage's pixel edge, metres.
+        params: window size, fusion and region thresholds (default `FinishParams()`).
+        classifier: the forest (default: fitted on the stored training cells, `load_classifier`).
+
+    Returns:
+        Region labels per cell of `cell_px` × `cell_px` pixels (0 on openings and far from any wall seen), each region
+        with its finish, mean probability and area.
+    """
+    params = params or FinishParams()
+    classifier = classifier or load_classifier(params.trees)
+    surface = surface_pixels(image.valid, image.visible, image.depth_mm)
+    features, count = cell_features(image.rgb, surface, image.depth_mm, cell_px=params.cell_px)
+    seen = count >= params.min_seen_px
+    probabilities = np.zeros((*seen.shape, len(FINISHES)), np.float32)
+    probabilities[seen] = classifier.probabilities(features[seen])
+    openings = opening_mask(image.record.openings, image.visible.shape, pixel_size_m)
+    wall = _wall_cells(openings, params.cell_px)
+    fused, support = _fuse(probabilities, seen, params.smoothing_cells)
+    classes = np.where(wall & (support > 0), fused.argmax(axis=-1) + 1, 0).astype(np.uint8)
+    cell_m = params.cell_px * pixel_size_m
+    classes = _absorb_small(classes, max(1, int(round(params.min_region_m2 / cell_m**2))))
+    labels, regions = _regions(classes, fused, cell_m)
+    return FinishMap(image.record.id, cell_m, image.rgb.shape[0] * pixel_size_m, labels, regions)
+
+
+def _wall_cells(openings: np.ndarray, cell_px: int) -> np.ndarray:
+    """(h, w) cells at most half of whose pixels lie in an opening (door, window): the wall's own area, seen
+    or not (a sparse scan leaves most pixels of a wall empty; its cells still have a finish)."""
+    h, w = grid_shape(openings.shape, cell_px)
+    block = openings[: h * cell_px, : w * cell_px].reshape(h, cell_px, w, cell_px).mean(axis=(1, 3))
+    return block <= 0.5
+
+
+def _fuse(probabilities: np.ndarray, seen: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Probabilities averaged over the seen cells of a size × size window (a window `_WIDE` times larger where
+    none is seen), and the support (seen cells) behind each."""
+    weight = seen.astype(np.float32)
+
+    def box(x: np.ndarray, k: int) -> np.ndarray:
+        return cv2.boxFilter(x, -1, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
+
+    near, wide = size, size * _WIDE
+    support = box(weight, near)
+    far_support = box(weight, wide)
+    fused = np.empty_like(probabilities)
+    for k in range(probabilities.shape[-1]):
+        channel = probabilities[..., k] * weight
+        close = box(channel, near) / np.maximum(support, 1e-6)
+        far = box(channel, wide) / np.maximum(far_support, 1e-6)
+        fused[..., k] = np.where(support > 0, close, far)
+    return fused, np.maximum(support, far_support)
+
+
+def _absorb_small(classes: np.ndarray, min_cells: int) -> np.ndarray:
+    """Each connected region smaller than `min_cells` takes the finish most common on its rim."""
+    out = classes.copy()
+    kernel = np.ones((3, 3), np.uint8)
+    for finish in range(1, len(FINISHES) + 1):
+        count, components, stats, _ = cv2.connectedComponentsWithStats((classes == finish).astype(np.uint8),
+                                                                       connectivity=4)
+        for label in np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < min_cells):
+            if label == 0:
+                continue
+            x, y, w, h = stats[label, :4]
+            y0, x0 = max(y - 1, 0), max(x - 1, 0)
+            window = (slice(y0, y + h + 1), slice(x0, x + w + 1))
+            mine = components[window] == label
+            rim = cv2.dilate(mine.astype(np.uint8), kernel).astype(bool) & ~mine
+            around = out[window][rim]
+            around = around[(around != 0) & (around != finish)]
+            if around.size:
+                out[window][mine] = np.bincount(around).argmax()
+    return out
+
+
+def _regions(classes: np.ndarray, fused: np.ndarray, cell_m: float) -> tuple[np.ndarray, tuple[FinishRegion, ...]]:
+    """Connected regions of one finish, numbered from 1 in finish order then scan order."""
+    labels = np.zeros(classes.shape, np.int32)
+    regions: list[FinishRegion] = []
+    for finish in range(1, len(FINISHES) + 1):
+        count, components, stats, _ = cv2.connectedComponentsWithStats((classes == finish).astype(np.uint8),
+                                                                       connectivity=4)
+        if count <= 1:
+            continue
+        base = len(regions)
+        inside = components > 0
+        labels[inside] = components[inside] + base
+        confidence = np.bincount(components[inside], weights=fused[..., finish - 1][inside], minlength=count)
+        for label in range(1, count):
+            area = int(stats[label, cv2.CC_STAT_AREA])
+            regions.append(FinishRegion(id=base + label, finish=FINISHES[finish - 1],
+                                        confidence=round(float(np.clip(confidence[label] / area, 0, 1)), 4),
+                                        area_m2=round(area * cell_m**2, 4)))
+    return labels, tuple(regions)

@@ -1,0 +1,70 @@
+"""The finish classifier: scikit-learn's extra-trees (the semantic-mapping seed's randomised trees) over the
+cell descriptors of `features.py`.
+
+What is stored is the labelled training cells (`training.npz`, written by `pipeline.finishes.train` from
+regions of example buildings of training seeds, never the evaluation seeds), not a pickled forest: a forest
+is tens of megabytes and tied to one scikit-learn version, while fitting it again from the cells takes about
+a second and gives the same trees for the same `random_state`. A process fits it once, on first use.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from sklearn.ensemble import ExtraTreesClassifier
+
+from pipeline.errors import AsisError
+from pipeline.finishes.classes import FINISHES
+from pipeline.finishes.features import NAMES
+
+TRAINING_FILE = Path(__file__).with_name("training.npz")
+
+
+@dataclass(frozen=True)
+class FinishClassifier:
+    forest: ExtraTreesClassifier
+    classes: tuple[str, ...]
+    """Finish names of the forest's probability columns (FINISHES order)."""
+
+    def probabilities(self, features: np.ndarray) -> np.ndarray:
+        """(..., F) descriptors → (..., K) probability of each finish of FINISHES."""
+        flat = features.reshape(-1, features.shape[-1])
+        out = np.zeros((len(flat), len(FINISHES)), np.float32)
+        if len(flat):
+            columns = [FINISHES.index(name) for name in self.classes]
+            out[:, columns] = self.forest.predict_proba(flat)
+        return out.reshape(*features.shape[:-1], len(FINISHES))
+
+
+def fit_classifier(features: np.ndarray, labels: np.ndarray, *, trees: int = 60, seed: int = 0
+                   ) -> FinishClassifier:
+    """A forest over (n, F) descriptors and their (n,) finish indices (0-based into FINISHES)."""
+    forest = ExtraTreesClassifier(n_estimators=trees, min_samples_leaf=2, max_features="sqrt", n_jobs=1,
+                                  random_state=seed)
+    forest.fit(features, labels)
+    return FinishClassifier(forest, tuple(FINISHES[int(k)] for k in forest.classes_))
+
+
+def read_training(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The (n, F) float32 descriptors and (n,) int labels of a training file, checked against this code."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            names = tuple(str(n) for n in data["names"])
+            classes = tuple(str(c) for c in data["classes"])
+            features, labels = data["features"].astype(np.float32), data["labels"].astype(np.int64)
+    except (OSError, KeyError, ValueError) as error:
+        raise AsisError(f"{path}: finish training cells unreadable: {error}") from None
+    if names != NAMES or classes != FINISHES:
+        raise AsisError(f"{path}: finish training cells were made for other features or finishes; "
+                        "run `python -m pipeline.finishes.train` again")
+    return features, labels
+
+
+@functools.cache
+def load_classifier(trees: int = 60, path: Path = TRAINING_FILE) -> FinishClassifier:
+    """The forest fitted on the stored training cells (once per process and tree count)."""
+    features, labels = read_training(path)
+    return fit_classifier(features, labels, trees=trees)
