@@ -367,8 +367,11 @@ class FinishParams(BaseModel):
 
     cell_px: int = Field(default=4, ge=1, le=64)
     """Orthoimage pixels per side of the window classified (the semantic-mapping seed's 4 × 4)."""
-    trees: int = Field(default=60, ge=1, le=1000)
+    trees: int = Field(default=30, ge=1, le=1000)
     """Extra-trees in the forest."""
+    predict_stride: int = Field(default=2, ge=1, le=16)
+    """Every this-many-th cell along rows and columns is classified; fusion fills the others (the fusion
+    window averages 7 × 7 cells anyway, so classifying all of them costs 4× the time for the same map)."""
     smoothing_cells: int = Field(default=7, ge=1, le=101)
     """Class probabilities are averaged over this many cells square before each cell takes its best class."""
     min_region_m2: float = Field(default=0.04, ge=0, le=100)

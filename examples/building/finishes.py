@@ -108,7 +108,7 @@ def _look(finish: Finish, room: Room, rng: np.random.Generator
         return pick(GLASS_TINTS), (0.0, 0.0, 0.0), 0.0, 0
     if finish == "concrete":
         grey = float(rng.uniform(150, 180))
-        return (grey + 2, grey, grey - 4), (0.0, 0.0, 0.0), 0.0, 0
+        return (grey + 2, grey, grey - 4), (0.0, 0.0, 0.0), float(rng.uniform(0.1, 0.15)), 0
     return room.paint, (0.0, 0.0, 0.0), 0.0, 0
 
 
@@ -166,12 +166,17 @@ def look(region: FinishRegion, s: np.ndarray, t: np.ndarray) -> np.ndarray:
     if finish == "glass":
         sheen = 10.0 * np.sin(s * 2.1 + t * 1.3)
         return base + sheen[:, None]
-    if finish == "concrete":
-        mottle = 9.0 * np.sin(s * 5.3 + 1.7) * np.sin(t * 4.1) + 6.0 * np.sin(s * 17.0 + t * 13.0)
-        speckle = 14.0 * (_hash(s, t) - 0.5)
-        colour = base + (mottle + speckle)[:, None]
-        ties = (np.hypot(np.mod(s, 0.6) - 0.3, np.mod(t, 0.5) - 0.25) < 0.012)
-        colour[ties] = base * 0.55
+    if finish == "concrete":  # board-marked: a tone per formwork board, mottle, blowholes, tie holes
+        board = np.floor(t / region.scale_m)
+        tone = 9.0 * np.sin(board * 7.31 + 0.7) + 5.0 * np.sin(s * 3.1 + board * 1.9)
+        mottle = 8.0 * np.sin(s * 5.3 + 1.7) * np.sin(t * 4.1) + 14.0 * (_hash(s, t, 0.003) - 0.5)
+        colour = base + (tone + mottle)[:, None]
+        cell_s, cell_t = np.floor(s / 0.04), np.floor(t / 0.04)
+        hole_s = (cell_s + 0.2 + 0.6 * _hash(cell_s, cell_t, 1.0)) * 0.04
+        hole_t = (cell_t + 0.2 + 0.6 * _hash(cell_t, cell_s, 1.0)) * 0.04
+        blowhole = (_hash(cell_s + 0.5, cell_t, 1.0) < 0.35) & (np.hypot(s - hole_s, t - hole_t) < 0.004)
+        ties = np.hypot(np.mod(s, 0.6) - 0.3, np.mod(t, 0.5) - 0.25) < 0.012
+        colour[blowhole | ties] = base * 0.5
         return colour
     tint = 6.0 * np.sin(np.floor(s / 0.15) * 12.9898 + np.floor(t / 0.15) * 78.233)
     colour = base + tint[:, None]
@@ -180,7 +185,7 @@ def look(region: FinishRegion, s: np.ndarray, t: np.ndarray) -> np.ndarray:
     return colour
 
 
-def _hash(s: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """A repeatable pseudo-random value in [0, 1) per 3 mm cell of the face (the concrete's fine grain)."""
-    a, b = np.floor(s / 0.003), np.floor(t / 0.003)
+def _hash(s: np.ndarray, t: np.ndarray, cell: float) -> np.ndarray:
+    """A repeatable pseudo-random value in [0, 1) per `cell` × `cell` square of the face (the concrete's grain)."""
+    a, b = np.floor(s / cell), np.floor(t / cell)
     return np.mod(np.sin(a * 12.9898 + b * 78.233) * 43758.5453, 1.0)

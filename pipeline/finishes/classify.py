@@ -48,6 +48,10 @@ def classify_finishes(
     surface = surface_pixels(image.valid, image.visible, image.depth_mm)
     features, count = cell_features(image.rgb, surface, image.depth_mm, cell_px=params.cell_px)
     seen = count >= params.min_seen_px
+    stride = params.predict_stride
+    on_grid = np.zeros(seen.shape, bool)
+    on_grid[::stride, ::stride] = True
+    seen &= on_grid
     probabilities = np.zeros((*seen.shape, len(FINISHES)), np.float32)
     probabilities[seen] = classifier.probabilities(features[seen])
     openings = opening_mask(image.record.openings, image.visible.shape, pixel_size_m)

@@ -28,6 +28,7 @@ NAMES: tuple[str, ...] = (
     *[f"{name}_{k}" for k in CONTEXT_CELLS for name in ("value", "saturation", "chroma_a", "chroma_b",
                                                            "value_std", "value_spread", "edge_u", "edge_v",
                                                            "depth_std_mm")],
+    "value_rel", "chroma_a_rel", "chroma_b_rel",
 )
 """Feature names, in column order (used to check that a stored training set matches this code)."""
 
@@ -56,32 +57,55 @@ def cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *,
     hsv = cv2.cvtColor(np.ascontiguousarray(rgb[crop]), cv2.COLOR_RGB2HSV_FULL).astype(np.float32) / 255.0
     hue = hsv[..., 0] * (2 * np.pi)
     value, saturation = hsv[..., 2], hsv[..., 1]
-    chroma_a, chroma_b = saturation * np.cos(hue), saturation * np.sin(hue)
     depth = np.where(surface[crop], np.nan_to_num(depth_mm[crop]), 0.0).astype(np.float32)
     edge_u, edge_u_seen = _edges(value, seen, axis=1)
     edge_v, edge_v_seen = _edges(value, seen, axis=0)
 
     def block(x: np.ndarray) -> np.ndarray:
-        return x.reshape(h, cell_px, w, cell_px).sum(axis=(1, 3))
+        """Mean over each cell: INTER_AREA at a whole factor is exact, and far faster than a reshape-sum."""
+        return cv2.resize(x, (w, h), interpolation=cv2.INTER_AREA).reshape(h, w)
 
-    count = block(seen)
-    n = np.maximum(count, 1.0)
-    means = [block(x * seen) / n for x in (value, saturation, chroma_a, chroma_b)]
-    value_std = np.sqrt(np.maximum(block(value**2 * seen) / n - means[0] ** 2, 0.0))
-    saturation_std = np.sqrt(np.maximum(block(saturation**2 * seen) / n - means[1] ** 2, 0.0))
-    edges = [block(edge_u) / np.maximum(block(edge_u_seen), 1.0), block(edge_v) / np.maximum(block(edge_v_seen), 1.0)]
-    depth_mean = block(depth) / n
-    depth_std = np.sqrt(np.maximum(block(depth**2) / n - depth_mean**2, 0.0))
-    own = [count / cell_px**2, *means, value_std, saturation_std, *edges, depth_mean, depth_std]
+    saturation_seen = saturation * seen
+    planes = [seen, value * seen, saturation_seen, saturation_seen * np.cos(hue), saturation_seen * np.sin(hue),
+              value**2 * seen, saturation * saturation_seen, edge_u, edge_u_seen, edge_v, edge_v_seen, depth,
+              depth**2]
+    if h == 0 or w == 0:
+        cells = np.zeros((h, w, len(planes)), np.float32)
+    else:
+        cells = np.stack([block(plane) for plane in planes], axis=-1)
+    share = cells[..., 0]
+    n = np.maximum(share, 1e-6)
+    means = [cells[..., k] / n for k in range(1, 5)]
+    # texture as a share of the cell's brightness, so that a dim lamp or a dark paint does not read as smoother
+    brightness = np.maximum(means[0], 0.05)
+    value_std = np.sqrt(np.maximum(cells[..., 5] / n - means[0] ** 2, 0.0)) / brightness
+    saturation_std = np.sqrt(np.maximum(cells[..., 6] / n - means[1] ** 2, 0.0))
+    edges = [cells[..., 7] / np.maximum(cells[..., 8], 1e-6) / brightness,
+             cells[..., 9] / np.maximum(cells[..., 10], 1e-6) / brightness]
+    depth_mean = cells[..., 11] / n
+    depth_std = np.sqrt(np.maximum(cells[..., 12] / n - depth_mean**2, 0.0))
+    count = np.rint(share * cell_px**2)
+    own = [share, *means, value_std, saturation_std, *edges, depth_mean, depth_std]
     weight = (count > 0).astype(np.float32)
-    context = []
+    context: list[np.ndarray] = []
     for size in CONTEXT_CELLS:
         local = [_masked_mean(x, weight, size) for x in (*means, value_std)]
         spread = np.sqrt(np.maximum(_masked_mean(means[0] ** 2, weight, size) - local[0] ** 2, 0.0))
+        spread /= np.maximum(local[0], 0.05)
         context += [*local, spread, *[_masked_mean(e, weight, size) for e in edges],
                     _masked_mean(depth_std, weight, size)]
-    features = np.stack(own + context, axis=-1).astype(np.float32)
+    features = np.stack(own + context + _relative(means, count > 0), axis=-1).astype(np.float32)
     return features, count.astype(np.int32)
+
+
+def _relative(means: list[np.ndarray], seen: np.ndarray) -> list[np.ndarray]:
+    """Value as a ratio to the wall's median, chroma as a difference from it: light and a room's paint change
+    the absolute colour, not how a finish differs from the rest of its wall."""
+    if not seen.any():
+        return [np.ones_like(means[0]), np.zeros_like(means[0]), np.zeros_like(means[0])]
+    value, _, chroma_a, chroma_b = means
+    return [value / max(float(np.median(value[seen])), 1e-3), chroma_a - float(np.median(chroma_a[seen])),
+            chroma_b - float(np.median(chroma_b[seen]))]
 
 
 def surface_pixels(valid: np.ndarray, visible: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
@@ -90,13 +114,17 @@ def surface_pixels(valid: np.ndarray, visible: np.ndarray, depth_mm: np.ndarray)
 
 
 def _edges(value: np.ndarray, seen: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
-    """|difference| of value between neighbours along `axis` where both were seen, and where that is."""
-    difference = np.abs(np.diff(value, axis=axis))
-    both = np.minimum(np.take(seen, range(1, seen.shape[axis]), axis=axis),
-                      np.take(seen, range(seen.shape[axis] - 1), axis=axis))
-    pad = [(0, 0), (0, 0)]
-    pad[axis] = (0, 1)
-    return np.pad(difference * both, pad), np.pad(both, pad)
+    """|difference| of value to the next pixel along `axis` where both were seen, and where that is (the last
+    pixel along the axis has no next: 0)."""
+    difference = np.zeros_like(value)
+    both = np.zeros_like(seen)
+    if axis == 1:
+        both[:, :-1] = np.minimum(seen[:, 1:], seen[:, :-1])
+        difference[:, :-1] = np.abs(value[:, 1:] - value[:, :-1]) * both[:, :-1]
+    else:
+        both[:-1] = np.minimum(seen[1:], seen[:-1])
+        difference[:-1] = np.abs(value[1:] - value[:-1]) * both[:-1]
+    return difference, both
 
 
 def _masked_mean(x: np.ndarray, weight: np.ndarray, size: int) -> np.ndarray:

@@ -39,11 +39,15 @@ class FinishClassifier:
         return out.reshape(*features.shape[:-1], len(FINISHES))
 
 
-def fit_classifier(features: np.ndarray, labels: np.ndarray, *, trees: int = 60, seed: int = 0
+MAX_DEPTH = 16
+"""Deep enough for these classes; deeper trees only slow prediction (each cell walks one path per tree)."""
+
+
+def fit_classifier(features: np.ndarray, labels: np.ndarray, *, trees: int = 30, seed: int = 0
                    ) -> FinishClassifier:
     """A forest over (n, F) descriptors and their (n,) finish indices (0-based into FINISHES)."""
-    forest = ExtraTreesClassifier(n_estimators=trees, min_samples_leaf=2, max_features="sqrt", n_jobs=1,
-                                  random_state=seed)
+    forest = ExtraTreesClassifier(n_estimators=trees, max_depth=MAX_DEPTH, min_samples_leaf=2, max_features="sqrt",
+                                  n_jobs=1, random_state=seed)
     forest.fit(features, labels)
     return FinishClassifier(forest, tuple(FINISHES[int(k)] for k in forest.classes_))
 
@@ -64,7 +68,7 @@ def read_training(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 @functools.cache
-def load_classifier(trees: int = 60, path: Path = TRAINING_FILE) -> FinishClassifier:
+def load_classifier(trees: int = 30, path: Path = TRAINING_FILE) -> FinishClassifier:
     """The forest fitted on the stored training cells (once per process and tree count)."""
     features, labels = read_training(path)
     return fit_classifier(features, labels, trees=trees)

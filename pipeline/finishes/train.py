@@ -4,9 +4,11 @@
 
 Each PROJECT is a generated building (`asis example --building`) of a *training* seed whose walls are cached
 (`asis walls`); its `walls_truth.json` gives every face's finish regions. A cell is a sample when its 4 × 4
-pixels all lie in one true finish, nothing hangs on them, and enough of its surface was seen. At most
+pixels and its neighbourhood (the widest context window) all lie in one true finish, nothing hangs on its
+pixels, and enough of its surface was seen. At most
 `PER_CLASS` cells per finish and project are kept, drawn at random (a fixed seed), so rare finishes (glass)
-weigh as much as common ones (plaster).
+weigh as much as common ones (plaster); each wall's cells are also taken under other light and tints
+(`augment`), so the forest learns textures rather than the few paint colours of the training seeds.
 """
 
 from __future__ import annotations
@@ -14,16 +16,47 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from pipeline.evaluate_finishes import paired_faces, truth_finish_image
 from pipeline.finishes.classes import FINISHES
-from pipeline.finishes.features import NAMES, cell_features, grid_shape, surface_pixels
+from pipeline.finishes.features import CONTEXT_CELLS, NAMES, cell_features, grid_shape, surface_pixels
 from pipeline.models import BuildingTruth, FinishParams
 from pipeline.project import open_project
 from pipeline.wallcache import cached_wall_set
+from pipeline.wallimages import WallImage
 
 PER_CLASS = 2500
+AUGMENTED_COPIES = 3
+"""Each wall's cells are also taken this many times under another light and paint (`augment`)."""
+VALUE_GAIN = (0.75, 1.3)
+CHROMA_SHIFT = 0.1
+
+
+def augment(features: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One wall's cell descriptors as if lit `VALUE_GAIN` brighter or darker and tinted by up to `CHROMA_SHIFT`.
+
+    A few training buildings hold a few paints and tile colours under a few lamps; without this the forest
+    learns that a bluish grey of one seed is tiles, and calls another seed's pale blue paint tiles. Brightness
+    scales the value means (spreads and edges are relative to brightness already), a tint shifts the chroma means
+    and the saturation with them; the wall-relative descriptors do not change, which is what they are for.
+    """
+    out = features.copy()
+    gain = float(rng.uniform(*VALUE_GAIN))
+    shift = rng.uniform(-CHROMA_SHIFT, CHROMA_SHIFT, 2)
+    index = {name: k for k, name in enumerate(NAMES)}
+    for name, k in index.items():
+        stem = name.rsplit("_", 1)[0] if name[-1].isdigit() else name
+        if stem == "value":  # texture descriptors are relative to brightness already
+            out[:, k] *= gain
+    for suffix in ("", *[f"_{size}" for size in CONTEXT_CELLS]):
+        a, b, sat = index[f"chroma_a{suffix}"], index[f"chroma_b{suffix}"], index[f"saturation{suffix}"]
+        before = np.hypot(out[:, a], out[:, b])
+        out[:, a] += shift[0]
+        out[:, b] += shift[1]
+        out[:, sat] = np.maximum(out[:, sat] + np.hypot(out[:, a], out[:, b]) - before, 0.0)
+    return out
 
 
 def project_cells(folder: Path, *, params: FinishParams | None = None, per_class: int = PER_CLASS,
@@ -38,24 +71,17 @@ def project_cells(folder: Path, *, params: FinishParams | None = None, per_class
     records = [image.record.contract() for image in wall_set.images]
     pairs = paired_faces(records, truth.faces)
     pixel = project.record.ortho.pixel_size_m
-    cell = params.cell_px
+    augmenter = np.random.default_rng([seed, 1])
     features, labels = [], []
     for image, record in zip(wall_set.images, records):
         face = pairs.get(record["id"])
         if face is None or not face.finishes:
             continue
-        surface = surface_pixels(image.valid, image.visible, image.depth_mm)
-        found, count = cell_features(image.rgb, surface, image.depth_mm, cell_px=cell)
-        classes, covered = truth_finish_image(record, face, surface.shape, pixel)
-        h, w = grid_shape(surface.shape, cell)
-
-        def block(x: np.ndarray) -> np.ndarray:
-            return x[: h * cell, : w * cell].reshape(h, cell, w, cell)
-
-        low, high = block(classes).min(axis=(1, 3)), block(classes).max(axis=(1, 3))
-        usable = (low == high) & (low > 0) & ~block(covered).any(axis=(1, 3)) & (count >= params.min_seen_px)
-        features.append(found[usable])
-        labels.append(low[usable].astype(np.int64) - 1)
+        classes, covered = truth_finish_image(record, face, image.valid.shape, pixel)
+        found, known = labelled_cells(image, classes, covered, params)
+        for copy in range(1 + AUGMENTED_COPIES):
+            features.append(found if copy == 0 else augment(found, augmenter))
+            labels.append(known)
     if not features:
         return np.zeros((0, len(NAMES)), np.float32), np.zeros(0, np.int64)
     all_features, all_labels = np.concatenate(features), np.concatenate(labels)
@@ -66,6 +92,33 @@ def project_cells(folder: Path, *, params: FinishParams | None = None, per_class
         keep.append(rng.choice(rows, min(per_class, len(rows)), replace=False) if len(rows) else rows)
     chosen = np.sort(np.concatenate(keep))
     return all_features[chosen], all_labels[chosen]
+
+
+def labelled_cells(image: WallImage, classes: np.ndarray, covered: np.ndarray, params: FinishParams
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The descriptors and finish indices (0-based) of the cells of one wall that make clean samples.
+
+    Args:
+        image: the wall's orthoimage.
+        classes: (H, W) uint8 true finish per pixel (k for FINISHES[k − 1], 0 unknown).
+        covered: (H, W) bool where something hangs on the wall.
+        params: the cell size and the fewest surface pixels a cell must show.
+    """
+    cell = params.cell_px
+    surface = surface_pixels(image.valid, image.visible, image.depth_mm)
+    found, count = cell_features(image.rgb, surface, image.depth_mm, cell_px=cell)
+    h, w = grid_shape(surface.shape, cell)
+
+    def block(x: np.ndarray) -> np.ndarray:
+        return x[: h * cell, : w * cell].reshape(h, cell, w, cell)
+
+    low, high = block(classes).min(axis=(1, 3)), block(classes).max(axis=(1, 3))
+    # one finish over the widest context window too: a plaster cell beside a wood dado sees wood in its
+    # context, and taught as plaster it would teach that plaster may look textured
+    reach = np.ones((max(CONTEXT_CELLS), max(CONTEXT_CELLS)), np.uint8)
+    pure = (cv2.erode(low, reach) == cv2.dilate(high, reach)) & (low > 0)
+    usable = pure & ~block(covered).any(axis=(1, 3)) & (count >= params.min_seen_px)
+    return found[usable], low[usable].astype(np.int64) - 1
 
 
 def write_training(path: Path, features: np.ndarray, labels: np.ndarray) -> None:

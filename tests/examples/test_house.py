@@ -222,3 +222,34 @@ def test_cli_builds_the_building(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert main(["example", "--building", str(tmp_path / "other"), "--stations", "3"]) == 2
     assert capsys.readouterr().err == ("asis: --stations: the building places its own stations (1-3 per room); "
                                        "leave it out\n")
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_every_finish_on_every_building_and_several_per_room(seed: int) -> None:
+    from pipeline.finishes.classes import FINISHES
+
+    house = make_house(seed)
+    assert {r.finish for r in house.finishes} == set(FINISHES)
+    per_room: dict[str, set[str]] = {}
+    for region in house.finishes:
+        per_room.setdefault(house.plan.face(region.face).room, set()).add(region.finish)
+    assert sum(len(kinds) >= 2 for kinds in per_room.values()) >= 0.6 * len(house.plan.rooms)
+    truth = building_truth(house, np.zeros(3))
+    for face in truth.faces:
+        first = face.finishes[0]
+        assert (first.u0, first.v0, first.u1, first.v1) == (0.0, 0.0, face.width, face.height)
+        tiles = [(r.u0, r.v0, r.u1, r.v1) for r in face.finishes if r.finish == "tiles"]
+        assert tiles == face.tiles
+        assert len(face.covered) == sum(1 for item in house.items if item.wall == face.id)
+
+
+def test_finishes_leave_the_rest_of_the_building_as_it_was(monkeypatch: pytest.MonkeyPatch) -> None:
+    import examples.building.house as house_module
+
+    finished = make_house(7)
+    monkeypatch.setattr(house_module, "plan_finishes", lambda *_: [])
+    bare = make_house(7)
+    assert not bare.finishes and finished.finishes
+    assert [(i.model.name, i.wall, i.u, i.v) for i in bare.items] == [
+        (i.model.name, i.wall, i.u, i.v) for i in finished.items]
+    np.testing.assert_array_equal(bare.stations, finished.stations)
