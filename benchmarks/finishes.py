@@ -38,20 +38,24 @@ TIME_TARGET = 0.3
 def run(out: Path, *, seeds: tuple[int, ...] = SEEDS, classifier: FinishClassifier | None = None,
         timing: bool = True) -> list[dict]:
     """Each seed's building under `out` (generated on first use), scored; rows printed and returned."""
+    rows = [one_seed(out / f"building-{seed}", seed, classifier=classifier, timing=timing) for seed in seeds]
+    report(rows, out)
+    return rows
+
+
+def report(rows: list[dict], out: Path) -> None:
+    """The table of `one_seed` rows, the targets met or not, the confusion matrix over all seeds."""
     print("\n== finishes: per-pixel finish accuracy of the generated building's walls ==")
     header = " ".join(f"{name[:9]:>9}" for name in FINISHES)
     print(f"{'seed':>4} {'walls':>5} {'accuracy':>8} {'plaster only':>12} recall: {header} {'+time':>6}")
-    rows = []
     total = FinishEvaluation()
-    for seed in seeds:
-        row, evaluation = one_seed(out / f"building-{seed}", seed, classifier=classifier, timing=timing)
-        rows.append(row)
-        total.confusion += evaluation.confusion
-        total.walls += evaluation.walls
+    for row in rows:
         summary = row["summary"]
+        total.confusion += np.asarray(summary["confusion"], np.int64)
+        total.walls += summary["walls"]
         recalls = " ".join(f"{_fmt(summary['per_finish'][name]['recall']):>9}" for name in FINISHES)
         added = f"{row['time_added']:>6.0%}" if row["time_added"] is not None else f"{'-':>6}"
-        print(f"{seed:>4} {summary['walls']:>5} {summary['accuracy']:>8.3f} {row['plaster_only']:>12.3f} "
+        print(f"{row['seed']:>4} {summary['walls']:>5} {summary['accuracy']:>8.3f} {row['plaster_only']:>12.3f} "
               f"        {recalls} {added}")
     summary = total.summary()
     worst = min(r["summary"]["accuracy"] for r in rows)
@@ -60,26 +64,31 @@ def run(out: Path, *, seeds: tuple[int, ...] = SEEDS, classifier: FinishClassifi
     print(f"all seeds: accuracy {summary['accuracy']:.3f} (worst seed {worst:.3f}; target ≥ {ACCURACY_TARGET}: "
           f"{'met' if worst >= ACCURACY_TARGET else 'NOT met'}); lowest recall of a finish on a seed "
           f"{recall_floor:.3f} (target ≥ {RECALL_TARGET}: {'met' if recall_floor >= RECALL_TARGET else 'NOT met'})")
-    print("confusion (pixels, rows truth, columns given; last column none):")
+    print("confusion over all seeds (pixels; rows truth, columns given, the last column no finish given):")
     print(f"{'':>10} " + " ".join(f"{c[:9]:>9}" for c in summary["classes"]))
     for name, counts in zip(FINISHES, summary["confusion"]):
         print(f"{name[:10]:>10} " + " ".join(f"{c:>9}" for c in counts))
-    if timing:
-        ratios = [r["time_added"] for r in rows]
-        print(f"finishes add {max(ratios):.0%} at most to a wall's detection time (median over walls per seed; "
-              f"target ≤ {TIME_TARGET:.0%}: {'met' if max(ratios) <= TIME_TARGET else 'NOT met'})")
+    timed = [r for r in rows if r["time_added"] is not None]
+    if timed:
+        worst_time = max(r["time_added"] for r in timed)
+        print(f"finishes add {worst_time:.0%} at most to a wall's detection time (median over a seed's walls; "
+              f"over all walls {sum(r['finish_s'] for r in timed) / sum(r['detect_s'] for r in timed):.0%} of the "
+              f"detection seconds; target ≤ {TIME_TARGET:.0%}: {'met' if worst_time <= TIME_TARGET else 'NOT met'}); "
+              f"fitting the forest once per process {timed[0]['fit_s']:.1f} s")
     out.mkdir(parents=True, exist_ok=True)
     (out / "finishes.json").write_text(json.dumps({"seeds": rows, "all": summary}, indent=1))
-    return rows
 
 
 def one_seed(folder: Path, seed: int, *, classifier: FinishClassifier | None = None, timing: bool = True
-             ) -> tuple[dict, FinishEvaluation]:
+             ) -> dict:
+    """One seed's building: its walls' finish maps scored per pixel, and finish time against detection time."""
     project = open_project(folder) if is_project(folder) else generate_building(folder, seed=seed)
     wall_set, _ = project_walls(project)
     pixel = project.record.ortho.pixel_size_m
     params = FinishParams()
+    started = time.perf_counter()
     classifier = classifier or load_classifier(params.trees)
+    fit_s = time.perf_counter() - started
     maps, seconds = {}, []
     for image in wall_set.images:
         started = time.perf_counter()
@@ -89,22 +98,21 @@ def one_seed(folder: Path, seed: int, *, classifier: FinishClassifier | None = N
     found = [image.record.contract() for image in wall_set.images]
     seen = {image.record.id: image.valid & image.visible for image in wall_set.images}
     predicted = {wall_id: predicted_image(m, seen[wall_id].shape, params.cell_px) for wall_id, m in maps.items()}
-    evaluation = evaluate_finish_images(predicted, found, seen, truth, pixel_size_m=pixel)
-    summary = evaluation.summary()
+    summary = evaluate_finish_images(predicted, found, seen, truth, pixel_size_m=pixel).summary()
     plaster = summary["per_finish"]["plaster"]["pixels"] / max(summary["pixels"], 1)
-    ratios = []
+    ratios, detect_s = [], []
     if timing:
         library = load_library(project.library_folder)
         detect_params = DetectParams()
         for image, finish_s in zip(wall_set.images, seconds):
-            outcome = detect_wall(image, library=library, params=detect_params)
-            detect_s = sum(outcome.seconds.values())
-            if detect_s > 0:
-                ratios.append(finish_s / detect_s)
-    row = {"seed": seed, "summary": summary, "plaster_only": plaster,
-           "finish_s_per_wall": float(np.median(seconds)) if seconds else 0.0,
-           "time_added": float(np.median(ratios)) if ratios else None}
-    return row, evaluation
+            started = time.perf_counter()
+            detect_wall(image, library=library, params=detect_params)
+            detect_s.append(time.perf_counter() - started)
+            ratios.append(finish_s / max(detect_s[-1], 1e-9))
+    return {"seed": seed, "summary": summary, "plaster_only": plaster, "fit_s": fit_s,
+            "finish_s": float(sum(seconds)), "detect_s": float(sum(detect_s)),
+            "finish_s_per_wall": float(np.median(seconds)) if seconds else 0.0,
+            "time_added": float(np.median(ratios)) if ratios else None}
 
 
 def _fmt(value: float | None) -> str:

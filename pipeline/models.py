@@ -372,7 +372,7 @@ class FinishParams(BaseModel):
     predict_stride: int = Field(default=2, ge=1, le=16)
     """Every this-many-th cell along rows and columns is classified; fusion fills the others (the fusion
     window averages 7 × 7 cells anyway, so classifying all of them costs 4× the time for the same map)."""
-    smoothing_cells: int = Field(default=7, ge=1, le=101)
+    smoothing_cells: int = Field(default=15, ge=1, le=101)
     """Class probabilities are averaged over this many cells square before each cell takes its best class."""
     min_region_m2: float = Field(default=0.04, ge=0, le=100)
     """Regions smaller than this join the finish around them (a poster's edge is no finish of its own)."""

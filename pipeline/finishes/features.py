@@ -85,7 +85,7 @@ def cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *,
     depth_mean = cells[..., 11] / n
     depth_std = np.sqrt(np.maximum(cells[..., 12] / n - depth_mean**2, 0.0))
     count = np.rint(share * cell_px**2)
-    own = [share, *means, value_std, saturation_std, *edges, depth_mean, depth_std]
+    own: list[np.ndarray] = [share, *means, value_std, saturation_std, *edges, depth_mean, depth_std]
     weight = (count > 0).astype(np.float32)
     context: list[np.ndarray] = []
     for size in CONTEXT_CELLS:
