@@ -4,7 +4,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from benchmarks import align, bim, building, detection, distributed, fuzz, ingest, scale, serve, tiles, typing, walls
+from benchmarks import (
+    align,
+    bim,
+    building,
+    detection,
+    distributed,
+    finishes,
+    fuzz,
+    ingest,
+    scale,
+    serve,
+    tiles,
+    typing,
+    walls,
+)
 
 OUT = Path("bench-out")
 
@@ -19,6 +33,7 @@ if __name__ == "__main__":
     detection.walls_against_the_floor(OUT)
     distributed.speed_up(OUT)
     building.run(OUT)
+    finishes.run(OUT)  # seeds 0–4 of the same building (0–2 shared with building.run)
     typing.run(OUT)
     bim.ifc_export()
     bim.design_reading(OUT)

@@ -28,7 +28,7 @@ NAMES: tuple[str, ...] = (
     *[f"{name}_{k}" for k in CONTEXT_CELLS for name in ("value", "saturation", "chroma_a", "chroma_b",
                                                            "value_std", "value_spread", "edge_u", "edge_v",
                                                            "depth_std_mm")],
-    "value_rel", "chroma_a_rel", "chroma_b_rel",
+    "value_rel", "chroma_a_rel", "chroma_b_rel", "dark_share", "dark_share_7",
 )
 """Feature names, in column order (used to check that a stored training set matches this code)."""
 
@@ -94,8 +94,18 @@ def cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *,
         spread /= np.maximum(local[0], 0.05)
         context += [*local, spread, *[_masked_mean(e, weight, size) for e in edges],
                     _masked_mean(depth_std, weight, size)]
-    features = np.stack(own + context + _relative(means, count > 0), axis=-1).astype(np.float32)
+    dark = _dark_share(value, seen, _masked_mean(means[0], weight, 3), cell_px, block)
+    darks = [dark, _masked_mean(dark, weight, max(CONTEXT_CELLS))]
+    features = np.stack(own + context + _relative(means, count > 0) + darks, axis=-1).astype(np.float32)
     return features, count.astype(np.int32)
+
+
+def _dark_share(value: np.ndarray, seen: np.ndarray, local: np.ndarray, cell_px: int, block) -> np.ndarray:
+    """Share of a cell's seen pixels darker than 0.8 × the value around it: pores and tie holes of concrete,
+    grout, board joints; a wallpaper's print and paint's patchiness are milder."""
+    around = np.repeat(np.repeat(local, cell_px, axis=0), cell_px, axis=1)
+    dark = (value < 0.8 * around).astype(np.float32) * seen
+    return block(dark) / np.maximum(block(seen), 1e-6)
 
 
 def _relative(means: list[np.ndarray], seen: np.ndarray) -> list[np.ndarray]:
