@@ -49,6 +49,13 @@ def report(rows: list[dict], out: Path) -> None:
     header = " ".join(f"{name[:9]:>9}" for name in FINISHES)
     print(f"{'seed':>4} {'walls':>5} {'accuracy':>8} {'plaster only':>12} recall: {header} {'+time':>6}")
     total = FinishEvaluation()
+    stale = [row["seed"] for row in rows if not row["summary"]["pixels"]]
+    if stale:  # a building generated before finishes existed: its truth has none
+        print(f"seeds {stale}: the truth lists no finish (a building generated before issue 15; delete its folder "
+              "to generate it again)")
+        rows = [row for row in rows if row["summary"]["pixels"]]
+        if not rows:
+            return
     for row in rows:
         summary = row["summary"]
         total.confusion += np.asarray(summary["confusion"], np.int64)
