@@ -1,0 +1,144 @@
+"""Texture descriptors of a wall's surface per cell of 4 × 4 orthoimage pixels (2 cm at 5 mm/px).
+
+The semantic-mapping seed classifies wall materials with randomised trees on small HSV windows. A cell here is
+such a window: mean and spread of hue (as a chroma vector, hue is circular), saturation and value over the
+pixels of the wall's surface that were seen, and the strength of horizontal and vertical edges inside it. Scans
+of a wall hold only a fraction of a point per pixel, so every statistic is a masked one (sums over the pixels
+seen, divided by their number). We add two things the seed had no use for: the cell's neighbourhood at 6 and
+14 cm (tile grout, boards and wallpaper repeat at that scale; one 2 cm window cannot see them) and the range
+noise of the surface (glazed tiles and glass scatter the scanner's range more than paint). Everything is block
+sums and box filters over the cell grid — no loop over pixels.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+CELL_PX = 4
+"""Orthoimage pixels per cell side: the seed's 4 × 4 window."""
+SURFACE_MM = 15.0
+"""Pixels this close to the plane show the wall's own surface (tile and glass noise included; objects stand
+proud of it, and openings lie behind it)."""
+CONTEXT_CELLS = (3, 7)
+"""Neighbourhoods (cells per side) whose statistics join each cell's own."""
+NAMES: tuple[str, ...] = (
+    "seen", "value", "saturation", "chroma_a", "chroma_b", "value_std", "saturation_std", "edge_u", "edge_v",
+    "depth_mm", "depth_std_mm",
+    *[f"{name}_{k}" for k in CONTEXT_CELLS for name in ("value", "saturation", "chroma_a", "chroma_b",
+                                                           "value_std", "value_spread", "edge_u", "edge_v",
+                                                           "depth_std_mm")],
+    "value_rel", "chroma_a_rel", "chroma_b_rel", "dark_share", "dark_share_7",
+)
+"""Feature names, in column order (used to check that a stored training set matches this code)."""
+
+
+def grid_shape(image_shape: tuple[int, ...], cell_px: int = CELL_PX) -> tuple[int, int]:
+    """(rows, cols) of whole cells in an image; the last < `cell_px` rows and columns are left out."""
+    return image_shape[0] // cell_px, image_shape[1] // cell_px
+
+
+def cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *, cell_px: int = CELL_PX
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Descriptors of every cell of a wall's orthoimage.
+
+    Args:
+        rgb: (H, W, 3) uint8 normalised colour (`WallImage.rgb`).
+        surface: (H, W) bool, pixels of the wall's surface seen (see `surface_pixels`).
+        depth_mm: (H, W) float32 signed distance from the plane, NaN unseen.
+        cell_px: pixels per cell side.
+
+    Returns:
+        (h, w, F) float32 features (columns as `NAMES`) and (h, w) int32 surface pixels seen per cell.
+    """
+    h, w = grid_shape(rgb.shape, cell_px)
+    crop = (slice(0, h * cell_px), slice(0, w * cell_px))
+    seen = surface[crop].astype(np.float32)
+    hsv = cv2.cvtColor(np.ascontiguousarray(rgb[crop]), cv2.COLOR_RGB2HSV_FULL).astype(np.float32) / 255.0
+    hue = hsv[..., 0] * (2 * np.pi)
+    value, saturation = hsv[..., 2], hsv[..., 1]
+    depth = np.where(surface[crop], np.nan_to_num(depth_mm[crop]), 0.0).astype(np.float32)
+    edge_u, edge_u_seen = _edges(value, seen, axis=1)
+    edge_v, edge_v_seen = _edges(value, seen, axis=0)
+
+    def block(x: np.ndarray) -> np.ndarray:
+        """Mean over each cell: INTER_AREA at a whole factor is exact, and far faster than a reshape-sum."""
+        return cv2.resize(x, (w, h), interpolation=cv2.INTER_AREA).reshape(h, w)
+
+    saturation_seen = saturation * seen
+    planes = [seen, value * seen, saturation_seen, saturation_seen * np.cos(hue), saturation_seen * np.sin(hue),
+              value**2 * seen, saturation * saturation_seen, edge_u, edge_u_seen, edge_v, edge_v_seen, depth,
+              depth**2]
+    if h == 0 or w == 0:
+        cells = np.zeros((h, w, len(planes)), np.float32)
+    else:
+        cells = np.stack([block(plane) for plane in planes], axis=-1)
+    share = cells[..., 0]
+    n = np.maximum(share, 1e-6)
+    means = [cells[..., k] / n for k in range(1, 5)]
+    # texture as a share of the cell's brightness, so that a dim lamp or a dark paint does not read as smoother
+    brightness = np.maximum(means[0], 0.05)
+    value_std = np.sqrt(np.maximum(cells[..., 5] / n - means[0] ** 2, 0.0)) / brightness
+    saturation_std = np.sqrt(np.maximum(cells[..., 6] / n - means[1] ** 2, 0.0))
+    edges = [cells[..., 7] / np.maximum(cells[..., 8], 1e-6) / brightness,
+             cells[..., 9] / np.maximum(cells[..., 10], 1e-6) / brightness]
+    depth_mean = cells[..., 11] / n
+    depth_std = np.sqrt(np.maximum(cells[..., 12] / n - depth_mean**2, 0.0))
+    count = np.rint(share * cell_px**2)
+    own: list[np.ndarray] = [share, *means, value_std, saturation_std, *edges, depth_mean, depth_std]
+    weight = (count > 0).astype(np.float32)
+    context: list[np.ndarray] = []
+    for size in CONTEXT_CELLS:
+        local = [_masked_mean(x, weight, size) for x in (*means, value_std)]
+        spread = np.sqrt(np.maximum(_masked_mean(means[0] ** 2, weight, size) - local[0] ** 2, 0.0))
+        spread /= np.maximum(local[0], 0.05)
+        context += [*local, spread, *[_masked_mean(e, weight, size) for e in edges],
+                    _masked_mean(depth_std, weight, size)]
+    dark = _dark_share(value, seen, _masked_mean(means[0], weight, 3), cell_px, block)
+    darks = [dark, _masked_mean(dark, weight, max(CONTEXT_CELLS))]
+    features = np.stack(own + context + _relative(means, count > 0) + darks, axis=-1).astype(np.float32)
+    return features, count.astype(np.int32)
+
+
+def _dark_share(value: np.ndarray, seen: np.ndarray, local: np.ndarray, cell_px: int, block) -> np.ndarray:
+    """Share of a cell's seen pixels darker than 0.8 × the value around it: pores and tie holes of concrete,
+    grout, board joints; a wallpaper's print and paint's patchiness are milder."""
+    around = np.repeat(np.repeat(local, cell_px, axis=0), cell_px, axis=1)
+    dark = (value < 0.8 * around).astype(np.float32) * seen
+    return block(dark) / np.maximum(block(seen), 1e-6)
+
+
+def _relative(means: list[np.ndarray], seen: np.ndarray) -> list[np.ndarray]:
+    """Value as a ratio to the wall's median, chroma as a difference from it: light and a room's paint change
+    the absolute colour, not how a finish differs from the rest of its wall."""
+    if not seen.any():
+        return [np.ones_like(means[0]), np.zeros_like(means[0]), np.zeros_like(means[0])]
+    value, _, chroma_a, chroma_b = means
+    return [value / max(float(np.median(value[seen])), 1e-3), chroma_a - float(np.median(chroma_a[seen])),
+            chroma_b - float(np.median(chroma_b[seen]))]
+
+
+def surface_pixels(valid: np.ndarray, visible: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the visible wall (no opening) seen within `SURFACE_MM` of its plane."""
+    return valid & visible & (np.abs(np.nan_to_num(depth_mm, nan=1e3)) < SURFACE_MM)
+
+
+def _edges(value: np.ndarray, seen: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """|difference| of value to the next pixel along `axis` where both were seen, and where that is (the last
+    pixel along the axis has no next: 0)."""
+    difference = np.zeros_like(value)
+    both = np.zeros_like(seen)
+    if axis == 1:
+        both[:, :-1] = np.minimum(seen[:, 1:], seen[:, :-1])
+        difference[:, :-1] = np.abs(value[:, 1:] - value[:, :-1]) * both[:, :-1]
+    else:
+        both[:-1] = np.minimum(seen[1:], seen[:-1])
+        difference[:-1] = np.abs(value[1:] - value[:-1]) * both[:-1]
+    return difference, both
+
+
+def _masked_mean(x: np.ndarray, weight: np.ndarray, size: int) -> np.ndarray:
+    """Mean of `x` over a size × size neighbourhood, counting only cells of weight 1."""
+    total = cv2.boxFilter(x * weight, -1, (size, size), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    support = cv2.boxFilter(weight, -1, (size, size), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    return total / np.maximum(support, 1.0)
