@@ -35,10 +35,12 @@ from pipeline.distributed import Cluster, ClusterError, Connection
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, confusion, evaluate, read_json_model
 from pipeline.evidence import Evidence, evidence
+from pipeline.finishes.cache import load_finish_map, save_finish_map
+from pipeline.finishes.record import FinishMap
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.library import DEFAULT_LIBRARY, Library, Template, add_image, check_object_name, load_library
-from pipeline.models import Detection, DetectionsFile, DetectParams, LibraryEntry
+from pipeline.models import Detection, DetectionsFile, DetectParams, FinishParams, LibraryEntry
 from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
 from pipeline.run import detect, pixel_size_of
@@ -240,6 +242,12 @@ class ProjectSession:
             return None
         return evaluate(DetectionsFile(walls=list(self.walls.values()), detections=self.review.elements()), truth)
 
+    def finish_map(self, wall_id: str) -> FinishMap | None:
+        """The wall's finishes as the last `asis detect` classified them (None: not classified)."""
+        if wall_id not in self.walls:
+            return None
+        return load_finish_map(cache_folder(self.project), wall_id)
+
     def confusion(self) -> dict[str, dict[str, int]] | None:
         """Truth type → detected type → count of the open and confirmed detections (None: no truth)."""
         truth = self.truth_document()
@@ -437,7 +445,7 @@ class ProjectSession:
         chosen = None if wall is None else [wall]
         try:
             run = detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
-                         cache=cache, classifier=classifier)
+                         cache=cache, classifier=classifier, finishes=FinishParams())
         except ClusterError:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise
@@ -449,6 +457,8 @@ class ProjectSession:
                 "walls": list(self.walls.values()), "detections": proposals})
             atomic.write_text(self.project.folder / "detections.json",
                               document.model_dump_json(indent=1) + "\n")
+            for finish_map in run.finishes.values():
+                save_finish_map(cache, finish_map, FinishParams().model_dump())
             if self.review is None:
                 self.review = Review(self.store, proposals, document.walls)
             else:

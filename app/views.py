@@ -151,6 +151,18 @@ class BrowserView:
         self.client.camera.fov = float(camera.WALL_VIEW_FOV_RAD)
         self.look_at_wall()
 
+    def show_finishes(self, overlay: np.ndarray | None) -> None:
+        """The wall's finish map (RGBA, the orthoimage's extent) over its texture, under the outlines; None
+        takes it away."""
+        if overlay is None or self.wall is None:
+            self.client.scene.remove_by_name("/wallview/finishes")
+            return
+        wall = self.wall
+        middle = (WallFrame.from_wall(wall).to_world(wall["width"] / 2, wall["height"] / 2)
+                  + np.asarray(wall["normal"], float) * 0.008 - self._centre_world)
+        self.client.scene.add_image("/wallview/finishes", overlay, wall["width"], wall["height"], format="png",
+                                    wxyz=scene.wall_rotation(wall), position=tuple(middle))
+
     def look_at_wall(self) -> None:
         if self.wall is None:
             return

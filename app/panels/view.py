@@ -15,9 +15,13 @@ from app.panels import ORDER
 from app.plan import PlanFace
 from app.session import Session
 from app.views import BrowserView, Section, place_box
+from pipeline.finishes.overlay import finish_overlay
+from pipeline.finishes.record import FinishMap
 from pipeline.models import Detection
 
 VIEWS = ("3-D", "Wall", "Plan")
+_OVERLAY_PX_M = 0.02
+"""The finish overlay's pixel: regions are cells of centimetres, a coarser image is sent faster."""
 DETAIL_POINTS = 400_000
 """A section's fine preview is sent unasked up to this many points: software WebGL draws that in about half a
 second a frame, and the page takes a click only between frames."""
@@ -36,6 +40,8 @@ class Building:
     """The plan of the place this browser chose."""
     place_walls: Callable[[Session], dict[str, dict]]
     """The walls of the place this browser chose."""
+    finishes: Callable[[str], FinishMap | None]
+    """A wall's finish map (None: not classified)."""
     low: np.ndarray
     high: np.ndarray
     """The preview's corners, local frame."""
@@ -81,6 +87,10 @@ class ViewPanel:
         with gui.add_folder("Wall view", visible=False, order=order + 0.02) as self.wall_folder:
             gui.add_button("Whole wall").on_click(lambda _: self._whole_wall())
             gui.add_button("Zoom to the selection").on_click(lambda _: self._zoom())
+            self.finishes = gui.add_checkbox("Show finishes", False,
+                                             hint="the wall's finish regions as `asis detect` classified them")
+            self.legend = gui.add_markdown("")
+        self.finishes.on_update(lambda _: self._show_finishes())
         session.on_wall.append(self._wall_chosen)
         session.on_place.append(self.place_chosen)
         session.on_focus.append(self._focus)
@@ -164,6 +174,21 @@ class ViewPanel:
         self.wall_folder.visible = True
         self._zoomed = False
         self.mark(*self._marked)
+        self._show_finishes()
+
+    def _show_finishes(self) -> None:
+        """The finish map of the wall in view, with its legend, when asked for and classified."""
+        wall = self.view.wall
+        finish_map = None if wall is None or not self.finishes.value else self._building.finishes(wall["id"])
+        if wall is None or finish_map is None:
+            self.view.show_finishes(None)
+            self.legend.content = "" if not self.finishes.value else "no finishes classified for this wall"
+            return
+        overlay, legend = finish_overlay(finish_map, shape=(max(1, round(wall["height"] / _OVERLAY_PX_M)),
+                                                            max(1, round(wall["width"] / _OVERLAY_PX_M))))
+        self.view.show_finishes(overlay)
+        self.legend.content = "  \n".join(f"<span style='color:rgb{colour}'>■</span> {finish}"
+                                          for finish, colour in legend.items())
 
     def plan(self) -> None:
         self.view.plan(self._building.faces(self.session), self._picked)

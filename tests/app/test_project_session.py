@@ -326,7 +326,7 @@ def _fake_run(monkeypatch: pytest.MonkeyPatch, walls: list[dict]) -> None:
     from pipeline.models import DetectionsFile
 
     images = [SimpleNamespace(record=SimpleNamespace(id=w["id"], contract=lambda w=w: w)) for w in walls]
-    run = SimpleNamespace(detections=[], walls=images,
+    run = SimpleNamespace(detections=[], walls=images, finishes={},
                           document=lambda *_: DetectionsFile(walls=walls, detections=[]))
     monkeypatch.setattr(project_session, "project_walls",
                         lambda *_, **__: (SimpleNamespace(images=images), None))

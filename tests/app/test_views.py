@@ -63,6 +63,18 @@ def _until(condition: Callable[[], bool], what: str, seconds: float = 20.0) -> N
         time.sleep(0.1)
 
 
+def _settled_box(locator) -> dict:
+    """The element's box once the panel stops moving (a folder shown above it pushes it down)."""
+    box = locator.bounding_box()
+    for _ in range(50):
+        time.sleep(0.2)
+        now = locator.bounding_box()
+        if now == box:
+            return now
+        box = now
+    raise AssertionError("the panel kept moving")
+
+
 def _browser(app: App, reviewer: str = "vera") -> ClientSession:
     _until(lambda: any(c.reviewer == reviewer for c in list(app.clients.values())), f"{reviewer} connected")
     return next(c for c in list(app.clients.values()) if c.reviewer == reviewer)
@@ -98,7 +110,8 @@ def _assert_whole_and_alone(render: np.ndarray, wall: dict) -> None:
     x0, y0, x1, y1, filled = _drawn_box(render)
     height, width = render.shape[:2]
     assert x0 > 2 and y0 > 2 and x1 < width - 3 and y1 < height - 3, "the wall's four corners are inside the canvas"
-    assert x1 < width - 340, "left of the control panel"
+    panel = 330 * width / VIEWPORT["width"]  # the render is drawn at the canvas's (adaptive) resolution
+    assert x1 < width - panel, "left of the control panel"
     assert filled > 0.97, "nothing is drawn but the wall's rectangle"
     assert (x1 - x0) / (y1 - y0) == pytest.approx(wall["width"] / wall["height"], rel=0.06), "the whole wall"
 
@@ -122,6 +135,22 @@ def test_the_wall_view_shows_one_whole_wall_and_nothing_else(app: App, page) -> 
     _assert_whole_and_alone(_render(browser), twelve)
     page.get_by_role("button", name="3-D", exact=True).click()
     _until(lambda: browser.view.view.mode == "3-D", "back in 3-D")
+
+
+def test_the_wall_view_shows_the_finishes_on_request(app: App, page) -> None:
+    """A run classifies each wall's finishes; the wall view lays them over the texture with their legend."""
+    browser = _browser(app)
+    _choose_wall(page, "W2")
+    _until(lambda: browser.view.view.mode == "wall" and browser.view.view.wall["id"] == "W2", "W2's wall view")
+    assert app.session.finish_map("W2") is not None, "the run classified the wall's finishes"
+    before = _settled(browser)
+    page.get_by_label("Show finishes").check()
+    page.get_by_text("■", exact=False).first.wait_for(timeout=20_000)
+    tinted = np.abs(_settled(browser) - before).max(axis=-1) > 8
+    page.get_by_label("Show finishes").uncheck()
+    wall = before[..., 3] > 0
+    assert tinted[wall].mean() > 0.3 and tinted[~wall].mean() < 0.01, "the finish map lies on the wall"
+    page.get_by_role("button", name="3-D", exact=True).click()
 
 
 def _outline_pixels(browser: ClientSession) -> int:
@@ -201,6 +230,7 @@ def test_the_queue_walks_every_proposal_across_walls_one_click_each(app: App, pa
     page.get_by_role("tab", name="Review").click()
     page.get_by_role("button", name="Wall", exact=True).click()
     _until(lambda: browser.wall is None and browser.view.view.mode == "wall", "the queue over all walls")
+    page.get_by_role("button", name="Whole wall").wait_for(timeout=20_000)  # the wall view's controls shown
     expected = [d.id for d in queue(app.session.elements(), QueueFilter())]
     total, reviewed = len(app.session.elements()), len(app.session.elements()) - len(expected)
     assert len({app.session.review.get(e).wall for e in expected}) >= 2
@@ -209,7 +239,7 @@ def test_the_queue_walks_every_proposal_across_walls_one_click_each(app: App, pa
         _until(lambda: browser.review.selected is not None, "a proposal selected")
         visited.append(browser.review.selected)
         walls_seen.append(browser.view.view.wall["id"])
-        button = page.get_by_role("button", name="Reject" if k % 3 == 2 else "Confirm", exact=True).bounding_box()
+        button = _settled_box(page.get_by_role("button", name="Reject" if k % 3 == 2 else "Confirm", exact=True))
         assert button["y"] + button["height"] < VIEWPORT["height"], "reachable without scrolling"
         page.mouse.click(button["x"] + button["width"] / 2, button["y"] + button["height"] / 2)
         page.get_by_text(f"{reviewed + k + 1} of {total} reviewed", exact=False).first.wait_for(timeout=30_000)
