@@ -55,3 +55,12 @@ def from_above(low: np.ndarray, high: np.ndarray, aspect: float = 1.6, covered: 
     distance = _fit_distance(half[0], half[1], PLAN_VIEW_FOV_RAD, aspect * (1.0 - covered), 1.1)
     middle[0] += covered * distance * np.tan(PLAN_VIEW_FOV_RAD / 2) * aspect
     return middle + np.array([0.0, -1e-3 * distance, distance]), middle
+
+
+def over_a_corner(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(position, look_at) framing the whole box from above one corner, as point-cloud viewers open: the
+    building (or the chosen place) at a glance, at viser's default 50° field of view."""
+    radius = float(np.linalg.norm(high - low)) / 2
+    direction = np.array([-0.55, -0.75, 0.65])
+    distance = 1.1 * radius / np.tan(np.deg2rad(25.0))
+    return (low + high) / 2 + direction / np.linalg.norm(direction) * distance, (low + high) / 2

@@ -17,7 +17,7 @@ from typing import cast, get_args
 import numpy as np
 import viser
 
-from app import scene
+from app import camera, scene
 from app.origins import start_checked
 from app.panels import BROWSER_TABS, ORDER, SHARED_TABS
 from app.panels.evidence import EvidencePanel
@@ -63,15 +63,6 @@ class ClientSession(Session):
     captions: scene.Layer
     view: ViewPanel
     evidence: EvidencePanel
-
-
-def _overview_camera(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(position, look_at) framing the whole box from above one corner, as point-cloud viewers open: the
-    building at a glance; choosing a wall then takes the camera inside, square to it."""
-    radius = float(np.linalg.norm(high - low)) / 2
-    direction = np.array([-0.55, -0.75, 0.65])
-    distance = 1.1 * radius / np.tan(np.deg2rad(25.0))
-    return (low + high) / 2 + direction / np.linalg.norm(direction) * distance, (low + high) / 2
 
 
 class App:
@@ -133,7 +124,7 @@ class App:
         handles = scene.add_scans(self.server, scans, preview, centre=self.centre)
         self.project_panel.bind_scans(handles)
         self.server.scene.set_up_direction("+z")
-        self._initial_camera = _overview_camera(low - self.centre, high - self.centre)
+        self._initial_camera = camera.over_a_corner(low - self.centre, high - self.centre)
         self._building = Building(scans=lambda: list(self.project_panel.handles), walls=lambda: self.session.walls,
                                   texture=self._texture, faces=self._plan_faces, place_walls=self._place_walls,
                                   finishes=self.session.finish_map,

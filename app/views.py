@@ -84,14 +84,20 @@ def wall_tiles(image: np.ndarray, wall: dict) -> list[tuple[str, np.ndarray, flo
 class BrowserView:
     """One browser's view: the mode, the nodes it hides and the nodes it draws."""
 
-    def __init__(self, client: viser.ClientHandle, centre_world: np.ndarray) -> None:
+    def __init__(self, client: viser.ClientHandle, centre: np.ndarray, centre_world: np.ndarray) -> None:
+        """`centre` and `centre_world`: the viewer's origin in the local and the world frame."""
         self.client, self._centre_world = client, centre_world
+        self._local_to_world = centre_world - centre
         self.mode: ViewMode = "3-D"
         self.wall: dict | None = None
         """The wall of the wall view."""
         self.section: Section | None = None
         self._building = client.scene.add_frame(scene.ROOT, show_axes=False)
         self._wall_images = client.scene.add_frame(f"{scene.ROOT}/walls", show_axes=False)
+        self._stations = client.scene.add_frame(f"{scene.ROOT}/stations", show_axes=False)
+        self._openings = client.scene.add_frame(f"{scene.ROOT}/openings", show_axes=False)
+        self._cut_outlines: tuple[scene.Outline, ...] | None = None
+        """The outlines inside the section, drawn for this browser over the shared ones (None: the shared)."""
         self._overlay = scene.Layer(client.scene, "/wallview/marks")
         self._plan_click: Callable[[viser.SceneClickEvent], None] | None = None
 
@@ -131,10 +137,26 @@ class BrowserView:
         """This browser's points of the scans, cut by `section`, the fine part only with `detail` (whatever the
         view: they wait, hidden)."""
         self.section = section
-        self._wall_images.visible = section is None
+        for hidden_when_cut in (self._wall_images, self._stations, self._openings):
+            hidden_when_cut.visible = section is None
         keep = None if section is None else section.keep
         for handle in scans:
             handle.send_to(self.client, keep, detail=detail)
+
+    def mark_section(self, outlines: list[scene.Outline]) -> None:
+        """Of the shared outlines, only those inside the section, in this browser (all, when not cut)."""
+        kept = None if self.section is None else tuple(
+            o for o in outlines if self.section.keep(np.asarray([o.center], np.float32) - self._local_to_world)[0])
+        if kept == self._cut_outlines:
+            return
+        self._cut_outlines = kept
+        name = f"{scene.ROOT}/outlines"
+        if kept is None:
+            self.client.scene.remove_by_name(name)  # the shared outlines show again
+        elif kept:
+            scene.add_outlines(self.client.scene, name, list(kept), self._centre_world)
+        else:  # nothing inside: an empty client node still hides the shared one
+            self.client.scene.add_frame(name, show_axes=False, visible=False)
 
     def open_wall(self, wall: dict, texture: np.ndarray | None) -> None:
         """The wall alone, whole and flat: its texture at full resolution, the camera square to it."""

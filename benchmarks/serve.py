@@ -238,7 +238,7 @@ def decision_latency(folder: Path, budget: int = DEFAULT_POINT_BUDGET) -> None:
                 decision = app.session.store.decisions()[-1]
                 at = datetime.fromisoformat(decision.at).timestamp()
                 arrived = max(t for t in arrivals if t <= at + 1e-3)
-                stored.append((at - arrived) * 1000)
+                stored.append(max(0.0, (at - arrived) * 1000))  # the journal keeps whole milliseconds
                 answered.append(answered_ms)
                 seen.append(shown_ms)
                 page.wait_for_timeout(LOOK_MS)

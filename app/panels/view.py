@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app import scene
-from app.camera import facing_point
+from app.camera import facing_point, over_a_corner
 from app.panels import ORDER
 from app.plan import PlanFace
 from app.session import Session
@@ -56,9 +56,10 @@ class ViewPanel:
         self.session, self._building, self._centre_world = session, building, centre_world
         self._setting = False
         self._local_to_world = centre_world - centre
+        self._centre = centre
         client = session.client
         gui = client.gui
-        self.view = BrowserView(client, centre_world)
+        self.view = BrowserView(client, centre, centre_world)
         self._zoomed = False
         self.selection: Callable[[], Detection | None] = lambda: None
         """This browser's selected element (the Review panel's, once it is built)."""
@@ -144,8 +145,14 @@ class ViewPanel:
         """The 3-D view, cut as chosen, from the opening camera."""
         section = self.section()
         self.view.overview(self._building.scans(), section, detail=self._detail(section))
+        self.view.mark_section([o for drawn in self._marked[0].values() for o in drawn])
         self.wall_folder.visible = False
-        position, look_at = self._building.overview_camera
+        self._frame(section)
+
+    def _frame(self, section: Section | None) -> None:
+        """The camera over a corner of the section (the whole building when not cut)."""
+        position, look_at = self._building.overview_camera if section is None else over_a_corner(
+            np.asarray(section.low) - self._centre, np.asarray(section.high) - self._centre)
         camera = self.session.client.camera
         camera.position, camera.look_at = tuple(position), tuple(look_at)
 
@@ -154,15 +161,18 @@ class ViewPanel:
             self.send_preview()
 
     def send_preview(self) -> None:
-        """The browser's own part of the preview, cut as its 3-D view is."""
+        """The browser's own part of the preview and the outlines, cut as its 3-D view is."""
         section = self.section()
         self.view.cut(self._building.scans(), section, detail=self._detail(section))
+        self.view.mark_section([o for drawn in self._marked[0].values() for o in drawn])
 
     def place_chosen(self) -> None:
         """A storey or room chosen: the section box closes around it (a new place's detail is asked anew)."""
         self._detail_asked = False
         self._place_section()
         self.send_preview()
+        if self.view.mode == "3-D":
+            self._frame(self.section())
         if self.view.mode == "plan":
             self.plan()
 
@@ -250,6 +260,7 @@ class ViewPanel:
              ) -> None:
         """The wall view's outlines (status colours as in 3-D), the selection ringed, and each element's label."""
         self._marked = (outlines, elements, selected)
+        self.view.mark_section([o for drawn in outlines.values() for o in drawn])
         wall = self.view.wall
         if self.view.mode != "wall" or wall is None:
             return
