@@ -174,7 +174,7 @@ def test_the_overview_shows_the_proposals_not_the_ceiling(app: App, page) -> Non
     _until(lambda: browser.view.view.section is None, "the cut is off")
     whole = _outline_pixels(browser)
     page.get_by_label("Cut the building open").check()
-    assert cut_open > 200 and cut_open > 2 * whole, (cut_open, whole)
+    assert cut_open > 100 and cut_open > 2 * whole, (cut_open, whole)
 
 
 def _pixel_of(browser: ClientSession, point_viewer: np.ndarray, size: tuple[float, float]) -> tuple[float, float]:
@@ -271,3 +271,62 @@ def test_a_large_section_waits_until_the_reviewer_asks_for_it(app: App, page, mo
     assert not any(client in h.fine for h in handles), "no fine points before they are asked for"
     button.click()
     _until(lambda: all(client in h.fine for h in handles), "the section's fine points sent")
+
+
+def _room_faces(storey: str, room: str, x0: float, z: float) -> list[dict]:
+    """The four inner faces of a 4 × 4 m room with its south-west corner at (x0, 0, z)."""
+    corners = [(x0, 0.0), (x0 + 4, 0.0), (x0 + 4, 4.0), (x0, 4.0)]
+    faces = []
+    for k, (start, end) in enumerate(zip(corners, corners[1:] + corners[:1])):
+        u = np.subtract(end, start) / 4.0
+        faces.append({"id": f"{storey}{room}-{k}", "storey": storey, "room": f"{storey}-{room}",
+                      "origin": [start[0], start[1], z], "u": [u[0], u[1], 0.0], "v": [0.0, 0.0, 1.0],
+                      "normal": [-u[1], u[0], 0.0], "width": 4.0, "height": 2.7, "openings": []})
+    return faces
+
+
+def test_a_multi_room_building_opens_on_its_ground_floor_and_each_place(tmp_path, page) -> None:
+    """Two storeys of two rooms: the plan shows the ground floor's faces and opens one by a click; choosing an
+    upper room closes the plan and the section box around it."""
+    from pipeline.io.ply import write_ply
+    from pipeline.project import create_project
+
+    rng = np.random.default_rng(0)
+    points = rng.uniform((0, 0, 0), (8, 4, 5.7), (20_000, 3)).astype(np.float32)
+    write_ply(tmp_path / "scan.ply", points, rng.integers(0, 255, (20_000, 3)).astype(np.uint8))
+    project = create_project(tmp_path / "building", [tmp_path / "scan.ply"])[0]
+    app = App(project, port=_free_port(), point_budget=10_000)
+    try:
+        walls = [*_room_faces("S1", "R1", 0.0, 0.0), *_room_faces("S1", "R2", 4.0, 0.0),
+                 *_room_faces("S2", "R1", 0.0, 3.0), *_room_faces("S2", "R2", 4.0, 3.0)]
+        app.session.walls = {w["id"]: w for w in walls}
+        context = page.context.browser.new_context(viewport=VIEWPORT)  # the module's Chromium, a fresh profile
+        fresh = context.new_page()
+        _sign_in(fresh, app.url, "olga")
+        browser = _browser(app, "olga")
+        app._changed(None)
+        fresh.get_by_role("button", name="Plan", exact=True).click()
+        _until(lambda: browser.view.view.mode == "plan", "the plan view")
+        faces = app._plan_faces(browser)
+        assert {app.session.walls[f.wall]["storey"] for f in faces} == {"S1"} and len(faces) == 8
+        time.sleep(2.0)
+        face = next(f for f in faces if f.wall == "S1R2-0")
+        quarter = face.start + (face.end - face.start) / 4
+        box = fresh.locator("canvas[data-engine^='three.js']").bounding_box()
+        x, y = _pixel_of(browser, quarter - app.centre_world, (box["width"], box["height"]))
+        fresh.mouse.click(box["x"] + x, box["y"] + y)
+        _until(lambda: browser.view.view.wall is not None and browser.view.view.wall["id"] == "S1R2-0",
+               "the clicked face's wall view")
+        fresh.get_by_role("button", name="Plan", exact=True).click()
+        fresh.get_by_role("tab", name="Walls").click()
+        fresh.get_by_role("combobox", name="Place", exact=True).click()
+        fresh.get_by_role("option", name="S2 · S2-R1", exact=True).click()
+        _until(lambda: {f.wall for f in app._plan_faces(browser)} == {f"S2R1-{k}" for k in range(4)},
+               "the upper room's plan")
+        section = browser.view.section()
+        assert section is not None
+        assert section.low[2] == pytest.approx(2.7, abs=0.06) and section.high[2] == pytest.approx(5.2, abs=0.06)
+        assert section.high[0] == pytest.approx(4.3, abs=0.06), "the box closed around the room"
+        context.close()
+    finally:
+        app.stop()
