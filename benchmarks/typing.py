@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -102,6 +103,33 @@ def learned_on_one_wall(wall_set: WallSet, templates: list[Template], places: li
     return wall, learned, time.perf_counter() - started
 
 
+@dataclass(frozen=True)
+class _OneWallReviewed:
+    """A seed's places typed by the library-trained classifier, and the classifier learned from one wall."""
+
+    wall_set: WallSet
+    templates: list[Template]
+    truth: TruthFile
+    first: list[Place]
+    wall: str
+    learned: Classifier
+    seconds: float
+    others: set[str]
+
+
+def _one_wall_reviewed(folder: Path, seed: int) -> _OneWallReviewed:
+    project = example(folder, seed)
+    wall_set, _ = project_walls(project)
+    library = load_library(project.library_folder)
+    templates = library.templates(0.005)
+    classifier, _ = library_classifier(library, 0.005)
+    truth = TruthFile.model_validate_json((project.folder / "truth.json").read_text())
+    first = labelled_places(wall_set, templates, truth, classifier)
+    wall, learned, seconds = learned_on_one_wall(wall_set, templates, first, classifier)
+    others = {w.record.id for w in wall_set.images} - {wall}
+    return _OneWallReviewed(wall_set, templates, truth, first, wall, learned, seconds, others)
+
+
 def fit(folder: Path) -> None:
     """Fit the type decision's weights and its score calibration on the calibration seeds; store them.
 
@@ -113,16 +141,9 @@ def fit(folder: Path) -> None:
 
     places: list[Place] = []
     for seed in CALIBRATION_SEEDS:
-        project = example(folder, seed)
-        wall_set, _ = project_walls(project)
-        library = load_library(project.library_folder)
-        templates = library.templates(0.005)
-        classifier, _ = library_classifier(library, 0.005)
-        truth = TruthFile.model_validate_json((project.folder / "truth.json").read_text())
-        first = labelled_places(wall_set, templates, truth, classifier)
-        wall, learned, _ = learned_on_one_wall(wall_set, templates, first, classifier)
-        others = {w.record.id for w in wall_set.images} - {wall}
-        places += first + labelled_places(wall_set, templates, truth, learned, others)
+        reviewed = _one_wall_reviewed(folder, seed)
+        first, learned, others = reviewed.first, reviewed.learned, reviewed.others
+        places += first + labelled_places(reviewed.wall_set, reviewed.templates, reviewed.truth, learned, others)
         print(f"seed {seed}: {len(places)} places so far", flush=True)
     samples = [(d.cues, [c.type for c in d.cues].index(kind)) for _, d, kind, _ in places
                if d.cues and kind in [c.type for c in d.cues]]
@@ -236,15 +257,10 @@ def learning_from_one_wall(folder: Path) -> None:
     print(f"{'seed':>4} {'wall':>5} {'reviewed':>8} {'learn s':>7} {'before':>6} {'after':>5}")
     totals = [0, 0]
     for seed in EVALUATION_SEEDS:
-        project = example(folder, seed)
-        wall_set, _ = project_walls(project)
-        library = load_library(project.library_folder)
-        templates = library.templates(0.005)
-        classifier, _ = library_classifier(library, 0.005)
-        truth = TruthFile.model_validate_json((project.folder / "truth.json").read_text())
-        first = labelled_places(wall_set, templates, truth, classifier)
-        wall, learned, seconds = learned_on_one_wall(wall_set, templates, first, classifier)
-        others = {w.record.id for w in wall_set.images} - {wall}
+        reviewed = _one_wall_reviewed(folder, seed)
+        wall_set, templates, truth = reviewed.wall_set, reviewed.templates, reviewed.truth
+        first, wall, learned, seconds, others = (reviewed.first, reviewed.wall, reviewed.learned, reviewed.seconds,
+                                                 reviewed.others)
         before = sum(d.type != kind for _, d, kind, on in first if on in others)
         after = sum(d.type != kind for _, d, kind, _ in labelled_places(wall_set, templates, truth, learned, others))
         totals[0] += before
