@@ -616,10 +616,12 @@ def _export(args: argparse.Namespace) -> int:
     if journal is not None and journal.exists() and not journal.is_file():
         raise AsisError(f"{journal}: not a review journal (not a file); the reviewed states cannot be read")
     if journal is not None and journal.is_file():
-        from app.review import Review
+        from app.review import Review, reviewed_finishes
         from app.store import ReviewStore
 
-        current = Review(ReviewStore(journal, read_only=True), current, document.walls).elements()
+        store = ReviewStore(journal, read_only=True)
+        current = Review(store, current, document.walls).elements()
+        document = document.model_copy(update={"finishes": reviewed_finishes(document.finishes, store)})
     statuses = ("confirmed", "proposed") if args.all else ("confirmed",)
     chosen = [d for d in current if d.status in statuses]
     library = load_library(library_folder)

@@ -36,7 +36,9 @@ from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, confusion, evaluate, read_json_model
 from pipeline.evidence import Evidence, evidence
 from pipeline.finishes.cache import load_finish_map, save_finish_map
-from pipeline.finishes.record import FinishMap
+from pipeline.finishes.classes import FINISHES
+from pipeline.finishes.record import FinishMap, FinishRegion, WallFinishes
+from pipeline.finishes.review import Correction, apply_corrections, correct_at
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.library import DEFAULT_LIBRARY, Library, Template, add_image, check_object_name, load_library
@@ -243,10 +245,39 @@ class ProjectSession:
         return evaluate(DetectionsFile(walls=list(self.walls.values()), detections=self.review.elements()), truth)
 
     def finish_map(self, wall_id: str) -> FinishMap | None:
-        """The wall's finishes as the last `asis detect` classified them (None: not classified)."""
+        """The wall's finishes as the last `asis detect` classified them, with the reviewers' corrections
+        (None: not classified)."""
         if wall_id not in self.walls:
             return None
-        return load_finish_map(cache_folder(self.project), wall_id)
+        finish_map = load_finish_map(cache_folder(self.project), wall_id)
+        if finish_map is None:
+            return None
+        return apply_corrections(finish_map, [c.correction for c in self.store.finish_corrections(wall_id)])
+
+    def correct_finish(self, reviewer: str, wall_id: object, u: object, v: object, finish: object
+                       ) -> FinishRegion:
+        """A reviewer's "the region here is `finish`" on a wall (wall metres), stored in the journal at once;
+        the region as it is now."""
+        reviewer = check_reviewer(reviewer)
+        wall = self.wall(wall_id)
+        if finish not in FINISHES:
+            raise AsisError(f"finish: {finish!r} is not one of {', '.join(FINISHES)}")
+        correction = Correction(check_number("u", u, 0.0, wall["width"]), check_number("v", v, 0.0, wall["height"]),
+                                finish)
+        finish_map = self.finish_map(wall["id"])
+        if finish_map is None:
+            raise AsisError(f"wall {wall['id']} has no finishes classified: run the pipeline first")
+        try:
+            corrected = correct_at(finish_map, *correction)
+        except ValueError as error:
+            raise AsisError(str(error)) from None
+        self.store.record_finish(reviewer, wall["id"], correction)
+        return corrected.region(corrected.region_at(correction.u_m, correction.v_m))
+
+    def finishes(self) -> list[WallFinishes]:
+        """Every classified wall's finish regions as reviewed, in the form the exports take."""
+        maps = ((wall, self.finish_map(wall_id)) for wall_id, wall in self.walls.items())
+        return [m.record(wall["width"], wall["height"]) for wall, m in maps if m is not None]
 
     def confusion(self) -> dict[str, dict[str, int]] | None:
         """Truth type → detected type → count of the open and confirmed detections (None: no truth)."""
@@ -590,8 +621,9 @@ class ProjectSession:
         walls = list(self.walls.values())
         name = self.project.record.name
         download = f"{download_stem(name)}-confirmed"
+        finishes = self.finishes()
         if kind == "json":
-            document = DetectionsFile(walls=walls, detections=confirmed)
+            document = DetectionsFile(walls=walls, detections=confirmed, finishes=finishes)
             return f"{download}.json", document.model_dump_json(indent=1).encode()
         from pipeline.bim.ifc import build_ifc, write_ifc  # IfcOpenShell and USD load in ~0.6 s: on first use
         from pipeline.bim.usd import write_usd
@@ -601,10 +633,10 @@ class ProjectSession:
             match kind:
                 case "ifc":
                     path = Path(folder) / "export.ifc"
-                    write_ifc(path, build_ifc(walls, confirmed, library, project_name=name))
+                    write_ifc(path, build_ifc(walls, confirmed, library, project_name=name, finishes=finishes))
                 case "usd":
                     path = Path(folder) / "export.usdz"
-                    write_usd(path, walls, confirmed, library, project_name=name)
+                    write_usd(path, walls, confirmed, library, project_name=name, finishes=finishes)
                 case _:
                     assert_never(kind)
             return f"{download}{path.suffix}", path.read_bytes()

@@ -35,6 +35,8 @@ from pydantic import ValidationError
 
 from app.store import Change, Decision, Element, JournalWriter, ReviewStore, Target
 from pipeline.errors import AsisError, describe
+from pipeline.finishes.record import WallFinishes
+from pipeline.finishes.review import Correction, apply_corrections
 from pipeline.geometry import WallFrame, in_plane_distance
 from pipeline.models import Detection
 
@@ -362,3 +364,11 @@ def merge_proposals(previous: list[Detection], proposals: list[Detection], walls
                    for old in decided):
             merged.append(proposal)
     return merged
+
+
+def reviewed_finishes(finishes: list[WallFinishes], store: ReviewStore) -> list[WallFinishes]:
+    """A detections file's finish regions with the journal's finish corrections replayed, wall by wall."""
+    corrections: dict[str, list[Correction]] = {}
+    for stored in store.finish_corrections():
+        corrections.setdefault(stored.wall, []).append(stored.correction)
+    return [apply_corrections(wall, corrections.get(wall.wall, [])) for wall in finishes]

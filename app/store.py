@@ -7,7 +7,8 @@ derived by replaying the journal, and an undo is a decision of its own.
 The file is ours only if it says so: a journal is created with `PRAGMA application_id` = "asis" and
 `user_version` = its schema version, and any other file at its place is refused without being touched
 (checked read-only first, so an unrelated database never gets a WAL or a table). Journals written before the
-stamp existed are recognised by their exact schema, given the `batch` column, and stamped. Readers that must
+stamp existed are recognised by their exact schema, given the `batch` column, and stamped; journals of schema 1
+are given the table of finish corrections (schema 2) when first opened for writing. Readers that must
 not change the project (`asis export`, `asis review export`) open it with `read_only=True`: never created,
 stamped, upgraded or switched to WAL.
 
@@ -31,6 +32,8 @@ from pathlib import Path
 from typing import Any, Literal, get_args
 
 from pipeline.errors import ProjectError
+from pipeline.finishes.classes import FINISHES
+from pipeline.finishes.review import Correction
 
 Target = Literal["detection", "truth"]
 Action = Literal["confirm", "reject", "relabel", "move", "resize", "add", "delete", "load", "undo", "redo"]
@@ -42,13 +45,23 @@ Change = tuple[str, Action, Element | None, Element | None, int | None]
 
 APPLICATION_ID = int.from_bytes(b"asis", "big")
 """`PRAGMA application_id` of a review journal (SQLite's way for a file format to name itself)."""
-SCHEMA_VERSION = 1
-"""`PRAGMA user_version` of the journals this code writes."""
+SCHEMA_VERSION = 2
+"""`PRAGMA user_version` of the journals this code writes: 1 decisions, 2 also finish corrections."""
 JOURNAL_FILE = "review.sqlite"
 """The journal's name in a project folder."""
 DEFAULT_TIMEOUT_S = 5.0
 """How long a write waits for another process's write lock before it gives up."""
 
+_FINISH_TABLE = """CREATE TABLE finish_corrections (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    at TEXT NOT NULL,
+    reviewer TEXT NOT NULL,
+    wall TEXT NOT NULL,
+    u REAL NOT NULL,
+    v REAL NOT NULL,
+    finish TEXT NOT NULL
+)"""
+"""A reviewer's "this region is wood": the point clicked (wall metres) and the finish (schema 2)."""
 _LEGACY_TABLE = """CREATE TABLE decisions (
     seq INTEGER PRIMARY KEY AUTOINCREMENT,
     at TEXT NOT NULL,
@@ -93,6 +106,15 @@ class Decision:
     replaces every truth object) is one batch, and is undone as one. None in journals from before batches."""
 
 
+@dataclass(frozen=True)
+class FinishCorrection:
+    seq: int
+    at: str
+    reviewer: str
+    wall: str
+    correction: Correction
+
+
 class JournalWriter:
     """The journal inside one write transaction (`ReviewStore.transaction`): reads see every decision
     committed before it by any process, and nobody else can write until it ends."""
@@ -135,7 +157,9 @@ class ReviewStore:
         if read_only:
             self._db = _open_read_only(self.path, needs_stamp)
             self._columns = _COLUMNS if _has_batch(self._db) else _COLUMNS.replace("batch", "NULL")
+            self._has_finishes = _has_table(self._db, "finish_corrections")
             return
+        self._has_finishes = True
         self._columns = _COLUMNS
         try:
             self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None,
@@ -144,7 +168,8 @@ class ReviewStore:
             raise self._open_error(error) from error
         try:
             # read again through SQLite: a creation killed before its end is rolled back on this first read
-            if needs_stamp or _application_id(self._db) != APPLICATION_ID:
+            if (needs_stamp or _application_id(self._db) != APPLICATION_ID
+                    or _user_version(self._db) < SCHEMA_VERSION):
                 self._create_or_stamp()
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=FULL")
@@ -164,6 +189,29 @@ class ReviewStore:
         (loading a truth file replaces every truth object at once)."""
         with self.transaction() as journal:
             return [journal.append(reviewer, target, change) for change in changes]
+
+    def record_finish(self, reviewer: str, wall: str, correction: Correction) -> FinishCorrection:
+        """Store one finish correction durably (replayed in order by `finish_corrections`)."""
+        with self.transaction("finish correction not stored"):
+            cursor = self._db.execute(
+                "INSERT INTO finish_corrections (at, reviewer, wall, u, v, finish) VALUES (?, ?, ?, ?, ?, ?)",
+                (at := datetime.now(UTC).isoformat(timespec="milliseconds"), reviewer, wall, *correction))
+            assert cursor.lastrowid is not None
+            return FinishCorrection(cursor.lastrowid, at, reviewer, wall, correction)
+
+    def finish_corrections(self, wall: str | None = None) -> list[FinishCorrection]:
+        """The finish corrections (of one wall, if given) in the order made; none in a schema-1 journal read
+        read-only (it has no such table, and a reader does not upgrade)."""
+        with self._lock:
+            try:
+                if not self._has_finishes:
+                    return []
+                rows = self._db.execute(
+                    "SELECT seq, at, reviewer, wall, u, v, finish FROM finish_corrections "
+                    "WHERE (? IS NULL OR wall = ?) ORDER BY seq", (wall, wall)).fetchall()
+            except sqlite3.Error as error:
+                raise self._error("cannot read the finish corrections", error) from error
+        return [self._finish_correction(row) for row in rows]
 
     @contextmanager
     def transaction(self, failure: str = "decision not stored") -> Iterator[JournalWriter]:
@@ -214,20 +262,30 @@ class ReviewStore:
             raise JournalError(f"{self.path}: decision {row[0]} is damaged (its element is not JSON)") from None
         return Decision(row[0], row[1], row[2], row[3], row[4], row[5], before, after, row[8], row[9])
 
+    def _finish_correction(self, row: tuple[Any, ...]) -> FinishCorrection:
+        """A stored correction, checked like a decision (`_decision`)."""
+        seq, at, reviewer, wall, u, v, finish = row
+        if finish not in FINISHES or not all(isinstance(x, float) and abs(x) < 1e6 for x in (u, v)):
+            raise JournalError(f"{self.path}: finish correction {seq} is damaged ({finish!r} at {u!r}, {v!r})")
+        return FinishCorrection(seq, at, reviewer, wall, Correction(u, v, finish))
+
     def _create_or_stamp(self) -> None:
-        """Give an empty file our schema, or a journal of the first schema its `batch` column and its stamp, in
-        one transaction (decided again inside it: another process may have created it meanwhile)."""
+        """Give an empty file our schema, a journal of the first schema its `batch` column and its stamp, or a
+        journal of schema 1 its finish corrections, in one transaction (decided again inside it: another
+        process may have done it meanwhile)."""
         with self.transaction("cannot set up the review journal"):
-            if _application_id(self._db) == APPLICATION_ID:
+            if _application_id(self._db) == APPLICATION_ID and _user_version(self._db) >= SCHEMA_VERSION:
                 return
             tables = _tables(self._db)
             if tables == set():
                 self._db.execute(_TABLE)
             elif tables == _LEGACY_TABLES:
                 self._db.execute(f"ALTER TABLE decisions ADD COLUMN {_BATCH_COLUMN}")
-            else:
+            elif _application_id(self._db) != APPLICATION_ID:
                 raise JournalError(f"{self.path}: not a review journal (a database of another program); "
                                    "move it away to start a new journal")
+            if not _has_table(self._db, "finish_corrections"):
+                self._db.execute(_FINISH_TABLE)
             self._db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
             self._db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
 
@@ -309,6 +367,7 @@ def _open_read_only(path: Path, empty: bool) -> sqlite3.Connection:
         if empty and (not path.exists() or path.stat().st_size == 0):
             db = sqlite3.connect(":memory:", check_same_thread=False)
             db.execute(_TABLE)
+            db.execute(_FINISH_TABLE)
             return db
         return sqlite3.connect(_read_only_uri(path), uri=True, check_same_thread=False, isolation_level=None)
     except sqlite3.Error as error:
@@ -330,6 +389,18 @@ def _tables(db: sqlite3.Connection) -> set[tuple[str, str]]:
 
 def _application_id(db: sqlite3.Connection) -> int:
     return int(db.execute("PRAGMA application_id").fetchone()[0])
+
+
+def _user_version(db: sqlite3.Connection) -> int:
+    return int(db.execute("PRAGMA user_version").fetchone()[0])
+
+
+def _has_table(db: sqlite3.Connection, name: str) -> bool:
+    try:
+        row = db.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?", (name,)).fetchone()
+    except sqlite3.Error:
+        return False
+    return row is not None
 
 
 def _schema_tables() -> set[tuple[str, str]]:

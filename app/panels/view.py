@@ -8,15 +8,18 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import viser
 
 from app import scene
 from app.camera import facing_point, over_a_corner
 from app.panels import ORDER
+from app.picking import pick_wall
 from app.plan import PlanFace
-from app.session import Session
+from app.session import Session, failure
 from app.views import BrowserView, Section, place_box
+from pipeline.finishes.classes import FINISHES
 from pipeline.finishes.overlay import finish_overlay
-from pipeline.finishes.record import FinishMap
+from pipeline.finishes.record import FinishMap, FinishRegion
 from pipeline.models import Detection
 
 VIEWS = ("3-D", "Wall", "Plan")
@@ -41,7 +44,9 @@ class Building:
     place_walls: Callable[[Session], dict[str, dict]]
     """The walls of the place this browser chose."""
     finishes: Callable[[str], FinishMap | None]
-    """A wall's finish map (None: not classified)."""
+    """A wall's finish map as reviewed (None: not classified)."""
+    correct_finish: Callable[[str, str, float, float, str], FinishRegion]
+    """(reviewer, wall, u, v, finish): a reviewer's correction of the region there, stored; the region now."""
     low: np.ndarray
     high: np.ndarray
     """The preview's corners, local frame."""
@@ -91,7 +96,11 @@ class ViewPanel:
             self.finishes = gui.add_checkbox("Show finishes", False,
                                              hint="the wall's finish regions as `asis detect` classified them")
             self.legend = gui.add_markdown("")
+            self.finish_choice = gui.add_dropdown("Finish", FINISHES, visible=False)
+            self.correct = gui.add_button("Set a region's finish (then click it)", visible=False,
+                                          hint="the region you click on the wall becomes the chosen finish")
         self.finishes.on_update(lambda _: self._show_finishes())
+        self.correct.on_click(lambda _: self._arm_correction())
         session.on_wall.append(self._wall_chosen)
         session.on_place.append(self.place_chosen)
         session.on_focus.append(self._focus)
@@ -190,6 +199,7 @@ class ViewPanel:
         """The finish map of the wall in view, with its legend, when asked for and classified."""
         wall = self.view.wall
         finish_map = None if wall is None or not self.finishes.value else self._building.finishes(wall["id"])
+        self.finish_choice.visible = self.correct.visible = finish_map is not None
         if wall is None or finish_map is None:
             self.view.show_finishes(None)
             self.legend.content = "" if not self.finishes.value else "no finishes classified for this wall"
@@ -199,6 +209,29 @@ class ViewPanel:
         self.view.show_finishes(overlay)
         self.legend.content = "  \n".join(f"<span style='color:rgb{colour}'>■</span> {finish}"
                                           for finish, colour in legend.items())
+
+    def _arm_correction(self) -> None:
+        """The next click on the wall in view sets the region under it to the chosen finish."""
+        client, wall = self.session.client, self.view.wall
+        if wall is None:
+            return
+        finish = str(self.finish_choice.value)
+
+        @client.scene.on_click()
+        def corrected(event: viser.SceneClickEvent) -> None:
+            client.scene.remove_click_callback(corrected)
+            try:
+                hit = pick_wall(np.add(event.ray_origin, self._centre_world), np.asarray(event.ray_direction, float),
+                                [wall])
+                if hit is None:
+                    self.session.tell("Not corrected", f"the click did not meet wall {wall['id']}")
+                    return
+                region = self._building.correct_finish(self.session.reviewer, wall["id"], hit[1], hit[2], finish)
+            except Exception as error:
+                self.session.tell("Not stored", failure(error), error=True)
+                return
+            self.session.tell("Finish corrected", f"{region.area_m2:.2f} m² of {wall['id']} is now {region.finish}")
+            self._show_finishes()
 
     def plan(self) -> None:
         self.view.plan(self._building.faces(self.session), self._picked)

@@ -49,6 +49,13 @@ class WallFinishes(BaseModel):
     cell_size_m: float = Field(gt=0)
     regions: list[FinishRegionRecord]
 
+    def region_at(self, u_m: float, v_m: float) -> int:
+        """The region id at a point of the wall (wall metres), 0 for none, as `FinishMap.region_at`."""
+        for region in self.regions:
+            if any(u0 <= u_m < u1 and v0 <= v_m < v1 for u0, v0, u1, v1 in region.rects):
+                return region.id
+        return 0
+
 
 @dataclass(frozen=True)
 class FinishMap:

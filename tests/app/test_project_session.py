@@ -443,3 +443,51 @@ def test_too_few_reviews_say_so_and_keep_the_library_trained_classifier(session:
                        "library-trained classifier")
     assert not (session.project.folder / LEARNED_FILE).exists()
     assert [(d.id, d.score) for d in session.elements()] == before
+
+
+def _covering_finishes(path: Path) -> dict[str, tuple[str, bool]]:
+    """Covering name → (finish, reviewed) from the ASIS_Finish psets of an exported IFC."""
+    import ifcopenshell
+    import ifcopenshell.util.element
+
+    model = ifcopenshell.open(str(path))
+    out = {}
+    for covering in model.by_type("IfcCovering"):
+        pset = ifcopenshell.util.element.get_pset(covering, "ASIS_Finish")
+        out[covering.Name] = (pset["Finish"], pset["Reviewed"])
+    return out
+
+
+def test_a_finish_correction_is_stored_at_once_shown_and_exported(session: ProjectSession, tmp_path: Path) -> None:
+    from app.cli import main
+
+    wall_id, finish_map = next((w, m) for w in session.walls if (m := session.finish_map(w)) is not None)
+    wall = session.walls[wall_id]
+    largest = max(finish_map.record(wall["width"], wall["height"]).regions, key=lambda r: r.area_m2)
+    u0, v0, u1, v1 = largest.rects[0]
+    u, v = (u0 + u1) / 2, (v0 + v1) / 2
+    finish = "wood" if largest.finish != "wood" else "tiles"
+    for bad in ((wall_id, u, v, "marble"), (wall_id, math.nan, v, finish), ("W99", u, v, finish),
+                (wall_id, u, wall["height"] + 1, finish), (wall_id, "1", v, finish)):
+        with pytest.raises(AsisError):
+            session.correct_finish("fiona", *bad)
+    assert session.store.finish_corrections() == [], "nothing refused is stored"
+
+    region = session.correct_finish("fiona", wall_id, u, v, finish)
+    assert (region.id, region.finish, region.reviewed, region.confidence) == (largest.id, finish, True, 1.0)
+    reopened = ProjectSession(open_project(session.project.folder))  # stored the moment it was made
+    try:
+        assert reopened.finish_map(wall_id).region(largest.id).finish == finish
+        others = {r.id: r.finish for r in finish_map.regions if r.id != largest.id}
+        assert {r.id: r.finish for r in reopened.finish_map(wall_id).regions if r.id != largest.id} == others
+    finally:
+        reopened.close()
+
+    exported = json.loads(session.export("json")[1])
+    by_wall = {f["wall"]: f for f in exported["finishes"]}
+    assert next(r for r in by_wall[wall_id]["regions"] if r["id"] == largest.id)["finish"] == finish
+    (tmp_path / "app.ifc").write_bytes(session.export("ifc")[1])
+    assert main(["export", str(session.project.folder), "--ifc", str(tmp_path / "cli.ifc")]) == 0
+    for path in (tmp_path / "app.ifc", tmp_path / "cli.ifc"):
+        reviewed = [v for v in _covering_finishes(path).values() if v[1]]
+        assert reviewed == [(finish, True)], f"{path.name}: the corrected region's covering alone is reviewed"

@@ -23,6 +23,7 @@ import pytest
 from app.cli import main
 from app.review import Review
 from app.store import APPLICATION_ID, SCHEMA_VERSION, JournalError, ReviewStore
+from pipeline.finishes.review import Correction
 from tests.app.test_review import WALL, _proposal
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -417,3 +418,49 @@ def test_a_read_only_journal_reads_decisions_and_changes_nothing(tmp_path: Path)
     assert [(d.element, d.action) for d in reader.decisions()] == [("d-2", "confirm")]
     reader.close()
     assert _files(tmp_path) == before
+
+
+def _schema_1_journal(path: Path) -> None:
+    """A journal as schema 1 wrote it (stamped, with batches, no finish corrections), confirming d-1."""
+    _legacy_journal_confirming_d1(path)
+    db = sqlite3.connect(path)
+    db.executescript(f"ALTER TABLE decisions ADD COLUMN batch INTEGER; PRAGMA application_id = {APPLICATION_ID};"
+                     "PRAGMA user_version = 1;")
+    db.close()
+
+
+def test_finish_corrections_are_stored_in_order_and_a_schema_1_journal_gains_them(tmp_path: Path) -> None:
+    path = tmp_path / "review.sqlite"
+    _schema_1_journal(path)
+    before = _files(tmp_path)
+    reader = ReviewStore(path, read_only=True)
+    assert reader.finish_corrections() == [], "a reader of a schema-1 journal sees none"
+    reader.close()
+    assert _files(tmp_path) == before, "and does not upgrade it"
+
+    store = ReviewStore(path)
+    store.record_finish("ana", "W1", Correction(0.5, 1.2, "wood"))
+    store.record_finish("ben", "W2", Correction(3.0, 0.4, "tiles"))
+    store.record_finish("ana", "W1", Correction(0.6, 1.1, "concrete"))
+    store.close()
+    db = sqlite3.connect(path)
+    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 2
+    db.close()
+    again = ReviewStore(path, read_only=True)
+    assert [(c.reviewer, c.correction) for c in again.finish_corrections("W1")] == [
+        ("ana", Correction(0.5, 1.2, "wood")), ("ana", Correction(0.6, 1.1, "concrete"))]
+    assert [c.wall for c in again.finish_corrections()] == ["W1", "W2", "W1"]
+    assert [d.element for d in again.decisions()] == ["d-1"], "the decisions are kept"
+    again.close()
+
+
+def test_a_damaged_finish_correction_is_one_journal_error(tmp_path: Path) -> None:
+    path = tmp_path / "review.sqlite"
+    ReviewStore(path).close()
+    db = sqlite3.connect(path)
+    db.execute("INSERT INTO finish_corrections (at, reviewer, wall, u, v, finish) VALUES "
+               "('2026-01-01', 'ana', 'W1', 0.5, 0.5, 'marble')")
+    db.commit()
+    db.close()
+    with pytest.raises(JournalError, match="finish correction 1 is damaged"):
+        ReviewStore(path).finish_corrections()

@@ -13,7 +13,7 @@ from pipeline.finishes.cache import finish_paths, load_finish_map, save_finish_m
 from pipeline.finishes.classes import FINISHES, LEGEND
 from pipeline.finishes.overlay import finish_overlay
 from pipeline.finishes.record import FinishMap, FinishRegion, region_rectangles
-from pipeline.finishes.review import apply_corrections, correct_at, correct_region
+from pipeline.finishes.review import Correction, apply_corrections, correct_at, correct_region
 
 CELL_M = 0.02
 
@@ -99,8 +99,23 @@ def test_a_correction_changes_one_region_and_keeps_its_id() -> None:
         correct_region(finish_map, 1, "marble")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="no finish region at"):
         correct_at(finish_map, 1.95, 0.5, "wood")
-    replayed = apply_corrections(finish_map, [(0.2, 0.2, "tiles"), (1.95, 0.5, "wood"), (0.2, 0.2, "concrete")])
+    corrections = [Correction(0.2, 0.2, "tiles"), Correction(1.95, 0.5, "wood"), Correction(0.2, 0.2, "concrete")]
+    replayed = apply_corrections(finish_map, corrections)
     assert replayed.region(1).finish == "concrete" and replayed.region(2).finish == "plaster"
+
+
+def test_corrections_replayed_on_the_exported_regions_agree_with_the_map() -> None:
+    """What a detections file carries (regions as rectangles) takes a journal's corrections as the map does:
+    the export shows what the reviewer saw."""
+    finish_map = _map()
+    record = finish_map.record(2.0, 1.2)
+    corrections = [Correction(0.2, 0.2, "wood"), Correction(1.5, 0.3, "tiles"), Correction(1.95, 0.5, "glass")]
+    on_map, on_record = apply_corrections(finish_map, corrections), apply_corrections(record, corrections)
+    assert [r.finish for r in on_record.regions] == [r.finish for r in on_map.regions]
+    assert [r.reviewed for r in on_record.regions] == [r.reviewed for r in on_map.regions]
+    assert on_record.regions[0].rects == record.regions[0].rects, "the shapes stay"
+    for u, v in ((0.2, 0.2), (1.5, 0.3), (1.0, 1.0), (1.95, 0.5)):
+        assert record.region_at(u, v) == finish_map.region_at(u, v)
 
 
 def test_cache_round_trip_and_refusals(tmp_path: Path) -> None:
