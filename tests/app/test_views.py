@@ -138,7 +138,8 @@ def test_the_wall_view_shows_one_whole_wall_and_nothing_else(app: App, page) -> 
 
 
 def test_the_wall_view_shows_the_finishes_on_request(app: App, page) -> None:
-    """A run classifies each wall's finishes; the wall view lays them over the texture with their legend."""
+    """A run classifies each wall's finishes; the wall view lays them over the texture with their legend, and a
+    reviewer corrects a region by choosing a finish and clicking it (stored at once, drawn again)."""
     browser = _browser(app)
     _choose_wall(page, "W2")
     _until(lambda: browser.view.view.mode == "wall" and browser.view.view.wall["id"] == "W2", "W2's wall view")
@@ -146,10 +147,29 @@ def test_the_wall_view_shows_the_finishes_on_request(app: App, page) -> None:
     before = _settled(browser)
     page.get_by_label("Show finishes").check()
     page.get_by_text("■", exact=False).first.wait_for(timeout=20_000)
-    tinted = np.abs(_settled(browser) - before).max(axis=-1) > 8
-    page.get_by_label("Show finishes").uncheck()
+    shown = _settled(browser)
+    tinted = np.abs(shown - before).max(axis=-1) > 8
     wall = before[..., 3] > 0
     assert tinted[wall].mean() > 0.3 and tinted[~wall].mean() < 0.01, "the finish map lies on the wall"
+    # a reviewer corrects the region near the wall's top left corner: chosen finish, button, click on it
+    page.get_by_role("combobox", name="Finish", exact=True).click()
+    page.get_by_role("option", name="glass", exact=True).click()
+    page.get_by_role("button", name="Set a region's finish (then click it)").click()
+    x0, y0, x1, y1, _ = _drawn_box(before)
+    canvas = page.locator("canvas[data-engine^='three.js']").bounding_box()
+    scale = canvas["width"] / before.shape[1]
+    page.mouse.click(canvas["x"] + (x0 + 0.08 * (x1 - x0)) * scale, canvas["y"] + (y0 + 0.12 * (y1 - y0)) * scale)
+    _until(lambda: len(app.session.store.finish_corrections("W2")) == 1, "the correction is in the journal")
+    stored = app.session.store.finish_corrections("W2")[0]
+    assert (stored.reviewer, stored.correction.finish) == ("vera", "glass")
+    w2 = app.session.walls["W2"]
+    assert stored.correction.u_m < 0.2 * w2["width"] and stored.correction.v_m > 0.8 * w2["height"], "where clicked"
+    corrected = app.session.finish_map("W2")
+    assert corrected.region(corrected.region_at(stored.correction.u_m, stored.correction.v_m)).finish == "glass"
+    page.get_by_text("is now glass", exact=False).wait_for(timeout=20_000)
+    redrawn = np.abs(_settled(browser) - shown).max(axis=-1) > 8
+    assert redrawn[wall].mean() > 0.01, "the overlay shows the corrected region"
+    page.get_by_label("Show finishes").uncheck()
     page.get_by_role("button", name="3-D", exact=True).click()
 
 
