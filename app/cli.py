@@ -765,17 +765,18 @@ def _align(args: argparse.Namespace) -> int:
 
 
 def _review_export(args: argparse.Namespace) -> int:
-    from app.review import Review
+    from app.review import Review, reviewed_finishes
     from app.store import ReviewStore
     from pipeline.evaluate import read_json_model
     from pipeline.models import DetectionsFile
 
     project = open_project(args.project)
     document = read_json_model(project.folder / "detections.json", DetectionsFile, "detections file")
-    review = Review(ReviewStore(project.folder / "review.sqlite", read_only=True), document.detections,
-                    document.walls)
+    store = ReviewStore(project.folder / "review.sqlite", read_only=True)
+    review = Review(store, document.detections, document.walls)
     reviewed = [d for d in review.elements() if d.status in ("confirmed", "rejected")]
-    result = document.model_copy(update={"detections": reviewed})
+    result = document.model_copy(update={"detections": reviewed,
+                                         "finishes": reviewed_finishes(document.finishes, store)})
     atomic.write_text(args.out, result.model_dump_json(indent=1) + "\n")
     confirmed = sum(d.status == "confirmed" for d in reviewed)
     out.print(f"wrote {args.out}: {confirmed} confirmed, {len(reviewed) - confirmed} rejected", markup=False)

@@ -483,9 +483,10 @@ def test_a_finish_correction_is_stored_at_once_shown_and_exported(session: Proje
     finally:
         reopened.close()
 
-    exported = json.loads(session.export("json")[1])
-    by_wall = {f["wall"]: f for f in exported["finishes"]}
-    assert next(r for r in by_wall[wall_id]["regions"] if r["id"] == largest.id)["finish"] == finish
+    assert main(["review", "export", str(session.project.folder), "--out", str(tmp_path / "reviewed.json")]) == 0
+    for exported in (json.loads(session.export("json")[1]), json.loads((tmp_path / "reviewed.json").read_text())):
+        by_wall = {f["wall"]: f for f in exported["finishes"]}
+        assert next(r for r in by_wall[wall_id]["regions"] if r["id"] == largest.id)["finish"] == finish
     (tmp_path / "app.ifc").write_bytes(session.export("ifc")[1])
     assert main(["export", str(session.project.folder), "--ifc", str(tmp_path / "cli.ifc")]) == 0
     for path in (tmp_path / "app.ifc", tmp_path / "cli.ifc"):
