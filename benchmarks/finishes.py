@@ -5,7 +5,7 @@ building's truth; and what finishes add to a wall's detection time.
 Targets: per-pixel accuracy ≥ 0.9 and every finish's recall ≥ 0.8 on each seed; finishes add ≤ 30 % to a
 wall's detection time. Baseline: no finish map at all (accuracy 0; a constant "painted plaster" answer scores
 the plaster share of the pixels, printed as `plaster only`). The classifier's training cells come from seeds
-201 and 202 (`python -m pipeline.finishes.train`), never from these.
+201–203 (`python -m pipeline.finishes.train`), never from these.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from pipeline.run import detect_wall
 from pipeline.survey import project_walls
 
 SEEDS = (0, 1, 2, 3, 4)
-TRAINING_SEEDS = (201, 202)
+TRAINING_SEEDS = (201, 202, 203)
 ACCURACY_TARGET = 0.9
 RECALL_TARGET = 0.8
 TIME_TARGET = 0.3

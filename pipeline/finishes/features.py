@@ -22,6 +22,8 @@ SURFACE_MM = 15.0
 proud of it, and openings lie behind it)."""
 CONTEXT_CELLS = (3, 7)
 """Neighbourhoods (cells per side) whose statistics join each cell's own."""
+PATTERN_PITCHES_CM = (5, 10)
+"""Wavelengths of the Gabor filters that measure repeating patterns (a wallpaper's print, boards)."""
 NAMES: tuple[str, ...] = (
     "seen", "value", "saturation", "chroma_a", "chroma_b", "value_std", "saturation_std", "edge_u", "edge_v",
     "depth_mm", "depth_std_mm",
@@ -29,6 +31,8 @@ NAMES: tuple[str, ...] = (
                                                            "value_std", "value_spread", "edge_u", "edge_v",
                                                            "depth_std_mm")],
     "value_rel", "chroma_a_rel", "chroma_b_rel", "dark_share", "dark_share_7",
+    *[f"pattern_{axis}_{pitch}cm{context}" for context in ("", "_7") for pitch in PATTERN_PITCHES_CM
+      for axis in ("u", "v")],
 )
 """Feature names, in column order (used to check that a stored training set matches this code)."""
 
@@ -96,8 +100,41 @@ def cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *,
                     _masked_mean(depth_std, weight, size)]
     dark = _dark_share(value, seen, _masked_mean(means[0], weight, 3), cell_px, block)
     darks = [dark, _masked_mean(dark, weight, max(CONTEXT_CELLS))]
-    features = np.stack(own + context + _relative(means, count > 0) + darks, axis=-1).astype(np.float32)
+    patterns = [block_to(energy, h, w) for energy in _pattern_energies(value, seen)] if h and w else []
+    patterns += [_masked_mean(x, weight, max(CONTEXT_CELLS)) for x in patterns]
+    features = np.stack(own + context + _relative(means, count > 0) + darks + patterns, axis=-1).astype(np.float32)
     return features, count.astype(np.int32)
+
+
+def block_to(x: np.ndarray, h: int, w: int) -> np.ndarray:
+    """Mean of `x` over each of h × w cells (INTER_AREA)."""
+    return cv2.resize(x, (w, h), interpolation=cv2.INTER_AREA).reshape(h, w)
+
+
+def _pattern_energies(value: np.ndarray, seen: np.ndarray) -> list[np.ndarray]:
+    """Quadrature Gabor energy of the value, relative to the local brightness, across and along the wall at
+    each of `PATTERN_PITCHES_CM`, on a 1 cm grid.
+
+    A wallpaper's print repeats every few centimetres, boards every ten, while concrete's pores and a sparse
+    scan's speckle do not repeat; at 1 cm the scanner's own line pattern (a few millimetres) is averaged away.
+    Unseen pixels take the brightness around them, so holes in a sparse scan ring no filter.
+    """
+    half = (max(1, value.shape[1] // 2), max(1, value.shape[0] // 2))
+    total = cv2.resize(value * seen, half, interpolation=cv2.INTER_AREA)
+    support = cv2.resize(seen, half, interpolation=cv2.INTER_AREA)
+    local = cv2.blur(total, (15, 15)) / np.maximum(cv2.blur(support, (15, 15)), 1e-6)
+    fine = np.where(support > 0.2, total / np.maximum(support, 1e-6), local)
+    relative = (fine / np.maximum(local, 0.05)).astype(np.float32)
+    energies = []
+    for pitch_px in PATTERN_PITCHES_CM:
+        size = 2 * pitch_px + 1
+        for theta in (0.0, np.pi / 2):  # stripes across u (varying along u), then across v
+            even = cv2.getGaborKernel((size, size), 0.5 * pitch_px, theta, pitch_px, 1.0, 0.0)
+            odd = cv2.getGaborKernel((size, size), 0.5 * pitch_px, theta, pitch_px, 1.0, np.pi / 2)
+            even -= even.mean()
+            responses = [cv2.filter2D(relative, cv2.CV_32F, k.astype(np.float32)) for k in (even, odd)]
+            energies.append(np.hypot(*responses) / float(np.abs(even).sum()))
+    return energies
 
 
 def _dark_share(value: np.ndarray, seen: np.ndarray, local: np.ndarray, cell_px: int, block) -> np.ndarray:

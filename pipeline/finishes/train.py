@@ -7,12 +7,14 @@ Each PROJECT is a generated building (`asis example --building`) of a *training*
 pixels and its neighbourhood (the widest context window) all lie in one true finish, nothing hangs on its
 pixels, and enough of its surface was seen. At most
 `PER_CLASS` cells per finish and project are kept, drawn at random (a fixed seed), so rare finishes (glass)
-weigh as much as common ones (plaster); each wall's cells are also taken under other light and tints
-(`augment`), so the forest learns textures rather than the few paint colours of the training seeds.
+weigh as much as common ones (plaster); each wall's cells are also taken with the colour noise of a dimmer room
+(`noisier`) under other light and tints (`augment`), so the forest learns textures rather than the few paints
+and lamps of the training seeds.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -32,6 +34,21 @@ AUGMENTED_COPIES = 3
 """Each wall's cells are also taken this many times under another light and paint (`augment`)."""
 VALUE_GAIN = (0.75, 1.3)
 CHROMA_SHIFT = 0.1
+POINT_NOISE = (1.0, 5.0)
+"""Colour noise added per point (0–255 levels, a pixel gets it divided by √points), as a dimmer room shows."""
+
+
+def noisier(image: WallImage, rng: np.random.Generator) -> WallImage:
+    """The wall's normalised colour as a dimmer room would give it.
+
+    The scanner's colour noise is absolute, and the orthoimage's normalisation flattens light, so a dim room's
+    paint comes out as noisy as a mottled finish. Without this the forest, taught on a few well-lit training
+    buildings, called a dim room's plaster and wallpaper concrete.
+    """
+    sigma = rng.uniform(*POINT_NOISE) / np.sqrt(np.maximum(image.count, 1).astype(np.float32))
+    noise = rng.standard_normal(image.rgb.shape).astype(np.float32) * sigma[..., None]
+    rgb = np.clip(image.rgb.astype(np.float32) + noise, 0, 255).astype(np.uint8)
+    return dataclasses.replace(image, rgb=rgb)
 
 
 def augment(features: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -79,8 +96,11 @@ def project_cells(folder: Path, *, params: FinishParams | None = None, per_class
             continue
         classes, covered = truth_finish_image(record, face, image.valid.shape, pixel)
         found, known = labelled_cells(image, classes, covered, params)
-        for copy in range(1 + AUGMENTED_COPIES):
-            features.append(found if copy == 0 else augment(found, augmenter))
+        features.append(found)
+        labels.append(known)
+        for _ in range(AUGMENTED_COPIES):
+            found, known = labelled_cells(noisier(image, augmenter), classes, covered, params)
+            features.append(augment(found, augmenter))
             labels.append(known)
     if not features:
         return np.zeros((0, len(NAMES)), np.float32), np.zeros(0, np.int64)

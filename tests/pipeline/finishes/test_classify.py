@@ -17,10 +17,11 @@ from tests.pipeline.finishes.planted import PIXEL_M, planted_wall
 
 @pytest.fixture(scope="module")
 def trained() -> FinishClassifier:
-    """A forest taught on three planted walls of other looks (paints, wood tones, tints) than the test's."""
+    """A forest taught on six planted walls of other looks (paints, wood tones, tints, pattern pitches) than the
+    test's."""
     params, rng = FinishParams(), np.random.default_rng(0)
     features, labels = [], []
-    for seed in (1, 2, 3):
+    for seed in (1, 2, 3, 4, 5, 6):
         image, classes = planted_wall(seed)
         found, known = labelled_cells(image, classes, np.zeros_like(image.valid), params)
         features += [found, *[augment(found, rng) for _ in range(3)]]
