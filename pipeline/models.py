@@ -380,6 +380,29 @@ class FinishParams(BaseModel):
     """A cell with fewer surface pixels seen takes the finish of its neighbours instead of its own."""
 
 
+class UnknownParams(BaseModel):
+    """Unknown mounted objects (`pipeline.unknowns`): what stands proud of a wall, unclaimed by the library."""
+
+    model_config = _PARAMETERS
+
+    min_protrusion_mm: float = Field(default=5.0, gt=0, le=1000)
+    """Relief below this (or below three times the wall's depth noise) is wall: a poster is not an object."""
+    min_size_mm: float = Field(default=50.0, gt=0, le=10_000)
+    """An object's larger side along the wall is at least this ("larger than a few centimetres")."""
+    min_side_mm: float = Field(default=30.0, gt=0, le=10_000)
+    """...and its smaller side at least this: thinner relief is a cable, a seam or a door frame's edge."""
+    max_size_m: float = Field(default=3.0, gt=0, le=100)
+    """Relief larger than this is structure (a pillar, a misfit plane), not a mounted object."""
+    edge_gap_m: float = Field(default=0.03, ge=0, le=10)
+    """Relief reaching this close to the wall's foot stands on the floor (free-standing, not wall-mounted); this
+    close to its head or its ends it is the ceiling or the neighbouring wall, seen edge on."""
+    claimed_share: float = Field(default=0.2, ge=0, le=1)
+    """Relief covering this share of a library detection's box is that detection's object, not an unknown."""
+
+
+Channel = Annotated[int, Field(ge=0, le=255)]
+
+
 class Alternative(BaseModel):
     """A type a detection could be instead (DESIGN.md §4.4)."""
 
@@ -415,6 +438,10 @@ class Detection(BaseModel):
     """Of the wall face the detection is on (DESIGN.md §4.4, wave 2)."""
     alternatives: list[Alternative] = Field(default_factory=list)
     """Runner-up types, best first, each with the probability that it is the right one (wave 2)."""
+    depth: Length | None = None
+    """Measured protrusion from the wall, metres (`pipeline.unknowns` measures it for `unknown` objects)."""
+    colour: tuple[Channel, Channel, Channel] | None = None
+    """Mean RGB (0–255) of the object's front as scanned, for an `unknown` object (`pipeline.unknowns`)."""
 
 
 @with_config(ConfigDict(extra="allow", allow_inf_nan=False))

@@ -26,9 +26,18 @@ from pipeline.finishes.classify import classify_finishes
 from pipeline.finishes.record import FinishMap
 from pipeline.geometry import WallFrame
 from pipeline.library import DEFAULT_LIBRARY, Library, Template
-from pipeline.models import Alternative, Detection, DetectionsFile, DetectParams, FinishParams, LibraryEntry
+from pipeline.models import (
+    Alternative,
+    Detection,
+    DetectionsFile,
+    DetectParams,
+    FinishParams,
+    LibraryEntry,
+    UnknownParams,
+)
 from pipeline.progress import Progress
 from pipeline.rivals import rivals, settle
+from pipeline.unknowns import unknown_detections
 from pipeline.wallcache import load_wall_image
 from pipeline.wallimages import WallImage, WallSet
 
@@ -44,10 +53,13 @@ class DetectionRun:
     """What the user should know (a classifier cache that was rebuilt)."""
     finishes: dict[str, FinishMap] = field(default_factory=dict)
     """Wall id → its finish map, when finishes were asked for."""
+    unknowns: UnknownParams | None = None
+    """The parameters unknown objects were proposed with, when they were asked for."""
 
     def document(self, params: DetectParams, library: Library) -> DetectionsFile:
         records = {w.record.id: w.record for w in self.walls}
-        return DetectionsFile(
+        extra = {} if self.unknowns is None else {"unknown_parameters": self.unknowns.model_dump()}
+        return DetectionsFile(**extra,
             walls=[w.record.contract() for w in self.walls],
             detections=self.detections,
             finishes=[m.record(records[wall_id].width, records[wall_id].height)
@@ -70,6 +82,7 @@ def detect(
     cache: Path | None = None,
     classifier: Classifier | None = None,
     finishes: FinishParams | None = None,
+    unknowns: UnknownParams | None = None,
 ) -> DetectionRun:
     """Recognise the library's objects on the walls' orthoimages (steps 5–7 of DESIGN.md §3).
 
@@ -84,6 +97,8 @@ def detect(
             its wall's orthoimage there, so every worker must see it (and the library folder).
         classifier: the learned type classifier (default: the library's, from its cache or trained now).
         finishes: also classify each wall's finishes with these parameters (`pipeline.finishes`); None: not.
+        unknowns: also propose what stands proud of a wall and no library type claims, as `unknown`
+            detections measured as boxes (`pipeline.unknowns`); None: not.
 
     Returns:
         The detections (world centres, wall frame `u`, `v` in metres, status `proposed`), the walls looked
@@ -93,7 +108,7 @@ def detect(
     """
     params = params or DetectParams()
     chosen = [w for w in wall_set.images if walls is None or w.record.id in walls]
-    run = DetectionRun([], chosen)
+    run = DetectionRun([], chosen, unknowns=unknowns)
     if classifier is None:
         classifier, run.warnings = library_classifier(library, pixel_size_of(chosen))
     if walls is not None:
@@ -101,14 +116,14 @@ def detect(
             run.skipped[missing] = "no such wall"
     if cluster is None:
         outcomes = run_tasks(functools.partial(detect_wall, library=library, params=params, classifier=classifier,
-                                               finishes=finishes),
+                                               finishes=finishes, unknowns=unknowns),
                              chosen, cluster=None, progress=progress, what="detecting")
     else:
         if cache is None:
             raise ValueError("a cluster run reads the walls from their cache folder: give `cache`")
         bundled = library.folder.resolve() == DEFAULT_LIBRARY.resolve()
         tasks = [WallTask(cache, w.record.id, None if bundled else library.folder, library.entries, params,
-                          classifier, finishes) for w in chosen]
+                          classifier, finishes, unknowns) for w in chosen]
         outcomes = run_tasks(detect_cached_wall, tasks, cluster=cluster, progress=progress, what="detecting",
                              reads=[cache] + ([] if bundled else [library.folder]))
     for image, outcome in zip(chosen, outcomes):
@@ -153,19 +168,21 @@ class WallTask:
     classifier: Classifier | None = None
     """The learned type classifier, resolved once by the caller (None: the library's, trained if need be)."""
     finishes: FinishParams | None = None
+    unknowns: UnknownParams | None = None
 
 
 def detect_cached_wall(task: WallTask) -> WallOutcome:
     """`detect_wall` on one wall of a wall cache: the task a cluster worker runs."""
     library = Library(task.library_folder or DEFAULT_LIBRARY, task.entries)
     return detect_wall(load_wall_image(task.cache, task.wall_id), library=library, params=task.params,
-                       classifier=task.classifier, finishes=task.finishes)
+                       classifier=task.classifier, finishes=task.finishes, unknowns=task.unknowns)
 
 
 def detect_wall(image: WallImage, *, library: Library, params: DetectParams,
-                classifier: Classifier | None = None, finishes: FinishParams | None = None) -> WallOutcome:
-    """The library's objects on one wall (and its finish map, with `finishes`), or why the wall was skipped
-    (`classifier`: as `detect`'s)."""
+                classifier: Classifier | None = None, finishes: FinishParams | None = None,
+                unknowns: UnknownParams | None = None) -> WallOutcome:
+    """The library's objects on one wall (its finish map with `finishes`, its unknown objects after them with
+    `unknowns`), or why the wall was skipped (`classifier`: as `detect`'s)."""
     pixel_size_m = image.pixel_size_m
     templates = [t for t in library.templates(pixel_size_m) if _fits(t, image)]
     if not image.visible.any():
@@ -179,8 +196,10 @@ def detect_wall(image: WallImage, *, library: Library, params: DetectParams,
         return WallOutcome([], seconds, "every library template is larger than the wall", finish)
     if classifier is None:
         classifier, _ = library_classifier(library, pixel_size_m)
-    return WallOutcome(detect_on_wall(image, templates, params, pixel_size_m, seconds, classifier=classifier),
-                       seconds, finish=finish)
+    found = detect_on_wall(image, templates, params, pixel_size_m, seconds, classifier=classifier)
+    if unknowns is not None:
+        found += _Clock(seconds)("unknowns", lambda: unknown_detections(image, found, unknowns))
+    return WallOutcome(found, seconds, finish=finish)
 
 
 def detect_on_wall(

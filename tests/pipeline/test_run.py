@@ -55,7 +55,8 @@ def test_detections_follow_the_contract(example_run) -> None:
     walls = {w["id"]: w for w in raw["walls"]}
     fields = {"id", "type", "wall", "center", "u", "v", "width", "height", "score", "rho_depth", "rho_colour",
               "alpha", "source", "status"}
-    wave_two = {"storey", "room", "alternatives"}  # optional (DESIGN.md §4.4): null for a single room's walls
+    wave_two = {"storey", "room", "alternatives", "depth", "colour"}  # optional (DESIGN.md §4.4): null for a
+    # single room's walls; depth and colour are measured for unknown objects only
     for det in raw["detections"]:
         assert fields <= set(det) <= fields | wave_two
         assert det["status"] == "proposed" and det["source"] in ("depth", "colour", "both")

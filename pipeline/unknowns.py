@@ -1,0 +1,257 @@
+"""Unknown mounted objects measured as boxes (issue 15 part 2; the crane seed's edges → lines → cuboid).
+
+What stands proud of a wall, is larger than a few centimetres and is claimed by no library detection is
+proposed as type `unknown` with its box: width and height from the relief's four edges, each a straight line
+through the sub-pixel half-height crossings of the rows (or columns) through the object, so a 5 mm pixel still
+gives an edge to a millimetre or two; depth from the relief's top; colour as the mean of its front.
+
+A pixel's depth is the mean of its front layer (`OrthoParams.front_layer_m`): a pixel that an object deeper
+than that layer partly covers reads as object when any of its n points falls on the object, which happens for
+an edge covering a uniform share of the pixel with probability n / (n + 1) instead of 1/2. Each edge moves out
+by the difference (nothing with one point a pixel, half a pixel with many); the fit takes it back. Relief at
+the wall's foot stands on the floor (free-standing furniture) and is not proposed here, nor relief at its head
+or ends (the ceiling, the neighbouring wall seen edge on).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.stats import trim_mean
+
+from pipeline.depth import protrusion
+from pipeline.geometry import WallFrame
+from pipeline.models import Detection, UnknownParams
+from pipeline.recognition import Box, box_area, intersection
+from pipeline.wallimages import WallImage
+
+UNKNOWN = "unknown"
+"""The `type` of an object no library entry claims (DESIGN.md §4.4)."""
+FRONT_LAYER_MM = 12.0
+"""`OrthoParams.front_layer_m` by default, mm: objects deeper than this have their edge pixels read as object."""
+_CORE = 0.2
+"""Share of an object cut off each end before its edge lines are fitted: corners and bevels bend them."""
+
+
+@dataclass(frozen=True)
+class MeasuredBox:
+    """An object standing proud of a wall, fitted as an axis-aligned box, in pixels of the orthoimage."""
+
+    left: float
+    right: float
+    top: float
+    bottom: float
+    """Edges, fractional pixels (column of the left edge, …, row of the bottom edge; pixel k spans [k, k + 1))."""
+    depth_mm: float
+    """Protrusion of its top from the wall plane."""
+    colour: tuple[int, int, int]
+    """Mean RGB of its front."""
+    fill: float
+    """Share of the fitted box the relief fills (1 for a box-shaped object)."""
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        """(column, row), fractional pixels."""
+        return (self.left + self.right) / 2, (self.top + self.bottom) / 2
+
+
+def find_unknowns(
+    relief_mm: np.ndarray,
+    rgb: np.ndarray,
+    count: np.ndarray,
+    claimed: Sequence[Box],
+    *,
+    pixel_size_m: float,
+    params: UnknownParams,
+    front_layer_mm: float = FRONT_LAYER_MM,
+) -> list[MeasuredBox]:
+    """The objects standing proud of a wall that no library detection claims, each measured as a box.
+
+    Args:
+        relief_mm: (H, W) float32 protrusion of the visible wall, mm (`pipeline.depth.protrusion`).
+        rgb: (H, W, 3) uint8 normalised colour of the same wall.
+        count: (H, W) points per pixel (the edge correction of the module docstring depends on it).
+        claimed: pixel boxes (x0, y0, x1, y1) of the wall's library detections.
+        pixel_size_m: of the orthoimage, metres.
+        params: protrusion, size, floor and overlap thresholds.
+        front_layer_mm: the orthoimage's front layer (see the module docstring).
+
+    Returns the measured boxes, largest first. Raises ValueError when the images disagree in shape.
+    """
+    if relief_mm.ndim != 2 or rgb.shape[:2] != relief_mm.shape or count.shape != relief_mm.shape:
+        raise ValueError(f"relief {relief_mm.shape}, colour {rgb.shape} and count {count.shape} must be one "
+                         "(H, W) image")
+    if relief_mm.size == 0:
+        return []
+    smooth = cv2.medianBlur(relief_mm.astype(np.float32), 5)
+    threshold = max(params.min_protrusion_mm, 3 * _noise_mm(smooth))
+    raised = cv2.morphologyEx((smooth > threshold).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    _, labels, components, _ = cv2.connectedComponentsWithStats(raised, connectivity=8)
+    px_mm = pixel_size_m * 1000
+    shape, gap = relief_mm.shape, params.edge_gap_m / pixel_size_m
+    found = []
+    for index in np.argsort(-components[1:, cv2.CC_STAT_AREA]) + 1:
+        x, y, w, h, area = (int(v) for v in components[index])
+        if max(w, h) * px_mm < params.min_size_mm or min(w, h) * px_mm < params.min_side_mm:
+            continue
+        if max(w, h) * pixel_size_m > params.max_size_m or not _clear_of_edges((x, y, x + w, y + h), shape, gap):
+            continue
+        box: Box = (x, y, x + w, y + h)
+        mask = labels[y : y + h, x : x + w] == index
+        if _claimed(box, mask, claimed, params.claimed_share):
+            continue
+        found.append(_measure(relief_mm, smooth, rgb, count, box, mask, area, front_layer_mm))
+    return found
+
+
+def unknown_detections(image: WallImage, claimed: Sequence[Detection], params: UnknownParams) -> list[Detection]:
+    """`find_unknowns` on one wall's orthoimage, as `unknown` detections (DESIGN.md §4.4).
+
+    Args:
+        image: the wall's orthoimage.
+        claimed: the wall's library detections (metres in its frame); relief under them is theirs.
+        params: as `find_unknowns`.
+
+    Returns one detection per object, status `proposed`, with its measured `width`, `height`, `depth` (m)
+    and `colour`; `score` is the share of its box the relief fills.
+    """
+    pixel = image.pixel_size_m
+    rows = image.rgb.shape[0]
+    boxes = [_pixel_box(d, pixel, rows) for d in claimed]
+    measured = find_unknowns(protrusion(image.depth_mm, image.visible), image.rgb, image.count, boxes,
+                             pixel_size_m=pixel, params=params)
+    return [_detection(image, box, pixel) for box in measured]
+
+
+def _clear_of_edges(box: Box, shape: tuple[int, ...], gap: float) -> bool:
+    """Whether the relief keeps `gap` pixels from every side of the wall: at the foot it stands on the floor, at
+    the head it is the ceiling's edge, at either end the neighbouring wall's objects seen edge on."""
+    return box[0] > gap and box[1] > gap and box[2] < shape[1] - gap and box[3] < shape[0] - gap
+
+
+def _noise_mm(smooth: np.ndarray) -> float:
+    """The wall's own depth noise, robustly (as `pipeline.depth` estimates it): relief ≥ 0, so its median is
+    ~0.67 σ."""
+    flat = smooth[(smooth > 0) & (smooth < 10)]
+    return 1.4826 * float(np.median(flat)) if flat.size else 1.0
+
+
+def _claimed(box: Box, mask: np.ndarray, claimed: Sequence[Box], share: float) -> bool:
+    """Whether the relief covers `share` of some library detection's box (or the detection covers the relief's
+    box): then the relief is that detection's object."""
+    for other in claimed:
+        shared = intersection(box, other)
+        if shared == 0:
+            continue
+        x0, y0 = max(box[0], other[0]) - box[0], max(box[1], other[1]) - box[1]
+        x1, y1 = min(box[2], other[2]) - box[0], min(box[3], other[3]) - box[1]
+        covered = int(mask[y0:y1, x0:x1].sum())
+        if covered >= share * box_area(other) or covered >= share * int(mask.sum()):
+            return True
+    return False
+
+
+def _measure(relief: np.ndarray, smooth: np.ndarray, rgb: np.ndarray, count: np.ndarray, box: Box,
+             mask: np.ndarray, area: int, front_layer_mm: float) -> MeasuredBox:
+    x0, y0, x1, y1 = box
+    core = cv2.erode(mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    inside = core if core.sum() >= 4 else mask
+    top = smooth[y0:y1, x0:x1][inside]
+    depth_mm = float(np.percentile(top, 95))
+    half = 0.5 * float(np.median(top))
+    margin = 3
+    window = (max(0, x0 - margin), max(0, y0 - margin), min(relief.shape[1], x1 + margin),
+              min(relief.shape[0], y1 + margin))
+    patch = relief[window[1] : window[3], window[0] : window[2]]
+    rows = _core_range(y0 - window[1], y1 - window[1])
+    columns = _core_range(x0 - window[0], x1 - window[0])
+    left, right = _edges(patch[rows], half)
+    upper, lower = _edges(patch[:, columns].T, half)
+    if depth_mm > front_layer_mm:  # edge pixels read as object when any of their points is on it
+        seen = count[y0:y1, x0:x1][mask]
+        points = float(np.median(seen[seen > 0])) if (seen > 0).any() else 1.0
+        shift = points / (points + 1) - 0.5
+        left, right, upper, lower = left + shift, right - shift, upper + shift, lower - shift
+    left, right = (left, right) if right > left else (float(x0 - window[0]), float(x1 - window[0]))
+    upper, lower = (upper, lower) if lower > upper else (float(y0 - window[1]), float(y1 - window[1]))
+    colour = rgb[y0:y1, x0:x1][inside].reshape(-1, 3).mean(axis=0)
+    fill = min(1.0, area / max((right - left) * (lower - upper), 1.0))
+    return MeasuredBox(window[0] + left, window[0] + right, window[1] + upper, window[1] + lower, depth_mm,
+                       (int(round(colour[0])), int(round(colour[1])), int(round(colour[2]))), fill)
+
+
+def _core_range(start: int, stop: int) -> slice:
+    """The middle of [start, stop) with `_CORE` cut off each end (at least one index)."""
+    cut = int((stop - start) * _CORE)
+    return slice(start + cut, max(stop - cut, start + cut + 1))
+
+
+def _edges(profiles: np.ndarray, level: float) -> tuple[float, float]:
+    """Mean over the rows of `profiles` (k, n) of the first and last crossing of `level` (the furthest tenth
+    each way left out), fractional positions where pixel j spans [j, j + 1): a straight edge line's position
+    (the crane seed's lines). A mean, not a median: each row's crossing is nearly a whole pixel, and only their
+    mean has the edge's sub-pixel position."""
+    above = profiles > level
+    has = above.any(axis=1)
+    if not has.any():
+        return 0.0, 0.0
+    profiles, above = profiles[has], above[has]
+    n = profiles.shape[1]
+    rows = np.arange(len(profiles))
+    first = above.argmax(axis=1)
+    last = n - 1 - above[:, ::-1].argmax(axis=1)
+    return (float(trim_mean(_crossing(profiles, rows, first, -1, level), 0.1)),
+            float(trim_mean(_crossing(profiles, rows, last, +1, level), 0.1)))
+
+
+def _crossing(profiles: np.ndarray, rows: np.ndarray, inner: np.ndarray, step: int, level: float) -> np.ndarray:
+    """Where the profile falls through `level` between pixel `inner` (above) and its neighbour `inner + step`,
+    interpolated linearly between their centres; the outer pixel edge when the neighbour is off the profile."""
+    outer = inner + step
+    edge = np.where(step < 0, inner, inner + 1).astype(np.float64)
+    ok = (outer >= 0) & (outer < profiles.shape[1])
+    outer = np.clip(outer, 0, profiles.shape[1] - 1)
+    high = profiles[rows, inner].astype(np.float64)
+    low = profiles[rows, outer].astype(np.float64)
+    fraction = np.clip((high - level) / np.maximum(high - low, 1e-6), 0.0, 1.0)
+    position = inner + 0.5 + step * fraction
+    return np.where(ok, position, edge)
+
+
+def _pixel_box(detection: Detection, pixel_size_m: float, rows: int) -> Box:
+    """A detection's rectangle in pixels of its wall's orthoimage (v up, rows down)."""
+    x0 = int(np.floor((detection.u - detection.width / 2) / pixel_size_m))
+    x1 = int(np.ceil((detection.u + detection.width / 2) / pixel_size_m))
+    y0 = int(np.floor(rows - (detection.v + detection.height / 2) / pixel_size_m))
+    y1 = int(np.ceil(rows - (detection.v - detection.height / 2) / pixel_size_m))
+    return (x0, y0, x1, y1)
+
+
+def _detection(image: WallImage, box: MeasuredBox, pixel_size_m: float) -> Detection:
+    record = image.record
+    column, row = box.centre
+    u = column * pixel_size_m
+    v = (image.rgb.shape[0] - row) * pixel_size_m
+    centre = WallFrame.from_wall(record).to_world(u, v)
+    key = f"{record.id}|{UNKNOWN}|{u:.3f}|{v:.3f}"
+    return Detection(
+        id="d-" + hashlib.sha1(key.encode()).hexdigest()[:10],
+        type=UNKNOWN,
+        wall=record.id,
+        center=(round(float(centre[0]), 6), round(float(centre[1]), 6), round(float(centre[2]), 6)),
+        u=round(u, 4),
+        v=round(v, 4),
+        width=round((box.right - box.left) * pixel_size_m, 4),
+        height=round((box.bottom - box.top) * pixel_size_m, 4),
+        depth=round(box.depth_mm / 1000, 4),
+        colour=box.colour,
+        score=round(box.fill, 4),
+        alpha=0.5,
+        source="depth",
+        storey=record.storey,
+        room=record.room,
+    )

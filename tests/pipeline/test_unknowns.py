@@ -1,0 +1,98 @@
+"""Unknown mounted objects: a box standing proud of a rasterised wall is measured to 1 cm, a poster is no
+object, relief a library detection claims is not proposed again, and the stage runs in `detect`."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.library import load_library
+from pipeline.models import DetectParams, UnknownParams
+from pipeline.ortho import rasterise
+from pipeline.run import detect
+from pipeline.unknowns import UNKNOWN, find_unknowns, unknown_detections
+from pipeline.wallimages import WallImage, WallSet
+from pipeline.walls import Wall
+from tests.pipeline.synthetic import planted_walls_and_truth
+
+RES = 0.005
+WALL_W, WALL_H = 2.0, 1.5
+BOX = (0.12, 0.08, 0.04)
+"""Width, height, depth of the planted box, metres."""
+
+
+def _scanned_wall(boxes: list[tuple[float, float, tuple[float, float, float], tuple[int, int, int]]],
+                  *, spacing_m: float = 0.0025, seed: int = 0) -> WallImage:
+    """A wall scanned as points (`spacing_m` apart, 1 mm noise) with boxes at (u, v) of (w, h, d) metres and a
+    colour, so the rasteriser's front layer decides their edges as it does a scan's (the wall behind a box
+    deeper than the layer is left in: the layer drops it, as it would be in the scanner's shadow)."""
+    rng = np.random.default_rng(seed)
+    wall = Wall(np.zeros(3), np.array([0.0, -1.0, 0.0]), WALL_W, WALL_H, 1000, 0.001, "W1")
+    count = int(WALL_W * WALL_H / spacing_m**2)
+    parts = [np.column_stack([rng.uniform(0, WALL_W, count), rng.uniform(0, WALL_H, count),
+                              rng.normal(0, 0.001, count)])]
+    paints = [np.full((count, 3), 200, np.uint8)]
+    for u, v, (w, h, d), colour in boxes:
+        front = int(w * h / spacing_m**2)
+        along, up = rng.uniform(u - w / 2, u + w / 2, front), rng.uniform(v - h / 2, v + h / 2, front)
+        parts.append(np.column_stack([along, up, d + rng.normal(0, 0.001, front)]))
+        paints.append(np.tile(np.array(colour, np.uint8), (front, 1)))
+    local = np.concatenate(parts)
+    xyz = wall.frame.to_world(local[:, 0], local[:, 1], local[:, 2])
+    raster = rasterise(xyz, np.concatenate(paints), wall)
+    record = wall.record(np.zeros(3))
+    return WallImage(record, wall, raster.rgb, raster.rgb, raster.depth_mm, raster.count, raster.valid,
+                     raster.valid.copy(), np.zeros(raster.valid.shape, bool))
+
+
+@pytest.mark.parametrize("u, v", [(0.6, 0.9), (1.3137, 0.6213)])
+def test_a_box_is_measured_to_a_centimetre(u: float, v: float) -> None:
+    image = _scanned_wall([(u, v, BOX, (40, 90, 160))])
+    found = unknown_detections(image, [], UnknownParams())
+    assert len(found) == 1
+    box = found[0]
+    assert box.type == UNKNOWN
+    assert abs(box.width - BOX[0]) <= 0.01 and abs(box.height - BOX[1]) <= 0.01 and abs(box.depth - BOX[2]) <= 0.01
+    assert abs(box.u - u) <= 0.005 and abs(box.v - v) <= 0.005
+    assert box.colour is not None and np.abs(np.subtract(box.colour, (40, 90, 160))).max() <= 10
+
+
+def test_a_poster_is_not_an_object() -> None:
+    image = _scanned_wall([(1.0, 0.8, (0.5, 0.7, 0.001), (200, 40, 40))])
+    assert unknown_detections(image, [], UnknownParams()) == []
+
+
+def test_small_and_floor_standing_relief_is_not_proposed() -> None:
+    screw = (0.6, 0.9, (0.02, 0.02, 0.01), (90, 90, 90))
+    cabinet_foot = (1.4, 0.1, (0.3, 0.2, 0.1), (90, 90, 90))  # reaches down to the wall's foot
+    assert unknown_detections(_scanned_wall([screw, cabinet_foot]), [], UnknownParams()) == []
+
+
+def test_relief_a_library_detection_claims_is_not_proposed_again() -> None:
+    library = load_library()
+    wall_set, planted = planted_walls_and_truth(1, library, width_m=2.0, height_m=1.2, per_wall=3, seed=3)
+    deep = {t.name for t in library.templates(RES) if t.protrusion_mm >= 8}
+    assert any(p.type in deep for p in planted)  # the relief is there to be claimed
+    run = detect(wall_set, library, params=DetectParams(), unknowns=UnknownParams())
+    found = [d for d in run.detections if d.type != UNKNOWN]
+    assert {d.type for d in found} >= {p.type for p in planted if p.type in deep}
+    assert [d for d in run.detections if d.type == UNKNOWN] == []
+    unclaimed = unknown_detections(wall_set.images[0], [], UnknownParams())
+    assert len(unclaimed) >= 1  # the same relief with no detection to claim it is proposed
+
+
+def test_detect_proposes_unknowns_only_when_asked() -> None:
+    image = _scanned_wall([(0.6, 0.9, BOX, (40, 90, 160))])
+    library = load_library()
+    wall_set = WallSet([image], 0.0, WALL_H)
+    assert not [d for d in detect(wall_set, library).detections if d.type == UNKNOWN]
+    run = detect(wall_set, library, unknowns=UnknownParams())
+    assert [d.type for d in run.detections].count(UNKNOWN) == 1
+    assert "unknowns" in run.stage_seconds
+    assert run.document(DetectParams(), library).model_extra["unknown_parameters"] == UnknownParams().model_dump()
+
+
+def test_images_of_different_shapes_are_refused() -> None:
+    with pytest.raises(ValueError, match="must be one"):
+        find_unknowns(np.zeros((10, 10), np.float32), np.zeros((10, 12, 3), np.uint8), np.zeros((10, 10)), [],
+                      pixel_size_m=RES, params=UnknownParams())
