@@ -4,6 +4,9 @@ A detection matches a truth object of the same type when their in-plane distance
 two centres with its component along the wall normal removed) is at most 50 mm; pairs are taken closest
 first, each object and detection at most once. Per match, Δ1 is the horizontal error along the wall and Δ2
 the vertical one, in mm. Totals per type and overall: TP, FP, FN, recall, precision, F1.
+
+Objects and detections of type `unknown` (no library type, DESIGN.md §4.4) take no part here: they are
+measured on their own (`pipeline.evaluate_unknowns`), so the library's figures keep their meaning.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from pipeline.geometry import WallFrame, in_plane
 from pipeline.models import (
+    UNKNOWN,
     Detection,
     DetectionsFile,
     Length,
@@ -101,9 +105,11 @@ def evaluate(detections: DetectionsFile, truth: TruthFile, known_types: set[str]
         statuses: which detections take part (rejected ones never do by default).
 
     Returns an `Evaluation`: matched pairs (distance, Δ1, Δ2 in mm), missed truth objects, false detections
-    and warnings; `summary()` gives TP/FP/FN, recall, precision and F1 overall and per type.
+    and warnings; `summary()` gives TP/FP/FN, recall, precision and F1 overall and per type. `unknown` objects
+    and detections are left out (see the module docstring).
     """
-    kept = [d for d in detections.detections if d.status in statuses]
+    kept = _library_detections(detections, statuses)
+    truth = _library_truth(truth)
     warnings = []
     if known_types is not None:
         unknown = sorted({t.type for t in truth.objects} - known_types)
@@ -126,9 +132,11 @@ def confusion(detections: DetectionsFile, truth: TruthFile,
     """Truth type → detected type → count, pairing by place alone (within 50 mm, closest first).
 
     Off the diagonal are objects found where they are but given another type; the `NONE` column counts
-    objects nothing was detected at, the `NONE` row detections where no object is.
+    objects nothing was detected at, the `NONE` row detections where no object is. `unknown` objects and
+    detections are left out, as in `evaluate`.
     """
-    kept = [d for d in detections.detections if d.status in statuses]
+    kept = _library_detections(detections, statuses)
+    truth = _library_truth(truth)
     pairs = _pairs(detections.walls, kept, truth.objects, same_type=False)
     matrix: dict[str, dict[str, int]] = {}
 
@@ -147,6 +155,14 @@ def confusion(detections: DetectionsFile, truth: TruthFile,
         if id(det) not in used_detection:
             count(NONE, det.type)
     return matrix
+
+
+def _library_detections(detections: DetectionsFile, statuses: tuple[str, ...]) -> list[Detection]:
+    return [d for d in detections.detections if d.status in statuses and d.type != UNKNOWN]
+
+
+def _library_truth(truth: TruthFile) -> TruthFile:
+    return truth.model_copy(update={"objects": [t for t in truth.objects if t.type != UNKNOWN]})
 
 
 def reliability(evaluation: Evaluation, bins: int = 10) -> dict:

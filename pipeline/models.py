@@ -412,6 +412,11 @@ class Alternative(BaseModel):
     score: float = Field(ge=0, le=1)
 
 
+UNKNOWN = "unknown"
+"""The `type` of a detection or truth object that matches no library type but stands proud of its wall
+(DESIGN.md §4.4; `pipeline.unknowns`)."""
+
+
 class Detection(BaseModel):
     """One recognised component (DESIGN.md §4.4)."""
 

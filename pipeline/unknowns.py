@@ -25,12 +25,10 @@ from scipy.stats import trim_mean
 
 from pipeline.depth import protrusion
 from pipeline.geometry import WallFrame
-from pipeline.models import Detection, UnknownParams
+from pipeline.models import UNKNOWN, Detection, UnknownParams
 from pipeline.recognition import Box, box_area, intersection
 from pipeline.wallimages import WallImage
 
-UNKNOWN = "unknown"
-"""The `type` of an object no library entry claims (DESIGN.md §4.4)."""
 FRONT_LAYER_MM = 12.0
 """`OrthoParams.front_layer_m` by default, mm: objects deeper than this have their edge pixels read as object."""
 _CORE = 0.2

@@ -21,6 +21,8 @@ SIGN_RED = (200.0, 30.0, 45.0)
 SIGN_GREEN = (0.0, 140.0, 75.0)
 PICTOGRAM = (250.0, 250.0, 250.0)
 BLACK = (25.0, 25.0, 25.0)
+UNKNOWN_MIN_DEPTH_MM = 5.0
+UNKNOWN_MIN_SIZE_MM = 50.0
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,13 @@ class ComponentModel:
     glossy: bool = False
     depth_in_library: bool = True
     """Flat signs carry no depth template: 2 mm is below the scanner's noise."""
+
+    @property
+    def unknown(self) -> bool:
+        """A distractor the detector should propose as an unknown object: it stands proud of its wall by
+        `UNKNOWN_MIN_DEPTH_MM` and is larger than `UNKNOWN_MIN_SIZE_MM` (a poster is neither)."""
+        return (not self.in_library and self.size_mm[2] >= UNKNOWN_MIN_DEPTH_MM
+                and max(self.size_mm[:2]) > UNKNOWN_MIN_SIZE_MM)
 
     def colour(self, mm_per_px: float) -> np.ndarray:
         canvas = Canvas(self.size_mm[:2], mm_per_px, 3, WHITE)
@@ -292,7 +301,8 @@ def _flat(size: tuple[float, float, float]):
     return depth
 
 
-# Distractors: scanned like everything else, absent from the library and the truth.
+# Distractors: scanned like everything else, absent from the library; the truth lists the protruding ones as
+# `unknown` (`ComponentModel.unknown`).
 def _thermostat() -> ComponentModel:
     size = (85.0, 85.0, 25.0)
 

@@ -25,9 +25,11 @@ PLAN_PX_PER_M = 60
 
 
 def house_truth_objects(house: House, shift: np.ndarray) -> dict:
-    """Every library component, centred on its face's plane, with the face, storey and room it is on."""
+    """Every library component, centred on its face's plane, with the face, storey and room it is on; then the
+    protruding distractors as `unknown` objects."""
     objects = []
-    for k, item in enumerate(i for i in house.items if i.model.in_library):
+    items = [i for i in house.items if i.model.in_library] + [i for i in house.items if i.model.unknown]
+    for k, item in enumerate(items):
         face = house.wall(item.wall)
         objects.append(item.truth(k + 1, face, shift) | {"storey": face.storey, "room": face.room})
     return {"objects": objects}

@@ -12,6 +12,7 @@ import numpy as np
 
 from examples.building.components import Catalogue, ComponentModel, distractors
 from pipeline.geometry import WallFrame
+from pipeline.models import UNKNOWN
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -52,11 +53,11 @@ class Placed:
 
     def truth(self, number: int, wall: LayoutWall, shift: np.ndarray) -> dict:
         """This component as object `number` of a truth file (DESIGN.md §4.5): centred on `wall`'s plane (the
-        wall it is on), world metres (`shift` added)."""
+        wall it is on), world metres (`shift` added); a distractor is of type `unknown`."""
         centre = wall.to_world(np.array(self.u), np.array(self.v)) + shift
         return {
             "id": f"t{number:03d}",
-            "type": self.model.name,
+            "type": self.model.name if self.model.in_library else UNKNOWN,
             "center": [round(float(c), 6) for c in centre],
             "wall": wall.id,
             "normal": wall.normal.tolist(),

@@ -182,8 +182,10 @@ def make_project(folder: Path, poses: dict[str, dict], library: tuple[ComponentM
 
 
 def truth_objects(layout: Layout, shift: np.ndarray) -> dict:
-    """The truth file (DESIGN.md §4.5): every library component, centred on its wall plane."""
+    """The truth file (DESIGN.md §4.5): every library component, centred on its wall plane, then the protruding
+    distractors as `unknown` objects (numbered after the components, so their ids stay those of before)."""
     items = [item for item in layout.items if item.model.in_library]
+    items += [item for item in layout.items if item.model.unknown]
     return {"objects": [item.truth(k + 1, layout.wall(item.wall), shift) for k, item in enumerate(items)]}
 
 

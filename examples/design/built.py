@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.geometry import WallFrame
-from pipeline.models import BuildingTruth, Detection, DetectionsFile
+from pipeline.models import UNKNOWN, BuildingTruth, Detection, DetectionsFile
 
 
 def built_detections(walls: BuildingTruth, objects: list[dict], frame: np.ndarray) -> DetectionsFile:
-    """A detections file of every truth object, confirmed, on its face.
+    """A detections file of every truth object of a library type (not `unknown` ones), confirmed, on its face.
 
     Args:
         walls: the example's `walls_truth.json`.
@@ -24,7 +24,7 @@ def built_detections(walls: BuildingTruth, objects: list[dict], frame: np.ndarra
               "width": face.width, "height": face.height} for face in walls.faces]
     by_id = {face["id"]: face for face in faces}
     detections = []
-    for item in objects:
+    for item in (o for o in objects if o["type"] != UNKNOWN):
         face = by_id[item["wall"]]
         centre = rotation @ np.asarray(item["center"], float) + shift
         along, up, _ = WallFrame.from_wall(face).to_wall(centre)

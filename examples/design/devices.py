@@ -25,7 +25,7 @@ from examples.design.building import DesignBuilding
 from examples.design.families import FAMILIES, Family
 from examples.design.truth import Status
 from pipeline.geometry import WallFrame
-from pipeline.models import TruthFace
+from pipeline.models import UNKNOWN, TruthFace
 
 AXIS_MEDIAN_M = 0.06
 AXIS_SIGMA = 0.6
@@ -87,9 +87,10 @@ class PlacedDevice:
 
 
 def built_intents(objects: Sequence[dict], building: DesignBuilding) -> list[Intent]:
-    """Every truth object (`truth.json` entries with their face) designed where it was built."""
+    """Every truth object of a library type (`truth.json` entries with their face) designed where it was built:
+    `unknown` objects (a radiator, a notice board) are not in a design's device schedule."""
     intents = []
-    for obj in objects:
+    for obj in (o for o in objects if o["type"] != UNKNOWN):
         face = building.faces[obj["wall"]]
         frame = WallFrame.from_wall(face)
         intents.append(Intent(obj["type"], face.storey, face.id, np.asarray(obj["center"], float), frame.normal,

@@ -14,6 +14,7 @@ from examples.building.scanner import station_scans
 from examples.building.scene import build_surfaces
 from examples.building.write import truth_objects, truth_walls
 from pipeline.geometry import WallFrame
+from pipeline.models import UNKNOWN
 
 _EXAMPLE_SEED = 3
 """The seed of the session's `small_example` (tests/conftest.py)."""
@@ -79,7 +80,7 @@ def test_example_project(small_example) -> None:
     truth = json.loads((project.folder / "truth.json").read_text())["objects"]
     library = json.loads((project.folder / "library" / "library.json").read_text())["objects"]
     assert {o["name"] for o in library} == {m.name for m in LIBRARY_MODELS}
-    assert {o["type"] for o in truth} <= {o["name"] for o in library}
+    assert {o["type"] for o in truth} <= {o["name"] for o in library} | {UNKNOWN}
     walls = {w["id"]: w for w in json.loads((project.folder / "truth_walls.json").read_text())["walls"]}
     points = np.concatenate([np.asarray(s.xyz, np.float64) for s in scans]) + project.offset
     for wall in walls.values():  # every station's points of a wall lie on its true plane: registration holds
@@ -99,7 +100,7 @@ def test_the_protrusion_measure_fails_where_the_component_is_absent() -> None:
     """The check above can fail: the same corridor scanned without its components measures ~0 at each."""
     layout = make_layout(_EXAMPLE_SEED, stations=1)
     bare = dataclasses.replace(layout, items=[i for i in layout.items if not i.model.in_library])
-    truth = truth_objects(layout, np.zeros(3))["objects"]
+    truth = [o for o in truth_objects(layout, np.zeros(3))["objects"] if o["type"] != UNKNOWN]  # bare keeps them
     measured = {}
     for name, scanned in (("with", layout), ("without", bare)):
         scan = next(station_scans(scanned, build_surfaces(scanned, _EXAMPLE_SEED), _EXAMPLE_SEED, 0.3))
@@ -109,6 +110,18 @@ def test_the_protrusion_measure_fails_where_the_component_is_absent() -> None:
     assert len(seen) >= 5
     assert all(_protrudes_as_it_should(measured["with"][k], truth[k]) for k in seen), measured["with"]
     assert not any(_protrudes_as_it_should(measured["without"][k], truth[k]) for k in seen), measured["without"]
+
+
+def test_the_truth_lists_protruding_distractors_as_unknown_boxes_after_the_components() -> None:
+    layout = make_layout(_EXAMPLE_SEED)
+    truth = truth_objects(layout, np.zeros(3))["objects"]
+    components = [i for i in layout.items if i.model.in_library]
+    assert [o["type"] for o in truth[: len(components)]] == [i.model.name for i in components]  # ids as before
+    unknown = truth[len(components):]
+    assert {o["type"] for o in unknown} == {UNKNOWN}
+    expected = sorted(tuple(round(s, 3) for s in i.model.size_mm) for i in layout.items
+                      if not i.model.in_library and i.model.name != "poster")
+    assert sorted(tuple(round(s * 1000, 3) for s in o["size"]) for o in unknown) == expected
 
 
 def test_sockets_and_switches_vary_over_seeds_and_the_library_is_not_the_scanned_product() -> None:

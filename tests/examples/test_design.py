@@ -33,7 +33,7 @@ from examples.design.truth import DESIGN_TRUTH_FILE, DesignComponentTruth
 from pipeline import atomic
 from pipeline.bim.design import read_design
 from pipeline.library import load_library
-from pipeline.models import BuildingTruth, TruthFace
+from pipeline.models import UNKNOWN, BuildingTruth, TruthFace
 
 SEED = 0
 FRAME = SiteFrame.yawed(-35.0, (42.5, -17.25, 1.2)).matrix
@@ -95,7 +95,8 @@ def _building(example: Path) -> BuildingTruth:
 
 
 def _objects(example: Path) -> dict[str, dict]:
-    return {obj["id"]: obj for obj in json.loads((example / "truth.json").read_text())["objects"]}
+    objects = json.loads((example / "truth.json").read_text())["objects"]
+    return {obj["id"]: obj for obj in objects if obj["type"] != UNKNOWN}  # no design schedules unknown objects
 
 
 def _face_plane(face: TruthFace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

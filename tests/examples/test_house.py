@@ -19,7 +19,7 @@ from examples.building.house_truth import WALLS_TRUTH_FILE, building_truth, hous
 from examples.building.scanner import station_scans
 from pipeline.evaluate import TruthFile
 from pipeline.geometry import WallFrame
-from pipeline.models import BuildingTruth, TruthFace, read_json_model
+from pipeline.models import UNKNOWN, BuildingTruth, TruthFace, read_json_model
 from pipeline.project import Project, open_project
 
 SEEDS = [0, 1, 7, 13]
@@ -159,7 +159,8 @@ def test_generated_project(building: Project) -> None:
     assert len(reopened.record.scans) >= 20
     truth = read_json_model(folder / WALLS_TRUTH_FILE, BuildingTruth, "building truth")
     objects = read_json_model(folder / "truth.json", TruthFile, "truth file").objects
-    assert len(objects) >= 60 and {o.type for o in objects} <= {m.name for m in LIBRARY_MODELS}
+    assert len(objects) >= 60 and {o.type for o in objects} <= {m.name for m in LIBRARY_MODELS} | {UNKNOWN}
+    assert any(o.type == UNKNOWN for o in objects)  # radiators under the windows at least
     assert cv2.imread(str(folder / "plan.png")) is not None
     points = _points(building)
     for storey in truth.storeys:  # both storeys are scanned, on their walls

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from pipeline.library import load_library
-from pipeline.models import DetectParams, UnknownParams
+from pipeline.models import UNKNOWN, DetectParams, UnknownParams
 from pipeline.ortho import rasterise
 from pipeline.run import detect
-from pipeline.unknowns import UNKNOWN, find_unknowns, unknown_detections
+from pipeline.unknowns import find_unknowns, unknown_detections
 from pipeline.wallimages import WallImage, WallSet
 from pipeline.walls import Wall
 from tests.pipeline.synthetic import planted_walls_and_truth
