@@ -280,6 +280,15 @@ def _frame(origin: np.ndarray, x_axis: np.ndarray, y_axis: np.ndarray) -> np.nda
     return matrix
 
 
+def element_depth_m(detection: Detection, library: Library) -> float:
+    """How far an element stands out of its wall, metres: its library type's depth, else the depth measured
+    (an unknown object's box, `pipeline.unknowns`), else 2 cm."""
+    entry = library.entry(detection.type)
+    if entry is not None:
+        return entry.size_mm[2] / 1000
+    return detection.depth if detection.depth is not None else 0.02
+
+
 def _component(model, body, detection: Detection, walls: Sequence[dict],
                ifc_walls: dict[str, Any] | Callable[[Detection], Any], library: Library, schema: str,
                project_name: str):
@@ -292,8 +301,7 @@ def _component(model, body, detection: Detection, walls: Sequence[dict],
     element.GlobalId = stable_guid(project_name, "element", detection.id)
     if object_type is not None:
         element.ObjectType = object_type
-    entry = library.entry(detection.type)
-    depth = (entry.size_mm[2] / 1000) if entry is not None else 0.02
+    depth = element_depth_m(detection, library)
     wall = next((w for w in walls if w["id"] == detection.wall), None)
     normal = np.asarray(wall["normal"], float) if wall else np.array([0.0, -1.0, 0.0])
     u = np.asarray(wall["u"], float) if wall else np.array([1.0, 0.0, 0.0])

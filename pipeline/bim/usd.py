@@ -19,7 +19,7 @@ import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSemantics, UsdShade, UsdUtils, UsdValidation, Vt
 
 from pipeline import atomic
-from pipeline.bim.ifc import ifc_class_for, stable_guid
+from pipeline.bim.ifc import element_depth_m, ifc_class_for, stable_guid
 from pipeline.bim.usd_finishes import add_finish_meshes
 from pipeline.decimate import voxel_preview
 from pipeline.errors import AsisError
@@ -204,8 +204,7 @@ def _wall(stage: Usd.Stage, wall: dict, texture: np.ndarray | None, folder: Path
 
 def _element(stage: Usd.Stage, detection: Detection, walls: Sequence[dict], library: Library,
              project_name: str) -> None:
-    entry = library.entry(detection.type)
-    depth = entry.size_mm[2] / 1000 if entry is not None else 0.02
+    depth = element_depth_m(detection, library)
     wall = next((w for w in walls if w["id"] == detection.wall), None)
     u = np.asarray(wall["u"], float) if wall else np.array([1.0, 0.0, 0.0])
     normal = np.asarray(wall["normal"], float) if wall else np.array([0.0, -1.0, 0.0])
@@ -217,6 +216,8 @@ def _element(stage: Usd.Stage, detection: Detection, walls: Sequence[dict], libr
     matrix = Gf.Matrix4d(*(list(u * detection.width) + [0]), *(list(normal * max(depth, 0.001)) + [0]),
                          *([0.0, 0.0, detection.height] + [0]), *(list(centre) + [1]))
     UsdGeom.Xformable(box).AddTransformOp().Set(matrix)
+    if detection.colour is not None:  # an unknown object shows as it was scanned
+        box.CreateDisplayColorAttr([Gf.Vec3f(*(channel / 255 for channel in detection.colour))])
     ifc_class, predefined, _ = ifc_class_for(detection.type, library, "IFC4X3")
     prim = box.GetPrim()
     prim.CreateAttribute("asis:type", Sdf.ValueTypeNames.String).Set(detection.type)
