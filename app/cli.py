@@ -175,6 +175,8 @@ def _parser() -> argparse.ArgumentParser:
     detect.add_argument("--skip-bad", action="store_true", help="skip unreadable scans instead of stopping")
     detect.add_argument("--no-finishes", action="store_true",
                         help="do not classify the walls' finishes (plaster, tiles, wood, glass, concrete, wallpaper)")
+    detect.add_argument("--no-unknowns", action="store_true",
+                        help="do not propose objects of no library type that stand proud of a wall (type unknown)")
     _cluster_options(detect)
     detect.set_defaults(run=_detect)
 
@@ -468,7 +470,7 @@ def _detect(args: argparse.Namespace) -> int:
     from pipeline.finishes.cache import save_finish_map
     from pipeline.finishes.summary import finish_shares
     from pipeline.library import load_library
-    from pipeline.models import DetectParams, FinishParams, OrthoParams, WallParams
+    from pipeline.models import DetectParams, FinishParams, OrthoParams, UnknownParams, WallParams
     from pipeline.run import detect, pixel_size_of
     from pipeline.survey import project_walls
     from pipeline.wallcache import cache_folder, save_wall_set
@@ -509,7 +511,8 @@ def _detect(args: argparse.Namespace) -> int:
         params = DetectParams()
         finish_params = None if args.no_finishes else FinishParams()
         run = detect(wall_set, library, params=params, walls=args.walls, progress=progress, cluster=connection,
-                     cache=cache, classifier=classifier, finishes=finish_params)
+                     cache=cache, classifier=classifier, finishes=finish_params,
+                     unknowns=None if args.no_unknowns else UnknownParams())
     _end_progress()
     for warning in run.warnings:
         _complain(f"warning: {warning}")
@@ -559,8 +562,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     import json
 
     from pipeline.evaluate import TruthFile, evaluate, read_json_model
+    from pipeline.evaluate_unknowns import evaluate_unknowns
     from pipeline.library import load_library
-    from pipeline.models import DetectionsFile
+    from pipeline.models import UNKNOWN, DetectionsFile
     from pipeline.report import report_backgrounds, write_report
 
     detections = read_json_model(args.detections, DetectionsFile, "detections file")
@@ -579,6 +583,9 @@ def _evaluate(args: argparse.Namespace) -> int:
             summary["finishes"] = finishes
     elif args.walls_truth is not None and not walls_truth.is_file():
         raise AsisError(f"{walls_truth}: no such file")
+    kinds = {o.type for o in truth.objects} | {d.type for d in detections.detections}
+    if UNKNOWN in kinds:
+        summary["unknowns"] = evaluate_unknowns(detections, truth).summary()
     print(json.dumps(summary, indent=1))
     if args.report is not None:
         backgrounds, pixel_size = report_backgrounds(args.project or args.detections.resolve().parent)

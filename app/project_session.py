@@ -39,8 +39,25 @@ from pipeline.finishes.cache import load_finish_map, save_finish_map
 from pipeline.finishes.record import FinishMap
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
-from pipeline.library import DEFAULT_LIBRARY, Library, Template, add_image, check_object_name, load_library
-from pipeline.models import Detection, DetectionsFile, DetectParams, FinishParams, LibraryEntry
+from pipeline.library import (
+    DEFAULT_LIBRARY,
+    Library,
+    Template,
+    add_image,
+    add_template,
+    check_object_name,
+    load_library,
+)
+from pipeline.library_crop import entry_from_crop
+from pipeline.models import (
+    UNKNOWN,
+    Detection,
+    DetectionsFile,
+    DetectParams,
+    FinishParams,
+    LibraryEntry,
+    UnknownParams,
+)
 from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
 from pipeline.run import detect, pixel_size_of
@@ -445,7 +462,7 @@ class ProjectSession:
         chosen = None if wall is None else [wall]
         try:
             run = detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
-                         cache=cache, classifier=classifier, finishes=FinishParams())
+                         cache=cache, classifier=classifier, finishes=FinishParams(), unknowns=UnknownParams())
         except ClusterError:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise
@@ -548,7 +565,7 @@ class ProjectSession:
             try:
                 library = self.project.library_folder
                 if library is None:
-                    entry = self._add_to_copied_library(name, image, size)
+                    entry = self._add_to_copied_library(lambda folder: add_image(folder, name, image, size))
                 else:
                     entry = add_image(library, name, image, size)
             finally:
@@ -556,8 +573,43 @@ class ProjectSession:
             self._take_library()
         return f"{entry.name}: {entry.size_mm[0]:g} × {entry.size_mm[1]:g} mm; the next run looks for it"
 
-    def _add_to_copied_library(self, name: str, image: Path, size: tuple[float, float]) -> LibraryEntry:
-        """The bundled library copied to `library/` with the new object, then used by the project."""
+    def learn_unknown(self, reviewer: str, element: object, name: object) -> str:
+        """An unknown object made a library object in one click: its colour and depth templates cropped from
+        its wall's orthoimages, its size from its measured box (`pipeline.library_crop`), written into the
+        project's library (a copy of the bundled one on first use, as `add_library_image`); the element is
+        relabelled as the new type and confirmed, so the next run finds the others like it."""
+        reviewer = check_reviewer(reviewer)
+        if not isinstance(name, str):
+            raise AsisError("the object name must be text")
+        name = check_object_name(name.strip())
+        review = self._reviewing("detection")
+        if not isinstance(element, str):
+            raise ReviewError("choose an element first")
+        found = review.get(element)
+        if found.type != UNKNOWN:
+            raise ReviewError(f"{found.id} is a {found.type}, not an unknown object: relabel it instead")
+        if name in self.types:
+            raise ReviewError(f"{name!r} is a type of the library already: relabel the element as it")
+        image = None if self.wall_set is None else next(
+            (i for i in self.wall_set.images if i.record.id == found.wall), None)
+        if image is None:
+            raise ReviewError(f"wall {found.wall} has no orthoimage in this session: run the pipeline first")
+        entry, colour, depth = entry_from_crop(image, found, name)
+        with self._lock:  # library.json is read, extended and written
+            library = self.project.library_folder
+            if library is None:
+                self._add_to_copied_library(lambda folder: add_template(folder, entry, colour, depth))
+            else:
+                add_template(library, entry, colour, depth)
+            self._take_library()
+        review.relabel(reviewer, found.id, name)
+        review.confirm(reviewer, found.id)
+        return (f"{name}: {entry.size_mm[0]:.0f} × {entry.size_mm[1]:.0f} × {entry.size_mm[2]:.0f} mm from "
+                f"{found.id}; the next run looks for it")
+
+    def _add_to_copied_library(self, add: Callable[[Path], LibraryEntry]) -> LibraryEntry:
+        """The bundled library copied to `library/` with the object `add(folder)` adds, then used by the
+        project."""
         target = self.project.folder / "library"
         if target.exists() or target.is_symlink():
             raise AsisError(f"{target}: exists but the project does not use it (project.json names no library);"
@@ -565,7 +617,7 @@ class ProjectSession:
         staged = Path(tempfile.mkdtemp(dir=self.project.folder, prefix=".library-"))
         try:
             shutil.copytree(DEFAULT_LIBRARY, staged, dirs_exist_ok=True)
-            entry = add_image(staged, name, image, size)  # validates the image: nothing else changed yet
+            entry = add(staged)  # validates the object: nothing else changed yet
             staged.rename(target)
         except BaseException:
             shutil.rmtree(staged, ignore_errors=True)

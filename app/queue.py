@@ -12,7 +12,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Literal, get_args
 
-from pipeline.models import Detection
+from pipeline.models import UNKNOWN, Detection
 
 StatusFilter = Literal["open", "all", "confirmed", "rejected"]
 STATUS_FILTERS: tuple[str, ...] = get_args(StatusFilter)
@@ -20,7 +20,10 @@ ANY_TYPE = "any type"
 
 
 def margin(detection: Detection) -> float:
-    """Probability of the chosen type minus that of its strongest competitor, in [-1, 1]."""
+    """Probability of the chosen type minus that of its strongest competitor, in [-1, 1]; 0 for an `unknown`
+    object, whose type no one has decided yet (a reviewer labels it), so it comes before confident proposals."""
+    if detection.type == UNKNOWN:
+        return 0.0
     runner_up = max((a.score for a in detection.alternatives), default=0.0)
     unexplained = 1.0 - detection.score - sum(a.score for a in detection.alternatives)
     return detection.score - max(runner_up, unexplained)

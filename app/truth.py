@@ -50,7 +50,8 @@ def truth_elements(truth: TruthFile, walls: list[dict], sizes: dict[str, tuple[f
 
 
 def truth_file(elements: list[Detection], walls: list[dict]) -> TruthFile:
-    """The elements (all but rejected ones) as a truth file, with wall, normal and size filled in."""
+    """The elements (all but rejected ones) as a truth file, with wall, normal and size filled in (the depth
+    measured, for an unknown object)."""
     by_id = {w["id"]: w for w in walls}
     objects = []
     for element in sorted(elements, key=lambda e: e.id):
@@ -60,7 +61,7 @@ def truth_file(elements: list[Detection], walls: list[dict]) -> TruthFile:
         objects.append(TruthObject(
             id=element.id, type=element.type, center=element.center, wall=element.wall,
             normal=tuple(wall["normal"]) if wall else None,
-            size=(element.width, element.height, _DEFAULT_DEPTH_M)))
+            size=(element.width, element.height, _DEFAULT_DEPTH_M if element.depth is None else element.depth)))
     return TruthFile(objects=objects)
 
 

@@ -8,6 +8,7 @@ Every problem is reported with the library file and the object it concerns.
 from __future__ import annotations
 
 import functools
+import io
 import json
 import re
 import struct
@@ -301,16 +302,49 @@ def add_image(
     ok, encoded = cv2.imencode(".png", decoded)
     if not ok:
         raise LibraryError(f"{image_path.name}: could not be encoded as PNG")
+    _store(folder, entry, {colour_name: encoded.tobytes()})
+    return entry
+
+
+def add_template(folder: Path, entry: LibraryEntry, colour: np.ndarray, depth_mm: np.ndarray) -> LibraryEntry:
+    """Add (or replace) an object with its colour and depth templates, as scanned (`pipeline.library_crop`).
+
+    Args:
+        folder: the library folder (created with its `library.json` when missing).
+        entry: the object; its `colour` and `depth` name the files written (`NAME_colour.png`,
+            `NAME_depth.npy`), its `size_mm` and `mm_per_px` must agree with the arrays' shape.
+        colour: (h, w, 3) uint8 RGB front.
+        depth_mm: (h, w) float32 protrusion, mm, finite.
+
+    Returns the entry. Each file is written atomically, `library.json` last, and the library is read back;
+    raises `LibraryError` (for a bad name, or templates that would not load).
+    """
+    folder = Path(folder)
+    check_object_name(entry.name)
+    if entry.colour is None or entry.depth is None:
+        raise LibraryError(f"{entry.name}: a scanned object needs both its colour and its depth file named")
+    ok, encoded = cv2.imencode(".png", cv2.cvtColor(colour, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise LibraryError(f"{entry.name}: its colour template could not be encoded as PNG")
+    buffer = io.BytesIO()
+    np.save(buffer, np.ascontiguousarray(depth_mm, np.float32), allow_pickle=False)
+    _store(folder, entry, {entry.colour: encoded.tobytes(), entry.depth: buffer.getvalue()})
+    return entry
+
+
+def _store(folder: Path, entry: LibraryEntry, files: dict[str, bytes]) -> None:
+    """The entry's template files, then `library.json` with it (replacing an object of its name), each written
+    atomically; the library must load afterwards."""
     path = folder / LIBRARY_FILE
     objects = []
     if path.is_file():
-        objects = [e for e in load_library(folder).entries if e.name != name]
+        objects = [e for e in load_library(folder).entries if e.name != entry.name]
     folder.mkdir(parents=True, exist_ok=True)
-    atomic.write_bytes(folder / colour_name, encoded.tobytes())
+    for name, data in files.items():
+        atomic.write_bytes(folder / name, data)
     document = LibraryFile(objects=[*objects, entry]).model_dump(exclude_none=True)
     atomic.write_text(path, json.dumps(document, indent=1) + "\n")
     load_library(folder)  # what we wrote must load
-    return entry
 
 
 def _decode_front(image_path: Path, width_px: int, height_px: int) -> np.ndarray:

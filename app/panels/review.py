@@ -1,7 +1,8 @@
 """Review panel, one per browser and target: the review queue (the chosen wall's elements, or every wall's,
 least certain first, filtered by status, type and score) with the progress; Confirm / Reject / Next first and
 largest, then Relabel as runner-up, Previous / Undo / Redo; Relabel, Resize, Move (drag the handle in the wall
-plane, or nudge), Add missing (click on a wall), Delete.
+plane, or nudge), Add missing (click on a wall), Delete; for an `unknown` object (no library type), New library
+object from the scan: its crop becomes a library object in one click and the next run finds the others.
 
 The same panel edits the ground truth (without Confirm / Reject: every truth object stands). After a run the
 least certain proposal is selected, so Confirm and Reject act on it at once and move on to the next in the
@@ -23,7 +24,7 @@ from app.review import Review, ReviewError
 from app.scene import wall_rotation
 from app.session import Session, failure
 from app.store import Decision, Target
-from pipeline.models import Detection
+from pipeline.models import UNKNOWN, Detection
 
 _NUDGE_M = 0.01
 
@@ -63,7 +64,7 @@ class ReviewPanel:
         if decides:
             with gui.add_folder("Filter", expand_by_default=False):
                 self.status_filter = gui.add_dropdown("Status", STATUS_FILTERS, initial_value="open")
-                self.type_filter = gui.add_dropdown("Type", (ANY_TYPE, *types), initial_value=ANY_TYPE)
+                self.type_filter = gui.add_dropdown("Type", (ANY_TYPE, *types, UNKNOWN), initial_value=ANY_TYPE)
                 self.score_filter = gui.add_multi_slider("Score", 0.0, 1.0, 0.01, (0.0, 1.0))
             for control in (self.status_filter, self.type_filter, self.score_filter):
                 control.on_update(lambda _: self._filtered())
@@ -78,6 +79,12 @@ class ReviewPanel:
                 gui.add_button(label).on_click(self._nudger(du * _NUDGE_M, dv * _NUDGE_M))
             gui.add_button("Add missing (then click on a wall)").on_click(lambda _: self._arm_add(kind.value))
             gui.add_button("Delete").on_click(lambda _: self._verdict("delete"))
+        if decides:
+            with gui.add_folder("Unknown object", expand_by_default=False):
+                self.new_type = gui.add_text("New type", "", hint="a letter, then letters, digits, _ or -")
+                gui.add_button("New library object from the scan", hint="the selected unknown object's colour and "
+                               "depth cropped from the scan, its size from its box; the next run finds the others"
+                               ).on_click(lambda _: self._learn())
         self.undo.on_click(lambda _: self._history("undo"))
         self.redo.on_click(lambda _: self._history("redo"))
         self.chooser.on_update(self._chosen)
@@ -100,10 +107,12 @@ class ReviewPanel:
         """The library changed: Relabel and Add offer its types."""
         self.kind.options = tuple(types) or ("",)
         if self._target == "detection":
-            self.type_filter.options = (ANY_TYPE, *types)
+            self.type_filter.options = (ANY_TYPE, *types, UNKNOWN)
 
     def refresh(self) -> None:
         """Show the review's current state; keeps the selection unless its element is gone."""
+        if self.kind.options != (tuple(self._project.types) or ("",)):  # a library object was added meanwhile
+            self.set_types(self._project.types)
         review = self._review()
         if review is None:
             return
@@ -132,7 +141,7 @@ class ReviewPanel:
         current = "" if chosen is None else (
             f"**{text(chosen.type)}** on {text(chosen.wall)} (score {chosen.score:.2f}, margin "
             f"{margin(chosen):.2f}, {chosen.source}): {chosen.status}" + ("" if second is None else
-                                  f"  \nrunner-up: {text(second.type)} ({second.score:.2f})"))
+                                  f"  \nrunner-up: {text(second.type)} ({second.score:.2f})") + _measured(chosen))
         if self.runner_up is not None and self.runner_up.disabled != (second is None):
             self.runner_up.disabled = second is None
         if self.current.content != current:
@@ -198,7 +207,7 @@ class ReviewPanel:
             self._select(element)
             self._on_change(None)
 
-    def _decide(self, work: Callable[[str, str], Decision], then: Callable[[], None] | None = None) -> None:
+    def _decide(self, work: Callable[[str, str], object], then: Callable[[], None] | None = None) -> None:
         """`work(reviewer, selected element)` for this browser, then `then()` and a redraw; a refusal or a
         failure (the journal's too) is told as an error: a button never silently does nothing."""
         decided = self.selected
@@ -214,6 +223,15 @@ class ReviewPanel:
         if then is not None:
             then()
         self._on_change(decided)
+
+    def _learn(self) -> None:
+        """The selected unknown object as a new library object named in New type (the session checks both)."""
+        def learn(reviewer: str, element: str) -> str:
+            message = self._project.learn_unknown(reviewer, element, self.new_type.value)
+            self.session.tell("Library object added", message)
+            return message
+
+        self._decide(learn)
 
     def _relabel_runner_up(self) -> None:
         """One click for the commonest correction: the pipeline's second type was the right one."""
@@ -301,3 +319,12 @@ class ReviewPanel:
         if self.selected not in ids:
             return ids[0] if direction >= 0 else ids[-1]
         return ids[(ids.index(self.selected) + direction) % len(ids)]
+
+
+def _measured(element: Detection) -> str:
+    """An unknown object's measured box and colour, as markdown (empty for a library type's element)."""
+    if element.type != UNKNOWN:
+        return ""
+    depth = "" if element.depth is None else f" × {element.depth * 1000:.0f}"
+    colour = "" if element.colour is None else " · colour rgb" + text(tuple(element.colour))
+    return f"  \nmeasured {element.width * 1000:.0f} × {element.height * 1000:.0f}{depth} mm{colour}"

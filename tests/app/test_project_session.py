@@ -16,7 +16,7 @@ import pytest
 
 from app.project_session import ProjectSession, check_reviewer, detect_params
 from pipeline.errors import AsisError
-from pipeline.models import DetectParams
+from pipeline.models import UNKNOWN, DetectParams
 from pipeline.progress import Progress
 from pipeline.project import Project, open_project
 from tests.app.conftest import tiny_project
@@ -443,3 +443,32 @@ def test_too_few_reviews_say_so_and_keep_the_library_trained_classifier(session:
                        "library-trained classifier")
     assert not (session.project.folder / LEARNED_FILE).exists()
     assert [(d.id, d.score) for d in session.elements()] == before
+
+
+def test_an_unknown_object_becomes_a_library_object_in_one_click(session: ProjectSession) -> None:
+    from app.review import ReviewError
+    from pipeline.library import load_library
+
+    unknowns = [d for d in session.elements() if d.type == UNKNOWN]
+    assert unknowns, "the example's protruding distractors are proposed as unknown objects"
+    chosen = min(unknowns, key=lambda d: d.width * d.height)
+    typed = next(d for d in session.elements() if d.type != UNKNOWN)
+    with pytest.raises(AsisError, match="an object name is a letter"):
+        session.learn_unknown("ana", chosen.id, "<b>box</b>")
+    with pytest.raises(ReviewError, match="not an unknown object: relabel it instead"):
+        session.learn_unknown("ana", typed.id, "learned_box")
+    with pytest.raises(ReviewError, match="is a type of the library already"):
+        session.learn_unknown("ana", chosen.id, typed.type)
+    assert "learned_box" not in load_library(session.project.library_folder).names, "nothing written when refused"
+    message = session.learn_unknown("ana", chosen.id, "learned_box")
+    assert message.startswith("learned_box: ") and "learned_box" in session.types
+    entry = load_library(session.project.library_folder).entry("learned_box")
+    assert entry is not None and entry.size_mm[:2] == pytest.approx((chosen.width * 1000, chosen.height * 1000),
+                                                                    abs=0.1)
+    labelled = session.review.get(chosen.id) if session.review is not None else None
+    assert labelled is not None and (labelled.type, labelled.status) == ("learned_box", "confirmed")
+    session.run_pipeline(DetectParams(), Progress(), wall=chosen.wall)
+    proposed = json.loads((session.project.folder / "detections.json").read_text())["detections"]
+    again = [d for d in proposed if d["type"] == "learned_box"]  # the review merges it into the confirmed one
+    assert any(np.hypot(d["u"] - chosen.u, d["v"] - chosen.v) <= 0.02 for d in again), "the next run finds it"
+    assert not [d for d in proposed if d["type"] == UNKNOWN and np.hypot(d["u"] - chosen.u, d["v"] - chosen.v) < 0.05]

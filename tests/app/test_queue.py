@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from app.queue import QueueFilter, margin, progress, queue
+from pipeline.models import UNKNOWN
 from tests.app.conftest import detection
 
 
@@ -20,3 +21,10 @@ def test_the_queue_puts_the_least_certain_first_and_filters() -> None:
     assert queue([sure], QueueFilter(status="<script>")) == [sure], "an unknown status is the open queue"
     assert str(progress([sure, done])) == "1 of 2 reviewed"
     assert str(progress([sure, done], "P-south")) == "0 of 0 reviewed"
+
+
+def test_unknown_objects_come_before_confident_proposals_and_can_be_listed_alone() -> None:
+    sure = detection("sure", "E", score=0.97)
+    box = detection("box", "E", score=0.99).model_copy(update={"type": UNKNOWN})
+    assert [d.id for d in queue([sure, box], QueueFilter())] == ["box", "sure"]
+    assert [d.id for d in queue([sure, box], QueueFilter(type=UNKNOWN))] == ["box"]
