@@ -103,11 +103,12 @@ def download_stem(name: str) -> str:
 
 def reviewed_places(elements: list[Detection], proposed_types: dict[str, str]) -> list[ReviewedPlace]:
     """The elements a reviewer decided, as the pipeline learns from them (`proposed_types`: element id → the
-    type the pipeline proposed, for telling a relabel; elements a reviewer added are absent from it)."""
+    type the pipeline proposed, for telling a relabel; elements a reviewer added are absent from it). An unknown
+    object confirmed as such teaches the library's types nothing and is left out."""
     places = []
     for element in elements:
         label = reviewed_label(element.status, element.type, proposed_types.get(element.id, element.type))
-        if label is not None:
+        if label is not None and label != UNKNOWN:
             places.append(ReviewedPlace(element.wall, element.u, element.v, label, element.type))
     return places
 

@@ -93,6 +93,7 @@ def test_detect_on_scan_files_then_evaluate_with_report(small_example, tmp_path:
                  "--report", str(tmp_path / "report")]) == 0
     metrics = json.loads(capsys.readouterr().out)
     assert metrics["overall"]["tp"] > 0 and "per_type" in metrics
+    assert metrics["unknowns"]["truth"] > 0 and metrics["unknowns"]["on_library"] == 0  # measured on their own
     report = (tmp_path / "report" / "report.md").read_text()
     assert "| object | ρ_D | ρ_C | α | recognised | Δ1 (mm) | Δ2 (mm) |" in report
     assert (tmp_path / "report" / "wall-001.png").is_file() and (tmp_path / "report" / "report.html").is_file()

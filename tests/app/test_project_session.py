@@ -84,7 +84,7 @@ def test_run_on_one_wall_keeps_the_other_walls(session: ProjectSession) -> None:
 
 def test_ground_truth_is_edited_saved_and_drives_the_metrics(session: ProjectSession, small_example) -> None:
     shared_truth = (small_example.folder / "truth.json").read_bytes()
-    top = session.elements()[0]
+    top = next(e for e in session.elements() if e.type != UNKNOWN)  # unknowns are evaluated on their own
     session.decide("detection", "truth-editor", top.id, "confirm")
     before = session.evaluation().counts()
     truth = session.elements("truth")
@@ -397,10 +397,12 @@ def test_a_truth_file_is_refused_by_its_size_before_it_is_read(session: ProjectS
 
 def _review_one_wall(session: ProjectSession) -> tuple[str, int]:
     """Decide every detection of the wall with the most, as a reviewer who knows the truth: confirm, relabel
-    to the truth's type, or reject; (the wall, how many decided)."""
+    to the truth's type, or reject; (the wall, how many decided). Unknown objects are left alone: they teach
+    the library's types nothing."""
     truth = session.truth_document()
     assert truth is not None
-    elements = session.elements()
+    truth = truth.model_copy(update={"objects": [o for o in truth.objects if o.type != UNKNOWN]})
+    elements = [d for d in session.elements() if d.type != UNKNOWN]
     wall = max(sorted({d.wall for d in elements}), key=lambda w: sum(d.wall == w for d in elements))
     for element in [d for d in elements if d.wall == wall]:
         distances = [float(np.linalg.norm(np.subtract(o.center, element.center))) for o in truth.objects]
@@ -435,8 +437,10 @@ def test_learning_from_reviews_keeps_the_decisions_and_rescores_the_open_proposa
 def test_too_few_reviews_say_so_and_keep_the_library_trained_classifier(session: ProjectSession) -> None:
     from pipeline.classify.learned import LEARNED_FILE
 
-    for element in session.elements()[:2]:
+    for element in [e for e in session.elements() if e.type != UNKNOWN][:2]:
         session.decide("detection", "ann", element.id, "confirm")
+    unknown = next(e for e in session.elements() if e.type == UNKNOWN)
+    session.decide("detection", "ann", unknown.id, "confirm")  # teaches the library's types nothing
     before = [(d.id, d.score) for d in session.elements()]
     message = session.learn_from_reviews(Progress())
     assert message == ("only 2 reviewed detections to learn from (at least 5 are needed): kept the "
