@@ -35,7 +35,7 @@ if __name__ == "__main__":
     distributed.speed_up(OUT)
     building.run(OUT)
     finishes.run(OUT)  # seeds 0–4 of the same building (0–2 shared with building.run)
-    unknowns.run(OUT)  # corridor seeds 0, 1, 2, 4, 7 (shared with detection.accuracy)
+    unknowns.run(OUT)  # corridor seeds 0, 1, 2, 4, 7 (shared with detection.accuracy), building 0 (finishes)
     typing.run(OUT)
     bim.ifc_export()
     bim.design_reading(OUT)

@@ -1,6 +1,6 @@
-"""Unknown mounted objects (issue 15, part 2): the corridor example of five seeds, each wall detected with its
-finishes and unknowns; the protruding distractors (thermostat, radiator, notice board, cable trunking; the
-poster is flat) are the truth's `unknown` objects.
+"""Unknown mounted objects (issue 15, part 2): the corridor example of five seeds and the two-storey building of
+one (`b0`), each wall detected with its finishes and unknowns; the protruding distractors (thermostats,
+radiators, notice boards, cable trunking; posters are flat) are the truth's `unknown` objects.
 
 Targets: ≥ 0.9 of them proposed, median box size error (the largest of width, height and depth errors) ≤ 1 cm,
 no unknown proposal where a library object is, and finishes and unknowns together add ≤ 30 % to a wall's
@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from examples.building.house import make_house
+from examples.building.house_truth import house_truth_objects
 from examples.building.layout import make_layout
 from examples.building.write import truth_objects
 from pipeline.classify.learned import library_classifier
@@ -28,18 +30,22 @@ from pipeline.run import detect_wall
 from pipeline.survey import project_walls
 
 SEEDS = (0, 1, 2, 4, 7)
+BUILDING_SEEDS = (0,)
 RECALL_TARGET = 0.9
 SIZE_TARGET_MM = 10.0
 TIME_TARGET = 0.3
 _ADDED = ("finishes", "unknowns")
 
 
-def run(out: Path, *, seeds: tuple[int, ...] = SEEDS) -> list[dict]:
-    """Each seed's corridor under `out` (`seed-N`, shared with `benchmarks.detection`), scored and printed."""
-    print("\n== unknown objects: protruding non-library objects of the corridor, proposed and measured ==")
+def run(out: Path, *, seeds: tuple[int, ...] = SEEDS, building_seeds: tuple[int, ...] = BUILDING_SEEDS
+        ) -> list[dict]:
+    """Each seed's corridor under `out` (`seed-N`, shared with `benchmarks.detection`) and building
+    (`building-N`, shared with `benchmarks.finishes`), scored and printed; the targets are judged on all."""
+    print("\n== unknown objects: protruding non-library objects of the corridor and building, proposed, measured ==")
     print(f"{'seed':>4} {'truth':>5} {'found':>5} {'recall':>6} {'median mm':>9} {'on library':>10} {'extra':>5} "
           f"{'lib recall':>10} {'+unknowns':>9} {'+both':>6}  size errors (w, h, d mm)")
     rows = [one_seed(out / f"seed-{seed}", seed) for seed in seeds]
+    rows += [one_seed(out / f"building-{seed}", seed, building=True) for seed in building_seeds]
     found, total = sum(r["found"] for r in rows), sum(r["truth"] for r in rows)
     errors = [e for r in rows for e in r["box_errors_mm"]]
     worst_time = max(r["time_added"] for r in rows)
@@ -56,9 +62,10 @@ def run(out: Path, *, seeds: tuple[int, ...] = SEEDS) -> list[dict]:
     return rows
 
 
-def one_seed(folder: Path, seed: int) -> dict:
-    """One seed's corridor: its unknown proposals scored, and what finishes and unknowns add to each wall."""
-    project = _project(folder, seed)
+def one_seed(folder: Path, seed: int, *, building: bool = False) -> dict:
+    """One seed's corridor (or building): its unknown proposals scored, and what finishes and unknowns add to
+    each wall."""
+    project = _project(folder, seed, building)
     wall_set, _ = project_walls(project)
     library = load_library(project.library_folder)
     pixel = project.record.ortho.pixel_size_m
@@ -74,35 +81,42 @@ def one_seed(folder: Path, seed: int) -> dict:
         unknown_ratios.append(outcome.seconds.get("unknowns", 0.0) / max(total - added, 1e-9))
         detections.extend(outcome.detections)
     document = DetectionsFile(walls=[w.record.contract() for w in wall_set.images], detections=detections)
-    truth = _truth(project, seed)
+    truth = _truth(project, seed, building)
     result = evaluate_unknowns(document, truth)
     library_recall = evaluate(document, truth).counts()["recall"]
     summary = result.summary()
     errors = [p.box_error_mm for p in result.pairs]
     sizes = "; ".join(f"{p.truth.size and round(p.truth.size[0] * 1000)}: "
                       + ", ".join(f"{e:+.0f}" for e in p.errors_mm) for p in result.pairs)
-    row = {"seed": seed, "truth": summary["truth"], "found": summary["found"], "recall": summary["recall"],
+    label = f"b{seed}" if building else str(seed)
+    row = {"seed": label, "truth": summary["truth"], "found": summary["found"], "recall": summary["recall"],
            "median_box_error_mm": summary["median_box_error_mm"], "box_errors_mm": errors,
            "on_library": summary["on_library"], "extra": summary["extra"], "library_recall": library_recall,
            "time_added": float(np.median(ratios)), "unknowns_added": float(np.median(unknown_ratios))}
-    print(f"{seed:>4} {row['truth']:>5} {row['found']:>5} {row['recall'] or 0:>6.3f} "
+    print(f"{label:>4} {row['truth']:>5} {row['found']:>5} {row['recall'] or 0:>6.3f} "
           f"{row['median_box_error_mm'] or 0:>9.1f} {row['on_library']:>10} {row['extra']:>5} "
-          f"{library_recall:>10.3f} {row['unknowns_added']:>9.1%} {row['time_added']:>6.0%}  {sizes}")
+          f"{library_recall:>10.3f} {row['unknowns_added']:>9.1%} {row['time_added']:>6.0%}  "
+          f"{sizes if len(result.pairs) <= 6 else ''}")
     return row
 
 
-def _project(folder: Path, seed: int) -> Project:
+def _project(folder: Path, seed: int, building: bool) -> Project:
     from examples.building import generate_example
+    from examples.building.write import generate_building
 
-    return open_project(folder) if is_project(folder) else generate_example(folder, seed=seed)
+    if is_project(folder):
+        return open_project(folder)
+    return generate_building(folder, seed=seed) if building else generate_example(folder, seed=seed)
 
 
-def _truth(project: Project, seed: int) -> TruthFile:
-    """The project's truth; a corridor generated before issue 15 lists no unknown objects, so its truth is then
+def _truth(project: Project, seed: int, building: bool) -> TruthFile:
+    """The project's truth; an example generated before issue 15 lists no unknown objects, so its truth is then
     drawn again from the seed's layout (the same components, the distractors added)."""
     truth = TruthFile.model_validate_json((project.folder / "truth.json").read_text())
     if any(t.type == UNKNOWN for t in truth.objects):
         return truth
+    if building:
+        return TruthFile.model_validate(house_truth_objects(make_house(seed), np.zeros(3)))
     return TruthFile.model_validate(truth_objects(make_layout(seed), np.zeros(3)))
 
 

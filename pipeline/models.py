@@ -398,6 +398,17 @@ class UnknownParams(BaseModel):
     close to its head or its ends it is the ceiling or the neighbouring wall, seen edge on."""
     claimed_share: float = Field(default=0.2, ge=0, le=1)
     """Relief covering this share of a library detection's box is that detection's object, not an unknown."""
+    max_depth_ratio: float = Field(default=2.0, gt=0, le=100)
+    """A box deeper than this many times its smaller side is a panel seen edge on (a door leaf standing open, a
+    shelf's side), not a mounted object."""
+    library_size_mm: float = Field(default=10.0, ge=0, le=1000)
+    """A box within this (or `library_size` of the size) of a library object's width and height, and within the
+    depth tolerance of its protrusion, is that object missed by the recognisers (the crane seed's retrieval by
+    size), not an unknown one."""
+    library_size: float = Field(default=0.1, ge=0, le=10)
+    library_depth_mm: float = Field(default=4.0, ge=0, le=1000)
+    library_depth: float = Field(default=0.35, ge=0, le=10)
+    """The depth tolerance of the retrieval by size: the larger of these (mm, share), as `DetectParams`'."""
 
 
 Channel = Annotated[int, Field(ge=0, le=255)]

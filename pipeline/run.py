@@ -198,7 +198,9 @@ def detect_wall(image: WallImage, *, library: Library, params: DetectParams,
         classifier, _ = library_classifier(library, pixel_size_m)
     found = detect_on_wall(image, templates, params, pixel_size_m, seconds, classifier=classifier)
     if unknowns is not None:
-        found += _Clock(seconds)("unknowns", lambda: unknown_detections(image, found, unknowns))
+        sizes = [t.entry.size_mm for t in templates]
+        found += _Clock(seconds)("unknowns", lambda: unknown_detections(image, found, unknowns,
+                                                                        library_sizes_mm=sizes))
     return WallOutcome(found, seconds, finish=finish)
 
 

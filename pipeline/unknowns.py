@@ -65,6 +65,7 @@ def find_unknowns(
     *,
     pixel_size_m: float,
     params: UnknownParams,
+    library_sizes_mm: Sequence[tuple[float, float, float]] = (),
     front_layer_mm: float = FRONT_LAYER_MM,
 ) -> list[MeasuredBox]:
     """The objects standing proud of a wall that no library detection claims, each measured as a box.
@@ -76,6 +77,7 @@ def find_unknowns(
         claimed: pixel boxes (x0, y0, x1, y1) of the wall's library detections.
         pixel_size_m: of the orthoimage, metres.
         params: protrusion, size, floor and overlap thresholds.
+        library_sizes_mm: (width, height, depth) of each library object: a box of one's size is that object.
         front_layer_mm: the orthoimage's front layer (see the module docstring).
 
     Returns the measured boxes, largest first. Raises ValueError when the images disagree in shape.
@@ -102,17 +104,26 @@ def find_unknowns(
         mask = labels[y : y + h, x : x + w] == index
         if _claimed(box, mask, claimed, params.claimed_share):
             continue
-        found.append(_measure(relief_mm, smooth, rgb, count, box, mask, area, front_layer_mm))
+        measured = _measure(relief_mm, smooth, rgb, count, box, mask, area, front_layer_mm)
+        size_mm = ((measured.right - measured.left) * px_mm, (measured.bottom - measured.top) * px_mm,
+                   measured.depth_mm)
+        if size_mm[2] > params.max_depth_ratio * min(size_mm[:2]):
+            continue
+        if any(_same_size(size_mm, library, params) for library in library_sizes_mm):
+            continue
+        found.append(measured)
     return found
 
 
-def unknown_detections(image: WallImage, claimed: Sequence[Detection], params: UnknownParams) -> list[Detection]:
+def unknown_detections(image: WallImage, claimed: Sequence[Detection], params: UnknownParams, *,
+                       library_sizes_mm: Sequence[tuple[float, float, float]] = ()) -> list[Detection]:
     """`find_unknowns` on one wall's orthoimage, as `unknown` detections (DESIGN.md §4.4).
 
     Args:
         image: the wall's orthoimage.
         claimed: the wall's library detections (metres in its frame); relief under them is theirs.
         params: as `find_unknowns`.
+        library_sizes_mm: as `find_unknowns`.
 
     Returns one detection per object, status `proposed`, with its measured `width`, `height`, `depth` (m)
     and `colour`; `score` is the share of its box the relief fills.
@@ -121,8 +132,18 @@ def unknown_detections(image: WallImage, claimed: Sequence[Detection], params: U
     rows = image.rgb.shape[0]
     boxes = [_pixel_box(d, pixel, rows) for d in claimed]
     measured = find_unknowns(protrusion(image.depth_mm, image.visible), image.rgb, image.count, boxes,
-                             pixel_size_m=pixel, params=params)
+                             pixel_size_m=pixel, params=params, library_sizes_mm=library_sizes_mm)
     return [_detection(image, box, pixel) for box in measured]
+
+
+def _same_size(size_mm: tuple[float, float, float], library_mm: tuple[float, float, float],
+               params: UnknownParams) -> bool:
+    """Whether a measured box is a library object's size: width and height within `library_size_mm` (or the
+    share `library_size`), depth within `library_depth_mm` (or `library_depth`)."""
+    for measured, size in zip(size_mm[:2], library_mm[:2]):
+        if abs(measured - size) > max(params.library_size_mm, params.library_size * size):
+            return False
+    return abs(size_mm[2] - library_mm[2]) <= max(params.library_depth_mm, params.library_depth * library_mm[2])
 
 
 def _clear_of_edges(box: Box, shape: tuple[int, ...], gap: float) -> bool:

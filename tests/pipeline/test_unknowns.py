@@ -96,3 +96,18 @@ def test_images_of_different_shapes_are_refused() -> None:
     with pytest.raises(ValueError, match="must be one"):
         find_unknowns(np.zeros((10, 10), np.float32), np.zeros((10, 12, 3), np.uint8), np.zeros((10, 10)), [],
                       pixel_size_m=RES, params=UnknownParams())
+
+
+def test_a_panel_seen_edge_on_is_not_a_mounted_object() -> None:
+    door_leaf = (1.0, 0.8, (0.04, 1.0, 0.25), (120, 80, 50))  # an open leaf against the wall, seen edge on
+    assert unknown_detections(_scanned_wall([door_leaf]), [], UnknownParams()) == []
+
+
+def test_a_missed_library_object_is_retrieved_by_its_size_not_proposed_as_unknown() -> None:
+    """The crane seed's retrieval by size: a box of a socket's size the recognisers missed is the socket."""
+    image = _scanned_wall([(0.6, 0.9, (0.086, 0.086, 0.011), (235, 235, 230))])
+    assert len(unknown_detections(image, [], UnknownParams())) == 1
+    sizes = [t.entry.size_mm for t in load_library().templates(RES)]
+    assert unknown_detections(image, [], UnknownParams(), library_sizes_mm=sizes) == []
+    thermostat = _scanned_wall([(0.6, 0.9, (0.085, 0.085, 0.025), (235, 235, 230))])  # a socket's outline, deeper
+    assert len(unknown_detections(thermostat, [], UnknownParams(), library_sizes_mm=sizes)) == 1
