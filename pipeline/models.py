@@ -402,9 +402,9 @@ class UnknownParams(BaseModel):
     """A box deeper than this many times its smaller side is a panel seen edge on (a door leaf standing open, a
     shelf's side), not a mounted object."""
     library_size_mm: float = Field(default=10.0, ge=0, le=1000)
-    """A box within this (or `library_size` of the size) of a library object's width and height, and within the
-    depth tolerance of its protrusion, is that object missed by the recognisers (the crane seed's retrieval by
-    size), not an unknown one."""
+    """A box no larger than a library object's width and height by more than this (or `library_size` of the
+    size), at least 40 % of them (part may be hidden), and within the depth tolerance of its protrusion, is that
+    object missed by the recognisers (the crane seed's retrieval by size), not an unknown one."""
     library_size: float = Field(default=0.1, ge=0, le=10)
     library_depth_mm: float = Field(default=4.0, ge=0, le=1000)
     library_depth: float = Field(default=0.35, ge=0, le=10)

@@ -138,10 +138,11 @@ def unknown_detections(image: WallImage, claimed: Sequence[Detection], params: U
 
 def _same_size(size_mm: tuple[float, float, float], library_mm: tuple[float, float, float],
                params: UnknownParams) -> bool:
-    """Whether a measured box is a library object's size: width and height within `library_size_mm` (or the
-    share `library_size`), depth within `library_depth_mm` (or `library_depth`)."""
+    """Whether a measured box is a library object's size: width and height no larger than its by more than
+    `library_size_mm` (or the share `library_size`) and at least 40 % of it (part may be hidden, as depth
+    recognition allows), depth within `library_depth_mm` (or `library_depth`)."""
     for measured, size in zip(size_mm[:2], library_mm[:2]):
-        if abs(measured - size) > max(params.library_size_mm, params.library_size * size):
+        if not 0.4 * size <= measured <= size + max(params.library_size_mm, params.library_size * size):
             return False
     return abs(size_mm[2] - library_mm[2]) <= max(params.library_depth_mm, params.library_depth * library_mm[2])
 
