@@ -380,6 +380,40 @@ class FinishParams(BaseModel):
     """A cell with fewer surface pixels seen takes the finish of its neighbours instead of its own."""
 
 
+class UnknownParams(BaseModel):
+    """Unknown mounted objects (`pipeline.unknowns`): what stands proud of a wall, unclaimed by the library."""
+
+    model_config = _PARAMETERS
+
+    min_protrusion_mm: float = Field(default=5.0, gt=0, le=1000)
+    """Relief below this (or below three times the wall's depth noise) is wall: a poster is not an object."""
+    min_size_mm: float = Field(default=50.0, gt=0, le=10_000)
+    """An object's larger side along the wall is at least this ("larger than a few centimetres")."""
+    min_side_mm: float = Field(default=30.0, gt=0, le=10_000)
+    """...and its smaller side at least this: thinner relief is a cable, a seam or a door frame's edge."""
+    max_size_m: float = Field(default=3.0, gt=0, le=100)
+    """Relief larger than this is structure (a pillar, a misfit plane), not a mounted object."""
+    edge_gap_m: float = Field(default=0.03, ge=0, le=10)
+    """Relief reaching this close to the wall's foot stands on the floor (free-standing, not wall-mounted); this
+    close to its head or its ends it is the ceiling or the neighbouring wall, seen edge on."""
+    claimed_share: float = Field(default=0.2, ge=0, le=1)
+    """Relief covering this share of a library detection's box is that detection's object, not an unknown."""
+    max_depth_ratio: float = Field(default=2.0, gt=0, le=100)
+    """A box deeper than this many times its smaller side is a panel seen edge on (a door leaf standing open, a
+    shelf's side), not a mounted object."""
+    library_size_mm: float = Field(default=10.0, ge=0, le=1000)
+    """A box no larger than a library object's width and height by more than this (or `library_size` of the
+    size), at least 40 % of them (part may be hidden), and within the depth tolerance of its protrusion, is that
+    object missed by the recognisers (the crane seed's retrieval by size), not an unknown one."""
+    library_size: float = Field(default=0.1, ge=0, le=10)
+    library_depth_mm: float = Field(default=4.0, ge=0, le=1000)
+    library_depth: float = Field(default=0.35, ge=0, le=10)
+    """The depth tolerance of the retrieval by size: the larger of these (mm, share), as `DetectParams`'."""
+
+
+Channel = Annotated[int, Field(ge=0, le=255)]
+
+
 class Alternative(BaseModel):
     """A type a detection could be instead (DESIGN.md §4.4)."""
 
@@ -387,6 +421,11 @@ class Alternative(BaseModel):
 
     type: str
     score: float = Field(ge=0, le=1)
+
+
+UNKNOWN = "unknown"
+"""The `type` of a detection or truth object that matches no library type but stands proud of its wall
+(DESIGN.md §4.4; `pipeline.unknowns`)."""
 
 
 class Detection(BaseModel):
@@ -415,6 +454,10 @@ class Detection(BaseModel):
     """Of the wall face the detection is on (DESIGN.md §4.4, wave 2)."""
     alternatives: list[Alternative] = Field(default_factory=list)
     """Runner-up types, best first, each with the probability that it is the right one (wave 2)."""
+    depth: Length | None = None
+    """Measured protrusion from the wall, metres (`pipeline.unknowns` measures it for `unknown` objects)."""
+    colour: tuple[Channel, Channel, Channel] | None = None
+    """Mean RGB (0–255) of the object's front as scanned, for an `unknown` object (`pipeline.unknowns`)."""
 
 
 @with_config(ConfigDict(extra="allow", allow_inf_nan=False))

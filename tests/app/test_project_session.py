@@ -16,7 +16,7 @@ import pytest
 
 from app.project_session import ProjectSession, check_reviewer, detect_params
 from pipeline.errors import AsisError
-from pipeline.models import DetectParams
+from pipeline.models import UNKNOWN, DetectParams
 from pipeline.progress import Progress
 from pipeline.project import Project, open_project
 from tests.app.conftest import tiny_project
@@ -84,7 +84,7 @@ def test_run_on_one_wall_keeps_the_other_walls(session: ProjectSession) -> None:
 
 def test_ground_truth_is_edited_saved_and_drives_the_metrics(session: ProjectSession, small_example) -> None:
     shared_truth = (small_example.folder / "truth.json").read_bytes()
-    top = session.elements()[0]
+    top = next(e for e in session.elements() if e.type != UNKNOWN)  # unknowns are evaluated on their own
     session.decide("detection", "truth-editor", top.id, "confirm")
     before = session.evaluation().counts()
     truth = session.elements("truth")
@@ -397,10 +397,12 @@ def test_a_truth_file_is_refused_by_its_size_before_it_is_read(session: ProjectS
 
 def _review_one_wall(session: ProjectSession) -> tuple[str, int]:
     """Decide every detection of the wall with the most, as a reviewer who knows the truth: confirm, relabel
-    to the truth's type, or reject; (the wall, how many decided)."""
+    to the truth's type, or reject; (the wall, how many decided). Unknown objects are left alone: they teach
+    the library's types nothing."""
     truth = session.truth_document()
     assert truth is not None
-    elements = session.elements()
+    truth = truth.model_copy(update={"objects": [o for o in truth.objects if o.type != UNKNOWN]})
+    elements = [d for d in session.elements() if d.type != UNKNOWN]
     wall = max(sorted({d.wall for d in elements}), key=lambda w: sum(d.wall == w for d in elements))
     for element in [d for d in elements if d.wall == wall]:
         distances = [float(np.linalg.norm(np.subtract(o.center, element.center))) for o in truth.objects]
@@ -435,8 +437,10 @@ def test_learning_from_reviews_keeps_the_decisions_and_rescores_the_open_proposa
 def test_too_few_reviews_say_so_and_keep_the_library_trained_classifier(session: ProjectSession) -> None:
     from pipeline.classify.learned import LEARNED_FILE
 
-    for element in session.elements()[:2]:
+    for element in [e for e in session.elements() if e.type != UNKNOWN][:2]:
         session.decide("detection", "ann", element.id, "confirm")
+    unknown = next(e for e in session.elements() if e.type == UNKNOWN)
+    session.decide("detection", "ann", unknown.id, "confirm")  # teaches the library's types nothing
     before = [(d.id, d.score) for d in session.elements()]
     message = session.learn_from_reviews(Progress())
     assert message == ("only 2 reviewed detections to learn from (at least 5 are needed): kept the "
@@ -492,3 +496,32 @@ def test_a_finish_correction_is_stored_at_once_shown_and_exported(session: Proje
     for path in (tmp_path / "app.ifc", tmp_path / "cli.ifc"):
         reviewed = [v for v in _covering_finishes(path).values() if v[1]]
         assert reviewed == [(finish, True)], f"{path.name}: the corrected region's covering alone is reviewed"
+
+
+def test_an_unknown_object_becomes_a_library_object_in_one_click(session: ProjectSession) -> None:
+    from app.review import ReviewError
+    from pipeline.library import load_library
+
+    unknowns = [d for d in session.elements() if d.type == UNKNOWN]
+    assert unknowns, "the example's protruding distractors are proposed as unknown objects"
+    chosen = min(unknowns, key=lambda d: d.width * d.height)
+    typed = next(d for d in session.elements() if d.type != UNKNOWN)
+    with pytest.raises(AsisError, match="an object name is a letter"):
+        session.learn_unknown("ana", chosen.id, "<b>box</b>")
+    with pytest.raises(ReviewError, match="not an unknown object: relabel it instead"):
+        session.learn_unknown("ana", typed.id, "learned_box")
+    with pytest.raises(ReviewError, match="is a type of the library already"):
+        session.learn_unknown("ana", chosen.id, typed.type)
+    assert "learned_box" not in load_library(session.project.library_folder).names, "nothing written when refused"
+    message = session.learn_unknown("ana", chosen.id, "learned_box")
+    assert message.startswith("learned_box: ") and "learned_box" in session.types
+    entry = load_library(session.project.library_folder).entry("learned_box")
+    assert entry is not None and entry.size_mm[:2] == pytest.approx((chosen.width * 1000, chosen.height * 1000),
+                                                                    abs=0.1)
+    labelled = session.review.get(chosen.id) if session.review is not None else None
+    assert labelled is not None and (labelled.type, labelled.status) == ("learned_box", "confirmed")
+    session.run_pipeline(DetectParams(), Progress(), wall=chosen.wall)
+    proposed = json.loads((session.project.folder / "detections.json").read_text())["detections"]
+    again = [d for d in proposed if d["type"] == "learned_box"]  # the review merges it into the confirmed one
+    assert any(np.hypot(d["u"] - chosen.u, d["v"] - chosen.v) <= 0.02 for d in again), "the next run finds it"
+    assert not [d for d in proposed if d["type"] == UNKNOWN and np.hypot(d["u"] - chosen.u, d["v"] - chosen.v) < 0.05]
