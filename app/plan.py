@@ -48,6 +48,8 @@ def plan_faces(walls: Iterable[dict], elements: Iterable[Detection]) -> list[Pla
     """The faces of `walls` with the counts of their elements by status."""
     counts: dict[str, list[int]] = {}
     for element in elements:
+        if element.wall is None:  # free-standing: on no face
+            continue
         tally = counts.setdefault(element.wall, [0, 0, 0])
         tally[("proposed", "confirmed", "rejected").index(element.status)] += 1
     faces = []

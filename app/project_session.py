@@ -90,7 +90,7 @@ def reviewed_places(elements: list[Detection], proposed_types: dict[str, str]) -
     places = []
     for element in elements:
         label = reviewed_label(element.status, element.type, proposed_types.get(element.id, element.type))
-        if label is not None:
+        if label is not None and element.wall is not None:  # free-standing objects teach no wall classifier
             places.append(ReviewedPlace(element.wall, element.u, element.v, label, element.type))
     return places
 

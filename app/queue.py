@@ -50,7 +50,12 @@ def queue(elements: Iterable[Detection], chosen: QueueFilter, wall: str | None =
     """The elements `chosen` admits (on `wall`, or every wall), least certain first; ties by wall and id, so
     the order is stable between refreshes."""
     admitted = [d for d in elements if (wall is None or d.wall == wall) and chosen.admits(d)]
-    return sorted(admitted, key=lambda d: (round(margin(d), 6), d.wall, d.id))
+    return sorted(admitted, key=lambda d: (round(margin(d), 6), place(d), d.id))
+
+
+def place(detection: Detection) -> str:
+    """Where a reviewer finds the element: its wall, or "floor" for a free-standing object (no wall)."""
+    return detection.wall if detection.wall is not None else "floor"
 
 
 @dataclass(frozen=True)

@@ -355,7 +355,7 @@ def merge_proposals(previous: list[Detection], proposals: list[Detection], walls
     decided = [d for d in previous if d.status in ("confirmed", "rejected")]
     merged = list(decided)
     for proposal in proposals:
-        wall = walls.get(proposal.wall)
+        wall = walls.get(proposal.wall) if proposal.wall is not None else None  # free-standing: straight distance
         centre = np.asarray(proposal.center)
         if not any(old.wall == proposal.wall
                    and in_plane_distance(centre, np.asarray(old.center), wall) <= MERGE_DISTANCE_M

@@ -17,6 +17,7 @@ import viser
 from pipeline.decimate import Preview
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
+from pipeline.models import OrientedBox
 
 ScanColouring = Literal["RGB", "per scan", "height"]
 
@@ -255,6 +256,58 @@ def outline_segments(outlines: list[Outline], centre_world: np.ndarray) -> tuple
     segments = np.stack([corners, np.roll(corners, -1, axis=1)], axis=2).reshape(-1, 2, 3)
     colours = np.repeat(np.array([o.colour for o in outlines], np.uint8), 8, axis=0).reshape(-1, 2, 3)
     return segments.astype(np.float32), colours
+
+
+@dataclass(frozen=True)
+class BoxOutline:
+    """A free-standing object's oriented box, drawn as its twelve edges."""
+
+    box: OrientedBox
+    colour: tuple[int, int, int]
+
+
+_BOX_EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [7, 4], [0, 4], [1, 5], [2, 6],
+                       [3, 7]])
+
+
+def box_corners(box: OrientedBox) -> np.ndarray:
+    """(8, 3) world corners of an upright box: the bottom four counter-clockwise from above, then the top four."""
+    yaw = np.radians(box.yaw_deg)
+    x_axis, y_axis = np.array([np.cos(yaw), np.sin(yaw), 0.0]), np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    half = np.asarray(box.size, float) / 2
+    signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
+    ring = (signs[:, :1] * half[0]) * x_axis + (signs[:, 1:] * half[1]) * y_axis
+    centre = np.asarray(box.center, float)
+    return np.concatenate([centre + ring - [0, 0, half[2]], centre + ring + [0, 0, half[2]]])
+
+
+def box_segments(boxes: list[BoxOutline], centre_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N·12, 2, 3) float32 edges and (N·12, 2, 3) uint8 colours of the boxes, recentred."""
+    if not boxes:
+        return np.zeros((0, 2, 3), np.float32), np.zeros((0, 2, 3), np.uint8)
+    corners = np.stack([box_corners(b.box) for b in boxes]) - centre_world  # (N, 8, 3)
+    segments = corners[:, _BOX_EDGES].reshape(-1, 2, 3)
+    colours = np.repeat(np.array([b.colour for b in boxes], np.uint8), 24, axis=0).reshape(-1, 2, 3)
+    return segments.astype(np.float32), colours
+
+
+def add_box_outlines(scene: viser.SceneApi, name: str, boxes: list[BoxOutline], centre_world: np.ndarray) -> None:
+    """The boxes of free-standing objects as one scene node, like `add_outlines`."""
+    if not boxes:
+        scene.remove_by_name(name)
+        return
+    segments, colours = box_segments(boxes, centre_world)
+    scene.add_line_segments(name, segments, colours, thickness=2.5, thickness_units="screen")
+
+
+def add_selected_box(scene: viser.SceneApi, name: str, detection, centre_world: np.ndarray,
+                     colour: tuple[int, int, int] | None = None) -> viser.BoxHandle:
+    """The selected free-standing object as a translucent solid of its box."""
+    box = detection.box
+    half_yaw = np.radians(box.yaw_deg) / 2
+    return scene.add_box(name, color=colour or STATUS_COLOURS[detection.status], dimensions=tuple(box.size),
+                         wxyz=(float(np.cos(half_yaw)), 0.0, 0.0, float(np.sin(half_yaw))),
+                         position=tuple(np.asarray(box.center, float) - centre_world), opacity=0.4)
 
 
 def add_outlines(scene: viser.SceneApi, name: str, outlines: list[Outline], centre_world: np.ndarray) -> None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import partial
 from typing import cast, get_args
 
@@ -36,7 +36,7 @@ from app.views import storey_range
 from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview, voxel_preview
 from pipeline.distributed import Cluster
 from pipeline.errors import AsisError
-from pipeline.models import DetectParams
+from pipeline.models import Detection, DetectParams
 from pipeline.preview import depth_rgb
 from pipeline.progress import Progress
 from pipeline.project import Project
@@ -100,6 +100,7 @@ class App:
         self.point_budget = point_budget
         self.selected_layer = scene.Layer(self.server.scene, f"{scene.ROOT}/selected")
         self._outlines_shown: list[scene.Outline] = []
+        self._boxes_shown: list[scene.BoxOutline] = []
         self._outlines_by_wall: dict[str, list[scene.Outline]] = {}
         scans = self.session.scans
         preview = cached_preview(project, scans, point_budget)
@@ -233,13 +234,19 @@ class App:
         by_wall: dict[str, list[scene.Outline]] = {}
         colours: dict[str, tuple[int, int, int] | None] = {}
         elements = session.elements()
+        boxes: list[scene.BoxOutline] = []
         for detection in elements:
-            wall = walls.get(detection.wall)
-            if wall is None:
+            wall = walls.get(detection.wall) if detection.wall is not None else None
+            if wall is None and detection.box is None:
                 continue
             colours[detection.id] = None
             if by_evaluation and detection.status != "rejected":
                 colours[detection.id] = scene.EVALUATION_COLOURS["tp" if detection.id in true_ids else "fp"]
+            if detection.box is not None:  # free-standing: its box's edges, in the 3-D view only
+                boxes.append(scene.BoxOutline(detection.box, colours[detection.id] or
+                                              scene.STATUS_COLOURS[detection.status]))
+                continue
+            assert wall is not None and detection.wall is not None
             drawn = scene.detection_outlines(detection, wall, colours[detection.id], mark_source=by_evaluation)
             outlines += drawn
             by_wall.setdefault(detection.wall, []).extend(drawn)
@@ -259,10 +266,21 @@ class App:
         if outlines != self._outlines_shown:
             scene.add_outlines(self.server.scene, f"{scene.ROOT}/outlines", outlines, self.centre_world)
             self._outlines_shown = outlines
+        if boxes != self._boxes_shown:
+            scene.add_box_outlines(self.server.scene, f"{scene.ROOT}/boxes", boxes, self.centre_world)
+            self._boxes_shown = boxes
         selected = {c.review.selected for c in list(self.clients.values())} & set(colours)
-        self.selected_layer.sync({d.id: ((d, colours[d.id]), partial(
-            scene.add_selected, self.server.scene, detection=d, wall=walls[d.wall],
-            centre_world=self.centre_world, colour=colours[d.id])) for d in elements if d.id in selected})
+        self.selected_layer.sync({d.id: ((d, colours[d.id]), self._selected_drawing(d, walls, colours[d.id]))
+                                  for d in elements if d.id in selected})
+
+    def _selected_drawing(self, detection: Detection, walls: dict[str, dict], colour: tuple[int, int, int] | None
+                          ) -> Callable[..., object]:
+        """How the selected element is drawn: a solid off its wall, or its box for a free-standing one."""
+        if detection.wall is None:
+            return partial(scene.add_selected_box, self.server.scene, detection=detection,
+                           centre_world=self.centre_world, colour=colour)
+        return partial(scene.add_selected, self.server.scene, detection=detection, wall=walls[detection.wall],
+                       centre_world=self.centre_world, colour=colour)
 
     def _draw_captions(self, client: ClientSession, elements: list) -> None:
         """Type and score of the chosen wall's elements in that browser's 3-D view (all walls': only the
@@ -279,7 +297,8 @@ class App:
         elements = self.session.elements()
         counts: dict[str, int] = {}
         for detection in elements:
-            counts[detection.wall] = counts.get(detection.wall, 0) + 1
+            if detection.wall is not None:
+                counts[detection.wall] = counts.get(detection.wall, 0) + 1
         for client in list(self.clients.values()):
             client.workspace.show_walls(counts)
             client.review.refresh()

@@ -72,7 +72,7 @@ def from_detections(detections: list[Detection], truth: list[Detection], walls: 
     for detection in detections:
         if detection.status != "confirmed":
             continue
-        wall = walls.get(detection.wall)
+        wall = walls.get(detection.wall) if detection.wall is not None else None
         centre = np.asarray(detection.center)
         covered = any(obj.type == detection.type
                       and in_plane_distance(centre, np.asarray(obj.center), wall) <= match_distance_m

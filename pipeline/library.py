@@ -95,9 +95,20 @@ class Library:
         return next((e for e in self.entries if e.name == name), None)
 
     def templates(self, pixel_size_m: float) -> list[Template]:
-        """Every object resampled to `pixel_size_m` (metres per orthoimage pixel, as `OrthoParams`): colour
-        (h, w, 3) uint8 and depth (h, w) float32 mm, h × w from `size_mm`; cached per pixel size."""
+        """Every wall object resampled to `pixel_size_m` (metres per orthoimage pixel, as `OrthoParams`): colour
+        (h, w, 3) uint8 and depth (h, w) float32 mm, h × w from `size_mm`; cached per pixel size.
+        Free-standing objects have none: they are never looked for on a wall image."""
         return list(_templates(self, pixel_size_m))
+
+    @property
+    def free_standing(self) -> list[LibraryEntry]:
+        """The objects that stand on the floor (`pipeline.freestanding`)."""
+        return [e for e in self.entries if e.free_standing]
+
+    def views(self, entry: LibraryEntry) -> list[np.ndarray]:
+        """A free-standing object's colour images, (h, w, 3) uint8 each: its front and its other views."""
+        names = [entry.colour] if entry.colour is not None else []
+        return [_read(self.folder / name, True) for name in names + list(entry.views)]
 
 
 def load_library(folder: Path | None = None) -> Library:
@@ -131,10 +142,13 @@ def _check(library: Library, entry: LibraryEntry) -> None:
     def fail(problem: str) -> None:
         raise LibraryError(f"{library.folder / LIBRARY_FILE}: object {entry.name!r}: {problem}")
 
-    if entry.colour is None and entry.depth is None:
+    if entry.colour is None and entry.depth is None and not entry.free_standing:
         fail("needs a colour or a depth template (or both)")
+    if entry.views and not entry.free_standing:
+        fail("only a free-standing object has views (set \"free_standing\": true)")
     base = library.folder.resolve()
-    for kind, name in (("colour", entry.colour), ("depth", entry.depth)):
+    named = [("colour", entry.colour), ("depth", entry.depth)] + [("view", view) for view in entry.views]
+    for kind, name in named:
         if name is None:
             continue
         path = library.folder / name
@@ -143,9 +157,12 @@ def _check(library: Library, entry: LibraryEntry) -> None:
         if not path.is_file():
             fail(f"{kind} template {name}: missing or unreadable (no such file)")
         try:
-            shape = _image_shape(path, kind == "colour")
+            shape = _image_shape(path, kind != "depth")
             if min(shape) < 2:
                 raise _Unreadable(f"empty image ({shape[1]} × {shape[0]} px)")
+            if kind == "view":  # a side or the top: not the front's width × height
+                _read(path, True)
+                continue
             expected = (entry.size_mm[1] / entry.mm_per_px, entry.size_mm[0] / entry.mm_per_px)
             for actual, wanted, axis in zip(shape, expected, ("height", "width")):
                 if abs(actual - wanted) > max(2.0, _SIZE_TOLERANCE * wanted):
@@ -245,6 +262,8 @@ def _read_depth(path: Path) -> np.ndarray:
 def _templates(library: Library, pixel_size_m: float) -> tuple[Template, ...]:
     templates = []
     for entry in library.entries:
+        if entry.free_standing:
+            continue
         size = (max(2, round(entry.size_mm[0] / (pixel_size_m * 1000))),
                 max(2, round(entry.size_mm[1] / (pixel_size_m * 1000))))
         colour = None

@@ -324,6 +324,12 @@ class LibraryEntry(BaseModel):
     """RGB image of the front (PNG/JPEG), relative to the library folder."""
     depth: str | None = None
     """float32 .npy of the protrusion in mm, or a 16-bit PNG in 0.1 mm."""
+    free_standing: bool = False
+    """An object standing on the floor (`pipeline.freestanding`), not hung on a wall: `size_mm` is then its
+    width (front), height and depth, and it is recognised from its box and colour, never on a wall image."""
+    views: list[str] = Field(default_factory=list, max_length=16)
+    """More RGB images of a free-standing object (its sides, its top), relative to the library folder: a
+    cluster is seen from whichever side faced the scanners."""
 
 
 class LibraryFile(BaseModel):
@@ -380,6 +386,45 @@ class FinishParams(BaseModel):
     """A cell with fewer surface pixels seen takes the finish of its neighbours instead of its own."""
 
 
+class FreeStandingParams(BaseModel):
+    """Free-standing objects (`pipeline.freestanding`): floor and walls removed, the rest clustered, each cluster
+    boxed and recognised by size and colour."""
+
+    model_config = _PARAMETERS
+
+    voxel_m: float = Field(default=0.01, gt=0, le=0.2)
+    """Points are thinned to one per voxel of this size first (the clustering's cost is per point)."""
+    floor_band_m: float = Field(default=0.02, ge=0, le=0.5)
+    """Points this close above the floor are floor."""
+    wall_band_m: float = Field(default=0.04, ge=0, le=0.5)
+    """Points this close in front of a wall face (or up to `behind_wall_m` behind it) are wall."""
+    behind_wall_m: float = Field(default=0.12, ge=0, le=1)
+    """...behind a face: recessed door leaves and reveals are wall, not objects."""
+    top_m: float = Field(default=2.2, gt=0, le=10)
+    """Objects are looked for up to this height over the storey's floor (lamps and ceilings are not)."""
+    cluster_eps_m: float = Field(default=0.05, gt=0, le=1)
+    cluster_min_points: int = Field(default=12, ge=1, le=10_000)
+    """DBSCAN's neighbourhood radius and core size (Open3D `cluster_dbscan`)."""
+    min_points: int = Field(default=150, ge=1)
+    """Clusters of fewer voxels are noise or a glimpse of something."""
+    min_size_m: float = Field(default=0.2, gt=0, le=10)
+    """An object's largest extent is at least this (the issue's "larger than 20 cm")."""
+    max_size_m: float = Field(default=2.5, gt=0, le=100)
+    """...and its footprint's longest side at most this (a flight of stairs is no object)."""
+    min_thickness_m: float = Field(default=0.05, ge=0, le=10)
+    """A footprint thinner than this is a door leaf or a board, not an object."""
+    standing_m: float = Field(default=0.08, ge=0, le=1)
+    """A cluster's lowest point is at most this above the floor: it stands, it does not hang."""
+    near_wall_m: float = Field(default=0.6, ge=0, le=10)
+    """Its footprint is at most this far from a wall face (objects stand against walls)."""
+    size_tolerance: float = Field(default=0.3, ge=0, le=10)
+    """A library entry fits a cluster whose width and height are within this share of the entry's."""
+    colour_scale: float = Field(default=60.0, gt=0, le=500)
+    """RGB distance at which the colour cue has fallen to 1/e."""
+    min_score: float = Field(default=0.3, ge=0, le=1)
+    """Clusters recognised as no entry this well are left out (they are reported as unrecognised)."""
+
+
 class Alternative(BaseModel):
     """A type a detection could be instead (DESIGN.md §4.4)."""
 
@@ -389,19 +434,33 @@ class Alternative(BaseModel):
     score: float = Field(ge=0, le=1)
 
 
+class OrientedBox(BaseModel):
+    """A free-standing object's box (DESIGN.md §4.4): upright, turned about Z only."""
+
+    model_config = _RECORD
+
+    center: Point
+    """The box's centre, world metres."""
+    size: tuple[Length, Length, Length]
+    """Along the box's own x (turned by `yaw_deg` from world X), its y, and Z; metres."""
+    yaw_deg: float = Field(ge=-180, le=180, allow_inf_nan=False)
+    """Turn of the box's x axis from world X about +Z, degrees (counter-clockwise seen from above)."""
+
+
 class Detection(BaseModel):
-    """One recognised component (DESIGN.md §4.4)."""
+    """One recognised component (DESIGN.md §4.4), on a wall or (`wall` None, with a `box`) free-standing."""
 
     model_config = _RECORD
 
     id: str
     type: str
-    wall: str
+    wall: str | None
+    """The wall face it hangs on; None for a free-standing object, which has a `box` instead."""
     center: Point
-    """On the wall plane at the object's in-plane centre, world metres."""
+    """On the wall plane at the object's in-plane centre, world metres (free-standing: the box's centre)."""
     u: Metres
     v: Metres
-    """The centre in the wall frame, metres."""
+    """The centre in the wall frame, metres (free-standing: 0, there is no wall frame)."""
     width: Length
     height: Length
     score: float
@@ -415,6 +474,19 @@ class Detection(BaseModel):
     """Of the wall face the detection is on (DESIGN.md §4.4, wave 2)."""
     alternatives: list[Alternative] = Field(default_factory=list)
     """Runner-up types, best first, each with the probability that it is the right one (wave 2)."""
+    box: OrientedBox | None = None
+    """A free-standing object's oriented box (issue 15, part 3); None for a wall component."""
+
+    @model_validator(mode="after")
+    def _placed(self) -> Detection:
+        """On a wall or in a box: a detection with neither has no place to draw, check or export."""
+        if self.wall is None and self.box is None:
+            raise PydanticCustomError("no_place", "a detection with no wall (free-standing) needs its box")
+        return self
+
+    @property
+    def free_standing(self) -> bool:
+        return self.wall is None
 
 
 @with_config(ConfigDict(extra="allow", allow_inf_nan=False))
@@ -474,7 +546,7 @@ class DetectionsFile(BaseModel):
         if walls is not None:  # None: the walls were refused already
             known = {wall["id"] for wall in walls}
             for detection in detections:
-                if detection.wall not in known:
+                if detection.wall is not None and detection.wall not in known:
                     raise PydanticCustomError("unknown_wall", f"detection {detection.id!r} is on wall "
                                               f"{detection.wall!r}, which the file does not list")
         return detections

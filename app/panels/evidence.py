@@ -11,7 +11,7 @@ import plotly.graph_objects as go
 import viser
 
 from app.markup import plain, text
-from app.queue import margin
+from app.queue import margin, place
 from pipeline.evidence import Evidence
 from pipeline.models import Detection
 
@@ -24,7 +24,7 @@ def scores_markdown(detection: Detection) -> str:
 
     runner_up = "" if not detection.alternatives else (
         f"  \nrunner-up **{text(detection.alternatives[0].type)}** {detection.alternatives[0].score:.2f}")
-    return (f"**{text(detection.type)}** on {text(detection.wall)} · found in {detection.source}  \n"
+    return (f"**{text(detection.type)}** on {text(place(detection))} · found in {detection.source}  \n"
             f"score {detection.score:.2f} · margin {margin(detection):.2f} · ρ_D {score(detection.rho_depth)} · "
             f"ρ_C {score(detection.rho_colour)} · α {detection.alpha:.2f}{runner_up}")
 

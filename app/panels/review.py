@@ -18,7 +18,7 @@ import viser
 from app.markup import text
 from app.picking import pick_wall
 from app.project_session import History, ProjectSession, Verdict, check_number
-from app.queue import ANY_TYPE, STATUS_FILTERS, QueueFilter, margin, progress, queue
+from app.queue import ANY_TYPE, STATUS_FILTERS, QueueFilter, margin, place, progress, queue
 from app.review import Review, ReviewError
 from app.scene import wall_rotation
 from app.session import Session, failure
@@ -123,14 +123,14 @@ class ReviewPanel:
         if self.selected not in {d.id for d in shown}:
             pending = [d.id for d in shown if d.status == "proposed"]
             self.selected = next(iter(pending or [d.id for d in shown]), None)
-        self._labels = {f"{d.score:.2f} {d.type} · {d.wall} · {d.status} · {d.id}": d.id for d in shown}
+        self._labels = {f"{d.score:.2f} {d.type} · {place(d)} · {d.status} · {d.id}": d.id for d in shown}
         if self.chooser.options != (tuple(self._labels) or ("",)):  # a wall's list is long: send it when it changed
             self.chooser.options = tuple(self._labels) or ("",)
         chosen = next((d for d in shown if d.id == self.selected), None)
         self.chooser.value = next((k for k, v in self._labels.items() if v == self.selected), "")  # type: ignore[misc]  # viser 1.1 props hide the setter
         second = None if chosen is None or not chosen.alternatives else chosen.alternatives[0]
         current = "" if chosen is None else (
-            f"**{text(chosen.type)}** on {text(chosen.wall)} (score {chosen.score:.2f}, margin "
+            f"**{text(chosen.type)}** on {text(place(chosen))} (score {chosen.score:.2f}, margin "
             f"{margin(chosen):.2f}, {chosen.source}): {chosen.status}" + ("" if second is None else
                                   f"  \nrunner-up: {text(second.type)} ({second.score:.2f})"))
         if self.runner_up is not None and self.runner_up.disabled != (second is None):
@@ -172,7 +172,7 @@ class ReviewPanel:
             self.redo.disabled = not can_redo
 
     def _show_handle(self, chosen: Detection | None) -> None:
-        wall = None if chosen is None else self._project.walls.get(chosen.wall)
+        wall = None if chosen is None or chosen.wall is None else self._project.walls.get(chosen.wall)
         if chosen is None or wall is None or self.session.editing != self.title:
             self.handle.visible = False
             return

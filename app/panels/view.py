@@ -245,11 +245,13 @@ class ViewPanel:
         """Show the selected element: in the wall view on its wall (whole, or close when zoomed), in 3-D from
         in front of it, from the plan in its wall's view."""
         if self.view.mode == "3-D":
-            wall = self._building.walls().get(element.wall)
+            wall = None if element.wall is None else self._building.walls().get(element.wall)
             if wall is not None:
                 position, look_at = facing_point(np.asarray(element.center), wall, self._centre_world)
                 camera = self.session.client.camera
                 camera.position, camera.look_at = tuple(position), tuple(look_at)
+            return
+        if element.wall is None:  # free-standing: no wall view to open
             return
         if self.view.wall is None or self.view.wall["id"] != element.wall:
             self.open_wall(element.wall)

@@ -83,7 +83,8 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
     matched to the designed wall it lies on.
     """
     walls = {w["id"]: w for w in detections.walls}
-    kept = [d for d in detections.detections if d.status != "rejected"]
+    # free-standing objects are no wall devices: the design's furniture is not checked (yet)
+    kept = [d for d in detections.detections if d.status != "rejected" and d.wall is not None]
     reach = max(tolerance_mm / 1000 * DISPLACED_FACTOR, DISPLACED_REACH_M)
     pairs = []
     centres = np.array([d.center for d in kept], float).reshape(-1, 3)
@@ -217,7 +218,7 @@ def _union_length(spans: list[tuple[float, float]]) -> float:
 
 def _where(det: Detection, walls: dict[str, dict]) -> dict[str, str]:
     """The scanned storey and room of a detection (its wall's, else its own), for the rows that have them."""
-    wall = walls.get(det.wall, {})
+    wall = walls.get(det.wall, {}) if det.wall is not None else {}
     found = {"storey": wall.get("storey", det.storey), "room": wall.get("room", det.room)}
     return {key: value for key, value in found.items() if value is not None}
 
@@ -273,7 +274,7 @@ def _same_colour(element, colour: tuple[int, int, int] | None) -> bool:
 
 def _offsets(design_center: np.ndarray, det: Detection, walls: dict[str, dict]) -> tuple[float, float]:
     offset = np.asarray(det.center) - design_center
-    wall = walls.get(det.wall)
+    wall = walls.get(det.wall) if det.wall is not None else None
     if wall is not None:
         horizontal = float(WallFrame.from_wall(wall).to_wall_offset(offset)[0])
     else:
@@ -315,7 +316,7 @@ def detection_colours(detections: DetectionsFile, backgrounds: dict[str, np.ndar
     """
     colours = {}
     for det in detections.detections:
-        image = backgrounds.get(det.wall)
+        image = backgrounds.get(det.wall) if det.wall is not None else None
         if image is None:
             continue
         height = image.shape[0]

@@ -8,8 +8,9 @@ signs become IfcBuildingElementProxy USERDEFINED "SAFETYSIGN"), placed on the wa
 its size, contained in its room's space (its storey when the room is unknown), connected to its wall
 (IfcRelConnectsElements), grouped in an IfcGroup "AS_IS_SURVEY", with the standard pset's Status EXISTING
 and our own pset `ASIS_Survey`. Wall finishes become an IfcCovering per region with its IfcMaterial
-(`pipeline.bim.finishes`). GlobalIds derive from the project name and the detection id, so exporting the same
-project again gives the same ids.
+(`pipeline.bim.finishes`). A free-standing object (no wall) gets its library class (`IfcFurniture`, …) with its
+oriented box as body, contained in its storey. GlobalIds derive from the project name and the detection id, so
+exporting the same project again gives the same ids.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ from pipeline.contained import preload, run_contained
 from pipeline.errors import AsisError, first_line
 from pipeline.finishes.record import WallFinishes
 from pipeline.library import Library
-from pipeline.models import Detection
+from pipeline.models import Detection, OrientedBox
 
 SURVEY_PSET = "ASIS_Survey"
 SURVEY_GROUP = "AS_IS_SURVEY"
@@ -139,14 +140,18 @@ def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: L
     ifcopenshell.api.aggregate.assign_object(model, products=storeys, relating_object=building)
     storey_of = {face["id"]: storeys[k] for k, plan in enumerate(plans) for wall in plan.walls for face in wall.faces}
     room_of: dict[str, str] = {wall["id"]: wall["room"] for wall in walls if wall.get("room") is not None}
+    storey_by_id = {plan.id: storeys[k] for k, plan in enumerate(plans)}
     components: list[Any] = []
     contents: dict[int, tuple[Any, list[Any]]] = {}
     for detection in detections:
         element = _component(model, body, detection, walls, ifc_walls, library, model.schema_identifier,
                              project_name)
         components.append(element)
-        room = room_of.get(detection.wall)
-        container = spaces[room] if room in spaces else storey_of.get(detection.wall, storeys[0])
+        if detection.wall is None:  # free-standing: in its storey, as the issue asks, not in a room
+            container = storey_by_id.get(detection.storey, storeys[0])
+        else:
+            room = room_of.get(detection.wall)
+            container = spaces[room] if room in spaces else storey_of.get(detection.wall, storeys[0])
         contents.setdefault(container.id(), (container, []))[1].append(element)
     coverings = add_finish_coverings(model, body, finishes, walls, ifc_walls, project_name, stable_guid)
     for covering, face_id in coverings:
@@ -280,6 +285,18 @@ def _frame(origin: np.ndarray, x_axis: np.ndarray, y_axis: np.ndarray) -> np.nda
     return matrix
 
 
+def _box_body(model, body, box: OrientedBox) -> tuple[Any, np.ndarray]:
+    """A free-standing object's body (an extruded rectangle of its box) and its placement: the box's corner
+    at its footprint's lowest x and y, X along the box's yaw, Z up."""
+    yaw = np.radians(box.yaw_deg)
+    x_axis, y_axis = np.array([np.cos(yaw), np.sin(yaw), 0.0]), np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    size = np.asarray(box.size, float)
+    corner = np.asarray(box.center, float) - x_axis * size[0] / 2 - y_axis * size[1] / 2 - np.array([0, 0, size[2] / 2])
+    shape = ifcopenshell.api.geometry.add_wall_representation(
+        model, context=body, length=max(size[0], 0.001), height=max(size[2], 0.001), thickness=max(size[1], 0.001))
+    return shape, _frame(corner, x_axis, y_axis)
+
+
 def _component(model, body, detection: Detection, walls: Sequence[dict],
                ifc_walls: dict[str, Any] | Callable[[Detection], Any], library: Library, schema: str,
                project_name: str):
@@ -292,19 +309,25 @@ def _component(model, body, detection: Detection, walls: Sequence[dict],
     element.GlobalId = stable_guid(project_name, "element", detection.id)
     if object_type is not None:
         element.ObjectType = object_type
-    entry = library.entry(detection.type)
-    depth = (entry.size_mm[2] / 1000) if entry is not None else 0.02
-    wall = next((w for w in walls if w["id"] == detection.wall), None)
-    normal = np.asarray(wall["normal"], float) if wall else np.array([0.0, -1.0, 0.0])
-    u = np.asarray(wall["u"], float) if wall else np.array([1.0, 0.0, 0.0])
-    corner = np.asarray(detection.center, float) - u * detection.width / 2 - np.array([0, 0, detection.height / 2])
-    # X along the normal (depth out of the wall), Y along u (width), Z up: a right-handed frame
-    shape = ifcopenshell.api.geometry.add_wall_representation(
-        model, context=body, length=max(depth, 0.001), height=detection.height, thickness=detection.width)
+    if detection.box is not None:
+        shape, placement = _box_body(model, body, detection.box)
+    else:
+        entry = library.entry(detection.type)
+        depth = (entry.size_mm[2] / 1000) if entry is not None else 0.02
+        wall = next((w for w in walls if w["id"] == detection.wall), None)
+        normal = np.asarray(wall["normal"], float) if wall else np.array([0.0, -1.0, 0.0])
+        u = np.asarray(wall["u"], float) if wall else np.array([1.0, 0.0, 0.0])
+        corner = np.asarray(detection.center, float) - u * detection.width / 2 - np.array([0, 0, detection.height / 2])
+        # X along the normal (depth out of the wall), Y along u (width), Z up: a right-handed frame
+        shape = ifcopenshell.api.geometry.add_wall_representation(
+            model, context=body, length=max(depth, 0.001), height=detection.height, thickness=detection.width)
+        placement = _frame(corner, normal, u)
     ifcopenshell.api.geometry.assign_representation(model, product=element, representation=shape)
-    ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=_frame(corner, normal, u),
-                                                    is_si=True)
-    host = ifc_walls.get(detection.wall) if isinstance(ifc_walls, dict) else ifc_walls(detection)
+    ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=placement, is_si=True)
+    if detection.wall is None:
+        host = None
+    else:
+        host = ifc_walls.get(detection.wall) if isinstance(ifc_walls, dict) else ifc_walls(detection)
     if host is not None:
         _connect(model, host, element)
     _status_pset(model, element, schema)

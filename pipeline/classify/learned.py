@@ -134,10 +134,13 @@ def _check_shapes(classifier: Classifier) -> None:
 def library_key(library: Library, pixel_size_m: float) -> str:
     """Hash of what the classifier is trained from: the library's entries and template contents, the pixel
     size (to 0.1 mm: a wall's pixel is its height over its rows, a hair off the nominal size), and `FORMAT`.
-    A library edited in place (an image replaced) gets another key."""
+    A library edited in place (an image replaced) gets another key. Free-standing objects are not trained on,
+    so they are left out (a library's key is the same with or without them)."""
     pixel_size_m = nominal_pixel(pixel_size_m)
+    wall_entries = [e.model_dump(mode="json", exclude={"free_standing", "views"})
+                    for e in library.entries if not e.free_standing]
     digest = hashlib.sha256(json.dumps({"format": FORMAT, "pixel_size_m": pixel_size_m,
-                                        "entries": [e.model_dump(mode="json") for e in library.entries]},
+                                        "entries": wall_entries},
                                        sort_keys=True).encode())
     for template in library.templates(pixel_size_m):
         digest.update(np.ascontiguousarray(template.depth_mm, np.float32).tobytes())

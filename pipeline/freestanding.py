@@ -1,0 +1,301 @@
+"""Free-standing objects (issue 15, part 3), after the semantic-mapping seeds: the floor and the walls are
+removed, what remains is clustered, and each cluster is boxed and recognised among the library's entries
+marked `free_standing`.
+
+Per storey, points from its floor up to `top_m` are thinned to a voxel grid (Open3D), the points on and just
+behind every wall face are dropped, and the rest is clustered with Open3D's DBSCAN. A cluster is an object when
+it stands on the floor, is larger than `min_size_m` and stands near a wall face. Its box is upright: yaw and
+footprint are OpenCV's minimum-area rectangle (rotating calipers) of its plan points, its height from the floor
+to its top. A side no scanner saw (the back of a cabinet against a wall) leaves the measured depth short, so
+once the cluster is recognised its depth is the entry's wherever the measured one is shorter, grown toward the
+wall behind it (never through it). Recognition weighs the fit of the box to each entry's size (width and
+height both ways, depth only when measured longer than the entry's) and the cluster's colour against the
+entry's views (a library entry may have several: whichever side faced the scanners).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import open3d as o3d
+
+from pipeline.library import Library
+from pipeline.models import Alternative, Detection, FreeStandingParams, LibraryEntry, OrientedBox
+from pipeline.walls import Wall
+
+Fetch = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""(lo, hi) local metres, (3,) each → the points in that box: (N, 3) float32 xyz and (N, 3) uint8 rgb."""
+
+
+@dataclass(frozen=True)
+class Cluster:
+    """One object standing on the floor, as the scans show it (the project's local frame)."""
+
+    center: np.ndarray
+    """(3,) metres: the box's centre."""
+    size: np.ndarray
+    """(3,) metres along the box's x (along the wall behind it), its y (toward that wall) and Z."""
+    yaw_deg: float
+    """The box's x axis from +X about +Z, degrees in (-180, 180]."""
+    colour: np.ndarray
+    """(3,) float median RGB of its points."""
+    points: int
+    """Voxels it holds."""
+    wall: Wall
+    """The wall face it stands against (the nearest)."""
+
+    @property
+    def axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The box's x and y axes in plan, (2,) unit each."""
+        yaw = math.radians(self.yaw_deg)
+        return np.array([math.cos(yaw), math.sin(yaw)]), np.array([-math.sin(yaw), math.cos(yaw)])
+
+
+@dataclass
+class FreeStandingRun:
+    detections: list[Detection] = field(default_factory=list)
+    unrecognised: list[Cluster] = field(default_factory=list)
+    """Objects standing on the floor near a wall that fit no free-standing entry of the library."""
+    seconds: float = 0.0
+
+
+def find_objects(xyz: np.ndarray, rgb: np.ndarray, *, floor_z: float, faces: Sequence[Wall],
+                 params: FreeStandingParams | None = None) -> list[Cluster]:
+    """The objects standing on one storey's floor near its wall faces.
+
+    Args:
+        xyz: (N, 3) points, metres (any frame shared with `faces` and `floor_z`).
+        rgb: (N, 3) uint8 colours of the points.
+        floor_z: the storey's floor height, metres.
+        faces: the storey's wall faces (their planes and extents are removed, they say what is "near a wall").
+        params: thresholds (default `FreeStandingParams()`).
+
+    Returns the clusters that stand on the floor (lowest point within `standing_m`), are larger than
+    `min_size_m`, neither longer than `max_size_m` nor thinner than `min_thickness_m`, within `near_wall_m`
+    of a face; each with its upright box as measured (no library size applied).
+    """
+    params = params or FreeStandingParams()
+    if len(xyz) != len(rgb):
+        raise ValueError(f"xyz and rgb must be as long ({len(xyz)} and {len(rgb)} points)")
+    low, high = floor_z + params.floor_band_m, floor_z + params.top_m
+    inside = (xyz[:, 2] > low) & (xyz[:, 2] < high)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(xyz[inside], np.float64)))
+    cloud.colors = o3d.utility.Vector3dVector(np.asarray(rgb[inside], np.float64) / 255.0)
+    cloud = cloud.voxel_down_sample(params.voxel_m)
+    points = np.asarray(cloud.points)
+    keep = ~_on_walls(points, faces, params)
+    cloud = cloud.select_by_index(np.flatnonzero(keep).tolist())
+    points, colours = np.asarray(cloud.points), np.asarray(cloud.colors) * 255.0
+    if len(points) == 0:
+        return []
+    labels = np.asarray(cloud.cluster_dbscan(eps=params.cluster_eps_m, min_points=params.cluster_min_points))
+    found = []
+    for label in range(int(labels.max()) + 1):
+        rows = np.flatnonzero(labels == label)
+        if len(rows) < params.min_points or points[rows, 2].min() > low + params.standing_m:
+            continue
+        cluster = _boxed(points[rows], colours[rows], floor_z, faces, params)
+        if cluster is not None:
+            found.append(cluster)
+    return found
+
+
+def recognise(cluster: Cluster, entries: Sequence[LibraryEntry], colours: dict[str, list[np.ndarray]],
+              params: FreeStandingParams | None = None) -> list[tuple[LibraryEntry, float]]:
+    """The free-standing entries that fit the cluster, best first, each with its score in [0, 1].
+
+    Args:
+        cluster: a measured object (`find_objects`).
+        entries: the library's free-standing entries.
+        colours: entry name → the mean RGB (3,) of each of its views (none: the colour is not weighed).
+        params: `size_tolerance`, `colour_scale`, `min_score`.
+
+    The size cue is 1 at the entry's size and falls as a Gaussian of the worst relative error (width and height
+    either way; depth only beyond the entry's, since a hidden back shortens it), 0 past `size_tolerance`; the
+    colour cue is exp(−distance / `colour_scale`) to the nearest view, distances taken on brightness-normalised
+    colour (light and exposure change brightness more than hue) plus a share of the brightness ratio.
+    """
+    params = params or FreeStandingParams()
+    scored = []
+    for entry in entries:
+        size = _size_fit(cluster.size, np.asarray(entry.size_mm, float) / 1000.0, params.size_tolerance)
+        views = colours.get(entry.name, [])
+        tint = 0.5 if not views else max(math.exp(-_colour_distance(cluster.colour, v) / params.colour_scale)
+                                         for v in views)
+        score = size * tint
+        if score >= params.min_score:
+            scored.append((entry, score))
+    return sorted(scored, key=lambda pair: -pair[1])
+
+
+def completed(cluster: Cluster, entry: LibraryEntry) -> Cluster:
+    """The cluster's box with the entry's depth where the measured one is shorter, grown toward its wall (up
+    to the wall's plane): the back of an object against a wall is never seen."""
+    depth = entry.size_mm[2] / 1000.0
+    missing = depth - float(cluster.size[1])
+    if missing <= 0:
+        return cluster
+    _, y_axis = cluster.axes
+    normal = cluster.wall.normal[:2]
+    toward = -y_axis if float(y_axis @ normal) > 0 else y_axis
+    back = cluster.center[:2] + toward * cluster.size[1] / 2
+    room = float(cluster.wall.frame.depth_of(np.array([back[0], back[1], cluster.center[2]])))
+    grow = min(missing, max(room, 0.0) / max(abs(float(toward @ normal)), 1e-6))
+    center = cluster.center.copy()
+    center[:2] += toward * grow / 2
+    size = cluster.size.copy()
+    size[1] += grow
+    return Cluster(center, size, cluster.yaw_deg, cluster.colour, cluster.points, cluster.wall)
+
+
+def view_colours(library: Library) -> dict[str, list[np.ndarray]]:
+    """Per free-standing entry, the mean RGB (3,) of each of its views (white margins left out)."""
+    colours = {}
+    for entry in library.free_standing:
+        means = []
+        for image in library.views(entry):
+            pixels = image.reshape(-1, 3).astype(np.float64)
+            solid = pixels[pixels.min(axis=1) < 250]
+            means.append((solid if len(solid) else pixels).mean(axis=0))
+        colours[entry.name] = means
+    return colours
+
+
+def detect_free_standing(fetch: Fetch, faces: Sequence[Wall], library: Library, *, offset: np.ndarray,
+                         floor_z: float | None = None, params: FreeStandingParams | None = None
+                         ) -> FreeStandingRun:
+    """Free-standing objects of every storey, recognised among the library's free-standing entries.
+
+    Args:
+        fetch: reads the points of a box (local metres), e.g. `TileStore.read_box`'s xyz and rgb.
+        faces: every wall face, local frame, with its storey (faces of no storey are one storey).
+        library: its entries marked `free_standing` are what is looked for (none: nothing is).
+        offset: (3,) world = local + offset; detections are in world metres.
+        floor_z: the floor of a single-storey project (local metres); else each storey's is the median of
+            its faces' bottoms.
+        params: thresholds (default `FreeStandingParams()`).
+
+    Returns the detections (`wall` None, `box` in world metres, status `proposed`, storey and room of the face
+    each stands against) and the clusters that fit no entry.
+    """
+    import time
+
+    started = time.perf_counter()
+    params = params or FreeStandingParams()
+    run = FreeStandingRun()
+    entries = library.free_standing
+    if not entries or not faces:
+        return run
+    colours = view_colours(library)
+    storeys: dict[str | None, list[Wall]] = {}
+    for face in faces:
+        storeys.setdefault(face.storey, []).append(face)
+    for storey, own in sorted(storeys.items(), key=lambda item: str(item[0])):
+        floor = floor_z if floor_z is not None and len(storeys) == 1 else float(
+            np.median([f.origin[2] for f in own]))
+        ends = np.concatenate([[f.origin[:2], f.origin[:2] + f.u[:2] * f.width] for f in own])
+        lo = np.array([*(ends.min(axis=0) - 0.3), floor - 0.05])
+        hi = np.array([*(ends.max(axis=0) + 0.3), floor + params.top_m])
+        xyz, rgb = fetch(lo, hi)
+        for cluster in find_objects(xyz, rgb, floor_z=floor, faces=own, params=params):
+            fits = recognise(cluster, entries, colours, params)
+            if not fits:
+                run.unrecognised.append(cluster)
+                continue
+            run.detections.append(_detection(completed(cluster, fits[0][0]), fits, storey, offset))
+    run.seconds = time.perf_counter() - started
+    return run
+
+
+def box_record(cluster: Cluster, offset: np.ndarray) -> OrientedBox:
+    """The cluster's box as a detections file holds it (world metres, yaw in degrees)."""
+    center = cluster.center + np.asarray(offset, float)
+    return OrientedBox(center=(round(float(center[0]), 4), round(float(center[1]), 4), round(float(center[2]), 4)),
+                       size=(round(float(cluster.size[0]), 4), round(float(cluster.size[1]), 4),
+                             round(float(cluster.size[2]), 4)),
+                       yaw_deg=round(cluster.yaw_deg, 2))
+
+
+def _detection(cluster: Cluster, fits: list[tuple[LibraryEntry, float]], storey: str | None,
+               offset: np.ndarray) -> Detection:
+    box = box_record(cluster, offset)
+    entry, score = fits[0]
+    key = f"free|{storey}|{entry.name}|{box.center[0]:.2f}|{box.center[1]:.2f}"
+    return Detection(id="d-" + hashlib.sha1(key.encode()).hexdigest()[:10], type=entry.name, wall=None,
+                     center=box.center, u=0.0, v=0.0, width=box.size[0], height=box.size[2], score=round(score, 4),
+                     alpha=0.0, source="depth", storey=storey, room=cluster.wall.room, box=box,
+                     alternatives=[Alternative(type=e.name, score=round(s, 4)) for e, s in fits[1:3]])
+
+
+def _on_walls(points: np.ndarray, faces: Sequence[Wall], params: FreeStandingParams) -> np.ndarray:
+    """(N,) bool: points on a face's plane within its extent, or just behind it (recesses, reveals)."""
+    on = np.zeros(len(points), bool)
+    for face in faces:
+        s, t, depth = face.frame.to_wall(points)
+        band = (depth > -params.behind_wall_m) & (depth < params.wall_band_m)
+        on |= band & (s > -params.wall_band_m) & (s < face.width + params.wall_band_m)
+    return on
+
+
+def _boxed(points: np.ndarray, colours: np.ndarray, floor_z: float, faces: Sequence[Wall],
+           params: FreeStandingParams) -> Cluster | None:
+    """The cluster's upright box with x along its nearest face, or None when it is no object by size or
+    place."""
+    (cx, cy), (w, h), _ = cv2.minAreaRect(points[:, :2].astype(np.float32))
+    corners = cv2.boxPoints(((cx, cy), (w, h), _)).astype(np.float64)
+    height = float(points[:, 2].max() - floor_z)
+    longest, thinnest = max(w, h), min(w, h)
+    if max(longest, height) < params.min_size_m or longest > params.max_size_m or thinnest < params.min_thickness_m:
+        return None
+    nearest = _nearest_face(corners, faces, params.near_wall_m)
+    if nearest is None:
+        return None
+    edge = corners[1] - corners[0]
+    other = corners[2] - corners[1]
+    u = nearest.u[:2]
+    along, across = (edge, other) if abs(edge @ u) * np.linalg.norm(other) >= abs(other @ u) * np.linalg.norm(
+        edge) else (other, edge)
+    if along @ u < 0:
+        along = -along
+    yaw = math.degrees(math.atan2(along[1], along[0]))
+    size = np.array([np.linalg.norm(along), np.linalg.norm(across), height])
+    center = np.array([cx, cy, floor_z + height / 2])
+    return Cluster(center, size, yaw, np.median(colours, axis=0), len(points), nearest)
+
+
+def _nearest_face(corners: np.ndarray, faces: Sequence[Wall], reach: float) -> Wall | None:
+    """The face whose plane the footprint's corners (4, 2) come closest to in front of it, within `reach`."""
+    best, best_distance = None, reach
+    for face in faces:
+        s, _, depth = face.frame.to_wall(np.column_stack([corners, np.full(len(corners), face.origin[2])]))
+        if s.max() < -0.1 or s.min() > face.width + 0.1 or depth.min() < -0.15:
+            continue
+        distance = max(float(depth.min()), 0.0)
+        if distance <= best_distance:
+            best, best_distance = face, distance
+    return best
+
+
+def _size_fit(measured: np.ndarray, entry: np.ndarray, tolerance: float) -> float:
+    """1 at the entry's size (width, height, depth, metres), a Gaussian of the worst relative error, 0 past
+    `tolerance`; the footprint may be either way round, and a depth shorter than the entry's is no error."""
+    width, height, depth = entry
+    errors = []
+    for along, across in ((measured[0], measured[1]), (measured[1], measured[0])):
+        error = max(abs(along - width) / width, abs(measured[2] - height) / height,
+                    max(across - depth, 0.0) / max(depth, 0.05))
+        errors.append(error)
+    worst = min(errors)
+    return 0.0 if worst > tolerance else math.exp(-0.5 * (worst / (tolerance / 2)) ** 2)
+
+
+def _colour_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """RGB-scale distance of two colours on chromaticity, plus 60 per unit of log brightness ratio."""
+    a, b = np.asarray(a, float) + 1.0, np.asarray(b, float) + 1.0
+    chroma = np.linalg.norm(a / a.sum() - b / b.sum()) * 3 * 255
+    return float(chroma + 60.0 * abs(math.log(a.sum() / b.sum())))

@@ -1,0 +1,143 @@
+"""Free-standing objects: a planted box on a synthetic floor is found, boxed to 3 cm / 5° and recognised."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.freestanding import Cluster, completed, detect_free_standing, find_objects, recognise
+from pipeline.library import LibraryError, load_library
+from pipeline.models import DetectionsFile, FreeStandingParams, LibraryEntry
+from pipeline.walls import Wall
+
+RNG = np.random.default_rng(5)
+
+
+def _wall() -> Wall:
+    """A 6 m wall from x = 6 to 0 at y = 0 (u = Z × normal = −X), facing +Y (the room), 2.6 m high."""
+    return Wall(origin=np.array([6.0, 0.0, 0.0]), normal=np.array([0.0, 1.0, 0.0]), width=6.0, height=2.6,
+                inliers=0, rms_m=0.0, id="W1", storey="S1", room="R1")
+
+
+def _grid(size: tuple[float, float], step: float = 0.008) -> np.ndarray:
+    a, b = np.meshgrid(np.arange(0, size[0], step), np.arange(0, size[1], step))
+    return np.column_stack([a.ravel(), b.ravel()])
+
+
+def _box_surface(center: tuple[float, float], size: tuple[float, float, float], yaw_deg: float) -> np.ndarray:
+    """Points on the four sides and the top of an upright box standing on z = 0 (its bottom unseen)."""
+    sx, sy, sz = size
+    local = []
+    for x0, y0, dx, dy in ((-sx / 2, -sy / 2, sx, 0), (-sx / 2, sy / 2, sx, 0), (-sx / 2, -sy / 2, 0, sy),
+                           (sx / 2, -sy / 2, 0, sy)):
+        grid = _grid((max(abs(dx), abs(dy)), sz))
+        t = grid[:, 0] / max(abs(dx), abs(dy))
+        local.append(np.column_stack([x0 + t * dx, y0 + t * dy, grid[:, 1]]))
+    top = _grid((sx, sy))
+    local.append(np.column_stack([top[:, 0] - sx / 2, top[:, 1] - sy / 2, np.full(len(top), sz)]))
+    points = np.concatenate(local)
+    yaw = math.radians(yaw_deg)
+    turn = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+    points[:, :2] = points[:, :2] @ turn.T + np.asarray(center)
+    return points
+
+
+def _scene(*, box_yaw_deg: float = 23.0) -> tuple[np.ndarray, np.ndarray]:
+    """A floor, a wall with a socket on it, and a 0.5 × 0.4 × 0.9 m box turned by `box_yaw_deg` 20 cm off the
+    wall; 2 mm range noise."""
+    floor = _grid((6.0, 3.0), 0.01)
+    floor = np.column_stack([floor, np.zeros(len(floor))])
+    wall = _grid((6.0, 2.6), 0.01)
+    wall = np.column_stack([wall[:, 0], np.zeros(len(wall)), wall[:, 1]])
+    socket = _grid((0.08, 0.08), 0.004)
+    socket = np.column_stack([4.0 + socket[:, 0], np.full(len(socket), 0.009), 0.26 + socket[:, 1]])
+    box = _box_surface((2.0, 0.55), (0.5, 0.4, 0.9), box_yaw_deg)
+    xyz = np.concatenate([floor, wall, socket, box]) \
+        + RNG.normal(0, 0.002, (len(floor) + len(wall) + len(socket) + len(box), 3))
+    rgb = np.concatenate([np.full((len(floor), 3), 120), np.full((len(wall), 3), 230), np.full((len(socket), 3), 250),
+                          np.tile([200, 30, 30], (len(box), 1))]).astype(np.uint8)
+    return xyz.astype(np.float32), rgb
+
+
+def _yaw_error(a: float, b: float, period: float = 180.0) -> float:
+    return abs((a - b + period / 2) % period - period / 2)
+
+
+def test_a_turned_box_on_the_floor_is_boxed_within_3_cm_and_5_degrees() -> None:
+    xyz, rgb = _scene(box_yaw_deg=23.0)
+    found = find_objects(xyz, rgb, floor_z=0.0, faces=[_wall()])
+    assert len(found) == 1  # the socket on the wall is no free-standing object
+    box = found[0]
+    assert np.linalg.norm(box.center - np.array([2.0, 0.55, 0.45])) < 0.03
+    sizes = sorted(box.size[:2])
+    assert abs(sizes[0] - 0.4) < 0.03 and abs(sizes[1] - 0.5) < 0.03 and abs(box.size[2] - 0.9) < 0.03
+    assert min(_yaw_error(box.yaw_deg, 23.0), _yaw_error(box.yaw_deg, 113.0)) < 5.0
+
+
+def test_a_socket_on_the_wall_is_not_a_free_standing_object() -> None:
+    xyz, rgb = _scene()
+    keep = ~((xyz[:, 0] > 1.5) & (xyz[:, 0] < 2.5) & (xyz[:, 1] > 0.1))  # the box taken away
+    assert find_objects(xyz[keep], rgb[keep], floor_z=0.0, faces=[_wall()]) == []
+
+
+def _entry(name: str, size_mm: tuple[float, float, float]) -> LibraryEntry:
+    return LibraryEntry(name=name, ifc_class="IfcFurniture", size_mm=size_mm, free_standing=True)
+
+
+def _cluster(size: tuple[float, float, float], colour: tuple[float, float, float]) -> Cluster:
+    return Cluster(np.array([1.0, 0.5, size[2] / 2]), np.array(size), 0.0, np.array(colour), 500, _wall())
+
+
+def test_recognition_picks_the_entry_of_the_right_size_and_colour() -> None:
+    bin_, cabinet = _entry("bin", (320, 450, 320)), _entry("cabinet", (500, 900, 400))
+    colours = {"bin": [np.array([60.0, 70.0, 60.0])], "cabinet": [np.array([200.0, 30.0, 30.0])]}
+    seen_front_only = _cluster((0.49, 0.05, 0.91), (150, 25, 25))  # darker, and its depth unseen
+    fits = recognise(seen_front_only, [bin_, cabinet], colours)
+    assert [entry.name for entry, _ in fits] == ["cabinet"]
+    assert recognise(_cluster((0.33, 0.31, 0.45), (55, 62, 55)), [bin_, cabinet], colours)[0][0].name == "bin"
+    # same size as the cabinet, other colour: the colour decides between two entries of one size
+    red_bin = _entry("red_bin", (500, 900, 400))
+    fits = recognise(seen_front_only, [red_bin, cabinet], {**colours, "red_bin": [np.array([40.0, 40.0, 200.0])]})
+    assert fits[0][0].name == "cabinet"
+
+
+def test_a_hidden_back_takes_the_entry_depth_toward_the_wall() -> None:
+    seen = Cluster(np.array([1.0, 0.5, 0.45]), np.array([0.5, 0.1, 0.9]), 0.0, np.zeros(3), 500, _wall())
+    box = completed(seen, _entry("cabinet", (500, 900, 400)))
+    assert box.size[1] == pytest.approx(0.4) and box.center[1] == pytest.approx(0.35)
+    near = Cluster(np.array([1.0, 0.2, 0.45]), np.array([0.5, 0.1, 0.9]), 0.0, np.zeros(3), 500, _wall())
+    assert completed(near, _entry("cabinet", (500, 900, 400))).size[1] == pytest.approx(0.25)  # not through it
+
+
+def test_detections_of_no_wall_round_trip_through_the_detections_file(tmp_path: Path) -> None:
+    xyz, rgb = _scene()
+    (tmp_path / "library.json").write_text(json.dumps({"objects": [
+        {"name": "crate", "ifc_class": "IfcFurniture", "size_mm": [500, 900, 400], "free_standing": True}]}))
+    run = detect_free_standing(lambda lo, hi: (xyz, rgb), [_wall()], load_library(tmp_path),
+                               offset=np.array([100.0, 200.0, 10.0]), params=FreeStandingParams())
+    assert [d.type for d in run.detections] == ["crate"]
+    found = run.detections[0]
+    assert found.wall is None and found.box is not None and found.storey == "S1" and found.room == "R1"
+    assert np.linalg.norm(np.array(found.box.center) - np.array([102.0, 200.55, 10.45])) < 0.03
+    document = DetectionsFile(walls=[], detections=run.detections)
+    again = DetectionsFile.model_validate_json(document.model_dump_json())
+    assert again.detections == run.detections
+
+
+def test_a_free_standing_entry_without_a_size_names_the_file(tmp_path: Path) -> None:
+    (tmp_path / "library.json").write_text(json.dumps({"objects": [{"name": "bin", "free_standing": True}]}))
+    with pytest.raises(LibraryError) as raised:
+        load_library(tmp_path)
+    assert str(raised.value) == f"{tmp_path / 'library.json'}: object 'bin': size_mm: Field required"
+
+
+def test_a_detection_with_neither_wall_nor_box_is_refused() -> None:
+    document = {"walls": [], "detections": [{"id": "d-1", "type": "bin", "wall": None, "center": [0, 0, 0], "u": 0,
+                                              "v": 0, "width": 0.3, "height": 0.4, "score": 0.9, "alpha": 0,
+                                              "source": "depth"}]}
+    with pytest.raises(ValueError, match="needs its box"):
+        DetectionsFile.model_validate(document)
