@@ -467,10 +467,12 @@ def _detect(args: argparse.Namespace) -> int:
     from pipeline.classify.learned import Classifier, project_classifier
     from pipeline.finishes.cache import save_finish_map
     from pipeline.finishes.summary import finish_shares
+    from pipeline.freestanding import on_wall_set, scans_fetch, store_fetch
     from pipeline.library import load_library
     from pipeline.models import DetectParams, FinishParams, OrthoParams, WallParams
     from pipeline.run import detect, pixel_size_of
     from pipeline.survey import project_walls
+    from pipeline.tiles import project_store
     from pipeline.wallcache import cache_folder, save_wall_set
     from pipeline.wallimages import build_wall_images
 
@@ -510,6 +512,11 @@ def _detect(args: argparse.Namespace) -> int:
         finish_params = None if args.no_finishes else FinishParams()
         run = detect(wall_set, library, params=params, walls=args.walls, progress=progress, cluster=connection,
                      cache=cache, classifier=classifier, finishes=finish_params)
+        if library.free_standing and args.walls is None:
+            fetch = store_fetch(project_store(project)) if project_mode else scans_fetch(scan_set.scans)
+            standing = on_wall_set(wall_set, fetch, library, offset=project.offset if project_mode else scan_set.offset)
+            run.detections.extend(standing.detections)
+            run.stage_seconds["free-standing"] = standing.seconds
     _end_progress()
     for warning in run.warnings:
         _complain(f"warning: {warning}")
@@ -525,6 +532,9 @@ def _detect(args: argparse.Namespace) -> int:
         shares = "" if finished is None else f"; finishes {finish_shares(finished)}"
         out.print(f"  {image.record.id}: {len(found)} detections" + (f" ({kinds})" if kinds else "") + shares,
                   markup=False)
+    on_floor = Counter(d.type for d in run.detections if d.wall is None)
+    if on_floor:
+        out.print("  free-standing: " + ", ".join(f"{n}× {k}" for k, n in sorted(on_floor.items())), markup=False)
     for wall_id, reason in run.skipped.items():
         _complain(f"skipped wall {wall_id}: {reason}")
     stages = ", ".join(f"{stage} {seconds:.2f} s" for stage, seconds in run.stage_seconds.items())

@@ -37,6 +37,7 @@ from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, confusion
 from pipeline.evidence import Evidence, evidence
 from pipeline.finishes.cache import load_finish_map, save_finish_map
 from pipeline.finishes.record import FinishMap
+from pipeline.freestanding import on_wall_set, store_fetch
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.library import DEFAULT_LIBRARY, Library, Template, add_image, check_object_name, load_library
@@ -45,6 +46,7 @@ from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
 from pipeline.run import detect, pixel_size_of
 from pipeline.survey import project_walls
+from pipeline.tiles import project_store
 from pipeline.wallcache import cache_folder, cached_wall_set
 from pipeline.wallimages import WallSet
 
@@ -449,6 +451,10 @@ class ProjectSession:
         except ClusterError:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise
+        if wall is None and library.free_standing:
+            standing = on_wall_set(wall_set, store_fetch(project_store(self.project)), library,
+                                   offset=self.project.offset)
+            run.detections.extend(standing.detections)
         with self._lock:
             proposals = list(run.detections)
             if wall is not None and self.review is not None:

@@ -37,6 +37,11 @@ def truth_elements(truth: TruthFile, walls: list[dict], sizes: dict[str, tuple[f
     """Each truth object as a confirmed element on its wall, with its in-plane (u, v)."""
     elements = []
     for obj in truth.objects:
+        if obj.box is not None:  # free-standing: on no wall, in its box
+            elements.append(Detection(id=obj.id, type=obj.type, wall=None, center=obj.box.center, u=0.0, v=0.0,
+                                      width=obj.box.size[0], height=obj.box.size[2], score=1.0, alpha=1.0,
+                                      source="both", status="confirmed", box=obj.box))
+            continue
         centre = np.asarray(obj.center, float)
         wall = nearest_wall(centre, walls)
         u, v, _ = WallFrame.from_wall(wall).to_wall(centre)
@@ -56,7 +61,12 @@ def truth_file(elements: list[Detection], walls: list[dict]) -> TruthFile:
     for element in sorted(elements, key=lambda e: e.id):
         if element.status == "rejected":
             continue
-        wall = by_id.get(element.wall)
+        if element.box is not None:
+            size = element.box.size
+            objects.append(TruthObject(id=element.id, type=element.type, center=element.box.center, wall=None,
+                                       size=(size[0], size[2], size[1]), box=element.box))
+            continue
+        wall = by_id.get(element.wall) if element.wall is not None else None
         objects.append(TruthObject(
             id=element.id, type=element.type, center=element.center, wall=element.wall,
             normal=tuple(wall["normal"]) if wall else None,

@@ -3,7 +3,8 @@
 A detection matches a truth object of the same type when their in-plane distance (the offset between the
 two centres with its component along the wall normal removed) is at most 50 mm; pairs are taken closest
 first, each object and detection at most once. Per match, Δ1 is the horizontal error along the wall and Δ2
-the vertical one, in mm. Totals per type and overall: TP, FP, FN, recall, precision, F1.
+the vertical one, in mm. Totals per type and overall: TP, FP, FN, recall, precision, F1. Free-standing
+objects and detections (no wall, a box) take no part: `pipeline.evaluate_freestanding` measures them.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pipeline.models import (
     Detection,
     DetectionsFile,
     Length,
+    OrientedBox,
     Point,
     UnitPoint,
     read_json_model,  # noqa: F401  (the CLI and the server import it from here)
@@ -37,12 +39,21 @@ class TruthObject(BaseModel):
     wall: str | None = None
     normal: UnitPoint | None = None
     size: tuple[Length, Length, Length] | None = None
+    box: OrientedBox | None = None
+    """A free-standing object's upright box (issue 15, part 3); such objects are evaluated apart
+    (`pipeline.evaluate_freestanding`), never as wall components."""
+    round: bool = False
+    """A free-standing object of round footprint (a bin): its yaw is not judged."""
 
 
 class TruthFile(BaseModel):
     model_config = ConfigDict(extra="allow", allow_inf_nan=False)
 
     objects: list[TruthObject] = Field(default_factory=list)
+
+    def on_walls(self) -> list[TruthObject]:
+        """The wall components (what §3.8's evaluation counts): every object but the free-standing ones."""
+        return [obj for obj in self.objects if obj.box is None]
 
 
 @dataclass(frozen=True)
@@ -103,16 +114,17 @@ def evaluate(detections: DetectionsFile, truth: TruthFile, known_types: set[str]
     Returns an `Evaluation`: matched pairs (distance, Δ1, Δ2 in mm), missed truth objects, false detections
     and warnings; `summary()` gives TP/FP/FN, recall, precision and F1 overall and per type.
     """
-    kept = [d for d in detections.detections if d.status in statuses]
+    kept = _on_walls(detections, statuses)
+    objects = truth.on_walls()
     warnings = []
     if known_types is not None:
-        unknown = sorted({t.type for t in truth.objects} - known_types)
+        unknown = sorted({t.type for t in objects} - known_types)
         if unknown:
             warnings.append(f"truth types not in the library (counted as misses): {', '.join(unknown)}")
-    pairs = _pairs(detections.walls, kept, truth.objects, same_type=True)
+    pairs = _pairs(detections.walls, kept, objects, same_type=True)
     used_truth = {id(p.truth) for p in pairs}
     used_detection = {id(p.detection) for p in pairs}
-    missed = [t for t in truth.objects if id(t) not in used_truth]
+    missed = [t for t in objects if id(t) not in used_truth]
     false = [d for d in kept if id(d) not in used_detection]
     return Evaluation(pairs, missed, false, warnings)
 
@@ -128,8 +140,9 @@ def confusion(detections: DetectionsFile, truth: TruthFile,
     Off the diagonal are objects found where they are but given another type; the `NONE` column counts
     objects nothing was detected at, the `NONE` row detections where no object is.
     """
-    kept = [d for d in detections.detections if d.status in statuses]
-    pairs = _pairs(detections.walls, kept, truth.objects, same_type=False)
+    kept = _on_walls(detections, statuses)
+    objects = truth.on_walls()
+    pairs = _pairs(detections.walls, kept, objects, same_type=False)
     matrix: dict[str, dict[str, int]] = {}
 
     def count(row: str, column: str) -> None:
@@ -140,7 +153,7 @@ def confusion(detections: DetectionsFile, truth: TruthFile,
         count(pair.truth.type, pair.detection.type)
     used_truth = {id(p.truth) for p in pairs}
     used_detection = {id(p.detection) for p in pairs}
-    for obj in truth.objects:
+    for obj in objects:
         if id(obj) not in used_truth:
             count(obj.type, NONE)
     for det in kept:
@@ -168,6 +181,11 @@ def reliability(evaluation: Evaluation, bins: int = 10) -> dict:
     return {"bins": table, "expected_calibration_error": round(error, 4)}
 
 
+def _on_walls(detections: DetectionsFile, statuses: tuple[str, ...]) -> list[Detection]:
+    """The wall detections of those statuses: free-standing ones (no wall) are evaluated apart."""
+    return [d for d in detections.detections if d.status in statuses and d.wall is not None]
+
+
 def _pairs(walls: list, kept: list[Detection], objects: list[TruthObject], *, same_type: bool) -> list[Pair]:
     """Detections and truth objects within `MATCH_DISTANCE_M` in the wall plane, closest first, each once."""
     frames = {w["id"]: w for w in walls}
@@ -176,7 +194,7 @@ def _pairs(walls: list, kept: list[Detection], objects: list[TruthObject], *, sa
         for j, det in enumerate(kept):
             if same_type and det.type != obj.type:
                 continue
-            wall = frames.get(det.wall)
+            wall = frames.get(det.wall) if det.wall is not None else None
             if wall is None and obj.normal is not None:
                 wall = {"normal": obj.normal}
             offset = in_plane(np.subtract(det.center, obj.center), wall)

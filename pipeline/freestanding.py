@@ -24,8 +24,11 @@ import cv2
 import numpy as np
 import open3d as o3d
 
+from pipeline.io import Scan
 from pipeline.library import Library
 from pipeline.models import Alternative, Detection, FreeStandingParams, LibraryEntry, OrientedBox
+from pipeline.tiles import TileStore
+from pipeline.wallimages import WallSet
 from pipeline.walls import Wall
 
 Fetch = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -210,6 +213,34 @@ def detect_free_standing(fetch: Fetch, faces: Sequence[Wall], library: Library, 
             run.detections.append(_detection(completed(cluster, fits[0][0]), fits, storey, offset))
     run.seconds = time.perf_counter() - started
     return run
+
+
+def on_wall_set(wall_set: WallSet, fetch: Fetch, library: Library, *, offset: np.ndarray,
+                params: FreeStandingParams | None = None) -> FreeStandingRun:
+    """`detect_free_standing` over the faces of a wall set (its floor for a single room)."""
+    faces = [image.wall for image in wall_set.images]
+    return detect_free_standing(fetch, faces, library, offset=offset, floor_z=wall_set.floor_z, params=params)
+
+
+def store_fetch(store: TileStore) -> Fetch:
+    """Points of a box from a project's tile store (full density: the boxes are measured to centimetres)."""
+    def fetch(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        points = store.read_box(lo, hi)
+        return points.xyz, points.rgb
+
+    return fetch
+
+
+def scans_fetch(scans: Sequence[Scan]) -> Fetch:
+    """Points of a box from scans in memory (`asis detect SCAN...`)."""
+    def fetch(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        parts = [(s.xyz[inside], s.rgb[inside]) for s in scans
+                 for inside in [np.all((s.xyz >= lo) & (s.xyz <= hi), axis=1)]]
+        if not parts:
+            return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8)
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+    return fetch
 
 
 def box_record(cluster: Cluster, offset: np.ndarray) -> OrientedBox:

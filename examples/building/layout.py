@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from examples.building.components import Catalogue, ComponentModel, distractors
+from examples.building.floor_objects import stand_near_walls
+from examples.building.standing import PLACED_MODELS, Standing, furniture_standing
 from pipeline.geometry import WallFrame
 
 
@@ -79,6 +81,8 @@ class Layout:
     station_yaw: np.ndarray
     furniture: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     """Axis-aligned boxes (min corner, max corner) standing in the room."""
+    standing: list[Standing] = field(default_factory=list)
+    """The free-standing objects of the truth: the furniture, and the objects stood on the floor."""
 
     def wall(self, wall_id: str) -> LayoutWall:
         return next(w for w in self.walls if w.id == wall_id)
@@ -222,5 +226,22 @@ def make_layout(seed: int, stations: int = 3) -> Layout:
         width / 2 + rng.uniform(-0.3, 0.3, stations),
         rng.uniform(1.4, 1.7, stations),
     ])
-    return Layout(length, width, height, walls, openings, items, tiles, station_xyz,
-                  rng.uniform(-np.pi, np.pi, stations), [cabinet])
+    layout = Layout(length, width, height, walls, openings, items, tiles, station_xyz,
+                    rng.uniform(-np.pi, np.pi, stations), [cabinet])
+    layout.standing = _floor_objects(layout, seed)
+    return layout
+
+
+def _floor_objects(layout: Layout, seed: int) -> list[Standing]:
+    """The cabinet, then one of each placed model, from their own random stream (the rest of the seed's
+    corridor is as it was without them)."""
+    cabinet = furniture_standing("cabinet", *layout.furniture[0])
+    assert cabinet is not None
+
+    def clear(corners: np.ndarray) -> bool:
+        low, high = corners.min(axis=0) - 0.3, corners.max(axis=0) + 0.3
+        return all(high[0] < a[0] or low[0] > b[0] or high[1] < a[1] or low[1] > b[1] for a, b in layout.furniture)
+
+    placed = stand_near_walls(np.random.default_rng([seed, 15]), PLACED_MODELS, layout.walls, floor_z=0.0,
+                              items=layout.items, openings=layout.openings, stations=layout.stations, clear=clear)
+    return [cabinet, *placed]

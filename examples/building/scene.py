@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from examples.building.layout import Layout, LayoutWall, Opening, Placed
+from examples.building.standing import RADIATOR_ON_FEET, Standing, meshes, model_of
 from pipeline.geometry import WallFrame
 
 Albedo = Callable[[np.ndarray], np.ndarray]
@@ -48,8 +49,19 @@ def build_surfaces(layout: Layout, seed: int) -> list[Surface]:
     surfaces.extend(_floor_and_ceiling(layout))
     for low, high in layout.furniture:
         surfaces.append(box(low, high, np.array([95.0, 100.0, 108.0])))
+    surfaces.extend(standing_surfaces(layout.standing))
     for item in layout.items:
         surfaces.append(component(layout.wall(item.wall), item))
+    return surfaces
+
+
+def standing_surfaces(things: list[Standing]) -> list[Surface]:
+    """The meshes of the placed free-standing objects (furniture is drawn as its boxes)."""
+    surfaces = []
+    for thing in things:
+        model = model_of(thing.name)
+        for vertices, triangles, colour in ([] if model is None else meshes(model, thing)):
+            surfaces.append(Surface(vertices, triangles, uniform(np.array(colour)), glossy=model is RADIATOR_ON_FEET))
     return surfaces
 
 

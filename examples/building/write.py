@@ -17,6 +17,7 @@ from examples.building.house_truth import WALLS_TRUTH_FILE, building_truth, hous
 from examples.building.layout import Layout, make_layout
 from examples.building.scanner import StationScan, station_scans
 from examples.building.scene import build_surfaces
+from examples.building.standing import standing_kinds
 from pipeline import atomic
 from pipeline.decimate import cached_preview
 from pipeline.io.ply import write_ply
@@ -184,7 +185,8 @@ def make_project(folder: Path, poses: dict[str, dict], library: tuple[ComponentM
 def truth_objects(layout: Layout, shift: np.ndarray) -> dict:
     """The truth file (DESIGN.md §4.5): every library component, centred on its wall plane."""
     items = [item for item in layout.items if item.model.in_library]
-    return {"objects": [item.truth(k + 1, layout.wall(item.wall), shift) for k, item in enumerate(items)]}
+    objects = [item.truth(k + 1, layout.wall(item.wall), shift) for k, item in enumerate(items)]
+    return {"objects": objects + [thing.truth(k + 1, shift) for k, thing in enumerate(layout.standing)]}
 
 
 def truth_walls(layout: Layout, shift: np.ndarray) -> dict:
@@ -219,4 +221,25 @@ def write_library(folder: Path, models: tuple[ComponentModel, ...]) -> None:
             entry["depth"] = f"{model.name}_depth.npy"
             atomic.save_npy(folder / entry["depth"], _area_rendered(model.depth, model.size_mm).astype(np.float32))
         entries.append(entry)
+    entries += [_standing_entry(folder, *kind) for kind in standing_kinds()]
     atomic.write_text(folder / "library.json", json.dumps({"objects": entries}, indent=1))
+
+
+STANDING_MM_PER_PX = 10.0
+"""Free-standing objects are recognised by size and colour: their views need no detail."""
+
+
+def _standing_entry(folder: Path, name: str, size: tuple[float, float, float], colour: tuple[float, float, float],
+                    ifc_class: str, predefined_type: str) -> dict[str, Any]:
+    """A free-standing library entry with its front and side views, flat in the object's colour."""
+    width, height, depth = (s * 1000 for s in size)
+    entry: dict[str, Any] = {"name": name, "ifc_class": ifc_class, "predefined_type": predefined_type,
+                             "size_mm": [round(width), round(height), round(depth)], "mm_per_px": STANDING_MM_PER_PX,
+                             "free_standing": True, "colour": f"{name}_front.png", "views": [f"{name}_side.png"]}
+    for image_name, across in ((entry["colour"], width), (entry["views"][0], depth)):
+        shape = (max(2, round(height / STANDING_MM_PER_PX)), max(2, round(across / STANDING_MM_PER_PX)), 3)
+        view = np.broadcast_to(np.array(colour[::-1], np.uint8), shape)  # BGR for OpenCV
+        ok, png = cv2.imencode(".png", np.ascontiguousarray(view))
+        assert ok
+        atomic.write_bytes(folder / image_name, png.tobytes())
+    return entry

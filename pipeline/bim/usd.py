@@ -204,18 +204,25 @@ def _wall(stage: Usd.Stage, wall: dict, texture: np.ndarray | None, folder: Path
 
 def _element(stage: Usd.Stage, detection: Detection, walls: Sequence[dict], library: Library,
              project_name: str) -> None:
-    entry = library.entry(detection.type)
-    depth = entry.size_mm[2] / 1000 if entry is not None else 0.02
-    wall = next((w for w in walls if w["id"] == detection.wall), None)
-    u = np.asarray(wall["u"], float) if wall else np.array([1.0, 0.0, 0.0])
-    normal = np.asarray(wall["normal"], float) if wall else np.array([0.0, -1.0, 0.0])
-    centre = np.asarray(detection.center, float) + normal * max(depth, 0.001) / 2
+    if detection.box is not None:  # free-standing: its own box, turned about Z
+        yaw = np.radians(detection.box.yaw_deg)
+        u, normal = np.array([np.cos(yaw), np.sin(yaw), 0.0]), np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+        width, depth, height = detection.box.size
+        centre = np.asarray(detection.box.center, float)
+    else:
+        entry = library.entry(detection.type)
+        depth = entry.size_mm[2] / 1000 if entry is not None else 0.02
+        wall = next((w for w in walls if w["id"] == detection.wall), None)
+        u = np.asarray(wall["u"], float) if wall else np.array([1.0, 0.0, 0.0])
+        normal = np.asarray(wall["normal"], float) if wall else np.array([0.0, -1.0, 0.0])
+        width, height = detection.width, detection.height
+        centre = np.asarray(detection.center, float) + normal * max(depth, 0.001) / 2
     box = UsdGeom.Cube.Define(stage, f"/World/Elements/{_name(detection.id)}")
     box.CreateSizeAttr(1.0)
     box.CreateExtentAttr([Gf.Vec3f(-0.5, -0.5, -0.5), Gf.Vec3f(0.5, 0.5, 0.5)])
     # USD matrices act on row vectors: rows are the scaled axes, the last row the translation
-    matrix = Gf.Matrix4d(*(list(u * detection.width) + [0]), *(list(normal * max(depth, 0.001)) + [0]),
-                         *([0.0, 0.0, detection.height] + [0]), *(list(centre) + [1]))
+    matrix = Gf.Matrix4d(*(list(u * width) + [0]), *(list(normal * max(depth, 0.001)) + [0]),
+                         *([0.0, 0.0, height] + [0]), *(list(centre) + [1]))
     UsdGeom.Xformable(box).AddTransformOp().Set(matrix)
     ifc_class, predefined, _ = ifc_class_for(detection.type, library, "IFC4X3")
     prim = box.GetPrim()
