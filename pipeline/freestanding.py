@@ -118,8 +118,9 @@ def recognise(cluster: Cluster, entries: Sequence[LibraryEntry], colours: dict[s
         colours: entry name → the mean RGB (3,) of each of its views (none: the colour is not weighed).
         params: `size_tolerance`, `colour_scale`, `min_score`.
 
-    The size cue is 1 at the entry's size and falls as a Gaussian of the worst relative error (width and height
-    either way; depth only beyond the entry's, since a hidden back shortens it), 0 past `size_tolerance`; the
+    The size cue is 1 at the entry's size and falls as a Gaussian (σ = `size_tolerance`) of the worst relative
+    error (width and height either way; depth only beyond the entry's, since a hidden back shortens it), 0 past
+    `size_tolerance`; the
     colour cue is exp(−distance / `colour_scale`) to the nearest view, distances taken on brightness-normalised
     colour (light and exposure change brightness more than hue) plus a share of the brightness ratio.
     """
@@ -322,7 +323,7 @@ def _size_fit(measured: np.ndarray, entry: np.ndarray, tolerance: float) -> floa
                     max(across - depth, 0.0) / max(depth, 0.05))
         errors.append(error)
     worst = min(errors)
-    return 0.0 if worst > tolerance else math.exp(-0.5 * (worst / (tolerance / 2)) ** 2)
+    return 0.0 if worst > tolerance else math.exp(-0.5 * (worst / tolerance) ** 2)
 
 
 def _colour_distance(a: np.ndarray, b: np.ndarray) -> float:

@@ -14,8 +14,10 @@ import numpy as np
 
 from examples.building.components import Catalogue, ComponentModel, distractors, radiator
 from examples.building.finishes import FinishRegion, plan_finishes
+from examples.building.floor_objects import stand_near_walls
 from examples.building.layout import Occupancy, Opening, Placed
 from examples.building.plan import Box, Door, Face, Plan, Room, make_plan
+from examples.building.standing import PLACED_MODELS, Standing, footprint, furniture_standing, model_of, overlaps
 
 FURNITURE = {  # kind: (width range, height range, depth, colour)
     "cabinet": ((0.8, 1.2), (0.9, 1.2), 0.45, (95.0, 100.0, 108.0)),
@@ -53,6 +55,8 @@ class House:
     """The room each station stands in (a doorway's station: the room on its first side)."""
     finishes: list[FinishRegion] = field(default_factory=list)
     """Every face's finish regions in painting order (`examples.building.finishes`); tiles among them."""
+    standing: list[Standing] = field(default_factory=list)
+    """The free-standing objects of the truth: the furniture (not the counter) and the objects on the floors."""
 
     def wall(self, face_id: str) -> Face:
         return self.plan.face(face_id)
@@ -89,7 +93,42 @@ def make_house(seed: int, *, id_prefix: str = "", catalogue: Catalogue | None = 
         _equip(house, room, taken, rng, catalogue)
     _place_stations(house, rng)
     house.finishes = plan_finishes(plan, house.tiles, seed)  # its own random stream: the rest is unchanged
+    house.standing = _floor_objects(house, seed)  # so are the objects on the floors
     return house
+
+
+EXTRA_OBJECTS = 4
+"""Objects on the floors besides one of each placed model."""
+
+
+def _floor_objects(house: House, seed: int) -> list[Standing]:
+    """The furniture as free-standing objects, then one of each placed model and `EXTRA_OBJECTS` more, each
+    in a room drawn at random (not the stairwell), clear of furniture, open leaves, door approaches and
+    stations."""
+    plan = house.plan
+    rng = np.random.default_rng([seed, 15])
+    found = [thing for f in house.furniture for thing in [furniture_standing(
+        f.kind, *f.box, storey=plan.room(f.room).storey, room=f.room)] if thing is not None]
+    models = list(PLACED_MODELS) + [PLACED_MODELS[int(k)] for k in rng.integers(len(PLACED_MODELS), size=EXTRA_OBJECTS)]
+    rooms = [r for r in plan.rooms if r.kind != "stair"]
+    for model in models:
+        for _ in range(8):
+            room = rooms[int(rng.integers(len(rooms)))]
+            placed_here = [footprint(t) for t in found if t.room == room.id and model_of(t.name) is not None]
+
+            def clear(corners: np.ndarray, room: Room = room, others: list[np.ndarray] = placed_here) -> bool:
+                low, high = corners.min(axis=0), corners.max(axis=0)
+                box = (np.array([low[0], low[1], 0.0]), np.array([high[0], high[1], 0.0]))
+                return _footprint_free(house, room, box, 0.3) and not any(
+                    overlaps(corners, [(o.min(axis=0) - 0.3, o.max(axis=0) + 0.3)]) for o in others)
+
+            stood = stand_near_walls(rng, [model], _faces_of(plan, room), floor_z=plan.storey(room.storey).floor_z,
+                                     items=house.items, openings=plan.openings, stations=house.stations, clear=clear,
+                                     tries=40, storey=room.storey, room=room.id)
+            if stood:
+                found += stood
+                break
+    return found
 
 
 def _faces_of(plan: Plan, room: Room) -> list[Face]:

@@ -18,6 +18,7 @@ from examples.building.scene import (
     floor_finish,
     mesh,
     opening_surfaces,
+    standing_surfaces,
     tiled,
     uniform,
     wall_cells,
@@ -55,6 +56,7 @@ def build_house_surfaces(house: House) -> list[Surface]:
     surfaces.extend(box(low, high, RAILING) for low, high in plan.stair.railing)
     surfaces.extend(box(*leaf, LEAF) for leaf, _ in plan.open_leaves)
     surfaces.extend(box(*f.box, np.array(f.colour)) for f in house.furniture)
+    surfaces.extend(standing_surfaces(house.standing))
     surfaces.extend(component(house.wall(item.wall), item) for item in house.items)
     return surfaces
 

@@ -30,7 +30,7 @@ def house_truth_objects(house: House, shift: np.ndarray) -> dict:
     for k, item in enumerate(i for i in house.items if i.model.in_library):
         face = house.wall(item.wall)
         objects.append(item.truth(k + 1, face, shift) | {"storey": face.storey, "room": face.room})
-    return {"objects": objects}
+    return {"objects": objects + [thing.truth(k + 1, shift) for k, thing in enumerate(house.standing)]}
 
 
 def building_truth(house: House, shift: np.ndarray) -> BuildingTruth:

@@ -12,6 +12,7 @@ from examples.building.components import LIBRARY_MODELS
 from examples.building.layout import make_layout
 from examples.building.scanner import station_scans
 from examples.building.scene import build_surfaces
+from examples.building.standing import standing_kinds
 from examples.building.write import truth_objects, truth_walls
 from pipeline.geometry import WallFrame
 
@@ -24,7 +25,12 @@ def _generated_truth(project) -> list[dict]:
     that review and edit it); the walls file, which nothing edits, proves the layout is seed 3's."""
     layout = make_layout(_EXAMPLE_SEED)
     assert json.loads((project.folder / "truth_walls.json").read_text()) == truth_walls(layout, np.zeros(3))
-    return truth_objects(layout, np.zeros(3))["objects"]
+    return _components(truth_objects(layout, np.zeros(3)))
+
+
+def _components(truth: dict) -> list[dict]:
+    """The wall components of a truth file (free-standing objects have a box and no wall)."""
+    return [obj for obj in truth["objects"] if obj.get("box") is None]
 
 
 def _protrusion_mm(points: np.ndarray, obj: dict) -> float:
@@ -78,7 +84,8 @@ def test_example_project(small_example) -> None:
     assert len(scans) == 3 and all(s.has_colour and s.origin is not None for s in scans)
     truth = json.loads((project.folder / "truth.json").read_text())["objects"]
     library = json.loads((project.folder / "library" / "library.json").read_text())["objects"]
-    assert {o["name"] for o in library} == {m.name for m in LIBRARY_MODELS}
+    assert {o["name"] for o in library if not o.get("free_standing")} == {m.name for m in LIBRARY_MODELS}
+    assert {o["name"] for o in library if o.get("free_standing")} == {kind[0] for kind in standing_kinds()}
     assert {o["type"] for o in truth} <= {o["name"] for o in library}
     walls = {w["id"]: w for w in json.loads((project.folder / "truth_walls.json").read_text())["walls"]}
     points = np.concatenate([np.asarray(s.xyz, np.float64) for s in scans]) + project.offset
@@ -99,7 +106,7 @@ def test_the_protrusion_measure_fails_where_the_component_is_absent() -> None:
     """The check above can fail: the same corridor scanned without its components measures ~0 at each."""
     layout = make_layout(_EXAMPLE_SEED, stations=1)
     bare = dataclasses.replace(layout, items=[i for i in layout.items if not i.model.in_library])
-    truth = truth_objects(layout, np.zeros(3))["objects"]
+    truth = _components(truth_objects(layout, np.zeros(3)))
     measured = {}
     for name, scanned in (("with", layout), ("without", bare)):
         scan = next(station_scans(scanned, build_surfaces(scanned, _EXAMPLE_SEED), _EXAMPLE_SEED, 0.3))

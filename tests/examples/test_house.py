@@ -126,7 +126,7 @@ def test_partitions_are_two_faces_a_thickness_apart(seed: int) -> None:
 def test_truth_objects_lie_on_their_face(seed: int) -> None:
     house = make_house(seed)
     faces = {f.id: f for f in building_truth(house, np.zeros(3)).faces}
-    objects = house_truth_objects(house, np.zeros(3))["objects"]
+    objects = [o for o in house_truth_objects(house, np.zeros(3))["objects"] if o.get("box") is None]
     assert len(objects) >= 60
     for obj in objects:
         face: TruthFace = faces[obj["wall"]]
@@ -158,7 +158,7 @@ def test_generated_project(building: Project) -> None:
     reopened = open_project(folder)
     assert len(reopened.record.scans) >= 20
     truth = read_json_model(folder / WALLS_TRUTH_FILE, BuildingTruth, "building truth")
-    objects = read_json_model(folder / "truth.json", TruthFile, "truth file").objects
+    objects = read_json_model(folder / "truth.json", TruthFile, "truth file").on_walls()
     assert len(objects) >= 60 and {o.type for o in objects} <= {m.name for m in LIBRARY_MODELS}
     assert cv2.imread(str(folder / "plan.png")) is not None
     points = _points(building)
