@@ -167,6 +167,8 @@ class Review:
         """Move in the wall plane: the centre follows from the wall frame of the element's wall."""
         def plan(_: JournalWriter) -> list[Change]:
             before = self._current(element)
+            if before["wall"] is None:
+                raise ReviewError(f"{element} stands on the floor: it has no wall plane to move in")
             centre = self._centre(before["wall"], u, v)
             changes = {"u": round(u, 4), "v": round(v, 4), "center": [round(c, 6) for c in centre]}
             return [(element, "move", before, _valid(before | changes), None)]
