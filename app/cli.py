@@ -589,6 +589,10 @@ def _evaluate(args: argparse.Namespace) -> int:
             summary["finishes"] = finishes
     elif args.walls_truth is not None and not walls_truth.is_file():
         raise AsisError(f"{walls_truth}: no such file")
+    if any(obj.box is not None for obj in truth.objects) or any(d.box is not None for d in detections.detections):
+        from pipeline.evaluate_freestanding import evaluate_free_standing
+
+        summary["free_standing"] = evaluate_free_standing(detections, truth).summary()
     print(json.dumps(summary, indent=1))
     if args.report is not None:
         backgrounds, pixel_size = report_backgrounds(args.project or args.detections.resolve().parent)

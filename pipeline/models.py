@@ -327,7 +327,7 @@ class LibraryEntry(BaseModel):
     free_standing: bool = False
     """An object standing on the floor (`pipeline.freestanding`), not hung on a wall: `size_mm` is then its
     width (front), height and depth, and it is recognised from its box and colour, never on a wall image."""
-    views: list[str] = Field(default_factory=list, max_length=16)
+    views: tuple[str, ...] = Field(default=(), max_length=16)
     """More RGB images of a free-standing object (its sides, its top), relative to the library folder: a
     cluster is seen from whichever side faced the scanners."""
 

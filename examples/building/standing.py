@@ -70,9 +70,13 @@ FURNITURE_ENTRIES = {  # the furniture's library entries: nominal sizes (width, 
 size tolerance (and by colour)."""
 
 
-def standing_kinds() -> list[tuple[str, tuple[float, float, float], tuple[float, float, float], str, str]]:
-    """Every free-standing kind of the examples as a library entry sees it: (name, size (width, height, depth)
-    in metres, colour, IFC class, predefined type)."""
+StandingKind = tuple[str, tuple[float, float, float], tuple[float, float, float], str, str]
+"""A free-standing kind as a library entry sees it: name, size (width, height, depth) in metres, colour, IFC
+class, predefined type."""
+
+
+def standing_kinds() -> list[StandingKind]:
+    """Every free-standing kind of the examples, placed models and furniture."""
     kinds = [(m.name, m.size, m.colour, m.ifc_class, m.predefined_type) for m in PLACED_MODELS]
     return kinds + [(name, size, colour, ifc, predefined) for name, (size, colour, ifc, predefined)
                     in FURNITURE_ENTRIES.items()]

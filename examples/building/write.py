@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +17,7 @@ from examples.building.house_truth import WALLS_TRUTH_FILE, building_truth, hous
 from examples.building.layout import Layout, make_layout
 from examples.building.scanner import StationScan, station_scans
 from examples.building.scene import build_surfaces
-from examples.building.standing import standing_kinds
+from examples.building.standing import StandingKind, standing_kinds
 from pipeline import atomic
 from pipeline.decimate import cached_preview
 from pipeline.io.ply import write_ply
@@ -176,7 +176,7 @@ def make_project(folder: Path, poses: dict[str, dict], library: tuple[ComponentM
     """Write `scans/poses.json` and the `library`, then read the scans of `poses` into a project in `folder`."""
     scan_folder = folder / "scans"
     atomic.write_text(scan_folder / POSES_FILE, json.dumps({"scans": poses}, indent=1))
-    write_library(folder / "library", library)
+    write_library(folder / "library", library, standing=standing_kinds())
     project, _ = create_project(folder, [scan_folder / name for name in poses], library=folder / "library",
                                 progress=progress)
     return project
@@ -206,8 +206,10 @@ def _area_rendered(render, size_mm: tuple[float, float, float]) -> np.ndarray:
     return cv2.resize(fine, size, interpolation=cv2.INTER_AREA)
 
 
-def write_library(folder: Path, models: tuple[ComponentModel, ...]) -> None:
-    """An object library (DESIGN.md §4.3) rendered from `models` (the catalogue's, not the installed ones)."""
+def write_library(folder: Path, models: tuple[ComponentModel, ...], *, standing: Sequence[StandingKind] = ()
+                  ) -> None:
+    """An object library (DESIGN.md §4.3) rendered from `models` (the catalogue's, not the installed ones), and
+    the free-standing kinds `standing` (`standing_kinds()`; the bundled library has none)."""
     entries = []
     for model in models:
         entry: dict[str, Any] = {
@@ -221,7 +223,7 @@ def write_library(folder: Path, models: tuple[ComponentModel, ...]) -> None:
             entry["depth"] = f"{model.name}_depth.npy"
             atomic.save_npy(folder / entry["depth"], _area_rendered(model.depth, model.size_mm).astype(np.float32))
         entries.append(entry)
-    entries += [_standing_entry(folder, *kind) for kind in standing_kinds()]
+    entries += [_standing_entry(folder, *kind) for kind in standing]
     atomic.write_text(folder / "library.json", json.dumps({"objects": entries}, indent=1))
 
 

@@ -65,9 +65,13 @@ def element_centres(design: Design, detections: DetectionsFile) -> dict[str, np.
 
 def detection_issues(detections: Sequence[Detection], project_name: str) -> list[Issue]:
     """One issue per surveyed element, selecting the GlobalId our IFC export gives it: for review elsewhere."""
-    return [Issue(f"Surveyed {d.type} ({d.status})", f"Detection {d.id} on wall {d.wall}, score {d.score:.2f}, "
+    return [Issue(f"Surveyed {d.type} ({d.status})", f"Detection {d.id} {_where(d)}, score {d.score:.2f}, "
                   f"source {d.source}.", np.asarray(d.center, float), stable_guid(project_name, "element", d.id))
             for d in detections]
+
+
+def _where(detection: Detection) -> str:
+    return f"on wall {detection.wall}" if detection.wall is not None else "standing on the floor"
 
 
 def write_bcf(path: Path, issues: Sequence[Issue], walls: Sequence[dict], *, version: str = "3.0",
