@@ -11,6 +11,7 @@ from benchmarks import (
     detection,
     distributed,
     finishes,
+    freestanding,
     fuzz,
     ingest,
     scale,
@@ -34,6 +35,8 @@ if __name__ == "__main__":
     distributed.speed_up(OUT)
     building.run(OUT)
     finishes.run(OUT)  # seeds 0–4 of the same building (0–2 shared with building.run)
+    freestanding.run(OUT)  # the corridor of seeds 0–4
+    freestanding.run(OUT, seeds=(0, 1, 2), building=True)
     typing.run(OUT)
     bim.ifc_export()
     bim.design_reading(OUT)

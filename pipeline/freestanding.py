@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -187,8 +188,6 @@ def detect_free_standing(fetch: Fetch, faces: Sequence[Wall], library: Library, 
     Returns the detections (`wall` None, `box` in world metres, status `proposed`, storey and room of the face
     each stands against) and the clusters that fit no entry.
     """
-    import time
-
     started = time.perf_counter()
     params = params or FreeStandingParams()
     run = FreeStandingRun()
