@@ -39,10 +39,10 @@ class TruthObject(BaseModel):
     wall: str | None = None
     normal: UnitPoint | None = None
     size: tuple[Length, Length, Length] | None = None
-    box: OrientedBox | None = None
+    box: OrientedBox | None = Field(default=None, exclude_if=lambda box: box is None)
     """A free-standing object's upright box (issue 15, part 3); such objects are evaluated apart
     (`pipeline.evaluate_freestanding`), never as wall components."""
-    round: bool = False
+    round: bool = Field(default=False, exclude_if=lambda value: not value)
     """A free-standing object of round footprint (a bin): its yaw is not judged."""
 
 

@@ -324,10 +324,10 @@ class LibraryEntry(BaseModel):
     """RGB image of the front (PNG/JPEG), relative to the library folder."""
     depth: str | None = None
     """float32 .npy of the protrusion in mm, or a 16-bit PNG in 0.1 mm."""
-    free_standing: bool = False
+    free_standing: bool = Field(default=False, exclude_if=lambda value: not value)
     """An object standing on the floor (`pipeline.freestanding`), not hung on a wall: `size_mm` is then its
     width (front), height and depth, and it is recognised from its box and colour, never on a wall image."""
-    views: tuple[str, ...] = Field(default=(), max_length=16)
+    views: tuple[str, ...] = Field(default=(), max_length=16, exclude_if=lambda views: not views)
     """More RGB images of a free-standing object (its sides, its top), relative to the library folder: a
     cluster is seen from whichever side faced the scanners."""
 
@@ -474,8 +474,9 @@ class Detection(BaseModel):
     """Of the wall face the detection is on (DESIGN.md §4.4, wave 2)."""
     alternatives: list[Alternative] = Field(default_factory=list)
     """Runner-up types, best first, each with the probability that it is the right one (wave 2)."""
-    box: OrientedBox | None = None
-    """A free-standing object's oriented box (issue 15, part 3); None for a wall component."""
+    box: OrientedBox | None = Field(default=None, exclude_if=lambda box: box is None)
+    """A free-standing object's oriented box (issue 15, part 3); None for a wall component, whose record is
+    then written as before (no `box` key)."""
 
     @model_validator(mode="after")
     def _placed(self) -> Detection:

@@ -137,8 +137,7 @@ def library_key(library: Library, pixel_size_m: float) -> str:
     A library edited in place (an image replaced) gets another key. Free-standing objects are not trained on,
     so they are left out (a library's key is the same with or without them)."""
     pixel_size_m = nominal_pixel(pixel_size_m)
-    wall_entries = [e.model_dump(mode="json", exclude={"free_standing", "views"})
-                    for e in library.entries if not e.free_standing]
+    wall_entries = [e.model_dump(mode="json") for e in library.entries if not e.free_standing]
     digest = hashlib.sha256(json.dumps({"format": FORMAT, "pixel_size_m": pixel_size_m,
                                         "entries": wall_entries},
                                        sort_keys=True).encode())
