@@ -4,13 +4,14 @@ marked `free_standing`.
 
 Per storey, points from its floor up to `top_m` are thinned to a voxel grid (Open3D), the points on and just
 behind every wall face are dropped, and the rest is clustered with Open3D's DBSCAN. A cluster is an object when
-it stands on the floor, is larger than `min_size_m` and stands near a wall face. Its box is upright: yaw and
-footprint are OpenCV's minimum-area rectangle (rotating calipers) of its plan points, its height from the floor
-to its top. A side no scanner saw (the back of a cabinet against a wall) leaves the measured depth short, so
-once the cluster is recognised its depth is the entry's wherever the measured one is shorter, grown toward the
-wall behind it (never through it). Recognition weighs the fit of the box to each entry's size (width and
-height both ways, depth only when measured longer than the entry's) and the cluster's colour against the
-entry's views (a library entry may have several: whichever side faced the scanners).
+it stands on the floor, is larger than `min_size_m` and stands near a wall face. Its box is upright, its height
+from the floor to its top, its footprint a rectangle of its plan points along an edge of their convex hull
+(OpenCV): the one that leaves the points on its sides, since the minimum area is ambiguous for the L a scanner
+sees of a front and one side. A side no scanner saw (the back of a cabinet against a wall) leaves the measured
+depth short, so once the cluster is recognised its depth is the entry's wherever the measured one is shorter,
+grown toward the wall behind it (never through it). Recognition weighs the fit of the box to each entry's size
+(width and height both ways, depth only when measured longer than the entry's) and the cluster's colour against
+the entry's views (a library entry may have several: whichever side faced the scanners).
 """
 
 from __future__ import annotations
@@ -277,8 +278,8 @@ def _boxed(points: np.ndarray, colours: np.ndarray, floor_z: float, faces: Seque
            params: FreeStandingParams) -> Cluster | None:
     """The cluster's upright box with x along its nearest face, or None when it is no object by size or
     place."""
-    (cx, cy), (w, h), _ = cv2.minAreaRect(points[:, :2].astype(np.float32))
-    corners = cv2.boxPoints(((cx, cy), (w, h), _)).astype(np.float64)
+    (cx, cy), (w, h), angle = _footprint(points[:, :2])
+    corners = cv2.boxPoints(((cx, cy), (w, h), angle)).astype(np.float64)
     height = float(points[:, 2].max() - floor_z)
     longest, thinnest = max(w, h), min(w, h)
     if max(longest, height) < params.min_size_m or longest > params.max_size_m or thinnest < params.min_thickness_m:
@@ -297,6 +298,35 @@ def _boxed(points: np.ndarray, colours: np.ndarray, floor_z: float, faces: Seque
     size = np.array([np.linalg.norm(along), np.linalg.norm(across), height])
     center = np.array([cx, cy, floor_z + height / 2])
     return Cluster(center, size, yaw, np.median(colours, axis=0), len(points), nearest)
+
+
+def _footprint(xy: np.ndarray) -> tuple[tuple[float, float], tuple[float, float], float]:
+    """The plan rectangle of (N, 2) points as `cv2.minAreaRect` gives it ((centre), (w, h), angle in degrees),
+    turned to the hull edge whose rectangle has the points on its sides.
+
+    The minimum-area rectangle is ambiguous for what a scanner sees of most objects: the front and one side, an
+    L whose hull is a right triangle, and the rectangle along its hypotenuse has the same area as the true one
+    (measured: shelves turned by 18°). Of the hull's edge directions (the calipers' candidates), the one whose
+    rectangle leaves the points closest to its sides (mean distance) is the object's.
+    """
+    xy = np.asarray(xy, np.float32)
+    hull = cv2.convexHull(xy).reshape(-1, 2).astype(np.float64)
+    edges = np.roll(hull, -1, axis=0) - hull
+    angles = np.unique(np.round(np.arctan2(edges[:, 1], edges[:, 0]) % (np.pi / 2), 4))
+    sample = xy[:: max(1, len(xy) // 4000)].astype(np.float64)
+    best: tuple[float, tuple[float, float], tuple[float, float], float] | None = None
+    for angle in angles:
+        cos, sin = math.cos(angle), math.sin(angle)
+        turned = sample @ np.array([[cos, -sin], [sin, cos]])  # coordinates along the edge and across it
+        low, high = turned.min(axis=0), turned.max(axis=0)
+        to_side = np.minimum(turned - low, high - turned).min(axis=1).mean()
+        middle = (low + high) / 2
+        centre = (float(middle[0] * cos - middle[1] * sin), float(middle[0] * sin + middle[1] * cos))
+        size = (float(high[0] - low[0]), float(high[1] - low[1]))
+        if best is None or to_side < best[0] - 1e-6:
+            best = (float(to_side), centre, size, math.degrees(angle))
+    assert best is not None
+    return best[1], best[2], best[3]
 
 
 def _nearest_face(corners: np.ndarray, faces: Sequence[Wall], reach: float) -> Wall | None:

@@ -411,7 +411,7 @@ class FreeStandingParams(BaseModel):
     """An object's largest extent is at least this (the issue's "larger than 20 cm")."""
     max_size_m: float = Field(default=2.5, gt=0, le=100)
     """...and its footprint's longest side at most this (a flight of stairs is no object)."""
-    min_thickness_m: float = Field(default=0.05, ge=0, le=10)
+    min_thickness_m: float = Field(default=0.08, ge=0, le=10)
     """A footprint thinner than this is a door leaf or a board, not an object."""
     standing_m: float = Field(default=0.08, ge=0, le=1)
     """A cluster's lowest point is at most this above the floor: it stands, it does not hang."""

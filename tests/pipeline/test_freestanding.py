@@ -28,17 +28,20 @@ def _grid(size: tuple[float, float], step: float = 0.008) -> np.ndarray:
     return np.column_stack([a.ravel(), b.ravel()])
 
 
-def _box_surface(center: tuple[float, float], size: tuple[float, float, float], yaw_deg: float) -> np.ndarray:
-    """Points on the four sides and the top of an upright box standing on z = 0 (its bottom unseen)."""
+def _box_surface(center: tuple[float, float], size: tuple[float, float, float], yaw_deg: float, *,
+                 seen: str = "front back left right top") -> np.ndarray:
+    """Points on the `seen` sides of an upright box standing on z = 0 (front: its −y side; bottom unseen)."""
     sx, sy, sz = size
     local = []
-    for x0, y0, dx, dy in ((-sx / 2, -sy / 2, sx, 0), (-sx / 2, sy / 2, sx, 0), (-sx / 2, -sy / 2, 0, sy),
-                           (sx / 2, -sy / 2, 0, sy)):
+    sides = {"front": (-sx / 2, -sy / 2, sx, 0), "back": (-sx / 2, sy / 2, sx, 0), "left": (-sx / 2, -sy / 2, 0, sy),
+             "right": (sx / 2, -sy / 2, 0, sy)}
+    for x0, y0, dx, dy in (sides[name] for name in seen.split() if name in sides):
         grid = _grid((max(abs(dx), abs(dy)), sz))
         t = grid[:, 0] / max(abs(dx), abs(dy))
         local.append(np.column_stack([x0 + t * dx, y0 + t * dy, grid[:, 1]]))
-    top = _grid((sx, sy))
-    local.append(np.column_stack([top[:, 0] - sx / 2, top[:, 1] - sy / 2, np.full(len(top), sz)]))
+    if "top" in seen:
+        top = _grid((sx, sy))
+        local.append(np.column_stack([top[:, 0] - sx / 2, top[:, 1] - sy / 2, np.full(len(top), sz)]))
     points = np.concatenate(local)
     yaw = math.radians(yaw_deg)
     turn = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
@@ -76,6 +79,16 @@ def test_a_turned_box_on_the_floor_is_boxed_within_3_cm_and_5_degrees() -> None:
     sizes = sorted(box.size[:2])
     assert abs(sizes[0] - 0.4) < 0.03 and abs(sizes[1] - 0.5) < 0.03 and abs(box.size[2] - 0.9) < 0.03
     assert min(_yaw_error(box.yaw_deg, 23.0), _yaw_error(box.yaw_deg, 113.0)) < 5.0
+
+
+def test_a_box_seen_from_its_front_and_one_side_only_is_turned_right() -> None:
+    """The L a scanner sees: its hull's hypotenuse gives a rectangle of the same area, turned by ~20°."""
+    points = _box_surface((2.0, 0.6), (1.0, 0.35, 1.9), 200.0, seen="front left")
+    found = find_objects(points.astype(np.float32), np.full((len(points), 3), 150, np.uint8), floor_z=0.0,
+                         faces=[_wall()])
+    assert len(found) == 1
+    assert _yaw_error(found[0].yaw_deg, 200.0, period=180.0) < 2.0
+    assert abs(found[0].size[0] - 1.0) < 0.02 and abs(found[0].size[1] - 0.35) < 0.02
 
 
 def test_a_socket_on_the_wall_is_not_a_free_standing_object() -> None:
