@@ -401,7 +401,8 @@ def _review_one_wall(session: ProjectSession) -> tuple[str, int]:
     truth = session.truth_document()
     assert truth is not None
     elements = session.elements()
-    wall = max(sorted({d.wall for d in elements}), key=lambda w: sum(d.wall == w for d in elements))
+    walls = sorted({d.wall for d in elements if d.wall is not None})  # free-standing objects hang on none
+    wall = max(walls, key=lambda w: sum(d.wall == w for d in elements))
     for element in [d for d in elements if d.wall == wall]:
         distances = [float(np.linalg.norm(np.subtract(o.center, element.center))) for o in truth.objects]
         nearest = truth.objects[int(np.argmin(distances))]
