@@ -33,6 +33,10 @@ from pipeline.tiles import TileStore
 from pipeline.wallimages import WallSet
 from pipeline.walls import Wall
 
+TOP_QUANTILE = 0.999
+"""An object's top is this quantile of its heights, not the highest point: a few stray returns strung above a
+desk (measured: 8 of 15,000 voxels) made it 4 cm taller."""
+
 Fetch = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(lo, hi) local metres, (3,) each → the points in that box: (N, 3) float32 xyz and (N, 3) uint8 rgb."""
 
@@ -280,7 +284,7 @@ def _boxed(points: np.ndarray, colours: np.ndarray, floor_z: float, faces: Seque
     place."""
     (cx, cy), (w, h), angle = _footprint(points[:, :2])
     corners = cv2.boxPoints(((cx, cy), (w, h), angle)).astype(np.float64)
-    height = float(points[:, 2].max() - floor_z)
+    height = float(np.quantile(points[:, 2], TOP_QUANTILE) - floor_z)
     longest, thinnest = max(w, h), min(w, h)
     if max(longest, height) < params.min_size_m or longest > params.max_size_m or thinnest < params.min_thickness_m:
         return None
