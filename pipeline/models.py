@@ -419,7 +419,7 @@ class FreeStandingParams(BaseModel):
     """Its footprint is at most this far from a wall face (objects stand against walls)."""
     size_tolerance: float = Field(default=0.3, ge=0, le=10)
     """A library entry fits a cluster whose width and height are within this share of the entry's."""
-    colour_scale: float = Field(default=120.0, gt=0, le=500)
+    colour_scale: float = Field(default=80.0, gt=0, le=500)
     """RGB distance at which the colour cue has fallen to 1/e (light and exposure tint what was scanned)."""
     min_score: float = Field(default=0.3, ge=0, le=1)
     """Clusters recognised as no entry this well are left out (they are reported as unrecognised)."""
