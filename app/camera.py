@@ -5,12 +5,23 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.models import OrientedBox
+
 
 def facing_point(point_world: np.ndarray, wall: dict, centre_world: np.ndarray, distance_m: float = 0.8
                  ) -> tuple[np.ndarray, np.ndarray]:
     """(position, look_at) `distance_m` in front of a point on the wall, looking at it square on."""
     target = np.asarray(point_world, float) - centre_world
     return target + np.asarray(wall["normal"], float) * distance_m, target
+
+
+def facing_box(box: OrientedBox, centre_world: np.ndarray, distance_m: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """(position, look_at) in front of a free-standing object, a little above it, looking at its centre: its
+    front is the box's −y side (the box's x runs along the wall behind it, its y toward that wall)."""
+    yaw = np.radians(box.yaw_deg)
+    front = -np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    target = np.asarray(box.center, float) - centre_world
+    return target + front * distance_m + np.array([0.0, 0.0, 0.6 + box.size[2] / 2]), target
 
 
 WALL_VIEW_FOV_RAD = np.deg2rad(20.0)

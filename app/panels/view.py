@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app import scene
-from app.camera import facing_point, over_a_corner
+from app.camera import facing_box, facing_point, over_a_corner
 from app.panels import ORDER
 from app.plan import PlanFace
 from app.session import Session
@@ -246,10 +246,14 @@ class ViewPanel:
         in front of it, from the plan in its wall's view."""
         if self.view.mode == "3-D":
             wall = None if element.wall is None else self._building.walls().get(element.wall)
-            if wall is not None:
-                position, look_at = facing_point(np.asarray(element.center), wall, self._centre_world)
+            placed = None
+            if element.box is not None:
+                placed = facing_box(element.box, self._centre_world)
+            elif wall is not None:
+                placed = facing_point(np.asarray(element.center), wall, self._centre_world)
+            if placed is not None:
                 camera = self.session.client.camera
-                camera.position, camera.look_at = tuple(position), tuple(look_at)
+                camera.position, camera.look_at = tuple(placed[0]), tuple(placed[1])
             return
         if element.wall is None:  # free-standing: no wall view to open
             return

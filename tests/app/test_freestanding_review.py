@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.camera import facing_box
 from app.queue import QueueFilter, place, queue
 from app.review import Review, ReviewError, merge_proposals
 from app.scene import BoxOutline, box_corners, box_segments
@@ -44,3 +45,11 @@ def test_a_box_is_drawn_as_its_twelve_edges_at_its_corners() -> None:
     assert segments.shape == (12, 2, 3) and colours.shape == (12, 2, 3)
     lengths = sorted(np.round(np.linalg.norm(segments[:, 1] - segments[:, 0], axis=1), 6))
     assert lengths == [0.4] * 4 + [0.5] * 4 + [0.9] * 4
+
+
+def test_the_camera_faces_a_free_standing_object_from_the_room() -> None:
+    # turned by 180°, the box's y (toward the wall behind it) is −Y: the room, and the camera, are toward +Y
+    turned = OrientedBox(center=(2.0, 1.0, 0.45), size=(0.5, 0.4, 0.9), yaw_deg=180.0)
+    position, look_at = facing_box(turned, np.zeros(3))
+    np.testing.assert_allclose(look_at, turned.center)
+    assert position[1] > turned.center[1] + 1.5 and position[2] > turned.center[2]
