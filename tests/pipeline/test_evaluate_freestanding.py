@@ -44,3 +44,18 @@ def test_recall_false_positives_and_wall_metrics_kept_apart() -> None:
     assert [m["truth"] for m in summary["missed"]] == ["t2"] and summary["within_tolerance"] == 1.0
     walls = evaluate(found, truth).summary()["overall"]
     assert (walls["tp"], walls["fp"], walls["fn"]) == (0, 0, 1), "free-standing ones are not wall detections"
+
+
+def test_asis_evaluate_reports_free_standing_objects_apart(tmp_path, capsys) -> None:
+    import json
+
+    from app.cli import main
+
+    truth = TruthFile(objects=[TruthObject(id="t1", type="cabinet", center=TRUE.center, wall=None, box=TRUE)])
+    (tmp_path / "truth.json").write_text(truth.model_dump_json())
+    found = DetectionsFile(walls=[], detections=[_detection("d1", "cabinet", TRUE)])
+    (tmp_path / "detections.json").write_text(found.model_dump_json())
+    assert main(["evaluate", str(tmp_path / "detections.json"), "--truth", str(tmp_path / "truth.json")]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["free_standing"]["found"] == 1 and summary["free_standing"]["within_tolerance"] == 1.0
+    assert summary["overall"]["tp"] == 0 and summary["overall"]["fn"] == 0
