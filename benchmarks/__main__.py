@@ -36,7 +36,7 @@ if __name__ == "__main__":
     building.run(OUT)
     finishes.run(OUT)  # seeds 0–4 of the same building (0–2 shared with building.run)
     freestanding.run(OUT)  # the corridor of seeds 0–4
-    freestanding.run(OUT, seeds=(0, 1, 2), building=True)
+    freestanding.run(OUT, building=True)  # the building of seeds 0–4, in its own folders (truth with boxes)
     typing.run(OUT)
     bim.ifc_export()
     bim.design_reading(OUT)
