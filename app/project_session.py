@@ -26,7 +26,7 @@ from app.review import Review, ReviewError
 from app.store import JOURNAL_FILE, Decision, ReviewStore, Target
 from app.truth import from_detections, truth_elements, truth_file
 from app.uploads import MAX_TRUTH_BYTES, inside_project, parse_truth, store_image_upload, store_scan_upload
-from pipeline import atomic
+from pipeline import atomic, freestanding
 from pipeline.bim.overlay import DesignOverlay, design_overlay, wall_residuals
 from pipeline.classify.learned import LEARNED_FILE, Classifier, library_classifier, project_classifier
 from pipeline.classify.reviews import ReviewedPlace, TooFewReviews, learn_from_reviews, reviewed_label
@@ -37,7 +37,6 @@ from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, confusion
 from pipeline.evidence import Evidence, evidence
 from pipeline.finishes.cache import load_finish_map, save_finish_map
 from pipeline.finishes.record import FinishMap
-from pipeline.freestanding import on_wall_set, store_fetch
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.library import DEFAULT_LIBRARY, Library, Template, add_image, check_object_name, load_library
@@ -452,8 +451,8 @@ class ProjectSession:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise
         if wall is None and library.free_standing:
-            standing = on_wall_set(wall_set, store_fetch(project_store(self.project)), library,
-                                   offset=self.project.offset)
+            standing = freestanding.on_wall_set(wall_set, freestanding.store_fetch(project_store(self.project)),
+                                                library, offset=self.project.offset)
             run.detections.extend(standing.detections)
         with self._lock:
             proposals = list(run.detections)
