@@ -26,7 +26,7 @@ from app.review import Review, ReviewError
 from app.store import JOURNAL_FILE, Decision, ReviewStore, Target
 from app.truth import from_detections, truth_elements, truth_file
 from app.uploads import MAX_TRUTH_BYTES, inside_project, parse_truth, store_image_upload, store_scan_upload
-from pipeline import atomic
+from pipeline import atomic, freestanding
 from pipeline.bim.overlay import DesignOverlay, design_overlay, wall_residuals
 from pipeline.classify.learned import LEARNED_FILE, Classifier, library_classifier, project_classifier
 from pipeline.classify.reviews import ReviewedPlace, TooFewReviews, learn_from_reviews, reviewed_label
@@ -64,6 +64,7 @@ from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
 from pipeline.run import detect, pixel_size_of
 from pipeline.survey import project_walls
+from pipeline.tiles import project_store
 from pipeline.wallcache import cache_folder, cached_wall_set
 from pipeline.wallimages import WallSet
 
@@ -110,7 +111,8 @@ def reviewed_places(elements: list[Detection], proposed_types: dict[str, str]) -
     places = []
     for element in elements:
         label = reviewed_label(element.status, element.type, proposed_types.get(element.id, element.type))
-        if label is not None and label != UNKNOWN:
+        # an unknown or a free-standing object teaches the wall classifier nothing
+        if label is not None and label != UNKNOWN and element.wall is not None:
             places.append(ReviewedPlace(element.wall, element.u, element.v, label, element.type))
     return places
 
@@ -498,6 +500,10 @@ class ProjectSession:
         except ClusterError:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise
+        if wall is None and library.free_standing:
+            standing = freestanding.on_wall_set(wall_set, freestanding.store_fetch(project_store(self.project)),
+                                                library, offset=self.project.offset)
+            run.detections.extend(standing.detections)
         with self._lock:
             proposals = list(run.detections)
             if wall is not None and self.review is not None:

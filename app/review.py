@@ -169,6 +169,8 @@ class Review:
         """Move in the wall plane: the centre follows from the wall frame of the element's wall."""
         def plan(_: JournalWriter) -> list[Change]:
             before = self._current(element)
+            if before["wall"] is None:
+                raise ReviewError(f"{element} stands on the floor: it has no wall plane to move in")
             centre = self._centre(before["wall"], u, v)
             changes = {"u": round(u, 4), "v": round(v, 4), "center": [round(c, 6) for c in centre]}
             return [(element, "move", before, _valid(before | changes), None)]
@@ -357,7 +359,7 @@ def merge_proposals(previous: list[Detection], proposals: list[Detection], walls
     decided = [d for d in previous if d.status in ("confirmed", "rejected")]
     merged = list(decided)
     for proposal in proposals:
-        wall = walls.get(proposal.wall)
+        wall = walls.get(proposal.wall) if proposal.wall is not None else None  # free-standing: straight distance
         centre = np.asarray(proposal.center)
         if not any(old.wall == proposal.wall
                    and in_plane_distance(centre, np.asarray(old.center), wall) <= MERGE_DISTANCE_M

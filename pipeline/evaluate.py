@@ -6,7 +6,8 @@ first, each object and detection at most once. Per match, Δ1 is the horizontal 
 the vertical one, in mm. Totals per type and overall: TP, FP, FN, recall, precision, F1.
 
 Objects and detections of type `unknown` (no library type, DESIGN.md §4.4) take no part here: they are
-measured on their own (`pipeline.evaluate_unknowns`), so the library's figures keep their meaning.
+measured on their own (`pipeline.evaluate_unknowns`). Nor do free-standing objects and detections (no wall, a
+box): `pipeline.evaluate_freestanding` measures them. So the library's figures keep their meaning.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pipeline.models import (
     Detection,
     DetectionsFile,
     Length,
+    OrientedBox,
     Point,
     UnitPoint,
     read_json_model,  # noqa: F401  (the CLI and the server import it from here)
@@ -41,12 +43,21 @@ class TruthObject(BaseModel):
     wall: str | None = None
     normal: UnitPoint | None = None
     size: tuple[Length, Length, Length] | None = None
+    box: OrientedBox | None = Field(default=None, exclude_if=lambda box: box is None)
+    """A free-standing object's upright box (issue 15, part 3); such objects are evaluated apart
+    (`pipeline.evaluate_freestanding`), never as wall components."""
+    round: bool = Field(default=False, exclude_if=lambda value: not value)
+    """A free-standing object of round footprint (a bin): its yaw is not judged."""
 
 
 class TruthFile(BaseModel):
     model_config = ConfigDict(extra="allow", allow_inf_nan=False)
 
     objects: list[TruthObject] = Field(default_factory=list)
+
+    def on_walls(self) -> list[TruthObject]:
+        """The wall components (what §3.8's evaluation counts): every object but the free-standing ones."""
+        return [obj for obj in self.objects if obj.box is None]
 
 
 @dataclass(frozen=True)
@@ -108,17 +119,17 @@ def evaluate(detections: DetectionsFile, truth: TruthFile, known_types: set[str]
     and warnings; `summary()` gives TP/FP/FN, recall, precision and F1 overall and per type. `unknown` objects
     and detections are left out (see the module docstring).
     """
-    kept = _library_detections(detections, statuses)
-    truth = _library_truth(truth)
+    kept = _library_on_walls(detections, statuses)
+    objects = _library_objects(truth)
     warnings = []
     if known_types is not None:
-        unknown = sorted({t.type for t in truth.objects} - known_types)
+        unknown = sorted({t.type for t in objects} - known_types)
         if unknown:
             warnings.append(f"truth types not in the library (counted as misses): {', '.join(unknown)}")
-    pairs = _pairs(detections.walls, kept, truth.objects, same_type=True)
+    pairs = _pairs(detections.walls, kept, objects, same_type=True)
     used_truth = {id(p.truth) for p in pairs}
     used_detection = {id(p.detection) for p in pairs}
-    missed = [t for t in truth.objects if id(t) not in used_truth]
+    missed = [t for t in objects if id(t) not in used_truth]
     false = [d for d in kept if id(d) not in used_detection]
     return Evaluation(pairs, missed, false, warnings)
 
@@ -135,9 +146,9 @@ def confusion(detections: DetectionsFile, truth: TruthFile,
     objects nothing was detected at, the `NONE` row detections where no object is. `unknown` objects and
     detections are left out, as in `evaluate`.
     """
-    kept = _library_detections(detections, statuses)
-    truth = _library_truth(truth)
-    pairs = _pairs(detections.walls, kept, truth.objects, same_type=False)
+    kept = _library_on_walls(detections, statuses)
+    objects = _library_objects(truth)
+    pairs = _pairs(detections.walls, kept, objects, same_type=False)
     matrix: dict[str, dict[str, int]] = {}
 
     def count(row: str, column: str) -> None:
@@ -148,7 +159,7 @@ def confusion(detections: DetectionsFile, truth: TruthFile,
         count(pair.truth.type, pair.detection.type)
     used_truth = {id(p.truth) for p in pairs}
     used_detection = {id(p.detection) for p in pairs}
-    for obj in truth.objects:
+    for obj in objects:
         if id(obj) not in used_truth:
             count(obj.type, NONE)
     for det in kept:
@@ -157,12 +168,15 @@ def confusion(detections: DetectionsFile, truth: TruthFile,
     return matrix
 
 
-def _library_detections(detections: DetectionsFile, statuses: tuple[str, ...]) -> list[Detection]:
-    return [d for d in detections.detections if d.status in statuses and d.type != UNKNOWN]
+def _library_on_walls(detections: DetectionsFile, statuses: tuple[str, ...]) -> list[Detection]:
+    """The wall detections of a library type and those statuses (unknown and free-standing ones are evaluated
+    apart)."""
+    return [d for d in detections.detections if d.status in statuses and d.wall is not None and d.type != UNKNOWN]
 
 
-def _library_truth(truth: TruthFile) -> TruthFile:
-    return truth.model_copy(update={"objects": [t for t in truth.objects if t.type != UNKNOWN]})
+def _library_objects(truth: TruthFile) -> list[TruthObject]:
+    """The truth's wall objects of a library type."""
+    return [t for t in truth.on_walls() if t.type != UNKNOWN]
 
 
 def reliability(evaluation: Evaluation, bins: int = 10) -> dict:
@@ -192,7 +206,7 @@ def _pairs(walls: list, kept: list[Detection], objects: list[TruthObject], *, sa
         for j, det in enumerate(kept):
             if same_type and det.type != obj.type:
                 continue
-            wall = frames.get(det.wall)
+            wall = frames.get(det.wall) if det.wall is not None else None
             if wall is None and obj.normal is not None:
                 wall = {"normal": obj.normal}
             offset = in_plane(np.subtract(det.center, obj.center), wall)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +17,7 @@ from examples.building.house_truth import WALLS_TRUTH_FILE, building_truth, hous
 from examples.building.layout import Layout, make_layout
 from examples.building.scanner import StationScan, station_scans
 from examples.building.scene import build_surfaces
+from examples.building.standing import StandingKind, standing_kinds
 from pipeline import atomic
 from pipeline.decimate import cached_preview
 from pipeline.io.ply import write_ply
@@ -175,7 +176,7 @@ def make_project(folder: Path, poses: dict[str, dict], library: tuple[ComponentM
     """Write `scans/poses.json` and the `library`, then read the scans of `poses` into a project in `folder`."""
     scan_folder = folder / "scans"
     atomic.write_text(scan_folder / POSES_FILE, json.dumps({"scans": poses}, indent=1))
-    write_library(folder / "library", library)
+    write_library(folder / "library", library, standing=standing_kinds())
     project, _ = create_project(folder, [scan_folder / name for name in poses], library=folder / "library",
                                 progress=progress)
     return project
@@ -186,7 +187,8 @@ def truth_objects(layout: Layout, shift: np.ndarray) -> dict:
     distractors as `unknown` objects (numbered after the components, so their ids stay those of before)."""
     items = [item for item in layout.items if item.model.in_library]
     items += [item for item in layout.items if item.model.unknown]
-    return {"objects": [item.truth(k + 1, layout.wall(item.wall), shift) for k, item in enumerate(items)]}
+    objects = [item.truth(k + 1, layout.wall(item.wall), shift) for k, item in enumerate(items)]
+    return {"objects": objects + [thing.truth(k + 1, shift) for k, thing in enumerate(layout.standing)]}
 
 
 def truth_walls(layout: Layout, shift: np.ndarray) -> dict:
@@ -206,8 +208,10 @@ def _area_rendered(render, size_mm: tuple[float, float, float]) -> np.ndarray:
     return cv2.resize(fine, size, interpolation=cv2.INTER_AREA)
 
 
-def write_library(folder: Path, models: tuple[ComponentModel, ...]) -> None:
-    """An object library (DESIGN.md §4.3) rendered from `models` (the catalogue's, not the installed ones)."""
+def write_library(folder: Path, models: tuple[ComponentModel, ...], *, standing: Sequence[StandingKind] = ()
+                  ) -> None:
+    """An object library (DESIGN.md §4.3) rendered from `models` (the catalogue's, not the installed ones), and
+    the free-standing kinds `standing` (`standing_kinds()`; the bundled library has none)."""
     entries = []
     for model in models:
         entry: dict[str, Any] = {
@@ -221,4 +225,25 @@ def write_library(folder: Path, models: tuple[ComponentModel, ...]) -> None:
             entry["depth"] = f"{model.name}_depth.npy"
             atomic.save_npy(folder / entry["depth"], _area_rendered(model.depth, model.size_mm).astype(np.float32))
         entries.append(entry)
+    entries += [_standing_entry(folder, *kind) for kind in standing]
     atomic.write_text(folder / "library.json", json.dumps({"objects": entries}, indent=1))
+
+
+STANDING_MM_PER_PX = 10.0
+"""Free-standing objects are recognised by size and colour: their views need no detail."""
+
+
+def _standing_entry(folder: Path, name: str, size: tuple[float, float, float], colour: tuple[float, float, float],
+                    ifc_class: str, predefined_type: str) -> dict[str, Any]:
+    """A free-standing library entry with its front and side views, flat in the object's colour."""
+    width, height, depth = (s * 1000 for s in size)
+    entry: dict[str, Any] = {"name": name, "ifc_class": ifc_class, "predefined_type": predefined_type,
+                             "size_mm": [round(width), round(height), round(depth)], "mm_per_px": STANDING_MM_PER_PX,
+                             "free_standing": True, "colour": f"{name}_front.png", "views": [f"{name}_side.png"]}
+    for image_name, across in ((entry["colour"], width), (entry["views"][0], depth)):
+        shape = (max(2, round(height / STANDING_MM_PER_PX)), max(2, round(across / STANDING_MM_PER_PX)), 3)
+        view = np.broadcast_to(np.array(colour[::-1], np.uint8), shape)  # BGR for OpenCV
+        ok, png = cv2.imencode(".png", np.ascontiguousarray(view))
+        assert ok
+        atomic.write_bytes(folder / image_name, png.tobytes())
+    return entry

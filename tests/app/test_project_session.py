@@ -403,7 +403,8 @@ def _review_one_wall(session: ProjectSession) -> tuple[str, int]:
     assert truth is not None
     truth = truth.model_copy(update={"objects": [o for o in truth.objects if o.type != UNKNOWN]})
     elements = [d for d in session.elements() if d.type != UNKNOWN]
-    wall = max(sorted({d.wall for d in elements}), key=lambda w: sum(d.wall == w for d in elements))
+    walls = sorted({d.wall for d in elements if d.wall is not None})  # free-standing objects hang on none
+    wall = max(walls, key=lambda w: sum(d.wall == w for d in elements))
     for element in [d for d in elements if d.wall == wall]:
         distances = [float(np.linalg.norm(np.subtract(o.center, element.center))) for o in truth.objects]
         nearest = truth.objects[int(np.argmin(distances))]
