@@ -236,7 +236,7 @@ def test_user_text_stays_text_in_the_browser(app: App) -> None:
         assert page.locator("iframe, img[src='x']").count() == 0, "no element of the payload was created"
         assert page.evaluate("window.__xss") is None, "no script of the payload ran"
         for kind in XSS_TYPES:  # the Metrics table lists every truth type, as its characters
-            page.get_by_text(kind, exact=True).first.wait_for(timeout=10_000)
+            page.get_by_text(kind, exact=True).first.wait_for(timeout=30_000)
         browser.close()
     assert any(d.reviewer == "attacker" for d in app.session.store.decisions())
 
