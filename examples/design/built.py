@@ -24,7 +24,7 @@ def built_detections(walls: BuildingTruth, objects: list[dict], frame: np.ndarra
               "width": face.width, "height": face.height} for face in walls.faces]
     by_id = {face["id"]: face for face in faces}
     detections = []
-    for item in (o for o in objects if o["type"] != UNKNOWN):
+    for item in (o for o in objects if o["type"] != UNKNOWN and o.get("wall") is not None):  # wall devices
         face = by_id[item["wall"]]
         centre = rotation @ np.asarray(item["center"], float) + shift
         along, up, _ = WallFrame.from_wall(face).to_wall(centre)

@@ -88,9 +88,10 @@ class PlacedDevice:
 
 def built_intents(objects: Sequence[dict], building: DesignBuilding) -> list[Intent]:
     """Every truth object of a library type (`truth.json` entries with their face) designed where it was built:
-    `unknown` objects (a radiator, a notice board) are not in a design's device schedule."""
+    `unknown` objects (a radiator, a notice board) and free-standing ones (no wall: a bin, a cabinet) are not in
+    a design's device schedule."""
     intents = []
-    for obj in (o for o in objects if o["type"] != UNKNOWN):
+    for obj in (o for o in objects if o["type"] != UNKNOWN and o.get("wall") is not None):
         face = building.faces[obj["wall"]]
         frame = WallFrame.from_wall(face)
         intents.append(Intent(obj["type"], face.storey, face.id, np.asarray(obj["center"], float), frame.normal,

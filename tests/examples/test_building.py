@@ -121,7 +121,7 @@ def test_the_protrusion_measure_fails_where_the_component_is_absent() -> None:
 
 def test_the_truth_lists_protruding_distractors_as_unknown_boxes_after_the_components() -> None:
     layout = make_layout(_EXAMPLE_SEED)
-    truth = truth_objects(layout, np.zeros(3))["objects"]
+    truth = _components(truth_objects(layout, np.zeros(3)))  # free-standing objects come last, apart
     components = [i for i in layout.items if i.model.in_library]
     assert [o["type"] for o in truth[: len(components)]] == [i.model.name for i in components]  # ids as before
     unknown = truth[len(components):]

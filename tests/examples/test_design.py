@@ -96,7 +96,8 @@ def _building(example: Path) -> BuildingTruth:
 
 def _objects(example: Path) -> dict[str, dict]:
     objects = json.loads((example / "truth.json").read_text())["objects"]
-    return {obj["id"]: obj for obj in objects if obj["type"] != UNKNOWN}  # no design schedules unknown objects
+    # no design schedules unknown objects, nor furniture as devices
+    return {obj["id"]: obj for obj in objects if obj["type"] != UNKNOWN and obj.get("wall") is not None}
 
 
 def _face_plane(face: TruthFace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -11,6 +11,7 @@ from examples.building.layout import make_layout
 from examples.building.standing import PLACED_MODELS, footprint
 from examples.building.write import truth_objects
 from pipeline.evaluate import TruthFile
+from pipeline.models import UNKNOWN
 
 
 def _turned(yaw_deg: float) -> bool:
@@ -29,7 +30,8 @@ def test_the_corridor_has_several_kinds_inside_it(seed: int) -> None:
     truth = TruthFile.model_validate(truth_objects(layout, np.zeros(3)))
     boxes = [o for o in truth.objects if o.box is not None]
     assert len(boxes) == len(layout.standing) and all(o.wall is None for o in boxes)
-    assert len(truth.on_walls()) == len([i for i in layout.items if i.model.in_library])
+    components = [o for o in truth.on_walls() if o.type != UNKNOWN]  # unknown objects hang on walls too
+    assert len(components) == len([i for i in layout.items if i.model.in_library])
 
 
 @pytest.mark.parametrize("seed", [0, 2])

@@ -70,7 +70,7 @@ def test_truth_objects_lie_on_their_face_in_their_house(terrace: Project) -> Non
     truth, objects = _truth(terrace)
     faces = {f.id: f for f in truth.faces}
     assert len(objects.objects) >= 120
-    for obj in objects.objects:
+    for obj in objects.on_walls():  # free-standing objects stand in their rooms, on no face
         assert obj.wall is not None and obj.wall.split("-")[0] == obj.id.split("-")[0]
         face = faces[obj.wall]
         s, t, depth = WallFrame.from_wall(face).to_wall(np.array(obj.center))
