@@ -196,7 +196,8 @@ class ReviewPanel:
         self.refresh()
         review = self._review()
         chosen = None if review is None else next((d for d in review.elements() if d.id == element), None)
-        if chosen is not None and chosen.wall in self._project.walls:  # gone meanwhile, or of an older run: stay
+        # a wall gone meanwhile, or of an older run: stay; a free-standing element has none and is shown in 3-D
+        if chosen is not None and (chosen.wall is None or chosen.wall in self._project.walls):
             self.session.focus(chosen)
 
     def _chosen(self, event: viser.GuiEvent) -> None:

@@ -66,6 +66,8 @@ class ViewPanel:
         gui = client.gui
         self.view = BrowserView(client, centre, centre_world)
         self._zoomed = False
+        self._left_wall_view = False
+        """The wall view gave way to 3-D for a free-standing element (`_focus`)."""
         self.selection: Callable[[], Detection | None] = lambda: None
         """This browser's selected element (the Review panel's, once it is built)."""
         self._marked: tuple[dict[str, list[scene.Outline]], list[Detection], str | None] = ({}, [], None)
@@ -242,6 +244,7 @@ class ViewPanel:
         self.session.choose_wall(wall_id)
 
     def _chose(self, choice: str) -> None:
+        self._left_wall_view = False  # the reviewer's own choice holds
         if choice == "3-D":
             self.overview()
         elif choice == "Plan":
@@ -276,7 +279,14 @@ class ViewPanel:
 
     def _focus(self, element: Detection) -> None:
         """Show the selected element: in the wall view on its wall (whole, or close when zoomed), in 3-D from
-        in front of it, from the plan in its wall's view."""
+        in front of it, from the plan in its wall's view. A free-standing element has no wall view: the wall
+        view gives way to 3-D for it, and comes back with the next element on a wall."""
+        if self.view.mode == "wall" and element.wall is None:
+            self._left_wall_view = True
+            self.overview()
+        elif self._left_wall_view and element.wall is not None:
+            self._left_wall_view = False
+            self.open_wall(element.wall)
         if self.view.mode == "3-D":
             wall = None if element.wall is None else self._building.walls().get(element.wall)
             placed = None

@@ -219,7 +219,8 @@ def test_user_text_stays_text_in_the_browser(app: App) -> None:
     import json
 
     _proposals(app)
-    objects = json.loads((app.project.folder / "truth.json").read_text())["objects"][:3]
+    objects = [o for o in json.loads((app.project.folder / "truth.json").read_text())["objects"]
+               if o.get("box") is None][:3]  # wall objects: the Metrics table counts those
     for obj, kind in zip(objects, XSS_TYPES, strict=True):
         obj["type"] = kind
     truth = json.dumps({"objects": objects}).encode()

@@ -194,7 +194,9 @@ def test_the_overview_shows_the_proposals_not_the_ceiling(app: App, page) -> Non
     _until(lambda: browser.view.view.section is None, "the cut is off")
     whole = _outline_pixels(browser)
     page.get_by_label("Cut the building open").check()
-    assert cut_open > 100 and cut_open > 2 * whole, (cut_open, whole)
+    # the outlines on the wall nearest the camera show either way (seen through its points; the unknown objects'
+    # boxes there are large); what the ceiling hides are those on the far walls
+    assert cut_open - whole > 150, (cut_open, whole)
 
 
 def _pixel_of(browser: ClientSession, point_viewer: np.ndarray, size: tuple[float, float]) -> tuple[float, float]:
@@ -258,13 +260,16 @@ def test_the_queue_walks_every_proposal_across_walls_one_click_each(app: App, pa
     for k, _ in enumerate(expected):
         _until(lambda: browser.review.selected is not None, "a proposal selected")
         visited.append(browser.review.selected)
-        walls_seen.append(browser.view.view.wall["id"])
+        walls_seen.append(browser.view.view.wall["id"] if browser.view.view.mode == "wall" else None)
         button = _settled_box(page.get_by_role("button", name="Reject" if k % 3 == 2 else "Confirm", exact=True))
         assert button["y"] + button["height"] < VIEWPORT["height"], "reachable without scrolling"
         page.mouse.click(button["x"] + button["width"] / 2, button["y"] + button["height"] / 2)
         page.get_by_text(f"{reviewed + k + 1} of {total} reviewed", exact=False).first.wait_for(timeout=30_000)
     assert visited == expected, "the least certain first, across walls"
-    assert walls_seen == [app.session.review.get(e).wall for e in expected], "the wall view followed the queue"
+    # the wall view follows the queue; a free-standing proposal (no wall) is shown in 3-D, then the wall view again
+    # (the first was selected before the reviewer chose the wall view: that choice holds, on some wall)
+    followed = [app.session.review.get(e).wall for e in expected]
+    assert walls_seen[1:] == followed[1:] and None in followed[1:], "the wall view followed the queue"
     assert all(d.status != "proposed" for d in app.session.elements())
     assert page.evaluate("window.scrollY") == 0
 
