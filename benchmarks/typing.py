@@ -32,6 +32,10 @@ from pipeline.wallimages import WallSet
 EVALUATION_SEEDS = (0, 1, 2, 4, 7, 11, 31, 47)
 CALIBRATION_SEEDS = (101, 102, 103, 104, 105, 106, 107, 108, 109)
 """The seeds `pipeline/classify/model.json` was fitted on (`python -m benchmarks.typing --fit`)."""
+CALIBRATION_BUILDINGS = (201, 202)
+"""Generated buildings whose places join the fit: their far and grazing walls are scanned sparsely, where a
+template's gradient correlation tells look-alikes apart far less than on the corridor, and weights fitted on
+corridors alone trusted it 50 times more than the relief level. Never the building benchmark's seeds."""
 ANGULAR_STEP_DEG = 0.2
 """Coarser than the default 0.12° (~1.3 M points a station), so that a seed scans in seconds."""
 
@@ -45,6 +49,15 @@ def example(folder: Path, seed: int):
     if is_project(project_folder):
         return open_project(project_folder)
     return generate_example(project_folder, seed=seed, angular_step_deg=ANGULAR_STEP_DEG)
+
+
+def building(folder: Path, seed: int):
+    """The generated building of `seed` under `folder` (as `benchmarks.building` names it), made on first use."""
+    from examples.building.write import generate_building
+    from pipeline.project import is_project, open_project
+
+    project_folder = folder / f"building-{seed}"
+    return open_project(project_folder) if is_project(project_folder) else generate_building(project_folder, seed=seed)
 
 
 def detections_of(folder: Path, seed: int) -> tuple[DetectionsFile, TruthFile]:
@@ -117,8 +130,7 @@ class _OneWallReviewed:
     others: set[str]
 
 
-def _one_wall_reviewed(folder: Path, seed: int) -> _OneWallReviewed:
-    project = example(folder, seed)
+def _one_wall_reviewed(project) -> _OneWallReviewed:
     wall_set, _ = project_walls(project)
     library = load_library(project.library_folder)
     templates = library.templates(0.005)
@@ -140,11 +152,13 @@ def fit(folder: Path) -> None:
     from pipeline.classify.model import TypeModel, fit_calibration, fit_weights, raw_confidence
 
     places: list[Place] = []
-    for seed in CALIBRATION_SEEDS:
-        reviewed = _one_wall_reviewed(folder, seed)
+    projects = [(f"seed {seed}", lambda seed=seed: example(folder, seed)) for seed in CALIBRATION_SEEDS]
+    projects += [(f"building {seed}", lambda seed=seed: building(folder, seed)) for seed in CALIBRATION_BUILDINGS]
+    for name, project in projects:
+        reviewed = _one_wall_reviewed(project())
         first, learned, others = reviewed.first, reviewed.learned, reviewed.others
         places += first + labelled_places(reviewed.wall_set, reviewed.templates, reviewed.truth, learned, others)
-        print(f"seed {seed}: {len(places)} places so far", flush=True)
+        print(f"{name}: {len(places)} places so far", flush=True)
     samples = [(d.cues, [c.type for c in d.cues].index(kind)) for _, d, kind, _ in places
                if d.cues and kind in [c.type for c in d.cues]]
     # A classifier's log-probability is an expert's vote: it may count for nothing, never against itself.
@@ -257,7 +271,7 @@ def learning_from_one_wall(folder: Path) -> None:
     print(f"{'seed':>4} {'wall':>5} {'reviewed':>8} {'learn s':>7} {'before':>6} {'after':>5}")
     totals = [0, 0]
     for seed in EVALUATION_SEEDS:
-        reviewed = _one_wall_reviewed(folder, seed)
+        reviewed = _one_wall_reviewed(example(folder, seed))
         wall_set, templates, truth = reviewed.wall_set, reviewed.templates, reviewed.truth
         first, wall, learned, seconds, others = (reviewed.first, reviewed.wall, reviewed.learned, reviewed.seconds,
                                                  reviewed.others)

@@ -92,7 +92,7 @@ def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoPar
         majority = _majority(pixel, scans, pixels).reshape(height, width)
     shape = (height, width)
     depth_image = _despike(depth_image.reshape(shape), params.spike_mm)
-    images, depth_image, valid = _fill_pinholes([raw.reshape(*shape, 3), balanced.reshape(*shape, 3)],
+    images, depth_image, valid = fill_pinholes([raw.reshape(*shape, 3), balanced.reshape(*shape, 3)],
                                                 depth_image, observed.reshape(shape), params.pinhole_px)
     rgb, balanced = (np.clip(np.rint(image), 0, 255).astype(np.uint8) for image in images)
     return Raster(rgb, balanced, depth_image, np.minimum(count, 65535).astype(np.uint16).reshape(shape), valid,
@@ -140,7 +140,7 @@ def _despike(depth: np.ndarray, spike_mm: float) -> np.ndarray:
     return out
 
 
-def _fill_pinholes(images: list[np.ndarray], depth: np.ndarray, observed: np.ndarray, radius: int
+def fill_pinholes(images: list[np.ndarray], depth: np.ndarray, observed: np.ndarray, radius: int
                    ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
     """Holes that a closing of radius `radius` removes get the mean of their observed neighbours."""
     if radius <= 0:

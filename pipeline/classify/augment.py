@@ -15,11 +15,16 @@ import numpy as np
 
 from pipeline.classify.descriptor import describe
 from pipeline.library import Template
+from pipeline.models import OrthoParams
+from pipeline.ortho import fill_pinholes
 
 NOT_AN_OBJECT = "none"
 """The class of places where no library object is."""
 _MARGIN_PX = 12
 """Wall drawn around the footprint (the descriptor's ring and the shifts fit in it)."""
+_SPARSE_SHARE = 0.5
+"""Renderings made as a sparse scan would show them."""
+_SPARSE_POINTS_PER_PX = (0.1, 0.8)
 _LEVEL_GAP_MM = 5.0
 """An unknown plate stands at least this far from every level of a library type of its footprint."""
 
@@ -116,14 +121,25 @@ def _placement(shape: tuple[int, int], patch: tuple[int, int], rng: np.random.Ge
 
 
 def _scanned(rgb: np.ndarray, depth: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """What a scan makes of a drawn patch: blur, range noise, missing pixels, exposure, white balance."""
+    """What a scan makes of a drawn patch: blur, range noise, exposure, white balance, and its point density:
+    a few missing pixels, or (half the places) a sparse scan of 0.1–0.8 points a pixel whose pinholes the
+    orthoimage fills from their neighbours (`ortho.fill_pinholes`), as far or grazing walls of a building are
+    seen. Taught on dense renderings only, the network was sure of rockers and shutters a sparse scan cannot
+    show, and outvoted the relief level that does tell a socket from a switch there."""
     depth = cv2.GaussianBlur(depth, (0, 0), rng.uniform(0.3, 1.0))
     depth = depth + rng.normal(0.0, rng.uniform(0.5, 2.5), depth.shape).astype(np.float32)
-    depth[rng.random(depth.shape) < rng.uniform(0.0, 0.2)] = np.nan
     rgb = cv2.GaussianBlur(rgb, (0, 0), rng.uniform(0.3, 1.2))
     rgb = rgb * rng.uniform(0.7, 1.25) * rng.uniform(0.92, 1.08, 3)
-    rgb = rgb + rng.normal(0.0, rng.uniform(1.0, 6.0), rgb.shape)
-    return np.clip(rgb, 0, 255).astype(np.uint8), depth.astype(np.float32)
+    rgb = np.clip(rgb + rng.normal(0.0, rng.uniform(1.0, 6.0), rgb.shape), 0, 255).astype(np.uint8)
+    if rng.random() < _SPARSE_SHARE:
+        observed = rng.random(depth.shape) < rng.uniform(*_SPARSE_POINTS_PER_PX)
+        (rgb,), depth, seen = fill_pinholes([np.where(observed[..., None], rgb, 0).astype(np.uint8)],
+                                            np.where(observed, depth, 0.0).astype(np.float32), observed,
+                                            OrthoParams().pinhole_px)
+        depth[~seen] = np.nan
+    else:
+        depth[rng.random(depth.shape) < rng.uniform(0.0, 0.2)] = np.nan
+    return rgb, depth.astype(np.float32)
 
 
 def _not_an_object(template: Template, templates: list[Template], levels: list[float], kind: int,

@@ -31,7 +31,7 @@ from pipeline.classify.augment import NOT_AN_OBJECT, training_places
 from pipeline.classify.descriptor import SIZE
 from pipeline.library import Library, Template
 
-FORMAT = 1
+FORMAT = 2
 """Bumped whenever the descriptor, the augmentations or the network change: older files are rebuilt."""
 RENDERINGS_PER_TYPE = 150
 _HIDDEN = 48
