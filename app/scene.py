@@ -293,11 +293,7 @@ def box_segments(boxes: list[BoxOutline], centre_world: np.ndarray) -> tuple[np.
 
 def add_box_outlines(scene: viser.SceneApi, name: str, boxes: list[BoxOutline], centre_world: np.ndarray) -> None:
     """The boxes of free-standing objects as one scene node, like `add_outlines`."""
-    if not boxes:
-        scene.remove_by_name(name)
-        return
-    segments, colours = box_segments(boxes, centre_world)
-    scene.add_line_segments(name, segments, colours, thickness=2.5, thickness_units="screen")
+    _add_segments(scene, name, *box_segments(boxes, centre_world))
 
 
 def add_selected_box(scene: viser.SceneApi, name: str, detection, centre_world: np.ndarray,
@@ -312,10 +308,14 @@ def add_selected_box(scene: viser.SceneApi, name: str, detection, centre_world: 
 
 def add_outlines(scene: viser.SceneApi, name: str, outlines: list[Outline], centre_world: np.ndarray) -> None:
     """Many rectangles as one scene node (one message, one draw call), a few pixels wide at any distance."""
-    if not outlines:
+    _add_segments(scene, name, *outline_segments(outlines, centre_world))
+
+
+def _add_segments(scene: viser.SceneApi, name: str, segments: np.ndarray, colours: np.ndarray) -> None:
+    """Line segments as one node `name`, drawn as every outline is; none removes the node."""
+    if not len(segments):
         scene.remove_by_name(name)
         return
-    segments, colours = outline_segments(outlines, centre_world)
     scene.add_line_segments(name, segments, colours, thickness=2.5, thickness_units="screen")
 
 
