@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -173,30 +174,45 @@ def test_the_wall_view_shows_the_finishes_on_request(app: App, page) -> None:
     page.get_by_role("button", name="3-D", exact=True).click()
 
 
-def _outline_pixels(browser: ClientSession) -> int:
-    """Pixels of the canvas where the proposals' outlines show: those that change when they are hidden (for
-    this browser alone, as the views hide shared nodes)."""
-    shown = _settled(browser)
-    hidden = browser.client.scene.add_frame(f"{ROOT}/outlines", show_axes=False, visible=False)
-    without = _render(browser).astype(int)
-    hidden.remove()
-    return int((np.abs(shown - without).max(axis=-1) > 40).sum())
+def _fine_clouds(app: App, browser: ClientSession) -> set[int]:
+    """Identities of the point clouds of the scans' fine parts sent to this browser: a new cut is on its way
+    once all are new (the view's section changes before they are sent)."""
+    return {id(handle.fine.get(browser.client.client_id)) for handle in app.project_panel.handles}
+
+
+def _outlines_drawn(browser: ClientSession, cycles: int = 2) -> int:
+    """How many of the proposals' outlines show on the canvas: the separate blobs of pixels that change every
+    time the outlines are hidden (for this browser alone, as the views hide shared nodes). A pixel that changed
+    once may be a point flickering over a line; an outline far away is a few pixels, so outlines are counted,
+    not pixels."""
+    changed: np.ndarray | bool = True
+    for _ in range(cycles):
+        shown = _settled(browser)
+        hidden = browser.client.scene.add_frame(f"{ROOT}/outlines", show_axes=False, visible=False)
+        without = _render(browser).astype(int)
+        hidden.remove()
+        changed = changed & (np.abs(shown - without).max(axis=-1) > 40)
+    joined = cv2.dilate(np.asarray(changed, np.uint8), np.ones((9, 9), np.uint8))  # a rectangle's broken sides
+    return cv2.connectedComponents(joined)[0] - 1
 
 
 def test_the_overview_shows_the_proposals_not_the_ceiling(app: App, page) -> None:
     browser = _browser(app)
+    sent = _fine_clouds(app, browser)
     page.get_by_role("button", name="3-D", exact=True).click()
     _until(lambda: browser.view.view.mode == "3-D" and browser.view.view.section is not None, "cut open")
-    cut_open = _outline_pixels(browser)
+    _until(lambda: _fine_clouds(app, browser).isdisjoint(sent), "the section's points are sent", 60.0)
+    cut_open = _outlines_drawn(browser)
     _picture(page, "overview-cut-open")
     page.get_by_text("Cut open", exact=True).click()
+    sent = _fine_clouds(app, browser)
     page.get_by_label("Cut the building open").uncheck()
-    _until(lambda: browser.view.view.section is None, "the cut is off")
-    whole = _outline_pixels(browser)
+    _until(lambda: _fine_clouds(app, browser).isdisjoint(sent), "the whole building's points are sent", 60.0)
+    whole = _outlines_drawn(browser)
     page.get_by_label("Cut the building open").check()
-    # the outlines on the wall nearest the camera show either way (seen through its points; the unknown objects'
-    # boxes there are large); what the ceiling hides are those on the far walls
-    assert cut_open - whole > 150, (cut_open, whole)
+    # the outlines on the wall nearest the camera show either way (seen through its points); what the ceiling
+    # hides are those on the far walls (about ten)
+    assert cut_open >= whole + 4, (cut_open, whole)
 
 
 def _pixel_of(browser: ClientSession, point_viewer: np.ndarray, size: tuple[float, float]) -> tuple[float, float]:
