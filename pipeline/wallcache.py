@@ -129,8 +129,10 @@ def load_wall_set(folder: Path, world_offset: np.ndarray) -> WallSet | None:
         return None
     try:
         summary = read_json_model(folder / "walls.json", WallCacheFile, "wall cache")
-        images = [_load_image(folder, record, local) for record, local in zip(summary.walls, summary.local)]
-    except (AsisError, OSError, ValueError):
+        pixel_size_m = OrthoParams.model_validate(summary.parameters["ortho"]).pixel_size_m
+        images = [_load_image(folder, record, local, pixel_size_m)
+                  for record, local in zip(summary.walls, summary.local)]
+    except (AsisError, OSError, ValueError, KeyError):
         return None
     return WallSet(images, summary.floor_z, summary.ceiling_z, summary.warnings, dict(summary.colour_spread))
 
@@ -148,13 +150,14 @@ def load_wall_image(folder: Path, wall_id: str) -> WallImage:
     for record, local in zip(summary.walls, summary.local):
         if record.id == wall_id:
             try:
-                return _load_image(folder, record, local)
-            except (OSError, ValueError) as error:
+                pixel_size_m = OrthoParams.model_validate(summary.parameters["ortho"]).pixel_size_m
+                return _load_image(folder, record, local, pixel_size_m)
+            except (OSError, ValueError, KeyError) as error:
                 raise AsisError(f"{folder}: wall cache unreadable: {error}") from None
     raise AsisError(f"{path}: no wall {wall_id} in the wall cache")
 
 
-def _load_image(folder: Path, record: WallRecord, local: _LocalWall) -> WallImage:
+def _load_image(folder: Path, record: WallRecord, local: _LocalWall, pixel_size_m: float) -> WallImage:
     """One wall's images; ValueError unless every one is there with the shape and type `save_wall_set` wrote."""
     wall_id = record.id
     wall = Wall(np.asarray(local.origin), np.asarray(record.normal), record.width, record.height,
@@ -170,7 +173,7 @@ def _load_image(folder: Path, record: WallRecord, local: _LocalWall) -> WallImag
             rgb.shape == rgb_raw.shape == (*shape, 3) and count.shape == mask.shape == highlights.shape == shape):
         raise ValueError(f"{wall_id}: cached images of different shapes or types")
     valid = np.isfinite(depth)
-    return WallImage(record, wall, rgb_raw, rgb, depth, count, valid, mask == _VISIBLE, highlights)
+    return WallImage(record, wall, rgb_raw, rgb, depth, count, valid, mask == _VISIBLE, highlights, pixel_size_m)
 
 
 def _write_png(path: Path, image: np.ndarray) -> None:

@@ -62,11 +62,10 @@ class WallImage:
     """(H, W) bool: the visible wall area (valid, not an opening)."""
     highlights: np.ndarray
     """(H, W) bool: flash highlights that were inpainted."""
-
-    @property
-    def pixel_size_m(self) -> float:
-        """The pixel's size (square), from the image's height: ceil-rounded widths would bias it."""
-        return self.record.height / self.rgb.shape[0] if self.rgb.shape[0] else 0.005
+    pixel_size_m: float = 0.005
+    """The pixel's size (square) the wall was rasterised at, metres. Not the wall's height over its rows: both
+    the rows and the columns are rounded up (`ortho.image_shape`), so that ratio is smaller, and a position
+    read with it falls short of the truth by up to one pixel per wall height (16 mm, 10 m along a wall)."""
 
 
 @dataclass
@@ -319,4 +318,4 @@ def _image_wall(xyz: np.ndarray, rgb: np.ndarray, station: np.ndarray, origins: 
     record = wall.record(world_offset)
     record.openings = openings
     return WallImage(record, wall, raster.rgb, rgb_normalised, raster.depth_mm, raster.count, raster.valid,
-                     visible, highlights)
+                     visible, highlights, params.pixel_size_m)

@@ -64,3 +64,19 @@ def test_one_wall_reads_back_alone_and_a_missing_one_is_named(tmp_path: Path) ->
     with pytest.raises(AsisError) as caught:
         load_wall_image(tmp_path / "elsewhere", "W1")
     assert str(caught.value) == f"{tmp_path / 'elsewhere'}: no wall cache here (no walls.json)"
+
+
+def test_the_pixel_size_reads_back_from_the_cache_parameters(tmp_path: Path) -> None:
+    folder = tmp_path / "c"
+    record = WallRecord(id="W1", origin=(0.0, 0.0, 0.0), u=(1.0, 0.0, 0.0), normal=(0.0, 1.0, 0.0), width=0.037,
+                        height=0.026)  # 7.4 × 5.2 pixels of 5 mm, rounded up to 8 × 6
+    wall = Wall(np.zeros(3), np.array([0.0, 1.0, 0.0]), 0.037, 0.026, 10, 0.001, "W1")
+    rgb = np.full((*SHAPE, 3), 120, np.uint8)
+    valid = np.ones(SHAPE, bool)
+    image = WallImage(record, wall, rgb, rgb, np.zeros(SHAPE, np.float32), np.ones(SHAPE, np.uint16), valid, valid,
+                      np.zeros(SHAPE, bool), 0.005)
+    folder.mkdir(parents=True)
+    save_wall_set(folder, WallSet([image], 0.0, 2.7, [], {}), WallParams(), OrthoParams(pixel_size_m=0.005))
+    wall_set = load_wall_set(folder, np.zeros(3))
+    assert wall_set is not None and wall_set.images[0].pixel_size_m == 0.005
+    assert load_wall_image(folder, "W1").pixel_size_m == 0.005

@@ -92,3 +92,15 @@ def test_a_wall_seen_too_little_is_kept_with_a_warning_and_one_never_seen_is_ski
         f"W98: only {glimpse.mean():.1%} of the wall seen ({int(sparse.count.sum()):,} points), too little to "
         "recognise objects on"]
     assert "W99: no point on the wall; skipped" in wall_set.warnings
+
+
+def test_the_pixel_size_is_the_rasterisations_not_the_wall_height_over_its_rows(small_example, example_walls) -> None:
+    """Rows and columns are rounded up, so the height over the rows is smaller than the pixel: a detection's
+    `u = column · pixel` read with it fell short of the truth by up to 16 mm ten metres along a wall."""
+    pixel = small_example.record.ortho.pixel_size_m
+    cached, reused = project_walls(small_example)
+    assert reused
+    for image in [*example_walls.images, *cached.images]:
+        assert image.pixel_size_m == pixel, image.record.id
+    shrunk = [image.record.height / image.rgb.shape[0] for image in example_walls.images]
+    assert min(shrunk) < pixel * (1 - 1e-4)  # a wall whose height is no whole number of pixels is among them
