@@ -37,8 +37,7 @@ def colour_regions(rgb: np.ndarray, visible: np.ndarray, params: DetectParams, p
     """Boxes of compact regions whose colour differs from the surrounding wall."""
     if not visible.any():
         return []
-    fill = np.median(rgb[visible], axis=0).astype(np.uint8)
-    image = np.where(visible[..., None], rgb, fill).astype(np.uint8)
+    image = visible_wall(rgb, visible)
     factor = 4
     height, width = visible.shape
     small = cv2.resize(image, (max(1, width // factor), max(1, height // factor)), interpolation=cv2.INTER_AREA)
@@ -59,6 +58,16 @@ def colour_regions(rgb: np.ndarray, visible: np.ndarray, params: DetectParams, p
         if min(w, h) >= smallest * 0.5 and max(w, h) <= largest and area >= 0.25 * w * h:
             boxes.append((int(x), int(y), int(x + w), int(y + h)))
     return boxes
+
+
+def visible_wall(rgb: np.ndarray, visible: np.ndarray) -> np.ndarray:
+    """Ĵ_C: `rgb` where the wall is visible, its median colour elsewhere. What was not seen (an opening, the
+    shadow behind a protruding object: no points, so black in the raster) is no colour an object shows, and a
+    template must not correlate with its edge."""
+    if not visible.any():
+        return rgb
+    fill = np.median(rgb[visible], axis=0).astype(np.uint8)
+    return np.where(visible[..., None], rgb, fill).astype(np.uint8)
 
 
 def _wall_materials(image: np.ndarray, visible: np.ndarray, min_area_px: int) -> np.ndarray:
@@ -107,6 +116,7 @@ def match_colour(rgb: np.ndarray, visible: np.ndarray, templates: list[Template]
     """
     regions = colour_regions(rgb, visible, params, pixel_size_m)
     regions += [box for box in dict.fromkeys(extra_regions) if box not in regions]
+    seen = visible_wall(rgb, visible)
     colours = {t.name: t.colour for t in templates if t.colour is not None}
     usable = [t for t in templates if t.name in colours]
     template_features = {name: _features(colour) for name, colour in colours.items()}
@@ -118,7 +128,7 @@ def match_colour(rgb: np.ndarray, visible: np.ndarray, templates: list[Template]
                 continue
             height, width = template.shape
             area = expand(region, width // 2 + 6, height // 2 + 6, rgb.shape[:2])
-            patch = crop(rgb, area)
+            patch = crop(seen, area)
             if patch.shape[0] < height or patch.shape[1] < width:
                 continue
             offset = _pose(template_features[template.name], _features(patch), matcher, params.ratio_test)

@@ -50,3 +50,20 @@ def test_a_random_poster_matches_no_sign() -> None:
     image[50:190, 200:300] = rng.integers(0, 255, (140, 100, 3))
     templates = [t for t in load_library().templates(RES) if t.name.endswith("sign")]
     assert match_colour(image, np.ones(image.shape[:2], bool), templates, DetectParams(), RES) == []
+
+
+def test_the_unseen_shadow_beside_an_object_matches_no_template() -> None:
+    """Behind a call point standing 55 mm proud the wall is not scanned: no points, black in the raster. A white
+    plate's template correlated with that black edge (ρ_C 0.65 for a switch half on the shadow, half on the
+    call point, which then went out as a socket); not seen is no colour."""
+    templates = {t.name: t for t in load_library().templates(RES)}
+    image = _wall(3)
+    call_point = templates["call_point"]
+    h, w = call_point.shape
+    _plant(image, call_point.colour, 100, 300)
+    visible = np.ones(image.shape[:2], bool)
+    image[100 : 100 + h, 288:300] = 0
+    visible[100 : 100 + h, 288:300] = False
+    plates = [t for t in templates.values() if t.name.startswith(("switch", "socket")) and t.shape[1] < 2 * w]
+    matches = match_colour(image, visible, plates + [call_point], DetectParams(), RES)
+    assert [m.type for m in matches if m.box[0] < 300] == []
