@@ -37,7 +37,11 @@ def colour_regions(rgb: np.ndarray, visible: np.ndarray, params: DetectParams, p
     """Boxes of compact regions whose colour differs from the surrounding wall."""
     if not visible.any():
         return []
-    image = visible_wall(rgb, visible)
+    return _regions(visible_wall(rgb, visible), visible, params, pixel_size_m)
+
+
+def _regions(image: np.ndarray, visible: np.ndarray, params: DetectParams, pixel_size_m: float) -> list[Box]:
+    """`colour_regions` of `image` = `visible_wall(rgb, visible)`."""
     factor = 4
     height, width = visible.shape
     small = cv2.resize(image, (max(1, width // factor), max(1, height // factor)), interpolation=cv2.INTER_AREA)
@@ -114,9 +118,9 @@ def match_colour(rgb: np.ndarray, visible: np.ndarray, templates: list[Template]
     Returns:
         The colour matches, not yet confirmed by the relief (see `depth.confirm_by_relief`).
     """
-    regions = colour_regions(rgb, visible, params, pixel_size_m)
-    regions += [box for box in dict.fromkeys(extra_regions) if box not in regions]
     seen = visible_wall(rgb, visible)
+    regions = _regions(seen, visible, params, pixel_size_m) if visible.any() else []
+    regions += [box for box in dict.fromkeys(extra_regions) if box not in regions]
     colours = {t.name: t.colour for t in templates if t.colour is not None}
     usable = [t for t in templates if t.name in colours]
     template_features = {name: _features(colour) for name, colour in colours.items()}
