@@ -37,8 +37,11 @@ def colour_regions(rgb: np.ndarray, visible: np.ndarray, params: DetectParams, p
     """Boxes of compact regions whose colour differs from the surrounding wall."""
     if not visible.any():
         return []
-    fill = np.median(rgb[visible], axis=0).astype(np.uint8)
-    image = np.where(visible[..., None], rgb, fill).astype(np.uint8)
+    return _regions(visible_wall(rgb, visible), visible, params, pixel_size_m)
+
+
+def _regions(image: np.ndarray, visible: np.ndarray, params: DetectParams, pixel_size_m: float) -> list[Box]:
+    """`colour_regions` of `image` = `visible_wall(rgb, visible)`."""
     factor = 4
     height, width = visible.shape
     small = cv2.resize(image, (max(1, width // factor), max(1, height // factor)), interpolation=cv2.INTER_AREA)
@@ -59,6 +62,16 @@ def colour_regions(rgb: np.ndarray, visible: np.ndarray, params: DetectParams, p
         if min(w, h) >= smallest * 0.5 and max(w, h) <= largest and area >= 0.25 * w * h:
             boxes.append((int(x), int(y), int(x + w), int(y + h)))
     return boxes
+
+
+def visible_wall(rgb: np.ndarray, visible: np.ndarray) -> np.ndarray:
+    """Ĵ_C: `rgb` where the wall is visible, its median colour elsewhere. What was not seen (an opening, the
+    shadow behind a protruding object: no points, so black in the raster) is no colour an object shows, and a
+    template must not correlate with its edge."""
+    if not visible.any():
+        return rgb
+    fill = np.median(rgb[visible], axis=0).astype(np.uint8)
+    return np.where(visible[..., None], rgb, fill).astype(np.uint8)
 
 
 def _wall_materials(image: np.ndarray, visible: np.ndarray, min_area_px: int) -> np.ndarray:
@@ -105,7 +118,8 @@ def match_colour(rgb: np.ndarray, visible: np.ndarray, templates: list[Template]
     Returns:
         The colour matches, not yet confirmed by the relief (see `depth.confirm_by_relief`).
     """
-    regions = colour_regions(rgb, visible, params, pixel_size_m)
+    seen = visible_wall(rgb, visible)
+    regions = _regions(seen, visible, params, pixel_size_m) if visible.any() else []
     regions += [box for box in dict.fromkeys(extra_regions) if box not in regions]
     colours = {t.name: t.colour for t in templates if t.colour is not None}
     usable = [t for t in templates if t.name in colours]
@@ -118,7 +132,7 @@ def match_colour(rgb: np.ndarray, visible: np.ndarray, templates: list[Template]
                 continue
             height, width = template.shape
             area = expand(region, width // 2 + 6, height // 2 + 6, rgb.shape[:2])
-            patch = crop(rgb, area)
+            patch = crop(seen, area)
             if patch.shape[0] < height or patch.shape[1] < width:
                 continue
             offset = _pose(template_features[template.name], _features(patch), matcher, params.ratio_test)
