@@ -31,7 +31,7 @@ from pydantic_core import PydanticCustomError
 from typing_extensions import NotRequired, TypedDict
 
 from pipeline.errors import AsisError, describe, os_cause
-from pipeline.finishes.classes import Finish
+from pipeline.finishes.classes import Finish, FloorFinish
 from pipeline.finishes.record import WallFinishes
 
 PROJECT_SCHEMA_VERSION: Literal[1] = 1
@@ -624,6 +624,18 @@ class TruthFinishRegion(BaseModel):
     v1: Metres
 
 
+class TruthFloorRegion(BaseModel):
+    """A rectangle of a room's floor in one finish (`pipeline.finishes.classes.FLOOR_FINISHES`), world metres."""
+
+    model_config = _RECORD
+
+    finish: FloorFinish
+    x0: Metres
+    y0: Metres
+    x1: Metres
+    y1: Metres
+
+
 class TruthRoom(BaseModel):
     model_config = _RECORD
 
@@ -635,6 +647,9 @@ class TruthRoom(BaseModel):
     polygon: list[tuple[Metres, Metres]] = Field(min_length=3)
     """Plan outline (x, y) between the room's wall faces, counter-clockwise, world metres."""
     finish: TruthFinish
+    floor: list[TruthFloorRegion] = Field(default_factory=list)
+    """The room's floor finishes in painting order: a later region covers an earlier one (the first spans the
+    room); empty in a truth written before floors had finishes."""
 
 
 class TruthOpening(OpeningRecord):

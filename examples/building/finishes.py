@@ -169,12 +169,12 @@ def look(region: FinishRegion, s: np.ndarray, t: np.ndarray) -> np.ndarray:
     if finish == "concrete":  # board-marked: a tone per formwork board, mottle, blowholes, tie holes
         board = np.floor(t / region.scale_m)
         tone = 9.0 * np.sin(board * 7.31 + 0.7) + 5.0 * np.sin(s * 3.1 + board * 1.9)
-        mottle = 8.0 * np.sin(s * 5.3 + 1.7) * np.sin(t * 4.1) + 14.0 * (_hash(s, t, 0.003) - 0.5)
+        mottle = 8.0 * np.sin(s * 5.3 + 1.7) * np.sin(t * 4.1) + 14.0 * (cell_hash(s, t, 0.003) - 0.5)
         colour = base + (tone + mottle)[:, None]
         cell_s, cell_t = np.floor(s / 0.04), np.floor(t / 0.04)
-        hole_s = (cell_s + 0.2 + 0.6 * _hash(cell_s, cell_t, 1.0)) * 0.04
-        hole_t = (cell_t + 0.2 + 0.6 * _hash(cell_t, cell_s, 1.0)) * 0.04
-        blowhole = (_hash(cell_s + 0.5, cell_t, 1.0) < 0.35) & (np.hypot(s - hole_s, t - hole_t) < 0.004)
+        hole_s = (cell_s + 0.2 + 0.6 * cell_hash(cell_s, cell_t, 1.0)) * 0.04
+        hole_t = (cell_t + 0.2 + 0.6 * cell_hash(cell_t, cell_s, 1.0)) * 0.04
+        blowhole = (cell_hash(cell_s + 0.5, cell_t, 1.0) < 0.35) & (np.hypot(s - hole_s, t - hole_t) < 0.004)
         ties = np.hypot(np.mod(s, 0.6) - 0.3, np.mod(t, 0.5) - 0.25) < 0.012
         colour[blowhole | ties] = base * 0.5
         return colour
@@ -185,7 +185,7 @@ def look(region: FinishRegion, s: np.ndarray, t: np.ndarray) -> np.ndarray:
     return colour
 
 
-def _hash(s: np.ndarray, t: np.ndarray, cell: float) -> np.ndarray:
+def cell_hash(s: np.ndarray, t: np.ndarray, cell: float) -> np.ndarray:
     """A repeatable pseudo-random value in [0, 1) per `cell` × `cell` square of the face (the concrete's grain)."""
     a, b = np.floor(s / cell), np.floor(t / cell)
     return np.mod(np.sin(a * 12.9898 + b * 78.233) * 43758.5453, 1.0)

@@ -15,6 +15,7 @@ import numpy as np
 from examples.building.components import Catalogue, ComponentModel, distractors, radiator
 from examples.building.finishes import FinishRegion, plan_finishes
 from examples.building.floor_objects import stand_near_walls
+from examples.building.floors import FloorRegion, plan_floors
 from examples.building.layout import Occupancy, Opening, Placed
 from examples.building.plan import Box, Door, Face, Plan, Room, make_plan
 from examples.building.standing import PLACED_MODELS, Standing, footprint, furniture_standing, model_of, overlaps
@@ -57,6 +58,8 @@ class House:
     """Every face's finish regions in painting order (`examples.building.finishes`); tiles among them."""
     standing: list[Standing] = field(default_factory=list)
     """The free-standing objects of the truth: the furniture (not the counter) and the objects on the floors."""
+    floors: list[FloorRegion] = field(default_factory=list)
+    """Every room's floor finish regions in painting order (`examples.building.floors`)."""
 
     def wall(self, face_id: str) -> Face:
         return self.plan.face(face_id)
@@ -94,6 +97,7 @@ def make_house(seed: int, *, id_prefix: str = "", catalogue: Catalogue | None = 
     _place_stations(house, rng)
     house.finishes = plan_finishes(plan, house.tiles, seed)  # its own random stream: the rest is unchanged
     house.standing = _floor_objects(house, seed)  # so are the objects on the floors
+    house.floors = plan_floors(plan, seed)  # and the floors' finishes
     return house
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from examples.building.finishes import GLOSSY, finish_albedo, look
+from examples.building.floors import floor_albedo
 from examples.building.house import House
 from examples.building.layout import Opening
 from examples.building.scene import (
@@ -15,7 +16,6 @@ from examples.building.scene import (
     box,
     cells,
     component,
-    floor_finish,
     mesh,
     opening_surfaces,
     standing_surfaces,
@@ -85,7 +85,7 @@ def _slabs(house: House) -> list[Surface]:
         floor_holes = [Opening("void", x0, y0, x1, y1)] if storey is upper else []
         ceiling_holes = [Opening("void", y0, x0, y1, x1)] if storey is lower else []
         surfaces.append(mesh(cells(floor, -margin, -margin, plan.length + margin, plan.depth + margin, floor_holes),
-                             floor_finish()))
+                             floor_albedo([r for r in house.floors if r.storey == storey.id])))
         surfaces.append(mesh(cells(ceiling, -margin, -margin, plan.depth + margin, plan.length + margin,
                                    ceiling_holes), uniform(CEILING)))
     z0, z1 = lower.ceiling_z, upper.floor_z

@@ -13,6 +13,7 @@ from pipeline.models import (
     TruthFace,
     TruthFinish,
     TruthFinishRegion,
+    TruthFloorRegion,
     TruthOpening,
     TruthRoom,
     TruthStair,
@@ -43,7 +44,8 @@ def building_truth(house: House, shift: np.ndarray) -> BuildingTruth:
                for s in plan.storeys]
     rooms = [TruthRoom(id=r.id, storey=r.storey, name=r.name, kind=r.kind,
                        polygon=[(x + shift[0], y + shift[1]) for x, y in r.polygon],
-                       finish=TruthFinish(paint=_rgb(r.paint), tiled=r.id in tiled)) for r in plan.rooms]
+                       finish=TruthFinish(paint=_rgb(r.paint), tiled=r.id in tiled),
+                       floor=_floor_truth(house, r.id, shift)) for r in plan.rooms]
     faces = []
     for face in plan.faces:
         openings = [TruthOpening(kind="door" if o.kind == "door" else "window", u0=o.u0, v0=o.v0, u1=o.u1, v1=o.v1,
@@ -64,6 +66,13 @@ def building_truth(house: House, shift: np.ndarray) -> BuildingTruth:
                        going=plan.stair.going)
     return BuildingTruth(storeys=storeys, rooms=rooms, faces=faces, walls=[w for w in walls if w.faces],
                          stairs=[stair])
+
+
+def _floor_truth(house: House, room_id: str, shift: np.ndarray) -> list[TruthFloorRegion]:
+    """The room's floor finish regions in painting order, world metres moved by `shift`."""
+    return [TruthFloorRegion(finish=r.finish, x0=r.rect[0] + shift[0], y0=r.rect[1] + shift[1],
+                             x1=r.rect[2] + shift[0], y1=r.rect[3] + shift[1])
+            for r in house.floors if r.room == room_id]
 
 
 def _covered(house: House, face_id: str) -> list[tuple[float, float, float, float]]:

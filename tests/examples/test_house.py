@@ -254,3 +254,33 @@ def test_finishes_leave_the_rest_of_the_building_as_it_was(monkeypatch: pytest.M
     assert [(i.model.name, i.wall, i.u, i.v) for i in bare.items] == [
         (i.model.name, i.wall, i.u, i.v) for i in finished.items]
     np.testing.assert_array_equal(bare.stations, finished.stations)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_every_floor_finish_on_every_building_each_room_floored(seed: int) -> None:
+    from pipeline.finishes.classes import FLOOR_FINISHES
+
+    house = make_house(seed)
+    assert {r.finish for r in house.floors} == set(FLOOR_FINISHES)
+    truth = building_truth(house, np.array([10.0, 20.0, 0.0]))
+    for room, plan_room in zip(truth.rooms, house.plan.rooms):
+        first = room.floor[0]
+        assert (first.x0, first.y0, first.x1, first.y1) == (plan_room.x0 + 10, plan_room.y0 + 20, plan_room.x1 + 10,
+                                                             plan_room.y1 + 20)
+        assert all(plan_room.x0 + 10 <= r.x0 < r.x1 <= plan_room.x1 + 10 for r in room.floor)
+    bathrooms = [r for r in truth.rooms if r.kind == "bathroom"]
+    assert bathrooms and all(r.floor[0].finish == "floor_tiles" for r in bathrooms)
+    assert any(len(r.floor) >= 2 for r in truth.rooms), "some room has a second floor region"
+
+
+def test_floor_finishes_leave_the_rest_of_the_building_as_it_was(monkeypatch: pytest.MonkeyPatch) -> None:
+    import examples.building.house as house_module
+
+    floored = make_house(7)
+    monkeypatch.setattr(house_module, "plan_floors", lambda *_: [])
+    bare = make_house(7)
+    assert not bare.floors and floored.floors
+    assert [(i.model.name, i.wall, i.u, i.v) for i in bare.items] == [
+        (i.model.name, i.wall, i.u, i.v) for i in floored.items]
+    assert bare.finishes == floored.finishes and bare.standing == floored.standing
+    np.testing.assert_array_equal(bare.stations, floored.stations)
