@@ -16,10 +16,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.evaluate_faces import evaluate_faces
-from pipeline.finishes.classes import FINISHES
+from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
 from pipeline.finishes.record import FinishMap, WallFinishes
 from pipeline.geometry import WallFrame
-from pipeline.models import TruthFace
+from pipeline.models import BuildingTruth, TruthFace, TruthRoom
 
 COVER_MARGIN_M = 0.01
 """Around what hangs on a face, this much more is left out (its shadow and edge pixels)."""
@@ -75,25 +75,32 @@ def predicted_image(finish_map: FinishMap, shape: tuple[int, int], cell_px: int)
 
 @dataclass
 class FinishEvaluation:
-    """Pixel counts: `confusion[i, j]` pixels of true finish i (FINISHES order) given finish j, or none (last
+    """Pixel counts: `confusion[i, j]` pixels of true finish i (`palette` order) given finish j, or none (last
     column: no finish given)."""
 
-    confusion: np.ndarray = field(default_factory=lambda: np.zeros((len(FINISHES), len(FINISHES) + 1), np.int64))
+    confusion: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
     walls: int = 0
+    """Walls (or floors) counted."""
+    palette: tuple[str, ...] = FINISHES
+    """The finishes told apart: `FINISHES` on walls, `FLOOR_FINISHES` on floors."""
+
+    def __post_init__(self) -> None:
+        if self.confusion.size == 0:
+            self.confusion = np.zeros((len(self.palette), len(self.palette) + 1), np.int64)
 
     def add(self, predicted: np.ndarray, truth: np.ndarray, counted: np.ndarray) -> None:
         """Count the pixels of `counted` whose truth is a finish; a prediction of 0 lands in the last column."""
         keep = counted & (truth > 0)
-        given = np.where(predicted[keep] > 0, predicted[keep].astype(np.int64) - 1, len(FINISHES))
+        given = np.where(predicted[keep] > 0, predicted[keep].astype(np.int64) - 1, len(self.palette))
         np.add.at(self.confusion, (truth[keep].astype(np.int64) - 1, given), 1)
         self.walls += 1
 
     def summary(self) -> dict:
         """Accuracy, recall and precision per finish, and the confusion matrix (rows truth, columns given)."""
         total = int(self.confusion.sum())
-        right = int(np.trace(self.confusion[:, : len(FINISHES)]))
+        right = int(np.trace(self.confusion[:, : len(self.palette)]))
         per_class = {}
-        for k, name in enumerate(FINISHES):
+        for k, name in enumerate(self.palette):
             truth_k = int(self.confusion[k].sum())
             given_k = int(self.confusion[:, k].sum())
             per_class[name] = {
@@ -102,7 +109,7 @@ class FinishEvaluation:
                 "precision": round(int(self.confusion[k, k]) / given_k, 4) if given_k else None,
             }
         return {"walls": self.walls, "pixels": total, "accuracy": round(right / total, 4) if total else None,
-                "per_finish": per_class, "classes": list(FINISHES) + ["none"],
+                "per_finish": per_class, "classes": list(self.palette) + ["none"],
                 "confusion": self.confusion.tolist()}
 
 
@@ -142,3 +149,50 @@ def evaluate_finish_images(predicted: dict[str, np.ndarray], found: Sequence[dic
         classes, covered = truth_finish_image(records[wall_id], face, shape, pixel_size_m)
         evaluation.add(given, classes, seen[wall_id] & ~covered)
     return evaluation
+
+
+FLOOR_EDGE_M = 0.02
+"""Floor pixels this close to a room's edge or a region's are left out: the cell grid (2 cm) cannot place a
+boundary closer, and a room's edge is a wall's foot."""
+
+
+def truth_floor_image(origin: Sequence[float], shape: tuple[int, int], pixel_size_m: float,
+                      rooms: Sequence[TruthRoom]) -> np.ndarray:
+    """The true floor finish of each pixel of a storey's floor image.
+
+    Args:
+        origin: world metres of the image's corner (x0, y0, floor height), as `FloorFinishes.origin`.
+        shape: (H, W) of the floor image; pixel (r, c) is at x0 + (c + ½)·res, y0 + (H − r − ½)·res.
+        pixel_size_m: its pixel edge, metres.
+        rooms: the truth rooms of that storey, with `floor` regions in painting order (world metres).
+
+    Returns:
+        (H, W) uint8 floor finish index (k for FLOOR_FINISHES[k − 1]; 0 outside every room, within
+        `FLOOR_EDGE_M` of a room's or region's edge, or where the truth lists no floor finish).
+    """
+    height, width = shape
+    x = origin[0] + (np.arange(width) + 0.5) * pixel_size_m
+    y = origin[1] + (height - 1 - np.arange(height) + 0.5) * pixel_size_m
+    classes = np.zeros(shape, np.uint8)
+    edge = np.zeros(shape, bool)
+    m = FLOOR_EDGE_M
+    for room in rooms:
+        for region in room.floor:
+            cols = (x >= region.x0) & (x < region.x1)
+            rows = (y >= region.y0) & (y < region.y1)
+            classes[np.ix_(rows, cols)] = FLOOR_FINISHES.index(region.finish) + 1
+            near_x = (np.abs(x - region.x0) < m) | (np.abs(x - region.x1) < m)
+            near_y = (np.abs(y - region.y0) < m) | (np.abs(y - region.y1) < m)
+            edge |= (rows[:, None] & near_x[None, :]) | (near_y[:, None] & cols[None, :])
+    classes[edge] = 0
+    return classes
+
+
+def storey_rooms(truth: BuildingTruth, floor_z: float, reach_m: float = 0.3) -> list[TruthRoom]:
+    """The truth rooms of the storey whose floor is nearest `floor_z` (world metres), none farther than `reach_m`."""
+    if not truth.storeys:
+        return []
+    nearest = min(truth.storeys, key=lambda s: abs(s.floor_z - floor_z))
+    if abs(nearest.floor_z - floor_z) > reach_m:
+        return []
+    return [room for room in truth.rooms if room.storey == nearest.id]

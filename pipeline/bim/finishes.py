@@ -21,14 +21,16 @@ import ifcopenshell.api.root
 import ifcopenshell.guid
 import numpy as np
 
-from pipeline.finishes.classes import MATERIAL_NAMES, Finish
+from pipeline.finishes.classes import material_name
 from pipeline.finishes.record import WallFinishes
 
 FINISH_PSET = "ASIS_Finish"
 OFFSET_M = 0.002
 """A covering's surface stands this far in front of its face, so it is drawn over the wall, not in it."""
-_CATEGORY: dict[Finish, str] = {"plaster": "gypsum", "tiles": "ceramic", "wood": "wood", "glass": "glass",
-                                "concrete": "concrete", "wallpaper": "paper"}
+_CATEGORY: dict[str, str] = {"plaster": "gypsum", "tiles": "ceramic", "wood": "wood", "glass": "glass",
+                             "concrete": "concrete", "wallpaper": "paper", "floor_tiles": "ceramic",
+                             "parquet": "wood", "carpet": "textile", "vinyl": "plastic",
+                             "polished_concrete": "concrete"}
 
 
 def add_finish_coverings(model: ifcopenshell.file, body, finishes: Sequence[WallFinishes], walls: Sequence[dict],
@@ -58,7 +60,7 @@ def add_finish_coverings(model: ifcopenshell.file, body, finishes: Sequence[Wall
             covering = _covering(model, body, face, region, project_name, guid)
             if region.finish not in materials:
                 materials[region.finish] = ifcopenshell.api.material.add_material(
-                    model, name=MATERIAL_NAMES[region.finish], category=_CATEGORY[region.finish])
+                    model, name=material_name(region.finish), category=_CATEGORY[region.finish])
             ifcopenshell.api.material.assign_material(model, products=[covering], type="IfcMaterial",
                                                       material=materials[region.finish])
             host = ifc_walls.get(face["id"])

@@ -10,18 +10,23 @@ from collections.abc import Sequence
 import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSemantics, UsdShade, Vt
 
-from pipeline.finishes.classes import MATERIAL_NAMES, Finish
+from pipeline.finishes.classes import material_name
 from pipeline.finishes.record import WallFinishes
 from pipeline.geometry import WallFrame
 
 OFFSET_M = 0.002
-_LOOK: dict[Finish, tuple[tuple[float, float, float], float, float]] = {
+_LOOK: dict[str, tuple[tuple[float, float, float], float, float]] = {
     "plaster": ((0.9, 0.89, 0.86), 0.9, 1.0),
     "tiles": ((0.8, 0.87, 0.9), 0.2, 1.0),
     "wood": ((0.6, 0.42, 0.26), 0.6, 1.0),
     "glass": ((0.2, 0.36, 0.35), 0.05, 0.5),
     "concrete": ((0.63, 0.62, 0.6), 0.85, 1.0),
     "wallpaper": ((0.86, 0.8, 0.74), 0.8, 1.0),
+    "floor_tiles": ((0.78, 0.75, 0.7), 0.3, 1.0),
+    "parquet": ((0.55, 0.38, 0.22), 0.5, 1.0),
+    "carpet": ((0.3, 0.32, 0.36), 1.0, 1.0),
+    "vinyl": ((0.62, 0.66, 0.62), 0.4, 1.0),
+    "polished_concrete": ((0.58, 0.57, 0.55), 0.3, 1.0),
 }
 """Per finish: diffuse colour (linear 0–1), roughness, opacity."""
 
@@ -71,9 +76,9 @@ def _mesh(stage: Usd.Stage, path: str, frame: WallFrame, rects: np.ndarray, norm
     return mesh
 
 
-def _material(stage: Usd.Stage, finish: Finish) -> UsdShade.Material:
+def _material(stage: Usd.Stage, finish: str) -> UsdShade.Material:
     material = UsdShade.Material.Define(stage, f"/World/Materials/Finish_{finish}")
-    material.GetPrim().SetDisplayName(MATERIAL_NAMES[finish])
+    material.GetPrim().SetDisplayName(material_name(finish))
     shader = UsdShade.Shader.Define(stage, f"{material.GetPath()}/surface")
     shader.CreateIdAttr("UsdPreviewSurface")
     colour, roughness, opacity = _LOOK[finish]

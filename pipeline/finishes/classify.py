@@ -12,7 +12,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from pipeline.finishes.classes import FINISHES
 from pipeline.finishes.features import cell_features, grid_shape, surface_pixels
 from pipeline.finishes.model import FinishClassifier, load_classifier
 from pipeline.finishes.record import FinishMap, FinishRegion
@@ -46,22 +45,51 @@ def classify_finishes(
     params = params or FinishParams()
     classifier = classifier or load_classifier(params.trees)
     surface = surface_pixels(image.valid, image.visible, image.depth_mm)
-    features, count = cell_features(image.rgb, surface, image.depth_mm, cell_px=params.cell_px)
+    openings = opening_mask(image.record.openings, image.visible.shape, pixel_size_m)
+    labels, regions = classify_cells(image.rgb, surface, image.depth_mm, _wall_cells(openings, params.cell_px),
+                                     pixel_size_m=pixel_size_m, params=params, classifier=classifier)
+    return FinishMap(image.record.id, params.cell_px * pixel_size_m, image.rgb.shape[0] * pixel_size_m, labels,
+                     regions, classifier.palette)
+
+
+def classify_cells(
+    rgb: np.ndarray,
+    surface: np.ndarray,
+    depth_mm: np.ndarray,
+    area: np.ndarray,
+    *,
+    pixel_size_m: float,
+    params: FinishParams,
+    classifier: FinishClassifier,
+) -> tuple[np.ndarray, tuple[FinishRegion, ...]]:
+    """Regions of one finish over the cells of an orthoimage (a wall's, or a floor's seen from above).
+
+    Args:
+        rgb: (H, W, 3) uint8 normalised colour.
+        surface: (H, W) bool pixels of the surface itself, seen.
+        depth_mm: (H, W) float32 distance from the plane, NaN unseen.
+        area: (h, w) bool cells that belong to the surface (seen or not; a wall's cells off its openings).
+        pixel_size_m: the orthoimage's pixel edge, metres.
+        params: window size, fusion and region thresholds.
+        classifier: the forest; its palette names the regions' finishes.
+
+    Returns:
+        (h, w) int32 region id per cell (0 off `area` and far from any cell seen) and the regions.
+    """
+    features, count = cell_features(rgb, surface, depth_mm, cell_px=params.cell_px)
     seen = count >= params.min_seen_px
     stride = params.predict_stride
     on_grid = np.zeros(seen.shape, bool)
     on_grid[::stride, ::stride] = True
     seen &= on_grid
-    probabilities = np.zeros((*seen.shape, len(FINISHES)), np.float32)
+    palette = classifier.palette
+    probabilities = np.zeros((*seen.shape, len(palette)), np.float32)
     probabilities[seen] = classifier.probabilities(features[seen])
-    openings = opening_mask(image.record.openings, image.visible.shape, pixel_size_m)
-    wall = _wall_cells(openings, params.cell_px)
     fused, support = _fuse(probabilities, seen, params.smoothing_cells)
-    classes = np.where(wall & (support > 0), fused.argmax(axis=-1) + 1, 0).astype(np.uint8)
+    classes = np.where(area & (support > 0), fused.argmax(axis=-1) + 1, 0).astype(np.uint8)
     cell_m = params.cell_px * pixel_size_m
-    classes = _absorb_small(classes, max(1, int(round(params.min_region_m2 / cell_m**2))))
-    labels, regions = _regions(classes, fused, cell_m)
-    return FinishMap(image.record.id, cell_m, image.rgb.shape[0] * pixel_size_m, labels, regions)
+    classes = _absorb_small(classes, max(1, int(round(params.min_region_m2 / cell_m**2))), len(palette))
+    return _regions(classes, fused, cell_m, palette)
 
 
 def _wall_cells(openings: np.ndarray, cell_px: int) -> np.ndarray:
@@ -92,11 +120,11 @@ def _fuse(probabilities: np.ndarray, seen: np.ndarray, size: int) -> tuple[np.nd
     return fused, np.maximum(support, far_support)
 
 
-def _absorb_small(classes: np.ndarray, min_cells: int) -> np.ndarray:
+def _absorb_small(classes: np.ndarray, min_cells: int, kinds: int) -> np.ndarray:
     """Each connected region smaller than `min_cells` takes the finish most common on its rim."""
     out = classes.copy()
     kernel = np.ones((3, 3), np.uint8)
-    for finish in range(1, len(FINISHES) + 1):
+    for finish in range(1, kinds + 1):
         count, components, stats, _ = cv2.connectedComponentsWithStats((classes == finish).astype(np.uint8),
                                                                        connectivity=4)
         for label in np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < min_cells):
@@ -114,11 +142,12 @@ def _absorb_small(classes: np.ndarray, min_cells: int) -> np.ndarray:
     return out
 
 
-def _regions(classes: np.ndarray, fused: np.ndarray, cell_m: float) -> tuple[np.ndarray, tuple[FinishRegion, ...]]:
+def _regions(classes: np.ndarray, fused: np.ndarray, cell_m: float, palette: tuple[str, ...]
+             ) -> tuple[np.ndarray, tuple[FinishRegion, ...]]:
     """Connected regions of one finish, numbered from 1 in finish order then scan order."""
     labels = np.zeros(classes.shape, np.int32)
     regions: list[FinishRegion] = []
-    for finish in range(1, len(FINISHES) + 1):
+    for finish in range(1, len(palette) + 1):
         count, components, stats, _ = cv2.connectedComponentsWithStats((classes == finish).astype(np.uint8),
                                                                        connectivity=4)
         if count <= 1:
@@ -129,7 +158,7 @@ def _regions(classes: np.ndarray, fused: np.ndarray, cell_m: float) -> tuple[np.
         confidence = np.bincount(components[inside], weights=fused[..., finish - 1][inside], minlength=count)
         for label in range(1, count):
             area = int(stats[label, cv2.CC_STAT_AREA])
-            regions.append(FinishRegion(id=base + label, finish=FINISHES[finish - 1],
+            regions.append(FinishRegion(id=base + label, finish=palette[finish - 1],
                                         confidence=round(float(np.clip(confidence[label] / area, 0, 1)), 4),
                                         area_m2=round(area * cell_m**2, 4)))
     return labels, tuple(regions)

@@ -17,42 +17,46 @@ import numpy as np
 from sklearn.ensemble import ExtraTreesClassifier
 
 from pipeline.errors import AsisError
-from pipeline.finishes.classes import FINISHES
+from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
 from pipeline.finishes.features import NAMES
 
 TRAINING_FILE = Path(__file__).with_name("training.npz")
+FLOOR_TRAINING_FILE = Path(__file__).with_name("floor_training.npz")
+"""The floors' cells (`pipeline.finishes.floors`), classes `FLOOR_FINISHES`."""
 
 
 @dataclass(frozen=True)
 class FinishClassifier:
     forest: ExtraTreesClassifier
     classes: tuple[str, ...]
-    """Finish names of the forest's probability columns (FINISHES order)."""
+    """Finish names of the forest's probability columns (in `palette` order)."""
+    palette: tuple[str, ...] = FINISHES
+    """Every finish it may name: `FINISHES` for walls, `FLOOR_FINISHES` for floors."""
 
     def probabilities(self, features: np.ndarray) -> np.ndarray:
-        """(..., F) descriptors → (..., K) probability of each finish of FINISHES."""
+        """(..., F) descriptors → (..., K) probability of each finish of the palette."""
         flat = features.reshape(-1, features.shape[-1])
-        out = np.zeros((len(flat), len(FINISHES)), np.float32)
+        out = np.zeros((len(flat), len(self.palette)), np.float32)
         if len(flat):
-            columns = [FINISHES.index(name) for name in self.classes]
+            columns = [self.palette.index(name) for name in self.classes]
             out[:, columns] = self.forest.predict_proba(flat)
-        return out.reshape(*features.shape[:-1], len(FINISHES))
+        return out.reshape(*features.shape[:-1], len(self.palette))
 
 
 MAX_DEPTH = 16
 """Deep enough for these classes; deeper trees only slow prediction (each cell walks one path per tree)."""
 
 
-def fit_classifier(features: np.ndarray, labels: np.ndarray, *, trees: int = 30, seed: int = 0
-                   ) -> FinishClassifier:
-    """A forest over (n, F) descriptors and their (n,) finish indices (0-based into FINISHES)."""
+def fit_classifier(features: np.ndarray, labels: np.ndarray, *, trees: int = 30, seed: int = 0,
+                   palette: tuple[str, ...] = FINISHES) -> FinishClassifier:
+    """A forest over (n, F) descriptors and their (n,) finish indices (0-based into `palette`)."""
     forest = ExtraTreesClassifier(n_estimators=trees, max_depth=MAX_DEPTH, min_samples_leaf=2, max_features="sqrt",
                                   n_jobs=1, random_state=seed)
     forest.fit(features, labels)
-    return FinishClassifier(forest, tuple(FINISHES[int(k)] for k in forest.classes_))
+    return FinishClassifier(forest, tuple(palette[int(k)] for k in forest.classes_), palette)
 
 
-def read_training(path: Path) -> tuple[np.ndarray, np.ndarray]:
+def read_training(path: Path, palette: tuple[str, ...] = FINISHES) -> tuple[np.ndarray, np.ndarray]:
     """The (n, F) float32 descriptors and (n,) int labels of a training file, checked against this code."""
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -61,14 +65,20 @@ def read_training(path: Path) -> tuple[np.ndarray, np.ndarray]:
             features, labels = data["features"].astype(np.float32), data["labels"].astype(np.int64)
     except (OSError, KeyError, ValueError) as error:
         raise AsisError(f"{path}: finish training cells unreadable: {error}") from None
-    if names != NAMES or classes != FINISHES:
+    if names != NAMES or classes != palette:
         raise AsisError(f"{path}: finish training cells were made for other features or finishes; "
                         "run `python -m pipeline.finishes.train` again")
     return features, labels
 
 
 @functools.cache
-def load_classifier(trees: int = 30, path: Path = TRAINING_FILE) -> FinishClassifier:
-    """The forest fitted on the stored training cells (once per process and tree count)."""
-    features, labels = read_training(path)
-    return fit_classifier(features, labels, trees=trees)
+def load_classifier(trees: int = 30, path: Path = TRAINING_FILE, palette: tuple[str, ...] = FINISHES
+                    ) -> FinishClassifier:
+    """The forest fitted on the stored training cells (once per process, tree count and file)."""
+    features, labels = read_training(path, palette)
+    return fit_classifier(features, labels, trees=trees, palette=palette)
+
+
+def load_floor_classifier(trees: int = 30) -> FinishClassifier:
+    """The floor finishes' forest, fitted on `FLOOR_TRAINING_FILE`."""
+    return load_classifier(trees, FLOOR_TRAINING_FILE, FLOOR_FINISHES)

@@ -13,19 +13,20 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from pipeline.finishes.classes import FINISHES, Finish
+from pipeline.finishes.classes import FINISHES, Finish, FloorFinish
 
 _RECORD = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
 
 class FinishRegion(BaseModel):
-    """One connected region of a wall in one finish."""
+    """One connected region of a wall (or a floor) in one finish."""
 
     model_config = _RECORD
 
     id: int = Field(ge=1)
     """Its value in the label image."""
-    finish: Finish
+    finish: Finish | FloorFinish
+    """One of `FINISHES` on a wall, of `FLOOR_FINISHES` on a floor."""
     confidence: float = Field(ge=0.0, le=1.0)
     """Mean classifier probability of `finish` over the region's cells (1.0 once a reviewer set it)."""
     area_m2: float = Field(ge=0.0)
@@ -70,6 +71,8 @@ class FinishMap:
     labels: np.ndarray
     """(h, w) int32 region id per cell, 0 where no finish is seen (openings, unseen wall)."""
     regions: tuple[FinishRegion, ...]
+    palette: tuple[str, ...] = FINISHES
+    """The finishes its regions are of: `FINISHES` on a wall, `FLOOR_FINISHES` on a floor."""
 
     def region(self, region_id: int) -> FinishRegion:
         for region in self.regions:
@@ -78,10 +81,10 @@ class FinishMap:
         raise KeyError(region_id)
 
     def classes(self) -> np.ndarray:
-        """(h, w) uint8 finish index per cell: k for FINISHES[k − 1], 0 for none."""
+        """(h, w) uint8 finish index per cell: k for palette[k − 1], 0 for none."""
         lookup = np.zeros(int(self.labels.max(initial=0)) + 1, np.uint8)
         for region in self.regions:
-            lookup[region.id] = FINISHES.index(region.finish) + 1
+            lookup[region.id] = self.palette.index(region.finish) + 1
         return lookup[self.labels]
 
     def region_at(self, u_m: float, v_m: float) -> int:

@@ -1,6 +1,7 @@
 """Training cells for the finish classifier, from labelled regions of example buildings.
 
     python -m pipeline.finishes.train OUT.npz PROJECT [PROJECT ...]
+    python -m pipeline.finishes.train --floors OUT.npz PROJECT [PROJECT ...]
 
 Each PROJECT is a generated building (`asis example --building`) of a *training* seed whose walls are cached
 (`asis walls`); its `walls_truth.json` gives every face's finish regions. A cell is a sample when its 4 × 4
@@ -9,7 +10,8 @@ pixels, and enough of its surface was seen. At most
 `PER_CLASS` cells per finish and project are kept, drawn at random (a fixed seed), so rare finishes (glass)
 weigh as much as common ones (plaster); each wall's cells are also taken with the colour noise of a dimmer room
 (`noisier`) under other light and tints (`augment`), so the forest learns textures rather than the few paints
-and lamps of the training seeds.
+and lamps of the training seeds. With `--floors` the cells are those of each storey's floor image
+(`pipeline.finishes.floors`), labelled by the truth rooms' floor regions, for the floors' own forest.
 """
 
 from __future__ import annotations
@@ -17,17 +19,20 @@ from __future__ import annotations
 import dataclasses
 import sys
 from pathlib import Path
+from typing import TypeVar
 
 import cv2
 import numpy as np
 
-from pipeline.evaluate_finishes import paired_faces, truth_finish_image
-from pipeline.finishes.classes import FINISHES
+from pipeline.evaluate_finishes import paired_faces, storey_rooms, truth_finish_image, truth_floor_image
+from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
 from pipeline.finishes.features import CONTEXT_CELLS, NAMES, cell_features, grid_shape, surface_pixels
+from pipeline.finishes.floors import FloorImage, floor_images
 from pipeline.models import BuildingTruth, FinishParams
 from pipeline.project import open_project
+from pipeline.tiles import project_store
 from pipeline.wallcache import cached_wall_set
-from pipeline.wallimages import WallImage
+from pipeline.wallimages import WallImage, store_station_gains
 
 PER_CLASS = 2500
 AUGMENTED_COPIES = 3
@@ -38,7 +43,10 @@ POINT_NOISE = (1.0, 5.0)
 """Colour noise added per point (0–255 levels, a pixel gets it divided by √points), as a dimmer room shows."""
 
 
-def noisier(image: WallImage, rng: np.random.Generator) -> WallImage:
+Imaged = TypeVar("Imaged", WallImage, FloorImage)
+
+
+def noisier(image: Imaged, rng: np.random.Generator) -> Imaged:
     """The wall's normalised colour as a dimmer room would give it.
 
     The scanner's colour noise is absolute, and the orthoimage's normalisation flattens light, so a dim room's
@@ -102,16 +110,53 @@ def project_cells(folder: Path, *, params: FinishParams | None = None, per_class
             found, known = labelled_cells(noisier(image, augmenter), classes, covered, params)
             features.append(augment(found, augmenter))
             labels.append(known)
+    return _balanced(features, labels, len(FINISHES), per_class, seed)
+
+
+def _balanced(features: list[np.ndarray], labels: list[np.ndarray], kinds: int, per_class: int, seed: int
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """At most `per_class` cells of each of `kinds` finishes, drawn at random (a fixed seed)."""
     if not features:
         return np.zeros((0, len(NAMES)), np.float32), np.zeros(0, np.int64)
     all_features, all_labels = np.concatenate(features), np.concatenate(labels)
     rng = np.random.default_rng(seed)
     keep = []
-    for k in range(len(FINISHES)):
+    for k in range(kinds):
         rows = np.flatnonzero(all_labels == k)
         keep.append(rng.choice(rows, min(per_class, len(rows)), replace=False) if len(rows) else rows)
     chosen = np.sort(np.concatenate(keep))
     return all_features[chosen], all_labels[chosen]
+
+
+FLOOR_PER_CLASS = 1500
+"""Floor cells per finish and project: a storey's floor holds far more cells than a wall, few rooms each."""
+
+
+def floor_cells(folder: Path, *, params: FinishParams | None = None, per_class: int = FLOOR_PER_CLASS,
+                seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(n, F) descriptors and (n,) floor finish indices (0-based) of a building project's labelled floor cells."""
+    params = params or FinishParams()
+    project = open_project(folder)
+    wall_set = cached_wall_set(project)
+    if wall_set is None:
+        raise SystemExit(f"{folder}: walls are not cached; run `asis walls {folder}` first")
+    truth = BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text())
+    store = project_store(project)
+    gains = store_station_gains(store, [image.wall for image in wall_set.images])
+    images, _ = floor_images(store, wall_set, project.record.ortho, gains=gains)
+    augmenter = np.random.default_rng([seed, 2])
+    features, labels = [], []
+    for image in images:
+        origin = image.floor.frame.origin + project.offset
+        classes = truth_floor_image(origin, image.valid.shape, image.pixel_size_m, storey_rooms(truth, origin[2]))
+        covered = np.zeros(image.valid.shape, bool)
+        for k in range(AUGMENTED_COPIES + 1):
+            shown = image if k == 0 else noisier(image, augmenter)
+            surface = surface_pixels(shown.valid, shown.valid, shown.depth_mm)
+            found, known = pure_cells(shown.rgb, surface, shown.depth_mm, classes, covered, params)
+            features.append(found if k == 0 else augment(found, augmenter))
+            labels.append(known)
+    return _balanced(features, labels, len(FLOOR_FINISHES), per_class, seed)
 
 
 def labelled_cells(image: WallImage, classes: np.ndarray, covered: np.ndarray, params: FinishParams
@@ -124,9 +169,15 @@ def labelled_cells(image: WallImage, classes: np.ndarray, covered: np.ndarray, p
         covered: (H, W) bool where something hangs on the wall.
         params: the cell size and the fewest surface pixels a cell must show.
     """
-    cell = params.cell_px
     surface = surface_pixels(image.valid, image.visible, image.depth_mm)
-    found, count = cell_features(image.rgb, surface, image.depth_mm, cell_px=cell)
+    return pure_cells(image.rgb, surface, image.depth_mm, classes, covered, params)
+
+
+def pure_cells(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, classes: np.ndarray, covered: np.ndarray,
+               params: FinishParams) -> tuple[np.ndarray, np.ndarray]:
+    """`labelled_cells` of any orthoimage: its colour, surface pixels seen and depth, true classes per pixel."""
+    cell = params.cell_px
+    found, count = cell_features(rgb, surface, depth_mm, cell_px=cell)
     h, w = grid_shape(surface.shape, cell)
 
     def block(x: np.ndarray) -> np.ndarray:
@@ -141,25 +192,30 @@ def labelled_cells(image: WallImage, classes: np.ndarray, covered: np.ndarray, p
     return found[usable], low[usable].astype(np.int64) - 1
 
 
-def write_training(path: Path, features: np.ndarray, labels: np.ndarray) -> None:
+def write_training(path: Path, features: np.ndarray, labels: np.ndarray, palette: tuple[str, ...] = FINISHES
+                   ) -> None:
     """The training file `pipeline.finishes.model` reads (descriptors as float16: ample for trees)."""
     from pipeline import atomic
 
     with atomic.atomic_path(path) as temporary, open(temporary, "wb") as stream:
         np.savez_compressed(stream, features=features.astype(np.float16), labels=labels.astype(np.uint8),
-                            names=np.array(NAMES), classes=np.array(FINISHES))
+                            names=np.array(NAMES), classes=np.array(palette))
 
 
 def main(argv: list[str]) -> int:
+    floors = bool(argv) and argv[0] == "--floors"
+    argv = argv[1:] if floors else argv
     if len(argv) < 2:
         print(__doc__)
         return 2
     out, folders = Path(argv[0]), [Path(a) for a in argv[1:]]
-    parts = [project_cells(folder, seed=k) for k, folder in enumerate(folders)]
+    cells = floor_cells if floors else project_cells
+    palette = FLOOR_FINISHES if floors else FINISHES
+    parts = [cells(folder, seed=k) for k, folder in enumerate(folders)]
     features = np.concatenate([p[0] for p in parts])
     labels = np.concatenate([p[1] for p in parts])
-    write_training(out, features, labels)
-    counts = ", ".join(f"{name} {int((labels == k).sum())}" for k, name in enumerate(FINISHES))
+    write_training(out, features, labels, palette)
+    counts = ", ".join(f"{name} {int((labels == k).sum())}" for k, name in enumerate(palette))
     print(f"{out}: {len(labels)} cells ({counts})")
     return 0
 

@@ -1,0 +1,134 @@
+"""Floor finishes (issue 15, part 1, "and floors likewise"): the generated building of several evaluation seeds,
+each storey's floor imaged from above and classified (`pipeline.finishes.floors`), scored per floor-image pixel
+against the truth rooms' floor regions; and what floors add to the building's detection time.
+
+Targets, as for walls: per-pixel accuracy ≥ 0.9 on each seed and every floor finish's recall ≥ 0.8. Baseline: the
+most common floor finish everywhere (printed as `one class`). The floors' forest is trained on seeds 201–203
+(`python -m pipeline.finishes.train --floors`), never on these.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from examples.building.write import generate_building
+from pipeline.evaluate_finishes import FinishEvaluation, predicted_image, storey_rooms, truth_floor_image
+from pipeline.finishes.classes import FLOOR_FINISHES
+from pipeline.finishes.floors import classify_floor, floor_images
+from pipeline.finishes.model import FinishClassifier, load_floor_classifier
+from pipeline.library import load_library
+from pipeline.models import BuildingTruth, DetectParams, FinishParams
+from pipeline.project import is_project, open_project
+from pipeline.run import detect_wall
+from pipeline.survey import project_walls
+from pipeline.tiles import project_store
+from pipeline.wallimages import store_station_gains
+
+SEEDS = (0, 1, 2, 3, 4)
+TRAINING_SEEDS = (201, 202, 203)
+ACCURACY_TARGET = 0.9
+RECALL_TARGET = 0.8
+
+
+def run(out: Path, *, seeds: tuple[int, ...] = SEEDS, classifier: FinishClassifier | None = None,
+        timing: bool = True) -> list[dict]:
+    """Each seed's building under `out` (generated on first use), its floors scored; rows printed and returned."""
+    rows = [one_seed(out / f"building-{seed}", seed, classifier=classifier, timing=timing) for seed in seeds]
+    report(rows, out)
+    return rows
+
+
+def report(rows: list[dict], out: Path) -> None:
+    """The table of `one_seed` rows, the targets met or not, the confusion matrix over all seeds."""
+    print("\n== floors: per-pixel floor finish accuracy of the generated building's storeys ==")
+    stale = [row["seed"] for row in rows if not row["summary"]["pixels"]]
+    if stale:
+        print(f"seeds {stale}: the truth lists no floor finish (a building generated before floors had them; delete "
+              "its folder to generate it again)")
+        rows = [row for row in rows if row["summary"]["pixels"]]
+        if not rows:
+            return
+    header = " ".join(f"{name[:9]:>9}" for name in FLOOR_FINISHES)
+    print(f"{'seed':>4} {'floors':>6} {'accuracy':>8} {'one class':>9} recall: {header} {'floor s':>7} {'+time':>6}")
+    total = FinishEvaluation(palette=FLOOR_FINISHES)
+    for row in rows:
+        summary = row["summary"]
+        total.confusion += np.asarray(summary["confusion"], np.int64)
+        total.walls += summary["walls"]
+        recalls = " ".join(f"{_fmt(summary['per_finish'][name]['recall']):>9}" for name in FLOOR_FINISHES)
+        added = f"{row['time_added']:>6.0%}" if row["time_added"] is not None else f"{'-':>6}"
+        print(f"{row['seed']:>4} {summary['walls']:>6} {summary['accuracy']:>8.3f} {row['one_class']:>9.3f}         "
+              f"{recalls} {row['floor_s']:>7.1f} {added}")
+    summary = total.summary()
+    worst = min(r["summary"]["accuracy"] for r in rows)
+    recall_floor = min(v["recall"] for r in rows for v in r["summary"]["per_finish"].values()
+                       if v["recall"] is not None)
+    print(f"all seeds: accuracy {summary['accuracy']:.3f} (worst seed {worst:.3f}; target ≥ {ACCURACY_TARGET}: "
+          f"{'met' if worst >= ACCURACY_TARGET else 'NOT met'}); lowest recall of a floor finish on a seed "
+          f"{recall_floor:.3f} (target ≥ {RECALL_TARGET}: {'met' if recall_floor >= RECALL_TARGET else 'NOT met'})")
+    print("confusion over all seeds (pixels; rows truth, columns given, the last column no finish given):")
+    print(f"{'':>17} " + " ".join(f"{c[:9]:>9}" for c in summary["classes"]))
+    for name, counts in zip(FLOOR_FINISHES, summary["confusion"]):
+        print(f"{name:>17} " + " ".join(f"{c:>9}" for c in counts))
+    timed = [r for r in rows if r["time_added"] is not None]
+    if timed:
+        print(f"floors take {sum(r['floor_s'] for r in timed):.1f} s over {len(timed)} buildings (imaging "
+              f"{sum(r['image_s'] for r in timed):.1f} s, classifying {sum(r['classify_s'] for r in timed):.1f} s), "
+              f"{sum(r['floor_s'] for r in timed) / sum(r['detect_s'] for r in timed):.0%} of the walls' detection "
+              f"seconds (at most {max(r['time_added'] for r in timed):.0%} on a seed); fitting the forest once per "
+              f"process {timed[0]['fit_s']:.1f} s")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "floors.json").write_text(json.dumps({"seeds": rows, "all": summary}, indent=1))
+
+
+def one_seed(folder: Path, seed: int, *, classifier: FinishClassifier | None = None, timing: bool = True) -> dict:
+    """One seed's building: its storeys' floor maps scored per pixel, and floor time against detection time."""
+    project = open_project(folder) if is_project(folder) else generate_building(folder, seed=seed)
+    wall_set, _ = project_walls(project)
+    params = FinishParams()
+    started = time.perf_counter()
+    classifier = classifier or load_floor_classifier(params.trees)
+    fit_s = time.perf_counter() - started
+    started = time.perf_counter()
+    store = project_store(project)
+    gains = store_station_gains(store, [image.wall for image in wall_set.images])
+    images, warnings = floor_images(store, wall_set, project.record.ortho, gains=gains)
+    image_s = time.perf_counter() - started
+    started = time.perf_counter()
+    maps = [classify_floor(image, params=params, classifier=classifier) for image in images]
+    classify_s = time.perf_counter() - started
+    truth = BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text())
+    evaluation = FinishEvaluation(palette=FLOOR_FINISHES)
+    for image, finish_map in zip(images, maps):
+        origin = image.floor.frame.origin + project.offset
+        classes = truth_floor_image(origin, image.valid.shape, image.pixel_size_m, storey_rooms(truth, origin[2]))
+        given = (np.zeros(classes.shape, np.uint8) if finish_map is None
+                 else predicted_image(finish_map, classes.shape, params.cell_px))
+        evaluation.add(given, classes, image.valid)
+    summary = evaluation.summary()
+    largest = max((v["pixels"] for v in summary["per_finish"].values()), default=0)
+    detect_s = None
+    if timing:
+        library = load_library(project.library_folder)
+        started = time.perf_counter()
+        for wall in wall_set.images:
+            detect_wall(wall, library=library, params=DetectParams())
+        detect_s = time.perf_counter() - started
+    floor_s = image_s + classify_s
+    return {"seed": seed, "summary": summary, "one_class": largest / max(summary["pixels"], 1), "fit_s": fit_s,
+            "image_s": image_s, "classify_s": classify_s, "floor_s": floor_s, "detect_s": detect_s,
+            "time_added": None if detect_s is None else floor_s / max(detect_s, 1e-9), "warnings": warnings}
+
+
+def _fmt(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+if __name__ == "__main__":
+    run(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("bench-out"),
+        timing="--no-timing" not in sys.argv)

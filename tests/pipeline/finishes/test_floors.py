@@ -1,0 +1,126 @@
+"""Floor finishes: a planted floor of two finishes, scanned as points, imaged from above and classified per region;
+the floor truth drawn into a floor image; no floor points, no floor map."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from examples.building.floors import FloorRegion, floor_look
+from pipeline.evaluate_finishes import FinishEvaluation, predicted_image, truth_floor_image
+from pipeline.finishes.classes import FLOOR_FINISHES, FloorFinish
+from pipeline.finishes.features import surface_pixels
+from pipeline.finishes.floors import FloorImage, StoreyFloor, classify_floor, floor_record, image_floor
+from pipeline.finishes.model import FinishClassifier, fit_classifier
+from pipeline.finishes.train import augment, pure_cells
+from pipeline.models import FinishParams, TruthFloorRegion, TruthRoom
+
+WIDTH_M, DEPTH_M = 3.0, 2.0
+LOOKS: dict[FloorFinish, tuple[tuple[float, float, float], float]] = {
+    "floor_tiles": ((214.0, 206.0, 190.0), 0.4), "parquet": ((168.0, 120.0, 76.0), 0.1),
+    "carpet": ((80.0, 90.0, 110.0), 0.0), "vinyl": ((180.0, 190.0, 184.0), 0.3),
+    "polished_concrete": ((160.0, 158.0, 155.0), 0.15)}
+
+
+def planted_floor(seed: int, left: FloorFinish, right: FloorFinish, *, floor_z: float = 0.0
+                  ) -> tuple[FloorImage, np.ndarray]:
+    """Points on a 3 × 2 m floor, `left` finish on x < 1.4 m and `right` beyond, as a scanner leaves them (about
+    one point per 5 mm pixel, colour noise, range noise), imaged; and its true class per pixel."""
+    rng = np.random.default_rng(seed)
+    regions = []
+    for finish, rect in ((left, (0.0, 0.0, 1.4, DEPTH_M)), (right, (1.4, 0.0, WIDTH_M, DEPTH_M))):
+        colour, scale = LOOKS[finish]
+        tone = tuple(float(c) for c in np.array(colour) + rng.uniform(-10, 10, 3))
+        regions.append(FloorRegion("R", "S1", finish, rect, tone, scale * float(rng.uniform(0.8, 1.2)) or 0.0,  # type: ignore[arg-type]
+                                   bool(rng.random() < 0.5)))
+    n = int(WIDTH_M * DEPTH_M / 0.005**2 * 0.8)
+    xy = rng.uniform((0.0, 0.0), (WIDTH_M, DEPTH_M), (n, 2))
+    colour = np.zeros((n, 3))
+    for region in regions:
+        x0, y0, x1, y1 = region.rect
+        inside = (xy[:, 0] >= x0) & (xy[:, 0] < x1)
+        colour[inside] = floor_look(region, xy[inside, 0], xy[inside, 1])
+    colour = np.clip(colour * float(rng.uniform(0.7, 0.9)) + rng.normal(0, 3.0, colour.shape), 0, 255)
+    xyz = np.column_stack([xy, floor_z + rng.normal(0, 0.001, n)]).astype(np.float32)
+    floor = StoreyFloor("S1", floor_z, (0.0, 0.0, WIDTH_M, DEPTH_M))
+    image = image_floor(xyz, colour.astype(np.uint8), floor)
+    truth = truth_floor_image((0.0, 0.0, floor_z), image.valid.shape, image.pixel_size_m,
+                              [_room(left, right)])
+    return image, truth
+
+
+def _room(left: FloorFinish, right: FloorFinish) -> TruthRoom:
+    return TruthRoom(id="S1-R1", storey="S1", name="Office", kind="office",
+                     polygon=[(0, 0), (WIDTH_M, 0), (WIDTH_M, DEPTH_M)], finish={"paint": (230, 230, 230)},
+                     floor=[TruthFloorRegion(finish=left, x0=0, y0=0, x1=1.4, y1=DEPTH_M),
+                            TruthFloorRegion(finish=right, x0=1.4, y0=0, x1=WIDTH_M, y1=DEPTH_M)])
+
+
+@pytest.fixture(scope="module")
+def trained() -> FinishClassifier:
+    """A floor forest taught on planted floors of other seeds (tones, tile and plank sizes) than the test's."""
+    params, rng = FinishParams(), np.random.default_rng(0)
+    features, labels = [], []
+    pairs = [("parquet", "carpet"), ("floor_tiles", "vinyl"), ("polished_concrete", "parquet"),
+             ("carpet", "floor_tiles"), ("vinyl", "polished_concrete")]
+    for seed, (left, right) in enumerate(pairs, start=1):
+        image, classes = planted_floor(seed, left, right)  # type: ignore[arg-type]
+        surface = surface_pixels(image.valid, image.valid, image.depth_mm)
+        found, known = pure_cells(image.rgb, surface, image.depth_mm, classes, np.zeros_like(image.valid), params)
+        features += [found, augment(found, rng)]
+        labels += [known] * 2
+    return fit_classifier(np.concatenate(features), np.concatenate(labels), palette=FLOOR_FINISHES)
+
+
+@pytest.mark.parametrize(("left", "right"), [("parquet", "carpet"), ("floor_tiles", "polished_concrete")])
+def test_a_planted_floor_is_classified_per_region(trained: FinishClassifier, left: FloorFinish,
+                                                   right: FloorFinish) -> None:
+    image, truth = planted_floor(20, left, right)
+    finish_map = classify_floor(image, classifier=trained)
+    assert finish_map is not None and finish_map.palette == FLOOR_FINISHES
+    evaluation = FinishEvaluation(palette=FLOOR_FINISHES)
+    evaluation.add(predicted_image(finish_map, truth.shape, FinishParams().cell_px), truth, image.valid)
+    summary = evaluation.summary()
+    assert summary["accuracy"] >= 0.9, summary
+    assert summary["per_finish"][left]["recall"] >= 0.8 and summary["per_finish"][right]["recall"] >= 0.8
+    stray = sum(r.area_m2 for r in finish_map.regions if r.finish not in (left, right))
+    assert stray < 0.05 * WIDTH_M * DEPTH_M, finish_map.regions
+    record = floor_record(finish_map, image.floor, np.array([100.0, 200.0, 10.0]))
+    assert record.storey == "S1" and record.origin == (100.0, 200.0, 10.0)
+    areas = {finish: sum(r.area_m2 for r in finish_map.regions if r.finish == finish) for finish in (left, right)}
+    assert areas[left] == pytest.approx(1.4 * DEPTH_M, rel=0.15)
+    assert areas[right] == pytest.approx(1.6 * DEPTH_M, rel=0.15)
+
+
+def test_the_floor_band_leaves_out_what_stands_on_the_floor() -> None:
+    xyz = np.array([[0.5, 0.5, 0.0], [1.0, 1.0, 0.5], [1.5, 1.5, -0.2]], np.float32)
+    image = image_floor(xyz, np.full((3, 3), 128, np.uint8), StoreyFloor("S1", 0.0, (0.0, 0.0, 2.0, 2.0)))
+    assert int(image.valid.sum()) == 1  # the table top and the floor below are not this floor
+    assert image.valid[image.valid.shape[0] - 1 - 100, 100]  # y = 0.5 m is 100 rows above the bottom edge
+
+
+def test_no_floor_points_give_no_floor_map(trained: FinishClassifier) -> None:
+    image = image_floor(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8),
+                        StoreyFloor("S2", 3.0, (0.0, 0.0, 1.0, 1.0)))
+    assert classify_floor(image, classifier=trained) is None
+
+
+def test_floor_truth_is_drawn_in_painting_order_off_the_edges() -> None:
+    room = _room("vinyl", "carpet")
+    room = room.model_copy(update={"floor": [*room.floor, TruthFloorRegion(finish="floor_tiles", x0=0.5, y0=0.5,
+                                                                            x1=1.0, y1=1.0)]})
+    classes = truth_floor_image((0.0, 0.0, 0.0), (400, 600), 0.005, [room])
+    at = {name: FLOOR_FINISHES.index(name) + 1 for name in FLOOR_FINISHES}
+    assert classes[400 - 1 - 150, 150] == at["floor_tiles"]  # (0.75, 0.75): the later region
+    assert classes[400 - 1 - 50, 50] == at["vinyl"]
+    assert classes[400 - 1 - 50, 500] == at["carpet"]
+    assert classes[400 - 1 - 50, 280] == 0  # x = 1.4025 m: on the boundary between the two
+    assert classes[2, 300] == 0  # y = 1.99 m: at the room's edge
+
+
+def test_a_truth_room_without_floor_still_loads() -> None:
+    old = {"id": "S1-R1", "storey": "S1", "name": "Office", "kind": "office", "polygon": [(0, 0), (1, 0), (1, 1)],
+           "finish": {"paint": (230, 230, 230)}}
+    assert TruthRoom.model_validate(old).floor == []
+    room = _room("parquet", "carpet")
+    assert TruthRoom.model_validate_json(room.model_dump_json()) == room
