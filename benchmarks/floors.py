@@ -19,7 +19,7 @@ import numpy as np
 from examples.building.write import generate_building
 from pipeline.evaluate_finishes import FinishEvaluation, predicted_image, storey_rooms, truth_floor_image
 from pipeline.finishes.classes import FLOOR_FINISHES
-from pipeline.finishes.floors import classify_floor, floor_images
+from pipeline.finishes.floors import cached_gains, classify_floor, floor_images, store_read
 from pipeline.finishes.model import FinishClassifier, load_floor_classifier
 from pipeline.library import load_library
 from pipeline.models import BuildingTruth, DetectParams, FinishParams
@@ -27,7 +27,7 @@ from pipeline.project import is_project, open_project
 from pipeline.run import detect_wall
 from pipeline.survey import project_walls
 from pipeline.tiles import project_store
-from pipeline.wallimages import store_station_gains
+from pipeline.wallcache import cache_folder
 
 SEEDS = (0, 1, 2, 3, 4)
 TRAINING_SEEDS = (201, 202, 203)
@@ -96,8 +96,8 @@ def one_seed(folder: Path, seed: int, *, classifier: FinishClassifier | None = N
     fit_s = time.perf_counter() - started
     started = time.perf_counter()
     store = project_store(project)
-    gains = store_station_gains(store, [image.wall for image in wall_set.images])
-    images, warnings = floor_images(store, wall_set, project.record.ortho, gains=gains)
+    gains = cached_gains(cache_folder(project), store, wall_set)
+    images, warnings = floor_images(store_read(store), wall_set, project.record.ortho, gains=gains)
     image_s = time.perf_counter() - started
     started = time.perf_counter()
     maps = [classify_floor(image, params=params, classifier=classifier) for image in images]

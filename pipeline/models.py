@@ -32,7 +32,7 @@ from typing_extensions import NotRequired, TypedDict
 
 from pipeline.errors import AsisError, describe, os_cause
 from pipeline.finishes.classes import Finish, FloorFinish
-from pipeline.finishes.record import WallFinishes
+from pipeline.finishes.record import FloorFinishes, WallFinishes
 
 PROJECT_SCHEMA_VERSION: Literal[1] = 1
 MAX_DOCUMENT_BYTES = 64 * 2**20
@@ -568,6 +568,8 @@ class DetectionsFile(BaseModel):
     detections: list[Detection]
     finishes: list[WallFinishes] = Field(default_factory=list)
     """Per wall its finish regions (`pipeline.finishes`), when `asis detect` classified them."""
+    floors: list[FloorFinishes] = Field(default_factory=list)
+    """Per storey its floor finish regions (`pipeline.finishes.floors`), when `asis detect` classified them."""
 
     @field_validator("walls")
     @classmethod

@@ -22,6 +22,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Literal, get_args
 
+import cv2
 import ifcopenshell
 import ifcopenshell.api.aggregate
 import ifcopenshell.api.context
@@ -41,11 +42,11 @@ import ifcopenshell.util.unit
 import numpy as np
 
 from pipeline import atomic
-from pipeline.bim.finishes import add_finish_coverings
+from pipeline.bim.finishes import add_finish_coverings, add_floor_coverings
 from pipeline.bim.structure import PhysicalWall, StoreyPlan, plan_storeys, room_footprint
 from pipeline.contained import preload, run_contained
 from pipeline.errors import AsisError, first_line
-from pipeline.finishes.record import WallFinishes
+from pipeline.finishes.record import FloorFinishes, WallFinishes
 from pipeline.library import Library
 from pipeline.models import Detection, OrientedBox
 
@@ -81,7 +82,7 @@ def ifc_class_for(kind: str, library: Library, schema: str) -> tuple[str, str, s
 
 def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: Library, *,
               schema: Schema = "IFC4", project_name: str = "asis survey",
-              finishes: Sequence[WallFinishes] = ()) -> ifcopenshell.file:
+              finishes: Sequence[WallFinishes] = (), floors: Sequence[FloorFinishes] = ()) -> ifcopenshell.file:
     """An IFC model of the surveyed walls and components (see the module docstring for what each becomes).
 
     Args:
@@ -96,6 +97,8 @@ def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: L
             gives the same ids.
         finishes: Finish regions per face (a detections file's `finishes`): each becomes an IfcCovering with
             its IfcMaterial, covering the face's IfcWall (`pipeline.bim.finishes`).
+        floors: Floor finish regions per storey (a detections file's `floors`): each becomes an IfcCovering
+            (FLOORING) with its IfcMaterial, contained in its storey and covering the IfcSpace it lies in.
 
     Returns:
         The model, in metres, with one site, building and storey; write it with `write_ifc`.
@@ -158,15 +161,37 @@ def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: L
         room = room_of.get(face_id)
         container = spaces[room] if room in spaces else storey_of.get(face_id, storeys[0])
         contents.setdefault(container.id(), (container, []))[1].append(covering)
+    floor_coverings = add_floor_coverings(model, body, floors, project_name, stable_guid)
+    outlines = {room: room_footprint(faces) for plan in plans for room, faces in plan.rooms.items()}
+    covered: dict[int, tuple[Any, list[Any]]] = {}
+    for covering, storey_id, centre in floor_coverings:
+        container = storey_by_id.get(storey_id, storeys[0])
+        contents.setdefault(container.id(), (container, []))[1].append(covering)
+        room = _room_at(outlines, centre)
+        if room in spaces:
+            covered.setdefault(spaces[room].id(), (spaces[room], []))[1].append(covering)
+    for space, floor_regions in covered.values():
+        model.createIfcRelCoversSpaces(ifcopenshell.guid.new(),
+                                       OwnerHistory=ifcopenshell.api.owner.create_owner_history(model),
+                                       RelatingSpace=space, RelatedCoverings=floor_regions)
     for container, elements in contents.values():  # one call per container: each call rewrites its list
         ifcopenshell.api.spatial.assign_container(model, products=elements, relating_structure=container)
     if components:
         survey = ifcopenshell.api.group.add_group(model, name=SURVEY_GROUP, description="asis as-is survey")
         survey.GlobalId = stable_guid(project_name, "group")
         ifcopenshell.api.group.assign_group(model, products=components, group=survey)
-    products = [*ifc_walls.values(), *spaces.values(), *components, *(c for c, _ in coverings)]
+    products = [*ifc_walls.values(), *spaces.values(), *components, *(c for c, _ in coverings),
+                *(c for c, _, _ in floor_coverings)]
     _settle_ids(model, project_name, {e.GlobalId for e in [project, site, building, *storeys, *products]})
     return model
+
+
+def _room_at(outlines: dict[str, np.ndarray | None], point: tuple[float, float]) -> str | None:
+    """The room whose plan outline holds `point` (world x, y), None when none does."""
+    for room, outline in outlines.items():
+        if outline is not None and cv2.pointPolygonTest(outline.astype(np.float32), point, False) >= 0:
+            return room
+    return None
 
 
 def _settle_ids(model: ifcopenshell.file, project_name: str, fixed: set[str]) -> None:

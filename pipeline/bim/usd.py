@@ -20,10 +20,10 @@ from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSemantics, UsdShade, UsdUtils, Usd
 
 from pipeline import atomic
 from pipeline.bim.ifc import element_depth_m, ifc_class_for, stable_guid
-from pipeline.bim.usd_finishes import add_finish_meshes
+from pipeline.bim.usd_finishes import add_finish_meshes, add_floor_meshes
 from pipeline.decimate import voxel_preview
 from pipeline.errors import AsisError
-from pipeline.finishes.record import WallFinishes
+from pipeline.finishes.record import FloorFinishes, WallFinishes
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.library import Library
@@ -35,7 +35,8 @@ SUFFIXES = (".usda", ".usdc", ".usdz")
 
 def write_usd(path: Path, walls: Sequence[dict], detections: Sequence[Detection], library: Library, *,
               textures: dict[str, np.ndarray] | None = None, points: tuple[np.ndarray, np.ndarray] | None = None,
-              project_name: str = "asis survey", finishes: Sequence[WallFinishes] = ()) -> None:
+              project_name: str = "asis survey", finishes: Sequence[WallFinishes] = (),
+              floors: Sequence[FloorFinishes] = ()) -> None:
     """Write a USD stage of the surveyed walls and components, atomically.
 
     Args:
@@ -48,6 +49,7 @@ def write_usd(path: Path, walls: Sequence[dict], detections: Sequence[Detection]
         points: World metres (N, 3) and RGB uint8 (N, 3) of a point cloud to add, e.g. `point_sample`.
         project_name: Seeds the GlobalIds, the same as the IFC export's.
         finishes: Finish regions per face: each a mesh bound to its finish's material (`/World/Finishes`).
+        floors: Floor finish regions per storey: each a mesh bound to its finish's material (`/World/Floors`).
 
     Raises:
         AsisError: `path` has another suffix, or USD could not build the stage.
@@ -64,6 +66,7 @@ def write_usd(path: Path, walls: Sequence[dict], detections: Sequence[Detection]
         try:
             stage = _build(layer, walls, detections, library, textures or {}, points, project_name, folder)
             add_finish_meshes(stage, finishes, walls)
+            add_floor_meshes(stage, floors)
             stage.GetRootLayer().Save()
             if path.suffix.lower() == ".usdz":
                 packaged = folder / path.name

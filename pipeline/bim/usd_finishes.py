@@ -11,7 +11,7 @@ import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSemantics, UsdShade, Vt
 
 from pipeline.finishes.classes import material_name
-from pipeline.finishes.record import WallFinishes
+from pipeline.finishes.record import FinishRegionRecord, FloorFinishes, WallFinishes
 from pipeline.geometry import WallFrame
 
 OFFSET_M = 0.002
@@ -46,19 +46,42 @@ def add_finish_meshes(stage: Usd.Stage, finishes: Sequence[WallFinishes], walls:
         parent = f"/World/Finishes/{Tf.MakeValidIdentifier(wall['id'])}"
         UsdGeom.Xform.Define(stage, parent)
         for region in wall_finishes.regions:
-            if not region.rects:
-                continue
-            if region.finish not in materials:
-                materials[region.finish] = _material(stage, region.finish)
-            mesh = _mesh(stage, f"{parent}/{region.finish}_{region.id}", frame, np.asarray(region.rects, float),
-                         np.asarray(wall["normal"], float))
-            prim = mesh.GetPrim()
-            prim.CreateAttribute("asis:finish", Sdf.ValueTypeNames.String).Set(region.finish)
-            prim.CreateAttribute("asis:confidence", Sdf.ValueTypeNames.Float).Set(float(region.confidence))
-            prim.CreateAttribute("asis:reviewed", Sdf.ValueTypeNames.Bool).Set(bool(region.reviewed))
-            prim.CreateAttribute("asis:areaM2", Sdf.ValueTypeNames.Float).Set(float(region.area_m2))
-            UsdSemantics.LabelsAPI.Apply(prim, "class").CreateLabelsAttr([region.finish])
-            UsdShade.MaterialBindingAPI.Apply(prim).Bind(materials[region.finish])
+            if region.rects:
+                _region_mesh(stage, f"{parent}/{region.finish}_{region.id}", frame, region, materials)
+
+
+def add_floor_meshes(stage: Usd.Stage, floors: Sequence[FloorFinishes]) -> None:
+    """Every floor finish region on the stage, `/World/Floors/<storey>/<finish>_<region>`, 2 mm above its floor,
+    bound to its finish's material (nothing when there are none)."""
+    present = [f for f in floors if any(r.rects for r in f.regions)]
+    if not present:
+        return
+    UsdGeom.Scope.Define(stage, "/World/Materials")
+    UsdGeom.Xform.Define(stage, "/World/Floors")
+    materials: dict[str, UsdShade.Material] = {}
+    for floor in present:
+        frame = WallFrame(np.asarray(floor.origin, float), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]),
+                          np.array([0, 0, 1.0]))
+        parent = f"/World/Floors/{Tf.MakeValidIdentifier(floor.storey)}"
+        UsdGeom.Xform.Define(stage, parent)
+        for region in floor.regions:
+            if region.rects:
+                _region_mesh(stage, f"{parent}/{region.finish}_{region.id}", frame, region, materials)
+
+
+def _region_mesh(stage: Usd.Stage, path: str, frame: WallFrame, region: FinishRegionRecord,
+                 materials: dict[str, UsdShade.Material]) -> None:
+    """One region's mesh at `path` with its attributes, its semantic label and its finish's material."""
+    if region.finish not in materials:
+        materials[region.finish] = _material(stage, region.finish)
+    mesh = _mesh(stage, path, frame, np.asarray(region.rects, float), frame.normal)
+    prim = mesh.GetPrim()
+    prim.CreateAttribute("asis:finish", Sdf.ValueTypeNames.String).Set(region.finish)
+    prim.CreateAttribute("asis:confidence", Sdf.ValueTypeNames.Float).Set(float(region.confidence))
+    prim.CreateAttribute("asis:reviewed", Sdf.ValueTypeNames.Bool).Set(bool(region.reviewed))
+    prim.CreateAttribute("asis:areaM2", Sdf.ValueTypeNames.Float).Set(float(region.area_m2))
+    UsdSemantics.LabelsAPI.Apply(prim, "class").CreateLabelsAttr([region.finish])
+    UsdShade.MaterialBindingAPI.Apply(prim).Bind(materials[region.finish])
 
 
 def _mesh(stage: Usd.Stage, path: str, frame: WallFrame, rects: np.ndarray, normal: np.ndarray) -> UsdGeom.Mesh:

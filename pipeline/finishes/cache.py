@@ -3,6 +3,8 @@
     cache/walls/<key>/<id>_finish.png    uint16 region id per cell (0: no finish)
     cache/walls/<key>/<id>_finish.json   `CachedFinishes`: cell size, top edge, regions, the parameters used
 
+A storey's floor map is kept the same way under `floor-<storey>` (`pipeline.finishes.floors.floor_map_id`).
+
 Both written atomically (`pipeline.atomic`), the JSON last, so a reader never pairs a new label image with old
 regions; a pair that does not read back consistently is None (computed again), never trusted.
 """
@@ -16,6 +18,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from pipeline import atomic
+from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
 from pipeline.finishes.record import FinishMap, FinishRegion
 from pipeline.report import encode_png
 
@@ -61,4 +64,6 @@ def load_finish_map(folder: Path, wall_id: str) -> FinishMap | None:
     ids = {region.id for region in record.regions}
     if not set(np.unique(labels).tolist()) <= ids | {0}:
         return None
-    return FinishMap(wall_id, record.cell_size_m, record.top_m, labels.astype(np.int32), tuple(record.regions))
+    floor = any(region.finish in FLOOR_FINISHES for region in record.regions)
+    return FinishMap(wall_id, record.cell_size_m, record.top_m, labels.astype(np.int32), tuple(record.regions),
+                     FLOOR_FINISHES if floor else FINISHES)

@@ -6,29 +6,35 @@ floor cells, `model.load_floor_classifier`).
 A storey's floor is where its wall faces start (every face's origin is on its room's floor), over the plan
 extent of those faces. The floor image is the wall rasteriser (`pipeline.ortho.rasterise`) on a horizontal
 frame — u = +x, v = +y, normal = +z, so row 0 is the storey's far (+y) edge, as a plan is drawn — over the
-points within `FLOOR_BAND_M` of the floor height, with the scans' colour gains and the light flattened as on
-walls. Furniture and things standing on the floor hide it: there it is not seen and takes its neighbours'
-finish, as a wall does behind a socket.
+points within `FLOOR_BAND_M` of the floor height, with the scans' colour gains as on walls. The light is not
+flattened: on a wall the plain paint shows the light field, but a floor's finishes differ room by room, so a
+flattening at room scale would take each floor's colour, the strongest cue between parquet, carpet and tiles,
+away (the forest learns the lamps' range from training cells under other gains instead). Furniture and things
+standing on the floor hide it: there it is not seen and takes its neighbours' finish, as a wall does behind a
+socket.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
+from pipeline import atomic
 from pipeline.finishes.classes import FLOOR_FINISHES
 from pipeline.finishes.classify import classify_cells
 from pipeline.finishes.features import grid_shape, surface_pixels
 from pipeline.finishes.model import FinishClassifier, load_floor_classifier
-from pipeline.finishes.record import FinishMap, FinishRegionRecord
+from pipeline.finishes.record import FinishMap, FloorFinishes
 from pipeline.geometry import WallFrame
+from pipeline.io import Scan
 from pipeline.models import FinishParams, OrthoParams
-from pipeline.normalise import flatten_illumination
 from pipeline.ortho import rasterise
 from pipeline.tiles import TileStore
-from pipeline.wallimages import WallSet
+from pipeline.wallimages import WallSet, store_station_gains
 from pipeline.walls import Wall
 
 FLOOR_BAND_M = 0.03
@@ -62,7 +68,7 @@ class FloorImage:
 
     floor: StoreyFloor
     rgb: np.ndarray
-    """(H, W, 3) uint8: the scans' colour gains applied, the light flattened."""
+    """(H, W, 3) uint8: the scans' colour gains applied."""
     depth_mm: np.ndarray
     """(H, W) float32 height above the floor, NaN where not seen."""
     count: np.ndarray
@@ -70,19 +76,6 @@ class FloorImage:
     valid: np.ndarray
     """(H, W) bool observed (or a filled pinhole)."""
     pixel_size_m: float
-
-
-class FloorFinishes(BaseModel):
-    """`floors[]` of a detections file: one storey's floor finish regions."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
-
-    storey: str
-    origin: tuple[float, float, float]
-    """World metres: the floor image's corner (x0, y0, floor height); rectangles are (x, y) from it."""
-    cell_size_m: float = Field(gt=0)
-    regions: list[FinishRegionRecord]
-    """Each with its rectangles (x0, y0, x1, y1) in metres from `origin` along world x and y."""
 
 
 class _Slab(Wall):
@@ -121,8 +114,8 @@ def image_floor(xyz: np.ndarray, rgb: np.ndarray, floor: StoreyFloor, params: Or
         xyz: (N, 3) points, local metres (any; those off the floor's band are left out).
         rgb: (N, 3) their colours.
         floor: the storey's floor height and extent.
-        params: the orthoimage parameters (pixel size, pinholes, light flattening scale); its band is replaced
-            by `FLOOR_BAND_M` either side.
+        params: the orthoimage parameters (pixel size, pinholes); its band is replaced by `FLOOR_BAND_M` either
+            side.
         station: (N,) the scan of each point, with `gains` (S, 3) the scans' colour gains.
     """
     params = (params or OrthoParams()).model_copy(update={"band_behind_m": FLOOR_BAND_M,
@@ -131,31 +124,132 @@ def image_floor(xyz: np.ndarray, rgb: np.ndarray, floor: StoreyFloor, params: Or
     slab = _Slab(floor.frame.origin, _Z, x1 - x0, y1 - y0, 0, 0.0, id=f"{floor.storey} floor", storey=floor.storey)
     slab.floor = floor
     raster = rasterise(xyz, rgb, slab, params, station=station, gains=gains)
-    pixel = params.pixel_size_m
-    colour = flatten_illumination(raster.balanced, raster.valid, pixel, params.illumination_scale_m)
+    colour = raster.balanced.copy()
     colour[~raster.valid] = 0
-    return FloorImage(floor, colour, raster.depth_mm, raster.count, raster.valid, pixel)
+    return FloorImage(floor, colour, raster.depth_mm, raster.count, raster.valid, params.pixel_size_m)
 
 
-def floor_images(store: TileStore, wall_set: WallSet, params: OrthoParams | None = None, *,
+FloorRead = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray | None]]
+"""(lo, hi) local metres, (3,) each → the points in that box: (N, 3) xyz, (N, 3) uint8 rgb and (N,) the scan of
+each (None when unknown)."""
+
+
+def store_read(store: TileStore) -> FloorRead:
+    """The points of a box from a project's tile store, with their scans."""
+    def read(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        points = store.read_box(lo, hi)
+        return points.xyz, points.rgb, points.station
+
+    return read
+
+
+def scans_read(scans: Sequence[Scan]) -> FloorRead:
+    """The points of a box from scans in memory (`asis detect SCAN...`), the scan of each its index."""
+    def read(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        inside = [np.flatnonzero(np.all((s.xyz >= lo) & (s.xyz <= hi), axis=1)) for s in scans]
+        if not scans:
+            return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8), None
+        xyz = np.concatenate([s.xyz[k] for s, k in zip(scans, inside)])
+        rgb = np.concatenate([s.rgb[k] for s, k in zip(scans, inside)])
+        station = np.concatenate([np.full(len(k), n, np.uint16) for n, k in enumerate(inside)])
+        return xyz, rgb, station
+
+    return read
+
+
+def floor_images(read: FloorRead, wall_set: WallSet, params: OrthoParams | None = None, *,
                  gains: np.ndarray | None = None) -> tuple[list[FloorImage], list[str]]:
-    """Every storey's floor image from a tile store, and a warning per storey whose floor no scan saw."""
+    """Every storey's floor image, and a warning per storey whose floor no scan saw.
+
+    Args:
+        read: the points of a box (`store_read`, `scans_read`).
+        wall_set: the project's walls (`storey_floors` finds the floors from their faces).
+        params: orthoimage parameters.
+        gains: (S, 3) the scans' colour gains (`store_station_gains`), or None for the colours as scanned.
+    """
     params = params or OrthoParams()
     images, warnings = [], []
     for floor in storey_floors(wall_set):
         x0, y0, x1, y1 = floor.bounds
-        points = store.read_box(np.array([x0, y0, floor.floor_z - FLOOR_BAND_M]),
-                                np.array([x1, y1, floor.floor_z + FLOOR_BAND_M]))
-        if len(points) == 0:
+        xyz, rgb, station = read(np.array([x0, y0, floor.floor_z - FLOOR_BAND_M]),
+                                 np.array([x1, y1, floor.floor_z + FLOOR_BAND_M]))
+        if len(xyz) == 0:
             warnings.append(f"{floor.storey}: no point on its floor at {floor.floor_z:.2f} m; no floor finishes")
             continue
-        images.append(image_floor(points.xyz, points.rgb, floor, params, station=points.station, gains=gains))
+        images.append(image_floor(xyz, rgb, floor, params, station=station,
+                                  gains=gains if station is not None else None))
     return images, warnings
+
+
+GAINS_FILE = "station_gains.npy"
+"""The scans' colour gains kept in the wall cache folder: the floors need the walls' gains, and computing them
+reads every wall plane's tiles again (tens of seconds on a building)."""
+
+
+def cached_gains(folder: Path, store: TileStore, wall_set: WallSet) -> np.ndarray:
+    """(S, 3) the scans' colour gains (`store_station_gains` on the walls), kept in the wall cache `folder`."""
+    path = folder / GAINS_FILE
+    if path.is_file():
+        try:
+            gains = np.load(path, allow_pickle=False)
+        except (OSError, ValueError):
+            gains = None
+        if gains is not None and gains.shape == (len(store.stations), 3) and np.isfinite(gains).all():
+            return gains
+    gains = store_station_gains(store, [image.wall for image in wall_set.images])
+    with atomic.atomic_path(path) as temporary, open(temporary, "wb") as stream:
+        np.save(stream, gains)
+    return gains
+
+
+@dataclass
+class FloorRun:
+    """What `detect_floors` found: the detections file's records, the maps (for the cache) and warnings."""
+
+    records: list[FloorFinishes] = field(default_factory=list)
+    maps: list[FinishMap] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def detect_floors(
+    read: FloorRead,
+    wall_set: WallSet,
+    *,
+    world_offset: np.ndarray,
+    ortho: OrthoParams | None = None,
+    params: FinishParams | None = None,
+    gains: np.ndarray | None = None,
+    classifier: FinishClassifier | None = None,
+) -> FloorRun:
+    """Every storey's floor finish map, as `asis detect` records it.
+
+    Args:
+        read: the points of a box (`store_read`, `scans_read`).
+        wall_set: the walls found (their faces give each storey's floor height and extent).
+        world_offset: (3,) world = local + offset, for the records' origins.
+        ortho: orthoimage parameters (pixel size, light flattening).
+        params: finish parameters (default `FinishParams()`).
+        gains: (S, 3) the scans' colour gains, or None.
+        classifier: the floors' forest (default `load_floor_classifier`).
+    """
+    started = time.perf_counter()
+    images, warnings = floor_images(read, wall_set, ortho, gains=gains)
+    run = FloorRun(warnings=warnings)
+    for image in images:
+        finish_map = classify_floor(image, params=params, classifier=classifier)
+        if finish_map is None:
+            run.warnings.append(f"{image.floor.storey}: its floor was not seen; no floor finishes")
+            continue
+        run.maps.append(finish_map)
+        run.records.append(floor_record(finish_map, image.floor, world_offset))
+    run.seconds = time.perf_counter() - started
+    return run
 
 
 def classify_floor(image: FloorImage, *, params: FinishParams | None = None,
                    classifier: FinishClassifier | None = None) -> FinishMap | None:
-    """The floor finish map of a storey (`FinishMap.wall` is the storey id, its v is plan y), None when the
+    """The floor finish map of a storey (`FinishMap.wall` is `floor_map_id`, its v is plan y), None when the
     image sees no floor at all.
 
     Args:
@@ -171,8 +265,13 @@ def classify_floor(image: FloorImage, *, params: FinishParams | None = None,
     area = np.ones(grid_shape(surface.shape, params.cell_px), bool)
     labels, regions = classify_cells(image.rgb, surface, image.depth_mm, area, pixel_size_m=image.pixel_size_m,
                                      params=params, classifier=classifier)
-    return FinishMap(image.floor.storey, params.cell_px * image.pixel_size_m, image.rgb.shape[0] * image.pixel_size_m,
-                     labels, regions, FLOOR_FINISHES)
+    cell_m, top_m = params.cell_px * image.pixel_size_m, image.rgb.shape[0] * image.pixel_size_m
+    return FinishMap(floor_map_id(image.floor.storey), cell_m, top_m, labels, regions, FLOOR_FINISHES)
+
+
+def floor_map_id(storey: str) -> str:
+    """The id a storey's floor finish map goes by in the wall cache (beside the walls' maps, W1…)."""
+    return f"floor-{storey}"
 
 
 def floor_record(finish_map: FinishMap, floor: StoreyFloor, world_offset: np.ndarray) -> FloorFinishes:

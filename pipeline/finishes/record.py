@@ -58,6 +58,19 @@ class WallFinishes(BaseModel):
         return 0
 
 
+class FloorFinishes(BaseModel):
+    """`floors[]` of a detections file: one storey's floor finish regions."""
+
+    model_config = _RECORD
+
+    storey: str
+    origin: tuple[float, float, float]
+    """World metres: the floor image's corner (x0, y0, floor height); rectangles are (x, y) from it."""
+    cell_size_m: float = Field(gt=0)
+    regions: list[FinishRegionRecord]
+    """Each with its rectangles (x0, y0, x1, y1) in metres from `origin` along world x and y."""
+
+
 @dataclass(frozen=True)
 class FinishMap:
     """One wall's finishes: region labels per cell and what each region is."""

@@ -6,7 +6,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from pipeline.evaluate_finishes import evaluate_finish_images, record_image
-from pipeline.finishes.classes import FINISHES
 from pipeline.finishes.record import FinishMap
 from pipeline.models import BuildingTruth, DetectionsFile, read_json_model
 
@@ -19,7 +18,7 @@ def finish_shares(finish_map: FinishMap) -> str:
     total = sum(areas.values())
     if total <= 0:
         return "none seen"
-    ranked = sorted(areas.items(), key=lambda item: (-item[1], FINISHES.index(item[0])))
+    ranked = sorted(areas.items(), key=lambda item: (-item[1], finish_map.palette.index(item[0])))
     return ", ".join(f"{name} {area / total:.0%}" for name, area in ranked if area / total >= 0.005)
 
 

@@ -27,12 +27,12 @@ import numpy as np
 from pipeline.evaluate_finishes import paired_faces, storey_rooms, truth_finish_image, truth_floor_image
 from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
 from pipeline.finishes.features import CONTEXT_CELLS, NAMES, cell_features, grid_shape, surface_pixels
-from pipeline.finishes.floors import FloorImage, floor_images
+from pipeline.finishes.floors import FloorImage, cached_gains, floor_images, store_read
 from pipeline.models import BuildingTruth, FinishParams
 from pipeline.project import open_project
 from pipeline.tiles import project_store
-from pipeline.wallcache import cached_wall_set
-from pipeline.wallimages import WallImage, store_station_gains
+from pipeline.wallcache import cache_folder, cached_wall_set
+from pipeline.wallimages import WallImage
 
 PER_CLASS = 2500
 AUGMENTED_COPIES = 3
@@ -142,8 +142,8 @@ def floor_cells(folder: Path, *, params: FinishParams | None = None, per_class: 
         raise SystemExit(f"{folder}: walls are not cached; run `asis walls {folder}` first")
     truth = BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text())
     store = project_store(project)
-    gains = store_station_gains(store, [image.wall for image in wall_set.images])
-    images, _ = floor_images(store, wall_set, project.record.ortho, gains=gains)
+    gains = cached_gains(cache_folder(project), store, wall_set)
+    images, _ = floor_images(store_read(store), wall_set, project.record.ortho, gains=gains)
     augmenter = np.random.default_rng([seed, 2])
     features, labels = [], []
     for image in images:

@@ -16,7 +16,7 @@ from pxr import Usd, UsdSemantics, UsdShade
 from pipeline.bim.finishes import FINISH_PSET, OFFSET_M
 from pipeline.bim.ifc import build_ifc, write_ifc
 from pipeline.bim.usd import validation_errors, write_usd
-from pipeline.finishes.record import FinishRegionRecord, WallFinishes
+from pipeline.finishes.record import FinishRegionRecord, FloorFinishes, WallFinishes
 from pipeline.geometry import WallFrame
 from pipeline.library import load_library
 from tests.pipeline.bim.test_ifc import WALLS, _detections
@@ -102,3 +102,73 @@ def test_usd_finish_meshes_bound_to_their_materials(tmp_path: Path) -> None:
     np.testing.assert_allclose(depth, OFFSET_M, atol=1e-5)
     materials = [p.GetName() for p in stage.GetPrimAtPath("/World/Materials").GetChildren()]
     assert sorted(materials) == ["Finish_glass", "Finish_plaster", "Finish_tiles", "Finish_wood"]
+
+
+ROOM = [{**wall, "storey": "S1", "room": "S1-R1"} for wall in [
+    {"id": "W1", "origin": [4.0, 0.0, 0.0], "u": [-1.0, 0.0, 0.0], "normal": [0.0, 1.0, 0.0], "width": 4.0,
+     "height": 2.7},
+    {"id": "W2", "origin": [0.0, 0.0, 0.0], "u": [0.0, 1.0, 0.0], "normal": [1.0, 0.0, 0.0], "width": 3.0,
+     "height": 2.7},
+    {"id": "W3", "origin": [0.0, 3.0, 0.0], "u": [1.0, 0.0, 0.0], "normal": [0.0, -1.0, 0.0], "width": 4.0,
+     "height": 2.7},
+    {"id": "W4", "origin": [4.0, 3.0, 0.0], "u": [0.0, -1.0, 0.0], "normal": [-1.0, 0.0, 0.0], "width": 3.0,
+     "height": 2.7}]]
+FLOORS = [FloorFinishes(storey="S1", origin=(-0.05, -0.05, 0.0), cell_size_m=0.02, regions=[
+    FinishRegionRecord(id=1, finish="parquet", confidence=0.9, area_m2=8.85, rects=[(0.05, 0.05, 3.0, 3.05)]),
+    FinishRegionRecord(id=2, finish="carpet", confidence=0.8, area_m2=3.0, rects=[(3.0, 0.05, 4.05, 3.05)])])]
+
+
+@pytest.fixture(params=["IFC4", "IFC4X3"])
+def floored(request, tmp_path: Path) -> ifcopenshell.file:
+    path = tmp_path / "floors.ifc"
+    write_ifc(path, build_ifc(ROOM, [], load_library(), schema=request.param, project_name="f", finishes=FINISHES,
+                              floors=FLOORS))
+    return ifcopenshell.open(str(path))
+
+
+def test_floor_coverings_validate_with_zero_issues(floored: ifcopenshell.file) -> None:
+    logger = ifcopenshell.validate.json_logger()
+    ifcopenshell.validate.validate(floored, logger, express_rules=True)
+    assert logger.statements == []
+
+
+def test_one_flooring_per_floor_region_in_its_storey_covering_its_space(floored: ifcopenshell.file) -> None:
+    flooring = [c for c in floored.by_type("IfcCovering") if c.PredefinedType == "FLOORING"]
+    assert sorted(c.Name for c in flooring) == ["S1 floor carpet 2", "S1 floor parquet 1"]
+    materials = {c.Name: ifcopenshell.util.element.get_material(c).Name for c in flooring}
+    assert materials == {"S1 floor parquet 1": "Wood parquet", "S1 floor carpet 2": "Carpet"}
+    for covering in flooring:
+        container = ifcopenshell.util.element.get_container(covering)
+        assert container.is_a("IfcBuildingStorey")
+    covers = floored.by_type("IfcRelCoversSpaces")
+    assert len(covers) == 1 and covers[0].RelatingSpace.Name == "S1-R1"
+    assert {c.Name for c in covers[0].RelatedCoverings} == {c.Name for c in flooring}
+    carpet = next(c for c in flooring if "carpet" in c.Name)
+    assert ifcopenshell.util.element.get_psets(carpet)[FINISH_PSET]["Finish"] == "carpet"
+
+
+def test_floor_covering_surfaces_lie_on_their_floor(floored: ifcopenshell.file) -> None:
+    settings = ifcopenshell.geom.settings()
+    settings.set("use-world-coords", True)
+    for covering in (c for c in floored.by_type("IfcCovering") if c.PredefinedType == "FLOORING"):
+        region = next(r for r in FLOORS[0].regions if r.id == int(covering.Name.split()[-1]))
+        vertices = np.asarray(ifcopenshell.geom.create_shape(settings, covering).geometry.verts).reshape(-1, 3)
+        np.testing.assert_allclose(vertices[:, 2], OFFSET_M, atol=1e-6)
+        x0, y0, x1, y1 = region.rects[0]
+        assert vertices[:, 0].min() == pytest.approx(x0 - 0.05) and vertices[:, 0].max() == pytest.approx(x1 - 0.05)
+        assert vertices[:, 1].min() == pytest.approx(y0 - 0.05) and vertices[:, 1].max() == pytest.approx(y1 - 0.05)
+
+
+def test_usd_floor_meshes_bound_to_their_materials(tmp_path: Path) -> None:
+    path = tmp_path / "floors.usda"
+    write_usd(path, ROOM, [], load_library(), project_name="f", floors=FLOORS)
+    assert validation_errors(path) == []
+    stage = Usd.Stage.Open(str(path))
+    carpet = stage.GetPrimAtPath("/World/Floors/S1/carpet_2")
+    assert carpet.IsValid()
+    bound, _ = UsdShade.MaterialBindingAPI(carpet).ComputeBoundMaterial()
+    assert str(bound.GetPath()) == "/World/Materials/Finish_carpet"
+    assert list(UsdSemantics.LabelsAPI(carpet, "class").GetLabelsAttr().Get()) == ["carpet"]
+    points = np.asarray(carpet.GetAttribute("points").Get(), float)
+    np.testing.assert_allclose(points[:, 2], OFFSET_M, atol=1e-6)
+    assert points[:, 0].min() == pytest.approx(2.95) and points[:, 0].max() == pytest.approx(4.0)
