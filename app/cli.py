@@ -175,6 +175,9 @@ def _parser() -> argparse.ArgumentParser:
     detect.add_argument("--skip-bad", action="store_true", help="skip unreadable scans instead of stopping")
     detect.add_argument("--no-finishes", action="store_true",
                         help="do not classify the walls' finishes (plaster, tiles, wood, glass, concrete, wallpaper)")
+    detect.add_argument("--no-floors", action="store_true",
+                        help="do not classify the storeys' floor finishes (floor tiles, parquet, carpet, vinyl, "
+                             "polished concrete)")
     detect.add_argument("--no-unknowns", action="store_true",
                         help="do not propose objects of no library type that stand proud of a wall (type unknown)")
     _cluster_options(detect)
@@ -468,6 +471,7 @@ def _walls(args: argparse.Namespace) -> int:
 def _detect(args: argparse.Namespace) -> int:
     from pipeline.classify.learned import Classifier, project_classifier
     from pipeline.finishes.cache import save_finish_map
+    from pipeline.finishes.floors import FloorRun, cached_gains, detect_floors, scans_read, store_read
     from pipeline.finishes.summary import finish_shares
     from pipeline.freestanding import on_wall_set, scans_fetch, store_fetch
     from pipeline.library import load_library
@@ -520,13 +524,25 @@ def _detect(args: argparse.Namespace) -> int:
             standing = on_wall_set(wall_set, fetch, library, offset=project.offset if project_mode else scan_set.offset)
             run.detections.extend(standing.detections)
             run.stage_seconds["free-standing"] = standing.seconds
+        floors = FloorRun()
+        if finish_params is not None and not args.no_floors and args.walls is None:
+            if project_mode:
+                store = project_store(project)
+                gains = cached_gains(cache, store, wall_set)
+                floors = detect_floors(store_read(store), wall_set, world_offset=project.offset,
+                                       ortho=project.record.ortho, params=finish_params, gains=gains)
+            else:  # the scans' colours as scanned: per-scan gains come from a tile store
+                floors = detect_floors(scans_read(scan_set.scans), wall_set, world_offset=scan_set.offset,
+                                       params=finish_params)
+            run.stage_seconds["floors"] = floors.seconds
+            run.warnings.extend(floors.warnings)
     _end_progress()
     for warning in run.warnings:
         _complain(f"warning: {warning}")
-    document = run.document(params, library)
+    document = run.document(params, library).model_copy(update={"floors": floors.records})
     atomic.write_text(out_path, document.model_dump_json(indent=1) + "\n")
     if project_mode and finish_params is not None:
-        for finish_map in run.finishes.values():
+        for finish_map in [*run.finishes.values(), *floors.maps]:
             save_finish_map(cache, finish_map, finish_params.model_dump())
     for image in run.walls:
         found = [d for d in run.detections if d.wall == image.record.id]
@@ -535,6 +551,9 @@ def _detect(args: argparse.Namespace) -> int:
         shares = "" if finished is None else f"; finishes {finish_shares(finished)}"
         out.print(f"  {image.record.id}: {len(found)} detections" + (f" ({kinds})" if kinds else "") + shares,
                   markup=False)
+    for record, floor_map in zip(floors.records, floors.maps):
+        shares = finish_shares(floor_map)
+        out.print(f"  floor of {record.storey}: {len(record.regions)} regions; {shares}", markup=False)
     on_floor = Counter(d.type for d in run.detections if d.wall is None)
     if on_floor:
         out.print("  free-standing: " + ", ".join(f"{n}× {k}" for k, n in sorted(on_floor.items())), markup=False)
@@ -654,7 +673,7 @@ def _export(args: argparse.Namespace) -> int:
         out.print(f"wrote {args.ifc}: {args.into.name} with {added} as-is components added", markup=False)
     elif args.ifc is not None:
         write_ifc(args.ifc, build_ifc(walls, chosen, library, schema=args.schema, project_name=name,
-                                      finishes=document.finishes))
+                                      finishes=document.finishes, floors=document.floors))
         out.print(f"wrote {args.ifc}: {len(walls)} walls, {len(chosen)} components{_finish_count(document)} "
                   f"({args.schema})", markup=False)
     if args.usd is not None:
@@ -663,7 +682,7 @@ def _export(args: argparse.Namespace) -> int:
         if project is not None and args.points > 0:
             points = point_sample(project.load_scans(), project.offset, args.points)
         write_usd(args.usd, walls, chosen, library, textures=textures, points=points, project_name=name,
-                  finishes=document.finishes)
+                  finishes=document.finishes, floors=document.floors)
         out.print(f"wrote {args.usd}: {len(walls)} walls ({len(textures)} textured), {len(chosen)} components"
                   f"{_finish_count(document)}", markup=False)
     if args.bcf is not None:
@@ -680,7 +699,9 @@ def _export(args: argparse.Namespace) -> int:
 def _finish_count(document) -> str:
     """", 212 finish regions" when the detections file carries finishes (they are exported with the walls)."""
     regions = sum(len(f.regions) for f in document.finishes)
-    return f", {regions} finish regions" if regions else ""
+    floor_regions = sum(len(f.regions) for f in document.floors)
+    return (f", {regions} finish regions" if regions else "") + (
+        f", {floor_regions} floor finish regions" if floor_regions else "")
 
 
 def _check(args: argparse.Namespace) -> int:

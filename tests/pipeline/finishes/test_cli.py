@@ -43,9 +43,13 @@ def test_detect_reports_and_caches_finishes_and_evaluate_scores_them(
     cache = cache_folder(project)
     save_wall_set(cache, WallSet([image], 0.0, 2.5), WallParams(), OrthoParams())
     assert main(["detect", str(project.folder)]) == 0
-    printed = capsys.readouterr().out
+    captured = capsys.readouterr()
+    printed = captured.out
     assert "W1: " in printed and "; finishes " in printed and "%" in printed
+    # the random scan has (almost) no point within 3 cm of the floor under the planted wall: a warning, no floor
+    assert "warning: S1: no point on its floor at 0.00 m; no floor finishes" in captured.err
     document = json.loads((project.folder / "detections.json").read_text())
+    assert document["floors"] == []
     assert document["finishes"][0]["wall"] == "W1" and document["finishes"][0]["regions"]
     cached = load_finish_map(cache, "W1")
     assert cached is not None and len(cached.regions) == len(document["finishes"][0]["regions"])

@@ -124,3 +124,35 @@ def test_a_truth_room_without_floor_still_loads() -> None:
     assert TruthRoom.model_validate(old).floor == []
     room = _room("parquet", "carpet")
     assert TruthRoom.model_validate_json(room.model_dump_json()) == room
+
+
+def test_a_storey_with_no_floor_points_is_a_warning_not_a_crash(trained: FinishClassifier) -> None:
+    from pipeline.finishes.floors import detect_floors, storey_floors
+    from pipeline.wallimages import WallSet
+    from tests.pipeline.finishes.planted import planted_wall
+
+    image, _ = planted_wall(10)
+    wall_set = WallSet([image], 0.0, 2.5)
+    floors = storey_floors(wall_set)
+    assert [f.storey for f in floors] == ["S1"] and floors[0].floor_z == pytest.approx(0.0)
+    x0, y0, x1, y1 = floors[0].bounds
+    assert x0 == pytest.approx(-0.05) and x1 == pytest.approx(4.05) and y1 - y0 == pytest.approx(0.1)
+
+    def nothing(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8), None
+
+    run = detect_floors(nothing, wall_set, world_offset=np.zeros(3), classifier=trained)
+    assert run.records == [] and run.maps == []
+    assert run.warnings == ["S1: no point on its floor at 0.00 m; no floor finishes"]
+
+
+def test_the_stored_floor_training_cells_fit_this_code() -> None:
+    from pipeline.finishes.features import NAMES
+    from pipeline.finishes.model import FLOOR_TRAINING_FILE, load_floor_classifier, read_training
+
+    features, labels = read_training(FLOOR_TRAINING_FILE, FLOOR_FINISHES)
+    assert features.shape[1] == len(NAMES)
+    assert set(np.unique(labels).tolist()) == set(range(len(FLOOR_FINISHES)))
+    assert FLOOR_TRAINING_FILE.stat().st_size < 4_000_000
+    classifier = load_floor_classifier()
+    assert classifier.classes == FLOOR_FINISHES and classifier.palette == FLOOR_FINISHES
