@@ -12,7 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from pipeline.finishes.features import cell_features, grid_shape, surface_pixels
+from pipeline.finishes.features import Describe, cell_features, grid_shape, surface_pixels
 from pipeline.finishes.model import FinishClassifier, load_classifier
 from pipeline.finishes.record import FinishMap, FinishRegion
 from pipeline.models import FinishParams
@@ -61,6 +61,7 @@ def classify_cells(
     pixel_size_m: float,
     params: FinishParams,
     classifier: FinishClassifier,
+    describe: Describe = cell_features,
 ) -> tuple[np.ndarray, tuple[FinishRegion, ...]]:
     """Regions of one finish over the cells of an orthoimage (a wall's, or a floor's seen from above).
 
@@ -72,11 +73,12 @@ def classify_cells(
         pixel_size_m: the orthoimage's pixel edge, metres.
         params: window size, fusion and region thresholds.
         classifier: the forest; its palette names the regions' finishes.
+        describe: the cell descriptors the forest was taught on (`cell_features`; a floor's add wider context).
 
     Returns:
         (h, w) int32 region id per cell (0 off `area` and far from any cell seen) and the regions.
     """
-    features, count = cell_features(rgb, surface, depth_mm, cell_px=params.cell_px)
+    features, count = describe(rgb, surface, depth_mm, cell_px=params.cell_px)
     seen = count >= params.min_seen_px
     stride = params.predict_stride
     on_grid = np.zeros(seen.shape, bool)

@@ -12,6 +12,8 @@ sums and box filters over the cell grid — no loop over pixels.
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import cv2
 import numpy as np
 
@@ -35,6 +37,42 @@ NAMES: tuple[str, ...] = (
       for axis in ("u", "v")],
 )
 """Feature names, in column order (used to check that a stored training set matches this code)."""
+
+
+class Describe(Protocol):
+    """A cell descriptor: `cell_features` or one that adds to it (`pipeline.finishes.floors.floor_cell_features`)."""
+
+    def __call__(self, rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *, cell_px: int = CELL_PX
+                 ) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+WIDE_CELLS = (15, 31)
+"""Floors only: neighbourhoods (30 and 62 cm) whose statistics join a floor cell's own. Floor tiles repeat every
+30–60 cm, beyond the walls' widest context (14 cm): a tile's face alone is as plain as vinyl's."""
+_WIDE_OF = ("value", "saturation", "chroma_a", "chroma_b", "value_std", "edge_u", "edge_v", "dark_share",
+            "pattern_u_10cm", "pattern_v_10cm")
+FLOOR_NAMES: tuple[str, ...] = NAMES + tuple(f"{name}_{size}" for size in WIDE_CELLS
+                                             for name in (*_WIDE_OF, "value_spread"))
+"""Feature names of a floor cell, in column order: `NAMES`, then the wide context."""
+
+
+def floor_cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *, cell_px: int = CELL_PX
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """`cell_features` and, per cell, the means of some of them over `WIDE_CELLS` neighbourhoods and the spread of
+    the value there (columns `FLOOR_NAMES`): a grout grid's dark lines and its tiles' tints show at that scale."""
+    features, count = cell_features(rgb, surface, depth_mm, cell_px=cell_px)
+    weight = (count > 0).astype(np.float32)
+    column = {name: k for k, name in enumerate(NAMES)}
+    value = features[..., column["value"]]
+    wide = []
+    for size in WIDE_CELLS:
+        wide += [masked_mean(features[..., column[name]], weight, size) for name in _WIDE_OF]
+        local = wide[-len(_WIDE_OF)]
+        spread = np.sqrt(np.maximum(masked_mean(value**2, weight, size) - local**2, 0.0))
+        wide.append(spread / np.maximum(local, 0.05))
+    if not wide or features.shape[0] == 0 or features.shape[1] == 0:
+        return np.zeros((*features.shape[:2], len(FLOOR_NAMES)), np.float32), count
+    return np.concatenate([features, np.stack(wide, axis=-1)], axis=-1).astype(np.float32), count
 
 
 def grid_shape(image_shape: tuple[int, ...], cell_px: int = CELL_PX) -> tuple[int, int]:
@@ -93,15 +131,15 @@ def cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *,
     weight = (count > 0).astype(np.float32)
     context: list[np.ndarray] = []
     for size in CONTEXT_CELLS:
-        local = [_masked_mean(x, weight, size) for x in (*means, value_std)]
-        spread = np.sqrt(np.maximum(_masked_mean(means[0] ** 2, weight, size) - local[0] ** 2, 0.0))
+        local = [masked_mean(x, weight, size) for x in (*means, value_std)]
+        spread = np.sqrt(np.maximum(masked_mean(means[0] ** 2, weight, size) - local[0] ** 2, 0.0))
         spread /= np.maximum(local[0], 0.05)
-        context += [*local, spread, *[_masked_mean(e, weight, size) for e in edges],
-                    _masked_mean(depth_std, weight, size)]
-    dark = _dark_share(value, seen, _masked_mean(means[0], weight, 3), cell_px, block)
-    darks = [dark, _masked_mean(dark, weight, max(CONTEXT_CELLS))]
+        context += [*local, spread, *[masked_mean(e, weight, size) for e in edges],
+                    masked_mean(depth_std, weight, size)]
+    dark = _dark_share(value, seen, masked_mean(means[0], weight, 3), cell_px, block)
+    darks = [dark, masked_mean(dark, weight, max(CONTEXT_CELLS))]
     patterns = [block_to(energy, h, w) for energy in _pattern_energies(value, seen)] if h and w else []
-    patterns += [_masked_mean(x, weight, max(CONTEXT_CELLS)) for x in patterns]
+    patterns += [masked_mean(x, weight, max(CONTEXT_CELLS)) for x in patterns]
     features = np.stack(own + context + _relative(means, count > 0) + darks + patterns, axis=-1).astype(np.float32)
     return features, count.astype(np.int32)
 
@@ -174,7 +212,7 @@ def _edges(value: np.ndarray, seen: np.ndarray, axis: int) -> tuple[np.ndarray, 
     return difference, both
 
 
-def _masked_mean(x: np.ndarray, weight: np.ndarray, size: int) -> np.ndarray:
+def masked_mean(x: np.ndarray, weight: np.ndarray, size: int) -> np.ndarray:
     """Mean of `x` over a size × size neighbourhood, counting only cells of weight 1."""
     total = cv2.boxFilter(x * weight, -1, (size, size), normalize=False, borderType=cv2.BORDER_CONSTANT)
     support = cv2.boxFilter(weight, -1, (size, size), normalize=False, borderType=cv2.BORDER_CONSTANT)

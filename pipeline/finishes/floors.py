@@ -26,7 +26,7 @@ import numpy as np
 from pipeline import atomic
 from pipeline.finishes.classes import FLOOR_FINISHES
 from pipeline.finishes.classify import classify_cells
-from pipeline.finishes.features import grid_shape, surface_pixels
+from pipeline.finishes.features import floor_cell_features, grid_shape, surface_pixels
 from pipeline.finishes.model import FinishClassifier, load_floor_classifier
 from pipeline.finishes.record import FinishMap, FloorFinishes
 from pipeline.geometry import WallFrame
@@ -264,7 +264,7 @@ def classify_floor(image: FloorImage, *, params: FinishParams | None = None,
     classifier = classifier or load_floor_classifier(params.trees)
     area = np.ones(grid_shape(surface.shape, params.cell_px), bool)
     labels, regions = classify_cells(image.rgb, surface, image.depth_mm, area, pixel_size_m=image.pixel_size_m,
-                                     params=params, classifier=classifier)
+                                     params=params, classifier=classifier, describe=floor_cell_features)
     cell_m, top_m = params.cell_px * image.pixel_size_m, image.rgb.shape[0] * image.pixel_size_m
     return FinishMap(floor_map_id(image.floor.storey), cell_m, top_m, labels, regions, FLOOR_FINISHES)
 

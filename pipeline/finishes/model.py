@@ -18,7 +18,7 @@ from sklearn.ensemble import ExtraTreesClassifier
 
 from pipeline.errors import AsisError
 from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
-from pipeline.finishes.features import NAMES
+from pipeline.finishes.features import FLOOR_NAMES, NAMES
 
 TRAINING_FILE = Path(__file__).with_name("training.npz")
 FLOOR_TRAINING_FILE = Path(__file__).with_name("floor_training.npz")
@@ -56,29 +56,30 @@ def fit_classifier(features: np.ndarray, labels: np.ndarray, *, trees: int = 30,
     return FinishClassifier(forest, tuple(palette[int(k)] for k in forest.classes_), palette)
 
 
-def read_training(path: Path, palette: tuple[str, ...] = FINISHES) -> tuple[np.ndarray, np.ndarray]:
+def read_training(path: Path, palette: tuple[str, ...] = FINISHES, names: tuple[str, ...] = NAMES
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """The (n, F) float32 descriptors and (n,) int labels of a training file, checked against this code."""
     try:
         with np.load(path, allow_pickle=False) as data:
-            names = tuple(str(n) for n in data["names"])
+            stored = tuple(str(n) for n in data["names"])
             classes = tuple(str(c) for c in data["classes"])
             features, labels = data["features"].astype(np.float32), data["labels"].astype(np.int64)
     except (OSError, KeyError, ValueError) as error:
         raise AsisError(f"{path}: finish training cells unreadable: {error}") from None
-    if names != NAMES or classes != palette:
+    if stored != names or classes != palette:
         raise AsisError(f"{path}: finish training cells were made for other features or finishes; "
                         "run `python -m pipeline.finishes.train` again")
     return features, labels
 
 
 @functools.cache
-def load_classifier(trees: int = 30, path: Path = TRAINING_FILE, palette: tuple[str, ...] = FINISHES
-                    ) -> FinishClassifier:
+def load_classifier(trees: int = 30, path: Path = TRAINING_FILE, palette: tuple[str, ...] = FINISHES,
+                    names: tuple[str, ...] = NAMES) -> FinishClassifier:
     """The forest fitted on the stored training cells (once per process, tree count and file)."""
-    features, labels = read_training(path, palette)
+    features, labels = read_training(path, palette, names)
     return fit_classifier(features, labels, trees=trees, palette=palette)
 
 
 def load_floor_classifier(trees: int = 30) -> FinishClassifier:
     """The floor finishes' forest, fitted on `FLOOR_TRAINING_FILE`."""
-    return load_classifier(trees, FLOOR_TRAINING_FILE, FLOOR_FINISHES)
+    return load_classifier(trees, FLOOR_TRAINING_FILE, FLOOR_FINISHES, FLOOR_NAMES)

@@ -26,7 +26,16 @@ import numpy as np
 
 from pipeline.evaluate_finishes import paired_faces, storey_rooms, truth_finish_image, truth_floor_image
 from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
-from pipeline.finishes.features import CONTEXT_CELLS, NAMES, cell_features, grid_shape, surface_pixels
+from pipeline.finishes.features import (
+    CONTEXT_CELLS,
+    FLOOR_NAMES,
+    NAMES,
+    Describe,
+    cell_features,
+    floor_cell_features,
+    grid_shape,
+    surface_pixels,
+)
 from pipeline.finishes.floors import FloorImage, cached_gains, floor_images, store_read
 from pipeline.models import BuildingTruth, FinishParams
 from pipeline.project import open_project
@@ -59,7 +68,7 @@ def noisier(image: Imaged, rng: np.random.Generator) -> Imaged:
     return dataclasses.replace(image, rgb=rgb)
 
 
-def augment(features: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def augment(features: np.ndarray, rng: np.random.Generator, names: tuple[str, ...] = NAMES) -> np.ndarray:
     """One wall's cell descriptors as if lit `VALUE_GAIN` brighter or darker and tinted by up to `CHROMA_SHIFT`.
 
     A few training buildings hold a few paints and tile colours under a few lamps; without this the forest
@@ -70,12 +79,13 @@ def augment(features: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     out = features.copy()
     gain = float(rng.uniform(*VALUE_GAIN))
     shift = rng.uniform(-CHROMA_SHIFT, CHROMA_SHIFT, 2)
-    index = {name: k for k, name in enumerate(NAMES)}
+    index = {name: k for k, name in enumerate(names)}
     for name, k in index.items():
         stem = name.rsplit("_", 1)[0] if name[-1].isdigit() else name
         if stem == "value":  # texture descriptors are relative to brightness already
             out[:, k] *= gain
-    for suffix in ("", *[f"_{size}" for size in CONTEXT_CELLS]):
+    sizes = [name.rsplit("_", 1)[1] for name in names if name.startswith("chroma_a_") and name[-1].isdigit()]
+    for suffix in ("", *[f"_{size}" for size in sizes]):
         a, b, sat = index[f"chroma_a{suffix}"], index[f"chroma_b{suffix}"], index[f"saturation{suffix}"]
         before = np.hypot(out[:, a], out[:, b])
         out[:, a] += shift[0]
@@ -153,8 +163,9 @@ def floor_cells(folder: Path, *, params: FinishParams | None = None, per_class: 
         for k in range(AUGMENTED_COPIES + 1):
             shown = image if k == 0 else noisier(image, augmenter)
             surface = surface_pixels(shown.valid, shown.valid, shown.depth_mm)
-            found, known = pure_cells(shown.rgb, surface, shown.depth_mm, classes, covered, params)
-            features.append(found if k == 0 else augment(found, augmenter))
+            found, known = pure_cells(shown.rgb, surface, shown.depth_mm, classes, covered, params,
+                                      floor_cell_features)
+            features.append(found if k == 0 else augment(found, augmenter, FLOOR_NAMES))
             labels.append(known)
     return _balanced(features, labels, len(FLOOR_FINISHES), per_class, seed)
 
@@ -174,10 +185,11 @@ def labelled_cells(image: WallImage, classes: np.ndarray, covered: np.ndarray, p
 
 
 def pure_cells(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, classes: np.ndarray, covered: np.ndarray,
-               params: FinishParams) -> tuple[np.ndarray, np.ndarray]:
-    """`labelled_cells` of any orthoimage: its colour, surface pixels seen and depth, true classes per pixel."""
+               params: FinishParams, describe: Describe = cell_features) -> tuple[np.ndarray, np.ndarray]:
+    """`labelled_cells` of any orthoimage: its colour, surface pixels seen and depth, true classes per pixel, with
+    the descriptors of `describe`."""
     cell = params.cell_px
-    found, count = cell_features(rgb, surface, depth_mm, cell_px=cell)
+    found, count = describe(rgb, surface, depth_mm, cell_px=cell)
     h, w = grid_shape(surface.shape, cell)
 
     def block(x: np.ndarray) -> np.ndarray:
@@ -192,14 +204,14 @@ def pure_cells(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, class
     return found[usable], low[usable].astype(np.int64) - 1
 
 
-def write_training(path: Path, features: np.ndarray, labels: np.ndarray, palette: tuple[str, ...] = FINISHES
-                   ) -> None:
+def write_training(path: Path, features: np.ndarray, labels: np.ndarray, palette: tuple[str, ...] = FINISHES,
+                   names: tuple[str, ...] = NAMES) -> None:
     """The training file `pipeline.finishes.model` reads (descriptors as float16: ample for trees)."""
     from pipeline import atomic
 
     with atomic.atomic_path(path) as temporary, open(temporary, "wb") as stream:
         np.savez_compressed(stream, features=features.astype(np.float16), labels=labels.astype(np.uint8),
-                            names=np.array(NAMES), classes=np.array(palette))
+                            names=np.array(names), classes=np.array(palette))
 
 
 def main(argv: list[str]) -> int:
@@ -214,7 +226,7 @@ def main(argv: list[str]) -> int:
     parts = [cells(folder, seed=k) for k, folder in enumerate(folders)]
     features = np.concatenate([p[0] for p in parts])
     labels = np.concatenate([p[1] for p in parts])
-    write_training(out, features, labels, palette)
+    write_training(out, features, labels, palette, FLOOR_NAMES if floors else NAMES)
     counts = ", ".join(f"{name} {int((labels == k).sum())}" for k, name in enumerate(palette))
     print(f"{out}: {len(labels)} cells ({counts})")
     return 0

@@ -9,7 +9,7 @@ import pytest
 from examples.building.floors import FloorRegion, floor_look
 from pipeline.evaluate_finishes import FinishEvaluation, predicted_image, truth_floor_image
 from pipeline.finishes.classes import FLOOR_FINISHES, FloorFinish
-from pipeline.finishes.features import surface_pixels
+from pipeline.finishes.features import FLOOR_NAMES, floor_cell_features, surface_pixels
 from pipeline.finishes.floors import FloorImage, StoreyFloor, classify_floor, floor_record, image_floor
 from pipeline.finishes.model import FinishClassifier, fit_classifier
 from pipeline.finishes.train import augment, pure_cells
@@ -66,8 +66,9 @@ def trained() -> FinishClassifier:
     for seed, (left, right) in enumerate(pairs, start=1):
         image, classes = planted_floor(seed, left, right)  # type: ignore[arg-type]
         surface = surface_pixels(image.valid, image.valid, image.depth_mm)
-        found, known = pure_cells(image.rgb, surface, image.depth_mm, classes, np.zeros_like(image.valid), params)
-        features += [found, augment(found, rng)]
+        found, known = pure_cells(image.rgb, surface, image.depth_mm, classes, np.zeros_like(image.valid), params,
+                                  floor_cell_features)
+        features += [found, augment(found, rng, FLOOR_NAMES)]
         labels += [known] * 2
     return fit_classifier(np.concatenate(features), np.concatenate(labels), palette=FLOOR_FINISHES)
 
@@ -147,11 +148,10 @@ def test_a_storey_with_no_floor_points_is_a_warning_not_a_crash(trained: FinishC
 
 
 def test_the_stored_floor_training_cells_fit_this_code() -> None:
-    from pipeline.finishes.features import NAMES
     from pipeline.finishes.model import FLOOR_TRAINING_FILE, load_floor_classifier, read_training
 
-    features, labels = read_training(FLOOR_TRAINING_FILE, FLOOR_FINISHES)
-    assert features.shape[1] == len(NAMES)
+    features, labels = read_training(FLOOR_TRAINING_FILE, FLOOR_FINISHES, FLOOR_NAMES)
+    assert features.shape[1] == len(FLOOR_NAMES)
     assert set(np.unique(labels).tolist()) == set(range(len(FLOOR_FINISHES)))
     assert FLOOR_TRAINING_FILE.stat().st_size < 4_000_000
     classifier = load_floor_classifier()
