@@ -52,8 +52,10 @@ WIDE_CELLS = (15, 31)
 _WIDE_OF = ("value", "saturation", "chroma_a", "chroma_b", "value_std", "edge_u", "edge_v", "dark_share",
             "pattern_u_10cm", "pattern_v_10cm")
 FLOOR_NAMES: tuple[str, ...] = NAMES + tuple(f"{name}_{size}" for size in WIDE_CELLS
-                                             for name in (*_WIDE_OF, "value_spread"))
-"""Feature names of a floor cell, in column order: `NAMES`, then the wide context."""
+                                             for name in (*_WIDE_OF, "value_spread")) + tuple(
+    f"pattern_{kind}_{pitch}cm_{WIDE_CELLS[0]}" for pitch in PATTERN_PITCHES_CM for kind in ("strong", "weak"))
+"""Feature names of a floor cell, in column order: `NAMES`, then the wide context, then the stronger and the
+weaker of the two directions' pattern energies (planks run along x or y; a tile grid is the same both ways)."""
 
 
 def floor_cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *, cell_px: int = CELL_PX
@@ -70,6 +72,10 @@ def floor_cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarr
         local = wide[-len(_WIDE_OF)]
         spread = np.sqrt(np.maximum(masked_mean(value**2, weight, size) - local**2, 0.0))
         wide.append(spread / np.maximum(local, 0.05))
+    for pitch in PATTERN_PITCHES_CM:
+        across, along = (masked_mean(features[..., column[f"pattern_{axis}_{pitch}cm"]], weight, WIDE_CELLS[0])
+                         for axis in ("u", "v"))
+        wide += [np.maximum(across, along), np.minimum(across, along)]
     if not wide or features.shape[0] == 0 or features.shape[1] == 0:
         return np.zeros((*features.shape[:2], len(FLOOR_NAMES)), np.float32), count
     return np.concatenate([features, np.stack(wide, axis=-1)], axis=-1).astype(np.float32), count

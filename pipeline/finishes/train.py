@@ -68,7 +68,8 @@ def noisier(image: Imaged, rng: np.random.Generator) -> Imaged:
     return dataclasses.replace(image, rgb=rgb)
 
 
-def augment(features: np.ndarray, rng: np.random.Generator, names: tuple[str, ...] = NAMES) -> np.ndarray:
+def augment(features: np.ndarray, rng: np.random.Generator, names: tuple[str, ...] = NAMES,
+            chroma_shift: float = CHROMA_SHIFT) -> np.ndarray:
     """One wall's cell descriptors as if lit `VALUE_GAIN` brighter or darker and tinted by up to `CHROMA_SHIFT`.
 
     A few training buildings hold a few paints and tile colours under a few lamps; without this the forest
@@ -78,7 +79,7 @@ def augment(features: np.ndarray, rng: np.random.Generator, names: tuple[str, ..
     """
     out = features.copy()
     gain = float(rng.uniform(*VALUE_GAIN))
-    shift = rng.uniform(-CHROMA_SHIFT, CHROMA_SHIFT, 2)
+    shift = rng.uniform(-chroma_shift, chroma_shift, 2)
     index = {name: k for k, name in enumerate(names)}
     for name, k in index.items():
         stem = name.rsplit("_", 1)[0] if name[-1].isdigit() else name
@@ -138,6 +139,9 @@ def _balanced(features: list[np.ndarray], labels: list[np.ndarray], kinds: int, 
     return all_features[chosen], all_labels[chosen]
 
 
+FLOOR_CHROMA_SHIFT = 0.2
+"""Floors' tints vary more: terracotta tiles and beige vinyl share parquet's hues, so the floor forest is taught
+wider tints to make it read their texture rather than their colour."""
 FLOOR_PER_CLASS = 1500
 """Floor cells per finish and project: a storey's floor holds far more cells than a wall, few rooms each."""
 
@@ -165,7 +169,7 @@ def floor_cells(folder: Path, *, params: FinishParams | None = None, per_class: 
             surface = surface_pixels(shown.valid, shown.valid, shown.depth_mm)
             found, known = pure_cells(shown.rgb, surface, shown.depth_mm, classes, covered, params,
                                       floor_cell_features)
-            features.append(found if k == 0 else augment(found, augmenter, FLOOR_NAMES))
+            features.append(found if k == 0 else augment(found, augmenter, FLOOR_NAMES, FLOOR_CHROMA_SHIFT))
             labels.append(known)
     return _balanced(features, labels, len(FLOOR_FINISHES), per_class, seed)
 
