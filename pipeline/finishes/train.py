@@ -139,7 +139,7 @@ def _balanced(features: list[np.ndarray], labels: list[np.ndarray], kinds: int, 
     return all_features[chosen], all_labels[chosen]
 
 
-FLOOR_CHROMA_SHIFT = 0.2
+FLOOR_CHROMA_SHIFT = 0.35
 """Floors' tints vary more: terracotta tiles and beige vinyl share parquet's hues, so the floor forest is taught
 wider tints to make it read their texture rather than their colour."""
 FLOOR_PER_CLASS = 1500
