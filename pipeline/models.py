@@ -31,8 +31,8 @@ from pydantic_core import PydanticCustomError
 from typing_extensions import NotRequired, TypedDict
 
 from pipeline.errors import AsisError, describe, os_cause
-from pipeline.finishes.classes import Finish
-from pipeline.finishes.record import WallFinishes
+from pipeline.finishes.classes import Finish, FloorFinish
+from pipeline.finishes.record import FloorFinishes, WallFinishes
 
 PROJECT_SCHEMA_VERSION: Literal[1] = 1
 MAX_DOCUMENT_BYTES = 64 * 2**20
@@ -568,6 +568,8 @@ class DetectionsFile(BaseModel):
     detections: list[Detection]
     finishes: list[WallFinishes] = Field(default_factory=list)
     """Per wall its finish regions (`pipeline.finishes`), when `asis detect` classified them."""
+    floors: list[FloorFinishes] = Field(default_factory=list)
+    """Per storey its floor finish regions (`pipeline.finishes.floors`), when `asis detect` classified them."""
 
     @field_validator("walls")
     @classmethod
@@ -624,6 +626,18 @@ class TruthFinishRegion(BaseModel):
     v1: Metres
 
 
+class TruthFloorRegion(BaseModel):
+    """A rectangle of a room's floor in one finish (`pipeline.finishes.classes.FLOOR_FINISHES`), world metres."""
+
+    model_config = _RECORD
+
+    finish: FloorFinish
+    x0: Metres
+    y0: Metres
+    x1: Metres
+    y1: Metres
+
+
 class TruthRoom(BaseModel):
     model_config = _RECORD
 
@@ -635,6 +649,9 @@ class TruthRoom(BaseModel):
     polygon: list[tuple[Metres, Metres]] = Field(min_length=3)
     """Plan outline (x, y) between the room's wall faces, counter-clockwise, world metres."""
     finish: TruthFinish
+    floor: list[TruthFloorRegion] = Field(default_factory=list)
+    """The room's floor finishes in painting order: a later region covers an earlier one (the first spans the
+    room); empty in a truth written before floors had finishes."""
 
 
 class TruthOpening(OpeningRecord):
