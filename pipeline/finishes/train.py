@@ -69,13 +69,16 @@ def noisier(image: Imaged, rng: np.random.Generator) -> Imaged:
 
 
 def augment(features: np.ndarray, rng: np.random.Generator, names: tuple[str, ...] = NAMES,
-            chroma_shift: float = CHROMA_SHIFT) -> np.ndarray:
+            chroma_shift: float = CHROMA_SHIFT, *, any_hue: bool = False) -> np.ndarray:
     """One wall's cell descriptors as if lit `VALUE_GAIN` brighter or darker and tinted by up to `CHROMA_SHIFT`.
 
     A few training buildings hold a few paints and tile colours under a few lamps; without this the forest
     learns that a bluish grey of one seed is tiles, and calls another seed's pale blue paint tiles. Brightness
     scales the value means (spreads and edges are relative to brightness already), a tint shifts the chroma means
     and the saturation with them; the wall-relative descriptors do not change, which is what they are for.
+    With `any_hue` each cell's hue is also turned by a random angle (its own chroma, its contexts' and its
+    difference from the image's median alike; saturation stays), so the forest may not tell finishes by hue at
+    all (`FLOOR_ANY_HUE`).
     """
     out = features.copy()
     gain = float(rng.uniform(*VALUE_GAIN))
@@ -92,6 +95,12 @@ def augment(features: np.ndarray, rng: np.random.Generator, names: tuple[str, ..
         out[:, a] += shift[0]
         out[:, b] += shift[1]
         out[:, sat] = np.maximum(out[:, sat] + np.hypot(out[:, a], out[:, b]) - before, 0.0)
+    if any_hue:
+        turn = rng.uniform(-np.pi, np.pi, len(out))
+        cos, sin = np.cos(turn), np.sin(turn)
+        for suffix in ("", *[f"_{size}" for size in sizes], "_rel"):
+            a, b = index[f"chroma_a{suffix}"], index[f"chroma_b{suffix}"]
+            out[:, a], out[:, b] = cos * out[:, a] - sin * out[:, b], sin * out[:, a] + cos * out[:, b]
     return out
 
 
@@ -142,6 +151,11 @@ def _balanced(features: list[np.ndarray], labels: list[np.ndarray], kinds: int, 
 FLOOR_CHROMA_SHIFT = 0.35
 """Floors' tints vary more: terracotta tiles and beige vinyl share parquet's hues, so the floor forest is taught
 wider tints to make it read their texture rather than their colour."""
+FLOOR_ANY_HUE = True
+"""Floor cells' copies are also taken in any hue (`augment`): a room's floor is one finish in one colour, so a
+few training buildings teach the forest their few colours per finish (a brown carpet, terracotta tiles read as
+parquet); turned to any hue it must tell them by texture (planks, grout grid, fibres) and by value and
+saturation."""
 FLOOR_PER_CLASS = 1500
 """Floor cells per finish and project: a storey's floor holds far more cells than a wall, few rooms each."""
 
@@ -169,7 +183,8 @@ def floor_cells(folder: Path, *, params: FinishParams | None = None, per_class: 
             surface = surface_pixels(shown.valid, shown.valid, shown.depth_mm)
             found, known = pure_cells(shown.rgb, surface, shown.depth_mm, classes, covered, params,
                                       floor_cell_features)
-            features.append(found if k == 0 else augment(found, augmenter, FLOOR_NAMES, FLOOR_CHROMA_SHIFT))
+            features.append(found if k == 0 else augment(found, augmenter, FLOOR_NAMES, FLOOR_CHROMA_SHIFT,
+                                                                any_hue=FLOOR_ANY_HUE))
             labels.append(known)
     return _balanced(features, labels, len(FLOOR_FINISHES), per_class, seed)
 
