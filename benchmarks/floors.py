@@ -3,7 +3,7 @@ each storey's floor imaged from above and classified (`pipeline.finishes.floors`
 against the truth rooms' floor regions; and what floors add to the building's detection time.
 
 Targets, as for walls: per-pixel accuracy ≥ 0.9 on each seed and every floor finish's recall ≥ 0.8. Baseline: the
-most common floor finish everywhere (printed as `one class`). The floors' forest is trained on seeds 201–203
+most common floor finish everywhere (printed as `one class`). The floors' forest is trained on seeds 201–204
 (`python -m pipeline.finishes.train --floors`), never on these.
 """
 
@@ -30,7 +30,7 @@ from pipeline.tiles import project_store
 from pipeline.wallcache import cache_folder
 
 SEEDS = (0, 1, 2, 3, 4)
-TRAINING_SEEDS = (201, 202, 203)
+TRAINING_SEEDS = (201, 202, 203, 204)
 ACCURACY_TARGET = 0.9
 RECALL_TARGET = 0.8
 
