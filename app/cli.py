@@ -471,7 +471,7 @@ def _walls(args: argparse.Namespace) -> int:
 def _detect(args: argparse.Namespace) -> int:
     from pipeline.classify.learned import Classifier, project_classifier
     from pipeline.finishes.cache import save_finish_map
-    from pipeline.finishes.floors import FloorRun, cached_gains, detect_floors, scans_read, store_read
+    from pipeline.finishes.floors import FloorRun, detect_floors, project_floors, scans_read
     from pipeline.finishes.summary import finish_shares
     from pipeline.freestanding import on_wall_set, scans_fetch, store_fetch
     from pipeline.library import load_library
@@ -527,10 +527,7 @@ def _detect(args: argparse.Namespace) -> int:
         floors = FloorRun()
         if finish_params is not None and not args.no_floors and args.walls is None:
             if project_mode:
-                store = project_store(project)
-                gains = cached_gains(cache, store, wall_set)
-                floors = detect_floors(store_read(store), wall_set, world_offset=project.offset,
-                                       ortho=project.record.ortho, params=finish_params, gains=gains)
+                floors = project_floors(project, wall_set, cache, finish_params)
             else:  # the scans' colours as scanned: per-scan gains come from a tile store
                 floors = detect_floors(scans_read(scan_set.scans), wall_set, world_offset=scan_set.offset,
                                        params=finish_params)
@@ -542,7 +539,7 @@ def _detect(args: argparse.Namespace) -> int:
     document = run.document(params, library).model_copy(update={"floors": floors.records})
     atomic.write_text(out_path, document.model_dump_json(indent=1) + "\n")
     if project_mode and finish_params is not None:
-        for finish_map in [*run.finishes.values(), *floors.maps]:
+        for finish_map in run.finishes.values():
             save_finish_map(cache, finish_map, finish_params.model_dump())
     for image in run.walls:
         found = [d for d in run.detections if d.wall == image.record.id]

@@ -35,9 +35,10 @@ from pipeline.distributed import Cluster, ClusterError, Connection
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, confusion, evaluate, read_json_model
 from pipeline.evidence import Evidence, evidence
+from pipeline.finishes import floors as floor_finishes
 from pipeline.finishes.cache import load_finish_map, save_finish_map
 from pipeline.finishes.classes import FINISHES
-from pipeline.finishes.record import FinishMap, FinishRegion, WallFinishes
+from pipeline.finishes.record import FinishMap, FinishRegion, FloorFinishes, WallFinishes
 from pipeline.finishes.review import Correction, apply_corrections, correct_at
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
@@ -154,6 +155,8 @@ class ProjectSession:
         self.truth_review: Review | None = None
         self.walls: dict[str, dict] = {}
         self.wall_set: WallSet | None = None
+        self.floors: list[FloorFinishes] = []
+        """Each storey's floor finish regions, as the last whole run classified them."""
         self.types: list[str] = []
         self.sizes: dict[str, tuple[float, float]] = {}
         self._lock = threading.RLock()
@@ -177,6 +180,7 @@ class ProjectSession:
         if detections.is_file():
             document = read_json_model(detections, DetectionsFile, "detections file")
             self.walls = {w["id"]: w for w in document.walls}
+            self.floors = list(document.floors)
             self.review = Review(self.store, document.detections, document.walls)
         self._start_truth()
 
@@ -273,6 +277,13 @@ class ProjectSession:
         if finish_map is None:
             return None
         return apply_corrections(finish_map, [c.correction for c in self.store.finish_corrections(wall_id)])
+
+    def floor_maps(self) -> list[tuple[FloorFinishes, FinishMap]]:
+        """Each storey's floor finish map as the last whole run classified them, with where it lies."""
+        folder = cache_folder(self.project)
+        maps = ((record, load_finish_map(folder, floor_finishes.floor_map_id(record.storey)))
+                for record in self.floors)
+        return [(record, finish_map) for record, finish_map in maps if finish_map is not None]
 
     def correct_finish(self, reviewer: str, wall_id: object, u: object, v: object, finish: object
                        ) -> FinishRegion:
@@ -504,12 +515,15 @@ class ProjectSession:
             standing = freestanding.on_wall_set(wall_set, freestanding.store_fetch(project_store(self.project)),
                                                 library, offset=self.project.offset)
             run.detections.extend(standing.detections)
+        floors = floor_finishes.project_floors(self.project, wall_set, cache) if wall is None else None
         with self._lock:
             proposals = list(run.detections)
             if wall is not None and self.review is not None:
                 proposals += [d for d in self.review.proposals() if d.wall != wall]
+            if floors is not None:
+                self.floors = floors.records
             document = run.document(params, library).model_copy(update={
-                "walls": list(self.walls.values()), "detections": proposals})
+                "walls": list(self.walls.values()), "detections": proposals, "floors": self.floors})
             atomic.write_text(self.project.folder / "detections.json",
                               document.model_dump_json(indent=1) + "\n")
             for finish_map in run.finishes.values():
@@ -682,7 +696,7 @@ class ProjectSession:
         download = f"{download_stem(name)}-confirmed"
         finishes = self.finishes()
         if kind == "json":
-            document = DetectionsFile(walls=walls, detections=confirmed, finishes=finishes)
+            document = DetectionsFile(walls=walls, detections=confirmed, finishes=finishes, floors=self.floors)
             return f"{download}.json", document.model_dump_json(indent=1).encode()
         from pipeline.bim.ifc import build_ifc, write_ifc  # IfcOpenShell and USD load in ~0.6 s: on first use
         from pipeline.bim.usd import write_usd
@@ -692,10 +706,12 @@ class ProjectSession:
             match kind:
                 case "ifc":
                     path = Path(folder) / "export.ifc"
-                    write_ifc(path, build_ifc(walls, confirmed, library, project_name=name, finishes=finishes))
+                    write_ifc(path, build_ifc(walls, confirmed, library, project_name=name, finishes=finishes,
+                                                    floors=self.floors))
                 case "usd":
                     path = Path(folder) / "export.usdz"
-                    write_usd(path, walls, confirmed, library, project_name=name, finishes=finishes)
+                    write_usd(path, walls, confirmed, library, project_name=name, finishes=finishes,
+                              floors=self.floors)
                 case _:
                     assert_never(kind)
             return f"{download}{path.suffix}", path.read_bytes()

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import atomic
+from pipeline.finishes.cache import save_finish_map
 from pipeline.finishes.classes import FLOOR_FINISHES
 from pipeline.finishes.classify import classify_cells
 from pipeline.finishes.features import floor_cell_features, grid_shape, surface_pixels
@@ -33,7 +34,8 @@ from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.models import FinishParams, OrthoParams
 from pipeline.ortho import rasterise
-from pipeline.tiles import TileStore
+from pipeline.project import Project
+from pipeline.tiles import TileStore, project_store
 from pipeline.wallimages import WallSet, store_station_gains
 from pipeline.walls import Wall
 
@@ -282,3 +284,15 @@ def floor_record(finish_map: FinishMap, floor: StoreyFloor, world_offset: np.nda
     return FloorFinishes(storey=floor.storey, origin=(float(corner[0]), float(corner[1]), float(corner[2])),
                          cell_size_m=finish_map.cell_size_m, regions=wall_form.regions)
 
+
+
+def project_floors(project: Project, wall_set: WallSet, cache: Path, params: FinishParams | None = None) -> FloorRun:
+    """Every storey's floor finish map of a project (its tile store, the scans' colour gains kept in the wall
+    cache `cache`), the maps saved in that cache: what `asis detect PROJECT` and the review app's runs do."""
+    params = params or FinishParams()
+    store = project_store(project)
+    run = detect_floors(store_read(store), wall_set, world_offset=project.offset, ortho=project.record.ortho,
+                        params=params, gains=cached_gains(cache, store, wall_set))
+    for finish_map in run.maps:
+        save_finish_map(cache, finish_map, params.model_dump())
+    return run

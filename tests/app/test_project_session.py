@@ -16,6 +16,7 @@ import pytest
 
 from app.project_session import ProjectSession, check_reviewer, detect_params
 from pipeline.errors import AsisError
+from pipeline.finishes.classes import FLOOR_FINISHES
 from pipeline.models import UNKNOWN, DetectParams
 from pipeline.progress import Progress
 from pipeline.project import Project, open_project
@@ -59,8 +60,24 @@ def test_export_builds_confirmed_elements(session: ProjectSession) -> None:
     confirmed = json.loads(content)["detections"]
     assert name.endswith("-confirmed.json") and all(d["status"] == "confirmed" for d in confirmed)
     assert top.id in {d["id"] for d in confirmed}
+    assert json.loads(content)["floors"] == [f.model_dump(mode="json") for f in session.floors]
     name, content = session.export("ifc")
     assert name.endswith(".ifc") and b"IFC4" in content[:400]
+    assert content.count(b".FLOORING.") == sum(len(f.regions) for f in session.floors)
+
+
+def test_a_whole_run_classifies_the_floor_and_keeps_it(session: ProjectSession) -> None:
+    """The app's run images the corridor's floor as `asis detect` does; the plan draws it; a run on one wall
+    keeps it."""
+    assert [f.storey for f in session.floors] == ["S1"]
+    ((record, finish_map),) = session.floor_maps()
+    assert finish_map.palette == FLOOR_FINISHES and finish_map.labels.any()
+    assert sum(r.area_m2 for r in record.regions) == pytest.approx(
+        sum(r.area_m2 for r in finish_map.regions), rel=1e-6)
+    session.run_pipeline(DetectParams(), Progress(), "W1")
+    assert [f.storey for f in session.floors] == ["S1"], "a run on one wall leaves the floor as it was"
+    on_disk = json.loads((session.project.folder / "detections.json").read_text())
+    assert [f["storey"] for f in on_disk["floors"]] == ["S1"]
 
 
 def test_metrics_follow_decisions(session: ProjectSession) -> None:
@@ -323,6 +340,7 @@ def _fake_run(monkeypatch: pytest.MonkeyPatch, walls: list[dict]) -> None:
     from types import SimpleNamespace
 
     from app import project_session
+    from pipeline.finishes.floors import FloorRun
     from pipeline.models import DetectionsFile
 
     images = [SimpleNamespace(record=SimpleNamespace(id=w["id"], contract=lambda w=w: w)) for w in walls]
@@ -331,6 +349,7 @@ def _fake_run(monkeypatch: pytest.MonkeyPatch, walls: list[dict]) -> None:
     monkeypatch.setattr(project_session, "project_walls",
                         lambda *_, **__: (SimpleNamespace(images=images), None))
     monkeypatch.setattr(project_session, "detect", lambda *_, **__: run)
+    monkeypatch.setattr(project_session.floor_finishes, "project_floors", lambda *_, **__: FloorRun())
 
 
 def test_a_run_on_new_walls_moves_both_reviews_onto_them(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
