@@ -1,5 +1,6 @@
-"""The plan view's content (issue 14): each wall face as a line seen from above, with its review counts, and the
-face a click on the plan means. Viser-free, so the picking is tested without a browser.
+"""The plan view's content (issue 14): each wall face as a line seen from above, with its review counts, the
+face a click on the plan means, and the storeys' floor finishes under them (issue 15). Viser-free, so the
+picking and the placing are tested without a browser.
 
 Both faces of a partition lie 0.1–0.3 m apart on the plan; each is drawn a little into its own room, so that
 the two are told apart by eye and by click.
@@ -12,12 +13,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.finishes.overlay import finish_overlay
+from pipeline.finishes.record import FinishMap, FloorFinishes
 from pipeline.models import Detection
 
 INSET_M = 0.12
 """How far into its room a face is drawn from its plane."""
 PICK_SHARE = 0.04
 """A click picks the nearest face within this share of the plan's extent."""
+
+FLOOR_BELOW_M = 0.01
+"""A floor's finish map is drawn this far below the faces' feet, so the faces' lines stay on top."""
 
 _COLOURS = {"none": (150, 150, 150), "open": (235, 170, 0), "done": (40, 170, 60)}
 """No elements; proposals still to review; everything on it reviewed."""
@@ -87,3 +93,32 @@ def picked_face(faces: list[PlanFace], ray_origin: np.ndarray, ray_direction: np
     nearest = int(np.argmin(distances))
     reach = PICK_SHARE * max(float(np.max(high[:2] - low[:2])), 1.0)
     return faces[nearest].wall if distances[nearest] <= reach else None
+
+
+@dataclass(frozen=True)
+class PlanFloor:
+    """A storey's floor finish map as the plan draws it: an image lying flat, facing up."""
+
+    storey: str
+    rgba: np.ndarray
+    """(H, W, 4) uint8, row 0 at the storey's +y edge (as the plan is seen from above, x to the right)."""
+    centre: np.ndarray
+    """(3,) world metres of the image's middle."""
+    width_m: float
+    height_m: float
+    legend: dict[str, tuple[int, int, int]]
+
+
+def plan_floors(floors: Iterable[tuple[FloorFinishes, FinishMap]], storeys: set[str] | None = None
+                ) -> list[PlanFloor]:
+    """The floor finish maps of `storeys` (None: all), each placed where its storey's floor lies."""
+    drawn = []
+    for record, finish_map in floors:
+        if storeys is not None and record.storey not in storeys:
+            continue
+        rgba, legend = finish_overlay(finish_map, outline_px=1)
+        height_m, width_m = (n * finish_map.cell_size_m for n in finish_map.labels.shape)
+        x0, y0, z = record.origin
+        centre = np.array([x0 + width_m / 2, y0 + finish_map.top_m - height_m / 2, z - FLOOR_BELOW_M])
+        drawn.append(PlanFloor(record.storey, rgba, centre, width_m, height_m, legend))
+    return drawn

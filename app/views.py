@@ -17,7 +17,7 @@ import numpy as np
 import viser
 
 from app import camera, scene
-from app.plan import PlanFace, picked_face, plan_box
+from app.plan import PlanFace, PlanFloor, picked_face, plan_box
 from pipeline.geometry import WallFrame
 
 ViewMode = Literal["3-D", "wall", "plan"]
@@ -241,3 +241,12 @@ class BrowserView:
 
         self._plan_click = clicked
         self.client.scene.on_click()(clicked)
+
+    def show_floors(self, floors: list[PlanFloor]) -> None:
+        """The storeys' floor finish maps under the plan's faces; none takes them away."""
+        self.client.scene.remove_by_name("/plan/floors")
+        if self.mode != "plan":
+            return
+        for k, floor in enumerate(floors):
+            self.client.scene.add_image(f"/plan/floors/{k}", floor.rgba, floor.width_m, floor.height_m,
+                                        format="png", position=tuple(floor.centre - self._centre_world))

@@ -14,12 +14,12 @@ from app import scene
 from app.camera import facing_box, facing_point, over_a_corner
 from app.panels import ORDER
 from app.picking import pick_wall
-from app.plan import PlanFace
+from app.plan import PlanFace, plan_floors
 from app.session import Session, failure
 from app.views import BrowserView, Section, place_box
 from pipeline.finishes.classes import FINISHES
 from pipeline.finishes.overlay import finish_overlay
-from pipeline.finishes.record import FinishMap, FinishRegion
+from pipeline.finishes.record import FinishMap, FinishRegion, FloorFinishes
 from pipeline.models import Detection
 
 VIEWS = ("3-D", "Wall", "Plan")
@@ -47,6 +47,8 @@ class Building:
     """A wall's finish map as reviewed (None: not classified)."""
     correct_finish: Callable[[str, str, float, float, str], FinishRegion]
     """(reviewer, wall, u, v, finish): a reviewer's correction of the region there, stored; the region now."""
+    floors: Callable[[], list[tuple[FloorFinishes, FinishMap]]]
+    """Each storey's floor finish map, with where it lies (none: not classified)."""
     low: np.ndarray
     high: np.ndarray
     """The preview's corners, local frame."""
@@ -101,7 +103,12 @@ class ViewPanel:
             self.finish_choice = gui.add_dropdown("Finish", FINISHES, visible=False)
             self.correct = gui.add_button("Set a region's finish (then click it)", visible=False,
                                           hint="the region you click on the wall becomes the chosen finish")
+        with gui.add_folder("Plan", visible=False, order=order + 0.03) as self.plan_folder:
+            self.floor_finishes = gui.add_checkbox("Show floor finishes", False,
+                                                   hint="each storey's floor finish regions under the plan's walls")
+            self.floor_legend = gui.add_markdown("")
         self.finishes.on_update(lambda _: self._show_finishes())
+        self.floor_finishes.on_update(lambda _: self._show_floors())
         self.correct.on_click(lambda _: self._arm_correction())
         session.on_wall.append(self._wall_chosen)
         session.on_place.append(self.place_chosen)
@@ -157,7 +164,7 @@ class ViewPanel:
         section = self.section()
         self.view.overview(self._building.scans(), section, detail=self._detail(section))
         self.view.mark_section([o for drawn in self._marked[0].values() for o in drawn])
-        self.wall_folder.visible = False
+        self.wall_folder.visible = self.plan_folder.visible = False
         self._frame(section)
 
     def _frame(self, section: Section | None) -> None:
@@ -192,7 +199,7 @@ class ViewPanel:
         if wall is None:
             return
         self.view.open_wall(wall, self._building.texture(wall_id))
-        self.wall_folder.visible = True
+        self.wall_folder.visible, self.plan_folder.visible = True, False
         self._zoomed = False
         self.mark(*self._marked)
         self._show_finishes()
@@ -238,6 +245,22 @@ class ViewPanel:
     def plan(self) -> None:
         self.view.plan(self._building.faces(self.session), self._picked)
         self.wall_folder.visible = False
+        self.plan_folder.visible = True
+        self._show_floors()
+
+    def _show_floors(self) -> None:
+        """The floor finishes of the place's storeys on the plan, with their legend, when asked for."""
+        if not self.floor_finishes.value:
+            self.view.show_floors([])
+            self.floor_legend.content = ""
+            return
+        storeys = {w["storey"] for w in self._building.place_walls(self.session).values() if w.get("storey")}
+        floors = plan_floors(self._building.floors(), storeys or None)
+        self.view.show_floors(floors)
+        legend = {finish: colour for floor in floors for finish, colour in floor.legend.items()}
+        self.floor_legend.content = "  \n".join(
+            f"<span style='color:rgb{colour}'>■</span> {finish}" for finish, colour in sorted(legend.items())
+        ) or "no floor finishes classified: run the pipeline on the whole building"
 
     def _picked(self, wall_id: str) -> None:
         """A wall clicked on the plan: this browser works on it, in the wall view."""

@@ -1,10 +1,13 @@
-"""The plan view's faces and clicks: counts by status, both faces of a partition told apart, misses ignored."""
+"""The plan view's faces and clicks: counts by status, both faces of a partition told apart, misses ignored; the
+floors' finish maps placed where their storeys' floors are."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from app.plan import INSET_M, picked_face, plan_faces
+from app.plan import FLOOR_BELOW_M, INSET_M, picked_face, plan_faces, plan_floors
+from pipeline.finishes.classes import FLOOR_FINISHES, FLOOR_LEGEND
+from pipeline.finishes.record import FinishMap, FinishRegion, FloorFinishes
 from tests.app.conftest import detection
 
 # a 4 m partition along x at y = 0, seen from both sides (faces 0.1 m apart), and a wall along y at x = 6
@@ -37,3 +40,28 @@ def test_a_click_picks_the_face_on_its_side_of_a_partition() -> None:
     assert picked_face(faces, *_down_at(5.9, 2.0)) == "E"
     assert picked_face(faces, *_down_at(2.0, 2.5)) is None, "far from every face"
     assert picked_face(faces, np.array([2.0, 0.0, 20.0]), np.array([0.0, 0.0, 1.0])) is None, "looking up"
+
+
+def _floor(storey: str, z: float) -> tuple[FloorFinishes, FinishMap]:
+    """A 3 m × 2 m floor from (10, 20): carpet in the west 2 m, vinyl in the east 1 m."""
+    labels = np.ones((100, 150), np.int32)
+    labels[:, 100:] = 2
+    regions = (FinishRegion(id=1, finish="carpet", confidence=0.9, area_m2=4.0),
+               FinishRegion(id=2, finish="vinyl", confidence=0.8, area_m2=2.0))
+    record = FloorFinishes(storey=storey, origin=(10.0, 20.0, z), cell_size_m=0.02, regions=[])
+    return record, FinishMap(f"floor-{storey}", 0.02, 2.01, labels, regions, FLOOR_FINISHES)
+
+
+def test_a_floor_lies_under_its_storey_with_its_finishes_where_they_are() -> None:
+    floors = [_floor("S1", 0.0), _floor("S2", 3.0)]
+    drawn = plan_floors(floors, {"S2"})
+    assert [f.storey for f in drawn] == ["S2"], "only the storeys of the place chosen"
+    floor = drawn[0]
+    assert (floor.width_m, floor.height_m) == (3.0, 2.0)
+    # the label image's top edge is at y0 + top_m (2.01 m): it spans y 20.01 … 22.01
+    np.testing.assert_allclose(floor.centre, [11.5, 21.01, 3.0 - FLOOR_BELOW_M])
+    h, w = floor.rgba.shape[:2]
+    west, east = floor.rgba[h // 2, w // 3, :3], floor.rgba[h // 2, w - 5, :3]  # x = 11, x = 12.9
+    assert tuple(west) == FLOOR_LEGEND["carpet"] and tuple(east) == FLOOR_LEGEND["vinyl"]
+    assert set(floor.legend) == {"carpet", "vinyl"}
+    assert len(plan_floors(floors)) == 2

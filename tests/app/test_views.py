@@ -246,6 +246,30 @@ def test_the_plan_opens_a_wall_by_clicking_it(app: App, page) -> None:
     assert browser.wall == "W4", "the browser works on the wall it clicked"
 
 
+def test_the_plan_shows_the_floor_finishes_under_the_walls(app: App, page) -> None:
+    browser = _browser(app)
+    page.get_by_role("button", name="Plan", exact=True).click()
+    _until(lambda: browser.view.view.mode == "plan", "the plan view opens")
+    time.sleep(2.0)  # the browser reports the plan camera back
+    before = _settled(browser).astype(int)
+    page.get_by_label("Show floor finishes").check()
+    ((record, _),) = app.session.floor_maps()
+    shown = {r.finish for r in record.regions}
+    for finish in shown:  # the legend
+        page.get_by_text(finish, exact=False).first.wait_for(timeout=20_000)
+    x0, y0, x1, y1, _ = _drawn_box(before)
+
+    def tinted() -> float:
+        """Share of the plan's box that differs from the plan without floors (the labels' edges do a little)."""
+        return float((np.abs(_settled(browser) - before).max(axis=-1) > 8)[y0 : y1 + 1, x0 : x1 + 1].mean())
+
+    _picture(page, "plan-floor-finishes")
+    shown = tinted()
+    assert shown > 0.3, "the floor map lies inside the plan's walls"
+    page.get_by_label("Show floor finishes").uncheck()
+    _until(lambda: tinted() < shown / 4, "the map is taken away")
+
+
 def test_the_evidence_tab_shows_crop_and_templates(app: App, page) -> None:
     browser = _browser(app)
     page.get_by_role("tab", name="Evidence").click()

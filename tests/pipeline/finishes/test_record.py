@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pipeline.finishes.cache import finish_paths, load_finish_map, save_finish_map
-from pipeline.finishes.classes import FINISHES, LEGEND
+from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES, FLOOR_LEGEND, LEGEND
 from pipeline.finishes.overlay import finish_overlay
 from pipeline.finishes.record import FinishMap, FinishRegion, region_rectangles
 from pipeline.finishes.review import Correction, apply_corrections, correct_at, correct_region
@@ -83,6 +83,19 @@ def test_overlay_colours_regions_and_leaves_the_rest_clear() -> None:
     assert outlined[160, 40, 3] == 255 and outlined[230, 40, 3] < 255, "borders opaque, insides translucent"
     with pytest.raises(ValueError, match="opacity"):
         finish_overlay(finish_map, opacity=2.0)
+
+
+def test_a_floor_map_is_drawn_in_the_floor_legend() -> None:
+    """A floor's regions are of `FLOOR_FINISHES`: their colours and legend are the floors', whatever index a
+    floor finish has among the walls' (parquet is second on floors, tiles second on walls)."""
+    labels = np.ones((20, 30), np.int32)
+    labels[:, 20:] = 2
+    regions = (FinishRegion(id=1, finish="parquet", confidence=0.9, area_m2=0.24),
+               FinishRegion(id=2, finish="floor_tiles", confidence=0.8, area_m2=0.12))
+    rgba, legend = finish_overlay(FinishMap("floor-S1", CELL_M, 0.4, labels, regions, FLOOR_FINISHES),
+                                  outline_px=0)
+    assert legend == {"floor_tiles": FLOOR_LEGEND["floor_tiles"], "parquet": FLOOR_LEGEND["parquet"]}
+    assert tuple(rgba[5, 5, :3]) == FLOOR_LEGEND["parquet"] and tuple(rgba[5, 25, :3]) == FLOOR_LEGEND["floor_tiles"]
 
 
 def test_a_correction_changes_one_region_and_keeps_its_id() -> None:
