@@ -176,5 +176,8 @@ def test_a_reader_process_that_cannot_start_is_not_blamed_on_the_file(tmp_path: 
     )
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
                           cwd=Path(__file__).parents[2], check=False)
-    assert done.stderr.startswith("cannot start the reader process: "), done.stderr
-    assert "base.laz" not in done.stderr and "\n" not in done.stderr.strip()
+    # Python's own resource tracker, failing to start likewise, may warn first (two lines); then ours, one line
+    ours = [line for line in done.stderr.splitlines()
+            if "resource_tracker" not in line and not line.startswith("  warnings.warn(")]
+    assert len(ours) == 1 and ours[0].startswith("cannot start the reader process: "), done.stderr
+    assert "base.laz" not in ours[0]
