@@ -48,33 +48,16 @@ def report(rows: list[dict], out: Path) -> None:
     print("\n== finishes: per-pixel finish accuracy of the generated building's walls ==")
     header = " ".join(f"{name[:9]:>9}" for name in FINISHES)
     print(f"{'seed':>4} {'walls':>5} {'accuracy':>8} {'plaster only':>12} recall: {header} {'+time':>6}")
-    total = FinishEvaluation()
-    stale = [row["seed"] for row in rows if not row["summary"]["pixels"]]
-    if stale:  # a building generated before finishes existed: its truth has none
-        print(f"seeds {stale}: the truth lists no finish (a building generated before issue 15; delete its folder "
-              "to generate it again)")
-        rows = [row for row in rows if row["summary"]["pixels"]]
-        if not rows:
-            return
+    rows = scored_rows(rows, "finish")
+    if not rows:
+        return
     for row in rows:
         summary = row["summary"]
-        total.confusion += np.asarray(summary["confusion"], np.int64)
-        total.walls += summary["walls"]
-        recalls = " ".join(f"{_fmt(summary['per_finish'][name]['recall']):>9}" for name in FINISHES)
+        recalls = " ".join(f"{recall_text(summary['per_finish'][name]['recall']):>9}" for name in FINISHES)
         added = f"{row['time_added']:>6.0%}" if row["time_added"] is not None else f"{'-':>6}"
         print(f"{row['seed']:>4} {summary['walls']:>5} {summary['accuracy']:>8.3f} {row['plaster_only']:>12.3f} "
               f"        {recalls} {added}")
-    summary = total.summary()
-    worst = min(r["summary"]["accuracy"] for r in rows)
-    recall_floor = min(v["recall"] for r in rows for v in r["summary"]["per_finish"].values()
-                       if v["recall"] is not None)
-    print(f"all seeds: accuracy {summary['accuracy']:.3f} (worst seed {worst:.3f}; target ≥ {ACCURACY_TARGET}: "
-          f"{'met' if worst >= ACCURACY_TARGET else 'NOT met'}); lowest recall of a finish on a seed "
-          f"{recall_floor:.3f} (target ≥ {RECALL_TARGET}: {'met' if recall_floor >= RECALL_TARGET else 'NOT met'})")
-    print("confusion over all seeds (pixels; rows truth, columns given, the last column no finish given):")
-    print(f"{'':>10} " + " ".join(f"{c[:9]:>9}" for c in summary["classes"]))
-    for name, counts in zip(FINISHES, summary["confusion"]):
-        print(f"{name[:10]:>10} " + " ".join(f"{c:>9}" for c in counts))
+    summary = judge(rows, FINISHES, "finish")
     timed = [r for r in rows if r["time_added"] is not None]
     if timed:
         worst_time = max(r["time_added"] for r in timed)
@@ -84,6 +67,36 @@ def report(rows: list[dict], out: Path) -> None:
               f"fitting the forest once per process {timed[0]['fit_s']:.1f} s")
     out.mkdir(parents=True, exist_ok=True)
     (out / "finishes.json").write_text(json.dumps({"seeds": rows, "all": summary}, indent=1))
+
+
+def scored_rows(rows: list[dict], kind: str) -> list[dict]:
+    """The rows whose truth lists a `kind` (a building generated before they existed has none: said, left out)."""
+    stale = [row["seed"] for row in rows if not row["summary"]["pixels"]]
+    if stale:
+        print(f"seeds {stale}: the truth lists no {kind} (a building generated before they had them; delete its "
+              "folder to generate it again)")
+    return [row for row in rows if row["summary"]["pixels"]]
+
+
+def judge(rows: list[dict], palette: tuple[str, ...], kind: str) -> dict:
+    """The targets judged on the seeds' rows and the confusion matrix over all of them, printed; that summary."""
+    total = FinishEvaluation(palette=palette)
+    for row in rows:
+        total.confusion += np.asarray(row["summary"]["confusion"], np.int64)
+        total.walls += row["summary"]["walls"]
+    summary = total.summary()
+    worst = min(r["summary"]["accuracy"] for r in rows)
+    recall_floor = min(v["recall"] for r in rows for v in r["summary"]["per_finish"].values()
+                       if v["recall"] is not None)
+    print(f"all seeds: accuracy {summary['accuracy']:.3f} (worst seed {worst:.3f}; target ≥ {ACCURACY_TARGET}: "
+          f"{'met' if worst >= ACCURACY_TARGET else 'NOT met'}); lowest recall of a {kind} on a seed "
+          f"{recall_floor:.3f} (target ≥ {RECALL_TARGET}: {'met' if recall_floor >= RECALL_TARGET else 'NOT met'})")
+    print("confusion over all seeds (pixels; rows truth, columns given, the last column no finish given):")
+    width = max(len(name) for name in palette)
+    print(f"{'':>{width}} " + " ".join(f"{c[:9]:>9}" for c in summary["classes"]))
+    for name, counts in zip(palette, summary["confusion"]):
+        print(f"{name:>{width}} " + " ".join(f"{c:>9}" for c in counts))
+    return summary
 
 
 def one_seed(folder: Path, seed: int, *, classifier: FinishClassifier | None = None, timing: bool = True
@@ -122,7 +135,7 @@ def one_seed(folder: Path, seed: int, *, classifier: FinishClassifier | None = N
             "time_added": float(np.median(ratios)) if ratios else None}
 
 
-def _fmt(value: float | None) -> str:
+def recall_text(value: float | None) -> str:
     return "-" if value is None else f"{value:.3f}"
 
 

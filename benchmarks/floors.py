@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.finishes import judge, recall_text, scored_rows
 from examples.building.write import generate_building
 from pipeline.evaluate_finishes import FinishEvaluation, predicted_image, storey_rooms, truth_floor_image
 from pipeline.finishes.classes import FLOOR_FINISHES
@@ -31,8 +32,6 @@ from pipeline.wallcache import cache_folder
 
 SEEDS = (0, 1, 2, 3, 4)
 TRAINING_SEEDS = (201, 202, 203, 204)
-ACCURACY_TARGET = 0.9
-RECALL_TARGET = 0.8
 
 
 def run(out: Path, *, seeds: tuple[int, ...] = SEEDS, classifier: FinishClassifier | None = None,
@@ -46,35 +45,18 @@ def run(out: Path, *, seeds: tuple[int, ...] = SEEDS, classifier: FinishClassifi
 def report(rows: list[dict], out: Path) -> None:
     """The table of `one_seed` rows, the targets met or not, the confusion matrix over all seeds."""
     print("\n== floors: per-pixel floor finish accuracy of the generated building's storeys ==")
-    stale = [row["seed"] for row in rows if not row["summary"]["pixels"]]
-    if stale:
-        print(f"seeds {stale}: the truth lists no floor finish (a building generated before floors had them; delete "
-              "its folder to generate it again)")
-        rows = [row for row in rows if row["summary"]["pixels"]]
-        if not rows:
-            return
+    rows = scored_rows(rows, "floor finish")
+    if not rows:
+        return
     header = " ".join(f"{name[:9]:>9}" for name in FLOOR_FINISHES)
     print(f"{'seed':>4} {'floors':>6} {'accuracy':>8} {'one class':>9} recall: {header} {'floor s':>7} {'+time':>6}")
-    total = FinishEvaluation(palette=FLOOR_FINISHES)
     for row in rows:
         summary = row["summary"]
-        total.confusion += np.asarray(summary["confusion"], np.int64)
-        total.walls += summary["walls"]
-        recalls = " ".join(f"{_fmt(summary['per_finish'][name]['recall']):>9}" for name in FLOOR_FINISHES)
+        recalls = " ".join(f"{recall_text(summary['per_finish'][name]['recall']):>9}" for name in FLOOR_FINISHES)
         added = f"{row['time_added']:>6.0%}" if row["time_added"] is not None else f"{'-':>6}"
         print(f"{row['seed']:>4} {summary['walls']:>6} {summary['accuracy']:>8.3f} {row['one_class']:>9.3f}         "
               f"{recalls} {row['floor_s']:>7.1f} {added}")
-    summary = total.summary()
-    worst = min(r["summary"]["accuracy"] for r in rows)
-    recall_floor = min(v["recall"] for r in rows for v in r["summary"]["per_finish"].values()
-                       if v["recall"] is not None)
-    print(f"all seeds: accuracy {summary['accuracy']:.3f} (worst seed {worst:.3f}; target ≥ {ACCURACY_TARGET}: "
-          f"{'met' if worst >= ACCURACY_TARGET else 'NOT met'}); lowest recall of a floor finish on a seed "
-          f"{recall_floor:.3f} (target ≥ {RECALL_TARGET}: {'met' if recall_floor >= RECALL_TARGET else 'NOT met'})")
-    print("confusion over all seeds (pixels; rows truth, columns given, the last column no finish given):")
-    print(f"{'':>17} " + " ".join(f"{c[:9]:>9}" for c in summary["classes"]))
-    for name, counts in zip(FLOOR_FINISHES, summary["confusion"]):
-        print(f"{name:>17} " + " ".join(f"{c:>9}" for c in counts))
+    summary = judge(rows, FLOOR_FINISHES, "floor finish")
     timed = [r for r in rows if r["time_added"] is not None]
     if timed:
         print(f"floors take {sum(r['floor_s'] for r in timed):.1f} s over {len(timed)} buildings (imaging "
@@ -123,10 +105,6 @@ def one_seed(folder: Path, seed: int, *, classifier: FinishClassifier | None = N
     return {"seed": seed, "summary": summary, "one_class": largest / max(summary["pixels"], 1), "fit_s": fit_s,
             "image_s": image_s, "classify_s": classify_s, "floor_s": floor_s, "detect_s": detect_s,
             "time_added": None if detect_s is None else floor_s / max(detect_s, 1e-9), "warnings": warnings}
-
-
-def _fmt(value: float | None) -> str:
-    return "-" if value is None else f"{value:.3f}"
 
 
 if __name__ == "__main__":

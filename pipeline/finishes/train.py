@@ -38,10 +38,10 @@ from pipeline.finishes.features import (
 )
 from pipeline.finishes.floors import FloorImage, cached_gains, floor_images, store_read
 from pipeline.models import BuildingTruth, FinishParams
-from pipeline.project import open_project
+from pipeline.project import Project, open_project
 from pipeline.tiles import project_store
 from pipeline.wallcache import cache_folder, cached_wall_set
-from pipeline.wallimages import WallImage
+from pipeline.wallimages import WallImage, WallSet
 
 PER_CLASS = 2500
 AUGMENTED_COPIES = 3
@@ -104,15 +104,20 @@ def augment(features: np.ndarray, rng: np.random.Generator, names: tuple[str, ..
     return out
 
 
-def project_cells(folder: Path, *, params: FinishParams | None = None, per_class: int = PER_CLASS,
-                  seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """(n, F) descriptors and (n,) finish indices (0-based) of a building project's labelled cells."""
-    params = params or FinishParams()
+def _labelled_project(folder: Path) -> tuple[Project, WallSet, BuildingTruth]:
+    """A generated building project with its walls cached, and its truth."""
     project = open_project(folder)
     wall_set = cached_wall_set(project)
     if wall_set is None:
         raise SystemExit(f"{folder}: walls are not cached; run `asis walls {folder}` first")
-    truth = BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text())
+    return project, wall_set, BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text())
+
+
+def project_cells(folder: Path, *, params: FinishParams | None = None, per_class: int = PER_CLASS,
+                  seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(n, F) descriptors and (n,) finish indices (0-based) of a building project's labelled cells."""
+    params = params or FinishParams()
+    project, wall_set, truth = _labelled_project(folder)
     records = [image.record.contract() for image in wall_set.images]
     pairs = paired_faces(records, truth.faces)
     pixel = project.record.ortho.pixel_size_m
@@ -164,11 +169,7 @@ def floor_cells(folder: Path, *, params: FinishParams | None = None, per_class: 
                 seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(n, F) descriptors and (n,) floor finish indices (0-based) of a building project's labelled floor cells."""
     params = params or FinishParams()
-    project = open_project(folder)
-    wall_set = cached_wall_set(project)
-    if wall_set is None:
-        raise SystemExit(f"{folder}: walls are not cached; run `asis walls {folder}` first")
-    truth = BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text())
+    project, wall_set, truth = _labelled_project(folder)
     store = project_store(project)
     gains = cached_gains(cache_folder(project), store, wall_set)
     images, _ = floor_images(store_read(store), wall_set, project.record.ortho, gains=gains)
