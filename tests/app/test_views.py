@@ -14,7 +14,6 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
@@ -174,26 +173,29 @@ def test_the_wall_view_shows_the_finishes_on_request(app: App, page) -> None:
     page.get_by_role("button", name="3-D", exact=True).click()
 
 
-def _fine_clouds(app: App, browser: ClientSession) -> set[int]:
-    """Identities of the point clouds of the scans' fine parts sent to this browser: a new cut is on its way
-    once all are new (the view's section changes before they are sent)."""
-    return {id(handle.fine.get(browser.client.client_id)) for handle in app.project_panel.handles}
+def _fine_clouds(app: App, browser: ClientSession) -> list:
+    """The point clouds of the scans' fine parts sent to this browser (none without detail): a new cut is on
+    its way once none of those before it is left (the view's section changes before they are sent)."""
+    clouds = (handle.fine.get(browser.client.client_id) for handle in app.project_panel.handles)
+    return [cloud for cloud in clouds if cloud is not None]
 
 
-def _outlines_drawn(browser: ClientSession, cycles: int = 2) -> int:
-    """How many of the proposals' outlines show on the canvas: the separate blobs of pixels that change every
-    time the outlines are hidden (for this browser alone, as the views hide shared nodes). A pixel that changed
-    once may be a point flickering over a line; an outline far away is a few pixels, so outlines are counted,
-    not pixels."""
-    changed: np.ndarray | bool = True
+def _replaced(clouds: list, before: list) -> bool:
+    return not any(cloud is old for cloud in clouds for old in before)
+
+
+def _outline_pixels(browser: ClientSession, cycles: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W) pixels where the proposals' outlines show, and the render with them: those that change every time
+    the outlines are hidden (for this browser alone, as the views hide shared nodes). A pixel that changed once
+    may be a point flickering over a line."""
+    outline: np.ndarray | bool = True
     for _ in range(cycles):
         shown = _settled(browser)
         hidden = browser.client.scene.add_frame(f"{ROOT}/outlines", show_axes=False, visible=False)
         without = _render(browser).astype(int)
         hidden.remove()
-        changed = changed & (np.abs(shown - without).max(axis=-1) > 40)
-    joined = cv2.dilate(np.asarray(changed, np.uint8), np.ones((9, 9), np.uint8))  # a rectangle's broken sides
-    return cv2.connectedComponents(joined)[0] - 1
+        outline = outline & (np.abs(shown - without).max(axis=-1) > 40)
+    return np.asarray(outline), shown
 
 
 def test_the_overview_shows_the_proposals_not_the_ceiling(app: App, page) -> None:
@@ -201,18 +203,20 @@ def test_the_overview_shows_the_proposals_not_the_ceiling(app: App, page) -> Non
     sent = _fine_clouds(app, browser)
     page.get_by_role("button", name="3-D", exact=True).click()
     _until(lambda: browser.view.view.mode == "3-D" and browser.view.view.section is not None, "cut open")
-    _until(lambda: _fine_clouds(app, browser).isdisjoint(sent), "the section's points are sent", 60.0)
-    cut_open = _outlines_drawn(browser)
+    _until(lambda: _replaced(_fine_clouds(app, browser), sent), "the section's points are sent", 60.0)
+    cut_open, cut_render = _outline_pixels(browser)
     _picture(page, "overview-cut-open")
     page.get_by_text("Cut open", exact=True).click()
     sent = _fine_clouds(app, browser)
     page.get_by_label("Cut the building open").uncheck()
-    _until(lambda: _fine_clouds(app, browser).isdisjoint(sent), "the whole building's points are sent", 60.0)
-    whole = _outlines_drawn(browser)
+    _until(lambda: _replaced(_fine_clouds(app, browser), sent), "the whole building's points are sent", 60.0)
+    whole, whole_render = _outline_pixels(browser)
     page.get_by_label("Cut the building open").check()
-    # the outlines on the wall nearest the camera show either way (seen through its points); what the ceiling
-    # hides are those on the far walls (about ten)
-    assert cut_open >= whole + 4, (cut_open, whole)
+    # where the ceiling is drawn over the cut-open view lie the far walls: their outlines show cut open, and
+    # the ceiling hides them whole (those on the wall nearest the camera show either way, seen through its points)
+    ceiling = np.abs(whole_render - cut_render).max(axis=-1) > 40
+    far_cut, far_whole = int(cut_open[ceiling].sum()), int(whole[ceiling].sum())
+    assert far_cut >= 50 and far_whole <= far_cut / 4, (far_cut, far_whole)
 
 
 def _pixel_of(browser: ClientSession, point_viewer: np.ndarray, size: tuple[float, float]) -> tuple[float, float]:
