@@ -500,10 +500,11 @@ class ProjectSession:
         return self._detect(wall_set, library, params, progress, wall, connection, cache, classifier)
 
     def _detect(self, wall_set: WallSet, library: Library, params: DetectParams, progress: Progress,
-                wall: str | None, connection: Connection | None, cache: Path, classifier: Classifier | None
-                ) -> str:
+                wall: str | None, connection: Connection | None, cache: Path, classifier: Classifier | None,
+                *, floors: bool = True) -> str:
         """Detection on every wall (or `wall`), written to detections.json; the review takes the proposals
-        (decided elements keep their decisions)."""
+        (decided elements keep their decisions). With `floors`, a run on every wall classifies each storey's floor
+        finishes too; otherwise the floors stay as they were."""
         chosen = None if wall is None else [wall]
         try:
             run = detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
@@ -515,13 +516,13 @@ class ProjectSession:
             standing = freestanding.on_wall_set(wall_set, freestanding.store_fetch(project_store(self.project)),
                                                 library, offset=self.project.offset)
             run.detections.extend(standing.detections)
-        floors = floor_finishes.project_floors(self.project, wall_set, cache) if wall is None else None
+        floor_run = floor_finishes.project_floors(self.project, wall_set, cache) if floors and wall is None else None
         with self._lock:
             proposals = list(run.detections)
             if wall is not None and self.review is not None:
                 proposals += [d for d in self.review.proposals() if d.wall != wall]
-            if floors is not None:
-                self.floors = floors.records
+            if floor_run is not None:
+                self.floors = floor_run.records
             document = run.document(params, library).model_copy(update={
                 "walls": list(self.walls.values()), "detections": proposals, "floors": self.floors})
             atomic.write_text(self.project.folder / "detections.json",
@@ -561,7 +562,8 @@ class ProjectSession:
         seconds = time.perf_counter() - started
         before = {d.id: d.type for d in review.elements() if d.status == "proposed"}
         params = _last_params(self.project.folder / "detections.json")
-        self._detect(wall_set, library, params, progress, None, connection, cache, learned)
+        self._detect(wall_set, library, params, progress, None, connection, cache, learned,
+                     floors=False)  # re-scoring: the floors do not depend on the type classifier
         after = [d for d in review.elements() if d.status == "proposed"]
         retyped = sum(d.id not in before for d in after)  # a detection's id names its type
         kinds = {kind: sum(p.label == kind for p in places) for kind in {p.label for p in places}}

@@ -436,14 +436,19 @@ def _review_one_wall(session: ProjectSession) -> tuple[str, int]:
     return wall, sum(d.wall == wall for d in elements)
 
 
-def test_learning_from_reviews_keeps_the_decisions_and_rescores_the_open_proposals(session: ProjectSession
-                                                                                   ) -> None:
+def test_learning_from_reviews_keeps_the_decisions_and_rescores_the_open_proposals(
+        session: ProjectSession, monkeypatch: pytest.MonkeyPatch) -> None:
+    from app import project_session
     from pipeline.classify.learned import LEARNED_FILE, project_classifier
     from pipeline.library import load_library
 
     wall, decided = _review_one_wall(session)
     kept = {d.id: (d.status, d.type) for d in session.elements() if d.status != "proposed"}
+    floors = session.floors
+    monkeypatch.setattr(project_session.floor_finishes, "project_floors",
+                        lambda *_, **__: pytest.fail("re-scoring classified the floors again"))
     message = session.learn_from_reviews(Progress())
+    assert session.floors == floors and floors, "the floors stay as the run classified them"
     assert message.startswith(f"learned from {decided} reviewed detections (")
     assert (session.project.folder / LEARNED_FILE).is_file()
     after = {d.id: d for d in session.elements()}
