@@ -59,11 +59,7 @@ def add_finish_coverings(model: ifcopenshell.file, body, finishes: Sequence[Wall
             if not region.rects:
                 continue
             covering = _covering(model, body, face, region, project_name, guid)
-            if region.finish not in materials:
-                materials[region.finish] = ifcopenshell.api.material.add_material(
-                    model, name=material_name(region.finish), category=_CATEGORY[region.finish])
-            ifcopenshell.api.material.assign_material(model, products=[covering], type="IfcMaterial",
-                                                      material=materials[region.finish])
+            _assign_material(model, covering, region.finish, materials)
             host = ifc_walls.get(face["id"])
             if host is not None:
                 by_wall.setdefault(host.id(), (host, []))[1].append(covering)
@@ -130,11 +126,7 @@ def add_floor_coverings(model: ifcopenshell.file, body, floors: Sequence[FloorFi
             covering = _surface(model, body, f"{floor.storey} floor {region.finish} {region.id}",
                                 guid(project_name, "floor", floor.storey, str(region.id)), "FLOORING",
                                 np.asarray(region.rects, float), np.asarray(floor.origin, float), axes)
-            if region.finish not in materials:
-                materials[region.finish] = ifcopenshell.api.material.add_material(
-                    model, name=material_name(region.finish), category=_CATEGORY[region.finish])
-            ifcopenshell.api.material.assign_material(model, products=[covering], type="IfcMaterial",
-                                                      material=materials[region.finish])
+            _assign_material(model, covering, region.finish, materials)
             _pset(model, covering, region, None)
             out.append((covering, floor.storey, region_centre(floor, region)))
     return out
@@ -144,6 +136,15 @@ def region_centre(floor: FloorFinishes, region) -> tuple[float, float]:
     """World (x, y) of the centre of a floor region's largest rectangle: where its space is looked up."""
     x0, y0, x1, y1 = max(region.rects, key=lambda r: (r[2] - r[0]) * (r[3] - r[1]))
     return floor.origin[0] + (x0 + x1) / 2, floor.origin[1] + (y0 + y1) / 2
+
+
+def _assign_material(model: ifcopenshell.file, covering, finish: str, materials: dict[str, Any]) -> None:
+    """The finish's IfcMaterial on `covering`, made on first use and kept in `materials` (one per finish)."""
+    if finish not in materials:
+        materials[finish] = ifcopenshell.api.material.add_material(model, name=material_name(finish),
+                                                                   category=_CATEGORY[finish])
+    ifcopenshell.api.material.assign_material(model, products=[covering], type="IfcMaterial",
+                                              material=materials[finish])
 
 
 def _pset(model: ifcopenshell.file, covering, region, host) -> None:

@@ -148,9 +148,9 @@ def store_read(store: TileStore) -> FloorRead:
 def scans_read(scans: Sequence[Scan]) -> FloorRead:
     """The points of a box from scans in memory (`asis detect SCAN...`), the scan of each its index."""
     def read(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        inside = [np.flatnonzero(np.all((s.xyz >= lo) & (s.xyz <= hi), axis=1)) for s in scans]
         if not scans:
             return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8), None
+        inside = [np.flatnonzero(np.all((s.xyz >= lo) & (s.xyz <= hi), axis=1)) for s in scans]
         xyz = np.concatenate([s.xyz[k] for s, k in zip(scans, inside)])
         rgb = np.concatenate([s.rgb[k] for s, k in zip(scans, inside)])
         station = np.concatenate([np.full(len(k), n, np.uint16) for n, k in enumerate(inside)])
