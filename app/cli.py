@@ -653,12 +653,13 @@ def _export(args: argparse.Namespace) -> int:
     if journal is not None and journal.exists() and not journal.is_file():
         raise AsisError(f"{journal}: not a review journal (not a file); the reviewed states cannot be read")
     if journal is not None and journal.is_file():
-        from app.review import Review, reviewed_finishes
+        from app.review import Review, reviewed_finishes, reviewed_floors
         from app.store import ReviewStore
 
         store = ReviewStore(journal, read_only=True)
         current = Review(store, current, document.walls).elements()
-        document = document.model_copy(update={"finishes": reviewed_finishes(document.finishes, store)})
+        document = document.model_copy(update={"finishes": reviewed_finishes(document.finishes, store),
+                                               "floors": reviewed_floors(document.floors, store)})
     statuses = ("confirmed", "proposed") if args.all else ("confirmed",)
     chosen = [d for d in current if d.status in statuses]
     library = load_library(library_folder)
@@ -804,7 +805,7 @@ def _align(args: argparse.Namespace) -> int:
 
 
 def _review_export(args: argparse.Namespace) -> int:
-    from app.review import Review, reviewed_finishes
+    from app.review import Review, reviewed_finishes, reviewed_floors
     from app.store import ReviewStore
     from pipeline.evaluate import read_json_model
     from pipeline.models import DetectionsFile
@@ -815,7 +816,8 @@ def _review_export(args: argparse.Namespace) -> int:
     review = Review(store, document.detections, document.walls)
     reviewed = [d for d in review.elements() if d.status in ("confirmed", "rejected")]
     result = document.model_copy(update={"detections": reviewed,
-                                         "finishes": reviewed_finishes(document.finishes, store)})
+                                         "finishes": reviewed_finishes(document.finishes, store),
+                                         "floors": reviewed_floors(document.floors, store)})
     atomic.write_text(args.out, result.model_dump_json(indent=1) + "\n")
     confirmed = sum(d.status == "confirmed" for d in reviewed)
     out.print(f"wrote {args.out}: {confirmed} confirmed, {len(reviewed) - confirmed} rejected", markup=False)

@@ -1,6 +1,6 @@
 """The plan view's content (issue 14): each wall face as a line seen from above, with its review counts, the
-face a click on the plan means, and the storeys' floor finishes under them (issue 15). Viser-free, so the
-picking and the placing are tested without a browser.
+face a click on the plan means, and the storeys' floor finishes under them with the floor point a click means
+(issue 15). Viser-free, so the picking and the placing are tested without a browser.
 
 Both faces of a partition lie 0.1–0.3 m apart on the plan; each is drawn a little into its own room, so that
 the two are told apart by eye and by click.
@@ -122,3 +122,34 @@ def plan_floors(floors: Iterable[tuple[FloorFinishes, FinishMap]], storeys: set[
         centre = np.array([x0 + width_m / 2, y0 + finish_map.top_m - height_m / 2, z - FLOOR_BELOW_M])
         drawn.append(PlanFloor(record.storey, rgba, centre, width_m, height_m, legend))
     return drawn
+
+
+def picked_floor(floors: Iterable[tuple[FloorFinishes, FinishMap]], ray_origin: np.ndarray, ray_direction: np.ndarray,
+                 storeys: set[str] | None = None) -> tuple[str, float, float] | None:
+    """(storey, x, y) world metres where the ray first meets a floor of `storeys` (None: all) inside its map,
+    a floor with a region there before one without (a storey's map is transparent where its floor was not
+    seen, so the click falls through to the one below); None for a ray that meets no map."""
+    origin, direction = np.asarray(ray_origin, float), np.asarray(ray_direction, float)
+    if origin.shape != (3,) or direction.shape != (3,) or not np.isfinite([*origin, *direction]).all():
+        return None
+    if abs(direction[2]) < 1e-9:
+        return None
+    hits = []
+    for record, finish_map in floors:
+        if storeys is not None and record.storey not in storeys:
+            continue
+        x0, y0, z = record.origin
+        along = (z - origin[2]) / direction[2]
+        if along <= 0:
+            continue
+        x, y = (origin + along * direction)[:2]
+        rows, cols = finish_map.labels.shape
+        u, v = x - x0, y - y0
+        if not (0 <= u < cols * finish_map.cell_size_m
+                and finish_map.top_m - rows * finish_map.cell_size_m <= v < finish_map.top_m):
+            continue
+        hits.append((finish_map.region_at(u, v) == 0, float(along), record.storey, float(x), float(y)))
+    if not hits:
+        return None
+    _, _, storey, x, y = min(hits)
+    return storey, x, y

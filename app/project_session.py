@@ -22,7 +22,7 @@ from typing import Literal, assert_never
 
 import numpy as np
 
-from app.review import Review, ReviewError
+from app.review import Review, ReviewError, reviewed_floors
 from app.store import JOURNAL_FILE, Decision, ReviewStore, Target
 from app.truth import from_detections, truth_elements, truth_file
 from app.uploads import MAX_TRUTH_BYTES, inside_project, parse_truth, store_image_upload, store_scan_upload
@@ -37,9 +37,9 @@ from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, confusion
 from pipeline.evidence import Evidence, evidence
 from pipeline.finishes import floors as floor_finishes
 from pipeline.finishes.cache import load_finish_map, save_finish_map
-from pipeline.finishes.classes import FINISHES
+from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
 from pipeline.finishes.record import FinishMap, FinishRegion, FloorFinishes, WallFinishes
-from pipeline.finishes.review import Correction, apply_corrections, correct_at
+from pipeline.finishes.review import Correction, FloorCorrection, apply_corrections, correct_at, on_floor
 from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.library import (
@@ -279,11 +279,40 @@ class ProjectSession:
         return apply_corrections(finish_map, [c.correction for c in self.store.finish_corrections(wall_id)])
 
     def floor_maps(self) -> list[tuple[FloorFinishes, FinishMap]]:
-        """Each storey's floor finish map as the last whole run classified them, with where it lies."""
+        """Each storey's floor finish map as the last whole run classified them, with where it lies, both with
+        the reviewers' corrections."""
         folder = cache_folder(self.project)
+        corrections = [stored.correction for stored in self.store.floor_corrections()]
         maps = ((record, load_finish_map(folder, floor_finishes.floor_map_id(record.storey)))
                 for record in self.floors)
-        return [(record, finish_map) for record, finish_map in maps if finish_map is not None]
+        return [(apply_corrections(record, on_floor(record, corrections)),
+                 apply_corrections(finish_map, on_floor(record, corrections)))
+                for record, finish_map in maps if finish_map is not None]
+
+    def correct_floor(self, reviewer: str, storey: object, x: object, y: object, finish: object) -> FinishRegion:
+        """A reviewer's "the floor region here is `finish`" on a storey (world metres), stored in the journal
+        at once; the region as it is now."""
+        reviewer = check_reviewer(reviewer)
+        floors = {record.storey: (record, finish_map) for record, finish_map in self.floor_maps()}
+        if not isinstance(storey, str) or storey not in floors:
+            raise AsisError(f"no floor finishes on storey {str(storey)[:MAX_NAME_CHARS]!r}"
+                            + ("" if floors else ": run the pipeline on the whole building first"))
+        if finish not in FLOOR_FINISHES:
+            raise AsisError(f"floor finish: {str(finish)[:MAX_NAME_CHARS]!r} is not one of "
+                            f"{', '.join(FLOOR_FINISHES)}")
+        record, finish_map = floors[storey]
+        x0, y0, _ = record.origin
+        rows, cols = finish_map.labels.shape
+        low_y = y0 + finish_map.top_m - rows * finish_map.cell_size_m
+        correction = FloorCorrection(storey, check_number("x", x, x0, x0 + cols * finish_map.cell_size_m),
+                                     check_number("y", y, low_y, y0 + finish_map.top_m), finish)
+        (local,) = on_floor(record, [correction])
+        if finish_map.region_at(local.u_m, local.v_m) == 0:
+            raise AsisError(f"{storey}: no floor finish region at x={correction.x_m:.2f} m, "
+                            f"y={correction.y_m:.2f} m (the floor was not seen there)")
+        corrected = correct_at(finish_map, *local)
+        self.store.record_floor_finish(reviewer, correction)
+        return corrected.region(corrected.region_at(local.u_m, local.v_m))
 
     def correct_finish(self, reviewer: str, wall_id: object, u: object, v: object, finish: object
                        ) -> FinishRegion:
@@ -696,9 +725,9 @@ class ProjectSession:
         walls = list(self.walls.values())
         name = self.project.record.name
         download = f"{download_stem(name)}-confirmed"
-        finishes = self.finishes()
+        finishes, floors = self.finishes(), reviewed_floors(self.floors, self.store)
         if kind == "json":
-            document = DetectionsFile(walls=walls, detections=confirmed, finishes=finishes, floors=self.floors)
+            document = DetectionsFile(walls=walls, detections=confirmed, finishes=finishes, floors=floors)
             return f"{download}.json", document.model_dump_json(indent=1).encode()
         from pipeline.bim.ifc import build_ifc, write_ifc  # IfcOpenShell and USD load in ~0.6 s: on first use
         from pipeline.bim.usd import write_usd
@@ -709,11 +738,11 @@ class ProjectSession:
                 case "ifc":
                     path = Path(folder) / "export.ifc"
                     write_ifc(path, build_ifc(walls, confirmed, library, project_name=name, finishes=finishes,
-                                                    floors=self.floors))
+                                              floors=floors))
                 case "usd":
                     path = Path(folder) / "export.usdz"
                     write_usd(path, walls, confirmed, library, project_name=name, finishes=finishes,
-                              floors=self.floors)
+                              floors=floors)
                 case _:
                     assert_never(kind)
             return f"{download}{path.suffix}", path.read_bytes()

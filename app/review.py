@@ -35,8 +35,8 @@ from pydantic import ValidationError
 
 from app.store import Change, Decision, Element, JournalWriter, ReviewStore, Target
 from pipeline.errors import AsisError, describe
-from pipeline.finishes.record import WallFinishes
-from pipeline.finishes.review import Correction, apply_corrections
+from pipeline.finishes.record import FloorFinishes, WallFinishes
+from pipeline.finishes.review import Correction, apply_corrections, on_floor
 from pipeline.geometry import WallFrame, in_plane_distance
 from pipeline.models import Detection
 
@@ -374,3 +374,10 @@ def reviewed_finishes(finishes: list[WallFinishes], store: ReviewStore) -> list[
     for stored in store.finish_corrections():
         corrections.setdefault(stored.wall, []).append(stored.correction)
     return [apply_corrections(wall, corrections.get(wall.wall, [])) for wall in finishes]
+
+
+def reviewed_floors(floors: list[FloorFinishes], store: ReviewStore) -> list[FloorFinishes]:
+    """A detections file's floor finish regions with the journal's floor corrections replayed, storey by
+    storey."""
+    corrections = [stored.correction for stored in store.floor_corrections()]
+    return [apply_corrections(floor, on_floor(floor, corrections)) for floor in floors]

@@ -129,7 +129,7 @@ class App:
         self._building = Building(scans=lambda: list(self.project_panel.handles), walls=lambda: self.session.walls,
                                   texture=self._texture, faces=self._plan_faces, place_walls=self._place_walls,
                                   finishes=self.session.finish_map, correct_finish=self.session.correct_finish,
-                                  floors=self.session.floor_maps,
+                                  floors=self.session.floor_maps, correct_floor=self.session.correct_floor,
                                   low=low, high=high,
                                   overview_camera=self._initial_camera)
         self._show_walls(self.project_panel.wall_image.value)

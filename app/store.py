@@ -8,7 +8,8 @@ The file is ours only if it says so: a journal is created with `PRAGMA applicati
 `user_version` = its schema version, and any other file at its place is refused without being touched
 (checked read-only first, so an unrelated database never gets a WAL or a table). Journals written before the
 stamp existed are recognised by their exact schema, given the `batch` column, and stamped; journals of schema 1
-are given the table of finish corrections (schema 2) when first opened for writing. Readers that must
+are given the table of finish corrections (schema 2), and those of schema 2 the table of floor finish corrections
+(schema 3), when first opened for writing. Readers that must
 not change the project (`asis export`, `asis review export`) open it with `read_only=True`: never created,
 stamped, upgraded or switched to WAL.
 
@@ -32,8 +33,8 @@ from pathlib import Path
 from typing import Any, Literal, get_args
 
 from pipeline.errors import ProjectError
-from pipeline.finishes.classes import FINISHES
-from pipeline.finishes.review import Correction
+from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
+from pipeline.finishes.review import Correction, FloorCorrection
 
 Target = Literal["detection", "truth"]
 Action = Literal["confirm", "reject", "relabel", "move", "resize", "add", "delete", "load", "undo", "redo"]
@@ -45,8 +46,9 @@ Change = tuple[str, Action, Element | None, Element | None, int | None]
 
 APPLICATION_ID = int.from_bytes(b"asis", "big")
 """`PRAGMA application_id` of a review journal (SQLite's way for a file format to name itself)."""
-SCHEMA_VERSION = 2
-"""`PRAGMA user_version` of the journals this code writes: 1 decisions, 2 also finish corrections."""
+SCHEMA_VERSION = 3
+"""`PRAGMA user_version` of the journals this code writes: 1 decisions, 2 also finish corrections, 3 also floor
+finish corrections."""
 JOURNAL_FILE = "review.sqlite"
 """The journal's name in a project folder."""
 DEFAULT_TIMEOUT_S = 5.0
@@ -62,6 +64,19 @@ _FINISH_TABLE = """CREATE TABLE finish_corrections (
     finish TEXT NOT NULL
 )"""
 """A reviewer's "this region is wood": the point clicked (wall metres) and the finish (schema 2)."""
+_FLOOR_TABLE = """CREATE TABLE floor_corrections (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    at TEXT NOT NULL,
+    reviewer TEXT NOT NULL,
+    storey TEXT NOT NULL,
+    x REAL NOT NULL,
+    y REAL NOT NULL,
+    finish TEXT NOT NULL
+)"""
+"""A reviewer's "this floor region is carpet": the storey, the point clicked (world metres: a floor has no id of
+its own, and its image's corner moves when a run finds the storey's extent anew) and the finish (schema 3)."""
+_WORLD_LIMIT_M = 1e8
+"""World coordinates (projected ones reach 10⁷ m) beyond this are a damaged row."""
 _LEGACY_TABLE = """CREATE TABLE decisions (
     seq INTEGER PRIMARY KEY AUTOINCREMENT,
     at TEXT NOT NULL,
@@ -115,6 +130,14 @@ class FinishCorrection:
     correction: Correction
 
 
+@dataclass(frozen=True)
+class FloorFinishCorrection:
+    seq: int
+    at: str
+    reviewer: str
+    correction: FloorCorrection
+
+
 class JournalWriter:
     """The journal inside one write transaction (`ReviewStore.transaction`): reads see every decision
     committed before it by any process, and nobody else can write until it ends."""
@@ -158,8 +181,9 @@ class ReviewStore:
             self._db = _open_read_only(self.path, needs_stamp)
             self._columns = _COLUMNS if _has_batch(self._db) else _COLUMNS.replace("batch", "NULL")
             self._has_finishes = _has_table(self._db, "finish_corrections")
+            self._has_floors = _has_table(self._db, "floor_corrections")
             return
-        self._has_finishes = True
+        self._has_finishes = self._has_floors = True
         self._columns = _COLUMNS
         try:
             self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None,
@@ -212,6 +236,29 @@ class ReviewStore:
             except sqlite3.Error as error:
                 raise self._error("cannot read the finish corrections", error) from error
         return [self._finish_correction(row) for row in rows]
+
+    def record_floor_finish(self, reviewer: str, correction: FloorCorrection) -> FloorFinishCorrection:
+        """Store one floor finish correction durably (replayed in order by `floor_corrections`)."""
+        with self.transaction("floor finish correction not stored"):
+            cursor = self._db.execute(
+                "INSERT INTO floor_corrections (at, reviewer, storey, x, y, finish) VALUES (?, ?, ?, ?, ?, ?)",
+                (at := datetime.now(UTC).isoformat(timespec="milliseconds"), reviewer, *correction))
+            assert cursor.lastrowid is not None
+            return FloorFinishCorrection(cursor.lastrowid, at, reviewer, correction)
+
+    def floor_corrections(self, storey: str | None = None) -> list[FloorFinishCorrection]:
+        """The floor finish corrections (of one storey, if given) in the order made; none in a journal of an
+        older schema read read-only."""
+        with self._lock:
+            try:
+                if not self._has_floors:
+                    return []
+                rows = self._db.execute(
+                    "SELECT seq, at, reviewer, storey, x, y, finish FROM floor_corrections "
+                    "WHERE (? IS NULL OR storey = ?) ORDER BY seq", (storey, storey)).fetchall()
+            except sqlite3.Error as error:
+                raise self._error("cannot read the floor finish corrections", error) from error
+        return [self._floor_correction(row) for row in rows]
 
     @contextmanager
     def transaction(self, failure: str = "decision not stored") -> Iterator[JournalWriter]:
@@ -269,10 +316,19 @@ class ReviewStore:
             raise JournalError(f"{self.path}: finish correction {seq} is damaged ({finish!r} at {u!r}, {v!r})")
         return FinishCorrection(seq, at, reviewer, wall, Correction(u, v, finish))
 
+    def _floor_correction(self, row: tuple[Any, ...]) -> FloorFinishCorrection:
+        """A stored floor correction, checked like a decision (`_decision`)."""
+        seq, at, reviewer, storey, x, y, finish = row
+        if (finish not in FLOOR_FINISHES or not isinstance(storey, str)
+                or not all(isinstance(c, float) and abs(c) < _WORLD_LIMIT_M for c in (x, y))):
+            raise JournalError(f"{self.path}: floor finish correction {seq} is damaged "
+                               f"({finish!r} at {x!r}, {y!r} on {storey!r})")
+        return FloorFinishCorrection(seq, at, reviewer, FloorCorrection(storey, x, y, finish))
+
     def _create_or_stamp(self) -> None:
         """Give an empty file our schema, a journal of the first schema its `batch` column and its stamp, or a
-        journal of schema 1 its finish corrections, in one transaction (decided again inside it: another
-        process may have done it meanwhile)."""
+        journal of schema 1 or 2 the tables of the schemas after it, in one transaction (decided again inside
+        it: another process may have done it meanwhile)."""
         with self.transaction("cannot set up the review journal"):
             if _application_id(self._db) == APPLICATION_ID and _user_version(self._db) >= SCHEMA_VERSION:
                 return
@@ -286,6 +342,8 @@ class ReviewStore:
                                    "move it away to start a new journal")
             if not _has_table(self._db, "finish_corrections"):
                 self._db.execute(_FINISH_TABLE)
+            if not _has_table(self._db, "floor_corrections"):
+                self._db.execute(_FLOOR_TABLE)
             self._db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
             self._db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
 
@@ -368,6 +426,7 @@ def _open_read_only(path: Path, empty: bool) -> sqlite3.Connection:
             db = sqlite3.connect(":memory:", check_same_thread=False)
             db.execute(_TABLE)
             db.execute(_FINISH_TABLE)
+            db.execute(_FLOOR_TABLE)
             return db
         return sqlite3.connect(_read_only_uri(path), uri=True, check_same_thread=False, isolation_level=None)
     except sqlite3.Error as error:

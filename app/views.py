@@ -100,6 +100,8 @@ class BrowserView:
         """The outlines inside the section, drawn for this browser over the shared ones (None: the shared)."""
         self._overlay = scene.Layer(client.scene, "/wallview/marks")
         self._plan_click: Callable[[viser.SceneClickEvent], None] | None = None
+        self._plan_next: Callable[[np.ndarray, np.ndarray], None] | None = None
+        """Takes the next click on the plan instead of a face (`next_plan_click`)."""
 
     def _aspect(self) -> float:
         try:
@@ -123,6 +125,7 @@ class BrowserView:
         if self._plan_click is not None:
             self.client.scene.remove_click_callback(self._plan_click)
             self._plan_click = None
+        self._plan_next = None
         self.client.camera.fov = float(_DEFAULT_FOV_RAD)
 
     def overview(self, scans: list[scene.ScanHandle], section: Section | None, *, detail: bool) -> None:
@@ -235,12 +238,24 @@ class BrowserView:
 
         def clicked(event: viser.SceneClickEvent) -> None:
             origin = np.asarray(event.ray_origin, float) + self._centre_world
+            if self._plan_next is not None:
+                take, self._plan_next = self._plan_next, None
+                take(origin, np.asarray(event.ray_direction, float))
+                return
             wall = picked_face(faces, origin, np.asarray(event.ray_direction, float))
             if wall is not None:
                 on_pick(wall)
 
         self._plan_click = clicked
         self.client.scene.on_click()(clicked)
+
+    def next_plan_click(self, take: Callable[[np.ndarray, np.ndarray], None]) -> bool:
+        """The next click on the plan goes to `take` (the ray's world origin and direction) and opens no wall;
+        False when the plan is not in view (leaving it forgets `take`)."""
+        if self.mode != "plan" or self._plan_click is None:
+            return False
+        self._plan_next = take
+        return True
 
     def show_floors(self, floors: list[PlanFloor]) -> None:
         """The storeys' floor finish maps under the plan's faces; none takes them away."""

@@ -1,6 +1,7 @@
 """View controls, one set per browser, above the tabs: the 3-D overview cut open (a height cut and a section
 box), the wall view (one wall whole and flat, zoom to the selection) and the plan view (click a wall to open
-it). What each view draws is `app/views.py`'s; this panel decides which, from the browser's choices."""
+it; set a floor region's finish by a click). What each view draws is `app/views.py`'s; this panel decides which,
+from the browser's choices."""
 
 from __future__ import annotations
 
@@ -12,12 +13,13 @@ import viser
 
 from app import scene
 from app.camera import facing_box, facing_point, over_a_corner
+from app.markup import text
 from app.panels import ORDER
 from app.picking import pick_wall
-from app.plan import PlanFace, plan_floors
+from app.plan import PlanFace, picked_floor, plan_floors
 from app.session import Session, failure
 from app.views import BrowserView, Section, place_box
-from pipeline.finishes.classes import FINISHES
+from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
 from pipeline.finishes.overlay import finish_overlay
 from pipeline.finishes.record import FinishMap, FinishRegion, FloorFinishes
 from pipeline.models import Detection
@@ -48,7 +50,10 @@ class Building:
     correct_finish: Callable[[str, str, float, float, str], FinishRegion]
     """(reviewer, wall, u, v, finish): a reviewer's correction of the region there, stored; the region now."""
     floors: Callable[[], list[tuple[FloorFinishes, FinishMap]]]
-    """Each storey's floor finish map, with where it lies (none: not classified)."""
+    """Each storey's floor finish map as reviewed, with where it lies (none: not classified)."""
+    correct_floor: Callable[[str, object, object, object, object], FinishRegion]
+    """(reviewer, storey, x, y world metres, floor finish): a reviewer's correction of the floor region there,
+    checked and stored; the region now."""
     low: np.ndarray
     high: np.ndarray
     """The preview's corners, local frame."""
@@ -107,9 +112,14 @@ class ViewPanel:
             self.floor_finishes = gui.add_checkbox("Show floor finishes", False,
                                                    hint="each storey's floor finish regions under the plan's walls")
             self.floor_legend = gui.add_markdown("")
+            self.floor_choice = gui.add_dropdown("Floor finish", FLOOR_FINISHES, visible=False)
+            self.correct_floor = gui.add_button("Set a floor region's finish (then click it)", visible=False,
+                                                hint="the floor region you click on the plan becomes the chosen finish")
+            self.floor_status = gui.add_markdown("")
         self.finishes.on_update(lambda _: self._show_finishes())
         self.floor_finishes.on_update(lambda _: self._show_floors())
         self.correct.on_click(lambda _: self._arm_correction())
+        self.correct_floor.on_click(lambda _: self._arm_floor_correction())
         session.on_wall.append(self._wall_chosen)
         session.on_place.append(self.place_chosen)
         session.on_focus.append(self._focus)
@@ -252,15 +262,47 @@ class ViewPanel:
         """The floor finishes of the place's storeys on the plan, with their legend, when asked for."""
         if not self.floor_finishes.value:
             self.view.show_floors([])
-            self.floor_legend.content = ""
+            self.floor_legend.content = self.floor_status.content = ""
+            self.floor_choice.visible = self.correct_floor.visible = False
             return
-        storeys = {w["storey"] for w in self._building.place_walls(self.session).values() if w.get("storey")}
-        floors = plan_floors(self._building.floors(), storeys or None)
+        floors = plan_floors(self._building.floors(), self._place_storeys())
         self.view.show_floors(floors)
+        self.floor_choice.visible = self.correct_floor.visible = bool(floors)
         legend = {finish: colour for floor in floors for finish, colour in floor.legend.items()}
         self.floor_legend.content = "  \n".join(
             f"<span style='color:rgb{colour}'>■</span> {finish}" for finish, colour in sorted(legend.items())
         ) or "no floor finishes classified: run the pipeline on the whole building"
+
+    def _place_storeys(self) -> set[str] | None:
+        """The storeys of the place this browser chose (None: every storey, for walls without one)."""
+        return {w["storey"] for w in self._building.place_walls(self.session).values() if w.get("storey")} or None
+
+    def _arm_floor_correction(self) -> None:
+        """The next click on the plan sets the floor region under it to the chosen floor finish (the session
+        checks the value the browser sent)."""
+        finish, storeys = self.floor_choice.value, self._place_storeys()
+
+        def corrected(origin: np.ndarray, direction: np.ndarray) -> None:
+            try:
+                hit = picked_floor(self._building.floors(), origin, direction, storeys)
+                if hit is None:
+                    self._floor_outcome("Not corrected", "the click did not meet a storey's floor finishes")
+                    return
+                region = self._building.correct_floor(self.session.reviewer, *hit, finish)
+            except Exception as error:
+                self._floor_outcome("Not stored", failure(error))
+                return
+            self._floor_outcome("Floor finish corrected",
+                                f"{region.area_m2:.2f} m² of the floor of {hit[0]} is now {region.finish}", error=False)
+            self._show_floors()
+
+        if self.view.next_plan_click(corrected):
+            self.floor_status.content = text("click the floor region on the plan")
+
+    def _floor_outcome(self, title: str, body: str, *, error: bool = True) -> None:
+        """A floor correction's outcome, told and kept under the button (escaped: it may quote the browser)."""
+        self.session.tell(title, body, error=error)
+        self.floor_status.content = text(f"{title}: {body}")
 
     def _picked(self, wall_id: str) -> None:
         """A wall clicked on the plan: this browser works on it, in the wall view."""

@@ -52,10 +52,7 @@ class WallFinishes(BaseModel):
 
     def region_at(self, u_m: float, v_m: float) -> int:
         """The region id at a point of the wall (wall metres), 0 for none, as `FinishMap.region_at`."""
-        for region in self.regions:
-            if any(u0 <= u_m < u1 and v0 <= v_m < v1 for u0, v0, u1, v1 in region.rects):
-                return region.id
-        return 0
+        return _record_region_at(self.regions, u_m, v_m)
 
 
 class FloorFinishes(BaseModel):
@@ -69,6 +66,10 @@ class FloorFinishes(BaseModel):
     cell_size_m: float = Field(gt=0)
     regions: list[FinishRegionRecord]
     """Each with its rectangles (x0, y0, x1, y1) in metres from `origin` along world x and y."""
+
+    def region_at(self, x_m: float, y_m: float) -> int:
+        """The region id at a point of the floor (metres from `origin` along x and y), 0 for none."""
+        return _record_region_at(self.regions, x_m, y_m)
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,13 @@ class FinishMap:
         rects = region_rectangles(self.labels, self.cell_size_m, self.top_m, width_m, height_m)
         regions = [FinishRegionRecord(**r.model_dump(), rects=rects.get(r.id, [])) for r in self.regions]
         return WallFinishes(wall=self.wall, cell_size_m=self.cell_size_m, regions=regions)
+
+
+def _record_region_at(regions: list[FinishRegionRecord], u_m: float, v_m: float) -> int:
+    for region in regions:
+        if any(u0 <= u_m < u1 and v0 <= v_m < v1 for u0, v0, u1, v1 in region.rects):
+            return region.id
+    return 0
 
 
 def region_rectangles(labels: np.ndarray, cell_size_m: float, top_m: float, width_m: float, height_m: float

@@ -4,8 +4,9 @@ floors' finish maps placed where their storeys' floors are."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from app.plan import FLOOR_BELOW_M, INSET_M, picked_face, plan_faces, plan_floors
+from app.plan import FLOOR_BELOW_M, INSET_M, picked_face, picked_floor, plan_faces, plan_floors
 from pipeline.finishes.classes import FLOOR_FINISHES, FLOOR_LEGEND
 from pipeline.finishes.record import FinishMap, FinishRegion, FloorFinishes
 from tests.app.conftest import detection
@@ -65,3 +66,21 @@ def test_a_floor_lies_under_its_storey_with_its_finishes_where_they_are() -> Non
     assert tuple(west) == FLOOR_LEGEND["carpet"] and tuple(east) == FLOOR_LEGEND["vinyl"]
     assert set(floor.legend) == {"carpet", "vinyl"}
     assert len(plan_floors(floors)) == 2
+
+
+def test_a_click_on_the_plan_picks_the_floor_point_of_the_storey_seen_from_above() -> None:
+    lower, upper = _floor("S1", 0.0), _floor("S2", 3.0)
+    upper[1].labels[:, 120:] = 0  # S2's floor unseen east of x = 12.4: S1's shows through there
+    floors = [lower, upper]
+    down = np.array([0.0, 0.0, -1.0])
+    assert picked_floor(floors, np.array([11.0, 21.0, 10.0]), down) == ("S2", 11.0, 21.0), "the upper floor"
+    assert picked_floor(floors, np.array([12.8, 20.5, 10.0]), down) == ("S1", 12.8, 20.5), "through S2's unseen part"
+    assert picked_floor(floors, np.array([12.8, 20.5, 10.0]), down, {"S2"}) == ("S2", 12.8, 20.5), (
+        "only the place's storeys, unseen there or not (the session refuses it with a message)")
+    eye = np.array([11.0, 21.0, 10.0])
+    storey, x, y = picked_floor(floors, eye, np.array([1.0, -0.5, -5.0]))
+    assert storey == "S2" and (x, y) == pytest.approx((11.0 + 7 / 5, 21.0 - 0.7)), "where an oblique ray meets z = 3"
+    assert picked_floor(floors, np.array([20.0, 21.0, 10.0]), down) is None, "beside every floor"
+    assert picked_floor(floors, eye, np.array([0.0, 0.0, 1.0])) is None, "looking up"
+    assert picked_floor(floors, np.array([np.nan, 0.0, 10.0]), down) is None, "not a ray"
+    assert picked_floor(floors, np.zeros(2), np.zeros(2)) is None, "not a ray"

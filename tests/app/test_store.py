@@ -23,7 +23,7 @@ import pytest
 from app.cli import main
 from app.review import Review
 from app.store import APPLICATION_ID, SCHEMA_VERSION, JournalError, ReviewStore
-from pipeline.finishes.review import Correction
+from pipeline.finishes.review import Correction, FloorCorrection
 from tests.app.test_review import WALL, _proposal
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -444,7 +444,7 @@ def test_finish_corrections_are_stored_in_order_and_a_schema_1_journal_gains_the
     store.record_finish("ana", "W1", Correction(0.6, 1.1, "concrete"))
     store.close()
     db = sqlite3.connect(path)
-    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 2
+    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
     db.close()
     again = ReviewStore(path, read_only=True)
     assert [(c.reviewer, c.correction) for c in again.finish_corrections("W1")] == [
@@ -464,3 +464,65 @@ def test_a_damaged_finish_correction_is_one_journal_error(tmp_path: Path) -> Non
     db.close()
     with pytest.raises(JournalError, match="finish correction 1 is damaged"):
         ReviewStore(path).finish_corrections()
+
+
+def _schema_2_journal(path: Path) -> None:
+    """A journal as schema 2 wrote it (finish corrections, no floor corrections), confirming d-1 and correcting
+    a region of W1."""
+    _schema_1_journal(path)
+    db = sqlite3.connect(path)
+    db.executescript("CREATE TABLE finish_corrections (seq INTEGER PRIMARY KEY AUTOINCREMENT, at TEXT NOT NULL,"
+                     " reviewer TEXT NOT NULL, wall TEXT NOT NULL, u REAL NOT NULL, v REAL NOT NULL,"
+                     " finish TEXT NOT NULL);"
+                     "INSERT INTO finish_corrections (at, reviewer, wall, u, v, finish) VALUES "
+                     "('2026-01-01T00:00:00.000+00:00', 'ana', 'W1', 0.5, 1.2, 'wood');"
+                     "PRAGMA user_version = 2;")
+    db.close()
+
+
+def test_floor_corrections_are_stored_by_storey_and_point_and_a_schema_2_journal_gains_them(tmp_path: Path
+                                                                                             ) -> None:
+    path = tmp_path / "review.sqlite"
+    _schema_2_journal(path)
+    before = _files(tmp_path)
+    reader = ReviewStore(path, read_only=True)
+    assert reader.floor_corrections() == [], "a reader of a schema-2 journal sees none"
+    assert [c.correction for c in reader.finish_corrections()] == [Correction(0.5, 1.2, "wood")]
+    reader.close()
+    assert _files(tmp_path) == before, "and does not upgrade it"
+
+    store = ReviewStore(path)
+    first = store.record_floor_finish("ana", FloorCorrection("S1", 512_345.25, 5_401_234.5, "carpet"))
+    store.record_floor_finish("ben", FloorCorrection("S2", 3.0, 4.0, "vinyl"))
+    store.record_floor_finish("ana", FloorCorrection("S1", 512_346.0, 5_401_235.0, "parquet"))
+    store.close()
+    assert first.seq == 1 and first.reviewer == "ana"
+    db = sqlite3.connect(path)
+    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
+    db.close()
+    again = ReviewStore(path, read_only=True)  # reopened: stored the moment each was made
+    assert [(c.reviewer, c.correction) for c in again.floor_corrections("S1")] == [
+        ("ana", FloorCorrection("S1", 512_345.25, 5_401_234.5, "carpet")),
+        ("ana", FloorCorrection("S1", 512_346.0, 5_401_235.0, "parquet"))], "world points kept to the bit"
+    assert [c.correction.storey for c in again.floor_corrections()] == ["S1", "S2", "S1"]
+    assert [c.correction for c in again.finish_corrections()] == [Correction(0.5, 1.2, "wood")], "walls kept"
+    assert [d.element for d in again.decisions()] == ["d-1"], "the decisions are kept"
+    again.close()
+    fresh = ReviewStore(tmp_path / "new.sqlite", read_only=True)
+    assert fresh.floor_corrections() == [], "no journal yet reads as none"
+    fresh.close()
+
+
+@pytest.mark.parametrize("values", ["'S1', 1.0, 2.0, 'plaster'", "'S1', 1e9, 2.0, 'carpet'",
+                                    "'S1', 'x', 2.0, 'carpet'"])
+def test_a_damaged_floor_correction_is_one_journal_error(tmp_path: Path, values: str) -> None:
+    """A wall finish on a floor, a point far off the earth, a coordinate that is not a number."""
+    path = tmp_path / "review.sqlite"
+    ReviewStore(path).close()
+    db = sqlite3.connect(path)
+    db.execute(f"INSERT INTO floor_corrections (at, reviewer, storey, x, y, finish) VALUES ('2026-01-01', 'ana', "
+               f"{values})")
+    db.commit()
+    db.close()
+    with pytest.raises(JournalError, match="floor finish correction 1 is damaged"):
+        ReviewStore(path).floor_corrections()

@@ -12,8 +12,15 @@ import pytest
 from pipeline.finishes.cache import finish_paths, load_finish_map, save_finish_map
 from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES, FLOOR_LEGEND, LEGEND
 from pipeline.finishes.overlay import finish_overlay
-from pipeline.finishes.record import FinishMap, FinishRegion, region_rectangles
-from pipeline.finishes.review import Correction, apply_corrections, correct_at, correct_region
+from pipeline.finishes.record import FinishMap, FinishRegion, FloorFinishes, region_rectangles
+from pipeline.finishes.review import (
+    Correction,
+    FloorCorrection,
+    apply_corrections,
+    correct_at,
+    correct_region,
+    on_floor,
+)
 
 CELL_M = 0.02
 
@@ -129,6 +136,33 @@ def test_corrections_replayed_on_the_exported_regions_agree_with_the_map() -> No
     assert on_record.regions[0].rects == record.regions[0].rects, "the shapes stay"
     for u, v in ((0.2, 0.2), (1.5, 0.3), (1.0, 1.0), (1.95, 0.5)):
         assert record.region_at(u, v) == finish_map.region_at(u, v)
+
+
+def test_floor_corrections_are_world_points_replayed_on_the_floor_map_and_its_record() -> None:
+    """A storey's floor corrections name world points: the floor's map and its detections-file form take them
+    in its own metres (from its corner), and only floor finishes."""
+    labels = np.full((20, 50), 1, np.int32)
+    labels[:, 30:] = 2
+    labels[15:, :5] = 0  # unseen
+    regions = (FinishRegion(id=1, finish="parquet", confidence=0.9, area_m2=0.24),
+               FinishRegion(id=2, finish="floor_tiles", confidence=0.8, area_m2=0.16))
+    floor_map = FinishMap("floor-S1", CELL_M, 0.4, labels, regions, FLOOR_FINISHES)
+    wall_form = floor_map.record(1.0, 0.4)
+    record = FloorFinishes(storey="S1", origin=(100.0, 200.0, 3.0), cell_size_m=CELL_M, regions=wall_form.regions)
+    stored = [FloorCorrection("S1", 100.7, 200.1, "carpet"), FloorCorrection("S2", 100.1, 200.1, "vinyl"),
+              FloorCorrection("S1", 100.02, 200.02, "vinyl")]  # another storey; an unseen cell: skipped
+    local = on_floor(record, stored)
+    assert local == [Correction(pytest.approx(0.7), pytest.approx(0.1), "carpet"),
+                     Correction(pytest.approx(0.02), pytest.approx(0.02), "vinyl")]
+    on_map, on_record = apply_corrections(floor_map, local), apply_corrections(record, local)
+    assert [r.finish for r in on_map.regions] == [r.finish for r in on_record.regions] == ["parquet", "carpet"]
+    assert on_record.regions[1].reviewed and on_record.origin == record.origin
+    with pytest.raises(ValueError, match="unknown finish 'wood'"):
+        correct_region(record, 1, "wood")  # a wall finish is not a floor's
+    with pytest.raises(ValueError, match="unknown finish 'carpet'"):
+        correct_region(_map(), 1, "carpet")  # nor a floor's a wall's
+    with pytest.raises(ValueError, match="the floor of S1 has no finish region at"):
+        correct_at(record, 0.02, 0.02, "vinyl")
 
 
 def test_cache_round_trip_and_refusals(tmp_path: Path) -> None:
