@@ -16,7 +16,7 @@ import pytest
 
 from app.project_session import ProjectSession, check_reviewer, detect_params
 from pipeline.errors import AsisError
-from pipeline.finishes.classes import FLOOR_FINISHES
+from pipeline.finishes.classes import FLOOR_FINISHES, material_name
 from pipeline.models import UNKNOWN, DetectParams
 from pipeline.progress import Progress
 from pipeline.project import Project, open_project
@@ -521,6 +521,97 @@ def test_a_finish_correction_is_stored_at_once_shown_and_exported(session: Proje
     for path in (tmp_path / "app.ifc", tmp_path / "cli.ifc"):
         reviewed = [v for v in _covering_finishes(path).values() if v[1]]
         assert reviewed == [(finish, True)], f"{path.name}: the corrected region's covering alone is reviewed"
+
+
+def test_a_floor_finish_correction_is_stored_at_once_shown_and_exported(session: ProjectSession,
+                                                                        tmp_path: Path) -> None:
+    """A reviewer's "this floor region is X" at a world point of a storey: refused for any value a browser may
+    send wrong, else stored at once, reapplied on reopen, drawn in the plan's floor map, carried into the JSON,
+    IFC and USD exports of the app and of `asis export` / `asis review export`."""
+    from app.cli import main
+
+    ((record, floor_map),) = session.floor_maps()
+    largest = max(record.regions, key=lambda r: r.area_m2)
+    x0, y0, x1, y1 = max(largest.rects, key=lambda r: (r[2] - r[0]) * (r[3] - r[1]))
+    x, y = record.origin[0] + (x0 + x1) / 2, record.origin[1] + (y0 + y1) / 2  # world metres
+    finish = next(f for f in FLOOR_FINISHES if f != largest.finish)
+    far_x = record.origin[0] + floor_map.labels.shape[1] * floor_map.cell_size_m + 1
+    unseen = np.argwhere(floor_map.labels == 0)
+    for bad, message in (
+            (("S1", x, y, "wood"), "'wood' is not one of floor_tiles"),  # a wall finish
+            (("S1", x, y, "<b>marble</b>"), "not one of"),
+            (("S1", x, y, ["carpet"]), "not one of"),
+            (("S9", x, y, finish), "no floor finishes on storey 'S9'"),
+            ((None, x, y, finish), "no floor finishes on storey"),
+            (("S1", math.nan, y, finish), "x: nan is not a number"),
+            (("S1", far_x, y, finish), "x: .* is outside"),
+            (("S1", x, "1", finish), "y: '1' is not a number"),
+            (("S1", x, True, finish), "is not a number")):
+        with pytest.raises(AsisError, match=message):
+            session.correct_floor("fiona", *bad)
+    if len(unseen):  # a cell the scans did not see: no region there to set
+        row, col = unseen[len(unseen) // 2]
+        ux = record.origin[0] + (col + 0.5) * floor_map.cell_size_m
+        uy = record.origin[1] + floor_map.top_m - (row + 0.5) * floor_map.cell_size_m
+        with pytest.raises(AsisError, match="no floor finish region at"):
+            session.correct_floor("fiona", "S1", ux, uy, finish)
+    with pytest.raises(AsisError, match="reviewer"):
+        session.correct_floor("  ", "S1", x, y, finish)
+    assert session.store.floor_corrections() == [], "nothing refused is stored"
+
+    region = session.correct_floor("fiona", "S1", x, y, finish)
+    assert (region.id, region.finish, region.reviewed, region.confidence) == (largest.id, finish, True, 1.0)
+    ((shown_record, shown_map),) = session.floor_maps()  # what the plan draws
+    assert shown_map.region(largest.id).finish == finish
+    assert next(r for r in shown_record.regions if r.id == largest.id).finish == finish
+    others = {r.id: r.finish for r in floor_map.regions if r.id != largest.id}
+    assert {r.id: r.finish for r in shown_map.regions if r.id != largest.id} == others, "the other regions stay"
+    assert session.floors[0].regions == record.regions, "the run's floors stay as classified (the journal corrects)"
+    reopened = ProjectSession(open_project(session.project.folder))  # stored the moment it was made
+    try:
+        ((_, again),) = reopened.floor_maps()
+        assert again.region(largest.id).finish == finish
+    finally:
+        reopened.close()
+
+    assert main(["review", "export", str(session.project.folder), "--out", str(tmp_path / "reviewed.json")]) == 0
+    for exported in (json.loads(session.export("json")[1]), json.loads((tmp_path / "reviewed.json").read_text())):
+        (floor,) = exported["floors"]
+        corrected = next(r for r in floor["regions"] if r["id"] == largest.id)
+        assert (corrected["finish"], corrected["reviewed"]) == (finish, True)
+        assert sum(r["reviewed"] for r in floor["regions"]) == 1
+    (tmp_path / "app.ifc").write_bytes(session.export("ifc")[1])
+    assert main(["export", str(session.project.folder), "--ifc", str(tmp_path / "cli.ifc")]) == 0
+    for path in (tmp_path / "app.ifc", tmp_path / "cli.ifc"):
+        materials = _floor_covering_materials(path)
+        assert materials[largest.id] == (material_name(finish), finish, True), f"{path.name}: the corrected covering"
+        assert all(not reviewed for rid, (_, _, reviewed) in materials.items() if rid != largest.id)
+    usd = tmp_path / "app.usdz"
+    usd.write_bytes(session.export("usd")[1])
+    assert f"/World/Floors/S1/{finish}_{largest.id}" in _usd_prims(usd)
+
+
+def _floor_covering_materials(path: Path) -> dict[int, tuple[str, str, bool]]:
+    """Region id → (IfcMaterial name, pset finish, reviewed) of the FLOORING coverings of an exported IFC."""
+    import ifcopenshell
+    import ifcopenshell.util.element
+
+    model = ifcopenshell.open(str(path))
+    out = {}
+    for covering in model.by_type("IfcCovering"):
+        if covering.PredefinedType != "FLOORING":
+            continue
+        pset = ifcopenshell.util.element.get_pset(covering, "ASIS_Finish")
+        material = ifcopenshell.util.element.get_material(covering)
+        out[pset["RegionId"]] = (material.Name, pset["Finish"], pset["Reviewed"])
+    return out
+
+
+def _usd_prims(path: Path) -> set[str]:
+    from pxr import Usd
+
+    stage = Usd.Stage.Open(str(path))  # kept while its prims are walked
+    return {str(prim.GetPath()) for prim in stage.Traverse()}
 
 
 def test_an_unknown_object_becomes_a_library_object_in_one_click(session: ProjectSession) -> None:
