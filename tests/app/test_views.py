@@ -21,6 +21,7 @@ from app.plan import plan_faces
 from app.queue import QueueFilter, queue
 from app.scene import ROOT
 from app.server import App, ClientSession
+from pipeline.finishes.classes import FLOOR_FINISHES, FLOOR_LEGEND
 from tests.app.test_server import CHROMIUM_FLAGS, _free_port, _proposals, _sign_in
 
 pytestmark = pytest.mark.browser
@@ -272,6 +273,60 @@ def test_the_plan_shows_the_floor_finishes_under_the_walls(app: App, page) -> No
     assert shown > 0.3, "the floor map lies inside the plan's walls"
     page.get_by_label("Show floor finishes").uncheck()
     _until(lambda: tinted() < shown / 4, "the map is taken away")
+
+
+def test_a_reviewer_sets_a_floor_region_s_finish_by_a_click_on_the_plan(app: App, page) -> None:
+    """With the floor finishes shown, a floor finish chosen and the button pressed, a click on the plan sets the
+    region under it: stored in the journal at once (storey and world point), drawn again in its new colour."""
+    browser = _browser(app)
+    page.get_by_role("button", name="Plan", exact=True).click()
+    _until(lambda: browser.view.view.mode == "plan", "the plan view opens")
+    page.get_by_label("Show floor finishes").check()
+    ((record, _),) = app.session.floor_maps()
+    box = page.locator("canvas[data-engine^='three.js']").bounding_box()
+    time.sleep(2.0)  # the browser reports the plan camera back
+    shown = _settled(browser)
+    scale = shown.shape[1] / box["width"]
+
+    def on_canvas(region, rect) -> tuple[np.ndarray, tuple[float, float]]:
+        middle = np.array([record.origin[0] + (rect[0] + rect[2]) / 2, record.origin[1] + (rect[1] + rect[3]) / 2,
+                           record.origin[2]])
+        return middle, _pixel_of(browser, middle - app.centre_world, (box["width"], box["height"]))
+
+    # the middle of a large rectangle of a large region, left of the control panel
+    candidates = [(region, *on_canvas(region, rect)) for region in sorted(record.regions, key=lambda r: -r.area_m2)
+                  for rect in sorted(region.rects, key=lambda r: -(r[2] - r[0]) * (r[3] - r[1]))[:3]]
+    region, middle, (x, y) = next((r, m, p) for r, m, p in candidates
+                                  if 20 < p[0] < box["width"] - 400 and 20 < p[1] < box["height"] - 20)
+    finish = next(f for f in FLOOR_FINISHES if f != region.finish)
+
+    def patch(render: np.ndarray) -> np.ndarray:
+        """The median colour around the point clicked."""
+        col, row = round(x * scale), round(y * scale)
+        return np.median(render[row - 3 : row + 4, col - 3 : col + 4, :3].reshape(-1, 3), axis=0)
+
+    page.get_by_role("combobox", name="Floor finish", exact=True).click()
+    page.get_by_role("option", name=finish, exact=True).click()
+    page.get_by_role("button", name="Set a floor region's finish (then click it)").click()
+    _until(lambda: browser.view.view._plan_next is not None, "the next click on the plan is the floor's")
+    page.mouse.click(box["x"] + x, box["y"] + y)
+    _until(lambda: len(app.session.store.floor_corrections()) == 1,
+           f"the correction is in the journal (the page says {browser.view.floor_status.content!r})")
+    stored = app.session.store.floor_corrections()[0]
+    assert (stored.reviewer, stored.correction.storey, stored.correction.finish) == ("vera", record.storey, finish)
+    assert np.hypot(stored.correction.x_m - middle[0], stored.correction.y_m - middle[1]) < 0.05, "where clicked"
+    page.get_by_text(f"is now {finish}", exact=False).first.wait_for(timeout=20_000)
+    ((_, corrected),) = app.session.floor_maps()
+    assert corrected.region(region.id).finish == finish
+    assert browser.view.view.mode == "plan", "the click opened no wall"
+    _until(lambda: _distance(patch(_settled(browser)), FLOOR_LEGEND[finish])
+           < _distance(patch(shown), FLOOR_LEGEND[finish]) - 20, "the region is drawn in its new finish's colour")
+    _picture(page, "plan-floor-corrected")
+    page.get_by_label("Show floor finishes").uncheck()
+
+
+def _distance(colour: np.ndarray, legend: tuple[int, int, int]) -> float:
+    return float(np.linalg.norm(colour - np.asarray(legend, float)))
 
 
 def test_the_evidence_tab_shows_crop_and_templates(app: App, page) -> None:
