@@ -256,6 +256,7 @@ class ViewPanel:
         self.view.plan(self._building.faces(self.session), self._picked)
         self.wall_folder.visible = False
         self.plan_folder.visible = True
+        self.floor_status.content = ""  # a correction armed before is forgotten with the plan left
         self._show_floors()
 
     def _show_floors(self) -> None:
