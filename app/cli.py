@@ -759,6 +759,13 @@ def _check(args: argparse.Namespace) -> int:
               f"{len(result.not_seen)} not seen; {len(result.extra)} extra detections; "
               f"{len(result.not_checked)} design elements of no library type not checked; report in {args.out}",
               markup=False)
+    objects = {key: len(result.objects[key]) for key in ("matched", "size_mismatched", "missing_from_design",
+                                                        "not_found_in_scan")}
+    if any(objects.values()):
+        out.print(f"objects by size: {objects['matched']} matched, {objects['size_mismatched']} of another size, "
+                  f"{objects['missing_from_design']} missing from the design; {objects['not_found_in_scan']} "
+                  f"designed furnishing{'s' if objects['not_found_in_scan'] != 1 else ''} not found in the scan",
+                  markup=False)
     for reason in result.skipped:
         _complain(f"skipped {reason}")
     for warning in result.warnings:

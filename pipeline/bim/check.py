@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.bim.design import Design, DesignElement
+from pipeline.bim.objects import check_objects
 from pipeline.errors import AsisError
 from pipeline.geometry import WallFrame, in_plane, in_plane_distance
 from pipeline.models import Detection, DetectionsFile
@@ -48,12 +49,14 @@ class CheckResult:
     """Designed components on walls (or parts of walls) the scans did not see: neither found nor missing."""
     coverage: list[dict] = field(default_factory=list)
     """Each designed wall: its file, storey and the share of its length a scanned face lies on."""
+    objects: dict = field(default_factory=dict)
+    """Unknown and free-standing detections retrieved from the design by size (`pipeline.bim.objects`)."""
 
     def report(self) -> dict:
         return {"found": self.found, "displaced": self.displaced, "missing": self.missing, "extra": self.extra,
                 "not_checked": self.not_checked, "not_seen": self.not_seen, "skipped": self.skipped,
                 "walls": self.walls, "coverage": self.coverage, "summary": self.summary(),
-                "warnings": self.warnings}
+                "warnings": self.warnings, "objects": self.objects}
 
     def summary(self) -> dict[str, dict[str, dict[str, int]]]:
         """Counts of each outcome per storey and room (rows without one under '?')."""
@@ -83,7 +86,7 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
     matched to the designed wall it lies on.
     """
     walls = {w["id"]: w for w in detections.walls}
-    # free-standing objects are no wall devices: the design's furniture is not checked (yet)
+    # free-standing objects are no wall devices: they are retrieved by size with the unknowns (`check_objects`)
     kept = [d for d in detections.detections if d.status != "rejected" and d.wall is not None]
     reach = max(tolerance_mm / 1000 * DISPLACED_FACTOR, DISPLACED_REACH_M)
     pairs = []
@@ -137,6 +140,11 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
     result = CheckResult(found, displaced, missing, extra, list(design.skipped),
                          not_checked=[_not_checked_row(e) for e in design.not_checked], not_seen=not_seen,
                          coverage=wall_coverage(design, detections.walls))
+    result.objects = check_objects(design, detections, taken={row["global_id"] for row in found + displaced})
+    by_id = {d.id: d for d in detections.detections}
+    for outcome in ("matched", "size_mismatched", "missing_from_design"):
+        for row in result.objects[outcome]:
+            row.update(_where(by_id[row["detection"]], walls))
     _match_walls(result, design, detections.walls)
     placed = any(w.size is not None for w in design.walls)
     if placed and result.walls and not any(w["design_wall"] for w in result.walls.values()):

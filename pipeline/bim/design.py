@@ -90,6 +90,9 @@ class DesignElement:
     """(3,) the normal of that wall's face it is seen from, into the room; None when the model cannot say."""
     axis_offset_m: float | None = None
     """How far its design position stood off that face (off the wall's axis when no face is known)."""
+    furnishing: bool = False
+    """An IfcFurnishingElement (furniture) or IfcBuildingElementProxy: what the scans should show as an object of
+    its size (`pipeline.bim.objects`), not a wall device."""
 
     @property
     def type(self) -> str:
@@ -157,6 +160,9 @@ class Design:
     """Components no rule gives a library type (smoke detectors, thermostats, data outlets, …)."""
     storeys: list[DesignStorey] = field(default_factory=list)
     files: list[str] = field(default_factory=list)
+    objects: list[DesignElement] = field(default_factory=list)
+    """Every element of `COMPONENT_CLASSES` with geometry, large ones too (a cupboard, a desk): what unknown and
+    free-standing detections are retrieved from by size (`pipeline.bim.objects`)."""
 
 
 def read_design(path: Path, library: Library, *, mapping: Mapping | None = None, threads: int | None = None,
@@ -240,10 +246,13 @@ def _design_of(path: Path, model: ifcopenshell.file, library: Library, mapping: 
         read_components.append(DesignElement(
             element.GlobalId, element.is_a(), facts.predefined_type, element.Name or "", center, size,
             type_element(facts, library, mapping), kind_name(facts), colours.get(element.id()), storey_name, path.name,
-            None if placement is None else _facing(placement), space_center))
-    kept = [c for c in read_components if not _is_structure(c)]
+            None if placement is None else _facing(placement), space_center,
+            furnishing=element.is_a("IfcFurnishingElement") or element.is_a("IfcBuildingElementProxy")))
+    # free-standing types (a cabinet) are checked by size with the objects, not as devices on a wall face
+    kept = [c for c in read_components if not _is_structure(c) and not _free_standing(c, library)]
     return Design(model.schema_identifier, [c for c in kept if c.types], read_walls, skipped,
-                  [c for c in kept if not c.types], _storeys(model, scale), [path.name])
+                  [c for c in kept if not c.types], _storeys(model, scale), [path.name],
+                  [c for c in read_components if c.size is not None])
 
 
 class _Containers:
@@ -586,6 +595,12 @@ def world_shapes(model: ifcopenshell.file, elements: list, *,
         yield iterator.get()
         if not iterator.next():
             break
+
+
+def _free_standing(element: DesignElement, library: Library) -> bool:
+    """Every library type the element may be stands on the floor (`"free_standing": true` entries)."""
+    entries = [library.entry(kind) for kind in element.types]
+    return bool(entries) and all(entry is not None and entry.free_standing for entry in entries)
 
 
 def _is_structure(element: DesignElement) -> bool:

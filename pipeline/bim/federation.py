@@ -71,13 +71,16 @@ def read_federation(paths: Sequence[Path], library: Library, *, mapping: Mapping
     components: list[DesignElement] = []
     not_checked: list[DesignElement] = []
     walls: list[DesignWall] = []
+    objects: list[DesignElement] = []
     for design in designs:
         names = _storey_names(design, reference)
         components += [dataclasses.replace(e, storey=names.get(e.storey, e.storey)) for e in design.components]
         not_checked += [dataclasses.replace(e, storey=names.get(e.storey, e.storey)) for e in design.not_checked]
         walls += [dataclasses.replace(w, storey=names.get(w.storey, w.storey)) for w in design.walls]
+        objects += [dataclasses.replace(e, storey=names.get(e.storey, e.storey)) for e in design.objects]
     return Design("+".join(dict.fromkeys(d.schema for d in designs)), carry_to_faces(components, walls), walls,
-                  [line for d in designs for line in d.skipped], not_checked, list(reference.storeys), labels)
+                  [line for d in designs for line in d.skipped], not_checked, list(reference.storeys), labels,
+                  objects)
 
 
 def carry_to_faces(components: Sequence[DesignElement], walls: Sequence[DesignWall]) -> list[DesignElement]:
@@ -145,7 +148,8 @@ def _storey_names(design: Design, reference: Design) -> dict[str | None, str | N
     and matches none is refused."""
     if design is reference:
         return {}
-    used = {e.storey for e in [*design.components, *design.not_checked]} | {w.storey for w in design.walls}
+    used = {e.storey for e in [*design.components, *design.not_checked, *design.objects]} | \
+        {w.storey for w in design.walls}
     names: dict[str | None, str | None] = {}
     for storey in design.storeys:
         match = _matching_storey(storey, reference.storeys)
@@ -183,4 +187,5 @@ def _relabelled(design: Design, label: str) -> Design:
         return [dataclasses.replace(item, file=label) for item in items]
 
     return dataclasses.replace(design, components=relabel(design.components), walls=relabel(design.walls),
-                               not_checked=relabel(design.not_checked), files=[label])
+                               not_checked=relabel(design.not_checked), objects=relabel(design.objects),
+                               files=[label])
