@@ -31,6 +31,8 @@ from pipeline.report import (
 
 ORANGE = (0, 140, 255)
 _OUTCOMES = ("found", "displaced", "missing", "extra", "not_seen", "not_checked")
+_OBJECT_OUTCOMES = ("matched", "size_mismatched", "missing_from_design", "not_found_in_scan")
+"""Unknown and free-standing detections against the design by size (`pipeline.bim.objects`)."""
 
 
 def write_check_report(folder: Path, result: CheckResult, design: Design, detections: DetectionsFile,
@@ -74,10 +76,14 @@ def write_check_report(folder: Path, result: CheckResult, design: Design, detect
 
 
 def _items(result: CheckResult, text: Callable[[object], str]) -> list[str]:
-    """The displaced, missing and extra rows and the warnings, one line each, user text through `text`."""
+    """The displaced, missing and extra rows, the objects compared by size and the warnings, one line each, user
+    text through `text`."""
     items = [f"{key}: {text(row.get('type', row.get('ifc_class')))} "
              + ", ".join(f"{text(k)} {text(v)}" for k, v in row.items() if k != "type")
              for key in ("displaced", "missing", "extra", "not_seen", "not_checked") for row in getattr(result, key)]
+    items += [f"object {key.replace('_', ' ')}: {text(row.get('type', row.get('ifc_class')))} "
+              + ", ".join(f"{text(k)} {text(v)}" for k, v in row.items() if k != "type")
+              for key in _OBJECT_OUTCOMES for row in result.objects.get(key, [])]
     return items + [f"warning: {text(w)}" for w in result.warnings + result.skipped]
 
 

@@ -112,8 +112,10 @@ def test_check_command_reports_objects_and_refuses_a_malformed_design(tmp_path: 
     detections.write_text(DetectionsFile(walls=_building_walls(), detections=_scanned()).model_dump_json())
     out = tmp_path / "report.json"
     args = ["check", "--detections", str(detections), "--out", str(out), "--library", str(tmp_path / "lib")]
-    assert main([*args, "--design", str(design)]) == 0
+    assert main([*args, "--design", str(design), "--report", str(tmp_path / "summary")]) == 0
     report = json.loads(out.read_text())
+    summary = (tmp_path / "summary" / "check.md").read_text()
+    assert "object size mismatched: unknown detection d-panel" in summary and r"size_difference_mm \[80.0" in summary
     assert [len(report["objects"][k]) for k in ("matched", "size_mismatched", "missing_from_design",
                                                 "not_found_in_scan")] == [1, 1, 1, 1]
     assert not report["missing"], "the designed furniture is not a missing wall device"
