@@ -28,6 +28,9 @@ OBJECT_REACH_M = 0.5
 objects are moved by tens of centimetres between design and handover, while neighbours of one kind (desks in a
 row, radiators under windows, cabinets side by side) stand 0.6 m or more apart centre to centre: so a detection
 is paired with its own element, never its neighbour's, and the size test says whether it is the designed one."""
+COMPARABLE_RATIO = 2.0
+"""A designed element more than twice or less than half the detection's size on an axis (beyond the
+tolerance) is another thing near it, not it at another size: the telephone outlet behind a cabinet."""
 STOREY_SLACK_M = 0.3
 """A detection's foot this far below a storey's elevation is still on it (a floor finish, a slab's top)."""
 
@@ -69,7 +72,8 @@ def check_objects(design: Design, detections: DetectionsFile, *, taken: Collecti
             if storey is None or candidates[i].storey is None or candidates[i].storey == storey:
                 difference = _difference(item, sizes[i])
                 fits = bool(np.abs(difference).max() <= SIZE_TOLERANCE_M + 1e-9)
-                pairs.append((not fits, float(distances[i]), i, j, difference))
+                if fits or _comparable(item, difference):
+                    pairs.append((not fits, float(distances[i]), i, j, difference))
     used_design: set[int] = set()
     used_scanned: set[int] = set()
     rows: dict[str, list[dict]] = {"matched": [], "size_mismatched": []}
@@ -111,6 +115,15 @@ def _difference(item: _Scanned, size: np.ndarray) -> np.ndarray:
     options = [np.array([*(item.footprint - footprint), item.height - size[2]])
                for footprint in (size[:2], size[1::-1])]
     return min(options, key=lambda option: float(np.abs(option).max()))
+
+
+def _comparable(item: _Scanned, difference: np.ndarray) -> bool:
+    """Each axis within the tolerance or within `COMPARABLE_RATIO` of the detection's size."""
+    scanned = np.array([*item.footprint, item.height])
+    designed = scanned - difference
+    close = np.abs(difference) <= SIZE_TOLERANCE_M
+    ratio = np.maximum(scanned, 1e-6) / np.maximum(designed, 1e-6)
+    return bool(np.all(close | ((ratio <= COMPARABLE_RATIO) & (ratio >= 1 / COMPARABLE_RATIO))))
 
 
 def _storey_at(z: float, storeys: list[DesignStorey]) -> str | None:
