@@ -242,6 +242,65 @@ def test_user_text_stays_text_in_the_browser(app: App) -> None:
     assert any(d.reviewer == "attacker" for d in app.session.store.decisions())
 
 
+@pytest.mark.browser
+def test_a_reviewer_makes_an_unknown_object_a_library_object(app: App) -> None:
+    """Review → Filter → Type unknown, Unknown object → New type, New library object from the scan: the project's
+    library on disk gets the entry (its colour and depth templates, its measured size) and the element is
+    relabelled and confirmed in the store (viser swallows a callback's exception: the server's state says)."""
+    import json
+
+    import cv2
+
+    from pipeline.library import load_library
+    from pipeline.models import UNKNOWN
+
+    unknowns = [d for d in _proposals(app) if d.type == UNKNOWN and d.status == "proposed"]
+    assert unknowns, "the example's protruding distractors are proposed as unknown objects"
+    playwright = pytest.importorskip("playwright.sync_api")
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+        page = browser.new_page(viewport={"width": 1000, "height": 2400})
+        _sign_in(page, app.url, "teacher")
+        page.get_by_role("tab", name="Review").click()
+        page.get_by_text("Filter", exact=True).click()
+        page.get_by_role("combobox", name="Type", exact=True).first.click()
+        page.get_by_role("option", name=UNKNOWN, exact=True).click()
+        session = next(s for s in app.clients.values() if s.reviewer == "teacher")
+        for _ in range(100):  # the filter reaches the server, which selects the first unknown of the queue
+            chosen = session.review.chosen()
+            if chosen is not None and chosen.type == UNKNOWN:
+                break
+            page.wait_for_timeout(100)
+        assert chosen is not None and chosen.type == UNKNOWN, "the queue lists the unknown objects alone"
+        page.get_by_text("Unknown object", exact=True).click()
+        name = page.locator("xpath=(//*[normalize-space(text())='New type'])[last()]/following::input[1]")
+        name.fill("taught_box")
+        name.press("Enter")
+        for _ in range(100):  # the typed name reaches the server before the button reads it
+            if session.review.new_type.value == "taught_box":
+                break
+            page.wait_for_timeout(100)
+        page.get_by_role("button", name="New library object from the scan").click()
+        page.get_by_text("Library object added").wait_for(timeout=30_000)
+        browser.close()
+    folder = app.project.library_folder
+    assert folder is not None, "the project now has a library of its own"
+    entry = load_library(folder).entry("taught_box")
+    assert entry is not None, "library.json on disk has the new object"
+    assert entry.size_mm[0] == pytest.approx(chosen.width * 1000, abs=0.1)
+    assert entry.size_mm[1] == pytest.approx(chosen.height * 1000, abs=0.1)
+    assert entry.size_mm[2] == pytest.approx(chosen.depth * 1000, abs=1.0)
+    written = next(o for o in json.loads((folder / "library.json").read_text())["objects"] if o["name"] == "taught_box")
+    colour = cv2.imread(str(folder / written["colour"]))
+    depth = np.load(folder / written["depth"])
+    assert colour is not None and colour.shape[:2] == depth.shape, "colour and depth templates of one crop"
+    assert depth.max() > 0.5 * entry.size_mm[2], "the depth template holds the object's relief (mm)"
+    labelled = app.session.review.get(chosen.id)
+    assert (labelled.type, labelled.status) == ("taught_box", "confirmed")
+    steps = [(d.reviewer, d.action, d.element) for d in app.session.store.decisions()][-2:]
+    assert steps == [("teacher", "relabel", chosen.id), ("teacher", "confirm", chosen.id)]
+
+
 def test_the_origin_check_fails_closed_when_viser_changes(monkeypatch: pytest.MonkeyPatch) -> None:
     """Should viser stop starting its websocket server the way app/origins.py hooks, the app refuses to
     serve rather than serve unchecked."""
