@@ -34,6 +34,8 @@ from pipeline.crop import Crop, wall_crop
 from pipeline.distributed import Cluster, ClusterError, Connection
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, confusion, evaluate, read_json_model
+from pipeline.evaluate_freestanding import StandingEvaluation, evaluate_free_standing
+from pipeline.evaluate_unknowns import UnknownEvaluation, evaluate_unknowns
 from pipeline.evidence import Evidence, evidence
 from pipeline.finishes import floors as floor_finishes
 from pipeline.finishes.cache import load_finish_map, save_finish_map
@@ -267,6 +269,17 @@ class ProjectSession:
         if self.review is None or truth is None:
             return None
         return evaluate(DetectionsFile(walls=list(self.walls.values()), detections=self.review.elements()), truth)
+
+    def object_evaluations(self) -> tuple[StandingEvaluation | None, UnknownEvaluation | None]:
+        """Free-standing and unknown detections against the truth's boxes and unknown objects (proposed and
+        confirmed count), each None when the truth has none of its kind."""
+        truth = self.truth_document()
+        if self.review is None or truth is None:
+            return None, None
+        detections = DetectionsFile(walls=list(self.walls.values()), detections=self.review.elements())
+        standing = evaluate_free_standing(detections, truth) if any(o.box for o in truth.objects) else None
+        unknowns = evaluate_unknowns(detections, truth) if any(o.type == UNKNOWN for o in truth.objects) else None
+        return standing, unknowns
 
     def finish_map(self, wall_id: str) -> FinishMap | None:
         """The wall's finishes as the last `asis detect` classified them, with the reviewers' corrections

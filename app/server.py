@@ -228,7 +228,8 @@ class App:
         session = self.session
         walls = session.walls
         evaluation = session.evaluation()
-        self.metrics.show(evaluation, None if evaluation is None else session.confusion())
+        confusion = None if evaluation is None else session.confusion()
+        self.metrics.show(evaluation, confusion, *session.object_evaluations())
         by_evaluation = self.colouring == "evaluation" and evaluation is not None
         true_ids = {p.detection.id for p in evaluation.pairs} if evaluation is not None else set()
         outlines: list[scene.Outline] = []

@@ -16,6 +16,8 @@ from plotly.subplots import make_subplots
 
 from app.markup import plain, text
 from pipeline.evaluate import NONE, Evaluation
+from pipeline.evaluate_freestanding import StandingEvaluation
+from pipeline.evaluate_unknowns import UnknownEvaluation
 
 Colouring = Literal["review status", "evaluation"]
 
@@ -31,14 +33,20 @@ class MetricsPanel:
                                           initial_value="review status", disabled=True)
         self.show_truth = gui.add_checkbox("Show ground truth", False, hint="truth objects as white outlines")
         self.confusion = gui.add_markdown("")
+        self.objects = gui.add_markdown("")
         self.counts_plot = gui.add_plotly(go.Figure(), aspect=1.6, visible=False)
         self.errors_plot = gui.add_plotly(go.Figure(), aspect=1.2, visible=False)
         self._shown: tuple | None = None
         self.colouring.on_update(lambda _: on_colouring(self.colouring.value))
         self.show_truth.on_update(lambda _: on_show_truth(self.show_truth.value))
 
-    def show(self, evaluation: Evaluation | None, confusion: dict[str, dict[str, int]] | None = None) -> None:
-        """The figures of `evaluation`, and the type `confusion` (truth type → detected type → count)."""
+    def show(self, evaluation: Evaluation | None, confusion: dict[str, dict[str, int]] | None = None,
+             standing: StandingEvaluation | None = None, unknowns: UnknownEvaluation | None = None) -> None:
+        """The figures of `evaluation`, the type `confusion` (truth type → detected type → count), and those of
+        the free-standing and unknown objects when the truth has them."""
+        objects = objects_markdown(standing, unknowns)
+        if self.objects.content != objects:
+            self.objects.content = objects
         self.colouring.disabled = evaluation is None
         self.counts_plot.visible = self.errors_plot.visible = evaluation is not None
         if evaluation is None:
@@ -56,6 +64,31 @@ class MetricsPanel:
 
 def _median_abs(values: list[float]) -> str:
     return f"{float(np.median(np.abs(values))):.1f}" if values else "–"
+
+
+def _figure(value: float | None, unit: str, scale: float = 1.0) -> str:
+    return "–" if value is None else f"{value * scale:.1f} {unit}"
+
+
+def objects_markdown(standing: StandingEvaluation | None, unknowns: UnknownEvaluation | None) -> str:
+    """Free-standing objects (`pipeline.evaluate_freestanding`) and unknown mounted ones
+    (`pipeline.evaluate_unknowns`) against the truth, one paragraph each; empty when the truth has neither."""
+    lines = []
+    if standing is not None:
+        s = standing.summary()
+        within = "–" if s["within_tolerance"] is None else f"{s['within_tolerance']:.0%}"
+        centre = _figure(s["median_centre_error_m"], "cm", 100)
+        size = _figure(s["median_size_error_m"], "cm", 100)
+        lines.append(f"Free-standing objects: recall **{s['recall']:.2f}** ({s['found']} of {s['truth']}), "
+                     f"FP {s['false_positives']}; median errors: centre {centre}, size {size}, yaw "
+                     f"{_figure(s['median_yaw_error_deg'], '°')}; within 3 cm / 5°: {within}")
+    if unknowns is not None:
+        u = unknowns.summary()
+        recall = "–" if u["recall"] is None else f"{u['recall']:.2f}"
+        lines.append(f"Unknown objects: recall **{recall}** ({u['found']} of {u['truth']}), median box error "
+                     f"{_figure(u['median_box_error_mm'], 'mm')}; proposed on a library object {u['on_library']}, "
+                     f"elsewhere {u['extra']}")
+    return "\n\n".join(lines)
 
 
 def confusion_markdown(matrix: dict[str, dict[str, int]]) -> str:

@@ -4,9 +4,10 @@ Unknown mounted objects (`pipeline.unknowns`: a box of measured width, height an
 free-standing detections (`pipeline.freestanding`: an upright box) are compared with the as-designed elements
 of `Design.objects` by their bounding box. A designed element near a detection (its centre within
 `OBJECT_REACH_M`, on the same storey) whose box agrees within `SIZE_TOLERANCE_M` on each axis, the footprint
-either way round, is its *match*; a near one of another size is *size-mismatched* (the differences given);
-a detection with no designed element near is *missing from the design*; designed furniture and proxies where
-the scans looked that no detection matched are *not found in the scan*. Pairs are taken closest first, those
+either way round, is its *match*; a near one of another but comparable size (each axis within the tolerance
+or a factor of `COMPARABLE_RATIO`) is *size-mismatched* (the differences given); a detection with neither is
+*missing from the design*; designed furniture and proxies where the scans looked that no detection matched
+are *not found in the scan*. Pairs are taken closest first, those
 whose sizes agree before the others. The designed boxes come from `pipeline.bim.design` (IfcOpenShell's
 geometry in world metres, least-area rectangle in plan).
 """

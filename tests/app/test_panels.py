@@ -367,3 +367,34 @@ def test_the_place_dropdown_narrows_the_walls_to_a_storey_or_room() -> None:
     gui.dropdown_place.value = "not offered"  # a forged value from the browser: the whole building
     panel.show_walls({})
     assert gui.dropdown_wall.options[1:] == ("W1", "W2", "W3", "W4")
+
+
+def test_the_metrics_give_free_standing_and_unknown_figures_when_the_truth_has_them() -> None:
+    from app.panels.metrics import objects_markdown
+    from pipeline.evaluate import TruthFile
+    from pipeline.evaluate_freestanding import evaluate_free_standing
+    from pipeline.evaluate_unknowns import evaluate_unknowns
+    from pipeline.models import UNKNOWN, Detection, DetectionsFile, OrientedBox
+
+    wall = {"id": "W1", "origin": [0.0, 0.0, 0.0], "u": [1.0, 0.0, 0.0], "v": [0, 0, 1], "normal": [0.0, -1.0, 0.0],
+            "width": 4.0, "height": 2.7}
+    box = OrientedBox(center=(2.0, -1.0, 0.45), size=(0.5, 0.4, 0.9), yaw_deg=10.0)
+    truth = TruthFile(objects=[
+        TruthObject(id="f1", type="cabinet", center=box.center, box=box),
+        TruthObject(id="f2", type="bin", center=(3.0, -1.0, 0.2),
+                    box=OrientedBox(center=(3.0, -1.0, 0.2), size=(0.3, 0.3, 0.4), yaw_deg=0.0)),
+        TruthObject(id="u1", type=UNKNOWN, center=(1.0, 0.0, 1.5), wall="W1", size=(0.12, 0.08, 0.04))])
+    found = box.model_copy(update={"center": (2.01, -1.0, 0.45), "size": (0.52, 0.4, 0.9), "yaw_deg": 13.0})
+    common = {"score": 0.9, "alpha": 0.5, "source": "depth"}
+    detections = DetectionsFile(walls=[wall], detections=[
+        Detection(id="d1", type="cabinet", wall=None, center=found.center, u=0.0, v=0.0, width=0.52, height=0.9,
+                  box=found, **common),
+        Detection(id="d2", type="desk", wall=None, center=(0.5, -2.0, 0.4), u=0.0, v=0.0, width=1.2, height=0.8,
+                  box=OrientedBox(center=(0.5, -2.0, 0.4), size=(1.2, 0.6, 0.8), yaw_deg=0.0), **common),
+        Detection(id="d3", type=UNKNOWN, wall="W1", center=(1.0, 0.0, 1.5), u=1.0, v=1.5, width=0.124, height=0.08,
+                  depth=0.04, **common)])
+    shown = objects_markdown(evaluate_free_standing(detections, truth), evaluate_unknowns(detections, truth))
+    assert "Free-standing objects: recall **0.50** (1 of 2), FP 1" in shown
+    assert "centre 1.0 cm, size 2.0 cm, yaw 3.0 °; within 3 cm / 5°: 100%" in shown
+    assert "Unknown objects: recall **1.00** (1 of 1), median box error 4.0 mm" in shown
+    assert objects_markdown(None, None) == "", "nothing shown when the truth has neither kind"

@@ -550,3 +550,16 @@ def test_an_unknown_object_becomes_a_library_object_in_one_click(session: Projec
     again = [d for d in proposed if d["type"] == "learned_box"]  # the review merges it into the confirmed one
     assert any(np.hypot(d["u"] - chosen.u, d["v"] - chosen.v) <= 0.02 for d in again), "the next run finds it"
     assert not [d for d in proposed if d["type"] == UNKNOWN and np.hypot(d["u"] - chosen.u, d["v"] - chosen.v) < 0.05]
+
+
+def test_the_object_metrics_follow_the_reviews(session: ProjectSession) -> None:
+    """The example's truth has free-standing boxes and unknown objects: the Metrics panel's figures for both,
+    and a rejection takes a found object out of them."""
+    standing, unknowns = session.object_evaluations()
+    assert standing is not None and unknowns is not None
+    assert standing.summary()["recall"] >= 0.9 and unknowns.summary()["recall"] >= 0.9
+    found = standing.pairs[0].detection.id
+    session.decide("detection", "rita", found, "reject")
+    after, _ = session.object_evaluations()
+    assert after is not None and found not in {p.detection.id for p in after.pairs}
+    assert after.summary()["found"] == standing.summary()["found"] - 1
