@@ -1,76 +1,27 @@
 """Scan-vs-BIM by size on the example building's federated design (IFC2X3, in a site frame), its architecture
-model furnished by this test: the truth's free-standing objects as IfcFurnishingElement and its unknown mounted
-objects as proxies, with planted deviations (one 8 cm taller, one not designed, one designed but not built)."""
+model furnished (`examples.design.furnish`) with the truth's free-standing objects as IfcFurnishingElement and
+its unknown mounted objects as proxies, with planted deviations (one 8 cm taller, one not designed, one
+designed but not built)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-import ifcopenshell
-import ifcopenshell.api.geometry
-import ifcopenshell.api.root
-import ifcopenshell.api.spatial
-import ifcopenshell.util.representation
 import numpy as np
 import pytest
 
 from examples.building.house_truth import WALLS_TRUTH_FILE
 from examples.design import write_federated_design
 from examples.design.built import built_detections
+from examples.design.furnish import design_box, furnish
 from pipeline.bim.check import check
 from pipeline.bim.federation import read_federation
-from pipeline.bim.ifc import write_ifc
 from pipeline.bim.objects import OBJECT_REACH_M
 from pipeline.geometry import WallFrame
 from pipeline.library import load_library
 from pipeline.models import UNKNOWN, BuildingTruth, Detection, OrientedBox
 from tests.examples.test_design import FRAME, _write_example
-
-_BOX_FACES = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-_YAW_DEG = float(np.degrees(np.arctan2(FRAME[1, 0], FRAME[0, 0])))
-
-
-def _design_box(obj: dict) -> tuple[np.ndarray, np.ndarray, float]:
-    """A truth object's box in the design frame: centre (3,), size along its own x, y and Z (3,), yaw (deg).
-    An unknown's box stands out of its face by its depth (its truth centre is on the face)."""
-    rotation, shift = FRAME[:3, :3], FRAME[:3, 3]
-    if obj.get("box") is not None:
-        box = obj["box"]
-        return rotation @ np.asarray(box["center"]) + shift, np.asarray(box["size"], float), box["yaw_deg"] + _YAW_DEG
-    width, height, depth = obj["size"]
-    normal = rotation @ np.asarray(obj["normal"], float)
-    centre = rotation @ np.asarray(obj["center"], float) + shift + normal * depth / 2
-    return centre, np.array([width, depth, height]), float(np.degrees(np.arctan2(-normal[0], normal[1])))
-
-
-def _furnish(path: Path, objects: list[dict]) -> dict[str, str]:
-    """Each object as a box body, an IfcFurnishingElement (free-standing) or proxy (mounted), in the storey of
-    the highest elevation under its foot (ifcopenshell.api); returns the GlobalId of each by truth id."""
-    model = ifcopenshell.open(str(path))
-    body = ifcopenshell.util.representation.get_context(model, "Model", "Body", "MODEL_VIEW")
-    storeys = sorted(model.by_type("IfcBuildingStorey"), key=lambda s: s.Elevation)
-    corners = np.array([[(k >> 2) & 1, (k >> 1) & 1, k & 1] for k in range(8)], float) - 0.5
-    written = {}
-    for obj in objects:
-        centre, size, yaw = _design_box(obj)
-        standing = obj.get("box") is not None
-        element = ifcopenshell.api.root.create_entity(
-            model, ifc_class="IfcFurnishingElement" if standing else "IfcBuildingElementProxy", name=obj["type"])
-        turn = np.radians(yaw)
-        rotation = np.array([[np.cos(turn), -np.sin(turn), 0.0], [np.sin(turn), np.cos(turn), 0.0], [0.0, 0.0, 1.0]])
-        shape = ifcopenshell.api.geometry.add_mesh_representation(
-            model, context=body, vertices=[((corners * size) @ rotation.T).tolist()], faces=[_BOX_FACES])
-        ifcopenshell.api.geometry.assign_representation(model, product=element, representation=shape)
-        foot = centre[2] - size[2] / 2
-        storey = [s for s in storeys if s.Elevation <= foot + 0.3][-1]
-        ifcopenshell.api.spatial.assign_container(model, products=[element], relating_structure=storey)
-        matrix = np.eye(4)
-        matrix[:3, 3] = centre
-        ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=matrix, is_si=True)
-        written[obj["id"]] = element.GlobalId
-    write_ifc(path, model)
-    return written
 
 
 def _scanned(walls: BuildingTruth, objects: list[dict]) -> list[Detection]:
@@ -79,7 +30,7 @@ def _scanned(walls: BuildingTruth, objects: list[dict]) -> list[Detection]:
     faces = {face.id: face for face in walls.faces}
     found = []
     for obj in objects:
-        centre, size, yaw = _design_box(obj)
+        centre, size, yaw = design_box(obj, FRAME)
         common = {"id": obj["id"], "type": obj["type"], "score": 1.0, "alpha": 1.0, "source": "both",
                   "status": "confirmed"}
         if obj.get("box") is not None:
@@ -119,7 +70,7 @@ def test_the_example_design_furnished_reports_each_planted_deviation(tmp_path: P
     size = [*tall["box"]["size"][:2], tall["box"]["size"][2] + 0.08]
     centre = [*tall["box"]["center"][:2], tall["box"]["center"][2] + 0.04]
     tall["box"] = tall["box"] | {"size": size, "center": centre}
-    global_ids = _furnish(out / "ARCH.ifc", designed)
+    global_ids = furnish(out / "ARCH.ifc", designed, FRAME)
     walls = BuildingTruth.model_validate_json((example / WALLS_TRUTH_FILE).read_text())
     detections = built_detections(walls, objects, FRAME)
     detections.detections += [d for d in _scanned(walls, measured) if d.id != unbuilt["id"]]
