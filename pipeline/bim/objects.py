@@ -147,7 +147,7 @@ def _within_scans(center: np.ndarray, walls: list[dict]) -> bool:
 
 
 def _mm(values: np.ndarray) -> list[float]:
-    return [round(float(v) * 1000, 1) for v in values]
+    return [round(float(v) * 1000, 1) + 0.0 for v in values]  # + 0.0: no "-0.0" in the report
 
 
 def _detection_row(item: _Scanned) -> dict:
