@@ -28,6 +28,13 @@ _MIN_PROTRUSION_MM = 3.0
 _MIN_BOX_PROTRUSION_MM = 5.0
 """A template that is only the box of its `size_mm` is searched in depth when it stands at least this proud:
 a flatter box (a sign) is lost in the wall's noise and would only match noise."""
+_MEDIAN_PX = 5
+"""Median smoothing of the relief that candidates are cut from (kills single-pixel range noise)."""
+_OUTLINE_PX = 2 * (_MEDIAN_PX // 2)
+"""What cutting candidates adds to a region's box beyond the object: the smoothing's radius on both sides, where
+an object's mixed edge pixels and the plate's grazing returns are pulled into the region. Counted apart from the
+relative footprint tolerance, which is for products larger than their drawing: a 17 px plate's candidate is
+measured 2–6 px taller than its template (seeds 101–105 and 59), whatever the plate's size."""
 
 
 def protrusion(depth_mm: np.ndarray, visible: np.ndarray) -> np.ndarray:
@@ -39,7 +46,7 @@ def protrusion(depth_mm: np.ndarray, visible: np.ndarray) -> np.ndarray:
 def depth_candidates(relief_mm: np.ndarray, params: DetectParams, pixel_size_m: float) -> list[Box]:
     """Candidate boxes from iteratively decreasing Canny thresholds."""
     scaled = np.clip(relief_mm / params.depth_scale_mm * 255.0, 0, 255).astype(np.uint8)
-    smooth = cv2.medianBlur(scaled, 5)
+    smooth = cv2.medianBlur(scaled, _MEDIAN_PX)
     gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)
     strongest = float(np.sqrt(gx**2 + gy**2).max())
@@ -77,7 +84,7 @@ def _raised_regions(relief_mm: np.ndarray, smallest: float, largest: float) -> l
 
     The threshold is three times the wall's own depth noise (robustly estimated), and at least 3 mm.
     """
-    smooth = cv2.medianBlur(relief_mm.astype(np.float32), 5)
+    smooth = cv2.medianBlur(relief_mm.astype(np.float32), _MEDIAN_PX)
     flat = smooth[(smooth > 0) & (smooth < 10)]
     noise = 1.4826 * float(np.median(flat)) if flat.size else 1.0  # relief is ≥ 0: its median is ~0.67 σ
     raised = cv2.morphologyEx((smooth > max(_MIN_PROTRUSION_MM, 3 * noise)).astype(np.uint8), cv2.MORPH_OPEN,
@@ -177,7 +184,8 @@ def _relief_agrees(relief_mm: np.ndarray, valid: np.ndarray, match: Match, templ
 
 
 def _footprint_fits(candidate: Box, shape: tuple[int, int], tolerance: float) -> bool:
-    """Not larger than the template by more than `tolerance`, and at least 40 % of it (part may be hidden)."""
+    """Not larger than the template by more than `tolerance` of it plus the outline candidates are cut with
+    (`_OUTLINE_PX`), and at least 40 % of it (part may be hidden)."""
     width, height = candidate[2] - candidate[0], candidate[3] - candidate[1]
-    return all(0.4 * size <= found <= size + max(3, tolerance * size)
+    return all(0.4 * size <= found <= (1 + tolerance) * size + _OUTLINE_PX
                for found, size in ((width, shape[1]), (height, shape[0])))
