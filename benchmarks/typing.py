@@ -149,7 +149,7 @@ def fit(folder: Path) -> None:
     reviewed) typed after learning from the wall with the most detections, so the weight of each learned cue
     says how far such a classifier is to be trusted, and the calibration holds for both.
     """
-    from pipeline.classify.model import TypeModel, fit_calibration, fit_weights, raw_confidence
+    from pipeline.classify.model import TypeModel, fit_calibration, fit_weights, raw_confidence, relief_fit
 
     places: list[Place] = []
     projects = [(f"seed {seed}", lambda seed=seed: example(folder, seed)) for seed in CALIBRATION_SEEDS]
@@ -168,11 +168,13 @@ def fit(folder: Path) -> None:
     for instance, decision, kind, _ in places:
         if decision.cues:
             probabilities = model.probabilities(decision.cues)
-            chosen = decision.cues[int(np.argmax(probabilities))].type
-            raw.append(raw_confidence(float(probabilities.max()), instance.score))
+            best = decision.cues[int(np.argmax(probabilities))]
+            chosen = best.type
+            # look-alikes are plates: 5 % of their depth is below 3 uncertainties of their level
+            raw.append(raw_confidence(float(probabilities.max()), instance.score, relief_fit(best)))
         else:
             chosen = decision.type
-            raw.append(raw_confidence(1.0, instance.score))
+            raw.append(raw_confidence(1.0, instance.score, decision.relief_fit))
         right.append(chosen == kind)
         chosen_types.append(chosen)
     knots = fit_calibration(np.array(raw), np.array(right))

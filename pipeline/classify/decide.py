@@ -16,7 +16,7 @@ import numpy as np
 from pipeline.classify.descriptor import describe
 from pipeline.classify.features import Cues, look_alikes, patterns, type_cues
 from pipeline.classify.learned import Classifier
-from pipeline.classify.model import TypeModel, raw_confidence
+from pipeline.classify.model import TypeModel, raw_confidence, relief_fit
 from pipeline.consensus import Instance
 from pipeline.library import Template
 from pipeline.models import DetectParams
@@ -38,6 +38,8 @@ class TypeDecision:
     """Runner-up types with the probability that each is the right one, best first."""
     cues: list[Cues] = field(default_factory=list)
     """Each candidate type's cues (empty when the type had no look-alike)."""
+    relief_fit: float = 1.0
+    """How well the chosen type's relief fits the scan (`model.relief_fit`; 1 where no relief was compared)."""
 
 
 def decide_type(instance: Instance, relief_mm: np.ndarray, depth_mm: np.ndarray, rgb: np.ndarray,
@@ -62,8 +64,12 @@ def decide_type(instance: Instance, relief_mm: np.ndarray, depth_mm: np.ndarray,
     placed_cues = [(t, c) for t in rivals if (c := type_cues(relief_mm, depth_mm, instance.centre, t,
                                                              sigma_px=params.gradient_sigma_px)) is not None]
     if len(placed_cues) < 2:
-        score = float(model.calibrated(raw_confidence(1.0, instance.score)))
-        return TypeDecision(instance.type, instance.rho_depth, score)
+        fit = 1.0
+        if placed_cues:
+            template, cue = placed_cues[0]
+            fit = relief_fit(cue, profile=False, protrusion_mm=template.protrusion_mm)
+        score = float(model.calibrated(raw_confidence(1.0, instance.score, fit)))
+        return TypeDecision(instance.type, instance.rho_depth, score, relief_fit=fit)
     fitted = next((c for _, c in placed_cues if c.type == instance.type), placed_cues[0][1])
     shown = patterns(rgb, fitted.centre, [t for t, _ in placed_cues])
     learned = _learned_log_p(classifier, rgb, depth_mm, fitted.centre, by_name[instance.type].shape,
@@ -76,12 +82,13 @@ def decide_type(instance: Instance, relief_mm: np.ndarray, depth_mm: np.ndarray,
     order = np.argsort(-probabilities, kind="stable")
     best = cues[order[0]]
     top = float(probabilities[order[0]])
-    score = float(model.calibrated(raw_confidence(top, instance.score)))
+    fit = relief_fit(best, protrusion_mm=by_name[best.type].protrusion_mm)
+    score = float(model.calibrated(raw_confidence(top, instance.score, fit)))
     rest = 1.0 - top
     alternatives = [(cues[k].type, float(probabilities[k]) * (1.0 - score) / rest if rest > 0 else 0.0)
                     for k in order[1 : 1 + _ALTERNATIVES]]
     rho = instance.rho_depth if best.type == instance.type else best.rho_depth
-    return TypeDecision(best.type, rho, score, alternatives, cues)
+    return TypeDecision(best.type, rho, score, alternatives, cues, fit)
 
 
 def _learned_log_p(classifier: Classifier | None, rgb: np.ndarray, depth_mm: np.ndarray,

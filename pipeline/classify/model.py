@@ -59,9 +59,43 @@ def load_model(path: Path = MODEL_FILE) -> TypeModel:
                      tuple(stored["calibration"]["y"]))
 
 
-def raw_confidence(type_probability: float, recognition_score: float) -> float:
-    """What is calibrated: that the type is the right one, times how well the object was recognised at all."""
-    return type_probability * recognition_score
+_LEVEL_Z_FITS = 3.0
+"""A relief level this many of its uncertainties off the template's is still the template's (|z| of the right
+type ≤ 2.7 at the 67 look-alike places of calibration seeds 101–109, 95 % ≤ 2.0)."""
+_PROFILE_FITS = 2.5
+"""Likewise the residual profile, in units of the wall's noise (right types ≤ 2.2 there, median 1.4)."""
+_PROFILE_SPREAD = 0.5
+"""How far beyond `_PROFILE_FITS` counts as one unit of misfit."""
+_DRAWING_SHARE = 0.05
+"""What a deep product's relief level may differ from its drawing by, as a share of its protrusion."""
+
+
+def relief_fit(cues: Cues, *, profile: bool = True, protrusion_mm: float = 0.0) -> float:
+    """In (0, 1]: 1 while the type's relief agrees with the scan within what noise explains, falling as a normal
+    density beyond it. The softmax only says which type fits *best*; this says whether the best fits at all.
+
+    Args:
+        cues: the chosen type's cues.
+        profile: judge the profile too. Not for a type without look-alikes: its drawing may depart from the
+            product's shape far beyond the noise when right (an extinguisher's profile by 13–36 noise units, a call
+            point's by 3), and there the profile was never a cue.
+        protrusion_mm: the template's; its level may also be off by `_DRAWING_SHARE` of it (an extinguisher drawn
+            190 mm deep stood 1.5 mm off, 3.7 uncertainties of a plate's level).
+    """
+    misfit = 0.0
+    if cues.level_z != 0.0:
+        uncertainty = abs(cues.level_mm / cues.level_z)
+        allowed = max(_LEVEL_Z_FITS * uncertainty, _DRAWING_SHARE * protrusion_mm)
+        misfit = max(0.0, abs(cues.level_mm) - allowed) / uncertainty
+    if profile:
+        misfit += max(0.0, cues.profile - _PROFILE_FITS) / _PROFILE_SPREAD
+    return float(np.exp(-0.5 * misfit**2))
+
+
+def raw_confidence(type_probability: float, recognition_score: float, fit: float = 1.0) -> float:
+    """What is calibrated: that the type is the right one, times how well the object was recognised at all, times
+    how well the chosen type's relief fits (`relief_fit`; 1 where no relief was compared)."""
+    return type_probability * recognition_score * fit
 
 
 def fit_weights(samples: list[tuple[list[Cues], int]]) -> tuple[float, ...]:

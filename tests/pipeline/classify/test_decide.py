@@ -64,3 +64,42 @@ def test_calibration_follows_the_share_of_right_detections() -> None:
     mapped = np.interp([0.3, 0.5, 0.9], x, y)
     np.testing.assert_allclose(mapped, [0.09, 0.25, 0.81], atol=0.08)
     assert np.all(np.diff(y) >= 0)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_plate_no_type_fits_gets_a_low_score(seed: int) -> None:
+    """A plate 4 mm prouder than the prouder of two look-alikes: the softmax still prefers it, the score must not."""
+    socket, switch = _plate("socket", 9.0), _plate("switch", 12.0)
+    instance = Instance("switch", (58.5, 38.5), (50, 30, 67, 47), 0.97, None, 0.5)
+    scores = {}
+    for planted in (switch, _plate("thermostat", 16.0)):
+        relief, depth, _ = _wall_with(planted, seed)
+        decision = decide_type(instance, relief, depth, np.zeros((80, 120, 3), np.uint8), [socket, switch],
+                               load_model(), DetectParams())
+        assert decision.type == "switch"
+        scores[planted.name] = decision.score
+    assert scores["thermostat"] < 0.2 and scores["switch"] > 0.5, scores
+
+
+def test_a_plate_whose_face_no_type_draws_gets_a_low_score() -> None:
+    """The level agrees, but the face has a 6 mm recess neither look-alike has."""
+    socket, switch = _plate("socket", 9.0), _plate("switch", 12.0)
+    recessed = _plate("recessed", 12.5)
+    recessed.depth_mm[5:12, 5:12] = 6.5
+    relief, depth, centre = _wall_with(recessed, 0)
+    instance = Instance("switch", centre, (50, 30, 67, 47), 0.97, None, 0.5)
+    decision = decide_type(instance, relief, depth, np.zeros((80, 120, 3), np.uint8), [socket, switch],
+                           load_model(), DetectParams())
+    assert decision.score < 0.2, decision
+
+
+def test_a_single_type_whose_level_is_off_gets_a_low_score() -> None:
+    """No look-alike to compare with: the level alone says the plate is not as drawn."""
+    socket = _plate("socket", 9.0)
+    instance = Instance("socket", (58.5, 38.5), (50, 30, 67, 47), 0.97, None, 0.5)
+    scores = []
+    for planted in (socket, _plate("higher", 13.0)):
+        relief, depth, _ = _wall_with(planted, 0)
+        scores.append(decide_type(instance, relief, depth, np.zeros((80, 120, 3), np.uint8), [socket], load_model(),
+                                  DetectParams()).score)
+    assert scores[1] < 0.2 and scores[0] > 0.5, scores
