@@ -142,14 +142,23 @@ def _one_wall_reviewed(project) -> _OneWallReviewed:
     return _OneWallReviewed(wall_set, templates, truth, first, wall, learned, seconds, others)
 
 
-def fit(folder: Path) -> None:
-    """Fit the type decision's weights and its score calibration on the calibration seeds; store them.
+def fit(folder: Path, *, weights: bool = True, model_file: Path | None = None) -> None:
+    """Fit the type decision's weights (unless `weights` is False: the stored ones are kept) and its score
+    calibration on the calibration seeds; store them in `model_file` (default: the bundled `model.json`).
 
     Each seed gives its places twice: typed with the library-trained classifier, and (on the walls not
     reviewed) typed after learning from the wall with the most detections, so the weight of each learned cue
     says how far such a classifier is to be trusted, and the calibration holds for both.
     """
-    from pipeline.classify.model import TypeModel, fit_calibration, fit_weights, raw_confidence, relief_fit
+    from pipeline.classify.model import (
+        MODEL_FILE,
+        TypeModel,
+        fit_calibration,
+        fit_weights,
+        load_model,
+        raw_confidence,
+        relief_fit,
+    )
 
     places: list[Place] = []
     projects = [(f"seed {seed}", lambda seed=seed: example(folder, seed)) for seed in CALIBRATION_SEEDS]
@@ -162,8 +171,10 @@ def fit(folder: Path) -> None:
     samples = [(d.cues, [c.type for c in d.cues].index(kind)) for _, d, kind, _ in places
                if d.cues and kind in [c.type for c in d.cues]]
     # A classifier's log-probability is an expert's vote: it may count for nothing, never against itself.
-    weights = tuple(max(w, 0.0) if name.endswith("_log_p") else w for name, w in zip(FEATURES, fit_weights(samples)))
-    model = TypeModel(weights, (0.0, 1.0), (0.0, 1.0))
+    fitted = tuple(max(w, 0.0) if name.endswith("_log_p") else w for name, w in zip(FEATURES, fit_weights(samples)))
+    print(f"weights fitted: {dict(zip(FEATURES, np.round(fitted, 3)))}")
+    chosen_weights = fitted if weights else load_model().weights
+    model = TypeModel(chosen_weights, (0.0, 1.0), (0.0, 1.0))
     raw, right, chosen_types = [], [], []
     for instance, decision, kind, _ in places:
         if decision.cues:
@@ -178,11 +189,11 @@ def fit(folder: Path) -> None:
         right.append(chosen == kind)
         chosen_types.append(chosen)
     knots = fit_calibration(np.array(raw), np.array(right))
-    TypeModel(weights, *knots).save()
+    TypeModel(chosen_weights, *knots).save(model_file or MODEL_FILE)
     typed = [kind == chosen for (_, d, kind, _), chosen in zip(places, chosen_types) if d.cues]
     print(f"look-alike places typed right on the calibration seeds: {np.mean(typed):.3f}")
     print(f"fitted on {len(samples)} look-alike places, {len(raw)} detections ({np.mean(right):.3f} right): "
-          f"weights {dict(zip(FEATURES, np.round(weights, 3)))}")
+          f"weights {dict(zip(FEATURES, np.round(chosen_weights, 3)))}{'' if weights else ' (kept)'}")
 
 
 def run(folder: Path) -> None:
@@ -311,9 +322,11 @@ if __name__ == "__main__":
 
     parser = argparse.ArgumentParser(description="typing benchmark; --fit refits pipeline/classify/model.json")
     parser.add_argument("--fit", action="store_true")
+    parser.add_argument("--calibrate", action="store_true", help="with --fit: keep the stored cue weights")
+    parser.add_argument("--model", type=Path, default=None, help="with --fit: write here, not the bundled model")
     parser.add_argument("--out", type=Path, default=Path("bench-out"))
     arguments = parser.parse_args()
     if arguments.fit:
-        fit(arguments.out)
+        fit(arguments.out, weights=not arguments.calibrate, model_file=arguments.model)
     else:
         run(arguments.out)
