@@ -86,11 +86,13 @@ def test_a_plate_whose_face_no_type_draws_gets_a_low_score() -> None:
     socket, switch = _plate("socket", 9.0), _plate("switch", 12.0)
     recessed = _plate("recessed", 12.5)
     recessed.depth_mm[5:12, 5:12] = 6.5
-    relief, depth, centre = _wall_with(recessed, 0)
-    instance = Instance("switch", centre, (50, 30, 67, 47), 0.97, None, 0.5)
-    decision = decide_type(instance, relief, depth, np.zeros((80, 120, 3), np.uint8), [socket, switch],
-                           load_model(), DetectParams())
-    assert decision.score < 0.2, decision
+    instance = Instance("switch", (58.5, 38.5), (50, 30, 67, 47), 0.97, None, 0.5)
+    scores = []
+    for planted in (_plate("plain", 12.5), recessed):
+        relief, depth, _ = _wall_with(planted, 0)
+        scores.append(decide_type(instance, relief, depth, np.zeros((80, 120, 3), np.uint8), [socket, switch],
+                                  load_model(), DetectParams()).score)
+    assert scores[1] < 0.3 * scores[0] and scores[0] > 0.5, scores
 
 
 def test_a_single_type_whose_level_is_off_gets_a_low_score() -> None:
