@@ -78,6 +78,8 @@ SIZE_RANGE_M = (0.005, 3.0)
 """Element width and height; the library's sizes are within it."""
 MOVE_MARGIN_M = 0.5
 """How far past its wall's rectangle an element may be moved or added."""
+BOX_SIZE_RANGE_M = (0.02, 5.0)
+"""A free-standing object's box sides (the detector keeps footprints up to 2.5 m, heights up to 2.2 m)."""
 
 
 def check_reviewer(name: str) -> str:
@@ -97,6 +99,11 @@ def check_number(label: str, value: object, low: float, high: float) -> float:
     if not low <= value <= high:
         raise AsisError(f"{label}: {value:g} is outside {low:g}…{high:g}")
     return float(value)
+
+
+def _plain(value: object) -> object:
+    """A numpy scalar (a handle's position) as the Python number it holds; anything else as it is."""
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def download_stem(name: str) -> str:
@@ -405,6 +412,33 @@ class ProjectSession:
                for c in point]
         u, v, _ = WallFrame.from_wall(self.wall(current.wall)).to_wall(np.asarray(xyz))
         return self.move(target, reviewer, element, float(u), float(v))
+
+    def edit_box(self, target: Target, reviewer: str, element: str, centre: object, yaw_deg: object,
+                 size_m: object) -> Decision:
+        """Correct a free-standing object's box: `centre` (x, y) world metres in plan, within the walls' plan
+        extent (plus `MOVE_MARGIN_M`), `yaw_deg` in −360…360 (kept in (−180, 180]), `size_m` its three sides
+        within `BOX_SIZE_RANGE_M`; all checked here, they come from the browser."""
+        review = self._reviewing(target)
+        if not isinstance(centre, list | tuple | np.ndarray) or np.shape(centre) != (2,):
+            raise AsisError(f"{str(centre)[:MAX_NAME_CHARS]}: not a point in plan (x, y)")
+        if not isinstance(size_m, list | tuple | np.ndarray) or np.shape(size_m) != (3,):
+            raise AsisError(f"{str(size_m)[:MAX_NAME_CHARS]}: not a box size (x, y, Z)")
+        low, high = self._plan_extent()
+        x, y = (check_number(f"{axis} (m)", _plain(c), lo - MOVE_MARGIN_M, hi + MOVE_MARGIN_M)
+                for axis, c, lo, hi in zip("xy", centre, low, high, strict=True))
+        sides = tuple(check_number(f"box {axis} (m)", _plain(s), *BOX_SIZE_RANGE_M) for axis, s in zip("xyz", size_m,
+                                                                                                     strict=True))
+        yaw = check_number("yaw (°)", _plain(yaw_deg), -360.0, 360.0)
+        yaw = 180.0 - (180.0 - yaw) % 360.0
+        return review.edit_box(check_reviewer(reviewer), element, x, y, yaw, (sides[0], sides[1], sides[2]))
+
+    def _plan_extent(self) -> tuple[np.ndarray, np.ndarray]:
+        """(2,) low and high corners of the walls in plan, world metres (where a box may be moved to)."""
+        ends = [np.asarray(w["origin"], float)[:2] + np.asarray(w["u"], float)[:2] * t * w["width"]
+                for w in self.walls.values() for t in (0.0, 1.0)]
+        if not ends:
+            raise ReviewError("the project has no walls yet: run the pipeline first")
+        return np.min(ends, axis=0), np.max(ends, axis=0)
 
     def undo_possible(self, target: Target, reviewer: str) -> tuple[bool, bool]:
         """Whether `reviewer` has something to undo and to redo (the buttons are enabled accordingly)."""

@@ -33,7 +33,7 @@ from typing import Literal, assert_never
 import numpy as np
 from pydantic import ValidationError
 
-from app.store import Change, Decision, Element, JournalWriter, ReviewStore, Target
+from app.store import Action, Change, Decision, Element, JournalWriter, ReviewStore, Target
 from pipeline.errors import AsisError, describe
 from pipeline.finishes.record import WallFinishes
 from pipeline.finishes.review import Correction, apply_corrections
@@ -177,9 +177,31 @@ class Review:
 
         return self._decide(reviewer, plan)[0]
 
+    def edit_box(self, reviewer: str, element: str, x: float, y: float, yaw_deg: float,
+                 size: tuple[float, float, float]) -> Decision:
+        """A free-standing object's box corrected: centre (x, y) in plan (world metres), yaw, and size (its x,
+        y and Z); it keeps standing where it stood (the bottom stays). A `move` decision when only the place
+        or the turn changed, `resize` when the size did: the journal's actions, so its schema is unchanged."""
+        def plan(_: JournalWriter) -> list[Change]:
+            before = self._current(element)
+            if before["wall"] is None and before.get("box") is not None:
+                old = before["box"]
+                bottom = old["center"][2] - old["size"][2] / 2
+                centre = [round(x, 4), round(y, 4), round(bottom + size[2] / 2, 4)]
+                sides = [round(s, 4) for s in size]
+                box = {"center": centre, "size": sides, "yaw_deg": round(yaw_deg, 2)}
+                action: Action = "move" if sides == [round(s, 4) for s in old["size"]] else "resize"
+                changes = {"box": box, "center": centre, "width": sides[0], "height": sides[2]}
+                return [(element, action, before, _valid(before | changes), None)]
+            raise ReviewError(f"{element} hangs on a wall: move it in its wall plane, resize its width and height")
+
+        return self._decide(reviewer, plan)[0]
+
     def resize(self, reviewer: str, element: str, width: float, height: float) -> Decision:
         if not (width > 0 and height > 0):
             raise ReviewError("width and height must be positive")
+        if self.get(element).wall is None:
+            raise ReviewError(f"{element} stands on the floor: correct its box (size along x, y and Z)")
         return self._change(reviewer, element, "resize", width=width, height=height)
 
     def add(self, reviewer: str, kind: str, wall_id: str, u: float, v: float, width: float, height: float

@@ -219,6 +219,19 @@ def wall_rotation(wall: dict) -> np.ndarray:
     return np.array([w, x, y, z])
 
 
+def yaw_rotation(yaw_deg: float) -> np.ndarray:
+    """wxyz quaternion of a turn by `yaw_deg` about +Z (an upright box's, for its handle)."""
+    half = np.radians(yaw_deg) / 2
+    return np.array([np.cos(half), 0.0, 0.0, np.sin(half)])
+
+
+def rotation_yaw(wxyz: np.ndarray | tuple[float, ...]) -> float:
+    """The turn about +Z, degrees in (−180, 180], of where a rotation (wxyz) takes the x axis in plan: a handle
+    turned only about Z gives its yaw back (NaN for no rotation at all, which the session refuses)."""
+    w, x, y, z = (float(c) for c in wxyz)
+    return float(np.degrees(np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))))
+
+
 def add_wall(server: viser.ViserServer, wall: dict, image: np.ndarray, centre_world: np.ndarray
              ) -> viser.ImageHandle:
     """The wall's orthoimage as a textured rectangle on its plane, just in front of the scan points."""
@@ -300,9 +313,8 @@ def add_selected_box(scene: viser.SceneApi, name: str, detection, centre_world: 
                      colour: tuple[int, int, int] | None = None) -> viser.BoxHandle:
     """The selected free-standing object as a translucent solid of its box."""
     box = detection.box
-    half_yaw = np.radians(box.yaw_deg) / 2
     return scene.add_box(name, color=colour or STATUS_COLOURS[detection.status], dimensions=tuple(box.size),
-                         wxyz=(float(np.cos(half_yaw)), 0.0, 0.0, float(np.sin(half_yaw))),
+                         wxyz=yaw_rotation(box.yaw_deg),
                          position=tuple(np.asarray(box.center, float) - centre_world), opacity=0.4)
 
 

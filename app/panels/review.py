@@ -21,10 +21,10 @@ from app.picking import pick_wall
 from app.project_session import History, ProjectSession, Verdict, check_number
 from app.queue import ANY_TYPE, STATUS_FILTERS, QueueFilter, margin, place, progress, queue
 from app.review import Review, ReviewError
-from app.scene import wall_rotation
+from app.scene import rotation_yaw, wall_rotation, yaw_rotation
 from app.session import Session, failure
 from app.store import Decision, Target
-from pipeline.models import UNKNOWN, Detection
+from pipeline.models import UNKNOWN, Detection, OrientedBox
 
 _NUDGE_M = 0.01
 
@@ -79,6 +79,10 @@ class ReviewPanel:
                 gui.add_button(label).on_click(self._nudger(du * _NUDGE_M, dv * _NUDGE_M))
             gui.add_button("Add missing (then click on a wall)").on_click(lambda _: self._arm_add(kind.value))
             gui.add_button("Delete").on_click(lambda _: self._verdict("delete"))
+        with gui.add_folder("Free-standing box", expand_by_default=False):
+            self.box_fields = BoxFields(gui)
+            gui.add_button("Apply box", hint="the selected free-standing object's box as typed; or drag its handle "
+                           "(move in plan, turn about Z)").on_click(lambda _: self._edit_box(None))
         if decides:
             with gui.add_folder("Unknown object", expand_by_default=False):
                 self.new_type = gui.add_text("New type", "", hint="a letter, then letters, digits, _ or -")
@@ -88,6 +92,10 @@ class ReviewPanel:
         self.undo.on_click(lambda _: self._history("undo"))
         self.redo.on_click(lambda _: self._history("redo"))
         self.chooser.on_update(self._chosen)
+        self.box_handle = client.scene.add_transform_controls(
+            f"/handles/{title.lower().replace(' ', '-')}-box", scale=0.4, active_axes=(True, True, False),
+            visible=False)  # x, y and the XY plane to move, the ring about Z to turn: an upright box's freedoms
+        self.box_handle.on_update(lambda event: self._edit_box(event.target) if event.phase == "end" else None)
         self.handle = client.scene.add_transform_controls(
             f"/handles/{title.lower().replace(' ', '-')}", scale=0.12, active_axes=(True, True, False),
             disable_rotations=True, disable_sliders=True, visible=False)
@@ -150,6 +158,8 @@ class ReviewPanel:
         self._show_history()
         if chosen is not None:
             self.width.value, self.height.value = round(chosen.width * 1000, 1), round(chosen.height * 1000, 1)  # type: ignore[misc]  # viser 1.1 props hide the setter
+            if chosen.box is not None:
+                self.box_fields.show(chosen.box)
 
     def _wall_changed(self) -> None:
         """A wall chosen (or all walls): its queue starts at its least certain proposal."""
@@ -181,6 +191,14 @@ class ReviewPanel:
             self.redo.disabled = not can_redo
 
     def _show_handle(self, chosen: Detection | None) -> None:
+        editing = chosen is not None and self.session.editing == self.title
+        box = chosen.box if editing and chosen is not None and chosen.wall is None else None
+        if box is None:
+            self.box_handle.visible = False
+        else:
+            self.box_handle.wxyz = yaw_rotation(box.yaw_deg)
+            self.box_handle.position = tuple(np.asarray(box.center, float) - self._centre)
+            self.box_handle.visible = True
         wall = None if chosen is None or chosen.wall is None else self._project.walls.get(chosen.wall)
         if chosen is None or wall is None or self.session.editing != self.title:
             self.handle.visible = False
@@ -255,6 +273,18 @@ class ReviewPanel:
 
         self._decide(resize)
 
+    def _edit_box(self, handle: viser.TransformControlsHandle | None) -> None:
+        """The selected free-standing object's box: the handle let go (its place and turn, the typed size) or
+        the typed fields (`handle` None); the session checks every value."""
+        def edit(reviewer: str, element: str) -> Decision:
+            if handle is None:
+                centre, yaw = self.box_fields.centre(), self.box_fields.yaw_deg.value
+            else:
+                centre, yaw = np.add(handle.position, self._centre)[:2], rotation_yaw(handle.wxyz)
+            return self._project.edit_box(self._target, reviewer, element, centre, yaw, self.box_fields.size_m())
+
+        self._decide(edit)
+
     def _nudger(self, du: float, dv: float) -> Callable[[viser.GuiEvent], None]:
         return lambda _: self._nudge(du, dv)
 
@@ -320,6 +350,32 @@ class ReviewPanel:
         if self.selected not in ids:
             return ids[0] if direction >= 0 else ids[-1]
         return ids[(ids.index(self.selected) + direction) % len(ids)]
+
+
+class BoxFields:
+    """The typed box of a free-standing object: centre in plan (m), yaw (°) and its sides (mm)."""
+
+    def __init__(self, gui: viser.GuiApi) -> None:
+        self.x = gui.add_number("Centre x (m)", 0.0, step=0.001)
+        self.y = gui.add_number("Centre y (m)", 0.0, step=0.001)
+        self.yaw_deg = gui.add_number("Yaw (°)", 0.0, min=-360.0, max=360.0, step=0.1)
+        self.sides = [gui.add_number(label, 100.0, min=20.0, max=5000.0, step=1.0)
+                      for label in ("Box x (mm)", "Box y (mm)", "Box height (mm)")]
+
+    def show(self, box: OrientedBox) -> None:
+        self.x.value, self.y.value = round(box.center[0], 3), round(box.center[1], 3)  # type: ignore[misc]  # viser 1.1 props hide the setter
+        self.yaw_deg.value = round(box.yaw_deg, 1)  # type: ignore[misc]  # viser 1.1 props hide the setter
+        for field, side in zip(self.sides, box.size, strict=True):
+            field.value = round(side * 1000, 1)  # type: ignore[misc]  # viser 1.1 props hide the setter
+
+    def centre(self) -> list[object]:
+        """As typed (the session checks it), world metres."""
+        return [self.x.value, self.y.value]
+
+    def size_m(self) -> list[object]:
+        """As typed, in metres where typed as numbers (anything else goes to the session's check as it is)."""
+        return [v / 1000 if isinstance(v, int | float) and not isinstance(v, bool) else v
+                for v in (f.value for f in self.sides)]
 
 
 def _measured(element: Detection) -> str:
