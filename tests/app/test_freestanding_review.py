@@ -152,3 +152,38 @@ def test_box_values_from_the_browser_are_checked(tmp_path: Path, monkeypatch: py
         assert decision.after is not None and decision.after["box"]["yaw_deg"] == -90.0, "kept in (−180, 180]"
     finally:
         session.close()
+
+
+def test_the_panel_moves_and_turns_a_box_by_its_handle_and_resizes_it_by_its_fields(tmp_path: Path) -> None:
+    from unittest.mock import MagicMock
+
+    from app.panels.review import ReviewPanel
+    from app.project_session import ProjectSession
+    from app.session import Session
+    from tests.app.conftest import tiny_project
+    from tests.app.test_panels import _FakeGui
+
+    session = ProjectSession(tiny_project(tmp_path))
+    walls = [WALL, WALL | {"id": "W2", "origin": [0.0, 3.0, 0.0], "u": [0.0, -1.0, 0.0], "width": 3.0}]
+    session.walls = {w["id"]: w for w in walls}
+    session.review = Review(session.store, [_standing()], walls)
+    client = MagicMock()
+    client.gui = _FakeGui()
+    try:
+        panel = ReviewPanel(Session(client, reviewer="ana"), "Review", session, "detection", lambda _: None,
+                            np.array([1.0, 0.0, 0.0]))
+        panel.refresh()
+        box_handle = client.scene.add_transform_controls.return_value.on_update.call_args_list[0].args[0]
+        box_handle(MagicMock(phase="end", target=MagicMock(position=(1.2, 1.1, 0.45), wxyz=yaw_rotation(30.0))))
+        moved = session.review.get("d-free").box
+        assert moved is not None and moved.center[:2] == pytest.approx((2.2, 1.1)) and moved.yaw_deg == 30.0
+        box_handle(MagicMock(phase="end", target=MagicMock(position=(float("nan"), 1.1, 0.45), wxyz=(1, 0, 0, 0))))
+        title, body = client.add_notification.call_args.args
+        assert title == "Not stored" and "not a number" in body
+        panel.refresh()
+        panel.box_fields.sides[2].value = 1200.0
+        client.gui.clicks["Apply box"](None)
+        resized = session.review.get("d-free").box
+        assert resized is not None and resized.size == (0.5, 0.4, 1.2) and resized.center == (2.2, 1.1, 0.6)
+    finally:
+        session.close()
