@@ -19,12 +19,13 @@ from __future__ import annotations
 import hashlib
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 import open3d as o3d
+from scipy.spatial import cKDTree
 
 from pipeline.io import Scan
 from pipeline.library import Library
@@ -36,6 +37,9 @@ from pipeline.walls import Wall
 TOP_QUANTILE = 0.999
 """An object's top is this quantile of its heights, not the highest point: a few stray returns strung above a
 desk (measured: 8 of 15,000 voxels) made it 4 cm taller."""
+
+Doors = Mapping[str, Sequence[tuple[float, float]]]
+"""Face id → the (u0, u1) spans of its door openings, metres along the face (`WallRecord.openings`)."""
 
 Fetch = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(lo, hi) local metres, (3,) each → the points in that box: (N, 3) float32 xyz and (N, 3) uint8 rgb."""
@@ -74,7 +78,7 @@ class FreeStandingRun:
 
 
 def find_objects(xyz: np.ndarray, rgb: np.ndarray, *, floor_z: float, faces: Sequence[Wall],
-                 params: FreeStandingParams | None = None) -> list[Cluster]:
+                 params: FreeStandingParams | None = None, doors: Doors | None = None) -> list[Cluster]:
     """The objects standing on one storey's floor near its wall faces.
 
     Args:
@@ -83,10 +87,13 @@ def find_objects(xyz: np.ndarray, rgb: np.ndarray, *, floor_z: float, faces: Seq
         floor_z: the storey's floor height, metres.
         faces: the storey's wall faces (their planes and extents are removed, they say what is "near a wall").
         params: thresholds (default `FreeStandingParams()`).
+        doors: the faces' door openings (none: every thin cluster is taken for a door leaf).
 
     Returns the clusters that stand on the floor (lowest point within `standing_m`), are larger than
-    `min_size_m`, neither longer than `max_size_m` nor thinner than `min_thickness_m`, within `near_wall_m`
-    of a face; each with its upright box as measured (no library size applied).
+    `min_size_m`, not longer than `max_size_m`, within `near_wall_m` of a face, and either at least
+    `min_thickness_m` thick or, thinner (a shelf seen only from its front), away from every door opening by
+    `door_reach_m` (a door leaf is hinged at its opening's edge); each with its upright box as measured (no
+    library size applied).
     """
     params = params or FreeStandingParams()
     if len(xyz) != len(rgb):
@@ -108,7 +115,7 @@ def find_objects(xyz: np.ndarray, rgb: np.ndarray, *, floor_z: float, faces: Seq
         rows = np.flatnonzero(labels == label)
         if len(rows) < params.min_points or points[rows, 2].min() > low + params.standing_m:
             continue
-        cluster = _boxed(points[rows], colours[rows], floor_z, faces, params)
+        cluster = _boxed(points[rows], colours[rows], floor_z, faces, params, doors or {})
         if cluster is not None:
             found.append(cluster)
     return found
@@ -177,8 +184,8 @@ def view_colours(library: Library) -> dict[str, list[np.ndarray]]:
 
 
 def detect_free_standing(fetch: Fetch, faces: Sequence[Wall], library: Library, *, offset: np.ndarray,
-                         floor_z: float | None = None, params: FreeStandingParams | None = None
-                         ) -> FreeStandingRun:
+                         floor_z: float | None = None, params: FreeStandingParams | None = None,
+                         doors: Doors | None = None) -> FreeStandingRun:
     """Free-standing objects of every storey, recognised among the library's free-standing entries.
 
     Args:
@@ -189,6 +196,7 @@ def detect_free_standing(fetch: Fetch, faces: Sequence[Wall], library: Library, 
         floor_z: the floor of a single-storey project (local metres); else each storey's is the median of
             its faces' bottoms.
         params: thresholds (default `FreeStandingParams()`).
+        doors: the faces' door openings (`find_objects`).
 
     Returns the detections (`wall` None, `box` in world metres, status `proposed`, storey and room of the face
     each stands against) and the clusters that fit no entry.
@@ -210,7 +218,7 @@ def detect_free_standing(fetch: Fetch, faces: Sequence[Wall], library: Library, 
         lo = np.array([*(ends.min(axis=0) - 0.3), floor - 0.05])
         hi = np.array([*(ends.max(axis=0) + 0.3), floor + params.top_m])
         xyz, rgb = fetch(lo, hi)
-        for cluster in find_objects(xyz, rgb, floor_z=floor, faces=own, params=params):
+        for cluster in find_objects(xyz, rgb, floor_z=floor, faces=own, params=params, doors=doors):
             fits = recognise(cluster, entries, colours, params)
             if not fits:
                 run.unrecognised.append(cluster)
@@ -222,9 +230,12 @@ def detect_free_standing(fetch: Fetch, faces: Sequence[Wall], library: Library, 
 
 def on_wall_set(wall_set: WallSet, fetch: Fetch, library: Library, *, offset: np.ndarray,
                 params: FreeStandingParams | None = None) -> FreeStandingRun:
-    """`detect_free_standing` over the faces of a wall set (its floor for a single room)."""
+    """`detect_free_standing` over the faces of a wall set (its floor for a single room, its door openings)."""
     faces = [image.wall for image in wall_set.images]
-    return detect_free_standing(fetch, faces, library, offset=offset, floor_z=wall_set.floor_z, params=params)
+    doors = {image.wall.id: [(o.u0, o.u1) for o in image.record.openings if o.kind == "door"]
+             for image in wall_set.images}
+    return detect_free_standing(fetch, faces, library, offset=offset, floor_z=wall_set.floor_z, params=params,
+                                doors=doors)
 
 
 def store_fetch(store: TileStore) -> Fetch:
@@ -279,14 +290,16 @@ def _on_walls(points: np.ndarray, faces: Sequence[Wall], params: FreeStandingPar
 
 
 def _boxed(points: np.ndarray, colours: np.ndarray, floor_z: float, faces: Sequence[Wall],
-           params: FreeStandingParams) -> Cluster | None:
+           params: FreeStandingParams, doors: Doors) -> Cluster | None:
     """The cluster's upright box with x along its nearest face, or None when it is no object by size or
     place."""
-    (cx, cy), (w, h), angle = _footprint(points[:, :2])
+    (cx, cy), (w, h), angle = _footprint(points[_core(points, params), :2])
     corners = cv2.boxPoints(((cx, cy), (w, h), angle)).astype(np.float64)
     height = float(np.quantile(points[:, 2], TOP_QUANTILE) - floor_z)
     longest, thinnest = max(w, h), min(w, h)
-    if max(longest, height) < params.min_size_m or longest > params.max_size_m or thinnest < params.min_thickness_m:
+    if max(longest, height) < params.min_size_m or longest > params.max_size_m:
+        return None
+    if thinnest < params.min_thickness_m and _at_door(corners, faces, doors, params.door_reach_m):
         return None
     nearest = _nearest_face(corners, faces, params.near_wall_m)
     if nearest is None:
@@ -302,6 +315,18 @@ def _boxed(points: np.ndarray, colours: np.ndarray, floor_z: float, faces: Seque
     size = np.array([np.linalg.norm(along), np.linalg.norm(across), height])
     center = np.array([cx, cy, floor_z + height / 2])
     return Cluster(center, size, yaw, np.median(colours, axis=0), len(points), nearest)
+
+
+def _core(points: np.ndarray, params: FreeStandingParams) -> np.ndarray:
+    """(N,) bool: DBSCAN's core points of a cluster (at least `cluster_min_points` within `cluster_eps_m`).
+
+    DBSCAN also joins the border points, lone returns within reach of a core point: stray points off an edge
+    (a ray grazing the top of a cabinet) that stood 3.5–5 cm past the face made boxes that much too wide or
+    deep. A surface's own edge points have half a disc of neighbours, so they are core points.
+    """
+    counts = cKDTree(points).query_ball_point(points, params.cluster_eps_m, return_length=True)
+    core = np.asarray(counts) >= params.cluster_min_points  # the point itself is counted, as Open3D does
+    return core if core.sum() >= 3 else np.ones(len(points), bool)
 
 
 def _footprint(xy: np.ndarray) -> tuple[tuple[float, float], tuple[float, float], float]:
@@ -331,6 +356,25 @@ def _footprint(xy: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]
             best = (float(to_side), centre, size, math.degrees(angle))
     assert best is not None
     return best[1], best[2], best[3]
+
+
+def _at_door(corners: np.ndarray, faces: Sequence[Wall], doors: Doors, reach: float) -> bool:
+    """Whether a footprint (corners (4, 2)) comes within `reach` of a door opening of a face, in plan: where an
+    open leaf stands (hinged at the opening's edge, swung into the room). A face of no known doors counts as
+    all door, and so does a footprint when no doors are known at all: without openings a thin cluster is taken
+    for a leaf, as before openings were weighed."""
+    if not doors:
+        return True
+    for face in faces:
+        s, _, depth = face.frame.to_wall(np.column_stack([corners, np.full(len(corners), face.origin[2])]))
+        if depth.min() > reach or depth.max() < -reach:
+            continue
+        spans = doors.get(face.id)
+        if spans is None:
+            return True
+        if any(s.min() < u1 + reach and s.max() > u0 - reach for u0, u1 in spans):
+            return True
+    return False
 
 
 def _nearest_face(corners: np.ndarray, faces: Sequence[Wall], reach: float) -> Wall | None:

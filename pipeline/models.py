@@ -444,7 +444,9 @@ class FreeStandingParams(BaseModel):
     max_size_m: float = Field(default=2.5, gt=0, le=100)
     """...and its footprint's longest side at most this (a flight of stairs is no object)."""
     min_thickness_m: float = Field(default=0.08, ge=0, le=10)
-    """A footprint thinner than this is a door leaf or a board, not an object."""
+    """A footprint thinner than this is a door leaf when it is within `door_reach_m` of a door opening..."""
+    door_reach_m: float = Field(default=0.2, ge=0, le=5)
+    """...in plan (a leaf is hinged at its opening's edge); elsewhere it is an object seen from its front only."""
     standing_m: float = Field(default=0.08, ge=0, le=1)
     """A cluster's lowest point is at most this above the floor: it stands, it does not hang."""
     near_wall_m: float = Field(default=0.6, ge=0, le=10)

@@ -91,6 +91,22 @@ def test_a_box_seen_from_its_front_and_one_side_only_is_turned_right() -> None:
     assert abs(found[0].size[0] - 1.0) < 0.02 and abs(found[0].size[1] - 0.35) < 0.02
 
 
+def test_a_shelf_seen_only_from_its_front_is_kept_and_an_open_door_leaf_is_not() -> None:
+    """Both are thin planes 2 m high; the leaf stands at its door opening's edge (x = 4, u = 2 on W1), hinged
+    there and swung into the room, the shelf's front 50 cm off the wall away from any door."""
+    shelf = _box_surface((2.0, 0.5), (1.0, 0.02, 1.9), 0.0, seen="front back")
+    leaf = _box_surface((3.98, 0.5), (0.04, 0.9, 2.0), 0.0, seen="left right")
+    xyz = np.concatenate([shelf, leaf]) + RNG.normal(0, 0.002, (len(shelf) + len(leaf), 3))
+    rgb = np.full((len(xyz), 3), 150, np.uint8)
+    found = find_objects(xyz.astype(np.float32), rgb, floor_z=0.0, faces=[_wall()], doors={"W1": [(2.0, 2.9)]})
+    assert len(found) == 1 and np.linalg.norm(found[0].center[:2] - (2.0, 0.5)) < 0.03
+    assert abs(found[0].size[0] - 1.0) < 0.03 and abs(found[0].size[2] - 1.9) < 0.03
+    assert find_objects(xyz.astype(np.float32), rgb, floor_z=0.0, faces=[_wall()]) == [], \
+        "no openings known: a thin plane is taken for a leaf"
+    no_door = find_objects(xyz.astype(np.float32), rgb, floor_z=0.0, faces=[_wall()], doors={"W1": []})
+    assert len(no_door) == 2, "the leaf is left out for its opening, not for its thinness"
+
+
 def test_a_socket_on_the_wall_is_not_a_free_standing_object() -> None:
     xyz, rgb = _scene()
     keep = ~((xyz[:, 0] > 1.5) & (xyz[:, 0] < 2.5) & (xyz[:, 1] > 0.1))  # the box taken away
