@@ -301,11 +301,16 @@ def _boxed(points: np.ndarray, colours: np.ndarray, floor_z: float, faces: Seque
         return None
     if thinnest < params.min_thickness_m and _at_door(corners, faces, doors, params.door_reach_m):
         return None
+    edge = corners[1] - corners[0]
+    other = corners[2] - corners[1]
+    thin = thinnest < params.min_thickness_m
+    if thin:  # a front seen alone stands before the wall its back is against, not before a side wall nearer by
+        long_side = edge if np.linalg.norm(edge) >= np.linalg.norm(other) else other
+        long_side = long_side / np.linalg.norm(long_side)
+        faces = [f for f in faces if abs(float(f.u[:2] @ long_side)) > math.cos(math.radians(30))]
     nearest = _nearest_face(corners, faces, params.near_wall_m)
     if nearest is None:
         return None
-    edge = corners[1] - corners[0]
-    other = corners[2] - corners[1]
     u = nearest.u[:2]
     along, across = (edge, other) if abs(edge @ u) * np.linalg.norm(other) >= abs(other @ u) * np.linalg.norm(
         edge) else (other, edge)

@@ -103,8 +103,13 @@ def test_a_shelf_seen_only_from_its_front_is_kept_and_an_open_door_leaf_is_not()
     assert abs(found[0].size[0] - 1.0) < 0.03 and abs(found[0].size[2] - 1.9) < 0.03
     assert find_objects(xyz.astype(np.float32), rgb, floor_z=0.0, faces=[_wall()]) == [], \
         "no openings known: a thin plane is taken for a leaf"
-    no_door = find_objects(xyz.astype(np.float32), rgb, floor_z=0.0, faces=[_wall()], doors={"W1": []})
+    side = Wall(origin=np.array([3.5, 0.0, 0.0]), normal=np.array([1.0, 0.0, 0.0]), width=3.0, height=2.6,
+                inliers=0, rms_m=0.0, id="W2", storey="S1", room="R1")  # parallel to the leaf, 46 cm from it
+    no_door = find_objects(xyz.astype(np.float32), rgb, floor_z=0.0, faces=[_wall(), side], doors={"W1": []})
     assert len(no_door) == 2, "the leaf is left out for its opening, not for its thinness"
+    with_door = find_objects(xyz.astype(np.float32), rgb, floor_z=0.0, faces=[_wall(), side],
+                             doors={"W1": [(2.0, 2.9)], "W2": []})
+    assert len(with_door) == 1 and with_door[0].wall.id == "W1", "the shelf stands before the wall behind it"
 
 
 def test_a_socket_on_the_wall_is_not_a_free_standing_object() -> None:
