@@ -527,10 +527,10 @@ def _detect(args: argparse.Namespace) -> int:
         floors = FloorRun()
         if finish_params is not None and not args.no_floors and args.walls is None:
             if project_mode:
-                floors = project_floors(project, wall_set, cache, finish_params)
-            else:  # the scans' colours as scanned: per-scan gains come from a tile store
+                floors = project_floors(project, wall_set, cache, finish_params, progress=progress)
+            else:  # the colour gains the walls were imaged with, as in a project
                 floors = detect_floors(scans_read(scan_set.scans), wall_set, world_offset=scan_set.offset,
-                                       params=finish_params)
+                                       params=finish_params, gains=wall_set.gains, progress=progress)
             run.stage_seconds["floors"] = floors.seconds
             run.warnings.extend(floors.warnings)
     _end_progress()
@@ -601,14 +601,25 @@ def _evaluate(args: argparse.Namespace) -> int:
         _complain(f"warning: {warning}")
     summary = evaluation.summary()
     walls_truth = args.walls_truth or args.truth.resolve().parent / "walls_truth.json"
-    if detections.finishes and walls_truth.is_file():
-        from pipeline.finishes.summary import evaluate_file_finishes
+    if args.walls_truth is not None and not walls_truth.is_file():
+        raise AsisError(f"{walls_truth}: no such file")
+    floors = None
+    if walls_truth.is_file():
+        from pipeline.evaluate_finishes import has_floor_truth
+        from pipeline.finishes.summary import FLOORS_NOT_DETECTED, evaluate_file_finishes, evaluate_file_floors
+        from pipeline.models import BuildingTruth
 
-        finishes = evaluate_file_finishes(detections, walls_truth, args.project or args.detections.resolve().parent)
+        building = read_json_model(walls_truth, BuildingTruth, "walls truth")
+        project_folder = args.project or args.detections.resolve().parent
+        finishes = evaluate_file_finishes(detections, building, project_folder) if detections.finishes else None
         if finishes is not None:
             summary["finishes"] = finishes
-    elif args.walls_truth is not None and not walls_truth.is_file():
-        raise AsisError(f"{walls_truth}: no such file")
+        if has_floor_truth(building) and not detections.floors:
+            summary["floors"] = {"evaluated": False, "reason": FLOORS_NOT_DETECTED}
+            _complain(f"warning: floor finishes not evaluated: {FLOORS_NOT_DETECTED}")
+        elif has_floor_truth(building):
+            floors = evaluate_file_floors(detections, building, project_folder)
+            summary["floors"] = floors.summary()
     kinds = {o.type for o in truth.objects} | {d.type for d in detections.detections}
     if UNKNOWN in kinds:
         summary["unknowns"] = evaluate_unknowns(detections, truth).summary()
@@ -619,7 +630,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     print(json.dumps(summary, indent=1))
     if args.report is not None:
         backgrounds, pixel_size = report_backgrounds(args.project or args.detections.resolve().parent)
-        write_report(args.report, evaluation, detections, backgrounds, pixel_size)
+        write_report(args.report, evaluation, detections, backgrounds, pixel_size, finishes=summary.get("finishes"),
+                     floors=floors if floors is not None else summary.get("floors"))
         _complain(f"report in {args.report}")
     return 0
 

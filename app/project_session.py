@@ -516,7 +516,9 @@ class ProjectSession:
             standing = freestanding.on_wall_set(wall_set, freestanding.store_fetch(project_store(self.project)),
                                                 library, offset=self.project.offset)
             run.detections.extend(standing.detections)
-        floor_run = floor_finishes.project_floors(self.project, wall_set, cache) if floors and wall is None else None
+        floor_run = None
+        if floors and wall is None:
+            floor_run = floor_finishes.project_floors(self.project, wall_set, cache, progress=progress)
         with self._lock:
             proposals = list(run.detections)
             if wall is not None and self.review is not None:

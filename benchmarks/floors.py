@@ -14,13 +14,11 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from benchmarks.finishes import judge, recall_text, scored_rows
 from examples.building.write import generate_building
-from pipeline.evaluate_finishes import FinishEvaluation, predicted_image, storey_rooms, truth_floor_image
+from pipeline.evaluate_finishes import evaluate_floors
 from pipeline.finishes.classes import FLOOR_FINISHES
-from pipeline.finishes.floors import cached_gains, classify_floor, floor_images, store_read
+from pipeline.finishes.floors import classify_floor, floor_images, floor_record, store_read
 from pipeline.finishes.model import FinishClassifier, load_floor_classifier
 from pipeline.library import load_library
 from pipeline.models import BuildingTruth, DetectParams, FinishParams
@@ -28,7 +26,7 @@ from pipeline.project import is_project, open_project
 from pipeline.run import detect_wall
 from pipeline.survey import project_walls
 from pipeline.tiles import project_store
-from pipeline.wallcache import cache_folder
+from pipeline.wallcache import cache_folder, wall_gains
 
 SEEDS = (0, 1, 2, 3, 4)
 TRAINING_SEEDS = (201, 202, 203, 204)
@@ -78,21 +76,18 @@ def one_seed(folder: Path, seed: int, *, classifier: FinishClassifier | None = N
     fit_s = time.perf_counter() - started
     started = time.perf_counter()
     store = project_store(project)
-    gains = cached_gains(cache_folder(project), store, wall_set)
+    gains = wall_gains(cache_folder(project), wall_set, store)
     images, warnings = floor_images(store_read(store), wall_set, project.record.ortho, gains=gains)
     image_s = time.perf_counter() - started
     started = time.perf_counter()
     maps = [classify_floor(image, params=params, classifier=classifier) for image in images]
     classify_s = time.perf_counter() - started
     truth = BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text())
-    evaluation = FinishEvaluation(palette=FLOOR_FINISHES)
-    for image, finish_map in zip(images, maps):
-        origin = image.floor.frame.origin + project.offset
-        classes = truth_floor_image(origin, image.valid.shape, image.pixel_size_m, storey_rooms(truth, origin[2]))
-        given = (np.zeros(classes.shape, np.uint8) if finish_map is None
-                 else predicted_image(finish_map, classes.shape, params.cell_px))
-        evaluation.add(given, classes, image.valid)
-    summary = evaluation.summary()
+    # a storey without a map saw no floor pixel (`classify_floor`): it would count none
+    records = [floor_record(finish_map, image.floor, project.offset)
+               for image, finish_map in zip(images, maps) if finish_map is not None]
+    seen = {image.floor.storey: image.valid for image in images}
+    summary = evaluate_floors(records, truth, pixel_size_m=project.record.ortho.pixel_size_m, seen=seen).summary()
     largest = max((v["pixels"] for v in summary["per_finish"].values()), default=0)
     detect_s = None
     if timing:

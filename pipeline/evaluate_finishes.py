@@ -17,7 +17,7 @@ import numpy as np
 
 from pipeline.evaluate_faces import evaluate_faces
 from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
-from pipeline.finishes.record import FinishMap, WallFinishes
+from pipeline.finishes.record import FinishMap, FloorFinishes, WallFinishes
 from pipeline.geometry import WallFrame
 from pipeline.models import BuildingTruth, TruthFace, TruthRoom
 
@@ -113,12 +113,16 @@ class FinishEvaluation:
                 "confusion": self.confusion.tolist()}
 
 
-def record_image(finishes: WallFinishes, shape: tuple[int, int], pixel_size_m: float) -> np.ndarray:
-    """(H, W) uint8 finish index of every orthoimage pixel, from a detections file's rectangles of a wall."""
+def record_image(finishes: WallFinishes | FloorFinishes, shape: tuple[int, int], pixel_size_m: float
+                 ) -> np.ndarray:
+    """(H, W) uint8 finish index of every orthoimage pixel, from a detections file's rectangles of a wall (u, v)
+    or of a storey's floor (x, y from its origin; row 0 at the far edge, as `truth_floor_image` draws).
+    A floor's index is into `FLOOR_FINISHES`, a wall's into `FINISHES`."""
+    palette: tuple[str, ...] = FLOOR_FINISHES if isinstance(finishes, FloorFinishes) else FINISHES
     out = np.zeros(shape, np.uint8)
     height = shape[0]
     for region in finishes.regions:
-        k = FINISHES.index(region.finish) + 1
+        k = palette.index(region.finish) + 1
         for u0, v0, u1, v1 in region.rects:
             c0, c1 = int(round(u0 / pixel_size_m)), int(round(u1 / pixel_size_m))
             r0, r1 = height - int(round(v1 / pixel_size_m)), height - int(round(v0 / pixel_size_m))
@@ -196,3 +200,91 @@ def storey_rooms(truth: BuildingTruth, floor_z: float, reach_m: float = 0.3) -> 
     if abs(nearest.floor_z - floor_z) > reach_m:
         return []
     return [room for room in truth.rooms if room.storey == nearest.id]
+
+
+def has_floor_truth(truth: BuildingTruth) -> bool:
+    """Whether the truth lists floor finishes (a truth written before floors had them lists none)."""
+    return any(room.floor for room in truth.rooms)
+
+
+def record_shape(record: FloorFinishes, pixel_size_m: float) -> tuple[int, int]:
+    """(H, W) of the floor image a floor record's rectangles span, when that image itself is not at hand."""
+    x1 = max((r[2] for region in record.regions for r in region.rects), default=0.0)
+    y1 = max((r[3] for region in record.regions for r in region.rects), default=0.0)
+    return int(np.ceil(y1 / pixel_size_m - 1e-6)), int(np.ceil(x1 / pixel_size_m - 1e-6))
+
+
+@dataclass
+class FloorScore:
+    """A storey's floor scored: the pixels counted and what the truth and the detections say at each."""
+
+    storey: str
+    truth_storey: str | None
+    """The truth storey its floor height was paired with (None: none within reach)."""
+    truth: np.ndarray
+    """(H, W) uint8 true floor finish index (0: none known there)."""
+    given: np.ndarray
+    """(H, W) uint8 floor finish index the detections give (0: none)."""
+    counted: np.ndarray
+    """(H, W) bool pixels counted: the floor image's pixels the scans saw, or every pixel without that image."""
+    seen: bool
+    """Whether `counted` is the scans' seen pixels."""
+
+
+@dataclass
+class FloorEvaluation:
+    """The floors of a detections file scored per pixel against the truth rooms' floor regions."""
+
+    finishes: FinishEvaluation = field(default_factory=lambda: FinishEvaluation(palette=FLOOR_FINISHES))
+    storeys: list[FloorScore] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
+    """Truth storeys with floor finishes that no floor record was paired with."""
+
+    def summary(self) -> dict:
+        """`FinishEvaluation.summary` (`walls` counts floors), with each storey's figures and what was counted."""
+        per_storey = []
+        for score in self.storeys:
+            alone = FinishEvaluation(palette=FLOOR_FINISHES)
+            alone.add(score.given, score.truth, score.counted)
+            figures = alone.summary()
+            per_storey.append({"storey": score.storey, "truth_storey": score.truth_storey,
+                               "pixels": figures["pixels"], "accuracy": figures["accuracy"],
+                               "counted": "seen" if score.seen else "all"})
+        return self.finishes.summary() | {"storeys": per_storey, "missing_storeys": self.missing}
+
+
+def evaluate_floors(records: Sequence[FloorFinishes], truth: BuildingTruth, *, pixel_size_m: float,
+                    seen: dict[str, np.ndarray] | None = None) -> FloorEvaluation:
+    """Per-pixel floor finish accuracy of the storeys' floor records against the truth: what the floors benchmark
+    and `asis evaluate` both measure.
+
+    Each record is paired with the truth storey whose floor height is nearest its origin's (`storey_rooms`); the
+    truth rooms' floor regions are drawn into the record's floor image grid (`truth_floor_image`) and the record's
+    rectangles too (`record_image`).
+
+    Args:
+        records: a detections file's `floors` (world origins).
+        truth: the building's truth, its rooms with `floor` regions.
+        pixel_size_m: the floor images' pixel edge, metres.
+        seen: storey → (H, W) bool pixels of its floor image the scans saw, the pixels counted (where something
+            stands on the floor nothing is seen, as the benchmark counts); a storey without one counts every pixel
+            of its record's extent whose truth is known.
+    """
+    seen = seen or {}
+    evaluation = FloorEvaluation()
+    paired: set[str] = set()
+    for record in records:
+        mask = seen.get(record.storey)
+        shape = mask.shape if mask is not None else record_shape(record, pixel_size_m)
+        rooms = storey_rooms(truth, record.origin[2])
+        classes = truth_floor_image(record.origin, shape, pixel_size_m, rooms)
+        given = record_image(record, shape, pixel_size_m)
+        counted = mask if mask is not None else np.ones(shape, bool)
+        evaluation.finishes.add(given, classes, counted)
+        truth_storey = rooms[0].storey if rooms else None
+        if truth_storey is not None:
+            paired.add(truth_storey)
+        evaluation.storeys.append(FloorScore(record.storey, truth_storey, classes, given, counted, mask is not None))
+    evaluation.missing = [s.id for s in truth.storeys if s.id not in paired and any(
+        room.floor for room in truth.rooms if room.storey == s.id)]
+    return evaluation

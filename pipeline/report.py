@@ -2,6 +2,10 @@
 
 Figure colours: true positives green, false positives red, missed truth objects blue; a detection's outline
 is cyan when it came from depth only and magenta when from colour only (both: its green/red alone).
+
+With a building truth, the wall finishes and the floor finishes scored per pixel (`pipeline.evaluate_finishes`)
+get a section each: accuracy, recall and precision per finish and the confusion matrix; each storey's floor a
+picture of the truth, the detected finishes and where they are right (green) or wrong (red).
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -20,11 +25,15 @@ from pipeline import atomic
 from pipeline.evaluate import NONE, Evaluation, TruthFile, confusion, reliability
 from pipeline.models import Detection, DetectionsFile
 
+if TYPE_CHECKING:
+    from pipeline.evaluate_finishes import FloorEvaluation, FloorScore
+
 GREEN, RED, BLUE, CYAN, MAGENTA = (40, 170, 40), (40, 40, 220), (220, 90, 30), (220, 220, 0), (220, 0, 220)  # BGR
 
 
 def write_report(folder: Path, evaluation: Evaluation, detections: DetectionsFile,
-                 backgrounds: dict[str, np.ndarray] | None = None, pixel_size_m: float = 0.005) -> list[Path]:
+                 backgrounds: dict[str, np.ndarray] | None = None, pixel_size_m: float = 0.005, *,
+                 finishes: dict | None = None, floors: FloorEvaluation | dict | None = None) -> list[Path]:
     """Write report.md, report.html, metrics.json and one PNG per wall into `folder`, all at once.
 
     Args:
@@ -34,6 +43,9 @@ def write_report(folder: Path, evaluation: Evaluation, detections: DetectionsFil
         detections: The detections file evaluated; its walls get a picture each.
         backgrounds: Wall id → RGB uint8 orthoimage (H, W, 3) drawn under the marks (see `report_backgrounds`).
         pixel_size_m: The orthoimages' pixel edge, metres.
+        finishes: The wall finishes scored (`FinishEvaluation.summary`), when they were.
+        floors: The floor finishes scored (`evaluate_finishes.evaluate_floors`), when they were: a section and
+            one picture per storey (`floor_picture_name`); or a summary alone (`{"evaluated": False, ...}`).
 
     Returns:
         The files written, in `folder`.
@@ -42,18 +54,27 @@ def write_report(folder: Path, evaluation: Evaluation, detections: DetectionsFil
         WriteError: The report could not be written.
     """
     names = [picture_name(index) for index in range(len(detections.walls))]
+    scores = [] if floors is None or isinstance(floors, dict) else floors.storeys
+    floor_names = [floor_picture_name(k) for k in range(len(scores))]
     with atomic.atomic_folder(folder) as work:
         for wall, name in zip(detections.walls, names, strict=True):
             image = _figure(wall, evaluation, (backgrounds or {}).get(wall["id"]), pixel_size_m)
             atomic.write_bytes(work / name, encode_png(image))
+        for score, name in zip(scores, floor_names, strict=True):
+            atomic.write_bytes(work / name, encode_png(floor_picture(score)))
         truth = TruthFile(objects=[p.truth for p in evaluation.pairs] + evaluation.missed)
         summary = evaluation.summary() | {"confusion": confusion(detections, truth),
                                           "reliability": reliability(evaluation)}
+        if finishes is not None:
+            summary["finishes"] = finishes
+        if floors is not None:
+            summary["floors"] = floors if isinstance(floors, dict) else floors.summary()
         atomic.write_bytes(work / "reliability.png", encode_png(reliability_diagram(summary["reliability"])))
         atomic.write_text(work / "metrics.json", json.dumps(summary, indent=1))
         atomic.write_text(work / "report.md", _markdown(summary, _table(evaluation, markdown_text), detections))
         atomic.write_text(work / "report.html", _html(summary, _table(evaluation, html_text), detections))
-    return [folder / name for name in [*names, "reliability.png", "metrics.json", "report.md", "report.html"]]
+    return [folder / name for name in [*names, *floor_names, "reliability.png", "metrics.json", "report.md",
+                                       "report.html"]]
 
 
 def reliability_diagram(table: dict, size_px: int = 360) -> np.ndarray:
@@ -170,6 +191,7 @@ def _markdown(summary: dict, rows: list[list[str]], detections: DetectionsFile) 
               "![reliability](reliability.png)"]
     lines += ["", "| " + " | ".join(_HEADER) + " |", "|" + "---|" * len(_HEADER)]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
+    lines += _finishes_markdown(summary)
     lines += ["", "Walls (green: true positive, red: false positive, blue: missed; cyan outline: depth only, "
               "magenta outline: colour only):", ""]
     lines += figures_markdown(detections.walls)
@@ -196,7 +218,8 @@ def _html(summary: dict, rows: list[list[str]], detections: DetectionsFile) -> s
     return (f"<!doctype html><meta charset='utf-8'><title>asis evaluation</title><h1>asis evaluation</h1>"
             f"<p>Recall {overall['recall']:.3f}, precision {overall['precision']:.3f}, F1 {overall['f1']:.3f}; "
             f"median in-plane error {overall['median_error_mm']} mm.</p>"
-            f"<table border='1' cellpadding='4'><tr>{header}</tr>{cells}</table>{figures}\n")
+            f"<table border='1' cellpadding='4'><tr>{header}</tr>{cells}</table>{_finishes_html(summary)}"
+            f"{figures}\n")
 
 
 @dataclass(frozen=True)
@@ -261,3 +284,123 @@ def _figure(wall: dict, evaluation: Evaluation, background: np.ndarray | None, p
     marks += [Mark(t.center, (t.size[0], t.size[1]) if t.size else (0.08, 0.08), BLUE, f"missed {t.type}")
               for t in evaluation.missed]  # by position: truth files name walls their own way
     return wall_picture(wall, marks, background, pixel_size_m)
+
+
+def floor_picture_name(index: int) -> str:
+    """The file name of the `index`-th storey's floor picture, by position (a storey id is free text)."""
+    return f"floor-{index + 1:03d}.png"
+
+
+_FLOOR_PICTURE_PX = 900
+"""A floor picture's panels are at most this wide (a building's floor image is thousands of pixels)."""
+_UNKNOWN, _RIGHT, _WRONG = (235, 235, 235), (40, 170, 40), (40, 40, 220)  # BGR
+
+
+def floor_picture(score: FloorScore) -> np.ndarray:
+    """Three panels of a storey's floor, plan up: the true finishes, the detected ones, and the pixels counted
+    right (green) or wrong (red), light grey where nothing is known or counted; a legend below. BGR uint8."""
+    from pipeline.finishes.classes import FLOOR_FINISHES, FLOOR_LEGEND
+
+    palette = np.array([_UNKNOWN] + [FLOOR_LEGEND[name][::-1] for name in FLOOR_FINISHES], np.uint8)
+    known = score.counted & (score.truth > 0)
+    verdict = np.full((*score.truth.shape, 3), _UNKNOWN, np.uint8)
+    verdict[known & (score.given == score.truth)] = _RIGHT
+    verdict[known & (score.given != score.truth)] = _WRONG
+    height, width = score.truth.shape
+    step = max(1, int(np.ceil(width / _FLOOR_PICTURE_PX)), int(np.ceil(height / _FLOOR_PICTURE_PX)))
+    panels = [palette[score.truth][::step, ::step], palette[score.given][::step, ::step], verdict[::step, ::step]]
+    gap = np.full((panels[0].shape[0], 8, 3), 255, np.uint8)
+    row = np.concatenate([panels[0], gap, panels[1], gap, panels[2]], axis=1)
+    titles = ["truth", "detected", "right / wrong"]
+    legend = np.full((64, max(row.shape[1], 640), 3), 255, np.uint8)
+    x = 8
+    for k, title in enumerate(titles):
+        cv2.putText(legend, title, (k * (panels[0].shape[1] + 8) + 4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    (0, 0, 0), 1, cv2.LINE_AA)
+    for name in FLOOR_FINISHES:
+        colour = tuple(int(c) for c in FLOOR_LEGEND[name][::-1])
+        cv2.rectangle(legend, (x, 36), (x + 14, 50), colour, -1)
+        cv2.putText(legend, name, (x + 18, 48), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        x += 24 + 8 * len(name)
+    canvas = np.full((row.shape[0] + legend.shape[0], legend.shape[1], 3), 255, np.uint8)
+    canvas[: row.shape[0], : row.shape[1]] = row
+    canvas[row.shape[0]:] = legend
+    return canvas
+
+
+def _finish_rows(figures: dict) -> list[tuple[str, str, str, str]]:
+    """(finish, pixels, recall, precision) per finish of a `FinishEvaluation.summary`."""
+    def fmt(value: float | None) -> str:
+        return "–" if value is None else f"{value:.3f}"
+
+    return [(name, f"{c['pixels']:,}", fmt(c["recall"]), fmt(c["precision"]))
+            for name, c in figures["per_finish"].items()]
+
+
+def _finish_headline(figures: dict, what: tuple[str, str]) -> str:
+    """"Per-pixel accuracy 0.961 over 1,234 pixels of 60 walls.", `what` the counted thing, one and several."""
+    accuracy = "–" if figures["accuracy"] is None else f"{figures['accuracy']:.3f}"
+    count = figures["walls"]
+    return f"Per-pixel accuracy {accuracy} over {figures['pixels']:,} pixels of {count} {what[count != 1]}."
+
+
+def _finish_sections(summary: dict) -> list[tuple[str, dict | None, tuple[str, str]]]:
+    return [("Wall finishes", summary.get("finishes"), ("wall", "walls")),
+            ("Floor finishes", summary.get("floors"), ("storey's floor", "storeys' floors"))]
+
+
+def _finishes_markdown(summary: dict) -> list[str]:
+    lines: list[str] = []
+    sections = _finish_sections(summary)
+    for title, figures, what in sections:
+        if figures is None:
+            continue
+        lines += ["", f"## {title}", ""]
+        if figures.get("evaluated") is False:
+            lines.append(f"Not evaluated: {markdown_text(figures['reason'])}")
+            continue
+        lines += [_finish_headline(figures, what), "", "| finish | pixels | recall | precision |", "|---|---|---|---|"]
+        lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in _finish_rows(figures)]
+        classes = figures["classes"]
+        lines += ["", "Confusion in pixels (rows: truth, columns: detected; none: no finish detected):", "",
+                  "| truth \\ detected | " + " | ".join(classes) + " |", "|" + "---|" * (len(classes) + 1)]
+        lines += [f"| {name} | " + " | ".join(f"{n:,}" for n in row) + " |"
+                  for name, row in zip(classes, figures["confusion"])]
+        for k, storey in enumerate(figures.get("storeys", [])):
+            accuracy = "–" if storey["accuracy"] is None else f"{storey['accuracy']:.3f}"
+            counted = "the pixels the scans saw" if storey["counted"] == "seen" else "every pixel: no seen pixels kept"
+            lines += ["", f"Floor of {markdown_text(storey['storey'])}: accuracy {accuracy} over "
+                      f"{storey['pixels']:,} pixels ({counted}).", "",
+                      f"![floor of {markdown_text(storey['storey'])}]({floor_picture_name(k)})"]
+        if figures.get("missing_storeys"):
+            lines += ["", "Truth storeys with floor finishes but no floor detected: "
+                      + ", ".join(markdown_text(s) for s in figures["missing_storeys"])]
+    return lines
+
+
+def _finishes_html(summary: dict) -> str:
+    parts = []
+    sections = _finish_sections(summary)
+    for title, figures, what in sections:
+        if figures is None:
+            continue
+        parts.append(f"<h2>{title}</h2>")
+        if figures.get("evaluated") is False:
+            parts.append(f"<p>Not evaluated: {html_text(figures['reason'])}</p>")
+            continue
+        rows = "".join(f"<tr><td>{a}</td><td>{b}</td><td>{c}</td><td>{d}</td></tr>" for a, b, c, d in
+                       _finish_rows(figures))
+        classes = figures["classes"]
+        matrix = "".join(f"<tr><th>{name}</th>" + "".join(f"<td>{n:,}</td>" for n in row) + "</tr>"
+                         for name, row in zip(classes, figures["confusion"]))
+        parts.append(f"<p>{html_text(_finish_headline(figures, what))}</p><table border='1' cellpadding='4'>"
+                     f"<tr><th>finish</th><th>pixels</th><th>recall</th><th>precision</th></tr>{rows}</table>"
+                     f"<p>Confusion in pixels (rows: truth, columns: detected; none: no finish detected)</p>"
+                     f"<table border='1' cellpadding='4'><tr><th>truth \\ detected</th>"
+                     + "".join(f"<th>{c}</th>" for c in classes) + f"</tr>{matrix}</table>")
+        for k, storey in enumerate(figures.get("storeys", [])):
+            accuracy = "–" if storey["accuracy"] is None else f"{storey['accuracy']:.3f}"
+            parts.append(f'<figure><img src="{floor_picture_name(k)}" style="max-width:100%"><figcaption>floor of '
+                         f"{html_text(storey['storey'])}: accuracy {accuracy} over {storey['pixels']:,} pixels "
+                         f"({'seen' if storey['counted'] == 'seen' else 'all'})</figcaption></figure>")
+    return "".join(parts)

@@ -69,7 +69,7 @@ def project_walls(project: Project, progress: Progress | None = None, *, force: 
     write_summary(folder, [face.record for face in kept], [face.wall for face in kept],
                   floor_z=segmentation.floor_z, ceiling_z=segmentation.ceiling_z, warnings=warnings,
                   colour_spread={face.record.id: face.spread for face in kept if face.spread is not None},
-                  wall_params=wall_params, ortho_params=ortho_params)
+                  wall_params=wall_params, ortho_params=ortho_params, station_gains=gains)
     for stale in folder.parent.iterdir():
         if stale.is_dir() and stale.name != folder.name:
             shutil.rmtree(stale, ignore_errors=True)

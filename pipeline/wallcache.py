@@ -1,6 +1,7 @@
 """The project's cache of walls and orthoimages: computed once per inputs and parameters, then reused.
 
-    cache/walls/<key>/walls.json          walls (world frames, openings), floor, ceiling, parameters, warnings
+    cache/walls/<key>/walls.json          walls (world frames, openings), floor, ceiling, parameters, warnings,
+                                          the per-scan colour gains the walls were imaged with
     cache/walls/<key>/<id>_rgb.png        normalised colour
     cache/walls/<key>/<id>_rgb_raw.png    colour as scanned
     cache/walls/<key>/<id>_depth.npy      float32 mm, + toward the room, NaN where not seen
@@ -11,6 +12,8 @@
 The key hashes the scans (names, sizes, modification times, points), the world offset and the parameters.
 `walls.json` is written last, so a folder without it is an interrupted run and is never read. A cache that
 does not read back exactly (edited, cut short, arrays of another shape or type) is recomputed, not trusted.
+A cache written before `walls.json` kept the colour gains is still read; the floors compute its gains once and
+add them to its `walls.json` (`wall_gains`).
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ from pipeline import atomic
 from pipeline.errors import AsisError
 from pipeline.models import Metres, OrthoParams, Point, WallParams, WallRecord, read_json_model
 from pipeline.project import Project
-from pipeline.wallimages import WallImage, WallSet
+from pipeline.tiles import TileStore
+from pipeline.wallimages import WallImage, WallSet, store_station_gains
 from pipeline.walls import Wall
 
 _VISIBLE, _OPENING = 255, 128
@@ -54,6 +58,8 @@ class WallCacheFile(BaseModel):
     parameters: dict
     walls: list[WallRecord]
     local: list[_LocalWall]
+    station_gains: list[tuple[float, float, float]] | None = None
+    """(S, 3) the per-scan colour gains the walls were imaged with; absent in a cache written before it was kept."""
 
     @model_validator(mode="after")
     def _one_local_frame_per_wall(self) -> WallCacheFile:
@@ -91,7 +97,8 @@ def save_wall_set(folder: Path, wall_set: WallSet, wall_params: WallParams, orth
         save_wall_image(folder, image)
     write_summary(folder, [image.record for image in wall_set.images], [image.wall for image in wall_set.images],
                   floor_z=wall_set.floor_z, ceiling_z=wall_set.ceiling_z, warnings=wall_set.warnings,
-                  colour_spread=wall_set.colour_spread, wall_params=wall_params, ortho_params=ortho_params)
+                  colour_spread=wall_set.colour_spread, wall_params=wall_params, ortho_params=ortho_params,
+                  station_gains=wall_set.gains)
 
 
 def save_wall_image(folder: Path, image: WallImage) -> None:
@@ -109,8 +116,9 @@ def save_wall_image(folder: Path, image: WallImage) -> None:
 
 def write_summary(folder: Path, records: list[WallRecord], walls: list[Wall], *, floor_z: float | None,
                   ceiling_z: float | None, warnings: list[str], colour_spread: dict[str, tuple[float, float]],
-                  wall_params: WallParams, ortho_params: OrthoParams) -> None:
-    """`walls.json`, written last: the images of `records` are in `folder`, so the cache is complete."""
+                  wall_params: WallParams, ortho_params: OrthoParams, station_gains: np.ndarray | None) -> None:
+    """`walls.json`, written last: the images of `records` are in `folder`, so the cache is complete.
+    `station_gains` (S, 3) are the per-scan colour gains the images were made with (None: not known)."""
     summary = {
         "floor_z": floor_z,
         "ceiling_z": ceiling_z,
@@ -119,6 +127,7 @@ def write_summary(folder: Path, records: list[WallRecord], walls: list[Wall], *,
         "parameters": {"walls": wall_params.model_dump(), "ortho": ortho_params.model_dump()},
         "walls": [record.model_dump() for record in records],
         "local": [{"origin": wall.origin.tolist(), "inliers": wall.inliers, "rms_m": wall.rms_m} for wall in walls],
+        "station_gains": None if station_gains is None else np.asarray(station_gains, np.float32).tolist(),
     }
     atomic.write_text(folder / "walls.json", json.dumps(summary, indent=1))
 
@@ -134,7 +143,30 @@ def load_wall_set(folder: Path, world_offset: np.ndarray) -> WallSet | None:
                   for record, local in zip(summary.walls, summary.local)]
     except (AsisError, OSError, ValueError, KeyError):
         return None
-    return WallSet(images, summary.floor_z, summary.ceiling_z, summary.warnings, dict(summary.colour_spread))
+    gains = None if summary.station_gains is None else np.array(summary.station_gains, np.float32).reshape(-1, 3)
+    return WallSet(images, summary.floor_z, summary.ceiling_z, summary.warnings, dict(summary.colour_spread), gains)
+
+
+def wall_gains(folder: Path, wall_set: WallSet, store: TileStore) -> np.ndarray:
+    """(S, 3) the per-scan colour gains the walls of the cache `folder` were imaged with: the wall set's own.
+
+    A cache written before `walls.json` kept them has none: they are computed once as the walls computed them
+    (`store_station_gains` on its walls, reading every wall plane's tiles) and added to its `walls.json`, so the
+    next run reads them; the wall set takes them too.
+    """
+    if wall_set.gains is not None and wall_set.gains.shape == (len(store.stations), 3):
+        return wall_set.gains
+    gains = store_station_gains(store, [image.wall for image in wall_set.images])
+    wall_set.gains = gains
+    path = folder / "walls.json"
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return gains  # no cache (walls made in memory) or one that no longer reads: nothing to add them to
+    if isinstance(summary, dict):
+        summary["station_gains"] = np.asarray(gains, np.float32).tolist()
+        atomic.write_text(path, json.dumps(summary, indent=1))
+    return gains
 
 
 def load_wall_image(folder: Path, wall_id: str) -> WallImage:

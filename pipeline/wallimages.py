@@ -76,6 +76,10 @@ class WallSet:
     warnings: list[str] = field(default_factory=list)
     colour_spread: dict[str, tuple[float, float]] = field(default_factory=dict)
     """Per wall: standard deviation of the plain wall colour, raw and normalised (mean over channels)."""
+    gains: np.ndarray | None = None
+    """(S, 3) the per-scan colour gains the walls were imaged with (`station_gains`, `store_station_gains`), kept
+    with the walls so the floors take the same without reading every wall plane again; None when not known (a
+    wall cache written before it kept them, a wall set made by hand)."""
 
     def records(self) -> list[WallRecord]:
         return [image.record for image in self.images]
@@ -131,7 +135,8 @@ def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.
                                       world_offset, params, _only(origins, stations)))
     if progress is not None:
         progress.update("orthoimages", 1.0)
-    return collect_wall_set(images, segmentation, any_colour=not scans or any(s.has_colour for s in scans))
+    return collect_wall_set(images, segmentation, any_colour=not scans or any(s.has_colour for s in scans),
+                            gains=gains)
 
 
 def image_walls_from_store(store: TileStore, segmentation: Segmentation, params: OrthoParams,
@@ -150,12 +155,14 @@ def image_walls_from_store(store: TileStore, segmentation: Segmentation, params:
     if progress is not None:
         progress.update("orthoimages", 1.0)
     return collect_wall_set(images, segmentation, any_colour=not store.stations or any(
-        s.has_colour for s in store.stations))
+        s.has_colour for s in store.stations), gains=gains)
 
 
-def collect_wall_set(images: list[WallImage], segmentation: Segmentation, *, any_colour: bool) -> WallSet:
+def collect_wall_set(images: list[WallImage], segmentation: Segmentation, *, any_colour: bool,
+                     gains: np.ndarray | None = None) -> WallSet:
     """The `WallSet` of every wall's image (in the walls' order): walls seen too little to recognise on are kept
-    with a warning, walls with no point skipped; the plain-wall colour spread is measured where enough is seen."""
+    with a warning, walls with no point skipped; the plain-wall colour spread is measured where enough is seen.
+    `gains` are the per-scan colour gains the images were made with, kept in the set."""
     warnings = list(segmentation.warnings)
     if not any_colour:
         warnings.append("no scan has colour: orthoimages are depth-only (grey), colour recognition finds nothing")
@@ -171,7 +178,7 @@ def collect_wall_set(images: list[WallImage], segmentation: Segmentation, *, any
         kept.append(image)
         if colour_spread is not None:
             spread[wall_id] = colour_spread
-    return WallSet(kept, segmentation.floor_z, segmentation.ceiling_z, warnings, spread)
+    return WallSet(kept, segmentation.floor_z, segmentation.ceiling_z, warnings, spread, gains)
 
 
 def sparse_warning(image: WallImage) -> str:

@@ -3,7 +3,11 @@
     cache/walls/<key>/<id>_finish.png    uint16 region id per cell (0: no finish)
     cache/walls/<key>/<id>_finish.json   `CachedFinishes`: cell size, top edge, regions, the parameters used
 
-A storey's floor map is kept the same way under `floor-<storey>` (`pipeline.finishes.floors.floor_map_id`).
+A storey's floor map is kept the same way under `floor-<storey>` (`pipeline.finishes.floors.floor_map_id`), with
+
+    cache/walls/<key>/floor-<storey>_seen.png   255 where the scans saw the floor, per floor image pixel
+
+so that `asis evaluate` counts the pixels the floors benchmark counts without imaging the floors again.
 
 Both written atomically (`pipeline.atomic`), the JSON last, so a reader never pairs a new label image with old
 regions; a pair that does not read back consistently is None (computed again), never trusted.
@@ -67,3 +71,23 @@ def load_finish_map(folder: Path, wall_id: str) -> FinishMap | None:
     floor = any(region.finish in FLOOR_FINISHES for region in record.regions)
     return FinishMap(wall_id, record.cell_size_m, record.top_m, labels.astype(np.int32), tuple(record.regions),
                      FLOOR_FINISHES if floor else FINISHES)
+
+
+def seen_path(folder: Path, map_id: str) -> Path:
+    return folder / f"{map_id}_seen.png"
+
+
+def save_seen(folder: Path, map_id: str, seen: np.ndarray) -> None:
+    """A floor image's seen pixels ((H, W) bool) beside its finish map in the wall cache `folder`."""
+    atomic.write_bytes(seen_path(folder, map_id), encode_png(np.where(seen, 255, 0).astype(np.uint8)))
+
+
+def load_seen(folder: Path, map_id: str) -> np.ndarray | None:
+    """(H, W) bool the floor image's seen pixels, or None when absent or unreadable."""
+    path = seen_path(folder, map_id)
+    if not path.is_file():
+        return None
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None or image.dtype != np.uint8 or image.ndim != 2:
+        return None
+    return image > 0

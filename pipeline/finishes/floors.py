@@ -6,7 +6,8 @@ floor cells, `model.load_floor_classifier`).
 A storey's floor is where its wall faces start (every face's origin is on its room's floor), over the plan
 extent of those faces. The floor image is the wall rasteriser (`pipeline.ortho.rasterise`) on a horizontal
 frame — u = +x, v = +y, normal = +z, so row 0 is the storey's far (+y) edge, as a plan is drawn — over the
-points within `FLOOR_BAND_M` of the floor height, with the scans' colour gains as on walls. The light is not
+points within `FLOOR_BAND_M` of the floor height, with the scans' colour gains the walls were imaged with
+(`WallSet.gains`: kept in the wall cache, or computed by `build_wall_images` from scan files). The light is not
 flattened: on a wall the plain paint shows the light field, but a floor's finishes differ room by room, so a
 flattening at room scale would take each floor's colour, the strongest cue between parquet, carpet and tiles,
 away (the forest learns the lamps' range from training cells under other gains instead). Furniture and things
@@ -23,8 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import atomic
-from pipeline.finishes.cache import save_finish_map
+from pipeline.finishes.cache import save_finish_map, save_seen
 from pipeline.finishes.classes import FLOOR_FINISHES
 from pipeline.finishes.classify import classify_cells
 from pipeline.finishes.features import floor_cell_features, grid_shape, surface_pixels
@@ -34,9 +34,11 @@ from pipeline.geometry import WallFrame
 from pipeline.io import Scan
 from pipeline.models import FinishParams, OrthoParams
 from pipeline.ortho import rasterise
+from pipeline.progress import Progress
 from pipeline.project import Project
 from pipeline.tiles import TileStore, project_store
-from pipeline.wallimages import WallSet, store_station_gains
+from pipeline.wallcache import wall_gains
+from pipeline.wallimages import WallSet
 from pipeline.walls import Wall
 
 FLOOR_BAND_M = 0.03
@@ -167,41 +169,32 @@ def floor_images(read: FloorRead, wall_set: WallSet, params: OrthoParams | None 
         read: the points of a box (`store_read`, `scans_read`).
         wall_set: the project's walls (`storey_floors` finds the floors from their faces).
         params: orthoimage parameters.
-        gains: (S, 3) the scans' colour gains (`store_station_gains`), or None for the colours as scanned.
+        gains: (S, 3) the scans' colour gains the walls were imaged with (`WallSet.gains`), or None for the
+            colours as scanned.
     """
-    params = params or OrthoParams()
     images, warnings = [], []
     for floor in storey_floors(wall_set):
-        x0, y0, x1, y1 = floor.bounds
-        xyz, rgb, station = read(np.array([x0, y0, floor.floor_z - FLOOR_BAND_M]),
-                                 np.array([x1, y1, floor.floor_z + FLOOR_BAND_M]))
-        if len(xyz) == 0:
-            warnings.append(f"{floor.storey}: no point on its floor at {floor.floor_z:.2f} m; no floor finishes")
-            continue
-        images.append(image_floor(xyz, rgb, floor, params, station=station,
-                                  gains=gains if station is not None else None))
+        image = read_floor(read, floor, params, gains=gains)
+        if image is None:
+            warnings.append(no_floor_warning(floor))
+        else:
+            images.append(image)
     return images, warnings
 
 
-GAINS_FILE = "station_gains.npy"
-"""The scans' colour gains kept in the wall cache folder: the floors need the walls' gains, and computing them
-reads every wall plane's tiles again (tens of seconds on a building)."""
+def read_floor(read: FloorRead, floor: StoreyFloor, params: OrthoParams | None = None, *,
+               gains: np.ndarray | None = None) -> FloorImage | None:
+    """One storey's floor image from the points within `FLOOR_BAND_M` of its floor, None when there are none."""
+    x0, y0, x1, y1 = floor.bounds
+    xyz, rgb, station = read(np.array([x0, y0, floor.floor_z - FLOOR_BAND_M]),
+                             np.array([x1, y1, floor.floor_z + FLOOR_BAND_M]))
+    if len(xyz) == 0:
+        return None
+    return image_floor(xyz, rgb, floor, params, station=station, gains=gains if station is not None else None)
 
 
-def cached_gains(folder: Path, store: TileStore, wall_set: WallSet) -> np.ndarray:
-    """(S, 3) the scans' colour gains (`store_station_gains` on the walls), kept in the wall cache `folder`."""
-    path = folder / GAINS_FILE
-    if path.is_file():
-        try:
-            gains = np.load(path, allow_pickle=False)
-        except (OSError, ValueError):
-            gains = None
-        if gains is not None and gains.shape == (len(store.stations), 3) and np.isfinite(gains).all():
-            return gains
-    gains = store_station_gains(store, [image.wall for image in wall_set.images])
-    with atomic.atomic_path(path) as temporary, open(temporary, "wb") as stream:
-        np.save(stream, gains)
-    return gains
+def no_floor_warning(floor: StoreyFloor) -> str:
+    return f"{floor.storey}: no point on its floor at {floor.floor_z:.2f} m; no floor finishes"
 
 
 @dataclass
@@ -210,6 +203,8 @@ class FloorRun:
 
     records: list[FloorFinishes] = field(default_factory=list)
     maps: list[FinishMap] = field(default_factory=list)
+    seen: list[np.ndarray] = field(default_factory=list)
+    """Per map, (H, W) bool the floor image's pixels the scans saw (what evaluation counts)."""
     warnings: list[str] = field(default_factory=list)
     seconds: float = 0.0
 
@@ -223,6 +218,7 @@ def detect_floors(
     params: FinishParams | None = None,
     gains: np.ndarray | None = None,
     classifier: FinishClassifier | None = None,
+    progress: Progress | None = None,
 ) -> FloorRun:
     """Every storey's floor finish map, as `asis detect` records it.
 
@@ -232,21 +228,44 @@ def detect_floors(
         world_offset: (3,) world = local + offset, for the records' origins.
         ortho: orthoimage parameters (pixel size, light flattening).
         params: finish parameters (default `FinishParams()`).
-        gains: (S, 3) the scans' colour gains, or None.
+        gains: (S, 3) the scans' colour gains the walls were imaged with (`WallSet.gains`), or None for the
+            colours as scanned.
         classifier: the floors' forest (default `load_floor_classifier`).
+        progress: told `PROGRESS_STAGE` before each storey's imaging and classifying, with the fraction done;
+            its Cancel stops the run between them (`Cancelled`), before anything is written.
     """
     started = time.perf_counter()
-    images, warnings = floor_images(read, wall_set, ortho, gains=gains)
-    run = FloorRun(warnings=warnings)
-    for image in images:
+    run = FloorRun()
+    floors = storey_floors(wall_set)
+    steps = 2 * len(floors)
+    for k, floor in enumerate(floors):
+        _tell(progress, f"imaging {floor.storey}", 2 * k, steps)
+        image = read_floor(read, floor, ortho, gains=gains)
+        if image is None:
+            run.warnings.append(no_floor_warning(floor))
+            continue
+        _tell(progress, f"classifying {floor.storey}", 2 * k + 1, steps)
         finish_map = classify_floor(image, params=params, classifier=classifier)
         if finish_map is None:
-            run.warnings.append(f"{image.floor.storey}: its floor was not seen; no floor finishes")
+            run.warnings.append(f"{floor.storey}: its floor was not seen; no floor finishes")
             continue
         run.maps.append(finish_map)
+        run.seen.append(image.valid)
         run.records.append(floor_record(finish_map, image.floor, world_offset))
+    if progress is not None:
+        progress.update(PROGRESS_STAGE, 1.0)
     run.seconds = time.perf_counter() - started
     return run
+
+
+PROGRESS_STAGE = "floor finishes"
+"""The stage the floors report progress under: "floor finishes: imaging S1", "floor finishes: classifying S1",
+then "floor finishes" at 1.0."""
+
+
+def _tell(progress: Progress | None, what: str, done: int, total: int) -> None:
+    if progress is not None:
+        progress.update(f"{PROGRESS_STAGE}: {what}", done / max(total, 1))
 
 
 def classify_floor(image: FloorImage, *, params: FinishParams | None = None,
@@ -286,13 +305,18 @@ def floor_record(finish_map: FinishMap, floor: StoreyFloor, world_offset: np.nda
 
 
 
-def project_floors(project: Project, wall_set: WallSet, cache: Path, params: FinishParams | None = None) -> FloorRun:
-    """Every storey's floor finish map of a project (its tile store, the scans' colour gains kept in the wall
-    cache `cache`), the maps saved in that cache: what `asis detect PROJECT` and the review app's runs do."""
+def project_floors(project: Project, wall_set: WallSet, cache: Path, params: FinishParams | None = None, *,
+                   progress: Progress | None = None) -> FloorRun:
+    """Every storey's floor finish map of a project (its tile store, with the colour gains its walls in the wall
+    cache `cache` were imaged with), the maps saved in that cache: what `asis detect PROJECT` and the review
+    app's runs do. `progress` as `detect_floors`'s."""
+    started = time.perf_counter()
     params = params or FinishParams()
     store = project_store(project)
     run = detect_floors(store_read(store), wall_set, world_offset=project.offset, ortho=project.record.ortho,
-                        params=params, gains=cached_gains(cache, store, wall_set))
-    for finish_map in run.maps:
+                        params=params, gains=wall_gains(cache, wall_set, store), progress=progress)
+    for finish_map, seen in zip(run.maps, run.seen):
         save_finish_map(cache, finish_map, params.model_dump())
+        save_seen(cache, finish_map.wall, seen)
+    run.seconds = time.perf_counter() - started  # with the gains of an older wall cache, when computed here
     return run

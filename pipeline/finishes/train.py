@@ -36,11 +36,11 @@ from pipeline.finishes.features import (
     grid_shape,
     surface_pixels,
 )
-from pipeline.finishes.floors import FloorImage, cached_gains, floor_images, store_read
+from pipeline.finishes.floors import FloorImage, floor_images, store_read
 from pipeline.models import BuildingTruth, FinishParams
 from pipeline.project import Project, open_project
 from pipeline.tiles import project_store
-from pipeline.wallcache import cache_folder, cached_wall_set
+from pipeline.wallcache import cache_folder, cached_wall_set, wall_gains
 from pipeline.wallimages import WallImage, WallSet
 
 PER_CLASS = 2500
@@ -171,7 +171,7 @@ def floor_cells(folder: Path, *, params: FinishParams | None = None, per_class: 
     params = params or FinishParams()
     project, wall_set, truth = _labelled_project(folder)
     store = project_store(project)
-    gains = cached_gains(cache_folder(project), store, wall_set)
+    gains = wall_gains(cache_folder(project), wall_set, store)
     images, _ = floor_images(store_read(store), wall_set, project.record.ortho, gains=gains)
     augmenter = np.random.default_rng([seed, 2])
     features, labels = [], []

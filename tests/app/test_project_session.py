@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from app.project_session import ProjectSession, check_reviewer, detect_params
-from pipeline.errors import AsisError
+from pipeline.errors import AsisError, Cancelled
 from pipeline.finishes.classes import FLOOR_FINISHES
 from pipeline.models import UNKNOWN, DetectParams
 from pipeline.progress import Progress
@@ -381,6 +381,35 @@ def test_a_run_on_new_walls_moves_both_reviews_onto_them(tmp_path: Path, monkeyp
         assert session.review is not None and session.review.get(new.element).center == pytest.approx(
             (10.5, 0.0, 0.5))
         assert added.element in {d.id for d in session.elements()}, "a decided element survives the run"
+    finally:
+        session.close()
+
+
+def test_a_run_tells_the_floors_progress_through_the_runs_own(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                                              ) -> None:
+    """The Pipeline panel's bar follows the floors stage (`detect_floors` tells it per storey) and its Cancel
+    stops it: the floors are given the run's `Progress`."""
+    from app import project_session
+    from pipeline.finishes.floors import FloorRun
+
+    wall = {"id": "W1", "origin": [0.0, 0.0, 0.0], "u": [1.0, 0.0, 0.0], "v": [0.0, 0.0, 1.0],
+            "normal": [0.0, -1.0, 0.0], "width": 4.0, "height": 2.5}
+    told: list[tuple[str, float]] = []
+    progress = Progress(lambda *update: told.append(update))
+
+    def floors(*_, **kwargs) -> FloorRun:
+        kwargs["progress"].update("floor finishes: imaging S1", 0.0)
+        return FloorRun()
+
+    session = ProjectSession(tiny_project(tmp_path, points=500))
+    try:
+        _fake_run(monkeypatch, [wall])
+        monkeypatch.setattr(project_session.floor_finishes, "project_floors", floors)
+        session.run_pipeline(DetectParams(), progress)
+        assert ("floor finishes: imaging S1", 0.0) in told
+        progress.cancel()
+        with pytest.raises(Cancelled):
+            session.run_pipeline(DetectParams(), progress)
     finally:
         session.close()
 

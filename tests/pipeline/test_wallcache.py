@@ -80,3 +80,53 @@ def test_the_pixel_size_reads_back_from_the_cache_parameters(tmp_path: Path) -> 
     wall_set = load_wall_set(folder, np.zeros(3))
     assert wall_set is not None and wall_set.images[0].pixel_size_m == 0.005
     assert load_wall_image(folder, "W1").pixel_size_m == 0.005
+
+
+def test_the_colour_gains_read_back_exactly_and_an_older_cache_without_them_still_reads(tmp_path: Path) -> None:
+    folder = _saved(tmp_path / "old")
+    summary = json.loads((folder / "walls.json").read_text())
+    assert summary["station_gains"] is None  # a wall set made without gains keeps none
+    del summary["station_gains"]  # as a cache written before the gains were kept
+    (folder / "walls.json").write_text(json.dumps(summary))
+    old = load_wall_set(folder, np.zeros(3))
+    assert old is not None and old.gains is None and [i.record.id for i in old.images] == ["W1"]
+
+    gains = np.array([[1.0, 0.9, 1.1], [0.8123457, 1.2345679, 1.0000001]], np.float32)
+    old.gains = gains
+    again = tmp_path / "new"
+    again.mkdir()
+    save_wall_set(again, old, WallParams(), OrthoParams())
+    kept = load_wall_set(again, np.zeros(3))
+    assert kept is not None and kept.gains is not None and kept.gains.dtype == np.float32
+    np.testing.assert_array_equal(kept.gains, gains)
+
+
+class _Counted:
+    """`store_station_gains` counting its calls."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def __call__(self, store, walls) -> np.ndarray:
+        self.calls += 1
+        return np.full((len(store.stations), 3), 0.5, np.float32)
+
+
+def test_wall_gains_are_the_wall_sets_own_and_an_older_cache_computes_them_once(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from pipeline import wallcache
+
+    class Store:
+        stations = [object(), object()]
+
+    counted = _Counted()
+    monkeypatch.setattr(wallcache, "store_station_gains", counted)
+    folder = _saved(tmp_path / "c")
+    wall_set = load_wall_set(folder, np.zeros(3))
+    assert wall_set is not None and wall_set.gains is None
+    gains = wallcache.wall_gains(folder, wall_set, Store())  # type: ignore[arg-type]
+    assert counted.calls == 1 and (gains == 0.5).all() and wall_set.gains is gains
+    reread = load_wall_set(folder, np.zeros(3))  # the next run reads them from walls.json
+    assert reread is not None and reread.gains is not None
+    np.testing.assert_array_equal(wallcache.wall_gains(folder, reread, Store()), gains)  # type: ignore[arg-type]
+    assert counted.calls == 1
