@@ -30,11 +30,10 @@ _MIN_BOX_PROTRUSION_MM = 5.0
 a flatter box (a sign) is lost in the wall's noise and would only match noise."""
 _MEDIAN_PX = 5
 """Median smoothing of the relief that candidates are cut from (kills single-pixel range noise)."""
-_OUTLINE_PX = 2 * (_MEDIAN_PX // 2)
-"""What cutting candidates adds to a region's box beyond the object: the smoothing's radius on both sides, where
-an object's mixed edge pixels and the plate's grazing returns are pulled into the region. Counted apart from the
-relative footprint tolerance, which is for products larger than their drawing: a 17 px plate's candidate is
-measured 2–6 px taller than its template (seeds 101–105 and 59), whatever the plate's size."""
+_OUTLINE_PX = 6
+"""What cutting candidates can add to a region's box beyond the object: mixed edge pixels and a plate's grazing
+returns pulled in by the smoothing (`_MEDIAN_PX`): a 17 px plate's candidate is measured 2–6 px taller than its
+template (seeds 101–105 and 59), whatever the plate's size."""
 
 
 def protrusion(depth_mm: np.ndarray, visible: np.ndarray) -> np.ndarray:
@@ -184,8 +183,11 @@ def _relief_agrees(relief_mm: np.ndarray, valid: np.ndarray, match: Match, templ
 
 
 def _footprint_fits(candidate: Box, shape: tuple[int, int], tolerance: float) -> bool:
-    """Not larger than the template by more than `tolerance` of it plus the outline candidates are cut with
-    (`_OUTLINE_PX`), and at least 40 % of it (part may be hidden)."""
+    """Not larger than the template by more than `tolerance` of it or the outline candidates are cut with
+    (`_OUTLINE_PX`), whichever is more, and at least 40 % of it (part may be hidden).
+
+    The larger of the two, not their sum: on a plate of 17 px the sum allowed 9 px (53 %), and a 120 mm box
+    was taken for an 85 mm call point; on large templates the relative tolerance holds the outline already."""
     width, height = candidate[2] - candidate[0], candidate[3] - candidate[1]
-    return all(0.4 * size <= found <= (1 + tolerance) * size + _OUTLINE_PX
+    return all(0.4 * size <= found <= size + max(tolerance * size, _OUTLINE_PX)
                for found, size in ((width, shape[1]), (height, shape[0])))

@@ -171,16 +171,16 @@ def test_candidates_enclose_plates_that_stand_proud_and_only_those() -> None:
 
 def test_a_plate_with_a_skirt_of_mixed_edge_pixels_is_still_matched() -> None:
     """Seed 59's 2-gang socket: grazing returns and mixed pixels above and below the plate make its candidate 23 px
-    tall for a 17 px template; a fixed allowance of 30 % (22 px) lost it, the smoothing's outline is counted apart."""
+    tall for a 17 px template; a fixed allowance of 30 % (22 px) lost it; the smoothing's outline (6 px) allows it."""
     socket = _templates()["socket_2gang"]
     relief = _wall(7)
     h, w = socket.shape
     _plant(relief, socket.depth_mm, 100, 200)
-    relief[97:100, 202 : 200 + w - 2] = 5.0  # three rows of half-height returns above the plate
-    relief[100 + h : 103 + h, 202 : 200 + w - 2] = 5.0  # and below
+    relief[98:100, 202 : 200 + w - 2] = 5.0  # two rows of half-height returns above the plate
+    relief[100 + h : 102 + h, 202 : 200 + w - 2] = 5.0  # and below
     boxes = depth_candidates(relief, DetectParams(), RES)
     around = [b for b in boxes if b[0] <= 202 and b[2] >= 198 + w and b[1] <= 100 and b[3] >= 100 + h]
-    assert around and max(b[3] - b[1] for b in around) > h * 1.3, around  # the case: taller than 30 % allows
+    assert around and max(b[3] - b[1] for b in around) == 23, around  # the case: taller than 30 % allows
     matches = [m for m in match_depth(relief, [socket], DetectParams(), RES) if m.type == "socket_2gang"]
     assert any(abs(m.centre[0] - (200 + w / 2)) <= 1 and abs(m.centre[1] - (100 + h / 2)) <= 1 for m in matches)
 
