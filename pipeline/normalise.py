@@ -82,16 +82,16 @@ def highlight_weighting(wall: Wall, origins: np.ndarray) -> Callable[[np.ndarray
 
 def plain_wall(image: np.ndarray, valid: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
     """Pixels of the bare wall surface: on the plane, with the wall's dominant chromaticity."""
-    flat = valid & (np.abs(np.nan_to_num(depth_mm, nan=1e3)) < _WALL_DEPTH_MM)
-    pixels = image[flat].astype(np.float32)
-    if len(pixels) < 100:
+    flat = valid & (np.abs(depth_mm) < _WALL_DEPTH_MM)  # NaN depth compares False: not flat
+    if flat.sum() < 100:
         return flat
-    chroma = _chromaticity(image.astype(np.float32))
-    histogram, r_edges, g_edges = np.histogram2d(chroma[flat][:, 0], chroma[flat][:, 1], bins=80,
-                                                 range=[[0, 1], [0, 1]])
+    chroma = _chromaticity(image[flat].astype(np.float32))  # only the candidates: a fraction of a wall image
+    histogram, r_edges, g_edges = np.histogram2d(chroma[:, 0], chroma[:, 1], bins=80, range=[[0, 1], [0, 1]])
     r_bin, g_bin = np.unravel_index(np.argmax(histogram), histogram.shape)
     mode = np.array([(r_edges[r_bin] + r_edges[r_bin + 1]) / 2, (g_edges[g_bin] + g_edges[g_bin + 1]) / 2])
-    return flat & (np.linalg.norm(chroma - mode, axis=-1) < 0.025)
+    plain = flat.copy()
+    plain[flat] = np.linalg.norm(chroma - mode, axis=-1) < 0.025
+    return plain
 
 
 def flatten_illumination(image: np.ndarray, wall_pixels: np.ndarray, pixel_size_m: float, scale_m: float

@@ -33,7 +33,7 @@ from pipeline.normalise import (
 from pipeline.openings import find_openings, opening_mask
 from pipeline.ortho import image_shape, rasterise, shadow_region, shadows
 from pipeline.progress import Progress
-from pipeline.tiles import Points, Selection, TileStore
+from pipeline.tiles import Points, Selection, TileStore, in_box
 from pipeline.walls import Segmentation, Wall, merged_cloud, segment_walls
 
 _MIN_VALID_SHARE = 0.02
@@ -258,7 +258,7 @@ def _clutter_selection(store: TileStore, wall: Wall, segmentation: Segmentation,
     def loose(points: Points) -> np.ndarray:
         inside = np.zeros(len(points), bool)
         for lo, hi in boxes:
-            inside |= np.all((points.xyz >= lo.astype(np.float32)) & (points.xyz <= hi.astype(np.float32)), axis=1)
+            inside |= in_box(points.xyz, lo.astype(np.float32), hi.astype(np.float32))
         inside[inside] = _off_structure(points.xyz[inside], segmentation)
         return inside
 

@@ -173,15 +173,18 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
     if tilted:
         warnings.append(f"{tilted} large plane(s) more than {params.max_tilt_deg:g}° from vertical were not "
                         "taken as walls")
-    in_height = (xyz[:, 2] > low) & (xyz[:, 2] < high)
-    xy = (np.ascontiguousarray(xyz[:, 0]), np.ascontiguousarray(xyz[:, 1]))
-    lines = [_refit(xy, in_height, line, params.ransac_distance_m) for line in _merge(lines, params)]
+    # Only points between floor and ceiling support walls: the passes over the cloud below skip the rest.
+    in_height = np.flatnonzero((xyz[:, 2] > low) & (xyz[:, 2] < high))
+    between, seen_by = xyz[in_height], station[in_height]
+    xy = (np.ascontiguousarray(between[:, 0]), np.ascontiguousarray(between[:, 1]))
+    lines = [_refit(xy, line, params.ransac_distance_m) for line in _merge(lines, params)]
     lines = _merge(lines, params)
     _report(progress, "wall extents", 0.7)
     walls = []
-    unclaimed = in_height.copy()  # each point supports one wall: the best supported plane near it
+    unclaimed = np.ones(len(between), bool)  # each point supports one wall: the best supported plane near it
     for line in sorted(lines, key=lambda candidate: -candidate.support):
-        walls.extend(_walls_on(line, xyz, xy, unclaimed, station, origins, floor_z, ceiling_z, params))
+        walls.extend(_walls_on(line, between, xy, unclaimed, seen_by, origins, floor_z, ceiling_z, params,
+                               cloud=xyz))
     walls = _name(_snap_corners(walls))
     if not walls:
         warnings.append("no wall found: no vertical plane is wide enough and reaches the ceiling")
@@ -275,12 +278,12 @@ def _ransac_lines(points: np.ndarray, params: WallParams, sampled: int) -> tuple
     return lines, tilted
 
 
-def _refit(xy: tuple[np.ndarray, np.ndarray], in_height: np.ndarray, line: _Line, distance_m: float) -> _Line:
-    """Least-squares (PCA) line through all points near the plane, tightened twice to shed clutter.
+def _refit(xy: tuple[np.ndarray, np.ndarray], line: _Line, distance_m: float) -> _Line:
+    """Least-squares (PCA) line through all points `xy` near the plane, tightened twice to shed clutter.
 
-    One pass over the whole cloud picks the points near the RANSAC plane; the tighter passes work on those.
+    One pass over the points picks those near the RANSAC plane; the tighter passes work on those.
     """
-    near = np.flatnonzero(in_height & (np.abs(_distance(xy, line)) < distance_m))
+    near = np.flatnonzero(np.abs(_distance(xy, line)) < distance_m)
     points = np.column_stack([xy[0][near], xy[1][near]]).astype(np.float64)
     for threshold in (distance_m, distance_m / 2, distance_m / 4):
         points = points[np.abs(points @ line.normal - line.offset) < threshold]
@@ -313,8 +316,10 @@ def _merge(lines: list[_Line], params: WallParams) -> list[_Line]:
 
 def _walls_on(line: _Line, xyz: np.ndarray, xy: tuple[np.ndarray, np.ndarray], unclaimed: np.ndarray,
               station: np.ndarray, origins: np.ndarray, floor_z: float | None, ceiling_z: float | None,
-              params: WallParams) -> list[Wall]:
-    """The walls along one plane (one per stretch without long gaps); claims the points they use."""
+              params: WallParams, *, cloud: np.ndarray) -> list[Wall]:
+    """The walls along one plane (one per stretch without long gaps) among the points `xyz` (`xy` their
+    columns, `station` theirs) not yet claimed; claims the points they use. `cloud`: every point, to orient
+    a wall when no scanner position is known."""
     normal = np.array([line.normal[0], line.normal[1], 0.0])
     distance = _distance(xy, line)
     on_plane = np.abs(distance) < params.ransac_distance_m / 2
@@ -335,7 +340,7 @@ def _walls_on(line: _Line, xyz: np.ndarray, xy: tuple[np.ndarray, np.ndarray], u
             continue
         if _coverage(u[piece], z, start, stop) < params.min_coverage:
             continue  # a patch (radiator, cabinet front) joined to the walls it touches by thin corner strips
-        sign = _facing(xyz[members], station[members], origins, normal, xyz)
+        sign = _facing(xyz[members], station[members], origins, normal, cloud)
         wall_normal = normal * sign
         wall_along = along * sign  # flipping the normal flips u: the left end becomes the right one
         left = start if sign > 0 else -stop

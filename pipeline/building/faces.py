@@ -61,11 +61,10 @@ def room_faces(points: np.ndarray, station: np.ndarray, room: Room, params: Buil
     take = np.linspace(0, len(near) - 1, min(len(near), _RANSAC_POINTS)).astype(np.int64)
     lines, _ = _ransac_lines(near[take], wall_params, len(take))
     xy = (np.ascontiguousarray(near[:, 0]), np.ascontiguousarray(near[:, 1]))
-    everywhere = np.ones(len(near), bool)
-    lines = _merge([_refit(xy, everywhere, line, wall_params.ransac_distance_m)
-                    for line in _merge(lines, wall_params)], wall_params)
+    lines = _merge([_refit(xy, line, wall_params.ransac_distance_m) for line in _merge(lines, wall_params)],
+                   wall_params)
     faces = []
-    unclaimed = everywhere.copy()
+    unclaimed = np.ones(len(near), bool)
     for line in sorted(lines, key=lambda candidate: -candidate.support):
         faces.extend(_faces_on(line, near, xy, unclaimed, room, params))
     if fetch is not None:
@@ -210,7 +209,7 @@ def _refit_full(face: Wall, room: Room, fetch: Fetch, params: BuildingParams) ->
         return face
     xy = (np.ascontiguousarray(xyz[:, 0]), np.ascontiguousarray(xyz[:, 1]))
     line = _Line(face.normal[:2], face.offset, face.origin[:2] + face.u[:2] * face.width / 2, face.inliers)
-    fitted = _refit(xy, np.ones(len(xyz), bool), line, reach)
+    fitted = _refit(xy, line, reach)
     normal = np.append(fitted.normal, 0.0)
     start = float(face.u @ face.origin)
     along = np.cross(Z, normal)
