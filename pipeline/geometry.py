@@ -93,11 +93,19 @@ class WallFrame:
 
         Float32 points are computed in float32 (clouds of millions of points), anything else in float64.
         """
+        relative = self._relative(points)
+        return relative @ self.u.astype(relative.dtype), relative @ self.v.astype(relative.dtype), \
+            relative @ self.normal.astype(relative.dtype)
+
+    def to_plane(self, points: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """`s`, `t` of `to_wall(points)` without the depth: for points whose depths are known already."""
+        relative = self._relative(points)
+        return relative @ self.u.astype(relative.dtype), relative @ self.v.astype(relative.dtype)
+
+    def _relative(self, points: npt.ArrayLike) -> np.ndarray:
+        """`points` − origin, in float32 for float32 points (clouds), else float64."""
         array = np.asarray(points)
-        dtype = np.result_type(array.dtype, np.float32)
-        relative = array - self.origin.astype(dtype)
-        s, t, depth = (relative @ axis.astype(dtype) for axis in (self.u, self.v, self.normal))
-        return s, t, depth
+        return array - self.origin.astype(np.result_type(array.dtype, np.float32))
 
     def depth_of(self, points: npt.ArrayLike) -> np.ndarray:
         """Signed distance (...,) of `points` (..., 3) from the wall plane, + toward the room.

@@ -70,9 +70,10 @@ def highlight_weighting(wall: Wall, origins: np.ndarray) -> Callable[[np.ndarray
     `origins` (S, 3) scanner positions, NaN where unknown (those points keep weight 1).
     """
     normal = wall.normal.astype(np.float32)
+    eyes = origins.astype(np.float32)  # cast once, not per point after the gather: the same values
 
     def weigh(points: np.ndarray, station: np.ndarray) -> np.ndarray:
-        rays = origins[station].astype(np.float32) - points
+        rays = eyes[station] - points
         cosine = np.abs(rays @ normal) / np.maximum(np.linalg.norm(rays, axis=1), 1e-6)
         head_on = np.clip((np.nan_to_num(cosine, nan=0.0) - 0.88) / 0.1, 0.0, 1.0)
         return (1.0 - 0.999 * head_on**2).astype(np.float32)

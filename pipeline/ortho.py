@@ -52,7 +52,7 @@ def pixel_index(xyz: np.ndarray, wall: Wall, params: OrthoParams) -> tuple[np.nd
     frame = wall.frame
     depth = frame.depth_of(xyz)
     inside = np.flatnonzero((depth > -params.band_behind_m) & (depth < params.band_front_m))
-    s, t, _ = frame.to_wall(xyz[inside])
+    s, t = frame.to_plane(xyz[inside])
     col = np.floor(s / np.float32(params.pixel_size_m)).astype(np.int64)
     row = height - 1 - np.floor(t / np.float32(params.pixel_size_m)).astype(np.int64)
     keep = np.flatnonzero((col >= 0) & (col < width) & (row >= 0) & (row < height))

@@ -278,13 +278,17 @@ def _off_structure(xyz: np.ndarray, segmentation: Segmentation, band_m: float = 
     In a building every room's floor and ceiling count (a wall's plane is infinite, so one storey's walls
     also shed the other storeys' points on the same planes; they are structure all the same).
     """
-    loose = np.ones(len(xyz), bool)
-    for wall in segmentation.walls:
-        loose &= np.abs(wall.frame.depth_of(xyz)) >= band_m
     heights = {segmentation.floor_z, segmentation.ceiling_z}
     heights |= {round(h, 3) for room in segmentation.rooms for h in (room.floor_z, room.ceiling_z) if h is not None}
+    loose = np.ones(len(xyz), bool)
     for height in sorted(h for h in heights if h is not None):
         loose &= np.abs(xyz[:, 2] - np.float32(height)) >= band_m
+    rest = np.flatnonzero(loose)  # floors and ceilings are half the points: the planes are tested on the others
+    between = xyz[rest]
+    off = np.ones(len(rest), bool)
+    for wall in segmentation.walls:
+        off &= np.abs(wall.frame.depth_of(between)) >= band_m
+    loose[rest] = off
     return loose
 
 
