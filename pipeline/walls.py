@@ -286,7 +286,7 @@ def _refit(xy: tuple[np.ndarray, np.ndarray], line: _Line, distance_m: float) ->
     near = np.flatnonzero(np.abs(_distance(xy, line)) < distance_m)
     points = np.column_stack([xy[0][near], xy[1][near]]).astype(np.float64)
     for threshold in (distance_m, distance_m / 2, distance_m / 4):
-        points = points[np.abs(points @ line.normal - line.offset) < threshold]
+        points = np.compress(np.abs(points @ line.normal - line.offset) < threshold, points, axis=0)  # ~3× a mask
         if len(points) < 100:
             return line
         centre = points.mean(axis=0)
@@ -394,7 +394,7 @@ def _coverage(u: np.ndarray, z: np.ndarray, start: float, stop: float) -> float:
     rows = max(1, int(np.ceil(np.ptp(z) / cells)))
     col = np.clip(((u - start) / cells).astype(int), 0, columns - 1)
     row = np.clip(((z - z.min()) / cells).astype(int), 0, rows - 1)
-    return len(np.unique(row * columns + col)) / (rows * columns)
+    return np.count_nonzero(np.bincount(row * columns + col, minlength=rows * columns)) / (rows * columns)
 
 
 def _pieces(u: np.ndarray, max_gap: float) -> list[np.ndarray]:
