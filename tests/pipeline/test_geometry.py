@@ -90,3 +90,11 @@ def test_integer_input_gives_float_frames_and_coordinates() -> None:
     np.testing.assert_allclose([s[0], t[0], depth[0]], [0.5, 0.5, 0.5])
     assert half.depth_of(np.array([[1, 0, 1]])).dtype == np.float64
     assert half.depth_of(np.array([[1, 0, 1]], np.float32)).dtype == np.float32
+
+
+@given(frames(), arrays(np.float32, (50, 3), elements=st.floats(-100, 100, width=32)))
+def test_to_plane_is_to_wall_without_the_depth(frame: WallFrame, points: np.ndarray) -> None:
+    """`pipeline.ortho` takes s, t from `to_plane`: the very numbers `to_wall` gives, float32 in, float32 out."""
+    s, t = frame.to_plane(points)
+    wall_s, wall_t, _ = frame.to_wall(points)
+    assert s.dtype == np.float32 and np.array_equal(s, wall_s) and np.array_equal(t, wall_t)

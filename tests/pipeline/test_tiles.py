@@ -15,7 +15,7 @@ from pipeline.io import read_scans
 from pipeline.io.ply import write_ply
 from pipeline.models import OrthoParams
 from pipeline.progress import Progress
-from pipeline.tiles import TILES_VERSION, TileStore, build_store
+from pipeline.tiles import TILES_VERSION, TileStore, build_store, in_box
 from pipeline.wallimages import image_wall_from_store, image_walls, image_walls_from_store, store_station_gains
 from pipeline.walls import Segmentation, Wall, merged_cloud
 from tests.pipeline.synthetic import box_room, plane_points
@@ -311,3 +311,13 @@ def test_build_memory_does_not_grow_with_the_number_of_points(tmp_path: Path) ->
         assert store.n_points == n
     print(f"build peaks {peaks[0] / 2**20:.1f} MB and {peaks[1] / 2**20:.1f} MB")
     assert peaks[1] < 1.15 * peaks[0]
+
+
+def test_in_box_keeps_exactly_the_points_on_or_inside_the_bounds() -> None:
+    """Float32 points against float64 bounds compare exactly: a point a float32 step outside is out."""
+    lo, hi = np.array([0.1, -1.0, 2.0]), np.array([0.3, 1.0, 2.5])
+    inside = np.array([[0.2, 0.0, 2.2], [0.1, -1.0, 2.0]], np.float32)  # on lo: float32 0.1 rounds up
+    points = np.vstack([inside, [[0.4, 0.0, 2.2], [0.2, 0.0, 2.6], [0.2, -1.5, 2.2]]]).astype(np.float32)
+    expected = np.all((points >= lo) & (points <= hi), axis=1)
+    assert np.array_equal(in_box(points, lo, hi), expected)
+    assert in_box(points, lo, hi).tolist() == [True, True, False, False, False]
