@@ -70,9 +70,10 @@ def highlight_weighting(wall: Wall, origins: np.ndarray) -> Callable[[np.ndarray
     `origins` (S, 3) scanner positions, NaN where unknown (those points keep weight 1).
     """
     normal = wall.normal.astype(np.float32)
+    eyes = origins.astype(np.float32)  # cast once, not per point after the gather: the same values
 
     def weigh(points: np.ndarray, station: np.ndarray) -> np.ndarray:
-        rays = origins[station].astype(np.float32) - points
+        rays = eyes[station] - points
         cosine = np.abs(rays @ normal) / np.maximum(np.linalg.norm(rays, axis=1), 1e-6)
         head_on = np.clip((np.nan_to_num(cosine, nan=0.0) - 0.88) / 0.1, 0.0, 1.0)
         return (1.0 - 0.999 * head_on**2).astype(np.float32)
@@ -82,16 +83,16 @@ def highlight_weighting(wall: Wall, origins: np.ndarray) -> Callable[[np.ndarray
 
 def plain_wall(image: np.ndarray, valid: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
     """Pixels of the bare wall surface: on the plane, with the wall's dominant chromaticity."""
-    flat = valid & (np.abs(np.nan_to_num(depth_mm, nan=1e3)) < _WALL_DEPTH_MM)
-    pixels = image[flat].astype(np.float32)
-    if len(pixels) < 100:
+    flat = valid & (np.abs(depth_mm) < _WALL_DEPTH_MM)  # NaN depth compares False: not flat
+    if flat.sum() < 100:
         return flat
-    chroma = _chromaticity(image.astype(np.float32))
-    histogram, r_edges, g_edges = np.histogram2d(chroma[flat][:, 0], chroma[flat][:, 1], bins=80,
-                                                 range=[[0, 1], [0, 1]])
+    chroma = _chromaticity(image[flat].astype(np.float32))  # only the candidates: a fraction of a wall image
+    histogram, r_edges, g_edges = np.histogram2d(chroma[:, 0], chroma[:, 1], bins=80, range=[[0, 1], [0, 1]])
     r_bin, g_bin = np.unravel_index(np.argmax(histogram), histogram.shape)
     mode = np.array([(r_edges[r_bin] + r_edges[r_bin + 1]) / 2, (g_edges[g_bin] + g_edges[g_bin + 1]) / 2])
-    return flat & (np.linalg.norm(chroma - mode, axis=-1) < 0.025)
+    plain = flat.copy()
+    plain[flat] = np.linalg.norm(chroma - mode, axis=-1) < 0.025
+    return plain
 
 
 def flatten_illumination(image: np.ndarray, wall_pixels: np.ndarray, pixel_size_m: float, scale_m: float

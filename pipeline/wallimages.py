@@ -33,7 +33,7 @@ from pipeline.normalise import (
 from pipeline.openings import find_openings, opening_mask
 from pipeline.ortho import image_shape, rasterise, shadow_region, shadows
 from pipeline.progress import Progress
-from pipeline.tiles import Points, Selection, TileStore
+from pipeline.tiles import Points, Selection, TileStore, in_box
 from pipeline.walls import Segmentation, Wall, merged_cloud, segment_walls
 
 _MIN_VALID_SHARE = 0.02
@@ -265,7 +265,7 @@ def _clutter_selection(store: TileStore, wall: Wall, segmentation: Segmentation,
     def loose(points: Points) -> np.ndarray:
         inside = np.zeros(len(points), bool)
         for lo, hi in boxes:
-            inside |= np.all((points.xyz >= lo.astype(np.float32)) & (points.xyz <= hi.astype(np.float32)), axis=1)
+            inside |= in_box(points.xyz, lo.astype(np.float32), hi.astype(np.float32))
         inside[inside] = _off_structure(points.xyz[inside], segmentation)
         return inside
 
@@ -285,13 +285,17 @@ def _off_structure(xyz: np.ndarray, segmentation: Segmentation, band_m: float = 
     In a building every room's floor and ceiling count (a wall's plane is infinite, so one storey's walls
     also shed the other storeys' points on the same planes; they are structure all the same).
     """
-    loose = np.ones(len(xyz), bool)
-    for wall in segmentation.walls:
-        loose &= np.abs(wall.frame.depth_of(xyz)) >= band_m
     heights = {segmentation.floor_z, segmentation.ceiling_z}
     heights |= {round(h, 3) for room in segmentation.rooms for h in (room.floor_z, room.ceiling_z) if h is not None}
+    loose = np.ones(len(xyz), bool)
     for height in sorted(h for h in heights if h is not None):
         loose &= np.abs(xyz[:, 2] - np.float32(height)) >= band_m
+    rest = np.flatnonzero(loose)  # floors and ceilings are half the points: the planes are tested on the others
+    between = xyz[rest]
+    off = np.ones(len(rest), bool)
+    for wall in segmentation.walls:
+        off &= np.abs(wall.frame.depth_of(between)) >= band_m
+    loose[rest] = off
     return loose
 
 
