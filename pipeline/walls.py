@@ -24,6 +24,8 @@ from pipeline.models import WallParams, WallRecord
 from pipeline.progress import Progress
 
 if TYPE_CHECKING:
+    import open3d as o3d
+
     from pipeline.building import Room, Storey
 
 Z = np.array([0.0, 0.0, 1.0])
@@ -257,11 +259,10 @@ def _ransac_lines(points: np.ndarray, params: WallParams, sampled: int) -> tuple
         if len(remaining) < minimum:
             break
         cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(remaining))
-        plane, inliers = cloud.segment_plane(params.ransac_distance_m, 3, params.ransac_iterations)
-        if len(inliers) < minimum:
+        plane, found = _largest_plane(cloud, len(remaining), params.ransac_distance_m, params.ransac_iterations)
+        if len(found) < minimum:
             break
-        normal = np.asarray(plane[:3])
-        normal /= np.linalg.norm(normal)
+        normal, inliers = _polished(remaining, np.asarray(plane[:3]), found, params.ransac_distance_m)
         if abs(normal[2]) > np.sin(np.deg2rad(params.max_tilt_deg)):
             tilted += len(inliers) > 20 * minimum
         else:
@@ -273,6 +274,55 @@ def _ransac_lines(points: np.ndarray, params: WallParams, sampled: int) -> tuple
         keep[inliers] = False
         remaining = remaining[keep]
     return lines, tilted
+
+
+_RANSAC_ROUND = 100
+"""Plane hypotheses tried in one `segment_plane` call before the stopping rule is checked."""
+_RANSAC_CONFIDENCE = 0.99999999
+"""Chance of having drawn one all-inlier sample of the best plane when the search stops (Open3D's default)."""
+
+
+def _largest_plane(cloud: o3d.geometry.PointCloud, n_points: int, distance_m: float, iterations: int
+                   ) -> tuple[np.ndarray, list[int]]:
+    """Open3D's RANSAC plane with its adaptive stop taken between rounds of full searches.
+
+    `segment_plane` stops early by the same rule, but checks it while its threads race, so how many hypotheses
+    it tries, and the plane it returns, change from run to run with the same seed (a 1.8 m face of the
+    example building came and went). Each round here tries all its hypotheses (`probability=1`: the same
+    plane for the same seed), and rounds stop once the best plane's inlier share w makes a miss in the
+    hypotheses tried unlikely: (1 − w³)^tried < 1 − confidence.
+    """
+    best: tuple[np.ndarray, list[int]] | None = None
+    tried = 0
+    while tried < iterations:
+        hypotheses = min(_RANSAC_ROUND, iterations - tried)
+        plane, inliers = cloud.segment_plane(distance_m, 3, hypotheses, probability=1.0)
+        tried += hypotheses
+        if best is None or len(inliers) > len(best[1]):
+            best = (np.asarray(plane), inliers)
+        share = len(best[1]) / n_points
+        if share >= 1 or tried * np.log1p(-share**3) <= np.log1p(-_RANSAC_CONFIDENCE):
+            break
+    assert best is not None
+    return best
+
+
+def _polished(points: np.ndarray, normal: np.ndarray, inliers: list[int] | np.ndarray, distance_m: float,
+              rounds: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """A RANSAC plane refitted to its inliers and its inliers taken again, a few times (locally optimised
+    RANSAC): the best of three-point hypotheses on a short wall can lean a few degrees and hold only part of it
+    (a 1.8 m face was found as two planes 2.4° either way of it, and then lost)."""
+    chosen = np.asarray(inliers)
+    for _ in range(rounds):
+        inlying = points[chosen]
+        centre = inlying.mean(axis=0)
+        fitted = np.linalg.svd(inlying - centre, full_matrices=False)[2][-1]
+        normal = fitted if fitted @ normal >= 0 else -fitted
+        widened = np.flatnonzero(np.abs((points - centre) @ normal) < distance_m)
+        if len(widened) <= len(chosen):
+            break
+        chosen = widened
+    return normal / np.linalg.norm(normal), chosen
 
 
 def _refit(xy: tuple[np.ndarray, np.ndarray], in_height: np.ndarray, line: _Line, distance_m: float) -> _Line:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pipeline.models import WallParams
-from pipeline.walls import segment_walls
+from pipeline.walls import _polished, _ransac_lines, segment_walls
 from tests.pipeline.synthetic import box_room, plane_points
 
 
@@ -74,6 +74,42 @@ def test_segmentation_is_deterministic() -> None:
     assert [w.id for w in first.walls] == [w.id for w in again.walls]
     assert first.walls and all(np.array_equal(a.origin, b.origin) and a.width == b.width
                                for a, b in zip(first.walls, again.walls, strict=True))
+
+
+def _narrow_room_ring(rng: np.random.Generator) -> np.ndarray:
+    """What a 14.5 × 1.8 m room's faces give the plane search: two long faces, two short ends, clutter."""
+    def face(n: int, start: tuple[float, float], end: tuple[float, float]) -> np.ndarray:
+        t = rng.uniform(0, 1, n)
+        points = np.c_[np.outer(1 - t, start) + np.outer(t, end), rng.uniform(0.1, 2.7, n)]
+        return points + rng.normal(0, 0.005, (n, 3)) * [1, 1, 0]
+
+    return np.vstack([face(13000, (0, 0), (14.5, 0)), face(11000, (0, 1.8), (14.5, 1.8)),
+                      face(2100, (0, 0), (0, 1.8)), face(2100, (14.5, 0), (14.5, 1.8)),
+                      rng.uniform((0, 0, 0.1), (14.5, 1.8, 2.7), (3000, 3))])
+
+
+def test_plane_search_gives_the_same_planes_every_run() -> None:
+    """Open3D's own early stop races its threads: with one seed, 7 of 12 runs on this ring differed."""
+    points = _narrow_room_ring(np.random.default_rng(1))
+    runs = {tuple((round(line.offset, 6), line.support) for line in _ransac_lines(points, WallParams(), len(points))[0])
+            for _ in range(6)}
+    assert len(runs) == 1
+    (planes,) = runs
+    assert sum(support > 1900 for _, support in planes) == 4  # both long faces and both ends
+
+
+def test_a_leaning_plane_is_polished_onto_the_whole_face() -> None:
+    """A three-point hypothesis 2.4° off a 1.8 m face holds part of it; refitting takes it all, level."""
+    rng = np.random.default_rng(4)
+    face = np.c_[rng.normal(0, 0.004, 2000), rng.uniform(0, 1.8, 2000), rng.uniform(0.1, 2.7, 2000)]
+    clutter = rng.uniform((0.3, 0, 0), (2, 1.8, 2.7), (500, 3))
+    points = np.vstack([face, clutter])
+    leaning = np.array([np.cos(np.deg2rad(2.4)), -np.sin(np.deg2rad(2.4)), 0.0])
+    start = np.flatnonzero(np.abs((points - [0, 0.9, 0]) @ leaning) < 0.02)
+    assert len(start) < 1700
+    normal, inliers = _polished(points, leaning, start, 0.02)
+    assert np.degrees(np.arccos(abs(normal[0]))) < 0.2 and normal[0] > 0
+    assert np.isin(np.arange(2000), inliers).mean() > 0.99
 
 
 def test_example_walls_match_the_true_ones_when_rotated(small_example) -> None:
