@@ -23,15 +23,16 @@ from tests.pipeline.bim.test_ifc import _building_walls
 BOX = OrientedBox(center=(2.0, 1.0, 0.45), size=(0.5, 0.4, 0.9), yaw_deg=30.0)
 
 
-def _library(tmp_path: Path) -> Library:
-    tmp_path.mkdir()
-    (tmp_path / "library.json").write_text(json.dumps({"objects": [
+def _library(folder: Path, *also: dict) -> Library:
+    """A cabinet (free-standing) and a socket, and the entries `also` gives."""
+    folder.mkdir()
+    (folder / "library.json").write_text(json.dumps({"objects": [
         {"name": "cabinet", "ifc_class": "IfcFurniture", "predefined_type": "FILECABINET", "size_mm": [500, 900, 400],
          "free_standing": True},
         {"name": "socket", "ifc_class": "IfcOutlet", "predefined_type": "POWEROUTLET", "size_mm": [80, 80, 9],
-         "depth": "socket.npy"}]}))
-    np.save(tmp_path / "socket.npy", np.full((16, 16), 9.0, np.float32))
-    return load_library(tmp_path)
+         "depth": "socket.npy"}, *also]}))
+    np.save(folder / "socket.npy", np.full((16, 16), 9.0, np.float32))
+    return load_library(folder)
 
 
 def _cabinet(storey: str = "S1") -> Detection:

@@ -12,8 +12,9 @@ from pipeline.bim.check import check
 from pipeline.bim.design import read_design
 from pipeline.bim.ifc import build_ifc, write_ifc
 from pipeline.errors import AsisError
-from pipeline.library import Library, load_library
+from pipeline.library import Library
 from pipeline.models import UNKNOWN, Detection, DetectionsFile, OrientedBox
+from tests.pipeline.bim.test_freestanding_export import _library as cabinet_library
 from tests.pipeline.bim.test_ifc import _building_walls
 
 CABINET = OrientedBox(center=(2.0, 1.0, 0.45), size=(0.5, 0.4, 0.9), yaw_deg=30.0)
@@ -23,16 +24,8 @@ PANEL = (0.6, 0.4, 0.08)
 
 
 def _library(folder: Path) -> Library:
-    folder.mkdir()
-    (folder / "library.json").write_text(json.dumps({"objects": [
-        {"name": "cabinet", "ifc_class": "IfcFurniture", "predefined_type": "FILECABINET", "size_mm": [500, 900, 400],
-         "free_standing": True},
-        {"name": "desk", "ifc_class": "IfcFurniture", "predefined_type": "DESK", "size_mm": [1200, 750, 600],
-         "free_standing": True},
-        {"name": "socket", "ifc_class": "IfcOutlet", "predefined_type": "POWEROUTLET", "size_mm": [80, 80, 9],
-         "depth": "socket.npy"}]}))
-    np.save(folder / "socket.npy", np.full((16, 16), 9.0, np.float32))
-    return load_library(folder)
+    return cabinet_library(folder, {"name": "desk", "ifc_class": "IfcFurniture", "predefined_type": "DESK",
+                                    "size_mm": [1200, 750, 600], "free_standing": True})
 
 
 def _standing(name: str, kind: str, box: OrientedBox) -> Detection:
