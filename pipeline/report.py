@@ -156,19 +156,17 @@ def figures_markdown(walls: Sequence[dict]) -> list[str]:
 
 def _table(evaluation: Evaluation, text: Callable[[object], str]) -> list[list[str]]:
     """Table 1 of the paper: object, ρ_D, ρ_C, α, recognised, Δ1, Δ2; user text passed through `text`."""
-    def fmt(value: float | None) -> str:
-        return "–" if value is None else f"{value:.2f}"
+    def cues(d: Detection) -> list[str]:
+        return [_fraction(d.rho_depth, 2), _fraction(d.rho_colour, 2), _fraction(d.alpha, 2)]
 
     rows = []
     for pair in sorted(evaluation.pairs, key=lambda p: (p.truth.type, p.truth.id)):
-        d = pair.detection
-        rows.append([f"{text(pair.truth.type)} ({text(pair.truth.id)})", fmt(d.rho_depth), fmt(d.rho_colour),
-                     fmt(d.alpha), "yes", f"{pair.d1_mm:.1f}", f"{pair.d2_mm:.1f}"])
+        rows.append([f"{text(pair.truth.type)} ({text(pair.truth.id)})", *cues(pair.detection), "yes",
+                     f"{pair.d1_mm:.1f}", f"{pair.d2_mm:.1f}"])
     for obj in sorted(evaluation.missed, key=lambda t: (t.type, t.id)):
         rows.append([f"{text(obj.type)} ({text(obj.id)})", "–", "–", "–", "no", "–", "–"])
     for d in sorted(evaluation.false, key=lambda x: (x.type, x.id)):
-        rows.append([f"{text(d.type)} ({text(d.id)}, false positive)", fmt(d.rho_depth), fmt(d.rho_colour),
-                     fmt(d.alpha), "wrong", "–", "–"])
+        rows.append([f"{text(d.type)} ({text(d.id)}, false positive)", *cues(d), "wrong", "–", "–"])
     return rows
 
 
@@ -328,18 +326,20 @@ def floor_picture(score: FloorScore) -> np.ndarray:
     return canvas
 
 
+def _fraction(value: float | None, digits: int = 3) -> str:
+    """A figure for the report, "–" where there is none."""
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
 def _finish_rows(figures: dict) -> list[tuple[str, str, str, str]]:
     """(finish, pixels, recall, precision) per finish of a `FinishEvaluation.summary`."""
-    def fmt(value: float | None) -> str:
-        return "–" if value is None else f"{value:.3f}"
-
-    return [(name, f"{c['pixels']:,}", fmt(c["recall"]), fmt(c["precision"]))
+    return [(name, f"{c['pixels']:,}", _fraction(c["recall"]), _fraction(c["precision"]))
             for name, c in figures["per_finish"].items()]
 
 
 def _finish_headline(figures: dict, what: tuple[str, str]) -> str:
     """"Per-pixel accuracy 0.961 over 1,234 pixels of 60 walls.", `what` the counted thing, one and several."""
-    accuracy = "–" if figures["accuracy"] is None else f"{figures['accuracy']:.3f}"
+    accuracy = _fraction(figures["accuracy"])
     count = figures["walls"]
     return f"Per-pixel accuracy {accuracy} over {figures['pixels']:,} pixels of {count} {what[count != 1]}."
 
@@ -367,7 +367,7 @@ def _finishes_markdown(summary: dict) -> list[str]:
         lines += [f"| {name} | " + " | ".join(f"{n:,}" for n in row) + " |"
                   for name, row in zip(classes, figures["confusion"])]
         for k, storey in enumerate(figures.get("storeys", [])):
-            accuracy = "–" if storey["accuracy"] is None else f"{storey['accuracy']:.3f}"
+            accuracy = _fraction(storey["accuracy"])
             counted = "the pixels the scans saw" if storey["counted"] == "seen" else "every pixel: no seen pixels kept"
             lines += ["", f"Floor of {markdown_text(storey['storey'])}: accuracy {accuracy} over "
                       f"{storey['pixels']:,} pixels ({counted}).", "",
@@ -399,7 +399,7 @@ def _finishes_html(summary: dict) -> str:
                      f"<table border='1' cellpadding='4'><tr><th>truth \\ detected</th>"
                      + "".join(f"<th>{c}</th>" for c in classes) + f"</tr>{matrix}</table>")
         for k, storey in enumerate(figures.get("storeys", [])):
-            accuracy = "–" if storey["accuracy"] is None else f"{storey['accuracy']:.3f}"
+            accuracy = _fraction(storey["accuracy"])
             parts.append(f'<figure><img src="{floor_picture_name(k)}" style="max-width:100%"><figcaption>floor of '
                          f"{html_text(storey['storey'])}: accuracy {accuracy} over {storey['pixels']:,} pixels "
                          f"({'seen' if storey['counted'] == 'seen' else 'all'})</figcaption></figure>")
