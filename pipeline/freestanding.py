@@ -296,14 +296,13 @@ def _boxed(points: np.ndarray, colours: np.ndarray, floor_z: float, faces: Seque
     (cx, cy), (w, h), angle = _footprint(points[_core(points, params), :2])
     corners = cv2.boxPoints(((cx, cy), (w, h), angle)).astype(np.float64)
     height = float(np.quantile(points[:, 2], TOP_QUANTILE) - floor_z)
-    longest, thinnest = max(w, h), min(w, h)
+    longest, thin = max(w, h), min(w, h) < params.min_thickness_m
     if max(longest, height) < params.min_size_m or longest > params.max_size_m:
         return None
-    if thinnest < params.min_thickness_m and _at_door(corners, faces, doors, params.door_reach_m):
+    if thin and _at_door(corners, faces, doors, params.door_reach_m):
         return None
     edge = corners[1] - corners[0]
     other = corners[2] - corners[1]
-    thin = thinnest < params.min_thickness_m
     if thin:  # a front seen alone stands before the wall its back is against, not before a side wall nearer by
         long_side = edge if np.linalg.norm(edge) >= np.linalg.norm(other) else other
         long_side = long_side / np.linalg.norm(long_side)

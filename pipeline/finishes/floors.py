@@ -304,7 +304,6 @@ def floor_record(finish_map: FinishMap, floor: StoreyFloor, world_offset: np.nda
                          cell_size_m=finish_map.cell_size_m, regions=wall_form.regions)
 
 
-
 def project_floors(project: Project, wall_set: WallSet, cache: Path, params: FinishParams | None = None, *,
                    progress: Progress | None = None) -> FloorRun:
     """Every storey's floor finish map of a project (its tile store, with the colour gains its walls in the wall
