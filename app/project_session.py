@@ -468,11 +468,11 @@ class ProjectSession:
         low, high = self._plan_extent()
         x, y = (check_number(f"{axis} (m)", _plain(c), lo - MOVE_MARGIN_M, hi + MOVE_MARGIN_M)
                 for axis, c, lo, hi in zip("xy", centre, low, high, strict=True))
-        sides = tuple(check_number(f"box {axis} (m)", _plain(s), *BOX_SIZE_RANGE_M) for axis, s in zip("xyz", size_m,
-                                                                                                     strict=True))
+        width, depth, height = (check_number(f"box {axis} (m)", _plain(s), *BOX_SIZE_RANGE_M)
+                                for axis, s in zip("xyz", size_m, strict=True))
         yaw = check_number("yaw (°)", _plain(yaw_deg), -360.0, 360.0)
         yaw = 180.0 - (180.0 - yaw) % 360.0
-        return review.edit_box(check_reviewer(reviewer), element, x, y, yaw, (sides[0], sides[1], sides[2]))
+        return review.edit_box(check_reviewer(reviewer), element, x, y, yaw, (width, depth, height))
 
     def _plan_extent(self) -> tuple[np.ndarray, np.ndarray]:
         """(2,) low and high corners of the walls in plan, world metres (where a box may be moved to)."""
