@@ -117,10 +117,10 @@ def plan_floors(floors: Iterable[tuple[FloorFinishes, FinishMap]], storeys: set[
         if storeys is not None and record.storey not in storeys:
             continue
         rgba, legend = finish_overlay(finish_map, outline_px=1)
-        height_m, width_m = (n * finish_map.cell_size_m for n in finish_map.labels.shape)
+        u0, v0, u1, v1 = finish_map.bounds_m
         x0, y0, z = record.origin
-        centre = np.array([x0 + width_m / 2, y0 + finish_map.top_m - height_m / 2, z - FLOOR_BELOW_M])
-        drawn.append(PlanFloor(record.storey, rgba, centre, width_m, height_m, legend))
+        centre = np.array([x0 + (u0 + u1) / 2, y0 + (v0 + v1) / 2, z - FLOOR_BELOW_M])
+        drawn.append(PlanFloor(record.storey, rgba, centre, u1 - u0, v1 - v0, legend))
     return drawn
 
 
@@ -143,10 +143,9 @@ def picked_floor(floors: Iterable[tuple[FloorFinishes, FinishMap]], ray_origin: 
         if along <= 0:
             continue
         x, y = (origin + along * direction)[:2]
-        rows, cols = finish_map.labels.shape
         u, v = x - x0, y - y0
-        if not (0 <= u < cols * finish_map.cell_size_m
-                and finish_map.top_m - rows * finish_map.cell_size_m <= v < finish_map.top_m):
+        u0, v0, u1, v1 = finish_map.bounds_m
+        if not (u0 <= u < u1 and v0 <= v < v1):
             continue
         hits.append((finish_map.region_at(u, v) == 0, float(along), record.storey, float(x), float(y)))
     if not hits:

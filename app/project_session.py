@@ -322,10 +322,9 @@ class ProjectSession:
                             f"{', '.join(FLOOR_FINISHES)}")
         record, finish_map = floors[storey]
         x0, y0, _ = record.origin
-        rows, cols = finish_map.labels.shape
-        low_y = y0 + finish_map.top_m - rows * finish_map.cell_size_m
-        correction = FloorCorrection(storey, check_number("x", x, x0, x0 + cols * finish_map.cell_size_m),
-                                     check_number("y", y, low_y, y0 + finish_map.top_m), finish)
+        u0, v0, u1, v1 = finish_map.bounds_m
+        correction = FloorCorrection(storey, check_number("x", x, x0 + u0, x0 + u1),
+                                     check_number("y", y, y0 + v0, y0 + v1), finish)
         (local,) = on_floor(record, [correction])
         if finish_map.region_at(local.u_m, local.v_m) == 0:
             raise AsisError(f"{storey}: no floor finish region at x={correction.x_m:.2f} m, "

@@ -101,6 +101,12 @@ class FinishMap:
             lookup[region.id] = self.palette.index(region.finish) + 1
         return lookup[self.labels]
 
+    @property
+    def bounds_m(self) -> tuple[float, float, float, float]:
+        """(u0, v0, u1, v1) wall metres of the map's cells: u from 0, v down from `top_m`."""
+        rows, cols = self.labels.shape
+        return 0.0, self.top_m - rows * self.cell_size_m, cols * self.cell_size_m, self.top_m
+
     def region_at(self, u_m: float, v_m: float) -> int:
         """The region id at a point of the wall (wall metres), 0 for none: what a click on the wall picks."""
         row = int(np.floor((self.top_m - v_m) / self.cell_size_m))
