@@ -37,7 +37,7 @@ if __name__ == "__main__":
     distributed.speed_up(OUT)
     building.run(OUT)
     finishes.run(OUT)  # seeds 0–4 of the same building (0–2 shared with building.run)
-    floors.run(OUT)  # the floors of the same buildings (seeds 0–4)
+    floors.run(OUT)  # the floors of the same buildings (seeds 0–4) and of held-out seeds 5–9
     unknowns.run(OUT)  # corridor seeds 0, 1, 2, 4, 7 (shared with detection.accuracy), building 0 (finishes)
     freestanding.run(OUT)  # the corridor of seeds 0–4
     freestanding.run(OUT, building=True)  # the building of seeds 0–4, in its own folders (truth with boxes)

@@ -4,7 +4,9 @@ against the truth rooms' floor regions; and what floors add to the building's de
 
 Targets, as for walls: per-pixel accuracy ≥ 0.9 on each seed and every floor finish's recall ≥ 0.8. Baseline: the
 most common floor finish everywhere (printed as `one class`). The floors' forest is trained on seeds 201–204
-(`python -m pipeline.finishes.train --floors`), never on these.
+(`python -m pipeline.finishes.train --floors`), never on these. Seeds 0–4 are the ones the floors were built
+against; 5–9 (`HELD_OUT`, marked `*`) were never looked at while building them, and are what shows whether the
+forest generalises: seed 6's pale parquet was read as floor tiles while 0–4 all met the targets.
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ from pipeline.survey import project_walls
 from pipeline.tiles import project_store
 from pipeline.wallcache import cache_folder, wall_gains
 
-SEEDS = (0, 1, 2, 3, 4)
+HELD_OUT = (5, 6, 7, 8, 9)
+SEEDS = (0, 1, 2, 3, 4, *HELD_OUT)
 TRAINING_SEEDS = (201, 202, 203, 204)
 
 
@@ -52,9 +55,15 @@ def report(rows: list[dict], out: Path) -> None:
         summary = row["summary"]
         recalls = " ".join(f"{recall_text(summary['per_finish'][name]['recall']):>9}" for name in FLOOR_FINISHES)
         added = f"{row['time_added']:>6.0%}" if row["time_added"] is not None else f"{'-':>6}"
-        print(f"{row['seed']:>4} {summary['walls']:>6} {summary['accuracy']:>8.3f} {row['one_class']:>9.3f}         "
+        seed = f"{row['seed']}{'*' if row['seed'] in HELD_OUT else ''}"
+        print(f"{seed:>4} {summary['walls']:>6} {summary['accuracy']:>8.3f} {row['one_class']:>9.3f}         "
               f"{recalls} {row['floor_s']:>7.1f} {added}")
     summary = judge(rows, FLOOR_FINISHES, "floor finish")
+    held_out = [row for row in rows if row["seed"] in HELD_OUT]
+    if held_out:
+        worst = min(held_out, key=lambda row: row["summary"]["accuracy"])
+        print(f"held-out seeds {[row['seed'] for row in held_out]}: worst accuracy {worst['summary']['accuracy']:.3f} "
+              f"(seed {worst['seed']})")
     timed = [r for r in rows if r["time_added"] is not None]
     if timed:
         print(f"floors take {sum(r['floor_s'] for r in timed):.1f} s over {len(timed)} buildings (imaging "
