@@ -69,7 +69,8 @@ def noisier(image: Imaged, rng: np.random.Generator) -> Imaged:
 
 
 def augment(features: np.ndarray, rng: np.random.Generator, names: tuple[str, ...] = NAMES,
-            chroma_shift: float = CHROMA_SHIFT, *, any_hue: bool = False) -> np.ndarray:
+            chroma_shift: float = CHROMA_SHIFT, *, any_hue: bool = False, any_tone: bool = False,
+            any_direction: bool = False) -> np.ndarray:
     """One wall's cell descriptors as if lit `VALUE_GAIN` brighter or darker and tinted by up to `CHROMA_SHIFT`.
 
     A few training buildings hold a few paints and tile colours under a few lamps; without this the forest
@@ -78,7 +79,11 @@ def augment(features: np.ndarray, rng: np.random.Generator, names: tuple[str, ..
     and the saturation with them; the wall-relative descriptors do not change, which is what they are for.
     With `any_hue` each cell's hue is also turned by a random angle (its own chroma, its contexts' and its
     difference from the image's median alike; saturation stays), so the forest may not tell finishes by hue at
-    all (`FLOOR_ANY_HUE`).
+    all (`FLOOR_ANY_HUE`). With `any_tone` each cell's brightness (its value means, the storey-relative one too)
+    and its saturation (with the chroma) are also scaled by their own random factors (`FLOOR_TONE_GAIN`,
+    `FLOOR_SATURATION_GAIN`). With `any_direction` half the cells, at random, have their u and v descriptors
+    swapped, as if the floor were turned by 90°: a floor's planks may run either way, and the training rooms'
+    mostly ran along y (seed 6's pale parquet along x was read as tiles).
     """
     out = features.copy()
     gain = float(rng.uniform(*VALUE_GAIN))
@@ -101,7 +106,32 @@ def augment(features: np.ndarray, rng: np.random.Generator, names: tuple[str, ..
         for suffix in ("", *[f"_{size}" for size in sizes], "_rel"):
             a, b = index[f"chroma_a{suffix}"], index[f"chroma_b{suffix}"]
             out[:, a], out[:, b] = cos * out[:, a] - sin * out[:, b], sin * out[:, a] + cos * out[:, b]
+    if any_tone:
+        tone = rng.uniform(*FLOOR_TONE_GAIN, len(out))
+        colourful = rng.uniform(*FLOOR_SATURATION_GAIN, len(out))
+        for name, k in index.items():
+            stem = name.rsplit("_", 1)[0] if name[-1].isdigit() or name.endswith("_rel") else name
+            if stem == "value":
+                out[:, k] *= tone
+            elif stem in ("saturation", "chroma_a", "chroma_b"):
+                out[:, k] *= colourful
+    if any_direction:
+        turned = rng.random(len(out)) < 0.5
+        for u, v in direction_pairs(names):
+            out[turned, u], out[turned, v] = out[turned, v], out[turned, u]
     return out
+
+
+def direction_pairs(names: tuple[str, ...]) -> list[tuple[int, int]]:
+    """Column pairs of the descriptors along u and along v (`edge_u_7` and `edge_v_7`, ...)."""
+    index = {name: k for k, name in enumerate(names)}
+    pairs = []
+    for name, k in index.items():
+        parts = name.split("_")
+        if "u" in parts:
+            partner = "_".join("v" if part == "u" else part for part in parts)
+            pairs.append((k, index[partner]))
+    return pairs
 
 
 def _labelled_project(folder: Path) -> tuple[Project, WallSet, BuildingTruth]:
@@ -161,6 +191,12 @@ FLOOR_ANY_HUE = True
 few training buildings teach the forest their few colours per finish (a brown carpet, terracotta tiles read as
 parquet); turned to any hue it must tell them by texture (planks, grout grid, fibres) and by value and
 saturation."""
+FLOOR_TONE_GAIN = (0.7, 1.4)
+FLOOR_SATURATION_GAIN = (0.7, 1.3)
+"""Floor cells' copies are each also this many times as bright and as saturated (`augment`'s `any_tone`): a
+few training buildings draw a few tones per finish, and the forest learned that parquet is darker than the
+storey's other floors; seed 6's pale parquet (201/166/123), brighter than them, was read as floor tiles and
+polished concrete though its planks show."""
 FLOOR_PER_CLASS = 1500
 """Floor cells per finish and project: a storey's floor holds far more cells than a wall, few rooms each."""
 
@@ -178,16 +214,27 @@ def floor_cells(folder: Path, *, params: FinishParams | None = None, per_class: 
     for image in images:
         origin = image.floor.frame.origin + project.offset
         classes = truth_floor_image(origin, image.valid.shape, image.pixel_size_m, storey_rooms(truth, origin[2]))
-        covered = np.zeros(image.valid.shape, bool)
-        for k in range(AUGMENTED_COPIES + 1):
-            shown = image if k == 0 else noisier(image, augmenter)
-            surface = surface_pixels(shown.valid, shown.valid, shown.depth_mm)
-            found, known = pure_cells(shown.rgb, surface, shown.depth_mm, classes, covered, params,
-                                      floor_cell_features)
-            features.append(found if k == 0 else augment(found, augmenter, FLOOR_NAMES, FLOOR_CHROMA_SHIFT,
-                                                                any_hue=FLOOR_ANY_HUE))
-            labels.append(known)
+        found, known = floor_image_cells(image, classes, params, augmenter)
+        features += found
+        labels += known
     return _balanced(features, labels, len(FLOOR_FINISHES), per_class, seed)
+
+
+def floor_image_cells(image: FloorImage, classes: np.ndarray, params: FinishParams, rng: np.random.Generator
+                      ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The clean cells of one storey's floor image as scanned and in `AUGMENTED_COPIES` augmented copies (a dimmer
+    room's noise, other light, tint, hue, tone and plank direction): descriptors and floor finish indices
+    (0-based) per copy."""
+    covered = np.zeros(image.valid.shape, bool)
+    features, labels = [], []
+    for k in range(AUGMENTED_COPIES + 1):
+        shown = image if k == 0 else noisier(image, rng)
+        surface = surface_pixels(shown.valid, shown.valid, shown.depth_mm)
+        found, known = pure_cells(shown.rgb, surface, shown.depth_mm, classes, covered, params, floor_cell_features)
+        features.append(found if k == 0 else augment(found, rng, FLOOR_NAMES, FLOOR_CHROMA_SHIFT,
+                                                            any_hue=FLOOR_ANY_HUE, any_tone=True, any_direction=True))
+        labels.append(known)
+    return features, labels
 
 
 def labelled_cells(image: WallImage, classes: np.ndarray, covered: np.ndarray, params: FinishParams

@@ -3,6 +3,8 @@ the floor truth drawn into a floor image; no floor points, no floor map."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -156,3 +158,54 @@ def test_the_stored_floor_training_cells_fit_this_code() -> None:
     assert FLOOR_TRAINING_FILE.stat().st_size < 4_000_000
     classifier = load_floor_classifier()
     assert classifier.classes == FLOOR_FINISHES and classifier.palette == FLOOR_FINISHES
+
+
+def _wide_column(image: FloorImage, name: str) -> float:
+    """The median over the floor's seen cells of one floor descriptor."""
+    features, count = floor_cell_features(image.rgb, surface_pixels(image.valid, image.valid, image.depth_mm),
+                                          image.depth_mm)
+    return float(np.median(features[count >= 4][:, FLOOR_NAMES.index(name)]))
+
+
+def test_planks_are_one_way_at_any_contrast_and_a_tile_grid_is_not() -> None:
+    parquet, _ = planted_floor(3, "parquet", "parquet")
+    tiles, _ = planted_floor(3, "floor_tiles", "floor_tiles")
+    # the same planks at 60 % of their contrast about the floor's mean colour, as a pale wood's faint planks
+    mean = parquet.rgb[parquet.valid].astype(float).mean(axis=0)
+    faint_rgb = np.where(parquet.valid[..., None], np.rint(mean + 0.6 * (parquet.rgb - mean)), 0).astype(np.uint8)
+    faint = dataclasses.replace(parquet, rgb=faint_rgb)
+    oneway = "pattern_oneway_10cm_15"
+    assert _wide_column(parquet, oneway) > 2 * _wide_column(tiles, oneway)
+    # the planks' pattern energy falls with their contrast; how one-way it is does not
+    assert _wide_column(faint, "pattern_strong_10cm_15") < 0.8 * _wide_column(parquet, "pattern_strong_10cm_15")
+    assert _wide_column(faint, oneway) == pytest.approx(_wide_column(parquet, oneway), abs=0.08)
+
+
+def test_any_direction_swaps_the_u_and_v_descriptors_of_about_half_the_cells() -> None:
+    rng = np.random.default_rng(2)
+    features = rng.uniform(0.0, 1.0, (400, len(FLOOR_NAMES))).astype(np.float32)
+    turned = augment(features, rng, FLOOR_NAMES, 0.0, any_direction=True)
+    u, v = FLOOR_NAMES.index("pattern_u_10cm_15"), FLOOR_NAMES.index("pattern_v_10cm_15")
+    swapped = np.isclose(turned[:, u], features[:, v]) & np.isclose(turned[:, v], features[:, u])
+    kept = np.isclose(turned[:, u], features[:, u]) & np.isclose(turned[:, v], features[:, v])
+    assert np.all(swapped | kept) and 120 < swapped.sum() < 280
+    edge_u, edge_v = FLOOR_NAMES.index("edge_u_31"), FLOOR_NAMES.index("edge_v_31")
+    assert np.allclose(turned[swapped, edge_u], features[swapped, edge_v])  # every direction's pair turns together
+    strong = FLOOR_NAMES.index("pattern_strong_10cm_15")
+    assert np.allclose(turned[:, strong], features[:, strong])
+
+
+def test_any_tone_scales_each_cell_s_brightness_but_not_its_texture() -> None:
+    rng = np.random.default_rng(3)
+    features = rng.uniform(0.2, 1.0, (400, len(FLOOR_NAMES))).astype(np.float32)
+    toned = augment(features, rng, FLOOR_NAMES, 0.0, any_tone=True)
+    column = {name: FLOOR_NAMES.index(name) for name in ("value", "value_31", "value_rel", "value_std_15",
+                                                          "pattern_oneway_10cm_15")}
+    gain = toned[:, column["value_rel"]] / features[:, column["value_rel"]]
+    assert gain.min() < 0.8 and gain.max() > 1.25, "a pale and a dark copy of cells"
+    # one gain per cell on every brightness mean, the global light's on top of it on the absolute ones
+    ratio = toned[:, column["value_31"]] / features[:, column["value_31"]] / gain
+    assert np.allclose(ratio, ratio[0], rtol=1e-4)
+    assert np.allclose(toned[:, column["value"]] / features[:, column["value"]] / gain, ratio[0], rtol=1e-4)
+    for name in ("value_std_15", "pattern_oneway_10cm_15"):
+        assert np.allclose(toned[:, column[name]], features[:, column[name]])
