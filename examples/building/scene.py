@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from examples.building.floors import FloorRegion, floor_look
 from examples.building.layout import Layout, LayoutWall, Opening, Placed
 from examples.building.standing import RADIATOR_ON_FEET, Standing, meshes, model_of
 from pipeline.geometry import WallFrame
@@ -212,10 +213,15 @@ def wood(wall: LayoutWall) -> Albedo:
     return albedo
 
 
+CORRIDOR_FLOOR = FloorRegion("corridor", "S1", "vinyl", (-1e3, -1e3, 1e3, 1e3), (118.0, 112.0, 104.0), 0.3)
+"""The corridor's floor: a taupe vinyl, one of the floor finishes the building's rooms have. It was a speckle
+that is none of them, so `asis detect` cut the corridor's one floor into regions of whichever finish each patch
+looked nearest."""
+
+
 def floor_finish() -> Albedo:
     def albedo(points: np.ndarray) -> np.ndarray:
-        speckle = 8.0 * np.sin(points[:, 0] * 53.0) * np.cos(points[:, 1] * 41.0)
-        return np.array([118.0, 112.0, 104.0]) + speckle[:, None]
+        return floor_look(CORRIDOR_FLOOR, points[:, 0], points[:, 1])
 
     return albedo
 

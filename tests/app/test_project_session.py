@@ -72,6 +72,8 @@ def test_a_whole_run_classifies_the_floor_and_keeps_it(session: ProjectSession) 
     assert [f.storey for f in session.floors] == ["S1"]
     ((record, finish_map),) = session.floor_maps()
     assert finish_map.palette == FLOOR_FINISHES and finish_map.labels.any()
+    vinyl = sum(r.area_m2 for r in finish_map.regions if r.finish == "vinyl")
+    assert vinyl > 0.8 * sum(r.area_m2 for r in finish_map.regions), "the corridor's floor is vinyl"
     assert sum(r.area_m2 for r in record.regions) == pytest.approx(
         sum(r.area_m2 for r in finish_map.regions), rel=1e-6)
     session.run_pipeline(DetectParams(), Progress(), "W1")
