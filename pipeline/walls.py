@@ -250,6 +250,12 @@ def _floor_and_ceiling(xyz: np.ndarray, horizontal: np.ndarray) -> tuple[float |
     return floor_z, ceiling_z
 
 
+_RANSAC_SCORED = 20_000
+"""Plane hypotheses are scored on at most this many of the remaining points (every k-th: the same every run);
+the plane found then takes its inliers among all of them and is polished there (`_polished`), so only the
+search is thinned, not the fit."""
+
+
 def _ransac_lines(points: np.ndarray, params: WallParams, sampled: int) -> tuple[list[_Line], int]:
     """Sequential RANSAC: the largest plane, its inliers removed, again, until only clutter remains."""
     import open3d as o3d
@@ -261,11 +267,14 @@ def _ransac_lines(points: np.ndarray, params: WallParams, sampled: int) -> tuple
     for _ in range(40):
         if len(remaining) < minimum:
             break
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(remaining))
-        plane, found = _largest_plane(cloud, len(remaining), params.ransac_distance_m, params.ransac_iterations)
-        if len(found) < minimum:
+        step = max(1, -(-len(remaining) // _RANSAC_SCORED))
+        scored = remaining[::step]
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(scored))
+        plane, found = _largest_plane(cloud, len(scored), params.ransac_distance_m, params.ransac_iterations)
+        if len(found) * step < minimum:
             break
-        normal, inliers = _polished(remaining, np.asarray(plane[:3]), found, params.ransac_distance_m)
+        near = np.flatnonzero(np.abs(remaining @ plane[:3] + plane[3]) < params.ransac_distance_m)
+        normal, inliers = _polished(remaining, np.asarray(plane[:3]), near, params.ransac_distance_m)
         if abs(normal[2]) > np.sin(np.deg2rad(params.max_tilt_deg)):
             tilted += len(inliers) > 20 * minimum
         else:
@@ -328,12 +337,21 @@ def _polished(points: np.ndarray, normal: np.ndarray, inliers: list[int] | np.nd
     return normal / np.linalg.norm(normal), chosen
 
 
-def _refit(xy: tuple[np.ndarray, np.ndarray], line: _Line, distance_m: float) -> _Line:
-    """Least-squares (PCA) line through all points `xy` near the plane, tightened twice to shed clutter.
+_REFIT_POINTS = 250_000
+"""At most this many of a plane's near points are fitted: an evenly spaced selection of them (every k-th in the
+cloud's order, so the same every run). A wall's 2 mm range noise averages to 0.01 mm over as many; fitting a
+million more moved no wall of the example buildings, and cost 0.2 s of CPU per plane on the corridor."""
 
-    One pass over the points picks those near the RANSAC plane; the tighter passes work on those.
+
+def _refit(xy: tuple[np.ndarray, np.ndarray], line: _Line, distance_m: float) -> _Line:
+    """Least-squares (PCA) line through the points `xy` near the plane, tightened twice to shed clutter.
+
+    One pass over the points picks those near the RANSAC plane; the tighter passes work on at most
+    `_REFIT_POINTS` of those. `support` counts all the points within the tightest band (scaled back up).
     """
     near = np.flatnonzero(np.abs(_distance(xy, line)) < distance_m)
+    step = max(1, -(-len(near) // _REFIT_POINTS))
+    near = near[::step]
     points = np.column_stack([xy[0][near], xy[1][near]]).astype(np.float64)
     for threshold in (distance_m, distance_m / 2, distance_m / 4):
         points = np.compress(np.abs(points @ line.normal - line.offset) < threshold, points, axis=0)  # ~3× a mask
@@ -342,7 +360,7 @@ def _refit(xy: tuple[np.ndarray, np.ndarray], line: _Line, distance_m: float) ->
         centre = points.mean(axis=0)
         _, vectors = np.linalg.eigh(np.cov((points - centre).T))
         normal = vectors[:, 0] * (1 if vectors[:, 0] @ line.normal >= 0 else -1)
-        line = _Line(normal, float(normal @ centre), centre, len(points))
+        line = _Line(normal, float(normal @ centre), centre, len(points) * step)
     return line
 
 
@@ -448,10 +466,25 @@ def _coverage(u: np.ndarray, z: np.ndarray, start: float, stop: float) -> float:
 
 
 def _pieces(u: np.ndarray, max_gap: float) -> list[np.ndarray]:
-    """Indices of `u` split where consecutive sorted values leave a gap wider than `max_gap`."""
-    order = np.argsort(u, kind="stable")
-    gaps = np.flatnonzero(np.diff(u[order]) > max_gap)
-    return np.split(order, gaps + 1)
+    """Indices of `u` (ascending) split where consecutive sorted values leave a gap wider than `max_gap`.
+
+    Without sorting (a plane holds millions of points): in bins `max_gap` wide no two neighbours are further
+    apart than that, so a gap that wide lies between the last point of one occupied bin and the first of the
+    next occupied one.
+    """
+    if len(u) == 0:
+        return []
+    low = float(u.min())
+    bins = np.minimum(((u - low) / max_gap).astype(np.int64), int((float(u.max()) - low) / max_gap))
+    first = np.full(int(bins.max()) + 1, np.inf)
+    last = np.full(len(first), -np.inf)
+    np.minimum.at(first, bins, u)
+    np.maximum.at(last, bins, u)
+    occupied = np.flatnonzero(np.isfinite(first))
+    split = np.zeros(len(first), np.int64)
+    split[occupied[1:]] = first[occupied[1:]] - last[occupied[:-1]] > max_gap
+    piece = np.cumsum(split)[bins]
+    return [np.flatnonzero(piece == k) for k in range(int(piece.max()) + 1)]
 
 
 def _facing(points: np.ndarray, station: np.ndarray, origins: np.ndarray, normal: np.ndarray,
