@@ -74,7 +74,8 @@ def highlight_weighting(wall: Wall, origins: np.ndarray) -> Callable[[np.ndarray
 
     def weigh(points: np.ndarray, station: np.ndarray) -> np.ndarray:
         rays = eyes[station] - points
-        cosine = np.abs(rays @ normal) / np.maximum(np.linalg.norm(rays, axis=1), 1e-6)
+        length = np.sqrt(np.einsum("ij,ij->i", rays, rays))  # np.linalg.norm's temporaries cost twice as much
+        cosine = np.abs(rays @ normal) / np.maximum(length, np.float32(1e-6))
         head_on = np.clip((np.nan_to_num(cosine, nan=0.0) - 0.88) / 0.1, 0.0, 1.0)
         return (1.0 - 0.999 * head_on**2).astype(np.float32)
 
@@ -87,12 +88,18 @@ def plain_wall(image: np.ndarray, valid: np.ndarray, depth_mm: np.ndarray) -> np
     if flat.sum() < 100:
         return flat
     chroma = _chromaticity(image[flat].astype(np.float32))  # only the candidates: a fraction of a wall image
-    histogram, r_edges, g_edges = np.histogram2d(chroma[:, 0], chroma[:, 1], bins=80, range=[[0, 1], [0, 1]])
-    r_bin, g_bin = np.unravel_index(np.argmax(histogram), histogram.shape)
-    mode = np.array([(r_edges[r_bin] + r_edges[r_bin + 1]) / 2, (g_edges[g_bin] + g_edges[g_bin + 1]) / 2])
+    # An 80 × 80 histogram of chromaticity over [0, 1]² (1 itself in the last bin): one bincount, not the
+    # sorted search of np.histogram2d. In float64 as that is: many ratios of integer colours fall on a bin edge.
+    cell = np.minimum((chroma.astype(np.float64) * _CHROMA_BINS).astype(np.int64), _CHROMA_BINS - 1)
+    histogram = np.bincount(cell[:, 0] * _CHROMA_BINS + cell[:, 1], minlength=_CHROMA_BINS**2)
+    mode = (np.array(divmod(int(np.argmax(histogram)), _CHROMA_BINS)) + 0.5) / _CHROMA_BINS
+    offset = chroma - mode
     plain = flat.copy()
-    plain[flat] = np.linalg.norm(chroma - mode, axis=-1) < 0.025
+    plain[flat] = np.einsum("ij,ij->i", offset, offset) < 0.025**2
     return plain
+
+
+_CHROMA_BINS = 80
 
 
 def flatten_illumination(image: np.ndarray, wall_pixels: np.ndarray, pixel_size_m: float, scale_m: float
@@ -123,9 +130,21 @@ def head_on_map(wall: Wall, station: np.ndarray, origins: np.ndarray, pixel_size
     u = (np.arange(width) + 0.5) * pixel_size_m
     v = (height - 1 - np.arange(height) + 0.5) * pixel_size_m
     known = station >= 0
-    ray = origins[np.maximum(station, 0)] - wall.frame.to_world(u[None, :], v[:, None])
-    cosine = np.abs(ray @ wall.normal) / np.maximum(np.linalg.norm(ray, axis=-1), 1e-6)
-    return np.where(known, np.nan_to_num(cosine, nan=0.0), 0.0).astype(np.float32)
+    # Per scan, the ray from pixel (s, t) is (eye − origin) − s·u − t·v: its component along the normal is the
+    # same for every pixel, and its squared length |e|² − 2s(e·u) − 2t(e·v) + s² + t² is separable in s and t,
+    # so no (H, W, 3) array of pixel positions is needed.
+    frame = wall.frame
+    cosine = np.zeros((height, width), np.float32)
+    for scan in np.unique(station[known]):
+        eye = origins[scan] - frame.origin
+        if not np.isfinite(eye).all():
+            continue
+        along = (u * (u - 2 * (eye @ frame.u))).astype(np.float32)
+        up = (v * (v - 2 * (eye @ frame.v)) + eye @ eye).astype(np.float32)
+        length = np.sqrt(np.maximum(up[:, None] + along[None, :], np.float32(0)))
+        mine = station == scan
+        cosine[mine] = (np.float32(abs(eye @ frame.normal)) / np.maximum(length, np.float32(1e-6)))[mine]
+    return cosine
 
 
 def remove_highlights(image: np.ndarray, valid: np.ndarray, depth_mm: np.ndarray, pixel_size_m: float,

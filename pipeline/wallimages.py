@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from pipeline.geometry import WallFrame
@@ -195,7 +196,13 @@ def assess(image: WallImage) -> tuple[bool, tuple[float, float] | None]:
     plain = plain_wall(image.rgb, image.visible, image.depth_mm)
     if plain.sum() <= 100:
         return True, None
-    return True, (float(image.rgb_raw[plain].std(axis=0).mean()), float(image.rgb[plain].std(axis=0).mean()))
+    return True, (_plain_spread(image.rgb_raw, plain), _plain_spread(image.rgb, plain))
+
+
+def _plain_spread(rgb: np.ndarray, plain: np.ndarray) -> float:
+    """Standard deviation of the colour over `plain` (mean over channels): OpenCV's, without gathering the
+    pixels and widening them to float64 as numpy's std does."""
+    return float(cv2.meanStdDev(rgb, mask=plain.astype(np.uint8))[1].mean())
 
 
 def store_station_gains(store: TileStore, walls: list[Wall]) -> np.ndarray:
