@@ -68,7 +68,8 @@ class WallFrame:
     def vertical(cls, origin: np.ndarray, normal: np.ndarray) -> WallFrame:
         """The frame of a vertical wall from its corner and horizontal normal: `u = Z × normal`, `v = Z`."""
         normal = _vector(normal)
-        return cls(origin, np.cross(Z_UP, normal), Z_UP, normal)
+        # Z × normal written out: np.cross costs ~0.5 ms, and a tile store read asks every face's frame per tile
+        return cls(origin, np.array([-normal[1], normal[0], 0.0]), Z_UP, normal)
 
     @property
     def rotation(self) -> np.ndarray:
