@@ -34,7 +34,7 @@ from pipeline.normalise import (
 from pipeline.openings import find_openings, opening_mask
 from pipeline.ortho import image_shape, rasterise, shadow_region, shadows
 from pipeline.progress import Progress
-from pipeline.tiles import Points, Selection, TileStore, in_box
+from pipeline.tiles import Points, Selection, TileStore, bounds, in_box
 from pipeline.walls import Segmentation, Wall, merged_cloud, segment_walls
 
 _MIN_VALID_SHARE = 0.02
@@ -300,7 +300,15 @@ def _off_structure(xyz: np.ndarray, segmentation: Segmentation, band_m: float = 
     rest = np.flatnonzero(loose)  # floors and ceilings are half the points: the planes are tested on the others
     between = xyz[rest]
     off = np.ones(len(rest), bool)
+    if not len(rest):
+        return loose
+    # A plane clear of the points' bounding box (a tile's, read from a store, misses most planes) sheds none.
+    lo, hi = bounds(between)
+    reach = band_m + 1e-3  # slack: the points' depths are float32, the box's float64
     for wall in segmentation.walls:
+        corners = _corner_depths(lo[None], hi[None], wall.frame)
+        if corners.min() > reach or corners.max() < -reach:
+            continue
         off &= np.abs(wall.frame.depth_of(between)) >= band_m
     loose[rest] = off
     return loose
