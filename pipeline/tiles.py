@@ -4,8 +4,9 @@ Scans of any size stream through `pipeline.io.stream_file` (the same pose, NaN, 
 an in-memory `Scan`) into cubic tiles of `tile_m` metres of the project's local frame, keyed by integer
 (i, j, k) = floor(local / tile_m). Nothing of a scan is held but a bounded buffer of points waiting to be
 written, so building takes the memory of `buffer_points` (and, for the overviews at the end, of the largest
-tile) whatever the project's size; a read takes what it returns plus one tile. Everything is Parquet, which a
-distributed engine reads directly (a tile's folder is a Parquet dataset).
+tile) whatever the project's size; a read takes what it returns plus one tile, beside a per-process cache of
+decoded tiles bounded at `TILE_CACHE_BYTES` (a project's faces read overlapping tiles). Everything is
+Parquet, which a distributed engine reads directly (a tile's folder is a Parquet dataset).
 
 Layout, under `<project>/cache/tiles/`:
     build.json                       version and fingerprint of the build in progress
@@ -36,6 +37,8 @@ import hashlib
 import json
 import os
 import shutil
+import threading
+from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -60,6 +63,11 @@ TILES_VERSION = 1
 
 TileKey = tuple[int, int, int]
 M = TypeVar("M", bound=BaseModel)
+
+TILE_CACHE_BYTES = 512 * 2**20
+"""Decoded tiles kept per process, least recently used dropped first: each face of a project reads its band and
+the region that can shadow it, which overlap the other faces' (the example corridor's four walls opened 243
+tiles of 62). Bounded whatever the project's size, so a worker's memory is this plus what a read returns."""
 
 _SCHEMA = pa.schema([("x", pa.float32()), ("y", pa.float32()), ("z", pa.float32()), ("r", pa.uint8()),
                      ("g", pa.uint8()), ("b", pa.uint8()), ("station", pa.uint16()), ("row", pa.uint32())])
@@ -189,6 +197,13 @@ def in_box(xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return inside
 
 
+def bounds(xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest and highest coordinate (3,) each of points (N ≥ 1, 3), float64; column by column, as `in_box`:
+    a reduction over axis 0 of (N, 3) is ~15× slower."""
+    return (np.array([xyz[:, k].min() for k in range(3)], np.float64),
+            np.array([xyz[:, k].max() for k in range(3)], np.float64))
+
+
 @dataclass(frozen=True)
 class Selection:
     """What to read of a store: tiles, and which of their points to keep (all when `keep` is None)."""
@@ -198,13 +213,55 @@ class Selection:
     """(n,) bool of a tile's points; it sees every point of each tile in `keys`."""
 
 
+class TileCache:
+    """Decoded tiles of any store, least recently used dropped first beyond `budget` bytes; thread-safe (a Dask
+    worker runs tasks in threads). Its arrays are read-only: every reader shares them."""
+
+    def __init__(self, budget: int) -> None:
+        self._budget = budget
+        self._tiles: OrderedDict[tuple, Points] = OrderedDict()
+        self._bytes = 0
+        self._lock = threading.Lock()
+
+    def get(self, key: tuple) -> Points | None:
+        with self._lock:
+            points = self._tiles.get(key)
+            if points is not None:
+                self._tiles.move_to_end(key)
+            return points
+
+    def put(self, key: tuple, points: Points) -> None:
+        size = _nbytes(points)
+        if size > self._budget:
+            return
+        for array in (points.xyz, points.rgb, points.station, points.index):
+            array.setflags(write=False)
+        with self._lock:
+            if key in self._tiles:
+                return
+            self._tiles[key] = points
+            self._bytes += size
+            while self._bytes > self._budget:
+                _, dropped = self._tiles.popitem(last=False)
+                self._bytes -= _nbytes(dropped)
+
+
+def _nbytes(points: Points) -> int:
+    return points.xyz.nbytes + points.rgb.nbytes + points.station.nbytes + points.index.nbytes
+
+
+_CACHE = TileCache(TILE_CACHE_BYTES)
+
+
 class TileStore:
-    """A complete store, read through its manifest; `tiles_read` counts tile folders opened (for tests)."""
+    """A complete store, read through its manifest; `tiles_read` counts the tiles its reads took (each read takes
+    a tile once), `tiles_opened` those of them decoded from disk rather than found in the process's tile cache."""
 
     def __init__(self, folder: Path, manifest: TileManifest) -> None:
         self.folder = Path(folder)
         self.manifest = manifest
         self.tiles_read = 0
+        self.tiles_opened = 0
         self._tiles = {entry.key: entry for entry in manifest.tiles}
         counts = np.array([s.points for s in manifest.stations], np.uint64)
         self._base = np.concatenate([np.zeros(1, np.uint64), np.cumsum(counts, dtype=np.uint64)[:-1]])
@@ -341,6 +398,15 @@ class TileStore:
 
     def _read_tile(self, entry: _TileEntry, overview: bool) -> Points:
         self.tiles_read += 1
+        key = (str(self.folder.resolve()), self.manifest.fingerprint, entry.key, tuple(entry.parts), overview)
+        points = _CACHE.get(key)
+        if points is None:
+            points = self._decode_tile(entry, overview)
+            _CACHE.put(key, points)
+        return points
+
+    def _decode_tile(self, entry: _TileEntry, overview: bool) -> Points:
+        self.tiles_opened += 1
         folder = self.folder / "tiles" / _tile_name(entry.key)
         names = ["overview.parquet"] if overview else entry.parts
         expected = entry.overview if overview else entry.count

@@ -15,7 +15,7 @@ from pipeline.io import read_scans
 from pipeline.io.ply import write_ply
 from pipeline.models import OrthoParams
 from pipeline.progress import Progress
-from pipeline.tiles import TILES_VERSION, TileStore, build_store, in_box
+from pipeline.tiles import TILES_VERSION, Points, TileCache, TileStore, build_store, in_box
 from pipeline.wallimages import image_wall_from_store, image_walls, image_walls_from_store, store_station_gains
 from pipeline.walls import Segmentation, Wall, merged_cloud
 from tests.pipeline.synthetic import box_room, plane_points
@@ -321,3 +321,32 @@ def test_in_box_keeps_exactly_the_points_on_or_inside_the_bounds() -> None:
     expected = np.all((points >= lo) & (points <= hi), axis=1)
     assert np.array_equal(in_box(points, lo, hi), expected)
     assert in_box(points, lo, hi).tolist() == [True, True, False, False, False]
+
+
+def test_a_tile_read_again_is_not_decoded_again(store: TileStore) -> None:
+    corner = np.array(SHIFT) - store.offset
+    lo, hi = corner + np.array([0.5, 0.5, 0.2]), corner + np.array([2.5, 2.0, 1.5])
+    first = store.read_box(lo, hi)
+    other = TileStore.open(store.folder)  # what each face's task does: its own handle on the same store
+    again = other.read_box(lo, hi)
+    assert other.tiles_read >= 1 and other.tiles_opened == 0, "every tile came from the process's cache"
+    for name in ("xyz", "rgb", "station", "index"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(first, name), err_msg=name)
+
+
+def test_the_tile_cache_keeps_to_its_budget_dropping_the_least_recently_used() -> None:
+    def tile(n: int) -> Points:
+        return Points(np.zeros((n, 3), np.float32), np.zeros((n, 3), np.uint8), np.zeros(n, np.uint16),
+                      np.arange(n, dtype=np.uint64))
+
+    size = 25 * 1000  # bytes of a 1,000-point tile: 12 xyz + 3 rgb + 2 station + 8 index a point
+    cache = TileCache(budget=3 * size)
+    for key in "abc":
+        cache.put((key,), tile(1000))
+    assert cache.get(("a",)) is not None  # a is now the most recently used: b goes first
+    cache.put(("d",), tile(1000))
+    assert [cache.get((key,)) is not None for key in "abcd"] == [True, False, True, True]
+    cache.put(("big",), tile(4000))  # larger than the whole budget: not kept, nothing dropped for it
+    assert cache.get(("big",)) is None and cache.get(("c",)) is not None
+    kept = cache.get(("a",))
+    assert kept is not None and not kept.xyz.flags.writeable, "readers share the arrays: read-only"
