@@ -83,7 +83,11 @@ FLOOR_TARGET = 1.5
 
 def walls_against_the_floor(folder: Path) -> None:
     """Reading the example's scans and finding and imaging its walls, against the floor of that work: the same
-    reading plus, per wall found, one `np.bincount` of its band's points into its pixels."""
+    reading plus, per wall found, one `np.bincount` of its band's points into its pixels. Wall and CPU seconds
+    (the machine is often shared); the stages' modules are imported first, as the suite has them by now."""
+    import open3d  # noqa: F401
+
+    import pipeline.building  # noqa: F401
     from pipeline.io import read_scans
     from pipeline.models import OrthoParams
     from pipeline.ortho import pixel_index
@@ -91,25 +95,38 @@ def walls_against_the_floor(folder: Path) -> None:
     from pipeline.walls import merged_cloud
 
     scans_files = sorted((folder / "seed-0" / "scans").glob("*.ply"))
-    started = time.perf_counter()
+    clock = _Clock()
     scan_set = read_scans(scans_files)
-    read_s = time.perf_counter() - started
-    started = time.perf_counter()
+    read_s, read_cpu = clock.lap()
     wall_set = build_wall_images(scan_set.scans, scan_set.offset)
-    walls_s = time.perf_counter() - started
+    walls_s, walls_cpu = clock.lap()
     xyz, _ = merged_cloud(scan_set.scans)
-    started = time.perf_counter()
+    clock.lap()
     for image in wall_set.images:
         _, pixel, _ = pixel_index(xyz, image.wall, OrthoParams())
         np.bincount(pixel, minlength=image.rgb.shape[0] * image.rgb.shape[1])
-    raster_s = time.perf_counter() - started
-    floor = read_s + raster_s
-    ratio = (read_s + walls_s) / floor
+    raster_s, raster_cpu = clock.lap()
+    ratio = (read_s + walls_s) / (read_s + raster_s)
+    cpu_ratio = (read_cpu + walls_cpu) / (read_cpu + raster_cpu)
     points = sum(s.n_points for s in scan_set.scans)
     print(f"\n== walls + orthoimages against the floor ({points:,} points, {len(wall_set.images)} walls) ==")
     print(f"read {read_s:.1f} s + walls and orthoimages {walls_s:.1f} s, floor {read_s:.1f} s + one bincount per "
           f"wall {raster_s:.1f} s: {ratio:.2f}× the floor (target ≤ {FLOOR_TARGET}×: "
-          f"{'met' if ratio <= FLOOR_TARGET else 'NOT met'})")
+          f"{'met' if ratio <= FLOOR_TARGET else 'NOT met'}); CPU {read_cpu:.1f} + {walls_cpu:.1f} s against "
+          f"{read_cpu:.1f} + {raster_cpu:.1f} s: {cpu_ratio:.2f}×")
+
+
+class _Clock:
+    """Wall and CPU seconds (this process, all threads) since the last lap."""
+
+    def __init__(self) -> None:
+        self._last = (time.perf_counter(), time.process_time())
+
+    def lap(self) -> tuple[float, float]:
+        now = (time.perf_counter(), time.process_time())
+        wall_s, cpu_s = now[0] - self._last[0], now[1] - self._last[1]
+        self._last = now
+        return wall_s, cpu_s
 
 
 def files_to_detections(folder: Path) -> None:
