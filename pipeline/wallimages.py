@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
 from pipeline.geometry import WallFrame
@@ -200,9 +199,16 @@ def assess(image: WallImage) -> tuple[bool, tuple[float, float] | None]:
 
 
 def _plain_spread(rgb: np.ndarray, plain: np.ndarray) -> float:
-    """Standard deviation of the colour over `plain` (mean over channels): OpenCV's, without gathering the
-    pixels and widening them to float64 as numpy's std does."""
-    return float(cv2.meanStdDev(rgb, mask=plain.astype(np.uint8))[1].mean())
+    """Standard deviation of the colour over `plain` (mean over channels), from each channel's histogram of its
+    256 levels: without widening the pixels to float64 as numpy's std does, and the same in every process
+    (OpenCV's meanStdDev sums in another order with more threads: a worker's spread differed in the last bit)."""
+    levels = np.arange(256.0)
+    spread = []
+    for k in range(3):
+        counts = np.bincount(rgb[..., k][plain], minlength=256)
+        mean = counts @ levels / counts.sum()
+        spread.append(np.sqrt(counts @ (levels - mean) ** 2 / counts.sum()))
+    return float(np.mean(spread))
 
 
 def store_station_gains(store: TileStore, walls: list[Wall]) -> np.ndarray:
