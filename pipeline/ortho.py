@@ -52,7 +52,7 @@ def pixel_index(xyz: np.ndarray, wall: Wall, params: OrthoParams) -> tuple[np.nd
     frame = wall.frame
     depth = frame.depth_of(xyz)
     inside = np.flatnonzero((depth > -params.band_behind_m) & (depth < params.band_front_m))
-    s, t = frame.to_plane(xyz[inside])
+    s, t = frame.to_plane(np.take(xyz, inside, axis=0))  # np.take: ~2× faster than xyz[inside] on (N, 3)
     col = np.floor(s / np.float32(params.pixel_size_m)).astype(np.int64)
     row = height - 1 - np.floor(t / np.float32(params.pixel_size_m)).astype(np.int64)
     keep = np.flatnonzero((col >= 0) & (col < width) & (row >= 0) & (row < height))
@@ -80,14 +80,14 @@ def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoPar
     observed = count > 0
     depth_image = np.full(pixels, np.nan, np.float32)
     depth_image[observed] = np.bincount(pixel, depth, minlength=pixels)[observed] / count[observed] * 1000.0
-    point_colours = colours[inside]
+    point_colours = np.take(colours, inside, axis=0)
     raw = _mean_colour(pixel, point_colours, count, None)
     balanced, majority = raw, None
     if station is not None:
         scans = station[inside]
         if gains is not None:
             point_colours = point_colours * gains[scans].astype(np.float32)
-        weight = None if weigh is None else weigh(xyz[inside], scans)
+        weight = None if weigh is None else weigh(np.take(xyz, inside, axis=0), scans)
         balanced = _mean_colour(pixel, point_colours, count, weight)
         majority = _majority(pixel, scans, pixels).reshape(height, width)
     shape = (height, width)

@@ -120,6 +120,7 @@ def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.
     origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
     gains = station_gains(xyz, rgb, station, segmentation.walls, len(scans))
     loose = _off_structure(xyz, segmentation)
+    clutter = np.take(xyz, np.flatnonzero(loose), axis=0)  # once: every wall of no room shares it
     rooms = {room.id: room for room in segmentation.rooms}
     images = []
     for k, wall in enumerate(segmentation.walls):
@@ -127,7 +128,7 @@ def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.
             progress.update(f"orthoimage {wall.id}", k / max(len(segmentation.walls), 1))
         stations = _seeing(wall, rooms)
         if stations is None:
-            images.append(_image_wall(xyz, rgb, station, origins, gains, xyz[loose], wall, world_offset, params,
+            images.append(_image_wall(xyz, rgb, station, origins, gains, clutter, wall, world_offset, params,
                                       origins))
         else:
             seen = np.isin(station, stations)
@@ -304,7 +305,7 @@ def _off_structure(xyz: np.ndarray, segmentation: Segmentation, band_m: float = 
     for height in sorted(h for h in heights if h is not None):
         loose &= np.abs(xyz[:, 2] - np.float32(height)) >= band_m
     rest = np.flatnonzero(loose)  # floors and ceilings are half the points: the planes are tested on the others
-    between = xyz[rest]
+    between = np.take(xyz, rest, axis=0)
     off = np.ones(len(rest), bool)
     if not len(rest):
         return loose
