@@ -64,10 +64,12 @@ TILES_VERSION = 1
 TileKey = tuple[int, int, int]
 M = TypeVar("M", bound=BaseModel)
 
-TILE_CACHE_BYTES = 512 * 2**20
+TILE_CACHE_BYTES = 384 * 2**20
 """Decoded tiles kept per process, least recently used dropped first: each face of a project reads its band and
 the region that can shadow it, which overlap the other faces' (the example corridor's four walls opened 243
-tiles of 62). Bounded whatever the project's size, so a worker's memory is this plus what a read returns."""
+tiles of 62). Bounded whatever the project's size, so a worker's memory is this plus what a read returns: the
+building's one-process runs peaked at 1.0–1.4 GB without it, under the 2 GB a worker may take. It holds the
+corridor's whole store (266 MB decoded); a read wanting more than it holds decodes again what was dropped."""
 
 _SCHEMA = pa.schema([("x", pa.float32()), ("y", pa.float32()), ("z", pa.float32()), ("r", pa.uint8()),
                      ("g", pa.uint8()), ("b", pa.uint8()), ("station", pa.uint16()), ("row", pa.uint32())])
