@@ -339,8 +339,9 @@ def _polished(points: np.ndarray, normal: np.ndarray, inliers: list[int] | np.nd
 
 _REFIT_POINTS = 250_000
 """At most this many of a plane's near points are fitted: an evenly spaced selection of them (every k-th in the
-cloud's order, so the same every run). A wall's 2 mm range noise averages to 0.01 mm over as many; fitting a
-million more moved no wall of the example buildings, and cost 0.2 s of CPU per plane on the corridor."""
+cloud's order, so the same every run). A wall's 2 mm range noise averages to 0.01 mm over as many: the example
+corridor's walls moved under 0.1 mm and 1e-5 in their normals, the example buildings' faces were found as before,
+and fitting the other million points of a corridor wall had cost 0.2 s of CPU a plane."""
 
 
 def _refit(xy: tuple[np.ndarray, np.ndarray], line: _Line, distance_m: float) -> _Line:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pipeline.models import WallParams
-from pipeline.walls import _polished, _ransac_lines, segment_walls
+from pipeline.walls import _pieces, _polished, _ransac_lines, segment_walls
 from tests.pipeline.synthetic import box_room, plane_points
 
 
@@ -133,3 +133,19 @@ def test_example_walls_match_the_true_ones_when_rotated(small_example) -> None:
         assert abs((found.origin - wall["origin"]) @ wall["u"]) < 0.03
         assert found.width == pytest.approx(wall["width"], abs=0.03)
         assert found.height == pytest.approx(wall["height"], abs=0.03)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_plane_is_cut_exactly_where_its_sorted_points_leave_a_long_gap(seed: int) -> None:
+    """`_pieces` bins instead of sorting; its pieces are those of the sorted values' gaps, ties and edges too."""
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        starts = rng.uniform(-20, 20, rng.integers(1, 5))
+        u = np.concatenate([rng.uniform(a, a + rng.uniform(0, 5), rng.integers(1, 60)) for a in starts])
+        if rng.random() < 0.3:
+            u = np.round(u)  # repeated values, and gaps of exactly the threshold
+        max_gap = float(rng.choice([1.0, 2.0, rng.uniform(0.1, 3)]))
+        order = np.argsort(u, kind="stable")
+        expected = np.split(order, np.flatnonzero(np.diff(u[order]) > max_gap) + 1)
+        found = _pieces(u, max_gap)
+        assert [np.sort(piece).tolist() for piece in expected] == [piece.tolist() for piece in found]
