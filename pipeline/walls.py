@@ -150,7 +150,7 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
             inside = inside[(column >= np.float32(low[axis])) & (column <= np.float32(high[axis]))]
         return xyz[inside], station[inside]
 
-    building = segment_as_building(xyz[take], station[take], origins, params, progress, fetch)
+    building = segment_as_building(np.take(xyz, take, axis=0), station[take], origins, params, progress, fetch)
     if building is not None:
         return building
     rng = np.random.default_rng(params.seed)
@@ -177,7 +177,7 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
                         "taken as walls")
     # Only points between floor and ceiling support walls: the passes over the cloud below skip the rest.
     in_height = np.flatnonzero((xyz[:, 2] > low) & (xyz[:, 2] < high))
-    between, seen_by = xyz[in_height], station[in_height]
+    between, seen_by = np.take(xyz, in_height, axis=0), station[in_height]  # np.take: ~2× a fancy index
     xy = (np.ascontiguousarray(between[:, 0]), np.ascontiguousarray(between[:, 1]))
     lines = [_refit(xy, line, params.ransac_distance_m) for line in _merge(lines, params)]
     lines = _merge(lines, params)
