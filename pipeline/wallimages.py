@@ -33,7 +33,7 @@ from pipeline.normalise import (
 from pipeline.openings import find_openings, opening_mask
 from pipeline.ortho import image_shape, rasterise, shadow_region, shadows
 from pipeline.progress import Progress
-from pipeline.tiles import Points, Selection, TileStore, in_box
+from pipeline.tiles import Points, Selection, TileStore, bounds, in_box
 from pipeline.walls import Segmentation, Wall, merged_cloud, segment_walls
 
 _MIN_VALID_SHARE = 0.02
@@ -120,6 +120,7 @@ def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.
     origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
     gains = station_gains(xyz, rgb, station, segmentation.walls, len(scans))
     loose = _off_structure(xyz, segmentation)
+    clutter = np.take(xyz, np.flatnonzero(loose), axis=0)  # once: every wall of no room shares it
     rooms = {room.id: room for room in segmentation.rooms}
     images = []
     for k, wall in enumerate(segmentation.walls):
@@ -127,7 +128,7 @@ def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.
             progress.update(f"orthoimage {wall.id}", k / max(len(segmentation.walls), 1))
         stations = _seeing(wall, rooms)
         if stations is None:
-            images.append(_image_wall(xyz, rgb, station, origins, gains, xyz[loose], wall, world_offset, params,
+            images.append(_image_wall(xyz, rgb, station, origins, gains, clutter, wall, world_offset, params,
                                       origins))
         else:
             seen = np.isin(station, stations)
@@ -195,7 +196,20 @@ def assess(image: WallImage) -> tuple[bool, tuple[float, float] | None]:
     plain = plain_wall(image.rgb, image.visible, image.depth_mm)
     if plain.sum() <= 100:
         return True, None
-    return True, (float(image.rgb_raw[plain].std(axis=0).mean()), float(image.rgb[plain].std(axis=0).mean()))
+    return True, (_plain_spread(image.rgb_raw, plain), _plain_spread(image.rgb, plain))
+
+
+def _plain_spread(rgb: np.ndarray, plain: np.ndarray) -> float:
+    """Standard deviation of the colour over `plain` (mean over channels), from each channel's histogram of its
+    256 levels: without widening the pixels to float64 as numpy's std does, and the same in every process
+    (OpenCV's meanStdDev sums in another order with more threads: a worker's spread differed in the last bit)."""
+    levels = np.arange(256.0)
+    spread = []
+    for k in range(3):
+        counts = np.bincount(rgb[..., k][plain], minlength=256)
+        mean = counts @ levels / counts.sum()
+        spread.append(np.sqrt(counts @ (levels - mean) ** 2 / counts.sum()))
+    return float(np.mean(spread))
 
 
 def store_station_gains(store: TileStore, walls: list[Wall]) -> np.ndarray:
@@ -291,9 +305,17 @@ def _off_structure(xyz: np.ndarray, segmentation: Segmentation, band_m: float = 
     for height in sorted(h for h in heights if h is not None):
         loose &= np.abs(xyz[:, 2] - np.float32(height)) >= band_m
     rest = np.flatnonzero(loose)  # floors and ceilings are half the points: the planes are tested on the others
-    between = xyz[rest]
+    between = np.take(xyz, rest, axis=0)
     off = np.ones(len(rest), bool)
+    if not len(rest):
+        return loose
+    # A plane clear of the points' bounding box (a tile's, read from a store, misses most planes) sheds none.
+    lo, hi = bounds(between)
+    reach = band_m + 1e-3  # slack: the points' depths are float32, the box's float64
     for wall in segmentation.walls:
+        corners = _corner_depths(lo[None], hi[None], wall.frame)
+        if corners.min() > reach or corners.max() < -reach:
+            continue
         off &= np.abs(wall.frame.depth_of(between)) >= band_m
     loose[rest] = off
     return loose
