@@ -19,7 +19,7 @@ import pytest
 
 from app.plan import plan_faces
 from app.queue import QueueFilter, queue
-from app.scene import ROOT
+from app.scene import ROOT, rotation_yaw
 from app.server import App, ClientSession
 from pipeline.finishes.classes import FLOOR_FINISHES, FLOOR_LEGEND
 from tests.app.test_server import CHROMIUM_FLAGS, _free_port, _proposals, _sign_in
@@ -454,3 +454,62 @@ def test_a_multi_room_building_opens_on_its_ground_floor_and_each_place(tmp_path
         context.close()
     finally:
         app.stop()
+
+
+def _click(page, locator) -> None:
+    """A click where the element stands once the panel settles (Playwright's own click scrolls it into view
+    first, and waits for a frame that software WebGL may take tens of seconds to draw on a loaded machine)."""
+    box = _settled_box(locator)
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+
+
+def test_a_reviewer_corrects_a_free_standing_box_by_its_typed_fields(app: App, page) -> None:
+    """Review → Element: a free-standing object (on the floor), Free-standing box: its centre, yaw and sides
+    typed, Apply box: the server holds the typed box (its bottom where it stood), the journal the resize, and the
+    transform handle stands at the new centre, turned by the new yaw."""
+    standing = min((d for d in app.session.elements() if d.wall is None and d.box is not None), key=lambda d: d.id)
+    assert standing.box is not None
+    browser = _browser(app)
+    page.set_viewport_size({"width": VIEWPORT["width"], "height": 1800})  # the whole panel in view
+    _click(page, page.get_by_role("tab", name="Review"))
+    _click(page, page.get_by_text("Filter", exact=True))
+    _click(page, page.get_by_role("combobox", name="Status", exact=True))
+    _click(page, page.get_by_role("option", name="all", exact=True))  # a decided object's box is corrected too
+    _until(lambda: browser.review._filter.status == "all", "the filter admits every status")
+    label = next(k for k, v in browser.review._labels.items() if v == standing.id)
+    _click(page, page.get_by_role("combobox", name="Element", exact=True).first)
+    _click(page, page.get_by_role("option", name=label, exact=True))
+    _until(lambda: browser.review.selected == standing.id, "the free-standing object selected")
+    _click(page, page.get_by_text("Free-standing box", exact=True).first)
+    fields = browser.review.box_fields
+    _until(lambda: fields.sides[1].value == pytest.approx(standing.box.size[1] * 1000, abs=0.1),
+           "the fields show the selected box")
+    bottom = standing.box.center[2] - standing.box.size[2] / 2
+    x, y = round(standing.box.center[0] + 0.05, 3), round(standing.box.center[1] - 0.04, 3)
+    yaw = round((standing.box.yaw_deg + 180.0 + 12.5) % 360.0 - 180.0, 1)
+    sides = (round(standing.box.size[0] * 1000) + 40, round(standing.box.size[1] * 1000) + 30, 1234)
+    typed = (("Centre x (m)", fields.x, x), ("Centre y (m)", fields.y, y), ("Yaw (°)", fields.yaw_deg, yaw),
+             ("Box x (mm)", fields.sides[0], sides[0]), ("Box y (mm)", fields.sides[1], sides[1]),
+             ("Box height (mm)", fields.sides[2], sides[2]))
+    for name, field, value in typed:
+        entry = page.locator(f"xpath=(//*[normalize-space(text())='{name}'])[1]/following::input[1]")
+        entry.fill(str(value), timeout=90_000)
+        entry.press("Enter", timeout=90_000)
+        _until(lambda field=field, value=value: field.value == pytest.approx(value), f"{name} reached the server")
+    before = len(app.session.store.decisions())
+    _click(page, page.get_by_role("button", name="Apply box").first)
+    _until(lambda: len(app.session.store.decisions()) > before, "the correction journalled")
+    held = app.session.review.get(standing.id).box
+    assert held is not None
+    assert held.center == pytest.approx((x, y, bottom + 1.234 / 2), abs=1e-3), "moved in plan, standing where it stood"
+    assert held.size == pytest.approx((sides[0] / 1000, sides[1] / 1000, 1.234), abs=1e-4)
+    assert held.yaw_deg == pytest.approx(yaw, abs=1e-6)
+    last = app.session.store.decisions()[-1]
+    assert (last.reviewer, last.action, last.element) == ("vera", "resize", standing.id)
+    assert last.after is not None and last.after["box"] == held.model_dump(mode="json")
+    handle = browser.review.box_handle
+    assert np.asarray(handle.position) + app.centre_world == pytest.approx(np.asarray(held.center), abs=1e-3)
+    assert rotation_yaw(handle.wxyz) == pytest.approx(yaw, abs=0.01)
+    time.sleep(3.0)  # the redrawn box reaches the canvas
+    _picture(page, "free-standing-box")
+    page.set_viewport_size(VIEWPORT)
