@@ -472,7 +472,8 @@ def test_a_reviewer_corrects_a_free_standing_box_by_its_typed_fields(app: App, p
     browser = _browser(app)
     page.set_viewport_size({"width": VIEWPORT["width"], "height": 1800})  # the whole panel in view
     _click(page, page.get_by_role("tab", name="Review"))
-    _click(page, page.get_by_text("Filter", exact=True))
+    if not page.get_by_role("combobox", name="Status", exact=True).is_visible():
+        _click(page, page.get_by_text("Filter", exact=True))
     _click(page, page.get_by_role("combobox", name="Status", exact=True))
     _click(page, page.get_by_role("option", name="all", exact=True))  # a decided object's box is corrected too
     _until(lambda: browser.review._filter.status == "all", "the filter admits every status")
