@@ -2,16 +2,17 @@
 removed, what remains is clustered, and each cluster is boxed and recognised among the library's entries
 marked `free_standing`.
 
-Per storey, points from its floor up to `top_m` are thinned to a voxel grid (Open3D), the points on and just
-behind every wall face are dropped, and the rest is clustered with Open3D's DBSCAN. A cluster is an object when
-it stands on the floor, is larger than `min_size_m` and stands near a wall face. Its box is upright, its height
-from the floor to its top, its footprint a rectangle of its plan points along an edge of their convex hull
-(OpenCV): the one that leaves the points on its sides, since the minimum area is ambiguous for the L a scanner
-sees of a front and one side. A side no scanner saw (the back of a cabinet against a wall) leaves the measured
-depth short, so once the cluster is recognised its depth is the entry's wherever the measured one is shorter,
-grown toward the wall behind it (never through it). Recognition weighs the fit of the box to each entry's size
-(width and height both ways, depth only when measured longer than the entry's) and the cluster's colour against
-the entry's views (a library entry may have several: whichever side faced the scanners).
+Per storey, points from its floor up to `top_m` are thinned to a voxel grid (Open3D), the points on and just behind
+every wall face are dropped, and the rest is clustered with Open3D's DBSCAN. A cluster is an object when it stands
+on the floor, is larger than `min_size_m` and stands near a wall face. Its box is upright, its height from the
+floor to its top, its footprint a rectangle of its plan points along an edge of their convex hull (OpenCV): the one
+that leaves the points on its sides, since the minimum area is ambiguous for the L a scanner sees of a front and
+one side; each side where a surface ends, not at a few stray returns past it. A long footprint stands before the
+wall along its long side. A side no scanner saw (the back of a cabinet against a wall) leaves the measured depth
+short, so once the cluster is recognised its depth is the entry's wherever the measured one is shorter, grown
+toward the wall behind it (never through it). Recognition weighs the fit of the box to each entry's size (width and
+height both ways, depth only when measured longer than the entry's) and the cluster's colour against the entry's
+views (a library entry may have several: whichever side faced the scanners).
 """
 
 from __future__ import annotations
@@ -37,6 +38,16 @@ from pipeline.walls import Wall
 TOP_QUANTILE = 0.999
 """An object's top is this quantile of its heights, not the highest point: a few stray returns strung above a
 desk (measured: 8 of 15,000 voxels) made it 4 cm taller."""
+
+SURFACE_SHARE = 0.05
+SURFACE_VOXELS = 2
+"""A slice `SURFACE_VOXELS` voxels thick across one of a cluster's axes is a surface's when it holds this share
+of the median occupied slice's points (strays fill one or two voxels of a slice that faces fill by the
+hundred)."""
+
+ELONGATED = 1.5
+"""A footprint this many times longer than wide stands with its long side to a wall (cabinets, shelves, desks,
+radiators): its back is hidden and measured short, so the wall its end is near may be nearer."""
 
 Doors = Mapping[str, Sequence[tuple[float, float]]]
 """Face id → the (u0, u1) spans of its door openings, metres along the face (`WallRecord.openings`)."""
@@ -293,7 +304,7 @@ def _boxed(points: np.ndarray, colours: np.ndarray, floor_z: float, faces: Seque
            params: FreeStandingParams, doors: Doors) -> Cluster | None:
     """The cluster's upright box with x along its nearest face, or None when it is no object by size or
     place."""
-    (cx, cy), (w, h), angle = _footprint(points[_core(points, params), :2])
+    (cx, cy), (w, h), angle = _footprint(points[_core(points, params), :2], SURFACE_VOXELS * params.voxel_m)
     corners = cv2.boxPoints(((cx, cy), (w, h), angle)).astype(np.float64)
     height = float(np.quantile(points[:, 2], TOP_QUANTILE) - floor_z)
     longest, thin = max(w, h), min(w, h) < params.min_thickness_m
@@ -303,11 +314,16 @@ def _boxed(points: np.ndarray, colours: np.ndarray, floor_z: float, faces: Seque
         return None
     edge = corners[1] - corners[0]
     other = corners[2] - corners[1]
-    if thin:  # a front seen alone stands before the wall its back is against, not before a side wall nearer by
+    nearest = None
+    if thin or longest >= ELONGATED * min(w, h):
+        # a front seen alone, or a long object (its back's depth unseen), stands before the wall along its long
+        # side, not before a side wall its end is nearer to; a long one of no such wall stands end-on to one
         long_side = edge if np.linalg.norm(edge) >= np.linalg.norm(other) else other
         long_side = long_side / np.linalg.norm(long_side)
-        faces = [f for f in faces if abs(float(f.u[:2] @ long_side)) > math.cos(math.radians(30))]
-    nearest = _nearest_face(corners, faces, params.near_wall_m)
+        parallel = [f for f in faces if abs(float(f.u[:2] @ long_side)) > math.cos(math.radians(30))]
+        nearest = _nearest_face(corners, parallel, params.near_wall_m)
+    if nearest is None and not thin:
+        nearest = _nearest_face(corners, faces, params.near_wall_m)
     if nearest is None:
         return None
     u = nearest.u[:2]
@@ -333,9 +349,10 @@ def _core(points: np.ndarray, params: FreeStandingParams) -> np.ndarray:
     return core if core.sum() >= 3 else np.ones(len(points), bool)
 
 
-def _footprint(xy: np.ndarray) -> tuple[tuple[float, float], tuple[float, float], float]:
+def _footprint(xy: np.ndarray, slice_m: float) -> tuple[tuple[float, float], tuple[float, float], float]:
     """The plan rectangle of (N, 2) points as `cv2.minAreaRect` gives it ((centre), (w, h), angle in degrees),
-    turned to the hull edge whose rectangle has the points on its sides.
+    turned to the hull edge whose rectangle has the points on its sides, its sides where surfaces are
+    (`_extent`).
 
     The minimum-area rectangle is ambiguous for what a scanner sees of most objects: the front and one side, an
     L whose hull is a right triangle, and the rectangle along its hypotenuse has the same area as the true one
@@ -346,12 +363,15 @@ def _footprint(xy: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]
     hull = cv2.convexHull(xy).reshape(-1, 2).astype(np.float64)
     edges = np.roll(hull, -1, axis=0) - hull
     angles = np.unique(np.round(np.arctan2(edges[:, 1], edges[:, 0]) % (np.pi / 2), 4))
-    sample = xy[:: max(1, len(xy) // 4000)].astype(np.float64)
+    points = xy.astype(np.float64)
+    sample = points[:: max(1, len(xy) // 4000)]
     best: tuple[float, tuple[float, float], tuple[float, float], float] | None = None
     for angle in angles:
         cos, sin = math.cos(angle), math.sin(angle)
-        turned = sample @ np.array([[cos, -sin], [sin, cos]])  # coordinates along the edge and across it
-        low, high = turned.min(axis=0), turned.max(axis=0)
+        turn = np.array([[cos, -sin], [sin, cos]])  # to coordinates along the edge and across it
+        (low_x, high_x), (low_y, high_y) = (_extent(points @ turn[:, k], slice_m) for k in (0, 1))
+        low, high = np.array([low_x, low_y]), np.array([high_x, high_y])
+        turned = np.clip(sample @ turn, low, high)
         to_side = np.minimum(turned - low, high - turned).min(axis=1).mean()
         middle = (low + high) / 2
         centre = (float(middle[0] * cos - middle[1] * sin), float(middle[0] * sin + middle[1] * cos))
@@ -360,6 +380,29 @@ def _footprint(xy: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]
             best = (float(to_side), centre, size, math.degrees(angle))
     assert best is not None
     return best[1], best[2], best[3]
+
+
+def _extent(values: np.ndarray, slice_m: float) -> tuple[float, float]:
+    """The low and high ends of (N,) coordinates along one axis where a surface ends: the outermost values whose
+    slice `slice_m` thick inward holds at least `SURFACE_SHARE` of a typical slice's points (the median
+    occupied one of a grid of such slices).
+
+    Every surface crossing a slice puts a row of points in it (a side face all of its own), so the slices at an
+    object's ends are as full as any; a few stray returns off an edge that are still DBSCAN core points (among
+    dense face points: a cabinet 3.3 cm too deep) fill almost nothing of theirs. The slice is taken from each
+    value inward, not from a fixed grid, whose outermost cell may hold only a sliver of the end's surface.
+    """
+    ordered = np.sort(values)
+    grid = np.bincount(((ordered - ordered[0]) / slice_m).astype(np.int64))
+    least = SURFACE_SHARE * float(np.median(grid[grid > 0]))
+    index = np.arange(len(ordered))
+    inward_up = np.searchsorted(ordered, ordered + slice_m, side="right") - index
+    inward_down = index + 1 - np.searchsorted(ordered, ordered - slice_m, side="left")
+    low = np.flatnonzero(inward_up >= least)
+    high = np.flatnonzero(inward_down >= least)
+    if len(low) == 0 or len(high) == 0 or ordered[high[-1]] <= ordered[low[0]]:
+        return float(ordered[0]), float(ordered[-1])
+    return float(ordered[low[0]]), float(ordered[high[-1]])
 
 
 def _at_door(corners: np.ndarray, faces: Sequence[Wall], doors: Doors, reach: float) -> bool:

@@ -91,6 +91,29 @@ def test_a_box_seen_from_its_front_and_one_side_only_is_turned_right() -> None:
     assert abs(found[0].size[0] - 1.0) < 0.02 and abs(found[0].size[1] - 0.35) < 0.02
 
 
+def test_stray_returns_off_a_face_do_not_stretch_the_box() -> None:
+    """Three returns 3.3 cm past a seen side, among its dense points (DBSCAN core points, so the core filter
+    keeps them): the box ends at the side's surface, not at them."""
+    points = _box_surface((2.0, 0.6), (1.0, 0.45, 1.05), 0.0, seen="back right top")
+    strays = np.array([[2.533, 0.55, 0.98], [2.534, 0.62, 1.0], [2.533, 0.7, 1.01]])
+    xyz = np.concatenate([points, strays]).astype(np.float32)
+    found = find_objects(xyz, np.full((len(xyz), 3), 150, np.uint8), floor_z=0.0, faces=[_wall()])
+    assert len(found) == 1
+    assert abs(found[0].size[0] - 1.0) < 0.01 and abs(found[0].center[0] - 2.0) < 0.005
+
+
+def test_a_long_object_stands_before_the_wall_along_its_long_side() -> None:
+    """A 1.0 × 0.35 m shelf 7 cm off the wall behind it, its end 5 cm off a side wall: it stands against the
+    wall behind it (its x along that wall), though its end is nearer the side wall."""
+    points = _box_surface((4.05, 0.245), (1.0, 0.35, 1.9), 0.0, seen="back right")
+    side = Wall(origin=np.array([3.5, 0.0, 0.0]), normal=np.array([1.0, 0.0, 0.0]), width=3.0, height=2.6,
+                inliers=0, rms_m=0.0, id="W2", storey="S1", room="R1")
+    found = find_objects(points.astype(np.float32), np.full((len(points), 3), 150, np.uint8), floor_z=0.0,
+                         faces=[_wall(), side])
+    assert len(found) == 1 and found[0].wall.id == "W1"
+    assert abs(found[0].size[0] - 1.0) < 0.02 and abs(found[0].size[1] - 0.35) < 0.02
+
+
 def test_a_shelf_seen_only_from_its_front_is_kept_and_an_open_door_leaf_is_not() -> None:
     """Both are thin planes 2 m high; the leaf stands at its door opening's edge (x = 4, u = 2 on W1), hinged
     there and swung into the room, the shelf's front 50 cm off the wall away from any door."""
