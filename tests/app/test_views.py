@@ -508,8 +508,9 @@ def test_a_reviewer_corrects_a_free_standing_box_by_its_typed_fields(app: App, p
     last = app.session.store.decisions()[-1]
     assert (last.reviewer, last.action, last.element) == ("vera", "resize", standing.id)
     assert last.after is not None and last.after["box"] == held.model_dump(mode="json")
-    handle = browser.review.box_handle
-    assert np.asarray(handle.position) + app.centre_world == pytest.approx(np.asarray(held.center), abs=1e-3)
+    handle = browser.review.box_handle  # moved by the redraw that follows the decision
+    _until(lambda: np.allclose(np.asarray(handle.position) + app.centre_world, held.center, atol=1e-3),
+           "the handle at the new centre")
     assert rotation_yaw(handle.wxyz) == pytest.approx(yaw, abs=0.01)
     time.sleep(3.0)  # the redrawn box reaches the canvas
     _picture(page, "free-standing-box")
