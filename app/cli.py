@@ -258,7 +258,8 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--report", type=Path, metavar="DIR", help="Markdown/HTML summary with a picture per wall")
     check.add_argument("--library", type=Path, help="library mapping IFC classes to types (default: bundled)")
     check.add_argument("--tolerance-mm", type=float, default=50.0)
-    check.add_argument("--bcf", type=Path, help="BCF file with one topic per missing, displaced or extra element")
+    check.add_argument("--bcf", type=Path, help="BCF file with one topic per missing, displaced or extra element "
+                       "and per deviation by size")
     check.add_argument("--bcf-version", choices=("2.1", "3.0"), default="3.0")
     check.add_argument("--as-is", type=Path, metavar="OUT.ifc",
                        help="a copy of the design with found elements moved to where they were measured, extra added")

@@ -1,8 +1,10 @@
 """BCF issues from a Scan-vs-BIM check (BCF 2.1 or 3.0), written with bcf-client (IfcOpenShell's BCF library).
 
-One topic per missing, displaced or extra element, with a viewpoint looking at it and its IfcGuid selected
-(the design's GlobalId; for an extra element, the GlobalId our IFC export gives it), and a snapshot PNG: the
-wall drawn with the element marked.
+One topic per missing, displaced or extra element, and per deviation of the check by size (an object of
+another size than the design's, one missing from the design, a designed one not found in the scan), with a
+viewpoint looking at it and its IfcGuid selected (the design's GlobalId; for a detection the design lacks, the
+GlobalId our IFC export gives it), and a snapshot PNG: the wall drawn with the element marked. A detection the
+check by size compared is not also an extra device: that check says how it differs, or that it matches.
 """
 
 from __future__ import annotations
@@ -19,10 +21,14 @@ from pipeline import atomic
 from pipeline.bim.check import CheckResult
 from pipeline.bim.design import Design
 from pipeline.bim.ifc import stable_guid
+from pipeline.bim.objects import compared_detections
 from pipeline.geometry import WallFrame
 from pipeline.models import Detection, DetectionsFile
 
 _KINDS = (("missing", "Missing"), ("displaced", "Displaced"), ("extra", "Not in the design"))
+_OBJECT_KINDS = (("size_mismatched", "Size differs from the design"), ("missing_from_design", "Not in the design"),
+                 ("not_found_in_scan", "Not found in the scan"))
+"""The deviations of the check by size (`pipeline.bim.objects`); a matched object is none."""
 
 
 @dataclass(frozen=True)
@@ -36,7 +42,7 @@ class Issue:
 
 
 def check_issues(result: CheckResult, centres: Mapping[str, npt.ArrayLike], project_name: str) -> list[Issue]:
-    """One issue per missing, displaced or extra element of a check.
+    """One issue per missing, displaced or extra element of a check and per deviation of its check by size.
 
     Args:
         result: From `pipeline.bim.check.check`.
@@ -45,14 +51,24 @@ def check_issues(result: CheckResult, centres: Mapping[str, npt.ArrayLike], proj
         project_name: Seeds the GlobalId an extra element gets in our IFC export, which its topic selects.
 
     Returns:
-        The issues, missing first, then displaced, then extra.
+        The issues, missing first, then displaced, extra, of another size, missing from the design and not found
+        in the scan.
     """
+    compared = compared_detections(result.objects)
     issues = []
     for key, label in _KINDS:
         for row in getattr(result, key):
+            if key == "extra" and row["detection"] in compared:
+                continue
             guid = row.get("global_id") or stable_guid(project_name, "element", row["detection"])
             centre = np.asarray(row.get("center") or centres[row.get("global_id") or row["detection"]], float)
             issues.append(Issue(f"{label}: {row['type']}", _describe(key, row), centre, guid))
+    for key, label in _OBJECT_KINDS:
+        for row in result.objects.get(key, []):
+            guid = row.get("global_id") or stable_guid(project_name, "element", row["detection"])
+            what = row.get("type") or row.get("name") or row["ifc_class"]
+            issues.append(Issue(f"{label}: {what}", _describe_object(key, row), np.asarray(row["center"], float),
+                                guid))
     return issues
 
 
@@ -113,6 +129,23 @@ def _describe(key: str, row: dict) -> str:
     if key == "missing":
         return f"Designed element {row['global_id']} was not found in the scans."
     return f"Detection {row['detection']} matches no element of the design."
+
+
+def _describe_object(key: str, row: dict) -> str:
+    size = _size_text(row["size_mm"])
+    if key == "size_mismatched":
+        difference = ", ".join(f"{d:+.0f}" for d in row["size_difference_mm"])
+        return (f"Detection {row['detection']} ({row['type']}, {size} mm) is near designed {row['ifc_class']} "
+                f"{row['global_id']} ({_size_text(row['design_size_mm'])} mm) but differs by {difference} mm "
+                "(width, depth, height).")
+    if key == "missing_from_design":
+        return (f"Detection {row['detection']} ({row['type']}, {size} mm) matches no designed element by size "
+                "nearby.")
+    return f"Designed {row['ifc_class']} {row['global_id']} ({size} mm) was not found in the scans."
+
+
+def _size_text(size_mm: Sequence[float]) -> str:
+    return " × ".join(f"{s:.0f}" for s in size_mm)
 
 
 def _snapshot(centre: np.ndarray, walls: Sequence[dict], title: str) -> bytes:

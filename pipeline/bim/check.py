@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.bim.design import Design, DesignElement
-from pipeline.bim.objects import check_objects
+from pipeline.bim.objects import DETECTION_OUTCOMES, check_objects
 from pipeline.errors import AsisError
 from pipeline.geometry import WallFrame, in_plane, in_plane_distance
 from pipeline.models import Detection, DetectionsFile
@@ -142,7 +142,7 @@ def check(design: Design, detections: DetectionsFile, tolerance_mm: float = 50.0
                          coverage=wall_coverage(design, detections.walls))
     result.objects = check_objects(design, detections, taken={row["global_id"] for row in found + displaced})
     by_id = {d.id: d for d in detections.detections}
-    for outcome in ("matched", "size_mismatched", "missing_from_design"):
+    for outcome in DETECTION_OUTCOMES:
         for row in result.objects[outcome]:
             row.update(_where(by_id[row["detection"]], walls))
     _match_walls(result, design, detections.walls)

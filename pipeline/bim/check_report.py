@@ -1,7 +1,9 @@
 """The Scan-vs-BIM summary: Markdown and HTML with one picture per scanned wall.
 
 Picture colours: found green, displaced orange (at the measured place), missing blue (at the designed place),
-extra red.
+extra red; the objects compared by size (`pipeline.bim.objects`) likewise: matched green, of another size
+orange, missing from the design red, a designed one not found in the scan blue, each drawn on the wall it stands
+in front of (a free-standing object's box is moved onto that wall's plane).
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ import numpy as np
 from pipeline import atomic
 from pipeline.bim.check import CheckResult
 from pipeline.bim.design import Design
+from pipeline.bim.objects import compared_detections
+from pipeline.geometry import WallFrame
 from pipeline.models import DetectionsFile
 from pipeline.report import (
     BLUE,
@@ -100,8 +104,36 @@ def _marks(result: CheckResult, design: Design, detections: DetectionsFile) -> l
               for r in result.displaced]
     marks += [Mark(r["center"], _size(designed[r["global_id"]]), BLUE, f"missing {r['type']}")
               for r in result.missing]
-    marks += [detected(r, RED, f"extra {r['type']}") for r in result.extra]
-    return marks
+    compared = compared_detections(result.objects)
+    marks += [detected(r, RED, f"extra {r['type']}") for r in result.extra if r["detection"] not in compared]
+    return marks + _object_marks(result.objects, detections.walls)
+
+
+def _object_marks(objects: dict, walls: list[dict]) -> list[Mark]:
+    """The check by size's rows as marks on the wall each stands in front of, the box's width and height."""
+    def mark(row: dict, colour: tuple[int, int, int], label: str) -> Mark:
+        size = row["size_mm"]
+        return Mark(_onto_wall(np.asarray(row["center"], float), walls), (size[0] / 1000, size[2] / 1000), colour,
+                    label)
+
+    marks = [mark(r, GREEN, f"matched {r['type']}") for r in objects.get("matched", [])]
+    marks += [mark(r, ORANGE, f"{r['type']} size " + "/".join(f"{d:+.0f}" for d in r["size_difference_mm"]) + " mm")
+              for r in objects.get("size_mismatched", [])]
+    marks += [mark(r, RED, f"not designed {r['type']}") for r in objects.get("missing_from_design", [])]
+    return marks + [mark(r, BLUE, f"not found {r.get('name') or r['ifc_class']}")
+                    for r in objects.get("not_found_in_scan", [])]
+
+
+def _onto_wall(centre: np.ndarray, walls: list[dict]) -> tuple[float, ...]:
+    """`centre` moved onto the plane of the nearest wall it stands in front of (within its ends, below its head), so a
+    free-standing object is drawn where one sees it against that wall; unchanged when it is in front of none."""
+    best: tuple[float, np.ndarray] | None = None
+    for wall in walls:
+        u, v, out = WallFrame.from_wall(wall).to_wall(centre)
+        in_front = 0.0 <= u <= wall["width"] and 0.0 <= v <= wall["height"] and out >= -0.05
+        if in_front and (best is None or out < best[0]):
+            best = (float(out), centre - float(out) * np.asarray(wall["normal"], float))
+    return tuple(centre if best is None else best[1])
 
 
 def _size(element) -> tuple[float, float]:

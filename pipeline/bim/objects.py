@@ -32,6 +32,8 @@ is paired with its own element, never its neighbour's, and the size test says wh
 COMPARABLE_RATIO = 2.0
 """A designed element more than twice or less than half the detection's size on an axis (beyond the
 tolerance) is another thing near it, not it at another size: the telephone outlet behind a cabinet."""
+DETECTION_OUTCOMES = ("matched", "size_mismatched", "missing_from_design")
+"""The `objects` rows that stand for a detection (`not_found_in_scan` rows are designed elements)."""
 STOREY_SLACK_M = 0.3
 """A detection's foot this far below a storey's elevation is still on it (a floor finish, a slab's top)."""
 
@@ -92,6 +94,12 @@ def check_objects(design: Design, detections: DetectionsFile, *, taken: Collecti
               and _within_scans(e.center, detections.walls)]
     return {**rows, "missing_from_design": missing, "not_found_in_scan": absent,
             "size_tolerance_mm": SIZE_TOLERANCE_M * 1000, "reach_m": OBJECT_REACH_M}
+
+
+def compared_detections(objects: dict) -> set[str]:
+    """Ids of the detections an `objects` entry (`check_objects`) pairs or reports: for these it, not the device
+    check's `extra`, says how the scan and the design differ (an unknown is always extra to the devices)."""
+    return {row["detection"] for key in DETECTION_OUTCOMES for row in objects.get(key, [])}
 
 
 def _scanned(det: Detection, walls: dict[str, dict]) -> _Scanned | None:

@@ -66,3 +66,27 @@ def test_check_report_names_pictures_by_index_and_escapes_ids(tmp_path: Path) ->
     folder = tmp_path / "a" / "b" / "rep"
     write_check_report(folder, result, Design("IFC4", [], []), _detections())
     _inert(folder, tmp_path, ("check.html", "check.md"))
+
+
+def test_check_pictures_mark_the_objects_compared_by_size_on_the_wall_they_stand_before(tmp_path: Path) -> None:
+    from pipeline.bim.check_report import ORANGE
+    from pipeline.report import BLUE, GREEN, RED
+    from tests.pipeline.bim.test_bcf import OBJECTS, WALLS
+
+    # the matched unknown is extra to the devices too; drawn as such, its detection (not in the file) is looked up
+    extra = [{"detection": "d-u1", "type": "unknown", "center": [0.5, 0, 1.5]}]
+    result = CheckResult(found=[], displaced=[], missing=[], extra=extra, skipped=[], objects=OBJECTS)
+    write_check_report(tmp_path / "rep", result, Design("IFC4", [], []), DetectionsFile(walls=WALLS, detections=[]))
+    picture = cv2.imread(str(tmp_path / "rep" / "wall-001.png"))
+    rows = picture.shape[0]
+
+    def corner(key: str) -> tuple[int, ...]:
+        """The colour at the top-left corner of the row's box (its centre's u, v; width and height)."""
+        row = OBJECTS[key][0]
+        (u, _, v), (w, _, h) = row["center"], row["size_mm"]
+        return tuple(int(c) for c in picture[int(rows - (v + h / 2000) / 0.005), int((u - w / 2000) / 0.005)])
+
+    assert corner("matched") == GREEN
+    assert corner("size_mismatched") == ORANGE
+    assert corner("missing_from_design") == RED
+    assert corner("not_found_in_scan") == BLUE, "a desk 0.4 m out, drawn on the wall it stands before"

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import re
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -105,8 +107,13 @@ def test_check_command_reports_objects_and_refuses_a_malformed_design(tmp_path: 
     detections.write_text(DetectionsFile(walls=_building_walls(), detections=_scanned()).model_dump_json())
     out = tmp_path / "report.json"
     args = ["check", "--detections", str(detections), "--out", str(out), "--library", str(tmp_path / "lib")]
-    assert main([*args, "--design", str(design), "--report", str(tmp_path / "summary")]) == 0
+    bcf = tmp_path / "issues.bcf"
+    assert main([*args, "--design", str(design), "--report", str(tmp_path / "summary"), "--bcf", str(bcf)]) == 0
     report = json.loads(out.read_text())
+    with zipfile.ZipFile(bcf) as archive:
+        titles = sorted(re.findall(r"<Title>(.*?)</Title>", b"".join(
+            archive.read(n) for n in archive.namelist() if n.endswith("markup.bcf")).decode()))
+    assert titles == ["Not found in the scan: desk", "Not in the design: bin", "Size differs from the design: unknown"]
     summary = (tmp_path / "summary" / "check.md").read_text()
     assert "object size mismatched: unknown detection d-panel" in summary and r"size_difference_mm \[80.0" in summary
     assert [len(report["objects"][k]) for k in ("matched", "size_mismatched", "missing_from_design",
