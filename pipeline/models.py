@@ -515,6 +515,10 @@ class Detection(BaseModel):
     """Measured protrusion from the wall, metres (`pipeline.unknowns` measures it for `unknown` objects)."""
     colour: tuple[Channel, Channel, Channel] | None = None
     """Mean RGB (0–255) of the object's front as scanned, for an `unknown` object (`pipeline.unknowns`)."""
+    roll_deg: float = Field(default=0.0, gt=-90, le=90, exclude_if=lambda value: value == 0.0)
+    """An `unknown` object's turn in its wall's plane: of its width axis from `u` toward `v` (counter-clockwise
+    as seen from the room), degrees; `width` and `height` are along its own axes. 0 (level, and not written)
+    for everything else."""
     box: OrientedBox | None = Field(default=None, exclude_if=lambda box: box is None)
     """A free-standing object's oriented box (issue 15, part 3); None for a wall component, whose record is
     then written as before (no `box` key)."""

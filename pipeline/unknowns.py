@@ -11,6 +11,12 @@ an edge covering a uniform share of the pixel with probability n / (n + 1) inste
 by the difference (nothing with one point a pixel, half a pixel with many); the fit takes it back. Relief at
 the wall's foot stands on the floor (free-standing furniture) and is not proposed here, nor relief at its head
 or ends (the ceiling, the neighbouring wall seen edge on).
+
+An object mounted turned in the wall plane (a box hung askew) is measured in its own frame: the turn is its
+relief's principal axis (its least-area rectangle's, `cv2.minAreaRect`, when square), the images are turned
+back about its centre, and the edges are fitted there as for a level one. A turn smaller than moves the far
+end of its longer side by `_TURN_PX` pixels is noise of that fit (and changes the box by less than a pixel):
+such an object is level.
 """
 
 from __future__ import annotations
@@ -33,28 +39,30 @@ FRONT_LAYER_MM = 12.0
 """`OrthoParams.front_layer_m` by default, mm: objects deeper than this have their edge pixels read as object."""
 _CORE = 0.2
 """Share of an object cut off each end before its edge lines are fitted: corners and bevels bend them."""
+_TURN_PX = 2.0
+"""A turn counts when it lifts one end of the object's longer side this many pixels over the other."""
+_ELONGATED = 1.5
+"""Variance along the principal axis over that across (a 3 : 2 box has 2.25): its axis gives the turn."""
 
 
 @dataclass(frozen=True)
 class MeasuredBox:
-    """An object standing proud of a wall, fitted as an axis-aligned box, in pixels of the orthoimage."""
+    """An object standing proud of a wall, fitted as a box, in pixels of the orthoimage."""
 
-    left: float
-    right: float
-    top: float
-    bottom: float
-    """Edges, fractional pixels (column of the left edge, …, row of the bottom edge; pixel k spans [k, k + 1))."""
+    centre: tuple[float, float]
+    """(column, row), fractional pixels (pixel k spans [k, k + 1))."""
+    width_px: float
+    height_px: float
+    """Along its own axes: level, the orthoimage's columns and rows."""
+    roll_deg: float
+    """Its turn in the wall plane, counter-clockwise as seen from the room (width axis from u toward v), degrees
+    in (−45, 45]; 0 for a level object."""
     depth_mm: float
     """Protrusion of its top from the wall plane."""
     colour: tuple[int, int, int]
     """Mean RGB of its front."""
     fill: float
     """Share of the fitted box the relief fills (1 for a box-shaped object)."""
-
-    @property
-    def centre(self) -> tuple[float, float]:
-        """(column, row), fractional pixels."""
-        return (self.left + self.right) / 2, (self.top + self.bottom) / 2
 
 
 def find_unknowns(
@@ -104,9 +112,12 @@ def find_unknowns(
         mask = labels[y : y + h, x : x + w] == index
         if _claimed(box, mask, claimed, params.claimed_share):
             continue
-        measured = _measure(relief_mm, smooth, rgb, count, box, mask, area, front_layer_mm)
-        size_mm = ((measured.right - measured.left) * px_mm, (measured.bottom - measured.top) * px_mm,
-                   measured.depth_mm)
+        roll = _roll_deg(mask)
+        if roll == 0.0:
+            measured = _measure(relief_mm, smooth, rgb, count, box, mask, area, front_layer_mm)
+        else:
+            measured = _measure_turned(relief_mm, smooth, rgb, count, labels == index, box, roll, front_layer_mm)
+        size_mm = (measured.width_px * px_mm, measured.height_px * px_mm, measured.depth_mm)
         if size_mm[2] > params.max_depth_ratio * min(size_mm[:2]):
             continue
         if any(_same_size(size_mm, library, params) for library in library_sizes_mm):
@@ -175,6 +186,51 @@ def _claimed(box: Box, mask: np.ndarray, claimed: Sequence[Box], share: float) -
     return False
 
 
+def _roll_deg(mask: np.ndarray) -> float:
+    """The relief's turn (`MeasuredBox.roll_deg`): of its principal axis when it is elongated (second moments
+    average over every pixel, finer than a pixel), else of its least-area rectangle; 0 when within the fit's noise
+    (`_TURN_PX` over the longer side)."""
+    rows, columns = np.nonzero(mask)
+    points = np.column_stack([columns, -rows]).astype(np.float32)  # v up: counter-clockwise as seen
+    corners = cv2.boxPoints(cv2.minAreaRect(points))
+    side = corners[1] - corners[0]
+    angle = float(np.degrees(np.arctan2(side[1], side[0])))
+    spread, axes = np.linalg.eigh(np.cov(points.T.astype(np.float64)))
+    if spread[1] >= _ELONGATED * spread[0]:
+        angle = float(np.degrees(np.arctan2(axes[1, 1], axes[0, 1])))
+    roll = (angle + 45.0) % 90.0 - 45.0  # the side nearest the horizontal is the width
+    roll = 45.0 if roll == -45.0 else roll
+    longer = float(max(np.linalg.norm(corners[1] - corners[0]), np.linalg.norm(corners[2] - corners[1])))
+    return roll if abs(np.sin(np.radians(roll))) * longer >= _TURN_PX else 0.0
+
+
+def _measure_turned(relief: np.ndarray, smooth: np.ndarray, rgb: np.ndarray, count: np.ndarray, mask: np.ndarray,
+                    box: Box, roll_deg: float, front_layer_mm: float) -> MeasuredBox:
+    """`_measure` in the object's own frame: each image turned back by `roll_deg` about the relief box's centre
+    into a window that holds the whole object, measured there, the centre turned forward again."""
+    pivot = ((box[0] + box[2]) / 2, (box[1] + box[3]) / 2)
+    reach = int(np.ceil(np.hypot(box[2] - box[0], box[3] - box[1]) / 2)) + 4
+    # cv2's positive angle turns an image counter-clockwise as displayed (row 0 on top, as seen): turn it back
+    back = cv2.getRotationMatrix2D(pivot, -roll_deg, 1.0)
+    back[:, 2] += np.array([reach - pivot[0], reach - pivot[1]])
+    size = (2 * reach, 2 * reach)
+
+    def turned(image: np.ndarray, nearest: bool = False) -> np.ndarray:
+        flags = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
+        return cv2.warpAffine(image, back, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+    local_mask = turned(mask.astype(np.uint8), nearest=True) > 0
+    x, y, w, h = cv2.boundingRect(local_mask.astype(np.uint8))
+    local = _measure(turned(relief.astype(np.float32)), turned(smooth), turned(rgb),
+                     turned(count.astype(np.float32), nearest=True), (x, y, x + w, y + h),
+                     local_mask[y : y + h, x : x + w], int(local_mask.sum()), front_layer_mm)
+    # back to the orthoimage by the inverse turn; cv2 puts pixel k's centre at k, a measured box at k + 1/2
+    column, row = local.centre
+    centre = cv2.invertAffineTransform(back) @ np.array([column - 0.5, row - 0.5, 1.0]) + 0.5
+    return MeasuredBox((float(centre[0]), float(centre[1])), local.width_px, local.height_px, roll_deg,
+                       local.depth_mm, local.colour, local.fill)
+
+
 def _measure(relief: np.ndarray, smooth: np.ndarray, rgb: np.ndarray, count: np.ndarray, box: Box,
              mask: np.ndarray, area: int, front_layer_mm: float) -> MeasuredBox:
     x0, y0, x1, y1 = box
@@ -200,7 +256,8 @@ def _measure(relief: np.ndarray, smooth: np.ndarray, rgb: np.ndarray, count: np.
     upper, lower = (upper, lower) if lower > upper else (float(y0 - window[1]), float(y1 - window[1]))
     colour = rgb[y0:y1, x0:x1][inside].reshape(-1, 3).mean(axis=0)
     fill = min(1.0, area / max((right - left) * (lower - upper), 1.0))
-    return MeasuredBox(window[0] + left, window[0] + right, window[1] + upper, window[1] + lower, depth_mm,
+    centre = (window[0] + (left + right) / 2, window[1] + (upper + lower) / 2)
+    return MeasuredBox(centre, right - left, lower - upper, 0.0, depth_mm,
                        (int(round(colour[0])), int(round(colour[1])), int(round(colour[2]))), fill)
 
 
@@ -265,8 +322,9 @@ def _detection(image: WallImage, box: MeasuredBox, pixel_size_m: float) -> Detec
         center=(round(float(centre[0]), 6), round(float(centre[1]), 6), round(float(centre[2]), 6)),
         u=round(u, 4),
         v=round(v, 4),
-        width=round((box.right - box.left) * pixel_size_m, 4),
-        height=round((box.bottom - box.top) * pixel_size_m, 4),
+        width=round(box.width_px * pixel_size_m, 4),
+        height=round(box.height_px * pixel_size_m, 4),
+        roll_deg=round(box.roll_deg, 2),
         depth=round(box.depth_mm / 1000, 4),
         colour=box.colour,
         score=round(box.fill, 4),

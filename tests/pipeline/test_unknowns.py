@@ -22,10 +22,11 @@ BOX = (0.12, 0.08, 0.04)
 
 
 def _scanned_wall(boxes: list[tuple[float, float, tuple[float, float, float], tuple[int, int, int]]],
-                  *, spacing_m: float = 0.0025, seed: int = 0) -> WallImage:
+                  *, spacing_m: float = 0.0025, seed: int = 0, roll_deg: float = 0.0) -> WallImage:
     """A wall scanned as points (`spacing_m` apart, 1 mm noise) with boxes at (u, v) of (w, h, d) metres and a
-    colour, so the rasteriser's front layer decides their edges as it does a scan's (the wall behind a box
-    deeper than the layer is left in: the layer drops it, as it would be in the scanner's shadow)."""
+    colour, each turned `roll_deg` in the wall plane (counter-clockwise as seen), so the rasteriser's front layer
+    decides their edges as it does a scan's (the wall behind a box deeper than the layer is left in: the layer
+    drops it, as it would be in the scanner's shadow)."""
     rng = np.random.default_rng(seed)
     wall = Wall(np.zeros(3), np.array([0.0, -1.0, 0.0]), WALL_W, WALL_H, 1000, 0.001, "W1")
     count = int(WALL_W * WALL_H / spacing_m**2)
@@ -34,7 +35,9 @@ def _scanned_wall(boxes: list[tuple[float, float, tuple[float, float, float], tu
     paints = [np.full((count, 3), 200, np.uint8)]
     for u, v, (w, h, d), colour in boxes:
         front = int(w * h / spacing_m**2)
-        along, up = rng.uniform(u - w / 2, u + w / 2, front), rng.uniform(v - h / 2, v + h / 2, front)
+        across, over = rng.uniform(-w / 2, w / 2, front), rng.uniform(-h / 2, h / 2, front)
+        cos, sin = np.cos(np.radians(roll_deg)), np.sin(np.radians(roll_deg))
+        along, up = u + cos * across - sin * over, v + sin * across + cos * over
         parts.append(np.column_stack([along, up, d + rng.normal(0, 0.001, front)]))
         paints.append(np.tile(np.array(colour, np.uint8), (front, 1)))
     local = np.concatenate(parts)
@@ -55,6 +58,22 @@ def test_a_box_is_measured_to_a_centimetre(u: float, v: float) -> None:
     assert abs(box.width - BOX[0]) <= 0.01 and abs(box.height - BOX[1]) <= 0.01 and abs(box.depth - BOX[2]) <= 0.01
     assert abs(box.u - u) <= 0.005 and abs(box.v - v) <= 0.005
     assert box.colour is not None and np.abs(np.subtract(box.colour, (40, 90, 160))).max() <= 10
+
+
+@pytest.mark.parametrize("roll", [-25.0, 10.0, 30.0])
+@pytest.mark.parametrize("size", [BOX, (0.4, 0.1, 0.03), (0.085, 0.085, 0.025)])
+def test_a_box_hung_turned_is_measured_in_its_own_frame(roll: float, size: tuple[float, float, float]) -> None:
+    (box,) = unknown_detections(_scanned_wall([(0.9, 0.8, size, (40, 90, 160))], roll_deg=roll), [], UnknownParams())
+    errors_mm = np.subtract((box.width, box.height, box.depth), size) * 1000
+    assert np.abs(errors_mm).max() <= 3.0, errors_mm  # an axis-aligned box of a 12 × 8 cm one at 10° is 20 mm taller
+    assert abs(box.u - 0.9) <= 0.002 and abs(box.v - 0.8) <= 0.002
+    square = size[0] == size[1]  # its least-area rectangle's turn, to a pixel over its side
+    assert abs(box.roll_deg - roll) <= (4.0 if square else 1.5)
+
+
+def test_a_level_box_has_no_turn() -> None:
+    (box,) = unknown_detections(_scanned_wall([(0.9, 0.8, (0.4, 0.1, 0.03), (40, 90, 160))]), [], UnknownParams())
+    assert box.roll_deg == 0.0 and "roll_deg" not in box.model_dump()
 
 
 def test_a_poster_is_not_an_object() -> None:
