@@ -310,6 +310,14 @@ def _frame(origin: np.ndarray, x_axis: np.ndarray, y_axis: np.ndarray) -> np.nda
     return matrix
 
 
+def in_plane_axes(u: np.ndarray, normal: np.ndarray, roll_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """A wall element's width and height axes (3,) each: the wall's `u` and up (normal × u), turned `roll_deg`
+    counter-clockwise as seen from the room (an unknown hung askew, `Detection.roll_deg`)."""
+    roll = np.radians(roll_deg)
+    level_up = np.cross(normal, u)
+    return u * np.cos(roll) + level_up * np.sin(roll), level_up * np.cos(roll) - u * np.sin(roll)
+
+
 def element_depth_m(detection: Detection, library: Library) -> float:
     """How far an element stands out of its wall, metres: its library type's depth, else the depth measured
     (an unknown object's box, `pipeline.unknowns`), else 2 cm."""
@@ -347,12 +355,13 @@ def _component(model, body, detection: Detection, walls: Sequence[dict],
         depth = element_depth_m(detection, library)
         wall = next((w for w in walls if w["id"] == detection.wall), None)
         normal = np.asarray(wall["normal"], float) if wall else np.array([0.0, -1.0, 0.0])
-        u = np.asarray(wall["u"], float) if wall else np.array([1.0, 0.0, 0.0])
-        corner = np.asarray(detection.center, float) - u * detection.width / 2 - np.array([0, 0, detection.height / 2])
-        # X along the normal (depth out of the wall), Y along u (width), Z up: a right-handed frame
+        across, up = in_plane_axes(np.asarray(wall["u"], float) if wall else np.array([1.0, 0.0, 0.0]), normal,
+                                   detection.roll_deg)
+        corner = np.asarray(detection.center, float) - across * detection.width / 2 - up * detection.height / 2
+        # X along the normal (depth out of the wall), Y along its width, Z along its height: right-handed
         shape = ifcopenshell.api.geometry.add_wall_representation(
             model, context=body, length=max(depth, 0.001), height=detection.height, thickness=detection.width)
-        placement = _frame(corner, normal, u)
+        placement = _frame(corner, normal, across)
     ifcopenshell.api.geometry.assign_representation(model, product=element, representation=shape)
     ifcopenshell.api.geometry.edit_object_placement(model, product=element, matrix=placement, is_si=True)
     if detection.wall is None:

@@ -19,7 +19,7 @@ import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSemantics, UsdShade, UsdUtils, UsdValidation, Vt
 
 from pipeline import atomic
-from pipeline.bim.ifc import element_depth_m, ifc_class_for, stable_guid
+from pipeline.bim.ifc import element_depth_m, ifc_class_for, in_plane_axes, stable_guid
 from pipeline.bim.usd_finishes import add_finish_meshes, add_floor_meshes
 from pipeline.decimate import voxel_preview
 from pipeline.errors import AsisError
@@ -212,11 +212,13 @@ def _element(stage: Usd.Stage, detection: Detection, walls: Sequence[dict], libr
         u, normal = np.array([np.cos(yaw), np.sin(yaw), 0.0]), np.array([-np.sin(yaw), np.cos(yaw), 0.0])
         width, depth, height = detection.box.size
         centre = np.asarray(detection.box.center, float)
+        up = np.array([0.0, 0.0, 1.0])
     else:
         depth = element_depth_m(detection, library)
         wall = next((w for w in walls if w["id"] == detection.wall), None)
-        u = np.asarray(wall["u"], float) if wall else np.array([1.0, 0.0, 0.0])
         normal = np.asarray(wall["normal"], float) if wall else np.array([0.0, -1.0, 0.0])
+        u, up = in_plane_axes(np.asarray(wall["u"], float) if wall else np.array([1.0, 0.0, 0.0]), normal,
+                              detection.roll_deg)
         width, height = detection.width, detection.height
         centre = np.asarray(detection.center, float) + normal * max(depth, 0.001) / 2
     box = UsdGeom.Cube.Define(stage, f"/World/Elements/{_name(detection.id)}")
@@ -224,7 +226,7 @@ def _element(stage: Usd.Stage, detection: Detection, walls: Sequence[dict], libr
     box.CreateExtentAttr([Gf.Vec3f(-0.5, -0.5, -0.5), Gf.Vec3f(0.5, 0.5, 0.5)])
     # USD matrices act on row vectors: rows are the scaled axes, the last row the translation
     matrix = Gf.Matrix4d(*(list(u * width) + [0]), *(list(normal * max(depth, 0.001)) + [0]),
-                         *([0.0, 0.0, height] + [0]), *(list(centre) + [1]))
+                         *(list(up * height) + [0]), *(list(centre) + [1]))
     UsdGeom.Xformable(box).AddTransformOp().Set(matrix)
     if detection.colour is not None:  # an unknown object shows as it was scanned
         box.CreateDisplayColorAttr([Gf.Vec3f(*(channel / 255 for channel in detection.colour))])
