@@ -2,6 +2,9 @@
 one (`b0`), each wall detected with its finishes and unknowns; the protruding distractors (thermostats,
 radiators, notice boards, cable trunking; posters are flat) are the truth's `unknown` objects.
 
+A corridor also has a junction box hung askew (10–30° in the wall plane; its truth lists `roll_deg`): its box
+error and turn error are printed apart (`turned`).
+
 Targets: ≥ 0.9 of them proposed, median box size error (the largest of width, height and depth errors) ≤ 1 cm,
 no unknown proposal where a library object is, and finishes and unknowns together add ≤ 30 % to a wall's
 detection time. Baseline: before this stage no unknown was proposed (recall 0).
@@ -50,9 +53,14 @@ def run(out: Path, *, seeds: tuple[int, ...] = SEEDS, building_seeds: tuple[int,
     errors = [e for r in rows for e in r["box_errors_mm"]]
     worst_time = max(r["time_added"] for r in rows)
     on_library = sum(r["on_library"] for r in rows)
+    turned = [t for r in rows for t in r["turned"]]
     print(f" all {total:>5} {found:>5} {found / max(total, 1):>6.3f} {np.median(errors):>9.1f} {on_library:>10} "
           f"{sum(r['extra'] for r in rows):>5}")
     recall, median = found / max(total, 1), float(np.median(errors))
+    if turned:
+        print(f"turned: {len(turned)} matched, median box error "
+              f"{np.median([t['box_error_mm'] for t in turned]):.1f} mm, median |turn error| "
+              f"{np.median([abs(t['roll_error_deg']) for t in turned]):.1f}°")
     print(f"targets: recall ≥ {RECALL_TARGET} ({'met' if recall >= RECALL_TARGET else 'NOT met'}), "
           f"median box error ≤ {SIZE_TARGET_MM:.0f} mm ({'met' if median <= SIZE_TARGET_MM else 'NOT met'}), "
           f"0 on a library object ({'met' if on_library == 0 else 'NOT met'}), finishes and unknowns add ≤ "
@@ -86,17 +94,20 @@ def one_seed(folder: Path, seed: int, *, building: bool = False) -> dict:
     library_recall = evaluate(document, truth).counts()["recall"]
     summary = result.summary()
     errors = [p.box_error_mm for p in result.pairs]
+    turned = [p for p in result.pairs if (p.truth.model_extra or {}).get("roll_deg")]
     sizes = "; ".join(f"{p.truth.size and round(p.truth.size[0] * 1000)}: "
                       + ", ".join(f"{e:+.0f}" for e in p.errors_mm) for p in result.pairs)
     label = f"b{seed}" if building else str(seed)
     row = {"seed": label, "truth": summary["truth"], "found": summary["found"], "recall": summary["recall"],
            "median_box_error_mm": summary["median_box_error_mm"], "box_errors_mm": errors,
            "on_library": summary["on_library"], "extra": summary["extra"], "library_recall": library_recall,
-           "time_added": float(np.median(ratios)), "unknowns_added": float(np.median(unknown_ratios))}
+           "time_added": float(np.median(ratios)), "unknowns_added": float(np.median(unknown_ratios)),
+           "turned": [{"box_error_mm": p.box_error_mm, "roll_error_deg": p.roll_error_deg} for p in turned]}
     print(f"{label:>4} {row['truth']:>5} {row['found']:>5} {row['recall'] or 0:>6.3f} "
           f"{row['median_box_error_mm'] or 0:>9.1f} {row['on_library']:>10} {row['extra']:>5} "
           f"{library_recall:>10.3f} {row['unknowns_added']:>9.1%} {row['time_added']:>6.0%}  "
-          f"{sizes if len(result.pairs) <= 6 else ''}")
+          f"{sizes if len(result.pairs) <= 6 else ''}"
+          + "".join(f"; turned: {p.box_error_mm:.1f} mm, {p.roll_error_deg:+.1f}°" for p in turned))
     return row
 
 

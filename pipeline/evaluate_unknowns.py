@@ -33,6 +33,11 @@ class SizedPair:
     def box_error_mm(self) -> float:
         return max(abs(e) for e in self.errors_mm)
 
+    @property
+    def roll_error_deg(self) -> float:
+        """Measured minus true turn in the wall plane (a truth object hung askew lists its `roll_deg`)."""
+        return self.detection.roll_deg - float((self.truth.model_extra or {}).get("roll_deg", 0.0))
+
 
 @dataclass
 class UnknownEvaluation:

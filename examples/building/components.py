@@ -348,6 +348,17 @@ def _notice_board(rng: np.random.Generator) -> ComponentModel:
     return ComponentModel("notice_board", size, colour, _plate_depth(size), in_library=False)
 
 
+def junction_box(rng: np.random.Generator) -> ComponentModel:
+    """A grey surface-mounted box of the seed's size (12–22 × 9–16 cm, 4–7 cm deep): the distractor hung askew."""
+    size = (float(rng.uniform(120, 220)), float(rng.uniform(90, 160)), float(rng.uniform(40, 70)))
+
+    def colour(c: Canvas) -> None:
+        c.rect(0, 0, size[0], size[1], (196, 198, 194))
+        c.rect(10, 10, size[0] - 10, 24, (120, 124, 130))
+
+    return ComponentModel("junction_box", size, colour, _plate_depth(size), in_library=False)
+
+
 def _poster(rng: np.random.Generator) -> ComponentModel:
     size = (500.0, 700.0, 1.0)
     background = tuple(float(v) for v in rng.integers(40, 230, 3))

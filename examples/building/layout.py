@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from examples.building.components import Catalogue, ComponentModel, distractors
+from examples.building.components import Catalogue, ComponentModel, distractors, junction_box
 from examples.building.floor_objects import stand_near_walls
 from examples.building.standing import PLACED_MODELS, Standing, furniture_standing
 from pipeline.geometry import WallFrame
@@ -52,6 +52,8 @@ class Placed:
     """Centre along the wall, metres."""
     v: float
     """Centre height, metres."""
+    roll_deg: float = 0.0
+    """Hung turned in the wall plane about its centre, counter-clockwise as seen from the room (a distractor)."""
 
     def truth(self, number: int, wall: LayoutWall, shift: np.ndarray) -> dict:
         """This component as object `number` of a truth file (DESIGN.md §4.5): centred on `wall`'s plane (the
@@ -64,6 +66,7 @@ class Placed:
             "wall": wall.id,
             "normal": wall.normal.tolist(),
             "size": [s / 1000 for s in self.model.size_mm],
+            **({"roll_deg": round(self.roll_deg, 3)} if self.roll_deg else {}),
         }
 
 
@@ -130,15 +133,18 @@ def make_layout(seed: int, stations: int = 3) -> Layout:
     openings: dict[str, list[Opening]] = {w.id: [] for w in walls}
     items: list[Placed] = []
 
-    def place(model: ComponentModel, wall: LayoutWall, u: float, v: float, margin: float = 0.05) -> bool:
+    def place(model: ComponentModel, wall: LayoutWall, u: float, v: float, margin: float = 0.05,
+              roll_deg: float = 0.0) -> bool:
+        turn = np.radians(roll_deg)
         w, h = model.size_mm[0] / 1000, model.size_mm[1] / 1000
+        w, h = w * abs(np.cos(turn)) + h * abs(np.sin(turn)), w * abs(np.sin(turn)) + h * abs(np.cos(turn))
         box = (u - w / 2, v - h / 2, u + w / 2, v + h / 2)
         if box[0] < 0.15 or box[2] > wall.width - 0.15 or box[1] < 0.02 or box[3] > wall.height - 0.05:
             return False
         if not taken.free(wall.id, box, margin):
             return False
         taken.take(wall.id, box)
-        items.append(Placed(model, wall.id, u, v))
+        items.append(Placed(model, wall.id, u, v, roll_deg))
         return True
 
     def place_somewhere(model: ComponentModel, wall: LayoutWall, v: float, tries: int = 60) -> bool:
@@ -230,7 +236,28 @@ def make_layout(seed: int, stations: int = 3) -> Layout:
     layout = Layout(length, width, height, walls, openings, items, tiles, station_xyz,
                     rng.uniform(-np.pi, np.pi, stations), [cabinet])
     layout.standing = _floor_objects(layout, seed)
+
+    # A junction box hung askew, last and from its own stream: everything above is as it was without it.
+    turned = np.random.default_rng([seed, 16])
+    model, roll = junction_box(turned), float(turned.choice([-1, 1]) * turned.uniform(10, 30))
+    for _ in range(60):
+        wall = (south, north)[int(turned.integers(2))]
+        along = float(turned.uniform(0.4, wall.width - 0.4))
+        if _before_standing(layout, wall, along, 0.3):
+            continue
+        if place(model, wall, along, float(turned.uniform(1.2, 1.8)), roll_deg=roll):
+            break
     return layout
+
+
+def _before_standing(layout: Layout, wall: LayoutWall, u: float, reach: float) -> bool:
+    """Whether a free-standing object stands before the wall within `reach` m of `u` along it (it would hide
+    what hangs there)."""
+    for thing in layout.standing:
+        along, _, out = wall.to_wall(np.asarray(thing.center, float))
+        if abs(float(along) - u) <= reach + max(thing.size[:2]) / 2 and -0.05 <= float(out) <= 1.5:
+            return True
+    return False
 
 
 def _floor_objects(layout: Layout, seed: int) -> list[Standing]:

@@ -152,8 +152,11 @@ def component(wall: LayoutWall, item: Placed) -> Surface:
     x_mm = np.clip((np.arange(cols) - 0.5) * step_mm, 0, width_mm)
     y_mm = np.clip((np.arange(rows) - 0.5) * step_mm, 0, height_mm)
     left, top = item.u - width_mm / 2000, item.v + height_mm / 2000
-    grid_u = np.broadcast_to(left + x_mm[None, :] / 1000, depth.shape)
-    grid_v = np.broadcast_to(top - y_mm[:, None] / 1000, depth.shape)
+    cos, sin = np.cos(np.radians(item.roll_deg)), np.sin(np.radians(item.roll_deg))
+    across = np.broadcast_to(x_mm[None, :] / 1000 - width_mm / 2000, depth.shape)
+    over = np.broadcast_to(height_mm / 2000 - y_mm[:, None] / 1000, depth.shape)
+    # turned about its centre, counter-clockwise as seen from the room
+    grid_u, grid_v = item.u + cos * across - sin * over, item.v + sin * across + cos * over
     vertices = wall.to_world(grid_u.ravel(), grid_v.ravel(), depth.ravel() / 1000)
     index = np.arange(rows * cols).reshape(rows, cols)
     a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, :-1], index[1:, 1:]
@@ -163,6 +166,7 @@ def component(wall: LayoutWall, item: Placed) -> Surface:
 
     def albedo(points: np.ndarray) -> np.ndarray:
         s, t, _ = wall.to_wall(points)
+        s, t = item.u + cos * (s - item.u) + sin * (t - item.v), item.v - sin * (s - item.u) + cos * (t - item.v)
         col = np.clip(((s - left) * 1000 / COLOUR_MM_PER_PX).astype(int), 0, image.shape[1] - 1)
         row = np.clip(((top - t) * 1000 / COLOUR_MM_PER_PX).astype(int), 0, image.shape[0] - 1)
         return image[row, col]

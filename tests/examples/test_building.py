@@ -11,7 +11,7 @@ import pytest
 from examples.building.components import LIBRARY_MODELS
 from examples.building.layout import make_layout
 from examples.building.scanner import station_scans
-from examples.building.scene import build_surfaces
+from examples.building.scene import build_surfaces, component
 from examples.building.standing import standing_kinds
 from examples.building.write import truth_objects, truth_walls
 from pipeline.geometry import WallFrame
@@ -129,6 +129,28 @@ def test_the_truth_lists_protruding_distractors_as_unknown_boxes_after_the_compo
     expected = sorted(tuple(round(s, 3) for s in i.model.size_mm) for i in layout.items
                       if not i.model.in_library and i.model.name != "poster")
     assert sorted(tuple(round(s * 1000, 3) for s in o["size"]) for o in unknown) == expected
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 4, 7])
+def test_a_junction_box_hangs_askew_and_is_drawn_turned(seed: int) -> None:
+    """One unknown per corridor turned 10–30° in its wall plane, listed last with its turn; its mesh is the
+    model's footprint turned about its centre (raised vertices span the turned box, not the level one)."""
+    layout = make_layout(seed)
+    (box,) = [i for i in layout.items if i.model.name == "junction_box"]
+    assert 10 <= abs(box.roll_deg) <= 30
+    truth = _components(truth_objects(layout, np.zeros(3)))
+    assert truth[-1]["type"] == UNKNOWN and truth[-1]["roll_deg"] == pytest.approx(box.roll_deg, abs=1e-3)
+    assert all("roll_deg" not in o for o in truth[:-1])
+    wall = layout.wall(box.wall)
+    surface = component(wall, box)
+    raised = np.unique(surface.triangles.ravel())
+    along, up, _ = wall.to_wall(surface.vertices[raised])
+    turn = np.radians(box.roll_deg)
+    across = (along - box.u) * np.cos(turn) + (up - box.v) * np.sin(turn)
+    over = -(along - box.u) * np.sin(turn) + (up - box.v) * np.cos(turn)
+    width, height = box.model.size_mm[0] / 1000, box.model.size_mm[1] / 1000
+    step = max(2.0, max(box.model.size_mm[:2]) / 150.0) / 1000  # the heightfield's sample
+    assert abs(np.ptp(across) - width) <= step and abs(np.ptp(over) - height) <= step
 
 
 def test_sockets_and_switches_vary_over_seeds_and_the_library_is_not_the_scanned_product() -> None:
