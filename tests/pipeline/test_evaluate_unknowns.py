@@ -47,3 +47,14 @@ def test_unknowns_are_matched_and_measured() -> None:
     assert [d.id for d in result.on_library] == ["u2"] and [d.id for d in result.extra] == ["u3"]
     summary = result.summary()
     assert (summary["recall"], summary["median_box_error_mm"], summary["on_library"]) == (0.5, 10.0, 1)
+
+
+def test_a_turned_object_is_scored_for_its_turn() -> None:
+    truth = TruthFile.model_validate({"objects": [
+        {"id": "box", "type": UNKNOWN, "center": [2.0, 0.0, 1.5], "size": [0.2, 0.13, 0.06], "roll_deg": 20.0},
+        {"id": "stat", "type": UNKNOWN, "center": [4.5, 0.0, 1.5], "size": [0.085, 0.085, 0.025]}]})
+    turned = _det("u1", UNKNOWN, 2.0, 1.5, (0.2, 0.13, 0.06)).model_copy(update={"roll_deg": 18.5})
+    level = _det("u2", UNKNOWN, 4.5, 1.5, (0.085, 0.085, 0.025))
+    pairs = {p.truth.id: p for p in evaluate_unknowns(DetectionsFile(walls=[WALL], detections=[turned, level]),
+                                                      truth).pairs}
+    assert pairs["box"].roll_error_deg == pytest.approx(-1.5) and pairs["stat"].roll_error_deg == 0.0
