@@ -14,9 +14,10 @@ or ends (the ceiling, the neighbouring wall seen edge on).
 
 An object mounted turned in the wall plane (a box hung askew) is measured in its own frame: the turn is its
 relief's principal axis (its least-area rectangle's, `cv2.minAreaRect`, when square), the images are turned
-back about its centre, and the edges are fitted there as for a level one. A turn smaller than moves the far
-end of its longer side by `_TURN_PX` pixels is noise of that fit (and changes the box by less than a pixel):
-such an object is level.
+back about its centre, and the edges are fitted there as for a level one; the turned box is kept when it
+overlaps the relief better than the level one (a level object's ragged or partly hidden relief has a least-area
+rectangle at any angle). A turn smaller than moves the far end of its longer side by `_TURN_PX` pixels is
+noise of that fit (and changes the box by less than a pixel): such an object is level.
 """
 
 from __future__ import annotations
@@ -112,11 +113,14 @@ def find_unknowns(
         mask = labels[y : y + h, x : x + w] == index
         if _claimed(box, mask, claimed, params.claimed_share):
             continue
+        measured = _measure(relief_mm, smooth, rgb, count, box, mask, area, front_layer_mm)
         roll = _roll_deg(mask)
-        if roll == 0.0:
-            measured = _measure(relief_mm, smooth, rgb, count, box, mask, area, front_layer_mm)
-        else:
-            measured = _measure_turned(relief_mm, smooth, rgb, count, labels == index, box, roll, front_layer_mm)
+        if roll != 0.0:  # a level object's ragged relief has a least-area rectangle at any angle: keep the better
+            turned = _measure_turned(relief_mm, smooth, rgb, count, labels == index, box, roll, front_layer_mm)
+            window = _grown(box, 4, relief_mm.shape)
+            relief_mask = labels[window[1] : window[3], window[0] : window[2]] == index
+            if _overlap(turned, relief_mask, window) > _overlap(measured, relief_mask, window):
+                measured = turned
         size_mm = (measured.width_px * px_mm, measured.height_px * px_mm, measured.depth_mm)
         if size_mm[2] > params.max_depth_ratio * min(size_mm[:2]):
             continue
@@ -184,6 +188,26 @@ def _claimed(box: Box, mask: np.ndarray, claimed: Sequence[Box], share: float) -
         if covered >= share * box_area(other) or covered >= share * int(mask.sum()):
             return True
     return False
+
+
+def _grown(box: Box, margin: int, shape: tuple[int, ...]) -> Box:
+    return (max(0, box[0] - margin), max(0, box[1] - margin), min(shape[1], box[2] + margin),
+            min(shape[0], box[3] + margin))
+
+
+def _overlap(box: MeasuredBox, mask: np.ndarray, window: Box) -> float:
+    """Intersection over union of the fitted box, drawn turned, and the relief `mask` of the orthoimage's
+    `window`: how well the box covers what stands proud (a level box through a turned one's middle does not)."""
+    turn = np.radians(box.roll_deg)
+    across = np.array([np.cos(turn), -np.sin(turn)]) * box.width_px / 2  # rows run down: v up is −row
+    over = np.array([-np.sin(turn), -np.cos(turn)]) * box.height_px / 2
+    centre = np.array(box.centre) - (window[0], window[1]) - 0.5  # cv2 puts pixel k's centre at k
+    corners = np.stack([centre - across - over, centre + across - over, centre + across + over,
+                        centre - across + over])
+    drawn = np.zeros(mask.shape, np.uint8)
+    cv2.fillPoly(drawn, [np.round(corners * 16).astype(np.int32)], 1, shift=4)
+    inside = drawn > 0
+    return float((inside & mask).sum()) / max(float((inside | mask).sum()), 1.0)
 
 
 def _roll_deg(mask: np.ndarray) -> float:
