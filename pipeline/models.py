@@ -402,6 +402,9 @@ class UnknownParams(BaseModel):
     edge_gap_m: float = Field(default=0.03, ge=0, le=10)
     """Relief reaching this close to the wall's foot stands on the floor (free-standing, not wall-mounted); this
     close to its head or its ends it is the ceiling or the neighbouring wall, seen edge on."""
+    hidden_gap_m: float = Field(default=0.1, ge=0, le=1)
+    """Relief either side of an upright strip the scans did not see (the shadow a chair or desk leg in front
+    casts) narrower than this is one object: its edges are still the relief's outermost."""
     claimed_share: float = Field(default=0.2, ge=0, le=1)
     """Relief covering this share of a library detection's box is that detection's object, not an unknown."""
     max_depth_ratio: float = Field(default=2.0, gt=0, le=100)

@@ -99,7 +99,9 @@ def find_unknowns(
     smooth = cv2.medianBlur(relief_mm.astype(np.float32), 5)
     threshold = max(params.min_protrusion_mm, 3 * _noise_mm(smooth))
     raised = cv2.morphologyEx((smooth > threshold).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-    _, labels, components, _ = cv2.connectedComponentsWithStats(raised, connectivity=8)
+    bridged = _bridged(raised, count == 0, int(round(params.hidden_gap_m / pixel_size_m)))
+    _, labels, components, _ = cv2.connectedComponentsWithStats(bridged, connectivity=8)
+    labels[raised == 0] = 0  # a shadow joins an object's pieces but is no part of its relief
     px_mm = pixel_size_m * 1000
     shape, gap = relief_mm.shape, params.edge_gap_m / pixel_size_m
     found = []
@@ -111,6 +113,7 @@ def find_unknowns(
             continue
         box: Box = (x, y, x + w, y + h)
         mask = labels[y : y + h, x : x + w] == index
+        area = int(mask.sum())
         if _claimed(box, mask, claimed, params.claimed_share):
             continue
         measured = _measure(relief_mm, smooth, rgb, count, box, mask, area, front_layer_mm)
@@ -188,6 +191,16 @@ def _claimed(box: Box, mask: np.ndarray, claimed: Sequence[Box], share: float) -
         if covered >= share * box_area(other) or covered >= share * int(mask.sum()):
             return True
     return False
+
+
+def _bridged(raised: np.ndarray, hidden: np.ndarray, gap_px: int) -> np.ndarray:
+    """`raised` (uint8) with the unseen pixels between its pieces less than `gap_px` apart along a row filled:
+    one object behind a leg's (upright) shadow is one region. Only along rows: the shadow an object casts below
+    itself would join it to the relief at the wall's foot, and it would stand on the floor."""
+    if gap_px < 2:
+        return raised
+    closed = cv2.morphologyEx(raised, cv2.MORPH_CLOSE, np.ones((1, gap_px), np.uint8))
+    return np.where(hidden, closed, raised).astype(np.uint8)
 
 
 def _grown(box: Box, margin: int, shape: tuple[int, ...]) -> Box:

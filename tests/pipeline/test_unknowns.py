@@ -22,11 +22,13 @@ BOX = (0.12, 0.08, 0.04)
 
 
 def _scanned_wall(boxes: list[tuple[float, float, tuple[float, float, float], tuple[int, int, int]]],
-                  *, spacing_m: float = 0.0025, seed: int = 0, roll_deg: float = 0.0) -> WallImage:
+                  *, spacing_m: float = 0.0025, seed: int = 0, roll_deg: float = 0.0,
+                  shadow: tuple[float, float] | None = None) -> WallImage:
     """A wall scanned as points (`spacing_m` apart, 1 mm noise) with boxes at (u, v) of (w, h, d) metres and a
     colour, each turned `roll_deg` in the wall plane (counter-clockwise as seen), so the rasteriser's front layer
     decides their edges as it does a scan's (the wall behind a box deeper than the layer is left in: the layer
-    drops it, as it would be in the scanner's shadow)."""
+    drops it, as it would be in the scanner's shadow). `shadow` (u0, u1) is an upright strip no point reaches
+    (behind a leg in front of the wall)."""
     rng = np.random.default_rng(seed)
     wall = Wall(np.zeros(3), np.array([0.0, -1.0, 0.0]), WALL_W, WALL_H, 1000, 0.001, "W1")
     count = int(WALL_W * WALL_H / spacing_m**2)
@@ -41,8 +43,10 @@ def _scanned_wall(boxes: list[tuple[float, float, tuple[float, float, float], tu
         parts.append(np.column_stack([along, up, d + rng.normal(0, 0.001, front)]))
         paints.append(np.tile(np.array(colour, np.uint8), (front, 1)))
     local = np.concatenate(parts)
+    seen = np.ones(len(local), bool) if shadow is None else (local[:, 0] < shadow[0]) | (local[:, 0] > shadow[1])
+    local, paint = local[seen], np.concatenate(paints)[seen]
     xyz = wall.frame.to_world(local[:, 0], local[:, 1], local[:, 2])
-    raster = rasterise(xyz, np.concatenate(paints), wall)
+    raster = rasterise(xyz, paint, wall)
     record = wall.record(np.zeros(3))
     return WallImage(record, wall, raster.rgb, raster.rgb, raster.depth_mm, raster.count, raster.valid,
                      raster.valid.copy(), np.zeros(raster.valid.shape, bool))
@@ -69,6 +73,14 @@ def test_a_box_hung_turned_is_measured_in_its_own_frame(roll: float, size: tuple
     assert abs(box.u - 0.9) <= 0.002 and abs(box.v - 0.8) <= 0.002
     square = size[0] == size[1]  # its least-area rectangle's turn, to a pixel over its side
     assert abs(box.roll_deg - roll) <= (4.0 if square else 1.5)
+
+
+def test_a_box_behind_a_legs_shadow_is_one_object_of_its_whole_width() -> None:
+    radiator = (1.0, 0.6, (0.8, 0.5, 0.1), (240, 240, 238))
+    image = _scanned_wall([radiator], shadow=(0.9, 0.95))  # a 5 cm strip across it no point reaches
+    (box,) = unknown_detections(image, [], UnknownParams())
+    assert abs(box.width - 0.8) <= 0.01 and abs(box.u - 1.0) <= 0.005
+    assert len(unknown_detections(image, [], UnknownParams(hidden_gap_m=0.0))) == 2, "unbridged: two pieces"
 
 
 def test_a_level_box_has_no_turn() -> None:
