@@ -1,5 +1,5 @@
 """Unknown mounted objects (issue 15, part 2): the corridor example of five seeds and the two-storey building of
-one (`b0`), each wall detected with its finishes and unknowns; the protruding distractors (thermostats,
+five (`b0`–`b4`; each takes minutes to generate and image), each wall detected with its finishes and unknowns; the protruding distractors (thermostats,
 radiators, notice boards, cable trunking; posters are flat) are the truth's `unknown` objects.
 
 A corridor also has a junction box hung askew (10–30° in the wall plane; its truth lists `roll_deg`): its box
@@ -33,7 +33,7 @@ from pipeline.run import detect_wall
 from pipeline.survey import project_walls
 
 SEEDS = (0, 1, 2, 4, 7)
-BUILDING_SEEDS = (0,)
+BUILDING_SEEDS = (0, 1, 2, 3, 4)
 RECALL_TARGET = 0.9
 SIZE_TARGET_MM = 10.0
 TIME_TARGET = 0.3
