@@ -1,6 +1,7 @@
 """Unknown mounted objects (issue 15, part 2): the corridor example of five seeds and the two-storey building of
-five (`b0`–`b4`; each takes minutes to generate and image), each wall detected with its finishes and unknowns; the protruding distractors (thermostats,
-radiators, notice boards, cable trunking; posters are flat) are the truth's `unknown` objects.
+five (`b0`–`b4`; each takes minutes to generate and image), each wall detected with its finishes and
+unknowns; the protruding distractors (thermostats, radiators, notice boards, cable trunking; posters are flat)
+are the truth's `unknown` objects.
 
 A corridor also has a junction box hung askew (10–30° in the wall plane; its truth lists `roll_deg`): its box
 error and turn error are printed apart (`turned`).
