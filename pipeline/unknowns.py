@@ -99,11 +99,21 @@ def find_unknowns(
     smooth = cv2.medianBlur(relief_mm.astype(np.float32), 5)
     threshold = max(params.min_protrusion_mm, 3 * _noise_mm(smooth))
     raised = cv2.morphologyEx((smooth > threshold).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-    bridged = _bridged(raised, count == 0, int(round(params.hidden_gap_m / pixel_size_m)))
-    _, labels, components, _ = cv2.connectedComponentsWithStats(bridged, connectivity=8)
-    labels[raised == 0] = 0  # a shadow joins an object's pieces but is no part of its relief
     px_mm = pixel_size_m * 1000
     shape, gap = relief_mm.shape, params.edge_gap_m / pixel_size_m
+    bridged = _bridged(raised, count == 0, int(round(params.hidden_gap_m / pixel_size_m)))
+    _, joined, stats, _ = cv2.connectedComponentsWithStats(bridged, connectivity=8)
+    # a bridge that joins an object to what stands on the floor, runs too far or reaches a library detection's
+    # relief is undone: the pieces stay apart
+    undone = []
+    for k, (x, y, w, h, _) in enumerate(stats[1:].tolist(), start=1):
+        region: Box = (x, y, x + w, y + h)
+        if not _clear_of_edges(region, shape, gap) or max(w, h) * pixel_size_m > params.max_size_m \
+                or _claimed(region, joined[y : y + h, x : x + w] == k, claimed, params.claimed_share):
+            undone.append(k)
+    bridged = np.where(np.isin(joined, undone), raised, bridged).astype(np.uint8)
+    _, labels, components, _ = cv2.connectedComponentsWithStats(bridged, connectivity=8)
+    labels[raised == 0] = 0  # a shadow joins an object's pieces but is no part of its relief
     found = []
     for index in np.argsort(-components[1:, cv2.CC_STAT_AREA]) + 1:
         x, y, w, h, area = (int(v) for v in components[index])
