@@ -402,6 +402,9 @@ class UnknownParams(BaseModel):
     edge_gap_m: float = Field(default=0.03, ge=0, le=10)
     """Relief reaching this close to the wall's foot stands on the floor (free-standing, not wall-mounted); this
     close to its head or its ends it is the ceiling or the neighbouring wall, seen edge on."""
+    hidden_gap_m: float = Field(default=0.1, ge=0, le=1)
+    """Relief either side of an upright strip the scans did not see (the shadow a chair or desk leg in front
+    casts) narrower than this is one object: its edges are still the relief's outermost."""
     claimed_share: float = Field(default=0.2, ge=0, le=1)
     """Relief covering this share of a library detection's box is that detection's object, not an unknown."""
     max_depth_ratio: float = Field(default=2.0, gt=0, le=100)
@@ -515,6 +518,10 @@ class Detection(BaseModel):
     """Measured protrusion from the wall, metres (`pipeline.unknowns` measures it for `unknown` objects)."""
     colour: tuple[Channel, Channel, Channel] | None = None
     """Mean RGB (0–255) of the object's front as scanned, for an `unknown` object (`pipeline.unknowns`)."""
+    roll_deg: float = Field(default=0.0, gt=-90, le=90, exclude_if=lambda value: value == 0.0)
+    """An `unknown` object's turn in its wall's plane: of its width axis from `u` toward `v` (counter-clockwise
+    as seen from the room), degrees; `width` and `height` are along its own axes. 0 (level, and not written)
+    for everything else."""
     box: OrientedBox | None = Field(default=None, exclude_if=lambda box: box is None)
     """A free-standing object's oriented box (issue 15, part 3); None for a wall component, whose record is
     then written as before (no `box` key)."""
