@@ -76,6 +76,21 @@ def _settled_box(locator) -> dict:
     raise AssertionError("the panel kept moving")
 
 
+def _click(page, locator) -> None:
+    """A click where the element stands once the panel settles (Playwright's own click scrolls it into view
+    first, and waits for a frame that software WebGL may take tens of seconds to draw on a loaded machine)."""
+    box = _settled_box(locator)
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+
+
+def _choose_element(page, browser: ClientSession, element: str) -> None:
+    """Review → Element: `element` chosen from the dropdown, as a reviewer does (the Review tab open)."""
+    label = next(k for k, v in browser.review._labels.items() if v == element)
+    _click(page, page.get_by_role("combobox", name="Element", exact=True).first)
+    _click(page, page.get_by_role("option", name=label, exact=True))
+    _until(lambda: browser.review.selected == element, f"{element} selected")
+
+
 def _browser(app: App, reviewer: str = "vera") -> ClientSession:
     _until(lambda: any(c.reviewer == reviewer for c in list(app.clients.values())), f"{reviewer} connected")
     return next(c for c in list(app.clients.values()) if c.reviewer == reviewer)
@@ -330,7 +345,13 @@ def _distance(colour: np.ndarray, legend: tuple[int, int, int]) -> float:
 
 
 def test_the_evidence_tab_shows_crop_and_templates(app: App, page) -> None:
+    """A wall proposal with a runner-up chosen in Review → Element: the Evidence tab shows its scores, its crop
+    beside its type's and its runner-up's templates (three rows of the sheet) and the relief profile."""
     browser = _browser(app)
+    chosen = max((d for d in app.session.elements() if d.wall is not None and d.alternatives),
+                 key=lambda d: d.score)
+    page.get_by_role("tab", name="Review").click()
+    _choose_element(page, browser, chosen.id)
     page.get_by_role("tab", name="Evidence").click()
     page.get_by_text("ρ_D", exact=False).first.wait_for(timeout=20_000)
     _until(lambda: page.evaluate("Math.max(...[...document.images].map(i => i.naturalHeight))") >= 3 * 168,
@@ -456,13 +477,6 @@ def test_a_multi_room_building_opens_on_its_ground_floor_and_each_place(tmp_path
         app.stop()
 
 
-def _click(page, locator) -> None:
-    """A click where the element stands once the panel settles (Playwright's own click scrolls it into view
-    first, and waits for a frame that software WebGL may take tens of seconds to draw on a loaded machine)."""
-    box = _settled_box(locator)
-    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
-
-
 def test_a_reviewer_corrects_a_free_standing_box_by_its_typed_fields(app: App, page) -> None:
     """Review → Element: a free-standing object (on the floor), Free-standing box: its centre, yaw and sides
     typed, Apply box: the server holds the typed box (its bottom where it stood), the journal the resize, and the
@@ -477,10 +491,7 @@ def test_a_reviewer_corrects_a_free_standing_box_by_its_typed_fields(app: App, p
     _click(page, page.get_by_role("combobox", name="Status", exact=True))
     _click(page, page.get_by_role("option", name="all", exact=True))  # a decided object's box is corrected too
     _until(lambda: browser.review._filter.status == "all", "the filter admits every status")
-    label = next(k for k, v in browser.review._labels.items() if v == standing.id)
-    _click(page, page.get_by_role("combobox", name="Element", exact=True).first)
-    _click(page, page.get_by_role("option", name=label, exact=True))
-    _until(lambda: browser.review.selected == standing.id, "the free-standing object selected")
+    _choose_element(page, browser, standing.id)
     _click(page, page.get_by_text("Free-standing box", exact=True).first)
     fields = browser.review.box_fields
     _until(lambda: fields.sides[1].value == pytest.approx(standing.box.size[1] * 1000, abs=0.1),
