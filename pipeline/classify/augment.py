@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from pipeline.classify.descriptor import describe
+from pipeline.classify.descriptor import describe_windows, window
 from pipeline.library import Template
 from pipeline.models import OrthoParams
 from pipeline.ortho import fill_pinholes
@@ -45,24 +45,31 @@ def training_places(templates: list[Template], *, per_type: int, pixel_size_m: f
     rows: list[np.ndarray] = []
     labels: list[str] = []
     for template in templates:
-        for _ in range(per_type):
-            rgb, depth = _render(template, rng)
-            rows.append(_described(rgb, depth, template.shape, rng, pixel_size_m))
-            labels.append(template.name)
+        windows = [_window(*_render(template, rng), template.shape, rng) for _ in range(per_type)]
+        rows.append(_described(windows, template.shape, pixel_size_m))
+        labels += [template.name] * per_type
     footprints = {t.shape: t for t in templates}
     for shape, template in footprints.items():
         levels = [_face_level(t) for t in templates if t.shape == shape and not t.depth_is_box]
-        for k in range(per_type):
-            rgb, depth = _not_an_object(template, templates, levels, k % 4, rng)
-            rows.append(_described(rgb, depth, shape, rng, pixel_size_m))
-            labels.append(NOT_AN_OBJECT)
-    return np.array(rows, np.float32), labels
+        windows = [_window(*_not_an_object(template, templates, levels, k % 4, rng), shape, rng)
+                   for k in range(per_type)]
+        rows.append(_described(windows, shape, pixel_size_m))
+        labels += [NOT_AN_OBJECT] * per_type
+    return np.concatenate(rows).astype(np.float32), labels
 
 
-def _described(rgb: np.ndarray, depth: np.ndarray, shape: tuple[int, int], rng: np.random.Generator,
-               pixel_size_m: float) -> np.ndarray:
+def _window(rgb: np.ndarray, depth: np.ndarray, shape: tuple[int, int], rng: np.random.Generator
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """The descriptor's window of a rendered patch, about its centre give or take a pixel (as placed)."""
     centre = (depth.shape[1] / 2 + rng.uniform(-1.0, 1.0), depth.shape[0] / 2 + rng.uniform(-1.0, 1.0))
-    return describe(rgb, depth, centre, shape, pixel_size_m=pixel_size_m)
+    return window(rgb, depth, centre, shape)
+
+
+def _described(windows: list[tuple[np.ndarray, np.ndarray]], shape: tuple[int, int], pixel_size_m: float
+               ) -> np.ndarray:
+    rgb = np.stack([colour for colour, _ in windows])
+    depth = np.stack([depth for _, depth in windows])
+    return describe_windows(rgb, depth, shape, pixel_size_m=pixel_size_m)
 
 
 def _face_level(template: Template) -> float:

@@ -31,13 +31,13 @@ from pipeline.classify.augment import NOT_AN_OBJECT, training_places
 from pipeline.classify.descriptor import SIZE
 from pipeline.library import Library, Template
 
-FORMAT = 2
+FORMAT = 3
 """Bumped whenever the descriptor, the augmentations or the network change: older files are rebuilt."""
 RENDERINGS_PER_TYPE = 150
 _HIDDEN = 48
 _REVIEW_WEIGHT = 4
-"""Copies of each reviewed place's descriptors (5 shifts each, so 20 per decision) in the training set: a
-reviewer's word outweighs a rendering."""
+"""Weight of each reviewed place's descriptors (5 shifts each, so 20 renderings' worth per decision) in the fit:
+a reviewer's word outweighs a rendering."""
 
 
 @dataclass(frozen=True)
@@ -196,19 +196,21 @@ def fit(x: np.ndarray, y: np.ndarray, classes: tuple[str, ...], key: str, *, rev
     The classifier keeps (x, y) as its training set, not the reviewed places: learning again starts from the
     renderings, so a review is never counted twice. `reviewed` is how many reviewed detections gave those places.
     """
-    fit_x, fit_y = x, y
+    fit_x, fit_y, weight = x, y, np.ones(len(x))
     if reviewed_x is not None and reviewed_y is not None and len(reviewed_x):
-        fit_x = np.concatenate([x, np.repeat(reviewed_x, _REVIEW_WEIGHT, axis=0)])
-        fit_y = np.concatenate([y, np.repeat(reviewed_y, _REVIEW_WEIGHT)])
-    mean = fit_x.mean(axis=0).astype(np.float64)
-    scale = fit_x.std(axis=0).astype(np.float64)
+        # A weight, not copies: the same loss (scikit-learn averages over the weights' sum) on fewer rows.
+        fit_x = np.concatenate([x, reviewed_x])
+        fit_y = np.concatenate([y, reviewed_y])
+        weight = np.concatenate([weight, np.full(len(reviewed_x), float(_REVIEW_WEIGHT))])
+    mean = np.average(fit_x, axis=0, weights=weight)
+    scale = np.sqrt(np.average((fit_x - mean) ** 2, axis=0, weights=weight))
     scale = np.where(scale > 1e-6, scale, 1.0)
     # A strong weight penalty: renderings are not scans, and an overconfident network would outvote the cues.
     network = MLPClassifier(hidden_layer_sizes=(_HIDDEN,), alpha=1.0, solver="lbfgs", max_iter=200, random_state=0)
     # One BLAS thread: on a few thousand places, threads fighting over shared cores cost 20× (1 s → 20 s).
     with warnings.catch_warnings(), threadpool_limits(1):
         warnings.simplefilter("ignore", ConvergenceWarning)  # 200 iterations suffice; more overfit renderings
-        network.fit((fit_x - mean) / scale, fit_y)
+        network.fit(((fit_x - mean) / scale).astype(np.float32), fit_y, sample_weight=weight)
     weights, biases = _all_classes(network, len(classes))
     return Classifier(classes, mean, scale, weights, biases, key, x.astype(np.float32), y.astype(np.int16), reviewed)
 

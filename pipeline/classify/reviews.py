@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.classify.augment import NOT_AN_OBJECT
-from pipeline.classify.descriptor import describe
+from pipeline.classify.descriptor import SIZE, describe_windows, window
 from pipeline.classify.features import type_cues
 from pipeline.classify.learned import Classifier, fit
 from pipeline.depth import protrusion
@@ -56,20 +56,24 @@ def reviewed_descriptors(places: list[ReviewedPlace], walls: dict[str, WallImage
     """(n, SIZE) descriptors of the places that lie on `walls` and name known classes, at each shift, and
     their (n,) class indices."""
     shapes = {t.name: t.shape for t in templates}
-    rows, labels = [], []
+    windows: dict[tuple[int, int], list[tuple[np.ndarray, np.ndarray]]] = {}
+    labels: dict[tuple[int, int], list[int]] = {}
     depths = _visible_depths(walls, places)
     for place in places:
         image = walls.get(place.wall)
         if image is None or place.label not in classes or place.footprint_type not in shapes:
             continue
-        depth = depths[place.wall]
+        shape = shapes[place.footprint_type]
         column = place.u_m / pixel_size_m
         row = image.rgb.shape[0] - place.v_m / pixel_size_m
         for dx, dy in _SHIFTS_PX:
-            rows.append(describe(image.rgb, depth, (column + dx, row + dy), shapes[place.footprint_type],
-                                 pixel_size_m=pixel_size_m))
-            labels.append(classes.index(place.label))
-    return np.array(rows, np.float32).reshape(-1, len(rows[0]) if rows else 0), np.array(labels, np.int16)
+            windows.setdefault(shape, []).append(window(image.rgb, depths[place.wall], (column + dx, row + dy), shape))
+            labels.setdefault(shape, []).append(classes.index(place.label))
+    if not windows:
+        return np.zeros((0, SIZE), np.float32), np.zeros(0, np.int16)
+    rows = [describe_windows(np.stack([rgb for rgb, _ in stack]), np.stack([depth for _, depth in stack]), shape,
+                             pixel_size_m=pixel_size_m) for shape, stack in windows.items()]
+    return np.concatenate(rows), np.array([k for shape in windows for k in labels[shape]], np.int16)
 
 
 def learn_from_reviews(library_trained: Classifier, places: list[ReviewedPlace], walls: dict[str, WallImage],
