@@ -10,6 +10,8 @@ patches (posters) and library objects displaced by most of their size. Every pla
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -44,14 +46,15 @@ def training_places(templates: list[Template], *, per_type: int, pixel_size_m: f
     rng = np.random.default_rng(seed)
     rows: list[np.ndarray] = []
     labels: list[str] = []
-    for template in templates:
-        windows = [_window(*_render(template, rng), template.shape, rng) for _ in range(per_type)]
+    drawings = [_Drawing.of(t) for t in templates]
+    for template, drawing in zip(templates, drawings):
+        windows = [_window(*_render(drawing, rng), template.shape, rng) for _ in range(per_type)]
         rows.append(_described(windows, template.shape, pixel_size_m))
         labels += [template.name] * per_type
     footprints = {t.shape: t for t in templates}
     for shape, template in footprints.items():
         levels = [_face_level(t) for t in templates if t.shape == shape and not t.depth_is_box]
-        windows = [_window(*_not_an_object(template, templates, levels, k % 4, rng), shape, rng)
+        windows = [_window(*_not_an_object(template, drawings, levels, k % 4, rng), shape, rng)
                    for k in range(per_type)]
         rows.append(_described(windows, shape, pixel_size_m))
         labels += [NOT_AN_OBJECT] * per_type
@@ -85,16 +88,35 @@ def _wall(shape: tuple[int, int], rng: np.random.Generator) -> tuple[np.ndarray,
     return rgb.copy(), np.zeros((height, width), np.float32)
 
 
-def _render(template: Template, rng: np.random.Generator, *, footprint: tuple[int, int] | None = None,
+@dataclass(frozen=True)
+class _Drawing:
+    """A template with what every rendering of it shares, worked out once (a median per rendering cost a
+    tenth of training)."""
+
+    template: Template
+    level: float
+    """`_face_level` of the template, mm."""
+    plate: np.ndarray | None
+    """(3,) median colour of its front (None without a colour template)."""
+
+    @classmethod
+    def of(cls, template: Template) -> _Drawing:
+        colour = template.colour
+        plate = None if colour is None else np.median(colour.reshape(-1, 3).astype(np.float32), axis=0)
+        return cls(template, _face_level(template), plate)
+
+
+def _render(drawing: _Drawing, rng: np.random.Generator, *, footprint: tuple[int, int] | None = None,
             offset_px: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    """`template` drawn on a patch of wall around `footprint` (default: its own) with every augmentation;
+    """The drawing's template on a patch of wall around `footprint` (default: its own) with every augmentation;
     (rgb uint8, depth mm with NaN holes)."""
+    template = drawing.template
     rgb, depth = _wall(footprint or template.shape, rng)
     relief = template.depth_mm.astype(np.float32)
-    level = _face_level(template)
+    level = drawing.level
     detail = (relief - level) * rng.uniform(0.6, 1.4)  # recesses and rockers differ from their drawing
     relief = np.where(relief > 0, (level + detail) * rng.normal(1.0, 0.03) + rng.normal(0.0, 1.0), 0.0)
-    front = _catalogue_colour(template, rgb[0, 0], rng)
+    front = _catalogue_colour(drawing, rgb[0, 0], rng)
     matrix = _placement(template.shape, depth.shape, rng, offset_px)
     size = (depth.shape[1], depth.shape[0])
     cover = cv2.warpAffine(np.ones(template.shape, np.float32), matrix, size, flags=cv2.INTER_LINEAR)
@@ -104,15 +126,16 @@ def _render(template: Template, rng: np.random.Generator, *, footprint: tuple[in
     return _scanned(rgb, depth, rng)
 
 
-def _catalogue_colour(template: Template, wall: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def _catalogue_colour(drawing: _Drawing, wall: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """The template's front with fainter or stronger detail and a tint (a catalogue image is not the product);
     the wall's colour where the template has none."""
-    if template.colour is None:
+    template = drawing.template
+    if template.colour is None or drawing.plate is None:
         return np.broadcast_to(wall, template.shape + (3,)).astype(np.float32).copy()
     front = template.colour.astype(np.float32)
-    plate = np.median(front.reshape(-1, 3), axis=0)
     contrast = rng.uniform(0.5, 1.5)
-    return np.clip(plate + (front - plate) * contrast + rng.normal(0.0, 4.0, 3), 0, 255).astype(np.float32)
+    return np.clip(drawing.plate + (front - drawing.plate) * contrast + rng.normal(0.0, 4.0, 3), 0,
+                   255).astype(np.float32)
 
 
 def _placement(shape: tuple[int, int], patch: tuple[int, int], rng: np.random.Generator,
@@ -134,10 +157,10 @@ def _scanned(rgb: np.ndarray, depth: np.ndarray, rng: np.random.Generator) -> tu
     seen. Taught on dense renderings only, the network was sure of rockers and shutters a sparse scan cannot
     show, and outvoted the relief level that does tell a socket from a switch there."""
     depth = cv2.GaussianBlur(depth, (0, 0), rng.uniform(0.3, 1.0))
-    depth = depth + rng.normal(0.0, rng.uniform(0.5, 2.5), depth.shape).astype(np.float32)
+    depth = depth + _noise(rng, rng.uniform(0.5, 2.5), depth.shape)
     rgb = cv2.GaussianBlur(rgb, (0, 0), rng.uniform(0.3, 1.2))
-    rgb = rgb * rng.uniform(0.7, 1.25) * rng.uniform(0.92, 1.08, 3)
-    rgb = np.clip(rgb + rng.normal(0.0, rng.uniform(1.0, 6.0), rgb.shape), 0, 255).astype(np.uint8)
+    rgb = rgb * (rng.uniform(0.7, 1.25) * rng.uniform(0.92, 1.08, 3)).astype(np.float32)
+    rgb = np.clip(rgb + _noise(rng, rng.uniform(1.0, 6.0), rgb.shape), 0, 255).astype(np.uint8)
     if rng.random() < _SPARSE_SHARE:
         observed = rng.random(depth.shape) < rng.uniform(*_SPARSE_POINTS_PER_PX)
         (rgb,), depth, seen = fill_pinholes([np.where(observed[..., None], rgb, 0).astype(np.uint8)],
@@ -149,7 +172,12 @@ def _scanned(rgb: np.ndarray, depth: np.ndarray, rng: np.random.Generator) -> tu
     return rgb, depth.astype(np.float32)
 
 
-def _not_an_object(template: Template, templates: list[Template], levels: list[float], kind: int,
+def _noise(rng: np.random.Generator, sigma: float, shape: tuple[int, ...]) -> np.ndarray:
+    """Normal noise in float32, drawn as such: float64 draws and their conversion were a fifth of training."""
+    return rng.standard_normal(shape, dtype=np.float32) * np.float32(sigma)
+
+
+def _not_an_object(template: Template, drawings: list[_Drawing], levels: list[float], kind: int,
                    rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """A place of `template`'s footprint where no library object is (four kinds, in turn)."""
     if kind == 1:  # a plate of this outline at a height no library type of it has (a thermostat)
@@ -159,17 +187,18 @@ def _not_an_object(template: Template, templates: list[Template], levels: list[f
         colour = np.clip(rng.uniform(60, 250) + rng.normal(0, 8, 3), 0, 255)
         stand_in = Template(template.entry, np.broadcast_to(colour, template.shape + (3,)).astype(np.uint8),
                             plate, depth_is_box=False)
-        return _render(stand_in, rng)
+        return _render(_Drawing.of(stand_in), rng)
     if kind == 2:  # a flat patch of colour (a poster, a sticker)
         colour = np.clip(rng.uniform(0, 255, 3), 0, 255).astype(np.uint8)
         flat = Template(template.entry, np.broadcast_to(colour, template.shape + (3,)).copy(),
                         np.full(template.shape, rng.uniform(0.0, 2.0), np.float32), depth_is_box=False)
-        return _render(flat, rng)
+        return _render(_Drawing.of(flat), rng)
     if kind == 3:  # a library object, displaced by most of the footprint
-        other = templates[int(rng.integers(len(templates)))]
+        other = drawings[int(rng.integers(len(drawings)))]
         direction = rng.normal(size=2)
         direction /= max(float(np.linalg.norm(direction)), 1e-6)
-        reach = (np.array([template.shape[1] + other.shape[1], template.shape[0] + other.shape[0]]) / 2
+        shape = other.template.shape
+        reach = (np.array([template.shape[1] + shape[1], template.shape[0] + shape[0]]) / 2
                  * rng.uniform(0.6, 0.9))  # overlapping the footprint by a rim at most
         offset = direction * reach
         return _render(other, rng, footprint=template.shape, offset_px=(float(offset[0]), float(offset[1])))

@@ -179,7 +179,7 @@ def _area_resize(images: np.ndarray, side: int) -> np.ndarray:
     """(n, side, side) `cv2.resize(..., INTER_AREA)` of each of (n, h, w) images: it is separable, so one
     pair of weight matrices resamples the whole stack."""
     rows, columns = _area_weights(images.shape[1], images.shape[2], side)
-    return np.einsum("ih,nhw,jw->nij", rows, images.astype(np.float32), columns, optimize=True)
+    return rows @ images.astype(np.float32) @ columns.T
 
 
 @functools.lru_cache(maxsize=64)
