@@ -115,7 +115,8 @@ def _relief(depth: np.ndarray, seen: np.ndarray, face: np.ndarray, ring: np.ndar
     filled = np.where(seen, depth, levels[:, 2, None, None])[inner]
     grid = _area_resize(filled, _RELIEF_GRID).reshape(n, -1)
     share_seen = count / face.sum()
-    stats = np.stack([np.nanstd(np.where(count[:, None] > 0, values, 0.0), axis=1), share_seen, noise, wall], axis=1)
+    spread_mm = np.nanstd(np.where(count[:, None] > 0, values, 0.0), axis=1)  # a row never seen: 0, not a warning
+    stats = np.stack([spread_mm, share_seen, noise, wall], axis=1)
     out = np.concatenate([levels, stats, grid], axis=1)
     return np.where(count[:, None] >= 10, out, 0.0)
 
