@@ -478,7 +478,7 @@ def _detect(args: argparse.Namespace) -> int:
     from pipeline.models import DetectParams, FinishParams, OrthoParams, UnknownParams, WallParams
     from pipeline.run import detect, pixel_size_of
     from pipeline.survey import project_walls
-    from pipeline.tiles import project_store
+    from pipeline.tiles import TileStore, project_store
     from pipeline.wallcache import cache_folder, save_wall_set
     from pipeline.wallimages import build_wall_images
 
@@ -501,6 +501,7 @@ def _detect(args: argparse.Namespace) -> int:
             cache = cache_folder(project)
             classifier, learned_warnings = project_classifier(project.folder, library, pixel_size_of(wall_set.images))
             wall_set.warnings.extend(learned_warnings)
+            tiles: TileStore | None = project_store(project)  # the raw points near look-alikes
         else:
             library = load_library(args.library)
             scan_set = read_scans(args.paths, skip_bad=args.skip_bad, progress=progress)
@@ -508,6 +509,7 @@ def _detect(args: argparse.Namespace) -> int:
             wall_set = build_wall_images(scan_set.scans, scan_set.offset, progress=progress)
             out_path = args.out
             cache = Path(scratch)
+            tiles = None  # scan files have no tile store: types are decided on the orthoimages
             if cluster is not None:  # the local workers read the orthoimages from files, as from a project
                 save_wall_set(cache, wall_set, WallParams(), OrthoParams())
         walls_seconds = time.monotonic() - started
@@ -518,7 +520,7 @@ def _detect(args: argparse.Namespace) -> int:
         finish_params = None if args.no_finishes else FinishParams()
         run = detect(wall_set, library, params=params, walls=args.walls, progress=progress, cluster=connection,
                      cache=cache, classifier=classifier, finishes=finish_params,
-                     unknowns=None if args.no_unknowns else UnknownParams())
+                     unknowns=None if args.no_unknowns else UnknownParams(), tiles=tiles)
         if library.free_standing and args.walls is None:
             fetch = store_fetch(project_store(project)) if project_mode else scans_fetch(scan_set.scans)
             standing = on_wall_set(wall_set, fetch, library, offset=project.offset if project_mode else scan_set.offset)

@@ -583,7 +583,8 @@ class ProjectSession:
         chosen = None if wall is None else [wall]
         try:
             run = detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
-                         cache=cache, classifier=classifier, finishes=FinishParams(), unknowns=UnknownParams())
+                         cache=cache, classifier=classifier, finishes=FinishParams(), unknowns=UnknownParams(),
+                         tiles=project_store(self.project))
         except ClusterError:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise

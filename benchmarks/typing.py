@@ -27,6 +27,7 @@ from pipeline.library import Template, load_library
 from pipeline.models import DetectionsFile, DetectParams
 from pipeline.run import detect, detect_on_wall, typed_instances
 from pipeline.survey import project_walls
+from pipeline.tiles import TileStore, project_store
 from pipeline.wallimages import WallSet
 
 EVALUATION_SEEDS = (0, 1, 2, 4, 7, 11, 31, 47)
@@ -65,7 +66,7 @@ def detections_of(folder: Path, seed: int) -> tuple[DetectionsFile, TruthFile]:
     project = example(folder, seed)
     wall_set, _ = project_walls(project)
     library = load_library(project.library_folder)
-    document = detect(wall_set, library).document(DetectParams(), library)
+    document = detect(wall_set, library, tiles=project_store(project)).document(DetectParams(), library)
     return document, TruthFile.model_validate_json((project.folder / "truth.json").read_text())
 
 
@@ -74,15 +75,17 @@ Place = tuple[Instance, TypeDecision, str | None, str]
 
 
 def labelled_places(wall_set: WallSet, templates: list[Template], truth: TruthFile, classifier: Classifier,
-                    walls: set[str] | None = None) -> list[Place]:
-    """Every recognised object of `walls` (default: all) with the truth's type where it stands."""
+                    walls: set[str] | None = None, tiles: TileStore | None = None) -> list[Place]:
+    """Every recognised object of `walls` (default: all) with the truth's type where it stands (`tiles`: the raw
+    points, as `detect`'s)."""
     centres = np.array([t.center for t in truth.objects])
     places: list[Place] = []
     for image in wall_set.images:
         if walls is not None and image.record.id not in walls:
             continue
         frame = WallFrame.from_wall(image.record)
-        for instance, decision in typed_instances(image, templates, DetectParams(), 0.005, classifier=classifier):
+        for instance, decision in typed_instances(image, templates, DetectParams(), 0.005, classifier=classifier,
+                                                  tiles=tiles):
             u, v = instance.centre[0] * 0.005, (image.rgb.shape[0] - instance.centre[1]) * 0.005
             distance = np.linalg.norm(centres - frame.to_world(u, v), axis=1)
             nearest = int(np.argmin(distance))
@@ -128,6 +131,7 @@ class _OneWallReviewed:
     learned: Classifier
     seconds: float
     others: set[str]
+    tiles: TileStore
 
 
 def _one_wall_reviewed(project) -> _OneWallReviewed:
@@ -136,15 +140,18 @@ def _one_wall_reviewed(project) -> _OneWallReviewed:
     templates = library.templates(0.005)
     classifier, _ = library_classifier(library, 0.005)
     truth = TruthFile.model_validate_json((project.folder / "truth.json").read_text())
-    first = labelled_places(wall_set, templates, truth, classifier)
+    tiles = project_store(project)
+    first = labelled_places(wall_set, templates, truth, classifier, tiles=tiles)
     wall, learned, seconds = learned_on_one_wall(wall_set, templates, first, classifier)
     others = {w.record.id for w in wall_set.images} - {wall}
-    return _OneWallReviewed(wall_set, templates, truth, first, wall, learned, seconds, others)
+    return _OneWallReviewed(wall_set, templates, truth, first, wall, learned, seconds, others, tiles)
 
 
-def fit(folder: Path, *, weights: bool = True, model_file: Path | None = None) -> None:
-    """Fit the type decision's weights (unless `weights` is False: the stored ones are kept) and its score
-    calibration on the calibration seeds; store them in `model_file` (default: the bundled `model.json`).
+def fit(folder: Path, *, weights: bool = True, model_file: Path | None = None, only: str | None = None,
+        buildings: bool = True) -> None:
+    """Fit the type decision's weights (unless `weights` is False: the stored ones are kept; with `only`, that
+    feature's weight alone, by a 1-D search) and its score calibration on the calibration seeds (and, with
+    `buildings`, the calibration buildings); store them in `model_file` (default: the bundled `model.json`).
 
     Each seed gives its places twice: typed with the library-trained classifier, and (on the walls not
     reviewed) typed after learning from the wall with the most detections, so the weight of each learned cue
@@ -154,6 +161,7 @@ def fit(folder: Path, *, weights: bool = True, model_file: Path | None = None) -
         MODEL_FILE,
         TypeModel,
         fit_calibration,
+        fit_one_weight,
         fit_weights,
         load_model,
         raw_confidence,
@@ -162,18 +170,25 @@ def fit(folder: Path, *, weights: bool = True, model_file: Path | None = None) -
 
     places: list[Place] = []
     projects = [(f"seed {seed}", lambda seed=seed: example(folder, seed)) for seed in CALIBRATION_SEEDS]
-    projects += [(f"building {seed}", lambda seed=seed: building(folder, seed)) for seed in CALIBRATION_BUILDINGS]
+    if buildings:
+        projects += [(f"building {seed}", lambda seed=seed: building(folder, seed)) for seed in CALIBRATION_BUILDINGS]
     for name, project in projects:
         reviewed = _one_wall_reviewed(project())
         first, learned, others = reviewed.first, reviewed.learned, reviewed.others
-        places += first + labelled_places(reviewed.wall_set, reviewed.templates, reviewed.truth, learned, others)
+        places += first + labelled_places(reviewed.wall_set, reviewed.templates, reviewed.truth, learned, others,
+                                          tiles=reviewed.tiles)
         print(f"{name}: {len(places)} places so far", flush=True)
     samples = [(d.cues, [c.type for c in d.cues].index(kind)) for _, d, kind, _ in places
                if d.cues and kind in [c.type for c in d.cues]]
-    # A classifier's log-probability is an expert's vote: it may count for nothing, never against itself.
-    fitted = tuple(max(w, 0.0) if name.endswith("_log_p") else w for name, w in zip(FEATURES, fit_weights(samples)))
-    print(f"weights fitted: {dict(zip(FEATURES, np.round(fitted, 3)))}")
-    chosen_weights = fitted if weights else load_model().weights
+    if only is not None:
+        chosen_weights = fit_one_weight(samples, load_model().weights, FEATURES.index(only))
+        print(f"{only}'s weight fitted, the others kept: {chosen_weights[FEATURES.index(only)]:.3f}")
+    else:
+        # A classifier's log-probability is an expert's vote: it may count for nothing, never against itself.
+        fitted = tuple(max(w, 0.0) if name.endswith("_log_p") else w
+                       for name, w in zip(FEATURES, fit_weights(samples)))
+        print(f"weights fitted: {dict(zip(FEATURES, np.round(fitted, 3)))}")
+        chosen_weights = fitted if weights else load_model().weights
     model = TypeModel(chosen_weights, (0.0, 1.0), (0.0, 1.0))
     raw, right, chosen_types = [], [], []
     for instance, decision, kind, _ in places:
@@ -192,8 +207,9 @@ def fit(folder: Path, *, weights: bool = True, model_file: Path | None = None) -
     TypeModel(chosen_weights, *knots).save(model_file or MODEL_FILE)
     typed = [kind == chosen for (_, d, kind, _), chosen in zip(places, chosen_types) if d.cues]
     print(f"look-alike places typed right on the calibration seeds: {np.mean(typed):.3f}")
+    kept = "" if weights and only is None else f" (kept{'' if only is None else ' but ' + only})"
     print(f"fitted on {len(samples)} look-alike places, {len(raw)} detections ({np.mean(right):.3f} right): "
-          f"weights {dict(zip(FEATURES, np.round(chosen_weights, 3)))}{'' if weights else ' (kept)'}")
+          f"weights {dict(zip(FEATURES, np.round(chosen_weights, 3)))}{kept}")
 
 
 def run(folder: Path) -> None:
@@ -324,9 +340,13 @@ if __name__ == "__main__":
     parser.add_argument("--fit", action="store_true")
     parser.add_argument("--calibrate", action="store_true", help="with --fit: keep the stored cue weights")
     parser.add_argument("--model", type=Path, default=None, help="with --fit: write here, not the bundled model")
+    parser.add_argument("--only", choices=FEATURES, default=None,
+                        help="with --fit: fit this cue's weight alone (1-D search), keep the others")
+    parser.add_argument("--no-buildings", action="store_true", help="with --fit: the calibration seeds only")
     parser.add_argument("--out", type=Path, default=Path("bench-out"))
     arguments = parser.parse_args()
     if arguments.fit:
-        fit(arguments.out, weights=not arguments.calibrate, model_file=arguments.model)
+        fit(arguments.out, weights=not arguments.calibrate, model_file=arguments.model, only=arguments.only,
+            buildings=not arguments.no_buildings)
     else:
         run(arguments.out)

@@ -17,28 +17,20 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 from sklearn.metrics import roc_auc_score
 
 from benchmarks.typing import EVALUATION_SEEDS, example, labelled_places
 from pipeline.classify.learned import library_classifier
+from pipeline.classify.points import WallPoints, grey_front, log_likelihoods
 from pipeline.evaluate import TruthFile
-from pipeline.geometry import WallFrame
 from pipeline.library import load_library
 from pipeline.recognition import placed
 from pipeline.survey import project_walls
-from pipeline.tiles import Points, project_store
+from pipeline.tiles import project_store
 
 PIXEL_M = 0.005
 _TYPES = ("switch_1gang", "switch_3gang")
-_SHIFTS_PX = np.arange(-1.0, 1.01, 0.25)
-_RIM_PX = 2
-"""The plate's rim is left out: its grazing returns say nothing about the face."""
-_FRONT_MM = 40.0
-"""Points further off the wall plane than this are not the plate."""
-_MIN_POINTS = 20
-_GREY = np.array([0.299, 0.587, 0.114], np.float32)
 
 
 @dataclass(frozen=True)
@@ -56,51 +48,15 @@ class Place:
     """The type decision's pattern cue, 3-gang minus 1-gang."""
 
 
-def residual(grey: np.ndarray, station: np.ndarray, x: np.ndarray, y: np.ndarray, front: np.ndarray
-             ) -> tuple[float, int]:
-    """The least residual sum of squares of the points' grey (n,) against `front` (h, w) sampled at their
-    template coordinates `x`, `y` (pixels, pixel centres at .5) over the shifts, with a gain and an offset per
-    station; and how many points it was taken over (0: too few on the face)."""
-    height, width = front.shape
-    best, count = np.inf, 0
-    for dx in _SHIFTS_PX:
-        for dy in _SHIFTS_PX:
-            tx, ty = (x + dx - 0.5).astype(np.float32), (y + dy - 0.5).astype(np.float32)
-            face = (tx >= _RIM_PX) & (tx <= width - 1 - _RIM_PX) & (ty >= _RIM_PX) & (ty <= height - 1 - _RIM_PX)
-            if face.sum() < _MIN_POINTS:
-                continue
-            drawn = cv2.remap(front, tx[face][None], ty[face][None], cv2.INTER_LINEAR)[0]
-            total = 0.0
-            for k in np.unique(station[face]):
-                mine = station[face] == k
-                design = np.stack([np.ones(int(mine.sum())), drawn[mine]], axis=1)
-                coefficients = np.linalg.lstsq(design, grey[face][mine], rcond=None)[0]
-                total += float(np.sum((design @ coefficients - grey[face][mine]) ** 2))
-            if total < best:
-                best, count = total, int(face.sum())
-    return best, count
-
-
-def _near(store_points: Points, frame: WallFrame, height_px: int, box: tuple[int, int, int, int]
-          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Grey, station and template coordinates of the points in front of the plate's box."""
-    s, t, depth = frame.to_wall(store_points.xyz.astype(np.float64))
-    x, y = s / PIXEL_M - box[0], height_px - t / PIXEL_M - box[1]
-    front = np.abs(depth * 1000) < _FRONT_MM
-    grey = store_points.rgb[front].astype(np.float32) @ _GREY
-    return grey, store_points.station[front], x[front], y[front]
-
-
 def switch_places(folder: Path, seed: int) -> list[Place]:
     """Every recognised switch of `seed`'s example whose truth is a 1- or 3-gang switch."""
     project = example(folder, seed)
     wall_set, _ = project_walls(project)
     library = load_library(project.library_folder)
     templates = {t.name: t for t in library.templates(PIXEL_M)}
-    colours = [templates[name].colour if name in templates else None for name in _TYPES]
-    fronts = [cv2.cvtColor(colour, cv2.COLOR_RGB2GRAY).astype(np.float32) for colour in colours if colour is not None]
-    if len(fronts) < len(_TYPES):
+    if not all(name in templates and templates[name].colour is not None for name in _TYPES):
         return []
+    fronts = [grey_front(templates[name]) for name in _TYPES]
     classifier, _ = library_classifier(library, PIXEL_M)
     truth = TruthFile.model_validate_json((project.folder / "truth.json").read_text())
     store = project_store(project)
@@ -110,23 +66,17 @@ def switch_places(folder: Path, seed: int) -> list[Place]:
         if kind not in _TYPES or not decision.cues:
             continue
         image = images[wall]
-        height = image.rgb.shape[0]
         centre = next(c.centre for c in decision.cues if c.type in (_TYPES[1], decision.type))
-        frame = WallFrame.from_wall(image.record).translated(-store.offset)
-        u, v = centre[0] * PIXEL_M, (height - centre[1]) * PIXEL_M
-        corners = frame.to_world(np.array([u - 0.06, u + 0.06]), np.array([v - 0.06, v + 0.06]),
-                                 np.array([-0.05, 0.05]))
-        points = store.read_box(corners.min(axis=0), corners.max(axis=0))
-        box = placed(centre, fronts[0].shape)
-        grey, station, x, y = _near(points, frame, height, box)
-        (one, count), (three, _) = (residual(grey, station, x, y, front) for front in fronts)
-        if count == 0 or not np.isfinite(one + three):
+        near = WallPoints.of_wall(store, image.record, image.rgb.shape[0], PIXEL_M)
+        plate = near.near(placed(centre, fronts[0].shape))
+        values = log_likelihoods(plate, fronts)
+        if values is None:
             continue
-        noise = min(one, three) / count
         pattern = {c.type: c.pattern for c in decision.cues}
-        face_px = (fronts[0].shape[0] - 2 * _RIM_PX) * (fronts[0].shape[1] - 2 * _RIM_PX)
-        places.append(Place(seed, wall, kind, decision.type, decision.score, count, count / face_px,
-                            (one - three) / (2 * noise), pattern.get(_TYPES[1], 0.0) - pattern.get(_TYPES[0], 0.0)))
+        face_px = (fronts[0].shape[0] - 4) * (fronts[0].shape[1] - 4)
+        places.append(Place(seed, wall, kind, decision.type, decision.score, len(plate.grey), len(plate.grey) / face_px,
+                            float(values[1] - values[0]),
+                            pattern.get(_TYPES[1], 0.0) - pattern.get(_TYPES[0], 0.0)))
     return places
 
 

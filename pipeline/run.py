@@ -18,6 +18,7 @@ import numpy as np
 from pipeline.classify.decide import TypeDecision, decide_type
 from pipeline.classify.learned import Classifier, library_classifier
 from pipeline.classify.model import load_model
+from pipeline.classify.points import WallPoints
 from pipeline.colour import match_colour
 from pipeline.consensus import Instance, consensus
 from pipeline.depth import confirm_by_relief, depth_templates, match_depth, protrusion
@@ -37,6 +38,7 @@ from pipeline.models import (
 )
 from pipeline.progress import Progress
 from pipeline.rivals import rivals, settle
+from pipeline.tiles import TileStore
 from pipeline.unknowns import unknown_detections
 from pipeline.wallcache import load_wall_image
 from pipeline.wallimages import WallImage, WallSet
@@ -83,6 +85,7 @@ def detect(
     classifier: Classifier | None = None,
     finishes: FinishParams | None = None,
     unknowns: UnknownParams | None = None,
+    tiles: TileStore | None = None,
 ) -> DetectionRun:
     """Recognise the library's objects on the walls' orthoimages (steps 5–7 of DESIGN.md §3).
 
@@ -99,6 +102,9 @@ def detect(
         finishes: also classify each wall's finishes with these parameters (`pipeline.finishes`); None: not.
         unknowns: also propose what stands proud of a wall and no library type claims, as `unknown`
             detections measured as boxes (`pipeline.unknowns`); None: not.
+        tiles: the project's tile store of raw points, read near each place where look-alikes of one shape
+            compete (`pipeline.classify.points`); None: their types are decided on the orthoimages alone. With
+            `cluster`, every worker must see its folder.
 
     Returns:
         The detections (world centres, wall frame `u`, `v` in metres, status `proposed`), the walls looked
@@ -116,16 +122,18 @@ def detect(
             run.skipped[missing] = "no such wall"
     if cluster is None:
         outcomes = run_tasks(functools.partial(detect_wall, library=library, params=params, classifier=classifier,
-                                               finishes=finishes, unknowns=unknowns),
+                                               finishes=finishes, unknowns=unknowns, tiles=tiles),
                              chosen, cluster=None, progress=progress, what="detecting")
     else:
         if cache is None:
             raise ValueError("a cluster run reads the walls from their cache folder: give `cache`")
         bundled = library.folder.resolve() == DEFAULT_LIBRARY.resolve()
+        tiles_folder = None if tiles is None else tiles.folder
         tasks = [WallTask(cache, w.record.id, None if bundled else library.folder, library.entries, params,
-                          classifier, finishes, unknowns) for w in chosen]
+                          classifier, finishes, unknowns, tiles_folder) for w in chosen]
+        reads = [cache] + ([] if bundled else [library.folder]) + ([] if tiles_folder is None else [tiles_folder])
         outcomes = run_tasks(detect_cached_wall, tasks, cluster=cluster, progress=progress, what="detecting",
-                             reads=[cache] + ([] if bundled else [library.folder]))
+                             reads=reads)
     for image, outcome in zip(chosen, outcomes):
         if outcome.skipped is not None:
             run.skipped[image.record.id] = outcome.skipped
@@ -169,20 +177,23 @@ class WallTask:
     """The learned type classifier, resolved once by the caller (None: the library's, trained if need be)."""
     finishes: FinishParams | None = None
     unknowns: UnknownParams | None = None
+    tiles: Path | None = None
+    """The tile store's folder (None: no raw points)."""
 
 
 def detect_cached_wall(task: WallTask) -> WallOutcome:
     """`detect_wall` on one wall of a wall cache: the task a cluster worker runs."""
     library = Library(task.library_folder or DEFAULT_LIBRARY, task.entries)
+    tiles = None if task.tiles is None else TileStore.open(task.tiles)
     return detect_wall(load_wall_image(task.cache, task.wall_id), library=library, params=task.params,
-                       classifier=task.classifier, finishes=task.finishes, unknowns=task.unknowns)
+                       classifier=task.classifier, finishes=task.finishes, unknowns=task.unknowns, tiles=tiles)
 
 
 def detect_wall(image: WallImage, *, library: Library, params: DetectParams,
                 classifier: Classifier | None = None, finishes: FinishParams | None = None,
-                unknowns: UnknownParams | None = None) -> WallOutcome:
+                unknowns: UnknownParams | None = None, tiles: TileStore | None = None) -> WallOutcome:
     """The library's objects on one wall (its finish map with `finishes`, its unknown objects after them with
-    `unknowns`), or why the wall was skipped (`classifier`: as `detect`'s)."""
+    `unknowns`), or why the wall was skipped (`classifier`, `tiles`: as `detect`'s)."""
     pixel_size_m = image.pixel_size_m
     templates = [t for t in library.templates(pixel_size_m) if _fits(t, image)]
     if not image.visible.any():
@@ -196,7 +207,7 @@ def detect_wall(image: WallImage, *, library: Library, params: DetectParams,
         return WallOutcome([], seconds, "every library template is larger than the wall", finish)
     if classifier is None:
         classifier, _ = library_classifier(library, pixel_size_m)
-    found = detect_on_wall(image, templates, params, pixel_size_m, seconds, classifier=classifier)
+    found = detect_on_wall(image, templates, params, pixel_size_m, seconds, classifier=classifier, tiles=tiles)
     if unknowns is not None:
         sizes = [t.entry.size_mm for t in templates]
         found += _Clock(seconds)("unknowns", lambda: unknown_detections(image, found, unknowns,
@@ -212,6 +223,7 @@ def detect_on_wall(
     seconds: dict[str, float] | None = None,
     *,
     classifier: Classifier | None = None,
+    tiles: TileStore | None = None,
 ) -> list[Detection]:
     """Depth recognition, colour recognition confirmed by the relief, consensus, then each type decided.
 
@@ -222,6 +234,7 @@ def detect_on_wall(
         pixel_size_m: the orthoimage's pixel size, metres.
         seconds: stage name → seconds, added to (`depth`, `colour`, `consensus`, `typing`).
         classifier: the learned type classifier of the library (None: types decided on the other cues).
+        tiles: the raw points' store (None: look-alikes of one shape are told apart on the orthoimage alone).
 
     Returns:
         The wall's detections, one per physical object, with calibrated scores and runner-up types.
@@ -229,7 +242,7 @@ def detect_on_wall(
     sizes = {t.name: t.entry.size_mm for t in templates}
     return [_detection(image, instance, decision, sizes[decision.type], pixel_size_m)
             for instance, decision in typed_instances(image, templates, params, pixel_size_m, seconds,
-                                                      classifier=classifier)]
+                                                      classifier=classifier, tiles=tiles)]
 
 
 def typed_instances(
@@ -240,8 +253,10 @@ def typed_instances(
     seconds: dict[str, float] | None = None,
     *,
     classifier: Classifier | None = None,
+    tiles: TileStore | None = None,
 ) -> list[tuple[Instance, TypeDecision]]:
-    """The wall's recognised objects (as consensus found them, pixels) and the type decided for each."""
+    """The wall's recognised objects (as consensus found them, pixels) and the type decided for each (`tiles`: as
+    `detect_on_wall`'s)."""
     clock = _Clock(seconds if seconds is not None else {})
     relief = protrusion(image.depth_mm, image.visible)
     by_name = {t.name: t for t in templates}
@@ -254,8 +269,9 @@ def typed_instances(
     instances = [settle(instance, image.rgb, by_name, alike) for instance in instances]
     depth = np.where(image.visible, image.depth_mm, np.nan).astype(np.float32)
     model = load_model()
+    near = None if tiles is None else WallPoints.of_wall(tiles, image.record, image.rgb.shape[0], pixel_size_m)
     return clock("typing", lambda: [(i, decide_type(i, relief, depth, image.rgb, templates, model, params,
-                                                    classifier=classifier, pixel_size_m=pixel_size_m))
+                                                    classifier=classifier, pixel_size_m=pixel_size_m, points=near))
                                     for i in instances])
 
 

@@ -17,9 +17,11 @@ from pipeline.classify.descriptor import describe
 from pipeline.classify.features import Cues, look_alikes, patterns, type_cues
 from pipeline.classify.learned import Classifier
 from pipeline.classify.model import TypeModel, raw_confidence, relief_fit
+from pipeline.classify.points import WallPoints, grey_front, log_likelihoods, one_shape
 from pipeline.consensus import Instance
 from pipeline.library import Template
 from pipeline.models import DetectParams
+from pipeline.recognition import placed
 
 _ALTERNATIVES = 2
 """Runner-up types a detection lists."""
@@ -44,7 +46,8 @@ class TypeDecision:
 
 def decide_type(instance: Instance, relief_mm: np.ndarray, depth_mm: np.ndarray, rgb: np.ndarray,
                 templates: list[Template], model: TypeModel, params: DetectParams, *,
-                classifier: Classifier | None = None, pixel_size_m: float = 0.005) -> TypeDecision:
+                classifier: Classifier | None = None, pixel_size_m: float = 0.005,
+                points: WallPoints | None = None) -> TypeDecision:
     """The instance's type among the library types of its footprint, and its calibrated score.
 
     Args:
@@ -57,6 +60,8 @@ def decide_type(instance: Instance, relief_mm: np.ndarray, depth_mm: np.ndarray,
         params: the footprint tolerance and the gradient smoothing of depth recognition.
         classifier: the learned classifier of the library (None: its cue counts for no type).
         pixel_size_m: metres per pixel of the images.
+        points: the wall's raw points, read near the place when look-alikes of one shape compete (None: that
+            cue counts for no type).
     """
     by_name = {t.name: t for t in templates}
     rivals = [_as_installed(t, classifier) for t in look_alikes(by_name[instance.type], templates,
@@ -74,10 +79,11 @@ def decide_type(instance: Instance, relief_mm: np.ndarray, depth_mm: np.ndarray,
     shown = patterns(rgb, fitted.centre, [t for t, _ in placed_cues])
     learned = _learned_log_p(classifier, rgb, depth_mm, fitted.centre, by_name[instance.type].shape,
                              [c.type for _, c in placed_cues], pixel_size_m)
+    raw = _points_log_l(points, [t for t, _ in placed_cues], instance.type, fitted.centre)
     reviewed = classifier is not None and classifier.reviewed > 0
     cues = [dataclasses.replace(c, pattern=value, learned_log_p=0.0 if reviewed else log_p,
-                                reviewed_log_p=log_p if reviewed else 0.0)
-            for (_, c), value, log_p in zip(placed_cues, shown, learned)]
+                                reviewed_log_p=log_p if reviewed else 0.0, points_log_l=log_l)
+            for (_, c), value, log_p, log_l in zip(placed_cues, shown, learned, raw)]
     probabilities = model.probabilities(cues)
     order = np.argsort(-probabilities, kind="stable")
     best = cues[order[0]]
@@ -101,6 +107,22 @@ def _learned_log_p(classifier: Classifier | None, rgb: np.ndarray, depth_mm: np.
     index = {name: k for k, name in enumerate(classifier.classes)}
     return [max(_LOG_P_FLOOR, float(np.log(max(probabilities[index[t]], 1e-12)))) if t in index else _LOG_P_FLOOR
             for t in types]
+
+
+def _points_log_l(points: WallPoints | None, templates: list[Template], chosen: str,
+                  centre: tuple[float, float]) -> list[float]:
+    """Per type, the raw points' log-likelihood among the types of `chosen`'s shape (`points.log_likelihoods`);
+    0 for the others, and for all without points, with too few or with no type of that shape but `chosen`."""
+    values = [0.0] * len(templates)
+    sharing = one_shape(templates, chosen)
+    if points is None or len(sharing) < 2:
+        return values
+    plate = points.near(placed(centre, templates[sharing[0]].shape))
+    found = log_likelihoods(plate, [grey_front(templates[k]) for k in sharing])
+    if found is not None:
+        for k, value in zip(sharing, found):
+            values[k] = float(value)
+    return values
 
 
 def _as_installed(template: Template, classifier: Classifier | None) -> Template:

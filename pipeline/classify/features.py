@@ -32,7 +32,7 @@ _RING_PX = 6
 _SYSTEMATIC_MM = 0.4
 """What one product differs from its catalogue drawing by (and the orthoimage's bias), in relief level."""
 
-FEATURES = ("level_z2", "profile", "rho_depth", "pattern", "learned_log_p", "reviewed_log_p")
+FEATURES = ("level_z2", "profile", "rho_depth", "pattern", "learned_log_p", "reviewed_log_p", "points_log_l")
 """The cue vector of `Cues.vector`, in order."""
 
 
@@ -60,10 +60,14 @@ class Cues:
     reviewed_log_p: float = 0.0
     """The same from a classifier that also learned from the project's reviews (then `learned_log_p` is 0):
     one that has seen this project's products earns its own, larger weight."""
+    points_log_l: float = 0.0
+    """The raw points' log-likelihood under this type's grey front against its look-alikes of one shape
+    (`points.log_likelihoods`: clipped, mean 0 over them); 0 without points, with too few, or without a shape
+    sharer."""
 
     def vector(self) -> np.ndarray:
         return np.array([self.level_z**2, self.profile, self.rho_depth, self.pattern, self.learned_log_p,
-                         self.reviewed_log_p])
+                         self.reviewed_log_p, self.points_log_l])
 
 
 def look_alikes(template: Template, templates: list[Template], tolerance: float) -> list[Template]:

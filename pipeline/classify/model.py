@@ -122,6 +122,34 @@ def fit_weights(samples: list[tuple[list[Cues], int]]) -> tuple[float, ...]:
     return tuple(float(w) for w in model.coef_[0] / scale)
 
 
+_ONE_WEIGHT_GRID = np.linspace(0.0, 3.0, 301)
+"""A vote's weight is searched here: never against its own evidence, never more than three times its logits."""
+
+
+def fit_one_weight(samples: list[tuple[list[Cues], int]], weights: tuple[float, ...], index: int
+                   ) -> tuple[float, ...]:
+    """`weights` with entry `index` replaced by the one on `_ONE_WEIGHT_GRID` that maximises the conditional
+    logit's likelihood of the right types; the others kept (refitting all of them at once is unstable, see
+    the README's issue 12)."""
+    if not samples:
+        raise ValueError("no place with look-alike candidates to learn from")
+    base = np.array(weights)
+    base[index] = 0.0
+    fixed = [np.array([c.vector() for c in cues]) @ base for cues, _ in samples]
+    cue = [np.array([c.vector()[index] for c in cues]) for cues, _ in samples]
+
+    def log_likelihood(w: float) -> float:
+        total = 0.0
+        for logits, values, (_, right) in zip(fixed, cue, samples):
+            z = logits + w * values
+            total += float(z[right] - z.max() - np.log(np.exp(z - z.max()).sum()))
+        return total
+
+    scores = [log_likelihood(float(w)) for w in _ONE_WEIGHT_GRID]
+    base[index] = float(_ONE_WEIGHT_GRID[int(np.argmax(scores))])
+    return tuple(float(w) for w in base)
+
+
 def fit_calibration(raw: np.ndarray, right: np.ndarray, knots: int = 51) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Knots of a logistic curve (Platt scaling on the raw confidence's log-odds) mapping raw confidences to
     the share of right detections; smoother than isotonic steps where wrong detections are few."""

@@ -21,12 +21,16 @@ import pytest
 from app.cli import main
 from pipeline.distributed import Cluster, ClusterError, Connection, run_tasks
 from pipeline.errors import AsisError, Cancelled
+from pipeline.geometry import WallFrame
+from pipeline.io.ply import write_ply
 from pipeline.library import load_library
 from pipeline.models import DetectParams, OrthoParams, WallParams
 from pipeline.progress import Progress
 from pipeline.run import detect
 from pipeline.survey import project_walls
+from pipeline.tiles import TileStore, build_store
 from pipeline.wallcache import cache_folder, load_wall_set, save_wall_set
+from pipeline.wallimages import WallSet
 from tests.app.conftest import tiny_project
 from tests.pipeline.synthetic import planted_wall_set
 
@@ -79,6 +83,36 @@ def test_cluster_detection_equals_the_serial_run(connection: Connection, tmp_pat
     params, document = DetectParams(), serial.document(DetectParams(), library)
     assert distributed.document(params, library).model_dump_json() == document.model_dump_json()
     assert set(distributed.stage_seconds) == {"depth", "colour", "typing", "consensus"}
+
+
+def _tile_store_of(planted: WallSet, folder: Path) -> TileStore:
+    """A tile store of points on the planted walls' fronts, one in every other pixel, coloured as the pixel."""
+    xyz, rgb = [], []
+    for image in planted.images:
+        rows, columns = np.nonzero(np.indices(image.depth_mm.shape).sum(axis=0) % 2 == 0)
+        frame = WallFrame.from_wall(image.record)
+        height = image.depth_mm.shape[0]
+        u, v = (columns + 0.5) * image.pixel_size_m, (height - rows - 0.5) * image.pixel_size_m
+        xyz.append(frame.to_world(u, v, image.depth_mm[rows, columns] / 1000.0))
+        rgb.append(image.rgb[rows, columns])
+    write_ply(folder / "front.ply", np.concatenate(xyz).astype(np.float32), np.concatenate(rgb))
+    return build_store(folder / "tiles", [folder / "front.ply"], offset=np.zeros(3))
+
+
+def test_cluster_detection_reading_the_raw_points_equals_the_serial_run(connection: Connection,
+                                                                        tmp_path: Path) -> None:
+    library = load_library()
+    planted = planted_wall_set(3, library, width_m=1.2, height_m=0.8, seed=1)
+    save_wall_set(tmp_path, planted, WallParams(), OrthoParams())
+    cached = load_wall_set(tmp_path, np.zeros(3))
+    assert cached is not None
+    store = _tile_store_of(planted, tmp_path)
+    serial = detect(planted, library, tiles=store)
+    distributed = detect(cached, library, cluster=connection, cache=tmp_path, tiles=store)
+    assert any(d.type.startswith("switch") for d in serial.detections)
+    params = DetectParams()
+    assert (distributed.document(params, library).model_dump_json()
+            == serial.document(params, library).model_dump_json())
 
 
 def test_detect_command_writes_the_same_file_on_workers(connection: Connection, tmp_path: Path) -> None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmarks.typing_points import residual
+from pipeline.classify.points import PlatePoints, residual
 
 
 def _fronts() -> tuple[np.ndarray, np.ndarray]:
@@ -32,5 +32,7 @@ def test_points_of_a_sparse_scan_fit_the_front_they_came_from(seed: int, truth: 
     column, row = np.minimum(x.astype(int), 16), np.minimum(y.astype(int), 16)
     gain, offset = np.array([0.8, 1.1])[station], np.array([10.0, -20.0])[station]
     grey = gain * fronts[truth][row, column] + offset + rng.normal(0.0, 2.0, count)
-    fits = [residual(grey, station, x, y, front)[0] for front in fronts]
+    plate = PlatePoints(grey.astype(np.float32), station, x, y)
+    fits = [residual(plate, front)[0] for front in fronts]
     assert fits[truth] < fits[1 - truth]
+
