@@ -261,24 +261,28 @@ BASELINE_WALL_S = 1.84
 
 
 def wall_speed(folder: Path) -> None:
-    """Detection on the longest wall of evaluation seed 0, best of three, with the library-trained classifier
-    and without it (as before it existed), interleaved so that both see the same load on the shared cores."""
+    """Detection on the longest wall of evaluation seed 0, best of three: with the library-trained classifier
+    and the raw points, without the raw points, and without either (as before the classifier existed),
+    interleaved so that all see the same load on the shared cores."""
     project = example(folder, EVALUATION_SEEDS[0])
     wall_set, _ = project_walls(project)
     image = max(wall_set.images, key=lambda w: w.record.width)
     library = load_library(project.library_folder)
     templates = library.templates(0.005)
     classifier, _ = library_classifier(library, 0.005)
-    detect_on_wall(image, templates, DetectParams(), 0.005, classifier=classifier)  # warm up
-    best = {"with": float("inf"), "without": float("inf")}
+    tiles = project_store(project)
+    runs = {"with": (classifier, tiles), "no points": (classifier, None), "without": (None, None)}
+    detect_on_wall(image, templates, DetectParams(), 0.005, classifier=classifier, tiles=tiles)  # warm up
+    best = dict.fromkeys(runs, float("inf"))
     for _ in range(3):
-        for kind, used in (("with", classifier), ("without", None)):
+        for kind, (used, points) in runs.items():
             started = time.perf_counter()
-            detect_on_wall(image, templates, DetectParams(), 0.005, classifier=used)
+            detect_on_wall(image, templates, DetectParams(), 0.005, classifier=used, tiles=points)
             best[kind] = min(best[kind], time.perf_counter() - started)
     print(f"detection on one {image.record.width:.1f} m wall ({len(templates)} types): {best['with']:.2f} s with "
-          f"the learned classifier, {best['without']:.2f} s without: {best['with'] / best['without']:.2f}× "
-          f"(target ≤ 1.5×; {BASELINE_WALL_S} s at f59dd1d on a quieter machine)")
+          f"the learned classifier and the raw points, {best['no points']:.2f} s without the points "
+          f"({best['with'] / best['no points']:.2f}×), {best['without']:.2f} s without either: "
+          f"{best['with'] / best['without']:.2f}× (target ≤ 1.5×; {BASELINE_WALL_S} s at f59dd1d on a quieter machine)")
 
 
 def training_speed(folder: Path) -> None:

@@ -1,12 +1,13 @@
-"""Is 1- vs 3-gang switch evidence left in the raw points? A measurement for issue 12, not a pipeline stage.
+"""Is 1- vs 3-gang switch evidence left in the raw points? A measurement for issue 12 of the type decision's cue.
 
 On the typing examples' sparse corridor end walls (0.3–0.5 points a 5 mm pixel) the orthoimage fills most pixels
 from their neighbours, and what the library draws apart (two 2 × 2 px side toggles, 15 grey levels darker) is
 blurred into the plate. Here every raw point near a switch place is compared with each template's grey front at
 its exact sub-pixel position: per station a gain and an offset are fitted (exposure differs between stations),
 the template may shift by up to a pixel in quarter pixels, and the residual sums of squares of the two templates
-give a Gaussian log-likelihood ratio (positive: the 3-gang fits better). Printed per place beside the type
-decision's pattern cue, with the area under the ROC curve of each over all places.
+give a Gaussian log-likelihood ratio (positive: the 3-gang fits better; `pipeline.classify.points`, clipped at
+±10 as the cue is). Printed per place beside the type decision's pattern cue, with the area under the ROC curve of
+each over all places.
 
     python -m benchmarks.typing_points --out bench-out 4 7 0 1
 """

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from pipeline.classify.decide import decide_type
-from pipeline.classify.model import fit_calibration, load_model
+from pipeline.classify.features import FEATURES, Cues
+from pipeline.classify.model import fit_calibration, fit_one_weight, load_model
 from pipeline.consensus import Instance
 from pipeline.library import Template
 from pipeline.models import DetectParams, LibraryEntry
@@ -105,3 +106,26 @@ def test_a_single_type_whose_level_is_off_gets_a_low_score() -> None:
         scores.append(decide_type(instance, relief, depth, np.zeros((80, 120, 3), np.uint8), [socket], load_model(),
                                   DetectParams()).score)
     assert scores[1] < 0.2 and scores[0] > 0.5, scores
+
+
+def _pairs(agreeing: float, rng: np.random.Generator) -> list[tuple[list[Cues], int]]:
+    """Look-alike pairs whose pattern cue leans right; a points cue that agrees with the truth at `agreeing` of
+    them (else the opposite), right type first."""
+    samples = []
+    for _ in range(200):
+        lean = float(rng.normal(0.02, 0.03))
+        vote = 2.0 if rng.random() < agreeing else -2.0
+        right = Cues("a", (0.0, 0.0), 0.99, 0.0, 0.1, 1.0, pattern=lean, points_log_l=vote)
+        wrong = Cues("b", (0.0, 0.0), 0.99, 0.0, 0.1, 1.0, pattern=-lean, points_log_l=-vote)
+        samples.append(([right, wrong], 0))
+    return samples
+
+
+def test_one_weight_is_fitted_alone_and_never_against_its_evidence() -> None:
+    weights = load_model().weights
+    index = FEATURES.index("points_log_l")
+    trusted = fit_one_weight(_pairs(0.95, np.random.default_rng(0)), weights, index)
+    contrary = fit_one_weight(_pairs(0.2, np.random.default_rng(0)), weights, index)
+    assert trusted[index] > 0.5 and contrary[index] == 0.0
+    kept = [k for k in range(len(weights)) if k != index]
+    assert [trusted[k] for k in kept] == [weights[k] for k in kept]
