@@ -122,28 +122,34 @@ def fit_weights(samples: list[tuple[list[Cues], int]]) -> tuple[float, ...]:
     return tuple(float(w) for w in model.coef_[0] / scale)
 
 
-_ONE_WEIGHT_GRID = np.linspace(0.0, 3.0, 301)
-"""A vote's weight is searched here: never against its own evidence, never more than three times its logits."""
+_ONE_WEIGHT_GRID = np.linspace(0.0, 10.0, 1001)
+"""A vote's weight is searched here: never against its own evidence."""
+_C = 10.0
+"""The inverse strength of the weights' L2 penalty on standardised cues, as `fit_weights`' regression has it."""
 
 
 def fit_one_weight(samples: list[tuple[list[Cues], int]], weights: tuple[float, ...], index: int
                    ) -> tuple[float, ...]:
     """`weights` with entry `index` replaced by the one on `_ONE_WEIGHT_GRID` that maximises the conditional
-    logit's likelihood of the right types; the others kept (refitting all of them at once is unstable, see
-    the README's issue 12)."""
+    logit's likelihood of the right types, penalised as `fit_weights` penalises (a cue that separates the
+    calibration places would otherwise take any weight); the others kept (refitting all of them at once is
+    unstable, see the README's issue 12)."""
     if not samples:
         raise ValueError("no place with look-alike candidates to learn from")
     base = np.array(weights)
     base[index] = 0.0
     fixed = [np.array([c.vector() for c in cues]) @ base for cues, _ in samples]
     cue = [np.array([c.vector()[index] for c in cues]) for cues, _ in samples]
+    differences = np.concatenate([values[right] - np.delete(values, right) for values, (_, right) in zip(cue, samples)])
+    scale = float(differences.std()) or 1.0
 
     def log_likelihood(w: float) -> float:
         total = 0.0
         for logits, values, (_, right) in zip(fixed, cue, samples):
             z = logits + w * values
             total += float(z[right] - z.max() - np.log(np.exp(z - z.max()).sum()))
-        return total
+        # the regression sees each difference twice (x and −x): its penalty over one likelihood is halved
+        return total - (w * scale) ** 2 / (4 * _C)
 
     scores = [log_likelihood(float(w)) for w in _ONE_WEIGHT_GRID]
     base[index] = float(_ONE_WEIGHT_GRID[int(np.argmax(scores))])

@@ -6,7 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.classify.points import PlatePoints, residual
+from pipeline.classify.decide import decide_type
+from pipeline.classify.model import load_model
+from pipeline.classify.points import PlatePoints, WallPoints, residual
+from pipeline.consensus import Instance
+from pipeline.geometry import WallFrame
+from pipeline.library import Template
+from pipeline.models import DetectParams, LibraryEntry
+from pipeline.tiles import Points
 
 
 def _fronts() -> tuple[np.ndarray, np.ndarray]:
@@ -36,3 +43,56 @@ def test_points_of_a_sparse_scan_fit_the_front_they_came_from(seed: int, truth: 
     fits = [residual(plate, front)[0] for front in fronts]
     assert fits[truth] < fits[1 - truth]
 
+
+class _Cloud:
+    """A tile store's reading of planted points."""
+
+    offset = np.zeros(3)
+
+    def __init__(self, points: Points) -> None:
+        self.points = points
+
+    def read_box(self, lo: np.ndarray, hi: np.ndarray) -> Points:
+        inside = np.all((self.points.xyz >= lo) & (self.points.xyz <= hi), axis=1)
+        p = self.points
+        return Points(p.xyz[inside], p.rgb[inside], p.station[inside], p.index[inside])
+
+
+def _switch(name: str, front: np.ndarray) -> Template:
+    depth = np.full((17, 17), 9.0, np.float32)
+    depth[[0, -1], :] = depth[:, [0, -1]] = 5.4
+    colour = np.repeat(front[:, :, None], 3, axis=2).astype(np.uint8)
+    return Template(LibraryEntry(name=name, size_mm=(85.0, 85.0, 9.0)), colour, depth, depth_is_box=False)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_sparse_3gang_switch_typed_1gang_on_the_orthoimage_is_typed_right_with_the_raw_points(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    plain, toggles = _fronts()
+    one, three = _switch("switch_1gang", plain), _switch("switch_3gang", toggles)
+    height, width, (row, column) = 80, 120, (30, 50)
+    depth = rng.normal(0.0, 1.0, (height, width)).astype(np.float32)
+    depth[row : row + 17, column : column + 17] += three.depth_mm
+    # a sparse wall's orthoimage fills the toggles' pixels from the plate around them: a plain face
+    rgb = np.full((height, width, 3), 235, np.uint8)
+    rgb[row : row + 17, column : column + 17] = np.clip(plain + rng.normal(0.0, 2.0, plain.shape), 0, 255)[..., None]
+    count = int(0.4 * 21 * 21)  # what the corridor end walls hold a pixel, over the plate and a pixel around
+    x, y = rng.uniform(column - 2, column + 19, count), rng.uniform(row - 2, row + 19, count)
+    on_plate = (x >= column) & (x < column + 17) & (y >= row) & (y < row + 17)
+    face = np.where(on_plate, toggles[np.clip(y.astype(int) - row, 0, 16), np.clip(x.astype(int) - column, 0, 16)],
+                    235.0)
+    station = rng.integers(0, 2, count)
+    grey = np.clip(np.array([0.8, 1.1])[station] * face + np.array([10.0, -20.0])[station]
+                   + rng.normal(0.0, 2.0, count), 0, 255)
+    frame = WallFrame(np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 0, 1.0]), np.array([0, -1.0, 0]))
+    xyz = frame.to_world(x * 0.005, (height - y) * 0.005, np.full(count, 0.009)).astype(np.float32)
+    cloud = _Cloud(Points(xyz, np.repeat(grey.astype(np.uint8)[:, None], 3, axis=1), station.astype(np.uint16),
+                          np.arange(count, dtype=np.uint64)))
+    points = WallPoints(cloud, frame, height, 0.005)
+    instance = Instance("switch_1gang", (column + 8.5, row + 8.5), (column, row, column + 17, row + 17), 0.95, None,
+                        0.5)
+    relief = np.clip(depth, 0, None)
+    kept = decide_type(instance, relief, depth, rgb, [one, three], load_model(), DetectParams())
+    told = decide_type(instance, relief, depth, rgb, [one, three], load_model(), DetectParams(), points=points)
+    assert kept.type == "switch_1gang"
+    assert told.type == "switch_3gang"
