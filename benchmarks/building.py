@@ -28,6 +28,7 @@ from pipeline.models import BuildingTruth, DetectParams
 from pipeline.project import is_project, open_project
 from pipeline.run import detect
 from pipeline.survey import project_walls
+from pipeline.tiles import project_store
 
 SEEDS = (0, 1, 2)
 FACE_TARGET = 1.0
@@ -95,7 +96,7 @@ def _one(folder: Path, seed: int) -> dict:
     library = load_library(project.library_folder)
     params = DetectParams()
     started = time.perf_counter()
-    document = detect(wall_set, library, params=params).document(params, library)
+    document = detect(wall_set, library, params=params, tiles=project_store(project)).document(params, library)
     detect_s = time.perf_counter() - started
     atomic.write_text(folder / "detections.json", document.model_dump_json(indent=1))  # what the review app opens
     truth_faces = BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text()).faces
