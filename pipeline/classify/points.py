@@ -18,6 +18,7 @@ import numpy as np
 
 from pipeline.geometry import WallFrame
 from pipeline.library import Template
+from pipeline.models import WallRecord
 from pipeline.recognition import Box
 from pipeline.tiles import Points
 
@@ -69,9 +70,9 @@ class WallPoints:
     pixel_size_m: float
 
     @classmethod
-    def of_wall(cls, store: PointReader, record: object, height_px: int, pixel_size_m: float) -> WallPoints:
-        """The points of the wall `record` (a `WallRecord`, world frame) whose orthoimage has `height_px` rows."""
-        frame = WallFrame.from_wall(record).translated(-store.offset)  # type: ignore[arg-type]
+    def of_wall(cls, store: PointReader, record: WallRecord, height_px: int, pixel_size_m: float) -> WallPoints:
+        """The points of the wall `record` (world frame) whose orthoimage has `height_px` rows."""
+        frame = WallFrame.from_wall(record).translated(-store.offset)
         return cls(store, frame, height_px, pixel_size_m)
 
     def near(self, box: Box, margin_px: float = 2.0) -> PlatePoints:
