@@ -87,7 +87,7 @@ def _choose_element(page, browser: ClientSession, element: str) -> None:
     """Review → Element: `element` chosen from the dropdown, as a reviewer does (the Review tab open)."""
     label = next(k for k, v in browser.review._labels.items() if v == element)
     _click(page, page.get_by_role("combobox", name="Element", exact=True).first)
-    _click(page, page.get_by_role("option", name=label, exact=True))
+    page.get_by_role("option", name=label, exact=True).click(timeout=90_000)  # scrolled into a long list's view
     _until(lambda: browser.review.selected == element, f"{element} selected")
 
 
@@ -348,7 +348,8 @@ def test_the_evidence_tab_shows_crop_and_templates(app: App, page) -> None:
     """A wall proposal with a runner-up chosen in Review → Element: the Evidence tab shows its scores, its crop
     beside its type's and its runner-up's templates (three rows of the sheet) and the relief profile."""
     browser = _browser(app)
-    chosen = max((d for d in app.session.elements() if d.wall is not None and d.alternatives),
+    listed = set(browser.review._labels.values())
+    chosen = max((d for d in app.session.elements() if d.id in listed and d.wall is not None and d.alternatives),
                  key=lambda d: d.score)
     page.get_by_role("tab", name="Review").click()
     _choose_element(page, browser, chosen.id)
