@@ -309,7 +309,8 @@ def learning_from_one_wall(folder: Path) -> None:
         first, wall, learned, seconds, others = (reviewed.first, reviewed.wall, reviewed.learned, reviewed.seconds,
                                                  reviewed.others)
         before = sum(d.type != kind for _, d, kind, on in first if on in others)
-        after = sum(d.type != kind for _, d, kind, _ in labelled_places(wall_set, templates, truth, learned, others))
+        after = sum(d.type != kind for _, d, kind, _ in labelled_places(wall_set, templates, truth, learned, others,
+                                                                      tiles=reviewed.tiles))
         totals[0] += before
         totals[1] += after
         print(f"{seed:>4} {wall:>5} {learned.reviewed:>8} {seconds:>7.1f} {before:>6} {after:>5}")
