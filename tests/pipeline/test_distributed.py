@@ -23,7 +23,7 @@ from pipeline.distributed import Cluster, ClusterError, Connection, run_tasks
 from pipeline.errors import AsisError, Cancelled
 from pipeline.geometry import WallFrame
 from pipeline.io.ply import write_ply
-from pipeline.library import load_library
+from pipeline.library import Library, load_library
 from pipeline.models import DetectParams, OrthoParams, WallParams
 from pipeline.progress import Progress
 from pipeline.run import detect
@@ -71,12 +71,18 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
+def _planted_and_cached(library: Library, folder: Path) -> tuple[WallSet, WallSet]:
+    """Three planted walls, and the same walls as a worker reads them back from the wall cache in `folder`."""
+    planted = planted_wall_set(3, library, width_m=1.2, height_m=0.8, seed=1)
+    save_wall_set(folder, planted, WallParams(), OrthoParams())
+    cached = load_wall_set(folder, np.zeros(3))
+    assert cached is not None
+    return planted, cached
+
+
 def test_cluster_detection_equals_the_serial_run(connection: Connection, tmp_path: Path) -> None:
     library = load_library()
-    planted = planted_wall_set(3, library, width_m=1.2, height_m=0.8, seed=1)
-    save_wall_set(tmp_path, planted, WallParams(), OrthoParams())
-    cached = load_wall_set(tmp_path, np.zeros(3))
-    assert cached is not None
+    planted, cached = _planted_and_cached(library, tmp_path)
     serial = detect(planted, library)
     distributed = detect(cached, library, cluster=connection, cache=tmp_path)
     assert len(serial.detections) >= 6 and {d.wall for d in serial.detections} == {"W1", "W2", "W3"}
@@ -102,10 +108,7 @@ def _tile_store_of(planted: WallSet, folder: Path) -> TileStore:
 def test_cluster_detection_reading_the_raw_points_equals_the_serial_run(connection: Connection,
                                                                         tmp_path: Path) -> None:
     library = load_library()
-    planted = planted_wall_set(3, library, width_m=1.2, height_m=0.8, seed=1)
-    save_wall_set(tmp_path, planted, WallParams(), OrthoParams())
-    cached = load_wall_set(tmp_path, np.zeros(3))
-    assert cached is not None
+    planted, cached = _planted_and_cached(library, tmp_path)
     store = _tile_store_of(planted, tmp_path)
     serial = detect(planted, library, tiles=store)
     distributed = detect(cached, library, cluster=connection, cache=tmp_path, tiles=store)
