@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import socket
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -12,6 +14,18 @@ from tests.app.conftest import tiny_project
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+@contextmanager
+def chromium() -> Iterator:
+    """Debian's Chromium driven by Playwright (skipped where Playwright is not installed), closed on leaving."""
+    playwright = pytest.importorskip("playwright.sync_api")
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+        try:
+            yield browser
+        finally:
+            browser.close()
 
 
 def _free_port() -> int:
@@ -83,9 +97,7 @@ def test_own_origins_follow_the_bound_host() -> None:
 
 @pytest.mark.browser
 def test_page_renders_the_scans(app: App, tmp_path) -> None:
-    playwright = pytest.importorskip("playwright.sync_api")
-    with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+    with chromium() as browser:
         page = browser.new_page(viewport={"width": 1000, "height": 700})
         page.goto(app.url)
         page.get_by_text("3 scans").wait_for(timeout=30_000)
@@ -94,7 +106,6 @@ def test_page_renders_the_scans(app: App, tmp_path) -> None:
         page.wait_for_timeout(3000)
         shot = tmp_path / "canvas.png"
         canvas.screenshot(path=str(shot))
-        browser.close()
     import cv2
 
     image = cv2.imread(str(shot))
@@ -104,9 +115,7 @@ def test_page_renders_the_scans(app: App, tmp_path) -> None:
 
 @pytest.mark.browser
 def test_run_then_confirm_is_stored_and_seen_by_a_second_browser(app: App) -> None:
-    playwright = pytest.importorskip("playwright.sync_api")
-    with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+    with chromium() as browser:
         page = browser.new_page(viewport={"width": 1000, "height": 900})
         _sign_in(page, app.url, "tester")
         page.get_by_role("tab", name="Pipeline").click()
@@ -120,7 +129,6 @@ def test_run_then_confirm_is_stored_and_seen_by_a_second_browser(app: App) -> No
         other = browser.new_context().new_page()
         other.goto(app.url)
         other.get_by_text("1 confirmed").wait_for(timeout=20_000)
-        browser.close()
 
 
 def _proposals(app: App):
@@ -137,9 +145,7 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
     from app.scene import wall_rotation
 
     _proposals(app)
-    playwright = pytest.importorskip("playwright.sync_api")
-    with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+    with chromium() as browser:
         page = browser.new_page(viewport={"width": 1000, "height": 2400})
         _sign_in(page, app.url, "walker")
         page.get_by_role("tab", name="Walls").click()
@@ -200,7 +206,6 @@ def test_a_reviewer_walks_one_wall_and_corrects_the_truth(app: App) -> None:
         assert app.session.truth_review.get(truth_selected).width == pytest.approx(0.123)
         page.get_by_role("button", name="Save truth.json").click()
         page.get_by_text("objects", exact=False).last.wait_for(timeout=10_000)
-        browser.close()
     import json
 
     saved = json.loads((app.project.folder / "truth.json").read_text())
@@ -225,9 +230,7 @@ def test_user_text_stays_text_in_the_browser(app: App) -> None:
         obj["type"] = kind
     truth = json.dumps({"objects": objects}).encode()
     app.session.open_truth_upload("attacker", "<b>bold</b>.json", truth)
-    playwright = pytest.importorskip("playwright.sync_api")
-    with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+    with chromium() as browser:
         page = browser.new_page(viewport={"width": 1000, "height": 2400})
         page.add_init_script("window.__xss = undefined;")
         _sign_in(page, app.url, XSS_NAME)
@@ -238,7 +241,6 @@ def test_user_text_stays_text_in_the_browser(app: App) -> None:
         assert page.evaluate("window.__xss") is None, "no script of the payload ran"
         for kind in XSS_TYPES:  # the Metrics table lists every truth type, as its characters
             page.get_by_text(kind, exact=True).first.wait_for(timeout=30_000)
-        browser.close()
     assert any(d.reviewer == "attacker" for d in app.session.store.decisions())
 
 
@@ -256,9 +258,7 @@ def test_a_reviewer_makes_an_unknown_object_a_library_object(app: App) -> None:
 
     unknowns = [d for d in _proposals(app) if d.type == UNKNOWN and d.status == "proposed"]
     assert unknowns, "the example's protruding distractors are proposed as unknown objects"
-    playwright = pytest.importorskip("playwright.sync_api")
-    with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
+    with chromium() as browser:
         page = browser.new_page(viewport={"width": 1000, "height": 2400})
         _sign_in(page, app.url, "teacher")
         page.get_by_role("tab", name="Review").click()
@@ -282,7 +282,6 @@ def test_a_reviewer_makes_an_unknown_object_a_library_object(app: App) -> None:
             page.wait_for_timeout(100)
         page.get_by_role("button", name="New library object from the scan").click()
         page.get_by_text("Library object added").wait_for(timeout=30_000)
-        browser.close()
     folder = app.project.library_folder
     assert folder is not None, "the project now has a library of its own"
     entry = load_library(folder).entry("taught_box")

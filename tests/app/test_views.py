@@ -22,7 +22,7 @@ from app.queue import QueueFilter, queue
 from app.scene import ROOT, rotation_yaw
 from app.server import App, ClientSession
 from pipeline.finishes.classes import FLOOR_FINISHES, FLOOR_LEGEND
-from tests.app.test_server import CHROMIUM_FLAGS, _free_port, _proposals, _sign_in
+from tests.app.test_server import _free_port, _proposals, _sign_in, chromium
 
 pytestmark = pytest.mark.browser
 VIEWPORT = {"width": 1280, "height": 800}
@@ -38,14 +38,10 @@ def app(example_copy) -> Iterator[App]:
 
 @pytest.fixture(scope="module")
 def page(app: App):
-    playwright = pytest.importorskip("playwright.sync_api")
-    with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_FLAGS)
-        context = browser.new_context(viewport=VIEWPORT)
-        page = context.new_page()
+    with chromium() as browser:
+        page = browser.new_context(viewport=VIEWPORT).new_page()
         _sign_in(page, app.url, "vera")
         yield page
-        browser.close()
 
 
 def _picture(page, name: str) -> None:
