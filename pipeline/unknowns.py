@@ -70,6 +70,7 @@ def find_unknowns(
     relief_mm: np.ndarray,
     rgb: np.ndarray,
     count: np.ndarray,
+    seen: np.ndarray,
     claimed: Sequence[Box],
     *,
     pixel_size_m: float,
@@ -83,6 +84,8 @@ def find_unknowns(
         relief_mm: (H, W) float32 protrusion of the visible wall, mm (`pipeline.depth.protrusion`).
         rgb: (H, W, 3) uint8 normalised colour of the same wall.
         count: (H, W) points per pixel (the edge correction of the module docstring depends on it).
+        seen: (H, W) bool, observed or pinhole-filled (`WallImage.valid`): only the rest can be a shadow. Not
+            `count > 0`: far from the scanner most pixels hold no point and are filled from their neighbours.
         claimed: pixel boxes (x0, y0, x1, y1) of the wall's library detections.
         pixel_size_m: of the orthoimage, metres.
         params: protrusion, size, floor and overlap thresholds.
@@ -91,9 +94,10 @@ def find_unknowns(
 
     Returns the measured boxes, largest first. Raises ValueError when the images disagree in shape.
     """
-    if relief_mm.ndim != 2 or rgb.shape[:2] != relief_mm.shape or count.shape != relief_mm.shape:
-        raise ValueError(f"relief {relief_mm.shape}, colour {rgb.shape} and count {count.shape} must be one "
-                         "(H, W) image")
+    if relief_mm.ndim != 2 or rgb.shape[:2] != relief_mm.shape or count.shape != relief_mm.shape \
+            or seen.shape != relief_mm.shape:
+        raise ValueError(f"relief {relief_mm.shape}, colour {rgb.shape}, count {count.shape} and seen "
+                         f"{seen.shape} must be one (H, W) image")
     if relief_mm.size == 0:
         return []
     smooth = cv2.medianBlur(relief_mm.astype(np.float32), 5)
@@ -101,7 +105,7 @@ def find_unknowns(
     raised = cv2.morphologyEx((smooth > threshold).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     px_mm = pixel_size_m * 1000
     shape, gap = relief_mm.shape, params.edge_gap_m / pixel_size_m
-    bridged = _bridged(raised, count == 0, int(round(params.hidden_gap_m / pixel_size_m)))
+    bridged = _bridged(raised, ~seen.astype(bool), int(round(params.hidden_gap_m / pixel_size_m)))
     _, joined, stats, _ = cv2.connectedComponentsWithStats(bridged, connectivity=8)
     # a bridge that joins an object to what stands on the floor, runs too far or reaches a library detection's
     # relief is undone: the pieces stay apart
@@ -159,8 +163,8 @@ def unknown_detections(image: WallImage, claimed: Sequence[Detection], params: U
     pixel = image.pixel_size_m
     rows = image.rgb.shape[0]
     boxes = [_pixel_box(d, pixel, rows) for d in claimed]
-    measured = find_unknowns(protrusion(image.depth_mm, image.visible), image.rgb, image.count, boxes,
-                             pixel_size_m=pixel, params=params, library_sizes_mm=library_sizes_mm)
+    measured = find_unknowns(protrusion(image.depth_mm, image.visible), image.rgb, image.count, image.valid,
+                             boxes, pixel_size_m=pixel, params=params, library_sizes_mm=library_sizes_mm)
     return [_detection(image, box, pixel) for box in measured]
 
 

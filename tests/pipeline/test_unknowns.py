@@ -23,25 +23,33 @@ BOX = (0.12, 0.08, 0.04)
 
 def _scanned_wall(boxes: list[tuple[float, float, tuple[float, float, float], tuple[int, int, int]]],
                   *, spacing_m: float = 0.0025, seed: int = 0, roll_deg: float = 0.0,
-                  shadow: tuple[float, float] | None = None) -> WallImage:
+                  shadow: tuple[float, float] | None = None, grid: bool = False) -> WallImage:
     """A wall scanned as points (`spacing_m` apart, 1 mm noise) with boxes at (u, v) of (w, h, d) metres and a
     colour, each turned `roll_deg` in the wall plane (counter-clockwise as seen), so the rasteriser's front layer
     decides their edges as it does a scan's (the wall behind a box deeper than the layer is left in: the layer
     drops it, as it would be in the scanner's shadow). `shadow` (u0, u1) is an upright strip no point reaches
-    (behind a leg in front of the wall)."""
+    (behind a leg in front of the wall). `grid` puts the points on a regular grid instead of at random, as a
+    scanner's angular steps do on a wall far from it."""
     rng = np.random.default_rng(seed)
     wall = Wall(np.zeros(3), np.array([0.0, -1.0, 0.0]), WALL_W, WALL_H, 1000, 0.001, "W1")
-    count = int(WALL_W * WALL_H / spacing_m**2)
-    parts = [np.column_stack([rng.uniform(0, WALL_W, count), rng.uniform(0, WALL_H, count),
-                              rng.normal(0, 0.001, count)])]
-    paints = [np.full((count, 3), 200, np.uint8)]
+
+    def spread(w: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """Points over a w × h rectangle centred on 0, `spacing_m` apart."""
+        if grid:
+            across, over = np.meshgrid(np.arange(-w / 2, w / 2, spacing_m), np.arange(-h / 2, h / 2, spacing_m))
+            return across.ravel(), over.ravel()
+        count = int(w * h / spacing_m**2)
+        return rng.uniform(-w / 2, w / 2, count), rng.uniform(-h / 2, h / 2, count)
+
+    along, up = spread(WALL_W, WALL_H)
+    parts = [np.column_stack([along + WALL_W / 2, up + WALL_H / 2, rng.normal(0, 0.001, len(along))])]
+    paints = [np.full((len(along), 3), 200, np.uint8)]
     for u, v, (w, h, d), colour in boxes:
-        front = int(w * h / spacing_m**2)
-        across, over = rng.uniform(-w / 2, w / 2, front), rng.uniform(-h / 2, h / 2, front)
+        across, over = spread(w, h)
         cos, sin = np.cos(np.radians(roll_deg)), np.sin(np.radians(roll_deg))
         along, up = u + cos * across - sin * over, v + sin * across + cos * over
-        parts.append(np.column_stack([along, up, d + rng.normal(0, 0.001, front)]))
-        paints.append(np.tile(np.array(colour, np.uint8), (front, 1)))
+        parts.append(np.column_stack([along, up, d + rng.normal(0, 0.001, len(along))]))
+        paints.append(np.tile(np.array(colour, np.uint8), (len(along), 1)))
     local = np.concatenate(parts)
     seen = np.ones(len(local), bool) if shadow is None else (local[:, 0] < shadow[0]) | (local[:, 0] > shadow[1])
     local, paint = local[seen], np.concatenate(paints)[seen]
@@ -81,6 +89,19 @@ def test_a_box_behind_a_legs_shadow_is_one_object_of_its_whole_width() -> None:
     (box,) = unknown_detections(image, [], UnknownParams())
     assert abs(box.width - 0.8) <= 0.01 and abs(box.u - 1.0) <= 0.005
     assert len(unknown_detections(image, [], UnknownParams(hidden_gap_m=0.0))) == 2, "unbridged: two pieces"
+
+
+def test_pixels_a_sparse_scan_fills_are_seen_and_bridge_no_pieces() -> None:
+    """Far from the scanner most pixels hold no point and are filled from their neighbours: they are seen, so two
+    boxes 5 cm apart stay two (bridged over the empty pixels they were one box of both; on building 1 a switch so
+    joined to a stray relief beside it was too wide to be a switch, and was proposed as unknown)."""
+    pair = [(0.6, 0.8, (0.06, 0.06, 0.02), (40, 90, 160)), (0.71, 0.8, (0.06, 0.06, 0.02), (40, 90, 160))]
+    image = _scanned_wall(pair, spacing_m=0.011, grid=True)
+    assert (image.count == 0).mean() > 0.7 and image.valid.all()  # sparse, and every pixel seen or filled
+    found = sorted(unknown_detections(image, [], UnknownParams()), key=lambda d: d.u)
+    assert len(found) == 2, [round(d.width, 3) for d in found]
+    assert all(d.width <= 0.08 for d in found)  # each box alone (both together are 17 cm)
+    assert abs(found[0].u - 0.6) <= 0.01 and abs(found[1].u - 0.71) <= 0.01
 
 
 def test_a_level_box_has_no_turn() -> None:
@@ -125,7 +146,8 @@ def test_detect_proposes_unknowns_only_when_asked() -> None:
 
 def test_images_of_different_shapes_are_refused() -> None:
     with pytest.raises(ValueError, match="must be one"):
-        find_unknowns(np.zeros((10, 10), np.float32), np.zeros((10, 12, 3), np.uint8), np.zeros((10, 10)), [],
+        find_unknowns(np.zeros((10, 10), np.float32), np.zeros((10, 12, 3), np.uint8), np.zeros((10, 10)),
+                      np.ones((10, 10), bool), [],
                       pixel_size_m=RES, params=UnknownParams())
 
 
