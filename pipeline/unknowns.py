@@ -139,6 +139,8 @@ def find_unknowns(
             if _overlap(turned, relief_mask, window) > _overlap(measured, relief_mask, window):
                 measured = turned
         size_mm = (measured.width_px * px_mm, measured.height_px * px_mm, measured.depth_mm)
+        if max(size_mm[:2]) < params.min_size_mm or min(size_mm[:2]) < params.min_side_mm:
+            continue  # the relief's ragged outline passed, the box fitted to its edges does not
         if size_mm[2] > params.max_depth_ratio * min(size_mm[:2]):
             continue
         if any(_same_size(size_mm, library, params) for library in library_sizes_mm):

@@ -104,6 +104,16 @@ def test_pixels_a_sparse_scan_fills_are_seen_and_bridge_no_pieces() -> None:
     assert abs(found[0].u - 0.6) <= 0.01 and abs(found[1].u - 0.71) <= 0.01
 
 
+def test_relief_whose_fitted_box_is_below_the_smallest_side_is_not_proposed() -> None:
+    """The size thresholds hold for the box fitted to the relief's edges, not only for the relief's ragged
+    outline: a 2.5 cm strip's outline reaches 3 cm (on building 1 crumbs of a sparsely scanned switch, joined,
+    were proposed as an 86 × 29 mm box)."""
+    strip = (0.8, 0.8, (0.12, 0.025, 0.02), (90, 90, 90))
+    assert unknown_detections(_scanned_wall([strip]), [], UnknownParams()) == []
+    (box,) = unknown_detections(_scanned_wall([strip]), [], UnknownParams(min_side_mm=20.0))
+    assert abs(box.height - 0.025) <= 0.005  # it is there, and measured below 3 cm
+
+
 def test_a_level_box_has_no_turn() -> None:
     (box,) = unknown_detections(_scanned_wall([(0.9, 0.8, (0.4, 0.1, 0.03), (40, 90, 160))]), [], UnknownParams())
     assert box.roll_deg == 0.0 and "roll_deg" not in box.model_dump()
