@@ -5,7 +5,10 @@ quarter of the object's smaller side (a 1.2 m notice board may be measured a lit
 the board), closest first, each at most once. Per match the box's size error is the largest of its width,
 height and depth errors. What `pipeline.evaluate` leaves out is counted here: the recall of unknown objects,
 the median size error, and the unknown proposals made where a library object is (the box holds a library
-truth object's centre) — the stage must never propose an unknown there.
+truth object's centre), in two counts. Where the library found the object (a library detection of any type
+within `MATCH_DISTANCE_M` of it) the stage must never propose an unknown: that is the issue's target
+(`on_library`). Where the library missed it an unknown is the fallback a reviewer relabels (`on_missed_library`):
+counted apart, it is neither the target's failure nor a proposal on nothing.
 """
 
 from __future__ import annotations
@@ -44,7 +47,9 @@ class UnknownEvaluation:
     pairs: list[SizedPair]
     missed: list[TruthObject]
     on_library: list[Detection]
-    """Unknown proposals whose box holds a library truth object's centre."""
+    """Unknown proposals whose box holds the centre of a library truth object the library found."""
+    on_missed_library: list[Detection]
+    """Unknown proposals whose box holds only centres of library truth objects the library missed."""
     extra: list[Detection]
     """Unknown proposals matching no unknown truth object and no library one."""
 
@@ -54,7 +59,8 @@ class UnknownEvaluation:
         return {
             "truth": total, "found": found, "recall": round(found / total, 4) if total else None,
             "median_box_error_mm": round(float(np.median(errors)), 2) if errors else None,
-            "on_library": len(self.on_library), "extra": len(self.extra),
+            "on_library": len(self.on_library), "on_missed_library": len(self.on_missed_library),
+            "extra": len(self.extra),
             "matches": [{"truth": p.truth.id, "detection": p.detection.id,
                          "errors_mm": [round(e, 1) for e in p.errors_mm]} for p in self.pairs],
             "missed": [{"truth": t.id, "center": list(t.center), "size": t.size} for t in self.missed],
@@ -67,11 +73,12 @@ def evaluate_unknowns(detections: DetectionsFile, truth: TruthFile,
 
     Args:
         detections: a detections file; its walls give each detection's frame.
-        truth: the truth file; library objects in it count for `on_library`.
+        truth: the truth file; library objects in it count for `on_library` (found by the file's library
+            detections) or `on_missed_library` (not found).
         statuses: which detections take part.
 
     Returns the matched pairs with their size errors, the missed unknown objects, and the unknown proposals
-    made on a library object or on nothing.
+    made on a found library object, on a missed one, or on nothing.
     """
     walls = {w["id"]: w for w in detections.walls}
     proposals = [d for d in detections.detections if d.type == UNKNOWN and d.status in statuses]
@@ -91,11 +98,16 @@ def evaluate_unknowns(detections: DetectionsFile, truth: TruthFile,
             used_truth.add(i)
             used_detection.add(j)
             pairs.append(SizedPair(objects[i], proposals[j], _errors(proposals[j], objects[i])))
-    library = [t for t in truth.objects if t.type != UNKNOWN]
-    unmatched = [d for j, d in enumerate(proposals) if j not in used_detection]
-    on_library = [d for d in proposals if any(_holds(d, walls.get(d.wall), t) for t in library)]
-    extra = [d for d in unmatched if d not in on_library]
-    return UnknownEvaluation(pairs, [t for i, t in enumerate(objects) if i not in used_truth], on_library, extra)
+    library = [t for t in truth.on_walls() if t.type != UNKNOWN]
+    claimed = [d for d in detections.detections if d.type != UNKNOWN and d.wall is not None and d.status in statuses]
+    found = [t for t in library if any(_near(d, walls.get(d.wall), t) for d in claimed)]
+    missed_library = [t for t in library if t not in found]
+    on_library = [d for d in proposals if any(_holds(d, walls.get(d.wall), t) for t in found)]
+    on_missed = [d for d in proposals if d not in on_library
+                 and any(_holds(d, walls.get(d.wall), t) for t in missed_library)]
+    extra = [d for j, d in enumerate(proposals) if j not in used_detection and d not in on_library + on_missed]
+    return UnknownEvaluation(pairs, [t for i, t in enumerate(objects) if i not in used_truth], on_library,
+                             on_missed, extra)
 
 
 def _errors(detection: Detection, obj: TruthObject) -> tuple[float, float, float]:
@@ -103,6 +115,15 @@ def _errors(detection: Detection, obj: TruthObject) -> tuple[float, float, float
         return (0.0, 0.0, 0.0)
     depth = 0.0 if detection.depth is None else (detection.depth - obj.size[2]) * 1000
     return ((detection.width - obj.size[0]) * 1000, (detection.height - obj.size[1]) * 1000, depth)
+
+
+def _near(detection: Detection, wall: dict | None, obj: TruthObject) -> bool:
+    """Whether a library detection is at the object (any type, within `MATCH_DISTANCE_M` along its wall's face
+    and on that face): the library found something there."""
+    if wall is None:
+        return False
+    along, up, out = WallFrame.from_wall(wall).to_wall_offset(np.subtract(obj.center, detection.center))
+    return float(np.hypot(along, up)) <= MATCH_DISTANCE_M and abs(float(out)) <= _FACE_M
 
 
 def _holds(detection: Detection, wall: dict | None, obj: TruthObject) -> bool:

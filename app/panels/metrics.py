@@ -86,8 +86,9 @@ def objects_markdown(standing: StandingEvaluation | None, unknowns: UnknownEvalu
         u = unknowns.summary()
         recall = "–" if u["recall"] is None else f"{u['recall']:.2f}"
         lines.append(f"Unknown objects: recall **{recall}** ({u['found']} of {u['truth']}), median box error "
-                     f"{_figure(u['median_box_error_mm'], 'mm')}; proposed on a library object {u['on_library']}, "
-                     f"elsewhere {u['extra']}")
+                     f"{_figure(u['median_box_error_mm'], 'mm')}; proposed on a library object found "
+                     f"{u['on_library']}, on one the library missed {u['on_missed_library']}, elsewhere "
+                     f"{u['extra']}")
     return "\n\n".join(lines)
 
 

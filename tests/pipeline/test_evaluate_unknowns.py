@@ -47,6 +47,19 @@ def test_unknowns_are_matched_and_measured() -> None:
     assert [d.id for d in result.on_library] == ["u2"] and [d.id for d in result.extra] == ["u3"]
     summary = result.summary()
     assert (summary["recall"], summary["median_box_error_mm"], summary["on_library"]) == (0.5, 10.0, 1)
+    assert summary["on_missed_library"] == 0  # d1 found the socket
+
+
+def test_an_unknown_where_the_library_missed_its_object_is_counted_apart() -> None:
+    """The target is no unknown where a library object was found; where the library missed one, an unknown is
+    the fallback a reviewer relabels, counted on its own (neither on a found object nor on nothing)."""
+    on_socket = _det("u2", UNKNOWN, 1.02, 0.31, (0.1, 0.1, 0.012))
+    missed = evaluate_unknowns(DetectionsFile(walls=[WALL], detections=[on_socket]), TRUTH)
+    assert (missed.on_library, [d.id for d in missed.on_missed_library], missed.extra) == ([], ["u2"], [])
+    assert (missed.summary()["on_library"], missed.summary()["on_missed_library"]) == (0, 1)
+    wrong_type = _det("d1", "switch", 1.0, 0.3)  # found, though typed wrong: the library claimed the place
+    found = evaluate_unknowns(DetectionsFile(walls=[WALL], detections=[wrong_type, on_socket]), TRUTH)
+    assert ([d.id for d in found.on_library], found.on_missed_library) == (["u2"], [])
 
 
 def test_a_turned_object_is_scored_for_its_turn() -> None:
