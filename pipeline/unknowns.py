@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.stats import trim_mean
 
 from pipeline.depth import protrusion
 from pipeline.geometry import WallFrame
@@ -106,17 +105,19 @@ def find_unknowns(
     px_mm = pixel_size_m * 1000
     shape, gap = relief_mm.shape, params.edge_gap_m / pixel_size_m
     bridged = _bridged(raised, ~seen.astype(bool), int(round(params.hidden_gap_m / pixel_size_m)))
-    _, joined, stats, _ = cv2.connectedComponentsWithStats(bridged, connectivity=8)
+    _, labels, components, _ = cv2.connectedComponentsWithStats(bridged, connectivity=8)
     # a bridge that joins an object to what stands on the floor, runs too far or reaches a library detection's
-    # relief is undone: the pieces stay apart
+    # relief is undone: the pieces stay apart (only regions holding a bridge can change)
     undone = []
-    for k, (x, y, w, h, _) in enumerate(stats[1:].tolist(), start=1):
+    for k in np.unique(labels[bridged > raised]).tolist():
+        x, y, w, h, _ = components[k].tolist()
         region: Box = (x, y, x + w, y + h)
         if not _clear_of_edges(region, shape, gap) or max(w, h) * pixel_size_m > params.max_size_m \
-                or _claimed(region, joined[y : y + h, x : x + w] == k, claimed, params.claimed_share):
+                or _claimed(region, labels[y : y + h, x : x + w] == k, claimed, params.claimed_share):
             undone.append(k)
-    bridged = np.where(np.isin(joined, undone), raised, bridged).astype(np.uint8)
-    _, labels, components, _ = cv2.connectedComponentsWithStats(bridged, connectivity=8)
+    if undone:
+        bridged = np.where(np.isin(labels, undone), raised, bridged).astype(np.uint8)
+        _, labels, components, _ = cv2.connectedComponentsWithStats(bridged, connectivity=8)
     labels[raised == 0] = 0  # a shadow joins an object's pieces but is no part of its relief
     found = []
     for index in np.argsort(-components[1:, cv2.CC_STAT_AREA]) + 1:
@@ -334,8 +335,15 @@ def _edges(profiles: np.ndarray, level: float) -> tuple[float, float]:
     rows = np.arange(len(profiles))
     first = above.argmax(axis=1)
     last = n - 1 - above[:, ::-1].argmax(axis=1)
-    return (float(trim_mean(_crossing(profiles, rows, first, -1, level), 0.1)),
-            float(trim_mean(_crossing(profiles, rows, last, +1, level), 0.1)))
+    return (_trimmed_mean(_crossing(profiles, rows, first, -1, level)),
+            _trimmed_mean(_crossing(profiles, rows, last, +1, level)))
+
+
+def _trimmed_mean(values: np.ndarray, cut: float = 0.1) -> float:
+    """The mean without the lowest and highest `cut` of the values (as `scipy.stats.trim_mean`, whose argument
+    checks cost more than the sum over a few dozen rows)."""
+    drop = int(cut * len(values))
+    return float(np.sort(values)[drop : len(values) - drop].mean())
 
 
 def _crossing(profiles: np.ndarray, rows: np.ndarray, inner: np.ndarray, step: int, level: float) -> np.ndarray:
