@@ -4,7 +4,6 @@ trusted when its file is damaged or made for another library."""
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +11,7 @@ import pytest
 
 from examples.building.components import NOMINAL, library_models
 from examples.building.write import write_library
+from pipeline.classify import learned
 from pipeline.classify.augment import NOT_AN_OBJECT, training_places
 from pipeline.classify.descriptor import SIZE, describe
 from pipeline.classify.learned import (
@@ -39,6 +39,10 @@ def plates(folder: Path, socket_mm: float = 9.0, switch_mm: float = 12.0, *, rec
     return load_library(folder)
 
 
+def _never_trained(*args: object, **kwargs: object) -> None:
+    raise AssertionError("trained again, where the cache should have been read")
+
+
 def test_a_descriptor_has_its_stated_length_and_counts_what_leaves_the_image_as_unseen() -> None:
     rgb = np.full((40, 40, 3), 200, np.uint8)
     depth = np.zeros((40, 40), np.float32)
@@ -60,21 +64,19 @@ def test_trained_from_the_library_alone_it_tells_unseen_renderings_of_look_alike
     assert min(accuracy.values()) >= 0.85, accuracy
 
 
-def test_training_from_a_ten_type_library_takes_under_30_s(tmp_path: Path) -> None:
-    library = load_library()
-    started = time.perf_counter()
+def test_the_ten_type_library_trains_a_class_per_type_and_not_an_object(tmp_path: Path) -> None:
+    library = load_library()  # its training time is `benchmarks.typing.training_speed`'s (target 30 s)
     classifier, notes = library_classifier(library, PIXEL_M, cache=tmp_path)
-    assert time.perf_counter() - started < 30.0
-    assert notes == [] and len(classifier.classes) == len(library.names) + 1
+    assert notes == [] and sorted(classifier.classes) == sorted([*library.names, NOT_AN_OBJECT])
 
 
-def test_the_cache_is_reused_and_holds_numbers_only(tmp_path: Path) -> None:
+def test_the_cache_is_reused_and_holds_numbers_only(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     library = plates(tmp_path / "library")
     first, _ = library_classifier(library, PIXEL_M, cache=tmp_path / "cache")
     (stored,) = (tmp_path / "cache").glob("*.npz")
-    started = time.perf_counter()
+    monkeypatch.setattr(learned, "train_from_library", _never_trained)
     again, notes = library_classifier(library, PIXEL_M, cache=tmp_path / "cache")
-    assert notes == [] and time.perf_counter() - started < 2.0  # read, not trained
+    assert notes == []
     with np.load(stored, allow_pickle=False) as arrays:  # raises if anything needed a pickle
         assert "train_x" in arrays
     x = first.train_x[:50]

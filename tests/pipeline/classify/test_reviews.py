@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -62,16 +61,14 @@ def test_reviewing_one_wall_lowers_the_typing_errors_on_the_others(installed_apa
     assert after <= before // 3, (before, after)
 
 
-def test_learning_from_200_decisions_takes_under_10_s(installed_apart) -> None:
+def test_200_decisions_are_all_learned_from(installed_apart) -> None:  # timed by benchmarks.typing (10 s)
     catalogue, wall_set, _, library_trained = installed_apart
     rng = np.random.default_rng(0)
     labels = ["socket_1gang", "switch_1gang", NOT_AN_OBJECT]
     decided = [ReviewedPlace(f"W{rng.integers(1, 5)}", rng.uniform(0.1, 2.9), rng.uniform(0.1, 1.1),
                              labels[k % 3], "socket_1gang") for k in range(200)]
-    started = time.perf_counter()
     learned = learn_from_reviews(library_trained, decided, {w.record.id: w for w in wall_set.images},
                                  catalogue.templates(PIXEL_M), pixel_size_m=PIXEL_M)
-    assert time.perf_counter() - started < 10.0
     assert learned.reviewed == 200
 
 
