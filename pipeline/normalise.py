@@ -83,23 +83,36 @@ def highlight_weighting(wall: Wall, origins: np.ndarray) -> Callable[[np.ndarray
 
 
 def plain_wall(image: np.ndarray, valid: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
-    """Pixels of the bare wall surface: on the plane, with the wall's dominant chromaticity."""
+    """Pixels of the bare wall surface: on the plane, with the wall's dominant chromaticity.
+
+    `image` (H, W, 3) uint8. A pixel's chromaticity (r, g) / (r + g + b) is looked up in tables over a channel's
+    256 levels and the 766 sums (`_RATIO`, `_RATIO_BIN`): the same float32 quotients as dividing per pixel, at
+    a gather each instead of the float32 image, its sums and the float64 bin arithmetic per wall pixel.
+    """
     flat = valid & (np.abs(depth_mm) < _WALL_DEPTH_MM)  # NaN depth compares False: not flat
-    if flat.sum() < 100:
+    where = np.flatnonzero(flat)
+    if len(where) < 100:
         return flat
-    chroma = _chromaticity(image[flat].astype(np.float32))  # only the candidates: a fraction of a wall image
+    pixels = np.take(image.reshape(-1, 3), where, axis=0)  # only the candidates: a fraction of a wall image
+    total = pixels[:, 0].astype(np.int32) + pixels[:, 1] + pixels[:, 2]
+    red, green = pixels[:, 0] * np.int32(_SUMS) + total, pixels[:, 1] * np.int32(_SUMS) + total
     # An 80 × 80 histogram of chromaticity over [0, 1]² (1 itself in the last bin): one bincount, not the
-    # sorted search of np.histogram2d. In float64 as that is: many ratios of integer colours fall on a bin edge.
-    cell = np.minimum((chroma.astype(np.float64) * _CHROMA_BINS).astype(np.int64), _CHROMA_BINS - 1)
-    histogram = np.bincount(cell[:, 0] * _CHROMA_BINS + cell[:, 1], minlength=_CHROMA_BINS**2)
+    # sorted search of np.histogram2d.
+    histogram = np.bincount(_RATIO_BIN[red] * _CHROMA_BINS + _RATIO_BIN[green], minlength=_CHROMA_BINS**2)
     mode = (np.array(divmod(int(np.argmax(histogram)), _CHROMA_BINS)) + 0.5) / _CHROMA_BINS
-    offset = chroma - mode
     plain = flat.copy()
-    plain[flat] = np.einsum("ij,ij->i", offset, offset) < 0.025**2
+    plain.ravel()[where] = ((_RATIO_WIDE - mode[0]) ** 2)[red] + ((_RATIO_WIDE - mode[1]) ** 2)[green] < 0.025**2
     return plain
 
 
 _CHROMA_BINS = 80
+_SUMS = 766
+"""r + g + b of uint8 colours: 0 to 765."""
+_RATIO = (np.arange(256, dtype=np.float32)[:, None] / np.maximum(np.arange(_SUMS, dtype=np.float32), 1.0)).ravel()
+"""(256 · 766,) float32 level / max(sum, 1), at level · 766 + sum: a channel's chromaticity."""
+_RATIO_WIDE = _RATIO.astype(np.float64)
+_RATIO_BIN = np.minimum((_RATIO_WIDE * _CHROMA_BINS).astype(np.int64), _CHROMA_BINS - 1)
+"""Its bin of `_CHROMA_BINS`, in float64 as np.histogram2d has it: many ratios of integers fall on a bin edge."""
 
 
 def flatten_illumination(image: np.ndarray, wall_pixels: np.ndarray, pixel_size_m: float, scale_m: float
@@ -108,7 +121,7 @@ def flatten_illumination(image: np.ndarray, wall_pixels: np.ndarray, pixel_size_
     if wall_pixels.sum() < 100:
         return image
     values = image.astype(np.float32)
-    target = np.median(values[wall_pixels], axis=0)
+    target = _median_colour(image, wall_pixels)
     factor = max(1, int(round(0.04 / pixel_size_m)))
     height, width = wall_pixels.shape
     small = (max(1, width // factor), max(1, height // factor))
@@ -121,7 +134,20 @@ def flatten_illumination(image: np.ndarray, wall_pixels: np.ndarray, pixel_size_
         field = cv2.GaussianBlur(channel, (0, 0), sigma) / np.maximum(blurred_weight, 1e-6)
         field = np.where(blurred_weight > 1e-3, field, target[k])
         light[..., k] = cv2.resize(field, (width, height), interpolation=cv2.INTER_LINEAR)
-    return np.clip(values * (target / np.maximum(light, 1.0)), 0, 255).astype(np.uint8)
+    gain = np.divide(target, np.maximum(light, 1.0, out=light), out=light)
+    gain *= values
+    return np.clip(gain, 0, 255, out=gain).astype(np.uint8)
+
+
+def _median_colour(image: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """(3,) float32 `np.median(image[where].astype(np.float32), axis=0)` of a uint8 image (H, W, 3), read off
+    each channel's histogram of its 256 levels instead of partitioning the pixels' floats."""
+    median = np.zeros(3, np.float32)
+    for k in range(3):
+        running = np.cumsum(np.bincount(image[..., k][where], minlength=256))
+        middle = np.searchsorted(running, [(running[-1] - 1) // 2, running[-1] // 2], side="right")
+        median[k] = (np.float32(middle[0]) + np.float32(middle[1])) / np.float32(2)
+    return median
 
 
 def head_on_map(wall: Wall, station: np.ndarray, origins: np.ndarray, pixel_size_m: float) -> np.ndarray:
@@ -154,9 +180,11 @@ def remove_highlights(image: np.ndarray, valid: np.ndarray, depth_mm: np.ndarray
     With `head_on` (the cosine map of `head_on_map`), only pixels seen within ~25° of the normal qualify:
     a flash highlight cannot appear elsewhere, and bright print on a poster is then left alone.
     """
-    values = image.astype(np.float32)
-    luma = values.mean(axis=-1)
-    saturation = 1.0 - values.min(axis=-1) / np.maximum(values.max(axis=-1), 1.0)
+    red, green, blue = image[..., 0], image[..., 1], image[..., 2]
+    # channel by channel: a reduction over the last axis of three costs 5× as much, with the same values
+    luma = (red.astype(np.float32) + green + blue) / np.float32(3)
+    lowest = np.minimum(np.minimum(red, green), blue).astype(np.float32)
+    saturation = 1.0 - lowest / np.maximum(np.maximum(np.maximum(red, green), blue).astype(np.float32), 1.0)
     surface = valid & (np.abs(np.nan_to_num(depth_mm, nan=1e3)) < 2 * _WALL_DEPTH_MM)
     factor = max(1, int(round(0.04 / pixel_size_m)))
     reference_luma = _local_median(luma, surface, factor)
@@ -213,10 +241,6 @@ def _touching(candidates: np.ndarray, seeds: np.ndarray) -> np.ndarray:
     keep[np.unique(labels[seeds])] = True
     keep[0] = False
     return keep[labels]
-
-
-def _chromaticity(values: np.ndarray) -> np.ndarray:
-    return values[..., :2] / np.maximum(values.sum(axis=-1, keepdims=True), 1.0)
 
 
 def normalise(balanced: np.ndarray, valid: np.ndarray, depth_mm: np.ndarray, params: OrthoParams,

@@ -152,17 +152,21 @@ def fill_pinholes(images: list[np.ndarray], depth: np.ndarray, observed: np.ndar
         return images, depth, observed
     size = (2 * radius + 1, 2 * radius + 1)
     weight = cv2.boxFilter(observed.astype(np.float32), -1, size, normalize=False)
-    safe = np.maximum(weight, 1e-6)
-    depth_sum = cv2.boxFilter(np.where(observed, depth, 0.0).astype(np.float32), -1, size, normalize=False)
+    safe = np.maximum(weight, 1e-6)[holes]
+
+    def neighbours_mean(values: np.ndarray) -> np.ndarray:
+        """Mean of the observed neighbours of each hole (in float32, divided at the holes only)."""
+        summed = cv2.boxFilter(np.where(observed, values, np.float32(0)).astype(np.float32), -1, size,
+                               normalize=False)
+        return summed[holes] / safe
+
     depth = depth.copy()
-    depth[holes] = (depth_sum / safe)[holes]
+    depth[holes] = neighbours_mean(depth)
     filled = []
     for image in images:
         patched = image.copy()
         for k in range(3):
-            channel_sum = cv2.boxFilter(np.where(observed, image[..., k], 0.0).astype(np.float32), -1, size,
-                                        normalize=False)
-            patched[..., k][holes] = (channel_sum / safe)[holes]
+            patched[..., k][holes] = neighbours_mean(image[..., k])
         filled.append(patched)
     return filled, depth, observed | holes
 

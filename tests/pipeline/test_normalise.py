@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from pipeline.models import OrthoParams
-from pipeline.normalise import flatten_illumination, plain_wall, remove_highlights, station_gains
+from pipeline.normalise import _median_colour, flatten_illumination, plain_wall, remove_highlights, station_gains
 from pipeline.walls import Wall
 from tests.pipeline.synthetic import plane_points
 
@@ -70,3 +71,40 @@ def test_bright_print_away_from_the_scanner_is_not_a_highlight() -> None:
 
 def test_params_defaults_are_the_papers() -> None:
     assert OrthoParams().pixel_size_m == 0.005
+
+
+def _plain_wall_per_pixel(image: np.ndarray, valid: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """`plain_wall` divided out per pixel, in float32 with float64 bins: the arithmetic its tables replace."""
+    flat = valid & (np.abs(depth) < 4.0)
+    values = image[flat].astype(np.float32)
+    chroma = values[:, :2] / np.maximum(values.sum(axis=1, keepdims=True), 1.0)
+    cell = np.minimum((chroma.astype(np.float64) * 80).astype(np.int64), 79)
+    histogram = np.bincount(cell[:, 0] * 80 + cell[:, 1], minlength=6400)
+    mode = (np.array(divmod(int(np.argmax(histogram)), 80)) + 0.5) / 80
+    offset = chroma - mode
+    plain = flat.copy()
+    plain[flat] = np.einsum("ij,ij->i", offset, offset) < 0.025**2
+    return plain
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_plain_wall_is_the_per_pixel_chromaticity_test(seed: int) -> None:
+    image, valid, depth = _lit_wall((200, 300), seed=seed)
+    rng = np.random.default_rng(seed)
+    image[rng.random(valid.shape) < 0.3] = rng.integers(0, 256, 3)  # a second colour, and many ratios on bin edges
+    image[:20] = 0  # black: sum 0
+    depth[rng.random(valid.shape) < 0.1] = np.nan
+    plain = plain_wall(image, valid, depth)
+    np.testing.assert_array_equal(plain, _plain_wall_per_pixel(image, valid, depth))
+    assert 0.3 < plain.mean() < 0.9
+
+
+@pytest.mark.parametrize("pixels", [101, 102, 5000])
+def test_the_wall_colour_is_the_median_of_the_wall_pixels(pixels: int) -> None:
+    rng = np.random.default_rng(pixels)
+    image = rng.integers(0, 256, (100, 100, 3), dtype=np.uint8)
+    where = np.zeros((100, 100), bool)
+    where.ravel()[rng.choice(10_000, pixels, replace=False)] = True
+    expected = np.median(image[where].astype(np.float32), axis=0)
+    np.testing.assert_array_equal(_median_colour(image, where), expected)
+    assert _median_colour(image, where).dtype == expected.dtype
