@@ -52,15 +52,14 @@ def on_wall_planes(points: np.ndarray, walls: list[Wall]) -> np.ndarray:
 
 def gains_from(colours: np.ndarray, owner: np.ndarray, scans: int) -> np.ndarray:
     """(scans, 3) gains from the colours (N, 3) of wall-plane points and the scan (N,) each came from."""
-    colours = colours.astype(np.float32)
     gains = np.ones((scans, 3), np.float32)
     if not len(colours):
         return gains
-    reference = np.median(colours, axis=0)
+    reference = median_levels(colours)
     for s in range(scans):
         mine = owner == s
         if mine.sum() >= 100:
-            gains[s] = reference / np.maximum(np.median(colours[mine], axis=0), 1.0)
+            gains[s] = reference / np.maximum(median_levels(colours[mine]), 1.0)
     return gains
 
 
@@ -121,7 +120,7 @@ def flatten_illumination(image: np.ndarray, wall_pixels: np.ndarray, pixel_size_
     if wall_pixels.sum() < 100:
         return image
     values = image.astype(np.float32)
-    target = _median_colour(image, wall_pixels)
+    target = median_levels(image[wall_pixels])
     factor = max(1, int(round(0.04 / pixel_size_m)))
     height, width = wall_pixels.shape
     small = (max(1, width // factor), max(1, height // factor))
@@ -139,12 +138,12 @@ def flatten_illumination(image: np.ndarray, wall_pixels: np.ndarray, pixel_size_
     return np.clip(gain, 0, 255, out=gain).astype(np.uint8)
 
 
-def _median_colour(image: np.ndarray, where: np.ndarray) -> np.ndarray:
-    """(3,) float32 `np.median(image[where].astype(np.float32), axis=0)` of a uint8 image (H, W, 3), read off
-    each channel's histogram of its 256 levels instead of partitioning the pixels' floats."""
+def median_levels(colours: np.ndarray) -> np.ndarray:
+    """(3,) float32 `np.median(colours.astype(np.float32), axis=0)` of uint8 colours (N ≥ 1, 3), read off each
+    channel's histogram of its 256 levels instead of partitioning the floats (a third of the CPU)."""
     median = np.zeros(3, np.float32)
     for k in range(3):
-        running = np.cumsum(np.bincount(image[..., k][where], minlength=256))
+        running = np.cumsum(np.bincount(colours[:, k], minlength=256))
         middle = np.searchsorted(running, [(running[-1] - 1) // 2, running[-1] // 2], side="right")
         median[k] = (np.float32(middle[0]) + np.float32(middle[1])) / np.float32(2)
     return median

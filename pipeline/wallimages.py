@@ -108,14 +108,17 @@ def build_wall_images(
     """
     wall_params = wall_params or WallParams()
     ortho_params = ortho_params or OrthoParams()
-    segmentation = segment_walls(scans, wall_params, progress)
-    return image_walls(scans, segmentation, world_offset, ortho_params, progress)
+    cloud = merged_cloud(scans)  # once for both stages: a copy of every point
+    segmentation = segment_walls(scans, wall_params, progress, cloud=cloud)
+    return image_walls(scans, segmentation, world_offset, ortho_params, progress, cloud=cloud)
 
 
 def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.ndarray,
-                params: OrthoParams, progress: Progress | None = None) -> WallSet:
-    """Orthoimages, colour normalisation and openings of already segmented walls (steps 2–4)."""
-    xyz, station = merged_cloud(scans)
+                params: OrthoParams, progress: Progress | None = None, *,
+                cloud: tuple[np.ndarray, np.ndarray] | None = None) -> WallSet:
+    """Orthoimages, colour normalisation and openings of already segmented walls (steps 2–4); `cloud` is
+    `merged_cloud(scans)` when the caller has made it."""
+    xyz, station = merged_cloud(scans) if cloud is None else cloud
     rgb = np.concatenate([np.asarray(s.rgb) for s in scans]) if scans else np.zeros((0, 3), np.uint8)
     origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
     gains = station_gains(xyz, rgb, station, segmentation.walls, len(scans))

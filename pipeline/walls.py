@@ -119,14 +119,15 @@ def merged_cloud(scans: list[Scan]) -> tuple[np.ndarray, np.ndarray]:
     return xyz, station
 
 
-def segment_walls(scans: list[Scan], params: WallParams | None = None, progress: Progress | None = None
-                  ) -> Segmentation:
+def segment_walls(scans: list[Scan], params: WallParams | None = None, progress: Progress | None = None, *,
+                  cloud: tuple[np.ndarray, np.ndarray] | None = None) -> Segmentation:
     """Floor, ceiling and walls of the scans; problems are returned as warnings, not raised.
 
     Args:
         scans: registered scans, local frame (float32 `xyz`, metres); scanner origins orient the walls.
         params: RANSAC, merging and wall-size thresholds (default: `WallParams()`).
         progress: told each stage with the fraction done.
+        cloud: `merged_cloud(scans)` when the caller has made it (it images the walls from it too).
 
     Returns:
         Floor and ceiling heights (local metres, None when not found), the walls (local frame, ids W1… in
@@ -135,7 +136,7 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
     import open3d as o3d
 
     params = params or WallParams()
-    xyz, station = merged_cloud(scans)
+    xyz, station = merged_cloud(scans) if cloud is None else cloud
     if len(xyz) < 1000:
         return Segmentation(None, None, [], [f"too few points to find walls ({len(xyz):,})"])
     origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])

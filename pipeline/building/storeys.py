@@ -61,7 +61,8 @@ def station_levels(points: np.ndarray, station: np.ndarray, origins: np.ndarray,
         if not np.isfinite(origin).all():
             levels.append(_unknown_origin(own))
             continue
-        near = own[np.sum((own[:, :2] - origin[:2]) ** 2, axis=1) < params.station_radius_m**2, 2]
+        # x and y apart: the same float64 squares as summing an (n, 2) array along its short axis, at a third
+        near = own[(own[:, 0] - origin[0]) ** 2 + (own[:, 1] - origin[1]) ** 2 < params.station_radius_m**2, 2]
         nearest, farthest = params.floor_depth_m
         floor = _peak(near, origin[2] - farthest, origin[2] - nearest, highest=True)
         ceiling = _peak(near, origin[2] + 0.3, origin[2] + 6.0, highest=False)
@@ -165,7 +166,7 @@ def _floor_area(points: np.ndarray, floor_z: float, centres: np.ndarray, params:
     reach = (1.5 * params.station_radius_m) ** 2
     near = np.zeros(len(slab), bool)
     for centre in centres:
-        near |= np.sum((slab[:, :2] - centre) ** 2, axis=1) < reach
+        near |= (slab[:, 0] - centre[0]) ** 2 + (slab[:, 1] - centre[1]) ** 2 < reach  # as station_levels
     slab = slab[near]
     cells = np.floor(slab[:, :2] / cell_m).astype(np.int64)
     key = cells[:, 0] * 1_000_003 + cells[:, 1]

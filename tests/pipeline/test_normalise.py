@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pipeline.models import OrthoParams
-from pipeline.normalise import _median_colour, flatten_illumination, plain_wall, remove_highlights, station_gains
+from pipeline.normalise import flatten_illumination, median_levels, plain_wall, remove_highlights, station_gains
 from pipeline.walls import Wall
 from tests.pipeline.synthetic import plane_points
 
@@ -99,12 +99,10 @@ def test_the_plain_wall_is_the_per_pixel_chromaticity_test(seed: int) -> None:
     assert 0.3 < plain.mean() < 0.9
 
 
-@pytest.mark.parametrize("pixels", [101, 102, 5000])
-def test_the_wall_colour_is_the_median_of_the_wall_pixels(pixels: int) -> None:
-    rng = np.random.default_rng(pixels)
-    image = rng.integers(0, 256, (100, 100, 3), dtype=np.uint8)
-    where = np.zeros((100, 100), bool)
-    where.ravel()[rng.choice(10_000, pixels, replace=False)] = True
-    expected = np.median(image[where].astype(np.float32), axis=0)
-    np.testing.assert_array_equal(_median_colour(image, where), expected)
-    assert _median_colour(image, where).dtype == expected.dtype
+@pytest.mark.parametrize("points", [1, 2, 101, 102, 5000])
+def test_the_median_colour_is_numpys_median_of_the_levels(points: int) -> None:
+    colours = np.random.default_rng(points).integers(0, 256, (points, 3), dtype=np.uint8)
+    expected = np.median(colours.astype(np.float32), axis=0)
+    median = median_levels(colours)
+    np.testing.assert_array_equal(median, expected)
+    assert median.dtype == expected.dtype
