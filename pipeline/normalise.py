@@ -72,11 +72,19 @@ def highlight_weighting(wall: Wall, origins: np.ndarray) -> Callable[[np.ndarray
     eyes = origins.astype(np.float32)  # cast once, not per point after the gather: the same values
 
     def weigh(points: np.ndarray, station: np.ndarray) -> np.ndarray:
-        rays = eyes[station] - points
+        rays = np.take(eyes, station, axis=0)
+        rays -= points
         length = np.sqrt(np.einsum("ij,ij->i", rays, rays))  # np.linalg.norm's temporaries cost twice as much
-        cosine = np.abs(rays @ normal) / np.maximum(length, np.float32(1e-6))
-        head_on = np.clip((np.nan_to_num(cosine, nan=0.0) - 0.88) / 0.1, 0.0, 1.0)
-        return (1.0 - 0.999 * head_on**2).astype(np.float32)
+        # In place from here: the same float32 steps, without a temporary per step over millions of points.
+        cosine = np.abs(rays @ normal)
+        cosine /= np.maximum(length, np.float32(1e-6), out=length)
+        head_on = np.nan_to_num(cosine, copy=False, nan=0.0)
+        head_on -= 0.88
+        head_on /= 0.1
+        np.clip(head_on, 0.0, 1.0, out=head_on)
+        np.square(head_on, out=head_on)
+        head_on *= 0.999
+        return np.subtract(1.0, head_on, out=head_on)
 
     return weigh
 

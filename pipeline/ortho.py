@@ -86,7 +86,7 @@ def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoPar
     if station is not None:
         scans = station[inside]
         if gains is not None:
-            point_colours = point_colours * gains[scans].astype(np.float32)
+            point_colours = point_colours * np.take(gains.astype(np.float32, copy=False), scans, axis=0)
         weight = None if weigh is None else weigh(np.take(xyz, inside, axis=0), scans)
         balanced = _mean_colour(pixel, point_colours, count, weight)
         majority = _majority(pixel, scans, pixels).reshape(height, width)
