@@ -410,7 +410,7 @@ def _walls_on(line: _Line, xyz: np.ndarray, xy: tuple[np.ndarray, np.ndarray], u
             continue
         if _coverage(u[piece], z, start, stop) < params.min_coverage:
             continue  # a patch (radiator, cabinet front) joined to the walls it touches by thin corner strips
-        sign = _facing(xyz[members], station[members], origins, normal, cloud)
+        sign = _facing(xyz, station, members, origins, normal, cloud)
         wall_normal = normal * sign
         wall_along = along * sign  # flipping the normal flips u: the left end becomes the right one
         left = start if sign > 0 else -stop
@@ -489,17 +489,20 @@ def _pieces(u: np.ndarray, max_gap: float) -> list[np.ndarray]:
     return [np.flatnonzero(piece == k) for k in range(int(piece.max()) + 1)]
 
 
-def _facing(points: np.ndarray, station: np.ndarray, origins: np.ndarray, normal: np.ndarray,
+def _facing(xyz: np.ndarray, station: np.ndarray, members: np.ndarray, origins: np.ndarray, normal: np.ndarray,
             cloud: np.ndarray) -> float:
-    """+1 if `normal` points toward the scanners that saw these points (majority), else −1."""
-    take = np.linspace(0, len(points) - 1, min(len(points), 5000)).astype(int)
+    """+1 if `normal` points toward the scanners that saw the points `members` of `xyz` (majority), else −1.
+
+    A vote of 5,000 of them, evenly spaced, gathered alone (not the million points of a wall first)."""
+    take = members[np.linspace(0, len(members) - 1, min(len(members), 5000)).astype(int)]
+    points = np.take(xyz, take, axis=0)
     seen_from = origins[station[take]]
     known = np.isfinite(seen_from).all(axis=1)
     if known.any():
-        votes = np.einsum("ij,j->i", seen_from[known] - points[take][known], normal)
+        votes = np.einsum("ij,j->i", seen_from[known] - points[known], normal)
         return 1.0 if np.sum(np.sign(votes)) >= 0 else -1.0
     centre = cloud[:: max(1, len(cloud) // 100_000)].mean(axis=0)
-    return 1.0 if (centre - points[take].mean(axis=0)) @ normal >= 0 else -1.0
+    return 1.0 if (centre - points.mean(axis=0)) @ normal >= 0 else -1.0
 
 
 def _name(walls: list[Wall]) -> list[Wall]:
