@@ -79,17 +79,18 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
     ceiling_z = storey.ceiling_z
     if ceiling_z is None:
         return [], [f"{storey.id}: no ceiling, so no plan to find rooms in"]
-    slab = points[(points[:, 2] > storey.floor_z - 0.15) & (points[:, 2] < ceiling_z + 0.05)]
+    slab = _rows(points, (points[:, 2] > storey.floor_z - 0.15) & (points[:, 2] < ceiling_z + 0.05))
     if len(slab) < 100:
         return [], [f"{storey.id}: too few points to find rooms ({len(slab):,})"]
     cell = params.cell_m
-    low_xy = slab[:, :2].min(axis=0) - 3 * cell
-    high_xy = slab[:, :2].max(axis=0) + 3 * cell
+    # column by column: a reduction down an (n, 2) slice is ~20× slower, for the same values
+    low_xy = np.array([slab[:, 0].min(), slab[:, 1].min()]) - 3 * cell
+    high_xy = np.array([slab[:, 0].max(), slab[:, 1].max()]) + 3 * cell
     shape = tuple(int(v) for v in np.ceil((high_xy - low_xy) / cell)[::-1])
     grid = PlanGrid(float(low_xy[0]), float(low_xy[1]), cell, (shape[0], shape[1]))
     band_low = min(max(storey.floor_z + params.door_head_m, ceiling_z - params.top_band_m), ceiling_z - 0.25)
     band_top = ceiling_z - 0.08
-    top = slab[(slab[:, 2] > band_low) & (slab[:, 2] < band_top)]
+    top = _rows(slab, (slab[:, 2] > band_low) & (slab[:, 2] < band_top))
     walls = ndimage.binary_dilation(_standing(top, grid, band_top - band_low), iterations=1)
     inside = ndimage.binary_fill_holes(_seen_across(slab, grid, storey, levels) | walls)  # and what walls enclose
     labels, count = ndimage.label(inside & ~walls)
@@ -100,7 +101,7 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
             members.setdefault(label, []).append(k)
     border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     floor_cells = np.zeros(grid.shape, bool)
-    on_floor = slab[np.abs(slab[:, 2] - storey.floor_z) < 0.05]
+    on_floor = _rows(slab, np.abs(slab[:, 2] - storey.floor_z) < 0.05)
     floor_row, floor_col, _ = grid.cells(on_floor)
     floor_cells[floor_row, floor_col] = True
     floor_area = ndimage.sum_labels(floor_cells, labels, np.arange(count + 1)) * cell**2
@@ -119,6 +120,11 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
     warnings = [f"{storey.id}: station {k + 1} stands in no closed room (on a wall?)" for k in storey.stations
                 if not any(k in room.stations for room in rooms)]
     return rooms, warnings
+
+
+def _rows(points: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """`points[keep]` for points (n, 3) and a mask (n,): np.take of the indices is ~3× a boolean index here."""
+    return np.take(points, np.flatnonzero(keep), axis=0)
 
 
 STANDING_SHARE = 0.6
@@ -154,7 +160,7 @@ def _seen_across(slab: np.ndarray, grid: PlanGrid, storey: Storey, levels: list[
     surface = np.abs(slab[:, 2] - np.float32(storey.floor_z)) < 0.05
     for height in heights:
         surface |= np.abs(slab[:, 2] - np.float32(height)) < 0.05
-    row, col, _ = grid.cells(slab[surface])
+    row, col, _ = grid.cells(_rows(slab, surface))
     coarse = np.zeros((grid.shape[0] // _COARSE + 1, grid.shape[1] // _COARSE + 1), bool)
     coarse[row // _COARSE, col // _COARSE] = True
     coarse = ndimage.binary_closing(coarse, iterations=1, border_value=0)

@@ -54,7 +54,7 @@ def station_levels(points: np.ndarray, station: np.ndarray, origins: np.ndarray,
     bounds = np.searchsorted(station[order], np.arange(len(origins) + 1))
     levels = []
     for k, origin in enumerate(origins):
-        own = points[order[bounds[k]:bounds[k + 1]]]
+        own = np.take(points, order[bounds[k]:bounds[k + 1]], axis=0)  # ~4× a fancy index on (n, 3)
         if len(own) == 0:
             levels.append(StationLevels(np.asarray(origin, float), None, None))
             continue
@@ -162,7 +162,7 @@ def _floor_area(points: np.ndarray, floor_z: float, centres: np.ndarray, params:
     Open floor: 10 cm cells with points at that height and none 5–30 cm above it (walls and furniture
     legs rise from the floor; a floor's open part, or a landing, does not).
     """
-    slab = points[(points[:, 2] > floor_z - 0.03) & (points[:, 2] < floor_z + 0.3)]
+    slab = np.take(points, np.flatnonzero((points[:, 2] > floor_z - 0.03) & (points[:, 2] < floor_z + 0.3)), axis=0)
     reach = (1.5 * params.station_radius_m) ** 2
     near = np.zeros(len(slab), bool)
     for centre in centres:
