@@ -351,7 +351,8 @@ def _refit(xy: tuple[np.ndarray, np.ndarray], line: _Line, distance_m: float) ->
     One pass over the points picks those near the RANSAC plane; the tighter passes work on at most
     `_REFIT_POINTS` of those. `support` counts all the points within the tightest band (scaled back up).
     """
-    near = np.flatnonzero(np.abs(_distance(xy, line)) < distance_m)
+    distance = _distance(xy, line)
+    near = np.flatnonzero(np.abs(distance, out=distance) < distance_m)
     step = max(1, -(-len(near) // _REFIT_POINTS))
     near = near[::step]
     points = np.column_stack([xy[0][near], xy[1][near]]).astype(np.float64)
@@ -369,7 +370,10 @@ def _refit(xy: tuple[np.ndarray, np.ndarray], line: _Line, distance_m: float) ->
 def _distance(xy: tuple[np.ndarray, np.ndarray], line: _Line) -> np.ndarray:
     """Signed distance of every point to a vertical plane, in float32 (cloud coordinates are float32)."""
     nx, ny = np.float32(line.normal[0]), np.float32(line.normal[1])
-    return xy[0] * nx + xy[1] * ny - np.float32(line.offset)
+    distance = xy[0] * nx
+    distance += xy[1] * ny  # in place: the same sums, a pass over millions of points without two temporaries
+    distance -= np.float32(line.offset)
+    return distance
 
 
 def _merge(lines: list[_Line], params: WallParams) -> list[_Line]:
