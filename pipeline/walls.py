@@ -119,14 +119,15 @@ def merged_cloud(scans: list[Scan]) -> tuple[np.ndarray, np.ndarray]:
     return xyz, station
 
 
-def segment_walls(scans: list[Scan], params: WallParams | None = None, progress: Progress | None = None
-                  ) -> Segmentation:
+def segment_walls(scans: list[Scan], params: WallParams | None = None, progress: Progress | None = None, *,
+                  cloud: tuple[np.ndarray, np.ndarray] | None = None) -> Segmentation:
     """Floor, ceiling and walls of the scans; problems are returned as warnings, not raised.
 
     Args:
         scans: registered scans, local frame (float32 `xyz`, metres); scanner origins orient the walls.
         params: RANSAC, merging and wall-size thresholds (default: `WallParams()`).
         progress: told each stage with the fraction done.
+        cloud: `merged_cloud(scans)` when the caller has made it (it images the walls from it too).
 
     Returns:
         Floor and ceiling heights (local metres, None when not found), the walls (local frame, ids W1… in
@@ -135,7 +136,7 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
     import open3d as o3d
 
     params = params or WallParams()
-    xyz, station = merged_cloud(scans)
+    xyz, station = merged_cloud(scans) if cloud is None else cloud
     if len(xyz) < 1000:
         return Segmentation(None, None, [], [f"too few points to find walls ({len(xyz):,})"])
     origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
@@ -350,7 +351,8 @@ def _refit(xy: tuple[np.ndarray, np.ndarray], line: _Line, distance_m: float) ->
     One pass over the points picks those near the RANSAC plane; the tighter passes work on at most
     `_REFIT_POINTS` of those. `support` counts all the points within the tightest band (scaled back up).
     """
-    near = np.flatnonzero(np.abs(_distance(xy, line)) < distance_m)
+    distance = _distance(xy, line)
+    near = np.flatnonzero(np.abs(distance, out=distance) < distance_m)
     step = max(1, -(-len(near) // _REFIT_POINTS))
     near = near[::step]
     points = np.column_stack([xy[0][near], xy[1][near]]).astype(np.float64)
@@ -368,7 +370,10 @@ def _refit(xy: tuple[np.ndarray, np.ndarray], line: _Line, distance_m: float) ->
 def _distance(xy: tuple[np.ndarray, np.ndarray], line: _Line) -> np.ndarray:
     """Signed distance of every point to a vertical plane, in float32 (cloud coordinates are float32)."""
     nx, ny = np.float32(line.normal[0]), np.float32(line.normal[1])
-    return xy[0] * nx + xy[1] * ny - np.float32(line.offset)
+    distance = xy[0] * nx
+    distance += xy[1] * ny  # in place: the same sums, a pass over millions of points without two temporaries
+    distance -= np.float32(line.offset)
+    return distance
 
 
 def _merge(lines: list[_Line], params: WallParams) -> list[_Line]:
@@ -409,7 +414,7 @@ def _walls_on(line: _Line, xyz: np.ndarray, xy: tuple[np.ndarray, np.ndarray], u
             continue
         if _coverage(u[piece], z, start, stop) < params.min_coverage:
             continue  # a patch (radiator, cabinet front) joined to the walls it touches by thin corner strips
-        sign = _facing(xyz[members], station[members], origins, normal, cloud)
+        sign = _facing(xyz, station, members, origins, normal, cloud)
         wall_normal = normal * sign
         wall_along = along * sign  # flipping the normal flips u: the left end becomes the right one
         left = start if sign > 0 else -stop
@@ -488,17 +493,20 @@ def _pieces(u: np.ndarray, max_gap: float) -> list[np.ndarray]:
     return [np.flatnonzero(piece == k) for k in range(int(piece.max()) + 1)]
 
 
-def _facing(points: np.ndarray, station: np.ndarray, origins: np.ndarray, normal: np.ndarray,
+def _facing(xyz: np.ndarray, station: np.ndarray, members: np.ndarray, origins: np.ndarray, normal: np.ndarray,
             cloud: np.ndarray) -> float:
-    """+1 if `normal` points toward the scanners that saw these points (majority), else −1."""
-    take = np.linspace(0, len(points) - 1, min(len(points), 5000)).astype(int)
+    """+1 if `normal` points toward the scanners that saw the points `members` of `xyz` (majority), else −1.
+
+    A vote of 5,000 of them, evenly spaced, gathered alone (not the million points of a wall first)."""
+    take = members[np.linspace(0, len(members) - 1, min(len(members), 5000)).astype(int)]
+    points = np.take(xyz, take, axis=0)
     seen_from = origins[station[take]]
     known = np.isfinite(seen_from).all(axis=1)
     if known.any():
-        votes = np.einsum("ij,j->i", seen_from[known] - points[take][known], normal)
+        votes = np.einsum("ij,j->i", seen_from[known] - points[known], normal)
         return 1.0 if np.sum(np.sign(votes)) >= 0 else -1.0
     centre = cloud[:: max(1, len(cloud) // 100_000)].mean(axis=0)
-    return 1.0 if (centre - points[take].mean(axis=0)) @ normal >= 0 else -1.0
+    return 1.0 if (centre - points.mean(axis=0)) @ normal >= 0 else -1.0
 
 
 def _name(walls: list[Wall]) -> list[Wall]:
