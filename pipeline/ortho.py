@@ -46,32 +46,43 @@ def image_shape(wall: Wall, pixel_size_m: float) -> tuple[int, int]:
                                                                                        - 1e-9)))
 
 
-def pixel_index(xyz: np.ndarray, wall: Wall, params: OrthoParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Indices of the points inside the wall's band and rectangle, their flat pixel index and depth (m)."""
+Window = tuple[int, int, int, int]
+"""(row, col, rows, cols): a rectangle of a wall's image, in its pixels."""
+
+
+def pixel_index(xyz: np.ndarray, wall: Wall, params: OrthoParams, window: Window | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices of the points inside the wall's band and rectangle (or `window` of its image), their flat pixel
+    index (in the window) and depth (m)."""
     height, width = image_shape(wall, params.pixel_size_m)
+    row0, col0, rows, cols = window or (0, 0, height, width)
     frame = wall.frame
     depth = frame.depth_of(xyz)
     inside = np.flatnonzero((depth > -params.band_behind_m) & (depth < params.band_front_m))
     s, t = frame.to_plane(np.take(xyz, inside, axis=0))  # np.take: ~2× faster than xyz[inside] on (N, 3)
-    col = np.floor(s / np.float32(params.pixel_size_m)).astype(np.int64)
-    row = height - 1 - np.floor(t / np.float32(params.pixel_size_m)).astype(np.int64)
-    keep = np.flatnonzero((col >= 0) & (col < width) & (row >= 0) & (row < height))
-    return inside[keep], row[keep] * width + col[keep], depth[inside[keep]]
+    col = np.floor(s / np.float32(params.pixel_size_m)).astype(np.int64) - col0
+    row = height - 1 - row0 - np.floor(t / np.float32(params.pixel_size_m)).astype(np.int64)
+    keep = np.flatnonzero((col >= 0) & (col < cols) & (row >= 0) & (row < rows))
+    return inside[keep], row[keep] * cols + col[keep], depth[inside[keep]]
 
 
 def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoParams | None = None,
               station: np.ndarray | None = None, gains: np.ndarray | None = None,
-              weigh: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> Raster:
+              weigh: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None, window: Window | None = None,
+              majority: bool = True) -> Raster:
     """Orthoimage of `wall` from points (N, 3) and colours (N, 3), any dtype.
 
     With `station` (N,) scan indices, the balanced image applies `gains[station]` (S, 3) to each point's colour
     and `weigh(points, station)` → (n,) weights to its share of the pixel colour (flash highlights weigh
-    less); depth and count are unweighted.
+    less); depth and count are unweighted. With `window`, only that rectangle of the image, in the memory of
+    its pixels (a large floor is imaged piece by piece): its pixels are the whole image's, but for the
+    despiking and pinhole filling within `2 · pinhole_px + 1` of its edges, which see only the window. Without
+    `majority` no `Raster.station` (it costs a count per pixel and scan; the floors have no use for it).
     """
     params = params or OrthoParams()
-    height, width = image_shape(wall, params.pixel_size_m)
+    height, width = image_shape(wall, params.pixel_size_m) if window is None else window[2:]
     pixels = height * width
-    inside, pixel, depth = pixel_index(xyz, wall, params)
+    inside, pixel, depth = pixel_index(xyz, wall, params, window)
     front = np.full(pixels, -np.inf, np.float32)
     np.maximum.at(front, pixel, depth)
     layer = depth >= front[pixel] - np.float32(params.front_layer_m)
@@ -82,21 +93,22 @@ def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoPar
     depth_image[observed] = np.bincount(pixel, depth, minlength=pixels)[observed] / count[observed] * 1000.0
     point_colours = np.take(colours, inside, axis=0)
     raw = _mean_colour(pixel, point_colours, count, None)
-    balanced, majority = raw, None
+    balanced, scan_image = raw, None
     if station is not None:
         scans = station[inside]
         if gains is not None:
             point_colours = point_colours * gains[scans].astype(np.float32)
         weight = None if weigh is None else weigh(np.take(xyz, inside, axis=0), scans)
         balanced = _mean_colour(pixel, point_colours, count, weight)
-        majority = _majority(pixel, scans, pixels).reshape(height, width)
+        if majority:
+            scan_image = _majority(pixel, scans, pixels).reshape(height, width)
     shape = (height, width)
     depth_image = _despike(depth_image.reshape(shape), params.spike_mm)
     images, depth_image, valid = fill_pinholes([raw.reshape(*shape, 3), balanced.reshape(*shape, 3)],
                                                 depth_image, observed.reshape(shape), params.pinhole_px)
     rgb, balanced = (np.clip(np.rint(image), 0, 255).astype(np.uint8) for image in images)
     return Raster(rgb, balanced, depth_image, np.minimum(count, 65535).astype(np.uint16).reshape(shape), valid,
-                  majority)
+                  scan_image)
 
 
 def _mean_colour(pixel: np.ndarray, colours: np.ndarray, count: np.ndarray, weight: np.ndarray | None

@@ -214,3 +214,28 @@ def test_shadows_reach_the_image_edges_and_no_further() -> None:
     assert covered[149, 0] and covered[142, 7] and not covered[141, 8]  # bottom left, dilated by 7 px
     assert covered[0, 199] and covered[7, 192] and not covered[8, 191]  # top right
     assert not covered[60:90, :10].any(), "a point past the right edge does not wrap to the left one"
+
+
+def test_a_window_of_the_image_is_the_images_own_pixels_off_its_edges() -> None:
+    """A large floor is imaged window by window: each holds the whole image's pixels, but for the despiking and
+    pinhole filling near its edges, which see only the window."""
+    wall = _wall(yaw=31.0)
+    rng = np.random.default_rng(4)
+    plane = _wall_points(wall, spacing=0.006)  # sparse: pinholes to fill
+    plane = plane[rng.random(len(plane)) < 0.8].astype(np.float32)
+    colours = rng.integers(0, 255, (len(plane), 3)).astype(np.uint8)
+    station = rng.integers(0, 3, len(plane))
+    gains = np.array([[1.0, 1.0, 1.0], [1.3, 1.2, 1.1], [0.8, 0.9, 1.0]], np.float32)
+    params = OrthoParams(pinhole_px=2)
+    whole = rasterise(plane, colours, wall, params, station=station, gains=gains)
+    row, col, rows, cols = window = (40, 60, 100, 120)
+    part = rasterise(plane, colours, wall, params, station=station, gains=gains, window=window, majority=False)
+    assert part.valid.shape == (rows, cols) and part.station is None and whole.station is not None
+    reach = 2 * params.pinhole_px + 2
+    inner = (slice(reach, rows - reach), slice(reach, cols - reach))
+    of_whole = (slice(row + reach, row + rows - reach), slice(col + reach, col + cols - reach))
+    for name in ("rgb", "balanced", "depth_mm", "count", "valid"):
+        np.testing.assert_array_equal(getattr(part, name)[inner], getattr(whole, name)[of_whole], err_msg=name)
+    assert (whole.valid[of_whole] & ~(whole.count[of_whole] > 0)).any()  # some pinholes were filled there
+    corner = rasterise(plane, colours, wall, params, station=station, gains=gains, window=(0, 0, 50, 50))
+    np.testing.assert_array_equal(corner.balanced[:45, :45], whole.balanced[:45, :45])  # the image's own edge
