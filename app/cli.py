@@ -472,7 +472,8 @@ def _walls(args: argparse.Namespace) -> int:
 def _detect(args: argparse.Namespace) -> int:
     from pipeline.classify.learned import Classifier, project_classifier
     from pipeline.finishes.cache import save_finish_map
-    from pipeline.finishes.floors import FloorRun, detect_floors, project_floors, scans_read
+    from pipeline.finishes.floor_image import scans_read
+    from pipeline.finishes.floors import FloorRun, detect_floors, project_floors
     from pipeline.finishes.summary import finish_shares
     from pipeline.freestanding import on_wall_set, scans_fetch, store_fetch
     from pipeline.library import load_library
@@ -530,7 +531,8 @@ def _detect(args: argparse.Namespace) -> int:
         floors = FloorRun()
         if finish_params is not None and not args.no_floors and args.walls is None:
             if project_mode:
-                floors = project_floors(project, wall_set, cache, finish_params, progress=progress)
+                floors = project_floors(project, wall_set, cache, finish_params, progress=progress,
+                                        cluster=connection)
             else:  # the colour gains the walls were imaged with, as in a project
                 floors = detect_floors(scans_read(scan_set.scans), wall_set, world_offset=scan_set.offset,
                                        params=finish_params, gains=wall_set.gains, progress=progress)

@@ -594,7 +594,8 @@ class ProjectSession:
             run.detections.extend(standing.detections)
         floor_run = None
         if floors and wall is None:
-            floor_run = floor_finishes.project_floors(self.project, wall_set, cache, progress=progress)
+            floor_run = floor_finishes.project_floors(self.project, wall_set, cache, progress=progress,
+                                                      cluster=connection)
         with self._lock:
             proposals = list(run.detections)
             if wall is not None and self.review is not None:

@@ -35,3 +35,27 @@ class Progress:
     def cancelled(self) -> bool:
         return self._cancelled.is_set()
 
+
+
+class _Within(Progress):
+    """A part of another progress's bar: fractions mapped into [start, end] of it, its Cancel the other's."""
+
+    def __init__(self, outer: Progress, start: float, end: float) -> None:
+        super().__init__()
+        self._outer, self._start, self._end = outer, start, end
+
+    def update(self, stage: str, fraction: float) -> None:
+        self._outer.update(stage, self._start + min(max(fraction, 0.0), 1.0) * (self._end - self._start))
+
+    def cancel(self) -> None:
+        self._outer.cancel()
+
+    @property
+    def cancelled(self) -> bool:
+        return self._outer.cancelled
+
+
+def within(progress: Progress | None, start: float, end: float) -> Progress | None:
+    """`progress` for a step that fills [start, end] of its bar (one storey of a stage run in tasks, whose own
+    count goes from 0 to 1), or None without one."""
+    return None if progress is None else _Within(progress, start, end)

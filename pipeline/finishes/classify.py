@@ -79,17 +79,44 @@ def classify_cells(
         (h, w) int32 region id per cell (0 off `area` and far from any cell seen) and the regions.
     """
     features, count = describe(rgb, surface, depth_mm, cell_px=params.cell_px)
-    seen = count >= params.min_seen_px
+    probabilities, seen = cell_probabilities(features, count, params=params, classifier=classifier)
+    return cell_regions(probabilities, seen, area, cell_m=params.cell_px * pixel_size_m, params=params,
+                        palette=classifier.palette)
+
+
+def cell_probabilities(features: np.ndarray, count: np.ndarray, *, params: FinishParams,
+                       classifier: FinishClassifier, first: tuple[int, int] = (0, 0)
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Cells → class probabilities: the forest on every `predict_stride`-th cell seen well enough.
+
+    Args:
+        features: (h, w, F) the cells' descriptors; count: (h, w) their surface pixels seen.
+        params: the stride and the pixels a cell needs seen.
+        classifier: the forest.
+        first: (row, col) of cell (0, 0) in the whole image's grid, when these cells are a piece of it: the stride
+            counts from the whole image's first cell, so that the pieces classify the cells the whole would.
+
+    Returns (h, w, K) float32 probabilities (0 on cells not classified) and (h, w) bool the cells classified.
+    """
     stride = params.predict_stride
-    on_grid = np.zeros(seen.shape, bool)
-    on_grid[::stride, ::stride] = True
-    seen &= on_grid
-    palette = classifier.palette
-    probabilities = np.zeros((*seen.shape, len(palette)), np.float32)
+    rows = (np.arange(count.shape[0]) + first[0]) % stride == 0
+    cols = (np.arange(count.shape[1]) + first[1]) % stride == 0
+    seen = (count >= params.min_seen_px) & rows[:, None] & cols[None, :]
+    probabilities = np.zeros((*seen.shape, len(classifier.palette)), np.float32)
     probabilities[seen] = classifier.probabilities(features[seen])
+    return probabilities, seen
+
+
+def cell_regions(probabilities: np.ndarray, seen: np.ndarray, area: np.ndarray, *, cell_m: float,
+                 params: FinishParams, palette: tuple[str, ...]) -> tuple[np.ndarray, tuple[FinishRegion, ...]]:
+    """Probabilities → regions: fused over neighbouring cells classified (`seen`), each cell of `area` given its
+    best finish, small regions absorbed, then connected regions. Works on the whole image's cells at once (a
+    storey's floor classified piece by piece is fused here whole), cheap beside the descriptors.
+
+    Returns (h, w) int32 region id per cell (0 off `area` and far from any cell seen) and the regions.
+    """
     fused, support = _fuse(probabilities, seen, params.smoothing_cells)
     classes = np.where(area & (support > 0), fused.argmax(axis=-1) + 1, 0).astype(np.uint8)
-    cell_m = params.cell_px * pixel_size_m
     classes = _absorb_small(classes, max(1, int(round(params.min_region_m2 / cell_m**2))), len(palette))
     return _regions(classes, fused, cell_m, palette)
 

@@ -199,8 +199,52 @@ def _relative(means: list[np.ndarray], seen: np.ndarray) -> list[np.ndarray]:
     if not seen.any():
         return [np.ones_like(means[0]), np.zeros_like(means[0]), np.zeros_like(means[0])]
     value, _, chroma_a, chroma_b = means
-    return [value / max(float(np.median(value[seen])), 1e-3), chroma_a - float(np.median(chroma_a[seen])),
-            chroma_b - float(np.median(chroma_b[seen]))]
+    return _relative_to(value, chroma_a, chroma_b, colour_medians(value[seen], chroma_a[seen], chroma_b[seen]))
+
+
+def _relative_to(value: np.ndarray, chroma_a: np.ndarray, chroma_b: np.ndarray, medians: tuple[float, float, float]
+                 ) -> list[np.ndarray]:
+    return [value / max(medians[0], 1e-3), chroma_a - medians[1], chroma_b - medians[2]]
+
+
+COLOUR_NAMES = ("value", "chroma_a", "chroma_b")
+"""The cell means whose medians over the image the relative descriptors (`RELATIVE_NAMES`) are taken against."""
+RELATIVE_NAMES = ("value_rel", "chroma_a_rel", "chroma_b_rel")
+
+
+def colour_medians(value: np.ndarray, chroma_a: np.ndarray, chroma_b: np.ndarray) -> tuple[float, float, float]:
+    """The medians of the seen cells' value and chroma the relative descriptors take: of any order of the cells
+    (a median does not depend on it), so of an image's pieces' cells put together as of the image's."""
+    return float(np.median(value)), float(np.median(chroma_a)), float(np.median(chroma_b))
+
+
+def with_medians(features: np.ndarray, medians: tuple[float, float, float]) -> np.ndarray:
+    """`features` (columns `NAMES` first) with their relative columns taken against `medians` instead: a piece of
+    a large image described as the whole image is (`colour_medians` of the whole image's seen cells)."""
+    column = {name: k for k, name in enumerate(NAMES)}
+    out = features.copy()
+    value, chroma_a, chroma_b = (features[..., column[name]] for name in COLOUR_NAMES)
+    relative = _relative_to(value, chroma_a, chroma_b, medians)
+    for name, values in zip(RELATIVE_NAMES, relative, strict=True):
+        out[..., column[name]] = values
+    return out
+
+
+def colour_means(rgb: np.ndarray, surface: np.ndarray, *, cell_px: int = CELL_PX) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell, the `COLOUR_NAMES` means of `cell_features` ((h, w, 3) float32, the same numbers) and its surface
+    pixels seen ((h, w) int32): what the medians need, without the texture's cost."""
+    h, w = grid_shape(rgb.shape, cell_px)
+    crop = (slice(0, h * cell_px), slice(0, w * cell_px))
+    seen = surface[crop].astype(np.float32)
+    hsv = cv2.cvtColor(np.ascontiguousarray(rgb[crop]), cv2.COLOR_RGB2HSV_FULL).astype(np.float32) / 255.0
+    hue = hsv[..., 0] * (2 * np.pi)
+    saturation_seen = hsv[..., 1] * seen
+    planes = [seen, hsv[..., 2] * seen, saturation_seen * np.cos(hue), saturation_seen * np.sin(hue)]
+    if h == 0 or w == 0:
+        return np.zeros((h, w, 3), np.float32), np.zeros((h, w), np.int32)
+    share, *sums = (block_to(plane, h, w) for plane in planes)
+    n = np.maximum(share, 1e-6)
+    return np.stack([total / n for total in sums], axis=-1), np.rint(share * cell_px**2).astype(np.int32)
 
 
 def surface_pixels(valid: np.ndarray, visible: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:

@@ -13,157 +13,52 @@ flattening at room scale would take each floor's colour, the strongest cue betwe
 away (the forest learns the lamps' range from training cells under other gains instead). Furniture and things
 standing on the floor hide it: there it is not seen and takes its neighbours' finish, as a wall does behind a
 socket.
+
+`asis detect` and the app's runs image and classify each storey in pieces of a few metres
+(`pipeline.finishes.floor_pieces`: the one-piece map cell for cell, in the memory of one piece), as tasks on the
+cluster when there is one; `classify_floor` classifies a whole floor image at once (training, tests).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from pipeline.distributed import Cluster, Connection, connected, run_tasks
 from pipeline.finishes.cache import save_finish_map, save_seen
 from pipeline.finishes.classes import FLOOR_FINISHES
-from pipeline.finishes.classify import classify_cells
-from pipeline.finishes.features import floor_cell_features, grid_shape, surface_pixels
+from pipeline.finishes.classify import cell_regions, classify_cells
+from pipeline.finishes.features import colour_medians, floor_cell_features, grid_shape, surface_pixels
+from pipeline.finishes.floor_image import (
+    FLOOR_BAND_M,
+    FloorImage,
+    FloorRead,
+    StoreyFloor,
+    floor_shape,
+    image_floor,
+    store_read,
+    storey_floors,
+)
+from pipeline.finishes.floor_pieces import PieceCells, PieceTask, floor_pieces, piece_cells, piece_colours
 from pipeline.finishes.model import FinishClassifier, load_floor_classifier
 from pipeline.finishes.record import FinishMap, FloorFinishes
-from pipeline.geometry import WallFrame
-from pipeline.io import Scan
 from pipeline.models import FinishParams, OrthoParams
-from pipeline.ortho import rasterise
-from pipeline.progress import Progress
+from pipeline.progress import Progress, within
 from pipeline.project import Project
-from pipeline.tiles import TileStore, project_store
+from pipeline.tiles import project_store
 from pipeline.wallcache import wall_gains
 from pipeline.wallimages import WallSet
-from pipeline.walls import Wall
-
-FLOOR_BAND_M = 0.03
-"""Points this close above or below a storey's floor height are its floor (a sill, a rug's edge or a stair's
-bottom tread are not; furniture stands higher)."""
-MARGIN_M = 0.05
-"""The floor image reaches this far beyond the storey's faces."""
-_X, _Y, _Z = np.eye(3)
-
-
-@dataclass(frozen=True)
-class StoreyFloor:
-    """Where a storey's floor is: local metres."""
-
-    storey: str
-    floor_z: float
-    bounds: tuple[float, float, float, float]
-    """(x0, y0, x1, y1) plan extent of the image."""
-
-    @property
-    def frame(self) -> WallFrame:
-        """u = +x, v = +y, normal = +z, origin at (x0, y0, floor_z): u × v = normal, as a wall's frame."""
-        x0, y0, _, _ = self.bounds
-        return WallFrame(np.array([x0, y0, self.floor_z]), _X, _Y, _Z)
-
-
-@dataclass(frozen=True)
-class FloorImage:
-    """The top-down orthoimage of one storey's floor (pixel (r, c) covers x ∈ x0 + [c, c + 1)·res,
-    y ∈ y0 + [H − 1 − r, H − r)·res, as a wall's does in u and v)."""
-
-    floor: StoreyFloor
-    rgb: np.ndarray
-    """(H, W, 3) uint8: the scans' colour gains applied."""
-    depth_mm: np.ndarray
-    """(H, W) float32 height above the floor, NaN where not seen."""
-    count: np.ndarray
-    """(H, W) uint16 points per pixel."""
-    valid: np.ndarray
-    """(H, W) bool observed (or a filled pinhole)."""
-    pixel_size_m: float
-
-
-class _Slab(Wall):
-    """A storey's floor as the rasteriser takes a wall: its frame horizontal, its 'height' along +y."""
-
-    floor: StoreyFloor | None = None
-
-    @property
-    def frame(self) -> WallFrame:
-        assert self.floor is not None
-        return self.floor.frame
-
-
-def storey_floors(wall_set: WallSet) -> list[StoreyFloor]:
-    """Each storey's floor height (the median of its faces' bottom edges) and the plan extent of its faces.
-
-    A project of one room (faces without a storey) has one floor, "S1".
-    """
-    by_storey: dict[str, list[Wall]] = {}
-    for image in wall_set.images:
-        by_storey.setdefault(image.wall.storey or "S1", []).append(image.wall)
-    floors = []
-    for storey, walls in sorted(by_storey.items()):
-        ends = np.array([end for w in walls for end in (w.origin, w.origin + w.frame.u * w.width)], float)
-        low, high = ends[:, :2].min(axis=0) - MARGIN_M, ends[:, :2].max(axis=0) + MARGIN_M
-        floor_z = float(np.median([w.origin[2] for w in walls]))
-        floors.append(StoreyFloor(storey, floor_z, (float(low[0]), float(low[1]), float(high[0]), float(high[1]))))
-    return floors
-
-
-def image_floor(xyz: np.ndarray, rgb: np.ndarray, floor: StoreyFloor, params: OrthoParams | None = None, *,
-                station: np.ndarray | None = None, gains: np.ndarray | None = None) -> FloorImage:
-    """The floor image of one storey.
-
-    Args:
-        xyz: (N, 3) points, local metres (any; those off the floor's band are left out).
-        rgb: (N, 3) their colours.
-        floor: the storey's floor height and extent.
-        params: the orthoimage parameters (pixel size, pinholes); its band is replaced by `FLOOR_BAND_M` either
-            side.
-        station: (N,) the scan of each point, with `gains` (S, 3) the scans' colour gains.
-    """
-    params = (params or OrthoParams()).model_copy(update={"band_behind_m": FLOOR_BAND_M,
-                                                           "band_front_m": FLOOR_BAND_M})
-    x0, y0, x1, y1 = floor.bounds
-    slab = _Slab(floor.frame.origin, _Z, x1 - x0, y1 - y0, 0, 0.0, id=f"{floor.storey} floor", storey=floor.storey)
-    slab.floor = floor
-    raster = rasterise(xyz, rgb, slab, params, station=station, gains=gains)
-    colour = raster.balanced.copy()
-    colour[~raster.valid] = 0
-    return FloorImage(floor, colour, raster.depth_mm, raster.count, raster.valid, params.pixel_size_m)
-
-
-FloorRead = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray | None]]
-"""(lo, hi) local metres, (3,) each → the points in that box: (N, 3) xyz, (N, 3) uint8 rgb and (N,) the scan of
-each (None when unknown)."""
-
-
-def store_read(store: TileStore) -> FloorRead:
-    """The points of a box from a project's tile store, with their scans."""
-    def read(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        points = store.read_box(lo, hi)
-        return points.xyz, points.rgb, points.station
-
-    return read
-
-
-def scans_read(scans: Sequence[Scan]) -> FloorRead:
-    """The points of a box from scans in memory (`asis detect SCAN...`), the scan of each its index."""
-    def read(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        if not scans:
-            return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8), None
-        inside = [np.flatnonzero(np.all((s.xyz >= lo) & (s.xyz <= hi), axis=1)) for s in scans]
-        xyz = np.concatenate([s.xyz[k] for s, k in zip(scans, inside)])
-        rgb = np.concatenate([s.rgb[k] for s, k in zip(scans, inside)])
-        station = np.concatenate([np.full(len(k), n, np.uint16) for n, k in enumerate(inside)])
-        return xyz, rgb, station
-
-    return read
 
 
 def floor_images(read: FloorRead, wall_set: WallSet, params: OrthoParams | None = None, *,
                  gains: np.ndarray | None = None) -> tuple[list[FloorImage], list[str]]:
-    """Every storey's floor image, and a warning per storey whose floor no scan saw.
+    """Every storey's floor image, whole (training draws its cells from them; its memory grows with the storey's
+    area, where `detect_floors` works in pieces), and a warning per storey whose floor no scan saw.
 
     Args:
         read: the points of a box (`store_read`, `scans_read`).
@@ -207,6 +102,8 @@ class FloorRun:
     """Per map, (H, W) bool the floor image's pixels the scans saw (what evaluation counts)."""
     warnings: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    imaging_s: float = 0.0
+    """Of `seconds`, the first pass over the pieces (their points and colours, for the storeys' medians)."""
 
 
 def detect_floors(
@@ -219,53 +116,109 @@ def detect_floors(
     gains: np.ndarray | None = None,
     classifier: FinishClassifier | None = None,
     progress: Progress | None = None,
+    cluster: Cluster | Connection | None = None,
+    reads: Sequence[Path] = (),
 ) -> FloorRun:
-    """Every storey's floor finish map, as `asis detect` records it.
+    """Every storey's floor finish map, as `asis detect` records it, imaged and classified piece by piece
+    (`pipeline.finishes.floor_pieces`): the one-piece map (`classify_floor`), in the memory of one piece.
 
     Args:
-        read: the points of a box (`store_read`, `scans_read`).
+        read: the points of a box (`store_read`, `scans_read`; on a cluster a `StoreRead`, which pickles).
         wall_set: the walls found (their faces give each storey's floor height and extent).
         world_offset: (3,) world = local + offset, for the records' origins.
-        ortho: orthoimage parameters (pixel size, light flattening).
+        ortho: orthoimage parameters (pixel size, pinholes).
         params: finish parameters (default `FinishParams()`).
         gains: (S, 3) the scans' colour gains the walls were imaged with (`WallSet.gains`), or None for the
             colours as scanned.
-        classifier: the floors' forest (default `load_floor_classifier`).
-        progress: told `PROGRESS_STAGE` before each storey's imaging and classifying, with the fraction done;
-            its Cancel stops the run between them (`Cancelled`), before anything is written.
+        classifier: the floors' forest (default `load_floor_classifier`, fitted where the pieces run).
+        progress: told `PROGRESS_STAGE: imaging S1: k/n` and `classifying S1: k/n` as each storey's pieces are
+            done, with the fraction of the whole stage; its Cancel stops the run (`Cancelled`) before anything
+            is written.
+        cluster: run the pieces as tasks on this Dask cluster (None: in this process, one after the other).
+        reads: what the pieces read (the tile store's folder), checked to be seen by every worker.
     """
     started = time.perf_counter()
+    ortho, params = ortho or OrthoParams(), params or FinishParams()
     run = FloorRun()
     floors = storey_floors(wall_set)
-    steps = 2 * len(floors)
-    for k, floor in enumerate(floors):
-        _tell(progress, f"imaging {floor.storey}", 2 * k, steps)
-        image = read_floor(read, floor, ortho, gains=gains)
-        if image is None:
-            run.warnings.append(no_floor_warning(floor))
-            continue
-        _tell(progress, f"classifying {floor.storey}", 2 * k + 1, steps)
-        finish_map = classify_floor(image, params=params, classifier=classifier)
-        if finish_map is None:
-            run.warnings.append(f"{floor.storey}: its floor was not seen; no floor finishes")
-            continue
-        run.maps.append(finish_map)
-        run.seen.append(image.valid)
-        run.records.append(floor_record(finish_map, image.floor, world_offset))
+    with connected(cluster) as connection:
+        for k, floor in enumerate(floors):
+            found = storey_floor_map(read, floor, ortho=ortho, params=params, gains=gains, classifier=classifier,
+                                     cluster=connection, reads=reads,
+                                     progress=within(progress, k / len(floors), (k + 1) / len(floors)))
+            if isinstance(found, str):
+                run.warnings.append(found)
+                continue
+            finish_map, seen, imaging_s = found
+            run.imaging_s += imaging_s
+            run.maps.append(finish_map)
+            run.seen.append(seen)
+            run.records.append(floor_record(finish_map, floor, world_offset))
     if progress is not None:
         progress.update(PROGRESS_STAGE, 1.0)
     run.seconds = time.perf_counter() - started
     return run
 
 
+def storey_floor_map(
+    read: FloorRead,
+    floor: StoreyFloor,
+    *,
+    ortho: OrthoParams,
+    params: FinishParams,
+    gains: np.ndarray | None = None,
+    classifier: FinishClassifier | None = None,
+    cluster: Cluster | Connection | None = None,
+    reads: Sequence[Path] = (),
+    progress: Progress | None = None,
+) -> tuple[FinishMap, np.ndarray, float] | str:
+    """One storey's floor finish map from its pieces, its (H, W) seen pixels and the first pass's seconds; or
+    the warning why it has none. Arguments as `detect_floors`'s (`progress` filled by this storey alone)."""
+    tasks = [PieceTask(read, piece, ortho, params, gains, classifier=classifier)
+             for piece in floor_pieces(floor, ortho.pixel_size_m, params.cell_px)]
+    started = time.perf_counter()
+    colours = run_tasks(piece_colours, tasks, cluster=cluster, reads=reads, progress=within(progress, 0.0, 0.5),
+                        what=f"{PROGRESS_STAGE}: imaging {floor.storey}")
+    imaging_s = time.perf_counter() - started
+    if not any(piece.points for piece in colours):
+        return no_floor_warning(floor)
+    if not any(piece.surface_px for piece in colours):
+        return f"{floor.storey}: its floor was not seen; no floor finishes"
+    seen = np.concatenate([piece.colours for piece in colours])
+    medians = colour_medians(*seen.T) if len(seen) else (1.0, 0.0, 0.0)  # no whole cell seen: none is classified
+    cells = run_tasks(piece_cells, [dataclasses.replace(task, medians=medians) for task in tasks], cluster=cluster,
+                      reads=reads, progress=within(progress, 0.5, 1.0),
+                      what=f"{PROGRESS_STAGE}: classifying {floor.storey}")
+    palette = FLOOR_FINISHES if classifier is None else classifier.palette
+    finish_map, valid = _assemble(floor, tasks, cells, ortho.pixel_size_m, params, palette)
+    return finish_map, valid, imaging_s
+
+
+def _assemble(floor: StoreyFloor, tasks: Sequence[PieceTask], cells: Sequence[PieceCells], pixel_size_m: float,
+              params: FinishParams, palette: tuple[str, ...]) -> tuple[FinishMap, np.ndarray]:
+    """The storey's finish map from its pieces' probabilities (fused and made regions over the whole storey),
+    and its seen pixels."""
+    shape = floor_shape(floor, pixel_size_m)
+    grid = grid_shape(shape, params.cell_px)
+    probabilities = np.zeros((*grid, len(palette)), np.float32)
+    classified = np.zeros(grid, bool)
+    valid = np.zeros(shape, bool)
+    for task, piece in zip(tasks, cells, strict=True):
+        row, col, rows, cols = task.piece.cells(params.cell_px)
+        probabilities[row:row + rows, col:col + cols] = piece.probabilities
+        classified[row:row + rows, col:col + cols] = piece.classified
+        row, col, rows, cols = task.piece.core
+        valid[row:row + rows, col:col + cols] = piece.valid
+    cell_m = params.cell_px * pixel_size_m
+    labels, regions = cell_regions(probabilities, classified, np.ones(grid, bool), cell_m=cell_m, params=params,
+                                   palette=palette)
+    return FinishMap(floor_map_id(floor.storey), cell_m, shape[0] * pixel_size_m, labels, regions,
+                     FLOOR_FINISHES), valid
+
+
 PROGRESS_STAGE = "floor finishes"
-"""The stage the floors report progress under: "floor finishes: imaging S1", "floor finishes: classifying S1",
-then "floor finishes" at 1.0."""
-
-
-def _tell(progress: Progress | None, what: str, done: int, total: int) -> None:
-    if progress is not None:
-        progress.update(f"{PROGRESS_STAGE}: {what}", done / max(total, 1))
+"""The stage the floors report progress under: "floor finishes: imaging S1: 1/4", "floor finishes: classifying
+S1: 1/4", then "floor finishes" at 1.0."""
 
 
 def classify_floor(image: FloorImage, *, params: FinishParams | None = None,
@@ -305,15 +258,16 @@ def floor_record(finish_map: FinishMap, floor: StoreyFloor, world_offset: np.nda
 
 
 def project_floors(project: Project, wall_set: WallSet, cache: Path, params: FinishParams | None = None, *,
-                   progress: Progress | None = None) -> FloorRun:
+                   progress: Progress | None = None, cluster: Cluster | Connection | None = None) -> FloorRun:
     """Every storey's floor finish map of a project (its tile store, with the colour gains its walls in the wall
     cache `cache` were imaged with), the maps saved in that cache: what `asis detect PROJECT` and the review
-    app's runs do. `progress` as `detect_floors`'s."""
+    app's runs do. `progress` and `cluster` as `detect_floors`'s."""
     started = time.perf_counter()
     params = params or FinishParams()
     store = project_store(project)
     run = detect_floors(store_read(store), wall_set, world_offset=project.offset, ortho=project.record.ortho,
-                        params=params, gains=wall_gains(cache, wall_set, store), progress=progress)
+                        params=params, gains=wall_gains(cache, wall_set, store), progress=progress,
+                        cluster=cluster, reads=[store.folder])
     for finish_map, seen in zip(run.maps, run.seen):
         save_finish_map(cache, finish_map, params.model_dump())
         save_seen(cache, finish_map.wall, seen)

@@ -19,12 +19,14 @@ from app.cli import main
 from examples.building.floors import FloorRegion, floor_look
 from pipeline import survey, wallcache, wallimages
 from pipeline.errors import Cancelled
-from pipeline.finishes import floors
+from pipeline.finishes import floor_pieces, floors
 from pipeline.finishes.cache import load_finish_map, load_seen
+from pipeline.finishes.floor_image import store_read, storey_floors
 from pipeline.io.ply import write_ply
 from pipeline.models import BuildingTruth, TruthFinish, TruthFloorRegion, TruthRoom, TruthStorey
 from pipeline.progress import Progress
 from pipeline.project import Project, create_project
+from pipeline.tiles import TileStore, project_store
 from pipeline.wallcache import cache_folder, cached_wall_set
 from pipeline.wallimages import WallSet
 from tests.pipeline.synthetic import box_room, plane_points
@@ -97,19 +99,20 @@ def test_loose_scans_classify_the_floor_with_the_walls_gains_and_evaluate_scores
         scene: list[Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
     given: list[np.ndarray | None] = []
-    real_image_floor = floors.image_floor
+    real_image_floor = floor_pieces.image_floor
 
     def image_floor(*args, **kwargs):
         given.append(kwargs.get("gains"))
         return real_image_floor(*args, **kwargs)
 
-    monkeypatch.setattr(floors, "image_floor", image_floor)
+    monkeypatch.setattr(floor_pieces, "image_floor", image_floor)
     out = tmp_path / "detections.json"
     assert main(["detect", *map(str, scene), "--no-unknowns", "--out", str(out)]) == 0
     printed = capsys.readouterr()
     assert "floor of S1: " in printed.out and "floors " in printed.out
     assert "floor finishes: done" in printed.err  # the progress line (not a terminal: each stage's end)
-    assert len(given) == 1 and given[0] is not None and given[0].shape == (2, 3)
+    assert len(given) == 2  # the floor's one piece, imaged for its colours' medians then classified
+    assert given[0] is not None and given[0].shape == (2, 3) and given[1] is given[0]
     ratio = given[0][1] / given[0][0]  # the darker station's colours lifted to the other's
     assert np.all((ratio > 1.3) & (ratio < 1.6)), ratio
     document = json.loads(out.read_text())
@@ -156,7 +159,8 @@ def test_a_projects_floors_take_the_gains_kept_with_its_walls_and_report_progres
     run = floors.project_floors(project, wall_set, cache, progress=Progress(lambda *update: told.append(update)))
     assert [c.calls for c in computed] == [0, 0]  # the floors take the walls' gains, never compute them again
     assert [r.storey for r in run.records] == ["S1"] and not run.warnings
-    assert told == [("floor finishes: imaging S1", 0.0), ("floor finishes: classifying S1", 0.5),
+    assert told == [("floor finishes: imaging S1: 0/1", 0.0), ("floor finishes: imaging S1: 1/1", 0.5),
+                    ("floor finishes: classifying S1: 0/1", 0.5), ("floor finishes: classifying S1: 1/1", 1.0),
                     ("floor finishes", 1.0)]
     assert load_finish_map(cache, "floor-S1") is not None
     seen = load_seen(cache, "floor-S1")
@@ -191,5 +195,36 @@ def test_cancel_stops_the_floors_between_a_storeys_steps(walled: tuple[Project, 
     progress = Progress(tell)
     with pytest.raises(Cancelled):
         floors.project_floors(project, wall_set, cache, progress=progress)
-    assert told == ["floor finishes: imaging S1"]  # stopped before classifying
+    assert told == ["floor finishes: imaging S1: 0/1"]  # stopped before classifying
     assert load_finish_map(cache, "floor-S1") is None and load_seen(cache, "floor-S1") is None
+
+
+def test_a_projects_floor_reads_its_tile_store_a_piece_at_a_time(walled: tuple[Project, WallSet],
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """The storey's floor band is never read whole: each read is one piece's box (with its margin), and the map
+    is the one the whole floor image gives."""
+    project, wall_set = walled
+    monkeypatch.setattr(floor_pieces, "PIECE_CELLS", 50)  # 1 m pieces: the 3.1 × 2.6 m floor in 3 × 3
+    extents: list[np.ndarray] = []
+    real_read_box = TileStore.read_box
+
+    def read_box(store: TileStore, lo: np.ndarray, hi: np.ndarray):
+        extents.append(np.asarray(hi) - np.asarray(lo))
+        return real_read_box(store, lo, hi)
+
+    monkeypatch.setattr(TileStore, "read_box", read_box)
+    run = floors.project_floors(project, wall_set, cache_folder(project))
+    monkeypatch.setattr(TileStore, "read_box", real_read_box)
+    (floor,) = storey_floors(wall_set)
+    pieces = floor_pieces.floor_pieces(floor, project.record.ortho.pixel_size_m, 4)
+    assert len(pieces) == 9 and len(extents) == 2 * len(pieces)
+    widest_m = (1.5 * 50 + 2 * floor_pieces.margin_cells(4, project.record.ortho.pinhole_px)) * 0.02 + 0.01
+    assert max(float(e[:2].max()) for e in extents) <= widest_m < floor.bounds[2] - floor.bounds[0]
+    store = project_store(project)
+    image = floors.read_floor(store_read(store), floor, project.record.ortho, gains=wall_set.gains)
+    assert image is not None
+    whole = floors.classify_floor(image)
+    assert whole is not None and len(whole.regions) >= 2
+    np.testing.assert_array_equal(run.maps[0].labels, whole.labels)
+    assert run.maps[0].regions == whole.regions
+    np.testing.assert_array_equal(run.seen[0], image.valid)

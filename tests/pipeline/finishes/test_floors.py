@@ -1,5 +1,6 @@
 """Floor finishes: a planted floor of two finishes, scanned as points, imaged from above and classified per region;
-the floor truth drawn into a floor image; no floor points, no floor map."""
+the floor truth drawn into a floor image; no floor points, no floor map; the floor classified in pieces (serially
+and on two workers) is the floor classified whole, and asks for no more than a piece's points at a time."""
 
 from __future__ import annotations
 
@@ -9,13 +10,27 @@ import numpy as np
 import pytest
 
 from examples.building.floors import FloorRegion, floor_look
+from pipeline.distributed import Cluster, Connection
 from pipeline.evaluate_finishes import FinishEvaluation, predicted_image, truth_floor_image
+from pipeline.finishes import floor_pieces
 from pipeline.finishes.classes import FLOOR_FINISHES, FloorFinish
-from pipeline.finishes.features import FLOOR_NAMES, floor_cell_features, surface_pixels
-from pipeline.finishes.floors import FloorImage, StoreyFloor, classify_floor, floor_record, image_floor
+from pipeline.finishes.features import (
+    COLOUR_NAMES,
+    FLOOR_NAMES,
+    RELATIVE_NAMES,
+    colour_means,
+    colour_medians,
+    floor_cell_features,
+    surface_pixels,
+    with_medians,
+)
+from pipeline.finishes.floor_image import FloorImage, StoreyFloor, image_floor
+from pipeline.finishes.floors import classify_floor, floor_record, storey_floor_map
 from pipeline.finishes.model import FinishClassifier, fit_classifier
+from pipeline.finishes.record import FinishMap
 from pipeline.finishes.train import augment, pure_cells
-from pipeline.models import FinishParams, TruthFloorRegion, TruthRoom
+from pipeline.models import FinishParams, OrthoParams, TruthFloorRegion, TruthRoom
+from pipeline.progress import Progress
 
 WIDTH_M, DEPTH_M = 3.0, 2.0
 LOOKS: dict[FloorFinish, tuple[tuple[float, float, float], float]] = {
@@ -26,8 +41,18 @@ LOOKS: dict[FloorFinish, tuple[tuple[float, float, float], float]] = {
 
 def planted_floor(seed: int, left: FloorFinish, right: FloorFinish, *, floor_z: float = 0.0
                   ) -> tuple[FloorImage, np.ndarray]:
+    """`planted_points` imaged, and its true class per pixel."""
+    xyz, colour, floor = planted_points(seed, left, right, floor_z=floor_z)
+    image = image_floor(xyz, colour, floor)
+    truth = truth_floor_image((0.0, 0.0, floor_z), image.valid.shape, image.pixel_size_m,
+                              [_room(left, right)])
+    return image, truth
+
+
+def planted_points(seed: int, left: FloorFinish, right: FloorFinish, *, floor_z: float = 0.0
+                   ) -> tuple[np.ndarray, np.ndarray, StoreyFloor]:
     """Points on a 3 × 2 m floor, `left` finish on x < 1.4 m and `right` beyond, as a scanner leaves them (about
-    one point per 5 mm pixel, colour noise, range noise), imaged; and its true class per pixel."""
+    one point per 5 mm pixel, colour noise, range noise), their colours and the storey's floor."""
     rng = np.random.default_rng(seed)
     regions = []
     for finish, rect in ((left, (0.0, 0.0, 1.4, DEPTH_M)), (right, (1.4, 0.0, WIDTH_M, DEPTH_M))):
@@ -44,11 +69,7 @@ def planted_floor(seed: int, left: FloorFinish, right: FloorFinish, *, floor_z: 
         colour[inside] = floor_look(region, xy[inside, 0], xy[inside, 1])
     colour = np.clip(colour * float(rng.uniform(0.7, 0.9)) + rng.normal(0, 3.0, colour.shape), 0, 255)
     xyz = np.column_stack([xy, floor_z + rng.normal(0, 0.001, n)]).astype(np.float32)
-    floor = StoreyFloor("S1", floor_z, (0.0, 0.0, WIDTH_M, DEPTH_M))
-    image = image_floor(xyz, colour.astype(np.uint8), floor)
-    truth = truth_floor_image((0.0, 0.0, floor_z), image.valid.shape, image.pixel_size_m,
-                              [_room(left, right)])
-    return image, truth
+    return xyz, colour.astype(np.uint8), StoreyFloor("S1", floor_z, (0.0, 0.0, WIDTH_M, DEPTH_M))
 
 
 def _room(left: FloorFinish, right: FloorFinish) -> TruthRoom:
@@ -130,7 +151,8 @@ def test_a_truth_room_without_floor_still_loads() -> None:
 
 
 def test_a_storey_with_no_floor_points_is_a_warning_not_a_crash(trained: FinishClassifier) -> None:
-    from pipeline.finishes.floors import detect_floors, storey_floors
+    from pipeline.finishes.floor_image import storey_floors
+    from pipeline.finishes.floors import detect_floors
     from pipeline.wallimages import WallSet
     from tests.pipeline.finishes.planted import planted_wall
 
@@ -209,3 +231,81 @@ def test_any_tone_scales_each_cell_s_brightness_but_not_its_texture() -> None:
     assert np.allclose(toned[:, column["value"]] / features[:, column["value"]] / gain, ratio[0], rtol=1e-4)
     for name in ("value_std_15", "pattern_oneway_10cm_15"):
         assert np.allclose(toned[:, column[name]], features[:, column[name]])
+
+
+@dataclasses.dataclass(frozen=True)
+class _Recorded:
+    """The points of a box from points in memory (scans of no station), every box asked for kept in `asked`
+    (in this process: a cluster's workers record in their own)."""
+
+    xyz: np.ndarray
+    rgb: np.ndarray
+    asked: list[tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=list, compare=False)
+
+    def __call__(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        self.asked.append((lo, hi))
+        inside = np.all((self.xyz >= lo) & (self.xyz <= hi), axis=1)
+        return self.xyz[inside], self.rgb[inside], None
+
+
+SMALL_PIECE_CELLS = 40
+"""Pieces of 0.8 m: the 3 × 2 m floor in 4 × 3 of them (the last row 0.4 m)."""
+
+
+def _in_pieces(read: _Recorded, floor: StoreyFloor, trained: FinishClassifier, monkeypatch: pytest.MonkeyPatch,
+               cluster: Connection | None = None) -> tuple[FinishMap, np.ndarray, float]:
+    monkeypatch.setattr(floor_pieces, "PIECE_CELLS", SMALL_PIECE_CELLS)
+    found = storey_floor_map(read, floor, ortho=OrthoParams(), params=FinishParams(), classifier=trained,
+                             cluster=cluster)
+    assert not isinstance(found, str), found
+    return found
+
+
+def test_a_floor_classified_in_pieces_is_the_floor_classified_whole(trained: FinishClassifier,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    xyz, rgb, floor = planted_points(21, "parquet", "floor_tiles")
+    whole = classify_floor(image_floor(xyz, rgb, floor), classifier=trained)
+    assert whole is not None
+    read = _Recorded(xyz, rgb)
+    pieces, seen, _ = _in_pieces(read, floor, trained, monkeypatch)
+    np.testing.assert_array_equal(pieces.labels, whole.labels)  # every cell, not a share of them
+    assert pieces.regions == whole.regions and len(whole.regions) >= 2
+    assert (pieces.cell_size_m, pieces.top_m, pieces.palette) == (whole.cell_size_m, whole.top_m, whole.palette)
+    np.testing.assert_array_equal(seen, image_floor(xyz, rgb, floor).valid)
+    # no box asked for holds more than one piece and its margin (the floor is 3 × 2 m, a piece 0.8 m)
+    layout = floor_pieces.floor_pieces(floor, 0.005, 4)
+    assert len(layout) == 12 and len(read.asked) == 2 * len(layout)  # each piece twice: medians, then cells
+    widest_m = (SMALL_PIECE_CELLS + 2 * floor_pieces.margin_cells(4, OrthoParams().pinhole_px)) * 0.02 + 0.01
+    extents = np.array([hi - lo for lo, hi in read.asked])
+    assert extents[:, :2].max() <= widest_m < 2.0, extents.max(axis=0)
+
+
+def test_a_floor_in_pieces_on_two_workers_is_the_serial_floor(trained: FinishClassifier,
+                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    xyz, rgb, floor = planted_points(22, "carpet", "vinyl")
+    serial = _in_pieces(_Recorded(xyz, rgb), floor, trained, monkeypatch)
+    told: list[str] = []
+    with Connection(Cluster(workers=2)) as connection:
+        found = storey_floor_map(_Recorded(xyz, rgb), floor, ortho=OrthoParams(), params=FinishParams(),
+                                 classifier=trained, cluster=connection,
+                                 progress=Progress(lambda stage, _: told.append(stage)))
+    assert not isinstance(found, str), found
+    np.testing.assert_array_equal(found[0].labels, serial[0].labels)
+    assert found[0].regions == serial[0].regions
+    np.testing.assert_array_equal(found[1], serial[1])
+    assert told[0] == "floor finishes: imaging S1: 0/12" and told[-1] == "floor finishes: classifying S1: 12/12"
+
+
+def test_the_colour_means_are_the_descriptors_own() -> None:
+    image, _ = planted_floor(23, "vinyl", "parquet")
+    surface = surface_pixels(image.valid, image.valid, image.depth_mm)
+    features, count = floor_cell_features(image.rgb, surface, image.depth_mm)
+    means, seen = colour_means(image.rgb, surface)
+    np.testing.assert_array_equal(seen, count)
+    np.testing.assert_array_equal(means, features[..., [FLOOR_NAMES.index(name) for name in COLOUR_NAMES]])
+    # a piece described against the whole floor's medians has the whole floor's relative descriptors
+    medians = colour_medians(*means[count > 0].T)
+    piece = floor_cell_features(image.rgb[:200, :240], surface[:200, :240], image.depth_mm[:200, :240])[0]
+    relative = [FLOOR_NAMES.index(name) for name in RELATIVE_NAMES]
+    assert not np.array_equal(piece[..., relative], features[:50, :60, relative])  # its own medians differ
+    np.testing.assert_array_equal(with_medians(piece, medians)[..., relative], features[:50, :60, relative])
