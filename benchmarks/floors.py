@@ -1,5 +1,6 @@
 """Floor finishes (issue 15, part 1, "and floors likewise"): the generated building of several evaluation seeds,
-each storey's floor imaged from above and classified (`pipeline.finishes.floors`), scored per floor-image pixel
+each storey's floor imaged from above and classified piece by piece as `asis detect` does
+(`pipeline.finishes.floors.detect_floors`, serially), scored per floor-image pixel
 against the truth rooms' floor regions; and what floors add to the building's detection time.
 
 Targets, as for walls: per-pixel accuracy ≥ 0.9 on each seed and every floor finish's recall ≥ 0.8. Baseline: the
@@ -20,7 +21,8 @@ from benchmarks.finishes import judge, recall_text, scored_rows
 from examples.building.write import generate_building
 from pipeline.evaluate_finishes import evaluate_floors
 from pipeline.finishes.classes import FLOOR_FINISHES
-from pipeline.finishes.floors import classify_floor, floor_images, floor_record, store_read
+from pipeline.finishes.floor_image import store_read
+from pipeline.finishes.floors import detect_floors
 from pipeline.finishes.model import FinishClassifier, load_floor_classifier
 from pipeline.library import load_library
 from pipeline.models import BuildingTruth, DetectParams, FinishParams
@@ -66,8 +68,9 @@ def report(rows: list[dict], out: Path) -> None:
               f"(seed {worst['seed']})")
     timed = [r for r in rows if r["time_added"] is not None]
     if timed:
-        print(f"floors take {sum(r['floor_s'] for r in timed):.1f} s over {len(timed)} buildings (imaging "
-              f"{sum(r['image_s'] for r in timed):.1f} s, classifying {sum(r['classify_s'] for r in timed):.1f} s), "
+        print(f"floors take {sum(r['floor_s'] for r in timed):.1f} s over {len(timed)} buildings (the pieces' "
+              f"colours for the medians {sum(r['image_s'] for r in timed):.1f} s, imaging and classifying them "
+              f"{sum(r['classify_s'] for r in timed):.1f} s), "
               f"{sum(r['floor_s'] for r in timed) / sum(r['detect_s'] for r in timed):.0%} of the walls' detection "
               f"seconds (at most {max(r['time_added'] for r in timed):.0%} on a seed); fitting the forest once per "
               f"process {timed[0]['fit_s']:.1f} s")
@@ -83,19 +86,15 @@ def one_seed(folder: Path, seed: int, *, classifier: FinishClassifier | None = N
     started = time.perf_counter()
     classifier = classifier or load_floor_classifier(params.trees)
     fit_s = time.perf_counter() - started
-    started = time.perf_counter()
     store = project_store(project)
     gains = wall_gains(cache_folder(project), wall_set, store)
-    images, warnings = floor_images(store_read(store), wall_set, project.record.ortho, gains=gains)
-    image_s = time.perf_counter() - started
-    started = time.perf_counter()
-    maps = [classify_floor(image, params=params, classifier=classifier) for image in images]
-    classify_s = time.perf_counter() - started
+    run = detect_floors(store_read(store), wall_set, world_offset=project.offset, ortho=project.record.ortho,
+                        params=params, gains=gains, classifier=classifier)
+    image_s, classify_s = run.imaging_s, run.seconds - run.imaging_s
     truth = BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text())
-    # a storey without a map saw no floor pixel (`classify_floor`): it would count none
-    records = [floor_record(finish_map, image.floor, project.offset)
-               for image, finish_map in zip(images, maps) if finish_map is not None]
-    seen = {image.floor.storey: image.valid for image in images}
+    # a storey without a map saw no floor pixel: it would count none
+    records, warnings = run.records, run.warnings
+    seen = {record.storey: valid for record, valid in zip(records, run.seen, strict=True)}
     summary = evaluate_floors(records, truth, pixel_size_m=project.record.ortho.pixel_size_m, seen=seen).summary()
     largest = max((v["pixels"] for v in summary["per_finish"].values()), default=0)
     detect_s = None
