@@ -35,7 +35,8 @@ from pipeline.models import FinishParams, OrthoParams
 from pipeline.ortho import Window
 
 PIECE_CELLS = 300
-"""Cells a side of a piece (6 m at 2 cm cells): a piece's image with its margin is ~1,460 pixels square."""
+"""At most this many cells a side of a piece (6 m at 2 cm cells): a piece's image with its margin at most ~1,420
+pixels square."""
 _PATTERN_REACH_PX = 2 * (7 + max(PATTERN_PITCHES_CM))
 """How far the pattern energies see, in image pixels: their 1 cm grid's 15-wide local mean and their longest
 pitch's Gabor kernel (`features._pattern_energies`)."""
@@ -82,16 +83,15 @@ class Piece:
 
 
 def floor_pieces(floor: StoreyFloor, pixel_size_m: float, cell_px: int) -> list[Piece]:
-    """The storey's floor image in pieces of `PIECE_CELLS` cells a side, row by row; a last piece of a row or
-    column narrower than half a piece joins the one before it."""
+    """The storey's floor image in pieces of at most `PIECE_CELLS` cells a side, row by row: its rows and
+    columns of cells each split into as few equal runs as that allows (the last takes the image's partial cell)."""
     shape = floor_shape(floor, pixel_size_m)
-    side = PIECE_CELLS * cell_px
 
     def edges(length: int) -> list[int]:
-        starts = list(range(0, length, side))
-        if len(starts) > 1 and length - starts[-1] < side // 2:
-            starts.pop()
-        return [*starts, length]
+        cells = length // cell_px
+        runs = max(1, -(-cells // PIECE_CELLS))
+        step = max(-(-cells // runs), 1) * cell_px
+        return [*range(0, step * runs, step), length]
 
     rows, cols = edges(shape[0]), edges(shape[1])
     return [Piece(floor, (top, left, bottom - top, right - left), shape)

@@ -204,7 +204,7 @@ def test_a_projects_floor_reads_its_tile_store_a_piece_at_a_time(walled: tuple[P
     """The storey's floor band is never read whole: each read is one piece's box (with its margin), and the map
     is the one the whole floor image gives."""
     project, wall_set = walled
-    monkeypatch.setattr(floor_pieces, "PIECE_CELLS", 50)  # 1 m pieces: the 3.1 × 2.6 m floor in 3 × 3
+    monkeypatch.setattr(floor_pieces, "PIECE_CELLS", 50)  # ≤ 1 m pieces: the 3.1 × 2.6 m floor in 3 × 4
     extents: list[np.ndarray] = []
     real_read_box = TileStore.read_box
 
@@ -217,8 +217,8 @@ def test_a_projects_floor_reads_its_tile_store_a_piece_at_a_time(walled: tuple[P
     monkeypatch.setattr(TileStore, "read_box", real_read_box)
     (floor,) = storey_floors(wall_set)
     pieces = floor_pieces.floor_pieces(floor, project.record.ortho.pixel_size_m, 4)
-    assert len(pieces) == 9 and len(extents) == 2 * len(pieces)
-    widest_m = (1.5 * 50 + 2 * floor_pieces.margin_cells(4, project.record.ortho.pinhole_px)) * 0.02 + 0.01
+    assert len(pieces) == 12 and len(extents) == 2 * len(pieces)
+    widest_m = (50 + 2 * floor_pieces.margin_cells(4, project.record.ortho.pinhole_px)) * 0.02 + 0.01
     assert max(float(e[:2].max()) for e in extents) <= widest_m < floor.bounds[2] - floor.bounds[0]
     store = project_store(project)
     image = floors.read_floor(store_read(store), floor, project.record.ortho, gains=wall_set.gains)

@@ -249,7 +249,7 @@ class _Recorded:
 
 
 SMALL_PIECE_CELLS = 40
-"""Pieces of 0.8 m: the 3 × 2 m floor in 4 × 3 of them (the last row 0.4 m)."""
+"""Pieces of at most 0.8 m: the 3 × 2 m floor in 4 × 3 of them."""
 
 
 def _in_pieces(read: _Recorded, floor: StoreyFloor, trained: FinishClassifier, monkeypatch: pytest.MonkeyPatch,
