@@ -12,6 +12,7 @@ sums and box filters over the cell grid — no loop over pixels.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Protocol
 
 import cv2
@@ -90,6 +91,12 @@ def grid_shape(image_shape: tuple[int, ...], cell_px: int = CELL_PX) -> tuple[in
     return image_shape[0] // cell_px, image_shape[1] // cell_px
 
 
+_LEVELS = np.arange(256, dtype=np.float32) / 255.0
+"""An 8-bit HSV level as the fraction the descriptors take, looked up rather than converted per pixel."""
+_HUE_COS, _HUE_SIN = np.cos(_LEVELS * (2 * np.pi)), np.sin(_LEVELS * (2 * np.pi))
+"""The chroma vector's directions per 8-bit hue level (hue is circular)."""
+
+
 def cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *, cell_px: int = CELL_PX
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Descriptors of every cell of a wall's orthoimage.
@@ -105,26 +112,21 @@ def cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *,
     """
     h, w = grid_shape(rgb.shape, cell_px)
     crop = (slice(0, h * cell_px), slice(0, w * cell_px))
-    seen = surface[crop].astype(np.float32)
-    hsv = cv2.cvtColor(np.ascontiguousarray(rgb[crop]), cv2.COLOR_RGB2HSV_FULL).astype(np.float32) / 255.0
-    hue = hsv[..., 0] * (2 * np.pi)
-    value, saturation = hsv[..., 2], hsv[..., 1]
-    depth = np.where(surface[crop], np.nan_to_num(depth_mm[crop]), 0.0).astype(np.float32)
-    edge_u, edge_u_seen = _edges(value, seen, axis=1)
-    edge_v, edge_v_seen = _edges(value, seen, axis=0)
-
-    def block(x: np.ndarray) -> np.ndarray:
-        """Mean over each cell: INTER_AREA at a whole factor is exact, and far faster than a reshape-sum."""
-        return cv2.resize(x, (w, h), interpolation=cv2.INTER_AREA).reshape(h, w)
-
-    saturation_seen = saturation * seen
-    planes = [seen, value * seen, saturation_seen, saturation_seen * np.cos(hue), saturation_seen * np.sin(hue),
-              value**2 * seen, saturation * saturation_seen, edge_u, edge_u_seen, edge_v, edge_v_seen, depth,
-              depth**2]
+    shown = surface[crop]
+    seen = shown.astype(np.float32)
+    # every statistic below is masked by `seen`, so the colour of a pixel not seen is zeroed once, in 8 bits,
+    # instead of multiplying each full-size float image by `seen` (the same numbers, half the passes)
+    hsv = cv2.cvtColor(np.ascontiguousarray(rgb[crop]), cv2.COLOR_RGB2HSV_FULL)
+    hsv *= shown[..., None]
+    hue, saturation, value = cv2.split(hsv)
+    saturation, value = cv2.LUT(saturation, _LEVELS), cv2.LUT(value, _LEVELS)
     if h == 0 or w == 0:
-        cells = np.zeros((h, w, len(planes)), np.float32)
+        cells = np.zeros((h, w, 13), np.float32)
     else:
-        cells = np.stack([block(plane) for plane in planes], axis=-1)
+        # one full-size plane at a time, averaged per cell as it is made: the thirteen at once would be allocated
+        # afresh on every call, and faulting that memory in cost as much as the arithmetic
+        cells = np.stack([block_to(plane, h, w) for plane in _cell_planes(hue, saturation, value, seen, shown,
+                                                                          depth_mm[crop])], axis=-1)
     share = cells[..., 0]
     n = np.maximum(share, 1e-6)
     means = [cells[..., k] / n for k in range(1, 5)]
@@ -146,12 +148,31 @@ def cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *,
         spread /= np.maximum(local[0], 0.05)
         context += [*local, spread, *[masked_mean(e, weight, size) for e in edges],
                     masked_mean(depth_std, weight, size)]
-    dark = _dark_share(value, seen, masked_mean(means[0], weight, 3), cell_px, block)
+    dark = _dark_share(value, shown, masked_mean(means[0], weight, 3), share) if h and w else share
     darks = [dark, masked_mean(dark, weight, max(CONTEXT_CELLS))]
     patterns = [block_to(energy, h, w) for energy in _pattern_energies(value, seen)] if h and w else []
     patterns += [masked_mean(x, weight, max(CONTEXT_CELLS)) for x in patterns]
-    features = np.stack(own + context + _relative(means, count > 0) + darks + patterns, axis=-1).astype(np.float32)
-    return features, count.astype(np.int32)
+    features = np.stack(own + context + _relative(means, count > 0) + darks + patterns, axis=-1)
+    return features.astype(np.float32, copy=False), count.astype(np.int32)
+
+
+def _cell_planes(hue: np.ndarray, saturation: np.ndarray, value: np.ndarray, seen: np.ndarray, shown: np.ndarray,
+                 depth_mm: np.ndarray) -> Iterator[np.ndarray]:
+    """The full-size planes whose cell means the descriptors are made of, one by one: seen, value, saturation,
+    the chroma vector, the squares of value and saturation, each direction's edge strength and where it was
+    measured, depth and its square (colour zeroed off `shown`; `hue` as 8-bit levels)."""
+    yield seen
+    yield value
+    yield saturation
+    yield saturation * cv2.LUT(hue, _HUE_COS)
+    yield saturation * cv2.LUT(hue, _HUE_SIN)
+    yield np.square(value)
+    yield np.square(saturation)
+    for axis in (1, 0):
+        yield from _edges(value, seen, axis=axis)
+    depth = np.nan_to_num(np.where(shown, depth_mm, 0.0), copy=False).astype(np.float32, copy=False)
+    yield depth
+    yield np.square(depth)
 
 
 def block_to(x: np.ndarray, h: int, w: int) -> np.ndarray:
@@ -185,12 +206,14 @@ def _pattern_energies(value: np.ndarray, seen: np.ndarray) -> list[np.ndarray]:
     return energies
 
 
-def _dark_share(value: np.ndarray, seen: np.ndarray, local: np.ndarray, cell_px: int, block) -> np.ndarray:
-    """Share of a cell's seen pixels darker than 0.8 × the value around it: pores and tie holes of concrete,
-    grout, board joints; a wallpaper's print and paint's patchiness are milder."""
-    around = np.repeat(np.repeat(local, cell_px, axis=0), cell_px, axis=1)
-    dark = (value < 0.8 * around).astype(np.float32) * seen
-    return block(dark) / np.maximum(block(seen), 1e-6)
+def _dark_share(value: np.ndarray, shown: np.ndarray, local: np.ndarray, share: np.ndarray) -> np.ndarray:
+    """Share of a cell's seen pixels (`shown`; `share` of each cell's) darker than 0.8 × the value around it
+    (`local`, per cell): pores and tie holes of concrete, grout, board joints; a wallpaper's print and paint's
+    patchiness are milder."""
+    h, w = local.shape
+    around = cv2.resize(0.8 * local, value.shape[::-1], interpolation=cv2.INTER_NEAREST)
+    dark = ((value < around) & shown).astype(np.float32)
+    return block_to(dark, h, w) / np.maximum(share, 1e-6)
 
 
 def _relative(means: list[np.ndarray], seen: np.ndarray) -> list[np.ndarray]:
@@ -205,7 +228,7 @@ def _relative(means: list[np.ndarray], seen: np.ndarray) -> list[np.ndarray]:
 
 def surface_pixels(valid: np.ndarray, visible: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
     """(H, W) bool: the visible wall (no opening) seen within `SURFACE_MM` of its plane."""
-    return valid & visible & (np.abs(np.nan_to_num(depth_mm, nan=1e3)) < SURFACE_MM)
+    return valid & visible & (np.abs(depth_mm) < SURFACE_MM)  # NaN compares False
 
 
 def _edges(value: np.ndarray, seen: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
@@ -213,12 +236,13 @@ def _edges(value: np.ndarray, seen: np.ndarray, axis: int) -> tuple[np.ndarray, 
     pixel along the axis has no next: 0)."""
     difference = np.zeros_like(value)
     both = np.zeros_like(seen)
-    if axis == 1:
-        both[:, :-1] = np.minimum(seen[:, 1:], seen[:, :-1])
-        difference[:, :-1] = np.abs(value[:, 1:] - value[:, :-1]) * both[:, :-1]
-    else:
-        both[:-1] = np.minimum(seen[1:], seen[:-1])
-        difference[:-1] = np.abs(value[1:] - value[:-1]) * both[:-1]
+    here = (slice(None), slice(None, -1)) if axis == 1 else (slice(None, -1),)
+    ahead = (slice(None), slice(1, None)) if axis == 1 else (slice(1, None),)
+    # written in place: each temporary image is memory faulted in afresh
+    np.minimum(seen[ahead], seen[here], out=both[here])
+    np.subtract(value[ahead], value[here], out=difference[here])
+    np.abs(difference[here], out=difference[here])
+    difference[here] *= both[here]
     return difference, both
 
 
