@@ -39,8 +39,17 @@ class FinishClassifier:
         out = np.zeros((len(flat), len(self.palette)), np.float32)
         if len(flat):
             columns = [self.palette.index(name) for name in self.classes]
-            out[:, columns] = self.forest.predict_proba(flat)
+            out[:, columns] = self._mean_tree_probabilities(np.ascontiguousarray(flat, np.float32))
         return out.reshape(*features.shape[:-1], len(self.palette))
+
+    def _mean_tree_probabilities(self, flat: np.ndarray) -> np.ndarray:
+        """The forest's `predict_proba`, summed over its trees in the same order (so the same numbers) but without
+        its per-tree joblib dispatch and warning filters: a third of the prediction time on one wall's cells."""
+        total = np.zeros((len(flat), len(self.classes)))
+        for tree in self.forest.estimators_:
+            total += tree.predict_proba(flat, check_input=False)
+        total /= len(self.forest.estimators_)
+        return total
 
 
 MAX_DEPTH = 16
