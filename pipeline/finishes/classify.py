@@ -12,7 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from pipeline.finishes.features import Describe, cell_features, grid_shape, surface_pixels
+from pipeline.finishes.features import Describe, block_to, cell_features, grid_shape, surface_pixels
 from pipeline.finishes.model import FinishClassifier, load_classifier
 from pipeline.finishes.record import FinishMap, FinishRegion
 from pipeline.models import FinishParams
@@ -98,8 +98,10 @@ def _wall_cells(openings: np.ndarray, cell_px: int) -> np.ndarray:
     """(h, w) cells at most half of whose pixels lie in an opening (door, window): the wall's own area, seen
     or not (a sparse scan leaves most pixels of a wall empty; its cells still have a finish)."""
     h, w = grid_shape(openings.shape, cell_px)
-    block = openings[: h * cell_px, : w * cell_px].reshape(h, cell_px, w, cell_px).mean(axis=(1, 3))
-    return block <= 0.5
+    if h == 0 or w == 0:
+        return np.zeros((h, w), bool)
+    # INTER_AREA's mean of 0s and 1s is exact in float32 (a count over a power of two), ~10× a numpy reshape-mean
+    return block_to(openings[: h * cell_px, : w * cell_px].astype(np.float32), h, w) <= 0.5
 
 
 def _fuse(probabilities: np.ndarray, seen: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
