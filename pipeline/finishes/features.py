@@ -12,6 +12,7 @@ sums and box filters over the cell grid — no loop over pixels.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 from typing import Protocol
 
@@ -196,14 +197,36 @@ def _pattern_energies(value: np.ndarray, seen: np.ndarray) -> list[np.ndarray]:
     relative = (fine / np.maximum(local, 0.05)).astype(np.float32)
     energies = []
     for pitch_px in PATTERN_PITCHES_CM:
-        size = 2 * pitch_px + 1
         for theta in (0.0, np.pi / 2):  # stripes across u (varying along u), then across v
-            even = cv2.getGaborKernel((size, size), 0.5 * pitch_px, theta, pitch_px, 1.0, 0.0)
-            odd = cv2.getGaborKernel((size, size), 0.5 * pitch_px, theta, pitch_px, 1.0, np.pi / 2)
-            even -= even.mean()
-            responses = [cv2.filter2D(relative, cv2.CV_32F, k.astype(np.float32)) for k in (even, odd)]
-            energies.append(np.hypot(*responses) / float(np.abs(even).sum()))
+            even, odd, mean, norm = _gabor(pitch_px, theta)
+            size = 2 * pitch_px + 1
+            # the kernel less its mean filters as the Gaussian-windowed wave less the mean over its window
+            flat = cv2.boxFilter(relative, -1, (size, size), normalize=False)
+            responses = (cv2.sepFilter2D(relative, cv2.CV_32F, *even) - np.float32(mean) * flat,
+                         cv2.sepFilter2D(relative, cv2.CV_32F, *odd))
+            energies.append(cv2.magnitude(*responses) / norm)
     return energies
+
+
+@functools.cache
+def _gabor(pitch_px: int, theta: float) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray],
+                                                float, float]:
+    """OpenCV's even and odd Gabor kernels of one pitch across (theta 0) or along (pi / 2) the wall, each as its
+    row and column factors for `cv2.sepFilter2D` (a Gaussian across the stripes times a windowed wave along them:
+    two 1-D passes instead of a 2-D filter, ~6× fewer CPU seconds), the even one's mean (taken off its
+    response, so a flat patch rings nothing) and the sum of its |weights| less that mean (the energies' scale)."""
+    size = 2 * pitch_px + 1
+    even, odd = (cv2.getGaborKernel((size, size), 0.5 * pitch_px, theta, pitch_px, 1.0, psi) for psi in (0, np.pi / 2))
+    mean = float(even.mean())
+    return _factors(even), _factors(odd), mean, float(np.abs(even - mean).sum())
+
+
+def _factors(kernel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(row, column) float32 vectors whose outer product is `kernel` (separable: checked)."""
+    rows, strength, columns = np.linalg.svd(kernel)
+    assert strength[1] < 1e-9 * strength[0], "a Gabor kernel at 0 or pi / 2 is separable"
+    scale = np.sqrt(strength[0])
+    return (columns[0] * scale).astype(np.float32), (rows[:, 0] * scale).astype(np.float32)
 
 
 def _dark_share(value: np.ndarray, shown: np.ndarray, local: np.ndarray, share: np.ndarray) -> np.ndarray:
