@@ -129,8 +129,10 @@ def _absorb_small(classes: np.ndarray, min_cells: int, kinds: int) -> np.ndarray
     out = classes.copy()
     kernel = np.ones((3, 3), np.uint8)
     for finish in range(1, kinds + 1):
-        count, components, stats, _ = cv2.connectedComponentsWithStats((classes == finish).astype(np.uint8),
-                                                                       connectivity=4)
+        mask = classes == finish
+        if not mask.any():  # most walls show two or three finishes; labelling an empty grid costs as much
+            continue
+        count, components, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=4)
         for label in np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < min_cells):
             if label == 0:
                 continue
@@ -152,10 +154,10 @@ def _regions(classes: np.ndarray, fused: np.ndarray, cell_m: float, palette: tup
     labels = np.zeros(classes.shape, np.int32)
     regions: list[FinishRegion] = []
     for finish in range(1, len(palette) + 1):
-        count, components, stats, _ = cv2.connectedComponentsWithStats((classes == finish).astype(np.uint8),
-                                                                       connectivity=4)
-        if count <= 1:
+        mask = classes == finish
+        if not mask.any():
             continue
+        count, components, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=4)
         base = len(regions)
         inside = components > 0
         labels[inside] = components[inside] + base
