@@ -12,7 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from pipeline.finishes.features import Describe, cell_features, grid_shape, surface_pixels
+from pipeline.finishes.features import Describe, block_to, cell_features, grid_shape, surface_pixels
 from pipeline.finishes.model import FinishClassifier, load_classifier
 from pipeline.finishes.record import FinishMap, FinishRegion
 from pipeline.models import FinishParams
@@ -125,8 +125,10 @@ def _wall_cells(openings: np.ndarray, cell_px: int) -> np.ndarray:
     """(h, w) cells at most half of whose pixels lie in an opening (door, window): the wall's own area, seen
     or not (a sparse scan leaves most pixels of a wall empty; its cells still have a finish)."""
     h, w = grid_shape(openings.shape, cell_px)
-    block = openings[: h * cell_px, : w * cell_px].reshape(h, cell_px, w, cell_px).mean(axis=(1, 3))
-    return block <= 0.5
+    if h == 0 or w == 0:
+        return np.zeros((h, w), bool)
+    # INTER_AREA's mean of 0s and 1s is exact in float32 (a count over a power of two), ~10× a numpy reshape-mean
+    return block_to(openings[: h * cell_px, : w * cell_px].astype(np.float32), h, w) <= 0.5
 
 
 def _fuse(probabilities: np.ndarray, seen: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -154,8 +156,10 @@ def _absorb_small(classes: np.ndarray, min_cells: int, kinds: int) -> np.ndarray
     out = classes.copy()
     kernel = np.ones((3, 3), np.uint8)
     for finish in range(1, kinds + 1):
-        count, components, stats, _ = cv2.connectedComponentsWithStats((classes == finish).astype(np.uint8),
-                                                                       connectivity=4)
+        mask = classes == finish
+        if not mask.any():  # most walls show two or three finishes; labelling an empty grid costs as much
+            continue
+        count, components, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=4)
         for label in np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < min_cells):
             if label == 0:
                 continue
@@ -177,10 +181,10 @@ def _regions(classes: np.ndarray, fused: np.ndarray, cell_m: float, palette: tup
     labels = np.zeros(classes.shape, np.int32)
     regions: list[FinishRegion] = []
     for finish in range(1, len(palette) + 1):
-        count, components, stats, _ = cv2.connectedComponentsWithStats((classes == finish).astype(np.uint8),
-                                                                       connectivity=4)
-        if count <= 1:
+        mask = classes == finish
+        if not mask.any():
             continue
+        count, components, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=4)
         base = len(regions)
         inside = components > 0
         labels[inside] = components[inside] + base
