@@ -1,7 +1,8 @@
 """Training cells for the finish classifier, from labelled regions of example buildings.
 
     python -m pipeline.finishes.train OUT.npz PROJECT [PROJECT ...]
-    python -m pipeline.finishes.train --floors OUT.npz PROJECT [PROJECT ...]
+    python -m pipeline.finishes.train --floors OUT.npz PROJECT|IMAGES.npz [...]
+    python -m pipeline.finishes.train --floor-images IMAGES.npz PROJECT
 
 Each PROJECT is a generated building (`asis example --building`) of a *training* seed whose walls are cached
 (`asis walls`); its `walls_truth.json` gives every face's finish regions. A cell is a sample when its 4 × 4
@@ -11,7 +12,8 @@ pixels, and enough of its surface was seen. At most
 weigh as much as common ones (plaster); each wall's cells are also taken with the colour noise of a dimmer room
 (`noisier`) under other light and tints (`augment`), so the forest learns textures rather than the few paints
 and lamps of the training seeds. With `--floors` the cells are those of each storey's floor image
-(`pipeline.finishes.floors`), labelled by the truth rooms' floor regions, for the floors' own forest.
+(`pipeline.finishes.floors`), labelled by the truth rooms' floor regions, for the floors' own forest; a
+project's labelled floor images may be kept (`--floor-images`) and given in its place, with the same cells.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -36,6 +38,7 @@ from pipeline.finishes.features import (
     grid_shape,
     surface_pixels,
 )
+from pipeline.finishes.floor_image import StoreyFloor
 from pipeline.finishes.floors import FloorImage, floor_images, store_read
 from pipeline.models import BuildingTruth, FinishParams
 from pipeline.project import Project, open_project
@@ -201,23 +204,64 @@ FLOOR_PER_CLASS = 1500
 """Floor cells per finish and project: a storey's floor holds far more cells than a wall, few rooms each."""
 
 
-def floor_cells(folder: Path, *, params: FinishParams | None = None, per_class: int = FLOOR_PER_CLASS,
+def floor_cells(source: Path, *, params: FinishParams | None = None, per_class: int = FLOOR_PER_CLASS,
                 seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """(n, F) descriptors and (n,) floor finish indices (0-based) of a building project's labelled floor cells."""
+    """(n, F) descriptors and (n,) floor finish indices (0-based) of a building's labelled floor cells.
+
+    `source` is the building's project, or its labelled floor images as `write_floor_images` keeps them (imaging
+    a storey's floor takes minutes, describing its cells seconds: a descriptor is tried on kept images).
+    """
     params = params or FinishParams()
-    project, wall_set, truth = _labelled_project(folder)
-    store = project_store(project)
-    gains = wall_gains(cache_folder(project), wall_set, store)
-    images, _ = floor_images(store_read(store), wall_set, project.record.ortho, gains=gains)
+    labelled = read_floor_images(source) if source.suffix == ".npz" else labelled_floor_images(source)
     augmenter = np.random.default_rng([seed, 2])
     features, labels = [], []
-    for image in images:
-        origin = image.floor.frame.origin + project.offset
-        classes = truth_floor_image(origin, image.valid.shape, image.pixel_size_m, storey_rooms(truth, origin[2]))
+    for image, classes in labelled:
         found, known = floor_image_cells(image, classes, params, augmenter)
         features += found
         labels += known
     return _balanced(features, labels, len(FLOOR_FINISHES), per_class, seed)
+
+
+def labelled_floor_images(folder: Path) -> list[tuple[FloorImage, np.ndarray]]:
+    """Each storey's floor image of a building project and its (H, W) uint8 true floor finish per pixel (k for
+    FLOOR_FINISHES[k − 1], 0 none)."""
+    project, wall_set, truth = _labelled_project(folder)
+    store = project_store(project)
+    gains = wall_gains(cache_folder(project), wall_set, store)
+    images, _ = floor_images(store_read(store), wall_set, project.record.ortho, gains=gains)
+    labelled = []
+    for image in images:
+        origin = image.floor.frame.origin + project.offset
+        classes = truth_floor_image(origin, image.valid.shape, image.pixel_size_m, storey_rooms(truth, origin[2]))
+        labelled.append((image, classes))
+    return labelled
+
+
+def write_floor_images(path: Path, labelled: list[tuple[FloorImage, np.ndarray]]) -> None:
+    """`labelled_floor_images` kept in one file, which `floor_cells` reads as it would the project."""
+    from pipeline import atomic
+
+    arrays: dict[str, Any] = {"n": np.array(len(labelled))}  # Any: savez_compressed also takes allow_pickle
+    for k, (image, classes) in enumerate(labelled):
+        arrays |= {f"rgb{k}": image.rgb, f"depth{k}": image.depth_mm, f"count{k}": image.count,
+                   f"valid{k}": image.valid, f"truth{k}": classes, f"storey{k}": np.array(image.floor.storey),
+                   f"meta{k}": np.array([*image.floor.bounds, image.floor.floor_z, image.pixel_size_m])}
+    with atomic.atomic_path(path) as temporary, open(temporary, "wb") as stream:
+        np.savez_compressed(stream, **arrays)
+
+
+def read_floor_images(path: Path) -> list[tuple[FloorImage, np.ndarray]]:
+    """The labelled floor images of `write_floor_images`."""
+    with np.load(path, allow_pickle=False) as data:
+        labelled = []
+        for k in range(int(data["n"])):
+            meta = data[f"meta{k}"]
+            floor = StoreyFloor(str(data[f"storey{k}"]), float(meta[4]), (float(meta[0]), float(meta[1]),
+                                                                             float(meta[2]), float(meta[3])))
+            image = FloorImage(floor, data[f"rgb{k}"], data[f"depth{k}"], data[f"count{k}"], data[f"valid{k}"],
+                               float(meta[5]))
+            labelled.append((image, data[f"truth{k}"]))
+    return labelled
 
 
 def floor_image_cells(image: FloorImage, classes: np.ndarray, params: FinishParams, rng: np.random.Generator
@@ -282,6 +326,10 @@ def write_training(path: Path, features: np.ndarray, labels: np.ndarray, palette
 
 
 def main(argv: list[str]) -> int:
+    if argv[:1] == ["--floor-images"] and len(argv) == 3:
+        write_floor_images(Path(argv[1]), labelled_floor_images(Path(argv[2])))
+        print(f"{argv[1]}: the floor images of {argv[2]}")
+        return 0
     floors = bool(argv) and argv[0] == "--floors"
     argv = argv[1:] if floors else argv
     if len(argv) < 2:

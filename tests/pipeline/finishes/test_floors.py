@@ -5,6 +5,7 @@ and on two workers) is the floor classified whole, and asks for no more than a p
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,7 +29,14 @@ from pipeline.finishes.floor_image import FloorImage, StoreyFloor, image_floor
 from pipeline.finishes.floors import classify_floor, floor_record, storey_floor_map
 from pipeline.finishes.model import FinishClassifier, fit_classifier
 from pipeline.finishes.record import FinishMap
-from pipeline.finishes.train import augment, pure_cells
+from pipeline.finishes.train import (
+    augment,
+    floor_cells,
+    floor_image_cells,
+    pure_cells,
+    read_floor_images,
+    write_floor_images,
+)
 from pipeline.models import FinishParams, OrthoParams, TruthFloorRegion, TruthRoom
 from pipeline.progress import Progress
 
@@ -201,6 +209,21 @@ def test_planks_are_one_way_at_any_contrast_and_a_tile_grid_is_not() -> None:
     # the planks' pattern energy falls with their contrast; how one-way it is does not
     assert _wide_column(faint, "pattern_strong_10cm_15") < 0.8 * _wide_column(parquet, "pattern_strong_10cm_15")
     assert _wide_column(faint, oneway) == pytest.approx(_wide_column(parquet, oneway), abs=0.08)
+
+
+def test_kept_floor_images_give_the_training_the_cells_of_the_images(tmp_path: Path) -> None:
+    image, truth = planted_floor(5, "parquet", "floor_tiles")
+    write_floor_images(tmp_path / "images.npz", [(image, truth)])
+    [(kept, kept_truth)] = read_floor_images(tmp_path / "images.npz")
+    assert kept.floor == image.floor and kept.pixel_size_m == image.pixel_size_m
+    for name in ("rgb", "depth_mm", "count", "valid"):
+        assert np.array_equal(getattr(kept, name), getattr(image, name), equal_nan=name == "depth_mm"), name
+    assert np.array_equal(kept_truth, truth)
+    features, labels = floor_cells(tmp_path / "images.npz", per_class=100_000)
+    found, known = floor_image_cells(image, truth, FinishParams(), np.random.default_rng([0, 2]))
+    assert np.array_equal(np.sort(labels), np.sort(np.concatenate(known)))
+    assert set(labels.tolist()) == {FLOOR_FINISHES.index("parquet"), FLOOR_FINISHES.index("floor_tiles")}
+    assert np.allclose(np.sort(features, axis=0), np.sort(np.concatenate(found), axis=0), equal_nan=True)
 
 
 def test_any_direction_swaps_the_u_and_v_descriptors_of_about_half_the_cells() -> None:
