@@ -53,12 +53,14 @@ _WIDE_OF = ("value", "saturation", "chroma_a", "chroma_b", "value_std", "edge_u"
             "pattern_u_10cm", "pattern_v_10cm")
 FLOOR_NAMES: tuple[str, ...] = NAMES + tuple(f"{name}_{size}" for size in WIDE_CELLS
                                              for name in (*_WIDE_OF, "value_spread")) + tuple(
-    f"pattern_{kind}_{pitch}cm_{WIDE_CELLS[0]}" for pitch in PATTERN_PITCHES_CM
+    f"pattern_{kind}_{pitch}cm_{size}" for size in WIDE_CELLS for pitch in PATTERN_PITCHES_CM
     for kind in ("strong", "weak", "oneway"))
-"""Feature names of a floor cell, in column order: `NAMES`, then the wide context, then the stronger and the
-weaker of the two directions' pattern energies (planks run along x or y; a tile grid is the same both ways) and
-how one-way the pattern is, (strong − weak) / (strong + weak): a ratio, so a pale wood's faint planks are as
-one-way as a dark wood's strong ones."""
+"""Feature names of a floor cell, in column order: `NAMES`, then the wide context, then per wide neighbourhood the
+stronger and the weaker of the two directions' pattern energies (planks run along x or y; a tile grid is the same
+both ways) and how one-way the pattern is, (strong − weak) / (strong + weak): a ratio, so a pale wood's faint
+planks are as one-way as a dark wood's strong ones. At 62 cm as well as 30: 30 cm of large tiles often hold one
+grout line, as one-way as planks (seed 8's 58 cm terracotta tiles were read as parquet, its 14 cm pale planks as
+tiles); 62 cm hold the grid both ways."""
 
 
 def floor_cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *, cell_px: int = CELL_PX
@@ -75,11 +77,12 @@ def floor_cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarr
         local = wide[-len(_WIDE_OF)]
         spread = np.sqrt(np.maximum(masked_mean(value**2, weight, size) - local**2, 0.0))
         wide.append(spread / np.maximum(local, 0.05))
-    for pitch in PATTERN_PITCHES_CM:
-        across, along = (masked_mean(features[..., column[f"pattern_{axis}_{pitch}cm"]], weight, WIDE_CELLS[0])
-                         for axis in ("u", "v"))
-        strong, weak = np.maximum(across, along), np.minimum(across, along)
-        wide += [strong, weak, (strong - weak) / np.maximum(strong + weak, 1e-6)]
+    for size in WIDE_CELLS:
+        for pitch in PATTERN_PITCHES_CM:
+            across, along = (masked_mean(features[..., column[f"pattern_{axis}_{pitch}cm"]], weight, size)
+                             for axis in ("u", "v"))
+            strong, weak = np.maximum(across, along), np.minimum(across, along)
+            wide += [strong, weak, (strong - weak) / np.maximum(strong + weak, 1e-6)]
     if not wide or features.shape[0] == 0 or features.shape[1] == 0:
         return np.zeros((*features.shape[:2], len(FLOOR_NAMES)), np.float32), count
     return np.concatenate([features, np.stack(wide, axis=-1)], axis=-1).astype(np.float32), count

@@ -185,7 +185,7 @@ def test_the_stored_floor_training_cells_fit_this_code() -> None:
     features, labels = read_training(FLOOR_TRAINING_FILE, FLOOR_FINISHES, FLOOR_NAMES)
     assert features.shape[1] == len(FLOOR_NAMES)
     assert set(np.unique(labels).tolist()) == set(range(len(FLOOR_FINISHES)))
-    assert FLOOR_TRAINING_FILE.stat().st_size < 4_000_000
+    assert FLOOR_TRAINING_FILE.stat().st_size < 4_500_000
     classifier = load_floor_classifier()
     assert classifier.classes == FLOOR_FINISHES and classifier.palette == FLOOR_FINISHES
 
@@ -209,6 +209,32 @@ def test_planks_are_one_way_at_any_contrast_and_a_tile_grid_is_not() -> None:
     # the planks' pattern energy falls with their contrast; how one-way it is does not
     assert _wide_column(faint, "pattern_strong_10cm_15") < 0.8 * _wide_column(parquet, "pattern_strong_10cm_15")
     assert _wide_column(faint, oneway) == pytest.approx(_wide_column(parquet, oneway), abs=0.08)
+
+
+def _one_finish_cells(seed: int, region: FloorRegion) -> np.ndarray:
+    """The floor descriptors of the inner cells (a 62 cm window from the edges) of a floor in one region's look."""
+    rng = np.random.default_rng(seed)
+    n = int(WIDTH_M * DEPTH_M / 0.005**2 * 0.8)
+    xy = rng.uniform((0.0, 0.0), (WIDTH_M, DEPTH_M), (n, 2))
+    colour = np.clip(floor_look(region, xy[:, 0], xy[:, 1]) * 0.8 + rng.normal(0, 3.0, (n, 3)), 0, 255)
+    xyz = np.column_stack([xy, rng.normal(0, 0.001, n)]).astype(np.float32)
+    image = image_floor(xyz, colour.astype(np.uint8), StoreyFloor("S1", 0.0, (0.0, 0.0, WIDTH_M, DEPTH_M)))
+    features, count = floor_cell_features(image.rgb, surface_pixels(image.valid, image.valid, image.depth_mm),
+                                          image.depth_mm)
+    inner = (slice(16, -16), slice(16, -16))
+    return features[inner][count[inner] >= 4]
+
+
+def test_large_tiles_are_one_way_in_30_cm_but_not_in_62_cm() -> None:
+    tiles = _one_finish_cells(4, FloorRegion("R", "S1", "floor_tiles", (0.0, 0.0, WIDTH_M, DEPTH_M),
+                                             (193.0, 112.0, 85.0), 0.58))
+    planks = _one_finish_cells(4, FloorRegion("R", "S1", "parquet", (0.0, 0.0, WIDTH_M, DEPTH_M),
+                                              (205.0, 165.0, 118.0), 0.14, True))
+    for size, share in ((15, (0.3, 1.0)), (31, (0.0, 0.02))):
+        oneway = FLOOR_NAMES.index(f"pattern_oneway_10cm_{size}")
+        # 30 cm of 58 cm tiles often hold one grout line, as one-way as wide planks; 62 cm hold the grid
+        as_planks = float((tiles[:, oneway] > np.percentile(planks[:, oneway], 10)).mean())
+        assert share[0] <= as_planks <= share[1], (size, as_planks)
 
 
 def test_kept_floor_images_give_the_training_the_cells_of_the_images(tmp_path: Path) -> None:
