@@ -5,6 +5,7 @@ and on two workers) is the floor classified whole, and asks for no more than a p
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,7 +29,14 @@ from pipeline.finishes.floor_image import FloorImage, StoreyFloor, image_floor
 from pipeline.finishes.floors import classify_floor, floor_record, storey_floor_map
 from pipeline.finishes.model import FinishClassifier, fit_classifier
 from pipeline.finishes.record import FinishMap
-from pipeline.finishes.train import augment, pure_cells
+from pipeline.finishes.train import (
+    augment,
+    floor_cells,
+    floor_image_cells,
+    pure_cells,
+    read_floor_images,
+    write_floor_images,
+)
 from pipeline.models import FinishParams, OrthoParams, TruthFloorRegion, TruthRoom
 from pipeline.progress import Progress
 
@@ -177,7 +185,7 @@ def test_the_stored_floor_training_cells_fit_this_code() -> None:
     features, labels = read_training(FLOOR_TRAINING_FILE, FLOOR_FINISHES, FLOOR_NAMES)
     assert features.shape[1] == len(FLOOR_NAMES)
     assert set(np.unique(labels).tolist()) == set(range(len(FLOOR_FINISHES)))
-    assert FLOOR_TRAINING_FILE.stat().st_size < 4_000_000
+    assert FLOOR_TRAINING_FILE.stat().st_size < 4_500_000
     classifier = load_floor_classifier()
     assert classifier.classes == FLOOR_FINISHES and classifier.palette == FLOOR_FINISHES
 
@@ -201,6 +209,47 @@ def test_planks_are_one_way_at_any_contrast_and_a_tile_grid_is_not() -> None:
     # the planks' pattern energy falls with their contrast; how one-way it is does not
     assert _wide_column(faint, "pattern_strong_10cm_15") < 0.8 * _wide_column(parquet, "pattern_strong_10cm_15")
     assert _wide_column(faint, oneway) == pytest.approx(_wide_column(parquet, oneway), abs=0.08)
+
+
+def _one_finish_cells(seed: int, region: FloorRegion) -> np.ndarray:
+    """The floor descriptors of the inner cells (a 62 cm window from the edges) of a floor in one region's look."""
+    rng = np.random.default_rng(seed)
+    n = int(WIDTH_M * DEPTH_M / 0.005**2 * 0.8)
+    xy = rng.uniform((0.0, 0.0), (WIDTH_M, DEPTH_M), (n, 2))
+    colour = np.clip(floor_look(region, xy[:, 0], xy[:, 1]) * 0.8 + rng.normal(0, 3.0, (n, 3)), 0, 255)
+    xyz = np.column_stack([xy, rng.normal(0, 0.001, n)]).astype(np.float32)
+    image = image_floor(xyz, colour.astype(np.uint8), StoreyFloor("S1", 0.0, (0.0, 0.0, WIDTH_M, DEPTH_M)))
+    features, count = floor_cell_features(image.rgb, surface_pixels(image.valid, image.valid, image.depth_mm),
+                                          image.depth_mm)
+    inner = (slice(16, -16), slice(16, -16))
+    return features[inner][count[inner] >= 4]
+
+
+def test_large_tiles_are_one_way_in_30_cm_but_not_in_62_cm() -> None:
+    tiles = _one_finish_cells(4, FloorRegion("R", "S1", "floor_tiles", (0.0, 0.0, WIDTH_M, DEPTH_M),
+                                             (193.0, 112.0, 85.0), 0.58))
+    planks = _one_finish_cells(4, FloorRegion("R", "S1", "parquet", (0.0, 0.0, WIDTH_M, DEPTH_M),
+                                              (205.0, 165.0, 118.0), 0.14, True))
+    for size, share in ((15, (0.3, 1.0)), (31, (0.0, 0.02))):
+        oneway = FLOOR_NAMES.index(f"pattern_oneway_10cm_{size}")
+        # 30 cm of 58 cm tiles often hold one grout line, as one-way as wide planks; 62 cm hold the grid
+        as_planks = float((tiles[:, oneway] > np.percentile(planks[:, oneway], 10)).mean())
+        assert share[0] <= as_planks <= share[1], (size, as_planks)
+
+
+def test_kept_floor_images_give_the_training_the_cells_of_the_images(tmp_path: Path) -> None:
+    image, truth = planted_floor(5, "parquet", "floor_tiles")
+    write_floor_images(tmp_path / "images.npz", [(image, truth)])
+    [(kept, kept_truth)] = read_floor_images(tmp_path / "images.npz")
+    assert kept.floor == image.floor and kept.pixel_size_m == image.pixel_size_m
+    for name in ("rgb", "depth_mm", "count", "valid"):
+        assert np.array_equal(getattr(kept, name), getattr(image, name), equal_nan=name == "depth_mm"), name
+    assert np.array_equal(kept_truth, truth)
+    features, labels = floor_cells(tmp_path / "images.npz", per_class=100_000)
+    found, known = floor_image_cells(image, truth, FinishParams(), np.random.default_rng([0, 2]))
+    assert np.array_equal(np.sort(labels), np.sort(np.concatenate(known)))
+    assert set(labels.tolist()) == {FLOOR_FINISHES.index("parquet"), FLOOR_FINISHES.index("floor_tiles")}
+    assert np.allclose(np.sort(features, axis=0), np.sort(np.concatenate(found), axis=0), equal_nan=True)
 
 
 def test_any_direction_swaps_the_u_and_v_descriptors_of_about_half_the_cells() -> None:
