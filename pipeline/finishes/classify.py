@@ -98,13 +98,19 @@ def cell_probabilities(features: np.ndarray, count: np.ndarray, *, params: Finis
 
     Returns (h, w, K) float32 probabilities (0 on cells not classified) and (h, w) bool the cells classified.
     """
-    stride = params.predict_stride
-    rows = (np.arange(count.shape[0]) + first[0]) % stride == 0
-    cols = (np.arange(count.shape[1]) + first[1]) % stride == 0
-    seen = (count >= params.min_seen_px) & rows[:, None] & cols[None, :]
+    seen = classified_cells(count, params=params, first=first)
     probabilities = np.zeros((*seen.shape, len(classifier.palette)), np.float32)
     probabilities[seen] = classifier.probabilities(features[seen])
     return probabilities, seen
+
+
+def classified_cells(count: np.ndarray, *, params: FinishParams, first: tuple[int, int] = (0, 0)) -> np.ndarray:
+    """(h, w) bool the cells `cell_probabilities` classifies: seen well enough, on the stride counted from the
+    whole image's first cell (`first`, as there); a floor's piece keeps only their descriptors between passes."""
+    stride = params.predict_stride
+    rows = (np.arange(count.shape[0]) + first[0]) % stride == 0
+    cols = (np.arange(count.shape[1]) + first[1]) % stride == 0
+    return (count >= params.min_seen_px) & rows[:, None] & cols[None, :]
 
 
 def cell_regions(probabilities: np.ndarray, seen: np.ndarray, area: np.ndarray, *, cell_m: float,
