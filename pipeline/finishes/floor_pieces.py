@@ -20,12 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.finishes.classify import cell_probabilities
+from pipeline.finishes.classify import classified_cells
 from pipeline.finishes.features import (
     COLOUR_NAMES,
+    FLOOR_NAMES,
     PATTERN_PITCHES_CM,
     WIDE_CELLS,
-    colour_means,
     floor_cell_features,
     surface_pixels,
     with_medians,
@@ -110,22 +110,38 @@ class PieceTask:
     params: FinishParams
     gains: np.ndarray | None
     """(S, 3) the scans' colour gains, or None for the colours as scanned."""
-    medians: tuple[float, float, float] | None = None
-    """The storey's `colour_medians` (the second pass)."""
-    classifier: FinishClassifier | None = None
-    """The floors' forest; None: `load_floor_classifier` where the task runs."""
 
 
 @dataclass(frozen=True)
-class PieceColours:
-    """The first pass's answer for a piece."""
+class PieceFeatures:
+    """The first pass's answer for a piece: what the medians and the forest need of it, not its image."""
 
     points: int
-    """Points read (with the rasteriser's margin)."""
+    """Points read (with the margin)."""
     surface_px: int
     """Floor surface pixels seen in the core."""
     colours: np.ndarray
     """(n, 3) float32 `COLOUR_NAMES` of the core's seen cells."""
+    classified: np.ndarray
+    """(h, w) bool the core's cells the forest takes (`classify.classified_cells`)."""
+    features: np.ndarray
+    """(m, F) float32 `FLOOR_NAMES` of those cells, in row-major order; the relative columns against the
+    piece's own medians until `with_medians` takes the storey's."""
+    valid: np.ndarray
+    """(rows, cols) bool the core's pixels seen."""
+
+
+@dataclass(frozen=True)
+class PieceClasses:
+    """One piece of a storey's floor as the second pass's task: its descriptors against the storey's medians."""
+
+    described: PieceFeatures
+    medians: tuple[float, float, float]
+    """The storey's `colour_medians`."""
+    trees: int
+    """The forest's trees, when it is fitted where the task runs."""
+    classifier: FinishClassifier | None = None
+    """The floors' forest; None: `load_floor_classifier` where the task runs."""
 
 
 @dataclass(frozen=True)
@@ -140,37 +156,36 @@ class PieceCells:
     """(rows, cols) bool the core's pixels seen."""
 
 
-def piece_colours(task: PieceTask) -> PieceColours:
-    """The first pass on one piece: its seen cells' value and chroma, for the storey's medians."""
+def piece_features(task: PieceTask) -> PieceFeatures:
+    """The first pass on one piece, its only imaging: its cells described as the whole image describes them
+    (but for the relative columns), kept for the cells the forest takes (a quarter of them at stride 2: about
+    70 bytes a cell where the image with its margin is ~200), and its seen cells' colours for the medians."""
     cell_px = task.params.cell_px
-    image, window, points = _image(task, -(-raster_margin_px(task.ortho.pinhole_px) // cell_px) * cell_px)
-    if image is None:
-        return PieceColours(points, 0, np.zeros((0, len(COLOUR_NAMES)), np.float32))
-    surface = surface_pixels(image.valid, image.valid, image.depth_mm)
-    means, count = colour_means(image.rgb, surface, cell_px=cell_px)
-    cells = _core_cells(task.piece, window, cell_px)
-    return PieceColours(points, int(surface[_core_pixels(task.piece, window)].sum()),
-                        means[cells][count[cells] > 0])
-
-
-def piece_cells(task: PieceTask) -> PieceCells:
-    """The second pass on one piece: its cells described as the whole image describes them, and classified."""
-    if task.medians is None:
-        raise ValueError("a piece is classified against its storey's colour medians (the first pass)")
-    cell_px = task.params.cell_px
-    classifier = task.classifier or load_floor_classifier(task.params.trees)
-    image, window, _ = _image(task, margin_cells(cell_px, task.ortho.pinhole_px) * cell_px)
+    image, window, points = _image(task, margin_cells(cell_px, task.ortho.pinhole_px) * cell_px)
     first_row, first_col, rows, cols = task.piece.cells(cell_px)
     if image is None:
-        return PieceCells(np.zeros((rows, cols, len(classifier.palette)), np.float32), np.zeros((rows, cols), bool),
-                          np.zeros(task.piece.core[2:], bool))
+        return PieceFeatures(0, 0, np.zeros((0, len(COLOUR_NAMES)), np.float32), np.zeros((rows, cols), bool),
+                             np.zeros((0, len(FLOOR_NAMES)), np.float32), np.zeros(task.piece.core[2:], bool))
     surface = surface_pixels(image.valid, image.valid, image.depth_mm)
     features, count = floor_cell_features(image.rgb, surface, image.depth_mm, cell_px=cell_px)
     cells = _core_cells(task.piece, window, cell_px)
-    probabilities, classified = cell_probabilities(with_medians(features[cells], task.medians), count[cells],
-                                                   params=task.params, classifier=classifier,
-                                                   first=(first_row, first_col))
-    return PieceCells(probabilities, classified, image.valid[_core_pixels(task.piece, window)])
+    core = features[cells]
+    column = [FLOOR_NAMES.index(name) for name in COLOUR_NAMES]
+    classified = classified_cells(count[cells], params=task.params, first=(first_row, first_col))
+    core_pixels = _core_pixels(task.piece, window)
+    return PieceFeatures(points, int(surface[core_pixels].sum()), core[count[cells] > 0][:, column],
+                         classified, core[classified], image.valid[core_pixels])
+
+
+def piece_cells(task: PieceClasses) -> PieceCells:
+    """The second pass on one piece: its descriptors taken against the storey's medians, and classified."""
+    classifier = task.classifier or load_floor_classifier(task.trees)
+    described = task.described
+    probabilities = np.zeros((*described.classified.shape, len(classifier.palette)), np.float32)
+    if len(described.features):
+        probabilities[described.classified] = classifier.probabilities(with_medians(described.features,
+                                                                                    task.medians))
+    return PieceCells(probabilities, described.classified, described.valid)
 
 
 def _image(task: PieceTask, margin_px: int) -> tuple[FloorImage | None, Window, int]:

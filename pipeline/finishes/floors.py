@@ -21,7 +21,6 @@ cluster when there is one; `classify_floor` classifies a whole floor image at on
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -44,7 +43,14 @@ from pipeline.finishes.floor_image import (
     store_read,
     storey_floors,
 )
-from pipeline.finishes.floor_pieces import PieceCells, PieceTask, floor_pieces, piece_cells, piece_colours
+from pipeline.finishes.floor_pieces import (
+    PieceCells,
+    PieceClasses,
+    PieceTask,
+    floor_pieces,
+    piece_cells,
+    piece_features,
+)
 from pipeline.finishes.model import FinishClassifier, load_floor_classifier
 from pipeline.finishes.record import FinishMap, FloorFinishes
 from pipeline.models import FinishParams, OrthoParams
@@ -174,21 +180,22 @@ def storey_floor_map(
 ) -> tuple[FinishMap, np.ndarray, float] | str:
     """One storey's floor finish map from its pieces, its (H, W) seen pixels and the first pass's seconds; or
     the warning why it has none. Arguments as `detect_floors`'s (`progress` filled by this storey alone)."""
-    tasks = [PieceTask(read, piece, ortho, params, gains, classifier=classifier)
+    tasks = [PieceTask(read, piece, ortho, params, gains)
              for piece in floor_pieces(floor, ortho.pixel_size_m, params.cell_px)]
     started = time.perf_counter()
-    colours = run_tasks(piece_colours, tasks, cluster=cluster, reads=reads, progress=within(progress, 0.0, 0.5),
-                        what=f"{PROGRESS_STAGE}: imaging {floor.storey}")
+    described = run_tasks(piece_features, tasks, cluster=cluster, reads=reads, progress=within(progress, 0.0, 0.5),
+                          what=f"{PROGRESS_STAGE}: imaging {floor.storey}")
     imaging_s = time.perf_counter() - started
-    if not any(piece.points for piece in colours):
+    if not any(piece.points for piece in described):
         return no_floor_warning(floor)
-    if not any(piece.surface_px for piece in colours):
+    if not any(piece.surface_px for piece in described):
         return f"{floor.storey}: its floor was not seen; no floor finishes"
-    seen = np.concatenate([piece.colours for piece in colours])
+    seen = np.concatenate([piece.colours for piece in described])
     medians = colour_medians(*seen.T) if len(seen) else (1.0, 0.0, 0.0)  # no whole cell seen: none is classified
-    cells = run_tasks(piece_cells, [dataclasses.replace(task, medians=medians) for task in tasks], cluster=cluster,
-                      reads=reads, progress=within(progress, 0.5, 1.0),
+    cells = run_tasks(piece_cells, [PieceClasses(piece, medians, params.trees, classifier) for piece in described],
+                      cluster=cluster, progress=within(progress, 0.5, 1.0),
                       what=f"{PROGRESS_STAGE}: classifying {floor.storey}")
+    described.clear()  # classified: their descriptors are not held through the storey's fusion
     palette = FLOOR_FINISHES if classifier is None else classifier.palette
     finish_map, valid = _assemble(floor, tasks, cells, ortho.pixel_size_m, params, palette)
     return finish_map, valid, imaging_s

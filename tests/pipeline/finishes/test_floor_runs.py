@@ -111,8 +111,8 @@ def test_loose_scans_classify_the_floor_with_the_walls_gains_and_evaluate_scores
     printed = capsys.readouterr()
     assert "floor of S1: " in printed.out and "floors " in printed.out
     assert "floor finishes: done" in printed.err  # the progress line (not a terminal: each stage's end)
-    assert len(given) == 2  # the floor's one piece, imaged for its colours' medians then classified
-    assert given[0] is not None and given[0].shape == (2, 3) and given[1] is given[0]
+    assert len(given) == 1  # the floor's one piece, imaged once (its colours' medians and its descriptors)
+    assert given[0] is not None and given[0].shape == (2, 3)
     ratio = given[0][1] / given[0][0]  # the darker station's colours lifted to the other's
     assert np.all((ratio > 1.3) & (ratio < 1.6)), ratio
     document = json.loads(out.read_text())
@@ -217,7 +217,7 @@ def test_a_projects_floor_reads_its_tile_store_a_piece_at_a_time(walled: tuple[P
     monkeypatch.setattr(TileStore, "read_box", real_read_box)
     (floor,) = storey_floors(wall_set)
     pieces = floor_pieces.floor_pieces(floor, project.record.ortho.pixel_size_m, 4)
-    assert len(pieces) == 12 and len(extents) == 2 * len(pieces)
+    assert len(pieces) == 12 and len(extents) == len(pieces)
     widest_m = (50 + 2 * floor_pieces.margin_cells(4, project.record.ortho.pinhole_px)) * 0.02 + 0.01
     assert max(float(e[:2].max()) for e in extents) <= widest_m < floor.bounds[2] - floor.bounds[0]
     store = project_store(project)

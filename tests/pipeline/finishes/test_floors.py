@@ -274,7 +274,7 @@ def test_a_floor_classified_in_pieces_is_the_floor_classified_whole(trained: Fin
     np.testing.assert_array_equal(seen, image_floor(xyz, rgb, floor).valid)
     # no box asked for holds more than one piece and its margin (the floor is 3 × 2 m, a piece 0.8 m)
     layout = floor_pieces.floor_pieces(floor, 0.005, 4)
-    assert len(layout) == 12 and len(read.asked) == 2 * len(layout)  # each piece twice: medians, then cells
+    assert len(layout) == 12 and len(read.asked) == len(layout)  # each piece read and imaged once
     widest_m = (SMALL_PIECE_CELLS + 2 * floor_pieces.margin_cells(4, OrthoParams().pinhole_px)) * 0.02 + 0.01
     extents = np.array([hi - lo for lo, hi in read.asked])
     assert extents[:, :2].max() <= widest_m < 2.0, extents.max(axis=0)
