@@ -68,8 +68,8 @@ def report(rows: list[dict], out: Path) -> None:
               f"(seed {worst['seed']})")
     timed = [r for r in rows if r["time_added"] is not None]
     if timed:
-        print(f"floors take {sum(r['floor_s'] for r in timed):.1f} s over {len(timed)} buildings (the pieces' "
-              f"colours for the medians {sum(r['image_s'] for r in timed):.1f} s, imaging and classifying them "
+        print(f"floors take {sum(r['floor_s'] for r in timed):.1f} s over {len(timed)} buildings (the pieces "
+              f"imaged and described {sum(r['image_s'] for r in timed):.1f} s, classified and fused "
               f"{sum(r['classify_s'] for r in timed):.1f} s), "
               f"{sum(r['floor_s'] for r in timed) / sum(r['detect_s'] for r in timed):.0%} of the walls' detection "
               f"seconds (at most {max(r['time_added'] for r in timed):.0%} on a seed); fitting the forest once per "

@@ -1,17 +1,19 @@
 """A storey's floor imaged and classified in square pieces (issue 11), so that no process holds more than one
-piece's points, image and descriptors whatever the storey's area, and the pieces run as tasks on a cluster.
+piece's points, image and pixel planes whatever the storey's area, and the pieces run as tasks on a cluster.
 
 A piece answers for a rectangle of the storey's floor image on the cell grid, at most `PIECE_CELLS` cells a side
 (the storey's rows and columns of cells split into equal runs), and images it with `margin_cells` around it
 (within the storey's image): the widest neighbourhood any cell descriptor sees, so the piece's cells are
 described exactly as the whole image describes them. One descriptor is not local: the relative value and chroma
 are taken against the median over the whole image's seen cells (`features.colour_medians`). So a storey takes
-two passes over its pieces: the first images each piece with the rasteriser's small margin only and sends back
-its seen cells' value and chroma (12 bytes a cell), whose medians are the storey's; the second images each piece
-with its whole margin, describes it against those medians and sends back its cells' class probabilities. The
-fusion, the small regions and the connected regions then work on the storey's whole cell grid
-(`classify.cell_regions`): labels and probabilities, a fraction of the pixels' memory. The result is the
-one-piece result, cell for cell.
+two passes over its pieces, and images each piece once: the first images it with its margin, describes it and
+sends back its seen cells' value and chroma (12 bytes a cell), whose medians are the storey's, with the
+descriptors of the cells the forest will take (a quarter of them at stride 2: between the passes the storey's
+are held, 280 bytes each, as its cell grid is) and its seen pixels; the second
+takes those descriptors' relative columns against the storey's medians (`features.with_medians`) and sends back
+the cells' class probabilities. The fusion, the small regions and the connected regions then work on the storey's
+whole cell grid (`classify.cell_regions`): labels and probabilities, a fraction of the pixels' memory. The result
+is the one-piece result, cell for cell.
 """
 
 from __future__ import annotations

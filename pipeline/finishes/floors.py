@@ -109,7 +109,7 @@ class FloorRun:
     warnings: list[str] = field(default_factory=list)
     seconds: float = 0.0
     imaging_s: float = 0.0
-    """Of `seconds`, the first pass over the pieces (their points and colours, for the storeys' medians)."""
+    """Of `seconds`, the first pass over the pieces (their points read, imaged and described)."""
 
 
 def detect_floors(
