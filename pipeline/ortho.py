@@ -28,7 +28,8 @@ class Raster:
     """The orthoimage of one wall, before colour normalisation."""
 
     rgb: np.ndarray
-    """(H, W, 3) uint8, mean colour of the front layer as scanned (0 where invalid)."""
+    """(H, W, 3) uint8, mean colour of the front layer as scanned (0 where invalid; `balanced` itself when not
+    asked for, `rasterise`'s `as_scanned`)."""
     balanced: np.ndarray
     """(H, W, 3) uint8, the same with each scan's colour gains and point weights applied."""
     depth_mm: np.ndarray
@@ -69,7 +70,7 @@ def pixel_index(xyz: np.ndarray, wall: Wall, params: OrthoParams, window: Window
 def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoParams | None = None,
               station: np.ndarray | None = None, gains: np.ndarray | None = None,
               weigh: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None, window: Window | None = None,
-              majority: bool = True) -> Raster:
+              majority: bool = True, as_scanned: bool = True) -> Raster:
     """Orthoimage of `wall` from points (N, 3) and colours (N, 3), any dtype.
 
     With `station` (N,) scan indices, the balanced image applies `gains[station]` (S, 3) to each point's colour
@@ -77,7 +78,9 @@ def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoPar
     less); depth and count are unweighted. With `window`, only that rectangle of the image, in the memory of
     its pixels (a large floor is imaged piece by piece): its pixels are the whole image's, but for the
     despiking and pinhole filling within `2 · pinhole_px + 1` of its edges, which see only the window. Without
-    `majority` no `Raster.station` (it costs a count per pixel and scan; the floors have no use for it).
+    `majority` no `Raster.station` (it costs a count per pixel and scan; the floors have no use for it). Without
+    `as_scanned` the colours as scanned are not imaged when they differ from the balanced ones (a mean and a
+    pinhole filling of three channels, unused by the floors): `Raster.rgb` is then the balanced image itself.
     """
     params = params or OrthoParams()
     height, width = image_shape(wall, params.pixel_size_m) if window is None else window[2:]
@@ -92,7 +95,7 @@ def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoPar
     depth_image = np.full(pixels, np.nan, np.float32)
     depth_image[observed] = np.bincount(pixel, depth, minlength=pixels)[observed] / count[observed] * 1000.0
     point_colours = np.take(colours, inside, axis=0)
-    raw = _mean_colour(pixel, point_colours, count, None)
+    raw = _mean_colour(pixel, point_colours, count, None) if station is None or as_scanned else None
     balanced, scan_image = raw, None
     if station is not None:
         scans = station[inside]
@@ -104,9 +107,12 @@ def rasterise(xyz: np.ndarray, colours: np.ndarray, wall: Wall, params: OrthoPar
             scan_image = _majority(pixel, scans, pixels).reshape(height, width)
     shape = (height, width)
     depth_image = _despike(depth_image.reshape(shape), params.spike_mm)
-    images, depth_image, valid = fill_pinholes([raw.reshape(*shape, 3), balanced.reshape(*shape, 3)],
-                                                depth_image, observed.reshape(shape), params.pinhole_px)
-    rgb, balanced = (np.clip(np.rint(image), 0, 255).astype(np.uint8) for image in images)
+    assert balanced is not None  # imaged as scanned, or with the scans' gains
+    colour = [balanced] if raw is None else [raw, balanced]
+    images, depth_image, valid = fill_pinholes([image.reshape(*shape, 3) for image in colour], depth_image,
+                                                observed.reshape(shape), params.pinhole_px)
+    filled = [np.clip(np.rint(image), 0, 255).astype(np.uint8) for image in images]
+    rgb, balanced = filled[0], filled[-1]
     return Raster(rgb, balanced, depth_image, np.minimum(count, 65535).astype(np.uint16).reshape(shape), valid,
                   scan_image)
 

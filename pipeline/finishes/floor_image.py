@@ -102,7 +102,8 @@ def image_floor(xyz: np.ndarray, rgb: np.ndarray, floor: StoreyFloor, params: Or
         window: (row, col, rows, cols) of the storey's image, or None for all of it.
     """
     params = floor_params(params)
-    raster = rasterise(xyz, rgb, slab(floor), params, station=station, gains=gains, window=window, majority=False)
+    raster = rasterise(xyz, rgb, slab(floor), params, station=station, gains=gains, window=window, majority=False,
+                       as_scanned=False)
     colour = raster.balanced.copy()
     colour[~raster.valid] = 0
     return FloorImage(floor, colour, raster.depth_mm, raster.count, raster.valid, params.pixel_size_m)

@@ -239,3 +239,22 @@ def test_a_window_of_the_image_is_the_images_own_pixels_off_its_edges() -> None:
     assert (whole.valid[of_whole] & ~(whole.count[of_whole] > 0)).any()  # some pinholes were filled there
     corner = rasterise(plane, colours, wall, params, station=station, gains=gains, window=(0, 0, 50, 50))
     np.testing.assert_array_equal(corner.balanced[:45, :45], whole.balanced[:45, :45])  # the image's own edge
+
+
+def test_without_the_colours_as_scanned_the_balanced_image_and_the_rest_are_the_same() -> None:
+    """The floors take only the balanced colours: leaving the colours as scanned out changes no other pixel."""
+    wall = _wall(yaw=17.0)
+    rng = np.random.default_rng(5)
+    plane = _wall_points(wall, spacing=0.006)
+    plane = plane[rng.random(len(plane)) < 0.8].astype(np.float32)  # sparse: pinholes to fill
+    colours = rng.integers(0, 255, (len(plane), 3)).astype(np.uint8)
+    station = rng.integers(0, 3, len(plane))
+    gains = np.array([[1.0, 1.0, 1.0], [1.3, 1.2, 1.1], [0.8, 0.9, 1.0]], np.float32)
+    params = OrthoParams(pinhole_px=2)
+    full = rasterise(plane, colours, wall, params, station=station, gains=gains, majority=False)
+    balanced = rasterise(plane, colours, wall, params, station=station, gains=gains, majority=False,
+                         as_scanned=False)
+    assert (full.rgb != full.balanced).any()  # the gains make the two differ
+    for name in ("balanced", "depth_mm", "count", "valid"):
+        np.testing.assert_array_equal(getattr(balanced, name), getattr(full, name), err_msg=name)
+    assert balanced.rgb is balanced.balanced
