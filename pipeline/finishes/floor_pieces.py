@@ -160,8 +160,9 @@ class PieceCells:
 
 def piece_features(task: PieceTask) -> PieceFeatures:
     """The first pass on one piece, its only imaging: its cells described as the whole image describes them
-    (but for the relative columns), kept for the cells the forest takes (a quarter of them at stride 2: about
-    70 bytes a cell where the image with its margin is ~200), and its seen cells' colours for the medians."""
+    (but for the relative columns), kept for the cells the forest takes (a quarter of them at stride 2: some
+    75 bytes a cell of the core with its seen pixels, where its image with the margin takes ~250), and its seen
+    cells' colours for the medians."""
     cell_px = task.params.cell_px
     image, window, points = _image(task, margin_cells(cell_px, task.ortho.pinhole_px) * cell_px)
     first_row, first_col, rows, cols = task.piece.cells(cell_px)
