@@ -6,10 +6,10 @@ against the truth rooms' floor regions; and what floors add to the building's de
 Targets, as for walls: per-pixel accuracy ≥ 0.9 on each seed and every floor finish's recall ≥ 0.8. Baseline: the
 most common floor finish everywhere (printed as `one class`). The floors' forest is trained on seeds 201–204
 (`python -m pipeline.finishes.train --floors`), never on these. Seeds 0–4 are the ones the floors were built
-against, and seed 8, whose large tiles and wide planks were looked at to add the 62 cm one-way descriptor; the
-others (`HELD_OUT`, marked `*`: 5–7, 9, and 10–11 drawn after that) were never looked at while building them, and
-are what shows whether the forest generalises: seed 6's pale parquet was read as floor tiles while 0–4 all met the
-targets.
+against, seed 6, whose pale parquet was read as floor tiles while 0–4 all met the targets (the one-way pattern
+descriptor and the tone augmentation came from it), and seed 8, whose large tiles and wide planks were looked at to
+add the 62 cm one-way descriptor; the others (`HELD_OUT`, marked `*`: 5, 7, 9, and 10–11 drawn after that) were
+never looked at while building them, and are what shows whether the forest generalises.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from pipeline.survey import project_walls
 from pipeline.tiles import project_store
 from pipeline.wallcache import cache_folder, wall_gains
 
-HELD_OUT = (5, 6, 7, 9, 10, 11)
+HELD_OUT = (5, 7, 9, 10, 11)
 SEEDS = (0, 1, 2, 3, 4, 8, *HELD_OUT)
 TRAINING_SEEDS = (201, 202, 203, 204)
 

@@ -279,23 +279,6 @@ def with_medians(features: np.ndarray, medians: tuple[float, float, float]) -> n
     return out
 
 
-def colour_means(rgb: np.ndarray, surface: np.ndarray, *, cell_px: int = CELL_PX) -> tuple[np.ndarray, np.ndarray]:
-    """Per cell, the `COLOUR_NAMES` means of `cell_features` ((h, w, 3) float32, the same numbers) and its surface
-    pixels seen ((h, w) int32): what the medians need, without the texture's cost."""
-    h, w = grid_shape(rgb.shape, cell_px)
-    crop = (slice(0, h * cell_px), slice(0, w * cell_px))
-    seen = surface[crop].astype(np.float32)
-    hsv = cv2.cvtColor(np.ascontiguousarray(rgb[crop]), cv2.COLOR_RGB2HSV_FULL).astype(np.float32) / 255.0
-    hue = hsv[..., 0] * (2 * np.pi)
-    saturation_seen = hsv[..., 1] * seen
-    planes = [seen, hsv[..., 2] * seen, saturation_seen * np.cos(hue), saturation_seen * np.sin(hue)]
-    if h == 0 or w == 0:
-        return np.zeros((h, w, 3), np.float32), np.zeros((h, w), np.int32)
-    share, *sums = (block_to(plane, h, w) for plane in planes)
-    n = np.maximum(share, 1e-6)
-    return np.stack([total / n for total in sums], axis=-1), np.rint(share * cell_px**2).astype(np.int32)
-
-
 def surface_pixels(valid: np.ndarray, visible: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
     """(H, W) bool: the visible wall (no opening) seen within `SURFACE_MM` of its plane."""
     return valid & visible & (np.abs(depth_mm) < SURFACE_MM)  # NaN compares False

@@ -19,7 +19,6 @@ from pipeline.finishes.features import (
     COLOUR_NAMES,
     FLOOR_NAMES,
     RELATIVE_NAMES,
-    colour_means,
     colour_medians,
     floor_cell_features,
     surface_pixels,
@@ -345,14 +344,11 @@ def test_a_floor_in_pieces_on_two_workers_is_the_serial_floor(trained: FinishCla
     assert told[0] == "floor finishes: imaging S1: 0/12" and told[-1] == "floor finishes: classifying S1: 12/12"
 
 
-def test_the_colour_means_are_the_descriptors_own() -> None:
+def test_a_piece_described_against_the_whole_floors_medians_has_its_relative_descriptors() -> None:
     image, _ = planted_floor(23, "vinyl", "parquet")
     surface = surface_pixels(image.valid, image.valid, image.depth_mm)
     features, count = floor_cell_features(image.rgb, surface, image.depth_mm)
-    means, seen = colour_means(image.rgb, surface)
-    np.testing.assert_array_equal(seen, count)
-    np.testing.assert_array_equal(means, features[..., [FLOOR_NAMES.index(name) for name in COLOUR_NAMES]])
-    # a piece described against the whole floor's medians has the whole floor's relative descriptors
+    means = features[..., [FLOOR_NAMES.index(name) for name in COLOUR_NAMES]]
     medians = colour_medians(*means[count > 0].T)
     piece = floor_cell_features(image.rgb[:200, :240], surface[:200, :240], image.depth_mm[:200, :240])[0]
     relative = [FLOOR_NAMES.index(name) for name in RELATIVE_NAMES]
