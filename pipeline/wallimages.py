@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.geometry import WallFrame
+from pipeline.geometry import WallFrame, rows_where
 from pipeline.io import Scan
 from pipeline.models import OrthoParams, WallParams, WallRecord
 from pipeline.normalise import (
@@ -123,7 +123,7 @@ def image_walls(scans: list[Scan], segmentation: Segmentation, world_offset: np.
     origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
     gains = station_gains(xyz, rgb, station, segmentation.walls, len(scans))
     loose = _off_structure(xyz, segmentation)
-    clutter = np.take(xyz, np.flatnonzero(loose), axis=0)  # once: every wall of no room shares it
+    clutter = rows_where(xyz, loose)  # once: every wall of no room shares it
     rooms = {room.id: room for room in segmentation.rooms}
     images = []
     for k, wall in enumerate(segmentation.walls):

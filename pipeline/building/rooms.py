@@ -18,6 +18,7 @@ import numpy as np
 from scipy import ndimage
 
 from pipeline.building.storeys import StationLevels, Storey, _peak
+from pipeline.geometry import rows_where
 from pipeline.models import BuildingParams
 
 _COARSE = 4
@@ -79,7 +80,7 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
     ceiling_z = storey.ceiling_z
     if ceiling_z is None:
         return [], [f"{storey.id}: no ceiling, so no plan to find rooms in"]
-    slab = _rows(points, (points[:, 2] > storey.floor_z - 0.15) & (points[:, 2] < ceiling_z + 0.05))
+    slab = rows_where(points, (points[:, 2] > storey.floor_z - 0.15) & (points[:, 2] < ceiling_z + 0.05))
     if len(slab) < 100:
         return [], [f"{storey.id}: too few points to find rooms ({len(slab):,})"]
     cell = params.cell_m
@@ -90,7 +91,7 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
     grid = PlanGrid(float(low_xy[0]), float(low_xy[1]), cell, (shape[0], shape[1]))
     band_low = min(max(storey.floor_z + params.door_head_m, ceiling_z - params.top_band_m), ceiling_z - 0.25)
     band_top = ceiling_z - 0.08
-    top = _rows(slab, (slab[:, 2] > band_low) & (slab[:, 2] < band_top))
+    top = rows_where(slab, (slab[:, 2] > band_low) & (slab[:, 2] < band_top))
     walls = ndimage.binary_dilation(_standing(top, grid, band_top - band_low), iterations=1)
     inside = ndimage.binary_fill_holes(_seen_across(slab, grid, storey, levels) | walls)  # and what walls enclose
     labels, count = ndimage.label(inside & ~walls)
@@ -101,7 +102,7 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
             members.setdefault(label, []).append(k)
     border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     floor_cells = np.zeros(grid.shape, bool)
-    on_floor = _rows(slab, np.abs(slab[:, 2] - storey.floor_z) < 0.05)
+    on_floor = rows_where(slab, np.abs(slab[:, 2] - storey.floor_z) < 0.05)
     floor_row, floor_col, _ = grid.cells(on_floor)
     floor_cells[floor_row, floor_col] = True
     floor_area = ndimage.sum_labels(floor_cells, labels, np.arange(count + 1)) * cell**2
@@ -120,11 +121,6 @@ def find_rooms(points: np.ndarray, storey: Storey, levels: list[StationLevels], 
     warnings = [f"{storey.id}: station {k + 1} stands in no closed room (on a wall?)" for k in storey.stations
                 if not any(k in room.stations for room in rooms)]
     return rooms, warnings
-
-
-def _rows(points: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """`points[keep]` for points (n, 3) and a mask (n,): np.take of the indices is ~3× a boolean index here."""
-    return np.take(points, np.flatnonzero(keep), axis=0)
 
 
 STANDING_SHARE = 0.6
@@ -160,7 +156,7 @@ def _seen_across(slab: np.ndarray, grid: PlanGrid, storey: Storey, levels: list[
     surface = np.abs(slab[:, 2] - np.float32(storey.floor_z)) < 0.05
     for height in heights:
         surface |= np.abs(slab[:, 2] - np.float32(height)) < 0.05
-    row, col, _ = grid.cells(_rows(slab, surface))
+    row, col, _ = grid.cells(rows_where(slab, surface))
     coarse = np.zeros((grid.shape[0] // _COARSE + 1, grid.shape[1] // _COARSE + 1), bool)
     coarse[row // _COARSE, col // _COARSE] = True
     coarse = ndimage.binary_closing(coarse, iterations=1, border_value=0)

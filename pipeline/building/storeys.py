@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.geometry import rows_where
 from pipeline.models import BuildingParams
 
 _BIN_M = 0.01
@@ -162,7 +163,7 @@ def _floor_area(points: np.ndarray, floor_z: float, centres: np.ndarray, params:
     Open floor: 10 cm cells with points at that height and none 5–30 cm above it (walls and furniture
     legs rise from the floor; a floor's open part, or a landing, does not).
     """
-    slab = np.take(points, np.flatnonzero((points[:, 2] > floor_z - 0.03) & (points[:, 2] < floor_z + 0.3)), axis=0)
+    slab = rows_where(points, (points[:, 2] > floor_z - 0.03) & (points[:, 2] < floor_z + 0.3))
     reach = (1.5 * params.station_radius_m) ** 2
     near = np.zeros(len(slab), bool)
     for centre in centres:
