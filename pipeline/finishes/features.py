@@ -125,9 +125,9 @@ def cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *,
     hue, saturation, value = cv2.split(hsv)
     saturation, value = cv2.LUT(saturation, _LEVELS), cv2.LUT(value, _LEVELS)
     if h == 0 or w == 0:
-        cells = np.zeros((h, w, 13), np.float32)
+        cells = np.zeros((h, w, CELL_PLANES), np.float32)
     else:
-        # one full-size plane at a time, averaged per cell as it is made: the thirteen at once would be allocated
+        # one full-size plane at a time, averaged per cell as it is made: all of them at once would be allocated
         # afresh on every call, and faulting that memory in cost as much as the arithmetic
         cells = np.stack([block_to(plane, h, w) for plane in _cell_planes(hue, saturation, value, seen, shown,
                                                                           depth_mm[crop])], axis=-1)
@@ -158,6 +158,10 @@ def cell_features(rgb: np.ndarray, surface: np.ndarray, depth_mm: np.ndarray, *,
     patterns += [masked_mean(x, weight, max(CONTEXT_CELLS)) for x in patterns]
     features = np.stack(own + context + _relative(means, count > 0) + darks + patterns, axis=-1)
     return features.astype(np.float32, copy=False), count.astype(np.int32)
+
+
+CELL_PLANES = 13
+"""How many full-size planes `_cell_planes` yields, each averaged per cell."""
 
 
 def _cell_planes(hue: np.ndarray, saturation: np.ndarray, value: np.ndarray, seen: np.ndarray, shown: np.ndarray,
