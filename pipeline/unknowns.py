@@ -32,7 +32,7 @@ import numpy as np
 from pipeline.depth import protrusion
 from pipeline.geometry import WallFrame
 from pipeline.models import UNKNOWN, Detection, UnknownParams
-from pipeline.recognition import Box, box_area, intersection
+from pipeline.recognition import Box, box_area, crop, expand, intersection
 from pipeline.wallimages import WallImage
 
 FRONT_LAYER_MM = 12.0
@@ -135,8 +135,8 @@ def find_unknowns(
         roll = _roll_deg(mask)
         if roll != 0.0:  # a level object's ragged relief has a least-area rectangle at any angle: keep the better
             turned = _measure_turned(relief_mm, smooth, rgb, count, labels == index, box, roll, front_layer_mm)
-            window = _grown(box, 4, relief_mm.shape)
-            relief_mask = labels[window[1] : window[3], window[0] : window[2]] == index
+            window = expand(box, 4, 4, relief_mm.shape)
+            relief_mask = crop(labels, window) == index
             if _overlap(turned, relief_mask, window) > _overlap(measured, relief_mask, window):
                 measured = turned
         size_mm = (measured.width_px * px_mm, measured.height_px * px_mm, measured.depth_mm)
@@ -220,11 +220,6 @@ def _bridged(raised: np.ndarray, hidden: np.ndarray, gap_px: int) -> np.ndarray:
     return np.where(hidden, closed, raised).astype(np.uint8)
 
 
-def _grown(box: Box, margin: int, shape: tuple[int, ...]) -> Box:
-    return (max(0, box[0] - margin), max(0, box[1] - margin), min(shape[1], box[2] + margin),
-            min(shape[0], box[3] + margin))
-
-
 def _overlap(box: MeasuredBox, mask: np.ndarray, window: Box) -> float:
     """Intersection over union of the fitted box, drawn turned, and the relief `mask` of the orthoimage's
     `window`: how well the box covers what stands proud (a level box through a turned one's middle does not)."""
@@ -293,10 +288,8 @@ def _measure(relief: np.ndarray, smooth: np.ndarray, rgb: np.ndarray, count: np.
     top = smooth[y0:y1, x0:x1][inside]
     depth_mm = float(np.percentile(top, 95))
     half = 0.5 * float(np.median(top))
-    margin = 3
-    window = (max(0, x0 - margin), max(0, y0 - margin), min(relief.shape[1], x1 + margin),
-              min(relief.shape[0], y1 + margin))
-    patch = relief[window[1] : window[3], window[0] : window[2]]
+    window = expand(box, 3, 3, relief.shape)
+    patch = crop(relief, window)
     rows = _core_range(y0 - window[1], y1 - window[1])
     columns = _core_range(x0 - window[0], x1 - window[0])
     left, right = _edges(patch[rows], half)
