@@ -470,12 +470,12 @@ def _walls(args: argparse.Namespace) -> int:
 
 
 def _detect(args: argparse.Namespace) -> int:
+    from pipeline.box_read import scans_boxes
     from pipeline.classify.learned import Classifier, project_classifier
     from pipeline.finishes.cache import save_finish_map
-    from pipeline.finishes.floor_image import scans_read
     from pipeline.finishes.floors import FloorRun, detect_floors, project_floors
     from pipeline.finishes.summary import finish_shares
-    from pipeline.freestanding import on_wall_set, scans_fetch, store_fetch
+    from pipeline.freestanding import on_wall_set
     from pipeline.library import load_library
     from pipeline.models import DetectParams, FinishParams, OrthoParams, UnknownParams, WallParams
     from pipeline.run import detect, pixel_size_of
@@ -524,8 +524,8 @@ def _detect(args: argparse.Namespace) -> int:
                      cache=cache, classifier=classifier, finishes=finish_params,
                      unknowns=None if args.no_unknowns else UnknownParams(), tiles=tiles)
         if library.free_standing and args.walls is None:
-            fetch = store_fetch(project_store(project)) if project_mode else scans_fetch(scan_set.scans)
-            standing = on_wall_set(wall_set, fetch, library, offset=project.offset if project_mode else scan_set.offset)
+            read = project_store(project).read_box if project_mode else scans_boxes(scan_set.scans)
+            standing = on_wall_set(wall_set, read, library, offset=project.offset if project_mode else scan_set.offset)
             run.detections.extend(standing.detections)
             run.stage_seconds["free-standing"] = standing.seconds
         floors = FloorRun()
@@ -534,7 +534,7 @@ def _detect(args: argparse.Namespace) -> int:
                 floors = project_floors(project, wall_set, cache, finish_params, progress=progress,
                                         cluster=connection)
             else:  # the colour gains the walls were imaged with, as in a project
-                floors = detect_floors(scans_read(scan_set.scans), wall_set, world_offset=scan_set.offset,
+                floors = detect_floors(scans_boxes(scan_set.scans), wall_set, world_offset=scan_set.offset,
                                        params=finish_params, gains=wall_set.gains, progress=progress)
             run.stage_seconds["floors"] = floors.seconds
             run.warnings.extend(floors.warnings)

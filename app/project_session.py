@@ -589,7 +589,7 @@ class ProjectSession:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise
         if wall is None and library.free_standing:
-            standing = freestanding.on_wall_set(wall_set, freestanding.store_fetch(project_store(self.project)),
+            standing = freestanding.on_wall_set(wall_set, project_store(self.project).read_box,
                                                 library, offset=self.project.offset)
             run.detections.extend(standing.detections)
         floor_run = None

@@ -21,9 +21,9 @@ from pathlib import Path
 
 from benchmarks.finishes import judge, recall_text, scored_rows
 from examples.building.write import generate_building
+from pipeline.box_read import StoreBoxes
 from pipeline.evaluate_finishes import evaluate_floors
 from pipeline.finishes.classes import FLOOR_FINISHES
-from pipeline.finishes.floor_image import store_read
 from pipeline.finishes.floors import detect_floors
 from pipeline.finishes.model import FinishClassifier, load_floor_classifier
 from pipeline.library import load_library
@@ -90,7 +90,7 @@ def one_seed(folder: Path, seed: int, *, classifier: FinishClassifier | None = N
     fit_s = time.perf_counter() - started
     store = project_store(project)
     gains = wall_gains(cache_folder(project), wall_set, store)
-    run = detect_floors(store_read(store), wall_set, world_offset=project.offset, ortho=project.record.ortho,
+    run = detect_floors(StoreBoxes(store.folder), wall_set, world_offset=project.offset, ortho=project.record.ortho,
                         params=params, gains=gains, classifier=classifier)
     image_s, classify_s = run.imaging_s, run.seconds - run.imaging_s
     truth = BuildingTruth.model_validate_json((folder / "walls_truth.json").read_text())

@@ -16,7 +16,7 @@ from pathlib import Path
 from examples.building.write import generate_building, generate_example
 from pipeline.evaluate import TruthFile
 from pipeline.evaluate_freestanding import evaluate_free_standing
-from pipeline.freestanding import on_wall_set, store_fetch
+from pipeline.freestanding import on_wall_set
 from pipeline.library import load_library
 from pipeline.models import DetectionsFile
 from pipeline.project import Project, is_project, open_project
@@ -49,7 +49,7 @@ def one_seed(project: Project, seed: int) -> dict:
     wall_set, _ = project_walls(project)
     library = load_library(project.library_folder)
     started = time.perf_counter()
-    standing = on_wall_set(wall_set, store_fetch(project_store(project)), library, offset=project.offset)
+    standing = on_wall_set(wall_set, project_store(project).read_box, library, offset=project.offset)
     seconds = time.perf_counter() - started
     truth = TruthFile.model_validate_json((project.folder / "truth.json").read_text())
     summary = evaluate_free_standing(DetectionsFile(walls=[], detections=standing.detections), truth).summary()

@@ -22,7 +22,7 @@ from examples.design.furnish import design_box, furnish
 from pipeline.bim.federation import read_federation
 from pipeline.bim.objects import check_objects
 from pipeline.classify.learned import library_classifier
-from pipeline.freestanding import on_wall_set, store_fetch
+from pipeline.freestanding import on_wall_set
 from pipeline.library import Library, load_library
 from pipeline.models import UNKNOWN, BuildingTruth, Detection, DetectionsFile, DetectParams, UnknownParams
 from pipeline.run import detect_wall
@@ -37,7 +37,7 @@ def one_seed(folder: Path, seed: int) -> dict:
     project = _project(folder / f"building-free-{seed}", seed, True)
     wall_set, _ = project_walls(project)
     library = load_library(project.library_folder)
-    standing = on_wall_set(wall_set, store_fetch(project_store(project)), library, offset=project.offset)
+    standing = on_wall_set(wall_set, project_store(project).read_box, library, offset=project.offset)
     unknowns = _wall_unknowns(wall_set, library)
     truth_objects = json.loads((project.folder / "truth.json").read_text())["objects"]
     objects = [o for o in truth_objects if o.get("box") or o["type"] == UNKNOWN]

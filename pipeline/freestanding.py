@@ -20,7 +20,7 @@ from __future__ import annotations
 import hashlib
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import cv2
@@ -28,10 +28,9 @@ import numpy as np
 import open3d as o3d
 from scipy.spatial import cKDTree
 
-from pipeline.io import Scan
+from pipeline.box_read import BoxRead
 from pipeline.library import Library
 from pipeline.models import Alternative, Detection, FreeStandingParams, LibraryEntry, OrientedBox
-from pipeline.tiles import TileStore
 from pipeline.wallimages import WallSet
 from pipeline.walls import Wall
 
@@ -51,10 +50,6 @@ radiators): its back is hidden and measured short, so the wall its end is near m
 
 Doors = Mapping[str, Sequence[tuple[float, float]]]
 """Face id → the (u0, u1) spans of its door openings, metres along the face (`WallRecord.openings`)."""
-
-Fetch = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
-"""(lo, hi) local metres, (3,) each → the points in that box: (N, 3) float32 xyz and (N, 3) uint8 rgb."""
-
 
 @dataclass(frozen=True)
 class Cluster:
@@ -194,13 +189,13 @@ def view_colours(library: Library) -> dict[str, list[np.ndarray]]:
     return colours
 
 
-def detect_free_standing(fetch: Fetch, faces: Sequence[Wall], library: Library, *, offset: np.ndarray,
+def detect_free_standing(read: BoxRead, faces: Sequence[Wall], library: Library, *, offset: np.ndarray,
                          floor_z: float | None = None, params: FreeStandingParams | None = None,
                          doors: Doors | None = None) -> FreeStandingRun:
     """Free-standing objects of every storey, recognised among the library's free-standing entries.
 
     Args:
-        fetch: reads the points of a box (local metres), e.g. `TileStore.read_box`'s xyz and rgb.
+        read: the points of a box (`pipeline.box_read`; full density: the boxes are measured to centimetres).
         faces: every wall face, local frame, with its storey (faces of no storey are one storey).
         library: its entries marked `free_standing` are what is looked for (none: nothing is).
         offset: (3,) world = local + offset; detections are in world metres.
@@ -228,8 +223,8 @@ def detect_free_standing(fetch: Fetch, faces: Sequence[Wall], library: Library, 
         ends = np.concatenate([[f.origin[:2], f.origin[:2] + f.u[:2] * f.width] for f in own])
         lo = np.array([*(ends.min(axis=0) - 0.3), floor - 0.05])
         hi = np.array([*(ends.max(axis=0) + 0.3), floor + params.top_m])
-        xyz, rgb = fetch(lo, hi)
-        for cluster in find_objects(xyz, rgb, floor_z=floor, faces=own, params=params, doors=doors):
+        points = read(lo, hi)
+        for cluster in find_objects(points.xyz, points.rgb, floor_z=floor, faces=own, params=params, doors=doors):
             fits = recognise(cluster, entries, colours, params)
             if not fits:
                 run.unrecognised.append(cluster)
@@ -239,35 +234,14 @@ def detect_free_standing(fetch: Fetch, faces: Sequence[Wall], library: Library, 
     return run
 
 
-def on_wall_set(wall_set: WallSet, fetch: Fetch, library: Library, *, offset: np.ndarray,
+def on_wall_set(wall_set: WallSet, read: BoxRead, library: Library, *, offset: np.ndarray,
                 params: FreeStandingParams | None = None) -> FreeStandingRun:
     """`detect_free_standing` over the faces of a wall set (its floor for a single room, its door openings)."""
     faces = [image.wall for image in wall_set.images]
     doors = {image.wall.id: [(o.u0, o.u1) for o in image.record.openings if o.kind == "door"]
              for image in wall_set.images}
-    return detect_free_standing(fetch, faces, library, offset=offset, floor_z=wall_set.floor_z, params=params,
+    return detect_free_standing(read, faces, library, offset=offset, floor_z=wall_set.floor_z, params=params,
                                 doors=doors)
-
-
-def store_fetch(store: TileStore) -> Fetch:
-    """Points of a box from a project's tile store (full density: the boxes are measured to centimetres)."""
-    def fetch(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        points = store.read_box(lo, hi)
-        return points.xyz, points.rgb
-
-    return fetch
-
-
-def scans_fetch(scans: Sequence[Scan]) -> Fetch:
-    """Points of a box from scans in memory (`asis detect SCAN...`)."""
-    def fetch(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        parts = [(s.xyz[inside], s.rgb[inside]) for s in scans
-                 for inside in [np.all((s.xyz >= lo) & (s.xyz <= hi), axis=1)]]
-        if not parts:
-            return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8)
-        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
-
-    return fetch
 
 
 def box_record(cluster: Cluster, offset: np.ndarray) -> OrientedBox:

@@ -83,12 +83,8 @@ def segment_store(store: TileStore, params: WallParams, progress: Progress | Non
     """Storeys, rooms and faces of a tile store's points (see the module docstring for the memory bound)."""
     sample = store.sample(building_sample_points(params), seed=params.seed)
 
-    def fetch(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        points = store.read_box(low, high)
-        return points.xyz, points.station
-
     large = store.n_points > IN_MEMORY_POINTS
-    found = segment_as_building(sample.xyz, sample.station, store.origins(), params, progress, fetch,
+    found = segment_as_building(sample.xyz, sample.station, store.origins(), params, progress, store.read_box,
                                 always=large)
     if found is not None:
         return found

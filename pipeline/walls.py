@@ -12,7 +12,6 @@ wall as a person in the room sees it.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -26,6 +25,7 @@ from pipeline.progress import Progress
 if TYPE_CHECKING:
     import open3d as o3d
 
+    from pipeline.box_read import BoxRead
     from pipeline.building import Room, Storey
 
 Z = np.array([0.0, 0.0, 1.0])
@@ -135,6 +135,8 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
     """
     import open3d as o3d
 
+    from pipeline.box_read import scans_boxes
+
     params = params or WallParams()
     xyz, station = merged_cloud(scans) if cloud is None else cloud
     if len(xyz) < 1000:
@@ -144,14 +146,8 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
                                                      replace=False)
     take.sort()
 
-    def fetch(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        inside = np.flatnonzero((xyz[:, 0] >= np.float32(low[0])) & (xyz[:, 0] <= np.float32(high[0])))
-        for axis in (1, 2):
-            column = xyz[inside, axis]
-            inside = inside[(column >= np.float32(low[axis])) & (column <= np.float32(high[axis]))]
-        return xyz[inside], station[inside]
-
-    building = segment_as_building(np.take(xyz, take, axis=0), station[take], origins, params, progress, fetch)
+    building = segment_as_building(np.take(xyz, take, axis=0), station[take], origins, params, progress,
+                                   scans_boxes(scans))
     if building is not None:
         return building
     rng = np.random.default_rng(params.seed)
@@ -203,13 +199,11 @@ def building_sample_points(params: WallParams) -> int:
 
 
 def segment_as_building(sample: np.ndarray, seen_by: np.ndarray, origins: np.ndarray, params: WallParams,
-                        progress: Progress | None, fetch: Callable[[np.ndarray, np.ndarray],
-                                                                   tuple[np.ndarray, np.ndarray]],
-                        *, always: bool = False) -> Segmentation | None:
+                        progress: Progress | None, read: BoxRead, *, always: bool = False) -> Segmentation | None:
     """The faces of each room (`pipeline.building`) when the scans hold more than one storey or room, else None.
 
     Storeys and rooms are found on `sample` (points and the station of each); each face is refitted on the
-    full-density points `fetch(low, high)` gives of its box, so the caller decides where those come from (the
+    full-density points `read(low, high)` gives of its box, so the caller decides where those come from (the
     cloud in memory, or a tile store). `always`: a single room too (too large to segment in memory).
     """
     from pipeline.building import building_params, find_layout, segment_building
@@ -218,7 +212,7 @@ def segment_as_building(sample: np.ndarray, seen_by: np.ndarray, origins: np.nda
     layout = find_layout(sample, seen_by, origins, settings)
     if layout.single_room and not always:
         return None
-    found = segment_building(sample, seen_by, origins, settings, progress, fetch=fetch, layout=layout)
+    found = segment_building(sample, seen_by, origins, settings, progress, read=read, layout=layout)
     floors = [s.floor_z for s in found.storeys]
     ceilings = [s.ceiling_z for s in found.storeys if s.ceiling_z is not None]
     return Segmentation(min(floors), max(ceilings) if ceilings else None, found.walls, found.warnings,

@@ -1,7 +1,7 @@
 """The building before any wall image: storeys, rooms and each room's wall faces (DESIGN.md §3.1, issue 11).
 
 `segment_building` takes a sample of the whole project (a few million points at most) with the station of
-each point and the scanner positions; `fetch`, when given, returns the full-density points of a box so each
+each point and the scanner positions; `read`, when given, returns the full-density points of a box so each
 face's plane is refitted on all its points. Problems are warnings, never exceptions or hangs.
 """
 
@@ -11,14 +11,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.building.faces import Fetch, pair_faces, room_faces
+from pipeline.box_read import BoxRead
+from pipeline.building.faces import pair_faces, room_faces
 from pipeline.building.rooms import PlanGrid, Room, find_rooms
 from pipeline.building.storeys import StationLevels, Storey, find_storeys, station_levels
 from pipeline.models import BuildingParams, WallParams
 from pipeline.progress import Progress
 from pipeline.walls import Wall
 
-__all__ = ["Building", "Fetch", "Layout", "PlanGrid", "Room", "StationLevels", "Storey", "building_params",
+__all__ = ["Building", "Layout", "PlanGrid", "Room", "StationLevels", "Storey", "building_params",
            "find_layout", "segment_building"]
 
 
@@ -79,7 +80,7 @@ def segment_building(
     params: WallParams | BuildingParams | None = None,
     progress: Progress | None = None,
     *,
-    fetch: Fetch | None = None,
+    read: BoxRead | None = None,
     layout: Layout | None = None,
 ) -> Building:
     """Storeys, rooms and wall faces of a building.
@@ -90,7 +91,7 @@ def segment_building(
         origins: (k, 3) scanner positions, local metres; a row of NaN where unknown.
         params: building thresholds, or wall thresholds with the building defaults.
         progress: told each stage with the fraction done.
-        fetch: (low (3,), high (3,)) → full-density points (n, 3) and stations (n,) of that box, to refit
+        read: (low (3,), high (3,)) → the full-density points of that box (`pipeline.box_read`), to refit
             each face on all its points; without it faces are fitted on `points`.
         layout: storeys and rooms already found by `find_layout` on the same points.
 
@@ -104,7 +105,7 @@ def segment_building(
     faces: list[Wall] = []
     for k, room in enumerate(layout.rooms):
         _report(progress, f"faces of {room.id}", 0.3 + 0.6 * k / len(layout.rooms))
-        found = _ordered(room_faces(points, station, room, settings, fetch))
+        found = _ordered(room_faces(points, station, room, settings, read))
         if not found:
             warnings.append(f"{room.id}: no wall face found")
         faces.extend(found)

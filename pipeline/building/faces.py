@@ -3,7 +3,7 @@
 A face is the part of a wall surface one room sees. Its points are those its room's stations saw in a thin
 ring just outside the room's free floor, between the room's floor and ceiling: furniture stands inside the
 ring and makes no face, and the far side of a partition is outside it. Planes come from sequential RANSAC on
-those points (as in `pipeline.walls`, refitted by least squares, on all points when a fetch of full-density
+those points (as in `pipeline.walls`, refitted by least squares, on all points when a read of full-density
 points is given); extents are judged on the band just below the ceiling (20 cm), which a face must fill over
 at least half its width, so a cabinet that hides a wall's lower part neither cuts the face in two nor
 shortens it, and a cupboard's front is no face. Faces of two rooms that are parallel, face away
@@ -12,11 +12,10 @@ from each other, lie a partition's thickness apart and overlap along their lengt
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 from scipy import ndimage
 
+from pipeline.box_read import BoxRead
 from pipeline.building.rooms import Room
 from pipeline.models import BuildingParams
 from pipeline.walls import (
@@ -33,8 +32,6 @@ from pipeline.walls import (
     _snap_corners,
 )
 
-Fetch = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
-"""(low (3,), high (3,)) box corners, local metres → its full-density points (n, 3) and their stations (n,)."""
 _RANSAC_POINTS = 30_000
 """A room's ring points are thinned to this many for RANSAC; every plane is then refitted on all of them."""
 _MARGIN_M = 0.05
@@ -42,7 +39,7 @@ _MARGIN_M = 0.05
 
 
 def room_faces(points: np.ndarray, station: np.ndarray, room: Room, params: BuildingParams,
-               fetch: Fetch | None = None) -> list[Wall]:
+               read: BoxRead | None = None) -> list[Wall]:
     """The faces of one room (ids unset), their heights from the room's own floor and ceiling."""
     floor_z, ceiling_z = room.floor_z, room.ceiling_z
     if floor_z is None or ceiling_z is None:
@@ -67,8 +64,8 @@ def room_faces(points: np.ndarray, station: np.ndarray, room: Room, params: Buil
     unclaimed = np.ones(len(near), bool)
     for line in sorted(lines, key=lambda candidate: -candidate.support):
         faces.extend(_faces_on(line, near, xy, unclaimed, room, params))
-    if fetch is not None:
-        faces = [_refit_full(face, room, fetch, params) for face in faces]
+    if read is not None:
+        faces = [_refit_full(face, room, read, params) for face in faces]
     for face in faces:
         face.storey, face.room = room.storey, room.id
     return _snap_corners(_reach_hidden_corners(faces, room))
@@ -192,19 +189,19 @@ def _into_room(line: _Line, start: float, stop: float, along: np.ndarray, room: 
     return 1 if ahead > behind else -1 if behind > ahead else 0
 
 
-def _refit_full(face: Wall, room: Room, fetch: Fetch, params: BuildingParams) -> Wall:
+def _refit_full(face: Wall, room: Room, read: BoxRead, params: BuildingParams) -> Wall:
     """The face's plane refitted on all points its room saw near it (the plan points are a sample)."""
     assert room.floor_z is not None and room.ceiling_z is not None
     reach = params.walls.ransac_distance_m
     ends = np.array([face.origin, face.origin + face.u * face.width])
     low = np.append(ends[:, :2].min(axis=0) - reach, room.floor_z + _MARGIN_M)
     high = np.append(ends[:, :2].max(axis=0) + reach, room.ceiling_z - _MARGIN_M)
-    xyz, station = fetch(low, high)
-    s, _, depth = face.frame.to_wall(xyz)
+    points = read(low, high)
+    s, _, depth = face.frame.to_wall(points.xyz)
     close = np.flatnonzero((np.abs(depth) < reach) & (s > 0) & (s < face.width))
     if room.stations:
-        close = close[np.isin(station[close], room.stations)]
-    xyz = xyz[close]
+        close = close[np.isin(points.station[close], room.stations)]
+    xyz = points.xyz[close]
     if len(xyz) < 100:
         return face
     xy = (np.ascontiguousarray(xyz[:, 0]), np.ascontiguousarray(xyz[:, 1]))

@@ -4,17 +4,13 @@ rasteriser on a horizontal frame, and the points of a box from a tile store or f
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from pipeline.geometry import WallFrame
-from pipeline.io import Scan
 from pipeline.models import OrthoParams
 from pipeline.ortho import Window, image_shape, rasterise
-from pipeline.tiles import TileStore
 from pipeline.wallimages import WallSet
 from pipeline.walls import Wall
 
@@ -139,39 +135,3 @@ def window_box(floor: StoreyFloor, window: Window, pixel_size_m: float) -> tuple
     hi = np.array([min(x0 + (col + cols + 1) * pixel_size_m, x1), min(y0 + (height - row + 1) * pixel_size_m, y1),
                    floor.floor_z + FLOOR_BAND_M])
     return lo, hi
-
-
-FloorRead = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray | None]]
-"""(lo, hi) local metres, (3,) each → the points in that box: (N, 3) xyz, (N, 3) uint8 rgb and (N,) the scan of
-each (None when unknown)."""
-
-
-@dataclass(frozen=True)
-class StoreRead:
-    """The points of a box from a project's tile store, with their scans; a path, so a cluster's task carries it
-    and opens the store where it runs."""
-
-    folder: Path
-
-    def __call__(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        points = TileStore.open(self.folder).read_box(lo, hi)
-        return points.xyz, points.rgb, points.station
-
-
-def store_read(store: TileStore) -> StoreRead:
-    """The points of a box from a project's tile store, with their scans."""
-    return StoreRead(store.folder)
-
-
-def scans_read(scans: Sequence[Scan]) -> FloorRead:
-    """The points of a box from scans in memory (`asis detect SCAN...`), the scan of each its index."""
-    def read(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        if not scans:
-            return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8), None
-        inside = [np.flatnonzero(np.all((s.xyz >= lo) & (s.xyz <= hi), axis=1)) for s in scans]
-        xyz = np.concatenate([s.xyz[k] for s, k in zip(scans, inside)])
-        rgb = np.concatenate([s.rgb[k] for s, k in zip(scans, inside)])
-        station = np.concatenate([np.full(len(k), n, np.uint16) for n, k in enumerate(inside)])
-        return xyz, rgb, station
-
-    return read

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.box_read import BoxRead
 from pipeline.finishes.classify import classified_cells
 from pipeline.finishes.features import (
     COLOUR_NAMES,
@@ -32,7 +33,7 @@ from pipeline.finishes.features import (
     surface_pixels,
     with_medians,
 )
-from pipeline.finishes.floor_image import FloorImage, FloorRead, StoreyFloor, floor_shape, image_floor, window_box
+from pipeline.finishes.floor_image import FloorImage, StoreyFloor, floor_shape, image_floor, window_box
 from pipeline.finishes.model import FinishClassifier, load_floor_classifier
 from pipeline.models import FinishParams, OrthoParams
 from pipeline.ortho import Window
@@ -103,10 +104,10 @@ def floor_pieces(floor: StoreyFloor, pixel_size_m: float, cell_px: int) -> list[
 
 @dataclass(frozen=True)
 class PieceTask:
-    """One piece of a storey's floor as a task: where its points are read (a `StoreRead` on a cluster) and the
+    """One piece of a storey's floor as a task: where its points are read (a `StoreBoxes` on a cluster) and the
     parameters; small, never points."""
 
-    read: FloorRead
+    read: BoxRead
     piece: Piece
     ortho: OrthoParams
     params: FinishParams
@@ -196,11 +197,12 @@ def _image(task: PieceTask, margin_px: int) -> tuple[FloorImage | None, Window, 
     it) and the points read for it."""
     window = task.piece.window(margin_px)
     floor, pixel_size_m = task.piece.floor, task.ortho.pixel_size_m
-    xyz, rgb, station = task.read(*window_box(floor, window, pixel_size_m))
-    if len(xyz) == 0:
+    points = task.read(*window_box(floor, window, pixel_size_m))
+    if len(points) == 0:
         return None, window, 0
-    gains = task.gains if station is not None else None
-    return image_floor(xyz, rgb, floor, task.ortho, station=station, gains=gains, window=window), window, len(xyz)
+    image = image_floor(points.xyz, points.rgb, floor, task.ortho, station=points.station, gains=task.gains,
+                        window=window)
+    return image, window, len(points)
 
 
 def _core_cells(piece: Piece, window: Window, cell_px: int) -> tuple[slice, slice]:

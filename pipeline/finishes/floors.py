@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.box_read import BoxRead, StoreBoxes
 from pipeline.distributed import Cluster, Connection, connected, run_tasks
 from pipeline.finishes.cache import save_finish_map, save_seen
 from pipeline.finishes.classes import FLOOR_FINISHES
@@ -36,11 +37,9 @@ from pipeline.finishes.features import colour_medians, floor_cell_features, grid
 from pipeline.finishes.floor_image import (
     FLOOR_BAND_M,
     FloorImage,
-    FloorRead,
     StoreyFloor,
     floor_shape,
     image_floor,
-    store_read,
     storey_floors,
 )
 from pipeline.finishes.floor_pieces import (
@@ -61,13 +60,13 @@ from pipeline.wallcache import wall_gains
 from pipeline.wallimages import WallSet
 
 
-def floor_images(read: FloorRead, wall_set: WallSet, params: OrthoParams | None = None, *,
+def floor_images(read: BoxRead, wall_set: WallSet, params: OrthoParams | None = None, *,
                  gains: np.ndarray | None = None) -> tuple[list[FloorImage], list[str]]:
     """Every storey's floor image, whole (training draws its cells from them; its memory grows with the storey's
     area, where `detect_floors` works in pieces), and a warning per storey whose floor no scan saw.
 
     Args:
-        read: the points of a box (`store_read`, `scans_read`).
+        read: the points of a box (`pipeline.box_read`).
         wall_set: the project's walls (`storey_floors` finds the floors from their faces).
         params: orthoimage parameters.
         gains: (S, 3) the scans' colour gains the walls were imaged with (`WallSet.gains`), or None for the
@@ -83,15 +82,14 @@ def floor_images(read: FloorRead, wall_set: WallSet, params: OrthoParams | None 
     return images, warnings
 
 
-def read_floor(read: FloorRead, floor: StoreyFloor, params: OrthoParams | None = None, *,
+def read_floor(read: BoxRead, floor: StoreyFloor, params: OrthoParams | None = None, *,
                gains: np.ndarray | None = None) -> FloorImage | None:
     """One storey's floor image from the points within `FLOOR_BAND_M` of its floor, None when there are none."""
     x0, y0, x1, y1 = floor.bounds
-    xyz, rgb, station = read(np.array([x0, y0, floor.floor_z - FLOOR_BAND_M]),
-                             np.array([x1, y1, floor.floor_z + FLOOR_BAND_M]))
-    if len(xyz) == 0:
+    points = read(np.array([x0, y0, floor.floor_z - FLOOR_BAND_M]), np.array([x1, y1, floor.floor_z + FLOOR_BAND_M]))
+    if len(points) == 0:
         return None
-    return image_floor(xyz, rgb, floor, params, station=station, gains=gains if station is not None else None)
+    return image_floor(points.xyz, points.rgb, floor, params, station=points.station, gains=gains)
 
 
 def no_floor_warning(floor: StoreyFloor) -> str:
@@ -113,7 +111,7 @@ class FloorRun:
 
 
 def detect_floors(
-    read: FloorRead,
+    read: BoxRead,
     wall_set: WallSet,
     *,
     world_offset: np.ndarray,
@@ -129,7 +127,7 @@ def detect_floors(
     (`pipeline.finishes.floor_pieces`): the one-piece map (`classify_floor`), in the memory of one piece.
 
     Args:
-        read: the points of a box (`store_read`, `scans_read`; on a cluster a `StoreRead`, which pickles).
+        read: the points of a box (`pipeline.box_read`; on a cluster a `StoreBoxes`, which pickles).
         wall_set: the walls found (their faces give each storey's floor height and extent).
         world_offset: (3,) world = local + offset, for the records' origins.
         ortho: orthoimage parameters (pixel size, pinholes).
@@ -167,7 +165,7 @@ def detect_floors(
 
 
 def storey_floor_map(
-    read: FloorRead,
+    read: BoxRead,
     floor: StoreyFloor,
     *,
     ortho: OrthoParams,
@@ -272,7 +270,7 @@ def project_floors(project: Project, wall_set: WallSet, cache: Path, params: Fin
     started = time.perf_counter()
     params = params or FinishParams()
     store = project_store(project)
-    run = detect_floors(store_read(store), wall_set, world_offset=project.offset, ortho=project.record.ortho,
+    run = detect_floors(StoreBoxes(store.folder), wall_set, world_offset=project.offset, ortho=project.record.ortho,
                         params=params, gains=wall_gains(cache, wall_set, store), progress=progress,
                         cluster=cluster, reads=[store.folder])
     for finish_map, seen in zip(run.maps, run.seen):

@@ -26,6 +26,7 @@ from typing import Any, TypeVar
 import cv2
 import numpy as np
 
+from pipeline.box_read import StoreBoxes
 from pipeline.evaluate_finishes import paired_faces, storey_rooms, truth_finish_image, truth_floor_image
 from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
 from pipeline.finishes.features import (
@@ -39,7 +40,7 @@ from pipeline.finishes.features import (
     surface_pixels,
 )
 from pipeline.finishes.floor_image import StoreyFloor
-from pipeline.finishes.floors import FloorImage, floor_images, store_read
+from pipeline.finishes.floors import FloorImage, floor_images
 from pipeline.models import BuildingTruth, FinishParams
 from pipeline.project import Project, open_project
 from pipeline.tiles import project_store
@@ -228,7 +229,7 @@ def labelled_floor_images(folder: Path) -> list[tuple[FloorImage, np.ndarray]]:
     project, wall_set, truth = _labelled_project(folder)
     store = project_store(project)
     gains = wall_gains(cache_folder(project), wall_set, store)
-    images, _ = floor_images(store_read(store), wall_set, project.record.ortho, gains=gains)
+    images, _ = floor_images(StoreBoxes(store.folder), wall_set, project.record.ortho, gains=gains)
     labelled = []
     for image in images:
         origin = image.floor.frame.origin + project.offset

@@ -12,6 +12,7 @@ import pytest
 from pipeline.freestanding import Cluster, completed, detect_free_standing, find_objects, recognise
 from pipeline.library import LibraryError, load_library
 from pipeline.models import DetectionsFile, FreeStandingParams, LibraryEntry
+from pipeline.tiles import Points
 from pipeline.walls import Wall
 
 RNG = np.random.default_rng(5)
@@ -174,7 +175,8 @@ def test_detections_of_no_wall_round_trip_through_the_detections_file(tmp_path: 
     xyz, rgb = _scene()
     (tmp_path / "library.json").write_text(json.dumps({"objects": [
         {"name": "crate", "ifc_class": "IfcFurniture", "size_mm": [500, 900, 400], "free_standing": True}]}))
-    run = detect_free_standing(lambda lo, hi: (xyz, rgb), [_wall()], load_library(tmp_path),
+    everything = Points(xyz, rgb, np.zeros(len(xyz), np.uint16), np.arange(len(xyz), dtype=np.uint64))
+    run = detect_free_standing(lambda lo, hi: everything, [_wall()], load_library(tmp_path),
                                offset=np.array([100.0, 200.0, 10.0]), params=FreeStandingParams())
     assert [d.type for d in run.detections] == ["crate"]
     found = run.detections[0]

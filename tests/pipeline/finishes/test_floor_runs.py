@@ -18,10 +18,11 @@ import pytest
 from app.cli import main
 from examples.building.floors import FloorRegion, floor_look
 from pipeline import survey, wallcache, wallimages
+from pipeline.box_read import StoreBoxes
 from pipeline.errors import Cancelled
 from pipeline.finishes import floor_pieces, floors
 from pipeline.finishes.cache import load_finish_map, load_seen
-from pipeline.finishes.floor_image import store_read, storey_floors
+from pipeline.finishes.floor_image import storey_floors
 from pipeline.io.ply import write_ply
 from pipeline.models import BuildingTruth, TruthFinish, TruthFloorRegion, TruthRoom, TruthStorey
 from pipeline.progress import Progress
@@ -221,7 +222,7 @@ def test_a_projects_floor_reads_its_tile_store_a_piece_at_a_time(walled: tuple[P
     widest_m = (50 + 2 * floor_pieces.margin_cells(4, project.record.ortho.pinhole_px)) * 0.02 + 0.01
     assert max(float(e[:2].max()) for e in extents) <= widest_m < floor.bounds[2] - floor.bounds[0]
     store = project_store(project)
-    image = floors.read_floor(store_read(store), floor, project.record.ortho, gains=wall_set.gains)
+    image = floors.read_floor(StoreBoxes(store.folder), floor, project.record.ortho, gains=wall_set.gains)
     assert image is not None
     whole = floors.classify_floor(image)
     assert whole is not None and len(whole.regions) >= 2

@@ -38,6 +38,7 @@ from pipeline.finishes.train import (
 )
 from pipeline.models import FinishParams, OrthoParams, TruthFloorRegion, TruthRoom
 from pipeline.progress import Progress
+from pipeline.tiles import Points, in_box
 
 WIDTH_M, DEPTH_M = 3.0, 2.0
 LOOKS: dict[FloorFinish, tuple[tuple[float, float, float], float]] = {
@@ -170,8 +171,8 @@ def test_a_storey_with_no_floor_points_is_a_warning_not_a_crash(trained: FinishC
     x0, y0, x1, y1 = floors[0].bounds
     assert x0 == pytest.approx(-0.05) and x1 == pytest.approx(4.05) and y1 - y0 == pytest.approx(0.1)
 
-    def nothing(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8), None
+    def nothing(lo: np.ndarray, hi: np.ndarray) -> Points:
+        return Points.concatenate([])
 
     run = detect_floors(nothing, wall_set, world_offset=np.zeros(3), classifier=trained)
     assert run.records == [] and run.maps == []
@@ -283,17 +284,17 @@ def test_any_tone_scales_each_cell_s_brightness_but_not_its_texture() -> None:
 
 @dataclasses.dataclass(frozen=True)
 class _Recorded:
-    """The points of a box from points in memory (scans of no station), every box asked for kept in `asked`
+    """The points of a box from points in memory (all of station 0), every box asked for kept in `asked`
     (in this process: a cluster's workers record in their own)."""
 
     xyz: np.ndarray
     rgb: np.ndarray
     asked: list[tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=list, compare=False)
 
-    def __call__(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    def __call__(self, lo: np.ndarray, hi: np.ndarray) -> Points:
         self.asked.append((lo, hi))
-        inside = np.all((self.xyz >= lo) & (self.xyz <= hi), axis=1)
-        return self.xyz[inside], self.rgb[inside], None
+        inside = np.flatnonzero(in_box(self.xyz, lo, hi))
+        return Points(self.xyz[inside], self.rgb[inside], np.zeros(len(inside), np.uint16), inside.astype(np.uint64))
 
 
 SMALL_PIECE_CELLS = 40
