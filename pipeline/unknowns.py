@@ -239,18 +239,27 @@ def _roll_deg(mask: np.ndarray) -> float:
     """The relief's turn (`MeasuredBox.roll_deg`): of its principal axis when it is elongated (second moments
     average over every pixel, finer than a pixel), else of its least-area rectangle; 0 when within the fit's noise
     (`_TURN_PX` over the longer side)."""
-    rows, columns = np.nonzero(mask)
-    points = np.column_stack([columns, -rows]).astype(np.float32)  # v up: counter-clockwise as seen
-    corners = cv2.boxPoints(cv2.minAreaRect(points))
+    corners = cv2.boxPoints(cv2.minAreaRect(_row_ends(mask)))
     side = corners[1] - corners[0]
     angle = float(np.degrees(np.arctan2(side[1], side[0])))
-    spread, axes = np.linalg.eigh(np.cov(points.T.astype(np.float64)))
+    moments = cv2.moments(mask.astype(np.uint8), binaryImage=True)  # central: the covariance times the area
+    spread, axes = np.linalg.eigh(np.array([[moments["mu20"], -moments["mu11"]], [-moments["mu11"], moments["mu02"]]]))
     if spread[1] >= _ELONGATED * spread[0]:
         angle = float(np.degrees(np.arctan2(axes[1, 1], axes[0, 1])))
     roll = (angle + 45.0) % 90.0 - 45.0  # the side nearest the horizontal is the width
     roll = 45.0 if roll == -45.0 else roll
     longer = float(max(np.linalg.norm(corners[1] - corners[0]), np.linalg.norm(corners[2] - corners[1])))
     return roll if abs(np.sin(np.radians(roll))) * longer >= _TURN_PX else 0.0
+
+
+def _row_ends(mask: np.ndarray) -> np.ndarray:
+    """(n, 2) float32 the first and last pixel of each row of `mask` as (column, −row), as `_roll_deg` takes its
+    points: their convex hull is every pixel's, so their least-area rectangle is too, for a fiftieth of the
+    points of a large relief."""
+    filled = np.flatnonzero(mask.any(axis=1))
+    first = mask[filled].argmax(axis=1)
+    last = mask.shape[1] - 1 - mask[filled, ::-1].argmax(axis=1)
+    return np.column_stack([np.concatenate([first, last]), -np.concatenate([filled, filled])]).astype(np.float32)
 
 
 def _measure_turned(relief: np.ndarray, smooth: np.ndarray, rgb: np.ndarray, count: np.ndarray, mask: np.ndarray,
