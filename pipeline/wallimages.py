@@ -232,7 +232,11 @@ def store_station_gains(store: TileStore, walls: list[Wall]) -> np.ndarray:
         crossed |= (depth.min(axis=1) < reach) & (depth.max(axis=1) > -reach)
 
     def chosen(points: Points) -> np.ndarray:
-        return (points.index % np.uint64(step) == 0) & on_wall_planes(points.xyz, walls)
+        # the step first: the planes are tested on one point in `step`, not on every point against every plane
+        sampled = np.flatnonzero(points.index % np.uint64(step) == 0)
+        keep = np.zeros(len(points), bool)
+        keep[sampled[on_wall_planes(np.take(points.xyz, sampled, axis=0), walls)]] = True
+        return keep
 
     samples = store.read(store.select(crossed, chosen))[0]
     return gains_from(samples.rgb, samples.station, len(store.stations))
