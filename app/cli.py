@@ -470,7 +470,7 @@ def _walls(args: argparse.Namespace) -> int:
 
 
 def _detect(args: argparse.Namespace) -> int:
-    from pipeline.box_read import scans_boxes
+    from pipeline.box_read import StoreBoxes, scans_boxes
     from pipeline.classify.learned import Classifier, project_classifier
     from pipeline.finishes.cache import save_finish_map
     from pipeline.finishes.floors import FloorRun, detect_floors, project_floors
@@ -524,8 +524,13 @@ def _detect(args: argparse.Namespace) -> int:
                      cache=cache, classifier=classifier, finishes=finish_params,
                      unknowns=None if args.no_unknowns else UnknownParams(), tiles=tiles)
         if library.free_standing and args.walls is None:
-            read = project_store(project).read_box if project_mode else scans_boxes(scan_set.scans)
-            standing = on_wall_set(wall_set, read, library, offset=project.offset if project_mode else scan_set.offset)
+            if project_mode:  # each storey a task where the workers are: they read the project's tile store
+                store = project_store(project)
+                standing = on_wall_set(wall_set, StoreBoxes(store.folder), library, offset=project.offset,
+                                       cluster=connection, reads=[store.folder], progress=progress)
+            else:  # the scans are in this process's memory
+                standing = on_wall_set(wall_set, scans_boxes(scan_set.scans), library, offset=scan_set.offset,
+                                       progress=progress)
             run.detections.extend(standing.detections)
             run.stage_seconds["free-standing"] = standing.seconds
         floors = FloorRun()

@@ -22,17 +22,22 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import cv2
 import numpy as np
 import open3d as o3d
 from scipy.spatial import cKDTree
 
+from pipeline import distributed
 from pipeline.box_read import BoxRead
 from pipeline.library import Library
 from pipeline.models import Alternative, Detection, FreeStandingParams, LibraryEntry, OrientedBox
+from pipeline.progress import Progress
 from pipeline.wallimages import WallSet
 from pipeline.walls import Wall
+
+PROGRESS_STAGE = "free-standing objects"
 
 TOP_QUANTILE = 0.999
 """An object's top is this quantile of its heights, not the highest point: a few stray returns strung above a
@@ -47,6 +52,10 @@ hundred)."""
 ELONGATED = 1.5
 """A footprint this many times longer than wide stands with its long side to a wall (cabinets, shelves, desks,
 radiators): its back is hidden and measured short, so the wall its end is near may be nearer."""
+
+Workers = distributed.Cluster | distributed.Connection | None
+"""Where the storeys run: a Dask cluster to open, an open one, or None for this process (this module's own
+`Cluster` is an object's points)."""
 
 Doors = Mapping[str, Sequence[tuple[float, float]]]
 """Face id → the (u0, u1) spans of its door openings, metres along the face (`WallRecord.openings`)."""
@@ -191,11 +200,13 @@ def view_colours(library: Library) -> dict[str, list[np.ndarray]]:
 
 def detect_free_standing(read: BoxRead, faces: Sequence[Wall], library: Library, *, offset: np.ndarray,
                          floor_z: float | None = None, params: FreeStandingParams | None = None,
-                         doors: Doors | None = None) -> FreeStandingRun:
+                         doors: Doors | None = None, cluster: Workers = None,
+                         reads: Sequence[Path] = (), progress: Progress | None = None) -> FreeStandingRun:
     """Free-standing objects of every storey, recognised among the library's free-standing entries.
 
     Args:
-        read: the points of a box (`pipeline.box_read`; full density: the boxes are measured to centimetres).
+        read: the points of a box (`pipeline.box_read`; full density: the boxes are measured to centimetres; on
+            a cluster a `StoreBoxes`, which pickles).
         faces: every wall face, local frame, with its storey (faces of no storey are one storey).
         library: its entries marked `free_standing` are what is looked for (none: nothing is).
         offset: (3,) world = local + offset; detections are in world metres.
@@ -203,6 +214,9 @@ def detect_free_standing(read: BoxRead, faces: Sequence[Wall], library: Library,
             its faces' bottoms.
         params: thresholds (default `FreeStandingParams()`).
         doors: the faces' door openings (`find_objects`).
+        cluster: each storey as a task on this Dask cluster (None: in this process, one after the other).
+        reads: what the storeys read (the tile store's folder), checked to be seen by every worker.
+        progress: told `PROGRESS_STAGE` and the storeys done.
 
     Returns the detections (`wall` None, `box` in world metres, status `proposed`, storey and room of the face
     each stands against) and the clusters that fit no entry.
@@ -217,31 +231,59 @@ def detect_free_standing(read: BoxRead, faces: Sequence[Wall], library: Library,
     storeys: dict[str | None, list[Wall]] = {}
     for face in faces:
         storeys.setdefault(face.storey, []).append(face)
-    for storey, own in sorted(storeys.items(), key=lambda item: str(item[0])):
-        floor = floor_z if floor_z is not None and len(storeys) == 1 else float(
-            np.median([f.origin[2] for f in own]))
-        ends = np.concatenate([[f.origin[:2], f.origin[:2] + f.u[:2] * f.width] for f in own])
-        lo = np.array([*(ends.min(axis=0) - 0.3), floor - 0.05])
-        hi = np.array([*(ends.max(axis=0) + 0.3), floor + params.top_m])
-        points = read(lo, hi)
-        for cluster in find_objects(points.xyz, points.rgb, floor_z=floor, faces=own, params=params, doors=doors):
-            fits = recognise(cluster, entries, colours, params)
-            if not fits:
-                run.unrecognised.append(cluster)
-                continue
-            run.detections.append(_detection(completed(cluster, fits[0][0]), fits, storey, offset))
+    tasks = [StoreyTask(read, storey, own, floor_z if floor_z is not None and len(storeys) == 1 else float(
+                 np.median([f.origin[2] for f in own])), entries, colours, params, dict(doors or {}), offset)
+             for storey, own in sorted(storeys.items(), key=lambda item: str(item[0]))]
+    for found in distributed.run_tasks(storey_objects, tasks, cluster=cluster, progress=progress,
+                                       what=PROGRESS_STAGE, reads=reads):
+        run.detections.extend(found.detections)
+        run.unrecognised.extend(found.unrecognised)
     run.seconds = time.perf_counter() - started
     return run
 
 
+@dataclass(frozen=True)
+class StoreyTask:
+    """One storey's free-standing objects as a task: where its points are read and what is looked for."""
+
+    read: BoxRead
+    storey: str | None
+    faces: list[Wall]
+    floor_z: float
+    entries: list[LibraryEntry]
+    colours: dict[str, list[np.ndarray]]
+    params: FreeStandingParams
+    doors: dict[str, Sequence[tuple[float, float]]]
+    offset: np.ndarray
+
+
+def storey_objects(task: StoreyTask) -> FreeStandingRun:
+    """The free-standing objects of one storey: the points from its floor up to `top_m` over its faces' plan
+    extent (and 30 cm more) clustered, boxed and recognised."""
+    found = FreeStandingRun()
+    ends = np.concatenate([[f.origin[:2], f.origin[:2] + f.u[:2] * f.width] for f in task.faces])
+    lo = np.array([*(ends.min(axis=0) - 0.3), task.floor_z - 0.05])
+    hi = np.array([*(ends.max(axis=0) + 0.3), task.floor_z + task.params.top_m])
+    points = task.read(lo, hi)
+    for cluster in find_objects(points.xyz, points.rgb, floor_z=task.floor_z, faces=task.faces, params=task.params,
+                                doors=task.doors):
+        fits = recognise(cluster, task.entries, task.colours, task.params)
+        if not fits:
+            found.unrecognised.append(cluster)
+            continue
+        found.detections.append(_detection(completed(cluster, fits[0][0]), fits, task.storey, task.offset))
+    return found
+
+
 def on_wall_set(wall_set: WallSet, read: BoxRead, library: Library, *, offset: np.ndarray,
-                params: FreeStandingParams | None = None) -> FreeStandingRun:
+                params: FreeStandingParams | None = None, cluster: Workers = None,
+                reads: Sequence[Path] = (), progress: Progress | None = None) -> FreeStandingRun:
     """`detect_free_standing` over the faces of a wall set (its floor for a single room, its door openings)."""
     faces = [image.wall for image in wall_set.images]
     doors = {image.wall.id: [(o.u0, o.u1) for o in image.record.openings if o.kind == "door"]
              for image in wall_set.images}
     return detect_free_standing(read, faces, library, offset=offset, floor_z=wall_set.floor_z, params=params,
-                                doors=doors)
+                                doors=doors, cluster=cluster, reads=reads, progress=progress)
 
 
 def box_record(cluster: Cluster, offset: np.ndarray) -> OrientedBox:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -9,10 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline.distributed import Cluster as DaskCluster
+from pipeline.distributed import Connection
 from pipeline.freestanding import Cluster, completed, detect_free_standing, find_objects, recognise
 from pipeline.library import LibraryError, load_library
 from pipeline.models import DetectionsFile, FreeStandingParams, LibraryEntry
-from pipeline.tiles import Points
+from pipeline.progress import Progress
+from pipeline.tiles import Points, in_box
 from pipeline.walls import Wall
 
 RNG = np.random.default_rng(5)
@@ -185,6 +189,44 @@ def test_detections_of_no_wall_round_trip_through_the_detections_file(tmp_path: 
     document = DetectionsFile(walls=[], detections=run.detections)
     again = DetectionsFile.model_validate_json(document.model_dump_json())
     assert again.detections == run.detections
+
+
+@dataclasses.dataclass(frozen=True)
+class _InMemory:
+    """The points of a box from points in memory; a dataclass, so a cluster's task pickles it."""
+
+    xyz: np.ndarray
+    rgb: np.ndarray
+
+    def __call__(self, lo: np.ndarray, hi: np.ndarray) -> Points:
+        rows = np.flatnonzero(in_box(self.xyz, lo, hi))
+        return Points(self.xyz[rows], self.rgb[rows], np.zeros(len(rows), np.uint16), rows.astype(np.uint64))
+
+
+@pytest.mark.filterwarnings("ignore:Sending large graph")  # the points in memory travel with the tasks
+def test_storeys_on_two_workers_find_what_one_process_finds(tmp_path: Path) -> None:
+    ground, upper = _scene(box_yaw_deg=23.0), _scene(box_yaw_deg=-40.0)
+    lift = np.array([0.0, 0.0, 3.0], np.float32)
+    read = _InMemory(np.concatenate([ground[0], upper[0] + lift]), np.concatenate([ground[1], upper[1]]))
+    faces = []  # each storey's room closed by a far wall at y = 3 m, so its floor is read between the two
+    for k, storey in enumerate(("S1", "S2")):
+        near = _wall()
+        far = Wall(origin=np.array([0.0, 3.0, 0.0]), normal=np.array([0.0, -1.0, 0.0]), width=6.0, height=2.6,
+                   inliers=0, rms_m=0.0, id="", storey=storey, room="R1")
+        for n, face in enumerate((near, far)):
+            face.origin, face.storey, face.id = face.origin + k * lift, storey, f"W{2 * k + n + 1}"
+        faces += [near, far]
+    (tmp_path / "library.json").write_text(json.dumps({"objects": [
+        {"name": "crate", "ifc_class": "IfcFurniture", "size_mm": [500, 900, 400], "free_standing": True}]}))
+    library = load_library(tmp_path)
+    serial = detect_free_standing(read, faces, library, offset=np.zeros(3))
+    told: list[str] = []
+    with Connection(DaskCluster(workers=2)) as connection:
+        spread = detect_free_standing(read, faces, library, offset=np.zeros(3), cluster=connection,
+                                      progress=Progress(lambda stage, _: told.append(stage)))
+    assert [(d.type, d.storey) for d in serial.detections] == [("crate", "S1"), ("crate", "S2")]
+    assert spread.detections == serial.detections
+    assert told == ["free-standing objects: 0/2", "free-standing objects: 1/2", "free-standing objects: 2/2"]
 
 
 def test_a_free_standing_entry_without_a_size_names_the_file(tmp_path: Path) -> None:
