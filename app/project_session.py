@@ -28,6 +28,7 @@ from app.truth import from_detections, truth_elements, truth_file
 from app.uploads import MAX_TRUTH_BYTES, inside_project, parse_truth, store_image_upload, store_scan_upload
 from pipeline import atomic, freestanding
 from pipeline.bim.overlay import DesignOverlay, design_overlay, wall_residuals
+from pipeline.box_read import StoreBoxes
 from pipeline.classify.learned import LEARNED_FILE, Classifier, library_classifier, project_classifier
 from pipeline.classify.reviews import ReviewedPlace, TooFewReviews, learn_from_reviews, reviewed_label
 from pipeline.crop import Crop, wall_crop
@@ -589,8 +590,9 @@ class ProjectSession:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise
         if wall is None and library.free_standing:
-            standing = freestanding.on_wall_set(wall_set, project_store(self.project).read_box,
-                                                library, offset=self.project.offset)
+            store = project_store(self.project)  # each storey a task where the workers are, as in `asis detect`
+            standing = freestanding.on_wall_set(wall_set, StoreBoxes(store.folder), library, offset=self.project.offset,
+                                                cluster=connection, reads=[store.folder], progress=progress)
             run.detections.extend(standing.detections)
         floor_run = None
         if floors and wall is None:
