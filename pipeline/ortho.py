@@ -131,10 +131,23 @@ def _mean_colour(pixel: np.ndarray, colours: np.ndarray, count: np.ndarray, weig
 
 
 def _majority(pixel: np.ndarray, station: np.ndarray, pixels: int) -> np.ndarray:
-    """The scan with most front-layer points in each pixel (ties: lowest index)."""
-    scans = int(station.max()) + 1 if len(station) else 1
-    votes = np.bincount(pixel * scans + station, minlength=pixels * scans).reshape(pixels, scans)
-    return np.where(votes.sum(axis=1) > 0, votes.argmax(axis=1), -1).astype(np.int16)
+    """The scan with most front-layer points in each pixel (ties: lowest index), -1 where none is.
+
+    Counted per (pixel, scan) pair that occurs, not in a pixels × scans table: a wall of a project of hundreds
+    of scans would need gigabytes for the few scans that see it.
+    """
+    chosen = np.full(pixels, -1, np.int16)
+    if not len(pixel):
+        return chosen
+    scans = int(station.max()) + 1
+    pairs, votes = np.unique(pixel.astype(np.int64) * scans + station, return_counts=True)
+    owner, scan = np.divmod(pairs, scans)
+    order = np.lexsort((scan, -votes, owner))  # per pixel: most votes first, then the lowest scan
+    first = np.ones(len(order), bool)
+    first[1:] = owner[order[1:]] != owner[order[:-1]]
+    best = order[first]
+    chosen[owner[best]] = scan[best]
+    return chosen
 
 
 def _despike(depth: np.ndarray, spike_mm: float) -> np.ndarray:

@@ -153,6 +153,21 @@ def test_each_pixel_names_the_scan_with_most_points_and_gains_and_weights_shape_
     assert raster.count[first] == 3 and raster.count[second] == 2
 
 
+def test_the_scan_map_of_a_wall_costs_its_own_scans_not_the_projects() -> None:
+    """Scans 30,000 and 30,001 of a large project on a 12 × 3 m wall: a pixels × scans table of votes would
+    take 1.4 M × 30,002 × 8 bytes (over 300 GB); the map is the same as for scans 0 and 1."""
+    wall = Wall(origin=np.zeros(3), normal=np.array([0.0, 1.0, 0.0]), width=12.0, height=3.0, inliers=0, rms_m=0.0)
+    rng = np.random.default_rng(3)
+    s, t = rng.uniform(0, 12, 50_000), rng.uniform(0, 3, 50_000)
+    points = wall.frame.to_world(s, t).astype(np.float32)
+    colours = np.full((len(points), 3), 128, np.uint8)
+    scans = rng.integers(0, 2, len(points))
+    few = rasterise(points, colours, wall, OrthoParams(pinhole_px=0), station=scans)
+    many = rasterise(points, colours, wall, OrthoParams(pinhole_px=0), station=scans + 30_000)
+    assert few.station is not None and many.station is not None and (few.station >= 0).sum() > 40_000
+    np.testing.assert_array_equal(many.station, np.where(few.station >= 0, few.station + 30_000, -1))
+
+
 def test_a_one_pixel_spike_takes_its_neighbours_median_and_a_pinhole_their_mean() -> None:
     wall = _flat_wall()
     frame = wall.frame
