@@ -12,7 +12,7 @@ A single room of at most `IN_MEMORY_POINTS` is segmented in memory as `segment_w
 from __future__ import annotations
 
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +54,8 @@ def project_walls(project: Project, progress: Progress | None = None, *, force: 
     (folder / "walls.json").unlink(missing_ok=True)
     folder.mkdir(parents=True, exist_ok=True)
     gains = store_station_gains(store, segmentation.walls)
-    tasks = [ImageTask(store.folder, folder, wall, segmentation, ortho_params, gains) for wall in segmentation.walls]
+    structure = imaging_structure(segmentation)
+    tasks = [ImageTask(store.folder, folder, wall, structure, ortho_params, gains) for wall in segmentation.walls]
     imaged = run_tasks(image_face, tasks, cluster=cluster, progress=progress, what="orthoimages",
                        reads=[store.folder, folder])
     warnings = list(segmentation.warnings)
@@ -100,7 +101,8 @@ class ImageTask:
     cache: Path
     wall: Wall
     structure: Segmentation
-    """Every face, floor and ceiling (what is not clutter) and the rooms (whose stations see each face)."""
+    """Every face, floor and ceiling (what is not clutter) and the rooms (whose stations see each face), without
+    their plan masks (`imaging_structure`)."""
     params: OrthoParams
     gains: np.ndarray
     """(S, 3) per-scan colour gains, computed once for all faces."""
@@ -117,6 +119,13 @@ class ImagedFace:
     spread: tuple[float, float] | None
     sparse: str
     """Why too little of it was seen to recognise on (`sparse_warning`), or ""."""
+
+
+def imaging_structure(segmentation: Segmentation) -> Segmentation:
+    """The segmentation an image task carries: its rooms without their plan masks, which imaging does not read
+    (it takes each room's stations and heights). A mask covers its storey's whole plan grid, so the masks grow
+    with rooms × storey area: 81 MB on a terrace of 11 houses, sent with every task."""
+    return replace(segmentation, rooms=[replace(room, mask=np.zeros((0, 0), bool)) for room in segmentation.rooms])
 
 
 def image_face(task: ImageTask) -> ImagedFace:

@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import json
+import pickle
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from pipeline.io import Scan
-from pipeline.models import OrthoParams
+from pipeline.io.ply import write_ply
+from pipeline.models import OrthoParams, WallParams
 from pipeline.ortho import image_shape
-from pipeline.wallimages import image_walls
+from pipeline.survey import imaging_structure, segment_store
+from pipeline.tiles import build_store
+from pipeline.wallimages import image_wall_from_store, image_walls, store_station_gains
 from pipeline.walls import Segmentation, segment_walls
 from tests.pipeline.synthetic import two_storey_building
 
@@ -48,3 +55,22 @@ def test_each_face_is_imaged_between_its_own_floor_and_ceiling(scans, segmentati
         assert image.rgb.shape[:2] == image_shape(image.wall, params.pixel_size_m)
         assert image.record.storey == image.wall.storey and image.record.room == image.wall.room
         assert image.valid.mean() > 0.6, image.record.id  # no storey's points fall off its faces' images
+
+
+def test_an_image_task_carries_the_rooms_without_their_plans_and_images_the_same(scans: list[Scan],
+                                                                                 tmp_path: Path) -> None:
+    for scan in scans:
+        write_ply(tmp_path / scan.name, np.asarray(scan.xyz, np.float64), np.asarray(scan.rgb))
+    (tmp_path / "poses.json").write_text(json.dumps({"scans": {s.name: {"origin": list(s.origin)} for s in scans}}))
+    store = build_store(tmp_path / "tiles", [tmp_path / s.name for s in scans])
+    segmentation = segment_store(store, WallParams())
+    light = imaging_structure(segmentation)
+    assert len(light.rooms) == len(segmentation.rooms) == 5
+    assert len(pickle.dumps(light)) < len(pickle.dumps(segmentation)) / 3
+    params, gains = OrthoParams(pixel_size_m=0.02), store_station_gains(store, segmentation.walls)
+    for wall in segmentation.walls[::3]:
+        full = image_wall_from_store(store, wall, segmentation, params, gains=gains)
+        task = image_wall_from_store(store, wall, light, params, gains=gains)
+        assert full.valid.mean() > 0.6 and task.record == full.record, wall.id
+        for name in ("depth_mm", "rgb", "valid", "visible"):
+            np.testing.assert_array_equal(getattr(task, name), getattr(full, name), err_msg=f"{wall.id} {name}")
