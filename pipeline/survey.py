@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.box_read import StoreBoxes
 from pipeline.distributed import Cluster, Connection, run_tasks
 from pipeline.models import OrthoParams, WallParams, WallRecord
 from pipeline.progress import Progress
@@ -50,7 +51,7 @@ def project_walls(project: Project, progress: Progress | None = None, *, force: 
         if cached is not None:
             return cached, True
     store = project_store(project, progress)
-    segmentation = segment_store(store, wall_params, progress)
+    segmentation = segment_store(store, wall_params, progress, cluster=cluster)
     (folder / "walls.json").unlink(missing_ok=True)
     folder.mkdir(parents=True, exist_ok=True)
     gains = store_station_gains(store, segmentation.walls)
@@ -80,13 +81,16 @@ def project_walls(project: Project, progress: Progress | None = None, *, force: 
     return wall_set, False
 
 
-def segment_store(store: TileStore, params: WallParams, progress: Progress | None = None) -> Segmentation:
-    """Storeys, rooms and faces of a tile store's points (see the module docstring for the memory bound)."""
+def segment_store(store: TileStore, params: WallParams, progress: Progress | None = None, *,
+                  cluster: Cluster | Connection | None = None) -> Segmentation:
+    """Storeys, rooms and faces of a tile store's points (see the module docstring for the memory bound); with
+    `cluster`, each room's faces are a task there."""
     sample = store.sample(building_sample_points(params), seed=params.seed)
 
     large = store.n_points > IN_MEMORY_POINTS
-    found = segment_as_building(sample.xyz, sample.station, store.origins(), params, progress, store.read_box,
-                                always=large)
+    read = store.read_box if cluster is None else StoreBoxes(store.folder)  # a task carries the store's path
+    found = segment_as_building(sample.xyz, sample.station, store.origins(), params, progress, read,
+                                always=large, cluster=cluster, reads=[store.folder])
     if found is not None:
         return found
     everything = store.read_box(np.full(3, -np.inf), np.full(3, np.inf))

@@ -12,7 +12,9 @@ wall as a person in the room sees it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -27,6 +29,7 @@ if TYPE_CHECKING:
 
     from pipeline.box_read import BoxRead
     from pipeline.building import Room, Storey
+    from pipeline.distributed import Cluster, Connection
 
 Z = np.array([0.0, 0.0, 1.0])
 _HEIGHT_MARGIN_M = 0.05
@@ -199,12 +202,15 @@ def building_sample_points(params: WallParams) -> int:
 
 
 def segment_as_building(sample: np.ndarray, seen_by: np.ndarray, origins: np.ndarray, params: WallParams,
-                        progress: Progress | None, read: BoxRead, *, always: bool = False) -> Segmentation | None:
+                        progress: Progress | None, read: BoxRead, *, always: bool = False,
+                        cluster: Cluster | Connection | None = None, reads: Sequence[Path] = ()
+                        ) -> Segmentation | None:
     """The faces of each room (`pipeline.building`) when the scans hold more than one storey or room, else None.
 
     Storeys and rooms are found on `sample` (points and the station of each); each face is refitted on the
     full-density points `read(low, high)` gives of its box, so the caller decides where those come from (the
-    cloud in memory, or a tile store). `always`: a single room too (too large to segment in memory).
+    cloud in memory, or a tile store). `always`: a single room too (too large to segment in memory). `cluster`,
+    `reads`: each room's faces as a task there (`segment_building`).
     """
     from pipeline.building import building_params, find_layout, segment_building
 
@@ -212,7 +218,8 @@ def segment_as_building(sample: np.ndarray, seen_by: np.ndarray, origins: np.nda
     layout = find_layout(sample, seen_by, origins, settings)
     if layout.single_room and not always:
         return None
-    found = segment_building(sample, seen_by, origins, settings, progress, read=read, layout=layout)
+    found = segment_building(sample, seen_by, origins, settings, progress, read=read, layout=layout,
+                             cluster=cluster, reads=reads)
     floors = [s.floor_z for s in found.storeys]
     ceilings = [s.ceiling_z for s in found.storeys if s.ceiling_z is not None]
     return Segmentation(min(floors), max(ceilings) if ceilings else None, found.walls, found.warnings,

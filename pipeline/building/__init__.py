@@ -7,16 +7,19 @@ face's plane is refitted on all its points. Problems are warnings, never excepti
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from pipeline.box_read import BoxRead
-from pipeline.building.faces import pair_faces, room_faces
+from pipeline.building.faces import RoomTask, faces_of_room, pair_faces, ring_points
 from pipeline.building.rooms import PlanGrid, Room, find_rooms
 from pipeline.building.storeys import StationLevels, Storey, find_storeys, station_levels
+from pipeline.distributed import Cluster, Connection, run_tasks
 from pipeline.models import BuildingParams, WallParams
-from pipeline.progress import Progress
+from pipeline.progress import Progress, within
 from pipeline.walls import Wall
 
 __all__ = ["Building", "Layout", "PlanGrid", "Room", "StationLevels", "Storey", "building_params",
@@ -82,6 +85,8 @@ def segment_building(
     *,
     read: BoxRead | None = None,
     layout: Layout | None = None,
+    cluster: Cluster | Connection | None = None,
+    reads: Sequence[Path] = (),
 ) -> Building:
     """Storeys, rooms and wall faces of a building.
 
@@ -94,6 +99,9 @@ def segment_building(
         read: (low (3,), high (3,)) → the full-density points of that box (`pipeline.box_read`), to refit
             each face on all its points; without it faces are fitted on `points`.
         layout: storeys and rooms already found by `find_layout` on the same points.
+        cluster: each room's faces as a task on this Dask cluster (`read` must then pickle: a `StoreBoxes`);
+            None: in this process, one room after the other.
+        reads: what the rooms' tasks read (the tile store's folder), checked to be seen by every worker.
 
     Returns:
         Storeys bottom-up (S1…), rooms (S1-R1…), faces (W1… by storey, room, then direction) and warnings.
@@ -103,12 +111,12 @@ def segment_building(
     layout = layout or find_layout(points, station, origins, settings)
     warnings = list(layout.warnings)
     faces: list[Wall] = []
-    for k, room in enumerate(layout.rooms):
-        _report(progress, f"faces of {room.id}", 0.3 + 0.6 * k / len(layout.rooms))
-        found = _ordered(room_faces(points, station, room, settings, read))
+    tasks = [RoomTask(ring_points(points, station, room, settings), room, settings, read) for room in layout.rooms]
+    for room, found in zip(layout.rooms, run_tasks(faces_of_room, tasks, cluster=cluster, what="faces of the rooms",
+                                                   progress=within(progress, 0.3, 0.9), reads=reads), strict=True):
         if not found:
             warnings.append(f"{room.id}: no wall face found")
-        faces.extend(found)
+        faces.extend(_ordered(found))
     for k, face in enumerate(faces):
         face.id = f"W{k + 1}"
     for storey in layout.storeys:

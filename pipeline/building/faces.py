@@ -12,6 +12,8 @@ from each other, lie a partition's thickness apart and overlap along their lengt
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy import ndimage
 
@@ -38,12 +40,12 @@ _MARGIN_M = 0.05
 """Points this close to the room's floor or ceiling are left out of face fits (corners)."""
 
 
-def room_faces(points: np.ndarray, station: np.ndarray, room: Room, params: BuildingParams,
-               read: BoxRead | None = None) -> list[Wall]:
-    """The faces of one room (ids unset), their heights from the room's own floor and ceiling."""
+def ring_points(points: np.ndarray, station: np.ndarray, room: Room, params: BuildingParams) -> np.ndarray:
+    """(n, 3) float64: the points of the sample `points` its room's stations saw in the ring just outside its
+    free floor, between its floor and ceiling (none when either is unknown): what its faces are fitted on."""
     floor_z, ceiling_z = room.floor_z, room.ceiling_z
     if floor_z is None or ceiling_z is None:
-        return []
+        return np.zeros((0, 3))
     ring_cells = max(1, int(np.ceil(params.ring_m / room.grid.cell_m)))
     square = ndimage.generate_binary_structure(2, 2)  # square corners: the ring holds the room's corners too
     ring = ndimage.binary_dilation(room.mask, square, iterations=ring_cells) & ~room.mask
@@ -51,7 +53,28 @@ def room_faces(points: np.ndarray, station: np.ndarray, room: Room, params: Buil
     if room.stations:
         chosen &= np.isin(station, room.stations)
     chosen[chosen] = room.grid.lookup(ring, points[chosen])
-    near = points[chosen].astype(np.float64)
+    return points[chosen].astype(np.float64)
+
+
+@dataclass(frozen=True)
+class RoomTask:
+    """One room's faces as a task: its ring points (`ring_points`), and where full-density points are read (a
+    `StoreBoxes` on a cluster)."""
+
+    near: np.ndarray
+    room: Room
+    params: BuildingParams
+    read: BoxRead | None
+
+
+def faces_of_room(task: RoomTask) -> list[Wall]:
+    """`faces_in_ring` of a task: what a worker runs."""
+    return faces_in_ring(task.near, task.room, task.params, task.read)
+
+
+def faces_in_ring(near: np.ndarray, room: Room, params: BuildingParams, read: BoxRead | None = None) -> list[Wall]:
+    """The faces of one room (ids unset) from its ring points `near`, refitted on `read`'s points when given,
+    their heights from the room's own floor and ceiling."""
     wall_params = params.walls
     if len(near) < 200:
         return []

@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import json
 import pickle
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from pipeline.distributed import Cluster, Connection
 from pipeline.io import Scan
 from pipeline.io.ply import write_ply
 from pipeline.models import OrthoParams, WallParams
 from pipeline.ortho import image_shape
+from pipeline.progress import Progress
 from pipeline.survey import imaging_structure, segment_store
-from pipeline.tiles import build_store
+from pipeline.tiles import TileStore, build_store
 from pipeline.wallimages import image_wall_from_store, image_walls, store_station_gains
 from pipeline.walls import Segmentation, segment_walls
 from tests.pipeline.synthetic import two_storey_building
@@ -57,12 +58,27 @@ def test_each_face_is_imaged_between_its_own_floor_and_ceiling(scans, segmentati
         assert image.valid.mean() > 0.6, image.record.id  # no storey's points fall off its faces' images
 
 
-def test_an_image_task_carries_the_rooms_without_their_plans_and_images_the_same(scans: list[Scan],
-                                                                                 tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def store(scans: list[Scan], tmp_path_factory: pytest.TempPathFactory) -> TileStore:
+    folder = tmp_path_factory.mktemp("building")
     for scan in scans:
-        write_ply(tmp_path / scan.name, np.asarray(scan.xyz, np.float64), np.asarray(scan.rgb))
-    (tmp_path / "poses.json").write_text(json.dumps({"scans": {s.name: {"origin": list(s.origin)} for s in scans}}))
-    store = build_store(tmp_path / "tiles", [tmp_path / s.name for s in scans])
+        write_ply(folder / scan.name, np.asarray(scan.xyz, np.float64), np.asarray(scan.rgb))
+    (folder / "poses.json").write_text(json.dumps({"scans": {s.name: {"origin": list(s.origin)} for s in scans}}))
+    return build_store(folder / "tiles", [folder / s.name for s in scans])
+
+
+def test_the_rooms_faces_on_two_workers_are_the_faces_found_in_one_process(store: TileStore) -> None:
+    serial = segment_store(store, WallParams())
+    told: list[str] = []
+    with Connection(Cluster(workers=2)) as connection:
+        spread = segment_store(store, WallParams(), Progress(lambda stage, _: told.append(stage)), cluster=connection)
+    assert len(serial.walls) == 20 and [w.record(np.zeros(3)) for w in spread.walls] == [
+        w.record(np.zeros(3)) for w in serial.walls]
+    assert [(r.id, r.stations) for r in spread.rooms] == [(r.id, r.stations) for r in serial.rooms]
+    assert "faces of the rooms: 5/5" in told
+
+
+def test_an_image_task_carries_the_rooms_without_their_plans_and_images_the_same(store: TileStore) -> None:
     segmentation = segment_store(store, WallParams())
     light = imaging_structure(segmentation)
     assert len(light.rooms) == len(segmentation.rooms) == 5
