@@ -199,11 +199,12 @@ def _on_cluster(connection: Connection, function: Callable[[T], R], items: Seque
     from distributed.scheduler import KilledWorker
 
     client = connection.client
-    futures = client.map(_on_one_core, [function] * len(items), items, pure=False)
-    position = {future.key: k for k, future in enumerate(futures)}
+    # Only the tasks not yet gathered are held: a result taken is released at once, so its worker forgets the task,
+    # its inputs and its result then, not when the last task is done (a worker held every task's inputs till then).
+    pending = {future.key: future for future in client.map(_on_one_core, [function] * len(items), items, pure=False)}
+    position = {key: k for k, key in enumerate(pending)}
     results: list[Any] = [None] * len(items)
-    stream = as_completed(futures)
-    done = 0
+    stream = as_completed(list(pending.values()))
     try:
         _tell(progress, what, 0, len(items))
         while not stream.is_empty():
@@ -215,8 +216,8 @@ def _on_cluster(connection: Connection, function: Callable[[T], R], items: Seque
                 continue
             for future in batch:
                 results[position[future.key]] = future.result()
-                done += 1
-            _tell(progress, what, done, len(items))
+                pending.pop(future.key).release()
+            _tell(progress, what, len(items) - len(pending), len(items))
     except KilledWorker as error:
         raise ClusterError(f"{connection.cluster.name}: {what}: a task's worker died each time it ran it "
                            f"({first_line(error)})") from None
@@ -230,8 +231,8 @@ def _on_cluster(connection: Connection, function: Callable[[T], R], items: Seque
         raise ClusterError(f"{connection.cluster.name}: {what}: the tasks were lost (the scheduler went away or "
                            "cancelled them)") from None
     finally:
-        if done < len(items):
-            client.cancel(futures)
+        if pending:
+            client.cancel(list(pending.values()))
     return results
 
 

@@ -61,6 +61,14 @@ def _slow(seconds: float) -> float:
     return seconds
 
 
+def _tasks_held(seconds: float) -> int:
+    """How many tasks the worker running this one holds (this one included), after `seconds` of work."""
+    from distributed import get_worker
+
+    time.sleep(seconds)
+    return len(get_worker().state.tasks)
+
+
 def _fails(wall: str) -> None:
     raise AsisError(f"wall {wall}: cannot be read")
 
@@ -162,6 +170,13 @@ def test_a_task_that_kills_every_worker_it_runs_on_ends_the_run(tmp_path: Path) 
         with pytest.raises(ClusterError) as caught:
             run_tasks(_dies_once, [tmp_path / "marker"], cluster=alone, what="dying")
     assert str(caught.value).startswith("local cluster of 1 worker: dying: a task's worker died each time it ran")
+
+
+def test_a_worker_forgets_each_task_once_its_result_is_taken(connection: Connection) -> None:
+    """A face's task carries its share of the segmentation; a worker that kept every task's inputs till the
+    last was done grew by all of them (5.9 GB for 60 faces of a terrace)."""
+    held = run_tasks(_tasks_held, [0.15] * 40, cluster=connection)
+    assert max(held[-20:]) <= 6, held  # the 20 or so tasks each worker ran before are gone
 
 
 def test_a_task_error_reaches_the_caller_as_raised(connection: Connection) -> None:
