@@ -582,22 +582,23 @@ class ProjectSession:
         (decided elements keep their decisions). With `floors`, a run on every wall classifies each storey's floor
         finishes too; otherwise the floors stay as they were."""
         chosen = None if wall is None else [wall]
+        store = project_store(self.project)
+        floor_run = None
         try:
             run = detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
                          cache=cache, classifier=classifier, finishes=FinishParams(), unknowns=UnknownParams(),
-                         tiles=project_store(self.project))
+                         tiles=store)
+            if wall is None and library.free_standing:  # each storey a task where the workers are, as in `asis detect`
+                standing = freestanding.on_wall_set(wall_set, StoreBoxes(store.folder), library,
+                                                    offset=self.project.offset, cluster=connection,
+                                                    reads=[store.folder], progress=progress)
+                run.detections.extend(standing.detections)
+            if floors and wall is None:
+                floor_run = floor_finishes.project_floors(self.project, wall_set, cache, progress=progress,
+                                                          cluster=connection)
         except ClusterError:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise
-        if wall is None and library.free_standing:
-            store = project_store(self.project)  # each storey a task where the workers are, as in `asis detect`
-            standing = freestanding.on_wall_set(wall_set, StoreBoxes(store.folder), library, offset=self.project.offset,
-                                                cluster=connection, reads=[store.folder], progress=progress)
-            run.detections.extend(standing.detections)
-        floor_run = None
-        if floors and wall is None:
-            floor_run = floor_finishes.project_floors(self.project, wall_set, cache, progress=progress,
-                                                      cluster=connection)
         with self._lock:
             proposals = list(run.detections)
             if wall is not None and self.review is not None:

@@ -1,8 +1,9 @@
 """Steps 1–4 of a project out of core: its tile store, storeys, rooms and faces, then each face's orthoimage
 as a task, into the project's wall cache.
 
-The scans are read once into the tile store (`pipeline.tiles`). Segmentation works on the store's even
-sample and refits each face on the full-density points of its box; each face is imaged by a task that opens
+The scans are read once into the tile store (`pipeline.tiles`). Segmentation finds the storeys and rooms on the
+store's even sample, then fits each room's faces as a task (on its ring of the sample, each face refitted on the
+full-density points of its box); each face is imaged by a task that opens
 the store, reads the face's band and the things that may shadow it, and writes the images into the cache
 folder itself, so that only paths and small records travel between processes or machines
 (`pipeline.distributed`). Memory is bounded by the sample and by one face's points, not by the project.
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.box_read import StoreBoxes
-from pipeline.distributed import Cluster, Connection, run_tasks
+from pipeline.distributed import Cluster, Connection, connected, run_tasks
 from pipeline.models import OrthoParams, WallParams, WallRecord
 from pipeline.progress import Progress
 from pipeline.project import Project
@@ -39,7 +40,8 @@ def project_walls(project: Project, progress: Progress | None = None, *, force: 
         project: an open project; its scans and parameters (`walls`, `ortho`) are the cache key.
         progress: tile store, segmentation and orthoimage progress, and Cancel.
         force: recompute even when a valid cache exists.
-        cluster: image the faces as tasks on this Dask cluster (its workers must see the project folder).
+        cluster: fit each room's faces and image each face as tasks on this Dask cluster (its workers must see
+            the project folder).
 
     Returns the `WallSet` (world-frame `WallRecord`s, with storey and room in a building, and (H, W) images
     at `ortho.pixel_size_m`) and whether it was read from the cache. Stale caches are removed.
@@ -51,14 +53,16 @@ def project_walls(project: Project, progress: Progress | None = None, *, force: 
         if cached is not None:
             return cached, True
     store = project_store(project, progress)
-    segmentation = segment_store(store, wall_params, progress, cluster=cluster)
-    (folder / "walls.json").unlink(missing_ok=True)
-    folder.mkdir(parents=True, exist_ok=True)
-    gains = store_station_gains(store, segmentation.walls)
-    structure = imaging_structure(segmentation)
-    tasks = [ImageTask(store.folder, folder, wall, structure, ortho_params, gains) for wall in segmentation.walls]
-    imaged = run_tasks(image_face, tasks, cluster=cluster, progress=progress, what="orthoimages",
-                       reads=[store.folder, folder])
+    with connected(cluster) as connection:  # a local cluster starts once for the rooms and the faces
+        segmentation = segment_store(store, wall_params, progress, cluster=connection)
+        (folder / "walls.json").unlink(missing_ok=True)
+        folder.mkdir(parents=True, exist_ok=True)
+        gains = store_station_gains(store, segmentation.walls)
+        structure = imaging_structure(segmentation)
+        tasks = [ImageTask(store.folder, folder, wall, structure, ortho_params, gains)
+                 for wall in segmentation.walls]
+        imaged = run_tasks(image_face, tasks, cluster=connection, progress=progress, what="orthoimages",
+                           reads=[store.folder, folder])
     warnings = list(segmentation.warnings)
     if not any(station.has_colour for station in store.stations):
         warnings.append("no scan has colour: orthoimages are depth-only (grey), colour recognition finds nothing")
@@ -128,7 +132,8 @@ class ImagedFace:
 def imaging_structure(segmentation: Segmentation) -> Segmentation:
     """The segmentation an image task carries: its rooms without their plan masks, which imaging does not read
     (it takes each room's stations and heights). A mask covers its storey's whole plan grid, so the masks grow
-    with rooms × storey area: 81 MB on a terrace of 11 houses, sent with every task."""
+    with rooms × storey area: 81 MB on a terrace of 11 houses, sent with every task. These rooms have no plan:
+    their grids keep their shape, so `area_m2`, `outline` and `grid.lookup` are not for them."""
     return replace(segmentation, rooms=[replace(room, mask=np.zeros((0, 0), bool)) for room in segmentation.rooms])
 
 

@@ -41,11 +41,12 @@ _MARGIN_M = 0.05
 
 
 def ring_points(points: np.ndarray, station: np.ndarray, room: Room, params: BuildingParams) -> np.ndarray:
-    """(n, 3) float64: the points of the sample `points` its room's stations saw in the ring just outside its
-    free floor, between its floor and ceiling (none when either is unknown): what its faces are fitted on."""
+    """(n, 3) as `points` (float32, half of what a room's task would carry in float64): the points of the sample
+    `points` its room's stations saw in the ring just outside its free floor, between its floor and ceiling (none
+    when either is unknown): what its faces are fitted on."""
     floor_z, ceiling_z = room.floor_z, room.ceiling_z
     if floor_z is None or ceiling_z is None:
-        return np.zeros((0, 3))
+        return np.zeros((0, 3), points.dtype)
     ring_cells = max(1, int(np.ceil(params.ring_m / room.grid.cell_m)))
     square = ndimage.generate_binary_structure(2, 2)  # square corners: the ring holds the room's corners too
     ring = ndimage.binary_dilation(room.mask, square, iterations=ring_cells) & ~room.mask
@@ -53,7 +54,7 @@ def ring_points(points: np.ndarray, station: np.ndarray, room: Room, params: Bui
     if room.stations:
         chosen &= np.isin(station, room.stations)
     chosen[chosen] = room.grid.lookup(ring, points[chosen])
-    return points[chosen].astype(np.float64)
+    return points[chosen]
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,7 @@ def faces_in_ring(near: np.ndarray, room: Room, params: BuildingParams, read: Bo
     wall_params = params.walls
     if len(near) < 200:
         return []
+    near = near.astype(np.float64)
     take = np.linspace(0, len(near) - 1, min(len(near), _RANSAC_POINTS)).astype(np.int64)
     lines, _ = _ransac_lines(near[take], wall_params, len(take))
     xy = (np.ascontiguousarray(near[:, 0]), np.ascontiguousarray(near[:, 1]))

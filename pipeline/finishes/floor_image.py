@@ -1,5 +1,5 @@
 """A storey's floor as an orthoimage (`pipeline.finishes.floors` describes the method): where it is, the
-rasteriser on a horizontal frame, and the points of a box from a tile store or from scans in memory.
+rasteriser on a horizontal frame, and the box of points each window of it reads (`pipeline.box_read`).
 """
 
 from __future__ import annotations

@@ -55,14 +55,16 @@ def test_scans_in_memory_give_the_stores_points_of_a_box(scene: list[Path], stor
     _assert_same(scans_boxes(scans)(lo, hi), theirs)
 
 
-def test_a_box_on_a_points_coordinate_keeps_it_as_the_store_does(scene: list[Path], store: TileStore
+def test_a_box_on_or_just_past_a_points_coordinate_is_read_as_the_store_reads_it(scene: list[Path], store: TileStore
                                                                   ) -> None:
     scans = read_scans(scene).scans
-    edge = float(scans[1].xyz[1234, 0])
-    lo, hi = np.array([edge, -1e5, -1e5]), np.array([edge + 0.5, 1e5, 1e5])
-    mine = scans_boxes(scans)(lo, hi)
-    assert np.any(mine.xyz[:, 0] == np.float32(edge))
-    _assert_same(mine, store.read_box(lo, hi))
+    edge = np.float64(scans[1].xyz[1234, 0])
+    on = np.array([edge, -1e5, -1e5]), np.array([edge + 0.5, 1e5, 1e5])
+    past = np.array([np.nextafter(edge, np.inf), -1e5, -1e5]), on[1]  # rounds back onto the point in float32
+    with_it, without = scans_boxes(scans)(*on), scans_boxes(scans)(*past)
+    assert np.any(with_it.xyz[:, 0] == np.float32(edge)) and not np.any(without.xyz[:, 0] == np.float32(edge))
+    _assert_same(with_it, store.read_box(*on))
+    _assert_same(without, store.read_box(*past))
 
 
 def test_store_boxes_pickle_and_read_the_store_where_they_are_opened(store: TileStore) -> None:

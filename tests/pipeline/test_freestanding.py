@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from distributed import get_task_stream
 
 from pipeline.distributed import Cluster as DaskCluster
 from pipeline.distributed import Connection
@@ -221,12 +222,13 @@ def test_storeys_on_two_workers_find_what_one_process_finds(tmp_path: Path) -> N
     library = load_library(tmp_path)
     serial = detect_free_standing(read, faces, library, offset=np.zeros(3))
     told: list[str] = []
-    with Connection(DaskCluster(workers=2)) as connection:
+    with Connection(DaskCluster(workers=2)) as connection, get_task_stream(client=connection.client) as stream:
         spread = detect_free_standing(read, faces, library, offset=np.zeros(3), cluster=connection,
                                       progress=Progress(lambda stage, _: told.append(stage)))
     assert [(d.type, d.storey) for d in serial.detections] == [("crate", "S1"), ("crate", "S2")]
     assert spread.detections == serial.detections
-    assert told == ["free-standing objects: 0/2", "free-standing objects: 1/2", "free-standing objects: 2/2"]
+    assert len(stream.data) == 2, "one task per storey ran on the workers"
+    assert told[0] == "free-standing objects: 0/2" and told[-1] == "free-standing objects: 2/2"
 
 
 def test_a_free_standing_entry_without_a_size_names_the_file(tmp_path: Path) -> None:

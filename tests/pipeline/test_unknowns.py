@@ -3,6 +3,7 @@ object, relief a library detection claims is not proposed again, and the stage r
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -10,7 +11,7 @@ from pipeline.library import load_library
 from pipeline.models import UNKNOWN, DetectParams, UnknownParams
 from pipeline.ortho import rasterise
 from pipeline.run import detect
-from pipeline.unknowns import find_unknowns, unknown_detections
+from pipeline.unknowns import _ELONGATED, _TURN_PX, _roll_deg, find_unknowns, unknown_detections
 from pipeline.wallimages import WallImage, WallSet
 from pipeline.walls import Wall
 from tests.pipeline.synthetic import planted_walls_and_truth
@@ -174,3 +175,37 @@ def test_a_missed_library_object_is_retrieved_by_its_size_not_proposed_as_unknow
     assert unknown_detections(image, [], UnknownParams(), library_sizes_mm=sizes) == []
     thermostat = _scanned_wall([(0.6, 0.9, (0.085, 0.085, 0.025), (235, 235, 230))])  # a socket's outline, deeper
     assert len(unknown_detections(thermostat, [], UnknownParams(), library_sizes_mm=sizes)) == 1
+
+
+def _turn_of_every_pixel(mask: np.ndarray) -> float:
+    """`_roll_deg` as first written: the least-area rectangle and the covariance of every pixel of the relief."""
+    rows, columns = np.nonzero(mask)
+    points = np.column_stack([columns, -rows]).astype(np.float32)
+    corners = cv2.boxPoints(cv2.minAreaRect(points))
+    side = corners[1] - corners[0]
+    angle = float(np.degrees(np.arctan2(side[1], side[0])))
+    spread, axes = np.linalg.eigh(np.cov(points.T.astype(np.float64)))
+    if spread[1] >= _ELONGATED * spread[0]:
+        angle = float(np.degrees(np.arctan2(axes[1, 1], axes[0, 1])))
+    roll = (angle + 45.0) % 90.0 - 45.0
+    roll = 45.0 if roll == -45.0 else roll
+    longer = float(max(np.linalg.norm(corners[1] - corners[0]), np.linalg.norm(corners[2] - corners[1])))
+    return roll if abs(np.sin(np.radians(roll))) * longer >= _TURN_PX else 0.0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_reliefs_turn_from_its_rows_ends_and_moments_is_the_turn_of_every_pixel(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    turned = 0
+    for _ in range(50):
+        drawn = np.zeros((160, 160), np.uint8)
+        for _ in range(int(rng.integers(1, 3))):  # one box or two overlapping: concave outlines too
+            size = (float(rng.uniform(6, 110)), float(rng.uniform(6, 110)))
+            corners = cv2.boxPoints(((float(rng.uniform(60, 100)), float(rng.uniform(60, 100))), size,
+                                     float(rng.uniform(-60, 60))))
+            cv2.fillPoly(drawn, [corners.astype(np.int32)], 1)
+        mask = (drawn > 0) & (rng.random(drawn.shape) > rng.choice([0.0, 0.15]))  # holes: sparse scans
+        expected = _turn_of_every_pixel(mask)
+        assert _roll_deg(mask) == pytest.approx(expected, abs=1e-9)
+        turned += expected != 0.0
+    assert turned >= 30, "most reliefs are turned"

@@ -7,6 +7,7 @@ import pickle
 
 import numpy as np
 import pytest
+from distributed import get_task_stream
 
 from pipeline.distributed import Cluster, Connection
 from pipeline.io import Scan
@@ -70,8 +71,9 @@ def store(scans: list[Scan], tmp_path_factory: pytest.TempPathFactory) -> TileSt
 def test_the_rooms_faces_on_two_workers_are_the_faces_found_in_one_process(store: TileStore) -> None:
     serial = segment_store(store, WallParams())
     told: list[str] = []
-    with Connection(Cluster(workers=2)) as connection:
+    with Connection(Cluster(workers=2)) as connection, get_task_stream(client=connection.client) as stream:
         spread = segment_store(store, WallParams(), Progress(lambda stage, _: told.append(stage)), cluster=connection)
+    assert len(stream.data) == 5, "one task per room ran on the workers"
     assert len(serial.walls) == 20 and [w.record(np.zeros(3)) for w in spread.walls] == [
         w.record(np.zeros(3)) for w in serial.walls]
     assert [(r.id, r.stations) for r in spread.rooms] == [(r.id, r.stations) for r in serial.rooms]
