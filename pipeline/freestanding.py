@@ -258,11 +258,12 @@ class StoreyTask:
 
 
 def storey_objects(task: StoreyTask) -> FreeStandingRun:
-    """The free-standing objects of one storey: the points from its floor up to `top_m` over its faces' plan
-    extent (and 30 cm more) clustered, boxed and recognised."""
+    """The free-standing objects of one storey: the points from `floor_band_m` above its floor up to `top_m` over
+    its faces' plan extent (and 30 cm more) clustered, boxed and recognised. The floor itself is not read:
+    `find_objects` leaves it out, and it is a third of a storey's points."""
     found = FreeStandingRun()
     ends = np.concatenate([[f.origin[:2], f.origin[:2] + f.u[:2] * f.width] for f in task.faces])
-    lo = np.array([*(ends.min(axis=0) - 0.3), task.floor_z - 0.05])
+    lo = np.array([*(ends.min(axis=0) - 0.3), task.floor_z + task.params.floor_band_m])
     hi = np.array([*(ends.max(axis=0) + 0.3), task.floor_z + task.params.top_m])
     points = task.read(lo, hi)
     for cluster in find_objects(points.xyz, points.rgb, floor_z=task.floor_z, faces=task.faces, params=task.params,
