@@ -80,8 +80,10 @@ def _click(page, locator) -> None:
 
 
 def _choose_element(page, browser: ClientSession, element: str) -> None:
-    """Review → Element: `element` chosen from the dropdown, as a reviewer does (the Review tab open)."""
-    label = next(k for k, v in browser.review._labels.items() if v == element)
+    """Review → Element: `element` chosen from the dropdown, as a reviewer does (the Review tab open), once the
+    dropdown lists it (a filter just changed rebuilds the list after the filter's own value is set)."""
+    _until(lambda: element in list(browser.review._labels.values()), f"{element} listed in the Element dropdown")
+    label = next(k for k, v in list(browser.review._labels.items()) if v == element)
     _click(page, page.get_by_role("combobox", name="Element", exact=True).first)
     page.get_by_role("option", name=label, exact=True).click(timeout=90_000)  # scrolled into a long list's view
     _until(lambda: browser.review.selected == element, f"{element} selected")
