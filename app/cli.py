@@ -470,15 +470,15 @@ def _walls(args: argparse.Namespace) -> int:
 
 
 def _detect(args: argparse.Namespace) -> int:
-    from pipeline.box_read import StoreBoxes, scans_boxes
+    from pipeline.box_read import scans_boxes
     from pipeline.classify.learned import Classifier, project_classifier
     from pipeline.finishes.cache import save_finish_map
     from pipeline.finishes.floors import FloorRun, detect_floors, project_floors
     from pipeline.finishes.summary import finish_shares
-    from pipeline.freestanding import on_wall_set
+    from pipeline.freestanding import on_wall_set, project_free_standing
     from pipeline.library import load_library
     from pipeline.models import DetectParams, FinishParams, OrthoParams, UnknownParams, WallParams
-    from pipeline.run import detect, pixel_size_of
+    from pipeline.run import detect
     from pipeline.survey import project_walls
     from pipeline.tiles import TileStore, project_store
     from pipeline.wallcache import cache_folder, save_wall_set
@@ -501,7 +501,7 @@ def _detect(args: argparse.Namespace) -> int:
             wall_set, _ = project_walls(project, progress, cluster=connection)
             out_path = args.out or project.folder / "detections.json"
             cache = cache_folder(project)
-            classifier, learned_warnings = project_classifier(project.folder, library, pixel_size_of(wall_set.images))
+            classifier, learned_warnings = project_classifier(project.folder, library, wall_set.pixel_size_m)
             wall_set.warnings.extend(learned_warnings)
             tiles: TileStore | None = project_store(project)  # the raw points near look-alikes
         else:
@@ -524,10 +524,8 @@ def _detect(args: argparse.Namespace) -> int:
                      cache=cache, classifier=classifier, finishes=finish_params,
                      unknowns=None if args.no_unknowns else UnknownParams(), tiles=tiles)
         if library.free_standing and args.walls is None:
-            if project_mode:  # each storey a task where the workers are: they read the project's tile store
-                store = project_store(project)
-                standing = on_wall_set(wall_set, StoreBoxes(store.folder), library, offset=project.offset,
-                                       cluster=connection, reads=[store.folder], progress=progress)
+            if project_mode:  # each piece of a storey a task where the workers are
+                standing = project_free_standing(project, wall_set, library, cluster=connection, progress=progress)
             else:  # the scans are in this process's memory
                 standing = on_wall_set(wall_set, scans_boxes(scan_set.scans), library, offset=scan_set.offset,
                                        progress=progress)
@@ -551,12 +549,12 @@ def _detect(args: argparse.Namespace) -> int:
     if project_mode and finish_params is not None:
         for finish_map in run.finishes.values():
             save_finish_map(cache, finish_map, finish_params.model_dump())
-    for image in run.walls:
-        found = [d for d in run.detections if d.wall == image.record.id]
+    for wall in run.walls:
+        found = [d for d in run.detections if d.wall == wall.id]
         kinds = ", ".join(f"{n}× {k}" for k, n in sorted(Counter(d.type for d in found).items()))
-        finished = run.finishes.get(image.record.id)
+        finished = run.finishes.get(wall.id)
         shares = "" if finished is None else f"; finishes {finish_shares(finished)}"
-        out.print(f"  {image.record.id}: {len(found)} detections" + (f" ({kinds})" if kinds else "") + shares,
+        out.print(f"  {wall.id}: {len(found)} detections" + (f" ({kinds})" if kinds else "") + shares,
                   markup=False)
     for record, floor_map in zip(floors.records, floors.maps):
         shares = finish_shares(floor_map)

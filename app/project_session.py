@@ -28,7 +28,6 @@ from app.truth import from_detections, truth_elements, truth_file
 from app.uploads import MAX_TRUTH_BYTES, inside_project, parse_truth, store_image_upload, store_scan_upload
 from pipeline import atomic, freestanding
 from pipeline.bim.overlay import DesignOverlay, design_overlay, wall_residuals
-from pipeline.box_read import StoreBoxes
 from pipeline.classify.learned import LEARNED_FILE, Classifier, library_classifier, project_classifier
 from pipeline.classify.reviews import ReviewedPlace, TooFewReviews, learn_from_reviews, reviewed_label
 from pipeline.crop import Crop, wall_crop
@@ -66,11 +65,11 @@ from pipeline.models import (
 )
 from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
-from pipeline.run import detect, pixel_size_of
+from pipeline.run import detect
 from pipeline.survey import project_walls
 from pipeline.tiles import project_store
 from pipeline.wallcache import cache_folder, cached_wall_set
-from pipeline.wallimages import WallSet
+from pipeline.wallimages import WallImage, WallSet
 
 Verdict = Literal["confirm", "reject", "delete"]
 History = Literal["undo", "redo"]
@@ -136,6 +135,17 @@ def _last_params(detections: Path) -> DetectParams:
     return DetectParams.model_validate(extra.get("parameters") or {})
 
 
+IMAGES_KEPT_BYTES = 2**30
+"""The walls' images the session keeps in memory once read: all of a building's (423 MB for the 60 faces of one
+house), so changing their rendering redraws at once; on a larger project, those last shown."""
+
+
+def _images_of(wall_set: WallSet, wall_ids: set[str]) -> dict[str, WallImage]:
+    """The images of the set's walls among `wall_ids` (a cached set reads them now; the others it does not)."""
+    images = {wall_id: wall_set.image(wall_id) for wall_id in wall_ids}
+    return {wall_id: image for wall_id, image in images.items() if image is not None}
+
+
 def _upload(name: object, content: object) -> tuple[str, bytes]:
     """An upload's name and bytes as a browser sent them, checked for their types."""
     if not isinstance(name, str) or not isinstance(content, bytes):
@@ -197,8 +207,9 @@ class ProjectSession:
     def _take_walls(self, wall_set: WallSet) -> None:
         """The walls of a run; the reviews move to them at once, so a move or an add is checked and placed
         in the same frame (the ground truth is put on the new walls again)."""
+        wall_set.keep(IMAGES_KEPT_BYTES)
         self.wall_set = wall_set
-        self.walls = {image.record.id: image.record.contract() for image in wall_set.images}
+        self.walls = {record.id: record.contract() for record in wall_set.records()}
         walls = list(self.walls.values())
         if self.review is not None:
             self.review.rebase(self.review.proposals(), walls, keep_decided=False)
@@ -381,8 +392,8 @@ class ProjectSession:
         (None: no such element, or its wall has no orthoimage in this session)."""
         review = self.review_of(target)
         found = None if review is None else next((d for d in review.elements() if d.id == element), None)
-        image = None if found is None or self.wall_set is None else next(
-            (i for i in self.wall_set.images if i.record.id == found.wall), None)
+        image = None if found is None or found.wall is None or self.wall_set is None else self.wall_set.image(
+            found.wall)
         if found is None or image is None:
             return None
         pixel_size_m = image.pixel_size_m
@@ -572,7 +583,7 @@ class ProjectSession:
         library = load_library(self.project.library_folder)
         classifier = None  # the library's, read or trained by `detect`
         if (self.project.folder / LEARNED_FILE).is_file():
-            classifier, _ = project_classifier(self.project.folder, library, pixel_size_of(wall_set.images))
+            classifier, _ = project_classifier(self.project.folder, library, wall_set.pixel_size_m)
         return self._detect(wall_set, library, params, progress, wall, connection, cache, classifier)
 
     def _detect(self, wall_set: WallSet, library: Library, params: DetectParams, progress: Progress,
@@ -588,10 +599,9 @@ class ProjectSession:
             run = detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
                          cache=cache, classifier=classifier, finishes=FinishParams(), unknowns=UnknownParams(),
                          tiles=store)
-            if wall is None and library.free_standing:  # each storey a task where the workers are, as in `asis detect`
-                standing = freestanding.on_wall_set(wall_set, StoreBoxes(store.folder), library,
-                                                    offset=self.project.offset, cluster=connection,
-                                                    reads=[store.folder], progress=progress)
+            if wall is None and library.free_standing:  # as in `asis detect`
+                standing = freestanding.project_free_standing(self.project, wall_set, library, cluster=connection,
+                                                              progress=progress)
                 run.detections.extend(standing.detections)
             if floors and wall is None:
                 floor_run = floor_finishes.project_floors(self.project, wall_set, cache, progress=progress,
@@ -631,11 +641,11 @@ class ProjectSession:
             cache = cache_folder(self.project)
             self._take_walls(wall_set)
         library = load_library(self.project.library_folder)
-        pixel_size_m = pixel_size_of(wall_set.images)
+        pixel_size_m = wall_set.pixel_size_m
         library_trained, _ = library_classifier(library, pixel_size_m)
         started = time.perf_counter()
         try:
-            learned = learn_from_reviews(library_trained, places, {w.record.id: w for w in wall_set.images},
+            learned = learn_from_reviews(library_trained, places, _images_of(wall_set, {p.wall for p in places}),
                                          library.templates(pixel_size_m), pixel_size_m=pixel_size_m)
         except TooFewReviews as few:
             (self.project.folder / LEARNED_FILE).unlink(missing_ok=True)
@@ -726,8 +736,7 @@ class ProjectSession:
             raise ReviewError(f"{found.id} is a {found.type}, not an unknown object: relabel it instead")
         if name in self.types:
             raise ReviewError(f"{name!r} is a type of the library already: relabel the element as it")
-        image = None if self.wall_set is None else next(
-            (i for i in self.wall_set.images if i.record.id == found.wall), None)
+        image = None if self.wall_set is None or found.wall is None else self.wall_set.image(found.wall)
         if image is None:
             raise ReviewError(f"wall {found.wall} has no orthoimage in this session: run the pipeline first")
         entry, colour, depth = entry_from_crop(image, found, name)

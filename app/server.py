@@ -372,7 +372,7 @@ class App:
     def _texture(self, wall_id: str) -> np.ndarray | None:
         """The wall's orthoimage as the Project panel renders walls (normalised when the 3-D view hides them)."""
         wall_set = self.session.wall_set
-        image = None if wall_set is None else next((i for i in wall_set.images if i.record.id == wall_id), None)
+        image = None if wall_set is None else wall_set.image(wall_id)
         if image is None:
             return None
         mode = self.project_panel.wall_image.value

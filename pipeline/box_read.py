@@ -28,9 +28,11 @@ class StoreBoxes:
     store where it runs."""
 
     folder: Path
+    cached: bool = True
+    """Whether the tiles read are kept in the process's tile cache (`TileStore.read`)."""
 
     def __call__(self, lo: np.ndarray, hi: np.ndarray) -> Points:
-        return TileStore.open(self.folder).read_box(lo, hi)
+        return TileStore.open(self.folder).read_box(lo, hi, cached=self.cached)
 
 
 def scans_boxes(scans: Sequence[Scan]) -> BoxRead:

@@ -2,17 +2,18 @@
 removed, what remains is clustered, and each cluster is boxed and recognised among the library's entries
 marked `free_standing`.
 
-Per storey, points from its floor up to `top_m` are thinned to a voxel grid (Open3D), the points on and just behind
-every wall face are dropped, and the rest is clustered with Open3D's DBSCAN. A cluster is an object when it stands
-on the floor, is larger than `min_size_m` and stands near a wall face. Its box is upright, its height from the
-floor to its top, its footprint a rectangle of its plan points along an edge of their convex hull (OpenCV): the one
-that leaves the points on its sides, since the minimum area is ambiguous for the L a scanner sees of a front and
-one side; each side where a surface ends, not at a few stray returns past it. A long footprint stands before the
-wall along its long side. A side no scanner saw (the back of a cabinet against a wall) leaves the measured depth
-short, so once the cluster is recognised its depth is the entry's wherever the measured one is shorter, grown
-toward the wall behind it (never through it). Recognition weighs the fit of the box to each entry's size (width and
-height both ways, depth only when measured longer than the entry's) and the cluster's colour against the entry's
-views (a library entry may have several: whichever side faced the scanners).
+Per storey, in pieces of at most `PIECE_M` a side (each read with a margin that holds whole any object centred in
+it), points from its floor up to `top_m` are thinned to a voxel grid fixed in the frame (Open3D), the points on and
+just behind every wall face are dropped, and the rest is clustered with Open3D's DBSCAN. A cluster is an object
+when it stands on the floor, is larger than `min_size_m` and stands near a wall face. Its box is upright, its
+height from the floor to its top, its footprint a rectangle of its plan points along an edge of their convex hull
+(OpenCV): the one that leaves the points on its sides, since the minimum area is ambiguous for the L a scanner sees
+of a front and one side; each side where a surface ends, not at a few stray returns past it. A long footprint
+stands before the wall along its long side. A side no scanner saw (the back of a cabinet against a wall) leaves the
+measured depth short, so once the cluster is recognised its depth is the entry's wherever the measured one is
+shorter, grown toward the wall behind it (never through it). Recognition weighs the fit of the box to each entry's
+size (width and height both ways, depth only when measured longer than the entry's) and the cluster's colour
+against the entry's views (a library entry may have several: whichever side faced the scanners).
 """
 
 from __future__ import annotations
@@ -30,10 +31,12 @@ import open3d as o3d
 from scipy.spatial import cKDTree
 
 from pipeline import distributed
-from pipeline.box_read import BoxRead
+from pipeline.box_read import BoxRead, StoreBoxes
 from pipeline.library import Library
 from pipeline.models import Alternative, Detection, FreeStandingParams, LibraryEntry, OrientedBox
 from pipeline.progress import Progress
+from pipeline.project import Project
+from pipeline.tiles import project_store
 from pipeline.wallimages import WallSet
 from pipeline.walls import Wall
 
@@ -115,9 +118,9 @@ def find_objects(xyz: np.ndarray, rgb: np.ndarray, *, floor_z: float, faces: Seq
         raise ValueError(f"xyz and rgb must be as long ({len(xyz)} and {len(rgb)} points)")
     low, high = floor_z + params.floor_band_m, floor_z + params.top_m
     inside = (xyz[:, 2] > low) & (xyz[:, 2] < high)
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(xyz[inside], np.float64)))
-    cloud.colors = o3d.utility.Vector3dVector(np.asarray(rgb[inside], np.float64) / 255.0)
-    cloud = cloud.voxel_down_sample(params.voxel_m)
+    if not inside.any():
+        return []
+    cloud = voxels(xyz, rgb, params.voxel_m) if inside.all() else voxels(xyz[inside], rgb[inside], params.voxel_m)
     points = np.asarray(cloud.points)
     keep = ~_on_walls(points, faces, params)
     cloud = cloud.select_by_index(np.flatnonzero(keep).tolist())
@@ -134,6 +137,44 @@ def find_objects(xyz: np.ndarray, rgb: np.ndarray, *, floor_z: float, faces: Seq
         if cluster is not None:
             found.append(cluster)
     return found
+
+
+VOXEL_CHUNK_POINTS = 1_000_000
+"""Points thinned at a time: Open3D's thinning takes about 110 bytes a point besides its input (4 M points of one
+piece of a terrace's storey: 440 MB at once), and the grid being fixed, chunks of whole voxel columns thin as the
+whole does."""
+
+
+def voxels(xyz: np.ndarray, rgb: np.ndarray, voxel_m: float) -> o3d.geometry.PointCloud:
+    """The points thinned to the mean of each voxel of one grid fixed in the frame (edges at (k + ½)·`voxel_m`),
+    so that a storey read in pieces is thinned as read whole, voxel for voxel; in chunks of whole columns of
+    voxels along x (`VOXEL_CHUNK_POINTS`)."""
+    column = np.floor(np.asarray(xyz[:, 0], np.float64) / voxel_m + 0.5)
+    chunks = max(1, math.ceil(len(xyz) / VOXEL_CHUNK_POINTS))
+    cuts = np.unique(np.quantile(column, np.linspace(0, 1, chunks + 1)[1:-1])) if chunks > 1 else np.zeros(0)
+    chunk = np.searchsorted(cuts, column, side="right")
+    thinned = o3d.geometry.PointCloud()
+    for k in range(len(cuts) + 1):
+        rows = np.flatnonzero(chunk == k)
+        if len(rows):
+            thinned += _voxel_chunk(xyz[rows], rgb[rows], voxel_m)
+    return thinned
+
+
+def _voxel_chunk(xyz: np.ndarray, rgb: np.ndarray, voxel_m: float) -> o3d.geometry.PointCloud:
+    """Open3D's thinning on the fixed grid: its grid starts half a voxel below the cloud's lowest corner, so a
+    point added a voxel below that corner, on a multiple of `voxel_m`, fixes it, and its voxel (it alone) is
+    dropped."""
+    anchor = (np.floor(np.asarray(xyz, np.float64).min(axis=0) / voxel_m) - 1) * voxel_m
+    buffer = np.empty((len(xyz) + 1, 3))  # Open3D takes float64: one buffer, for the points then the colours
+    buffer[0], buffer[1:] = anchor, xyz
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(buffer))
+    buffer[0], buffer[1:] = 0.0, rgb
+    buffer /= 255.0
+    cloud.colors = o3d.utility.Vector3dVector(buffer)
+    del buffer
+    thinned = cloud.voxel_down_sample(voxel_m)
+    return thinned.select_by_index(np.flatnonzero(~(np.asarray(thinned.points) == anchor).all(axis=1)).tolist())
 
 
 def recognise(cluster: Cluster, entries: Sequence[LibraryEntry], colours: dict[str, list[np.ndarray]],
@@ -214,9 +255,10 @@ def detect_free_standing(read: BoxRead, faces: Sequence[Wall], library: Library,
             its faces' bottoms.
         params: thresholds (default `FreeStandingParams()`).
         doors: the faces' door openings (`find_objects`).
-        cluster: each storey as a task on this Dask cluster (None: in this process, one after the other).
-        reads: what the storeys read (the tile store's folder), checked to be seen by every worker.
-        progress: told `PROGRESS_STAGE` and the storeys done.
+        cluster: each piece of a storey (`storey_pieces`) as a task on this Dask cluster (None: in this process,
+            one after the other).
+        reads: what the pieces read (the tile store's folder), checked to be seen by every worker.
+        progress: told `PROGRESS_STAGE` and the pieces done.
 
     Returns the detections (`wall` None, `box` in world metres, status `proposed`, storey and room of the face
     each stands against) and the clusters that fit no entry.
@@ -231,10 +273,11 @@ def detect_free_standing(read: BoxRead, faces: Sequence[Wall], library: Library,
     storeys: dict[str | None, list[Wall]] = {}
     for face in faces:
         storeys.setdefault(face.storey, []).append(face)
-    tasks = [StoreyTask(read, storey, own, floor_z if floor_z is not None and len(storeys) == 1 else float(
-                 np.median([f.origin[2] for f in own])), entries, colours, params, dict(doors or {}), offset)
-             for storey, own in sorted(storeys.items(), key=lambda item: str(item[0]))]
-    for found in distributed.run_tasks(storey_objects, tasks, cluster=cluster, progress=progress,
+    tasks = [PieceTask(read, storey, own, floor_z if floor_z is not None and len(storeys) == 1 else float(
+                 np.median([f.origin[2] for f in own])), core, entries, colours, params, dict(doors or {}), offset)
+             for storey, own in sorted(storeys.items(), key=lambda item: str(item[0]))
+             for core in storey_pieces(own)]
+    for found in distributed.run_tasks(piece_objects, tasks, cluster=cluster, progress=progress,
                                        what=PROGRESS_STAGE, reads=reads):
         run.detections.extend(found.detections)
         run.unrecognised.extend(found.unrecognised)
@@ -242,14 +285,52 @@ def detect_free_standing(read: BoxRead, faces: Sequence[Wall], library: Library,
     return run
 
 
+PIECE_M = 10.0
+"""A storey's plan is looked at in pieces at most this long a side (with `piece_margin_m` around each): a storey
+150 m long, read whole, took a worker to 8.4 GB."""
+
+EXTENT_MARGIN_M = 0.3
+"""How far past its faces a storey's objects are looked for, in plan."""
+
+Core = tuple[float, float, float, float]
+"""(x0, y0, x1, y1) the plan rectangle of a storey whose objects a piece answers for: those whose box centre is
+in [x0, x1) × [y0, y1) (the outer edges of a storey's outer pieces are infinite)."""
+
+
+def storey_pieces(faces: Sequence[Wall]) -> list[Core]:
+    """The storey's plan extent (its faces' and `EXTENT_MARGIN_M` more) in pieces of at most `PIECE_M` a side: its
+    x and y each split into as few equal runs as that allows."""
+    ends = np.concatenate([[f.origin[:2], f.origin[:2] + f.u[:2] * f.width] for f in faces])
+    lo, hi = ends.min(axis=0) - EXTENT_MARGIN_M, ends.max(axis=0) + EXTENT_MARGIN_M
+
+    def edges(axis: int) -> list[float]:
+        runs = max(1, math.ceil((hi[axis] - lo[axis]) / PIECE_M))
+        inner = np.linspace(lo[axis], hi[axis], runs + 1)[1:-1].tolist()
+        return [-math.inf, *inner, math.inf]
+
+    xs, ys = edges(0), edges(1)
+    return [(x0, y0, x1, y1) for y0, y1 in zip(ys[:-1], ys[1:]) for x0, x1 in zip(xs[:-1], xs[1:])]
+
+
+def piece_margin_m(params: FreeStandingParams) -> float:
+    """How far past its core a piece reads. An object whose centre is in the core lies within half its box's
+    diagonal of it (at most `max_size_m`·√2/2), and what decides its cluster within `cluster_eps_m` of that:
+    such an object is read whole, as the whole storey shows it. A cluster cut by the read box's edge and still
+    small enough to be an object has its centre within that half diagonal of the edge, outside the core."""
+    return params.max_size_m * math.sqrt(0.5) + 2 * params.cluster_eps_m + params.voxel_m
+
+
 @dataclass(frozen=True)
-class StoreyTask:
-    """One storey's free-standing objects as a task: where its points are read and what is looked for."""
+class PieceTask:
+    """A piece of one storey's free-standing objects as a task: where its points are read and what is looked
+    for."""
 
     read: BoxRead
     storey: str | None
     faces: list[Wall]
+    """All the storey's faces (they are small; which are near is decided on the points)."""
     floor_z: float
+    core: Core
     entries: list[LibraryEntry]
     colours: dict[str, list[np.ndarray]]
     params: FreeStandingParams
@@ -257,17 +338,25 @@ class StoreyTask:
     offset: np.ndarray
 
 
-def storey_objects(task: StoreyTask) -> FreeStandingRun:
-    """The free-standing objects of one storey: the points from `floor_band_m` above its floor up to `top_m` over
-    its faces' plan extent (and 30 cm more) clustered, boxed and recognised. The floor itself is not read:
-    `find_objects` leaves it out, and it is a third of a storey's points."""
+def piece_objects(task: PieceTask) -> FreeStandingRun:
+    """The free-standing objects of one piece of a storey: the points from `floor_band_m` above its floor up to
+    `top_m` over its core and `piece_margin_m` around it (within the storey's extent) clustered and boxed, the
+    objects centred in the core recognised. The floor itself is not read: `find_objects` leaves it out, and it
+    is a third of a storey's points."""
     found = FreeStandingRun()
     ends = np.concatenate([[f.origin[:2], f.origin[:2] + f.u[:2] * f.width] for f in task.faces])
-    lo = np.array([*(ends.min(axis=0) - 0.3), task.floor_z + task.params.floor_band_m])
-    hi = np.array([*(ends.max(axis=0) + 0.3), task.floor_z + task.params.top_m])
-    points = task.read(lo, hi)
-    for cluster in find_objects(points.xyz, points.rgb, floor_z=task.floor_z, faces=task.faces, params=task.params,
+    margin = piece_margin_m(task.params)
+    x0, y0, x1, y1 = task.core
+    lo = np.maximum(ends.min(axis=0) - EXTENT_MARGIN_M, [x0 - margin, y0 - margin])
+    hi = np.minimum(ends.max(axis=0) + EXTENT_MARGIN_M, [x1 + margin, y1 + margin])
+    points = task.read(np.array([*lo, task.floor_z + task.params.floor_band_m]),
+                       np.array([*hi, task.floor_z + task.params.top_m]))
+    xyz, rgb = points.xyz, points.rgb
+    del points  # its scans and rows, a third of its memory, are not needed
+    for cluster in find_objects(xyz, rgb, floor_z=task.floor_z, faces=task.faces, params=task.params,
                                 doors=task.doors):
+        if not (x0 <= cluster.center[0] < x1 and y0 <= cluster.center[1] < y1):
+            continue  # another piece's, read whole there
         fits = recognise(cluster, task.entries, task.colours, task.params)
         if not fits:
             found.unrecognised.append(cluster)
@@ -280,11 +369,21 @@ def on_wall_set(wall_set: WallSet, read: BoxRead, library: Library, *, offset: n
                 params: FreeStandingParams | None = None, cluster: Workers = None,
                 reads: Sequence[Path] = (), progress: Progress | None = None) -> FreeStandingRun:
     """`detect_free_standing` over the faces of a wall set (its floor for a single room, its door openings)."""
-    faces = [image.wall for image in wall_set.images]
-    doors = {image.wall.id: [(o.u0, o.u1) for o in image.record.openings if o.kind == "door"]
-             for image in wall_set.images}
+    faces = [face.wall for face in wall_set.faces]
+    doors = {face.wall.id: [(o.u0, o.u1) for o in face.record.openings if o.kind == "door"]
+             for face in wall_set.faces}
     return detect_free_standing(read, faces, library, offset=offset, floor_z=wall_set.floor_z, params=params,
                                 doors=doors, cluster=cluster, reads=reads, progress=progress)
+
+
+def project_free_standing(project: Project, wall_set: WallSet, library: Library, *, cluster: Workers = None,
+                          progress: Progress | None = None) -> FreeStandingRun:
+    """`on_wall_set` on a project's tile store, each piece read where it runs (on the cluster's workers, which
+    must see the store). A piece's tiles are not kept in the process's tile cache: only its margins are read
+    again, by the pieces beside it, and on a terrace's storey the cache took a worker past 2 GB."""
+    store = project_store(project)
+    return on_wall_set(wall_set, StoreBoxes(store.folder, cached=False), library, offset=project.offset,
+                       cluster=cluster, reads=[store.folder], progress=progress)
 
 
 def box_record(cluster: Cluster, offset: np.ndarray) -> OrientedBox:
@@ -310,7 +409,14 @@ def _detection(cluster: Cluster, fits: list[tuple[LibraryEntry, float]], storey:
 def _on_walls(points: np.ndarray, faces: Sequence[Wall], params: FreeStandingParams) -> np.ndarray:
     """(N,) bool: points on a face's plane within its extent, or just behind it (recesses, reveals)."""
     on = np.zeros(len(points), bool)
+    if not len(points):
+        return on
+    reach = params.wall_band_m + max(params.wall_band_m, params.behind_wall_m)
+    low, high = points[:, :2].min(axis=0) - reach, points[:, :2].max(axis=0) + reach
     for face in faces:
+        ends = np.array([face.origin[:2], face.origin[:2] + face.u[:2] * face.width])
+        if (ends.max(axis=0) < low).any() or (ends.min(axis=0) > high).any():
+            continue  # its band is nowhere near these points (a piece of a long storey)
         s, t, depth = face.frame.to_wall(points)
         band = (depth > -params.behind_wall_m) & (depth < params.wall_band_m)
         on |= band & (s > -params.wall_band_m) & (s < face.width + params.wall_band_m)

@@ -35,6 +35,7 @@ from pipeline.models import (
     FinishParams,
     LibraryEntry,
     UnknownParams,
+    WallRecord,
 )
 from pipeline.progress import Progress
 from pipeline.rivals import rivals, settle
@@ -47,7 +48,8 @@ from pipeline.wallimages import WallImage, WallSet
 @dataclass
 class DetectionRun:
     detections: list[Detection]
-    walls: list[WallImage]
+    walls: list[WallRecord]
+    """The walls looked at."""
     skipped: dict[str, str] = field(default_factory=dict)
     """Wall id → why it was not processed."""
     stage_seconds: dict[str, float] = field(default_factory=dict)
@@ -59,17 +61,17 @@ class DetectionRun:
     """The parameters unknown objects were proposed with, when they were asked for."""
 
     def document(self, params: DetectParams, library: Library) -> DetectionsFile:
-        records = {w.record.id: w.record for w in self.walls}
+        records = {w.id: w for w in self.walls}
         extra = {} if self.unknowns is None else {"unknown_parameters": self.unknowns.model_dump()}
         return DetectionsFile(**extra,
-            walls=[w.record.contract() for w in self.walls],
+            walls=[w.contract() for w in self.walls],
             detections=self.detections,
             finishes=[m.record(records[wall_id].width, records[wall_id].height)
                       for wall_id, m in self.finishes.items()],
             parameters=params.model_dump(),
             library=str(library.folder),
             skipped_walls=self.skipped,
-            openings={w.record.id: [o.model_dump() for o in w.record.openings] for w in self.walls},
+            openings={w.id: [o.model_dump() for o in w.openings] for w in self.walls},
         )
 
 
@@ -113,33 +115,34 @@ def detect(
         runs `detect_wall` either way.
     """
     params = params or DetectParams()
-    chosen = [w for w in wall_set.images if walls is None or w.record.id in walls]
+    chosen = [face.record for face in wall_set.faces if walls is None or face.record.id in walls]
     run = DetectionRun([], chosen, unknowns=unknowns)
     if classifier is None:
-        classifier, run.warnings = library_classifier(library, pixel_size_of(chosen))
+        classifier, run.warnings = library_classifier(library, wall_set.pixel_size_m)
     if walls is not None:
-        for missing in sorted(set(walls) - {w.record.id for w in wall_set.images}):
+        for missing in sorted(set(walls) - {record.id for record in wall_set.records()}):
             run.skipped[missing] = "no such wall"
-    if cluster is None:
-        outcomes = run_tasks(functools.partial(detect_wall, library=library, params=params, classifier=classifier,
-                                               finishes=finishes, unknowns=unknowns, tiles=tiles),
-                             chosen, cluster=None, progress=progress, what="detecting")
+    if cluster is None:  # each wall's images read as its turn comes (a cached set holds none)
+        outcomes = run_tasks(functools.partial(_detect_on, wall_set, library=library, params=params,
+                                               classifier=classifier, finishes=finishes, unknowns=unknowns,
+                                               tiles=tiles),
+                             [record.id for record in chosen], cluster=None, progress=progress, what="detecting")
     else:
         if cache is None:
             raise ValueError("a cluster run reads the walls from their cache folder: give `cache`")
         bundled = library.folder.resolve() == DEFAULT_LIBRARY.resolve()
         tiles_folder = None if tiles is None else tiles.folder
-        tasks = [WallTask(cache, w.record.id, None if bundled else library.folder, library.entries, params,
-                          classifier, finishes, unknowns, tiles_folder) for w in chosen]
+        tasks = [WallTask(cache, record.id, None if bundled else library.folder, library.entries, params,
+                          classifier, finishes, unknowns, tiles_folder) for record in chosen]
         reads = [cache] + ([] if bundled else [library.folder]) + ([] if tiles_folder is None else [tiles_folder])
         outcomes = run_tasks(detect_cached_wall, tasks, cluster=cluster, progress=progress, what="detecting",
                              reads=reads)
-    for image, outcome in zip(chosen, outcomes):
+    for record, outcome in zip(chosen, outcomes):
         if outcome.skipped is not None:
-            run.skipped[image.record.id] = outcome.skipped
+            run.skipped[record.id] = outcome.skipped
         run.detections.extend(outcome.detections)
         if outcome.finish is not None:
-            run.finishes[image.record.id] = outcome.finish
+            run.finishes[record.id] = outcome.finish
         for stage, seconds in outcome.seconds.items():
             run.stage_seconds[stage] = run.stage_seconds.get(stage, 0.0) + seconds
     if progress is not None:
@@ -187,6 +190,12 @@ def detect_cached_wall(task: WallTask) -> WallOutcome:
     tiles = None if task.tiles is None else TileStore.open(task.tiles)
     return detect_wall(load_wall_image(task.cache, task.wall_id), library=library, params=task.params,
                        classifier=task.classifier, finishes=task.finishes, unknowns=task.unknowns, tiles=tiles)
+
+
+def _detect_on(wall_set: WallSet, wall_id: str, **options) -> WallOutcome:
+    image = wall_set.image(wall_id)
+    assert image is not None, wall_id  # one of the set's own walls
+    return detect_wall(image, **options)
 
 
 def detect_wall(image: WallImage, *, library: Library, params: DetectParams,
@@ -273,12 +282,6 @@ def typed_instances(
     return clock("typing", lambda: [(i, decide_type(i, relief, depth, image.rgb, templates, model, params,
                                                     classifier=classifier, pixel_size_m=pixel_size_m, points=near))
                                     for i in instances])
-
-
-def pixel_size_of(images: Sequence[WallImage]) -> float:
-    """The orthoimages' pixel size, metres (the first non-empty wall's; one run uses one size)."""
-    sizes = [image.pixel_size_m for image in images if image.rgb.shape[0]]
-    return sizes[0] if sizes else 0.005
 
 
 def _fits(template: Template, image: WallImage) -> bool:

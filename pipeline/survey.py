@@ -6,9 +6,9 @@ store's even sample, then fits each room's faces as a task (on its ring of the s
 full-density points of its box); each face is imaged by a task that opens
 the store, reads the face's band and the things that may shadow it, and writes the images into the cache
 folder itself, so that only paths and small records travel between processes or machines
-(`pipeline.distributed`). Memory is bounded by the sample and by one face's points, not by the project,
-until the end: the `WallSet` returned holds every face's images (4.3 GB for the 435 faces of a terrace of
-11 houses), so the caller's process is not bounded yet.
+(`pipeline.distributed`). Memory is bounded by the sample and by one face's points, not by the project: the
+`WallSet` returned reads each face's images from the cache when they are used (`ReadWhenUsed`; the 435 faces
+of a terrace of 11 houses have 4.3 GB of them).
 A single room of at most `IN_MEMORY_POINTS` is segmented in memory as `segment_walls` always did.
 """
 

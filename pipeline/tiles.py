@@ -345,24 +345,25 @@ class TileStore:
 
         return self.select(_boxes_meet_band(self._lo, self._hi, frame, ranges), keep)
 
-    def read(self, *selections: Selection, overview: bool = False) -> list[Points]:
+    def read(self, *selections: Selection, overview: bool = False, cached: bool = True) -> list[Points]:
         """The points of each selection (from the tiles' overviews with `overview`), in merged-cloud order.
 
         A tile several selections want is read once; each tile is filtered as soon as it is read, so memory is
-        what is returned plus one tile.
+        what is returned plus one tile (and the process's tile cache, which takes the tiles decoded unless not
+        `cached`: for a large read whose tiles will not be read again soon, which would only push out others).
         """
         parts: list[list[Points]] = [[] for _ in selections]
         for key in sorted(frozenset().union(*(selection.keys for selection in selections))):
-            points = self._read_tile(self._tiles[key], overview)
+            points = self._read_tile(self._tiles[key], overview, cached)
             for wanted, selection in zip(parts, selections, strict=True):
                 if key in selection.keys:
                     keep = selection.keep
                     wanted.append(points if keep is None else points.take(np.flatnonzero(keep(points))))
         return [Points.concatenate(wanted) for wanted in parts]
 
-    def read_box(self, lo: np.ndarray, hi: np.ndarray) -> Points:
+    def read_box(self, lo: np.ndarray, hi: np.ndarray, *, cached: bool = True) -> Points:
         """`read(box(lo, hi))`: points with lo ≤ xyz ≤ hi (local metres)."""
-        return self.read(self.box(lo, hi))[0]
+        return self.read(self.box(lo, hi), cached=cached)[0]
 
     def read_band(self, frame: WallFrame, *, width: float, height: float, behind_m: float, front_m: float
                   ) -> Points:
@@ -398,13 +399,14 @@ class TileStore:
         chosen = np.random.default_rng(seed).choice(len(overview), size=max_points, replace=False)
         return overview.take(np.sort(chosen))
 
-    def _read_tile(self, entry: _TileEntry, overview: bool) -> Points:
+    def _read_tile(self, entry: _TileEntry, overview: bool, cached: bool = True) -> Points:
         self.tiles_read += 1
         key = (str(self.folder.resolve()), self.manifest.fingerprint, entry.key, tuple(entry.parts), overview)
         points = _CACHE.get(key)
         if points is None:
             points = self._decode_tile(entry, overview)
-            _CACHE.put(key, points)
+            if cached:
+                _CACHE.put(key, points)
         return points
 
     def _decode_tile(self, entry: _TileEntry, overview: bool) -> Points:

@@ -10,20 +10,24 @@
     cache/walls/<key>/<id>_highlights.png 255 where a flash highlight was inpainted
 
 The key hashes the scans (names, sizes, modification times, points), the world offset and the parameters.
-`walls.json` is written last, so a folder without it is an interrupted run and is never read. A cache that
-does not read back exactly (edited, cut short, arrays of another shape or type) is recomputed, not trusted.
+`walls.json` is written last, so a folder without it is an interrupted run and is never read. A cache whose
+files are not all there with the shapes and types written (edited, cut short, arrays of another shape or type)
+is recomputed, not trusted. Its images are read when they are used, one wall at a time: a file damaged past
+its header is named when it is read.
 A cache written before `walls.json` kept the colour gains is still read; the floors compute its gains once and
 add them to its `walls.json` (`wall_gains`).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from pathlib import Path
 
 import cv2
 import numpy as np
+import PIL.Image
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from pipeline import atomic
@@ -31,7 +35,7 @@ from pipeline.errors import AsisError
 from pipeline.models import Metres, OrthoParams, Point, WallParams, WallRecord, read_json_model
 from pipeline.project import Project
 from pipeline.tiles import TileStore
-from pipeline.wallimages import WallImage, WallSet, store_station_gains
+from pipeline.wallimages import Face, ReadWhenUsed, WallImage, WallSet, store_station_gains
 from pipeline.walls import Wall
 
 _VISIBLE, _OPENING = 255, 128
@@ -95,7 +99,7 @@ def save_wall_set(folder: Path, wall_set: WallSet, wall_params: WallParams, orth
     (folder / "walls.json").unlink(missing_ok=True)
     for image in wall_set.images:
         save_wall_image(folder, image)
-    write_summary(folder, [image.record for image in wall_set.images], [image.wall for image in wall_set.images],
+    write_summary(folder, wall_set.records(), [face.wall for face in wall_set.faces],
                   floor_z=wall_set.floor_z, ceiling_z=wall_set.ceiling_z, warnings=wall_set.warnings,
                   colour_spread=wall_set.colour_spread, wall_params=wall_params, ortho_params=ortho_params,
                   station_gains=wall_set.gains)
@@ -133,18 +137,25 @@ def write_summary(folder: Path, records: list[WallRecord], walls: list[Wall], *,
 
 
 def load_wall_set(folder: Path, world_offset: np.ndarray) -> WallSet | None:
-    """The cached wall set, or None when absent, interrupted or unreadable (it is then recomputed)."""
+    """The cached wall set, or None when absent, interrupted or unreadable (it is then recomputed).
+
+    Its images are read when used (`ReadWhenUsed`): here only their files' headers are checked, every one there
+    with the shape and type `save_wall_set` wrote. An image whose body is damaged past its header is found when
+    it is read: `AsisError` naming the file.
+    """
     if not (folder / "walls.json").is_file():
         return None
     try:
         summary = read_json_model(folder / "walls.json", WallCacheFile, "wall cache")
         pixel_size_m = OrthoParams.model_validate(summary.parameters["ortho"]).pixel_size_m
-        images = [_load_image(folder, record, local, pixel_size_m)
-                  for record, local in zip(summary.walls, summary.local)]
+        faces = [_face(record, local, pixel_size_m) for record, local in zip(summary.walls, summary.local)]
+        for face in faces:
+            _check_headers(folder, face.record.id)
     except (AsisError, OSError, ValueError, KeyError):
         return None
     gains = None if summary.station_gains is None else np.array(summary.station_gains, np.float32).reshape(-1, 3)
-    return WallSet(images, summary.floor_z, summary.ceiling_z, summary.warnings, dict(summary.colour_spread), gains)
+    return WallSet(ReadWhenUsed(faces, functools.partial(_read_face, folder)), summary.floor_z, summary.ceiling_z,
+                   summary.warnings, dict(summary.colour_spread), gains)
 
 
 def wall_gains(folder: Path, wall_set: WallSet, store: TileStore) -> np.ndarray:
@@ -156,7 +167,7 @@ def wall_gains(folder: Path, wall_set: WallSet, store: TileStore) -> np.ndarray:
     """
     if wall_set.gains is not None and wall_set.gains.shape == (len(store.stations), 3):
         return wall_set.gains
-    gains = store_station_gains(store, [image.wall for image in wall_set.images])
+    gains = store_station_gains(store, [face.wall for face in wall_set.faces])
     wall_set.gains = gains
     path = folder / "walls.json"
     try:
@@ -183,17 +194,64 @@ def load_wall_image(folder: Path, wall_id: str) -> WallImage:
         if record.id == wall_id:
             try:
                 pixel_size_m = OrthoParams.model_validate(summary.parameters["ortho"]).pixel_size_m
-                return _load_image(folder, record, local, pixel_size_m)
-            except (OSError, ValueError, KeyError) as error:
+            except (ValueError, KeyError) as error:
                 raise AsisError(f"{folder}: wall cache unreadable: {error}") from None
+            return _read_face(folder, _face(record, local, pixel_size_m))
     raise AsisError(f"{path}: no wall {wall_id} in the wall cache")
 
 
-def _load_image(folder: Path, record: WallRecord, local: _LocalWall, pixel_size_m: float) -> WallImage:
-    """One wall's images; ValueError unless every one is there with the shape and type `save_wall_set` wrote."""
-    wall_id = record.id
+def _face(record: WallRecord, local: _LocalWall, pixel_size_m: float) -> Face:
     wall = Wall(np.asarray(local.origin), np.asarray(record.normal), record.width, record.height,
-                local.inliers, local.rms_m, wall_id, record.storey, record.room, record.thickness, record.partner)
+                local.inliers, local.rms_m, record.id, record.storey, record.room, record.thickness, record.partner)
+    return Face(record, wall, pixel_size_m)
+
+
+_COLOUR_IMAGES = ("rgb", "rgb_raw")
+_GREY_IMAGES = ("mask", "highlights")
+
+
+def _check_headers(folder: Path, wall_id: str) -> None:
+    """ValueError unless every image of the wall is there with the shape and type `save_wall_image` writes, read
+    from the files' headers alone (a PNG's size and mode, a .npy's shape and dtype)."""
+    depth_shape, depth_type = _npy_header(folder / f"{wall_id}_depth.npy")
+    count_shape, count_type = _npy_header(folder / f"{wall_id}_count.npy")
+    sizes = {name: _png_header(folder / f"{wall_id}_{name}.png") for name in _COLOUR_IMAGES + _GREY_IMAGES}
+    if (depth_type, count_type, len(depth_shape)) != (np.float32, np.uint16, 2) or count_shape != depth_shape:
+        raise ValueError(f"{wall_id}: cached arrays of different shapes or types")
+    rows, cols = depth_shape
+    wanted = {name: ((cols, rows), "RGB") for name in _COLOUR_IMAGES} | {
+        name: ((cols, rows), "L") for name in _GREY_IMAGES}
+    if sizes != wanted:
+        raise ValueError(f"{wall_id}: cached images of another size or mode than its depth")
+
+
+def _npy_header(path: Path) -> tuple[tuple[int, ...], np.dtype]:
+    with path.open("rb") as file:
+        version = np.lib.format.read_magic(file)
+        shape, _, dtype = (np.lib.format.read_array_header_1_0(file) if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0(file))
+    return shape, dtype
+
+
+def _png_header(path: Path) -> tuple[tuple[int, int], str]:
+    try:
+        with PIL.Image.open(path, formats=["PNG"]) as image:  # reads the header only
+            return image.size, image.mode
+    except PIL.UnidentifiedImageError:
+        raise ValueError(f"{path.name} is no PNG") from None
+
+
+def _read_face(folder: Path, face: Face) -> WallImage:
+    """The images of one face of the cache; `AsisError` naming the file when one does not read back as written."""
+    try:
+        return _load_image(folder, face)
+    except (OSError, ValueError) as error:
+        raise AsisError(f"{folder}: wall cache unreadable: {error} (`asis walls --force` recomputes it)") from None
+
+
+def _load_image(folder: Path, face: Face) -> WallImage:
+    """One wall's images; ValueError unless every one is there with the shape and type `save_wall_set` wrote."""
+    wall_id = face.record.id
     rgb = _read_png(folder / f"{wall_id}_rgb.png", colour=True)
     rgb_raw = _read_png(folder / f"{wall_id}_rgb_raw.png", colour=True)
     depth = np.load(folder / f"{wall_id}_depth.npy", allow_pickle=False)
@@ -205,7 +263,8 @@ def _load_image(folder: Path, record: WallRecord, local: _LocalWall, pixel_size_
             rgb.shape == rgb_raw.shape == (*shape, 3) and count.shape == mask.shape == highlights.shape == shape):
         raise ValueError(f"{wall_id}: cached images of different shapes or types")
     valid = np.isfinite(depth)
-    return WallImage(record, wall, rgb_raw, rgb, depth, count, valid, mask == _VISIBLE, highlights, pixel_size_m)
+    return WallImage(face.record, face.wall, rgb_raw, rgb, depth, count, valid, mask == _VISIBLE, highlights,
+                     face.pixel_size_m)
 
 
 def _write_png(path: Path, image: np.ndarray) -> None:

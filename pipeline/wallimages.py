@@ -12,7 +12,11 @@ its band, and the things off the structure between it and its scanners (what cas
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import overload
 
 import numpy as np
 
@@ -68,9 +72,69 @@ class WallImage:
     read with it falls short of the truth by up to one pixel per wall height (16 mm, 10 m along a wall)."""
 
 
+@dataclass(frozen=True)
+class Face:
+    """What is known of an imaged wall without its images: enough to plan work on it, small enough to hold for
+    every face of a building."""
+
+    record: WallRecord
+    wall: Wall
+    pixel_size_m: float
+
+    @staticmethod
+    def of(image: WallImage) -> Face:
+        return Face(image.record, image.wall, image.pixel_size_m)
+
+
+class ReadWhenUsed(Sequence[WallImage]):
+    """A wall set's images read one at a time when they are used: a building's are gigabytes (4.3 GB for the 435
+    faces of a terrace of 11 houses), most of its work needs only the faces, and what does need the images takes
+    them one wall at a time. The last read are kept, up to `keep_bytes` (and always the last one: a wall is often
+    asked for again at once); thread-safe (the review app's handlers read from several threads)."""
+
+    def __init__(self, faces: list[Face], read: Callable[[Face], WallImage], *, keep_bytes: int = 0) -> None:
+        self.faces = faces
+        self.keep_bytes = keep_bytes
+        self._read = read
+        self._kept: OrderedDict[int, WallImage] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self.faces)
+
+    @overload
+    def __getitem__(self, index: int) -> WallImage: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> list[WallImage]: ...
+
+    def __getitem__(self, index: int | slice) -> WallImage | list[WallImage]:
+        if isinstance(index, slice):
+            return [self[k] for k in range(len(self.faces))[index]]
+        index = range(len(self.faces))[index]  # a negative index counted from the end; IndexError past it
+        with self._lock:
+            if index in self._kept:
+                self._kept.move_to_end(index)
+                return self._kept[index]
+        image = self._read(self.faces[index])
+        with self._lock:
+            self._kept[index] = image
+            while len(self._kept) > 1 and sum(map(image_bytes, self._kept.values())) > self.keep_bytes:
+                self._kept.popitem(last=False)
+        return image
+
+
+def image_bytes(image: WallImage) -> int:
+    """The memory a wall's images take."""
+    return sum(a.nbytes for a in (image.rgb_raw, image.rgb, image.depth_mm, image.count, image.valid,
+                                  image.visible, image.highlights))
+
+
 @dataclass
 class WallSet:
-    images: list[WallImage]
+    images: Sequence[WallImage]
+    """In memory (a list), or `ReadWhenUsed` from a wall cache: iterate it, or take one wall by `image`, rather
+    than keeping many."""
     floor_z: float | None
     ceiling_z: float | None
     warnings: list[str] = field(default_factory=list)
@@ -80,9 +144,31 @@ class WallSet:
     """(S, 3) the per-scan colour gains the walls were imaged with (`station_gains`, `store_station_gains`), kept
     with the walls so the floors take the same without reading every wall plane again; None when not known (a
     wall cache written before it kept them, a wall set made by hand)."""
+    faces: list[Face] = field(init=False)
+    """Each wall's record and frame, in the images' order, known without reading an image."""
+
+    def __post_init__(self) -> None:
+        self.faces = list(self.images.faces if isinstance(self.images, ReadWhenUsed)
+                          else (Face.of(image) for image in self.images))
 
     def records(self) -> list[WallRecord]:
-        return [image.record for image in self.images]
+        return [face.record for face in self.faces]
+
+    def image(self, wall_id: str) -> WallImage | None:
+        """The wall's images (read now for a cached set), or None when the set has no such wall."""
+        index = next((k for k, face in enumerate(self.faces) if face.record.id == wall_id), None)
+        return None if index is None else self.images[index]
+
+    def keep(self, budget_bytes: int) -> None:
+        """Keep up to this many bytes of the images read in memory (a set read from a cache; one in memory holds
+        them all anyway): the review app redraws every wall when the reviewer changes their rendering."""
+        if isinstance(self.images, ReadWhenUsed):
+            self.images.keep_bytes = budget_bytes
+
+    @property
+    def pixel_size_m(self) -> float:
+        """The orthoimages' pixel size, metres (one set uses one; the default 5 mm for a set without walls)."""
+        return self.faces[0].pixel_size_m if self.faces else OrthoParams().pixel_size_m
 
 
 def build_wall_images(

@@ -72,8 +72,8 @@ def storey_floors(wall_set: WallSet) -> list[StoreyFloor]:
     A project of one room (faces without a storey) has one floor, "S1".
     """
     by_storey: dict[str, list[Wall]] = {}
-    for image in wall_set.images:
-        by_storey.setdefault(image.wall.storey or "S1", []).append(image.wall)
+    for face in wall_set.faces:
+        by_storey.setdefault(face.wall.storey or "S1", []).append(face.wall)
     floors = []
     for storey, walls in sorted(by_storey.items()):
         ends = np.array([end for w in walls for end in (w.origin, w.origin + w.frame.u * w.width)], float)

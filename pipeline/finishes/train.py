@@ -152,7 +152,7 @@ def project_cells(folder: Path, *, params: FinishParams | None = None, per_class
     """(n, F) descriptors and (n,) finish indices (0-based) of a building project's labelled cells."""
     params = params or FinishParams()
     project, wall_set, truth = _labelled_project(folder)
-    records = [image.record.contract() for image in wall_set.images]
+    records = [record.contract() for record in wall_set.records()]
     pairs = paired_faces(records, truth.faces)
     pixel = project.record.ortho.pixel_size_m
     augmenter = np.random.default_rng([seed, 1])

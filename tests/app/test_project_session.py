@@ -345,11 +345,11 @@ def _fake_run(monkeypatch: pytest.MonkeyPatch, walls: list[dict]) -> None:
     from pipeline.finishes.floors import FloorRun
     from pipeline.models import DetectionsFile
 
-    images = [SimpleNamespace(record=SimpleNamespace(id=w["id"], contract=lambda w=w: w)) for w in walls]
-    run = SimpleNamespace(detections=[], walls=images, finishes={},
+    records = [SimpleNamespace(id=w["id"], contract=lambda w=w: w) for w in walls]
+    run = SimpleNamespace(detections=[], walls=records, finishes={},
                           document=lambda *_: DetectionsFile(walls=walls, detections=[]))
     monkeypatch.setattr(project_session, "project_walls",
-                        lambda *_, **__: (SimpleNamespace(images=images), None))
+                        lambda *_, **__: (SimpleNamespace(records=lambda: records, keep=lambda _: None), None))
     monkeypatch.setattr(project_session, "detect", lambda *_, **__: run)
     monkeypatch.setattr(project_session.floor_finishes, "project_floors", lambda *_, **__: FloorRun())
 

@@ -361,6 +361,10 @@ def test_the_evidence_tab_shows_crop_and_templates(app: App, page) -> None:
     page.get_by_role("tab", name="Review").click()
 
 
+def _wall_shown(browser) -> str | None:
+    return browser.view.view.wall["id"] if browser.view.view.mode == "wall" else None
+
+
 def test_the_queue_walks_every_proposal_across_walls_one_click_each(app: App, page) -> None:
     """All walls listed (the queue), the wall view following the proposal: Confirm or Reject once per proposal,
     each clicked where it is, without scrolling; the walls visited in the queue's order."""
@@ -379,7 +383,10 @@ def test_the_queue_walks_every_proposal_across_walls_one_click_each(app: App, pa
     for k, _ in enumerate(expected):
         _until(lambda: browser.review.selected is not None, "a proposal selected")
         visited.append(browser.review.selected)
-        walls_seen.append(browser.view.view.wall["id"] if browser.view.view.mode == "wall" else None)
+        if k:  # the view follows the selection once it has drawn the wall (or the 3-D view of no wall)
+            wanted = app.session.review.get(browser.review.selected).wall
+            _until(lambda: _wall_shown(browser) == wanted, f"the view of {wanted or 'no wall'}")
+        walls_seen.append(_wall_shown(browser))
         button = _settled_box(page.get_by_role("button", name="Reject" if k % 3 == 2 else "Confirm", exact=True))
         assert button["y"] + button["height"] < VIEWPORT["height"], "reachable without scrolling"
         page.mouse.click(button["x"] + button["width"] / 2, button["y"] + button["height"] / 2)

@@ -88,11 +88,19 @@ def _planted_and_cached(library: Library, folder: Path) -> tuple[WallSet, WallSe
     return planted, cached
 
 
-def test_cluster_detection_equals_the_serial_run(connection: Connection, tmp_path: Path) -> None:
+def test_cluster_detection_equals_the_serial_run(connection: Connection, tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    from pipeline import wallcache
+
     library = load_library()
     planted, cached = _planted_and_cached(library, tmp_path)
     serial = detect(planted, library)
+    read_here: list[str] = []
+    reader = wallcache._load_image
+    monkeypatch.setattr(wallcache, "_load_image", lambda folder, face: read_here.append(face.record.id) or reader(
+        folder, face))
     distributed = detect(cached, library, cluster=connection, cache=tmp_path)
+    assert read_here == []  # the workers read the walls' images; the caller holds only their records
     assert len(serial.detections) >= 6 and {d.wall for d in serial.detections} == {"W1", "W2", "W3"}
     params, document = DetectParams(), serial.document(DetectParams(), library)
     assert distributed.document(params, library).model_dump_json() == document.model_dump_json()

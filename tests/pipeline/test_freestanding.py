@@ -227,8 +227,48 @@ def test_storeys_on_two_workers_find_what_one_process_finds(tmp_path: Path) -> N
                                       progress=Progress(lambda stage, _: told.append(stage)))
     assert [(d.type, d.storey) for d in serial.detections] == [("crate", "S1"), ("crate", "S2")]
     assert spread.detections == serial.detections
-    assert len(stream.data) == 2, "one task per storey ran on the workers"
+    assert len(stream.data) == 2, "one task per storey (each of one piece) ran on the workers"
     assert told[0] == "free-standing objects: 0/2" and told[-1] == "free-standing objects: 2/2"
+
+
+def test_a_long_storey_in_pieces_finds_what_it_finds_read_whole(tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """Objects across the pieces' edges are found once each, with the boxes and colours of the storey read
+    whole; a long bench across an edge too."""
+    from pipeline import freestanding
+
+    length = 24.0
+    floor = _grid((length, 3.0), 0.02)
+    wall = _grid((length, 2.6), 0.02)
+    near = Wall(origin=np.array([length, 0.0, 0.0]), normal=np.array([0.0, 1.0, 0.0]), width=length, height=2.6,
+                inliers=0, rms_m=0.0, id="W1", storey="S1", room="R1")
+    far = Wall(origin=np.array([0.0, 3.0, 0.0]), normal=np.array([0.0, -1.0, 0.0]), width=length, height=2.6,
+               inliers=0, rms_m=0.0, id="W2", storey="S1", room="R1")
+    cores = freestanding.storey_pieces([near, far])
+    edges = sorted({core[2] for core in cores if math.isfinite(core[2])})
+    assert len(cores) == 3 and len(edges) == 2
+    objects = [((3.0, 0.45), (0.5, 0.4, 0.9)), ((edges[0] - 0.5, 0.45), (2.4, 0.4, 0.45)),
+               ((edges[1] + 0.05, 0.45), (0.5, 0.4, 0.9)), ((20.0, 0.45), (0.5, 0.4, 0.9))]
+    parts = [np.column_stack([floor, np.zeros(len(floor))]),
+             np.column_stack([wall[:, 0], np.zeros(len(wall)), wall[:, 1]]),
+             np.column_stack([wall[:, 0], np.full(len(wall), 3.0), wall[:, 1]])]
+    parts += [_box_surface(centre, size, 0.0, seen="front left right top") for centre, size in objects]
+    xyz = np.concatenate(parts) + RNG.normal(0, 0.002, (sum(map(len, parts)), 3))
+    rgb = np.concatenate([np.full((len(part), 3), 60 + 30 * k) for k, part in enumerate(parts)]).astype(np.uint8)
+    read = _InMemory(xyz.astype(np.float32), rgb)
+    (tmp_path / "library.json").write_text(json.dumps({"objects": [
+        {"name": "crate", "ifc_class": "IfcFurniture", "size_mm": [500, 900, 400], "free_standing": True},
+        {"name": "bench", "ifc_class": "IfcFurniture", "size_mm": [2400, 450, 400], "free_standing": True}]}))
+    library = load_library(tmp_path)
+    pieces = detect_free_standing(read, [near, far], library, offset=np.zeros(3))
+    monkeypatch.setattr(freestanding, "PIECE_M", 100.0)
+    assert len(freestanding.storey_pieces([near, far])) == 1
+    whole = detect_free_standing(read, [near, far], library, offset=np.zeros(3))
+    assert sorted(round(d.box.center[0], 1) for d in whole.detections if d.box) == sorted(
+        round(c[0], 1) for c, _ in objects)
+    assert [d.type for d in whole.detections].count("bench") == 1
+    assert sorted(d.model_dump_json() for d in pieces.detections) == sorted(
+        d.model_dump_json() for d in whole.detections)
 
 
 def test_a_free_standing_entry_without_a_size_names_the_file(tmp_path: Path) -> None:

@@ -334,6 +334,21 @@ def test_a_tile_read_again_is_not_decoded_again(store: TileStore) -> None:
         np.testing.assert_array_equal(getattr(again, name), getattr(first, name), err_msg=name)
 
 
+def test_an_uncached_read_leaves_the_tile_cache_as_it_was(store: TileStore, monkeypatch: pytest.MonkeyPatch) -> None:
+    from pipeline import tiles
+
+    monkeypatch.setattr(tiles, "_CACHE", tiles.TileCache(tiles.TILE_CACHE_BYTES))
+    corner = np.array(SHIFT) - store.offset
+    lo, hi = corner + np.array([0.5, 0.5, 0.2]), corner + np.array([2.5, 2.0, 1.5])
+    handles = [TileStore.open(store.folder) for _ in range(4)]
+    reads = [handles[0].read_box(lo, hi, cached=False), handles[1].read_box(lo, hi, cached=False),
+             handles[2].read_box(lo, hi), handles[3].read_box(lo, hi)]
+    opened = [handle.tiles_opened for handle in handles]
+    assert opened[0] >= 1 and opened == [opened[0], opened[0], opened[0], 0], "decoded each time until cached"
+    for read in reads[1:]:
+        np.testing.assert_array_equal(read.xyz, reads[0].xyz)
+
+
 def test_the_tile_cache_keeps_to_its_budget_dropping_the_least_recently_used() -> None:
     def tile(n: int) -> Points:
         return Points(np.zeros((n, 3), np.float32), np.zeros((n, 3), np.uint8), np.zeros(n, np.uint16),

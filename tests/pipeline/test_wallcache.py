@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -47,11 +48,69 @@ def test_a_saved_wall_set_reads_back(tmp_path: Path) -> None:
     lambda f: np.save(f / "W1_depth.npy", np.zeros((3, 3), np.float32)),
     lambda f: np.save(f / "W1_count.npy", np.zeros(SHAPE, np.float64)),
     lambda f: np.save(f / "W1_depth.npy", np.full(SHAPE, None, object), allow_pickle=True),
-], ids=["garbage", "nesting", "wall-without-id", "nan", "depth-shape", "count-dtype", "object-array"])
+    lambda f: cv2.imwrite(str(f / "W1_rgb.png"), np.zeros((SHAPE[0], SHAPE[1] + 1, 3), np.uint8)),
+    lambda f: cv2.imwrite(str(f / "W1_mask.png"), np.zeros((*SHAPE, 3), np.uint8)),
+    lambda f: (f / "W1_highlights.png").write_bytes(b"GIF89a"),
+    lambda f: (f / "W1_count.npy").unlink(),
+], ids=["garbage", "nesting", "wall-without-id", "nan", "depth-shape", "count-dtype", "object-array", "rgb-size",
+        "mask-in-colour", "not-a-png", "count-missing"])
 def test_a_corrupt_cache_is_recomputed(tmp_path: Path, corrupt) -> None:
     folder = _saved(tmp_path / "c")
     corrupt(folder)
     assert load_wall_set(folder, np.zeros(3)) is None
+
+
+def test_a_cached_wall_set_reads_an_image_only_when_it_is_used(tmp_path: Path) -> None:
+    """Its faces come from walls.json alone, and an image whose body is damaged past its header (as a copy cut
+    short) is found when it is read, with the file named, never as a wrong image."""
+    folder = _saved(tmp_path / "c")
+    png = (folder / "W1_rgb.png").read_bytes()
+    (folder / "W1_rgb.png").write_bytes(png[:-12])  # cut short: its end is missing
+    wall_set = load_wall_set(folder, np.zeros(3))
+    assert wall_set is not None and [r.id for r in wall_set.records()] == ["W1"]
+    assert wall_set.faces[0].wall.inliers == 10 and wall_set.pixel_size_m == OrthoParams().pixel_size_m
+    with pytest.raises(AsisError, match=r"wall cache unreadable: W1_rgb.png unreadable .*asis walls --force"):
+        wall_set.image("W1")
+    (folder / "W1_rgb.png").write_bytes(png)
+    image = wall_set.image("W1")
+    assert image is not None and image.depth_mm.shape == SHAPE and wall_set.image("W9") is None
+
+
+def test_images_read_when_used_keep_the_last_read_within_their_budget(monkeypatch: pytest.MonkeyPatch) -> None:
+    from pipeline import wallimages
+    from pipeline.wallimages import Face, ReadWhenUsed
+
+    faces = [Face(WallRecord(id=f"W{k}", origin=(0.0, 0.0, 0.0), u=(1.0, 0.0, 0.0), normal=(0.0, 1.0, 0.0),
+                             width=1.0, height=1.0), None, 0.005) for k in range(3)]  # type: ignore[arg-type]
+    read: list[str] = []
+
+    def reader(face: Face) -> np.ndarray:
+        read.append(face.record.id)
+        return np.zeros(100, np.uint8)  # type: ignore[return-value]  # 100 bytes an image
+
+    images = ReadWhenUsed(faces, reader)  # type: ignore[arg-type]
+    monkeypatch.setattr(wallimages, "image_bytes", len)
+    for index in (0, 0, -1, 0):  # no budget: only the last one read is kept
+        images[index]
+    assert read == ["W0", "W2", "W0"]
+    images.keep_bytes = 200  # two of them
+    read.clear()
+    for index in (1, 0, 1, 2, 0, 1):
+        images[index]
+    assert read == ["W1", "W2", "W0", "W1"]
+    assert len(images) == 3 and len(list(images)) == 3 and len(images[1:]) == 2
+    with pytest.raises(IndexError):
+        images[3]
+
+
+def test_images_read_when_used_keep_what_the_budget_holds(tmp_path: Path) -> None:
+    wall_set = load_wall_set(_saved(tmp_path / "c"), np.zeros(3))
+    assert wall_set is not None
+    first = wall_set.image("W1")
+    assert first is not None and wall_set.image("W1") is first  # the last one read is kept
+    from pipeline.wallimages import image_bytes
+
+    assert image_bytes(first) == SHAPE[0] * SHAPE[1] * (3 + 3 + 4 + 2 + 1 + 1 + 1)
 
 
 def test_one_wall_reads_back_alone_and_a_missing_one_is_named(tmp_path: Path) -> None:

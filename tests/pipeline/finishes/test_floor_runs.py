@@ -209,9 +209,9 @@ def test_a_projects_floor_reads_its_tile_store_a_piece_at_a_time(walled: tuple[P
     extents: list[np.ndarray] = []
     real_read_box = TileStore.read_box
 
-    def read_box(store: TileStore, lo: np.ndarray, hi: np.ndarray):
+    def read_box(store: TileStore, lo: np.ndarray, hi: np.ndarray, **options):
         extents.append(np.asarray(hi) - np.asarray(lo))
-        return real_read_box(store, lo, hi)
+        return real_read_box(store, lo, hi, **options)
 
     monkeypatch.setattr(TileStore, "read_box", read_box)
     run = floors.project_floors(project, wall_set, cache_folder(project))
