@@ -8,6 +8,7 @@ the traceback to report; 130 cancelled (Ctrl-C).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import re
 import signal
@@ -448,23 +449,24 @@ def _walls(args: argparse.Namespace) -> int:
     floor = "none" if wall_set.floor_z is None else f"{wall_set.floor_z + project.offset[2]:.3f} m"
     ceiling = "none" if wall_set.ceiling_z is None else f"{wall_set.ceiling_z + project.offset[2]:.3f} m"
     out.print(f"{len(wall_set.images)} walls {source}; floor {floor}, ceiling {ceiling}", markup=False)
-    for image in wall_set.images:
-        record = image.record
-        openings = ", ".join(f"{o.kind} u {o.u0:.2f}–{o.u1:.2f} v {o.v0:.2f}–{o.v1:.2f}" for o in record.openings)
-        out.print(f"  {record.id}: {record.width:.3f} × {record.height:.3f} m, normal {_fmt(record.normal)}, "
-                  f"{record.inliers:,} points, fit rms {record.rms_mm:.1f} mm, seen {image.valid.mean():.0%}"
-                  + (f"; {openings}" if openings else ""), markup=False)
-        if record.id in wall_set.colour_spread:
-            raw, normalised = wall_set.colour_spread[record.id]
-            out.print(f"      plain wall colour std: {raw:.1f} as scanned → {normalised:.1f} normalised "
-                      f"({1 - normalised / max(raw, 1e-9):.0%} less)", markup=False)
+    previews = contextlib.nullcontext(None) if args.preview is None else atomic.atomic_folder(args.preview)
+    with previews as work:
+        for image in wall_set.images:  # each wall's images read once, for its line and its sheet
+            record = image.record
+            openings = ", ".join(f"{o.kind} u {o.u0:.2f}–{o.u1:.2f} v {o.v0:.2f}–{o.v1:.2f}" for o in record.openings)
+            out.print(f"  {record.id}: {record.width:.3f} × {record.height:.3f} m, normal {_fmt(record.normal)}, "
+                      f"{record.inliers:,} points, fit rms {record.rms_mm:.1f} mm, seen {image.valid.mean():.0%}"
+                      + (f"; {openings}" if openings else ""), markup=False)
+            if record.id in wall_set.colour_spread:
+                raw, normalised = wall_set.colour_spread[record.id]
+                out.print(f"      plain wall colour std: {raw:.1f} as scanned → {normalised:.1f} normalised "
+                          f"({1 - normalised / max(raw, 1e-9):.0%} less)", markup=False)
+            if work is not None:
+                sheet = wall_sheet(image, project.record.ortho.pixel_size_m)
+                atomic.write_bytes(work / f"{record.id}.png", encode_png(sheet))
     for warning in wall_set.warnings:
         _complain(f"warning: {warning}")
     if args.preview is not None:
-        with atomic.atomic_folder(args.preview) as work:
-            for image in wall_set.images:
-                sheet = wall_sheet(image, project.record.ortho.pixel_size_m)
-                atomic.write_bytes(work / f"{image.record.id}.png", encode_png(sheet))
         out.print(f"preview sheets in {args.preview}", markup=False)
     return 0
 

@@ -153,11 +153,13 @@ class App:
         if wall_set is None or mode not in WALL_IMAGES:
             return
         with self._draw_lock:
-            for image in wall_set.images:
-                wall = self.session.walls[image.record.id]
+            for record in wall_set.records():
+                wall = self.session.walls[record.id]
                 if mode == "hidden":
                     self.server.scene.remove_by_name(f"{scene.ROOT}/walls/{wall['id']}")
                     continue
+                image = wall_set.image(record.id)
+                assert image is not None  # one of the set's own walls
                 texture = {"colour as scanned": image.rgb_raw, "depth": None}.get(mode, image.rgb)
                 scene.add_wall(self.server, wall, depth_rgb(image) if texture is None else texture,
                                self.centre_world)

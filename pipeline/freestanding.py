@@ -57,8 +57,8 @@ ELONGATED = 1.5
 radiators): its back is hidden and measured short, so the wall its end is near may be nearer."""
 
 Workers = distributed.Cluster | distributed.Connection | None
-"""Where the storeys run: a Dask cluster to open, an open one, or None for this process (this module's own
-`Cluster` is an object's points)."""
+"""Where the storeys' pieces run: a Dask cluster to open, an open one, or None for this process (this module's
+own `Cluster` is an object's points)."""
 
 Doors = Mapping[str, Sequence[tuple[float, float]]]
 """Face id → the (u0, u1) spans of its door openings, metres along the face (`WallRecord.openings`)."""
@@ -279,7 +279,8 @@ def detect_free_standing(read: BoxRead, faces: Sequence[Wall], library: Library,
              for core in storey_pieces(own)]
     for found in distributed.run_tasks(piece_objects, tasks, cluster=cluster, progress=progress,
                                        what=PROGRESS_STAGE, reads=reads):
-        run.detections.extend(found.detections)
+        known = {d.id for d in run.detections}  # a centre within float error of an edge, found by both pieces
+        run.detections.extend(d for d in found.detections if d.id not in known)
         run.unrecognised.extend(found.unrecognised)
     run.seconds = time.perf_counter() - started
     return run

@@ -144,8 +144,10 @@ class BuildingParams(BaseModel):
     model_config = _PARAMETERS
 
     walls: WallParams = Field(default_factory=WallParams)
-    plan_points: int = Field(default=2_000_000, ge=1000, le=100_000_000)
-    """Subsample of the cloud for floors, ceilings and plans (faces are refitted on all points)."""
+    plan_points: int = Field(default=8_000_000, ge=1000, le=100_000_000)
+    """Subsample of the cloud for floors, ceilings and plans (faces are refitted on all points): the tile store's
+    overview (a point per 5 cm voxel) whole, up to this many. Thinner than the overview, faces are lost: on a
+    terrace of 11 houses 2 M of its 6.2 M overview points found 357 of its 672 faces, the whole overview 598."""
     station_radius_m: float = Field(default=2.0, gt=0, le=100)
     """A station's floor and ceiling are the surfaces it saw within this distance (plan) of itself."""
     floor_depth_m: tuple[float, float] = (0.5, 2.5)

@@ -11,9 +11,9 @@
 
 The key hashes the scans (names, sizes, modification times, points), the world offset and the parameters.
 `walls.json` is written last, so a folder without it is an interrupted run and is never read. A cache whose
-files are not all there with the shapes and types written (edited, cut short, arrays of another shape or type)
-is recomputed, not trusted. Its images are read when they are used, one wall at a time: a file damaged past
-its header is named when it is read.
+files are not all there with the shapes and types written (edited, missing, arrays of another shape or type)
+is recomputed, not trusted; a file damaged past its header (a PNG cut short) is found when its wall is read,
+which names it: the images are read when they are used, one wall at a time.
 A cache written before `walls.json` kept the colour gains is still read; the floors compute its gains once and
 add them to its `walls.json` (`wall_gains`).
 """
@@ -72,9 +72,10 @@ class WallCacheFile(BaseModel):
         return self
 
 
-METHOD = 2
+METHOD = 3
 """Part of the cache key: walls cached by an earlier way of finding or imaging them are computed again (2: the
-building's stairs, hidden corners and stairwell faces; sparse faces kept)."""
+building's stairs, hidden corners and stairwell faces; sparse faces kept; 3: a building's plan sample up to 8 M
+points)."""
 
 
 def cache_key(project: Project, wall_params: WallParams, ortho_params: OrthoParams) -> str:
@@ -237,8 +238,8 @@ def _png_header(path: Path) -> tuple[tuple[int, int], str]:
     try:
         with PIL.Image.open(path, formats=["PNG"]) as image:  # reads the header only
             return image.size, image.mode
-    except PIL.UnidentifiedImageError:
-        raise ValueError(f"{path.name} is no PNG") from None
+    except (PIL.UnidentifiedImageError, PIL.Image.DecompressionBombError):
+        raise ValueError(f"{path.name} is no PNG of a wall's size") from None
 
 
 def _read_face(folder: Path, face: Face) -> WallImage:

@@ -99,6 +99,12 @@ class ReadWhenUsed(Sequence[WallImage]):
         self._kept: OrderedDict[int, WallImage] = OrderedDict()
         self._lock = threading.Lock()
 
+    def __getstate__(self) -> dict:
+        return {"faces": self.faces, "read": self._read, "keep_bytes": self.keep_bytes}  # what it holds stays here
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["faces"], state["read"], keep_bytes=state["keep_bytes"])  # type: ignore[misc]
+
     def __len__(self) -> int:
         return len(self.faces)
 

@@ -145,8 +145,7 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
     if len(xyz) < 1000:
         return Segmentation(None, None, [], [f"too few points to find walls ({len(xyz):,})"])
     origins = np.array([np.full(3, np.nan) if s.origin is None else s.origin for s in scans])
-    take = np.random.default_rng(params.seed).choice(len(xyz), min(len(xyz), building_sample_points(params)),
-                                                     replace=False)
+    take = np.random.default_rng(params.seed).choice(len(xyz), min(len(xyz), RAW_SAMPLE_POINTS), replace=False)
     take.sort()
 
     building = segment_as_building(np.take(xyz, take, axis=0), station[take], origins, params, progress,
@@ -194,8 +193,13 @@ def segment_walls(scans: list[Scan], params: WallParams | None = None, progress:
     return Segmentation(floor_z, ceiling_z, walls, warnings)
 
 
+RAW_SAMPLE_POINTS = 2_000_000
+"""Points drawn at random from scans in memory (scan files, a room segmented in memory) for storeys and rooms: a
+tile store's sample is its even overview instead (`building_sample_points`)."""
+
+
 def building_sample_points(params: WallParams) -> int:
-    """Points of the sample storeys and rooms are found on."""
+    """Points of a tile store's sample (its overview) storeys and rooms are found on."""
     from pipeline.building import building_params
 
     return building_params(params).plan_points

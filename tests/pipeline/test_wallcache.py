@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import pickle
 from pathlib import Path
 
 import cv2
@@ -103,11 +104,13 @@ def test_images_read_when_used_keep_the_last_read_within_their_budget(monkeypatc
         images[3]
 
 
-def test_images_read_when_used_keep_what_the_budget_holds(tmp_path: Path) -> None:
+def test_a_cached_wall_set_keeps_its_last_image_and_pickles_without_it(tmp_path: Path) -> None:
     wall_set = load_wall_set(_saved(tmp_path / "c"), np.zeros(3))
     assert wall_set is not None
     first = wall_set.image("W1")
     assert first is not None and wall_set.image("W1") is first  # the last one read is kept
+    copied = pickle.loads(pickle.dumps(wall_set))  # as a task would carry it: the faces, not what was read
+    assert copied.image("W1") is not first and copied.image("W1").depth_mm.shape == SHAPE
     from pipeline.wallimages import image_bytes
 
     assert image_bytes(first) == SHAPE[0] * SHAPE[1] * (3 + 3 + 4 + 2 + 1 + 1 + 1)
