@@ -277,10 +277,11 @@ def detect_free_standing(read: BoxRead, faces: Sequence[Wall], library: Library,
                  np.median([f.origin[2] for f in own])), core, entries, colours, params, dict(doors or {}), offset)
              for storey, own in sorted(storeys.items(), key=lambda item: str(item[0]))
              for core in storey_pieces(own)]
+    known: set[str] = set()  # a centre within float error of an edge is found by both pieces: kept once
     for found in distributed.run_tasks(piece_objects, tasks, cluster=cluster, progress=progress,
                                        what=PROGRESS_STAGE, reads=reads):
-        known = {d.id for d in run.detections}  # a centre within float error of an edge, found by both pieces
         run.detections.extend(d for d in found.detections if d.id not in known)
+        known.update(d.id for d in found.detections)
         run.unrecognised.extend(found.unrecognised)
     run.seconds = time.perf_counter() - started
     return run
@@ -301,8 +302,7 @@ in [x0, x1) × [y0, y1) (the outer edges of a storey's outer pieces are infinite
 def storey_pieces(faces: Sequence[Wall]) -> list[Core]:
     """The storey's plan extent (its faces' and `EXTENT_MARGIN_M` more) in pieces of at most `PIECE_M` a side: its
     x and y each split into as few equal runs as that allows."""
-    ends = np.concatenate([[f.origin[:2], f.origin[:2] + f.u[:2] * f.width] for f in faces])
-    lo, hi = ends.min(axis=0) - EXTENT_MARGIN_M, ends.max(axis=0) + EXTENT_MARGIN_M
+    lo, hi = storey_extent(faces)
 
     def edges(axis: int) -> list[float]:
         runs = max(1, math.ceil((hi[axis] - lo[axis]) / PIECE_M))
@@ -311,6 +311,13 @@ def storey_pieces(faces: Sequence[Wall]) -> list[Core]:
 
     xs, ys = edges(0), edges(1)
     return [(x0, y0, x1, y1) for y0, y1 in zip(ys[:-1], ys[1:]) for x0, x1 in zip(xs[:-1], xs[1:])]
+
+
+def storey_extent(faces: Sequence[Wall]) -> tuple[np.ndarray, np.ndarray]:
+    """(2,) low and high plan corners of where a storey's objects are looked for: its faces' and
+    `EXTENT_MARGIN_M` more."""
+    ends = np.concatenate([[f.origin[:2], f.origin[:2] + f.u[:2] * f.width] for f in faces])
+    return ends.min(axis=0) - EXTENT_MARGIN_M, ends.max(axis=0) + EXTENT_MARGIN_M
 
 
 def piece_margin_m(params: FreeStandingParams) -> float:
@@ -345,11 +352,11 @@ def piece_objects(task: PieceTask) -> FreeStandingRun:
     objects centred in the core recognised. The floor itself is not read: `find_objects` leaves it out, and it
     is a third of a storey's points."""
     found = FreeStandingRun()
-    ends = np.concatenate([[f.origin[:2], f.origin[:2] + f.u[:2] * f.width] for f in task.faces])
     margin = piece_margin_m(task.params)
     x0, y0, x1, y1 = task.core
-    lo = np.maximum(ends.min(axis=0) - EXTENT_MARGIN_M, [x0 - margin, y0 - margin])
-    hi = np.minimum(ends.max(axis=0) + EXTENT_MARGIN_M, [x1 + margin, y1 + margin])
+    low, high = storey_extent(task.faces)
+    lo = np.maximum(low, [x0 - margin, y0 - margin])
+    hi = np.minimum(high, [x1 + margin, y1 + margin])
     points = task.read(np.array([*lo, task.floor_z + task.params.floor_band_m]),
                        np.array([*hi, task.floor_z + task.params.top_m]))
     xyz, rgb = points.xyz, points.rgb
