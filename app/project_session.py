@@ -564,7 +564,7 @@ class ProjectSession:
 
     # pipeline runs
     def run_pipeline(self, params: DetectParams, progress: Progress, wall: str | None = None, *,
-                     on_walls: Callable[[], None] | None = None) -> str:
+                     on_walls: Callable[[], object] | None = None) -> str:
         """Walls (from the cache when current), then detection on every wall or on `wall` only (the other
         walls keep their proposals); `on_walls` is called once the walls are known, before detection."""
         if wall is not None:

@@ -147,24 +147,32 @@ class App:
         return f"http://{host}:{self.server.get_port()}"
 
     # routing to the session, then drawing
-    def _show_walls(self, mode: str) -> None:
-        """The walls' orthoimages in the chosen rendering (normalised, as scanned, depth, hidden)."""
+    def _show_walls(self, mode: str) -> list[str]:
+        """The walls' orthoimages in the chosen rendering (normalised, as scanned, depth, hidden); why each wall
+        whose cached images cannot be read is left undrawn (the others are drawn)."""
         wall_set = self.session.wall_set
         if wall_set is None or mode not in WALL_IMAGES:
-            return
+            return []
+        unread: list[str] = []
         with self._draw_lock:
             for record in wall_set.records():
                 wall = self.session.walls[record.id]
                 if mode == "hidden":
                     self.server.scene.remove_by_name(f"{scene.ROOT}/walls/{wall['id']}")
                     continue
-                image = wall_set.image(record.id)
+                try:
+                    image = wall_set.image(record.id)
+                except AsisError as error:
+                    log.warning("wall %s not drawn: %s", record.id, error)
+                    unread.append(f"{record.id}: {error}")
+                    continue
                 assert image is not None  # one of the set's own walls
                 texture = {"colour as scanned": image.rgb_raw, "depth": None}.get(mode, image.rgb)
                 scene.add_wall(self.server, wall, depth_rgb(image) if texture is None else texture,
                                self.centre_world)
                 scene.add_outlines(self.server.scene, f"{scene.ROOT}/openings/{wall['id']}",
                                    scene.opening_outlines(wall), self.centre_world)
+        return unread
 
     def _draw_design(self) -> None:
         """The aligned design's outlines over the scans (read off the event thread: a design takes seconds)."""

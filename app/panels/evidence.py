@@ -12,6 +12,7 @@ import viser
 
 from app.markup import plain, text
 from app.queue import margin, place
+from pipeline.errors import AsisError
 from pipeline.evidence import Evidence
 from pipeline.models import Detection
 
@@ -57,9 +58,13 @@ class EvidencePanel:
         if key == self._shown:
             return
         self._shown = key
-        found = None if detection is None else self._evidence(detection.id)
+        try:
+            found = None if detection is None else self._evidence(detection.id)
+            unread = ""
+        except AsisError as error:  # its wall's cached image unreadable: the scores stand, the sheet cannot
+            found, unread = None, f"  \n*evidence not shown*: {text(str(error))}"
         self.scores.content = "select a proposal in the Review tab" if detection is None else scores_markdown(
-            detection)
+            detection) + unread
         self.sheet.visible = self.profile.visible = found is not None
         if found is not None:
             self.sheet.image = found.sheet

@@ -19,10 +19,11 @@ WALL_IMAGES = ("normalised colour", "colour as scanned", "depth", "hidden")
 
 class ProjectPanel:
     def __init__(self, gui: viser.GuiApi, project: Project, total_preview: int,
-                 upload_scan: Callable[[object, object], str], show_walls: Callable[[str], None],
+                 upload_scan: Callable[[object, object], str], show_walls: Callable[[str], list[str]],
                  upload_image: Callable[[object, object, object, object], str]) -> None:
-        """`upload_scan(name, content)` adds a scan and says what it added; `show_walls(mode)` redraws walls;
-        `upload_image(object name, size mm, file name, content)` adds a library object."""
+        """`upload_scan(name, content)` adds a scan and says what it added; `show_walls(mode)` redraws walls and
+        says which it could not draw; `upload_image(object name, size mm, file name, content)` adds a library
+        object."""
         self._gui, self._project = gui, project
         self.handles: list[ScanHandle] = []
         self.text = gui.add_markdown("")
@@ -41,7 +42,13 @@ class ProjectPanel:
         self.design = gui.add_folder("Design", visible=False)
         self._describe(total_preview)
         self.colouring.on_update(lambda _: self._recolour())
-        self.wall_image.on_update(lambda _: show_walls(self.wall_image.value))
+
+        @self.wall_image.on_update
+        def _(event: viser.GuiEvent) -> None:
+            unread = show_walls(self.wall_image.value)
+            if unread and event.client is not None:
+                event.client.add_notification(f"{len(unread)} wall(s) not drawn", "; ".join(unread)[:400],
+                                              color="red", auto_close_seconds=8.0)
 
         @upload.on_upload
         def _(event: viser.GuiEvent) -> None:

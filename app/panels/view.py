@@ -19,6 +19,7 @@ from app.picking import pick_wall
 from app.plan import PlanFace, picked_floor, plan_floors
 from app.session import Session, failure
 from app.views import BrowserView, Section, place_box
+from pipeline.errors import AsisError
 from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
 from pipeline.finishes.overlay import finish_overlay
 from pipeline.finishes.record import FinishMap, FinishRegion, FloorFinishes
@@ -208,7 +209,12 @@ class ViewPanel:
         wall = self._building.walls().get(wall_id)
         if wall is None:
             return
-        self.view.open_wall(wall, self._building.texture(wall_id))
+        try:
+            texture = self._building.texture(wall_id)
+        except AsisError as error:  # its cached image unreadable: the wall opens untextured, the reviewer told
+            self.session.tell("Wall image not read", failure(error), error=True)
+            texture = None
+        self.view.open_wall(wall, texture)
         self.wall_folder.visible, self.plan_folder.visible = True, False
         self._zoomed = False
         self.mark(*self._marked)

@@ -398,3 +398,44 @@ def test_the_metrics_give_free_standing_and_unknown_figures_when_the_truth_has_t
     assert "centre 1.0 cm, size 2.0 cm, yaw 3.0 °; within 3 cm / 5°: 100%" in shown
     assert "Unknown objects: recall **1.00** (1 of 1), median box error 4.0 mm" in shown
     assert objects_markdown(None, None) == "", "nothing shown when the truth has neither kind"
+
+
+def test_evidence_whose_wall_image_cannot_be_read_keeps_the_scores_and_says_why() -> None:
+    from app.panels.evidence import EvidencePanel
+    from tests.app.conftest import detection
+
+    why = "wall cache unreadable: W1_rgb.png unreadable <b>(cut short)</b>"
+
+    def unreadable(_: str):
+        raise AsisError(why)
+
+    gui = _FakeGui()
+    panel = EvidencePanel(gui, unreadable)  # type: ignore[arg-type]
+    panel.show(detection("d1", "W1"))
+    content = panel.scores.content
+    assert "ρ_D" in content and content.endswith(f"*evidence not shown*: {text(why)}")
+    assert "<b>" not in content and panel.sheet.visible is False
+
+
+def test_a_wall_whose_image_cannot_be_read_opens_untextured_and_the_reviewer_is_told() -> None:
+    from unittest.mock import MagicMock
+
+    from app.panels.view import Building, ViewPanel
+    from app.session import Session
+
+    def unreadable(_: str) -> np.ndarray:
+        raise AsisError("wall cache unreadable: W1_rgb.png unreadable")
+
+    wall = {"id": "W1", "origin": [0, 0, 0], "u": [1, 0, 0], "v": [0, 0, 1], "normal": [0, -1, 0], "width": 4.0,
+            "height": 2.5, "openings": []}
+    building = Building(scans=list, walls=lambda: {"W1": wall}, texture=unreadable, faces=lambda _: [],
+                        place_walls=lambda _: {"W1": wall}, finishes=lambda _: None, correct_finish=MagicMock(),
+                        floors=list, correct_floor=MagicMock(), low=np.zeros(3), high=np.full(3, 3.0),
+                        overview_camera=(np.full(3, 5.0), np.zeros(3)))
+    client = MagicMock()
+    panel = ViewPanel(Session(client, reviewer="ana"), building, np.zeros(3), np.zeros(3))
+    panel.open_wall("W1")
+    assert panel.view.mode == "wall" and panel.view.wall is wall
+    client.add_notification.assert_called_once_with("Wall image not read", "wall cache unreadable: W1_rgb.png "
+                                                    "unreadable", color="red", auto_close_seconds=4.0)
+    assert not [c for c in client.scene.add_image.call_args_list if c.args[0].startswith("/wallview/tiles/")]

@@ -86,6 +86,28 @@ def test_a_foreign_origin_gets_no_websocket(app: App) -> None:
         assert isinstance(message, bytes) and len(message) > 0, own
 
 
+def test_a_wall_whose_cached_image_cannot_be_read_is_left_undrawn_and_named(app: App, monkeypatch) -> None:
+    """A wall image damaged in the cache after the app opened (a copy cut short): the other walls are drawn,
+    and the one left out is named with the way to recompute it, never a traceback in an event handler."""
+    from app.project_session import cached_wall_set
+
+    _proposals(app)  # the walls are in the cache
+    wall_set = cached_wall_set(app.session.project)  # as the app opens a project run before: read when used
+    assert wall_set is not None
+    monkeypatch.setattr(app.session, "wall_set", wall_set)
+    first = wall_set.records()[0].id
+    (png,) = app.session.project.folder.glob(f"cache/walls/*/{first}_rgb.png")
+    whole = png.read_bytes()
+    try:
+        png.write_bytes(whole[:-12])
+        unread = app._show_walls("normalised colour")
+    finally:
+        png.write_bytes(whole)
+    assert len(unread) == 1 and unread[0].startswith(f"{first}: {png.parent}: wall cache unreadable: {png.name}")
+    assert unread[0].endswith("(`asis walls --force` recomputes it)")
+    assert app._show_walls("normalised colour") == []
+
+
 def test_own_origins_follow_the_bound_host() -> None:
     from app.origins import own_origins
 
