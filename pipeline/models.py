@@ -240,6 +240,8 @@ class WallRecord(BaseModel):
     """Id of the storey the face belongs to (`pipeline.building`), None for a single-room segmentation."""
     room: str | None = None
     """Id of the room the face is seen from."""
+    building: str | None = None
+    """Id of the building the storey is in, when the survey holds several (a terrace, a campus)."""
     thickness: Length | None = None
     """Metres, when the other face of the same wall was seen (a partition seen from both rooms)."""
     partner: str | None = None
@@ -255,7 +257,7 @@ class WallRecord(BaseModel):
     def contract(self) -> dict:
         """The wall as listed in a detections file (DESIGN.md §4.4)."""
         wall = self.model_dump(include={"id", "origin", "u", "v", "normal", "width", "height"})
-        wall.update({key: value for key in ("storey", "room", "thickness", "partner")
+        wall.update({key: value for key in ("storey", "room", "building", "thickness", "partner")
                      if (value := getattr(self, key)) is not None})
         return wall
 

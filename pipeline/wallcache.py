@@ -72,7 +72,7 @@ class WallCacheFile(BaseModel):
         return self
 
 
-METHOD = 3
+METHOD = 4
 """Part of the cache key: walls cached by an earlier way of finding or imaging them are computed again (2: the
 building's stairs, hidden corners and stairwell faces; sparse faces kept; 3: a building's plan sample up to 8 M
 points)."""
@@ -203,7 +203,8 @@ def load_wall_image(folder: Path, wall_id: str) -> WallImage:
 
 def _face(record: WallRecord, local: _LocalWall, pixel_size_m: float) -> Face:
     wall = Wall(np.asarray(local.origin), np.asarray(record.normal), record.width, record.height,
-                local.inliers, local.rms_m, record.id, record.storey, record.room, record.thickness, record.partner)
+                local.inliers, local.rms_m, record.id, record.storey, record.room, record.thickness, record.partner,
+                record.building)
     return Face(record, wall, pixel_size_m)
 
 

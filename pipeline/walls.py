@@ -54,6 +54,8 @@ class Wall:
     thickness: float | None = None
     """Metres, when the face on the wall's other side was seen (`partner`)."""
     partner: str | None = None
+    building: str | None = None
+    """Of a survey of several buildings (`pipeline.building.regions`), else None."""
 
     @property
     def frame(self) -> WallFrame:
@@ -82,6 +84,7 @@ class Wall:
             rms_mm=round(self.rms_m * 1000, 2),
             storey=self.storey,
             room=self.room,
+            building=self.building,
             thickness=None if self.thickness is None else round(self.thickness, 4),
             partner=self.partner,
         )

@@ -1,6 +1,7 @@
 """IFC export of surveyed walls and components, written through `ifcopenshell.api` calls.
 
-Faces are grouped by storey (an `IfcBuildingStorey` each, at the height of its lowest floor) and room (an
+Faces are grouped by building (an `IfcBuilding` each when a survey holds several, as a terrace does), storey (an
+`IfcBuildingStorey` each, at the height of its lowest floor) and room (an
 `IfcSpace`, its outline extruded to the ceiling); the faces of one partition seen from both rooms become one
 `IfcWall` as thick as measured between them, a face seen from one side an `IfcWall` behind it
 (`pipeline.bim.structure`). Each component gets its library class and predefined type (IFC4 has no IfcSign:
@@ -101,7 +102,8 @@ def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: L
             (FLOORING) with its IfcMaterial, contained in its storey and covering the IfcSpace it lies in.
 
     Returns:
-        The model, in metres, with one site, building and storey; write it with `write_ifc`.
+        The model, in metres, with one site, an IfcBuilding per building the walls are in (one when they
+        name none) and their storeys; write it with `write_ifc`.
 
     Raises:
         AsisError: `schema` is not one of `SCHEMAS`.
@@ -119,12 +121,13 @@ def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: L
     body = ifcopenshell.api.context.add_context(model, context_type="Model", context_identifier="Body",
                                                target_view="MODEL_VIEW", parent=model_context)
     site = _spatial(model, "IfcSite", "Site", project_name)
-    building = _spatial(model, "IfcBuilding", "Building", project_name)
     ifcopenshell.api.aggregate.assign_object(model, products=[site], relating_object=project)
-    ifcopenshell.api.aggregate.assign_object(model, products=[building], relating_object=site)
     plans = plan_storeys(walls)
     if not plans:
         plans = [StoreyPlan(None, 0.0)]
+    buildings = {key: _building(model, key, project_name)  # in the walls' order: B1, B2…
+                 for key in dict.fromkeys([wall.get("building") for wall in walls] or [None])}
+    ifcopenshell.api.aggregate.assign_object(model, products=list(buildings.values()), relating_object=site)
     storeys: list[Any] = []
     spaces: dict[str, Any] = {}
     ifc_walls: dict[str, Any] = {}
@@ -140,7 +143,10 @@ def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: L
             ifc_walls.update({face["id"]: element for face in wall.faces})
         if elements:
             ifcopenshell.api.spatial.assign_container(model, products=elements, relating_structure=storey)
-    ifcopenshell.api.aggregate.assign_object(model, products=storeys, relating_object=building)
+    for key, building in buildings.items():
+        ifcopenshell.api.aggregate.assign_object(
+            model, products=[storey for storey, plan in zip(storeys, plans) if plan.building == key],
+            relating_object=building)
     storey_of = {face["id"]: storeys[k] for k, plan in enumerate(plans) for wall in plan.walls for face in wall.faces}
     room_of: dict[str, str] = {wall["id"]: wall["room"] for wall in walls if wall.get("room") is not None}
     storey_by_id = {plan.id: storeys[k] for k, plan in enumerate(plans)}
@@ -182,7 +188,7 @@ def build_ifc(walls: Sequence[dict], detections: Sequence[Detection], library: L
         ifcopenshell.api.group.assign_group(model, products=components, group=survey)
     products = [*ifc_walls.values(), *spaces.values(), *components, *(c for c, _ in coverings),
                 *(c for c, _, _ in floor_coverings)]
-    _settle_ids(model, project_name, {e.GlobalId for e in [project, site, building, *storeys, *products]})
+    _settle_ids(model, project_name, {e.GlobalId for e in [project, site, *buildings.values(), *storeys, *products]})
     return model
 
 
@@ -249,6 +255,15 @@ def _serialised(path: Path, model: ifcopenshell.file) -> bytes:
 def _spatial(model: ifcopenshell.file, ifc_class: str, name: str, project_name: str):
     element = ifcopenshell.api.root.create_entity(model, ifc_class=ifc_class, name=name)
     element.GlobalId = stable_guid(project_name, ifc_class)
+    return element
+
+
+def _building(model: ifcopenshell.file, building: str | None, project_name: str):
+    """The IfcBuilding of a survey's only building (None), or of one of several ("B2")."""
+    if building is None:
+        return _spatial(model, "IfcBuilding", "Building", project_name)
+    element = ifcopenshell.api.root.create_entity(model, ifc_class="IfcBuilding", name=building)
+    element.GlobalId = stable_guid(project_name, "IfcBuilding", building)
     return element
 
 

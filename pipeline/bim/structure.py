@@ -50,6 +50,8 @@ class StoreyPlan:
     rooms: dict[str, list[dict]] = field(default_factory=dict)
     """Room id → its faces."""
     walls: list[PhysicalWall] = field(default_factory=list)
+    building: str | None = None
+    """The building it is in when the survey holds several (its faces' `building`), else None."""
 
 
 def plan_storeys(walls: Sequence[dict]) -> list[StoreyPlan]:
@@ -59,7 +61,7 @@ def plan_storeys(walls: Sequence[dict]) -> list[StoreyPlan]:
         by_storey.setdefault(wall.get("storey"), []).append(wall)
     plans = []
     for storey, faces in by_storey.items():
-        plan = StoreyPlan(storey, min(float(face["origin"][2]) for face in faces))
+        plan = StoreyPlan(storey, min(float(face["origin"][2]) for face in faces), building=faces[0].get("building"))
         for face in faces:
             if face.get("room") is not None:
                 plan.rooms.setdefault(face["room"], []).append(face)

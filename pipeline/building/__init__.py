@@ -15,6 +15,7 @@ import numpy as np
 
 from pipeline.box_read import BoxRead
 from pipeline.building.faces import RoomTask, faces_of_room, pair_faces, ring_points
+from pipeline.building.regions import region_points, station_regions
 from pipeline.building.rooms import PlanGrid, Room, find_rooms
 from pipeline.building.storeys import StationLevels, Storey, find_storeys, station_levels
 from pipeline.distributed import Cluster, Connection, run_tasks
@@ -67,12 +68,19 @@ def find_layout(points: np.ndarray, station: np.ndarray, origins: np.ndarray,
     if len(points) < 1000 or len(origins) == 0:
         return Layout([], [], [f"too few points or stations to find a building ({len(points):,} points)"])
     levels = station_levels(points, station, origins, settings)
-    storeys, warnings = find_storeys(levels, settings, points)
-    rooms = []
-    for storey in storeys:
-        found, problems = find_rooms(points, storey, levels, settings)
-        rooms.extend(found)
+    regions = station_regions(points, station, levels)
+    several = len(regions) > 1
+    shares = region_points(points, station, regions, levels) if several else [points]
+    storeys, rooms, warnings = [], [], []
+    for k, (stations, share) in enumerate(zip(regions, shares)):
+        found_storeys, problems = find_storeys(levels, settings, share, stations=stations,
+                                               building=f"B{k + 1}" if several else None)
         warnings.extend(problems)
+        for storey in found_storeys:
+            found, problems = find_rooms(share, storey, levels, settings)
+            rooms.extend(found)
+            warnings.extend(problems)
+        storeys.extend(found_storeys)
     return Layout(storeys, rooms, warnings)
 
 
@@ -117,8 +125,10 @@ def segment_building(
         if not found:
             warnings.append(f"{room.id}: no wall face found")
         faces.extend(_ordered(found))
+    building_of = {storey.id: storey.building for storey in layout.storeys}
     for k, face in enumerate(faces):
         face.id = f"W{k + 1}"
+        face.building = building_of.get(face.storey or "")
     for storey in layout.storeys:
         pair_faces([face for face in faces if face.storey == storey.id], settings)
     _report(progress, "building found", 1.0)

@@ -46,6 +46,8 @@ class Storey:
     name: str
     stations: list[int] = field(default_factory=list)
     floor_seen: bool = True
+    building: str | None = None
+    """"B1", "B2"… when the survey holds several buildings (`pipeline.building.regions`), else None."""
 
 
 def station_levels(points: np.ndarray, station: np.ndarray, origins: np.ndarray, params: BuildingParams
@@ -104,23 +106,26 @@ def _peak(z: np.ndarray, low: float, high: float, *, highest: bool, lowest: bool
     return float(np.median(z[np.abs(z - centre) < 0.02]))
 
 
-def find_storeys(levels: list[StationLevels], params: BuildingParams, points: np.ndarray
-                 ) -> tuple[list[Storey], list[str]]:
+def find_storeys(levels: list[StationLevels], params: BuildingParams, points: np.ndarray, *,
+                 stations: np.ndarray | None = None, building: str | None = None) -> tuple[list[Storey], list[str]]:
     """Storeys bottom-up with their stations, and a warning per storey whose floor no station saw.
 
     Station floors within `split_level_m` of each other are one level. A level whose floor around its
     stations is smaller than `min_storey_area_m2` (a stair landing) joins the storey below: its stations
-    belong to that storey, whose floor stays that of its own level.
+    belong to that storey, whose floor stays that of its own level. `stations`: those of one building
+    (`pipeline.building.regions`; all by default), whose storeys are then named after `building` ("B2-S1").
     """
     warnings = []
-    floors = np.array([np.nan if lv.floor_z is None else lv.floor_z for lv in levels], float)
-    ceilings = np.array([np.nan if lv.ceiling_z is None else lv.ceiling_z for lv in levels], float)
-    heights = np.array([lv.position[2] for lv in levels], float)
+    ours = np.zeros(len(levels), bool)
+    ours[np.arange(len(levels)) if stations is None else stations] = True
+    floors = np.array([np.nan if lv.floor_z is None or not m else lv.floor_z for lv, m in zip(levels, ours)])
+    ceilings = np.array([np.nan if lv.ceiling_z is None or not m else lv.ceiling_z for lv, m in zip(levels, ours)])
+    heights = np.array([lv.position[2] if m else np.nan for lv, m in zip(levels, ours)], float)
     both = np.isfinite(floors) & np.isfinite(ceilings)
     room_height = float(np.median(ceilings[both] - floors[both])) if both.any() else None
     above = float(np.median(heights[np.isfinite(floors)] - floors[np.isfinite(floors)])) if np.isfinite(
         floors).any() else _TYPICAL_STATION_HEIGHT_M
-    lowest = np.array([np.nan if lv.lowest_z is None else lv.lowest_z for lv in levels], float)
+    lowest = np.array([np.nan if lv.lowest_z is None or not m else lv.lowest_z for lv, m in zip(levels, ours)])
     estimated = np.where(np.isfinite(lowest), lowest,
                          np.where(np.isfinite(ceilings) & (room_height is not None), ceilings - (room_height or 0.0),
                                   heights - above))
@@ -145,8 +150,9 @@ def find_storeys(levels: list[StationLevels], params: BuildingParams, points: np
         floor_z = float(np.median(floors[seen] if len(seen) else guess[own]))
         tops = ceilings[own][np.isfinite(ceilings[own])]
         ceiling_z = float(np.median(tops)) if len(tops) else None
-        storey = Storey(f"S{k + 1}", floor_z, ceiling_z, f"storey {k + 1}", sorted(int(m) for m in members),
-                        floor_seen=len(seen) > 0)
+        storey = Storey(f"{building}-S{k + 1}" if building else f"S{k + 1}", floor_z, ceiling_z,
+                        f"{building} storey {k + 1}" if building else f"storey {k + 1}",
+                        sorted(int(m) for m in members), floor_seen=len(seen) > 0, building=building)
         if not storey.floor_seen:
             warnings.append(f"{storey.id}: no floor seen from its {len(own)} station(s); its floor is taken "
                             f"at {floor_z:.2f} m, where their walls end (or from their ceilings or heights)")

@@ -214,3 +214,30 @@ def test_storeys_spaces_and_one_wall_per_partition(tmp_path: Path) -> None:
     host = outlet.ConnectedFrom[0].RelatingElement
     assert host == partition
     assert ifcopenshell.util.element.get_container(ifc_walls["W6"]).Name == "S2"
+
+
+def test_each_building_of_a_survey_is_an_ifc_building_with_its_own_storeys(tmp_path: Path) -> None:
+    """A terrace of two houses: two IfcBuildings in the site, each aggregating its own storeys at its own
+    elevations; a survey of one building keeps its one IfcBuilding."""
+    def prefixed(building: str, rise: float, shift: float) -> list[dict]:
+        return [{**w, "id": f"{building}-{w['id']}", "storey": f"{building}-{w['storey']}",
+                 "room": f"{building}-{w['room']}", "building": building,
+                 "origin": [w["origin"][0] + shift, w["origin"][1], w["origin"][2] + rise],
+                 **({"partner": f"{building}-{w['partner']}"} if "partner" in w else {})} for w in _building_walls()]
+
+    path = tmp_path / "terrace.ifc"
+    write_ifc(path, build_ifc(prefixed("B1", 0.0, 0.0) + prefixed("B2", 0.3, 10.3), [], load_library(),
+                              project_name="terrace"))
+    model = ifcopenshell.open(str(path))
+    logger = ifcopenshell.validate.json_logger()
+    ifcopenshell.validate.validate(model, logger, express_rules=True)
+    assert logger.statements == []
+    buildings = {b.Name: b for b in model.by_type("IfcBuilding")}
+    assert set(buildings) == {"B1", "B2"}
+    assert {ifcopenshell.util.element.get_aggregate(b).is_a() for b in buildings.values()} == {"IfcSite"}
+    for name, rise in (("B1", 0.0), ("B2", 0.3)):
+        storeys = sorted(ifcopenshell.util.element.get_parts(buildings[name]), key=lambda s: s.Elevation)
+        assert [(s.Name, s.Elevation) for s in storeys] == [(f"{name}-S1", rise), (f"{name}-S2", 3.0 + rise)]
+    single = tmp_path / "house.ifc"
+    write_ifc(single, build_ifc(_building_walls(), [], load_library(), project_name="house"))
+    assert [b.Name for b in ifcopenshell.open(str(single)).by_type("IfcBuilding")] == ["Building"]

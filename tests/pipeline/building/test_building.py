@@ -146,3 +146,44 @@ def test_a_station_on_a_stair_landing_makes_no_storey() -> None:
     assert len(origins) - 1 in building.storeys[0].stations
     assert _room_of(building, len(origins) - 1) == _room_of(building, 3), "in the stair's room"
     _assert_faces_as_planted(planted, building)
+
+
+def _terrace_of_two(gap_m: float, rise_m: float) -> PlantedBuilding:
+    """Two planted houses side by side, `gap_m` apart (a party wall's thickness), the second `rise_m` higher:
+    its truth named as each building's storeys are ("B2-S1"), its stations after the first house's."""
+    from dataclasses import replace
+
+    houses = [two_storey_building(seed=0), two_storey_building(seed=1, shift=(10.0 + gap_m, 0.0, rise_m))]
+    stations = np.cumsum([0] + [len(house.origins) for house in houses])
+
+    def named(house: int, records: list[dict]) -> list[dict]:
+        prefix = f"B{house + 1}-"
+        renamed = [{**r, "id": prefix + r["id"], **{k: prefix + r[k] for k in ("storey", "room") if k in r}}
+                   for r in records]
+        return [{**r, "stations": [k + int(stations[house]) for k in r["stations"]]} if "stations" in r else r
+                for r in renamed]
+
+    return replace(houses[0], xyz=np.concatenate([h.xyz for h in houses]),
+                   station=np.concatenate([h.station + np.uint16(stations[k]) for k, h in enumerate(houses)]),
+                   origins=np.vstack([h.origins for h in houses]),
+                   storeys=[s for k, h in enumerate(houses) for s in named(k, h.storeys)],
+                   rooms=[r for k, h in enumerate(houses) for r in named(k, h.rooms)],
+                   faces=[f for k, h in enumerate(houses) for f in named(k, h.faces)])
+
+
+@pytest.mark.parametrize(("gap_m", "rise_m"), [(0.3, 0.3), (3.0, 0.0)],
+                         ids=["attached, 30 cm higher", "detached, the same levels"])
+def test_each_building_of_a_survey_has_its_own_storeys_at_its_own_heights(gap_m: float, rise_m: float) -> None:
+    """A terrace: one set of storeys for both houses would chain their floors (0 and 0.3 m, 3.0 and 3.3 m) and
+    give every room the same heights; each house is a building of its own, its storeys at its own levels, and
+    every face is found as in a house alone."""
+    planted = _terrace_of_two(gap_m, rise_m)
+    building = segment_building(planted.xyz, planted.station, planted.origins)
+    assert [s.id for s in building.storeys] == ["B1-S1", "B1-S2", "B2-S1", "B2-S2"]
+    assert [s.floor_z for s in building.storeys] == pytest.approx([0.0, 3.0, rise_m, 3.0 + rise_m], abs=0.02)
+    assert [s.ceiling_z for s in building.storeys] == pytest.approx([2.7, 5.6, 2.7 + rise_m, 5.6 + rise_m],
+                                                                    abs=0.02)
+    assert {w.building for w in building.walls} == {"B1", "B2"}
+    assert all(w.storey.startswith(f"{w.building}-") for w in building.walls)
+    assert not building.warnings
+    _assert_faces_as_planted(planted, building)

@@ -1,0 +1,107 @@
+"""The buildings of a survey: storeys are found per region, each at its own heights (issue 11).
+
+A survey may hold several buildings (a terrace of houses, a campus), each with its floors at its own levels. One
+set of storeys for all of them chains first floors at 2.80 and 3.14 m into one storey whose heights fit neither:
+on a terrace of 11 houses, the houses whose ceilings were the lowest lost whole rooms.
+
+Two stations stand in one region when their floors meet in plan. A station sees its own floor and, through the
+doors, the next rooms'; the floor of the storey above lies over the one below, so a building's stations are one
+region. A closed door leaves a gap of a few centimetres between two rooms' floors, so one footprint is grown by
+a cell before they are compared; from inside one building nothing of another's floor is seen, and a party wall
+is thicker than that cell.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from pipeline.building.storeys import StationLevels
+from pipeline.geometry import rows_where
+
+REGION_CELL_M = 0.1
+"""Plan cells in which floors are compared."""
+FLOOR_BAND_M = 0.03
+"""A station's floor: its points this close to its floor height."""
+MIN_SHARED_CELLS = 4
+"""Cells two stations' floors must share (one grown by a cell) to be one region: a few floor points seen through
+a window do not join two buildings."""
+REACH_M = 0.6
+"""A region's plan reaches this far beyond its floors: its walls, outer ones included (25–50 cm thick)."""
+
+
+def station_regions(points: np.ndarray, station: np.ndarray, levels: list[StationLevels]) -> list[np.ndarray]:
+    """The stations of each region (sorted indices into `levels`), ordered by their first station.
+
+    A station whose floor was not seen joins the region whose floors lie most under its points in plan (else it
+    is a region of its own).
+    """
+    keys = _keys(_cells(points[:, :2]))
+    order = np.argsort(station, kind="stable")
+    bounds = np.searchsorted(station[order], np.arange(len(levels) + 1))
+    floors = []
+    for k, level in enumerate(levels):
+        own = order[bounds[k]:bounds[k + 1]]
+        on = own[np.abs(points[own, 2] - np.float32(level.floor_z)) < FLOOR_BAND_M] if level.floor_z is not None \
+            else own[:0]
+        floors.append(np.unique(keys[on]))
+    grown = [np.unique((floor[:, None] + _NEIGHBOURS[None]).ravel()) for floor in floors]
+    columns = np.unique(np.concatenate([*grown, np.zeros(0, np.int64)]))
+    footprint, grown_footprint = _incidence(floors, columns), _incidence(grown, columns)
+    shared = (grown_footprint @ footprint.T).tocoo()
+    linked = shared.data >= MIN_SHARED_CELLS
+    graph = coo_matrix((np.ones(int(linked.sum())), (shared.row[linked], shared.col[linked])),
+                       shape=(len(levels), len(levels)))
+    _, label = connected_components(graph, directed=False)
+    for k, level in enumerate(levels):
+        if level.floor_z is None:  # its own floor unseen: the region of the floors under what it saw
+            seen = np.intersect1d(keys[order[bounds[k]:bounds[k + 1]]], columns)
+            under = np.asarray(footprint @ _incidence([seen], columns).T.toarray()).ravel()
+            if under.max(initial=0) > 0:
+                label[k] = label[int(np.argmax(under))]
+    regions = [np.flatnonzero(label == value) for value in np.unique(label)]
+    return sorted(regions, key=lambda members: int(members[0]))
+
+
+def region_points(points: np.ndarray, station: np.ndarray, regions: list[np.ndarray],
+                  levels: list[StationLevels]) -> list[np.ndarray]:
+    """Each region's share of `points` (rows): those within `REACH_M` in plan of its floors, each to the region
+    whose floor is nearest (so two attached houses part along their party wall)."""
+    cells = _cells(points[:, :2])
+    low = cells.min(axis=0)
+    owner = np.zeros(tuple(int(v) for v in cells.max(axis=0) - low + 1), np.int32)  # region + 1 of floor cells
+    region_of = np.zeros(len(levels), np.int32)
+    for r, members in enumerate(regions):
+        region_of[members] = r + 1
+    floor_z = np.array([np.nan if level.floor_z is None else level.floor_z for level in levels], np.float32)
+    on_floor = np.abs(points[:, 2] - floor_z[station]) < FLOOR_BAND_M  # NaN: never
+    seen = cells[on_floor] - low
+    owner[seen[:, 0], seen[:, 1]] = region_of[station[on_floor]]
+    distance, (near_x, near_y) = ndimage.distance_transform_edt(owner == 0, return_indices=True)
+    nearest = np.where(distance * REGION_CELL_M <= REACH_M, owner[near_x, near_y], 0)
+    label = nearest[cells[:, 0] - low[0], cells[:, 1] - low[1]]
+    return [rows_where(points, label == r + 1) for r in range(len(regions))]
+
+
+def _cells(xy: np.ndarray) -> np.ndarray:
+    """(n, 2) int64 plan cells of points (n, 2)."""
+    return np.floor(xy / REGION_CELL_M).astype(np.int64)
+
+
+_SPAN = np.int64(2**32)
+"""A cell's key is x · 2³² + y: cells are unique and a neighbour's key is a sum, for any |y| < 2³¹ cells."""
+_NEIGHBOURS = np.array([dx * _SPAN + dy for dx in (-1, 0, 1) for dy in (-1, 0, 1)], np.int64)
+
+
+def _keys(cells: np.ndarray) -> np.ndarray:
+    return cells[:, 0] * _SPAN + cells[:, 1]
+
+
+def _incidence(per_station: list[np.ndarray], columns: np.ndarray) -> csr_matrix:
+    """(stations × columns) 0/1: which of the cell keys `columns` (sorted) each station's keys cover."""
+    rows = np.repeat(np.arange(len(per_station)), [len(keys) for keys in per_station])
+    cols = np.searchsorted(columns, np.concatenate([*per_station, np.zeros(0, np.int64)]))
+    return coo_matrix((np.ones(len(rows), np.float32), (rows, cols)),
+                      shape=(len(per_station), len(columns))).tocsr()
