@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse import coo_matrix, csc_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from pipeline.building.storeys import StationLevels
@@ -35,34 +35,42 @@ REACH_M = 0.6
 def station_regions(points: np.ndarray, station: np.ndarray, levels: list[StationLevels]) -> list[np.ndarray]:
     """The stations of each region (sorted indices into `levels`), ordered by their first station.
 
-    A station whose floor was not seen joins the region whose floors lie most under its points in plan (else it
-    is a region of its own).
+    A station whose floor was not seen joins the region whose floors lie most under its points in plan, else
+    that of the nearest station whose floor was seen; with no floor seen at all, the stations are one region.
     """
     keys = _keys(_cells(points[:, :2]))
     order = np.argsort(station, kind="stable")
     bounds = np.searchsorted(station[order], np.arange(len(levels) + 1))
-    floors = []
-    for k, level in enumerate(levels):
-        own = order[bounds[k]:bounds[k + 1]]
-        on = own[np.abs(points[own, 2] - np.float32(level.floor_z)) < FLOOR_BAND_M] if level.floor_z is not None \
-            else own[:0]
-        floors.append(np.unique(keys[on]))
-    grown = [np.unique((floor[:, None] + _NEIGHBOURS[None]).ravel()) for floor in floors]
-    columns = np.unique(np.concatenate([*grown, np.zeros(0, np.int64)]))
-    footprint, grown_footprint = _incidence(floors, columns), _incidence(grown, columns)
-    shared = (grown_footprint @ footprint.T).tocoo()
-    linked = shared.data >= MIN_SHARED_CELLS
-    graph = coo_matrix((np.ones(int(linked.sum())), (shared.row[linked], shared.col[linked])),
-                       shape=(len(levels), len(levels)))
+    own = [order[bounds[k]:bounds[k + 1]] for k in range(len(levels))]
+    floors = [np.unique(keys[rows[np.abs(points[rows, 2] - np.float32(level.floor_z)) < FLOOR_BAND_M]])
+              if level.floor_z is not None else np.zeros(0, np.int64) for rows, level in zip(own, levels)]
+    columns = np.unique(np.concatenate([*floors, np.zeros(0, np.int64)]))
+    if len(columns) == 0:
+        return [np.arange(len(levels))]
+    footprint = _incidence(floors, columns).tocsc()
+    links = []
+    for k, floor in enumerate(floors):  # one station's grown footprint at a time: the memory of one floor
+        shared = _shared(footprint, columns, np.unique((floor[:, None] + _NEIGHBOURS[None]).ravel()))
+        linked = np.flatnonzero(shared >= MIN_SHARED_CELLS)
+        links.append(np.stack([np.full(len(linked), k), linked]))
+    pairs = np.concatenate(links, axis=1)
+    graph = coo_matrix((np.ones(pairs.shape[1]), (pairs[0], pairs[1])), shape=(len(levels), len(levels)))
     _, label = connected_components(graph, directed=False)
-    for k, level in enumerate(levels):
-        if level.floor_z is None:  # its own floor unseen: the region of the floors under what it saw
-            seen = np.intersect1d(keys[order[bounds[k]:bounds[k + 1]]], columns)
-            under = np.asarray(footprint @ _incidence([seen], columns).T.toarray()).ravel()
-            if under.max(initial=0) > 0:
-                label[k] = label[int(np.argmax(under))]
+    seen_floor = np.flatnonzero([len(floor) > 0 for floor in floors])
+    for blind in np.flatnonzero([len(floor) == 0 for floor in floors]):  # the region of what it stands over
+        under = _shared(footprint, columns, np.unique(keys[own[blind]]))
+        nearest = int(np.argmax(under)) if under.max() > 0 else int(seen_floor[np.argmin(np.linalg.norm(
+            np.array([levels[j].position[:2] for j in seen_floor]) - levels[blind].position[:2], axis=1))])
+        label[blind] = label[nearest]
     regions = [np.flatnonzero(label == value) for value in np.unique(label)]
     return sorted(regions, key=lambda members: int(members[0]))
+
+
+def _shared(footprint: csc_matrix, columns: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """(stations,) how many of the cell keys `cells` each station's floor covers."""
+    at = np.searchsorted(columns, cells)
+    present = at[(at < len(columns)) & (columns[np.minimum(at, len(columns) - 1)] == cells)]
+    return np.asarray(footprint[:, present].sum(axis=1)).ravel()
 
 
 def region_points(points: np.ndarray, station: np.ndarray, regions: list[np.ndarray],
