@@ -394,13 +394,16 @@ class App:
         return client.workspace.listed() if client is not None else self.session.walls
 
     def _plan_faces(self, browser: Session) -> list[PlanFace]:
-        """The plan of the browser's place: its storey (the lowest one when the place is the whole building)."""
+        """The plan of the browser's place: its storey (each building's lowest when the place is the whole
+        survey)."""
         walls = list(self._place_walls(browser).values())
-        storeys = {w.get("storey") for w in walls}
-        if len(storeys) > 1:
-            lowest = min(storeys, key=lambda s: storey_range([w for w in walls if w.get("storey") == s])[0])
-            walls = [w for w in walls if w.get("storey") == lowest]
-        return plan_faces(walls, self.session.elements())
+        shown = []
+        for building in dict.fromkeys(w.get("building") for w in walls):
+            own = [w for w in walls if w.get("building") == building]
+            storeys = {w.get("storey") for w in own}
+            lowest = min(storeys, key=lambda s: storey_range([w for w in own if w.get("storey") == s])[0])
+            shown += [w for w in own if w.get("storey") == lowest]
+        return plan_faces(shown, self.session.elements())
 
     def _chosen_wall(self, client: viser.ClientHandle) -> str | None:
         browser = self.clients.get(client.client_id)

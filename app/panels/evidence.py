@@ -57,12 +57,11 @@ class EvidencePanel:
         key = None if detection is None else (detection.id, detection.type, detection.u, detection.v)
         if key == self._shown:
             return
-        self._shown = key
         try:
             found = None if detection is None else self._evidence(detection.id)
-            unread = ""
+            unread, self._shown = "", key
         except AsisError as error:  # its wall's cached image unreadable: the scores stand, the sheet cannot
-            found, unread = None, f"  \n*evidence not shown*: {text(str(error))}"
+            found, unread, self._shown = None, f"  \n*evidence not shown*: {text(str(error))}", None
         self.scores.content = "select a proposal in the Review tab" if detection is None else scores_markdown(
             detection) + unread
         self.sheet.visible = self.profile.visible = found is not None

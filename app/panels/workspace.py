@@ -4,6 +4,7 @@ walls with their counts, and a wall's full-resolution points as a local crop."""
 
 from __future__ import annotations
 
+import re
 import threading
 from collections.abc import Callable
 
@@ -33,8 +34,14 @@ def place_of(wall: dict) -> tuple[str, ...]:
 
 
 def places(walls: dict[str, dict]) -> tuple[str, ...]:
-    """Every storey and room of the walls, in order: what the Place dropdown offers after the whole building."""
-    return tuple(sorted({place for wall in walls.values() for place in place_of(wall)}))
+    """Every storey and room of the walls, in order (B2 before B10, S1-R2 before S1-R10): what the Place
+    dropdown offers after the whole building."""
+    return tuple(sorted({place for wall in walls.values() for place in place_of(wall)}, key=_natural))
+
+
+def _natural(text: str) -> list[tuple[int, str]]:
+    """A sort key reading the runs of digits in `text` as numbers."""
+    return [(int(run), "") if run.isdigit() else (-1, run) for run in re.split(r"(\d+)", text)]
 
 
 def _residual(value: float | None) -> str:

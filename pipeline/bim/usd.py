@@ -159,9 +159,10 @@ def _name(identifier: str) -> str:
     return Tf.MakeValidIdentifier(identifier)
 
 
-def _where(prim: Usd.Prim, storey: str | None, room: str | None) -> None:
-    """The storey and room of a wall face or element, as the IFC export's spatial structure has them."""
-    for name, value in (("asis:storey", storey), ("asis:room", room)):
+def _where(prim: Usd.Prim, storey: str | None, room: str | None, building: str | None) -> None:
+    """The building, storey and room of a wall face or element, as the IFC export's spatial structure has them
+    (a building only when the survey holds several)."""
+    for name, value in (("asis:building", building), ("asis:storey", storey), ("asis:room", room)):
         if value is not None:
             prim.CreateAttribute(name, Sdf.ValueTypeNames.String).Set(value)
 
@@ -176,7 +177,7 @@ def _wall(stage: Usd.Stage, wall: dict, texture: np.ndarray | None, folder: Path
     mesh.CreateNormalsAttr([Gf.Vec3f(*map(float, wall["normal"]))] * 4)
     mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
     mesh.CreateExtentAttr(UsdGeom.PointBased.ComputeExtent(mesh.GetPointsAttr().Get()))
-    _where(mesh.GetPrim(), wall.get("storey"), wall.get("room"))
+    _where(mesh.GetPrim(), wall.get("storey"), wall.get("room"), wall.get("building"))
     if wall.get("thickness") is not None:
         mesh.GetPrim().CreateAttribute("asis:thickness", Sdf.ValueTypeNames.Float).Set(float(wall["thickness"]))
     st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex)
@@ -239,6 +240,6 @@ def _element(stage: Usd.Stage, detection: Detection, walls: Sequence[dict], libr
     prim.CreateAttribute("asis:confidence", Sdf.ValueTypeNames.Float).Set(float(detection.score))
     prim.CreateAttribute("asis:status", Sdf.ValueTypeNames.String).Set(detection.status)
     host = next((w for w in walls if w["id"] == detection.wall), {})
-    _where(prim, host.get("storey", detection.storey), host.get("room", detection.room))
+    _where(prim, host.get("storey", detection.storey), host.get("room", detection.room), host.get("building"))
     labels = UsdSemantics.LabelsAPI.Apply(prim, "class")
     labels.CreateLabelsAttr([detection.type])

@@ -68,7 +68,7 @@ def find_layout(points: np.ndarray, station: np.ndarray, origins: np.ndarray,
     if len(points) < 1000 or len(origins) == 0:
         return Layout([], [], [f"too few points or stations to find a building ({len(points):,} points)"])
     levels = station_levels(points, station, origins, settings)
-    regions = station_regions(points, station, levels)
+    regions = station_regions(points, station, levels, min_area_m2=settings.min_storey_area_m2)
     several = len(regions) > 1
     shares = region_points(points, station, regions, levels) if several else [points]
     storeys, rooms, warnings = [], [], []
@@ -112,7 +112,8 @@ def segment_building(
         reads: what the rooms' tasks read (the tile store's folder), checked to be seen by every worker.
 
     Returns:
-        Storeys bottom-up (S1…), rooms (S1-R1…), faces (W1… by storey, room, then direction) and warnings.
+        Storeys bottom-up per building (S1…, or B1-S1… when the survey holds several), rooms (S1-R1…), faces
+        (W1… by building, storey, room, then direction) and warnings.
     """
     settings = building_params(params)
     _report(progress, "storeys and rooms", 0.1)

@@ -32,18 +32,22 @@ REACH_M = 0.6
 """A region's plan reaches this far beyond its floors: its walls, outer ones included (25–50 cm thick)."""
 
 
-def station_regions(points: np.ndarray, station: np.ndarray, levels: list[StationLevels]) -> list[np.ndarray]:
+def station_regions(points: np.ndarray, station: np.ndarray, levels: list[StationLevels], *,
+                    min_area_m2: float) -> list[np.ndarray]:
     """The stations of each region (sorted indices into `levels`), ordered by their first station.
 
-    A station whose floor was not seen joins the region whose floors lie most under its points in plan, else
-    that of the nearest station whose floor was seen; with no floor seen at all, the stations are one region.
+    Only stations indoors (under a ceiling and over a floor they saw) join regions: a station out on the street
+    takes the pavement for its floor, which meets every front door's hall. The others, and the stations of a
+    region with less floor than `min_area_m2` (a landing, a cupboard seen through no door), join the region whose
+    floors lie most under their points in plan, else that of the nearest indoor station; with no station indoors,
+    all are one region.
     """
     keys = _keys(_cells(points[:, :2]))
     order = np.argsort(station, kind="stable")
     bounds = np.searchsorted(station[order], np.arange(len(levels) + 1))
     own = [order[bounds[k]:bounds[k + 1]] for k in range(len(levels))]
     floors = [np.unique(keys[rows[np.abs(points[rows, 2] - np.float32(level.floor_z)) < FLOOR_BAND_M]])
-              if level.floor_z is not None else np.zeros(0, np.int64) for rows, level in zip(own, levels)]
+              if _indoors(level) else np.zeros(0, np.int64) for rows, level in zip(own, levels)]
     columns = np.unique(np.concatenate([*floors, np.zeros(0, np.int64)]))
     if len(columns) == 0:
         return [np.arange(len(levels))]
@@ -56,14 +60,27 @@ def station_regions(points: np.ndarray, station: np.ndarray, levels: list[Statio
     pairs = np.concatenate(links, axis=1)
     graph = coo_matrix((np.ones(pairs.shape[1]), (pairs[0], pairs[1])), shape=(len(levels), len(levels)))
     _, label = connected_components(graph, directed=False)
-    seen_floor = np.flatnonzero([len(floor) > 0 for floor in floors])
-    for blind in np.flatnonzero([len(floor) == 0 for floor in floors]):  # the region of what it stands over
-        under = _shared(footprint, columns, np.unique(keys[own[blind]]))
-        nearest = int(np.argmax(under)) if under.max() > 0 else int(seen_floor[np.argmin(np.linalg.norm(
-            np.array([levels[j].position[:2] for j in seen_floor]) - levels[blind].position[:2], axis=1))])
-        label[blind] = label[nearest]
+    area = {value: len(np.unique(np.concatenate([floors[k] for k in np.flatnonzero(label == value)])))
+            * REGION_CELL_M**2 for value in np.unique(label)}
+    anchored = np.array([len(floor) > 0 and area[label[k]] >= min_area_m2 for k, floor in enumerate(floors)])
+    if not anchored.any():
+        return [np.arange(len(levels))]
+    footprint = _incidence([floor if anchored[k] else floor[:0] for k, floor in enumerate(floors)], columns).tocsc()
+    positions = np.array([level.position[:2] for level in levels], float)
+    for loose in np.flatnonzero(~anchored):  # the region of what it stands over, else of the nearest
+        under = _shared(footprint, columns, np.unique(keys[own[loose]]))
+        if under.max() > 0:
+            label[loose] = label[int(np.argmax(under))]
+            continue
+        distance = np.linalg.norm(positions[anchored] - positions[loose], axis=1)
+        if np.isfinite(distance).any():
+            label[loose] = label[np.flatnonzero(anchored)[int(np.nanargmin(distance))]]
     regions = [np.flatnonzero(label == value) for value in np.unique(label)]
     return sorted(regions, key=lambda members: int(members[0]))
+
+
+def _indoors(level: StationLevels) -> bool:
+    return level.floor_z is not None and level.ceiling_z is not None
 
 
 def _shared(footprint: csc_matrix, columns: np.ndarray, cells: np.ndarray) -> np.ndarray:
@@ -75,21 +92,28 @@ def _shared(footprint: csc_matrix, columns: np.ndarray, cells: np.ndarray) -> np
 
 def region_points(points: np.ndarray, station: np.ndarray, regions: list[np.ndarray],
                   levels: list[StationLevels]) -> list[np.ndarray]:
-    """Each region's share of `points` (rows): those within `REACH_M` in plan of its floors, each to the region
-    whose floor is nearest (so two attached houses part along their party wall)."""
-    cells = _cells(points[:, :2])
-    low = cells.min(axis=0)
-    owner = np.zeros(tuple(int(v) for v in cells.max(axis=0) - low + 1), np.int32)  # region + 1 of floor cells
+    """Each region's share of `points` (rows). A point within `REACH_M` in plan of an indoor station's floor goes
+    to the region of the nearest such floor, so two attached houses part along their party wall; any other
+    point to the region of the station that saw it (a building whose floor no station saw keeps its points)."""
     region_of = np.zeros(len(levels), np.int32)
     for r, members in enumerate(regions):
         region_of[members] = r + 1
-    floor_z = np.array([np.nan if level.floor_z is None else level.floor_z for level in levels], np.float32)
+    label = region_of[station]
+    floor_z = np.array([level.floor_z if _indoors(level) else np.nan for level in levels], np.float32)
     on_floor = np.abs(points[:, 2] - floor_z[station]) < FLOOR_BAND_M  # NaN: never
-    seen = cells[on_floor] - low
-    owner[seen[:, 0], seen[:, 1]] = region_of[station[on_floor]]
-    distance, (near_x, near_y) = ndimage.distance_transform_edt(owner == 0, return_indices=True)
-    nearest = np.where(distance * REGION_CELL_M <= REACH_M, owner[near_x, near_y], 0)
-    label = nearest[cells[:, 0] - low[0], cells[:, 1] - low[1]]
+    if on_floor.any():
+        cells = _cells(points[:, :2])
+        seen = cells[on_floor]
+        reach = int(np.ceil(REACH_M / REGION_CELL_M))
+        low, high = seen.min(axis=0) - reach, seen.max(axis=0) + reach  # the floors' box: not the points' spread
+        owner = np.zeros(tuple(int(v) for v in high - low + 1), np.int32)  # region + 1 of the floors' cells
+        owner[seen[:, 0] - low[0], seen[:, 1] - low[1]] = region_of[station[on_floor]]
+        distance, (near_x, near_y) = ndimage.distance_transform_edt(owner == 0, return_indices=True)
+        nearest = np.where(distance * REGION_CELL_M <= REACH_M, owner[near_x, near_y], 0)
+        inside = np.all((cells >= low) & (cells <= high), axis=1)
+        at = cells[inside] - low
+        near = nearest[at[:, 0], at[:, 1]]
+        label[np.flatnonzero(inside)[near > 0]] = near[near > 0]
     return [rows_where(points, label == r + 1) for r in range(len(regions))]
 
 

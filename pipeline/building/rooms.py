@@ -50,7 +50,7 @@ class PlanGrid:
 @dataclass
 class Room:
     id: str
-    """"S1-R1"…: storey, then rooms in the order of their first station."""
+    """"S1-R1"… ("B2-S1-R1"…): storey, then rooms in the order of their first station."""
     storey: str
     grid: PlanGrid
     mask: np.ndarray

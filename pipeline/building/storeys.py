@@ -39,7 +39,7 @@ class StationLevels:
 @dataclass
 class Storey:
     id: str
-    """"S1", "S2"… bottom-up."""
+    """"S1", "S2"… bottom-up; "B2-S1"… in a survey of several buildings."""
     floor_z: float
     """Local metres: the median floor of its stations (estimated when `floor_seen` is False)."""
     ceiling_z: float | None

@@ -439,3 +439,30 @@ def test_a_wall_whose_image_cannot_be_read_opens_untextured_and_the_reviewer_is_
     client.add_notification.assert_called_once_with("Wall image not read", "wall cache unreadable: W1_rgb.png "
                                                     "unreadable", color="red", auto_close_seconds=4.0)
     assert not [c for c in client.scene.add_image.call_args_list if c.args[0].startswith("/wallview/tiles/")]
+
+
+def test_places_read_their_numbers_as_numbers() -> None:
+    from app.panels.workspace import places
+
+    rooms = [("B10-S1", "B10-S1-R1"), ("B2-S1", "B2-S1-R10"), ("B2-S1", "B2-S1-R2")]
+    walls = {f"W{k}": {"storey": storey, "room": room} for k, (storey, room) in enumerate(rooms)}
+    assert places(walls) == ("B2-S1", "B2-S1 · B2-S1-R2", "B2-S1 · B2-S1-R10", "B10-S1", "B10-S1 · B10-S1-R1")
+
+
+def test_the_plan_of_a_survey_of_several_buildings_shows_each_one_s_ground_floor() -> None:
+    from types import SimpleNamespace
+
+    from app.server import App
+
+    def face(wall_id: str, building: str | None, storey: str, z: float) -> dict:
+        return {"id": wall_id, "building": building, "storey": storey, "origin": [0.0, 0.0, z], "u": [1.0, 0.0, 0.0],
+                "normal": [0.0, 1.0, 0.0], "width": 3.0, "height": 2.6}
+
+    walls = [face("W1", "B1", "B1-S1", 0.0), face("W2", "B1", "B1-S2", 3.0), face("W3", "B2", "B2-S1", 0.3),
+             face("W4", "B2", "B2-S2", 3.3)]
+    app = SimpleNamespace(_place_walls=lambda _: {w["id"]: w for w in walls},
+                          session=SimpleNamespace(elements=list))
+    assert [f.wall for f in App._plan_faces(app, None)] == ["W1", "W3"]  # type: ignore[arg-type]
+    one = [{**w, "building": None, "storey": w["storey"][3:]} for w in walls[:2]]
+    app._place_walls = lambda _: {w["id"]: w for w in one}
+    assert [f.wall for f in App._plan_faces(app, None)] == ["W1"]  # type: ignore[arg-type]

@@ -67,3 +67,10 @@ def test_faces_and_elements_carry_storey_room_and_thickness(tmp_path: Path) -> N
     element = stage.GetPrimAtPath(f"/World/Elements/{socket.id.replace('-', '_')}")
     assert element.GetAttribute("asis:room").Get() == "S1-R2"
     assert not stage.GetPrimAtPath("/World/Walls/W1").GetAttribute("asis:thickness").IsValid()
+    assert not face.GetAttribute("asis:building").IsValid(), "a survey of one building names none"
+    terrace = tmp_path / "terrace.usda"
+    write_usd(terrace, [{**w, "building": "B2"} for w in walls], [socket], load_library(), project_name="p")
+    stage = Usd.Stage.Open(str(terrace))
+    assert stage.GetPrimAtPath("/World/Walls/W3").GetAttribute("asis:building").Get() == "B2"
+    element = stage.GetPrimAtPath(f"/World/Elements/{socket.id.replace('-', '_')}")
+    assert element.GetAttribute("asis:building").Get() == "B2"
