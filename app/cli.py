@@ -26,7 +26,7 @@ from rich.console import Console
 
 from pipeline import atomic
 from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview
-from pipeline.distributed import SCHEDULER_ADDRESS, Cluster, connected
+from pipeline.distributed import SCHEDULER_ADDRESS, Cluster, connected, side_by_side
 from pipeline.errors import AsisError, ScanError, printable
 from pipeline.io import SUPPORTED_SUFFIXES, ScanSet, read_scans
 from pipeline.progress import Progress
@@ -477,10 +477,10 @@ def _detect(args: argparse.Namespace) -> int:
     from pipeline.finishes.cache import save_finish_map
     from pipeline.finishes.floors import FloorRun, detect_floors, project_floors
     from pipeline.finishes.summary import finish_shares
-    from pipeline.freestanding import on_wall_set, project_free_standing
+    from pipeline.freestanding import FreeStandingRun, on_wall_set, project_free_standing
     from pipeline.library import load_library
     from pipeline.models import DetectParams, FinishParams, OrthoParams, UnknownParams, WallParams
-    from pipeline.run import detect
+    from pipeline.run import DetectionRun, detect
     from pipeline.survey import project_walls
     from pipeline.tiles import TileStore, project_store
     from pipeline.wallcache import cache_folder, save_wall_set
@@ -522,27 +522,40 @@ def _detect(args: argparse.Namespace) -> int:
             _complain(f"warning: {warning}")
         params = DetectParams()
         finish_params = None if args.no_finishes else FinishParams()
-        run = detect(wall_set, library, params=params, walls=args.walls, progress=progress, cluster=connection,
-                     cache=cache, classifier=classifier, finishes=finish_params,
-                     unknowns=None if args.no_unknowns else UnknownParams(), tiles=tiles)
-        if library.free_standing and args.walls is None:
+        standing_wanted = bool(library.free_standing) and args.walls is None
+        floors_wanted = finish_params is not None and not args.no_floors and args.walls is None
+
+        def walls_detected() -> DetectionRun:
+            return detect(wall_set, library, params=params, walls=args.walls, progress=progress, cluster=connection,
+                          cache=cache, classifier=classifier, finishes=finish_params,
+                          unknowns=None if args.no_unknowns else UnknownParams(), tiles=tiles)
+
+        def free_standing() -> FreeStandingRun:
+            if not standing_wanted:
+                return FreeStandingRun()
             if project_mode:  # each piece of a storey a task where the workers are
-                standing = project_free_standing(project, wall_set, library, cluster=connection, progress=progress)
-            else:  # the scans are in this process's memory
-                standing = on_wall_set(wall_set, scans_boxes(scan_set.scans), library, offset=scan_set.offset,
-                                       progress=progress)
-            run.detections.extend(standing.detections)
-            run.stage_seconds["free-standing"] = standing.seconds
-        floors = FloorRun()
-        if finish_params is not None and not args.no_floors and args.walls is None:
+                return project_free_standing(project, wall_set, library, cluster=connection, progress=progress)
+            return on_wall_set(wall_set, scans_boxes(scan_set.scans), library, offset=scan_set.offset,
+                               progress=progress)  # the scans are in this process's memory
+
+        def floor_finishes() -> FloorRun:
+            if finish_params is None or not floors_wanted:
+                return FloorRun()
             if project_mode:
-                floors = project_floors(project, wall_set, cache, finish_params, progress=progress,
-                                        cluster=connection)
-            else:  # the colour gains the walls were imaged with, as in a project
-                floors = detect_floors(scans_boxes(scan_set.scans), wall_set, world_offset=scan_set.offset,
-                                       params=finish_params, gains=wall_set.gains, progress=progress)
+                return project_floors(project, wall_set, cache, finish_params, progress=progress,
+                                      cluster=connection)
+            return detect_floors(scans_boxes(scan_set.scans), wall_set, world_offset=scan_set.offset,
+                                 params=finish_params, gains=wall_set.gains,
+                                 progress=progress)  # the colour gains the walls were imaged with, as in a project
+
+        run, standing, floors = side_by_side([walls_detected, free_standing, floor_finishes], progress=progress,
+                                             together=connection is not None and project_mode)
+        run.detections.extend(standing.detections)
+        if standing_wanted:
+            run.stage_seconds["free-standing"] = standing.seconds
+        if floors_wanted:
             run.stage_seconds["floors"] = floors.seconds
-            run.warnings.extend(floors.warnings)
+        run.warnings.extend(floors.warnings)
     _end_progress()
     for warning in run.warnings:
         _complain(f"warning: {warning}")

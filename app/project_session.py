@@ -31,7 +31,7 @@ from pipeline.bim.overlay import DesignOverlay, design_overlay, wall_residuals
 from pipeline.classify.learned import LEARNED_FILE, Classifier, library_classifier, project_classifier
 from pipeline.classify.reviews import ReviewedPlace, TooFewReviews, learn_from_reviews, reviewed_label
 from pipeline.crop import Crop, wall_crop
-from pipeline.distributed import Cluster, ClusterError, Connection
+from pipeline.distributed import Cluster, ClusterError, Connection, side_by_side
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, confusion, evaluate, read_json_model
 from pipeline.evaluate_freestanding import StandingEvaluation, evaluate_free_standing
@@ -65,7 +65,7 @@ from pipeline.models import (
 )
 from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
-from pipeline.run import detect
+from pipeline.run import DetectionRun, detect
 from pipeline.survey import project_walls
 from pipeline.tiles import project_store
 from pipeline.wallcache import cache_folder, cached_wall_set
@@ -594,27 +594,37 @@ class ProjectSession:
         finishes too; otherwise the floors stay as they were."""
         chosen = None if wall is None else [wall]
         store = project_store(self.project)
-        floor_run = None
-        try:
-            run = detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
-                         cache=cache, classifier=classifier, finishes=FinishParams(), unknowns=UnknownParams(),
-                         tiles=store)
-            if wall is None and library.free_standing:  # as in `asis detect`
-                standing = freestanding.project_free_standing(self.project, wall_set, library, cluster=connection,
-                                                              progress=progress)
-                run.detections.extend(standing.detections)
-            if floors and wall is None:
-                floor_run = floor_finishes.project_floors(self.project, wall_set, cache, progress=progress,
-                                                          cluster=connection)
+
+        def walls_detected() -> DetectionRun:
+            return detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
+                          cache=cache, classifier=classifier, finishes=FinishParams(), unknowns=UnknownParams(),
+                          tiles=store)
+
+        def free_standing() -> list[Detection]:
+            if wall is not None or not library.free_standing:  # as in `asis detect`
+                return []
+            return freestanding.project_free_standing(self.project, wall_set, library, cluster=connection,
+                                                      progress=progress).detections
+
+        def floor_run() -> floor_finishes.FloorRun | None:
+            if not floors or wall is not None:
+                return None
+            return floor_finishes.project_floors(self.project, wall_set, cache, progress=progress,
+                                                 cluster=connection)
+
+        try:  # as `asis detect`: on a cluster the stages side by side, the workers busy to the end
+            run, standing, floor_found = side_by_side([walls_detected, free_standing, floor_run], progress=progress,
+                                                      together=connection is not None)
         except ClusterError:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise
+        run.detections.extend(standing)
         with self._lock:
             proposals = list(run.detections)
             if wall is not None and self.review is not None:
                 proposals += [d for d in self.review.proposals() if d.wall != wall]
-            if floor_run is not None:
-                self.floors = floor_run.records
+            if floor_found is not None:
+                self.floors = floor_found.records
             document = run.document(params, library).model_copy(update={
                 "walls": list(self.walls.values()), "detections": proposals, "floors": self.floors})
             atomic.write_text(self.project.folder / "detections.json",

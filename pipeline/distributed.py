@@ -22,7 +22,7 @@ import re
 import signal
 import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import CancelledError
+from concurrent.futures import FIRST_EXCEPTION, CancelledError, ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -142,6 +142,11 @@ class Connection:
                                "every worker (a shared file system)")
 
 
+LONG_TASKS = 1
+"""The priority of a stage's tasks when they are few and long (a storey's pieces): when stages run together on one
+cluster, these start first and the many short tasks (a face's detection) fill the workers' tail."""
+
+
 def run_tasks(
     function: Callable[[T], R],
     items: Sequence[T],
@@ -150,6 +155,7 @@ def run_tasks(
     progress: Progress | None = None,
     what: str = "tasks",
     reads: Sequence[Path] = (),
+    priority: int = 0,
 ) -> list[R]:
     """`[function(item) for item in items]`, in-process or as one task per item on a cluster.
 
@@ -161,6 +167,7 @@ def run_tasks(
             not yet done and raises `Cancelled`.
         what: the stage, for progress and messages ("detecting").
         reads: files or folders the tasks read; every worker must see them, checked before the first task.
+        priority: the scheduler runs queued tasks of a higher priority first (`LONG_TASKS`).
 
     Returns the results in the order of `items`. A task's exception is raised as it was raised in the task;
     a task that lost its worker too many times, a scheduler that goes away, a worker that cannot see `reads`
@@ -170,7 +177,29 @@ def run_tasks(
         if connection is None:
             return _serial(function, items, progress, what)
         connection.check_reach(reads)
-        return _on_cluster(connection, function, items, progress, what)
+        return _on_cluster(connection, function, items, progress, what, priority)
+
+
+def side_by_side(stages: Sequence[Callable[[], Any]], *, together: bool, progress: Progress) -> list[Any]:
+    """Each stage's result, the stages run one after the other or, `together`, each in a thread of its own: stages
+    whose tasks share one cluster then wait for no other's last task, the workers busy to the end (on a building,
+    the free-standing objects' and floors' pieces beside the faces' detection). The first stage to fail cancels
+    the others through `progress`, and its error is raised once they have stopped."""
+    if not together:
+        return [stage() for stage in stages]
+    with ThreadPoolExecutor(max_workers=max(len(stages), 1), thread_name_prefix="asis-stage") as pool:
+        running = [pool.submit(stage) for stage in stages]
+        try:
+            wait(running, return_when=FIRST_EXCEPTION)
+            failed = next((future for future in running if future.done() and future.exception() is not None), None)
+            if failed is not None:
+                progress.cancel()
+                wait(running)
+                raise failed.exception()  # type: ignore[misc]
+        except BaseException:  # Ctrl-C too: the other stages stop at their next progress update
+            progress.cancel()
+            raise
+    return [future.result() for future in running]
 
 
 def _serial(function: Callable[[T], R], items: Sequence[T], progress: Progress | None, what: str) -> list[R]:
@@ -194,14 +223,15 @@ def connected(cluster: Cluster | Connection | None) -> Iterator[Connection | Non
 
 
 def _on_cluster(connection: Connection, function: Callable[[T], R], items: Sequence[T], progress: Progress | None,
-                what: str) -> list[R]:
+                what: str, priority: int) -> list[R]:
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
     client = connection.client
     # Only the tasks not yet gathered are held: a result taken is released at once, so its worker forgets the task,
     # its inputs and its result then, not when the last task is done (a worker held every task's inputs till then).
-    pending = {future.key: future for future in client.map(_on_one_core, [function] * len(items), items, pure=False)}
+    pending = {future.key: future for future in client.map(_on_one_core, [function] * len(items), items, pure=False,
+                                                          priority=priority)}
     position = {key: k for k, key in enumerate(pending)}
     results: list[Any] = [None] * len(items)
     stream = as_completed(list(pending.values()))

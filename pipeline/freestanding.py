@@ -279,7 +279,7 @@ def detect_free_standing(read: BoxRead, faces: Sequence[Wall], library: Library,
              for core in storey_pieces(own)]
     known: set[str] = set()  # a centre within float error of an edge is found by both pieces: kept once
     for found in distributed.run_tasks(piece_objects, tasks, cluster=cluster, progress=progress,
-                                       what=PROGRESS_STAGE, reads=reads):
+                                       what=PROGRESS_STAGE, reads=reads, priority=distributed.LONG_TASKS):
         run.detections.extend(d for d in found.detections if d.id not in known)
         known.update(d.id for d in found.detections)
         run.unrecognised.extend(found.unrecognised)

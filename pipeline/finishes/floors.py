@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.box_read import BoxRead, StoreBoxes
-from pipeline.distributed import Cluster, Connection, connected, run_tasks
+from pipeline.distributed import LONG_TASKS, Cluster, Connection, connected, run_tasks
 from pipeline.finishes.cache import save_finish_map, save_seen
 from pipeline.finishes.classes import FLOOR_FINISHES
 from pipeline.finishes.classify import cell_regions, classify_cells
@@ -182,7 +182,7 @@ def storey_floor_map(
              for piece in floor_pieces(floor, ortho.pixel_size_m, params.cell_px)]
     started = time.perf_counter()
     described = run_tasks(piece_features, tasks, cluster=cluster, reads=reads, progress=within(progress, 0.0, 0.5),
-                          what=f"{PROGRESS_STAGE}: imaging {floor.storey}")
+                          what=f"{PROGRESS_STAGE}: imaging {floor.storey}", priority=LONG_TASKS)
     imaging_s = time.perf_counter() - started
     if not any(piece.points for piece in described):
         return no_floor_warning(floor)
@@ -192,7 +192,7 @@ def storey_floor_map(
     medians = colour_medians(*seen.T) if len(seen) else (1.0, 0.0, 0.0)  # no whole cell seen: none is classified
     cells = run_tasks(piece_cells, [PieceClasses(piece, medians, params.trees, classifier) for piece in described],
                       cluster=cluster, progress=within(progress, 0.5, 1.0),
-                      what=f"{PROGRESS_STAGE}: classifying {floor.storey}")
+                      what=f"{PROGRESS_STAGE}: classifying {floor.storey}", priority=LONG_TASKS)
     described.clear()  # classified: their descriptors are not held through the storey's fusion
     palette = FLOOR_FINISHES if classifier is None else classifier.palette
     finish_map, valid = _assemble(floor, tasks, cells, ortho.pixel_size_m, params, palette)

@@ -238,6 +238,37 @@ def test_serial_runs_report_progress_in_order() -> None:
     assert seen == [("waiting: 0/2", 0.0), ("waiting: 1/2", 0.5), ("waiting: 2/2", 1.0)]
 
 
+def test_stages_side_by_side_run_together_and_a_failure_stops_the_others() -> None:
+    """Each stage waits for the one after it to have started: one after the other, they could not end."""
+    from pipeline.distributed import side_by_side
+
+    started = [threading.Event() for _ in range(3)]
+
+    def stage(k: int):
+        def run() -> int:
+            started[k].set()
+            assert started[(k + 1) % 3].wait(10), "the stages ran one after the other"
+            return k
+        return run
+
+    assert side_by_side([stage(0), stage(1), stage(2)], together=True, progress=Progress()) == [0, 1, 2]
+    assert side_by_side([lambda: 1, lambda: 2], together=False, progress=Progress()) == [1, 2]
+
+    def waiting(progress: Progress) -> None:
+        while True:  # a stage's tasks: it reports between them and stops when cancelled
+            progress.update("waiting", 0.5)
+            time.sleep(0.01)
+
+    def failing() -> None:
+        raise AsisError("floors: no floor seen")
+
+    progress = Progress()
+    began = time.monotonic()
+    with pytest.raises(AsisError, match="no floor seen"):
+        side_by_side([lambda: waiting(progress), failing], together=True, progress=progress)
+    assert progress.cancelled and time.monotonic() - began < 5
+
+
 @pytest.mark.parametrize(("options", "message"), [
     (["--workers", "0"], "argument --workers: '0' is not a number of workers ≥ 1"),
     (["--workers", "two"], "argument --workers: 'two' is not a number of workers ≥ 1"),
