@@ -192,14 +192,29 @@ def truth_floor_image(origin: Sequence[float], shape: tuple[int, int], pixel_siz
     return classes
 
 
-def storey_rooms(truth: BuildingTruth, floor_z: float, reach_m: float = 0.3) -> list[TruthRoom]:
-    """The truth rooms of the storey whose floor is nearest `floor_z` (world metres), none farther than `reach_m`."""
-    if not truth.storeys:
+def storey_rooms(truth: BuildingTruth, floor_z: float, extent: tuple[float, float, float, float],
+                 reach_m: float = 0.3) -> list[TruthRoom]:
+    """The truth rooms of the storey whose floor is within `reach_m` of `floor_z` (world metres) and whose floor
+    regions cover most of `extent` (x0, y0, x1, y1 world metres: the floor image's), the nearest in height among
+    equals: a terrace's houses have their ground floors at one height, each in its own plan."""
+    near = [storey for storey in truth.storeys if abs(storey.floor_z - floor_z) <= reach_m]
+    if not near:
         return []
-    nearest = min(truth.storeys, key=lambda s: abs(s.floor_z - floor_z))
-    if abs(nearest.floor_z - floor_z) > reach_m:
-        return []
-    return [room for room in truth.rooms if room.storey == nearest.id]
+
+    def covered(storey: str) -> float:
+        x0, y0, x1, y1 = extent
+        return sum(max(0.0, min(x1, r.x1) - max(x0, r.x0)) * max(0.0, min(y1, r.y1) - max(y0, r.y0))
+                   for room in truth.rooms if room.storey == storey for r in room.floor)
+
+    chosen = max(near, key=lambda storey: (covered(storey.id), -abs(storey.floor_z - floor_z)))
+    return [room for room in truth.rooms if room.storey == chosen.id]
+
+
+def image_extent(origin: Sequence[float], shape: tuple[int, int], pixel_size_m: float
+                 ) -> tuple[float, float, float, float]:
+    """(x0, y0, x1, y1) world metres of a floor image of `shape` (H, W) whose corner is `origin`."""
+    return (float(origin[0]), float(origin[1]), float(origin[0]) + shape[1] * pixel_size_m,
+            float(origin[1]) + shape[0] * pixel_size_m)
 
 
 def has_floor_truth(truth: BuildingTruth) -> bool:
@@ -258,7 +273,7 @@ def evaluate_floors(records: Sequence[FloorFinishes], truth: BuildingTruth, *, p
     """Per-pixel floor finish accuracy of the storeys' floor records against the truth: what the floors benchmark
     and `asis evaluate` both measure.
 
-    Each record is paired with the truth storey whose floor height is nearest its origin's (`storey_rooms`); the
+    Each record is paired with the truth storey at its origin's height whose floor it covers (`storey_rooms`); the
     truth rooms' floor regions are drawn into the record's floor image grid (`truth_floor_image`) and the record's
     rectangles too (`record_image`).
 
@@ -276,7 +291,7 @@ def evaluate_floors(records: Sequence[FloorFinishes], truth: BuildingTruth, *, p
     for record in records:
         mask = seen.get(record.storey)
         shape = mask.shape if mask is not None else record_shape(record, pixel_size_m)
-        rooms = storey_rooms(truth, record.origin[2])
+        rooms = storey_rooms(truth, record.origin[2], image_extent(record.origin, shape, pixel_size_m))
         classes = truth_floor_image(record.origin, shape, pixel_size_m, rooms)
         given = record_image(record, shape, pixel_size_m)
         counted = mask if mask is not None else np.ones(shape, bool)

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from pipeline.box_read import StoreBoxes
-from pipeline.evaluate_finishes import paired_faces, storey_rooms, truth_finish_image, truth_floor_image
+from pipeline.evaluate_finishes import image_extent, paired_faces, storey_rooms, truth_finish_image, truth_floor_image
 from pipeline.finishes.classes import FINISHES, FLOOR_FINISHES
 from pipeline.finishes.features import (
     CONTEXT_CELLS,
@@ -233,7 +233,8 @@ def labelled_floor_images(folder: Path) -> list[tuple[FloorImage, np.ndarray]]:
     labelled = []
     for image in images:
         origin = image.floor.frame.origin + project.offset
-        classes = truth_floor_image(origin, image.valid.shape, image.pixel_size_m, storey_rooms(truth, origin[2]))
+        rooms = storey_rooms(truth, origin[2], image_extent(origin, image.valid.shape, image.pixel_size_m))
+        classes = truth_floor_image(origin, image.valid.shape, image.pixel_size_m, rooms)
         labelled.append((image, classes))
     return labelled
 

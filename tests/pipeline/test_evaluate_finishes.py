@@ -51,3 +51,27 @@ def test_record_rectangles_are_drawn_at_their_pixels() -> None:
         FinishRegionRecord(id=1, finish="tiles", confidence=0.9, area_m2=0.1, rects=[(0.0, 0.0, 0.5, 0.2)])])
     image = record_image(finishes, (100, 200), PIXEL)
     assert (image[60:, :100] == FINISHES.index("tiles") + 1).all() and not image[:60].any() and not image[:, 100:].any()
+
+
+def test_a_floor_is_judged_against_the_house_it_covers_among_those_at_its_height() -> None:
+    """A terrace: both houses' ground floors at 0 m, side by side; each floor record's image pairs with the house
+    whose floor regions it covers, not with the first house at that height."""
+    from pipeline.evaluate_finishes import storey_rooms
+    from pipeline.models import BuildingTruth, TruthFinish, TruthFloorRegion, TruthRoom, TruthStorey
+
+    def house(k: int, x0: float) -> tuple[list[TruthStorey], list[TruthRoom]]:
+        storeys = [TruthStorey(id=f"H{k}-S1", name="Ground floor", floor_z=0.0, ceiling_z=2.7),
+                   TruthStorey(id=f"H{k}-S2", name="First floor", floor_z=3.0, ceiling_z=5.6)]
+        rooms = [TruthRoom(id=f"H{k}-{s.id[-2:]}-R1", storey=s.id, name="Office 1", kind="office",
+                           polygon=[(x0, 0.0), (x0 + 8.0, 0.0), (x0 + 8.0, 6.0)],
+                           finish=TruthFinish(paint=(200, 200, 200)),
+                           floor=[TruthFloorRegion(finish="parquet", x0=x0, y0=0.0, x1=x0 + 8.0, y1=6.0)])
+                 for s in storeys]
+        return storeys, rooms
+
+    (s1, r1), (s2, r2) = house(1, 0.0), house(2, 12.0)
+    truth = BuildingTruth(storeys=s1 + s2, rooms=r1 + r2, faces=[], walls=[])
+    assert [r.id for r in storey_rooms(truth, 0.02, (11.5, -0.5, 20.5, 6.5))] == ["H2-S1-R1"]
+    assert [r.id for r in storey_rooms(truth, 0.02, (-0.5, -0.5, 8.5, 6.5))] == ["H1-S1-R1"]
+    assert [r.id for r in storey_rooms(truth, 2.98, (11.5, -0.5, 20.5, 6.5))] == ["H2-S2-R1"]
+    assert storey_rooms(truth, 1.5, (11.5, -0.5, 20.5, 6.5)) == [], "no storey at that height"
