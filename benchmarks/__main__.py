@@ -15,6 +15,7 @@ from benchmarks import (
     freestanding,
     fuzz,
     ingest,
+    real_models,
     scale,
     serve,
     tiles,
@@ -36,6 +37,7 @@ if __name__ == "__main__":
     detection.walls_against_the_floor(OUT)
     distributed.speed_up(OUT)
     building.run(OUT)
+    real_models.run()  # the IFC models of ../shared/data, ray-cast from each space
     finishes.run(OUT)  # seeds 0–4 of the same building (0–2 shared with building.run)
     floors.run(OUT)  # the floors of the same buildings (seeds 0–4) and of held-out seeds 5–9
     unknowns.run(OUT)  # corridor seeds 0, 1, 2, 4, 7 (shared with detection.accuracy), building 0 (finishes)
