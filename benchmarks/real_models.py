@@ -1,11 +1,13 @@
 """Storeys, rooms and wall faces of real building models designed by others (issue 11: "we check with a held-out
 building made from a real building model"): the IFC models of `../shared/data/ifc` (the buildingSMART duplex,
 KIT's AC20-FZK-Haus) scanned by ray casting their walls, slabs and coverings (Open3D) from a station 1.5 m over
-the floor of each IfcSpace, then segmented as `asis` segments scans in memory (a 2 M-point sample).
+the floor of each IfcSpace, then segmented as `asis detect SCAN…` segments scans in memory (`segment_walls`:
+storeys and rooms on a 2 M-point sample, each face refitted on all its points).
 
 The design's faces are the truth: a found face is right when it lies on a wall face of the design within 5 mm
-and 0.5°; a design face ≥ 1 m wide counts as seen when 2,000 scan points lie within 1 cm of it. No doors,
-windows, stairs or furniture are scanned (the models' openings are holes), so this measures the layout alone.
+and 0.5°, overlapping it in width and height; a design face ≥ 1 m wide and tall counts as seen when 2,000 scan
+points lie within 1 cm of it. No doors, windows, stairs or furniture are scanned (the models' openings are holes),
+so this measures the layout alone.
 """
 
 from __future__ import annotations
@@ -18,7 +20,6 @@ import numpy as np
 SHARED_IFC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ifc"
 MODELS = ("duplex.ifc", "AC20-FZK-Haus.ifc")
 STEP_DEG = 0.3
-SAMPLE_POINTS = 2_000_000
 SEEN_POINTS = 2000
 ANGLE_DEG, PLANE_M = 0.5, 0.005
 
@@ -35,18 +36,20 @@ def run() -> None:
 
 def _model(path: Path) -> None:
     from pipeline.bim.surfaces import read_design_surfaces
-    from pipeline.building import segment_building
+    from pipeline.io.cloud import Scan
+    from pipeline.walls import segment_walls
 
     design = read_design_surfaces([path])
     origins, storeys = _stations(path)
     xyz, station = _scan(design.vertices, design.triangles, origins)
-    take = np.sort(np.random.default_rng(0).choice(len(xyz), min(len(xyz), SAMPLE_POINTS), replace=False))
+    scans = [Scan(f"station {k + 1}", path, xyz[station == k], np.full((int((station == k).sum()), 3), 128, np.uint8),
+                  False, origin) for k, origin in enumerate(origins)]
     started = time.perf_counter()
-    building = segment_building(xyz[take], station[take], origins)
+    building = segment_walls(scans)
     seconds = time.perf_counter() - started
     faces = design.faces
-    wide = (faces.s_range[:, 1] - faces.s_range[:, 0]) >= 1.0
-    seen = wide & (_points_on(faces, xyz) >= SEEN_POINTS)
+    large = ((faces.s_range[:, 1] - faces.s_range[:, 0]) >= 1.0) & ((faces.z_range[:, 1] - faces.z_range[:, 0]) >= 1.0)
+    seen = large & (_points_on(faces, xyz) >= SEEN_POINTS)
     right, matched = 0, set()
     for wall in building.walls:
         k = _design_face(faces, wall)
@@ -57,7 +60,7 @@ def _model(path: Path) -> None:
           f"({storeys} in the design), {len(building.rooms)} rooms ({len(origins)} spaces), {seconds:.1f} s")
     print(f"  found faces on a design face within {ANGLE_DEG}° / {PLANE_M * 1000:.0f} mm: {right} of "
           f"{len(building.walls)}; seen design faces ≥ 1 m found: {len(matched & set(np.flatnonzero(seen)))} of "
-          f"{int(seen.sum())}")
+          f"{int(seen.sum())} (a long face may be found as one face per room: any of them counts)")
 
 
 def _stations(path: Path) -> tuple[np.ndarray, int]:
@@ -120,7 +123,8 @@ def _design_face(faces, wall) -> int | None:
         u = np.array([-normal[1], normal[0], 0.0])
         low, high = sorted((float(u @ wall.origin), float(u @ (wall.origin + wall.u * wall.width))))
         overlap = min(high, faces.s_range[k, 1]) - max(low, faces.s_range[k, 0])
-        on = angle <= ANGLE_DEG and plane <= PLANE_M and overlap >= 0.5 * wall.width
+        rise = min(wall.origin[2] + wall.height, faces.z_range[k, 1]) - max(wall.origin[2], faces.z_range[k, 0])
+        on = angle <= ANGLE_DEG and plane <= PLANE_M and overlap >= 0.5 * wall.width and rise >= 0.5 * wall.height
         if on and (best is None or plane < best[0]):
             best = (plane, k)
     return None if best is None else best[1]
