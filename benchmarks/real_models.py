@@ -4,15 +4,16 @@ KIT's AC20-FZK-Haus) scanned by ray casting their walls, slabs and coverings (Op
 the floor of each IfcSpace, then segmented as `asis detect SCAN…` segments scans in memory (`segment_walls`:
 storeys and rooms on a 2 M-point sample, each face refitted on all its points).
 
-The design's faces are the truth: a found face is right when it lies on a wall face of the design within 5 mm
-and 0.5°, overlapping it in width and height; a design face ≥ 1 m wide and tall counts as seen when 2,000 scan
-points lie within 1 cm of it. No doors, windows, stairs or furniture are scanned (the models' openings are holes),
-so this measures the layout alone.
+The design's faces are the truth, coplanar ones meeting end to end joined: a found face is right when it lies on
+a wall face of the design within 5 mm and 0.5° (`_lies_on`), and a design face ≥ 1 m wide and tall counts as seen
+when 2,000 scan points lie within 1 cm of it, and as found when a found face lies on it. No doors, windows,
+stairs or furniture are scanned (the models' openings are holes), so this measures the layout alone.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -47,20 +48,17 @@ def _model(path: Path) -> None:
     started = time.perf_counter()
     building = segment_walls(scans)
     seconds = time.perf_counter() - started
-    faces = design.faces
+    faces = _joined(design.faces)
     large = ((faces.s_range[:, 1] - faces.s_range[:, 0]) >= 1.0) & ((faces.z_range[:, 1] - faces.z_range[:, 0]) >= 1.0)
     seen = large & (_points_on(faces, xyz) >= SEEN_POINTS)
-    right, matched = 0, set()
-    for wall in building.walls:
-        k = _design_face(faces, wall)
-        if k is not None:
-            right += 1
-            matched.add(k)
+    on = np.array([[_lies_on(faces, k, wall) for k in range(len(faces.offset))] for wall in building.walls])
+    on = on.reshape(len(building.walls), len(faces.offset))
+    right = int(on.any(axis=1).sum())
+    found = int((on.any(axis=0) & seen).sum())
     print(f"{path.name}: {len(xyz):,} points from {len(origins)} stations; {len(building.storeys)} storeys found "
           f"({storeys} in the design), {len(building.rooms)} rooms ({len(origins)} spaces), {seconds:.1f} s")
     print(f"  found faces on a design face within {ANGLE_DEG}° / {PLANE_M * 1000:.0f} mm: {right} of "
-          f"{len(building.walls)}; seen design faces ≥ 1 m found: {len(matched & set(np.flatnonzero(seen)))} of "
-          f"{int(seen.sum())} (a long face may be found as one face per room: any of them counts)")
+          f"{len(building.walls)}; seen design faces ≥ 1 m found: {found} of {int(seen.sum())}")
 
 
 def _stations(path: Path) -> tuple[np.ndarray, int]:
@@ -100,6 +98,35 @@ def _scan(vertices: np.ndarray, triangles: np.ndarray, origins: np.ndarray) -> t
     return np.concatenate(points), np.concatenate(stations)
 
 
+@dataclass(frozen=True)
+class _Faces:
+    normal: np.ndarray
+    offset: np.ndarray
+    s_range: np.ndarray
+    z_range: np.ndarray
+
+
+def _joined(faces) -> _Faces:
+    """The design's wall faces with the coplanar ones that meet end to end (within 5 cm, two elements of one wall
+    line, as a model splits a wall at a junction) joined: the scan sees one surface there."""
+    order = np.lexsort((faces.s_range[:, 0], np.round(faces.offset, 2), np.round(faces.normal[:, 1], 3),
+                        np.round(faces.normal[:, 0], 3)))
+    rows: list[list] = []
+    for k in order:
+        if rows and _continues(rows[-1], faces, k):
+            rows[-1][2] = np.array([rows[-1][2][0], max(rows[-1][2][1], faces.s_range[k, 1])])
+        else:
+            rows.append([faces.normal[k], float(faces.offset[k]), faces.s_range[k].copy(), faces.z_range[k].copy()])
+    return _Faces(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
+                  np.array([r[3] for r in rows]))
+
+
+def _continues(row: list, faces, k: int) -> bool:
+    """Whether design face `k` continues the joined face `row` (normal, offset, s range, z range)."""
+    return bool(float(row[0] @ faces.normal[k]) > 0.99999 and abs(row[1] - faces.offset[k]) < PLANE_M
+                and np.allclose(row[3], faces.z_range[k], atol=0.05) and faces.s_range[k, 0] <= row[2][1] + 0.05)
+
+
 def _points_on(faces, xyz: np.ndarray) -> np.ndarray:
     """Per design face, the scan points within 1 cm of its plane and inside its extent."""
     counts = np.zeros(len(faces.offset), np.int64)
@@ -113,21 +140,19 @@ def _points_on(faces, xyz: np.ndarray) -> np.ndarray:
     return counts
 
 
-def _design_face(faces, wall) -> int | None:
-    """The design face a found face lies on (within the angle and plane tolerances, overlapping it), or None."""
-    best = None
-    for k in range(len(faces.offset)):
-        normal = faces.normal[k]
-        angle = np.degrees(np.arccos(np.clip(float(normal @ wall.normal), -1.0, 1.0)))
-        plane = abs(float(normal @ wall.origin) - faces.offset[k])
-        u = np.array([-normal[1], normal[0], 0.0])
-        low, high = sorted((float(u @ wall.origin), float(u @ (wall.origin + wall.u * wall.width))))
-        overlap = min(high, faces.s_range[k, 1]) - max(low, faces.s_range[k, 0])
-        rise = min(wall.origin[2] + wall.height, faces.z_range[k, 1]) - max(wall.origin[2], faces.z_range[k, 0])
-        on = angle <= ANGLE_DEG and plane <= PLANE_M and overlap >= 0.5 * wall.width and rise >= 0.5 * wall.height
-        if on and (best is None or plane < best[0]):
-            best = (plane, k)
-    return None if best is None else best[1]
+def _lies_on(faces: _Faces, k: int, wall) -> bool:
+    """Whether a found face lies on design face `k`: within the angle and plane tolerances, overlapping it over half
+    the shorter of the two in width (a long face is found as one face per room; a face split by a door is listed in
+    pieces by the design, which the scan's runs across) and over half its own height."""
+    normal = faces.normal[k]
+    angle = np.degrees(np.arccos(np.clip(float(normal @ wall.normal), -1.0, 1.0)))
+    plane = abs(float(normal @ wall.origin) - faces.offset[k])
+    u = np.array([-normal[1], normal[0], 0.0])
+    low, high = sorted((float(u @ wall.origin), float(u @ (wall.origin + wall.u * wall.width))))
+    overlap = min(high, faces.s_range[k, 1]) - max(low, faces.s_range[k, 0])
+    rise = min(wall.origin[2] + wall.height, faces.z_range[k, 1]) - max(wall.origin[2], faces.z_range[k, 0])
+    shorter = min(wall.width, faces.s_range[k, 1] - faces.s_range[k, 0])  # as `evaluate_faces` pairs faces
+    return bool(angle <= ANGLE_DEG and plane <= PLANE_M and overlap >= 0.5 * shorter and rise >= 0.5 * wall.height)
 
 
 if __name__ == "__main__":
