@@ -15,8 +15,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from pipeline.bim.surfaces import PlanarFaces
+    from pipeline.walls import Wall
 
 SHARED_IFC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ifc"
 MODELS = ("duplex.ifc", "AC20-FZK-Haus.ifc")
@@ -100,13 +105,15 @@ def _scan(vertices: np.ndarray, triangles: np.ndarray, origins: np.ndarray) -> t
 
 @dataclass(frozen=True)
 class _Faces:
+    """Design wall faces as `PlanarFaces` has them (normal, plane offset, extents along u and in height)."""
+
     normal: np.ndarray
     offset: np.ndarray
     s_range: np.ndarray
     z_range: np.ndarray
 
 
-def _joined(faces) -> _Faces:
+def _joined(faces: PlanarFaces) -> _Faces:
     """The design's wall faces with the coplanar ones that meet end to end (within 5 cm, two elements of one wall
     line, as a model splits a wall at a junction) joined: the scan sees one surface there."""
     order = np.lexsort((faces.s_range[:, 0], np.round(faces.offset, 2), np.round(faces.normal[:, 1], 3),
@@ -121,13 +128,13 @@ def _joined(faces) -> _Faces:
                   np.array([r[3] for r in rows]))
 
 
-def _continues(row: list, faces, k: int) -> bool:
+def _continues(row: list, faces: PlanarFaces, k: int) -> bool:
     """Whether design face `k` continues the joined face `row` (normal, offset, s range, z range)."""
     return bool(float(row[0] @ faces.normal[k]) > 0.99999 and abs(row[1] - faces.offset[k]) < PLANE_M
                 and np.allclose(row[3], faces.z_range[k], atol=0.05) and faces.s_range[k, 0] <= row[2][1] + 0.05)
 
 
-def _points_on(faces, xyz: np.ndarray) -> np.ndarray:
+def _points_on(faces: _Faces, xyz: np.ndarray) -> np.ndarray:
     """Per design face, the scan points within 1 cm of its plane and inside its extent."""
     counts = np.zeros(len(faces.offset), np.int64)
     for k in range(len(faces.offset)):
@@ -140,7 +147,7 @@ def _points_on(faces, xyz: np.ndarray) -> np.ndarray:
     return counts
 
 
-def _lies_on(faces: _Faces, k: int, wall) -> bool:
+def _lies_on(faces: _Faces, k: int, wall: Wall) -> bool:
     """Whether a found face lies on design face `k`: within the angle and plane tolerances, overlapping it over half
     the shorter of the two in width (a long face is found as one face per room; a face split by a door is listed in
     pieces by the design, which the scan's runs across) and over half its own height."""
