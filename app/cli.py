@@ -26,7 +26,7 @@ from rich.console import Console
 
 from pipeline import atomic
 from pipeline.decimate import DEFAULT_POINT_BUDGET, cached_preview
-from pipeline.distributed import SCHEDULER_ADDRESS, Cluster, connected, side_by_side
+from pipeline.distributed import SCHEDULER_ADDRESS, Cluster, connected
 from pipeline.errors import AsisError, ScanError, printable
 from pipeline.io import SUPPORTED_SUFFIXES, ScanSet, read_scans
 from pipeline.progress import Progress
@@ -475,14 +475,14 @@ def _detect(args: argparse.Namespace) -> int:
     from pipeline.box_read import scans_boxes
     from pipeline.classify.learned import Classifier, project_classifier
     from pipeline.finishes.cache import save_finish_map
-    from pipeline.finishes.floors import FloorRun, detect_floors, project_floors
+    from pipeline.finishes.floors import FloorRun, detect_floors
     from pipeline.finishes.summary import finish_shares
-    from pipeline.freestanding import FreeStandingRun, on_wall_set, project_free_standing
+    from pipeline.freestanding import on_wall_set
     from pipeline.library import load_library
     from pipeline.models import DetectParams, FinishParams, OrthoParams, UnknownParams, WallParams
-    from pipeline.run import DetectionRun, detect
+    from pipeline.run import detect
+    from pipeline.stages import project_stages
     from pipeline.survey import project_walls
-    from pipeline.tiles import TileStore, project_store
     from pipeline.wallcache import cache_folder, save_wall_set
     from pipeline.wallimages import build_wall_images
 
@@ -505,7 +505,6 @@ def _detect(args: argparse.Namespace) -> int:
             cache = cache_folder(project)
             classifier, learned_warnings = project_classifier(project.folder, library, wall_set.pixel_size_m)
             wall_set.warnings.extend(learned_warnings)
-            tiles: TileStore | None = project_store(project)  # the raw points near look-alikes
         else:
             library = load_library(args.library)
             scan_set = read_scans(args.paths, skip_bad=args.skip_bad, progress=progress)
@@ -513,7 +512,6 @@ def _detect(args: argparse.Namespace) -> int:
             wall_set = build_wall_images(scan_set.scans, scan_set.offset, progress=progress)
             out_path = args.out
             cache = Path(scratch)
-            tiles = None  # scan files have no tile store: types are decided on the orthoimages
             if cluster is not None:  # the local workers read the orthoimages from files, as from a project
                 save_wall_set(cache, wall_set, WallParams(), OrthoParams())
         walls_seconds = time.monotonic() - started
@@ -522,40 +520,28 @@ def _detect(args: argparse.Namespace) -> int:
             _complain(f"warning: {warning}")
         params = DetectParams()
         finish_params = None if args.no_finishes else FinishParams()
-        standing_wanted = bool(library.free_standing) and args.walls is None
-        floors_wanted = finish_params is not None and not args.no_floors and args.walls is None
-
-        def walls_detected() -> DetectionRun:
-            return detect(wall_set, library, params=params, walls=args.walls, progress=progress, cluster=connection,
-                          cache=cache, classifier=classifier, finishes=finish_params,
-                          unknowns=None if args.no_unknowns else UnknownParams(), tiles=tiles)
-
-        def free_standing() -> FreeStandingRun:
-            if not standing_wanted:
-                return FreeStandingRun()
-            if project_mode:  # each piece of a storey a task where the workers are
-                return project_free_standing(project, wall_set, library, cluster=connection, progress=progress)
-            return on_wall_set(wall_set, scans_boxes(scan_set.scans), library, offset=scan_set.offset,
-                               progress=progress)  # the scans are in this process's memory
-
-        def floor_finishes() -> FloorRun:
-            if finish_params is None or not floors_wanted:
-                return FloorRun()
-            if project_mode:
-                return project_floors(project, wall_set, cache, finish_params, progress=progress,
-                                      cluster=connection)
-            return detect_floors(scans_boxes(scan_set.scans), wall_set, world_offset=scan_set.offset,
-                                 params=finish_params, gains=wall_set.gains,
-                                 progress=progress)  # the colour gains the walls were imaged with, as in a project
-
-        run, standing, floors = side_by_side([walls_detected, free_standing, floor_finishes], progress=progress,
-                                             together=connection is not None and project_mode)
-        run.detections.extend(standing.detections)
-        if standing_wanted:
-            run.stage_seconds["free-standing"] = standing.seconds
-        if floors_wanted:
-            run.stage_seconds["floors"] = floors.seconds
-        run.warnings.extend(floors.warnings)
+        unknowns = None if args.no_unknowns else UnknownParams()
+        if project_mode:  # on a cluster, the stages side by side
+            run, found_floors = project_stages(project, wall_set, library, params=params, walls=args.walls,
+                                               cache=cache, classifier=classifier, finishes=finish_params,
+                                               unknowns=unknowns, floors=not args.no_floors, cluster=connection,
+                                               progress=progress)
+            floors = found_floors or FloorRun()
+        else:  # the scans are in this process's memory, with no tile store: types decided on the orthoimages
+            run = detect(wall_set, library, params=params, walls=args.walls, progress=progress, cluster=connection,
+                         cache=cache, classifier=classifier, finishes=finish_params, unknowns=unknowns)
+            if library.free_standing and args.walls is None:
+                standing = on_wall_set(wall_set, scans_boxes(scan_set.scans), library, offset=scan_set.offset,
+                                       progress=progress)
+                run.detections.extend(standing.detections)
+                run.stage_seconds["free-standing"] = standing.seconds
+            floors = FloorRun()
+            if finish_params is not None and not args.no_floors and args.walls is None:
+                floors = detect_floors(scans_boxes(scan_set.scans), wall_set, world_offset=scan_set.offset,
+                                       params=finish_params, gains=wall_set.gains,
+                                       progress=progress)  # the gains the walls were imaged with, as in a project
+                run.stage_seconds["floors"] = floors.seconds
+                run.warnings.extend(floors.warnings)
     _end_progress()
     for warning in run.warnings:
         _complain(f"warning: {warning}")

@@ -26,12 +26,12 @@ from app.review import Review, ReviewError, reviewed_floors
 from app.store import JOURNAL_FILE, Decision, ReviewStore, Target
 from app.truth import from_detections, truth_elements, truth_file
 from app.uploads import MAX_TRUTH_BYTES, inside_project, parse_truth, store_image_upload, store_scan_upload
-from pipeline import atomic, freestanding
+from pipeline import atomic
 from pipeline.bim.overlay import DesignOverlay, design_overlay, wall_residuals
 from pipeline.classify.learned import LEARNED_FILE, Classifier, library_classifier, project_classifier
 from pipeline.classify.reviews import ReviewedPlace, TooFewReviews, learn_from_reviews, reviewed_label
 from pipeline.crop import Crop, wall_crop
-from pipeline.distributed import Cluster, ClusterError, Connection, side_by_side
+from pipeline.distributed import Cluster, ClusterError, Connection
 from pipeline.errors import AsisError
 from pipeline.evaluate import MATCH_DISTANCE_M, Evaluation, TruthFile, confusion, evaluate, read_json_model
 from pipeline.evaluate_freestanding import StandingEvaluation, evaluate_free_standing
@@ -65,9 +65,8 @@ from pipeline.models import (
 )
 from pipeline.progress import Progress
 from pipeline.project import Project, add_scans, save_project
-from pipeline.run import DetectionRun, detect
+from pipeline.stages import project_stages
 from pipeline.survey import project_walls
-from pipeline.tiles import project_store
 from pipeline.wallcache import cache_folder, cached_wall_set
 from pipeline.wallimages import WallImage, WallSet
 
@@ -592,33 +591,15 @@ class ProjectSession:
         """Detection on every wall (or `wall`), written to detections.json; the review takes the proposals
         (decided elements keep their decisions). With `floors`, a run on every wall classifies each storey's floor
         finishes too; otherwise the floors stay as they were."""
-        chosen = None if wall is None else [wall]
-        store = project_store(self.project)
-
-        def walls_detected() -> DetectionRun:
-            return detect(wall_set, library, params=params, walls=chosen, progress=progress, cluster=connection,
-                          cache=cache, classifier=classifier, finishes=FinishParams(), unknowns=UnknownParams(),
-                          tiles=store)
-
-        def free_standing() -> list[Detection]:
-            if wall is not None or not library.free_standing:  # as in `asis detect`
-                return []
-            return freestanding.project_free_standing(self.project, wall_set, library, cluster=connection,
-                                                      progress=progress).detections
-
-        def floor_run() -> floor_finishes.FloorRun | None:
-            if not floors or wall is not None:
-                return None
-            return floor_finishes.project_floors(self.project, wall_set, cache, progress=progress,
-                                                 cluster=connection)
-
         try:  # as `asis detect`: on a cluster the stages side by side, the workers busy to the end
-            run, standing, floor_found = side_by_side([walls_detected, free_standing, floor_run], progress=progress,
-                                                      together=connection is not None)
+            run, floor_found = project_stages(self.project, wall_set, library, params=params,
+                                              walls=None if wall is None else [wall], cache=cache,
+                                              classifier=classifier, finishes=FinishParams(),
+                                              unknowns=UnknownParams(), floors=floors, cluster=connection,
+                                              progress=progress)
         except ClusterError:
             self._disconnect()  # a scheduler that went away: the next run connects afresh
             raise
-        run.detections.extend(standing)
         with self._lock:
             proposals = list(run.detections)
             if wall is not None and self.review is not None:

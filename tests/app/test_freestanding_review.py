@@ -115,8 +115,8 @@ def test_the_corrected_box_is_what_ifc_and_usd_export(tmp_path: Path) -> None:
 def test_box_values_from_the_browser_are_checked(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from types import SimpleNamespace
 
-    from app import project_session
     from app.project_session import ProjectSession
+    from pipeline import stages
     from pipeline.errors import AsisError
     from pipeline.models import DetectParams
     from pipeline.progress import Progress
@@ -128,9 +128,9 @@ def test_box_values_from_the_browser_are_checked(tmp_path: Path, monkeypatch: py
     side = wall | {"id": "W2", "origin": [0.0, 3.0, 0.0], "u": [0.0, -1.0, 0.0], "normal": [1.0, 0.0, 0.0],
                    "width": 3.0}
     _fake_run(monkeypatch, [wall, side])  # a room's corner: boxes may stand in x 0…4, y 0…3 (and 0.5 m past)
-    run = project_session.detect()
-    monkeypatch.setattr(project_session, "detect", lambda *_, **__: SimpleNamespace(
-        detections=[_standing()], walls=run.walls, finishes={}, document=run.document))
+    run = stages.detect()
+    monkeypatch.setattr(stages, "detect", lambda *_, **__: SimpleNamespace(
+        detections=[_standing()], walls=run.walls, finishes={}, stage_seconds={}, warnings=[], document=run.document))
     session = ProjectSession(tiny_project(tmp_path))
     try:
         session.run_pipeline(DetectParams(), Progress())

@@ -342,15 +342,16 @@ def _fake_run(monkeypatch: pytest.MonkeyPatch, walls: list[dict]) -> None:
     from types import SimpleNamespace
 
     from app import project_session
+    from pipeline import stages
     from pipeline.finishes.floors import FloorRun
     from pipeline.models import DetectionsFile
 
     records = [SimpleNamespace(id=w["id"], contract=lambda w=w: w) for w in walls]
-    run = SimpleNamespace(detections=[], walls=records, finishes={},
+    run = SimpleNamespace(detections=[], walls=records, finishes={}, stage_seconds={}, warnings=[],
                           document=lambda *_: DetectionsFile(walls=walls, detections=[]))
     monkeypatch.setattr(project_session, "project_walls",
                         lambda *_, **__: (SimpleNamespace(records=lambda: records, keep=lambda _: None), None))
-    monkeypatch.setattr(project_session, "detect", lambda *_, **__: run)
+    monkeypatch.setattr(stages, "detect", lambda *_, **__: run)
     monkeypatch.setattr(project_session.floor_finishes, "project_floors", lambda *_, **__: FloorRun())
 
 
